@@ -1,0 +1,34 @@
+# Every target creates and reuses .venv itself; rerunning is cheap (a stamp tracks pyproject.toml).
+PY      ?= python3.11
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+export PIP_DISABLE_PIP_VERSION_CHECK=1
+
+.PHONY: install test lint demo benchmark checkpoints figures clean
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -q -e '.[test,dev,notebooks]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+lint: $(STAMP)
+	$(BIN)/ruff check wag tests benchmarks
+
+## make test: install with the test extras, run ruff and the whole pytest suite (the README's test command)
+test: $(STAMP) lint
+	$(BIN)/python -m pytest
+
+## make demo: the main job on the built-in defaults
+demo: $(STAMP)
+	$(BIN)/wag demo
+
+benchmark: $(STAMP)
+	$(BIN)/python benchmarks/run_all.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache

@@ -1,0 +1,5 @@
+import sys
+
+from wag.cli import main
+
+sys.exit(main())
