@@ -1,0 +1,1 @@
+"""Particle filter over 2-D position: motion model, measurement models, resampling, metrics."""

@@ -1,0 +1,56 @@
+"""The per-step record the particle filter hands to its callbacks (metrics, Rerun, tables).
+
+Callbacks follow the :class:`StepCallback` protocol: ``start(meta)`` once before the first step,
+``step(record)`` after every step, ``close(error)`` once at the end (``error`` is the exception
+that stopped the run, or ``None``), so a sink can finalise its output even when a run fails.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+
+@dataclass
+class StepRecord:
+    """What one filter step produced.
+
+    Attributes:
+        step: 0-based step index (one measurement per step).
+        particles_xy: ``(N, 2)`` float32 east/north metres, the weighted particle set of this step
+            (after predict and weight, before resampling).
+        log_weights: ``(N,)`` float64 normalised log-weights (``logsumexp == 0``), same order.
+        estimate_xy: ``(2,)`` float64 weighted mean of the particles.
+        ess: effective sample size ``1 / sum(w^2)``.
+        similarity: ``(n_tiles,)`` float32 cosine similarity of the step's query against every
+            tile (flat tile order of the grid), or ``None``.
+        truth_xy: ``(2,)`` float64 true position if known, else ``None``.
+        degenerate: ``True`` when every weight was zero or not finite and the step kept the
+            predicted particles with uniform weights.
+        resampled: whether the step resampled after weighting.
+        timing_s: seconds spent per phase, e.g. ``{"predict": ..., "weight": ..., "estimate": ...,
+            "resample": ...}``.
+        extra: anything a caller wants to carry along (e.g. the query panorama).
+    """
+
+    step: int
+    particles_xy: np.ndarray
+    log_weights: np.ndarray
+    estimate_xy: np.ndarray
+    ess: float
+    similarity: np.ndarray | None = None
+    truth_xy: np.ndarray | None = None
+    degenerate: bool = False
+    resampled: bool = True
+    timing_s: dict[str, float] = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class StepCallback(Protocol):
+    def start(self, meta: dict[str, Any]) -> None: ...
+
+    def step(self, record: StepRecord) -> None: ...
+
+    def close(self, error: BaseException | None) -> None: ...
