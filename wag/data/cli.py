@@ -1,0 +1,74 @@
+"""``wag data list`` and ``wag data verify [ID ...]``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from wag.data.manifest import ManifestError, data_root, load_manifest, verify_entry
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("data", help="list and verify datasets, checkpoints and artefacts (data_manifest.yaml)")
+    p.add_argument("--manifest", default=None, help="path of the manifest (default: the repository's data_manifest.yaml)")
+    dsub = p.add_subparsers(dest="data_command", metavar="ACTION", required=True)
+    pl = dsub.add_parser("list", help="every entry with its kind, presence and the command that makes it")
+    pl.set_defaults(func=cmd_list)
+    pv = dsub.add_parser("verify", help="check presence and sha256 of every file (all required entries, or IDs)")
+    pv.add_argument("ids", nargs="*", help="entry ids (default: every entry; optional absent ones are reported)")
+    pv.set_defaults(func=cmd_verify)
+
+
+def _load(args: argparse.Namespace):
+    try:
+        return load_manifest(args.manifest)
+    except ManifestError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return None
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    manifest = _load(args)
+    if manifest is None:
+        return 2
+    print(f"manifest {manifest.path} (schema v{manifest.version}); data root {data_root()}")
+    for e in manifest.entries:
+        statuses = [s for s in verify_entry(e, manifest)] if e.kind != "synthetic" else []
+        if e.kind == "synthetic":
+            state = "generated"
+        elif all(s.ok for s in statuses):
+            state = "present"
+        elif any(s.status == "missing" for s in statuses):
+            state = "missing"
+        else:
+            state = "CORRUPT"
+        print(f"  {e.id:<28} {e.kind:<10} {state:<9} {e.description.splitlines()[0][:70]}")
+        if state in ("missing", "CORRUPT"):
+            print(f"  {'':<28} make or fetch: {e.command}")
+    return 0
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    manifest = _load(args)
+    if manifest is None:
+        return 2
+    try:
+        entries = [manifest.entry(i) for i in args.ids] if args.ids else manifest.entries
+    except ManifestError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    bad = 0
+    for e in entries:
+        statuses = verify_entry(e, manifest)
+        optional_absent = (not args.ids) and (not e.required) and all(s.status == "missing" for s in statuses)
+        if optional_absent:
+            print(f"absent   {e.id}: optional, not on disk (fetch with: {e.command})")
+            continue
+        for s in statuses:
+            print(s.message())
+            bad += not s.ok
+    if bad:
+        print(f"{bad} file(s) missing or corrupt", file=sys.stderr)
+        return 1
+    print("all verified")
+    return 0
