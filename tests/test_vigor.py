@@ -1,0 +1,226 @@
+"""The VIGOR loader on a tiny fixture written in VIGOR's exact layout and split-file format."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from wag.data.pairs import PairDataset
+from wag.data.vigor import CITIES, METERS_PER_PIXEL, VigorDataset, VigorError
+
+R_EARTH = 6371008.8
+#: (city, approximate centre) of each fixture city.
+CENTRES = {"NewYork": (40.7500, -73.9900), "Seattle": (47.6100, -122.3300),
+           "SanFrancisco": (37.7800, -122.4100), "Chicago": (41.8800, -87.6300)}
+#: (positive satellite, row offset px, column offset px) of each fixture panorama: 3 per city.
+PANOS = [(0, 100.0, -50.0), (1, -30.5, 20.25), (2, 7.0, 140.0)]
+TRAIN, TEST = (0, 1), (2,)
+
+
+def _shift(latlon: tuple[float, float], east_m: float, north_m: float) -> tuple[float, float]:
+    """Move a point by metres on a sphere (independent of wag.geo)."""
+    lat, lon = latlon
+    return (lat + math.degrees(north_m / R_EARTH), lon + math.degrees(east_m / (R_EARTH * math.cos(math.radians(lat)))))
+
+
+def _metres(a: tuple[float, float], b: tuple[float, float]) -> tuple[float, float]:
+    """East/north metres from ``b`` to ``a`` on a sphere."""
+    return (math.radians(a[1] - b[1]) * R_EARTH * math.cos(math.radians(b[0])), math.radians(a[0] - b[0]) * R_EARTH)
+
+
+def _colour(seed: int, shape: tuple[int, int]) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 256, size=(*shape, 3), dtype=np.uint8)
+
+
+def build_vigor(root: Path) -> dict:
+    """Write a VIGOR tree: 4 cities x 3 satellites (32 px PNG) x 3 panoramas (16 x 32 JPEG).
+
+    Returns the truth: per city, the satellite names and lat/lon, panorama names, split lines.
+    """
+    truth: dict = {}
+    for c, city in enumerate(CITIES):
+        mpp = METERS_PER_PIXEL[city]
+        (root / city / "satellite").mkdir(parents=True)
+        (root / city / "panorama").mkdir(parents=True)
+        (root / "splits" / city).mkdir(parents=True)
+        sats = [_shift(CENTRES[city], 36.0 * s, -20.0 * s) for s in range(3)]
+        sat_names = [f"satellite_{lat:.9f}_{lon:.9f}.png" for lat, lon in sats]
+        for s, name in enumerate(sat_names):
+            Image.fromarray(_colour(100 * c + s, (32, 32))).save(root / city / "satellite" / name)
+        lines, pano_names = [], []
+        for p, (pos, ro, co) in enumerate(PANOS):
+            loc = _shift(sats[pos], -co * mpp, -ro * mpp)  # row 320 + ro (south), column 320 - co (east)
+            name = f"pano{c}{p}_id,{loc[0]:.9f},{loc[1]:.9f},.jpg"
+            Image.fromarray(_colour(1000 + 10 * c + p, (16, 32))).save(root / city / "panorama" / name, quality=95)
+            fields = [name]
+            for s in [pos] + [s for s in range(3) if s != pos] + [pos if pos != 0 else 1]:
+                dx, dy = _metres(loc, sats[s])
+                fields += [sat_names[s], f"{-dy / mpp:.6f}", f"{-dx / mpp:.6f}"]
+            lines.append(" ".join(fields))
+            pano_names.append(name)
+        sp = root / "splits" / city
+        (sp / "satellite_list.txt").write_text("\n".join(sat_names) + "\n")
+        (sp / "same_area_balanced_train.txt").write_text("\n".join(lines[i] for i in TRAIN) + "\n")
+        (sp / "same_area_balanced_test.txt").write_text("\n".join(lines[i] for i in TEST) + "\n")
+        (sp / "pano_label_balanced.txt").write_text("\n".join(lines) + "\n")
+        truth[city] = {"sats": sat_names, "sat_latlon": sats, "panos": pano_names, "lines": lines}
+    return truth
+
+
+@pytest.fixture()
+def vigor(tmp_path: Path) -> tuple[Path, dict]:
+    root = tmp_path / "VIGOR"
+    return root, build_vigor(root)
+
+
+def _read(path: Path) -> np.ndarray:
+    return np.asarray(Image.open(path).convert("RGB"))
+
+
+def test_offsets_become_positions_in_metres(vigor):
+    root, truth = vigor
+    ds = VigorDataset(root, "train", "same", semi_index=0)
+    assert isinstance(ds, PairDataset)
+    assert len(ds) == 4 * len(TRAIN)
+    for k, rec in enumerate(ds.records):
+        p = truth[rec.city]["panos"].index(rec.pano)
+        pos, ro, co = PANOS[p]
+        mpp = METERS_PER_PIXEL[rec.city]
+        # location sits at row 320 + ro (rows grow south) and column 320 - co (columns grow east)
+        expected = np.array([-co * mpp, -ro * mpp])
+        np.testing.assert_allclose(ds.satellite_offsets_xy(k)[0], expected, atol=1e-5)
+        # ... which agrees with the lat/lon in the file names, within the spherical-vs-ellipsoid error
+        centre = ds.satellite_centers_xy(k)[0]
+        np.testing.assert_allclose(ds.locations_xy[k] - centre, expected, atol=0.02 * np.abs(expected).max() + 0.05)
+        s = ds[k]
+        np.testing.assert_allclose(s.semi_offset_xy, ds.satellite_offsets_xy(k)[1], atol=1e-12)
+        np.testing.assert_allclose(s.xy - ds.satellite_centers_xy(k)[1], s.semi_offset_xy, atol=0.5)
+        assert s.footprint_m == pytest.approx(640 * mpp)
+
+
+def test_hand_worked_example_chicago_first_panorama(vigor):
+    root, truth = vigor
+    ds = VigorDataset(root, "train", "same", cities=["Chicago"], semi_index=0)
+    # 100 px south and 50 px east of the positive's centre at 0.111262 m/px
+    np.testing.assert_allclose(ds.satellite_offsets_xy(0)[0], [50 * 0.111262, -100 * 0.111262], atol=1e-5)
+
+
+def test_positives_and_semi_positives_follow_the_split_file(vigor):
+    root, truth = vigor
+    for semi in (0, 1, 2):
+        ds = VigorDataset(root, "test", "same", semi_index=semi)
+        for k, rec in enumerate(ds.records):
+            fields = truth[rec.city]["lines"][truth[rec.city]["panos"].index(rec.pano)].split()
+            sat_dir = root / rec.city / "satellite"
+            s = ds[k]
+            np.testing.assert_array_equal(s.aerial_pos, _read(sat_dir / fields[1]))
+            np.testing.assert_array_equal(s.aerial_semi, _read(sat_dir / fields[1 + 3 * (semi + 1)]))
+            np.testing.assert_array_equal(s.ground, _read(root / rec.city / "panorama" / fields[0]))
+            imgs, offs = ds.semi_positives(k)
+            for m in range(3):
+                np.testing.assert_array_equal(imgs[m], _read(sat_dir / fields[1 + 3 * (m + 1)]))
+                mpp = METERS_PER_PIXEL[rec.city]
+                np.testing.assert_allclose(offs[m], [-float(fields[3 + 3 * (m + 1)]) * mpp,
+                                                     -float(fields[2 + 3 * (m + 1)]) * mpp])
+
+
+def test_random_semi_choice_is_seeded_and_covers_all_three(vigor):
+    root, _ = vigor
+    a = VigorDataset(root, "train", "cross", seed=3)
+    b = VigorDataset(root, "train", "cross", seed=3)
+    picks = []
+    for epoch in range(12):
+        a.set_epoch(epoch)
+        b.set_epoch(epoch)
+        for k in range(len(a)):
+            assert a._semi_choice(k) == b._semi_choice(k)
+            picks.append(a._semi_choice(k))
+    assert set(picks) == {0, 1, 2}
+    s = a[0]
+    imgs, _ = a.semi_positives(0)
+    assert any(np.array_equal(s.aerial_semi, im) for im in imgs)
+
+
+def test_protocols_select_the_right_cities_and_files(vigor):
+    root, _ = vigor
+    cities = lambda ds: sorted({r.city for r in ds.records})  # noqa: E731
+    same_tr, same_te = VigorDataset(root, "train", "same"), VigorDataset(root, "test", "same")
+    assert cities(same_tr) == cities(same_te) == sorted(CITIES)
+    assert len(same_tr) == 4 * len(TRAIN) and len(same_te) == 4 * len(TEST)
+    assert not {r.pano for r in same_tr.records} & {r.pano for r in same_te.records}
+    cross_tr, cross_te = VigorDataset(root, "train", "cross"), VigorDataset(root, "test", "cross")
+    assert cities(cross_tr) == ["NewYork", "Seattle"]
+    assert cities(cross_te) == ["Chicago", "SanFrancisco"]
+    assert len(cross_tr) == len(cross_te) == 2 * len(PANOS)  # every panorama of those cities
+    with pytest.raises(VigorError, match="not in the cross-area train split"):
+        VigorDataset(root, "train", "cross", cities=["Chicago"])
+    # samples of different cities are far apart for a batch sampler
+    xy = same_tr.locations_xy
+    d = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+    city = np.array([r.city for r in same_tr.records])
+    assert d[city[:, None] != city[None]].min() > 1e5
+    assert d[city[:, None] == city[None]].max() < 200
+
+
+def test_resizing(vigor):
+    root, _ = vigor
+    s = VigorDataset(root, "test", "same", ground_size=(8, 20), aerial_size=12)[0]
+    assert s.ground.shape == (8, 20, 3) and s.aerial_pos.shape == s.aerial_semi.shape == (12, 12, 3)
+    assert s.ground.dtype == s.aerial_pos.dtype == np.uint8
+
+
+def test_missing_split_file(vigor):
+    root, _ = vigor
+    (root / "splits" / "Seattle" / "same_area_balanced_test.txt").unlink()
+    with pytest.raises(VigorError, match=r"Seattle/same_area_balanced_test\.txt does not exist"):
+        VigorDataset(root, "test", "same")
+    (root / "splits" / "Chicago" / "satellite_list.txt").unlink()
+    with pytest.raises(VigorError, match=r"Chicago/satellite_list\.txt does not exist"):
+        VigorDataset(root, "test", "cross")
+
+
+def test_line_with_wrong_number_of_fields(vigor):
+    root, truth = vigor
+    path = root / "splits" / "NewYork" / "pano_label_balanced.txt"
+    lines = truth["NewYork"]["lines"]
+    path.write_text("\n".join([lines[0], " ".join(lines[1].split()[:-1]), lines[2]]) + "\n")
+    with pytest.raises(VigorError, match=r"pano_label_balanced\.txt:2: expected 13 space-separated fields.*got 12"):
+        VigorDataset(root, "train", "cross")
+
+
+def test_bad_names_and_numbers(vigor):
+    root, truth = vigor
+    path = root / "splits" / "Seattle" / "same_area_balanced_train.txt"
+    f = truth["Seattle"]["lines"][0].split()
+    path.write_text(" ".join([f[0].replace(",.jpg", ".jpg")] + f[1:]) + "\n")
+    with pytest.raises(VigorError, match=r"train\.txt:1: panorama file name"):
+        VigorDataset(root, "train", "same")
+    path.write_text(" ".join(f[:2] + ["north"] + f[3:]) + "\n")
+    with pytest.raises(VigorError, match=r"train\.txt:1: offsets"):
+        VigorDataset(root, "train", "same")
+
+
+def test_unreadable_image_names_file_and_line(vigor):
+    root, truth = vigor
+    ds = VigorDataset(root, "test", "same", cities=["SanFrancisco"], semi_index=0)
+    fields = truth["SanFrancisco"]["lines"][TEST[0]].split()
+    bad = root / "SanFrancisco" / "satellite" / fields[1]
+    bad.write_bytes(bad.read_bytes()[:40])  # truncated PNG
+    with pytest.raises(VigorError, match=rf"same_area_balanced_test\.txt:1: image .*{fields[1]} cannot be read"):
+        ds[0]
+    (root / "SanFrancisco" / "panorama" / fields[0]).unlink()
+    with pytest.raises(VigorError, match=r"test\.txt:1: image .* does not exist"):
+        ds.ground(0)
+
+
+def test_database(vigor):
+    root, truth = vigor
+    ds = VigorDataset(root, "test", "same")
+    paths, xy = ds.database("Chicago")
+    assert [p.name for p in paths] == truth["Chicago"]["sats"]
+    # satellites 36 m east and 20 m south of each other
+    np.testing.assert_allclose(np.diff(xy, axis=0), [[36, -20], [36, -20]], atol=0.2)
