@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 install: $(STAMP)
 
 lint: $(STAMP)
-	$(BIN)/ruff check wag tests benchmarks
+	$(BIN)/ruff check wag tests $(wildcard benchmarks)
 
 ## make test: install with the test extras, run ruff and the whole pytest suite (the README's test command)
 test: $(STAMP) lint
