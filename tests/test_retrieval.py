@@ -1,0 +1,83 @@
+"""Retrieval metrics against a brute-force ranking on random embeddings."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wag.geo import POSITIVE, SEMI_POSITIVE, TileGrid
+from wag.retrieval import format_table, one_percent_k, ranks_of_true, retrieval_metrics, split_by_kind
+
+
+def _random_case(seed=0, q=60, n=250, d=8):
+    rng = np.random.default_rng(seed)
+    e_db = rng.normal(size=(n, d))
+    e_db /= np.linalg.norm(e_db, axis=1, keepdims=True)
+    true = rng.integers(0, n, size=q)
+    e_q = e_db[true] + rng.normal(scale=0.9, size=(q, d))
+    e_q /= np.linalg.norm(e_q, axis=1, keepdims=True)
+    return e_q @ e_db.T, true
+
+
+def test_ranks_match_sorted_order():
+    sim, true = _random_case()
+    ranks = ranks_of_true(sim, true)
+    for k in range(len(true)):
+        order = sorted(range(sim.shape[1]), key=lambda j: -sim[k, j])
+        assert ranks[k] == order.index(true[k])
+
+
+def test_metrics_match_brute_force():
+    grid = TileGrid((0.0, 0.0), 10.0, 10, 25)
+    sim, true = _random_case(n=grid.n_tiles)
+    db_index = np.random.default_rng(1).permutation(grid.n_tiles)  # columns in any order
+    r = retrieval_metrics(sim, true, db_index, grid)
+    n = sim.shape[1]
+    hits = {1: 0, 5: 0, 10: 0, "1%": 0}
+    neighbour = 0
+    ranks = []
+    for k in range(len(true)):
+        order = sorted(range(n), key=lambda j: -sim[k, j])
+        rank = order.index(true[k])
+        ranks.append(rank)
+        for kk in (1, 5, 10):
+            hits[kk] += rank < kk
+        hits["1%"] += rank < math.ceil(n / 100)
+        ti, tj = divmod(int(db_index[true[k]]), grid.cols)
+        bi, bj = divmod(int(db_index[order[0]]), grid.cols)
+        neighbour += max(abs(ti - bi), abs(tj - bj)) <= 1
+    q = len(true)
+    assert r.recall_1 == pytest.approx(hits[1] / q)
+    assert r.recall_5 == pytest.approx(hits[5] / q)
+    assert r.recall_10 == pytest.approx(hits[10] / q)
+    assert r.recall_1pct == pytest.approx(hits["1%"] / q)
+    assert r.hit_rate == pytest.approx(neighbour / q)
+    assert r.median_rank == pytest.approx(float(np.median(ranks)))
+    assert 0 < r.recall_1 < r.recall_10 < 1  # the case is neither trivial nor hopeless
+    assert r.hit_rate >= r.recall_1
+
+
+def test_one_percent_k():
+    assert one_percent_k(1) == 1
+    assert one_percent_k(1024) == 11
+    assert one_percent_k(65536) == 656
+
+
+def test_split_and_table():
+    masks = split_by_kind(np.array([POSITIVE, SEMI_POSITIVE, 0, POSITIVE], dtype=np.int8))
+    assert masks["positive"].tolist() == [True, False, False, True]
+    assert masks["semi_positive"].tolist() == [False, True, False, False]
+    grid = TileGrid((0.0, 0.0), 10.0, 4, 4)
+    sim = np.eye(16)
+    r = retrieval_metrics(sim, np.arange(16), np.arange(16), grid)
+    assert r.recall_1 == 1.0 and r.hit_rate == 1.0
+    assert "100.0" in format_table({"net": {"positive": r}})
+
+
+def test_bad_inputs_are_refused():
+    with pytest.raises(ValueError, match="out of range"):
+        ranks_of_true(np.zeros((2, 3)), np.array([0, 3]))
+    with pytest.raises(ValueError, match="db_tile_index"):
+        retrieval_metrics(np.zeros((2, 3)), np.array([0, 1]), np.arange(4), TileGrid((0, 0), 1.0, 2, 2))

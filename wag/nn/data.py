@@ -1,0 +1,101 @@
+"""Training and validation pair datasets, by source, with an on-disk render cache.
+
+:func:`build_pair_dataset` turns the ``data`` section of a training configuration into a
+:class:`~wag.data.pairs.PairDataset`. Sources are registered in :data:`SOURCES`:
+
+* ``world``: the synthetic world (:func:`wag.world.load_world`); samples are rendered once and
+  cached under ``<data root>/cache/pairs/`` in chunks written atomically, so an interrupted
+  render resumes where it stopped and later runs (the trinomial preset) reuse it.
+* further sources (the VIGOR layout) register a builder ``fn(data_conf, split) -> PairDataset``
+  with :func:`register_source`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from wag.data.manifest import data_root
+from wag.data.pairs import PairDataset
+from wag.io import atomic_path
+from wag.nn.batches import ArrayPairs, stack_samples
+
+SOURCES: dict[str, Callable[[dict, str], PairDataset]] = {}
+CHUNK = 256
+
+
+def register_source(name: str, builder: Callable[[dict, str], PairDataset]) -> None:
+    """Make ``data.source: <name>`` build datasets with ``builder(data_conf, split)``."""
+    SOURCES[name] = builder
+
+
+def build_pair_dataset(data_conf: dict, split: str, progress: bool = True) -> PairDataset:
+    """The ``split`` (``train`` | ``val`` | ``test``) dataset described by ``data_conf``."""
+    source = data_conf.get("source", "world")
+    if source == "world":
+        return world_pairs(data_conf, split, progress=progress)
+    if source not in SOURCES:
+        raise ValueError(f"unknown data.source {source!r}; valid sources: {sorted(['world', *SOURCES])}")
+    return SOURCES[source](data_conf, split)
+
+
+def load_world_from_conf(world_conf: dict):
+    from wag.world import load_world
+
+    return load_world(world_conf["name"], seed=int(world_conf["seed"]), difficulty=world_conf.get("difficulty"),
+                      overrides=world_conf.get("overrides"))
+
+
+def world_pairs(data_conf: dict, split: str, progress: bool = True, world: Any = None) -> ArrayPairs:
+    """Render (or load from the cache) ``n_<split>`` pairs of the synthetic world.
+
+    ``data_conf`` keys used: ``world`` (``name``, ``seed``, ``difficulty``, ``overrides``),
+    ``n_train`` / ``n_val`` / ``n_test``, ``aerial_px``, ``pano_hw``, ``seed``.
+    """
+    world = world if world is not None else load_world_from_conf(data_conf["world"])
+    n = int(data_conf[f"n_{split}"])
+    aerial_px = int(data_conf["aerial_px"])
+    pano_hw = tuple(int(v) for v in data_conf["pano_hw"])
+    seed = int(data_conf["seed"]) + {"train": 0, "val": 1, "test": 2}[split]
+    key = {"world_version": world.version, "split": split, "n": n, "aerial_px": aerial_px,
+           "pano_hw": list(pano_hw), "seed": seed}
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
+    folder = data_root() / "cache" / "pairs" / f"{split}-n{n}-{digest}"
+    ds = world.pair_dataset(split, n, aerial_px=aerial_px, pano_size=pano_hw, seed=seed)
+    chunks = []
+    starts = list(range(0, n, CHUNK))
+    bar = tqdm(total=n, desc=f"pairs {split}", unit="pair", disable=not progress)
+    for start in starts:
+        path = folder / f"chunk{start // CHUNK:05d}.npz"
+        stop = min(n, start + CHUNK)
+        if path.exists():
+            with np.load(path) as z:
+                arrays = {k: z[k] for k in z.files}
+            if len(arrays["ground"]) != stop - start:
+                raise ValueError(f"pair cache chunk {path} has {len(arrays['ground'])} samples, expected "
+                                 f"{stop - start}; delete {folder} and rerun")
+        else:
+            g, ap, asemi, xy, off = stack_samples([ds[k] for k in range(start, stop)])
+            arrays = {"ground": g, "aerial_pos": ap, "aerial_semi": asemi, "xy": xy, "semi_offset_xy": off}
+            with atomic_path(path, suffix=".npz") as tmp:
+                np.savez(tmp, **arrays)
+        chunks.append(arrays)
+        bar.update(stop - start)
+    bar.close()
+    if not (folder / "key.json").exists():
+        from wag.io import write_json
+
+        write_json(folder / "key.json", key)
+    cat = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
+    return ArrayPairs(cat["ground"], cat["aerial_pos"], cat["aerial_semi"], cat["xy"], cat["semi_offset_xy"],
+                      footprint_m=float(ds.footprint_m), name=f"{split}", world_version=world.version)
+
+
+def pairs_cache_dir() -> Path:
+    return data_root() / "cache" / "pairs"

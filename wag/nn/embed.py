@@ -1,0 +1,192 @@
+"""Embedding the tile database and ground panoramas, with a resumable, verified cache.
+
+:func:`embed_tiles` renders every tile of a world's grid (or a subset) and embeds it with the
+aerial branch, in batches with a progress bar. With a cache folder the result is written as
+``embeddings.npy`` ``(N_tiles, D)`` float32 plus ``meta.json`` (grid, world version, checkpoint
+and weights sha256, dtype, size), in chunks saved atomically so an interrupted run resumes. A
+cache whose metadata does not match the request is refused with :class:`EmbeddingCacheError`.
+
+Default cache location: ``<data root>/cache/embeddings/<world version>/<weights sha[:16]>-<size>px``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from wag.data.manifest import data_root
+from wag.io import save_npy, write_json
+from wag.nn.checkpoint import payload_sha256
+from wag.nn.model import SiameseNet, to_input
+
+CHUNK_TILES = 4096
+CACHE_FORMAT = "wag-tile-embeddings-v1"
+
+
+class EmbeddingCacheError(ValueError):
+    """An embedding cache that is corrupted or made for another world, grid or network."""
+
+
+def model_identity(model: SiameseNet) -> dict[str, Any]:
+    """``weights_sha256`` (of the parameters) and ``checkpoint_sha256`` (of the file, if known)."""
+    return {"weights_sha256": payload_sha256(model.state_dict()),
+            "checkpoint_sha256": getattr(model, "checkpoint_sha256", None)}
+
+
+def default_cache_dir(world, model: SiameseNet, size_px: int) -> Path:
+    ident = model_identity(model)["weights_sha256"][:16]
+    return data_root() / "cache" / "embeddings" / _safe(str(world.version)) / f"{ident}-{size_px}px"
+
+
+def _safe(s: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in s)
+
+
+@torch.no_grad()
+def embed_aerial_images(model: SiameseNet, images: np.ndarray, batch: int = 256) -> np.ndarray:
+    """``(B, S, S, 3)`` uint8 aerial images -> ``(B, D)`` float32 unit-norm embeddings."""
+    device = next(model.parameters()).device
+    was_training = model.training
+    model.eval()
+    out = [model.embed_aerial(to_input(images[k:k + batch], device)).float().cpu().numpy()
+           for k in range(0, len(images), batch)]
+    model.train(was_training)
+    return np.concatenate(out) if out else np.zeros((0, model.config.dim), np.float32)
+
+
+@torch.no_grad()
+def embed_panoramas(model: SiameseNet, panos: np.ndarray, batch: int = 64) -> np.ndarray:
+    """``(T, H, W, 3)`` uint8 north-aligned panoramas -> ``(T, D)`` float32 unit-norm embeddings."""
+    panos = np.asarray(panos)
+    device = next(model.parameters()).device
+    was_training = model.training
+    model.eval()
+    out = [model.embed_ground(to_input(panos[k:k + batch], device)).float().cpu().numpy()
+           for k in range(0, len(panos), batch)]
+    model.train(was_training)
+    return np.concatenate(out) if out else np.zeros((0, model.config.dim), np.float32)
+
+
+def embed_tiles(
+    world,
+    model: SiameseNet,
+    size_px: int = 64,
+    cache_dir: Path | str | None | bool = None,
+    progress: bool = True,
+    indices: np.ndarray | None = None,
+    batch: int = 256,
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """Embed grid tiles of ``world`` with the aerial branch.
+
+    Args:
+        world: a :class:`wag.world.World` (``grid``, ``version``, ``iter_tiles``).
+        model: the Siamese network (its ``aerial_px`` must equal ``size_px``).
+        size_px: tile image side in pixels.
+        cache_dir: folder of the cache; ``None`` = the default folder under the data root;
+            ``False`` = no cache (compute in memory).
+        indices: flat tile indices to embed (default: every tile, in flat order).
+        batch: tiles rendered and embedded at once.
+
+    Returns:
+        ``(E, meta)``: ``E`` ``(len(indices), D)`` float32 L2-normalised rows in the order of
+        ``indices``; ``meta`` the cache metadata (``indices_sha256`` identifies the subset).
+    """
+    if size_px != model.config.aerial_px:
+        raise ValueError(f"size_px={size_px} but the network takes {model.config.aerial_px} px aerial images")
+    grid = world.grid
+    idx = np.arange(grid.n_tiles, dtype=np.int64) if indices is None else np.asarray(indices, dtype=np.int64)
+    meta = {
+        "format": CACHE_FORMAT,
+        "grid": grid.to_dict(),
+        "world_version": str(world.version),
+        **model_identity(model),
+        "model_config": model.config.to_dict(),
+        "size_px": int(size_px),
+        "dtype": "float32",
+        "dim": int(model.config.dim),
+        "n_tiles": int(len(idx)),
+        "indices_sha256": hashlib.sha256(idx.tobytes()).hexdigest(),
+    }
+    if cache_dir is False:
+        return _embed_range(world, model, idx, size_px, batch, progress), meta
+    folder = Path(cache_dir) if cache_dir not in (None, True) else default_cache_dir(world, model, size_px)
+    if indices is not None and cache_dir in (None, True):
+        folder = folder / f"subset-{meta['indices_sha256'][:16]}"
+    final = folder / "embeddings.npy"
+    meta_path = folder / "meta.json"
+    if meta_path.exists():
+        _check_meta(meta_path, meta)
+    else:
+        write_json(meta_path, {**meta, "complete": False})
+    if final.exists():
+        return _load_final(final, meta_path, meta), meta
+    parts = []
+    for c, start in enumerate(range(0, len(idx), CHUNK_TILES)):
+        part = folder / f"part{c:05d}.npy"
+        sub = idx[start:start + CHUNK_TILES]
+        if part.exists():
+            e = np.load(part)
+            if e.shape != (len(sub), meta["dim"]) or e.dtype != np.float32:
+                raise EmbeddingCacheError(f"embedding cache part {part} has shape {e.shape} {e.dtype}, expected "
+                                          f"({len(sub)}, {meta['dim']}) float32; delete {folder} and rerun")
+        else:
+            desc = f"embed tiles {start}-{start + len(sub)} of {len(idx)}"
+            e = _embed_range(world, model, sub, size_px, batch, progress, desc)
+            save_npy(part, e)
+        parts.append(e)
+    emb = np.concatenate(parts) if parts else np.zeros((0, meta["dim"]), np.float32)
+    save_npy(final, emb)
+    write_json(meta_path, {**meta, "complete": True, "embeddings_sha256": hashlib.sha256(emb.tobytes()).hexdigest()})
+    for c in range(len(parts)):
+        (folder / f"part{c:05d}.npy").unlink(missing_ok=True)
+    return emb, meta
+
+
+def _embed_range(world, model, idx: np.ndarray, size_px: int, batch: int, progress: bool,
+                 desc: str = "embed tiles") -> np.ndarray:
+    out = np.zeros((len(idx), model.config.dim), np.float32)
+    pos = {int(t): k for k, t in enumerate(idx)}
+    bar = tqdm(total=len(idx), desc=desc, unit="tile", disable=not progress)
+    for flat, images in world.iter_tiles(size_px=size_px, indices=idx, batch=batch):
+        rows = [pos[int(t)] for t in flat]
+        out[rows] = embed_aerial_images(model, images, batch)
+        bar.update(len(flat))
+    bar.close()
+    return out
+
+
+def _check_meta(meta_path: Path, expected: dict) -> None:
+    try:
+        found = json.loads(meta_path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise EmbeddingCacheError(f"embedding cache metadata {meta_path} is unreadable ({exc}); delete "
+                                  f"{meta_path.parent} and rerun") from None
+    diff = [k for k in expected if found.get(k) != expected[k]]
+    if diff:
+        k = diff[0]
+        raise EmbeddingCacheError(
+            f"embedding cache {meta_path.parent} was made for another {k}: cache has {found.get(k)!r}, "
+            f"this request {expected[k]!r}; use another cache folder or delete this one"
+        )
+
+
+def _load_final(final: Path, meta_path: Path, meta: dict) -> np.ndarray:
+    found = json.loads(meta_path.read_text())
+    try:
+        emb = np.load(final)
+    except (OSError, ValueError) as exc:
+        raise EmbeddingCacheError(f"embedding cache {final} is unreadable ({exc}); delete {final.parent} and rerun") from None
+    if emb.shape != (meta["n_tiles"], meta["dim"]) or emb.dtype != np.float32:
+        raise EmbeddingCacheError(f"embedding cache {final} has shape {emb.shape} {emb.dtype}, expected "
+                                  f"({meta['n_tiles']}, {meta['dim']}) float32; delete {final.parent} and rerun")
+    sha = found.get("embeddings_sha256")
+    if sha is not None and hashlib.sha256(emb.tobytes()).hexdigest() != sha:
+        raise EmbeddingCacheError(f"embedding cache {final} does not match its recorded sha256 (corrupted); "
+                                  f"delete {final.parent} and rerun")
+    return emb

@@ -1,0 +1,306 @@
+"""Training of the Siamese network: presets, the epoch loop, validation, checkpoints, resume.
+
+Presets mirror the paper's schedule at CPU scale: ``baseline`` trains with the binomial loss
+from scratch on positive pairs only (the semi-positive aerial images are not in its batches,
+as in networks trained for one-to-one retrieval); ``trinomial`` starts from the baseline
+checkpoint and trains more epochs with the trinomial loss, batches holding each sample's
+positive and semi-positive aerial images (paper: 30 + 15 epochs).
+
+:func:`train` (the hloc-style stage) writes into ``out_dir``:
+
+* ``last.pt``: full state after each finished epoch (weights, optimizer, scheduler, history),
+  written atomically; rerunning the same command resumes from it;
+* ``final.pt``: weights and metadata only (what ships in ``wag/checkpoints/``);
+* ``history.json``: per-epoch train/validation figures.
+
+Determinism: every draw comes from generators seeded by ``(seed, epoch)`` (batch order,
+augmentation) or ``seed`` (initial weights), so on CPU a run and an interrupted-and-resumed
+run give identical weights.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from wag.config import resolve
+from wag.io import write_json
+from wag.nn.batches import collate, non_overlapping_batches
+from wag.nn.checkpoint import CheckpointError, model_from_checkpoint, read_checkpoint, save_checkpoint
+from wag.nn.losses import TrinomialParams, get_loss, pair_labels
+from wag.nn.model import ModelConfig, SiameseNet, default_device, load_vgg16_weights
+
+DEFAULTS: dict = {
+    "data": {
+        "source": "world",
+        "world": {"name": "chicago", "seed": 0, "difficulty": None, "overrides": None},
+        "n_train": 6144,
+        "n_val": 512,
+        "n_test": 512,
+        "aerial_px": 64,
+        "pano_hw": [64, 256],
+        "seed": 0,
+        "augment": True,
+        "min_sep_footprints": 2.0,  # batch samples at least this many footprints apart
+        "root": None,  # real-data sources: dataset folder
+        "protocol": None,
+    },
+    "model": {"backbone": "small", "channels": [32, 48, 64, 64], "heads": 8, "dim": 128, "vgg16_weights": None},
+    "loss": {
+        "name": "binomial",  # binomial | trinomial | triplet | infonce
+        "semi_in_batch": False,  # put each sample's semi-positive aerial image in the batch
+        "a_p": 5.0, "m_p": 0.0, "a_s": 6.0, "m_s": 0.3, "a_n": 20.0, "m_n": 0.7,
+        "alpha": 10.0,  # triplet
+        "temperature": 0.1,  # infonce
+    },
+    "optim": {"lr": 1.0e-3, "weight_decay": 1.0e-4, "epochs": 30, "batch_size": 32, "schedule": "cosine",
+              "warmup_steps": 50},
+    "init": None,  # checkpoint (name or path) to start from
+    "seed": 0,
+    "device": "auto",  # auto | cpu | cuda
+    "threads": 2,
+    "num_workers": 0,
+}
+
+PRESETS: dict[str, dict] = {
+    "baseline": {},
+    "trinomial": {
+        "init": "baseline",
+        "loss": {"name": "trinomial", "semi_in_batch": True},
+        "optim": {"lr": 3.0e-4, "epochs": 15, "warmup_steps": 0},
+    },
+    # a very small run for tests and smoke checks
+    "tiny": {
+        "data": {"n_train": 256, "n_val": 64, "n_test": 64, "pano_hw": [32, 128]},
+        "model": {"channels": [16, 16, 32, 32], "heads": 2, "dim": 32},
+        "optim": {"epochs": 3, "batch_size": 32, "lr": 3.0e-3, "warmup_steps": 0},
+    },
+}
+
+
+def train_config(preset: str | None = "baseline", overrides: dict | None = None) -> dict:
+    """The resolved configuration (strict: unknown keys raise ``ConfigError``)."""
+    return resolve(DEFAULTS, PRESETS, preset, overrides, kind="training preset")
+
+
+def model_config_of(conf: dict) -> ModelConfig:
+    m, d = conf["model"], conf["data"]
+    return ModelConfig(backbone=m["backbone"], channels=tuple(m["channels"]), heads=int(m["heads"]),
+                       dim=int(m["dim"]), aerial_px=int(d["aerial_px"]), pano_hw=tuple(d["pano_hw"]))
+
+
+def make_loss(loss_conf: dict):
+    """``fn(sim, labels) -> scalar`` for the configured loss."""
+    fn = get_loss(loss_conf["name"])
+    if loss_conf["name"] in ("binomial", "trinomial"):
+        params = TrinomialParams(*(float(loss_conf[k]) for k in ("a_p", "m_p", "a_s", "m_s", "a_n", "m_n")))
+        return lambda s, lab: fn(s, lab, params)
+    if loss_conf["name"] == "triplet":
+        return lambda s, lab: fn(s, lab, float(loss_conf["alpha"]))
+    return lambda s, lab: fn(s, lab, float(loss_conf["temperature"]))
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return default_device()
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device 'cuda' was asked for but torch sees no CUDA device; use device=auto or cpu")
+    return torch.device(name)
+
+
+def lr_factor(step: int, total: int, conf: dict) -> float:
+    """Learning-rate multiplier: linear warm-up then cosine decay to 5 % (or constant)."""
+    warm = int(conf["warmup_steps"])
+    if step < warm:
+        return (step + 1) / warm
+    if conf["schedule"] == "constant":
+        return 1.0
+    t = (step - warm) / max(1, total - warm)
+    return 0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * min(1.0, t)))
+
+
+def epoch_batches(ds, conf: dict, epoch: int, *, shuffle_seed: int) -> list[np.ndarray]:
+    rng = np.random.default_rng([shuffle_seed, epoch, 17])
+    sep = float(conf["data"]["min_sep_footprints"]) * float(ds.footprint_m)
+    return non_overlapping_batches(ds.locations_xy, int(conf["optim"]["batch_size"]), sep, rng)
+
+
+@torch.no_grad()
+def validate(model: SiameseNet, ds, conf: dict, loss_fn, device: torch.device) -> dict[str, float]:
+    """Loss of the configured kind on fixed validation batches, and recall@1 of positive and
+    semi-positive pairs within the validation set (each ground image against all positive,
+    respectively all semi-positive, aerial images of the set)."""
+    model.eval()
+    with_semi = bool(conf["loss"]["semi_in_batch"])
+    batches = epoch_batches(ds, conf, 0, shuffle_seed=12345)
+    losses = []
+    for idx in batches:
+        b = collate([ds[int(k)] for k in idx], with_semi, None, device)
+        eg, ea = model(b.ground, b.aerial)
+        losses.append(float(loss_fn(eg @ ea.T, pair_labels(b.size, with_semi, device=device))))
+    eg, epos, esemi = [], [], []
+    for start in range(0, len(ds), 128):
+        b = collate([ds[k] for k in range(start, min(len(ds), start + 128))], True, None, device)
+        g, a = model(b.ground, b.aerial)
+        eg.append(g)
+        epos.append(a[: b.size])
+        esemi.append(a[b.size:])
+    eg, epos, esemi = torch.cat(eg), torch.cat(epos), torch.cat(esemi)
+    out = {"val_loss": float(np.mean(losses)) if losses else float("nan")}
+    for name, ea in (("pos", epos), ("semi", esemi)):
+        sim = eg @ ea.T
+        out[f"val_{name}_r1"] = float((sim.argmax(dim=1) == torch.arange(len(sim), device=device)).float().mean())
+        out[f"val_{name}_sim"] = float(sim.diagonal().mean())
+    model.train()
+    return out
+
+
+def _build_model(conf: dict, device: torch.device) -> tuple[SiameseNet, dict]:
+    torch.manual_seed(int(conf["seed"]))
+    mc = model_config_of(conf)
+    init_meta: dict = {}
+    if conf["init"] is not None:
+        obj = read_checkpoint(conf["init"])
+        model = model_from_checkpoint(obj)
+        if model.config != mc:
+            raise CheckpointError(f"init checkpoint {conf['init']} holds {model.config}, the configuration asks "
+                                  f"for {mc}; make model/data sizes match the init checkpoint")
+        init_meta = {"init": str(conf["init"]), "init_sha256": obj["meta"]["sha256"],
+                     "init_epochs": obj["meta"].get("epochs_total", obj["meta"].get("epoch"))}
+    else:
+        model = SiameseNet(mc)
+        if mc.backbone == "vgg16" and conf["model"]["vgg16_weights"]:
+            load_vgg16_weights(model.ground.backbone, conf["model"]["vgg16_weights"])
+            load_vgg16_weights(model.aerial.backbone, conf["model"]["vgg16_weights"])
+    return model.to(device), init_meta
+
+
+def train(
+    conf: dict,
+    out_dir: str | Path,
+    *,
+    preset: str = "custom",
+    datasets: tuple | None = None,
+    progress: bool = True,
+    stop_after_epochs: int | None = None,
+) -> Path:
+    """Train (or resume) a network; returns the path of ``final.pt``.
+
+    Args:
+        conf: a resolved configuration (:func:`train_config`).
+        out_dir: run folder; an existing ``last.pt`` there is resumed if its configuration
+            matches ``conf`` (else :class:`CheckpointError`).
+        preset: name recorded in the checkpoint metadata.
+        datasets: ``(train, val)`` pair datasets (default: :func:`wag.nn.data.build_pair_dataset`).
+        stop_after_epochs: stop (as if interrupted) after this many epochs of this call.
+    """
+    from wag.nn.data import build_pair_dataset
+
+    out_dir = Path(out_dir)
+    torch.set_num_threads(int(conf["threads"]))
+    device = resolve_device(conf["device"])
+    if datasets is None:
+        datasets = (build_pair_dataset(conf["data"], "train", progress), build_pair_dataset(conf["data"], "val", progress))
+    train_ds, val_ds = datasets
+    loss_fn = make_loss(conf["loss"])
+    with_semi = bool(conf["loss"]["semi_in_batch"])
+    epochs = int(conf["optim"]["epochs"])
+
+    last = out_dir / "last.pt"
+    history: list[dict] = []
+    start_epoch = 0
+    elapsed = 0.0
+    if last.exists():
+        obj = read_checkpoint(last)
+        saved = obj["meta"].get("train_config")
+        if _comparable(saved) != _comparable(conf):
+            raise CheckpointError(f"{last} was written by a different configuration; resume with the same one "
+                                  f"or use another --out folder (or delete {last})")
+        model = model_from_checkpoint(obj).to(device)
+        init_meta = obj["meta"].get("init_meta", {})
+        history = list(obj["meta"]["history"])
+        start_epoch = int(obj["meta"]["epoch"])
+        elapsed = float(obj["meta"].get("train_seconds", 0.0))
+        ts = obj["train_state"]
+    else:
+        model, init_meta = _build_model(conf, device)
+        ts = None
+    opt = torch.optim.AdamW(model.parameters(), lr=float(conf["optim"]["lr"]),
+                            weight_decay=float(conf["optim"]["weight_decay"]))
+    steps_per_epoch = len(epoch_batches(train_ds, conf, 0, shuffle_seed=int(conf["seed"])))
+    if steps_per_epoch == 0:
+        raise ValueError(f"training set of {len(train_ds)} samples gives no full batch of "
+                         f"{conf['optim']['batch_size']}; lower optim.batch_size or raise data.n_train")
+    total = steps_per_epoch * epochs
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, total, conf["optim"]))
+    if ts is not None:
+        opt.load_state_dict(ts["optimizer"])
+        sched.load_state_dict(ts["scheduler"])
+    model.train()
+    base_meta = {"preset": preset, "train_config": copy.deepcopy(conf), "init_meta": init_meta,
+                 "world": _world_meta(train_ds), "torch": torch.__version__}
+
+    done_this_call = 0
+    for epoch in range(start_epoch, epochs):
+        if stop_after_epochs is not None and done_this_call >= stop_after_epochs:
+            break
+        t0 = time.perf_counter()
+        batches = epoch_batches(train_ds, conf, epoch, shuffle_seed=int(conf["seed"]))
+        aug = np.random.default_rng([int(conf["seed"]), epoch, 29]) if conf["data"]["augment"] else None
+        bar = tqdm(batches, desc=f"{preset} epoch {epoch + 1}/{epochs}", unit="batch", disable=not progress,
+                   leave=False)
+        run_loss, n_samples = 0.0, 0
+        for idx in bar:
+            b = collate([train_ds[int(i)] for i in idx], with_semi, aug, device)
+            eg, ea = model(b.ground, b.aerial)
+            loss = loss_fn(eg @ ea.T, pair_labels(b.size, with_semi, device=device))
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            run_loss += float(loss) * b.size
+            n_samples += b.size
+            rate = n_samples / max(1e-9, time.perf_counter() - t0)
+            bar.set_postfix(loss=f"{run_loss / n_samples:.4f}", samples_s=f"{rate:.0f}")
+        train_s = time.perf_counter() - t0
+        val = validate(model, val_ds, conf, loss_fn, device)
+        elapsed += time.perf_counter() - t0
+        row = {"epoch": epoch + 1, "train_loss": run_loss / max(1, n_samples), "samples_per_s": n_samples / train_s,
+               "lr": sched.get_last_lr()[0], **val}
+        history.append(row)
+        if progress:
+            tqdm.write(f"{preset} epoch {epoch + 1}/{epochs}: " + ", ".join(
+                f"{k}={v:.4g}" for k, v in row.items() if k != "epoch"))
+        meta = {**base_meta, "epoch": epoch + 1, "epochs_total": epoch + 1 + int(init_meta.get("init_epochs") or 0),
+                "history": history, "train_seconds": elapsed}
+        save_checkpoint(last, model, meta, {"optimizer": opt.state_dict(), "scheduler": sched.state_dict()})
+        write_json(out_dir / "history.json", history)
+        done_this_call += 1
+
+    obj = read_checkpoint(last)
+    final = out_dir / "final.pt"
+    if int(obj["meta"]["epoch"]) >= epochs:
+        meta = {k: v for k, v in obj["meta"].items() if k not in ("sha256", "path")}
+        save_checkpoint(final, model_from_checkpoint(obj), meta, None)
+    return final
+
+
+def _comparable(conf: Any) -> Any:
+    """A configuration without the keys that may change between resumptions."""
+    if not isinstance(conf, dict):
+        return conf
+    c = copy.deepcopy(conf)
+    for k in ("device", "threads", "num_workers"):
+        c.pop(k, None)
+    return c
+
+
+def _world_meta(ds) -> dict:
+    return {"footprint_m": float(ds.footprint_m), "n_train": len(ds), "version": getattr(ds, "world_version", None)}
