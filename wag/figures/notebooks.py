@@ -1,0 +1,131 @@
+"""Run the project's notebooks headless with a real Jupyter kernel, and keep them output-free.
+
+Every notebook under ``notebooks/`` has one code cell tagged ``parameters`` that sets
+``QUICK = False`` (full mode: the published figures). :func:`execute_notebook` injects a cell
+right after it that overrides the parameters (``QUICK = True`` for the tests), as papermill
+does, runs every cell with nbclient on the ``python3`` kernel of this interpreter, and raises
+:class:`nbclient.exceptions.CellExecutionError` on the first failing cell.
+
+Notebooks are committed without outputs; :func:`output_problems` lists what breaks that rule.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import nbformat
+
+#: Where the notebooks live, relative to the repository root.
+NOTEBOOK_DIR = "notebooks"
+#: The notebooks, in reading order.
+NOTEBOOKS = (
+    "01_loss_ablation.ipynb",
+    "02_measurement_model.ipynb",
+    "03_chicago.ipynb",
+    "04_singapore.ipynb",
+    "05_compute_and_storage.ipynb",
+)
+PARAMETERS_TAG = "parameters"
+INJECTED_TAG = "injected-parameters"
+
+
+def repo_root() -> Path:
+    """The repository root (the folder holding ``notebooks/``), from this file's location."""
+    return Path(__file__).resolve().parents[2]
+
+
+def notebook_paths(root: str | Path | None = None) -> list[Path]:
+    """Paths of the project's notebooks in reading order; raises if one is missing."""
+    folder = Path(root or repo_root()) / NOTEBOOK_DIR
+    paths = [folder / name for name in NOTEBOOKS]
+    missing = [str(p) for p in paths if not p.exists()]
+    if missing:
+        raise FileNotFoundError(f"notebooks missing: {missing}; they are part of the repository (git checkout them)")
+    return paths
+
+
+def parameters_cell_index(nb: nbformat.NotebookNode) -> int:
+    """Index of the code cell tagged ``parameters``; raises ``ValueError`` if there is not exactly one."""
+    hits = [k for k, c in enumerate(nb.cells)
+            if c.cell_type == "code" and PARAMETERS_TAG in c.get("metadata", {}).get("tags", [])]
+    if len(hits) != 1:
+        raise ValueError(f"a notebook needs exactly one code cell tagged {PARAMETERS_TAG!r}; found {len(hits)}")
+    return hits[0]
+
+
+def inject_parameters(nb: nbformat.NotebookNode, parameters: Mapping[str, Any]) -> nbformat.NotebookNode:
+    """Return a copy of ``nb`` with a cell ``NAME = repr(value)`` per parameter after the parameters cell."""
+    nb = nbformat.from_dict(nb)  # deep copy
+    k = parameters_cell_index(nb)
+    source = "# Parameters injected by wag.figures.notebooks\n" + "".join(
+        f"{name} = {value!r}\n" for name, value in parameters.items())
+    cell = nbformat.v4.new_code_cell(source, metadata={"tags": [INJECTED_TAG]})
+    cell["id"] = INJECTED_TAG
+    nb.cells.insert(k + 1, cell)
+    return nb
+
+
+def execute_notebook(path: str | Path, parameters: Mapping[str, Any] | None = None, timeout_s: int = 600,
+                     cwd: str | Path | None = None, output_path: str | Path | None = None,
+                     kernel_name: str = "python3") -> tuple[nbformat.NotebookNode, float]:
+    """Execute a notebook headless; return ``(executed notebook, wall seconds)``.
+
+    Args:
+        path: the ``.ipynb`` file.
+        parameters: values that override the parameters cell, e.g. ``{"QUICK": True}``.
+        timeout_s: limit per cell (s).
+        cwd: working directory of the kernel (default: the notebook's folder, as in Jupyter).
+        output_path: where to write the executed notebook (with outputs), or ``None``.
+        kernel_name: Jupyter kernel; ``python3`` is ipykernel on this interpreter.
+
+    Raises:
+        nbclient.exceptions.CellExecutionError: a cell raised; the message holds the traceback.
+    """
+    from nbclient import NotebookClient  # imported here: only the notebook tools need Jupyter
+
+    path = Path(path)
+    nb = nbformat.read(path, as_version=4)
+    if parameters:
+        nb = inject_parameters(nb, parameters)
+    client = NotebookClient(nb, timeout=timeout_s, kernel_name=kernel_name, allow_errors=False,
+                            resources={"metadata": {"path": str(Path(cwd or path.parent))}})
+    t0 = time.perf_counter()
+    client.execute()
+    elapsed = time.perf_counter() - t0
+    if output_path is not None:
+        from wag.io import write_text
+
+        write_text(output_path, nbformat.writes(nb))
+    return nb, elapsed
+
+
+def output_problems(nb: nbformat.NotebookNode) -> list[str]:
+    """What keeps ``nb`` from being committed: cells with outputs or execution counts (empty list if clean)."""
+    problems = []
+    for k, cell in enumerate(nb.cells):
+        if cell.cell_type != "code":
+            continue
+        if cell.get("outputs"):
+            problems.append(f"cell {k} has {len(cell.outputs)} output(s)")
+        if cell.get("execution_count") is not None:
+            problems.append(f"cell {k} has execution_count {cell.execution_count}")
+    return problems
+
+
+def clear_outputs(path: str | Path) -> bool:
+    """Strip outputs and execution counts from a notebook file in place; return whether it changed."""
+    from wag.io import write_text
+
+    path = Path(path)
+    nb = nbformat.read(path, as_version=4)
+    if not output_problems(nb):
+        return False
+    for cell in nb.cells:
+        if cell.cell_type == "code":
+            cell.outputs = []
+            cell.execution_count = None
+    write_text(path, nbformat.writes(nb))
+    return True
