@@ -1,0 +1,286 @@
+"""The Rerun sink, checked by reading the files back with ``rr.chunk.RrdReader`` and ``rerun rrd``."""
+
+from __future__ import annotations
+
+import io
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun as rr
+from PIL import Image
+
+from wag import rerun_log
+from wag.filter import GaussianModel, MotionModel, ParticleFilter
+from wag.geo import TileGrid
+from wag.rerun_log import RerunLogger
+
+GRID = TileGrid((1000.0, -500.0), 60.0, 24, 32)  # 1.44 x 1.92 km, not at the origin
+N_PARTICLES = 3000
+N_STEPS = 20
+SUBSAMPLE = 1000
+PER_STEP = ["world/particles", "world/truth", "world/estimate", "world/true_path", "world/estimate_path",
+            "world/similarity", "ground/panorama", "metrics/error_m", "metrics/rms_to_truth_m", "metrics/spread_m",
+            "metrics/ess", "metrics/max_similarity"]
+STATIC = ["world/map", "world/grid", "config", "status"]
+RERUN = str(Path(sys.executable).parent / "rerun")
+
+
+def synthetic_route(n_steps: int = N_STEPS, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A path across the grid: ``(T, 2)`` truth and ``(T - 1, 2)`` exact odometry, metres."""
+    x0, y0, x1, y1 = GRID.bounds
+    t = np.linspace(0.0, 1.0, n_steps)
+    truth = np.stack([x0 + (0.2 + 0.6 * t) * (x1 - x0), y0 + (0.3 + 0.4 * np.sin(3 * t)) * (y1 - y0)], axis=1)
+    return truth, np.diff(truth, axis=0)
+
+
+def similarity_field(truth_xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``(n_tiles,)`` float32 cosine-like similarity peaking at the truth's tile, plus noise."""
+    d2 = np.sum((GRID.all_centers_xy() - truth_xy) ** 2, axis=1)
+    return (0.9 * np.exp(-d2 / (2 * (1.5 * GRID.tile_m) ** 2)) + 0.05 * rng.standard_normal(GRID.n_tiles)).astype(
+        np.float32)
+
+
+def map_image(width_px: int = 320, height_px: int = 240) -> np.ndarray:
+    """``(H, W, 3)`` uint8 checkerboard with an east-west red ramp and a north-south green ramp."""
+    v, u = np.mgrid[0:height_px, 0:width_px]
+    img = np.stack([u * 255 // width_px, v * 255 // height_px, np.full_like(u, 90)], axis=-1).astype(np.uint8)
+    img[((u // 20 + v // 20) % 2) == 0] //= 2
+    return img
+
+
+def real_run(path: Path, *, fail_at: int | None = None, seed: int = 0, n_steps: int = N_STEPS,
+             map_img: np.ndarray | None = None, **logger_kwargs):
+    """A short real ParticleFilter run on a synthetic similarity field, logged to ``path``.
+    Returns the filter's full records; ``fail_at`` raises inside the run at that step."""
+    truth, odometry = synthetic_route(n_steps)
+    rng = np.random.default_rng(seed)
+    sims = [similarity_field(t, np.random.default_rng([seed, k])) for k, t in enumerate(truth)]
+
+    def similarity(t: int) -> np.ndarray:
+        if t == fail_at:
+            raise RuntimeError(f"injected failure at step {t}")
+        return sims[t]
+
+    panoramas = [{"panorama": np.full((32, 128, 3), 10 * k, dtype=np.uint8)} for k in range(n_steps)]
+    logger = RerunLogger(path, subsample=logger_kwargs.pop("subsample", SUBSAMPLE), **logger_kwargs)
+    pf = ParticleFilter(GRID, GaussianModel(sigma=0.1), MotionModel(noise_frac=0.02), n_particles=N_PARTICLES,
+                        rng=rng, callbacks=[logger])
+    pf.init_gaussian(truth[0] + np.array([200.0, -150.0]), 400.0)
+    meta = {"experiment": "unit", "system": "wag", "seed": seed, "config": {"filter": {"n": N_PARTICLES}},
+            "grid": GRID, "map_image": (lambda: map_img if map_img is not None else map_image()),
+            "tile_m": GRID.tile_m}
+    return pf.run(odometry, similarity, truth, keep="full", extras=panoramas, meta=meta), truth
+
+
+def chunks_by_entity(path: Path) -> dict[str, list]:
+    out: dict[str, list] = {}
+    for chunk in rr.chunk.RrdReader(path).stream():
+        out.setdefault(chunk.entity_path.lstrip("/"), []).append(chunk)
+    return out
+
+
+def rows(path: Path, entity: str, column: str) -> dict[int, object]:
+    """``{step: value of column}`` for a temporal entity, read straight from the chunks."""
+    got: dict[int, object] = {}
+    for chunk in chunks_by_entity(path)[entity]:
+        if chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        if column not in rb.schema.names:
+            continue
+        for step, value in zip(rb.column("step").to_pylist(), rb.column(column).to_pylist()):
+            assert step not in got, f"{entity} logged twice at step {step}"
+            got[step] = value
+    return got
+
+
+def static_value(path: Path, entity: str, column: str):
+    values = [v for c in chunks_by_entity(path)[entity] if c.is_static
+              for v in (c.to_record_batch().column(column).to_pylist() if column in c.to_record_batch().schema.names
+                        else [])]
+    assert len(values) == 1, f"{entity}:{column} should be logged once as static data; found {len(values)}"
+    return values[0]
+
+
+@pytest.fixture(scope="module")
+def run_file(tmp_path_factory) -> tuple[Path, list, np.ndarray]:
+    path = tmp_path_factory.mktemp("rrd") / "unit" / "wag-seed0.rrd"
+    records, truth = real_run(path)
+    return path, records, truth
+
+
+def test_every_step_and_entity_read_back(run_file):
+    path, records, _ = run_file
+    reader = rr.chunk.RrdReader(path)
+    (recording,) = reader.recordings()
+    assert recording.application_id == "wag" and recording.recording_id == "unit-wag-seed0"
+    assert [b.application_id for b in reader.blueprints()] == ["wag"], "the default blueprint must ship in the file"
+    by_entity = chunks_by_entity(path)
+    for entity in PER_STEP:
+        steps = sorted(s for c in by_entity[entity] if not c.is_static
+                       for s in c.to_record_batch().column("step").to_pylist())
+        assert steps == list(range(N_STEPS)), f"{entity}: steps {steps}"
+    for entity in STATIC:
+        temporal = [c for c in by_entity[entity] if not c.is_static]
+        assert not temporal and sum(c.num_rows for c in by_entity[entity]) >= 1, entity
+    for chunk in reader.stream():  # log_time / log_tick are off: the content does not depend on the clock
+        assert set(chunk.timeline_names) <= {"step"}, (chunk.entity_path, chunk.timeline_names)
+    counts = {s: len(v) for s, v in rows(path, "world/particles", "Points2D:positions").items()}
+    assert counts == dict.fromkeys(range(N_STEPS), SUBSAMPLE)
+    assert "completed 20 steps" in static_value(path, "status", "TextDocument:text")[0]
+    assert '"n": 3000' in static_value(path, "config", "TextDocument:text")[0]
+    res = subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_positions_colours_and_scalars_match_records(run_file):
+    path, records, truth = run_file
+    x_min, _, _, y_max = GRID.bounds
+    positions = rows(path, "world/particles", "Points2D:positions")
+    class_ids = rows(path, "world/particles", "Points2D:class_ids")
+    for k in (0, 7, N_STEPS - 1):
+        rec = records[k]
+        uv = np.asarray(positions[k], dtype=np.float64)
+        xy = np.stack([uv[:, 0] + x_min, y_max - uv[:, 1]], axis=1)  # map metres back to east/north
+        # every logged point is one of the step's particles (nearest neighbour, brute force)
+        d2 = ((xy[:, None, :] - rec.particles_xy[None, :, :].astype(np.float64)) ** 2).sum(-1)
+        nearest = d2.argmin(axis=1)
+        assert np.sqrt(d2[np.arange(len(xy)), nearest]).max() < 1e-2
+        assert len(set(nearest.tolist())) == SUBSAMPLE  # drawn without replacement
+        best = np.max(rec.log_weights)
+        for i, p in zip(np.asarray(class_ids[k])[:50], nearest[:50]):
+            level = min(1.0, max(0.0, 1.0 + (rec.log_weights[p] - best) / np.log(1e4)))
+            assert abs(int(i) - round(255 * level)) <= 1
+    for name in ("error_m", "rms_to_truth_m", "spread_m", "ess", "max_similarity"):
+        logged = rows(path, f"metrics/{name}", "Scalars:scalars")
+        for k, rec in enumerate(records):
+            w = np.exp(rec.log_weights)
+            p = rec.particles_xy.astype(np.float64)
+            expected = {
+                "error_m": np.linalg.norm(rec.estimate_xy - truth[k]),
+                "rms_to_truth_m": np.sqrt(sum(wi * np.sum((pi - truth[k]) ** 2) for wi, pi in zip(w[:], p[:]))),
+                "spread_m": np.sqrt(np.sum(w * np.sum((p - w @ p) ** 2, axis=1))),
+                "ess": 1.0 / np.sum(w**2),
+                "max_similarity": float(np.max(rec.similarity)),
+            }[name]
+            assert logged[k][0] == pytest.approx(expected, rel=1e-4, abs=1e-3), (name, k)
+    est = rows(path, "world/estimate", "Points2D:positions")
+    true_path = rows(path, "world/true_path", "LineStrips2D:strips")
+    for k in (0, N_STEPS - 1):
+        u, v = est[k][0]
+        assert (u + x_min, y_max - v) == pytest.approx(tuple(records[k].estimate_xy), abs=1e-2)
+        assert len(true_path[k][0]) == k + 1
+
+
+def test_map_and_heat_map_sit_on_the_grid(run_file):
+    path, records, truth = run_file
+    scale = static_value(path, "world/map", "Transform3D:scale")
+    blob = static_value(path, "world/map", "EncodedImage:blob")
+    w_px, h_px = Image.open(io.BytesIO(bytes(blob[0]))).size
+    assert (w_px, h_px) == (320, 240)
+    assert scale[0] == pytest.approx([GRID.width_m / w_px, GRID.height_m / h_px, 1.0])
+    assert static_value(path, "world/similarity", "Transform3D:scale")[0] == pytest.approx([60.0, 60.0, 1.0])
+    heat_fmt = rows(path, "world/similarity", "SegmentationImage:format")
+    heat_buf = rows(path, "world/similarity", "SegmentationImage:buffer")
+    x_min, _, _, y_max = GRID.bounds
+    for k in (3, 12):
+        fmt = heat_fmt[k][0]
+        assert (fmt["height"], fmt["width"]) == (GRID.rows, GRID.cols)
+        heat = np.asarray(heat_buf[k][0], dtype=np.uint8).reshape(GRID.rows, GRID.cols)
+        i, j = np.unravel_index(np.argmax(heat), heat.shape)
+        # the brightest pixel's centre in map metres is the centre of the most similar tile
+        centre = GRID.center_xy_of_index(int(np.argmax(records[k].similarity)))
+        assert ((j + 0.5) * 60.0, (i + 0.5) * 60.0) == pytest.approx((centre[0] - x_min, y_max - centre[1]))
+
+
+def test_large_map_is_downsampled(tmp_path):
+    big = np.zeros((3000, 6000, 3), dtype=np.uint8)
+    big[:, :, 0] = np.linspace(0, 255, 6000, dtype=np.uint8)[None, :]
+    path = tmp_path / "big.rrd"
+    real_run(path, n_steps=2, map_img=big)
+    w_px, h_px = Image.open(io.BytesIO(bytes(static_value(path, "world/map", "EncodedImage:blob")[0]))).size
+    assert (w_px, h_px) == (4096, 2048)
+
+
+def test_full_cloud_option(tmp_path):
+    path = tmp_path / "full.rrd"
+    real_run(path, n_steps=3, full_cloud=True)
+    counts = {s: len(v) for s, v in rows(path, "world/particles", "Points2D:positions").items()}
+    assert counts == dict.fromkeys(range(3), N_PARTICLES)
+
+
+def test_exception_midway_leaves_verified_file_with_steps_done(tmp_path):
+    path = tmp_path / "fail.rrd"
+    with pytest.raises(RuntimeError, match="injected failure at step 7"):
+        real_run(path, fail_at=7)
+    res = subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stdout + res.stderr
+    for entity in ("world/particles", "world/truth", "metrics/error_m", "ground/panorama"):
+        assert sorted(rows(path, entity, next(iter(_first_data_column(path, entity))))) == list(range(7)), entity
+    status = static_value(path, "status", "TextDocument:text")[0]
+    assert "stopped after 7 steps" in status and "injected failure" in status
+    assert [p.name for p in tmp_path.iterdir()] == ["fail.rrd"], "no temporary file may be left behind"
+
+
+def _first_data_column(path: Path, entity: str) -> list[str]:
+    for c in chunks_by_entity(path)[entity]:
+        if not c.is_static:
+            return [n for n in c.to_record_batch().schema.names if ":" in n]
+    return []
+
+
+def test_good_file_is_never_replaced_by_a_partial_one(tmp_path, monkeypatch):
+    path = tmp_path / "run.rrd"
+    real_run(path, n_steps=3)
+    good = path.read_bytes()
+    # a second run in progress: the destination still holds the good file
+    logger = RerunLogger(path, subsample=100)
+    logger.start({"experiment": "unit", "system": "wag", "seed": 1, "grid": GRID, "config": {}})
+    assert path.read_bytes() == good
+    assert len(list(tmp_path.iterdir())) == 2  # the good file and the temporary one
+    # finalisation fails: the good file stays, the temporary one is removed
+    monkeypatch.setattr(rr.RecordingStream, "disconnect", lambda self: (_ for _ in ()).throw(OSError("disk full")))
+    with pytest.raises(OSError, match="disk full"):
+        logger.close(None)
+    monkeypatch.undo()
+    assert path.read_bytes() == good
+    assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]
+
+
+def test_same_run_same_content(tmp_path):
+    a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
+    real_run(a, n_steps=5)
+    real_run(b, n_steps=5)
+    res = subprocess.run([RERUN, "rrd", "compare", "--unordered", str(a), str(b)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-2000:]
+
+
+def test_path_and_bad_use(tmp_path):
+    logger = RerunLogger.for_run(tmp_path, "C-2", "wag", 3)
+    assert logger.path == tmp_path / "C-2" / "wag-seed3.rrd"
+    with pytest.raises(KeyError, match="grid"):
+        logger.start({"experiment": "C-2", "system": "wag", "seed": 3})
+    with pytest.raises(RuntimeError, match="before start"):
+        logger.step(None)
+    logger.close(None)  # never started: nothing to do
+    assert not (tmp_path / "C-2").exists() or not any((tmp_path / "C-2").iterdir())
+    with pytest.raises(ValueError, match="subsample"):
+        RerunLogger(tmp_path / "x.rrd", subsample=0)
+
+
+def test_weight_and_heat_levels_against_loops():
+    lw = np.array([0.0, np.log(1e-1), np.log(1e-4), np.log(1e-8), -np.inf])
+    lw -= np.logaddexp.reduce(lw)
+    got = rerun_log.weight_levels(lw)
+    best = lw.max()
+    expected = [round(255 * min(1.0, max(0.0, 1.0 + (x - best) / np.log(1e4)))) if np.isfinite(x) else 0 for x in lw]
+    assert got.tolist() == expected and got[0] == 255 and got[2] == 0
+    s = np.arange(GRID.n_tiles, dtype=np.float32)[::-1].copy()
+    heat = rerun_log.heat_levels(s, GRID)
+    assert heat.shape == (GRID.rows, GRID.cols) and heat[0, 0] == 255 and heat[-1, -1] == 0
+    assert rerun_log.heat_levels(np.ones(GRID.n_tiles, np.float32), GRID).max() == 0
+    with pytest.raises(ValueError, match="768"):
+        rerun_log.heat_levels(np.ones(5, np.float32), GRID)

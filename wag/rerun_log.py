@@ -1,0 +1,558 @@
+"""Rerun sink: one ``.rrd`` recording per filter run, a default blueprint, replay and snapshots.
+
+This is the only module of the package that imports ``rerun`` (rerun-sdk 0.41).
+
+A recording has application id :data:`APPLICATION_ID`, recording id
+``<experiment>-<system>-seed<k>`` (see :func:`recording_id`) and one timeline, ``step``; the
+automatic ``log_time`` / ``log_tick`` timelines and the wall-clock recording properties are
+switched off, so the recorded data depends on the run only. Entities:
+
+* static: ``world/map`` (aerial overview, JPEG, at most :data:`MAP_MAX_PX` a side),
+  ``world/grid`` (tile boundaries), ``config`` (the run's configuration, markdown),
+  ``status`` (written at close: steps completed, and the error that stopped the run if any);
+* per step: ``world/particles`` (a subsample, :data:`DEFAULT_SUBSAMPLE` by default, coloured by
+  weight), ``world/truth``, ``world/estimate``, ``world/true_path``, ``world/estimate_path``,
+  ``world/similarity`` (heat map over the tile grid), ``ground/panorama`` (the step's query
+  image) and the scalars ``metrics/<name>`` for each name in :data:`METRICS`.
+
+View frame. Rerun's 2D views have ``y`` pointing down, so everything under ``world/`` is logged
+in *map metres*: ``u = x - x_min`` (east) and ``v = y_max - y`` (south), where
+``(x_min, y_min, x_max, y_max)`` are the grid bounds. One view unit is one metre and north is up.
+The map image is scaled by its metres per pixel and the similarity heat map (the per-tile vector
+reshaped to ``(rows, cols)``, row 0 north) by the tile size, so both sit exactly on the grid.
+
+The file is written to a temporary file in the destination folder and renamed over the
+destination when the logger closes, also when the run failed (the completed steps are in it),
+so a good file is never replaced by a half-written one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from wag.filter import metrics as fm
+from wag.filter.record import StepRecord
+from wag.geo import TileGrid
+from wag.io import atomic_path
+
+#: Application id of every recording the project writes.
+APPLICATION_ID = "wag"
+#: Particles logged per step unless ``full_cloud`` is set.
+DEFAULT_SUBSAMPLE = 10_000
+#: Longest side of the logged map image, pixels.
+MAP_MAX_PX = 4096
+#: Scalar series logged under ``metrics/``.
+METRICS = ("error_m", "rms_to_truth_m", "spread_m", "ess", "max_similarity")
+#: Entities logged at every step (``ground/panorama`` and ``world/similarity`` only when the
+#: record carries a panorama / a similarity vector, the truth entities only when truth is known).
+STEP_ENTITIES = ("world/particles", "world/truth", "world/estimate", "world/true_path", "world/estimate_path",
+                 "world/similarity", "ground/panorama", *(f"metrics/{m}" for m in METRICS))
+#: Entities logged once, as static data.
+STATIC_ENTITIES = ("world/map", "world/grid", "config", "status")
+
+#: A particle's colour level spans this many nats of log-weight below the step's best particle.
+WEIGHT_SPAN_NATS = float(np.log(1e4))
+
+
+def rrd_path(runs_dir: str | Path, experiment: str, system: str, seed: int) -> Path:
+    """``runs_dir/<experiment>/<system>-seed<seed>.rrd``."""
+    return Path(runs_dir) / experiment / f"{system}-seed{int(seed)}.rrd"
+
+
+def recording_id(experiment: str, system: str, seed: int) -> str:
+    """The recording id of a run, ``<experiment>-<system>-seed<seed>`` (so reruns replace it)."""
+    return f"{experiment}-{system}-seed{int(seed)}"
+
+
+def _ramp(stops: list[tuple[int, int, int]], n: int = 256) -> np.ndarray:
+    """``(n, 3)`` uint8 colours interpolated linearly through ``stops``."""
+    t = np.linspace(0.0, 1.0, len(stops))
+    s = np.linspace(0.0, 1.0, n)
+    arr = np.asarray(stops, dtype=np.float64)
+    return np.stack([np.interp(s, t, arr[:, c]) for c in range(3)], axis=1).round().astype(np.uint8)
+
+
+#: Particles: low weight dark blue-violet -> high weight bright yellow (plasma-like).
+PARTICLE_COLORS = _ramp([(13, 8, 135), (126, 3, 168), (204, 71, 120), (248, 149, 64), (240, 249, 33)])
+#: Similarity: low black-violet -> high pale yellow (inferno-like).
+HEAT_COLORS = _ramp([(0, 0, 4), (87, 16, 110), (188, 55, 84), (249, 142, 9), (252, 255, 164)])
+
+
+def weight_levels(log_weights: np.ndarray) -> np.ndarray:
+    """``(N,)`` uint8 colour level of each particle: 255 for the heaviest, 0 for particles
+    :data:`WEIGHT_SPAN_NATS` or more below it (linear in log-weight in between)."""
+    lw = np.asarray(log_weights, dtype=np.float64)
+    finite = np.isfinite(lw)
+    if not finite.any():
+        return np.zeros(lw.shape, dtype=np.uint8)
+    rel = np.where(finite, lw - lw[finite].max(), -np.inf)
+    return np.round(255.0 * np.clip(1.0 + rel / WEIGHT_SPAN_NATS, 0.0, 1.0)).astype(np.uint8)
+
+
+def heat_levels(similarity: np.ndarray, grid: TileGrid) -> np.ndarray:
+    """``(rows, cols)`` uint8 north-up heat map of one step's ``(n_tiles,)`` similarity, scaled
+    min -> 0, max -> 255 within the step (all zeros when the similarity is constant)."""
+    s = np.asarray(similarity, dtype=np.float32)
+    if s.shape != (grid.n_tiles,):
+        raise ValueError(f"StepRecord.similarity must have shape ({grid.n_tiles},) for the "
+                         f"{grid.rows} x {grid.cols} grid; got {s.shape}")
+    lo, hi = float(np.nanmin(s)), float(np.nanmax(s))
+    scaled = np.zeros_like(s) if hi <= lo else (np.nan_to_num(s, nan=lo) - lo) / (hi - lo)
+    return np.round(255.0 * scaled).astype(np.uint8).reshape(grid.rows, grid.cols)
+
+
+def step_scalars(record: StepRecord) -> dict[str, float]:
+    """The ``metrics/*`` scalars of one step (keys from :data:`METRICS`, distances in metres).
+
+    Taken from ``record.metrics`` (the filter fills it), completed with :mod:`wag.filter.metrics`
+    for records that lack them. Truth metrics are left out without a truth, ``max_similarity``
+    without a similarity.
+    """
+    out = {k: float(v) for k, v in record.metrics.items() if k in METRICS}
+    out["ess"] = float(record.ess)
+    if "spread_m" not in out:
+        out["spread_m"] = fm.spread_m(record.particles_xy, record.log_weights, record.estimate_xy)
+    if record.truth_xy is not None:
+        if "error_m" not in out:
+            out["error_m"] = fm.error_m(record.estimate_xy, record.truth_xy)
+        if "rms_to_truth_m" not in out:
+            out["rms_to_truth_m"] = fm.rms_to_truth_m(record.particles_xy, record.log_weights, record.truth_xy)
+    if record.similarity is not None and "max_similarity" not in out:
+        out["max_similarity"] = float(np.nanmax(record.similarity))
+    return out
+
+
+def _jpeg(image: np.ndarray, quality: int, max_px: int | None = None) -> tuple[bytes, tuple[int, int]]:
+    """JPEG bytes of an ``(H, W, 3)`` uint8 image, shrunk to at most ``max_px`` a side; returns
+    ``(bytes, (width_px, height_px))`` of the encoded image."""
+    import io
+
+    from PIL import Image
+
+    arr = np.asarray(image)
+    if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
+        raise ValueError(f"expected an (H, W, 3) uint8 image; got shape {arr.shape} dtype {arr.dtype}")
+    img = Image.fromarray(arr)
+    if max_px is not None and max(img.size) > max_px:
+        f = max_px / max(img.size)
+        img = img.resize((max(1, round(img.width * f)), max(1, round(img.height * f))), Image.Resampling.BOX)
+    buf = io.BytesIO()
+    img.save(buf, format="JPEG", quality=quality)
+    return buf.getvalue(), img.size
+
+
+def default_blueprint(grid: TileGrid | None = None) -> rrb.Blueprint:
+    """The layout shipped in every file: the map (particles, paths, heat map) on the left; the
+    panorama (with the configuration in a tab) and the metric plots on the right; ``step`` time."""
+    bounds = None
+    if grid is not None:
+        bounds = rrb.VisualBounds2D(x_range=[0.0, grid.width_m], y_range=[0.0, grid.height_m])
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(name="map", origin="world", visual_bounds=bounds),
+            rrb.Vertical(
+                rrb.Tabs(rrb.Spatial2DView(name="panorama", origin="ground"),
+                         rrb.TextDocumentView(name="config", origin="config"),
+                         rrb.TextDocumentView(name="status", origin="status")),
+                rrb.TimeSeriesView(name="distances (m)", origin="metrics",
+                                   contents=["metrics/error_m", "metrics/rms_to_truth_m", "metrics/spread_m"]),
+                rrb.TimeSeriesView(name="effective sample size", origin="metrics", contents=["metrics/ess"]),
+                rrb.TimeSeriesView(name="max similarity", origin="metrics", contents=["metrics/max_similarity"]),
+                row_shares=[2, 2, 1, 1],
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline="step", state="collapsed"),
+    )
+
+
+_SERIES_STYLE = {  # name, colour
+    "error_m": ("error to truth (m)", (230, 60, 60)),
+    "rms_to_truth_m": ("RMS particle distance to truth (m)", (60, 130, 230)),
+    "spread_m": ("particle spread (m)", (120, 200, 90)),
+    "ess": ("effective sample size", (230, 180, 40)),
+    "max_similarity": ("max similarity", (190, 100, 220)),
+}
+
+
+class RerunLogger:
+    """A :class:`wag.filter.record.StepCallback` writing one ``.rrd`` per run.
+
+    Args:
+        path: destination ``.rrd`` (folders are created).
+        subsample: particles logged per step (a fresh uniform draw without replacement each
+            step); ignored with ``full_cloud``.
+        full_cloud: log every particle.
+        map_quality, panorama_quality: JPEG qualities (1-95).
+    """
+
+    def __init__(self, path: str | Path, *, subsample: int = DEFAULT_SUBSAMPLE, full_cloud: bool = False,
+                 map_quality: int = 85, panorama_quality: int = 85) -> None:
+        if subsample < 1:
+            raise ValueError(f"subsample must be >= 1 particle; got {subsample}")
+        self.path = Path(path)
+        self.subsample = int(subsample)
+        self.full_cloud = bool(full_cloud)
+        self.map_quality = int(map_quality)
+        self.panorama_quality = int(panorama_quality)
+        self._rec: rr.RecordingStream | None = None
+        self._atomic: Any = None
+        self._grid: TileGrid | None = None
+        self._rng = np.random.default_rng(0)
+        self._true_uv: list[np.ndarray] = []
+        self._est_uv: list[np.ndarray] = []
+        self.steps_logged = 0
+
+    @classmethod
+    def for_run(cls, runs_dir: str | Path, experiment: str, system: str, seed: int, **kwargs: Any) -> RerunLogger:
+        """The logger of one run, writing :func:`rrd_path` ``(runs_dir, experiment, system, seed)``."""
+        return cls(rrd_path(runs_dir, experiment, system, seed), **kwargs)
+
+    # -- frame --------------------------------------------------------------------------------
+    def _uv(self, xy: np.ndarray) -> np.ndarray:
+        """``(..., 2)`` east/north metres -> ``(..., 2)`` float32 map metres (see module doc)."""
+        x_min, _, _, y_max = self._grid.bounds
+        xy = np.asarray(xy, dtype=np.float64)
+        return np.stack([xy[..., 0] - x_min, y_max - xy[..., 1]], axis=-1).astype(np.float32)
+
+    # -- StepCallback -------------------------------------------------------------------------
+    def start(self, meta: dict[str, Any]) -> None:
+        """Open the recording and log the static entities.
+
+        ``meta`` keys: ``experiment``, ``system``, ``seed``, ``grid`` (:class:`TileGrid` or its
+        dict), ``config`` (nested dict), optional ``map_image`` (``(H, W, 3)`` uint8 north-up
+        image of the grid extent, or a callable returning it).
+        """
+        missing = [k for k in ("experiment", "system", "seed", "grid") if k not in meta]
+        if missing:
+            raise KeyError(f"RerunLogger.start: meta lacks {missing}; the filter must pass them")
+        grid = meta["grid"]
+        self._grid = grid if isinstance(grid, TileGrid) else TileGrid.from_dict(grid)
+        seed = int(meta["seed"])
+        self._rng = np.random.default_rng([seed, 0x52524421])  # subsample draws, per run
+        rid = recording_id(str(meta["experiment"]), str(meta["system"]), seed)
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=rid, send_properties=False)
+        if not rec.is_enabled():
+            raise RuntimeError("rerun logging is disabled by the RERUN environment variable; "
+                               "unset RERUN or run with --no-rerun")
+        rec.set_log_time_enabled(False)
+        rec.set_log_tick_enabled(False)
+        self._atomic = atomic_path(self.path)
+        tmp = self._atomic.__enter__()
+        self._rec = rec
+        rec.save(tmp, default_blueprint=default_blueprint(self._grid))
+        rec.send_recording_name(f"{meta['experiment']} / {meta['system']} / seed {seed}")
+        self._log_static(meta)
+
+    def _log_static(self, meta: dict[str, Any]) -> None:
+        rec, grid = self._rec, self._grid
+        image = meta.get("map_image")
+        if callable(image):
+            image = image()
+        if image is not None:
+            data, (w_px, h_px) = _jpeg(image, self.map_quality, MAP_MAX_PX)
+            rec.log("world/map", rr.Transform3D(scale=[grid.width_m / w_px, grid.height_m / h_px, 1.0]), static=True)
+            rec.log("world/map", rr.EncodedImage(contents=data, media_type="image/jpeg", draw_order=-20.0),
+                    static=True)
+        xs = np.arange(grid.cols + 1) * grid.tile_m
+        ys = np.arange(grid.rows + 1) * grid.tile_m
+        lines = [[[x, 0.0], [x, grid.height_m]] for x in xs] + [[[0.0, y], [grid.width_m, y]] for y in ys]
+        rec.log("world/grid", rr.LineStrips2D(lines, colors=[(255, 255, 255, 40)],
+                                              radii=rr.components.Radius.ui_points(0.5), draw_order=-5.0), static=True)
+        rec.log("world/particles", rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(PARTICLE_COLORS)]),
+                static=True)
+        rec.log("world/similarity", rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(HEAT_COLORS)]),
+                static=True)
+        rec.log("world/similarity", rr.Transform3D(scale=[grid.tile_m, grid.tile_m, 1.0]), static=True)
+        for name, (label, color) in _SERIES_STYLE.items():
+            rec.log(f"metrics/{name}", rr.SeriesLines(names=label, colors=[color]), static=True)
+        config = json.dumps(meta.get("config", {}), indent=2, sort_keys=True, default=_jsonable)
+        text = (f"# {meta['experiment']} / {meta['system']} / seed {int(meta['seed'])}\n\n"
+                f"grid: {grid.rows} x {grid.cols} tiles of {grid.tile_m:g} m, origin {grid.origin_xy}\n\n"
+                f"```json\n{config}\n```\n")
+        rec.log("config", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+
+    def step(self, record: StepRecord) -> None:
+        """Log one filter step at ``step = record.step``."""
+        if self._rec is None:
+            raise RuntimeError("RerunLogger.step called before start(meta)")
+        rec = self._rec
+        rec.set_time("step", sequence=int(record.step))
+        n = len(record.particles_xy)
+        idx = None if self.full_cloud or n <= self.subsample else self._rng.choice(n, self.subsample, replace=False)
+        xy = record.particles_xy if idx is None else record.particles_xy[idx]
+        lw = record.log_weights if idx is None else record.log_weights[idx]
+        rec.log("world/particles", rr.Points2D(self._uv(xy), class_ids=weight_levels(lw).astype(np.uint16),
+                                               radii=rr.components.Radius.ui_points(1.5), draw_order=10.0))
+        est = self._uv(record.estimate_xy)
+        self._est_uv.append(est)
+        rec.log("world/estimate", rr.Points2D([est], colors=[(255, 60, 60)], radii=rr.components.Radius.ui_points(6.0),
+                                              labels=["estimate"], draw_order=30.0))
+        rec.log("world/estimate_path", rr.LineStrips2D([np.stack(self._est_uv)], colors=[(255, 60, 60)],
+                                                       radii=rr.components.Radius.ui_points(1.5), draw_order=20.0))
+        if record.truth_xy is not None:
+            truth = self._uv(record.truth_xy)
+            self._true_uv.append(truth)
+            rec.log("world/truth", rr.Points2D([truth], colors=[(40, 230, 90)],
+                                               radii=rr.components.Radius.ui_points(6.0), labels=["truth"],
+                                               draw_order=31.0))
+            rec.log("world/true_path", rr.LineStrips2D([np.stack(self._true_uv)], colors=[(40, 230, 90)],
+                                                       radii=rr.components.Radius.ui_points(1.5), draw_order=21.0))
+        if record.similarity is not None:
+            rec.log("world/similarity", rr.SegmentationImage(heat_levels(record.similarity, self._grid),
+                                                             opacity=0.45, draw_order=-10.0))
+        pano = record.extra.get("panorama")
+        if pano is not None:
+            data, _ = _jpeg(pano, self.panorama_quality)
+            rec.log("ground/panorama", rr.EncodedImage(contents=data, media_type="image/jpeg"))
+        for name, value in step_scalars(record).items():
+            rec.log(f"metrics/{name}", rr.Scalars(value))
+        self.steps_logged += 1
+
+    def close(self, error: BaseException | None) -> None:
+        """Finalise the file and move it into place (also after a failed run: the steps logged so
+        far are kept, and ``status`` says what stopped the run). Idempotent."""
+        if self._rec is None:
+            return
+        rec, atomic = self._rec, self._atomic
+        self._rec = self._atomic = None
+        try:
+            status = f"completed {self.steps_logged} steps"
+            if error is not None:
+                status = f"stopped after {self.steps_logged} steps by {type(error).__name__}: {error}"
+            rec.log("status", rr.TextDocument(status), static=True)
+            rec.flush()
+            rec.disconnect()
+        except BaseException as exc:
+            atomic.__exit__(type(exc), exc, exc.__traceback__)
+            raise
+        atomic.__exit__(None, None, None)
+
+    def __enter__(self) -> RerunLogger:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: Any) -> None:
+        self.close(exc)
+
+
+def _jsonable(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def rerun_executable() -> Path:
+    """The ``rerun`` viewer binary bundled in rerun-sdk."""
+    import rerun_cli
+
+    exe = Path(rerun_cli.__file__).parent / "rerun"
+    if not exe.exists():
+        raise FileNotFoundError(f"the rerun viewer binary is missing at {exe}; reinstall rerun-sdk==0.41.0")
+    return exe
+
+
+def read_steps(path: str | Path) -> dict[str, list[int]]:
+    """Steps present per entity in a recording (static entities map to ``[]``): ``{entity: steps}``."""
+    steps: dict[str, set[int]] = {}
+    for chunk in rr.chunk.RrdReader(path).stream():
+        ent = chunk.entity_path.lstrip("/")
+        got = steps.setdefault(ent, set())
+        if not chunk.is_static and "step" in chunk.timeline_names:
+            got.update(int(t) for t in chunk.to_record_batch().column("step").to_pylist())
+    return {k: sorted(v) for k, v in sorted(steps.items())}
+
+
+def _check_rrd(path: str | Path) -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no recording at {path}; runs write runs/<experiment>/<system>-seed<k>.rrd")
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Replay, headless snapshots, notebooks
+# ---------------------------------------------------------------------------------------------
+
+#: Debian packages the headless viewer needs (Vulkan loader and Mesa's software rasteriser).
+VULKAN_PACKAGES = ("mesa-vulkan-drivers", "libvulkan1")
+
+
+class SnapshotUnavailable(RuntimeError):
+    """Headless rendering cannot run here (no Vulkan driver); the message says what to install."""
+
+
+def vulkan_problem() -> str | None:
+    """``None`` when a Vulkan loader and at least one driver (ICD) are installed, else what is missing."""
+    import ctypes.util
+    import glob
+
+    install = f"install them with: sudo apt-get install -y --no-install-recommends {' '.join(VULKAN_PACKAGES)}"
+    if ctypes.util.find_library("vulkan") is None:
+        return f"the Vulkan loader libvulkan.so.1 is missing (Debian package libvulkan1); {install}"
+    icds = [p for d in ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d")
+            for p in glob.glob(f"{d}/*.json")]
+    if not icds:
+        return f"no Vulkan driver is installed (Debian package mesa-vulkan-drivers provides lavapipe); {install}"
+    return None
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def snapshot(path: str | Path, out_png: str | Path, *, step: int | None = None, width: int = 1600,
+             height: int = 900, timeout_s: float = 90.0) -> Path:
+    """Render a recording with the viewer bundled in rerun-sdk, headless, to a PNG.
+
+    Args:
+        path: the ``.rrd``.
+        out_png: the PNG to write (atomically).
+        step: time cursor on the ``step`` timeline (default: the last step in the file).
+        width, height: image size in pixels.
+        timeout_s: give up (and stop the viewer) after this long.
+
+    Raises:
+        SnapshotUnavailable: no Vulkan driver (see :data:`VULKAN_PACKAGES`) or the viewer failed.
+        ValueError: ``step`` is not in the file.
+    """
+    import subprocess
+    import tempfile
+    import time
+
+    from rerun.experimental import ViewerClient
+
+    path = _check_rrd(path).resolve()
+    problem = vulkan_problem()
+    if problem:
+        raise SnapshotUnavailable(f"wag snapshot renders with Vulkan, but {problem}")
+    steps = sorted({s for v in read_steps(path).values() for s in v})
+    if not steps:
+        raise ValueError(f"{path} holds no step; nothing to render")
+    if step is None:
+        step = steps[-1]
+    if step not in steps:
+        raise ValueError(f"step {step} is not in {path}; it holds steps {steps[0]}..{steps[-1]}")
+    port = _free_port()
+    with tempfile.TemporaryFile("w+") as log:
+        proc = subprocess.Popen([str(rerun_executable()), "--headless", "--hide-welcome-screen", "--bind", "127.0.0.1",
+                                 "--port", str(port), "--window-size", f"{width}x{height}", "--threads", "2", str(path)],
+                                stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                                env={**os.environ, "RUST_LOG": "error"})  # no warning toasts on the picture
+        try:
+            png = _render(ViewerClient, proc, port, step, time.monotonic() + timeout_s)
+        except Exception as exc:
+            log.seek(0)
+            tail = "\n".join(log.read().splitlines()[-15:])
+            raise SnapshotUnavailable(f"the headless rerun viewer failed on {path}: {exc}\nviewer log:\n{tail}") from exc
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    import io
+
+    from PIL import Image
+
+    img = Image.open(io.BytesIO(png)).convert("RGB")
+    if img.size != (width, height):  # HiDPI scale factors: bring it to the requested size
+        img = img.resize((width, height), Image.Resampling.LANCZOS)
+    with atomic_path(out_png, suffix=".png") as tmp:
+        img.save(tmp, format="PNG")
+    return Path(out_png)
+
+
+def _render(client_cls: Any, proc: Any, port: int, step: int, deadline: float) -> bytes:
+    """Connect to the headless viewer on ``port``, wait until the file is loaded, set the time
+    cursor to ``step`` and return a PNG of the whole viewer."""
+    import time
+
+    url = f"rerun+http://127.0.0.1:{port}/proxy"
+    client, last = None, None
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"the viewer exited with code {proc.returncode}")
+        try:
+            client = client if client is not None else client_cls.connect(url)
+            state = client.get_state()
+            ready = [r for r in state.recordings if any(t.name == "step" for t in r.timelines)]
+            if ready and not state.loading:
+                client.set_time("step", sequence=int(step), play_state="paused", recording=ready[0].store_id)
+                time.sleep(0.5)  # let the viewer settle its layout on the chosen frame
+                return client.take_screenshot()
+        except Exception as exc:  # not listening yet, or still loading
+            last = exc
+        time.sleep(0.25)
+    raise TimeoutError(f"the viewer did not load the recording in time (last error: {last})")
+
+
+def verify(path: str | Path) -> tuple[bool, str]:
+    """Run ``rerun rrd verify`` on a file: ``(ok, the tool's output)``."""
+    import subprocess
+
+    res = subprocess.run([str(rerun_executable()), "rrd", "verify", str(_check_rrd(path))], capture_output=True,
+                         text=True, stdin=subprocess.DEVNULL)
+    return res.returncode == 0, (res.stdout + res.stderr).strip()
+
+
+def replay(path: str | Path, *, web: bool = False) -> int:
+    """Open the Rerun viewer on a recording (blocks until it is closed); ``web`` serves the
+    bundled web viewer on http://localhost:9090 instead of opening a window. Returns its exit code."""
+    import subprocess
+
+    path = _check_rrd(path)
+    if not web and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise RuntimeError(f"no display to open the viewer on (DISPLAY and WAYLAND_DISPLAY are unset); use "
+                           f"`wag replay {path} --web` and open http://localhost:9090, or `wag snapshot {path}`")
+    return subprocess.call([str(rerun_executable()), str(path), *(["--web-viewer"] if web else [])])
+
+
+def show_notebook(path: str | Path, width: int = 1100, height: int = 700) -> Any:
+    """Show a recording inline in JupyterLab with rerun-notebook, without fetching anything from the web.
+
+    The viewer's JavaScript and WebAssembly are served from the installed rerun-notebook package
+    by a local asset server in the kernel (``RERUN_NOTEBOOK_ASSET=serve-local``); set
+    ``RERUN_NOTEBOOK_ASSET=inline`` before calling to embed them in the notebook instead (for a
+    browser that cannot reach the kernel's machine; it adds ~20 MB to the page). Returns the
+    widget (display it as a cell's last expression, or it is displayed by the call).
+    """
+    path = _check_rrd(path)
+    asset = os.environ.setdefault("RERUN_NOTEBOOK_ASSET", "serve-local")
+    if asset not in ("serve-local", "inline"):
+        raise RuntimeError(f"RERUN_NOTEBOOK_ASSET={asset!r} loads the viewer from the web; set it to 'serve-local' "
+                           f"or 'inline' (before importing rerun_notebook) to work offline")
+    import rerun_notebook
+
+    if rerun_notebook.ASSET_IS_URL:
+        raise RuntimeError("rerun_notebook was imported before show_notebook with a web asset URL; restart the "
+                           "kernel and call wag.rerun_log.show_notebook first (it selects the local assets)")
+    from rerun.notebook import Viewer
+
+    reader = rr.chunk.RrdReader(path)
+    recs = reader.recordings()
+    if not recs:
+        raise ValueError(f"{path} holds no recording")
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recs[0].recording_id, send_properties=False)
+    rec.set_log_time_enabled(False)
+    viewer = Viewer(width=width, height=height, recording=rec)
+    rec.send_blueprint(default_blueprint())
+    rec.send_chunks(reader.stream(store=recs[0]))
+    rec.flush()
+    viewer.display()
+    return viewer
