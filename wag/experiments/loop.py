@@ -1,0 +1,171 @@
+"""One localization run: the particle filter over a route, fed by a tile database and one query
+embedding per step (no file I/O; :mod:`wag.experiments.runner` does that).
+
+Per step ``t``: the similarity ``s_t = E_tiles q_t`` (one GEMV over the whole database), then the
+filter's step: predict with the odometry from ``t-1`` to ``t`` (none at ``t = 0``), weight with
+the measurement model, estimate (weighted mean), resample. The per-step table comes from the
+filter's own per-step metrics (:func:`wag.filter.metrics.table`) plus the similarity timings.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from wag.filter.record import StepCallback
+from wag.geo import TileGrid
+
+#: Columns of the per-step table, in order (times in seconds, distances in metres, east/north
+#: metres for x/y; ``odometry_*`` is the noisy displacement that led to the step, NaN at step 0).
+STEP_COLUMNS = (
+    "step", "truth_x", "truth_y", "estimate_x", "estimate_y", "error_m", "rms_to_truth_m", "spread_m",
+    "mass_within_m", "ess", "max_similarity", "degenerate", "resampled", "odometry_x", "odometry_y",
+    "t_similarity_s", "t_filter_s", "t_metrics_s",
+)
+
+
+@dataclass
+class RunInputs:
+    """What a run consumes apart from its seed-dependent draws.
+
+    Attributes:
+        grid: the tile grid of the world.
+        truth_xy: ``(T, 2)`` float64 true positions along the route, east/north metres.
+        tiles: a :class:`wag.similarity.TileEmbeddings` over ``grid`` (flat tile order); anything
+            with ``similarity(q: (D,)) -> (n_tiles,) float32``.
+        queries: ``(T, D)`` float32 L2-normalised query (panorama) embeddings, one per step.
+        measurement: the filter's measurement model (``GaussianModel`` or ``ExponentialModel``).
+        provenance: facts recorded in the summary (world version, checkpoint sha256, fitted
+            parameters, cache paths, preparation timings).
+        panorama: optional ``step -> (H, W, 3) uint8`` query panorama (for the Rerun log).
+        map_image: optional ``(H, W, 3) uint8`` north-up map of the grid extent, or a callable
+            returning it (for the Rerun log).
+    """
+
+    grid: TileGrid
+    truth_xy: np.ndarray
+    tiles: Any
+    queries: np.ndarray
+    measurement: Any
+    provenance: dict[str, Any] = field(default_factory=dict)
+    panorama: Callable[[int], np.ndarray] | None = None
+    map_image: Any = None
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.truth_xy)
+        if t.ndim != 2 or t.shape[1] != 2 or len(t) < 2:
+            raise ValueError(f"truth_xy must be (T, 2) with T >= 2; got shape {t.shape}")
+        if self.queries.ndim != 2 or len(self.queries) != len(t):
+            raise ValueError(f"queries must be (T, D) with T = {len(t)} route points; got shape {self.queries.shape}")
+
+    def truncated(self, max_steps: int | None) -> RunInputs:
+        """The first ``max_steps`` route points (all when ``None``)."""
+        if max_steps is None or max_steps >= len(self.truth_xy):
+            return self
+        return RunInputs(self.grid, self.truth_xy[:max_steps], self.tiles, self.queries[:max_steps],
+                         self.measurement, self.provenance, self.panorama, self.map_image)
+
+
+def localize(
+    inputs: RunInputs,
+    odometry_xy: np.ndarray,
+    init: dict[str, Any],
+    conf: dict[str, Any],
+    rng: np.random.Generator,
+    callbacks: Sequence[StepCallback] = (),
+    meta: dict[str, Any] | None = None,
+    progress: bool = False,
+) -> pd.DataFrame:
+    """Run the filter over the route; return the per-step table (:data:`STEP_COLUMNS`).
+
+    Args:
+        inputs: grid, truth, tile database, query embeddings and measurement model.
+        odometry_xy: ``(T - 1, 2)`` float64 noisy displacements between consecutive route points.
+        init: ``{"kind": "gaussian", "mean_xy": (2,), "sigma_m": float}`` or
+            ``{"kind": "exact", "xy": (2,)}``.
+        conf: the run configuration (:func:`wag.experiments.presets.make_config`).
+        rng: the filter's generator.
+        callbacks: step callbacks (e.g. the Rerun logger); when there are some and
+            ``inputs.panorama`` is set, each step's ``record.extra["panorama"]`` carries the image.
+        meta: what the callbacks' ``start`` receives (merged over the filter's own facts).
+        progress: show a tqdm bar over steps.
+    """
+    from wag.filter import metrics
+    from wag.filter.motion import MotionModel
+    from wag.filter.particle_filter import ParticleFilter
+
+    truth = np.asarray(inputs.truth_xy, dtype=np.float64)
+    n_steps = len(truth)
+    odometry_xy = np.asarray(odometry_xy, dtype=np.float64)
+    if odometry_xy.shape != (n_steps - 1, 2):
+        raise ValueError(f"odometry_xy must be (T - 1, 2) = ({n_steps - 1}, 2); got {odometry_xy.shape}")
+    callbacks = list(callbacks)
+    pf = ParticleFilter(
+        inputs.grid,
+        measurement=inputs.measurement,
+        motion=MotionModel(noise_frac=float(conf["odometry_noise_frac"])),
+        n_particles=int(conf["n_particles"]),
+        resampler=conf["filter"]["resampler"],
+        ess_threshold=conf["filter"]["ess_threshold"],
+        rng=rng,
+        callbacks=callbacks,
+        copy_records=False,  # callbacks log at once; nothing keeps the particle buffers
+    )
+    if init["kind"] == "gaussian":
+        pf.init_gaussian(np.asarray(init["mean_xy"], dtype=np.float64), float(init["sigma_m"]))
+    else:
+        pf.init_at(np.asarray(init["xy"], dtype=np.float64))
+
+    t_sim = np.zeros(n_steps)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_steps, desc=f"{conf['experiment']} {conf['system']['name']}", unit="step", leave=False)
+
+    def similarity(t: int) -> np.ndarray:
+        t0 = time.perf_counter()
+        s = inputs.tiles.similarity(inputs.queries[t])
+        t_sim[t] = time.perf_counter() - t0
+        if bar is not None:
+            bar.update(1)
+        return s
+
+    extras = None
+    if callbacks and inputs.panorama is not None:
+        extras = _LazyExtras(inputs.panorama, n_steps)
+    try:
+        records = pf.run(odometry_xy, similarity, truth=truth, keep="summary", extras=extras, meta=meta)
+    finally:
+        if bar is not None:
+            bar.close()
+    cols = metrics.table(records)
+    frame = pd.DataFrame(cols)
+    frame["truth_x"], frame["truth_y"] = truth[:, 0], truth[:, 1]
+    odo_cols = np.vstack([np.full((1, 2), np.nan), odometry_xy])  # the odometry that led to step t
+    frame["odometry_x"], frame["odometry_y"] = odo_cols[:, 0], odo_cols[:, 1]
+    frame["t_similarity_s"] = t_sim
+    frame["t_filter_s"] = [r.timing_s.get("filter", np.nan) for r in records]
+    frame["t_metrics_s"] = [r.timing_s.get("metrics", np.nan) for r in records]
+    missing = [c for c in STEP_COLUMNS if c not in frame]
+    if missing:
+        raise RuntimeError(f"the filter's per-step table lacks columns {missing}; it has {list(frame.columns)}")
+    return frame[list(STEP_COLUMNS)]
+
+
+class _LazyExtras(Sequence):
+    """``extras[t] -> {"panorama": panorama(t)}``, rendered (or read) only when the filter asks."""
+
+    def __init__(self, panorama: Callable[[int], np.ndarray], n: int) -> None:
+        self._panorama, self._n = panorama, n
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, t: int) -> dict[str, Any]:  # type: ignore[override]
+        return {"panorama": self._panorama(int(t))}

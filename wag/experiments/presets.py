@@ -1,0 +1,169 @@
+"""The paper's experiments and systems as presets, and the paper's reported numbers.
+
+Everything here is a plain nested dict resolved with :func:`wag.config.resolve` (strict: an
+unknown key raises). The settings come from the paper's Section "Experimental Setup":
+
+* Chicago: 256 x 256 tiles of about 60 m, 100,000 particles, the filter initialised with a
+  Gaussian of standard deviation 2.97 km centred 1.3 km from the true start, 2 % odometry noise.
+* Singapore: 16 x 16 tiles of about 90 m, initialised exactly at the true start, 5 % noise.
+* WAG: the network trained with the trinomial loss (Eq. 1-2) and the Gaussian measurement model
+  on ``max(s) - s_k`` with sigma = 0.1 (Eq. 4). Baseline: the binomial network and the
+  exponential model ``beta exp(-beta d)`` on the embedding distance (Eq. 3). The paper's ablation
+  ("Trinomial loss ablation", Fig. vig_conv): the binomial network with the Gaussian model.
+
+The paper never states beta; we fit it by maximum likelihood on validation pairs of the synthetic
+world (``"beta": "fit"``) and record the value in each run's summary.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+from wag.config import ConfigError, merge, resolve
+
+#: Where the numbers below come from.
+PAPER_CITATION = (
+    "Downes, Kim, Steiner, How: City-wide Street-to-Satellite Image Geolocalization of a Mobile "
+    "Ground Agent (WAG)"
+)
+
+#: Settings every experiment starts from (the Chicago settings of the paper).
+DEFAULTS: dict[str, Any] = {
+    "world": {"preset": "chicago", "seed": 0},
+    "route": "C-1",
+    "max_steps": None,  # keep only the first N measurements of the route (tests, quick looks)
+    "n_particles": 100_000,
+    # Initial distribution: "gaussian" (sigma_m, centred offset_m from the true start in a seeded
+    # random direction) or "exact" (every particle at the true start).
+    "init": {"kind": "gaussian", "sigma_m": 2970.0, "offset_m": 1300.0},
+    "odometry_noise_frac": 0.02,  # odometry = truth + noise proportional to the step length
+    # The paper resamples every step (ess_threshold None); a fraction resamples when ESS < it * N.
+    "filter": {"resampler": "systematic", "ess_threshold": None},
+    "embedding": {
+        "tile_size_px": 64,  # aerial tile image size fed to the network
+        "panorama_size": [64, 256],  # (H, W) of the query panoramas
+        "panorama_capture": 1,  # appearance capture of the street views (tiles use capture 0)
+        "storage_dtype": "float32",  # tile database storage: float32 | bfloat16 | int8
+    },
+    "converged_m": None,  # convergence threshold on the RMS particle distance; None = tile size
+    "system": {
+        "checkpoint": "trinomial",
+        "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None},
+    },
+}
+
+#: The paper's four experiments.
+EXPERIMENTS: dict[str, dict[str, Any]] = {
+    "chicago-c1": {"route": "C-1"},
+    "chicago-c2": {"route": "C-2"},
+    "chicago-c3": {"route": "C-3"},
+    "singapore": {
+        "world": {"preset": "singapore"},
+        "route": "singapore",
+        "init": {"kind": "exact"},
+        "odometry_noise_frac": 0.05,
+    },
+}
+
+#: The systems compared: checkpoint and measurement model (the ``system`` key of a config).
+SYSTEMS: dict[str, dict[str, Any]] = {
+    "wag": {"checkpoint": "trinomial", "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None}},
+    "baseline": {"checkpoint": "baseline", "measurement": {"kind": "exponential", "sigma": None, "beta": "fit"}},
+    "no-trinomial": {"checkpoint": "baseline", "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None}},
+}
+
+STORAGE_DTYPES = ("float32", "bfloat16", "int8")
+MEASUREMENT_KINDS = ("gaussian", "exponential")
+INIT_KINDS = ("gaussian", "exact")
+
+# ---------------------------------------------------------------------------------------------
+# The paper's numbers (Table summary_results, Table sing_acc, Section "Trinomial loss ablation",
+# Section "Computation and Storage"). ``None`` = did not converge.
+# ---------------------------------------------------------------------------------------------
+
+PAPER_CHICAGO: dict[str, dict[str, dict[str, float | None]]] = {
+    # experiment -> system -> metric (Table summary_results)
+    "chicago-c1": {
+        "baseline": {"average_error_m": 1529.0, "final_error_m": 1236.0, "convergence_step": None},
+        "wag": {"average_error_m": 314.0, "final_error_m": 21.0, "convergence_step": 74.0},
+        # Trinomial loss ablation (Fig. vig_conv): no final error reported.
+        "no-trinomial": {"average_error_m": 776.0, "convergence_step": 146.0},
+    },
+    "chicago-c2": {
+        "baseline": {"average_error_m": 1186.0, "final_error_m": 1175.0, "convergence_step": None},
+        "wag": {"average_error_m": 948.0, "final_error_m": 11.0, "convergence_step": 98.0},
+    },
+    "chicago-c3": {
+        "baseline": {"average_error_m": 2290.0, "final_error_m": 1880.0, "convergence_step": None},
+        "wag": {"average_error_m": 2130.0, "final_error_m": 53.0, "convergence_step": 101.0},
+    },
+}
+
+#: Table sing_acc: average error (m) on the Singapore path. CVM-Net is Hu et al.'s system, whose
+#: figure the paper quotes; we have no CVM-Net, so our Singapore "baseline" row is the paper's
+#: baseline system (binomial network + exponential model) and is shown next to CVM-Net's number.
+PAPER_SINGAPORE: dict[str, dict[str, float]] = {
+    "cvm-net": {"average_error_m": 16.39},
+    "wag": {"average_error_m": 5.92},
+}
+
+#: Section "Computation and Storage": time of one similarity and of one Chicago step.
+PAPER_SIMILARITY_S_PER_TILE = 1.9552e-5
+PAPER_SIMILARITY_S_PER_STEP_CHICAGO = 1.28
+
+
+def paper_value(experiment: str, system: str, metric: str) -> float | None | str:
+    """The paper's number for ``(experiment, system, metric)``; ``"-"`` when it did not converge,
+    ``None`` when the paper reports nothing."""
+    if experiment == "singapore":
+        key = "cvm-net" if system == "baseline" else system
+        return PAPER_SINGAPORE.get(key, {}).get(metric)
+    row = PAPER_CHICAGO.get(experiment, {}).get(system)
+    if row is None or metric not in row:
+        return None
+    value = row[metric]
+    return "-" if value is None else value
+
+
+def make_config(experiment: str, system: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The full configuration of one run: defaults, the experiment preset, the system preset,
+    then ``overrides`` (nested dict, e.g. from :func:`wag.config.parse_overrides`).
+
+    The result carries the names under ``"experiment"`` and ``"system"["name"]`` and is what the
+    run's summary records and hashes.
+    """
+    conf = resolve(DEFAULTS, EXPERIMENTS, experiment, None, kind="experiment")
+    if system not in SYSTEMS:
+        raise ConfigError(f"unknown system {system!r}; valid systems: {sorted(SYSTEMS)}")
+    conf["system"] = merge(conf["system"], SYSTEMS[system], where=f"system {system}")
+    conf = merge(conf, overrides, where="overrides")
+    conf = {"experiment": experiment, **conf}
+    conf["system"] = {"name": system, **conf["system"]}
+    validate(conf)
+    return copy.deepcopy(conf)
+
+
+def validate(conf: dict[str, Any]) -> None:
+    """Raise :class:`ConfigError` naming the bad value and the valid choices."""
+    emb = conf["embedding"]
+    if emb["storage_dtype"] not in STORAGE_DTYPES:
+        raise ConfigError(f"embedding.storage_dtype={emb['storage_dtype']!r}; choose one of {STORAGE_DTYPES}")
+    meas = conf["system"]["measurement"]
+    if meas["kind"] not in MEASUREMENT_KINDS:
+        raise ConfigError(f"system.measurement.kind={meas['kind']!r}; choose one of {MEASUREMENT_KINDS}")
+    if meas["kind"] == "gaussian" and not (isinstance(meas["sigma"], int | float) and meas["sigma"] > 0):
+        raise ConfigError(f"system.measurement.sigma must be a positive number for the Gaussian model; "
+                          f"got {meas['sigma']!r}")
+    if meas["kind"] == "exponential" and not (meas["beta"] == "fit" or (
+            isinstance(meas["beta"], int | float) and meas["beta"] > 0)):
+        raise ConfigError(f"system.measurement.beta must be 'fit' or a positive number for the exponential "
+                          f"model; got {meas['beta']!r}")
+    if conf["init"]["kind"] not in INIT_KINDS:
+        raise ConfigError(f"init.kind={conf['init']['kind']!r}; choose one of {INIT_KINDS}")
+    if not (isinstance(conf["n_particles"], int) and conf["n_particles"] > 0):
+        raise ConfigError(f"n_particles must be a positive integer; got {conf['n_particles']!r}")
+    if conf["max_steps"] is not None and not (isinstance(conf["max_steps"], int) and conf["max_steps"] >= 2):
+        raise ConfigError(f"max_steps must be null or an integer >= 2; got {conf['max_steps']!r}")
+    if not 0 <= float(conf["odometry_noise_frac"]) < 1:
+        raise ConfigError(f"odometry_noise_frac must be in [0, 1); got {conf['odometry_noise_frac']!r}")

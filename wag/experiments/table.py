@@ -1,0 +1,162 @@
+"""Run metrics and the results table next to the paper's (Table summary_results, Table sing_acc).
+
+:func:`run_metrics` reduces one run's per-step table to the paper's three numbers; the rest reads
+the runs' JSON summaries back from ``runs/`` and reports the median and range over seeds.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from wag.experiments.presets import EXPERIMENTS, PAPER_CHICAGO, PAPER_CITATION, SYSTEMS, paper_value
+
+METRICS = ("average_error_m", "final_error_m", "convergence_step")
+METRIC_LABELS = {"average_error_m": "average error (m)", "final_error_m": "final error (m)",
+                 "convergence_step": "convergence (steps)"}
+
+
+def run_metrics(steps: pd.DataFrame, threshold_m: float) -> dict[str, Any]:
+    """The paper's metrics of one run from its per-step table: the mean and the last ``error_m``,
+    and the convergence step (:func:`wag.filter.metrics.convergence_step`: the first 0-based step
+    from which the RMS particle distance to the truth stays within ``threshold_m``, i.e. the number
+    of odometry updates before it; ``None`` if it never settles)."""
+    from wag.filter.metrics import convergence_step
+
+    err = steps["error_m"].to_numpy(dtype=np.float64)
+    conv = convergence_step(steps["rms_to_truth_m"].to_numpy(), threshold_m)
+    return {
+        "average_error_m": float(err.mean()),
+        "final_error_m": float(err[-1]),
+        "convergence_step": conv,
+        "converged": conv is not None,
+        "convergence_threshold_m": float(threshold_m),
+        "final_rms_to_truth_m": float(steps["rms_to_truth_m"].iloc[-1]),
+        "n_steps": len(steps),
+        "degenerate_steps": int(steps["degenerate"].sum()),
+    }
+
+
+def load_summaries(runs_dir: str | Path, experiments: Iterable[str] | None = None) -> pd.DataFrame:
+    """One row per run summary ``runs_dir/<experiment>/<system>-seed<k>.json``."""
+    runs_dir = Path(runs_dir)
+    wanted = set(experiments) if experiments else None
+    rows = []
+    for path in sorted(runs_dir.glob("*/*-seed*.json")):
+        try:
+            s = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            continue  # a foreign or broken file is not a run summary
+        if not isinstance(s, dict) or "metrics" not in s or (wanted and s.get("experiment") not in wanted):
+            continue
+        rows.append({"experiment": s["experiment"], "system": s["system"], "seed": s["seed"],
+                     **{k: s["metrics"].get(k) for k in (*METRICS, "converged")},
+                     "loop_s": s.get("timings_s", {}).get("loop"), "path": str(path)})
+    return pd.DataFrame(rows, columns=["experiment", "system", "seed", *METRICS, "converged", "loop_s", "path"])
+
+
+def aggregate(df: pd.DataFrame) -> pd.DataFrame:
+    """Median, min and max over seeds of each metric, per (experiment, system).
+
+    A run that did not converge counts as ``+inf`` in the convergence step, so the median is
+    ``inf`` (shown as "-") when half the seeds or more did not converge.
+    """
+    out = []
+    for (exp, sysname), g in df.groupby(["experiment", "system"], sort=False):
+        row: dict[str, Any] = {"experiment": exp, "system": sysname, "n_seeds": len(g),
+                               "n_converged": int(g["converged"].astype(bool).sum())}
+        for m in METRICS:
+            v = pd.to_numeric(g[m], errors="coerce").to_numpy(dtype=np.float64)
+            if m == "convergence_step":
+                v = np.where(np.isnan(v), np.inf, v)
+            row[f"{m}_median"] = float(np.median(v))
+            row[f"{m}_min"] = float(np.min(v))
+            row[f"{m}_max"] = float(np.max(v))
+        out.append(row)
+    res = pd.DataFrame(out)
+    if res.empty:
+        return res
+    exp_order = {e: i for i, e in enumerate(EXPERIMENTS)}
+    sys_order = {s: i for i, s in enumerate(SYSTEMS)}
+    res["_e"] = res["experiment"].map(lambda e: exp_order.get(e, 99))
+    res["_s"] = res["system"].map(lambda s: sys_order.get(s, 99))
+    return res.sort_values(["_e", "_s"]).drop(columns=["_e", "_s"]).reset_index(drop=True)
+
+
+def _num(v: Any, metric: str) -> str:
+    if v is None or (isinstance(v, float) and math.isinf(v)):
+        return "-"
+    if isinstance(v, str):
+        return v
+    if metric == "convergence_step":
+        return f"{v:.0f}"
+    return f"{v:.1f}" if abs(v) < 100 else f"{v:.0f}"
+
+
+def _paper(experiment: str, system: str, metric: str) -> str:
+    p = paper_value(experiment, system, metric)
+    if p is None:
+        return "n/a"
+    if isinstance(p, str):
+        return p
+    return f"{p:g}" + (" CVM-Net" if experiment == "singapore" and system == "baseline" else "")
+
+
+def _paper_systems(experiment: str) -> list[str]:
+    if experiment == "singapore":
+        return ["baseline", "wag"]
+    return list(PAPER_CHICAGO.get(experiment, {}))
+
+
+def format_results(agg: pd.DataFrame) -> str:
+    """A plain-text table: ours (median [min-max] over seeds) next to the paper's number, with a
+    row for every system the paper reports on each experiment shown (``not run`` when we have
+    no run of it)."""
+    if agg.empty:
+        return "no runs found (run e.g. `wag run chicago-c1 --system wag --seeds 0-9` first)\n"
+    width = 34
+    header = f"{'experiment':<12} {'system':<13} {'seeds':>5} {'conv.':>6}"
+    for m in METRICS:
+        header += f"  {METRIC_LABELS[m]:<{width}}"
+    sub = f"{'':<12} {'':<13} {'':>5} {'':>6}" + "".join(f"  {'ours median [min-max] | paper':<{width}}"
+                                                          for _ in METRICS)
+    lines = [header.rstrip(), sub.rstrip(), "-" * len(header.rstrip())]
+    rows = {(r["experiment"], r["system"]): r for _, r in agg.iterrows()}
+    experiments = list(dict.fromkeys(agg["experiment"]))
+    for exp in experiments:
+        systems = list(dict.fromkeys([*agg.loc[agg["experiment"] == exp, "system"], *_paper_systems(exp)]))
+        systems.sort(key=lambda s: list(SYSTEMS).index(s) if s in SYSTEMS else 99)
+        for system in systems:
+            r = rows.get((exp, system))
+            if r is None:
+                line = f"{exp:<12} {system:<13} {0:>5d} {'':>6}"
+            else:
+                line = f"{exp:<12} {system:<13} {r['n_seeds']:>5d} {r['n_converged']:>3d}/{r['n_seeds']:<2d}"
+            for m in METRICS:
+                if r is None:
+                    ours = "not run"
+                else:
+                    ours = f"{_num(r[f'{m}_median'], m)} [{_num(r[f'{m}_min'], m)}-{_num(r[f'{m}_max'], m)}]"
+                line += f"  {ours + ' | ' + _paper(exp, system, m):<{width}}"
+            lines.append(line.rstrip())
+    lines += [
+        "",
+        "ours: median [min-max] over seeds. conv.: seeds whose RMS particle distance to the truth ends within",
+        "one tile and stays there; the convergence step is the first such step (0-based, = odometry updates",
+        "before it), '-' when half the seeds or more never converge.",
+        f"paper: {PAPER_CITATION},",
+        "Table summary_results (Chicago C-1..C-3), Table sing_acc (Singapore; its baseline is CVM-Net),",
+        "Section 'Trinomial loss ablation' (no-trinomial on C-1). n/a = not reported; '-' = did not converge.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def results_text(runs_dir: str | Path, experiments: Iterable[str] | None = None) -> str:
+    """Read every summary under ``runs_dir`` and format the results table."""
+    return format_results(aggregate(load_summaries(runs_dir, experiments)))
