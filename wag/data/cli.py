@@ -1,4 +1,4 @@
-"""``wag data list`` and ``wag data verify [ID ...]``."""
+"""``wag data list``, ``wag data verify [ID ...]``, ``wag data fetch-tiles`` and ``wag data fetch-panoramas``."""
 
 from __future__ import annotations
 
@@ -17,6 +17,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     pv = dsub.add_parser("verify", help="check presence and sha256 of every file (all required entries, or IDs)")
     pv.add_argument("ids", nargs="*", help="entry ids (default: every entry; optional absent ones are reported)")
     pv.set_defaults(func=cmd_verify)
+    from wag.data import fetch_cli  # fetch-tiles, fetch-panoramas
+
+    fetch_cli.register(dsub)
 
 
 def _load(args: argparse.Namespace):
