@@ -33,6 +33,13 @@ class StepRecord:
         timing_s: seconds spent per phase, e.g. ``{"predict": ..., "weight": ..., "estimate": ...,
             "resample": ...}``.
         extra: anything a caller wants to carry along (e.g. the query panorama).
+        metrics: per-step metrics computed by the filter (see :func:`wag.filter.metrics.step_metrics`):
+            ``spread_m`` always, ``error_m``, ``rms_to_truth_m``, ``mass_within_m`` when the truth is
+            known, plus ``max_similarity``.
+
+    ``ParticleFilter.run(keep="summary")`` stores records whose ``particles_xy`` is ``(0, 2)`` and
+    ``log_weights`` ``(0,)`` (empty arrays) and whose ``similarity`` is ``None``; callbacks always
+    see full records.
     """
 
     step: int
@@ -46,6 +53,7 @@ class StepRecord:
     resampled: bool = True
     timing_s: dict[str, float] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
+    metrics: dict[str, float] = field(default_factory=dict)
 
 
 class StepCallback(Protocol):

@@ -1,0 +1,216 @@
+"""The particle filter: Kalman agreement, convergence on a synthetic field, determinism, the
+degenerate-weights path, callbacks, resample-on-ESS and the motion model."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from wag.filter import GaussianModel, MeasurementModel, MotionModel, ParticleFilter
+from wag.filter.metrics import summarize
+from wag.filter.motion import standard_normal_f32
+from wag.geo import CHICAGO, TileGrid
+
+
+class FieldModel(MeasurementModel):
+    """Test model: the 'similarity' vector IS the per-tile log-likelihood."""
+
+    name = "field"
+
+    def tile_log_likelihood(self, similarities, out=None):
+        out = np.empty(similarities.size) if out is None else out
+        out[:] = similarities
+        return out
+
+
+def test_linear_gaussian_case_agrees_with_kalman() -> None:
+    # fine grid (0.25 m tiles): a per-tile Gaussian log-likelihood of the tile centre is a
+    # Gaussian position measurement with quantisation variance W^2/12 = 0.005 m^2 << R = 25 m^2
+    grid = TileGrid((0.0, 0.0), 0.25, 480, 480)
+    centers = grid.all_centers_xy()
+    n, steps, r_var = 40_000, 8, 25.0
+    rng = np.random.default_rng(11)
+    u = np.array([4.0, 3.0])  # |u| = 5 m, 20 % noise: q = 1 m^2 per axis
+    motion = MotionModel(noise_frac=0.2)
+    q_var = (0.2 * 5.0) ** 2
+    m0, p0 = np.array([40.0, 45.0]), 8.0**2
+    truth = m0 + np.array([3.0, -4.0])
+    pf = ParticleFilter(grid, FieldModel(), motion, n_particles=n, rng=np.random.default_rng(1))
+    pf.init_gaussian(m0, math.sqrt(p0))
+    m, p = m0.copy(), p0
+    for t in range(steps):
+        if t:
+            truth = truth + u
+            m, p = m + u, p + q_var  # Kalman predict
+        z = truth + rng.normal(0, math.sqrt(r_var), 2)
+        field = -0.5 * np.sum((centers - z) ** 2, axis=1) / r_var
+        rec = pf.step(u if t else None, field)
+        k = p / (p + r_var)  # Kalman update, independent axes
+        m, p = m + k * (z - m), (1 - k) * p
+        w = np.exp(rec.log_weights)
+        mean = w @ rec.particles_xy.astype(np.float64)
+        var = w @ (rec.particles_xy.astype(np.float64) - mean) ** 2
+        # Monte Carlo error of a weighted mean is about sqrt(p / ESS); resampling noise
+        # accumulates over the steps, hence the factor 6 and a variance tolerance of 6 SE
+        se_mean = math.sqrt(p / rec.ess)
+        assert np.all(np.abs(mean - m) < 6 * se_mean + 0.01), (t, mean, m, se_mean)
+        assert np.all(np.abs(var - p) < 6 * p * math.sqrt(2 / rec.ess) + 0.01), (t, var, p)
+        np.testing.assert_allclose(rec.estimate_xy, mean, atol=1e-3)
+
+
+def _synthetic_route(steps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    truth = [np.array([5000.0, 6000.0])]
+    heading = 0.3
+    for _ in range(steps - 1):
+        heading += rng.normal(0, 0.3)
+        truth.append(truth[-1] + 250.0 * np.array([math.cos(heading), math.sin(heading)]))
+    truth = np.array(truth)
+    return truth, np.diff(truth, axis=0)
+
+
+def _peak_field(grid: TileGrid, centers: np.ndarray, xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Cosine-like similarities peaking at the tile of ``xy`` (width ~ 1 tile) plus noise."""
+    d2 = np.sum((centers - xy) ** 2, axis=1)
+    s = 0.3 + 0.4 * np.exp(-d2 / (2 * 60.0**2)) + rng.normal(0, 0.03, len(centers))
+    return s.astype(np.float32)
+
+
+def test_converges_to_known_peak_from_the_papers_initialisation() -> None:
+    grid = CHICAGO.grid
+    centers = grid.all_centers_xy()
+    truth, odo = _synthetic_route(40, 3)
+    rng = np.random.default_rng(4)
+    direction = rng.uniform(0, 2 * math.pi)
+    pf = ParticleFilter(grid, GaussianModel(0.1), MotionModel(0.02), n_particles=20_000, rng=np.random.default_rng(5))
+    pf.init_gaussian(truth[0] + 1300.0 * np.array([math.cos(direction), math.sin(direction)]), 2970.0)
+    sims = (_peak_field(grid, centers, x, rng) for x in truth)
+    recs = pf.run(odo, sims, truth=truth)
+    summary = summarize(recs, tile_m=grid.tile_m)
+    assert summary["final_error_m"] < 30.0
+    assert summary["convergence_step"] is not None and summary["convergence_step"] < 20
+    assert recs[0].metrics["error_m"] > 300.0  # it started far away
+    assert summary["n_degenerate"] == 0
+
+
+def _run(seed: int, keep: str = "summary"):
+    grid = TileGrid((0.0, 0.0), 60.0, 40, 40)
+    centers = grid.all_centers_xy()
+    truth = np.array([[1200.0, 1200.0], [1400.0, 1250.0], [1500.0, 1500.0], [1300.0, 1700.0]])
+    field_rng = np.random.default_rng(99)
+    sims = np.stack([_peak_field(grid, centers, x, field_rng) for x in truth])
+    pf = ParticleFilter(grid, GaussianModel(), MotionModel(0.05), n_particles=5000, rng=np.random.default_rng(seed))
+    pf.init_gaussian(truth[0], 300.0)
+    return pf.run(np.diff(truth, axis=0), sims, truth, keep=keep)
+
+
+def test_same_seed_gives_an_identical_run() -> None:
+    a, b, c = _run(1, "full"), _run(1, "full"), _run(2, "full")
+    for ra, rb in zip(a, b):
+        np.testing.assert_array_equal(ra.particles_xy, rb.particles_xy)
+        np.testing.assert_array_equal(ra.log_weights, rb.log_weights)
+        np.testing.assert_array_equal(ra.estimate_xy, rb.estimate_xy)
+        assert ra.metrics == rb.metrics
+    assert not np.array_equal(a[-1].particles_xy, c[-1].particles_xy)
+    s = _run(1, "summary")
+    assert s[-1].particles_xy.shape == (0, 2) and s[-1].similarity is None
+    assert [r.metrics for r in s] == [r.metrics for r in a]
+    assert a[-1].particles_xy.dtype == np.float32 and a[-1].particles_xy.shape == (5000, 2)
+    # full records own their arrays: they differ from step to step
+    assert not np.array_equal(a[0].particles_xy, a[1].particles_xy)
+
+
+def test_degenerate_weights_keep_the_run_alive_and_are_recorded() -> None:
+    grid = TileGrid((0.0, 0.0), 60.0, 10, 10)
+    pf = ParticleFilter(grid, GaussianModel(), MotionModel(0.0), n_particles=1000, rng=np.random.default_rng(0))
+    pf.init_at([-500.0, 300.0])  # every particle off the map
+    s = np.full(100, 0.5, dtype=np.float32)
+    bad = s.copy()
+    bad[3] = np.nan
+    odo = np.array([[600.0, 0.0], [0.0, 0.0]])
+    recs = pf.run(odo, [s, s, bad], keep="full")
+    assert [r.degenerate for r in recs] == [True, False, True]
+    for r in (recs[0], recs[2]):
+        np.testing.assert_allclose(r.log_weights, -math.log(1000))
+        assert r.ess == pytest.approx(1000)
+    np.testing.assert_allclose(recs[0].particles_xy, [[-500.0, 300.0]] * 1000)  # predicted particles kept
+    np.testing.assert_allclose(recs[2].estimate_xy, [100.0, 300.0], atol=1e-3)
+    assert summarize(recs)["n_degenerate"] == 2
+
+
+class Recorder:
+    def __init__(self) -> None:
+        self.events: list = []
+
+    def start(self, meta):
+        self.events.append(("start", meta["n_particles"]))
+
+    def step(self, record):
+        self.events.append(("step", record.step))
+
+    def close(self, error):
+        self.events.append(("close", type(error).__name__ if error else None))
+
+
+def test_callbacks_start_step_close_even_on_error() -> None:
+    grid = TileGrid((0.0, 0.0), 60.0, 5, 5)
+    cb = Recorder()
+    pf = ParticleFilter(grid, GaussianModel(), n_particles=100, rng=np.random.default_rng(0), callbacks=[cb])
+    pf.init_uniform()
+    good = np.zeros(25, dtype=np.float32)
+    with pytest.raises(ValueError, match="one value per tile"):
+        pf.run(np.zeros((3, 2)), [good, good, np.zeros(7, dtype=np.float32), good])
+    assert cb.events == [("start", 100), ("step", 0), ("step", 1), ("close", "ValueError")]
+
+
+def test_ess_threshold_carries_weights_between_steps() -> None:
+    grid = TileGrid((0.0, 0.0), 10.0, 4, 4)
+    rng = np.random.default_rng(0)
+    f1, f2 = rng.normal(0, 0.3, 16), rng.normal(0, 0.3, 16)
+    pf = ParticleFilter(grid, FieldModel(), MotionModel(0.0), n_particles=2000, ess_threshold=0.01,
+                        rng=np.random.default_rng(1))
+    pf.init_uniform()
+    idx = grid.index_of_xy(pf.particles_xy.astype(np.float64))
+    r1 = pf.step(None, f1)
+    r2 = pf.step(np.zeros(2), f2)
+    assert not r1.resampled and not r2.resampled
+    ll = f1[idx] + f2[idx]
+    np.testing.assert_allclose(r2.log_weights, ll - np.logaddexp.reduce(ll), atol=1e-9)
+    pf2 = ParticleFilter(grid, FieldModel(), n_particles=2000, ess_threshold=1.0, rng=np.random.default_rng(1))
+    pf2.init_uniform()
+    assert pf2.step(None, f1).resampled
+
+
+def test_tile_index_matches_the_grid() -> None:
+    grid = CHICAGO.grid
+    pf = ParticleFilter(grid, GaussianModel(), n_particles=10_000, rng=np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-500, 16_000, (10_000, 2)).astype(np.float32)
+    pts[:100] = np.round(pts[:100] / 60.0) * 60.0  # on tile edges
+    pts[100:110] = [[0, 0], [15360, 0], [0, 15360], [15359.99, 15359.99], [-0.01, 5], [5, -0.01], [0, 1], [1, 15360], [7680, 7680], [60, 60]]
+    np.testing.assert_array_equal(pf.tile_index(pts), grid.index_of_xy(pts.astype(np.float64)))
+
+
+def test_motion_noise_is_proportional_to_odometry_length() -> None:
+    rng = np.random.default_rng(0)
+    p = np.zeros((100_000, 2), dtype=np.float32)
+    MotionModel(noise_frac=0.05).predict(p, np.array([300.0, -400.0]), rng)  # |u| = 500 m -> 25 m
+    np.testing.assert_allclose(p.mean(axis=0), [300.0, -400.0], atol=4 * 25 / math.sqrt(1e5))
+    np.testing.assert_allclose(p.std(axis=0), [25.0, 25.0], rtol=0.015)
+    assert abs(np.corrcoef(p.T)[0, 1]) < 0.015
+    z = standard_normal_f32(rng, np.empty(200_000, dtype=np.float32))
+    assert stats.kstest(z, "norm").pvalue > 1e-3
+    with pytest.raises(ValueError, match="odometry_xy"):
+        MotionModel().predict(p, np.array([np.nan, 0.0]), rng)
+
+
+def test_errors_name_the_bad_input() -> None:
+    grid = TileGrid((0.0, 0.0), 60.0, 5, 5)
+    with pytest.raises(TypeError, match="default_rng"):
+        ParticleFilter(grid, GaussianModel())
+    pf = ParticleFilter(grid, GaussianModel(), n_particles=10, rng=np.random.default_rng(0))
+    with pytest.raises(RuntimeError, match="init_gaussian"):
+        pf.step(None, np.zeros(25, dtype=np.float32))
+    with pytest.raises(KeyError, match="valid names"):
+        ParticleFilter(grid, GaussianModel(), resampler="nope", rng=np.random.default_rng(0))

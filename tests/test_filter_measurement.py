@@ -1,0 +1,100 @@
+"""Measurement models against a direct evaluation of the paper's Eq. 3 and Eq. 4, and fitting."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from wag.filter import (
+    ExponentialModel,
+    GaussianModel,
+    euclidean_from_cosine,
+    fit_exponential_beta,
+    fit_gaussian_sigma,
+    goodness_of_fit,
+    pair_z_values,
+)
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    return x / np.linalg.norm(x, axis=-1, keepdims=True)
+
+
+def _case(seed: int = 0, n_tiles: int = 50, n: int = 300, dim: int = 16):
+    rng = np.random.default_rng(seed)
+    tiles = _unit(rng.standard_normal((n_tiles, dim)))
+    query = _unit(rng.standard_normal(dim))
+    s = (tiles @ query).astype(np.float32)
+    idx = rng.integers(-1, n_tiles, size=n)
+    return tiles, query, s, idx
+
+
+@pytest.mark.parametrize("sigma", [0.1, 0.037])
+def test_gaussian_against_eq4(sigma: float) -> None:
+    _, _, s, idx = _case()
+    ll = GaussianModel(sigma).log_likelihood(s, idx)
+    smax = max(float(v) for v in s)
+    for k, i in enumerate(idx):
+        if i < 0:
+            assert ll[k] == -math.inf
+        else:
+            p = 1.0 / (sigma * math.sqrt(2 * math.pi)) * math.exp(-0.5 * ((smax - float(s[i])) / sigma) ** 2)
+            assert ll[k] == pytest.approx(math.log(p), rel=1e-9, abs=1e-9)
+    assert ll.dtype == np.float64 and ll.shape == idx.shape
+
+
+@pytest.mark.parametrize("beta", [1.0, 7.5])
+def test_exponential_against_eq3_with_true_euclidean_distance(beta: float) -> None:
+    tiles, query, s, idx = _case(1)
+    ll = ExponentialModel(beta).log_likelihood(s, idx)
+    for k, i in enumerate(idx):
+        if i < 0:
+            assert ll[k] == -math.inf
+        else:
+            d = math.sqrt(sum((float(a) - float(b)) ** 2 for a, b in zip(query, tiles[i])))
+            # s is float32: d from it is accurate to ~1e-7 / d
+            assert ll[k] == pytest.approx(math.log(beta * math.exp(-beta * d)), abs=1e-5 * beta)
+
+
+def test_euclidean_from_cosine_clamps_rounding() -> None:
+    d = euclidean_from_cosine(np.array([1.0000001, 1.0, 0.0, -1.0]))
+    np.testing.assert_allclose(d, [0.0, 0.0, math.sqrt(2), 2.0])
+
+
+def test_off_map_particles_get_zero_weight_and_bad_input_is_named() -> None:
+    s = np.linspace(0, 1, 5, dtype=np.float32)
+    for m in (GaussianModel(), ExponentialModel(2.0)):
+        ll = m.log_likelihood(s, np.array([-1, -1, 4]))
+        assert np.all(np.exp(ll[:2]) == 0) and np.isfinite(ll[2])
+        with pytest.raises(ValueError, match="tile_index"):
+            m.log_likelihood(s, np.array([5]))
+    with pytest.raises(ValueError, match="sigma"):
+        GaussianModel(0.0)
+    with pytest.raises(ValueError, match="beta"):
+        ExponentialModel(-1.0)
+
+
+def test_fits_recover_known_parameters_and_goodness_of_fit_matches_scipy() -> None:
+    rng = np.random.default_rng(5)
+    z = np.abs(rng.normal(0, 0.08, 20_000))
+    assert fit_gaussian_sigma(z) == pytest.approx(math.sqrt(np.mean(z**2)))
+    g = GaussianModel.fit(z)
+    assert g.sigma == pytest.approx(0.08, rel=0.02)
+    rep = goodness_of_fit(g, z)
+    assert rep.n == z.size
+    assert rep.loglik_per_sample == pytest.approx(np.mean(stats.halfnorm.logpdf(z, scale=g.sigma)), rel=1e-9)
+    assert rep.ks_statistic == pytest.approx(stats.kstest(z, stats.halfnorm(scale=g.sigma).cdf).statistic, abs=1e-12)
+    d = rng.exponential(0.25, 20_000)
+    assert fit_exponential_beta(d) == pytest.approx(1 / np.mean(d))
+    e = ExponentialModel.fit(d)
+    assert e.beta == pytest.approx(4.0, rel=0.03)
+    rep_e = goodness_of_fit(e, d)
+    assert rep_e.ks_statistic == pytest.approx(stats.kstest(d, stats.expon(scale=1 / e.beta).cdf).statistic, abs=1e-12)
+    # the wrong family fits worse (the paper's Fig. base_meas_model argument)
+    assert goodness_of_fit(ExponentialModel.fit(z), z).ks_statistic > 3 * rep.ks_statistic
+
+
+def test_pair_z_values() -> None:
+    s = np.array([[0.1, 0.9, 0.5], [0.3, 0.2, 0.1]])
+    np.testing.assert_allclose(pair_z_values(s, np.array([2, 0])), [0.4, 0.0])

@@ -1,0 +1,376 @@
+"""Particle filter over 2-D position (east/north metres) on a tile grid.
+
+A step is: predict with odometry (:class:`MotionModel`), weight with a measurement model on the
+step's similarity vector (:mod:`wag.filter.measurement`), estimate (weighted mean), resample
+(:mod:`wag.filter.resampling`), every step (the paper) or when the effective sample size falls
+under ``ess_threshold * N``. Weights are kept as normalised log-weights. The first measurement has
+no odometry before it: step 0 weights and resamples the initial cloud.
+
+Each step returns a :class:`StepRecord` and hands it to the callbacks (collectors: metrics, Rerun
+logging), which follow :class:`StepCallback`: ``start(meta)`` before the first step, ``step(record)``
+after every step, ``close(error)`` at the end, also when the run raises.
+
+If every weight is zero or not finite (every particle off the map, or a NaN similarity), the step
+keeps the predicted particles with uniform weights, sets ``record.degenerate`` and the run goes on.
+
+Performance (100,000 particles): all per-step buffers are preallocated, particles are float32,
+odometry noise is float32 Box-Muller, the measurement model evaluates each tile once and the
+particles gather it, systematic resampling is an O(N) merge (no binary search).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
+
+import numpy as np
+
+from wag.filter.measurement import MeasurementModel
+from wag.filter.metrics import step_metrics
+from wag.filter.motion import MotionModel
+from wag.filter.record import StepCallback, StepRecord
+from wag.filter.resampling import Workspace, get_resampler
+from wag.geo import TileGrid
+
+SimilaritySource = np.ndarray | Callable[[int], np.ndarray] | Iterable[np.ndarray]
+
+
+class ParticleFilter:
+    """Particle filter over east/north position on ``grid``.
+
+    Args:
+        grid: the tile grid the similarity vectors refer to (flat tile order ``i * cols + j``).
+        measurement: a measurement model (``GaussianModel`` or ``ExponentialModel``).
+        motion: the motion model (default 2 % odometry noise).
+        n_particles: number of particles ``N``.
+        resampler: name of a scheme in :data:`wag.filter.RESAMPLERS`.
+        ess_threshold: ``None`` resamples every step (the paper); a fraction in ``(0, 1]``
+            resamples only when ``ESS < ess_threshold * N``.
+        rng: the explicit seeded generator, ``np.random.default_rng(seed)``; every draw uses it.
+        callbacks: step callbacks (see :class:`StepCallback`).
+        compute_metrics: fill ``record.metrics`` (spread, and error / RMS / mass within one tile
+            of the truth when the truth is given); costs about 0.5 ms per step at ``N = 100,000``.
+        copy_records: records own copies of the particles and log-weights (safe). With ``False``
+            they are views of the filter's buffers, valid only until the next ``step()``:
+            callbacks must copy what they keep.
+    """
+
+    def __init__(self, grid: TileGrid, measurement: MeasurementModel, motion: MotionModel | None = None,
+                 n_particles: int = 100_000, resampler: str = "systematic", ess_threshold: float | None = None,
+                 rng: np.random.Generator | None = None, callbacks: Sequence[StepCallback] = (),
+                 compute_metrics: bool = True, copy_records: bool = True) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError("ParticleFilter needs an explicit generator: pass rng=np.random.default_rng(seed)")
+        if int(n_particles) < 1:
+            raise ValueError(f"n_particles must be >= 1; got {n_particles}")
+        if ess_threshold is not None and not 0 < ess_threshold <= 1:
+            raise ValueError(f"ess_threshold must be None (resample every step) or a fraction in (0, 1]; got {ess_threshold}")
+        self.grid = grid
+        self.measurement = measurement
+        self.motion = motion if motion is not None else MotionModel()
+        self.n = int(n_particles)
+        self.resampler_name = resampler
+        self._resample = get_resampler(resampler)
+        self.ess_threshold = ess_threshold
+        self.rng = rng
+        self.callbacks = list(callbacks)
+        self.compute_metrics = compute_metrics
+        self.copy_records = copy_records
+        n = self.n
+        # particle buffers: resampling gathers from _p into _q, then they swap
+        self._p = np.empty((n, 2), dtype=np.float32)
+        self._q = np.empty((n, 2), dtype=np.float32)
+        self._noise = np.empty((n, 2), dtype=np.float32)
+        self._noise_work = np.empty((n, 2), dtype=np.float32)
+        self._u = np.empty(n, dtype=np.float32)
+        self._v = np.empty(n, dtype=np.float32)
+        self._inside = np.empty(n, dtype=bool)
+        self._tmp_bool = np.empty(n, dtype=bool)
+        self._idx = np.empty(n, dtype=np.int64)
+        self._table = np.empty(grid.n_tiles + 1, dtype=np.float64)
+        self._ll = np.empty(n, dtype=np.float64)
+        self._w = np.empty(n, dtype=np.float64)
+        self._w32 = np.empty(n, dtype=np.float32)
+        self._c64 = np.empty(n, dtype=np.complex64)
+        self._logw = np.full(n, -math.log(n), dtype=np.float64)
+        self._parents = np.empty(n, dtype=np.int64)
+        self._work = Workspace(n)
+        self._uniform_logw = True  # log-weights are exactly uniform (after resampling or init)
+        self._initialised = False
+        self._started = False
+        self._closed = False
+        self.t = 0
+
+    # -- initialisation -------------------------------------------------------------------
+    def _reset(self) -> None:
+        self._logw.fill(-math.log(self.n))
+        self._uniform_logw = True
+        self._initialised = True
+        self.t = 0
+
+    def init_gaussian(self, mean_xy: np.ndarray, sigma_m: float) -> None:
+        """Particles ``~ N(mean_xy, sigma_m^2 I)``: ``mean_xy`` ``(2,)`` metres, ``sigma_m`` per axis."""
+        mean = np.asarray(mean_xy, dtype=np.float64).reshape(2)
+        if not sigma_m >= 0:
+            raise ValueError(f"sigma_m must be >= 0; got {sigma_m}")
+        self._p[:] = mean + sigma_m * self.rng.standard_normal((self.n, 2))
+        self._reset()
+
+    def init_at(self, xy: np.ndarray) -> None:
+        """Every particle exactly at ``xy`` ``(2,)`` metres (the paper's Singapore start)."""
+        self._p[:] = np.asarray(xy, dtype=np.float64).reshape(2)
+        self._reset()
+
+    def init_uniform(self) -> None:
+        """Particles uniform over the grid's extent."""
+        x0, y0, x1, y1 = self.grid.bounds
+        self._p[:] = self.rng.uniform((x0, y0), (x1, y1), size=(self.n, 2))
+        self._reset()
+
+    def init_particles(self, particles_xy: np.ndarray) -> None:
+        """Start from given ``(N, 2)`` particles (east/north metres), uniform weights."""
+        p = np.asarray(particles_xy)
+        if p.shape != (self.n, 2):
+            raise ValueError(f"particles_xy must have shape ({self.n}, 2); got {p.shape}")
+        self._p[:] = p
+        self._reset()
+
+    @property
+    def particles_xy(self) -> np.ndarray:
+        """Current ``(N, 2) float32`` particles (a view: copy to keep)."""
+        return self._p
+
+    @property
+    def log_weights(self) -> np.ndarray:
+        """Current ``(N,) float64`` normalised log-weights (a view: copy to keep)."""
+        return self._logw
+
+    # -- one step -------------------------------------------------------------------------
+    def tile_index(self, particles_xy: np.ndarray | None = None) -> np.ndarray:
+        """``(N,) int64`` flat tile index of each particle, ``-1`` off the grid (float32 arithmetic,
+        same half-open cells as :meth:`TileGrid.index_of_xy`). Returns an internal buffer."""
+        p = self._p if particles_xy is None else particles_xy
+        g = self.grid
+        x_min, _, _, y_max = g.bounds
+        inv = np.float32(1.0 / g.tile_m)
+        u, v, inside, tmp = self._u, self._v, self._inside, self._tmp_bool
+        np.subtract(p[:, 0], np.float32(x_min), out=u)
+        np.multiply(u, inv, out=u)
+        np.subtract(np.float32(y_max), p[:, 1], out=v)
+        np.multiply(v, inv, out=v)
+        np.floor(u, out=u)
+        np.floor(v, out=v)
+        np.greater_equal(u, 0, out=inside)
+        np.less(u, g.cols, out=tmp)
+        inside &= tmp
+        np.greater_equal(v, 0, out=tmp)
+        inside &= tmp
+        np.less(v, g.rows, out=tmp)
+        inside &= tmp
+        np.multiply(v, np.float32(g.cols), out=v)  # exact: n_tiles < 2^24
+        v += u
+        np.copyto(self._idx, v, casting="unsafe")
+        np.invert(inside, out=tmp)
+        self._idx[tmp] = -1
+        return self._idx
+
+    def _start(self, meta: dict[str, Any] | None = None) -> None:
+        if self._started:
+            return
+        self._started = True
+        info = {
+            "n_particles": self.n,
+            "grid": self.grid.to_dict(),
+            "measurement": repr(self.measurement),
+            "motion": repr(self.motion),
+            "resampler": self.resampler_name,
+            "ess_threshold": self.ess_threshold,
+        }
+        info.update(meta or {})
+        for cb in self.callbacks:
+            cb.start(info)
+
+    def close(self, error: BaseException | None = None) -> None:
+        """Close every callback once (``run()`` does it; call it after manual ``step()`` calls)."""
+        if self._closed or not self._started:
+            return
+        self._closed = True
+        first: BaseException | None = None
+        for cb in self.callbacks:
+            try:
+                cb.close(error)
+            except Exception as exc:  # close every sink even if one fails
+                first = first or exc
+        if first is not None and error is None:
+            raise first
+
+    def __enter__(self) -> ParticleFilter:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: BaseException | None, tb: Any) -> None:
+        self.close(exc)
+
+    def step(self, odometry_xy: np.ndarray | None, similarity: np.ndarray, truth_xy: np.ndarray | None = None,
+             extra: dict[str, Any] | None = None) -> StepRecord:
+        """One filter step: predict (skipped if ``odometry_xy`` is None), weight, estimate, resample.
+
+        Args:
+            odometry_xy: ``(2,)`` east/north displacement since the previous step, metres, or None.
+            similarity: ``(n_tiles,)`` float32 cosine similarity of the query against every tile.
+            truth_xy: ``(2,)`` true position (metres) for the metrics, or None.
+            extra: carried into ``record.extra``.
+        """
+        if not self._initialised:
+            raise RuntimeError("initialise the particles first: init_gaussian(), init_at() or init_uniform()")
+        s = np.asarray(similarity)
+        if s.shape != (self.grid.n_tiles,):
+            raise ValueError(f"similarity must have shape ({self.grid.n_tiles},) (one value per tile); got {s.shape}")
+        self._start()
+        t0 = time.perf_counter()
+        if odometry_xy is not None:
+            self.motion.predict(self._p, odometry_xy, self.rng, self._noise, self._noise_work)
+        t1 = time.perf_counter()
+        idx = self.tile_index()
+        table = self._table
+        self.measurement.tile_log_likelihood(s, out=table[:-1])
+        table[-1] = -np.inf
+        ll = np.take(table, idx, out=self._ll)
+        if not self._uniform_logw:
+            ll += self._logw
+        m = float(ll.max())
+        w, logw = self._w, self._logw
+        degenerate = not math.isfinite(m)
+        if degenerate:
+            w.fill(1.0 / self.n)
+            logw.fill(-math.log(self.n))
+        else:
+            np.subtract(ll, m, out=w)
+            np.exp(w, out=w)  # NaN entries (none unless the model produced one) are caught below
+            total = float(w.sum())
+            if not (math.isfinite(total) and total > 0):
+                degenerate = True
+                w.fill(1.0 / self.n)
+                logw.fill(-math.log(self.n))
+            else:
+                w *= 1.0 / total
+                np.subtract(ll, m + math.log(total), out=logw)
+        t2 = time.perf_counter()
+        p = self._p
+        # no BLAS here: a threaded ddot/sgemv spins against the other threads of the process
+        # nor strided mixed-dtype loops: (N, 2) float32 viewed as (N,) complex64 times float32
+        # weights, pairwise-summed (relative error ~ 1e-7 log2 N, about 0.02 mm per km)
+        np.copyto(self._w32, w, casting="same_kind")
+        z = np.multiply(p.view(np.complex64)[:, 0], self._w32, out=self._c64)
+        zs = complex(z.sum())
+        est = np.array([zs.real, zs.imag], dtype=np.float64)
+        buf = self._work.f64b
+        np.multiply(w, w, out=buf)
+        ess = 1.0 / float(buf.sum())
+        t3 = time.perf_counter()
+        truth = None if truth_xy is None else np.asarray(truth_xy, dtype=np.float64).reshape(2)
+        metrics = step_metrics(p, w, est, truth, self.grid.tile_m) if self.compute_metrics else {}
+        if self.compute_metrics:
+            metrics["max_similarity"] = float(np.max(s))
+        t4 = time.perf_counter()
+        if self.copy_records:
+            rec_p, rec_lw = p.copy(), logw.copy()
+        else:
+            rec_p, rec_lw = p, logw
+        do_resample = self.ess_threshold is None or ess < self.ess_threshold * self.n
+        t5 = time.perf_counter()
+        if do_resample:
+            parents = self._resample(w, self.rng, out=self._parents, work=self._work)
+            np.take(p, parents, axis=0, out=self._q)
+            self._p, self._q = self._q, self._p
+            logw.fill(-math.log(self.n))
+            self._uniform_logw = True
+        else:
+            self._uniform_logw = False
+        t6 = time.perf_counter()
+        rec = StepRecord(
+            step=self.t, particles_xy=rec_p, log_weights=rec_lw, estimate_xy=est, ess=ess, similarity=s,
+            truth_xy=truth, degenerate=degenerate, resampled=do_resample,
+            timing_s={"predict": t1 - t0, "weight": t2 - t1, "estimate": t3 - t2, "metrics": t4 - t3,
+                      "copy": t5 - t4, "resample": t6 - t5, "filter": (t3 - t0) + (t6 - t5)},
+            extra=dict(extra or {}), metrics=metrics,
+        )
+        self.t += 1
+        for cb in self.callbacks:
+            cb.step(rec)
+        return rec
+
+    # -- a whole run ----------------------------------------------------------------------
+    def run(self, odometry: np.ndarray, similarities: SimilaritySource, truth: np.ndarray | None = None,
+            keep: str = "summary", extras: Sequence[dict[str, Any]] | None = None,
+            meta: dict[str, Any] | None = None) -> list[StepRecord]:
+        """Run ``T`` steps from the current particles (initialise first).
+
+        Args:
+            odometry: ``(T - 1, 2)`` displacements between consecutive measurements, metres.
+            similarities: ``(T, n_tiles)`` array, a callable ``t -> (n_tiles,)`` or an iterator of
+                ``(n_tiles,)`` vectors (computed lazily, e.g. one query embedding per step).
+            truth: ``(T, 2)`` true positions or None.
+            keep: ``"summary"`` stores records without particles, log-weights and similarity
+                (estimate, ESS, metrics, timing only; 150 steps of 100k particles stored fully
+                would be 240 MB); ``"full"`` stores everything. Callbacks always see full records.
+            extras: per-step dicts for ``record.extra`` (e.g. the panorama for Rerun).
+            meta: extra entries for the callbacks' ``start(meta)``.
+
+        Returns:
+            One record per step.
+        """
+        if keep not in ("summary", "full"):
+            raise ValueError(f"keep must be 'summary' or 'full'; got {keep!r}")
+        odo = np.asarray(odometry, dtype=np.float64)
+        if odo.ndim != 2 or odo.shape[1] != 2:
+            raise ValueError(f"odometry must have shape (T - 1, 2); got {odo.shape}")
+        n_steps = odo.shape[0] + 1
+        if truth is not None:
+            truth = np.asarray(truth, dtype=np.float64)
+            if truth.shape != (n_steps, 2):
+                raise ValueError(f"truth must have shape ({n_steps}, 2) = (len(odometry) + 1, 2); got {truth.shape}")
+        if isinstance(similarities, np.ndarray):
+            if similarities.shape != (n_steps, self.grid.n_tiles):
+                raise ValueError(f"similarities must have shape ({n_steps}, {self.grid.n_tiles}); got {similarities.shape}")
+            sims = iter(similarities)
+        elif callable(similarities):
+            sims = (similarities(t) for t in range(n_steps))
+        else:
+            sims = iter(similarities)
+        if not self._initialised:
+            raise RuntimeError("initialise the particles first: init_gaussian(), init_at() or init_uniform()")
+        records: list[StepRecord] = []
+        error: BaseException | None = None
+        copy_before = self.copy_records
+        self.copy_records = copy_before or keep == "full"
+        try:
+            self._start({"n_steps": n_steps, **(meta or {})})
+            for t in range(n_steps):
+                try:
+                    s = next(sims)
+                except StopIteration:
+                    raise ValueError(f"similarities ran out after {t} of {n_steps} steps") from None
+                rec = self.step(None if t == 0 else odo[t - 1], s, None if truth is None else truth[t],
+                                extras[t] if extras is not None else None)
+                if keep == "summary":
+                    rec = _summary(rec)
+                records.append(rec)
+        except BaseException as exc:
+            error = exc
+            raise
+        finally:
+            self.copy_records = copy_before
+            self.close(error)
+        return records
+
+
+_EMPTY_P = np.empty((0, 2), dtype=np.float32)
+_EMPTY_W = np.empty(0, dtype=np.float64)
+
+
+def _summary(rec: StepRecord) -> StepRecord:
+    return StepRecord(step=rec.step, particles_xy=_EMPTY_P, log_weights=_EMPTY_W, estimate_xy=rec.estimate_xy,
+                      ess=rec.ess, similarity=None, truth_xy=rec.truth_xy, degenerate=rec.degenerate,
+                      resampled=rec.resampled, timing_s=rec.timing_s, extra={}, metrics=rec.metrics)
