@@ -44,7 +44,7 @@ def payload_sha256(state_dict: dict[str, torch.Tensor]) -> str:
     """sha256 over the sorted parameter names, dtypes, shapes and raw bytes."""
     h = hashlib.sha256()
     for name in sorted(state_dict):
-        t = state_dict[name].detach().cpu().contiguous()
+        t = state_dict[name].detach().cpu().contiguous().reshape(-1)
         h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
         h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
     return h.hexdigest()

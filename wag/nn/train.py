@@ -245,7 +245,7 @@ def train(
         sched.load_state_dict(ts["scheduler"])
     model.train()
     base_meta = {"preset": preset, "train_config": copy.deepcopy(conf), "init_meta": init_meta,
-                 "world": _world_meta(train_ds), "torch": torch.__version__}
+                 "world": _world_meta(train_ds), "torch": str(torch.__version__)}
 
     done_this_call = 0
     for epoch in range(start_epoch, epochs):
@@ -265,7 +265,7 @@ def train(
             loss.backward()
             opt.step()
             sched.step()
-            run_loss += float(loss) * b.size
+            run_loss += float(loss.detach()) * b.size
             n_samples += b.size
             rate = n_samples / max(1e-9, time.perf_counter() - t0)
             bar.set_postfix(loss=f"{run_loss / n_samples:.4f}", samples_s=f"{rate:.0f}")
