@@ -30,5 +30,12 @@ demo: $(STAMP)
 benchmark: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
+## make checkpoints: train the shipped baseline (binomial) and trinomial networks on the default Chicago
+## world, then print their retrieval table (under 60 minutes on 2 cores; rerun to resume)
+checkpoints: $(STAMP)
+	$(BIN)/wag train baseline --out runs/train/baseline --export wag/checkpoints/baseline.pt
+	$(BIN)/wag train trinomial --out runs/train/trinomial --set init=wag/checkpoints/baseline.pt --export wag/checkpoints/trinomial.pt
+	$(BIN)/wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt --json runs/train/retrieval.json
+
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache

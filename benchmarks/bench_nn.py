@@ -1,0 +1,119 @@
+"""Benchmark of the Siamese network: tile-database embedding and training-step throughput.
+
+    .venv/bin/python benchmarks/bench_nn.py [--ckpt baseline] [--full] [--repeats 3]
+
+* Embedding: render + embed blocks of ``--block`` Chicago tiles (median of ``--repeats``),
+  extrapolated to all 65,536 tiles; ``--full`` also embeds the whole grid once (no cache).
+  Target: under 3 minutes on 2 cores, rendering included.
+* Training: median seconds per optimizer step on pre-rendered batches, printed as samples per
+  second, for a baseline batch (positive aerial images only) and a trinomial batch (positive and
+  semi-positive aerial images).
+
+Prints a small table and writes ``runs/benchmarks/nn.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import torch
+
+
+def _median_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from wag.io import write_json
+    from wag.nn import load_checkpoint
+    from wag.nn.batches import collate
+    from wag.nn.embed import embed_aerial_images, embed_tiles
+    from wag.nn.losses import pair_labels
+    from wag.nn.train import make_loss, train_config
+    from wag.world import load_world
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--ckpt", default="baseline")
+    ap.add_argument("--block", type=int, default=4096)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--full", action="store_true", help="also embed all 65,536 tiles once")
+    ap.add_argument("--out", default="runs/benchmarks/nn.json")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+
+    model, meta = load_checkpoint(args.ckpt, device="cpu")
+    world = load_world("chicago", seed=0)
+    px = model.config.aerial_px
+    n_all = world.grid.n_tiles
+    rng = np.random.default_rng(0)
+    out: dict = {"threads": args.threads, "checkpoint": meta["sha256"][:16], "block": args.block}
+
+    # --- embedding: render and embed separately and together, on blocks of contiguous rows -----
+    starts = rng.integers(0, n_all - args.block, size=args.repeats)
+    blocks = [np.arange(s, s + args.block) for s in starts]
+    images = {}
+
+    def render(k):
+        images[k] = np.concatenate([im for _, im in world.iter_tiles(size_px=px, indices=blocks[k], batch=256)])
+
+    t_render = statistics.median([_median_time(lambda k=k: render(k), 1) for k in range(args.repeats)])
+    t_embed = _median_time(lambda: embed_aerial_images(model, images[0], 256), args.repeats)
+    it = iter(range(args.repeats))
+    t_both = _median_time(lambda: embed_tiles(world, model, px, cache_dir=False, progress=False,
+                                              indices=blocks[next(it)]), args.repeats)
+    scale = n_all / args.block
+    out.update({"render_s_per_block": t_render, "embed_s_per_block": t_embed, "render_embed_s_per_block": t_both,
+                "tiles_per_s": args.block / t_both, "extrapolated_all_tiles_s": t_both * scale})
+    if args.full:
+        t0 = time.perf_counter()
+        embed_tiles(world, model, px, cache_dir=False, progress=True)
+        out["full_all_tiles_s"] = time.perf_counter() - t0
+
+    # --- training step throughput ------------------------------------------------------------
+    conf = train_config("baseline")
+    ds = world.pair_dataset("train", 2 * conf["optim"]["batch_size"], aerial_px=px, pano_size=model.config.pano_hw,
+                            seed=99)
+    samples = [ds[k] for k in range(conf["optim"]["batch_size"])]
+    model.train()
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    for name, with_semi in (("baseline", False), ("trinomial", True)):
+        loss_fn = make_loss({**conf["loss"], "name": "trinomial" if with_semi else "binomial"})
+        batch = collate(samples, with_semi, np.random.default_rng(0))
+        labels = pair_labels(batch.size, with_semi)
+
+        def step(batch=batch, labels=labels, loss_fn=loss_fn):
+            eg, ea = model(batch.ground, batch.aerial)
+            loss = loss_fn(eg @ ea.T, labels)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+
+        step()  # warm-up
+        t = _median_time(step, args.steps)
+        out[f"train_{name}_samples_per_s"] = batch.size / t
+        out[f"train_{name}_s_per_step"] = t
+
+    print(f"embedding ({args.threads} threads, block of {args.block} tiles, median of {args.repeats}):")
+    print(f"  render {out['render_s_per_block']:.2f} s, embed {out['embed_s_per_block']:.2f} s, "
+          f"render+embed {out['render_embed_s_per_block']:.2f} s = {out['tiles_per_s']:.0f} tiles/s")
+    print(f"  all {n_all} tiles: {out['extrapolated_all_tiles_s']:.0f} s extrapolated (target < 180 s)"
+          + (f", {out['full_all_tiles_s']:.0f} s measured" if "full_all_tiles_s" in out else ""))
+    print(f"training step, batch {conf['optim']['batch_size']} (median of {args.steps}):")
+    for name in ("baseline", "trinomial"):
+        print(f"  {name}: {out[f'train_{name}_samples_per_s']:.0f} samples/s ({out[f'train_{name}_s_per_step']:.3f} s/step)")
+    write_json(args.out, out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
