@@ -1,0 +1,179 @@
+"""A fetched area opened as a world: tiles, mosaic windows and the map agree with the ground truth.
+
+The "API" here is an in-process fake that renders each Static Maps image from a known
+orthophoto ``truth(x, y)`` through closed-form Web Mercator, so a crop or mosaic error shows
+up as a colour error.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from wag.data.fetch_pano import fetch_route
+from wag.data.fetch_tiles import fetch_tiles, plan_area
+from wag.world.real import PairsNotAvailable, RealWorld, RealWorldError, resolve_area
+
+WINDOW = (2, 5, 3, 7)  # rows 2-4, columns 3-6 of the Singapore grid: 3 x 4 tiles of 90 m
+
+
+def truth(xy: np.ndarray) -> np.ndarray:
+    """Smooth ground-truth colours ``(..., 3)`` float of points ``(..., 2)`` metres."""
+    x, y = xy[..., 0], xy[..., 1]
+    return np.stack([128 + 100 * np.sin(2 * np.pi * x / 210), 128 + 100 * np.sin(2 * np.pi * y / 170),
+                     128 + 60 * np.sin(2 * np.pi * (x + y) / 330)], axis=-1)
+
+
+class FakeApi:
+    """Duck-typed :class:`wag.data.fetch.ApiClient` rendering Static Maps from :func:`truth`."""
+
+    base_url = "http://fake"
+
+    def __init__(self, frame):
+        self.frame = frame
+        self.calls = 0
+
+    def get(self, path, params, validate, what):
+        self.calls += 1
+        if path.endswith("/metadata"):
+            lat, lon = map(float, params["location"].split(","))
+            body = json.dumps({"status": "OK", "pano_id": f"id{self.calls}", "location": {"lat": lat, "lng": lon}})
+        elif path.endswith("/streetview"):
+            h = float(params["heading"])
+            px = int(params["size"].split("x")[0])
+            img = np.full((px, px, 3), int(h) % 256, np.uint8)
+            body = _png(img)
+        else:
+            lat, lon = map(float, params["center"].split(","))
+            zoom, px = int(params["zoom"]), int(params["size"].split("x")[0])
+            world = 256 * 2**zoom
+            X = (lon + 180) / 360 * world  # closed-form Web Mercator, pixels
+            Y = (1 - math.log(math.tan(math.pi / 4 + math.radians(lat) / 2)) / math.pi) / 2 * world
+            cols, rows = np.meshgrid(np.arange(px) + 0.5 - px / 2 + X, np.arange(px) + 0.5 - px / 2 + Y)
+            lons = cols / world * 360 - 180
+            lats = np.degrees(np.arctan(np.sinh(np.pi * (1 - 2 * rows / world))))
+            xy = self.frame.xy_of_latlon(np.stack([lats, lons], axis=-1))
+            body = _png(np.clip(np.rint(truth(xy)), 0, 255).astype(np.uint8))
+        body = body.encode() if isinstance(body, str) else body
+        return body, validate(body)
+
+
+def _png(img: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    Image.fromarray(img).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+@pytest.fixture()
+def area(tmp_path):
+    plan = plan_area("singapore", window=WINDOW, image_px=128, target_m_per_px=0.5)
+    api = FakeApi(plan.frame)
+    fetch_tiles(plan, tmp_path / "singapore", api, progress=False)
+    return tmp_path / "singapore", plan, api
+
+
+def pixel_centres(center_xy, footprint_m, size):
+    """``(S, S, 2)`` metres of the pixel centres of a north-up window."""
+    u = (np.arange(size) + 0.5) / size * footprint_m - footprint_m / 2
+    xx, yy = np.meshgrid(center_xy[0] + u, center_xy[1] - u)
+    return np.stack([xx, yy], axis=-1)
+
+
+def test_grid_and_frame_from_the_fetch(area):
+    path, plan, _ = area
+    w = RealWorld.open(path)
+    assert (w.grid.rows, w.grid.cols, w.grid.tile_m) == (3, 4, 90.0)
+    # world tile (0, 0) is area tile (2, 3): same centre in the same frame
+    np.testing.assert_allclose(w.grid.center_xy(np.array([0, 0])), plan.grid.center_xy(np.array([2, 3])))
+    assert w.frame == plan.frame and w.name == "real:singapore"
+    assert plan.zoom == 17  # 0.5 m/px target at 1.3 N gives 18, but 128 px x 0.597 m = 76 m < 90 m: one zoom out
+    np.testing.assert_array_equal(w.tile_indices_of_split("test"), np.arange(12))
+
+
+def test_tiles_are_their_exact_footprint(area):
+    path, _, _ = area
+    w = RealWorld.open(path)
+    errs = []
+    for flat, imgs in w.iter_tiles(size_px=24, batch=5):
+        for f, img in zip(flat, imgs):
+            expected = truth(pixel_centres(w.grid.center_xy_of_index(f), w.grid.tile_m, 24))
+            errs.append(np.abs(img.astype(float) - expected))
+    errs = np.stack(errs)
+    assert errs.mean() < 0.8 and errs.max() < 3.0
+    # a shift of one served pixel (~1.2 m) would be visible: check the test can fail
+    shifted = truth(pixel_centres(w.grid.center_xy_of_index(0) + [3.0, 0.0], w.grid.tile_m, 24))
+    assert np.abs(w.render_tile(0, 0, 24).astype(float) - shifted).mean() > 3 * errs.mean()
+
+
+def test_aerial_window_across_tiles_is_seamless(area):
+    path, _, _ = area
+    w = RealWorld.open(path)
+    corner = w.grid.center_xy(np.array([0, 0])) + [45.0, -45.0]  # the corner shared by four tiles
+    for centre, fp, size in [(corner, 100.0, 40), (corner + [17.0, 9.0], 60.0, 33)]:
+        img = w.render_aerial(centre, fp, size)
+        err = np.abs(img.astype(float) - truth(pixel_centres(centre, fp, size)))
+        assert err.mean() < 0.8 and err.max() < 4.0
+    edge = w.render_aerial(w.grid.center_xy(np.array([0, 0])) + [-45.0, 0.0], 90.0, 30)  # half off the grid
+    assert (edge[:, :15] == 0).all() and (edge[:, 15:] > 0).any()
+    with pytest.raises(RealWorldError, match="one capture"):
+        w.render_aerial(corner, 50.0, 8, capture="aerial2")
+
+
+def test_render_map_mosaic(area):
+    path, _, _ = area
+    w = RealWorld.open(path)
+    m = w.render_map(64, progress=False)
+    assert m.shape == (48, 64, 3)
+    b = w.grid.bounds
+    centre = np.array([(b[0] + b[2]) / 2, (b[1] + b[3]) / 2])
+    u_x = (np.arange(64) + 0.5) / 64 * w.grid.width_m + b[0]
+    u_y = b[3] - (np.arange(48) + 0.5) / 48 * w.grid.height_m
+    xx, yy = np.meshgrid(u_x, u_y)
+    err = np.abs(m.astype(float) - truth(np.stack([xx, yy], -1)))
+    assert err.mean() < 1.5, centre
+    assert np.array_equal(w.render_map(64, progress=False), m)  # from the on-disk cache
+
+
+def test_routes_and_panoramas(area):
+    path, plan, api = area
+    w0 = RealWorld.open(path)
+    xy = w0.grid.center_xy(np.array([[0, 0], [0, 1], [1, 1]]))
+    latlon = plan.frame.latlon_of_xy(xy)
+    fetch_route(latlon, path / "routes" / "loop", api, plan.frame, n_headings=4, view_px=16, pano_hw=(8, 16),
+                progress=False)
+    w = RealWorld.open(path)
+    r = w.route("loop")
+    np.testing.assert_allclose(r.xy, xy, atol=0.02)  # lat/lon go over the wire with 7 decimals
+    assert r.length_m == pytest.approx(180.0, abs=0.05) and r.spacing_m == pytest.approx(90.0, abs=0.03)
+    pano = w.render_panorama(xy[1] + [0.5, 0.0], size=(8, 32))
+    assert pano.shape == (8, 32, 3)
+    with pytest.raises(RealWorldError, match="no fetched panorama within 2.0 m"):
+        w.render_panorama(xy[1] + [30.0, 0.0])
+    with pytest.raises(RealWorldError, match="no route 'other'.*fetched routes: \\['loop'\\]"):
+        w.route("other")
+    s = w.sample_street_xy(50, np.random.default_rng(0))
+    assert {tuple(p) for p in s} == {tuple(p) for p in r.xy}
+
+
+def test_errors_point_to_the_fix(area, tmp_path, monkeypatch):
+    path, _, _ = area
+    w = RealWorld.open(path)
+    with pytest.raises(PairsNotAvailable, match="wag train --data vigor"):
+        w.pair_dataset("train", 10)
+    with pytest.raises(NotImplementedError):
+        w.pair_dataset("train", 10)
+    with pytest.raises(RealWorldError, match="localisation database only"):
+        w.tile_indices_of_split("train")
+    (path / "tiles" / "3_4.png").unlink()
+    with pytest.raises(RealWorldError, match="1 of 12 tiles are not cached.*wag data fetch-tiles"):
+        RealWorld.open(path)
+    with pytest.raises(RealWorldError, match="tiles.json does not exist"):
+        RealWorld.open(tmp_path / "nowhere")
+    monkeypatch.setenv("WAG_DATA", str(tmp_path))
+    assert resolve_area("real:chicago") == tmp_path / "real" / "chicago"
+    assert resolve_area(f"real:{path}") == path
