@@ -32,7 +32,7 @@ from tqdm.auto import tqdm
 
 from wag.config import resolve
 from wag.io import write_json
-from wag.nn.batches import collate, non_overlapping_batches
+from wag.nn.batches import Batch, collate, non_overlapping_batches
 from wag.nn.checkpoint import CheckpointError, model_from_checkpoint, read_checkpoint, save_checkpoint
 from wag.nn.losses import TrinomialParams, get_loss, pair_labels
 from wag.nn.model import ModelConfig, SiameseNet, default_device, load_vgg16_weights
@@ -162,6 +162,26 @@ def validate(model: SiameseNet, ds, conf: dict, loss_fn, device: torch.device) -
     return out
 
 
+class _BatchSet(torch.utils.data.Dataset):
+    """Batch ``k`` of an epoch, collated on CPU; augmentation drawn from ``(seed, epoch, k)``."""
+
+    def __init__(self, ds, batches: list[np.ndarray], with_semi: bool, aug_seed: int | None, epoch: int) -> None:
+        self.ds, self.batches, self.with_semi, self.aug_seed, self.epoch = ds, batches, with_semi, aug_seed, epoch
+
+    def __len__(self) -> int:
+        return len(self.batches)
+
+    def __getitem__(self, k: int) -> Batch:
+        rng = None if self.aug_seed is None else np.random.default_rng([self.aug_seed, self.epoch, k, 29])
+        return collate([self.ds[int(i)] for i in self.batches[k]], self.with_semi, rng)
+
+
+def BatchLoader(ds, batches, with_semi: bool, aug_seed: int | None, epoch: int, num_workers: int):  # noqa: N802
+    """Iterate the collated batches of an epoch in order (``num_workers`` > 0: in worker processes)."""
+    return torch.utils.data.DataLoader(_BatchSet(ds, batches, with_semi, aug_seed, epoch), batch_size=None,
+                                       shuffle=False, num_workers=num_workers, collate_fn=lambda b: b)
+
+
 def _build_model(conf: dict, device: torch.device) -> tuple[SiameseNet, dict]:
     torch.manual_seed(int(conf["seed"]))
     mc = model_config_of(conf)
@@ -253,12 +273,13 @@ def train(
             break
         t0 = time.perf_counter()
         batches = epoch_batches(train_ds, conf, epoch, shuffle_seed=int(conf["seed"]))
-        aug = np.random.default_rng([int(conf["seed"]), epoch, 29]) if conf["data"]["augment"] else None
-        bar = tqdm(batches, desc=f"{preset} epoch {epoch + 1}/{epochs}", unit="batch", disable=not progress,
+        loader = BatchLoader(train_ds, batches, with_semi, int(conf["seed"]) if conf["data"]["augment"] else None,
+                             epoch, int(conf["num_workers"]))
+        bar = tqdm(loader, desc=f"{preset} epoch {epoch + 1}/{epochs}", unit="batch", disable=not progress,
                    leave=False)
         run_loss, n_samples = 0.0, 0
-        for idx in bar:
-            b = collate([train_ds[int(i)] for i in idx], with_semi, aug, device)
+        for b in bar:
+            b = Batch(b.ground.to(device), b.aerial.to(device), b.with_semi)
             eg, ea = model(b.ground, b.aerial)
             loss = loss_fn(eg @ ea.T, pair_labels(b.size, with_semi, device=device))
             opt.zero_grad(set_to_none=True)
