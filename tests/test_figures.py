@@ -66,16 +66,22 @@ def test_storage_and_computation_figures_draw_the_model(tmp_path) -> None:
 def test_measured_time_per_similarity_is_the_median_call_over_the_tile_count() -> None:
     calls = []
 
-    def slow_score(tiles: np.ndarray, query: np.ndarray) -> np.ndarray:
-        calls.append(tiles.shape)
-        time.sleep(0.02)
-        return tiles @ query
+    def make_scorer(tiles: np.ndarray):
+        assert tiles.dtype == np.float32
+        np.testing.assert_allclose(np.linalg.norm(tiles, axis=1), 1.0, rtol=1e-5)
 
-    sps = compute.measure_seconds_per_similarity(slow_score, 100, 8, np.random.default_rng(0), repeats=3)
-    assert calls == [(100, 8)] * 4  # one warm-up and three timed calls
+        def score(query: np.ndarray) -> np.ndarray:
+            calls.append(query.shape)
+            time.sleep(0.02)
+            return tiles @ query
+
+        return score
+
+    sps = compute.measure_seconds_per_similarity(make_scorer, 100, 8, np.random.default_rng(0), repeats=3)
+    assert calls == [(8,)] * 4  # one warm-up and three timed calls
     assert 0.02 / 100 <= sps < 0.2 / 100
     with pytest.raises(ValueError, match="shape"):
-        compute.measure_seconds_per_similarity(lambda t, q: q, 10, 4, np.random.default_rng(0), repeats=1)
+        compute.measure_seconds_per_similarity(lambda t: (lambda q: q), 10, 4, np.random.default_rng(0), repeats=1)
 
 
 # -- measurement models ----------------------------------------------------------------------

@@ -20,10 +20,11 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from wag.experiments.presets import PAPER_SIMILARITY_S_PER_STEP_CHICAGO, PAPER_SIMILARITY_S_PER_TILE
 from wag.figures.style import PAPER_STYLE, color_of, new_grid
 
-#: The paper's average time of one similarity calculation (s).
-PAPER_SECONDS_PER_SIMILARITY = 1.9552e-5
+#: The paper's average time of one similarity calculation (s), from the experiments' paper table.
+PAPER_SECONDS_PER_SIMILARITY = PAPER_SIMILARITY_S_PER_TILE
 #: WAG's database spacing in the paper's storage/computation figures (m), "1 image per 66 m".
 WAG_SPACING_M = 66.0
 #: CVM-Net's database spacing (m), "1 image per 5 m" (Hu et al.).
@@ -34,7 +35,7 @@ PAPER_EMBED_DIM = 4096
 #: The Chicago test area behind the paper's 1.28 s / 3.8 min: 256 x 256 tiles of 66 m (km^2).
 PAPER_CHICAGO_AREA_KM2 = 256 * 256 * WAG_SPACING_M**2 / 1e6
 #: The paper's per-step similarity time for that area: WAG (s) and CVM-Net (s).
-PAPER_CHICAGO_STEP_S = {"wag": 1.28, "cvm-net": 3.8 * 60.0}
+PAPER_CHICAGO_STEP_S = {"wag": PAPER_SIMILARITY_S_PER_STEP_CHICAGO, "cvm-net": 3.8 * 60.0}
 #: A measurement update about every 250 m takes a city agent at least about 10 s (paper).
 REAL_TIME_BUDGET_S = 10.0
 
@@ -158,8 +159,8 @@ def fig_computation(areas_km2: np.ndarray, seconds_per_similarity: Mapping[str, 
                 ax.plot([PAPER_CHICAGO_AREA_KM2], [t], marker="o", mfc="none", color=color_of(system),
                         linestyle="none", markersize=8)
                 text = f"paper: {t:.2f} s" if t < 60 else f"paper: {t / 60:.1f} min"
-                ax.annotate(text, (PAPER_CHICAGO_AREA_KM2, t), xytext=(-6, 7), textcoords="offset points",
-                            ha="right", va="bottom", fontsize=8, color=color_of(system))
+                ax.annotate(text, (PAPER_CHICAGO_AREA_KM2, t), xytext=(8, -5), textcoords="offset points",
+                            ha="left", va="top", fontsize=8, color=color_of(system))
         ax.axhline(REAL_TIME_BUDGET_S, **PAPER_STYLE, label=f"real-time budget (~{REAL_TIME_BUDGET_S:g} s per update)")
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -173,13 +174,14 @@ def fig_computation(areas_km2: np.ndarray, seconds_per_similarity: Mapping[str, 
     return fig
 
 
-def measure_seconds_per_similarity(score: Callable[[np.ndarray, np.ndarray], np.ndarray], n_tiles: int, dim: int,
-                                   rng: np.random.Generator, repeats: int = 7) -> float:
-    """Median seconds per tile of ``score(tile_embeddings, query)`` on a random unit database.
+def measure_seconds_per_similarity(make_scorer: Callable[[np.ndarray], Callable[[np.ndarray], np.ndarray]],
+                                   n_tiles: int, dim: int, rng: np.random.Generator, repeats: int = 7) -> float:
+    """Median seconds per tile of one query's similarity against a random unit database.
 
     Args:
-        score: the similarity function under test, ``((n_tiles, dim) float32, (dim,) float32) ->
-            (n_tiles,)`` (e.g. the filter's per-step similarity).
+        make_scorer: ``(n_tiles, dim) float32 tile embeddings -> (query (dim,) -> (n_tiles,))``,
+            e.g. ``lambda e: TileEmbeddings(e).similarity`` (the filter's per-step similarity);
+            building it (copies, conversions) is not timed.
         n_tiles, dim: database size and embedding size.
         rng: seeded generator for the random embeddings.
         repeats: timed calls after one warm-up; the median is returned, divided by ``n_tiles``.
@@ -189,12 +191,13 @@ def measure_seconds_per_similarity(score: Callable[[np.ndarray, np.ndarray], np.
     tiles = rng.standard_normal((n_tiles, dim), dtype=np.float32)
     tiles /= np.linalg.norm(tiles, axis=1, keepdims=True)
     query = tiles[int(rng.integers(n_tiles))].copy()
-    out = np.asarray(score(tiles, query))
+    score = make_scorer(tiles)
+    out = np.asarray(score(query))
     if out.shape != (n_tiles,):
-        raise ValueError(f"score must return ({n_tiles},) similarities; returned shape {out.shape}")
+        raise ValueError(f"the scorer must return ({n_tiles},) similarities; returned shape {out.shape}")
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        score(tiles, query)
+        score(query)
         times.append(time.perf_counter() - t0)
     return float(np.median(times)) / n_tiles

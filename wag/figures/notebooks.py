@@ -11,6 +11,7 @@ Notebooks are committed without outputs; :func:`output_problems` lists what brea
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -35,6 +36,34 @@ INJECTED_TAG = "injected-parameters"
 def repo_root() -> Path:
     """The repository root (the folder holding ``notebooks/``), from this file's location."""
     return Path(__file__).resolve().parents[2]
+
+
+def setup() -> Path:
+    """Notebook preamble: make the repository root the working directory and return it.
+
+    The project's relative paths (``runs/``, ``data/`` as ``$WAG_DATA``'s default, ``reports/``)
+    are relative to the repository root, while Jupyter starts a kernel in the notebook's folder.
+    """
+    _inline_figures()
+    cwd = Path.cwd()
+    for root in (cwd, cwd.parent, repo_root()):
+        if (root / "pyproject.toml").exists() and (root / NOTEBOOK_DIR).is_dir():
+            os.chdir(root)
+            return root
+    raise RuntimeError(f"cannot find the repository root from {cwd}: start Jupyter in the repository or its "
+                       f"{NOTEBOOK_DIR}/ folder")
+
+
+def _inline_figures() -> None:
+    """In IPython, show the :class:`matplotlib.figure.Figure` a cell returns as an inline PNG
+    (the ``fig_*`` functions build figures without pyplot, which Jupyter does not display by itself)."""
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return
+    ip = get_ipython()
+    if ip is not None and hasattr(ip, "run_line_magic"):
+        ip.run_line_magic("matplotlib", "inline")
 
 
 def notebook_paths(root: str | Path | None = None) -> list[Path]:

@@ -9,15 +9,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg", force=False)
-
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from wag.io import atomic_path  # noqa: E402
+from wag.io import atomic_path
 
 #: Colour of each system, used by every figure so a reader learns it once.
 SYSTEM_COLORS: dict[str, str] = {

@@ -1,0 +1,270 @@
+"""Figs. path, bam, err_conv, mse_conv, exp_pf, vig_conv and sing_path: the filter runs.
+
+Every function takes plain arrays: the north-up map image with its bounds
+``(x_min, y_min, x_max, y_max)`` in east/north metres, paths ``(T, 2)`` in the same frame,
+particle clouds ``(N, 2)``, and per-step curves ``(S, T)`` (``S`` seeds). Maps are drawn in
+kilometres from the grid's south-west corner. Per-step curves show the median over seeds with
+the min-max band, the paper's figures being single runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from wag.figures.style import PAPER_STYLE, color_of, label_of, new_axes, new_grid
+
+Bounds = tuple[float, float, float, float]
+
+
+def _km(xy: np.ndarray, bounds: Bounds) -> np.ndarray:
+    xy = np.asarray(xy, dtype=np.float64)
+    if xy.shape[-1] != 2:
+        raise ValueError(f"points must have a last axis of size 2 (east, north metres); got shape {xy.shape}")
+    return (xy - np.array(bounds[:2])) / 1000.0
+
+
+def _show_map(ax: Axes, image: np.ndarray | None, bounds: Bounds, window: Bounds | None = None) -> None:
+    """Draw the north-up map over ``bounds`` in km; ``window`` (metres) limits the view."""
+    x0, y0, x1, y1 = bounds
+    if image is not None:
+        img = np.asarray(image)
+        if img.ndim != 3 or img.shape[2] not in (3, 4):
+            raise ValueError(f"map image must be (H, W, 3) RGB; got shape {img.shape}")
+        ax.imshow(img, extent=(0.0, (x1 - x0) / 1000, 0.0, (y1 - y0) / 1000), origin="upper",
+                  interpolation="bilinear", zorder=0)
+    wx0, wy0, wx1, wy1 = window or bounds
+    ax.set_xlim((wx0 - x0) / 1000, (wx1 - x0) / 1000)
+    ax.set_ylim((wy0 - y0) / 1000, (wy1 - y0) / 1000)
+    ax.set_aspect("equal")
+    ax.set_xlabel("east (km)")
+    ax.set_ylabel("north (km)")
+    ax.grid(False)
+
+
+def _legend(ax: Axes, **kwargs) -> None:
+    """A legend whose scatter handles are drawn opaque at a readable size."""
+    leg = ax.legend(framealpha=0.9, **kwargs)
+    for h in leg.legend_handles:
+        if hasattr(h, "set_sizes"):
+            h.set_sizes([25.0])
+            h.set_alpha(1.0)
+
+
+def _window(center_xy: np.ndarray, half_m: float, bounds: Bounds) -> Bounds:
+    cx, cy = np.asarray(center_xy, dtype=np.float64)
+    return (cx - half_m, cy - half_m, cx + half_m, cy + half_m)
+
+
+def fig_path(map_image: np.ndarray | None, bounds: Bounds, truth_xy: np.ndarray, estimate_xy: np.ndarray,
+             title: str = "Paper Fig. path: true path and WAG's estimate (Chicago C-1)",
+             ax: Axes | None = None) -> Figure:
+    """True path and the filter's estimate per step on the map (paper Figs. path and sing_path).
+
+    Args:
+        map_image: ``(H, W, 3)`` uint8 north-up map of ``bounds``, or ``None``.
+        bounds: ``(x_min, y_min, x_max, y_max)`` metres of the map.
+        truth_xy, estimate_xy: ``(T, 2)`` east/north metres per step.
+    """
+    truth, est = _km(truth_xy, bounds), _km(estimate_xy, bounds)
+    if truth.shape != est.shape:
+        raise ValueError(f"truth_xy and estimate_xy must have the same shape; got {truth.shape} and {est.shape}")
+    fig, ax = new_axes(ax, (7.0, 6.4))
+    _show_map(ax, map_image, bounds)
+    ax.plot(truth[:, 0], truth[:, 1], color="white", linewidth=4.0, alpha=0.8, zorder=2)
+    ax.plot(truth[:, 0], truth[:, 1], color=color_of("truth"), linewidth=1.8, label="true path", zorder=3)
+    ax.plot(est[:, 0], est[:, 1], color=color_of("wag"), linewidth=0.8, alpha=0.7, zorder=4)
+    sc = ax.scatter(est[:, 0], est[:, 1], c=np.arange(len(est)), cmap="autumn", s=14, edgecolors="k",
+                    linewidths=0.3, zorder=5, label="filter estimate (weighted mean)")
+    ax.plot(*truth[0], marker="o", color="k", markersize=7, linestyle="none", zorder=6, label="start")
+    ax.plot(*truth[-1], marker="s", color="k", markersize=7, linestyle="none", zorder=6, label="end")
+    fig.colorbar(sc, ax=ax, shrink=0.7, label="filter step")
+    _legend(ax, loc="lower left")
+    ax.set_title(title)
+    return fig
+
+
+def fig_sing_path(map_image: np.ndarray | None, bounds: Bounds, truth_xy: np.ndarray, estimate_xy: np.ndarray,
+                  ax: Axes | None = None) -> Figure:
+    """Paper Fig. sing_path: the Singapore path and WAG's estimate (:func:`fig_path`)."""
+    return fig_path(map_image, bounds, truth_xy, estimate_xy,
+                    title="Paper Fig. sing_path: true path and WAG's estimate (Singapore)", ax=ax)
+
+
+def _cloud(ax: Axes, particles_xy: np.ndarray, bounds: Bounds, color: str, label: str, max_points: int,
+           size: float = 1.5) -> None:
+    p = _km(particles_xy, bounds)
+    if len(p) > max_points:  # a fixed, evenly spaced subsample keeps the figure deterministic and light
+        p = p[np.linspace(0, len(p) - 1, max_points).astype(np.int64)]
+    ax.scatter(p[:, 0], p[:, 1], s=size, color=color, alpha=0.35, linewidths=0, label=label, zorder=3,
+               rasterized=True)
+
+
+def _marks(ax: Axes, truth: np.ndarray, estimate: np.ndarray, bounds: Bounds) -> None:
+    t, e = _km(truth, bounds), _km(estimate, bounds)
+    ax.plot(*t, marker="*", color="yellow", markeredgecolor="k", markersize=15, linestyle="none", zorder=6,
+            label="true location")
+    ax.plot(*e, marker="X", color="white", markeredgecolor="k", markersize=10, linestyle="none", zorder=6,
+            label="filter estimate")
+
+
+def fig_bam(map_image: np.ndarray | None, bounds: Bounds, initial_xy: np.ndarray, initial_estimate_xy: np.ndarray,
+            truth_start_xy: np.ndarray, final_xy: np.ndarray, final_estimate_xy: np.ndarray,
+            truth_final_xy: np.ndarray, zoom_image: np.ndarray | None = None, zoom_bounds: Bounds | None = None,
+            zoom_half_m: float = 150.0, max_points: int = 20_000, axes: list[Axes] | None = None) -> Figure:
+    """Paper Fig. bam: (a) the initial particle cloud on the whole map, (b) the final solution, zoomed.
+
+    Args:
+        map_image, bounds: the whole map (see :func:`fig_path`).
+        initial_xy: ``(N, 2)`` particles of the initial distribution.
+        initial_estimate_xy, truth_start_xy: ``(2,)`` its mean and the true start.
+        final_xy: ``(N, 2)`` particles after the last step.
+        final_estimate_xy, truth_final_xy: ``(2,)`` the final estimate and the true end.
+        zoom_image, zoom_bounds: a sharper map of the zoom window, if any (else the whole map).
+        zoom_half_m: half side of panel (b) (m).
+    """
+    if axes is None:
+        fig, axes = new_grid(1, 2, (12.0, 5.6))
+    fig = axes[0].figure
+    ax_a, ax_b = axes
+    _show_map(ax_a, map_image, bounds)
+    _cloud(ax_a, initial_xy, bounds, "#00bfff", f"initial particles ({len(initial_xy):,})", max_points)
+    _marks(ax_a, truth_start_xy, initial_estimate_xy, bounds)
+    d0 = float(np.hypot(*(np.asarray(initial_estimate_xy) - np.asarray(truth_start_xy))))
+    ax_a.set_title(f"(a) initial distribution: estimate {d0 / 1000:.2f} km from the truth (paper: 1.3 km)")
+    _legend(ax_a, loc="lower left")
+
+    window = _window(truth_final_xy, zoom_half_m, bounds)
+    if zoom_image is not None and zoom_bounds is not None:
+        _show_map(ax_b, None, bounds, window)
+        zx0, zy0, zx1, zy1 = zoom_bounds
+        ax_b.imshow(zoom_image, extent=((zx0 - bounds[0]) / 1000, (zx1 - bounds[0]) / 1000,
+                                        (zy0 - bounds[1]) / 1000, (zy1 - bounds[1]) / 1000),
+                    origin="upper", interpolation="bilinear", zorder=0)
+    else:
+        _show_map(ax_b, map_image, bounds, window)
+    _cloud(ax_b, final_xy, bounds, color_of("wag"), f"final particles ({len(final_xy):,})", max_points, size=4)
+    _marks(ax_b, truth_final_xy, final_estimate_xy, bounds)
+    d1 = float(np.hypot(*(np.asarray(final_estimate_xy) - np.asarray(truth_final_xy))))
+    ax_b.set_title(f"(b) final solution: {d1:.0f} m from the truth (paper: 21 m)")
+    _legend(ax_b, loc="lower left")
+    fig.suptitle("Paper Fig. bam: from a 2.97 km Gaussian prior to a tile-sized posterior (Chicago C-1, WAG)",
+                 fontsize=11)
+    return fig
+
+
+def _curves(ax: Axes, series: Mapping[str, np.ndarray]) -> None:
+    for k, (system, values) in enumerate(series.items()):
+        v = np.atleast_2d(np.asarray(values, dtype=np.float64))
+        steps = np.arange(v.shape[1])
+        n = v.shape[0]
+        label = label_of(system) + (f" (median of {n} seeds, min-max band)" if n > 1 else "")
+        ax.plot(steps, np.median(v, axis=0), color=color_of(system, k), linewidth=1.6, label=label)
+        if n > 1:
+            ax.fill_between(steps, v.min(axis=0), v.max(axis=0), color=color_of(system, k), alpha=0.18,
+                            linewidth=0)
+
+
+def _paper_levels(ax: Axes, paper: Mapping[str, float | None], what: str, k0: int = 0) -> None:
+    for k, (system, value) in enumerate(paper.items()):
+        if value is None:
+            continue
+        ax.axhline(value, color=color_of(system, k0 + k), linestyle="--", linewidth=1.0, alpha=0.9,
+                   label=f"paper's {what}, {label_of(system).split(' (')[0]}: {value:g} m")
+
+
+def fig_err_conv(errors: Mapping[str, np.ndarray], paper_average_m: Mapping[str, float | None] | None = None,
+                 title: str = "Paper Fig. err_conv: estimation error per step (Chicago C-1)",
+                 ax: Axes | None = None) -> Figure:
+    """Estimation error (distance from the truth to the weighted-mean estimate) per step.
+
+    Args:
+        errors: ``{system: (S, T) or (T,) metres}``.
+        paper_average_m: ``{system: the paper's average error}`` drawn as dashed levels.
+    """
+    if not errors:
+        raise ValueError("errors is empty: pass {system: (S, T) per-step errors}")
+    fig, ax = new_axes(ax, (8.0, 4.2))
+    _curves(ax, errors)
+    _paper_levels(ax, paper_average_m or {}, "average error")
+    ax.set_xlabel("filter step (one measurement about every 250 m)")
+    ax.set_ylabel("estimation error (m)")
+    ax.set_ylim(bottom=0)
+    ax.set_xlim(left=0)
+    ax.set_title(title)
+    ax.legend(loc="upper right")
+    return fig
+
+
+def fig_vig_conv(errors: Mapping[str, np.ndarray], paper_average_m: Mapping[str, float | None] | None = None,
+                 ax: Axes | None = None) -> Figure:
+    """Paper Fig. vig_conv, the trinomial ablation: WAG vs the same system without trinomial training."""
+    return fig_err_conv(errors, paper_average_m,
+                        title="Paper Fig. vig_conv: error with and without trinomial training (Chicago C-1)", ax=ax)
+
+
+def fig_mse_conv(rms: Mapping[str, np.ndarray], threshold_m: float = 60.0,
+                 paper_convergence_step: Mapping[str, float | None] | None = None,
+                 title: str = "Paper Fig. mse_conv: particle convergence (Chicago C-1)",
+                 ax: Axes | None = None) -> Figure:
+    """Root-mean-square particle distance to the truth per step, with the one-tile convergence line.
+
+    Args:
+        rms: ``{system: (S, T) or (T,) metres}``.
+        threshold_m: the convergence level (the tile size, 60 m in Chicago).
+        paper_convergence_step: ``{system: step}`` the paper reports (vertical dashed lines).
+    """
+    if not rms:
+        raise ValueError("rms is empty: pass {system: (S, T) RMS distances}")
+    fig, ax = new_axes(ax, (8.0, 4.2))
+    _curves(ax, rms)
+    ax.axhline(threshold_m, **PAPER_STYLE, label=f"converged: below one tile ({threshold_m:g} m)")
+    for k, (system, step) in enumerate((paper_convergence_step or {}).items()):
+        if step is not None:
+            ax.axvline(step, color=color_of(system, k), linestyle=":", linewidth=1.2,
+                       label=f"paper: {label_of(system).split(' (')[0]} converges at step {step:g}")
+    ax.set_yscale("log")
+    ax.set_xlabel("filter step")
+    ax.set_ylabel("RMS particle distance to the truth (m)")
+    ax.set_xlim(left=0)
+    ax.set_title(title)
+    ax.legend(loc="upper right")
+    return fig
+
+
+def fig_exp_pf(map_image: np.ndarray | None, bounds: Bounds, final_clouds: Mapping[str, np.ndarray],
+               truth_xy: np.ndarray, threshold_m: float = 60.0, inset_half_m: float = 120.0,
+               max_points: int = 20_000, ax: Axes | None = None) -> Figure:
+    """Paper Fig. exp_pf: final particle dispersion of each system on the map, WAG's cloud in an inset.
+
+    Args:
+        final_clouds: ``{system: (N, 2) particles after the last step}`` (e.g. baseline, wag).
+        truth_xy: ``(2,)`` the true final location.
+        threshold_m: radius of the one-tile circle drawn around the truth in the inset.
+    """
+    fig, ax = new_axes(ax, (7.4, 6.6))
+    _show_map(ax, map_image, bounds)
+    for k, (system, cloud) in enumerate(final_clouds.items()):
+        _cloud(ax, cloud, bounds, color_of(system, k), f"{label_of(system)}: final particles", max_points,
+               size=2.5)
+    t = _km(truth_xy, bounds)
+    ax.plot(*t, marker="*", color="yellow", markeredgecolor="k", markersize=15, linestyle="none", zorder=6,
+            label="true location")
+    _legend(ax, loc="lower left")
+    ins = ax.inset_axes([0.6, 0.58, 0.38, 0.38])
+    _show_map(ins, map_image, bounds, _window(truth_xy, inset_half_m, bounds))
+    for k, (system, cloud) in enumerate(final_clouds.items()):
+        _cloud(ins, cloud, bounds, color_of(system, k), system, max_points, size=5)
+    ins.plot(*t, marker="*", color="yellow", markeredgecolor="k", markersize=12, linestyle="none", zorder=6)
+    circle_t = np.linspace(0, 2 * np.pi, 100)
+    ins.plot(t[0] + threshold_m / 1000 * np.cos(circle_t), t[1] + threshold_m / 1000 * np.sin(circle_t),
+             color="white", linestyle="--", linewidth=1.0, zorder=5)
+    ins.set_ylabel("")
+    ins.tick_params(labelsize=6)
+    ins.set_xlabel(f"inset: {2 * inset_half_m:g} m around the truth, {threshold_m:g} m circle", fontsize=7,
+                   color="k", backgroundcolor="white")
+    ax.set_title("Paper Fig. exp_pf: final particle dispersion (Chicago C-1)")
+    return fig

@@ -1,0 +1,61 @@
+"""``wag figures -o DIR [--quick] [--only GROUP,...] [--notebooks] [--clear-notebooks]``.
+
+Writes every figure of the paper as PNG (and the tables as Markdown/CSV) under ``DIR``, from the
+project's own runs, without Jupyter (:mod:`wag.figures.build`). ``--notebooks`` also executes
+the notebooks into ``DIR/notebooks/`` (with outputs); ``--clear-notebooks`` strips outputs from
+the committed notebooks and exits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from wag.figures.build import GROUPS
+
+    p = sub.add_parser("figures", help="write every figure and table of the paper as PNG / Markdown",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("-o", "--out", type=Path, default=Path("reports"), help="output folder (default: reports)")
+    p.add_argument("--quick", action="store_true",
+                   help="small runs (few steps, particles and seeds): minutes, for tests and smoke checks")
+    p.add_argument("--only", default=None,
+                   help=f"comma-separated groups to build (default: all): {','.join(GROUPS)}")
+    p.add_argument("--runs-dir", type=Path, default=Path("runs"),
+                   help="where the experiment runs live / are written (default: runs; --quick uses DIR/runs)")
+    p.add_argument("--notebooks", action="store_true", help="also execute the notebooks into DIR/notebooks/")
+    p.add_argument("--clear-notebooks", action="store_true",
+                   help="strip outputs from notebooks/*.ipynb (before committing) and exit")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from wag.figures import notebooks as nbs
+
+    if args.clear_notebooks:
+        for path in nbs.notebook_paths():
+            if nbs.clear_outputs(path):
+                print(f"cleared {path}")
+        return 0
+    from wag.figures.build import GROUPS, build
+
+    groups = list(GROUPS) if not args.only else [g.strip() for g in args.only.split(",") if g.strip()]
+    unknown = [g for g in groups if g not in GROUPS]
+    if unknown:
+        print(f"wag figures: unknown group(s) {unknown}; valid groups: {list(GROUPS)}", file=sys.stderr)
+        return 2
+    runs_dir = args.out / "runs" if args.quick and args.runs_dir == Path("runs") else args.runs_dir
+    paths = build(args.out, groups=groups, quick=args.quick, runs_dir=runs_dir)
+    for p in paths:
+        print(p)
+    if args.notebooks:
+        for path in nbs.notebook_paths():
+            t0 = time.perf_counter()
+            _, took = nbs.execute_notebook(path, {"QUICK": bool(args.quick)}, timeout_s=6 * 3600,
+                                           output_path=args.out / "notebooks" / path.name)
+            print(f"executed {path.name} in {took:.0f} s -> {args.out / 'notebooks' / path.name}"
+                  f" ({time.perf_counter() - t0:.0f} s with start-up)")
+    return 0
