@@ -30,6 +30,11 @@ demo: $(STAMP)
 benchmark: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
+## make figures: every figure and table of the paper in full mode (figures and tables in reports/,
+## executed notebooks in reports/notebooks/); finished runs under runs/ are reused, missing ones are made
+figures: $(STAMP)
+	$(BIN)/wag figures -o reports --runs-dir runs --notebooks
+
 ## make checkpoints: train the shipped baseline (binomial) and trinomial networks on the default Chicago
 ## world, then print their retrieval table (under 60 minutes on 2 cores; rerun to resume)
 checkpoints: $(STAMP)
