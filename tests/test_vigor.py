@@ -16,8 +16,10 @@ R_EARTH = 6371008.8
 #: (city, approximate centre) of each fixture city.
 CENTRES = {"NewYork": (40.7500, -73.9900), "Seattle": (47.6100, -122.3300),
            "SanFrancisco": (37.7800, -122.4100), "Chicago": (41.8800, -87.6300)}
-#: (positive satellite, row offset px, column offset px) of each fixture panorama: 3 per city.
-PANOS = [(0, 100.0, -50.0), (1, -30.5, 20.25), (2, 7.0, 140.0)]
+#: Satellites lie on a 3 x 3 lattice with a stride of half a footprint (320 px), as in VIGOR;
+#: (lattice row, lattice column, row offset px, column offset px) of each panorama's positive.
+LATTICE = 3
+PANOS = [(0, 0, 100.0, -50.0), (1, 1, -30.5, 20.25), (1, 2, 7.0, 140.0)]
 TRAIN, TEST = (0, 1), (2,)
 
 
@@ -37,27 +39,34 @@ def _colour(seed: int, shape: tuple[int, int]) -> np.ndarray:
 
 
 def build_vigor(root: Path) -> dict:
-    """Write a VIGOR tree: 4 cities x 3 satellites (32 px PNG) x 3 panoramas (16 x 32 JPEG).
+    """Write a VIGOR tree: 4 cities x 9 satellites (32 px PNG) x 3 panoramas (16 x 32 JPEG).
 
-    Returns the truth: per city, the satellite names and lat/lon, panorama names, split lines.
+    Satellite ``(r, c)`` of the lattice is ``c`` strides east and ``r`` strides south of the city's
+    first one. A panorama's four satellites are the 2 x 2 block of the lattice around it, the
+    nearest (the positive) first. Returns the truth: per city, names, lat/lon and split lines.
     """
     truth: dict = {}
     for c, city in enumerate(CITIES):
         mpp = METERS_PER_PIXEL[city]
+        stride = 320 * mpp
         (root / city / "satellite").mkdir(parents=True)
         (root / city / "panorama").mkdir(parents=True)
         (root / "splits" / city).mkdir(parents=True)
-        sats = [_shift(CENTRES[city], 36.0 * s, -20.0 * s) for s in range(3)]
+        sats = [_shift(CENTRES[city], stride * cc, -stride * rr) for rr in range(LATTICE) for cc in range(LATTICE)]
         sat_names = [f"satellite_{lat:.9f}_{lon:.9f}.png" for lat, lon in sats]
         for s, name in enumerate(sat_names):
             Image.fromarray(_colour(100 * c + s, (32, 32))).save(root / city / "satellite" / name)
         lines, pano_names = [], []
-        for p, (pos, ro, co) in enumerate(PANOS):
+        for p, (r0, c0, ro, co) in enumerate(PANOS):
+            pos = r0 * LATTICE + c0
             loc = _shift(sats[pos], -co * mpp, -ro * mpp)  # row 320 + ro (south), column 320 - co (east)
             name = f"pano{c}{p}_id,{loc[0]:.9f},{loc[1]:.9f},.jpg"
             Image.fromarray(_colour(1000 + 10 * c + p, (16, 32))).save(root / city / "panorama" / name, quality=95)
+            rows = (r0, r0 + 1) if ro > 0 else (r0 - 1, r0)  # the block around the location
+            cols = (c0, c0 + 1) if co < 0 else (c0 - 1, c0)
+            block = [pos] + [rr * LATTICE + cc for rr in rows for cc in cols if rr * LATTICE + cc != pos]
             fields = [name]
-            for s in [pos] + [s for s in range(3) if s != pos] + [pos if pos != 0 else 1]:
+            for s in block:
                 dx, dy = _metres(loc, sats[s])
                 fields += [sat_names[s], f"{-dy / mpp:.6f}", f"{-dx / mpp:.6f}"]
             lines.append(" ".join(fields))
@@ -88,7 +97,7 @@ def test_offsets_become_positions_in_metres(vigor):
     assert len(ds) == 4 * len(TRAIN)
     for k, rec in enumerate(ds.records):
         p = truth[rec.city]["panos"].index(rec.pano)
-        pos, ro, co = PANOS[p]
+        _, _, ro, co = PANOS[p]
         mpp = METERS_PER_PIXEL[rec.city]
         # location sits at row 320 + ro (rows grow south) and column 320 - co (columns grow east)
         expected = np.array([-co * mpp, -ro * mpp])
@@ -222,5 +231,89 @@ def test_database(vigor):
     ds = VigorDataset(root, "test", "same")
     paths, xy = ds.database("Chicago")
     assert [p.name for p in paths] == truth["Chicago"]["sats"]
-    # satellites 36 m east and 20 m south of each other
-    np.testing.assert_allclose(np.diff(xy, axis=0), [[36, -20], [36, -20]], atol=0.2)
+    stride = 320 * METERS_PER_PIXEL["Chicago"]  # the lattice: column c east, row r south of the first
+    expected = [[stride * c, -stride * r] for r in range(LATTICE) for c in range(LATTICE)]
+    np.testing.assert_allclose(xy - xy[0], expected, atol=0.4)  # the fixture uses a sphere: 0.3 % off
+
+
+# ---------------------------------------------------------------------------------------------
+# VIGOR's Chicago as a world, and the network on the fixture
+# ---------------------------------------------------------------------------------------------
+
+
+def test_vigor_city_as_a_world(vigor):
+    from wag.world.real import open_real_world
+    from wag.world.real_vigor import VigorWorld
+
+    root, truth = vigor
+    w = open_real_world(f"vigor:{root}")
+    assert isinstance(w, VigorWorld) and w.name == "vigor:Chicago"
+    fp = 640 * METERS_PER_PIXEL["Chicago"]
+    # even lattice points make whole-image tiles that abut: a 2 x 2 grid over the 3 x 3 lattice
+    assert (w.grid.rows, w.grid.cols) == (2, 2) and w.grid.tile_m == pytest.approx(fp)
+    sat_dir = root / "Chicago" / "satellite"
+    names = truth["Chicago"]["sats"]
+    for (i, j), (r, c) in {(0, 0): (0, 0), (0, 1): (0, 2), (1, 0): (2, 0), (1, 1): (2, 2)}.items():
+        img = w.render_tile(i, j, 32)  # fixture images are 32 px: the tile is the image itself
+        diff = np.abs(img.astype(int) - _read(sat_dir / names[r * LATTICE + c]).astype(int))
+        assert diff.max() <= 1, (i, j)
+    np.testing.assert_array_equal(w.tile_indices_of_split("test"), [0, 1, 2, 3])
+    half = VigorWorld(root, "Chicago", tile_m=fp / 2)
+    assert (half.grid.rows, half.grid.cols) == (3, 3)
+    centre_img = _read(sat_dir / names[4]).astype(float)
+    got = half.render_tile(1, 1, 16).astype(float)  # the central half of the middle image
+    err = np.abs(got - centre_img[8:24, 8:24]).mean()
+    assert err < 0.25 * np.abs(got - centre_img[8:24, 9:25]).mean() and err < 0.25 * np.abs(got - centre_img[9:25, 8:24]).mean()
+    # panoramas at their file-name locations; queries land on positive and semi-positive tiles
+    xy = w.sample_street_xy(30, np.random.default_rng(0))
+    kinds = set(w.grid.classify(xy).tolist())
+    assert kinds == {1, 2}
+    p = w.render_panorama(w.pano_xy[0], size=(16, 32))
+    np.testing.assert_array_equal(p, _read(root / "Chicago" / "panorama" / truth["Chicago"]["panos"][0]))
+    with pytest.raises(ValueError, match="no fetched panorama within"):
+        w.render_panorama(w.pano_xy[0] + [30.0, 0.0])
+    with pytest.raises(ValueError, match="tile_m for VIGOR Chicago must be"):
+        VigorWorld(root, "Chicago", tile_m=60.0)
+
+
+def test_wag_train_data_vigor_then_embed_and_retrieval(vigor, tmp_path, monkeypatch, capsys):
+    """``wag train tiny --data vigor --root PATH`` runs a tiny training on the fixture; the network
+    then embeds VIGOR Chicago's tiles (against a direct forward pass) and ranks its panoramas."""
+    import torch
+
+    from wag.cli import main
+    from wag.nn.checkpoint import load_checkpoint
+    from wag.nn.embed import embed_panoramas, embed_tiles
+    from wag.nn.evaluate import evaluate_retrieval
+    from wag.nn.model import to_input
+    from wag.world.real_vigor import VigorWorld
+
+    root, _ = vigor
+    monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
+    out = tmp_path / "run"
+    sets = ["data.aerial_px=32", "data.pano_hw=[16,64]", "data.n_val=4", "optim.epochs=1", "optim.batch_size=4",
+            "device=cpu", "threads=1"]
+    argv = ["train", "tiny", "--data", "vigor", "--root", str(root), "--out", str(out), "--no-progress"]
+    assert main(["train", "tiny", "--data", "vigor", "--out", str(out)]) == 2  # --root is required
+    assert "--data vigor needs --root" in capsys.readouterr().err
+    assert main(argv + [a for s in sets for a in ("--set", s)]) == 0
+    model, meta = load_checkpoint(out / "final.pt")
+    hist = meta["history"]
+    assert len(hist) == 1 and np.isfinite(hist[0]["train_loss"]) and hist[0]["train_loss"] > 0
+    assert meta["train_config"]["data"]["source"] == "vigor"
+    assert meta["world"]["n_train"] == 8  # the same-area training split of the fixture: 4 cities x 2
+
+    world = VigorWorld(root, "Chicago")
+    emb, emeta = embed_tiles(world, model, size_px=32, cache_dir=tmp_path / "emb", progress=False)
+    assert emb.shape == (4, model.config.dim)
+    tiles = np.stack([world.render_tile(i, j, 32) for i in range(2) for j in range(2)])
+    with torch.no_grad():
+        model.eval()
+        direct = model.embed_aerial(to_input(tiles)).numpy()
+    np.testing.assert_allclose(emb, direct, atol=1e-5)
+    res, stats = evaluate_retrieval(world, model, "test", n_per_kind=2, seed=0, progress=False)
+    assert set(res) == {"positive", "semi_positive"}
+    q = embed_panoramas(model, stats.queries.panos)
+    sims = q @ emb.T  # brute force: rank = tiles strictly more similar than the query's own tile
+    own = sims[np.arange(len(q)), stats.queries.tile]
+    np.testing.assert_array_equal(stats.rank, (sims > own[:, None] + 1e-6).sum(1))

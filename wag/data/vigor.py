@@ -299,3 +299,40 @@ class VigorDataset:
             raise VigorError(f"city {city!r} is not loaded; loaded: {list(self.city)}")
         c = self.city[city]
         return [self.root / city / "satellite" / s for s in c.satellites], c.satellite_xy.copy()
+
+
+class VigorSubset:
+    """Samples ``indices`` of a :class:`VigorDataset` (a :class:`~wag.data.pairs.PairDataset`)."""
+
+    def __init__(self, ds: VigorDataset, indices: np.ndarray):
+        self.ds, self.indices = ds, np.asarray(indices, dtype=np.int64)
+        self.locations_xy = ds.locations_xy[self.indices]
+        self.footprint_m = ds.footprint_m
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, k: int) -> PairSample:
+        return self.ds[int(self.indices[k])]
+
+
+def vigor_pair_dataset(data_conf: dict, split: str) -> VigorDataset | VigorSubset:
+    """Training source ``data.source: vigor`` (registered with :func:`wag.nn.data.register_source`).
+
+    ``data_conf`` keys: ``root`` (the VIGOR folder), ``protocol`` (``same`` | ``cross``, default
+    ``same``), ``aerial_px``, ``pano_hw``, ``seed``, ``n_val``. ``train`` is the protocol's whole
+    training split and ``test`` its whole test split; VIGOR has no validation split, so ``val``
+    is a seeded subset of ``n_val`` samples of the test split (as VIGOR's authors validate on it).
+    """
+    root = data_conf.get("root")
+    if not root:
+        raise VigorError("data.source 'vigor' needs data.root, the VIGOR folder (wag train ... --data vigor --root PATH)")
+    protocol = data_conf.get("protocol") or "same"
+    ds = VigorDataset(root, "train" if split == "train" else "test", protocol,
+                      ground_size=tuple(int(v) for v in data_conf["pano_hw"]), aerial_size=int(data_conf["aerial_px"]),
+                      seed=int(data_conf.get("seed", 0)))
+    if split != "val":
+        return ds
+    n = min(int(data_conf.get("n_val") or len(ds)), len(ds))
+    rng = np.random.default_rng([int(data_conf.get("seed", 0)), 7])
+    return VigorSubset(ds, np.sort(rng.permutation(len(ds))[:n]))

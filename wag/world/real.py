@@ -70,7 +70,43 @@ def resolve_area(spec: str | Path) -> Path:
     return data_root() / "real" / s
 
 
-class RealWorld:
+class TileWorldMixin:
+    """``iter_tiles`` and ``render_map`` for any world with ``grid``, ``version``, ``preset``,
+    ``render_tile(i, j, size_px)`` and ``_map_cache_dir``."""
+
+    def iter_tiles(self, size_px: int = 64, indices: np.ndarray | None = None,
+                   batch: int = 256) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Yield ``(flat_indices (B,) int64, images (B, S, S, 3) uint8)`` in the order of ``indices``."""
+        idx = np.arange(self.grid.n_tiles) if indices is None else np.asarray(indices, dtype=np.int64)
+        for start in range(0, len(idx), batch):
+            flat = idx[start:start + batch]
+            ij = self.grid.ij_of_index(flat)
+            yield flat, np.stack([self.render_tile(int(i), int(j), size_px) for i, j in ij])
+
+    def render_map(self, size_px: int = 1024, progress: bool = True) -> np.ndarray:
+        """North-up mosaic of the whole grid, longest side ``size_px`` (<= 4096), cached on disk."""
+        if not 1 <= size_px <= 4096:
+            raise RealWorldError(f"render_map size_px must be in [1, 4096]; got {size_px}")
+        rows, cols = self.grid.rows, self.grid.cols
+        path = self._map_cache_dir / f"map-{self.version}-{size_px}.png"
+        if path.is_file():
+            return np.asarray(Image.open(path).convert("RGB"))
+        s = max(1, int(np.ceil(size_px / max(rows, cols))))
+        canvas = np.zeros((rows * s, cols * s, 3), np.uint8)
+        for flat, imgs in tqdm(self.iter_tiles(s, batch=cols), total=rows, desc=f"map {self.preset}",
+                               unit="row", disable=not progress):
+            for f, img in zip(flat, imgs):
+                i, j = divmod(int(f), cols)
+                canvas[i * s:(i + 1) * s, j * s:(j + 1) * s] = img
+        k = size_px / max(rows * s, cols * s)
+        im = Image.fromarray(canvas).resize((max(1, round(cols * s * k)), max(1, round(rows * s * k))),
+                                            Image.Resampling.BILINEAR)
+        with atomic_path(path) as tmp:
+            im.save(tmp, format="PNG")
+        return np.asarray(im)
+
+
+class RealWorld(TileWorldMixin):
     """Fetched imagery of an area as a world (see the module docstring)."""
 
     def __init__(self, area_dir: Path, meta: dict):
@@ -90,6 +126,7 @@ class RealWorld:
         ident = {k: meta[k] for k in ("area", "frame", "grid", "window", "zoom", "image_px", "scale")}
         self.version = f"real-{meta['area']}-{hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:12]}"
         self._routes = self._load_routes()
+        self._map_cache_dir = self.area_dir / "cache"
         self.split_regions = {"test": self.grid.bounds}
 
     # -- opening --------------------------------------------------------------------------------
@@ -138,15 +175,6 @@ class RealWorld:
         im = self._served(i, j).resize((size_px, size_px), Image.Resampling.BILINEAR, box=self.crop_box(i))
         return np.asarray(im, dtype=np.uint8)
 
-    def iter_tiles(self, size_px: int = 64, indices: np.ndarray | None = None,
-                   batch: int = 256) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """Yield ``(flat_indices (B,) int64, images (B, S, S, 3) uint8)`` in the order of ``indices``."""
-        idx = np.arange(self.grid.n_tiles) if indices is None else np.asarray(indices, dtype=np.int64)
-        for start in range(0, len(idx), batch):
-            flat = idx[start:start + batch]
-            ij = self.grid.ij_of_index(flat)
-            yield flat, np.stack([self.render_tile(int(i), int(j), size_px) for i, j in ij])
-
     def render_aerial(self, center_xy: np.ndarray, footprint_m: float, size_px: int,
                       capture: str = "aerial") -> np.ndarray:
         """``(S, S, 3)`` uint8 north-up window of the mosaic, ``footprint_m`` wide, centred on ``center_xy``.
@@ -179,28 +207,6 @@ class RealWorld:
                                                  box=(sx0, sy0, sx1, sy1))
                 out.paste(part, (ox0, oy0))
         return np.asarray(out, dtype=np.uint8)
-
-    def render_map(self, size_px: int = 1024, progress: bool = True) -> np.ndarray:
-        """North-up mosaic of the whole grid, longest side ``size_px`` (<= 4096), cached on disk."""
-        if not 1 <= size_px <= 4096:
-            raise RealWorldError(f"render_map size_px must be in [1, 4096]; got {size_px}")
-        rows, cols = self.grid.rows, self.grid.cols
-        path = self.area_dir / "cache" / f"map-{self.version}-{size_px}.png"
-        if path.is_file():
-            return np.asarray(Image.open(path).convert("RGB"))
-        s = max(1, int(np.ceil(size_px / max(rows, cols))))
-        canvas = np.zeros((rows * s, cols * s, 3), np.uint8)
-        for flat, imgs in tqdm(self.iter_tiles(s, batch=cols), total=rows, desc=f"map {self.preset}",
-                               unit="row", disable=not progress):
-            for f, img in zip(flat, imgs):
-                i, j = divmod(int(f), cols)
-                canvas[i * s:(i + 1) * s, j * s:(j + 1) * s] = img
-        k = size_px / max(rows * s, cols * s)
-        im = Image.fromarray(canvas).resize((max(1, round(cols * s * k)), max(1, round(rows * s * k))),
-                                            Image.Resampling.BILINEAR)
-        with atomic_path(path) as tmp:
-            im.save(tmp, format="PNG")
-        return np.asarray(im)
 
     # -- routes and panoramas -----------------------------------------------------------------
     def _load_routes(self) -> dict[str, Route]:
@@ -236,18 +242,7 @@ class RealWorld:
         """``(H, W, 3)`` uint8 fetched panorama nearest ``xy`` (within ``tol_m`` metres), resized."""
         del capture  # one capture per fetched panorama
         all_xy, paths = self._all_panos()
-        if not len(all_xy):
-            raise RealWorldError(f"{self.name} has no fetched panoramas; fetch a route with {FETCH_PANOS}")
-        d = np.linalg.norm(all_xy - np.asarray(xy, dtype=np.float64).reshape(1, 2), axis=1)
-        k = int(np.argmin(d))
-        if d[k] > tol_m:
-            raise RealWorldError(f"no fetched panorama within {tol_m} m of {np.round(np.ravel(xy), 2).tolist()} in "
-                                 f"{self.name} (nearest: {d[k]:.1f} m away); use a route's xy or fetch more")
-        with Image.open(paths[k]) as im:
-            im = im.convert("RGB")
-            if (im.height, im.width) != tuple(size):
-                im = im.resize((int(size[1]), int(size[0])), Image.Resampling.BILINEAR)
-            return np.asarray(im, dtype=np.uint8)
+        return nearest_panorama(all_xy, paths, xy, size, tol_m, self.name, FETCH_PANOS)
 
     def sample_street_xy(self, n: int, rng: np.random.Generator, split: str = "test") -> np.ndarray:
         """``(n, 2)`` float64 metres: fetched panorama locations on the grid, drawn with replacement."""
@@ -274,3 +269,37 @@ class RealWorld:
             f"{self.name} is a tile cache: it cannot render training pairs around arbitrary points. Train on VIGOR "
             "(wag train --data vigor --root PATH, wag.data.vigor.VigorDataset) and use this world for embedding "
             "and localisation")
+
+
+def nearest_panorama(all_xy: np.ndarray, paths: list[Path], xy: np.ndarray, size: tuple[int, int], tol_m: float,
+                     name: str, how: str) -> np.ndarray:
+    """``(H, W, 3)`` uint8: the panorama of ``paths`` (at ``all_xy`` ``(N, 2)`` metres) nearest ``xy``,
+    resized to ``size``; :class:`RealWorldError` if none lies within ``tol_m``."""
+    if not len(all_xy):
+        raise RealWorldError(f"{name} has no panoramas; {how}")
+    d = np.linalg.norm(all_xy - np.asarray(xy, dtype=np.float64).reshape(1, 2), axis=1)
+    k = int(np.argmin(d))
+    if d[k] > tol_m:
+        raise RealWorldError(f"no fetched panorama within {tol_m} m of {np.round(np.ravel(xy), 2).tolist()} in "
+                             f"{name} (nearest: {d[k]:.1f} m away); use a route's xy or fetch more")
+    try:
+        with Image.open(paths[k]) as im:
+            im = im.convert("RGB")
+            if (im.height, im.width) != tuple(size):
+                im = im.resize((int(size[1]), int(size[0])), Image.Resampling.BILINEAR)
+            return np.asarray(im, dtype=np.uint8)
+    except OSError as exc:
+        raise RealWorldError(f"panorama {paths[k]} cannot be read ({exc})") from None
+
+
+def open_real_world(spec: str | Path):
+    """A world from a spec: ``real:NAME`` / ``real:PATH`` (a fetched area, :class:`RealWorld`) or
+    ``vigor:ROOT`` / ``vigor:ROOT:CITY`` (a VIGOR city, default Chicago, :class:`~wag.world.real_vigor.VigorWorld`)."""
+    s = str(spec)
+    if s.startswith("vigor:"):
+        from wag.world.real_vigor import VigorWorld
+
+        rest = s[len("vigor:"):]
+        root, sep, city = rest.rpartition(":")
+        return VigorWorld(root, city) if sep else VigorWorld(rest, "Chicago")
+    return RealWorld.open(s)
