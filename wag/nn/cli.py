@@ -19,6 +19,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="override a configuration value, e.g. --set optim.epochs=5 (repeatable)")
     p.add_argument("--out", default=None, help="run folder (default: runs/train/<preset>); rerun to resume")
     p.add_argument("--export", default=None, help="copy final.pt here when training is complete")
+    p.add_argument("--data", default=None, choices=["world", "vigor"],
+                   help="training data source (default: the preset's, the synthetic world); vigor needs --root")
+    p.add_argument("--root", default=None, help="dataset folder for --data vigor (holds <City>/ and splits/)")
+    p.add_argument("--protocol", default=None, choices=["same", "cross"], help="VIGOR protocol (default same)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_train)
 
@@ -68,8 +72,14 @@ def cmd_train(args: argparse.Namespace) -> int:
     from wag.nn.checkpoint import CheckpointError
     from wag.nn.train import train
 
+    data_sets = [f"data.source={args.data}"] if args.data else []
+    data_sets += [f"data.root={args.root}"] if args.root else []
+    data_sets += [f"data.protocol={args.protocol}"] if args.protocol else []
+    if args.data == "vigor" and not args.root:
+        print("error: --data vigor needs --root PATH (the VIGOR folder holding <City>/ and splits/)", file=sys.stderr)
+        return 2
     try:
-        preset, conf = _load_conf(args.config, args.overrides)
+        preset, conf = _load_conf(args.config, data_sets + list(args.overrides))
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

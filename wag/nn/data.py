@@ -6,8 +6,10 @@
 * ``world``: the synthetic world (:func:`wag.world.load_world`); samples are rendered once and
   cached under ``<data root>/cache/pairs/`` in chunks written atomically, so an interrupted
   render resumes where it stopped and later runs (the trinomial preset) reuse it.
-* further sources (the VIGOR layout) register a builder ``fn(data_conf, split) -> PairDataset``
-  with :func:`register_source`.
+* ``vigor``: VIGOR in its released layout under ``data.root`` (protocol ``data.protocol``),
+  :func:`wag.data.vigor.vigor_pair_dataset`; images are read per sample, not cached;
+* further sources register a builder ``fn(data_conf, split) -> PairDataset`` with
+  :func:`register_source`.
 """
 
 from __future__ import annotations
@@ -33,6 +35,15 @@ CHUNK = 256
 def register_source(name: str, builder: Callable[[dict, str], PairDataset]) -> None:
     """Make ``data.source: <name>`` build datasets with ``builder(data_conf, split)``."""
     SOURCES[name] = builder
+
+
+def _vigor_source(data_conf: dict, split: str) -> PairDataset:
+    from wag.data.vigor import vigor_pair_dataset  # VIGOR in its released layout (data.root)
+
+    return vigor_pair_dataset(data_conf, split)
+
+
+register_source("vigor", _vigor_source)
 
 
 def build_pair_dataset(data_conf: dict, split: str, progress: bool = True) -> PairDataset:
