@@ -1,0 +1,125 @@
+"""Colours shared by the aerial and the panorama renderers.
+
+One palette makes the two views agree: a material has a roof colour and a facade colour of
+the same family (red brick roofs are brick-toned, glass towers blue-grey), every surface class
+has one ground colour, and vegetation follows the capture's season. Colours are linear RGB in
+``[0, 1]``; :func:`finish` applies a capture's colour balance, exposure, gamma, haze and
+sensor noise and converts to uint8.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from skimage.filters import gaussian
+
+from wag.world import plan as P
+from wag.world.capture import Capture, changed_mask
+
+#: ground colour per surface class (vegetation classes are replaced by the season colour)
+CLASS_RGB = np.zeros((P.N_CLASSES, 3), np.float32)
+for _k, _c in {
+    P.GRASS: (0.33, 0.45, 0.22), P.ROAD: (0.27, 0.27, 0.28), P.SIDEWALK: (0.64, 0.62, 0.58),
+    P.MARK_W: (0.88, 0.88, 0.84), P.MARK_Y: (0.86, 0.72, 0.25), P.BUILDING: (0.5, 0.5, 0.5),
+    P.WATER: (0.14, 0.27, 0.36), P.TREE: (0.18, 0.32, 0.14), P.RAIL: (0.45, 0.41, 0.36),
+    P.PARKING: (0.36, 0.36, 0.37), P.YARD: (0.40, 0.46, 0.27), P.PLAZA: (0.68, 0.65, 0.60),
+    P.BEACH: (0.82, 0.76, 0.60), P.ALLEY: (0.47, 0.46, 0.44), P.TRACK: (0.22, 0.19, 0.17),
+    P.DIRT: (0.52, 0.47, 0.40),
+}.items():
+    CLASS_RGB[_k] = _c
+
+#: roof and facade colour per material (same family)
+ROOF_RGB = np.array([
+    (0.50, 0.28, 0.22), (0.40, 0.31, 0.25), (0.62, 0.62, 0.60), (0.34, 0.42, 0.50),
+    (0.21, 0.21, 0.22), (0.84, 0.85, 0.86), (0.70, 0.64, 0.53), (0.36, 0.36, 0.39),
+    (0.84, 0.80, 0.70), (0.66, 0.33, 0.22), (0.44, 0.60, 0.62),
+], np.float32)
+FACADE_RGB = np.array([
+    (0.60, 0.28, 0.20), (0.46, 0.33, 0.24), (0.70, 0.69, 0.66), (0.30, 0.44, 0.56),
+    (0.32, 0.31, 0.30), (0.86, 0.87, 0.87), (0.78, 0.70, 0.57), (0.62, 0.60, 0.56),
+    (0.92, 0.88, 0.76), (0.80, 0.55, 0.42), (0.50, 0.70, 0.72),
+], np.float32)
+#: texture strength per class (fine grain, coarse mottling)
+TEX_FINE = np.full(P.N_CLASSES, 0.06, np.float32)
+TEX_COARSE = np.full(P.N_CLASSES, 0.05, np.float32)
+for _k in (P.GRASS, P.YARD, P.TREE):
+    TEX_FINE[_k], TEX_COARSE[_k] = 0.14, 0.16
+for _k in (P.WATER,):
+    TEX_FINE[_k], TEX_COARSE[_k] = 0.03, 0.08
+for _k in (P.MARK_W, P.MARK_Y):
+    TEX_FINE[_k] = 0.03
+
+SUMMER_GRASS, DRY_GRASS = np.array([0.30, 0.46, 0.20]), np.array([0.52, 0.48, 0.28])
+SUMMER_TREE, AUTUMN_TREE = np.array([0.16, 0.31, 0.12]), np.array([0.50, 0.34, 0.14])
+CAR_RGB = np.array([(0.85, 0.85, 0.86), (0.08, 0.08, 0.09), (0.55, 0.56, 0.58), (0.55, 0.10, 0.09),
+                    (0.12, 0.20, 0.45), (0.35, 0.35, 0.36), (0.75, 0.72, 0.60)], np.float32)
+
+_TEX = 509  # texture period in pixels (prime, so it never lines up with tiles)
+
+
+def _textures() -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(2024)
+    fine = rng.uniform(-1.0, 1.0, (_TEX, _TEX)).astype(np.float32)
+    coarse = gaussian(rng.normal(0.0, 1.0, (_TEX, _TEX)), sigma=6, mode="wrap")
+    coarse = (coarse / (np.abs(coarse).max() + 1e-9)).astype(np.float32)
+    noise = rng.normal(0.0, 1.0, (_TEX, _TEX)).astype(np.float32)
+    return np.stack([fine, coarse, noise])
+
+
+TEXTURES = _textures()
+
+
+def texture(kind: int, gr: np.ndarray, gc: np.ndarray, offset: tuple[int, int] = (0, 0)) -> np.ndarray:
+    """Texture ``kind`` (0 fine, 1 coarse, 2 gaussian noise) at global pixel indices."""
+    return TEXTURES[kind][(gr + offset[0]) % _TEX, (gc + offset[1]) % _TEX]
+
+
+def vegetation(cap: Capture) -> tuple[np.ndarray, np.ndarray]:
+    s = cap.season
+    return (1 - s) * SUMMER_GRASS + s * DRY_GRASS, (1 - s) * SUMMER_TREE + s * AUTUMN_TREE
+
+
+def materials_in_capture(mat: np.ndarray, obj: np.ndarray, cap: Capture) -> np.ndarray:
+    """Building materials as seen in this capture (changed buildings take another one)."""
+    ch = changed_mask(obj, cap)
+    if not ch.any():
+        return mat
+    out = mat.copy()
+    out[ch] = (mat[ch].astype(np.int64) + 1 + (obj[ch].astype(np.int64) % (P.N_MATERIALS - 1))) % P.N_MATERIALS
+    return out
+
+
+def surface_rgb(cls: np.ndarray, mat: np.ndarray, obj: np.ndarray, gr: np.ndarray, gc: np.ndarray,
+                cap: Capture, roof: bool = True) -> np.ndarray:
+    """``(..., 3)`` float32 linear colour of surfaces seen from above (roofs for buildings).
+
+    ``gr, gc``: global pixel indices (row southwards, column eastwards) for textures.
+    """
+    rgb = CLASS_RGB[cls].copy()
+    grass, tree = vegetation(cap)
+    veg = (cls == P.GRASS) | (cls == P.YARD)
+    rgb[veg] = grass * np.where((cls[veg] == P.YARD), 1.08, 1.0)[:, None]
+    rgb[cls == P.TREE] = tree
+    b = cls == P.BUILDING
+    if b.any():
+        m = materials_in_capture(mat[b], obj[b], cap)
+        tone = 0.84 + 0.32 * ((obj[b] & 255).astype(np.float32) / 255.0)
+        rgb[b] = (ROOF_RGB if roof else FACADE_RGB)[m] * tone[:, None]
+    t = cls == P.TREE
+    if t.any():
+        rgb[t] *= (0.85 + 0.3 * ((obj[t] & 255).astype(np.float32) / 255.0))[:, None]
+    f = 1.0 + TEX_FINE[cls] * texture(0, gr, gc) + TEX_COARSE[cls] * texture(1, gr // 2, gc // 2)
+    return rgb * f[..., None]
+
+
+def finish(rgb: np.ndarray, cap: Capture, gr: np.ndarray, gc: np.ndarray) -> np.ndarray:
+    """Apply the capture's camera (balance, exposure, gamma, haze, noise) -> uint8."""
+    out = rgb * (cap.exposure * np.asarray(cap.gain, np.float32))
+    np.clip(out, 0.0, 1.0, out=out)
+    if abs(cap.gamma - 1.0) > 1e-6:
+        out **= cap.gamma
+    if cap.haze > 0:
+        out = out * (1.0 - cap.haze) + cap.haze * np.array([0.75, 0.78, 0.82], np.float32)
+    out *= 255.0
+    if cap.noise_std > 0:
+        out += cap.noise_std * texture(2, gr, gc, cap.noise_offset)[..., None]
+    return np.clip(out + 0.5, 0, 255).astype(np.uint8)

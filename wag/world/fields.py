@@ -1,0 +1,236 @@
+"""Per-point fields of a city plan: streets and the global features (lake, river, diagonals, rail).
+
+Every function here is a pure, vectorised function of ground coordinates, so that any chunk,
+window or resolution sees exactly the same city (features never disagree across chunk edges).
+:func:`surface_classes` returns, for arrays of points, the class that the street grid and the
+global features impose (``-1`` where the block content decides); the rasteriser and the route
+planner both use it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wag.world.plan import (
+    BEACH,
+    GRASS,
+    MARK_W,
+    MARK_Y,
+    PLAZA,
+    RAIL,
+    RESIDENTIAL,
+    ROAD,
+    SIDEWALK,
+    TRACK,
+    WATER,
+    CityPlan,
+    seeded_rng,
+)
+
+
+class GlobalFeatures:
+    """Lake, river, diagonals and rail of one plan (all in ground ``x, y`` metres)."""
+
+    def __init__(self, plan: CityPlan) -> None:
+        self.plan = plan
+        c = plan.c
+        x0, y0, x1, y1 = plan.extent
+        w, h = x1 - x0, y1 - y0
+        rng = seeded_rng(plan.seed, 404)
+        self.lake = bool(c["lake"])
+        self.shore_base = x1 - 0.095 * w
+        self.shore_terms = [(a, lam, rng.uniform(0, 2 * math.pi)) for a, lam in
+                            ((0.012 * w, 0.27 * h), (0.006 * w, 0.11 * h), (0.0025 * w, 0.04 * h))]
+        self.park_w, self.drive_d = 250.0, 150.0
+        self.river: list[tuple[np.ndarray, float]] = []
+        if c["river"]:
+            def wiggle(pts: list[tuple[float, float]], hw: float) -> tuple[np.ndarray, float]:
+                p = np.array([(x0 + a * w, y0 + b * h) for a, b in pts])
+                fine = [p[0]]
+                for q0, q1 in zip(p[:-1], p[1:]):
+                    for t in (0.25, 0.5, 0.75):
+                        n = np.array([-(q1 - q0)[1], (q1 - q0)[0]]) / (np.linalg.norm(q1 - q0) + 1e-9)
+                        fine.append(q0 + t * (q1 - q0) + n * rng.normal(0, 60.0))
+                    fine.append(q1)
+                return np.array(fine), hw
+
+            self.river = [
+                wiggle([(0.94, 0.655), (0.80, 0.66), (0.66, 0.655)], 40.0),
+                wiggle([(0.66, 0.655), (0.60, 0.78), (0.55, 0.90), (0.47, 1.02)], 28.0),
+                wiggle([(0.66, 0.655), (0.645, 0.50), (0.60, 0.36), (0.40, 0.24), (0.10, 0.12),
+                        (-0.02, 0.08)], 32.0),
+            ]
+        self.diagonals: list[tuple[np.ndarray, np.ndarray]] = []
+        core = np.array([x0 + c["core_xy_frac"][0] * w, y0 + c["core_xy_frac"][1] * h])
+        for k in range(int(c["diagonals"])):
+            ang = math.radians((-38.0, 215.0, 235.0, -20.0)[k % 4] + rng.normal(0, 4))
+            d = np.array([math.sin(ang), math.cos(ang)])
+            start = core + rng.normal(0, 300.0, 2)
+            self.diagonals.append((start, start + d * 1.6 * max(w, h)))
+        self.rails: list[tuple[np.ndarray, np.ndarray]] = []
+        for k in range(int(c["rail_lines"])):
+            if k % 2 == 0:
+                yy = y0 + (0.28 + 0.2 * rng.random()) * h
+                a, b = np.array([x0 - 500, yy]), np.array([x1 + 500, yy + rng.normal(0, 0.03 * h)])
+            else:
+                a = np.array([x0 + 0.05 * w, y0 - 500])
+                b = core + np.array([-0.06 * w, -0.03 * h])
+            self.rails.append((a, b))
+
+    def shore_x(self, y: np.ndarray) -> np.ndarray:
+        s = np.full_like(np.asarray(y, dtype=np.float64), self.shore_base)
+        for a, lam, ph in self.shore_terms:
+            s = s + a * np.sin(2 * math.pi * y / lam + ph)
+        return s
+
+
+def _seg_dist(x: np.ndarray, y: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance of points to segment ``a-b`` and the signed offset along the normal."""
+    d = b - a
+    L2 = float(d @ d)
+    t = np.clip(((x - a[0]) * d[0] + (y - a[1]) * d[1]) / L2, 0.0, 1.0)
+    px, py = x - (a[0] + t * d[0]), y - (a[1] + t * d[1])
+    return np.hypot(px, py), (px * -d[1] + py * d[0]) / math.sqrt(L2)
+
+
+def _poly_dist(x: np.ndarray, y: np.ndarray, pts: np.ndarray, reach: float) -> np.ndarray:
+    """Distance of points to a polyline (inf where farther than ``reach`` from every segment)."""
+    out = np.full(np.shape(x), np.inf)
+    bx0, bx1, by0, by1 = np.min(x), np.max(x), np.min(y), np.max(y)
+    for a, b in zip(pts[:-1], pts[1:]):
+        if (min(a[0], b[0]) - reach > bx1 or max(a[0], b[0]) + reach < bx0
+                or min(a[1], b[1]) - reach > by1 or max(a[1], b[1]) + reach < by0):
+            continue
+        dist, _ = _seg_dist(x, y, a, b)
+        np.minimum(out, dist, out=out)
+    return out
+
+
+def surface_classes(plan: CityPlan, feats: GlobalFeatures, x: np.ndarray, y: np.ndarray,
+                    res: float = 0.5) -> np.ndarray:
+    """Class imposed by streets and global features at points ``x, y`` (any equal shapes).
+
+    Returns int16 of the same shape: a class id, or ``-1`` where the block content decides.
+    ``res`` (m/px) widens painted lines to at least one pixel.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    shape = np.broadcast_shapes(x.shape, y.shape)
+    out = np.full(shape, -1, dtype=np.int16)
+    if plan.warp_a != 0.0:
+        x, y = np.broadcast_arrays(x, y)
+    u, v = plan.unwarp(x, y)
+    du, dv = plan.district_of_uv(u, v)
+    dt = plan.district_types(du, dv)
+    mw = max(0.3, 0.55 * res)
+    res_dt = np.isin(dt, RESIDENTIAL)
+
+    ku = np.rint(u / plan.su).astype(np.int64)
+    kv = np.rint(v / plan.sv).astype(np.int64)
+    su_, sv_ = np.abs(u - ku * plan.su), np.abs(v - kv * plan.sv)
+    hr_u, hw_u = plan.half_widths(ku, "u")
+    hr_v, hw_v = plan.half_widths(kv, "v")
+    pu = plan.street_present(ku, dt, "u")
+    pv = plan.street_present(kv, dt, "v")
+    art_u, art_v = np.mod(ku, plan.au) == 0, np.mod(kv, plan.av) == 0
+    road_u, road_v = pu & (su_ < hr_u), pv & (sv_ < hr_v)
+    row_u, row_v = pu & (su_ < hw_u), pv & (sv_ < hw_v)
+    road, row = road_u | road_v, row_u | row_v
+    park_u = row_u & ~art_u & res_dt & (su_ >= hr_u) & (su_ < hr_u + 2.2)
+    park_v = row_v & ~art_v & res_dt & (sv_ >= hr_v) & (sv_ < hr_v + 2.2)
+    out[row] = SIDEWALK
+    out[(park_u | park_v) & ~road] = GRASS
+    out[road] = ROAD
+    # lane markings (not inside intersections) and crosswalks at arterials
+    only_u, only_v = road_u & ~row_v, road_v & ~row_u
+    lane_u = np.abs(su_ - hr_u / 2) < mw
+    lane_v = np.abs(sv_ - hr_v / 2) < mw
+    out[only_u & art_u & lane_u & (np.mod(v, 12.0) < 5.0)] = MARK_W
+    out[only_v & art_v & lane_v & (np.mod(u, 12.0) < 5.0)] = MARK_W
+    out[only_u & art_u & (su_ < mw)] = MARK_Y
+    out[only_v & art_v & (sv_ < mw)] = MARK_Y
+    cross_u = road_u & row_v & ~road_v & (art_u | art_v) & (np.mod(u, 1.8) < 0.9)
+    cross_v = road_v & row_u & ~road_u & (art_u | art_v) & (np.mod(v, 1.8) < 0.9)
+    out[cross_u | cross_v] = MARK_W
+    bridge = (road_u & (art_u | (np.mod(ku, 2) == 0))) | (road_v & (art_v | (np.mod(kv, 2) == 0)))
+
+    cx, cy = float(np.mean(x)), float(np.mean(y))
+    half = 0.5 * math.hypot(float(np.ptp(x)), float(np.ptp(y))) + 20.0
+
+    def near(a: np.ndarray, b: np.ndarray) -> bool:
+        d, _ = _seg_dist(np.array(cx), np.array(cy), a, b)
+        return float(d) < half
+
+    for a, b in feats.rails:
+        if not near(a, b):
+            continue
+        dist, off = _seg_dist(x, y, a, b)
+        on = dist < 13.0
+        if on.any():
+            rail = on & ~road
+            out[rail] = RAIL
+            tr = rail & (np.minimum(np.abs(np.abs(off) - 3.0), np.abs(np.abs(off) - 8.0)) < max(0.8, 0.5 * res))
+            out[tr] = TRACK
+    for a, b in feats.diagonals:
+        if not near(a, b):
+            continue
+        dist, _ = _seg_dist(x, y, a, b)
+        if (dist < 15.0).any():
+            out[(dist < 15.0) & (out != ROAD)] = SIDEWALK
+            out[dist < 9.5] = ROAD
+            out[dist < mw] = MARK_Y
+            bridge |= dist < 9.5
+    for pts, hw in feats.river:
+        dist = _poly_dist(*np.broadcast_arrays(x, y), pts, hw + 10.0)
+        walk = (dist < hw + 7.0) & ~bridge
+        out[walk] = PLAZA
+        out[(dist < hw) & ~bridge] = WATER
+    if feats.lake:
+        d = feats.shore_x(y) - x
+        lakefront = d < feats.park_w
+        out[lakefront] = GRASS
+        out[lakefront & (np.abs(d - feats.drive_d - 80.0) < 2.5)] = PLAZA  # path
+        drive = np.abs(d - feats.drive_d) < 12.0
+        out[drive] = ROAD
+        out[drive & (np.abs(d - feats.drive_d) < mw)] = MARK_Y
+        out[drive & (np.abs(np.abs(d - feats.drive_d) - 6.0) < mw) & (np.mod(y, 12.0) < 5.0)] = MARK_W
+        out[(d < 35.0)] = BEACH
+        out[d < 0.0] = WATER
+    return out
+
+
+def global_trees(plan: CityPlan, feats: GlobalFeatures, bounds: tuple[float, float, float, float]) -> np.ndarray:
+    """Trees of the lakefront park inside ``bounds``: ``(M, 5)`` x, y, radius, height, hash."""
+    if not feats.lake:
+        return np.zeros((0, 5))
+    x0, y0, x1, y1 = bounds
+    if x1 < feats.shore_base - 600 or x0 > feats.shore_base + 600:
+        return np.zeros((0, 5))
+    step = 16.0
+    ia = np.arange(math.floor(x0 / step) - 1, math.ceil(x1 / step) + 1)
+    ib = np.arange(math.floor(y0 / step) - 1, math.ceil(y1 / step) + 1)
+    A, B = np.meshgrid(ia, ib, indexing="ij")
+    h = _hash2(A.ravel(), B.ravel(), plan.seed)
+    px = (A.ravel() + (h & 1023) / 1024.0) * step
+    py = (B.ravel() + ((h >> 10) & 1023) / 1024.0) * step
+    keep = ((h >> 20) & 255) < 90
+    d = feats.shore_x(py) - px
+    keep &= ((d > 45) & (d < feats.drive_d - 18)) | ((d > feats.drive_d + 18) & (d < feats.park_w - 8))
+    r = 3.0 + ((h >> 28) & 7) * 0.5
+    return np.stack([px, py, r, 7.0 + r * 1.6, (h & 0xFFFF).astype(np.float64)], 1)[keep]
+
+
+def _hash2(a: np.ndarray, b: np.ndarray, seed: int) -> np.ndarray:
+    """A 32-bit integer hash of two integer arrays and a seed (uint64 array, low 32 bits used)."""
+    m = np.uint64(0xFFFFFFFF)
+    h = (a.astype(np.int64).astype(np.uint64) * np.uint64(73856093)) ^ (
+        b.astype(np.int64).astype(np.uint64) * np.uint64(19349663)) ^ np.uint64((seed * 83492791) & 0xFFFFFFFF)
+    h &= m
+    h ^= h >> np.uint64(16)
+    h = (h * np.uint64(0x45D9F3B)) & m
+    h ^= h >> np.uint64(16)
+    h = (h * np.uint64(0x45D9F3B)) & m
+    h ^= h >> np.uint64(16)
+    return h

@@ -1,0 +1,161 @@
+"""Panorama renderer: a height-field ray caster producing 360-degree equirectangular images.
+
+Conventions (the :class:`wag.data.pairs.PairSample` ones):
+
+* north-aligned: column ``c`` looks at azimuth ``360 c / W`` degrees, clockwise from north
+  (column 0 north, ``W/4`` east, ``W/2`` south, ``3W/4`` west);
+* row ``r`` looks at elevation ``E (1 - 2 (r + 0.5) / H)`` degrees: ``+E`` at the top,
+  ``-E`` at the bottom, the horizon between rows ``H/2 - 1`` and ``H/2`` (``E = 45`` by
+  default, ``render.pano_elevation_deg``);
+* the camera stands ``render.camera_height_m`` (2.5 m) above the ground at ``xy``.
+
+Algorithm: for each column, the height field is sampled at ``K`` distances (geometric, 0.6 m
+to ``render.pano_range_m``); the elevation angle of each sample's top is
+``atan((h - cam) / d)`` and its running maximum over distance is the skyline seen so far. The
+ray of row elevation ``e`` first meets a surface at the first sample whose running maximum
+reaches ``e`` (facade, tree or ground); rows above the whole skyline see the sky. Facades take
+their building's material colour (the same family as its roof from above), windows by floor,
+and shading from the facade normal (height-field gradient) and the capture's sun.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wag.world import plan as P
+from wag.world.capture import changed_mask
+from wag.world.colour import FACADE_RGB, finish, materials_in_capture, surface_rgb, texture, vegetation
+
+_SKY_ZENITH = np.array([0.36, 0.54, 0.84], np.float32)
+_SKY_HORIZON = np.array([0.80, 0.85, 0.90], np.float32)
+_WINDOW = np.array([0.13, 0.16, 0.20], np.float32)
+
+
+def pano_angles(size: tuple[int, int], elevation_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Azimuth ``(W,)`` and elevation ``(H,)`` radians of the pixel centres (see module doc)."""
+    H, W = size
+    az = 2.0 * math.pi * np.arange(W) / W
+    el = math.radians(elevation_deg) * (1.0 - 2.0 * (np.arange(H) + 0.5) / H)
+    return az, el
+
+
+def render_panorama(world, xy, size: tuple[int, int] = (64, 256), capture: int = 0) -> np.ndarray:
+    """``(H, W, 3)`` uint8 panorama at ``xy`` from ground capture ``capture`` (module doc)."""
+    H, W = int(size[0]), int(size[1])
+    if H < 2 or W < 4 or H % 2:
+        raise ValueError(f"panorama size must be (H, W) with even H >= 2 and W >= 4; got {size}")
+    if isinstance(capture, str):
+        raise ValueError(f"panoramas come from ground captures (an int index); got {capture!r}")
+    r = world.config["render"]
+    cam = float(r["camera_height_m"])
+    cap = world.capture(int(capture))
+    x, y = float(xy[0]), float(xy[1])
+    az, el = pano_angles((H, W), float(r["pano_elevation_deg"]))
+    K = int(r["pano_samples"])
+    d = np.geomspace(0.6, float(r["pano_range_m"]), K)
+    sa, ca = np.sin(az), np.cos(az)
+    X = x + sa[:, None] * d[None, :]
+    Y = y + ca[:, None] * d[None, :]
+    cls, hei, mat, obj = world.sample_layers(X, Y)
+    ch = changed_mask(obj, cap) & (cls == P.BUILDING)
+    if ch.any():  # changed buildings: another height in this capture
+        hei = hei.copy()
+        hei[ch] *= np.where(obj[ch] & 1, 1.6, 0.55).astype(np.float32)
+
+    # -- the inner loop: first sample whose running skyline angle reaches each row's elevation
+    ang = np.arctan2(hei - cam, d[None, :])
+    sky_line = np.maximum.accumulate(ang, axis=1)  # (W, K), non-decreasing along the ray
+    k_hit = (sky_line[:, None, :] < el[None, :, None]).sum(axis=2)  # (W, H)
+    sky = k_hit >= K
+    kk = np.minimum(k_hit, K - 1)
+    wi = np.broadcast_to(np.arange(W)[:, None], kk.shape)
+    hc, hm, ho, hh = cls[wi, kk], mat[wi, kk], obj[wi, kk], hei[wi, kk]
+    dist = d[kk]
+    z = cam + dist * np.tan(el)[None, :]
+    px, py = x + sa[:, None] * dist, y + ca[:, None] * dist
+    rgb = np.zeros((W, H, 3), np.float32)
+    gr = np.floor(-py / world.res).astype(np.int64)
+    gc = np.floor(px / world.res).astype(np.int64)
+
+    ground = ~sky & (hc != P.BUILDING) & (hc != P.TREE)
+    rgb[ground] = surface_rgb(hc[ground], hm[ground], ho[ground], gr[ground], gc[ground], cap)
+    if ground.any():
+        rgb[ground] *= _ground_light(world, px[ground], py[ground], cap)[:, None]
+
+    fac = ~sky & (hc == P.BUILDING)
+    if fac.any():
+        rgb[fac] = _facades(world, cap, px[fac], py[fac], z[fac], hm[fac], ho[fac], sa, ca, fac, r)
+
+    tree = ~sky & (hc == P.TREE)
+    if tree.any():
+        _, leaf = vegetation(cap)
+        tone = 0.8 + 0.35 * ((ho[tree] & 255) / 255.0)
+        leaf_rgb = leaf[None, :] * tone[:, None] * (1.0 + 0.25 * texture(0, gr[tree] * 3 + kk[tree],
+                                                                          gc[tree] * 3 + wi[tree]))[:, None]
+        trunk = z[tree] < 0.3 * hh[tree]
+        leaf_rgb[trunk] = np.array([0.22, 0.18, 0.13])
+        rgb[tree] = leaf_rgb.astype(np.float32)
+
+    # aerial perspective, then the sky
+    fog = (1.0 - np.exp(-dist / (900.0 / (1.0 + 4.0 * cap.haze))))[..., None].astype(np.float32)
+    sky_rgb = _sky(el, cap, W)
+    rgb = np.where(sky[..., None], sky_rgb, rgb * (1 - fog) + fog * _SKY_HORIZON)
+    img = rgb.transpose(1, 0, 2)  # (H, W, 3)
+    rr = np.arange(H)[:, None] + 7919 * (int(capture) + 1)
+    cc = np.arange(W)[None, :] + int(gc[0, 0])
+    return finish(np.ascontiguousarray(img), cap, rr, cc)
+
+
+def _facades(world, cap, px, py, z, mat, obj, sa, ca, fac, r) -> np.ndarray:
+    """Facade colour at hit points: material, tone, windows by floor, sun shading."""
+    m = materials_in_capture(mat, obj, cap)
+    tone = 0.84 + 0.32 * ((obj & 255).astype(np.float32) / 255.0)
+    base = FACADE_RGB[m] * tone[:, None]
+    # facade normal from the height-field gradient (points out of the building)
+    e = 1.6
+    _, hxp, _, _ = world.sample_layers(px + e, py)
+    _, hxm, _, _ = world.sample_layers(px - e, py)
+    _, hyp, _, _ = world.sample_layers(px, py + e)
+    _, hym, _, _ = world.sample_layers(px, py - e)
+    nx, ny = -(hxp - hxm), -(hyp - hym)
+    nn = np.hypot(nx, ny)
+    wi = np.nonzero(fac)[0]
+    rx, ry = -sa[wi], -ca[wi]
+    nx = np.where(nn > 0, nx / np.maximum(nn, 1e-6), rx)
+    ny = np.where(nn > 0, ny / np.maximum(nn, 1e-6), ry)
+    sd = cap.sun_dir
+    lam = 0.58 + 0.42 * np.clip(nx * sd[0] + ny * sd[1], 0.0, 1.0) * math.cos(math.radians(cap.sun_el_deg))
+    # windows: columns along the facade, rows by floor
+    t = px * -ny + py * nx
+    floor_m = float(r["floor_m"])
+    glass = m == P.GLASS
+    period = np.where(glass, 1.6, 3.2)
+    fu = np.mod(t / period, 1.0)
+    fz = np.mod(z / floor_m, 1.0)
+    win = (fu > 0.22) & (fu < 0.78) & (fz > 0.3) & (fz < 0.82) & (z > 1.0)
+    win |= glass & (fz > 0.12) & (z > 0.5)
+    out = base * lam[:, None]
+    wcol = np.where(glass[:, None], FACADE_RGB[P.GLASS] * 0.8 + 0.1, _WINDOW * (1.0 + 0.6 * lam[:, None]))
+    out[win] = (wcol[win] * (0.9 + 0.2 * ((obj[win] >> 8) & 7) / 7.0)[:, None]).astype(np.float32)
+    return out.astype(np.float32)
+
+
+def _ground_light(world, px: np.ndarray, py: np.ndarray, cap) -> np.ndarray:
+    """Sunlit 1.0 or shadowed 0.55 for ground points (sun ray test on the height field)."""
+    tan_el = math.tan(math.radians(cap.sun_el_deg))
+    de, dn = cap.sun_dir
+    shade = np.zeros(px.shape, bool)
+    for s in (1.5, 4.0, 9.0, 18.0, 36.0, 70.0, 140.0):
+        _, h, _, _ = world.sample_layers(px + s * de, py + s * dn)
+        shade |= h > s * tan_el
+    return np.where(shade, 0.55, 1.0).astype(np.float32)
+
+
+def _sky(el: np.ndarray, cap, W: int) -> np.ndarray:
+    """``(W, H, 3)`` sky: horizon-to-zenith gradient, greyer with haze."""
+    t = np.clip(el / (math.pi / 2), 0.0, 1.0)[None, :, None]
+    zen = _SKY_ZENITH * (1 - 2 * cap.haze) + 2 * cap.haze * _SKY_HORIZON
+    sky = (1 - t) * _SKY_HORIZON + t * zen
+    return np.broadcast_to(sky, (W, len(el), 3)).astype(np.float32)

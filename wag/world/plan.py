@@ -1,0 +1,285 @@
+"""City plans: the vector description of a synthetic city, evaluated lazily by block.
+
+A plan is deterministic from ``(config, seed)``. Its parts:
+
+* **Street grid** in a warped plane ``(u, v)``: N-S streets every ``street_u_m`` (``u = k SU``),
+  E-W streets every ``street_v_m``; every ``arterial_every_*``-th is a wide arterial. The map
+  to the ground is ``x = u + A sin(2 pi v / L + p1)``, ``y = v + A sin(2 pi u / L + p2)``
+  (``A = warp_m``; ``A = 0`` for Chicago, so ``(u, v) = (x, y)``; Singapore's streets curve).
+* **Districts**: the cells between arterials. Each takes a type (downtown core, mid-rise,
+  residential templates A/B/C, industrial, park; Singapore: HDB slabs, condos, landed houses,
+  parks, business park) from a zoning rule plus a seeded draw. Residential districts reuse a
+  few templates with small seeded variations, so many neighbourhoods look alike.
+* **Global features** (pure functions of ``x, y``, so chunks always agree): the lake with an
+  irregular shore and its lakefront park and drive, the river with bridges, diagonal avenues,
+  rail corridors. See :mod:`wag.world.fields`.
+* **Blocks**: the content of one block (parcels, buildings with footprint, height, material,
+  yards, parking, trees, curb-side car slots) from a generator seeded by ``(seed, block)``.
+  :func:`block_features` returns it as arrays in ``(u, v)``; :mod:`wag.world.raster` warps and
+  rasterises it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from wag.geo import TileGrid
+
+# ---- pixel classes (layer ``cls``) ----------------------------------------------------------
+GRASS, ROAD, SIDEWALK, MARK_W, MARK_Y, BUILDING, WATER, TREE = 0, 1, 2, 3, 4, 5, 6, 7
+RAIL, PARKING, YARD, PLAZA, BEACH, ALLEY, TRACK, DIRT = 8, 9, 10, 11, 12, 13, 14, 15
+N_CLASSES = 16
+
+# ---- building materials (layer ``mat``) ------------------------------------------------------
+BRICK_RED, BRICK_BROWN, CONCRETE, GLASS, TAR, METAL, STONE, SHINGLE = 0, 1, 2, 3, 4, 5, 6, 7
+PASTEL, TERRACOTTA, TEAL = 8, 9, 10
+N_MATERIALS = 11
+MATERIAL_NAMES = (
+    "brick_red", "brick_brown", "concrete", "glass", "tar", "metal", "stone", "shingle",
+    "pastel", "terracotta", "teal",
+)
+
+# ---- district types --------------------------------------------------------------------------
+RES_A, RES_B, RES_C, MIDRISE, CORE, INDUSTRIAL, PARK = 0, 1, 2, 3, 4, 5, 6
+HDB, CONDO, LANDED, BUSINESS = 7, 8, 9, 10
+DISTRICT_NAMES = (
+    "residential-A", "residential-B", "residential-C", "midrise", "core", "industrial", "park",
+    "hdb", "condo", "landed", "business",
+)
+#: district types whose local streets have grass parkways and where blocks have alleys
+RESIDENTIAL = (RES_A, RES_B, RES_C)
+_OFF = 1 << 20  # makes negative indices valid seed words
+
+
+def seeded_rng(*words: int) -> np.random.Generator:
+    """A generator seeded by integer words (negative values allowed)."""
+    return np.random.default_rng([int(w) + _OFF for w in words])
+
+
+@dataclass
+class BlockFeatures:
+    """Vector content of some blocks, in the warped plane ``(u, v)``, metres.
+
+    ``rects`` ``(N, 4)`` float64 ``u0, v0, u1, v1``; ``rect_cls`` ``(N,)`` uint8 class;
+    ``rect_h`` ``(N,)`` float32 height (m, 0 for flat ground); ``rect_mat`` ``(N,)`` uint8;
+    ``rect_hash`` ``(N,)`` uint16 per-object random word (tone, change draws). Later rows are
+    drawn over earlier ones. ``trees`` ``(M, 4)`` float64 ``u, v, radius_m, height_m``;
+    ``tree_hash`` ``(M,)`` uint16. ``cars`` ``(K, 4)`` float64 ``u, v, along_u (0/1), hash``:
+    parking slots (whether a car stands there depends on the capture).
+    """
+
+    rects: np.ndarray
+    rect_cls: np.ndarray
+    rect_h: np.ndarray
+    rect_mat: np.ndarray
+    rect_hash: np.ndarray
+    trees: np.ndarray
+    tree_hash: np.ndarray
+    cars: np.ndarray
+
+    @staticmethod
+    def concat(parts: list[BlockFeatures]) -> BlockFeatures:
+        if not parts:
+            return BlockFeatures(np.zeros((0, 4)), np.zeros(0, np.uint8), np.zeros(0, np.float32),
+                                 np.zeros(0, np.uint8), np.zeros(0, np.uint16), np.zeros((0, 4)),
+                                 np.zeros(0, np.uint16), np.zeros((0, 4)))
+        return BlockFeatures(*(np.concatenate([getattr(p, f) for p in parts]) for f in
+                               ("rects", "rect_cls", "rect_h", "rect_mat", "rect_hash", "trees",
+                                "tree_hash", "cars")))
+
+
+class _Acc:
+    """Accumulates features of one block."""
+
+    def __init__(self) -> None:
+        self.r: list = []
+        self.t: list = []
+        self.c: list = []
+
+    def rect(self, u0, v0, u1, v1, cls, h=0.0, mat=0, hsh=0) -> None:
+        if u1 - u0 > 0.2 and v1 - v0 > 0.2:
+            self.r.append((u0, v0, u1, v1, cls, h, mat, hsh))
+
+    def tree(self, u, v, r, h, hsh) -> None:
+        self.t.append((u, v, r, h, hsh))
+
+    def car(self, u, v, along_u, hsh) -> None:
+        self.c.append((u, v, along_u, hsh))
+
+    def done(self) -> BlockFeatures:
+        r = np.array(self.r, dtype=np.float64).reshape(-1, 8)
+        t = np.array(self.t, dtype=np.float64).reshape(-1, 5)
+        c = np.array(self.c, dtype=np.float64).reshape(-1, 4)
+        return BlockFeatures(r[:, :4], r[:, 4].astype(np.uint8), r[:, 5].astype(np.float32),
+                             r[:, 6].astype(np.uint8), r[:, 7].astype(np.uint16), t[:, :4],
+                             t[:, 4].astype(np.uint16), c)
+
+
+class CityPlan:
+    """The street grid, the districts and the block generators of one city.
+
+    Args:
+        plan_conf: the ``plan`` section of a world configuration.
+        grid: the city's tile grid (its extent bounds the zoning rule).
+        seed: world seed.
+    """
+
+    def __init__(self, plan_conf: dict, grid: TileGrid, seed: int) -> None:
+        self.c = plan_conf
+        self.grid = grid
+        self.seed = int(seed)
+        self.style = plan_conf["style"]
+        self.su = float(plan_conf["street_u_m"])
+        self.sv = float(plan_conf["street_v_m"])
+        self.au = int(plan_conf["arterial_every_u"])
+        self.av = int(plan_conf["arterial_every_v"])
+        self.du = self.su * self.au  # district size (between arterials)
+        self.dv = self.sv * self.av
+        rng = seeded_rng(self.seed, 17)
+        self.warp_a = float(plan_conf["warp_m"])
+        self.warp_l = float(plan_conf["warp_wavelength_m"])
+        self.warp_p = rng.uniform(0, 2 * math.pi, 4)
+        x0, y0, x1, y1 = grid.bounds
+        self.extent = (x0, y0, x1, y1)
+        # district table over the grid extent (+2 districts margin); outside: computed lazily
+        self._dist_cache: dict[tuple[int, int], int] = {}
+
+    # -- warp ---------------------------------------------------------------------------------
+    def warp(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Warped plane -> ground ``(x, y)`` metres."""
+        if self.warp_a == 0.0:
+            return u, v
+        a, k, p = self.warp_a, 2 * math.pi / self.warp_l, self.warp_p
+        x = u + a * np.sin(k * v + p[0]) + 0.4 * a * np.sin(1.7 * k * v + p[2])
+        y = v + a * np.sin(k * u + p[1]) + 0.4 * a * np.sin(1.3 * k * u + p[3])
+        return x, y
+
+    def unwarp(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ground ``(x, y)`` -> warped plane, by fixed-point iteration (contraction for
+        ``2 pi A / L < 0.5``; 8 iterations reach < 1e-3 m)."""
+        if self.warp_a == 0.0:
+            return x, y
+        a, k, p = self.warp_a, 2 * math.pi / self.warp_l, self.warp_p
+        u, v = x, y
+        for _ in range(8):
+            u_new = x - a * np.sin(k * v + p[0]) - 0.4 * a * np.sin(1.7 * k * v + p[2])
+            v = y - a * np.sin(k * u + p[1]) - 0.4 * a * np.sin(1.3 * k * u + p[3])
+            u = u_new
+        return u, v
+
+    # -- streets ------------------------------------------------------------------------------
+    def half_widths(self, k: np.ndarray, along: str) -> tuple[np.ndarray, np.ndarray]:
+        """Half carriageway and half right-of-way (m) of N-S (``along='u'``) or E-W streets."""
+        every = self.au if along == "u" else self.av
+        art = np.mod(k, every) == 0
+        c = self.c
+        return (np.where(art, c["arterial_road_m"] / 2, c["local_road_m"] / 2),
+                np.where(art, c["arterial_row_m"] / 2, c["local_row_m"] / 2))
+
+    def district_of_uv(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.floor(u / self.du).astype(np.int64), np.floor(v / self.dv).astype(np.int64)
+
+    def district_type(self, du: int, dv: int) -> int:
+        """Type of district ``(du, dv)`` (zoning rule + seeded draw); cached."""
+        key = (int(du), int(dv))
+        t = self._dist_cache.get(key)
+        if t is None:
+            t = self._zone(*key)
+            self._dist_cache[key] = t
+        return t
+
+    def district_types(self, du: np.ndarray, dv: np.ndarray) -> np.ndarray:
+        """Vectorised :meth:`district_type` over integer arrays (any shape)."""
+        du = np.asarray(du)
+        dv = np.asarray(dv)
+        if du.size == 0:
+            return np.zeros(du.shape, np.int64)
+        a0, b0 = int(du.min()), int(dv.min())
+        table = np.array([[self.district_type(a, b) for b in range(b0, int(dv.max()) + 1)]
+                          for a in range(a0, int(du.max()) + 1)], dtype=np.int64)
+        return table[du - a0, dv - b0]
+
+    def _zone(self, du: int, dv: int) -> int:
+        c = self.c
+        rng = seeded_rng(self.seed, 101, du, dv)
+        r = rng.random()
+        x0, y0, x1, y1 = self.extent
+        uc, vc = (du + 0.5) * self.du, (dv + 0.5) * self.dv
+        cx = x0 + c["core_xy_frac"][0] * (x1 - x0)
+        cy = y0 + c["core_xy_frac"][1] * (y1 - y0)
+        d = math.hypot(uc - cx, vc - cy) / c["core_radius_m"]
+        if self.style == "singapore":
+            if d < 0.6:
+                return BUSINESS
+            if r < c["park_frac"]:
+                return PARK
+            return (HDB, HDB, CONDO, LANDED, HDB, CONDO)[int(rng.integers(6))]
+        if d < 0.55:
+            return CORE
+        if d < 1.0:
+            return CORE if r < 0.45 else MIDRISE
+        if d < 1.6:
+            return MIDRISE if r < 0.55 else RES_B
+        if r < c["park_frac"]:
+            return PARK
+        if r < c["park_frac"] + c["industrial_frac"]:
+            return INDUSTRIAL
+        # residential templates: the same three everywhere (look-alike neighbourhoods)
+        return (RES_A, RES_A, RES_B, RES_B, RES_C)[int(rng.integers(5))]
+
+    def street_present(self, k: np.ndarray, dtype: np.ndarray, along: str) -> np.ndarray:
+        """Whether street ``k`` exists inside districts of type ``dtype`` (parks drop their
+        local streets, industrial districts every other one: larger blocks)."""
+        every = self.au if along == "u" else self.av
+        art = np.mod(k, every) == 0
+        big = (dtype == INDUSTRIAL) | (dtype == BUSINESS)
+        drop = (dtype == PARK) | (big & (np.mod(np.mod(k, every), 2) == 1))
+        return art | ~drop
+
+    # -- blocks -------------------------------------------------------------------------------
+    def anchor(self, bu: int, bv: int) -> tuple[int, int, int, int]:
+        """The merged block containing base block ``(bu, bv)``: ``(bu0, bv0, nu, nv)``."""
+        du, dv = bu // self.au, bv // self.av
+        t = self.district_type(du, dv)
+        if t == PARK:
+            return du * self.au, dv * self.av, self.au, self.av
+        if t in (INDUSTRIAL, BUSINESS):
+            lu, lv = bu % self.au, bv % self.av
+            bu0 = bu - (lu % 2)
+            bv0 = bv - (lv % 2)
+            nu = 2 if bu0 + 1 < (du + 1) * self.au else 1
+            nv = 2 if bv0 + 1 < (dv + 1) * self.av else 1
+            return bu0, bv0, nu, nv
+        return bu, bv, 1, 1
+
+    def blocks_in_uv(self, u0: float, v0: float, u1: float, v1: float) -> list[tuple[int, int, int, int]]:
+        """Merged blocks intersecting a ``(u, v)`` rectangle."""
+        out = set()
+        for bu in range(int(math.floor(u0 / self.su)), int(math.floor(u1 / self.su)) + 1):
+            for bv in range(int(math.floor(v0 / self.sv)), int(math.floor(v1 / self.sv)) + 1):
+                out.add(self.anchor(bu, bv))
+        return sorted(out)
+
+    def block_interior(self, a: tuple[int, int, int, int]) -> tuple[float, float, float, float]:
+        bu, bv, nu, nv = a
+        _, hw_w = self.half_widths(np.array(bu), "u")
+        _, hw_e = self.half_widths(np.array(bu + nu), "u")
+        _, hw_s = self.half_widths(np.array(bv), "v")
+        _, hw_n = self.half_widths(np.array(bv + nv), "v")
+        return (bu * self.su + float(hw_w), bv * self.sv + float(hw_s),
+                (bu + nu) * self.su - float(hw_e), (bv + nv) * self.sv - float(hw_n))
+
+    def block_features(self, a: tuple[int, int, int, int]) -> BlockFeatures:
+        """Vector content of merged block ``a`` (deterministic from seed and block)."""
+        from wag.world import blocks
+
+        bu, bv, nu, nv = a
+        rng = seeded_rng(self.seed, 202, bu, bv)
+        t = self.district_type(bu // self.au, bv // self.av)
+        drng = seeded_rng(self.seed, 303, bu // self.au, bv // self.av)  # district variation
+        acc = _Acc()
+        blocks.generate(self, t, self.block_interior(a), a, rng, drng, acc)
+        return acc.done()

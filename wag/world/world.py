@@ -1,0 +1,289 @@
+"""The synthetic world: one city plan, its chunk caches and every renderer behind one object.
+
+>>> world = load_world("chicago", seed=0)          # doctest: +SKIP
+>>> tile = world.render_tile(128, 128)              # (64, 64, 3) uint8, the tile's exact bounds
+>>> pano = world.render_panorama(world.grid.center_xy_of_index(0))
+
+The plan is evaluated lazily in chunks of ``chunk_tiles x chunk_tiles`` grid tiles, rasterised
+at the base resolution ``tile_m / base_px_per_tile`` with a margin, and kept in an LRU cache;
+an orthophoto per ``(chunk, capture)`` is cached too. Chunk ``(ci, cj)`` covers tiles
+``ci*n .. ci*n+n-1`` (rows) by ``cj*n ..`` (columns); chunks outside the grid exist as well
+(the city goes on past its grid), so windows near the edges render normally.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from collections.abc import Iterator
+
+import numpy as np
+from skimage.transform import resize
+
+from wag.geo import GridPreset, LocalFrame, TileGrid, grid_preset
+from wag.world.aerial import ortho
+from wag.world.capture import Capture, capture_key, make_capture
+from wag.world.config import GENERATOR_VERSION, world_config
+from wag.world.fields import GlobalFeatures, surface_classes
+from wag.world.plan import CityPlan
+from wag.world.raster import Layers, rasterise
+
+
+class World:
+    """A deterministic synthetic city (see :func:`load_world`)."""
+
+    def __init__(self, preset: str, seed: int, config: dict) -> None:
+        self.preset = preset
+        self.name = preset
+        self.seed = int(seed)
+        self.config = config
+        self.version = GENERATOR_VERSION
+        gp: GridPreset = grid_preset(config["grid"])
+        self.grid: TileGrid = gp.grid
+        self.frame: LocalFrame = gp.frame
+        self.plan = CityPlan(config["plan"], self.grid, self.seed)
+        self.features = GlobalFeatures(self.plan)
+        r = config["render"]
+        self.base_px = int(r["base_px_per_tile"])
+        self.res = self.grid.tile_m / self.base_px  # metres per base pixel
+        self.chunk_tiles = int(r["chunk_tiles"])
+        self.chunk_px = self.chunk_tiles * self.base_px
+        self.chunk_m = self.chunk_tiles * self.grid.tile_m
+        self.margin_px = int(round(r["margin_m"] / self.res))
+        x0, _, _, y1 = self.grid.bounds
+        self._x0, self._y1 = x0, y1
+        self._layers: OrderedDict = OrderedDict()
+        self._orthos: OrderedDict = OrderedDict()
+        self._captures: dict[str, Capture] = {}
+        self.n_ground = int(config["capture"]["n_ground"])
+
+    def __repr__(self) -> str:
+        return (f"World({self.preset!r}, seed={self.seed}, difficulty={self.difficulty}, "
+                f"{self.grid.rows}x{self.grid.cols} tiles of {self.grid.tile_m:g} m, {self.version})")
+
+    @property
+    def difficulty(self) -> float:
+        return float(self.config["difficulty"])
+
+    # -- captures -----------------------------------------------------------------------------
+    def capture(self, capture: str | int = "aerial") -> Capture:
+        """Conditions of ``capture`` (``"aerial"`` or ground index ``0 .. n_ground-1``)."""
+        key = capture_key(capture)
+        if key != "aerial" and int(capture) >= self.n_ground:
+            raise ValueError(f"ground capture {capture} out of range: this world has "
+                             f"capture.n_ground = {self.n_ground}")
+        cap = self._captures.get(key)
+        if cap is None:
+            cap = make_capture(self.config["capture"], self.difficulty, self.seed, capture)
+            self._captures[key] = cap
+        return cap
+
+    # -- chunks -------------------------------------------------------------------------------
+    def chunk_bounds(self, ci: int, cj: int, margin: bool = True) -> tuple[float, float, float, float]:
+        m = self.margin_px * self.res if margin else 0.0
+        x0 = self._x0 + cj * self.chunk_m
+        y1 = self._y1 - ci * self.chunk_m
+        return (x0 - m, y1 - self.chunk_m - m, x0 + self.chunk_m + m, y1 + m)
+
+    def chunk_layers(self, ci: int, cj: int) -> Layers:
+        """Base-resolution layers of chunk ``(ci, cj)`` including the margin (LRU cached)."""
+        key = (int(ci), int(cj))
+        lay = self._layers.get(key)
+        if lay is None:
+            lay = rasterise(self.plan, self.features, self.chunk_bounds(*key), self.res)
+            self._layers[key] = lay
+            while len(self._layers) > int(self.config["render"]["cache_chunks"]):
+                self._layers.popitem(last=False)
+        else:
+            self._layers.move_to_end(key)
+        return lay
+
+    def chunk_ortho(self, ci: int, cj: int, capture: str | int = "aerial") -> np.ndarray:
+        """``(chunk_px, chunk_px, 3)`` uint8 orthophoto of chunk ``(ci, cj)`` (LRU cached)."""
+        cap = self.capture(capture)
+        key = (int(ci), int(cj), cap.key)
+        img = self._orthos.get(key)
+        if img is None:
+            lay = self.chunk_layers(ci, cj)
+            m = self.margin_px
+            gr0 = ci * self.chunk_px - m
+            gc0 = cj * self.chunk_px - m
+            img = ortho(lay, cap, gr0, gc0, shadow_px=m)[m:m + self.chunk_px, m:m + self.chunk_px].copy()
+            self._orthos[key] = img
+            while len(self._orthos) > int(self.config["render"]["cache_orthos"]):
+                self._orthos.popitem(last=False)
+        else:
+            self._orthos.move_to_end(key)
+        return img
+
+    def clear_cache(self) -> None:
+        self._layers.clear()
+        self._orthos.clear()
+
+    # -- aerial -------------------------------------------------------------------------------
+    def _base_window(self, gr0: int, gc0: int, h: int, w: int, capture: str | int) -> np.ndarray:
+        """Assemble base-resolution pixels ``[gr0, gr0+h) x [gc0, gc0+w)`` from chunk orthos."""
+        out = np.empty((h, w, 3), np.uint8)
+        n = self.chunk_px
+        for ci in range(gr0 // n, (gr0 + h - 1) // n + 1):
+            for cj in range(gc0 // n, (gc0 + w - 1) // n + 1):
+                img = self.chunk_ortho(ci, cj, capture)
+                r0, r1 = max(gr0, ci * n), min(gr0 + h, (ci + 1) * n)
+                c0, c1 = max(gc0, cj * n), min(gc0 + w, (cj + 1) * n)
+                out[r0 - gr0:r1 - gr0, c0 - gc0:c1 - gc0] = img[r0 - ci * n:r1 - ci * n, c0 - cj * n:c1 - cj * n]
+        return out
+
+    def render_aerial(self, center_xy, footprint_m: float, size_px: int, capture: str | int = "aerial") -> np.ndarray:
+        """``(S, S, 3)`` uint8 orthophoto, north up, of the square ``footprint_m`` wide centred
+        on ``center_xy`` (east/north metres), ``S = size_px``.
+
+        At the base resolution (``footprint_m / size_px == tile_m / 64``) it is a crop of the
+        cached chunk orthophotos (the centre snapped to the nearest pixel corner, < 0.5 px);
+        finer resolutions rasterise the plan afresh at that resolution; coarser ones
+        downsample a base-resolution crop (``skimage.transform.resize`` with anti-aliasing).
+        """
+        cx, cy = float(center_xy[0]), float(center_xy[1])
+        size_px = int(size_px)
+        if size_px <= 0 or footprint_m <= 0:
+            raise ValueError(f"size_px and footprint_m must be positive; got {size_px}, {footprint_m}")
+        res = footprint_m / size_px
+        if abs(res - self.res) < 1e-9 * self.res:
+            gc0 = int(round((cx - footprint_m / 2 - self._x0) / self.res))
+            gr0 = int(round((self._y1 - (cy + footprint_m / 2)) / self.res))
+            return self._base_window(gr0, gc0, size_px, size_px, capture)
+        if res > self.res:
+            nb = int(round(footprint_m / self.res))
+            base = self.render_aerial((cx, cy), nb * self.res, nb, capture)
+            img = resize(base, (size_px, size_px), order=1, anti_aliasing=True, preserve_range=True)
+            return np.clip(img + 0.5, 0, 255).astype(np.uint8)
+        # finer than base: rasterise the vector plan at this resolution (with a shadow margin)
+        m = int(math.ceil(min(float(self.config["render"]["margin_m"]), 200.0) / res))
+        half = footprint_m / 2 + m * res
+        b = (cx - half, cy - half, cx + half, cy + half)
+        lay = rasterise(self.plan, self.features, b, res)
+        gr0 = int(round((self._y1 - b[3]) / res))
+        gc0 = int(round((b[0] - self._x0) / res))
+        img = ortho(lay, self.capture(capture), gr0, gc0, shadow_px=m)
+        return img[m:m + size_px, m:m + size_px].copy()
+
+    def render_tile(self, i: int, j: int, size_px: int = 64, capture: str | int = "aerial") -> np.ndarray:
+        """``(S, S, 3)`` uint8 image of grid tile ``(i, j)``: exactly the tile's bounds, north up."""
+        if not (0 <= i < self.grid.rows and 0 <= j < self.grid.cols):
+            raise ValueError(f"tile ({i}, {j}) is off the {self.grid.rows} x {self.grid.cols} grid")
+        if int(size_px) == self.base_px:
+            n = self.chunk_tiles
+            img = self.chunk_ortho(i // n, j // n, capture)
+            r, c = (i % n) * self.base_px, (j % n) * self.base_px
+            return img[r:r + self.base_px, c:c + self.base_px].copy()
+        return self.render_aerial(self.grid.center_xy((i, j)), self.grid.tile_m, size_px, capture)
+
+    def iter_tiles(self, size_px: int = 64, indices=None, batch: int = 256, workers: int = 1,
+                   capture: str | int = "aerial") -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Stream tile images in chunk order: yields ``(flat_indices (B,) int64, (B,S,S,3) uint8)``.
+
+        ``indices=None`` streams all tiles. ``workers > 1`` renders chunks in worker processes
+        (each builds the same world; results are identical to ``workers=1``).
+        """
+        from wag.world.tiles import iter_tiles
+
+        yield from iter_tiles(self, size_px, indices, batch, workers, capture)
+
+    def render_map(self, size_px: int = 2048, capture: str | int = "aerial", workers: int = 1) -> np.ndarray:
+        """``(H, W, 3)`` uint8 overview of the whole grid extent, north up, longest side
+        ``size_px`` (at most 4096)."""
+        from wag.world.tiles import render_map
+
+        return render_map(self, size_px, capture, workers)
+
+    # -- ground -------------------------------------------------------------------------------
+    def render_panorama(self, xy, size: tuple[int, int] = (64, 256), capture: int = 0) -> np.ndarray:
+        """``(H, W, 3)`` uint8 360-degree panorama at ``xy`` from ground capture ``capture``.
+
+        Conventions (:mod:`wag.world.panorama`): north-aligned, column 0 faces north, azimuth
+        increases clockwise (east at ``W/4``), rows span elevation ``+E`` (top) to ``-E``
+        (bottom) with ``E = render.pano_elevation_deg`` (45), horizon between the two middle
+        rows; camera ``render.camera_height_m`` (2.5 m) above the street.
+        """
+        from wag.world.panorama import render_panorama
+
+        return render_panorama(self, xy, size, capture)
+
+    def surface_class_at(self, xy: np.ndarray) -> np.ndarray:
+        """``(N,)`` int16 class imposed by streets/global features at points (-1: block)."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        return surface_classes(self.plan, self.features, xy[:, 0], xy[:, 1], self.res)
+
+    def sample_layers(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Base-resolution layers at points: ``cls, height, mat, obj`` arrays of ``x``'s shape."""
+        gr = np.floor((self._y1 - np.asarray(y)) / self.res).astype(np.int64)
+        gc = np.floor((np.asarray(x) - self._x0) / self.res).astype(np.int64)
+        n = self.chunk_px
+        ci, cj = gr // n, gc // n
+        cls = np.empty(gr.shape, np.uint8)
+        hei = np.empty(gr.shape, np.float32)
+        mat = np.empty(gr.shape, np.uint8)
+        obj = np.empty(gr.shape, np.uint16)
+        keys = ci * 100003 + cj
+        for key in np.unique(keys):
+            sel = keys == key
+            a, b = int(ci[sel].flat[0]), int(cj[sel].flat[0])
+            lay = self.chunk_layers(a, b)
+            r = gr[sel] - a * n + self.margin_px
+            c = gc[sel] - b * n + self.margin_px
+            cls[sel], hei[sel], mat[sel], obj[sel] = lay.cls[r, c], lay.height[r, c], lay.mat[r, c], lay.obj[r, c]
+        return cls, hei, mat, obj
+
+    # -- routes, splits, datasets -------------------------------------------------------------
+    def route(self, name: str):
+        """Route preset ``name`` (``C-1``, ``C-2``, ``C-3`` for Chicago; ``singapore``)."""
+        from wag.world.routes import preset_route
+
+        return preset_route(self, name)
+
+    def drive(self, start_xy, length_m: float, spacing_m: float, rng: np.random.Generator, name: str = "drive"):
+        """A drive along the street graph from the intersection nearest ``start_xy``."""
+        from wag.world.routes import drive
+
+        return drive(self, start_xy, length_m, spacing_m, rng, name)
+
+    @property
+    def split_regions(self) -> dict[str, list[tuple[float, float, float, float]]]:
+        from wag.world.splits import split_regions
+
+        return split_regions(self)
+
+    def tile_indices_of_split(self, split: str) -> np.ndarray:
+        from wag.world.splits import tile_indices_of_split
+
+        return tile_indices_of_split(self, split)
+
+    def test_tile_indices(self) -> np.ndarray:
+        return self.tile_indices_of_split("test")
+
+    def sample_street_xy(self, n: int, rng: np.random.Generator, split: str | None = None) -> np.ndarray:
+        from wag.world.splits import sample_street_xy
+
+        return sample_street_xy(self, n, rng, split)
+
+    def pair_dataset(self, split: str, n: int, aerial_px: int = 64, pano_size: tuple[int, int] = (64, 256),
+                     seed: int = 0):
+        from wag.world.dataset import WorldPairDataset
+
+        return WorldPairDataset(self, split, n, aerial_px, pano_size, seed)
+
+
+def load_world(preset: str = "chicago", seed: int = 0, difficulty: float | None = None,
+               overrides: dict | None = None) -> World:
+    """Build the synthetic world ``preset`` (``chicago`` or ``singapore``) for ``seed``.
+
+    ``difficulty=None`` keeps the preset default (see :mod:`wag.world.config`); ``overrides``
+    is a nested dict merged strictly over the preset.
+    """
+    return World(preset, seed, world_config(preset, difficulty, overrides))
+
+
+def render_tile(world: World, grid: TileGrid, i: int, j: int, size_px: int = 64) -> np.ndarray:
+    """Module-level form: tile ``(i, j)`` of ``grid`` (must be the world's grid)."""
+    if grid != world.grid:
+        raise ValueError(f"grid {grid} is not this world's grid {world.grid}; use world.grid")
+    return world.render_tile(i, j, size_px)
