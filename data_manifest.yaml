@@ -1,4 +1,88 @@
 # Every dataset, checkpoint and generated artefact of wag. Schema: wag/data/manifest.py.
 # Check with `wag data list` and `wag data verify [ID ...]`.
 version: 1
-entries: []
+entries:
+  # ---- real imagery (optional: a user who holds it points wag at it; nothing here downloads) ----
+  - id: vigor
+    kind: real
+    description: |
+      VIGOR cross-view dataset (Zhu et al., CVPR 2021): aerial images and street panoramas of
+      Chicago, NewYork, SanFrancisco and Seattle, with same-area and cross-area splits.
+      Trains the network on real imagery (wag train --data vigor --root PATH); VIGOR's Chicago
+      also opens as a world (vigor:PATH[:CITY]).
+    source: "Request access from the authors: https://github.com/Jeff-Zilence/VIGOR (Google Drive / form)."
+    license: "Research use only under the VIGOR authors' terms; imagery (c) Google: do not redistribute."
+    layout: |
+      $WAG_DATA/VIGOR/<City>/panorama/<id>,<lat>,<lng>,.jpg and <City>/satellite/satellite_<lat>_<lng>.png
+      (640 x 640; m/px: NewYork 0.113248, Seattle 0.100817, SanFrancisco 0.118141, Chicago 0.111262);
+      $WAG_DATA/VIGOR/splits/<City>/{satellite_list.txt, same_area_balanced_train.txt,
+      same_area_balanced_test.txt, pano_label_balanced.txt}: 13 fields per line (panorama, then 4 x
+      (satellite, row offset, column offset)); the panorama stands at row 320 + row offset and
+      column 320 - column offset of each aerial image. Any other folder works with --root PATH.
+    root: data
+    required: false
+    command: "unpack VIGOR to $WAG_DATA/VIGOR (or pass --root PATH); wag data verify vigor"
+    used_by: [wag train --data vigor, wag.data.vigor.VigorDataset, wag.world.real_vigor.VigorWorld]
+    files:
+      - {path: VIGOR/splits/Chicago/satellite_list.txt, sha256: null, size: null}
+      - {path: VIGOR/splits/Chicago/same_area_balanced_train.txt, sha256: null, size: null}
+      - {path: VIGOR/splits/Chicago/same_area_balanced_test.txt, sha256: null, size: null}
+      - {path: VIGOR/splits/Chicago/pano_label_balanced.txt, sha256: null, size: null}
+      - {path: VIGOR/splits/NewYork/satellite_list.txt, sha256: null, size: null}
+      - {path: VIGOR/splits/NewYork/pano_label_balanced.txt, sha256: null, size: null}
+      - {path: VIGOR/splits/SanFrancisco/satellite_list.txt, sha256: null, size: null}
+      - {path: VIGOR/splits/SanFrancisco/pano_label_balanced.txt, sha256: null, size: null}
+      - {path: VIGOR/splits/Seattle/satellite_list.txt, sha256: null, size: null}
+      - {path: VIGOR/splits/Seattle/pano_label_balanced.txt, sha256: null, size: null}
+    extra: {protocols: {same: "train/test on all four cities", cross: "train NewYork+Seattle, test SanFrancisco+Chicago"}}
+  - id: google-tiles-chicago
+    kind: real
+    description: |
+      Google Static Maps satellite tiles of the paper's Chicago grid: 256 x 256 tiles of 60 m
+      (15.36 km square), each a 640 x 640 image at zoom 20 (0.111 m/px) centred on its tile and
+      cropped to the 60 m footprint when read. Opens as a world with real:chicago.
+    source: "Google Maps Static API (maptype=satellite), fetched by wag with the user's own API key."
+    license: |
+      Google Maps Platform Terms of Service (https://cloud.google.com/maps-platform/terms): keep
+      Google's attribution, do not redistribute the images, respect the terms' caching limits;
+      the user's key and billing account are responsible for the requests (65,536 for the grid).
+    layout: |
+      $WAG_DATA/real/chicago/tiles/<i>_<j>.png (row i from the north, column j from the west, as served);
+      $WAG_DATA/real/chicago/tiles.json (grid, frame, zoom, size, crop box per row, provenance, no key).
+    root: data
+    required: false
+    command: "wag data fetch-tiles chicago --key-env GOOGLE_MAPS_KEY [--window I0:I1,J0:J1] [--rate 10]"
+    used_by: [wag.world.real.RealWorld, wag embed real:chicago, experiments on real imagery]
+    files:
+      - {path: real/chicago/tiles.json, sha256: null, size: null}
+  - id: google-tiles-singapore
+    kind: real
+    description: |
+      Google Static Maps satellite tiles of Singapore One-North: 16 x 16 tiles of 90 m (1.44 km
+      square), zoom 20 (0.149 m/px, 95.5 m per image), cropped to 90 m when read.
+    source: "Google Maps Static API (maptype=satellite), fetched by wag with the user's own API key."
+    license: "Google Maps Platform Terms of Service (https://cloud.google.com/maps-platform/terms); do not redistribute."
+    layout: "$WAG_DATA/real/singapore/tiles/<i>_<j>.png and tiles.json (as google-tiles-chicago)."
+    root: data
+    required: false
+    command: "wag data fetch-tiles singapore --key-env GOOGLE_MAPS_KEY"
+    used_by: [wag.world.real.RealWorld]
+    files:
+      - {path: real/singapore/tiles.json, sha256: null, size: null}
+  - id: streetview-route-singapore
+    kind: real
+    description: |
+      360-degree north-aligned panoramas along a user-supplied route through One-North (the paper's
+      path is about 5 km), each assembled from 4 Street View Static API views (headings 0, 90, 180,
+      270, field of view 90) of one panorama; opens with the area as real:singapore, route ROUTE.
+    source: "Google Street View Static API (metadata endpoint + views), fetched by wag with the user's API key."
+    license: "Google Maps Platform Terms of Service (https://cloud.google.com/maps-platform/terms); do not redistribute."
+    layout: |
+      $WAG_DATA/real/singapore/routes/<route>/route.json (points: requested and snapped lat/lon, xy,
+      pano id, date), meta/<k>.json, views/<k>_<heading>.jpg, pano/<k>.png (320 x 640 equirectangular).
+    root: data
+    required: false
+    command: "wag data fetch-panoramas singapore --route one-north.csv --spacing-m 50 --key-env GOOGLE_MAPS_KEY"
+    used_by: [wag.world.real.RealWorld.route, wag.world.real.RealWorld.render_panorama]
+    files:
+      - {path: real/singapore/routes/one-north/route.json, sha256: null, size: null}

@@ -317,3 +317,14 @@ def test_wag_train_data_vigor_then_embed_and_retrieval(vigor, tmp_path, monkeypa
     sims = q @ emb.T  # brute force: rank = tiles strictly more similar than the query's own tile
     own = sims[np.arange(len(q)), stats.queries.tile]
     np.testing.assert_array_equal(stats.rank, (sims > own[:, None] + 1e-6).sum(1))
+
+
+def test_manifest_entry_verifies_on_the_fixture(tmp_path, monkeypatch):
+    from wag.data.manifest import load_manifest, verify_entry
+
+    manifest = load_manifest()
+    entry = manifest.entry("vigor")
+    monkeypatch.setenv("WAG_DATA", str(tmp_path))
+    assert {s.status for s in verify_entry(entry, manifest)} == {"missing"}
+    build_vigor(tmp_path / "VIGOR")
+    assert {s.status for s in verify_entry(entry, manifest)} == {"present"}
