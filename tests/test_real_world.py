@@ -17,6 +17,7 @@ from PIL import Image
 
 from wag.data.fetch_pano import fetch_route
 from wag.data.fetch_tiles import fetch_tiles, plan_area
+from wag.world import Route
 from wag.world.real import PairsNotAvailable, RealWorld, RealWorldError, resolve_area
 
 WINDOW = (2, 5, 3, 7)  # rows 2-4, columns 3-6 of the Singapore grid: 3 x 4 tiles of 90 m
@@ -150,6 +151,7 @@ def test_routes_and_panoramas(area):
     r = w.route("loop")
     np.testing.assert_allclose(r.xy, xy, atol=0.02)  # lat/lon go over the wire with 7 decimals
     assert r.length_m == pytest.approx(180.0, abs=0.05) and r.spacing_m == pytest.approx(90.0, abs=0.03)
+    assert isinstance(r, Route) and r.steps == 2 and r.length_m == pytest.approx(r.steps * r.spacing_m)
     pano = w.render_panorama(xy[1] + [0.5, 0.0], size=(8, 32))
     assert pano.shape == (8, 32, 3)
     with pytest.raises(RealWorldError, match="no fetched panorama within 2.0 m"):
@@ -177,3 +179,24 @@ def test_errors_point_to_the_fix(area, tmp_path, monkeypatch):
     monkeypatch.setenv("WAG_DATA", str(tmp_path))
     assert resolve_area("real:chicago") == tmp_path / "real" / "chicago"
     assert resolve_area(f"real:{path}") == path
+
+
+def test_embedding_code_accepts_a_real_world(area, tmp_path):
+    """``wag.nn.embed.embed_tiles`` on the fetched area, against a direct forward pass of its tiles."""
+    import torch
+
+    from wag.nn.embed import embed_tiles
+    from wag.nn.model import ModelConfig, SiameseNet, to_input
+
+    path, _, _ = area
+    w = RealWorld.open(path)
+    torch.manual_seed(0)
+    model = SiameseNet(ModelConfig(backbone="small", channels=(8, 8, 16, 16), heads=2, dim=16, aerial_px=32,
+                                   pano_hw=(16, 64))).eval()
+    emb, meta = embed_tiles(w, model, size_px=32, cache_dir=tmp_path / "emb", progress=False, batch=5)
+    assert emb.shape == (12, 16) and meta["world_version"] == w.version
+    with torch.no_grad():
+        direct = model.embed_aerial(to_input(np.stack([w.render_tile(i, j, 32) for i in range(3) for j in range(4)])))
+    np.testing.assert_allclose(emb, direct.numpy(), atol=1e-5)
+    again, _ = embed_tiles(w, model, size_px=32, cache_dir=tmp_path / "emb", progress=False)  # from the cache
+    np.testing.assert_array_equal(again, emb)

@@ -16,7 +16,7 @@ import functools
 import hashlib
 import json
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +26,7 @@ from tqdm import tqdm
 from wag.data.manifest import data_root
 from wag.geo import LocalFrame, TileGrid
 from wag.io import atomic_path
+from wag.world.routes import Route
 
 FETCH_TILES = "wag data fetch-tiles AREA --key-env VAR"
 FETCH_PANOS = "wag data fetch-panoramas AREA --route FILE --key-env VAR"
@@ -40,24 +41,13 @@ class PairsNotAvailable(RealWorldError, NotImplementedError):
 
 
 @dataclass(frozen=True)
-class Route:
-    """A fetched route.
+class RealRoute(Route):
+    """A fetched route: :class:`wag.world.Route` (``xy`` = the panoramas' snapped locations,
+    ``path_xy`` = the same points, ``spacing_m`` their mean spacing, ``length_m`` the polyline's
+    length) plus ``latlon`` ``(T, 2)`` float64 degrees and the ``T`` panorama paths ``panos``."""
 
-    Attributes:
-        name: route name (folder under ``routes/``).
-        xy: ``(T, 2)`` float64 east/north metres of its panoramas (snapped locations).
-        spacing_m: mean distance between consecutive panoramas.
-        length_m: total length of the polyline through them.
-        latlon: ``(T, 2)`` float64 degrees.
-        panos: ``T`` panorama paths.
-    """
-
-    name: str
-    xy: np.ndarray
-    spacing_m: float
-    length_m: float
-    latlon: np.ndarray
-    panos: tuple[Path, ...]
+    latlon: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    panos: tuple[Path, ...] = ()
 
 
 def resolve_area(spec: str | Path) -> Path:
@@ -209,16 +199,16 @@ class RealWorld(TileWorldMixin):
         return np.asarray(out, dtype=np.uint8)
 
     # -- routes and panoramas -----------------------------------------------------------------
-    def _load_routes(self) -> dict[str, Route]:
+    def _load_routes(self) -> dict[str, RealRoute]:
         routes = {}
         for doc_path in sorted((self.area_dir / "routes").glob("*/route.json")):
             doc = json.loads(doc_path.read_text())
             ok = [p for p in doc["points"] if p["status"] == "OK"]
             xy = np.array([p["xy"] for p in ok], dtype=np.float64).reshape(-1, 2)
             steps = np.linalg.norm(np.diff(xy, axis=0), axis=1)
-            routes[doc["name"]] = Route(
+            routes[doc["name"]] = RealRoute(
                 name=doc["name"], xy=xy, spacing_m=float(steps.mean()) if len(steps) else 0.0,
-                length_m=float(steps.sum()), latlon=np.array([p["pano_latlon"] for p in ok]).reshape(-1, 2),
+                length_m=float(steps.sum()), path_xy=xy.copy(), latlon=np.array([p["pano_latlon"] for p in ok]).reshape(-1, 2),
                 panos=tuple(doc_path.parent / p["pano"] for p in ok))
         return routes
 
@@ -226,7 +216,7 @@ class RealWorld(TileWorldMixin):
     def route_names(self) -> list[str]:
         return sorted(self._routes)
 
-    def route(self, name: str) -> Route:
+    def route(self, name: str) -> RealRoute:
         if name not in self._routes:
             raise RealWorldError(f"{self.name} has no route {name!r}; fetched routes: {self.route_names}; "
                                  f"fetch one with {FETCH_PANOS}")
