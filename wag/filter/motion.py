@@ -24,7 +24,7 @@ def standard_normal_f32(rng: np.random.Generator, out: np.ndarray, work: np.ndar
 
     About three times faster than ``rng.standard_normal(out=..., dtype=np.float32)`` on the
     project's CPU because numpy vectorises float32 ``log``, ``sin`` and ``cos``. The uniforms are
-    float32 (24 bits), so the radius is bounded by ``sqrt(2 * 24 ln 2) = 5.77``: draws beyond
+    24-bit (``k / 2^24``), so the radius is bounded by ``sqrt(2 * 24 ln 2) = 5.77``: draws beyond
     5.77 standard deviations (probability 6e-8 in radius) do not occur. ``work`` is an optional
     float32 buffer of ``out.size`` elements.
     """
@@ -33,7 +33,12 @@ def standard_normal_f32(rng: np.random.Generator, out: np.ndarray, work: np.ndar
     flat = out.reshape(-1)
     h = flat.size // 2
     u = work.reshape(-1) if work is not None else np.empty(flat.size, dtype=np.float32)
-    rng.random(out=u, dtype=np.float32)
+    # 24-bit uniforms k / 2^24 from the generator's raw 64-bit words (two per word): exact in
+    # float32 and faster than rng.random(dtype=float32)
+    raw = rng.bit_generator.random_raw(flat.size // 2 + flat.size % 2).view(np.uint32)[: flat.size]
+    np.right_shift(raw, np.uint32(8), out=raw)
+    np.copyto(u, raw, casting="unsafe")
+    np.multiply(u, np.float32(2.0**-24), out=u)
     r, a = u[:h], u[h:]
     np.subtract(np.float32(1.0), r, out=r)  # (0, 1]: log is finite
     np.log(r, out=r)

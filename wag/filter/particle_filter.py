@@ -84,10 +84,10 @@ class ParticleFilter:
         self._q = np.empty((n, 2), dtype=np.float32)
         self._noise = np.empty((n, 2), dtype=np.float32)
         self._noise_work = np.empty((n, 2), dtype=np.float32)
-        self._u = np.empty(n, dtype=np.float32)
-        self._v = np.empty(n, dtype=np.float32)
+        self._uv = np.empty((n, 2), dtype=np.float32)
+        self._ok2 = np.empty((n, 2), dtype=bool)
+        self._lt2 = np.empty((n, 2), dtype=bool)
         self._inside = np.empty(n, dtype=bool)
-        self._tmp_bool = np.empty(n, dtype=bool)
         self._idx = np.empty(n, dtype=np.int64)
         self._table = np.empty(grid.n_tiles + 1, dtype=np.float64)
         self._ll = np.empty(n, dtype=np.float64)
@@ -150,31 +150,36 @@ class ParticleFilter:
     # -- one step -------------------------------------------------------------------------
     def tile_index(self, particles_xy: np.ndarray | None = None) -> np.ndarray:
         """``(N,) int64`` flat tile index of each particle, ``-1`` off the grid (float32 arithmetic,
-        same half-open cells as :meth:`TileGrid.index_of_xy`). Returns an internal buffer."""
-        p = self._p if particles_xy is None else particles_xy
+        same half-open cells as :meth:`TileGrid.index_of_xy`). Returns an internal buffer.
+
+        The ``(N, 2)`` float32 particles are handled as ``(N,)`` complex64 ``x + i y`` so that every
+        pass is contiguous: ``conj(z - (x_min + i y_max)) / W`` is ``u + i v`` with
+        ``u = (x - x_min) / W`` and ``v = (y_max - y) / W``; after ``floor``, the real part of
+        ``(u + i v)(1 - i cols)`` is the flat index ``v cols + u`` (exact: integers below 2^24).
+        """
+        p = self._p if particles_xy is None else np.ascontiguousarray(particles_xy, dtype=np.float32)
+        if p.shape != (self.n, 2):
+            raise ValueError(f"particles_xy must have shape ({self.n}, 2); got {p.shape}")
         g = self.grid
         x_min, _, _, y_max = g.bounds
-        inv = np.float32(1.0 / g.tile_m)
-        u, v, inside, tmp = self._u, self._v, self._inside, self._tmp_bool
-        np.subtract(p[:, 0], np.float32(x_min), out=u)
-        np.multiply(u, inv, out=u)
-        np.subtract(np.float32(y_max), p[:, 1], out=v)
-        np.multiply(v, inv, out=v)
-        np.floor(u, out=u)
-        np.floor(v, out=v)
-        np.greater_equal(u, 0, out=inside)
-        np.less(u, g.cols, out=tmp)
-        inside &= tmp
-        np.greater_equal(v, 0, out=tmp)
-        inside &= tmp
-        np.less(v, g.rows, out=tmp)
-        inside &= tmp
-        np.multiply(v, np.float32(g.cols), out=v)  # exact: n_tiles < 2^24
-        v += u
-        np.copyto(self._idx, v, casting="unsafe")
-        np.invert(inside, out=tmp)
-        self._idx[tmp] = -1
-        return self._idx
+        b, bc = self._uv, self._uv.view(np.complex64)[:, 0]
+        ok2, lt2, inside, idx = self._ok2, self._lt2, self._inside, self._idx
+        np.subtract(p.view(np.complex64)[:, 0], np.complex64(complex(x_min, y_max)), out=bc)
+        np.conjugate(bc, out=bc)
+        np.multiply(b, np.float32(1.0 / g.tile_m), out=b)
+        np.floor(b, out=b)
+        np.greater_equal(b, 0, out=ok2)
+        np.less(b[:, 0], g.cols, out=lt2[:, 0])
+        np.less(b[:, 1], g.rows, out=lt2[:, 1])
+        np.logical_and(ok2, lt2, out=ok2)
+        np.equal(ok2.view(np.uint16)[:, 0], 0x0101, out=inside)  # both axes in range
+        np.multiply(bc, np.complex64(complex(1.0, -g.cols)), out=bc)
+        np.copyto(idx, b[:, 0], casting="unsafe")
+        # off the grid -> -1 without boolean indexing: (idx + 1) * inside - 1
+        idx += 1
+        np.multiply(idx, inside, out=idx)
+        idx -= 1
+        return idx
 
     def _start(self, meta: dict[str, Any] | None = None) -> None:
         if self._started:

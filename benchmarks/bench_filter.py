@@ -1,0 +1,296 @@
+"""Speed of the similarity kernel and the particle filter; accuracy cost of each storage dtype.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_filter.py               # full run, ~2-3 minutes on 2 cores
+    .venv/bin/python benchmarks/bench_filter.py --quick       # fewer repetitions
+    .venv/bin/python benchmarks/bench_filter.py --json out.json
+
+Everything is a median over repetitions interleaved round-robin across the variants, so a noisy
+neighbour on the shared cores slows all variants alike; ratios measured side by side are the
+numbers to quote. Nothing here is asserted: the targets are printed next to the measurements.
+
+Sections:
+1. similarity of one query against 65,536 tiles per storage dtype, against the memory read
+   bound (matrix bytes / bandwidth of the fastest plain read of an array of that size: a torch
+   sum with 1 and 2 threads); target <= 1.5 x bound;
+2. localization accuracy per storage dtype on a synthetic embedding world (Chicago grid, 150
+   steps of 250 m, the paper's initialisation), same filter seeds for every dtype;
+3. one 100k-particle filter step (predict, weight, estimate, resample) alone; target < 6 ms;
+4. a whole 150-step Chicago run from cached embeddings (similarity + filter + metrics, no
+   logging) with 1 and 2 torch threads, and the filter step measured inside that loop;
+   target < 3 s, i.e. >= 64 x faster than the paper's 1.28 s per step for the similarity alone;
+5. references: the filter step written the obvious way (plain numpy, float64, no
+   preallocation, binary-search resampling) and filterpy's systematic resampling, as ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import time
+from collections.abc import Callable
+
+import numpy as np
+import torch
+from scipy.ndimage import gaussian_filter, map_coordinates
+
+from wag.filter import GaussianModel, MotionModel, ParticleFilter
+from wag.filter.metrics import summarize
+from wag.filter.resampling import Workspace, systematic
+from wag.geo import CHICAGO, TileGrid
+from wag.similarity import TileEmbeddings
+
+PAPER_SIMILARITY_S_PER_STEP = 1.28  # the paper's Chicago similarity time per step
+
+
+def interleaved(fns: dict[str, Callable[[], object]], reps: int, warmup: int = 2) -> dict[str, float]:
+    """Median seconds per call of each function, repetitions interleaved round-robin."""
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(warmup):
+        for f in fns.values():
+            f()
+    for _ in range(reps):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t0)
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
+def with_threads(n: int, f: Callable[[], object]) -> Callable[[], object]:
+    def g() -> object:
+        torch.set_num_threads(n)
+        return f()
+
+    return g
+
+
+# ---------------------------------------------------------------------------------------------
+# Synthetic embedding world: spatially correlated tile embeddings, queries interpolated at the
+# true position plus noise, so neighbouring tiles are semi-positives as in the paper.
+# ---------------------------------------------------------------------------------------------
+
+
+def synthetic_world(grid: TileGrid, dim: int, steps: int, noise: float, seed: int):
+    rng = np.random.default_rng(seed)
+    field = rng.standard_normal((grid.rows, grid.cols, dim)).astype(np.float32)
+    field = gaussian_filter(field, sigma=(0.8, 0.8, 0), mode="wrap")
+    tiles = field.reshape(-1, dim)
+    tiles = tiles / np.linalg.norm(tiles, axis=1, keepdims=True)
+    # route: heading random walk, 250 m steps, reflected off the edges (1 km margin)
+    x0, y0, x1, y1 = grid.bounds
+    lo, hi = np.array([x0, y0]) + 1000, np.array([x1, y1]) - 1000
+    truth = [rng.uniform(lo, hi)]
+    heading = rng.uniform(0, 2 * math.pi)
+    for _ in range(steps - 1):
+        heading += rng.normal(0, 0.35)
+        nxt = truth[-1] + 250.0 * np.array([math.cos(heading), math.sin(heading)])
+        if np.any(nxt < lo) or np.any(nxt > hi):
+            heading += math.pi
+            nxt = truth[-1] + 250.0 * np.array([math.cos(heading), math.sin(heading)])
+        truth.append(nxt)
+    truth = np.array(truth)
+    # query: the field bilinearly interpolated at the continuous tile coordinate, plus noise
+    ci = (y1 - truth[:, 1]) / grid.tile_m - 0.5
+    cj = (truth[:, 0] - x0) / grid.tile_m - 0.5
+    q = np.stack([map_coordinates(field[:, :, d], [ci, cj], order=1, mode="wrap") for d in range(dim)], axis=1)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    q = q + noise * rng.standard_normal(q.shape) / math.sqrt(dim)
+    q = (q / np.linalg.norm(q, axis=1, keepdims=True)).astype(np.float32)
+    odo_true = np.diff(truth, axis=0)
+    odo = odo_true + 0.02 * np.linalg.norm(odo_true, axis=1, keepdims=True) * rng.standard_normal(odo_true.shape)
+    direction = rng.uniform(0, 2 * math.pi)
+    init_mean = truth[0] + 1300.0 * np.array([math.cos(direction), math.sin(direction)])
+    return tiles.astype(np.float32), q, truth, odo, init_mean
+
+
+def run_once(grid, tiles: TileEmbeddings, queries, truth, odo, init_mean, n, seed, sigma=0.1, sim_times=None):
+    """One whole run (similarity per step + filter + metrics); returns (wall seconds, records)."""
+    pf = ParticleFilter(grid, GaussianModel(sigma), MotionModel(0.02), n_particles=n, rng=np.random.default_rng(seed))
+    pf.init_gaussian(init_mean, 2970.0)
+
+    def similarity(t: int) -> np.ndarray:
+        t0 = time.perf_counter()
+        s = tiles.similarity(queries[t])
+        if sim_times is not None:
+            sim_times.append(time.perf_counter() - t0)
+        return s
+
+    t0 = time.perf_counter()
+    recs = pf.run(odo, similarity, truth=truth, keep="summary")
+    return time.perf_counter() - t0, recs
+
+
+# ---------------------------------------------------------------------------------------------
+# The obvious filter step (reference)
+# ---------------------------------------------------------------------------------------------
+
+
+def obvious_step(particles, odo, s, grid, sigma, rng):
+    n = len(particles)
+    particles = particles + odo + rng.normal(0, 0.02 * np.linalg.norm(odo), (n, 2))
+    idx = grid.index_of_xy(particles)
+    z = s.max() - s[idx]
+    ll = np.where(idx >= 0, -0.5 * (z / sigma) ** 2, -np.inf)
+    w = np.exp(ll - ll.max())
+    w = w / w.sum()
+    est = (w[:, None] * particles).sum(axis=0)
+    ess = 1.0 / np.sum(w**2)
+    cdf = np.cumsum(w)
+    parents = np.searchsorted(cdf, (np.arange(n) + rng.random()) / n)
+    return particles[np.minimum(parents, n - 1)], est, ess
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions")
+    ap.add_argument("--dim", type=int, default=128, help="embedding dimension D")
+    ap.add_argument("--n-particles", type=int, default=100_000)
+    ap.add_argument("--steps", type=int, default=150)
+    ap.add_argument("--query-noise", type=float, default=3.0, help="synthetic query noise (sets retrieval difficulty)")
+    ap.add_argument("--accuracy-seeds", type=int, default=3)
+    ap.add_argument("--json", help="also write the results to this JSON file")
+    args = ap.parse_args()
+    reps = 15 if args.quick else 40
+    grid = CHICAGO.grid
+    n_tiles, dim, n = grid.n_tiles, args.dim, args.n_particles
+    results: dict[str, object] = {"machine": platform.processor() or platform.machine(), "torch": torch.__version__,
+                                  "numpy": np.__version__, "n_tiles": n_tiles, "dim": dim, "n_particles": n}
+    print(f"# bench_filter: {n_tiles} tiles x D={dim}, {n} particles, torch {torch.__version__}, numpy {np.__version__}, "
+          f"{torch.get_num_threads()} torch threads available, load average {os.getloadavg()[0]:.2f}")
+
+    tiles_np, queries, truth, odo, init_mean = synthetic_world(grid, dim, args.steps, args.query_noise, seed=0)
+    db = {"float32": TileEmbeddings(tiles_np, "float32"), "bfloat16": TileEmbeddings(tiles_np, "bfloat16"),
+          "int8-row": TileEmbeddings(tiles_np, "int8", "row"), "int8-global": TileEmbeddings(tiles_np, "int8", "global")}
+    exact = queries.astype(np.float64) @ tiles_np.T.astype(np.float64)
+    top1 = float(np.mean(np.argmax(exact, axis=1) == grid.index_of_xy(truth)))
+
+    # 1. similarity against the read bound --------------------------------------------------
+    print("\n## 1. similarity of one query against the database (median ms), read bound = bytes / fastest read")
+    q0 = torch.from_numpy(queries[0])
+    fns: dict[str, Callable[[], object]] = {}
+    for name, te in db.items():
+        for th in (1, 2):
+            fns[f"{name}@{th}"] = with_threads(th, lambda te=te: te.similarity(q0))
+    for nbytes in sorted({te.nbytes for te in db.values()}):
+        arr = torch.ones(nbytes // 4, dtype=torch.float32)
+        for th in (1, 2):
+            fns[f"read{nbytes}@{th}"] = with_threads(th, lambda arr=arr: arr.sum())
+    t = interleaved(fns, reps)
+    rows = []
+    print(f"{'dtype':<12}{'MB':>7}{'1 thr':>9}{'2 thr':>9}{'read 1thr':>11}{'read 2thr':>11}{'bound':>9}{'best/bound':>12}")
+    for name, te in db.items():
+        read = min(t[f"read{te.nbytes}@1"], t[f"read{te.nbytes}@2"])
+        best = min(t[f"{name}@1"], t[f"{name}@2"])
+        rows.append({"dtype": name, "mb": te.nbytes / 2**20, "t1_ms": t[f"{name}@1"] * 1e3, "t2_ms": t[f"{name}@2"] * 1e3,
+                     "read1_ms": t[f"read{te.nbytes}@1"] * 1e3, "read2_ms": t[f"read{te.nbytes}@2"] * 1e3,
+                     "bound_ms": read * 1e3, "ratio": best / read, "kernel": te.kernel})
+        r = rows[-1]
+        print(f"{name:<12}{r['mb']:7.1f}{r['t1_ms']:9.3f}{r['t2_ms']:9.3f}{r['read1_ms']:11.3f}{r['read2_ms']:11.3f}"
+              f"{r['bound_ms']:9.3f}{r['ratio']:12.2f}   (target <= 1.5; kernel {te.kernel}, {read and te.nbytes / read / 1e9:.1f} GB/s)")
+    results["similarity"] = rows
+
+    # 2. accuracy per storage dtype -----------------------------------------------------------
+    print(f"\n## 2. localization accuracy per storage dtype (synthetic world, {args.steps} steps, top-1 retrieval "
+          f"{100 * top1:.0f} %, {args.accuracy_seeds} filter seeds, same seeds for every dtype)")
+    torch.set_num_threads(1)
+    acc = []
+    print(f"{'dtype':<12}{'max|ds|':>10}{'max|dz|':>10}{'avg err m':>11}{'final err m':>13}{'conv step':>11}{'top-1 %':>9}")
+    for name, te in db.items():
+        s = te.similarities(queries).astype(np.float64)
+        ds = np.abs(s - exact).max()
+        dz = np.abs((s.max(1, keepdims=True) - s) - (exact.max(1, keepdims=True) - exact)).max()
+        t1 = float(np.mean(np.argmax(s, axis=1) == grid.index_of_xy(truth)))
+        sums = [summarize(run_once(grid, te, queries, truth, odo, init_mean, n, seed)[1], tile_m=grid.tile_m)
+                for seed in range(args.accuracy_seeds)]
+        avg = float(np.mean([x["avg_error_m"] for x in sums]))
+        fin = float(np.mean([x["final_error_m"] for x in sums]))
+        conv = [x["convergence_step"] for x in sums]
+        acc.append({"dtype": name, "max_abs_ds": float(ds), "max_abs_dz": float(dz), "avg_error_m": avg,
+                    "final_error_m": fin, "convergence_steps": conv, "top1": t1})
+        print(f"{name:<12}{ds:10.4f}{dz:10.4f}{avg:11.1f}{fin:13.1f}{str(conv):>11}{100 * t1:9.1f}")
+    results["accuracy"] = acc
+
+    # 3. one filter step alone ------------------------------------------------------------------
+    print(f"\n## 3. one filter step with {n} particles alone (median ms; similarity precomputed)")
+    sims = db["float32"].similarities(queries[:20])
+    u = odo[0]
+    pf = ParticleFilter(grid, GaussianModel(0.1), MotionModel(0.02), n_particles=n, rng=np.random.default_rng(0),
+                        copy_records=False, compute_metrics=False)
+    pf.init_gaussian(truth[0], 2970.0)
+    phases: dict[str, list[float]] = {}
+    k = [0]
+
+    def pf_step() -> None:  # odometry alternates in sign so that the cloud stays on the map
+        rec = pf.step(u * (-1) ** k[0], sims[k[0] % 20])
+        k[0] += 1
+        for key, v in rec.timing_s.items():
+            phases.setdefault(key, []).append(v)
+
+    rng_obv = np.random.default_rng(0)
+    state = {"p": pf.particles_xy.astype(np.float64)}
+
+    def obv() -> None:
+        state["p"], _, _ = obvious_step(state["p"], u * (-1) ** k[0], sims[k[0] % 20], grid, 0.1, rng_obv)
+
+    w = np.random.default_rng(1).gamma(1.0, size=n)
+    w /= w.sum()
+    ws = Workspace(n)
+    rng_r = np.random.default_rng(2)
+    out = np.empty(n, dtype=np.int64)
+    fns = {"step": pf_step, "obvious": obv, "systematic": lambda: systematic(w, rng_r, out=out, work=ws)}
+    try:
+        from filterpy.monte_carlo import systematic_resample
+
+        np.random.seed(0)  # noqa: NPY002  filterpy draws from numpy's global generator (reference only)
+        fns["filterpy"] = lambda: systematic_resample(w)
+    except ImportError:
+        print("(filterpy is not installed: its reference is skipped)")
+    t = interleaved(fns, reps * 2)
+    ph = {key: 1e3 * float(np.median(v)) for key, v in phases.items()}
+    print(f"step (wall, incl. record)  {t['step'] * 1e3:8.3f}   filter phases {ph['filter']:.3f}   (target < 6 ms)")
+    print("   " + "  ".join(f"{key} {ph[key]:.3f}" for key in ("predict", "weight", "estimate", "resample")))
+    results["step_alone_ms"] = {"wall": t["step"] * 1e3, **ph}
+
+    # 4. whole run --------------------------------------------------------------------------------
+    print(f"\n## 4. whole {args.steps}-step Chicago run from cached embeddings (similarity + filter + metrics, no logging)")
+    runs = []
+    print(f"{'dtype':<12}{'threads':>8}{'run s':>8}{'sim ms/step':>13}{'filter ms/step':>16}{'x paper':>9}")
+    for name in ("float32", "int8-row"):
+        for th in (1, 2):
+            torch.set_num_threads(th)
+            walls, filt, simt = [], [], []
+            for rep in range(2 if args.quick else 3):
+                wall, recs = run_once(grid, db[name], queries, truth, odo, init_mean, n, seed=rep, sim_times=simt)
+                walls.append(wall)
+                filt += [r.timing_s["filter"] for r in recs]
+            wall = float(np.median(walls))
+            ratio = PAPER_SIMILARITY_S_PER_STEP * args.steps / wall
+            runs.append({"dtype": name, "threads": th, "run_s": wall, "filter_ms": 1e3 * float(np.median(filt)),
+                         "similarity_ms": 1e3 * float(np.median(simt)), "x_paper": ratio})
+            print(f"{name:<12}{th:8d}{wall:8.2f}{1e3 * np.median(simt):13.2f}{1e3 * np.median(filt):16.2f}{ratio:9.0f}")
+    print("(target: run < 3 s, x paper >= 64; 'x paper' = 1.28 s x steps / run time, the paper's similarity alone)")
+    results["run"] = runs
+
+    # 5. references -------------------------------------------------------------------------------
+    print("\n## 5. references (median ms, ratio = reference / ours)")
+    print(f"obvious numpy step         {t['obvious'] * 1e3:8.3f}   ours {t['step'] * 1e3:.3f}   ratio {t['obvious'] / t['step']:.1f}")
+    refs = {"obvious_step_ms": t["obvious"] * 1e3, "ours_step_ms": t["step"] * 1e3, "systematic_ms": t["systematic"] * 1e3}
+    if "filterpy" in t:
+        print(f"filterpy systematic        {t['filterpy'] * 1e3:8.3f}   ours {t['systematic'] * 1e3:.3f}   "
+              f"ratio {t['filterpy'] / t['systematic']:.1f}")
+        refs["filterpy_systematic_ms"] = t["filterpy"] * 1e3
+    results["references"] = refs
+    results["load_average_end"] = os.getloadavg()[0]
+    print(f"\n(load average at the end: {os.getloadavg()[0]:.2f}; on 2 shared cores, compare ratios, not absolute times)")
+    if args.json:
+        from wag.io import write_json
+
+        write_json(args.json, results)
+
+
+if __name__ == "__main__":
+    main()
