@@ -324,6 +324,12 @@ def test_interrupted_fetch_resumes_without_refetching(server, tmp_path):
     assert len(state.ok) == 20 and all(v == 1 for v in state.ok.values())
     rep = fetch_tiles(plan, tmp_path / "c", client(server(state)), progress=False)
     assert (rep.fetched, rep.skipped) == (0, 20)
+    # a larger window reuses the cached tiles; another zoom or size is refused
+    rep = fetch_tiles(small_plan((10, 14, 20, 26)), tmp_path / "c", client(server(state)), progress=False)
+    assert (rep.fetched, rep.skipped) == (4, 20)
+    with pytest.raises(FetchError, match=r"other \['zoom', 'image_px'\]"):
+        fetch_tiles(plan_area("chicago", window=(10, 14, 20, 25), image_px=32), tmp_path / "c",
+                    client(server(state)), progress=False)
 
 
 def test_partial_response_never_leaves_a_corrupt_file(server, tmp_path):
@@ -392,7 +398,7 @@ def test_cli_fetch_tiles(server, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("MY_MAPS_KEY", KEY)
     assert main(args) == 0
     out = capsys.readouterr().out
-    assert "4 fetched" in out and KEY not in out
+    assert "4 fetched" in out and "retries" in out and KEY not in out
     assert len(list((tmp_path / "real" / "singapore" / "tiles").glob("*.png"))) == 4
     n_requests = sum(state.attempts.values())
     monkeypatch.setenv("MY_MAPS_KEY", "wrong")

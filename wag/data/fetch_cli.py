@@ -90,13 +90,19 @@ def cmd_fetch_tiles(args: argparse.Namespace) -> int:
         todo = sum(1 for _ in plan.tiles())
         print(f"{plan.area}: {plan.grid.rows} x {plan.grid.cols} tiles of {plan.grid.tile_m:g} m, zoom {plan.zoom}, "
               f"{todo} in the window; cache {area_dir}")
-        rep = fetch_tiles(plan, area_dir, _client(args),
-                          progress=not args.no_progress)
+        client = _client(args)
+        rep = fetch_tiles(plan, area_dir, client, progress=not args.no_progress)
     except FetchError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"{plan.area}: {rep.fetched} fetched, {rep.skipped} already cached, {rep.total} in all")
+    print(f"{plan.area}: {rep.fetched} fetched, {rep.skipped} already cached, {rep.total} in all; {_stats(client)}")
     return 0
+
+
+def _stats(client: ApiClient) -> str:
+    s = client.stats
+    fails = ", ".join(f"{k} {v}" for k, v in sorted(s.items()) if k not in ("requests", "ok", "retries"))
+    return f"{s.get('requests', 0)} requests, {s.get('retries', 0)} retries" + (f" ({fails})" if fails else "")
 
 
 def cmd_fetch_panoramas(args: argparse.Namespace) -> int:
@@ -113,12 +119,13 @@ def cmd_fetch_panoramas(args: argparse.Namespace) -> int:
             frame = LocalFrame(float(latlon[0, 0]), float(latlon[0, 1]))
         pts = resample_route(latlon, frame, args.spacing_m)
         name = args.name or Path(args.route).stem
-        doc = fetch_route(pts, area_dir / "routes" / name, _client(args), frame, n_headings=args.headings,
+        client = _client(args)
+        doc = fetch_route(pts, area_dir / "routes" / name, client, frame, n_headings=args.headings,
                           fov_deg=args.fov, view_px=args.view_px, pano_hw=args.pano_hw,
                           progress=not args.no_progress)
     except FetchError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     ok = sum(p["status"] == "OK" for p in doc["points"])
-    print(f"route {name}: {ok} panoramas of {len(doc['points'])} points; {area_dir / 'routes' / name}")
+    print(f"route {name}: {ok} panoramas of {len(doc['points'])} points; {area_dir / 'routes' / name}; {_stats(client)}")
     return 0

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import io
+import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -199,7 +200,7 @@ def cached_ok(path: Path, size: tuple[int, int] | None = None) -> bool:
         return False
 
 
-def metadata(plan: TilePlan, client: ApiClient, complete: bool) -> dict:
+def metadata(plan: TilePlan, client: ApiClient | None, complete: bool) -> dict:
     """The ``tiles.json`` document (no key: only the redacted base URL)."""
     i0, i1, j0, j1 = plan.rows_cols
     return {
@@ -208,10 +209,28 @@ def metadata(plan: TilePlan, client: ApiClient, complete: bool) -> dict:
         "grid": plan.grid.to_dict(), "window": [i0, i1, j0, j1],
         "zoom": plan.zoom, "image_px": plan.image_px, "scale": plan.scale, "maptype": plan.maptype,
         "crop_box_px_by_row": {str(i): list(plan.crop_box_px(i)) for i in range(i0, i1)},
-        "provenance": {"api": "Google Maps Static API", "endpoint": client.base_url + STATIC_MAPS_PATH,
+        "provenance": {"api": "Google Maps Static API",
+                       "endpoint": (client.base_url if client is not None else "") + STATIC_MAPS_PATH,
                        "fetched_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")},
         "license": LICENSE_NOTE,
     }
+
+
+#: What must not change between two fetches into one folder (the window may).
+PLAN_KEYS = ("area", "frame", "grid", "zoom", "image_px", "scale", "maptype")
+
+
+def check_same_plan(area_dir: Path, plan: TilePlan) -> None:
+    """Refuse to mix tiles of another grid, zoom or size into a cache folder."""
+    path = Path(area_dir) / "tiles.json"
+    if not path.is_file():
+        return
+    old = json.loads(path.read_text())
+    new = metadata(plan, None, complete=False)
+    diff = [k for k in PLAN_KEYS if old.get(k) != new[k]]
+    if diff:
+        raise FetchError(f"{area_dir} holds tiles fetched with other {diff} ({', '.join(f'{k}={old.get(k)}' for k in diff)}); "
+                         "fetch into another --out folder or delete that one")
 
 
 @dataclass
@@ -229,6 +248,7 @@ def fetch_tiles(plan: TilePlan, area_dir: str | Path, client: ApiClient, progres
     """
     area_dir = Path(area_dir)
     size = (plan.image_px * plan.scale,) * 2
+    check_same_plan(area_dir, plan)
     write_json(area_dir / "tiles.json", metadata(plan, client, complete=False))
     report = FetchReport(total=len(plan.tiles()))
     todo = []
