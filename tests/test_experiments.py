@@ -32,21 +32,12 @@ from wag.experiments.runner import initial_distribution
 from wag.experiments.seeding import config_hash, rng_for
 from wag.filter.measurement import ExponentialModel, GaussianModel
 from wag.geo import TileGrid
+from wag.similarity import TileEmbeddings
 
 GRID = TileGrid((0.0, 0.0), 60.0, 24, 24)  # 1.44 km square
 N_STEPS = 24
 DIM = 24
 TIMING = [c for c in STEP_COLUMNS if c.startswith("t_")]
-
-
-class DenseTiles:
-    """Tile database as a plain matrix (the similarity is one matrix-vector product)."""
-
-    def __init__(self, e: np.ndarray) -> None:
-        self.e = e
-
-    def similarity(self, q: np.ndarray) -> np.ndarray:
-        return self.e @ q
 
 
 def synthetic_inputs(conf: dict) -> RunInputs:
@@ -63,12 +54,7 @@ def synthetic_inputs(conf: dict) -> RunInputs:
     meas = conf["system"]["measurement"]
     model = GaussianModel(meas["sigma"]) if meas["kind"] == "gaussian" else ExponentialModel(
         1.5 if meas["beta"] == "fit" else meas["beta"])
-    return RunInputs(GRID, xy, DenseTiles(e), q.astype(np.float32), model, provenance={"synthetic": True})
-
-
-def odometry(xy: np.ndarray, noise_frac: float, rng: np.random.Generator) -> np.ndarray:
-    d = np.diff(xy, axis=0)
-    return d + noise_frac * np.linalg.norm(d, axis=1, keepdims=True) * rng.standard_normal(d.shape)
+    return RunInputs(GRID, xy, TileEmbeddings(e), q.astype(np.float32), model, provenance={"synthetic": True})
 
 
 def conf_for(system: str = "wag", **over) -> dict:
@@ -83,7 +69,7 @@ def run(conf: dict, seed: int, runs_dir, calls: list | None = None, **kw):
         return synthetic_inputs(c)
 
     return run_experiment(conf, seed, runs_dir, rerun=kw.pop("rerun", False), progress=False, prepare=prepare,
-                          odometry=odometry, fingerprint={"world_version": "synthetic-test"}, **kw)
+                          fingerprint={"world_version": "synthetic-test"}, **kw)
 
 
 def test_presets_carry_the_papers_settings():

@@ -43,7 +43,7 @@ DEFAULTS: dict[str, Any] = {
     "embedding": {
         "tile_size_px": 64,  # aerial tile image size fed to the network
         "panorama_size": [64, 256],  # (H, W) of the query panoramas
-        "panorama_capture": 1,  # appearance capture of the street views (tiles use capture 0)
+        "panorama_capture": None,  # ground capture of the route views; None = the world's evaluation capture
         "storage_dtype": "float32",  # tile database storage: float32 | bfloat16 | int8
     },
     "converged_m": None,  # convergence threshold on the RMS particle distance; None = tile size

@@ -1,0 +1,243 @@
+"""Inputs of an experiment run on the synthetic world and the shipped checkpoints, cached on disk.
+
+* tile database: :func:`wag.nn.embed.embed_tiles` (cached per world version and network under
+  ``<data root>/cache/embeddings``), stored for the filter in the configured dtype;
+* route queries: the route's panoramas rendered once per (world version, route, size, capture)
+  and their ground-branch embeddings once per network, under
+  ``<data root>/cache/experiments/<world version>/``, in chunks written atomically (an
+  interrupted preparation resumes);
+* measurement model: WAG's Gaussian model with the configured sigma, or the baseline's
+  exponential model whose beta is fitted by maximum likelihood (``1 / mean(d)``) on validation
+  pairs of the Chicago world (the training city's held-out region, as the paper fits on VIGOR's
+  validation set); the fit (and, for reference, the fitted Gaussian sigma) is cached per network.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wag.data.manifest import data_root
+from wag.experiments.loop import RunInputs
+from wag.io import save_npy, write_json
+
+#: Route panoramas rendered (and embedded) per cache chunk.
+CHUNK = 25
+#: Validation pairs per kind (positive, semi-positive) for the measurement-model fit.
+FIT_PAIRS_PER_KIND = 300
+#: World whose validation split the measurement models are fitted on.
+FIT_WORLD = "chicago"
+
+
+def cache_root() -> Path:
+    """``<data root>/cache/experiments``."""
+    return data_root() / "cache" / "experiments"
+
+
+def _safe(s: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in str(s))
+
+
+@functools.lru_cache(maxsize=4)
+def world_for(preset: str, seed: int = 0) -> Any:
+    """The synthetic world (memoised per process: plans are lazy, chunks are LRU-cached)."""
+    from wag.world import load_world
+
+    return load_world(preset, seed=int(seed))
+
+
+@functools.lru_cache(maxsize=4)
+def checkpoint_for(name: str) -> tuple[Any, dict[str, Any]]:
+    """``(model, meta)`` of a shipped checkpoint (or a path), on the CPU, in eval mode."""
+    from wag.nn import load_checkpoint
+
+    return load_checkpoint(name, device="cpu")
+
+
+@functools.lru_cache(maxsize=16)
+def _file_sha256(path: str, size: int, mtime_ns: int) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def checkpoint_sha256(name: str) -> str:
+    """sha256 of the checkpoint file (cheap to repeat: memoised on path, size and mtime)."""
+    from wag.nn.checkpoint import resolve_checkpoint_path
+
+    p = Path(resolve_checkpoint_path(name))
+    st = p.stat()
+    return _file_sha256(str(p), st.st_size, st.st_mtime_ns)
+
+
+def fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
+    """What identifies a run's inputs besides its config: the checkpoint's sha256, the world's version."""
+    world = world_for(conf["world"]["preset"], conf["world"]["seed"])
+    return {"checkpoint_sha256": checkpoint_sha256(conf["system"]["checkpoint"]), "world_version": str(world.version)}
+
+
+# ---------------------------------------------------------------------------------------------
+# Route panoramas and their embeddings
+# ---------------------------------------------------------------------------------------------
+
+
+def _route_dir(world: Any, route: Any, size: tuple[int, int], capture: int | None) -> Path:
+    cap = "default" if capture is None else str(int(capture))
+    return cache_root() / _safe(world.version) / f"route-{_safe(route.name)}-{size[0]}x{size[1]}-cap{cap}"
+
+
+def route_panoramas(world: Any, route: Any, size: tuple[int, int], capture: int | None, n: int,
+                    progress: bool = True) -> np.ndarray:
+    """``(n, H, W, 3)`` uint8 panoramas at the first ``n`` route points, rendered once and cached."""
+    folder = _route_dir(world, route, size, capture)
+    xy = np.asarray(route.xy, dtype=np.float64)[:n]
+    key = hashlib.sha256(np.ascontiguousarray(np.asarray(route.xy, dtype=np.float64)).tobytes()).hexdigest()
+    meta_path = folder / "route.json"
+    if meta_path.exists():
+        found = json.loads(meta_path.read_text())
+        if found.get("xy_sha256") != key:
+            raise RuntimeError(f"route panorama cache {folder} was rendered for other route points; delete it and rerun")
+    else:
+        write_json(meta_path, {"route": route.name, "world_version": str(world.version), "size": list(size),
+                               "capture": capture, "xy_sha256": key, "n_points": len(route.xy)})
+    kw = {} if capture is None else {"capture": int(capture)}
+    parts = []
+    bar = None
+    for c, start in enumerate(range(0, n, CHUNK)):
+        stop_full = min(start + CHUNK, len(route.xy))
+        path = folder / f"pano{c:05d}.npy"
+        if path.exists():
+            part = np.load(path)
+        else:
+            if bar is None and progress:
+                from tqdm.auto import tqdm
+
+                bar = tqdm(total=n, initial=start, desc=f"render route {route.name}", unit="pano")
+            full_xy = np.asarray(route.xy, dtype=np.float64)[start:stop_full]
+            part = np.stack([world.render_panorama(p, size=tuple(size), **kw) for p in full_xy])
+            save_npy(path, part)
+            if bar is not None:
+                bar.update(min(n, stop_full) - start)
+        parts.append(part)
+    if bar is not None:
+        bar.close()
+    return np.concatenate(parts)[: len(xy)]
+
+
+def route_queries(model: Any, weights_key: str, panos: np.ndarray, folder: Path) -> np.ndarray:
+    """``(n, D)`` float32 ground-branch embeddings of ``panos``, cached per chunk and network."""
+    from wag.nn.embed import embed_panoramas
+
+    out = []
+    for c, start in enumerate(range(0, len(panos), CHUNK)):
+        part = panos[start:start + CHUNK]
+        path = folder / f"query{c:05d}-{weights_key}.npy"
+        e = np.load(path) if path.exists() else None
+        if e is None or len(e) < len(part):  # a chunk cached for a shorter prefix is recomputed
+            e = embed_panoramas(model, part).astype(np.float32)
+            if len(part) == CHUNK or start + len(part) == len(panos):
+                save_npy(path, e)
+        out.append(e[: len(part)])
+    return np.concatenate(out)
+
+
+# ---------------------------------------------------------------------------------------------
+# Measurement model
+# ---------------------------------------------------------------------------------------------
+
+
+def measurement_fit(checkpoint: str, progress: bool = True) -> dict[str, Any]:
+    """Maximum-likelihood fits on validation pairs of :data:`FIT_WORLD`, cached per network:
+    ``{"beta": 1/mean(d), "sigma": sqrt(mean(z^2)), "n_pairs", "mean_d", "world", ...}``."""
+    from wag.filter.measurement import fit_exponential_beta, fit_gaussian_sigma
+    from wag.nn.evaluate import pair_similarities
+
+    sha = checkpoint_sha256(checkpoint)
+    world = world_for(FIT_WORLD, 0)
+    path = cache_root() / "measurement" / f"{sha[:16]}-{_safe(world.version)}-n{FIT_PAIRS_PER_KIND}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    model, _ = checkpoint_for(checkpoint)
+    t0 = time.perf_counter()
+    stats = pair_similarities(world, model, split="val", n_per_kind=FIT_PAIRS_PER_KIND, seed=0, progress=progress)
+    d, z = np.asarray(stats["dist_true"]), np.asarray(stats["z"])
+    fit = {"checkpoint": checkpoint, "checkpoint_sha256": sha, "world": FIT_WORLD, "world_version": str(world.version),
+           "split": "val", "database": "split", "n_pairs": int(len(d)),
+           "beta": fit_exponential_beta(d), "mean_d": float(d.mean()),
+           "sigma": fit_gaussian_sigma(z), "seconds": time.perf_counter() - t0}
+    write_json(path, fit)
+    return fit
+
+
+def make_measurement(system: dict[str, Any], progress: bool = True) -> tuple[Any, dict[str, Any]]:
+    """The system's measurement model and what to record about it (value used, fitted values)."""
+    from wag.filter.measurement import ExponentialModel, GaussianModel
+
+    meas = system["measurement"]
+    if meas["kind"] == "gaussian":
+        return GaussianModel(sigma=float(meas["sigma"])), {"kind": "gaussian", "sigma": float(meas["sigma"])}
+    fit = measurement_fit(system["checkpoint"], progress) if meas["beta"] == "fit" else None
+    beta = float(fit["beta"]) if fit is not None else float(meas["beta"])
+    return ExponentialModel(beta=beta), {"kind": "exponential", "beta": beta, "fit": fit}
+
+
+# ---------------------------------------------------------------------------------------------
+# Everything a run needs
+# ---------------------------------------------------------------------------------------------
+
+
+def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
+    """Build (or load from the caches) what :func:`wag.experiments.loop.localize` consumes."""
+    from wag.nn.embed import embed_tiles, model_identity
+    from wag.similarity import TileEmbeddings
+
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    world = world_for(conf["world"]["preset"], conf["world"]["seed"])
+    route = world.route(conf["route"])
+    n = len(route.xy) if conf["max_steps"] is None else min(int(conf["max_steps"]), len(route.xy))
+    model, ckpt_meta = checkpoint_for(conf["system"]["checkpoint"])
+    weights_key = model_identity(model)["weights_sha256"][:16]
+    timings["load"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    emb = conf["embedding"]
+    e, tile_meta = embed_tiles(world, model, size_px=int(emb["tile_size_px"]), progress=progress)
+    tiles = TileEmbeddings(e, dtype=emb["storage_dtype"])
+    timings["tile_embeddings"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    size = tuple(int(v) for v in emb["panorama_size"])
+    panos = route_panoramas(world, route, size, emb["panorama_capture"], n, progress)
+    timings["route_panoramas"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    queries = route_queries(model, weights_key, panos, _route_dir(world, route, size, emb["panorama_capture"]))
+    timings["route_queries"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    measurement, meas_info = make_measurement(conf["system"], progress)
+    timings["measurement"] = time.perf_counter() - t0
+
+    provenance = {
+        "world": {"preset": conf["world"]["preset"], "seed": conf["world"]["seed"], "version": str(world.version)},
+        "route": {"name": route.name, "n_points": len(route.xy), "length_m": float(route.length_m),
+                  "spacing_m": float(route.spacing_m)},
+        "checkpoint": {"name": conf["system"]["checkpoint"], "sha256": checkpoint_sha256(conf["system"]["checkpoint"]),
+                       "weights_sha256": model_identity(model)["weights_sha256"],
+                       "epoch": ckpt_meta.get("epoch"), "preset": ckpt_meta.get("preset")},
+        "tile_embeddings": {"n_tiles": int(e.shape[0]), "dim": int(e.shape[1]), "storage_dtype": emb["storage_dtype"],
+                            "world_version": tile_meta.get("world_version")},
+        "measurement": meas_info,
+        "prepare_s": timings,
+    }
+    return RunInputs(grid=world.grid, truth_xy=np.asarray(route.xy, dtype=np.float64)[:n], tiles=tiles,
+                     queries=queries, measurement=measurement, provenance=provenance,
+                     panorama=lambda t: panos[t], map_image=lambda: world.render_map(2048))
