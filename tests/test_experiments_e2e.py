@@ -1,0 +1,99 @@
+"""End to end on the real pipeline: the synthetic Singapore world (256 tiles), a network with
+random weights saved as a checkpoint, a few steps, through ``wag run`` and ``wag table``.
+
+The caches (tile embeddings, route panoramas, route queries) live under a temporary data root
+shared by the tests of this module, so the second run of a command reuses them.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from wag.cli import main
+from wag.experiments import make_config, run_paths
+from wag.experiments.inputs import cache_root, prepare_inputs
+
+pytestmark = pytest.mark.slow
+
+N_STEPS = 6
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    from wag.nn import ModelConfig, SiameseNet, save_checkpoint
+
+    root = tmp_path_factory.mktemp("e2e")
+    torch.manual_seed(0)
+    ckpt = save_checkpoint(root / "random.pt", SiameseNet(ModelConfig()), {"preset": "random-weights-test"})
+    mp = pytest.MonkeyPatch()
+    mp.setenv("WAG_DATA", str(root / "data"))
+    yield root, ckpt
+    mp.undo()
+
+
+def args(root, ckpt, *extra):
+    return ["run", "singapore", "--runs-dir", str(root / "runs"), "--quiet", "--set", f"system.checkpoint={ckpt}",
+            "--set", "n_particles=2000", "--set", f"max_steps={N_STEPS}", "--set", "system.measurement.beta=2.0",
+            *extra]
+
+
+def test_prepare_inputs_matches_the_world_and_the_network(env):
+    from wag.nn.embed import embed_panoramas
+    from wag.world import load_world
+
+    root, ckpt = env
+    conf = make_config("singapore", "wag", {"system": {"checkpoint": str(ckpt)}, "max_steps": N_STEPS})
+    inputs = prepare_inputs(conf, progress=False)
+    world = load_world("singapore", seed=0)
+    route = world.route("singapore")
+    np.testing.assert_array_equal(inputs.truth_xy, route.xy[:N_STEPS])
+    assert inputs.grid == world.grid and inputs.tiles.n_tiles == 256
+    # the cached query of step 3 is the network's embedding of the panorama rendered there
+    from wag.nn import load_checkpoint
+
+    model, _ = load_checkpoint(str(ckpt), device="cpu")
+    pano = world.render_panorama(route.xy[3], size=(64, 256))
+    np.testing.assert_array_equal(inputs.panorama(3), pano)
+    np.testing.assert_allclose(inputs.queries[3], embed_panoramas(model, pano[None])[0], atol=1e-5)
+    assert inputs.provenance["checkpoint"]["name"] == str(ckpt)
+    assert any(cache_root().rglob("pano00000.npy"))
+
+
+def test_wag_run_twice_is_identical_and_skips(env, capsys):
+    root, ckpt = env
+    assert main(args(root, ckpt, "--system", "wag", "baseline", "--seeds", "0-1", "--no-rerun")) == 0
+    out = capsys.readouterr().out
+    assert "16.39 CVM-Net" in out and "5.92" in out  # Table sing_acc next to ours
+    p = run_paths(root / "runs", "singapore", "wag", 1)
+    first = pd.read_parquet(p["table"])
+    s = json.loads(p["summary"].read_text())
+    assert s["metrics"]["n_steps"] == N_STEPS and s["config"]["n_particles"] == 2000
+    assert s["provenance"]["measurement"] == {"kind": "gaussian", "sigma": 0.1}
+    sb = json.loads(run_paths(root / "runs", "singapore", "baseline", 1)["summary"].read_text())
+    assert sb["provenance"]["measurement"]["beta"] == 2.0
+    # singapore starts exactly at the truth
+    assert first["error_m"][0] < 90.0
+    mtime = p["summary"].stat().st_mtime_ns
+    assert main(args(root, ckpt, "--system", "wag", "--seeds", "1", "--no-rerun")) == 0
+    assert p["summary"].stat().st_mtime_ns == mtime  # up to date: skipped
+    assert main(args(root, ckpt, "--system", "wag", "--seeds", "1", "--no-rerun", "--overwrite")) == 0
+    again = pd.read_parquet(p["table"])
+    timing = [c for c in first.columns if c.startswith("t_")]
+    pd.testing.assert_frame_equal(first.drop(columns=timing), again.drop(columns=timing))
+    assert main(["table", "--runs-dir", str(root / "runs"), "singapore"]) == 0
+    table = capsys.readouterr().out
+    assert "singapore" in table and "baseline" in table
+
+
+def test_wag_run_writes_a_rerun_recording(env):
+    from wag.rerun_log import read_steps
+
+    root, ckpt = env
+    assert main(args(root, ckpt, "--system", "wag", "--seeds", "2")) == 0
+    rrd = run_paths(root / "runs", "singapore", "wag", 2)["rrd"]
+    assert any(v == list(range(N_STEPS)) for v in read_steps(rrd).values())
