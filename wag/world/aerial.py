@@ -52,20 +52,23 @@ def shadow_mask(height: np.ndarray, res: float, cap: Capture, max_px: int = 256,
     return out
 
 
-def ortho(layers: Layers, cap: Capture, gr0: int, gc0: int, shadow_px: int = 256) -> np.ndarray:
-    """``(H, W, 3)`` uint8 orthophoto of ``layers`` under ``cap``.
+def ortho(layers: Layers, cap: Capture, gr0: int, gc0: int, shadow_px: int = 256,
+          crop: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """``(h, w, 3)`` uint8 orthophoto of ``layers`` under ``cap``.
 
-    ``gr0, gc0``: global pixel index of the window's top-left pixel (textures and noise are
-    tied to the ground, so overlapping windows agree).
+    ``gr0, gc0``: global pixel index of the layers' top-left pixel (textures and noise are
+    tied to the ground, so overlapping windows agree). ``crop = (r0, c0, h, w)`` colours only
+    that part of the window (the rest serves as margin for shadows); default: all of it.
     """
     H, W = layers.shape
-    gr = (gr0 + np.arange(H))[:, None]
-    gc = (gc0 + np.arange(W))[None, :]
-    rgb = surface_rgb(layers.cls, layers.mat, layers.obj, gr, gc, cap)
-    # slight relief on tree crowns and roofs from the height gradient
-    sh = shadow_mask(layers.height, layers.res, cap, max_px=shadow_px)
+    r0, c0, h, w = crop if crop is not None else (0, 0, H, W)
+    sh = shadow_mask(layers.height, layers.res, cap, max_px=shadow_px)[r0:r0 + h, c0:c0 + w]
+    lay = layers.crop(r0, c0, h, w)
+    gr = (gr0 + r0 + np.arange(h))[:, None]
+    gc = (gc0 + c0 + np.arange(w))[None, :]
+    rgb = surface_rgb(lay.cls, lay.mat, lay.obj, gr, gc, cap)
     rgb[sh] *= np.array([0.50, 0.53, 0.60], np.float32)
-    _draw_cars(rgb, layers, cap)
+    _draw_cars(rgb, lay, cap)
     return finish(rgb, cap, gr, gc)
 
 

@@ -19,30 +19,29 @@ def _uni(rng: np.random.Generator, a: float, b: float) -> float:
     return a + (b - a) * rng.random()
 
 
-def _h16(rng: np.random.Generator) -> int:
-    return int(rng.integers(1, 65536))
+def _h16(rng: np.random.Generator, n: int | None = None):
+    """Random non-zero 16-bit object word(s)."""
+    if n is None:
+        return int(rng.random() * 65535) + 1
+    return np.floor(rng.random(n) * 65535) + 1
 
 
 def _street_trees(acc, box, rng, spacing, prob, r_range, offset=1.1) -> None:
     """Trees in the parkway just outside the block interior, along its four sides."""
     u0, v0, u1, v1 = box
     for side in range(4):
-        if side < 2:  # west / east sides run along v
-            n = int((v1 - v0) / spacing)
-            pos = v0 + (np.arange(n) + 0.5) * (v1 - v0) / max(n, 1)
-            for p in pos:
-                if rng.random() < prob:
-                    r = _uni(rng, *r_range)
-                    u = u0 - offset - 1.5 if side == 0 else u1 + offset + 1.5
-                    acc.tree(u, p + rng.normal(0, 0.8), r, 1.8 * r + _uni(rng, 3, 6), _h16(rng))
-        else:
-            n = int((u1 - u0) / spacing)
-            pos = u0 + (np.arange(n) + 0.5) * (u1 - u0) / max(n, 1)
-            for p in pos:
-                if rng.random() < prob:
-                    r = _uni(rng, *r_range)
-                    v = v0 - offset - 1.5 if side == 2 else v1 + offset + 1.5
-                    acc.tree(p + rng.normal(0, 0.8), v, r, 1.8 * r + _uni(rng, 3, 6), _h16(rng))
+        a, b = (v0, v1) if side < 2 else (u0, u1)
+        n = int((b - a) / spacing)
+        if n <= 0:
+            continue
+        pos = a + (np.arange(n) + 0.5) * (b - a) / n + rng.normal(0, 0.8, n)
+        keep = rng.random(n) < prob
+        r = r_range[0] + (r_range[1] - r_range[0]) * rng.random(n)
+        h = 1.8 * r + 3 + 3 * rng.random(n)
+        hs = _h16(rng, n)
+        across = {0: u0 - offset - 1.5, 1: u1 + offset + 1.5, 2: v0 - offset - 1.5, 3: v1 + offset + 1.5}[side]
+        cu, cv = (np.full(n, across), pos) if side < 2 else (pos, np.full(n, across))
+        acc.trees(np.stack([cu, cv, r, h, hs], 1)[keep])
 
 
 def _car_slots(plan, acc, anchor, rng) -> None:
@@ -52,23 +51,25 @@ def _car_slots(plan, acc, anchor, rng) -> None:
         hr, _ = plan.half_widths(np.array(k), "v" if along_u else "u")
         off = float(hr) - 1.3
         if along_u:
-            base = k * plan.sv
-            a, b = bu * plan.su + 20, (bu + nu) * plan.su - 20
+            base, a, b = k * plan.sv, bu * plan.su + 20, (bu + nu) * plan.su - 20
         else:
-            base = k * plan.su
-            a, b = bv * plan.sv + 20, (bv + nv) * plan.sv - 20
+            base, a, b = k * plan.su, bv * plan.sv + 20, (bv + nv) * plan.sv - 20
         side = off if k == (bu if not along_u else bv) else -off
-        for p in np.arange(a, b, 6.5):
-            h = _h16(rng)
-            if along_u:
-                acc.car(p, base + side, 1, h)
-            else:
-                acc.car(base + side, p, 0, h)
+        p = np.arange(a, b, 6.5)
+        hs = _h16(rng, len(p))
+        if along_u:
+            acc.cars(np.stack([p, np.full(len(p), base + side), np.ones(len(p)), hs], 1))
+        else:
+            acc.cars(np.stack([np.full(len(p), base + side), p, np.zeros(len(p)), hs], 1))
 
 
-def _pick(rng, mats, w) -> int:
-    w = np.asarray(w, dtype=np.float64)
-    return int(mats[int(rng.choice(len(mats), p=w / w.sum()))])
+def _pick(rng, mats, w, n: int | None = None):
+    """Material(s) drawn with weights ``w``."""
+    cw = np.cumsum(np.asarray(w, dtype=np.float64))
+    cw /= cw[-1]
+    if n is None:
+        return int(mats[min(int(np.searchsorted(cw, rng.random())), len(mats) - 1)])
+    return np.asarray(mats)[np.minimum(np.searchsorted(cw, rng.random(n)), len(mats) - 1)]
 
 
 def _residential(plan, t, box, anchor, rng, drng, acc) -> None:
@@ -86,29 +87,31 @@ def _residential(plan, t, box, anchor, rng, drng, acc) -> None:
     acc.rect(u0, v0, u1, v1, P.YARD)
     uc = 0.5 * (u0 + u1)
     acc.rect(uc - 2.5, v0, uc + 2.5, v1, P.ALLEY)
+    n = max(1, int((v1 - v0) / front))
+    lot = (v1 - v0) / n
+    a = v0 + np.arange(n) * lot
+    b = a + lot
     for west in (True, False):
-        n = max(1, int((v1 - v0) / front))
-        lot = (v1 - v0) / n
-        for k in range(n):
-            if rng.random() < 0.04:
-                continue  # vacant lot
-            a, b = v0 + k * lot, v0 + (k + 1) * lot
-            gap = _uni(rng, 1.0, 2.2)
-            d = depth * _uni(rng, 0.85, 1.15)
-            h = _uni(rng, *height)
-            m = _pick(rng, *mats)
-            hs = _h16(rng)
-            if west:
-                acc.rect(u0 + setback, a + gap / 2, u0 + setback + d, b - gap / 2, P.BUILDING, h, m, hs)
-            else:
-                acc.rect(u1 - setback - d, a + gap / 2, u1 - setback, b - gap / 2, P.BUILDING, h, m, hs)
-            if rng.random() < 0.6:  # garage on the alley
-                g0 = uc - 2.5 - 6.5 if west else uc + 2.5 + 0.5
-                acc.rect(g0, a + 1.0, g0 + 6.0, min(b - 0.5, a + 7.0), P.BUILDING, 3.0, P.TAR, _h16(rng))
-            if rng.random() < yard_tree:
-                uu = (u0 + setback + d + uc - 9) / 2 if west else (u1 - setback - d + uc + 9) / 2
-                r = _uni(rng, 2.5, 4.5)
-                acc.tree(uu + rng.normal(0, 2), (a + b) / 2, r, 2 * r + _uni(rng, 3, 5), _h16(rng))
+        built = rng.random(n) >= 0.04  # a few vacant lots
+        gap = 1.0 + 1.2 * rng.random(n)
+        d = depth * (0.85 + 0.3 * rng.random(n))
+        h = height[0] + (height[1] - height[0]) * rng.random(n)
+        m = _pick(rng, *mats, n=n)
+        hs = _h16(rng, n)
+        if west:
+            h0, h1 = np.full(n, u0 + setback), u0 + setback + d
+        else:
+            h0, h1 = u1 - setback - d, np.full(n, u1 - setback)
+        acc.rects(np.stack([h0, a + gap / 2, h1, b - gap / 2, np.full(n, P.BUILDING), h, m, hs], 1)[built])
+        gar = built & (rng.random(n) < 0.6)  # garages on the alley
+        g0 = np.full(n, uc - 2.5 - 6.5 if west else uc + 2.5 + 0.5)
+        acc.rects(np.stack([g0, a + 1.0, g0 + 6.0, np.minimum(b - 0.5, a + 7.0), np.full(n, P.BUILDING),
+                            np.full(n, 3.0), np.full(n, P.TAR), _h16(rng, n)], 1)[gar])
+        yt = built & (rng.random(n) < yard_tree)
+        uu = (h1 + uc - 9) / 2 if west else (h0 + uc + 9) / 2
+        r = 2.5 + 2.0 * rng.random(n)
+        acc.trees(np.stack([uu + rng.normal(0, 2, n), (a + b) / 2, r, 2 * r + 3 + 2 * rng.random(n),
+                            _h16(rng, n)], 1)[yt])
     _street_trees(acc, box, rng, 9.0, tree_p, (2.5, 4.5))
 
 

@@ -69,8 +69,15 @@ TEXTURES = _textures()
 
 
 def texture(kind: int, gr: np.ndarray, gc: np.ndarray, offset: tuple[int, int] = (0, 0)) -> np.ndarray:
-    """Texture ``kind`` (0 fine, 1 coarse, 2 gaussian noise) at global pixel indices."""
-    return TEXTURES[kind][(gr + offset[0]) % _TEX, (gc + offset[1]) % _TEX]
+    """Texture ``kind`` (0 fine, 1 coarse, 2 gaussian noise) at global pixel indices.
+
+    ``gr, gc`` broadcast together; a column ``(H, 1)`` and a row ``(1, W)`` take a fast path.
+    """
+    t = TEXTURES[kind]
+    gr, gc = np.asarray(gr), np.asarray(gc)
+    if gr.ndim == 2 and gc.ndim == 2 and gr.shape[1] == 1 and gc.shape[0] == 1:
+        return t[(gr[:, 0] + offset[0]) % _TEX][:, (gc[0] + offset[1]) % _TEX]
+    return t[(gr + offset[0]) % _TEX, (gc + offset[1]) % _TEX]
 
 
 def vegetation(cap: Capture) -> tuple[np.ndarray, np.ndarray]:
@@ -88,38 +95,56 @@ def materials_in_capture(mat: np.ndarray, obj: np.ndarray, cap: Capture) -> np.n
     return out
 
 
+TONE_AMP = np.zeros(P.N_CLASSES, np.float32)
+TONE_AMP[P.BUILDING], TONE_AMP[P.TREE] = 0.32, 0.30
+
+
+def palette(cap: Capture, roof: bool = True) -> np.ndarray:
+    """``(N_CLASSES + N_MATERIALS, 3)`` float32: class colours (vegetation in the capture's
+    season), then the roof (or facade) colour of each material."""
+    grass, tree = vegetation(cap)
+    lut = np.concatenate([CLASS_RGB, ROOF_RGB if roof else FACADE_RGB]).copy()
+    lut[P.GRASS], lut[P.YARD], lut[P.TREE] = grass, grass * 1.08, tree
+    return lut
+
+
 def surface_rgb(cls: np.ndarray, mat: np.ndarray, obj: np.ndarray, gr: np.ndarray, gc: np.ndarray,
                 cap: Capture, roof: bool = True) -> np.ndarray:
     """``(..., 3)`` float32 linear colour of surfaces seen from above (roofs for buildings).
 
-    ``gr, gc``: global pixel indices (row southwards, column eastwards) for textures.
+    ``gr, gc``: global pixel indices (row southwards, column eastwards) for textures;
+    per-object tone from ``obj``; changed buildings of the capture take another material.
     """
-    rgb = CLASS_RGB[cls].copy()
-    grass, tree = vegetation(cap)
-    veg = (cls == P.GRASS) | (cls == P.YARD)
-    rgb[veg] = grass * np.where((cls[veg] == P.YARD), 1.08, 1.0)[:, None]
-    rgb[cls == P.TREE] = tree
+    key = cls.astype(np.int16)
     b = cls == P.BUILDING
     if b.any():
-        m = materials_in_capture(mat[b], obj[b], cap)
-        tone = 0.84 + 0.32 * ((obj[b] & 255).astype(np.float32) / 255.0)
-        rgb[b] = (ROOF_RGB if roof else FACADE_RGB)[m] * tone[:, None]
-    t = cls == P.TREE
-    if t.any():
-        rgb[t] *= (0.85 + 0.3 * ((obj[t] & 255).astype(np.float32) / 255.0))[:, None]
-    f = 1.0 + TEX_FINE[cls] * texture(0, gr, gc) + TEX_COARSE[cls] * texture(1, gr // 2, gc // 2)
-    return rgb * f[..., None]
+        key[b] = P.N_CLASSES + materials_in_capture(mat[b], obj[b], cap)
+    rgb = palette(cap, roof)[key]
+    f = TONE_AMP[cls] * ((obj & 255).astype(np.float32) * (1.0 / 255.0) - 0.5)
+    f += 1.0
+    f += TEX_FINE[cls] * texture(0, gr, gc)
+    f += TEX_COARSE[cls] * texture(1, gr // 2, gc // 2)
+    rgb *= f[..., None]
+    return rgb
 
 
 def finish(rgb: np.ndarray, cap: Capture, gr: np.ndarray, gc: np.ndarray) -> np.ndarray:
-    """Apply the capture's camera (balance, exposure, gamma, haze, noise) -> uint8."""
-    out = rgb * (cap.exposure * np.asarray(cap.gain, np.float32))
-    np.clip(out, 0.0, 1.0, out=out)
-    if abs(cap.gamma - 1.0) > 1e-6:
-        out **= cap.gamma
-    if cap.haze > 0:
-        out = out * (1.0 - cap.haze) + cap.haze * np.array([0.75, 0.78, 0.82], np.float32)
-    out *= 255.0
-    if cap.noise_std > 0:
-        out += cap.noise_std * texture(2, gr, gc, cap.noise_offset)[..., None]
-    return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+    """Apply the capture's camera to linear colours -> uint8: colour balance and exposure,
+    then gamma and haze (a per-channel lookup table), then sensor noise."""
+    scale = (255.0 * cap.exposure) * np.asarray(cap.gain, np.float32)
+    q = np.empty(rgb.shape, np.uint8)
+    np.clip(rgb * scale + 0.5, 0, 255, out=rgb)
+    q[...] = rgb
+    lv = np.arange(256, dtype=np.float32) / 255.0
+    haze_rgb = np.array([0.75, 0.78, 0.82], np.float32)
+    out = np.empty(rgb.shape, np.float32) if cap.noise_std > 0 else np.empty(rgb.shape, np.uint8)
+    for c in range(3):
+        lut = (lv ** cap.gamma) * (1.0 - cap.haze) + cap.haze * haze_rgb[c]
+        lut = lut * 255.0 + (0.0 if cap.noise_std > 0 else 0.5)
+        out[..., c] = lut[q[..., c]] if cap.noise_std > 0 else np.clip(lut, 0, 255).astype(np.uint8)[q[..., c]]
+    if cap.noise_std <= 0:
+        return out
+    out += (cap.noise_std * texture(2, gr, gc, cap.noise_offset))[..., None]
+    out += 0.5
+    np.clip(out, 0, 255, out=out)
+    return out.astype(np.uint8)

@@ -52,26 +52,25 @@ def render_panorama(world, xy, size: tuple[int, int] = (64, 256), capture: int =
     cam = float(r["camera_height_m"])
     cap = world.capture(int(capture))
     x, y = float(xy[0]), float(xy[1])
+    rng_m = float(r["pano_range_m"])
+    loc = world.local_layers((x, y), rng_m + 4.0)
     az, el = pano_angles((H, W), float(r["pano_elevation_deg"]))
     K = int(r["pano_samples"])
-    d = np.geomspace(0.6, float(r["pano_range_m"]), K)
+    d = np.geomspace(0.6, rng_m, K)
     sa, ca = np.sin(az), np.cos(az)
     X = x + sa[:, None] * d[None, :]
     Y = y + ca[:, None] * d[None, :]
-    cls, hei, mat, obj = world.sample_layers(X, Y)
+    cls, hei, mat, obj = loc.at(X, Y)
     ch = changed_mask(obj, cap) & (cls == P.BUILDING)
     if ch.any():  # changed buildings: another height in this capture
         hei = hei.copy()
         hei[ch] *= np.where(obj[ch] & 1, 1.6, 0.55).astype(np.float32)
-
-    # -- the inner loop: first sample whose running skyline angle reaches each row's elevation
-    ang = np.arctan2(hei - cam, d[None, :])
-    sky_line = np.maximum.accumulate(ang, axis=1)  # (W, K), non-decreasing along the ray
-    k_hit = (sky_line[:, None, :] < el[None, :, None]).sum(axis=2)  # (W, H)
+    k_hit, is_tree = cast(hei, cls == P.TREE, d, el, cam)
     sky = k_hit >= K
     kk = np.minimum(k_hit, K - 1)
     wi = np.broadcast_to(np.arange(W)[:, None], kk.shape)
     hc, hm, ho, hh = cls[wi, kk], mat[wi, kk], obj[wi, kk], hei[wi, kk]
+    hc = np.where(is_tree, P.TREE, np.where(hc == P.TREE, P.GRASS, hc))
     dist = d[kk]
     z = cam + dist * np.tan(el)[None, :]
     px, py = x + sa[:, None] * dist, y + ca[:, None] * dist
@@ -80,46 +79,79 @@ def render_panorama(world, xy, size: tuple[int, int] = (64, 256), capture: int =
     gc = np.floor(px / world.res).astype(np.int64)
 
     ground = ~sky & (hc != P.BUILDING) & (hc != P.TREE)
-    rgb[ground] = surface_rgb(hc[ground], hm[ground], ho[ground], gr[ground], gc[ground], cap)
     if ground.any():
-        rgb[ground] *= _ground_light(world, px[ground], py[ground], cap)[:, None]
-
+        rgb[ground] = surface_rgb(hc[ground], hm[ground], ho[ground], gr[ground], gc[ground], cap)
+        rgb[ground] *= _ground_light(loc, px[ground], py[ground], cap)[:, None]
     fac = ~sky & (hc == P.BUILDING)
     if fac.any():
-        rgb[fac] = _facades(world, cap, px[fac], py[fac], z[fac], hm[fac], ho[fac], sa, ca, fac, r)
-
+        rgb[fac] = _facades(loc, cap, px[fac], py[fac], z[fac], hm[fac], ho[fac], sa, ca, fac, r)
     tree = ~sky & (hc == P.TREE)
     if tree.any():
         _, leaf = vegetation(cap)
         tone = 0.8 + 0.35 * ((ho[tree] & 255) / 255.0)
-        leaf_rgb = leaf[None, :] * tone[:, None] * (1.0 + 0.25 * texture(0, gr[tree] * 3 + kk[tree],
-                                                                          gc[tree] * 3 + wi[tree]))[:, None]
-        trunk = z[tree] < 0.3 * hh[tree]
-        leaf_rgb[trunk] = np.array([0.22, 0.18, 0.13])
-        rgb[tree] = leaf_rgb.astype(np.float32)
+        grain = 1.0 + 0.3 * texture(0, gr[tree] * 3 + np.arange(W * H).reshape(W, H)[tree] % 7,
+                                    gc[tree] * 3 + (z[tree] * 3).astype(np.int64))
+        rgb[tree] = (leaf[None, :] * (tone * grain)[:, None]).astype(np.float32)
 
     # aerial perspective, then the sky
     fog = (1.0 - np.exp(-dist / (900.0 / (1.0 + 4.0 * cap.haze))))[..., None].astype(np.float32)
-    sky_rgb = _sky(el, cap, W)
-    rgb = np.where(sky[..., None], sky_rgb, rgb * (1 - fog) + fog * _SKY_HORIZON)
-    img = rgb.transpose(1, 0, 2)  # (H, W, 3)
+    rgb = np.where(sky[..., None], _sky(el, cap, W), rgb * (1 - fog) + fog * _SKY_HORIZON)
+    img = np.ascontiguousarray(rgb.transpose(1, 0, 2))  # (H, W, 3)
     rr = np.arange(H)[:, None] + 7919 * (int(capture) + 1)
     cc = np.arange(W)[None, :] + int(gc[0, 0])
-    return finish(np.ascontiguousarray(img), cap, rr, cc)
+    return finish(img, cap, rr, cc)
 
 
-def _facades(world, cap, px, py, z, mat, obj, sa, ca, fac, r) -> np.ndarray:
+def cast(height: np.ndarray, tree: np.ndarray, d: np.ndarray, el: np.ndarray, cam: float,
+         crown_base: float = 0.45) -> tuple[np.ndarray, np.ndarray]:
+    """The ray caster's inner loop over a sampled height field.
+
+    Args:
+        height: ``(W, K)`` float32 surface height (m) at ``K`` distances along each column.
+        tree: ``(W, K)`` bool: the sample is a tree crown (solid only between
+            ``crown_base * h`` and ``h``, so one sees under it).
+        d: ``(K,)`` increasing distances (m); el: ``(H,)`` row elevations (rad); cam: camera
+            height (m).
+
+    Returns:
+        ``k_hit`` ``(W, H)`` int64: index of the first sample each ray meets (``K``: sky), and
+        ``is_tree`` ``(W, H)`` bool: that hit is a crown.
+    """
+    K = len(d)
+    W = height.shape[0]
+    solid = np.where(tree, np.float32(0.0), height)
+    sky_line = np.maximum.accumulate(np.arctan2(solid - cam, d[None, :]), axis=1)  # (W, K)
+    # each row of sky_line is sorted: one searchsorted over all columns (offset 4 rad apart)
+    off = 4.0 * np.arange(W)[:, None]
+    flat = (sky_line + off).ravel()
+    k_solid = np.searchsorted(flat, (el[None, :] + off).ravel(), side="left").reshape(W, -1) - K * np.arange(W)[:, None]
+    is_tree = np.zeros(k_solid.shape, bool)
+    up = np.nonzero(el > 0)[0]  # crowns start above the camera: only rising rays meet them
+    tw, tk = np.nonzero(tree)  # tree samples, ordered by column then distance
+    if len(up) and len(tw):
+        z = cam + d[tk][:, None] * np.tan(el[up])[None, :]  # (M, U)
+        hh = height[tw, tk][:, None]
+        hit = (z <= hh) & (z >= crown_base * hh) & (tk[:, None] < k_solid[tw][:, up])
+        mi, ui = np.nonzero(hit)  # ordered by sample, so by distance within a column
+        if len(mi):
+            keys = tw[mi] * len(up) + ui
+            uk, first = np.unique(keys, return_index=True)
+            kw, ku = np.divmod(uk, len(up))
+            k_solid[kw, up[ku]] = tk[mi[first]]
+            is_tree[kw, up[ku]] = True
+    return k_solid, is_tree
+
+
+def _facades(loc, cap, px, py, z, mat, obj, sa, ca, fac, r) -> np.ndarray:
     """Facade colour at hit points: material, tone, windows by floor, sun shading."""
     m = materials_in_capture(mat, obj, cap)
     tone = 0.84 + 0.32 * ((obj & 255).astype(np.float32) / 255.0)
     base = FACADE_RGB[m] * tone[:, None]
     # facade normal from the height-field gradient (points out of the building)
     e = 1.6
-    _, hxp, _, _ = world.sample_layers(px + e, py)
-    _, hxm, _, _ = world.sample_layers(px - e, py)
-    _, hyp, _, _ = world.sample_layers(px, py + e)
-    _, hym, _, _ = world.sample_layers(px, py - e)
-    nx, ny = -(hxp - hxm), -(hyp - hym)
+    n = len(px)
+    _, hs, _, _ = loc.at(np.concatenate([px + e, px - e, px, px]), np.concatenate([py, py, py + e, py - e]))
+    nx, ny = -(hs[:n] - hs[n:2 * n]), -(hs[2 * n:3 * n] - hs[3 * n:])
     nn = np.hypot(nx, ny)
     wi = np.nonzero(fac)[0]
     rx, ry = -sa[wi], -ca[wi]
@@ -142,14 +174,13 @@ def _facades(world, cap, px, py, z, mat, obj, sa, ca, fac, r) -> np.ndarray:
     return out.astype(np.float32)
 
 
-def _ground_light(world, px: np.ndarray, py: np.ndarray, cap) -> np.ndarray:
+def _ground_light(loc, px: np.ndarray, py: np.ndarray, cap) -> np.ndarray:
     """Sunlit 1.0 or shadowed 0.55 for ground points (sun ray test on the height field)."""
     tan_el = math.tan(math.radians(cap.sun_el_deg))
     de, dn = cap.sun_dir
-    shade = np.zeros(px.shape, bool)
-    for s in (1.5, 4.0, 9.0, 18.0, 36.0, 70.0, 140.0):
-        _, h, _, _ = world.sample_layers(px + s * de, py + s * dn)
-        shade |= h > s * tan_el
+    steps = np.array([2.0, 6.0, 15.0, 35.0, 80.0])
+    _, h, _, _ = loc.at(px[None, :] + steps[:, None] * de, py[None, :] + steps[:, None] * dn)
+    shade = (h > (steps * tan_el)[:, None]).any(axis=0)
     return np.where(shade, 0.55, 1.0).astype(np.float32)
 
 

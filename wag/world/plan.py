@@ -103,6 +103,19 @@ class _Acc:
         if u1 - u0 > 0.2 and v1 - v0 > 0.2:
             self.r.append((u0, v0, u1, v1, cls, h, mat, hsh))
 
+    def rects(self, arr: np.ndarray) -> None:
+        """Append rows ``(u0, v0, u1, v1, cls, h, mat, hash)`` at once."""
+        arr = np.asarray(arr, dtype=np.float64).reshape(-1, 8)
+        ok = (arr[:, 2] - arr[:, 0] > 0.2) & (arr[:, 3] - arr[:, 1] > 0.2)
+        self.r.extend(map(tuple, arr[ok]))
+
+    def trees(self, arr: np.ndarray) -> None:
+        """Append rows ``(u, v, r, h, hash)`` at once."""
+        self.t.extend(map(tuple, np.asarray(arr, dtype=np.float64).reshape(-1, 5)))
+
+    def cars(self, arr: np.ndarray) -> None:
+        self.c.extend(map(tuple, np.asarray(arr, dtype=np.float64).reshape(-1, 4)))
+
     def tree(self, u, v, r, h, hsh) -> None:
         self.t.append((u, v, r, h, hsh))
 

@@ -29,6 +29,26 @@ from wag.world.plan import CityPlan
 from wag.world.raster import Layers, rasterise
 
 
+class LocalLayers:
+    """A copied window of base-resolution layers (see :meth:`World.local_layers`)."""
+
+    def __init__(self, cls, height, mat, obj, gr0: int, gc0: int, res: float, x0: float, y1: float) -> None:
+        self.cls, self.height, self.mat, self.obj = cls, height, mat, obj
+        self.gr0, self.gc0, self.res, self.x0, self.y1 = gr0, gc0, res, x0, y1
+
+    def index(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Local row/column of points (clipped to the window)."""
+        h, w = self.cls.shape
+        r = np.floor((self.y1 - y) / self.res).astype(np.int64) - self.gr0
+        c = np.floor((x - self.x0) / self.res).astype(np.int64) - self.gc0
+        return np.clip(r, 0, h - 1), np.clip(c, 0, w - 1)
+
+    def at(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``cls, height, mat, obj`` at points (nearest base pixel)."""
+        r, c = self.index(x, y)
+        return self.cls[r, c], self.height[r, c], self.mat[r, c], self.obj[r, c]
+
+
 class World:
     """A deterministic synthetic city (see :func:`load_world`)."""
 
@@ -108,7 +128,7 @@ class World:
             m = self.margin_px
             gr0 = ci * self.chunk_px - m
             gc0 = cj * self.chunk_px - m
-            img = ortho(lay, cap, gr0, gc0, shadow_px=m)[m:m + self.chunk_px, m:m + self.chunk_px].copy()
+            img = ortho(lay, cap, gr0, gc0, shadow_px=m, crop=(m, m, self.chunk_px, self.chunk_px))
             self._orthos[key] = img
             while len(self._orthos) > int(self.config["render"]["cache_orthos"]):
                 self._orthos.popitem(last=False)
@@ -163,8 +183,7 @@ class World:
         lay = rasterise(self.plan, self.features, b, res)
         gr0 = int(round((self._y1 - b[3]) / res))
         gc0 = int(round((b[0] - self._x0) / res))
-        img = ortho(lay, self.capture(capture), gr0, gc0, shadow_px=m)
-        return img[m:m + size_px, m:m + size_px].copy()
+        return ortho(lay, self.capture(capture), gr0, gc0, shadow_px=m, crop=(m, m, size_px, size_px))
 
     def render_tile(self, i: int, j: int, size_px: int = 64, capture: str | int = "aerial") -> np.ndarray:
         """``(S, S, 3)`` uint8 image of grid tile ``(i, j)``: exactly the tile's bounds, north up."""
@@ -212,6 +231,28 @@ class World:
         """``(N,)`` int16 class imposed by streets/global features at points (-1: block)."""
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         return surface_classes(self.plan, self.features, xy[:, 0], xy[:, 1], self.res)
+
+    def local_layers(self, xy, radius_m: float) -> LocalLayers:
+        """Base-resolution layers of the square ``2 radius_m`` wide around ``xy`` (copied out
+        of the chunk caches), for fast point look-ups (:meth:`LocalLayers.at`)."""
+        x, y = float(xy[0]), float(xy[1])
+        rp = int(math.ceil(radius_m / self.res)) + 2
+        gr_c = int(math.floor((self._y1 - y) / self.res))
+        gc_c = int(math.floor((x - self._x0) / self.res))
+        gr0, gc0, h = gr_c - rp, gc_c - rp, 2 * rp + 1
+        out = [np.empty((h, h), np.uint8), np.empty((h, h), np.float32), np.empty((h, h), np.uint8),
+               np.empty((h, h), np.uint16)]
+        n, m = self.chunk_px, self.margin_px
+        for ci in range(gr0 // n, (gr0 + h - 1) // n + 1):
+            for cj in range(gc0 // n, (gc0 + h - 1) // n + 1):
+                lay = self.chunk_layers(ci, cj)
+                r0, r1 = max(gr0, ci * n), min(gr0 + h, (ci + 1) * n)
+                c0, c1 = max(gc0, cj * n), min(gc0 + h, (cj + 1) * n)
+                src = (slice(r0 - ci * n + m, r1 - ci * n + m), slice(c0 - cj * n + m, c1 - cj * n + m))
+                dst = (slice(r0 - gr0, r1 - gr0), slice(c0 - gc0, c1 - gc0))
+                for o, a in zip(out, (lay.cls, lay.height, lay.mat, lay.obj)):
+                    o[dst] = a[src]
+        return LocalLayers(*out, gr0, gc0, self.res, self._x0, self._y1)
 
     def sample_layers(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
         """Base-resolution layers at points: ``cls, height, mat, obj`` arrays of ``x``'s shape."""
