@@ -183,12 +183,11 @@ def test_map_and_heat_map_sit_on_the_grid(run_file):
     assert (w_px, h_px) == (320, 240)
     assert scale[0] == pytest.approx([GRID.width_m / w_px, GRID.height_m / h_px, 1.0])
     assert static_value(path, "world/similarity", "Transform3D:scale")[0] == pytest.approx([60.0, 60.0, 1.0])
-    heat_fmt = rows(path, "world/similarity", "SegmentationImage:format")
+    fmt = static_value(path, "world/similarity", "SegmentationImage:format")[0]
+    assert (fmt["height"], fmt["width"]) == (GRID.rows, GRID.cols)
     heat_buf = rows(path, "world/similarity", "SegmentationImage:buffer")
     x_min, _, _, y_max = GRID.bounds
     for k in (3, 12):
-        fmt = heat_fmt[k][0]
-        assert (fmt["height"], fmt["width"]) == (GRID.rows, GRID.cols)
         heat = np.asarray(heat_buf[k][0], dtype=np.uint8).reshape(GRID.rows, GRID.cols)
         i, j = np.unravel_index(np.argmax(heat), heat.shape)
         # the brightest pixel's centre in map metres is the centre of the most similar tile
@@ -284,3 +283,34 @@ def test_weight_and_heat_levels_against_loops():
     assert rerun_log.heat_levels(np.ones(GRID.n_tiles, np.float32), GRID).max() == 0
     with pytest.raises(ValueError, match="768"):
         rerun_log.heat_levels(np.ones(5, np.float32), GRID)
+
+
+VULKAN_PROBLEM = rerun_log.vulkan_problem()
+
+
+@pytest.mark.skipif(VULKAN_PROBLEM is not None, reason=f"headless viewer cannot render here: {VULKAN_PROBLEM}")
+def test_snapshot_renders_requested_size_not_blank(run_file, tmp_path):
+    path, _, _ = run_file
+    first = rerun_log.snapshot(path, tmp_path / "first.png", step=0, width=640, height=400)
+    last = rerun_log.snapshot(path, tmp_path / "last.png", width=640, height=400)  # default: last step
+    a = np.asarray(Image.open(first).convert("RGB"), dtype=np.int16)
+    b = np.asarray(Image.open(last).convert("RGB"), dtype=np.int16)
+    assert a.shape == b.shape == (400, 640, 3)
+    for img in (a, b):
+        assert img.std() > 10 and len(np.unique(img.reshape(-1, 3), axis=0)) > 500, "blank picture"
+    assert np.abs(a - b).mean() > 0.5, "the time cursor did not move between step 0 and the last step"
+
+
+def test_snapshot_cli_errors(run_file, tmp_path, capsys):
+    import argparse
+
+    from wag.rerun_cli import cmd_snapshot, register
+
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    args = parser.parse_args(["snapshot", str(tmp_path / "missing.rrd")])
+    assert cmd_snapshot(args) == 2 and "no recording at" in capsys.readouterr().err
+    path, _, _ = run_file
+    args = parser.parse_args(["snapshot", str(path), "--step", "99", "-o", str(tmp_path / "x.png")])
+    assert cmd_snapshot(args) == 2 and "holds steps 0..19" in capsys.readouterr().err
+    assert not (tmp_path / "x.png").exists()

@@ -30,6 +30,9 @@ from __future__ import annotations
 
 import json
 import os
+import queue
+import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -187,16 +190,24 @@ _SERIES_STYLE = {  # name, colour
 class RerunLogger:
     """A :class:`wag.filter.record.StepCallback` writing one ``.rrd`` per run.
 
+    The filter's thread only copies what a step logs (a few hundred kB); a worker thread turns
+    it into Rerun columns (map metres, colour levels, heat map, JPEG) and sends them every
+    ``flush_every`` steps, in order, so logging overlaps the filter. The map image is rendered and
+    encoded on the worker too. ``close`` waits for the worker and finalises the file.
+
     Args:
         path: destination ``.rrd`` (folders are created).
-        subsample: particles logged per step (a fresh uniform draw without replacement each
-            step); ignored with ``full_cloud``.
+        subsample: particles logged per step (systematic: every ``N // subsample``-th particle
+            from a random offset drawn each step); ignored with ``full_cloud``.
         full_cloud: log every particle.
         map_quality, panorama_quality: JPEG qualities (1-95).
+        flush_every: steps buffered before they are sent to the file (the rest is sent at close).
+        background: use the worker thread (``False``: do everything in the caller's thread).
     """
 
     def __init__(self, path: str | Path, *, subsample: int = DEFAULT_SUBSAMPLE, full_cloud: bool = False,
-                 map_quality: int = 85, panorama_quality: int = 85) -> None:
+                 map_quality: int = 85, panorama_quality: int = 85, flush_every: int = 16,
+                 background: bool = True) -> None:
         if subsample < 1:
             raise ValueError(f"subsample must be >= 1 particle; got {subsample}")
         self.path = Path(path)
@@ -204,20 +215,26 @@ class RerunLogger:
         self.full_cloud = bool(full_cloud)
         self.map_quality = int(map_quality)
         self.panorama_quality = int(panorama_quality)
+        self.flush_every = max(1, int(flush_every))
+        self.background = bool(background)
         self._rec: rr.RecordingStream | None = None
         self._atomic: Any = None
         self._grid: TileGrid | None = None
         self._rng = np.random.default_rng(0)
         self._true_uv: list[np.ndarray] = []
         self._est_uv: list[np.ndarray] = []
-        self.steps_logged = 0
+        self._pending: dict[str, tuple[list[int], list[Any]]] = {}
+        self._queue: queue.Queue | None = None
+        self._worker: threading.Thread | None = None
+        self._worker_error: BaseException | None = None
+        self.steps_logged = 0  # steps handed to the logger
+        self.steps_written = 0  # steps turned into columns (sent at the latest by close)
 
     @classmethod
     def for_run(cls, runs_dir: str | Path, experiment: str, system: str, seed: int, **kwargs: Any) -> RerunLogger:
         """The logger of one run, writing :func:`rrd_path` ``(runs_dir, experiment, system, seed)``."""
         return cls(rrd_path(runs_dir, experiment, system, seed), **kwargs)
 
-    # -- frame --------------------------------------------------------------------------------
     def _uv(self, xy: np.ndarray) -> np.ndarray:
         """``(..., 2)`` east/north metres -> ``(..., 2)`` float32 map metres (see module doc)."""
         x_min, _, _, y_max = self._grid.bounds
@@ -238,7 +255,7 @@ class RerunLogger:
         grid = meta["grid"]
         self._grid = grid if isinstance(grid, TileGrid) else TileGrid.from_dict(grid)
         seed = int(meta["seed"])
-        self._rng = np.random.default_rng([seed, 0x52524421])  # subsample draws, per run
+        self._rng = np.random.default_rng([seed, 0x52524421])  # subsample offsets, per run
         rid = recording_id(str(meta["experiment"]), str(meta["system"]), seed)
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=rid, send_properties=False)
         if not rec.is_enabled():
@@ -252,27 +269,37 @@ class RerunLogger:
         rec.save(tmp, default_blueprint=default_blueprint(self._grid))
         rec.send_recording_name(f"{meta['experiment']} / {meta['system']} / seed {seed}")
         self._log_static(meta)
+        if self.background:
+            self._queue = queue.Queue(maxsize=2 * self.flush_every)
+            self._worker = threading.Thread(target=self._work, name=f"rerun-log {rid}", daemon=True)
+            self._worker.start()
+        self._submit(self._log_map, meta.get("map_image"))
 
     def _log_static(self, meta: dict[str, Any]) -> None:
         rec, grid = self._rec, self._grid
-        image = meta.get("map_image")
-        if callable(image):
-            image = image()
-        if image is not None:
-            data, (w_px, h_px) = _jpeg(image, self.map_quality, MAP_MAX_PX)
-            rec.log("world/map", rr.Transform3D(scale=[grid.width_m / w_px, grid.height_m / h_px, 1.0]), static=True)
-            rec.log("world/map", rr.EncodedImage(contents=data, media_type="image/jpeg", draw_order=-20.0),
-                    static=True)
         xs = np.arange(grid.cols + 1) * grid.tile_m
         ys = np.arange(grid.rows + 1) * grid.tile_m
         lines = [[[x, 0.0], [x, grid.height_m]] for x in xs] + [[[0.0, y], [grid.width_m, y]] for y in ys]
-        rec.log("world/grid", rr.LineStrips2D(lines, colors=[(255, 255, 255, 40)],
-                                              radii=rr.components.Radius.ui_points(0.5), draw_order=-5.0), static=True)
+        ui = rr.components.Radius.ui_points
+        rec.log("world/grid", rr.LineStrips2D(lines, colors=[(255, 255, 255, 40)], radii=ui(0.5), draw_order=-5.0),
+                static=True)
+        # styles are static; the steps send only what changes (positions, ids, pixels), which
+        # keeps both the per-step cost and the file small
         rec.log("world/particles", rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(PARTICLE_COLORS)]),
                 static=True)
+        rec.log("world/particles", rr.Points2D.from_fields(radii=ui(1.5), draw_order=10.0), static=True)
+        for name, color, order in (("estimate", (255, 60, 60), 30.0), ("truth", (40, 230, 90), 31.0)):
+            rec.log(f"world/{name}", rr.Points2D.from_fields(colors=[color], radii=ui(6.0), labels=[name],
+                                                             draw_order=order), static=True)
+            rec.log(f"world/{'true' if name == 'truth' else name}_path",
+                    rr.LineStrips2D.from_fields(colors=[color], radii=ui(1.5), draw_order=order - 10.0), static=True)
         rec.log("world/similarity", rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(HEAT_COLORS)]),
                 static=True)
         rec.log("world/similarity", rr.Transform3D(scale=[grid.tile_m, grid.tile_m, 1.0]), static=True)
+        fmt = rr.encodings.ImageFormat(width=grid.cols, height=grid.rows, channel_datatype="U8")
+        rec.log("world/similarity", rr.SegmentationImage.from_fields(format=fmt, opacity=0.45, draw_order=-10.0),
+                static=True)
+        rec.log("ground/panorama", rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True)
         for name, (label, color) in _SERIES_STYLE.items():
             rec.log(f"metrics/{name}", rr.SeriesLines(names=label, colors=[color]), static=True)
         config = json.dumps(meta.get("config", {}), indent=2, sort_keys=True, default=_jsonable)
@@ -281,61 +308,144 @@ class RerunLogger:
                 f"```json\n{config}\n```\n")
         rec.log("config", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
+    def _log_map(self, image: np.ndarray | Callable[[], np.ndarray] | None) -> None:
+        image = image() if callable(image) else image
+        if image is None:
+            return
+        grid = self._grid
+        data, (w_px, h_px) = _jpeg(image, self.map_quality, MAP_MAX_PX)
+        self._rec.log("world/map", rr.Transform3D(scale=[grid.width_m / w_px, grid.height_m / h_px, 1.0]),
+                      static=True)
+        self._rec.log("world/map", rr.EncodedImage(contents=data, media_type="image/jpeg", draw_order=-20.0),
+                      static=True)
+
     def step(self, record: StepRecord) -> None:
-        """Log one filter step at ``step = record.step``."""
+        """Record one filter step at ``step = record.step`` (copies what it logs: the record may
+        be a view of the filter's buffers)."""
         if self._rec is None:
             raise RuntimeError("RerunLogger.step called before start(meta)")
-        rec = self._rec
-        rec.set_time("step", sequence=int(record.step))
+        if self._worker_error is not None:
+            raise RuntimeError(f"the Rerun logging thread failed: {self._worker_error!r}") from self._worker_error
         n = len(record.particles_xy)
-        idx = None if self.full_cloud or n <= self.subsample else self._rng.choice(n, self.subsample, replace=False)
-        xy = record.particles_xy if idx is None else record.particles_xy[idx]
-        lw = record.log_weights if idx is None else record.log_weights[idx]
-        rec.log("world/particles", rr.Points2D(self._uv(xy), class_ids=weight_levels(lw).astype(np.uint16),
-                                               radii=rr.components.Radius.ui_points(1.5), draw_order=10.0))
-        est = self._uv(record.estimate_xy)
-        self._est_uv.append(est)
-        rec.log("world/estimate", rr.Points2D([est], colors=[(255, 60, 60)], radii=rr.components.Radius.ui_points(6.0),
-                                              labels=["estimate"], draw_order=30.0))
-        rec.log("world/estimate_path", rr.LineStrips2D([np.stack(self._est_uv)], colors=[(255, 60, 60)],
-                                                       radii=rr.components.Radius.ui_points(1.5), draw_order=20.0))
-        if record.truth_xy is not None:
-            truth = self._uv(record.truth_xy)
-            self._true_uv.append(truth)
-            rec.log("world/truth", rr.Points2D([truth], colors=[(40, 230, 90)],
-                                               radii=rr.components.Radius.ui_points(6.0), labels=["truth"],
-                                               draw_order=31.0))
-            rec.log("world/true_path", rr.LineStrips2D([np.stack(self._true_uv)], colors=[(40, 230, 90)],
-                                                       radii=rr.components.Radius.ui_points(1.5), draw_order=21.0))
-        if record.similarity is not None:
-            rec.log("world/similarity", rr.SegmentationImage(heat_levels(record.similarity, self._grid),
-                                                             opacity=0.45, draw_order=-10.0))
+        if self.full_cloud or n <= self.subsample:
+            xy, lw = record.particles_xy, record.log_weights
+        else:  # systematic subsample: every (n // m)-th particle from a random offset
+            stride = n // self.subsample
+            off = int(self._rng.integers(n - stride * (self.subsample - 1)))
+            xy = record.particles_xy[off::stride][: self.subsample]
+            lw = record.log_weights[off::stride][: self.subsample]
         pano = record.extra.get("panorama")
-        if pano is not None:
-            data, _ = _jpeg(pano, self.panorama_quality)
-            rec.log("ground/panorama", rr.EncodedImage(contents=data, media_type="image/jpeg"))
-        for name, value in step_scalars(record).items():
-            rec.log(f"metrics/{name}", rr.Scalars(value))
+        self._submit(self._record, int(record.step), np.array(xy, dtype=np.float32), np.array(lw, dtype=np.float64),
+                     np.array(record.estimate_xy, dtype=np.float64),
+                     None if record.truth_xy is None else np.array(record.truth_xy, dtype=np.float64),
+                     None if record.similarity is None else np.array(record.similarity, dtype=np.float32),
+                     None if pano is None else np.array(pano), step_scalars(record))
         self.steps_logged += 1
 
+    def _record(self, k: int, xy: np.ndarray, lw: np.ndarray, est: np.ndarray, truth: np.ndarray | None,
+                sim: np.ndarray | None, pano: np.ndarray | None, scalars: dict[str, float]) -> None:
+        self._add("world/particles", k, (self._uv(xy), weight_levels(lw)))
+        self._est_uv.append(self._uv(est))
+        self._add("world/estimate", k, self._est_uv[-1])
+        self._add("world/estimate_path", k, len(self._est_uv))
+        if truth is not None:
+            self._true_uv.append(self._uv(truth))
+            self._add("world/truth", k, self._true_uv[-1])
+            self._add("world/true_path", k, len(self._true_uv))
+        if sim is not None:
+            self._add("world/similarity", k, heat_levels(sim, self._grid).tobytes())
+        if pano is not None:
+            self._add("ground/panorama", k, _jpeg(pano, self.panorama_quality)[0])
+        for name, value in scalars.items():
+            self._add(f"metrics/{name}", k, value)
+        self.steps_written += 1
+        if len(self._pending["world/particles"][0]) >= self.flush_every:
+            self._flush()
+
+    def _add(self, entity: str, step: int, item: Any) -> None:
+        steps, items = self._pending.setdefault(entity, ([], []))
+        steps.append(step)
+        items.append(item)
+
+    def _flush(self) -> None:
+        """Send the pending steps, one ``send_columns`` per entity."""
+        rec, pending = self._rec, self._pending
+        self._pending = {}
+        for entity, (steps, items) in pending.items():
+            if entity == "world/particles":
+                cols = rr.Points2D.columns(positions=np.concatenate([uv for uv, _ in items]),
+                                           class_ids=np.concatenate([c for _, c in items]))
+                cols = cols.partition([len(uv) for uv, _ in items])
+            elif entity in ("world/estimate", "world/truth"):
+                cols = rr.Points2D.columns(positions=np.stack(items))
+            elif entity.endswith("_path"):
+                path = self._est_uv if entity == "world/estimate_path" else self._true_uv
+                cols = rr.LineStrips2D.columns(strips=[np.stack(path[:m]) for m in items])
+            elif entity == "world/similarity":
+                cols = rr.SegmentationImage.columns(buffer=items)
+            elif entity == "ground/panorama":
+                cols = rr.EncodedImage.columns(blob=items)
+            else:
+                cols = rr.Scalars.columns(scalars=np.asarray(items, dtype=np.float64))
+            rec.send_columns(entity, indexes=[rr.TimeColumn("step", sequence=steps)], columns=cols)
+
+    # -- the worker thread --------------------------------------------------------------------
+    def _submit(self, fn: Callable[..., None], *args: Any) -> None:
+        if self._queue is None:
+            fn(*args)
+            return
+        while self._worker.is_alive():  # a bounded queue: back-pressure if the worker lags
+            try:
+                self._queue.put((fn, args), timeout=1.0)
+                return
+            except queue.Full:
+                continue
+        raise RuntimeError(f"the Rerun logging thread stopped: {self._worker_error!r}") from self._worker_error
+
+    def _work(self) -> None:
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            try:
+                job[0](*job[1])
+            except BaseException as exc:  # kept for the filter's thread, which raises it
+                self._worker_error = exc
+                return
+
+    def _stop_worker(self) -> None:
+        if self._worker is None:
+            return
+        if self._worker.is_alive():
+            self._queue.put(None)
+            self._worker.join()
+        self._worker = self._queue = None
+
     def close(self, error: BaseException | None) -> None:
-        """Finalise the file and move it into place (also after a failed run: the steps logged so
-        far are kept, and ``status`` says what stopped the run). Idempotent."""
+        """Wait for the worker, finalise the file and move it into place, also after a failed run
+        (the steps logged so far are kept, and ``status`` says what stopped the run). Idempotent.
+        Raises the worker's error, if it had one, once the file is in place."""
         if self._rec is None:
             return
         rec, atomic = self._rec, self._atomic
-        self._rec = self._atomic = None
         try:
-            status = f"completed {self.steps_logged} steps"
-            if error is not None:
-                status = f"stopped after {self.steps_logged} steps by {type(error).__name__}: {error}"
+            self._stop_worker()
+            self._flush()
+            stop = error or self._worker_error
+            status = f"completed {self.steps_written} steps"
+            if stop is not None:
+                status = f"stopped after {self.steps_written} steps by {type(stop).__name__}: {stop}"
             rec.log("status", rr.TextDocument(status), static=True)
             rec.flush()
             rec.disconnect()
         except BaseException as exc:
+            self._rec = self._atomic = None
             atomic.__exit__(type(exc), exc, exc.__traceback__)
             raise
+        self._rec = self._atomic = None
         atomic.__exit__(None, None, None)
+        if self._worker_error is not None and error is None:
+            raise RuntimeError(f"the Rerun logging thread failed: {self._worker_error!r}") from self._worker_error
 
     def __enter__(self) -> RerunLogger:
         return self
