@@ -73,7 +73,7 @@ def test_wag_run_twice_is_identical_and_skips(env, capsys):
     first = pd.read_parquet(p["table"])
     s = json.loads(p["summary"].read_text())
     assert s["metrics"]["n_steps"] == N_STEPS and s["config"]["n_particles"] == 2000
-    assert s["provenance"]["measurement"] == {"kind": "gaussian", "sigma": 0.1}
+    assert s["provenance"]["measurement"] == {"kind": "gaussian", "sigma": 0.1, "fit": None}
     sb = json.loads(run_paths(root / "runs", "singapore", "baseline", 1)["summary"].read_text())
     assert sb["provenance"]["measurement"]["beta"] == 2.0
     # singapore starts exactly at the truth

@@ -65,6 +65,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     _common(d)
     d.set_defaults(func=cmd_demo)
 
+    f = sub.add_parser("fit-measurement", help="fit the measurement models of checkpoints on validation pairs",
+                       description="Maximum-likelihood beta (exponential model) and sigma (Gaussian model) on "
+                       "validation pairs of the Chicago world, cached; --ship records them in "
+                       "wag/experiments/measurement_fits.json for the shipped checkpoints.")
+    f.add_argument("checkpoints", nargs="*", default=["baseline", "trinomial"], metavar="CHECKPOINT")
+    f.add_argument("--ship", action="store_true", help="record the fits in wag/experiments/measurement_fits.json")
+    f.set_defaults(func=cmd_fit)
+
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--runs-dir", type=Path, default=Path("runs"), help="root of the run outputs (default ./runs)")
@@ -109,6 +117,16 @@ def cmd_table(args: argparse.Namespace) -> int:
         with atomic_path(args.csv) as tmp:
             agg.to_csv(tmp, index=False)
         print(f"wrote {args.csv}")
+    return 0
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    from wag.experiments.inputs import measurement_fit, ship_fit
+
+    for name in args.checkpoints:
+        fit = ship_fit(name) if args.ship else measurement_fit(name)
+        print(f"{name}: beta = {fit['beta']:.4f} (mean d {fit['mean_d']:.4f}), fitted sigma = {fit['sigma']:.4f} "
+              f"on {fit['n_pairs']} {fit['world']} {fit['split']} pairs; checkpoint sha256 {fit['checkpoint_sha256'][:16]}")
     return 0
 
 

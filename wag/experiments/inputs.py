@@ -10,6 +10,9 @@
   exponential model whose beta is fitted by maximum likelihood (``1 / mean(d)``) on validation
   pairs of the Chicago world (the training city's held-out region, as the paper fits on VIGOR's
   validation set); the fit (and, for reference, the fitted Gaussian sigma) is cached per network.
+  The fits of the shipped checkpoints ship in ``wag/experiments/measurement_fits.json`` (keyed by
+  the checkpoint's sha256, written by ``wag fit-measurement``), so a fresh clone does not render
+  the 600 validation panoramas again; a checkpoint not listed there is fitted on first use.
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ CHUNK = 25
 FIT_PAIRS_PER_KIND = 300
 #: World whose validation split the measurement models are fitted on.
 FIT_WORLD = "chicago"
+#: Fits of the shipped checkpoints: ``{checkpoint sha256: fit}``.
+SHIPPED_FITS = Path(__file__).with_name("measurement_fits.json")
 
 
 def cache_root() -> Path:
@@ -154,17 +159,30 @@ def route_queries(model: Any, weights_key: str, panos: np.ndarray, folder: Path)
 # ---------------------------------------------------------------------------------------------
 
 
-def measurement_fit(checkpoint: str, progress: bool = True) -> dict[str, Any]:
+def shipped_fits() -> dict[str, dict[str, Any]]:
+    """``{checkpoint sha256: fit}`` from :data:`SHIPPED_FITS` (empty if absent)."""
+    return json.loads(SHIPPED_FITS.read_text()) if SHIPPED_FITS.exists() else {}
+
+
+def measurement_fit(checkpoint: str, progress: bool = True, use_shipped: bool = True,
+                    compute: bool = True) -> dict[str, Any] | None:
     """Maximum-likelihood fits on validation pairs of :data:`FIT_WORLD`, cached per network:
-    ``{"beta": 1/mean(d), "sigma": sqrt(mean(z^2)), "n_pairs", "mean_d", "world", ...}``."""
+    ``{"beta": 1/mean(d), "sigma": sqrt(mean(z^2)), "n_pairs", "mean_d", "world", "source", ...}``
+    (``source``: shipped, cache or computed). ``compute=False`` returns ``None`` instead of fitting."""
     from wag.filter.measurement import fit_exponential_beta, fit_gaussian_sigma
     from wag.nn.evaluate import pair_similarities
 
     sha = checkpoint_sha256(checkpoint)
     world = world_for(FIT_WORLD, 0)
+    shipped = shipped_fits().get(sha) if use_shipped else None
+    if shipped is not None and shipped.get("world_version") == str(world.version) \
+            and shipped.get("n_pairs") == 2 * FIT_PAIRS_PER_KIND:
+        return {**shipped, "source": "shipped"}
     path = cache_root() / "measurement" / f"{sha[:16]}-{_safe(world.version)}-n{FIT_PAIRS_PER_KIND}.json"
     if path.exists():
-        return json.loads(path.read_text())
+        return {**json.loads(path.read_text()), "source": "cache"}
+    if not compute:
+        return None
     model, _ = checkpoint_for(checkpoint)
     t0 = time.perf_counter()
     stats = pair_similarities(world, model, split="val", n_per_kind=FIT_PAIRS_PER_KIND, seed=0, progress=progress)
@@ -172,8 +190,17 @@ def measurement_fit(checkpoint: str, progress: bool = True) -> dict[str, Any]:
     fit = {"checkpoint": checkpoint, "checkpoint_sha256": sha, "world": FIT_WORLD, "world_version": str(world.version),
            "split": "val", "database": "split", "n_pairs": int(len(d)),
            "beta": fit_exponential_beta(d), "mean_d": float(d.mean()),
-           "sigma": fit_gaussian_sigma(z), "seconds": time.perf_counter() - t0}
+           "sigma": fit_gaussian_sigma(z), "mean_z": float(z.mean()), "seconds": time.perf_counter() - t0}
     write_json(path, fit)
+    return {**fit, "source": "computed"}
+
+
+def ship_fit(checkpoint: str, progress: bool = True) -> dict[str, Any]:
+    """Fit (or read the cached fit of) ``checkpoint`` and record it in :data:`SHIPPED_FITS`."""
+    fit = {k: v for k, v in measurement_fit(checkpoint, progress, use_shipped=False).items() if k != "source"}
+    fits = shipped_fits()
+    fits[fit["checkpoint_sha256"]] = fit
+    write_json(SHIPPED_FITS, fits)
     return fit
 
 
@@ -182,8 +209,9 @@ def make_measurement(system: dict[str, Any], progress: bool = True) -> tuple[Any
     from wag.filter.measurement import ExponentialModel, GaussianModel
 
     meas = system["measurement"]
-    if meas["kind"] == "gaussian":
-        return GaussianModel(sigma=float(meas["sigma"])), {"kind": "gaussian", "sigma": float(meas["sigma"])}
+    if meas["kind"] == "gaussian":  # the paper's sigma; the fitted one is reported when known
+        fit = measurement_fit(system["checkpoint"], progress, compute=False)
+        return GaussianModel(sigma=float(meas["sigma"])), {"kind": "gaussian", "sigma": float(meas["sigma"]), "fit": fit}
     fit = measurement_fit(system["checkpoint"], progress) if meas["beta"] == "fit" else None
     beta = float(fit["beta"]) if fit is not None else float(meas["beta"])
     return ExponentialModel(beta=beta), {"kind": "exponential", "beta": beta, "fit": fit}
