@@ -213,6 +213,8 @@ def _error_body(exc: urllib.error.HTTPError) -> str:
         text = exc.read(300).decode("utf-8", "replace").strip()
     except Exception:  # noqa: BLE001 - the body is only decoration for the message
         return ""
+    finally:
+        exc.close()
     return f": {' '.join(text.split())[:200]}" if text else ""
 
 
