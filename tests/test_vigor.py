@@ -128,7 +128,8 @@ def test_positives_and_semi_positives_follow_the_split_file(vigor):
             s = ds[k]
             np.testing.assert_array_equal(s.aerial_pos, _read(sat_dir / fields[1]))
             np.testing.assert_array_equal(s.aerial_semi, _read(sat_dir / fields[1 + 3 * (semi + 1)]))
-            np.testing.assert_array_equal(s.ground, _read(root / rec.city / "panorama" / fields[0]))
+            # north (the files' centre column) comes to column 0
+            np.testing.assert_array_equal(s.ground, np.roll(_read(root / rec.city / "panorama" / fields[0]), -16, axis=1))
             imgs, offs = ds.semi_positives(k)
             for m in range(3):
                 np.testing.assert_array_equal(imgs[m], _read(sat_dir / fields[1 + 3 * (m + 1)]))
@@ -269,7 +270,7 @@ def test_vigor_city_as_a_world(vigor):
     kinds = set(w.grid.classify(xy).tolist())
     assert kinds == {1, 2}
     p = w.render_panorama(w.pano_xy[0], size=(16, 32))
-    np.testing.assert_array_equal(p, _read(root / "Chicago" / "panorama" / truth["Chicago"]["panos"][0]))
+    np.testing.assert_array_equal(p, np.roll(_read(root / "Chicago" / "panorama" / truth["Chicago"]["panos"][0]), -16, 1))
     with pytest.raises(ValueError, match="no fetched panorama within"):
         w.render_panorama(w.pano_xy[0] + [30.0, 0.0])
     with pytest.raises(ValueError, match="tile_m for VIGOR Chicago must be"):

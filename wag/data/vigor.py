@@ -22,6 +22,12 @@ tests on ``same_area_balanced_test.txt`` of all four cities; *cross-area* trains
 panorama (``pano_label_balanced.txt``) of NewYork and Seattle and tests on every panorama of
 SanFrancisco and Chicago.
 
+Panoramas: VIGOR's are north-aligned with north at their centre column (the way Google's
+panoramas face their heading at the centre column); the loader rolls each by
+``north_col_frac * W`` columns so that column 0 faces north, the :class:`PairSample`
+convention (azimuth clockwise, east at ``W / 4``). Pass ``north_col_frac=0`` for panoramas
+that already face north at column 0.
+
 ``xy`` of a sample is in the local frame (:class:`wag.geo.LocalFrame`) of its city, centred on
 the mean latitude/longitude of the city's satellite images, shifted east by
 ``CITY_SEPARATION_M * k`` for the ``k``-th city of :data:`CITIES` so that samples of different
@@ -40,6 +46,8 @@ from wag.data.pairs import PairSample
 from wag.geo import LocalFrame
 
 CITIES = ("NewYork", "Seattle", "SanFrancisco", "Chicago")
+#: Fraction of the panorama width at which VIGOR's panoramas face north (rolled to column 0).
+NORTH_COL_FRAC = 0.5
 #: Ground resolution of the released aerial images, metres per pixel.
 METERS_PER_PIXEL = {"NewYork": 0.113248, "Seattle": 0.100817, "SanFrancisco": 0.118141, "Chicago": 0.111262}
 SAT_PX = 640
@@ -172,6 +180,12 @@ def read_image(path: Path, size_hw: tuple[int, int] | None, source: str) -> np.n
         raise VigorError(f"{source}: image {path} cannot be read ({exc}); re-extract it from VIGOR") from None
 
 
+def north_at_column_0(pano: np.ndarray, north_col_frac: float) -> np.ndarray:
+    """Roll a ``(H, W, 3)`` panorama whose north is at column ``north_col_frac * W`` to column 0."""
+    shift = int(round(north_col_frac * pano.shape[1])) % pano.shape[1]
+    return np.roll(pano, -shift, axis=1) if shift else pano
+
+
 class VigorCity:
     """Satellite list and local frame of one city."""
 
@@ -207,11 +221,14 @@ class VigorDataset:
         semi_index: which semi-positive (0, 1, 2) a sample carries; ``None`` draws one per
             sample from ``np.random.default_rng([seed, epoch, k])`` (see :meth:`set_epoch`).
         seed: seed of that draw.
+        north_col_frac: where north is in the files' panoramas (fraction of the width); the
+            returned panoramas face north at column 0.
     """
 
     def __init__(self, root: str | Path, split: str = "train", protocol: str = "same",
                  cities: tuple[str, ...] | list[str] | None = None, ground_size: tuple[int, int] | None = None,
-                 aerial_size: int | None = None, semi_index: int | None = None, seed: int = 0):
+                 aerial_size: int | None = None, semi_index: int | None = None, seed: int = 0,
+                 north_col_frac: float = NORTH_COL_FRAC):
         if protocol not in SPLIT_FILES:
             raise VigorError(f"unknown VIGOR protocol {protocol!r}; valid protocols: {list(SPLIT_FILES)}")
         if split not in SPLIT_FILES[protocol]:
@@ -230,6 +247,7 @@ class VigorDataset:
         self.ground_size = tuple(ground_size) if ground_size is not None else None
         self.aerial_size = aerial_size
         self.semi_index, self.seed, self.epoch = semi_index, int(seed), 0
+        self.north_col_frac = float(north_col_frac)
         self.city = {c: VigorCity(self.root, c) for c in cities}
         self.records: list[VigorRecord] = []
         for c in cities:
@@ -258,9 +276,10 @@ class VigorDataset:
         return read_image(self.root / rec.city / "satellite" / rec.sats[m], size, rec.source)
 
     def ground(self, k: int) -> np.ndarray:
-        """``(Hg, Wg, 3)`` uint8 panorama of sample ``k``."""
+        """``(Hg, Wg, 3)`` uint8 panorama of sample ``k``, column 0 facing north."""
         rec = self.records[k]
-        return read_image(self.root / rec.city / "panorama" / rec.pano, self.ground_size, rec.source)
+        img = read_image(self.root / rec.city / "panorama" / rec.pano, self.ground_size, rec.source)
+        return north_at_column_0(img, self.north_col_frac)
 
     def satellite_offsets_xy(self, k: int) -> np.ndarray:
         """``(4, 2)`` float64 metres: location minus each satellite's centre (positive first)."""

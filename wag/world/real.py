@@ -262,9 +262,10 @@ class RealWorld(TileWorldMixin):
 
 
 def nearest_panorama(all_xy: np.ndarray, paths: list[Path], xy: np.ndarray, size: tuple[int, int], tol_m: float,
-                     name: str, how: str) -> np.ndarray:
+                     name: str, how: str, north_col_frac: float = 0.0) -> np.ndarray:
     """``(H, W, 3)`` uint8: the panorama of ``paths`` (at ``all_xy`` ``(N, 2)`` metres) nearest ``xy``,
-    resized to ``size``; :class:`RealWorldError` if none lies within ``tol_m``."""
+    resized to ``size`` and rolled so that column 0 faces north (``north_col_frac``: where north is
+    in the file); :class:`RealWorldError` if none lies within ``tol_m``."""
     if not len(all_xy):
         raise RealWorldError(f"{name} has no panoramas; {how}")
     d = np.linalg.norm(all_xy - np.asarray(xy, dtype=np.float64).reshape(1, 2), axis=1)
@@ -277,9 +278,11 @@ def nearest_panorama(all_xy: np.ndarray, paths: list[Path], xy: np.ndarray, size
             im = im.convert("RGB")
             if (im.height, im.width) != tuple(size):
                 im = im.resize((int(size[1]), int(size[0])), Image.Resampling.BILINEAR)
-            return np.asarray(im, dtype=np.uint8)
+            img = np.asarray(im, dtype=np.uint8)
     except OSError as exc:
         raise RealWorldError(f"panorama {paths[k]} cannot be read ({exc})") from None
+    shift = int(round(north_col_frac * img.shape[1])) % img.shape[1]
+    return np.roll(img, -shift, axis=1) if shift else img
 
 
 def open_real_world(spec: str | Path):

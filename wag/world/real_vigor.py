@@ -20,7 +20,16 @@ import numpy as np
 from PIL import Image
 
 from wag.data.manifest import data_root
-from wag.data.vigor import SAT_PX, SPLIT_FILES, VigorCity, VigorDataset, parse_sat_name, read_image, read_split
+from wag.data.vigor import (
+    NORTH_COL_FRAC,
+    SAT_PX,
+    SPLIT_FILES,
+    VigorCity,
+    VigorDataset,
+    parse_sat_name,
+    read_image,
+    read_split,
+)
 from wag.geo import TileGrid
 from wag.world.real import RealWorldError, TileWorldMixin, nearest_panorama
 
@@ -114,9 +123,9 @@ class VigorWorld(TileWorldMixin):
 
     def render_panorama(self, xy: np.ndarray, size: tuple[int, int] = (64, 256), capture: int = 0,
                         tol_m: float = 2.0) -> np.ndarray:
-        """``(H, W, 3)`` uint8 VIGOR panorama nearest ``xy`` (within ``tol_m``), resized."""
+        """``(H, W, 3)`` uint8 VIGOR panorama nearest ``xy`` (within ``tol_m``), resized, north at column 0."""
         del capture
-        return nearest_panorama(self.pano_xy, self.pano_paths, xy, size, tol_m, self.name, HOW)
+        return nearest_panorama(self.pano_xy, self.pano_paths, xy, size, tol_m, self.name, HOW, NORTH_COL_FRAC)
 
     def sample_street_xy(self, n: int, rng: np.random.Generator, split: str = "test") -> np.ndarray:
         """``(n, 2)`` float64 metres: panorama locations on tiles with an image, drawn with replacement."""
