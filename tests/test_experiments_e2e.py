@@ -57,7 +57,7 @@ def test_prepare_inputs_matches_the_world_and_the_network(env):
     from wag.nn import load_checkpoint
 
     model, _ = load_checkpoint(str(ckpt), device="cpu")
-    pano = world.render_panorama(route.xy[3], size=(64, 256))
+    pano = world.render_panorama(route.xy[3], size=tuple(model.config.pano_hw))
     np.testing.assert_array_equal(inputs.panorama(3), pano)
     np.testing.assert_allclose(inputs.queries[3], embed_panoramas(model, pano[None])[0], atol=1e-5)
     assert inputs.provenance["checkpoint"]["name"] == str(ckpt)

@@ -238,12 +238,13 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
 
     t0 = time.perf_counter()
     emb = conf["embedding"]
-    e, tile_meta = embed_tiles(world, model, size_px=int(emb["tile_size_px"]), progress=progress)
+    tile_px = int(emb["tile_size_px"] or model.config.aerial_px)
+    e, tile_meta = embed_tiles(world, model, size_px=tile_px, progress=progress)
     tiles = TileEmbeddings(e, dtype=emb["storage_dtype"])
     timings["tile_embeddings"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    size = tuple(int(v) for v in emb["panorama_size"])
+    size = tuple(int(v) for v in (emb["panorama_size"] or model.config.pano_hw))
     panos = route_panoramas(world, route, size, emb["panorama_capture"], n, progress)
     timings["route_panoramas"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -262,6 +263,7 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
                        "weights_sha256": model_identity(model)["weights_sha256"],
                        "epoch": ckpt_meta.get("epoch"), "preset": ckpt_meta.get("preset")},
         "tile_embeddings": {"n_tiles": int(e.shape[0]), "dim": int(e.shape[1]), "storage_dtype": emb["storage_dtype"],
+                            "tile_px": tile_px, "panorama_hw": list(size),
                             "world_version": tile_meta.get("world_version")},
         "measurement": meas_info,
         "prepare_s": timings,
