@@ -200,3 +200,38 @@ def test_embedding_code_accepts_a_real_world(area, tmp_path):
     np.testing.assert_allclose(emb, direct.numpy(), atol=1e-5)
     again, _ = embed_tiles(w, model, size_px=32, cache_dir=tmp_path / "emb", progress=False)  # from the cache
     np.testing.assert_array_equal(again, emb)
+
+
+def test_experiment_runs_on_a_real_world(area, tmp_path, monkeypatch):
+    """A paper experiment (the Singapore settings) runs end to end on a fetched area and route,
+    with ``load_world`` dispatching ``real:PATH`` to :func:`wag.world.real.open_real_world`."""
+    import torch
+
+    import wag.world
+    from wag.experiments.presets import make_config
+    from wag.experiments.runner import run_experiment
+    from wag.nn.checkpoint import save_checkpoint
+    from wag.nn.model import ModelConfig, SiameseNet
+    from wag.world.real import open_real_world
+
+    path, plan, api = area
+    w0 = RealWorld.open(path)
+    xy = w0.grid.center_xy(np.array([[0, 0], [0, 1], [1, 1], [1, 2], [2, 2]]))
+    fetch_route(plan.frame.latlon_of_xy(xy), path / "routes" / "loop", api, plan.frame, view_px=16,
+                pano_hw=(16, 64), progress=False)
+    torch.manual_seed(0)
+    model = SiameseNet(ModelConfig(backbone="small", channels=(8, 8, 16, 16), heads=2, dim=16, aerial_px=32,
+                                   pano_hw=(16, 64)))
+    ckpt = save_checkpoint(tmp_path / "tiny.pt", model, {"epoch": 0, "preset": "test"})
+    synthetic = wag.world.load_world
+    monkeypatch.setattr(wag.world, "load_world", lambda preset, seed=0, **kw: open_real_world(preset)
+                        if str(preset).startswith(("real:", "vigor:")) else synthetic(preset, seed=seed, **kw))
+    monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
+    conf = make_config("singapore", "wag", {"world": {"preset": f"real:{path}"}, "route": "loop",
+                                            "n_particles": 2000, "system": {"checkpoint": str(ckpt)}})
+    summary = json.loads(run_experiment(conf, 0, tmp_path / "runs", rerun=False, progress=False).read_text())
+    assert summary["route"]["n_points"] == 5
+    assert summary["provenance"]["tile_embeddings"]["n_tiles"] == 12
+    assert summary["provenance"]["world"]["version"] == w0.version
+    m = summary["metrics"]
+    assert all(np.isfinite(v) for v in m.values() if isinstance(v, float))
