@@ -633,14 +633,14 @@ def replay(path: str | Path, *, web: bool = False) -> int:
     return subprocess.call([str(rerun_executable()), str(path), *(["--web-viewer"] if web else [])])
 
 
-def show_notebook(path: str | Path, width: int = 1100, height: int = 700) -> Any:
-    """Show a recording inline in JupyterLab with rerun-notebook, without fetching anything from the web.
+def show_notebook(path: str | Path, width: int = 1100, height: int = 700, *, display: bool = True) -> Any:
+    """Show a recording inline in JupyterLab with rerun-notebook, fetching nothing from the web.
 
-    The viewer's JavaScript and WebAssembly are served from the installed rerun-notebook package
-    by a local asset server in the kernel (``RERUN_NOTEBOOK_ASSET=serve-local``); set
-    ``RERUN_NOTEBOOK_ASSET=inline`` before calling to embed them in the notebook instead (for a
-    browser that cannot reach the kernel's machine; it adds ~20 MB to the page). Returns the
-    widget (display it as a cell's last expression, or it is displayed by the call).
+    The viewer's JavaScript and WebAssembly come from the installed rerun-notebook package,
+    served by a local asset server in the kernel (``RERUN_NOTEBOOK_ASSET=serve-local``, for a
+    browser on the kernel's machine); set ``RERUN_NOTEBOOK_ASSET=inline`` before the first call
+    to embed them in the page instead (any browser; adds ~20 MB to the page and the notebook).
+    With ``display=False`` the widget is returned undisplayed (show it as a cell's last expression).
     """
     path = _check_rrd(path)
     asset = os.environ.setdefault("RERUN_NOTEBOOK_ASSET", "serve-local")
@@ -664,5 +664,7 @@ def show_notebook(path: str | Path, width: int = 1100, height: int = 700) -> Any
     rec.send_blueprint(default_blueprint())
     rec.send_chunks(reader.stream(store=recs[0]))
     rec.flush()
+    if not display:
+        return viewer
     viewer.display()
-    return viewer
+    return None
