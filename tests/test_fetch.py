@@ -467,3 +467,22 @@ def test_route_files_and_resampling(tmp_path):
     (tmp_path / "bad.csv").write_text("41.0,-87.0\nnorth,west\n")
     with pytest.raises(FetchError, match=r"bad\.csv:2"):
         read_route_file(tmp_path / "bad.csv")
+
+
+def test_cli_fetch_panoramas(server, tmp_path, monkeypatch, capsys):
+    state = StandIn()
+    base = server(state)
+    monkeypatch.setenv("WAG_DATA", str(tmp_path))
+    monkeypatch.setenv("MY_MAPS_KEY", KEY)
+    frame = LocalFrame(1.2935, 103.7805)  # the singapore preset's frame
+    ll = frame.latlon_of_xy(np.array([[100.0, 100.0], [400.0, 100.0]]))
+    (tmp_path / "one-north.csv").write_text("lat,lon\n" + "\n".join(f"{a:.9f},{b:.9f}" for a, b in ll) + "\n")
+    args = ["data", "fetch-panoramas", "singapore", "--route", str(tmp_path / "one-north.csv"), "--spacing-m", "100",
+            "--key-env", "MY_MAPS_KEY", "--view-px", "16", "--pano-hw", "8,16", "--base-url", base, "--rate", "1000",
+            "--backoff-s", "0.001", "--no-progress"]
+    assert data_cli(args) == 0
+    assert "route one-north: 4 panoramas of 4 points" in capsys.readouterr().out
+    doc = json.loads((tmp_path / "real" / "singapore" / "routes" / "one-north" / "route.json").read_text())
+    np.testing.assert_allclose([p["requested_latlon"] for p in doc["points"]],
+                               frame.latlon_of_xy(np.array([[100.0 + 100 * k, 100.0] for k in range(4)])), atol=1e-9)
+    no_key_anywhere(tmp_path)

@@ -113,7 +113,7 @@ def resample_route(latlon: np.ndarray, frame: LocalFrame, spacing_m: float | Non
         return latlon
     xy = frame.xy_of_latlon(latlon)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
-    t = np.arange(0.0, s[-1] + 1e-9, spacing_m)
+    t = np.arange(0.0, s[-1] + 1e-3, spacing_m)  # 1 mm slack: an end point exactly on the spacing counts
     out = np.stack([np.interp(t, s, xy[:, 0]), np.interp(t, s, xy[:, 1])], axis=1)
     return frame.latlon_of_xy(out)
 
