@@ -51,12 +51,12 @@ class RealRoute(Route):
 
 
 def resolve_area(spec: str | Path) -> Path:
-    """``"real:NAME"``, ``"NAME"`` (under ``$WAG_DATA/real``) or a path -> the area folder."""
+    """``"real:NAME"`` or ``"NAME"`` (a folder under ``$WAG_DATA/real``), or a path (anything with a
+    ``/``, or starting with ``.`` or ``~``) -> the area folder."""
     s = str(spec)
     s = s[len("real:"):] if s.startswith("real:") else s
-    p = Path(s).expanduser()
-    if p.is_dir() or "/" in s or s.startswith("."):
-        return p
+    if "/" in s or s.startswith((".", "~")):
+        return Path(s).expanduser()
     return data_root() / "real" / s
 
 
