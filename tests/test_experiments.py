@@ -260,3 +260,29 @@ def test_cli_table_reprints(tmp_path, capsys):
     assert "no runs found" in capsys.readouterr().out
     assert main(["run", "chicago-c9", "--runs-dir", str(tmp_path)]) == 2
     assert "unknown experiment" in capsys.readouterr().err
+
+
+def test_load_run_and_load_steps_read_back_what_was_written(tmp_path):
+    from wag.experiments import load_run, load_steps
+
+    for seed in (0, 1):
+        run(conf_for("wag"), seed, tmp_path)
+    run(conf_for("baseline"), 0, tmp_path)
+    r = load_run(tmp_path, "chicago-c1", "wag", 1)
+    pd.testing.assert_frame_equal(r.steps, pd.read_parquet(run_paths(tmp_path, "chicago-c1", "wag", 1)["table"]))
+    assert r.summary["seed"] == 1 and r.rrd is None
+    # clouds: every particle of the 3,000 kept (fewer than the subsample size); the weighted mean
+    # of the last cloud is the last estimate
+    last_w = np.exp(r.clouds["last_log_weights"])
+    assert r.clouds["last_xy"].shape == (3000, 2) and last_w.sum() == pytest.approx(1.0)
+    est = last_w @ r.clouds["last_xy"].astype(np.float64)
+    np.testing.assert_allclose(est, r.steps[["estimate_x", "estimate_y"]].iloc[-1], atol=1e-3)
+    # the first cloud is the initial Gaussian: its mean is within a few sigma/sqrt(N) of init
+    init = np.asarray(r.summary["init"]["mean_xy"])
+    assert np.linalg.norm(r.clouds["first_xy"].mean(axis=0) - init) < 5 * 300.0 / math.sqrt(3000)
+    long = load_steps(tmp_path, systems=["wag"])
+    assert sorted(set(long["seed"])) == [0, 1] and set(long["system"]) == {"wag"}
+    assert len(long) == 2 * N_STEPS and list(long.columns[:3]) == ["experiment", "system", "seed"]
+    assert len(load_steps(tmp_path)) == 3 * N_STEPS
+    with pytest.raises(FileNotFoundError, match="wag run chicago-c1 --system wag --seeds 7"):
+        load_run(tmp_path, "chicago-c1", "wag", 7)

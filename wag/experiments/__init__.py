@@ -5,8 +5,10 @@
     >>> summary_json = run_experiment(conf, seed=0, runs_dir="runs", rerun=False)
     >>> print(results_text("runs"))
 
-Per-step tables are ``runs/<experiment>/<system>-seed<k>.parquet`` (``pandas.read_parquet``),
-summaries ``runs/<experiment>/<system>-seed<k>.json`` (:func:`load_summaries` reads them all).
+Per-step tables are ``runs/<experiment>/<system>-seed<k>.parquet``, summaries ``.json``, the
+first and last particle clouds ``-clouds.npz`` and the Rerun recordings ``.rrd``:
+:func:`load_run` reads one run, :func:`load_steps` many per-step tables in one frame,
+:func:`load_summaries` every summary.
 """
 
 from wag.experiments.loop import STEP_COLUMNS, RunInputs, localize
@@ -19,13 +21,15 @@ from wag.experiments.presets import (
     make_config,
     paper_value,
 )
+from wag.experiments.results import RunData, load_run, load_steps
 from wag.experiments.runner import run_experiment, run_many, run_paths
 from wag.experiments.seeding import config_hash, filter_rng, parse_seeds, scenario_rng
 from wag.experiments.table import aggregate, format_results, load_summaries, results_text, run_metrics
 
 __all__ = [
-    "DEFAULTS", "EXPERIMENTS", "PAPER_CHICAGO", "PAPER_SINGAPORE", "STEP_COLUMNS", "SYSTEMS", "RunInputs",
-    "aggregate", "config_hash", "filter_rng", "format_results", "load_summaries", "localize", "make_config",
+    "DEFAULTS", "EXPERIMENTS", "PAPER_CHICAGO", "PAPER_SINGAPORE", "STEP_COLUMNS", "SYSTEMS", "RunData", "RunInputs",
+    "aggregate", "config_hash", "filter_rng", "format_results", "load_run", "load_steps", "load_summaries",
+    "localize", "make_config",
     "paper_value", "parse_seeds", "results_text", "run_experiment", "run_many", "run_metrics", "run_paths",
     "scenario_rng",
 ]

@@ -80,6 +80,7 @@ def localize(
     callbacks: Sequence[StepCallback] = (),
     meta: dict[str, Any] | None = None,
     progress: bool = False,
+    panoramas: bool = False,
 ) -> pd.DataFrame:
     """Run the filter over the route; return the per-step table (:data:`STEP_COLUMNS`).
 
@@ -90,10 +91,11 @@ def localize(
             ``{"kind": "exact", "xy": (2,)}``.
         conf: the run configuration (:func:`wag.experiments.presets.make_config`).
         rng: the filter's generator.
-        callbacks: step callbacks (e.g. the Rerun logger); when there are some and
-            ``inputs.panorama`` is set, each step's ``record.extra["panorama"]`` carries the image.
+        callbacks: step callbacks (e.g. the Rerun logger).
         meta: what the callbacks' ``start`` receives (merged over the filter's own facts).
         progress: show a tqdm bar over steps.
+        panoramas: put each step's query image in ``record.extra["panorama"]`` (needs
+            ``inputs.panorama``; for the Rerun logger).
     """
     from wag.filter import metrics
     from wag.filter.motion import MotionModel
@@ -114,7 +116,9 @@ def localize(
         ess_threshold=conf["filter"]["ess_threshold"],
         rng=rng,
         callbacks=callbacks,
-        copy_records=False,  # callbacks log at once; nothing keeps the particle buffers
+        # copies (about 0.2 ms a step): with copy_records=False the filter hands callbacks its
+        # log-weight buffer after resampling has reset it to uniform
+        copy_records=True,
     )
     if init["kind"] == "gaussian":
         pf.init_gaussian(np.asarray(init["mean_xy"], dtype=np.float64), float(init["sigma_m"]))
@@ -137,7 +141,7 @@ def localize(
         return s
 
     extras = None
-    if callbacks and inputs.panorama is not None:
+    if panoramas and inputs.panorama is not None:
         extras = _LazyExtras(inputs.panorama, n_steps)
     try:
         records = pf.run(odometry_xy, similarity, truth=truth, keep="summary", extras=extras, meta=meta)
@@ -156,6 +160,35 @@ def localize(
     if missing:
         raise RuntimeError(f"the filter's per-step table lacks columns {missing}; it has {list(frame.columns)}")
     return frame[list(STEP_COLUMNS)]
+
+
+class CloudKeeper:
+    """Step callback keeping a uniform subsample of the particle cloud (and its normalised
+    log-weights) at chosen steps, e.g. the first and the last (the paper's Figs. initial_gauss
+    and exp_pf). Its own generator: it never touches the filter's draws.
+
+    After the run, ``clouds[t] = {"xy": (n, 2) float32, "log_weights": (n,) float64}``.
+    """
+
+    def __init__(self, steps: Sequence[int], n: int, rng: np.random.Generator) -> None:
+        self.steps = {int(t) for t in steps}
+        self.n = int(n)
+        self.rng = rng
+        self.clouds: dict[int, dict[str, np.ndarray]] = {}
+
+    def start(self, meta: dict[str, Any]) -> None:
+        self.clouds = {}
+
+    def step(self, record: Any) -> None:
+        if record.step not in self.steps:
+            return
+        n = len(record.particles_xy)
+        idx = np.sort(self.rng.choice(n, self.n, replace=False)) if n > self.n else np.arange(n)
+        self.clouds[int(record.step)] = {"xy": np.array(record.particles_xy[idx], dtype=np.float32),
+                                         "log_weights": np.array(record.log_weights[idx], dtype=np.float64)}
+
+    def close(self, error: BaseException | None) -> None:
+        pass
 
 
 class _LazyExtras(Sequence):

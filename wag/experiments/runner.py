@@ -5,7 +5,10 @@ It writes, atomically (:mod:`wag.io`), under ``runs_dir/<experiment>/``:
 * ``<system>-seed<k>.parquet``: the per-step table (:data:`wag.experiments.loop.STEP_COLUMNS`);
 * ``<system>-seed<k>.json``: the summary (metrics, config, config hash, versions, checkpoint
   sha256, fitted measurement parameters, timings, output paths);
-* ``<system>-seed<k>.rrd``: the Rerun recording (unless ``rerun=False``).
+* ``<system>-seed<k>.rrd``: the Rerun recording (unless ``rerun=False``);
+* ``<system>-seed<k>-clouds.npz``: a uniform subsample (:data:`CLOUD_SAMPLE` particles) of the
+  weighted cloud at the first and the last step: ``first_xy``, ``first_log_weights``,
+  ``last_xy``, ``last_log_weights`` (float32 metres, float64 log-weights of the full cloud).
 
 A run whose summary exists with the same config hash (and whose table, and recording when asked
 for, exist) is skipped, so reruns and a second ``wag demo`` are fast. The hash covers the whole
@@ -23,11 +26,14 @@ from typing import Any
 import numpy as np
 
 from wag import __version__
-from wag.experiments.loop import RunInputs, localize
+from wag.experiments.loop import CloudKeeper, RunInputs, localize
 from wag.experiments.presets import make_config
-from wag.experiments.seeding import config_hash, filter_rng, offset_start, scenario_rng
+from wag.experiments.seeding import config_hash, filter_rng, offset_start, rng_for, scenario_rng
 from wag.experiments.table import run_metrics
 from wag.io import atomic_path, write_json
+
+#: Particles kept from the first and last clouds of each run.
+CLOUD_SAMPLE = 20_000
 
 Prepare = Callable[[dict[str, Any]], RunInputs]
 Odometry = Callable[[np.ndarray, float, np.random.Generator], np.ndarray]
@@ -37,7 +43,7 @@ def run_paths(runs_dir: str | Path, experiment: str, system: str, seed: int) -> 
     """The three output paths of one run: ``{"table", "summary", "rrd"}``."""
     stem = Path(runs_dir) / experiment / f"{system}-seed{int(seed)}"
     return {"table": stem.with_suffix(".parquet"), "summary": stem.with_suffix(".json"),
-            "rrd": stem.with_suffix(".rrd")}
+            "rrd": stem.with_suffix(".rrd"), "clouds": stem.parent / f"{stem.name}-clouds.npz"}
 
 
 def _read_summary(path: Path) -> dict[str, Any] | None:
@@ -54,7 +60,7 @@ def is_done(conf: dict[str, Any], seed: int, runs_dir: str | Path, key: str, rer
     paths = run_paths(runs_dir, conf["experiment"], conf["system"]["name"], seed)
     s = _read_summary(paths["summary"])
     return (s is not None and s.get("config_hash") == key and paths["table"].exists()
-            and (not rerun or paths["rrd"].exists()))
+            and paths["clouds"].exists() and (not rerun or paths["rrd"].exists()))
 
 
 def initial_distribution(conf: dict[str, Any], start_xy: np.ndarray, seed: int) -> dict[str, Any]:
@@ -115,7 +121,8 @@ def run_experiment(
     truth = np.asarray(inputs.truth_xy, dtype=np.float64)
     odo = np.asarray(odometry(truth, float(conf["odometry_noise_frac"]), scenario_rng(experiment, seed, "odometry")))
     init = initial_distribution(conf, truth[0], seed)
-    callbacks = []
+    keeper = CloudKeeper((0, len(truth) - 1), CLOUD_SAMPLE, rng_for("clouds", experiment, system, int(seed)))
+    callbacks: list = [keeper]
     if rerun:
         from wag.rerun_log import RerunLogger
 
@@ -123,7 +130,8 @@ def run_experiment(
     meta = {"experiment": experiment, "system": system, "seed": int(seed), "config": conf,
             "grid": inputs.grid, "map_image": inputs.map_image, "tile_m": inputs.grid.tile_m}
     t1 = time.perf_counter()
-    steps = localize(inputs, odo, init, conf, filter_rng(experiment, system, seed), callbacks, meta, progress)
+    steps = localize(inputs, odo, init, conf, filter_rng(experiment, system, seed), callbacks, meta, progress,
+                     panoramas=rerun)
     t_loop = time.perf_counter() - t1
 
     threshold = float(conf["converged_m"] or inputs.grid.tile_m)
@@ -147,6 +155,10 @@ def run_experiment(
     }
     with atomic_path(paths["table"]) as tmp:
         steps.to_parquet(tmp, index=False)
+    first, last = keeper.clouds[0], keeper.clouds[len(truth) - 1]
+    with atomic_path(paths["clouds"], suffix=".npz") as tmp:
+        np.savez_compressed(tmp, first_xy=first["xy"], first_log_weights=first["log_weights"],
+                            last_xy=last["xy"], last_log_weights=last["log_weights"])
     write_json(paths["summary"], summary)
     return paths["summary"]
 
