@@ -94,6 +94,7 @@ def test_grid_and_frame_from_the_fetch(area):
     assert w.frame == plan.frame and w.name == "real:singapore"
     assert plan.zoom == 17  # 0.5 m/px target at 1.3 N gives 18, but 128 px x 0.597 m = 76 m < 90 m: one zoom out
     np.testing.assert_array_equal(w.tile_indices_of_split("test"), np.arange(12))
+    assert w.split_regions == {"test": [w.grid.bounds]}
 
 
 def test_tiles_are_their_exact_footprint(area):

@@ -117,7 +117,7 @@ class RealWorld(TileWorldMixin):
         self.version = f"real-{meta['area']}-{hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:12]}"
         self._routes = self._load_routes()
         self._map_cache_dir = self.area_dir / "cache"
-        self.split_regions = {"test": self.grid.bounds}
+        self.split_regions = {"test": [self.grid.bounds]}  # split -> boxes, as wag.world.World
 
     # -- opening --------------------------------------------------------------------------------
     @classmethod
@@ -248,6 +248,9 @@ class RealWorld(TileWorldMixin):
         if split not in ("test", "all"):
             raise RealWorldError(f"a real area is a localisation database only: split 'test' (or 'all'); got "
                                  f"{split!r}. Train on VIGOR: wag train --data vigor --root PATH")
+
+    def test_tile_indices(self) -> np.ndarray:
+        return self.tile_indices_of_split("test")
 
     def tile_indices_of_split(self, split: str) -> np.ndarray:
         """``(n_tiles,)`` int64: every tile (a real area is all test)."""

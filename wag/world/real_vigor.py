@@ -75,7 +75,7 @@ class VigorWorld(TileWorldMixin):
         self.version = f"vigor-{city}-{digest}"
         self.config = {"root": str(self.root), "city": city, "tile_m": tile_m, "m_per_px": self.city.m_per_px}
         self._map_cache_dir = data_root() / "cache" / "real" / self.version
-        self.split_regions = {"test": self.grid.bounds}
+        self.split_regions = {"test": [self.grid.bounds]}  # split -> boxes, as wag.world.World
         recs = read_split(self.city.split_dir / SPLIT_FILES["cross"]["test"], city)  # every panorama of the city
         self.pano_xy = self.frame.xy_of_latlon(np.array([r.pano_latlon for r in recs])).reshape(-1, 2)
         self.pano_paths = [self.root / city / "panorama" / r.pano for r in recs]
@@ -114,6 +114,9 @@ class VigorWorld(TileWorldMixin):
             raise RealWorldError(f"VIGOR has one capture, 'aerial'; got {capture!r}")
         k = int(np.argmin(np.max(np.abs(self.sat_xy - np.asarray(center_xy).reshape(1, 2)), axis=1)))
         return self._crop(k, center_xy, footprint_m, size_px)
+
+    def test_tile_indices(self) -> np.ndarray:
+        return self.tile_indices_of_split("test")
 
     def tile_indices_of_split(self, split: str) -> np.ndarray:
         """Flat indices of the tiles that have an image (a VIGOR world is all test)."""
