@@ -30,6 +30,8 @@ import argparse
 import math
 import os
 import platform
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 
@@ -153,7 +155,12 @@ def main() -> None:
     ap.add_argument("--query-noise", type=float, default=3.0, help="synthetic query noise (sets retrieval difficulty)")
     ap.add_argument("--accuracy-seeds", type=int, default=3)
     ap.add_argument("--json", help="also write the results to this JSON file")
+    ap.add_argument("--sections", default="similarity,accuracy,step,run",
+                    help="comma-separated subset of similarity, accuracy, step (with the references), run")
+    ap.add_argument("--no-passive-child", action="store_true",
+                    help="skip re-running section 4 in a child process with OMP_WAIT_POLICY=PASSIVE")
     args = ap.parse_args()
+    sections = set(args.sections.split(","))
     reps = 15 if args.quick else 40
     grid = CHICAGO.grid
     n_tiles, dim, n = grid.n_tiles, args.dim, args.n_particles
@@ -168,122 +175,135 @@ def main() -> None:
     exact = queries.astype(np.float64) @ tiles_np.T.astype(np.float64)
     top1 = float(np.mean(np.argmax(exact, axis=1) == grid.index_of_xy(truth)))
 
-    # 1. similarity against the read bound --------------------------------------------------
-    print("\n## 1. similarity of one query against the database (median ms), read bound = bytes / fastest read")
-    q0 = torch.from_numpy(queries[0])
-    fns: dict[str, Callable[[], object]] = {}
-    for name, te in db.items():
-        for th in (1, 2):
-            fns[f"{name}@{th}"] = with_threads(th, lambda te=te: te.similarity(q0))
-    for nbytes in sorted({te.nbytes for te in db.values()}):
-        arr = torch.ones(nbytes // 4, dtype=torch.float32)
-        for th in (1, 2):
-            fns[f"read{nbytes}@{th}"] = with_threads(th, lambda arr=arr: arr.sum())
-    t = interleaved(fns, reps)
-    rows = []
-    print(f"{'dtype':<12}{'MB':>7}{'1 thr':>9}{'2 thr':>9}{'read 1thr':>11}{'read 2thr':>11}{'bound':>9}{'best/bound':>12}")
-    for name, te in db.items():
-        read = min(t[f"read{te.nbytes}@1"], t[f"read{te.nbytes}@2"])
-        best = min(t[f"{name}@1"], t[f"{name}@2"])
-        rows.append({"dtype": name, "mb": te.nbytes / 2**20, "t1_ms": t[f"{name}@1"] * 1e3, "t2_ms": t[f"{name}@2"] * 1e3,
-                     "read1_ms": t[f"read{te.nbytes}@1"] * 1e3, "read2_ms": t[f"read{te.nbytes}@2"] * 1e3,
-                     "bound_ms": read * 1e3, "ratio": best / read, "kernel": te.kernel})
-        r = rows[-1]
-        print(f"{name:<12}{r['mb']:7.1f}{r['t1_ms']:9.3f}{r['t2_ms']:9.3f}{r['read1_ms']:11.3f}{r['read2_ms']:11.3f}"
-              f"{r['bound_ms']:9.3f}{r['ratio']:12.2f}   (target <= 1.5; kernel {te.kernel}, {read and te.nbytes / read / 1e9:.1f} GB/s)")
-    results["similarity"] = rows
+    if "similarity" in sections:
+        # 1. similarity against the read bound --------------------------------------------------
+        print("\n## 1. similarity of one query against the database (median ms), read bound = bytes / fastest read")
+        q0 = torch.from_numpy(queries[0])
+        fns: dict[str, Callable[[], object]] = {}
+        for name, te in db.items():
+            for th in (1, 2):
+                fns[f"{name}@{th}"] = with_threads(th, lambda te=te: te.similarity(q0))
+        for nbytes in sorted({te.nbytes for te in db.values()}):
+            arr = torch.ones(nbytes // 4, dtype=torch.float32)
+            for th in (1, 2):
+                fns[f"read{nbytes}@{th}"] = with_threads(th, lambda arr=arr: arr.sum())
+        t = interleaved(fns, reps)
+        rows = []
+        print(f"{'dtype':<12}{'MB':>7}{'1 thr':>9}{'2 thr':>9}{'read 1thr':>11}{'read 2thr':>11}{'bound':>9}{'best/bound':>12}")
+        for name, te in db.items():
+            read = min(t[f"read{te.nbytes}@1"], t[f"read{te.nbytes}@2"])
+            best = min(t[f"{name}@1"], t[f"{name}@2"])
+            rows.append({"dtype": name, "mb": te.nbytes / 2**20, "t1_ms": t[f"{name}@1"] * 1e3, "t2_ms": t[f"{name}@2"] * 1e3,
+                         "read1_ms": t[f"read{te.nbytes}@1"] * 1e3, "read2_ms": t[f"read{te.nbytes}@2"] * 1e3,
+                         "bound_ms": read * 1e3, "ratio": best / read, "kernel": te.kernel})
+            r = rows[-1]
+            print(f"{name:<12}{r['mb']:7.1f}{r['t1_ms']:9.3f}{r['t2_ms']:9.3f}{r['read1_ms']:11.3f}{r['read2_ms']:11.3f}"
+                  f"{r['bound_ms']:9.3f}{r['ratio']:12.2f}   (target <= 1.5; kernel {te.kernel}, {read and te.nbytes / read / 1e9:.1f} GB/s)")
+        results["similarity"] = rows
 
-    # 2. accuracy per storage dtype -----------------------------------------------------------
-    print(f"\n## 2. localization accuracy per storage dtype (synthetic world, {args.steps} steps, top-1 retrieval "
-          f"{100 * top1:.0f} %, {args.accuracy_seeds} filter seeds, same seeds for every dtype)")
-    torch.set_num_threads(1)
-    acc = []
-    print(f"{'dtype':<12}{'max|ds|':>10}{'max|dz|':>10}{'avg err m':>11}{'final err m':>13}{'conv step':>11}{'top-1 %':>9}")
-    for name, te in db.items():
-        s = te.similarities(queries).astype(np.float64)
-        ds = np.abs(s - exact).max()
-        dz = np.abs((s.max(1, keepdims=True) - s) - (exact.max(1, keepdims=True) - exact)).max()
-        t1 = float(np.mean(np.argmax(s, axis=1) == grid.index_of_xy(truth)))
-        sums = [summarize(run_once(grid, te, queries, truth, odo, init_mean, n, seed)[1], tile_m=grid.tile_m)
-                for seed in range(args.accuracy_seeds)]
-        avg = float(np.mean([x["avg_error_m"] for x in sums]))
-        fin = float(np.mean([x["final_error_m"] for x in sums]))
-        conv = [x["convergence_step"] for x in sums]
-        acc.append({"dtype": name, "max_abs_ds": float(ds), "max_abs_dz": float(dz), "avg_error_m": avg,
-                    "final_error_m": fin, "convergence_steps": conv, "top1": t1})
-        print(f"{name:<12}{ds:10.4f}{dz:10.4f}{avg:11.1f}{fin:13.1f}{str(conv):>11}{100 * t1:9.1f}")
-    results["accuracy"] = acc
+    if "accuracy" in sections:
+        # 2. accuracy per storage dtype -----------------------------------------------------------
+        print(f"\n## 2. localization accuracy per storage dtype (synthetic world, {args.steps} steps, top-1 retrieval "
+              f"{100 * top1:.0f} %, {args.accuracy_seeds} filter seeds, same seeds for every dtype)")
+        torch.set_num_threads(1)
+        acc = []
+        print(f"{'dtype':<12}{'max|ds|':>10}{'max|dz|':>10}{'avg err m':>11}{'final err m':>13}{'conv step':>11}{'top-1 %':>9}")
+        for name, te in db.items():
+            s = te.similarities(queries).astype(np.float64)
+            ds = np.abs(s - exact).max()
+            dz = np.abs((s.max(1, keepdims=True) - s) - (exact.max(1, keepdims=True) - exact)).max()
+            t1 = float(np.mean(np.argmax(s, axis=1) == grid.index_of_xy(truth)))
+            sums = [summarize(run_once(grid, te, queries, truth, odo, init_mean, n, seed)[1], tile_m=grid.tile_m)
+                    for seed in range(args.accuracy_seeds)]
+            avg = float(np.mean([x["avg_error_m"] for x in sums]))
+            fin = float(np.mean([x["final_error_m"] for x in sums]))
+            conv = [x["convergence_step"] for x in sums]
+            acc.append({"dtype": name, "max_abs_ds": float(ds), "max_abs_dz": float(dz), "avg_error_m": avg,
+                        "final_error_m": fin, "convergence_steps": conv, "top1": t1})
+            print(f"{name:<12}{ds:10.4f}{dz:10.4f}{avg:11.1f}{fin:13.1f}{str(conv):>11}{100 * t1:9.1f}")
+        results["accuracy"] = acc
 
-    # 3. one filter step alone ------------------------------------------------------------------
-    print(f"\n## 3. one filter step with {n} particles alone (median ms; similarity precomputed)")
-    sims = db["float32"].similarities(queries[:20])
-    u = odo[0]
-    pf = ParticleFilter(grid, GaussianModel(0.1), MotionModel(0.02), n_particles=n, rng=np.random.default_rng(0),
-                        copy_records=False, compute_metrics=False)
-    pf.init_gaussian(truth[0], 2970.0)
-    phases: dict[str, list[float]] = {}
-    k = [0]
+    if "step" in sections:
+        # 3. one filter step alone ------------------------------------------------------------------
+        print(f"\n## 3. one filter step with {n} particles alone (median ms; similarity precomputed)")
+        sims = db["float32"].similarities(queries[:20])
+        u = odo[0]
+        pf = ParticleFilter(grid, GaussianModel(0.1), MotionModel(0.02), n_particles=n, rng=np.random.default_rng(0),
+                            copy_records=False, compute_metrics=False)
+        pf.init_gaussian(truth[0], 2970.0)
+        phases: dict[str, list[float]] = {}
+        k = [0]
 
-    def pf_step() -> None:  # odometry alternates in sign so that the cloud stays on the map
-        rec = pf.step(u * (-1) ** k[0], sims[k[0] % 20])
-        k[0] += 1
-        for key, v in rec.timing_s.items():
-            phases.setdefault(key, []).append(v)
+        def pf_step() -> None:  # odometry alternates in sign so that the cloud stays on the map
+            rec = pf.step(u * (-1) ** k[0], sims[k[0] % 20])
+            k[0] += 1
+            for key, v in rec.timing_s.items():
+                phases.setdefault(key, []).append(v)
 
-    rng_obv = np.random.default_rng(0)
-    state = {"p": pf.particles_xy.astype(np.float64)}
+        rng_obv = np.random.default_rng(0)
+        state = {"p": pf.particles_xy.astype(np.float64)}
 
-    def obv() -> None:
-        state["p"], _, _ = obvious_step(state["p"], u * (-1) ** k[0], sims[k[0] % 20], grid, 0.1, rng_obv)
+        def obv() -> None:
+            state["p"], _, _ = obvious_step(state["p"], u * (-1) ** k[0], sims[k[0] % 20], grid, 0.1, rng_obv)
 
-    w = np.random.default_rng(1).gamma(1.0, size=n)
-    w /= w.sum()
-    ws = Workspace(n)
-    rng_r = np.random.default_rng(2)
-    out = np.empty(n, dtype=np.int64)
-    fns = {"step": pf_step, "obvious": obv, "systematic": lambda: systematic(w, rng_r, out=out, work=ws)}
-    try:
-        from filterpy.monte_carlo import systematic_resample
+        w = np.random.default_rng(1).gamma(1.0, size=n)
+        w /= w.sum()
+        ws = Workspace(n)
+        rng_r = np.random.default_rng(2)
+        out = np.empty(n, dtype=np.int64)
+        fns = {"step": pf_step, "obvious": obv, "systematic": lambda: systematic(w, rng_r, out=out, work=ws)}
+        try:
+            from filterpy.monte_carlo import systematic_resample
 
-        np.random.seed(0)  # noqa: NPY002  filterpy draws from numpy's global generator (reference only)
-        fns["filterpy"] = lambda: systematic_resample(w)
-    except ImportError:
-        print("(filterpy is not installed: its reference is skipped)")
-    t = interleaved(fns, reps * 2)
-    ph = {key: 1e3 * float(np.median(v)) for key, v in phases.items()}
-    print(f"step (wall, incl. record)  {t['step'] * 1e3:8.3f}   filter phases {ph['filter']:.3f}   (target < 6 ms)")
-    print("   " + "  ".join(f"{key} {ph[key]:.3f}" for key in ("predict", "weight", "estimate", "resample")))
-    results["step_alone_ms"] = {"wall": t["step"] * 1e3, **ph}
+            np.random.seed(0)  # noqa: NPY002  filterpy draws from numpy's global generator (reference only)
+            fns["filterpy"] = lambda: systematic_resample(w)
+        except ImportError:
+            print("(filterpy is not installed: its reference is skipped)")
+        t = interleaved(fns, reps * 2)
+        ph = {key: 1e3 * float(np.median(v)) for key, v in phases.items()}
+        print(f"step (wall, incl. record)  {t['step'] * 1e3:8.3f}   filter phases {ph['filter']:.3f}   (target < 6 ms)")
+        print("   " + "  ".join(f"{key} {ph[key]:.3f}" for key in ("predict", "weight", "estimate", "resample")))
+        results["step_alone_ms"] = {"wall": t["step"] * 1e3, **ph}
 
-    # 4. whole run --------------------------------------------------------------------------------
-    print(f"\n## 4. whole {args.steps}-step Chicago run from cached embeddings (similarity + filter + metrics, no logging)")
-    runs = []
-    print(f"{'dtype':<12}{'threads':>8}{'run s':>8}{'sim ms/step':>13}{'filter ms/step':>16}{'x paper':>9}")
-    for name in ("float32", "int8-row"):
-        for th in (1, 2):
-            torch.set_num_threads(th)
-            walls, filt, simt = [], [], []
-            for rep in range(2 if args.quick else 3):
-                wall, recs = run_once(grid, db[name], queries, truth, odo, init_mean, n, seed=rep, sim_times=simt)
-                walls.append(wall)
-                filt += [r.timing_s["filter"] for r in recs]
-            wall = float(np.median(walls))
-            ratio = PAPER_SIMILARITY_S_PER_STEP * args.steps / wall
-            runs.append({"dtype": name, "threads": th, "run_s": wall, "filter_ms": 1e3 * float(np.median(filt)),
-                         "similarity_ms": 1e3 * float(np.median(simt)), "x_paper": ratio})
-            print(f"{name:<12}{th:8d}{wall:8.2f}{1e3 * np.median(simt):13.2f}{1e3 * np.median(filt):16.2f}{ratio:9.0f}")
-    print("(target: run < 3 s, x paper >= 64; 'x paper' = 1.28 s x steps / run time, the paper's similarity alone)")
-    results["run"] = runs
+    if "run" in sections:
+        # 4. whole run --------------------------------------------------------------------------------
+        print(f"\n## 4. whole {args.steps}-step Chicago run from cached embeddings (similarity + filter + metrics, no logging)")
+        runs = []
+        print(f"{'dtype':<12}{'threads':>8}{'run s':>8}{'sim ms/step':>13}{'filter ms/step':>16}{'x paper':>9}")
+        for name in ("float32", "int8-row"):
+            for th in (1, 2):
+                torch.set_num_threads(th)
+                walls, filt, simt = [], [], []
+                for rep in range(2 if args.quick else 3):
+                    wall, recs = run_once(grid, db[name], queries, truth, odo, init_mean, n, seed=rep, sim_times=simt)
+                    walls.append(wall)
+                    filt += [r.timing_s["filter"] for r in recs]
+                wall = float(np.median(walls))
+                ratio = PAPER_SIMILARITY_S_PER_STEP * args.steps / wall
+                runs.append({"dtype": name, "threads": th, "run_s": wall, "filter_ms": 1e3 * float(np.median(filt)),
+                             "similarity_ms": 1e3 * float(np.median(simt)), "x_paper": ratio})
+                print(f"{name:<12}{th:8d}{wall:8.2f}{1e3 * np.median(simt):13.2f}{1e3 * np.median(filt):16.2f}{ratio:9.0f}")
+        if not args.no_passive_child and os.environ.get("OMP_WAIT_POLICY", "").upper() != "PASSIVE":
+            cmd = [sys.executable, __file__, "--sections", "run", "--no-passive-child", "--dim", str(dim),
+                   "--steps", str(args.steps), "--n-particles", str(n), "--query-noise", str(args.query_noise)]
+            child = subprocess.run(cmd + (["--quick"] if args.quick else []), capture_output=True, text=True,
+                                   env={**os.environ, "OMP_WAIT_POLICY": "PASSIVE"}, check=True)
+            for line in child.stdout.splitlines():
+                if line.startswith(("float32", "int8")):
+                    print(line + "   (OMP_WAIT_POLICY=PASSIVE)")
+        print("(target: run < 3 s, x paper >= 64; 'x paper' = 1.28 s x steps / run time, the paper's similarity alone)")
+        results["run"] = runs
 
-    # 5. references -------------------------------------------------------------------------------
-    print("\n## 5. references (median ms, ratio = reference / ours)")
-    print(f"obvious numpy step         {t['obvious'] * 1e3:8.3f}   ours {t['step'] * 1e3:.3f}   ratio {t['obvious'] / t['step']:.1f}")
-    refs = {"obvious_step_ms": t["obvious"] * 1e3, "ours_step_ms": t["step"] * 1e3, "systematic_ms": t["systematic"] * 1e3}
-    if "filterpy" in t:
-        print(f"filterpy systematic        {t['filterpy'] * 1e3:8.3f}   ours {t['systematic'] * 1e3:.3f}   "
-              f"ratio {t['filterpy'] / t['systematic']:.1f}")
-        refs["filterpy_systematic_ms"] = t["filterpy"] * 1e3
-    results["references"] = refs
+    if "step" in sections:
+        # 5. references -------------------------------------------------------------------------------
+        print("\n## 5. references (median ms, ratio = reference / ours)")
+        print(f"obvious numpy step         {t['obvious'] * 1e3:8.3f}   ours {t['step'] * 1e3:.3f}   ratio {t['obvious'] / t['step']:.1f}")
+        refs = {"obvious_step_ms": t["obvious"] * 1e3, "ours_step_ms": t["step"] * 1e3, "systematic_ms": t["systematic"] * 1e3}
+        if "filterpy" in t:
+            print(f"filterpy systematic        {t['filterpy'] * 1e3:8.3f}   ours {t['systematic'] * 1e3:.3f}   "
+                  f"ratio {t['filterpy'] / t['systematic']:.1f}")
+            refs["filterpy_systematic_ms"] = t["filterpy"] * 1e3
+        results["references"] = refs
     results["load_average_end"] = os.getloadavg()[0]
     print(f"\n(load average at the end: {os.getloadavg()[0]:.2f}; on 2 shared cores, compare ratios, not absolute times)")
     if args.json:

@@ -31,14 +31,22 @@ def _weights(log_weights: np.ndarray) -> np.ndarray:
 
 
 def _sq_dist(particles_xy: np.ndarray, point_xy: np.ndarray) -> np.ndarray:
+    """``(N,)`` squared distances of ``(N, 2)`` particles to a ``(2,)`` point (float32 particles
+    stay float32: a contiguous complex64 pass instead of strided column arithmetic)."""
     p = np.asarray(particles_xy)
     c = np.asarray(point_xy, dtype=np.float64).reshape(2)
-    dx = p[:, 0] - np.float32(c[0]) if p.dtype == np.float32 else p[:, 0] - c[0]
-    dy = p[:, 1] - np.float32(c[1]) if p.dtype == np.float32 else p[:, 1] - c[1]
-    np.square(dx, out=dx)
-    np.square(dy, out=dy)
-    dx += dy
-    return dx
+    if p.dtype == np.float32 and p.flags.c_contiguous and p.ndim == 2 and p.shape[1] == 2:
+        d = p.view(np.complex64)[:, 0] - np.complex64(complex(c[0], c[1]))
+        f = d.view(np.float32)
+        np.multiply(f, f, out=f)
+        return f[0::2] + f[1::2]
+    p = p.astype(np.float64)
+    return (p[:, 0] - c[0]) ** 2 + (p[:, 1] - c[1]) ** 2
+
+
+def _wsum(weights: np.ndarray, values: np.ndarray) -> float:
+    """``sum(w * v)`` without BLAS (a threaded ``ddot`` spins against the similarity's threads)."""
+    return float(np.multiply(weights, values, dtype=np.float64).sum())
 
 
 def error_m(estimate_xy: np.ndarray, truth_xy: np.ndarray) -> np.ndarray | float:
@@ -51,7 +59,7 @@ def error_m(estimate_xy: np.ndarray, truth_xy: np.ndarray) -> np.ndarray | float
 
 def rms_to_truth_m(particles_xy: np.ndarray, log_weights: np.ndarray, truth_xy: np.ndarray) -> float:
     """Weighted RMS distance of ``(N, 2)`` particles to the ``(2,)`` truth, metres."""
-    return float(np.sqrt(np.dot(_weights(log_weights), _sq_dist(particles_xy, truth_xy))))
+    return float(np.sqrt(_wsum(_weights(log_weights), _sq_dist(particles_xy, truth_xy))))
 
 
 def spread_m(particles_xy: np.ndarray, log_weights: np.ndarray, estimate_xy: np.ndarray | None = None) -> float:
@@ -59,13 +67,14 @@ def spread_m(particles_xy: np.ndarray, log_weights: np.ndarray, estimate_xy: np.
     w = _weights(log_weights)
     if estimate_xy is None:
         estimate_xy = w @ np.asarray(particles_xy, dtype=np.float64)
-    return float(np.sqrt(np.dot(w, _sq_dist(particles_xy, estimate_xy))))
+    return float(np.sqrt(_wsum(w, _sq_dist(particles_xy, estimate_xy))))
 
 
 def mass_within_m(particles_xy: np.ndarray, log_weights: np.ndarray, truth_xy: np.ndarray, radius_m: float) -> float:
     """Probability mass of the particles within ``radius_m`` metres (inclusive) of the truth."""
-    inside = _sq_dist(particles_xy, truth_xy) <= float(radius_m) ** 2
-    return float(np.dot(_weights(log_weights), inside))
+    d2 = _sq_dist(particles_xy, truth_xy)
+    inside = d2 <= d2.dtype.type(float(radius_m) ** 2)
+    return _wsum(_weights(log_weights), inside)
 
 
 def convergence_step(rms_m: Sequence[float] | np.ndarray, threshold_m: float) -> int | None:
@@ -81,12 +90,12 @@ def convergence_step(rms_m: Sequence[float] | np.ndarray, threshold_m: float) ->
 def step_metrics(particles_xy: np.ndarray, weights: np.ndarray, estimate_xy: np.ndarray,
                  truth_xy: np.ndarray | None, radius_m: float) -> dict[str, float]:
     """Metrics of one step from normalised linear ``weights`` (the filter's fast path)."""
-    out = {"spread_m": float(np.sqrt(np.dot(weights, _sq_dist(particles_xy, estimate_xy))))}
+    out = {"spread_m": float(np.sqrt(_wsum(weights, _sq_dist(particles_xy, estimate_xy))))}
     if truth_xy is not None:
         d2 = _sq_dist(particles_xy, truth_xy)
         out["error_m"] = error_m(estimate_xy, truth_xy)
-        out["rms_to_truth_m"] = float(np.sqrt(np.dot(weights, d2)))
-        out["mass_within_m"] = float(np.dot(weights, d2 <= float(radius_m) ** 2))
+        out["rms_to_truth_m"] = float(np.sqrt(_wsum(weights, d2)))
+        out["mass_within_m"] = _wsum(weights, d2 <= d2.dtype.type(float(radius_m) ** 2))
     return out
 
 
