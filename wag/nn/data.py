@@ -79,32 +79,38 @@ def world_pairs(data_conf: dict, split: str, progress: bool = True, world: Any =
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
     folder = data_root() / "cache" / "pairs" / f"{split}-n{n}-{digest}"
     ds = world.pair_dataset(split, n, aerial_px=aerial_px, pano_size=pano_hw, seed=seed)
-    chunks = []
-    starts = list(range(0, n, CHUNK))
+    # render in the world's chunk order (each city chunk is built about once), in blocks saved
+    # atomically; a block file records the sample indices it holds
+    order = np.asarray(ds.chunk_order() if hasattr(ds, "chunk_order") else np.arange(n), dtype=np.int64)
+    out: dict[str, np.ndarray] = {}
     bar = tqdm(total=n, desc=f"pairs {split}", unit="pair", disable=not progress)
-    for start in starts:
-        path = folder / f"chunk{start // CHUNK:05d}.npz"
-        stop = min(n, start + CHUNK)
+    for b, start in enumerate(range(0, n, CHUNK)):
+        idx = order[start:start + CHUNK]
+        path = folder / f"block{b:05d}.npz"
         if path.exists():
             with np.load(path) as z:
                 arrays = {k: z[k] for k in z.files}
-            if len(arrays["ground"]) != stop - start:
-                raise ValueError(f"pair cache chunk {path} has {len(arrays['ground'])} samples, expected "
-                                 f"{stop - start}; delete {folder} and rerun")
+            if not np.array_equal(arrays.get("index"), idx):
+                raise ValueError(f"pair cache block {path} holds other samples than expected; delete {folder} and rerun")
         else:
-            g, ap, asemi, xy, off = stack_samples([ds[k] for k in range(start, stop)])
-            arrays = {"ground": g, "aerial_pos": ap, "aerial_semi": asemi, "xy": xy, "semi_offset_xy": off}
+            g, ap, asemi, xy, off = stack_samples([ds[int(k)] for k in idx])
+            arrays = {"index": idx, "ground": g, "aerial_pos": ap, "aerial_semi": asemi, "xy": xy,
+                      "semi_offset_xy": off}
             with atomic_path(path, suffix=".npz") as tmp:
                 np.savez(tmp, **arrays)
-        chunks.append(arrays)
-        bar.update(stop - start)
+        for k, v in arrays.items():
+            if k == "index":
+                continue
+            if k not in out:
+                out[k] = np.empty((n, *v.shape[1:]), v.dtype)
+            out[k][idx] = v
+        bar.update(len(idx))
     bar.close()
     if not (folder / "key.json").exists():
         from wag.io import write_json
 
         write_json(folder / "key.json", key)
-    cat = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
-    return ArrayPairs(cat["ground"], cat["aerial_pos"], cat["aerial_semi"], cat["xy"], cat["semi_offset_xy"],
+    return ArrayPairs(out["ground"], out["aerial_pos"], out["aerial_semi"], out["xy"], out["semi_offset_xy"],
                       footprint_m=float(ds.footprint_m), name=f"{split}", world_version=world.version)
 
 

@@ -55,7 +55,7 @@ class ModelConfig:
     heads: int = 8
     dim: int = 128
     aerial_px: int = 64
-    pano_hw: tuple[int, int] = (64, 256)
+    pano_hw: tuple[int, int] = (32, 128)
 
     def __post_init__(self) -> None:
         if self.backbone not in ("small", "vgg16"):

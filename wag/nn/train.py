@@ -41,11 +41,11 @@ DEFAULTS: dict = {
     "data": {
         "source": "world",
         "world": {"name": "chicago", "seed": 0, "difficulty": None, "overrides": None},
-        "n_train": 6144,
+        "n_train": 4096,
         "n_val": 512,
         "n_test": 512,
         "aerial_px": 64,
-        "pano_hw": [64, 256],
+        "pano_hw": [32, 128],
         "seed": 0,
         "augment": True,
         "min_sep_footprints": 2.0,  # batch samples at least this many footprints apart

@@ -1,0 +1,108 @@
+"""The network on the synthetic world: a tiny training run, retrieval evaluation, embedding."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from wag.geo import POSITIVE, SEMI_POSITIVE
+from wag.nn.data import world_pairs
+from wag.nn.evaluate import evaluate_retrieval, pair_similarities, sample_queries
+from wag.nn.train import train, train_config
+from wag.retrieval import one_percent_k
+
+world_mod = pytest.importorskip("wag.world")
+
+
+@pytest.fixture(scope="module")
+def world():
+    return world_mod.load_world("chicago", seed=0)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(world, tmp_path_factory):
+    root = tmp_path_factory.mktemp("nnworld")
+    mp = pytest.MonkeyPatch()
+    mp.setenv("WAG_DATA", str(root / "data"))
+    conf = train_config("tiny", {"device": "cpu", "data": {"n_val": 256, "n_test": 64}})
+    # the small val and test regions build few city chunks (the train region would build ~200):
+    # train on the val region, validate on the held-out test region
+    train_ds = world_pairs(conf["data"], "val", progress=False, world=world)
+    val_ds = world_pairs(conf["data"], "test", progress=False, world=world)
+    final = train(conf, root / "run", preset="tiny", datasets=(train_ds, val_ds), progress=False)
+    yield conf, final, (train_ds, val_ds)
+    mp.undo()
+
+
+@pytest.mark.slow
+def test_tiny_training_lowers_val_loss_and_beats_chance(tiny_run):
+    from wag.nn.checkpoint import read_checkpoint
+
+    conf, final, (train_ds, val_ds) = tiny_run
+    hist = read_checkpoint(final)["meta"]["history"]
+    assert len(hist) == conf["optim"]["epochs"]
+    assert hist[-1]["val_loss"] < hist[0]["val_loss"]
+    chance = 1.0 / len(val_ds)
+    assert hist[-1]["val_pos_r1"] > 3 * chance
+
+
+def test_pairs_are_centred_and_off_centre(world):
+    conf = train_config("tiny")
+    ds = world.pair_dataset("val", 8, aerial_px=64, pano_size=tuple(conf["data"]["pano_hw"]), seed=0)
+    for k in range(len(ds)):
+        s = ds[k]
+        assert s.ground.shape == (*conf["data"]["pano_hw"], 3) and s.aerial_pos.shape == (64, 64, 3)
+        off = np.abs(np.asarray(s.semi_offset_xy))
+        assert np.any(off >= ds.footprint_m / 4) and np.all(off <= ds.footprint_m / 2)
+
+
+@pytest.mark.slow
+def test_retrieval_evaluation_of_tiny_net(world, tiny_run):
+    from wag.nn import load_checkpoint
+
+    _, final, _ = tiny_run
+    model, _ = load_checkpoint(final, device="cpu")
+    split_tiles = world.tile_indices_of_split("test")
+    q = sample_queries(world, "test", 12, 0, model.config.pano_hw, split_tiles, progress=False)
+    assert (q.kind == POSITIVE).sum() == 12 and (q.kind == SEMI_POSITIVE).sum() == 12
+    assert np.array_equal(world.grid.classify(q.xy), q.kind)
+    res, stats = evaluate_retrieval(world, model, "test", 12, 0, "split", progress=False, queries=q)
+    n = len(split_tiles)
+    assert n >= 1024 and res["positive"].n_database == n
+    # brute-force ranks from the raw embeddings
+    from wag.nn.embed import embed_panoramas, embed_tiles
+
+    e_db, _ = embed_tiles(world, model, model.config.aerial_px, cache_dir=False, progress=False, indices=split_tiles)
+    e_q = embed_panoramas(model, q.panos)
+    sim = e_q @ e_db.T
+    col = {int(t): c for c, t in enumerate(split_tiles)}
+    ranks = [int(np.sum(sim[k] > sim[k, col[int(q.tile[k])]])) for k in range(len(q.xy))]
+    assert stats.rank.tolist() == ranks
+    pos = np.array(ranks[:12])
+    assert res["positive"].recall_1pct == pytest.approx(np.mean(pos < one_percent_k(n)))
+    np.testing.assert_allclose(stats.z, sim.max(1) - sim[np.arange(24), [col[int(t)] for t in q.tile]], atol=1e-5)
+
+
+def test_embed_tiles_matches_render_tile(world):
+    from wag.nn.embed import embed_aerial_images, embed_tiles
+    from wag.nn.model import ModelConfig, SiameseNet
+
+    torch.manual_seed(0)
+    model = SiameseNet(ModelConfig(channels=(8, 8, 16, 16), heads=2, dim=16, aerial_px=64, pano_hw=(32, 128))).eval()
+    idx = np.array([5, 700, 65535, 0])
+    e, meta = embed_tiles(world, model, 64, cache_dir=False, progress=False, indices=idx)
+    imgs = np.stack([world.render_tile(*divmod(int(t), world.grid.cols), size_px=64) for t in idx])
+    np.testing.assert_allclose(e, embed_aerial_images(model, imgs), atol=1e-5)
+    assert meta["world_version"] == world.version
+
+
+@pytest.mark.slow
+def test_pair_similarities_fields(world, tiny_run):
+    from wag.nn import load_checkpoint
+
+    model, _ = load_checkpoint(tiny_run[1], device="cpu")
+    d = pair_similarities(world, model, "val", 6, 0, progress=False)
+    assert set(d) >= {"sim_true", "sim_max", "z", "dist_true", "kind", "xy"}
+    assert np.all(d["z"] >= -1e-6)
+    np.testing.assert_allclose(d["dist_true"], np.sqrt(2 - 2 * d["sim_true"]), atol=1e-6)
