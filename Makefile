@@ -30,6 +30,10 @@ demo: $(STAMP)
 benchmark: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
+## make bench-filter: similarity kernel vs the memory read bound, 100k-particle filter step, 150-step run
+bench-filter: $(STAMP)
+	$(BIN)/python benchmarks/bench_filter.py
+
 ## make figures: every figure and table of the paper in full mode (figures and tables in reports/,
 ## executed notebooks in reports/notebooks/); finished runs under runs/ are reused, missing ones are made
 figures: $(STAMP)
