@@ -265,7 +265,7 @@ class ParticleFilter:
         p = self._p
         # no BLAS here: a threaded ddot/sgemv spins against the other threads of the process
         # nor strided mixed-dtype loops: (N, 2) float32 viewed as (N,) complex64 times float32
-        # weights, pairwise-summed (relative error ~ 1e-7 log2 N, about 0.02 mm per km)
+        # weights, pairwise-summed (relative error ~ 6e-8 log2 N: about 1 mm at 1 km)
         np.copyto(self._w32, w, casting="same_kind")
         z = np.multiply(p.view(np.complex64)[:, 0], self._w32, out=self._c64)
         zs = complex(z.sum())
