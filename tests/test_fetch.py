@@ -393,6 +393,9 @@ def test_cli_fetch_tiles(server, tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("MY_MAPS_KEY", raising=False)
     args = ["data", "fetch-tiles", "singapore", "--key-env", "MY_MAPS_KEY", "--window", "0:2,3:5",
             "--image-px", "16", "--base-url", base, "--rate", "1000", "--backoff-s", "0.001", "--no-progress"]
+    assert main(args[:3] + ["--dry-run"]) == 0  # the plan, without a key
+    out = capsys.readouterr().out
+    assert "16 x 16 tiles of 90 m, zoom 20, 256 in the window" in out and "256 requests left" in out
     assert main(args) == 2
     assert "MY_MAPS_KEY is not set" in capsys.readouterr().err
     monkeypatch.setenv("MY_MAPS_KEY", KEY)

@@ -34,7 +34,7 @@ def _window(text: str) -> tuple[int, int, int, int]:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--key-env", required=True, metavar="VAR",
+    p.add_argument("--key-env", default=None, metavar="VAR",
                    help="name of the environment variable holding the API key (the key itself is never written)")
     p.add_argument("--out", default=None, help="area folder (default: $WAG_DATA/real/AREA)")
     p.add_argument("--base-url", default=DEFAULT_BASE_URL, help="API host (tests point it at a local server)")
@@ -56,6 +56,7 @@ def register(dsub: argparse._SubParsersAction) -> None:
     pt.add_argument("--image-px", type=int, default=640, help="requested image size (default 640)")
     pt.add_argument("--scale", type=int, default=1, choices=(1, 2), help="Static Maps scale (default 1)")
     pt.add_argument("--m-per-px", type=float, default=0.1, help="target resolution picking the zoom (default 0.1)")
+    pt.add_argument("--dry-run", action="store_true", help="print the plan (zoom, crop, requests left) and stop; no key needed")
     _common(pt)
     pt.set_defaults(func=cmd_fetch_tiles)
 
@@ -74,6 +75,8 @@ def register(dsub: argparse._SubParsersAction) -> None:
 
 
 def _client(args: argparse.Namespace) -> ApiClient:
+    if not args.key_env:
+        raise FetchError("--key-env VAR is required: the name of the environment variable holding your API key")
     return ApiClient(key=read_key(args.key_env), base_url=args.base_url, rate_per_s=args.rate, burst=args.burst,
                      retry=RetryPolicy(max_attempts=args.retries, base_s=args.backoff_s), seed=args.seed)
 
@@ -90,12 +93,28 @@ def cmd_fetch_tiles(args: argparse.Namespace) -> int:
         todo = sum(1 for _ in plan.tiles())
         print(f"{plan.area}: {plan.grid.rows} x {plan.grid.cols} tiles of {plan.grid.tile_m:g} m, zoom {plan.zoom}, "
               f"{todo} in the window; cache {area_dir}")
+        if args.dry_run:
+            return _dry_run(plan, area_dir, args.rate)
         client = _client(args)
         rep = fetch_tiles(plan, area_dir, client, progress=not args.no_progress)
     except FetchError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"{plan.area}: {rep.fetched} fetched, {rep.skipped} already cached, {rep.total} in all; {_stats(client)}")
+    return 0
+
+
+def _dry_run(plan, area_dir: Path, rate: float) -> int:
+    from wag.data.fetch_tiles import cached_ok, tile_path
+
+    i0, _, j0, _ = plan.rows_cols
+    lat, _ = plan.center_latlon(i0, j0)
+    left, top, right, bottom = plan.crop_box_px(i0)
+    size = (plan.image_px * plan.scale,) * 2
+    left_to_fetch = sum(not cached_ok(tile_path(area_dir, i, j), size) for i, j in plan.tiles())
+    print(f"  {plan.image_px} px images at {plan.m_per_px(lat):.4f} m/px ({plan.image_px * plan.m_per_px(lat):.1f} m), "
+          f"cropped to {right - left:.0f} x {bottom - top:.0f} px per {plan.grid.tile_m:g} m tile")
+    print(f"  {left_to_fetch} requests left (about {left_to_fetch / rate / 60:.1f} min at {rate:g}/s)")
     return 0
 
 
