@@ -112,8 +112,107 @@ def cost_frame(sources: dict[str, float]) -> pd.DataFrame:
     return frame.rename(columns=rename | {"area_km2": "km^2", "storage_gb": "storage (GB)"})
 
 
+# ---------------------------------------------------------------------------------------------
+# Chicago (notebook 03) and Singapore (notebook 04)
+# ---------------------------------------------------------------------------------------------
+
+#: Size of the overview maps (px, longest side).
+MAP_PX = 2048
+
+
+def chicago_figures(summaries: pd.DataFrame, runs_dir: Path, quick: bool, seed: int | None = None) -> dict:
+    """Every Chicago figure from the runs in ``summaries``: ``{name: Figure}``.
+
+    Figs. path, bam and exp_pf show one seed (``seed``, default the lowest); the per-step curves
+    show the median and range over all seeds of C-1.
+    """
+    from wag.experiments.inputs import world_for
+    from wag.experiments.presets import PAPER_CHICAGO
+    from wag.figures import data as fd
+    from wag.figures import runs as fr
+
+    world = world_for("chicago", 0)
+    bounds = world.grid.bounds
+    c1 = summaries[summaries["experiment"] == "chicago-c1"]
+    seed = int(c1["seed"].min()) if seed is None else int(seed)
+    image = fd.cached_map("chicago", MAP_PX, quick)
+    wag = fd.clouds(runs_dir, "chicago-c1", "wag", seed)
+    base = fd.clouds(runs_dir, "chicago-c1", "baseline", seed)
+    half = 150.0
+    zoom = world.render_aerial(wag["truth_xy"][-1], 2 * half, 320)
+    zx, zy = wag["truth_xy"][-1]
+    paper = PAPER_CHICAGO["chicago-c1"]
+    err = fd.step_curves(summaries, "chicago-c1", "error_m")
+    rms = fd.step_curves(summaries, "chicago-c1", "rms_to_truth_m")
+    pick = lambda d, keys: {k: d[k] for k in keys if k in d}  # noqa: E731
+    return {
+        "fig_path": fr.fig_path(image, bounds, wag["truth_xy"], wag["estimate_xy"],
+                                title=f"Paper Fig. path: true path and WAG's estimate (Chicago C-1, seed {seed})"),
+        "fig_bam": fr.fig_bam(image, bounds, wag["initial_xy"], wag["initial_mean_xy"], wag["truth_xy"][0],
+                              wag["final_xy"], wag["final_estimate_xy"], wag["truth_xy"][-1], zoom_image=zoom,
+                              zoom_bounds=(zx - half, zy - half, zx + half, zy + half), zoom_half_m=half),
+        "fig_err_conv": fr.fig_err_conv(pick(err, ("wag", "baseline")),
+                                        {s: paper[s]["average_error_m"] for s in ("wag", "baseline")}),
+        "fig_mse_conv": fr.fig_mse_conv(pick(rms, ("wag", "baseline")), world.grid.tile_m,
+                                        {s: paper[s]["convergence_step"] for s in ("wag", "baseline")}),
+        "fig_exp_pf": fr.fig_exp_pf(image, bounds, {"baseline": base["final_xy"], "wag": wag["final_xy"]},
+                                    wag["truth_xy"][-1], {"baseline": base["final_estimate_xy"],
+                                                          "wag": wag["final_estimate_xy"]},
+                                    threshold_m=world.grid.tile_m),
+        "fig_vig_conv": fr.fig_vig_conv(pick(err, ("wag", "no-trinomial")),
+                                        {s: paper[s]["average_error_m"] for s in ("wag", "no-trinomial")}),
+    }
+
+
+def build_chicago(out_dir: Path, quick: bool, runs_dir: Path) -> list[Path]:
+    """Figs. path, bam, err_conv, mse_conv, exp_pf, vig_conv and Table summary_results."""
+    from wag.experiments.table import aggregate
+    from wag.figures import data as fd
+    from wag.figures.tables import summary_results_frame
+
+    summaries = fd.ensure_runs(fd.CHICAGO_EXPERIMENTS, fd.SYSTEMS, runs_dir, quick)
+    paths = [_save(fig, out_dir, name) for name, fig in chicago_figures(summaries, runs_dir, quick).items()]
+    mode = "quick mode: synthetic similarity, few particles and steps, 1 seed" if quick else "full runs"
+    paths += write_table(summary_results_frame(aggregate(summaries)), out_dir, "summary_results",
+                         note=f"Ours ({mode}): median [min-max] over seeds; paper: Table summary_results. "
+                              "Convergence: first step from which the RMS particle distance to the truth stays "
+                              "below one tile (60 m); '-' = did not converge.")
+    return paths
+
+
+def singapore_figures(summaries: pd.DataFrame, runs_dir: Path, quick: bool, seed: int | None = None) -> dict:
+    """Fig. sing_path for one seed of the WAG run: ``{name: Figure}``."""
+    from wag.experiments.inputs import world_for
+    from wag.figures import data as fd
+    from wag.figures import runs as fr
+
+    world = world_for("singapore", 0)
+    rows = summaries[(summaries["experiment"] == "singapore") & (summaries["system"] == "wag")]
+    seed = int(rows["seed"].min()) if seed is None else int(seed)
+    wag = fd.clouds(runs_dir, "singapore", "wag", seed)
+    image = fd.cached_map("singapore", 1024, quick)
+    fig = fr.fig_sing_path(image, world.grid.bounds, wag["truth_xy"], wag["estimate_xy"])
+    return {"fig_sing_path": fig}
+
+
+def build_singapore(out_dir: Path, quick: bool, runs_dir: Path) -> list[Path]:
+    """Fig. sing_path and Table sing_acc."""
+    from wag.experiments.table import aggregate
+    from wag.figures import data as fd
+    from wag.figures.tables import sing_acc_frame
+
+    summaries = fd.ensure_runs(["singapore"], ["wag", "baseline"], runs_dir, quick)
+    paths = [_save(fig, out_dir, name) for name, fig in singapore_figures(summaries, runs_dir, quick).items()]
+    paths += write_table(sing_acc_frame(aggregate(summaries)), out_dir, "sing_acc",
+                         note="Ours: median [min-max] over seeds; paper: Table sing_acc (CVM-Net's number is Hu et "
+                              "al.'s, quoted by the paper; the filter starts at the true location).")
+    return paths
+
+
 #: Builders in notebook order.
 GROUPS: dict[str, Builder] = {
+    "chicago": build_chicago,
+    "singapore": build_singapore,
     "compute": build_compute,
 }
 

@@ -14,6 +14,7 @@ from collections.abc import Mapping
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from wag.figures.style import PAPER_STYLE, color_of, label_of, new_axes, new_grid
 
@@ -81,7 +82,9 @@ def fig_path(map_image: np.ndarray | None, bounds: Bounds, truth_xy: np.ndarray,
                     linewidths=0.3, zorder=5, label="filter estimate (weighted mean)")
     ax.plot(*truth[0], marker="o", color="k", markersize=7, linestyle="none", zorder=6, label="start")
     ax.plot(*truth[-1], marker="s", color="k", markersize=7, linestyle="none", zorder=6, label="end")
-    fig.colorbar(sc, ax=ax, shrink=0.7, label="filter step")
+    cbar = fig.colorbar(sc, ax=ax, shrink=0.7, label="filter step")
+    cbar.locator = MaxNLocator(integer=True)
+    cbar.update_ticks()
     _legend(ax, loc="lower left")
     ax.set_title(title)
     return fig
@@ -149,6 +152,13 @@ def fig_bam(map_image: np.ndarray | None, bounds: Bounds, initial_xy: np.ndarray
     _cloud(ax_b, final_xy, bounds, color_of("wag"), f"final particles ({len(final_xy):,})", max_points, size=4)
     _marks(ax_b, truth_final_xy, final_estimate_xy, bounds)
     d1 = float(np.hypot(*(np.asarray(final_estimate_xy) - np.asarray(truth_final_xy))))
+    if d1 > zoom_half_m:  # the estimate is out of the window: point at it
+        u = (np.asarray(final_estimate_xy) - np.asarray(truth_final_xy)) / d1
+        t = _km(truth_final_xy, bounds)
+        ax_b.annotate(f"estimate {d1 / 1000:.1f} km this way", xy=t + u * 0.9 * zoom_half_m / 1000,
+                      xytext=t + u * 0.35 * zoom_half_m / 1000, ha="center", fontsize=9, zorder=7,
+                      arrowprops={"arrowstyle": "->", "color": "k", "lw": 1.5},
+                      bbox={"facecolor": "white", "alpha": 0.85, "edgecolor": "0.6"})
     ax_b.set_title(f"(b) final solution: {d1:.0f} m from the truth (paper: 21 m)")
     _legend(ax_b, loc="lower left")
     fig.suptitle("Paper Fig. bam: from a 2.97 km Gaussian prior to a tile-sized posterior (Chicago C-1, WAG)",
@@ -236,32 +246,39 @@ def fig_mse_conv(rms: Mapping[str, np.ndarray], threshold_m: float = 60.0,
 
 
 def fig_exp_pf(map_image: np.ndarray | None, bounds: Bounds, final_clouds: Mapping[str, np.ndarray],
-               truth_xy: np.ndarray, threshold_m: float = 60.0, inset_half_m: float = 120.0,
-               max_points: int = 20_000, ax: Axes | None = None) -> Figure:
+               truth_xy: np.ndarray, estimates: Mapping[str, np.ndarray] | None = None, threshold_m: float = 60.0,
+               inset_half_m: float = 120.0, max_points: int = 20_000, ax: Axes | None = None) -> Figure:
     """Paper Fig. exp_pf: final particle dispersion of each system on the map, WAG's cloud in an inset.
 
     Args:
         final_clouds: ``{system: (N, 2) particles after the last step}`` (e.g. baseline, wag).
         truth_xy: ``(2,)`` the true final location.
+        estimates: ``{system: (2,) final estimate}`` (default: each cloud's mean); drawn as a
+            cross with its distance to the truth, since a converged cloud is a dot at city scale.
         threshold_m: radius of the one-tile circle drawn around the truth in the inset.
     """
     fig, ax = new_axes(ax, (7.4, 6.6))
     _show_map(ax, map_image, bounds)
+    t = _km(truth_xy, bounds)
     for k, (system, cloud) in enumerate(final_clouds.items()):
         _cloud(ax, cloud, bounds, color_of(system, k), f"{label_of(system)}: final particles", max_points,
                size=2.5)
-    t = _km(truth_xy, bounds)
+    for k, (system, cloud) in enumerate(final_clouds.items()):
+        est = np.asarray((estimates or {}).get(system, np.mean(np.asarray(cloud, dtype=np.float64), axis=0)))
+        d = float(np.hypot(*(est - np.asarray(truth_xy, dtype=np.float64))))
+        ax.plot(*_km(est, bounds), marker="X", color=color_of(system, k), markeredgecolor="k", markersize=11,
+                linestyle="none", zorder=7, label=f"{label_of(system).split(' (')[0]} estimate: {d:,.0f} m from the truth")
     ax.plot(*t, marker="*", color="yellow", markeredgecolor="k", markersize=15, linestyle="none", zorder=6,
             label="true location")
     _legend(ax, loc="lower left")
-    ins = ax.inset_axes([0.6, 0.58, 0.38, 0.38])
+    ins = ax.inset_axes([0.6, 0.58, 0.38, 0.38], zorder=10)
     _show_map(ins, map_image, bounds, _window(truth_xy, inset_half_m, bounds))
     for k, (system, cloud) in enumerate(final_clouds.items()):
         _cloud(ins, cloud, bounds, color_of(system, k), system, max_points, size=5)
     ins.plot(*t, marker="*", color="yellow", markeredgecolor="k", markersize=12, linestyle="none", zorder=6)
     circle_t = np.linspace(0, 2 * np.pi, 100)
     ins.plot(t[0] + threshold_m / 1000 * np.cos(circle_t), t[1] + threshold_m / 1000 * np.sin(circle_t),
-             color="white", linestyle="--", linewidth=1.0, zorder=5)
+             color="k", linestyle="--", linewidth=1.0, zorder=5)
     ins.set_ylabel("")
     ins.tick_params(labelsize=6)
     ins.set_xlabel(f"inset: {2 * inset_half_m:g} m around the truth, {threshold_m:g} m circle", fontsize=7,

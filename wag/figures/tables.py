@@ -1,0 +1,83 @@
+"""Tables summary_results and sing_acc in the paper's layout, ours beside the paper's number.
+
+Input: :func:`wag.experiments.table.aggregate` (median, min and max over seeds per experiment and
+system). Cells read ``median [min-max] (n seeds)``; a convergence step is ``-`` when the median
+run never converged (as the paper writes it), and ``k/n converged`` says how many seeds did.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pandas as pd
+
+from wag.experiments.presets import PAPER_SINGAPORE, paper_value
+from wag.experiments.table import METRIC_LABELS, METRICS
+
+SYSTEM_NAMES = {"baseline": "Baseline", "wag": "WAG", "no-trinomial": "WAG without trinomial"}
+
+
+def _fmt(v: float | None) -> str:
+    """Ours: one decimal under 100 m, none above; ``-`` for never / not a number."""
+    if v is None or (isinstance(v, float) and (math.isinf(v) or math.isnan(v))):
+        return "-"
+    return f"{v:.1f}" if abs(v) < 100 else f"{v:.0f}"
+
+
+def _fmt_paper(v: float) -> str:
+    """The paper's number as printed (``21``, ``16.39``)."""
+    return f"{float(v):g}"
+
+
+def _ours(row: pd.Series, metric: str) -> str:
+    med, lo, hi = row[f"{metric}_median"], row[f"{metric}_min"], row[f"{metric}_max"]
+    n = int(row["n_seeds"])
+    text = _fmt(med) if n == 1 else f"{_fmt(med)} [{_fmt(lo)}-{_fmt(hi)}]"
+    if metric == "convergence_step":
+        text += f" ({int(row['n_converged'])}/{n} converged)"
+    return text
+
+
+def _paper(experiment: str, system: str, metric: str) -> str:
+    p = paper_value(experiment, system, metric)
+    return "n/a" if p is None else (p if isinstance(p, str) else _fmt_paper(p))
+
+
+def summary_results_frame(agg: pd.DataFrame, experiments: tuple[str, ...] = ("chicago-c1", "chicago-c2", "chicago-c3"),
+                          systems: tuple[str, ...] = ("baseline", "wag", "no-trinomial")) -> pd.DataFrame:
+    """Table summary_results: one row per (metric, system), per experiment an "ours" and a "paper" column.
+
+    Systems with no run under any of ``experiments`` are left out; missing cells read ``not run``.
+    """
+    have = agg[agg["experiment"].isin(experiments)]
+    rows = []
+    for metric in METRICS:
+        for system in systems:
+            if system not in set(have["system"]):
+                continue
+            row = {"metric": METRIC_LABELS[metric], "system": SYSTEM_NAMES.get(system, system)}
+            for exp in experiments:
+                hit = have[(have["experiment"] == exp) & (have["system"] == system)]
+                row[f"{exp} ours"] = _ours(hit.iloc[0], metric) if len(hit) else "not run"
+                row[f"{exp} paper"] = _paper(exp, system, metric)
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def sing_acc_frame(agg: pd.DataFrame) -> pd.DataFrame:
+    """Table sing_acc: average error on the Singapore path; CVM-Net's row holds the paper's number
+    only (we have no CVM-Net); our baseline system is shown as its stand-in, labelled as such."""
+    have = agg[agg["experiment"] == "singapore"]
+    rows = [{"system": "CVM-Net (Hu et al.)", "average error (m), ours": "n/a (not reimplemented)",
+             "average error (m), paper": _fmt_paper(PAPER_SINGAPORE["cvm-net"]["average_error_m"]),
+             "final error (m), ours": "n/a"}]
+    for system in ("baseline", "wag", "no-trinomial"):
+        hit = have[have["system"] == system]
+        if not len(hit):
+            continue
+        name = {"baseline": "Baseline (binomial + exponential; stand-in for CVM-Net)"}.get(system, SYSTEM_NAMES[system])
+        paper = _fmt_paper(PAPER_SINGAPORE["wag"]["average_error_m"]) if system == "wag" else "n/a"
+        rows.append({"system": name, "average error (m), ours": _ours(hit.iloc[0], "average_error_m"),
+                     "average error (m), paper": paper})
+        rows[-1]["final error (m), ours"] = _ours(hit.iloc[0], "final_error_m")
+    return pd.DataFrame(rows)
