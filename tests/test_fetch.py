@@ -41,14 +41,17 @@ def env_colour(az: np.ndarray, el: np.ndarray) -> np.ndarray:
     return np.stack([128 + 90 * np.sin(az), 128 + 90 * np.cos(az), 128 + 90 * np.sin(2 * el)], axis=-1)
 
 
-def view_image(heading_deg: float, fov_deg: float, px: int) -> bytes:
-    """A pinhole view of :func:`env_colour` (pitch 0), rendered pixel by pixel from its own geometry."""
+def view_image(heading_deg: float, fov_deg: float, px: int, pitch_deg: float = 0.0) -> bytes:
+    """A pinhole view of :func:`env_colour`, rendered pixel by pixel: camera coordinates (x right,
+    y up, f forward), tilted up by the pitch, then turned clockwise by the heading."""
     f = (px / 2) / math.tan(math.radians(fov_deg) / 2)
     x = np.arange(px) + 0.5 - px / 2
     y = px / 2 - (np.arange(px) + 0.5)
     xx, yy = np.meshgrid(x, y)
-    az = math.radians(heading_deg) + np.arctan2(xx, f)
-    el = np.arctan2(yy, np.hypot(xx, f))
+    p, h = math.radians(pitch_deg), math.radians(heading_deg)
+    e0, n0, u0 = xx, yy * -math.sin(p) + f * math.cos(p), yy * math.cos(p) + f * math.sin(p)  # heading north
+    e, n = e0 * math.cos(h) + n0 * math.sin(h), -e0 * math.sin(h) + n0 * math.cos(h)
+    az, el = np.arctan2(e, n), np.arctan2(u0, np.hypot(e, n))
     buf = io.BytesIO()
     Image.fromarray(np.clip(np.rint(env_colour(az, el)), 0, 255).astype(np.uint8)).save(buf, format="PNG")
     return buf.getvalue()
@@ -117,8 +120,8 @@ def make_handler(state: StandIn):
                 ident = q["center"]
                 body = tile_image(q["center"], int(q["size"].split("x")[0]) * int(q["scale"]))
             else:
-                ident = f"{q['pano']}|{q['heading']}"
-                body = view_image(float(q["heading"]), float(q["fov"]), int(q["size"].split("x")[0]))
+                ident = f"{q['pano']}|{q['heading']}|{q['pitch']}"
+                body = view_image(float(q["heading"]), float(q["fov"]), int(q["size"].split("x")[0]), float(q["pitch"]))
             act = state.action(ident)
             with state.lock:
                 if act != "ok":
@@ -433,6 +436,19 @@ def test_assemble_panorama_matches_the_scene():
     assert (pano[~covered] == 0).all()
 
 
+def test_assemble_pitched_views_covers_the_sphere():
+    px, fov, hw = 48, 90.0, (32, 64)
+    poses = [(h, p) for p in (0.0, 60.0, -60.0) for h in (0.0, 90.0, 180.0, 270.0)]
+    views = [np.asarray(Image.open(io.BytesIO(view_image(h, fov, px, p)))) for h, p in poses]
+    pano, covered = assemble_panorama(views, [h for h, _ in poses], fov, hw, [p for _, p in poses])
+    az = 2 * np.pi * np.arange(hw[1]) / hw[1]
+    el = np.pi / 2 - np.pi * (np.arange(hw[0]) + 0.5) / hw[0]
+    azz, ell = np.meshgrid(az, el)
+    assert covered[np.abs(ell) < np.radians(80)].all() and covered.mean() > 0.97
+    err = np.abs(pano.astype(float) - env_colour(azz, ell))[covered & (np.abs(ell) < np.radians(80))]
+    assert err.max() < 8.0 and err.mean() < 1.5
+
+
 def test_route_panoramas_against_stand_in(server, tmp_path):
     state = StandIn()
     base = server(state)
@@ -440,15 +456,15 @@ def test_route_panoramas_against_stand_in(server, tmp_path):
     pts = frame.latlon_of_xy(np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 150.0]]))
     state.no_imagery.add(f"{pts[1][0]:.7f},{pts[1][1]:.7f}")
     doc = fetch_route(pts, tmp_path / "r1", client(base), frame, n_headings=4, fov_deg=90, view_px=32,
-                      pano_hw=(16, 32), progress=False)
+                      pano_hw=(16, 32), pitches_deg=(0.0, 60.0), progress=False)
     assert [p["status"] for p in doc["points"]] == ["OK", "ZERO_RESULTS", "OK"]
-    assert len(state.ok) == 8 and all(v == 1 for v in state.ok.values())  # 2 panoramas x 4 headings
+    assert len(state.ok) == 16 and all(v == 1 for v in state.ok.values())  # 2 panoramas x 4 headings x 2 pitches
     np.testing.assert_allclose(doc["points"][2]["xy"], [100.0, 150.0 + 1e-5 * math.pi / 180 * 6335439], atol=0.05)
     pano = np.asarray(Image.open(tmp_path / "r1" / "pano" / "0.png"))
     assert pano.shape == (16, 32, 3)
     n_ok = sum(state.ok.values())
     doc2 = fetch_route(pts, tmp_path / "r1", client(base), frame, n_headings=4, fov_deg=90, view_px=32,
-                       pano_hw=(16, 32), progress=False)
+                       pano_hw=(16, 32), pitches_deg=(0.0, 60.0), progress=False)
     assert doc2["points"] == doc["points"] and sum(state.ok.values()) == n_ok  # resume: nothing refetched
     no_key_anywhere(tmp_path)
     no_temp_files(tmp_path)

@@ -65,7 +65,9 @@ def register(dsub: argparse._SubParsersAction) -> None:
     pp.add_argument("--route", required=True, help="CSV of lat,lon lines or a GeoJSON LineString")
     pp.add_argument("--name", default=None, help="route name (default: the route file's stem)")
     pp.add_argument("--spacing-m", type=float, default=None, help="resample the route every N metres (default: as given)")
-    pp.add_argument("--headings", type=int, default=4, help="views per panorama (default 4)")
+    pp.add_argument("--headings", type=int, default=4, help="headings per panorama (default 4)")
+    pp.add_argument("--pitches", type=lambda t: tuple(float(v) for v in t.split(",")), default=(0.0,),
+                    metavar="P,...", help="pitches of the views in degrees (default 0; 0,60,-60 for nearly the whole sphere)")
     pp.add_argument("--fov", type=float, default=90.0, help="horizontal field of view of a view (default 90)")
     pp.add_argument("--view-px", type=int, default=640, help="view size in pixels (default 640)")
     pp.add_argument("--pano-hw", type=lambda t: tuple(int(v) for v in _floats(t, 2, "--pano-hw")), default=(320, 640),
@@ -139,7 +141,7 @@ def cmd_fetch_panoramas(args: argparse.Namespace) -> int:
         pts = resample_route(latlon, frame, args.spacing_m)
         name = args.name or Path(args.route).stem
         client = _client(args)
-        doc = fetch_route(pts, area_dir / "routes" / name, client, frame, n_headings=args.headings,
+        doc = fetch_route(pts, area_dir / "routes" / name, client, frame, n_headings=args.headings, pitches_deg=args.pitches,
                           fov_deg=args.fov, view_px=args.view_px, pano_hw=args.pano_hw,
                           progress=not args.no_progress)
     except FetchError as exc:

@@ -1,14 +1,17 @@
 """360-degree north-aligned panoramas along a route, from the Street View Static API.
 
 For each route point the free metadata endpoint gives the nearest panorama (id, snapped
-location, date); ``n_headings`` perspective views of that panorama (headings ``360 k / n``
-degrees clockwise from north, pitch 0, horizontal field of view ``fov_deg``) are fetched and
-re-projected into one equirectangular panorama by :func:`assemble_panorama`.
+location, date); perspective views of that panorama at ``n_headings`` headings
+(``360 k / n`` degrees clockwise from north) times the ``pitches_deg`` (default 0 only: the
+band within about 35 degrees of the horizon for 4 views of 90 degrees; add ``60, -60`` for
+nearly the whole sphere), horizontal field of view ``fov_deg``, are fetched and re-projected into
+one equirectangular panorama (full sphere, horizon at the middle row, as VIGOR's) by
+:func:`assemble_panorama`; what no view sees is black.
 
 Cache (``route_dir`` is ``<data root>/real/<area>/routes/<route>``)::
 
     route_dir/meta/<k>.json          the metadata answer of point k (no key)
-    route_dir/views/<k>_<h>.<ext>    view of point k at heading h degrees, as served
+    route_dir/views/<k>_<h>[_p<p>].<ext>  view of point k at heading h (and pitch p) degrees, as served
     route_dir/pano/<k>.png           the assembled panorama
     route_dir/route.json             points (requested and snapped lat/lon, xy, pano id, date), settings
 
@@ -53,43 +56,50 @@ def pano_directions(out_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     return np.broadcast_to(az[None, :], (h, w)), np.broadcast_to(el[:, None], (h, w))
 
 
+def camera_axes(heading_deg: float, pitch_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Forward, right and up unit vectors (east, north, up) of a camera at ``heading`` degrees
+    clockwise from north, tilted ``pitch`` degrees up (no roll)."""
+    h, p = math.radians(heading_deg), math.radians(pitch_deg)
+    fwd = np.array([math.sin(h) * math.cos(p), math.cos(h) * math.cos(p), math.sin(p)])
+    right = np.array([math.cos(h), -math.sin(h), 0.0])
+    return fwd, right, np.cross(right, fwd)
+
+
 def assemble_panorama(views: list[np.ndarray], headings_deg: list[float], fov_deg: float,
-                      out_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """Re-project pinhole views (pitch 0) into a north-aligned equirectangular panorama.
+                      out_hw: tuple[int, int], pitches_deg: list[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Re-project pinhole views into a north-aligned equirectangular panorama.
 
     Args:
-        views: ``n`` arrays ``(Hv, Wv, 3)`` uint8, view ``k`` looking at ``headings_deg[k]``.
-        headings_deg: degrees clockwise from north.
+        views: ``n`` arrays ``(Hv, Wv, 3)`` uint8, view ``k`` looking at ``headings_deg[k]``
+            (degrees clockwise from north), tilted up by ``pitches_deg[k]`` (default 0).
         fov_deg: horizontal field of view of each view (focal ``f = (Wv/2) / tan(fov/2)`` px).
         out_hw: ``(H, W)`` of the panorama.
 
     Returns:
         ``(pano, covered)``: ``(H, W, 3)`` uint8 (0 where no view sees) and ``(H, W)`` bool.
-        Each pixel is sampled bilinearly from the view whose heading is nearest its azimuth.
+        Each pixel is sampled bilinearly from the view that sees it closest to its optical axis.
     """
     az, el = pano_directions(out_hw)
-    heads = np.radians(np.asarray(headings_deg, dtype=np.float64))
-    delta_all = np.angle(np.exp(1j * (az[None] - heads[:, None, None])))  # wrapped to (-pi, pi]
-    best = np.argmin(np.abs(delta_all), axis=0)
-    delta = np.take_along_axis(delta_all, best[None], axis=0)[0]
-    pano = np.zeros((*out_hw, 3), dtype=np.float64)
-    covered = np.zeros(out_hw, dtype=bool)
-    for k, view in enumerate(views):
+    d = np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], axis=-1).reshape(-1, 3)
+    pitches = [0.0] * len(views) if pitches_deg is None else list(pitches_deg)
+    if not len(views) == len(headings_deg) == len(pitches):
+        raise ValueError(f"{len(views)} views, {len(headings_deg)} headings and {len(pitches)} pitches must match")
+    best = np.full(len(d), -np.inf)
+    pano = np.zeros((len(d), 3), dtype=np.float64)
+    for view, heading, pitch in zip(views, headings_deg, pitches):
         hv, wv = view.shape[:2]
         f = (wv / 2.0) / math.tan(math.radians(fov_deg) / 2.0)
-        sel = best == k
-        fwd = np.cos(el[sel]) * np.cos(delta[sel])
-        right = np.cos(el[sel]) * np.sin(delta[sel])
-        up = np.sin(el[sel])
-        ok = fwd > 1e-9
-        u = np.where(ok, wv / 2.0 + f * right / np.where(ok, fwd, 1), -1)  # pixel-edge coordinates
-        v = np.where(ok, hv / 2.0 - f * up / np.where(ok, fwd, 1), -1)
-        ok &= (u >= 0) & (u <= wv) & (v >= 0) & (v <= hv)
-        vals = _bilinear(view.astype(np.float64), v[ok] - 0.5, u[ok] - 0.5)
-        idx = np.flatnonzero(sel)[ok]
-        pano.reshape(-1, 3)[idx] = vals
-        covered.reshape(-1)[idx] = True
-    return np.clip(np.rint(pano), 0, 255).astype(np.uint8), covered
+        fwd, right, up = camera_axes(heading, pitch)
+        df = d @ fwd
+        front = df > 1e-9
+        safe = np.where(front, df, 1.0)
+        u = wv / 2.0 + f * (d @ right) / safe  # pixel-edge coordinates
+        v = hv / 2.0 - f * (d @ up) / safe
+        take = front & (u >= 0) & (u <= wv) & (v >= 0) & (v <= hv) & (df > best)
+        pano[take] = _bilinear(view.astype(np.float64), v[take] - 0.5, u[take] - 0.5)
+        best[take] = df[take]
+    covered = np.isfinite(best).reshape(out_hw)
+    return np.clip(np.rint(pano), 0, 255).astype(np.uint8).reshape(*out_hw, 3), covered
 
 
 def _bilinear(img: np.ndarray, r: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -159,11 +169,13 @@ def _metadata_json(body: bytes) -> dict:
 
 def fetch_route(points_latlon: np.ndarray, route_dir: str | Path, client: ApiClient, frame: LocalFrame,
                 n_headings: int = 4, fov_deg: float = 90.0, view_px: int = 640,
+                pitches_deg: tuple[float, ...] = (0.0,),
                 pano_hw: tuple[int, int] = (320, 640), radius_m: float = 50.0, progress: bool = True,
                 on_point: Callable[[int], None] | None = None) -> dict:
     """Fetch and assemble the panoramas of a route; returns the ``route.json`` document."""
     route_dir = Path(route_dir)
     headings = [360.0 * k / n_headings for k in range(n_headings)]
+    poses = [(h, float(p)) for p in pitches_deg for h in headings]
     points = []
     for k, (lat, lon) in enumerate(tqdm(np.asarray(points_latlon), desc=f"route {route_dir.name}",
                                         unit="pano", disable=not progress)):
@@ -188,8 +200,8 @@ def fetch_route(points_latlon: np.ndarray, route_dir: str | Path, client: ApiCli
                          xy=frame.xy_of_latlon(np.array([plat, plon])).tolist(), pano=f"pano/{k}.png")
             pano_path = route_dir / "pano" / f"{k}.png"
             if not cached_ok(pano_path, (pano_hw[1], pano_hw[0])):
-                views = [_view(client, route_dir, k, h, meta, view_px, fov_deg) for h in headings]
-                pano, _ = assemble_panorama(views, headings, fov_deg, pano_hw)
+                views = [_view(client, route_dir, k, h, p, meta, view_px, fov_deg) for h, p in poses]
+                pano, _ = assemble_panorama(views, [h for h, _ in poses], fov_deg, pano_hw, [p for _, p in poses])
                 buf = io.BytesIO()
                 Image.fromarray(pano).save(buf, format="PNG")
                 write_bytes(pano_path, buf.getvalue())
@@ -198,25 +210,25 @@ def fetch_route(points_latlon: np.ndarray, route_dir: str | Path, client: ApiCli
             on_point(k)
     doc = {"format": ROUTE_FORMAT, "version": 1, "name": route_dir.name,
            "frame": {"lat0_deg": frame.lat0_deg, "lon0_deg": frame.lon0_deg},
-           "headings_deg": headings, "fov_deg": fov_deg, "view_px": view_px, "pano_hw": list(pano_hw),
+           "headings_deg": headings, "pitches_deg": [float(p) for p in pitches_deg], "fov_deg": fov_deg, "view_px": view_px, "pano_hw": list(pano_hw),
            "points": points, "license": LICENSE_NOTE,
            "provenance": {"api": "Google Street View Static API", "endpoint": client.base_url + STREETVIEW_PATH}}
     write_json(route_dir / "route.json", doc)
     return doc
 
 
-def _view(client: ApiClient, route_dir: Path, k: int, heading: float, meta: dict, view_px: int,
+def _view(client: ApiClient, route_dir: Path, k: int, heading: float, pitch: float, meta: dict, view_px: int,
           fov_deg: float) -> np.ndarray:
-    stem = f"{k}_{heading:g}"
+    stem = f"{k}_{heading:g}" + (f"_p{pitch:g}" if pitch else "")
     for ext in (".jpg", ".png"):
         p = route_dir / "views" / f"{stem}{ext}"
         if cached_ok(p, (view_px, view_px)):
             return np.asarray(Image.open(p).convert("RGB"))
-    params = {"size": f"{view_px}x{view_px}", "heading": f"{heading:g}", "fov": f"{fov_deg:g}", "pitch": "0"}
+    params = {"size": f"{view_px}x{view_px}", "heading": f"{heading:g}", "fov": f"{fov_deg:g}", "pitch": f"{pitch:g}"}
     params.update({"pano": meta["pano_id"]} if meta.get("pano_id") else
                   {"location": f"{meta['location']['lat']},{meta['location']['lng']}"})
     body, im = client.get(STREETVIEW_PATH, params, lambda b: decode_image(b, (view_px, view_px)),
-                          f"route point {k} view at heading {heading:g}")
+                          f"route point {k} view at heading {heading:g}, pitch {pitch:g}")
     ext = ".jpg" if im.format == "JPEG" else ".png"
     if im.format not in ("JPEG", "PNG"):
         buf = io.BytesIO()
