@@ -73,13 +73,16 @@ entries:
     kind: real
     description: |
       360-degree north-aligned panoramas along a user-supplied route through One-North (the paper's
-      path is about 5 km), each assembled from 4 Street View Static API views (headings 0, 90, 180,
-      270, field of view 90) of one panorama; opens with the area as real:singapore, route ROUTE.
+      path is about 5 km), each assembled from Street View Static API views of one panorama (headings
+      0, 90, 180, 270, field of view 90, pitch 0: the band within about 35 degrees of the horizon;
+      --pitches 0,60,-60 gives nearly the whole sphere from 12 views); opens with the area as
+      real:singapore, route ROUTE.
     source: "Google Street View Static API (metadata endpoint + views), fetched by wag with the user's API key."
     license: "Google Maps Platform Terms of Service (https://cloud.google.com/maps-platform/terms); do not redistribute."
     layout: |
       $WAG_DATA/real/singapore/routes/<route>/route.json (points: requested and snapped lat/lon, xy,
-      pano id, date), meta/<k>.json, views/<k>_<heading>.jpg, pano/<k>.png (320 x 640 equirectangular).
+      pano id, date), meta/<k>.json, views/<k>_<heading>[_p<pitch>].jpg, pano/<k>.png (320 x 640
+      equirectangular, full sphere, north at column 0, black where no view sees).
     root: data
     required: false
     command: "wag data fetch-panoramas singapore --route one-north.csv --spacing-m 50 --key-env GOOGLE_MAPS_KEY"
