@@ -314,3 +314,27 @@ def test_snapshot_cli_errors(run_file, tmp_path, capsys):
     args = parser.parse_args(["snapshot", str(path), "--step", "99", "-o", str(tmp_path / "x.png")])
     assert cmd_snapshot(args) == 2 and "holds steps 0..19" in capsys.readouterr().err
     assert not (tmp_path / "x.png").exists()
+
+
+def test_worker_failure_is_raised_and_the_file_kept(tmp_path):
+    path = tmp_path / "bad.rrd"
+    logger = RerunLogger(path, subsample=100, flush_every=4)
+    logger.start({"experiment": "unit", "system": "wag", "seed": 0, "grid": GRID, "config": {}})
+    truth, _ = synthetic_route(6)
+    p = np.random.default_rng(0).normal(truth[0], 100.0, size=(500, 2)).astype(np.float32)
+    lw = np.full(500, -np.log(500))
+    from wag.filter.record import StepRecord
+
+    with pytest.raises(RuntimeError, match="logging thread failed"):
+        try:  # what the filter does around its callbacks
+            for k in range(6):
+                pano = np.zeros((8, 8), np.uint8) if k == 3 else np.zeros((8, 8, 3), np.uint8)  # step 3: bad image
+                logger.step(StepRecord(step=k, particles_xy=p, log_weights=lw, estimate_xy=truth[k], ess=500.0,
+                                       truth_xy=truth[k], extra={"panorama": pano}))
+        except BaseException as exc:
+            logger.close(exc)
+            raise
+        logger.close(None)
+    steps = sorted(rows(path, "world/truth", "Points2D:positions"))
+    assert steps == [0, 1, 2], steps
+    assert "stopped after 3 steps" in static_value(path, "status", "TextDocument:text")[0]

@@ -84,8 +84,11 @@ def _ramp(stops: list[tuple[int, int, int]], n: int = 256) -> np.ndarray:
 
 #: Particles: low weight dark blue-violet -> high weight bright yellow (plasma-like).
 PARTICLE_COLORS = _ramp([(13, 8, 135), (126, 3, 168), (204, 71, 120), (248, 149, 64), (240, 249, 33)])
-#: Similarity: low black-violet -> high pale yellow (inferno-like).
-HEAT_COLORS = _ramp([(0, 0, 4), (87, 16, 110), (188, 55, 84), (249, 142, 9), (252, 255, 164)])
+#: Similarity, RGBA: transparent at level 0 (the step's median and below), then violet -> red ->
+#: pale yellow (inferno-like) growing opaque towards the step's maximum, so the map shows through.
+HEAT_COLORS = np.concatenate([
+    _ramp([(87, 16, 110), (87, 16, 110), (188, 55, 84), (249, 142, 9), (252, 255, 164)]),
+    np.round(np.linspace(0.0, 230.0, 256)).astype(np.uint8)[:, None]], axis=1)
 
 
 def weight_levels(log_weights: np.ndarray) -> np.ndarray:
@@ -100,15 +103,19 @@ def weight_levels(log_weights: np.ndarray) -> np.ndarray:
 
 
 def heat_levels(similarity: np.ndarray, grid: TileGrid) -> np.ndarray:
-    """``(rows, cols)`` uint8 north-up heat map of one step's ``(n_tiles,)`` similarity, scaled
-    min -> 0, max -> 255 within the step (all zeros when the similarity is constant)."""
+    """``(rows, cols)`` uint8 north-up heat map of one step's ``(n_tiles,)`` similarity: 0 at or
+    below the step's median, rising linearly to 255 at its maximum (NaN -> 0; all zeros when the
+    maximum is the median)."""
     s = np.asarray(similarity, dtype=np.float32)
     if s.shape != (grid.n_tiles,):
         raise ValueError(f"StepRecord.similarity must have shape ({grid.n_tiles},) for the "
                          f"{grid.rows} x {grid.cols} grid; got {s.shape}")
-    lo, hi = float(np.nanmin(s)), float(np.nanmax(s))
-    scaled = np.zeros_like(s) if hi <= lo else (np.nan_to_num(s, nan=lo) - lo) / (hi - lo)
-    return np.round(255.0 * scaled).astype(np.uint8).reshape(grid.rows, grid.cols)
+    finite = np.isfinite(s)
+    s = s if finite.all() else np.where(finite, s, -np.inf)
+    lo, hi = float(np.median(s[finite])) if finite.any() else 0.0, float(s.max())
+    if not hi > lo:
+        return np.zeros((grid.rows, grid.cols), dtype=np.uint8)
+    return np.round(np.clip((s - lo) * (255.0 / (hi - lo)), 0.0, 255.0)).astype(np.uint8).reshape(grid.rows, grid.cols)
 
 
 def step_scalars(record: StepRecord) -> dict[str, float]:
@@ -154,12 +161,14 @@ def _jpeg(image: np.ndarray, quality: int, max_px: int | None = None) -> tuple[b
 def default_blueprint(grid: TileGrid | None = None) -> rrb.Blueprint:
     """The layout shipped in every file: the map (particles, paths, heat map) on the left; the
     panorama (with the configuration in a tab) and the metric plots on the right; ``step`` time."""
-    bounds = None
+    bounds, overrides = None, {}
     if grid is not None:
         bounds = rrb.VisualBounds2D(x_range=[0.0, grid.width_m], y_range=[0.0, grid.height_m])
+        if max(grid.rows, grid.cols) > 64:  # 256 x 256 lines hide the map: off by default, a click away
+            overrides["world/grid"] = rrb.EntityBehavior(visible=False)
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial2DView(name="map", origin="world", visual_bounds=bounds),
+            rrb.Spatial2DView(name="map", origin="world", visual_bounds=bounds, overrides=overrides),
             rrb.Vertical(
                 rrb.Tabs(rrb.Spatial2DView(name="panorama", origin="ground"),
                          rrb.TextDocumentView(name="config", origin="config"),
@@ -297,7 +306,7 @@ class RerunLogger:
                 static=True)
         rec.log("world/similarity", rr.Transform3D(scale=[grid.tile_m, grid.tile_m, 1.0]), static=True)
         fmt = rr.encodings.ImageFormat(width=grid.cols, height=grid.rows, channel_datatype="U8")
-        rec.log("world/similarity", rr.SegmentationImage.from_fields(format=fmt, opacity=0.45, draw_order=-10.0),
+        rec.log("world/similarity", rr.SegmentationImage.from_fields(format=fmt, opacity=0.8, draw_order=-10.0),
                 static=True)
         rec.log("ground/panorama", rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True)
         for name, (label, color) in _SERIES_STYLE.items():
@@ -344,20 +353,21 @@ class RerunLogger:
 
     def _record(self, k: int, xy: np.ndarray, lw: np.ndarray, est: np.ndarray, truth: np.ndarray | None,
                 sim: np.ndarray | None, pano: np.ndarray | None, scalars: dict[str, float]) -> None:
-        self._add("world/particles", k, (self._uv(xy), weight_levels(lw)))
-        self._est_uv.append(self._uv(est))
-        self._add("world/estimate", k, self._est_uv[-1])
-        self._add("world/estimate_path", k, len(self._est_uv))
-        if truth is not None:
-            self._true_uv.append(self._uv(truth))
-            self._add("world/truth", k, self._true_uv[-1])
-            self._add("world/true_path", k, len(self._true_uv))
+        # everything is computed before anything is kept, so a step is recorded whole or not at all
+        items: list[tuple[str, Any]] = [("world/particles", (self._uv(xy), weight_levels(lw)))]
+        est_uv, truth_uv = self._uv(est), None if truth is None else self._uv(truth)
         if sim is not None:
-            self._add("world/similarity", k, heat_levels(sim, self._grid).tobytes())
+            items.append(("world/similarity", heat_levels(sim, self._grid).tobytes()))
         if pano is not None:
-            self._add("ground/panorama", k, _jpeg(pano, self.panorama_quality)[0])
-        for name, value in scalars.items():
-            self._add(f"metrics/{name}", k, value)
+            items.append(("ground/panorama", _jpeg(pano, self.panorama_quality)[0]))
+        items += [(f"metrics/{name}", value) for name, value in scalars.items()]
+        self._est_uv.append(est_uv)
+        items += [("world/estimate", est_uv), ("world/estimate_path", len(self._est_uv))]
+        if truth_uv is not None:
+            self._true_uv.append(truth_uv)
+            items += [("world/truth", truth_uv), ("world/true_path", len(self._true_uv))]
+        for entity, item in items:
+            self._add(entity, k, item)
         self.steps_written += 1
         if len(self._pending["world/particles"][0]) >= self.flush_every:
             self._flush()
@@ -604,8 +614,15 @@ def _render(client_cls: Any, proc: Any, port: int, step: int, deadline: float) -
             ready = [r for r in state.recordings if any(t.name == "step" for t in r.timelines)]
             if ready and not state.loading:
                 client.set_time("step", sequence=int(step), play_state="paused", recording=ready[0].store_id)
-                time.sleep(0.5)  # let the viewer settle its layout on the chosen frame
-                return client.take_screenshot()
+                # chunks load on demand: wait until the picture stops changing
+                previous = None
+                while time.monotonic() < deadline:
+                    time.sleep(0.4)
+                    small = client.take_screenshot(max_size=480)
+                    if small == previous:
+                        return client.take_screenshot()
+                    previous = small
+                raise TimeoutError("the picture kept changing (the viewer was still loading)")
         except Exception as exc:  # not listening yet, or still loading
             last = exc
         time.sleep(0.25)
