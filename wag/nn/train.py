@@ -80,7 +80,7 @@ PRESETS: dict[str, dict] = {
     "tiny": {
         "data": {"n_train": 256, "n_val": 64, "n_test": 64, "pano_hw": [32, 128]},
         "model": {"channels": [16, 16, 32, 32], "heads": 2, "dim": 32},
-        "optim": {"epochs": 3, "batch_size": 32, "lr": 3.0e-3, "warmup_steps": 0},
+        "optim": {"epochs": 5, "batch_size": 32, "lr": 3.0e-3, "warmup_steps": 0},
     },
 }
 
@@ -156,7 +156,9 @@ def validate(model: SiameseNet, ds, conf: dict, loss_fn, device: torch.device) -
     out = {"val_loss": float(np.mean(losses)) if losses else float("nan")}
     for name, ea in (("pos", epos), ("semi", esemi)):
         sim = eg @ ea.T
-        out[f"val_{name}_r1"] = float((sim.argmax(dim=1) == torch.arange(len(sim), device=device)).float().mean())
+        rank = (sim > sim.diagonal()[:, None]).sum(dim=1)
+        out[f"val_{name}_r1"] = float((rank < 1).float().mean())
+        out[f"val_{name}_r5"] = float((rank < 5).float().mean())
         out[f"val_{name}_sim"] = float(sim.diagonal().mean())
     model.train()
     return out
