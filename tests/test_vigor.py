@@ -275,6 +275,10 @@ def test_vigor_city_as_a_world(vigor):
         w.render_panorama(w.pano_xy[0] + [30.0, 0.0])
     with pytest.raises(ValueError, match="tile_m for VIGOR Chicago must be"):
         VigorWorld(root, "Chicago", tile_m=60.0)
+    # VIGOR Seattle's 0.100817 m/px gives a 32.3 m half-footprint lattice; Chicago's names put there do not fit
+    (root / "splits" / "Seattle" / "satellite_list.txt").write_text("\n".join(names) + "\n")
+    with pytest.raises(ValueError, match=r"not on a lattice of half their footprint \(median spacing 35\.\d m"):
+        VigorWorld(root, "Seattle")
 
 
 def test_wag_train_data_vigor_then_embed_and_retrieval(vigor, tmp_path, monkeypatch, capsys):

@@ -57,6 +57,14 @@ class VigorWorld(TileWorldMixin):
         if not (np.isclose(tile_m, self.footprint_m) or np.isclose(tile_m, self.stride_m)):
             raise RealWorldError(f"tile_m for VIGOR {city} must be {self.footprint_m:.2f} (one image) or "
                                  f"{self.stride_m:.2f} (the lattice stride); got {tile_m}")
+        if len(sat_xy) > 1:
+            from scipy.spatial import cKDTree
+
+            spacing = float(np.median(cKDTree(sat_xy).query(sat_xy, k=2)[0][:, 1]))
+            if abs(spacing / self.stride_m - 1) > 0.05:
+                raise RealWorldError(f"VIGOR {city}: the aerial images are not on a lattice of half their footprint "
+                                     f"(median spacing {spacing:.1f} m, expected {self.stride_m:.1f} m); check "
+                                     f"{self.city.split_dir / 'satellite_list.txt'}")
         step = int(round(tile_m / self.stride_m))  # lattice points per tile: 2 or 1
         lo = sat_xy.min(axis=0)
         lat_idx = np.rint((sat_xy - lo) / self.stride_m).astype(np.int64)  # (N, 2) column (east), row (north)
