@@ -1,11 +1,12 @@
 """Inputs of an experiment run on the synthetic world and the shipped checkpoints, cached on disk.
 
-* tile database: :func:`wag.nn.embed.embed_tiles` (cached per world version and network under
-  ``<data root>/cache/embeddings``), stored for the filter in the configured dtype;
-* route queries: the route's panoramas rendered once per (world version, route, size, capture)
-  and their ground-branch embeddings once per network, under
-  ``<data root>/cache/experiments/<world version>/``, in chunks written atomically (an
-  interrupted preparation resumes);
+* tile database: :func:`wag.nn.embed.embed_tiles` (cached per world and network under
+  ``<data root>/cache/embeddings/<world key>/``), stored for the filter in the configured dtype;
+* route queries: the route's panoramas rendered once per (world, route, size, capture) and their
+  ground-branch embeddings once per network, under ``<data root>/cache/experiments/<world key>/``,
+  in chunks written atomically (an interrupted preparation resumes); the world's map (for the
+  Rerun recordings) is cached there too. The world key (:func:`world_key`) names preset, seed,
+  generator version and a hash of the world's configuration;
 * measurement model: WAG's Gaussian model with the configured sigma, or the baseline's
   exponential model whose beta is fitted by maximum likelihood (``1 / mean(d)``) on validation
   pairs of the Chicago world (the training city's held-out region, as the paper fits on VIGOR's
@@ -86,7 +87,7 @@ def checkpoint_sha256(name: str) -> str:
 def fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
     """What identifies a run's inputs besides its config: the checkpoint's sha256, the world's version."""
     world = world_for(conf["world"]["preset"], conf["world"]["seed"])
-    return {"checkpoint_sha256": checkpoint_sha256(conf["system"]["checkpoint"]), "world_version": str(world.version)}
+    return {"checkpoint_sha256": checkpoint_sha256(conf["system"]["checkpoint"]), "world": world_key(world)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -94,9 +95,33 @@ def fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 
 
+def world_key(world: Any) -> str:
+    """``<preset>-seed<k>-<version>-<config hash>``: names a world's caches (the generator version
+    alone is shared by every preset and seed)."""
+    conf = json.dumps(getattr(world, "config", {}), sort_keys=True, default=str).encode()
+    return _safe(f"{world.preset}-seed{world.seed}-{world.version}-{hashlib.sha256(conf).hexdigest()[:12]}")
+
+
 def _route_dir(world: Any, route: Any, size: tuple[int, int], capture: int | None) -> Path:
     cap = "default" if capture is None else str(int(capture))
-    return cache_root() / _safe(world.version) / f"route-{_safe(route.name)}-{size[0]}x{size[1]}-cap{cap}"
+    return cache_root() / world_key(world) / f"route-{_safe(route.name)}-{size[0]}x{size[1]}-cap{cap}"
+
+
+def map_image(world: Any, size_px: int = 2048) -> np.ndarray:
+    """``(H, W, 3)`` uint8 north-up map of the world (``world.render_map``), cached as PNG: the
+    Chicago map takes minutes to render."""
+    from PIL import Image
+
+    from wag.io import atomic_path
+
+    path = cache_root() / world_key(world) / f"map-{int(size_px)}.png"
+    if path.exists():
+        with Image.open(path) as im:
+            return np.asarray(im.convert("RGB"))
+    image = np.ascontiguousarray(world.render_map(int(size_px)), dtype=np.uint8)
+    with atomic_path(path) as tmp:
+        Image.fromarray(image).save(tmp, format="PNG")
+    return image
 
 
 def route_panoramas(world: Any, route: Any, size: tuple[int, int], capture: int | None, n: int,
@@ -175,10 +200,10 @@ def measurement_fit(checkpoint: str, progress: bool = True, use_shipped: bool = 
     sha = checkpoint_sha256(checkpoint)
     world = world_for(FIT_WORLD, 0)
     shipped = shipped_fits().get(sha) if use_shipped else None
-    if shipped is not None and shipped.get("world_version") == str(world.version) \
+    if shipped is not None and shipped.get("world_key") == world_key(world) \
             and shipped.get("n_pairs") == 2 * FIT_PAIRS_PER_KIND:
         return {**shipped, "source": "shipped"}
-    path = cache_root() / "measurement" / f"{sha[:16]}-{_safe(world.version)}-n{FIT_PAIRS_PER_KIND}.json"
+    path = cache_root() / "measurement" / f"{sha[:16]}-{world_key(world)}-n{FIT_PAIRS_PER_KIND}.json"
     if path.exists():
         return {**json.loads(path.read_text()), "source": "cache"}
     if not compute:
@@ -187,7 +212,7 @@ def measurement_fit(checkpoint: str, progress: bool = True, use_shipped: bool = 
     t0 = time.perf_counter()
     stats = pair_similarities(world, model, split="val", n_per_kind=FIT_PAIRS_PER_KIND, seed=0, progress=progress)
     d, z = np.asarray(stats["dist_true"]), np.asarray(stats["z"])
-    fit = {"checkpoint": checkpoint, "checkpoint_sha256": sha, "world": FIT_WORLD, "world_version": str(world.version),
+    fit = {"checkpoint": checkpoint, "checkpoint_sha256": sha, "world": FIT_WORLD, "world_key": world_key(world),
            "split": "val", "database": "split", "n_pairs": int(len(d)),
            "beta": fit_exponential_beta(d), "mean_d": float(d.mean()),
            "sigma": fit_gaussian_sigma(z), "mean_z": float(z.mean()), "seconds": time.perf_counter() - t0}
@@ -239,7 +264,12 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     t0 = time.perf_counter()
     emb = conf["embedding"]
     tile_px = int(emb["tile_size_px"] or model.config.aerial_px)
-    e, tile_meta = embed_tiles(world, model, size_px=tile_px, progress=progress)
+    from wag.nn.embed import default_cache_dir
+
+    # the default folder is named by the generator version only, shared by every preset: add the world
+    tile_cache = default_cache_dir(world, model, tile_px)
+    tile_cache = tile_cache.parent.parent / world_key(world) / tile_cache.name
+    e, tile_meta = embed_tiles(world, model, size_px=tile_px, cache_dir=tile_cache, progress=progress)
     tiles = TileEmbeddings(e, dtype=emb["storage_dtype"])
     timings["tile_embeddings"] = time.perf_counter() - t0
 
@@ -270,4 +300,4 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     }
     return RunInputs(grid=world.grid, truth_xy=np.asarray(route.xy, dtype=np.float64)[:n], tiles=tiles,
                      queries=queries, measurement=measurement, provenance=provenance,
-                     panorama=lambda t: panos[t], map_image=lambda: world.render_map(2048))
+                     panorama=lambda t: panos[t], map_image=lambda: map_image(world))
