@@ -190,6 +190,13 @@ def test_tile_index_matches_the_grid() -> None:
     pts[:100] = np.round(pts[:100] / 60.0) * 60.0  # on tile edges
     pts[100:110] = [[0, 0], [15360, 0], [0, 15360], [15359.99, 15359.99], [-0.01, 5], [5, -0.01], [0, 1], [1, 15360], [7680, 7680], [60, 60]]
     np.testing.assert_array_equal(pf.tile_index(pts), grid.index_of_xy(pts.astype(np.float64)))
+    tall = TileGrid((-300.0, 1000.0), 90.0, 7, 3)  # rows != cols, origin off zero
+    pf = ParticleFilter(tall, GaussianModel(), n_particles=5000, rng=np.random.default_rng(0))
+    pts = rng.uniform((-500, 800), (200, 1900), (5000, 2)).astype(np.float32)
+    pts[:200] = np.round(pts[:200] / 90.0) * 90.0 + [[-300.0 % 90.0, 1000.0 % 90.0]]  # on tile edges
+    got = pf.tile_index(pts)
+    np.testing.assert_array_equal(got, tall.index_of_xy(pts.astype(np.float64)))
+    assert 0.2 < np.mean(got >= 0) < 0.9 and got.max() == tall.n_tiles - 1
 
 
 def test_motion_noise_is_proportional_to_odometry_length() -> None:

@@ -166,7 +166,7 @@ class ParticleFilter:
         ok2, lt2, inside, idx = self._ok2, self._lt2, self._inside, self._idx
         np.subtract(p.view(np.complex64)[:, 0], np.complex64(complex(x_min, y_max)), out=bc)
         np.conjugate(bc, out=bc)
-        np.multiply(b, np.float32(1.0 / g.tile_m), out=b)
+        np.divide(b, np.float32(g.tile_m), out=b)  # a division keeps exact edges exact (k W / W = k)
         np.floor(b, out=b)
         np.greater_equal(b, 0, out=ok2)
         np.less(b[:, 0], g.cols, out=lt2[:, 0])
