@@ -1,0 +1,67 @@
+"""Rerun sink: one ``.rrd`` recording per filter run, a default blueprint, replay and snapshots.
+
+This package is the only part of ``wag`` that imports ``rerun`` (rerun-sdk 0.41):
+:mod:`~wag.rerun_log.layout` (entities, colours, blueprint), :mod:`~wag.rerun_log.logger`
+(:class:`RerunLogger`, the step callback) and :mod:`~wag.rerun_log.viewer` (read-back, verify,
+replay, headless snapshots, notebooks).
+
+A recording has application id :data:`APPLICATION_ID`, recording id
+``<experiment>-<system>-seed<k>`` (see :func:`recording_id`) and one timeline, ``step``; the
+automatic ``log_time`` / ``log_tick`` timelines and the wall-clock recording properties are
+switched off, so the recorded data depends on the run only. Entities:
+
+* static: ``world/map`` (aerial overview, JPEG, at most :data:`MAP_MAX_PX` a side),
+  ``world/grid`` (tile boundaries), ``config`` (the run's configuration, markdown),
+  ``status`` (written at close: steps completed, and the error that stopped the run if any);
+* per step: ``world/particles`` (a subsample, :data:`DEFAULT_SUBSAMPLE` by default, coloured by
+  weight), ``world/truth``, ``world/estimate``, ``world/true_path``, ``world/estimate_path``,
+  ``world/similarity`` (heat map over the tile grid), ``ground/panorama`` (the step's query
+  image) and the scalars ``metrics/<name>`` for each name in :data:`METRICS`.
+
+View frame. Rerun's 2D views have ``y`` pointing down, so everything under ``world/`` is logged
+in *map metres*: ``u = x - x_min`` (east) and ``v = y_max - y`` (south), where
+``(x_min, y_min, x_max, y_max)`` are the grid bounds. One view unit is one metre and north is up.
+The map image is scaled by its metres per pixel and the similarity heat map (the per-tile vector
+reshaped to ``(rows, cols)``, row 0 north) by the tile size, so both sit exactly on the grid.
+
+The file is written to a temporary file in the destination folder and renamed over the
+destination when the logger closes, also when the run failed (the completed steps are in it),
+so a good file is never replaced by a half-written one.
+"""
+
+from wag.rerun_log.layout import (
+    APPLICATION_ID,
+    DEFAULT_SUBSAMPLE,
+    HEAT_COLORS,
+    MAP_MAX_PX,
+    METRICS,
+    PARTICLE_COLORS,
+    STATIC_ENTITIES,
+    STEP_ENTITIES,
+    WEIGHT_SPAN_NATS,
+    default_blueprint,
+    heat_levels,
+    recording_id,
+    rrd_path,
+    step_scalars,
+    weight_levels,
+)
+from wag.rerun_log.logger import RerunLogger
+from wag.rerun_log.viewer import (
+    VULKAN_PACKAGES,
+    SnapshotUnavailable,
+    read_steps,
+    replay,
+    rerun_executable,
+    show_notebook,
+    snapshot,
+    verify,
+    vulkan_problem,
+)
+
+__all__ = [
+    "APPLICATION_ID", "DEFAULT_SUBSAMPLE", "HEAT_COLORS", "MAP_MAX_PX", "METRICS", "PARTICLE_COLORS",
+    "STATIC_ENTITIES", "STEP_ENTITIES", "VULKAN_PACKAGES", "WEIGHT_SPAN_NATS", "RerunLogger", "SnapshotUnavailable",
+    "default_blueprint", "heat_levels", "read_steps", "recording_id", "replay", "rerun_executable", "rrd_path",
+    "show_notebook", "snapshot", "step_scalars", "verify", "vulkan_problem", "weight_levels",
+]

@@ -1,0 +1,172 @@
+"""What a recording holds and how it looks: entity names, colour ramps, per-step levels, the
+default blueprint (see :mod:`wag.rerun_log` for the layout and the view frame)."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun.blueprint as rrb
+
+from wag.filter import metrics as fm
+from wag.filter.record import StepRecord
+from wag.geo import TileGrid
+
+#: Application id of every recording the project writes.
+APPLICATION_ID = "wag"
+#: Particles logged per step unless ``full_cloud`` is set.
+DEFAULT_SUBSAMPLE = 10_000
+#: Longest side of the logged map image, pixels.
+MAP_MAX_PX = 4096
+#: Scalar series logged under ``metrics/``.
+METRICS = ("error_m", "rms_to_truth_m", "spread_m", "ess", "max_similarity")
+#: Entities logged at every step (``ground/panorama`` and ``world/similarity`` only when the
+#: record carries a panorama / a similarity vector, the truth entities only when truth is known).
+STEP_ENTITIES = ("world/particles", "world/truth", "world/estimate", "world/true_path", "world/estimate_path",
+                 "world/similarity", "ground/panorama", *(f"metrics/{m}" for m in METRICS))
+#: Entities logged once, as static data.
+STATIC_ENTITIES = ("world/map", "world/grid", "config", "status")
+
+#: A particle's colour level spans this many nats of log-weight below the step's best particle.
+WEIGHT_SPAN_NATS = float(np.log(1e4))
+
+
+def rrd_path(runs_dir: str | Path, experiment: str, system: str, seed: int) -> Path:
+    """``runs_dir/<experiment>/<system>-seed<seed>.rrd``."""
+    return Path(runs_dir) / experiment / f"{system}-seed{int(seed)}.rrd"
+
+
+def recording_id(experiment: str, system: str, seed: int) -> str:
+    """The recording id of a run, ``<experiment>-<system>-seed<seed>`` (so reruns replace it)."""
+    return f"{experiment}-{system}-seed{int(seed)}"
+
+
+def _ramp(stops: list[tuple[int, int, int]], n: int = 256) -> np.ndarray:
+    """``(n, 3)`` uint8 colours interpolated linearly through ``stops``."""
+    t = np.linspace(0.0, 1.0, len(stops))
+    s = np.linspace(0.0, 1.0, n)
+    arr = np.asarray(stops, dtype=np.float64)
+    return np.stack([np.interp(s, t, arr[:, c]) for c in range(3)], axis=1).round().astype(np.uint8)
+
+
+#: Particles: low weight dark blue-violet -> high weight bright yellow (plasma-like).
+PARTICLE_COLORS = _ramp([(13, 8, 135), (126, 3, 168), (204, 71, 120), (248, 149, 64), (240, 249, 33)])
+#: Similarity, RGBA: transparent at level 0 (the step's median and below), then violet -> red ->
+#: pale yellow (inferno-like) growing opaque towards the step's maximum, so the map shows through.
+HEAT_COLORS = np.concatenate([
+    _ramp([(87, 16, 110), (87, 16, 110), (188, 55, 84), (249, 142, 9), (252, 255, 164)]),
+    np.round(np.linspace(0.0, 230.0, 256)).astype(np.uint8)[:, None]], axis=1)
+
+
+def weight_levels(log_weights: np.ndarray) -> np.ndarray:
+    """``(N,)`` uint8 colour level of each particle: 255 for the heaviest, 0 for particles
+    :data:`WEIGHT_SPAN_NATS` or more below it (linear in log-weight in between)."""
+    lw = np.asarray(log_weights, dtype=np.float64)
+    finite = np.isfinite(lw)
+    if not finite.any():
+        return np.zeros(lw.shape, dtype=np.uint8)
+    rel = np.where(finite, lw - lw[finite].max(), -np.inf)
+    return np.round(255.0 * np.clip(1.0 + rel / WEIGHT_SPAN_NATS, 0.0, 1.0)).astype(np.uint8)
+
+
+def heat_levels(similarity: np.ndarray, grid: TileGrid) -> np.ndarray:
+    """``(rows, cols)`` uint8 north-up heat map of one step's ``(n_tiles,)`` similarity: 0 at or
+    below the step's median, rising linearly to 255 at its maximum (NaN -> 0; all zeros when the
+    maximum is the median)."""
+    s = np.asarray(similarity, dtype=np.float32)
+    if s.shape != (grid.n_tiles,):
+        raise ValueError(f"StepRecord.similarity must have shape ({grid.n_tiles},) for the "
+                         f"{grid.rows} x {grid.cols} grid; got {s.shape}")
+    finite = np.isfinite(s)
+    s = s if finite.all() else np.where(finite, s, -np.inf)
+    lo, hi = float(np.median(s[finite])) if finite.any() else 0.0, float(s.max())
+    if not hi > lo:
+        return np.zeros((grid.rows, grid.cols), dtype=np.uint8)
+    return np.round(np.clip((s - lo) * (255.0 / (hi - lo)), 0.0, 255.0)).astype(np.uint8).reshape(grid.rows, grid.cols)
+
+
+def step_scalars(record: StepRecord) -> dict[str, float]:
+    """The ``metrics/*`` scalars of one step (keys from :data:`METRICS`, distances in metres).
+
+    Taken from ``record.metrics`` (the filter fills it), completed with :mod:`wag.filter.metrics`
+    for records that lack them. Truth metrics are left out without a truth, ``max_similarity``
+    without a similarity.
+    """
+    out = {k: float(v) for k, v in record.metrics.items() if k in METRICS}
+    out["ess"] = float(record.ess)
+    if "spread_m" not in out:
+        out["spread_m"] = fm.spread_m(record.particles_xy, record.log_weights, record.estimate_xy)
+    if record.truth_xy is not None:
+        if "error_m" not in out:
+            out["error_m"] = fm.error_m(record.estimate_xy, record.truth_xy)
+        if "rms_to_truth_m" not in out:
+            out["rms_to_truth_m"] = fm.rms_to_truth_m(record.particles_xy, record.log_weights, record.truth_xy)
+    if record.similarity is not None and "max_similarity" not in out:
+        out["max_similarity"] = float(np.nanmax(record.similarity))
+    return out
+
+
+def jpeg_bytes(image: np.ndarray, quality: int, max_px: int | None = None) -> tuple[bytes, tuple[int, int]]:
+    """JPEG bytes of an ``(H, W, 3)`` uint8 image, shrunk to at most ``max_px`` a side; returns
+    ``(bytes, (width_px, height_px))`` of the encoded image."""
+
+    from PIL import Image
+
+    arr = np.asarray(image)
+    if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
+        raise ValueError(f"expected an (H, W, 3) uint8 image; got shape {arr.shape} dtype {arr.dtype}")
+    img = Image.fromarray(arr)
+    if max_px is not None and max(img.size) > max_px:
+        f = max_px / max(img.size)
+        img = img.resize((max(1, round(img.width * f)), max(1, round(img.height * f))), Image.Resampling.BOX)
+    buf = io.BytesIO()
+    img.save(buf, format="JPEG", quality=quality)
+    return buf.getvalue(), img.size
+
+
+def default_blueprint(grid: TileGrid | None = None) -> rrb.Blueprint:
+    """The layout shipped in every file: the map (particles, paths, heat map) on the left; the
+    panorama (with the configuration in a tab) and the metric plots on the right; ``step`` time."""
+    bounds, overrides = None, {}
+    if grid is not None:
+        bounds = rrb.VisualBounds2D(x_range=[0.0, grid.width_m], y_range=[0.0, grid.height_m])
+        if max(grid.rows, grid.cols) > 64:  # 256 x 256 lines hide the map: off by default, a click away
+            overrides["world/grid"] = rrb.EntityBehavior(visible=False)
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(name="map", origin="world", visual_bounds=bounds, overrides=overrides),
+            rrb.Vertical(
+                rrb.Tabs(rrb.Spatial2DView(name="panorama", origin="ground"),
+                         rrb.TextDocumentView(name="config", origin="config"),
+                         rrb.TextDocumentView(name="status", origin="status")),
+                rrb.TimeSeriesView(name="distances (m)", origin="metrics",
+                                   contents=["metrics/error_m", "metrics/rms_to_truth_m", "metrics/spread_m"]),
+                rrb.TimeSeriesView(name="effective sample size", origin="metrics", contents=["metrics/ess"]),
+                rrb.TimeSeriesView(name="max similarity", origin="metrics", contents=["metrics/max_similarity"]),
+                row_shares=[2, 2, 1, 1],
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline="step", state="collapsed"),
+    )
+
+
+SERIES_STYLE = {  # name, colour
+    "error_m": ("error to truth (m)", (230, 60, 60)),
+    "rms_to_truth_m": ("RMS particle distance to truth (m)", (60, 130, 230)),
+    "spread_m": ("particle spread (m)", (120, 200, 90)),
+    "ess": ("effective sample size", (230, 180, 40)),
+    "max_similarity": ("max similarity", (190, 100, 220)),
+}
+
+
+def jsonable(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)

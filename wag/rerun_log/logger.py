@@ -1,0 +1,301 @@
+"""The step callback that writes one ``.rrd`` per run (see :mod:`wag.rerun_log`)."""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun as rr
+
+from wag.filter.record import StepRecord
+from wag.geo import TileGrid
+from wag.io import atomic_path
+from wag.rerun_log.layout import (
+    APPLICATION_ID,
+    DEFAULT_SUBSAMPLE,
+    HEAT_COLORS,
+    MAP_MAX_PX,
+    PARTICLE_COLORS,
+    SERIES_STYLE,
+    default_blueprint,
+    heat_levels,
+    jpeg_bytes,
+    jsonable,
+    recording_id,
+    rrd_path,
+    step_scalars,
+    weight_levels,
+)
+
+
+class RerunLogger:
+    """A :class:`wag.filter.record.StepCallback` writing one ``.rrd`` per run.
+
+    The filter's thread only copies what a step logs (a few hundred kB); a worker thread turns
+    it into Rerun columns (map metres, colour levels, heat map, JPEG) and sends them every
+    ``flush_every`` steps, in order, so logging overlaps the filter. The map image is rendered and
+    encoded on the worker too. ``close`` waits for the worker and finalises the file.
+
+    Args:
+        path: destination ``.rrd`` (folders are created).
+        subsample: particles logged per step (systematic: every ``N // subsample``-th particle
+            from a random offset drawn each step); ignored with ``full_cloud``.
+        full_cloud: log every particle.
+        map_quality, panorama_quality: JPEG qualities (1-95).
+        flush_every: steps buffered before they are sent to the file (the rest is sent at close).
+        background: use the worker thread (``False``: do everything in the caller's thread).
+    """
+
+    def __init__(self, path: str | Path, *, subsample: int = DEFAULT_SUBSAMPLE, full_cloud: bool = False,
+                 map_quality: int = 85, panorama_quality: int = 85, flush_every: int = 16,
+                 background: bool = True) -> None:
+        if subsample < 1:
+            raise ValueError(f"subsample must be >= 1 particle; got {subsample}")
+        self.path = Path(path)
+        self.subsample = int(subsample)
+        self.full_cloud = bool(full_cloud)
+        self.map_quality = int(map_quality)
+        self.panorama_quality = int(panorama_quality)
+        self.flush_every = max(1, int(flush_every))
+        self.background = bool(background)
+        self._rec: rr.RecordingStream | None = None
+        self._atomic: Any = None
+        self._grid: TileGrid | None = None
+        self._rng = np.random.default_rng(0)
+        self._true_uv: list[np.ndarray] = []
+        self._est_uv: list[np.ndarray] = []
+        self._pending: dict[str, tuple[list[int], list[Any]]] = {}
+        self._queue: queue.Queue | None = None
+        self._worker: threading.Thread | None = None
+        self._worker_error: BaseException | None = None
+        self.steps_logged = 0  # steps handed to the logger
+        self.steps_written = 0  # steps turned into columns (sent at the latest by close)
+
+    @classmethod
+    def for_run(cls, runs_dir: str | Path, experiment: str, system: str, seed: int, **kwargs: Any) -> RerunLogger:
+        """The logger of one run, writing :func:`rrd_path` ``(runs_dir, experiment, system, seed)``."""
+        return cls(rrd_path(runs_dir, experiment, system, seed), **kwargs)
+
+    def _uv(self, xy: np.ndarray) -> np.ndarray:
+        """``(..., 2)`` east/north metres -> ``(..., 2)`` float32 map metres (see module doc)."""
+        x_min, _, _, y_max = self._grid.bounds
+        xy = np.asarray(xy, dtype=np.float64)
+        return np.stack([xy[..., 0] - x_min, y_max - xy[..., 1]], axis=-1).astype(np.float32)
+
+    # -- StepCallback -------------------------------------------------------------------------
+    def start(self, meta: dict[str, Any]) -> None:
+        """Open the recording and log the static entities.
+
+        ``meta`` keys: ``experiment``, ``system``, ``seed``, ``grid`` (:class:`TileGrid` or its
+        dict), ``config`` (nested dict), optional ``map_image`` (``(H, W, 3)`` uint8 north-up
+        image of the grid extent, or a callable returning it).
+        """
+        missing = [k for k in ("experiment", "system", "seed", "grid") if k not in meta]
+        if missing:
+            raise KeyError(f"RerunLogger.start: meta lacks {missing}; the filter must pass them")
+        grid = meta["grid"]
+        self._grid = grid if isinstance(grid, TileGrid) else TileGrid.from_dict(grid)
+        seed = int(meta["seed"])
+        self._rng = np.random.default_rng([seed, 0x52524421])  # subsample offsets, per run
+        rid = recording_id(str(meta["experiment"]), str(meta["system"]), seed)
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=rid, send_properties=False)
+        if not rec.is_enabled():
+            raise RuntimeError("rerun logging is disabled by the RERUN environment variable; "
+                               "unset RERUN or run with --no-rerun")
+        rec.set_log_time_enabled(False)
+        rec.set_log_tick_enabled(False)
+        self._atomic = atomic_path(self.path)
+        tmp = self._atomic.__enter__()
+        self._rec = rec
+        rec.save(tmp, default_blueprint=default_blueprint(self._grid))
+        rec.send_recording_name(f"{meta['experiment']} / {meta['system']} / seed {seed}")
+        self._log_static(meta)
+        if self.background:
+            self._queue = queue.Queue(maxsize=2 * self.flush_every)
+            self._worker = threading.Thread(target=self._work, name=f"rerun-log {rid}", daemon=True)
+            self._worker.start()
+        self._submit(self._log_map, meta.get("map_image"))
+
+    def _log_static(self, meta: dict[str, Any]) -> None:
+        rec, grid = self._rec, self._grid
+        xs = np.arange(grid.cols + 1) * grid.tile_m
+        ys = np.arange(grid.rows + 1) * grid.tile_m
+        lines = [[[x, 0.0], [x, grid.height_m]] for x in xs] + [[[0.0, y], [grid.width_m, y]] for y in ys]
+        ui = rr.components.Radius.ui_points
+        rec.log("world/grid", rr.LineStrips2D(lines, colors=[(255, 255, 255, 40)], radii=ui(0.5), draw_order=-5.0),
+                static=True)
+        # styles are static; the steps send only what changes (positions, ids, pixels), which
+        # keeps both the per-step cost and the file small
+        rec.log("world/particles", rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(PARTICLE_COLORS)]),
+                static=True)
+        rec.log("world/particles", rr.Points2D.from_fields(radii=ui(1.5), draw_order=10.0), static=True)
+        for name, color, order in (("estimate", (255, 60, 60), 30.0), ("truth", (40, 230, 90), 31.0)):
+            rec.log(f"world/{name}", rr.Points2D.from_fields(colors=[color], radii=ui(6.0), labels=[name],
+                                                             draw_order=order), static=True)
+            rec.log(f"world/{'true' if name == 'truth' else name}_path",
+                    rr.LineStrips2D.from_fields(colors=[color], radii=ui(1.5), draw_order=order - 10.0), static=True)
+        rec.log("world/similarity", rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(HEAT_COLORS)]),
+                static=True)
+        rec.log("world/similarity", rr.Transform3D(scale=[grid.tile_m, grid.tile_m, 1.0]), static=True)
+        fmt = rr.encodings.ImageFormat(width=grid.cols, height=grid.rows, channel_datatype="U8")
+        rec.log("world/similarity", rr.SegmentationImage.from_fields(format=fmt, opacity=0.8, draw_order=-10.0),
+                static=True)
+        rec.log("ground/panorama", rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True)
+        for name, (label, color) in SERIES_STYLE.items():
+            rec.log(f"metrics/{name}", rr.SeriesLines(names=label, colors=[color]), static=True)
+        config = json.dumps(meta.get("config", {}), indent=2, sort_keys=True, default=jsonable)
+        text = (f"# {meta['experiment']} / {meta['system']} / seed {int(meta['seed'])}\n\n"
+                f"grid: {grid.rows} x {grid.cols} tiles of {grid.tile_m:g} m, origin {grid.origin_xy}\n\n"
+                f"```json\n{config}\n```\n")
+        rec.log("config", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+
+    def _log_map(self, image: np.ndarray | Callable[[], np.ndarray] | None) -> None:
+        image = image() if callable(image) else image
+        if image is None:
+            return
+        grid = self._grid
+        data, (w_px, h_px) = jpeg_bytes(image, self.map_quality, MAP_MAX_PX)
+        self._rec.log("world/map", rr.Transform3D(scale=[grid.width_m / w_px, grid.height_m / h_px, 1.0]),
+                      static=True)
+        self._rec.log("world/map", rr.EncodedImage(contents=data, media_type="image/jpeg", draw_order=-20.0),
+                      static=True)
+
+    def step(self, record: StepRecord) -> None:
+        """Record one filter step at ``step = record.step`` (copies what it logs: the record may
+        be a view of the filter's buffers)."""
+        if self._rec is None:
+            raise RuntimeError("RerunLogger.step called before start(meta)")
+        if self._worker_error is not None:
+            raise RuntimeError(f"the Rerun logging thread failed: {self._worker_error!r}") from self._worker_error
+        n = len(record.particles_xy)
+        if self.full_cloud or n <= self.subsample:
+            xy, lw = record.particles_xy, record.log_weights
+        else:  # systematic subsample: every (n // m)-th particle from a random offset
+            stride = n // self.subsample
+            off = int(self._rng.integers(n - stride * (self.subsample - 1)))
+            xy = record.particles_xy[off::stride][: self.subsample]
+            lw = record.log_weights[off::stride][: self.subsample]
+        pano = record.extra.get("panorama")
+        self._submit(self._record, int(record.step), np.array(xy, dtype=np.float32), np.array(lw, dtype=np.float64),
+                     np.array(record.estimate_xy, dtype=np.float64),
+                     None if record.truth_xy is None else np.array(record.truth_xy, dtype=np.float64),
+                     None if record.similarity is None else np.array(record.similarity, dtype=np.float32),
+                     None if pano is None else np.array(pano), step_scalars(record))
+        self.steps_logged += 1
+
+    def _record(self, k: int, xy: np.ndarray, lw: np.ndarray, est: np.ndarray, truth: np.ndarray | None,
+                sim: np.ndarray | None, pano: np.ndarray | None, scalars: dict[str, float]) -> None:
+        # everything is computed before anything is kept, so a step is recorded whole or not at all
+        items: list[tuple[str, Any]] = [("world/particles", (self._uv(xy), weight_levels(lw)))]
+        est_uv, truth_uv = self._uv(est), None if truth is None else self._uv(truth)
+        if sim is not None:
+            items.append(("world/similarity", heat_levels(sim, self._grid).tobytes()))
+        if pano is not None:
+            items.append(("ground/panorama", jpeg_bytes(pano, self.panorama_quality)[0]))
+        items += [(f"metrics/{name}", value) for name, value in scalars.items()]
+        self._est_uv.append(est_uv)
+        items += [("world/estimate", est_uv), ("world/estimate_path", len(self._est_uv))]
+        if truth_uv is not None:
+            self._true_uv.append(truth_uv)
+            items += [("world/truth", truth_uv), ("world/true_path", len(self._true_uv))]
+        for entity, item in items:
+            self._add(entity, k, item)
+        self.steps_written += 1
+        if len(self._pending["world/particles"][0]) >= self.flush_every:
+            self._flush()
+
+    def _add(self, entity: str, step: int, item: Any) -> None:
+        steps, items = self._pending.setdefault(entity, ([], []))
+        steps.append(step)
+        items.append(item)
+
+    def _flush(self) -> None:
+        """Send the pending steps, one ``send_columns`` per entity."""
+        rec, pending = self._rec, self._pending
+        self._pending = {}
+        for entity, (steps, items) in pending.items():
+            if entity == "world/particles":
+                cols = rr.Points2D.columns(positions=np.concatenate([uv for uv, _ in items]),
+                                           class_ids=np.concatenate([c for _, c in items]))
+                cols = cols.partition([len(uv) for uv, _ in items])
+            elif entity in ("world/estimate", "world/truth"):
+                cols = rr.Points2D.columns(positions=np.stack(items))
+            elif entity.endswith("_path"):
+                path = self._est_uv if entity == "world/estimate_path" else self._true_uv
+                cols = rr.LineStrips2D.columns(strips=[np.stack(path[:m]) for m in items])
+            elif entity == "world/similarity":
+                cols = rr.SegmentationImage.columns(buffer=items)
+            elif entity == "ground/panorama":
+                cols = rr.EncodedImage.columns(blob=items)
+            else:
+                cols = rr.Scalars.columns(scalars=np.asarray(items, dtype=np.float64))
+            rec.send_columns(entity, indexes=[rr.TimeColumn("step", sequence=steps)], columns=cols)
+
+    # -- the worker thread --------------------------------------------------------------------
+    def _submit(self, fn: Callable[..., None], *args: Any) -> None:
+        if self._queue is None:
+            fn(*args)
+            return
+        while self._worker.is_alive():  # a bounded queue: back-pressure if the worker lags
+            try:
+                self._queue.put((fn, args), timeout=1.0)
+                return
+            except queue.Full:
+                continue
+        raise RuntimeError(f"the Rerun logging thread stopped: {self._worker_error!r}") from self._worker_error
+
+    def _work(self) -> None:
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            try:
+                job[0](*job[1])
+            except BaseException as exc:  # kept for the filter's thread, which raises it
+                self._worker_error = exc
+                return
+
+    def _stop_worker(self) -> None:
+        if self._worker is None:
+            return
+        if self._worker.is_alive():
+            self._queue.put(None)
+            self._worker.join()
+        self._worker = self._queue = None
+
+    def close(self, error: BaseException | None) -> None:
+        """Wait for the worker, finalise the file and move it into place, also after a failed run
+        (the steps logged so far are kept, and ``status`` says what stopped the run). Idempotent.
+        Raises the worker's error, if it had one, once the file is in place."""
+        if self._rec is None:
+            return
+        rec, atomic = self._rec, self._atomic
+        try:
+            self._stop_worker()
+            self._flush()
+            stop = error or self._worker_error
+            status = f"completed {self.steps_written} steps"
+            if stop is not None:
+                status = f"stopped after {self.steps_written} steps by {type(stop).__name__}: {stop}"
+            rec.log("status", rr.TextDocument(status), static=True)
+            rec.flush()
+            rec.disconnect()
+        except BaseException as exc:
+            self._rec = self._atomic = None
+            atomic.__exit__(type(exc), exc, exc.__traceback__)
+            raise
+        self._rec = self._atomic = None
+        atomic.__exit__(None, None, None)
+        if self._worker_error is not None and error is None:
+            raise RuntimeError(f"the Rerun logging thread failed: {self._worker_error!r}") from self._worker_error
+
+    def __enter__(self) -> RerunLogger:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: Any) -> None:
+        self.close(exc)

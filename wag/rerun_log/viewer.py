@@ -1,0 +1,228 @@
+"""Reading recordings back, ``rerun rrd verify``, the viewer (replay), headless snapshots and
+notebooks."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import rerun as rr
+
+from wag.io import atomic_path
+from wag.rerun_log.layout import APPLICATION_ID, default_blueprint
+
+
+def rerun_executable() -> Path:
+    """The ``rerun`` viewer binary bundled in rerun-sdk."""
+    import rerun_cli
+
+    exe = Path(rerun_cli.__file__).parent / "rerun"
+    if not exe.exists():
+        raise FileNotFoundError(f"the rerun viewer binary is missing at {exe}; reinstall rerun-sdk==0.41.0")
+    return exe
+
+
+def read_steps(path: str | Path) -> dict[str, list[int]]:
+    """Steps present per entity in a recording (static entities map to ``[]``): ``{entity: steps}``."""
+    steps: dict[str, set[int]] = {}
+    for chunk in rr.chunk.RrdReader(path).stream():
+        ent = chunk.entity_path.lstrip("/")
+        got = steps.setdefault(ent, set())
+        if not chunk.is_static and "step" in chunk.timeline_names:
+            got.update(int(t) for t in chunk.to_record_batch().column("step").to_pylist())
+    return {k: sorted(v) for k, v in sorted(steps.items())}
+
+
+def _check_rrd(path: str | Path) -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no recording at {path}; runs write runs/<experiment>/<system>-seed<k>.rrd")
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Replay, headless snapshots, notebooks
+# ---------------------------------------------------------------------------------------------
+
+#: Debian packages the headless viewer needs (Vulkan loader and Mesa's software rasteriser).
+VULKAN_PACKAGES = ("mesa-vulkan-drivers", "libvulkan1")
+
+
+class SnapshotUnavailable(RuntimeError):
+    """Headless rendering cannot run here (no Vulkan driver); the message says what to install."""
+
+
+def vulkan_problem() -> str | None:
+    """``None`` when a Vulkan loader and at least one driver (ICD) are installed, else what is missing."""
+    import ctypes.util
+    import glob
+
+    install = f"install them with: sudo apt-get install -y --no-install-recommends {' '.join(VULKAN_PACKAGES)}"
+    if ctypes.util.find_library("vulkan") is None:
+        return f"the Vulkan loader libvulkan.so.1 is missing (Debian package libvulkan1); {install}"
+    icds = [p for d in ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d")
+            for p in glob.glob(f"{d}/*.json")]
+    if not icds:
+        return f"no Vulkan driver is installed (Debian package mesa-vulkan-drivers provides lavapipe); {install}"
+    return None
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def snapshot(path: str | Path, out_png: str | Path, *, step: int | None = None, width: int = 1600,
+             height: int = 900, timeout_s: float = 90.0) -> Path:
+    """Render a recording with the viewer bundled in rerun-sdk, headless, to a PNG.
+
+    Args:
+        path: the ``.rrd``.
+        out_png: the PNG to write (atomically).
+        step: time cursor on the ``step`` timeline (default: the last step in the file).
+        width, height: image size in pixels.
+        timeout_s: give up (and stop the viewer) after this long.
+
+    Raises:
+        SnapshotUnavailable: no Vulkan driver (see :data:`VULKAN_PACKAGES`) or the viewer failed.
+        ValueError: ``step`` is not in the file.
+    """
+    import subprocess
+    import tempfile
+    import time
+
+    from rerun.experimental import ViewerClient
+
+    path = _check_rrd(path).resolve()
+    problem = vulkan_problem()
+    if problem:
+        raise SnapshotUnavailable(f"wag snapshot renders with Vulkan, but {problem}")
+    steps = sorted({s for v in read_steps(path).values() for s in v})
+    if not steps:
+        raise ValueError(f"{path} holds no step; nothing to render")
+    if step is None:
+        step = steps[-1]
+    if step not in steps:
+        raise ValueError(f"step {step} is not in {path}; it holds steps {steps[0]}..{steps[-1]}")
+    port = _free_port()
+    with tempfile.TemporaryFile("w+") as log:
+        proc = subprocess.Popen([str(rerun_executable()), "--headless", "--hide-welcome-screen", "--bind", "127.0.0.1",
+                                 "--port", str(port), "--window-size", f"{width}x{height}", "--threads", "2", str(path)],
+                                stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                                env={**os.environ, "RUST_LOG": "error"})  # no warning toasts on the picture
+        try:
+            png = _render(ViewerClient, proc, port, step, time.monotonic() + timeout_s)
+        except Exception as exc:
+            log.seek(0)
+            tail = "\n".join(log.read().splitlines()[-15:])
+            raise SnapshotUnavailable(f"the headless rerun viewer failed on {path}: {exc}\nviewer log:\n{tail}") from exc
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    import io
+
+    from PIL import Image
+
+    img = Image.open(io.BytesIO(png)).convert("RGB")
+    if img.size != (width, height):  # HiDPI scale factors: bring it to the requested size
+        img = img.resize((width, height), Image.Resampling.LANCZOS)
+    with atomic_path(out_png, suffix=".png") as tmp:
+        img.save(tmp, format="PNG")
+    return Path(out_png)
+
+
+def _render(client_cls: Any, proc: Any, port: int, step: int, deadline: float) -> bytes:
+    """Connect to the headless viewer on ``port``, wait until the file is loaded, set the time
+    cursor to ``step`` and return a PNG of the whole viewer."""
+    import time
+
+    url = f"rerun+http://127.0.0.1:{port}/proxy"
+    client, last = None, None
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"the viewer exited with code {proc.returncode}")
+        try:
+            client = client if client is not None else client_cls.connect(url)
+            state = client.get_state()
+            ready = [r for r in state.recordings if any(t.name == "step" for t in r.timelines)]
+            if ready and not state.loading:
+                client.set_time("step", sequence=int(step), play_state="paused", recording=ready[0].store_id)
+                # chunks load on demand: wait until the picture stops changing
+                previous = None
+                while time.monotonic() < deadline:
+                    time.sleep(0.4)
+                    small = client.take_screenshot(max_size=480)
+                    if small == previous:
+                        return client.take_screenshot()
+                    previous = small
+                raise TimeoutError("the picture kept changing (the viewer was still loading)")
+        except Exception as exc:  # not listening yet, or still loading
+            last = exc
+        time.sleep(0.25)
+    raise TimeoutError(f"the viewer did not load the recording in time (last error: {last})")
+
+
+def verify(path: str | Path) -> tuple[bool, str]:
+    """Run ``rerun rrd verify`` on a file: ``(ok, the tool's output)``."""
+    import subprocess
+
+    res = subprocess.run([str(rerun_executable()), "rrd", "verify", str(_check_rrd(path))], capture_output=True,
+                         text=True, stdin=subprocess.DEVNULL)
+    return res.returncode == 0, (res.stdout + res.stderr).strip()
+
+
+def replay(path: str | Path, *, web: bool = False) -> int:
+    """Open the Rerun viewer on a recording (blocks until it is closed); ``web`` serves the
+    bundled web viewer on http://localhost:9090 instead of opening a window. Returns its exit code."""
+    import subprocess
+
+    path = _check_rrd(path)
+    if not web and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise RuntimeError(f"no display to open the viewer on (DISPLAY and WAYLAND_DISPLAY are unset); use "
+                           f"`wag replay {path} --web` and open http://localhost:9090, or `wag snapshot {path}`")
+    return subprocess.call([str(rerun_executable()), str(path), *(["--web-viewer"] if web else [])])
+
+
+def show_notebook(path: str | Path, width: int = 1100, height: int = 700, *, display: bool = True) -> Any:
+    """Show a recording inline in JupyterLab with rerun-notebook, fetching nothing from the web.
+
+    The viewer's JavaScript and WebAssembly come from the installed rerun-notebook package,
+    served by a local asset server in the kernel (``RERUN_NOTEBOOK_ASSET=serve-local``, for a
+    browser on the kernel's machine); set ``RERUN_NOTEBOOK_ASSET=inline`` before the first call
+    to embed them in the page instead (any browser; adds ~20 MB to the page and the notebook).
+    With ``display=False`` the widget is returned undisplayed (show it as a cell's last expression).
+    """
+    path = _check_rrd(path)
+    asset = os.environ.setdefault("RERUN_NOTEBOOK_ASSET", "serve-local")
+    if asset not in ("serve-local", "inline"):
+        raise RuntimeError(f"RERUN_NOTEBOOK_ASSET={asset!r} loads the viewer from the web; set it to 'serve-local' "
+                           f"or 'inline' (before importing rerun_notebook) to work offline")
+    import rerun_notebook
+
+    if rerun_notebook.ASSET_IS_URL:
+        raise RuntimeError("rerun_notebook was imported before show_notebook with a web asset URL; restart the "
+                           "kernel and call wag.rerun_log.show_notebook first (it selects the local assets)")
+    from rerun.notebook import Viewer
+
+    reader = rr.chunk.RrdReader(path)
+    recs = reader.recordings()
+    if not recs:
+        raise ValueError(f"{path} holds no recording")
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recs[0].recording_id, send_properties=False)
+    rec.set_log_time_enabled(False)
+    viewer = Viewer(width=width, height=height, recording=rec)
+    rec.send_blueprint(default_blueprint())
+    rec.send_chunks(reader.stream(store=recs[0]))
+    rec.flush()
+    if not display:
+        return viewer
+    viewer.display()
+    return None
