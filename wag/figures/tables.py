@@ -81,3 +81,24 @@ def sing_acc_frame(agg: pd.DataFrame) -> pd.DataFrame:
                      "average error (m), paper": paper})
         rows[-1]["final error (m), ours"] = _ours(hit.iloc[0], "final_error_m")
     return pd.DataFrame(rows)
+
+
+def compare_line(agg: pd.DataFrame, experiment: str, system: str, metric: str) -> str:
+    """One sentence: our value (median [range] over seeds) beside the paper's, e.g. for a notebook.
+
+    For the Singapore baseline the paper's number is CVM-Net's (the system it stands in for).
+    """
+    name = SYSTEM_NAMES.get(system, system)
+    hit = agg[(agg["experiment"] == experiment) & (agg["system"] == system)]
+    if not len(hit):
+        return f"{name}, {experiment}: not run"
+    row = hit.iloc[0]
+    unit = " m" if metric.endswith("_m") else " steps"
+    if experiment == "singapore" and system == "baseline":
+        p = PAPER_SINGAPORE["cvm-net"].get(metric)
+        paper = "n/a" if p is None else f"{_fmt_paper(p)}{unit} for CVM-Net"
+    else:
+        p = paper_value(experiment, system, metric)
+        paper = "n/a" if p is None else (p if isinstance(p, str) else f"{_fmt_paper(p)}{unit}")
+    return (f"{name}, {experiment}, {METRIC_LABELS[metric].split(' (')[0]}: {_ours(row, metric)}"
+            f"{unit if metric != 'convergence_step' else ''} over {int(row['n_seeds'])} seed(s) (paper: {paper})")
