@@ -97,3 +97,32 @@ def test_wag_run_writes_a_rerun_recording(env):
     assert main(args(root, ckpt, "--system", "wag", "--seeds", "2")) == 0
     rrd = run_paths(root / "runs", "singapore", "wag", 2)["rrd"]
     assert any(v == list(range(N_STEPS)) for v in read_steps(rrd).values())
+
+
+def test_tile_database_renders_once_for_several_networks(env, monkeypatch):
+    from wag.experiments import inputs as inputs_mod
+    from wag.nn import ModelConfig, SiameseNet
+    from wag.nn.embed import embed_tiles
+    from wag.world import load_world
+
+    world = load_world("singapore", seed=0)
+    torch.manual_seed(1)
+    a, b = SiameseNet(ModelConfig()).eval(), SiameseNet(ModelConfig()).eval()
+    calls = []
+    real = world.iter_tiles
+
+    def counting(*args, **kw):
+        calls.append(1)
+        yield from real(*args, **kw)
+
+    monkeypatch.setattr(world, "iter_tiles", counting)
+    monkeypatch.setattr(inputs_mod, "TILE_BLOCK", 100)  # 3 blocks of the 256 tiles
+    px = ModelConfig().aerial_px
+    got = inputs_mod.tile_database(world, {"a": a, "b": b}, px, progress=False)
+    assert len(calls) == 3  # one rendering per block, shared by both networks
+    monkeypatch.setattr(world, "iter_tiles", real)
+    for name, model in (("a", a), ("b", b)):
+        want, _ = embed_tiles(world, model, size_px=px, cache_dir=False, progress=False)
+        np.testing.assert_allclose(got[name], want, atol=1e-5)
+    again = inputs_mod.tile_database(world, {"a": a}, px, progress=False)  # from the cache
+    np.testing.assert_array_equal(again["a"], got["a"])

@@ -1,7 +1,8 @@
 """Inputs of an experiment run on the synthetic world and the shipped checkpoints, cached on disk.
 
-* tile database: :func:`wag.nn.embed.embed_tiles` (cached per world and network under
-  ``<data root>/cache/embeddings/<world key>/``), stored for the filter in the configured dtype;
+* tile database: :func:`tile_database` (:func:`wag.nn.embed.embed_tiles` per block, cached per
+  world and network under ``<data root>/cache/embeddings/<world key>/``; each block is rendered
+  once for every network that needs it), stored for the filter in the configured dtype;
 * route queries: the route's panoramas rendered once per (world, route, size, capture) and their
   ground-branch embeddings once per network, under ``<data root>/cache/experiments/<world key>/``,
   in chunks written atomically (an interrupted preparation resumes); the world's map (for the
@@ -180,6 +181,69 @@ def route_queries(model: Any, weights_key: str, panos: np.ndarray, folder: Path)
 
 
 # ---------------------------------------------------------------------------------------------
+# Tile database: rendered once for every network that needs it
+# ---------------------------------------------------------------------------------------------
+
+#: Tiles per block of the tile database (16 grid rows of Chicago: one row of world chunks).
+TILE_BLOCK = 4096
+
+
+class _ReplayWorld:
+    """A world whose ``iter_tiles`` replays the last request's images, so that several networks
+    embed each block of tiles from one rendering (one block in memory: 4096 tiles, 50 MB at 64 px)."""
+
+    def __init__(self, world: Any) -> None:
+        self._world = world
+        self.grid, self.version = world.grid, world.version
+        self._key: tuple | None = None
+        self._batches: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def iter_tiles(self, size_px: int = 64, indices: Any = None, batch: int = 256, **kw: Any):
+        idx = np.asarray(indices, dtype=np.int64)
+        key = (int(size_px), int(batch), hashlib.sha256(idx.tobytes()).hexdigest(), tuple(sorted(kw.items())))
+        if key != self._key:
+            self._key, self._batches = key, []
+            for flat, images in self._world.iter_tiles(size_px=size_px, indices=idx, batch=batch, **kw):
+                self._batches.append((flat, images))
+                yield flat, images
+            return
+        yield from self._batches
+
+
+def tile_database(world: Any, models: dict[str, Any], tile_px: int, progress: bool = True) -> dict[str, np.ndarray]:
+    """``{name: (n_tiles, D) float32}`` tile embeddings of ``world`` for each network, rendered
+    block by block (:data:`TILE_BLOCK` tiles) once for all of them and embedded with
+    :func:`wag.nn.embed.embed_tiles` into one verified cache folder per (network, block) under
+    ``<data root>/cache/embeddings/<world key>/<weights sha>-<px>px/block<k>`` (resumable)."""
+    from wag.nn.embed import default_cache_dir, embed_tiles
+
+    replay = _ReplayWorld(world)
+    n = world.grid.n_tiles
+    folders = {}
+    for name, model in models.items():
+        base = default_cache_dir(world, model, tile_px)
+        folders[name] = base.parent.parent / world_key(world) / base.name
+    parts: dict[str, list[np.ndarray]] = {name: [] for name in models}
+    bar = None
+    todo = [(b, start) for b, start in enumerate(range(0, n, TILE_BLOCK))]
+    for b, start in todo:
+        idx = np.arange(start, min(n, start + TILE_BLOCK), dtype=np.int64)
+        for name, model in models.items():
+            folder = folders[name] / f"block{b:03d}"
+            if bar is None and progress and not (folder / "embeddings.npy").exists():
+                from tqdm.auto import tqdm
+
+                bar = tqdm(total=n, initial=start, desc=f"tile database ({', '.join(models)})", unit="tile")
+            e, _ = embed_tiles(replay, model, size_px=tile_px, cache_dir=folder, progress=False, indices=idx)
+            parts[name].append(e)
+        if bar is not None:
+            bar.update(len(idx))
+    if bar is not None:
+        bar.close()
+    return {name: np.concatenate(p) for name, p in parts.items()}
+
+
+# ---------------------------------------------------------------------------------------------
 # Measurement model
 # ---------------------------------------------------------------------------------------------
 
@@ -247,9 +311,23 @@ def make_measurement(system: dict[str, Any], progress: bool = True) -> tuple[Any
 # ---------------------------------------------------------------------------------------------
 
 
+def prewarm(confs: list[dict[str, Any]], progress: bool = True) -> None:
+    """Build the tile databases of several run configurations, each world's tiles rendered once
+    for all the networks the configurations use (what ``wag demo`` does first)."""
+    by_world: dict[tuple[str, int], dict[str, Any]] = {}
+    for c in confs:
+        name = c["system"]["checkpoint"]
+        by_world.setdefault((c["world"]["preset"], int(c["world"]["seed"])), {})[name] = checkpoint_for(name)[0]
+    for (preset, seed), models in by_world.items():
+        sizes = {int(m.config.aerial_px) for m in models.values()}
+        for px in sizes:
+            tile_database(world_for(preset, seed), {k: m for k, m in models.items() if m.config.aerial_px == px},
+                          px, progress)
+
+
 def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     """Build (or load from the caches) what :func:`wag.experiments.loop.localize` consumes."""
-    from wag.nn.embed import embed_tiles, model_identity
+    from wag.nn.embed import model_identity
     from wag.similarity import TileEmbeddings
 
     timings: dict[str, float] = {}
@@ -263,18 +341,13 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
 
     t0 = time.perf_counter()
     emb = conf["embedding"]
-    tile_px = int(emb["tile_size_px"] or model.config.aerial_px)
-    from wag.nn.embed import default_cache_dir
-
-    # the default folder is named by the generator version only, shared by every preset: add the world
-    tile_cache = default_cache_dir(world, model, tile_px)
-    tile_cache = tile_cache.parent.parent / world_key(world) / tile_cache.name
-    e, tile_meta = embed_tiles(world, model, size_px=tile_px, cache_dir=tile_cache, progress=progress)
+    tile_px = int(model.config.aerial_px)
+    e = tile_database(world, {conf["system"]["checkpoint"]: model}, tile_px, progress)[conf["system"]["checkpoint"]]
     tiles = TileEmbeddings(e, dtype=emb["storage_dtype"])
     timings["tile_embeddings"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    size = tuple(int(v) for v in (emb["panorama_size"] or model.config.pano_hw))
+    size = tuple(int(v) for v in model.config.pano_hw)
     panos = route_panoramas(world, route, size, emb["panorama_capture"], n, progress)
     timings["route_panoramas"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -293,8 +366,7 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
                        "weights_sha256": model_identity(model)["weights_sha256"],
                        "epoch": ckpt_meta.get("epoch"), "preset": ckpt_meta.get("preset")},
         "tile_embeddings": {"n_tiles": int(e.shape[0]), "dim": int(e.shape[1]), "storage_dtype": emb["storage_dtype"],
-                            "tile_px": tile_px, "panorama_hw": list(size),
-                            "world_version": tile_meta.get("world_version")},
+                            "tile_px": tile_px, "panorama_hw": list(size)},
         "measurement": meas_info,
         "prepare_s": timings,
     }

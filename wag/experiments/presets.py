@@ -41,8 +41,7 @@ DEFAULTS: dict[str, Any] = {
     # The paper resamples every step (ess_threshold None); a fraction resamples when ESS < it * N.
     "filter": {"resampler": "systematic", "ess_threshold": None},
     "embedding": {
-        "tile_size_px": None,  # aerial tile image side fed to the network; None = the network's input size
-        "panorama_size": None,  # [H, W] of the query panoramas; None = the network's input size
+        # tile and panorama image sizes are the network's input sizes (ModelConfig.aerial_px, pano_hw)
         "panorama_capture": None,  # ground capture of the route views; None = the world's evaluation capture
         "storage_dtype": "float32",  # tile database storage: float32 | bfloat16 | int8
     },

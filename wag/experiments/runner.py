@@ -186,13 +186,18 @@ def run_many(
 ) -> list[Path]:
     """Every (experiment, system, seed); the inputs of one (experiment, system) are prepared once
     and reused across its seeds. Returns the summary paths."""
-    from wag.experiments.inputs import fingerprint, prepare_inputs
+    from wag.experiments.inputs import fingerprint, prepare_inputs, prewarm
 
     seeds = list(seeds)
     out: list[Path] = []
+    confs = {(e, s): make_config(e, s, overrides) for e in experiments for s in systems}
+    todo = [c for c in confs.values() if overwrite
+            or not all(is_done(c, k, runs_dir, config_hash(c, **fingerprint(c)), rerun) for k in seeds)]
+    if todo:
+        prewarm(todo, progress)  # each world's tiles rendered once for every network
     for experiment in experiments:
         for system in systems:
-            conf = make_config(experiment, system, overrides)
+            conf = confs[(experiment, system)]
             cached: list[RunInputs] = []
 
             def prepare(c: dict[str, Any], cached: list[RunInputs] = cached) -> RunInputs:
