@@ -57,6 +57,7 @@ DEFAULTS: dict = {
         "pano_range_m": 400.0,
         "pano_samples": 112,
         "floor_m": 3.5,
+        "windows": True,  # window patterns on facades (False: plain facades, for tests)
     },
     "capture": {
         "n_ground": 4,  # number of distinct ground captures (panorama sets)

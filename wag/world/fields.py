@@ -109,11 +109,12 @@ def _poly_dist(x: np.ndarray, y: np.ndarray, pts: np.ndarray, reach: float) -> n
 
 
 def surface_classes(plan: CityPlan, feats: GlobalFeatures, x: np.ndarray, y: np.ndarray,
-                    res: float = 0.5) -> np.ndarray:
+                    res: float = 0.5, uv: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Class imposed by streets and global features at points ``x, y`` (any equal shapes).
 
     Returns int16 of the same shape: a class id, or ``-1`` where the block content decides.
-    ``res`` (m/px) widens painted lines to at least one pixel.
+    ``res`` (m/px) widens painted lines to at least one pixel. ``uv``: the warped-plane
+    coordinates of the points when the caller has them (else :meth:`CityPlan.unwarp`).
     """
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
@@ -121,7 +122,7 @@ def surface_classes(plan: CityPlan, feats: GlobalFeatures, x: np.ndarray, y: np.
     out = np.full(shape, -1, dtype=np.int16)
     if plan.warp_a != 0.0:
         x, y = np.broadcast_arrays(x, y)
-    u, v = plan.unwarp(x, y)
+    u, v = uv if uv is not None else plan.unwarp(x, y)
     du, dv = plan.district_of_uv(u, v)
     dt = plan.district_types(du, dv)
     mw = max(0.3, 0.55 * res)

@@ -69,7 +69,7 @@ def render_panorama(world, xy, size: tuple[int, int] = (64, 256), capture: int =
     sky = k_hit >= K
     kk = np.minimum(k_hit, K - 1)
     wi = np.broadcast_to(np.arange(W)[:, None], kk.shape)
-    hc, hm, ho, hh = cls[wi, kk], mat[wi, kk], obj[wi, kk], hei[wi, kk]
+    hc, hm, ho = cls[wi, kk], mat[wi, kk], obj[wi, kk]
     hc = np.where(is_tree, P.TREE, np.where(hc == P.TREE, P.GRASS, hc))
     dist = d[kk]
     z = cam + dist * np.tan(el)[None, :]
@@ -119,7 +119,7 @@ def cast(height: np.ndarray, tree: np.ndarray, d: np.ndarray, el: np.ndarray, ca
     """
     K = len(d)
     W = height.shape[0]
-    solid = np.where(tree, np.float32(0.0), height)
+    solid = np.where(tree, 0.0, height.astype(np.float64))
     sky_line = np.maximum.accumulate(np.arctan2(solid - cam, d[None, :]), axis=1)  # (W, K)
     # each row of sky_line is sorted: one searchsorted over all columns (offset 4 rad apart)
     off = 4.0 * np.arange(W)[:, None]
@@ -168,6 +168,7 @@ def _facades(loc, cap, px, py, z, mat, obj, sa, ca, fac, r) -> np.ndarray:
     fz = np.mod(z / floor_m, 1.0)
     win = (fu > 0.22) & (fu < 0.78) & (fz > 0.3) & (fz < 0.82) & (z > 1.0)
     win |= glass & (fz > 0.12) & (z > 0.5)
+    win &= bool(r["windows"])
     out = base * lam[:, None]
     wcol = np.where(glass[:, None], FACADE_RGB[P.GLASS] * 0.8 + 0.1, _WINDOW * (1.0 + 0.6 * lam[:, None]))
     out[win] = (wcol[win] * (0.9 + 0.2 * ((obj[win] >> 8) & 7) / 7.0)[:, None]).astype(np.float32)

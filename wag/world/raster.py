@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from skimage.draw import polygon as draw_polygon
 
 from wag.world.fields import GlobalFeatures, global_trees, surface_classes
 from wag.world.plan import BUILDING, GRASS, PARKING, RAIL, ROAD, TRACK, TREE, WATER, BlockFeatures, CityPlan
@@ -80,40 +79,34 @@ def rasterise(plan: CityPlan, feats: GlobalFeatures, bounds: tuple[float, float,
     obj = np.zeros((H, W), np.uint16)
     bf = features_in(plan, bounds)
 
-    # 1. block rectangles, in order (later over earlier)
-    if len(bf.rects):
-        if plan.warp_a == 0.0:
-            c0 = np.clip(np.ceil((bf.rects[:, 0] - x0) / res - 0.5), 0, W).astype(np.int64)
-            c1 = np.clip(np.ceil((bf.rects[:, 2] - x0) / res - 0.5), 0, W).astype(np.int64)
-            r0 = np.clip(np.ceil((y1 - bf.rects[:, 3]) / res - 0.5), 0, H).astype(np.int64)
-            r1 = np.clip(np.ceil((y1 - bf.rects[:, 1]) / res - 0.5), 0, H).astype(np.int64)
-            for k in np.nonzero((c1 > c0) & (r1 > r0))[0]:
-                sl = (slice(r0[k], r1[k]), slice(c0[k], c1[k]))
-                cls[sl] = bf.rect_cls[k]
-                height[sl] = bf.rect_h[k]
-                mat[sl] = bf.rect_mat[k]
-                obj[sl] = bf.rect_hash[k]
-        else:
-            t = np.linspace(0.0, 1.0, 4, endpoint=False)
-            for k in range(len(bf.rects)):
-                u0, v0, u1, v1 = bf.rects[k]
-                pu = np.concatenate([u0 + (u1 - u0) * t, np.full(4, u1), u1 - (u1 - u0) * t, np.full(4, u0)])
-                pv = np.concatenate([np.full(4, v0), v0 + (v1 - v0) * t, np.full(4, v1), v1 - (v1 - v0) * t])
-                px, py = plan.warp(pu, pv)
-                cc = (px - x0) / res - 0.5
-                rr = (y1 - py) / res - 0.5
-                if cc.max() < -1 or cc.min() > W or rr.max() < -1 or rr.min() > H:
-                    continue
-                ri, ci = draw_polygon(rr, cc, shape=(H, W))
-                cls[ri, ci] = bf.rect_cls[k]
-                height[ri, ci] = bf.rect_h[k]
-                mat[ri, ci] = bf.rect_mat[k]
-                obj[ri, ci] = bf.rect_hash[k]
-
-    # 2. streets and global features override block content
     xs = x0 + (np.arange(W) + 0.5) * res
     ys = y1 - (np.arange(H) + 0.5) * res
-    s = surface_classes(plan, feats, xs[None, :], ys[:, None], res)
+    uv = None
+    # 1. block rectangles, in order (later over earlier). They are axis-aligned rectangles of
+    #    the warped plane: rasterised there exactly (pixel-centre test), then, for a warped
+    #    plan, resampled to the ground through the inverse warp (nearest neighbour).
+    if plan.warp_a == 0.0:
+        _fill_rects(bf, (x0, y0, x1, y1), res, cls, height, mat, obj)
+    else:  # the warp is smooth: invert it on a coarse lattice, interpolate
+        step = max(1, int(8.0 / res))
+        cu, cv = plan.unwarp(*np.meshgrid(x0 + (np.arange(0, W + step, step) + 0.5) * res,
+                                          y1 - (np.arange(0, H + step, step) + 0.5) * res))
+        fr, fc = np.arange(H) / step, np.arange(W) / step
+        uv = (_bilinear(cu, fr, fc), _bilinear(cv, fr, fc))
+        ub = (float(uv[0].min()) - 2 * res, float(uv[1].min()) - 2 * res,
+              float(uv[0].max()) + 2 * res, float(uv[1].max()) + 2 * res)
+        h2, w2 = window_shape(ub, res)
+        ub = (ub[0], ub[3] - h2 * res, ub[0] + w2 * res, ub[3])
+        lay = (np.full((h2, w2), GRASS, np.uint8), np.zeros((h2, w2), np.float32),
+               np.zeros((h2, w2), np.uint8), np.zeros((h2, w2), np.uint16))
+        _fill_rects(bf, ub, res, *lay)
+        # nearest-neighbour look-up of each ground pixel's plane position (an index gather)
+        rr = np.clip(np.floor((ub[3] - uv[1]) / res).astype(np.int64), 0, h2 - 1)
+        cc = np.clip(np.floor((uv[0] - ub[0]) / res).astype(np.int64), 0, w2 - 1)
+        cls, height, mat, obj = (a[rr, cc] for a in lay)
+
+    # 2. streets and global features override block content
+    s = surface_classes(plan, feats, xs[None, :], ys[:, None], res, uv=uv)
     over = s >= 0
     cls[over] = s[over].astype(np.uint8)
     height[over] = 0.0
@@ -146,6 +139,36 @@ def rasterise(plan: CityPlan, feats: GlobalFeatures, bounds: tuple[float, float,
             cars = cars[(sc == ROAD) | (sc == -1)]
     cls[(cls == PARKING) & (height > 0)] = BUILDING
     return Layers(cls, height, mat, obj, (x0, y0, x1, y1), float(res), cars)
+
+
+def _fill_rects(bf: BlockFeatures, bounds: tuple[float, float, float, float], res: float,
+                cls: np.ndarray, height: np.ndarray, mat: np.ndarray, obj: np.ndarray) -> None:
+    """Paint the feature rectangles (plane coordinates) into layers over ``bounds``: pixels
+    whose centres lie inside ``[u0, u1) x [v0, v1)``, later rectangles over earlier ones."""
+    if not len(bf.rects):
+        return
+    x0, _, _, y1 = bounds
+    H, W = cls.shape
+    c0 = np.clip(np.ceil((bf.rects[:, 0] - x0) / res - 0.5), 0, W).astype(np.int64)
+    c1 = np.clip(np.ceil((bf.rects[:, 2] - x0) / res - 0.5), 0, W).astype(np.int64)
+    r0 = np.clip(np.ceil((y1 - bf.rects[:, 3]) / res - 0.5), 0, H).astype(np.int64)
+    r1 = np.clip(np.ceil((y1 - bf.rects[:, 1]) / res - 0.5), 0, H).astype(np.int64)
+    for k in np.nonzero((c1 > c0) & (r1 > r0))[0]:
+        sl = (slice(r0[k], r1[k]), slice(c0[k], c1[k]))
+        cls[sl] = bf.rect_cls[k]
+        height[sl] = bf.rect_h[k]
+        mat[sl] = bf.rect_mat[k]
+        obj[sl] = bf.rect_hash[k]
+
+
+def _bilinear(a: np.ndarray, fr: np.ndarray, fc: np.ndarray) -> np.ndarray:
+    """Bilinear interpolation of lattice values ``a`` at fractional rows ``fr`` x columns ``fc``."""
+    r0 = np.minimum(fr.astype(np.int64), a.shape[0] - 2)
+    c0 = np.minimum(fc.astype(np.int64), a.shape[1] - 2)
+    tr, tc = (fr - r0)[:, None], (fc - c0)[None, :]
+    a00, a01 = a[r0][:, c0], a[r0][:, c0 + 1]
+    a10, a11 = a[r0 + 1][:, c0], a[r0 + 1][:, c0 + 1]
+    return (a00 * (1 - tc) + a01 * tc) * (1 - tr) + (a10 * (1 - tc) + a11 * tc) * tr
 
 
 def _stamp_trees(trees: np.ndarray, cls: np.ndarray, height: np.ndarray, obj: np.ndarray,

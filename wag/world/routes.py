@@ -4,8 +4,8 @@ The street graph's nodes are the intersections ``(ku, kv)`` of the (warped) grid
 joins neighbouring intersections when its street exists there and is drivable all along
 (carriageway, bridges included: no river without a bridge, no lake, no park interior). A drive
 starts at the intersection nearest a start point and, at each intersection, goes straight,
-left or right (weights 3 : 1 : 1, edges already driven weighted down, U-turns only at dead
-ends), always staying inside the grid with a 100 m margin. Positions are then taken every
+left or right (weights 5 : 1 : 1, edges already driven weighted down 20 times, U-turns only at dead
+ends, arterials preferred 3 : 1), always staying inside the grid with a 100 m margin. Positions are then taken every
 ``spacing_m`` of arc length: ``Route.xy`` has ``steps + 1`` rows (the start and one position
 after each step), so a route of ``steps`` steps covers ``steps * spacing_m`` metres.
 """
@@ -118,13 +118,14 @@ def drive(world, start_xy, length_m: float, spacing_m: float, rng: np.random.Gen
         if guard > 100000:
             raise RuntimeError("drive did not reach its length (street graph too small?)")
         opts, w = [], []
-        for turn, wt in ((0, 3.0), (1, 1.0), (-1, 1.0)):
+        for turn, wt in ((0, 5.0), (1, 1.0), (-1, 1.0)):
             h = (heading + turn) % 4
             nxt = (node[0] + dirs[h][0], node[1] + dirs[h][1])
             if g.drivable(node, nxt):
                 seen = (min(node, nxt), max(node, nxt)) in visited
+                art = (nxt[0] % g.p.au == 0) if h % 2 == 1 else (nxt[1] % g.p.av == 0)
                 opts.append(h)
-                w.append(wt * (0.15 if seen else 1.0))
+                w.append(wt * (0.05 if seen else 1.0) * (3.0 if art else 1.0))
         if not opts:  # dead end: turn around
             h = (heading + 2) % 4
             nxt = (node[0] + dirs[h][0], node[1] + dirs[h][1])
@@ -144,8 +145,8 @@ def drive(world, start_xy, length_m: float, spacing_m: float, rng: np.random.Gen
     steps = int(round(length_m / spacing_m))
     q = np.arange(steps + 1) * spacing_m
     xy = np.stack([np.interp(q, s, path_xy[:, 0]), np.interp(q, s, path_xy[:, 1])], 1)
-    keep = s <= q[-1] + 1e-9
-    return Route(name, xy, float(spacing_m), float(q[-1]), path_xy[keep])
+    keep = s < q[-1] - 1e-9
+    return Route(name, xy, float(spacing_m), float(q[-1]), np.concatenate([path_xy[keep], xy[-1:]]))
 
 
 def preset_route(world, name: str) -> Route:
