@@ -126,3 +126,20 @@ def test_tile_database_renders_once_for_several_networks(env, monkeypatch):
         np.testing.assert_allclose(got[name], want, atol=1e-5)
     again = inputs_mod.tile_database(world, {"a": a}, px, progress=False)  # from the cache
     np.testing.assert_array_equal(again["a"], got["a"])
+
+
+def test_map_from_the_tile_rendering_equals_the_worlds_map(env, monkeypatch):
+    from wag.experiments import inputs as inputs_mod
+    from wag.nn import ModelConfig, SiameseNet
+    from wag.world import load_world
+
+    world = load_world("singapore", seed=0)
+    monkeypatch.setattr(inputs_mod, "MAP_PX", 256)  # 16 px a tile: strips are kept
+    torch.manual_seed(2)
+    inputs_mod.tile_database(world, {"c": SiameseNet(ModelConfig()).eval()}, ModelConfig().aerial_px, progress=False)
+    monkeypatch.setattr(world, "render_map", None)  # must not be needed
+    got = inputs_mod.map_image(world)
+    monkeypatch.undo()
+    want = load_world("singapore", seed=0).render_map(256)
+    assert got.shape == want.shape == (256, 256, 3)
+    assert np.abs(got.astype(int) - want.astype(int)).max() <= 1

@@ -30,7 +30,7 @@ import numpy as np
 
 from wag.data.manifest import data_root
 from wag.experiments.loop import RunInputs
-from wag.io import save_npy, write_json
+from wag.io import atomic_path, save_npy, write_json
 
 #: Route panoramas rendered (and embedded) per cache chunk.
 CHUNK = 25
@@ -108,18 +108,34 @@ def _route_dir(world: Any, route: Any, size: tuple[int, int], capture: int | Non
     return cache_root() / world_key(world) / f"route-{_safe(route.name)}-{size[0]}x{size[1]}-cap{cap}"
 
 
-def map_image(world: Any, size_px: int = 2048) -> np.ndarray:
-    """``(H, W, 3)`` uint8 north-up map of the world (``world.render_map``), cached as PNG: the
-    Chicago map takes minutes to render."""
+def map_image(world: Any) -> np.ndarray:
+    """``(H, W, 3)`` uint8 north-up map of the world, longest side about :data:`MAP_PX`, cached
+    as PNG. Assembled from the downsampled tiles that :func:`tile_database` kept while rendering
+    (the same local mean of the same pixels as ``world.render_map``, which would render the whole
+    city again: minutes for Chicago), else rendered with ``world.render_map``."""
     from PIL import Image
 
-    from wag.io import atomic_path
-
-    path = cache_root() / world_key(world) / f"map-{int(size_px)}.png"
+    path = cache_root() / world_key(world) / f"map-{MAP_PX}.png"
     if path.exists():
         with Image.open(path) as im:
             return np.asarray(im.convert("RGB"))
-    image = np.ascontiguousarray(world.render_map(int(size_px)), dtype=np.uint8)
+    grid = world.grid
+    p = MAP_PX // max(grid.rows, grid.cols)
+    blocks = sorted((cache_root() / world_key(world) / f"map-strips-{p}px").glob("block*.npz"))
+    image = None
+    if blocks:
+        canvas = np.zeros((grid.rows * p, grid.cols * p, 3), np.uint8)
+        seen = np.zeros(grid.n_tiles, bool)
+        for b in blocks:
+            with np.load(b) as z:
+                flat, small = z["flat"], z["small"]
+            seen[flat] = True
+            for k, t in enumerate(flat):
+                i, j = divmod(int(t), grid.cols)
+                canvas[i * p:(i + 1) * p, j * p:(j + 1) * p] = small[k]
+        image = canvas if seen.all() else None
+    if image is None:
+        image = np.ascontiguousarray(world.render_map(MAP_PX), dtype=np.uint8)
     with atomic_path(path) as tmp:
         Image.fromarray(image).save(tmp, format="PNG")
     return image
@@ -186,17 +202,20 @@ def route_queries(model: Any, weights_key: str, panos: np.ndarray, folder: Path)
 
 #: Tiles per block of the tile database (16 grid rows of Chicago: one row of world chunks).
 TILE_BLOCK = 4096
+#: Longest side of the world map logged to Rerun, pixels.
+MAP_PX = 2048
 
 
 class _ReplayWorld:
     """A world whose ``iter_tiles`` replays the last request's images, so that several networks
     embed each block of tiles from one rendering (one block in memory: 4096 tiles, 50 MB at 64 px)."""
 
-    def __init__(self, world: Any) -> None:
+    def __init__(self, world: Any, on_render: Any = None) -> None:
         self._world = world
         self.grid, self.version = world.grid, world.version
         self._key: tuple | None = None
         self._batches: list[tuple[np.ndarray, np.ndarray]] = []
+        self._on_render = on_render  # called with (flat, images) of every freshly rendered batch
 
     def iter_tiles(self, size_px: int = 64, indices: Any = None, batch: int = 256, **kw: Any):
         idx = np.asarray(indices, dtype=np.int64)
@@ -205,6 +224,8 @@ class _ReplayWorld:
             self._key, self._batches = key, []
             for flat, images in self._world.iter_tiles(size_px=size_px, indices=idx, batch=batch, **kw):
                 self._batches.append((flat, images))
+                if self._on_render is not None:
+                    self._on_render(flat, images)
                 yield flat, images
             return
         yield from self._batches
@@ -217,8 +238,21 @@ def tile_database(world: Any, models: dict[str, Any], tile_px: int, progress: bo
     ``<data root>/cache/embeddings/<world key>/<weights sha>-<px>px/block<k>`` (resumable)."""
     from wag.nn.embed import default_cache_dir, embed_tiles
 
-    replay = _ReplayWorld(world)
-    n = world.grid.n_tiles
+    grid = world.grid
+    n = grid.n_tiles
+    mosaic_px = MAP_PX // max(grid.rows, grid.cols)
+    strips: dict[str, list] = {"flat": [], "small": []}
+    make_strips = mosaic_px >= 1 and tile_px % mosaic_px == 0 and tile_px // mosaic_px > 1
+
+    def on_render(flat: np.ndarray, images: np.ndarray) -> None:  # the map as a by-product
+        if make_strips:
+            f = tile_px // mosaic_px
+            small = images.reshape(len(images), mosaic_px, f, mosaic_px, f, 3).mean(axis=(2, 4))
+            strips["flat"].append(np.asarray(flat, dtype=np.int64))
+            strips["small"].append(np.clip(small + 0.5, 0, 255).astype(np.uint8))
+
+    replay = _ReplayWorld(world, on_render)
+    strip_dir = cache_root() / world_key(world) / f"map-strips-{mosaic_px}px"
     folders = {}
     for name, model in models.items():
         base = default_cache_dir(world, model, tile_px)
@@ -236,6 +270,11 @@ def tile_database(world: Any, models: dict[str, Any], tile_px: int, progress: bo
                 bar = tqdm(total=n, initial=start, desc=f"tile database ({', '.join(models)})", unit="tile")
             e, _ = embed_tiles(replay, model, size_px=tile_px, cache_dir=folder, progress=False, indices=idx)
             parts[name].append(e)
+        if strips["flat"]:
+            flat, small = np.concatenate(strips["flat"]), np.concatenate(strips["small"])
+            with atomic_path(strip_dir / f"block{b:03d}.npz", suffix=".npz") as tmp:
+                np.savez(tmp, flat=flat, small=small)
+            strips["flat"], strips["small"] = [], []
         if bar is not None:
             bar.update(len(idx))
     if bar is not None:
