@@ -130,3 +130,151 @@ def test_goodness_of_fit_figure_reports_the_ks_statistic_scipy_computes() -> Non
     assert f"{ll_z:.3f} per pair" in fig.axes[1].get_legend().get_title().get_text()
     with pytest.raises(ValueError, match="d must be"):
         fig_meas_goodness_of_fit(np.array([]), z, beta, sigma)
+
+
+# -- run figures -----------------------------------------------------------------------------
+
+
+def test_run_curves_show_the_median_over_seeds_and_the_papers_levels() -> None:
+    from wag.figures.runs import fig_err_conv, fig_mse_conv
+
+    rng = np.random.default_rng(3)
+    err = {"wag": rng.uniform(0, 1000, (3, 30)), "baseline": rng.uniform(500, 2000, (3, 30))}
+    fig = fig_err_conv(err, {"wag": 314.0, "baseline": 1529.0})
+    ax = fig.axes[0]
+    np.testing.assert_allclose(_line(ax, "WAG (trinomial").get_ydata(), np.median(err["wag"], axis=0))
+    np.testing.assert_allclose(_line(ax, "1529").get_ydata(), [1529.0, 1529.0])
+    assert "(m)" in ax.get_ylabel() and "err_conv" in ax.get_title()
+    band = ax.collections[0].get_paths()[0].vertices  # fill_between: min over seeds below, max above
+    assert band[:, 1].min() == pytest.approx(err["wag"].min()) and band[:, 1].max() == pytest.approx(err["wag"].max())
+    fig = fig_mse_conv({"wag": err["wag"][0]}, 60.0, {"wag": 74, "baseline": None})
+    ax = fig.axes[0]
+    assert ax.get_yscale() == "log"
+    np.testing.assert_allclose(_line(ax, "60 m").get_ydata(), [60.0, 60.0])
+    np.testing.assert_allclose(_line(ax, "step 74").get_xdata(), [74, 74])
+    with pytest.raises(ValueError, match="empty"):
+        fig_err_conv({})
+
+
+def test_map_figures_place_paths_and_clouds_in_km_from_the_grid_corner() -> None:
+    from wag.figures.runs import fig_bam, fig_exp_pf, fig_path
+
+    bounds = (1000.0, 2000.0, 7000.0, 8000.0)
+    image = np.zeros((60, 60, 3), np.uint8)
+    truth = np.array([[1500.0, 2500.0], [4000.0, 5000.0], [6000.0, 7000.0]])
+    est = truth + [[900.0, 0.0], [30.0, 40.0], [3.0, 4.0]]
+    fig = fig_path(image, bounds, truth, est)
+    ax = fig.axes[0]
+    np.testing.assert_allclose(_line(ax, "true path").get_xydata(), (truth - [1000.0, 2000.0]) / 1000)
+    assert ax.get_xlim() == (0.0, 6.0) and ax.get_ylim() == (0.0, 6.0)
+    rng = np.random.default_rng(4)
+    init = rng.normal(truth[0] + [1300.0, 0.0], 100.0, (500, 2))
+    final = rng.normal(truth[-1], 5.0, (500, 2))
+    fig = fig_bam(image, bounds, init, truth[0] + [1300.0, 0.0], truth[0], final, est[-1], truth[-1])
+    assert "1.30 km from the truth" in fig.axes[0].get_title()
+    assert "5 m from the truth" in fig.axes[1].get_title()  # hypot(3, 4)
+    fig = fig_exp_pf(image, bounds, {"baseline": init, "wag": final}, truth[-1],
+                     {"baseline": truth[-1] + [1200.0, 500.0], "wag": est[-1]})
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "baseline estimate: 1,300 m from the truth" in labels and "WAG estimate: 5 m from the truth" in labels
+    with pytest.raises(ValueError, match="same shape"):
+        fig_path(image, bounds, truth, est[:2])
+
+
+# -- tables ----------------------------------------------------------------------------------
+
+
+def _agg():
+    import pandas as pd
+
+    from wag.experiments.table import aggregate
+
+    rows = [("chicago-c1", "wag", 0, 300.0, 20.0, 70), ("chicago-c1", "wag", 1, 320.0, 25.0, None),
+            ("chicago-c1", "wag", 2, 340.0, 30.0, 80), ("chicago-c1", "baseline", 0, 1500.0, 1200.0, None),
+            ("singapore", "wag", 0, 6.5, 4.0, 0), ("singapore", "baseline", 0, 12.0, 9.0, 0)]
+    df = pd.DataFrame(rows, columns=["experiment", "system", "seed", "average_error_m", "final_error_m",
+                                     "convergence_step"])
+    df["converged"] = df["convergence_step"].notna()
+    return aggregate(df)
+
+
+def test_summary_results_table_puts_our_median_and_range_beside_the_paper() -> None:
+    from wag.figures.tables import compare_line, sing_acc_frame, summary_results_frame
+
+    agg = _agg()
+    t = summary_results_frame(agg).set_index(["metric", "system"])
+    assert t.loc[("average error (m)", "WAG"), "chicago-c1 ours"] == "320 [300-340]"
+    assert t.loc[("average error (m)", "WAG"), "chicago-c1 paper"] == "314"
+    assert t.loc[("final error (m)", "Baseline"), "chicago-c1 paper"] == "1236"
+    assert t.loc[("convergence (steps)", "WAG"), "chicago-c1 ours"] == "80 [70-never] (2/3 converged)"
+    assert t.loc[("convergence (steps)", "Baseline"), "chicago-c1 paper"] == "-"
+    assert t.loc[("average error (m)", "WAG"), "chicago-c2 ours"] == "not run"
+    s = sing_acc_frame(agg).set_index("system")
+    assert s.loc["WAG", "average error (m), ours"] == "6.5" and s.loc["WAG", "average error (m), paper"] == "5.92"
+    assert s.loc["CVM-Net (Hu et al.)", "average error (m), paper"] == "16.39"
+    assert compare_line(agg, "singapore", "baseline", "average_error_m") == \
+        "Baseline, singapore, average error: 12.0 m over 1 seed(s) (paper: 16.39 m for CVM-Net)"
+    assert compare_line(agg, "chicago-c1", "wag", "final_error_m") == \
+        "WAG, chicago-c1, final error: 25.0 [20.0-30.0] m over 3 seed(s) (paper: 21 m)"
+
+
+def test_markdown_table_and_retrieval_frame() -> None:
+    import pandas as pd
+
+    from wag.figures.build import markdown_table
+    from wag.figures.retrieval import retrieval_frame
+    from wag.retrieval import RetrievalResult
+
+    md = markdown_table(pd.DataFrame({"a": [1.23456, float("nan")], "b|c": ["x|y", "z"]}))
+    assert md.splitlines() == ["| a | b|c |", "| --- | --- |", "| 1.235 | x\\|y |", "|  | z |"]
+    r = RetrievalResult(100, 2304, 0.25, 0.5, 0.6, 0.7, 0.8, 3.0)
+    f = retrieval_frame({"baseline": {"positive": r, "semi_positive": r}, "trinomial": {"positive": r}})
+    assert list(f["R@1 (%)"]) == [25.0, 25.0, 25.0]
+    assert list(f["paper R@1 (%)"]) == ["41.1 (VIGOR net)", "3.7 (VIGOR net)", ""]
+
+
+def test_retrieval_examples_frame_exactly_the_true_tiles() -> None:
+    from matplotlib.patches import Rectangle
+
+    from wag.figures.retrieval import fig_retrieval_examples
+
+    rng = np.random.default_rng(5)
+    is_true = np.array([[False, True, False], [False, False, False]])
+    fig = fig_retrieval_examples(rng.integers(0, 255, (2, 8, 32, 3), dtype=np.uint8),
+                                 rng.integers(0, 255, (2, 3, 8, 8, 3), dtype=np.uint8), is_true,
+                                 np.array([[0.9, 0.8, 0.7], [0.6, 0.5, 0.4]]), ["positive", "semi_positive"], "t")
+    framed = [k for k, a in enumerate(fig.axes) if any(isinstance(p, Rectangle) for p in a.patches)]
+    assert framed == [2]  # row 0, second tile (axes: pano, t1, t2, t3 per row)
+    assert fig.axes[0].get_title() == "positive query: own tile at rank 2"
+    assert fig.axes[4].get_title() == "semi-positive query: own tile not in the top 3"
+
+
+# -- data and the command --------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_quick_runs_feed_the_figures_through_the_experiment_stage(tmp_path) -> None:
+    from wag.figures import data
+
+    s = data.ensure_runs(["singapore"], ["wag"], tmp_path, quick=True, progress=False)
+    assert list(s["system"]) == ["wag"] and list(s["seed"]) == [0]
+    curves = data.step_curves(s, "singapore", "error_m")
+    steps = data.step_table(s["path"][0])
+    np.testing.assert_allclose(curves["wag"][0], steps["error_m"])
+    assert curves["wag"].shape == (1, data.QUICK_OVERRIDES["max_steps"])
+    c = data.clouds(tmp_path, "singapore", "wag", 0)
+    np.testing.assert_allclose(c["estimate_xy"], steps[["estimate_x", "estimate_y"]].to_numpy())
+    np.testing.assert_allclose(c["initial_mean_xy"], c["truth_xy"][0])  # Singapore starts at the truth
+    np.testing.assert_allclose(c["initial_xy"], np.broadcast_to(c["truth_xy"][0], c["initial_xy"].shape), atol=1e-3)
+    again = data.ensure_runs(["singapore"], ["wag"], tmp_path, quick=True, progress=False)  # skipped, same rows
+    assert list(again["path"]) == list(s["path"])
+
+
+def test_cli_writes_the_compute_figures_and_rejects_unknown_groups(tmp_path, capsys) -> None:
+    from wag.cli import main
+
+    assert main(["figures", "-o", str(tmp_path), "--quick", "--only", "compute"]) == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["fig_computation.png", "fig_storage.png", "table_compute.csv", "table_compute.md"]
+    assert main(["figures", "-o", str(tmp_path), "--only", "bogus"]) == 2
+    assert "unknown group" in capsys.readouterr().err

@@ -32,10 +32,14 @@ def _fmt_paper(v: float) -> str:
 def _ours(row: pd.Series, metric: str) -> str:
     med, lo, hi = row[f"{metric}_median"], row[f"{metric}_min"], row[f"{metric}_max"]
     n = int(row["n_seeds"])
-    text = _fmt(med) if n == 1 else f"{_fmt(med)} [{_fmt(lo)}-{_fmt(hi)}]"
-    if metric == "convergence_step":
-        text += f" ({int(row['n_converged'])}/{n} converged)"
-    return text
+    if metric == "convergence_step":  # whole steps; a seed that never converged counts as +inf
+
+        def step(v: float, never: str) -> str:
+            return never if math.isinf(v) or math.isnan(v) else f"{v:.0f}"
+
+        text = step(med, "-") if n == 1 else f"{step(med, '-')} [{step(lo, 'never')}-{step(hi, 'never')}]"
+        return text + f" ({int(row['n_converged'])}/{n} converged)"
+    return _fmt(med) if n == 1 else f"{_fmt(med)} [{_fmt(lo)}-{_fmt(hi)}]"
 
 
 def _paper(experiment: str, system: str, metric: str) -> str:
