@@ -3,7 +3,8 @@
 A 150-step run of 100,000 particles on the 256 x 256 Chicago grid (60 m tiles), a 10,000-particle
 subsample per step, a 64 x 256 panorama per step and a 4096 px JPEG map, run side by side with
 and without the :class:`wag.rerun_log.RerunLogger`. Reports the file size (budget: under 40 MB)
-and the logging overhead as the ratio of median wall times (budget: at most +25 %).
+and the logging overhead as the ratio of median wall times (budget: at most +25 % of the run;
+``filter_only``, with the similarities precomputed, is the harshest case and is reported too).
 
     .venv/bin/python benchmarks/bench_rerun.py [--repeats 3] [--steps 150] [--keep DIR]
 
@@ -30,6 +31,7 @@ import torch
 from wag.filter import GaussianModel, MotionModel, ParticleFilter
 from wag.geo import CHICAGO
 from wag.rerun_log import RerunLogger
+from wag.rerun_log.layout import _MAP_CACHE
 from wag.similarity import TileEmbeddings
 
 BUDGET_MB = 40.0
@@ -60,12 +62,15 @@ def scenario(n_steps: int, seed: int = 0) -> dict:
     base = np.linspace(0, 255, 256, dtype=np.float32)[None, :, None]
     panos = [{"panorama": np.clip(base + rng.normal(0, 20, (64, 256, 3)), 0, 255).astype(np.uint8)}
              for _ in range(n_steps)]
-    return {"grid": grid, "truth": truth, "odometry": np.diff(truth, axis=0), "tiles": TileEmbeddings(emb),
-            "queries": q, "panos": panos,
+    tiles = TileEmbeddings(emb)
+    return {"grid": grid, "truth": truth, "odometry": np.diff(truth, axis=0), "tiles": tiles, "queries": q,
+            "sims": tiles.similarities(q), "panos": panos,
             "map": city_map(4096, rng)}
 
 
-def run_once(sc: dict, path: Path | None, n_particles: int) -> float:
+def run_once(sc: dict, path: Path | None, n_particles: int, precomputed: bool = False) -> float:
+    """Wall time of one run; ``precomputed`` feeds the similarities from memory (filter only)."""
+    _MAP_CACHE.clear()  # as in a fresh process: every logged run encodes its map
     callbacks = [RerunLogger(path)] if path is not None else []
     pf = ParticleFilter(sc["grid"], GaussianModel(sigma=0.1), MotionModel(noise_frac=0.02), n_particles=n_particles,
                         rng=np.random.default_rng(1), callbacks=callbacks)
@@ -73,8 +78,8 @@ def run_once(sc: dict, path: Path | None, n_particles: int) -> float:
     meta = {"experiment": "bench", "system": "wag", "seed": 0, "config": {"bench": True}, "grid": sc["grid"],
             "map_image": sc["map"], "tile_m": sc["grid"].tile_m}
     t0 = time.perf_counter()
-    pf.run(sc["odometry"], lambda t: sc["tiles"].similarity(sc["queries"][t]), sc["truth"], extras=sc["panos"],
-           meta=meta)
+    sims = sc["sims"] if precomputed else (lambda t: sc["tiles"].similarity(sc["queries"][t]))
+    pf.run(sc["odometry"], sims, sc["truth"], extras=sc["panos"], meta=meta)
     return time.perf_counter() - t0
 
 
@@ -87,24 +92,22 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     torch.set_num_threads(2)
     sc = scenario(args.steps)
+    result: dict = {"steps": args.steps, "particles": args.particles, "repeats": args.repeats,
+                    "budget": {"file_mb": BUDGET_MB, "overhead": BUDGET_OVERHEAD}}
     with tempfile.TemporaryDirectory() as tmp:
         out_dir = Path(args.keep) if args.keep else Path(tmp)
         path = out_dir / "bench" / "wag-seed0.rrd"
-        plain, logged = [], []
-        run_once(sc, None, args.particles)  # warm-up
-        for _ in range(args.repeats):  # interleaved, so drifts in machine load hit both arms alike
-            plain.append(run_once(sc, None, args.particles))
-            logged.append(run_once(sc, path, args.particles))
-        size_mb = path.stat().st_size / 1e6
-    overhead = statistics.median(logged) / statistics.median(plain) - 1.0
-    result = {
-        "steps": args.steps, "particles": args.particles, "repeats": args.repeats,
-        "median_s_without_logging": round(statistics.median(plain), 3),
-        "median_s_with_logging": round(statistics.median(logged), 3),
-        "overhead": round(overhead, 4), "file_mb": round(size_mb, 2),
-        "budget": {"file_mb": BUDGET_MB, "overhead": BUDGET_OVERHEAD},
-        "ok": bool(size_mb < BUDGET_MB and overhead <= BUDGET_OVERHEAD),
-    }
+        for arm, precomputed in (("run", False), ("filter_only", True)):
+            plain, logged = [], []
+            run_once(sc, None, args.particles, precomputed)  # warm-up
+            for _ in range(args.repeats):  # interleaved: drifts in machine load hit both alike
+                plain.append(run_once(sc, None, args.particles, precomputed))
+                logged.append(run_once(sc, path, args.particles, precomputed))
+            result[arm] = {"median_s_without_logging": round(statistics.median(plain), 3),
+                           "median_s_with_logging": round(statistics.median(logged), 3),
+                           "overhead": round(statistics.median(logged) / statistics.median(plain) - 1.0, 4)}
+        result["file_mb"] = round(path.stat().st_size / 1e6, 2)
+    result["ok"] = bool(result["file_mb"] < BUDGET_MB and result["run"]["overhead"] <= BUDGET_OVERHEAD)
     print(json.dumps(result, indent=2))
     return 0 if result["ok"] else 1
 

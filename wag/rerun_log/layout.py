@@ -53,7 +53,7 @@ def _ramp(stops: list[tuple[int, int, int]], n: int = 256) -> np.ndarray:
 
 #: Particles: low weight dark blue-violet -> high weight bright yellow (plasma-like).
 PARTICLE_COLORS = _ramp([(13, 8, 135), (126, 3, 168), (204, 71, 120), (248, 149, 64), (240, 249, 33)])
-#: Similarity, RGBA: transparent at level 0 (the step's median and below), then violet -> red ->
+#: Similarity, RGBA: transparent at level 0 (the step's mean and below), then violet -> red ->
 #: pale yellow (inferno-like) growing opaque towards the step's maximum, so the map shows through.
 HEAT_COLORS = np.concatenate([
     _ramp([(87, 16, 110), (87, 16, 110), (188, 55, 84), (249, 142, 9), (252, 255, 164)]),
@@ -73,15 +73,15 @@ def weight_levels(log_weights: np.ndarray) -> np.ndarray:
 
 def heat_levels(similarity: np.ndarray, grid: TileGrid) -> np.ndarray:
     """``(rows, cols)`` uint8 north-up heat map of one step's ``(n_tiles,)`` similarity: 0 at or
-    below the step's median, rising linearly to 255 at its maximum (NaN -> 0; all zeros when the
-    maximum is the median)."""
+    below the step's mean, rising linearly to 255 at its maximum (NaN -> 0; all zeros when the
+    maximum is the mean)."""
     s = np.asarray(similarity, dtype=np.float32)
     if s.shape != (grid.n_tiles,):
         raise ValueError(f"StepRecord.similarity must have shape ({grid.n_tiles},) for the "
                          f"{grid.rows} x {grid.cols} grid; got {s.shape}")
     finite = np.isfinite(s)
     s = s if finite.all() else np.where(finite, s, -np.inf)
-    lo, hi = float(np.median(s[finite])) if finite.any() else 0.0, float(s.max())
+    lo, hi = float(np.mean(s[finite], dtype=np.float64)) if finite.any() else 0.0, float(s.max())
     if not hi > lo:
         return np.zeros((grid.rows, grid.cols), dtype=np.uint8)
     return np.round(np.clip((s - lo) * (255.0 / (hi - lo)), 0.0, 255.0)).astype(np.uint8).reshape(grid.rows, grid.cols)
@@ -109,9 +109,8 @@ def step_scalars(record: StepRecord) -> dict[str, float]:
 
 
 def jpeg_bytes(image: np.ndarray, quality: int, max_px: int | None = None) -> tuple[bytes, tuple[int, int]]:
-    """JPEG bytes of an ``(H, W, 3)`` uint8 image, shrunk to at most ``max_px`` a side; returns
-    ``(bytes, (width_px, height_px))`` of the encoded image."""
-
+    """JPEG bytes of an ``(H, W, 3)`` uint8 image, shrunk (box filter) to at most ``max_px`` a
+    side; returns ``(bytes, (width_px, height_px))`` of the encoded image."""
     from PIL import Image
 
     arr = np.asarray(image)
@@ -120,10 +119,31 @@ def jpeg_bytes(image: np.ndarray, quality: int, max_px: int | None = None) -> tu
     img = Image.fromarray(arr)
     if max_px is not None and max(img.size) > max_px:
         f = max_px / max(img.size)
-        img = img.resize((max(1, round(img.width * f)), max(1, round(img.height * f))), Image.Resampling.BOX)
+        size = (max(1, round(img.width * f)), max(1, round(img.height * f)))
+        if int(1 / f) >= 2:  # integer box reduction first: much faster than a big resize
+            img = img.reduce(int(1 / f))
+        if img.size != size:
+            img = img.resize(size, Image.Resampling.BOX)
     buf = io.BytesIO()
     img.save(buf, format="JPEG", quality=quality)
     return buf.getvalue(), img.size
+
+
+_MAP_CACHE: dict[tuple[str, tuple[int, ...], int, int], tuple[bytes, tuple[int, int]]] = {}
+
+
+def map_jpeg(image: np.ndarray, quality: int, max_px: int) -> tuple[bytes, tuple[int, int]]:
+    """:func:`jpeg_bytes` of the map, cached in the process by content (SHA-1), so the runs of
+    one experiment (every system and seed over the same world) encode it once."""
+    import hashlib
+
+    arr = np.ascontiguousarray(image)
+    key = (hashlib.sha1(arr.data).hexdigest(), arr.shape, int(quality), int(max_px))
+    if key not in _MAP_CACHE:
+        if len(_MAP_CACHE) >= 4:
+            _MAP_CACHE.pop(next(iter(_MAP_CACHE)))
+        _MAP_CACHE[key] = jpeg_bytes(arr, quality, max_px)
+    return _MAP_CACHE[key]
 
 
 def default_blueprint(grid: TileGrid | None = None) -> rrb.Blueprint:

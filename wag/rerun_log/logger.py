@@ -26,6 +26,7 @@ from wag.rerun_log.layout import (
     heat_levels,
     jpeg_bytes,
     jsonable,
+    map_jpeg,
     recording_id,
     rrd_path,
     step_scalars,
@@ -159,7 +160,7 @@ class RerunLogger:
         if image is None:
             return
         grid = self._grid
-        data, (w_px, h_px) = jpeg_bytes(image, self.map_quality, MAP_MAX_PX)
+        data, (w_px, h_px) = map_jpeg(image, self.map_quality, MAP_MAX_PX)
         self._rec.log("world/map", rr.Transform3D(scale=[grid.width_m / w_px, grid.height_m / h_px, 1.0]),
                       static=True)
         self._rec.log("world/map", rr.EncodedImage(contents=data, media_type="image/jpeg", draw_order=-20.0),
