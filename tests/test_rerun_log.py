@@ -338,3 +338,25 @@ def test_worker_failure_is_raised_and_the_file_kept(tmp_path):
     steps = sorted(rows(path, "world/truth", "Points2D:positions"))
     assert steps == [0, 1, 2], steps
     assert "stopped after 3 steps" in static_value(path, "status", "TextDocument:text")[0]
+
+
+def test_snapshot_says_what_is_missing_without_vulkan(run_file, tmp_path, monkeypatch, capsys):
+    import ctypes.util
+    import glob
+
+    from wag.rerun_cli import cmd_snapshot, register
+
+    path, _, _ = run_file
+    monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)
+    assert "libvulkan1" in rerun_log.vulkan_problem() and "apt-get install" in rerun_log.vulkan_problem()
+    monkeypatch.undo()
+    monkeypatch.setattr(glob, "glob", lambda pattern: [])
+    assert "mesa-vulkan-drivers" in rerun_log.vulkan_problem()
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    assert cmd_snapshot(parser.parse_args(["snapshot", str(path), "-o", str(tmp_path / "s.png")])) == 3
+    err = capsys.readouterr().err
+    assert "Vulkan" in err and "mesa-vulkan-drivers libvulkan1" in err
+    assert not (tmp_path / "s.png").exists()
