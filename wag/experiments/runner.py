@@ -160,6 +160,8 @@ def run_experiment(
         np.savez_compressed(tmp, first_xy=first["xy"], first_log_weights=first["log_weights"],
                             last_xy=last["xy"], last_log_weights=last["log_weights"])
     write_json(paths["summary"], summary)
+    if not rerun:  # a recording left by an earlier configuration no longer matches this run
+        paths["rrd"].unlink(missing_ok=True)
     return paths["summary"]
 
 
