@@ -68,6 +68,16 @@ def vulkan_problem() -> str | None:
     return None
 
 
+def _die_with_parent() -> None:
+    """In the viewer's child process (Linux): stop it if this Python process dies first."""
+    import ctypes
+    import signal
+    import sys
+
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+
+
 def _free_port() -> int:
     import socket
 
@@ -113,7 +123,8 @@ def snapshot(path: str | Path, out_png: str | Path, *, step: int | None = None, 
         proc = subprocess.Popen([str(rerun_executable()), "--headless", "--hide-welcome-screen", "--bind", "127.0.0.1",
                                  "--port", str(port), "--window-size", f"{width}x{height}", "--threads", "2", str(path)],
                                 stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                env={**os.environ, "RUST_LOG": "error"})  # no warning toasts on the picture
+                                env={**os.environ, "RUST_LOG": "error"},  # no warning toasts on the picture
+                                preexec_fn=_die_with_parent)
         try:
             png = _render(ViewerClient, proc, port, step, time.monotonic() + timeout_s)
         except Exception as exc:
