@@ -29,24 +29,55 @@ from wag.world.plan import CityPlan
 from wag.world.raster import Layers, rasterise
 
 
-class LocalLayers:
-    """A copied window of base-resolution layers (see :meth:`World.local_layers`)."""
+def pack_layers(cls: np.ndarray, height: np.ndarray, mat: np.ndarray, obj: np.ndarray) -> np.ndarray:
+    """One uint64 per pixel: float32 height bits << 32 | obj << 16 | mat << 8 | cls."""
+    out = height.astype(np.float32).view(np.uint32).astype(np.uint64) << np.uint64(32)
+    out |= obj.astype(np.uint64) << np.uint64(16)
+    out |= mat.astype(np.uint64) << np.uint64(8)
+    out |= cls.astype(np.uint64)
+    return out
 
-    def __init__(self, cls, height, mat, obj, gr0: int, gc0: int, res: float, x0: float, y1: float) -> None:
-        self.cls, self.height, self.mat, self.obj = cls, height, mat, obj
+
+def unpack_layers(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse of :func:`pack_layers`: ``cls, height, mat, obj``."""
+    cls = (p & np.uint64(0xFF)).astype(np.uint8)
+    mat = ((p >> np.uint64(8)) & np.uint64(0xFF)).astype(np.uint8)
+    obj = ((p >> np.uint64(16)) & np.uint64(0xFFFF)).astype(np.uint16)
+    height = (p >> np.uint64(32)).astype(np.uint32).view(np.float32)
+    return cls, height, mat, obj
+
+
+class LocalLayers:
+    """A copied window of base-resolution layers, packed (see :meth:`World.local_layers`)."""
+
+    def __init__(self, packed: np.ndarray, gr0: int, gc0: int, res: float, x0: float, y1: float) -> None:
+        self.packed = packed
         self.gr0, self.gc0, self.res, self.x0, self.y1 = gr0, gc0, res, x0, y1
+        self._full: tuple | None = None
+
+    def _layers(self) -> tuple:
+        if self._full is None:
+            self._full = unpack_layers(self.packed)
+        return self._full
+
+    cls = property(lambda self: self._layers()[0])
+    height = property(lambda self: self._layers()[1])
+    mat = property(lambda self: self._layers()[2])
+    obj = property(lambda self: self._layers()[3])
 
     def index(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Local row/column of points (clipped to the window)."""
-        h, w = self.cls.shape
-        r = np.floor((self.y1 - y) / self.res).astype(np.int64) - self.gr0
-        c = np.floor((x - self.x0) / self.res).astype(np.int64) - self.gc0
-        return np.clip(r, 0, h - 1), np.clip(c, 0, w - 1)
+        h, w = self.packed.shape
+        r = np.floor((self.y1 - y) * (1.0 / self.res)).astype(np.int64) - self.gr0
+        c = np.floor((x - self.x0) * (1.0 / self.res)).astype(np.int64) - self.gc0
+        np.clip(r, 0, h - 1, out=r)
+        np.clip(c, 0, w - 1, out=c)
+        return r, c
 
     def at(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
         """``cls, height, mat, obj`` at points (nearest base pixel)."""
         r, c = self.index(x, y)
-        return self.cls[r, c], self.height[r, c], self.mat[r, c], self.obj[r, c]
+        return unpack_layers(self.packed[r, c])
 
 
 class World:
@@ -74,6 +105,7 @@ class World:
         self._x0, self._y1 = x0, y1
         self._layers: OrderedDict = OrderedDict()
         self._orthos: OrderedDict = OrderedDict()
+        self._packed: OrderedDict = OrderedDict()
         self._captures: dict[str, Capture] = {}
         self.n_ground = int(config["capture"]["n_ground"])
 
@@ -118,6 +150,22 @@ class World:
             self._layers.move_to_end(key)
         return lay
 
+    def chunk_packed(self, ci: int, cj: int) -> np.ndarray:
+        """``(chunk_px, chunk_px)`` uint64 packed layers of the chunk without its margin
+        (:func:`pack_layers`; LRU cached alongside the layers)."""
+        key = (int(ci), int(cj))
+        p = self._packed.get(key)
+        if p is None:
+            lay = self.chunk_layers(ci, cj)
+            m, n = self.margin_px, self.chunk_px
+            p = pack_layers(*(a[m:m + n, m:m + n] for a in (lay.cls, lay.height, lay.mat, lay.obj)))
+            self._packed[key] = p
+            while len(self._packed) > int(self.config["render"]["cache_chunks"]):
+                self._packed.popitem(last=False)
+        else:
+            self._packed.move_to_end(key)
+        return p
+
     def chunk_ortho(self, ci: int, cj: int, capture: str | int = "aerial") -> np.ndarray:
         """``(chunk_px, chunk_px, 3)`` uint8 orthophoto of chunk ``(ci, cj)`` (LRU cached)."""
         cap = self.capture(capture)
@@ -139,6 +187,7 @@ class World:
     def clear_cache(self) -> None:
         self._layers.clear()
         self._orthos.clear()
+        self._packed.clear()
 
     # -- aerial -------------------------------------------------------------------------------
     def _base_window(self, gr0: int, gc0: int, h: int, w: int, capture: str | int) -> np.ndarray:
@@ -240,19 +289,15 @@ class World:
         gr_c = int(math.floor((self._y1 - y) / self.res))
         gc_c = int(math.floor((x - self._x0) / self.res))
         gr0, gc0, h = gr_c - rp, gc_c - rp, 2 * rp + 1
-        out = [np.empty((h, h), np.uint8), np.empty((h, h), np.float32), np.empty((h, h), np.uint8),
-               np.empty((h, h), np.uint16)]
-        n, m = self.chunk_px, self.margin_px
+        out = np.empty((h, h), np.uint64)
+        n = self.chunk_px
         for ci in range(gr0 // n, (gr0 + h - 1) // n + 1):
             for cj in range(gc0 // n, (gc0 + h - 1) // n + 1):
-                lay = self.chunk_layers(ci, cj)
+                packed = self.chunk_packed(ci, cj)
                 r0, r1 = max(gr0, ci * n), min(gr0 + h, (ci + 1) * n)
                 c0, c1 = max(gc0, cj * n), min(gc0 + h, (cj + 1) * n)
-                src = (slice(r0 - ci * n + m, r1 - ci * n + m), slice(c0 - cj * n + m, c1 - cj * n + m))
-                dst = (slice(r0 - gr0, r1 - gr0), slice(c0 - gc0, c1 - gc0))
-                for o, a in zip(out, (lay.cls, lay.height, lay.mat, lay.obj)):
-                    o[dst] = a[src]
-        return LocalLayers(*out, gr0, gc0, self.res, self._x0, self._y1)
+                out[r0 - gr0:r1 - gr0, c0 - gc0:c1 - gc0] = packed[r0 - ci * n:r1 - ci * n, c0 - cj * n:c1 - cj * n]
+        return LocalLayers(out, gr0, gc0, self.res, self._x0, self._y1)
 
     def sample_layers(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
         """Base-resolution layers at points: ``cls, height, mat, obj`` arrays of ``x``'s shape."""
