@@ -48,18 +48,25 @@ from wag.similarity import TileEmbeddings
 PAPER_SIMILARITY_S_PER_STEP = 1.28  # the paper's Chicago similarity time per step
 
 
-def interleaved(fns: dict[str, Callable[[], object]], reps: int, warmup: int = 2) -> dict[str, float]:
-    """Median seconds per call of each function, repetitions interleaved round-robin."""
-    times: dict[str, list[float]] = {k: [] for k in fns}
+def interleaved(fns: dict[str, Callable[[], object]], reps: int, warmup: int = 2) -> tuple[dict[str, float], dict[str, float]]:
+    """Median seconds per call of each function, repetitions interleaved round-robin.
+
+    Returns ``(wall, cpu)``: wall-clock medians and medians of the calling thread's CPU time
+    (``time.thread_time``), which a preemption by another process on the shared cores does not
+    inflate (it excludes torch's worker threads, so quote it only for single-threaded code).
+    """
+    wall: dict[str, list[float]] = {k: [] for k in fns}
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(warmup):
         for f in fns.values():
             f()
     for _ in range(reps):
         for k, f in fns.items():
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time(), time.perf_counter()
             f()
-            times[k].append(time.perf_counter() - t0)
-    return {k: float(np.median(v)) for k, v in times.items()}
+            wall[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.thread_time() - c0)
+    return {k: float(np.median(v)) for k, v in wall.items()}, {k: float(np.median(v)) for k, v in cpu.items()}
 
 
 def with_threads(n: int, f: Callable[[], object]) -> Callable[[], object]:
@@ -121,9 +128,9 @@ def run_once(grid, tiles: TileEmbeddings, queries, truth, odo, init_mean, n, see
             sim_times.append(time.perf_counter() - t0)
         return s
 
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     recs = pf.run(odo, similarity, truth=truth, keep="summary")
-    return time.perf_counter() - t0, recs
+    return time.perf_counter() - t0, time.process_time() - c0, recs
 
 
 # ---------------------------------------------------------------------------------------------
@@ -187,7 +194,7 @@ def main() -> None:
             arr = torch.ones(nbytes // 4, dtype=torch.float32)
             for th in (1, 2):
                 fns[f"read{nbytes}@{th}"] = with_threads(th, lambda arr=arr: arr.sum())
-        t = interleaved(fns, reps)
+        t, _ = interleaved(fns, reps)
         rows = []
         print(f"{'dtype':<12}{'MB':>7}{'1 thr':>9}{'2 thr':>9}{'read 1thr':>11}{'read 2thr':>11}{'bound':>9}{'best/bound':>12}")
         for name, te in db.items():
@@ -213,7 +220,7 @@ def main() -> None:
             ds = np.abs(s - exact).max()
             dz = np.abs((s.max(1, keepdims=True) - s) - (exact.max(1, keepdims=True) - exact)).max()
             t1 = float(np.mean(np.argmax(s, axis=1) == grid.index_of_xy(truth)))
-            sums = [summarize(run_once(grid, te, queries, truth, odo, init_mean, n, seed)[1], tile_m=grid.tile_m)
+            sums = [summarize(run_once(grid, te, queries, truth, odo, init_mean, n, seed)[2], tile_m=grid.tile_m)
                     for seed in range(args.accuracy_seeds)]
             avg = float(np.mean([x["avg_error_m"] for x in sums]))
             fin = float(np.mean([x["final_error_m"] for x in sums]))
@@ -259,30 +266,34 @@ def main() -> None:
             fns["filterpy"] = lambda: systematic_resample(w)
         except ImportError:
             print("(filterpy is not installed: its reference is skipped)")
-        t = interleaved(fns, reps * 2)
+        t, tc = interleaved(fns, reps * 2)
         ph = {key: 1e3 * float(np.median(v)) for key, v in phases.items()}
-        print(f"step (wall, incl. record)  {t['step'] * 1e3:8.3f}   filter phases {ph['filter']:.3f}   (target < 6 ms)")
-        print("   " + "  ".join(f"{key} {ph[key]:.3f}" for key in ("predict", "weight", "estimate", "resample")))
-        results["step_alone_ms"] = {"wall": t["step"] * 1e3, **ph}
+        phase_sum = sum(ph[key] for key in ("predict", "weight", "estimate", "resample"))
+        print(f"step: wall {t['step'] * 1e3:.3f}   thread CPU {tc['step'] * 1e3:.3f}   "
+              f"sum of per-phase medians {phase_sum:.3f}   (target < 6 ms)")
+        print("   phases: " + "  ".join(f"{key} {ph[key]:.3f}" for key in ("predict", "weight", "estimate", "resample")))
+        results["step_alone_ms"] = {"wall": t["step"] * 1e3, "thread_cpu": tc["step"] * 1e3, "phase_sum": phase_sum, **ph}
 
     if "run" in sections:
         # 4. whole run --------------------------------------------------------------------------------
         print(f"\n## 4. whole {args.steps}-step Chicago run from cached embeddings (similarity + filter + metrics, no logging)")
         runs = []
-        print(f"{'dtype':<12}{'threads':>8}{'run s':>8}{'sim ms/step':>13}{'filter ms/step':>16}{'x paper':>9}")
+        print(f"{'dtype':<12}{'threads':>8}{'run s':>8}{'CPU s':>8}{'sim ms/step':>13}{'filter ms/step':>16}{'x paper':>9}")
         for name in ("float32", "int8-row"):
             for th in (1, 2):
                 torch.set_num_threads(th)
-                walls, filt, simt = [], [], []
+                walls, cpus, filt, simt = [], [], [], []
                 for rep in range(2 if args.quick else 3):
-                    wall, recs = run_once(grid, db[name], queries, truth, odo, init_mean, n, seed=rep, sim_times=simt)
+                    wall, cpu, recs = run_once(grid, db[name], queries, truth, odo, init_mean, n, seed=rep, sim_times=simt)
                     walls.append(wall)
+                    cpus.append(cpu)
                     filt += [r.timing_s["filter"] for r in recs]
-                wall = float(np.median(walls))
+                wall, cpu = float(np.median(walls)), float(np.median(cpus))
                 ratio = PAPER_SIMILARITY_S_PER_STEP * args.steps / wall
-                runs.append({"dtype": name, "threads": th, "run_s": wall, "filter_ms": 1e3 * float(np.median(filt)),
-                             "similarity_ms": 1e3 * float(np.median(simt)), "x_paper": ratio})
-                print(f"{name:<12}{th:8d}{wall:8.2f}{1e3 * np.median(simt):13.2f}{1e3 * np.median(filt):16.2f}{ratio:9.0f}")
+                runs.append({"dtype": name, "threads": th, "run_s": wall, "process_cpu_s": cpu,
+                             "filter_ms": 1e3 * float(np.median(filt)), "similarity_ms": 1e3 * float(np.median(simt)),
+                             "x_paper": ratio, "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "default")})
+                print(f"{name:<12}{th:8d}{wall:8.2f}{cpu:8.2f}{1e3 * np.median(simt):13.2f}{1e3 * np.median(filt):16.2f}{ratio:9.0f}")
         if not args.no_passive_child and os.environ.get("OMP_WAIT_POLICY", "").upper() != "PASSIVE":
             cmd = [sys.executable, __file__, "--sections", "run", "--no-passive-child", "--dim", str(dim),
                    "--steps", str(args.steps), "--n-particles", str(n), "--query-noise", str(args.query_noise)]
@@ -297,12 +308,16 @@ def main() -> None:
     if "step" in sections:
         # 5. references -------------------------------------------------------------------------------
         print("\n## 5. references (median ms, ratio = reference / ours)")
-        print(f"obvious numpy step         {t['obvious'] * 1e3:8.3f}   ours {t['step'] * 1e3:.3f}   ratio {t['obvious'] / t['step']:.1f}")
-        refs = {"obvious_step_ms": t["obvious"] * 1e3, "ours_step_ms": t["step"] * 1e3, "systematic_ms": t["systematic"] * 1e3}
+        print(f"{'':<22}{'wall ref':>10}{'wall ours':>11}{'ratio':>7}{'CPU ref':>10}{'CPU ours':>10}{'ratio':>7}")
+        pairs = [("obvious numpy step", "obvious", "step")]
         if "filterpy" in t:
-            print(f"filterpy systematic        {t['filterpy'] * 1e3:8.3f}   ours {t['systematic'] * 1e3:.3f}   "
-                  f"ratio {t['filterpy'] / t['systematic']:.1f}")
-            refs["filterpy_systematic_ms"] = t["filterpy"] * 1e3
+            pairs.append(("filterpy systematic", "filterpy", "systematic"))
+        refs = {}
+        for label, ref, ours in pairs:
+            print(f"{label:<22}{t[ref] * 1e3:10.3f}{t[ours] * 1e3:11.3f}{t[ref] / t[ours]:7.1f}"
+                  f"{tc[ref] * 1e3:10.3f}{tc[ours] * 1e3:10.3f}{tc[ref] / tc[ours]:7.1f}")
+            refs[ref] = {"wall_ms": t[ref] * 1e3, "ours_wall_ms": t[ours] * 1e3, "cpu_ms": tc[ref] * 1e3,
+                         "ours_cpu_ms": tc[ours] * 1e3}
         results["references"] = refs
     results["load_average_end"] = os.getloadavg()[0]
     print(f"\n(load average at the end: {os.getloadavg()[0]:.2f}; on 2 shared cores, compare ratios, not absolute times)")
