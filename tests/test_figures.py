@@ -113,7 +113,7 @@ def test_measurement_figures_show_a_normalised_histogram_and_the_fitted_densitie
     assert np.trapezoid(model.get_ydata(), x) == pytest.approx(1.0, abs=1e-3)
     paper = _line(ax, "paper")
     np.testing.assert_allclose(paper.get_ydata(), 2 * stats.norm.pdf(x, scale=0.1))
-    assert "40 of 400" in ax.get_legend().get_title().get_text()
+    assert "40 of 400 pairs" in ax.get_legend().get_title().get_text()
 
 
 def test_goodness_of_fit_figure_reports_the_ks_statistic_scipy_computes() -> None:

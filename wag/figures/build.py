@@ -195,7 +195,8 @@ def loss_ablation(quick: bool, runs_dir: Path, n_examples: int = 4, retrain: boo
         pick = np.concatenate([np.flatnonzero(queries.kind == k)[: n_examples // 2] for k in (1, 2)])
         sim = embed_panoramas(model, queries.panos[pick]) @ e.T
         top = np.argsort(-sim, axis=1)[:, :5]
-        examples[net] = {"panos": queries.panos[pick], "tiles": db[top], "is_true": db[top] == queries.tile[pick][:, None],
+        examples[net] = {"panos": queries.panos[pick], "tiles": db[top], "own": queries.tile[pick],
+                         "is_true": db[top] == queries.tile[pick][:, None],
                          "sims": np.take_along_axis(sim, top, axis=1),
                          "kinds": ["positive" if k == 1 else "semi_positive" for k in queries.kind[pick]]}
     return {"results": results, "examples": examples,
@@ -206,10 +207,13 @@ def fig_examples(world, example: dict, title: str, size_px: int = 96):
     """Fig. of a few queries with their top-5 tiles (tiles rendered at ``size_px``)."""
     from wag.figures.retrieval import fig_retrieval_examples
 
-    tiles = np.stack([[world.render_tile(*world.grid.ij_of_index(int(t)), size_px=size_px) for t in row]
-                      for row in example["tiles"]])
+    def render(t: int) -> np.ndarray:
+        return world.render_tile(*world.grid.ij_of_index(int(t)), size_px=size_px)
+
+    tiles = np.stack([[render(t) for t in row] for row in example["tiles"]])
+    own = np.stack([render(t) for t in example["own"]])
     return fig_retrieval_examples(example["panos"], tiles, example["is_true"], example["sims"], example["kinds"],
-                                  title)
+                                  title, own_tiles=own)
 
 
 def build_loss(out_dir: Path, quick: bool, runs_dir: Path) -> list[Path]:

@@ -65,7 +65,7 @@ def fig_base_meas_model(d_pos: np.ndarray, d_semi: np.ndarray, beta: float, bins
     ax.set_xlabel("Euclidean distance between ground and tile embeddings $d$ (unit vectors)")
     ax.set_ylabel("probability density")
     ax.set_xlim(0, edges[-1])
-    ax.set_title("Paper Fig. base_meas_model: the exponential model does not fit $d$")
+    ax.set_title("Paper Fig. base_meas_model: distance $d$ of matching pairs vs the exponential model", fontsize=10)
     ax.legend(loc="best")
     return fig
 
@@ -97,8 +97,8 @@ def fig_our_meas_model(z_pos: np.ndarray, z_semi: np.ndarray, sigma: float, sigm
     ax.set_xlabel(r"$z = \max_j s_j - s_k$ (cosine similarity units)")
     ax.set_ylabel("probability density")
     ax.set_xlim(0, top)
-    ax.set_title("Paper Fig. our_meas_model: the Gaussian model fits $z$")
-    ax.legend(loc="upper right", title=f"spike at z = 0: {n_zero} of {z.size} pairs are the database's best match",
+    ax.set_title(r"Paper Fig. our_meas_model: $z$ of matching pairs vs the Gaussian model", fontsize=10)
+    ax.legend(loc="upper right", title=f"z = 0 (own tile is the database's best match): {n_zero} of {z.size} pairs",
               title_fontsize=8)
     return fig
 

@@ -46,7 +46,8 @@ def retrieval_frame(results: Mapping[str, Mapping[str, object]], paper_network: 
 
 
 def fig_retrieval_examples(panoramas: np.ndarray, top_tiles: np.ndarray, is_true: np.ndarray,
-                           top_sims: np.ndarray, kinds: list[str], title: str) -> Figure:
+                           top_sims: np.ndarray, kinds: list[str], title: str,
+                           own_tiles: np.ndarray | None = None) -> Figure:
     """Query panoramas with their top-5 tiles; the query's own tile is framed in green.
 
     Args:
@@ -55,25 +56,36 @@ def fig_retrieval_examples(panoramas: np.ndarray, top_tiles: np.ndarray, is_true
         is_true: ``(Q, K)`` bool, whether each retrieved tile is the one the query stands in.
         top_sims: ``(Q, K)`` cosine similarities.
         kinds: ``Q`` labels (``"positive"`` / ``"semi_positive"``).
+        own_tiles: ``(Q, h, w, 3)`` the tile each query stands in, shown in a last column.
     """
     q, k = top_tiles.shape[:2]
     if panoramas.shape[0] != q or is_true.shape != (q, k) or top_sims.shape != (q, k) or len(kinds) != q:
         raise ValueError(f"inconsistent shapes: panoramas {panoramas.shape}, top_tiles {top_tiles.shape}, "
                          f"is_true {is_true.shape}, top_sims {top_sims.shape}, {len(kinds)} kinds")
-    fig, axes = new_grid(q, k + 1, (2.0 * (k + 4), 1.9 * q), gridspec_kw={"width_ratios": [4] + [1] * k})
+    extra = 0 if own_tiles is None else 1
+    cols = k + 1 + extra
+    fig, axes = new_grid(q, cols, (2.0 * (cols + 3), 1.9 * q),
+                         gridspec_kw={"width_ratios": [4] + [1] * (k + extra)})
+    h, w = top_tiles.shape[2:4]
     for r in range(q):
-        ax = axes[r * (k + 1)]
+        ax = axes[r * cols]
         ax.imshow(panoramas[r])
         found = np.flatnonzero(is_true[r])
         rank = f"own tile at rank {found[0] + 1}" if len(found) else f"own tile not in the top {k}"
         ax.set_title(f"{KIND_LABELS.get(kinds[r], kinds[r])} query: {rank}", fontsize=8.5)
         for c in range(k):
-            a = axes[r * (k + 1) + 1 + c]
+            a = axes[r * cols + 1 + c]
             a.imshow(top_tiles[r, c])
             a.set_title(f"#{c + 1}  s={top_sims[r, c]:.2f}", fontsize=8)
             if is_true[r, c]:
-                h, w = top_tiles.shape[2:4]
                 a.add_patch(Rectangle((0, 0), w - 1, h - 1, fill=False, edgecolor="#00c000", linewidth=4))
+        if own_tiles is not None:
+            a = axes[r * cols + cols - 1]
+            a.imshow(own_tiles[r])
+            a.set_title("own tile", fontsize=8, color="#008000")
+            for side in a.spines.values():
+                side.set_edgecolor("#00c000")
+                side.set_linewidth(2.5)
     for a in axes:
         a.set_xticks([])
         a.set_yticks([])
