@@ -161,6 +161,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=150)
     ap.add_argument("--query-noise", type=float, default=3.0, help="synthetic query noise (sets retrieval difficulty)")
     ap.add_argument("--accuracy-seeds", type=int, default=3)
+    ap.add_argument("--embeddings", nargs=3, metavar=("TILES_NPY", "QUERIES_NPY", "TRUTH_NPY"),
+                    help="use real cached embeddings instead of the synthetic world: (65536, D) tile embeddings "
+                         "in Chicago flat tile order, (T, D) route queries, (T, 2) true positions in metres")
     ap.add_argument("--json", help="also write the results to this JSON file")
     ap.add_argument("--sections", default="similarity,accuracy,step,run",
                     help="comma-separated subset of similarity, accuracy, step (with the references), run")
@@ -177,6 +180,21 @@ def main() -> None:
           f"{torch.get_num_threads()} torch threads available, load average {os.getloadavg()[0]:.2f}")
 
     tiles_np, queries, truth, odo, init_mean = synthetic_world(grid, dim, args.steps, args.query_noise, seed=0)
+    if args.embeddings:
+        tiles_np, queries, truth = (np.load(f) for f in args.embeddings)
+        tiles_np = (tiles_np / np.linalg.norm(tiles_np, axis=1, keepdims=True)).astype(np.float32)
+        queries = (queries / np.linalg.norm(queries, axis=1, keepdims=True)).astype(np.float32)
+        truth = np.asarray(truth, dtype=np.float64)
+        if tiles_np.shape[0] != n_tiles or len(queries) != len(truth):
+            raise SystemExit(f"--embeddings: need ({n_tiles}, D) tiles and as many queries as truth rows; got "
+                             f"{tiles_np.shape}, {queries.shape}, {truth.shape}")
+        rng = np.random.default_rng(0)
+        odo_true = np.diff(truth, axis=0)
+        odo = odo_true + 0.02 * np.linalg.norm(odo_true, axis=1, keepdims=True) * rng.standard_normal(odo_true.shape)
+        a = rng.uniform(0, 2 * math.pi)
+        init_mean = truth[0] + 1300.0 * np.array([math.cos(a), math.sin(a)])
+        dim, args.steps = tiles_np.shape[1], len(truth)
+        print(f"# real embeddings: D={dim}, {len(truth)} steps")
     db = {"float32": TileEmbeddings(tiles_np, "float32"), "bfloat16": TileEmbeddings(tiles_np, "bfloat16"),
           "int8-row": TileEmbeddings(tiles_np, "int8", "row"), "int8-global": TileEmbeddings(tiles_np, "int8", "global")}
     exact = queries.astype(np.float64) @ tiles_np.T.astype(np.float64)
