@@ -99,8 +99,12 @@ class RerunLogger:
         missing = [k for k in ("experiment", "system", "seed", "grid") if k not in meta]
         if missing:
             raise KeyError(f"RerunLogger.start: meta lacks {missing}; the filter must pass them")
+        if self._rec is not None:
+            raise RuntimeError(f"RerunLogger.start called twice; close() the run writing {self.path} first")
         grid = meta["grid"]
         self._grid = grid if isinstance(grid, TileGrid) else TileGrid.from_dict(grid)
+        self._true_uv, self._est_uv, self._pending = [], [], {}
+        self._worker_error, self.steps_logged, self.steps_written = None, 0, 0
         seed = int(meta["seed"])
         self._rng = np.random.default_rng([seed, 0x52524421])  # subsample offsets, per run
         rid = recording_id(str(meta["experiment"]), str(meta["system"]), seed)
