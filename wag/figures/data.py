@@ -27,8 +27,8 @@ SYSTEMS = ("wag", "baseline", "no-trinomial")
 FULL_SEEDS = (0, 1, 2)
 #: Overrides of quick mode: a tiny filter over the first steps of each route.
 QUICK_OVERRIDES: dict[str, Any] = {"n_particles": 2000, "max_steps": 20}
-#: Embedding size and query noise of the synthetic similarity.
-SYNTH_DIM, SYNTH_NOISE = 32, 0.1
+#: Embedding size, query noise and correlation length (tiles) of the synthetic similarity.
+SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES = 32, 0.1, 8
 
 
 def _canon(conf: dict) -> str:
@@ -72,7 +72,8 @@ def ensure_runs(experiments: Iterable[str], systems: Iterable[str], runs_dir: st
                         cached.append(prepare(c))
                 return cached[0]
 
-            fp = {"synthetic": SYNTH_DIM} if quick and prepare is synthetic_prepare else None
+            fp = ({"synthetic": [SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES]} if quick and prepare is synthetic_prepare
+                  else None)
             for seed in want:
                 run_experiment(conf, seed, runs_dir, prepare=prep, fingerprint=fp, progress=progress)
             keep.append((experiment, system, set(want)))
@@ -126,10 +127,15 @@ def clouds(runs_dir: str | Path, experiment: str, system: str, seed: int, max_po
 def synthetic_prepare(conf: dict[str, Any]) -> Any:
     """Quick-mode inputs: the real grid and route, a synthetic tile database and queries.
 
-    Tile embeddings are seeded random unit vectors (``SYNTH_DIM``); the query of step ``t`` is the
-    embedding of the tile the truth stands in plus Gaussian noise (``SYNTH_NOISE`` per axis),
-    renormalised. The exponential model's beta is fitted on the resulting distances.
+    Tile embeddings are a smooth random field over the grid (bilinear upsampling of a coarse
+    seeded field, one coarse cell per :data:`SYNTH_CELL_TILES` tiles, plus a little per-tile
+    noise), normalised, so similarity falls off with distance as between real neighbouring
+    tiles; the query of step ``t`` is the embedding of the tile the truth stands in plus Gaussian
+    noise (:data:`SYNTH_NOISE` per axis), renormalised. The exponential model's beta is fitted on
+    the resulting true-tile distances.
     """
+    from scipy.ndimage import zoom
+
     from wag.experiments.inputs import world_for
     from wag.experiments.loop import RunInputs
     from wag.experiments.seeding import rng_for
@@ -140,18 +146,23 @@ def synthetic_prepare(conf: dict[str, Any]) -> Any:
     grid = world.grid
     truth = np.asarray(world.route(conf["route"]).xy, dtype=np.float64)
     rng = rng_for("synthetic-similarity", conf["world"]["preset"], conf["route"])
-    e = rng.standard_normal((grid.n_tiles, SYNTH_DIM)).astype(np.float32)
+    coarse = rng.standard_normal((-(-grid.rows // SYNTH_CELL_TILES) + 1, -(-grid.cols // SYNTH_CELL_TILES) + 1,
+                                  SYNTH_DIM))
+    field = zoom(coarse, (grid.rows / (coarse.shape[0] - 1), grid.cols / (coarse.shape[1] - 1), 1), order=1)
+    e = (field[: grid.rows, : grid.cols].reshape(grid.n_tiles, SYNTH_DIM)
+         + rng.normal(0.0, 0.3, (grid.n_tiles, SYNTH_DIM))).astype(np.float32)
     e /= np.linalg.norm(e, axis=1, keepdims=True)
-    q = e[grid.index_of_xy(truth)] + rng.normal(0.0, SYNTH_NOISE, (len(truth), SYNTH_DIM)).astype(np.float32)
+    own = grid.index_of_xy(truth)
+    q = e[own] + rng.normal(0.0, SYNTH_NOISE, (len(truth), SYNTH_DIM)).astype(np.float32)
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     meas = conf["system"]["measurement"]
     if meas["kind"] == "gaussian":
         model = GaussianModel(sigma=float(meas["sigma"]))
     else:
-        model = ExponentialModel(beta=fit_exponential_beta(euclidean_from_cosine(np.sum(q * e[grid.index_of_xy(truth)],
-                                                                                      axis=1))))
+        model = ExponentialModel(beta=fit_exponential_beta(euclidean_from_cosine(np.sum(q * e[own], axis=1))))
     return RunInputs(grid=grid, truth_xy=truth, tiles=TileEmbeddings(e), queries=q.astype(np.float32),
-                     measurement=model, provenance={"synthetic_similarity": {"dim": SYNTH_DIM, "noise": SYNTH_NOISE}})
+                     measurement=model, provenance={"synthetic_similarity": {"dim": SYNTH_DIM, "noise": SYNTH_NOISE,
+                                                                             "cell_tiles": SYNTH_CELL_TILES}})
 
 
 def cached_map(preset: str, size_px: int, quick: bool, seed: int = 0) -> np.ndarray | None:
