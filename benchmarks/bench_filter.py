@@ -212,18 +212,25 @@ def main() -> None:
             arr = torch.ones(nbytes // 4, dtype=torch.float32)
             for th in (1, 2):
                 fns[f"read{nbytes}@{th}"] = with_threads(th, lambda arr=arr: arr.sum())
-        t, _ = interleaved(fns, reps)
+        t, tc = interleaved(fns, reps)
         rows = []
-        print(f"{'dtype':<12}{'MB':>7}{'1 thr':>9}{'2 thr':>9}{'read 1thr':>11}{'read 2thr':>11}{'bound':>9}{'best/bound':>12}")
+        print("wall: 1 and 2 torch threads; CPU: the 1-thread runs' thread CPU time (robust to preemption);")
+        print("bound: the matrix bytes over the fastest read of an array of that size (torch sum)")
+        print(f"{'dtype':<12}{'MB':>6}{'1thr':>8}{'2thr':>8}{'read1':>8}{'read2':>8}{'wall/bound':>11}"
+              f"{'1thr CPU':>10}{'read CPU':>10}{'CPU/bound':>10}  (target <= 1.5)")
         for name, te in db.items():
-            read = min(t[f"read{te.nbytes}@1"], t[f"read{te.nbytes}@2"])
+            key = f"read{te.nbytes}"
+            read = min(t[f"{key}@1"], t[f"{key}@2"])
             best = min(t[f"{name}@1"], t[f"{name}@2"])
-            rows.append({"dtype": name, "mb": te.nbytes / 2**20, "t1_ms": t[f"{name}@1"] * 1e3, "t2_ms": t[f"{name}@2"] * 1e3,
-                         "read1_ms": t[f"read{te.nbytes}@1"] * 1e3, "read2_ms": t[f"read{te.nbytes}@2"] * 1e3,
-                         "bound_ms": read * 1e3, "ratio": best / read, "kernel": te.kernel})
-            r = rows[-1]
-            print(f"{name:<12}{r['mb']:7.1f}{r['t1_ms']:9.3f}{r['t2_ms']:9.3f}{r['read1_ms']:11.3f}{r['read2_ms']:11.3f}"
-                  f"{r['bound_ms']:9.3f}{r['ratio']:12.2f}   (target <= 1.5; kernel {te.kernel}, {read and te.nbytes / read / 1e9:.1f} GB/s)")
+            r = {"dtype": name, "kernel": te.kernel, "mb": te.nbytes / 2**20,
+                 "t1_ms": t[f"{name}@1"] * 1e3, "t2_ms": t[f"{name}@2"] * 1e3,
+                 "read1_ms": t[f"{key}@1"] * 1e3, "read2_ms": t[f"{key}@2"] * 1e3, "bound_ms": read * 1e3,
+                 "wall_ratio": best / read, "cpu1_ms": tc[f"{name}@1"] * 1e3, "read_cpu1_ms": tc[f"{key}@1"] * 1e3,
+                 "cpu_ratio": tc[f"{name}@1"] / tc[f"{key}@1"]}
+            rows.append(r)
+            print(f"{name:<12}{r['mb']:6.1f}{r['t1_ms']:8.3f}{r['t2_ms']:8.3f}{r['read1_ms']:8.3f}{r['read2_ms']:8.3f}"
+                  f"{r['wall_ratio']:11.2f}{r['cpu1_ms']:10.3f}{r['read_cpu1_ms']:10.3f}{r['cpu_ratio']:10.2f}"
+                  f"  {te.kernel}, {te.nbytes / read / 1e9:.1f} GB/s read")
         results["similarity"] = rows
 
     if "accuracy" in sections:

@@ -13,7 +13,12 @@ use. :class:`TileEmbeddings` stores the ``(n_tiles, D)`` matrix in one of three 
   values more slowly.
 
 The benchmark (``benchmarks/bench_filter.py``) measures each dtype against the memory read bound
-and its effect on localization accuracy. Threads: the kernels use torch's intra-op pool; set
+and its effect on localization accuracy. On the synthetic embedding world (Chicago grid, D = 128,
+top-1 retrieval 20 %, 150 steps, 100k particles) all four storages gave the same average and
+final error within 0.5 m (similarity errors: bfloat16 <= 0.002, int8 per-row <= 0.006, global
+<= 0.008, against a measurement sigma of 0.1), so ``int8`` with per-row scales is the
+recommended storage for speed and memory (a quarter of float32's bytes, about 3 times faster);
+``float32`` stays the default because it is exact. Threads: the kernels use torch's intra-op pool; set
 ``torch.set_num_threads`` in the caller (the filter itself is single-threaded numpy).
 """
 
