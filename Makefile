@@ -34,6 +34,15 @@ benchmark: $(STAMP)
 bench-filter: $(STAMP)
 	$(BIN)/python benchmarks/bench_filter.py
 
+## make bench-world: the synthetic world's speed bounds (whole Chicago tile database, panoramas, memory)
+bench-world: $(STAMP)
+	$(BIN)/python benchmarks/bench_world.py
+
+## make galleries: the reference world galleries docs/gallery_singapore.png and docs/gallery_chicago.png
+galleries: $(STAMP)
+	$(BIN)/wag world gallery singapore -o docs/gallery_singapore.png
+	$(BIN)/wag world gallery chicago -o docs/gallery_chicago.png
+
 ## make figures: every figure and table of the paper in full mode (figures and tables in reports/,
 ## executed notebooks in reports/notebooks/); finished runs under runs/ are reused, missing ones are made
 figures: $(STAMP)

@@ -246,3 +246,23 @@ def test_memory_stays_bounded_while_streaming():
     assert b < a + 150_000, (a, b)  # kB: no growth with the number of chunks
     assert b < 4_000_000
     assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss < 4_000_000
+
+
+def test_manifest_digests_match_the_generator():
+    """data_manifest.yaml records a checksum of a fixed rendered sample per world: a change of
+    the generator that alters pixels must bump GENERATOR_VERSION and refresh the manifest."""
+    import hashlib
+
+    from wag.data.manifest import load_manifest, verify_entry
+    from wag.world.config import GENERATOR_VERSION
+    from wag.world.digest import sample_bytes
+
+    m = load_manifest()
+    for preset in ("chicago", "singapore"):
+        entry = m.entry(f"world-{preset}")
+        assert entry.extra["generator"] == GENERATOR_VERSION
+        status = verify_entry(entry, m)
+        assert all(s.ok for s in status), [s.message() for s in status]
+        data = sample_bytes(preset)
+        assert data.startswith(GENERATOR_VERSION.encode())
+        assert hashlib.sha256(data).hexdigest() == entry.files[0].sha256

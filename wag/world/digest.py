@@ -1,8 +1,10 @@
 """Checksummed samples of the two worlds (``data_manifest.yaml`` ``digest`` items).
 
-Each function renders a fixed sample of the world at seed 0 and its default difficulty: a few
-grid tiles at 64 px and panoramas from two ground captures, and returns the generator version
-followed by the raw pixels. ``wag data verify world-chicago world-singapore`` recomputes them,
+Each function renders a fixed sample of the world at seed 0: a few grid tiles at 64 px and
+panoramas from two ground captures, and returns the generator version followed by the raw
+pixels. The capture settings are pinned here (:data:`PINNED`), so tuning the default
+``difficulty`` or capture knobs in :mod:`wag.world.config` leaves the digests unchanged; only
+the generator itself moves them. ``wag data verify world-chicago world-singapore`` recomputes them,
 so an accidental change of the generator (or of a library it leans on) is caught. Bump
 :data:`wag.world.config.GENERATOR_VERSION` and refresh the manifest when a change is meant.
 """
@@ -24,11 +26,23 @@ SAMPLES = {
 }
 
 
+#: capture settings of the digests (the v1.0 defaults), independent of later tuning
+PINNED = {
+    "difficulty": 1.0,
+    "capture": {
+        "n_ground": 4, "sun_az_deg": 150.0, "sun_el_deg": 50.0, "sun_az_amp_deg": 70.0,
+        "sun_el_amp_deg": 15.0, "gain_amp": 0.10, "exposure_amp": 0.18, "gamma_amp": 0.15,
+        "haze_amp": 0.10, "noise_std": 5.0, "season_amp": 0.6, "car_density": 0.25,
+        "transient_density": 0.25, "change_frac": 0.06,
+    },
+}
+
+
 def sample_arrays(preset: str) -> list[np.ndarray]:
     """The rendered sample of ``preset`` (tiles first, then panoramas)."""
     from wag.world import load_world
 
-    world = load_world(preset, seed=0)
+    world = load_world(preset, seed=0, overrides=PINNED)
     s = SAMPLES[preset]
     out = [world.render_tile(i, j, 64) for i, j in s["tiles"]]
     out += [world.render_panorama((x, y), (64, 256), cap) for x, y, cap in s["panoramas"]]
