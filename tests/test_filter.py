@@ -162,6 +162,14 @@ def test_callbacks_start_step_close_even_on_error() -> None:
     with pytest.raises(ValueError, match="one value per tile"):
         pf.run(np.zeros((3, 2)), [good, good, np.zeros(7, dtype=np.float32), good])
     assert cb.events == [("start", 100), ("step", 0), ("step", 1), ("close", "ValueError")]
+    # the iterator form: stopping early closes the callbacks without an error
+    cb2 = Recorder()
+    pf = ParticleFilter(grid, GaussianModel(), n_particles=100, rng=np.random.default_rng(0), callbacks=[cb2])
+    pf.init_uniform()
+    it = pf.iterate(np.zeros((3, 2)), [good] * 4)
+    assert next(it).step == 0 and next(it).step == 1
+    it.close()
+    assert cb2.events == [("start", 100), ("step", 0), ("step", 1), ("close", None)]
 
 
 def test_ess_threshold_carries_weights_between_steps() -> None:

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -307,6 +307,57 @@ class ParticleFilter:
         return rec
 
     # -- a whole run ----------------------------------------------------------------------
+    def iterate(self, odometry: np.ndarray, similarities: SimilaritySource, truth: np.ndarray | None = None,
+                extras: Sequence[dict[str, Any]] | None = None,
+                meta: dict[str, Any] | None = None) -> Iterator[StepRecord]:
+        """Step lazily through a run, yielding each full record (the filter as an iterator).
+
+        Arguments as :meth:`run`. The callbacks' ``close`` is called when the iteration ends, when
+        it raises (with the exception) or when the consumer stops early (with ``None``). Records
+        follow ``copy_records``.
+        """
+        odo = np.asarray(odometry, dtype=np.float64)
+        if odo.ndim != 2 or odo.shape[1] != 2:
+            raise ValueError(f"odometry must have shape (T - 1, 2); got {odo.shape}")
+        n_steps = odo.shape[0] + 1
+        if truth is not None:
+            truth = np.asarray(truth, dtype=np.float64)
+            if truth.shape != (n_steps, 2):
+                raise ValueError(f"truth must have shape ({n_steps}, 2) = (len(odometry) + 1, 2); got {truth.shape}")
+        if extras is not None and len(extras) != n_steps:
+            raise ValueError(f"extras must hold one dict per step ({n_steps}); got {len(extras)}")
+        if isinstance(similarities, np.ndarray):
+            if similarities.shape != (n_steps, self.grid.n_tiles):
+                raise ValueError(f"similarities must have shape ({n_steps}, {self.grid.n_tiles}); got {similarities.shape}")
+            sims: Iterator[np.ndarray] = iter(similarities)
+        elif callable(similarities):
+            sims = (similarities(t) for t in range(n_steps))
+        else:
+            sims = iter(similarities)
+        if not self._initialised:
+            raise RuntimeError("initialise the particles first: init_gaussian(), init_at() or init_uniform()")
+        return self._iterate(odo, sims, truth, extras, {"n_steps": n_steps, **(meta or {})})
+
+    def _iterate(self, odo: np.ndarray, sims: Iterator[np.ndarray], truth: np.ndarray | None,
+                 extras: Sequence[dict[str, Any]] | None, meta: dict[str, Any]) -> Iterator[StepRecord]:
+        error: BaseException | None = None
+        try:
+            self._start(meta)
+            for t in range(meta["n_steps"]):
+                try:
+                    s = next(sims)
+                except StopIteration:
+                    raise ValueError(f"similarities ran out after {t} of {meta['n_steps']} steps") from None
+                yield self.step(None if t == 0 else odo[t - 1], s, None if truth is None else truth[t],
+                                extras[t] if extras is not None else None)
+        except GeneratorExit:
+            raise  # the consumer stopped early: close normally
+        except BaseException as exc:
+            error = exc
+            raise
+        finally:
+            self.close(error)
+
     def run(self, odometry: np.ndarray, similarities: SimilaritySource, truth: np.ndarray | None = None,
             keep: str = "summary", extras: Sequence[dict[str, Any]] | None = None,
             meta: dict[str, Any] | None = None) -> list[StepRecord]:
@@ -328,47 +379,13 @@ class ParticleFilter:
         """
         if keep not in ("summary", "full"):
             raise ValueError(f"keep must be 'summary' or 'full'; got {keep!r}")
-        odo = np.asarray(odometry, dtype=np.float64)
-        if odo.ndim != 2 or odo.shape[1] != 2:
-            raise ValueError(f"odometry must have shape (T - 1, 2); got {odo.shape}")
-        n_steps = odo.shape[0] + 1
-        if truth is not None:
-            truth = np.asarray(truth, dtype=np.float64)
-            if truth.shape != (n_steps, 2):
-                raise ValueError(f"truth must have shape ({n_steps}, 2) = (len(odometry) + 1, 2); got {truth.shape}")
-        if isinstance(similarities, np.ndarray):
-            if similarities.shape != (n_steps, self.grid.n_tiles):
-                raise ValueError(f"similarities must have shape ({n_steps}, {self.grid.n_tiles}); got {similarities.shape}")
-            sims = iter(similarities)
-        elif callable(similarities):
-            sims = (similarities(t) for t in range(n_steps))
-        else:
-            sims = iter(similarities)
-        if not self._initialised:
-            raise RuntimeError("initialise the particles first: init_gaussian(), init_at() or init_uniform()")
-        records: list[StepRecord] = []
-        error: BaseException | None = None
         copy_before = self.copy_records
         self.copy_records = copy_before or keep == "full"
         try:
-            self._start({"n_steps": n_steps, **(meta or {})})
-            for t in range(n_steps):
-                try:
-                    s = next(sims)
-                except StopIteration:
-                    raise ValueError(f"similarities ran out after {t} of {n_steps} steps") from None
-                rec = self.step(None if t == 0 else odo[t - 1], s, None if truth is None else truth[t],
-                                extras[t] if extras is not None else None)
-                if keep == "summary":
-                    rec = _summary(rec)
-                records.append(rec)
-        except BaseException as exc:
-            error = exc
-            raise
+            it = self.iterate(odometry, similarities, truth, extras, meta)
+            return [_summary(r) if keep == "summary" else r for r in it]
         finally:
             self.copy_records = copy_before
-            self.close(error)
-        return records
 
 
 _EMPTY_P = np.empty((0, 2), dtype=np.float32)
