@@ -72,24 +72,43 @@ def area_marks() -> dict[str, float]:
 def measured_similarity_times(quick: bool, dims: tuple[int, ...] = (128, fc.PAPER_EMBED_DIM),
                               seed: int = 0) -> dict[int, float]:
     """Seconds per similarity on this machine with the filter's :class:`wag.similarity.TileEmbeddings`
-    (float32), per embedding size: ``{dim: s}``. The database holds ``2^16 / (dim / 128)`` tiles
-    (32 MB; a quarter of that in quick mode) so it fits in memory at any ``dim``."""
+    (float32), per embedding size: ``{dim: s}``.
+
+    The database holds ``2^16 / (dim / 128)`` tiles (32 MB; a quarter of that in quick mode) so it
+    fits in memory at any ``dim``. Timed single-threaded as CPU time of the calling thread
+    (``time.thread_time``), median of repeats: wall time on a shared machine mostly measures the
+    other jobs.
+    """
+    import time
+
+    import torch
+
     from wag.similarity import TileEmbeddings
 
     rng = np.random.default_rng(seed)
     out = {}
-    for dim in dims:
-        n = max(1024, (65536 * 128) // dim // (4 if quick else 1))
-        out[dim] = fc.measure_seconds_per_similarity(lambda e: TileEmbeddings(e).similarity, n, dim, rng,
-                                                     repeats=5 if quick else 15)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        for dim in dims:
+            n = max(1024, (65536 * 128) // dim // (4 if quick else 1))
+            out[dim] = fc.measure_seconds_per_similarity(lambda e: TileEmbeddings(e).similarity, n, dim, rng,
+                                                         repeats=5 if quick else 21, clock=time.thread_time)
+    finally:
+        torch.set_num_threads(threads)
     return out
+
+
+def similarity_time_sources(quick: bool) -> dict[str, float]:
+    """``{source: seconds per similarity}``: the paper's, then this machine's per embedding size."""
+    sources = {"paper": fc.PAPER_SECONDS_PER_SIMILARITY}
+    sources.update({f"this machine (1 thread), D={d}": s for d, s in measured_similarity_times(quick).items()})
+    return sources
 
 
 def build_compute(out_dir: Path, quick: bool, runs_dir: Path) -> list[Path]:
     """Figs. storage and computation, and the cost table at the two test areas and the paper's."""
-    measured = measured_similarity_times(quick)
-    sources = {"paper": fc.PAPER_SECONDS_PER_SIMILARITY}
-    sources.update({f"this machine, D={d}": s for d, s in measured.items()})
+    sources = similarity_time_sources(quick)
     marks = area_marks()
     paths = [_save(fc.fig_storage(AREAS_KM2, marks=marks), out_dir, "fig_storage"),
              _save(fc.fig_computation(AREAS_KM2, sources, marks=marks), out_dir, "fig_computation")]

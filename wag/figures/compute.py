@@ -175,7 +175,8 @@ def fig_computation(areas_km2: np.ndarray, seconds_per_similarity: Mapping[str, 
 
 
 def measure_seconds_per_similarity(make_scorer: Callable[[np.ndarray], Callable[[np.ndarray], np.ndarray]],
-                                   n_tiles: int, dim: int, rng: np.random.Generator, repeats: int = 7) -> float:
+                                   n_tiles: int, dim: int, rng: np.random.Generator, repeats: int = 7,
+                                   clock: Callable[[], float] = time.perf_counter) -> float:
     """Median seconds per tile of one query's similarity against a random unit database.
 
     Args:
@@ -185,6 +186,8 @@ def measure_seconds_per_similarity(make_scorer: Callable[[np.ndarray], Callable[
         n_tiles, dim: database size and embedding size.
         rng: seeded generator for the random embeddings.
         repeats: timed calls after one warm-up; the median is returned, divided by ``n_tiles``.
+        clock: the timer; ``time.thread_time`` (CPU time of this thread) is robust to other jobs
+            preempting a shared machine when the scorer runs single-threaded in this thread.
     """
     if n_tiles < 1 or dim < 1 or repeats < 1:
         raise ValueError(f"n_tiles, dim and repeats must be positive; got {n_tiles}, {dim}, {repeats}")
@@ -197,7 +200,7 @@ def measure_seconds_per_similarity(make_scorer: Callable[[np.ndarray], Callable[
         raise ValueError(f"the scorer must return ({n_tiles},) similarities; returned shape {out.shape}")
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         score(query)
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return float(np.median(times)) / n_tiles
