@@ -89,7 +89,8 @@ def _mark_areas(ax: Axes, marks: Mapping[str, float]) -> None:
     for name, area in marks.items():
         ax.axvline(area, color="0.6", linewidth=0.8, linestyle=":")
         ax.annotate(name, (area, 0.0), xycoords=("data", "axes fraction"), rotation=90, fontsize=7.5,
-                    va="bottom", ha="right", color="0.35", xytext=(-2, 4), textcoords="offset points")
+                    va="bottom", ha="right", color="0.35", xytext=(-2, 4), textcoords="offset points",
+                    bbox={"facecolor": "white", "alpha": 0.75, "edgecolor": "none", "pad": 1.0})
 
 
 def fig_storage(areas_km2: np.ndarray, dim: int = PAPER_EMBED_DIM, bytes_per_value: int = 4,
