@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from wag.figures import compute as fc
+from wag.figures import networks as fn
 from wag.figures.style import save_png
 from wag.io import write_text
 
@@ -132,176 +133,32 @@ def cost_frame(sources: dict[str, float]) -> pd.DataFrame:
 
 
 # ---------------------------------------------------------------------------------------------
-# Loss ablation (notebook 01) and measurement model (notebook 02)
+# Loss ablation (notebook 01) and measurement model (notebook 02): data in wag.figures.networks
 # ---------------------------------------------------------------------------------------------
-
-#: Networks of the loss ablation: shipped checkpoints and the extra losses of the network issue,
-#: each fine-tuned from the baseline like the trinomial network (15 epochs, trinomial schedule).
-NETWORKS = ("baseline", "trinomial", "triplet", "infonce")
-NETWORK_LABELS = {"baseline": "binomial (baseline, = VIGOR's loss)", "trinomial": "trinomial (WAG)",
-                  "triplet": "soft-margin triplet (VIGOR)", "infonce": "InfoNCE"}
-#: Queries per kind (positive, semi-positive) for the retrieval table and the measurement fits.
-RETRIEVAL_QUERIES = {True: 40, False: 500}
-MEASUREMENT_PAIRS = {True: 60, False: 300}
-
-
-def trained_checkpoint(name: str, runs_dir: Path, train: bool, init: str | None = None) -> Path | None:
-    """A network trained by this project's training stage under ``runs_dir/train/<name>/``.
-
-    ``name`` is ``baseline`` or ``trinomial`` (their presets) or an extra loss (``triplet``,
-    ``infonce``: the trinomial preset's schedule, fine-tuned from the baseline, with that loss).
-    ``init`` overrides the checkpoint a fine-tuning starts from. Trained when ``train`` and not
-    there yet (the stage resumes an interrupted run); otherwise ``None`` if absent.
-    """
-    from wag.nn.train import train as train_stage
-    from wag.nn.train import train_config
-
-    out = Path(runs_dir) / "train" / name
-    final = out / "final.pt"
-    if final.exists() or not train:
-        return final if final.exists() else None
-    if name in ("baseline", "trinomial"):
-        preset, overrides = name, {}
-    else:
-        preset, overrides = "trinomial", {"loss": {"name": name}}
-    if init is not None and name != "baseline":
-        overrides["init"] = init
-    conf = train_config(preset, overrides)
-    return Path(train_stage(conf, out, preset=preset if not overrides.get("loss") else f"{preset}-schedule-{name}"))
-
-
-def network_paths(runs_dir: Path, quick: bool, retrain: bool = False) -> dict[str, str]:
-    """``{network: checkpoint name or path}`` of the loss ablation.
-
-    Baseline and trinomial are the shipped checkpoints, or retrained here when ``retrain``; the
-    extra losses are trained in full mode (quick mode uses them only if already trained).
-    """
-    nets: dict[str, str] = {"baseline": "baseline", "trinomial": "trinomial"}
-    if retrain:
-        base = str(trained_checkpoint("baseline", runs_dir, train=True))
-        nets = {"baseline": base, "trinomial": str(trained_checkpoint("trinomial", runs_dir, train=True, init=base))}
-    for loss in NETWORKS[2:]:
-        path = trained_checkpoint(loss, runs_dir, train=not quick, init=nets["baseline"] if retrain else None)
-        if path is not None:
-            nets[loss] = str(path)
-    return nets
-
-
-def loss_ablation(quick: bool, runs_dir: Path, n_examples: int = 4, retrain: bool = False,
-                  networks: dict[str, str] | None = None) -> dict:
-    """Retrieval results of every network on one shared set of test queries, and top-5 examples.
-
-    ``networks`` (``{name: checkpoint}``) defaults to :func:`network_paths`. Returns
-    ``{"results": {net: {kind: RetrievalResult}}, "frame": DataFrame, "examples": {net: dict}}``.
-    """
-    from wag.experiments.inputs import checkpoint_for, world_for
-    from wag.figures.retrieval import retrieval_frame
-    from wag.nn.embed import embed_panoramas, embed_tiles
-    from wag.nn.evaluate import query_statistics, results_by_kind, sample_queries
-
-    world = world_for("chicago", 0)
-    db = np.asarray(world.tile_indices_of_split("test"), dtype=np.int64)
-    results, examples, queries = {}, {}, None
-    for net, ckpt in (networks or network_paths(runs_dir, quick, retrain)).items():
-        model, _ = checkpoint_for(ckpt)
-        if queries is None:  # one query set for every network (same panorama size by construction)
-            queries = sample_queries(world, "test", RETRIEVAL_QUERIES[quick], 0, model.config.pano_hw, db,
-                                     progress=not quick)
-        e, _ = embed_tiles(world, model, size_px=model.config.aerial_px, cache_dir=False, progress=not quick,
-                           indices=db)
-        stats = query_statistics(world, model, queries, db, tile_embeddings=e, progress=not quick)
-        results[net] = results_by_kind(stats, world.grid)
-        pick = np.concatenate([np.flatnonzero(queries.kind == k)[: n_examples // 2] for k in (1, 2)])
-        sim = embed_panoramas(model, queries.panos[pick]) @ e.T
-        top = np.argsort(-sim, axis=1)[:, :5]
-        examples[net] = {"panos": queries.panos[pick], "tiles": db[top], "own": queries.tile[pick],
-                         "is_true": db[top] == queries.tile[pick][:, None],
-                         "sims": np.take_along_axis(sim, top, axis=1),
-                         "kinds": ["positive" if k == 1 else "semi_positive" for k in queries.kind[pick]]}
-    return {"results": results, "examples": examples,
-            "frame": retrieval_frame(results, "baseline", NETWORK_LABELS)}
-
-
-def fig_examples(world, example: dict, title: str, size_px: int = 96):
-    """Fig. of a few queries with their top-5 tiles (tiles rendered at ``size_px``)."""
-    from wag.figures.retrieval import fig_retrieval_examples
-
-    def render(t: int) -> np.ndarray:
-        return world.render_tile(*world.grid.ij_of_index(int(t)), size_px=size_px)
-
-    tiles = np.stack([[render(t) for t in row] for row in example["tiles"]])
-    own = np.stack([render(t) for t in example["own"]])
-    return fig_retrieval_examples(example["panos"], tiles, example["is_true"], example["sims"], example["kinds"],
-                                  title, own_tiles=own)
 
 
 def build_loss(out_dir: Path, quick: bool, runs_dir: Path) -> list[Path]:
     """Table retrieval (loss ablation) and the top-5 pictures of the baseline and trinomial networks."""
     from wag.experiments.inputs import world_for
 
-    res = loss_ablation(quick, runs_dir)
+    res = fn.loss_ablation(quick, runs_dir)
     paths = write_table(res["frame"], out_dir, "retrieval",
                         note="Recall in percent on test queries of the synthetic Chicago (database: the test region's "
                              "tiles). Paper: VIGOR's network (binomial loss, no trinomial training) reaches 41.1 % "
                              "recall@1 on positive and 3.7 % on semi-positive queries.")
     world = world_for("chicago", 0)
     for net in ("baseline", "trinomial"):
-        paths.append(_save(fig_examples(world, res["examples"][net],
-                                        f"Top-5 tiles, {NETWORK_LABELS[net]} network (own tile framed in green)"),
+        paths.append(_save(fn.fig_examples(world, res["examples"][net],
+                                           f"Top-5 tiles, {fn.NETWORK_LABELS[net]} network (own tile framed in green)"),
                            out_dir, f"fig_retrieval_{net}"))
     return paths
 
 
-def measurement_pairs(quick: bool, checkpoints: dict[str, str] | None = None) -> dict[str, dict]:
-    """Validation pair statistics (:func:`wag.nn.evaluate.pair_similarities`) per network
-    (``{"baseline": checkpoint, "trinomial": checkpoint}``, the shipped ones by default), on the
-    world and split the experiments fit their measurement models on."""
-    from wag.experiments.inputs import FIT_WORLD, checkpoint_for, world_for
-    from wag.nn.evaluate import pair_similarities
-
-    world = world_for(FIT_WORLD, 0)
-    checkpoints = checkpoints or {"baseline": "baseline", "trinomial": "trinomial"}
-    return {net: pair_similarities(world, checkpoint_for(ckpt)[0], "val", MEASUREMENT_PAIRS[quick], seed=0,
-                                   progress=not quick) for net, ckpt in checkpoints.items()}
-
-
-def measurement_figures(pairs: dict[str, dict]) -> dict:
-    """Figs. base_meas_model (baseline network's ``d``), our_meas_model (trinomial network's ``z``)
-    and the goodness of fit of both, with the fitted parameters."""
-    from wag.figures import measurement as fm
-    from wag.filter.measurement import fit_exponential_beta, fit_gaussian_sigma
-
-    b, t = pairs["baseline"], pairs["trinomial"]
-    beta, sigma = fit_exponential_beta(b["dist_true"]), fit_gaussian_sigma(t["z"])
-    return {"fig_base_meas_model": fm.fig_base_meas_model(b["dist_true"][b["kind"] == 1], b["dist_true"][b["kind"] == 2],
-                                                          beta),
-            "fig_our_meas_model": fm.fig_our_meas_model(t["z"][t["kind"] == 1], t["z"][t["kind"] == 2], sigma),
-            "fig_meas_goodness_of_fit": fm.fig_meas_goodness_of_fit(b["dist_true"], t["z"], beta, sigma)}
-
-
-def measurement_fit_frame(pairs: dict[str, dict]) -> pd.DataFrame:
-    """Both models fitted on both networks' validation pairs: parameter, KS statistic, log-likelihood."""
-    from wag.filter.measurement import ExponentialModel, GaussianModel, goodness_of_fit
-
-    rows = []
-    for net, p in pairs.items():
-        for model in (ExponentialModel.fit(p["dist_true"]), GaussianModel.fit(p["z"])):
-            values = p["dist_true"] if isinstance(model, ExponentialModel) else p["z"]
-            rep = goodness_of_fit(model, values)
-            rows.append({"network": NETWORK_LABELS.get(net, net),
-                         "model": "exponential on d (Eq. 3)" if isinstance(model, ExponentialModel)
-                         else "Gaussian on z (Eq. 4)",
-                         "parameter": (f"beta = {model.beta:.3f}" if isinstance(model, ExponentialModel)
-                                       else f"sigma = {model.sigma:.4f} (paper 0.1)"),
-                         "pairs": rep.n, "KS statistic": rep.ks_statistic, "log-likelihood per pair": rep.loglik_per_sample})
-    return pd.DataFrame(rows)
-
-
 def build_measurement(out_dir: Path, quick: bool, runs_dir: Path) -> list[Path]:
     """Figs. base_meas_model, our_meas_model, the goodness-of-fit figure and the fit table."""
-    pairs = measurement_pairs(quick)
-    paths = [_save(fig, out_dir, name) for name, fig in measurement_figures(pairs).items()]
-    paths += write_table(measurement_fit_frame(pairs), out_dir, "measurement_fit",
+    pairs = fn.measurement_pairs(quick)
+    paths = [_save(fig, out_dir, name) for name, fig in fn.measurement_figures(pairs).items()]
+    paths += write_table(fn.measurement_fit_frame(pairs), out_dir, "measurement_fit",
                          note="Validation pairs (positive + semi-positive) of the synthetic Chicago's validation region; "
                               "maximum-likelihood fits (wag.filter.measurement). KS: Kolmogorov-Smirnov statistic "
                               "(lower is better); log-likelihoods compare models of the same variable only.")
