@@ -250,7 +250,9 @@ def _meta_of(world, model):
     from wag.nn.embed import CACHE_FORMAT, model_identity
 
     idx = np.arange(world.grid.n_tiles, dtype=np.int64)
-    return {"format": CACHE_FORMAT, "grid": world.grid.to_dict(), "world_version": world.version,
+    from wag.nn.data import world_identity
+
+    return {"format": CACHE_FORMAT, "grid": world.grid.to_dict(), **world_identity(world),
             **model_identity(model), "model_config": model.config.to_dict(), "size_px": 32, "dtype": "float32",
             "dim": 16, "n_tiles": 35, "indices_sha256": hashlib.sha256(idx.tobytes()).hexdigest()}
 

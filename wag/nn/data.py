@@ -67,15 +67,18 @@ def world_pairs(data_conf: dict, split: str, progress: bool = True, world: Any =
     """Render (or load from the cache) ``n_<split>`` pairs of the synthetic world.
 
     ``data_conf`` keys used: ``world`` (``name``, ``seed``, ``difficulty``, ``overrides``),
-    ``n_train`` / ``n_val`` / ``n_test``, ``aerial_px``, ``pano_hw``, ``seed``.
+    ``n_train`` / ``n_val`` / ``n_test``, ``aerial_px``, ``pano_hw``, ``seed``, ``pos_jitter_frac``
+    (re-centre each positive aerial image so the location lies uniformly in the central box
+    ``|d| < frac W``; 0 keeps the dataset's exactly centred image).
     """
     world = world if world is not None else load_world_from_conf(data_conf["world"])
     n = int(data_conf[f"n_{split}"])
     aerial_px = int(data_conf["aerial_px"])
     pano_hw = tuple(int(v) for v in data_conf["pano_hw"])
     seed = int(data_conf["seed"]) + {"train": 0, "val": 1, "test": 2}[split]
-    key = {"world_version": world.version, "split": split, "n": n, "aerial_px": aerial_px,
-           "pano_hw": list(pano_hw), "seed": seed}
+    jitter = float(data_conf.get("pos_jitter_frac") or 0.0)
+    key = {**world_identity(world), "split": split, "n": n, "aerial_px": aerial_px,
+           "pano_hw": list(pano_hw), "seed": seed, "pos_jitter_frac": jitter}
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
     folder = data_root() / "cache" / "pairs" / f"{split}-n{n}-{digest}"
     ds = world.pair_dataset(split, n, aerial_px=aerial_px, pano_size=pano_hw, seed=seed)
@@ -93,7 +96,10 @@ def world_pairs(data_conf: dict, split: str, progress: bool = True, world: Any =
             if not np.array_equal(arrays.get("index"), idx):
                 raise ValueError(f"pair cache block {path} holds other samples than expected; delete {folder} and rerun")
         else:
-            g, ap, asemi, xy, off = stack_samples([ds[int(k)] for k in idx])
+            samples = [ds[int(k)] for k in idx]
+            g, ap, asemi, xy, off = stack_samples(samples)
+            if jitter > 0:
+                ap = np.stack([_jittered_positive(world, s, int(k), seed, jitter, aerial_px) for k, s in zip(idx, samples)])
             arrays = {"index": idx, "ground": g, "aerial_pos": ap, "aerial_semi": asemi, "xy": xy,
                       "semi_offset_xy": off}
             with atomic_path(path, suffix=".npz") as tmp:
@@ -112,6 +118,25 @@ def world_pairs(data_conf: dict, split: str, progress: bool = True, world: Any =
         write_json(folder / "key.json", key)
     return ArrayPairs(out["ground"], out["aerial_pos"], out["aerial_semi"], out["xy"], out["semi_offset_xy"],
                       footprint_m=float(ds.footprint_m), name=f"{split}", world_version=world.version)
+
+
+def _jittered_positive(world, sample, k: int, seed: int, frac: float, px: int) -> np.ndarray:
+    """The positive aerial image re-centred so the location sits uniformly in ``|d| < frac W``.
+
+    With ``frac = 0.25`` the location is anywhere in the central box, the paper's (and VIGOR's)
+    definition of a positive pair; the grid tiles of the database are such positives.
+    """
+    rng = np.random.default_rng([seed, k, 5151])
+    d = rng.uniform(-frac, frac, 2) * sample.footprint_m
+    return world.render_aerial(np.asarray(sample.xy) - d, sample.footprint_m, px)
+
+
+def world_identity(world) -> dict:
+    """What makes two worlds render the same pixels: generator version, preset, seed, config."""
+    conf = getattr(world, "config", None)
+    conf_sha = hashlib.sha256(json.dumps(conf, sort_keys=True, default=str).encode()).hexdigest() if conf else None
+    return {"world_version": str(world.version), "world_preset": getattr(world, "preset", None),
+            "world_seed": getattr(world, "seed", None), "world_config_sha256": conf_sha}
 
 
 def pairs_cache_dir() -> Path:

@@ -6,7 +6,8 @@ aerial branch, in batches with a progress bar. With a cache folder the result is
 and weights sha256, dtype, size), in chunks saved atomically so an interrupted run resumes. A
 cache whose metadata does not match the request is refused with :class:`EmbeddingCacheError`.
 
-Default cache location: ``<data root>/cache/embeddings/<world version>/<weights sha[:16]>-<size>px``.
+Default cache location: ``<data root>/cache/embeddings/<world version, preset, seed, config
+sha>/<weights sha[:16]>-<size>px`` (:func:`default_cache_dir`).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from tqdm.auto import tqdm
 from wag.data.manifest import data_root
 from wag.io import save_npy, write_json
 from wag.nn.checkpoint import payload_sha256
+from wag.nn.data import world_identity
 from wag.nn.model import SiameseNet, to_input
 
 CHUNK_TILES = 4096
@@ -40,8 +42,11 @@ def model_identity(model: SiameseNet) -> dict[str, Any]:
 
 
 def default_cache_dir(world, model: SiameseNet, size_px: int) -> Path:
+    """``<data root>/cache/embeddings/<version>-<preset>-s<seed>-<config sha>/<weights sha>-<size>px``."""
     ident = model_identity(model)["weights_sha256"][:16]
-    return data_root() / "cache" / "embeddings" / _safe(str(world.version)) / f"{ident}-{size_px}px"
+    w = world_identity(world)
+    name = f"{w['world_version']}-{w['world_preset']}-s{w['world_seed']}-{(w['world_config_sha256'] or 'na')[:12]}"
+    return data_root() / "cache" / "embeddings" / _safe(name) / f"{ident}-{size_px}px"
 
 
 def _safe(s: str) -> str:
@@ -104,7 +109,7 @@ def embed_tiles(
     meta = {
         "format": CACHE_FORMAT,
         "grid": grid.to_dict(),
-        "world_version": str(world.version),
+        **world_identity(world),
         **model_identity(model),
         "model_config": model.config.to_dict(),
         "size_px": int(size_px),

@@ -48,6 +48,10 @@ DEFAULTS: dict = {
         "pano_hw": [32, 128],
         "seed": 0,
         "augment": True,
+        # positives as in the paper and VIGOR: location anywhere in the aerial image's central box
+        # (|d| < W/4), not exactly centred; exactly centred positives teach a network that only
+        # matches pixel-exact alignments, which grid tiles never give
+        "pos_jitter_frac": 0.25,
         "min_sep_footprints": 2.0,  # batch samples at least this many footprints apart
         "root": None,  # real-data sources: dataset folder
         "protocol": None,
@@ -60,12 +64,12 @@ DEFAULTS: dict = {
         "alpha": 10.0,  # triplet
         "temperature": 0.1,  # infonce
     },
-    "optim": {"lr": 1.0e-3, "weight_decay": 1.0e-4, "epochs": 30, "batch_size": 32, "schedule": "cosine",
+    "optim": {"lr": 1.0e-3, "weight_decay": 1.0e-4, "epochs": 16, "batch_size": 32, "schedule": "cosine",
               "warmup_steps": 50},
     "init": None,  # checkpoint (name or path) to start from
     "seed": 0,
     "device": "auto",  # auto | cpu | cuda
-    "threads": 2,
+    "threads": 2,  # on a shared, oversubscribed CPU use 1: two torch threads then stall each other
     "num_workers": 0,
 }
 
@@ -74,7 +78,7 @@ PRESETS: dict[str, dict] = {
     "trinomial": {
         "init": "baseline",
         "loss": {"name": "trinomial", "semi_in_batch": True},
-        "optim": {"lr": 3.0e-4, "epochs": 15, "warmup_steps": 0},
+        "optim": {"lr": 3.0e-4, "epochs": 8, "warmup_steps": 0},
     },
     # a very small run for tests and smoke checks
     "tiny": {
