@@ -94,11 +94,10 @@ class TileEmbeddings:
     def _prepack(self) -> Any:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # quantized tensor constructors warn about a future removal
-            if self.scale == "row":
-                wq = torch._make_per_channel_quantized_tensor(
-                    self._m, self._scales.to(torch.float64), torch.zeros(self.n_tiles, dtype=torch.int64), 0)
-            else:
-                wq = torch._make_per_tensor_quantized_tensor(self._m, float(self._scales[0]), 0)
+            # per-row scales are applied to the output afterwards (65,536 multiplies): the
+            # per-tensor kernel is faster than fbgemm's per-channel one and gives the same values
+            scale = 1.0 if self.scale == "row" else float(self._scales[0])
+            wq = torch._make_per_tensor_quantized_tensor(self._m, scale, 0)
             return torch.ops.quantized.linear_prepack(wq, None)
 
     # -- facts ---------------------------------------------------------------------------
@@ -138,7 +137,8 @@ class TileEmbeddings:
             r = torch.mv(self._m, qb[0])[None] if q2.shape[0] == 1 else qb @ self._m.T
             return r.to(torch.float32)
         if self._packed is not None:
-            return torch.ops.quantized.linear_dynamic(q2, self._packed, False)
+            out = torch.ops.quantized.linear_dynamic(q2, self._packed, False)
+            return out.mul_(self._scales) if self.scale == "row" else out
         out = torch.empty((q2.shape[0], self.n_tiles), dtype=torch.float32)
         for i in range(0, self.n_tiles, _CHUNK):
             block = self._m[i:i + _CHUNK].to(torch.float32) * self._scales[i:i + _CHUNK, None]
