@@ -93,7 +93,7 @@ entries:
   - id: world-chicago
     kind: synthetic
     description: |
-      The synthetic Chicago of wag.world (generator wag-world-1.0, preset chicago, seed 0, default
+      The synthetic Chicago of wag.world (generator wag-world-1.1, preset chicago, seed 0, default
       difficulty 1.0): 256 x 256 tiles of 60 m (15.36 km square, origin (0, 0) m, frame origin
       41.812 N, 87.724 W). The digest is the sha256 of the generator version followed by the raw
       pixels of six 64 px tiles and four 64 x 256 panoramas (wag.world.digest.SAMPLES), so an
@@ -106,12 +106,12 @@ entries:
     command: "wag world info chicago; wag world gallery chicago -o docs/gallery_chicago.png"
     used_by: [wag.world.load_world, wag train, wag embed, experiments C-1 C-2 C-3, notebooks, tests]
     files:
-      - {digest: "wag.world.digest:chicago_sample", sha256: f4d9bb163fd71d24936bb5cae08862b1b7d75b55d59c8683e8e1192492578f98, size: 270349}
-    extra: {generator: wag-world-1.0, preset: chicago, seed: 0, difficulty: 1.0, extent_m: [0.0, 0.0, 15360.0, 15360.0], tiles: [256, 256], tile_m: 60.0}
+      - {digest: "wag.world.digest:chicago_sample", sha256: 7d0adfd60c362fb262a898a8cd798fe33de215543948b12eba78c7b916682659, size: 270349}
+    extra: {generator: wag-world-1.1, preset: chicago, seed: 0, difficulty: 1.0, extent_m: [0.0, 0.0, 15360.0, 15360.0], tiles: [256, 256], tile_m: 60.0}
   - id: world-singapore
     kind: synthetic
     description: |
-      The synthetic Singapore (One-North) of wag.world (generator wag-world-1.0, preset singapore,
+      The synthetic Singapore (One-North) of wag.world (generator wag-world-1.1, preset singapore,
       seed 0, default difficulty 1.0): 16 x 16 tiles of 90 m (1.44 km square, origin (0, 0) m,
       frame origin 1.2935 N, 103.7805 E). Digest: generator version + three 64 px tiles and two
       64 x 256 panoramas (wag.world.digest.SAMPLES).
@@ -123,5 +123,5 @@ entries:
     command: "wag world info singapore; wag world gallery singapore -o docs/gallery_singapore.png"
     used_by: [wag.world.load_world, experiments singapore, notebooks, tests]
     files:
-      - {digest: "wag.world.digest:singapore_sample", sha256: c28b263716b7302c14a5bdfe3b1ded5dd6bbf42fce1ad51b5fc7e621618e11e0, size: 135181}
-    extra: {generator: wag-world-1.0, preset: singapore, seed: 0, difficulty: 1.0, extent_m: [0.0, 0.0, 1440.0, 1440.0], tiles: [16, 16], tile_m: 90.0}
+      - {digest: "wag.world.digest:singapore_sample", sha256: 94aa45e53fdbf4e7f19a6cc7775c64e5e96d4d26aa9637d2accc37c6bf272eac, size: 135181}
+    extra: {generator: wag-world-1.1, preset: singapore, seed: 0, difficulty: 1.0, extent_m: [0.0, 0.0, 1440.0, 1440.0], tiles: [16, 16], tile_m: 90.0}

@@ -17,7 +17,7 @@ from __future__ import annotations
 from wag.config import resolve
 
 #: Bump whenever a change alters rendered pixels; recorded in ``World.version`` and the manifest.
-GENERATOR_VERSION = "wag-world-1.0"
+GENERATOR_VERSION = "wag-world-1.1"
 
 DEFAULTS: dict = {
     "grid": "chicago",

@@ -179,7 +179,7 @@ def surface_classes(plan: CityPlan, feats: GlobalFeatures, x: np.ndarray, y: np.
             continue
         dist, _ = _seg_dist(x, y, a, b)
         if (dist < 15.0).any():
-            out[(dist < 15.0) & (out != ROAD)] = SIDEWALK
+            out[(dist < 15.0) & ~np.isin(out, (ROAD, MARK_W, MARK_Y))] = SIDEWALK
             out[dist < 9.5] = ROAD
             out[dist < mw] = MARK_Y
             bridge |= dist < 9.5

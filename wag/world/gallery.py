@@ -23,10 +23,11 @@ def gallery_figure(world, map_px: int = 1024, workers: int = 1, n_pairs: int = 8
     x0, y0, x1, y1 = g.bounds
     overview = world.render_map(map_px, workers=workers)
     rng = np.random.default_rng(seed)
-    test = world.split_regions["test"][0]
-    # zoomed district: 1/8 of the city (at least 8 tiles) around a point of the test region
+    # zoomed district: 1/8 of the city (at least 8 tiles) beside downtown (core, river, homes)
     zoom_m = max(8 * g.tile_m, (x1 - x0) / 8)
-    zc = (0.5 * (test[0] + test[2]), 0.5 * (test[1] + test[3]))
+    fx, fy = world.config["plan"]["core_xy_frac"]
+    zc = (x0 + fx * (x1 - x0) - 0.4 * zoom_m, y0 + fy * (y1 - y0) - 0.45 * zoom_m)
+    zc = (float(np.clip(zc[0], x0 + zoom_m / 2, x1 - zoom_m / 2)), float(np.clip(zc[1], y0 + zoom_m / 2, y1 - zoom_m / 2)))
     zoom = world.render_aerial(zc, zoom_m, 768)
     pts = world.sample_street_xy(n_pairs, rng, None)
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from wag.world import plan as P
 from wag.world.capture import changed_mask
-from wag.world.colour import FACADE_RGB, finish, materials_in_capture, surface_rgb, texture, vegetation
+from wag.world.colour import CAR_RGB, FACADE_RGB, finish, materials_in_capture, surface_rgb, texture, vegetation
 
 _SKY_ZENITH = np.array([0.36, 0.54, 0.84], np.float32)
 _SKY_HORIZON = np.array([0.80, 0.85, 0.90], np.float32)
@@ -65,6 +65,7 @@ def render_panorama(world, xy, size: tuple[int, int] = (64, 256), capture: int =
     if ch.any():  # changed buildings: another height in this capture
         hei = hei.copy()
         hei[ch] *= np.where(obj[ch] & 1, 1.6, 0.55).astype(np.float32)
+    _add_cars(world, cap, x, y, X, Y, d, cls, hei, mat)
     k_hit, is_tree = cast(hei, cls == P.TREE, d, el, cam)
     sky = k_hit >= K
     kk = np.minimum(k_hit, K - 1)
@@ -78,7 +79,13 @@ def render_panorama(world, xy, size: tuple[int, int] = (64, 256), capture: int =
     gr = np.floor(-py / world.res).astype(np.int64)
     gc = np.floor(px / world.res).astype(np.int64)
 
-    ground = ~sky & (hc != P.BUILDING) & (hc != P.TREE)
+    car = ~sky & (hc == P.CAR)
+    if car.any():  # body colour, a dark window band, sun from above
+        body = CAR_RGB[hm[car] % len(CAR_RGB)] * 0.9
+        glass = (z[car] > 0.95) & (z[car] < 1.4)
+        body[glass] = (0.10, 0.12, 0.15)
+        rgb[car] = body
+    ground = ~sky & (hc != P.BUILDING) & (hc != P.TREE) & (hc != P.CAR)
     if ground.any():
         rgb[ground] = surface_rgb(hc[ground], hm[ground], ho[ground], gr[ground], gc[ground], cap)
         rgb[ground] *= _ground_light(loc, px[ground], py[ground], cap)[:, None]
@@ -140,6 +147,35 @@ def cast(height: np.ndarray, tree: np.ndarray, d: np.ndarray, el: np.ndarray, ca
             k_solid[kw, up[ku]] = tk[mi[first]]
             is_tree[kw, up[ku]] = True
     return k_solid, is_tree
+
+
+def _add_cars(world, cap, x: float, y: float, X: np.ndarray, Y: np.ndarray, d: np.ndarray,
+              cls: np.ndarray, hei: np.ndarray, mat: np.ndarray, radius: float = 60.0, car_h: float = 1.5) -> None:
+    """Put this capture's parked cars (within ``radius``) into the sampled layers, in place:
+    boxes ``car_h`` high of class CAR, colour index in ``mat``."""
+    cars = world.cars_near((x, y), radius + 5.0, cap)
+    if not len(cars):
+        return
+    res = world.res
+    n = int(math.ceil(radius / res)) + 4
+    cmap = np.zeros((2 * n + 1, 2 * n + 1), np.int16)
+    r0, c0 = math.floor((world._y1 - y) / res) - n, math.floor((x - world._x0) / res) - n
+    for cx, cy, along_x, h in cars:
+        hx, hy = (2.2, 0.95) if along_x else (0.95, 2.2)
+        a = int(round((world._y1 - cy - hy) / res)) - r0
+        b = int(round((world._y1 - cy + hy) / res)) - r0
+        e = int(round((cx - hx - world._x0) / res)) - c0
+        f = int(round((cx + hx - world._x0) / res)) - c0
+        cmap[max(a, 0):max(b, a + 1), max(e, 0):max(f, e + 1)] = 1 + int(h) % len(CAR_RGB)
+    near = d < radius
+    rr = np.floor((world._y1 - Y[:, near]) / res).astype(np.int64) - r0
+    cc = np.floor((X[:, near] - world._x0) / res).astype(np.int64) - c0
+    ok = (rr >= 0) & (rr <= 2 * n) & (cc >= 0) & (cc <= 2 * n)
+    val = np.where(ok, cmap[np.clip(rr, 0, 2 * n), np.clip(cc, 0, 2 * n)], 0)
+    on = (val > 0) & np.isin(cls[:, near], (P.ROAD, P.PARKING, P.MARK_W, P.MARK_Y))
+    sub_c, sub_h, sub_m = cls[:, near], hei[:, near], mat[:, near]
+    sub_c[on], sub_h[on], sub_m[on] = P.CAR, car_h, (val[on] - 1).astype(np.uint8)
+    cls[:, near], hei[:, near], mat[:, near] = sub_c, sub_h, sub_m
 
 
 def _facades(loc, cap, px, py, z, mat, obj, sa, ca, fac, r) -> np.ndarray:

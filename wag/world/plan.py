@@ -31,7 +31,9 @@ from wag.geo import TileGrid
 # ---- pixel classes (layer ``cls``) ----------------------------------------------------------
 GRASS, ROAD, SIDEWALK, MARK_W, MARK_Y, BUILDING, WATER, TREE = 0, 1, 2, 3, 4, 5, 6, 7
 RAIL, PARKING, YARD, PLAZA, BEACH, ALLEY, TRACK, DIRT = 8, 9, 10, 11, 12, 13, 14, 15
-N_CLASSES = 16
+#: parked car (only in a capture's panoramas: cars are drawn per capture, never in the layers)
+CAR = 16
+N_CLASSES = 17
 
 # ---- building materials (layer ``mat``) ------------------------------------------------------
 BRICK_RED, BRICK_BROWN, CONCRETE, GLASS, TAR, METAL, STONE, SHINGLE = 0, 1, 2, 3, 4, 5, 6, 7

@@ -22,7 +22,7 @@ from skimage.transform import resize
 
 from wag.geo import GridPreset, LocalFrame, TileGrid, grid_preset
 from wag.world.aerial import ortho
-from wag.world.capture import Capture, capture_key, make_capture
+from wag.world.capture import Capture, capture_key, cars_present, make_capture
 from wag.world.config import GENERATOR_VERSION, world_config
 from wag.world.fields import GlobalFeatures, surface_classes
 from wag.world.plan import CityPlan
@@ -275,6 +275,23 @@ class World:
         from wag.world.panorama import render_panorama
 
         return render_panorama(self, xy, size, capture)
+
+    def cars_near(self, xy, radius_m: float, cap: Capture) -> np.ndarray:
+        """``(K, 4)`` parked cars ``x, y, along_x, hash`` within ``radius_m`` of ``xy`` that
+        stand there in capture ``cap`` (slots come from the chunk layers)."""
+        x, y = float(xy[0]), float(xy[1])
+        n = self.chunk_px
+        gr = [math.floor((self._y1 - y + s * radius_m) / self.res) for s in (-1, 1)]
+        gc = [math.floor((x - self._x0 + s * radius_m) / self.res) for s in (-1, 1)]
+        parts = [self.chunk_layers(ci, cj).cars for ci in range(gr[0] // n, gr[1] // n + 1)
+                 for cj in range(gc[0] // n, gc[1] // n + 1)]
+        cars = np.concatenate(parts) if parts else np.zeros((0, 4))
+        if not len(cars):
+            return cars
+        cars = np.unique(cars, axis=0)  # slots in overlapping chunk margins appear twice
+        near = (np.abs(cars[:, 0] - x) < radius_m) & (np.abs(cars[:, 1] - y) < radius_m)
+        cars = cars[near]
+        return cars[cars_present(cars[:, 3], cap)]
 
     def surface_class_at(self, xy: np.ndarray) -> np.ndarray:
         """``(N,)`` int16 class imposed by streets/global features at points (-1: block)."""
