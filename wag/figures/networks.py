@@ -95,6 +95,7 @@ def loss_ablation(quick: bool, runs_dir: Path, n_examples: int = 4, retrain: boo
         sim = embed_panoramas(model, queries.panos[pick]) @ e.T
         top = np.argsort(-sim, axis=1)[:, :5]
         examples[net] = {"panos": queries.panos[pick], "tiles": db[top], "own": queries.tile[pick],
+                         "own_offset_frac": world.grid.offset_in_tile(queries.xy[pick])[0] / world.grid.tile_m,
                          "is_true": db[top] == queries.tile[pick][:, None],
                          "sims": np.take_along_axis(sim, top, axis=1),
                          "kinds": ["positive" if k == 1 else "semi_positive" for k in queries.kind[pick]]}
@@ -112,7 +113,7 @@ def fig_examples(world, example: dict, title: str, size_px: int = 96):
     tiles = np.stack([[render(t) for t in row] for row in example["tiles"]])
     own = np.stack([render(t) for t in example["own"]])
     return fig_retrieval_examples(example["panos"], tiles, example["is_true"], example["sims"], example["kinds"],
-                                  title, own_tiles=own)
+                                  title, own_tiles=own, own_offset_frac=example["own_offset_frac"])
 
 
 def measurement_pairs(quick: bool, checkpoints: dict[str, str] | None = None) -> dict[str, dict]:

@@ -47,7 +47,7 @@ def retrieval_frame(results: Mapping[str, Mapping[str, object]], paper_network: 
 
 def fig_retrieval_examples(panoramas: np.ndarray, top_tiles: np.ndarray, is_true: np.ndarray,
                            top_sims: np.ndarray, kinds: list[str], title: str,
-                           own_tiles: np.ndarray | None = None) -> Figure:
+                           own_tiles: np.ndarray | None = None, own_offset_frac: np.ndarray | None = None) -> Figure:
     """Query panoramas with their top-5 tiles; the query's own tile is framed in green.
 
     Args:
@@ -57,6 +57,9 @@ def fig_retrieval_examples(panoramas: np.ndarray, top_tiles: np.ndarray, is_true
         top_sims: ``(Q, K)`` cosine similarities.
         kinds: ``Q`` labels (``"positive"`` / ``"semi_positive"``).
         own_tiles: ``(Q, h, w, 3)`` the tile each query stands in, shown in a last column.
+        own_offset_frac: ``(Q, 2)`` the query's offset from its tile's centre (east, north) as a
+            fraction of the tile side, drawn as a dot on the own tile with the positive box
+            (``|dx|, |dy| < 1/4``) dashed.
     """
     q, k = top_tiles.shape[:2]
     if panoramas.shape[0] != q or is_true.shape != (q, k) or top_sims.shape != (q, k) or len(kinds) != q:
@@ -83,6 +86,12 @@ def fig_retrieval_examples(panoramas: np.ndarray, top_tiles: np.ndarray, is_true
             a = axes[r * cols + cols - 1]
             a.imshow(own_tiles[r])
             a.set_title("own tile", fontsize=8, color="#008000")
+            if own_offset_frac is not None:
+                fx, fy = own_offset_frac[r]
+                a.plot([(0.5 + fx) * w - 0.5], [(0.5 - fy) * h - 0.5], marker="o", color="#ff2020",
+                       markeredgecolor="white", markersize=7)
+                a.add_patch(Rectangle((0.25 * w - 0.5, 0.25 * h - 0.5), 0.5 * w, 0.5 * h, fill=False,
+                                      edgecolor="white", linestyle="--", linewidth=1.0))
             for side in a.spines.values():
                 side.set_edgecolor("#00c000")
                 side.set_linewidth(2.5)
