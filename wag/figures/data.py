@@ -72,8 +72,12 @@ def ensure_runs(experiments: Iterable[str], systems: Iterable[str], runs_dir: st
                         cached.append(prepare(c))
                 return cached[0]
 
-            fp = ({"synthetic": [SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES]} if quick and prepare is synthetic_prepare
-                  else None)
+            fp = None  # the experiment stage's own: checkpoint sha256 and world version
+            if quick and prepare is synthetic_prepare:
+                from wag.experiments.inputs import world_for
+
+                fp = {"synthetic": [SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES],
+                      "world_version": str(world_for(conf["world"]["preset"], conf["world"]["seed"]).version)}
             for seed in want:
                 run_experiment(conf, seed, runs_dir, prepare=prep, fingerprint=fp, progress=progress)
             keep.append((experiment, system, set(want)))
