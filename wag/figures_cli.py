@@ -26,6 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"comma-separated groups to build (default: all): {','.join(GROUPS)}")
     p.add_argument("--runs-dir", type=Path, default=Path("runs"),
                    help="where the experiment runs live / are written (default: runs; --quick uses DIR/runs)")
+    p.add_argument("--no-train", dest="train", action="store_false",
+                   help="full mode: do not train the loss ablation's extra networks (triplet, InfoNCE); use those present")
     p.add_argument("--notebooks", action="store_true", help="also execute the notebooks into DIR/notebooks/")
     p.add_argument("--clear-notebooks", action="store_true",
                    help="strip outputs from notebooks/*.ipynb (before committing) and exit")
@@ -48,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"wag figures: unknown group(s) {unknown}; valid groups: {list(GROUPS)}", file=sys.stderr)
         return 2
     runs_dir = args.out / "runs" if args.quick and args.runs_dir == Path("runs") else args.runs_dir
-    paths = build(args.out, groups=groups, quick=args.quick, runs_dir=runs_dir)
+    paths = build(args.out, groups=groups, quick=args.quick, runs_dir=runs_dir, train=args.train)
     for p in paths:
         print(p)
     if args.notebooks:

@@ -20,7 +20,9 @@ from wag.figures import networks as fn
 from wag.figures.style import save_png
 from wag.io import write_text
 
-Builder = Callable[[Path, bool, Path], list[Path]]
+#: ``builder(out_dir, quick, runs_dir, train) -> written paths``; ``train``: whether full mode may
+#: train the networks it lacks (the loss ablation's extra losses).
+Builder = Callable[[Path, bool, Path, bool], list[Path]]
 
 
 def _save(fig, out_dir: Path, name: str) -> Path:
@@ -107,7 +109,7 @@ def similarity_time_sources(quick: bool) -> dict[str, float]:
     return sources
 
 
-def build_compute(out_dir: Path, quick: bool, runs_dir: Path) -> list[Path]:
+def build_compute(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -> list[Path]:
     """Figs. storage and computation, and the cost table at the two test areas and the paper's."""
     sources = similarity_time_sources(quick)
     marks = area_marks()
@@ -137,11 +139,11 @@ def cost_frame(sources: dict[str, float]) -> pd.DataFrame:
 # ---------------------------------------------------------------------------------------------
 
 
-def build_loss(out_dir: Path, quick: bool, runs_dir: Path) -> list[Path]:
+def build_loss(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -> list[Path]:
     """Table retrieval (loss ablation) and the top-5 pictures of the baseline and trinomial networks."""
     from wag.experiments.inputs import world_for
 
-    res = fn.loss_ablation(quick, runs_dir)
+    res = fn.loss_ablation(quick, runs_dir, train=train)
     paths = write_table(res["frame"], out_dir, "retrieval",
                         note="Recall in percent on test queries of the synthetic Chicago (database: the test region's "
                              "tiles). Paper: VIGOR's network (binomial loss, no trinomial training) reaches 41.1 % "
@@ -154,7 +156,7 @@ def build_loss(out_dir: Path, quick: bool, runs_dir: Path) -> list[Path]:
     return paths
 
 
-def build_measurement(out_dir: Path, quick: bool, runs_dir: Path) -> list[Path]:
+def build_measurement(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -> list[Path]:
     """Figs. base_meas_model, our_meas_model, the goodness-of-fit figure and the fit table."""
     pairs = fn.measurement_pairs(quick)
     paths = [_save(fig, out_dir, name) for name, fig in fn.measurement_figures(pairs).items()]
@@ -217,7 +219,7 @@ def chicago_figures(summaries: pd.DataFrame, runs_dir: Path, quick: bool, seed: 
     }
 
 
-def build_chicago(out_dir: Path, quick: bool, runs_dir: Path) -> list[Path]:
+def build_chicago(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -> list[Path]:
     """Figs. path, bam, err_conv, mse_conv, exp_pf, vig_conv and Table summary_results."""
     from wag.experiments.table import aggregate
     from wag.figures import data as fd
@@ -248,7 +250,7 @@ def singapore_figures(summaries: pd.DataFrame, runs_dir: Path, quick: bool, seed
     return {"fig_sing_path": fig}
 
 
-def build_singapore(out_dir: Path, quick: bool, runs_dir: Path) -> list[Path]:
+def build_singapore(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -> list[Path]:
     """Fig. sing_path and Table sing_acc."""
     from wag.experiments.table import aggregate
     from wag.figures import data as fd
@@ -273,8 +275,11 @@ GROUPS: dict[str, Builder] = {
 
 
 def build(out_dir: str | Path, groups: list[str] | None = None, quick: bool = False,
-          runs_dir: str | Path = "runs") -> list[Path]:
-    """Run the builders of ``groups`` (default: all, in notebook order); return the written paths."""
+          runs_dir: str | Path = "runs", train: bool = True) -> list[Path]:
+    """Run the builders of ``groups`` (default: all, in notebook order); return the written paths.
+
+    ``train=False`` keeps full mode from training the networks it lacks (it uses those present).
+    """
     out_dir, runs_dir = Path(out_dir), Path(runs_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     chosen = list(GROUPS) if groups is None else groups
@@ -283,5 +288,5 @@ def build(out_dir: str | Path, groups: list[str] | None = None, quick: bool = Fa
         raise ValueError(f"unknown figure group(s) {unknown}; valid groups: {list(GROUPS)}")
     paths: list[Path] = []
     for g in chosen:
-        paths += GROUPS[g](out_dir, quick, runs_dir)
+        paths += GROUPS[g](out_dir, quick, runs_dir, train)
     return paths

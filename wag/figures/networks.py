@@ -50,25 +50,26 @@ def trained_checkpoint(name: str, runs_dir: Path, train: bool, init: str | None 
     return Path(train_stage(conf, out, preset=preset if not overrides.get("loss") else f"{preset}-schedule-{name}"))
 
 
-def network_paths(runs_dir: Path, quick: bool, retrain: bool = False) -> dict[str, str]:
+def network_paths(runs_dir: Path, quick: bool, retrain: bool = False, train: bool = True) -> dict[str, str]:
     """``{network: checkpoint name or path}`` of the loss ablation.
 
     Baseline and trinomial are the shipped checkpoints, or retrained here when ``retrain``; the
-    extra losses are trained in full mode (quick mode uses them only if already trained).
+    extra losses are trained in full mode unless ``train`` is false (quick mode uses them only if
+    already trained).
     """
     nets: dict[str, str] = {"baseline": "baseline", "trinomial": "trinomial"}
     if retrain:
         base = str(trained_checkpoint("baseline", runs_dir, train=True))
         nets = {"baseline": base, "trinomial": str(trained_checkpoint("trinomial", runs_dir, train=True, init=base))}
     for loss in NETWORKS[2:]:
-        path = trained_checkpoint(loss, runs_dir, train=not quick, init=nets["baseline"] if retrain else None)
+        path = trained_checkpoint(loss, runs_dir, train=train and not quick, init=nets["baseline"] if retrain else None)
         if path is not None:
             nets[loss] = str(path)
     return nets
 
 
 def loss_ablation(quick: bool, runs_dir: Path, n_examples: int = 4, retrain: bool = False,
-                  networks: dict[str, str] | None = None) -> dict:
+                  networks: dict[str, str] | None = None, train: bool = True) -> dict:
     """Retrieval results of every network on one shared set of test queries, and top-5 examples.
 
     ``networks`` (``{name: checkpoint}``) defaults to :func:`network_paths`. Returns
@@ -82,7 +83,7 @@ def loss_ablation(quick: bool, runs_dir: Path, n_examples: int = 4, retrain: boo
     world = world_for("chicago", 0)
     db = np.asarray(world.tile_indices_of_split("test"), dtype=np.int64)
     results, examples, queries = {}, {}, None
-    for net, ckpt in (networks or network_paths(runs_dir, quick, retrain)).items():
+    for net, ckpt in (networks or network_paths(runs_dir, quick, retrain, train)).items():
         model, _ = checkpoint_for(ckpt)
         if queries is None:  # one query set for every network (same panorama size by construction)
             queries = sample_queries(world, "test", RETRIEVAL_QUERIES[quick], 0, model.config.pano_hw, db,
