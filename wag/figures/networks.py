@@ -26,7 +26,7 @@ MEASUREMENT_PAIRS = {True: 60, False: 300}
 
 
 def trained_checkpoint(name: str, runs_dir: Path, train: bool, init: str | None = None) -> Path | None:
-    """A network trained by this project's training stage under ``runs_dir/train/<name>/``.
+    """A network trained by this project's training stage under ``runs_dir/train/ablation-<name>/``.
 
     ``name`` is ``baseline`` or ``trinomial`` (their presets) or an extra loss (``triplet``,
     ``infonce``: the trinomial preset's schedule, fine-tuned from the baseline, with that loss).
@@ -36,7 +36,7 @@ def trained_checkpoint(name: str, runs_dir: Path, train: bool, init: str | None 
     from wag.nn.train import train as train_stage
     from wag.nn.train import train_config
 
-    out = Path(runs_dir) / "train" / name
+    out = Path(runs_dir) / "train" / f"ablation-{name}"
     final = out / "final.pt"
     if final.exists() or not train:
         return final if final.exists() else None
