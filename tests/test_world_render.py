@@ -266,3 +266,24 @@ def test_manifest_digests_match_the_generator():
         data = sample_bytes(preset)
         assert data.startswith(GENERATOR_VERSION.encode())
         assert hashlib.sha256(data).hexdigest() == entry.files[0].sha256
+
+
+def test_render_map_is_the_downsampled_tiles(singapore):
+    m = singapore.render_map(256)
+    assert m.shape == (256, 256, 3) and m.dtype == np.uint8
+    for i, j in ((0, 0), (7, 9), (15, 15)):  # 64 px tiles -> 16 px: 4 x 4 local means
+        t = singapore.render_tile(i, j).astype(float).reshape(16, 4, 16, 4, 3).mean(axis=(1, 3))
+        assert np.abs(m[16 * i:16 * i + 16, 16 * j:16 * j + 16] - t).max() <= 1.0
+    with pytest.raises(ValueError, match="size_px"):
+        singapore.render_map(8000)
+
+
+def test_cli_world_info(capsys):
+    from wag.cli import main
+
+    assert main(["world", "info", "singapore", "--no-routes", "--json"]) == 0
+    import json
+
+    info = json.loads(capsys.readouterr().out)
+    assert info["grid"]["rows"] == 16 and info["version"].startswith("wag-world-")
+    assert info["split_tiles"]["test"] == 36 and set(info["captures"]) == {"aerial", "0", "1", "2", "3"}
