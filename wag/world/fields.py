@@ -188,7 +188,8 @@ def surface_classes(plan: CityPlan, feats: GlobalFeatures, x: np.ndarray, y: np.
         walk = (dist < hw + 7.0) & ~bridge
         out[walk] = PLAZA
         out[(dist < hw) & ~bridge] = WATER
-    if feats.lake:
+    amp = sum(a for a, _, _ in feats.shore_terms)
+    if feats.lake and float(np.max(x)) > feats.shore_base - amp - feats.park_w - 1.0:
         d = feats.shore_x(y) - x
         lakefront = d < feats.park_w
         out[lakefront] = GRASS
