@@ -82,7 +82,7 @@ def fig_our_meas_model(z_pos: np.ndarray, z_semi: np.ndarray, sigma: float, sigm
     z_pos, z_semi = _check_sample(z_pos, "z_pos"), _check_sample(z_semi, "z_semi")
     fig, ax = new_axes(ax)
     z = np.concatenate([z_pos, z_semi])
-    top = max(float(np.quantile(z, 0.995)) * 1.1, 3.5 * sigma, 3.5 * sigma_paper)
+    top = max(float(np.quantile(z, 0.995)) * 1.15, 3.5 * min(sigma, sigma_paper))
     edges = np.linspace(0.0, top, bins + 1)
     _stacked_hist(ax, z_pos, z_semi, edges)
     x = np.linspace(0.0, top, 400)
