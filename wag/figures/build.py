@@ -213,7 +213,8 @@ def chicago_figures(summaries: pd.DataFrame, runs_dir: Path, quick: bool, seed: 
         "fig_exp_pf": fr.fig_exp_pf(image, bounds, {"baseline": base["final_xy"], "wag": wag["final_xy"]},
                                     wag["truth_xy"][-1], {"baseline": base["final_estimate_xy"],
                                                           "wag": wag["final_estimate_xy"]},
-                                    threshold_m=world.grid.tile_m),
+                                    threshold_m=world.grid.tile_m, zoom_image=zoom,
+                                    zoom_bounds=(zx - half, zy - half, zx + half, zy + half)),
         "fig_vig_conv": fr.fig_vig_conv(pick(err, ("wag", "no-trinomial")),
                                         {s: paper[s]["average_error_m"] for s in ("wag", "no-trinomial")}),
     }

@@ -134,7 +134,7 @@ def fig_bam(map_image: np.ndarray | None, bounds: Bounds, initial_xy: np.ndarray
     fig = axes[0].figure
     ax_a, ax_b = axes
     _show_map(ax_a, map_image, bounds)
-    _cloud(ax_a, initial_xy, bounds, "#00bfff", f"initial particles ({len(initial_xy):,})", max_points)
+    _cloud(ax_a, initial_xy, bounds, "#00e5ff", f"initial particles ({len(initial_xy):,})", max_points, size=2.5)
     _marks(ax_a, truth_start_xy, initial_estimate_xy, bounds)
     d0 = float(np.hypot(*(np.asarray(initial_estimate_xy) - np.asarray(truth_start_xy))))
     ax_a.set_title(f"(a) initial distribution: estimate {d0 / 1000:.2f} km from the truth (paper: 1.3 km)")
@@ -245,9 +245,22 @@ def fig_mse_conv(rms: Mapping[str, np.ndarray], threshold_m: float = 60.0,
     return fig
 
 
+def _far_corner(point_km: np.ndarray, bounds: Bounds, size: float) -> list[float]:
+    """Inset rectangle ``[x0, y0, w, h]`` (axes fraction) in the upper-left, upper-right or
+    lower-right corner farthest from ``point_km`` (the lower left holds the legend)."""
+    w, h = (bounds[2] - bounds[0]) / 1000, (bounds[3] - bounds[1]) / 1000
+    f = np.array([point_km[0] / w, point_km[1] / h])
+    corners = {(0.02, 0.98 - size): (0.02 + size / 2, 0.98 - size / 2),
+               (0.98 - size, 0.98 - size): (0.98 - size / 2, 0.98 - size / 2),
+               (0.98 - size, 0.02 + 0.06): (0.98 - size / 2, 0.08 + size / 2)}
+    best = max(corners, key=lambda c: float(np.hypot(*(np.array(corners[c]) - f))))
+    return [best[0], best[1], size, size]
+
+
 def fig_exp_pf(map_image: np.ndarray | None, bounds: Bounds, final_clouds: Mapping[str, np.ndarray],
                truth_xy: np.ndarray, estimates: Mapping[str, np.ndarray] | None = None, threshold_m: float = 60.0,
-               inset_half_m: float = 120.0, max_points: int = 20_000, ax: Axes | None = None) -> Figure:
+               inset_half_m: float = 120.0, zoom_image: np.ndarray | None = None, zoom_bounds: Bounds | None = None,
+               max_points: int = 20_000, ax: Axes | None = None) -> Figure:
     """Paper Fig. exp_pf: final particle dispersion of each system on the map, WAG's cloud in an inset.
 
     Args:
@@ -256,6 +269,7 @@ def fig_exp_pf(map_image: np.ndarray | None, bounds: Bounds, final_clouds: Mappi
         estimates: ``{system: (2,) final estimate}`` (default: each cloud's mean); drawn as a
             cross with its distance to the truth, since a converged cloud is a dot at city scale.
         threshold_m: radius of the one-tile circle drawn around the truth in the inset.
+        zoom_image, zoom_bounds: a sharper map around the truth for the inset, if any.
     """
     fig, ax = new_axes(ax, (7.4, 6.6))
     _show_map(ax, map_image, bounds)
@@ -271,8 +285,16 @@ def fig_exp_pf(map_image: np.ndarray | None, bounds: Bounds, final_clouds: Mappi
     ax.plot(*t, marker="*", color="yellow", markeredgecolor="k", markersize=15, linestyle="none", zorder=6,
             label="true location")
     _legend(ax, loc="lower left")
-    ins = ax.inset_axes([0.6, 0.58, 0.38, 0.38], zorder=10)
-    _show_map(ins, map_image, bounds, _window(truth_xy, inset_half_m, bounds))
+    ins = ax.inset_axes(_far_corner(t, bounds, 0.38), zorder=10)
+    window = _window(truth_xy, inset_half_m, bounds)
+    if zoom_image is not None and zoom_bounds is not None:
+        _show_map(ins, None, bounds, window)
+        zx0, zy0, zx1, zy1 = zoom_bounds
+        ins.imshow(zoom_image, extent=((zx0 - bounds[0]) / 1000, (zx1 - bounds[0]) / 1000,
+                                       (zy0 - bounds[1]) / 1000, (zy1 - bounds[1]) / 1000),
+                   origin="upper", interpolation="bilinear", zorder=0)
+    else:
+        _show_map(ins, map_image, bounds, window)
     for k, (system, cloud) in enumerate(final_clouds.items()):
         _cloud(ins, cloud, bounds, color_of(system, k), system, max_points, size=5)
     ins.plot(*t, marker="*", color="yellow", markeredgecolor="k", markersize=12, linestyle="none", zorder=6)
@@ -280,8 +302,10 @@ def fig_exp_pf(map_image: np.ndarray | None, bounds: Bounds, final_clouds: Mappi
     ins.plot(t[0] + threshold_m / 1000 * np.cos(circle_t), t[1] + threshold_m / 1000 * np.sin(circle_t),
              color="k", linestyle="--", linewidth=1.0, zorder=5)
     ins.set_ylabel("")
-    ins.tick_params(labelsize=6)
+    ins.set_xticks([])
+    ins.set_yticks([])
     ins.set_xlabel(f"inset: {2 * inset_half_m:g} m around the truth, {threshold_m:g} m circle", fontsize=7,
                    color="k", backgroundcolor="white")
+    ax.indicate_inset_zoom(ins, edgecolor="k", alpha=0.8)
     ax.set_title("Paper Fig. exp_pf: final particle dispersion (Chicago C-1)")
     return fig
