@@ -226,6 +226,9 @@ def test_iter_tiles_streams_the_same_tiles(singapore):
     assert all(np.array_equal(par[k], seen[k]) for k in seen)
     small = next(singapore.iter_tiles(32, indices=idx[:2]))[1]
     assert small.shape == (2, 32, 32, 3)
+    assert list(singapore.iter_tiles(indices=np.array([], dtype=np.int64))) == []
+    with pytest.raises(ValueError, match="tile indices"):
+        next(singapore.iter_tiles(indices=np.array([256])))
 
 
 def test_memory_stays_bounded_while_streaming():

@@ -60,6 +60,8 @@ def iter_tiles(world, size_px: int = 64, indices=None, batch: int = 256, workers
         raise ValueError(f"tile indices must lie in [0, {grid.n_tiles}); got {idx.min()}..{idx.max()}")
     if batch <= 0:
         raise ValueError(f"batch must be positive; got {batch}")
+    if idx.size == 0:
+        return
     n = world.chunk_tiles
     i, j = np.divmod(idx, grid.cols)
     ckey = (i // n) * (grid.cols // n + 1) + (j // n)
