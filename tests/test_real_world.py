@@ -213,8 +213,6 @@ def test_experiment_runs_on_a_real_world(area, tmp_path, monkeypatch):
     from wag.experiments.runner import run_experiment
     from wag.nn.checkpoint import save_checkpoint
     from wag.nn.model import ModelConfig, SiameseNet
-    from wag.world.real import open_real_world
-
     path, plan, api = area
     w0 = RealWorld.open(path)
     xy = w0.grid.center_xy(np.array([[0, 0], [0, 1], [1, 1], [1, 2], [2, 2]]))
@@ -224,9 +222,7 @@ def test_experiment_runs_on_a_real_world(area, tmp_path, monkeypatch):
     model = SiameseNet(ModelConfig(backbone="small", channels=(8, 8, 16, 16), heads=2, dim=16, aerial_px=32,
                                    pano_hw=(16, 64)))
     ckpt = save_checkpoint(tmp_path / "tiny.pt", model, {"epoch": 0, "preset": "test"})
-    synthetic = wag.world.load_world
-    monkeypatch.setattr(wag.world, "load_world", lambda preset, seed=0, **kw: open_real_world(preset)
-                        if str(preset).startswith(("real:", "vigor:")) else synthetic(preset, seed=seed, **kw))
+    assert isinstance(wag.world.load_world(f"real:{path}"), RealWorld)  # load_world dispatches real: names
     monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
     conf = make_config("singapore", "wag", {"world": {"preset": f"real:{path}"}, "route": "loop",
                                             "n_particles": 2000, "system": {"checkpoint": str(ckpt)}})

@@ -381,7 +381,15 @@ def load_world(preset: str = "chicago", seed: int = 0, difficulty: float | None 
 
     ``difficulty=None`` keeps the preset default (see :mod:`wag.world.config`); ``overrides``
     is a nested dict merged strictly over the preset.
+
+    Real imagery opens behind the same interface: ``real:NAME`` or ``real:PATH`` (a fetched area,
+    :class:`wag.world.real.RealWorld`) and ``vigor:ROOT[:CITY]`` (a VIGOR city); ``seed``,
+    ``difficulty`` and ``overrides`` do not apply to them.
     """
+    if str(preset).startswith(("real:", "vigor:")):
+        from wag.world.real import open_real_world
+
+        return open_real_world(preset)
     return World(preset, seed, world_config(preset, difficulty, overrides))
 
 
