@@ -64,16 +64,19 @@ def one_run(inputs: RunInputs, conf: dict, seed: int = 0):
 
 
 def bench_speed(args: argparse.Namespace) -> dict:
-    conf = make_config("chicago-c1", "wag")
-    out: dict = {"paper_similarity_s_per_step": PAPER_SIMILARITY_S_PER_STEP_CHICAGO, "by_dtype": {}}
+    ckpt = {"system": {"checkpoint": args.checkpoint}}
+    conf = make_config("chicago-c1", "wag", ckpt)
+    out: dict = {"paper_similarity_s_per_step": PAPER_SIMILARITY_S_PER_STEP_CHICAGO, "by_dtype": {},
+                 "checkpoint": args.checkpoint}
     t0 = time.perf_counter()
     if not args.synthetic:
         from wag.experiments.inputs import prepare_inputs
 
         prepare_inputs(conf, progress=True)  # embeds and caches on the first call
     out["prepare_first_s"] = time.perf_counter() - t0
+    prepared = {}
     for dtype in args.dtypes:
-        c = make_config("chicago-c1", "wag", {"embedding": {"storage_dtype": dtype}})
+        c = make_config("chicago-c1", "wag", {"embedding": {"storage_dtype": dtype}, **ckpt})
         t0 = time.perf_counter()
         if args.synthetic:
             inputs = synthetic_inputs(c, dtype=dtype)
@@ -81,13 +84,17 @@ def bench_speed(args: argparse.Namespace) -> dict:
             from wag.experiments.inputs import prepare_inputs
 
             inputs = prepare_inputs(c, progress=False)  # from the caches now
-        load_s = time.perf_counter() - t0
-        loops, sims, filt = [], [], []
-        for _ in range(args.repeats):
-            took, steps = one_run(inputs, c)
-            loops.append(took)
-            sims.append(float(steps["t_similarity_s"].median()))
-            filt.append(float(steps["t_filter_s"].median()))
+        prepared[dtype] = (c, inputs, time.perf_counter() - t0)
+    runs: dict[str, list] = {d: [] for d in args.dtypes}
+    for _ in range(args.repeats):  # round-robin: a noisy neighbour slows every dtype alike
+        for dtype in args.dtypes:
+            c, inputs, _ = prepared[dtype]
+            runs[dtype].append(one_run(inputs, c))
+    for dtype in args.dtypes:
+        c, inputs, load_s = prepared[dtype]
+        loops = [t for t, _ in runs[dtype]]
+        sims = [float(st["t_similarity_s"].median()) for _, st in runs[dtype]]
+        filt = [float(st["t_filter_s"].median()) for _, st in runs[dtype]]
         n = len(inputs.truth_xy)
         loop = statistics.median(loops)
         per_step = loop / n
@@ -95,7 +102,8 @@ def bench_speed(args: argparse.Namespace) -> dict:
                "load_from_cache_s": load_s, "loop_s_median": loop, "loop_s_all": loops,
                "per_step_ms": 1e3 * per_step, "similarity_ms_median": 1e3 * statistics.median(sims),
                "filter_ms_median": 1e3 * statistics.median(filt),
-               "speedup_vs_paper_similarity": PAPER_SIMILARITY_S_PER_STEP_CHICAGO / per_step}
+               "speedup_vs_paper_similarity": PAPER_SIMILARITY_S_PER_STEP_CHICAGO / per_step,
+               "final_error_m": float(runs[dtype][0][1]["error_m"].iloc[-1])}
         out["by_dtype"][dtype] = row
         print(f"[speed {dtype:>8}] {n} steps, {c['n_particles']} particles, {inputs.grid.n_tiles} tiles: "
               f"loop {loop:.2f} s (median of {args.repeats}), {1e3 * per_step:.1f} ms/step "
@@ -146,6 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--runs-dir", default="runs/bench")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "experiments.json")
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--checkpoint", default="trinomial", help="network of the speed runs (default trinomial)")
     args = p.parse_args(argv)
     import torch
 
