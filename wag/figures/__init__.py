@@ -5,17 +5,45 @@ Each function takes plain arrays or tables (no file I/O, nothing heavy) and an o
 name (``fig_base_meas_model`` is the paper's Fig. base_meas_model). :mod:`wag.figures.build`
 gathers the data from the project's own runs and writes every figure as PNG
 (``wag figures -o DIR``); the notebooks under ``notebooks/`` call the same functions.
+
+Modules: :mod:`~wag.figures.style` (look, PNG writing), :mod:`~wag.figures.compute` (Figs.
+storage, computation), :mod:`~wag.figures.measurement` (Figs. base_meas_model, our_meas_model,
+goodness of fit), :mod:`~wag.figures.runs` (Figs. path, bam, err_conv, mse_conv, exp_pf,
+vig_conv, sing_path), :mod:`~wag.figures.retrieval` (loss-ablation table and top-5 pictures),
+:mod:`~wag.figures.tables` (Tables summary_results, sing_acc), and the data edges
+:mod:`~wag.figures.data` (runs), :mod:`~wag.figures.networks` (networks, pairs),
+:mod:`~wag.figures.build` (everything to files), :mod:`~wag.figures.notebooks` (execution).
 """
 
 from wag.figures.compute import fig_computation, fig_storage
 from wag.figures.measurement import fig_base_meas_model, fig_meas_goodness_of_fit, fig_our_meas_model
+from wag.figures.retrieval import fig_retrieval_examples
+from wag.figures.runs import (
+    fig_bam,
+    fig_err_conv,
+    fig_err_paths,
+    fig_exp_pf,
+    fig_mse_conv,
+    fig_path,
+    fig_sing_path,
+    fig_vig_conv,
+)
 from wag.figures.style import save_png
 
 __all__ = [
+    "fig_bam",
     "fig_base_meas_model",
     "fig_computation",
+    "fig_err_conv",
+    "fig_err_paths",
+    "fig_exp_pf",
     "fig_meas_goodness_of_fit",
+    "fig_mse_conv",
     "fig_our_meas_model",
+    "fig_path",
+    "fig_retrieval_examples",
+    "fig_sing_path",
     "fig_storage",
+    "fig_vig_conv",
     "save_png",
 ]

@@ -217,6 +217,9 @@ def chicago_figures(summaries: pd.DataFrame, runs_dir: Path, quick: bool, seed: 
                                     zoom_bounds=(zx - half, zy - half, zx + half, zy + half)),
         "fig_vig_conv": fr.fig_vig_conv(pick(err, ("wag", "no-trinomial")),
                                         {s: paper[s]["average_error_m"] for s in ("wag", "no-trinomial")}),
+        "fig_err_paths": fr.fig_err_paths(
+            {e: fd.step_curves(summaries, e, "error_m") for e in fd.CHICAGO_EXPERIMENTS},
+            {e: {s: v.get("average_error_m") for s, v in PAPER_CHICAGO[e].items()} for e in fd.CHICAGO_EXPERIMENTS}),
     }
 
 

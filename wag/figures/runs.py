@@ -179,11 +179,18 @@ def _curves(ax: Axes, series: Mapping[str, np.ndarray]) -> None:
 
 
 def _paper_levels(ax: Axes, paper: Mapping[str, float | None], what: str, k0: int = 0) -> None:
+    """Dashed horizontal lines at the paper's values, kept inside the y range (``axhline`` alone
+    does not widen the axes)."""
+    top = 0.0
     for k, (system, value) in enumerate(paper.items()):
         if value is None:
             continue
         ax.axhline(value, color=color_of(system, k0 + k), linestyle="--", linewidth=1.0, alpha=0.9,
                    label=f"paper's {what}, {label_of(system).split(' (')[0]}: {value:g} m")
+        top = max(top, float(value))
+    if top > 0:
+        ax.update_datalim([(0.0, top * 1.08)])
+        ax.autoscale_view()
 
 
 def fig_err_conv(errors: Mapping[str, np.ndarray], paper_average_m: Mapping[str, float | None] | None = None,
@@ -200,6 +207,7 @@ def fig_err_conv(errors: Mapping[str, np.ndarray], paper_average_m: Mapping[str,
     fig, ax = new_axes(ax, (8.0, 4.2))
     _curves(ax, errors)
     _paper_levels(ax, paper_average_m or {}, "average error")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("filter step (one measurement about every 250 m)")
     ax.set_ylabel("estimation error (m)")
     ax.set_ylim(bottom=0)
@@ -214,6 +222,39 @@ def fig_vig_conv(errors: Mapping[str, np.ndarray], paper_average_m: Mapping[str,
     """Paper Fig. vig_conv, the trinomial ablation: WAG vs the same system without trinomial training."""
     return fig_err_conv(errors, paper_average_m,
                         title="Paper Fig. vig_conv: error with and without trinomial training (Chicago C-1)", ax=ax)
+
+
+def fig_err_paths(errors: Mapping[str, Mapping[str, np.ndarray]],
+                  paper_average_m: Mapping[str, Mapping[str, float | None]] | None = None) -> Figure:
+    """Estimation error per step on every path, one panel each (Table summary_results as curves).
+
+    Args:
+        errors: ``{experiment: {system: (S, T) metres}}``.
+        paper_average_m: ``{experiment: {system: the paper's average error}}`` (dashed levels).
+    """
+    if not errors:
+        raise ValueError("errors is empty: pass {experiment: {system: (S, T) errors}}")
+    fig, axes = new_grid(1, len(errors), (5.0 * len(errors), 4.0), sharey=True)
+    for ax, (exp, by_system) in zip(axes, errors.items(), strict=True):
+        _curves(ax, by_system)
+        _paper_levels(ax, (paper_average_m or {}).get(exp, {}), "average")
+        ax.set_title(exp)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_xlabel("filter step")
+        ax.set_xlim(left=0)
+    axes[0].set_ylim(bottom=0)  # after every panel has widened the shared range
+    axes[0].set_ylabel("estimation error (m)")
+    from matplotlib.lines import Line2D
+
+    seen: dict[str, object] = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if not lab.startswith("paper's"):
+                seen.setdefault(lab, h)
+    seen["the paper's average error (dashed, in the system's colour)"] = Line2D([], [], color="0.4", linestyle="--")
+    fig.legend(list(seen.values()), list(seen.keys()), loc="outside lower center", ncol=len(seen), fontsize=8)
+    fig.suptitle("Estimation error on the three Chicago paths (dashed: the paper's average errors)", fontsize=11)
+    return fig
 
 
 def fig_mse_conv(rms: Mapping[str, np.ndarray], threshold_m: float = 60.0,
