@@ -156,6 +156,17 @@ def test_run_curves_show_the_median_over_seeds_and_the_papers_levels() -> None:
         fig_err_conv({})
 
 
+def test_error_panels_keep_every_papers_level_in_range() -> None:
+    from wag.figures.runs import fig_err_paths
+
+    rng = np.random.default_rng(6)
+    errors = {e: {"wag": rng.uniform(0, 100, (2, 10))} for e in ("chicago-c1", "chicago-c3")}
+    fig = fig_err_paths(errors, {"chicago-c1": {"wag": 314.0}, "chicago-c3": {"wag": 2130.0}})
+    for ax in fig.axes:
+        assert ax.get_ylim()[0] == 0 and ax.get_ylim()[1] >= 2130.0  # shared y: the highest level shows
+    np.testing.assert_allclose(_line(fig.axes[1], "WAG (").get_ydata(), np.median(errors["chicago-c3"]["wag"], axis=0))
+
+
 def test_map_figures_place_paths_and_clouds_in_km_from_the_grid_corner() -> None:
     from wag.figures.runs import fig_bam, fig_exp_pf, fig_path
 
