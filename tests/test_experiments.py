@@ -164,6 +164,14 @@ def test_run_writes_outputs_consistent_with_an_independent_recomputation(tmp_pat
     d_true = np.hypot(*np.diff(steps[["truth_x", "truth_y"]].to_numpy(), axis=0).T)
     d_odo = np.hypot(steps["odometry_x"][1:], steps["odometry_y"][1:])
     assert np.isnan(steps["odometry_x"][0]) and np.all(np.abs(d_odo - d_true) < 0.2 * d_true)
+    # the true tile's similarity and rank, recomputed by brute force from the synthetic inputs
+    inp = synthetic_inputs(conf)
+    for t in (0, 7, N_STEPS - 1):
+        s_all = inp.tiles.dequantized() @ inp.queries[t]
+        k = int(GRID.index_of_xy(inp.truth_xy[t][None])[0])
+        assert steps["true_similarity"][t] == pytest.approx(s_all[k], abs=1e-5)
+        assert steps["true_rank"][t] == sum(1 for v in s_all if v > s_all[k] + 1e-6)
+    assert s["metrics"]["route_top1"] == pytest.approx(np.mean(steps["true_rank"] == 0))
 
 
 def test_same_seed_same_table_other_seed_other_table(tmp_path):

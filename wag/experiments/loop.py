@@ -21,10 +21,13 @@ from wag.filter.record import StepCallback
 from wag.geo import TileGrid
 
 #: Columns of the per-step table, in order (times in seconds, distances in metres, east/north
-#: metres for x/y; ``odometry_*`` is the noisy displacement that led to the step, NaN at step 0).
+#: metres for x/y; ``odometry_*`` is the noisy displacement that led to the step, NaN at step 0;
+#: ``true_similarity`` / ``true_rank`` are the similarity of the tile the agent stands in and its
+#: 0-based rank in the whole database: how informative the step's measurement was).
 STEP_COLUMNS = (
     "step", "truth_x", "truth_y", "estimate_x", "estimate_y", "error_m", "rms_to_truth_m", "spread_m",
-    "mass_within_m", "ess", "max_similarity", "degenerate", "resampled", "odometry_x", "odometry_y",
+    "mass_within_m", "ess", "max_similarity", "true_similarity", "true_rank", "degenerate", "resampled",
+    "odometry_x", "odometry_y",
     "t_similarity_s", "t_filter_s", "t_metrics_s",
 )
 
@@ -126,6 +129,9 @@ def localize(
         pf.init_at(np.asarray(init["xy"], dtype=np.float64))
 
     t_sim = np.zeros(n_steps)
+    true_tile = inputs.grid.index_of_xy(truth)
+    true_sim = np.full(n_steps, np.nan)
+    true_rank = np.full(n_steps, -1, dtype=np.int64)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -136,6 +142,10 @@ def localize(
         t0 = time.perf_counter()
         s = inputs.tiles.similarity(inputs.queries[t])
         t_sim[t] = time.perf_counter() - t0
+        k = int(true_tile[t])
+        if k >= 0:
+            true_sim[t] = float(s[k])
+            true_rank[t] = int(np.count_nonzero(s > s[k]))
         if bar is not None:
             bar.update(1)
         return s
@@ -153,6 +163,7 @@ def localize(
     frame["truth_x"], frame["truth_y"] = truth[:, 0], truth[:, 1]
     odo_cols = np.vstack([np.full((1, 2), np.nan), odometry_xy])  # the odometry that led to step t
     frame["odometry_x"], frame["odometry_y"] = odo_cols[:, 0], odo_cols[:, 1]
+    frame["true_similarity"], frame["true_rank"] = true_sim, true_rank
     frame["t_similarity_s"] = t_sim
     frame["t_filter_s"] = [r.timing_s.get("filter", np.nan) for r in records]
     frame["t_metrics_s"] = [r.timing_s.get("metrics", np.nan) for r in records]

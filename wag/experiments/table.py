@@ -40,6 +40,9 @@ def run_metrics(steps: pd.DataFrame, threshold_m: float) -> dict[str, Any]:
         "final_rms_to_truth_m": float(steps["rms_to_truth_m"].iloc[-1]),
         "n_steps": len(steps),
         "degenerate_steps": int(steps["degenerate"].sum()),
+        # how informative the measurements were along the route (diagnostics, not the paper's)
+        "route_top1": float(np.mean(steps["true_rank"].to_numpy() == 0)) if "true_rank" in steps else None,
+        "route_median_rank": float(np.median(steps["true_rank"])) if "true_rank" in steps else None,
     }
 
 
