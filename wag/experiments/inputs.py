@@ -217,6 +217,9 @@ class _ReplayWorld:
         self._batches: list[tuple[np.ndarray, np.ndarray]] = []
         self._on_render = on_render  # called with (flat, images) of every freshly rendered batch
 
+    def __getattr__(self, name: str) -> Any:  # preset, seed, config, ...: those of the world
+        return getattr(self._world, name)
+
     def iter_tiles(self, size_px: int = 64, indices: Any = None, batch: int = 256, **kw: Any):
         idx = np.asarray(indices, dtype=np.int64)
         key = (int(size_px), int(batch), hashlib.sha256(idx.tobytes()).hexdigest(), tuple(sorted(kw.items())))
