@@ -147,8 +147,17 @@ class TileEmbeddings:
 
     def similarity(self, query: np.ndarray | torch.Tensor) -> np.ndarray:
         """Cosine similarity of one ``(D,)`` unit query with every tile: ``(n_tiles,) float32``."""
+        if isinstance(query, np.ndarray) and query.dtype == np.float32 and query.shape == (self.dim,):
+            # fast path (the filter's per-step call): no torch-side validation, ~20 us less
+            n2 = float(np.dot(query, query))
+            if not abs(n2 - 1.0) <= 2e-3:
+                raise ValueError("query embeddings must be finite and L2-normalised (their dot product with "
+                                 "the tiles is the cosine similarity)")
+            q = torch.from_numpy(np.ascontiguousarray(query))
+        else:
+            q = self._queries(query, batched=False)
         with torch.no_grad():
-            return self._mm(self._queries(query, batched=False)[None])[0].numpy()
+            return self._mm(q[None])[0].numpy()
 
     def similarities(self, queries: np.ndarray | torch.Tensor) -> np.ndarray:
         """Batched: ``(T, D)`` unit queries -> ``(T, n_tiles) float32``."""
