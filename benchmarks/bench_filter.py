@@ -231,6 +231,13 @@ def main() -> None:
             print(f"{name:<12}{r['mb']:6.1f}{r['t1_ms']:8.3f}{r['t2_ms']:8.3f}{r['read1_ms']:8.3f}{r['read2_ms']:8.3f}"
                   f"{r['wall_ratio']:11.2f}{r['cpu1_ms']:10.3f}{r['read_cpu1_ms']:10.3f}{r['cpu_ratio']:10.2f}"
                   f"  {te.kernel}, {te.nbytes / read / 1e9:.1f} GB/s read")
+        qb = queries[:32]
+        fns = {name: with_threads(1, lambda te=te: te.similarities(qb)) for name, te in db.items()}
+        tb, tbc = interleaved(fns, max(5, reps // 4))
+        print("batched, 32 queries in one call (1 thread, thread CPU per query, ms): "
+              + "  ".join(f"{name} {tbc[name] * 1e3 / len(qb):.3f}" for name in db))
+        for r in rows:
+            r["batched_cpu_ms_per_query"] = tbc[r["dtype"]] * 1e3 / len(qb)
         results["similarity"] = rows
 
     if "accuracy" in sections:
