@@ -86,9 +86,13 @@ class TileEmbeddings:
             amax = e.abs().amax(dim=1) if scale == "row" else e.abs().amax().expand(self.n_tiles)
             self._scales = (amax.clamp_min(1e-12) / 127.0).to(torch.float32).contiguous()
             self._m = torch.round(e / self._scales[:, None]).clamp_(-127, 127).to(torch.int8)
-            use_fbgemm = kernel == "fbgemm" or (kernel == "auto" and _quantized_ops_available())
-            if use_fbgemm:
+            if kernel == "fbgemm":
                 self._packed = self._prepack()
+            elif kernel == "auto" and _quantized_ops_available():
+                try:
+                    self._packed = self._prepack()
+                except (RuntimeError, AttributeError):  # quantized tensors gone from this torch build
+                    self._packed = None
         self.kernel = "fbgemm" if self._packed is not None else ("dequant" if dtype == "int8" else "torch")
 
     def _prepack(self) -> Any:
