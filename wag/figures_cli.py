@@ -18,7 +18,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     from wag.figures.build import GROUPS
 
     p = sub.add_parser("figures", help="write every figure and table of the paper as PNG / Markdown",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                       description="Write every figure of the paper as PNG and every table as Markdown and CSV "
+                                   "under OUT, from the project's own runs, without Jupyter. Full mode reuses the "
+                                   "runs under --runs-dir and makes the missing ones (hours on a CPU); --quick "
+                                   "makes tiny ones (minutes). Groups follow the notebooks: loss (01), "
+                                   "measurement (02), chicago (03), singapore (04), compute (05).")
     p.add_argument("-o", "--out", type=Path, default=Path("reports"), help="output folder (default: reports)")
     p.add_argument("--quick", action="store_true",
                    help="small runs (few steps, particles and seeds): minutes, for tests and smoke checks")
