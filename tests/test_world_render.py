@@ -2,7 +2,6 @@
 datasets, streaming and the memory bound. Kept small: a handful of chunks per world."""
 
 import math
-import resource
 import subprocess
 import sys
 
@@ -233,22 +232,27 @@ def test_iter_tiles_streams_the_same_tiles(singapore):
 
 def test_memory_stays_bounded_while_streaming():
     """Streaming many Chicago chunks through a small cache keeps peak RSS flat (the city is
-    never held whole): peak after 8 chunks stays close to the peak after 3."""
+    never held whole): peak after 8 chunks stays close to the peak after 3, and far under 4 GB.
+
+    Peak RSS is the child's own ``VmHWM`` (``ru_maxrss`` would carry over the forking pytest
+    process's high-water mark across ``exec`` on Linux)."""
     code = (
-        "import resource, numpy as np\n"
+        "import numpy as np\n"
         "from wag.world import load_world\n"
+        "def hwm():\n"
+        "    line = [s for s in open('/proc/self/status') if s.startswith('VmHWM')][0]\n"
+        "    return int(line.split()[1])\n"
         "w = load_world('chicago', 0, overrides={'render': {'cache_chunks': 2, 'cache_orthos': 2}})\n"
         "peaks = []\n"
         "for n, (ii, imgs) in enumerate(w.iter_tiles(indices=np.concatenate([np.arange(256 * 16 * k, 256 * 16 * k"
         " + 16) for k in range(8)]), batch=16)):\n"
-        "    peaks.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        "    peaks.append(hwm())\n"
         "print(peaks[2], peaks[-1])\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=900)
     a, b = (int(v) for v in out.stdout.split())
     assert b < a + 150_000, (a, b)  # kB: no growth with the number of chunks
     assert b < 4_000_000
-    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss < 4_000_000
 
 
 def test_manifest_digests_match_the_generator():
