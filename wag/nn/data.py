@@ -30,6 +30,8 @@ from wag.nn.batches import ArrayPairs, stack_samples
 
 SOURCES: dict[str, Callable[[dict, str], PairDataset]] = {}
 CHUNK = 256
+#: samples per part of a large pair set (see :func:`world_pairs`)
+PART = 4096
 
 
 def register_source(name: str, builder: Callable[[dict, str], PairDataset]) -> None:
@@ -70,6 +72,10 @@ def world_pairs(data_conf: dict, split: str, progress: bool = True, world: Any =
     ``n_train`` / ``n_val`` / ``n_test``, ``aerial_px``, ``pano_hw``, ``seed``, ``pos_jitter_frac``
     (re-centre each positive aerial image so the location lies uniformly in the central box
     ``|d| < frac W``; 0 keeps the dataset's exactly centred image).
+
+    A set of more than :data:`PART` samples is the concatenation of parts of :data:`PART`
+    samples, part ``p`` being the world's pair dataset with seed ``seed + 1000 p``: growing
+    ``n`` keeps (and reuses the cache of) the samples already rendered.
     """
     world = world if world is not None else load_world_from_conf(data_conf["world"])
     n = int(data_conf[f"n_{split}"])
@@ -77,6 +83,19 @@ def world_pairs(data_conf: dict, split: str, progress: bool = True, world: Any =
     pano_hw = tuple(int(v) for v in data_conf["pano_hw"])
     seed = int(data_conf["seed"]) + {"train": 0, "val": 1, "test": 2}[split]
     jitter = float(data_conf.get("pos_jitter_frac") or 0.0)
+    parts = []
+    footprint = None
+    for p, start in enumerate(range(0, n, PART)):
+        arrays, footprint = _render_part(world, split, min(PART, n - start), seed + 1000 * p, aerial_px, pano_hw,
+                                         jitter, progress)
+        parts.append(arrays)
+    out = {k: np.concatenate([a[k] for a in parts]) for k in parts[0]}
+    return ArrayPairs(out["ground"], out["aerial_pos"], out["aerial_semi"], out["xy"], out["semi_offset_xy"],
+                      footprint_m=float(footprint), name=f"{split}", world_version=world.version)
+
+
+def _render_part(world, split: str, n: int, seed: int, aerial_px: int, pano_hw: tuple[int, int], jitter: float,
+                 progress: bool) -> tuple[dict[str, np.ndarray], float]:
     key = {**world_identity(world), "split": split, "n": n, "aerial_px": aerial_px,
            "pano_hw": list(pano_hw), "seed": seed, "pos_jitter_frac": jitter}
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
@@ -86,7 +105,7 @@ def world_pairs(data_conf: dict, split: str, progress: bool = True, world: Any =
     # atomically; a block file records the sample indices it holds
     order = np.asarray(ds.chunk_order() if hasattr(ds, "chunk_order") else np.arange(n), dtype=np.int64)
     out: dict[str, np.ndarray] = {}
-    bar = tqdm(total=n, desc=f"pairs {split}", unit="pair", disable=not progress)
+    bar = tqdm(total=n, desc=f"pairs {split} (seed {seed})", unit="pair", disable=not progress)
     for b, start in enumerate(range(0, n, CHUNK)):
         idx = order[start:start + CHUNK]
         path = folder / f"block{b:05d}.npz"
@@ -94,7 +113,8 @@ def world_pairs(data_conf: dict, split: str, progress: bool = True, world: Any =
             with np.load(path) as z:
                 arrays = {k: z[k] for k in z.files}
             if not np.array_equal(arrays.get("index"), idx):
-                raise ValueError(f"pair cache block {path} holds other samples than expected; delete {folder} and rerun")
+                raise ValueError(f"pair cache block {path} holds other samples than expected (the world changed "
+                                 f"without a new version?); delete {folder} and rerun")
         else:
             samples = [ds[int(k)] for k in idx]
             g, ap, asemi, xy, off = stack_samples(samples)
@@ -116,8 +136,7 @@ def world_pairs(data_conf: dict, split: str, progress: bool = True, world: Any =
         from wag.io import write_json
 
         write_json(folder / "key.json", key)
-    return ArrayPairs(out["ground"], out["aerial_pos"], out["aerial_semi"], out["xy"], out["semi_offset_xy"],
-                      footprint_m=float(ds.footprint_m), name=f"{split}", world_version=world.version)
+    return out, float(ds.footprint_m)
 
 
 def _jittered_positive(world, sample, k: int, seed: int, frac: float, px: int) -> np.ndarray:

@@ -41,7 +41,7 @@ DEFAULTS: dict = {
     "data": {
         "source": "world",
         "world": {"name": "chicago", "seed": 0, "difficulty": None, "overrides": None},
-        "n_train": 4096,
+        "n_train": 8192,
         "n_val": 512,
         "n_test": 512,
         "aerial_px": 64,
