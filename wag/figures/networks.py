@@ -82,12 +82,13 @@ def loss_ablation(quick: bool, runs_dir: Path, n_examples: int = 4, retrain: boo
 
     world = world_for("chicago", 0)
     db = np.asarray(world.tile_indices_of_split("test"), dtype=np.int64)
-    results, examples, queries = {}, {}, None
+    results, examples, rendered = {}, {}, {}
     for net, ckpt in (networks or network_paths(runs_dir, quick, retrain, train)).items():
         model, _ = checkpoint_for(ckpt)
-        if queries is None:  # one query set for every network (same panorama size by construction)
-            queries = sample_queries(world, "test", RETRIEVAL_QUERIES[quick], 0, model.config.pano_hw, db,
-                                     progress=not quick)
+        hw = tuple(model.config.pano_hw)
+        if hw not in rendered:  # one query set per panorama size (the same locations: same seed)
+            rendered[hw] = sample_queries(world, "test", RETRIEVAL_QUERIES[quick], 0, hw, db, progress=not quick)
+        queries = rendered[hw]
         e, _ = embed_tiles(world, model, size_px=model.config.aerial_px, cache_dir=False, progress=not quick,
                            indices=db)
         stats = query_statistics(world, model, queries, db, tile_embeddings=e, progress=not quick)
@@ -118,16 +119,31 @@ def fig_examples(world, example: dict, title: str, size_px: int = 96):
 
 
 def measurement_pairs(quick: bool, checkpoints: dict[str, str] | None = None) -> dict[str, dict]:
-    """Validation pair statistics (:func:`wag.nn.evaluate.pair_similarities`) per network
-    (``{"baseline": checkpoint, "trinomial": checkpoint}``, the shipped ones by default), on the
-    world and split the experiments fit their measurement models on."""
+    """Validation pair statistics per network (``{"baseline": checkpoint, "trinomial": checkpoint}``,
+    the shipped ones by default), on the world and split the experiments fit their models on.
+
+    The same as :func:`wag.nn.evaluate.pair_similarities` for each network (same queries for the
+    same seed, so the same fits as the experiments' ``measurement_fit``), with the query panoramas
+    rendered once for all networks. Values: ``{"xy", "kind", "sim_true", "sim_max", "z",
+    "dist_true", "rank"}`` arrays.
+    """
     from wag.experiments.inputs import FIT_WORLD, checkpoint_for, world_for
-    from wag.nn.evaluate import pair_similarities
+    from wag.nn.evaluate import query_statistics, sample_queries
 
     world = world_for(FIT_WORLD, 0)
+    db = np.asarray(world.tile_indices_of_split("val"), dtype=np.int64)
     checkpoints = checkpoints or {"baseline": "baseline", "trinomial": "trinomial"}
-    return {net: pair_similarities(world, checkpoint_for(ckpt)[0], "val", MEASUREMENT_PAIRS[quick], seed=0,
-                                   progress=not quick) for net, ckpt in checkpoints.items()}
+    out, rendered = {}, {}
+    for net, ckpt in checkpoints.items():
+        model = checkpoint_for(ckpt)[0]
+        hw = tuple(model.config.pano_hw)
+        if hw not in rendered:  # one query set per panorama size (the same locations: same seed)
+            rendered[hw] = sample_queries(world, "val", MEASUREMENT_PAIRS[quick], 0, hw, db, progress=not quick)
+        queries = rendered[hw]
+        st = query_statistics(world, model, queries, db, progress=not quick, cache_dir=False)
+        out[net] = {"xy": queries.xy, "kind": queries.kind, "sim_true": st.sim_true, "sim_max": st.sim_max,
+                    "z": st.z, "dist_true": st.dist_true, "rank": st.rank}
+    return out
 
 
 def measurement_figures(pairs: dict[str, dict]) -> dict:
