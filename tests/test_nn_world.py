@@ -108,3 +108,20 @@ def test_pair_similarities_fields(world, tiny_run):
     assert set(d) >= {"sim_true", "sim_max", "z", "dist_true", "kind", "xy"}
     assert np.all(d["z"] >= -1e-6)
     np.testing.assert_allclose(d["dist_true"], np.sqrt(2 - 2 * d["sim_true"]), atol=1e-6)
+
+
+def test_jittered_positive_stays_in_the_central_box(world):
+    from wag.nn.data import _jittered_positive
+
+    ds = world.pair_dataset("val", 3, aerial_px=64, pano_size=(32, 128), seed=0)
+    s = ds[0]
+    np.testing.assert_array_equal(_jittered_positive(world, s, 0, 0, 0.0, 64), s.aerial_pos)
+    jit = _jittered_positive(world, s, 0, 0, 0.25, 64)
+    assert not np.array_equal(jit, s.aerial_pos)
+    # the jittered image is a crop re-centred inside the central box: a brute-force search over
+    # offsets in the box (1 m steps) finds a crop that matches it far better than the centred one
+    def diff(d):
+        return np.abs(world.render_aerial(s.xy - np.asarray(d), s.footprint_m, 64).astype(int) - jit).mean()
+
+    best = min(diff((dx, dy)) for dx in np.arange(-15, 15.5, 1.0) for dy in np.arange(-15, 15.5, 1.0))
+    assert best < 0.5 * diff((0.0, 0.0))

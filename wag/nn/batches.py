@@ -143,7 +143,7 @@ class ArrayPairs:
 
     def __init__(self, ground: np.ndarray, aerial_pos: np.ndarray, aerial_semi: np.ndarray,
                  xy: np.ndarray, semi_offset_xy: np.ndarray, footprint_m: float, name: str = "pairs",
-                 world_version: str | None = None) -> None:
+                 world_version: str | None = None, world_identity: dict | None = None) -> None:
         n = len(ground)
         for label, a in (("aerial_pos", aerial_pos), ("aerial_semi", aerial_semi), ("xy", xy),
                          ("semi_offset_xy", semi_offset_xy)):
@@ -155,6 +155,7 @@ class ArrayPairs:
         self.footprint_m = float(footprint_m)
         self.name = name
         self.world_version = world_version
+        self.world_identity = dict(world_identity or {})
 
     def __len__(self) -> int:
         return len(self.ground)

@@ -91,7 +91,8 @@ def world_pairs(data_conf: dict, split: str, progress: bool = True, world: Any =
         parts.append(arrays)
     out = {k: np.concatenate([a[k] for a in parts]) for k in parts[0]}
     return ArrayPairs(out["ground"], out["aerial_pos"], out["aerial_semi"], out["xy"], out["semi_offset_xy"],
-                      footprint_m=float(footprint), name=f"{split}", world_version=world.version)
+                      footprint_m=float(footprint), name=f"{split}", world_version=world.version,
+                      world_identity=world_identity(world))
 
 
 def _render_part(world, split: str, n: int, seed: int, aerial_px: int, pano_hw: tuple[int, int], jitter: float,

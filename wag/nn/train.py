@@ -78,7 +78,7 @@ PRESETS: dict[str, dict] = {
     "trinomial": {
         "init": "baseline",
         "loss": {"name": "trinomial", "semi_in_batch": True},
-        "optim": {"lr": 3.0e-4, "epochs": 8, "warmup_steps": 0},
+        "optim": {"lr": 1.0e-4, "epochs": 8, "warmup_steps": 0},
     },
     # a very small run for tests and smoke checks
     "tiny": {
@@ -330,4 +330,5 @@ def _comparable(conf: Any) -> Any:
 
 
 def _world_meta(ds) -> dict:
-    return {"footprint_m": float(ds.footprint_m), "n_train": len(ds), "version": getattr(ds, "world_version", None)}
+    return {"footprint_m": float(ds.footprint_m), "n_train": len(ds), "version": getattr(ds, "world_version", None),
+            **getattr(ds, "world_identity", {})}

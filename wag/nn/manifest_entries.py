@@ -1,0 +1,111 @@
+"""Write the ``ckpt-baseline`` / ``ckpt-trinomial`` entries of ``data_manifest.yaml``.
+
+    python -m wag.nn.manifest_entries [--retrieval runs/train/retrieval.json]
+
+Reads the shipped checkpoints (sha256, size, training time, configuration, validation
+history) and, if given, the retrieval table written by ``wag eval-retrieval --json``, and
+replaces only these two entries in the manifest (the rest of the file is left byte for byte).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import yaml
+
+from wag.data.manifest import default_manifest_path, load_manifest
+from wag.io import write_text
+from wag.nn.checkpoint import CHECKPOINT_DIR, read_checkpoint
+
+COMMANDS = {
+    "baseline": "make checkpoints  # = wag train baseline --out runs/train/baseline --export wag/checkpoints/baseline.pt",
+    "trinomial": ("make checkpoints  # = wag train trinomial --out runs/train/trinomial "
+                  "--set init=wag/checkpoints/baseline.pt --export wag/checkpoints/trinomial.pt"),
+}
+DESCRIPTIONS = {
+    "baseline": ("Siamese network (SAFA-style, small CPU backbone) trained from scratch with the binomial loss "
+                 "on positive pairs of the synthetic Chicago (the paper's VIGOR network without trinomial training)."),
+    "trinomial": ("The baseline network trained further with the trinomial loss (paper Eq. 1-2, Table loss_params) "
+                  "on positive and semi-positive pairs of the synthetic Chicago: WAG's network. Serves Chicago and "
+                  "Singapore, as in the paper."),
+}
+
+
+def entry_for(name: str, retrieval: dict | None) -> dict:
+    path = CHECKPOINT_DIR / f"{name}.pt"
+    obj = read_checkpoint(path, verify_manifest=False)
+    meta = obj["meta"]
+    conf = meta["train_config"]
+    last = meta["history"][-1]
+    extra = {
+        "preset": meta.get("preset"),
+        "epochs": meta.get("epoch"),
+        "epochs_total": meta.get("epochs_total"),
+        "train_seconds": round(float(meta.get("train_seconds", 0.0)), 1),
+        "n_train": meta["world"].get("n_train"),
+        "world": {k: meta["world"].get(k) for k in ("world_version", "world_preset", "world_seed",
+                                                      "world_config_sha256")},
+        "model": obj["model_config"],
+        "loss": conf["loss"]["name"],
+        "parameters": int(sum(v.numel() for v in obj["state_dict"].values())),
+        "torch": meta.get("torch"),
+        "final_validation": {k: round(float(v), 4) for k, v in last.items() if k.startswith("val_")},
+    }
+    if retrieval and name in retrieval:
+        extra["retrieval_test_region"] = {
+            kind: {k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}
+            for kind, r in retrieval[name].items()
+        }
+    rel = path.resolve().relative_to(default_manifest_path().parent)
+    return {
+        "id": f"ckpt-{name}",
+        "kind": "checkpoint",
+        "description": DESCRIPTIONS[name],
+        "source": "Trained in this repository on the synthetic world (no external data or weights).",
+        "license": "Same as wag.",
+        "layout": f"{rel}: torch.save dict (format wag-siamese v1: model_config, state_dict, payload_sha256, meta)",
+        "root": "repo",
+        "required": True,
+        "command": COMMANDS[name],
+        "used_by": ["wag.nn.load_checkpoint", "wag embed", "wag eval-retrieval", "experiments", "notebooks"],
+        "files": [{"path": str(rel), "sha256": meta["sha256"], "size": path.stat().st_size}],
+        "extra": extra,
+    }
+
+
+def replace_entries(text: str, entries: list[dict]) -> str:
+    """Replace (or append) the blocks ``  - id: <id>`` of ``entries`` in the manifest text."""
+    lines = text.rstrip("\n").split("\n")
+    ids = {e["id"] for e in entries}
+    out, skip = [], False
+    for line in lines:
+        if line.startswith("  - id: "):
+            skip = line[len("  - id: "):].strip() in ids
+        elif skip and line and not line.startswith("    "):
+            skip = False  # a comment or anything else at entry level ends the block
+        if not skip:
+            out.append(line)
+    if out and out[-1].strip() == "entries: []":
+        out[-1] = "entries:"
+    block = yaml.safe_dump(entries, sort_keys=False, width=110, allow_unicode=False)
+    out += ["  " + ln if ln else ln for ln in block.rstrip("\n").split("\n")]
+    return "\n".join(out) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--retrieval", default=None, help="JSON written by wag eval-retrieval --json")
+    args = ap.parse_args(argv)
+    retrieval = json.loads(Path(args.retrieval).read_text()) if args.retrieval else None
+    entries = [entry_for(n, retrieval) for n in ("baseline", "trinomial")]
+    path = default_manifest_path()
+    write_text(path, replace_entries(path.read_text(), entries))
+    load_manifest(path)  # still valid
+    print(f"updated {path}: {[e['id'] for e in entries]}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
