@@ -47,11 +47,11 @@ def markdown_table(frame: pd.DataFrame, floatfmt: str = ".4g") -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_table(frame: pd.DataFrame, out_dir: Path, name: str, note: str = "") -> list[Path]:
+def write_table(frame: pd.DataFrame, out_dir: Path, name: str, note: str = "", floatfmt: str = ".4g") -> list[Path]:
     """Write ``table_<name>.md`` (a Markdown table, then ``note``) and ``table_<name>.csv``."""
     md = Path(out_dir) / f"table_{name}.md"
     csv = md.with_suffix(".csv")
-    write_text(md, markdown_table(frame) + ("\n" + note.strip() + "\n" if note else ""))
+    write_text(md, markdown_table(frame, floatfmt) + ("\n" + note.strip() + "\n" if note else ""))
     write_text(csv, frame.to_csv(index=False))
     return [md, csv]
 
@@ -147,7 +147,7 @@ def build_loss(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -
     paths = write_table(res["frame"], out_dir, "retrieval",
                         note="Recall in percent on test queries of the synthetic Chicago (database: the test region's "
                              "tiles). Paper: VIGOR's network (binomial loss, no trinomial training) reaches 41.1 % "
-                             "recall@1 on positive and 3.7 % on semi-positive queries.")
+                             "recall@1 on positive and 3.7 % on semi-positive queries.", floatfmt=".1f")
     world = world_for("chicago", 0)
     for net in ("baseline", "trinomial"):
         paths.append(_save(fn.fig_examples(world, res["examples"][net],
@@ -163,7 +163,8 @@ def build_measurement(out_dir: Path, quick: bool, runs_dir: Path, train: bool = 
     paths += write_table(fn.measurement_fit_frame(pairs), out_dir, "measurement_fit",
                          note="Validation pairs (positive + semi-positive) of the synthetic Chicago's validation region; "
                               "maximum-likelihood fits (wag.filter.measurement). KS: Kolmogorov-Smirnov statistic "
-                              "(lower is better); log-likelihoods compare models of the same variable only.")
+                              "(lower is better); log-likelihoods compare models of the same variable only.",
+                         floatfmt=".3f")
     return paths
 
 
