@@ -281,6 +281,19 @@ def test_quick_runs_feed_the_figures_through_the_experiment_stage(tmp_path) -> N
     assert list(again["path"]) == list(s["path"])
 
 
+def test_full_mode_keeps_only_runs_made_with_the_presets_own_configuration(tmp_path) -> None:
+    from wag.experiments.presets import make_config
+    from wag.experiments.table import load_summaries
+    from wag.figures import data
+
+    empty = load_summaries(tmp_path / "none")
+    assert data.matching_runs(empty, make_config("singapore", "wag")).empty  # no runs yet: no rows, no error
+    data.ensure_runs(["singapore"], ["wag"], tmp_path, quick=True, progress=False)
+    found = load_summaries(tmp_path)
+    assert len(data.matching_runs(found, make_config("singapore", "wag", data.QUICK_OVERRIDES))) == 1
+    assert data.matching_runs(found, make_config("singapore", "wag")).empty  # quick runs are not full runs
+
+
 def test_cli_writes_the_compute_figures_and_rejects_unknown_groups(tmp_path, capsys) -> None:
     from wag.cli import main
 

@@ -35,6 +35,13 @@ def _canon(conf: dict) -> str:
     return json.dumps(conf, sort_keys=True, default=str)
 
 
+def matching_runs(summaries: pd.DataFrame, conf: dict) -> pd.DataFrame:
+    """The rows of ``summaries`` (``load_summaries``) whose run used exactly the configuration ``conf``."""
+    rows = summaries[(summaries["experiment"] == conf["experiment"]) & (summaries["system"] == conf["system"]["name"])]
+    same = [_canon(json.loads(Path(p).read_text())["config"]) == _canon(conf) for p in rows["path"]]
+    return rows.loc[np.asarray(same, dtype=bool)]
+
+
 def ensure_runs(experiments: Iterable[str], systems: Iterable[str], runs_dir: str | Path, quick: bool,
                 seeds: Iterable[int] | None = None, prepare: Callable | None = None,
                 progress: bool = True) -> pd.DataFrame:
@@ -57,8 +64,7 @@ def ensure_runs(experiments: Iterable[str], systems: Iterable[str], runs_dir: st
     for experiment in experiments:
         for system in systems:
             conf = make_config(experiment, system, overrides)
-            rows = found[(found["experiment"] == experiment) & (found["system"] == system)]
-            rows = rows[[_canon(json.loads(Path(p).read_text())["config"]) == _canon(conf) for p in rows["path"]]]
+            rows = matching_runs(found, conf)
             want = list(seeds) if seeds is not None else ([0] if quick else sorted(rows["seed"]) or list(FULL_SEEDS))
             cached: list = []
 
