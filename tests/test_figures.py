@@ -302,3 +302,18 @@ def test_cli_writes_the_compute_figures_and_rejects_unknown_groups(tmp_path, cap
     assert names == ["fig_computation.png", "fig_storage.png", "table_compute.csv", "table_compute.md"]
     assert main(["figures", "-o", str(tmp_path), "--only", "bogus"]) == 2
     assert "unknown group" in capsys.readouterr().err
+
+
+def test_publish_copies_the_reference_set_as_small_palette_pngs(tmp_path) -> None:
+    from wag.figures.build import publish_reference
+
+    src = tmp_path / "reports"
+    fig = compute.fig_storage(np.geomspace(1.0, 300.0, 20))
+    save_png(fig, src / "fig_storage.png")
+    (src / "table_compute.md").write_text("| a |\n| --- |\n| 1 |\n")
+    (src / "fig_not_in_the_set.png").write_bytes((src / "fig_storage.png").read_bytes())
+    out = publish_reference(src, tmp_path / "docs", max_px=400)
+    assert sorted(p.name for p in out) == ["fig_storage.png", "table_compute.md"]
+    img = Image.open(tmp_path / "docs" / "fig_storage.png")
+    assert img.mode == "P" and img.width == 400
+    assert (tmp_path / "docs" / "table_compute.md").read_text() == "| a |\n| --- |\n| 1 |\n"

@@ -33,6 +33,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-train", dest="train", action="store_false",
                    help="full mode: do not train the loss ablation's extra networks (triplet, InfoNCE); use those present")
     p.add_argument("--notebooks", action="store_true", help="also execute the notebooks into DIR/notebooks/")
+    p.add_argument("--publish", type=Path, default=None, metavar="DOCS",
+                   help="then copy the reference figures (256-colour PNG) and tables from OUT to DOCS (e.g. docs)")
     p.add_argument("--clear-notebooks", action="store_true",
                    help="strip outputs from notebooks/*.ipynb (before committing) and exit")
     p.set_defaults(func=run)
@@ -57,6 +59,11 @@ def run(args: argparse.Namespace) -> int:
     paths = build(args.out, groups=groups, quick=args.quick, runs_dir=runs_dir, train=args.train)
     for p in paths:
         print(p)
+    if args.publish is not None:
+        from wag.figures.build import publish_reference
+
+        for p in publish_reference(args.out, args.publish):
+            print(f"published {p}")
     if args.notebooks:
         for path in nbs.notebook_paths():
             t0 = time.perf_counter()

@@ -279,6 +279,43 @@ GROUPS: dict[str, Builder] = {
 }
 
 
+#: The reference set committed under ``docs/`` and shown in the README (figures, then tables).
+REFERENCE_FIGURES = (
+    "fig_retrieval_trinomial", "fig_base_meas_model", "fig_our_meas_model", "fig_meas_goodness_of_fit",
+    "fig_path", "fig_bam", "fig_err_conv", "fig_mse_conv", "fig_exp_pf", "fig_vig_conv", "fig_err_paths",
+    "fig_sing_path", "fig_storage", "fig_computation",
+)
+REFERENCE_TABLES = ("retrieval", "measurement_fit", "summary_results", "sing_acc", "compute")
+
+
+def publish_reference(src_dir: str | Path, docs_dir: str | Path, colors: int = 256, max_px: int = 1600) -> list[Path]:
+    """Copy the reference figures (at most ``max_px`` wide, as 256-colour PNGs: a fraction of the
+    size) and tables from ``src_dir`` (a ``wag figures`` output) to ``docs_dir``; missing ones are
+    skipped."""
+    from PIL import Image
+
+    from wag.io import atomic_path
+
+    src, dst = Path(src_dir), Path(docs_dir)
+    out = []
+    for name in REFERENCE_FIGURES:
+        path = src / f"{name}.png"
+        if not path.exists():
+            continue
+        image = Image.open(path).convert("RGB")
+        if image.width > max_px:
+            image = image.resize((max_px, round(image.height * max_px / image.width)), Image.Resampling.LANCZOS)
+        image = image.quantize(colors=colors, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+        with atomic_path(dst / path.name) as tmp:
+            image.save(tmp, format="PNG", optimize=True)
+        out.append(dst / path.name)
+    for name in REFERENCE_TABLES:
+        path = src / f"table_{name}.md"
+        if path.exists():
+            out.append(write_text(dst / path.name, path.read_text()))
+    return out
+
+
 def build(out_dir: str | Path, groups: list[str] | None = None, quick: bool = False,
           runs_dir: str | Path = "runs", train: bool = True) -> list[Path]:
     """Run the builders of ``groups`` (default: all, in notebook order); return the written paths.
