@@ -125,3 +125,159 @@ entries:
     files:
       - {digest: "wag.world.digest:singapore_sample", sha256: 94aa45e53fdbf4e7f19a6cc7775c64e5e96d4d26aa9637d2accc37c6bf272eac, size: 135181}
     extra: {generator: wag-world-1.1, preset: singapore, seed: 0, difficulty: 1.0, extent_m: [0.0, 0.0, 1440.0, 1440.0], tiles: [16, 16], tile_m: 90.0}
+  - id: ckpt-baseline
+    kind: checkpoint
+    description: Siamese network (SAFA-style, small CPU backbone) trained from scratch with the binomial loss on positive
+      pairs of the synthetic Chicago (the paper's VIGOR network without trinomial training).
+    source: Trained in this repository on the synthetic world (no external data or weights).
+    license: Same as wag.
+    layout: 'wag/checkpoints/baseline.pt: torch.save dict (format wag-siamese v1: model_config, state_dict, payload_sha256,
+      meta)'
+    root: repo
+    required: true
+    command: 'make checkpoints  # = wag train baseline --out runs/train/baseline --export wag/checkpoints/baseline.pt'
+    used_by:
+    - wag.nn.load_checkpoint
+    - wag embed
+    - wag eval-retrieval
+    - experiments
+    - notebooks
+    files:
+    - path: wag/checkpoints/baseline.pt
+      sha256: db793965b033880a5ec208bd6798b76def0c74d6ab5098a417659fef2ded94ab
+      size: 1455989
+    extra:
+      preset: baseline
+      epochs: 16
+      epochs_total: 16
+      train_seconds: 391.3
+      n_train: 8192
+      world:
+        world_version: null
+        world_preset: null
+        world_seed: null
+        world_config_sha256: null
+      model:
+        backbone: small
+        channels:
+        - 32
+        - 48
+        - 64
+        - 64
+        heads: 8
+        dim: 128
+        aerial_px: 64
+        pano_hw:
+        - 32
+        - 128
+      loss: binomial
+      parameters: 358216
+      torch: 2.13.0+cpu
+      final_validation:
+        val_loss: 0.0067
+        val_pos_r1: 0.3633
+        val_pos_r5: 0.7148
+        val_pos_sim: 0.8181
+        val_semi_r1: 0.043
+        val_semi_r5: 0.1875
+        val_semi_sim: 0.5007
+      retrieval_command: wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt (test region
+        of the default Chicago world, 500 queries of each kind, query seed 0)
+      retrieval_test_region:
+        positive:
+          hit_rate: 0.278
+          median_rank: 3.0
+          n_database: 2304
+          n_queries: 500
+          recall_1: 0.276
+          recall_10: 0.728
+          recall_1pct: 0.892
+          recall_5: 0.566
+        semi_positive:
+          hit_rate: 0.04
+          median_rank: 148.5
+          n_database: 2304
+          n_queries: 500
+          recall_1: 0.03
+          recall_10: 0.146
+          recall_1pct: 0.228
+          recall_5: 0.094
+  - id: ckpt-trinomial
+    kind: checkpoint
+    description: 'The baseline network trained further with the trinomial loss (paper Eq. 1-2, Table loss_params)
+      on positive and semi-positive pairs of the synthetic Chicago: WAG''s network. Serves Chicago and Singapore,
+      as in the paper.'
+    source: Trained in this repository on the synthetic world (no external data or weights).
+    license: Same as wag.
+    layout: 'wag/checkpoints/trinomial.pt: torch.save dict (format wag-siamese v1: model_config, state_dict, payload_sha256,
+      meta)'
+    root: repo
+    required: true
+    command: 'make checkpoints  # = wag train trinomial --out runs/train/trinomial --set init=wag/checkpoints/baseline.pt
+      --export wag/checkpoints/trinomial.pt'
+    used_by:
+    - wag.nn.load_checkpoint
+    - wag embed
+    - wag eval-retrieval
+    - experiments
+    - notebooks
+    files:
+    - path: wag/checkpoints/trinomial.pt
+      sha256: 4dd802cc6c9a35a2410b46925421f5c5bbc0e53b5832e898a3601319bda17ab8
+      size: 1453813
+    extra:
+      preset: trinomial
+      epochs: 6
+      epochs_total: 22
+      train_seconds: 530.3
+      n_train: 8192
+      world:
+        world_version: wag-world-1.1
+        world_preset: chicago
+        world_seed: 0
+        world_config_sha256: cf7699307b28cab8c74ea61c452aa49fc256832c2e1a7e9df219acd8eeb4ee86
+      model:
+        backbone: small
+        channels:
+        - 32
+        - 48
+        - 64
+        - 64
+        heads: 8
+        dim: 128
+        aerial_px: 64
+        pano_hw:
+        - 32
+        - 128
+      loss: trinomial
+      parameters: 358216
+      torch: 2.13.0+cpu
+      final_validation:
+        val_loss: 0.024
+        val_pos_r1: 0.2871
+        val_pos_r5: 0.6348
+        val_pos_sim: 0.8547
+        val_semi_r1: 0.0742
+        val_semi_r5: 0.2344
+        val_semi_sim: 0.7768
+      retrieval_command: wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt (test region
+        of the default Chicago world, 500 queries of each kind, query seed 0)
+      retrieval_test_region:
+        positive:
+          hit_rate: 0.212
+          median_rank: 4.0
+          n_database: 2304
+          n_queries: 500
+          recall_1: 0.202
+          recall_10: 0.636
+          recall_1pct: 0.79
+          recall_5: 0.514
+        semi_positive:
+          hit_rate: 0.074
+          median_rank: 66.0
+          n_database: 2304
+          n_queries: 500
+          recall_1: 0.054
+          recall_10: 0.2
+          recall_1pct: 0.316
+          recall_5: 0.12

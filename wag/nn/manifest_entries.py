@@ -53,6 +53,8 @@ def entry_for(name: str, retrieval: dict | None) -> dict:
         "torch": meta.get("torch"),
         "final_validation": {k: round(float(v), 4) for k, v in last.items() if k.startswith("val_")},
     }
+    extra["retrieval_command"] = ("wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt "
+                                  "(test region of the default Chicago world, 500 queries of each kind, query seed 0)")
     if retrieval and name in retrieval:
         extra["retrieval_test_region"] = {
             kind: {k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}

@@ -78,7 +78,7 @@ PRESETS: dict[str, dict] = {
     "trinomial": {
         "init": "baseline",
         "loss": {"name": "trinomial", "semi_in_batch": True},
-        "optim": {"lr": 1.0e-4, "epochs": 8, "warmup_steps": 0},
+        "optim": {"lr": 5.0e-5, "epochs": 6, "warmup_steps": 0},
     },
     # a very small run for tests and smoke checks
     "tiny": {
