@@ -82,7 +82,7 @@ PRESETS: dict[str, dict] = {
     },
     # a very small run for tests and smoke checks
     "tiny": {
-        "data": {"n_train": 256, "n_val": 64, "n_test": 64, "pano_hw": [32, 128]},
+        "data": {"n_train": 256, "n_val": 64, "n_test": 64, "pano_hw": [32, 128], "pos_jitter_frac": 0.0},
         "model": {"channels": [16, 16, 32, 32], "heads": 2, "dim": 32},
         "optim": {"epochs": 5, "batch_size": 32, "lr": 3.0e-3, "warmup_steps": 0},
     },
