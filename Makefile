@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 
-.PHONY: install test lint demo benchmark checkpoints figures clean
+.PHONY: install test lint demo benchmark bench-filter bench-world galleries checkpoints figures clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
