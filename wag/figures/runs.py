@@ -286,6 +286,11 @@ def fig_mse_conv(rms: Mapping[str, np.ndarray], threshold_m: float = 60.0,
     return fig
 
 
+def _short(system: str) -> str:
+    """``"WAG"``, ``"baseline"``: the legend label without its parenthesis."""
+    return label_of(system).split(" (")[0]
+
+
 def _far_corner(point_km: np.ndarray, bounds: Bounds, size: float) -> list[float]:
     """Inset rectangle ``[x0, y0, w, h]`` (axes fraction) in the upper-left, upper-right or
     lower-right corner farthest from ``point_km`` (the lower left holds the legend)."""
@@ -316,13 +321,12 @@ def fig_exp_pf(map_image: np.ndarray | None, bounds: Bounds, final_clouds: Mappi
     _show_map(ax, map_image, bounds)
     t = _km(truth_xy, bounds)
     for k, (system, cloud) in enumerate(final_clouds.items()):
-        _cloud(ax, cloud, bounds, color_of(system, k), f"{label_of(system)}: final particles", max_points,
-               size=2.5)
+        _cloud(ax, cloud, bounds, color_of(system, k), f"{_short(system)}: final particles", max_points, size=2.5)
     for k, (system, cloud) in enumerate(final_clouds.items()):
         est = np.asarray((estimates or {}).get(system, np.mean(np.asarray(cloud, dtype=np.float64), axis=0)))
         d = float(np.hypot(*(est - np.asarray(truth_xy, dtype=np.float64))))
         ax.plot(*_km(est, bounds), marker="X", color=color_of(system, k), markeredgecolor="k", markersize=11,
-                linestyle="none", zorder=7, label=f"{label_of(system).split(' (')[0]} estimate: {d:,.0f} m from the truth")
+                linestyle="none", zorder=7, label=f"{_short(system)} estimate: {d:,.0f} m from the truth")
     ax.plot(*t, marker="*", color="yellow", markeredgecolor="k", markersize=15, linestyle="none", zorder=6,
             label="true location")
     _legend(ax, loc="lower left")

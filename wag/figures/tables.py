@@ -37,9 +37,16 @@ def _ours(row: pd.Series, metric: str) -> str:
         def step(v: float, never: str) -> str:
             return never if math.isinf(v) or math.isnan(v) else f"{v:.0f}"
 
-        text = step(med, "-") if n == 1 else f"{step(med, '-')} [{step(lo, 'never')}-{step(hi, 'never')}]"
-        return text + f" ({int(row['n_converged'])}/{n} converged)"
-    return _fmt(med) if n == 1 else f"{_fmt(med)} [{_fmt(lo)}-{_fmt(hi)}]"
+        conv = int(row["n_converged"])
+        text = step(med, "-") if n == 1 or conv == 0 else f"{step(med, '-')} [{step(lo, 'never')}-{step(hi, 'never')}]"
+        return text + f" ({conv}/{n} converged)"
+    finite = [abs(v) for v in (med, lo, hi) if v is not None and math.isfinite(v)]
+    digits = 0 if finite and max(finite) >= 100 else 1  # one precision per cell
+
+    def num(v: float) -> str:
+        return "-" if v is None or not math.isfinite(v) else f"{v:.{digits}f}"
+
+    return num(med) if n == 1 else f"{num(med)} [{num(lo)}-{num(hi)}]"
 
 
 def _paper(experiment: str, system: str, metric: str) -> str:
