@@ -117,7 +117,7 @@ def clouds(runs_dir: str | Path, experiment: str, system: str, seed: int, max_po
     Returns ``{"initial_xy" (n, 2) (the first cloud's positions: a draw of the prior),
     "initial_mean_xy" (2,), "final_xy" (m, 2) (a weighted draw of at most ``max_points`` of the
     last cloud, so it shows the posterior), "final_estimate_xy" (2,), "truth_xy" (T, 2),
-    "estimate_xy" (T, 2), "rrd" (path or None)}``.
+    "estimate_xy" (T, 2), "rrd" (path or None), "n_particles"}``.
     """
     from wag.experiments.results import load_run
 
@@ -131,7 +131,8 @@ def clouds(runs_dir: str | Path, experiment: str, system: str, seed: int, max_po
     mean = np.asarray(init.get("mean_xy", init.get("xy", truth[0])), dtype=np.float64)
     est = steps[["estimate_x", "estimate_y"]].to_numpy()
     return {"initial_xy": np.asarray(c["first_xy"]), "initial_mean_xy": mean, "final_xy": np.asarray(c["last_xy"])[idx],
-            "final_estimate_xy": est[-1], "truth_xy": truth, "estimate_xy": est, "rrd": run.rrd}
+            "final_estimate_xy": est[-1], "truth_xy": truth, "estimate_xy": est, "rrd": run.rrd,
+            "n_particles": int(run.summary["config"]["n_particles"])}
 
 
 def synthetic_prepare(conf: dict[str, Any]) -> Any:

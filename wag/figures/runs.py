@@ -117,7 +117,8 @@ def _marks(ax: Axes, truth: np.ndarray, estimate: np.ndarray, bounds: Bounds) ->
 def fig_bam(map_image: np.ndarray | None, bounds: Bounds, initial_xy: np.ndarray, initial_estimate_xy: np.ndarray,
             truth_start_xy: np.ndarray, final_xy: np.ndarray, final_estimate_xy: np.ndarray,
             truth_final_xy: np.ndarray, zoom_image: np.ndarray | None = None, zoom_bounds: Bounds | None = None,
-            zoom_half_m: float = 150.0, max_points: int = 20_000, axes: list[Axes] | None = None) -> Figure:
+            zoom_half_m: float = 150.0, max_points: int = 20_000, n_particles: int | None = None,
+            axes: list[Axes] | None = None) -> Figure:
     """Paper Fig. bam: (a) the initial particle cloud on the whole map, (b) the final solution, zoomed.
 
     Args:
@@ -128,13 +129,16 @@ def fig_bam(map_image: np.ndarray | None, bounds: Bounds, initial_xy: np.ndarray
         final_estimate_xy, truth_final_xy: ``(2,)`` the final estimate and the true end.
         zoom_image, zoom_bounds: a sharper map of the zoom window, if any (else the whole map).
         zoom_half_m: half side of panel (b) (m).
+        n_particles: the filter's particle count, when the clouds are subsamples of it (legend).
     """
     if axes is None:
         fig, axes = new_grid(1, 2, (12.0, 5.6))
     fig = axes[0].figure
     ax_a, ax_b = axes
     _show_map(ax_a, map_image, bounds)
-    _cloud(ax_a, initial_xy, bounds, "#00e5ff", f"initial particles ({len(initial_xy):,})", max_points, size=2.5)
+    shown = min(len(initial_xy), max_points)
+    of = f" of {n_particles:,}" if n_particles and n_particles > shown else ""
+    _cloud(ax_a, initial_xy, bounds, "#00e5ff", f"initial particles ({shown:,}{of} shown)", max_points, size=2.5)
     _marks(ax_a, truth_start_xy, initial_estimate_xy, bounds)
     d0 = float(np.hypot(*(np.asarray(initial_estimate_xy) - np.asarray(truth_start_xy))))
     ax_a.set_title(f"(a) initial distribution: estimate {d0 / 1000:.2f} km from the truth (paper: 1.3 km)")
@@ -149,7 +153,8 @@ def fig_bam(map_image: np.ndarray | None, bounds: Bounds, initial_xy: np.ndarray
                     origin="upper", interpolation="bilinear", zorder=0)
     else:
         _show_map(ax_b, map_image, bounds, window)
-    _cloud(ax_b, final_xy, bounds, color_of("wag"), f"final particles ({len(final_xy):,})", max_points, size=4)
+    _cloud(ax_b, final_xy, bounds, color_of("wag"), f"final particles ({min(len(final_xy), max_points):,}{of} shown, "
+           "drawn by weight)", max_points, size=4)
     _marks(ax_b, truth_final_xy, final_estimate_xy, bounds)
     d1 = float(np.hypot(*(np.asarray(final_estimate_xy) - np.asarray(truth_final_xy))))
     if d1 > zoom_half_m:  # the estimate is out of the window: point at it
