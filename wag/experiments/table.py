@@ -127,7 +127,7 @@ def format_results(agg: pd.DataFrame) -> str:
     header = f"{'experiment':<12} {'system':<13} {'seeds':>5} {'conv.':>6}"
     for m in METRICS:
         header += f"  {METRIC_LABELS[m]:<{width}}"
-    sub = f"{'':<12} {'':<13} {'':>5} {'':>6}" + "".join(f"  {'ours median [min-max] | paper':<{width}}"
+    sub = f"{'':<12} {'':<13} {'':>5} {'':>6}" + "".join(f"  {'ours median [min, max] | paper':<{width}}"
                                                           for _ in METRICS)
     lines = [header.rstrip(), sub.rstrip(), "-" * len(header.rstrip())]
     rows = {(r["experiment"], r["system"]): r for _, r in agg.iterrows()}
@@ -145,12 +145,12 @@ def format_results(agg: pd.DataFrame) -> str:
                 if r is None:
                     ours = "not run"
                 else:
-                    ours = f"{_num(r[f'{m}_median'], m)} [{_num(r[f'{m}_min'], m)}-{_num(r[f'{m}_max'], m)}]"
+                    ours = f"{_num(r[f'{m}_median'], m)} [{_num(r[f'{m}_min'], m)}, {_num(r[f'{m}_max'], m)}]"
                 line += f"  {ours + ' | ' + _paper(exp, system, m):<{width}}"
             lines.append(line.rstrip())
     lines += [
         "",
-        "ours: median [min-max] over seeds. conv.: seeds whose RMS particle distance to the truth ends within",
+        "ours: median [min, max] over seeds. conv.: seeds whose RMS particle distance to the truth ends within",
         "one tile and stays there; the convergence step is the first such step (0-based, = odometry updates",
         "before it), '-' when half the seeds or more never converge.",
         f"paper: {PAPER_CITATION},",
