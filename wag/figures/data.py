@@ -48,7 +48,9 @@ def ensure_runs(experiments: Iterable[str], systems: Iterable[str], runs_dir: st
     """Make the missing runs and return one summary row per run (``wag.experiments.table.load_summaries``).
 
     Full mode keeps only runs whose configuration is the preset's own (no overrides) and uses
-    every seed found under ``runs_dir``; where there is none it runs :data:`FULL_SEEDS`. Quick mode
+    every seed found under ``runs_dir``; where there is none it runs :data:`FULL_SEEDS`. Runs
+    made without a Rerun recording are kept, except that the lowest seed of each configuration
+    gets one (the notebooks show it). Quick mode
     runs seed 0 with :data:`QUICK_OVERRIDES` and the synthetic similarity (unless ``prepare``).
     """
     from wag.experiments.presets import make_config
@@ -84,8 +86,8 @@ def ensure_runs(experiments: Iterable[str], systems: Iterable[str], runs_dir: st
 
                 fp = {"synthetic": [SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES],
                       "world_version": str(world_for(conf["world"]["preset"], conf["world"]["seed"]).version)}
-            for seed in want:
-                run_experiment(conf, seed, runs_dir, prepare=prep, fingerprint=fp, progress=progress)
+            for k, seed in enumerate(want):  # a Rerun recording for the first seed (the notebooks' viewer)
+                run_experiment(conf, seed, runs_dir, prepare=prep, fingerprint=fp, progress=progress, rerun=k == 0)
             keep.append((experiment, system, set(want)))
     found = load_summaries(runs_dir, experiments)
     mask = np.zeros(len(found), bool)
