@@ -13,7 +13,7 @@
     .venv/bin/python benchmarks/bench_experiments.py --synthetic     # a random database (no world, no network)
 
 Timings are medians over repeats measured side by side in one process (the machine is shared).
-Results are printed and written to ``benchmarks/results/experiments.json``.
+Results are printed and written to ``runs/benchmarks/experiments.json`` (``--out``).
 """
 
 from __future__ import annotations
@@ -152,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--experiments", nargs="+", default=["chicago-c1", "chicago-c2", "chicago-c3"])
     p.add_argument("--seeds", default="0-4")
     p.add_argument("--runs-dir", default="runs/bench")
-    p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "experiments.json")
+    p.add_argument("--out", type=Path, default=Path("runs") / "benchmarks" / "experiments.json")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--checkpoint", default="trinomial", help="network of the speed runs (default trinomial)")
     args = p.parse_args(argv)
