@@ -54,28 +54,27 @@ def _safe(s: str) -> str:
 
 
 @torch.no_grad()
-def embed_aerial_images(model: SiameseNet, images: np.ndarray, batch: int = 256) -> np.ndarray:
-    """``(B, S, S, 3)`` uint8 aerial images -> ``(B, D)`` float32 unit-norm embeddings."""
+def _embed_batches(model: SiameseNet, branch, images: np.ndarray, batch: int) -> np.ndarray:
+    """Run ``branch`` (``model.embed_aerial`` or ``model.embed_ground``) over uint8 NHWC images in
+    eval mode, in batches; the model's train/eval mode is restored afterwards."""
+    images = np.asarray(images)
     device = next(model.parameters()).device
     was_training = model.training
     model.eval()
-    out = [model.embed_aerial(to_input(images[k:k + batch], device)).float().cpu().numpy()
+    out = [branch(to_input(images[k:k + batch], device)).float().cpu().numpy()
            for k in range(0, len(images), batch)]
     model.train(was_training)
     return np.concatenate(out) if out else np.zeros((0, model.config.dim), np.float32)
 
 
-@torch.no_grad()
+def embed_aerial_images(model: SiameseNet, images: np.ndarray, batch: int = 256) -> np.ndarray:
+    """``(B, S, S, 3)`` uint8 aerial images -> ``(B, D)`` float32 unit-norm embeddings."""
+    return _embed_batches(model, model.embed_aerial, images, batch)
+
+
 def embed_panoramas(model: SiameseNet, panos: np.ndarray, batch: int = 64) -> np.ndarray:
     """``(T, H, W, 3)`` uint8 north-aligned panoramas -> ``(T, D)`` float32 unit-norm embeddings."""
-    panos = np.asarray(panos)
-    device = next(model.parameters()).device
-    was_training = model.training
-    model.eval()
-    out = [model.embed_ground(to_input(panos[k:k + batch], device)).float().cpu().numpy()
-           for k in range(0, len(panos), batch)]
-    model.train(was_training)
-    return np.concatenate(out) if out else np.zeros((0, model.config.dim), np.float32)
+    return _embed_batches(model, model.embed_ground, panos, batch)
 
 
 def embed_tiles(
