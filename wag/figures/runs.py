@@ -255,10 +255,13 @@ def fig_err_paths(errors: Mapping[str, Mapping[str, np.ndarray]],
     for ax in axes:
         for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
             if not lab.startswith("paper's"):
-                seen.setdefault(lab, h)
+                seen.setdefault(lab.split(" (median")[0], h)
     seen["the paper's average error (dashed, in the system's colour)"] = Line2D([], [], color="0.4", linestyle="--")
-    fig.legend(list(seen.values()), list(seen.keys()), loc="outside lower center", ncol=len(seen), fontsize=8)
-    fig.suptitle("Estimation error on the three Chicago paths (dashed: the paper's average errors)", fontsize=11)
+    fig.legend(list(seen.values()), list(seen.keys()), loc="outside lower center", ncol=2, fontsize=8)
+    n = max(np.atleast_2d(v).shape[0] for by in errors.values() for v in by.values())
+    spread = f"median of {n} seeds, band: min-max; " if n > 1 else ""
+    fig.suptitle(f"Estimation error on the three Chicago paths ({spread}dashed: the paper's average errors)",
+                 fontsize=11)
     return fig
 
 
