@@ -281,3 +281,95 @@ entries:
           recall_10: 0.2
           recall_1pct: 0.316
           recall_5: 0.12
+  - id: reference-galleries
+    kind: reference
+    description: Reference galleries of the two synthetic worlds (overview with route and held-out regions, a zoomed
+      district, eight aerial/panorama pairs), shown in the README.
+    source: Rendered from the synthetic worlds (generator wag-world-1.1, seed 0) by `wag world gallery`.
+    license: Same as the repository (MIT); generated, no third-party imagery.
+    layout: docs/gallery_<preset>.png
+    root: repo
+    required: true
+    command: make galleries
+    used_by:
+    - README.md
+    files:
+    - path: docs/gallery_chicago.png
+      sha256: ba742d20b2f20540b1e075cb4b2e5910bfa363456fb95e8ddb7a8eab3330823f
+      size: 212521
+    - path: docs/gallery_singapore.png
+      sha256: 7e1954a5f0bcf888ee5851a877076004e81355400a9c6e7d4c937fad77a5c72b
+      size: 237384
+  - id: reference-figures
+    kind: reference
+    description: Reference set of the paper's figures and tables reproduced from the project's own full runs (10 seeds
+      per experiment, shipped checkpoints), shown in the README and compared against by readers of the notebooks.
+    source: wag figures in full mode over runs/ from `wag run all --system all --seeds 0-9`, published as small palette
+      PNGs and Markdown tables.
+    license: Same as the repository (MIT); generated, no third-party imagery.
+    layout: docs/fig_<paper figure>.png and docs/table_<paper table>.md
+    root: repo
+    required: true
+    command: wag run all --system all --seeds 0-9 --no-rerun && wag figures -o reports --runs-dir runs --no-train
+      --publish docs
+    used_by:
+    - README.md
+    - notebooks/
+    files:
+    - path: docs/fig_bam.png
+      sha256: 9574fe3945f871b2cf842046bb4eb2c6a6eb28cd4ea1693cf5f8b67191d39fe3
+      size: 293349
+    - path: docs/fig_base_meas_model.png
+      sha256: 689217e48cd28b4ebef23c8da38072e4939459fbe49e7b45a7698adf04688353
+      size: 16505
+    - path: docs/fig_computation.png
+      sha256: ee2155ca7dfda450c4e941fe7fafab55ee18b27804d6e583f88b8b48c7103017
+      size: 46273
+    - path: docs/fig_err_conv.png
+      sha256: 50dae9440773712070c5b4f87c7a48621cca02c3108a5529b13e9bf359ffa9ae
+      size: 21474
+    - path: docs/fig_err_paths.png
+      sha256: 6b1a1b22ab8a463b7f85ef4c13fc6174f9b1a1295b016b8259c33b5f1cb52671
+      size: 36187
+    - path: docs/fig_exp_pf.png
+      sha256: 7779794507388bed4673fef8fecca47d6bc0658ff04300d47f3f513b83ba1ae4
+      size: 210138
+    - path: docs/fig_meas_goodness_of_fit.png
+      sha256: 68a64bdcf680bd164bbb2039ade5a29ec37249e5fa019b8ddea5bc683723b613
+      size: 25635
+    - path: docs/fig_mse_conv.png
+      sha256: d38f0948dea36287c43286ed5e4b5a4091f0159accb1e1a03e1fe8bcd9a005af
+      size: 27390
+    - path: docs/fig_our_meas_model.png
+      sha256: 3b400cef9bb36bf0b5f6c8789c4c0758f4f3ea8ee7b855905f56dea3d5540c66
+      size: 14297
+    - path: docs/fig_path.png
+      sha256: 6cee55c401ac7e085cff19d1c5c9acf6aaf547b00aec8e1b679023a55d636cfe
+      size: 168323
+    - path: docs/fig_retrieval_trinomial.png
+      sha256: 1154fd2968f74c4217f6235e5a92eb3fe402df10a46ca682b814e466fffd8c91
+      size: 283710
+    - path: docs/fig_sing_path.png
+      sha256: 3d2085aafe4077d30845d9f7ff23cb2de6b8f998630ddbfa1442a03d9fcc15a1
+      size: 189386
+    - path: docs/fig_storage.png
+      sha256: 366448c128b6c862144d75e6e0a0c4934e098c2bbb5bf9d95a1a5728b2531236
+      size: 25283
+    - path: docs/fig_vig_conv.png
+      sha256: 7075b2e8f7f2d2c875bc92d020aa2549ca6025cb6d9f85e14505b28c1004b5e0
+      size: 19351
+    - path: docs/table_compute.md
+      sha256: cb01ffa61e495aca4643baca60279c7b48e4d9b5518210f3af7f23a1c52b4680
+      size: 931
+    - path: docs/table_measurement_fit.md
+      sha256: b1e860db8d2e769259ceb1a3acf6cdda0b00f77c69f7ffba13011f65b7ae2ef0
+      size: 770
+    - path: docs/table_retrieval.md
+      sha256: 3b8f1874b354f33cd12daba7d2fbae8933ea4d9df058a63fc9b753690fa95245
+      size: 807
+    - path: docs/table_sing_acc.md
+      sha256: 035f2d41b6fe1bbf28773d391f64ed3001fc6827853612c2ef728e66f692636e
+      size: 487
+    - path: docs/table_summary_results.md
+      sha256: f13478c8cb2cd74dd5b0a597a2048e69eda8f3b237367af2e5fe1d54e2f14990
+      size: 1440
