@@ -373,3 +373,22 @@ entries:
     - path: docs/table_summary_results.md
       sha256: f13478c8cb2cd74dd5b0a597a2048e69eda8f3b237367af2e5fe1d54e2f14990
       size: 1440
+  - id: measurement-fits
+    kind: checkpoint
+    description: 'Maximum-likelihood measurement-model parameters of the shipped networks on 600 validation pairs
+      of the synthetic Chicago: beta of the exponential model (Eq. 3; baseline 1.27) and sigma of the Gaussian (Eq.
+      4; trinomial 0.112, the paper sets 0.1), keyed by checkpoint sha256.'
+    source: Fitted in this repository by `wag fit-measurement` on the default Chicago world's validation region.
+    license: Same as the repository (MIT).
+    layout: 'wag/experiments/measurement_fits.json: checkpoint sha256 -> {beta, sigma, n_pairs, world_key, ...}'
+    root: repo
+    required: true
+    command: wag fit-measurement baseline trinomial --ship
+    used_by:
+    - wag run
+    - wag demo
+    - baseline system (beta)
+    files:
+    - path: wag/experiments/measurement_fits.json
+      sha256: a02ef7f7eb55547de5cc8f3d1820526a5139daf8dbe44c3791e95581bd2a6a51
+      size: 1040
