@@ -208,6 +208,16 @@ def _park(plan, t, box, anchor, rng, drng, acc) -> None:
     _street_trees(acc, box, rng, 9.0, 0.8, (3.0, 5.0))
 
 
+def _scatter_trees(acc, box, rng, count: tuple[int, int], r_max: float, h_extra: float) -> None:
+    """Trees scattered uniformly over ``box`` (3 m inset): ``count`` = integer range of the number,
+    crown radius uniform in ``[3, r_max)`` m, height ``2 r + h_extra`` m. Draw order is fixed
+    (count, then per tree radius, u, v, hash) so the rendered pixels are reproducible."""
+    u0, v0, u1, v1 = box
+    for _ in range(int(rng.integers(*count))):
+        r = _uni(rng, 3, r_max)
+        acc.tree(_uni(rng, u0 + 3, u1 - 3), _uni(rng, v0 + 3, v1 - 3), r, 2 * r + h_extra, _h16(rng))
+
+
 def _hdb(plan, t, box, anchor, rng, drng, acc) -> None:
     u0, v0, u1, v1 = box
     acc.rect(u0, v0, u1, v1, P.GRASS)
@@ -229,9 +239,7 @@ def _hdb(plan, t, box, anchor, rng, drng, acc) -> None:
             acc.rect(w0, l0, w1, l1, P.BUILDING, h, m, hs)
     if rng.random() < 0.5:
         acc.rect(u1 - 40, v0 + 6, u1 - 6, v0 + 40, P.PARKING)
-    for _ in range(int(rng.integers(15, 35))):
-        r = _uni(rng, 3, 6)
-        acc.tree(_uni(rng, u0 + 3, u1 - 3), _uni(rng, v0 + 3, v1 - 3), r, 2 * r + 6, _h16(rng))
+    _scatter_trees(acc, box, rng, (15, 35), 6, 6)
     _street_trees(acc, box, rng, 7.0, 0.95, (3.5, 6.0))
 
 
@@ -244,9 +252,7 @@ def _condo(plan, t, box, anchor, rng, drng, acc) -> None:
         pu, pv = u0 + cu * (u1 - u0), v0 + cv * (v1 - v0)
         s = _uni(rng, 10, 15)
         acc.rect(pu - s, pv - s, pu + s, pv + s, P.BUILDING, _uni(rng, 50, 120), m, _h16(rng))
-    for _ in range(int(rng.integers(20, 40))):
-        r = _uni(rng, 3, 5.5)
-        acc.tree(_uni(rng, u0 + 3, u1 - 3), _uni(rng, v0 + 3, v1 - 3), r, 2 * r + 5, _h16(rng))
+    _scatter_trees(acc, box, rng, (20, 40), 5.5, 5)
     _street_trees(acc, box, rng, 7.0, 0.95, (3.5, 6.0))
 
 
@@ -273,9 +279,7 @@ def _business(plan, t, box, anchor, rng, drng, acc) -> None:
         b = a + (u1 - u0 - 12) / n - 10
         m = _pick(rng, [P.GLASS, P.CONCRETE, P.METAL, P.TEAL], [4, 3, 2, 1])
         acc.rect(a, v0 + 10, b, v1 - _uni(rng, 10, 40), P.BUILDING, _uni(rng, 25, 80), m, _h16(rng))
-    for _ in range(int(rng.integers(10, 25))):
-        r = _uni(rng, 3, 5)
-        acc.tree(_uni(rng, u0 + 3, u1 - 3), _uni(rng, v0 + 3, v1 - 3), r, 2 * r + 5, _h16(rng))
+    _scatter_trees(acc, box, rng, (10, 25), 5, 5)
     _street_trees(acc, box, rng, 7.0, 0.95, (3.5, 6.0))
 
 
