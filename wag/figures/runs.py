@@ -46,6 +46,20 @@ def _show_map(ax: Axes, image: np.ndarray | None, bounds: Bounds, window: Bounds
     ax.grid(False)
 
 
+def _show_map_window(ax: Axes, map_image: np.ndarray | None, bounds: Bounds, window: Bounds,
+                     zoom_image: np.ndarray | None, zoom_bounds: Bounds | None) -> None:
+    """A zoomed view of ``window``: the finer ``zoom_image`` over ``zoom_bounds`` (metres) when
+    given, else the whole-area map cropped to the window."""
+    if zoom_image is None or zoom_bounds is None:
+        _show_map(ax, map_image, bounds, window)
+        return
+    _show_map(ax, None, bounds, window)
+    zx0, zy0, zx1, zy1 = zoom_bounds
+    ax.imshow(zoom_image, extent=((zx0 - bounds[0]) / 1000, (zx1 - bounds[0]) / 1000,
+                                  (zy0 - bounds[1]) / 1000, (zy1 - bounds[1]) / 1000),
+              origin="upper", interpolation="bilinear", zorder=0)
+
+
 def _legend(ax: Axes, **kwargs) -> None:
     """A legend whose scatter handles are drawn opaque at a readable size."""
     leg = ax.legend(framealpha=0.9, **kwargs)
@@ -145,14 +159,7 @@ def fig_bam(map_image: np.ndarray | None, bounds: Bounds, initial_xy: np.ndarray
     _legend(ax_a, loc="lower left")
 
     window = _window(truth_final_xy, zoom_half_m, bounds)
-    if zoom_image is not None and zoom_bounds is not None:
-        _show_map(ax_b, None, bounds, window)
-        zx0, zy0, zx1, zy1 = zoom_bounds
-        ax_b.imshow(zoom_image, extent=((zx0 - bounds[0]) / 1000, (zx1 - bounds[0]) / 1000,
-                                        (zy0 - bounds[1]) / 1000, (zy1 - bounds[1]) / 1000),
-                    origin="upper", interpolation="bilinear", zorder=0)
-    else:
-        _show_map(ax_b, map_image, bounds, window)
+    _show_map_window(ax_b, map_image, bounds, window, zoom_image, zoom_bounds)
     _cloud(ax_b, final_xy, bounds, color_of("wag"), f"final particles ({min(len(final_xy), max_points):,}{of} shown, "
            "drawn by weight)", max_points, size=4)
     _marks(ax_b, truth_final_xy, final_estimate_xy, bounds)
@@ -340,14 +347,7 @@ def fig_exp_pf(map_image: np.ndarray | None, bounds: Bounds, final_clouds: Mappi
     _legend(ax, loc="lower left")
     ins = ax.inset_axes(_far_corner(t, bounds, 0.38), zorder=10)
     window = _window(truth_xy, inset_half_m, bounds)
-    if zoom_image is not None and zoom_bounds is not None:
-        _show_map(ins, None, bounds, window)
-        zx0, zy0, zx1, zy1 = zoom_bounds
-        ins.imshow(zoom_image, extent=((zx0 - bounds[0]) / 1000, (zx1 - bounds[0]) / 1000,
-                                       (zy0 - bounds[1]) / 1000, (zy1 - bounds[1]) / 1000),
-                   origin="upper", interpolation="bilinear", zorder=0)
-    else:
-        _show_map(ins, map_image, bounds, window)
+    _show_map_window(ins, map_image, bounds, window, zoom_image, zoom_bounds)
     for k, (system, cloud) in enumerate(final_clouds.items()):
         _cloud(ins, cloud, bounds, color_of(system, k), system, max_points, size=5)
     ins.plot(*t, marker="*", color="yellow", markeredgecolor="k", markersize=12, linestyle="none", zorder=6)
