@@ -74,6 +74,17 @@ def test_split_and_table():
     r = retrieval_metrics(sim, np.arange(16), np.arange(16), grid)
     assert r.recall_1 == 1.0 and r.hit_rate == 1.0
     assert "100.0" in format_table({"net": {"positive": r}})
+    # long labels widen the network column instead of breaking the alignment
+    rows = format_table({"runs/train/trinomial/final": {"positive": r}, "b": {"positive": r}}).splitlines()
+    assert len({row.index(" positive") for row in rows[2:]}) == 1
+
+
+def test_eval_labels_keep_checkpoints_with_one_stem_apart():
+    from wag.nn.cli import _labels
+
+    assert _labels(["baseline", "wag/checkpoints/trinomial.pt"]) == ["baseline", "trinomial"]
+    assert _labels(["runs/a/final.pt", "runs/b/final.pt", "x.pt"]) == ["a/final", "b/final", "x"]
+    assert len(set(_labels(["a.pt", "a.pt"]))) == 2
 
 
 def test_bad_inputs_are_refused():

@@ -101,6 +101,17 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _labels(names: list[str]) -> list[str]:
+    """Table labels for checkpoints ``names``: their stems, or as many trailing path parts as make
+    them unique (``runs/a/final.pt`` and ``runs/b/final.pt`` -> ``a/final``, ``b/final``)."""
+    split = [[*Path(n).parent.parts, Path(n).stem] for n in names]
+    for k in range(1, max((len(p) for p in split), default=1) + 1):
+        labels = ["/".join(p[-k:]) for p in split]
+        if len(set(labels)) == len(labels):
+            return labels
+    return [f"{n}#{i + 1}" for i, n in enumerate(names)]  # the same checkpoint named twice
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     from wag.nn.checkpoint import CheckpointError, load_checkpoint
     from wag.nn.evaluate import evaluate_retrieval, sample_queries
@@ -109,7 +120,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     world = load_world(args.world, seed=args.seed, difficulty=args.difficulty)
     results, queries = {}, {}
-    for name in args.ckpt:
+    for name, label in zip(args.ckpt, _labels([str(n) for n in args.ckpt]), strict=True):
         try:
             model, meta = load_checkpoint(name)
         except CheckpointError as exc:
@@ -121,7 +132,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
                                           world.tile_indices_of_split(args.split), progress=not args.no_progress)
         res, _ = evaluate_retrieval(world, model, args.split, args.queries, args.query_seed, args.database,
                                     progress=not args.no_progress, queries=queries[key])
-        results[Path(str(name)).stem] = res
+        results[label] = res
     print(f"world {world.version}, split {args.split}, database {args.database}, "
           f"{args.queries} queries of each kind (query seed {args.query_seed})")
     print(format_table(results))
