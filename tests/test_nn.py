@@ -9,8 +9,15 @@ import pytest
 import torch
 
 from wag.geo import TileGrid
-from wag.nn.batches import ArrayPairs, collate, non_overlapping_batches, rotate_views
-from wag.nn.checkpoint import CheckpointError, load_checkpoint, payload_sha256, read_checkpoint, save_checkpoint
+from wag.nn.batches import ArrayPairs, collate, hard_negatives, mined_batches, non_overlapping_batches, rotate_views
+from wag.nn.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    model_from_checkpoint,
+    payload_sha256,
+    read_checkpoint,
+    save_checkpoint,
+)
 from wag.nn.embed import EmbeddingCacheError, embed_panoramas, embed_tiles
 from wag.nn.model import ModelConfig, SiameseNet, to_input, vgg16_backbone, vgg16_features
 from wag.nn.train import train, train_config
@@ -93,6 +100,48 @@ def test_non_overlapping_batches():
     assert all(np.array_equal(a, b) for a, b in zip(batches, again))
 
 
+def test_hard_negatives_match_brute_force():
+    rng = np.random.default_rng(3)
+    n, sep = 120, 150.0
+    xy = rng.uniform(0, 1500, size=(n, 2))
+    sim = rng.normal(size=(n, n)).astype(np.float32)
+    nb = hard_negatives(sim, xy, sep, 5, chunk=17)
+    for i in range(n):
+        ok = [j for j in range(n) if max(abs(xy[i] - xy[j])) >= sep]
+        want = sorted(ok, key=lambda j: -sim[i, j])[:5]
+        want += [-1] * (5 - len(want))
+        assert nb[i].tolist() == want
+    with pytest.raises(ValueError, match="sim must be"):
+        hard_negatives(sim[:5], xy, sep, 3)
+
+
+def test_mined_batches_group_hard_negatives_without_overlap():
+    rng = np.random.default_rng(4)
+    n, bs, sep = 400, 8, 120.0
+    xy = rng.uniform(0, 3000, size=(n, 2))
+    # samples come in look-alike families of 8 (far apart on the ground): a family is hard for itself
+    fam = rng.permutation(n) // 8
+    sim = (fam[:, None] == fam[None, :]).astype(np.float32) + rng.uniform(0, 0.1, size=(n, n)).astype(np.float32)
+    nb = hard_negatives(sim, xy, sep, 7)
+    batches = mined_batches(xy, nb, bs, sep, np.random.default_rng(5), hard_frac=1.0)
+    assert len(batches) >= 30
+    seen = set()
+    same_family = []
+    for b in batches:
+        assert len(b) == bs and not seen & set(b.tolist())
+        seen |= set(b.tolist())
+        d = np.max(np.abs(xy[b][:, None] - xy[b][None]), axis=2)
+        assert np.all(d[~np.eye(bs, dtype=bool)] >= sep)
+        same_family.append(np.mean(fam[b[1:]] == fam[b[0]]))
+    random = non_overlapping_batches(xy, bs, sep, np.random.default_rng(5))
+    random_family = [np.mean(fam[b[1:]] == fam[b[0]]) for b in random]
+    assert np.mean(same_family) > 0.5 > 4 * np.mean(random_family)
+    again = mined_batches(xy, nb, bs, sep, np.random.default_rng(5), hard_frac=1.0)
+    assert all(np.array_equal(a, b) for a, b in zip(batches, again))
+    with pytest.raises(ValueError, match="hard_frac"):
+        mined_batches(xy, nb, bs, sep, np.random.default_rng(5), hard_frac=1.5)
+
+
 def test_rotate_views_consistency():
     """A landmark due east (azimuth 90) ends up due south after a quarter turn clockwise, and in
     the west after an east-west mirror, in the panorama and in the aerial image alike."""
@@ -145,6 +194,24 @@ def test_resume_gives_identical_continuation(tmp_path):
     # a different configuration refuses to resume the same folder
     with pytest.raises(CheckpointError, match="different configuration"):
         train(_tiny_conf(epochs=4, lr=1e-2), tmp_path / "b", datasets=(train_ds, val_ds), progress=False)
+
+
+def test_mined_training_resumes_identically_and_old_runs_resume(tmp_path):
+    train_ds, val_ds = toy_pairs(96, 0), toy_pairs(32, 1)
+    conf = _tiny_conf(epochs=2)
+    conf["mining"]["hard_frac"] = 0.5
+    full = train(conf, tmp_path / "a", datasets=(train_ds, val_ds), progress=False)
+    train(conf, tmp_path / "b", datasets=(train_ds, val_ds), progress=False, stop_after_epochs=1)
+    resumed = train(conf, tmp_path / "b", datasets=(train_ds, val_ds), progress=False)
+    assert read_checkpoint(full)["payload_sha256"] == read_checkpoint(resumed)["payload_sha256"]
+    # a run folder written before the mining option existed still resumes under the defaults
+    plain = _tiny_conf(epochs=2)
+    train(plain, tmp_path / "c", datasets=(train_ds, val_ds), progress=False, stop_after_epochs=1)
+    obj = read_checkpoint(tmp_path / "c" / "last.pt")
+    del obj["meta"]["train_config"]["mining"]
+
+    save_checkpoint(tmp_path / "c" / "last.pt", model_from_checkpoint(obj), obj["meta"], obj["train_state"])
+    assert train(plain, tmp_path / "c", datasets=(train_ds, val_ds), progress=False).exists()
 
 
 def test_checkpoint_roundtrip_and_refusals(tmp_path):

@@ -186,3 +186,107 @@ def stack_samples(samples: Sequence[PairSample]) -> tuple[np.ndarray, ...]:
         np.stack([np.asarray(s.xy, dtype=np.float64) for s in samples]),
         np.stack([np.asarray(s.semi_offset_xy, dtype=np.float64) for s in samples]),
     )
+
+
+def hard_negatives(sim: np.ndarray, locations_xy: np.ndarray, min_sep_m: float, k: int,
+                   chunk: int = 1024) -> np.ndarray:
+    """The ``k`` hardest admissible negatives of every sample.
+
+    Args:
+        sim: ``(N, N)`` similarity of ground ``i`` (row) to positive aerial image ``j`` (column);
+            rows are processed in chunks of ``chunk``.
+        locations_xy: ``(N, 2)`` metres; samples closer than ``min_sep_m`` (Chebyshev) to ``i``,
+            ``i`` itself included, overlap it and are never its negatives.
+        k: neighbours kept per sample.
+
+    Returns:
+        ``(N, k)`` int64, hardest first; ``-1`` pads rows with fewer than ``k`` admissible samples.
+    """
+    sim = np.asarray(sim, dtype=np.float32)
+    xy = np.asarray(locations_xy, dtype=np.float64)
+    n = len(xy)
+    if sim.shape != (n, n):
+        raise ValueError(f"sim must be ({n}, {n}) for {n} locations; got {sim.shape}")
+    k = int(min(k, max(0, n - 1)))
+    out = np.full((n, k), -1, dtype=np.int64)
+    if k == 0:
+        return out
+    for start in range(0, n, chunk):
+        rows = slice(start, min(n, start + chunk))
+        s = sim[rows].copy()
+        d = np.max(np.abs(xy[rows, None, :] - xy[None, :, :]), axis=2)
+        s[d < min_sep_m] = -np.inf
+        top = np.argpartition(-s, k - 1, axis=1)[:, :k]
+        order = np.argsort(-np.take_along_axis(s, top, axis=1), axis=1, kind="stable")
+        top = np.take_along_axis(top, order, axis=1)
+        top[~np.isfinite(np.take_along_axis(s, top, axis=1))] = -1
+        out[rows] = top
+    return out
+
+
+def mined_batches(
+    locations_xy: np.ndarray,
+    neighbours: np.ndarray,
+    batch_size: int,
+    min_sep_m: float,
+    rng: np.random.Generator,
+    hard_frac: float,
+) -> list[np.ndarray]:
+    """Batches built around hard negatives (VIGOR's mining, within the non-overlap rule).
+
+    Each batch starts from a random unused anchor and grows breadth-first through the
+    :func:`hard_negatives` lists of its members until ``round(hard_frac * batch_size)`` samples
+    are in; the rest of the batch is filled at random. Every sample is used at most once per
+    epoch and every pair of a batch stays ``>= min_sep_m`` apart, as in
+    :func:`non_overlapping_batches`; batches that cannot fill up are dropped.
+
+    Args:
+        neighbours: ``(N, k)`` hardest negatives per sample, ``-1`` padded.
+        hard_frac: share of each batch taken from the hard-negative lists (0: random batches).
+
+    Returns:
+        list of ``(batch_size,)`` int64 index arrays.
+    """
+    xy = np.asarray(locations_xy, dtype=np.float64)
+    nb = np.asarray(neighbours, dtype=np.int64)
+    n = len(xy)
+    if nb.ndim != 2 or len(nb) != n:
+        raise ValueError(f"neighbours must be (N, k) with N = {n}; got {nb.shape}")
+    if not 0.0 <= hard_frac <= 1.0:
+        raise ValueError(f"hard_frac must lie in [0, 1]; got {hard_frac}")
+    n_hard = max(1, int(round(hard_frac * batch_size)))
+    used = np.zeros(n, bool)
+    order = rng.permutation(n)
+    pos_in_order = 0
+    done: list[np.ndarray] = []
+
+    def fits(members: list[int], j: int) -> bool:
+        return bool(np.all(np.max(np.abs(xy[members] - xy[j]), axis=1) >= min_sep_m))
+
+    while True:
+        while pos_in_order < n and used[order[pos_in_order]]:
+            pos_in_order += 1
+        if pos_in_order >= n:
+            break
+        anchor = int(order[pos_in_order])
+        members = [anchor]
+        used[anchor] = True
+        queue = [anchor]
+        while queue and len(members) < n_hard:
+            m = queue.pop(0)
+            for j in nb[m]:
+                if len(members) >= n_hard:
+                    break
+                if j >= 0 and not used[j] and fits(members, int(j)):
+                    members.append(int(j))
+                    used[j] = True
+                    queue.append(int(j))
+        for j in order[pos_in_order:]:
+            if len(members) >= batch_size:
+                break
+            if not used[j] and fits(members, int(j)):
+                members.append(int(j))
+                used[j] = True
+        if len(members) == batch_size:
+            done.append(np.array(members, dtype=np.int64))
+    return done

@@ -32,7 +32,7 @@ from tqdm.auto import tqdm
 
 from wag.config import resolve
 from wag.io import write_json
-from wag.nn.batches import Batch, collate, non_overlapping_batches
+from wag.nn.batches import Batch, collate, hard_negatives, mined_batches, non_overlapping_batches
 from wag.nn.checkpoint import CheckpointError, model_from_checkpoint, read_checkpoint, save_checkpoint
 from wag.nn.losses import TrinomialParams, get_loss, pair_labels
 from wag.nn.model import ModelConfig, SiameseNet, default_device, load_vgg16_weights
@@ -66,6 +66,10 @@ DEFAULTS: dict = {
     },
     "optim": {"lr": 1.0e-3, "weight_decay": 1.0e-4, "epochs": 16, "batch_size": 32, "schedule": "cosine",
               "warmup_steps": 50},
+    # VIGOR-style hard-negative mining: each epoch, embed the training set with the current
+    # network and build batches around every anchor's hardest admissible negatives
+    # (wag.nn.batches.mined_batches); hard_frac 0 keeps random non-overlapping batches
+    "mining": {"hard_frac": 0.0, "topk": 16},
     "init": None,  # checkpoint (name or path) to start from
     "seed": 0,
     "device": "auto",  # auto | cpu | cuda
@@ -130,10 +134,34 @@ def lr_factor(step: int, total: int, conf: dict) -> float:
     return 0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * min(1.0, t)))
 
 
-def epoch_batches(ds, conf: dict, epoch: int, *, shuffle_seed: int) -> list[np.ndarray]:
+def epoch_batches(ds, conf: dict, epoch: int, *, shuffle_seed: int, model: SiameseNet | None = None,
+                  device: torch.device | None = None) -> list[np.ndarray]:
+    """The batches of ``epoch``: random non-overlapping ones, or (``mining.hard_frac`` > 0 and
+    a ``model`` given) batches mined around hard negatives under the current weights."""
     rng = np.random.default_rng([shuffle_seed, epoch, 17])
     sep = float(conf["data"]["min_sep_footprints"]) * float(ds.footprint_m)
-    return non_overlapping_batches(ds.locations_xy, int(conf["optim"]["batch_size"]), sep, rng)
+    bs = int(conf["optim"]["batch_size"])
+    frac = float(conf.get("mining", {}).get("hard_frac", 0.0))
+    if frac <= 0.0 or model is None:
+        return non_overlapping_batches(ds.locations_xy, bs, sep, rng)
+    g, a = embed_pair_set(model, ds, device or torch.device("cpu"))
+    nb = hard_negatives(g @ a.T, ds.locations_xy, sep, int(conf["mining"]["topk"]))
+    return mined_batches(ds.locations_xy, nb, bs, sep, rng, frac)
+
+
+@torch.no_grad()
+def embed_pair_set(model: SiameseNet, ds, device: torch.device, chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """Ground and positive-aerial embeddings ``(N, D)`` float32 of every sample (eval mode, no
+    augmentation); the model is returned to training mode."""
+    model.eval()
+    g, a = [], []
+    for start in range(0, len(ds), chunk):
+        b = collate([ds[k] for k in range(start, min(len(ds), start + chunk))], False, None, device)
+        eg, ea = model(b.ground, b.aerial)
+        g.append(eg.float().cpu().numpy())
+        a.append(ea.float().cpu().numpy())
+    model.train()
+    return np.concatenate(g), np.concatenate(a)
 
 
 @torch.no_grad()
@@ -246,7 +274,7 @@ def train(
     if last.exists():
         obj = read_checkpoint(last)
         saved = obj["meta"].get("train_config")
-        if _comparable(saved) != _comparable(conf):
+        if _comparable(_with_defaults(saved, DEFAULTS)) != _comparable(conf):
             raise CheckpointError(f"{last} was written by a different configuration; resume with the same one "
                                   f"or use another --out folder (or delete {last})")
         model = model_from_checkpoint(obj).to(device)
@@ -278,7 +306,7 @@ def train(
         if stop_after_epochs is not None and done_this_call >= stop_after_epochs:
             break
         t0 = time.perf_counter()
-        batches = epoch_batches(train_ds, conf, epoch, shuffle_seed=int(conf["seed"]))
+        batches = epoch_batches(train_ds, conf, epoch, shuffle_seed=int(conf["seed"]), model=model, device=device)
         loader = BatchLoader(train_ds, batches, with_semi, int(conf["seed"]) if conf["data"]["augment"] else None,
                              epoch, int(conf["num_workers"]))
         bar = tqdm(loader, desc=f"{preset} epoch {epoch + 1}/{epochs}", unit="batch", disable=not progress,
@@ -317,6 +345,20 @@ def train(
         meta = {k: v for k, v in obj["meta"].items() if k not in ("sha256", "path")}
         save_checkpoint(final, model_from_checkpoint(obj), meta, None)
     return final
+
+
+def _with_defaults(conf: Any, defaults: dict) -> Any:
+    """``conf`` with the keys it lacks taken from ``defaults`` (a run written before an option
+    existed resumes as if it had used the option's default)."""
+    if not isinstance(conf, dict):
+        return conf
+    out = copy.deepcopy(conf)
+    for k, v in defaults.items():
+        if k not in out:
+            out[k] = copy.deepcopy(v)
+        elif isinstance(v, dict) and isinstance(out[k], dict):
+            out[k] = _with_defaults(out[k], v)
+    return out
 
 
 def _comparable(conf: Any) -> Any:
