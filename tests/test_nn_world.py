@@ -125,3 +125,29 @@ def test_jittered_positive_stays_in_the_central_box(world):
 
     best = min(diff((dx, dy)) for dx in np.arange(-15, 15.5, 1.0) for dy in np.arange(-15, 15.5, 1.0))
     assert best < 0.5 * diff((0.0, 0.0))
+
+
+def test_embed_route_cli_matches_direct_embedding(world, tiny_run, tmp_path, capsys):
+    """``wag embed WORLD CKPT --route``: the written array equals the ground branch applied to
+    freshly rendered route panoramas, and a second call reads the cache."""
+    import json
+
+    from wag.cli import main
+    from wag.nn import load_checkpoint
+    from wag.nn.embed import embed_panoramas
+
+    out = tmp_path / "c1.npy"
+    assert main(["embed", "chicago", str(tiny_run[1]), "--route", "C-1", "--steps", "4", "--out", str(out),
+                 "--no-progress"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    e = np.load(out)
+    model, _ = load_checkpoint(tiny_run[1], device="cpu")
+    route = world.route("C-1")
+    panos = np.stack([world.render_panorama(p, size=model.config.pano_hw) for p in route.xy[:4]])
+    np.testing.assert_allclose(e, embed_panoramas(model, panos), atol=1e-5)
+    assert info["points"] == 4 and info["dim"] == e.shape[1] == model.config.dim
+    assert json.loads(out.with_suffix(".json").read_text())["route"] == "C-1"
+    assert main(["embed", "chicago", str(tiny_run[1]), "--route", "C-1", "--steps", "4", "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(["embed", "chicago", str(tiny_run[1]), "--route", "nowhere", "--no-progress"]) == 2
+    assert "unknown route" in capsys.readouterr().err

@@ -9,6 +9,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from wag.config import ConfigError, parse_overrides
 
 
@@ -40,13 +42,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_eval)
 
-    p = sub.add_parser("embed", help="embed every tile of a world's grid (cached, resumable)")
+    p = sub.add_parser("embed", help="embed every tile of a world's grid, or a route's panoramas (cached, resumable)")
     p.add_argument("world", help="world preset (chicago | singapore)")
     p.add_argument("ckpt", help="checkpoint name (baseline | trinomial) or path")
     p.add_argument("--seed", type=int, default=0, help="world seed")
     p.add_argument("--difficulty", type=float, default=None)
     p.add_argument("--cache-dir", default=None, help="cache folder (default: under the data root)")
     p.add_argument("--batch", type=int, default=256)
+    p.add_argument("--route", default=None,
+                   help="embed this route's panoramas (C-1 | C-2 | C-3 | singapore) instead of the tiles")
+    p.add_argument("--steps", type=int, default=None, help="with --route: only the first STEPS route points")
+    p.add_argument("--out", default=None,
+                   help="with --route: also write the (n, D) float32 array here (.npy, with a .json beside it)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_embed)
 
@@ -154,6 +161,8 @@ def cmd_embed(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     world = load_world(args.world, seed=args.seed, difficulty=args.difficulty)
+    if args.route is not None:
+        return _embed_route(args, world, model)
     size = model.config.aerial_px
     folder = Path(args.cache_dir) if args.cache_dir else default_cache_dir(world, model, size)
     t0 = time.perf_counter()
@@ -165,4 +174,39 @@ def cmd_embed(args: argparse.Namespace) -> int:
         return 2
     print(json.dumps({"tiles": int(emb.shape[0]), "dim": int(emb.shape[1]), "seconds": round(time.perf_counter() - t0, 1),
                       "cache": str(folder)}, indent=1))
+    return 0
+
+
+def _embed_route(args: argparse.Namespace, world, model) -> int:
+    """``wag embed WORLD CKPT --route NAME``: the route's panoramas, rendered and embedded through
+    the experiments' caches (so ``wag run`` reuses them), optionally written to ``--out``."""
+    from wag.experiments.inputs import _route_dir, route_panoramas, route_queries
+    from wag.io import save_npy, write_json
+    from wag.nn.embed import model_identity
+
+    try:
+        route = world.route(args.route)
+    except (KeyError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    n_all = len(route.xy)
+    if args.steps is not None and args.steps < 1:
+        print(f"error: --steps must be at least 1; got {args.steps}", file=sys.stderr)
+        return 2
+    n = n_all if args.steps is None else min(int(args.steps), n_all)
+    size = tuple(int(v) for v in model.config.pano_hw)
+    ident = model_identity(model)
+    t0 = time.perf_counter()
+    panos = route_panoramas(world, route, size, None, n, progress=not args.no_progress)
+    emb = route_queries(model, ident["weights_sha256"][:16], panos, _route_dir(world, route, size, None))
+    folder = _route_dir(world, route, size, None)
+    info = {"route": route.name, "points": int(n), "route_points": int(n_all), "dim": int(emb.shape[1]),
+            "dtype": "float32", "world_version": str(world.version), "pano_hw": list(size), **ident,
+            "seconds": round(time.perf_counter() - t0, 1), "cache": str(folder)}
+    if args.out:
+        out = Path(args.out)
+        save_npy(out, emb.astype(np.float32))
+        write_json(out.with_suffix(".json"), {k: v for k, v in info.items() if k != "seconds"})
+        info["out"] = str(out)
+    print(json.dumps(info, indent=1))
     return 0
