@@ -9,8 +9,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from wag.config import ConfigError, parse_overrides
 
 
@@ -196,16 +194,16 @@ def _embed_route(args: argparse.Namespace, world, model) -> int:
     n = n_all if args.steps is None else min(int(args.steps), n_all)
     size = tuple(int(v) for v in model.config.pano_hw)
     ident = model_identity(model)
+    folder = _route_dir(world, route, size, None)
     t0 = time.perf_counter()
     panos = route_panoramas(world, route, size, None, n, progress=not args.no_progress)
-    emb = route_queries(model, ident["weights_sha256"][:16], panos, _route_dir(world, route, size, None))
-    folder = _route_dir(world, route, size, None)
+    emb = route_queries(model, ident["weights_sha256"][:16], panos, folder)
     info = {"route": route.name, "points": int(n), "route_points": int(n_all), "dim": int(emb.shape[1]),
             "dtype": "float32", "world_version": str(world.version), "pano_hw": list(size), **ident,
             "seconds": round(time.perf_counter() - t0, 1), "cache": str(folder)}
     if args.out:
         out = Path(args.out)
-        save_npy(out, emb.astype(np.float32))
+        save_npy(out, emb)
         write_json(out.with_suffix(".json"), {k: v for k, v in info.items() if k != "seconds"})
         info["out"] = str(out)
     print(json.dumps(info, indent=1))

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from wag.config import resolve
+from wag.config import ConfigError, merge, resolve
 from wag.io import write_json
 from wag.nn.batches import Batch, collate, hard_negatives, mined_batches, non_overlapping_batches
 from wag.nn.checkpoint import CheckpointError, model_from_checkpoint, read_checkpoint, save_checkpoint
@@ -274,7 +274,12 @@ def train(
     if last.exists():
         obj = read_checkpoint(last)
         saved = obj["meta"].get("train_config")
-        if _comparable(_with_defaults(saved, DEFAULTS)) != _comparable(conf):
+        try:  # a run written before an option existed resumes under the option's default
+            saved = merge(DEFAULTS, saved, where=str(last))
+        except ConfigError as exc:
+            raise CheckpointError(f"{last} was written with options this version no longer has ({exc}); "
+                                  f"use another --out folder (or delete {last})") from exc
+        if _comparable(saved) != _comparable(conf):
             raise CheckpointError(f"{last} was written by a different configuration; resume with the same one "
                                   f"or use another --out folder (or delete {last})")
         model = model_from_checkpoint(obj).to(device)
@@ -345,20 +350,6 @@ def train(
         meta = {k: v for k, v in obj["meta"].items() if k not in ("sha256", "path")}
         save_checkpoint(final, model_from_checkpoint(obj), meta, None)
     return final
-
-
-def _with_defaults(conf: Any, defaults: dict) -> Any:
-    """``conf`` with the keys it lacks taken from ``defaults`` (a run written before an option
-    existed resumes as if it had used the option's default)."""
-    if not isinstance(conf, dict):
-        return conf
-    out = copy.deepcopy(conf)
-    for k, v in defaults.items():
-        if k not in out:
-            out[k] = copy.deepcopy(v)
-        elif isinstance(v, dict) and isinstance(out[k], dict):
-            out[k] = _with_defaults(out[k], v)
-    return out
 
 
 def _comparable(conf: Any) -> Any:

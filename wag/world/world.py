@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 from skimage.transform import resize
@@ -80,6 +81,28 @@ class LocalLayers:
         return unpack_layers(self.packed[r, c])
 
 
+class _LRU:
+    """A least-recently-used cache of at most ``maxsize`` entries."""
+
+    def __init__(self, maxsize: int) -> None:
+        self.maxsize = int(maxsize)
+        self._items: OrderedDict = OrderedDict()
+
+    def get_or_make(self, key: Any, make: Callable[[], Any]) -> Any:
+        """The cached value of ``key``, or ``make()`` stored under it (evicting the oldest)."""
+        if key in self._items:
+            self._items.move_to_end(key)
+            return self._items[key]
+        value = make()
+        self._items[key] = value
+        while len(self._items) > self.maxsize:
+            self._items.popitem(last=False)
+        return value
+
+    def clear(self) -> None:
+        self._items.clear()
+
+
 class World:
     """A deterministic synthetic city (see :func:`load_world`)."""
 
@@ -103,9 +126,9 @@ class World:
         self.margin_px = int(round(r["margin_m"] / self.res))
         x0, _, _, y1 = self.grid.bounds
         self._x0, self._y1 = x0, y1
-        self._layers: OrderedDict = OrderedDict()
-        self._orthos: OrderedDict = OrderedDict()
-        self._packed: OrderedDict = OrderedDict()
+        self._layers = _LRU(int(r["cache_chunks"]))
+        self._orthos = _LRU(int(r["cache_orthos"]))
+        self._packed = _LRU(int(r["cache_chunks"]))
         self._captures: dict[str, Capture] = {}
         self.n_ground = int(config["capture"]["n_ground"])
 
@@ -140,49 +163,28 @@ class World:
     def chunk_layers(self, ci: int, cj: int) -> Layers:
         """Base-resolution layers of chunk ``(ci, cj)`` including the margin (LRU cached)."""
         key = (int(ci), int(cj))
-        lay = self._layers.get(key)
-        if lay is None:
-            lay = rasterise(self.plan, self.features, self.chunk_bounds(*key), self.res)
-            self._layers[key] = lay
-            while len(self._layers) > int(self.config["render"]["cache_chunks"]):
-                self._layers.popitem(last=False)
-        else:
-            self._layers.move_to_end(key)
-        return lay
+        return self._layers.get_or_make(key, lambda: rasterise(self.plan, self.features, self.chunk_bounds(*key),
+                                                               self.res))
 
     def chunk_packed(self, ci: int, cj: int) -> np.ndarray:
         """``(chunk_px, chunk_px)`` uint64 packed layers of the chunk without its margin
         (:func:`pack_layers`; LRU cached alongside the layers)."""
-        key = (int(ci), int(cj))
-        p = self._packed.get(key)
-        if p is None:
+        def make() -> np.ndarray:
             lay = self.chunk_layers(ci, cj)
             m, n = self.margin_px, self.chunk_px
-            p = pack_layers(*(a[m:m + n, m:m + n] for a in (lay.cls, lay.height, lay.mat, lay.obj)))
-            self._packed[key] = p
-            while len(self._packed) > int(self.config["render"]["cache_chunks"]):
-                self._packed.popitem(last=False)
-        else:
-            self._packed.move_to_end(key)
-        return p
+            return pack_layers(*(a[m:m + n, m:m + n] for a in (lay.cls, lay.height, lay.mat, lay.obj)))
+
+        return self._packed.get_or_make((int(ci), int(cj)), make)
 
     def chunk_ortho(self, ci: int, cj: int, capture: str | int = "aerial") -> np.ndarray:
         """``(chunk_px, chunk_px, 3)`` uint8 orthophoto of chunk ``(ci, cj)`` (LRU cached)."""
         cap = self.capture(capture)
-        key = (int(ci), int(cj), cap.key)
-        img = self._orthos.get(key)
-        if img is None:
-            lay = self.chunk_layers(ci, cj)
+        def make() -> np.ndarray:
             m = self.margin_px
-            gr0 = ci * self.chunk_px - m
-            gc0 = cj * self.chunk_px - m
-            img = ortho(lay, cap, gr0, gc0, shadow_px=m, crop=(m, m, self.chunk_px, self.chunk_px))
-            self._orthos[key] = img
-            while len(self._orthos) > int(self.config["render"]["cache_orthos"]):
-                self._orthos.popitem(last=False)
-        else:
-            self._orthos.move_to_end(key)
-        return img
+            return ortho(self.chunk_layers(ci, cj), cap, ci * self.chunk_px - m, cj * self.chunk_px - m,
+                         shadow_px=m, crop=(m, m, self.chunk_px, self.chunk_px))
+
+        return self._orthos.get_or_make((int(ci), int(cj), cap.key), make)
 
     def clear_cache(self) -> None:
         self._layers.clear()
