@@ -92,3 +92,30 @@ def test_bad_inputs_are_refused():
         ranks_of_true(np.zeros((2, 3)), np.array([0, 3]))
     with pytest.raises(ValueError, match="db_tile_index"):
         retrieval_metrics(np.zeros((2, 3)), np.array([0, 1]), np.arange(4), TileGrid((0, 0), 1.0, 2, 2))
+
+
+def test_miss_breakdown_matches_a_loop():
+    from wag.nn.evaluate import FAR_TILES, Queries, QueryStats, miss_breakdown
+
+    rng = np.random.default_rng(7)
+    grid = TileGrid((0.0, 0.0), 10.0, 20, 20)
+    q = 80
+    tile = rng.integers(0, grid.n_tiles, q)
+    top1 = np.where(rng.random(q) < 0.3, tile, rng.integers(0, grid.n_tiles, q))
+    rank = np.where(top1 == tile, 0, rng.integers(1, 50, q))
+    kind = np.repeat(np.array([POSITIVE, SEMI_POSITIVE], np.int8), q // 2)
+    s_true, s_max = rng.uniform(0, 0.8, q), rng.uniform(0.8, 1.0, q)
+    stats = QueryStats(Queries(np.zeros((q, 2)), kind, tile, np.zeros((q, 1, 1, 3), np.uint8)),
+                       np.arange(grid.n_tiles), rank, top1, s_true, s_max, np.sqrt(2 - 2 * s_true))
+    got = miss_breakdown(stats, grid)
+    for name, code in (("positive", POSITIVE), ("semi_positive", SEMI_POSITIVE)):
+        far = misses = 0
+        for k in range(q):
+            if kind[k] != code or rank[k] == 0:
+                continue
+            misses += 1
+            (r0, c0), (r1, c1) = divmod(int(tile[k]), grid.cols), divmod(int(top1[k]), grid.cols)
+            far += max(abs(r0 - r1), abs(c0 - c1)) >= FAR_TILES
+        assert got[name]["far_miss_share"] == pytest.approx(far / misses)
+        assert got[name]["sim_true"] == pytest.approx(s_true[kind == code].mean())
+        assert got[name]["sim_max"] == pytest.approx(s_max[kind == code].mean())

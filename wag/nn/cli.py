@@ -37,6 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--database", default="split", choices=["split", "city"],
                    help="split: the region's tiles; city: the whole grid")
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
+    p.add_argument("--breakdown", action="store_true",
+                   help="also print mean own-tile and best-tile similarities and the share of far top-1 misses")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_eval)
 
@@ -119,12 +121,12 @@ def _labels(names: list[str]) -> list[str]:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from wag.nn.checkpoint import CheckpointError, load_checkpoint
-    from wag.nn.evaluate import evaluate_retrieval, sample_queries
+    from wag.nn.evaluate import FAR_TILES, evaluate_retrieval, miss_breakdown, sample_queries
     from wag.retrieval import format_table
     from wag.world import load_world
 
     world = load_world(args.world, seed=args.seed, difficulty=args.difficulty)
-    results, queries = {}, {}
+    results, queries, breakdown = {}, {}, {}
     for name, label in zip(args.ckpt, _labels([str(n) for n in args.ckpt]), strict=True):
         try:
             model, meta = load_checkpoint(name)
@@ -135,16 +137,25 @@ def cmd_eval(args: argparse.Namespace) -> int:
         if key not in queries:
             queries[key] = sample_queries(world, args.split, args.queries, args.query_seed, key,
                                           world.tile_indices_of_split(args.split), progress=not args.no_progress)
-        res, _ = evaluate_retrieval(world, model, args.split, args.queries, args.query_seed, args.database,
-                                    progress=not args.no_progress, queries=queries[key])
+        res, stats = evaluate_retrieval(world, model, args.split, args.queries, args.query_seed, args.database,
+                                        progress=not args.no_progress, queries=queries[key])
         results[label] = res
+        if args.breakdown:
+            breakdown[label] = miss_breakdown(stats, world.grid)
     print(f"world {world.version}, split {args.split}, database {args.database}, "
           f"{args.queries} queries of each kind (query seed {args.query_seed})")
     print(format_table(results))
+    if breakdown:
+        w = max([12, *(len(n) for n in breakdown)])
+        print(f"\n{'network':<{w}} {'queries':<14} {'sim own':>8} {'sim best':>8} {f'misses >= {FAR_TILES} tiles':>18}")
+        for net, by in breakdown.items():
+            for kind, b in by.items():
+                print(f"{net:<{w}} {kind:<14} {b['sim_true']:8.3f} {b['sim_max']:8.3f} {100 * b['far_miss_share']:17.1f}%")
     if args.json:
         from wag.io import write_json
 
-        write_json(args.json, {n: {k: r.to_dict() for k, r in by.items()} for n, by in results.items()})
+        write_json(args.json, {n: {k: {**r.to_dict(), **breakdown.get(n, {}).get(k, {})} for k, r in by.items()}
+                               for n, by in results.items()})
     return 0
 
 

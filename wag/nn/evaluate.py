@@ -142,6 +142,26 @@ def results_by_kind(stats: QueryStats, grid) -> dict[str, RetrievalResult]:
     return out
 
 
+#: A top-1 miss at least this many tiles (Chebyshev) from the true tile counts as far.
+FAR_TILES = 5
+
+
+def miss_breakdown(stats: QueryStats, grid) -> dict[str, dict[str, float]]:
+    """Per query kind: mean similarity to the own tile (``sim_true``) and to the best tile
+    (``sim_max``), and the share of top-1 misses lying :data:`FAR_TILES` or more tiles away
+    (``far_miss_share``; NaN without misses). Separates an embedding that confuses neighbours
+    from one that has lost global discrimination."""
+    far = np.max(np.abs(grid.ij_of_index(stats.top1_tile) - grid.ij_of_index(stats.queries.tile)), axis=1) >= FAR_TILES
+    miss = stats.rank > 0
+    out = {}
+    for name, code in KINDS.items():
+        m = stats.queries.kind == code
+        n_miss = int(np.sum(m & miss))
+        out[name] = {"sim_true": float(np.mean(stats.sim_true[m])), "sim_max": float(np.mean(stats.sim_max[m])),
+                     "far_miss_share": float(np.sum(m & miss & far) / n_miss) if n_miss else float("nan")}
+    return out
+
+
 def evaluate_retrieval(world, model: SiameseNet, split: str = "test", n_per_kind: int = 500, seed: int = 0,
                        database: str = "split", progress: bool = True, cache_dir=None,
                        queries: Queries | None = None) -> tuple[dict[str, RetrievalResult], QueryStats]:
