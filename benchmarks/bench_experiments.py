@@ -33,7 +33,9 @@ from wag.experiments.runner import initial_distribution
 from wag.experiments.seeding import filter_rng, scenario_rng
 
 
-def synthetic_inputs(conf: dict, n_steps: int = 150, dim: int = 128, dtype: str = "float32") -> RunInputs:
+def synthetic_inputs(
+    conf: dict, n_steps: int = 150, dim: int = 128, dtype: str = "float32"
+) -> RunInputs:
     """A random unit-vector database over the Chicago grid and a 150-step route whose queries are
     the true tile's vector plus noise: the full-size workload without a world or a network."""
     from wag.filter.measurement import GaussianModel
@@ -49,25 +51,34 @@ def synthetic_inputs(conf: dict, n_steps: int = 150, dim: int = 128, dtype: str 
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     from wag.similarity import TileEmbeddings
 
-    return RunInputs(grid, xy, TileEmbeddings(e, dtype=dtype), q.astype(np.float32), GaussianModel(0.1))
+    return RunInputs(
+        grid, xy, TileEmbeddings(e, dtype=dtype), q.astype(np.float32), GaussianModel(0.1)
+    )
 
 
 def one_run(inputs: RunInputs, conf: dict, seed: int = 0):
     from wag.world import odometry
 
     truth = np.asarray(inputs.truth_xy)
-    odo = odometry(truth, conf["odometry_noise_frac"], scenario_rng(conf["experiment"], seed, "odometry"))
+    odo = odometry(
+        truth, conf["odometry_noise_frac"], scenario_rng(conf["experiment"], seed, "odometry")
+    )
     init = initial_distribution(conf, truth[0], seed)
     t0 = time.perf_counter()
-    steps = localize(inputs, odo, init, conf, filter_rng(conf["experiment"], conf["system"]["name"], seed))
+    steps = localize(
+        inputs, odo, init, conf, filter_rng(conf["experiment"], conf["system"]["name"], seed)
+    )
     return time.perf_counter() - t0, steps
 
 
 def bench_speed(args: argparse.Namespace) -> dict:
     ckpt = {"system": {"checkpoint": args.checkpoint}}
     conf = make_config("chicago-c1", "wag", ckpt)
-    out: dict = {"paper_similarity_s_per_step": PAPER_SIMILARITY_S_PER_STEP_CHICAGO, "by_dtype": {},
-                 "checkpoint": args.checkpoint}
+    out: dict = {
+        "paper_similarity_s_per_step": PAPER_SIMILARITY_S_PER_STEP_CHICAGO,
+        "by_dtype": {},
+        "checkpoint": args.checkpoint,
+    }
     t0 = time.perf_counter()
     if not args.synthetic:
         from wag.experiments.inputs import prepare_inputs
@@ -98,19 +109,29 @@ def bench_speed(args: argparse.Namespace) -> dict:
         n = len(inputs.truth_xy)
         loop = statistics.median(loops)
         per_step = loop / n
-        row = {"n_steps": n, "n_tiles": inputs.grid.n_tiles, "n_particles": c["n_particles"],
-               "load_from_cache_s": load_s, "loop_s_median": loop, "loop_s_all": loops,
-               "per_step_ms": 1e3 * per_step, "similarity_ms_median": 1e3 * statistics.median(sims),
-               "filter_ms_median": 1e3 * statistics.median(filt),
-               "speedup_vs_paper_similarity": PAPER_SIMILARITY_S_PER_STEP_CHICAGO / per_step,
-               "final_error_m": float(runs[dtype][0][1]["error_m"].iloc[-1])}
+        row = {
+            "n_steps": n,
+            "n_tiles": inputs.grid.n_tiles,
+            "n_particles": c["n_particles"],
+            "load_from_cache_s": load_s,
+            "loop_s_median": loop,
+            "loop_s_all": loops,
+            "per_step_ms": 1e3 * per_step,
+            "similarity_ms_median": 1e3 * statistics.median(sims),
+            "filter_ms_median": 1e3 * statistics.median(filt),
+            "speedup_vs_paper_similarity": PAPER_SIMILARITY_S_PER_STEP_CHICAGO / per_step,
+            "final_error_m": float(runs[dtype][0][1]["error_m"].iloc[-1]),
+        }
         out["by_dtype"][dtype] = row
-        print(f"[speed {dtype:>8}] {n} steps, {c['n_particles']} particles, {inputs.grid.n_tiles} tiles: "
-              f"loop {loop:.2f} s (median of {args.repeats}), {1e3 * per_step:.1f} ms/step "
-              f"(similarity {row['similarity_ms_median']:.1f} ms, filter {row['filter_ms_median']:.1f} ms); "
-              f"{row['speedup_vs_paper_similarity']:.0f}x faster than the paper's "
-              f"{PAPER_SIMILARITY_S_PER_STEP_CHICAGO} s/step for the similarity alone; "
-              f"inputs from cache {load_s:.2f} s", flush=True)
+        print(
+            f"[speed {dtype:>8}] {n} steps, {c['n_particles']} particles, {inputs.grid.n_tiles} tiles: "
+            f"loop {loop:.2f} s (median of {args.repeats}), {1e3 * per_step:.1f} ms/step "
+            f"(similarity {row['similarity_ms_median']:.1f} ms, filter {row['filter_ms_median']:.1f} ms); "
+            f"{row['speedup_vs_paper_similarity']:.0f}x faster than the paper's "
+            f"{PAPER_SIMILARITY_S_PER_STEP_CHICAGO} s/step for the similarity alone; "
+            f"inputs from cache {load_s:.2f} s",
+            flush=True,
+        )
     return out
 
 
@@ -125,36 +146,59 @@ def bench_dtype(args: argparse.Namespace) -> dict:
     for dtype in args.dtypes:
         runs = Path(args.runs_dir) / f"dtype-{dtype}"
         t0 = time.perf_counter()
-        run_many(args.experiments, ["wag"], seeds, runs, {"embedding": {"storage_dtype": dtype}}, rerun=False,
-                 progress=False, log=lambda s: None)
+        run_many(
+            args.experiments,
+            ["wag"],
+            seeds,
+            runs,
+            {"embedding": {"storage_dtype": dtype}},
+            rerun=False,
+            progress=False,
+            log=lambda s: None,
+        )
         took = time.perf_counter() - t0
         df = load_summaries(runs, args.experiments)
         for _, r in aggregate(df).iterrows():
             sub = df[df["experiment"] == r["experiment"]]
-            row = {"dtype": dtype, "experiment": r["experiment"], "n_seeds": int(r["n_seeds"]),
-                   "n_converged": int(r["n_converged"]), "final_error_m_median": r["final_error_m_median"],
-                   "average_error_m_median": r["average_error_m_median"],
-                   "convergence_step_median": r["convergence_step_median"],
-                   "loop_s_median": float(sub["loop_s"].median()), "wall_s": took}
+            row = {
+                "dtype": dtype,
+                "experiment": r["experiment"],
+                "n_seeds": int(r["n_seeds"]),
+                "n_converged": int(r["n_converged"]),
+                "final_error_m_median": r["final_error_m_median"],
+                "average_error_m_median": r["average_error_m_median"],
+                "convergence_step_median": r["convergence_step_median"],
+                "loop_s_median": float(sub["loop_s"].median()),
+                "wall_s": took,
+            }
             out["rows"].append(row)
-            print(f"[dtype {dtype:>8}] {r['experiment']}: {row['n_converged']}/{row['n_seeds']} converged, "
-                  f"median final {row['final_error_m_median']:.1f} m, average {row['average_error_m_median']:.1f} m, "
-                  f"convergence step {row['convergence_step_median']}, loop {row['loop_s_median']:.2f} s", flush=True)
+            print(
+                f"[dtype {dtype:>8}] {r['experiment']}: {row['n_converged']}/{row['n_seeds']} converged, "
+                f"median final {row['final_error_m_median']:.1f} m, average {row['average_error_m_median']:.1f} m, "
+                f"convergence step {row['convergence_step_median']}, loop {row['loop_s_median']:.2f} s",
+                flush=True,
+            )
     return out
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--only", choices=["speed", "dtype"], default=None)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--dtypes", nargs="+", default=list(STORAGE_DTYPES), choices=STORAGE_DTYPES)
-    p.add_argument("--synthetic", action="store_true", help="speed on a random database (no world, no network)")
+    p.add_argument(
+        "--synthetic", action="store_true", help="speed on a random database (no world, no network)"
+    )
     p.add_argument("--experiments", nargs="+", default=["chicago-c1", "chicago-c2", "chicago-c3"])
     p.add_argument("--seeds", default="0-4")
     p.add_argument("--runs-dir", default="runs/bench")
     p.add_argument("--out", type=Path, default=Path("runs") / "benchmarks" / "experiments.json")
     p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--checkpoint", default="trinomial", help="network of the speed runs (default trinomial)")
+    p.add_argument(
+        "--checkpoint", default="trinomial", help="network of the speed runs (default trinomial)"
+    )
     args = p.parse_args(argv)
     import torch
 
@@ -168,7 +212,9 @@ def main(argv: list[str] | None = None) -> int:
 
     write_json(args.out, results)
     print(f"wrote {args.out}")
-    print(json.dumps({k: v for k, v in results.items() if k != "argv"}, indent=1, default=str)[:2000])
+    print(
+        json.dumps({k: v for k, v in results.items() if k != "argv"}, indent=1, default=str)[:2000]
+    )
     return 0
 
 

@@ -48,7 +48,9 @@ from wag.similarity import TileEmbeddings
 PAPER_SIMILARITY_S_PER_STEP = 1.28  # the paper's Chicago similarity time per step
 
 
-def interleaved(fns: dict[str, Callable[[], object]], reps: int, warmup: int = 2) -> tuple[dict[str, float], dict[str, float]]:
+def interleaved(
+    fns: dict[str, Callable[[], object]], reps: int, warmup: int = 2
+) -> tuple[dict[str, float], dict[str, float]]:
     """Median seconds per call of each function, repetitions interleaved round-robin.
 
     Returns ``(wall, cpu)``: wall-clock medians and medians of the calling thread's CPU time
@@ -66,7 +68,9 @@ def interleaved(fns: dict[str, Callable[[], object]], reps: int, warmup: int = 2
             f()
             wall[k].append(time.perf_counter() - t0)
             cpu[k].append(time.thread_time() - c0)
-    return {k: float(np.median(v)) for k, v in wall.items()}, {k: float(np.median(v)) for k, v in cpu.items()}
+    return {k: float(np.median(v)) for k, v in wall.items()}, {
+        k: float(np.median(v)) for k, v in cpu.items()
+    }
 
 
 def with_threads(n: int, f: Callable[[], object]) -> Callable[[], object]:
@@ -105,20 +109,33 @@ def synthetic_world(grid: TileGrid, dim: int, steps: int, noise: float, seed: in
     # query: the field bilinearly interpolated at the continuous tile coordinate, plus noise
     ci = (y1 - truth[:, 1]) / grid.tile_m - 0.5
     cj = (truth[:, 0] - x0) / grid.tile_m - 0.5
-    q = np.stack([map_coordinates(field[:, :, d], [ci, cj], order=1, mode="wrap") for d in range(dim)], axis=1)
+    q = np.stack(
+        [map_coordinates(field[:, :, d], [ci, cj], order=1, mode="wrap") for d in range(dim)],
+        axis=1,
+    )
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
     q = q + noise * rng.standard_normal(q.shape) / math.sqrt(dim)
     q = (q / np.linalg.norm(q, axis=1, keepdims=True)).astype(np.float32)
     odo_true = np.diff(truth, axis=0)
-    odo = odo_true + 0.02 * np.linalg.norm(odo_true, axis=1, keepdims=True) * rng.standard_normal(odo_true.shape)
+    odo = odo_true + 0.02 * np.linalg.norm(odo_true, axis=1, keepdims=True) * rng.standard_normal(
+        odo_true.shape
+    )
     direction = rng.uniform(0, 2 * math.pi)
     init_mean = truth[0] + 1300.0 * np.array([math.cos(direction), math.sin(direction)])
     return tiles.astype(np.float32), q, truth, odo, init_mean
 
 
-def run_once(grid, tiles: TileEmbeddings, queries, truth, odo, init_mean, n, seed, sigma=0.1, sim_times=None):
+def run_once(
+    grid, tiles: TileEmbeddings, queries, truth, odo, init_mean, n, seed, sigma=0.1, sim_times=None
+):
     """One whole run (similarity per step + filter + metrics); returns (wall seconds, records)."""
-    pf = ParticleFilter(grid, GaussianModel(sigma), MotionModel(0.02), n_particles=n, rng=np.random.default_rng(seed))
+    pf = ParticleFilter(
+        grid,
+        GaussianModel(sigma),
+        MotionModel(0.02),
+        n_particles=n,
+        rng=np.random.default_rng(seed),
+    )
     pf.init_gaussian(init_mean, 2970.0)
 
     def similarity(t: int) -> np.ndarray:
@@ -159,50 +176,85 @@ def main() -> None:
     ap.add_argument("--dim", type=int, default=128, help="embedding dimension D")
     ap.add_argument("--n-particles", type=int, default=100_000)
     ap.add_argument("--steps", type=int, default=150)
-    ap.add_argument("--query-noise", type=float, default=3.0, help="synthetic query noise (sets retrieval difficulty)")
+    ap.add_argument(
+        "--query-noise",
+        type=float,
+        default=3.0,
+        help="synthetic query noise (sets retrieval difficulty)",
+    )
     ap.add_argument("--accuracy-seeds", type=int, default=3)
-    ap.add_argument("--embeddings", nargs=3, metavar=("TILES_NPY", "QUERIES_NPY", "TRUTH_NPY"),
-                    help="use real cached embeddings instead of the synthetic world: (65536, D) tile embeddings "
-                         "in Chicago flat tile order, (T, D) route queries, (T, 2) true positions in metres")
+    ap.add_argument(
+        "--embeddings",
+        nargs=3,
+        metavar=("TILES_NPY", "QUERIES_NPY", "TRUTH_NPY"),
+        help="use real cached embeddings instead of the synthetic world: (65536, D) tile embeddings "
+        "in Chicago flat tile order, (T, D) route queries, (T, 2) true positions in metres",
+    )
     ap.add_argument("--json", help="also write the results to this JSON file")
-    ap.add_argument("--sections", default="similarity,accuracy,step,run",
-                    help="comma-separated subset of similarity, accuracy, step (with the references), run")
-    ap.add_argument("--no-passive-child", action="store_true",
-                    help="skip re-running section 4 in a child process with OMP_WAIT_POLICY=PASSIVE")
+    ap.add_argument(
+        "--sections",
+        default="similarity,accuracy,step,run",
+        help="comma-separated subset of similarity, accuracy, step (with the references), run",
+    )
+    ap.add_argument(
+        "--no-passive-child",
+        action="store_true",
+        help="skip re-running section 4 in a child process with OMP_WAIT_POLICY=PASSIVE",
+    )
     args = ap.parse_args()
     sections = set(args.sections.split(","))
     reps = 15 if args.quick else 40
     grid = CHICAGO.grid
     n_tiles, dim, n = grid.n_tiles, args.dim, args.n_particles
-    results: dict[str, object] = {"machine": platform.processor() or platform.machine(), "torch": torch.__version__,
-                                  "numpy": np.__version__, "n_tiles": n_tiles, "dim": dim, "n_particles": n}
-    print(f"# bench_filter: {n_tiles} tiles x D={dim}, {n} particles, torch {torch.__version__}, numpy {np.__version__}, "
-          f"{torch.get_num_threads()} torch threads available, load average {os.getloadavg()[0]:.2f}")
+    results: dict[str, object] = {
+        "machine": platform.processor() or platform.machine(),
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "n_tiles": n_tiles,
+        "dim": dim,
+        "n_particles": n,
+    }
+    print(
+        f"# bench_filter: {n_tiles} tiles x D={dim}, {n} particles, torch {torch.__version__}, numpy {np.__version__}, "
+        f"{torch.get_num_threads()} torch threads available, load average {os.getloadavg()[0]:.2f}"
+    )
 
-    tiles_np, queries, truth, odo, init_mean = synthetic_world(grid, dim, args.steps, args.query_noise, seed=0)
+    tiles_np, queries, truth, odo, init_mean = synthetic_world(
+        grid, dim, args.steps, args.query_noise, seed=0
+    )
     if args.embeddings:
         tiles_np, queries, truth = (np.load(f) for f in args.embeddings)
         tiles_np = (tiles_np / np.linalg.norm(tiles_np, axis=1, keepdims=True)).astype(np.float32)
         queries = (queries / np.linalg.norm(queries, axis=1, keepdims=True)).astype(np.float32)
         truth = np.asarray(truth, dtype=np.float64)
         if tiles_np.shape[0] != n_tiles or len(queries) != len(truth):
-            raise SystemExit(f"--embeddings: need ({n_tiles}, D) tiles and as many queries as truth rows; got "
-                             f"{tiles_np.shape}, {queries.shape}, {truth.shape}")
+            raise SystemExit(
+                f"--embeddings: need ({n_tiles}, D) tiles and as many queries as truth rows; got "
+                f"{tiles_np.shape}, {queries.shape}, {truth.shape}"
+            )
         rng = np.random.default_rng(0)
         odo_true = np.diff(truth, axis=0)
-        odo = odo_true + 0.02 * np.linalg.norm(odo_true, axis=1, keepdims=True) * rng.standard_normal(odo_true.shape)
+        odo = odo_true + 0.02 * np.linalg.norm(
+            odo_true, axis=1, keepdims=True
+        ) * rng.standard_normal(odo_true.shape)
         a = rng.uniform(0, 2 * math.pi)
         init_mean = truth[0] + 1300.0 * np.array([math.cos(a), math.sin(a)])
         dim, args.steps = tiles_np.shape[1], len(truth)
         print(f"# real embeddings: D={dim}, {len(truth)} steps")
-    db = {"float32": TileEmbeddings(tiles_np, "float32"), "bfloat16": TileEmbeddings(tiles_np, "bfloat16"),
-          "int8-row": TileEmbeddings(tiles_np, "int8", "row"), "int8-global": TileEmbeddings(tiles_np, "int8", "global")}
+    db = {
+        "float32": TileEmbeddings(tiles_np, "float32"),
+        "bfloat16": TileEmbeddings(tiles_np, "bfloat16"),
+        "int8-row": TileEmbeddings(tiles_np, "int8", "row"),
+        "int8-global": TileEmbeddings(tiles_np, "int8", "global"),
+    }
     exact = queries.astype(np.float64) @ tiles_np.T.astype(np.float64)
     top1 = float(np.mean(np.argmax(exact, axis=1) == grid.index_of_xy(truth)))
 
     if "similarity" in sections:
         # 1. similarity against the read bound --------------------------------------------------
-        print("\n## 1. similarity of one query against the database (median ms), read bound = bytes / fastest read")
+        print(
+            "\n## 1. similarity of one query against the database (median ms), read bound = bytes / fastest read"
+        )
         q0 = torch.from_numpy(queries[0])
         fns: dict[str, Callable[[], object]] = {}
         for name, te in db.items():
@@ -214,61 +266,107 @@ def main() -> None:
                 fns[f"read{nbytes}@{th}"] = with_threads(th, lambda arr=arr: arr.sum())
         t, tc = interleaved(fns, reps)
         rows = []
-        print("wall: 1 and 2 torch threads; CPU: the 1-thread runs' thread CPU time (robust to preemption);")
+        print(
+            "wall: 1 and 2 torch threads; CPU: the 1-thread runs' thread CPU time (robust to preemption);"
+        )
         print("bound: the matrix bytes over the fastest read of an array of that size (torch sum)")
-        print(f"{'dtype':<12}{'MB':>6}{'1thr':>8}{'2thr':>8}{'read1':>8}{'read2':>8}{'wall/bound':>11}"
-              f"{'1thr CPU':>10}{'read CPU':>10}{'CPU/bound':>10}  (target <= 1.5)")
+        print(
+            f"{'dtype':<12}{'MB':>6}{'1thr':>8}{'2thr':>8}{'read1':>8}{'read2':>8}{'wall/bound':>11}"
+            f"{'1thr CPU':>10}{'read CPU':>10}{'CPU/bound':>10}  (target <= 1.5)"
+        )
         for name, te in db.items():
             key = f"read{te.nbytes}"
             read = min(t[f"{key}@1"], t[f"{key}@2"])
             best = min(t[f"{name}@1"], t[f"{name}@2"])
-            r = {"dtype": name, "kernel": te.kernel, "mb": te.nbytes / 2**20,
-                 "t1_ms": t[f"{name}@1"] * 1e3, "t2_ms": t[f"{name}@2"] * 1e3,
-                 "read1_ms": t[f"{key}@1"] * 1e3, "read2_ms": t[f"{key}@2"] * 1e3, "bound_ms": read * 1e3,
-                 "wall_ratio": best / read, "cpu1_ms": tc[f"{name}@1"] * 1e3, "read_cpu1_ms": tc[f"{key}@1"] * 1e3,
-                 "cpu_ratio": tc[f"{name}@1"] / tc[f"{key}@1"]}
+            r = {
+                "dtype": name,
+                "kernel": te.kernel,
+                "mb": te.nbytes / 2**20,
+                "t1_ms": t[f"{name}@1"] * 1e3,
+                "t2_ms": t[f"{name}@2"] * 1e3,
+                "read1_ms": t[f"{key}@1"] * 1e3,
+                "read2_ms": t[f"{key}@2"] * 1e3,
+                "bound_ms": read * 1e3,
+                "wall_ratio": best / read,
+                "cpu1_ms": tc[f"{name}@1"] * 1e3,
+                "read_cpu1_ms": tc[f"{key}@1"] * 1e3,
+                "cpu_ratio": tc[f"{name}@1"] / tc[f"{key}@1"],
+            }
             rows.append(r)
-            print(f"{name:<12}{r['mb']:6.1f}{r['t1_ms']:8.3f}{r['t2_ms']:8.3f}{r['read1_ms']:8.3f}{r['read2_ms']:8.3f}"
-                  f"{r['wall_ratio']:11.2f}{r['cpu1_ms']:10.3f}{r['read_cpu1_ms']:10.3f}{r['cpu_ratio']:10.2f}"
-                  f"  {te.kernel}, {te.nbytes / read / 1e9:.1f} GB/s read")
+            print(
+                f"{name:<12}{r['mb']:6.1f}{r['t1_ms']:8.3f}{r['t2_ms']:8.3f}{r['read1_ms']:8.3f}{r['read2_ms']:8.3f}"
+                f"{r['wall_ratio']:11.2f}{r['cpu1_ms']:10.3f}{r['read_cpu1_ms']:10.3f}{r['cpu_ratio']:10.2f}"
+                f"  {te.kernel}, {te.nbytes / read / 1e9:.1f} GB/s read"
+            )
         qb = queries[:32]
         fns = {name: with_threads(1, lambda te=te: te.similarities(qb)) for name, te in db.items()}
         tb, tbc = interleaved(fns, max(5, reps // 4))
-        print("batched, 32 queries in one call (1 thread, thread CPU per query, ms): "
-              + "  ".join(f"{name} {tbc[name] * 1e3 / len(qb):.3f}" for name in db))
+        print(
+            "batched, 32 queries in one call (1 thread, thread CPU per query, ms): "
+            + "  ".join(f"{name} {tbc[name] * 1e3 / len(qb):.3f}" for name in db)
+        )
         for r in rows:
             r["batched_cpu_ms_per_query"] = tbc[r["dtype"]] * 1e3 / len(qb)
         results["similarity"] = rows
 
     if "accuracy" in sections:
         # 2. accuracy per storage dtype -----------------------------------------------------------
-        print(f"\n## 2. localization accuracy per storage dtype (synthetic world, {args.steps} steps, top-1 retrieval "
-              f"{100 * top1:.0f} %, {args.accuracy_seeds} filter seeds, same seeds for every dtype)")
+        print(
+            f"\n## 2. localization accuracy per storage dtype (synthetic world, {args.steps} steps, top-1 retrieval "
+            f"{100 * top1:.0f} %, {args.accuracy_seeds} filter seeds, same seeds for every dtype)"
+        )
         torch.set_num_threads(1)
         acc = []
-        print(f"{'dtype':<12}{'max|ds|':>10}{'max|dz|':>10}{'avg err m':>11}{'final err m':>13}{'conv step':>11}{'top-1 %':>9}")
+        print(
+            f"{'dtype':<12}{'max|ds|':>10}{'max|dz|':>10}{'avg err m':>11}{'final err m':>13}{'conv step':>11}{'top-1 %':>9}"
+        )
         for name, te in db.items():
             s = te.similarities(queries).astype(np.float64)
             ds = np.abs(s - exact).max()
             dz = np.abs((s.max(1, keepdims=True) - s) - (exact.max(1, keepdims=True) - exact)).max()
             t1 = float(np.mean(np.argmax(s, axis=1) == grid.index_of_xy(truth)))
-            sums = [summarize(run_once(grid, te, queries, truth, odo, init_mean, n, seed)[2], tile_m=grid.tile_m)
-                    for seed in range(args.accuracy_seeds)]
+            sums = [
+                summarize(
+                    run_once(grid, te, queries, truth, odo, init_mean, n, seed)[2],
+                    tile_m=grid.tile_m,
+                )
+                for seed in range(args.accuracy_seeds)
+            ]
             avg = float(np.mean([x["avg_error_m"] for x in sums]))
             fin = float(np.mean([x["final_error_m"] for x in sums]))
             conv = [x["convergence_step"] for x in sums]
-            acc.append({"dtype": name, "max_abs_ds": float(ds), "max_abs_dz": float(dz), "avg_error_m": avg,
-                        "final_error_m": fin, "convergence_steps": conv, "top1": t1})
-            print(f"{name:<12}{ds:10.4f}{dz:10.4f}{avg:11.1f}{fin:13.1f}{str(conv):>11}{100 * t1:9.1f}")
+            acc.append(
+                {
+                    "dtype": name,
+                    "max_abs_ds": float(ds),
+                    "max_abs_dz": float(dz),
+                    "avg_error_m": avg,
+                    "final_error_m": fin,
+                    "convergence_steps": conv,
+                    "top1": t1,
+                }
+            )
+            print(
+                f"{name:<12}{ds:10.4f}{dz:10.4f}{avg:11.1f}{fin:13.1f}{str(conv):>11}{100 * t1:9.1f}"
+            )
         results["accuracy"] = acc
 
     if "step" in sections:
         # 3. one filter step alone ------------------------------------------------------------------
-        print(f"\n## 3. one filter step with {n} particles alone (median ms; similarity precomputed)")
+        print(
+            f"\n## 3. one filter step with {n} particles alone (median ms; similarity precomputed)"
+        )
         sims = db["float32"].similarities(queries[:20])
         u = odo[0]
-        pf = ParticleFilter(grid, GaussianModel(0.1), MotionModel(0.02), n_particles=n, rng=np.random.default_rng(0),
-                            copy_records=False, compute_metrics=False)
+        pf = ParticleFilter(
+            grid,
+            GaussianModel(0.1),
+            MotionModel(0.02),
+            n_particles=n,
+            rng=np.random.default_rng(0),
+            copy_records=False,
+            compute_metrics=False,
+        )
         pf.init_gaussian(truth[0], 2970.0)
         phases: dict[str, list[float]] = {}
         k = [0]
@@ -283,14 +381,20 @@ def main() -> None:
         state = {"p": pf.particles_xy.astype(np.float64)}
 
         def obv() -> None:
-            state["p"], _, _ = obvious_step(state["p"], u * (-1) ** k[0], sims[k[0] % 20], grid, 0.1, rng_obv)
+            state["p"], _, _ = obvious_step(
+                state["p"], u * (-1) ** k[0], sims[k[0] % 20], grid, 0.1, rng_obv
+            )
 
         w = np.random.default_rng(1).gamma(1.0, size=n)
         w /= w.sum()
         ws = Workspace(n)
         rng_r = np.random.default_rng(2)
         out = np.empty(n, dtype=np.int64)
-        fns = {"step": pf_step, "obvious": obv, "systematic": lambda: systematic(w, rng_r, out=out, work=ws)}
+        fns = {
+            "step": pf_step,
+            "obvious": obv,
+            "systematic": lambda: systematic(w, rng_r, out=out, work=ws),
+        }
         try:
             from filterpy.monte_carlo import systematic_resample
 
@@ -301,58 +405,117 @@ def main() -> None:
         t, tc = interleaved(fns, reps * 2)
         ph = {key: 1e3 * float(np.median(v)) for key, v in phases.items()}
         phase_sum = sum(ph[key] for key in ("predict", "weight", "estimate", "resample"))
-        print(f"step: wall {t['step'] * 1e3:.3f}   thread CPU {tc['step'] * 1e3:.3f}   "
-              f"sum of per-phase medians {phase_sum:.3f}   (target < 6 ms)")
-        print("   phases: " + "  ".join(f"{key} {ph[key]:.3f}" for key in ("predict", "weight", "estimate", "resample")))
-        results["step_alone_ms"] = {"wall": t["step"] * 1e3, "thread_cpu": tc["step"] * 1e3, "phase_sum": phase_sum, **ph}
+        print(
+            f"step: wall {t['step'] * 1e3:.3f}   thread CPU {tc['step'] * 1e3:.3f}   "
+            f"sum of per-phase medians {phase_sum:.3f}   (target < 6 ms)"
+        )
+        print(
+            "   phases: "
+            + "  ".join(
+                f"{key} {ph[key]:.3f}" for key in ("predict", "weight", "estimate", "resample")
+            )
+        )
+        results["step_alone_ms"] = {
+            "wall": t["step"] * 1e3,
+            "thread_cpu": tc["step"] * 1e3,
+            "phase_sum": phase_sum,
+            **ph,
+        }
 
     if "run" in sections:
         # 4. whole run --------------------------------------------------------------------------------
-        print(f"\n## 4. whole {args.steps}-step Chicago run from cached embeddings (similarity + filter + metrics, no logging)")
+        print(
+            f"\n## 4. whole {args.steps}-step Chicago run from cached embeddings (similarity + filter + metrics, no logging)"
+        )
         runs = []
-        print(f"{'dtype':<12}{'threads':>8}{'run s':>8}{'CPU s':>8}{'sim ms/step':>13}{'filter ms/step':>16}{'x paper':>9}")
+        print(
+            f"{'dtype':<12}{'threads':>8}{'run s':>8}{'CPU s':>8}{'sim ms/step':>13}{'filter ms/step':>16}{'x paper':>9}"
+        )
         for name in ("float32", "int8-row"):
             for th in (1, 2):
                 torch.set_num_threads(th)
                 walls, cpus, filt, simt = [], [], [], []
                 for rep in range(2 if args.quick else 3):
-                    wall, cpu, recs = run_once(grid, db[name], queries, truth, odo, init_mean, n, seed=rep, sim_times=simt)
+                    wall, cpu, recs = run_once(
+                        grid, db[name], queries, truth, odo, init_mean, n, seed=rep, sim_times=simt
+                    )
                     walls.append(wall)
                     cpus.append(cpu)
                     filt += [r.timing_s["filter"] for r in recs]
                 wall, cpu = float(np.median(walls)), float(np.median(cpus))
                 ratio = PAPER_SIMILARITY_S_PER_STEP * args.steps / wall
-                runs.append({"dtype": name, "threads": th, "run_s": wall, "process_cpu_s": cpu,
-                             "filter_ms": 1e3 * float(np.median(filt)), "similarity_ms": 1e3 * float(np.median(simt)),
-                             "x_paper": ratio, "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "default")})
-                print(f"{name:<12}{th:8d}{wall:8.2f}{cpu:8.2f}{1e3 * np.median(simt):13.2f}{1e3 * np.median(filt):16.2f}{ratio:9.0f}")
+                runs.append(
+                    {
+                        "dtype": name,
+                        "threads": th,
+                        "run_s": wall,
+                        "process_cpu_s": cpu,
+                        "filter_ms": 1e3 * float(np.median(filt)),
+                        "similarity_ms": 1e3 * float(np.median(simt)),
+                        "x_paper": ratio,
+                        "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "default"),
+                    }
+                )
+                print(
+                    f"{name:<12}{th:8d}{wall:8.2f}{cpu:8.2f}{1e3 * np.median(simt):13.2f}{1e3 * np.median(filt):16.2f}{ratio:9.0f}"
+                )
         if not args.no_passive_child and os.environ.get("OMP_WAIT_POLICY", "").upper() != "PASSIVE":
-            cmd = [sys.executable, __file__, "--sections", "run", "--no-passive-child", "--dim", str(dim),
-                   "--steps", str(args.steps), "--n-particles", str(n), "--query-noise", str(args.query_noise)]
-            child = subprocess.run(cmd + (["--quick"] if args.quick else []), capture_output=True, text=True,
-                                   env={**os.environ, "OMP_WAIT_POLICY": "PASSIVE"}, check=True)
+            cmd = [
+                sys.executable,
+                __file__,
+                "--sections",
+                "run",
+                "--no-passive-child",
+                "--dim",
+                str(dim),
+                "--steps",
+                str(args.steps),
+                "--n-particles",
+                str(n),
+                "--query-noise",
+                str(args.query_noise),
+            ]
+            child = subprocess.run(
+                cmd + (["--quick"] if args.quick else []),
+                capture_output=True,
+                text=True,
+                env={**os.environ, "OMP_WAIT_POLICY": "PASSIVE"},
+                check=True,
+            )
             for line in child.stdout.splitlines():
                 if line.startswith(("float32", "int8")):
                     print(line + "   (OMP_WAIT_POLICY=PASSIVE)")
-        print("(target: run < 3 s, x paper >= 64; 'x paper' = 1.28 s x steps / run time, the paper's similarity alone)")
+        print(
+            "(target: run < 3 s, x paper >= 64; 'x paper' = 1.28 s x steps / run time, the paper's similarity alone)"
+        )
         results["run"] = runs
 
     if "step" in sections:
         # 5. references -------------------------------------------------------------------------------
         print("\n## 5. references (median ms, ratio = reference / ours)")
-        print(f"{'':<22}{'wall ref':>10}{'wall ours':>11}{'ratio':>7}{'CPU ref':>10}{'CPU ours':>10}{'ratio':>7}")
+        print(
+            f"{'':<22}{'wall ref':>10}{'wall ours':>11}{'ratio':>7}{'CPU ref':>10}{'CPU ours':>10}{'ratio':>7}"
+        )
         pairs = [("obvious numpy step", "obvious", "step")]
         if "filterpy" in t:
             pairs.append(("filterpy systematic", "filterpy", "systematic"))
         refs = {}
         for label, ref, ours in pairs:
-            print(f"{label:<22}{t[ref] * 1e3:10.3f}{t[ours] * 1e3:11.3f}{t[ref] / t[ours]:7.1f}"
-                  f"{tc[ref] * 1e3:10.3f}{tc[ours] * 1e3:10.3f}{tc[ref] / tc[ours]:7.1f}")
-            refs[ref] = {"wall_ms": t[ref] * 1e3, "ours_wall_ms": t[ours] * 1e3, "cpu_ms": tc[ref] * 1e3,
-                         "ours_cpu_ms": tc[ours] * 1e3}
+            print(
+                f"{label:<22}{t[ref] * 1e3:10.3f}{t[ours] * 1e3:11.3f}{t[ref] / t[ours]:7.1f}"
+                f"{tc[ref] * 1e3:10.3f}{tc[ours] * 1e3:10.3f}{tc[ref] / tc[ours]:7.1f}"
+            )
+            refs[ref] = {
+                "wall_ms": t[ref] * 1e3,
+                "ours_wall_ms": t[ours] * 1e3,
+                "cpu_ms": tc[ref] * 1e3,
+                "ours_cpu_ms": tc[ours] * 1e3,
+            }
         results["references"] = refs
     results["load_average_end"] = os.getloadavg()[0]
-    print(f"\n(load average at the end: {os.getloadavg()[0]:.2f}; on 2 shared cores, compare ratios, not absolute times)")
+    print(
+        f"\n(load average at the end: {os.getloadavg()[0]:.2f}; on 2 shared cores, compare ratios, not absolute times)"
+    )
     if args.json:
         from wag.io import write_json
 

@@ -40,7 +40,9 @@ def main(argv: list[str] | None = None) -> int:
     from wag.nn.train import make_loss, train_config
     from wag.world import load_world
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--ckpt", default="baseline")
     ap.add_argument("--block", type=int, default=4096)
     ap.add_argument("--repeats", type=int, default=3)
@@ -64,16 +66,31 @@ def main(argv: list[str] | None = None) -> int:
     images = {}
 
     def render(k):
-        images[k] = np.concatenate([im for _, im in world.iter_tiles(size_px=px, indices=blocks[k], batch=256)])
+        images[k] = np.concatenate(
+            [im for _, im in world.iter_tiles(size_px=px, indices=blocks[k], batch=256)]
+        )
 
-    t_render = statistics.median([_median_time(lambda k=k: render(k), 1) for k in range(args.repeats)])
+    t_render = statistics.median(
+        [_median_time(lambda k=k: render(k), 1) for k in range(args.repeats)]
+    )
     t_embed = _median_time(lambda: embed_aerial_images(model, images[0], 256), args.repeats)
     it = iter(range(args.repeats))
-    t_both = _median_time(lambda: embed_tiles(world, model, px, cache_dir=False, progress=False,
-                                              indices=blocks[next(it)]), args.repeats)
+    t_both = _median_time(
+        lambda: embed_tiles(
+            world, model, px, cache_dir=False, progress=False, indices=blocks[next(it)]
+        ),
+        args.repeats,
+    )
     scale = n_all / args.block
-    out.update({"render_s_per_block": t_render, "embed_s_per_block": t_embed, "render_embed_s_per_block": t_both,
-                "tiles_per_s": args.block / t_both, "extrapolated_all_tiles_s": t_both * scale})
+    out.update(
+        {
+            "render_s_per_block": t_render,
+            "embed_s_per_block": t_embed,
+            "render_embed_s_per_block": t_both,
+            "tiles_per_s": args.block / t_both,
+            "extrapolated_all_tiles_s": t_both * scale,
+        }
+    )
     if args.full:
         t0 = time.perf_counter()
         embed_tiles(world, model, px, cache_dir=False, progress=True)
@@ -81,8 +98,13 @@ def main(argv: list[str] | None = None) -> int:
 
     # --- training step throughput ------------------------------------------------------------
     conf = train_config("baseline")
-    ds = world.pair_dataset("train", 2 * conf["optim"]["batch_size"], aerial_px=px, pano_size=model.config.pano_hw,
-                            seed=99)
+    ds = world.pair_dataset(
+        "train",
+        2 * conf["optim"]["batch_size"],
+        aerial_px=px,
+        pano_size=model.config.pano_hw,
+        seed=99,
+    )
     samples = [ds[k] for k in range(conf["optim"]["batch_size"])]
     model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
@@ -103,14 +125,22 @@ def main(argv: list[str] | None = None) -> int:
         out[f"train_{name}_samples_per_s"] = batch.size / t
         out[f"train_{name}_s_per_step"] = t
 
-    print(f"embedding ({args.threads} threads, block of {args.block} tiles, median of {args.repeats}):")
-    print(f"  render {out['render_s_per_block']:.2f} s, embed {out['embed_s_per_block']:.2f} s, "
-          f"render+embed {out['render_embed_s_per_block']:.2f} s = {out['tiles_per_s']:.0f} tiles/s")
-    print(f"  all {n_all} tiles: {out['extrapolated_all_tiles_s']:.0f} s extrapolated (target < 180 s)"
-          + (f", {out['full_all_tiles_s']:.0f} s measured" if "full_all_tiles_s" in out else ""))
+    print(
+        f"embedding ({args.threads} threads, block of {args.block} tiles, median of {args.repeats}):"
+    )
+    print(
+        f"  render {out['render_s_per_block']:.2f} s, embed {out['embed_s_per_block']:.2f} s, "
+        f"render+embed {out['render_embed_s_per_block']:.2f} s = {out['tiles_per_s']:.0f} tiles/s"
+    )
+    print(
+        f"  all {n_all} tiles: {out['extrapolated_all_tiles_s']:.0f} s extrapolated (target < 180 s)"
+        + (f", {out['full_all_tiles_s']:.0f} s measured" if "full_all_tiles_s" in out else "")
+    )
     print(f"training step, batch {conf['optim']['batch_size']} (median of {args.steps}):")
     for name in ("baseline", "trinomial"):
-        print(f"  {name}: {out[f'train_{name}_samples_per_s']:.0f} samples/s ({out[f'train_{name}_s_per_step']:.3f} s/step)")
+        print(
+            f"  {name}: {out[f'train_{name}_samples_per_s']:.0f} samples/s ({out[f'train_{name}_s_per_step']:.3f} s/step)"
+        )
     write_json(args.out, out)
     return 0
 

@@ -53,30 +53,54 @@ def scenario(n_steps: int, seed: int = 0) -> dict:
     rng = np.random.default_rng(seed)
     x0, y0, x1, y1 = grid.bounds
     t = np.linspace(0.0, 1.0, n_steps)
-    truth = np.stack([x0 + (0.15 + 0.7 * t) * (x1 - x0), y0 + (0.5 + 0.3 * np.sin(4 * t)) * (y1 - y0)], axis=1)
+    truth = np.stack(
+        [x0 + (0.15 + 0.7 * t) * (x1 - x0), y0 + (0.5 + 0.3 * np.sin(4 * t)) * (y1 - y0)], axis=1
+    )
     dim = 128
     emb = rng.standard_normal((grid.n_tiles, dim)).astype(np.float32)
     emb /= np.linalg.norm(emb, axis=1, keepdims=True)
     q = emb[grid.index_of_xy(truth)] + 0.08 * rng.standard_normal((n_steps, dim)).astype(np.float32)
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     base = np.linspace(0, 255, 256, dtype=np.float32)[None, :, None]
-    panos = [{"panorama": np.clip(base + rng.normal(0, 20, (64, 256, 3)), 0, 255).astype(np.uint8)}
-             for _ in range(n_steps)]
+    panos = [
+        {"panorama": np.clip(base + rng.normal(0, 20, (64, 256, 3)), 0, 255).astype(np.uint8)}
+        for _ in range(n_steps)
+    ]
     tiles = TileEmbeddings(emb)
-    return {"grid": grid, "truth": truth, "odometry": np.diff(truth, axis=0), "tiles": tiles, "queries": q,
-            "sims": tiles.similarities(q), "panos": panos,
-            "map": city_map(4096, rng)}
+    return {
+        "grid": grid,
+        "truth": truth,
+        "odometry": np.diff(truth, axis=0),
+        "tiles": tiles,
+        "queries": q,
+        "sims": tiles.similarities(q),
+        "panos": panos,
+        "map": city_map(4096, rng),
+    }
 
 
 def run_once(sc: dict, path: Path | None, n_particles: int, precomputed: bool = False) -> float:
     """Wall time of one run; ``precomputed`` feeds the similarities from memory (filter only)."""
     _MAP_CACHE.clear()  # as in a fresh process: every logged run encodes its map
     callbacks = [RerunLogger(path)] if path is not None else []
-    pf = ParticleFilter(sc["grid"], GaussianModel(sigma=0.1), MotionModel(noise_frac=0.02), n_particles=n_particles,
-                        rng=np.random.default_rng(1), callbacks=callbacks)
+    pf = ParticleFilter(
+        sc["grid"],
+        GaussianModel(sigma=0.1),
+        MotionModel(noise_frac=0.02),
+        n_particles=n_particles,
+        rng=np.random.default_rng(1),
+        callbacks=callbacks,
+    )
     pf.init_gaussian(sc["truth"][0] + np.array([900.0, -1000.0]), 2970.0)
-    meta = {"experiment": "bench", "system": "wag", "seed": 0, "config": {"bench": True}, "grid": sc["grid"],
-            "map_image": sc["map"], "tile_m": sc["grid"].tile_m}
+    meta = {
+        "experiment": "bench",
+        "system": "wag",
+        "seed": 0,
+        "config": {"bench": True},
+        "grid": sc["grid"],
+        "map_image": sc["map"],
+        "tile_m": sc["grid"].tile_m,
+    }
     t0 = time.perf_counter()
     sims = sc["sims"] if precomputed else (lambda t: sc["tiles"].similarity(sc["queries"][t]))
     pf.run(sc["odometry"], sims, sc["truth"], extras=sc["panos"], meta=meta)
@@ -88,12 +112,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--steps", type=int, default=150)
     ap.add_argument("--particles", type=int, default=100_000)
-    ap.add_argument("--keep", default=None, help="folder to keep the last .rrd in (default: a temporary folder)")
+    ap.add_argument(
+        "--keep", default=None, help="folder to keep the last .rrd in (default: a temporary folder)"
+    )
     args = ap.parse_args(argv)
     torch.set_num_threads(2)
     sc = scenario(args.steps)
-    result: dict = {"steps": args.steps, "particles": args.particles, "repeats": args.repeats,
-                    "budget": {"file_mb": BUDGET_MB, "overhead": BUDGET_OVERHEAD}}
+    result: dict = {
+        "steps": args.steps,
+        "particles": args.particles,
+        "repeats": args.repeats,
+        "budget": {"file_mb": BUDGET_MB, "overhead": BUDGET_OVERHEAD},
+    }
     with tempfile.TemporaryDirectory() as tmp:
         out_dir = Path(args.keep) if args.keep else Path(tmp)
         path = out_dir / "bench" / "wag-seed0.rrd"
@@ -103,11 +133,15 @@ def main(argv: list[str] | None = None) -> int:
             for _ in range(args.repeats):  # interleaved: drifts in machine load hit both alike
                 plain.append(run_once(sc, None, args.particles, precomputed))
                 logged.append(run_once(sc, path, args.particles, precomputed))
-            result[arm] = {"median_s_without_logging": round(statistics.median(plain), 3),
-                           "median_s_with_logging": round(statistics.median(logged), 3),
-                           "overhead": round(statistics.median(logged) / statistics.median(plain) - 1.0, 4)}
+            result[arm] = {
+                "median_s_without_logging": round(statistics.median(plain), 3),
+                "median_s_with_logging": round(statistics.median(logged), 3),
+                "overhead": round(statistics.median(logged) / statistics.median(plain) - 1.0, 4),
+            }
         result["file_mb"] = round(path.stat().st_size / 1e6, 2)
-    result["ok"] = bool(result["file_mb"] < BUDGET_MB and result["run"]["overhead"] <= BUDGET_OVERHEAD)
+    result["ok"] = bool(
+        result["file_mb"] < BUDGET_MB and result["run"]["overhead"] <= BUDGET_OVERHEAD
+    )
     print(json.dumps(result, indent=2))
     return 0 if result["ok"] else 1
 

@@ -43,8 +43,12 @@ def bench_tiles(preset: str, workers: int, n_chunks: int | None) -> tuple[float,
     idx = None
     if n_chunks is not None:
         keys = [(a, b) for a in range(g.rows // n) for b in range(g.cols // n)][:n_chunks]
-        idx = np.concatenate([((a * n + np.arange(n))[:, None] * g.cols + b * n + np.arange(n)[None]).ravel()
-                              for a, b in keys])
+        idx = np.concatenate(
+            [
+                ((a * n + np.arange(n))[:, None] * g.cols + b * n + np.arange(n)[None]).ravel()
+                for a, b in keys
+            ]
+        )
     t = time.perf_counter()
     c0 = _cpu_s()
     count = 0
@@ -87,12 +91,18 @@ def bench_panorama(preset: str, repeats: int) -> tuple[float, float, float, floa
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--preset", default="chicago", choices=["chicago", "singapore"])
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--chunks", type=int, default=None, help="only the first N chunks (default: whole grid)")
+    ap.add_argument(
+        "--chunks", type=int, default=None, help="only the first N chunks (default: whole grid)"
+    )
     ap.add_argument("--repeats", type=int, default=40, help="panoramas / samples timed")
-    ap.add_argument("--tile-runs", type=int, default=1, help="repeated tile streaming runs (median)")
+    ap.add_argument(
+        "--tile-runs", type=int, default=1, help="repeated tile streaming runs (median)"
+    )
     a = ap.parse_args()
     runs = [bench_tiles(a.preset, a.workers, a.chunks) for _ in range(a.tile_runs)]
     dt, count, full, cpu = (statistics.median(v) for v in zip(*runs))
@@ -100,18 +110,53 @@ def main() -> int:
     rss = _peak_rss_mb()
     rows = [
         ("tiles streamed (64 px)", f"{int(count)} in {dt:.1f} s", f"{count / dt:.0f} tiles/s", ""),
-        ("whole grid, extrapolated" if a.chunks else "whole grid", f"{full:.1f} s", f"{a.workers} workers",
-         "< 180 s" + (" ok" if full < 180 else " MISSED")),
-        ("whole grid, CPU time / workers", f"{cpu / a.workers:.1f} s", f"{cpu:.0f} CPU s",
-         "(free cores)"),
-        ("panorama 64 x 256 (median wall)", f"{pano_ms:.1f} ms", f"{a.repeats} runs", "< 20 ms" + (" ok" if pano_ms < 20 else " MISSED")),
-        ("panorama 64 x 256 (median CPU)", f"{pano_cpu:.1f} ms", f"{a.repeats} runs", "< 20 ms" + (" ok" if pano_cpu < 20 else " MISSED")),
-        ("pair sample 64 px (median wall)", f"{sample_ms:.1f} ms", f"{a.repeats} runs", "aim < 10 ms"),
-        ("pair sample 64 px (median CPU)", f"{sample_cpu:.1f} ms", f"{a.repeats} runs", "aim < 10 ms"),
-        ("peak RSS (max of process, workers)", f"{rss:.0f} MB", "", "< 4096 MB" + (" ok" if rss < 4096 else " MISSED")),
+        (
+            "whole grid, extrapolated" if a.chunks else "whole grid",
+            f"{full:.1f} s",
+            f"{a.workers} workers",
+            "< 180 s" + (" ok" if full < 180 else " MISSED"),
+        ),
+        (
+            "whole grid, CPU time / workers",
+            f"{cpu / a.workers:.1f} s",
+            f"{cpu:.0f} CPU s",
+            "(free cores)",
+        ),
+        (
+            "panorama 64 x 256 (median wall)",
+            f"{pano_ms:.1f} ms",
+            f"{a.repeats} runs",
+            "< 20 ms" + (" ok" if pano_ms < 20 else " MISSED"),
+        ),
+        (
+            "panorama 64 x 256 (median CPU)",
+            f"{pano_cpu:.1f} ms",
+            f"{a.repeats} runs",
+            "< 20 ms" + (" ok" if pano_cpu < 20 else " MISSED"),
+        ),
+        (
+            "pair sample 64 px (median wall)",
+            f"{sample_ms:.1f} ms",
+            f"{a.repeats} runs",
+            "aim < 10 ms",
+        ),
+        (
+            "pair sample 64 px (median CPU)",
+            f"{sample_cpu:.1f} ms",
+            f"{a.repeats} runs",
+            "aim < 10 ms",
+        ),
+        (
+            "peak RSS (max of process, workers)",
+            f"{rss:.0f} MB",
+            "",
+            "< 4096 MB" + (" ok" if rss < 4096 else " MISSED"),
+        ),
     ]
     load = os.getloadavg()[0]
-    print(f"bench_world: preset {a.preset}, load average {load:.1f} on {os.cpu_count()} cores at the end")
+    print(
+        f"bench_world: preset {a.preset}, load average {load:.1f} on {os.cpu_count()} cores at the end"
+    )
     print(f"| {'measure':36s} | {'value':18s} | {'detail':14s} | {'bound':16s} |")
     print(f"|{'-' * 38}|{'-' * 20}|{'-' * 16}|{'-' * 18}|")
     for r in rows:

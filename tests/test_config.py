@@ -13,7 +13,9 @@ def test_merge_is_deep_and_copies():
 
 
 def test_unknown_key_lists_valid_keys():
-    with pytest.raises(ConfigError, match=r"unknown key 'config.model.dims'; valid keys: \['dim', 'heads'\]"):
+    with pytest.raises(
+        ConfigError, match=r"unknown key 'config.model.dims'; valid keys: \['dim', 'heads'\]"
+    ):
         merge(DEFAULTS, {"model": {"dims": 16}})
     with pytest.raises(ConfigError, match="must be a mapping"):
         merge(DEFAULTS, {"model": 3})
@@ -27,6 +29,10 @@ def test_resolve_presets():
 
 
 def test_parse_overrides():
-    assert parse_overrides(["model.dim=32", "name=abc", "n=2.5"]) == {"model": {"dim": 32}, "name": "abc", "n": 2.5}
+    assert parse_overrides(["model.dim=32", "name=abc", "n=2.5"]) == {
+        "model": {"dim": 32},
+        "name": "abc",
+        "n": 2.5,
+    }
     with pytest.raises(ConfigError):
         parse_overrides(["nonsense"])

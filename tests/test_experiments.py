@@ -52,9 +52,14 @@ def synthetic_inputs(conf: dict) -> RunInputs:
     q = e[idx] + 0.35 * rng.standard_normal((N_STEPS, DIM)).astype(np.float32)
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     meas = conf["system"]["measurement"]
-    model = GaussianModel(meas["sigma"]) if meas["kind"] == "gaussian" else ExponentialModel(
-        1.5 if meas["beta"] == "fit" else meas["beta"])
-    return RunInputs(GRID, xy, TileEmbeddings(e), q.astype(np.float32), model, provenance={"synthetic": True})
+    model = (
+        GaussianModel(meas["sigma"])
+        if meas["kind"] == "gaussian"
+        else ExponentialModel(1.5 if meas["beta"] == "fit" else meas["beta"])
+    )
+    return RunInputs(
+        GRID, xy, TileEmbeddings(e), q.astype(np.float32), model, provenance={"synthetic": True}
+    )
 
 
 def conf_for(system: str = "wag", **over) -> dict:
@@ -68,23 +73,44 @@ def run(conf: dict, seed: int, runs_dir, calls: list | None = None, **kw):
             calls.append(1)
         return synthetic_inputs(c)
 
-    return run_experiment(conf, seed, runs_dir, rerun=kw.pop("rerun", False), progress=False, prepare=prepare,
-                          fingerprint={"world_version": "synthetic-test"}, **kw)
+    return run_experiment(
+        conf,
+        seed,
+        runs_dir,
+        rerun=kw.pop("rerun", False),
+        progress=False,
+        prepare=prepare,
+        fingerprint={"world_version": "synthetic-test"},
+        **kw,
+    )
 
 
 def test_presets_carry_the_papers_settings():
     c1 = make_config("chicago-c1", "wag")
     assert c1["n_particles"] == 100_000 and c1["odometry_noise_frac"] == 0.02
     assert c1["init"] == {"kind": "gaussian", "sigma_m": 2970.0, "offset_m": 1300.0}
-    assert c1["system"] == {"name": "wag", "checkpoint": "trinomial",
-                            "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None}}
+    assert c1["system"] == {
+        "name": "wag",
+        "checkpoint": "trinomial",
+        "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None},
+    }
     sg = make_config("singapore", "baseline")
     assert sg["init"]["kind"] == "exact" and sg["odometry_noise_frac"] == 0.05
     assert sg["world"]["preset"] == "singapore"
-    assert sg["system"]["checkpoint"] == "baseline" and sg["system"]["measurement"]["kind"] == "exponential"
+    assert (
+        sg["system"]["checkpoint"] == "baseline"
+        and sg["system"]["measurement"]["kind"] == "exponential"
+    )
     ab = make_config("chicago-c2", "no-trinomial")
-    assert ab["system"]["checkpoint"] == "baseline" and ab["system"]["measurement"]["kind"] == "gaussian"
-    assert [make_config(f"chicago-c{k}", "wag")["route"] for k in (1, 2, 3)] == ["C-1", "C-2", "C-3"]
+    assert (
+        ab["system"]["checkpoint"] == "baseline"
+        and ab["system"]["measurement"]["kind"] == "gaussian"
+    )
+    assert [make_config(f"chicago-c{k}", "wag")["route"] for k in (1, 2, 3)] == [
+        "C-1",
+        "C-2",
+        "C-3",
+    ]
 
 
 def test_config_errors_name_the_bad_input():
@@ -232,14 +258,26 @@ def test_table_aggregates_over_seeds_next_to_the_paper(tmp_path):
     assert len(df) == 4
     agg = aggregate(df)
     w = agg[agg["system"] == "wag"].iloc[0]
-    finals = [json.loads(run_paths(tmp_path, "chicago-c1", "wag", k)["summary"].read_text())["metrics"]["final_error_m"]
-              for k in range(3)]
+    finals = [
+        json.loads(run_paths(tmp_path, "chicago-c1", "wag", k)["summary"].read_text())["metrics"][
+            "final_error_m"
+        ]
+        for k in range(3)
+    ]
     assert w["n_seeds"] == 3
     assert w["final_error_m_median"] == pytest.approx(sorted(finals)[1])
     assert w["final_error_m_min"] == pytest.approx(min(finals))
     text = format_results(agg)
     assert "chicago-c1" in text and "Table summary_results" in text
-    for number in ("| 314", "| 21", "| 74", "| 1529", "| 1236", "| 776", "| 146"):  # the paper's C-1 figures
+    for number in (
+        "| 314",
+        "| 21",
+        "| 74",
+        "| 1529",
+        "| 1236",
+        "| 776",
+        "| 146",
+    ):  # the paper's C-1 figures
         assert number in text
     assert paper_value("singapore", "wag", "average_error_m") == 5.92
     assert paper_value("singapore", "baseline", "average_error_m") == 16.39
@@ -248,9 +286,17 @@ def test_table_aggregates_over_seeds_next_to_the_paper(tmp_path):
 
 
 def test_non_converged_seeds_make_the_median_convergence_a_dash():
-    df = pd.DataFrame({"experiment": ["chicago-c1"] * 3, "system": ["baseline"] * 3, "seed": [0, 1, 2],
-                       "average_error_m": [1.0, 2.0, 3.0], "final_error_m": [1.0, 2.0, 3.0],
-                       "convergence_step": [10, None, None], "converged": [True, False, False]})
+    df = pd.DataFrame(
+        {
+            "experiment": ["chicago-c1"] * 3,
+            "system": ["baseline"] * 3,
+            "seed": [0, 1, 2],
+            "average_error_m": [1.0, 2.0, 3.0],
+            "final_error_m": [1.0, 2.0, 3.0],
+            "convergence_step": [10, None, None],
+            "converged": [True, False, False],
+        }
+    )
     agg = aggregate(df)
     assert math.isinf(agg["convergence_step_median"][0]) and agg["convergence_step_min"][0] == 10
     assert agg["n_converged"][0] == 1
@@ -277,7 +323,9 @@ def test_load_run_and_load_steps_read_back_what_was_written(tmp_path):
         run(conf_for("wag"), seed, tmp_path)
     run(conf_for("baseline"), 0, tmp_path)
     r = load_run(tmp_path, "chicago-c1", "wag", 1)
-    pd.testing.assert_frame_equal(r.steps, pd.read_parquet(run_paths(tmp_path, "chicago-c1", "wag", 1)["table"]))
+    pd.testing.assert_frame_equal(
+        r.steps, pd.read_parquet(run_paths(tmp_path, "chicago-c1", "wag", 1)["table"])
+    )
     assert r.summary["seed"] == 1 and r.rrd is None
     # clouds: every particle of the 3,000 kept (fewer than the subsample size); the weighted mean
     # of the last cloud is the last estimate

@@ -29,7 +29,9 @@ def env(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("e2e")
     torch.manual_seed(0)
-    ckpt = save_checkpoint(root / "random.pt", SiameseNet(ModelConfig()), {"preset": "random-weights-test"})
+    ckpt = save_checkpoint(
+        root / "random.pt", SiameseNet(ModelConfig()), {"preset": "random-weights-test"}
+    )
     mp = pytest.MonkeyPatch()
     mp.setenv("WAG_DATA", str(root / "data"))
     yield root, ckpt
@@ -37,9 +39,22 @@ def env(tmp_path_factory):
 
 
 def args(root, ckpt, *extra):
-    return ["run", "singapore", "--runs-dir", str(root / "runs"), "--quiet", "--set", f"system.checkpoint={ckpt}",
-            "--set", "n_particles=2000", "--set", f"max_steps={N_STEPS}", "--set", "system.measurement.beta=2.0",
-            *extra]
+    return [
+        "run",
+        "singapore",
+        "--runs-dir",
+        str(root / "runs"),
+        "--quiet",
+        "--set",
+        f"system.checkpoint={ckpt}",
+        "--set",
+        "n_particles=2000",
+        "--set",
+        f"max_steps={N_STEPS}",
+        "--set",
+        "system.measurement.beta=2.0",
+        *extra,
+    ]
 
 
 def test_prepare_inputs_matches_the_world_and_the_network(env):
@@ -47,7 +62,9 @@ def test_prepare_inputs_matches_the_world_and_the_network(env):
     from wag.world import load_world
 
     root, ckpt = env
-    conf = make_config("singapore", "wag", {"system": {"checkpoint": str(ckpt)}, "max_steps": N_STEPS})
+    conf = make_config(
+        "singapore", "wag", {"system": {"checkpoint": str(ckpt)}, "max_steps": N_STEPS}
+    )
     inputs = prepare_inputs(conf, progress=False)
     world = load_world("singapore", seed=0)
     route = world.route("singapore")
@@ -66,7 +83,9 @@ def test_prepare_inputs_matches_the_world_and_the_network(env):
 
 def test_wag_run_twice_is_identical_and_skips(env, capsys):
     root, ckpt = env
-    assert main(args(root, ckpt, "--system", "wag", "baseline", "--seeds", "0-1", "--no-rerun")) == 0
+    assert (
+        main(args(root, ckpt, "--system", "wag", "baseline", "--seeds", "0-1", "--no-rerun")) == 0
+    )
     out = capsys.readouterr().out
     assert "16.39 CVM-Net" in out and "5.92" in out  # Table sing_acc next to ours
     p = run_paths(root / "runs", "singapore", "wag", 1)
@@ -81,7 +100,9 @@ def test_wag_run_twice_is_identical_and_skips(env, capsys):
     mtime = p["summary"].stat().st_mtime_ns
     assert main(args(root, ckpt, "--system", "wag", "--seeds", "1", "--no-rerun")) == 0
     assert p["summary"].stat().st_mtime_ns == mtime  # up to date: skipped
-    assert main(args(root, ckpt, "--system", "wag", "--seeds", "1", "--no-rerun", "--overwrite")) == 0
+    assert (
+        main(args(root, ckpt, "--system", "wag", "--seeds", "1", "--no-rerun", "--overwrite")) == 0
+    )
     again = pd.read_parquet(p["table"])
     timing = [c for c in first.columns if c.startswith("t_")]
     pd.testing.assert_frame_equal(first.drop(columns=timing), again.drop(columns=timing))
@@ -136,7 +157,9 @@ def test_map_from_the_tile_rendering_equals_the_worlds_map(env, monkeypatch):
     world = load_world("singapore", seed=0)
     monkeypatch.setattr(inputs_mod, "MAP_PX", 256)  # 16 px a tile: strips are kept
     torch.manual_seed(2)
-    inputs_mod.tile_database(world, {"c": SiameseNet(ModelConfig()).eval()}, ModelConfig().aerial_px, progress=False)
+    inputs_mod.tile_database(
+        world, {"c": SiameseNet(ModelConfig()).eval()}, ModelConfig().aerial_px, progress=False
+    )
     monkeypatch.setattr(world, "render_map", None)  # must not be needed
     got = inputs_mod.map_image(world)
     monkeypatch.undo()

@@ -20,7 +20,15 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from wag.data.fetch import ApiClient, FetchError, InvalidKeyError, RetryPolicy, TokenBucket, read_key, redact
+from wag.data.fetch import (
+    ApiClient,
+    FetchError,
+    InvalidKeyError,
+    RetryPolicy,
+    TokenBucket,
+    read_key,
+    redact,
+)
 from wag.data.fetch_pano import assemble_panorama, fetch_route, read_route_file, resample_route
 from wag.data.fetch_tiles import cached_ok, fetch_tiles, plan_area, tile_path
 from wag.geo import LocalFrame
@@ -38,7 +46,9 @@ def tile_image(center: str, px: int) -> bytes:
 
 def env_colour(az: np.ndarray, el: np.ndarray) -> np.ndarray:
     """A smooth colour for every direction (azimuth clockwise from north, elevation), float RGB."""
-    return np.stack([128 + 90 * np.sin(az), 128 + 90 * np.cos(az), 128 + 90 * np.sin(2 * el)], axis=-1)
+    return np.stack(
+        [128 + 90 * np.sin(az), 128 + 90 * np.cos(az), 128 + 90 * np.sin(2 * el)], axis=-1
+    )
 
 
 def view_image(heading_deg: float, fov_deg: float, px: int, pitch_deg: float = 0.0) -> bytes:
@@ -49,11 +59,17 @@ def view_image(heading_deg: float, fov_deg: float, px: int, pitch_deg: float = 0
     y = px / 2 - (np.arange(px) + 0.5)
     xx, yy = np.meshgrid(x, y)
     p, h = math.radians(pitch_deg), math.radians(heading_deg)
-    e0, n0, u0 = xx, yy * -math.sin(p) + f * math.cos(p), yy * math.cos(p) + f * math.sin(p)  # heading north
+    e0, n0, u0 = (
+        xx,
+        yy * -math.sin(p) + f * math.cos(p),
+        yy * math.cos(p) + f * math.sin(p),
+    )  # heading north
     e, n = e0 * math.cos(h) + n0 * math.sin(h), -e0 * math.sin(h) + n0 * math.cos(h)
     az, el = np.arctan2(e, n), np.arctan2(u0, np.hypot(e, n))
     buf = io.BytesIO()
-    Image.fromarray(np.clip(np.rint(env_colour(az, el)), 0, 255).astype(np.uint8)).save(buf, format="PNG")
+    Image.fromarray(np.clip(np.rint(env_colour(az, el)), 0, 255).astype(np.uint8)).save(
+        buf, format="PNG"
+    )
     return buf.getvalue()
 
 
@@ -76,7 +92,9 @@ class StandIn:
         if not self.faults:
             return "ok"
         mode = zlib.crc32(ident.encode()) % 6
-        schedule = {0: [], 1: ["429"], 2: ["500"], 3: ["truncate"], 4: ["drop"], 5: ["500", "429"]}[mode]
+        schedule = {0: [], 1: ["429"], 2: ["500"], 3: ["truncate"], 4: ["drop"], 5: ["500", "429"]}[
+            mode
+        ]
         return schedule[n - 1] if n <= len(schedule) else "ok"
 
 
@@ -85,7 +103,14 @@ def make_handler(state: StandIn):
         def log_message(self, *args):  # quiet
             pass
 
-        def _send(self, code: int, body: bytes, ctype: str, truncate: bool = False, headers: dict | None = None):
+        def _send(
+            self,
+            code: int,
+            body: bytes,
+            ctype: str,
+            truncate: bool = False,
+            headers: dict | None = None,
+        ):
             self.send_response(code)
             self.send_header("Content-Type", ctype)
             self.send_header("Content-Length", str(len(body)))
@@ -101,14 +126,26 @@ def make_handler(state: StandIn):
             q = dict(urllib.parse.parse_qsl(url.query))
             if url.path.endswith("/metadata"):
                 if q.get("key") != KEY:
-                    return self._send(200, json.dumps({"status": "REQUEST_DENIED",
-                                                       "error_message": "The provided API key is invalid."}).encode(),
-                                      "application/json")
+                    return self._send(
+                        200,
+                        json.dumps(
+                            {
+                                "status": "REQUEST_DENIED",
+                                "error_message": "The provided API key is invalid.",
+                            }
+                        ).encode(),
+                        "application/json",
+                    )
                 if q["location"] in state.no_imagery:
                     return self._send(200, b'{"status": "ZERO_RESULTS"}', "application/json")
                 lat, lon = map(float, q["location"].split(","))
-                doc = {"status": "OK", "pano_id": f"P{q['location']}", "date": "2020-06",
-                       "location": {"lat": lat + 1e-5, "lng": lon}, "copyright": "(c) Google"}
+                doc = {
+                    "status": "OK",
+                    "pano_id": f"P{q['location']}",
+                    "date": "2020-06",
+                    "location": {"lat": lat + 1e-5, "lng": lon},
+                    "copyright": "(c) Google",
+                }
                 return self._send(200, json.dumps(doc).encode(), "application/json")
             if q.get("key") != KEY:
                 with state.lock:
@@ -121,7 +158,12 @@ def make_handler(state: StandIn):
                 body = tile_image(q["center"], int(q["size"].split("x")[0]) * int(q["scale"]))
             else:
                 ident = f"{q['pano']}|{q['heading']}|{q['pitch']}"
-                body = view_image(float(q["heading"]), float(q["fov"]), int(q["size"].split("x")[0]), float(q["pitch"]))
+                body = view_image(
+                    float(q["heading"]),
+                    float(q["fov"]),
+                    int(q["size"].split("x")[0]),
+                    float(q["pitch"]),
+                )
             act = state.action(ident)
             with state.lock:
                 if act != "ok":
@@ -148,7 +190,9 @@ def server():
 
     def start(state: StandIn) -> str:
         srv = ThreadingHTTPServer(("127.0.0.1", 0), make_handler(state))
-        threading.Thread(target=srv.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True).start()
+        threading.Thread(
+            target=srv.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True
+        ).start()
         servers.append(srv)
         return f"http://127.0.0.1:{srv.server_address[1]}"
 
@@ -160,8 +204,15 @@ def server():
 
 def client(base: str, key: str = KEY, sleeps: list | None = None, **kw) -> ApiClient:
     rec = sleeps if sleeps is not None else []
-    return ApiClient(key=key, base_url=base, rate_per_s=1e6, retry=kw.pop("retry", RetryPolicy(6, 0.01, 1.0)),
-                     timeout_s=5.0, sleep=rec.append, **kw)
+    return ApiClient(
+        key=key,
+        base_url=base,
+        rate_per_s=1e6,
+        retry=kw.pop("retry", RetryPolicy(6, 0.01, 1.0)),
+        timeout_s=5.0,
+        sleep=rec.append,
+        **kw,
+    )
 
 
 def no_key_anywhere(root: Path) -> None:
@@ -180,7 +231,9 @@ def no_temp_files(root: Path) -> None:
 # ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("area, lat, tile_m, crop", [("chicago", 41.88, 60.0, 540), ("singapore", 1.30, 90.0, 603)])
+@pytest.mark.parametrize(
+    "area, lat, tile_m, crop", [("chicago", 41.88, 60.0, 540), ("singapore", 1.30, 90.0, 603)]
+)
 def test_tile_centres_against_closed_form_web_mercator(area, lat, tile_m, crop):
     plan = plan_area(area)
     assert plan.zoom == 20
@@ -190,31 +243,53 @@ def test_tile_centres_against_closed_form_web_mercator(area, lat, tile_m, crop):
     assert 640 * mpp / 2 < tile_m  # ... and zoom 21 would not
     world_px = 256 * 2**20
     mx = lambda lon: math.radians(lon) / (2 * math.pi) * world_px  # noqa: E731
-    my = lambda la_: math.log(math.tan(math.pi / 4 + math.radians(la_) / 2)) / (2 * math.pi) * world_px  # noqa: E731
-    for i, j in [(0, 0), (plan.grid.rows // 2, plan.grid.cols // 2), (plan.grid.rows - 2, plan.grid.cols - 2)]:
+
+    def my(la_):
+        return math.log(math.tan(math.pi / 4 + math.radians(la_) / 2)) / (2 * math.pi) * world_px
+
+    for i, j in [
+        (0, 0),
+        (plan.grid.rows // 2, plan.grid.cols // 2),
+        (plan.grid.rows - 2, plan.grid.cols - 2),
+    ]:
         left, top, right, bottom = plan.crop_box_px(i)
         w, h = right - left, bottom - top
         # a crop is the tile: about tile_m / m_per_px (closed form at this row's latitude) both ways; the
         # local frame measures on the WGS84 ellipsoid, Web Mercator on a sphere: radii differ by <= e^2 = 0.67 %
         lat_i = plan.center_latlon(i, j)[0]
         res = 2 * math.pi * A * math.cos(math.radians(lat_i)) / world_px
-        assert w == pytest.approx(tile_m / res, rel=8e-3) and h == pytest.approx(tile_m / res, rel=8e-3)
-        assert (left + right) / 2 == pytest.approx(320, abs=1e-6) and (top + bottom) / 2 == pytest.approx(320, abs=1e-3)
+        assert w == pytest.approx(tile_m / res, rel=8e-3) and h == pytest.approx(
+            tile_m / res, rel=8e-3
+        )
+        assert (left + right) / 2 == pytest.approx(320, abs=1e-6) and (
+            top + bottom
+        ) / 2 == pytest.approx(320, abs=1e-3)
         assert left >= 0 and top >= 0 and right <= 640 and bottom <= 640
         # adjacent tile centres, in Web Mercator pixels (closed form), are exactly one crop apart: no seam
-        (la, lo), (la_e, lo_e), (la_s, lo_s) = (plan.center_latlon(i, j), plan.center_latlon(i, j + 1),
-                                                 plan.center_latlon(i + 1, j))
+        (la, lo), (la_e, lo_e), (la_s, lo_s) = (
+            plan.center_latlon(i, j),
+            plan.center_latlon(i, j + 1),
+            plan.center_latlon(i + 1, j),
+        )
         assert mx(lo_e) - mx(lo) == pytest.approx(w, rel=1e-9)
-        assert my(la) - my(la_s) == pytest.approx((h + (plan.crop_box_px(i + 1)[3] - plan.crop_box_px(i + 1)[1])) / 2,
-                                                  rel=1e-6)
-        assert abs(my(la) - my(la_e)) < 1e-6 and abs(mx(lo) - mx(lo_s)) < 1e-6  # rows east-west, columns north-south
+        assert my(la) - my(la_s) == pytest.approx(
+            (h + (plan.crop_box_px(i + 1)[3] - plan.crop_box_px(i + 1)[1])) / 2, rel=1e-6
+        )
+        assert (
+            abs(my(la) - my(la_e)) < 1e-6 and abs(mx(lo) - mx(lo_s)) < 1e-6
+        )  # rows east-west, columns north-south
     assert round(tile_m / mpp) == crop
     assert plan.params(0, 0)["size"] == "640x640" and plan.params(0, 0)["maptype"] == "satellite"
 
 
 def test_bbox_plan_covers_the_box():
     plan = plan_area("box", bbox=(41.80, -87.70, 41.81, -87.68), tile_m=60.0)
-    box_w = math.radians(0.02) * 6378137 * math.cos(math.radians(41.80)) / math.sqrt(1 - 0.00669438 * math.sin(math.radians(41.8)) ** 2)
+    box_w = (
+        math.radians(0.02)
+        * 6378137
+        * math.cos(math.radians(41.80))
+        / math.sqrt(1 - 0.00669438 * math.sin(math.radians(41.8)) ** 2)
+    )
     assert plan.grid.cols == math.ceil(box_w / 60.0)
     assert plan.grid.rows * 60.0 >= 0.01 * 111_000 * 0.99
     with pytest.raises(FetchError, match="needs --tile-m"):
@@ -297,10 +372,14 @@ def test_every_tile_cached_exactly_once_despite_faults(server, tmp_path, caplog)
     assert (rep.fetched, rep.skipped, rep.total) == (20, 0, 20)
     centres = {plan.params(i, j)["center"] for i, j in plan.tiles()}
     assert set(state.ok) == centres and all(v == 1 for v in state.ok.values())
-    assert all(state.seen[k] > 0 for k in ("429", "500", "truncate", "drop"))  # every fault was exercised
+    assert all(
+        state.seen[k] > 0 for k in ("429", "500", "truncate", "drop")
+    )  # every fault was exercised
     assert cl.stats["retries"] == sum(state.attempts.values()) - 20 == len(sleeps)
     for i, j in plan.tiles():
-        assert tile_path(tmp_path / "chicago", i, j).read_bytes() == tile_image(plan.params(i, j)["center"], 16)
+        assert tile_path(tmp_path / "chicago", i, j).read_bytes() == tile_image(
+            plan.params(i, j)["center"], 16
+        )
     meta = json.loads((tmp_path / "chicago" / "tiles.json").read_text())
     assert meta["complete"] and meta["window"] == [10, 14, 20, 25] and meta["zoom"] == plan.zoom
     no_key_anywhere(tmp_path)
@@ -328,11 +407,17 @@ def test_interrupted_fetch_resumes_without_refetching(server, tmp_path):
     rep = fetch_tiles(plan, tmp_path / "c", client(server(state)), progress=False)
     assert (rep.fetched, rep.skipped) == (0, 20)
     # a larger window reuses the cached tiles; another zoom or size is refused
-    rep = fetch_tiles(small_plan((10, 14, 20, 26)), tmp_path / "c", client(server(state)), progress=False)
+    rep = fetch_tiles(
+        small_plan((10, 14, 20, 26)), tmp_path / "c", client(server(state)), progress=False
+    )
     assert (rep.fetched, rep.skipped) == (4, 20)
     with pytest.raises(FetchError, match=r"other \['zoom', 'image_px'\]"):
-        fetch_tiles(plan_area("chicago", window=(10, 14, 20, 25), image_px=32), tmp_path / "c",
-                    client(server(state)), progress=False)
+        fetch_tiles(
+            plan_area("chicago", window=(10, 14, 20, 25), image_px=32),
+            tmp_path / "c",
+            client(server(state)),
+            progress=False,
+        )
 
 
 def test_partial_response_never_leaves_a_corrupt_file(server, tmp_path):
@@ -340,13 +425,25 @@ def test_partial_response_never_leaves_a_corrupt_file(server, tmp_path):
     bad = plan.params(0, 1)["center"]
     state = StandIn(faults=False, always_truncate={bad})
     sleeps: list[float] = []
-    with pytest.raises(FetchError, match=r"tile \(0, 1\): gave up after 4 attempts \(last: (IncompleteRead|invalid)"):
-        fetch_tiles(plan, tmp_path / "c", client(server(state), sleeps=sleeps, retry=RetryPolicy(4, 0.5, 1.0)),
-                    progress=False)
+    with pytest.raises(
+        FetchError,
+        match=r"tile \(0, 1\): gave up after 4 attempts \(last: (IncompleteRead|invalid)",
+    ):
+        fetch_tiles(
+            plan,
+            tmp_path / "c",
+            client(server(state), sleeps=sleeps, retry=RetryPolicy(4, 0.5, 1.0)),
+            progress=False,
+        )
     assert not tile_path(tmp_path / "c", 0, 1).exists()
     assert cached_ok(tile_path(tmp_path / "c", 0, 0), (16, 16))
     no_temp_files(tmp_path)
-    assert len(sleeps) == 3 and 0.25 <= sleeps[0] < 0.5 and 0.5 <= sleeps[1] < 1.0 and 0.5 <= sleeps[2] < 1.0
+    assert (
+        len(sleeps) == 3
+        and 0.25 <= sleeps[0] < 0.5
+        and 0.5 <= sleeps[1] < 1.0
+        and 0.5 <= sleeps[2] < 1.0
+    )
     # a corrupt file left by something else is detected and refetched on resume
     tile_path(tmp_path / "c", 0, 0).write_bytes(tile_image(plan.params(0, 0)["center"], 16)[:30])
     state.always_truncate.clear()
@@ -359,7 +456,9 @@ def test_invalid_key_stops_with_a_clear_message(server, tmp_path):
     state = StandIn(faults=False)
     bad_key = "AIzaWRONG-key_0000"
     with pytest.raises(InvalidKeyError, match=r"rejected the key \(HTTP 403") as exc:
-        fetch_tiles(small_plan(), tmp_path / "c", client(server(state), key=bad_key), progress=False)
+        fetch_tiles(
+            small_plan(), tmp_path / "c", client(server(state), key=bad_key), progress=False
+        )
     assert bad_key not in str(exc.value) and state.seen["403"] == 1  # stopped at the first answer
     assert not list((tmp_path / "c").glob("tiles/*"))
     for p in (tmp_path / "c").rglob("*"):
@@ -394,8 +493,24 @@ def test_cli_fetch_tiles(server, tmp_path, monkeypatch, capsys):
     base = server(state)
     monkeypatch.setenv("WAG_DATA", str(tmp_path))
     monkeypatch.delenv("MY_MAPS_KEY", raising=False)
-    args = ["data", "fetch-tiles", "singapore", "--key-env", "MY_MAPS_KEY", "--window", "0:2,3:5",
-            "--image-px", "16", "--base-url", base, "--rate", "1000", "--backoff-s", "0.001", "--no-progress"]
+    args = [
+        "data",
+        "fetch-tiles",
+        "singapore",
+        "--key-env",
+        "MY_MAPS_KEY",
+        "--window",
+        "0:2,3:5",
+        "--image-px",
+        "16",
+        "--base-url",
+        base,
+        "--rate",
+        "1000",
+        "--backoff-s",
+        "0.001",
+        "--no-progress",
+    ]
     assert main(args[:3] + ["--dry-run"]) == 0  # the plan, without a key
     out = capsys.readouterr().out
     assert "16 x 16 tiles of 90 m, zoom 20, 256 in the window" in out and "256 requests left" in out
@@ -409,7 +524,10 @@ def test_cli_fetch_tiles(server, tmp_path, monkeypatch, capsys):
     n_requests = sum(state.attempts.values())
     monkeypatch.setenv("MY_MAPS_KEY", "wrong")
     assert main(args) == 0  # all cached: no request at all
-    assert sum(state.attempts.values()) == n_requests and "0 fetched, 4 already cached" in capsys.readouterr().out
+    assert (
+        sum(state.attempts.values()) == n_requests
+        and "0 fetched, 4 already cached" in capsys.readouterr().out
+    )
     no_key_anywhere(tmp_path)
 
 
@@ -445,7 +563,9 @@ def test_assemble_pitched_views_covers_the_sphere():
     el = np.pi / 2 - np.pi * (np.arange(hw[0]) + 0.5) / hw[0]
     azz, ell = np.meshgrid(az, el)
     assert covered[np.abs(ell) < np.radians(80)].all() and covered.mean() > 0.97
-    err = np.abs(pano.astype(float) - env_colour(azz, ell))[covered & (np.abs(ell) < np.radians(80))]
+    err = np.abs(pano.astype(float) - env_colour(azz, ell))[
+        covered & (np.abs(ell) < np.radians(80))
+    ]
     assert err.max() < 8.0 and err.mean() < 1.5
 
 
@@ -455,29 +575,65 @@ def test_route_panoramas_against_stand_in(server, tmp_path):
     frame = LocalFrame(1.2935, 103.7805)
     pts = frame.latlon_of_xy(np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 150.0]]))
     state.no_imagery.add(f"{pts[1][0]:.7f},{pts[1][1]:.7f}")
-    doc = fetch_route(pts, tmp_path / "r1", client(base), frame, n_headings=4, fov_deg=90, view_px=32,
-                      pano_hw=(16, 32), pitches_deg=(0.0, 60.0), progress=False)
+    doc = fetch_route(
+        pts,
+        tmp_path / "r1",
+        client(base),
+        frame,
+        n_headings=4,
+        fov_deg=90,
+        view_px=32,
+        pano_hw=(16, 32),
+        pitches_deg=(0.0, 60.0),
+        progress=False,
+    )
     assert [p["status"] for p in doc["points"]] == ["OK", "ZERO_RESULTS", "OK"]
-    assert len(state.ok) == 16 and all(v == 1 for v in state.ok.values())  # 2 panoramas x 4 headings x 2 pitches
-    np.testing.assert_allclose(doc["points"][2]["xy"], [100.0, 150.0 + 1e-5 * math.pi / 180 * 6335439], atol=0.05)
+    assert len(state.ok) == 16 and all(
+        v == 1 for v in state.ok.values()
+    )  # 2 panoramas x 4 headings x 2 pitches
+    np.testing.assert_allclose(
+        doc["points"][2]["xy"], [100.0, 150.0 + 1e-5 * math.pi / 180 * 6335439], atol=0.05
+    )
     pano = np.asarray(Image.open(tmp_path / "r1" / "pano" / "0.png"))
     assert pano.shape == (16, 32, 3)
     n_ok = sum(state.ok.values())
-    doc2 = fetch_route(pts, tmp_path / "r1", client(base), frame, n_headings=4, fov_deg=90, view_px=32,
-                       pano_hw=(16, 32), pitches_deg=(0.0, 60.0), progress=False)
-    assert doc2["points"] == doc["points"] and sum(state.ok.values()) == n_ok  # resume: nothing refetched
+    doc2 = fetch_route(
+        pts,
+        tmp_path / "r1",
+        client(base),
+        frame,
+        n_headings=4,
+        fov_deg=90,
+        view_px=32,
+        pano_hw=(16, 32),
+        pitches_deg=(0.0, 60.0),
+        progress=False,
+    )
+    assert (
+        doc2["points"] == doc["points"] and sum(state.ok.values()) == n_ok
+    )  # resume: nothing refetched
     no_key_anywhere(tmp_path)
     no_temp_files(tmp_path)
     with pytest.raises(InvalidKeyError, match="REQUEST_DENIED"):
-        fetch_route(pts, tmp_path / "r2", client(base, key="bad"), frame, view_px=32, pano_hw=(16, 32),
-                    progress=False)
+        fetch_route(
+            pts,
+            tmp_path / "r2",
+            client(base, key="bad"),
+            frame,
+            view_px=32,
+            pano_hw=(16, 32),
+            progress=False,
+        )
 
 
 def test_route_files_and_resampling(tmp_path):
     frame = LocalFrame(41.88, -87.63)
     ll = frame.latlon_of_xy(np.array([[0.0, 0.0], [300.0, 0.0], [300.0, 400.0]]))
     (tmp_path / "r.csv").write_text("lat,lon\n" + "\n".join(f"{a},{b}" for a, b in ll) + "\n")
-    gj = {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[b, a] for a, b in ll]}}
+    gj = {
+        "type": "Feature",
+        "geometry": {"type": "LineString", "coordinates": [[b, a] for a, b in ll]},
+    }
     (tmp_path / "r.geojson").write_text(json.dumps(gj))
     for name in ("r.csv", "r.geojson"):
         np.testing.assert_allclose(read_route_file(tmp_path / name), ll, atol=1e-9)
@@ -495,13 +651,39 @@ def test_cli_fetch_panoramas(server, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("MY_MAPS_KEY", KEY)
     frame = LocalFrame(1.2935, 103.7805)  # the singapore preset's frame
     ll = frame.latlon_of_xy(np.array([[100.0, 100.0], [400.0, 100.0]]))
-    (tmp_path / "one-north.csv").write_text("lat,lon\n" + "\n".join(f"{a:.9f},{b:.9f}" for a, b in ll) + "\n")
-    args = ["data", "fetch-panoramas", "singapore", "--route", str(tmp_path / "one-north.csv"), "--spacing-m", "100",
-            "--key-env", "MY_MAPS_KEY", "--view-px", "16", "--pano-hw", "8,16", "--base-url", base, "--rate", "1000",
-            "--backoff-s", "0.001", "--no-progress"]
+    (tmp_path / "one-north.csv").write_text(
+        "lat,lon\n" + "\n".join(f"{a:.9f},{b:.9f}" for a, b in ll) + "\n"
+    )
+    args = [
+        "data",
+        "fetch-panoramas",
+        "singapore",
+        "--route",
+        str(tmp_path / "one-north.csv"),
+        "--spacing-m",
+        "100",
+        "--key-env",
+        "MY_MAPS_KEY",
+        "--view-px",
+        "16",
+        "--pano-hw",
+        "8,16",
+        "--base-url",
+        base,
+        "--rate",
+        "1000",
+        "--backoff-s",
+        "0.001",
+        "--no-progress",
+    ]
     assert data_cli(args) == 0
     assert "route one-north: 4 panoramas of 4 points" in capsys.readouterr().out
-    doc = json.loads((tmp_path / "real" / "singapore" / "routes" / "one-north" / "route.json").read_text())
-    np.testing.assert_allclose([p["requested_latlon"] for p in doc["points"]],
-                               frame.latlon_of_xy(np.array([[100.0 + 100 * k, 100.0] for k in range(4)])), atol=1e-9)
+    doc = json.loads(
+        (tmp_path / "real" / "singapore" / "routes" / "one-north" / "route.json").read_text()
+    )
+    np.testing.assert_allclose(
+        [p["requested_latlon"] for p in doc["points"]],
+        frame.latlon_of_xy(np.array([[100.0 + 100 * k, 100.0] for k in range(4)])),
+        atol=1e-9,
+    )
     no_key_anywhere(tmp_path)

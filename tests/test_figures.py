@@ -11,13 +11,19 @@ from PIL import Image
 from scipy import stats
 
 from wag.figures import compute
-from wag.figures.measurement import fig_base_meas_model, fig_meas_goodness_of_fit, fig_our_meas_model
+from wag.figures.measurement import (
+    fig_base_meas_model,
+    fig_meas_goodness_of_fit,
+    fig_our_meas_model,
+)
 from wag.figures.style import save_png
 
 
 def _line(ax, label_part: str):
     hits = [ln for ln in ax.get_lines() if label_part in str(ln.get_label())]
-    assert len(hits) == 1, f"expected one line labelled like {label_part!r}; got {[ln.get_label() for ln in ax.get_lines()]}"
+    assert len(hits) == 1, (
+        f"expected one line labelled like {label_part!r}; got {[ln.get_label() for ln in ax.get_lines()]}"
+    )
     return hits[0]
 
 
@@ -32,7 +38,9 @@ def test_cost_model_reproduces_the_papers_chicago_numbers() -> None:
     n_cvm = compute.n_tiles_for_area(compute.PAPER_CHICAGO_AREA_KM2, compute.CVM_SPACING_M)
     t_cvm = compute.similarity_seconds(n_cvm, compute.PAPER_SECONDS_PER_SIMILARITY)
     assert t_cvm / 60 == pytest.approx(3.8, rel=0.03)  # paper: "approximately 3.8 minutes"
-    assert n_cvm / n_wag == pytest.approx(174.24)  # paper: "approximately 175 less satellite imagery"
+    assert n_cvm / n_wag == pytest.approx(
+        174.24
+    )  # paper: "approximately 175 less satellite imagery"
     assert compute.storage_bytes(256 * 256, 4096, 4) == 256 * 256 * 4096 * 4
     with pytest.raises(ValueError, match="spacing_m"):
         compute.n_tiles_for_area(1.0, 0.0)
@@ -77,11 +85,15 @@ def test_measured_time_per_similarity_is_the_median_call_over_the_tile_count() -
 
         return score
 
-    sps = compute.measure_seconds_per_similarity(make_scorer, 100, 8, np.random.default_rng(0), repeats=3)
+    sps = compute.measure_seconds_per_similarity(
+        make_scorer, 100, 8, np.random.default_rng(0), repeats=3
+    )
     assert calls == [(8,)] * 4  # one warm-up and three timed calls
     assert 0.02 / 100 <= sps < 0.2 / 100
     with pytest.raises(ValueError, match="shape"):
-        compute.measure_seconds_per_similarity(lambda t: (lambda q: q), 10, 4, np.random.default_rng(0), repeats=1)
+        compute.measure_seconds_per_similarity(
+            lambda t: lambda q: q, 10, 4, np.random.default_rng(0), repeats=1
+        )
 
 
 # -- measurement models ----------------------------------------------------------------------
@@ -142,11 +154,17 @@ def test_run_curves_show_the_median_over_seeds_and_the_papers_levels() -> None:
     err = {"wag": rng.uniform(0, 1000, (3, 30)), "baseline": rng.uniform(500, 2000, (3, 30))}
     fig = fig_err_conv(err, {"wag": 314.0, "baseline": 1529.0})
     ax = fig.axes[0]
-    np.testing.assert_allclose(_line(ax, "WAG (trinomial").get_ydata(), np.median(err["wag"], axis=0))
+    np.testing.assert_allclose(
+        _line(ax, "WAG (trinomial").get_ydata(), np.median(err["wag"], axis=0)
+    )
     np.testing.assert_allclose(_line(ax, "1529").get_ydata(), [1529.0, 1529.0])
     assert "(m)" in ax.get_ylabel() and "err_conv" in ax.get_title()
-    band = ax.collections[0].get_paths()[0].vertices  # fill_between: min over seeds below, max above
-    assert band[:, 1].min() == pytest.approx(err["wag"].min()) and band[:, 1].max() == pytest.approx(err["wag"].max())
+    band = (
+        ax.collections[0].get_paths()[0].vertices
+    )  # fill_between: min over seeds below, max above
+    assert band[:, 1].min() == pytest.approx(err["wag"].min()) and band[
+        :, 1
+    ].max() == pytest.approx(err["wag"].max())
     fig = fig_mse_conv({"wag": err["wag"][0]}, 60.0, {"wag": 74, "baseline": None})
     ax = fig.axes[0]
     assert ax.get_yscale() == "log"
@@ -163,8 +181,12 @@ def test_error_panels_keep_every_papers_level_in_range() -> None:
     errors = {e: {"wag": rng.uniform(0, 100, (2, 10))} for e in ("chicago-c1", "chicago-c3")}
     fig = fig_err_paths(errors, {"chicago-c1": {"wag": 314.0}, "chicago-c3": {"wag": 2130.0}})
     for ax in fig.axes:
-        assert ax.get_ylim()[0] == 0 and ax.get_ylim()[1] >= 2130.0  # shared y: the highest level shows
-    np.testing.assert_allclose(_line(fig.axes[1], "WAG (").get_ydata(), np.median(errors["chicago-c3"]["wag"], axis=0))
+        assert (
+            ax.get_ylim()[0] == 0 and ax.get_ylim()[1] >= 2130.0
+        )  # shared y: the highest level shows
+    np.testing.assert_allclose(
+        _line(fig.axes[1], "WAG (").get_ydata(), np.median(errors["chicago-c3"]["wag"], axis=0)
+    )
 
 
 def test_map_figures_place_paths_and_clouds_in_km_from_the_grid_corner() -> None:
@@ -176,18 +198,30 @@ def test_map_figures_place_paths_and_clouds_in_km_from_the_grid_corner() -> None
     est = truth + [[900.0, 0.0], [30.0, 40.0], [3.0, 4.0]]
     fig = fig_path(image, bounds, truth, est)
     ax = fig.axes[0]
-    np.testing.assert_allclose(_line(ax, "true path").get_xydata(), (truth - [1000.0, 2000.0]) / 1000)
+    np.testing.assert_allclose(
+        _line(ax, "true path").get_xydata(), (truth - [1000.0, 2000.0]) / 1000
+    )
     assert ax.get_xlim() == (0.0, 6.0) and ax.get_ylim() == (0.0, 6.0)
     rng = np.random.default_rng(4)
     init = rng.normal(truth[0] + [1300.0, 0.0], 100.0, (500, 2))
     final = rng.normal(truth[-1], 5.0, (500, 2))
-    fig = fig_bam(image, bounds, init, truth[0] + [1300.0, 0.0], truth[0], final, est[-1], truth[-1])
+    fig = fig_bam(
+        image, bounds, init, truth[0] + [1300.0, 0.0], truth[0], final, est[-1], truth[-1]
+    )
     assert "1.30 km from the truth" in fig.axes[0].get_title()
     assert "5 m from the truth" in fig.axes[1].get_title()  # hypot(3, 4)
-    fig = fig_exp_pf(image, bounds, {"baseline": init, "wag": final}, truth[-1],
-                     {"baseline": truth[-1] + [1200.0, 500.0], "wag": est[-1]})
+    fig = fig_exp_pf(
+        image,
+        bounds,
+        {"baseline": init, "wag": final},
+        truth[-1],
+        {"baseline": truth[-1] + [1200.0, 500.0], "wag": est[-1]},
+    )
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
-    assert "baseline estimate: 1,300 m from the truth" in labels and "WAG estimate: 5 m from the truth" in labels
+    assert (
+        "baseline estimate: 1,300 m from the truth" in labels
+        and "WAG estimate: 5 m from the truth" in labels
+    )
     with pytest.raises(ValueError, match="same shape"):
         fig_path(image, bounds, truth, est[:2])
 
@@ -200,11 +234,25 @@ def _agg():
 
     from wag.experiments.table import aggregate
 
-    rows = [("chicago-c1", "wag", 0, 300.0, 20.0, 70), ("chicago-c1", "wag", 1, 320.0, 25.0, None),
-            ("chicago-c1", "wag", 2, 340.0, 30.0, 80), ("chicago-c1", "baseline", 0, 1500.0, 1200.0, None),
-            ("singapore", "wag", 0, 6.5, 4.0, 0), ("singapore", "baseline", 0, 12.0, 9.0, 0)]
-    df = pd.DataFrame(rows, columns=["experiment", "system", "seed", "average_error_m", "final_error_m",
-                                     "convergence_step"])
+    rows = [
+        ("chicago-c1", "wag", 0, 300.0, 20.0, 70),
+        ("chicago-c1", "wag", 1, 320.0, 25.0, None),
+        ("chicago-c1", "wag", 2, 340.0, 30.0, 80),
+        ("chicago-c1", "baseline", 0, 1500.0, 1200.0, None),
+        ("singapore", "wag", 0, 6.5, 4.0, 0),
+        ("singapore", "baseline", 0, 12.0, 9.0, 0),
+    ]
+    df = pd.DataFrame(
+        rows,
+        columns=[
+            "experiment",
+            "system",
+            "seed",
+            "average_error_m",
+            "final_error_m",
+            "convergence_step",
+        ],
+    )
     df["converged"] = df["convergence_step"].notna()
     return aggregate(df)
 
@@ -217,16 +265,25 @@ def test_summary_results_table_puts_our_median_and_range_beside_the_paper() -> N
     assert t.loc[("average error (m)", "WAG"), "chicago-c1 ours"] == "320 [300-340]"
     assert t.loc[("average error (m)", "WAG"), "chicago-c1 paper"] == "314"
     assert t.loc[("final error (m)", "Baseline"), "chicago-c1 paper"] == "1236"
-    assert t.loc[("convergence (steps)", "WAG"), "chicago-c1 ours"] == "80 [70-never] (2/3 converged)"
+    assert (
+        t.loc[("convergence (steps)", "WAG"), "chicago-c1 ours"] == "80 [70-never] (2/3 converged)"
+    )
     assert t.loc[("convergence (steps)", "Baseline"), "chicago-c1 paper"] == "-"
     assert t.loc[("average error (m)", "WAG"), "chicago-c2 ours"] == "not run"
     s = sing_acc_frame(agg).set_index("system")
-    assert s.loc["WAG", "average error (m), ours"] == "6.5" and s.loc["WAG", "average error (m), paper"] == "5.92"
+    assert (
+        s.loc["WAG", "average error (m), ours"] == "6.5"
+        and s.loc["WAG", "average error (m), paper"] == "5.92"
+    )
     assert s.loc["CVM-Net (Hu et al.)", "average error (m), paper"] == "16.39"
-    assert compare_line(agg, "singapore", "baseline", "average_error_m") == \
-        "Baseline, singapore, average error: 12.0 m over 1 seed(s) (paper: 16.39 m for CVM-Net)"
-    assert compare_line(agg, "chicago-c1", "wag", "final_error_m") == \
-        "WAG, chicago-c1, final error: 25.0 [20.0-30.0] m over 3 seed(s) (paper: 21 m)"
+    assert (
+        compare_line(agg, "singapore", "baseline", "average_error_m")
+        == "Baseline, singapore, average error: 12.0 m over 1 seed(s) (paper: 16.39 m for CVM-Net)"
+    )
+    assert (
+        compare_line(agg, "chicago-c1", "wag", "final_error_m")
+        == "WAG, chicago-c1, final error: 25.0 [20.0-30.0] m over 3 seed(s) (paper: 21 m)"
+    )
 
 
 def test_markdown_table_and_retrieval_frame() -> None:
@@ -239,7 +296,9 @@ def test_markdown_table_and_retrieval_frame() -> None:
     md = markdown_table(pd.DataFrame({"a": [1.23456, float("nan")], "b|c": ["x|y", "z"]}))
     assert md.splitlines() == ["| a | b|c |", "| --- | --- |", "| 1.235 | x\\|y |", "|  | z |"]
     r = RetrievalResult(100, 2304, 0.25, 0.5, 0.6, 0.7, 0.8, 3.0)
-    f = retrieval_frame({"baseline": {"positive": r, "semi_positive": r}, "trinomial": {"positive": r}})
+    f = retrieval_frame(
+        {"baseline": {"positive": r, "semi_positive": r}, "trinomial": {"positive": r}}
+    )
     assert list(f["R@1 (%)"]) == [25.0, 25.0, 25.0]
     assert list(f["paper R@1 (%)"]) == ["41.1 (VIGOR net)", "3.7 (VIGOR net)", ""]
 
@@ -251,9 +310,14 @@ def test_retrieval_examples_frame_exactly_the_true_tiles() -> None:
 
     rng = np.random.default_rng(5)
     is_true = np.array([[False, True, False], [False, False, False]])
-    fig = fig_retrieval_examples(rng.integers(0, 255, (2, 8, 32, 3), dtype=np.uint8),
-                                 rng.integers(0, 255, (2, 3, 8, 8, 3), dtype=np.uint8), is_true,
-                                 np.array([[0.9, 0.8, 0.7], [0.6, 0.5, 0.4]]), ["positive", "semi_positive"], "t")
+    fig = fig_retrieval_examples(
+        rng.integers(0, 255, (2, 8, 32, 3), dtype=np.uint8),
+        rng.integers(0, 255, (2, 3, 8, 8, 3), dtype=np.uint8),
+        is_true,
+        np.array([[0.9, 0.8, 0.7], [0.6, 0.5, 0.4]]),
+        ["positive", "semi_positive"],
+        "t",
+    )
     framed = [k for k, a in enumerate(fig.axes) if any(isinstance(p, Rectangle) for p in a.patches)]
     assert framed == [2]  # row 0, second tile (axes: pano, t1, t2, t3 per row)
     assert fig.axes[0].get_title() == "positive query: own tile at rank 2"
@@ -275,9 +339,15 @@ def test_quick_runs_feed_the_figures_through_the_experiment_stage(tmp_path) -> N
     assert curves["wag"].shape == (1, data.QUICK_OVERRIDES["max_steps"])
     c = data.clouds(tmp_path, "singapore", "wag", 0)
     np.testing.assert_allclose(c["estimate_xy"], steps[["estimate_x", "estimate_y"]].to_numpy())
-    np.testing.assert_allclose(c["initial_mean_xy"], c["truth_xy"][0])  # Singapore starts at the truth
-    np.testing.assert_allclose(c["initial_xy"], np.broadcast_to(c["truth_xy"][0], c["initial_xy"].shape), atol=1e-3)
-    again = data.ensure_runs(["singapore"], ["wag"], tmp_path, quick=True, progress=False)  # skipped, same rows
+    np.testing.assert_allclose(
+        c["initial_mean_xy"], c["truth_xy"][0]
+    )  # Singapore starts at the truth
+    np.testing.assert_allclose(
+        c["initial_xy"], np.broadcast_to(c["truth_xy"][0], c["initial_xy"].shape), atol=1e-3
+    )
+    again = data.ensure_runs(
+        ["singapore"], ["wag"], tmp_path, quick=True, progress=False
+    )  # skipped, same rows
     assert list(again["path"]) == list(s["path"])
 
 
@@ -287,11 +357,17 @@ def test_full_mode_keeps_only_runs_made_with_the_presets_own_configuration(tmp_p
     from wag.figures import data
 
     empty = load_summaries(tmp_path / "none")
-    assert data.matching_runs(empty, make_config("singapore", "wag")).empty  # no runs yet: no rows, no error
+    assert data.matching_runs(
+        empty, make_config("singapore", "wag")
+    ).empty  # no runs yet: no rows, no error
     data.ensure_runs(["singapore"], ["wag"], tmp_path, quick=True, progress=False)
     found = load_summaries(tmp_path)
-    assert len(data.matching_runs(found, make_config("singapore", "wag", data.QUICK_OVERRIDES))) == 1
-    assert data.matching_runs(found, make_config("singapore", "wag")).empty  # quick runs are not full runs
+    assert (
+        len(data.matching_runs(found, make_config("singapore", "wag", data.QUICK_OVERRIDES))) == 1
+    )
+    assert data.matching_runs(
+        found, make_config("singapore", "wag")
+    ).empty  # quick runs are not full runs
 
 
 def test_cli_writes_the_compute_figures_and_rejects_unknown_groups(tmp_path, capsys) -> None:
@@ -299,7 +375,12 @@ def test_cli_writes_the_compute_figures_and_rejects_unknown_groups(tmp_path, cap
 
     assert main(["figures", "-o", str(tmp_path), "--quick", "--only", "compute"]) == 0
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == ["fig_computation.png", "fig_storage.png", "table_compute.csv", "table_compute.md"]
+    assert names == [
+        "fig_computation.png",
+        "fig_storage.png",
+        "table_compute.csv",
+        "table_compute.md",
+    ]
     assert main(["figures", "-o", str(tmp_path), "--only", "bogus"]) == 2
     assert "unknown group" in capsys.readouterr().err
 

@@ -70,7 +70,9 @@ def _synthetic_route(steps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return truth, np.diff(truth, axis=0)
 
 
-def _peak_field(grid: TileGrid, centers: np.ndarray, xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def _peak_field(
+    grid: TileGrid, centers: np.ndarray, xy: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
     """Cosine-like similarities peaking at the tile of ``xy`` (width ~ 1 tile) plus noise."""
     d2 = np.sum((centers - xy) ** 2, axis=1)
     s = 0.3 + 0.4 * np.exp(-d2 / (2 * 60.0**2)) + rng.normal(0, 0.03, len(centers))
@@ -83,8 +85,16 @@ def test_converges_to_known_peak_from_the_papers_initialisation() -> None:
     truth, odo = _synthetic_route(40, 3)
     rng = np.random.default_rng(4)
     direction = rng.uniform(0, 2 * math.pi)
-    pf = ParticleFilter(grid, GaussianModel(0.1), MotionModel(0.02), n_particles=20_000, rng=np.random.default_rng(5))
-    pf.init_gaussian(truth[0] + 1300.0 * np.array([math.cos(direction), math.sin(direction)]), 2970.0)
+    pf = ParticleFilter(
+        grid,
+        GaussianModel(0.1),
+        MotionModel(0.02),
+        n_particles=20_000,
+        rng=np.random.default_rng(5),
+    )
+    pf.init_gaussian(
+        truth[0] + 1300.0 * np.array([math.cos(direction), math.sin(direction)]), 2970.0
+    )
     sims = (_peak_field(grid, centers, x, rng) for x in truth)
     recs = pf.run(odo, sims, truth=truth)
     summary = summarize(recs, tile_m=grid.tile_m)
@@ -100,7 +110,9 @@ def _run(seed: int, keep: str = "summary"):
     truth = np.array([[1200.0, 1200.0], [1400.0, 1250.0], [1500.0, 1500.0], [1300.0, 1700.0]])
     field_rng = np.random.default_rng(99)
     sims = np.stack([_peak_field(grid, centers, x, field_rng) for x in truth])
-    pf = ParticleFilter(grid, GaussianModel(), MotionModel(0.05), n_particles=5000, rng=np.random.default_rng(seed))
+    pf = ParticleFilter(
+        grid, GaussianModel(), MotionModel(0.05), n_particles=5000, rng=np.random.default_rng(seed)
+    )
     pf.init_gaussian(truth[0], 300.0)
     return pf.run(np.diff(truth, axis=0), sims, truth, keep=keep)
 
@@ -123,7 +135,9 @@ def test_same_seed_gives_an_identical_run() -> None:
 
 def test_degenerate_weights_keep_the_run_alive_and_are_recorded() -> None:
     grid = TileGrid((0.0, 0.0), 60.0, 10, 10)
-    pf = ParticleFilter(grid, GaussianModel(), MotionModel(0.0), n_particles=1000, rng=np.random.default_rng(0))
+    pf = ParticleFilter(
+        grid, GaussianModel(), MotionModel(0.0), n_particles=1000, rng=np.random.default_rng(0)
+    )
     pf.init_at([-500.0, 300.0])  # every particle off the map
     s = np.full(100, 0.5, dtype=np.float32)
     bad = s.copy()
@@ -134,7 +148,9 @@ def test_degenerate_weights_keep_the_run_alive_and_are_recorded() -> None:
     for r in (recs[0], recs[2]):
         np.testing.assert_allclose(r.log_weights, -math.log(1000))
         assert r.ess == pytest.approx(1000)
-    np.testing.assert_allclose(recs[0].particles_xy, [[-500.0, 300.0]] * 1000)  # predicted particles kept
+    np.testing.assert_allclose(
+        recs[0].particles_xy, [[-500.0, 300.0]] * 1000
+    )  # predicted particles kept
     np.testing.assert_allclose(recs[2].estimate_xy, [100.0, 300.0], atol=1e-3)
     assert summarize(recs)["n_degenerate"] == 2
 
@@ -156,7 +172,9 @@ class Recorder:
 def test_callbacks_start_step_close_even_on_error() -> None:
     grid = TileGrid((0.0, 0.0), 60.0, 5, 5)
     cb = Recorder()
-    pf = ParticleFilter(grid, GaussianModel(), n_particles=100, rng=np.random.default_rng(0), callbacks=[cb])
+    pf = ParticleFilter(
+        grid, GaussianModel(), n_particles=100, rng=np.random.default_rng(0), callbacks=[cb]
+    )
     pf.init_uniform()
     good = np.zeros(25, dtype=np.float32)
     with pytest.raises(ValueError, match="one value per tile"):
@@ -164,7 +182,9 @@ def test_callbacks_start_step_close_even_on_error() -> None:
     assert cb.events == [("start", 100), ("step", 0), ("step", 1), ("close", "ValueError")]
     # the iterator form: stopping early closes the callbacks without an error
     cb2 = Recorder()
-    pf = ParticleFilter(grid, GaussianModel(), n_particles=100, rng=np.random.default_rng(0), callbacks=[cb2])
+    pf = ParticleFilter(
+        grid, GaussianModel(), n_particles=100, rng=np.random.default_rng(0), callbacks=[cb2]
+    )
     pf.init_uniform()
     it = pf.iterate(np.zeros((3, 2)), [good] * 4)
     assert next(it).step == 0 and next(it).step == 1
@@ -176,8 +196,14 @@ def test_ess_threshold_carries_weights_between_steps() -> None:
     grid = TileGrid((0.0, 0.0), 10.0, 4, 4)
     rng = np.random.default_rng(0)
     f1, f2 = rng.normal(0, 0.3, 16), rng.normal(0, 0.3, 16)
-    pf = ParticleFilter(grid, FieldModel(), MotionModel(0.0), n_particles=2000, ess_threshold=0.01,
-                        rng=np.random.default_rng(1))
+    pf = ParticleFilter(
+        grid,
+        FieldModel(),
+        MotionModel(0.0),
+        n_particles=2000,
+        ess_threshold=0.01,
+        rng=np.random.default_rng(1),
+    )
     pf.init_uniform()
     idx = grid.index_of_xy(pf.particles_xy.astype(np.float64))
     r1 = pf.step(None, f1)
@@ -185,7 +211,9 @@ def test_ess_threshold_carries_weights_between_steps() -> None:
     assert not r1.resampled and not r2.resampled
     ll = f1[idx] + f2[idx]
     np.testing.assert_allclose(r2.log_weights, ll - np.logaddexp.reduce(ll), atol=1e-9)
-    pf2 = ParticleFilter(grid, FieldModel(), n_particles=2000, ess_threshold=1.0, rng=np.random.default_rng(1))
+    pf2 = ParticleFilter(
+        grid, FieldModel(), n_particles=2000, ess_threshold=1.0, rng=np.random.default_rng(1)
+    )
     pf2.init_uniform()
     assert pf2.step(None, f1).resampled
 
@@ -196,12 +224,25 @@ def test_tile_index_matches_the_grid() -> None:
     rng = np.random.default_rng(1)
     pts = rng.uniform(-500, 16_000, (10_000, 2)).astype(np.float32)
     pts[:100] = np.round(pts[:100] / 60.0) * 60.0  # on tile edges
-    pts[100:110] = [[0, 0], [15360, 0], [0, 15360], [15359.99, 15359.99], [-0.01, 5], [5, -0.01], [0, 1], [1, 15360], [7680, 7680], [60, 60]]
+    pts[100:110] = [
+        [0, 0],
+        [15360, 0],
+        [0, 15360],
+        [15359.99, 15359.99],
+        [-0.01, 5],
+        [5, -0.01],
+        [0, 1],
+        [1, 15360],
+        [7680, 7680],
+        [60, 60],
+    ]
     np.testing.assert_array_equal(pf.tile_index(pts), grid.index_of_xy(pts.astype(np.float64)))
     tall = TileGrid((-300.0, 1000.0), 90.0, 7, 3)  # rows != cols, origin off zero
     pf = ParticleFilter(tall, GaussianModel(), n_particles=5000, rng=np.random.default_rng(0))
     pts = rng.uniform((-500, 800), (200, 1900), (5000, 2)).astype(np.float32)
-    pts[:200] = np.round(pts[:200] / 90.0) * 90.0 + [[-300.0 % 90.0, 1000.0 % 90.0]]  # on tile edges
+    pts[:200] = np.round(pts[:200] / 90.0) * 90.0 + [
+        [-300.0 % 90.0, 1000.0 % 90.0]
+    ]  # on tile edges
     got = pf.tile_index(pts)
     np.testing.assert_array_equal(got, tall.index_of_xy(pts.astype(np.float64)))
     assert 0.2 < np.mean(got >= 0) < 0.9 and got.max() == tall.n_tiles - 1

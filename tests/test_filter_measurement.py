@@ -39,7 +39,11 @@ def test_gaussian_against_eq4(sigma: float) -> None:
         if i < 0:
             assert ll[k] == -math.inf
         else:
-            p = 1.0 / (sigma * math.sqrt(2 * math.pi)) * math.exp(-0.5 * ((smax - float(s[i])) / sigma) ** 2)
+            p = (
+                1.0
+                / (sigma * math.sqrt(2 * math.pi))
+                * math.exp(-0.5 * ((smax - float(s[i])) / sigma) ** 2)
+            )
             assert ll[k] == pytest.approx(math.log(p), rel=1e-9, abs=1e-9)
     assert ll.dtype == np.float64 and ll.shape == idx.shape
 
@@ -83,14 +87,20 @@ def test_fits_recover_known_parameters_and_goodness_of_fit_matches_scipy() -> No
     assert g.sigma == pytest.approx(0.08, rel=0.02)
     rep = goodness_of_fit(g, z)
     assert rep.n == z.size
-    assert rep.loglik_per_sample == pytest.approx(np.mean(stats.halfnorm.logpdf(z, scale=g.sigma)), rel=1e-9)
-    assert rep.ks_statistic == pytest.approx(stats.kstest(z, stats.halfnorm(scale=g.sigma).cdf).statistic, abs=1e-12)
+    assert rep.loglik_per_sample == pytest.approx(
+        np.mean(stats.halfnorm.logpdf(z, scale=g.sigma)), rel=1e-9
+    )
+    assert rep.ks_statistic == pytest.approx(
+        stats.kstest(z, stats.halfnorm(scale=g.sigma).cdf).statistic, abs=1e-12
+    )
     d = rng.exponential(0.25, 20_000)
     assert fit_exponential_beta(d) == pytest.approx(1 / np.mean(d))
     e = ExponentialModel.fit(d)
     assert e.beta == pytest.approx(4.0, rel=0.03)
     rep_e = goodness_of_fit(e, d)
-    assert rep_e.ks_statistic == pytest.approx(stats.kstest(d, stats.expon(scale=1 / e.beta).cdf).statistic, abs=1e-12)
+    assert rep_e.ks_statistic == pytest.approx(
+        stats.kstest(d, stats.expon(scale=1 / e.beta).cdf).statistic, abs=1e-12
+    )
     # the wrong family fits worse (the paper's Fig. base_meas_model argument)
     assert goodness_of_fit(ExponentialModel.fit(z), z).ks_statistic > 3 * rep.ks_statistic
 

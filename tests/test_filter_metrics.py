@@ -34,7 +34,9 @@ def test_hand_computed_values() -> None:
     assert spread_m(P, LW, np.array([3.0, 4.0])) == pytest.approx(math.sqrt(18.75))
     assert mass_within_m(P, LW, TRUTH, 5.0) == pytest.approx(1.0)  # inclusive radius
     assert mass_within_m(P, LW, TRUTH, 4.99) == pytest.approx(0.25)
-    np.testing.assert_allclose(error_m(np.zeros((2, 2)), np.array([[3.0, 4.0], [0.0, 1.0]])), [5.0, 1.0])
+    np.testing.assert_allclose(
+        error_m(np.zeros((2, 2)), np.array([[3.0, 4.0], [0.0, 1.0]])), [5.0, 1.0]
+    )
 
 
 def test_convergence_step() -> None:
@@ -48,7 +50,13 @@ def test_convergence_step() -> None:
 def test_tiny_run_metrics_and_summary() -> None:
     # 3 x 1 tiles of 10 m; similarity favours the middle tile; 4 particles placed by hand
     grid = TileGrid((0.0, 0.0), 10.0, 1, 3)
-    pf = ParticleFilter(grid, GaussianModel(sigma=0.1), MotionModel(0.0), n_particles=4, rng=np.random.default_rng(0))
+    pf = ParticleFilter(
+        grid,
+        GaussianModel(sigma=0.1),
+        MotionModel(0.0),
+        n_particles=4,
+        rng=np.random.default_rng(0),
+    )
     pf.init_particles(np.array([[4.0, 5.0], [15.0, 5.0], [16.0, 5.0], [26.0, 5.0]]))
     s = np.array([0.8, 0.9, 0.8], dtype=np.float32)
     recs = pf.run(np.zeros((0, 2)), s[None, :], truth=np.array([[15.0, 5.0]]), keep="full")

@@ -50,10 +50,14 @@ def test_systematic_and_stratified_match_a_binary_search() -> None:
         cdf = np.cumsum(w)
         u = np.random.default_rng(seed).random()
         ref = np.searchsorted(cdf, (np.arange(1000) + u) / 1000, side="right")
-        np.testing.assert_array_equal(systematic(w, np.random.default_rng(seed), work=Workspace(1000)), np.minimum(ref, 999))
+        np.testing.assert_array_equal(
+            systematic(w, np.random.default_rng(seed), work=Workspace(1000)), np.minimum(ref, 999)
+        )
         uj = np.random.default_rng(seed).random(1000)
         ref = np.searchsorted(cdf, (np.arange(1000) + uj) / 1000, side="right")
-        np.testing.assert_array_equal(stratified(w, np.random.default_rng(seed)), np.minimum(ref, 999))
+        np.testing.assert_array_equal(
+            stratified(w, np.random.default_rng(seed)), np.minimum(ref, 999)
+        )
 
 
 def test_indices_from_counts_is_repeat() -> None:
@@ -63,6 +67,8 @@ def test_indices_from_counts_is_repeat() -> None:
 
 def test_single_particle_and_unknown_name() -> None:
     for name in RESAMPLERS:
-        np.testing.assert_array_equal(resample(np.array([1.0]), np.random.default_rng(0), name), [0])
+        np.testing.assert_array_equal(
+            resample(np.array([1.0]), np.random.default_rng(0), name), [0]
+        )
     with pytest.raises(KeyError, match="valid names"):
         resample(np.array([1.0]), np.random.default_rng(0), "bogus")

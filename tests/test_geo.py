@@ -69,7 +69,9 @@ def test_meters_per_pixel_closed_form():
 
 def test_mercator_round_trip():
     latlon = np.array([[41.88, -87.63], [1.2935, 103.7805], [-33.9, 151.2]])
-    np.testing.assert_allclose(latlon_of_mercator_xy(mercator_xy_of_latlon(latlon)), latlon, atol=1e-10)
+    np.testing.assert_allclose(
+        latlon_of_mercator_xy(mercator_xy_of_latlon(latlon)), latlon, atol=1e-10
+    )
 
 
 def _brute_force_index(grid: TileGrid, xy: np.ndarray) -> np.ndarray:
@@ -91,7 +93,11 @@ def test_tile_lookup_matches_brute_force_including_edges_and_off_grid():
     # exact tile edges and corners, including the grid's outer edges
     ex = x0 + 60.0 * np.arange(0, 10)
     ey = y0 + 60.0 * np.arange(0, 8)
-    edges = np.array([(x, y) for x in ex for y in ey] + [(x, y0 + 13.0) for x in ex] + [(x0 + 7.0, y) for y in ey])
+    edges = np.array(
+        [(x, y) for x in ex for y in ey]
+        + [(x, y0 + 13.0) for x in ex]
+        + [(x0 + 7.0, y) for y in ey]
+    )
     pts = np.concatenate([pts, edges])
     expected = _brute_force_index(grid, pts)
     np.testing.assert_array_equal(grid.index_of_xy(pts), expected)
@@ -128,7 +134,8 @@ def test_positive_semi_positive_classification_hand_placed():
     )
     pts = np.concatenate([pts, [[-5.0, 10.0], [200.0, 10.0]]])  # off the grid
     np.testing.assert_array_equal(
-        grid.classify(pts), [POSITIVE, POSITIVE, SEMI_POSITIVE, SEMI_POSITIVE, SEMI_POSITIVE, OFF_GRID, OFF_GRID]
+        grid.classify(pts),
+        [POSITIVE, POSITIVE, SEMI_POSITIVE, SEMI_POSITIVE, SEMI_POSITIVE, OFF_GRID, OFF_GRID],
     )
     dxy, idx = grid.offset_in_tile(pts)
     np.testing.assert_allclose(dxy[1], [14.9, -14.9])

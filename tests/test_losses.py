@@ -31,7 +31,9 @@ def _embeddings(dtype, bg=4, ba=8, d=5, seed=0):
 
 
 def _cos(u, v):
-    return sum(a * b for a, b in zip(u, v)) / math.sqrt(sum(a * a for a in u) * sum(b * b for b in v))
+    return sum(a * b for a, b in zip(u, v)) / math.sqrt(
+        sum(a * a for a in u) * sum(b * b for b in v)
+    )
 
 
 def _brute_multinomial(eg, ea, labels, p: TrinomialParams, with_semi: bool) -> float:
@@ -64,10 +66,16 @@ def test_binomial_and_trinomial_match_brute_force(dtype):
     sim = eg @ ea.T
     p = TrinomialParams()
     tol = 1e-5 if dtype == torch.float32 else 1e-9
-    assert binomial_loss(sim, labels).item() == pytest.approx(_brute_multinomial(eg, ea, labels, p, False), rel=tol)
-    assert trinomial_loss(sim, labels).item() == pytest.approx(_brute_multinomial(eg, ea, labels, p, True), rel=tol)
+    assert binomial_loss(sim, labels).item() == pytest.approx(
+        _brute_multinomial(eg, ea, labels, p, False), rel=tol
+    )
+    assert trinomial_loss(sim, labels).item() == pytest.approx(
+        _brute_multinomial(eg, ea, labels, p, True), rel=tol
+    )
     q = TrinomialParams(a_p=2.0, m_p=0.1, a_s=3.0, m_s=0.2, a_n=7.0, m_n=0.5)
-    assert trinomial_loss(sim, labels, q).item() == pytest.approx(_brute_multinomial(eg, ea, labels, q, True), rel=tol)
+    assert trinomial_loss(sim, labels, q).item() == pytest.approx(
+        _brute_multinomial(eg, ea, labels, q, True), rel=tol
+    )
 
 
 @pytest.mark.parametrize("dtype", DTYPES)
@@ -97,12 +105,17 @@ def test_stable_at_extreme_similarity():
     val = binomial_loss(sim, labels, big)
     assert torch.isfinite(val)
     # negative pair at S = 1: softplus(2000 * 0.3) = 600 (no overflow), / (N_neg a_n) = 600 / 4000
-    expect = math.log1p(math.exp(-500)) * 2 / 1000 + (600.0 + math.log1p(math.exp(-2000 * 1.7))) / 4000
+    expect = (
+        math.log1p(math.exp(-500)) * 2 / 1000 + (600.0 + math.log1p(math.exp(-2000 * 1.7))) / 4000
+    )
     assert val.item() == pytest.approx(expect, rel=1e-5)
 
 
 def _brute_triplet(eg, ea, labels, alpha):
-    d2 = [[2 - 2 * _cos(eg[i].tolist(), ea[j].tolist()) for j in range(len(ea))] for i in range(len(eg))]
+    d2 = [
+        [2 - 2 * _cos(eg[i].tolist(), ea[j].tolist()) for j in range(len(ea))]
+        for i in range(len(eg))
+    ]
     rows, cols = [], []
     for i in range(len(eg)):
         for j in range(len(ea)):
@@ -118,7 +131,9 @@ def _brute_triplet(eg, ea, labels, alpha):
 
 
 def _brute_infonce(eg, ea, labels, tau):
-    s = [[_cos(eg[i].tolist(), ea[j].tolist()) / tau for j in range(len(ea))] for i in range(len(eg))]
+    s = [
+        [_cos(eg[i].tolist(), ea[j].tolist()) / tau for j in range(len(ea))] for i in range(len(eg))
+    ]
     rows, cols = [], []
     for i in range(len(eg)):
         for j in range(len(ea)):
@@ -137,8 +152,12 @@ def test_triplet_and_infonce_match_brute_force(dtype):
     labels = pair_labels(4, with_semi=True)
     sim = eg @ ea.T
     tol = 1e-5 if dtype == torch.float32 else 1e-9
-    assert soft_margin_triplet(sim, labels, 10.0).item() == pytest.approx(_brute_triplet(eg, ea, labels, 10.0), rel=tol)
-    assert info_nce(sim, labels, 0.1).item() == pytest.approx(_brute_infonce(eg, ea, labels, 0.1), rel=tol)
+    assert soft_margin_triplet(sim, labels, 10.0).item() == pytest.approx(
+        _brute_triplet(eg, ea, labels, 10.0), rel=tol
+    )
+    assert info_nce(sim, labels, 0.1).item() == pytest.approx(
+        _brute_infonce(eg, ea, labels, 0.1), rel=tol
+    )
 
 
 @pytest.mark.parametrize("loss", [binomial_loss, trinomial_loss, soft_margin_triplet, info_nce])
@@ -161,7 +180,9 @@ def test_semi_gradient_only_in_trinomial():
     eg, ea = _embeddings(torch.float64)
     ea.requires_grad_(True)
     labels = pair_labels(4, with_semi=True)
-    labels[:, 4:] = torch.where(labels[:, 4:] == SEMI, SEMI, IGNORE)  # semi columns: only their semi pair
+    labels[:, 4:] = torch.where(
+        labels[:, 4:] == SEMI, SEMI, IGNORE
+    )  # semi columns: only their semi pair
     binomial_loss(eg @ ea.T, labels).backward()
     assert ea.grad[4:].abs().sum() == 0
     ea.grad = None

@@ -72,7 +72,9 @@ def test_missing_field_names_entry_and_field(tree):
         load_manifest(tree["write"]([e]))
     e = _entry("ckpt/model.pt", tree["sha"], 1)
     del e["files"][0]["sha256"]
-    with pytest.raises(ManifestError, match=r"entry 'ckpt-test', files\[0\]: missing field 'sha256'"):
+    with pytest.raises(
+        ManifestError, match=r"entry 'ckpt-test', files\[0\]: missing field 'sha256'"
+    ):
         load_manifest(tree["write"]([e]))
     with pytest.raises(ManifestError, match="kind"):
         load_manifest(tree["write"]([_entry("ckpt/model.pt", tree["sha"], 1, kind="movie")]))
@@ -110,7 +112,9 @@ def test_optional_absent_entry_does_not_fail_full_verify(tree, capsys):
     m = tree["write"]([e])
     assert main(["data", "--manifest", str(m), "verify"]) == 0
     assert "absent" in capsys.readouterr().out
-    assert main(["data", "--manifest", str(m), "verify", "vigor"]) == 1  # asked for by id: it must be there
+    assert (
+        main(["data", "--manifest", str(m), "verify", "vigor"]) == 1
+    )  # asked for by id: it must be there
 
 
 def test_digest_entry(tree, monkeypatch):

@@ -9,7 +9,14 @@ import pytest
 import torch
 
 from wag.geo import TileGrid
-from wag.nn.batches import ArrayPairs, collate, hard_negatives, mined_batches, non_overlapping_batches, rotate_views
+from wag.nn.batches import (
+    ArrayPairs,
+    collate,
+    hard_negatives,
+    mined_batches,
+    non_overlapping_batches,
+    rotate_views,
+)
 from wag.nn.checkpoint import (
     CheckpointError,
     load_checkpoint,
@@ -121,7 +128,9 @@ def test_mined_batches_group_hard_negatives_without_overlap():
     xy = rng.uniform(0, 3000, size=(n, 2))
     # samples come in look-alike families of 8 (far apart on the ground): a family is hard for itself
     fam = rng.permutation(n) // 8
-    sim = (fam[:, None] == fam[None, :]).astype(np.float32) + rng.uniform(0, 0.1, size=(n, n)).astype(np.float32)
+    sim = (fam[:, None] == fam[None, :]).astype(np.float32) + rng.uniform(
+        0, 0.1, size=(n, n)
+    ).astype(np.float32)
     nb = hard_negatives(sim, xy, sep, 7)
     batches = mined_batches(xy, nb, bs, sep, np.random.default_rng(5), hard_frac=1.0)
     assert len(batches) >= 30
@@ -167,12 +176,15 @@ def test_collate_layout():
 
 
 def _tiny_conf(**optim):
-    conf = train_config("tiny", {
-        "data": {"aerial_px": 32, "pano_hw": [16, 64]},
-        "model": {"channels": [8, 8, 16, 16], "heads": 2, "dim": 16},
-        "optim": {"batch_size": 16, **optim},
-        "device": "cpu",
-    })
+    conf = train_config(
+        "tiny",
+        {
+            "data": {"aerial_px": 32, "pano_hw": [16, 64]},
+            "model": {"channels": [8, 8, 16, 16], "heads": 2, "dim": 16},
+            "optim": {"batch_size": 16, **optim},
+            "device": "cpu",
+        },
+    )
     return conf
 
 
@@ -180,7 +192,9 @@ def test_resume_gives_identical_continuation(tmp_path):
     train_ds, val_ds = toy_pairs(96, 0), toy_pairs(32, 1)
     conf = _tiny_conf(epochs=3)
     full = train(conf, tmp_path / "a", datasets=(train_ds, val_ds), progress=False)
-    part = train(conf, tmp_path / "b", datasets=(train_ds, val_ds), progress=False, stop_after_epochs=1)
+    part = train(
+        conf, tmp_path / "b", datasets=(train_ds, val_ds), progress=False, stop_after_epochs=1
+    )
     assert not part.exists()  # interrupted: no final.pt yet
     assert read_checkpoint(tmp_path / "b" / "last.pt")["meta"]["epoch"] == 1
     resumed = train(conf, tmp_path / "b", datasets=(train_ds, val_ds), progress=False)
@@ -193,7 +207,12 @@ def test_resume_gives_identical_continuation(tmp_path):
     assert hist[-1]["train_loss"] < hist[0]["train_loss"]
     # a different configuration refuses to resume the same folder
     with pytest.raises(CheckpointError, match="different configuration"):
-        train(_tiny_conf(epochs=4, lr=1e-2), tmp_path / "b", datasets=(train_ds, val_ds), progress=False)
+        train(
+            _tiny_conf(epochs=4, lr=1e-2),
+            tmp_path / "b",
+            datasets=(train_ds, val_ds),
+            progress=False,
+        )
 
 
 def test_mined_training_resumes_identically_and_old_runs_resume(tmp_path):
@@ -210,7 +229,9 @@ def test_mined_training_resumes_identically_and_old_runs_resume(tmp_path):
     obj = read_checkpoint(tmp_path / "c" / "last.pt")
     del obj["meta"]["train_config"]["mining"]
 
-    save_checkpoint(tmp_path / "c" / "last.pt", model_from_checkpoint(obj), obj["meta"], obj["train_state"])
+    save_checkpoint(
+        tmp_path / "c" / "last.pt", model_from_checkpoint(obj), obj["meta"], obj["train_state"]
+    )
     assert train(plain, tmp_path / "c", datasets=(train_ds, val_ds), progress=False).exists()
 
 
@@ -235,7 +256,7 @@ def test_checkpoint_roundtrip_and_refusals(tmp_path):
     needle = big.detach().contiguous().view(torch.uint8).numpy().tobytes()[:64]
     at = bytes(data).find(needle)
     assert at > 0
-    data[at:at + 8] = bytes(255 - v for v in data[at:at + 8])
+    data[at : at + 8] = bytes(255 - v for v in data[at : at + 8])
     flipped = tmp_path / "flipped.pt"
     flipped.write_bytes(bytes(data))
     with pytest.raises(CheckpointError, match="checksum"):
@@ -262,8 +283,11 @@ class FakeWorld:
     def iter_tiles(self, size_px=32, indices=None, batch=256):
         idx = np.arange(self.grid.n_tiles) if indices is None else np.asarray(indices)
         for s in range(0, len(idx), batch):
-            sub = idx[s:s + batch]
-            yield sub, np.stack([self.render_tile(*divmod(int(t), self.grid.cols), size_px) for t in sub])
+            sub = idx[s : s + batch]
+            yield (
+                sub,
+                np.stack([self.render_tile(*divmod(int(t), self.grid.cols), size_px) for t in sub]),
+            )
 
 
 def test_embed_tiles_cache(tmp_path, monkeypatch):
@@ -274,7 +298,9 @@ def test_embed_tiles_cache(tmp_path, monkeypatch):
     m = SiameseNet(TINY).eval()
     world = FakeWorld()
     ref, _ = embed_tiles(world, m, 32, cache_dir=False, progress=False, batch=4)
-    direct = emb_mod.embed_aerial_images(m, np.stack([world.render_tile(*divmod(t, 7), 32) for t in range(35)]))
+    direct = emb_mod.embed_aerial_images(
+        m, np.stack([world.render_tile(*divmod(t, 7), 32) for t in range(35)])
+    )
     np.testing.assert_allclose(ref, direct, atol=1e-6)
     assert ref.dtype == np.float32 and np.allclose(np.linalg.norm(ref, axis=1), 1, atol=1e-5)
 
@@ -319,9 +345,18 @@ def _meta_of(world, model):
     idx = np.arange(world.grid.n_tiles, dtype=np.int64)
     from wag.nn.data import world_identity
 
-    return {"format": CACHE_FORMAT, "grid": world.grid.to_dict(), **world_identity(world),
-            **model_identity(model), "model_config": model.config.to_dict(), "size_px": 32, "dtype": "float32",
-            "dim": 16, "n_tiles": 35, "indices_sha256": hashlib.sha256(idx.tobytes()).hexdigest()}
+    return {
+        "format": CACHE_FORMAT,
+        "grid": world.grid.to_dict(),
+        **world_identity(world),
+        **model_identity(model),
+        "model_config": model.config.to_dict(),
+        "size_px": 32,
+        "dtype": "float32",
+        "dim": 16,
+        "n_tiles": 35,
+        "indices_sha256": hashlib.sha256(idx.tobytes()).hexdigest(),
+    }
 
 
 def test_embed_panoramas_matches_model():

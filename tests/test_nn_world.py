@@ -51,7 +51,9 @@ def test_tiny_training_lowers_val_loss_and_beats_chance(tiny_run):
 
 def test_pairs_are_centred_and_off_centre(world):
     conf = train_config("tiny")
-    ds = world.pair_dataset("val", 8, aerial_px=64, pano_size=tuple(conf["data"]["pano_hw"]), seed=0)
+    ds = world.pair_dataset(
+        "val", 8, aerial_px=64, pano_size=tuple(conf["data"]["pano_hw"]), seed=0
+    )
     for k in range(len(ds)):
         s = ds[k]
         assert s.ground.shape == (*conf["data"]["pano_hw"], 3) and s.aerial_pos.shape == (64, 64, 3)
@@ -75,7 +77,9 @@ def test_retrieval_evaluation_of_tiny_net(world, tiny_run):
     # brute-force ranks from the raw embeddings
     from wag.nn.embed import embed_panoramas, embed_tiles
 
-    e_db, _ = embed_tiles(world, model, model.config.aerial_px, cache_dir=False, progress=False, indices=split_tiles)
+    e_db, _ = embed_tiles(
+        world, model, model.config.aerial_px, cache_dir=False, progress=False, indices=split_tiles
+    )
     e_q = embed_panoramas(model, q.panos)
     sim = e_q @ e_db.T
     col = {int(t): c for c, t in enumerate(split_tiles)}
@@ -83,7 +87,9 @@ def test_retrieval_evaluation_of_tiny_net(world, tiny_run):
     assert stats.rank.tolist() == ranks
     pos = np.array(ranks[:12])
     assert res["positive"].recall_1pct == pytest.approx(np.mean(pos < one_percent_k(n)))
-    np.testing.assert_allclose(stats.z, sim.max(1) - sim[np.arange(24), [col[int(t)] for t in q.tile]], atol=1e-5)
+    np.testing.assert_allclose(
+        stats.z, sim.max(1) - sim[np.arange(24), [col[int(t)] for t in q.tile]], atol=1e-5
+    )
 
 
 def test_embed_tiles_matches_render_tile(world):
@@ -91,7 +97,9 @@ def test_embed_tiles_matches_render_tile(world):
     from wag.nn.model import ModelConfig, SiameseNet
 
     torch.manual_seed(0)
-    model = SiameseNet(ModelConfig(channels=(8, 8, 16, 16), heads=2, dim=16, aerial_px=64, pano_hw=(32, 128))).eval()
+    model = SiameseNet(
+        ModelConfig(channels=(8, 8, 16, 16), heads=2, dim=16, aerial_px=64, pano_hw=(32, 128))
+    ).eval()
     idx = np.array([5, 700, 65535, 0])
     e, meta = embed_tiles(world, model, 64, cache_dir=False, progress=False, indices=idx)
     imgs = np.stack([world.render_tile(*divmod(int(t), world.grid.cols), size_px=64) for t in idx])
@@ -118,12 +126,17 @@ def test_jittered_positive_stays_in_the_central_box(world):
     np.testing.assert_array_equal(_jittered_positive(world, s, 0, 0, 0.0, 64), s.aerial_pos)
     jit = _jittered_positive(world, s, 0, 0, 0.25, 64)
     assert not np.array_equal(jit, s.aerial_pos)
+
     # the jittered image is a crop re-centred inside the central box: a brute-force search over
     # offsets in the box (1 m steps) finds a crop that matches it far better than the centred one
     def diff(d):
-        return np.abs(world.render_aerial(s.xy - np.asarray(d), s.footprint_m, 64).astype(int) - jit).mean()
+        return np.abs(
+            world.render_aerial(s.xy - np.asarray(d), s.footprint_m, 64).astype(int) - jit
+        ).mean()
 
-    best = min(diff((dx, dy)) for dx in np.arange(-15, 15.5, 1.0) for dy in np.arange(-15, 15.5, 1.0))
+    best = min(
+        diff((dx, dy)) for dx in np.arange(-15, 15.5, 1.0) for dy in np.arange(-15, 15.5, 1.0)
+    )
     assert best < 0.5 * diff((0.0, 0.0))
 
 
@@ -137,8 +150,23 @@ def test_embed_route_cli_matches_direct_embedding(world, tiny_run, tmp_path, cap
     from wag.nn.embed import embed_panoramas
 
     out = tmp_path / "c1.npy"
-    assert main(["embed", "chicago", str(tiny_run[1]), "--route", "C-1", "--steps", "4", "--out", str(out),
-                 "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "embed",
+                "chicago",
+                str(tiny_run[1]),
+                "--route",
+                "C-1",
+                "--steps",
+                "4",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     info = json.loads(capsys.readouterr().out)
     e = np.load(out)
     model, _ = load_checkpoint(tiny_run[1], device="cpu")
@@ -147,7 +175,21 @@ def test_embed_route_cli_matches_direct_embedding(world, tiny_run, tmp_path, cap
     np.testing.assert_allclose(e, embed_panoramas(model, panos), atol=1e-5)
     assert info["points"] == 4 and info["dim"] == e.shape[1] == model.config.dim
     assert json.loads(out.with_suffix(".json").read_text())["route"] == "C-1"
-    assert main(["embed", "chicago", str(tiny_run[1]), "--route", "C-1", "--steps", "4", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "embed",
+                "chicago",
+                str(tiny_run[1]),
+                "--route",
+                "C-1",
+                "--steps",
+                "4",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert main(["embed", "chicago", str(tiny_run[1]), "--route", "nowhere", "--no-progress"]) == 2
     assert "unknown route" in capsys.readouterr().err

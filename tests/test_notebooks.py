@@ -24,7 +24,9 @@ QUICK_LIMIT_S = 180
 def _notebook(*cells: tuple[str, str, list[str] | None]) -> nbformat.NotebookNode:
     nb = nbformat.v4.new_notebook()
     for kind, src, tags in cells:
-        cell = nbformat.v4.new_code_cell(src) if kind == "code" else nbformat.v4.new_markdown_cell(src)
+        cell = (
+            nbformat.v4.new_code_cell(src) if kind == "code" else nbformat.v4.new_markdown_cell(src)
+        )
         if tags:
             cell.metadata["tags"] = tags
         nb.cells.append(cell)
@@ -35,28 +37,46 @@ def test_every_notebook_is_committed_without_outputs_and_has_one_parameters_cell
     paths = notebook_paths()
     assert [p.name for p in paths] == list(NOTEBOOKS)
     on_disk = sorted(p.name for p in (repo_root() / "notebooks").glob("*.ipynb"))
-    assert on_disk == sorted(NOTEBOOKS), "a notebook is not listed in wag.figures.notebooks.NOTEBOOKS"
+    assert on_disk == sorted(NOTEBOOKS), (
+        "a notebook is not listed in wag.figures.notebooks.NOTEBOOKS"
+    )
     for path in paths:
         nb = nbformat.read(path, as_version=4)
         nbformat.validate(nb)
-        assert output_problems(nb) == [], f"{path.name} has outputs: run `wag figures --clear-notebooks`"
+        assert output_problems(nb) == [], (
+            f"{path.name} has outputs: run `wag figures --clear-notebooks`"
+        )
         k = parameters_cell_index(nb)
-        assert "QUICK = False" in nb.cells[k].source, f"{path.name}: the parameters cell must default to full mode"
-        assert nb.cells[0].cell_type == "markdown", f"{path.name} must open with a markdown cell saying the claim"
+        assert "QUICK = False" in nb.cells[k].source, (
+            f"{path.name}: the parameters cell must default to full mode"
+        )
+        assert nb.cells[0].cell_type == "markdown", (
+            f"{path.name} must open with a markdown cell saying the claim"
+        )
 
 
 def test_output_check_flags_outputs_and_execution_counts() -> None:
     nb = _notebook(("code", "1 + 1", None))
     assert output_problems(nb) == []
     nb.cells[0].execution_count = 3
-    nb.cells[0].outputs = [nbformat.v4.new_output("execute_result", data={"text/plain": "2"}, execution_count=3)]
+    nb.cells[0].outputs = [
+        nbformat.v4.new_output("execute_result", data={"text/plain": "2"}, execution_count=3)
+    ]
     assert output_problems(nb) == ["cell 0 has 1 output(s)", "cell 0 has execution_count 3"]
 
 
 def test_injection_overrides_the_parameters_cell_and_needs_exactly_one() -> None:
-    nb = _notebook(("markdown", "# t", None), ("code", "QUICK = False", ["parameters"]), ("code", "x = QUICK", None))
+    nb = _notebook(
+        ("markdown", "# t", None),
+        ("code", "QUICK = False", ["parameters"]),
+        ("code", "x = QUICK", None),
+    )
     out = inject_parameters(nb, {"QUICK": True, "SEEDS": [0, 1]})
-    assert [c.source for c in nb.cells] == ["# t", "QUICK = False", "x = QUICK"]  # the input is untouched
+    assert [c.source for c in nb.cells] == [
+        "# t",
+        "QUICK = False",
+        "x = QUICK",
+    ]  # the input is untouched
     assert out.cells[2].metadata["tags"] == [INJECTED_TAG]
     assert "QUICK = True\n" in out.cells[2].source and "SEEDS = [0, 1]\n" in out.cells[2].source
     with pytest.raises(ValueError, match="exactly one"):
@@ -64,13 +84,19 @@ def test_injection_overrides_the_parameters_cell_and_needs_exactly_one() -> None
 
 
 def test_executor_runs_a_real_kernel_and_fails_on_an_error(tmp_path) -> None:
-    ok = _notebook(("code", "QUICK = False", ["parameters"]), ("code", "assert QUICK is True\nprint('ran')", None))
+    ok = _notebook(
+        ("code", "QUICK = False", ["parameters"]),
+        ("code", "assert QUICK is True\nprint('ran')", None),
+    )
     nbformat.write(ok, tmp_path / "ok.ipynb")
-    executed, _ = execute_notebook(tmp_path / "ok.ipynb", {"QUICK": True}, timeout_s=60,
-                                   output_path=tmp_path / "ok.out.ipynb")
+    executed, _ = execute_notebook(
+        tmp_path / "ok.ipynb", {"QUICK": True}, timeout_s=60, output_path=tmp_path / "ok.out.ipynb"
+    )
     assert executed.cells[-1].outputs[0]["text"] == "ran\n"
     assert (tmp_path / "ok.out.ipynb").exists()
-    bad = _notebook(("code", "QUICK = False", ["parameters"]), ("code", "raise RuntimeError('boom')", None))
+    bad = _notebook(
+        ("code", "QUICK = False", ["parameters"]), ("code", "raise RuntimeError('boom')", None)
+    )
     nbformat.write(bad, tmp_path / "bad.ipynb")
     with pytest.raises(CellExecutionError, match="boom"):
         execute_notebook(tmp_path / "bad.ipynb", {"QUICK": True}, timeout_s=60)
@@ -80,6 +106,9 @@ def test_executor_runs_a_real_kernel_and_fails_on_an_error(tmp_path) -> None:
 @pytest.mark.parametrize("name", NOTEBOOKS)
 def test_notebook_runs_headless_in_quick_mode(name: str, tmp_path) -> None:
     path = repo_root() / "notebooks" / name
-    _, elapsed = execute_notebook(path, {"QUICK": True}, timeout_s=QUICK_LIMIT_S,
-                                  output_path=tmp_path / name)
-    assert elapsed < QUICK_LIMIT_S, f"{name} took {elapsed:.0f} s in quick mode; the limit is {QUICK_LIMIT_S} s"
+    _, elapsed = execute_notebook(
+        path, {"QUICK": True}, timeout_s=QUICK_LIMIT_S, output_path=tmp_path / name
+    )
+    assert elapsed < QUICK_LIMIT_S, (
+        f"{name} took {elapsed:.0f} s in quick mode; the limit is {QUICK_LIMIT_S} s"
+    )

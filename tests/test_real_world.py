@@ -26,8 +26,14 @@ WINDOW = (2, 5, 3, 7)  # rows 2-4, columns 3-6 of the Singapore grid: 3 x 4 tile
 def truth(xy: np.ndarray) -> np.ndarray:
     """Smooth ground-truth colours ``(..., 3)`` float of points ``(..., 2)`` metres."""
     x, y = xy[..., 0], xy[..., 1]
-    return np.stack([128 + 100 * np.sin(2 * np.pi * x / 210), 128 + 100 * np.sin(2 * np.pi * y / 170),
-                     128 + 60 * np.sin(2 * np.pi * (x + y) / 330)], axis=-1)
+    return np.stack(
+        [
+            128 + 100 * np.sin(2 * np.pi * x / 210),
+            128 + 100 * np.sin(2 * np.pi * y / 170),
+            128 + 60 * np.sin(2 * np.pi * (x + y) / 330),
+        ],
+        axis=-1,
+    )
 
 
 class FakeApi:
@@ -43,7 +49,9 @@ class FakeApi:
         self.calls += 1
         if path.endswith("/metadata"):
             lat, lon = map(float, params["location"].split(","))
-            body = json.dumps({"status": "OK", "pano_id": f"id{self.calls}", "location": {"lat": lat, "lng": lon}})
+            body = json.dumps(
+                {"status": "OK", "pano_id": f"id{self.calls}", "location": {"lat": lat, "lng": lon}}
+            )
         elif path.endswith("/streetview"):
             h = float(params["heading"])
             px = int(params["size"].split("x")[0])
@@ -55,7 +63,9 @@ class FakeApi:
             world = 256 * 2**zoom
             X = (lon + 180) / 360 * world  # closed-form Web Mercator, pixels
             Y = (1 - math.log(math.tan(math.pi / 4 + math.radians(lat) / 2)) / math.pi) / 2 * world
-            cols, rows = np.meshgrid(np.arange(px) + 0.5 - px / 2 + X, np.arange(px) + 0.5 - px / 2 + Y)
+            cols, rows = np.meshgrid(
+                np.arange(px) + 0.5 - px / 2 + X, np.arange(px) + 0.5 - px / 2 + Y
+            )
             lons = cols / world * 360 - 180
             lats = np.degrees(np.arctan(np.sinh(np.pi * (1 - 2 * rows / world))))
             xy = self.frame.xy_of_latlon(np.stack([lats, lons], axis=-1))
@@ -90,9 +100,13 @@ def test_grid_and_frame_from_the_fetch(area):
     w = RealWorld.open(path)
     assert (w.grid.rows, w.grid.cols, w.grid.tile_m) == (3, 4, 90.0)
     # world tile (0, 0) is area tile (2, 3): same centre in the same frame
-    np.testing.assert_allclose(w.grid.center_xy(np.array([0, 0])), plan.grid.center_xy(np.array([2, 3])))
+    np.testing.assert_allclose(
+        w.grid.center_xy(np.array([0, 0])), plan.grid.center_xy(np.array([2, 3]))
+    )
     assert w.frame == plan.frame and w.name == "real:singapore"
-    assert plan.zoom == 17  # 0.5 m/px target at 1.3 N gives 18, but 128 px x 0.597 m = 76 m < 90 m: one zoom out
+    assert (
+        plan.zoom == 17
+    )  # 0.5 m/px target at 1.3 N gives 18, but 128 px x 0.597 m = 76 m < 90 m: one zoom out
     np.testing.assert_array_equal(w.tile_indices_of_split("test"), np.arange(12))
     assert w.split_regions == {"test": [w.grid.bounds]}
 
@@ -120,7 +134,9 @@ def test_aerial_window_across_tiles_is_seamless(area):
         img = w.render_aerial(centre, fp, size)
         err = np.abs(img.astype(float) - truth(pixel_centres(centre, fp, size)))
         assert err.mean() < 0.8 and err.max() < 4.0
-    edge = w.render_aerial(w.grid.center_xy(np.array([0, 0])) + [-45.0, 0.0], 90.0, 30)  # half off the grid
+    edge = w.render_aerial(
+        w.grid.center_xy(np.array([0, 0])) + [-45.0, 0.0], 90.0, 30
+    )  # half off the grid
     assert (edge[:, :15] == 0).all() and (edge[:, 15:] > 0).any()
     with pytest.raises(RealWorldError, match="one capture"):
         w.render_aerial(corner, 50.0, 8, capture="aerial2")
@@ -146,13 +162,25 @@ def test_routes_and_panoramas(area):
     w0 = RealWorld.open(path)
     xy = w0.grid.center_xy(np.array([[0, 0], [0, 1], [1, 1]]))
     latlon = plan.frame.latlon_of_xy(xy)
-    fetch_route(latlon, path / "routes" / "loop", api, plan.frame, n_headings=4, view_px=16, pano_hw=(8, 16),
-                progress=False)
+    fetch_route(
+        latlon,
+        path / "routes" / "loop",
+        api,
+        plan.frame,
+        n_headings=4,
+        view_px=16,
+        pano_hw=(8, 16),
+        progress=False,
+    )
     w = RealWorld.open(path)
     r = w.route("loop")
     np.testing.assert_allclose(r.xy, xy, atol=0.02)  # lat/lon go over the wire with 7 decimals
-    assert r.length_m == pytest.approx(180.0, abs=0.05) and r.spacing_m == pytest.approx(90.0, abs=0.03)
-    assert isinstance(r, Route) and r.steps == 2 and r.length_m == pytest.approx(r.steps * r.spacing_m)
+    assert r.length_m == pytest.approx(180.0, abs=0.05) and r.spacing_m == pytest.approx(
+        90.0, abs=0.03
+    )
+    assert (
+        isinstance(r, Route) and r.steps == 2 and r.length_m == pytest.approx(r.steps * r.spacing_m)
+    )
     pano = w.render_panorama(xy[1] + [0.5, 0.0], size=(8, 32))
     assert pano.shape == (8, 32, 3)
     with pytest.raises(RealWorldError, match="no fetched panorama within 2.0 m"):
@@ -192,14 +220,28 @@ def test_embedding_code_accepts_a_real_world(area, tmp_path):
     path, _, _ = area
     w = RealWorld.open(path)
     torch.manual_seed(0)
-    model = SiameseNet(ModelConfig(backbone="small", channels=(8, 8, 16, 16), heads=2, dim=16, aerial_px=32,
-                                   pano_hw=(16, 64))).eval()
-    emb, meta = embed_tiles(w, model, size_px=32, cache_dir=tmp_path / "emb", progress=False, batch=5)
+    model = SiameseNet(
+        ModelConfig(
+            backbone="small",
+            channels=(8, 8, 16, 16),
+            heads=2,
+            dim=16,
+            aerial_px=32,
+            pano_hw=(16, 64),
+        )
+    ).eval()
+    emb, meta = embed_tiles(
+        w, model, size_px=32, cache_dir=tmp_path / "emb", progress=False, batch=5
+    )
     assert emb.shape == (12, 16) and meta["world_version"] == w.version
     with torch.no_grad():
-        direct = model.embed_aerial(to_input(np.stack([w.render_tile(i, j, 32) for i in range(3) for j in range(4)])))
+        direct = model.embed_aerial(
+            to_input(np.stack([w.render_tile(i, j, 32) for i in range(3) for j in range(4)]))
+        )
     np.testing.assert_allclose(emb, direct.numpy(), atol=1e-5)
-    again, _ = embed_tiles(w, model, size_px=32, cache_dir=tmp_path / "emb", progress=False)  # from the cache
+    again, _ = embed_tiles(
+        w, model, size_px=32, cache_dir=tmp_path / "emb", progress=False
+    )  # from the cache
     np.testing.assert_array_equal(again, emb)
 
 
@@ -213,20 +255,48 @@ def test_experiment_runs_on_a_real_world(area, tmp_path, monkeypatch):
     from wag.experiments.runner import run_experiment
     from wag.nn.checkpoint import save_checkpoint
     from wag.nn.model import ModelConfig, SiameseNet
+
     path, plan, api = area
     w0 = RealWorld.open(path)
     xy = w0.grid.center_xy(np.array([[0, 0], [0, 1], [1, 1], [1, 2], [2, 2]]))
-    fetch_route(plan.frame.latlon_of_xy(xy), path / "routes" / "loop", api, plan.frame, view_px=16,
-                pano_hw=(16, 64), progress=False)
+    fetch_route(
+        plan.frame.latlon_of_xy(xy),
+        path / "routes" / "loop",
+        api,
+        plan.frame,
+        view_px=16,
+        pano_hw=(16, 64),
+        progress=False,
+    )
     torch.manual_seed(0)
-    model = SiameseNet(ModelConfig(backbone="small", channels=(8, 8, 16, 16), heads=2, dim=16, aerial_px=32,
-                                   pano_hw=(16, 64)))
+    model = SiameseNet(
+        ModelConfig(
+            backbone="small",
+            channels=(8, 8, 16, 16),
+            heads=2,
+            dim=16,
+            aerial_px=32,
+            pano_hw=(16, 64),
+        )
+    )
     ckpt = save_checkpoint(tmp_path / "tiny.pt", model, {"epoch": 0, "preset": "test"})
-    assert isinstance(wag.world.load_world(f"real:{path}"), RealWorld)  # load_world dispatches real: names
+    assert isinstance(
+        wag.world.load_world(f"real:{path}"), RealWorld
+    )  # load_world dispatches real: names
     monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
-    conf = make_config("singapore", "wag", {"world": {"preset": f"real:{path}"}, "route": "loop",
-                                            "n_particles": 2000, "system": {"checkpoint": str(ckpt)}})
-    summary = json.loads(run_experiment(conf, 0, tmp_path / "runs", rerun=False, progress=False).read_text())
+    conf = make_config(
+        "singapore",
+        "wag",
+        {
+            "world": {"preset": f"real:{path}"},
+            "route": "loop",
+            "n_particles": 2000,
+            "system": {"checkpoint": str(ckpt)},
+        },
+    )
+    summary = json.loads(
+        run_experiment(conf, 0, tmp_path / "runs", rerun=False, progress=False).read_text()
+    )
     assert summary["route"]["n_points"] == 5
     assert summary["provenance"]["tile_embeddings"]["n_tiles"] == 12
     assert summary["provenance"]["world"]["version"] == w0.version

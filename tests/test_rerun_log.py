@@ -21,9 +21,20 @@ GRID = TileGrid((1000.0, -500.0), 60.0, 24, 32)  # 1.44 x 1.92 km, not at the or
 N_PARTICLES = 3000
 N_STEPS = 20
 SUBSAMPLE = 1000
-PER_STEP = ["world/particles", "world/truth", "world/estimate", "world/true_path", "world/estimate_path",
-            "world/similarity", "ground/panorama", "metrics/error_m", "metrics/rms_to_truth_m", "metrics/spread_m",
-            "metrics/ess", "metrics/max_similarity"]
+PER_STEP = [
+    "world/particles",
+    "world/truth",
+    "world/estimate",
+    "world/true_path",
+    "world/estimate_path",
+    "world/similarity",
+    "ground/panorama",
+    "metrics/error_m",
+    "metrics/rms_to_truth_m",
+    "metrics/spread_m",
+    "metrics/ess",
+    "metrics/max_similarity",
+]
 STATIC = ["world/map", "world/grid", "config", "status"]
 RERUN = str(Path(sys.executable).parent / "rerun")
 
@@ -32,27 +43,40 @@ def synthetic_route(n_steps: int = N_STEPS, seed: int = 0) -> tuple[np.ndarray, 
     """A path across the grid: ``(T, 2)`` truth and ``(T - 1, 2)`` exact odometry, metres."""
     x0, y0, x1, y1 = GRID.bounds
     t = np.linspace(0.0, 1.0, n_steps)
-    truth = np.stack([x0 + (0.2 + 0.6 * t) * (x1 - x0), y0 + (0.3 + 0.4 * np.sin(3 * t)) * (y1 - y0)], axis=1)
+    truth = np.stack(
+        [x0 + (0.2 + 0.6 * t) * (x1 - x0), y0 + (0.3 + 0.4 * np.sin(3 * t)) * (y1 - y0)], axis=1
+    )
     return truth, np.diff(truth, axis=0)
 
 
 def similarity_field(truth_xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """``(n_tiles,)`` float32 cosine-like similarity peaking at the truth's tile, plus noise."""
     d2 = np.sum((GRID.all_centers_xy() - truth_xy) ** 2, axis=1)
-    return (0.9 * np.exp(-d2 / (2 * (1.5 * GRID.tile_m) ** 2)) + 0.05 * rng.standard_normal(GRID.n_tiles)).astype(
-        np.float32)
+    return (
+        0.9 * np.exp(-d2 / (2 * (1.5 * GRID.tile_m) ** 2))
+        + 0.05 * rng.standard_normal(GRID.n_tiles)
+    ).astype(np.float32)
 
 
 def map_image(width_px: int = 320, height_px: int = 240) -> np.ndarray:
     """``(H, W, 3)`` uint8 checkerboard with an east-west red ramp and a north-south green ramp."""
     v, u = np.mgrid[0:height_px, 0:width_px]
-    img = np.stack([u * 255 // width_px, v * 255 // height_px, np.full_like(u, 90)], axis=-1).astype(np.uint8)
+    img = np.stack(
+        [u * 255 // width_px, v * 255 // height_px, np.full_like(u, 90)], axis=-1
+    ).astype(np.uint8)
     img[((u // 20 + v // 20) % 2) == 0] //= 2
     return img
 
 
-def real_run(path: Path, *, fail_at: int | None = None, seed: int = 0, n_steps: int = N_STEPS,
-             map_img: np.ndarray | None = None, **logger_kwargs):
+def real_run(
+    path: Path,
+    *,
+    fail_at: int | None = None,
+    seed: int = 0,
+    n_steps: int = N_STEPS,
+    map_img: np.ndarray | None = None,
+    **logger_kwargs,
+):
     """A short real ParticleFilter run on a synthetic similarity field, logged to ``path``.
     Returns the filter's full records; ``fail_at`` raises inside the run at that step."""
     truth, odometry = synthetic_route(n_steps)
@@ -64,14 +88,28 @@ def real_run(path: Path, *, fail_at: int | None = None, seed: int = 0, n_steps: 
             raise RuntimeError(f"injected failure at step {t}")
         return sims[t]
 
-    panoramas = [{"panorama": np.full((32, 128, 3), 10 * k, dtype=np.uint8)} for k in range(n_steps)]
+    panoramas = [
+        {"panorama": np.full((32, 128, 3), 10 * k, dtype=np.uint8)} for k in range(n_steps)
+    ]
     logger = RerunLogger(path, subsample=logger_kwargs.pop("subsample", SUBSAMPLE), **logger_kwargs)
-    pf = ParticleFilter(GRID, GaussianModel(sigma=0.1), MotionModel(noise_frac=0.02), n_particles=N_PARTICLES,
-                        rng=rng, callbacks=[logger])
+    pf = ParticleFilter(
+        GRID,
+        GaussianModel(sigma=0.1),
+        MotionModel(noise_frac=0.02),
+        n_particles=N_PARTICLES,
+        rng=rng,
+        callbacks=[logger],
+    )
     pf.init_gaussian(truth[0] + np.array([200.0, -150.0]), 400.0)
-    meta = {"experiment": "unit", "system": "wag", "seed": seed, "config": {"filter": {"n": N_PARTICLES}},
-            "grid": GRID, "map_image": (lambda: map_img if map_img is not None else map_image()),
-            "tile_m": GRID.tile_m}
+    meta = {
+        "experiment": "unit",
+        "system": "wag",
+        "seed": seed,
+        "config": {"filter": {"n": N_PARTICLES}},
+        "grid": GRID,
+        "map_image": (lambda: map_img if map_img is not None else map_image()),
+        "tile_m": GRID.tile_m,
+    }
     return pf.run(odometry, similarity, truth, keep="full", extras=panoramas, meta=meta), truth
 
 
@@ -98,10 +136,19 @@ def rows(path: Path, entity: str, column: str) -> dict[int, object]:
 
 
 def static_value(path: Path, entity: str, column: str):
-    values = [v for c in chunks_by_entity(path)[entity] if c.is_static
-              for v in (c.to_record_batch().column(column).to_pylist() if column in c.to_record_batch().schema.names
-                        else [])]
-    assert len(values) == 1, f"{entity}:{column} should be logged once as static data; found {len(values)}"
+    values = [
+        v
+        for c in chunks_by_entity(path)[entity]
+        if c.is_static
+        for v in (
+            c.to_record_batch().column(column).to_pylist()
+            if column in c.to_record_batch().schema.names
+            else []
+        )
+    ]
+    assert len(values) == 1, (
+        f"{entity}:{column} should be logged once as static data; found {len(values)}"
+    )
     return values[0]
 
 
@@ -117,16 +164,24 @@ def test_every_step_and_entity_read_back(run_file):
     reader = rr.chunk.RrdReader(path)
     (recording,) = reader.recordings()
     assert recording.application_id == "wag" and recording.recording_id == "unit-wag-seed0"
-    assert [b.application_id for b in reader.blueprints()] == ["wag"], "the default blueprint must ship in the file"
+    assert [b.application_id for b in reader.blueprints()] == ["wag"], (
+        "the default blueprint must ship in the file"
+    )
     by_entity = chunks_by_entity(path)
     for entity in PER_STEP:
-        steps = sorted(s for c in by_entity[entity] if not c.is_static
-                       for s in c.to_record_batch().column("step").to_pylist())
+        steps = sorted(
+            s
+            for c in by_entity[entity]
+            if not c.is_static
+            for s in c.to_record_batch().column("step").to_pylist()
+        )
         assert steps == list(range(N_STEPS)), f"{entity}: steps {steps}"
     for entity in STATIC:
         temporal = [c for c in by_entity[entity] if not c.is_static]
         assert not temporal and sum(c.num_rows for c in by_entity[entity]) >= 1, entity
-    for chunk in reader.stream():  # log_time / log_tick are off: the content does not depend on the clock
+    for (
+        chunk
+    ) in reader.stream():  # log_time / log_tick are off: the content does not depend on the clock
         assert set(chunk.timeline_names) <= {"step"}, (chunk.entity_path, chunk.timeline_names)
     counts = {s: len(v) for s, v in rows(path, "world/particles", "Points2D:positions").items()}
     assert counts == dict.fromkeys(range(N_STEPS), SUBSAMPLE)
@@ -161,7 +216,9 @@ def test_positions_colours_and_scalars_match_records(run_file):
             p = rec.particles_xy.astype(np.float64)
             expected = {
                 "error_m": np.linalg.norm(rec.estimate_xy - truth[k]),
-                "rms_to_truth_m": np.sqrt(sum(wi * np.sum((pi - truth[k]) ** 2) for wi, pi in zip(w[:], p[:]))),
+                "rms_to_truth_m": np.sqrt(
+                    sum(wi * np.sum((pi - truth[k]) ** 2) for wi, pi in zip(w[:], p[:]))
+                ),
                 "spread_m": np.sqrt(np.sum(w * np.sum((p - w @ p) ** 2, axis=1))),
                 "ess": 1.0 / np.sum(w**2),
                 "max_similarity": float(np.max(rec.similarity)),
@@ -182,7 +239,9 @@ def test_map_and_heat_map_sit_on_the_grid(run_file):
     w_px, h_px = Image.open(io.BytesIO(bytes(blob[0]))).size
     assert (w_px, h_px) == (320, 240)
     assert scale[0] == pytest.approx([GRID.width_m / w_px, GRID.height_m / h_px, 1.0])
-    assert static_value(path, "world/similarity", "Transform3D:scale")[0] == pytest.approx([60.0, 60.0, 1.0])
+    assert static_value(path, "world/similarity", "Transform3D:scale")[0] == pytest.approx(
+        [60.0, 60.0, 1.0]
+    )
     fmt = static_value(path, "world/similarity", "SegmentationImage:format")[0]
     assert (fmt["height"], fmt["width"]) == (GRID.rows, GRID.cols)
     heat_buf = rows(path, "world/similarity", "SegmentationImage:buffer")
@@ -192,7 +251,9 @@ def test_map_and_heat_map_sit_on_the_grid(run_file):
         i, j = np.unravel_index(np.argmax(heat), heat.shape)
         # the brightest pixel's centre in map metres is the centre of the most similar tile
         centre = GRID.center_xy_of_index(int(np.argmax(records[k].similarity)))
-        assert ((j + 0.5) * 60.0, (i + 0.5) * 60.0) == pytest.approx((centre[0] - x_min, y_max - centre[1]))
+        assert ((j + 0.5) * 60.0, (i + 0.5) * 60.0) == pytest.approx(
+            (centre[0] - x_min, y_max - centre[1])
+        )
 
 
 def test_large_map_is_downsampled(tmp_path):
@@ -200,7 +261,9 @@ def test_large_map_is_downsampled(tmp_path):
     big[:, :, 0] = np.linspace(0, 255, 6000, dtype=np.uint8)[None, :]
     path = tmp_path / "big.rrd"
     real_run(path, n_steps=2, map_img=big)
-    w_px, h_px = Image.open(io.BytesIO(bytes(static_value(path, "world/map", "EncodedImage:blob")[0]))).size
+    w_px, h_px = Image.open(
+        io.BytesIO(bytes(static_value(path, "world/map", "EncodedImage:blob")[0]))
+    ).size
     assert (w_px, h_px) == (4096, 2048)
 
 
@@ -218,10 +281,14 @@ def test_exception_midway_leaves_verified_file_with_steps_done(tmp_path):
     res = subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True)
     assert res.returncode == 0, res.stdout + res.stderr
     for entity in ("world/particles", "world/truth", "metrics/error_m", "ground/panorama"):
-        assert sorted(rows(path, entity, next(iter(_first_data_column(path, entity))))) == list(range(7)), entity
+        assert sorted(rows(path, entity, next(iter(_first_data_column(path, entity))))) == list(
+            range(7)
+        ), entity
     status = static_value(path, "status", "TextDocument:text")[0]
     assert "stopped after 7 steps" in status and "injected failure" in status
-    assert [p.name for p in tmp_path.iterdir()] == ["fail.rrd"], "no temporary file may be left behind"
+    assert [p.name for p in tmp_path.iterdir()] == ["fail.rrd"], (
+        "no temporary file may be left behind"
+    )
 
 
 def _first_data_column(path: Path, entity: str) -> list[str]:
@@ -241,7 +308,9 @@ def test_good_file_is_never_replaced_by_a_partial_one(tmp_path, monkeypatch):
     assert path.read_bytes() == good
     assert len(list(tmp_path.iterdir())) == 2  # the good file and the temporary one
     # finalisation fails: the good file stays, the temporary one is removed
-    monkeypatch.setattr(rr.RecordingStream, "disconnect", lambda self: (_ for _ in ()).throw(OSError("disk full")))
+    monkeypatch.setattr(
+        rr.RecordingStream, "disconnect", lambda self: (_ for _ in ()).throw(OSError("disk full"))
+    )
     with pytest.raises(OSError, match="disk full"):
         logger.close(None)
     monkeypatch.undo()
@@ -253,7 +322,9 @@ def test_same_run_same_content(tmp_path):
     a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
     real_run(a, n_steps=5)
     real_run(b, n_steps=5)
-    res = subprocess.run([RERUN, "rrd", "compare", "--unordered", str(a), str(b)], capture_output=True, text=True)
+    res = subprocess.run(
+        [RERUN, "rrd", "compare", "--unordered", str(a), str(b)], capture_output=True, text=True
+    )
     assert res.returncode == 0, res.stderr[-2000:]
 
 
@@ -275,7 +346,10 @@ def test_weight_and_heat_levels_against_loops():
     lw -= np.logaddexp.reduce(lw)
     got = rerun_log.weight_levels(lw)
     best = lw.max()
-    expected = [round(255 * min(1.0, max(0.0, 1.0 + (x - best) / np.log(1e4)))) if np.isfinite(x) else 0 for x in lw]
+    expected = [
+        round(255 * min(1.0, max(0.0, 1.0 + (x - best) / np.log(1e4)))) if np.isfinite(x) else 0
+        for x in lw
+    ]
     assert got.tolist() == expected and got[0] == 255 and got[2] == 0
     s = np.arange(GRID.n_tiles, dtype=np.float32)[::-1].copy()
     heat = rerun_log.heat_levels(s, GRID)
@@ -288,17 +362,23 @@ def test_weight_and_heat_levels_against_loops():
 VULKAN_PROBLEM = rerun_log.vulkan_problem()
 
 
-@pytest.mark.skipif(VULKAN_PROBLEM is not None, reason=f"headless viewer cannot render here: {VULKAN_PROBLEM}")
+@pytest.mark.skipif(
+    VULKAN_PROBLEM is not None, reason=f"headless viewer cannot render here: {VULKAN_PROBLEM}"
+)
 def test_snapshot_renders_requested_size_not_blank(run_file, tmp_path):
     path, _, _ = run_file
     first = rerun_log.snapshot(path, tmp_path / "first.png", step=0, width=640, height=400)
-    last = rerun_log.snapshot(path, tmp_path / "last.png", width=640, height=400)  # default: last step
+    last = rerun_log.snapshot(
+        path, tmp_path / "last.png", width=640, height=400
+    )  # default: last step
     a = np.asarray(Image.open(first).convert("RGB"), dtype=np.int16)
     b = np.asarray(Image.open(last).convert("RGB"), dtype=np.int16)
     assert a.shape == b.shape == (400, 640, 3)
     for img in (a, b):
         assert img.std() > 10 and len(np.unique(img.reshape(-1, 3), axis=0)) > 500, "blank picture"
-    assert np.abs(a - b).mean() > 0.5, "the time cursor did not move between step 0 and the last step"
+    assert np.abs(a - b).mean() > 0.5, (
+        "the time cursor did not move between step 0 and the last step"
+    )
 
 
 def test_snapshot_cli_errors(run_file, tmp_path, capsys):
@@ -328,9 +408,20 @@ def test_worker_failure_is_raised_and_the_file_kept(tmp_path):
     with pytest.raises(RuntimeError, match="logging thread failed"):
         try:  # what the filter does around its callbacks
             for k in range(6):
-                pano = np.zeros((8, 8), np.uint8) if k == 3 else np.zeros((8, 8, 3), np.uint8)  # step 3: bad image
-                logger.step(StepRecord(step=k, particles_xy=p, log_weights=lw, estimate_xy=truth[k], ess=500.0,
-                                       truth_xy=truth[k], extra={"panorama": pano}))
+                pano = (
+                    np.zeros((8, 8), np.uint8) if k == 3 else np.zeros((8, 8, 3), np.uint8)
+                )  # step 3: bad image
+                logger.step(
+                    StepRecord(
+                        step=k,
+                        particles_xy=p,
+                        log_weights=lw,
+                        estimate_xy=truth[k],
+                        ess=500.0,
+                        truth_xy=truth[k],
+                        extra={"panorama": pano},
+                    )
+                )
         except BaseException as exc:
             logger.close(exc)
             raise
@@ -348,7 +439,10 @@ def test_snapshot_says_what_is_missing_without_vulkan(run_file, tmp_path, monkey
 
     path, _, _ = run_file
     monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)
-    assert "libvulkan1" in rerun_log.vulkan_problem() and "apt-get install" in rerun_log.vulkan_problem()
+    assert (
+        "libvulkan1" in rerun_log.vulkan_problem()
+        and "apt-get install" in rerun_log.vulkan_problem()
+    )
     monkeypatch.undo()
     monkeypatch.setattr(glob, "glob", lambda pattern: [])
     assert "mesa-vulkan-drivers" in rerun_log.vulkan_problem()
@@ -356,7 +450,9 @@ def test_snapshot_says_what_is_missing_without_vulkan(run_file, tmp_path, monkey
 
     parser = argparse.ArgumentParser()
     register(parser.add_subparsers())
-    assert cmd_snapshot(parser.parse_args(["snapshot", str(path), "-o", str(tmp_path / "s.png")])) == 3
+    assert (
+        cmd_snapshot(parser.parse_args(["snapshot", str(path), "-o", str(tmp_path / "s.png")])) == 3
+    )
     err = capsys.readouterr().err
     assert "Vulkan" in err and "mesa-vulkan-drivers libvulkan1" in err
     assert not (tmp_path / "s.png").exists()

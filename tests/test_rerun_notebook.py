@@ -25,11 +25,15 @@ def test_show_notebook_offline(tmp_path):
     nb.cells = [nbformat.v4.new_code_cell(CELL.format(path=str(path)))]
     nbclient.NotebookClient(nb, timeout=300, kernel_name="python3").execute()
     outputs = nb.cells[0].outputs
-    widgets = [o for o in outputs if "application/vnd.jupyter.widget-view+json" in o.get("data", {})]
+    widgets = [
+        o for o in outputs if "application/vnd.jupyter.widget-view+json" in o.get("data", {})
+    ]
     assert len(widgets) == 1, outputs
     text = json.dumps(nb)
     assert "app.rerun.io" not in text, "the viewer must not be fetched from the web"
     assert "Serving rerun notebook assets at http://127.0.0.1:" in text
     # the recording's bytes are queued for the widget (no browser here to take them)
-    queued = int([o for o in outputs if o.get("name") == "stdout"][-1]["text"].strip().splitlines()[-1])
+    queued = int(
+        [o for o in outputs if o.get("name") == "stdout"][-1]["text"].strip().splitlines()[-1]
+    )
     assert queued > 0.5 * path.stat().st_size

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from wag.geo import POSITIVE, SEMI_POSITIVE, TileGrid
-from wag.retrieval import format_table, one_percent_k, ranks_of_true, retrieval_metrics, split_by_kind
+from wag.retrieval import (
+    format_table,
+    one_percent_k,
+    ranks_of_true,
+    retrieval_metrics,
+    split_by_kind,
+)
 
 
 def _random_case(seed=0, q=60, n=250, d=8):
@@ -75,7 +81,9 @@ def test_split_and_table():
     assert r.recall_1 == 1.0 and r.hit_rate == 1.0
     assert "100.0" in format_table({"net": {"positive": r}})
     # long labels widen the network column instead of breaking the alignment
-    rows = format_table({"runs/train/trinomial/final": {"positive": r}, "b": {"positive": r}}).splitlines()
+    rows = format_table(
+        {"runs/train/trinomial/final": {"positive": r}, "b": {"positive": r}}
+    ).splitlines()
     assert len({row.index(" positive") for row in rows[2:]}) == 1
 
 
@@ -91,7 +99,9 @@ def test_bad_inputs_are_refused():
     with pytest.raises(ValueError, match="out of range"):
         ranks_of_true(np.zeros((2, 3)), np.array([0, 3]))
     with pytest.raises(ValueError, match="db_tile_index"):
-        retrieval_metrics(np.zeros((2, 3)), np.array([0, 1]), np.arange(4), TileGrid((0, 0), 1.0, 2, 2))
+        retrieval_metrics(
+            np.zeros((2, 3)), np.array([0, 1]), np.arange(4), TileGrid((0, 0), 1.0, 2, 2)
+        )
 
 
 def test_miss_breakdown_matches_a_loop():
@@ -105,8 +115,15 @@ def test_miss_breakdown_matches_a_loop():
     rank = np.where(top1 == tile, 0, rng.integers(1, 50, q))
     kind = np.repeat(np.array([POSITIVE, SEMI_POSITIVE], np.int8), q // 2)
     s_true, s_max = rng.uniform(0, 0.8, q), rng.uniform(0.8, 1.0, q)
-    stats = QueryStats(Queries(np.zeros((q, 2)), kind, tile, np.zeros((q, 1, 1, 3), np.uint8)),
-                       np.arange(grid.n_tiles), rank, top1, s_true, s_max, np.sqrt(2 - 2 * s_true))
+    stats = QueryStats(
+        Queries(np.zeros((q, 2)), kind, tile, np.zeros((q, 1, 1, 3), np.uint8)),
+        np.arange(grid.n_tiles),
+        rank,
+        top1,
+        s_true,
+        s_max,
+        np.sqrt(2 - 2 * s_true),
+    )
     got = miss_breakdown(stats, grid)
     for name, code in (("positive", POSITIVE), ("semi_positive", SEMI_POSITIVE)):
         far = misses = 0

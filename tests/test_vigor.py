@@ -14,8 +14,12 @@ from wag.data.vigor import CITIES, METERS_PER_PIXEL, VigorDataset, VigorError
 
 R_EARTH = 6371008.8
 #: (city, approximate centre) of each fixture city.
-CENTRES = {"NewYork": (40.7500, -73.9900), "Seattle": (47.6100, -122.3300),
-           "SanFrancisco": (37.7800, -122.4100), "Chicago": (41.8800, -87.6300)}
+CENTRES = {
+    "NewYork": (40.7500, -73.9900),
+    "Seattle": (47.6100, -122.3300),
+    "SanFrancisco": (37.7800, -122.4100),
+    "Chicago": (41.8800, -87.6300),
+}
 #: Satellites lie on a 3 x 3 lattice with a stride of half a footprint (320 px), as in VIGOR;
 #: (lattice row, lattice column, row offset px, column offset px) of each panorama's positive.
 LATTICE = 3
@@ -26,12 +30,18 @@ TRAIN, TEST = (0, 1), (2,)
 def _shift(latlon: tuple[float, float], east_m: float, north_m: float) -> tuple[float, float]:
     """Move a point by metres on a sphere (independent of wag.geo)."""
     lat, lon = latlon
-    return (lat + math.degrees(north_m / R_EARTH), lon + math.degrees(east_m / (R_EARTH * math.cos(math.radians(lat)))))
+    return (
+        lat + math.degrees(north_m / R_EARTH),
+        lon + math.degrees(east_m / (R_EARTH * math.cos(math.radians(lat)))),
+    )
 
 
 def _metres(a: tuple[float, float], b: tuple[float, float]) -> tuple[float, float]:
     """East/north metres from ``b`` to ``a`` on a sphere."""
-    return (math.radians(a[1] - b[1]) * R_EARTH * math.cos(math.radians(b[0])), math.radians(a[0] - b[0]) * R_EARTH)
+    return (
+        math.radians(a[1] - b[1]) * R_EARTH * math.cos(math.radians(b[0])),
+        math.radians(a[0] - b[0]) * R_EARTH,
+    )
 
 
 def _colour(seed: int, shape: tuple[int, int]) -> np.ndarray:
@@ -52,19 +62,29 @@ def build_vigor(root: Path) -> dict:
         (root / city / "satellite").mkdir(parents=True)
         (root / city / "panorama").mkdir(parents=True)
         (root / "splits" / city).mkdir(parents=True)
-        sats = [_shift(CENTRES[city], stride * cc, -stride * rr) for rr in range(LATTICE) for cc in range(LATTICE)]
+        sats = [
+            _shift(CENTRES[city], stride * cc, -stride * rr)
+            for rr in range(LATTICE)
+            for cc in range(LATTICE)
+        ]
         sat_names = [f"satellite_{lat:.9f}_{lon:.9f}.png" for lat, lon in sats]
         for s, name in enumerate(sat_names):
             Image.fromarray(_colour(100 * c + s, (32, 32))).save(root / city / "satellite" / name)
         lines, pano_names = [], []
         for p, (r0, c0, ro, co) in enumerate(PANOS):
             pos = r0 * LATTICE + c0
-            loc = _shift(sats[pos], -co * mpp, -ro * mpp)  # row 320 + ro (south), column 320 - co (east)
+            loc = _shift(
+                sats[pos], -co * mpp, -ro * mpp
+            )  # row 320 + ro (south), column 320 - co (east)
             name = f"pano{c}{p}_id,{loc[0]:.9f},{loc[1]:.9f},.jpg"
-            Image.fromarray(_colour(1000 + 10 * c + p, (16, 32))).save(root / city / "panorama" / name, quality=95)
+            Image.fromarray(_colour(1000 + 10 * c + p, (16, 32))).save(
+                root / city / "panorama" / name, quality=95
+            )
             rows = (r0, r0 + 1) if ro > 0 else (r0 - 1, r0)  # the block around the location
             cols = (c0, c0 + 1) if co < 0 else (c0 - 1, c0)
-            block = [pos] + [rr * LATTICE + cc for rr in rows for cc in cols if rr * LATTICE + cc != pos]
+            block = [pos] + [
+                rr * LATTICE + cc for rr in rows for cc in cols if rr * LATTICE + cc != pos
+            ]
             fields = [name]
             for s in block:
                 dx, dy = _metres(loc, sats[s])
@@ -104,7 +124,9 @@ def test_offsets_become_positions_in_metres(vigor):
         np.testing.assert_allclose(ds.satellite_offsets_xy(k)[0], expected, atol=1e-5)
         # ... which agrees with the lat/lon in the file names, within the spherical-vs-ellipsoid error
         centre = ds.satellite_centers_xy(k)[0]
-        np.testing.assert_allclose(ds.locations_xy[k] - centre, expected, atol=0.02 * np.abs(expected).max() + 0.05)
+        np.testing.assert_allclose(
+            ds.locations_xy[k] - centre, expected, atol=0.02 * np.abs(expected).max() + 0.05
+        )
         s = ds[k]
         np.testing.assert_allclose(s.semi_offset_xy, ds.satellite_offsets_xy(k)[1], atol=1e-12)
         np.testing.assert_allclose(s.xy - ds.satellite_centers_xy(k)[1], s.semi_offset_xy, atol=0.5)
@@ -115,7 +137,9 @@ def test_hand_worked_example_chicago_first_panorama(vigor):
     root, truth = vigor
     ds = VigorDataset(root, "train", "same", cities=["Chicago"], semi_index=0)
     # 100 px south and 50 px east of the positive's centre at 0.111262 m/px
-    np.testing.assert_allclose(ds.satellite_offsets_xy(0)[0], [50 * 0.111262, -100 * 0.111262], atol=1e-5)
+    np.testing.assert_allclose(
+        ds.satellite_offsets_xy(0)[0], [50 * 0.111262, -100 * 0.111262], atol=1e-5
+    )
 
 
 def test_positives_and_semi_positives_follow_the_split_file(vigor):
@@ -127,15 +151,21 @@ def test_positives_and_semi_positives_follow_the_split_file(vigor):
             sat_dir = root / rec.city / "satellite"
             s = ds[k]
             np.testing.assert_array_equal(s.aerial_pos, _read(sat_dir / fields[1]))
-            np.testing.assert_array_equal(s.aerial_semi, _read(sat_dir / fields[1 + 3 * (semi + 1)]))
+            np.testing.assert_array_equal(
+                s.aerial_semi, _read(sat_dir / fields[1 + 3 * (semi + 1)])
+            )
             # north (the files' centre column) comes to column 0
-            np.testing.assert_array_equal(s.ground, np.roll(_read(root / rec.city / "panorama" / fields[0]), -16, axis=1))
+            np.testing.assert_array_equal(
+                s.ground, np.roll(_read(root / rec.city / "panorama" / fields[0]), -16, axis=1)
+            )
             imgs, offs = ds.semi_positives(k)
             for m in range(3):
                 np.testing.assert_array_equal(imgs[m], _read(sat_dir / fields[1 + 3 * (m + 1)]))
                 mpp = METERS_PER_PIXEL[rec.city]
-                np.testing.assert_allclose(offs[m], [-float(fields[3 + 3 * (m + 1)]) * mpp,
-                                                     -float(fields[2 + 3 * (m + 1)]) * mpp])
+                np.testing.assert_allclose(
+                    offs[m],
+                    [-float(fields[3 + 3 * (m + 1)]) * mpp, -float(fields[2 + 3 * (m + 1)]) * mpp],
+                )
 
 
 def test_random_semi_choice_is_seeded_and_covers_all_three(vigor):
@@ -198,7 +228,9 @@ def test_line_with_wrong_number_of_fields(vigor):
     path = root / "splits" / "NewYork" / "pano_label_balanced.txt"
     lines = truth["NewYork"]["lines"]
     path.write_text("\n".join([lines[0], " ".join(lines[1].split()[:-1]), lines[2]]) + "\n")
-    with pytest.raises(VigorError, match=r"pano_label_balanced\.txt:2: expected 13 space-separated fields.*got 12"):
+    with pytest.raises(
+        VigorError, match=r"pano_label_balanced\.txt:2: expected 13 space-separated fields.*got 12"
+    ):
         VigorDataset(root, "train", "cross")
 
 
@@ -220,7 +252,9 @@ def test_unreadable_image_names_file_and_line(vigor):
     fields = truth["SanFrancisco"]["lines"][TEST[0]].split()
     bad = root / "SanFrancisco" / "satellite" / fields[1]
     bad.write_bytes(bad.read_bytes()[:40])  # truncated PNG
-    with pytest.raises(VigorError, match=rf"same_area_balanced_test\.txt:1: image .*{fields[1]} cannot be read"):
+    with pytest.raises(
+        VigorError, match=rf"same_area_balanced_test\.txt:1: image .*{fields[1]} cannot be read"
+    ):
         ds[0]
     (root / "SanFrancisco" / "panorama" / fields[0]).unlink()
     with pytest.raises(VigorError, match=r"test\.txt:1: image .* does not exist"):
@@ -232,9 +266,13 @@ def test_database(vigor):
     ds = VigorDataset(root, "test", "same")
     paths, xy = ds.database("Chicago")
     assert [p.name for p in paths] == truth["Chicago"]["sats"]
-    stride = 320 * METERS_PER_PIXEL["Chicago"]  # the lattice: column c east, row r south of the first
+    stride = (
+        320 * METERS_PER_PIXEL["Chicago"]
+    )  # the lattice: column c east, row r south of the first
     expected = [[stride * c, -stride * r] for r in range(LATTICE) for c in range(LATTICE)]
-    np.testing.assert_allclose(xy - xy[0], expected, atol=0.4)  # the fixture uses a sphere: 0.3 % off
+    np.testing.assert_allclose(
+        xy - xy[0], expected, atol=0.4
+    )  # the fixture uses a sphere: 0.3 % off
 
 
 # ---------------------------------------------------------------------------------------------
@@ -264,20 +302,27 @@ def test_vigor_city_as_a_world(vigor):
     centre_img = _read(sat_dir / names[4]).astype(float)
     got = half.render_tile(1, 1, 16).astype(float)  # the central half of the middle image
     err = np.abs(got - centre_img[8:24, 8:24]).mean()
-    assert err < 0.25 * np.abs(got - centre_img[8:24, 9:25]).mean() and err < 0.25 * np.abs(got - centre_img[9:25, 8:24]).mean()
+    assert (
+        err < 0.25 * np.abs(got - centre_img[8:24, 9:25]).mean()
+        and err < 0.25 * np.abs(got - centre_img[9:25, 8:24]).mean()
+    )
     # panoramas at their file-name locations; queries land on positive and semi-positive tiles
     xy = w.sample_street_xy(30, np.random.default_rng(0))
     kinds = set(w.grid.classify(xy).tolist())
     assert kinds == {1, 2}
     p = w.render_panorama(w.pano_xy[0], size=(16, 32))
-    np.testing.assert_array_equal(p, np.roll(_read(root / "Chicago" / "panorama" / truth["Chicago"]["panos"][0]), -16, 1))
+    np.testing.assert_array_equal(
+        p, np.roll(_read(root / "Chicago" / "panorama" / truth["Chicago"]["panos"][0]), -16, 1)
+    )
     with pytest.raises(ValueError, match="no fetched panorama within"):
         w.render_panorama(w.pano_xy[0] + [30.0, 0.0])
     with pytest.raises(ValueError, match="tile_m for VIGOR Chicago must be"):
         VigorWorld(root, "Chicago", tile_m=60.0)
     # VIGOR Seattle's 0.100817 m/px gives a 32.3 m half-footprint lattice; Chicago's names put there do not fit
     (root / "splits" / "Seattle" / "satellite_list.txt").write_text("\n".join(names) + "\n")
-    with pytest.raises(ValueError, match=r"not on a lattice of half their footprint \(median spacing 35\.\d m"):
+    with pytest.raises(
+        ValueError, match=r"not on a lattice of half their footprint \(median spacing 35\.\d m"
+    ):
         VigorWorld(root, "Seattle")
 
 
@@ -296,9 +341,26 @@ def test_wag_train_data_vigor_then_embed_and_retrieval(vigor, tmp_path, monkeypa
     root, _ = vigor
     monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
     out = tmp_path / "run"
-    sets = ["data.aerial_px=32", "data.pano_hw=[16,64]", "data.n_val=4", "optim.epochs=1", "optim.batch_size=4",
-            "device=cpu", "threads=1"]
-    argv = ["train", "tiny", "--data", "vigor", "--root", str(root), "--out", str(out), "--no-progress"]
+    sets = [
+        "data.aerial_px=32",
+        "data.pano_hw=[16,64]",
+        "data.n_val=4",
+        "optim.epochs=1",
+        "optim.batch_size=4",
+        "device=cpu",
+        "threads=1",
+    ]
+    argv = [
+        "train",
+        "tiny",
+        "--data",
+        "vigor",
+        "--root",
+        str(root),
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     assert main(["train", "tiny", "--data", "vigor", "--out", str(out)]) == 2  # --root is required
     assert "--data vigor needs --root" in capsys.readouterr().err
     assert main(argv + [a for s in sets for a in ("--set", s)]) == 0
@@ -306,7 +368,9 @@ def test_wag_train_data_vigor_then_embed_and_retrieval(vigor, tmp_path, monkeypa
     hist = meta["history"]
     assert len(hist) == 1 and np.isfinite(hist[0]["train_loss"]) and hist[0]["train_loss"] > 0
     assert meta["train_config"]["data"]["source"] == "vigor"
-    assert meta["world"]["n_train"] == 8  # the same-area training split of the fixture: 4 cities x 2
+    assert (
+        meta["world"]["n_train"] == 8
+    )  # the same-area training split of the fixture: 4 cities x 2
 
     world = VigorWorld(root, "Chicago")
     emb, emeta = embed_tiles(world, model, size_px=32, cache_dir=tmp_path / "emb", progress=False)

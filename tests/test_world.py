@@ -45,8 +45,23 @@ def test_config_is_strict():
 def test_difficulty_zero_makes_captures_identical():
     w = load_world("chicago", 0, difficulty=0.0)
     caps = [w.capture("aerial")] + [w.capture(k) for k in range(w.n_ground)]
-    fields = [(c.sun_az_deg, c.sun_el_deg, c.gain, c.exposure, c.gamma, c.haze, c.noise_std, c.season,
-               c.transient_density, c.change_frac, c.salt, c.noise_offset) for c in caps]
+    fields = [
+        (
+            c.sun_az_deg,
+            c.sun_el_deg,
+            c.gain,
+            c.exposure,
+            c.gamma,
+            c.haze,
+            c.noise_std,
+            c.season,
+            c.transient_density,
+            c.change_frac,
+            c.salt,
+            c.noise_offset,
+        )
+        for c in caps
+    ]
     assert all(f == fields[0] for f in fields)
     hard = load_world("chicago", 0, difficulty=1.0)
     assert hard.capture("aerial").sun_az_deg != hard.capture(0).sun_az_deg
@@ -60,17 +75,29 @@ def test_split_regions_disjoint_and_cover(preset, chicago, singapore):
     regions = w.split_regions
     boxes = [(name, b) for name, bs in regions.items() for b in bs]
     for k, (n1, a) in enumerate(boxes):  # pairwise disjoint (open interiors)
-        for n2, b in boxes[k + 1:]:
-            overlap = min(a[2], b[2]) - max(a[0], b[0]) > 1e-9 and min(a[3], b[3]) - max(a[1], b[1]) > 1e-9
+        for n2, b in boxes[k + 1 :]:
+            overlap = (
+                min(a[2], b[2]) - max(a[0], b[0]) > 1e-9
+                and min(a[3], b[3]) - max(a[1], b[1]) > 1e-9
+            )
             assert not overlap, (n1, a, n2, b)
     idx = {s: set(w.tile_indices_of_split(s).tolist()) for s in ("train", "val", "test")}
-    assert not (idx["train"] & idx["test"]) and not (idx["train"] & idx["val"]) and not (idx["val"] & idx["test"])
+    assert (
+        not (idx["train"] & idx["test"])
+        and not (idx["train"] & idx["val"])
+        and not (idx["val"] & idx["test"])
+    )
     # brute force: a tile is in a split iff its centre is inside one of the split's boxes
     centres = w.grid.all_centers_xy()
     for s, bs in regions.items():
         inside = np.zeros(len(centres), bool)
         for a, b, c, d in bs:
-            inside |= (centres[:, 0] > a) & (centres[:, 0] < c) & (centres[:, 1] > b) & (centres[:, 1] < d)
+            inside |= (
+                (centres[:, 0] > a)
+                & (centres[:, 0] < c)
+                & (centres[:, 1] > b)
+                & (centres[:, 1] < d)
+            )
         assert set(np.flatnonzero(inside).tolist()) == idx[s]
     # the guard band keeps train tiles away from test tiles (Chebyshev distance in tiles)
     g = w.config["splits"]["guard_tiles"]
@@ -107,8 +134,9 @@ def test_sample_street_xy_on_carriageway_and_in_split(chicago, singapore):
 def test_odometry_noise_matches_specification():
     rng = np.random.default_rng(0)
     T = 40001
-    steps = rng.uniform(50, 400, T - 1)[:, None] * np.stack([np.cos(a := rng.uniform(0, 2 * np.pi, T - 1)),
-                                                              np.sin(a)], 1)
+    steps = rng.uniform(50, 400, T - 1)[:, None] * np.stack(
+        [np.cos(a := rng.uniform(0, 2 * np.pi, T - 1)), np.sin(a)], 1
+    )
     xy = np.concatenate([[[0.0, 0.0]], np.cumsum(steps, axis=0)])
     for frac in (0.02, 0.05):
         od = odometry(xy, frac, np.random.default_rng(1))
@@ -128,7 +156,12 @@ def _check_route(w, r: Route, length: float, steps: int) -> None:
     assert r.spacing_m == pytest.approx(length / steps)
     assert r.length_m == pytest.approx(length)
     x0, y0, x1, y1 = w.grid.bounds
-    assert np.all((r.path_xy[:, 0] > x0) & (r.path_xy[:, 0] < x1) & (r.path_xy[:, 1] > y0) & (r.path_xy[:, 1] < y1))
+    assert np.all(
+        (r.path_xy[:, 0] > x0)
+        & (r.path_xy[:, 0] < x1)
+        & (r.path_xy[:, 1] > y0)
+        & (r.path_xy[:, 1] < y1)
+    )
     # every position and every driven point is on a carriageway
     assert np.all(np.isin(w.surface_class_at(r.xy), DRIVABLE))
     assert np.all(np.isin(w.surface_class_at(r.path_xy), DRIVABLE))
@@ -143,7 +176,9 @@ def _check_route(w, r: Route, length: float, steps: int) -> None:
             a, b = r.path_xy[k], r.path_xy[k + 1]
             L = np.linalg.norm(b - a)
             t = np.clip(np.dot(q - a, b - a) / max(L * L, 1e-12), 0.0, 1.0)
-            if np.linalg.norm(a + t * (b - a) - q) < 1e-6 and (not arc or cum[k] + t * L >= arc[-1] - 1e-6):
+            if np.linalg.norm(a + t * (b - a) - q) < 1e-6 and (
+                not arc or cum[k] + t * L >= arc[-1] - 1e-6
+            ):
                 arc.append(cum[k] + t * L)
                 break
     assert len(arc) == len(r.xy)

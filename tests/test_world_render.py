@@ -36,7 +36,9 @@ def test_determinism_same_seed_identical_other_seed_differs(singapore):
     other = load_world("singapore", seed=0)
     xy = _central_sg(singapore, 2, 0)
     for k, p in enumerate(xy):
-        assert np.array_equal(singapore.render_panorama(p, capture=k), other.render_panorama(p, capture=k))
+        assert np.array_equal(
+            singapore.render_panorama(p, capture=k), other.render_panorama(p, capture=k)
+        )
     for i, j in ((3, 4), (10, 12)):
         assert np.array_equal(singapore.render_tile(i, j), other.render_tile(i, j))
     seed1 = load_world("singapore", seed=1)
@@ -47,7 +49,12 @@ def test_determinism_same_seed_identical_other_seed_differs(singapore):
 
 def _yellow(px: np.ndarray) -> np.ndarray:
     px = px.astype(int)
-    return (px[..., 0] > 150) & (px[..., 1] > 120) & (px[..., 2] < 120) & (px[..., 0] - px[..., 2] > 80)
+    return (
+        (px[..., 0] > 150)
+        & (px[..., 1] > 120)
+        & (px[..., 2] < 120)
+        & (px[..., 0] - px[..., 2] > 80)
+    )
 
 
 def test_tile_covers_exactly_its_bounds(chicago0):
@@ -150,7 +157,7 @@ def test_panorama_conventions_lake_east(chicago0):
     xs = float(f.shore_x(np.array(y))) - f.drive_d  # on the lakefront drive
     pano = w.render_panorama((xs, y), (64, 256), capture=0).astype(int)
     lower = slice(32, 33)  # just below the horizon: ground ~200 m away
-    east, west = pano[lower, 64 - 4:64 + 4], pano[lower, 192 - 4:192 + 4]
+    east, west = pano[lower, 64 - 4 : 64 + 4], pano[lower, 192 - 4 : 192 + 4]
     assert (east[..., 2] > east[..., 0] + 15).mean() > 0.8  # water, blue
     assert (west[..., 2] > west[..., 0] + 15).mean() < 0.2
 
@@ -185,7 +192,9 @@ def test_difficulty_zero_ground_captures_identical_and_default_differs(singapore
     easy = load_world("singapore", 0, difficulty=0.0)
     p = _central_sg(easy, 1, 2)[0]
     assert np.array_equal(easy.render_panorama(p, capture=0), easy.render_panorama(p, capture=3))
-    assert not np.array_equal(singapore.render_panorama(p, capture=0), singapore.render_panorama(p, capture=3))
+    assert not np.array_equal(
+        singapore.render_panorama(p, capture=0), singapore.render_panorama(p, capture=3)
+    )
     assert not np.array_equal(singapore.render_aerial(p, 90.0, 64), easy.render_aerial(p, 90.0, 64))
 
 
@@ -220,8 +229,11 @@ def test_iter_tiles_streams_the_same_tiles(singapore):
     for k in idx:
         i, j = divmod(int(k), 16)
         assert np.array_equal(seen[int(k)], singapore.render_tile(i, j))
-    par = dict((int(k), im) for ii, imgs in singapore.iter_tiles(indices=idx, batch=8, workers=2)
-               for k, im in zip(ii, imgs))
+    par = dict(
+        (int(k), im)
+        for ii, imgs in singapore.iter_tiles(indices=idx, batch=8, workers=2)
+        for k, im in zip(ii, imgs)
+    )
     assert all(np.array_equal(par[k], seen[k]) for k in seen)
     small = next(singapore.iter_tiles(32, indices=idx[:2]))[1]
     assert small.shape == (2, 32, 32, 3)
@@ -249,7 +261,9 @@ def test_memory_stays_bounded_while_streaming():
         "    peaks.append(hwm())\n"
         "print(peaks[2], peaks[-1])\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=900)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=900
+    )
     a, b = (int(v) for v in out.stdout.split())
     assert b < a + 150_000, (a, b)  # kB: no growth with the number of chunks
     assert b < 4_000_000
@@ -280,7 +294,7 @@ def test_render_map_is_the_downsampled_tiles(singapore):
     assert m.shape == (256, 256, 3) and m.dtype == np.uint8
     for i, j in ((0, 0), (7, 9), (15, 15)):  # 64 px tiles -> 16 px: 4 x 4 local means
         t = singapore.render_tile(i, j).astype(float).reshape(16, 4, 16, 4, 3).mean(axis=(1, 3))
-        assert np.abs(m[16 * i:16 * i + 16, 16 * j:16 * j + 16] - t).max() <= 1.0
+        assert np.abs(m[16 * i : 16 * i + 16, 16 * j : 16 * j + 16] - t).max() <= 1.0
     with pytest.raises(ValueError, match="size_px"):
         singapore.render_map(8000)
 
@@ -293,4 +307,10 @@ def test_cli_world_info(capsys):
 
     info = json.loads(capsys.readouterr().out)
     assert info["grid"]["rows"] == 16 and info["version"].startswith("wag-world-")
-    assert info["split_tiles"]["test"] == 36 and set(info["captures"]) == {"aerial", "0", "1", "2", "3"}
+    assert info["split_tiles"]["test"] == 36 and set(info["captures"]) == {
+        "aerial",
+        "0",
+        "1",
+        "2",
+        "3",
+    }

@@ -16,12 +16,12 @@ from wag import __version__
 
 #: Modules that add sub-commands, in the order they appear in ``wag --help``.
 COMMAND_MODULES = [
-    "wag.data.cli",        # wag data list | verify | fetch-tiles | fetch-panoramas
-    "wag.world.cli",       # wag world info | gallery
-    "wag.nn.cli",          # wag train | eval-retrieval | embed
-    "wag.experiments_cli", # wag run | table | demo
-    "wag.rerun_cli",       # wag replay | snapshot
-    "wag.figures_cli",     # wag figures
+    "wag.data.cli",  # wag data list | verify | fetch-tiles | fetch-panoramas
+    "wag.world.cli",  # wag world info | gallery
+    "wag.nn.cli",  # wag train | eval-retrieval | embed
+    "wag.experiments_cli",  # wag run | table | demo
+    "wag.rerun_cli",  # wag replay | snapshot
+    "wag.figures_cli",  # wag figures
 ]
 
 

@@ -23,7 +23,9 @@ class ConfigError(KeyError):
         return str(self.args[0]) if self.args else ""
 
 
-def merge(defaults: Mapping[str, Any], overrides: Mapping[str, Any] | None, *, where: str = "config") -> dict:
+def merge(
+    defaults: Mapping[str, Any], overrides: Mapping[str, Any] | None, *, where: str = "config"
+) -> dict:
     """Return a deep copy of ``defaults`` with ``overrides`` merged in, strictly.
 
     Nested dicts merge key by key; any other value replaces. A key of ``overrides`` that is
@@ -38,10 +40,14 @@ def merge(defaults: Mapping[str, Any], overrides: Mapping[str, Any] | None, *, w
         base = out[key]
         if isinstance(base, Mapping):
             if not isinstance(value, Mapping):
-                raise ConfigError(f"{path!r} must be a mapping with keys {sorted(base)}; got {value!r}")
+                raise ConfigError(
+                    f"{path!r} must be a mapping with keys {sorted(base)}; got {value!r}"
+                )
             out[key] = merge(base, value, where=path)
         elif isinstance(value, Mapping) and base is not None:
-            raise ConfigError(f"{path!r} is a plain value (default {base!r}); got a mapping {dict(value)!r}")
+            raise ConfigError(
+                f"{path!r} is a plain value (default {base!r}); got a mapping {dict(value)!r}"
+            )
         else:
             out[key] = copy.deepcopy(value)
     return out

@@ -17,26 +17,55 @@ from pathlib import Path
 def register(sub: argparse._SubParsersAction) -> None:
     from wag.figures.build import GROUPS
 
-    p = sub.add_parser("figures", help="write every figure and table of the paper as PNG / Markdown",
-                       description="Write every figure of the paper as PNG and every table as Markdown and CSV "
-                                   "under OUT, from the project's own runs, without Jupyter. Full mode reuses the "
-                                   "runs under --runs-dir and makes the missing ones (hours on a CPU); --quick "
-                                   "makes tiny ones (minutes). Groups follow the notebooks: loss (01), "
-                                   "measurement (02), chicago (03), singapore (04), compute (05).")
-    p.add_argument("-o", "--out", type=Path, default=Path("reports"), help="output folder (default: reports)")
-    p.add_argument("--quick", action="store_true",
-                   help="small runs (few steps, particles and seeds): minutes, for tests and smoke checks")
-    p.add_argument("--only", default=None,
-                   help=f"comma-separated groups to build (default: all): {','.join(GROUPS)}")
-    p.add_argument("--runs-dir", type=Path, default=Path("runs"),
-                   help="where the experiment runs live / are written (default: runs; --quick uses DIR/runs)")
-    p.add_argument("--no-train", dest="train", action="store_false",
-                   help="full mode: do not train the loss ablation's extra networks (triplet, InfoNCE); use those present")
-    p.add_argument("--notebooks", action="store_true", help="also execute the notebooks into DIR/notebooks/")
-    p.add_argument("--publish", type=Path, default=None, metavar="DOCS",
-                   help="then copy the reference figures (256-colour PNG) and tables from OUT to DOCS (e.g. docs)")
-    p.add_argument("--clear-notebooks", action="store_true",
-                   help="strip outputs from notebooks/*.ipynb (before committing) and exit")
+    p = sub.add_parser(
+        "figures",
+        help="write every figure and table of the paper as PNG / Markdown",
+        description="Write every figure of the paper as PNG and every table as Markdown and CSV "
+        "under OUT, from the project's own runs, without Jupyter. Full mode reuses the "
+        "runs under --runs-dir and makes the missing ones (hours on a CPU); --quick "
+        "makes tiny ones (minutes). Groups follow the notebooks: loss (01), "
+        "measurement (02), chicago (03), singapore (04), compute (05).",
+    )
+    p.add_argument(
+        "-o", "--out", type=Path, default=Path("reports"), help="output folder (default: reports)"
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="small runs (few steps, particles and seeds): minutes, for tests and smoke checks",
+    )
+    p.add_argument(
+        "--only",
+        default=None,
+        help=f"comma-separated groups to build (default: all): {','.join(GROUPS)}",
+    )
+    p.add_argument(
+        "--runs-dir",
+        type=Path,
+        default=Path("runs"),
+        help="where the experiment runs live / are written (default: runs; --quick uses DIR/runs)",
+    )
+    p.add_argument(
+        "--no-train",
+        dest="train",
+        action="store_false",
+        help="full mode: do not train the loss ablation's extra networks (triplet, InfoNCE); use those present",
+    )
+    p.add_argument(
+        "--notebooks", action="store_true", help="also execute the notebooks into DIR/notebooks/"
+    )
+    p.add_argument(
+        "--publish",
+        type=Path,
+        default=None,
+        metavar="DOCS",
+        help="then copy the reference figures (256-colour PNG) and tables from OUT to DOCS (e.g. docs)",
+    )
+    p.add_argument(
+        "--clear-notebooks",
+        action="store_true",
+        help="strip outputs from notebooks/*.ipynb (before committing) and exit",
+    )
     p.set_defaults(func=run)
 
 
@@ -50,10 +79,15 @@ def run(args: argparse.Namespace) -> int:
         return 0
     from wag.figures.build import GROUPS, build
 
-    groups = list(GROUPS) if not args.only else [g.strip() for g in args.only.split(",") if g.strip()]
+    groups = (
+        list(GROUPS) if not args.only else [g.strip() for g in args.only.split(",") if g.strip()]
+    )
     unknown = [g for g in groups if g not in GROUPS]
     if unknown:
-        print(f"wag figures: unknown group(s) {unknown}; valid groups: {list(GROUPS)}", file=sys.stderr)
+        print(
+            f"wag figures: unknown group(s) {unknown}; valid groups: {list(GROUPS)}",
+            file=sys.stderr,
+        )
         return 2
     runs_dir = args.out / "runs" if args.quick and args.runs_dir == Path("runs") else args.runs_dir
     paths = build(args.out, groups=groups, quick=args.quick, runs_dir=runs_dir, train=args.train)
@@ -67,8 +101,14 @@ def run(args: argparse.Namespace) -> int:
     if args.notebooks:
         for path in nbs.notebook_paths():
             t0 = time.perf_counter()
-            _, took = nbs.execute_notebook(path, {"QUICK": bool(args.quick)}, timeout_s=6 * 3600,
-                                           output_path=args.out / "notebooks" / path.name)
-            print(f"executed {path.name} in {took:.0f} s -> {args.out / 'notebooks' / path.name}"
-                  f" ({time.perf_counter() - t0:.0f} s with start-up)")
+            _, took = nbs.execute_notebook(
+                path,
+                {"QUICK": bool(args.quick)},
+                timeout_s=6 * 3600,
+                output_path=args.out / "notebooks" / path.name,
+            )
+            print(
+                f"executed {path.name} in {took:.0f} s -> {args.out / 'notebooks' / path.name}"
+                f" ({time.perf_counter() - t0:.0f} s with start-up)"
+            )
     return 0

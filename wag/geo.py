@@ -69,7 +69,9 @@ class LocalFrame:
         """``(..., 2)`` lat/lon degrees -> ``(..., 2)`` float64 east/north metres."""
         latlon = np.asarray(latlon_deg, dtype=np.float64)
         if latlon.shape[-1] != 2:
-            raise ValueError(f"latlon_deg must have a last axis of size 2 (lat, lon); got shape {latlon.shape}")
+            raise ValueError(
+                f"latlon_deg must have a last axis of size 2 (lat, lon); got shape {latlon.shape}"
+            )
         m, n = self._radii
         cos0 = math.cos(math.radians(self.lat0_deg))
         x = np.radians(latlon[..., 1] - self.lon0_deg) * n * cos0
@@ -80,7 +82,9 @@ class LocalFrame:
         """``(..., 2)`` east/north metres -> ``(..., 2)`` float64 lat/lon degrees."""
         xy = np.asarray(xy, dtype=np.float64)
         if xy.shape[-1] != 2:
-            raise ValueError(f"xy must have a last axis of size 2 (east, north); got shape {xy.shape}")
+            raise ValueError(
+                f"xy must have a last axis of size 2 (east, north); got shape {xy.shape}"
+            )
         m, n = self._radii
         cos0 = math.cos(math.radians(self.lat0_deg))
         lat = self.lat0_deg + np.degrees(xy[..., 1] / m)
@@ -88,7 +92,9 @@ class LocalFrame:
         return np.stack([lat, lon], axis=-1)
 
 
-def haversine_m(latlon_a: np.ndarray, latlon_b: np.ndarray, radius_m: float = 6371008.8) -> np.ndarray:
+def haversine_m(
+    latlon_a: np.ndarray, latlon_b: np.ndarray, radius_m: float = 6371008.8
+) -> np.ndarray:
     """Great-circle distance in metres between ``(..., 2)`` lat/lon degree arrays (mean radius)."""
     a = np.radians(np.asarray(latlon_a, dtype=np.float64))
     b = np.radians(np.asarray(latlon_b, dtype=np.float64))
@@ -103,7 +109,9 @@ def haversine_m(latlon_a: np.ndarray, latlon_b: np.ndarray, radius_m: float = 63
 # ---------------------------------------------------------------------------------------------
 
 
-def meters_per_pixel(lat_deg: float | np.ndarray, zoom: int | float, tile_px: int = 256) -> np.ndarray | float:
+def meters_per_pixel(
+    lat_deg: float | np.ndarray, zoom: int | float, tile_px: int = 256
+) -> np.ndarray | float:
     """Ground resolution of Web Mercator imagery: ``C cos(lat) / (tile_px 2^zoom)`` metres/pixel.
 
     ``C`` is the equatorial circumference (2 pi 6378137 m). Example: 0.1116 m/px at zoom 20 and
@@ -127,7 +135,11 @@ def tile_spacing_m(lat_deg: float, zoom: int, image_px: int, scale: int = 1) -> 
 
 def zoom_for_resolution(lat_deg: float, target_m_per_px: float) -> int:
     """Integer zoom whose resolution at ``lat_deg`` is closest to ``target_m_per_px`` (in log)."""
-    z = math.log2(WEB_MERCATOR_EARTH_CIRCUMFERENCE_M * math.cos(math.radians(lat_deg)) / (256 * target_m_per_px))
+    z = math.log2(
+        WEB_MERCATOR_EARTH_CIRCUMFERENCE_M
+        * math.cos(math.radians(lat_deg))
+        / (256 * target_m_per_px)
+    )
     return int(round(z))
 
 
@@ -169,7 +181,9 @@ class TileGrid:
         if self.tile_m <= 0:
             raise ValueError(f"TileGrid.tile_m must be positive; got {self.tile_m}")
         if self.rows <= 0 or self.cols <= 0:
-            raise ValueError(f"TileGrid rows and cols must be positive; got {self.rows} x {self.cols}")
+            raise ValueError(
+                f"TileGrid rows and cols must be positive; got {self.rows} x {self.cols}"
+            )
         object.__setattr__(self, "origin_xy", (float(self.origin_xy[0]), float(self.origin_xy[1])))
 
     # -- extent ---------------------------------------------------------------------------
@@ -279,7 +293,9 @@ class TileGrid:
         index = self.index_of_xy(xy)
         inside = index >= 0
         dxy = np.full((len(index), 2), np.nan)
-        dxy[inside] = np.asarray(xy, dtype=np.float64)[inside] - self.center_xy_of_index(index[inside])
+        dxy[inside] = np.asarray(xy, dtype=np.float64)[inside] - self.center_xy_of_index(
+            index[inside]
+        )
         return dxy, index
 
     def classify(self, xy: np.ndarray) -> np.ndarray:
@@ -293,11 +309,21 @@ class TileGrid:
         return out
 
     def to_dict(self) -> dict:
-        return {"origin_xy": list(self.origin_xy), "tile_m": self.tile_m, "rows": self.rows, "cols": self.cols}
+        return {
+            "origin_xy": list(self.origin_xy),
+            "tile_m": self.tile_m,
+            "rows": self.rows,
+            "cols": self.cols,
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> TileGrid:
-        return cls(origin_xy=tuple(d["origin_xy"]), tile_m=float(d["tile_m"]), rows=int(d["rows"]), cols=int(d["cols"]))
+        return cls(
+            origin_xy=tuple(d["origin_xy"]),
+            tile_m=float(d["tile_m"]),
+            rows=int(d["rows"]),
+            cols=int(d["cols"]),
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -318,7 +344,9 @@ class GridPreset:
 #: (about 236 km^2). South-west corner near 41.81 N, 87.72 W.
 CHICAGO = GridPreset("chicago", TileGrid((0.0, 0.0), 60.0, 256, 256), LocalFrame(41.812, -87.724))
 #: Singapore One-North: 16 x 16 tiles of about 90 m (1.44 km square).
-SINGAPORE = GridPreset("singapore", TileGrid((0.0, 0.0), 90.0, 16, 16), LocalFrame(1.2935, 103.7805))
+SINGAPORE = GridPreset(
+    "singapore", TileGrid((0.0, 0.0), 90.0, 16, 16), LocalFrame(1.2935, 103.7805)
+)
 
 GRID_PRESETS: dict[str, GridPreset] = {p.name: p for p in (CHICAGO, SINGAPORE)}
 
@@ -328,4 +356,6 @@ def grid_preset(name: str) -> GridPreset:
     try:
         return GRID_PRESETS[name]
     except KeyError:
-        raise KeyError(f"unknown grid preset {name!r}; valid presets: {sorted(GRID_PRESETS)}") from None
+        raise KeyError(
+            f"unknown grid preset {name!r}; valid presets: {sorted(GRID_PRESETS)}"
+        ) from None

@@ -36,9 +36,13 @@ def ranks_of_true(sim: np.ndarray, true_col: np.ndarray) -> np.ndarray:
     sim = np.asarray(sim)
     true_col = np.asarray(true_col, dtype=np.int64)
     if sim.ndim != 2 or true_col.shape != (sim.shape[0],):
-        raise ValueError(f"sim must be (Q, N) and true_col (Q,); got {sim.shape} and {true_col.shape}")
+        raise ValueError(
+            f"sim must be (Q, N) and true_col (Q,); got {sim.shape} and {true_col.shape}"
+        )
     if np.any((true_col < 0) | (true_col >= sim.shape[1])):
-        raise ValueError(f"true_col must index the {sim.shape[1]} database columns; a value is out of range")
+        raise ValueError(
+            f"true_col must index the {sim.shape[1]} database columns; a value is out of range"
+        )
     s_true = sim[np.arange(len(true_col)), true_col]
     return np.sum(sim > s_true[:, None], axis=1).astype(np.int64)
 
@@ -85,7 +89,9 @@ def retrieval_metrics(
     if db_tile_index.shape != (n,):
         raise ValueError(f"db_tile_index must have shape ({n},); got {db_tile_index.shape}")
     if sim.shape[0] == 0:
-        return metrics_from_ranks(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), n, grid)
+        return metrics_from_ranks(
+            np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), n, grid
+        )
     ranks = ranks_of_true(sim, true_col)
     top1 = db_tile_index[np.argmax(sim, axis=1)]
     return metrics_from_ranks(ranks, top1, db_tile_index[np.asarray(true_col)], n, grid)
@@ -110,8 +116,11 @@ def metrics_from_ranks(
     hit = np.max(np.abs(grid.ij_of_index(top1_tile) - grid.ij_of_index(true_tile)), axis=1) <= 1
     r = {k: float(np.mean(ranks < k)) for k in KS}
     return RetrievalResult(
-        n_queries=int(q), n_database=int(n_database),
-        recall_1=r[1], recall_5=r[5], recall_10=r[10],
+        n_queries=int(q),
+        n_database=int(n_database),
+        recall_1=r[1],
+        recall_5=r[5],
+        recall_10=r[10],
         recall_1pct=float(np.mean(ranks < one_percent_k(n_database))),
         hit_rate=float(np.mean(hit)),
         median_rank=float(np.median(ranks)),

@@ -37,7 +37,9 @@ _CHUNK = 8192
 
 def _quantized_ops_available() -> bool:
     try:
-        return hasattr(torch.ops.quantized, "linear_dynamic") and hasattr(torch.ops.quantized, "linear_prepack")
+        return hasattr(torch.ops.quantized, "linear_dynamic") and hasattr(
+            torch.ops.quantized, "linear_prepack"
+        )
     except Exception:  # pragma: no cover - depends on the torch build
         return False
 
@@ -54,26 +56,38 @@ class TileEmbeddings:
         kernel: for ``int8``, ``"auto"`` (fbgemm when available), ``"fbgemm"`` or ``"dequant"``.
     """
 
-    def __init__(self, embeddings: np.ndarray | torch.Tensor, dtype: str = "float32", scale: str = "row",
-                 normalize: bool = False, kernel: str = "auto") -> None:
+    def __init__(
+        self,
+        embeddings: np.ndarray | torch.Tensor,
+        dtype: str = "float32",
+        scale: str = "row",
+        normalize: bool = False,
+        kernel: str = "auto",
+    ) -> None:
         if dtype not in STORAGE_DTYPES:
             raise ValueError(f"dtype must be one of {STORAGE_DTYPES}; got {dtype!r}")
         if scale not in INT8_SCALES:
             raise ValueError(f"scale must be one of {INT8_SCALES}; got {scale!r}")
         if kernel not in ("auto", "fbgemm", "dequant"):
             raise ValueError(f"kernel must be 'auto', 'fbgemm' or 'dequant'; got {kernel!r}")
-        e = torch.as_tensor(np.asarray(embeddings) if not isinstance(embeddings, torch.Tensor) else embeddings)
+        e = torch.as_tensor(
+            np.asarray(embeddings) if not isinstance(embeddings, torch.Tensor) else embeddings
+        )
         e = e.detach().to(torch.float32).contiguous()
         if e.ndim != 2 or e.shape[0] == 0 or e.shape[1] == 0:
-            raise ValueError(f"embeddings must be a non-empty (n_tiles, D) matrix; got shape {tuple(e.shape)}")
+            raise ValueError(
+                f"embeddings must be a non-empty (n_tiles, D) matrix; got shape {tuple(e.shape)}"
+            )
         if not bool(torch.isfinite(e).all()):
             raise ValueError("embeddings contain NaN or inf; recompute the tile database")
         norms = e.norm(dim=1)
         if normalize:
             e = e / norms.clamp_min(1e-12)[:, None]
         elif float((norms - 1).abs().max()) > 1e-3:
-            raise ValueError("embedding rows must be L2-normalised (cosine similarity is their dot product); "
-                             "normalise them or pass normalize=True")
+            raise ValueError(
+                "embedding rows must be L2-normalised (cosine similarity is their dot product); "
+                "normalise them or pass normalize=True"
+            )
         self.dtype = dtype
         self.scale = scale
         self.n_tiles, self.dim = int(e.shape[0]), int(e.shape[1])
@@ -91,13 +105,20 @@ class TileEmbeddings:
             elif kernel == "auto" and _quantized_ops_available():
                 try:
                     self._packed = self._prepack()
-                except (RuntimeError, AttributeError):  # quantized tensors gone from this torch build
+                except (
+                    RuntimeError,
+                    AttributeError,
+                ):  # quantized tensors gone from this torch build
                     self._packed = None
-        self.kernel = "fbgemm" if self._packed is not None else ("dequant" if dtype == "int8" else "torch")
+        self.kernel = (
+            "fbgemm" if self._packed is not None else ("dequant" if dtype == "int8" else "torch")
+        )
 
     def _prepack(self) -> Any:
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # quantized tensor constructors warn about a future removal
+            warnings.simplefilter(
+                "ignore"
+            )  # quantized tensor constructors warn about a future removal
             # per-row scales are applied to the output afterwards (65,536 multiplies): the
             # per-tensor kernel is faster than fbgemm's per-channel one and gives the same values
             scale = 1.0 if self.scale == "row" else float(self._scales[0])
@@ -122,14 +143,20 @@ class TileEmbeddings:
 
     # -- products ------------------------------------------------------------------------
     def _queries(self, queries: np.ndarray | torch.Tensor, batched: bool) -> torch.Tensor:
-        q = torch.as_tensor(np.asarray(queries) if not isinstance(queries, torch.Tensor) else queries)
+        q = torch.as_tensor(
+            np.asarray(queries) if not isinstance(queries, torch.Tensor) else queries
+        )
         q = q.detach().to(torch.float32).contiguous()
         want = (-1, self.dim) if batched else (self.dim,)
         if q.ndim != len(want) or q.shape[-1] != self.dim:
-            raise ValueError(f"queries must have shape {'(T, D)' if batched else '(D,)'} with D = {self.dim}; got {tuple(q.shape)}")
+            raise ValueError(
+                f"queries must have shape {'(T, D)' if batched else '(D,)'} with D = {self.dim}; got {tuple(q.shape)}"
+            )
         n = q.norm(dim=-1)
         if not bool(((n - 1).abs() <= 1e-3).all()):
-            raise ValueError("query embeddings must be finite and L2-normalised (their dot product with the tiles is the cosine similarity)")
+            raise ValueError(
+                "query embeddings must be finite and L2-normalised (their dot product with the tiles is the cosine similarity)"
+            )
         return q
 
     def _mm(self, q2: torch.Tensor) -> torch.Tensor:
@@ -145,18 +172,24 @@ class TileEmbeddings:
             return out.mul_(self._scales) if self.scale == "row" else out
         out = torch.empty((q2.shape[0], self.n_tiles), dtype=torch.float32)
         for i in range(0, self.n_tiles, _CHUNK):
-            block = self._m[i:i + _CHUNK].to(torch.float32) * self._scales[i:i + _CHUNK, None]
-            out[:, i:i + _CHUNK] = q2 @ block.T
+            block = self._m[i : i + _CHUNK].to(torch.float32) * self._scales[i : i + _CHUNK, None]
+            out[:, i : i + _CHUNK] = q2 @ block.T
         return out
 
     def similarity(self, query: np.ndarray | torch.Tensor) -> np.ndarray:
         """Cosine similarity of one ``(D,)`` unit query with every tile: ``(n_tiles,) float32``."""
-        if isinstance(query, np.ndarray) and query.dtype == np.float32 and query.shape == (self.dim,):
+        if (
+            isinstance(query, np.ndarray)
+            and query.dtype == np.float32
+            and query.shape == (self.dim,)
+        ):
             # fast path (the filter's per-step call): no torch-side validation, ~20 us less
             n2 = float(np.dot(query, query))
             if not abs(n2 - 1.0) <= 2e-3:
-                raise ValueError("query embeddings must be finite and L2-normalised (their dot product with "
-                                 "the tiles is the cosine similarity)")
+                raise ValueError(
+                    "query embeddings must be finite and L2-normalised (their dot product with "
+                    "the tiles is the cosine similarity)"
+                )
             q = torch.from_numpy(np.ascontiguousarray(query))
         else:
             q = self._queries(query, batched=False)

@@ -9,13 +9,25 @@ from wag.data.manifest import ManifestError, data_root, load_manifest, verify_en
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("data", help="list and verify datasets, checkpoints and artefacts (data_manifest.yaml)")
-    p.add_argument("--manifest", default=None, help="path of the manifest (default: the repository's data_manifest.yaml)")
+    p = sub.add_parser(
+        "data", help="list and verify datasets, checkpoints and artefacts (data_manifest.yaml)"
+    )
+    p.add_argument(
+        "--manifest",
+        default=None,
+        help="path of the manifest (default: the repository's data_manifest.yaml)",
+    )
     dsub = p.add_subparsers(dest="data_command", metavar="ACTION", required=True)
-    pl = dsub.add_parser("list", help="every entry with its kind, presence and the command that makes it")
+    pl = dsub.add_parser(
+        "list", help="every entry with its kind, presence and the command that makes it"
+    )
     pl.set_defaults(func=cmd_list)
-    pv = dsub.add_parser("verify", help="check presence and sha256 of every file (all required entries, or IDs)")
-    pv.add_argument("ids", nargs="*", help="entry ids (default: every entry; optional absent ones are reported)")
+    pv = dsub.add_parser(
+        "verify", help="check presence and sha256 of every file (all required entries, or IDs)"
+    )
+    pv.add_argument(
+        "ids", nargs="*", help="entry ids (default: every entry; optional absent ones are reported)"
+    )
     pv.set_defaults(func=cmd_verify)
     from wag.data import fetch_cli  # fetch-tiles, fetch-panoramas
 
@@ -63,7 +75,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
     bad = 0
     for e in entries:
         statuses = verify_entry(e, manifest)
-        optional_absent = (not args.ids) and (not e.required) and all(s.status == "missing" for s in statuses)
+        optional_absent = (
+            (not args.ids) and (not e.required) and all(s.status == "missing" for s in statuses)
+        )
         if optional_absent:
             print(f"absent   {e.id}: optional, not on disk (fetch with: {e.command})")
             continue

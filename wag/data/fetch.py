@@ -56,7 +56,10 @@ def redact(text: str, key: str | None = None) -> str:
     parts = text.split("key=")
     out = parts[0]
     for p in parts[1:]:
-        end = min([i for i in (p.find("&"), p.find(" "), p.find("'"), p.find('"')) if i >= 0], default=len(p))
+        end = min(
+            [i for i in (p.find("&"), p.find(" "), p.find("'"), p.find('"')) if i >= 0],
+            default=len(p),
+        )
         out += "key=" + REDACTED + p[end:]
     if key:
         out = out.replace(key, REDACTED)
@@ -67,11 +70,15 @@ def redact(text: str, key: str | None = None) -> str:
 def read_key(env_var: str) -> str:
     """The API key from environment variable ``env_var`` (the value is never echoed)."""
     if not env_var or not env_var.replace("_", "").isalnum():
-        raise FetchError(f"--key-env must name an environment variable (like GOOGLE_MAPS_KEY); got {env_var!r}")
+        raise FetchError(
+            f"--key-env must name an environment variable (like GOOGLE_MAPS_KEY); got {env_var!r}"
+        )
     key = os.environ.get(env_var, "").strip()
     if not key:
-        raise FetchError(f"environment variable {env_var} is not set or empty; export {env_var}=<your Google Maps "
-                         "Platform API key> (the key is read from the environment only and never written anywhere)")
+        raise FetchError(
+            f"environment variable {env_var} is not set or empty; export {env_var}=<your Google Maps "
+            "Platform API key> (the key is read from the environment only and never written anywhere)"
+        )
     return key
 
 
@@ -81,8 +88,13 @@ class TokenBucket:
     ``acquire()`` blocks (through the injected ``sleep``) until a token is available.
     """
 
-    def __init__(self, rate_per_s: float, burst: int = 1, clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep):
+    def __init__(
+        self,
+        rate_per_s: float,
+        burst: int = 1,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ):
         if rate_per_s <= 0:
             raise ValueError(f"rate_per_s must be positive; got {rate_per_s}")
         if burst < 1:
@@ -103,7 +115,9 @@ class TokenBucket:
             now = self.clock()
             self.tokens = min(self.burst, self.tokens + (now - self.t) * self.rate)
             self.t = now
-            self.tokens = max(self.tokens, 1.0)  # a sleep that returned early (tests) still grants it
+            self.tokens = max(
+                self.tokens, 1.0
+            )  # a sleep that returned early (tests) still grants it
         self.tokens -= 1.0
         return waited
 
@@ -151,7 +165,9 @@ class ApiClient:
         self.rng = np.random.default_rng(self.seed)
 
     def __repr__(self) -> str:  # the dataclass repr would show the key
-        return f"ApiClient(base_url={self.base_url!r}, rate_per_s={self.rate_per_s}, key={REDACTED})"
+        return (
+            f"ApiClient(base_url={self.base_url!r}, rate_per_s={self.rate_per_s}, key={REDACTED})"
+        )
 
     def url(self, path: str, params: Mapping[str, Any]) -> str:
         return f"{self.base_url}{path}?{urllib.parse.urlencode({**params, 'key': self.key})}"
@@ -159,7 +175,9 @@ class ApiClient:
     def _count(self, what: str) -> None:
         self.stats[what] = self.stats.get(what, 0) + 1
 
-    def get(self, path: str, params: Mapping[str, Any], validate: Callable[[bytes], T], what: str) -> tuple[bytes, T]:
+    def get(
+        self, path: str, params: Mapping[str, Any], validate: Callable[[bytes], T], what: str
+    ) -> tuple[bytes, T]:
         """Fetch ``path?params&key=...`` and return ``(body, validate(body))``.
 
         ``validate`` raises ``ValueError`` for a body that is not acceptable (truncated image,
@@ -172,7 +190,9 @@ class ApiClient:
             self._count("requests")
             retry_after = 0.0
             try:
-                req = urllib.request.Request(self.url(path, params), headers={"User-Agent": "wag-fetch/1"})
+                req = urllib.request.Request(
+                    self.url(path, params), headers={"User-Agent": "wag-fetch/1"}
+                )
                 with urllib.request.urlopen(req, timeout=self.timeout_s) as resp:
                     body = resp.read()
                 value = validate(body)
@@ -182,20 +202,32 @@ class ApiClient:
                 detail = _error_body(exc)
                 if exc.code in KEY_STATUS:
                     self._count("key_rejected")
-                    raise InvalidKeyError(redact(
-                        f"{what}: the API rejected the key (HTTP {exc.code}{detail}); check that the key is valid, "
-                        "that the API is enabled for it and billing is on, then rerun the same command", self.key)) from None
+                    raise InvalidKeyError(
+                        redact(
+                            f"{what}: the API rejected the key (HTTP {exc.code}{detail}); check that the key is valid, "
+                            "that the API is enabled for it and billing is on, then rerun the same command",
+                            self.key,
+                        )
+                    ) from None
                 if exc.code not in RETRY_STATUS:
                     self._count(f"http_{exc.code}")
-                    raise FetchError(redact(f"{what}: HTTP {exc.code}{detail} from {self.base_url}{path}; "
-                                            "check the request parameters", self.key)) from None
+                    raise FetchError(
+                        redact(
+                            f"{what}: HTTP {exc.code}{detail} from {self.base_url}{path}; "
+                            "check the request parameters",
+                            self.key,
+                        )
+                    ) from None
                 self._count(f"http_{exc.code}")
                 retry_after = _retry_after(exc.headers.get("Retry-After") if exc.headers else None)
                 last = f"HTTP {exc.code}"
             except ValueError as exc:
                 self._count("invalid_body")
                 last = f"invalid response ({exc})"
-            except (http.client.HTTPException, OSError) as exc:  # dropped, reset, truncated, time-out
+            except (
+                http.client.HTTPException,
+                OSError,
+            ) as exc:  # dropped, reset, truncated, time-out
                 self._count("connection")
                 last = f"{type(exc).__name__}: {exc}"
             last = redact(last, self.key)
@@ -204,8 +236,10 @@ class ApiClient:
                 self._count("retries")
                 log.info("%s: %s; retry %d in %.2f s", what, last, attempt + 1, wait)
                 self.sleep(wait)
-        raise FetchError(f"{what}: gave up after {self.retry.max_attempts} attempts (last: {last}); "
-                         "rerun the same command later to resume")
+        raise FetchError(
+            f"{what}: gave up after {self.retry.max_attempts} attempts (last: {last}); "
+            "rerun the same command later to resume"
+        )
 
 
 def _error_body(exc: urllib.error.HTTPError) -> str:

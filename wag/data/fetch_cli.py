@@ -20,7 +20,9 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
     except ValueError:
         vals = ()
     if len(vals) != n:
-        raise argparse.ArgumentTypeError(f"{what} must be {n} comma-separated numbers; got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"{what} must be {n} comma-separated numbers; got {text!r}"
+        )
     return vals
 
 
@@ -29,58 +31,131 @@ def _window(text: str) -> tuple[int, int, int, int]:
         rows, cols = text.split(",")
         (i0, i1), (j0, j1) = (tuple(int(v) for v in part.split(":")) for part in (rows, cols))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--window must look like I0:I1,J0:J1 (rows, columns); got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"--window must look like I0:I1,J0:J1 (rows, columns); got {text!r}"
+        ) from None
     return i0, i1, j0, j1
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--key-env", default=None, metavar="VAR",
-                   help="name of the environment variable holding the API key (the key itself is never written)")
+    p.add_argument(
+        "--key-env",
+        default=None,
+        metavar="VAR",
+        help="name of the environment variable holding the API key (the key itself is never written)",
+    )
     p.add_argument("--out", default=None, help="area folder (default: $WAG_DATA/real/AREA)")
-    p.add_argument("--base-url", default=DEFAULT_BASE_URL, help="API host (tests point it at a local server)")
-    p.add_argument("--rate", type=float, default=10.0, help="requests per second (token bucket, default 10)")
+    p.add_argument(
+        "--base-url", default=DEFAULT_BASE_URL, help="API host (tests point it at a local server)"
+    )
+    p.add_argument(
+        "--rate", type=float, default=10.0, help="requests per second (token bucket, default 10)"
+    )
     p.add_argument("--burst", type=int, default=1, help="token-bucket burst (default 1)")
     p.add_argument("--retries", type=int, default=8, help="attempts per request (default 8)")
-    p.add_argument("--backoff-s", type=float, default=1.0, help="first back-off in seconds, doubling (default 1)")
+    p.add_argument(
+        "--backoff-s",
+        type=float,
+        default=1.0,
+        help="first back-off in seconds, doubling (default 1)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the back-off jitter")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def register(dsub: argparse._SubParsersAction) -> None:
-    pt = dsub.add_parser("fetch-tiles", help="fetch an area's satellite tiles from the Google Static Maps API (resumable)")
+    pt = dsub.add_parser(
+        "fetch-tiles",
+        help="fetch an area's satellite tiles from the Google Static Maps API (resumable)",
+    )
     pt.add_argument("area", help=f"preset {sorted(GRID_PRESETS)} or a name for --bbox")
-    pt.add_argument("--bbox", type=lambda t: _floats(t, 4, "--bbox"), default=None,
-                    metavar="LAT_MIN,LON_MIN,LAT_MAX,LON_MAX", help="a bounding box instead of a preset")
-    pt.add_argument("--tile-m", type=float, default=None, help="tile side in metres (with --bbox; e.g. 60)")
-    pt.add_argument("--window", type=_window, default=None, metavar="I0:I1,J0:J1", help="fetch only these rows/columns")
+    pt.add_argument(
+        "--bbox",
+        type=lambda t: _floats(t, 4, "--bbox"),
+        default=None,
+        metavar="LAT_MIN,LON_MIN,LAT_MAX,LON_MAX",
+        help="a bounding box instead of a preset",
+    )
+    pt.add_argument(
+        "--tile-m", type=float, default=None, help="tile side in metres (with --bbox; e.g. 60)"
+    )
+    pt.add_argument(
+        "--window",
+        type=_window,
+        default=None,
+        metavar="I0:I1,J0:J1",
+        help="fetch only these rows/columns",
+    )
     pt.add_argument("--image-px", type=int, default=640, help="requested image size (default 640)")
-    pt.add_argument("--scale", type=int, default=1, choices=(1, 2), help="Static Maps scale (default 1)")
-    pt.add_argument("--m-per-px", type=float, default=0.1, help="target resolution picking the zoom (default 0.1)")
-    pt.add_argument("--dry-run", action="store_true", help="print the plan (zoom, crop, requests left) and stop; no key needed")
+    pt.add_argument(
+        "--scale", type=int, default=1, choices=(1, 2), help="Static Maps scale (default 1)"
+    )
+    pt.add_argument(
+        "--m-per-px",
+        type=float,
+        default=0.1,
+        help="target resolution picking the zoom (default 0.1)",
+    )
+    pt.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print the plan (zoom, crop, requests left) and stop; no key needed",
+    )
     _common(pt)
     pt.set_defaults(func=cmd_fetch_tiles)
 
-    pp = dsub.add_parser("fetch-panoramas", help="fetch 360-degree panoramas along a route from the Street View Static API")
-    pp.add_argument("area", help="area folder name under $WAG_DATA/real (its tiles.json frame is used when present)")
+    pp = dsub.add_parser(
+        "fetch-panoramas",
+        help="fetch 360-degree panoramas along a route from the Street View Static API",
+    )
+    pp.add_argument(
+        "area",
+        help="area folder name under $WAG_DATA/real (its tiles.json frame is used when present)",
+    )
     pp.add_argument("--route", required=True, help="CSV of lat,lon lines or a GeoJSON LineString")
     pp.add_argument("--name", default=None, help="route name (default: the route file's stem)")
-    pp.add_argument("--spacing-m", type=float, default=None, help="resample the route every N metres (default: as given)")
+    pp.add_argument(
+        "--spacing-m",
+        type=float,
+        default=None,
+        help="resample the route every N metres (default: as given)",
+    )
     pp.add_argument("--headings", type=int, default=4, help="headings per panorama (default 4)")
-    pp.add_argument("--pitches", type=lambda t: tuple(float(v) for v in t.split(",")), default=(0.0,),
-                    metavar="P,...", help="pitches of the views in degrees (default 0; 0,60,-60 for nearly the whole sphere)")
-    pp.add_argument("--fov", type=float, default=90.0, help="horizontal field of view of a view (default 90)")
+    pp.add_argument(
+        "--pitches",
+        type=lambda t: tuple(float(v) for v in t.split(",")),
+        default=(0.0,),
+        metavar="P,...",
+        help="pitches of the views in degrees (default 0; 0,60,-60 for nearly the whole sphere)",
+    )
+    pp.add_argument(
+        "--fov", type=float, default=90.0, help="horizontal field of view of a view (default 90)"
+    )
     pp.add_argument("--view-px", type=int, default=640, help="view size in pixels (default 640)")
-    pp.add_argument("--pano-hw", type=lambda t: tuple(int(v) for v in _floats(t, 2, "--pano-hw")), default=(320, 640),
-                    metavar="H,W", help="assembled panorama size (default 320,640)")
+    pp.add_argument(
+        "--pano-hw",
+        type=lambda t: tuple(int(v) for v in _floats(t, 2, "--pano-hw")),
+        default=(320, 640),
+        metavar="H,W",
+        help="assembled panorama size (default 320,640)",
+    )
     _common(pp)
     pp.set_defaults(func=cmd_fetch_panoramas)
 
 
 def _client(args: argparse.Namespace) -> ApiClient:
     if not args.key_env:
-        raise FetchError("--key-env VAR is required: the name of the environment variable holding your API key")
-    return ApiClient(key=read_key(args.key_env), base_url=args.base_url, rate_per_s=args.rate, burst=args.burst,
-                     retry=RetryPolicy(max_attempts=args.retries, base_s=args.backoff_s), seed=args.seed)
+        raise FetchError(
+            "--key-env VAR is required: the name of the environment variable holding your API key"
+        )
+    return ApiClient(
+        key=read_key(args.key_env),
+        base_url=args.base_url,
+        rate_per_s=args.rate,
+        burst=args.burst,
+        retry=RetryPolicy(max_attempts=args.retries, base_s=args.backoff_s),
+        seed=args.seed,
+    )
 
 
 def _area_dir(args: argparse.Namespace) -> Path:
@@ -89,12 +164,21 @@ def _area_dir(args: argparse.Namespace) -> Path:
 
 def cmd_fetch_tiles(args: argparse.Namespace) -> int:
     try:
-        plan = plan_area(args.area, bbox=args.bbox, tile_m=args.tile_m, window=args.window,
-                         image_px=args.image_px, scale=args.scale, target_m_per_px=args.m_per_px)
+        plan = plan_area(
+            args.area,
+            bbox=args.bbox,
+            tile_m=args.tile_m,
+            window=args.window,
+            image_px=args.image_px,
+            scale=args.scale,
+            target_m_per_px=args.m_per_px,
+        )
         area_dir = _area_dir(args)
         todo = sum(1 for _ in plan.tiles())
-        print(f"{plan.area}: {plan.grid.rows} x {plan.grid.cols} tiles of {plan.grid.tile_m:g} m, zoom {plan.zoom}, "
-              f"{todo} in the window; cache {area_dir}")
+        print(
+            f"{plan.area}: {plan.grid.rows} x {plan.grid.cols} tiles of {plan.grid.tile_m:g} m, zoom {plan.zoom}, "
+            f"{todo} in the window; cache {area_dir}"
+        )
         if args.dry_run:
             return _dry_run(plan, area_dir, args.rate)
         client = _client(args)
@@ -102,7 +186,9 @@ def cmd_fetch_tiles(args: argparse.Namespace) -> int:
     except FetchError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"{plan.area}: {rep.fetched} fetched, {rep.skipped} already cached, {rep.total} in all; {_stats(client)}")
+    print(
+        f"{plan.area}: {rep.fetched} fetched, {rep.skipped} already cached, {rep.total} in all; {_stats(client)}"
+    )
     return 0
 
 
@@ -114,16 +200,24 @@ def _dry_run(plan, area_dir: Path, rate: float) -> int:
     left, top, right, bottom = plan.crop_box_px(i0)
     size = (plan.image_px * plan.scale,) * 2
     left_to_fetch = sum(not cached_ok(tile_path(area_dir, i, j), size) for i, j in plan.tiles())
-    print(f"  {plan.image_px} px images at {plan.m_per_px(lat):.4f} m/px ({plan.image_px * plan.m_per_px(lat):.1f} m), "
-          f"cropped to {right - left:.0f} x {bottom - top:.0f} px per {plan.grid.tile_m:g} m tile")
-    print(f"  {left_to_fetch} requests left (about {left_to_fetch / rate / 60:.1f} min at {rate:g}/s)")
+    print(
+        f"  {plan.image_px} px images at {plan.m_per_px(lat):.4f} m/px ({plan.image_px * plan.m_per_px(lat):.1f} m), "
+        f"cropped to {right - left:.0f} x {bottom - top:.0f} px per {plan.grid.tile_m:g} m tile"
+    )
+    print(
+        f"  {left_to_fetch} requests left (about {left_to_fetch / rate / 60:.1f} min at {rate:g}/s)"
+    )
     return 0
 
 
 def _stats(client: ApiClient) -> str:
     s = client.stats
-    fails = ", ".join(f"{k} {v}" for k, v in sorted(s.items()) if k not in ("requests", "ok", "retries"))
-    return f"{s.get('requests', 0)} requests, {s.get('retries', 0)} retries" + (f" ({fails})" if fails else "")
+    fails = ", ".join(
+        f"{k} {v}" for k, v in sorted(s.items()) if k not in ("requests", "ok", "retries")
+    )
+    return f"{s.get('requests', 0)} requests, {s.get('retries', 0)} retries" + (
+        f" ({fails})" if fails else ""
+    )
 
 
 def cmd_fetch_panoramas(args: argparse.Namespace) -> int:
@@ -141,12 +235,23 @@ def cmd_fetch_panoramas(args: argparse.Namespace) -> int:
         pts = resample_route(latlon, frame, args.spacing_m)
         name = args.name or Path(args.route).stem
         client = _client(args)
-        doc = fetch_route(pts, area_dir / "routes" / name, client, frame, n_headings=args.headings, pitches_deg=args.pitches,
-                          fov_deg=args.fov, view_px=args.view_px, pano_hw=args.pano_hw,
-                          progress=not args.no_progress)
+        doc = fetch_route(
+            pts,
+            area_dir / "routes" / name,
+            client,
+            frame,
+            n_headings=args.headings,
+            pitches_deg=args.pitches,
+            fov_deg=args.fov,
+            view_px=args.view_px,
+            pano_hw=args.pano_hw,
+            progress=not args.no_progress,
+        )
     except FetchError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     ok = sum(p["status"] == "OK" for p in doc["points"])
-    print(f"route {name}: {ok} panoramas of {len(doc['points'])} points; {area_dir / 'routes' / name}; {_stats(client)}")
+    print(
+        f"route {name}: {ok} panoramas of {len(doc['points'])} points; {area_dir / 'routes' / name}; {_stats(client)}"
+    )
     return 0

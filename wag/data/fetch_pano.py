@@ -31,7 +31,13 @@ import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
-from wag.data.fetch import STREETVIEW_METADATA_PATH, STREETVIEW_PATH, ApiClient, FetchError, InvalidKeyError
+from wag.data.fetch import (
+    STREETVIEW_METADATA_PATH,
+    STREETVIEW_PATH,
+    ApiClient,
+    FetchError,
+    InvalidKeyError,
+)
 from wag.data.fetch_tiles import LICENSE_NOTE, cached_ok, decode_image
 from wag.geo import LocalFrame
 from wag.io import write_bytes, write_json
@@ -65,8 +71,13 @@ def camera_axes(heading_deg: float, pitch_deg: float) -> tuple[np.ndarray, np.nd
     return fwd, right, np.cross(right, fwd)
 
 
-def assemble_panorama(views: list[np.ndarray], headings_deg: list[float], fov_deg: float,
-                      out_hw: tuple[int, int], pitches_deg: list[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+def assemble_panorama(
+    views: list[np.ndarray],
+    headings_deg: list[float],
+    fov_deg: float,
+    out_hw: tuple[int, int],
+    pitches_deg: list[float] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Re-project pinhole views into a north-aligned equirectangular panorama.
 
     Args:
@@ -80,10 +91,14 @@ def assemble_panorama(views: list[np.ndarray], headings_deg: list[float], fov_de
         Each pixel is sampled bilinearly from the view that sees it closest to its optical axis.
     """
     az, el = pano_directions(out_hw)
-    d = np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], axis=-1).reshape(-1, 3)
+    d = np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], axis=-1).reshape(
+        -1, 3
+    )
     pitches = [0.0] * len(views) if pitches_deg is None else list(pitches_deg)
     if not len(views) == len(headings_deg) == len(pitches):
-        raise ValueError(f"{len(views)} views, {len(headings_deg)} headings and {len(pitches)} pitches must match")
+        raise ValueError(
+            f"{len(views)} views, {len(headings_deg)} headings and {len(pitches)} pitches must match"
+        )
     best = np.full(len(d), -np.inf)
     pano = np.zeros((len(d), 3), dtype=np.float64)
     for view, heading, pitch in zip(views, headings_deg, pitches):
@@ -111,7 +126,9 @@ def _bilinear(img: np.ndarray, r: np.ndarray, c: np.ndarray) -> np.ndarray:
     c0 = np.minimum(np.floor(c).astype(np.int64), w - 2) if w > 1 else np.zeros(len(c), np.int64)
     fr, fc = (r - r0)[:, None], (c - c0)[:, None]
     r1, c1 = np.minimum(r0 + 1, h - 1), np.minimum(c0 + 1, w - 1)
-    return ((1 - fr) * ((1 - fc) * img[r0, c0] + fc * img[r0, c1]) + fr * ((1 - fc) * img[r1, c0] + fc * img[r1, c1]))
+    return (1 - fr) * ((1 - fc) * img[r0, c0] + fc * img[r0, c1]) + fr * (
+        (1 - fc) * img[r1, c0] + fc * img[r1, c1]
+    )
 
 
 def resample_route(latlon: np.ndarray, frame: LocalFrame, spacing_m: float | None) -> np.ndarray:
@@ -123,7 +140,9 @@ def resample_route(latlon: np.ndarray, frame: LocalFrame, spacing_m: float | Non
         return latlon
     xy = frame.xy_of_latlon(latlon)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
-    t = np.arange(0.0, s[-1] + 1e-3, spacing_m)  # 1 mm slack: an end point exactly on the spacing counts
+    t = np.arange(
+        0.0, s[-1] + 1e-3, spacing_m
+    )  # 1 mm slack: an end point exactly on the spacing counts
     out = np.stack([np.interp(t, s, xy[:, 0]), np.interp(t, s, xy[:, 1])], axis=1)
     return frame.latlon_of_xy(out)
 
@@ -167,28 +186,52 @@ def _metadata_json(body: bytes) -> dict:
     return doc
 
 
-def fetch_route(points_latlon: np.ndarray, route_dir: str | Path, client: ApiClient, frame: LocalFrame,
-                n_headings: int = 4, fov_deg: float = 90.0, view_px: int = 640,
-                pitches_deg: tuple[float, ...] = (0.0,),
-                pano_hw: tuple[int, int] = (320, 640), radius_m: float = 50.0, progress: bool = True,
-                on_point: Callable[[int], None] | None = None) -> dict:
+def fetch_route(
+    points_latlon: np.ndarray,
+    route_dir: str | Path,
+    client: ApiClient,
+    frame: LocalFrame,
+    n_headings: int = 4,
+    fov_deg: float = 90.0,
+    view_px: int = 640,
+    pitches_deg: tuple[float, ...] = (0.0,),
+    pano_hw: tuple[int, int] = (320, 640),
+    radius_m: float = 50.0,
+    progress: bool = True,
+    on_point: Callable[[int], None] | None = None,
+) -> dict:
     """Fetch and assemble the panoramas of a route; returns the ``route.json`` document."""
     route_dir = Path(route_dir)
     headings = [360.0 * k / n_headings for k in range(n_headings)]
     poses = [(h, float(p)) for p in pitches_deg for h in headings]
     points = []
-    for k, (lat, lon) in enumerate(tqdm(np.asarray(points_latlon), desc=f"route {route_dir.name}",
-                                        unit="pano", disable=not progress)):
+    for k, (lat, lon) in enumerate(
+        tqdm(
+            np.asarray(points_latlon),
+            desc=f"route {route_dir.name}",
+            unit="pano",
+            disable=not progress,
+        )
+    ):
         meta_path = route_dir / "meta" / f"{k}.json"
         if meta_path.is_file():
             meta = json.loads(meta_path.read_text())
         else:
-            _, meta = client.get(STREETVIEW_METADATA_PATH, {"location": f"{lat:.7f},{lon:.7f}",
-                                                            "radius": str(int(radius_m)), "source": "outdoor"},
-                                 _metadata_json, f"route point {k} metadata")
+            _, meta = client.get(
+                STREETVIEW_METADATA_PATH,
+                {
+                    "location": f"{lat:.7f},{lon:.7f}",
+                    "radius": str(int(radius_m)),
+                    "source": "outdoor",
+                },
+                _metadata_json,
+                f"route point {k} metadata",
+            )
             if meta["status"] == "REQUEST_DENIED":
-                raise InvalidKeyError(f"route point {k} metadata: the API rejected the key (REQUEST_DENIED); "
-                                      "check the key and that the Street View Static API is enabled for it")
+                raise InvalidKeyError(
+                    f"route point {k} metadata: the API rejected the key (REQUEST_DENIED); "
+                    "check the key and that the Street View Static API is enabled for it"
+                )
             if meta["status"] not in ("OK", "ZERO_RESULTS", "NOT_FOUND"):
                 raise FetchError(f"route point {k} metadata: status {meta['status']}")
             meta.pop("error_message", None)
@@ -196,39 +239,80 @@ def fetch_route(points_latlon: np.ndarray, route_dir: str | Path, client: ApiCli
         point = {"k": k, "requested_latlon": [float(lat), float(lon)], "status": meta["status"]}
         if meta["status"] == "OK":
             plat, plon = float(meta["location"]["lat"]), float(meta["location"]["lng"])
-            point.update(pano_id=meta.get("pano_id"), date=meta.get("date"), pano_latlon=[plat, plon],
-                         xy=frame.xy_of_latlon(np.array([plat, plon])).tolist(), pano=f"pano/{k}.png")
+            point.update(
+                pano_id=meta.get("pano_id"),
+                date=meta.get("date"),
+                pano_latlon=[plat, plon],
+                xy=frame.xy_of_latlon(np.array([plat, plon])).tolist(),
+                pano=f"pano/{k}.png",
+            )
             pano_path = route_dir / "pano" / f"{k}.png"
             if not cached_ok(pano_path, (pano_hw[1], pano_hw[0])):
-                views = [_view(client, route_dir, k, h, p, meta, view_px, fov_deg) for h, p in poses]
-                pano, _ = assemble_panorama(views, [h for h, _ in poses], fov_deg, pano_hw, [p for _, p in poses])
+                views = [
+                    _view(client, route_dir, k, h, p, meta, view_px, fov_deg) for h, p in poses
+                ]
+                pano, _ = assemble_panorama(
+                    views, [h for h, _ in poses], fov_deg, pano_hw, [p for _, p in poses]
+                )
                 buf = io.BytesIO()
                 Image.fromarray(pano).save(buf, format="PNG")
                 write_bytes(pano_path, buf.getvalue())
         points.append(point)
         if on_point is not None:
             on_point(k)
-    doc = {"format": ROUTE_FORMAT, "version": 1, "name": route_dir.name,
-           "frame": {"lat0_deg": frame.lat0_deg, "lon0_deg": frame.lon0_deg},
-           "headings_deg": headings, "pitches_deg": [float(p) for p in pitches_deg], "fov_deg": fov_deg, "view_px": view_px, "pano_hw": list(pano_hw),
-           "points": points, "license": LICENSE_NOTE,
-           "provenance": {"api": "Google Street View Static API", "endpoint": client.base_url + STREETVIEW_PATH}}
+    doc = {
+        "format": ROUTE_FORMAT,
+        "version": 1,
+        "name": route_dir.name,
+        "frame": {"lat0_deg": frame.lat0_deg, "lon0_deg": frame.lon0_deg},
+        "headings_deg": headings,
+        "pitches_deg": [float(p) for p in pitches_deg],
+        "fov_deg": fov_deg,
+        "view_px": view_px,
+        "pano_hw": list(pano_hw),
+        "points": points,
+        "license": LICENSE_NOTE,
+        "provenance": {
+            "api": "Google Street View Static API",
+            "endpoint": client.base_url + STREETVIEW_PATH,
+        },
+    }
     write_json(route_dir / "route.json", doc)
     return doc
 
 
-def _view(client: ApiClient, route_dir: Path, k: int, heading: float, pitch: float, meta: dict, view_px: int,
-          fov_deg: float) -> np.ndarray:
+def _view(
+    client: ApiClient,
+    route_dir: Path,
+    k: int,
+    heading: float,
+    pitch: float,
+    meta: dict,
+    view_px: int,
+    fov_deg: float,
+) -> np.ndarray:
     stem = f"{k}_{heading:g}" + (f"_p{pitch:g}" if pitch else "")
     for ext in (".jpg", ".png"):
         p = route_dir / "views" / f"{stem}{ext}"
         if cached_ok(p, (view_px, view_px)):
             return np.asarray(Image.open(p).convert("RGB"))
-    params = {"size": f"{view_px}x{view_px}", "heading": f"{heading:g}", "fov": f"{fov_deg:g}", "pitch": f"{pitch:g}"}
-    params.update({"pano": meta["pano_id"]} if meta.get("pano_id") else
-                  {"location": f"{meta['location']['lat']},{meta['location']['lng']}"})
-    body, im = client.get(STREETVIEW_PATH, params, lambda b: decode_image(b, (view_px, view_px)),
-                          f"route point {k} view at heading {heading:g}, pitch {pitch:g}")
+    params = {
+        "size": f"{view_px}x{view_px}",
+        "heading": f"{heading:g}",
+        "fov": f"{fov_deg:g}",
+        "pitch": f"{pitch:g}",
+    }
+    params.update(
+        {"pano": meta["pano_id"]}
+        if meta.get("pano_id")
+        else {"location": f"{meta['location']['lat']},{meta['location']['lng']}"}
+    )
+    body, im = client.get(
+        STREETVIEW_PATH,
+        params,
+        lambda b: decode_image(b, (view_px, view_px)),
+        f"route point {k} view at heading {heading:g}, pitch {pitch:g}",
+    )
     ext = ".jpg" if im.format == "JPEG" else ".png"
     if im.format not in ("JPEG", "PNG"):
         buf = io.BytesIO()

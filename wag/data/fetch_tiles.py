@@ -111,42 +111,70 @@ class TilePlan:
         x0, y0, x1, y1 = self.grid.tile_bounds((i, 0))
         cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
         ll = self.frame.latlon_of_xy(np.array([[cx, cy], [x0, y1], [x1, y0]]))
-        m = mercator_xy_of_latlon(ll) * (256 * 2.0**self.zoom * self.scale / WEB_MERCATOR_EARTH_CIRCUMFERENCE_M)
+        m = mercator_xy_of_latlon(ll) * (
+            256 * 2.0**self.zoom * self.scale / WEB_MERCATOR_EARTH_CIRCUMFERENCE_M
+        )
         half = self.image_px * self.scale / 2
         (mx, my), (mx0, my1), (mx1, my0) = m
         return (half + mx0 - mx, half - (my1 - my), half + mx1 - mx, half + (my - my0))
 
     def params(self, i: int, j: int) -> dict[str, str]:
         lat, lon = self.center_latlon(i, j)
-        return {"center": f"{lat:.7f},{lon:.7f}", "zoom": str(self.zoom), "size": f"{self.image_px}x{self.image_px}",
-                "scale": str(self.scale), "maptype": self.maptype, "format": "png"}
+        return {
+            "center": f"{lat:.7f},{lon:.7f}",
+            "zoom": str(self.zoom),
+            "size": f"{self.image_px}x{self.image_px}",
+            "scale": str(self.scale),
+            "maptype": self.maptype,
+            "format": "png",
+        }
 
 
-def choose_zoom(lat_deg: float, lat_extreme_deg: float, tile_m: float, image_px: int = 640,
-                target_m_per_px: float = 0.1) -> int:
+def choose_zoom(
+    lat_deg: float,
+    lat_extreme_deg: float,
+    tile_m: float,
+    image_px: int = 640,
+    target_m_per_px: float = 0.1,
+) -> int:
     """The zoom nearest ``target_m_per_px`` at ``lat_deg`` whose image still covers ``tile_m`` at
     ``lat_extreme_deg`` (the grid's latitude farthest from the equator)."""
     z = zoom_for_resolution(lat_deg, target_m_per_px)
     while image_px * meters_per_pixel(lat_extreme_deg, z) < tile_m:
         z -= 1
         if z < 0:
-            raise FetchError(f"tile_m={tile_m} m is wider than a whole {image_px} px image at zoom 0")
+            raise FetchError(
+                f"tile_m={tile_m} m is wider than a whole {image_px} px image at zoom 0"
+            )
     return z
 
 
-def bbox_grid(bbox: tuple[float, float, float, float], tile_m: float) -> tuple[LocalFrame, TileGrid]:
+def bbox_grid(
+    bbox: tuple[float, float, float, float], tile_m: float
+) -> tuple[LocalFrame, TileGrid]:
     """``(lat_min, lon_min, lat_max, lon_max)`` -> frame at the south-west corner and the grid covering it."""
     lat_min, lon_min, lat_max, lon_max = bbox
     if not (-85 < lat_min < lat_max < 85 and -180 <= lon_min < lon_max <= 180):
-        raise FetchError(f"bounding box {bbox} must be lat_min,lon_min,lat_max,lon_max with min < max")
+        raise FetchError(
+            f"bounding box {bbox} must be lat_min,lon_min,lat_max,lon_max with min < max"
+        )
     frame = LocalFrame(lat_min, lon_min)
     w, h = frame.xy_of_latlon(np.array([lat_max, lon_max]))
-    return frame, TileGrid((0.0, 0.0), tile_m, max(1, math.ceil(h / tile_m)), max(1, math.ceil(w / tile_m)))
+    return frame, TileGrid(
+        (0.0, 0.0), tile_m, max(1, math.ceil(h / tile_m)), max(1, math.ceil(w / tile_m))
+    )
 
 
-def plan_area(area: str, bbox: tuple[float, float, float, float] | None = None, tile_m: float | None = None,
-              window: tuple[int, int, int, int] | None = None, image_px: int = 640, scale: int = 1,
-              target_m_per_px: float = 0.1, name: str | None = None) -> TilePlan:
+def plan_area(
+    area: str,
+    bbox: tuple[float, float, float, float] | None = None,
+    tile_m: float | None = None,
+    window: tuple[int, int, int, int] | None = None,
+    image_px: int = 640,
+    scale: int = 1,
+    target_m_per_px: float = 0.1,
+    name: str | None = None,
+) -> TilePlan:
     """Plan the fetch of a preset area (``chicago``, ``singapore``) or of a bounding box.
 
     ``window`` restricts the fetch to rows ``i0:i1`` and columns ``j0:j1`` of the grid.
@@ -159,17 +187,25 @@ def plan_area(area: str, bbox: tuple[float, float, float, float] | None = None, 
         preset = GRID_PRESETS[area]
         frame, grid = preset.frame, preset.grid
         if tile_m is not None and tile_m != grid.tile_m:
-            raise FetchError(f"area {area!r} has {grid.tile_m} m tiles; drop --tile-m or give --bbox")
+            raise FetchError(
+                f"area {area!r} has {grid.tile_m} m tiles; drop --tile-m or give --bbox"
+            )
     else:
-        raise FetchError(f"unknown area {area!r}: use a preset {sorted(GRID_PRESETS)} or give --bbox")
+        raise FetchError(
+            f"unknown area {area!r}: use a preset {sorted(GRID_PRESETS)} or give --bbox"
+        )
     if not 1 <= image_px <= 640 or scale not in (1, 2):
         raise FetchError(f"image_px must be in [1, 640] and scale 1 or 2; got {image_px}, {scale}")
     if window is not None:
         i0, i1, j0, j1 = window
         if not (0 <= i0 < i1 <= grid.rows and 0 <= j0 < j1 <= grid.cols):
             raise FetchError(f"window {window} is not inside the {grid.rows} x {grid.cols} grid")
-    corners = frame.latlon_of_xy(np.array([[grid.bounds[0], grid.bounds[1]], [grid.bounds[2], grid.bounds[3]]]))
-    lat_mid = float(frame.latlon_of_xy(grid.center_xy(np.array([grid.rows // 2, grid.cols // 2])))[0])
+    corners = frame.latlon_of_xy(
+        np.array([[grid.bounds[0], grid.bounds[1]], [grid.bounds[2], grid.bounds[3]]])
+    )
+    lat_mid = float(
+        frame.latlon_of_xy(grid.center_xy(np.array([grid.rows // 2, grid.cols // 2])))[0]
+    )
     lat_ext = float(corners[np.argmax(np.abs(corners[:, 0])), 0])
     zoom = choose_zoom(lat_mid, lat_ext, grid.tile_m, image_px, target_m_per_px)
     return TilePlan(name or area, frame, grid, zoom, image_px, scale, window)
@@ -204,14 +240,23 @@ def metadata(plan: TilePlan, client: ApiClient | None, complete: bool) -> dict:
     """The ``tiles.json`` document (no key: only the redacted base URL)."""
     i0, i1, j0, j1 = plan.rows_cols
     return {
-        "format": METADATA_FORMAT, "version": METADATA_VERSION, "area": plan.area, "complete": complete,
+        "format": METADATA_FORMAT,
+        "version": METADATA_VERSION,
+        "area": plan.area,
+        "complete": complete,
         "frame": {"lat0_deg": plan.frame.lat0_deg, "lon0_deg": plan.frame.lon0_deg},
-        "grid": plan.grid.to_dict(), "window": [i0, i1, j0, j1],
-        "zoom": plan.zoom, "image_px": plan.image_px, "scale": plan.scale, "maptype": plan.maptype,
+        "grid": plan.grid.to_dict(),
+        "window": [i0, i1, j0, j1],
+        "zoom": plan.zoom,
+        "image_px": plan.image_px,
+        "scale": plan.scale,
+        "maptype": plan.maptype,
         "crop_box_px_by_row": {str(i): list(plan.crop_box_px(i)) for i in range(i0, i1)},
-        "provenance": {"api": "Google Maps Static API",
-                       "endpoint": (client.base_url if client is not None else "") + STATIC_MAPS_PATH,
-                       "fetched_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")},
+        "provenance": {
+            "api": "Google Maps Static API",
+            "endpoint": (client.base_url if client is not None else "") + STATIC_MAPS_PATH,
+            "fetched_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        },
         "license": LICENSE_NOTE,
     }
 
@@ -229,8 +274,10 @@ def check_same_plan(area_dir: Path, plan: TilePlan) -> None:
     new = metadata(plan, None, complete=False)
     diff = [k for k in PLAN_KEYS if old.get(k) != new[k]]
     if diff:
-        raise FetchError(f"{area_dir} holds tiles fetched with other {diff} ({', '.join(f'{k}={old.get(k)}' for k in diff)}); "
-                         "fetch into another --out folder or delete that one")
+        raise FetchError(
+            f"{area_dir} holds tiles fetched with other {diff} ({', '.join(f'{k}={old.get(k)}' for k in diff)}); "
+            "fetch into another --out folder or delete that one"
+        )
 
 
 @dataclass
@@ -240,8 +287,13 @@ class FetchReport:
     total: int = 0
 
 
-def fetch_tiles(plan: TilePlan, area_dir: str | Path, client: ApiClient, progress: bool = True,
-                on_tile: Callable[[int, int], None] | None = None) -> FetchReport:
+def fetch_tiles(
+    plan: TilePlan,
+    area_dir: str | Path,
+    client: ApiClient,
+    progress: bool = True,
+    on_tile: Callable[[int, int], None] | None = None,
+) -> FetchReport:
     """Fetch every tile of ``plan`` not yet cached under ``area_dir``; returns the counts.
 
     ``on_tile(i, j)`` is called after each tile is on disk (tests interrupt through it).
@@ -258,7 +310,9 @@ def fetch_tiles(plan: TilePlan, area_dir: str | Path, client: ApiClient, progres
         else:
             todo.append((i, j))
     for i, j in tqdm(todo, desc=f"tiles {plan.area}", unit="tile", disable=not progress):
-        body, im = client.get(STATIC_MAPS_PATH, plan.params(i, j), lambda b: decode_image(b, size), f"tile ({i}, {j})")
+        body, im = client.get(
+            STATIC_MAPS_PATH, plan.params(i, j), lambda b: decode_image(b, size), f"tile ({i}, {j})"
+        )
         if im.format != "PNG":
             buf = io.BytesIO()
             im.save(buf, format="PNG")

@@ -113,7 +113,9 @@ class Manifest:
         for e in self.entries:
             if e.id == entry_id:
                 return e
-        raise ManifestError(f"no entry {entry_id!r} in {self.path}; ids: {[e.id for e in self.entries]}")
+        raise ManifestError(
+            f"no entry {entry_id!r} in {self.path}; ids: {[e.id for e in self.entries]}"
+        )
 
 
 def _check_keys(obj: Any, required: tuple[str, ...], optional: tuple[str, ...], where: str) -> None:
@@ -121,7 +123,9 @@ def _check_keys(obj: Any, required: tuple[str, ...], optional: tuple[str, ...], 
         raise ManifestError(f"{where}: expected a mapping, got {type(obj).__name__}")
     unknown = sorted(set(obj) - set(required) - set(optional))
     if unknown:
-        raise ManifestError(f"{where}: unknown field {unknown[0]!r}; valid fields: {list(required + optional)}")
+        raise ManifestError(
+            f"{where}: unknown field {unknown[0]!r}; valid fields: {list(required + optional)}"
+        )
     missing = [k for k in required if k not in obj]
     if missing:
         raise ManifestError(f"{where}: missing field {missing[0]!r}")
@@ -134,10 +138,14 @@ def _parse_file(raw: Any, where: str) -> FileSpec:
         _check_keys(raw, FILE_FIELDS_PATH, (), where)
     sha = raw["sha256"]
     if sha is not None and not (isinstance(sha, str) and re.fullmatch(r"[0-9a-f]{64}", sha)):
-        raise ManifestError(f"{where}: field 'sha256' must be 64 lowercase hex digits or null; got {sha!r}")
+        raise ManifestError(
+            f"{where}: field 'sha256' must be 64 lowercase hex digits or null; got {sha!r}"
+        )
     size = raw["size"]
     if size is not None and not (isinstance(size, int) and size >= 0):
-        raise ManifestError(f"{where}: field 'size' must be a non-negative integer or null; got {size!r}")
+        raise ManifestError(
+            f"{where}: field 'size' must be a non-negative integer or null; got {size!r}"
+        )
     return FileSpec(path=raw.get("path"), digest=raw.get("digest"), sha256=sha, size=size)
 
 
@@ -145,7 +153,9 @@ def parse_manifest(raw: Any, path: Path) -> Manifest:
     """Validate a loaded YAML document strictly and build a :class:`Manifest`."""
     _check_keys(raw, ("version", "entries"), (), f"{path}")
     if raw["version"] != SCHEMA_VERSION:
-        raise ManifestError(f"{path}: field 'version' is {raw['version']!r}; this wag reads version {SCHEMA_VERSION}")
+        raise ManifestError(
+            f"{path}: field 'version' is {raw['version']!r}; this wag reads version {SCHEMA_VERSION}"
+        )
     if not isinstance(raw["entries"], list):
         raise ManifestError(f"{path}: field 'entries' must be a list")
     entries: list[Entry] = []
@@ -160,9 +170,13 @@ def parse_manifest(raw: Any, path: Path) -> Manifest:
             raise ManifestError(f"{where}: field 'id' is duplicated")
         seen.add(e["id"])
         if e["kind"] not in KINDS:
-            raise ManifestError(f"{where}: field 'kind' is {e['kind']!r}; valid kinds: {list(KINDS)}")
+            raise ManifestError(
+                f"{where}: field 'kind' is {e['kind']!r}; valid kinds: {list(KINDS)}"
+            )
         if e["root"] not in ROOTS:
-            raise ManifestError(f"{where}: field 'root' is {e['root']!r}; valid roots: {list(ROOTS)}")
+            raise ManifestError(
+                f"{where}: field 'root' is {e['root']!r}; valid roots: {list(ROOTS)}"
+            )
         if not isinstance(e["required"], bool):
             raise ManifestError(f"{where}: field 'required' must be true or false")
         for fld in ("description", "source", "license", "layout", "command"):
@@ -178,9 +192,18 @@ def parse_manifest(raw: Any, path: Path) -> Manifest:
             raise ManifestError(f"{where}: field 'extra' must be a mapping")
         entries.append(
             Entry(
-                id=e["id"], kind=e["kind"], description=e["description"], source=e["source"],
-                license=e["license"], layout=e["layout"], root=e["root"], required=e["required"],
-                command=e["command"], used_by=list(e["used_by"]), files=files, extra=extra,
+                id=e["id"],
+                kind=e["kind"],
+                description=e["description"],
+                source=e["source"],
+                license=e["license"],
+                layout=e["layout"],
+                root=e["root"],
+                required=e["required"],
+                command=e["command"],
+                used_by=list(e["used_by"]),
+                files=files,
+                extra=extra,
             )
         )
     return Manifest(version=raw["version"], entries=entries, path=path)
@@ -267,8 +290,13 @@ def verify_entry(entry: Entry, manifest: Manifest) -> list[FileStatus]:
     out: list[FileStatus] = []
     base = entry_base(entry, manifest)
     for f in entry.files:
-        common = dict(entry=entry.id, label=f.label, command=entry.command,
-                      expected_sha256=f.sha256, expected_size=f.size)
+        common = dict(
+            entry=entry.id,
+            label=f.label,
+            command=entry.command,
+            expected_sha256=f.sha256,
+            expected_size=f.size,
+        )
         if f.digest is not None:
             data = compute_digest(f.digest)
             actual = hashlib.sha256(data).hexdigest()
@@ -287,7 +315,9 @@ def verify_entry(entry: Entry, manifest: Manifest) -> list[FileStatus]:
                 continue
             actual = sha256_file(p)
         if f.sha256 is not None and actual != f.sha256:
-            out.append(FileStatus(status="corrupt", actual_sha256=actual, actual_size=size, **common))
+            out.append(
+                FileStatus(status="corrupt", actual_sha256=actual, actual_size=size, **common)
+            )
         elif f.size is not None and size != f.size:
             out.append(FileStatus(status="size", actual_size=size, **common))
         else:
@@ -298,4 +328,8 @@ def verify_entry(entry: Entry, manifest: Manifest) -> list[FileStatus]:
 def file_record(path: str | Path, rel_to: str | Path) -> dict:
     """A ``files`` item for a file on disk: ``{path, sha256, size}`` (for writing manifests)."""
     p = Path(path)
-    return {"path": str(p.resolve().relative_to(Path(rel_to).resolve())), "sha256": sha256_file(p), "size": p.stat().st_size}
+    return {
+        "path": str(p.resolve().relative_to(Path(rel_to).resolve())),
+        "sha256": sha256_file(p),
+        "size": p.stat().st_size,
+    }

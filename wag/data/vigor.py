@@ -49,7 +49,12 @@ CITIES = ("NewYork", "Seattle", "SanFrancisco", "Chicago")
 #: Fraction of the panorama width at which VIGOR's panoramas face north (rolled to column 0).
 NORTH_COL_FRAC = 0.5
 #: Ground resolution of the released aerial images, metres per pixel.
-METERS_PER_PIXEL = {"NewYork": 0.113248, "Seattle": 0.100817, "SanFrancisco": 0.118141, "Chicago": 0.111262}
+METERS_PER_PIXEL = {
+    "NewYork": 0.113248,
+    "Seattle": 0.100817,
+    "SanFrancisco": 0.118141,
+    "Chicago": 0.111262,
+}
 SAT_PX = 640
 CITY_SEPARATION_M = 1.0e6
 SPLIT_FILES = {
@@ -97,7 +102,9 @@ def parse_pano_name(name: str, where: str = "") -> tuple[str, float, float]:
             raise ValueError
         return parts[0], float(parts[1]), float(parts[2])
     except ValueError:
-        raise VigorError(f"{where}panorama file name {name!r} is not '<id>,<lat>,<lng>,.jpg'") from None
+        raise VigorError(
+            f"{where}panorama file name {name!r} is not '<id>,<lat>,<lng>,.jpg'"
+        ) from None
 
 
 def parse_sat_name(name: str, where: str = "") -> tuple[float, float]:
@@ -105,10 +112,12 @@ def parse_sat_name(name: str, where: str = "") -> tuple[float, float]:
     try:
         if not (name.startswith("satellite_") and name.endswith(".png")):
             raise ValueError
-        lat, lng = name[len("satellite_"):-len(".png")].split("_")
+        lat, lng = name[len("satellite_") : -len(".png")].split("_")
         return float(lat), float(lng)
     except ValueError:
-        raise VigorError(f"{where}satellite file name {name!r} is not 'satellite_<lat>_<lng>.png'") from None
+        raise VigorError(
+            f"{where}satellite file name {name!r} is not 'satellite_<lat>_<lng>.png'"
+        ) from None
 
 
 def offset_to_dxy(offsets_rc: np.ndarray, m_per_px: float) -> np.ndarray:
@@ -134,7 +143,9 @@ def parse_split_line(line: str, city: str, source: str) -> VigorRecord:
     try:
         offsets = np.array([[float(fields[2 + 3 * k]), float(fields[3 + 3 * k])] for k in range(4)])
     except ValueError:
-        raise VigorError(f"{where}offsets {fields[2::3]} / {fields[3::3]} are not numbers") from None
+        raise VigorError(
+            f"{where}offsets {fields[2::3]} / {fields[3::3]} are not numbers"
+        ) from None
     return VigorRecord(city, fields[0], np.array([lat, lng]), sats, offsets, source)  # type: ignore[arg-type]
 
 
@@ -177,7 +188,9 @@ def read_image(path: Path, size_hw: tuple[int, int] | None, source: str) -> np.n
     except FileNotFoundError:
         raise VigorError(f"{source}: image {path} does not exist; {GET_VIGOR}") from None
     except (OSError, SyntaxError, ValueError) as exc:
-        raise VigorError(f"{source}: image {path} cannot be read ({exc}); re-extract it from VIGOR") from None
+        raise VigorError(
+            f"{source}: image {path} cannot be read ({exc}); re-extract it from VIGOR"
+        ) from None
 
 
 def north_at_column_0(pano: np.ndarray, north_col_frac: float) -> np.ndarray:
@@ -225,21 +238,35 @@ class VigorDataset:
             returned panoramas face north at column 0.
     """
 
-    def __init__(self, root: str | Path, split: str = "train", protocol: str = "same",
-                 cities: tuple[str, ...] | list[str] | None = None, ground_size: tuple[int, int] | None = None,
-                 aerial_size: int | None = None, semi_index: int | None = None, seed: int = 0,
-                 north_col_frac: float = NORTH_COL_FRAC):
+    def __init__(
+        self,
+        root: str | Path,
+        split: str = "train",
+        protocol: str = "same",
+        cities: tuple[str, ...] | list[str] | None = None,
+        ground_size: tuple[int, int] | None = None,
+        aerial_size: int | None = None,
+        semi_index: int | None = None,
+        seed: int = 0,
+        north_col_frac: float = NORTH_COL_FRAC,
+    ):
         if protocol not in SPLIT_FILES:
-            raise VigorError(f"unknown VIGOR protocol {protocol!r}; valid protocols: {list(SPLIT_FILES)}")
+            raise VigorError(
+                f"unknown VIGOR protocol {protocol!r}; valid protocols: {list(SPLIT_FILES)}"
+            )
         if split not in SPLIT_FILES[protocol]:
-            raise VigorError(f"unknown VIGOR split {split!r}; valid splits: {list(SPLIT_FILES[protocol])}")
+            raise VigorError(
+                f"unknown VIGOR split {split!r}; valid splits: {list(SPLIT_FILES[protocol])}"
+            )
         if semi_index is not None and semi_index not in (0, 1, 2):
             raise VigorError(f"semi_index must be 0, 1, 2 or None; got {semi_index!r}")
         allowed = PROTOCOL_CITIES[protocol][split]
         cities = tuple(cities) if cities is not None else allowed
         bad = [c for c in cities if c not in allowed]
         if bad:
-            raise VigorError(f"cities {bad} are not in the {protocol}-area {split} split; valid: {list(allowed)}")
+            raise VigorError(
+                f"cities {bad} are not in the {protocol}-area {split} split; valid: {list(allowed)}"
+            )
         self.root = Path(root)
         if not self.root.is_dir():
             raise VigorError(f"VIGOR root {self.root} does not exist; {GET_VIGOR}")
@@ -253,8 +280,12 @@ class VigorDataset:
         for c in cities:
             self.records += read_split(self.city[c].split_dir / SPLIT_FILES[protocol][split], c)
         if not self.records:
-            raise VigorError(f"the {protocol}-area {split} split of {list(cities)} under {self.root} has no lines")
-        self.locations_xy = np.array([self.city[r.city].xy_of_latlon(r.pano_latlon) for r in self.records])
+            raise VigorError(
+                f"the {protocol}-area {split} split of {list(cities)} under {self.root} has no lines"
+            )
+        self.locations_xy = np.array(
+            [self.city[r.city].xy_of_latlon(r.pano_latlon) for r in self.records]
+        )
         fps = {SAT_PX * METERS_PER_PIXEL[c] for c in cities}
         #: the largest aerial footprint among the selected cities (metres).
         self.footprint_m = float(max(fps))
@@ -345,11 +376,18 @@ def vigor_pair_dataset(data_conf: dict, split: str) -> VigorDataset | VigorSubse
     """
     root = data_conf.get("root")
     if not root:
-        raise VigorError("data.source 'vigor' needs data.root, the VIGOR folder (wag train ... --data vigor --root PATH)")
+        raise VigorError(
+            "data.source 'vigor' needs data.root, the VIGOR folder (wag train ... --data vigor --root PATH)"
+        )
     protocol = data_conf.get("protocol") or "same"
-    ds = VigorDataset(root, "train" if split == "train" else "test", protocol,
-                      ground_size=tuple(int(v) for v in data_conf["pano_hw"]), aerial_size=int(data_conf["aerial_px"]),
-                      seed=int(data_conf.get("seed", 0)))
+    ds = VigorDataset(
+        root,
+        "train" if split == "train" else "test",
+        protocol,
+        ground_size=tuple(int(v) for v in data_conf["pano_hw"]),
+        aerial_size=int(data_conf["aerial_px"]),
+        seed=int(data_conf.get("seed", 0)),
+    )
     if split != "val":
         return ds
     n = min(int(data_conf.get("n_val") or len(ds)), len(ds))

@@ -24,12 +24,38 @@ from wag.experiments.presets import (
 from wag.experiments.results import RunData, load_run, load_steps
 from wag.experiments.runner import run_experiment, run_many, run_paths
 from wag.experiments.seeding import config_hash, filter_rng, parse_seeds, scenario_rng
-from wag.experiments.table import aggregate, format_results, load_summaries, results_text, run_metrics
+from wag.experiments.table import (
+    aggregate,
+    format_results,
+    load_summaries,
+    results_text,
+    run_metrics,
+)
 
 __all__ = [
-    "DEFAULTS", "EXPERIMENTS", "PAPER_CHICAGO", "PAPER_SINGAPORE", "STEP_COLUMNS", "SYSTEMS", "RunData", "RunInputs",
-    "aggregate", "config_hash", "filter_rng", "format_results", "load_run", "load_steps", "load_summaries",
-    "localize", "make_config",
-    "paper_value", "parse_seeds", "results_text", "run_experiment", "run_many", "run_metrics", "run_paths",
+    "DEFAULTS",
+    "EXPERIMENTS",
+    "PAPER_CHICAGO",
+    "PAPER_SINGAPORE",
+    "STEP_COLUMNS",
+    "SYSTEMS",
+    "RunData",
+    "RunInputs",
+    "aggregate",
+    "config_hash",
+    "filter_rng",
+    "format_results",
+    "load_run",
+    "load_steps",
+    "load_summaries",
+    "localize",
+    "make_config",
+    "paper_value",
+    "parse_seeds",
+    "results_text",
+    "run_experiment",
+    "run_many",
+    "run_metrics",
+    "run_paths",
     "scenario_rng",
 ]

@@ -88,7 +88,10 @@ def checkpoint_sha256(name: str) -> str:
 def fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
     """What identifies a run's inputs besides its config: the checkpoint's sha256, the world's version."""
     world = world_for(conf["world"]["preset"], conf["world"]["seed"])
-    return {"checkpoint_sha256": checkpoint_sha256(conf["system"]["checkpoint"]), "world": world_key(world)}
+    return {
+        "checkpoint_sha256": checkpoint_sha256(conf["system"]["checkpoint"]),
+        "world": world_key(world),
+    }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -100,12 +103,16 @@ def world_key(world: Any) -> str:
     """``<preset>-seed<k>-<version>-<config hash>``: names a world's caches (the generator version
     alone is shared by every preset and seed)."""
     conf = json.dumps(getattr(world, "config", {}), sort_keys=True, default=str).encode()
-    return _safe(f"{world.preset}-seed{world.seed}-{world.version}-{hashlib.sha256(conf).hexdigest()[:12]}")
+    return _safe(
+        f"{world.preset}-seed{world.seed}-{world.version}-{hashlib.sha256(conf).hexdigest()[:12]}"
+    )
 
 
 def _route_dir(world: Any, route: Any, size: tuple[int, int], capture: int | None) -> Path:
     cap = "default" if capture is None else str(int(capture))
-    return cache_root() / world_key(world) / f"route-{_safe(route.name)}-{size[0]}x{size[1]}-cap{cap}"
+    return (
+        cache_root() / world_key(world) / f"route-{_safe(route.name)}-{size[0]}x{size[1]}-cap{cap}"
+    )
 
 
 def map_image(world: Any) -> np.ndarray:
@@ -132,7 +139,7 @@ def map_image(world: Any) -> np.ndarray:
             seen[flat] = True
             for k, t in enumerate(flat):
                 i, j = divmod(int(t), grid.cols)
-                canvas[i * p:(i + 1) * p, j * p:(j + 1) * p] = small[k]
+                canvas[i * p : (i + 1) * p, j * p : (j + 1) * p] = small[k]
         image = canvas if seen.all() else None
     if image is None:
         image = np.ascontiguousarray(world.render_map(MAP_PX), dtype=np.uint8)
@@ -141,20 +148,39 @@ def map_image(world: Any) -> np.ndarray:
     return image
 
 
-def route_panoramas(world: Any, route: Any, size: tuple[int, int], capture: int | None, n: int,
-                    progress: bool = True) -> np.ndarray:
+def route_panoramas(
+    world: Any,
+    route: Any,
+    size: tuple[int, int],
+    capture: int | None,
+    n: int,
+    progress: bool = True,
+) -> np.ndarray:
     """``(n, H, W, 3)`` uint8 panoramas at the first ``n`` route points, rendered once and cached."""
     folder = _route_dir(world, route, size, capture)
     xy = np.asarray(route.xy, dtype=np.float64)[:n]
-    key = hashlib.sha256(np.ascontiguousarray(np.asarray(route.xy, dtype=np.float64)).tobytes()).hexdigest()
+    key = hashlib.sha256(
+        np.ascontiguousarray(np.asarray(route.xy, dtype=np.float64)).tobytes()
+    ).hexdigest()
     meta_path = folder / "route.json"
     if meta_path.exists():
         found = json.loads(meta_path.read_text())
         if found.get("xy_sha256") != key:
-            raise RuntimeError(f"route panorama cache {folder} was rendered for other route points; delete it and rerun")
+            raise RuntimeError(
+                f"route panorama cache {folder} was rendered for other route points; delete it and rerun"
+            )
     else:
-        write_json(meta_path, {"route": route.name, "world_version": str(world.version), "size": list(size),
-                               "capture": capture, "xy_sha256": key, "n_points": len(route.xy)})
+        write_json(
+            meta_path,
+            {
+                "route": route.name,
+                "world_version": str(world.version),
+                "size": list(size),
+                "capture": capture,
+                "xy_sha256": key,
+                "n_points": len(route.xy),
+            },
+        )
     kw = {} if capture is None else {"capture": int(capture)}
     parts = []
     bar = None
@@ -185,7 +211,7 @@ def route_queries(model: Any, weights_key: str, panos: np.ndarray, folder: Path)
 
     out = []
     for c, start in enumerate(range(0, len(panos), CHUNK)):
-        part = panos[start:start + CHUNK]
+        part = panos[start : start + CHUNK]
         path = folder / f"query{c:05d}-{weights_key}.npy"
         e = np.load(path) if path.exists() else None
         if e is None or len(e) < len(part):  # a chunk cached for a shorter prefix is recomputed
@@ -222,10 +248,17 @@ class _ReplayWorld:
 
     def iter_tiles(self, size_px: int = 64, indices: Any = None, batch: int = 256, **kw: Any):
         idx = np.asarray(indices, dtype=np.int64)
-        key = (int(size_px), int(batch), hashlib.sha256(idx.tobytes()).hexdigest(), tuple(sorted(kw.items())))
+        key = (
+            int(size_px),
+            int(batch),
+            hashlib.sha256(idx.tobytes()).hexdigest(),
+            tuple(sorted(kw.items())),
+        )
         if key != self._key:
             self._key, self._batches = key, []
-            for flat, images in self._world.iter_tiles(size_px=size_px, indices=idx, batch=batch, **kw):
+            for flat, images in self._world.iter_tiles(
+                size_px=size_px, indices=idx, batch=batch, **kw
+            ):
                 self._batches.append((flat, images))
                 if self._on_render is not None:
                     self._on_render(flat, images)
@@ -234,7 +267,9 @@ class _ReplayWorld:
         yield from self._batches
 
 
-def tile_database(world: Any, models: dict[str, Any], tile_px: int, progress: bool = True) -> dict[str, np.ndarray]:
+def tile_database(
+    world: Any, models: dict[str, Any], tile_px: int, progress: bool = True
+) -> dict[str, np.ndarray]:
     """``{name: (n_tiles, D) float32}`` tile embeddings of ``world`` for each network, rendered
     block by block (:data:`TILE_BLOCK` tiles) once for all of them and embedded with
     :func:`wag.nn.embed.embed_tiles` into one verified cache folder per (network, block) under
@@ -270,8 +305,12 @@ def tile_database(world: Any, models: dict[str, Any], tile_px: int, progress: bo
             if bar is None and progress and not (folder / "embeddings.npy").exists():
                 from tqdm.auto import tqdm
 
-                bar = tqdm(total=n, initial=start, desc=f"tile database ({', '.join(models)})", unit="tile")
-            e, _ = embed_tiles(replay, model, size_px=tile_px, cache_dir=folder, progress=False, indices=idx)
+                bar = tqdm(
+                    total=n, initial=start, desc=f"tile database ({', '.join(models)})", unit="tile"
+                )
+            e, _ = embed_tiles(
+                replay, model, size_px=tile_px, cache_dir=folder, progress=False, indices=idx
+            )
             parts[name].append(e)
         if strips["flat"]:
             flat, small = np.concatenate(strips["flat"]), np.concatenate(strips["small"])
@@ -295,8 +334,9 @@ def shipped_fits() -> dict[str, dict[str, Any]]:
     return json.loads(SHIPPED_FITS.read_text()) if SHIPPED_FITS.exists() else {}
 
 
-def measurement_fit(checkpoint: str, progress: bool = True, use_shipped: bool = True,
-                    compute: bool = True) -> dict[str, Any] | None:
+def measurement_fit(
+    checkpoint: str, progress: bool = True, use_shipped: bool = True, compute: bool = True
+) -> dict[str, Any] | None:
     """Maximum-likelihood fits on validation pairs of :data:`FIT_WORLD`, cached per network:
     ``{"beta": 1/mean(d), "sigma": sqrt(mean(z^2)), "n_pairs", "mean_d", "world", "source", ...}``
     (``source``: shipped, cache or computed). ``compute=False`` returns ``None`` instead of fitting."""
@@ -306,29 +346,50 @@ def measurement_fit(checkpoint: str, progress: bool = True, use_shipped: bool = 
     sha = checkpoint_sha256(checkpoint)
     world = world_for(FIT_WORLD, 0)
     shipped = shipped_fits().get(sha) if use_shipped else None
-    if shipped is not None and shipped.get("world_key") == world_key(world) \
-            and shipped.get("n_pairs") == 2 * FIT_PAIRS_PER_KIND:
+    if (
+        shipped is not None
+        and shipped.get("world_key") == world_key(world)
+        and shipped.get("n_pairs") == 2 * FIT_PAIRS_PER_KIND
+    ):
         return {**shipped, "source": "shipped"}
-    path = cache_root() / "measurement" / f"{sha[:16]}-{world_key(world)}-n{FIT_PAIRS_PER_KIND}.json"
+    path = (
+        cache_root() / "measurement" / f"{sha[:16]}-{world_key(world)}-n{FIT_PAIRS_PER_KIND}.json"
+    )
     if path.exists():
         return {**json.loads(path.read_text()), "source": "cache"}
     if not compute:
         return None
     model, _ = checkpoint_for(checkpoint)
     t0 = time.perf_counter()
-    stats = pair_similarities(world, model, split="val", n_per_kind=FIT_PAIRS_PER_KIND, seed=0, progress=progress)
+    stats = pair_similarities(
+        world, model, split="val", n_per_kind=FIT_PAIRS_PER_KIND, seed=0, progress=progress
+    )
     d, z = np.asarray(stats["dist_true"]), np.asarray(stats["z"])
-    fit = {"checkpoint": checkpoint, "checkpoint_sha256": sha, "world": FIT_WORLD, "world_key": world_key(world),
-           "split": "val", "database": "split", "n_pairs": int(len(d)),
-           "beta": fit_exponential_beta(d), "mean_d": float(d.mean()),
-           "sigma": fit_gaussian_sigma(z), "mean_z": float(z.mean()), "seconds": time.perf_counter() - t0}
+    fit = {
+        "checkpoint": checkpoint,
+        "checkpoint_sha256": sha,
+        "world": FIT_WORLD,
+        "world_key": world_key(world),
+        "split": "val",
+        "database": "split",
+        "n_pairs": int(len(d)),
+        "beta": fit_exponential_beta(d),
+        "mean_d": float(d.mean()),
+        "sigma": fit_gaussian_sigma(z),
+        "mean_z": float(z.mean()),
+        "seconds": time.perf_counter() - t0,
+    }
     write_json(path, fit)
     return {**fit, "source": "computed"}
 
 
 def ship_fit(checkpoint: str, progress: bool = True) -> dict[str, Any]:
     """Fit (or read the cached fit of) ``checkpoint`` and record it in :data:`SHIPPED_FITS`."""
-    fit = {k: v for k, v in measurement_fit(checkpoint, progress, use_shipped=False).items() if k != "source"}
+    fit = {
+        k: v
+        for k, v in measurement_fit(checkpoint, progress, use_shipped=False).items()
+        if k != "source"
+    }
     fits = shipped_fits()
     fits[fit["checkpoint_sha256"]] = fit
     write_json(SHIPPED_FITS, fits)
@@ -342,7 +403,11 @@ def make_measurement(system: dict[str, Any], progress: bool = True) -> tuple[Any
     meas = system["measurement"]
     if meas["kind"] == "gaussian":  # the paper's sigma; the fitted one is reported when known
         fit = measurement_fit(system["checkpoint"], progress, compute=False)
-        return GaussianModel(sigma=float(meas["sigma"])), {"kind": "gaussian", "sigma": float(meas["sigma"]), "fit": fit}
+        return GaussianModel(sigma=float(meas["sigma"])), {
+            "kind": "gaussian",
+            "sigma": float(meas["sigma"]),
+            "fit": fit,
+        }
     fit = measurement_fit(system["checkpoint"], progress) if meas["beta"] == "fit" else None
     beta = float(fit["beta"]) if fit is not None else float(meas["beta"])
     return ExponentialModel(beta=beta), {"kind": "exponential", "beta": beta, "fit": fit}
@@ -359,12 +424,18 @@ def prewarm(confs: list[dict[str, Any]], progress: bool = True) -> None:
     by_world: dict[tuple[str, int], dict[str, Any]] = {}
     for c in confs:
         name = c["system"]["checkpoint"]
-        by_world.setdefault((c["world"]["preset"], int(c["world"]["seed"])), {})[name] = checkpoint_for(name)[0]
+        by_world.setdefault((c["world"]["preset"], int(c["world"]["seed"])), {})[name] = (
+            checkpoint_for(name)[0]
+        )
     for (preset, seed), models in by_world.items():
         sizes = {int(m.config.aerial_px) for m in models.values()}
         for px in sizes:
-            tile_database(world_for(preset, seed), {k: m for k, m in models.items() if m.config.aerial_px == px},
-                          px, progress)
+            tile_database(
+                world_for(preset, seed),
+                {k: m for k, m in models.items() if m.config.aerial_px == px},
+                px,
+                progress,
+            )
 
 
 def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
@@ -384,7 +455,9 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     t0 = time.perf_counter()
     emb = conf["embedding"]
     tile_px = int(model.config.aerial_px)
-    e = tile_database(world, {conf["system"]["checkpoint"]: model}, tile_px, progress)[conf["system"]["checkpoint"]]
+    e = tile_database(world, {conf["system"]["checkpoint"]: model}, tile_px, progress)[
+        conf["system"]["checkpoint"]
+    ]
     tiles = TileEmbeddings(e, dtype=emb["storage_dtype"])
     timings["tile_embeddings"] = time.perf_counter() - t0
 
@@ -393,7 +466,9 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     panos = route_panoramas(world, route, size, emb["panorama_capture"], n, progress)
     timings["route_panoramas"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    queries = route_queries(model, weights_key, panos, _route_dir(world, route, size, emb["panorama_capture"]))
+    queries = route_queries(
+        model, weights_key, panos, _route_dir(world, route, size, emb["panorama_capture"])
+    )
     timings["route_queries"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -401,17 +476,41 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     timings["measurement"] = time.perf_counter() - t0
 
     provenance = {
-        "world": {"preset": conf["world"]["preset"], "seed": conf["world"]["seed"], "version": str(world.version)},
-        "route": {"name": route.name, "n_points": len(route.xy), "length_m": float(route.length_m),
-                  "spacing_m": float(route.spacing_m)},
-        "checkpoint": {"name": conf["system"]["checkpoint"], "sha256": checkpoint_sha256(conf["system"]["checkpoint"]),
-                       "weights_sha256": model_identity(model)["weights_sha256"],
-                       "epoch": ckpt_meta.get("epoch"), "preset": ckpt_meta.get("preset")},
-        "tile_embeddings": {"n_tiles": int(e.shape[0]), "dim": int(e.shape[1]), "storage_dtype": emb["storage_dtype"],
-                            "tile_px": tile_px, "panorama_hw": list(size)},
+        "world": {
+            "preset": conf["world"]["preset"],
+            "seed": conf["world"]["seed"],
+            "version": str(world.version),
+        },
+        "route": {
+            "name": route.name,
+            "n_points": len(route.xy),
+            "length_m": float(route.length_m),
+            "spacing_m": float(route.spacing_m),
+        },
+        "checkpoint": {
+            "name": conf["system"]["checkpoint"],
+            "sha256": checkpoint_sha256(conf["system"]["checkpoint"]),
+            "weights_sha256": model_identity(model)["weights_sha256"],
+            "epoch": ckpt_meta.get("epoch"),
+            "preset": ckpt_meta.get("preset"),
+        },
+        "tile_embeddings": {
+            "n_tiles": int(e.shape[0]),
+            "dim": int(e.shape[1]),
+            "storage_dtype": emb["storage_dtype"],
+            "tile_px": tile_px,
+            "panorama_hw": list(size),
+        },
         "measurement": meas_info,
         "prepare_s": timings,
     }
-    return RunInputs(grid=world.grid, truth_xy=np.asarray(route.xy, dtype=np.float64)[:n], tiles=tiles,
-                     queries=queries, measurement=measurement, provenance=provenance,
-                     panorama=lambda t: panos[t], map_image=lambda: map_image(world))
+    return RunInputs(
+        grid=world.grid,
+        truth_xy=np.asarray(route.xy, dtype=np.float64)[:n],
+        tiles=tiles,
+        queries=queries,
+        measurement=measurement,
+        provenance=provenance,
+        panorama=lambda t: panos[t],
+        map_image=lambda: map_image(world),
+    )

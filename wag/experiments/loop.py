@@ -25,10 +25,26 @@ from wag.geo import TileGrid
 #: ``true_similarity`` / ``true_rank`` are the similarity of the tile the agent stands in and its
 #: 0-based rank in the whole database: how informative the step's measurement was).
 STEP_COLUMNS = (
-    "step", "truth_x", "truth_y", "estimate_x", "estimate_y", "error_m", "rms_to_truth_m", "spread_m",
-    "mass_within_m", "ess", "max_similarity", "true_similarity", "true_rank", "degenerate", "resampled",
-    "odometry_x", "odometry_y",
-    "t_similarity_s", "t_filter_s", "t_metrics_s",
+    "step",
+    "truth_x",
+    "truth_y",
+    "estimate_x",
+    "estimate_y",
+    "error_m",
+    "rms_to_truth_m",
+    "spread_m",
+    "mass_within_m",
+    "ess",
+    "max_similarity",
+    "true_similarity",
+    "true_rank",
+    "degenerate",
+    "resampled",
+    "odometry_x",
+    "odometry_y",
+    "t_similarity_s",
+    "t_filter_s",
+    "t_metrics_s",
 )
 
 
@@ -64,14 +80,24 @@ class RunInputs:
         if t.ndim != 2 or t.shape[1] != 2 or len(t) < 2:
             raise ValueError(f"truth_xy must be (T, 2) with T >= 2; got shape {t.shape}")
         if self.queries.ndim != 2 or len(self.queries) != len(t):
-            raise ValueError(f"queries must be (T, D) with T = {len(t)} route points; got shape {self.queries.shape}")
+            raise ValueError(
+                f"queries must be (T, D) with T = {len(t)} route points; got shape {self.queries.shape}"
+            )
 
     def truncated(self, max_steps: int | None) -> RunInputs:
         """The first ``max_steps`` route points (all when ``None``)."""
         if max_steps is None or max_steps >= len(self.truth_xy):
             return self
-        return RunInputs(self.grid, self.truth_xy[:max_steps], self.tiles, self.queries[:max_steps],
-                         self.measurement, self.provenance, self.panorama, self.map_image)
+        return RunInputs(
+            self.grid,
+            self.truth_xy[:max_steps],
+            self.tiles,
+            self.queries[:max_steps],
+            self.measurement,
+            self.provenance,
+            self.panorama,
+            self.map_image,
+        )
 
 
 def localize(
@@ -108,7 +134,9 @@ def localize(
     n_steps = len(truth)
     odometry_xy = np.asarray(odometry_xy, dtype=np.float64)
     if odometry_xy.shape != (n_steps - 1, 2):
-        raise ValueError(f"odometry_xy must be (T - 1, 2) = ({n_steps - 1}, 2); got {odometry_xy.shape}")
+        raise ValueError(
+            f"odometry_xy must be (T - 1, 2) = ({n_steps - 1}, 2); got {odometry_xy.shape}"
+        )
     callbacks = list(callbacks)
     pf = ParticleFilter(
         inputs.grid,
@@ -136,7 +164,12 @@ def localize(
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=n_steps, desc=f"{conf['experiment']} {conf['system']['name']}", unit="step", leave=False)
+        bar = tqdm(
+            total=n_steps,
+            desc=f"{conf['experiment']} {conf['system']['name']}",
+            unit="step",
+            leave=False,
+        )
 
     def similarity(t: int) -> np.ndarray:
         t0 = time.perf_counter()
@@ -154,7 +187,9 @@ def localize(
     if panoramas and inputs.panorama is not None:
         extras = _LazyExtras(inputs.panorama, n_steps)
     try:
-        records = pf.run(odometry_xy, similarity, truth=truth, keep="summary", extras=extras, meta=meta)
+        records = pf.run(
+            odometry_xy, similarity, truth=truth, keep="summary", extras=extras, meta=meta
+        )
     finally:
         if bar is not None:
             bar.close()
@@ -169,7 +204,9 @@ def localize(
     frame["t_metrics_s"] = [r.timing_s.get("metrics", np.nan) for r in records]
     missing = [c for c in STEP_COLUMNS if c not in frame]
     if missing:
-        raise RuntimeError(f"the filter's per-step table lacks columns {missing}; it has {list(frame.columns)}")
+        raise RuntimeError(
+            f"the filter's per-step table lacks columns {missing}; it has {list(frame.columns)}"
+        )
     return frame[list(STEP_COLUMNS)]
 
 
@@ -195,8 +232,10 @@ class CloudKeeper:
             return
         n = len(record.particles_xy)
         idx = np.sort(self.rng.choice(n, self.n, replace=False)) if n > self.n else np.arange(n)
-        self.clouds[int(record.step)] = {"xy": np.array(record.particles_xy[idx], dtype=np.float32),
-                                         "log_weights": np.array(record.log_weights[idx], dtype=np.float64)}
+        self.clouds[int(record.step)] = {
+            "xy": np.array(record.particles_xy[idx], dtype=np.float32),
+            "log_weights": np.array(record.log_weights[idx], dtype=np.float64),
+        }
 
     def close(self, error: BaseException | None) -> None:
         pass

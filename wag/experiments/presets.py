@@ -67,9 +67,18 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
 
 #: The systems compared: checkpoint and measurement model (the ``system`` key of a config).
 SYSTEMS: dict[str, dict[str, Any]] = {
-    "wag": {"checkpoint": "trinomial", "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None}},
-    "baseline": {"checkpoint": "baseline", "measurement": {"kind": "exponential", "sigma": None, "beta": "fit"}},
-    "no-trinomial": {"checkpoint": "baseline", "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None}},
+    "wag": {
+        "checkpoint": "trinomial",
+        "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None},
+    },
+    "baseline": {
+        "checkpoint": "baseline",
+        "measurement": {"kind": "exponential", "sigma": None, "beta": "fit"},
+    },
+    "no-trinomial": {
+        "checkpoint": "baseline",
+        "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None},
+    },
 }
 
 STORAGE_DTYPES = ("float32", "bfloat16", "int8")
@@ -125,7 +134,9 @@ def paper_value(experiment: str, system: str, metric: str) -> float | None | str
     return "-" if value is None else value
 
 
-def make_config(experiment: str, system: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+def make_config(
+    experiment: str, system: str, overrides: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """The full configuration of one run: defaults, the experiment preset, the system preset,
     then ``overrides`` (nested dict, e.g. from :func:`wag.config.parse_overrides`).
 
@@ -147,22 +158,37 @@ def validate(conf: dict[str, Any]) -> None:
     """Raise :class:`ConfigError` naming the bad value and the valid choices."""
     emb = conf["embedding"]
     if emb["storage_dtype"] not in STORAGE_DTYPES:
-        raise ConfigError(f"embedding.storage_dtype={emb['storage_dtype']!r}; choose one of {STORAGE_DTYPES}")
+        raise ConfigError(
+            f"embedding.storage_dtype={emb['storage_dtype']!r}; choose one of {STORAGE_DTYPES}"
+        )
     meas = conf["system"]["measurement"]
     if meas["kind"] not in MEASUREMENT_KINDS:
-        raise ConfigError(f"system.measurement.kind={meas['kind']!r}; choose one of {MEASUREMENT_KINDS}")
-    if meas["kind"] == "gaussian" and not (isinstance(meas["sigma"], int | float) and meas["sigma"] > 0):
-        raise ConfigError(f"system.measurement.sigma must be a positive number for the Gaussian model; "
-                          f"got {meas['sigma']!r}")
-    if meas["kind"] == "exponential" and not (meas["beta"] == "fit" or (
-            isinstance(meas["beta"], int | float) and meas["beta"] > 0)):
-        raise ConfigError(f"system.measurement.beta must be 'fit' or a positive number for the exponential "
-                          f"model; got {meas['beta']!r}")
+        raise ConfigError(
+            f"system.measurement.kind={meas['kind']!r}; choose one of {MEASUREMENT_KINDS}"
+        )
+    if meas["kind"] == "gaussian" and not (
+        isinstance(meas["sigma"], int | float) and meas["sigma"] > 0
+    ):
+        raise ConfigError(
+            f"system.measurement.sigma must be a positive number for the Gaussian model; "
+            f"got {meas['sigma']!r}"
+        )
+    if meas["kind"] == "exponential" and not (
+        meas["beta"] == "fit" or (isinstance(meas["beta"], int | float) and meas["beta"] > 0)
+    ):
+        raise ConfigError(
+            f"system.measurement.beta must be 'fit' or a positive number for the exponential "
+            f"model; got {meas['beta']!r}"
+        )
     if conf["init"]["kind"] not in INIT_KINDS:
         raise ConfigError(f"init.kind={conf['init']['kind']!r}; choose one of {INIT_KINDS}")
     if not (isinstance(conf["n_particles"], int) and conf["n_particles"] > 0):
         raise ConfigError(f"n_particles must be a positive integer; got {conf['n_particles']!r}")
-    if conf["max_steps"] is not None and not (isinstance(conf["max_steps"], int) and conf["max_steps"] >= 2):
+    if conf["max_steps"] is not None and not (
+        isinstance(conf["max_steps"], int) and conf["max_steps"] >= 2
+    ):
         raise ConfigError(f"max_steps must be null or an integer >= 2; got {conf['max_steps']!r}")
     if not 0 <= float(conf["odometry_noise_frac"]) < 1:
-        raise ConfigError(f"odometry_noise_frac must be in [0, 1); got {conf['odometry_noise_frac']!r}")
+        raise ConfigError(
+            f"odometry_noise_frac must be in [0, 1); got {conf['odometry_noise_frac']!r}"
+        )

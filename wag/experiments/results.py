@@ -47,16 +47,26 @@ def load_run(runs_dir: str | Path, experiment: str, system: str, seed: int) -> R
     """Read one run; a missing run raises :class:`FileNotFoundError` with the command making it."""
     paths = run_paths(runs_dir, experiment, system, seed)
     if not paths["summary"].exists():
-        raise FileNotFoundError(f"no run {paths['summary']}; make it with "
-                                f"`wag run {experiment} --system {system} --seeds {seed} --runs-dir {runs_dir}`")
+        raise FileNotFoundError(
+            f"no run {paths['summary']}; make it with "
+            f"`wag run {experiment} --system {system} --seeds {seed} --runs-dir {runs_dir}`"
+        )
     with np.load(paths["clouds"]) as z:
         clouds = {k: z[k] for k in z.files}
-    return RunData(steps=pd.read_parquet(paths["table"]), summary=json.loads(paths["summary"].read_text()),
-                   clouds=clouds, rrd=paths["rrd"] if paths["rrd"].exists() else None)
+    return RunData(
+        steps=pd.read_parquet(paths["table"]),
+        summary=json.loads(paths["summary"].read_text()),
+        clouds=clouds,
+        rrd=paths["rrd"] if paths["rrd"].exists() else None,
+    )
 
 
-def load_steps(runs_dir: str | Path, experiments: Iterable[str] | None = None,
-               systems: Iterable[str] | None = None, seeds: Iterable[int] | None = None) -> pd.DataFrame:
+def load_steps(
+    runs_dir: str | Path,
+    experiments: Iterable[str] | None = None,
+    systems: Iterable[str] | None = None,
+    seeds: Iterable[int] | None = None,
+) -> pd.DataFrame:
     """Every per-step table under ``runs_dir`` (filtered), concatenated with ``experiment``,
     ``system`` and ``seed`` columns in front."""
     want_e = set(experiments) if experiments else None

@@ -42,8 +42,12 @@ Odometry = Callable[[np.ndarray, float, np.random.Generator], np.ndarray]
 def run_paths(runs_dir: str | Path, experiment: str, system: str, seed: int) -> dict[str, Path]:
     """The three output paths of one run: ``{"table", "summary", "rrd"}``."""
     stem = Path(runs_dir) / experiment / f"{system}-seed{int(seed)}"
-    return {"table": stem.with_suffix(".parquet"), "summary": stem.with_suffix(".json"),
-            "rrd": stem.with_suffix(".rrd"), "clouds": stem.parent / f"{stem.name}-clouds.npz"}
+    return {
+        "table": stem.with_suffix(".parquet"),
+        "summary": stem.with_suffix(".json"),
+        "rrd": stem.with_suffix(".rrd"),
+        "clouds": stem.parent / f"{stem.name}-clouds.npz",
+    }
 
 
 def _read_summary(path: Path) -> dict[str, Any] | None:
@@ -59,8 +63,13 @@ def is_done(conf: dict[str, Any], seed: int, runs_dir: str | Path, key: str, rer
     """Whether the run's outputs exist and its summary carries ``key`` (the config hash)."""
     paths = run_paths(runs_dir, conf["experiment"], conf["system"]["name"], seed)
     s = _read_summary(paths["summary"])
-    return (s is not None and s.get("config_hash") == key and paths["table"].exists()
-            and paths["clouds"].exists() and (not rerun or paths["rrd"].exists()))
+    return (
+        s is not None
+        and s.get("config_hash") == key
+        and paths["table"].exists()
+        and paths["clouds"].exists()
+        and (not rerun or paths["rrd"].exists())
+    )
 
 
 def initial_distribution(conf: dict[str, Any], start_xy: np.ndarray, seed: int) -> dict[str, Any]:
@@ -69,7 +78,9 @@ def initial_distribution(conf: dict[str, Any], start_xy: np.ndarray, seed: int) 
     init = conf["init"]
     if init["kind"] == "exact":
         return {"kind": "exact", "xy": np.asarray(start_xy, dtype=np.float64)}
-    mean = offset_start(start_xy, float(init["offset_m"]), scenario_rng(conf["experiment"], seed, "init"))
+    mean = offset_start(
+        start_xy, float(init["offset_m"]), scenario_rng(conf["experiment"], seed, "init")
+    )
     return {"kind": "gaussian", "mean_xy": mean, "sigma_m": float(init["sigma_m"])}
 
 
@@ -119,28 +130,57 @@ def run_experiment(
     inputs = prepare(conf).truncated(conf["max_steps"])
     t_prepare = time.perf_counter() - t0
     truth = np.asarray(inputs.truth_xy, dtype=np.float64)
-    odo = np.asarray(odometry(truth, float(conf["odometry_noise_frac"]), scenario_rng(experiment, seed, "odometry")))
+    odo = np.asarray(
+        odometry(
+            truth, float(conf["odometry_noise_frac"]), scenario_rng(experiment, seed, "odometry")
+        )
+    )
     init = initial_distribution(conf, truth[0], seed)
-    keeper = CloudKeeper((0, len(truth) - 1), CLOUD_SAMPLE, rng_for("clouds", experiment, system, int(seed)))
+    keeper = CloudKeeper(
+        (0, len(truth) - 1), CLOUD_SAMPLE, rng_for("clouds", experiment, system, int(seed))
+    )
     callbacks: list = [keeper]
     if rerun:
         from wag.rerun_log import RerunLogger
 
         callbacks.append(RerunLogger(paths["rrd"]))
-    meta = {"experiment": experiment, "system": system, "seed": int(seed), "config": conf,
-            "grid": inputs.grid, "map_image": inputs.map_image, "tile_m": inputs.grid.tile_m}
+    meta = {
+        "experiment": experiment,
+        "system": system,
+        "seed": int(seed),
+        "config": conf,
+        "grid": inputs.grid,
+        "map_image": inputs.map_image,
+        "tile_m": inputs.grid.tile_m,
+    }
     t1 = time.perf_counter()
-    steps = localize(inputs, odo, init, conf, filter_rng(experiment, system, seed), callbacks, meta, progress,
-                     panoramas=rerun)
+    steps = localize(
+        inputs,
+        odo,
+        init,
+        conf,
+        filter_rng(experiment, system, seed),
+        callbacks,
+        meta,
+        progress,
+        panoramas=rerun,
+    )
     t_loop = time.perf_counter() - t1
 
     threshold = float(conf["converged_m"] or inputs.grid.tile_m)
     summary = {
-        "experiment": experiment, "system": system, "seed": int(seed),
-        "config": conf, "config_hash": key, "fingerprint": fingerprint,
+        "experiment": experiment,
+        "system": system,
+        "seed": int(seed),
+        "config": conf,
+        "config_hash": key,
+        "fingerprint": fingerprint,
         "metrics": run_metrics(steps, threshold),
         "init": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in init.items()},
-        "route": {"n_points": len(truth), "length_m": float(np.sum(np.hypot(*np.diff(truth, axis=0).T)))},
+        "route": {
+            "n_points": len(truth),
+            "length_m": float(np.sum(np.hypot(*np.diff(truth, axis=0).T))),
+        },
         "provenance": inputs.provenance,
         "timings_s": {
             "prepare": t_prepare,
@@ -157,8 +197,13 @@ def run_experiment(
         steps.to_parquet(tmp, index=False)
     first, last = keeper.clouds[0], keeper.clouds[len(truth) - 1]
     with atomic_path(paths["clouds"], suffix=".npz") as tmp:
-        np.savez_compressed(tmp, first_xy=first["xy"], first_log_weights=first["log_weights"],
-                            last_xy=last["xy"], last_log_weights=last["log_weights"])
+        np.savez_compressed(
+            tmp,
+            first_xy=first["xy"],
+            first_log_weights=first["log_weights"],
+            last_xy=last["xy"],
+            last_log_weights=last["log_weights"],
+        )
     write_json(paths["summary"], summary)
     if not rerun:  # a recording left by an earlier configuration no longer matches this run
         paths["rrd"].unlink(missing_ok=True)
@@ -170,8 +215,13 @@ def versions() -> dict[str, str]:
     import pandas
     import torch
 
-    return {"wag": __version__, "python": platform.python_version(), "numpy": np.__version__,
-            "pandas": pandas.__version__, "torch": torch.__version__}
+    return {
+        "wag": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "pandas": pandas.__version__,
+        "torch": torch.__version__,
+    }
 
 
 def run_many(
@@ -193,8 +243,12 @@ def run_many(
     seeds = list(seeds)
     out: list[Path] = []
     confs = {(e, s): make_config(e, s, overrides) for e in experiments for s in systems}
-    todo = [c for c in confs.values() if overwrite
-            or not all(is_done(c, k, runs_dir, config_hash(c, **fingerprint(c)), rerun) for k in seeds)]
+    todo = [
+        c
+        for c in confs.values()
+        if overwrite
+        or not all(is_done(c, k, runs_dir, config_hash(c, **fingerprint(c)), rerun) for k in seeds)
+    ]
     if todo:
         prewarm(todo, progress)  # each world's tiles rendered once for every network
     for experiment in experiments:
@@ -210,13 +264,23 @@ def run_many(
             fp = fingerprint(conf)
             for seed in seeds:
                 t0 = time.perf_counter()
-                path = run_experiment(conf, seed, runs_dir, overwrite=overwrite, rerun=rerun, progress=progress,
-                                      prepare=prepare, fingerprint=fp)
+                path = run_experiment(
+                    conf,
+                    seed,
+                    runs_dir,
+                    overwrite=overwrite,
+                    rerun=rerun,
+                    progress=progress,
+                    prepare=prepare,
+                    fingerprint=fp,
+                )
                 s = _read_summary(path) or {}
                 m = s.get("metrics", {})
                 took = time.perf_counter() - t0
-                log(f"{experiment} {system} seed {seed}: average error {m.get('average_error_m', float('nan')):.1f} m, "
+                log(
+                    f"{experiment} {system} seed {seed}: average error {m.get('average_error_m', float('nan')):.1f} m, "
                     f"final {m.get('final_error_m', float('nan')):.1f} m, convergence step "
-                    f"{m.get('convergence_step')}  ({took:.1f} s)  -> {path}")
+                    f"{m.get('convergence_step')}  ({took:.1f} s)  -> {path}"
+                )
                 out.append(path)
     return out

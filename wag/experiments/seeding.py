@@ -51,7 +51,9 @@ def offset_start(start_xy: np.ndarray, offset_m: float, rng: np.random.Generator
     """``(2,)`` float64: a point ``offset_m`` metres from ``start_xy`` in a uniform random direction
     (the paper's Chicago initialisation is centred 1.3 km from the true start)."""
     angle = rng.uniform(0.0, 2.0 * np.pi)
-    return np.asarray(start_xy, dtype=np.float64) + offset_m * np.array([np.cos(angle), np.sin(angle)])
+    return np.asarray(start_xy, dtype=np.float64) + offset_m * np.array(
+        [np.cos(angle), np.sin(angle)]
+    )
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -70,7 +72,9 @@ def parse_seeds(text: str) -> list[int]:
             else:
                 seeds.add(int(part))
         except ValueError:
-            raise ValueError(f"bad seed range {part!r} in --seeds {text!r}; use e.g. 0-9 or 0,3,5-7") from None
+            raise ValueError(
+                f"bad seed range {part!r} in --seeds {text!r}; use e.g. 0-9 or 0,3,5-7"
+            ) from None
     if not seeds or min(seeds) < 0:
         raise ValueError(f"--seeds {text!r} must name at least one seed >= 0, e.g. 0-9")
     return sorted(seeds)

@@ -18,8 +18,11 @@ import pandas as pd
 from wag.experiments.presets import EXPERIMENTS, PAPER_CHICAGO, PAPER_CITATION, SYSTEMS, paper_value
 
 METRICS = ("average_error_m", "final_error_m", "convergence_step")
-METRIC_LABELS = {"average_error_m": "average error (m)", "final_error_m": "final error (m)",
-                 "convergence_step": "convergence (steps)"}
+METRIC_LABELS = {
+    "average_error_m": "average error (m)",
+    "final_error_m": "final error (m)",
+    "convergence_step": "convergence (steps)",
+}
 
 
 def run_metrics(steps: pd.DataFrame, threshold_m: float) -> dict[str, Any]:
@@ -41,7 +44,9 @@ def run_metrics(steps: pd.DataFrame, threshold_m: float) -> dict[str, Any]:
         "n_steps": len(steps),
         "degenerate_steps": int(steps["degenerate"].sum()),
         # how informative the measurements were along the route (diagnostics, not the paper's)
-        "route_top1": float(np.mean(steps["true_rank"].to_numpy() == 0)) if "true_rank" in steps else None,
+        "route_top1": float(np.mean(steps["true_rank"].to_numpy() == 0))
+        if "true_rank" in steps
+        else None,
         "route_median_rank": float(np.median(steps["true_rank"])) if "true_rank" in steps else None,
     }
 
@@ -56,12 +61,25 @@ def load_summaries(runs_dir: str | Path, experiments: Iterable[str] | None = Non
             s = json.loads(path.read_text())
         except json.JSONDecodeError:
             continue  # a foreign or broken file is not a run summary
-        if not isinstance(s, dict) or "metrics" not in s or (wanted and s.get("experiment") not in wanted):
+        if (
+            not isinstance(s, dict)
+            or "metrics" not in s
+            or (wanted and s.get("experiment") not in wanted)
+        ):
             continue
-        rows.append({"experiment": s["experiment"], "system": s["system"], "seed": s["seed"],
-                     **{k: s["metrics"].get(k) for k in (*METRICS, "converged")},
-                     "loop_s": s.get("timings_s", {}).get("loop"), "path": str(path)})
-    return pd.DataFrame(rows, columns=["experiment", "system", "seed", *METRICS, "converged", "loop_s", "path"])
+        rows.append(
+            {
+                "experiment": s["experiment"],
+                "system": s["system"],
+                "seed": s["seed"],
+                **{k: s["metrics"].get(k) for k in (*METRICS, "converged")},
+                "loop_s": s.get("timings_s", {}).get("loop"),
+                "path": str(path),
+            }
+        )
+    return pd.DataFrame(
+        rows, columns=["experiment", "system", "seed", *METRICS, "converged", "loop_s", "path"]
+    )
 
 
 def aggregate(df: pd.DataFrame) -> pd.DataFrame:
@@ -72,8 +90,12 @@ def aggregate(df: pd.DataFrame) -> pd.DataFrame:
     """
     out = []
     for (exp, sysname), g in df.groupby(["experiment", "system"], sort=False):
-        row: dict[str, Any] = {"experiment": exp, "system": sysname, "n_seeds": len(g),
-                               "n_converged": int(g["converged"].astype(bool).sum())}
+        row: dict[str, Any] = {
+            "experiment": exp,
+            "system": sysname,
+            "n_seeds": len(g),
+            "n_converged": int(g["converged"].astype(bool).sum()),
+        }
         for m in METRICS:
             v = pd.to_numeric(g[m], errors="coerce").to_numpy(dtype=np.float64)
             if m == "convergence_step":
@@ -127,13 +149,16 @@ def format_results(agg: pd.DataFrame) -> str:
     header = f"{'experiment':<12} {'system':<13} {'seeds':>5} {'conv.':>6}"
     for m in METRICS:
         header += f"  {METRIC_LABELS[m]:<{width}}"
-    sub = f"{'':<12} {'':<13} {'':>5} {'':>6}" + "".join(f"  {'ours median [min, max] | paper':<{width}}"
-                                                          for _ in METRICS)
+    sub = f"{'':<12} {'':<13} {'':>5} {'':>6}" + "".join(
+        f"  {'ours median [min, max] | paper':<{width}}" for _ in METRICS
+    )
     lines = [header.rstrip(), sub.rstrip(), "-" * len(header.rstrip())]
     rows = {(r["experiment"], r["system"]): r for _, r in agg.iterrows()}
     experiments = list(dict.fromkeys(agg["experiment"]))
     for exp in experiments:
-        systems = list(dict.fromkeys([*agg.loc[agg["experiment"] == exp, "system"], *_paper_systems(exp)]))
+        systems = list(
+            dict.fromkeys([*agg.loc[agg["experiment"] == exp, "system"], *_paper_systems(exp)])
+        )
         systems.sort(key=lambda s: list(SYSTEMS).index(s) if s in SYSTEMS else 99)
         for system in systems:
             r = rows.get((exp, system))

@@ -16,7 +16,11 @@ vig_conv, sing_path), :mod:`~wag.figures.retrieval` (loss-ablation table and top
 """
 
 from wag.figures.compute import fig_computation, fig_storage
-from wag.figures.measurement import fig_base_meas_model, fig_meas_goodness_of_fit, fig_our_meas_model
+from wag.figures.measurement import (
+    fig_base_meas_model,
+    fig_meas_goodness_of_fit,
+    fig_our_meas_model,
+)
 from wag.figures.retrieval import fig_retrieval_examples
 from wag.figures.runs import (
     fig_bam,

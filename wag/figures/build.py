@@ -43,11 +43,15 @@ def markdown_table(frame: pd.DataFrame, floatfmt: str = ".4g") -> str:
 
     cols = [str(c) for c in frame.columns]
     lines = ["| " + " | ".join(cols) + " |", "|" + "|".join(" --- " for _ in cols) + "|"]
-    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)]
+    lines += [
+        "| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)
+    ]
     return "\n".join(lines) + "\n"
 
 
-def write_table(frame: pd.DataFrame, out_dir: Path, name: str, note: str = "", floatfmt: str = ".4g") -> list[Path]:
+def write_table(
+    frame: pd.DataFrame, out_dir: Path, name: str, note: str = "", floatfmt: str = ".4g"
+) -> list[Path]:
     """Write ``table_<name>.md`` (a Markdown table, then ``note``) and ``table_<name>.csv``."""
     md = Path(out_dir) / f"table_{name}.md"
     csv = md.with_suffix(".csv")
@@ -68,12 +72,15 @@ def area_marks() -> dict[str, float]:
     """The two test grids, drawn as vertical lines: ``{label: km^2}``."""
     from wag.geo import CHICAGO, SINGAPORE
 
-    return {f"Singapore grid ({SINGAPORE.grid.area_km2:.1f} km$^2$)": SINGAPORE.grid.area_km2,
-            f"Chicago grid ({CHICAGO.grid.area_km2:.0f} km$^2$)": CHICAGO.grid.area_km2}
+    return {
+        f"Singapore grid ({SINGAPORE.grid.area_km2:.1f} km$^2$)": SINGAPORE.grid.area_km2,
+        f"Chicago grid ({CHICAGO.grid.area_km2:.0f} km$^2$)": CHICAGO.grid.area_km2,
+    }
 
 
-def measured_similarity_times(quick: bool, dims: tuple[int, ...] = (128, fc.PAPER_EMBED_DIM),
-                              seed: int = 0) -> dict[int, float]:
+def measured_similarity_times(
+    quick: bool, dims: tuple[int, ...] = (128, fc.PAPER_EMBED_DIM), seed: int = 0
+) -> dict[int, float]:
     """Seconds per similarity on this machine with the filter's :class:`wag.similarity.TileEmbeddings`
     (float32), per embedding size: ``{dim: s}``.
 
@@ -95,8 +102,14 @@ def measured_similarity_times(quick: bool, dims: tuple[int, ...] = (128, fc.PAPE
     try:
         for dim in dims:
             n = max(1024, (65536 * 128) // dim // (4 if quick else 1))
-            out[dim] = fc.measure_seconds_per_similarity(lambda e: TileEmbeddings(e).similarity, n, dim, rng,
-                                                         repeats=5 if quick else 21, clock=time.thread_time)
+            out[dim] = fc.measure_seconds_per_similarity(
+                lambda e: TileEmbeddings(e).similarity,
+                n,
+                dim,
+                rng,
+                repeats=5 if quick else 21,
+                clock=time.thread_time,
+            )
     finally:
         torch.set_num_threads(threads)
     return out
@@ -105,7 +118,9 @@ def measured_similarity_times(quick: bool, dims: tuple[int, ...] = (128, fc.PAPE
 def similarity_time_sources(quick: bool) -> dict[str, float]:
     """``{source: seconds per similarity}``: the paper's, then this machine's per embedding size."""
     sources = {"paper": fc.PAPER_SECONDS_PER_SIMILARITY}
-    sources.update({f"this machine (1 thread), D={d}": s for d, s in measured_similarity_times(quick).items()})
+    sources.update(
+        {f"this machine (1 thread), D={d}": s for d, s in measured_similarity_times(quick).items()}
+    )
     return sources
 
 
@@ -113,12 +128,20 @@ def build_compute(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True
     """Figs. storage and computation, and the cost table at the two test areas and the paper's."""
     sources = similarity_time_sources(quick)
     marks = area_marks()
-    paths = [_save(fc.fig_storage(AREAS_KM2, marks=marks), out_dir, "fig_storage"),
-             _save(fc.fig_computation(AREAS_KM2, sources, marks=marks), out_dir, "fig_computation")]
-    paths += write_table(cost_frame(sources), out_dir, "compute",
-                         note=("Paper (Section 'Computation and Storage'): 1.28 s per step for WAG and about 3.8 min "
-                               "for CVM-Net on the Chicago area (256 x 256 tiles of 66 m, 285 km^2); storage assumes "
-                               f"{fc.PAPER_EMBED_DIM} float32 values per image."))
+    paths = [
+        _save(fc.fig_storage(AREAS_KM2, marks=marks), out_dir, "fig_storage"),
+        _save(fc.fig_computation(AREAS_KM2, sources, marks=marks), out_dir, "fig_computation"),
+    ]
+    paths += write_table(
+        cost_frame(sources),
+        out_dir,
+        "compute",
+        note=(
+            "Paper (Section 'Computation and Storage'): 1.28 s per step for WAG and about 3.8 min "
+            "for CVM-Net on the Chicago area (256 x 256 tiles of 66 m, 285 km^2); storage assumes "
+            f"{fc.PAPER_EMBED_DIM} float32 values per image."
+        ),
+    )
     return paths
 
 
@@ -128,8 +151,13 @@ def cost_frame(sources: dict[str, float]) -> pd.DataFrame:
 
     areas = np.array([SINGAPORE.grid.area_km2, CHICAGO.grid.area_km2, fc.PAPER_CHICAGO_AREA_KM2])
     frame = pd.DataFrame(fc.cost_table(areas, {k: v for k, v in sources.items()}))
-    frame.insert(0, "area", frame["area_km2"].map({areas[0]: "Singapore grid", areas[1]: "Chicago grid",
-                                                   areas[2]: "paper's Chicago"}))
+    frame.insert(
+        0,
+        "area",
+        frame["area_km2"].map(
+            {areas[0]: "Singapore grid", areas[1]: "Chicago grid", areas[2]: "paper's Chicago"}
+        ),
+    )
     rename = {f"step_s_{k}": f"s/step ({k})" for k in sources}
     return frame.rename(columns=rename | {"area_km2": "km^2", "storage_gb": "storage (GB)"})
 
@@ -144,15 +172,28 @@ def build_loss(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -
     from wag.experiments.inputs import world_for
 
     res = fn.loss_ablation(quick, runs_dir, train=train)
-    paths = write_table(res["frame"], out_dir, "retrieval",
-                        note="Recall in percent on test queries of the synthetic Chicago (database: the test region's "
-                             "tiles). Paper: VIGOR's network (binomial loss, no trinomial training) reaches 41.1 % "
-                             "recall@1 on positive and 3.7 % on semi-positive queries.", floatfmt=".1f")
+    paths = write_table(
+        res["frame"],
+        out_dir,
+        "retrieval",
+        note="Recall in percent on test queries of the synthetic Chicago (database: the test region's "
+        "tiles). Paper: VIGOR's network (binomial loss, no trinomial training) reaches 41.1 % "
+        "recall@1 on positive and 3.7 % on semi-positive queries.",
+        floatfmt=".1f",
+    )
     world = world_for("chicago", 0)
     for net in ("baseline", "trinomial"):
-        paths.append(_save(fn.fig_examples(world, res["examples"][net],
-                                           f"Top-5 tiles, {fn.NETWORK_LABELS[net]} network (own tile framed in green)"),
-                           out_dir, f"fig_retrieval_{net}"))
+        paths.append(
+            _save(
+                fn.fig_examples(
+                    world,
+                    res["examples"][net],
+                    f"Top-5 tiles, {fn.NETWORK_LABELS[net]} network (own tile framed in green)",
+                ),
+                out_dir,
+                f"fig_retrieval_{net}",
+            )
+        )
     return paths
 
 
@@ -160,11 +201,15 @@ def build_measurement(out_dir: Path, quick: bool, runs_dir: Path, train: bool = 
     """Figs. base_meas_model, our_meas_model, the goodness-of-fit figure and the fit table."""
     pairs = fn.measurement_pairs(quick)
     paths = [_save(fig, out_dir, name) for name, fig in fn.measurement_figures(pairs).items()]
-    paths += write_table(fn.measurement_fit_frame(pairs), out_dir, "measurement_fit",
-                         note="Validation pairs (positive + semi-positive) of the synthetic Chicago's validation region; "
-                              "maximum-likelihood fits (wag.filter.measurement). KS: Kolmogorov-Smirnov statistic "
-                              "(lower is better); log-likelihoods compare models of the same variable only.",
-                         floatfmt=".3f")
+    paths += write_table(
+        fn.measurement_fit_frame(pairs),
+        out_dir,
+        "measurement_fit",
+        note="Validation pairs (positive + semi-positive) of the synthetic Chicago's validation region; "
+        "maximum-likelihood fits (wag.filter.measurement). KS: Kolmogorov-Smirnov statistic "
+        "(lower is better); log-likelihoods compare models of the same variable only.",
+        floatfmt=".3f",
+    )
     return paths
 
 
@@ -176,7 +221,9 @@ def build_measurement(out_dir: Path, quick: bool, runs_dir: Path, train: bool = 
 MAP_PX = 2048
 
 
-def chicago_figures(summaries: pd.DataFrame, runs_dir: Path, quick: bool, seed: int | None = None) -> dict:
+def chicago_figures(
+    summaries: pd.DataFrame, runs_dir: Path, quick: bool, seed: int | None = None
+) -> dict:
     """Every Chicago figure from the runs in ``summaries``: ``{name: Figure}``.
 
     Figs. path, bam and exp_pf show one seed (``seed``, default the lowest); the per-step curves
@@ -202,26 +249,57 @@ def chicago_figures(summaries: pd.DataFrame, runs_dir: Path, quick: bool, seed: 
     rms = fd.step_curves(summaries, "chicago-c1", "rms_to_truth_m")
     pick = lambda d, keys: {k: d[k] for k in keys if k in d}  # noqa: E731
     return {
-        "fig_path": fr.fig_path(image, bounds, wag["truth_xy"], wag["estimate_xy"],
-                                title=f"Paper Fig. path: true path and WAG's estimate (Chicago C-1, seed {seed})"),
-        "fig_bam": fr.fig_bam(image, bounds, wag["initial_xy"], wag["initial_mean_xy"], wag["truth_xy"][0],
-                              wag["final_xy"], wag["final_estimate_xy"], wag["truth_xy"][-1], zoom_image=zoom,
-                              zoom_bounds=(zx - half, zy - half, zx + half, zy + half), zoom_half_m=half,
-                              n_particles=int(wag["n_particles"])),
-        "fig_err_conv": fr.fig_err_conv(pick(err, ("wag", "baseline")),
-                                        {s: paper[s]["average_error_m"] for s in ("wag", "baseline")}),
-        "fig_mse_conv": fr.fig_mse_conv(pick(rms, ("wag", "baseline")), world.grid.tile_m,
-                                        {s: paper[s]["convergence_step"] for s in ("wag", "baseline")}),
-        "fig_exp_pf": fr.fig_exp_pf(image, bounds, {"baseline": base["final_xy"], "wag": wag["final_xy"]},
-                                    wag["truth_xy"][-1], {"baseline": base["final_estimate_xy"],
-                                                          "wag": wag["final_estimate_xy"]},
-                                    threshold_m=world.grid.tile_m, zoom_image=zoom,
-                                    zoom_bounds=(zx - half, zy - half, zx + half, zy + half)),
-        "fig_vig_conv": fr.fig_vig_conv(pick(err, ("wag", "no-trinomial")),
-                                        {s: paper[s]["average_error_m"] for s in ("wag", "no-trinomial")}),
+        "fig_path": fr.fig_path(
+            image,
+            bounds,
+            wag["truth_xy"],
+            wag["estimate_xy"],
+            title=f"Paper Fig. path: true path and WAG's estimate (Chicago C-1, seed {seed})",
+        ),
+        "fig_bam": fr.fig_bam(
+            image,
+            bounds,
+            wag["initial_xy"],
+            wag["initial_mean_xy"],
+            wag["truth_xy"][0],
+            wag["final_xy"],
+            wag["final_estimate_xy"],
+            wag["truth_xy"][-1],
+            zoom_image=zoom,
+            zoom_bounds=(zx - half, zy - half, zx + half, zy + half),
+            zoom_half_m=half,
+            n_particles=int(wag["n_particles"]),
+        ),
+        "fig_err_conv": fr.fig_err_conv(
+            pick(err, ("wag", "baseline")),
+            {s: paper[s]["average_error_m"] for s in ("wag", "baseline")},
+        ),
+        "fig_mse_conv": fr.fig_mse_conv(
+            pick(rms, ("wag", "baseline")),
+            world.grid.tile_m,
+            {s: paper[s]["convergence_step"] for s in ("wag", "baseline")},
+        ),
+        "fig_exp_pf": fr.fig_exp_pf(
+            image,
+            bounds,
+            {"baseline": base["final_xy"], "wag": wag["final_xy"]},
+            wag["truth_xy"][-1],
+            {"baseline": base["final_estimate_xy"], "wag": wag["final_estimate_xy"]},
+            threshold_m=world.grid.tile_m,
+            zoom_image=zoom,
+            zoom_bounds=(zx - half, zy - half, zx + half, zy + half),
+        ),
+        "fig_vig_conv": fr.fig_vig_conv(
+            pick(err, ("wag", "no-trinomial")),
+            {s: paper[s]["average_error_m"] for s in ("wag", "no-trinomial")},
+        ),
         "fig_err_paths": fr.fig_err_paths(
             {e: fd.step_curves(summaries, e, "error_m") for e in fd.CHICAGO_EXPERIMENTS},
-            {e: {s: v.get("average_error_m") for s, v in PAPER_CHICAGO[e].items()} for e in fd.CHICAGO_EXPERIMENTS}),
+            {
+                e: {s: v.get("average_error_m") for s, v in PAPER_CHICAGO[e].items()}
+                for e in fd.CHICAGO_EXPERIMENTS
+            },
+        ),
     }
 
 
@@ -232,16 +310,29 @@ def build_chicago(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True
     from wag.figures.tables import summary_results_frame
 
     summaries = fd.ensure_runs(fd.CHICAGO_EXPERIMENTS, fd.SYSTEMS, runs_dir, quick)
-    paths = [_save(fig, out_dir, name) for name, fig in chicago_figures(summaries, runs_dir, quick).items()]
-    mode = "quick mode: synthetic similarity, few particles and steps, 1 seed" if quick else "full runs"
-    paths += write_table(summary_results_frame(aggregate(summaries)), out_dir, "summary_results",
-                         note=f"Ours ({mode}): median [min-max] over seeds; paper: Table summary_results. "
-                              "Convergence: first step from which the RMS particle distance to the truth stays "
-                              "below one tile (60 m); '-' = did not converge.")
+    paths = [
+        _save(fig, out_dir, name)
+        for name, fig in chicago_figures(summaries, runs_dir, quick).items()
+    ]
+    mode = (
+        "quick mode: synthetic similarity, few particles and steps, 1 seed"
+        if quick
+        else "full runs"
+    )
+    paths += write_table(
+        summary_results_frame(aggregate(summaries)),
+        out_dir,
+        "summary_results",
+        note=f"Ours ({mode}): median [min-max] over seeds; paper: Table summary_results. "
+        "Convergence: first step from which the RMS particle distance to the truth stays "
+        "below one tile (60 m); '-' = did not converge.",
+    )
     return paths
 
 
-def singapore_figures(summaries: pd.DataFrame, runs_dir: Path, quick: bool, seed: int | None = None) -> dict:
+def singapore_figures(
+    summaries: pd.DataFrame, runs_dir: Path, quick: bool, seed: int | None = None
+) -> dict:
     """Fig. sing_path for one seed of the WAG run: ``{name: Figure}``."""
     from wag.experiments.inputs import world_for
     from wag.figures import data as fd
@@ -263,10 +354,17 @@ def build_singapore(out_dir: Path, quick: bool, runs_dir: Path, train: bool = Tr
     from wag.figures.tables import sing_acc_frame
 
     summaries = fd.ensure_runs(["singapore"], ["wag", "baseline"], runs_dir, quick)
-    paths = [_save(fig, out_dir, name) for name, fig in singapore_figures(summaries, runs_dir, quick).items()]
-    paths += write_table(sing_acc_frame(aggregate(summaries)), out_dir, "sing_acc",
-                         note="Ours: median [min-max] over seeds; paper: Table sing_acc (CVM-Net's number is Hu et "
-                              "al.'s, quoted by the paper; the filter starts at the true location).")
+    paths = [
+        _save(fig, out_dir, name)
+        for name, fig in singapore_figures(summaries, runs_dir, quick).items()
+    ]
+    paths += write_table(
+        sing_acc_frame(aggregate(summaries)),
+        out_dir,
+        "sing_acc",
+        note="Ours: median [min-max] over seeds; paper: Table sing_acc (CVM-Net's number is Hu et "
+        "al.'s, quoted by the paper; the filter starts at the true location).",
+    )
     return paths
 
 
@@ -282,14 +380,27 @@ GROUPS: dict[str, Builder] = {
 
 #: The reference set committed under ``docs/`` and shown in the README (figures, then tables).
 REFERENCE_FIGURES = (
-    "fig_retrieval_trinomial", "fig_base_meas_model", "fig_our_meas_model", "fig_meas_goodness_of_fit",
-    "fig_path", "fig_bam", "fig_err_conv", "fig_mse_conv", "fig_exp_pf", "fig_vig_conv", "fig_err_paths",
-    "fig_sing_path", "fig_storage", "fig_computation",
+    "fig_retrieval_trinomial",
+    "fig_base_meas_model",
+    "fig_our_meas_model",
+    "fig_meas_goodness_of_fit",
+    "fig_path",
+    "fig_bam",
+    "fig_err_conv",
+    "fig_mse_conv",
+    "fig_exp_pf",
+    "fig_vig_conv",
+    "fig_err_paths",
+    "fig_sing_path",
+    "fig_storage",
+    "fig_computation",
 )
 REFERENCE_TABLES = ("retrieval", "measurement_fit", "summary_results", "sing_acc", "compute")
 
 
-def publish_reference(src_dir: str | Path, docs_dir: str | Path, colors: int = 256, max_px: int = 1600) -> list[Path]:
+def publish_reference(
+    src_dir: str | Path, docs_dir: str | Path, colors: int = 256, max_px: int = 1600
+) -> list[Path]:
     """Copy the reference figures (at most ``max_px`` wide, as 256-colour PNGs: a fraction of the
     size) and tables from ``src_dir`` (a ``wag figures`` output) to ``docs_dir``; missing ones are
     skipped."""
@@ -305,8 +416,12 @@ def publish_reference(src_dir: str | Path, docs_dir: str | Path, colors: int = 2
             continue
         image = Image.open(path).convert("RGB")
         if image.width > max_px:
-            image = image.resize((max_px, round(image.height * max_px / image.width)), Image.Resampling.LANCZOS)
-        image = image.quantize(colors=colors, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+            image = image.resize(
+                (max_px, round(image.height * max_px / image.width)), Image.Resampling.LANCZOS
+            )
+        image = image.quantize(
+            colors=colors, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE
+        )
         with atomic_path(dst / path.name) as tmp:
             image.save(tmp, format="PNG", optimize=True)
         out.append(dst / path.name)
@@ -317,8 +432,13 @@ def publish_reference(src_dir: str | Path, docs_dir: str | Path, colors: int = 2
     return out
 
 
-def build(out_dir: str | Path, groups: list[str] | None = None, quick: bool = False,
-          runs_dir: str | Path = "runs", train: bool = True) -> list[Path]:
+def build(
+    out_dir: str | Path,
+    groups: list[str] | None = None,
+    quick: bool = False,
+    runs_dir: str | Path = "runs",
+    train: bool = True,
+) -> list[Path]:
     """Run the builders of ``groups`` (default: all, in notebook order); return the written paths.
 
     ``train=False`` keeps full mode from training the networks it lacks (it uses those present).

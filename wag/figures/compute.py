@@ -53,7 +53,9 @@ def n_tiles_for_area(area_km2: np.ndarray | float, spacing_m: float) -> np.ndarr
     return area * 1e6 / spacing_m**2
 
 
-def storage_bytes(n_tiles: np.ndarray | float, dim: int = PAPER_EMBED_DIM, bytes_per_value: int = 4) -> np.ndarray:
+def storage_bytes(
+    n_tiles: np.ndarray | float, dim: int = PAPER_EMBED_DIM, bytes_per_value: int = 4
+) -> np.ndarray:
     """Bytes taken by ``n_tiles`` embeddings of ``dim`` values of ``bytes_per_value`` bytes."""
     if dim < 1 or bytes_per_value < 1:
         raise ValueError(f"dim and bytes_per_value must be positive; got {dim}, {bytes_per_value}")
@@ -67,8 +69,12 @@ def similarity_seconds(n_tiles: np.ndarray | float, seconds_per_similarity: floa
     return np.asarray(n_tiles, dtype=np.float64) * seconds_per_similarity
 
 
-def cost_table(areas_km2: np.ndarray, seconds_per_similarity: Mapping[str, float], dim: int = PAPER_EMBED_DIM,
-               bytes_per_value: int = 4) -> list[dict]:
+def cost_table(
+    areas_km2: np.ndarray,
+    seconds_per_similarity: Mapping[str, float],
+    dim: int = PAPER_EMBED_DIM,
+    bytes_per_value: int = 4,
+) -> list[dict]:
     """Rows ``{area_km2, system, spacing_m, n_tiles, storage_gb, <source>_step_s...}`` for a table.
 
     ``seconds_per_similarity`` maps a source name (``"paper"``, ``"measured"``) to seconds.
@@ -77,8 +83,13 @@ def cost_table(areas_km2: np.ndarray, seconds_per_similarity: Mapping[str, float
     for area in np.asarray(areas_km2, dtype=np.float64):
         for system, spacing in (("wag", WAG_SPACING_M), ("cvm-net", CVM_SPACING_M)):
             n = float(n_tiles_for_area(area, spacing))
-            row = {"area_km2": float(area), "system": system, "spacing_m": spacing, "n_tiles": round(n),
-                   "storage_gb": float(storage_bytes(n, dim, bytes_per_value)) / 1e9}
+            row = {
+                "area_km2": float(area),
+                "system": system,
+                "spacing_m": spacing,
+                "n_tiles": round(n),
+                "storage_gb": float(storage_bytes(n, dim, bytes_per_value)) / 1e9,
+            }
             for source, sps in seconds_per_similarity.items():
                 row[f"step_s_{source}"] = float(similarity_seconds(n, sps))
             rows.append(row)
@@ -88,13 +99,28 @@ def cost_table(areas_km2: np.ndarray, seconds_per_similarity: Mapping[str, float
 def _mark_areas(ax: Axes, marks: Mapping[str, float]) -> None:
     for name, area in marks.items():
         ax.axvline(area, color="0.6", linewidth=0.8, linestyle=":")
-        ax.annotate(name, (area, 0.0), xycoords=("data", "axes fraction"), rotation=90, fontsize=7.5,
-                    va="bottom", ha="right", color="0.35", xytext=(-2, 4), textcoords="offset points",
-                    bbox={"facecolor": "white", "alpha": 0.75, "edgecolor": "none", "pad": 1.0})
+        ax.annotate(
+            name,
+            (area, 0.0),
+            xycoords=("data", "axes fraction"),
+            rotation=90,
+            fontsize=7.5,
+            va="bottom",
+            ha="right",
+            color="0.35",
+            xytext=(-2, 4),
+            textcoords="offset points",
+            bbox={"facecolor": "white", "alpha": 0.75, "edgecolor": "none", "pad": 1.0},
+        )
 
 
-def fig_storage(areas_km2: np.ndarray, dim: int = PAPER_EMBED_DIM, bytes_per_value: int = 4,
-                marks: Mapping[str, float] | None = None, axes: list[Axes] | None = None) -> Figure:
+def fig_storage(
+    areas_km2: np.ndarray,
+    dim: int = PAPER_EMBED_DIM,
+    bytes_per_value: int = 4,
+    marks: Mapping[str, float] | None = None,
+    axes: list[Axes] | None = None,
+) -> Figure:
     """Paper Fig. storage: number of database images and embedding storage against area.
 
     Args:
@@ -112,7 +138,9 @@ def fig_storage(areas_km2: np.ndarray, dim: int = PAPER_EMBED_DIM, bytes_per_val
         n = n_tiles_for_area(areas, spacing)
         label = f"{'WAG' if system == 'wag' else 'CVM-Net'}: 1 image per {spacing:g} m"
         ax_n.plot(areas, n, color=color_of(system), label=label)
-        ax_s.plot(areas, storage_bytes(n, dim, bytes_per_value) / 1e9, color=color_of(system), label=label)
+        ax_s.plot(
+            areas, storage_bytes(n, dim, bytes_per_value) / 1e9, color=color_of(system), label=label
+        )
     for ax in axes:
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -125,13 +153,19 @@ def fig_storage(areas_km2: np.ndarray, dim: int = PAPER_EMBED_DIM, bytes_per_val
     ax_s.set_ylabel(f"embedding storage (GB; {dim} values x {bytes_per_value} B per image)")
     ax_s.set_title("(b) storage of the embeddings")
     ratio = (WAG_SPACING_M / CVM_SPACING_M) ** 2
-    fig.suptitle(f"Paper Fig. storage: WAG needs {ratio:.0f}x fewer images than CVM-Net (paper: about 175x)",
-                 fontsize=11)
+    fig.suptitle(
+        f"Paper Fig. storage: WAG needs {ratio:.0f}x fewer images than CVM-Net (paper: about 175x)",
+        fontsize=11,
+    )
     return fig
 
 
-def fig_computation(areas_km2: np.ndarray, seconds_per_similarity: Mapping[str, float],
-                    marks: Mapping[str, float] | None = None, axes: list[Axes] | None = None) -> Figure:
+def fig_computation(
+    areas_km2: np.ndarray,
+    seconds_per_similarity: Mapping[str, float],
+    marks: Mapping[str, float] | None = None,
+    axes: list[Axes] | None = None,
+) -> Figure:
     """Paper Fig. computation: similarity time per filter step against area, one panel per timing source.
 
     Args:
@@ -157,12 +191,31 @@ def fig_computation(areas_km2: np.ndarray, seconds_per_similarity: Mapping[str, 
             ax.plot(areas, t, color=color_of(system), label=f"{name} ({spacing:g} m sampling)")
         if "paper" in source.lower():
             for system, t in PAPER_CHICAGO_STEP_S.items():
-                ax.plot([PAPER_CHICAGO_AREA_KM2], [t], marker="o", mfc="none", color=color_of(system),
-                        linestyle="none", markersize=8)
+                ax.plot(
+                    [PAPER_CHICAGO_AREA_KM2],
+                    [t],
+                    marker="o",
+                    mfc="none",
+                    color=color_of(system),
+                    linestyle="none",
+                    markersize=8,
+                )
                 text = f"paper: {t:.2f} s" if t < 60 else f"paper: {t / 60:.1f} min"
-                ax.annotate(text, (PAPER_CHICAGO_AREA_KM2, t), xytext=(8, -5), textcoords="offset points",
-                            ha="left", va="top", fontsize=8, color=color_of(system))
-        ax.axhline(REAL_TIME_BUDGET_S, **PAPER_STYLE, label=f"real-time budget (~{REAL_TIME_BUDGET_S:g} s per update)")
+                ax.annotate(
+                    text,
+                    (PAPER_CHICAGO_AREA_KM2, t),
+                    xytext=(8, -5),
+                    textcoords="offset points",
+                    ha="left",
+                    va="top",
+                    fontsize=8,
+                    color=color_of(system),
+                )
+        ax.axhline(
+            REAL_TIME_BUDGET_S,
+            **PAPER_STYLE,
+            label=f"real-time budget (~{REAL_TIME_BUDGET_S:g} s per update)",
+        )
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlim(areas[0], areas[-1])
@@ -171,13 +224,20 @@ def fig_computation(areas_km2: np.ndarray, seconds_per_similarity: Mapping[str, 
         _mark_areas(ax, marks or {})
         ax.legend(loc="upper left")
     axes[0].set_ylabel("similarity time per filter step (s)")
-    fig.suptitle("Paper Fig. computation: time to score one query against the whole database", fontsize=11)
+    fig.suptitle(
+        "Paper Fig. computation: time to score one query against the whole database", fontsize=11
+    )
     return fig
 
 
-def measure_seconds_per_similarity(make_scorer: Callable[[np.ndarray], Callable[[np.ndarray], np.ndarray]],
-                                   n_tiles: int, dim: int, rng: np.random.Generator, repeats: int = 7,
-                                   clock: Callable[[], float] = time.perf_counter) -> float:
+def measure_seconds_per_similarity(
+    make_scorer: Callable[[np.ndarray], Callable[[np.ndarray], np.ndarray]],
+    n_tiles: int,
+    dim: int,
+    rng: np.random.Generator,
+    repeats: int = 7,
+    clock: Callable[[], float] = time.perf_counter,
+) -> float:
     """Median seconds per tile of one query's similarity against a random unit database.
 
     Args:
@@ -191,14 +251,18 @@ def measure_seconds_per_similarity(make_scorer: Callable[[np.ndarray], Callable[
             preempting a shared machine when the scorer runs single-threaded in this thread.
     """
     if n_tiles < 1 or dim < 1 or repeats < 1:
-        raise ValueError(f"n_tiles, dim and repeats must be positive; got {n_tiles}, {dim}, {repeats}")
+        raise ValueError(
+            f"n_tiles, dim and repeats must be positive; got {n_tiles}, {dim}, {repeats}"
+        )
     tiles = rng.standard_normal((n_tiles, dim), dtype=np.float32)
     tiles /= np.linalg.norm(tiles, axis=1, keepdims=True)
     query = tiles[int(rng.integers(n_tiles))].copy()
     score = make_scorer(tiles)
     out = np.asarray(score(query))
     if out.shape != (n_tiles,):
-        raise ValueError(f"the scorer must return ({n_tiles},) similarities; returned shape {out.shape}")
+        raise ValueError(
+            f"the scorer must return ({n_tiles},) similarities; returned shape {out.shape}"
+        )
     times = []
     for _ in range(repeats):
         t0 = clock()

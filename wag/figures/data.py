@@ -37,14 +37,23 @@ def _canon(conf: dict) -> str:
 
 def matching_runs(summaries: pd.DataFrame, conf: dict) -> pd.DataFrame:
     """The rows of ``summaries`` (``load_summaries``) whose run used exactly the configuration ``conf``."""
-    rows = summaries[(summaries["experiment"] == conf["experiment"]) & (summaries["system"] == conf["system"]["name"])]
+    rows = summaries[
+        (summaries["experiment"] == conf["experiment"])
+        & (summaries["system"] == conf["system"]["name"])
+    ]
     same = [_canon(json.loads(Path(p).read_text())["config"]) == _canon(conf) for p in rows["path"]]
     return rows.loc[np.asarray(same, dtype=bool)]
 
 
-def ensure_runs(experiments: Iterable[str], systems: Iterable[str], runs_dir: str | Path, quick: bool,
-                seeds: Iterable[int] | None = None, prepare: Callable | None = None,
-                progress: bool = True) -> pd.DataFrame:
+def ensure_runs(
+    experiments: Iterable[str],
+    systems: Iterable[str],
+    runs_dir: str | Path,
+    quick: bool,
+    seeds: Iterable[int] | None = None,
+    prepare: Callable | None = None,
+    progress: bool = True,
+) -> pd.DataFrame:
     """Make the missing runs and return one summary row per run (``wag.experiments.table.load_summaries``).
 
     Full mode keeps only runs whose configuration is the preset's own (no overrides) and uses
@@ -67,10 +76,16 @@ def ensure_runs(experiments: Iterable[str], systems: Iterable[str], runs_dir: st
         for system in systems:
             conf = make_config(experiment, system, overrides)
             rows = matching_runs(found, conf)
-            want = list(seeds) if seeds is not None else ([0] if quick else sorted(rows["seed"]) or list(FULL_SEEDS))
+            want = (
+                list(seeds)
+                if seeds is not None
+                else ([0] if quick else sorted(rows["seed"]) or list(FULL_SEEDS))
+            )
             cached: list = []
 
-            def prep(c: dict, cached: list = cached) -> Any:  # inputs prepared once per configuration
+            def prep(
+                c: dict, cached: list = cached
+            ) -> Any:  # inputs prepared once per configuration
                 if not cached:
                     if prepare is None:
                         from wag.experiments.inputs import prepare_inputs
@@ -84,15 +99,33 @@ def ensure_runs(experiments: Iterable[str], systems: Iterable[str], runs_dir: st
             if quick and prepare is synthetic_prepare:
                 from wag.experiments.inputs import world_for
 
-                fp = {"synthetic": [SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES],
-                      "world_version": str(world_for(conf["world"]["preset"], conf["world"]["seed"]).version)}
-            for k, seed in enumerate(want):  # a Rerun recording for the first seed (the notebooks' viewer)
-                run_experiment(conf, seed, runs_dir, prepare=prep, fingerprint=fp, progress=progress, rerun=k == 0)
+                fp = {
+                    "synthetic": [SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES],
+                    "world_version": str(
+                        world_for(conf["world"]["preset"], conf["world"]["seed"]).version
+                    ),
+                }
+            for k, seed in enumerate(
+                want
+            ):  # a Rerun recording for the first seed (the notebooks' viewer)
+                run_experiment(
+                    conf,
+                    seed,
+                    runs_dir,
+                    prepare=prep,
+                    fingerprint=fp,
+                    progress=progress,
+                    rerun=k == 0,
+                )
             keep.append((experiment, system, set(want)))
     found = load_summaries(runs_dir, experiments)
     mask = np.zeros(len(found), bool)
     for experiment, system, want in keep:
-        mask |= ((found["experiment"] == experiment) & (found["system"] == system) & found["seed"].isin(want)).to_numpy()
+        mask |= (
+            (found["experiment"] == experiment)
+            & (found["system"] == system)
+            & found["seed"].isin(want)
+        ).to_numpy()
     return found[mask].reset_index(drop=True)
 
 
@@ -106,14 +139,18 @@ def step_curves(summaries: pd.DataFrame, experiment: str, column: str) -> dict[s
     out = {}
     rows = summaries[summaries["experiment"] == experiment]
     for system, g in rows.groupby("system", sort=False):
-        curves = [step_table(p)[column].to_numpy(dtype=np.float64) for p in g.sort_values("seed")["path"]]
+        curves = [
+            step_table(p)[column].to_numpy(dtype=np.float64) for p in g.sort_values("seed")["path"]
+        ]
         n = min(len(c) for c in curves)
         out[str(system)] = np.stack([c[:n] for c in curves])
     order = {s: k for k, s in enumerate(SYSTEMS)}
     return dict(sorted(out.items(), key=lambda kv: order.get(kv[0], 99)))
 
 
-def clouds(runs_dir: str | Path, experiment: str, system: str, seed: int, max_points: int = 20_000) -> dict[str, Any]:
+def clouds(
+    runs_dir: str | Path, experiment: str, system: str, seed: int, max_points: int = 20_000
+) -> dict[str, Any]:
     """A run's particle clouds and marks, from :func:`wag.experiments.results.load_run`.
 
     Returns ``{"initial_xy" (n, 2) (the first cloud's positions: a draw of the prior),
@@ -127,14 +164,23 @@ def clouds(runs_dir: str | Path, experiment: str, system: str, seed: int, max_po
     c, steps = run.clouds, run.steps
     logw = np.asarray(c["last_log_weights"], dtype=np.float64)
     w = np.exp(logw - logw.max())
-    idx = np.random.default_rng(int(seed)).choice(len(w), size=min(max_points, len(w)), p=w / w.sum())
+    idx = np.random.default_rng(int(seed)).choice(
+        len(w), size=min(max_points, len(w)), p=w / w.sum()
+    )
     init = run.summary.get("init", {})
     truth = steps[["truth_x", "truth_y"]].to_numpy()
     mean = np.asarray(init.get("mean_xy", init.get("xy", truth[0])), dtype=np.float64)
     est = steps[["estimate_x", "estimate_y"]].to_numpy()
-    return {"initial_xy": np.asarray(c["first_xy"]), "initial_mean_xy": mean, "final_xy": np.asarray(c["last_xy"])[idx],
-            "final_estimate_xy": est[-1], "truth_xy": truth, "estimate_xy": est, "rrd": run.rrd,
-            "n_particles": int(run.summary["config"]["n_particles"])}
+    return {
+        "initial_xy": np.asarray(c["first_xy"]),
+        "initial_mean_xy": mean,
+        "final_xy": np.asarray(c["last_xy"])[idx],
+        "final_estimate_xy": est[-1],
+        "truth_xy": truth,
+        "estimate_xy": est,
+        "rrd": run.rrd,
+        "n_particles": int(run.summary["config"]["n_particles"]),
+    }
 
 
 def synthetic_prepare(conf: dict[str, Any]) -> Any:
@@ -152,18 +198,28 @@ def synthetic_prepare(conf: dict[str, Any]) -> Any:
     from wag.experiments.inputs import world_for
     from wag.experiments.loop import RunInputs
     from wag.experiments.seeding import rng_for
-    from wag.filter.measurement import ExponentialModel, GaussianModel, euclidean_from_cosine, fit_exponential_beta
+    from wag.filter.measurement import (
+        ExponentialModel,
+        GaussianModel,
+        euclidean_from_cosine,
+        fit_exponential_beta,
+    )
     from wag.similarity import TileEmbeddings
 
     world = world_for(conf["world"]["preset"], conf["world"]["seed"])
     grid = world.grid
     truth = np.asarray(world.route(conf["route"]).xy, dtype=np.float64)
     rng = rng_for("synthetic-similarity", conf["world"]["preset"], conf["route"])
-    coarse = rng.standard_normal((-(-grid.rows // SYNTH_CELL_TILES) + 1, -(-grid.cols // SYNTH_CELL_TILES) + 1,
-                                  SYNTH_DIM))
-    field = zoom(coarse, (grid.rows / (coarse.shape[0] - 1), grid.cols / (coarse.shape[1] - 1), 1), order=1)
-    e = (field[: grid.rows, : grid.cols].reshape(grid.n_tiles, SYNTH_DIM)
-         + rng.normal(0.0, 0.3, (grid.n_tiles, SYNTH_DIM))).astype(np.float32)
+    coarse = rng.standard_normal(
+        (-(-grid.rows // SYNTH_CELL_TILES) + 1, -(-grid.cols // SYNTH_CELL_TILES) + 1, SYNTH_DIM)
+    )
+    field = zoom(
+        coarse, (grid.rows / (coarse.shape[0] - 1), grid.cols / (coarse.shape[1] - 1), 1), order=1
+    )
+    e = (
+        field[: grid.rows, : grid.cols].reshape(grid.n_tiles, SYNTH_DIM)
+        + rng.normal(0.0, 0.3, (grid.n_tiles, SYNTH_DIM))
+    ).astype(np.float32)
     e /= np.linalg.norm(e, axis=1, keepdims=True)
     own = grid.index_of_xy(truth)
     q = e[own] + rng.normal(0.0, SYNTH_NOISE, (len(truth), SYNTH_DIM)).astype(np.float32)
@@ -172,10 +228,23 @@ def synthetic_prepare(conf: dict[str, Any]) -> Any:
     if meas["kind"] == "gaussian":
         model = GaussianModel(sigma=float(meas["sigma"]))
     else:
-        model = ExponentialModel(beta=fit_exponential_beta(euclidean_from_cosine(np.sum(q * e[own], axis=1))))
-    return RunInputs(grid=grid, truth_xy=truth, tiles=TileEmbeddings(e), queries=q.astype(np.float32),
-                     measurement=model, provenance={"synthetic_similarity": {"dim": SYNTH_DIM, "noise": SYNTH_NOISE,
-                                                                             "cell_tiles": SYNTH_CELL_TILES}})
+        model = ExponentialModel(
+            beta=fit_exponential_beta(euclidean_from_cosine(np.sum(q * e[own], axis=1)))
+        )
+    return RunInputs(
+        grid=grid,
+        truth_xy=truth,
+        tiles=TileEmbeddings(e),
+        queries=q.astype(np.float32),
+        measurement=model,
+        provenance={
+            "synthetic_similarity": {
+                "dim": SYNTH_DIM,
+                "noise": SYNTH_NOISE,
+                "cell_tiles": SYNTH_CELL_TILES,
+            }
+        },
+    )
 
 
 def cached_map(preset: str, size_px: int, quick: bool, seed: int = 0) -> np.ndarray | None:
@@ -190,7 +259,12 @@ def cached_map(preset: str, size_px: int, quick: bool, seed: int = 0) -> np.ndar
     from wag.experiments.inputs import world_for
 
     world = world_for(preset, seed)
-    path = data_root() / "cache" / "figures" / f"map-{preset}-{seed}-{world.version}-{int(size_px)}.png"
+    path = (
+        data_root()
+        / "cache"
+        / "figures"
+        / f"map-{preset}-{seed}-{world.version}-{int(size_px)}.png"
+    )
     if path.exists():
         return np.asarray(Image.open(path).convert("RGB"))
     if quick and world.grid.n_tiles > 4096:

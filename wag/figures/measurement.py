@@ -36,14 +36,30 @@ def _stacked_hist(ax: Axes, pos: np.ndarray, semi: np.ndarray, bins: np.ndarray)
     width = np.diff(bins)
     h_pos, _ = np.histogram(pos, bins)
     h_semi, _ = np.histogram(semi, bins)
-    ax.bar(bins[:-1], h_pos / (n * width), width=width, align="edge", color=_POS_COLOR, alpha=0.55,
-           label=f"positive pairs (n={pos.size})")
-    ax.bar(bins[:-1], h_semi / (n * width), width=width, align="edge", bottom=h_pos / (n * width),
-           color=_SEMI_COLOR, alpha=0.55, label=f"semi-positive pairs (n={semi.size})")
+    ax.bar(
+        bins[:-1],
+        h_pos / (n * width),
+        width=width,
+        align="edge",
+        color=_POS_COLOR,
+        alpha=0.55,
+        label=f"positive pairs (n={pos.size})",
+    )
+    ax.bar(
+        bins[:-1],
+        h_semi / (n * width),
+        width=width,
+        align="edge",
+        bottom=h_pos / (n * width),
+        color=_SEMI_COLOR,
+        alpha=0.55,
+        label=f"semi-positive pairs (n={semi.size})",
+    )
 
 
-def fig_base_meas_model(d_pos: np.ndarray, d_semi: np.ndarray, beta: float, bins: int = 40,
-                        ax: Axes | None = None) -> Figure:
+def fig_base_meas_model(
+    d_pos: np.ndarray, d_semi: np.ndarray, beta: float, bins: int = 40, ax: Axes | None = None
+) -> Figure:
     """Paper Fig. base_meas_model: distances of validation pairs vs the fitted exponential model.
 
     Args:
@@ -57,21 +73,41 @@ def fig_base_meas_model(d_pos: np.ndarray, d_semi: np.ndarray, beta: float, bins
     edges = np.linspace(0.0, min(2.0, float(d.max()) * 1.1), bins + 1)
     _stacked_hist(ax, d_pos, d_semi, edges)
     x = np.linspace(0.0, edges[-1], 400)
-    ax.plot(x, beta * np.exp(-beta * x), color=_MODEL_COLOR, linewidth=2,
-            label=rf"exponential model $\beta e^{{-\beta d}}$, $\hat\beta$={beta:.2f} (Eq. 3)")
+    ax.plot(
+        x,
+        beta * np.exp(-beta * x),
+        color=_MODEL_COLOR,
+        linewidth=2,
+        label=rf"exponential model $\beta e^{{-\beta d}}$, $\hat\beta$={beta:.2f} (Eq. 3)",
+    )
     mu, sd = float(d.mean()), float(d.std())
-    ax.plot(x, np.exp(-0.5 * ((x - mu) / sd) ** 2) / (sd * math.sqrt(2 * math.pi)), color="0.2", linestyle=":",
-            linewidth=1.5, label=f"Gaussian with the sample's mean {mu:.2f} and sd {sd:.2f}")
+    ax.plot(
+        x,
+        np.exp(-0.5 * ((x - mu) / sd) ** 2) / (sd * math.sqrt(2 * math.pi)),
+        color="0.2",
+        linestyle=":",
+        linewidth=1.5,
+        label=f"Gaussian with the sample's mean {mu:.2f} and sd {sd:.2f}",
+    )
     ax.set_xlabel("Euclidean distance between ground and tile embeddings $d$ (unit vectors)")
     ax.set_ylabel("probability density")
     ax.set_xlim(0, edges[-1])
-    ax.set_title("Paper Fig. base_meas_model: distance $d$ of matching pairs vs the exponential model", fontsize=10)
+    ax.set_title(
+        "Paper Fig. base_meas_model: distance $d$ of matching pairs vs the exponential model",
+        fontsize=10,
+    )
     ax.legend(loc="best")
     return fig
 
 
-def fig_our_meas_model(z_pos: np.ndarray, z_semi: np.ndarray, sigma: float, sigma_paper: float = PAPER_SIGMA,
-                       bins: int = 40, ax: Axes | None = None) -> Figure:
+def fig_our_meas_model(
+    z_pos: np.ndarray,
+    z_semi: np.ndarray,
+    sigma: float,
+    sigma_paper: float = PAPER_SIGMA,
+    bins: int = 40,
+    ax: Axes | None = None,
+) -> Figure:
     """Paper Fig. our_meas_model: ``z = max(s) - s_k`` of validation pairs vs the fitted Gaussian.
 
     Args:
@@ -90,20 +126,34 @@ def fig_our_meas_model(z_pos: np.ndarray, z_semi: np.ndarray, sigma: float, sigm
     def half_normal(s: float) -> np.ndarray:
         return 2.0 * np.exp(-0.5 * (x / s) ** 2) / (s * math.sqrt(2 * math.pi))
 
-    ax.plot(x, half_normal(sigma), color=_MODEL_COLOR, linewidth=2,
-            label=rf"Gaussian model $N(z; 0, \hat\sigma)$ on $z \geq 0$, $\hat\sigma$={sigma:.3f} (Eq. 4)")
-    ax.plot(x, half_normal(sigma_paper), **PAPER_STYLE, label=rf"paper's $\sigma$ = {sigma_paper:g}")
+    ax.plot(
+        x,
+        half_normal(sigma),
+        color=_MODEL_COLOR,
+        linewidth=2,
+        label=rf"Gaussian model $N(z; 0, \hat\sigma)$ on $z \geq 0$, $\hat\sigma$={sigma:.3f} (Eq. 4)",
+    )
+    ax.plot(
+        x, half_normal(sigma_paper), **PAPER_STYLE, label=rf"paper's $\sigma$ = {sigma_paper:g}"
+    )
     n_zero = int(np.sum(z == 0))
     ax.set_xlabel(r"$z = \max_j s_j - s_k$ (cosine similarity units)")
     ax.set_ylabel("probability density")
     ax.set_xlim(0, top)
-    ax.set_title(r"Paper Fig. our_meas_model: $z$ of matching pairs vs the Gaussian model", fontsize=10)
-    ax.legend(loc="upper right", title=f"z = 0 (own tile is the database's best match): {n_zero} of {z.size} pairs",
-              title_fontsize=8)
+    ax.set_title(
+        r"Paper Fig. our_meas_model: $z$ of matching pairs vs the Gaussian model", fontsize=10
+    )
+    ax.legend(
+        loc="upper right",
+        title=f"z = 0 (own tile is the database's best match): {n_zero} of {z.size} pairs",
+        title_fontsize=8,
+    )
     return fig
 
 
-def _ecdf_panel(ax: Axes, values: np.ndarray, model_cdf, model_label: str, report, xlabel: str) -> None:
+def _ecdf_panel(
+    ax: Axes, values: np.ndarray, model_cdf, model_label: str, report, xlabel: str
+) -> None:
     v = np.sort(values)
     ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", color="0.15", label="empirical CDF")
     x = np.linspace(0.0, float(v.max()) * 1.05, 400)
@@ -112,12 +162,17 @@ def _ecdf_panel(ax: Axes, values: np.ndarray, model_cdf, model_label: str, repor
     ax.set_ylabel("cumulative probability")
     ax.set_ylim(0, 1.02)
     ax.set_xlim(0, x[-1])
-    ax.legend(loc="best", title=f"KS statistic D = {report.ks_statistic:.3f}\n"
-              f"log-likelihood {report.loglik_per_sample:.3f} per pair", title_fontsize=8.5)
+    ax.legend(
+        loc="best",
+        title=f"KS statistic D = {report.ks_statistic:.3f}\n"
+        f"log-likelihood {report.loglik_per_sample:.3f} per pair",
+        title_fontsize=8.5,
+    )
 
 
-def fig_meas_goodness_of_fit(d: np.ndarray, z: np.ndarray, beta: float, sigma: float,
-                             axes: list[Axes] | None = None) -> Figure:
+def fig_meas_goodness_of_fit(
+    d: np.ndarray, z: np.ndarray, beta: float, sigma: float, axes: list[Axes] | None = None
+) -> Figure:
     """Goodness of fit of both models: empirical vs model CDF, with the Kolmogorov-Smirnov statistic.
 
     Args:
@@ -134,13 +189,28 @@ def fig_meas_goodness_of_fit(d: np.ndarray, z: np.ndarray, beta: float, sigma: f
     fig = axes[0].figure
     rep_d = goodness_of_fit(ExponentialModel(beta=beta), d)
     rep_z = goodness_of_fit(GaussianModel(sigma=sigma), z)
-    _ecdf_panel(axes[0], d, lambda x: -np.expm1(-beta * x), rf"exponential, $\hat\beta$={beta:.2f}", rep_d,
-                "embedding distance $d$")
+    _ecdf_panel(
+        axes[0],
+        d,
+        lambda x: -np.expm1(-beta * x),
+        rf"exponential, $\hat\beta$={beta:.2f}",
+        rep_d,
+        "embedding distance $d$",
+    )
     axes[0].set_title("(a) baseline: exponential model of $d$ (Eq. 3)")
     from scipy.special import erf
 
-    _ecdf_panel(axes[1], z, lambda x: erf(x / (sigma * math.sqrt(2))), rf"half-normal, $\hat\sigma$={sigma:.3f}",
-                rep_z, r"$z = \max_j s_j - s_k$")
+    _ecdf_panel(
+        axes[1],
+        z,
+        lambda x: erf(x / (sigma * math.sqrt(2))),
+        rf"half-normal, $\hat\sigma$={sigma:.3f}",
+        rep_z,
+        r"$z = \max_j s_j - s_k$",
+    )
     axes[1].set_title("(b) WAG: Gaussian model of $z$ (Eq. 4)")
-    fig.suptitle("Goodness of fit on validation pairs (positive + semi-positive): lower KS is better", fontsize=11)
+    fig.suptitle(
+        "Goodness of fit on validation pairs (positive + semi-positive): lower KS is better",
+        fontsize=11,
+    )
     return fig

@@ -18,14 +18,20 @@ import pandas as pd
 #: Networks of the loss ablation: shipped checkpoints and the extra losses of the network issue,
 #: each fine-tuned from the baseline like the trinomial network (15 epochs, trinomial schedule).
 NETWORKS = ("baseline", "trinomial", "triplet", "infonce")
-NETWORK_LABELS = {"baseline": "binomial (baseline, = VIGOR's loss)", "trinomial": "trinomial (WAG)",
-                  "triplet": "soft-margin triplet (VIGOR)", "infonce": "InfoNCE"}
+NETWORK_LABELS = {
+    "baseline": "binomial (baseline, = VIGOR's loss)",
+    "trinomial": "trinomial (WAG)",
+    "triplet": "soft-margin triplet (VIGOR)",
+    "infonce": "InfoNCE",
+}
 #: Queries per kind (positive, semi-positive) for the retrieval table and the measurement fits.
 RETRIEVAL_QUERIES = {True: 40, False: 500}
 MEASUREMENT_PAIRS = {True: 60, False: 300}
 
 
-def trained_checkpoint(name: str, runs_dir: Path, train: bool, init: str | None = None) -> Path | None:
+def trained_checkpoint(
+    name: str, runs_dir: Path, train: bool, init: str | None = None
+) -> Path | None:
     """A network trained by this project's training stage under ``runs_dir/train/ablation-<name>/``.
 
     ``name`` is ``baseline`` or ``trinomial`` (their presets) or an extra loss (``triplet``,
@@ -47,10 +53,16 @@ def trained_checkpoint(name: str, runs_dir: Path, train: bool, init: str | None 
     if init is not None and name != "baseline":
         overrides["init"] = init
     conf = train_config(preset, overrides)
-    return Path(train_stage(conf, out, preset=preset if not overrides.get("loss") else f"{preset}-schedule-{name}"))
+    return Path(
+        train_stage(
+            conf, out, preset=preset if not overrides.get("loss") else f"{preset}-schedule-{name}"
+        )
+    )
 
 
-def network_paths(runs_dir: Path, quick: bool, retrain: bool = False, train: bool = True) -> dict[str, str]:
+def network_paths(
+    runs_dir: Path, quick: bool, retrain: bool = False, train: bool = True
+) -> dict[str, str]:
     """``{network: checkpoint name or path}`` of the loss ablation.
 
     Baseline and trinomial are the shipped checkpoints, or retrained here when ``retrain``; the
@@ -60,16 +72,27 @@ def network_paths(runs_dir: Path, quick: bool, retrain: bool = False, train: boo
     nets: dict[str, str] = {"baseline": "baseline", "trinomial": "trinomial"}
     if retrain:
         base = str(trained_checkpoint("baseline", runs_dir, train=True))
-        nets = {"baseline": base, "trinomial": str(trained_checkpoint("trinomial", runs_dir, train=True, init=base))}
+        nets = {
+            "baseline": base,
+            "trinomial": str(trained_checkpoint("trinomial", runs_dir, train=True, init=base)),
+        }
     for loss in NETWORKS[2:]:
-        path = trained_checkpoint(loss, runs_dir, train=train and not quick, init=nets["baseline"] if retrain else None)
+        path = trained_checkpoint(
+            loss, runs_dir, train=train and not quick, init=nets["baseline"] if retrain else None
+        )
         if path is not None:
             nets[loss] = str(path)
     return nets
 
 
-def loss_ablation(quick: bool, runs_dir: Path, n_examples: int = 4, retrain: bool = False,
-                  networks: dict[str, str] | None = None, train: bool = True) -> dict:
+def loss_ablation(
+    quick: bool,
+    runs_dir: Path,
+    n_examples: int = 4,
+    retrain: bool = False,
+    networks: dict[str, str] | None = None,
+    train: bool = True,
+) -> dict:
     """Retrieval results of every network on one shared set of test queries, and top-5 examples.
 
     ``networks`` (``{name: checkpoint}``) defaults to :func:`network_paths`. Returns
@@ -87,22 +110,39 @@ def loss_ablation(quick: bool, runs_dir: Path, n_examples: int = 4, retrain: boo
         model, _ = checkpoint_for(ckpt)
         hw = tuple(model.config.pano_hw)
         if hw not in rendered:  # one query set per panorama size (the same locations: same seed)
-            rendered[hw] = sample_queries(world, "test", RETRIEVAL_QUERIES[quick], 0, hw, db, progress=not quick)
+            rendered[hw] = sample_queries(
+                world, "test", RETRIEVAL_QUERIES[quick], 0, hw, db, progress=not quick
+            )
         queries = rendered[hw]
-        e, _ = embed_tiles(world, model, size_px=model.config.aerial_px, cache_dir=False, progress=not quick,
-                           indices=db)
+        e, _ = embed_tiles(
+            world,
+            model,
+            size_px=model.config.aerial_px,
+            cache_dir=False,
+            progress=not quick,
+            indices=db,
+        )
         stats = query_statistics(world, model, queries, db, tile_embeddings=e, progress=not quick)
         results[net] = results_by_kind(stats, world.grid)
-        pick = np.concatenate([np.flatnonzero(queries.kind == k)[: n_examples // 2] for k in (1, 2)])
+        pick = np.concatenate(
+            [np.flatnonzero(queries.kind == k)[: n_examples // 2] for k in (1, 2)]
+        )
         sim = embed_panoramas(model, queries.panos[pick]) @ e.T
         top = np.argsort(-sim, axis=1)[:, :5]
-        examples[net] = {"panos": queries.panos[pick], "tiles": db[top], "own": queries.tile[pick],
-                         "own_offset_frac": world.grid.offset_in_tile(queries.xy[pick])[0] / world.grid.tile_m,
-                         "is_true": db[top] == queries.tile[pick][:, None],
-                         "sims": np.take_along_axis(sim, top, axis=1),
-                         "kinds": ["positive" if k == 1 else "semi_positive" for k in queries.kind[pick]]}
-    return {"results": results, "examples": examples,
-            "frame": retrieval_frame(results, "baseline", NETWORK_LABELS)}
+        examples[net] = {
+            "panos": queries.panos[pick],
+            "tiles": db[top],
+            "own": queries.tile[pick],
+            "own_offset_frac": world.grid.offset_in_tile(queries.xy[pick])[0] / world.grid.tile_m,
+            "is_true": db[top] == queries.tile[pick][:, None],
+            "sims": np.take_along_axis(sim, top, axis=1),
+            "kinds": ["positive" if k == 1 else "semi_positive" for k in queries.kind[pick]],
+        }
+    return {
+        "results": results,
+        "examples": examples,
+        "frame": retrieval_frame(results, "baseline", NETWORK_LABELS),
+    }
 
 
 def fig_examples(world, example: dict, title: str, size_px: int = 96):
@@ -114,8 +154,16 @@ def fig_examples(world, example: dict, title: str, size_px: int = 96):
 
     tiles = np.stack([[render(t) for t in row] for row in example["tiles"]])
     own = np.stack([render(t) for t in example["own"]])
-    return fig_retrieval_examples(example["panos"], tiles, example["is_true"], example["sims"], example["kinds"],
-                                  title, own_tiles=own, own_offset_frac=example["own_offset_frac"])
+    return fig_retrieval_examples(
+        example["panos"],
+        tiles,
+        example["is_true"],
+        example["sims"],
+        example["kinds"],
+        title,
+        own_tiles=own,
+        own_offset_frac=example["own_offset_frac"],
+    )
 
 
 def measurement_pairs(quick: bool, checkpoints: dict[str, str] | None = None) -> dict[str, dict]:
@@ -138,11 +186,20 @@ def measurement_pairs(quick: bool, checkpoints: dict[str, str] | None = None) ->
         model = checkpoint_for(ckpt)[0]
         hw = tuple(model.config.pano_hw)
         if hw not in rendered:  # one query set per panorama size (the same locations: same seed)
-            rendered[hw] = sample_queries(world, "val", MEASUREMENT_PAIRS[quick], 0, hw, db, progress=not quick)
+            rendered[hw] = sample_queries(
+                world, "val", MEASUREMENT_PAIRS[quick], 0, hw, db, progress=not quick
+            )
         queries = rendered[hw]
         st = query_statistics(world, model, queries, db, progress=not quick, cache_dir=False)
-        out[net] = {"xy": queries.xy, "kind": queries.kind, "sim_true": st.sim_true, "sim_max": st.sim_max,
-                    "z": st.z, "dist_true": st.dist_true, "rank": st.rank}
+        out[net] = {
+            "xy": queries.xy,
+            "kind": queries.kind,
+            "sim_true": st.sim_true,
+            "sim_max": st.sim_max,
+            "z": st.z,
+            "dist_true": st.dist_true,
+            "rank": st.rank,
+        }
     return out
 
 
@@ -154,10 +211,17 @@ def measurement_figures(pairs: dict[str, dict]) -> dict:
 
     b, t = pairs["baseline"], pairs["trinomial"]
     beta, sigma = fit_exponential_beta(b["dist_true"]), fit_gaussian_sigma(t["z"])
-    return {"fig_base_meas_model": fm.fig_base_meas_model(b["dist_true"][b["kind"] == 1], b["dist_true"][b["kind"] == 2],
-                                                          beta),
-            "fig_our_meas_model": fm.fig_our_meas_model(t["z"][t["kind"] == 1], t["z"][t["kind"] == 2], sigma),
-            "fig_meas_goodness_of_fit": fm.fig_meas_goodness_of_fit(b["dist_true"], t["z"], beta, sigma)}
+    return {
+        "fig_base_meas_model": fm.fig_base_meas_model(
+            b["dist_true"][b["kind"] == 1], b["dist_true"][b["kind"] == 2], beta
+        ),
+        "fig_our_meas_model": fm.fig_our_meas_model(
+            t["z"][t["kind"] == 1], t["z"][t["kind"] == 2], sigma
+        ),
+        "fig_meas_goodness_of_fit": fm.fig_meas_goodness_of_fit(
+            b["dist_true"], t["z"], beta, sigma
+        ),
+    }
 
 
 def measurement_fit_frame(pairs: dict[str, dict]) -> pd.DataFrame:
@@ -169,10 +233,20 @@ def measurement_fit_frame(pairs: dict[str, dict]) -> pd.DataFrame:
         for model in (ExponentialModel.fit(p["dist_true"]), GaussianModel.fit(p["z"])):
             values = p["dist_true"] if isinstance(model, ExponentialModel) else p["z"]
             rep = goodness_of_fit(model, values)
-            rows.append({"network": NETWORK_LABELS.get(net, net),
-                         "model": "exponential on d (Eq. 3)" if isinstance(model, ExponentialModel)
-                         else "Gaussian on z (Eq. 4)",
-                         "parameter": (f"beta = {model.beta:.3f}" if isinstance(model, ExponentialModel)
-                                       else f"sigma = {model.sigma:.4f} (paper 0.1)"),
-                         "pairs": rep.n, "KS statistic": rep.ks_statistic, "log-likelihood per pair": rep.loglik_per_sample})
+            rows.append(
+                {
+                    "network": NETWORK_LABELS.get(net, net),
+                    "model": "exponential on d (Eq. 3)"
+                    if isinstance(model, ExponentialModel)
+                    else "Gaussian on z (Eq. 4)",
+                    "parameter": (
+                        f"beta = {model.beta:.3f}"
+                        if isinstance(model, ExponentialModel)
+                        else f"sigma = {model.sigma:.4f} (paper 0.1)"
+                    ),
+                    "pairs": rep.n,
+                    "KS statistic": rep.ks_statistic,
+                    "log-likelihood per pair": rep.loglik_per_sample,
+                }
+            )
     return pd.DataFrame(rows)

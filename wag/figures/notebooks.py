@@ -50,8 +50,10 @@ def setup() -> Path:
         if (root / "pyproject.toml").exists() and (root / NOTEBOOK_DIR).is_dir():
             os.chdir(root)
             return root
-    raise RuntimeError(f"cannot find the repository root from {cwd}: start Jupyter in the repository or its "
-                       f"{NOTEBOOK_DIR}/ folder")
+    raise RuntimeError(
+        f"cannot find the repository root from {cwd}: start Jupyter in the repository or its "
+        f"{NOTEBOOK_DIR}/ folder"
+    )
 
 
 def _inline_figures() -> None:
@@ -72,34 +74,49 @@ def notebook_paths(root: str | Path | None = None) -> list[Path]:
     paths = [folder / name for name in NOTEBOOKS]
     missing = [str(p) for p in paths if not p.exists()]
     if missing:
-        raise FileNotFoundError(f"notebooks missing: {missing}; they are part of the repository (git checkout them)")
+        raise FileNotFoundError(
+            f"notebooks missing: {missing}; they are part of the repository (git checkout them)"
+        )
     return paths
 
 
 def parameters_cell_index(nb: nbformat.NotebookNode) -> int:
     """Index of the code cell tagged ``parameters``; raises ``ValueError`` if there is not exactly one."""
-    hits = [k for k, c in enumerate(nb.cells)
-            if c.cell_type == "code" and PARAMETERS_TAG in c.get("metadata", {}).get("tags", [])]
+    hits = [
+        k
+        for k, c in enumerate(nb.cells)
+        if c.cell_type == "code" and PARAMETERS_TAG in c.get("metadata", {}).get("tags", [])
+    ]
     if len(hits) != 1:
-        raise ValueError(f"a notebook needs exactly one code cell tagged {PARAMETERS_TAG!r}; found {len(hits)}")
+        raise ValueError(
+            f"a notebook needs exactly one code cell tagged {PARAMETERS_TAG!r}; found {len(hits)}"
+        )
     return hits[0]
 
 
-def inject_parameters(nb: nbformat.NotebookNode, parameters: Mapping[str, Any]) -> nbformat.NotebookNode:
+def inject_parameters(
+    nb: nbformat.NotebookNode, parameters: Mapping[str, Any]
+) -> nbformat.NotebookNode:
     """Return a copy of ``nb`` with a cell ``NAME = repr(value)`` per parameter after the parameters cell."""
     nb = nbformat.from_dict(nb)  # deep copy
     k = parameters_cell_index(nb)
     source = "# Parameters injected by wag.figures.notebooks\n" + "".join(
-        f"{name} = {value!r}\n" for name, value in parameters.items())
+        f"{name} = {value!r}\n" for name, value in parameters.items()
+    )
     cell = nbformat.v4.new_code_cell(source, metadata={"tags": [INJECTED_TAG]})
     cell["id"] = INJECTED_TAG
     nb.cells.insert(k + 1, cell)
     return nb
 
 
-def execute_notebook(path: str | Path, parameters: Mapping[str, Any] | None = None, timeout_s: int = 600,
-                     cwd: str | Path | None = None, output_path: str | Path | None = None,
-                     kernel_name: str = "python3") -> tuple[nbformat.NotebookNode, float]:
+def execute_notebook(
+    path: str | Path,
+    parameters: Mapping[str, Any] | None = None,
+    timeout_s: int = 600,
+    cwd: str | Path | None = None,
+    output_path: str | Path | None = None,
+    kernel_name: str = "python3",
+) -> tuple[nbformat.NotebookNode, float]:
     """Execute a notebook headless; return ``(executed notebook, wall seconds)``.
 
     Args:
@@ -119,8 +136,13 @@ def execute_notebook(path: str | Path, parameters: Mapping[str, Any] | None = No
     nb = nbformat.read(path, as_version=4)
     if parameters:
         nb = inject_parameters(nb, parameters)
-    client = NotebookClient(nb, timeout=timeout_s, kernel_name=kernel_name, allow_errors=False,
-                            resources={"metadata": {"path": str(Path(cwd or path.parent))}})
+    client = NotebookClient(
+        nb,
+        timeout=timeout_s,
+        kernel_name=kernel_name,
+        allow_errors=False,
+        resources={"metadata": {"path": str(Path(cwd or path.parent))}},
+    )
     t0 = time.perf_counter()
     client.execute()
     elapsed = time.perf_counter() - t0

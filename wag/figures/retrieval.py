@@ -22,8 +22,11 @@ PAPER_RECALL_1 = {"positive": 41.1, "semi_positive": 3.7}
 KIND_LABELS = {"positive": "positive", "semi_positive": "semi-positive"}
 
 
-def retrieval_frame(results: Mapping[str, Mapping[str, object]], paper_network: str = "baseline",
-                    labels: Mapping[str, str] | None = None) -> pd.DataFrame:
+def retrieval_frame(
+    results: Mapping[str, Mapping[str, object]],
+    paper_network: str = "baseline",
+    labels: Mapping[str, str] | None = None,
+) -> pd.DataFrame:
     """One row per (network, query kind): recalls and hit rate in percent, the paper's recall@1 beside.
 
     Args:
@@ -35,19 +38,35 @@ def retrieval_frame(results: Mapping[str, Mapping[str, object]], paper_network: 
     rows = []
     for net, by_kind in results.items():
         for kind, r in by_kind.items():
-            rows.append({
-                "network": (labels or {}).get(net, net), "queries": KIND_LABELS.get(kind, kind), "n": r.n_queries,
-                "database": r.n_database, "R@1 (%)": 100 * r.recall_1, "R@5 (%)": 100 * r.recall_5,
-                "R@10 (%)": 100 * r.recall_10, "R@1% (%)": 100 * r.recall_1pct, "hit rate (%)": 100 * r.hit_rate,
-                "paper R@1 (%)": f"{PAPER_RECALL_1[kind]:g} (VIGOR net)" if net == paper_network and kind in
-                PAPER_RECALL_1 else "",
-            })
+            rows.append(
+                {
+                    "network": (labels or {}).get(net, net),
+                    "queries": KIND_LABELS.get(kind, kind),
+                    "n": r.n_queries,
+                    "database": r.n_database,
+                    "R@1 (%)": 100 * r.recall_1,
+                    "R@5 (%)": 100 * r.recall_5,
+                    "R@10 (%)": 100 * r.recall_10,
+                    "R@1% (%)": 100 * r.recall_1pct,
+                    "hit rate (%)": 100 * r.hit_rate,
+                    "paper R@1 (%)": f"{PAPER_RECALL_1[kind]:g} (VIGOR net)"
+                    if net == paper_network and kind in PAPER_RECALL_1
+                    else "",
+                }
+            )
     return pd.DataFrame(rows)
 
 
-def fig_retrieval_examples(panoramas: np.ndarray, top_tiles: np.ndarray, is_true: np.ndarray,
-                           top_sims: np.ndarray, kinds: list[str], title: str,
-                           own_tiles: np.ndarray | None = None, own_offset_frac: np.ndarray | None = None) -> Figure:
+def fig_retrieval_examples(
+    panoramas: np.ndarray,
+    top_tiles: np.ndarray,
+    is_true: np.ndarray,
+    top_sims: np.ndarray,
+    kinds: list[str],
+    title: str,
+    own_tiles: np.ndarray | None = None,
+    own_offset_frac: np.ndarray | None = None,
+) -> Figure:
     """Query panoramas with their top-5 tiles; the query's own tile is framed in green.
 
     Args:
@@ -62,13 +81,21 @@ def fig_retrieval_examples(panoramas: np.ndarray, top_tiles: np.ndarray, is_true
             (``|dx|, |dy| < 1/4``) dashed.
     """
     q, k = top_tiles.shape[:2]
-    if panoramas.shape[0] != q or is_true.shape != (q, k) or top_sims.shape != (q, k) or len(kinds) != q:
-        raise ValueError(f"inconsistent shapes: panoramas {panoramas.shape}, top_tiles {top_tiles.shape}, "
-                         f"is_true {is_true.shape}, top_sims {top_sims.shape}, {len(kinds)} kinds")
+    if (
+        panoramas.shape[0] != q
+        or is_true.shape != (q, k)
+        or top_sims.shape != (q, k)
+        or len(kinds) != q
+    ):
+        raise ValueError(
+            f"inconsistent shapes: panoramas {panoramas.shape}, top_tiles {top_tiles.shape}, "
+            f"is_true {is_true.shape}, top_sims {top_sims.shape}, {len(kinds)} kinds"
+        )
     extra = 0 if own_tiles is None else 1
     cols = k + 1 + extra
-    fig, axes = new_grid(q, cols, (2.0 * (cols + 3), 1.9 * q),
-                         gridspec_kw={"width_ratios": [4] + [1] * (k + extra)})
+    fig, axes = new_grid(
+        q, cols, (2.0 * (cols + 3), 1.9 * q), gridspec_kw={"width_ratios": [4] + [1] * (k + extra)}
+    )
     h, w = top_tiles.shape[2:4]
     for r in range(q):
         ax = axes[r * cols]
@@ -81,17 +108,34 @@ def fig_retrieval_examples(panoramas: np.ndarray, top_tiles: np.ndarray, is_true
             a.imshow(top_tiles[r, c])
             a.set_title(f"#{c + 1}  s={top_sims[r, c]:.2f}", fontsize=8)
             if is_true[r, c]:
-                a.add_patch(Rectangle((0, 0), w - 1, h - 1, fill=False, edgecolor="#00c000", linewidth=4))
+                a.add_patch(
+                    Rectangle((0, 0), w - 1, h - 1, fill=False, edgecolor="#00c000", linewidth=4)
+                )
         if own_tiles is not None:
             a = axes[r * cols + cols - 1]
             a.imshow(own_tiles[r])
             a.set_title("own tile", fontsize=8, color="#008000")
             if own_offset_frac is not None:
                 fx, fy = own_offset_frac[r]
-                a.plot([(0.5 + fx) * w - 0.5], [(0.5 - fy) * h - 0.5], marker="o", color="#ff2020",
-                       markeredgecolor="white", markersize=7)
-                a.add_patch(Rectangle((0.25 * w - 0.5, 0.25 * h - 0.5), 0.5 * w, 0.5 * h, fill=False,
-                                      edgecolor="white", linestyle="--", linewidth=1.0))
+                a.plot(
+                    [(0.5 + fx) * w - 0.5],
+                    [(0.5 - fy) * h - 0.5],
+                    marker="o",
+                    color="#ff2020",
+                    markeredgecolor="white",
+                    markersize=7,
+                )
+                a.add_patch(
+                    Rectangle(
+                        (0.25 * w - 0.5, 0.25 * h - 0.5),
+                        0.5 * w,
+                        0.5 * h,
+                        fill=False,
+                        edgecolor="white",
+                        linestyle="--",
+                        linewidth=1.0,
+                    )
+                )
             for side in a.spines.values():
                 side.set_edgecolor("#00c000")
                 side.set_linewidth(2.5)

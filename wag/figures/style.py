@@ -17,8 +17,8 @@ from wag.io import atomic_path
 
 #: Colour of each system, used by every figure so a reader learns it once.
 SYSTEM_COLORS: dict[str, str] = {
-    "wag": "#d62728",           # red, as WAG's particles in the paper's Fig. exp_pf
-    "baseline": "#1f77b4",      # blue, as the baseline's particles
+    "wag": "#d62728",  # red, as WAG's particles in the paper's Fig. exp_pf
+    "baseline": "#1f77b4",  # blue, as the baseline's particles
     "no-trinomial": "#ff7f0e",  # orange
     "truth": "#111111",
     "cvm-net": "#1f77b4",
@@ -62,7 +62,9 @@ def label_of(system: str) -> str:
     return SYSTEM_LABELS.get(system, system)
 
 
-def new_axes(ax: Axes | None = None, figsize: tuple[float, float] = (6.4, 4.0)) -> tuple[Figure, Axes]:
+def new_axes(
+    ax: Axes | None = None, figsize: tuple[float, float] = (6.4, 4.0)
+) -> tuple[Figure, Axes]:
     """Return ``(figure, axes)``: ``ax``'s own figure, or a fresh figure with one axes."""
     if ax is not None:
         return ax.figure, ax
@@ -73,7 +75,9 @@ def new_axes(ax: Axes | None = None, figsize: tuple[float, float] = (6.4, 4.0)) 
     return fig, ax
 
 
-def new_grid(nrows: int, ncols: int, figsize: tuple[float, float], **kwargs) -> tuple[Figure, list[Axes]]:
+def new_grid(
+    nrows: int, ncols: int, figsize: tuple[float, float], **kwargs
+) -> tuple[Figure, list[Axes]]:
     """A fresh figure with ``nrows x ncols`` axes, flattened row-major."""
     with plt.rc_context(RC):
         fig = Figure(figsize=figsize, layout="constrained")

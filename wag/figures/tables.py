@@ -38,7 +38,11 @@ def _ours(row: pd.Series, metric: str) -> str:
             return never if math.isinf(v) or math.isnan(v) else f"{v:.0f}"
 
         conv = int(row["n_converged"])
-        text = step(med, "-") if n == 1 or conv == 0 else f"{step(med, '-')} [{step(lo, 'never')}-{step(hi, 'never')}]"
+        text = (
+            step(med, "-")
+            if n == 1 or conv == 0
+            else f"{step(med, '-')} [{step(lo, 'never')}-{step(hi, 'never')}]"
+        )
         return text + f" ({conv}/{n} converged)"
     finite = [abs(v) for v in (med, lo, hi) if v is not None and math.isfinite(v)]
     digits = 0 if finite and max(finite) >= 100 else 1  # one precision per cell
@@ -54,8 +58,11 @@ def _paper(experiment: str, system: str, metric: str) -> str:
     return "n/a" if p is None else (p if isinstance(p, str) else _fmt_paper(p))
 
 
-def summary_results_frame(agg: pd.DataFrame, experiments: tuple[str, ...] = ("chicago-c1", "chicago-c2", "chicago-c3"),
-                          systems: tuple[str, ...] = ("baseline", "wag", "no-trinomial")) -> pd.DataFrame:
+def summary_results_frame(
+    agg: pd.DataFrame,
+    experiments: tuple[str, ...] = ("chicago-c1", "chicago-c2", "chicago-c3"),
+    systems: tuple[str, ...] = ("baseline", "wag", "no-trinomial"),
+) -> pd.DataFrame:
     """Table summary_results: one row per (metric, system), per experiment an "ours" and a "paper" column.
 
     Systems with no run under any of ``experiments`` are left out; missing cells read ``not run``.
@@ -79,17 +86,29 @@ def sing_acc_frame(agg: pd.DataFrame) -> pd.DataFrame:
     """Table sing_acc: average error on the Singapore path; CVM-Net's row holds the paper's number
     only (we have no CVM-Net); our baseline system is shown as its stand-in, labelled as such."""
     have = agg[agg["experiment"] == "singapore"]
-    rows = [{"system": "CVM-Net (Hu et al.)", "average error (m), ours": "n/a (not reimplemented)",
-             "average error (m), paper": _fmt_paper(PAPER_SINGAPORE["cvm-net"]["average_error_m"]),
-             "final error (m), ours": "n/a"}]
+    rows = [
+        {
+            "system": "CVM-Net (Hu et al.)",
+            "average error (m), ours": "n/a (not reimplemented)",
+            "average error (m), paper": _fmt_paper(PAPER_SINGAPORE["cvm-net"]["average_error_m"]),
+            "final error (m), ours": "n/a",
+        }
+    ]
     for system in ("baseline", "wag", "no-trinomial"):
         hit = have[have["system"] == system]
         if not len(hit):
             continue
-        name = {"baseline": "Baseline (binomial + exponential; stand-in for CVM-Net)"}.get(system, SYSTEM_NAMES[system])
+        name = {"baseline": "Baseline (binomial + exponential; stand-in for CVM-Net)"}.get(
+            system, SYSTEM_NAMES[system]
+        )
         paper = _fmt_paper(PAPER_SINGAPORE["wag"]["average_error_m"]) if system == "wag" else "n/a"
-        rows.append({"system": name, "average error (m), ours": _ours(hit.iloc[0], "average_error_m"),
-                     "average error (m), paper": paper})
+        rows.append(
+            {
+                "system": name,
+                "average error (m), ours": _ours(hit.iloc[0], "average_error_m"),
+                "average error (m), paper": paper,
+            }
+        )
         rows[-1]["final error (m), ours"] = _ours(hit.iloc[0], "final_error_m")
     return pd.DataFrame(rows)
 
@@ -111,5 +130,7 @@ def compare_line(agg: pd.DataFrame, experiment: str, system: str, metric: str) -
     else:
         p = paper_value(experiment, system, metric)
         paper = "n/a" if p is None else (p if isinstance(p, str) else f"{_fmt_paper(p)}{unit}")
-    return (f"{name}, {experiment}, {METRIC_LABELS[metric].split(' (')[0]}: {_ours(row, metric)}"
-            f"{unit if metric != 'convergence_step' else ''} over {int(row['n_seeds'])} seed(s) (paper: {paper})")
+    return (
+        f"{name}, {experiment}, {METRIC_LABELS[metric].split(' (')[0]}: {_ours(row, metric)}"
+        f"{unit if metric != 'convergence_step' else ''} over {int(row['n_seeds'])} seed(s) (paper: {paper})"
+    )

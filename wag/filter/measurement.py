@@ -32,7 +32,9 @@ def _as_similarity(similarities: np.ndarray) -> np.ndarray:
     if s.ndim != 1 or s.size == 0:
         raise ValueError(f"similarities must be a non-empty (n_tiles,) vector; got shape {s.shape}")
     if not np.issubdtype(s.dtype, np.floating):
-        raise ValueError(f"similarities must be floating point cosine similarities; got dtype {s.dtype}")
+        raise ValueError(
+            f"similarities must be floating point cosine similarities; got dtype {s.dtype}"
+        )
     return s
 
 
@@ -62,7 +64,9 @@ def pair_z_values(similarity_matrix: np.ndarray, pair_index: np.ndarray) -> np.n
     s = np.asarray(similarity_matrix, dtype=np.float64)
     k = np.asarray(pair_index, dtype=np.int64)
     if s.ndim != 2 or k.shape != (s.shape[0],):
-        raise ValueError(f"similarity_matrix must be (Q, n_db) and pair_index (Q,); got {s.shape} and {k.shape}")
+        raise ValueError(
+            f"similarity_matrix must be (Q, n_db) and pair_index (Q,); got {s.shape} and {k.shape}"
+        )
     return s.max(axis=1) - s[np.arange(s.shape[0]), k]
 
 
@@ -74,7 +78,9 @@ def pair_z_values(similarity_matrix: np.ndarray, pair_index: np.ndarray) -> np.n
 def _sample(values: np.ndarray, name: str) -> np.ndarray:
     v = np.asarray(values, dtype=np.float64).reshape(-1)
     if v.size == 0 or not np.all(np.isfinite(v)) or np.any(v < 0):
-        raise ValueError(f"{name} must be a non-empty sample of finite values >= 0; got {v.size} values")
+        raise ValueError(
+            f"{name} must be a non-empty sample of finite values >= 0; got {v.size} values"
+        )
     return v
 
 
@@ -84,7 +90,9 @@ def fit_gaussian_sigma(z: np.ndarray) -> float:
     v = _sample(z, "z")
     sigma = math.sqrt(float(np.mean(v * v)))
     if sigma == 0:
-        raise ValueError("every z is 0: sigma cannot be fitted; use pairs that are not all the best match")
+        raise ValueError(
+            "every z is 0: sigma cannot be fitted; use pairs that are not all the best match"
+        )
     return sigma
 
 
@@ -133,8 +141,12 @@ def goodness_of_fit(model: GaussianModel | ExponentialModel, values: np.ndarray)
         logpdf = math.log(b) - b * v
         cdf = -np.expm1(-b * v)
     else:
-        raise TypeError(f"goodness_of_fit needs a GaussianModel or ExponentialModel; got {type(model).__name__}")
-    return FitReport(n=int(v.size), loglik_per_sample=float(np.mean(logpdf)), ks_statistic=ks_statistic(v, cdf))
+        raise TypeError(
+            f"goodness_of_fit needs a GaussianModel or ExponentialModel; got {type(model).__name__}"
+        )
+    return FitReport(
+        n=int(v.size), loglik_per_sample=float(np.mean(logpdf)), ks_statistic=ks_statistic(v, cdf)
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -147,7 +159,9 @@ class MeasurementModel:
 
     name = "base"
 
-    def tile_log_likelihood(self, similarities: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    def tile_log_likelihood(
+        self, similarities: np.ndarray, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """``(n_tiles,)`` cosine similarities -> ``(n_tiles,) float64`` log-likelihood per tile."""
         raise NotImplementedError
 
@@ -164,9 +178,13 @@ class MeasurementModel:
         s = _as_similarity(similarities)
         idx = np.asarray(tile_index)
         if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
-            raise ValueError(f"tile_index must be a (N,) integer array; got {idx.dtype} {idx.shape}")
+            raise ValueError(
+                f"tile_index must be a (N,) integer array; got {idx.dtype} {idx.shape}"
+            )
         if idx.size and (idx.max() >= s.size or idx.min() < -1):
-            raise ValueError(f"tile_index must lie in [-1, {s.size}); got [{idx.min()}, {idx.max()}]")
+            raise ValueError(
+                f"tile_index must lie in [-1, {s.size}); got [{idx.min()}, {idx.max()}]"
+            )
         table = np.empty(s.size + 1, dtype=np.float64)
         self.tile_log_likelihood(s, out=table[:-1])
         table[-1] = -np.inf  # index -1 (off the map) reads this slot
@@ -193,7 +211,9 @@ class GaussianModel(MeasurementModel):
         """Fit sigma to validation ``z`` of positive and semi-positive pairs (see :func:`pair_z_values`)."""
         return cls(sigma=fit_gaussian_sigma(z))
 
-    def tile_log_likelihood(self, similarities: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    def tile_log_likelihood(
+        self, similarities: np.ndarray, out: np.ndarray | None = None
+    ) -> np.ndarray:
         s = _as_similarity(similarities)
         if out is None:
             out = np.empty(s.size, dtype=np.float64)
@@ -228,7 +248,9 @@ class ExponentialModel(MeasurementModel):
         (``euclidean_from_cosine`` of their cosine similarities)."""
         return cls(beta=fit_exponential_beta(d))
 
-    def tile_log_likelihood(self, similarities: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    def tile_log_likelihood(
+        self, similarities: np.ndarray, out: np.ndarray | None = None
+    ) -> np.ndarray:
         s = _as_similarity(similarities)
         if out is None:
             out = np.empty(s.size, dtype=np.float64)
@@ -241,4 +263,7 @@ class ExponentialModel(MeasurementModel):
         return out
 
 
-MEASUREMENT_MODELS: dict[str, type[MeasurementModel]] = {"gaussian": GaussianModel, "exponential": ExponentialModel}
+MEASUREMENT_MODELS: dict[str, type[MeasurementModel]] = {
+    "gaussian": GaussianModel,
+    "exponential": ExponentialModel,
+}

@@ -57,12 +57,16 @@ def error_m(estimate_xy: np.ndarray, truth_xy: np.ndarray) -> np.ndarray | float
     return float(d) if d.ndim == 0 else d
 
 
-def rms_to_truth_m(particles_xy: np.ndarray, log_weights: np.ndarray, truth_xy: np.ndarray) -> float:
+def rms_to_truth_m(
+    particles_xy: np.ndarray, log_weights: np.ndarray, truth_xy: np.ndarray
+) -> float:
     """Weighted RMS distance of ``(N, 2)`` particles to the ``(2,)`` truth, metres."""
     return float(np.sqrt(_wsum(_weights(log_weights), _sq_dist(particles_xy, truth_xy))))
 
 
-def spread_m(particles_xy: np.ndarray, log_weights: np.ndarray, estimate_xy: np.ndarray | None = None) -> float:
+def spread_m(
+    particles_xy: np.ndarray, log_weights: np.ndarray, estimate_xy: np.ndarray | None = None
+) -> float:
     """Weighted RMS distance of the particles about the estimate (default: their weighted mean)."""
     w = _weights(log_weights)
     if estimate_xy is None:
@@ -70,7 +74,9 @@ def spread_m(particles_xy: np.ndarray, log_weights: np.ndarray, estimate_xy: np.
     return float(np.sqrt(_wsum(w, _sq_dist(particles_xy, estimate_xy))))
 
 
-def mass_within_m(particles_xy: np.ndarray, log_weights: np.ndarray, truth_xy: np.ndarray, radius_m: float) -> float:
+def mass_within_m(
+    particles_xy: np.ndarray, log_weights: np.ndarray, truth_xy: np.ndarray, radius_m: float
+) -> float:
     """Probability mass of the particles within ``radius_m`` metres (inclusive) of the truth."""
     d2 = _sq_dist(particles_xy, truth_xy)
     inside = d2 <= d2.dtype.type(float(radius_m) ** 2)
@@ -87,8 +93,13 @@ def convergence_step(rms_m: Sequence[float] | np.ndarray, threshold_m: float) ->
     return 0 if above.size == 0 else int(above[-1]) + 1
 
 
-def step_metrics(particles_xy: np.ndarray, weights: np.ndarray, estimate_xy: np.ndarray,
-                 truth_xy: np.ndarray | None, radius_m: float) -> dict[str, float]:
+def step_metrics(
+    particles_xy: np.ndarray,
+    weights: np.ndarray,
+    estimate_xy: np.ndarray,
+    truth_xy: np.ndarray | None,
+    radius_m: float,
+) -> dict[str, float]:
     """Metrics of one step from normalised linear ``weights`` (the filter's fast path)."""
     out = {"spread_m": float(np.sqrt(_wsum(weights, _sq_dist(particles_xy, estimate_xy))))}
     if truth_xy is not None:
@@ -118,7 +129,9 @@ def table(records: Sequence[StepRecord]) -> dict[str, np.ndarray]:
     return cols
 
 
-def summarize(records: Sequence[StepRecord] | Mapping[str, Any], tile_m: float | None = None) -> dict[str, Any]:
+def summarize(
+    records: Sequence[StepRecord] | Mapping[str, Any], tile_m: float | None = None
+) -> dict[str, Any]:
     """Run summary from records or a per-step table (as :func:`table` makes, or a DataFrame).
 
     Returns a dict: ``n_steps``, ``avg_error_m`` and ``final_error_m`` (NaN without truth),
@@ -126,7 +139,11 @@ def summarize(records: Sequence[StepRecord] | Mapping[str, Any], tile_m: float |
     ``final_spread_m``, ``min_ess``, ``n_degenerate``. ``tile_m`` is the convergence threshold
     (the paper: the tile size, 60 m in Chicago).
     """
-    t = table(records) if isinstance(records, Sequence) else {k: np.asarray(records[k]) for k in records.keys()}
+    t = (
+        table(records)
+        if isinstance(records, Sequence)
+        else {k: np.asarray(records[k]) for k in records.keys()}
+    )
     n = len(t["step"])
     nan = float("nan")
 

@@ -19,7 +19,9 @@ import numpy as np
 _TWO_PI = np.float32(2.0 * math.pi)
 
 
-def standard_normal_f32(rng: np.random.Generator, out: np.ndarray, work: np.ndarray | None = None) -> np.ndarray:
+def standard_normal_f32(
+    rng: np.random.Generator, out: np.ndarray, work: np.ndarray | None = None
+) -> np.ndarray:
     """Fill ``out`` (float32, C-contiguous, even size) with standard normal draws (Box-Muller).
 
     About three times faster than ``rng.standard_normal(out=..., dtype=np.float32)`` on the
@@ -29,7 +31,9 @@ def standard_normal_f32(rng: np.random.Generator, out: np.ndarray, work: np.ndar
     float32 buffer of ``out.size`` elements.
     """
     if out.dtype != np.float32 or not out.flags.c_contiguous or out.size % 2:
-        raise ValueError(f"out must be a C-contiguous float32 array of even size; got {out.dtype}, {out.shape}")
+        raise ValueError(
+            f"out must be a C-contiguous float32 array of even size; got {out.dtype}, {out.shape}"
+        )
     flat = out.reshape(-1)
     h = flat.size // 2
     u = work.reshape(-1) if work is not None else np.empty(flat.size, dtype=np.float32)
@@ -67,26 +71,40 @@ class MotionModel:
 
     def __post_init__(self) -> None:
         if not (self.noise_frac >= 0 and math.isfinite(self.noise_frac)):
-            raise ValueError(f"MotionModel.noise_frac must be a finite number >= 0; got {self.noise_frac}")
+            raise ValueError(
+                f"MotionModel.noise_frac must be a finite number >= 0; got {self.noise_frac}"
+            )
         if not (self.min_noise_m >= 0 and math.isfinite(self.min_noise_m)):
-            raise ValueError(f"MotionModel.min_noise_m must be a finite number >= 0; got {self.min_noise_m}")
+            raise ValueError(
+                f"MotionModel.min_noise_m must be a finite number >= 0; got {self.min_noise_m}"
+            )
 
     def sigma_m(self, odometry_xy: np.ndarray) -> float:
         """Per-axis noise standard deviation in metres for one odometry vector ``(2,)``."""
         u = np.asarray(odometry_xy, dtype=np.float64)
         return self.noise_frac * math.hypot(float(u[0]), float(u[1])) + self.min_noise_m
 
-    def predict(self, particles_xy: np.ndarray, odometry_xy: np.ndarray, rng: np.random.Generator,
-                noise: np.ndarray | None = None, work: np.ndarray | None = None) -> np.ndarray:
+    def predict(
+        self,
+        particles_xy: np.ndarray,
+        odometry_xy: np.ndarray,
+        rng: np.random.Generator,
+        noise: np.ndarray | None = None,
+        work: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Move ``particles_xy`` ``(N, 2) float32`` (east/north metres) in place and return it.
 
         ``noise`` and ``work`` are optional preallocated ``(N, 2) float32`` buffers.
         """
         u = np.asarray(odometry_xy, dtype=np.float64).reshape(-1)
         if u.shape != (2,) or not np.all(np.isfinite(u)):
-            raise ValueError(f"odometry_xy must be a finite (2,) east/north displacement in metres; got {odometry_xy!r}")
+            raise ValueError(
+                f"odometry_xy must be a finite (2,) east/north displacement in metres; got {odometry_xy!r}"
+            )
         if particles_xy.dtype != np.float32 or particles_xy.ndim != 2 or particles_xy.shape[1] != 2:
-            raise ValueError(f"particles_xy must be (N, 2) float32; got {particles_xy.dtype} {particles_xy.shape}")
+            raise ValueError(
+                f"particles_xy must be (N, 2) float32; got {particles_xy.dtype} {particles_xy.shape}"
+            )
         s = self.sigma_m(u)
         if s > 0:
             if noise is None:

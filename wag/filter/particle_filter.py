@@ -57,16 +57,29 @@ class ParticleFilter:
             callbacks must copy what they keep.
     """
 
-    def __init__(self, grid: TileGrid, measurement: MeasurementModel, motion: MotionModel | None = None,
-                 n_particles: int = 100_000, resampler: str = "systematic", ess_threshold: float | None = None,
-                 rng: np.random.Generator | None = None, callbacks: Sequence[StepCallback] = (),
-                 compute_metrics: bool = True, copy_records: bool = True) -> None:
+    def __init__(
+        self,
+        grid: TileGrid,
+        measurement: MeasurementModel,
+        motion: MotionModel | None = None,
+        n_particles: int = 100_000,
+        resampler: str = "systematic",
+        ess_threshold: float | None = None,
+        rng: np.random.Generator | None = None,
+        callbacks: Sequence[StepCallback] = (),
+        compute_metrics: bool = True,
+        copy_records: bool = True,
+    ) -> None:
         if not isinstance(rng, np.random.Generator):
-            raise TypeError("ParticleFilter needs an explicit generator: pass rng=np.random.default_rng(seed)")
+            raise TypeError(
+                "ParticleFilter needs an explicit generator: pass rng=np.random.default_rng(seed)"
+            )
         if int(n_particles) < 1:
             raise ValueError(f"n_particles must be >= 1; got {n_particles}")
         if ess_threshold is not None and not 0 < ess_threshold <= 1:
-            raise ValueError(f"ess_threshold must be None (resample every step) or a fraction in (0, 1]; got {ess_threshold}")
+            raise ValueError(
+                f"ess_threshold must be None (resample every step) or a fraction in (0, 1]; got {ess_threshold}"
+            )
         self.grid = grid
         self.measurement = measurement
         self.motion = motion if motion is not None else MotionModel()
@@ -157,7 +170,11 @@ class ParticleFilter:
         ``u = (x - x_min) / W`` and ``v = (y_max - y) / W``; after ``floor``, the real part of
         ``(u + i v)(1 - i cols)`` is the flat index ``v cols + u`` (exact: integers below 2^24).
         """
-        p = self._p if particles_xy is None else np.ascontiguousarray(particles_xy, dtype=np.float32)
+        p = (
+            self._p
+            if particles_xy is None
+            else np.ascontiguousarray(particles_xy, dtype=np.float32)
+        )
         if p.shape != (self.n, 2):
             raise ValueError(f"particles_xy must have shape ({self.n}, 2); got {p.shape}")
         g = self.grid
@@ -166,7 +183,9 @@ class ParticleFilter:
         ok2, lt2, inside, idx = self._ok2, self._lt2, self._inside, self._idx
         np.subtract(p.view(np.complex64)[:, 0], np.complex64(complex(x_min, y_max)), out=bc)
         np.conjugate(bc, out=bc)
-        np.divide(b, np.float32(g.tile_m), out=b)  # a division keeps exact edges exact (k W / W = k)
+        np.divide(
+            b, np.float32(g.tile_m), out=b
+        )  # a division keeps exact edges exact (k W / W = k)
         np.floor(b, out=b)
         np.greater_equal(b, 0, out=ok2)
         np.less(b[:, 0], g.cols, out=lt2[:, 0])
@@ -217,8 +236,13 @@ class ParticleFilter:
     def __exit__(self, exc_type: Any, exc: BaseException | None, tb: Any) -> None:
         self.close(exc)
 
-    def step(self, odometry_xy: np.ndarray | None, similarity: np.ndarray, truth_xy: np.ndarray | None = None,
-             extra: dict[str, Any] | None = None) -> StepRecord:
+    def step(
+        self,
+        odometry_xy: np.ndarray | None,
+        similarity: np.ndarray,
+        truth_xy: np.ndarray | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> StepRecord:
         """One filter step: predict (skipped if ``odometry_xy`` is None), weight, estimate, resample.
 
         Args:
@@ -228,10 +252,14 @@ class ParticleFilter:
             extra: carried into ``record.extra``.
         """
         if not self._initialised:
-            raise RuntimeError("initialise the particles first: init_gaussian(), init_at() or init_uniform()")
+            raise RuntimeError(
+                "initialise the particles first: init_gaussian(), init_at() or init_uniform()"
+            )
         s = np.asarray(similarity)
         if s.shape != (self.grid.n_tiles,):
-            raise ValueError(f"similarity must have shape ({self.grid.n_tiles},) (one value per tile); got {s.shape}")
+            raise ValueError(
+                f"similarity must have shape ({self.grid.n_tiles},) (one value per tile); got {s.shape}"
+            )
         self._start()
         t0 = time.perf_counter()
         if odometry_xy is not None:
@@ -295,11 +323,26 @@ class ParticleFilter:
             self._uniform_logw = False
         t6 = time.perf_counter()
         rec = StepRecord(
-            step=self.t, particles_xy=rec_p, log_weights=rec_lw, estimate_xy=est, ess=ess, similarity=s,
-            truth_xy=truth, degenerate=degenerate, resampled=do_resample,
-            timing_s={"predict": t1 - t0, "weight": t2 - t1, "estimate": t3 - t2, "metrics": t4 - t3,
-                      "copy": t5 - t4, "resample": t6 - t5, "filter": (t3 - t0) + (t6 - t5)},
-            extra=dict(extra or {}), metrics=metrics,
+            step=self.t,
+            particles_xy=rec_p,
+            log_weights=rec_lw,
+            estimate_xy=est,
+            ess=ess,
+            similarity=s,
+            truth_xy=truth,
+            degenerate=degenerate,
+            resampled=do_resample,
+            timing_s={
+                "predict": t1 - t0,
+                "weight": t2 - t1,
+                "estimate": t3 - t2,
+                "metrics": t4 - t3,
+                "copy": t5 - t4,
+                "resample": t6 - t5,
+                "filter": (t3 - t0) + (t6 - t5),
+            },
+            extra=dict(extra or {}),
+            metrics=metrics,
         )
         self.t += 1
         for cb in self.callbacks:
@@ -307,9 +350,14 @@ class ParticleFilter:
         return rec
 
     # -- a whole run ----------------------------------------------------------------------
-    def iterate(self, odometry: np.ndarray, similarities: SimilaritySource, truth: np.ndarray | None = None,
-                extras: Sequence[dict[str, Any]] | None = None,
-                meta: dict[str, Any] | None = None) -> Iterator[StepRecord]:
+    def iterate(
+        self,
+        odometry: np.ndarray,
+        similarities: SimilaritySource,
+        truth: np.ndarray | None = None,
+        extras: Sequence[dict[str, Any]] | None = None,
+        meta: dict[str, Any] | None = None,
+    ) -> Iterator[StepRecord]:
         """Step lazily through a run, yielding each full record (the filter as an iterator).
 
         Arguments as :meth:`run`. The callbacks' ``close`` is called when the iteration ends, when
@@ -323,23 +371,35 @@ class ParticleFilter:
         if truth is not None:
             truth = np.asarray(truth, dtype=np.float64)
             if truth.shape != (n_steps, 2):
-                raise ValueError(f"truth must have shape ({n_steps}, 2) = (len(odometry) + 1, 2); got {truth.shape}")
+                raise ValueError(
+                    f"truth must have shape ({n_steps}, 2) = (len(odometry) + 1, 2); got {truth.shape}"
+                )
         if extras is not None and len(extras) != n_steps:
             raise ValueError(f"extras must hold one dict per step ({n_steps}); got {len(extras)}")
         if isinstance(similarities, np.ndarray):
             if similarities.shape != (n_steps, self.grid.n_tiles):
-                raise ValueError(f"similarities must have shape ({n_steps}, {self.grid.n_tiles}); got {similarities.shape}")
+                raise ValueError(
+                    f"similarities must have shape ({n_steps}, {self.grid.n_tiles}); got {similarities.shape}"
+                )
             sims: Iterator[np.ndarray] = iter(similarities)
         elif callable(similarities):
             sims = (similarities(t) for t in range(n_steps))
         else:
             sims = iter(similarities)
         if not self._initialised:
-            raise RuntimeError("initialise the particles first: init_gaussian(), init_at() or init_uniform()")
+            raise RuntimeError(
+                "initialise the particles first: init_gaussian(), init_at() or init_uniform()"
+            )
         return self._iterate(odo, sims, truth, extras, {"n_steps": n_steps, **(meta or {})})
 
-    def _iterate(self, odo: np.ndarray, sims: Iterator[np.ndarray], truth: np.ndarray | None,
-                 extras: Sequence[dict[str, Any]] | None, meta: dict[str, Any]) -> Iterator[StepRecord]:
+    def _iterate(
+        self,
+        odo: np.ndarray,
+        sims: Iterator[np.ndarray],
+        truth: np.ndarray | None,
+        extras: Sequence[dict[str, Any]] | None,
+        meta: dict[str, Any],
+    ) -> Iterator[StepRecord]:
         error: BaseException | None = None
         try:
             self._start(meta)
@@ -347,9 +407,15 @@ class ParticleFilter:
                 try:
                     s = next(sims)
                 except StopIteration:
-                    raise ValueError(f"similarities ran out after {t} of {meta['n_steps']} steps") from None
-                yield self.step(None if t == 0 else odo[t - 1], s, None if truth is None else truth[t],
-                                extras[t] if extras is not None else None)
+                    raise ValueError(
+                        f"similarities ran out after {t} of {meta['n_steps']} steps"
+                    ) from None
+                yield self.step(
+                    None if t == 0 else odo[t - 1],
+                    s,
+                    None if truth is None else truth[t],
+                    extras[t] if extras is not None else None,
+                )
         except GeneratorExit:
             raise  # the consumer stopped early: close normally
         except BaseException as exc:
@@ -358,9 +424,15 @@ class ParticleFilter:
         finally:
             self.close(error)
 
-    def run(self, odometry: np.ndarray, similarities: SimilaritySource, truth: np.ndarray | None = None,
-            keep: str = "summary", extras: Sequence[dict[str, Any]] | None = None,
-            meta: dict[str, Any] | None = None) -> list[StepRecord]:
+    def run(
+        self,
+        odometry: np.ndarray,
+        similarities: SimilaritySource,
+        truth: np.ndarray | None = None,
+        keep: str = "summary",
+        extras: Sequence[dict[str, Any]] | None = None,
+        meta: dict[str, Any] | None = None,
+    ) -> list[StepRecord]:
         """Run ``T`` steps from the current particles (initialise first).
 
         Args:
@@ -393,6 +465,17 @@ _EMPTY_W = np.empty(0, dtype=np.float64)
 
 
 def _summary(rec: StepRecord) -> StepRecord:
-    return StepRecord(step=rec.step, particles_xy=_EMPTY_P, log_weights=_EMPTY_W, estimate_xy=rec.estimate_xy,
-                      ess=rec.ess, similarity=None, truth_xy=rec.truth_xy, degenerate=rec.degenerate,
-                      resampled=rec.resampled, timing_s=rec.timing_s, extra={}, metrics=rec.metrics)
+    return StepRecord(
+        step=rec.step,
+        particles_xy=_EMPTY_P,
+        log_weights=_EMPTY_W,
+        estimate_xy=rec.estimate_xy,
+        ess=rec.ess,
+        similarity=None,
+        truth_xy=rec.truth_xy,
+        degenerate=rec.degenerate,
+        resampled=rec.resampled,
+        timing_s=rec.timing_s,
+        extra={},
+        metrics=rec.metrics,
+    )

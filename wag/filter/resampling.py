@@ -57,7 +57,9 @@ def _work(work: Workspace | None, n: int) -> Workspace:
     return work
 
 
-def indices_from_cumulative_counts(cum: np.ndarray, n: int, out: np.ndarray | None = None) -> np.ndarray:
+def indices_from_cumulative_counts(
+    cum: np.ndarray, n: int, out: np.ndarray | None = None
+) -> np.ndarray:
     """Parent indices from non-decreasing cumulative offspring counts.
 
     Args:
@@ -80,8 +82,12 @@ def indices_from_counts(counts: np.ndarray, out: np.ndarray | None = None) -> np
     return indices_from_cumulative_counts(cum, int(cum[-1]), out=out)
 
 
-def systematic(weights: np.ndarray, rng: np.random.Generator, out: np.ndarray | None = None,
-               work: Workspace | None = None) -> np.ndarray:
+def systematic(
+    weights: np.ndarray,
+    rng: np.random.Generator,
+    out: np.ndarray | None = None,
+    work: Workspace | None = None,
+) -> np.ndarray:
     """Systematic resampling: one uniform ``u``, slots at ``(j + u) / N``.
 
     Slot ``j`` goes to the first particle ``i`` with ``(j + u) / N < W_i`` (``W`` the cumulative
@@ -102,8 +108,12 @@ def systematic(weights: np.ndarray, rng: np.random.Generator, out: np.ndarray | 
     return indices_from_cumulative_counts(ws.i64, n, out=out)
 
 
-def stratified(weights: np.ndarray, rng: np.random.Generator, out: np.ndarray | None = None,
-               work: Workspace | None = None) -> np.ndarray:
+def stratified(
+    weights: np.ndarray,
+    rng: np.random.Generator,
+    out: np.ndarray | None = None,
+    work: Workspace | None = None,
+) -> np.ndarray:
     """Stratified resampling: slot ``j`` at ``(j + u_j) / N`` with independent uniforms ``u_j``.
 
     With ``k = floor(N W_i)`` the slots ``j < k`` lie under ``W_i`` and slot ``k`` does when
@@ -125,8 +135,12 @@ def stratified(weights: np.ndarray, rng: np.random.Generator, out: np.ndarray | 
     return indices_from_cumulative_counts(ws.i64, n, out=out)
 
 
-def multinomial(weights: np.ndarray, rng: np.random.Generator, out: np.ndarray | None = None,
-                work: Workspace | None = None) -> np.ndarray:
+def multinomial(
+    weights: np.ndarray,
+    rng: np.random.Generator,
+    out: np.ndarray | None = None,
+    work: Workspace | None = None,
+) -> np.ndarray:
     """Multinomial resampling: ``N`` independent draws from the weights (offspring counts from
     :meth:`numpy.random.Generator.multinomial`)."""
     w = _check(weights)
@@ -134,8 +148,12 @@ def multinomial(weights: np.ndarray, rng: np.random.Generator, out: np.ndarray |
     return indices_from_counts(counts, out=out)
 
 
-def residual(weights: np.ndarray, rng: np.random.Generator, out: np.ndarray | None = None,
-             work: Workspace | None = None) -> np.ndarray:
+def residual(
+    weights: np.ndarray,
+    rng: np.random.Generator,
+    out: np.ndarray | None = None,
+    work: Workspace | None = None,
+) -> np.ndarray:
     """Residual resampling: ``floor(N w_i)`` deterministic copies, the remaining ``R`` slots drawn
     multinomially from the residual weights ``N w_i - floor(N w_i)``."""
     w = _check(weights)
@@ -166,6 +184,8 @@ def get_resampler(name: str) -> Resampler:
         raise KeyError(f"unknown resampler {name!r}; valid names: {sorted(RESAMPLERS)}") from None
 
 
-def resample(weights: np.ndarray, rng: np.random.Generator, scheme: str = "systematic") -> np.ndarray:
+def resample(
+    weights: np.ndarray, rng: np.random.Generator, scheme: str = "systematic"
+) -> np.ndarray:
     """Parent indices ``(N,) int64`` for normalised ``weights`` ``(N,)`` with the named scheme."""
     return get_resampler(scheme)(weights, rng)

@@ -10,4 +10,11 @@ Public entry points::
 from wag.nn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from wag.nn.model import ModelConfig, SiameseNet, to_input
 
-__all__ = ["CheckpointError", "ModelConfig", "SiameseNet", "load_checkpoint", "save_checkpoint", "to_input"]
+__all__ = [
+    "CheckpointError",
+    "ModelConfig",
+    "SiameseNet",
+    "load_checkpoint",
+    "save_checkpoint",
+    "to_input",
+]

@@ -74,7 +74,9 @@ def non_overlapping_batches(
     return done
 
 
-def rotate_views(ground: np.ndarray, aerials: Sequence[np.ndarray], k: int, flip: bool) -> tuple[np.ndarray, list[np.ndarray]]:
+def rotate_views(
+    ground: np.ndarray, aerials: Sequence[np.ndarray], k: int, flip: bool
+) -> tuple[np.ndarray, list[np.ndarray]]:
     """Apply one rigid motion of the plane to a sample's views, consistently.
 
     Args:
@@ -88,7 +90,9 @@ def rotate_views(ground: np.ndarray, aerials: Sequence[np.ndarray], k: int, flip
     """
     width = ground.shape[1]
     if width % 4:
-        raise ValueError(f"panorama width {width} must be a multiple of 4 to rotate by quarter turns")
+        raise ValueError(
+            f"panorama width {width} must be a multiple of 4 to rotate by quarter turns"
+        )
     g = ground
     out = list(aerials)
     if flip:
@@ -125,7 +129,9 @@ def collate(
         views = [s.aerial_pos, s.aerial_semi] if with_semi else [s.aerial_pos]
         g = s.ground
         if augment_rng is not None:
-            g, views = rotate_views(g, views, int(augment_rng.integers(4)), bool(augment_rng.integers(2)))
+            g, views = rotate_views(
+                g, views, int(augment_rng.integers(4)), bool(augment_rng.integers(2))
+            )
         grounds.append(g)
         pos.append(views[0])
         if with_semi:
@@ -141,12 +147,25 @@ class ArrayPairs:
     ``xy`` and ``semi_offset_xy`` ``(N,2)`` float64 metres.
     """
 
-    def __init__(self, ground: np.ndarray, aerial_pos: np.ndarray, aerial_semi: np.ndarray,
-                 xy: np.ndarray, semi_offset_xy: np.ndarray, footprint_m: float, name: str = "pairs",
-                 world_version: str | None = None, world_identity: dict | None = None) -> None:
+    def __init__(
+        self,
+        ground: np.ndarray,
+        aerial_pos: np.ndarray,
+        aerial_semi: np.ndarray,
+        xy: np.ndarray,
+        semi_offset_xy: np.ndarray,
+        footprint_m: float,
+        name: str = "pairs",
+        world_version: str | None = None,
+        world_identity: dict | None = None,
+    ) -> None:
         n = len(ground)
-        for label, a in (("aerial_pos", aerial_pos), ("aerial_semi", aerial_semi), ("xy", xy),
-                         ("semi_offset_xy", semi_offset_xy)):
+        for label, a in (
+            ("aerial_pos", aerial_pos),
+            ("aerial_semi", aerial_semi),
+            ("xy", xy),
+            ("semi_offset_xy", semi_offset_xy),
+        ):
             if len(a) != n:
                 raise ValueError(f"ArrayPairs {name}: {label} has {len(a)} rows, ground has {n}")
         self.ground, self.aerial_pos, self.aerial_semi = ground, aerial_pos, aerial_semi
@@ -161,11 +180,20 @@ class ArrayPairs:
         return len(self.ground)
 
     def __getitem__(self, k: int) -> PairSample:
-        return PairSample(self.ground[k], self.aerial_pos[k], self.aerial_semi[k], self.locations_xy[k],
-                          self.semi_offset_xy[k], self.footprint_m, f"{self.name}/{k}")
+        return PairSample(
+            self.ground[k],
+            self.aerial_pos[k],
+            self.aerial_semi[k],
+            self.locations_xy[k],
+            self.semi_offset_xy[k],
+            self.footprint_m,
+            f"{self.name}/{k}",
+        )
 
     @classmethod
-    def from_dataset(cls, ds: PairDataset, name: str = "pairs", progress: bool = False) -> ArrayPairs:
+    def from_dataset(
+        cls, ds: PairDataset, name: str = "pairs", progress: bool = False
+    ) -> ArrayPairs:
         """Render every sample of ``ds`` once into memory."""
         from tqdm.auto import tqdm
 
@@ -173,8 +201,13 @@ class ArrayPairs:
         return cls(*stack_samples(samples), footprint_m=ds.footprint_m, name=name)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {"ground": self.ground, "aerial_pos": self.aerial_pos, "aerial_semi": self.aerial_semi,
-                "xy": self.locations_xy, "semi_offset_xy": self.semi_offset_xy}
+        return {
+            "ground": self.ground,
+            "aerial_pos": self.aerial_pos,
+            "aerial_semi": self.aerial_semi,
+            "xy": self.locations_xy,
+            "semi_offset_xy": self.semi_offset_xy,
+        }
 
 
 def stack_samples(samples: Sequence[PairSample]) -> tuple[np.ndarray, ...]:
@@ -188,8 +221,9 @@ def stack_samples(samples: Sequence[PairSample]) -> tuple[np.ndarray, ...]:
     )
 
 
-def hard_negatives(sim: np.ndarray, locations_xy: np.ndarray, min_sep_m: float, k: int,
-                   chunk: int = 1024) -> np.ndarray:
+def hard_negatives(
+    sim: np.ndarray, locations_xy: np.ndarray, min_sep_m: float, k: int, chunk: int = 1024
+) -> np.ndarray:
     """The ``k`` hardest admissible negatives of every sample.
 
     Args:

@@ -95,8 +95,11 @@ def _manifest_sha(name: str) -> str | None:
 def read_checkpoint(path_or_name: str | Path, *, verify_manifest: bool = True) -> dict[str, Any]:
     """Read and verify a checkpoint dict (see the module docstring). Adds ``meta["sha256"]``."""
     path = resolve_checkpoint_path(path_or_name)
-    hint = "run `make checkpoints` to rebuild the shipped ones" if str(path_or_name) in SHIPPED else \
-        "point to a checkpoint written by `wag train`"
+    hint = (
+        "run `make checkpoints` to rebuild the shipped ones"
+        if str(path_or_name) in SHIPPED
+        else "point to a checkpoint written by `wag train`"
+    )
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist; {hint}")
     file_sha = sha256_file(path)
@@ -110,16 +113,24 @@ def read_checkpoint(path_or_name: str | Path, *, verify_manifest: bool = True) -
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds on truncated or foreign files
-        raise CheckpointError(f"checkpoint {path} cannot be read ({type(exc).__name__}: {exc}); "
-                              f"it is corrupted or not a torch file: {hint}") from None
+        raise CheckpointError(
+            f"checkpoint {path} cannot be read ({type(exc).__name__}: {exc}); "
+            f"it is corrupted or not a torch file: {hint}"
+        ) from None
     if not isinstance(obj, dict) or obj.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is not a {FORMAT} checkpoint (no 'format: {FORMAT}' field); {hint}")
+        raise CheckpointError(
+            f"{path} is not a {FORMAT} checkpoint (no 'format: {FORMAT}' field); {hint}"
+        )
     if obj.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"{path} has format_version {obj.get('format_version')!r}; this wag reads "
-                              f"{FORMAT_VERSION}: retrain with `wag train`")
+        raise CheckpointError(
+            f"{path} has format_version {obj.get('format_version')!r}; this wag reads "
+            f"{FORMAT_VERSION}: retrain with `wag train`"
+        )
     if payload_sha256(obj["state_dict"]) != obj["payload_sha256"]:
-        raise CheckpointError(f"checkpoint {path}: the weights do not match their recorded checksum "
-                              f"(the file is corrupted); {hint}")
+        raise CheckpointError(
+            f"checkpoint {path}: the weights do not match their recorded checksum "
+            f"(the file is corrupted); {hint}"
+        )
     obj["meta"] = dict(obj.get("meta") or {})
     obj["meta"]["sha256"] = file_sha
     obj["meta"]["path"] = str(path)
@@ -158,11 +169,15 @@ def model_from_checkpoint(obj: dict[str, Any], expect: ModelConfig | None = None
     config = ModelConfig.from_dict(obj["model_config"])
     path = obj.get("meta", {}).get("path", "checkpoint")
     if expect is not None and config != expect:
-        raise CheckpointError(f"{path} holds a model {config} but {expect} was asked for; "
-                              "start a fresh run directory or use the matching configuration")
+        raise CheckpointError(
+            f"{path} holds a model {config} but {expect} was asked for; "
+            "start a fresh run directory or use the matching configuration"
+        )
     model = SiameseNet(config)
     try:
         model.load_state_dict(obj["state_dict"], strict=True)
     except RuntimeError as exc:
-        raise CheckpointError(f"{path}: weights do not fit the recorded model config: {exc}") from None
+        raise CheckpointError(
+            f"{path}: weights do not fit the recorded model config: {exc}"
+        ) from None
     return model

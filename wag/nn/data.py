@@ -54,18 +54,26 @@ def build_pair_dataset(data_conf: dict, split: str, progress: bool = True) -> Pa
     if source == "world":
         return world_pairs(data_conf, split, progress=progress)
     if source not in SOURCES:
-        raise ValueError(f"unknown data.source {source!r}; valid sources: {sorted(['world', *SOURCES])}")
+        raise ValueError(
+            f"unknown data.source {source!r}; valid sources: {sorted(['world', *SOURCES])}"
+        )
     return SOURCES[source](data_conf, split)
 
 
 def load_world_from_conf(world_conf: dict):
     from wag.world import load_world
 
-    return load_world(world_conf["name"], seed=int(world_conf["seed"]), difficulty=world_conf.get("difficulty"),
-                      overrides=world_conf.get("overrides"))
+    return load_world(
+        world_conf["name"],
+        seed=int(world_conf["seed"]),
+        difficulty=world_conf.get("difficulty"),
+        overrides=world_conf.get("overrides"),
+    )
 
 
-def world_pairs(data_conf: dict, split: str, progress: bool = True, world: Any = None) -> ArrayPairs:
+def world_pairs(
+    data_conf: dict, split: str, progress: bool = True, world: Any = None
+) -> ArrayPairs:
     """Render (or load from the cache) ``n_<split>`` pairs of the synthetic world.
 
     ``data_conf`` keys used: ``world`` (``name``, ``seed``, ``difficulty``, ``overrides``),
@@ -86,43 +94,89 @@ def world_pairs(data_conf: dict, split: str, progress: bool = True, world: Any =
     parts = []
     footprint = None
     for p, start in enumerate(range(0, n, PART)):
-        arrays, footprint = _render_part(world, split, min(PART, n - start), seed + 1000 * p, aerial_px, pano_hw,
-                                         jitter, progress)
+        arrays, footprint = _render_part(
+            world,
+            split,
+            min(PART, n - start),
+            seed + 1000 * p,
+            aerial_px,
+            pano_hw,
+            jitter,
+            progress,
+        )
         parts.append(arrays)
     out = {k: np.concatenate([a[k] for a in parts]) for k in parts[0]}
-    return ArrayPairs(out["ground"], out["aerial_pos"], out["aerial_semi"], out["xy"], out["semi_offset_xy"],
-                      footprint_m=float(footprint), name=f"{split}", world_version=world.version,
-                      world_identity=world_identity(world))
+    return ArrayPairs(
+        out["ground"],
+        out["aerial_pos"],
+        out["aerial_semi"],
+        out["xy"],
+        out["semi_offset_xy"],
+        footprint_m=float(footprint),
+        name=f"{split}",
+        world_version=world.version,
+        world_identity=world_identity(world),
+    )
 
 
-def _render_part(world, split: str, n: int, seed: int, aerial_px: int, pano_hw: tuple[int, int], jitter: float,
-                 progress: bool) -> tuple[dict[str, np.ndarray], float]:
-    key = {**world_identity(world), "split": split, "n": n, "aerial_px": aerial_px,
-           "pano_hw": list(pano_hw), "seed": seed, "pos_jitter_frac": jitter}
+def _render_part(
+    world,
+    split: str,
+    n: int,
+    seed: int,
+    aerial_px: int,
+    pano_hw: tuple[int, int],
+    jitter: float,
+    progress: bool,
+) -> tuple[dict[str, np.ndarray], float]:
+    key = {
+        **world_identity(world),
+        "split": split,
+        "n": n,
+        "aerial_px": aerial_px,
+        "pano_hw": list(pano_hw),
+        "seed": seed,
+        "pos_jitter_frac": jitter,
+    }
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
     folder = data_root() / "cache" / "pairs" / f"{split}-n{n}-{digest}"
     ds = world.pair_dataset(split, n, aerial_px=aerial_px, pano_size=pano_hw, seed=seed)
     # render in the world's chunk order (each city chunk is built about once), in blocks saved
     # atomically; a block file records the sample indices it holds
-    order = np.asarray(ds.chunk_order() if hasattr(ds, "chunk_order") else np.arange(n), dtype=np.int64)
+    order = np.asarray(
+        ds.chunk_order() if hasattr(ds, "chunk_order") else np.arange(n), dtype=np.int64
+    )
     out: dict[str, np.ndarray] = {}
     bar = tqdm(total=n, desc=f"pairs {split} (seed {seed})", unit="pair", disable=not progress)
     for b, start in enumerate(range(0, n, CHUNK)):
-        idx = order[start:start + CHUNK]
+        idx = order[start : start + CHUNK]
         path = folder / f"block{b:05d}.npz"
         if path.exists():
             with np.load(path) as z:
                 arrays = {k: z[k] for k in z.files}
             if not np.array_equal(arrays.get("index"), idx):
-                raise ValueError(f"pair cache block {path} holds other samples than expected (the world changed "
-                                 f"without a new version?); delete {folder} and rerun")
+                raise ValueError(
+                    f"pair cache block {path} holds other samples than expected (the world changed "
+                    f"without a new version?); delete {folder} and rerun"
+                )
         else:
             samples = [ds[int(k)] for k in idx]
             g, ap, asemi, xy, off = stack_samples(samples)
             if jitter > 0:
-                ap = np.stack([_jittered_positive(world, s, int(k), seed, jitter, aerial_px) for k, s in zip(idx, samples)])
-            arrays = {"index": idx, "ground": g, "aerial_pos": ap, "aerial_semi": asemi, "xy": xy,
-                      "semi_offset_xy": off}
+                ap = np.stack(
+                    [
+                        _jittered_positive(world, s, int(k), seed, jitter, aerial_px)
+                        for k, s in zip(idx, samples)
+                    ]
+                )
+            arrays = {
+                "index": idx,
+                "ground": g,
+                "aerial_pos": ap,
+                "aerial_semi": asemi,
+                "xy": xy,
+                "semi_offset_xy": off,
+            }
             with atomic_path(path, suffix=".npz") as tmp:
                 np.savez(tmp, **arrays)
         for k, v in arrays.items():
@@ -154,9 +208,17 @@ def _jittered_positive(world, sample, k: int, seed: int, frac: float, px: int) -
 def world_identity(world) -> dict:
     """What makes two worlds render the same pixels: generator version, preset, seed, config."""
     conf = getattr(world, "config", None)
-    conf_sha = hashlib.sha256(json.dumps(conf, sort_keys=True, default=str).encode()).hexdigest() if conf else None
-    return {"world_version": str(world.version), "world_preset": getattr(world, "preset", None),
-            "world_seed": getattr(world, "seed", None), "world_config_sha256": conf_sha}
+    conf_sha = (
+        hashlib.sha256(json.dumps(conf, sort_keys=True, default=str).encode()).hexdigest()
+        if conf
+        else None
+    )
+    return {
+        "world_version": str(world.version),
+        "world_preset": getattr(world, "preset", None),
+        "world_seed": getattr(world, "seed", None),
+        "world_config_sha256": conf_sha,
+    }
 
 
 def pairs_cache_dir() -> Path:

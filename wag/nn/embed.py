@@ -37,8 +37,10 @@ class EmbeddingCacheError(ValueError):
 
 def model_identity(model: SiameseNet) -> dict[str, Any]:
     """``weights_sha256`` (of the parameters) and ``checkpoint_sha256`` (of the file, if known)."""
-    return {"weights_sha256": payload_sha256(model.state_dict()),
-            "checkpoint_sha256": getattr(model, "checkpoint_sha256", None)}
+    return {
+        "weights_sha256": payload_sha256(model.state_dict()),
+        "checkpoint_sha256": getattr(model, "checkpoint_sha256", None),
+    }
 
 
 def default_cache_dir(world, model: SiameseNet, size_px: int) -> Path:
@@ -61,8 +63,10 @@ def _embed_batches(model: SiameseNet, branch, images: np.ndarray, batch: int) ->
     device = next(model.parameters()).device
     was_training = model.training
     model.eval()
-    out = [branch(to_input(images[k:k + batch], device)).float().cpu().numpy()
-           for k in range(0, len(images), batch)]
+    out = [
+        branch(to_input(images[k : k + batch], device)).float().cpu().numpy()
+        for k in range(0, len(images), batch)
+    ]
     model.train(was_training)
     return np.concatenate(out) if out else np.zeros((0, model.config.dim), np.float32)
 
@@ -102,9 +106,15 @@ def embed_tiles(
         ``indices``; ``meta`` the cache metadata (``indices_sha256`` identifies the subset).
     """
     if size_px != model.config.aerial_px:
-        raise ValueError(f"size_px={size_px} but the network takes {model.config.aerial_px} px aerial images")
+        raise ValueError(
+            f"size_px={size_px} but the network takes {model.config.aerial_px} px aerial images"
+        )
     grid = world.grid
-    idx = np.arange(grid.n_tiles, dtype=np.int64) if indices is None else np.asarray(indices, dtype=np.int64)
+    idx = (
+        np.arange(grid.n_tiles, dtype=np.int64)
+        if indices is None
+        else np.asarray(indices, dtype=np.int64)
+    )
     meta = {
         "format": CACHE_FORMAT,
         "grid": grid.to_dict(),
@@ -119,7 +129,11 @@ def embed_tiles(
     }
     if cache_dir is False:
         return _embed_range(world, model, idx, size_px, batch, progress), meta
-    folder = Path(cache_dir) if cache_dir not in (None, True) else default_cache_dir(world, model, size_px)
+    folder = (
+        Path(cache_dir)
+        if cache_dir not in (None, True)
+        else default_cache_dir(world, model, size_px)
+    )
     if indices is not None and cache_dir in (None, True):
         folder = folder / f"subset-{meta['indices_sha256'][:16]}"
     final = folder / "embeddings.npy"
@@ -133,12 +147,14 @@ def embed_tiles(
     parts = []
     for c, start in enumerate(range(0, len(idx), CHUNK_TILES)):
         part = folder / f"part{c:05d}.npy"
-        sub = idx[start:start + CHUNK_TILES]
+        sub = idx[start : start + CHUNK_TILES]
         if part.exists():
             e = np.load(part)
             if e.shape != (len(sub), meta["dim"]) or e.dtype != np.float32:
-                raise EmbeddingCacheError(f"embedding cache part {part} has shape {e.shape} {e.dtype}, expected "
-                                          f"({len(sub)}, {meta['dim']}) float32; delete {folder} and rerun")
+                raise EmbeddingCacheError(
+                    f"embedding cache part {part} has shape {e.shape} {e.dtype}, expected "
+                    f"({len(sub)}, {meta['dim']}) float32; delete {folder} and rerun"
+                )
         else:
             desc = f"embed tiles {start}-{start + len(sub)} of {len(idx)}"
             e = _embed_range(world, model, sub, size_px, batch, progress, desc)
@@ -146,14 +162,24 @@ def embed_tiles(
         parts.append(e)
     emb = np.concatenate(parts) if parts else np.zeros((0, meta["dim"]), np.float32)
     save_npy(final, emb)
-    write_json(meta_path, {**meta, "complete": True, "embeddings_sha256": hashlib.sha256(emb.tobytes()).hexdigest()})
+    write_json(
+        meta_path,
+        {**meta, "complete": True, "embeddings_sha256": hashlib.sha256(emb.tobytes()).hexdigest()},
+    )
     for c in range(len(parts)):
         (folder / f"part{c:05d}.npy").unlink(missing_ok=True)
     return emb, meta
 
 
-def _embed_range(world, model, idx: np.ndarray, size_px: int, batch: int, progress: bool,
-                 desc: str = "embed tiles") -> np.ndarray:
+def _embed_range(
+    world,
+    model,
+    idx: np.ndarray,
+    size_px: int,
+    batch: int,
+    progress: bool,
+    desc: str = "embed tiles",
+) -> np.ndarray:
     out = np.zeros((len(idx), model.config.dim), np.float32)
     pos = {int(t): k for k, t in enumerate(idx)}
     bar = tqdm(total=len(idx), desc=desc, unit="tile", disable=not progress)
@@ -169,8 +195,10 @@ def _check_meta(meta_path: Path, expected: dict) -> None:
     try:
         found = json.loads(meta_path.read_text())
     except (OSError, json.JSONDecodeError) as exc:
-        raise EmbeddingCacheError(f"embedding cache metadata {meta_path} is unreadable ({exc}); delete "
-                                  f"{meta_path.parent} and rerun") from None
+        raise EmbeddingCacheError(
+            f"embedding cache metadata {meta_path} is unreadable ({exc}); delete "
+            f"{meta_path.parent} and rerun"
+        ) from None
     diff = [k for k in expected if found.get(k) != expected[k]]
     if diff:
         k = diff[0]
@@ -185,12 +213,18 @@ def _load_final(final: Path, meta_path: Path, meta: dict) -> np.ndarray:
     try:
         emb = np.load(final)
     except (OSError, ValueError) as exc:
-        raise EmbeddingCacheError(f"embedding cache {final} is unreadable ({exc}); delete {final.parent} and rerun") from None
+        raise EmbeddingCacheError(
+            f"embedding cache {final} is unreadable ({exc}); delete {final.parent} and rerun"
+        ) from None
     if emb.shape != (meta["n_tiles"], meta["dim"]) or emb.dtype != np.float32:
-        raise EmbeddingCacheError(f"embedding cache {final} has shape {emb.shape} {emb.dtype}, expected "
-                                  f"({meta['n_tiles']}, {meta['dim']}) float32; delete {final.parent} and rerun")
+        raise EmbeddingCacheError(
+            f"embedding cache {final} has shape {emb.shape} {emb.dtype}, expected "
+            f"({meta['n_tiles']}, {meta['dim']}) float32; delete {final.parent} and rerun"
+        )
     sha = found.get("embeddings_sha256")
     if sha is not None and hashlib.sha256(emb.tobytes()).hexdigest() != sha:
-        raise EmbeddingCacheError(f"embedding cache {final} does not match its recorded sha256 (corrupted); "
-                                  f"delete {final.parent} and rerun")
+        raise EmbeddingCacheError(
+            f"embedding cache {final} does not match its recorded sha256 (corrupted); "
+            f"delete {final.parent} and rerun"
+        )
     return emb

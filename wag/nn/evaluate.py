@@ -45,9 +45,16 @@ class Queries:
     panos: np.ndarray
 
 
-def sample_queries(world, split: str, n_per_kind: int, seed: int, pano_hw: tuple[int, int],
-                   allowed_tiles: np.ndarray | None = None, capture: int | None = None,
-                   progress: bool = True) -> Queries:
+def sample_queries(
+    world,
+    split: str,
+    n_per_kind: int,
+    seed: int,
+    pano_hw: tuple[int, int],
+    allowed_tiles: np.ndarray | None = None,
+    capture: int | None = None,
+    progress: bool = True,
+) -> Queries:
     """``n_per_kind`` positive and ``n_per_kind`` semi-positive street queries in ``split``.
 
     Args:
@@ -55,7 +62,9 @@ def sample_queries(world, split: str, n_per_kind: int, seed: int, pano_hw: tuple
         capture: ground capture to render (default: the world's evaluation capture).
     """
     rng = np.random.default_rng([seed, 4242])
-    allowed = np.asarray(world.tile_indices_of_split(split) if allowed_tiles is None else allowed_tiles)
+    allowed = np.asarray(
+        world.tile_indices_of_split(split) if allowed_tiles is None else allowed_tiles
+    )
     allowed_set = np.zeros(world.grid.n_tiles, bool)
     allowed_set[allowed] = True
     picked: dict[int, list[np.ndarray]] = {POSITIVE: [], SEMI_POSITIVE: []}
@@ -73,13 +82,19 @@ def sample_queries(world, split: str, n_per_kind: int, seed: int, pano_hw: tuple
             picked[code].append(take)
             counts[code] += len(take)
     if min(counts.values()) < n_per_kind:
-        raise RuntimeError(f"could not sample {n_per_kind} queries of each kind in split {split!r} "
-                           f"(got {counts}); lower n_per_kind")
+        raise RuntimeError(
+            f"could not sample {n_per_kind} queries of each kind in split {split!r} "
+            f"(got {counts}); lower n_per_kind"
+        )
     xy = np.concatenate([np.concatenate(picked[POSITIVE]), np.concatenate(picked[SEMI_POSITIVE])])
     kind = np.repeat(np.array([POSITIVE, SEMI_POSITIVE], np.int8), n_per_kind)
     kw = {} if capture is None else {"capture": capture}
-    panos = np.stack([world.render_panorama(p, size=tuple(pano_hw), **kw)
-                      for p in tqdm(xy, desc=f"render {split} queries", unit="pano", disable=not progress)])
+    panos = np.stack(
+        [
+            world.render_panorama(p, size=tuple(pano_hw), **kw)
+            for p in tqdm(xy, desc=f"render {split} queries", unit="pano", disable=not progress)
+        ]
+    )
     return Queries(xy=xy, kind=kind, tile=world.grid.index_of_xy(xy), panos=panos)
 
 
@@ -101,25 +116,39 @@ class QueryStats:
         return self.sim_max - self.sim_true
 
 
-def query_statistics(world, model: SiameseNet, queries: Queries, db_tiles: np.ndarray,
-                     tile_embeddings: np.ndarray | None = None, progress: bool = True,
-                     cache_dir=None) -> QueryStats:
+def query_statistics(
+    world,
+    model: SiameseNet,
+    queries: Queries,
+    db_tiles: np.ndarray,
+    tile_embeddings: np.ndarray | None = None,
+    progress: bool = True,
+    cache_dir=None,
+) -> QueryStats:
     """Embed queries (and, unless given, the database tiles) and rank every query's own tile."""
     db_tiles = np.asarray(db_tiles, dtype=np.int64)
     if tile_embeddings is None:
-        tile_embeddings, _ = embed_tiles(world, model, size_px=model.config.aerial_px, cache_dir=cache_dir,
-                                         progress=progress, indices=db_tiles)
+        tile_embeddings, _ = embed_tiles(
+            world,
+            model,
+            size_px=model.config.aerial_px,
+            cache_dir=cache_dir,
+            progress=progress,
+            indices=db_tiles,
+        )
     col = np.full(world.grid.n_tiles, -1, np.int64)
     col[db_tiles] = np.arange(len(db_tiles))
     true_col = col[queries.tile]
     if np.any(true_col < 0):
-        raise ValueError("some queries stand in tiles outside the database; sample them with allowed_tiles=db_tiles")
+        raise ValueError(
+            "some queries stand in tiles outside the database; sample them with allowed_tiles=db_tiles"
+        )
     q = embed_panoramas(model, queries.panos)
     e = torch.from_numpy(tile_embeddings)
     ranks, top1, s_true, s_max = [], [], [], []
     for start in range(0, len(q), 256):
-        sim = torch.from_numpy(q[start:start + 256]) @ e.T  # (b, N)
-        tc = torch.from_numpy(true_col[start:start + 256])
+        sim = torch.from_numpy(q[start : start + 256]) @ e.T  # (b, N)
+        tc = torch.from_numpy(true_col[start : start + 256])
         st = sim.gather(1, tc[:, None])[:, 0]
         ranks.append((sim > st[:, None]).sum(1).numpy())
         mx, am = sim.max(1)
@@ -127,18 +156,24 @@ def query_statistics(world, model: SiameseNet, queries: Queries, db_tiles: np.nd
         s_true.append(st.numpy())
         s_max.append(mx.numpy())
     s_true_a = np.concatenate(s_true).astype(np.float64)
-    return QueryStats(queries=queries, db_tiles=db_tiles, rank=np.concatenate(ranks).astype(np.int64),
-                      top1_tile=np.concatenate(top1), sim_true=s_true_a,
-                      sim_max=np.concatenate(s_max).astype(np.float64),
-                      dist_true=np.sqrt(np.clip(2.0 - 2.0 * s_true_a, 0.0, None)))
+    return QueryStats(
+        queries=queries,
+        db_tiles=db_tiles,
+        rank=np.concatenate(ranks).astype(np.int64),
+        top1_tile=np.concatenate(top1),
+        sim_true=s_true_a,
+        sim_max=np.concatenate(s_max).astype(np.float64),
+        dist_true=np.sqrt(np.clip(2.0 - 2.0 * s_true_a, 0.0, None)),
+    )
 
 
 def results_by_kind(stats: QueryStats, grid) -> dict[str, RetrievalResult]:
     out = {}
     for name, code in KINDS.items():
         m = stats.queries.kind == code
-        out[name] = metrics_from_ranks(stats.rank[m], stats.top1_tile[m], stats.queries.tile[m],
-                                       len(stats.db_tiles), grid)
+        out[name] = metrics_from_ranks(
+            stats.rank[m], stats.top1_tile[m], stats.queries.tile[m], len(stats.db_tiles), grid
+        )
     return out
 
 
@@ -151,20 +186,36 @@ def miss_breakdown(stats: QueryStats, grid) -> dict[str, dict[str, float]]:
     (``sim_max``), and the share of top-1 misses lying :data:`FAR_TILES` or more tiles away
     (``far_miss_share``; NaN without misses). Separates an embedding that confuses neighbours
     from one that has lost global discrimination."""
-    far = np.max(np.abs(grid.ij_of_index(stats.top1_tile) - grid.ij_of_index(stats.queries.tile)), axis=1) >= FAR_TILES
+    far = (
+        np.max(
+            np.abs(grid.ij_of_index(stats.top1_tile) - grid.ij_of_index(stats.queries.tile)), axis=1
+        )
+        >= FAR_TILES
+    )
     miss = stats.rank > 0
     out = {}
     for name, code in KINDS.items():
         m = stats.queries.kind == code
         n_miss = int(np.sum(m & miss))
-        out[name] = {"sim_true": float(np.mean(stats.sim_true[m])), "sim_max": float(np.mean(stats.sim_max[m])),
-                     "far_miss_share": float(np.sum(m & miss & far) / n_miss) if n_miss else float("nan")}
+        out[name] = {
+            "sim_true": float(np.mean(stats.sim_true[m])),
+            "sim_max": float(np.mean(stats.sim_max[m])),
+            "far_miss_share": float(np.sum(m & miss & far) / n_miss) if n_miss else float("nan"),
+        }
     return out
 
 
-def evaluate_retrieval(world, model: SiameseNet, split: str = "test", n_per_kind: int = 500, seed: int = 0,
-                       database: str = "split", progress: bool = True, cache_dir=None,
-                       queries: Queries | None = None) -> tuple[dict[str, RetrievalResult], QueryStats]:
+def evaluate_retrieval(
+    world,
+    model: SiameseNet,
+    split: str = "test",
+    n_per_kind: int = 500,
+    seed: int = 0,
+    database: str = "split",
+    progress: bool = True,
+    cache_dir=None,
+    queries: Queries | None = None,
+) -> tuple[dict[str, RetrievalResult], QueryStats]:
     """Recall figures for positive and semi-positive queries of ``split``.
 
     Args:
@@ -179,14 +230,29 @@ def evaluate_retrieval(world, model: SiameseNet, split: str = "test", n_per_kind
     else:
         raise ValueError(f"database must be 'split' or 'city'; got {database!r}")
     if queries is None:
-        queries = sample_queries(world, split, n_per_kind, seed, model.config.pano_hw, split_tiles, progress=progress)
-    stats = query_statistics(world, model, queries, db, progress=progress,
-                             cache_dir=cache_dir if database == "city" else False)
+        queries = sample_queries(
+            world, split, n_per_kind, seed, model.config.pano_hw, split_tiles, progress=progress
+        )
+    stats = query_statistics(
+        world,
+        model,
+        queries,
+        db,
+        progress=progress,
+        cache_dir=cache_dir if database == "city" else False,
+    )
     return results_by_kind(stats, world.grid), stats
 
 
-def pair_similarities(world, model: SiameseNet, split: str = "val", n_per_kind: int = 300, seed: int = 0,
-                      database: str = "split", progress: bool = True) -> dict[str, np.ndarray]:
+def pair_similarities(
+    world,
+    model: SiameseNet,
+    split: str = "val",
+    n_per_kind: int = 300,
+    seed: int = 0,
+    database: str = "split",
+    progress: bool = True,
+) -> dict[str, np.ndarray]:
     """Validation statistics for a measurement-model fit.
 
     Returns a dict of ``(Q,)`` arrays: ``xy`` ``(Q, 2)``, ``kind`` (1 positive, 2 semi-positive),
@@ -195,5 +261,12 @@ def pair_similarities(world, model: SiameseNet, split: str = "val", n_per_kind: 
     tile) and ``rank``.
     """
     _, stats = evaluate_retrieval(world, model, split, n_per_kind, seed, database, progress)
-    return {"xy": stats.queries.xy, "kind": stats.queries.kind, "sim_true": stats.sim_true,
-            "sim_max": stats.sim_max, "z": stats.z, "dist_true": stats.dist_true, "rank": stats.rank}
+    return {
+        "xy": stats.queries.xy,
+        "kind": stats.queries.kind,
+        "sim_true": stats.sim_true,
+        "sim_max": stats.sim_max,
+        "z": stats.z,
+        "dist_true": stats.dist_true,
+        "rank": stats.rank,
+    }

@@ -50,7 +50,9 @@ class TrinomialParams:
     m_n: float = 0.7
 
 
-def pair_labels(n_ground: int, with_semi: bool, *, device: torch.device | str | None = None) -> torch.Tensor:
+def pair_labels(
+    n_ground: int, with_semi: bool, *, device: torch.device | str | None = None
+) -> torch.Tensor:
     """Labels of a VIGOR-style batch.
 
     The aerial columns are the ``n_ground`` positive images in sample order, followed (when
@@ -72,7 +74,9 @@ def pair_labels(n_ground: int, with_semi: bool, *, device: torch.device | str | 
 
 def _check(sim: torch.Tensor, labels: torch.Tensor) -> None:
     if sim.ndim != 2 or sim.shape != labels.shape:
-        raise ValueError(f"sim and labels must be 2-D of the same shape; got {tuple(sim.shape)} and {tuple(labels.shape)}")
+        raise ValueError(
+            f"sim and labels must be 2-D of the same shape; got {tuple(sim.shape)} and {tuple(labels.shape)}"
+        )
 
 
 def _term(sim: torch.Tensor, mask: torch.Tensor, sign: float, a: float, m: float) -> torch.Tensor:
@@ -84,19 +88,29 @@ def _term(sim: torch.Tensor, mask: torch.Tensor, sign: float, a: float, m: float
     return values.sum() / (n * a)
 
 
-def binomial_loss(sim: torch.Tensor, labels: torch.Tensor, params: TrinomialParams = TrinomialParams()) -> torch.Tensor:
+def binomial_loss(
+    sim: torch.Tensor, labels: torch.Tensor, params: TrinomialParams = TrinomialParams()
+) -> torch.Tensor:
     """``L_pos + L_neg`` (Zhu et al. 2021). :data:`SEMI` and :data:`IGNORE` pairs are left out."""
     _check(sim, labels)
-    return _term(sim, labels == POS, -1.0, params.a_p, params.m_p) + _term(sim, labels == NEG, 1.0, params.a_n, params.m_n)
+    return _term(sim, labels == POS, -1.0, params.a_p, params.m_p) + _term(
+        sim, labels == NEG, 1.0, params.a_n, params.m_n
+    )
 
 
-def trinomial_loss(sim: torch.Tensor, labels: torch.Tensor, params: TrinomialParams = TrinomialParams()) -> torch.Tensor:
+def trinomial_loss(
+    sim: torch.Tensor, labels: torch.Tensor, params: TrinomialParams = TrinomialParams()
+) -> torch.Tensor:
     """``L_binomial + L_semi`` (the paper's Eq. 1-2). Equals :func:`binomial_loss` without SEMI pairs."""
     _check(sim, labels)
-    return binomial_loss(sim, labels, params) + _term(sim, labels == SEMI, -1.0, params.a_s, params.m_s)
+    return binomial_loss(sim, labels, params) + _term(
+        sim, labels == SEMI, -1.0, params.a_s, params.m_s
+    )
 
 
-def soft_margin_triplet(sim: torch.Tensor, labels: torch.Tensor, alpha: float = 10.0) -> torch.Tensor:
+def soft_margin_triplet(
+    sim: torch.Tensor, labels: torch.Tensor, alpha: float = 10.0
+) -> torch.Tensor:
     """VIGOR's weighted soft-margin triplet loss on squared Euclidean distance, both directions.
 
     For L2-normalised embeddings ``d^2 = 2 - 2 S``. Every (positive, negative) combination

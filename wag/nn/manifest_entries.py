@@ -21,15 +21,21 @@ from wag.nn.checkpoint import CHECKPOINT_DIR, read_checkpoint
 
 COMMANDS = {
     "baseline": "make checkpoints  # = wag train baseline --out runs/train/baseline --export wag/checkpoints/baseline.pt",
-    "trinomial": ("make checkpoints  # = wag train trinomial --out runs/train/trinomial "
-                  "--set init=wag/checkpoints/baseline.pt --export wag/checkpoints/trinomial.pt"),
+    "trinomial": (
+        "make checkpoints  # = wag train trinomial --out runs/train/trinomial "
+        "--set init=wag/checkpoints/baseline.pt --export wag/checkpoints/trinomial.pt"
+    ),
 }
 DESCRIPTIONS = {
-    "baseline": ("Siamese network (SAFA-style, small CPU backbone) trained from scratch with the binomial loss "
-                 "on positive pairs of the synthetic Chicago (the paper's VIGOR network without trinomial training)."),
-    "trinomial": ("The baseline network trained further with the trinomial loss (paper Eq. 1-2, Table loss_params) "
-                  "on positive and semi-positive pairs of the synthetic Chicago: WAG's network. Serves Chicago and "
-                  "Singapore, as in the paper."),
+    "baseline": (
+        "Siamese network (SAFA-style, small CPU backbone) trained from scratch with the binomial loss "
+        "on positive pairs of the synthetic Chicago (the paper's VIGOR network without trinomial training)."
+    ),
+    "trinomial": (
+        "The baseline network trained further with the trinomial loss (paper Eq. 1-2, Table loss_params) "
+        "on positive and semi-positive pairs of the synthetic Chicago: WAG's network. Serves Chicago and "
+        "Singapore, as in the paper."
+    ),
 }
 
 
@@ -45,16 +51,22 @@ def entry_for(name: str, retrieval: dict | None) -> dict:
         "epochs_total": meta.get("epochs_total"),
         "train_seconds": round(float(meta.get("train_seconds", 0.0)), 1),
         "n_train": meta["world"].get("n_train"),
-        "world": {k: meta["world"].get(k) for k in ("world_version", "world_preset", "world_seed",
-                                                      "world_config_sha256")},
+        "world": {
+            k: meta["world"].get(k)
+            for k in ("world_version", "world_preset", "world_seed", "world_config_sha256")
+        },
         "model": obj["model_config"],
         "loss": conf["loss"]["name"],
         "parameters": int(sum(v.numel() for v in obj["state_dict"].values())),
         "torch": meta.get("torch"),
-        "final_validation": {k: round(float(v), 4) for k, v in last.items() if k.startswith("val_")},
+        "final_validation": {
+            k: round(float(v), 4) for k, v in last.items() if k.startswith("val_")
+        },
     }
-    extra["retrieval_command"] = ("wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt "
-                                  "(test region of the default Chicago world, 500 queries of each kind, query seed 0)")
+    extra["retrieval_command"] = (
+        "wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt "
+        "(test region of the default Chicago world, 500 queries of each kind, query seed 0)"
+    )
     if retrieval and name in retrieval:
         extra["retrieval_test_region"] = {
             kind: {k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}
@@ -71,7 +83,13 @@ def entry_for(name: str, retrieval: dict | None) -> dict:
         "root": "repo",
         "required": True,
         "command": COMMANDS[name],
-        "used_by": ["wag.nn.load_checkpoint", "wag embed", "wag eval-retrieval", "experiments", "notebooks"],
+        "used_by": [
+            "wag.nn.load_checkpoint",
+            "wag embed",
+            "wag eval-retrieval",
+            "experiments",
+            "notebooks",
+        ],
         "files": [{"path": str(rel), "sha256": meta["sha256"], "size": path.stat().st_size}],
         "extra": extra,
     }
@@ -84,7 +102,7 @@ def replace_entries(text: str, entries: list[dict]) -> str:
     out, skip = [], False
     for line in lines:
         if line.startswith("  - id: "):
-            skip = line[len("  - id: "):].strip() in ids
+            skip = line[len("  - id: ") :].strip() in ids
         elif skip and line and not line.startswith("    "):
             skip = False  # a comment or anything else at entry level ends the block
         if not skip:
@@ -97,7 +115,9 @@ def replace_entries(text: str, entries: list[dict]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--retrieval", default=None, help="JSON written by wag eval-retrieval --json")
     args = ap.parse_args(argv)
     retrieval = json.loads(Path(args.retrieval).read_text()) if args.retrieval else None

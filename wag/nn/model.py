@@ -59,17 +59,27 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         if self.backbone not in ("small", "vgg16"):
-            raise ValueError(f"ModelConfig.backbone must be 'small' or 'vgg16'; got {self.backbone!r}")
+            raise ValueError(
+                f"ModelConfig.backbone must be 'small' or 'vgg16'; got {self.backbone!r}"
+            )
         object.__setattr__(self, "channels", tuple(int(c) for c in self.channels))
         object.__setattr__(self, "pano_hw", tuple(int(c) for c in self.pano_hw))
         if len(self.channels) != 4:
             raise ValueError(f"ModelConfig.channels must list 4 widths; got {self.channels}")
         if self.heads < 1 or self.dim < 1:
-            raise ValueError(f"ModelConfig.heads and dim must be positive; got {self.heads}, {self.dim}")
+            raise ValueError(
+                f"ModelConfig.heads and dim must be positive; got {self.heads}, {self.dim}"
+            )
         stride = self.stride
-        for name, size in (("aerial_px", self.aerial_px), ("pano_hw[0]", self.pano_hw[0]), ("pano_hw[1]", self.pano_hw[1])):
+        for name, size in (
+            ("aerial_px", self.aerial_px),
+            ("pano_hw[0]", self.pano_hw[0]),
+            ("pano_hw[1]", self.pano_hw[1]),
+        ):
             if size % stride:
-                raise ValueError(f"ModelConfig.{name} = {size} must be a multiple of the backbone stride {stride}")
+                raise ValueError(
+                    f"ModelConfig.{name} = {size} must be a multiple of the backbone stride {stride}"
+                )
 
     @property
     def stride(self) -> int:
@@ -109,7 +119,10 @@ def small_backbone(channels: tuple[int, ...], circular: bool) -> nn.Sequential:
     c_in = 3
     for c_out, stride in zip(channels, (2, 2, 2, 1)):
         if circular:
-            layers += [CircularWidthPad(1), nn.Conv2d(c_in, c_out, 3, stride, padding=0, bias=False)]
+            layers += [
+                CircularWidthPad(1),
+                nn.Conv2d(c_in, c_out, 3, stride, padding=0, bias=False),
+            ]
         else:
             layers += [nn.Conv2d(c_in, c_out, 3, stride, padding=1, bias=False)]
         layers += [nn.BatchNorm2d(c_out), nn.ReLU(inplace=True)]
@@ -149,11 +162,13 @@ def load_vgg16_weights(backbone: nn.Sequential, path: str | Path) -> None:
         )
     state = torch.load(path, map_location="cpu", weights_only=True)
     if any(k.startswith("features.") for k in state):
-        state = {k[len("features."):]: v for k, v in state.items() if k.startswith("features.")}
+        state = {k[len("features.") :]: v for k, v in state.items() if k.startswith("features.")}
     own = backbone.state_dict()
     missing = sorted(set(own) - set(state))
     if missing:
-        raise ValueError(f"VGG16 weights file {path} lacks {missing[:4]}...; is it torchvision's vgg16 state dict?")
+        raise ValueError(
+            f"VGG16 weights file {path} lacks {missing[:4]}...; is it torchvision's vgg16 state dict?"
+        )
     backbone.load_state_dict({k: state[k] for k in own})
 
 
@@ -217,15 +232,23 @@ class SiameseNet(nn.Module):
         c = self.config
         s = c.stride
         if c.backbone == "small":
-            ground_bb, aerial_bb, ch = small_backbone(c.channels, True), small_backbone(c.channels, False), c.channels[-1]
+            ground_bb, aerial_bb, ch = (
+                small_backbone(c.channels, True),
+                small_backbone(c.channels, False),
+                c.channels[-1],
+            )
         else:
             ground_bb, aerial_bb, ch = vgg16_backbone(), vgg16_backbone(), 512
-        self.ground = Branch(ground_bb, ch, (c.pano_hw[0] // s) * (c.pano_hw[1] // s), c.heads, c.dim)
+        self.ground = Branch(
+            ground_bb, ch, (c.pano_hw[0] // s) * (c.pano_hw[1] // s), c.heads, c.dim
+        )
         self.aerial = Branch(aerial_bb, ch, (c.aerial_px // s) ** 2, c.heads, c.dim)
 
     def _check(self, x: torch.Tensor, hw: tuple[int, int], what: str) -> None:
         if x.ndim != 4 or x.shape[1] != 3 or tuple(x.shape[2:]) != hw:
-            raise ValueError(f"{what} must be (B, 3, {hw[0]}, {hw[1]}) float in [0, 1]; got {tuple(x.shape)}")
+            raise ValueError(
+                f"{what} must be (B, 3, {hw[0]}, {hw[1]}) float in [0, 1]; got {tuple(x.shape)}"
+            )
 
     def embed_ground(self, x: torch.Tensor) -> torch.Tensor:
         """``(B, 3, Hg, Wg)`` float in ``[0, 1]`` panoramas -> ``(B, D)`` unit-norm embeddings."""
@@ -237,7 +260,9 @@ class SiameseNet(nn.Module):
         self._check(x, (self.config.aerial_px, self.config.aerial_px), "aerial batch")
         return self.aerial(x)
 
-    def forward(self, ground: torch.Tensor, aerial: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, ground: torch.Tensor, aerial: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         return self.embed_ground(ground), self.embed_aerial(aerial)
 
     def n_parameters(self) -> int:

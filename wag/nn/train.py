@@ -33,7 +33,12 @@ from tqdm.auto import tqdm
 from wag.config import ConfigError, merge, resolve
 from wag.io import write_json
 from wag.nn.batches import Batch, collate, hard_negatives, mined_batches, non_overlapping_batches
-from wag.nn.checkpoint import CheckpointError, model_from_checkpoint, read_checkpoint, save_checkpoint
+from wag.nn.checkpoint import (
+    CheckpointError,
+    model_from_checkpoint,
+    read_checkpoint,
+    save_checkpoint,
+)
 from wag.nn.losses import TrinomialParams, get_loss, pair_labels
 from wag.nn.model import ModelConfig, SiameseNet, default_device, load_vgg16_weights
 
@@ -56,16 +61,33 @@ DEFAULTS: dict = {
         "root": None,  # real-data sources: dataset folder
         "protocol": None,
     },
-    "model": {"backbone": "small", "channels": [32, 48, 64, 64], "heads": 8, "dim": 128, "vgg16_weights": None},
+    "model": {
+        "backbone": "small",
+        "channels": [32, 48, 64, 64],
+        "heads": 8,
+        "dim": 128,
+        "vgg16_weights": None,
+    },
     "loss": {
         "name": "binomial",  # binomial | trinomial | triplet | infonce
         "semi_in_batch": False,  # put each sample's semi-positive aerial image in the batch
-        "a_p": 5.0, "m_p": 0.0, "a_s": 6.0, "m_s": 0.3, "a_n": 20.0, "m_n": 0.7,
+        "a_p": 5.0,
+        "m_p": 0.0,
+        "a_s": 6.0,
+        "m_s": 0.3,
+        "a_n": 20.0,
+        "m_n": 0.7,
         "alpha": 10.0,  # triplet
         "temperature": 0.1,  # infonce
     },
-    "optim": {"lr": 1.0e-3, "weight_decay": 1.0e-4, "epochs": 16, "batch_size": 32, "schedule": "cosine",
-              "warmup_steps": 50},
+    "optim": {
+        "lr": 1.0e-3,
+        "weight_decay": 1.0e-4,
+        "epochs": 16,
+        "batch_size": 32,
+        "schedule": "cosine",
+        "warmup_steps": 50,
+    },
     # VIGOR-style hard-negative mining: each epoch, embed the training set with the current
     # network and build batches around every anchor's hardest admissible negatives
     # (wag.nn.batches.mined_batches); hard_frac 0 keeps random non-overlapping batches
@@ -86,7 +108,13 @@ PRESETS: dict[str, dict] = {
     },
     # a very small run for tests and smoke checks
     "tiny": {
-        "data": {"n_train": 256, "n_val": 64, "n_test": 64, "pano_hw": [32, 128], "pos_jitter_frac": 0.0},
+        "data": {
+            "n_train": 256,
+            "n_val": 64,
+            "n_test": 64,
+            "pano_hw": [32, 128],
+            "pos_jitter_frac": 0.0,
+        },
         "model": {"channels": [16, 16, 32, 32], "heads": 2, "dim": 32},
         "optim": {"epochs": 5, "batch_size": 32, "lr": 3.0e-3, "warmup_steps": 0},
     },
@@ -100,15 +128,23 @@ def train_config(preset: str | None = "baseline", overrides: dict | None = None)
 
 def model_config_of(conf: dict) -> ModelConfig:
     m, d = conf["model"], conf["data"]
-    return ModelConfig(backbone=m["backbone"], channels=tuple(m["channels"]), heads=int(m["heads"]),
-                       dim=int(m["dim"]), aerial_px=int(d["aerial_px"]), pano_hw=tuple(d["pano_hw"]))
+    return ModelConfig(
+        backbone=m["backbone"],
+        channels=tuple(m["channels"]),
+        heads=int(m["heads"]),
+        dim=int(m["dim"]),
+        aerial_px=int(d["aerial_px"]),
+        pano_hw=tuple(d["pano_hw"]),
+    )
 
 
 def make_loss(loss_conf: dict):
     """``fn(sim, labels) -> scalar`` for the configured loss."""
     fn = get_loss(loss_conf["name"])
     if loss_conf["name"] in ("binomial", "trinomial"):
-        params = TrinomialParams(*(float(loss_conf[k]) for k in ("a_p", "m_p", "a_s", "m_s", "a_n", "m_n")))
+        params = TrinomialParams(
+            *(float(loss_conf[k]) for k in ("a_p", "m_p", "a_s", "m_s", "a_n", "m_n"))
+        )
         return lambda s, lab: fn(s, lab, params)
     if loss_conf["name"] == "triplet":
         return lambda s, lab: fn(s, lab, float(loss_conf["alpha"]))
@@ -119,7 +155,9 @@ def resolve_device(name: str) -> torch.device:
     if name == "auto":
         return default_device()
     if name == "cuda" and not torch.cuda.is_available():
-        raise ValueError("device 'cuda' was asked for but torch sees no CUDA device; use device=auto or cpu")
+        raise ValueError(
+            "device 'cuda' was asked for but torch sees no CUDA device; use device=auto or cpu"
+        )
     return torch.device(name)
 
 
@@ -134,8 +172,15 @@ def lr_factor(step: int, total: int, conf: dict) -> float:
     return 0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * min(1.0, t)))
 
 
-def epoch_batches(ds, conf: dict, epoch: int, *, shuffle_seed: int, model: SiameseNet | None = None,
-                  device: torch.device | None = None) -> list[np.ndarray]:
+def epoch_batches(
+    ds,
+    conf: dict,
+    epoch: int,
+    *,
+    shuffle_seed: int,
+    model: SiameseNet | None = None,
+    device: torch.device | None = None,
+) -> list[np.ndarray]:
     """The batches of ``epoch``: random non-overlapping ones, or (``mining.hard_frac`` > 0 and
     a ``model`` given) batches mined around hard negatives under the current weights."""
     rng = np.random.default_rng([shuffle_seed, epoch, 17])
@@ -150,7 +195,9 @@ def epoch_batches(ds, conf: dict, epoch: int, *, shuffle_seed: int, model: Siame
 
 
 @torch.no_grad()
-def embed_pair_set(model: SiameseNet, ds, device: torch.device, chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:
+def embed_pair_set(
+    model: SiameseNet, ds, device: torch.device, chunk: int = 256
+) -> tuple[np.ndarray, np.ndarray]:
     """Ground and positive-aerial embeddings ``(N, D)`` float32 of every sample (eval mode, no
     augmentation); the model is returned to training mode."""
     model.eval()
@@ -183,7 +230,7 @@ def validate(model: SiameseNet, ds, conf: dict, loss_fn, device: torch.device) -
         g, a = model(b.ground, b.aerial)
         eg.append(g)
         epos.append(a[: b.size])
-        esemi.append(a[b.size:])
+        esemi.append(a[b.size :])
     eg, epos, esemi = torch.cat(eg), torch.cat(epos), torch.cat(esemi)
     out = {"val_loss": float(np.mean(losses)) if losses else float("nan")}
     for name, ea in (("pos", epos), ("semi", esemi)):
@@ -199,21 +246,38 @@ def validate(model: SiameseNet, ds, conf: dict, loss_fn, device: torch.device) -
 class _BatchSet(torch.utils.data.Dataset):
     """Batch ``k`` of an epoch, collated on CPU; augmentation drawn from ``(seed, epoch, k)``."""
 
-    def __init__(self, ds, batches: list[np.ndarray], with_semi: bool, aug_seed: int | None, epoch: int) -> None:
-        self.ds, self.batches, self.with_semi, self.aug_seed, self.epoch = ds, batches, with_semi, aug_seed, epoch
+    def __init__(
+        self, ds, batches: list[np.ndarray], with_semi: bool, aug_seed: int | None, epoch: int
+    ) -> None:
+        self.ds, self.batches, self.with_semi, self.aug_seed, self.epoch = (
+            ds,
+            batches,
+            with_semi,
+            aug_seed,
+            epoch,
+        )
 
     def __len__(self) -> int:
         return len(self.batches)
 
     def __getitem__(self, k: int) -> Batch:
-        rng = None if self.aug_seed is None else np.random.default_rng([self.aug_seed, self.epoch, k, 29])
+        rng = (
+            None
+            if self.aug_seed is None
+            else np.random.default_rng([self.aug_seed, self.epoch, k, 29])
+        )
         return collate([self.ds[int(i)] for i in self.batches[k]], self.with_semi, rng)
 
 
 def BatchLoader(ds, batches, with_semi: bool, aug_seed: int | None, epoch: int, num_workers: int):  # noqa: N802
     """Iterate the collated batches of an epoch in order (``num_workers`` > 0: in worker processes)."""
-    return torch.utils.data.DataLoader(_BatchSet(ds, batches, with_semi, aug_seed, epoch), batch_size=None,
-                                       shuffle=False, num_workers=num_workers, collate_fn=lambda b: b)
+    return torch.utils.data.DataLoader(
+        _BatchSet(ds, batches, with_semi, aug_seed, epoch),
+        batch_size=None,
+        shuffle=False,
+        num_workers=num_workers,
+        collate_fn=lambda b: b,
+    )
 
 
 def _build_model(conf: dict, device: torch.device) -> tuple[SiameseNet, dict]:
@@ -224,10 +288,15 @@ def _build_model(conf: dict, device: torch.device) -> tuple[SiameseNet, dict]:
         obj = read_checkpoint(conf["init"])
         model = model_from_checkpoint(obj)
         if model.config != mc:
-            raise CheckpointError(f"init checkpoint {conf['init']} holds {model.config}, the configuration asks "
-                                  f"for {mc}; make model/data sizes match the init checkpoint")
-        init_meta = {"init": str(conf["init"]), "init_sha256": obj["meta"]["sha256"],
-                     "init_epochs": obj["meta"].get("epochs_total", obj["meta"].get("epoch"))}
+            raise CheckpointError(
+                f"init checkpoint {conf['init']} holds {model.config}, the configuration asks "
+                f"for {mc}; make model/data sizes match the init checkpoint"
+            )
+        init_meta = {
+            "init": str(conf["init"]),
+            "init_sha256": obj["meta"]["sha256"],
+            "init_epochs": obj["meta"].get("epochs_total", obj["meta"].get("epoch")),
+        }
     else:
         model = SiameseNet(mc)
         if mc.backbone == "vgg16" and conf["model"]["vgg16_weights"]:
@@ -261,7 +330,10 @@ def train(
     torch.set_num_threads(int(conf["threads"]))
     device = resolve_device(conf["device"])
     if datasets is None:
-        datasets = (build_pair_dataset(conf["data"], "train", progress), build_pair_dataset(conf["data"], "val", progress))
+        datasets = (
+            build_pair_dataset(conf["data"], "train", progress),
+            build_pair_dataset(conf["data"], "val", progress),
+        )
     train_ds, val_ds = datasets
     loss_fn = make_loss(conf["loss"])
     with_semi = bool(conf["loss"]["semi_in_batch"])
@@ -277,11 +349,15 @@ def train(
         try:  # a run written before an option existed resumes under the option's default
             saved = merge(DEFAULTS, saved, where=str(last))
         except ConfigError as exc:
-            raise CheckpointError(f"{last} was written with options this version no longer has ({exc}); "
-                                  f"use another --out folder (or delete {last})") from exc
+            raise CheckpointError(
+                f"{last} was written with options this version no longer has ({exc}); "
+                f"use another --out folder (or delete {last})"
+            ) from exc
         if _comparable(saved) != _comparable(conf):
-            raise CheckpointError(f"{last} was written by a different configuration; resume with the same one "
-                                  f"or use another --out folder (or delete {last})")
+            raise CheckpointError(
+                f"{last} was written by a different configuration; resume with the same one "
+                f"or use another --out folder (or delete {last})"
+            )
         model = model_from_checkpoint(obj).to(device)
         init_meta = obj["meta"].get("init_meta", {})
         history = list(obj["meta"]["history"])
@@ -291,31 +367,54 @@ def train(
     else:
         model, init_meta = _build_model(conf, device)
         ts = None
-    opt = torch.optim.AdamW(model.parameters(), lr=float(conf["optim"]["lr"]),
-                            weight_decay=float(conf["optim"]["weight_decay"]))
+    opt = torch.optim.AdamW(
+        model.parameters(),
+        lr=float(conf["optim"]["lr"]),
+        weight_decay=float(conf["optim"]["weight_decay"]),
+    )
     steps_per_epoch = len(epoch_batches(train_ds, conf, 0, shuffle_seed=int(conf["seed"])))
     if steps_per_epoch == 0:
-        raise ValueError(f"training set of {len(train_ds)} samples gives no full batch of "
-                         f"{conf['optim']['batch_size']}; lower optim.batch_size or raise data.n_train")
+        raise ValueError(
+            f"training set of {len(train_ds)} samples gives no full batch of "
+            f"{conf['optim']['batch_size']}; lower optim.batch_size or raise data.n_train"
+        )
     total = steps_per_epoch * epochs
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, total, conf["optim"]))
     if ts is not None:
         opt.load_state_dict(ts["optimizer"])
         sched.load_state_dict(ts["scheduler"])
     model.train()
-    base_meta = {"preset": preset, "train_config": copy.deepcopy(conf), "init_meta": init_meta,
-                 "world": _world_meta(train_ds), "torch": str(torch.__version__)}
+    base_meta = {
+        "preset": preset,
+        "train_config": copy.deepcopy(conf),
+        "init_meta": init_meta,
+        "world": _world_meta(train_ds),
+        "torch": str(torch.__version__),
+    }
 
     done_this_call = 0
     for epoch in range(start_epoch, epochs):
         if stop_after_epochs is not None and done_this_call >= stop_after_epochs:
             break
         t0 = time.perf_counter()
-        batches = epoch_batches(train_ds, conf, epoch, shuffle_seed=int(conf["seed"]), model=model, device=device)
-        loader = BatchLoader(train_ds, batches, with_semi, int(conf["seed"]) if conf["data"]["augment"] else None,
-                             epoch, int(conf["num_workers"]))
-        bar = tqdm(loader, desc=f"{preset} epoch {epoch + 1}/{epochs}", unit="batch", disable=not progress,
-                   leave=False)
+        batches = epoch_batches(
+            train_ds, conf, epoch, shuffle_seed=int(conf["seed"]), model=model, device=device
+        )
+        loader = BatchLoader(
+            train_ds,
+            batches,
+            with_semi,
+            int(conf["seed"]) if conf["data"]["augment"] else None,
+            epoch,
+            int(conf["num_workers"]),
+        )
+        bar = tqdm(
+            loader,
+            desc=f"{preset} epoch {epoch + 1}/{epochs}",
+            unit="batch",
+            disable=not progress,
+            leave=False,
+        )
         run_loss, n_samples = 0.0, 0
         for b in bar:
             b = Batch(b.ground.to(device), b.aerial.to(device), b.with_semi)
@@ -332,15 +431,29 @@ def train(
         train_s = time.perf_counter() - t0
         val = validate(model, val_ds, conf, loss_fn, device)
         elapsed += time.perf_counter() - t0
-        row = {"epoch": epoch + 1, "train_loss": run_loss / max(1, n_samples), "samples_per_s": n_samples / train_s,
-               "lr": sched.get_last_lr()[0], **val}
+        row = {
+            "epoch": epoch + 1,
+            "train_loss": run_loss / max(1, n_samples),
+            "samples_per_s": n_samples / train_s,
+            "lr": sched.get_last_lr()[0],
+            **val,
+        }
         history.append(row)
         if progress:
-            tqdm.write(f"{preset} epoch {epoch + 1}/{epochs}: " + ", ".join(
-                f"{k}={v:.4g}" for k, v in row.items() if k != "epoch"))
-        meta = {**base_meta, "epoch": epoch + 1, "epochs_total": epoch + 1 + int(init_meta.get("init_epochs") or 0),
-                "history": history, "train_seconds": elapsed}
-        save_checkpoint(last, model, meta, {"optimizer": opt.state_dict(), "scheduler": sched.state_dict()})
+            tqdm.write(
+                f"{preset} epoch {epoch + 1}/{epochs}: "
+                + ", ".join(f"{k}={v:.4g}" for k, v in row.items() if k != "epoch")
+            )
+        meta = {
+            **base_meta,
+            "epoch": epoch + 1,
+            "epochs_total": epoch + 1 + int(init_meta.get("init_epochs") or 0),
+            "history": history,
+            "train_seconds": elapsed,
+        }
+        save_checkpoint(
+            last, model, meta, {"optimizer": opt.state_dict(), "scheduler": sched.state_dict()}
+        )
         write_json(out_dir / "history.json", history)
         done_this_call += 1
 
@@ -363,5 +476,9 @@ def _comparable(conf: Any) -> Any:
 
 
 def _world_meta(ds) -> dict:
-    return {"footprint_m": float(ds.footprint_m), "n_train": len(ds), "version": getattr(ds, "world_version", None),
-            **getattr(ds, "world_identity", {})}
+    return {
+        "footprint_m": float(ds.footprint_m),
+        "n_train": len(ds),
+        "version": getattr(ds, "world_version", None),
+        **getattr(ds, "world_identity", {}),
+    }

@@ -24,8 +24,16 @@ MAP_MAX_PX = 4096
 METRICS = ("error_m", "rms_to_truth_m", "spread_m", "ess", "max_similarity")
 #: Entities logged at every step (``ground/panorama`` and ``world/similarity`` only when the
 #: record carries a panorama / a similarity vector, the truth entities only when truth is known).
-STEP_ENTITIES = ("world/particles", "world/truth", "world/estimate", "world/true_path", "world/estimate_path",
-                 "world/similarity", "ground/panorama", *(f"metrics/{m}" for m in METRICS))
+STEP_ENTITIES = (
+    "world/particles",
+    "world/truth",
+    "world/estimate",
+    "world/true_path",
+    "world/estimate_path",
+    "world/similarity",
+    "ground/panorama",
+    *(f"metrics/{m}" for m in METRICS),
+)
 #: Entities logged once, as static data.
 STATIC_ENTITIES = ("world/map", "world/grid", "config", "status")
 
@@ -52,12 +60,18 @@ def _ramp(stops: list[tuple[int, int, int]], n: int = 256) -> np.ndarray:
 
 
 #: Particles: low weight dark blue-violet -> high weight bright yellow (plasma-like).
-PARTICLE_COLORS = _ramp([(13, 8, 135), (126, 3, 168), (204, 71, 120), (248, 149, 64), (240, 249, 33)])
+PARTICLE_COLORS = _ramp(
+    [(13, 8, 135), (126, 3, 168), (204, 71, 120), (248, 149, 64), (240, 249, 33)]
+)
 #: Similarity, RGBA: transparent at level 0 (the step's mean and below), then violet -> red ->
 #: pale yellow (inferno-like) growing opaque towards the step's maximum, so the map shows through.
-HEAT_COLORS = np.concatenate([
-    _ramp([(87, 16, 110), (87, 16, 110), (188, 55, 84), (249, 142, 9), (252, 255, 164)]),
-    np.round(np.linspace(0.0, 230.0, 256)).astype(np.uint8)[:, None]], axis=1)
+HEAT_COLORS = np.concatenate(
+    [
+        _ramp([(87, 16, 110), (87, 16, 110), (188, 55, 84), (249, 142, 9), (252, 255, 164)]),
+        np.round(np.linspace(0.0, 230.0, 256)).astype(np.uint8)[:, None],
+    ],
+    axis=1,
+)
 
 
 def weight_levels(log_weights: np.ndarray) -> np.ndarray:
@@ -77,14 +91,20 @@ def heat_levels(similarity: np.ndarray, grid: TileGrid) -> np.ndarray:
     maximum is the mean)."""
     s = np.asarray(similarity, dtype=np.float32)
     if s.shape != (grid.n_tiles,):
-        raise ValueError(f"StepRecord.similarity must have shape ({grid.n_tiles},) for the "
-                         f"{grid.rows} x {grid.cols} grid; got {s.shape}")
+        raise ValueError(
+            f"StepRecord.similarity must have shape ({grid.n_tiles},) for the "
+            f"{grid.rows} x {grid.cols} grid; got {s.shape}"
+        )
     finite = np.isfinite(s)
     s = s if finite.all() else np.where(finite, s, -np.inf)
     lo, hi = float(np.mean(s[finite], dtype=np.float64)) if finite.any() else 0.0, float(s.max())
     if not hi > lo:
         return np.zeros((grid.rows, grid.cols), dtype=np.uint8)
-    return np.round(np.clip((s - lo) * (255.0 / (hi - lo)), 0.0, 255.0)).astype(np.uint8).reshape(grid.rows, grid.cols)
+    return (
+        np.round(np.clip((s - lo) * (255.0 / (hi - lo)), 0.0, 255.0))
+        .astype(np.uint8)
+        .reshape(grid.rows, grid.cols)
+    )
 
 
 def step_scalars(record: StepRecord) -> dict[str, float]:
@@ -102,20 +122,26 @@ def step_scalars(record: StepRecord) -> dict[str, float]:
         if "error_m" not in out:
             out["error_m"] = fm.error_m(record.estimate_xy, record.truth_xy)
         if "rms_to_truth_m" not in out:
-            out["rms_to_truth_m"] = fm.rms_to_truth_m(record.particles_xy, record.log_weights, record.truth_xy)
+            out["rms_to_truth_m"] = fm.rms_to_truth_m(
+                record.particles_xy, record.log_weights, record.truth_xy
+            )
     if record.similarity is not None and "max_similarity" not in out:
         out["max_similarity"] = float(np.nanmax(record.similarity))
     return out
 
 
-def jpeg_bytes(image: np.ndarray, quality: int, max_px: int | None = None) -> tuple[bytes, tuple[int, int]]:
+def jpeg_bytes(
+    image: np.ndarray, quality: int, max_px: int | None = None
+) -> tuple[bytes, tuple[int, int]]:
     """JPEG bytes of an ``(H, W, 3)`` uint8 image, shrunk (box filter) to at most ``max_px`` a
     side; returns ``(bytes, (width_px, height_px))`` of the encoded image."""
     from PIL import Image
 
     arr = np.asarray(image)
     if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
-        raise ValueError(f"expected an (H, W, 3) uint8 image; got shape {arr.shape} dtype {arr.dtype}")
+        raise ValueError(
+            f"expected an (H, W, 3) uint8 image; got shape {arr.shape} dtype {arr.dtype}"
+        )
     img = Image.fromarray(arr)
     if max_px is not None and max(img.size) > max_px:
         f = max_px / max(img.size)
@@ -152,19 +178,32 @@ def default_blueprint(grid: TileGrid | None = None) -> rrb.Blueprint:
     bounds, overrides = None, {}
     if grid is not None:
         bounds = rrb.VisualBounds2D(x_range=[0.0, grid.width_m], y_range=[0.0, grid.height_m])
-        if max(grid.rows, grid.cols) > 64:  # 256 x 256 lines hide the map: off by default, a click away
+        if (
+            max(grid.rows, grid.cols) > 64
+        ):  # 256 x 256 lines hide the map: off by default, a click away
             overrides["world/grid"] = rrb.EntityBehavior(visible=False)
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial2DView(name="map", origin="world", visual_bounds=bounds, overrides=overrides),
+            rrb.Spatial2DView(
+                name="map", origin="world", visual_bounds=bounds, overrides=overrides
+            ),
             rrb.Vertical(
-                rrb.Tabs(rrb.Spatial2DView(name="panorama", origin="ground"),
-                         rrb.TextDocumentView(name="config", origin="config"),
-                         rrb.TextDocumentView(name="status", origin="status")),
-                rrb.TimeSeriesView(name="distances (m)", origin="metrics",
-                                   contents=["metrics/error_m", "metrics/rms_to_truth_m", "metrics/spread_m"]),
-                rrb.TimeSeriesView(name="effective sample size", origin="metrics", contents=["metrics/ess"]),
-                rrb.TimeSeriesView(name="max similarity", origin="metrics", contents=["metrics/max_similarity"]),
+                rrb.Tabs(
+                    rrb.Spatial2DView(name="panorama", origin="ground"),
+                    rrb.TextDocumentView(name="config", origin="config"),
+                    rrb.TextDocumentView(name="status", origin="status"),
+                ),
+                rrb.TimeSeriesView(
+                    name="distances (m)",
+                    origin="metrics",
+                    contents=["metrics/error_m", "metrics/rms_to_truth_m", "metrics/spread_m"],
+                ),
+                rrb.TimeSeriesView(
+                    name="effective sample size", origin="metrics", contents=["metrics/ess"]
+                ),
+                rrb.TimeSeriesView(
+                    name="max similarity", origin="metrics", contents=["metrics/max_similarity"]
+                ),
                 row_shares=[2, 2, 1, 1],
             ),
             column_shares=[3, 2],

@@ -52,9 +52,17 @@ class RerunLogger:
         background: use the worker thread (``False``: do everything in the caller's thread).
     """
 
-    def __init__(self, path: str | Path, *, subsample: int = DEFAULT_SUBSAMPLE, full_cloud: bool = False,
-                 map_quality: int = 85, panorama_quality: int = 85, flush_every: int = 16,
-                 background: bool = True) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        subsample: int = DEFAULT_SUBSAMPLE,
+        full_cloud: bool = False,
+        map_quality: int = 85,
+        panorama_quality: int = 85,
+        flush_every: int = 16,
+        background: bool = True,
+    ) -> None:
         if subsample < 1:
             raise ValueError(f"subsample must be >= 1 particle; got {subsample}")
         self.path = Path(path)
@@ -78,7 +86,9 @@ class RerunLogger:
         self.steps_written = 0  # steps turned into columns (sent at the latest by close)
 
     @classmethod
-    def for_run(cls, runs_dir: str | Path, experiment: str, system: str, seed: int, **kwargs: Any) -> RerunLogger:
+    def for_run(
+        cls, runs_dir: str | Path, experiment: str, system: str, seed: int, **kwargs: Any
+    ) -> RerunLogger:
         """The logger of one run, writing :func:`rrd_path` ``(runs_dir, experiment, system, seed)``."""
         return cls(rrd_path(runs_dir, experiment, system, seed), **kwargs)
 
@@ -100,7 +110,9 @@ class RerunLogger:
         if missing:
             raise KeyError(f"RerunLogger.start: meta lacks {missing}; the filter must pass them")
         if self._rec is not None:
-            raise RuntimeError(f"RerunLogger.start called twice; close() the run writing {self.path} first")
+            raise RuntimeError(
+                f"RerunLogger.start called twice; close() the run writing {self.path} first"
+            )
         grid = meta["grid"]
         self._grid = grid if isinstance(grid, TileGrid) else TileGrid.from_dict(grid)
         self._true_uv, self._est_uv, self._pending = [], [], {}
@@ -110,8 +122,10 @@ class RerunLogger:
         rid = recording_id(str(meta["experiment"]), str(meta["system"]), seed)
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=rid, send_properties=False)
         if not rec.is_enabled():
-            raise RuntimeError("rerun logging is disabled by the RERUN environment variable; "
-                               "unset RERUN or run with --no-rerun")
+            raise RuntimeError(
+                "rerun logging is disabled by the RERUN environment variable; "
+                "unset RERUN or run with --no-rerun"
+            )
         rec.set_log_time_enabled(False)
         rec.set_log_tick_enabled(False)
         self._atomic = atomic_path(self.path)
@@ -130,33 +144,66 @@ class RerunLogger:
         rec, grid = self._rec, self._grid
         xs = np.arange(grid.cols + 1) * grid.tile_m
         ys = np.arange(grid.rows + 1) * grid.tile_m
-        lines = [[[x, 0.0], [x, grid.height_m]] for x in xs] + [[[0.0, y], [grid.width_m, y]] for y in ys]
+        lines = [[[x, 0.0], [x, grid.height_m]] for x in xs] + [
+            [[0.0, y], [grid.width_m, y]] for y in ys
+        ]
         ui = rr.components.Radius.ui_points
-        rec.log("world/grid", rr.LineStrips2D(lines, colors=[(255, 255, 255, 40)], radii=ui(0.5), draw_order=-5.0),
-                static=True)
+        rec.log(
+            "world/grid",
+            rr.LineStrips2D(lines, colors=[(255, 255, 255, 40)], radii=ui(0.5), draw_order=-5.0),
+            static=True,
+        )
         # styles are static; the steps send only what changes (positions, ids, pixels), which
         # keeps both the per-step cost and the file small
-        rec.log("world/particles", rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(PARTICLE_COLORS)]),
-                static=True)
-        rec.log("world/particles", rr.Points2D.from_fields(radii=ui(1.5), draw_order=10.0), static=True)
-        for name, color, order in (("estimate", (255, 60, 60), 30.0), ("truth", (40, 230, 90), 31.0)):
-            rec.log(f"world/{name}", rr.Points2D.from_fields(colors=[color], radii=ui(6.0), labels=[name],
-                                                             draw_order=order), static=True)
-            rec.log(f"world/{'true' if name == 'truth' else name}_path",
-                    rr.LineStrips2D.from_fields(colors=[color], radii=ui(1.5), draw_order=order - 10.0), static=True)
-        rec.log("world/similarity", rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(HEAT_COLORS)]),
-                static=True)
-        rec.log("world/similarity", rr.Transform3D(scale=[grid.tile_m, grid.tile_m, 1.0]), static=True)
+        rec.log(
+            "world/particles",
+            rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(PARTICLE_COLORS)]),
+            static=True,
+        )
+        rec.log(
+            "world/particles", rr.Points2D.from_fields(radii=ui(1.5), draw_order=10.0), static=True
+        )
+        for name, color, order in (
+            ("estimate", (255, 60, 60), 30.0),
+            ("truth", (40, 230, 90), 31.0),
+        ):
+            rec.log(
+                f"world/{name}",
+                rr.Points2D.from_fields(
+                    colors=[color], radii=ui(6.0), labels=[name], draw_order=order
+                ),
+                static=True,
+            )
+            rec.log(
+                f"world/{'true' if name == 'truth' else name}_path",
+                rr.LineStrips2D.from_fields(colors=[color], radii=ui(1.5), draw_order=order - 10.0),
+                static=True,
+            )
+        rec.log(
+            "world/similarity",
+            rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(HEAT_COLORS)]),
+            static=True,
+        )
+        rec.log(
+            "world/similarity", rr.Transform3D(scale=[grid.tile_m, grid.tile_m, 1.0]), static=True
+        )
         fmt = rr.encodings.ImageFormat(width=grid.cols, height=grid.rows, channel_datatype="U8")
-        rec.log("world/similarity", rr.SegmentationImage.from_fields(format=fmt, opacity=0.8, draw_order=-10.0),
-                static=True)
-        rec.log("ground/panorama", rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True)
+        rec.log(
+            "world/similarity",
+            rr.SegmentationImage.from_fields(format=fmt, opacity=0.8, draw_order=-10.0),
+            static=True,
+        )
+        rec.log(
+            "ground/panorama", rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True
+        )
         for name, (label, color) in SERIES_STYLE.items():
             rec.log(f"metrics/{name}", rr.SeriesLines(names=label, colors=[color]), static=True)
         config = json.dumps(meta.get("config", {}), indent=2, sort_keys=True, default=jsonable)
-        text = (f"# {meta['experiment']} / {meta['system']} / seed {int(meta['seed'])}\n\n"
-                f"grid: {grid.rows} x {grid.cols} tiles of {grid.tile_m:g} m, origin {grid.origin_xy}\n\n"
-                f"```json\n{config}\n```\n")
+        text = (
+            f"# {meta['experiment']} / {meta['system']} / seed {int(meta['seed'])}\n\n"
+            f"grid: {grid.rows} x {grid.cols} tiles of {grid.tile_m:g} m, origin {grid.origin_xy}\n\n"
+            f"```json\n{config}\n```\n"
+        )
         rec.log("config", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
     def _log_map(self, image: np.ndarray | Callable[[], np.ndarray] | None) -> None:
@@ -165,10 +212,16 @@ class RerunLogger:
             return
         grid = self._grid
         data, (w_px, h_px) = map_jpeg(image, self.map_quality, MAP_MAX_PX)
-        self._rec.log("world/map", rr.Transform3D(scale=[grid.width_m / w_px, grid.height_m / h_px, 1.0]),
-                      static=True)
-        self._rec.log("world/map", rr.EncodedImage(contents=data, media_type="image/jpeg", draw_order=-20.0),
-                      static=True)
+        self._rec.log(
+            "world/map",
+            rr.Transform3D(scale=[grid.width_m / w_px, grid.height_m / h_px, 1.0]),
+            static=True,
+        )
+        self._rec.log(
+            "world/map",
+            rr.EncodedImage(contents=data, media_type="image/jpeg", draw_order=-20.0),
+            static=True,
+        )
 
     def step(self, record: StepRecord) -> None:
         """Record one filter step at ``step = record.step`` (copies what it logs: the record may
@@ -176,7 +229,9 @@ class RerunLogger:
         if self._rec is None:
             raise RuntimeError("RerunLogger.step called before start(meta)")
         if self._worker_error is not None:
-            raise RuntimeError(f"the Rerun logging thread failed: {self._worker_error!r}") from self._worker_error
+            raise RuntimeError(
+                f"the Rerun logging thread failed: {self._worker_error!r}"
+            ) from self._worker_error
         n = len(record.particles_xy)
         if self.full_cloud or n <= self.subsample:
             xy, lw = record.particles_xy, record.log_weights
@@ -186,15 +241,30 @@ class RerunLogger:
             xy = record.particles_xy[off::stride][: self.subsample]
             lw = record.log_weights[off::stride][: self.subsample]
         pano = record.extra.get("panorama")
-        self._submit(self._record, int(record.step), np.array(xy, dtype=np.float32), np.array(lw, dtype=np.float64),
-                     np.array(record.estimate_xy, dtype=np.float64),
-                     None if record.truth_xy is None else np.array(record.truth_xy, dtype=np.float64),
-                     None if record.similarity is None else np.array(record.similarity, dtype=np.float32),
-                     None if pano is None else np.array(pano), step_scalars(record))
+        self._submit(
+            self._record,
+            int(record.step),
+            np.array(xy, dtype=np.float32),
+            np.array(lw, dtype=np.float64),
+            np.array(record.estimate_xy, dtype=np.float64),
+            None if record.truth_xy is None else np.array(record.truth_xy, dtype=np.float64),
+            None if record.similarity is None else np.array(record.similarity, dtype=np.float32),
+            None if pano is None else np.array(pano),
+            step_scalars(record),
+        )
         self.steps_logged += 1
 
-    def _record(self, k: int, xy: np.ndarray, lw: np.ndarray, est: np.ndarray, truth: np.ndarray | None,
-                sim: np.ndarray | None, pano: np.ndarray | None, scalars: dict[str, float]) -> None:
+    def _record(
+        self,
+        k: int,
+        xy: np.ndarray,
+        lw: np.ndarray,
+        est: np.ndarray,
+        truth: np.ndarray | None,
+        sim: np.ndarray | None,
+        pano: np.ndarray | None,
+        scalars: dict[str, float],
+    ) -> None:
         # everything is computed before anything is kept, so a step is recorded whole or not at all
         items: list[tuple[str, Any]] = [("world/particles", (self._uv(xy), weight_levels(lw)))]
         est_uv, truth_uv = self._uv(est), None if truth is None else self._uv(truth)
@@ -225,8 +295,10 @@ class RerunLogger:
         self._pending = {}
         for entity, (steps, items) in pending.items():
             if entity == "world/particles":
-                cols = rr.Points2D.columns(positions=np.concatenate([uv for uv, _ in items]),
-                                           class_ids=np.concatenate([c for _, c in items]))
+                cols = rr.Points2D.columns(
+                    positions=np.concatenate([uv for uv, _ in items]),
+                    class_ids=np.concatenate([c for _, c in items]),
+                )
                 cols = cols.partition([len(uv) for uv, _ in items])
             elif entity in ("world/estimate", "world/truth"):
                 cols = rr.Points2D.columns(positions=np.stack(items))
@@ -252,7 +324,9 @@ class RerunLogger:
                 return
             except queue.Full:
                 continue
-        raise RuntimeError(f"the Rerun logging thread stopped: {self._worker_error!r}") from self._worker_error
+        raise RuntimeError(
+            f"the Rerun logging thread stopped: {self._worker_error!r}"
+        ) from self._worker_error
 
     def _work(self) -> None:
         while True:
@@ -286,7 +360,9 @@ class RerunLogger:
             stop = error or self._worker_error
             status = f"completed {self.steps_written} steps"
             if stop is not None:
-                status = f"stopped after {self.steps_written} steps by {type(stop).__name__}: {stop}"
+                status = (
+                    f"stopped after {self.steps_written} steps by {type(stop).__name__}: {stop}"
+                )
             rec.log("status", rr.TextDocument(status), static=True)
             rec.flush()
             rec.disconnect()
@@ -297,10 +373,14 @@ class RerunLogger:
         self._rec = self._atomic = None
         atomic.__exit__(None, None, None)
         if self._worker_error is not None and error is None:
-            raise RuntimeError(f"the Rerun logging thread failed: {self._worker_error!r}") from self._worker_error
+            raise RuntimeError(
+                f"the Rerun logging thread failed: {self._worker_error!r}"
+            ) from self._worker_error
 
     def __enter__(self) -> RerunLogger:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: Any) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: Any
+    ) -> None:
         self.close(exc)

@@ -19,7 +19,9 @@ def rerun_executable() -> Path:
 
     exe = Path(rerun_cli.__file__).parent / "rerun"
     if not exe.exists():
-        raise FileNotFoundError(f"the rerun viewer binary is missing at {exe}; reinstall rerun-sdk==0.41.0")
+        raise FileNotFoundError(
+            f"the rerun viewer binary is missing at {exe}; reinstall rerun-sdk==0.41.0"
+        )
     return exe
 
 
@@ -37,7 +39,9 @@ def read_steps(path: str | Path) -> dict[str, list[int]]:
 def _check_rrd(path: str | Path) -> Path:
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"no recording at {path}; runs write runs/<experiment>/<system>-seed<k>.rrd")
+        raise FileNotFoundError(
+            f"no recording at {path}; runs write runs/<experiment>/<system>-seed<k>.rrd"
+        )
     return path
 
 
@@ -61,8 +65,11 @@ def vulkan_problem() -> str | None:
     install = f"install them with: sudo apt-get install -y --no-install-recommends {' '.join(VULKAN_PACKAGES)}"
     if ctypes.util.find_library("vulkan") is None:
         return f"the Vulkan loader libvulkan.so.1 is missing (Debian package libvulkan1); {install}"
-    icds = [p for d in ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d")
-            for p in glob.glob(f"{d}/*.json")]
+    icds = [
+        p
+        for d in ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d")
+        for p in glob.glob(f"{d}/*.json")
+    ]
     if not icds:
         return f"no Vulkan driver is installed (Debian package mesa-vulkan-drivers provides lavapipe); {install}"
     return None
@@ -86,8 +93,15 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def snapshot(path: str | Path, out_png: str | Path, *, step: int | None = None, width: int = 1600,
-             height: int = 900, timeout_s: float = 90.0) -> Path:
+def snapshot(
+    path: str | Path,
+    out_png: str | Path,
+    *,
+    step: int | None = None,
+    width: int = 1600,
+    height: int = 900,
+    timeout_s: float = 90.0,
+) -> Path:
     """Render a recording with the viewer bundled in rerun-sdk, headless, to a PNG.
 
     Args:
@@ -120,17 +134,35 @@ def snapshot(path: str | Path, out_png: str | Path, *, step: int | None = None, 
         raise ValueError(f"step {step} is not in {path}; it holds steps {steps[0]}..{steps[-1]}")
     port = _free_port()
     with tempfile.TemporaryFile("w+") as log:
-        proc = subprocess.Popen([str(rerun_executable()), "--headless", "--hide-welcome-screen", "--bind", "127.0.0.1",
-                                 "--port", str(port), "--window-size", f"{width}x{height}", "--threads", "2", str(path)],
-                                stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                env={**os.environ, "RUST_LOG": "error"},  # no warning toasts on the picture
-                                preexec_fn=_die_with_parent)
+        proc = subprocess.Popen(
+            [
+                str(rerun_executable()),
+                "--headless",
+                "--hide-welcome-screen",
+                "--bind",
+                "127.0.0.1",
+                "--port",
+                str(port),
+                "--window-size",
+                f"{width}x{height}",
+                "--threads",
+                "2",
+                str(path),
+            ],
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, "RUST_LOG": "error"},  # no warning toasts on the picture
+            preexec_fn=_die_with_parent,
+        )
         try:
             png = _render(ViewerClient, proc, port, step, time.monotonic() + timeout_s)
         except Exception as exc:
             log.seek(0)
             tail = "\n".join(log.read().splitlines()[-15:])
-            raise SnapshotUnavailable(f"the headless rerun viewer failed on {path}: {exc}\nviewer log:\n{tail}") from exc
+            raise SnapshotUnavailable(
+                f"the headless rerun viewer failed on {path}: {exc}\nviewer log:\n{tail}"
+            ) from exc
         finally:
             proc.terminate()
             try:
@@ -165,7 +197,9 @@ def _render(client_cls: Any, proc: Any, port: int, step: int, deadline: float) -
             state = client.get_state()
             ready = [r for r in state.recordings if any(t.name == "step" for t in r.timelines)]
             if ready and not state.loading:
-                client.set_time("step", sequence=int(step), play_state="paused", recording=ready[0].store_id)
+                client.set_time(
+                    "step", sequence=int(step), play_state="paused", recording=ready[0].store_id
+                )
                 # chunks load on demand: wait until the picture stops changing
                 previous = None
                 while time.monotonic() < deadline:
@@ -185,8 +219,12 @@ def verify(path: str | Path) -> tuple[bool, str]:
     """Run ``rerun rrd verify`` on a file: ``(ok, the tool's output)``."""
     import subprocess
 
-    res = subprocess.run([str(rerun_executable()), "rrd", "verify", str(_check_rrd(path))], capture_output=True,
-                         text=True, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [str(rerun_executable()), "rrd", "verify", str(_check_rrd(path))],
+        capture_output=True,
+        text=True,
+        stdin=subprocess.DEVNULL,
+    )
     return res.returncode == 0, (res.stdout + res.stderr).strip()
 
 
@@ -197,12 +235,16 @@ def replay(path: str | Path, *, web: bool = False) -> int:
 
     path = _check_rrd(path)
     if not web and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise RuntimeError(f"no display to open the viewer on (DISPLAY and WAYLAND_DISPLAY are unset); use "
-                           f"`wag replay {path} --web` and open http://localhost:9090, or `wag snapshot {path}`")
+        raise RuntimeError(
+            f"no display to open the viewer on (DISPLAY and WAYLAND_DISPLAY are unset); use "
+            f"`wag replay {path} --web` and open http://localhost:9090, or `wag snapshot {path}`"
+        )
     return subprocess.call([str(rerun_executable()), str(path), *(["--web-viewer"] if web else [])])
 
 
-def show_notebook(path: str | Path, width: int = 1100, height: int = 700, *, display: bool = True) -> Any:
+def show_notebook(
+    path: str | Path, width: int = 1100, height: int = 700, *, display: bool = True
+) -> Any:
     """Show a recording inline in JupyterLab with rerun-notebook, fetching nothing from the web.
 
     The viewer's JavaScript and WebAssembly come from the installed rerun-notebook package,
@@ -214,20 +256,26 @@ def show_notebook(path: str | Path, width: int = 1100, height: int = 700, *, dis
     path = _check_rrd(path)
     asset = os.environ.setdefault("RERUN_NOTEBOOK_ASSET", "serve-local")
     if asset not in ("serve-local", "inline"):
-        raise RuntimeError(f"RERUN_NOTEBOOK_ASSET={asset!r} loads the viewer from the web; set it to 'serve-local' "
-                           f"or 'inline' (before importing rerun_notebook) to work offline")
+        raise RuntimeError(
+            f"RERUN_NOTEBOOK_ASSET={asset!r} loads the viewer from the web; set it to 'serve-local' "
+            f"or 'inline' (before importing rerun_notebook) to work offline"
+        )
     import rerun_notebook
 
     if rerun_notebook.ASSET_IS_URL:
-        raise RuntimeError("rerun_notebook was imported before show_notebook with a web asset URL; restart the "
-                           "kernel and call wag.rerun_log.show_notebook first (it selects the local assets)")
+        raise RuntimeError(
+            "rerun_notebook was imported before show_notebook with a web asset URL; restart the "
+            "kernel and call wag.rerun_log.show_notebook first (it selects the local assets)"
+        )
     from rerun.notebook import Viewer
 
     reader = rr.chunk.RrdReader(path)
     recs = reader.recordings()
     if not recs:
         raise ValueError(f"{path} holds no recording")
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recs[0].recording_id, send_properties=False)
+    rec = rr.RecordingStream(
+        APPLICATION_ID, recording_id=recs[0].recording_id, send_properties=False
+    )
     rec.set_log_time_enabled(False)
     viewer = Viewer(width=width, height=height, recording=rec)
     rec.send_blueprint(default_blueprint())

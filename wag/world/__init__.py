@@ -9,4 +9,12 @@ from wag.world.config import GENERATOR_VERSION, world_config
 from wag.world.routes import Route, odometry
 from wag.world.world import World, load_world, render_tile
 
-__all__ = ["GENERATOR_VERSION", "Route", "World", "load_world", "odometry", "render_tile", "world_config"]
+__all__ = [
+    "GENERATOR_VERSION",
+    "Route",
+    "World",
+    "load_world",
+    "odometry",
+    "render_tile",
+    "world_config",
+]

@@ -24,11 +24,13 @@ def _shift(a: np.ndarray, dr: int, dc: int) -> np.ndarray:
     r0, r1 = max(0, -dr), min(H, H - dr)
     c0, c1 = max(0, -dc), min(W, W - dc)
     if r1 > r0 and c1 > c0:
-        out[r0:r1, c0:c1] = a[r0 + dr:r1 + dr, c0 + dc:c1 + dc]
+        out[r0:r1, c0:c1] = a[r0 + dr : r1 + dr, c0 + dc : c1 + dc]
     return out
 
 
-def shadow_mask(height: np.ndarray, res: float, cap: Capture, max_px: int = 256, n_steps: int = 24) -> np.ndarray:
+def shadow_mask(
+    height: np.ndarray, res: float, cap: Capture, max_px: int = 256, n_steps: int = 24
+) -> np.ndarray:
     """``(H, W)`` bool: pixels in the shadow of taller surfaces for the capture's sun.
 
     Tests ``n_steps`` distances (geometric, 1 px to the longest shadow, at most ``max_px``)
@@ -52,8 +54,14 @@ def shadow_mask(height: np.ndarray, res: float, cap: Capture, max_px: int = 256,
     return out
 
 
-def ortho(layers: Layers, cap: Capture, gr0: int, gc0: int, shadow_px: int = 256,
-          crop: tuple[int, int, int, int] | None = None) -> np.ndarray:
+def ortho(
+    layers: Layers,
+    cap: Capture,
+    gr0: int,
+    gc0: int,
+    shadow_px: int = 256,
+    crop: tuple[int, int, int, int] | None = None,
+) -> np.ndarray:
     """``(h, w, 3)`` uint8 orthophoto of ``layers`` under ``cap``.
 
     ``gr0, gc0``: global pixel index of the layers' top-left pixel (textures and noise are
@@ -62,7 +70,7 @@ def ortho(layers: Layers, cap: Capture, gr0: int, gc0: int, shadow_px: int = 256
     """
     H, W = layers.shape
     r0, c0, h, w = crop if crop is not None else (0, 0, H, W)
-    sh = shadow_mask(layers.height, layers.res, cap, max_px=shadow_px)[r0:r0 + h, c0:c0 + w]
+    sh = shadow_mask(layers.height, layers.res, cap, max_px=shadow_px)[r0 : r0 + h, c0 : c0 + w]
     lay = layers.crop(r0, c0, h, w)
     gr = (gr0 + r0 + np.arange(h))[:, None]
     gc = (gc0 + c0 + np.arange(w))[None, :]

@@ -39,7 +39,12 @@ def _street_trees(acc, box, rng, spacing, prob, r_range, offset=1.1) -> None:
         r = r_range[0] + (r_range[1] - r_range[0]) * rng.random(n)
         h = 1.8 * r + 3 + 3 * rng.random(n)
         hs = _h16(rng, n)
-        across = {0: u0 - offset - 1.5, 1: u1 + offset + 1.5, 2: v0 - offset - 1.5, 3: v1 + offset + 1.5}[side]
+        across = {
+            0: u0 - offset - 1.5,
+            1: u1 + offset + 1.5,
+            2: v0 - offset - 1.5,
+            3: v1 + offset + 1.5,
+        }[side]
         cu, cv = (np.full(n, across), pos) if side < 2 else (pos, np.full(n, across))
         acc.trees(np.stack([cu, cv, r, h, hs], 1)[keep])
 
@@ -81,9 +86,11 @@ def _residential(plan, t, box, anchor, rng, drng, acc) -> None:
         P.RES_C: (12.5, 12.0, 8.0, (6.0, 9.0), 0.90, 0.45),
     }[t]
     front *= _uni(drng, 0.9, 1.1)
-    mats = {P.RES_A: ([P.BRICK_RED, P.BRICK_BROWN, P.SHINGLE], [5, 4, 1]),
-            P.RES_B: ([P.BRICK_BROWN, P.BRICK_RED, P.STONE, P.TAR], [4, 3, 2, 1]),
-            P.RES_C: ([P.SHINGLE, P.BRICK_RED, P.STONE], [5, 2, 1])}[t]
+    mats = {
+        P.RES_A: ([P.BRICK_RED, P.BRICK_BROWN, P.SHINGLE], [5, 4, 1]),
+        P.RES_B: ([P.BRICK_BROWN, P.BRICK_RED, P.STONE, P.TAR], [4, 3, 2, 1]),
+        P.RES_C: ([P.SHINGLE, P.BRICK_RED, P.STONE], [5, 2, 1]),
+    }[t]
     acc.rect(u0, v0, u1, v1, P.YARD)
     uc = 0.5 * (u0 + u1)
     acc.rect(uc - 2.5, v0, uc + 2.5, v1, P.ALLEY)
@@ -102,16 +109,41 @@ def _residential(plan, t, box, anchor, rng, drng, acc) -> None:
             h0, h1 = np.full(n, u0 + setback), u0 + setback + d
         else:
             h0, h1 = u1 - setback - d, np.full(n, u1 - setback)
-        acc.rects(np.stack([h0, a + gap / 2, h1, b - gap / 2, np.full(n, P.BUILDING), h, m, hs], 1)[built])
+        acc.rects(
+            np.stack([h0, a + gap / 2, h1, b - gap / 2, np.full(n, P.BUILDING), h, m, hs], 1)[built]
+        )
         gar = built & (rng.random(n) < 0.6)  # garages on the alley
         g0 = np.full(n, uc - 2.5 - 6.5 if west else uc + 2.5 + 0.5)
-        acc.rects(np.stack([g0, a + 1.0, g0 + 6.0, np.minimum(b - 0.5, a + 7.0), np.full(n, P.BUILDING),
-                            np.full(n, 3.0), np.full(n, P.TAR), _h16(rng, n)], 1)[gar])
+        acc.rects(
+            np.stack(
+                [
+                    g0,
+                    a + 1.0,
+                    g0 + 6.0,
+                    np.minimum(b - 0.5, a + 7.0),
+                    np.full(n, P.BUILDING),
+                    np.full(n, 3.0),
+                    np.full(n, P.TAR),
+                    _h16(rng, n),
+                ],
+                1,
+            )[gar]
+        )
         yt = built & (rng.random(n) < yard_tree)
         uu = (h1 + uc - 9) / 2 if west else (h0 + uc + 9) / 2
         r = 2.5 + 2.0 * rng.random(n)
-        acc.trees(np.stack([uu + rng.normal(0, 2, n), (a + b) / 2, r, 2 * r + 3 + 2 * rng.random(n),
-                            _h16(rng, n)], 1)[yt])
+        acc.trees(
+            np.stack(
+                [
+                    uu + rng.normal(0, 2, n),
+                    (a + b) / 2,
+                    r,
+                    2 * r + 3 + 2 * rng.random(n),
+                    _h16(rng, n),
+                ],
+                1,
+            )[yt]
+        )
     _street_trees(acc, box, rng, 9.0, tree_p, (2.5, 4.5))
 
 
@@ -130,7 +162,9 @@ def _midrise(plan, t, box, anchor, rng, drng, acc) -> None:
                 acc.rect(ea, v, eb, v + f, P.PARKING)
             else:
                 floors = int(rng.integers(2, 8))
-                m = _pick(rng, [P.BRICK_BROWN, P.BRICK_RED, P.CONCRETE, P.STONE, P.TAR], [3, 3, 2, 2, 2])
+                m = _pick(
+                    rng, [P.BRICK_BROWN, P.BRICK_RED, P.CONCRETE, P.STONE, P.TAR], [3, 3, 2, 2, 2]
+                )
                 acc.rect(ea, v + 0.3, eb, v + f - 0.3, P.BUILDING, floors * 3.6 + 1.0, m, hs)
             v += f
     _street_trees(acc, box, rng, 12.0, 0.35, (2.5, 4.0))
@@ -170,8 +204,11 @@ def _industrial(plan, t, box, anchor, rng, drng, acc) -> None:
     u0, v0, u1, v1 = box
     acc.rect(u0, v0, u1, v1, P.DIRT)
     n = int(rng.integers(1, 4))
-    edges = np.concatenate([[v0], np.sort(v0 + 40 + (v1 - v0 - 80) * rng.random(n - 1)), [v1]]) if n > 1 \
+    edges = (
+        np.concatenate([[v0], np.sort(v0 + 40 + (v1 - v0 - 80) * rng.random(n - 1)), [v1]])
+        if n > 1
         else np.array([v0, v1])
+    )
     for a, b in zip(edges[:-1], edges[1:]):
         m = _pick(rng, [P.METAL, P.CONCRETE, P.TAR], [4, 3, 2])
         bu0 = u0 + _uni(rng, 4, 12)
@@ -215,7 +252,9 @@ def _scatter_trees(acc, box, rng, count: tuple[int, int], r_max: float, h_extra:
     u0, v0, u1, v1 = box
     for _ in range(int(rng.integers(*count))):
         r = _uni(rng, 3, r_max)
-        acc.tree(_uni(rng, u0 + 3, u1 - 3), _uni(rng, v0 + 3, v1 - 3), r, 2 * r + h_extra, _h16(rng))
+        acc.tree(
+            _uni(rng, u0 + 3, u1 - 3), _uni(rng, v0 + 3, v1 - 3), r, 2 * r + h_extra, _h16(rng)
+        )
 
 
 def _hdb(plan, t, box, anchor, rng, drng, acc) -> None:
@@ -246,9 +285,17 @@ def _hdb(plan, t, box, anchor, rng, drng, acc) -> None:
 def _condo(plan, t, box, anchor, rng, drng, acc) -> None:
     u0, v0, u1, v1 = box
     acc.rect(u0, v0, u1, v1, P.GRASS)
-    acc.rect(0.5 * (u0 + u1) - 12, 0.5 * (v0 + v1) - 6, 0.5 * (u0 + u1) + 12, 0.5 * (v0 + v1) + 6, P.WATER)
+    acc.rect(
+        0.5 * (u0 + u1) - 12,
+        0.5 * (v0 + v1) - 6,
+        0.5 * (u0 + u1) + 12,
+        0.5 * (v0 + v1) + 6,
+        P.WATER,
+    )
     m = _pick(rng, [P.GLASS, P.PASTEL, P.CONCRETE], [3, 3, 2])
-    for cu, cv in ((0.25, 0.25), (0.75, 0.75), (0.25, 0.75), (0.75, 0.25))[: int(rng.integers(2, 5))]:
+    for cu, cv in ((0.25, 0.25), (0.75, 0.75), (0.25, 0.75), (0.75, 0.25))[
+        : int(rng.integers(2, 5))
+    ]:
         pu, pv = u0 + cu * (u1 - u0), v0 + cv * (v1 - v0)
         s = _uni(rng, 10, 15)
         acc.rect(pu - s, pv - s, pu + s, pv + s, P.BUILDING, _uni(rng, 50, 120), m, _h16(rng))
@@ -263,7 +310,9 @@ def _landed(plan, t, box, anchor, rng, drng, acc) -> None:
         a = u0 + 4 if row == 0 else 0.5 * (u0 + u1) + 4
         for v in np.arange(v0 + 2, v1 - 12, 13.0):
             m = _pick(rng, [P.TERRACOTTA, P.PASTEL, P.SHINGLE], [5, 2, 1])
-            acc.rect(a, v, a + _uni(rng, 14, 20), v + 10.5, P.BUILDING, _uni(rng, 7, 11), m, _h16(rng))
+            acc.rect(
+                a, v, a + _uni(rng, 14, 20), v + 10.5, P.BUILDING, _uni(rng, 7, 11), m, _h16(rng)
+            )
             if rng.random() < 0.5:
                 r = _uni(rng, 2.5, 4.0)
                 acc.tree(a + 27, v + 5, r, 2 * r + 4, _h16(rng))
@@ -284,13 +333,23 @@ def _business(plan, t, box, anchor, rng, drng, acc) -> None:
 
 
 GENERATORS = {
-    P.RES_A: _residential, P.RES_B: _residential, P.RES_C: _residential, P.MIDRISE: _midrise,
-    P.CORE: _core, P.INDUSTRIAL: _industrial, P.PARK: _park, P.HDB: _hdb, P.CONDO: _condo,
-    P.LANDED: _landed, P.BUSINESS: _business,
+    P.RES_A: _residential,
+    P.RES_B: _residential,
+    P.RES_C: _residential,
+    P.MIDRISE: _midrise,
+    P.CORE: _core,
+    P.INDUSTRIAL: _industrial,
+    P.PARK: _park,
+    P.HDB: _hdb,
+    P.CONDO: _condo,
+    P.LANDED: _landed,
+    P.BUSINESS: _business,
 }
 
 
-def generate(plan, t: int, box, anchor, rng: np.random.Generator, drng: np.random.Generator, acc) -> None:
+def generate(
+    plan, t: int, box, anchor, rng: np.random.Generator, drng: np.random.Generator, acc
+) -> None:
     """Append the content of one block of district type ``t`` to ``acc``."""
     u0, v0, u1, v1 = box
     if u1 - u0 < 10 or v1 - v0 < 10:

@@ -85,7 +85,9 @@ def make_capture(cap_conf: dict, difficulty: float, seed: int, capture: str | in
 
 def mix16(a: np.ndarray, salt: int) -> np.ndarray:
     """A 16-bit hash of per-object words and a capture salt (uint32 array in ``[0, 65536)``)."""
-    h = (np.asarray(a, dtype=np.uint32) * np.uint32(0x9E3779B1)) ^ np.uint32((salt * 0x85EBCA77) & 0xFFFFFFFF)
+    h = (np.asarray(a, dtype=np.uint32) * np.uint32(0x9E3779B1)) ^ np.uint32(
+        (salt * 0x85EBCA77) & 0xFFFFFFFF
+    )
     h ^= h >> np.uint32(15)
     h = h * np.uint32(0x2C1B3C6D)
     h ^= h >> np.uint32(12)

@@ -12,22 +12,38 @@ import numpy as np
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("world", help="the synthetic world: facts about a preset, or its gallery")
     wsub = p.add_subparsers(dest="world_command", metavar="WORLD_COMMAND")
-    for name, helptext in (("info", "print the facts of a world preset (extent, districts, captures, routes, splits)"),
-                           ("gallery", "render the overview, a district and eight aerial/panorama pairs to a PNG")):
+    for name, helptext in (
+        ("info", "print the facts of a world preset (extent, districts, captures, routes, splits)"),
+        ("gallery", "render the overview, a district and eight aerial/panorama pairs to a PNG"),
+    ):
         q = wsub.add_parser(name, help=helptext)
         q.add_argument("preset", choices=["chicago", "singapore"])
         q.add_argument("--seed", type=int, default=0)
-        q.add_argument("--difficulty", type=float, default=None, help="capture difference scale (0 = identical)")
-        q.add_argument("--set", dest="overrides", action="append", metavar="KEY=VALUE",
-                       help="config override, e.g. capture.noise_std=3 (repeatable)")
+        q.add_argument(
+            "--difficulty",
+            type=float,
+            default=None,
+            help="capture difference scale (0 = identical)",
+        )
+        q.add_argument(
+            "--set",
+            dest="overrides",
+            action="append",
+            metavar="KEY=VALUE",
+            help="config override, e.g. capture.noise_std=3 (repeatable)",
+        )
         if name == "info":
             q.add_argument("--json", action="store_true", help="print JSON")
-            q.add_argument("--no-routes", action="store_true", help="skip driving the route presets")
+            q.add_argument(
+                "--no-routes", action="store_true", help="skip driving the route presets"
+            )
             q.set_defaults(func=cmd_info)
         else:
             q.add_argument("-o", "--output", required=True, help="PNG file to write")
             q.add_argument("--map-px", type=int, default=1024, help="overview size in pixels")
-            q.add_argument("--workers", type=int, default=2, help="processes rendering the overview")
+            q.add_argument(
+                "--workers", type=int, default=2, help="processes rendering the overview"
+            )
             q.set_defaults(func=cmd_gallery)
     p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
 
@@ -36,8 +52,12 @@ def _world(args):
     from wag.config import parse_overrides
     from wag.world import load_world
 
-    return load_world(args.preset, seed=args.seed, difficulty=args.difficulty,
-                      overrides=parse_overrides(args.overrides))
+    return load_world(
+        args.preset,
+        seed=args.seed,
+        difficulty=args.difficulty,
+        overrides=parse_overrides(args.overrides),
+    )
 
 
 def world_info(world, routes: bool = True) -> dict:
@@ -53,22 +73,31 @@ def world_info(world, routes: bool = True) -> dict:
     types = [p.district_type(a, b) for a in range(nu) for b in range(nv)]
     counts = {DISTRICT_NAMES[t]: int(c) for t, c in zip(*np.unique(types, return_counts=True))}
     info = {
-        "preset": world.preset, "seed": world.seed, "version": world.version,
+        "preset": world.preset,
+        "seed": world.seed,
+        "version": world.version,
         "difficulty": world.difficulty,
         "grid": {**g.to_dict(), "bounds_m": list(g.bounds), "area_km2": round(g.area_km2, 2)},
         "frame": {"lat0_deg": world.frame.lat0_deg, "lon0_deg": world.frame.lon0_deg},
-        "base_resolution_m_per_px": world.res, "chunk_tiles": world.chunk_tiles,
+        "base_resolution_m_per_px": world.res,
+        "chunk_tiles": world.chunk_tiles,
         "districts": counts,
         "captures": {k: asdict(world.capture(k)) for k in ["aerial", *range(world.n_ground)]},
         "splits": {k: [list(b) for b in v] for k, v in world.split_regions.items()},
-        "split_tiles": {k: int(len(world.tile_indices_of_split(k))) for k in ("train", "val", "test")},
+        "split_tiles": {
+            k: int(len(world.tile_indices_of_split(k))) for k in ("train", "val", "test")
+        },
     }
     if routes:
         info["routes"] = {}
         for name in world.config["routes"]["presets"]:
             r = world.route(name)
-            info["routes"][name] = {"steps": r.steps, "length_m": round(r.length_m, 1),
-                                    "spacing_m": round(r.spacing_m, 2), "start_xy": [round(float(v), 1) for v in r.xy[0]]}
+            info["routes"][name] = {
+                "steps": r.steps,
+                "length_m": round(r.length_m, 1),
+                "spacing_m": round(r.spacing_m, 2),
+                "start_xy": [round(float(v), 1) for v in r.xy[0]],
+            }
     return info
 
 
@@ -91,6 +120,8 @@ def cmd_gallery(args) -> int:
     from wag.world.gallery import save_gallery
 
     t = time.perf_counter()
-    out = save_gallery(_world(args), args.output, map_px=args.map_px, workers=args.workers, seed=args.seed)
+    out = save_gallery(
+        _world(args), args.output, map_px=args.map_px, workers=args.workers, seed=args.seed
+    )
     print(f"wrote {out} in {time.perf_counter() - t:.1f} s")
     return 0

@@ -18,26 +18,59 @@ from wag.world.capture import Capture, changed_mask
 #: ground colour per surface class (vegetation classes are replaced by the season colour)
 CLASS_RGB = np.zeros((P.N_CLASSES, 3), np.float32)
 for _k, _c in {
-    P.GRASS: (0.33, 0.45, 0.22), P.ROAD: (0.27, 0.27, 0.28), P.SIDEWALK: (0.64, 0.62, 0.58),
-    P.MARK_W: (0.88, 0.88, 0.84), P.MARK_Y: (0.86, 0.72, 0.25), P.BUILDING: (0.5, 0.5, 0.5),
-    P.WATER: (0.14, 0.27, 0.36), P.TREE: (0.18, 0.32, 0.14), P.RAIL: (0.45, 0.41, 0.36),
-    P.PARKING: (0.36, 0.36, 0.37), P.YARD: (0.40, 0.46, 0.27), P.PLAZA: (0.68, 0.65, 0.60),
-    P.BEACH: (0.82, 0.76, 0.60), P.ALLEY: (0.47, 0.46, 0.44), P.TRACK: (0.22, 0.19, 0.17),
-    P.DIRT: (0.52, 0.47, 0.40), P.CAR: (0.5, 0.5, 0.52),
+    P.GRASS: (0.33, 0.45, 0.22),
+    P.ROAD: (0.27, 0.27, 0.28),
+    P.SIDEWALK: (0.64, 0.62, 0.58),
+    P.MARK_W: (0.88, 0.88, 0.84),
+    P.MARK_Y: (0.86, 0.72, 0.25),
+    P.BUILDING: (0.5, 0.5, 0.5),
+    P.WATER: (0.14, 0.27, 0.36),
+    P.TREE: (0.18, 0.32, 0.14),
+    P.RAIL: (0.45, 0.41, 0.36),
+    P.PARKING: (0.36, 0.36, 0.37),
+    P.YARD: (0.40, 0.46, 0.27),
+    P.PLAZA: (0.68, 0.65, 0.60),
+    P.BEACH: (0.82, 0.76, 0.60),
+    P.ALLEY: (0.47, 0.46, 0.44),
+    P.TRACK: (0.22, 0.19, 0.17),
+    P.DIRT: (0.52, 0.47, 0.40),
+    P.CAR: (0.5, 0.5, 0.52),
 }.items():
     CLASS_RGB[_k] = _c
 
 #: roof and facade colour per material (same family)
-ROOF_RGB = np.array([
-    (0.50, 0.28, 0.22), (0.40, 0.31, 0.25), (0.62, 0.62, 0.60), (0.34, 0.42, 0.50),
-    (0.21, 0.21, 0.22), (0.74, 0.75, 0.76), (0.70, 0.64, 0.53), (0.36, 0.36, 0.39),
-    (0.84, 0.80, 0.70), (0.66, 0.33, 0.22), (0.44, 0.60, 0.62),
-], np.float32)
-FACADE_RGB = np.array([
-    (0.60, 0.28, 0.20), (0.46, 0.33, 0.24), (0.70, 0.69, 0.66), (0.30, 0.44, 0.56),
-    (0.32, 0.31, 0.30), (0.86, 0.87, 0.87), (0.78, 0.70, 0.57), (0.62, 0.60, 0.56),
-    (0.92, 0.88, 0.76), (0.80, 0.55, 0.42), (0.50, 0.70, 0.72),
-], np.float32)
+ROOF_RGB = np.array(
+    [
+        (0.50, 0.28, 0.22),
+        (0.40, 0.31, 0.25),
+        (0.62, 0.62, 0.60),
+        (0.34, 0.42, 0.50),
+        (0.21, 0.21, 0.22),
+        (0.74, 0.75, 0.76),
+        (0.70, 0.64, 0.53),
+        (0.36, 0.36, 0.39),
+        (0.84, 0.80, 0.70),
+        (0.66, 0.33, 0.22),
+        (0.44, 0.60, 0.62),
+    ],
+    np.float32,
+)
+FACADE_RGB = np.array(
+    [
+        (0.60, 0.28, 0.20),
+        (0.46, 0.33, 0.24),
+        (0.70, 0.69, 0.66),
+        (0.30, 0.44, 0.56),
+        (0.32, 0.31, 0.30),
+        (0.86, 0.87, 0.87),
+        (0.78, 0.70, 0.57),
+        (0.62, 0.60, 0.56),
+        (0.92, 0.88, 0.76),
+        (0.80, 0.55, 0.42),
+        (0.50, 0.70, 0.72),
+    ],
+    np.float32,
+)
 #: texture strength per class (fine grain, coarse mottling)
 TEX_FINE = np.full(P.N_CLASSES, 0.06, np.float32)
 TEX_COARSE = np.full(P.N_CLASSES, 0.05, np.float32)
@@ -50,8 +83,18 @@ for _k in (P.MARK_W, P.MARK_Y):
 
 SUMMER_GRASS, DRY_GRASS = np.array([0.30, 0.46, 0.20]), np.array([0.52, 0.48, 0.28])
 SUMMER_TREE, AUTUMN_TREE = np.array([0.16, 0.31, 0.12]), np.array([0.50, 0.34, 0.14])
-CAR_RGB = np.array([(0.85, 0.85, 0.86), (0.08, 0.08, 0.09), (0.55, 0.56, 0.58), (0.55, 0.10, 0.09),
-                    (0.12, 0.20, 0.45), (0.35, 0.35, 0.36), (0.75, 0.72, 0.60)], np.float32)
+CAR_RGB = np.array(
+    [
+        (0.85, 0.85, 0.86),
+        (0.08, 0.08, 0.09),
+        (0.55, 0.56, 0.58),
+        (0.55, 0.10, 0.09),
+        (0.12, 0.20, 0.45),
+        (0.35, 0.35, 0.36),
+        (0.75, 0.72, 0.60),
+    ],
+    np.float32,
+)
 
 _TEX = 509  # texture period in pixels (prime, so it never lines up with tiles)
 
@@ -68,7 +111,9 @@ def _textures() -> tuple[np.ndarray, np.ndarray]:
 TEXTURES = _textures()
 
 
-def texture(kind: int, gr: np.ndarray, gc: np.ndarray, offset: tuple[int, int] = (0, 0)) -> np.ndarray:
+def texture(
+    kind: int, gr: np.ndarray, gc: np.ndarray, offset: tuple[int, int] = (0, 0)
+) -> np.ndarray:
     """Texture ``kind`` (0 fine, 1 coarse, 2 gaussian noise) at global pixel indices.
 
     ``gr, gc`` broadcast together; a column ``(H, 1)`` and a row ``(1, W)`` take a fast path.
@@ -91,7 +136,9 @@ def materials_in_capture(mat: np.ndarray, obj: np.ndarray, cap: Capture) -> np.n
     if not ch.any():
         return mat
     out = mat.copy()
-    out[ch] = (mat[ch].astype(np.int64) + 1 + (obj[ch].astype(np.int64) % (P.N_MATERIALS - 1))) % P.N_MATERIALS
+    out[ch] = (
+        mat[ch].astype(np.int64) + 1 + (obj[ch].astype(np.int64) % (P.N_MATERIALS - 1))
+    ) % P.N_MATERIALS
     return out
 
 
@@ -108,8 +155,15 @@ def palette(cap: Capture, roof: bool = True) -> np.ndarray:
     return lut
 
 
-def surface_rgb(cls: np.ndarray, mat: np.ndarray, obj: np.ndarray, gr: np.ndarray, gc: np.ndarray,
-                cap: Capture, roof: bool = True) -> np.ndarray:
+def surface_rgb(
+    cls: np.ndarray,
+    mat: np.ndarray,
+    obj: np.ndarray,
+    gr: np.ndarray,
+    gc: np.ndarray,
+    cap: Capture,
+    roof: bool = True,
+) -> np.ndarray:
     """``(..., 3)`` float32 linear colour of surfaces seen from above (roofs for buildings).
 
     ``gr, gc``: global pixel indices (row southwards, column eastwards) for textures;
@@ -139,9 +193,13 @@ def finish(rgb: np.ndarray, cap: Capture, gr: np.ndarray, gc: np.ndarray) -> np.
     haze_rgb = np.array([0.75, 0.78, 0.82], np.float32)
     out = np.empty(rgb.shape, np.float32) if cap.noise_std > 0 else np.empty(rgb.shape, np.uint8)
     for c in range(3):
-        lut = (lv ** cap.gamma) * (1.0 - cap.haze) + cap.haze * haze_rgb[c]
+        lut = (lv**cap.gamma) * (1.0 - cap.haze) + cap.haze * haze_rgb[c]
         lut = lut * 255.0 + (0.0 if cap.noise_std > 0 else 0.5)
-        out[..., c] = lut[q[..., c]] if cap.noise_std > 0 else np.clip(lut, 0, 255).astype(np.uint8)[q[..., c]]
+        out[..., c] = (
+            lut[q[..., c]]
+            if cap.noise_std > 0
+            else np.clip(lut, 0, 255).astype(np.uint8)[q[..., c]]
+        )
     if cap.noise_std <= 0:
         return out
     out += (cap.noise_std * texture(2, gr, gc, cap.noise_offset))[..., None]

@@ -130,7 +130,9 @@ PRESETS: dict[str, dict] = {
 }
 
 
-def world_config(preset: str, difficulty: float | None = None, overrides: dict | None = None) -> dict:
+def world_config(
+    preset: str, difficulty: float | None = None, overrides: dict | None = None
+) -> dict:
     """Resolved configuration of a world preset (defaults, preset, overrides, then difficulty).
 
     ``difficulty=None`` keeps the preset's (or the overrides') value. Unknown keys raise
@@ -142,7 +144,9 @@ def world_config(preset: str, difficulty: float | None = None, overrides: dict |
     conf = resolve(_route_free(DEFAULTS, preset), presets, preset, overrides, kind="world preset")
     if difficulty is not None:
         if not (0.0 <= float(difficulty) <= 10.0):
-            raise ValueError(f"difficulty must be in [0, 10]; got {difficulty!r} (0 = identical captures)")
+            raise ValueError(
+                f"difficulty must be in [0, 10]; got {difficulty!r} (0 = identical captures)"
+            )
         conf["difficulty"] = float(difficulty)
     return conf
 
@@ -153,5 +157,7 @@ def _route_free(defaults: dict, preset: str) -> dict:
 
     d = copy.deepcopy(defaults)
     if preset in PRESETS and "routes" in PRESETS[preset] and "presets" in PRESETS[preset]["routes"]:
-        d["routes"]["presets"] = {k: dict(v) for k, v in PRESETS[preset]["routes"]["presets"].items()}
+        d["routes"]["presets"] = {
+            k: dict(v) for k, v in PRESETS[preset]["routes"]["presets"].items()
+        }
     return d

@@ -35,8 +35,15 @@ def semi_offset(rng: np.random.Generator, tile_m: float) -> np.ndarray:
 class WorldPairDataset:
     """``n`` ground/aerial samples of one split of a world (see module doc)."""
 
-    def __init__(self, world, split: str, n: int, aerial_px: int = 64, pano_size: tuple[int, int] = (64, 256),
-                 seed: int = 0) -> None:
+    def __init__(
+        self,
+        world,
+        split: str,
+        n: int,
+        aerial_px: int = 64,
+        pano_size: tuple[int, int] = (64, 256),
+        seed: int = 0,
+    ) -> None:
         self.world = world
         self.split = split
         self.aerial_px = int(aerial_px)
@@ -51,8 +58,10 @@ class WorldPairDataset:
         return len(self.locations_xy)
 
     def __repr__(self) -> str:
-        return (f"WorldPairDataset({self.world.preset!r}, split={self.split!r}, n={len(self)}, "
-                f"aerial_px={self.aerial_px}, pano_size={self.pano_size})")
+        return (
+            f"WorldPairDataset({self.world.preset!r}, split={self.split!r}, n={len(self)}, "
+            f"aerial_px={self.aerial_px}, pano_size={self.pano_size})"
+        )
 
     def chunk_order(self) -> np.ndarray:
         """Sample indices sorted by the chunk that holds each location."""
@@ -77,6 +86,12 @@ class WorldPairDataset:
         else:
             centre = xy - semi_offset(rng, self.footprint_m)
         semi = w.render_aerial(centre, self.footprint_m, self.aerial_px)
-        return PairSample(ground=ground, aerial_pos=pos, aerial_semi=semi, xy=xy.copy(),
-                          semi_offset_xy=(xy - centre).astype(np.float64), footprint_m=self.footprint_m,
-                          key=f"{w.preset}-s{w.seed}-{self.split}-d{self.seed}-{k}")
+        return PairSample(
+            ground=ground,
+            aerial_pos=pos,
+            aerial_semi=semi,
+            xy=xy.copy(),
+            semi_offset_xy=(xy - centre).astype(np.float64),
+            footprint_m=self.footprint_m,
+            key=f"{w.preset}-s{w.seed}-{self.split}-d{self.seed}-{k}",
+        )

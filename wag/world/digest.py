@@ -17,7 +17,12 @@ import numpy as np
 SAMPLES = {
     "chicago": {
         "tiles": [(136, 72), (137, 73), (143, 79), (200, 170), (201, 171), (207, 175)],
-        "panoramas": [(4300.0, 7200.0, 0), (4350.0, 7100.0, 1), (10100.0, 3400.0, 0), (10150.0, 3300.0, 1)],
+        "panoramas": [
+            (4300.0, 7200.0, 0),
+            (4350.0, 7100.0, 1),
+            (10100.0, 3400.0, 0),
+            (10150.0, 3300.0, 1),
+        ],
     },
     "singapore": {
         "tiles": [(2, 2), (5, 6), (12, 12)],
@@ -30,10 +35,20 @@ SAMPLES = {
 PINNED = {
     "difficulty": 1.0,
     "capture": {
-        "n_ground": 4, "sun_az_deg": 150.0, "sun_el_deg": 50.0, "sun_az_amp_deg": 70.0,
-        "sun_el_amp_deg": 15.0, "gain_amp": 0.10, "exposure_amp": 0.18, "gamma_amp": 0.15,
-        "haze_amp": 0.10, "noise_std": 5.0, "season_amp": 0.6, "car_density": 0.25,
-        "transient_density": 0.25, "change_frac": 0.06,
+        "n_ground": 4,
+        "sun_az_deg": 150.0,
+        "sun_el_deg": 50.0,
+        "sun_az_amp_deg": 70.0,
+        "sun_el_amp_deg": 15.0,
+        "gain_amp": 0.10,
+        "exposure_amp": 0.18,
+        "gamma_amp": 0.15,
+        "haze_amp": 0.10,
+        "noise_std": 5.0,
+        "season_amp": 0.6,
+        "car_density": 0.25,
+        "transient_density": 0.25,
+        "change_frac": 0.06,
     },
 }
 

@@ -41,17 +41,22 @@ class GlobalFeatures:
         rng = seeded_rng(plan.seed, 404)
         self.lake = bool(c["lake"])
         self.shore_base = x1 - 0.095 * w
-        self.shore_terms = [(a, lam, rng.uniform(0, 2 * math.pi)) for a, lam in
-                            ((0.012 * w, 0.27 * h), (0.006 * w, 0.11 * h), (0.0025 * w, 0.04 * h))]
+        self.shore_terms = [
+            (a, lam, rng.uniform(0, 2 * math.pi))
+            for a, lam in ((0.012 * w, 0.27 * h), (0.006 * w, 0.11 * h), (0.0025 * w, 0.04 * h))
+        ]
         self.park_w, self.drive_d = 250.0, 150.0
         self.river: list[tuple[np.ndarray, float]] = []
         if c["river"]:
+
             def wiggle(pts: list[tuple[float, float]], hw: float) -> tuple[np.ndarray, float]:
                 p = np.array([(x0 + a * w, y0 + b * h) for a, b in pts])
                 fine = [p[0]]
                 for q0, q1 in zip(p[:-1], p[1:]):
                     for t in (0.25, 0.5, 0.75):
-                        n = np.array([-(q1 - q0)[1], (q1 - q0)[0]]) / (np.linalg.norm(q1 - q0) + 1e-9)
+                        n = np.array([-(q1 - q0)[1], (q1 - q0)[0]]) / (
+                            np.linalg.norm(q1 - q0) + 1e-9
+                        )
                         fine.append(q0 + t * (q1 - q0) + n * rng.normal(0, 60.0))
                     fine.append(q1)
                 return np.array(fine), hw
@@ -59,8 +64,17 @@ class GlobalFeatures:
             self.river = [
                 wiggle([(0.94, 0.655), (0.80, 0.66), (0.66, 0.655)], 40.0),
                 wiggle([(0.66, 0.655), (0.60, 0.78), (0.55, 0.90), (0.47, 1.02)], 28.0),
-                wiggle([(0.66, 0.655), (0.645, 0.50), (0.60, 0.36), (0.40, 0.24), (0.10, 0.12),
-                        (-0.02, 0.08)], 32.0),
+                wiggle(
+                    [
+                        (0.66, 0.655),
+                        (0.645, 0.50),
+                        (0.60, 0.36),
+                        (0.40, 0.24),
+                        (0.10, 0.12),
+                        (-0.02, 0.08),
+                    ],
+                    32.0,
+                ),
             ]
         self.diagonals: list[tuple[np.ndarray, np.ndarray]] = []
         core = np.array([x0 + c["core_xy_frac"][0] * w, y0 + c["core_xy_frac"][1] * h])
@@ -86,7 +100,9 @@ class GlobalFeatures:
         return s
 
 
-def _seg_dist(x: np.ndarray, y: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _seg_dist(
+    x: np.ndarray, y: np.ndarray, a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Distance of points to segment ``a-b`` and the signed offset along the normal."""
     d = b - a
     L2 = float(d @ d)
@@ -100,16 +116,26 @@ def _poly_dist(x: np.ndarray, y: np.ndarray, pts: np.ndarray, reach: float) -> n
     out = np.full(np.shape(x), np.inf)
     bx0, bx1, by0, by1 = np.min(x), np.max(x), np.min(y), np.max(y)
     for a, b in zip(pts[:-1], pts[1:]):
-        if (min(a[0], b[0]) - reach > bx1 or max(a[0], b[0]) + reach < bx0
-                or min(a[1], b[1]) - reach > by1 or max(a[1], b[1]) + reach < by0):
+        if (
+            min(a[0], b[0]) - reach > bx1
+            or max(a[0], b[0]) + reach < bx0
+            or min(a[1], b[1]) - reach > by1
+            or max(a[1], b[1]) + reach < by0
+        ):
             continue
         dist, _ = _seg_dist(x, y, a, b)
         np.minimum(out, dist, out=out)
     return out
 
 
-def surface_classes(plan: CityPlan, feats: GlobalFeatures, x: np.ndarray, y: np.ndarray,
-                    res: float = 0.5, uv: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+def surface_classes(
+    plan: CityPlan,
+    feats: GlobalFeatures,
+    x: np.ndarray,
+    y: np.ndarray,
+    res: float = 0.5,
+    uv: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
     """Class imposed by streets and global features at points ``x, y`` (any equal shapes).
 
     Returns int16 of the same shape: a class id, or ``-1`` where the block content decides.
@@ -172,7 +198,10 @@ def surface_classes(plan: CityPlan, feats: GlobalFeatures, x: np.ndarray, y: np.
         if on.any():
             rail = on & ~road
             out[rail] = RAIL
-            tr = rail & (np.minimum(np.abs(np.abs(off) - 3.0), np.abs(np.abs(off) - 8.0)) < max(0.8, 0.5 * res))
+            tr = rail & (
+                np.minimum(np.abs(np.abs(off) - 3.0), np.abs(np.abs(off) - 8.0))
+                < max(0.8, 0.5 * res)
+            )
             out[tr] = TRACK
     for a, b in feats.diagonals:
         if not near(a, b):
@@ -197,13 +226,17 @@ def surface_classes(plan: CityPlan, feats: GlobalFeatures, x: np.ndarray, y: np.
         drive = np.abs(d - feats.drive_d) < 12.0
         out[drive] = ROAD
         out[drive & (np.abs(d - feats.drive_d) < mw)] = MARK_Y
-        out[drive & (np.abs(np.abs(d - feats.drive_d) - 6.0) < mw) & (np.mod(y, 12.0) < 5.0)] = MARK_W
+        out[drive & (np.abs(np.abs(d - feats.drive_d) - 6.0) < mw) & (np.mod(y, 12.0) < 5.0)] = (
+            MARK_W
+        )
         out[(d < 35.0)] = BEACH
         out[d < 0.0] = WATER
     return out
 
 
-def global_trees(plan: CityPlan, feats: GlobalFeatures, bounds: tuple[float, float, float, float]) -> np.ndarray:
+def global_trees(
+    plan: CityPlan, feats: GlobalFeatures, bounds: tuple[float, float, float, float]
+) -> np.ndarray:
     """Trees of the lakefront park inside ``bounds``: ``(M, 5)`` x, y, radius, height, hash."""
     if not feats.lake:
         return np.zeros((0, 5))
@@ -219,7 +252,9 @@ def global_trees(plan: CityPlan, feats: GlobalFeatures, bounds: tuple[float, flo
     py = (B.ravel() + ((h >> 10) & 1023) / 1024.0) * step
     keep = ((h >> 20) & 255) < 90
     d = feats.shore_x(py) - px
-    keep &= ((d > 45) & (d < feats.drive_d - 18)) | ((d > feats.drive_d + 18) & (d < feats.park_w - 8))
+    keep &= ((d > 45) & (d < feats.drive_d - 18)) | (
+        (d > feats.drive_d + 18) & (d < feats.park_w - 8)
+    )
     r = 3.0 + ((h >> 28) & 7) * 0.5
     return np.stack([px, py, r, 7.0 + r * 1.6, (h & 0xFFFF).astype(np.float64)], 1)[keep]
 
@@ -227,8 +262,11 @@ def global_trees(plan: CityPlan, feats: GlobalFeatures, bounds: tuple[float, flo
 def _hash2(a: np.ndarray, b: np.ndarray, seed: int) -> np.ndarray:
     """A 32-bit integer hash of two integer arrays and a seed (uint64 array, low 32 bits used)."""
     m = np.uint64(0xFFFFFFFF)
-    h = (a.astype(np.int64).astype(np.uint64) * np.uint64(73856093)) ^ (
-        b.astype(np.int64).astype(np.uint64) * np.uint64(19349663)) ^ np.uint64((seed * 83492791) & 0xFFFFFFFF)
+    h = (
+        (a.astype(np.int64).astype(np.uint64) * np.uint64(73856093))
+        ^ (b.astype(np.int64).astype(np.uint64) * np.uint64(19349663))
+        ^ np.uint64((seed * 83492791) & 0xFFFFFFFF)
+    )
     h &= m
     h ^= h >> np.uint64(16)
     h = (h * np.uint64(0x45D9F3B)) & m

@@ -10,8 +10,14 @@ import numpy as np
 from wag.geo import POSITIVE
 
 
-def gallery_figure(world, map_px: int = 1024, workers: int = 1, n_pairs: int = 8, seed: int = 0,
-                   route: str | None = None):
+def gallery_figure(
+    world,
+    map_px: int = 1024,
+    workers: int = 1,
+    n_pairs: int = 8,
+    seed: int = 0,
+    route: str | None = None,
+):
     """A matplotlib figure of the world (see module doc). ``route``: a route preset drawn on
     the overview (default: the first preset of the world)."""
     import matplotlib
@@ -27,38 +33,79 @@ def gallery_figure(world, map_px: int = 1024, workers: int = 1, n_pairs: int = 8
     zoom_m = max(8 * g.tile_m, (x1 - x0) / 8)
     fx, fy = world.config["plan"]["core_xy_frac"]
     zc = (x0 + fx * (x1 - x0) - 0.4 * zoom_m, y0 + fy * (y1 - y0) - 0.45 * zoom_m)
-    zc = (float(np.clip(zc[0], x0 + zoom_m / 2, x1 - zoom_m / 2)), float(np.clip(zc[1], y0 + zoom_m / 2, y1 - zoom_m / 2)))
+    zc = (
+        float(np.clip(zc[0], x0 + zoom_m / 2, x1 - zoom_m / 2)),
+        float(np.clip(zc[1], y0 + zoom_m / 2, y1 - zoom_m / 2)),
+    )
     zoom = world.render_aerial(zc, zoom_m, 768)
     pts = world.sample_street_xy(n_pairs, rng, None)
 
     fig = plt.figure(figsize=(13, 6.5 + 1.15 * n_pairs / 2), dpi=72)
-    gs = fig.add_gridspec(2 + n_pairs // 2, 4, height_ratios=[5.5, 0.2] + [1.0] * (n_pairs // 2),
-                          width_ratios=[1, 4, 1, 4], hspace=0.25, wspace=0.08)
+    gs = fig.add_gridspec(
+        2 + n_pairs // 2,
+        4,
+        height_ratios=[5.5, 0.2] + [1.0] * (n_pairs // 2),
+        width_ratios=[1, 4, 1, 4],
+        hspace=0.25,
+        wspace=0.08,
+    )
     ax = fig.add_subplot(gs[0, :2])
     ax.imshow(overview, extent=(x0 / 1000, x1 / 1000, y0 / 1000, y1 / 1000))
     routes = world.config["routes"]["presets"]
     rname = route or next(iter(routes))
     r = world.route(rname)
-    ax.plot(r.path_xy[:, 0] / 1000, r.path_xy[:, 1] / 1000, "-", color="#ff3030", lw=1.2, label=f"route {rname}")
+    ax.plot(
+        r.path_xy[:, 0] / 1000,
+        r.path_xy[:, 1] / 1000,
+        "-",
+        color="#ff3030",
+        lw=1.2,
+        label=f"route {rname}",
+    )
     for name, col in (("test", "#00e5ff"), ("val", "#ffd000")):
         for a, b, c, d in world.split_regions[name]:
-            ax.plot([a / 1000, c / 1000, c / 1000, a / 1000, a / 1000], [b / 1000, b / 1000, d / 1000, d / 1000, b / 1000],
-                    color=col, lw=1.2, label=f"{name} region")
+            ax.plot(
+                [a / 1000, c / 1000, c / 1000, a / 1000, a / 1000],
+                [b / 1000, b / 1000, d / 1000, d / 1000, b / 1000],
+                color=col,
+                lw=1.2,
+                label=f"{name} region",
+            )
     h = 0.5 * zoom_m / 1000
-    ax.plot([zc[0] / 1000 - h, zc[0] / 1000 + h, zc[0] / 1000 + h, zc[0] / 1000 - h, zc[0] / 1000 - h],
-            [zc[1] / 1000 - h, zc[1] / 1000 - h, zc[1] / 1000 + h, zc[1] / 1000 + h, zc[1] / 1000 - h], "w--", lw=1)
+    ax.plot(
+        [zc[0] / 1000 - h, zc[0] / 1000 + h, zc[0] / 1000 + h, zc[0] / 1000 - h, zc[0] / 1000 - h],
+        [zc[1] / 1000 - h, zc[1] / 1000 - h, zc[1] / 1000 + h, zc[1] / 1000 + h, zc[1] / 1000 - h],
+        "w--",
+        lw=1,
+    )
     ax.plot(pts[:, 0] / 1000, pts[:, 1] / 1000, "o", ms=5, mfc="none", mec="#ff00ff")
     for k, p in enumerate(pts):
-        ax.annotate(str(k + 1), (p[0] / 1000, p[1] / 1000), color="#ff00ff", fontsize=8, xytext=(3, 3),
-                    textcoords="offset points")
+        ax.annotate(
+            str(k + 1),
+            (p[0] / 1000, p[1] / 1000),
+            color="#ff00ff",
+            fontsize=8,
+            xytext=(3, 3),
+            textcoords="offset points",
+        )
     ax.set_xlabel("east (km)")
     ax.set_ylabel("north (km)")
-    ax.set_title(f"{world.preset}: {g.rows}x{g.cols} tiles of {g.tile_m:g} m, seed {world.seed}, "
-                 f"difficulty {world.difficulty:g}", fontsize=10)
+    ax.set_title(
+        f"{world.preset}: {g.rows}x{g.cols} tiles of {g.tile_m:g} m, seed {world.seed}, "
+        f"difficulty {world.difficulty:g}",
+        fontsize=10,
+    )
     ax.legend(loc="lower left", fontsize=7)
     az = fig.add_subplot(gs[0, 2:])
-    az.imshow(zoom, extent=((zc[0] - zoom_m / 2) / 1000, (zc[0] + zoom_m / 2) / 1000,
-                            (zc[1] - zoom_m / 2) / 1000, (zc[1] + zoom_m / 2) / 1000))
+    az.imshow(
+        zoom,
+        extent=(
+            (zc[0] - zoom_m / 2) / 1000,
+            (zc[0] + zoom_m / 2) / 1000,
+            (zc[1] - zoom_m / 2) / 1000,
+            (zc[1] + zoom_m / 2) / 1000,
+        ),
+    )
     az.set_title(f"district {zoom_m / 1000:.2f} km square (white box)", fontsize=10)
     az.set_xlabel("east (km)")
     for k, p in enumerate(pts):
@@ -83,7 +130,9 @@ def gallery_figure(world, map_px: int = 1024, workers: int = 1, n_pairs: int = 8
     return fig
 
 
-def save_gallery(world, path: str | Path, map_px: int = 1024, workers: int = 1, seed: int = 0) -> Path:
+def save_gallery(
+    world, path: str | Path, map_px: int = 1024, workers: int = 1, seed: int = 0
+) -> Path:
     """Render the gallery to a PNG (written atomically)."""
     import io
 

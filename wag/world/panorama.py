@@ -26,7 +26,15 @@ import numpy as np
 
 from wag.world import plan as P
 from wag.world.capture import changed_mask
-from wag.world.colour import CAR_RGB, FACADE_RGB, finish, materials_in_capture, surface_rgb, texture, vegetation
+from wag.world.colour import (
+    CAR_RGB,
+    FACADE_RGB,
+    finish,
+    materials_in_capture,
+    surface_rgb,
+    texture,
+    vegetation,
+)
 
 _SKY_ZENITH = np.array([0.36, 0.54, 0.84], np.float32)
 _SKY_HORIZON = np.array([0.80, 0.85, 0.90], np.float32)
@@ -96,8 +104,11 @@ def render_panorama(world, xy, size: tuple[int, int] = (64, 256), capture: int =
     if tree.any():
         _, leaf = vegetation(cap)
         tone = 0.8 + 0.35 * ((ho[tree] & 255) / 255.0)
-        grain = 1.0 + 0.3 * texture(0, gr[tree] * 3 + np.arange(W * H).reshape(W, H)[tree] % 7,
-                                    gc[tree] * 3 + (z[tree] * 3).astype(np.int64))
+        grain = 1.0 + 0.3 * texture(
+            0,
+            gr[tree] * 3 + np.arange(W * H).reshape(W, H)[tree] % 7,
+            gc[tree] * 3 + (z[tree] * 3).astype(np.int64),
+        )
         rgb[tree] = (leaf[None, :] * (tone * grain)[:, None]).astype(np.float32)
 
     # aerial perspective, then the sky
@@ -109,8 +120,14 @@ def render_panorama(world, xy, size: tuple[int, int] = (64, 256), capture: int =
     return finish(img, cap, rr, cc)
 
 
-def cast(height: np.ndarray, tree: np.ndarray, d: np.ndarray, el: np.ndarray, cam: float,
-         crown_base: float = 0.45) -> tuple[np.ndarray, np.ndarray]:
+def cast(
+    height: np.ndarray,
+    tree: np.ndarray,
+    d: np.ndarray,
+    el: np.ndarray,
+    cam: float,
+    crown_base: float = 0.45,
+) -> tuple[np.ndarray, np.ndarray]:
     """The ray caster's inner loop over a sampled height field.
 
     Args:
@@ -131,7 +148,10 @@ def cast(height: np.ndarray, tree: np.ndarray, d: np.ndarray, el: np.ndarray, ca
     # each row of sky_line is sorted: one searchsorted over all columns (offset 4 rad apart)
     off = 4.0 * np.arange(W)[:, None]
     flat = (sky_line + off).ravel()
-    k_solid = np.searchsorted(flat, (el[None, :] + off).ravel(), side="left").reshape(W, -1) - K * np.arange(W)[:, None]
+    k_solid = (
+        np.searchsorted(flat, (el[None, :] + off).ravel(), side="left").reshape(W, -1)
+        - K * np.arange(W)[:, None]
+    )
     is_tree = np.zeros(k_solid.shape, bool)
     up = np.nonzero(el > 0)[0]  # crowns start above the camera: only rising rays meet them
     tw, tk = np.nonzero(tree)  # tree samples, ordered by column then distance
@@ -149,8 +169,20 @@ def cast(height: np.ndarray, tree: np.ndarray, d: np.ndarray, el: np.ndarray, ca
     return k_solid, is_tree
 
 
-def _add_cars(world, cap, x: float, y: float, X: np.ndarray, Y: np.ndarray, d: np.ndarray,
-              cls: np.ndarray, hei: np.ndarray, mat: np.ndarray, radius: float = 60.0, car_h: float = 1.5) -> None:
+def _add_cars(
+    world,
+    cap,
+    x: float,
+    y: float,
+    X: np.ndarray,
+    Y: np.ndarray,
+    d: np.ndarray,
+    cls: np.ndarray,
+    hei: np.ndarray,
+    mat: np.ndarray,
+    radius: float = 60.0,
+    car_h: float = 1.5,
+) -> None:
     """Put this capture's parked cars (within ``radius``) into the sampled layers, in place:
     boxes ``car_h`` high of class CAR, colour index in ``mat``."""
     cars = world.cars_near((x, y), radius + 5.0, cap)
@@ -166,7 +198,7 @@ def _add_cars(world, cap, x: float, y: float, X: np.ndarray, Y: np.ndarray, d: n
         b = int(round((world._y1 - cy + hy) / res)) - r0
         e = int(round((cx - hx - world._x0) / res)) - c0
         f = int(round((cx + hx - world._x0) / res)) - c0
-        cmap[max(a, 0):max(b, a + 1), max(e, 0):max(f, e + 1)] = 1 + int(h) % len(CAR_RGB)
+        cmap[max(a, 0) : max(b, a + 1), max(e, 0) : max(f, e + 1)] = 1 + int(h) % len(CAR_RGB)
     near = d < radius
     rr = np.floor((world._y1 - Y[:, near]) / res).astype(np.int64) - r0
     cc = np.floor((X[:, near] - world._x0) / res).astype(np.int64) - c0
@@ -186,15 +218,19 @@ def _facades(loc, cap, px, py, z, mat, obj, sa, ca, fac, r) -> np.ndarray:
     # facade normal from the height-field gradient (points out of the building)
     e = 1.6
     n = len(px)
-    _, hs, _, _ = loc.at(np.concatenate([px + e, px - e, px, px]), np.concatenate([py, py, py + e, py - e]))
-    nx, ny = -(hs[:n] - hs[n:2 * n]), -(hs[2 * n:3 * n] - hs[3 * n:])
+    _, hs, _, _ = loc.at(
+        np.concatenate([px + e, px - e, px, px]), np.concatenate([py, py, py + e, py - e])
+    )
+    nx, ny = -(hs[:n] - hs[n : 2 * n]), -(hs[2 * n : 3 * n] - hs[3 * n :])
     nn = np.hypot(nx, ny)
     wi = np.nonzero(fac)[0]
     rx, ry = -sa[wi], -ca[wi]
     nx = np.where(nn > 0, nx / np.maximum(nn, 1e-6), rx)
     ny = np.where(nn > 0, ny / np.maximum(nn, 1e-6), ry)
     sd = cap.sun_dir
-    lam = 0.58 + 0.42 * np.clip(nx * sd[0] + ny * sd[1], 0.0, 1.0) * math.cos(math.radians(cap.sun_el_deg))
+    lam = 0.58 + 0.42 * np.clip(nx * sd[0] + ny * sd[1], 0.0, 1.0) * math.cos(
+        math.radians(cap.sun_el_deg)
+    )
     # windows: columns along the facade, rows by floor
     t = px * -ny + py * nx
     floor_m = float(r["floor_m"])
@@ -206,7 +242,9 @@ def _facades(loc, cap, px, py, z, mat, obj, sa, ca, fac, r) -> np.ndarray:
     win |= glass & (fz > 0.12) & (z > 0.5)
     win &= bool(r["windows"])
     out = base * lam[:, None]
-    wcol = np.where(glass[:, None], FACADE_RGB[P.GLASS] * 0.8 + 0.1, _WINDOW * (1.0 + 0.6 * lam[:, None]))
+    wcol = np.where(
+        glass[:, None], FACADE_RGB[P.GLASS] * 0.8 + 0.1, _WINDOW * (1.0 + 0.6 * lam[:, None])
+    )
     out[win] = (wcol[win] * (0.9 + 0.2 * ((obj[win] >> 8) & 7) / 7.0)[:, None]).astype(np.float32)
     return out.astype(np.float32)
 

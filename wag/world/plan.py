@@ -40,16 +40,34 @@ BRICK_RED, BRICK_BROWN, CONCRETE, GLASS, TAR, METAL, STONE, SHINGLE = 0, 1, 2, 3
 PASTEL, TERRACOTTA, TEAL = 8, 9, 10
 N_MATERIALS = 11
 MATERIAL_NAMES = (
-    "brick_red", "brick_brown", "concrete", "glass", "tar", "metal", "stone", "shingle",
-    "pastel", "terracotta", "teal",
+    "brick_red",
+    "brick_brown",
+    "concrete",
+    "glass",
+    "tar",
+    "metal",
+    "stone",
+    "shingle",
+    "pastel",
+    "terracotta",
+    "teal",
 )
 
 # ---- district types --------------------------------------------------------------------------
 RES_A, RES_B, RES_C, MIDRISE, CORE, INDUSTRIAL, PARK = 0, 1, 2, 3, 4, 5, 6
 HDB, CONDO, LANDED, BUSINESS = 7, 8, 9, 10
 DISTRICT_NAMES = (
-    "residential-A", "residential-B", "residential-C", "midrise", "core", "industrial", "park",
-    "hdb", "condo", "landed", "business",
+    "residential-A",
+    "residential-B",
+    "residential-C",
+    "midrise",
+    "core",
+    "industrial",
+    "park",
+    "hdb",
+    "condo",
+    "landed",
+    "business",
 )
 #: district types whose local streets have grass parkways and where blocks have alleys
 RESIDENTIAL = (RES_A, RES_B, RES_C)
@@ -85,12 +103,31 @@ class BlockFeatures:
     @staticmethod
     def concat(parts: list[BlockFeatures]) -> BlockFeatures:
         if not parts:
-            return BlockFeatures(np.zeros((0, 4)), np.zeros(0, np.uint8), np.zeros(0, np.float32),
-                                 np.zeros(0, np.uint8), np.zeros(0, np.uint16), np.zeros((0, 4)),
-                                 np.zeros(0, np.uint16), np.zeros((0, 4)))
-        return BlockFeatures(*(np.concatenate([getattr(p, f) for p in parts]) for f in
-                               ("rects", "rect_cls", "rect_h", "rect_mat", "rect_hash", "trees",
-                                "tree_hash", "cars")))
+            return BlockFeatures(
+                np.zeros((0, 4)),
+                np.zeros(0, np.uint8),
+                np.zeros(0, np.float32),
+                np.zeros(0, np.uint8),
+                np.zeros(0, np.uint16),
+                np.zeros((0, 4)),
+                np.zeros(0, np.uint16),
+                np.zeros((0, 4)),
+            )
+        return BlockFeatures(
+            *(
+                np.concatenate([getattr(p, f) for p in parts])
+                for f in (
+                    "rects",
+                    "rect_cls",
+                    "rect_h",
+                    "rect_mat",
+                    "rect_hash",
+                    "trees",
+                    "tree_hash",
+                    "cars",
+                )
+            )
+        )
 
 
 class _Acc:
@@ -128,9 +165,16 @@ class _Acc:
         r = np.array(self.r, dtype=np.float64).reshape(-1, 8)
         t = np.array(self.t, dtype=np.float64).reshape(-1, 5)
         c = np.array(self.c, dtype=np.float64).reshape(-1, 4)
-        return BlockFeatures(r[:, :4], r[:, 4].astype(np.uint8), r[:, 5].astype(np.float32),
-                             r[:, 6].astype(np.uint8), r[:, 7].astype(np.uint16), t[:, :4],
-                             t[:, 4].astype(np.uint16), c)
+        return BlockFeatures(
+            r[:, :4],
+            r[:, 4].astype(np.uint8),
+            r[:, 5].astype(np.float32),
+            r[:, 6].astype(np.uint8),
+            r[:, 7].astype(np.uint16),
+            t[:, :4],
+            t[:, 4].astype(np.uint16),
+            c,
+        )
 
 
 class CityPlan:
@@ -191,8 +235,10 @@ class CityPlan:
         every = self.au if along == "u" else self.av
         art = np.mod(k, every) == 0
         c = self.c
-        return (np.where(art, c["arterial_road_m"] / 2, c["local_road_m"] / 2),
-                np.where(art, c["arterial_row_m"] / 2, c["local_row_m"] / 2))
+        return (
+            np.where(art, c["arterial_road_m"] / 2, c["local_road_m"] / 2),
+            np.where(art, c["arterial_row_m"] / 2, c["local_row_m"] / 2),
+        )
 
     def district_of_uv(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return np.floor(u / self.du).astype(np.int64), np.floor(v / self.dv).astype(np.int64)
@@ -213,8 +259,13 @@ class CityPlan:
         if du.size == 0:
             return np.zeros(du.shape, np.int64)
         a0, b0 = int(du.min()), int(dv.min())
-        table = np.array([[self.district_type(a, b) for b in range(b0, int(dv.max()) + 1)]
-                          for a in range(a0, int(du.max()) + 1)], dtype=np.int64)
+        table = np.array(
+            [
+                [self.district_type(a, b) for b in range(b0, int(dv.max()) + 1)]
+                for a in range(a0, int(du.max()) + 1)
+            ],
+            dtype=np.int64,
+        )
         return table[du - a0, dv - b0]
 
     def _zone(self, du: int, dv: int) -> int:
@@ -270,7 +321,9 @@ class CityPlan:
             return bu0, bv0, nu, nv
         return bu, bv, 1, 1
 
-    def blocks_in_uv(self, u0: float, v0: float, u1: float, v1: float) -> list[tuple[int, int, int, int]]:
+    def blocks_in_uv(
+        self, u0: float, v0: float, u1: float, v1: float
+    ) -> list[tuple[int, int, int, int]]:
         """Merged blocks intersecting a ``(u, v)`` rectangle."""
         out = set()
         for bu in range(int(math.floor(u0 / self.su)), int(math.floor(u1 / self.su)) + 1):
@@ -284,8 +337,12 @@ class CityPlan:
         _, hw_e = self.half_widths(np.array(bu + nu), "u")
         _, hw_s = self.half_widths(np.array(bv), "v")
         _, hw_n = self.half_widths(np.array(bv + nv), "v")
-        return (bu * self.su + float(hw_w), bv * self.sv + float(hw_s),
-                (bu + nu) * self.su - float(hw_e), (bv + nv) * self.sv - float(hw_n))
+        return (
+            bu * self.su + float(hw_w),
+            bv * self.sv + float(hw_s),
+            (bu + nu) * self.su - float(hw_e),
+            (bv + nv) * self.sv - float(hw_n),
+        )
 
     def block_features(self, a: tuple[int, int, int, int]) -> BlockFeatures:
         """Vector content of merged block ``a`` (deterministic from seed and block)."""

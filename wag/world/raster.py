@@ -20,7 +20,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from wag.world.fields import GlobalFeatures, global_trees, surface_classes
-from wag.world.plan import BUILDING, GRASS, PARKING, RAIL, ROAD, TRACK, TREE, WATER, BlockFeatures, CityPlan
+from wag.world.plan import (
+    BUILDING,
+    GRASS,
+    PARKING,
+    RAIL,
+    ROAD,
+    TRACK,
+    TREE,
+    WATER,
+    BlockFeatures,
+    CityPlan,
+)
 
 
 @dataclass
@@ -45,9 +56,16 @@ class Layers:
 
     def crop(self, r0: int, c0: int, h: int, w: int) -> Layers:
         x0, _, _, y1 = self.bounds
-        nb = (x0 + c0 * self.res, y1 - (r0 + h) * self.res, x0 + (c0 + w) * self.res, y1 - r0 * self.res)
+        nb = (
+            x0 + c0 * self.res,
+            y1 - (r0 + h) * self.res,
+            x0 + (c0 + w) * self.res,
+            y1 - r0 * self.res,
+        )
         sl = (slice(r0, r0 + h), slice(c0, c0 + w))
-        return Layers(self.cls[sl], self.height[sl], self.mat[sl], self.obj[sl], nb, self.res, self.cars)
+        return Layers(
+            self.cls[sl], self.height[sl], self.mat[sl], self.obj[sl], nb, self.res, self.cars
+        )
 
 
 def window_shape(bounds: tuple[float, float, float, float], res: float) -> tuple[int, int]:
@@ -55,7 +73,9 @@ def window_shape(bounds: tuple[float, float, float, float], res: float) -> tuple
     return int(round((y1 - y0) / res)), int(round((x1 - x0) / res))
 
 
-def features_in(plan: CityPlan, bounds: tuple[float, float, float, float], pad: float = 30.0) -> BlockFeatures:
+def features_in(
+    plan: CityPlan, bounds: tuple[float, float, float, float], pad: float = 30.0
+) -> BlockFeatures:
     """Vector content of every block that may touch ``bounds`` (ground metres)."""
     x0, y0, x1, y1 = bounds
     m = 1.5 * plan.warp_a + pad
@@ -66,8 +86,9 @@ def features_in(plan: CityPlan, bounds: tuple[float, float, float, float], pad: 
     return BlockFeatures.concat([plan.block_features(a) for a in anchors])
 
 
-def rasterise(plan: CityPlan, feats: GlobalFeatures, bounds: tuple[float, float, float, float],
-              res: float) -> Layers:
+def rasterise(
+    plan: CityPlan, feats: GlobalFeatures, bounds: tuple[float, float, float, float], res: float
+) -> Layers:
     """Layers of the plan over ``bounds`` at ``res`` metres per pixel."""
     if res <= 0:
         raise ValueError(f"res must be positive metres per pixel; got {res}")
@@ -89,16 +110,28 @@ def rasterise(plan: CityPlan, feats: GlobalFeatures, bounds: tuple[float, float,
         _fill_rects(bf, (x0, y0, x1, y1), res, cls, height, mat, obj)
     else:  # the warp is smooth: invert it on a coarse lattice, interpolate
         step = max(1, int(8.0 / res))
-        cu, cv = plan.unwarp(*np.meshgrid(x0 + (np.arange(0, W + step, step) + 0.5) * res,
-                                          y1 - (np.arange(0, H + step, step) + 0.5) * res))
+        cu, cv = plan.unwarp(
+            *np.meshgrid(
+                x0 + (np.arange(0, W + step, step) + 0.5) * res,
+                y1 - (np.arange(0, H + step, step) + 0.5) * res,
+            )
+        )
         fr, fc = np.arange(H) / step, np.arange(W) / step
         uv = (_bilinear(cu, fr, fc), _bilinear(cv, fr, fc))
-        ub = (float(uv[0].min()) - 2 * res, float(uv[1].min()) - 2 * res,
-              float(uv[0].max()) + 2 * res, float(uv[1].max()) + 2 * res)
+        ub = (
+            float(uv[0].min()) - 2 * res,
+            float(uv[1].min()) - 2 * res,
+            float(uv[0].max()) + 2 * res,
+            float(uv[1].max()) + 2 * res,
+        )
         h2, w2 = window_shape(ub, res)
         ub = (ub[0], ub[3] - h2 * res, ub[0] + w2 * res, ub[3])
-        lay = (np.full((h2, w2), GRASS, np.uint8), np.zeros((h2, w2), np.float32),
-               np.zeros((h2, w2), np.uint8), np.zeros((h2, w2), np.uint16))
+        lay = (
+            np.full((h2, w2), GRASS, np.uint8),
+            np.zeros((h2, w2), np.float32),
+            np.zeros((h2, w2), np.uint8),
+            np.zeros((h2, w2), np.uint16),
+        )
         _fill_rects(bf, ub, res, *lay)
         # nearest-neighbour look-up of each ground pixel's plane position (an index gather)
         rr = np.clip(np.floor((ub[3] - uv[1]) / res).astype(np.int64), 0, h2 - 1)
@@ -117,11 +150,18 @@ def rasterise(plan: CityPlan, feats: GlobalFeatures, bounds: tuple[float, float,
     trees = np.zeros((0, 5))
     if len(bf.trees):
         tx, ty = plan.warp(bf.trees[:, 0], bf.trees[:, 1])
-        trees = np.stack([tx, ty, bf.trees[:, 2], bf.trees[:, 3], bf.tree_hash.astype(np.float64)], 1)
+        trees = np.stack(
+            [tx, ty, bf.trees[:, 2], bf.trees[:, 3], bf.tree_hash.astype(np.float64)], 1
+        )
     trees = np.concatenate([trees, global_trees(plan, feats, bounds)])
     if len(trees):
         pad = trees[:, 2] + res
-        keep = (trees[:, 0] > x0 - pad) & (trees[:, 0] < x1 + pad) & (trees[:, 1] > y0 - pad) & (trees[:, 1] < y1 + pad)
+        keep = (
+            (trees[:, 0] > x0 - pad)
+            & (trees[:, 0] < x1 + pad)
+            & (trees[:, 1] > y0 - pad)
+            & (trees[:, 1] < y1 + pad)
+        )
         trees = trees[keep]
     if len(trees):
         sc = surface_classes(plan, feats, trees[:, 0], trees[:, 1], res)
@@ -141,8 +181,15 @@ def rasterise(plan: CityPlan, feats: GlobalFeatures, bounds: tuple[float, float,
     return Layers(cls, height, mat, obj, (x0, y0, x1, y1), float(res), cars)
 
 
-def _fill_rects(bf: BlockFeatures, bounds: tuple[float, float, float, float], res: float,
-                cls: np.ndarray, height: np.ndarray, mat: np.ndarray, obj: np.ndarray) -> None:
+def _fill_rects(
+    bf: BlockFeatures,
+    bounds: tuple[float, float, float, float],
+    res: float,
+    cls: np.ndarray,
+    height: np.ndarray,
+    mat: np.ndarray,
+    obj: np.ndarray,
+) -> None:
     """Paint the feature rectangles (plane coordinates) into layers over ``bounds``: pixels
     whose centres lie inside ``[u0, u1) x [v0, v1)``, later rectangles over earlier ones."""
     if not len(bf.rects):
@@ -171,8 +218,14 @@ def _bilinear(a: np.ndarray, fr: np.ndarray, fc: np.ndarray) -> np.ndarray:
     return (a00 * (1 - tc) + a01 * tc) * (1 - tr) + (a10 * (1 - tc) + a11 * tc) * tr
 
 
-def _stamp_trees(trees: np.ndarray, cls: np.ndarray, height: np.ndarray, obj: np.ndarray,
-                 bounds: tuple[float, float, float, float], res: float) -> None:
+def _stamp_trees(
+    trees: np.ndarray,
+    cls: np.ndarray,
+    height: np.ndarray,
+    obj: np.ndarray,
+    bounds: tuple[float, float, float, float],
+    res: float,
+) -> None:
     """Stamp dome-shaped crowns: height ``h (0.7 + 0.3 sqrt(1 - (d/r)^2))`` inside radius r."""
     H, W = cls.shape
     x0, _, _, y1 = bounds
@@ -188,7 +241,9 @@ def _stamp_trees(trees: np.ndarray, cls: np.ndarray, height: np.ndarray, obj: np
         C = np.rint(cc[sel])[:, None].astype(np.int64) + dc[None]
         d2 = ((R - rc[sel][:, None]) ** 2 + (C - cc[sel][:, None]) ** 2) / (rpx[sel][:, None] ** 2)
         ok = (d2 < 1.0) & (R >= 0) & (R < H) & (C >= 0) & (C < W)
-        hh = (trees[sel, 3][:, None] * (0.7 + 0.3 * np.sqrt(np.clip(1.0 - d2, 0.0, 1.0)))).astype(np.float32)
+        hh = (trees[sel, 3][:, None] * (0.7 + 0.3 * np.sqrt(np.clip(1.0 - d2, 0.0, 1.0)))).astype(
+            np.float32
+        )
         oo = np.broadcast_to(trees[sel, 4][:, None].astype(np.uint16), hh.shape)
         R, C, hh, oo = R[ok], C[ok], hh[ok], oo[ok]
         # keep the higher surface; order so that the highest write wins
@@ -203,11 +258,9 @@ def _stamp_trees(trees: np.ndarray, cls: np.ndarray, height: np.ndarray, obj: np
         obj[R, C] = oo
 
 
-def pixel_of_xy(bounds: tuple[float, float, float, float], res: float, x: np.ndarray, y: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
+def pixel_of_xy(
+    bounds: tuple[float, float, float, float], res: float, x: np.ndarray, y: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Row/column (float) of points in a window (pixel centres at integers)."""
     x0, _, _, y1 = bounds
     return (y1 - np.asarray(y)) / res - 0.5, (np.asarray(x) - x0) / res - 0.5
-
-
-

@@ -54,7 +54,7 @@ def resolve_area(spec: str | Path) -> Path:
     """``"real:NAME"`` or ``"NAME"`` (a folder under ``$WAG_DATA/real``), or a path (anything with a
     ``/``, or starting with ``.`` or ``~``) -> the area folder."""
     s = str(spec)
-    s = s[len("real:"):] if s.startswith("real:") else s
+    s = s[len("real:") :] if s.startswith("real:") else s
     if "/" in s or s.startswith((".", "~")):
         return Path(s).expanduser()
     return data_root() / "real" / s
@@ -64,12 +64,15 @@ class TileWorldMixin:
     """``iter_tiles`` and ``render_map`` for any world with ``grid``, ``version``, ``preset``,
     ``render_tile(i, j, size_px)`` and ``_map_cache_dir``."""
 
-    def iter_tiles(self, size_px: int = 64, indices: np.ndarray | None = None,
-                   batch: int = 256) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    def iter_tiles(
+        self, size_px: int = 64, indices: np.ndarray | None = None, batch: int = 256
+    ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         """Yield ``(flat_indices (B,) int64, images (B, S, S, 3) uint8)`` in the order of ``indices``."""
-        idx = np.arange(self.grid.n_tiles) if indices is None else np.asarray(indices, dtype=np.int64)
+        idx = (
+            np.arange(self.grid.n_tiles) if indices is None else np.asarray(indices, dtype=np.int64)
+        )
         for start in range(0, len(idx), batch):
-            flat = idx[start:start + batch]
+            flat = idx[start : start + batch]
             ij = self.grid.ij_of_index(flat)
             yield flat, np.stack([self.render_tile(int(i), int(j), size_px) for i, j in ij])
 
@@ -83,14 +86,20 @@ class TileWorldMixin:
             return np.asarray(Image.open(path).convert("RGB"))
         s = max(1, int(np.ceil(size_px / max(rows, cols))))
         canvas = np.zeros((rows * s, cols * s, 3), np.uint8)
-        for flat, imgs in tqdm(self.iter_tiles(s, batch=cols), total=rows, desc=f"map {self.preset}",
-                               unit="row", disable=not progress):
+        for flat, imgs in tqdm(
+            self.iter_tiles(s, batch=cols),
+            total=rows,
+            desc=f"map {self.preset}",
+            unit="row",
+            disable=not progress,
+        ):
             for f, img in zip(flat, imgs):
                 i, j = divmod(int(f), cols)
-                canvas[i * s:(i + 1) * s, j * s:(j + 1) * s] = img
+                canvas[i * s : (i + 1) * s, j * s : (j + 1) * s] = img
         k = size_px / max(rows * s, cols * s)
-        im = Image.fromarray(canvas).resize((max(1, round(cols * s * k)), max(1, round(rows * s * k))),
-                                            Image.Resampling.BILINEAR)
+        im = Image.fromarray(canvas).resize(
+            (max(1, round(cols * s * k)), max(1, round(rows * s * k))), Image.Resampling.BILINEAR
+        )
         with atomic_path(path) as tmp:
             im.save(tmp, format="PNG")
         return np.asarray(im)
@@ -111,9 +120,15 @@ class RealWorld(TileWorldMixin):
         self.i0, i1, self.j0, j1 = meta["window"]
         x_min, _, _, y_max = full.bounds
         self.full_grid = full
-        self.grid = TileGrid((x_min + self.j0 * full.tile_m, y_max - i1 * full.tile_m), full.tile_m,
-                             i1 - self.i0, j1 - self.j0)
-        ident = {k: meta[k] for k in ("area", "frame", "grid", "window", "zoom", "image_px", "scale")}
+        self.grid = TileGrid(
+            (x_min + self.j0 * full.tile_m, y_max - i1 * full.tile_m),
+            full.tile_m,
+            i1 - self.i0,
+            j1 - self.j0,
+        )
+        ident = {
+            k: meta[k] for k in ("area", "frame", "grid", "window", "zoom", "image_px", "scale")
+        }
         self.version = f"real-{meta['area']}-{hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:12]}"
         self._routes = self._load_routes()
         self._map_cache_dir = self.area_dir / "cache"
@@ -126,20 +141,28 @@ class RealWorld(TileWorldMixin):
         area_dir = resolve_area(spec)
         meta_path = area_dir / "tiles.json"
         if not meta_path.is_file():
-            raise RealWorldError(f"{meta_path} does not exist: fetch the area first with {FETCH_TILES}")
+            raise RealWorldError(
+                f"{meta_path} does not exist: fetch the area first with {FETCH_TILES}"
+            )
         meta = json.loads(meta_path.read_text())
         if meta.get("format") != "wag-real-tiles":
-            raise RealWorldError(f"{meta_path} is not a wag tile cache (format {meta.get('format')!r})")
+            raise RealWorldError(
+                f"{meta_path} is not a wag tile cache (format {meta.get('format')!r})"
+            )
         world = cls(area_dir, meta)
         if check:
             missing = [ij for ij in world._file_ij_all() if not world._tile_file(*ij).is_file()]
             if missing or not meta.get("complete", False):
-                raise RealWorldError(f"{area_dir}: {len(missing)} of {world.grid.n_tiles} tiles are not cached "
-                                     f"(first: {missing[:3]}); rerun {FETCH_TILES} to resume the fetch")
+                raise RealWorldError(
+                    f"{area_dir}: {len(missing)} of {world.grid.n_tiles} tiles are not cached "
+                    f"(first: {missing[:3]}); rerun {FETCH_TILES} to resume the fetch"
+                )
         return world
 
     def _file_ij_all(self) -> list[tuple[int, int]]:
-        return [(self.i0 + i, self.j0 + j) for i in range(self.grid.rows) for j in range(self.grid.cols)]
+        return [
+            (self.i0 + i, self.j0 + j) for i in range(self.grid.rows) for j in range(self.grid.cols)
+        ]
 
     def _tile_file(self, fi: int, fj: int) -> Path:
         return self.area_dir / "tiles" / f"{fi}_{fj}.png"
@@ -152,7 +175,9 @@ class RealWorld(TileWorldMixin):
             with Image.open(path) as im:
                 return im.convert("RGB")
         except (OSError, ValueError) as exc:
-            raise RealWorldError(f"tile image {path} cannot be read ({exc}); delete it and rerun {FETCH_TILES}") from None
+            raise RealWorldError(
+                f"tile image {path} cannot be read ({exc}); delete it and rerun {FETCH_TILES}"
+            ) from None
 
     def crop_box(self, i: int) -> tuple[float, float, float, float]:
         """``(left, top, right, bottom)`` served-pixel edges of the tile footprint for world row ``i``."""
@@ -161,12 +186,17 @@ class RealWorld(TileWorldMixin):
     def render_tile(self, i: int, j: int, size_px: int = 64) -> np.ndarray:
         """``(S, S, 3)`` uint8 north-up image of tile ``(i, j)`` (its exact footprint)."""
         if not (0 <= i < self.grid.rows and 0 <= j < self.grid.cols):
-            raise RealWorldError(f"tile ({i}, {j}) is off the {self.grid.rows} x {self.grid.cols} grid of {self.name}")
-        im = self._served(i, j).resize((size_px, size_px), Image.Resampling.BILINEAR, box=self.crop_box(i))
+            raise RealWorldError(
+                f"tile ({i}, {j}) is off the {self.grid.rows} x {self.grid.cols} grid of {self.name}"
+            )
+        im = self._served(i, j).resize(
+            (size_px, size_px), Image.Resampling.BILINEAR, box=self.crop_box(i)
+        )
         return np.asarray(im, dtype=np.uint8)
 
-    def render_aerial(self, center_xy: np.ndarray, footprint_m: float, size_px: int,
-                      capture: str = "aerial") -> np.ndarray:
+    def render_aerial(
+        self, center_xy: np.ndarray, footprint_m: float, size_px: int, capture: str = "aerial"
+    ) -> np.ndarray:
         """``(S, S, 3)`` uint8 north-up window of the mosaic, ``footprint_m`` wide, centred on ``center_xy``.
 
         Every output pixel is sampled from the tile its centre falls in; pixels off the grid are 0.
@@ -180,8 +210,14 @@ class RealWorld(TileWorldMixin):
         x_min, _, _, y_max = self.grid.bounds
         w = self.grid.tile_m
         edges = lambda a0: int(np.clip(np.ceil(a0 * scale - 0.5), 0, size_px))  # noqa: E731 - first pixel centre >= a0
-        j_lo, j_hi = int(np.floor((x_lo - x_min) / w)), int(np.floor((x_lo + footprint_m - x_min) / w))
-        i_lo, i_hi = int(np.floor((y_max - y_hi) / w)), int(np.floor((y_max - y_hi + footprint_m) / w))
+        j_lo, j_hi = (
+            int(np.floor((x_lo - x_min) / w)),
+            int(np.floor((x_lo + footprint_m - x_min) / w)),
+        )
+        i_lo, i_hi = (
+            int(np.floor((y_max - y_hi) / w)),
+            int(np.floor((y_max - y_hi + footprint_m) / w)),
+        )
         for i in range(max(i_lo, 0), min(i_hi, self.grid.rows - 1) + 1):
             for j in range(max(j_lo, 0), min(j_hi, self.grid.cols - 1) + 1):
                 tx0, ty1 = x_min + j * w, y_max - i * w  # tile's west and north edges
@@ -191,10 +227,15 @@ class RealWorld(TileWorldMixin):
                     continue
                 left, top, right, bottom = self.crop_box(i)
                 # output pixel edges -> world metres -> served pixels (linear within one tile)
-                sx0, sx1 = (left + (x_lo + o / scale - tx0) / w * (right - left) for o in (ox0, ox1))
-                sy0, sy1 = (top + (ty1 - (y_hi - o / scale)) / w * (bottom - top) for o in (oy0, oy1))
-                part = self._served(i, j).resize((ox1 - ox0, oy1 - oy0), Image.Resampling.BILINEAR,
-                                                 box=(sx0, sy0, sx1, sy1))
+                sx0, sx1 = (
+                    left + (x_lo + o / scale - tx0) / w * (right - left) for o in (ox0, ox1)
+                )
+                sy0, sy1 = (
+                    top + (ty1 - (y_hi - o / scale)) / w * (bottom - top) for o in (oy0, oy1)
+                )
+                part = self._served(i, j).resize(
+                    (ox1 - ox0, oy1 - oy0), Image.Resampling.BILINEAR, box=(sx0, sy0, sx1, sy1)
+                )
                 out.paste(part, (ox0, oy0))
         return np.asarray(out, dtype=np.uint8)
 
@@ -207,9 +248,14 @@ class RealWorld(TileWorldMixin):
             xy = np.array([p["xy"] for p in ok], dtype=np.float64).reshape(-1, 2)
             steps = np.linalg.norm(np.diff(xy, axis=0), axis=1)
             routes[doc["name"]] = RealRoute(
-                name=doc["name"], xy=xy, spacing_m=float(steps.mean()) if len(steps) else 0.0,
-                length_m=float(steps.sum()), path_xy=xy.copy(), latlon=np.array([p["pano_latlon"] for p in ok]).reshape(-1, 2),
-                panos=tuple(doc_path.parent / p["pano"] for p in ok))
+                name=doc["name"],
+                xy=xy,
+                spacing_m=float(steps.mean()) if len(steps) else 0.0,
+                length_m=float(steps.sum()),
+                path_xy=xy.copy(),
+                latlon=np.array([p["pano_latlon"] for p in ok]).reshape(-1, 2),
+                panos=tuple(doc_path.parent / p["pano"] for p in ok),
+            )
         return routes
 
     @property
@@ -218,8 +264,10 @@ class RealWorld(TileWorldMixin):
 
     def route(self, name: str) -> RealRoute:
         if name not in self._routes:
-            raise RealWorldError(f"{self.name} has no route {name!r}; fetched routes: {self.route_names}; "
-                                 f"fetch one with {FETCH_PANOS}")
+            raise RealWorldError(
+                f"{self.name} has no route {name!r}; fetched routes: {self.route_names}; "
+                f"fetch one with {FETCH_PANOS}"
+            )
         return self._routes[name]
 
     def _all_panos(self) -> tuple[np.ndarray, list[Path]]:
@@ -227,8 +275,13 @@ class RealWorld(TileWorldMixin):
         paths = [p for r in self._routes.values() for p in r.panos]
         return (np.concatenate(xy) if xy else np.zeros((0, 2))), paths
 
-    def render_panorama(self, xy: np.ndarray, size: tuple[int, int] = (64, 256), capture: int = 0,
-                        tol_m: float = 2.0) -> np.ndarray:
+    def render_panorama(
+        self,
+        xy: np.ndarray,
+        size: tuple[int, int] = (64, 256),
+        capture: int = 0,
+        tol_m: float = 2.0,
+    ) -> np.ndarray:
         """``(H, W, 3)`` uint8 fetched panorama nearest ``xy`` (within ``tol_m`` metres), resized."""
         del capture  # one capture per fetched panorama
         all_xy, paths = self._all_panos()
@@ -240,14 +293,18 @@ class RealWorld(TileWorldMixin):
         all_xy, _ = self._all_panos()
         all_xy = all_xy[self.grid.contains(all_xy)] if len(all_xy) else all_xy
         if not len(all_xy):
-            raise RealWorldError(f"{self.name} has no fetched panoramas on its grid; fetch a route with {FETCH_PANOS}")
+            raise RealWorldError(
+                f"{self.name} has no fetched panoramas on its grid; fetch a route with {FETCH_PANOS}"
+            )
         return all_xy[rng.integers(0, len(all_xy), size=n)]
 
     # -- splits -----------------------------------------------------------------------------------
     def _check_split(self, split: str) -> None:
         if split not in ("test", "all"):
-            raise RealWorldError(f"a real area is a localisation database only: split 'test' (or 'all'); got "
-                                 f"{split!r}. Train on VIGOR: wag train --data vigor --root PATH")
+            raise RealWorldError(
+                f"a real area is a localisation database only: split 'test' (or 'all'); got "
+                f"{split!r}. Train on VIGOR: wag train --data vigor --root PATH"
+            )
 
     def test_tile_indices(self) -> np.ndarray:
         return self.tile_indices_of_split("test")
@@ -261,11 +318,20 @@ class RealWorld(TileWorldMixin):
         raise PairsNotAvailable(
             f"{self.name} is a tile cache: it cannot render training pairs around arbitrary points. Train on VIGOR "
             "(wag train --data vigor --root PATH, wag.data.vigor.VigorDataset) and use this world for embedding "
-            "and localisation")
+            "and localisation"
+        )
 
 
-def nearest_panorama(all_xy: np.ndarray, paths: list[Path], xy: np.ndarray, size: tuple[int, int], tol_m: float,
-                     name: str, how: str, north_col_frac: float = 0.0) -> np.ndarray:
+def nearest_panorama(
+    all_xy: np.ndarray,
+    paths: list[Path],
+    xy: np.ndarray,
+    size: tuple[int, int],
+    tol_m: float,
+    name: str,
+    how: str,
+    north_col_frac: float = 0.0,
+) -> np.ndarray:
     """``(H, W, 3)`` uint8: the panorama of ``paths`` (at ``all_xy`` ``(N, 2)`` metres) nearest ``xy``,
     resized to ``size`` and rolled so that column 0 faces north (``north_col_frac``: where north is
     in the file); :class:`RealWorldError` if none lies within ``tol_m``."""
@@ -274,8 +340,10 @@ def nearest_panorama(all_xy: np.ndarray, paths: list[Path], xy: np.ndarray, size
     d = np.linalg.norm(all_xy - np.asarray(xy, dtype=np.float64).reshape(1, 2), axis=1)
     k = int(np.argmin(d))
     if d[k] > tol_m:
-        raise RealWorldError(f"no fetched panorama within {tol_m} m of {np.round(np.ravel(xy), 2).tolist()} in "
-                             f"{name} (nearest: {d[k]:.1f} m away); use a route's xy or fetch more")
+        raise RealWorldError(
+            f"no fetched panorama within {tol_m} m of {np.round(np.ravel(xy), 2).tolist()} in "
+            f"{name} (nearest: {d[k]:.1f} m away); use a route's xy or fetch more"
+        )
     try:
         with Image.open(paths[k]) as im:
             im = im.convert("RGB")
@@ -295,7 +363,7 @@ def open_real_world(spec: str | Path):
     if s.startswith("vigor:"):
         from wag.world.real_vigor import VigorWorld
 
-        rest = s[len("vigor:"):]
+        rest = s[len("vigor:") :]
         root, sep, city = rest.rpartition(":")
         return VigorWorld(root, city) if sep else VigorWorld(rest, "Chicago")
     return RealWorld.open(s)

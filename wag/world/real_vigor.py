@@ -52,22 +52,30 @@ class VigorWorld(TileWorldMixin):
         self.frame = self.city.frame
         self.footprint_m = SAT_PX * self.city.m_per_px
         self.stride_m = self.footprint_m / 2
-        sat_xy = self.frame.xy_of_latlon(np.array([parse_sat_name(s) for s in self.city.satellites]))
+        sat_xy = self.frame.xy_of_latlon(
+            np.array([parse_sat_name(s) for s in self.city.satellites])
+        )
         tile_m = self.footprint_m if tile_m is None else float(tile_m)
         if not (np.isclose(tile_m, self.footprint_m) or np.isclose(tile_m, self.stride_m)):
-            raise RealWorldError(f"tile_m for VIGOR {city} must be {self.footprint_m:.2f} (one image) or "
-                                 f"{self.stride_m:.2f} (the lattice stride); got {tile_m}")
+            raise RealWorldError(
+                f"tile_m for VIGOR {city} must be {self.footprint_m:.2f} (one image) or "
+                f"{self.stride_m:.2f} (the lattice stride); got {tile_m}"
+            )
         if len(sat_xy) > 1:
             from scipy.spatial import cKDTree
 
             spacing = float(np.median(cKDTree(sat_xy).query(sat_xy, k=2)[0][:, 1]))
             if abs(spacing / self.stride_m - 1) > 0.05:
-                raise RealWorldError(f"VIGOR {city}: the aerial images are not on a lattice of half their footprint "
-                                     f"(median spacing {spacing:.1f} m, expected {self.stride_m:.1f} m); check "
-                                     f"{self.city.split_dir / 'satellite_list.txt'}")
+                raise RealWorldError(
+                    f"VIGOR {city}: the aerial images are not on a lattice of half their footprint "
+                    f"(median spacing {spacing:.1f} m, expected {self.stride_m:.1f} m); check "
+                    f"{self.city.split_dir / 'satellite_list.txt'}"
+                )
         step = int(round(tile_m / self.stride_m))  # lattice points per tile: 2 or 1
         lo = sat_xy.min(axis=0)
-        lat_idx = np.rint((sat_xy - lo) / self.stride_m).astype(np.int64)  # (N, 2) column (east), row (north)
+        lat_idx = np.rint((sat_xy - lo) / self.stride_m).astype(
+            np.int64
+        )  # (N, 2) column (east), row (north)
         keep = (lat_idx % step == 0).all(axis=1)
         cols = int(lat_idx[:, 0].max()) // step + 1
         rows = int(lat_idx[:, 1].max()) // step + 1
@@ -79,19 +87,32 @@ class VigorWorld(TileWorldMixin):
         self.tile_sat[flat] = np.flatnonzero(keep)
         self.sat_xy = sat_xy
         self.name, self.preset, self.seed = f"vigor:{city}", f"vigor-{city}", 0
-        digest = hashlib.sha256(("\n".join(self.city.satellites) + f"|{tile_m:.6f}").encode()).hexdigest()[:12]
+        digest = hashlib.sha256(
+            ("\n".join(self.city.satellites) + f"|{tile_m:.6f}").encode()
+        ).hexdigest()[:12]
         self.version = f"vigor-{city}-{digest}"
-        self.config = {"root": str(self.root), "city": city, "tile_m": tile_m, "m_per_px": self.city.m_per_px}
+        self.config = {
+            "root": str(self.root),
+            "city": city,
+            "tile_m": tile_m,
+            "m_per_px": self.city.m_per_px,
+        }
         self._map_cache_dir = data_root() / "cache" / "real" / self.version
         self.split_regions = {"test": [self.grid.bounds]}  # split -> boxes, as wag.world.World
-        recs = read_split(self.city.split_dir / SPLIT_FILES["cross"]["test"], city)  # every panorama of the city
-        self.pano_xy = self.frame.xy_of_latlon(np.array([r.pano_latlon for r in recs])).reshape(-1, 2)
+        recs = read_split(
+            self.city.split_dir / SPLIT_FILES["cross"]["test"], city
+        )  # every panorama of the city
+        self.pano_xy = self.frame.xy_of_latlon(np.array([r.pano_latlon for r in recs])).reshape(
+            -1, 2
+        )
         self.pano_paths = [self.root / city / "panorama" / r.pano for r in recs]
 
     @functools.lru_cache(maxsize=64)  # noqa: B019 - a world lives as long as its cache should
     def _sat_image(self, k: int) -> Image.Image:
         path = self.root / self.city.name / "satellite" / self.city.satellites[k]
-        return Image.fromarray(read_image(path, None, f"{self.city.split_dir / 'satellite_list.txt'}:{k + 1}"))
+        return Image.fromarray(
+            read_image(path, None, f"{self.city.split_dir / 'satellite_list.txt'}:{k + 1}")
+        )
 
     def _crop(self, k: int, center_xy: np.ndarray, footprint_m: float, size_px: int) -> np.ndarray:
         """Window of satellite ``k`` centred on ``center_xy`` (clamped inside the image)."""
@@ -99,28 +120,39 @@ class VigorWorld(TileWorldMixin):
         px_per_m = im.width / self.footprint_m
         half = footprint_m * px_per_m / 2
         if half > im.width / 2 + 1e-6:
-            raise RealWorldError(f"a {footprint_m} m window is wider than a VIGOR aerial image ({self.footprint_m:.1f} m)")
+            raise RealWorldError(
+                f"a {footprint_m} m window is wider than a VIGOR aerial image ({self.footprint_m:.1f} m)"
+            )
         dx, dy = (np.asarray(center_xy, dtype=np.float64) - self.sat_xy[k]) * px_per_m
         cx = float(np.clip(im.width / 2 + dx, half, im.width - half))
         cy = float(np.clip(im.height / 2 - dy, half, im.height - half))
-        out = im.resize((size_px, size_px), Image.Resampling.BILINEAR, box=(cx - half, cy - half, cx + half, cy + half))
+        out = im.resize(
+            (size_px, size_px),
+            Image.Resampling.BILINEAR,
+            box=(cx - half, cy - half, cx + half, cy + half),
+        )
         return np.asarray(out, dtype=np.uint8)
 
     def render_tile(self, i: int, j: int, size_px: int = 64) -> np.ndarray:
         """``(S, S, 3)`` uint8 north-up image of tile ``(i, j)`` (zeros where VIGOR has no image)."""
         if not (0 <= i < self.grid.rows and 0 <= j < self.grid.cols):
-            raise RealWorldError(f"tile ({i}, {j}) is off the {self.grid.rows} x {self.grid.cols} grid of {self.name}")
+            raise RealWorldError(
+                f"tile ({i}, {j}) is off the {self.grid.rows} x {self.grid.cols} grid of {self.name}"
+            )
         k = int(self.tile_sat[i * self.grid.cols + j])
         if k < 0:
             return np.zeros((size_px, size_px, 3), np.uint8)
         return self._crop(k, self.grid.center_xy(np.array([i, j])), self.grid.tile_m, size_px)
 
-    def render_aerial(self, center_xy: np.ndarray, footprint_m: float, size_px: int,
-                      capture: str = "aerial") -> np.ndarray:
+    def render_aerial(
+        self, center_xy: np.ndarray, footprint_m: float, size_px: int, capture: str = "aerial"
+    ) -> np.ndarray:
         """``(S, S, 3)`` uint8 window cut from the VIGOR image whose centre is nearest ``center_xy``."""
         if capture != "aerial":
             raise RealWorldError(f"VIGOR has one capture, 'aerial'; got {capture!r}")
-        k = int(np.argmin(np.max(np.abs(self.sat_xy - np.asarray(center_xy).reshape(1, 2)), axis=1)))
+        k = int(
+            np.argmin(np.max(np.abs(self.sat_xy - np.asarray(center_xy).reshape(1, 2)), axis=1))
+        )
         return self._crop(k, center_xy, footprint_m, size_px)
 
     def test_tile_indices(self) -> np.ndarray:
@@ -129,14 +161,23 @@ class VigorWorld(TileWorldMixin):
     def tile_indices_of_split(self, split: str) -> np.ndarray:
         """Flat indices of the tiles that have an image (a VIGOR world is all test)."""
         if split not in ("test", "all"):
-            raise RealWorldError(f"a VIGOR world is a localisation database: split 'test'; got {split!r}")
+            raise RealWorldError(
+                f"a VIGOR world is a localisation database: split 'test'; got {split!r}"
+            )
         return np.flatnonzero(self.tile_sat >= 0).astype(np.int64)
 
-    def render_panorama(self, xy: np.ndarray, size: tuple[int, int] = (64, 256), capture: int = 0,
-                        tol_m: float = 2.0) -> np.ndarray:
+    def render_panorama(
+        self,
+        xy: np.ndarray,
+        size: tuple[int, int] = (64, 256),
+        capture: int = 0,
+        tol_m: float = 2.0,
+    ) -> np.ndarray:
         """``(H, W, 3)`` uint8 VIGOR panorama nearest ``xy`` (within ``tol_m``), resized, north at column 0."""
         del capture
-        return nearest_panorama(self.pano_xy, self.pano_paths, xy, size, tol_m, self.name, HOW, NORTH_COL_FRAC)
+        return nearest_panorama(
+            self.pano_xy, self.pano_paths, xy, size, tol_m, self.name, HOW, NORTH_COL_FRAC
+        )
 
     def sample_street_xy(self, n: int, rng: np.random.Generator, split: str = "test") -> np.ndarray:
         """``(n, 2)`` float64 metres: panorama locations on tiles with an image, drawn with replacement."""
@@ -147,14 +188,30 @@ class VigorWorld(TileWorldMixin):
         return self.pano_xy[ok[rng.integers(0, len(ok), size=n)]]
 
     def route(self, name: str):
-        raise RealWorldError(f"VIGOR has no routes ({name!r} asked); localise along fetched routes "
-                             "(wag data fetch-panoramas) or build one from VigorWorld.pano_xy")
+        raise RealWorldError(
+            f"VIGOR has no routes ({name!r} asked); localise along fetched routes "
+            "(wag data fetch-panoramas) or build one from VigorWorld.pano_xy"
+        )
 
-    def pair_dataset(self, split: str, n: int, aerial_px: int = 64, pano_size: tuple[int, int] = (64, 256),
-                     seed: int = 0, **kwargs) -> VigorDataset:
+    def pair_dataset(
+        self,
+        split: str,
+        n: int,
+        aerial_px: int = 64,
+        pano_size: tuple[int, int] = (64, 256),
+        seed: int = 0,
+        **kwargs,
+    ) -> VigorDataset:
         """The city's same-area VIGOR split (``train``, else ``test``) at the given sizes."""
-        ds = VigorDataset(self.root, "train" if split == "train" else "test", "same", cities=[self.city.name],
-                          ground_size=tuple(pano_size), aerial_size=aerial_px, seed=seed)
+        ds = VigorDataset(
+            self.root,
+            "train" if split == "train" else "test",
+            "same",
+            cities=[self.city.name],
+            ground_size=tuple(pano_size),
+            aerial_size=aerial_px,
+            seed=seed,
+        )
         if n > len(ds):
             raise RealWorldError(f"{self.name} {split}: {n} pairs asked, the split has {len(ds)}")
         return ds

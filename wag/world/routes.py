@@ -80,7 +80,9 @@ class StreetGraph:
         if ok is None:
             pts = self.edge_path(a, b)
             x0, y0, x1, y1 = self.box
-            inside = bool(np.all((pts[:, 0] > x0) & (pts[:, 0] < x1) & (pts[:, 1] > y0) & (pts[:, 1] < y1)))
+            inside = bool(
+                np.all((pts[:, 0] > x0) & (pts[:, 0] < x1) & (pts[:, 1] > y0) & (pts[:, 1] < y1))
+            )
             ok = inside and bool(np.all(np.isin(self.w.surface_class_at(pts), _DRIVABLE)))
             self._edges[key] = ok
         return ok
@@ -90,21 +92,36 @@ class StreetGraph:
         u, v = self.p.unwarp(np.array(float(xy[0])), np.array(float(xy[1])))
         ku0, kv0 = int(round(float(u) / self.p.su)), int(round(float(v) / self.p.sv))
         for rad in range(0, 40):
-            cands = [(ku0 + i, kv0 + j) for i in range(-rad, rad + 1) for j in range(-rad, rad + 1)
-                     if max(abs(i), abs(j)) == rad]
+            cands = [
+                (ku0 + i, kv0 + j)
+                for i in range(-rad, rad + 1)
+                for j in range(-rad, rad + 1)
+                if max(abs(i), abs(j)) == rad
+            ]
             cands.sort(key=lambda n: float(np.hypot(*(self.node_xy(*n) - np.asarray(xy, float)))))
             for n in cands:
-                if any(self.drivable(n, (n[0] + du, n[1] + dv)) for du, dv in ((1, 0), (-1, 0), (0, 1), (0, -1))):
+                if any(
+                    self.drivable(n, (n[0] + du, n[1] + dv))
+                    for du, dv in ((1, 0), (-1, 0), (0, 1), (0, -1))
+                ):
                     return n
         raise ValueError(f"no drivable intersection near {xy}")
 
 
-def drive(world, start_xy, length_m: float, spacing_m: float, rng: np.random.Generator,
-          name: str = "drive") -> Route:
+def drive(
+    world,
+    start_xy,
+    length_m: float,
+    spacing_m: float,
+    rng: np.random.Generator,
+    name: str = "drive",
+) -> Route:
     """Drive ``length_m`` metres along the street graph from the intersection nearest
     ``start_xy``, recording a position every ``spacing_m`` (see module doc)."""
     if length_m <= 0 or spacing_m <= 0 or spacing_m > length_m:
-        raise ValueError(f"need 0 < spacing_m <= length_m; got spacing {spacing_m}, length {length_m}")
+        raise ValueError(
+            f"need 0 < spacing_m <= length_m; got spacing {spacing_m}, length {length_m}"
+        )
     g = StreetGraph(world)
     node = g.nearest_node(start_xy)
     dirs = [(1, 0), (0, 1), (-1, 0), (0, -1)]
@@ -153,9 +170,13 @@ def preset_route(world, name: str) -> Route:
     """Route preset ``name`` of the world's city (deterministic from world seed and name)."""
     presets = world.config["routes"]["presets"]
     if name not in presets:
-        raise ValueError(f"unknown route {name!r} for world {world.preset!r}; valid: {sorted(presets)}")
+        raise ValueError(
+            f"unknown route {name!r} for world {world.preset!r}; valid: {sorted(presets)}"
+        )
     p = presets[name]
     rng = seeded_rng(world.seed, 606, zlib.crc32(name.encode()) & 0x7FFFFFFF)
     x0, y0, x1, y1 = world.grid.bounds
     start = (x0 + rng.uniform(0.2, 0.8) * (x1 - x0), y0 + rng.uniform(0.2, 0.8) * (y1 - y0))
-    return drive(world, start, float(p["length_m"]), float(p["length_m"]) / int(p["steps"]), rng, name)
+    return drive(
+        world, start, float(p["length_m"]), float(p["length_m"]) / int(p["steps"]), rng, name
+    )

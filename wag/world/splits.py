@@ -23,8 +23,13 @@ def _tile_boxes(world) -> dict[str, list[tuple[int, int, int, int]]]:
     test, val, g = tuple(s["test"]), tuple(s["val"]), int(s["guard_tiles"])
     for name, b in (("test", test), ("val", val)):
         if not (0 <= b[0] < b[2] <= R and 0 <= b[1] < b[3] <= C):
-            raise ValueError(f"splits.{name} = {list(b)} is not a tile box inside the {R} x {C} grid")
-    excl = [(max(0, b[0] - g), max(0, b[1] - g), min(R, b[2] + g), min(C, b[3] + g)) for b in (test, val)]
+            raise ValueError(
+                f"splits.{name} = {list(b)} is not a tile box inside the {R} x {C} grid"
+            )
+    excl = [
+        (max(0, b[0] - g), max(0, b[1] - g), min(R, b[2] + g), min(C, b[3] + g))
+        for b in (test, val)
+    ]
     rows = sorted({0, R, *[e[0] for e in excl], *[e[2] for e in excl]})
     cols = sorted({0, C, *[e[1] for e in excl], *[e[3] for e in excl]})
     train = []
@@ -46,8 +51,10 @@ def split_regions(world) -> dict[str, list[tuple[float, float, float, float]]]:
     """Split name -> list of disjoint ``(x_min, y_min, x_max, y_max)`` boxes (metres)."""
     x0, _, _, y1 = world.grid.bounds
     W = world.grid.tile_m
-    return {k: [(x0 + b[1] * W, y1 - b[2] * W, x0 + b[3] * W, y1 - b[0] * W) for b in v]
-            for k, v in _tile_boxes(world).items()}
+    return {
+        k: [(x0 + b[1] * W, y1 - b[2] * W, x0 + b[3] * W, y1 - b[0] * W) for b in v]
+        for k, v in _tile_boxes(world).items()
+    }
 
 
 def _check(split: str) -> None:
@@ -75,7 +82,9 @@ def tile_indices_of_split(world, split: str) -> np.ndarray:
     return np.sort(np.concatenate(out)).astype(np.int64)
 
 
-def sample_street_xy(world, n: int, rng: np.random.Generator, split: str | None = None) -> np.ndarray:
+def sample_street_xy(
+    world, n: int, rng: np.random.Generator, split: str | None = None
+) -> np.ndarray:
     """``(n, 2)`` float64 ground locations on the carriageway of streets (uniform over street
     length, lateral offset up to half the carriageway width), inside ``split`` (or the grid)."""
     if n < 0:

@@ -29,15 +29,17 @@ def _chunk_job(args: tuple[int, int, str | int]) -> np.ndarray:
     return img
 
 
-def iter_chunk_orthos(world, chunks: list[tuple[int, int]], capture, workers: int = 1
-                      ) -> Iterator[tuple[tuple[int, int], np.ndarray]]:
+def iter_chunk_orthos(
+    world, chunks: list[tuple[int, int]], capture, workers: int = 1
+) -> Iterator[tuple[tuple[int, int], np.ndarray]]:
     """Yield ``((ci, cj), ortho)`` for each chunk in order."""
     if workers <= 1:
         for ci, cj in chunks:
             yield (ci, cj), world.chunk_ortho(ci, cj, capture)
         return
-    with ProcessPoolExecutor(workers, initializer=_init_worker,
-                             initargs=(world.preset, world.seed, world.config)) as ex:
+    with ProcessPoolExecutor(
+        workers, initializer=_init_worker, initargs=(world.preset, world.seed, world.config)
+    ) as ex:
         pending = []
         it = iter(chunks)
         for key in it:
@@ -52,12 +54,19 @@ def iter_chunk_orthos(world, chunks: list[tuple[int, int]], capture, workers: in
             yield key, fut.result()
 
 
-def iter_tiles(world, size_px: int = 64, indices=None, batch: int = 256, workers: int = 1,
-               capture="aerial") -> Iterator[tuple[np.ndarray, np.ndarray]]:
+def iter_tiles(
+    world, size_px: int = 64, indices=None, batch: int = 256, workers: int = 1, capture="aerial"
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     grid = world.grid
-    idx = np.arange(grid.n_tiles, dtype=np.int64) if indices is None else np.asarray(indices, np.int64).ravel()
+    idx = (
+        np.arange(grid.n_tiles, dtype=np.int64)
+        if indices is None
+        else np.asarray(indices, np.int64).ravel()
+    )
     if idx.size and (idx.min() < 0 or idx.max() >= grid.n_tiles):
-        raise ValueError(f"tile indices must lie in [0, {grid.n_tiles}); got {idx.min()}..{idx.max()}")
+        raise ValueError(
+            f"tile indices must lie in [0, {grid.n_tiles}); got {idx.min()}..{idx.max()}"
+        )
     if batch <= 0:
         raise ValueError(f"batch must be positive; got {batch}")
     if idx.size == 0:
@@ -68,7 +77,9 @@ def iter_tiles(world, size_px: int = 64, indices=None, batch: int = 256, workers
     order = np.argsort(ckey, kind="stable")
     idx, i, j, ckey = idx[order], i[order], j[order], ckey[order]
     starts = np.flatnonzero(np.r_[True, ckey[1:] != ckey[:-1]])
-    groups = [(int(i[s] // n), int(j[s] // n), s, e) for s, e in zip(starts, np.r_[starts[1:], len(idx)])]
+    groups = [
+        (int(i[s] // n), int(j[s] // n), s, e) for s, e in zip(starts, np.r_[starts[1:], len(idx)])
+    ]
     buf_idx: list[np.ndarray] = []
     buf_img: list[np.ndarray] = []
     filled = 0
@@ -80,16 +91,25 @@ def iter_tiles(world, size_px: int = 64, indices=None, batch: int = 256, workers
         b = world.base_px
         for k in range(s, e):
             r, c = (i[k] % n) * b, (j[k] % n) * b
-            t = img[r:r + b, c:c + b]
+            t = img[r : r + b, c : c + b]
             if S != b:
-                t = world.render_tile(int(i[k]), int(j[k]), S, capture) if S > b else np.clip(
-                    resize(t, (S, S), order=1, anti_aliasing=True, preserve_range=True) + 0.5, 0, 255).astype(np.uint8)
+                t = (
+                    world.render_tile(int(i[k]), int(j[k]), S, capture)
+                    if S > b
+                    else np.clip(
+                        resize(t, (S, S), order=1, anti_aliasing=True, preserve_range=True) + 0.5,
+                        0,
+                        255,
+                    ).astype(np.uint8)
+                )
             out[k - s] = t
         return out
 
-    for g, (_, img) in zip(groups, iter_chunk_orthos(world, [(a, b) for a, b, _, _ in groups], capture, workers)):
+    for g, (_, img) in zip(
+        groups, iter_chunk_orthos(world, [(a, b) for a, b, _, _ in groups], capture, workers)
+    ):
         tiles = tiles_of(g, img)
-        buf_idx.append(idx[g[2]:g[3]])
+        buf_idx.append(idx[g[2] : g[3]])
         buf_img.append(tiles)
         filled += len(tiles)
         while filled >= batch:
@@ -118,11 +138,18 @@ def render_map(world, size_px: int = 2048, capture="aerial", workers: int = 1) -
     chunks = [(a, b) for a in range(nci) for b in range(ncj)]
     for (a, b), img in iter_chunk_orthos(world, chunks, capture, workers):
         small = downscale_local_mean(img, (f, f, 1))
-        canvas[a * cp:(a + 1) * cp, b * cp:(b + 1) * cp] = np.clip(small + 0.5, 0, 255).astype(np.uint8)
+        canvas[a * cp : (a + 1) * cp, b * cp : (b + 1) * cp] = np.clip(small + 0.5, 0, 255).astype(
+            np.uint8
+        )
     canvas = canvas[: full_h // f, : full_w // f]
     scale = size_px / max(canvas.shape[:2])
     if abs(scale - 1.0) > 1e-6:
-        out = resize(canvas, (round(canvas.shape[0] * scale), round(canvas.shape[1] * scale)), order=1,
-                     anti_aliasing=scale < 1, preserve_range=True)
+        out = resize(
+            canvas,
+            (round(canvas.shape[0] * scale), round(canvas.shape[1] * scale)),
+            order=1,
+            anti_aliasing=scale < 1,
+            preserve_range=True,
+        )
         canvas = np.clip(out + 0.5, 0, 255).astype(np.uint8)
     return canvas

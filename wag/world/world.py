@@ -30,7 +30,9 @@ from wag.world.plan import CityPlan
 from wag.world.raster import Layers, rasterise
 
 
-def pack_layers(cls: np.ndarray, height: np.ndarray, mat: np.ndarray, obj: np.ndarray) -> np.ndarray:
+def pack_layers(
+    cls: np.ndarray, height: np.ndarray, mat: np.ndarray, obj: np.ndarray
+) -> np.ndarray:
     """One uint64 per pixel: float32 height bits << 32 | obj << 16 | mat << 8 | cls."""
     out = height.astype(np.float32).view(np.uint32).astype(np.uint64) << np.uint64(32)
     out |= obj.astype(np.uint64) << np.uint64(16)
@@ -51,7 +53,9 @@ def unpack_layers(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
 class LocalLayers:
     """A copied window of base-resolution layers, packed (see :meth:`World.local_layers`)."""
 
-    def __init__(self, packed: np.ndarray, gr0: int, gc0: int, res: float, x0: float, y1: float) -> None:
+    def __init__(
+        self, packed: np.ndarray, gr0: int, gc0: int, res: float, x0: float, y1: float
+    ) -> None:
         self.packed = packed
         self.gr0, self.gc0, self.res, self.x0, self.y1 = gr0, gc0, res, x0, y1
         self._full: tuple | None = None
@@ -133,8 +137,10 @@ class World:
         self.n_ground = int(config["capture"]["n_ground"])
 
     def __repr__(self) -> str:
-        return (f"World({self.preset!r}, seed={self.seed}, difficulty={self.difficulty}, "
-                f"{self.grid.rows}x{self.grid.cols} tiles of {self.grid.tile_m:g} m, {self.version})")
+        return (
+            f"World({self.preset!r}, seed={self.seed}, difficulty={self.difficulty}, "
+            f"{self.grid.rows}x{self.grid.cols} tiles of {self.grid.tile_m:g} m, {self.version})"
+        )
 
     @property
     def difficulty(self) -> float:
@@ -145,8 +151,10 @@ class World:
         """Conditions of ``capture`` (``"aerial"`` or ground index ``0 .. n_ground-1``)."""
         key = capture_key(capture)
         if key != "aerial" and int(capture) >= self.n_ground:
-            raise ValueError(f"ground capture {capture} out of range: this world has "
-                             f"capture.n_ground = {self.n_ground}")
+            raise ValueError(
+                f"ground capture {capture} out of range: this world has "
+                f"capture.n_ground = {self.n_ground}"
+            )
         cap = self._captures.get(key)
         if cap is None:
             cap = make_capture(self.config["capture"], self.difficulty, self.seed, capture)
@@ -154,7 +162,9 @@ class World:
         return cap
 
     # -- chunks -------------------------------------------------------------------------------
-    def chunk_bounds(self, ci: int, cj: int, margin: bool = True) -> tuple[float, float, float, float]:
+    def chunk_bounds(
+        self, ci: int, cj: int, margin: bool = True
+    ) -> tuple[float, float, float, float]:
         m = self.margin_px * self.res if margin else 0.0
         x0 = self._x0 + cj * self.chunk_m
         y1 = self._y1 - ci * self.chunk_m
@@ -163,26 +173,37 @@ class World:
     def chunk_layers(self, ci: int, cj: int) -> Layers:
         """Base-resolution layers of chunk ``(ci, cj)`` including the margin (LRU cached)."""
         key = (int(ci), int(cj))
-        return self._layers.get_or_make(key, lambda: rasterise(self.plan, self.features, self.chunk_bounds(*key),
-                                                               self.res))
+        return self._layers.get_or_make(
+            key, lambda: rasterise(self.plan, self.features, self.chunk_bounds(*key), self.res)
+        )
 
     def chunk_packed(self, ci: int, cj: int) -> np.ndarray:
         """``(chunk_px, chunk_px)`` uint64 packed layers of the chunk without its margin
         (:func:`pack_layers`; LRU cached alongside the layers)."""
+
         def make() -> np.ndarray:
             lay = self.chunk_layers(ci, cj)
             m, n = self.margin_px, self.chunk_px
-            return pack_layers(*(a[m:m + n, m:m + n] for a in (lay.cls, lay.height, lay.mat, lay.obj)))
+            return pack_layers(
+                *(a[m : m + n, m : m + n] for a in (lay.cls, lay.height, lay.mat, lay.obj))
+            )
 
         return self._packed.get_or_make((int(ci), int(cj)), make)
 
     def chunk_ortho(self, ci: int, cj: int, capture: str | int = "aerial") -> np.ndarray:
         """``(chunk_px, chunk_px, 3)`` uint8 orthophoto of chunk ``(ci, cj)`` (LRU cached)."""
         cap = self.capture(capture)
+
         def make() -> np.ndarray:
             m = self.margin_px
-            return ortho(self.chunk_layers(ci, cj), cap, ci * self.chunk_px - m, cj * self.chunk_px - m,
-                         shadow_px=m, crop=(m, m, self.chunk_px, self.chunk_px))
+            return ortho(
+                self.chunk_layers(ci, cj),
+                cap,
+                ci * self.chunk_px - m,
+                cj * self.chunk_px - m,
+                shadow_px=m,
+                crop=(m, m, self.chunk_px, self.chunk_px),
+            )
 
         return self._orthos.get_or_make((int(ci), int(cj), cap.key), make)
 
@@ -201,10 +222,14 @@ class World:
                 img = self.chunk_ortho(ci, cj, capture)
                 r0, r1 = max(gr0, ci * n), min(gr0 + h, (ci + 1) * n)
                 c0, c1 = max(gc0, cj * n), min(gc0 + w, (cj + 1) * n)
-                out[r0 - gr0:r1 - gr0, c0 - gc0:c1 - gc0] = img[r0 - ci * n:r1 - ci * n, c0 - cj * n:c1 - cj * n]
+                out[r0 - gr0 : r1 - gr0, c0 - gc0 : c1 - gc0] = img[
+                    r0 - ci * n : r1 - ci * n, c0 - cj * n : c1 - cj * n
+                ]
         return out
 
-    def render_aerial(self, center_xy, footprint_m: float, size_px: int, capture: str | int = "aerial") -> np.ndarray:
+    def render_aerial(
+        self, center_xy, footprint_m: float, size_px: int, capture: str | int = "aerial"
+    ) -> np.ndarray:
         """``(S, S, 3)`` uint8 orthophoto, north up, of the square ``footprint_m`` wide centred
         on ``center_xy`` (east/north metres), ``S = size_px``.
 
@@ -216,7 +241,9 @@ class World:
         cx, cy = float(center_xy[0]), float(center_xy[1])
         size_px = int(size_px)
         if size_px <= 0 or footprint_m <= 0:
-            raise ValueError(f"size_px and footprint_m must be positive; got {size_px}, {footprint_m}")
+            raise ValueError(
+                f"size_px and footprint_m must be positive; got {size_px}, {footprint_m}"
+            )
         res = footprint_m / size_px
         if abs(res - self.res) < 1e-9 * self.res:
             gc0 = int(round((cx - footprint_m / 2 - self._x0) / self.res))
@@ -234,9 +261,13 @@ class World:
         lay = rasterise(self.plan, self.features, b, res)
         gr0 = int(round((self._y1 - b[3]) / res))
         gc0 = int(round((b[0] - self._x0) / res))
-        return ortho(lay, self.capture(capture), gr0, gc0, shadow_px=m, crop=(m, m, size_px, size_px))
+        return ortho(
+            lay, self.capture(capture), gr0, gc0, shadow_px=m, crop=(m, m, size_px, size_px)
+        )
 
-    def render_tile(self, i: int, j: int, size_px: int = 64, capture: str | int = "aerial") -> np.ndarray:
+    def render_tile(
+        self, i: int, j: int, size_px: int = 64, capture: str | int = "aerial"
+    ) -> np.ndarray:
         """``(S, S, 3)`` uint8 image of grid tile ``(i, j)``: exactly the tile's bounds, north up."""
         if not (0 <= i < self.grid.rows and 0 <= j < self.grid.cols):
             raise ValueError(f"tile ({i}, {j}) is off the {self.grid.rows} x {self.grid.cols} grid")
@@ -244,11 +275,17 @@ class World:
             n = self.chunk_tiles
             img = self.chunk_ortho(i // n, j // n, capture)
             r, c = (i % n) * self.base_px, (j % n) * self.base_px
-            return img[r:r + self.base_px, c:c + self.base_px].copy()
+            return img[r : r + self.base_px, c : c + self.base_px].copy()
         return self.render_aerial(self.grid.center_xy((i, j)), self.grid.tile_m, size_px, capture)
 
-    def iter_tiles(self, size_px: int = 64, indices=None, batch: int = 256, workers: int = 1,
-                   capture: str | int = "aerial") -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    def iter_tiles(
+        self,
+        size_px: int = 64,
+        indices=None,
+        batch: int = 256,
+        workers: int = 1,
+        capture: str | int = "aerial",
+    ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         """Stream tile images in chunk order: yields ``(flat_indices (B,) int64, (B,S,S,3) uint8)``.
 
         ``indices=None`` streams all tiles. ``workers > 1`` renders chunks in worker processes
@@ -258,7 +295,9 @@ class World:
 
         yield from iter_tiles(self, size_px, indices, batch, workers, capture)
 
-    def render_map(self, size_px: int = 2048, capture: str | int = "aerial", workers: int = 1) -> np.ndarray:
+    def render_map(
+        self, size_px: int = 2048, capture: str | int = "aerial", workers: int = 1
+    ) -> np.ndarray:
         """``(H, W, 3)`` uint8 overview of the whole grid extent, north up, longest side
         ``size_px`` (at most 4096)."""
         from wag.world.tiles import render_map
@@ -266,7 +305,9 @@ class World:
         return render_map(self, size_px, capture, workers)
 
     # -- ground -------------------------------------------------------------------------------
-    def render_panorama(self, xy, size: tuple[int, int] = (64, 256), capture: int = 0) -> np.ndarray:
+    def render_panorama(
+        self, xy, size: tuple[int, int] = (64, 256), capture: int = 0
+    ) -> np.ndarray:
         """``(H, W, 3)`` uint8 360-degree panorama at ``xy`` from ground capture ``capture``.
 
         Conventions (:mod:`wag.world.panorama`): north-aligned, column 0 faces north, azimuth
@@ -285,8 +326,11 @@ class World:
         n = self.chunk_px
         gr = [math.floor((self._y1 - y + s * radius_m) / self.res) for s in (-1, 1)]
         gc = [math.floor((x - self._x0 + s * radius_m) / self.res) for s in (-1, 1)]
-        parts = [self.chunk_layers(ci, cj).cars for ci in range(gr[0] // n, gr[1] // n + 1)
-                 for cj in range(gc[0] // n, gc[1] // n + 1)]
+        parts = [
+            self.chunk_layers(ci, cj).cars
+            for ci in range(gr[0] // n, gr[1] // n + 1)
+            for cj in range(gc[0] // n, gc[1] // n + 1)
+        ]
         cars = np.concatenate(parts) if parts else np.zeros((0, 4))
         if not len(cars):
             return cars
@@ -315,7 +359,9 @@ class World:
                 packed = self.chunk_packed(ci, cj)
                 r0, r1 = max(gr0, ci * n), min(gr0 + h, (ci + 1) * n)
                 c0, c1 = max(gc0, cj * n), min(gc0 + h, (cj + 1) * n)
-                out[r0 - gr0:r1 - gr0, c0 - gc0:c1 - gc0] = packed[r0 - ci * n:r1 - ci * n, c0 - cj * n:c1 - cj * n]
+                out[r0 - gr0 : r1 - gr0, c0 - gc0 : c1 - gc0] = packed[
+                    r0 - ci * n : r1 - ci * n, c0 - cj * n : c1 - cj * n
+                ]
         return LocalLayers(out, gr0, gc0, self.res, self._x0, self._y1)
 
     def sample_layers(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -335,7 +381,12 @@ class World:
             lay = self.chunk_layers(a, b)
             r = gr[sel] - a * n + self.margin_px
             c = gc[sel] - b * n + self.margin_px
-            cls[sel], hei[sel], mat[sel], obj[sel] = lay.cls[r, c], lay.height[r, c], lay.mat[r, c], lay.obj[r, c]
+            cls[sel], hei[sel], mat[sel], obj[sel] = (
+                lay.cls[r, c],
+                lay.height[r, c],
+                lay.mat[r, c],
+                lay.obj[r, c],
+            )
         return cls, hei, mat, obj
 
     # -- routes, splits, datasets -------------------------------------------------------------
@@ -345,7 +396,14 @@ class World:
 
         return preset_route(self, name)
 
-    def drive(self, start_xy, length_m: float, spacing_m: float, rng: np.random.Generator, name: str = "drive"):
+    def drive(
+        self,
+        start_xy,
+        length_m: float,
+        spacing_m: float,
+        rng: np.random.Generator,
+        name: str = "drive",
+    ):
         """A drive along the street graph from the intersection nearest ``start_xy``."""
         from wag.world.routes import drive
 
@@ -365,20 +423,32 @@ class World:
     def test_tile_indices(self) -> np.ndarray:
         return self.tile_indices_of_split("test")
 
-    def sample_street_xy(self, n: int, rng: np.random.Generator, split: str | None = None) -> np.ndarray:
+    def sample_street_xy(
+        self, n: int, rng: np.random.Generator, split: str | None = None
+    ) -> np.ndarray:
         from wag.world.splits import sample_street_xy
 
         return sample_street_xy(self, n, rng, split)
 
-    def pair_dataset(self, split: str, n: int, aerial_px: int = 64, pano_size: tuple[int, int] = (64, 256),
-                     seed: int = 0):
+    def pair_dataset(
+        self,
+        split: str,
+        n: int,
+        aerial_px: int = 64,
+        pano_size: tuple[int, int] = (64, 256),
+        seed: int = 0,
+    ):
         from wag.world.dataset import WorldPairDataset
 
         return WorldPairDataset(self, split, n, aerial_px, pano_size, seed)
 
 
-def load_world(preset: str = "chicago", seed: int = 0, difficulty: float | None = None,
-               overrides: dict | None = None) -> World:
+def load_world(
+    preset: str = "chicago",
+    seed: int = 0,
+    difficulty: float | None = None,
+    overrides: dict | None = None,
+) -> World:
     """Build the synthetic world ``preset`` (``chicago`` or ``singapore``) for ``seed``.
 
     ``difficulty=None`` keeps the preset default (see :mod:`wag.world.config`); ``overrides``
