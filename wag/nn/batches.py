@@ -158,6 +158,7 @@ class ArrayPairs:
         name: str = "pairs",
         world_version: str | None = None,
         world_identity: dict | None = None,
+        worlds: list[dict] | None = None,
     ) -> None:
         n = len(ground)
         for label, a in (
@@ -175,6 +176,8 @@ class ArrayPairs:
         self.name = name
         self.world_version = world_version
         self.world_identity = dict(world_identity or {})
+        #: the worlds the samples come from: ``[{"preset", "seed", "difficulty"}, ...]``
+        self.worlds = list(worlds or [])
 
     def __len__(self) -> int:
         return len(self.ground)

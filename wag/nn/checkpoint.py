@@ -181,3 +181,25 @@ def model_from_checkpoint(obj: dict[str, Any], expect: ModelConfig | None = None
             f"{path}: weights do not fit the recorded model config: {exc}"
         ) from None
     return model
+
+
+def checkpoint_worlds(meta: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
+    """``{"train": [...], "val": [...]}``: the worlds ``{"preset", "seed"}`` a checkpoint was
+    trained and validated on (a continuation's include its init's). Checkpoints made before the
+    unseen-worlds protocol trained on one world, named in their training configuration."""
+    if "train_worlds" in meta:
+        return {"train": list(meta["train_worlds"]), "val": list(meta.get("val_worlds") or [])}
+    w = (meta.get("train_config") or {}).get("data", {}).get("world")
+    if isinstance(w, dict) and w.get("seed") is not None:
+        one = [{"preset": w.get("name"), "seed": int(w["seed"])}]
+        return {"train": one, "val": one}  # validated on the val region of the same world
+    return {"train": [], "val": []}
+
+
+def trained_on(meta: dict[str, Any], preset: str, seed: int) -> bool:
+    """Whether world ``(preset, seed)`` is among a checkpoint's training or validation worlds."""
+    worlds = checkpoint_worlds(meta)
+    return any(
+        w.get("preset") == preset and int(w.get("seed")) == int(seed)
+        for w in worlds["train"] + worlds["val"]
+    )

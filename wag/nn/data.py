@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from wag.config import ConfigError
 from wag.data.manifest import data_root
 from wag.data.pairs import PairDataset
 from wag.io import atomic_path
@@ -60,63 +61,224 @@ def build_pair_dataset(data_conf: dict, split: str, progress: bool = True) -> Pa
     return SOURCES[source](data_conf, split)
 
 
-def load_world_from_conf(world_conf: dict):
+#: Training and validation worlds use world seeds from here up; every world an experiment runs in
+#: (seed 0, the default, and any seed below this) is unseen by the networks (DESIGN.md, "Worlds
+#: for training and worlds for experiments").
+TRAIN_SEED_MIN = 1000
+
+
+def expand_seeds(spec: Any) -> list[int]:
+    """World seeds of a group: an int, a list of ints, or ``"lo-hi"`` (inclusive)."""
+    if isinstance(spec, bool):
+        raise ConfigError(f"world seeds must be integers, a list or 'lo-hi'; got {spec!r}")
+    if isinstance(spec, int):
+        return [spec]
+    if isinstance(spec, str):
+        lo, sep, hi = spec.partition("-")
+        try:
+            seeds = list(range(int(lo), int(hi) + 1)) if sep else [int(lo)]
+        except ValueError:
+            raise ConfigError(f"world seeds {spec!r}: use an int, a list or 'lo-hi'") from None
+        if not seeds:
+            raise ConfigError(f"world seeds {spec!r} name no seed (hi < lo)")
+        return seeds
+    if (
+        isinstance(spec, list | tuple)
+        and spec
+        and all(isinstance(v, int) and not isinstance(v, bool) for v in spec)
+    ):
+        return [int(v) for v in spec]
+    raise ConfigError(
+        f"world seeds must be an int, a non-empty list of ints or 'lo-hi'; got {spec!r}"
+    )
+
+
+def world_specs(groups: Any, where: str = "data.worlds") -> list[dict]:
+    """The worlds of a list of groups ``{name, seeds, difficulty, overrides}``, one dict per
+    world ``{name, seed, difficulty, overrides}``. ``difficulty`` is ``None`` (the preset's), a
+    number, or ``[lo, hi]``: spread evenly over the group's seeds, in order."""
+    if not isinstance(groups, list | tuple) or not groups:
+        raise ConfigError(f"{where} must be a non-empty list of world groups; got {groups!r}")
+    out = []
+    for g, group in enumerate(groups):
+        if not isinstance(group, dict) or "name" not in group:
+            raise ConfigError(f"{where}[{g}] must be a mapping with a 'name'; got {group!r}")
+        unknown = set(group) - {"name", "seeds", "seed", "difficulty", "overrides"}
+        if unknown:
+            raise ConfigError(
+                f"{where}[{g}] has unknown keys {sorted(unknown)}; "
+                "valid: name, seeds, difficulty, overrides"
+            )
+        seeds = expand_seeds(group.get("seeds", group.get("seed", TRAIN_SEED_MIN)))
+        diff = group.get("difficulty")
+        for i, seed in enumerate(seeds):
+            d = diff
+            if isinstance(diff, list | tuple):
+                if len(diff) != 2:
+                    raise ConfigError(f"{where}[{g}].difficulty must be a number or [lo, hi]")
+                d = float(diff[0]) + (float(diff[1]) - float(diff[0])) * (i + 0.5) / len(seeds)
+            out.append(
+                {
+                    "name": str(group["name"]),
+                    "seed": int(seed),
+                    "difficulty": None if d is None else float(d),
+                    "overrides": group.get("overrides"),
+                }
+            )
+    return out
+
+
+def check_training_worlds(specs: list[dict], where: str = "data.worlds") -> None:
+    """Refuse training or validation worlds with a seed below :data:`TRAIN_SEED_MIN`."""
+    low = [f"{s['name']}:{s['seed']}" for s in specs if int(s["seed"]) < TRAIN_SEED_MIN]
+    if low:
+        raise ConfigError(
+            f"{where} holds world seeds below {TRAIN_SEED_MIN} ({', '.join(low)}): those are the "
+            f"experiment worlds, never trained on; use seeds {TRAIN_SEED_MIN} and above"
+        )
+
+
+def split_worlds(data_conf: dict, split: str) -> list[dict]:
+    """The worlds that the ``split`` samples come from: ``data.worlds`` for train and test,
+    ``data.val_worlds`` (default: ``data.worlds``) for val."""
+    groups = data_conf["worlds"]
+    where = "data.worlds"
+    if split == "val" and data_conf.get("val_worlds") is not None:
+        groups, where = data_conf["val_worlds"], "data.val_worlds"
+    specs = world_specs(groups, where)
+    check_training_worlds(specs, where)
+    return specs
+
+
+def load_world_from_spec(spec: dict):
+    """The synthetic world of one spec ``{name, seed, difficulty, overrides}``."""
     from wag.world import load_world
 
     return load_world(
-        world_conf["name"],
-        seed=int(world_conf["seed"]),
-        difficulty=world_conf.get("difficulty"),
-        overrides=world_conf.get("overrides"),
+        spec["name"],
+        seed=int(spec["seed"]),
+        difficulty=spec.get("difficulty"),
+        overrides=spec.get("overrides"),
     )
+
+
+def _shares(n: int, k: int) -> list[int]:
+    return [n // k + (1 if i < n % k else 0) for i in range(k)]
+
+
+#: Chebyshev offset (metres) between the locations of consecutive worlds of a multi-world set,
+#: so batches never treat samples of two different worlds as overlapping.
+WORLD_OFFSET_M = 1.0e7
 
 
 def world_pairs(
     data_conf: dict, split: str, progress: bool = True, world: Any = None
 ) -> ArrayPairs:
-    """Render (or load from the cache) ``n_<split>`` pairs of the synthetic world.
+    """Render (or load from the cache) ``n_<split>`` pairs of the synthetic worlds.
 
-    ``data_conf`` keys used: ``world`` (``name``, ``seed``, ``difficulty``, ``overrides``),
-    ``n_train`` / ``n_val`` / ``n_test``, ``aerial_px``, ``pano_hw``, ``seed``, ``pos_jitter_frac``
-    (re-centre each positive aerial image so the location lies uniformly in the central box
-    ``|d| < frac W``; 0 keeps the dataset's exactly centred image).
+    ``data_conf`` keys used: ``worlds`` / ``val_worlds`` (:func:`split_worlds`; the samples are
+    shared evenly between the worlds), ``n_train`` / ``n_val`` / ``n_test``, ``aerial_px``,
+    ``pano_hw``, ``seed``, ``pos_jitter_frac`` (re-centre each positive aerial image so the
+    location lies uniformly in the central box ``|d| < frac W``; 0 keeps the dataset's exactly
+    centred image), ``captures`` and ``patches`` (:class:`wag.world.dataset.WorldPairDataset`),
+    ``workers`` (worlds rendered in parallel processes). ``world`` (a loaded world) replaces
+    the configured worlds.
 
-    A set of more than :data:`PART` samples is the concatenation of parts of :data:`PART`
-    samples, part ``p`` being the world's pair dataset with seed ``seed + 1000 p``: growing
-    ``n`` keeps (and reuses the cache of) the samples already rendered.
+    A world's share of more than :data:`PART` samples is the concatenation of parts of
+    :data:`PART` samples, part ``p`` being the world's pair dataset with seed ``seed + 1000 p``:
+    growing ``n`` keeps (and reuses the cache of) the samples already rendered. Every part is
+    cached on its own, so adding worlds keeps the parts already rendered.
     """
-    world = world if world is not None else load_world_from_conf(data_conf["world"])
     n = int(data_conf[f"n_{split}"])
+    specs = [None] if world is not None else split_worlds(data_conf, split)
+    jobs = []
+    for w, (spec, count) in enumerate(zip(specs, _shares(n, len(specs)), strict=True)):
+        if count > 0:
+            jobs.append((w, spec, count))
+    workers = int(data_conf.get("workers") or 1)
+    results: dict[int, tuple[dict, float, dict]] = {}
+    bar = tqdm(
+        total=n,
+        desc=f"pairs {split} ({len(jobs)} worlds)",
+        unit="pair",
+        disable=not progress or len(jobs) < 2,
+    )
+    inner = progress and len(jobs) < 2
+    if workers > 1 and len(jobs) > 1:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(min(workers, len(jobs))) as ex:
+            futs = {
+                ex.submit(_world_share, data_conf, split, spec, count, False): (w, count)
+                for w, spec, count in jobs
+            }
+            for fut in as_completed(futs):
+                w, count = futs[fut]
+                results[w] = fut.result()
+                bar.update(count)
+    else:
+        for w, spec, count in jobs:
+            results[w] = _world_share(data_conf, split, spec, count, inner, world)
+            bar.update(count)
+    bar.close()
+    parts = [results[w] for w, _, _ in jobs]
+    out = {k: np.concatenate([p[0][k] for p in parts]) for k in parts[0][0]}
+    # keep worlds apart for the batch sampler: each world's locations moved by its own offset
+    offsets = np.concatenate(
+        [np.full(len(p[0]["xy"]), i * WORLD_OFFSET_M) for i, p in enumerate(parts)]
+    )
+    xy = out["xy"] + offsets[:, None]
+    footprints = {p[1] for p in parts}
+    ids = [p[2] for p in parts]
+    return ArrayPairs(
+        out["ground"],
+        out["aerial_pos"],
+        out["aerial_semi"],
+        xy,
+        out["semi_offset_xy"],
+        footprint_m=float(max(footprints)),
+        name=f"{split}",
+        world_version=ids[0]["world_version"],
+        world_identity=ids[0] if len(ids) == 1 else {"worlds": ids},
+        worlds=[
+            {
+                "preset": i["world_preset"],
+                "seed": i["world_seed"],
+                "difficulty": i.get("world_difficulty"),
+            }
+            for i in ids
+        ],
+    )
+
+
+def _world_share(
+    data_conf: dict, split: str, spec: dict | None, count: int, progress: bool, world: Any = None
+) -> tuple[dict[str, np.ndarray], float, dict]:
+    """``(arrays, footprint_m, identity)`` of one world's ``count`` samples (cached parts)."""
+    world = world if world is not None else load_world_from_spec(spec)
     aerial_px = int(data_conf["aerial_px"])
     pano_hw = tuple(int(v) for v in data_conf["pano_hw"])
     seed = int(data_conf["seed"]) + {"train": 0, "val": 1, "test": 2}[split]
     jitter = float(data_conf.get("pos_jitter_frac") or 0.0)
+    style = {"captures": data_conf.get("captures") or "world", "patches": data_conf.get("patches")}
     parts = []
     footprint = None
-    for p, start in enumerate(range(0, n, PART)):
+    for p, start in enumerate(range(0, count, PART)):
         arrays, footprint = _render_part(
             world,
             split,
-            min(PART, n - start),
+            min(PART, count - start),
             seed + 1000 * p,
             aerial_px,
             pano_hw,
             jitter,
             progress,
+            **style,
         )
         parts.append(arrays)
     out = {k: np.concatenate([a[k] for a in parts]) for k in parts[0]}
-    return ArrayPairs(
-        out["ground"],
-        out["aerial_pos"],
-        out["aerial_semi"],
-        out["xy"],
-        out["semi_offset_xy"],
-        footprint_m=float(footprint),
-        name=f"{split}",
-        world_version=world.version,
-        world_identity=world_identity(world),
-    )
+    ident = {**world_identity(world), "world_difficulty": getattr(world, "difficulty", None)}
+    return out, float(footprint), ident
 
 
 def _render_part(
@@ -128,6 +290,8 @@ def _render_part(
     pano_hw: tuple[int, int],
     jitter: float,
     progress: bool,
+    captures: str = "world",
+    patches: Any = None,
 ) -> tuple[dict[str, np.ndarray], float]:
     key = {
         **world_identity(world),
@@ -138,9 +302,26 @@ def _render_part(
         "seed": seed,
         "pos_jitter_frac": jitter,
     }
+    ds = world.pair_dataset(
+        split,
+        n,
+        aerial_px=aerial_px,
+        pano_size=pano_hw,
+        seed=seed,
+        captures=captures,
+        patches=None if patches is None else tuple(patches),
+    )
+    if captures != "world" or patches is not None:  # keys of caches made before these options
+        xy = np.ascontiguousarray(ds.locations_xy, dtype=np.float64)
+        key.update(
+            {
+                "captures": captures,
+                "patches": None if patches is None else list(patches),
+                "locations_sha256": hashlib.sha256(xy.tobytes()).hexdigest(),
+            }
+        )
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
     folder = data_root() / "cache" / "pairs" / f"{split}-n{n}-{digest}"
-    ds = world.pair_dataset(split, n, aerial_px=aerial_px, pano_size=pano_hw, seed=seed)
     # render in the world's chunk order (each city chunk is built about once), in blocks saved
     # atomically; a block file records the sample indices it holds
     order = np.asarray(
@@ -165,7 +346,7 @@ def _render_part(
             if jitter > 0:
                 ap = np.stack(
                     [
-                        _jittered_positive(world, s, int(k), seed, jitter, aerial_px)
+                        _jittered_positive(ds, s, int(k), seed, jitter, aerial_px)
                         for k, s in zip(idx, samples)
                     ]
                 )
@@ -194,15 +375,17 @@ def _render_part(
     return out, float(ds.footprint_m)
 
 
-def _jittered_positive(world, sample, k: int, seed: int, frac: float, px: int) -> np.ndarray:
-    """The positive aerial image re-centred so the location sits uniformly in ``|d| < frac W``.
+def _jittered_positive(ds, sample, k: int, seed: int, frac: float, px: int) -> np.ndarray:
+    """The positive aerial image re-centred so the location sits uniformly in ``|d| < frac W``,
+    in the sample's own aerial capture.
 
     With ``frac = 0.25`` the location is anywhere in the central box, the paper's (and VIGOR's)
     definition of a positive pair; the grid tiles of the database are such positives.
     """
     rng = np.random.default_rng([seed, k, 5151])
     d = rng.uniform(-frac, frac, 2) * sample.footprint_m
-    return world.render_aerial(np.asarray(sample.xy) - d, sample.footprint_m, px)
+    capture = ds.aerial_capture(k) if hasattr(ds, "aerial_capture") else "aerial"
+    return ds.world.render_aerial(np.asarray(sample.xy) - d, sample.footprint_m, px, capture)
 
 
 def world_identity(world) -> dict:

@@ -35,6 +35,7 @@ from wag.io import write_json
 from wag.nn.batches import Batch, collate, hard_negatives, mined_batches, non_overlapping_batches
 from wag.nn.checkpoint import (
     CheckpointError,
+    checkpoint_worlds,
     model_from_checkpoint,
     read_checkpoint,
     save_checkpoint,
@@ -45,7 +46,15 @@ from wag.nn.model import ModelConfig, SiameseNet, default_device, load_vgg16_wei
 DEFAULTS: dict = {
     "data": {
         "source": "world",
-        "world": {"name": "chicago", "seed": 0, "difficulty": None, "overrides": None},
+        # world groups {name, seeds, difficulty, overrides} (wag.nn.data.world_specs); training
+        # and validation worlds use seeds >= 1000 only: experiments run in unseen worlds
+        "worlds": [{"name": "chicago", "seeds": "1000-1031", "difficulty": [0.6, 1.4]}],
+        "val_worlds": [{"name": "chicago", "seeds": "1900-1901"}],  # None: the training worlds
+        # "sample": a fresh aerial and ground capture (sun, colour, season, cars...) per sample;
+        # "world": the world's own captures
+        "captures": "sample",
+        "patches": [1, 2],  # sample each world in n chunk-aligned windows of k x k chunks
+        "workers": 2,  # worlds rendered in parallel processes
         "n_train": 8192,
         "n_val": 512,
         "n_test": 512,
@@ -109,6 +118,11 @@ PRESETS: dict[str, dict] = {
     # a very small run for tests and smoke checks
     "tiny": {
         "data": {
+            "worlds": [{"name": "chicago", "seeds": [1000]}],
+            "val_worlds": None,
+            "captures": "world",
+            "patches": [1, 2],
+            "workers": 1,
             "n_train": 256,
             "n_val": 64,
             "n_test": 64,
@@ -296,6 +310,8 @@ def _build_model(conf: dict, device: torch.device) -> tuple[SiameseNet, dict]:
             "init": str(conf["init"]),
             "init_sha256": obj["meta"]["sha256"],
             "init_epochs": obj["meta"].get("epochs_total", obj["meta"].get("epoch")),
+            "train_worlds": checkpoint_worlds(obj["meta"])["train"],
+            "val_worlds": checkpoint_worlds(obj["meta"])["val"],
         }
     else:
         model = SiameseNet(mc)
@@ -389,6 +405,9 @@ def train(
         "train_config": copy.deepcopy(conf),
         "init_meta": init_meta,
         "world": _world_meta(train_ds),
+        # the unseen-worlds protocol: the runner refuses these worlds as experiment worlds
+        "train_worlds": _worlds_of(train_ds, init_meta.get("train_worlds")),
+        "val_worlds": _worlds_of(val_ds, init_meta.get("val_worlds")),
         "torch": str(torch.__version__),
     }
 
@@ -473,6 +492,22 @@ def _comparable(conf: Any) -> Any:
     for k in ("device", "threads", "num_workers"):
         c.pop(k, None)
     return c
+
+
+def _worlds_of(ds, inherited: list | None = None) -> list[dict]:
+    """``[{"preset", "seed"}, ...]``: the worlds of a pair dataset, with those of the init
+    checkpoint's training (a continuation has seen both)."""
+    own = [
+        {"preset": w.get("preset"), "seed": w.get("seed")} for w in getattr(ds, "worlds", []) or []
+    ]
+    if not own and getattr(ds, "world_identity", {}).get("world_seed") is not None:
+        wi = ds.world_identity
+        own = [{"preset": wi.get("world_preset"), "seed": wi.get("world_seed")}]
+    out: list[dict] = []
+    for w in [*(inherited or []), *own]:
+        if w not in out:
+            out.append(w)
+    return out
 
 
 def _world_meta(ds) -> dict:

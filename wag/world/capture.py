@@ -47,12 +47,37 @@ class Capture:
         return np.array([math.sin(a), math.cos(a)])
 
 
+#: Prefixes of per-sample capture variants (``"aerial@K"``, ``"ground@K"`` for any int K >= 0):
+#: conditions drawn like the world's own captures but independently for each key, so training can
+#: randomise the conditions per sample rather than per world (issue: unseen worlds).
+VARIANT_KINDS = ("aerial", "ground")
+
+
 def capture_key(capture: str | int) -> str:
+    """Canonical key of a capture: ``"aerial"``, ``"ground<i>"`` (an int ``i >= 0``), or a
+    per-sample variant ``"aerial@K"`` / ``"ground@K"``."""
     if capture == "aerial":
         return "aerial"
-    if isinstance(capture, (int, np.integer)) and int(capture) >= 0:
+    if isinstance(capture, (int, np.integer)) and not isinstance(capture, bool) and capture >= 0:
         return f"ground{int(capture)}"
-    raise ValueError(f"capture must be 'aerial' or a ground capture index >= 0; got {capture!r}")
+    if isinstance(capture, str) and "@" in capture:
+        kind, _, k = capture.partition("@")
+        if kind in VARIANT_KINDS and k.isdigit():
+            return f"{kind}@{int(k)}"
+    raise ValueError(
+        f"capture must be 'aerial', a ground capture index >= 0, or a variant 'aerial@K' / "
+        f"'ground@K' with an integer K >= 0; got {capture!r}"
+    )
+
+
+def is_variant(capture: str | int) -> bool:
+    """Whether ``capture`` is a per-sample variant (``"aerial@K"`` or ``"ground@K"``)."""
+    return "@" in capture_key(capture)
+
+
+def is_ground(capture: str | int) -> bool:
+    """Whether ``capture`` is a ground capture (an index or a ``"ground@K"`` variant)."""
+    return capture_key(capture).startswith("ground")
 
 
 def make_capture(cap_conf: dict, difficulty: float, seed: int, capture: str | int) -> Capture:

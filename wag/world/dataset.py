@@ -32,8 +32,22 @@ def semi_offset(rng: np.random.Generator, tile_m: float) -> np.ndarray:
             return d
 
 
+#: How a dataset draws the conditions of its images (see :class:`WorldPairDataset`).
+CAPTURE_MODES = ("world", "sample")
+
+
 class WorldPairDataset:
-    """``n`` ground/aerial samples of one split of a world (see module doc)."""
+    """``n`` ground/aerial samples of one split of a world (see module doc).
+
+    Args:
+        captures: ``"world"``: the world's aerial capture and one of its ``n_ground`` ground
+            captures per sample; ``"sample"``: a fresh aerial and a fresh ground capture for
+            every sample (``"aerial@K"`` / ``"ground@K"`` variants, drawn like the world's),
+            so a network cannot learn one world's sun, colour and season.
+        patches: ``(n_patches, patch_chunks)``: sample only inside that many chunk-aligned
+            windows of the split (:func:`wag.world.splits.patch_boxes`), so rendering touches a
+            few chunks of the city; ``None`` samples the whole split.
+    """
 
     def __init__(
         self,
@@ -43,16 +57,36 @@ class WorldPairDataset:
         aerial_px: int = 64,
         pano_size: tuple[int, int] = (64, 256),
         seed: int = 0,
+        captures: str = "world",
+        patches: tuple[int, int] | None = None,
     ) -> None:
+        if captures not in CAPTURE_MODES:
+            raise ValueError(f"captures must be one of {CAPTURE_MODES}; got {captures!r}")
         self.world = world
         self.split = split
         self.aerial_px = int(aerial_px)
         self.pano_size = (int(pano_size[0]), int(pano_size[1]))
         self.seed = int(seed)
+        self.captures = captures
         self._salt = zlib.crc32(split.encode()) & 0x7FFFFFFF
         rng = seeded_rng(world.seed, 707, self.seed, self._salt)
-        self.locations_xy = world.sample_street_xy(int(n), rng, split)
+        region = None
+        if patches is not None:
+            from wag.world.splits import patch_boxes
+
+            prng = seeded_rng(world.seed, 709, self.seed, self._salt)
+            region = patch_boxes(world, split, int(patches[0]), int(patches[1]), prng)
+        self.region = region
+        self.locations_xy = world.sample_street_xy(int(n), rng, split, region)
         self.footprint_m = float(world.grid.tile_m)
+
+    def _variant(self, k: int) -> int:
+        """The per-sample capture number of sample ``k`` (``captures="sample"``)."""
+        return zlib.crc32(f"{self.seed}/{self._salt}/{int(k)}".encode()) & 0x7FFFFFFF
+
+    def aerial_capture(self, k: int) -> str:
+        """The aerial capture of sample ``k``'s images."""
+        return "aerial" if self.captures == "world" else f"aerial@{self._variant(k)}"
 
     def __len__(self) -> int:
         return len(self.locations_xy)
@@ -77,15 +111,18 @@ class WorldPairDataset:
         w = self.world
         xy = self.locations_xy[k]
         rng = seeded_rng(w.seed, 808, self.seed, self._salt, k)
-        capture = int(rng.integers(w.n_ground))
+        capture: int | str = int(rng.integers(w.n_ground))
+        aerial = self.aerial_capture(k)
+        if self.captures == "sample":
+            capture = f"ground@{self._variant(k)}"
         ground = w.render_panorama(xy, self.pano_size, capture)
-        pos = w.render_aerial(xy, self.footprint_m, self.aerial_px)
+        pos = w.render_aerial(xy, self.footprint_m, self.aerial_px, aerial)
         g = w.grid
         if int(g.classify(xy[None])[0]) == SEMI_POSITIVE:
             centre = g.center_xy_of_index(int(g.index_of_xy(xy[None])[0]))
         else:
             centre = xy - semi_offset(rng, self.footprint_m)
-        semi = w.render_aerial(centre, self.footprint_m, self.aerial_px)
+        semi = w.render_aerial(centre, self.footprint_m, self.aerial_px, aerial)
         return PairSample(
             ground=ground,
             aerial_pos=pos,

@@ -21,11 +21,12 @@ and shading from the facade normal (height-field gradient) and the capture's sun
 from __future__ import annotations
 
 import math
+import zlib
 
 import numpy as np
 
 from wag.world import plan as P
-from wag.world.capture import changed_mask
+from wag.world.capture import changed_mask, is_ground
 from wag.world.colour import (
     CAR_RGB,
     FACADE_RGB,
@@ -49,16 +50,20 @@ def pano_angles(size: tuple[int, int], elevation_deg: float) -> tuple[np.ndarray
     return az, el
 
 
-def render_panorama(world, xy, size: tuple[int, int] = (64, 256), capture: int = 0) -> np.ndarray:
+def render_panorama(
+    world, xy, size: tuple[int, int] = (64, 256), capture: int | str = 0
+) -> np.ndarray:
     """``(H, W, 3)`` uint8 panorama at ``xy`` from ground capture ``capture`` (module doc)."""
     H, W = int(size[0]), int(size[1])
     if H < 2 or W < 4 or H % 2:
         raise ValueError(f"panorama size must be (H, W) with even H >= 2 and W >= 4; got {size}")
-    if isinstance(capture, str):
-        raise ValueError(f"panoramas come from ground captures (an int index); got {capture!r}")
+    if not is_ground(capture):
+        raise ValueError(
+            f"panoramas come from ground captures (an int index or 'ground@K'); got {capture!r}"
+        )
     r = world.config["render"]
     cam = float(r["camera_height_m"])
-    cap = world.capture(int(capture))
+    cap = world.capture(capture)
     x, y = float(xy[0]), float(xy[1])
     rng_m = float(r["pano_range_m"])
     loc = world.local_layers((x, y), rng_m + 4.0)
@@ -115,7 +120,8 @@ def render_panorama(world, xy, size: tuple[int, int] = (64, 256), capture: int =
     fog = (1.0 - np.exp(-dist / (900.0 / (1.0 + 4.0 * cap.haze))))[..., None].astype(np.float32)
     rgb = np.where(sky[..., None], _sky(el, cap, W), rgb * (1 - fog) + fog * _SKY_HORIZON)
     img = np.ascontiguousarray(rgb.transpose(1, 0, 2))  # (H, W, 3)
-    rr = np.arange(H)[:, None] + 7919 * (int(capture) + 1)
+    word = int(capture) if not isinstance(capture, str) else zlib.crc32(capture.encode()) & 0xFFFF
+    rr = np.arange(H)[:, None] + 7919 * (word + 1)
     cc = np.arange(W)[None, :] + int(gc[0, 0])
     return finish(img, cap, rr, cc)
 

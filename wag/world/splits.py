@@ -65,9 +65,12 @@ def _check(split: str) -> None:
 def in_split(world, xy: np.ndarray, split: str) -> np.ndarray:
     """``(N,)`` bool: points inside the split's boxes."""
     _check(split)
-    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    return _in_boxes(np.asarray(xy, dtype=np.float64).reshape(-1, 2), split_regions(world)[split])
+
+
+def _in_boxes(xy: np.ndarray, boxes: list[tuple[float, float, float, float]]) -> np.ndarray:
     out = np.zeros(len(xy), bool)
-    for a, b, c, d in split_regions(world)[split]:
+    for a, b, c, d in boxes:
         out |= (xy[:, 0] >= a) & (xy[:, 0] < c) & (xy[:, 1] > b) & (xy[:, 1] <= d)
     return out
 
@@ -82,11 +85,56 @@ def tile_indices_of_split(world, split: str) -> np.ndarray:
     return np.sort(np.concatenate(out)).astype(np.int64)
 
 
+def _intersect(a: list[tuple], b: list[tuple]) -> list[tuple[float, float, float, float]]:
+    out = []
+    for p in a:
+        for q in b:
+            box = (max(p[0], q[0]), max(p[1], q[1]), min(p[2], q[2]), min(p[3], q[3]))
+            if box[2] > box[0] and box[3] > box[1]:
+                out.append(box)
+    return out
+
+
+def patch_boxes(
+    world, split: str, n_patches: int, patch_chunks: int, rng: np.random.Generator
+) -> list[tuple[float, float, float, float]]:
+    """``n_patches`` square windows of ``patch_chunks x patch_chunks`` world chunks, aligned to
+    the chunk lattice, each around a street location drawn uniformly over the split's streets
+    (so a patch never falls in the lake), intersected with the split (metre boxes, disjoint
+    from the other splits).
+
+    Training on many worlds samples each world in a few patches, so a world costs the chunks of
+    its patches (seconds) rather than the whole city's (minutes), while the patches of many
+    worlds still cover every kind of district in proportion to its area.
+    """
+    _check(split)
+    if n_patches < 1 or patch_chunks < 1:
+        raise ValueError(
+            f"n_patches and patch_chunks must be >= 1; got {n_patches}, {patch_chunks}"
+        )
+    boxes = split_regions(world)[split]
+    x0, _, _, y1 = world.grid.bounds
+    size = patch_chunks * world.chunk_m
+    out: list[tuple[float, float, float, float]] = []
+    for px, py in sample_street_xy(world, int(n_patches), rng, split):
+        # the lattice window of patch_chunks chunks whose centre chunk holds the point
+        cj = int(np.floor((px - x0) / world.chunk_m)) - (patch_chunks - 1) // 2
+        ci = int(np.floor((y1 - py) / world.chunk_m)) - (patch_chunks - 1) // 2
+        win = (x0 + cj * world.chunk_m, y1 - ci * world.chunk_m - size)
+        out += _intersect([(win[0], win[1], win[0] + size, win[1] + size)], boxes)
+    return out
+
+
 def sample_street_xy(
-    world, n: int, rng: np.random.Generator, split: str | None = None
+    world,
+    n: int,
+    rng: np.random.Generator,
+    split: str | None = None,
+    region: list[tuple[float, float, float, float]] | None = None,
 ) -> np.ndarray:
     """``(n, 2)`` float64 ground locations on the carriageway of streets (uniform over street
-    length, lateral offset up to half the carriageway width), inside ``split`` (or the grid)."""
+    length, lateral offset up to half the carriageway width), inside ``split`` (or the grid),
+    and inside ``region`` (metre boxes ``(x0, y0, x1, y1)``, e.g. :func:`patch_boxes`) if given."""
     if n < 0:
         raise ValueError(f"n must be >= 0; got {n}")
     p = world.plan
@@ -96,6 +144,10 @@ def sample_street_xy(
     else:
         _check(split)
         boxes = split_regions(world)[split]
+    if region is not None:
+        boxes = _intersect(boxes, [tuple(map(float, r)) for r in region])
+        if not boxes:
+            raise ValueError(f"region {region} does not overlap split {split!r}")
     area = np.array([(c - a) * (d - b) for a, b, c, d in boxes])
     out: list[np.ndarray] = []
     got = 0
@@ -120,6 +172,8 @@ def sample_street_xy(
         ok = np.isin(world.surface_class_at(xy), (ROAD, MARK_W, MARK_Y)) & world.grid.contains(xy)
         if split is not None:
             ok &= in_split(world, xy, split)
+        if region is not None:
+            ok &= _in_boxes(xy, boxes)
         out.append(xy[ok])
         got += int(ok.sum())
     if got < n:

@@ -23,7 +23,7 @@ from skimage.transform import resize
 
 from wag.geo import GridPreset, LocalFrame, TileGrid, grid_preset
 from wag.world.aerial import ortho
-from wag.world.capture import Capture, capture_key, cars_present, make_capture
+from wag.world.capture import Capture, capture_key, cars_present, is_variant, make_capture
 from wag.world.config import GENERATOR_VERSION, world_config
 from wag.world.fields import GlobalFeatures, surface_classes
 from wag.world.plan import CityPlan
@@ -148,18 +148,28 @@ class World:
 
     # -- captures -----------------------------------------------------------------------------
     def capture(self, capture: str | int = "aerial") -> Capture:
-        """Conditions of ``capture`` (``"aerial"`` or ground index ``0 .. n_ground-1``)."""
+        """Conditions of ``capture``: ``"aerial"``, a ground index ``0 .. n_ground-1``, or a
+        per-sample variant ``"aerial@K"`` / ``"ground@K"`` (:func:`wag.world.capture.capture_key`),
+        drawn from ``capture.seed`` (default: the world seed)."""
         key = capture_key(capture)
-        if key != "aerial" and int(capture) >= self.n_ground:
+        if key.startswith("ground") and "@" not in key and int(key[6:]) >= self.n_ground:
             raise ValueError(
                 f"ground capture {capture} out of range: this world has "
                 f"capture.n_ground = {self.n_ground}"
             )
         cap = self._captures.get(key)
         if cap is None:
-            cap = make_capture(self.config["capture"], self.difficulty, self.seed, capture)
-            self._captures[key] = cap
+            cap = make_capture(self.config["capture"], self.difficulty, self.capture_seed, capture)
+            if "@" not in key:  # variants are cheap to draw and may be countless: not kept
+                self._captures[key] = cap
         return cap
+
+    @property
+    def capture_seed(self) -> int:
+        """Seed of the capture draws: ``capture.seed`` when set, else the world (layout) seed, so
+        a layout can be seen under another world's conditions and the reverse."""
+        s = self.config["capture"].get("seed")
+        return self.seed if s is None else int(s)
 
     # -- chunks -------------------------------------------------------------------------------
     def chunk_bounds(
@@ -214,7 +224,10 @@ class World:
 
     # -- aerial -------------------------------------------------------------------------------
     def _base_window(self, gr0: int, gc0: int, h: int, w: int, capture: str | int) -> np.ndarray:
-        """Assemble base-resolution pixels ``[gr0, gr0+h) x [gc0, gc0+w)`` from chunk orthos."""
+        """Assemble base-resolution pixels ``[gr0, gr0+h) x [gc0, gc0+w)`` from chunk orthos
+        (a per-sample capture variant is coloured for the window alone: :meth:`window_ortho`)."""
+        if is_variant(capture):
+            return self.window_ortho(gr0, gc0, h, w, capture)
         out = np.empty((h, w, 3), np.uint8)
         n = self.chunk_px
         for ci in range(gr0 // n, (gr0 + h - 1) // n + 1):
@@ -226,6 +239,40 @@ class World:
                     r0 - ci * n : r1 - ci * n, c0 - cj * n : c1 - cj * n
                 ]
         return out
+
+    def window_layers(self, gr0: int, gc0: int, h: int, w: int) -> Layers:
+        """Base-resolution :class:`Layers` of global pixels ``[gr0, gr0+h) x [gc0, gc0+w)``,
+        assembled from the chunks' packed layers (their parking slots included)."""
+        out = np.empty((h, w), np.uint64)
+        n = self.chunk_px
+        cars = []
+        for ci in range(gr0 // n, (gr0 + h - 1) // n + 1):
+            for cj in range(gc0 // n, (gc0 + w - 1) // n + 1):
+                packed = self.chunk_packed(ci, cj)
+                cars.append(self.chunk_layers(ci, cj).cars)
+                r0, r1 = max(gr0, ci * n), min(gr0 + h, (ci + 1) * n)
+                c0, c1 = max(gc0, cj * n), min(gc0 + w, (cj + 1) * n)
+                out[r0 - gr0 : r1 - gr0, c0 - gc0 : c1 - gc0] = packed[
+                    r0 - ci * n : r1 - ci * n, c0 - cj * n : c1 - cj * n
+                ]
+        x0, y1 = self._x0 + gc0 * self.res, self._y1 - gr0 * self.res
+        bounds = (x0, y1 - h * self.res, x0 + w * self.res, y1)
+        slots = np.unique(np.concatenate(cars), axis=0) if cars else np.zeros((0, 4))
+        keep = (
+            (slots[:, 0] > bounds[0] - 5)
+            & (slots[:, 0] < bounds[2] + 5)
+            & (slots[:, 1] > bounds[1] - 5)
+            & (slots[:, 1] < bounds[3] + 5)
+        )
+        return Layers(*unpack_layers(out), bounds, self.res, slots[keep])
+
+    def window_ortho(self, gr0: int, gc0: int, h: int, w: int, capture: str | int) -> np.ndarray:
+        """``(h, w, 3)`` uint8 orthophoto of global base pixels ``[gr0, gr0+h) x [gc0, gc0+w)``
+        under ``capture``, coloured for this window alone (with the chunks' shadow margin), so a
+        per-sample capture costs a window, not a chunk. Equals the chunk orthophotos' pixels."""
+        m = self.margin_px
+        lay = self.window_layers(gr0 - m, gc0 - m, h + 2 * m, w + 2 * m)
+        return ortho(lay, self.capture(capture), gr0 - m, gc0 - m, shadow_px=m, crop=(m, m, h, w))
 
     def render_aerial(
         self, center_xy, footprint_m: float, size_px: int, capture: str | int = "aerial"
@@ -306,7 +353,7 @@ class World:
 
     # -- ground -------------------------------------------------------------------------------
     def render_panorama(
-        self, xy, size: tuple[int, int] = (64, 256), capture: int = 0
+        self, xy, size: tuple[int, int] = (64, 256), capture: int | str = 0
     ) -> np.ndarray:
         """``(H, W, 3)`` uint8 360-degree panorama at ``xy`` from ground capture ``capture``.
 
@@ -424,11 +471,11 @@ class World:
         return self.tile_indices_of_split("test")
 
     def sample_street_xy(
-        self, n: int, rng: np.random.Generator, split: str | None = None
+        self, n: int, rng: np.random.Generator, split: str | None = None, region=None
     ) -> np.ndarray:
         from wag.world.splits import sample_street_xy
 
-        return sample_street_xy(self, n, rng, split)
+        return sample_street_xy(self, n, rng, split, region)
 
     def pair_dataset(
         self,
@@ -437,10 +484,13 @@ class World:
         aerial_px: int = 64,
         pano_size: tuple[int, int] = (64, 256),
         seed: int = 0,
+        captures: str = "world",
+        patches: tuple[int, int] | None = None,
     ):
+        """A :class:`wag.world.dataset.WorldPairDataset` of ``n`` samples of ``split``."""
         from wag.world.dataset import WorldPairDataset
 
-        return WorldPairDataset(self, split, n, aerial_px, pano_size, seed)
+        return WorldPairDataset(self, split, n, aerial_px, pano_size, seed, captures, patches)
 
 
 def load_world(

@@ -1,0 +1,166 @@
+"""What generalises: the networks' measurements along the routes of unseen worlds (``wag diagnose``).
+
+For each world seed and network, every route step's query is compared with the world's whole tile
+database (the filter's view) and the test region's retrieval table is measured (the loss
+ablation's view):
+
+* ``rank``: 0-based rank of the true tile among all tiles (ties count against the query);
+* ``z``: ``max_j s_j - s_true``, the WAG measurement at the truth (Eq. 4); the Gaussian model
+  gives the true tile a likelihood of ``exp(-z^2 / 2 sigma^2)`` relative to the best tile;
+* ``lookalikes``: tiles with ``z_j < sigma``, i.e. within one sigma of the best match: how many
+  places the measurement cannot tell from the truth.
+
+A world is *seen* by a network when it is one of the network's training or validation worlds
+(:func:`wag.nn.checkpoint.trained_on`); the output says so rather than refusing, because
+diagnosing a network on the world it learnt is the point of the comparison.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+#: The WAG sigma (Eq. 4) that defines a look-alike tile unless another is given.
+DEFAULT_SIGMA = 0.1
+
+
+@dataclass(frozen=True)
+class RouteDiagnosis:
+    """Per-step measurement quality of one network along one route (arrays of length T)."""
+
+    rank: np.ndarray
+    z: np.ndarray
+    lookalikes: np.ndarray
+
+    def summary(self) -> dict[str, float]:
+        return {
+            "median_rank": float(np.median(self.rank)),
+            "top100_share": float(np.mean(self.rank < 100)),
+            "median_z": float(np.median(self.z)),
+            "median_lookalikes": float(np.median(self.lookalikes)),
+        }
+
+
+def route_diagnosis(
+    similarity: np.ndarray, true_tile: np.ndarray, sigma: float = DEFAULT_SIGMA
+) -> RouteDiagnosis:
+    """Rank, ``z`` and look-alike count of each step from its similarity to every tile.
+
+    Args:
+        similarity: ``(T, n_tiles)`` float cosine similarities of the route's queries.
+        true_tile: ``(T,)`` int flat index of the tile each step stands in (``>= 0``).
+        sigma: look-alike threshold on ``z``.
+    """
+    s = np.asarray(similarity, dtype=np.float64)
+    k = np.asarray(true_tile, dtype=np.int64)
+    if s.ndim != 2 or k.shape != (s.shape[0],):
+        raise ValueError(f"similarity must be (T, n) and true_tile (T,); got {s.shape}, {k.shape}")
+    if np.any((k < 0) | (k >= s.shape[1])):
+        raise ValueError("true_tile must index the tiles (a route step off the grid?)")
+    if not np.all(np.isfinite(s)):
+        raise ValueError("similarity holds NaN or inf; recompute the embeddings")
+    s_true = s[np.arange(len(k)), k]
+    s_max = s.max(axis=1)
+    rank = np.sum(s >= s_true[:, None], axis=1) - 1  # ties count against the query
+    lookalikes = np.sum((s_max[:, None] - s) < sigma, axis=1)
+    return RouteDiagnosis(rank=rank.astype(np.int64), z=s_max - s_true, lookalikes=lookalikes)
+
+
+def diagnose(
+    networks: Sequence[str],
+    world_seeds: Sequence[int],
+    routes: Sequence[str] = ("C-1", "C-2", "C-3"),
+    *,
+    preset: str = "chicago",
+    sigma: float = DEFAULT_SIGMA,
+    n_queries: int = 500,
+    progress: bool = True,
+    retrieval: bool = True,
+) -> list[dict[str, Any]]:
+    """One row per (world seed, network): route summaries, per-step arrays and retrieval.
+
+    Each world's tiles are rendered once for every network (:func:`tile_database`), its route
+    panoramas once for every network of the same input size; all of it is cached on disk.
+    """
+    from wag.experiments.inputs import (
+        checkpoint_for,
+        route_embeddings,
+        tile_database,
+        world_for,
+    )
+    from wag.nn.checkpoint import trained_on
+    from wag.nn.evaluate import evaluate_retrieval, sample_queries
+
+    rows: list[dict[str, Any]] = []
+    models = {name: checkpoint_for(name) for name in networks}
+    for seed in world_seeds:
+        world = world_for(preset, int(seed))
+        by_px: dict[int, dict[str, Any]] = {}
+        for name, (model, _) in models.items():
+            by_px.setdefault(int(model.config.aerial_px), {})[name] = model
+        tiles: dict[str, np.ndarray] = {}
+        for px, group in by_px.items():
+            tiles.update(tile_database(world, group, px, progress))
+        queries: dict[tuple[int, int], Any] = {}
+        for name, (model, meta) in models.items():
+            row: dict[str, Any] = {
+                "world_seed": int(seed),
+                "network": name,
+                "seen": trained_on(meta, preset, int(seed)),
+                "routes": {},
+            }
+            e = tiles[name]
+            for rname in routes:
+                route = world.route(rname)
+                q, _ = route_embeddings(world, route, model, len(route.xy), progress=progress)
+                truth = world.grid.index_of_xy(np.asarray(route.xy, dtype=np.float64))
+                d = route_diagnosis(q @ e.T, truth, sigma)
+                row["routes"][rname] = {
+                    **d.summary(),
+                    "rank": d.rank.tolist(),
+                    "z": d.z.tolist(),
+                    "lookalikes": d.lookalikes.tolist(),
+                }
+            if retrieval:
+                hw = tuple(int(v) for v in model.config.pano_hw)
+                if hw not in queries:
+                    queries[hw] = sample_queries(
+                        world, "test", n_queries, 0, hw, world.tile_indices_of_split("test"),
+                        progress=progress,
+                    )
+                res, _ = evaluate_retrieval(
+                    world, model, "test", n_queries, 0, progress=progress, queries=queries[hw]
+                )
+                row["retrieval"] = {k: r.to_dict() for k, r in res.items()}
+            rows.append(row)
+    return rows
+
+
+def format_diagnosis(rows: list[dict[str, Any]], sigma: float = DEFAULT_SIGMA) -> str:
+    """A plain-text table: per (world, network, route) the median rank of the true tile, the
+    share of steps ranking it in the top 100, median ``z`` and look-alikes, then the test
+    region's R@1 for positive and semi-positive queries (``*`` marks a seen world)."""
+    head = (
+        f"{'world':>5} {'network':<18} {'route':<9} {'rank med':>9} {'top100':>7} "
+        f"{'z med':>6} {f'z<{sigma:g} med':>10} {'R@1 pos':>8} {'R@1 semi':>9}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        ret = r.get("retrieval", {})
+        pos = ret.get("positive", {}).get("recall_1")
+        semi = ret.get("semi_positive", {}).get("recall_1")
+        for i, (rname, d) in enumerate(r["routes"].items()):
+            tail = ""
+            if i == 0 and ret:
+                tail = f" {100 * pos:7.1f}% {100 * semi:8.1f}%"
+            world = f"{r['world_seed']}{'*' if r['seen'] else ''}"
+            lines.append(
+                f"{world:>5} {r['network']:<18} {rname:<9} {d['median_rank']:>9.0f} "
+                f"{100 * d['top100_share']:6.0f}% {d['median_z']:6.3f} "
+                f"{d['median_lookalikes']:>10.0f}{tail}"
+            )
+    lines.append("* a world the network was trained or validated on (seen)")
+    return "\n".join(lines)
