@@ -1,46 +1,62 @@
 """The experiment stage (hloc style): ``run_experiment(conf, seed, runs_dir) -> Path``.
 
-It writes, atomically (:mod:`wag.io`), under ``runs_dir/<experiment>/``:
+It writes under ``runs_dir/<experiment>/`` one set of files per run:
 
 * ``<system>-seed<k>.parquet``: the per-step table (:data:`wag.experiments.loop.STEP_COLUMNS`);
 * ``<system>-seed<k>.json``: the summary (metrics, config, config hash, versions, checkpoint
-  sha256, fitted measurement parameters, timings, output paths);
+  sha256, fitted measurement parameters, timings, output paths and their sizes in bytes);
 * ``<system>-seed<k>.rrd``: the Rerun recording (unless ``rerun=False``);
 * ``<system>-seed<k>-clouds.npz``: a uniform subsample (:data:`CLOUD_SAMPLE` particles) of the
   weighted cloud at the first and the last step: ``first_xy``, ``first_log_weights``,
   ``last_xy``, ``last_log_weights`` (float32 metres, float64 log-weights of the full cloud).
 
-A run whose summary exists with the same config hash (and whose table, and recording when asked
-for, exist) is skipped, so reruns and a second ``wag demo`` are fast. The hash covers the whole
-configuration, the checkpoint's sha256 and the world's version.
+The files are consistent as a set. While a run goes, its recording is written (streamed) under
+:func:`partial_path` (``<system>-seed<k>.partial.rrd``): an interrupted or failed run leaves it
+there, a valid recording of the steps done, and leaves any earlier complete set untouched. Only
+a finished run moves its recording, table and clouds into place, the summary last; the summary
+records the size of each file, so a set with a file missing or replaced is not a finished run.
+
+A run whose summary has the same config hash, and whose files are all there with the sizes the
+summary records, is skipped, so reruns and a second ``wag demo`` are fast. The hash covers the
+whole configuration, the checkpoint's sha256 and the world's version.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import json
+import os
 import platform
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from wag import __version__
+from wag.config import ConfigError
 from wag.experiments.loop import CloudKeeper, RunInputs, localize
 from wag.experiments.presets import make_config
 from wag.experiments.seeding import config_hash, filter_rng, offset_start, rng_for, scenario_rng
 from wag.experiments.table import run_metrics
+from wag.filter.record import StepCallback
 from wag.io import atomic_path, write_json
 
 #: Particles kept from the first and last clouds of each run.
 CLOUD_SAMPLE = 20_000
+#: The files of a run besides its summary, in the order they are moved into place.
+DATA_FILES = ("table", "clouds", "rrd")
 
 Prepare = Callable[[dict[str, Any]], RunInputs]
 Odometry = Callable[[np.ndarray, float, np.random.Generator], np.ndarray]
+Fingerprint = Callable[[dict[str, Any]], dict[str, Any]]
 
 
 def run_paths(runs_dir: str | Path, experiment: str, system: str, seed: int) -> dict[str, Path]:
-    """The three output paths of one run: ``{"table", "summary", "rrd"}``."""
+    """The four output paths of one run: ``{"table", "summary", "rrd", "clouds"}``."""
     stem = Path(runs_dir) / experiment / f"{system}-seed{int(seed)}"
     return {
         "table": stem.with_suffix(".parquet"),
@@ -50,25 +66,57 @@ def run_paths(runs_dir: str | Path, experiment: str, system: str, seed: int) -> 
     }
 
 
-def _read_summary(path: Path) -> dict[str, Any] | None:
-    import json
+def partial_path(path: str | Path) -> Path:
+    """Where an output is written before the run is complete: ``x.rrd -> x.partial.rrd``."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.partial{path.suffix}")
 
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What :func:`run_many` did for one run: its summary's path, whether it ran (``False``: an
+    up-to-date run was reused) and the seconds it took."""
+
+    experiment: str
+    system: str
+    seed: int
+    summary: Path
+    ran: bool
+    seconds: float
+
+
+def _read_summary(path: Path) -> dict[str, Any] | None:
     try:
-        return json.loads(path.read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
+        s = json.loads(path.read_text())
+    except (OSError, ValueError):  # missing, unreadable or not JSON
         return None
+    return s if isinstance(s, dict) else None
+
+
+def _size(path: Path) -> int:
+    try:
+        return path.stat().st_size
+    except OSError:
+        return -1
 
 
 def is_done(conf: dict[str, Any], seed: int, runs_dir: str | Path, key: str, rerun: bool) -> bool:
-    """Whether the run's outputs exist and its summary carries ``key`` (the config hash)."""
+    """Whether the run's files form a finished set: the summary carries ``key`` (the config
+    hash), and the table, the clouds and (when ``rerun``) the recording are there with the sizes
+    it records. A recorded file not needed now (the recording, without ``rerun``) may be absent,
+    but not replaced. A summary without sizes (written before they were recorded) is not done."""
     paths = run_paths(runs_dir, conf["experiment"], conf["system"]["name"], seed)
     s = _read_summary(paths["summary"])
-    return (
-        s is not None
-        and s.get("config_hash") == key
-        and paths["table"].exists()
-        and paths["clouds"].exists()
-        and (not rerun or paths["rrd"].exists())
+    if s is None or s.get("config_hash") != key:
+        return False
+    sizes = s.get("output_bytes")
+    need = {"table", "clouds"} | ({"rrd"} if rerun else set())
+    if not isinstance(sizes, dict) or not need <= set(sizes):
+        return False
+    return all(
+        _size(paths[k]) == sizes[k] or (k not in need and not paths[k].exists())
+        for k in DATA_FILES
+        if k in sizes
     )
 
 
@@ -84,6 +132,20 @@ def initial_distribution(conf: dict[str, Any], start_xy: np.ndarray, seed: int) 
     return {"kind": "gaussian", "mean_xy": mean, "sigma_m": float(init["sigma_m"])}
 
 
+def _threshold_m(conf: dict[str, Any], tile_m: float) -> float:
+    """The convergence threshold: ``converged_m``, or the tile size when it is ``None``."""
+    value = conf["converged_m"]
+    try:
+        t = float(tile_m if value is None else value)
+    except (TypeError, ValueError):
+        t = float("nan")
+    if not t > 0 or not np.isfinite(t):
+        raise ConfigError(
+            f"converged_m={value!r}: give a positive number of metres, or null for the tile size"
+        )
+    return t
+
+
 def run_experiment(
     conf: dict[str, Any],
     seed: int,
@@ -95,6 +157,7 @@ def run_experiment(
     prepare: Prepare | None = None,
     odometry: Odometry | None = None,
     fingerprint: dict[str, Any] | None = None,
+    callbacks: Sequence[StepCallback] = (),
 ) -> Path:
     """Run one seed of one (experiment, system) configuration; return the summary JSON's path.
 
@@ -102,7 +165,8 @@ def run_experiment(
         conf: from :func:`wag.experiments.presets.make_config`.
         seed: the seed number (odometry noise, initial offset direction, filter draws).
         runs_dir: root of the outputs.
-        overwrite: redo the run even if an up-to-date summary exists.
+        overwrite: redo the run even if an up-to-date summary exists (the old files stay until
+            the new set is complete).
         rerun: also write the Rerun recording.
         progress: tqdm bar over steps.
         prepare: ``conf -> RunInputs`` (default :func:`wag.experiments.inputs.prepare_inputs`,
@@ -111,7 +175,37 @@ def run_experiment(
             :func:`wag.world.odometry`).
         fingerprint: what besides ``conf`` identifies the inputs (default
             :func:`wag.experiments.inputs.fingerprint`: checkpoint sha256, world version).
+        callbacks: more step callbacks, after the run's own (cloud keeper, Rerun logger).
     """
+    return _run(
+        conf,
+        seed,
+        runs_dir,
+        overwrite=overwrite,
+        rerun=rerun,
+        progress=progress,
+        prepare=prepare,
+        odometry=odometry,
+        fingerprint=fingerprint,
+        callbacks=callbacks,
+    ).summary
+
+
+def _run(
+    conf: dict[str, Any],
+    seed: int,
+    runs_dir: str | Path,
+    *,
+    overwrite: bool,
+    rerun: bool,
+    progress: bool,
+    prepare: Prepare | None,
+    odometry: Odometry | None,
+    fingerprint: dict[str, Any] | None,
+    callbacks: Sequence[StepCallback] = (),
+) -> RunOutcome:
+    """:func:`run_experiment`, also saying whether it ran."""
+    t_start = time.perf_counter()
     if fingerprint is None:
         from wag.experiments.inputs import fingerprint as _fp
 
@@ -124,11 +218,15 @@ def run_experiment(
     paths = run_paths(runs_dir, experiment, system, seed)
     key = config_hash(conf, **fingerprint)
     if not overwrite and is_done(conf, seed, runs_dir, key, rerun):
-        return paths["summary"]
+        _discard_partials(paths, keep_rrd=False)  # left by an interrupted --overwrite
+        return RunOutcome(
+            experiment, system, int(seed), paths["summary"], False, time.perf_counter() - t_start
+        )
 
     t0 = time.perf_counter()
     inputs = prepare(conf).truncated(conf["max_steps"])
     t_prepare = time.perf_counter() - t0
+    threshold = _threshold_m(conf, inputs.grid.tile_m)
     truth = np.asarray(inputs.truth_xy, dtype=np.float64)
     odo = np.asarray(
         odometry(
@@ -139,11 +237,13 @@ def run_experiment(
     keeper = CloudKeeper(
         (0, len(truth) - 1), CLOUD_SAMPLE, rng_for("clouds", experiment, system, int(seed))
     )
-    callbacks: list = [keeper]
+    sinks: list = [keeper]
     if rerun:
         from wag.rerun_log import RerunLogger
 
-        callbacks.append(RerunLogger(paths["rrd"]))
+        # streamed under the partial name: an interrupted run leaves a valid recording there
+        sinks.append(RerunLogger(partial_path(paths["rrd"])))
+    sinks += list(callbacks)
     meta = {
         "experiment": experiment,
         "system": system,
@@ -160,14 +260,13 @@ def run_experiment(
         init,
         conf,
         filter_rng(experiment, system, seed),
-        callbacks,
+        sinks,
         meta,
         progress,
         panoramas=rerun,
     )
     t_loop = time.perf_counter() - t1
 
-    threshold = float(conf["converged_m"] or inputs.grid.tile_m)
     summary = {
         "experiment": experiment,
         "system": system,
@@ -193,21 +292,51 @@ def run_experiment(
         "versions": versions(),
         "outputs": {k: str(p) for k, p in paths.items() if k != "rrd" or rerun},
     }
-    with atomic_path(paths["table"]) as tmp:
-        steps.to_parquet(tmp, index=False)
     first, last = keeper.clouds[0], keeper.clouds[len(truth) - 1]
-    with atomic_path(paths["clouds"], suffix=".npz") as tmp:
-        np.savez_compressed(
-            tmp,
-            first_xy=first["xy"],
-            first_log_weights=first["log_weights"],
-            last_xy=last["xy"],
-            last_log_weights=last["log_weights"],
-        )
-    write_json(paths["summary"], summary)
+    clouds = {
+        "first_xy": first["xy"],
+        "first_log_weights": first["log_weights"],
+        "last_xy": last["xy"],
+        "last_log_weights": last["log_weights"],
+    }
+    _commit(paths, steps, clouds, summary, rerun)
+    return RunOutcome(
+        experiment, system, int(seed), paths["summary"], True, time.perf_counter() - t_start
+    )
+
+
+def _commit(
+    paths: dict[str, Path], steps: Any, clouds: dict[str, np.ndarray], summary: dict, rerun: bool
+) -> None:
+    """Stage the table and the clouds under their partial names beside the finished recording,
+    then move the set into place, the summary last. The old summary goes first, so a set caught
+    half moved has no summary and is redone."""
+    staged = {k: partial_path(paths[k]) for k in DATA_FILES if k != "rrd" or rerun}
+    try:
+        with atomic_path(staged["table"]) as tmp:
+            steps.to_parquet(tmp, index=False)
+        with atomic_path(staged["clouds"], suffix=".npz") as tmp:
+            np.savez_compressed(tmp, **clouds)
+        summary["output_bytes"] = {k: p.stat().st_size for k, p in staged.items()}
+        paths["summary"].unlink(missing_ok=True)
+        for k in DATA_FILES:
+            if k in staged:
+                os.replace(staged[k], paths[k])
+    except BaseException:
+        _discard_partials(paths, keep_rrd=True)
+        raise
     if not rerun:  # a recording left by an earlier configuration no longer matches this run
         paths["rrd"].unlink(missing_ok=True)
-    return paths["summary"]
+        partial_path(paths["rrd"]).unlink(missing_ok=True)
+    write_json(paths["summary"], summary)
+
+
+def _discard_partials(paths: dict[str, Path], keep_rrd: bool) -> None:
+    """Remove the staged table and clouds (and the partial recording unless ``keep_rrd``)."""
+    for k in DATA_FILES:
+        if k != "rrd" or not keep_rrd:
+            with contextlib.suppress(OSError):
+                partial_path(paths[k]).unlink(missing_ok=True)
 
 
 def versions() -> dict[str, str]:
@@ -227,60 +356,85 @@ def versions() -> dict[str, str]:
 def run_many(
     experiments: Iterable[str],
     systems: Iterable[str],
-    seeds: Iterable[int],
+    seeds: Iterable[int] | Callable[[dict[str, Any]], Iterable[int]],
     runs_dir: str | Path = "runs",
     overrides: dict[str, Any] | None = None,
     *,
     overwrite: bool = False,
-    rerun: bool = True,
+    rerun: bool | Literal["first"] = True,
     progress: bool = True,
-    log: Callable[[str], None] = print,
-) -> list[Path]:
+    log: Callable[[str], None] | None = print,
+    prepare: Prepare | None = None,
+    odometry: Odometry | None = None,
+    fingerprint: Fingerprint | None = None,
+) -> list[RunOutcome]:
     """Every (experiment, system, seed); the inputs of one (experiment, system) are prepared once
-    and reused across its seeds. Returns the summary paths."""
-    from wag.experiments.inputs import fingerprint, prepare_inputs, prewarm
+    and reused across its seeds. Returns one :class:`RunOutcome` per run, in order (``ran`` is
+    ``False`` for a finished run that was reused).
 
-    seeds = list(seeds)
-    out: list[Path] = []
-    confs = {(e, s): make_config(e, s, overrides) for e in experiments for s in systems}
-    todo = [
-        c
-        for c in confs.values()
-        if overwrite
-        or not all(is_done(c, k, runs_dir, config_hash(c, **fingerprint(c)), rerun) for k in seeds)
-    ]
-    if todo:
-        prewarm(todo, progress)  # each world's tiles rendered once for every network
-    for experiment in experiments:
-        for system in systems:
-            conf = confs[(experiment, system)]
-            cached: list[RunInputs] = []
+    Args:
+        seeds: the seed numbers, or ``conf -> seeds`` to choose them per configuration.
+        rerun: write Rerun recordings for every run, none, or ``"first"``: the first seed of
+            each configuration only.
+        log: called with one line per run (``None``: silent).
+        prepare: ``conf -> RunInputs`` (default :func:`wag.experiments.inputs.prepare_inputs`,
+            after every world's tile database was built once for all the networks that need it).
+        odometry: as in :func:`run_experiment`.
+        fingerprint: ``conf -> what besides conf identifies the inputs`` (default
+            :func:`wag.experiments.inputs.fingerprint`).
+    Other arguments as in :func:`run_experiment`.
+    """
+    if rerun not in (True, False, "first"):
+        raise ValueError(f"rerun must be True, False or 'first'; got {rerun!r}")
+    experiments, systems = list(experiments), list(systems)
+    if fingerprint is None:
+        from wag.experiments.inputs import fingerprint
+    confs = [make_config(e, s, overrides) for e in experiments for s in systems]
+    plan = []
+    for c in confs:
+        ks = [int(k) for k in (seeds(c) if callable(seeds) else seeds)]
+        plan.append(
+            (
+                c,
+                fingerprint(c),
+                [(k, rerun is True or (rerun == "first" and not i)) for i, k in enumerate(ks)],
+            )
+        )
+    if prepare is None:
+        from wag.experiments.inputs import prepare_inputs, prewarm
 
-            def prepare(c: dict[str, Any], cached: list[RunInputs] = cached) -> RunInputs:
-                if not cached:
-                    cached.append(prepare_inputs(c))
-                return cached[0]
-
-            fp = fingerprint(conf)
-            for seed in seeds:
-                t0 = time.perf_counter()
-                path = run_experiment(
-                    conf,
-                    seed,
-                    runs_dir,
-                    overwrite=overwrite,
-                    rerun=rerun,
-                    progress=progress,
-                    prepare=prepare,
-                    fingerprint=fp,
-                )
-                s = _read_summary(path) or {}
-                m = s.get("metrics", {})
-                took = time.perf_counter() - t0
+        todo = [
+            c
+            for c, fp, runs in plan
+            if overwrite
+            or not all(is_done(c, k, runs_dir, config_hash(c, **fp), r) for k, r in runs)
+        ]
+        if todo:
+            prewarm(todo, progress)  # each world's tiles rendered once for every network
+        prepare = functools.partial(prepare_inputs, progress=progress)
+    out: list[RunOutcome] = []
+    for conf, fp, runs in plan:
+        once = functools.cache(functools.partial(prepare, conf))  # prepared for the first run
+        for seed, with_rrd in runs:
+            o = _run(
+                conf,
+                seed,
+                runs_dir,
+                overwrite=overwrite,
+                rerun=with_rrd,
+                progress=progress,
+                prepare=lambda c, once=once: once(),
+                odometry=odometry,
+                fingerprint=fp,
+            )
+            if log is not None:
+                m = (_read_summary(o.summary) or {}).get("metrics", {})
+                took = f"{o.seconds:.1f} s" if o.ran else "reused"
                 log(
-                    f"{experiment} {system} seed {seed}: average error {m.get('average_error_m', float('nan')):.1f} m, "
-                    f"final {m.get('final_error_m', float('nan')):.1f} m, convergence step "
-                    f"{m.get('convergence_step')}  ({took:.1f} s)  -> {path}"
+                    f"{o.experiment} {o.system} seed {seed}: average error "
+                    f"{m.get('average_error_m', float('nan')):.1f} m, final "
+                    f"{m.get('final_error_m', float('nan')):.1f} m, convergence step "
+                    f"{m.get('convergence_step')}  ({took})  -> {o.summary}"
                 )
-                out.append(path)
+            out.append(o)
     return out
