@@ -3,10 +3,11 @@
 * tile database: :func:`tile_database` (:func:`wag.nn.embed.embed_tiles` per block, cached per
   world and network under ``<data root>/cache/embeddings/<world key>/``; each block is rendered
   once for every network that needs it), stored for the filter in the configured dtype;
-* route queries: the route's panoramas rendered once per (world, route, size, capture) and their
-  ground-branch embeddings once per network, under ``<data root>/cache/experiments/<world key>/``,
-  in chunks written atomically (an interrupted preparation resumes); the world's map (for the
-  Rerun recordings) is cached there too. The world key (:func:`world_key`) names preset, seed,
+* route queries (:func:`route_embeddings`): the route's panoramas rendered once per (world,
+  route, size, capture) and their ground-branch embeddings once per network, under
+  ``<data root>/cache/experiments/<world key>/``, in chunks written atomically (an interrupted
+  preparation resumes); the world's map (:func:`map_image`, for the Rerun recordings and the
+  figures) is cached there too. The world key (:func:`world_key`) names preset, seed,
   generator version and a hash of the world's configuration;
 * measurement model: WAG's Gaussian model with the configured sigma, or the baseline's
   exponential model whose beta is fitted by maximum likelihood (``1 / mean(d)``) on validation
@@ -23,6 +24,7 @@ import functools
 import hashlib
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -115,37 +117,47 @@ def _route_dir(world: Any, route: Any, size: tuple[int, int], capture: int | Non
     )
 
 
-def map_image(world: Any) -> np.ndarray:
-    """``(H, W, 3)`` uint8 north-up map of the world, longest side about :data:`MAP_PX`, cached
-    as PNG. Assembled from the downsampled tiles that :func:`tile_database` kept while rendering
-    (the same local mean of the same pixels as ``world.render_map``, which would render the whole
-    city again: minutes for Chicago), else rendered with ``world.render_map``."""
+def map_image(world: Any, size_px: int | None = None, render: bool = True) -> np.ndarray | None:
+    """``(H, W, 3)`` uint8 north-up map of the world, longest side about ``size_px`` (default
+    :data:`MAP_PX`), cached as PNG under ``<cache root>/<world key>/map-<size_px>.png`` (the one
+    map cache: runs and figures read it). At :data:`MAP_PX` it is assembled from the downsampled
+    tiles that :func:`tile_database` kept while rendering (the same local mean of the same pixels
+    as ``world.render_map``, which would render the whole city again: minutes for Chicago), else
+    rendered with ``world.render_map``; ``render=False`` returns ``None`` instead of rendering."""
     from PIL import Image
 
-    path = cache_root() / world_key(world) / f"map-{MAP_PX}.png"
+    size_px = MAP_PX if size_px is None else int(size_px)
+    path = cache_root() / world_key(world) / f"map-{size_px}.png"
     if path.exists():
         with Image.open(path) as im:
             return np.asarray(im.convert("RGB"))
-    grid = world.grid
-    p = MAP_PX // max(grid.rows, grid.cols)
-    blocks = sorted((cache_root() / world_key(world) / f"map-strips-{p}px").glob("block*.npz"))
-    image = None
-    if blocks:
-        canvas = np.zeros((grid.rows * p, grid.cols * p, 3), np.uint8)
-        seen = np.zeros(grid.n_tiles, bool)
-        for b in blocks:
-            with np.load(b) as z:
-                flat, small = z["flat"], z["small"]
-            seen[flat] = True
-            for k, t in enumerate(flat):
-                i, j = divmod(int(t), grid.cols)
-                canvas[i * p : (i + 1) * p, j * p : (j + 1) * p] = small[k]
-        image = canvas if seen.all() else None
+    image = _map_from_strips(world) if size_px == MAP_PX else None
     if image is None:
-        image = np.ascontiguousarray(world.render_map(MAP_PX), dtype=np.uint8)
+        if not render:
+            return None
+        image = np.ascontiguousarray(world.render_map(size_px), dtype=np.uint8)
     with atomic_path(path) as tmp:
         Image.fromarray(image).save(tmp, format="PNG")
     return image
+
+
+def _map_from_strips(world: Any) -> np.ndarray | None:
+    """The :data:`MAP_PX` map from the tile database's kept strips, ``None`` unless complete."""
+    grid = world.grid
+    p = MAP_PX // max(grid.rows, grid.cols)
+    blocks = sorted((cache_root() / world_key(world) / f"map-strips-{p}px").glob("block*.npz"))
+    if not blocks:
+        return None
+    canvas = np.zeros((grid.rows * p, grid.cols * p, 3), np.uint8)
+    seen = np.zeros(grid.n_tiles, bool)
+    for b in blocks:
+        with np.load(b) as z:
+            flat, small = z["flat"], z["small"]
+        seen[flat] = True
+        for k, t in enumerate(flat):
+            i, j = divmod(int(t), grid.cols)
+            canvas[i * p : (i + 1) * p, j * p : (j + 1) * p] = small[k]
+    return canvas if seen.all() else None
 
 
 def route_panoramas(
@@ -220,6 +232,46 @@ def route_queries(model: Any, weights_key: str, panos: np.ndarray, folder: Path)
                 save_npy(path, e)
         out.append(e[: len(part)])
     return np.concatenate(out)
+
+
+@dataclass(frozen=True)
+class RouteEmbeddings:
+    """A route's query panoramas and their embeddings, from :func:`route_embeddings`.
+
+    Attributes:
+        embeddings: ``(n, D)`` float32 L2-normalised ground-branch embeddings.
+        panoramas: ``(n, H, W, 3)`` uint8 panoramas at the first ``n`` route points.
+        folder: the cache folder of both.
+        seconds: ``{"route_panoramas": s, "route_queries": s}`` wall time of each part.
+    """
+
+    embeddings: np.ndarray
+    panoramas: np.ndarray
+    folder: Path
+    seconds: dict[str, float]
+
+
+def route_embeddings(
+    world: Any,
+    route: Any,
+    model: Any,
+    n: int,
+    capture: int | None = None,
+    progress: bool = True,
+) -> RouteEmbeddings:
+    """The panoramas of the first ``n`` points of ``route`` at the network's input size and their
+    embeddings, rendered and embedded once, through the cache that experiment runs use."""
+    from wag.nn.embed import model_identity
+
+    size = tuple(int(v) for v in model.config.pano_hw)
+    t0 = time.perf_counter()
+    panos = route_panoramas(world, route, size, capture, n, progress)
+    t1 = time.perf_counter()
+    folder = _route_dir(world, route, size, capture)
+    weights_key = model_identity(model)["weights_sha256"][:16]
+    emb = route_queries(model, weights_key, panos, folder)
+    seconds = {"route_panoramas": t1 - t0, "route_queries": time.perf_counter() - t1}
+    return RouteEmbeddings(emb, panos, folder, seconds)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -449,7 +501,6 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     route = world.route(conf["route"])
     n = len(route.xy) if conf["max_steps"] is None else min(int(conf["max_steps"]), len(route.xy))
     model, ckpt_meta = checkpoint_for(conf["system"]["checkpoint"])
-    weights_key = model_identity(model)["weights_sha256"][:16]
     timings["load"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -461,15 +512,10 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     tiles = TileEmbeddings(e, dtype=emb["storage_dtype"])
     timings["tile_embeddings"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
     size = tuple(int(v) for v in model.config.pano_hw)
-    panos = route_panoramas(world, route, size, emb["panorama_capture"], n, progress)
-    timings["route_panoramas"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    queries = route_queries(
-        model, weights_key, panos, _route_dir(world, route, size, emb["panorama_capture"])
-    )
-    timings["route_queries"] = time.perf_counter() - t0
+    q = route_embeddings(world, route, model, n, emb["panorama_capture"], progress)
+    panos = q.panoramas
+    timings.update(q.seconds)
 
     t0 = time.perf_counter()
     measurement, meas_info = make_measurement(conf["system"], progress)
@@ -508,7 +554,7 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
         grid=world.grid,
         truth_xy=np.asarray(route.xy, dtype=np.float64)[:n],
         tiles=tiles,
-        queries=queries,
+        queries=q.embeddings,
         measurement=measurement,
         provenance=provenance,
         panorama=lambda t: panos[t],

@@ -19,11 +19,13 @@ import pandas as pd
 
 from wag.filter.record import StepCallback
 from wag.geo import TileGrid
+from wag.retrieval import ranks_of_true
 
 #: Columns of the per-step table, in order (times in seconds, distances in metres, east/north
 #: metres for x/y; ``odometry_*`` is the noisy displacement that led to the step, NaN at step 0;
 #: ``true_similarity`` / ``true_rank`` are the similarity of the tile the agent stands in and its
-#: 0-based rank in the whole database: how informative the step's measurement was).
+#: 0-based rank in the whole database (:func:`wag.retrieval.ranks_of_true`, the retrieval
+#: metrics' rule): how informative the step's measurement was).
 STEP_COLUMNS = (
     "step",
     "truth_x",
@@ -178,7 +180,7 @@ def localize(
         k = int(true_tile[t])
         if k >= 0:
             true_sim[t] = float(s[k])
-            true_rank[t] = int(np.count_nonzero(s > s[k]))
+            true_rank[t] = int(ranks_of_true(s[None, :], np.array([k]))[0])
         if bar is not None:
             bar.update(1)
         return s

@@ -1,13 +1,13 @@
 """What the run figures need, read from (or made by) the experiment stage: the I/O edge of the figures.
 
-* :func:`ensure_runs` makes sure the runs exist (:func:`wag.experiments.runner.run_experiment`
-  skips finished ones) and returns their summaries; :func:`step_curves` stacks a per-step column
+* :func:`ensure_runs` makes sure the runs exist (:func:`wag.experiments.runner.run_many`
+  reuses finished ones) and returns their summaries; :func:`step_curves` stacks a per-step column
   over seeds.
 * :func:`clouds` reads a run's first and last particle clouds (kept by the experiment stage).
 * :func:`synthetic_prepare` is quick mode's stand-in for the network: random unit tile
   embeddings and queries near the true tile's embedding, on the real grid and route, so the
   tests exercise the whole filter and experiment stage in seconds.
-* :func:`cached_map` renders a world's overview map once and keeps it as a PNG.
+* :func:`cached_map` reads a world's overview map from the experiments' map cache.
 """
 
 from __future__ import annotations
@@ -54,79 +54,61 @@ def ensure_runs(
     prepare: Callable | None = None,
     progress: bool = True,
 ) -> pd.DataFrame:
-    """Make the missing runs and return one summary row per run (``wag.experiments.table.load_summaries``).
+    """Make the missing runs (:func:`wag.experiments.runner.run_many`, which reuses finished
+    ones) and return one summary row per run (``wag.experiments.table.load_summaries``).
 
     Full mode keeps only runs whose configuration is the preset's own (no overrides) and uses
     every seed found under ``runs_dir``; where there is none it runs :data:`FULL_SEEDS`. Runs
-    made without a Rerun recording are kept, except that the lowest seed of each configuration
-    gets one (the notebooks show it). Quick mode
-    runs seed 0 with :data:`QUICK_OVERRIDES` and the synthetic similarity (unless ``prepare``).
+    made without a Rerun recording are kept, except that the first seed of each configuration
+    gets one (the notebooks show it). Quick mode runs seed 0 with :data:`QUICK_OVERRIDES` and
+    the synthetic similarity (unless ``prepare``).
     """
     from wag.experiments.presets import make_config
-    from wag.experiments.runner import run_experiment
+    from wag.experiments.runner import run_many
     from wag.experiments.table import load_summaries
 
     experiments, systems = list(experiments), list(systems)
     overrides = QUICK_OVERRIDES if quick else None
     if quick and prepare is None:
         prepare = synthetic_prepare
+    # the synthetic inputs' own fingerprint, else the stage's: checkpoint sha256, world version
+    fingerprint = synthetic_fingerprint if quick and prepare is synthetic_prepare else None
     found = load_summaries(runs_dir, experiments)
-    keep = []
+    want: dict[tuple[str, str], list[int]] = {}
     for experiment in experiments:
         for system in systems:
-            conf = make_config(experiment, system, overrides)
-            rows = matching_runs(found, conf)
-            want = (
+            rows = matching_runs(found, make_config(experiment, system, overrides))
+            want[(experiment, system)] = (
                 list(seeds)
                 if seeds is not None
                 else ([0] if quick else sorted(rows["seed"]) or list(FULL_SEEDS))
             )
-            cached: list = []
-
-            def prep(
-                c: dict, cached: list = cached
-            ) -> Any:  # inputs prepared once per configuration
-                if not cached:
-                    if prepare is None:
-                        from wag.experiments.inputs import prepare_inputs
-
-                        cached.append(prepare_inputs(c, progress=progress))
-                    else:
-                        cached.append(prepare(c))
-                return cached[0]
-
-            fp = None  # the experiment stage's own: checkpoint sha256 and world version
-            if quick and prepare is synthetic_prepare:
-                from wag.experiments.inputs import world_for
-
-                fp = {
-                    "synthetic": [SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES],
-                    "world_version": str(
-                        world_for(conf["world"]["preset"], conf["world"]["seed"]).version
-                    ),
-                }
-            for k, seed in enumerate(
-                want
-            ):  # a Rerun recording for the first seed (the notebooks' viewer)
-                run_experiment(
-                    conf,
-                    seed,
-                    runs_dir,
-                    prepare=prep,
-                    fingerprint=fp,
-                    progress=progress,
-                    rerun=k == 0,
-                )
-            keep.append((experiment, system, set(want)))
+    outcomes = run_many(
+        experiments,
+        systems,
+        lambda c: want[(c["experiment"], c["system"]["name"])],
+        runs_dir,
+        overrides,
+        rerun="first",  # a Rerun recording for the first seed (the notebooks' viewer)
+        progress=progress,
+        log=None,
+        prepare=prepare,
+        fingerprint=fingerprint,
+    )
     found = load_summaries(runs_dir, experiments)
-    mask = np.zeros(len(found), bool)
-    for experiment, system, want in keep:
-        mask |= (
-            (found["experiment"] == experiment)
-            & (found["system"] == system)
-            & found["seed"].isin(want)
-        ).to_numpy()
-    return found[mask].reset_index(drop=True)
+    made = {str(o.summary) for o in outcomes}
+    return found[found["path"].isin(made)].reset_index(drop=True)
+
+
+def synthetic_fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
+    """What identifies :func:`synthetic_prepare`'s inputs: its settings and the world's version."""
+    from wag.experiments.inputs import world_for
+
+    world = world_for(conf["world"]["preset"], conf["world"]["seed"])
+    return {
+        "synthetic": [SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES],
+        "world_version": str(world.version),
+    }
 
 
 def step_table(summary_path: str | Path) -> pd.DataFrame:
@@ -248,30 +230,13 @@ def synthetic_prepare(conf: dict[str, Any]) -> Any:
 
 
 def cached_map(preset: str, size_px: int, quick: bool, seed: int = 0) -> np.ndarray | None:
-    """The overview map of a world, rendered once and cached under ``<data root>/cache/figures/``.
+    """The overview map of a world from the experiments' map cache
+    (:func:`wag.experiments.inputs.map_image`, rendered once and kept as a PNG).
 
     Rendering the Chicago map means rendering every tile (minutes); in quick mode an uncached
     Chicago map is skipped (``None``: the figures draw on a blank background).
     """
-    from PIL import Image
-
-    from wag.data.manifest import data_root
-    from wag.experiments.inputs import world_for
+    from wag.experiments.inputs import map_image, world_for
 
     world = world_for(preset, seed)
-    path = (
-        data_root()
-        / "cache"
-        / "figures"
-        / f"map-{preset}-{seed}-{world.version}-{int(size_px)}.png"
-    )
-    if path.exists():
-        return np.asarray(Image.open(path).convert("RGB"))
-    if quick and world.grid.n_tiles > 4096:
-        return None
-    from wag.io import atomic_path
-
-    image = world.render_map(int(size_px))
-    with atomic_path(path) as tmp:
-        Image.fromarray(image).save(tmp, format="PNG")
-    return image
+    return map_image(world, int(size_px), render=not (quick and world.grid.n_tiles > 4096))

@@ -276,7 +276,7 @@ def cmd_embed(args: argparse.Namespace) -> int:
 def _embed_route(args: argparse.Namespace, world, model) -> int:
     """``wag embed WORLD CKPT --route NAME``: the route's panoramas, rendered and embedded through
     the experiments' caches (so ``wag run`` reuses them), optionally written to ``--out``."""
-    from wag.experiments.inputs import _route_dir, route_panoramas, route_queries
+    from wag.experiments.inputs import route_embeddings
     from wag.io import save_npy, write_json
     from wag.nn.embed import model_identity
 
@@ -292,10 +292,9 @@ def _embed_route(args: argparse.Namespace, world, model) -> int:
     n = n_all if args.steps is None else min(int(args.steps), n_all)
     size = tuple(int(v) for v in model.config.pano_hw)
     ident = model_identity(model)
-    folder = _route_dir(world, route, size, None)
     t0 = time.perf_counter()
-    panos = route_panoramas(world, route, size, None, n, progress=not args.no_progress)
-    emb = route_queries(model, ident["weights_sha256"][:16], panos, folder)
+    q = route_embeddings(world, route, model, n, None, progress=not args.no_progress)
+    emb, folder = q.embeddings, q.folder
     info = {
         "route": route.name,
         "points": int(n),
