@@ -166,3 +166,18 @@ def test_map_from_the_tile_rendering_equals_the_worlds_map(env, monkeypatch):
     want = load_world("singapore", seed=0).render_map(256)
     assert got.shape == want.shape == (256, 256, 3)
     assert np.abs(got.astype(int) - want.astype(int)).max() <= 1
+
+
+def test_figures_and_runs_read_one_map_cache(env):
+    from wag.experiments import inputs as inputs_mod
+    from wag.figures.data import cached_map
+    from wag.world import load_world
+
+    world = load_world("singapore", seed=0)
+    path = cache_root() / inputs_mod.world_key(world) / "map-128.png"
+    assert inputs_mod.map_image(world, 128, render=False) is None and not path.exists()
+    got = cached_map("singapore", 128, quick=True)  # the figures' map: rendered once, cached
+    np.testing.assert_array_equal(got, world.render_map(128))
+    assert path.exists()
+    # the runs' map function reads the same file back, with no rendering
+    np.testing.assert_array_equal(inputs_mod.map_image(world, 128, render=False), got)
