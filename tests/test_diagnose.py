@@ -31,8 +31,12 @@ def test_route_diagnosis_rejects_bad_input() -> None:
 
 def test_format_marks_seen_worlds() -> None:
     d = route_diagnosis(np.array([[0.9, 0.1], [0.2, 0.8]]), np.array([0, 0]))
-    row = {"world_seed": 0, "network": "seen-baseline", "seen": True,
-           "routes": {"C-1": d.summary()},
-           "retrieval": {"positive": {"recall_1": 0.25}, "semi_positive": {"recall_1": 0.05}}}
+    row = {
+        "world_seed": 0,
+        "network": "seen-baseline",
+        "seen": True,
+        "routes": {"C-1": d.summary()},
+        "retrieval": {"positive": {"recall_1": 0.25}, "semi_positive": {"recall_1": 0.05}},
+    }
     text = format_diagnosis([row])
     assert "0*" in text and "25.0%" in text and "5.0%" in text

@@ -115,7 +115,9 @@ def diagnose(
             e = tiles[name]
             for rname in routes:
                 route = world.route(rname)
-                q, _ = route_embeddings(world, route, model, len(route.xy), progress=progress)
+                q = route_embeddings(
+                    world, route, model, len(route.xy), progress=progress
+                ).embeddings
                 truth = world.grid.index_of_xy(np.asarray(route.xy, dtype=np.float64))
                 d = route_diagnosis(q @ e.T, truth, sigma)
                 row["routes"][rname] = {
@@ -128,7 +130,12 @@ def diagnose(
                 hw = tuple(int(v) for v in model.config.pano_hw)
                 if hw not in queries:
                     queries[hw] = sample_queries(
-                        world, "test", n_queries, 0, hw, world.tile_indices_of_split("test"),
+                        world,
+                        "test",
+                        n_queries,
+                        0,
+                        hw,
+                        world.tile_indices_of_split("test"),
                         progress=progress,
                     )
                 res, _ = evaluate_retrieval(

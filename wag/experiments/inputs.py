@@ -217,20 +217,6 @@ def route_panoramas(
     return np.concatenate(parts)[: len(xy)]
 
 
-def route_embeddings(
-    world: Any, route: Any, model: Any, n: int, capture: int | None = None, progress: bool = True
-) -> tuple[np.ndarray, Path]:
-    """``((n, D) float32, cache folder)``: the ground-branch embeddings of the route's first
-    ``n`` panoramas, rendered and embedded through the caches."""
-    from wag.nn.embed import model_identity
-
-    size = tuple(int(v) for v in model.config.pano_hw)
-    panos = route_panoramas(world, route, size, capture, n, progress)
-    folder = _route_dir(world, route, size, capture)
-    key = model_identity(model)["weights_sha256"][:16]
-    return route_queries(model, key, panos, folder), folder
-
-
 def route_queries(model: Any, weights_key: str, panos: np.ndarray, folder: Path) -> np.ndarray:
     """``(n, D)`` float32 ground-branch embeddings of ``panos``, cached per chunk and network."""
     from wag.nn.embed import embed_panoramas
