@@ -1,6 +1,8 @@
 """wag.geo against closed forms and brute-force loops."""
 
+import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -157,3 +159,43 @@ def test_bad_shapes_raise():
         CHICAGO.grid.index_of_xy(np.zeros(3))
     with pytest.raises(ValueError, match="tile_m"):
         TileGrid((0, 0), 0.0, 1, 1)
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (((0, 0), 10.0, 2.5, 4), "TileGrid.rows must be a whole number of tiles >= 1; got 2.5"),
+        (((0, 0), 10.0, 4, 3.0), "TileGrid.cols must be a whole number"),
+        (((0, 0), 10.0, 0, 4), "TileGrid.rows must be a whole number"),
+        (((0, 0), 10.0, 4, -2), "TileGrid.cols must be a whole number"),
+        (((0, 0), 10.0, True, 4), "TileGrid.rows must be a whole number"),
+        (((0, 0), 10.0, "4", 4), "TileGrid.rows must be a whole number"),
+        (((0, 0), -10.0, 4, 4), "TileGrid.tile_m must be a finite length > 0"),
+        (((0, 0), math.nan, 4, 4), "TileGrid.tile_m must be a finite length > 0"),
+        (((0, 0), math.inf, 4, 4), "TileGrid.tile_m must be a finite length > 0"),
+        (((0, 0), "60", 4, 4), "TileGrid.tile_m must be a finite length > 0"),
+        (((math.nan, 0), 10.0, 4, 4), "TileGrid.origin_xy must be the finite"),
+        (((0, -math.inf), 10.0, 4, 4), "TileGrid.origin_xy must be the finite"),
+        (((0,), 10.0, 4, 4), "TileGrid.origin_xy must be the finite"),
+        ((("a", 0), 10.0, 4, 4), "TileGrid.origin_xy must be the finite"),
+    ],
+)
+def test_tile_grid_refuses_fractional_counts_and_non_finite_geometry(args, match):
+    with pytest.raises(ValueError, match=re.escape(match)):
+        TileGrid(*args)
+
+
+def test_tile_grid_from_dict_refuses_a_fractional_count_instead_of_truncating():
+    d = CHICAGO.grid.to_dict()
+    d["rows"] = 2.5
+    with pytest.raises(ValueError, match="TileGrid.rows must be a whole number"):
+        TileGrid.from_dict(d)
+
+
+def test_tile_grid_takes_numpy_numbers_as_plain_ones():
+    g = TileGrid(np.array([10.0, -20.0]), np.float32(60.0), np.int64(3), np.int32(5))
+    assert (type(g.rows), type(g.cols), type(g.origin_xy[0])) == (int, int, float)
+    assert type(g.tile_m) is float
+    assert g.n_tiles == 15 and type(g.n_tiles) is int
+    assert json.loads(json.dumps(g.to_dict()))["rows"] == 3  # JSON-safe
+    assert g == TileGrid((10.0, -20.0), 60.0, 3, 5)

@@ -20,6 +20,7 @@ and *semi-positive* anywhere else inside the tile.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -170,6 +171,8 @@ class TileGrid:
 
     ``origin_xy`` is the **south-west** corner ``(x_min, y_min)`` in the local frame. Rows are
     counted from the north edge (see the module docstring for the exact half-open cells).
+    ``rows`` and ``cols`` must be integers >= 1 (numpy integers are stored as ``int``),
+    ``tile_m`` a finite length > 0 and ``origin_xy`` finite; anything else is a ``ValueError``.
     """
 
     origin_xy: tuple[float, float]
@@ -178,13 +181,26 @@ class TileGrid:
     cols: int
 
     def __post_init__(self) -> None:
-        if self.tile_m <= 0:
-            raise ValueError(f"TileGrid.tile_m must be positive; got {self.tile_m}")
-        if self.rows <= 0 or self.cols <= 0:
+        for name in ("rows", "cols"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 1:
+                raise ValueError(f"TileGrid.{name} must be a whole number of tiles >= 1; got {v!r}")
+            object.__setattr__(self, name, int(v))  # numpy integers -> int (JSON-safe)
+        m = self.tile_m
+        if isinstance(m, bool) or not isinstance(m, numbers.Real) or not (0 < m < math.inf):
+            raise ValueError(f"TileGrid.tile_m must be a finite length > 0 in metres; got {m!r}")
+        if isinstance(m, np.generic):  # numpy scalar -> the Python number (JSON-safe)
+            object.__setattr__(self, "tile_m", m.item())
+        try:
+            x0, y0 = (float(v) for v in self.origin_xy)
+        except (TypeError, ValueError):
+            x0 = y0 = math.nan
+        if not (math.isfinite(x0) and math.isfinite(y0)):
             raise ValueError(
-                f"TileGrid rows and cols must be positive; got {self.rows} x {self.cols}"
+                "TileGrid.origin_xy must be the finite (x, y) metres of the south-west corner; "
+                f"got {self.origin_xy!r}"
             )
-        object.__setattr__(self, "origin_xy", (float(self.origin_xy[0]), float(self.origin_xy[1])))
+        object.__setattr__(self, "origin_xy", (x0, y0))
 
     # -- extent ---------------------------------------------------------------------------
     @property
@@ -250,7 +266,10 @@ class TileGrid:
         """Flat index -> ``(..., 2)`` int64 ``(row, col)``."""
         index = np.asarray(index, dtype=np.int64)
         if np.any((index < 0) | (index >= self.n_tiles)):
-            raise ValueError(f"tile index out of range [0, {self.n_tiles})")
+            raise ValueError(
+                f"tile index out of range [0, {self.n_tiles}); got values in "
+                f"[{index.min()}, {index.max()}]"
+            )
         return np.stack(np.divmod(index, self.cols), axis=-1)
 
     def center_xy(self, ij: np.ndarray) -> np.ndarray:
@@ -321,8 +340,8 @@ class TileGrid:
         return cls(
             origin_xy=tuple(d["origin_xy"]),
             tile_m=float(d["tile_m"]),
-            rows=int(d["rows"]),
-            cols=int(d["cols"]),
+            rows=d["rows"],  # not int(): a fractional count is refused, not truncated
+            cols=d["cols"],
         )
 
 
