@@ -1,4 +1,4 @@
-"""Retrieval metrics against a brute-force ranking on random embeddings."""
+"""Retrieval metrics against a brute-force ranking on random embeddings and on deliberate ties."""
 
 from __future__ import annotations
 
@@ -10,10 +10,12 @@ import pytest
 from wag.geo import POSITIVE, SEMI_POSITIVE, TileGrid
 from wag.retrieval import (
     format_table,
+    metrics_from_ranks,
     one_percent_k,
     ranks_of_true,
     retrieval_metrics,
     split_by_kind,
+    top1_tiles,
 )
 
 
@@ -69,6 +71,85 @@ def test_one_percent_k():
     assert one_percent_k(1) == 1
     assert one_percent_k(1024) == 11
     assert one_percent_k(65536) == 656
+    for n in (1, 99, 100, 101, 199, 200, 201, np.int64(12345)):
+        assert one_percent_k(n) == math.ceil(int(n) / 100)
+    for bad in (0, -5, 2.5, 100.0, True, "100"):
+        with pytest.raises(ValueError, match="n_database must be the database size"):
+            one_percent_k(bad)
+
+
+def _brute_force(sim, true, db_index, grid):
+    """Ranks, recalls and hit rate by explicit loops, ties counted against the query: the rank is
+    the number of other items at least as similar; a hit needs every item tied for the top
+    within one tile (Chebyshev) of the true tile."""
+    q, n = sim.shape
+    ranks, hits = [], []
+    for k in range(q):
+        s_true = sim[k, true[k]]
+        ranks.append(sum(1 for j in range(n) if j != true[k] and sim[k, j] >= s_true))
+        top = [j for j in range(n) if sim[k, j] == max(sim[k])]
+        ti, tj = divmod(int(db_index[true[k]]), grid.cols)
+        far = [
+            max(abs(ti - bi), abs(tj - bj))
+            for bi, bj in (divmod(int(db_index[j]), grid.cols) for j in top)
+        ]
+        hits.append(max(far) <= 1)
+    ranks = np.array(ranks)
+    rec = {kk: float(np.mean(ranks < kk)) for kk in (1, 5, 10)}
+    rec["1%"] = float(np.mean(ranks < math.ceil(n / 100)))
+    return ranks, rec, float(np.mean(hits))
+
+
+@pytest.mark.parametrize("levels", [3, 5, 20])
+def test_ties_count_against_the_query_like_a_brute_force_loop(levels):
+    # similarities on a few levels: many ties, also for the top and with the true item
+    grid = TileGrid((0.0, 0.0), 10.0, 6, 7)
+    rng = np.random.default_rng(levels)
+    q, n = 40, grid.n_tiles
+    sim = rng.integers(0, levels, size=(q, n)).astype(np.float32) / levels
+    true = rng.integers(0, n, size=q)
+    sim[:5, :] = sim[:5, :1]  # collapsed rows: every item ties
+    db_index = rng.permutation(grid.n_tiles)
+    ranks, rec, hit = _brute_force(sim, true, db_index, grid)
+    np.testing.assert_array_equal(ranks_of_true(sim, true), ranks)
+    r = retrieval_metrics(sim, true, db_index, grid)
+    assert (r.recall_1, r.recall_5, r.recall_10) == pytest.approx((rec[1], rec[5], rec[10]))
+    assert r.recall_1pct == pytest.approx(rec["1%"])
+    assert r.hit_rate == pytest.approx(hit)
+    assert r.median_rank == pytest.approx(float(np.median(ranks)))
+    assert r.hit_rate >= r.recall_1
+    # the top-1 tile is a tied top item, the farthest one from the true tile
+    top1 = top1_tiles(sim, true, db_index, grid)
+    for k in range(q):
+        top = np.flatnonzero(sim[k] == sim[k].max())
+        assert top1[k] in db_index[top]
+        d = np.abs(grid.ij_of_index(db_index[top]) - grid.ij_of_index(db_index[true[k]])).max(1)
+        d1 = np.abs(grid.ij_of_index(top1[k]) - grid.ij_of_index(db_index[true[k]])).max()
+        assert d1 == d.max()
+    assert np.all(ranks[:5] == n - 1)  # collapsed: last place
+
+
+@pytest.mark.parametrize("n", [1, 2, 9])
+def test_a_collapsed_network_scores_zero(n):
+    grid = TileGrid((0.0, 0.0), 10.0, 3, 3)
+    sim = np.full((n, n), 0.37)
+    r = retrieval_metrics(sim, np.arange(n), np.arange(n), grid)
+    assert r.recall_1 == (1.0 if n == 1 else 0.0)
+    assert r.median_rank == n - 1
+    # 3 x 3 grid: only from the centre tile is every tile within one tile
+    expected_hit = {1: 1.0, 2: 1.0, 9: 1 / 9}[n]  # tiles 0 and 1 are neighbours
+    assert r.hit_rate == pytest.approx(expected_hit)
+
+
+def test_the_issue_example_tie_with_the_true_item():
+    sim = [[0.9, 0.0, 0.9]]
+    far = retrieval_metrics(sim, [2], [0, 1, 2], TileGrid((0.0, 0.0), 1.0, 1, 3))
+    assert (far.recall_1, far.hit_rate, far.median_rank) == (0.0, 0.0, 1.0)
+    # the tied item's tile next to the true one: a hit, though not a recall@1
+    near = retrieval_metrics(sim, [2], [1, 0, 2], TileGrid((0.0, 0.0), 1.0, 1, 3))
+    assert (near.recall_1, near.hit_rate) == (0.0, 1.0)
+    alone = retrieval_metrics([[0.8, 0.0, 0.9]], [2], [0, 1, 2], TileGrid((0.0, 0.0), 1.0, 1, 3))
+    assert (alone.recall_1, alone.hit_rate) == (1.0, 1.0)
 
 
 def test_split_and_table():
@@ -96,12 +177,42 @@ def test_eval_labels_keep_checkpoints_with_one_stem_apart():
 
 
 def test_bad_inputs_are_refused():
-    with pytest.raises(ValueError, match="out of range"):
+    grid = TileGrid((0, 0), 1.0, 2, 2)
+    with pytest.raises(ValueError, match=r"true_col must index the 3 .*\[0, 3\]"):
         ranks_of_true(np.zeros((2, 3)), np.array([0, 3]))
-    with pytest.raises(ValueError, match="db_tile_index"):
-        retrieval_metrics(
-            np.zeros((2, 3)), np.array([0, 1]), np.arange(4), TileGrid((0, 0), 1.0, 2, 2)
-        )
+    with pytest.raises(ValueError, match="true_col must index"):
+        ranks_of_true(np.zeros((2, 3)), np.array([-1, 0]))
+    with pytest.raises(ValueError, match="true_col must hold integer indices"):
+        ranks_of_true(np.zeros((2, 3)), np.array([0.0, 1.7]))
+    with pytest.raises(ValueError, match=r"db_tile_index must have shape \(3,\)"):
+        retrieval_metrics(np.zeros((2, 3)), np.array([0, 1]), np.arange(4), grid)
+    # a database column beyond the grid's 4 tiles, or negative
+    with pytest.raises(ValueError, match=r"db_tile_index must index the 4 tiles .*\[0, 4\]"):
+        retrieval_metrics(np.eye(3), np.array([0, 1, 2]), np.array([0, 1, 4]), grid)
+    with pytest.raises(ValueError, match="db_tile_index must index the 4 tiles"):
+        retrieval_metrics(np.eye(3), np.array([0, 1, 2]), np.array([0, -1, 2]), grid)
+    with pytest.raises(ValueError, match="n_database"):
+        metrics_from_ranks(np.array([0]), np.array([0]), np.array([0]), 0, grid)
+    with pytest.raises(ValueError, match=r"ranks must index the 3 places"):
+        metrics_from_ranks(np.array([3]), np.array([0]), np.array([0]), 3, grid)
+    with pytest.raises(ValueError, match="top1_tile must index the 4 tiles"):
+        metrics_from_ranks(np.array([0]), np.array([7]), np.array([0]), 3, grid)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("where", ["true", "other"])
+def test_non_finite_similarities_are_refused(bad, where):
+    sim = np.array([[0.2, 0.5, 0.1], [0.3, 0.2, 0.9]], dtype=np.float32)
+    sim[1, 2 if where == "true" else 0] = bad
+    true = np.array([1, 2])
+    grid = TileGrid((0, 0), 1.0, 1, 3)
+    for f in (
+        lambda: ranks_of_true(sim, true),
+        lambda: top1_tiles(sim, true, np.arange(3), grid),
+        lambda: retrieval_metrics(sim, true, np.arange(3), grid),
+    ):
+        with pytest.raises(ValueError, match=r"1 NaN or infinite similarities .*query row 1"):
+            f()
 
 
 def test_miss_breakdown_matches_a_loop():

@@ -23,7 +23,7 @@ from tqdm.auto import tqdm
 from wag.geo import POSITIVE, SEMI_POSITIVE
 from wag.nn.embed import embed_panoramas, embed_tiles
 from wag.nn.model import SiameseNet
-from wag.retrieval import RetrievalResult, metrics_from_ranks
+from wag.retrieval import RetrievalResult, metrics_from_ranks, ranks_of_true, top1_tiles
 
 KINDS = {"positive": POSITIVE, "semi_positive": SEMI_POSITIVE}
 
@@ -104,8 +104,8 @@ class QueryStats:
 
     queries: Queries
     db_tiles: np.ndarray  # (N,) flat indices of the database
-    rank: np.ndarray  # 0-based rank of the own tile
-    top1_tile: np.ndarray
+    rank: np.ndarray  # 0-based rank of the own tile, ties against the query
+    top1_tile: np.ndarray  # flat index of the tile retrieved first (worst case under ties)
     sim_true: np.ndarray  # cosine similarity to the own tile
     sim_max: np.ndarray  # max over the database
     dist_true: np.ndarray  # Euclidean distance to the own tile's embedding
@@ -125,7 +125,10 @@ def query_statistics(
     progress: bool = True,
     cache_dir=None,
 ) -> QueryStats:
-    """Embed queries (and, unless given, the database tiles) and rank every query's own tile."""
+    """Embed queries (and, unless given, the database tiles) and rank every query's own tile.
+
+    Ranks and top-1 tiles follow :mod:`wag.retrieval`: ties count against the query.
+    """
     db_tiles = np.asarray(db_tiles, dtype=np.int64)
     if tile_embeddings is None:
         tile_embeddings, _ = embed_tiles(
@@ -147,14 +150,13 @@ def query_statistics(
     e = torch.from_numpy(tile_embeddings)
     ranks, top1, s_true, s_max = [], [], [], []
     for start in range(0, len(q), 256):
-        sim = torch.from_numpy(q[start : start + 256]) @ e.T  # (b, N)
-        tc = torch.from_numpy(true_col[start : start + 256])
-        st = sim.gather(1, tc[:, None])[:, 0]
-        ranks.append((sim > st[:, None]).sum(1).numpy())
-        mx, am = sim.max(1)
-        top1.append(db_tiles[am.numpy()])
-        s_true.append(st.numpy())
-        s_max.append(mx.numpy())
+        sim = (torch.from_numpy(q[start : start + 256]) @ e.T).numpy()  # (b, N)
+        tc = true_col[start : start + 256]
+        # ties count against the query (wag.retrieval); a NaN similarity is refused there
+        ranks.append(ranks_of_true(sim, tc))
+        top1.append(top1_tiles(sim, tc, db_tiles, world.grid))
+        s_true.append(sim[np.arange(len(tc)), tc])
+        s_max.append(sim.max(axis=1))
     s_true_a = np.concatenate(s_true).astype(np.float64)
     return QueryStats(
         queries=queries,
