@@ -15,6 +15,7 @@ from wag.filter import (
     goodness_of_fit,
     pair_z_values,
 )
+from wag.filter.measurement import gaussian_z
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
@@ -108,3 +109,38 @@ def test_fits_recover_known_parameters_and_goodness_of_fit_matches_scipy() -> No
 def test_pair_z_values() -> None:
     s = np.array([[0.1, 0.9, 0.5], [0.3, 0.2, 0.1]])
     np.testing.assert_allclose(pair_z_values(s, np.array([2, 0])), [0.4, 0.0])
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_non_finite_similarities_are_refused_by_every_entry_point(bad, dtype) -> None:
+    s = np.linspace(-0.5, 0.9, 65_536).astype(dtype)
+    s[40_000] = bad
+    idx = np.array([0, 40_000, -1])
+    for f in (
+        lambda: GaussianModel().tile_log_likelihood(s),
+        lambda: GaussianModel().tile_log_likelihood(s, out=np.empty(s.size)),
+        lambda: ExponentialModel(4.0).tile_log_likelihood(s),
+        lambda: GaussianModel().log_likelihood(s, idx),
+        lambda: ExponentialModel(4.0).log_likelihood(s, idx),
+        lambda: gaussian_z(s),
+    ):
+        with pytest.raises(ValueError, match=r"similarities hold 1 NaN or infinite .*index 40000"):
+            f()
+
+
+def test_pair_z_values_refuses_bad_columns_and_non_finite_values() -> None:
+    s = np.array([[0.1, 0.9, 0.5], [0.3, 0.2, 0.1]])
+    # -1 used to read the last column silently
+    with pytest.raises(ValueError, match=r"pair_index must index the 3 columns .*\[-1, 0\]"):
+        pair_z_values(s, np.array([-1, 0]))
+    with pytest.raises(ValueError, match=r"pair_index must index the 3 columns .*\[0, 3\]"):
+        pair_z_values(s, np.array([0, 3]))
+    with pytest.raises(ValueError, match="pair_index must hold integer column indices"):
+        pair_z_values(s, np.array([2.0, 0.0]))
+    for bad in (np.nan, np.inf, -np.inf):
+        t = s.copy()
+        t[1, 0] = bad
+        with pytest.raises(ValueError, match=r"similarity_matrix values hold 1 NaN .*\(1, 0\)"):
+            pair_z_values(t, np.array([2, 0]))
+    np.testing.assert_allclose(pair_z_values(s, [2, 0]), [0.4, 0.0])  # a list of ints is fine

@@ -11,6 +11,10 @@ cheap part) and gathers it per particle; :meth:`MeasurementModel.log_likelihood`
   ``|a - b|^2 = 2 - 2 a.b``, so ``d = sqrt(max(0, 2 - 2 s))`` is computed from the same cosine
   similarity vector (the ``max`` guards against rounding just above 1).
 
+Similarities must be finite: a NaN or an infinity is refused with a ``ValueError`` (by
+:func:`gaussian_z`, :func:`pair_z_values` and both models), rather than spoiling the whole
+Gaussian table (``max`` is NaN) or one tile of the exponential one.
+
 Fitting from validation data is pure functions: :func:`fit_gaussian_sigma` (zero-mean
 maximum likelihood: ``sqrt(mean(z^2))``), :func:`fit_exponential_beta` (``1 / mean(d)``), and
 :func:`goodness_of_fit` (log-likelihood per sample and Kolmogorov-Smirnov statistic).
@@ -38,10 +42,29 @@ def _as_similarity(similarities: np.ndarray) -> np.ndarray:
     return s
 
 
+def _finite_max(s: np.ndarray, name: str = "similarities") -> float:
+    """``max(s)`` of a float array, refusing NaN and infinities.
+
+    The filter calls this every step on ``n_tiles`` values, so it costs two vectorised
+    reductions (NaN and +-inf propagate into the min or the max), not an ``isfinite`` pass
+    and its temporary array.
+    """
+    hi = float(s.max())
+    if not (math.isfinite(hi) and math.isfinite(float(s.min()))):
+        bad = ~np.isfinite(s)
+        first = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), s.shape))
+        where = first[0] if len(first) == 1 else first
+        raise ValueError(
+            f"{name} hold {int(bad.sum())} NaN or infinite values (first at index {where}); "
+            "recompute them from finite embeddings"
+        )
+    return hi
+
+
 def gaussian_z(similarities: np.ndarray) -> np.ndarray:
     """WAG measurement ``z_k = max_j s_j - s_k`` for every tile: ``(n_tiles,)`` -> ``(n_tiles,) float64``."""
     s = _as_similarity(similarities)
-    return float(s.max()) - s.astype(np.float64)
+    return _finite_max(s) - s.astype(np.float64)
 
 
 def euclidean_from_cosine(similarities: np.ndarray) -> np.ndarray:
@@ -62,11 +85,21 @@ def pair_z_values(similarity_matrix: np.ndarray, pair_index: np.ndarray) -> np.n
         ``(Q,) float64`` values ``>= 0``, the sample :func:`fit_gaussian_sigma` fits.
     """
     s = np.asarray(similarity_matrix, dtype=np.float64)
-    k = np.asarray(pair_index, dtype=np.int64)
+    k = np.asarray(pair_index)
     if s.ndim != 2 or k.shape != (s.shape[0],):
         raise ValueError(
             f"similarity_matrix must be (Q, n_db) and pair_index (Q,); got {s.shape} and {k.shape}"
         )
+    if k.size and not np.issubdtype(k.dtype, np.integer):
+        raise ValueError(f"pair_index must hold integer column indices; got dtype {k.dtype}")
+    k = k.astype(np.int64, copy=False)
+    if k.size and (k.min() < 0 or k.max() >= s.shape[1]):
+        raise ValueError(
+            f"pair_index must index the {s.shape[1]} columns of similarity_matrix, in "
+            f"[0, {s.shape[1]}) (no negative indices); got values in [{k.min()}, {k.max()}]"
+        )
+    if s.size:
+        _finite_max(s, "similarity_matrix values")
     return s.max(axis=1) - s[np.arange(s.shape[0]), k]
 
 
@@ -162,7 +195,9 @@ class MeasurementModel:
     def tile_log_likelihood(
         self, similarities: np.ndarray, out: np.ndarray | None = None
     ) -> np.ndarray:
-        """``(n_tiles,)`` cosine similarities -> ``(n_tiles,) float64`` log-likelihood per tile."""
+        """``(n_tiles,)`` finite cosine similarities -> ``(n_tiles,) float64`` log-likelihood per
+        tile (written into ``out`` when given). The built-in models raise ``ValueError`` on a NaN
+        or infinite similarity."""
         raise NotImplementedError
 
     def log_likelihood(self, similarities: np.ndarray, tile_index: np.ndarray) -> np.ndarray:
@@ -217,7 +252,7 @@ class GaussianModel(MeasurementModel):
         s = _as_similarity(similarities)
         if out is None:
             out = np.empty(s.size, dtype=np.float64)
-        np.subtract(s.max(), s, out=out, dtype=np.float64)
+        np.subtract(_finite_max(s), s, out=out, dtype=np.float64)
         np.multiply(out, 1.0 / self.sigma, out=out)
         np.square(out, out=out)
         np.multiply(out, -0.5, out=out)
@@ -252,6 +287,7 @@ class ExponentialModel(MeasurementModel):
         self, similarities: np.ndarray, out: np.ndarray | None = None
     ) -> np.ndarray:
         s = _as_similarity(similarities)
+        _finite_max(s)
         if out is None:
             out = np.empty(s.size, dtype=np.float64)
         np.multiply(s, -2.0, out=out, dtype=np.float64)
