@@ -72,3 +72,39 @@ def test_single_particle_and_unknown_name() -> None:
         )
     with pytest.raises(KeyError, match="valid names"):
         resample(np.array([1.0]), np.random.default_rng(0), "bogus")
+
+
+@pytest.mark.parametrize("name", sorted(RESAMPLERS))
+@pytest.mark.parametrize(
+    "weights, why",
+    [
+        (np.zeros(8), "sum to 0"),
+        (np.ones(8), "sum to 8"),  # unnormalised: residual gave 2N indices for a sum of 2
+        (np.full(8, 0.25), "sum to 2"),
+        (np.array([0.5, 0.5, np.nan, 0, 0, 0, 0, 0]), "NaN or infinite"),
+        (np.array([0.5, 0.5, np.inf, 0, 0, 0, 0, 0]), "NaN or infinite"),
+        (np.array([1.5, -0.5, 0, 0, 0, 0, 0, 0]), r"negative values \(min -0.5\)"),
+        (np.full(8, 1 / 8) * (1 + 1e-7), "sum to 1.0000001"),  # float64: tolerance 1.5e-8
+    ],
+)
+def test_bad_weights_are_refused(name: str, weights: np.ndarray, why: str) -> None:
+    with pytest.raises(ValueError, match=f"weights must be finite, >= 0 and sum to 1.*{why}"):
+        RESAMPLERS[name](weights, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("name", sorted(RESAMPLERS))
+def test_rounding_within_the_dtype_tolerance_is_accepted_with_n_offspring(name: str) -> None:
+    # float64 off by 1e-9 (< sqrt(eps) = 1.5e-8)
+    w = _weights(50, 3) * (1 + 1e-9)
+    assert RESAMPLERS[name](w, np.random.default_rng(0)).shape == (50,)
+    # float32 weights off by 3e-4 (< sqrt(eps32) = 3.5e-4), the excess all on particle 0: the
+    # floor(N w) copies alone would be N + 1, so residual normalises before taking them
+    n = 4000
+    w32 = np.full(n, 1.0 / n, dtype=np.float32)
+    w32[0] = 2.2 / n
+    assert abs(float(w32.astype(np.float64).sum()) - 1) == pytest.approx(3e-4, rel=1e-3)
+    idx = RESAMPLERS[name](w32, np.random.default_rng(0))
+    assert idx.shape == (n,) and idx.min() >= 0 and idx.max() < n
+    w64 = w32.astype(np.float64)
+    with pytest.raises(ValueError, match="sum to 1.0003"):
+        RESAMPLERS[name](w64, np.random.default_rng(0))  # the same values in float64 are refused

@@ -1,10 +1,12 @@
 """Resampling schemes for the particle filter, registered by name in :data:`RESAMPLERS`.
 
 Every scheme maps normalised weights ``(N,) float64`` (``sum == 1``) to ``(N,) int64`` parent
-indices, drawing from an explicit :class:`numpy.random.Generator`. All four are unbiased: the
-expected number of offspring of particle ``i`` is ``N w_i`` (Douc, Cappe and Moulines 2005,
-"Comparison of resampling schemes for particle filtering"). Their variances differ:
-systematic <= stratified <= multinomial in practice, residual in between.
+indices, drawing from an explicit :class:`numpy.random.Generator`. Weights that are not finite,
+negative, or do not sum to 1 within ``sqrt(eps)`` of their dtype are refused with a
+``ValueError`` (normalise them with ``w / w.sum()``). All four are unbiased: the expected
+number of offspring of particle ``i`` is ``N w_i`` (Douc, Cappe and Moulines 2005, "Comparison
+of resampling schemes for particle filtering"). Their variances differ: systematic <= stratified
+<= multinomial in practice, residual in between.
 
 The O(N) kernels avoid a binary search: the cumulative offspring count ``C_i`` of particles
 ``0..i`` is computed in closed form, then the parent of slot ``j`` is the number of particles whose
@@ -15,6 +17,7 @@ sequences without a Python loop). On the project's CPU this is about 2.5 times f
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -44,11 +47,37 @@ def cumsum(x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     return out
 
 
-def _check(weights: np.ndarray) -> np.ndarray:
-    w = np.asarray(weights, dtype=np.float64)
+def _check(weights: np.ndarray) -> tuple[np.ndarray, float]:
+    """``(weights as float64, tolerance on their sum)``; the tolerance is ``sqrt(eps)`` of the
+    given dtype (float64 for integers), numpy's rule in ``Generator.choice``: ``1.5e-8`` for
+    float64, ``3.5e-4`` for weights normalised in float32."""
+    w = np.asarray(weights)
+    eps = np.finfo(w.dtype).eps if np.issubdtype(w.dtype, np.floating) else np.finfo(float).eps
+    w = w.astype(np.float64, copy=False)
     if w.ndim != 1 or w.size == 0:
         raise ValueError(f"weights must be a non-empty 1-D array; got shape {w.shape}")
-    return w
+    return w, math.sqrt(float(eps))
+
+
+def _check_normalised(w: np.ndarray, total: float, tol: float) -> None:
+    """Refuse weights that are not finite, ``>= 0`` and of sum 1 within ``tol``.
+
+    ``total`` is the caller's sum of ``w`` (the last cumulative weight for the O(N) kernels), so
+    the check adds one vectorised ``min`` (NaN and +-inf make ``total`` non-finite).
+    """
+    lo = float(w.min())
+    if abs(total - 1.0) <= tol and lo >= 0:
+        return
+    if not math.isfinite(total):
+        why = "hold NaN or infinite values"
+    elif lo < 0:
+        why = f"hold negative values (min {lo:.3g})"
+    else:
+        why = f"sum to {total:.10g}"
+    raise ValueError(
+        f"weights must be finite, >= 0 and sum to 1 (within {tol:.1e}); these {why}: "
+        "normalise non-negative weights, at least one > 0, with w / w.sum()"
+    )
 
 
 def _work(work: Workspace | None, n: int) -> Workspace:
@@ -94,11 +123,12 @@ def systematic(
     weights), so ``C_i = ceil(N W_i - u)`` clipped to ``[0, N]``; computed as ``floor(N W_i + 1 - u)``
     which differs only on a set of probability zero.
     """
-    w = _check(weights)
+    w, tol = _check(weights)
     n = w.size
     ws = _work(work, n)
-    u = rng.random()
     c = cumsum(w, out=ws.f64)
+    _check_normalised(w, float(c[-1]), tol)
+    u = rng.random()
     np.multiply(c, n, out=c)
     np.add(c, 1.0 - u, out=c)
     np.floor(c, out=c)
@@ -119,11 +149,12 @@ def stratified(
     With ``k = floor(N W_i)`` the slots ``j < k`` lie under ``W_i`` and slot ``k`` does when
     ``u_k < N W_i - k``, so ``C_i = k + [u_k < frac(N W_i)]`` (O(N), no search).
     """
-    w = _check(weights)
+    w, tol = _check(weights)
     n = w.size
     ws = _work(work, n)
-    uj = rng.random(n)
     c = cumsum(w, out=ws.f64)
+    _check_normalised(w, float(c[-1]), tol)
+    uj = rng.random(n)
     np.multiply(c, n, out=c)
     k = np.floor(c, out=ws.f64b)
     np.minimum(k, n - 1, out=k)
@@ -143,8 +174,10 @@ def multinomial(
 ) -> np.ndarray:
     """Multinomial resampling: ``N`` independent draws from the weights (offspring counts from
     :meth:`numpy.random.Generator.multinomial`)."""
-    w = _check(weights)
-    counts = rng.multinomial(w.size, w / w.sum())
+    w, tol = _check(weights)
+    total = float(w.sum())
+    _check_normalised(w, total, tol)
+    counts = rng.multinomial(w.size, w / total)  # numpy wants the sum within 1e-12
     return indices_from_counts(counts, out=out)
 
 
@@ -156,9 +189,11 @@ def residual(
 ) -> np.ndarray:
     """Residual resampling: ``floor(N w_i)`` deterministic copies, the remaining ``R`` slots drawn
     multinomially from the residual weights ``N w_i - floor(N w_i)``."""
-    w = _check(weights)
+    w, tol = _check(weights)
     n = w.size
-    nw = n * w
+    total = float(w.sum())
+    _check_normalised(w, total, tol)
+    nw = w * (n / total)  # sum(floor(nw)) <= N even for a sum 1 +- tol
     counts = np.floor(nw).astype(np.int64)
     r = n - int(counts.sum())
     if r > 0:
