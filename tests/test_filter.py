@@ -135,13 +135,14 @@ def test_same_seed_gives_an_identical_run() -> None:
 
 def test_degenerate_weights_keep_the_run_alive_and_are_recorded() -> None:
     grid = TileGrid((0.0, 0.0), 60.0, 10, 10)
+    # FieldModel passes the NaN through as a log-likelihood (the built-in models refuse it)
     pf = ParticleFilter(
-        grid, GaussianModel(), MotionModel(0.0), n_particles=1000, rng=np.random.default_rng(0)
+        grid, FieldModel(), MotionModel(0.0), n_particles=1000, rng=np.random.default_rng(0)
     )
     pf.init_at([-500.0, 300.0])  # every particle off the map
     s = np.full(100, 0.5, dtype=np.float32)
     bad = s.copy()
-    bad[3] = np.nan
+    bad[grid.index_of_xy(np.array([[100.0, 300.0]]))[0]] = np.nan  # the tile every particle is in
     odo = np.array([[600.0, 0.0], [0.0, 0.0]])
     recs = pf.run(odo, [s, s, bad], keep="full")
     assert [r.degenerate for r in recs] == [True, False, True]
@@ -270,3 +271,76 @@ def test_errors_name_the_bad_input() -> None:
         pf.step(None, np.zeros(25, dtype=np.float32))
     with pytest.raises(KeyError, match="valid names"):
         ParticleFilter(grid, GaussianModel(), resampler="nope", rng=np.random.default_rng(0))
+
+
+def test_a_nan_similarity_is_refused_by_the_builtin_models_in_the_filter() -> None:
+    grid = TileGrid((0.0, 0.0), 60.0, 5, 5)
+    pf = ParticleFilter(grid, GaussianModel(), n_particles=100, rng=np.random.default_rng(0))
+    pf.init_uniform()
+    s = np.full(25, 0.5, dtype=np.float32)
+    s[7] = np.nan
+    with pytest.raises(ValueError, match=r"similarities hold 1 NaN .*index 7"):
+        pf.step(None, s)
+
+
+@pytest.mark.parametrize("n", [10.7, 10.0, "10", True, 0, -3])
+def test_n_particles_must_be_a_whole_number(n) -> None:
+    grid = TileGrid((0.0, 0.0), 60.0, 5, 5)
+    with pytest.raises(ValueError, match="n_particles must be a whole number >= 1"):
+        ParticleFilter(grid, GaussianModel(), n_particles=n, rng=np.random.default_rng(0))
+
+
+def test_numpy_integer_particle_counts_are_accepted() -> None:
+    grid = TileGrid((0.0, 0.0), 60.0, 5, 5)
+    pf = ParticleFilter(
+        grid, GaussianModel(), n_particles=np.int64(7), rng=np.random.default_rng(0)
+    )
+    assert pf.n == 7 and type(pf.n) is int
+    pf.init_uniform()
+    assert pf.particles_xy.shape == (7, 2)
+
+
+def test_constructor_refuses_wrong_types() -> None:
+    grid = TileGrid((0.0, 0.0), 60.0, 5, 5)
+    rng = np.random.default_rng(0)
+    with pytest.raises(TypeError, match="grid must be a wag.geo.TileGrid"):
+        ParticleFilter(grid.to_dict(), GaussianModel(), rng=rng)
+    with pytest.raises(TypeError, match="measurement must be a MeasurementModel"):
+        ParticleFilter(grid, "gaussian", rng=rng)
+    with pytest.raises(TypeError, match="motion must be a MotionModel"):
+        ParticleFilter(grid, GaussianModel(), motion=0.02, rng=rng)
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda pf: pf.init_gaussian([np.nan, 0.0], 10.0), "mean_xy must be finite"),
+        (lambda pf: pf.init_gaussian([0.0, np.inf], 10.0), "mean_xy must be finite"),
+        (lambda pf: pf.init_gaussian([0.0, 1e39], 10.0), "mean_xy must be finite"),
+        (lambda pf: pf.init_gaussian([0.0, 0.0, 0.0], 10.0), r"mean_xy must have shape \(2,\)"),
+        (lambda pf: pf.init_gaussian([0.0, 0.0], math.inf), "sigma_m must be a finite"),
+        (lambda pf: pf.init_gaussian([0.0, 0.0], math.nan), "sigma_m must be a finite"),
+        (lambda pf: pf.init_gaussian([0.0, 0.0], -1.0), "sigma_m must be a finite"),
+        (lambda pf: pf.init_gaussian([0.0, 0.0], "5"), "sigma_m must be a number"),
+        (lambda pf: pf.init_at([np.nan, 0.0]), "xy must be finite"),
+        (lambda pf: pf.init_at([[1.0, 2.0]]), r"xy must have shape \(2,\)"),
+        (lambda pf: pf.init_at(["a", "b"]), "xy must be numbers"),
+        (lambda pf: pf.init_particles(np.full((10, 2), np.nan)), "particles_xy must be finite"),
+        (lambda pf: pf.init_particles(np.zeros((9, 2))), r"particles_xy must have shape \(10, 2\)"),
+    ],
+)
+def test_init_refuses_non_finite_input_and_keeps_the_old_particles(call, match) -> None:
+    grid = TileGrid((0.0, 0.0), 60.0, 5, 5)
+    pf = ParticleFilter(grid, GaussianModel(), n_particles=10, rng=np.random.default_rng(0))
+    pf.init_at([30.0, 40.0])
+    with pytest.raises(ValueError, match=match):
+        call(pf)
+    np.testing.assert_array_equal(pf.particles_xy, [[30.0, 40.0]] * 10)  # nothing half-written
+
+
+def test_init_gaussian_accepts_numpy_scalars_and_matches_the_draw() -> None:
+    grid = TileGrid((0.0, 0.0), 60.0, 5, 5)
+    pf = ParticleFilter(grid, GaussianModel(), n_particles=50, rng=np.random.default_rng(3))
+    pf.init_gaussian(np.array([100.0, 200.0], np.float32), np.float32(7.5))
+    expected = np.array([100.0, 200.0]) + 7.5 * np.random.default_rng(3).standard_normal((50, 2))
+    np.testing.assert_allclose(pf.particles_xy, expected.astype(np.float32), rtol=1e-6)

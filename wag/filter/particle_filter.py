@@ -10,8 +10,10 @@ Each step returns a :class:`StepRecord` and hands it to the callbacks (collector
 logging), which follow :class:`StepCallback`: ``start(meta)`` before the first step, ``step(record)``
 after every step, ``close(error)`` at the end, also when the run raises.
 
-If every weight is zero or not finite (every particle off the map, or a NaN similarity), the step
-keeps the predicted particles with uniform weights, sets ``record.degenerate`` and the run goes on.
+If every weight is zero or not finite (every particle off the map, or a NaN log-likelihood from a
+custom model), the step keeps the predicted particles with uniform weights, sets
+``record.degenerate`` and the run goes on. The built-in measurement models refuse a NaN or
+infinite similarity with a ``ValueError`` instead (a broken embedding, not a filter state).
 
 Performance (100,000 particles): all per-step buffers are preallocated, particles are float32,
 odometry noise is float32 Box-Muller, the measurement model evaluates each tile once and the
@@ -21,6 +23,7 @@ particles gather it, systematic resampling is an O(N) merge (no binary search).
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
@@ -35,6 +38,25 @@ from wag.filter.resampling import Workspace, get_resampler
 from wag.geo import TileGrid
 
 SimilaritySource = np.ndarray | Callable[[int], np.ndarray] | Iterable[np.ndarray]
+
+_F32_MAX = float(np.finfo(np.float32).max)  # particles are float32
+
+
+def _finite_xy(xy: np.ndarray, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """``xy`` as a float64 array of ``shape``, finite in float32 (metres), else a named error."""
+    try:
+        a = np.asarray(xy, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numbers (east/north metres); got {xy!r}") from None
+    if a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape} (east/north metres); got {a.shape}")
+    # NaN, +-inf and values float32 cannot hold all fail this one comparison
+    if a.size and not float(np.abs(a).max()) < _F32_MAX:
+        raise ValueError(
+            f"{name} must be finite east/north metres; got {int(np.sum(~(np.abs(a) < _F32_MAX)))} "
+            "NaN, infinite or out-of-range values"
+        )
+    return a
 
 
 class ParticleFilter:
@@ -74,8 +96,21 @@ class ParticleFilter:
             raise TypeError(
                 "ParticleFilter needs an explicit generator: pass rng=np.random.default_rng(seed)"
             )
-        if int(n_particles) < 1:
-            raise ValueError(f"n_particles must be >= 1; got {n_particles}")
+        if not isinstance(grid, TileGrid):
+            raise TypeError(f"grid must be a wag.geo.TileGrid; got {type(grid).__name__}")
+        if not isinstance(measurement, MeasurementModel):
+            raise TypeError(
+                "measurement must be a MeasurementModel (GaussianModel or ExponentialModel); "
+                f"got {type(measurement).__name__}"
+            )
+        if motion is not None and not isinstance(motion, MotionModel):
+            raise TypeError(f"motion must be a MotionModel or None; got {type(motion).__name__}")
+        if (
+            isinstance(n_particles, bool)
+            or not isinstance(n_particles, numbers.Integral)
+            or n_particles < 1
+        ):
+            raise ValueError(f"n_particles must be a whole number >= 1; got {n_particles!r}")
         if ess_threshold is not None and not 0 < ess_threshold <= 1:
             raise ValueError(
                 f"ess_threshold must be None (resample every step) or a fraction in (0, 1]; got {ess_threshold}"
@@ -125,15 +160,17 @@ class ParticleFilter:
 
     def init_gaussian(self, mean_xy: np.ndarray, sigma_m: float) -> None:
         """Particles ``~ N(mean_xy, sigma_m^2 I)``: ``mean_xy`` ``(2,)`` metres, ``sigma_m`` per axis."""
-        mean = np.asarray(mean_xy, dtype=np.float64).reshape(2)
-        if not sigma_m >= 0:
-            raise ValueError(f"sigma_m must be >= 0; got {sigma_m}")
-        self._p[:] = mean + sigma_m * self.rng.standard_normal((self.n, 2))
+        mean = _finite_xy(mean_xy, "mean_xy", (2,))
+        if isinstance(sigma_m, bool) or not isinstance(sigma_m, numbers.Real):
+            raise ValueError(f"sigma_m must be a number of metres >= 0; got {sigma_m!r}")
+        if not (0 <= sigma_m < _F32_MAX):
+            raise ValueError(f"sigma_m must be a finite number of metres >= 0; got {sigma_m!r}")
+        self._p[:] = mean + float(sigma_m) * self.rng.standard_normal((self.n, 2))
         self._reset()
 
     def init_at(self, xy: np.ndarray) -> None:
         """Every particle exactly at ``xy`` ``(2,)`` metres (the paper's Singapore start)."""
-        self._p[:] = np.asarray(xy, dtype=np.float64).reshape(2)
+        self._p[:] = _finite_xy(xy, "xy", (2,))
         self._reset()
 
     def init_uniform(self) -> None:
@@ -143,11 +180,8 @@ class ParticleFilter:
         self._reset()
 
     def init_particles(self, particles_xy: np.ndarray) -> None:
-        """Start from given ``(N, 2)`` particles (east/north metres), uniform weights."""
-        p = np.asarray(particles_xy)
-        if p.shape != (self.n, 2):
-            raise ValueError(f"particles_xy must have shape ({self.n}, 2); got {p.shape}")
-        self._p[:] = p
+        """Start from given ``(N, 2)`` finite particles (east/north metres), uniform weights."""
+        self._p[:] = _finite_xy(particles_xy, "particles_xy", (self.n, 2))
         self._reset()
 
     @property
