@@ -62,7 +62,8 @@ def _finite_max(s: np.ndarray, name: str = "similarities") -> float:
 
 
 def gaussian_z(similarities: np.ndarray) -> np.ndarray:
-    """WAG measurement ``z_k = max_j s_j - s_k`` for every tile: ``(n_tiles,)`` -> ``(n_tiles,) float64``."""
+    """WAG measurement ``z_k = max_j s_j - s_k`` for every tile:
+    ``(n_tiles,)`` finite -> ``(n_tiles,) float64``."""
     s = _as_similarity(similarities)
     return _finite_max(s) - s.astype(np.float64)
 

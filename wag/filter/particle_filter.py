@@ -113,7 +113,8 @@ class ParticleFilter:
             raise ValueError(f"n_particles must be a whole number >= 1; got {n_particles!r}")
         if ess_threshold is not None and not 0 < ess_threshold <= 1:
             raise ValueError(
-                f"ess_threshold must be None (resample every step) or a fraction in (0, 1]; got {ess_threshold}"
+                "ess_threshold must be None (resample every step) or a fraction in (0, 1]; "
+                f"got {ess_threshold}"
             )
         self.grid = grid
         self.measurement = measurement
@@ -159,7 +160,8 @@ class ParticleFilter:
         self.t = 0
 
     def init_gaussian(self, mean_xy: np.ndarray, sigma_m: float) -> None:
-        """Particles ``~ N(mean_xy, sigma_m^2 I)``: ``mean_xy`` ``(2,)`` metres, ``sigma_m`` per axis."""
+        """Particles ``~ N(mean_xy, sigma_m^2 I)``: ``mean_xy`` ``(2,)`` finite metres, ``sigma_m``
+        finite metres ``>= 0`` per axis."""
         mean = _finite_xy(mean_xy, "mean_xy", (2,))
         if isinstance(sigma_m, bool) or not isinstance(sigma_m, numbers.Real):
             raise ValueError(f"sigma_m must be a number of metres >= 0; got {sigma_m!r}")
