@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import nbformat
 import pytest
 from nbclient.exceptions import CellExecutionError
@@ -15,6 +17,8 @@ from wag.figures.notebooks import (
     output_problems,
     parameters_cell_index,
     repo_root,
+    runs_dir,
+    work_dir,
 )
 
 #: Each notebook must finish in quick mode within this many seconds (issue: under 3 minutes).
@@ -53,6 +57,53 @@ def test_every_notebook_is_committed_without_outputs_and_has_one_parameters_cell
         assert nb.cells[0].cell_type == "markdown", (
             f"{path.name} must open with a markdown cell saying the claim"
         )
+        code = "\n".join(c.source for c in nb.cells if c.cell_type == "code")
+        assert "ROOT, RUNS = setup(QUICK)" in code and "reports/" not in code, (
+            f"{path.name} must find its folders with wag.figures.notebooks.setup(QUICK)"
+        )
+
+
+def test_work_folder_is_the_checkout_or_the_notebooks_own_folder(tmp_path) -> None:
+    root = repo_root()
+    assert work_dir(root) == root and work_dir(root / "notebooks") == root
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    assert work_dir(copy) == copy.resolve()  # not the installed checkout
+    # a project of one's own with a notebooks/ folder is not taken for a wag checkout
+    (tmp_path / "pyproject.toml").write_text("[project]\nname = 'mine'\n")
+    (tmp_path / "notebooks").mkdir()
+    assert work_dir(tmp_path / "notebooks") == (tmp_path / "notebooks").resolve()
+    assert runs_dir(False, copy, {}) == copy / "runs"
+    assert runs_dir(True, copy, {"WAG_RUNS": " "}) == copy / "reports" / "quick" / "runs"
+    assert runs_dir(False, copy, {"WAG_RUNS": "/data/wag-runs"}) == Path("/data/wag-runs")
+    assert runs_dir(True, copy, {"WAG_RUNS": "/data/wag-runs"}) == Path("/data/wag-runs/quick")
+
+
+def test_a_copied_notebook_writes_beside_itself_or_under_wag_runs(tmp_path, monkeypatch) -> None:
+    monkeypatch.delenv("WAG_RUNS", raising=False)
+    before = sorted(p.name for p in repo_root().iterdir())
+    setup_cell = (
+        "from wag.figures.notebooks import setup\n"
+        "ROOT, RUNS = setup(QUICK)\n"
+        "RUNS.mkdir(parents=True, exist_ok=True)\n"
+        "(RUNS / 'marker.txt').write_text('ran')\n"
+        "import os\n"
+        "print(os.getcwd())"
+    )
+    env_cell = f"os.environ['WAG_RUNS'] = {str(tmp_path / 'elsewhere')!r}\nprint(setup(QUICK)[1])"
+    nb = _notebook(
+        ("code", "QUICK = False", ["parameters"]),
+        ("code", setup_cell, None),
+        ("code", env_cell, None),
+    )
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    nbformat.write(nb, copy / "03_chicago.ipynb")
+    executed, _ = execute_notebook(copy / "03_chicago.ipynb", {"QUICK": True}, timeout_s=60)
+    assert executed.cells[2].outputs[0]["text"] == f"{copy.resolve()}\n"
+    assert (copy / "reports" / "quick" / "runs" / "marker.txt").read_text() == "ran"
+    assert executed.cells[3].outputs[0]["text"] == f"{tmp_path / 'elsewhere' / 'quick'}\n"
+    assert sorted(p.name for p in repo_root().iterdir()) == before, "wrote into the checkout"
 
 
 def test_output_check_flags_outputs_and_execution_counts() -> None:
@@ -104,7 +155,10 @@ def test_executor_runs_a_real_kernel_and_fails_on_an_error(tmp_path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NOTEBOOKS)
-def test_notebook_runs_headless_in_quick_mode(name: str, tmp_path) -> None:
+def test_notebook_runs_headless_in_quick_mode(name: str, tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv(
+        "WAG_RUNS", str(tmp_path / "runs")
+    )  # the quick runs stay out of the checkout
     path = repo_root() / "notebooks" / name
     _, elapsed = execute_notebook(
         path, {"QUICK": True}, timeout_s=QUICK_LIMIT_S, output_path=tmp_path / name

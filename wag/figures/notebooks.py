@@ -38,22 +38,64 @@ def repo_root() -> Path:
     return Path(__file__).resolve().parents[2]
 
 
-def setup() -> Path:
-    """Notebook preamble: make the repository root the working directory and return it.
+#: Environment variable naming the folder where the notebooks keep their runs.
+RUNS_ENV = "WAG_RUNS"
+#: Runs folders relative to the work folder when :data:`RUNS_ENV` is unset: full, quick mode.
+RUNS_DIR, QUICK_RUNS_DIR = Path("runs"), Path("reports/quick/runs")
 
-    The project's relative paths (``runs/``, ``data/`` as ``$WAG_DATA``'s default, ``reports/``)
-    are relative to the repository root, while Jupyter starts a kernel in the notebook's folder.
+
+def is_checkout(folder: str | Path) -> bool:
+    """Whether ``folder`` is the root of a wag checkout (``pyproject.toml``, ``wag/`` and
+    ``notebooks/`` side by side)."""
+    folder = Path(folder)
+    return (
+        (folder / "pyproject.toml").is_file()
+        and (folder / "wag" / "__init__.py").is_file()
+        and (folder / NOTEBOOK_DIR).is_dir()
+    )
+
+
+def work_dir(cwd: str | Path | None = None) -> Path:
+    """The folder a notebook works in, from the kernel's folder ``cwd`` (default: the current
+    one; Jupyter starts a kernel in the notebook's folder).
+
+    A checkout's root, or its ``notebooks/`` folder, gives the checkout's root (where ``runs/``,
+    ``reports/`` and ``data/`` live). Any other folder is its own work folder: a notebook copied
+    elsewhere writes beside itself, never into the installed checkout.
+    """
+    cwd = Path.cwd() if cwd is None else Path(cwd)
+    cwd = cwd.resolve()
+    if is_checkout(cwd):
+        return cwd
+    if cwd.name == NOTEBOOK_DIR and is_checkout(cwd.parent):
+        return cwd.parent
+    return cwd
+
+
+def runs_dir(quick: bool, root: str | Path, environ: Mapping[str, str] | None = None) -> Path:
+    """Where a notebook reads and writes its runs: ``$WAG_RUNS`` if set (quick mode: its
+    ``quick/`` subfolder, so tiny runs never replace full ones), else ``root/runs`` (full mode)
+    or ``root/reports/quick/runs`` (quick mode)."""
+    environ = os.environ if environ is None else environ
+    value = environ.get(RUNS_ENV, "").strip()
+    if value:
+        base = Path(value).expanduser()
+        return base / "quick" if quick else base
+    return Path(root) / (QUICK_RUNS_DIR if quick else RUNS_DIR)
+
+
+def setup(quick: bool = False) -> tuple[Path, Path]:
+    """Notebook preamble: ``(work folder, runs folder)``; the work folder becomes the working
+    directory (see :func:`work_dir` and :func:`runs_dir`).
+
+    The project's relative paths (``data/`` as ``$WAG_DATA``'s default, ``runs/``, ``reports/``)
+    are then relative to the checkout's root for the project's own notebooks, and to the
+    notebook's folder for a copy elsewhere.
     """
     _inline_figures()
-    cwd = Path.cwd()
-    for root in (cwd, cwd.parent, repo_root()):
-        if (root / "pyproject.toml").exists() and (root / NOTEBOOK_DIR).is_dir():
-            os.chdir(root)
-            return root
-    raise RuntimeError(
-        f"cannot find the repository root from {cwd}: start Jupyter in the repository or its "
-        f"{NOTEBOOK_DIR}/ folder"
-    )
+    root = work_dir()
+    os.chdir(root)
+    return root, runs_dir(quick, root)
 
 
 def _inline_figures() -> None:
