@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 #: Networks of the loss ablation: shipped checkpoints and the extra losses of the network issue,
-#: each fine-tuned from the baseline like the trinomial network (15 epochs, trinomial schedule).
+#: each fine-tuned from the baseline like the trinomial network (the trinomial preset's schedule).
 NETWORKS = ("baseline", "trinomial", "triplet", "infonce")
 NETWORK_LABELS = {
     "baseline": "binomial (baseline, = VIGOR's loss)",
@@ -25,8 +25,22 @@ NETWORK_LABELS = {
     "infonce": "InfoNCE",
 }
 #: Queries per kind (positive, semi-positive) for the retrieval table and the measurement fits.
-RETRIEVAL_QUERIES = {True: 40, False: 500}
+RETRIEVAL_QUERIES = {True: 200, False: 500}
 MEASUREMENT_PAIRS = {True: 60, False: 300}
+#: Quick mode's retrieval database: the test region's north-west QUICK_DATABASE_SIDE^2 tiles
+#: (256 of Chicago's 2,304), which leaves time for enough queries that the semi-positive R@1
+#: counts more than one or two hits.
+QUICK_DATABASE_SIDE = 16
+
+
+def retrieval_database(world, quick: bool) -> np.ndarray:
+    """``(N,)`` int64 flat indices of the loss ablation's tile database: the test region's tiles,
+    or in quick mode its north-west corner of :data:`QUICK_DATABASE_SIDE` tiles a side."""
+    test = np.asarray(world.tile_indices_of_split("test"), dtype=np.int64)
+    if not quick:
+        return test
+    i, j = np.divmod(test, world.grid.cols)
+    return test[(i < i.min() + QUICK_DATABASE_SIDE) & (j < j.min() + QUICK_DATABASE_SIDE)]
 
 
 def trained_checkpoint(
@@ -93,7 +107,8 @@ def loss_ablation(
     networks: dict[str, str] | None = None,
     train: bool = True,
 ) -> dict:
-    """Retrieval results of every network on one shared set of test queries, and top-5 examples.
+    """Retrieval results of every network on one shared set of test queries, and top-5 examples
+    (database: :func:`retrieval_database`).
 
     ``networks`` (``{name: checkpoint}``) defaults to :func:`network_paths`. Returns
     ``{"results": {net: {kind: RetrievalResult}}, "frame": DataFrame, "examples": {net: dict}}``.
@@ -104,7 +119,7 @@ def loss_ablation(
     from wag.nn.evaluate import query_statistics, results_by_kind, sample_queries
 
     world = world_for("chicago", 0)
-    db = np.asarray(world.tile_indices_of_split("test"), dtype=np.int64)
+    db = retrieval_database(world, quick)
     results, examples, rendered = {}, {}, {}
     for net, ckpt in (networks or network_paths(runs_dir, quick, retrain, train)).items():
         model, _ = checkpoint_for(ckpt)
