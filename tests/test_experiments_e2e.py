@@ -166,3 +166,51 @@ def test_map_from_the_tile_rendering_equals_the_worlds_map(env, monkeypatch):
     want = load_world("singapore", seed=0).render_map(256)
     assert got.shape == want.shape == (256, 256, 3)
     assert np.abs(got.astype(int) - want.astype(int)).max() <= 1
+
+
+class _Bar:
+    """A stand-in for ``tqdm``: records its total, start and updates."""
+
+    made: list[_Bar] = []
+
+    def __init__(self, *args, total=None, initial=0, disable=False, **kw) -> None:
+        self.total, self.initial, self.disable, self.updates = total, initial, disable, []
+        _Bar.made.append(self)
+
+    def update(self, n: int = 1) -> None:
+        self.updates.append(int(n))
+
+    def close(self) -> None:
+        pass
+
+
+def test_one_progress_bar_over_all_tiles_starting_at_the_cached_ones(env, monkeypatch, tmp_path):
+    import tqdm.auto
+
+    from wag.experiments import inputs as inputs_mod
+    from wag.nn import ModelConfig, SiameseNet
+    from wag.nn import embed as embed_mod
+    from wag.world import load_world
+
+    world = load_world("singapore", seed=0)
+    torch.manual_seed(3)
+    a, b = SiameseNet(ModelConfig()).eval(), SiameseNet(ModelConfig()).eval()
+    px = ModelConfig().aerial_px
+    monkeypatch.setattr(inputs_mod, "TILE_BLOCK", 100)  # 3 blocks of the 256 tiles
+    monkeypatch.setattr(embed_mod, "CHUNK_TILES", 100)
+    monkeypatch.setattr(embed_mod, "tqdm", _Bar)
+    monkeypatch.setattr(tqdm.auto, "tqdm", _Bar)
+    inputs_mod.tile_database(world, {"a": a}, px, progress=False)  # network a is cached
+    _Bar.made = []
+    inputs_mod.tile_database(world, {"a": a, "b": b}, px, progress=True)
+    (bar,) = [m for m in _Bar.made if not m.disable]
+    assert (bar.total, bar.initial, sum(bar.updates)) == (512, 256, 256)
+    # wag embed: one bar over the chunks of one cache, starting at the chunks already there
+    emb, _ = embed_mod.embed_tiles(world, a, px, cache_dir=tmp_path / "c", progress=False)
+    (tmp_path / "c" / "embeddings.npy").unlink()  # as if interrupted after the first chunk
+    np.save(tmp_path / "c" / "part00000.npy", emb[:100])
+    _Bar.made = []
+    again, _ = embed_mod.embed_tiles(world, a, px, cache_dir=tmp_path / "c", progress=True)
+    (bar,) = _Bar.made
+    assert (bar.total, bar.initial, sum(bar.updates)) == (256, 100, 156)
+    np.testing.assert_array_equal(again, emb)

@@ -296,20 +296,37 @@ def tile_database(
         base = default_cache_dir(world, model, tile_px)
         folders[name] = base.parent.parent / world_key(world) / base.name
     parts: dict[str, list[np.ndarray]] = {name: [] for name in models}
+    blocks = [
+        np.arange(start, min(n, start + TILE_BLOCK), dtype=np.int64)
+        for start in range(0, n, TILE_BLOCK)
+    ]
+    cached = sum(  # one bar over every (tile, network) pair; its ETA counts the ones still to do
+        len(idx)
+        for b, idx in enumerate(blocks)
+        for name in models
+        if (folders[name] / f"block{b:03d}" / "embeddings.npy").exists()
+    )
     bar = None
-    todo = [(b, start) for b, start in enumerate(range(0, n, TILE_BLOCK))]
-    for b, start in todo:
-        idx = np.arange(start, min(n, start + TILE_BLOCK), dtype=np.int64)
+    if progress and cached < n * len(models):
+        from tqdm.auto import tqdm
+
+        bar = tqdm(
+            total=n * len(models),
+            initial=cached,
+            desc=f"tile database: {n:,} tiles x {len(models)} network(s) ({', '.join(models)})",
+            unit="tile",
+        )
+    for b, idx in enumerate(blocks):
         for name, model in models.items():
             folder = folders[name] / f"block{b:03d}"
-            if bar is None and progress and not (folder / "embeddings.npy").exists():
-                from tqdm.auto import tqdm
-
-                bar = tqdm(
-                    total=n, initial=start, desc=f"tile database ({', '.join(models)})", unit="tile"
-                )
             e, _ = embed_tiles(
-                replay, model, size_px=tile_px, cache_dir=folder, progress=False, indices=idx
+                replay,
+                model,
+                size_px=tile_px,
+                cache_dir=folder,
+                progress=False,
+                indices=idx,
+                bar=bar,
             )
             parts[name].append(e)
         if strips["flat"]:
@@ -317,8 +334,6 @@ def tile_database(
             with atomic_path(strip_dir / f"block{b:03d}.npz", suffix=".npz") as tmp:
                 np.savez(tmp, flat=flat, small=small)
             strips["flat"], strips["small"] = [], []
-        if bar is not None:
-            bar.update(len(idx))
     if bar is not None:
         bar.close()
     return {name: np.concatenate(p) for name, p in parts.items()}

@@ -12,8 +12,10 @@ sha>/<weights sha[:16]>-<size>px`` (:func:`default_cache_dir`).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -89,8 +91,10 @@ def embed_tiles(
     progress: bool = True,
     indices: np.ndarray | None = None,
     batch: int = 256,
+    bar: Any = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
-    """Embed grid tiles of ``world`` with the aerial branch.
+    """Embed grid tiles of ``world`` with the aerial branch, with one progress bar over all the
+    tiles (its ETA counts only the tiles still to embed: cached chunks start it further on).
 
     Args:
         world: a :class:`wag.world.World` (``grid``, ``version``, ``iter_tiles``).
@@ -100,6 +104,8 @@ def embed_tiles(
             ``False`` = no cache (compute in memory).
         indices: flat tile indices to embed (default: every tile, in flat order).
         batch: tiles rendered and embedded at once.
+        bar: an open progress bar (``tqdm``) to advance by one per tile embedded here, instead
+            of drawing one (the caller counts the cached tiles); ``progress`` is then ignored.
 
     Returns:
         ``(E, meta)``: ``E`` ``(len(indices), D)`` float32 L2-normalised rows in the order of
@@ -128,7 +134,8 @@ def embed_tiles(
         "indices_sha256": hashlib.sha256(idx.tobytes()).hexdigest(),
     }
     if cache_dir is False:
-        return _embed_range(world, model, idx, size_px, batch, progress), meta
+        with _own_bar(bar, len(idx), 0, progress) as b:
+            return _embed_range(world, model, idx, size_px, batch, b), meta
     folder = (
         Path(cache_dir)
         if cache_dir not in (None, True)
@@ -144,22 +151,23 @@ def embed_tiles(
         write_json(meta_path, {**meta, "complete": False})
     if final.exists():
         return _load_final(final, meta_path, meta), meta
+    chunks = [idx[start : start + CHUNK_TILES] for start in range(0, len(idx), CHUNK_TILES)]
+    cached = sum(len(sub) for c, sub in enumerate(chunks) if (folder / f"part{c:05d}.npy").exists())
     parts = []
-    for c, start in enumerate(range(0, len(idx), CHUNK_TILES)):
-        part = folder / f"part{c:05d}.npy"
-        sub = idx[start : start + CHUNK_TILES]
-        if part.exists():
-            e = np.load(part)
-            if e.shape != (len(sub), meta["dim"]) or e.dtype != np.float32:
-                raise EmbeddingCacheError(
-                    f"embedding cache part {part} has shape {e.shape} {e.dtype}, expected "
-                    f"({len(sub)}, {meta['dim']}) float32; delete {folder} and rerun"
-                )
-        else:
-            desc = f"embed tiles {start}-{start + len(sub)} of {len(idx)}"
-            e = _embed_range(world, model, sub, size_px, batch, progress, desc)
-            save_npy(part, e)
-        parts.append(e)
+    with _own_bar(bar, len(idx), cached, progress) as b:
+        for c, sub in enumerate(chunks):
+            part = folder / f"part{c:05d}.npy"
+            if part.exists():
+                e = np.load(part)
+                if e.shape != (len(sub), meta["dim"]) or e.dtype != np.float32:
+                    raise EmbeddingCacheError(
+                        f"embedding cache part {part} has shape {e.shape} {e.dtype}, expected "
+                        f"({len(sub)}, {meta['dim']}) float32; delete {folder} and rerun"
+                    )
+            else:
+                e = _embed_range(world, model, sub, size_px, batch, b)
+                save_npy(part, e)
+            parts.append(e)
     emb = np.concatenate(parts) if parts else np.zeros((0, meta["dim"]), np.float32)
     save_npy(final, emb)
     write_json(
@@ -171,23 +179,27 @@ def embed_tiles(
     return emb, meta
 
 
-def _embed_range(
-    world,
-    model,
-    idx: np.ndarray,
-    size_px: int,
-    batch: int,
-    progress: bool,
-    desc: str = "embed tiles",
-) -> np.ndarray:
+@contextlib.contextmanager
+def _own_bar(bar: Any, total: int, done: int, progress: bool) -> Iterator[Any]:
+    """``bar`` as it is, or a bar of ``total`` tiles starting at ``done`` (closed on exit)."""
+    if bar is not None:
+        yield bar
+        return
+    own = tqdm(total=total, initial=done, desc="embed tiles", unit="tile", disable=not progress)
+    try:
+        yield own
+    finally:
+        own.close()
+
+
+def _embed_range(world, model, idx: np.ndarray, size_px: int, batch: int, bar: Any) -> np.ndarray:
+    """``(len(idx), D)`` embeddings of the tiles ``idx``, advancing ``bar`` per batch."""
     out = np.zeros((len(idx), model.config.dim), np.float32)
     pos = {int(t): k for k, t in enumerate(idx)}
-    bar = tqdm(total=len(idx), desc=desc, unit="tile", disable=not progress)
     for flat, images in world.iter_tiles(size_px=size_px, indices=idx, batch=batch):
         rows = [pos[int(t)] for t in flat]
         out[rows] = embed_aerial_images(model, images, batch)
         bar.update(len(flat))
-    bar.close()
     return out
 
 

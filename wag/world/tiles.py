@@ -11,6 +11,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 from skimage.transform import downscale_local_mean, resize
+from tqdm.auto import tqdm
 
 _WORKER: dict = {}
 
@@ -136,7 +137,15 @@ def render_map(world, size_px: int = 2048, capture="aerial", workers: int = 1) -
     cp = world.chunk_px // f
     canvas = np.zeros((nci * cp, ncj * cp, 3), np.uint8)
     chunks = [(a, b) for a in range(nci) for b in range(ncj)]
-    for (a, b), img in iter_chunk_orthos(world, chunks, capture, workers):
+    bar = tqdm(  # shown only past 2 s: the Chicago map takes minutes, Singapore's a moment
+        iter_chunk_orthos(world, chunks, capture, workers),
+        total=len(chunks),
+        desc=f"render the map ({size_px} px, every tile)",
+        unit="chunk",
+        delay=2.0,
+        leave=False,
+    )
+    for (a, b), img in bar:
         small = downscale_local_mean(img, (f, f, 1))
         canvas[a * cp : (a + 1) * cp, b * cp : (b + 1) * cp] = np.clip(small + 0.5, 0, 255).astype(
             np.uint8
