@@ -49,7 +49,7 @@ figures: $(STAMP)
 	$(BIN)/wag figures -o reports --runs-dir runs --notebooks
 
 ## make checkpoints: train the shipped baseline (binomial) and trinomial networks on the default Chicago
-## world, then print their retrieval table (under 60 minutes on 2 cores; rerun to resume)
+## world, then print their retrieval table (about 30 minutes on 2 cores; rerun to resume)
 checkpoints: $(STAMP)
 	$(BIN)/wag train baseline --out runs/train/baseline --export wag/checkpoints/baseline.pt
 	$(BIN)/wag train trinomial --out runs/train/trinomial --set init=wag/checkpoints/baseline.pt --export wag/checkpoints/trinomial.pt
