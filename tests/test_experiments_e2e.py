@@ -117,7 +117,10 @@ def test_wag_run_writes_a_rerun_recording(env):
     root, ckpt = env
     assert main(args(root, ckpt, "--system", "wag", "--seeds", "2")) == 0
     rrd = run_paths(root / "runs", "singapore", "wag", 2)["rrd"]
-    assert any(v == list(range(N_STEPS)) for v in read_steps(rrd).values())
+    steps = read_steps(rrd)
+    assert any(v == list(range(N_STEPS)) for v in steps.values())
+    # the network's input and the larger view for people, both at every step
+    assert steps["ground/panorama"] == steps["ground/panorama_view"] == list(range(N_STEPS))
 
 
 def test_tile_database_renders_once_for_several_networks(env, monkeypatch):

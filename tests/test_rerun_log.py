@@ -29,11 +29,15 @@ PER_STEP = [
     "world/estimate_path",
     "world/similarity",
     "ground/panorama",
+    "ground/panorama_view",
     "metrics/error_m",
     "metrics/rms_to_truth_m",
     "metrics/spread_m",
     "metrics/ess",
     "metrics/max_similarity",
+    "metrics/log10/error_m",
+    "metrics/log10/rms_to_truth_m",
+    "metrics/log10/spread_m",
 ]
 STATIC = ["world/map", "world/grid", "config", "status"]
 RERUN = str(Path(sys.executable).parent / "rerun")
@@ -89,7 +93,11 @@ def real_run(
         return sims[t]
 
     panoramas = [
-        {"panorama": np.full((32, 128, 3), 10 * k, dtype=np.uint8)} for k in range(n_steps)
+        {
+            "panorama": np.full((32, 128, 3), 10 * k, dtype=np.uint8),
+            "panorama_view": np.full((128, 512, 3), 200 - 5 * k, dtype=np.uint8),
+        }
+        for k in range(n_steps)
     ]
     logger = RerunLogger(path, subsample=logger_kwargs.pop("subsample", SUBSAMPLE), **logger_kwargs)
     pf = ParticleFilter(
@@ -224,6 +232,9 @@ def test_positions_colours_and_scalars_match_records(run_file):
                 "max_similarity": float(np.max(rec.similarity)),
             }[name]
             assert logged[k][0] == pytest.approx(expected, rel=1e-4, abs=1e-3), (name, k)
+            if name in ("error_m", "rms_to_truth_m", "spread_m"):  # also in log10 of metres
+                log10 = rows(path, f"metrics/log10/{name}", "Scalars:scalars")[k][0]
+                assert log10 == pytest.approx(np.log10(max(expected, 1.0)), abs=1e-4), (name, k)
     est = rows(path, "world/estimate", "Points2D:positions")
     true_path = rows(path, "world/true_path", "LineStrips2D:strips")
     for k in (0, N_STEPS - 1):
@@ -256,6 +267,57 @@ def test_map_and_heat_map_sit_on_the_grid(run_file):
         )
 
 
+def test_both_panoramas_are_jpegs_of_the_steps_images(run_file):
+    path, _, _ = run_file
+    for entity, size, value in (
+        ("ground/panorama", (128, 32), lambda k: 10 * k),
+        ("ground/panorama_view", (512, 128), lambda k: 200 - 5 * k),
+    ):
+        blobs = rows(path, entity, "EncodedImage:blob")
+        for k in (0, 9, N_STEPS - 1):
+            image = Image.open(io.BytesIO(bytes(blobs[k][0])))
+            assert image.format == "JPEG" and image.size == size, (entity, k)
+            assert np.abs(np.asarray(image, dtype=float) - value(k)).max() <= 2, (entity, k)
+
+
+def blueprint_rows(path: Path) -> dict[str, dict[str, list]]:
+    """``{entity: {column: first row}}`` of the default blueprint stored in the file."""
+    reader = rr.chunk.RrdReader(path)
+    out: dict[str, dict[str, list]] = {}
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        rb = chunk.to_record_batch()
+        out.setdefault(chunk.entity_path.lstrip("/"), {}).update(
+            {n: rb.column(n).to_pylist()[-1] for n in rb.schema.names if ":" in n}
+        )
+    return out
+
+
+def test_default_layout_opens_on_the_large_view_and_the_log10_distances(run_file):
+    path, _, _ = run_file
+    bp = blueprint_rows(path)
+    views = {
+        e: (v["ViewBlueprint:display_name"][0], bp[f"{e}/ViewContents"]["ViewContents:query"])
+        for e, v in bp.items()
+        if "ViewBlueprint:display_name" in v
+    }
+    tabs = [  # the views of each tab container, in order: the first one is shown
+        [views[e] for e in c["ContainerBlueprint:contents"] if e in views]
+        for c in bp.values()
+        if c.get("ContainerBlueprint:container_kind") == [1]  # 1: tabs
+    ]
+    first = {t[0][0]: t[0][1] for t in tabs}
+    assert first["panorama"] == ["ground/panorama_view"]
+    assert first[rerun_log.layout.LOG_VIEW_NAME] == [
+        "metrics/log10/error_m",
+        "metrics/log10/rms_to_truth_m",
+        "metrics/log10/spread_m",
+    ]
+    assert ("network input", ["ground/panorama"]) in views.values()
+    assert ("distances (m)", ["metrics/error_m", "metrics/rms_to_truth_m", "metrics/spread_m"]) in (
+        views.values()
+    )
+
+
 def test_large_map_is_downsampled(tmp_path):
     big = np.zeros((3000, 6000, 3), dtype=np.uint8)
     big[:, :, 0] = np.linspace(0, 255, 6000, dtype=np.uint8)[None, :]
@@ -280,7 +342,13 @@ def test_exception_midway_leaves_verified_file_with_steps_done(tmp_path):
         real_run(path, fail_at=7)
     res = subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True)
     assert res.returncode == 0, res.stdout + res.stderr
-    for entity in ("world/particles", "world/truth", "metrics/error_m", "ground/panorama"):
+    for entity in (
+        "world/particles",
+        "world/truth",
+        "metrics/error_m",
+        "ground/panorama",
+        "ground/panorama_view",
+    ):
         assert sorted(rows(path, entity, next(iter(_first_data_column(path, entity))))) == list(
             range(7)
         ), entity

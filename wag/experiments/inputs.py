@@ -230,6 +230,8 @@ def route_queries(model: Any, weights_key: str, panos: np.ndarray, folder: Path)
 TILE_BLOCK = 4096
 #: Longest side of the world map logged to Rerun, pixels.
 MAP_PX = 2048
+#: ``(H, W)`` of the larger render of each query's view logged to Rerun for people, pixels.
+VIEW_HW = (128, 512)
 
 
 class _ReplayWorld:
@@ -485,6 +487,9 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
         model, weights_key, panos, _route_dir(world, route, size, emb["panorama_capture"])
     )
     timings["route_queries"] = time.perf_counter() - t0
+    view = functools.cache(  # rendered (once per route, then cached) only if a recording asks
+        lambda: route_panoramas(world, route, VIEW_HW, emb["panorama_capture"], n, progress)
+    )
 
     t0 = time.perf_counter()
     measurement, meas_info = make_measurement(conf["system"], progress)
@@ -528,4 +533,5 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
         provenance=provenance,
         panorama=lambda t: panos[t],
         map_image=lambda: map_image(world),
+        panorama_view=lambda t: view()[t],
     )

@@ -64,6 +64,8 @@ class RunInputs:
         panorama: optional ``step -> (H, W, 3) uint8`` query panorama (for the Rerun log).
         map_image: optional ``(H, W, 3) uint8`` north-up map of the grid extent, or a callable
             returning it (for the Rerun log).
+        panorama_view: optional ``step -> (H, W, 3) uint8`` larger render of the query's view,
+            for people (for the Rerun log).
     """
 
     grid: TileGrid
@@ -74,6 +76,7 @@ class RunInputs:
     provenance: dict[str, Any] = field(default_factory=dict)
     panorama: Callable[[int], np.ndarray] | None = None
     map_image: Any = None
+    panorama_view: Callable[[int], np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.truth_xy)
@@ -97,6 +100,7 @@ class RunInputs:
             self.provenance,
             self.panorama,
             self.map_image,
+            self.panorama_view,
         )
 
 
@@ -124,7 +128,8 @@ def localize(
         meta: what the callbacks' ``start`` receives (merged over the filter's own facts).
         progress: show a tqdm bar over steps.
         panoramas: put each step's query image in ``record.extra["panorama"]`` (needs
-            ``inputs.panorama``; for the Rerun logger).
+            ``inputs.panorama``; for the Rerun logger), and its larger view in
+            ``record.extra["panorama_view"]`` when ``inputs.panorama_view`` is set.
     """
     from wag.filter import metrics
     from wag.filter.motion import MotionModel
@@ -185,7 +190,7 @@ def localize(
 
     extras = None
     if panoramas and inputs.panorama is not None:
-        extras = _LazyExtras(inputs.panorama, n_steps)
+        extras = _LazyExtras(inputs.panorama, n_steps, inputs.panorama_view)
     try:
         records = pf.run(
             odometry_xy, similarity, truth=truth, keep="summary", extras=extras, meta=meta
@@ -242,13 +247,22 @@ class CloudKeeper:
 
 
 class _LazyExtras(Sequence):
-    """``extras[t] -> {"panorama": panorama(t)}``, rendered (or read) only when the filter asks."""
+    """``extras[t] -> {"panorama": panorama(t)}`` (and ``"panorama_view": view(t)``), rendered
+    (or read) only when the filter asks."""
 
-    def __init__(self, panorama: Callable[[int], np.ndarray], n: int) -> None:
-        self._panorama, self._n = panorama, n
+    def __init__(
+        self,
+        panorama: Callable[[int], np.ndarray],
+        n: int,
+        view: Callable[[int], np.ndarray] | None = None,
+    ) -> None:
+        self._panorama, self._n, self._view = panorama, n, view
 
     def __len__(self) -> int:
         return self._n
 
     def __getitem__(self, t: int) -> dict[str, Any]:  # type: ignore[override]
-        return {"panorama": self._panorama(int(t))}
+        out = {"panorama": self._panorama(int(t))}
+        if self._view is not None:
+            out["panorama_view"] = self._view(int(t))
+        return out

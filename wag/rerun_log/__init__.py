@@ -16,7 +16,10 @@ switched off, so the recorded data depends on the run only. Entities:
 * per step: ``world/particles`` (a subsample, :data:`DEFAULT_SUBSAMPLE` by default, coloured by
   weight), ``world/truth``, ``world/estimate``, ``world/true_path``, ``world/estimate_path``,
   ``world/similarity`` (heat map over the tile grid), ``ground/panorama`` (the step's query
-  image) and the scalars ``metrics/<name>`` for each name in :data:`METRICS`.
+  image, the network's input), ``ground/panorama_view`` (a larger render of the same view, for
+  people), the scalars ``metrics/<name>`` for each name in :data:`METRICS`, and
+  ``metrics/log10/<name>`` (log10 of metres) for the distances (Rerun 0.41 plots have no
+  logarithmic axis).
 
 View frame. Rerun's 2D views have ``y`` pointing down, so everything under ``world/`` is logged
 in *map metres*: ``u = x - x_min`` (east) and ``v = y_max - y`` (south), where

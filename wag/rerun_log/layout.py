@@ -22,8 +22,17 @@ DEFAULT_SUBSAMPLE = 10_000
 MAP_MAX_PX = 4096
 #: Scalar series logged under ``metrics/``.
 METRICS = ("error_m", "rms_to_truth_m", "spread_m", "ess", "max_similarity")
-#: Entities logged at every step (``ground/panorama`` and ``world/similarity`` only when the
-#: record carries a panorama / a similarity vector, the truth entities only when truth is known).
+#: Distances also logged as ``metrics/log10/<name>`` = log10(metres): Rerun 0.41's plots have no
+#: logarithmic axis (``ScalarAxis`` holds only a range and a zoom lock), and on a linear axis
+#: everything after convergence (tens of metres, after kilometres) is a flat line at zero.
+LOG_METRICS = ("error_m", "rms_to_truth_m", "spread_m")
+#: Distances below this are logged as it in the log10 series (log10 of 0 is -inf; a metre is
+#: far below a 60 m tile, and the linear series keep the exact values), metres.
+LOG_FLOOR_M = 1.0
+#: Entities logged at every step (``ground/panorama`` (the network's input),
+#: ``ground/panorama_view`` (a larger render of the same view, for people) and
+#: ``world/similarity`` only when the record carries them, the truth entities and the log10
+#: series of the truth metrics only when truth is known).
 STEP_ENTITIES = (
     "world/particles",
     "world/truth",
@@ -32,7 +41,9 @@ STEP_ENTITIES = (
     "world/estimate_path",
     "world/similarity",
     "ground/panorama",
+    "ground/panorama_view",
     *(f"metrics/{m}" for m in METRICS),
+    *(f"metrics/log10/{m}" for m in LOG_METRICS),
 )
 #: Entities logged once, as static data.
 STATIC_ENTITIES = ("world/map", "world/grid", "config", "status")
@@ -130,6 +141,16 @@ def step_scalars(record: StepRecord) -> dict[str, float]:
     return out
 
 
+def log10_scalars(scalars: dict[str, float]) -> dict[str, float]:
+    """``{"log10/<name>": log10(max(metres, LOG_FLOOR_M))}`` for the :data:`LOG_METRICS` in
+    ``scalars`` (the output of :func:`step_scalars`)."""
+    return {
+        f"log10/{k}": float(np.log10(max(scalars[k], LOG_FLOOR_M)))
+        for k in LOG_METRICS
+        if k in scalars
+    }
+
+
 def jpeg_bytes(
     image: np.ndarray, quality: int, max_px: int | None = None
 ) -> tuple[bytes, tuple[int, int]]:
@@ -173,8 +194,10 @@ def map_jpeg(image: np.ndarray, quality: int, max_px: int) -> tuple[bytes, tuple
 
 
 def default_blueprint(grid: TileGrid | None = None) -> rrb.Blueprint:
-    """The layout shipped in every file: the map (particles, paths, heat map) on the left; the
-    panorama (with the configuration in a tab) and the metric plots on the right; ``step`` time."""
+    """The layout shipped in every file: the map (particles, paths, heat map) on the left; on the
+    right the step's panorama as people see it (the network's small input, the configuration and
+    the status in other tabs), the distances in log10 of metres (linear in a tab), the ESS and
+    the maximum similarity; ``step`` time."""
     bounds, overrides = None, {}
     if grid is not None:
         bounds = rrb.VisualBounds2D(x_range=[0.0, grid.width_m], y_range=[0.0, grid.height_m])
@@ -189,14 +212,26 @@ def default_blueprint(grid: TileGrid | None = None) -> rrb.Blueprint:
             ),
             rrb.Vertical(
                 rrb.Tabs(
-                    rrb.Spatial2DView(name="panorama", origin="ground"),
+                    rrb.Spatial2DView(
+                        name="panorama", origin="ground", contents=["ground/panorama_view"]
+                    ),
+                    rrb.Spatial2DView(
+                        name="network input", origin="ground", contents=["ground/panorama"]
+                    ),
                     rrb.TextDocumentView(name="config", origin="config"),
                     rrb.TextDocumentView(name="status", origin="status"),
                 ),
-                rrb.TimeSeriesView(
-                    name="distances (m)",
-                    origin="metrics",
-                    contents=["metrics/error_m", "metrics/rms_to_truth_m", "metrics/spread_m"],
+                rrb.Tabs(
+                    rrb.TimeSeriesView(
+                        name=LOG_VIEW_NAME,
+                        origin="metrics",
+                        contents=[f"metrics/log10/{m}" for m in LOG_METRICS],
+                    ),
+                    rrb.TimeSeriesView(
+                        name="distances (m)",
+                        origin="metrics",
+                        contents=[f"metrics/{m}" for m in LOG_METRICS],
+                    ),
                 ),
                 rrb.TimeSeriesView(
                     name="effective sample size", origin="metrics", contents=["metrics/ess"]
@@ -221,6 +256,11 @@ SERIES_STYLE = {  # name, colour
     "ess": ("effective sample size", (230, 180, 40)),
     "max_similarity": ("max similarity", (190, 100, 220)),
 }
+SERIES_STYLE |= {
+    f"log10/{k}": (f"log10 {SERIES_STYLE[k][0]}", SERIES_STYLE[k][1]) for k in LOG_METRICS
+}
+#: Title of the log10 distance plot: the axis reads in powers of ten of metres.
+LOG_VIEW_NAME = "distances, log10 of metres (1 = 10 m, 2 = 100 m, 3 = 1 km)"
 
 
 def jsonable(o: Any) -> Any:

@@ -26,6 +26,7 @@ from wag.rerun_log.layout import (
     heat_levels,
     jpeg_bytes,
     jsonable,
+    log10_scalars,
     map_jpeg,
     recording_id,
     rrd_path,
@@ -47,7 +48,9 @@ class RerunLogger:
         subsample: particles logged per step (systematic: every ``N // subsample``-th particle
             from a random offset drawn each step); ignored with ``full_cloud``.
         full_cloud: log every particle.
-        map_quality, panorama_quality: JPEG qualities (1-95).
+        map_quality, panorama_quality: JPEG qualities (1-95); ``panorama_quality`` is used for
+            both the network's input (``record.extra["panorama"]``) and the larger view for
+            people (``record.extra["panorama_view"]``).
         flush_every: steps buffered before they are sent to the file (the rest is sent at close).
         background: use the worker thread (``False``: do everything in the caller's thread).
     """
@@ -193,9 +196,8 @@ class RerunLogger:
             rr.SegmentationImage.from_fields(format=fmt, opacity=0.8, draw_order=-10.0),
             static=True,
         )
-        rec.log(
-            "ground/panorama", rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True
-        )
+        for entity in ("ground/panorama", "ground/panorama_view"):
+            rec.log(entity, rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True)
         for name, (label, color) in SERIES_STYLE.items():
             rec.log(f"metrics/{name}", rr.SeriesLines(names=label, colors=[color]), static=True)
         config = json.dumps(meta.get("config", {}), indent=2, sort_keys=True, default=jsonable)
@@ -240,7 +242,7 @@ class RerunLogger:
             off = int(self._rng.integers(n - stride * (self.subsample - 1)))
             xy = record.particles_xy[off::stride][: self.subsample]
             lw = record.log_weights[off::stride][: self.subsample]
-        pano = record.extra.get("panorama")
+        pano, view = record.extra.get("panorama"), record.extra.get("panorama_view")
         self._submit(
             self._record,
             int(record.step),
@@ -250,6 +252,7 @@ class RerunLogger:
             None if record.truth_xy is None else np.array(record.truth_xy, dtype=np.float64),
             None if record.similarity is None else np.array(record.similarity, dtype=np.float32),
             None if pano is None else np.array(pano),
+            None if view is None else np.array(view),
             step_scalars(record),
         )
         self.steps_logged += 1
@@ -263,6 +266,7 @@ class RerunLogger:
         truth: np.ndarray | None,
         sim: np.ndarray | None,
         pano: np.ndarray | None,
+        view: np.ndarray | None,
         scalars: dict[str, float],
     ) -> None:
         # everything is computed before anything is kept, so a step is recorded whole or not at all
@@ -270,8 +274,10 @@ class RerunLogger:
         est_uv, truth_uv = self._uv(est), None if truth is None else self._uv(truth)
         if sim is not None:
             items.append(("world/similarity", heat_levels(sim, self._grid).tobytes()))
-        if pano is not None:
-            items.append(("ground/panorama", jpeg_bytes(pano, self.panorama_quality)[0]))
+        for entity, image in (("ground/panorama", pano), ("ground/panorama_view", view)):
+            if image is not None:
+                items.append((entity, jpeg_bytes(image, self.panorama_quality)[0]))
+        scalars = scalars | log10_scalars(scalars)
         items += [(f"metrics/{name}", value) for name, value in scalars.items()]
         self._est_uv.append(est_uv)
         items += [("world/estimate", est_uv), ("world/estimate_path", len(self._est_uv))]
@@ -307,7 +313,7 @@ class RerunLogger:
                 cols = rr.LineStrips2D.columns(strips=[np.stack(path[:m]) for m in items])
             elif entity == "world/similarity":
                 cols = rr.SegmentationImage.columns(buffer=items)
-            elif entity == "ground/panorama":
+            elif entity.startswith("ground/"):
                 cols = rr.EncodedImage.columns(blob=items)
             else:
                 cols = rr.Scalars.columns(scalars=np.asarray(items, dtype=np.float64))
