@@ -384,7 +384,7 @@ def test_snapshot_renders_requested_size_not_blank(run_file, tmp_path):
 def test_snapshot_cli_errors(run_file, tmp_path, capsys):
     import argparse
 
-    from wag.rerun_cli import cmd_snapshot, register
+    from wag.rerun_log.cli import cmd_snapshot, register
 
     parser = argparse.ArgumentParser()
     register(parser.add_subparsers())
@@ -435,7 +435,7 @@ def test_snapshot_says_what_is_missing_without_vulkan(run_file, tmp_path, monkey
     import ctypes.util
     import glob
 
-    from wag.rerun_cli import cmd_snapshot, register
+    from wag.rerun_log.cli import cmd_snapshot, register
 
     path, _, _ = run_file
     monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)

@@ -19,9 +19,9 @@ COMMAND_MODULES = [
     "wag.data.cli",  # wag data list | verify | fetch-tiles | fetch-panoramas
     "wag.world.cli",  # wag world info | gallery
     "wag.nn.cli",  # wag train | eval-retrieval | embed
-    "wag.experiments_cli",  # wag run | table | demo
-    "wag.rerun_cli",  # wag replay | snapshot
-    "wag.figures_cli",  # wag figures
+    "wag.experiments.cli",  # wag run | table | demo
+    "wag.rerun_log.cli",  # wag replay | snapshot
+    "wag.figures.cli",  # wag figures
 ]
 
 
