@@ -14,10 +14,14 @@ def test_merge_is_deep_and_copies():
 
 def test_unknown_key_lists_valid_keys():
     with pytest.raises(
-        ConfigError, match=r"unknown key 'config.model.dims'; valid keys: \['dim', 'heads'\]"
+        ConfigError, match=r"^config: unknown setting 'model.dims'; valid: model.dim, model.heads$"
     ):
         merge(DEFAULTS, {"model": {"dims": 16}})
-    with pytest.raises(ConfigError, match="must be a mapping"):
+    with pytest.raises(
+        ConfigError, match=r"^--set nosuch=\.\.\.: unknown setting 'nosuch'; valid: model, n, name$"
+    ):
+        resolve(DEFAULTS, {}, None, {"nosuch": 1})
+    with pytest.raises(ConfigError, match="'model' is a group of settings"):
         merge(DEFAULTS, {"model": 3})
 
 

@@ -642,6 +642,20 @@ def test_route_files_and_resampling(tmp_path):
     (tmp_path / "bad.csv").write_text("41.0,-87.0\nnorth,west\n")
     with pytest.raises(FetchError, match=r"bad\.csv:2"):
         read_route_file(tmp_path / "bad.csv")
+    for line, what in (("95,10", "latitude 95"), ("-90.5,10", "latitude -90.5")):
+        (tmp_path / "far.csv").write_text(f"lat,lon\n41.0,-87.0\n{line}\n")
+        with pytest.raises(FetchError, match=rf"far\.csv:3: {what} is outside \[-90, 90\]"):
+            read_route_file(tmp_path / "far.csv")
+    (tmp_path / "far.csv").write_text("41.0,180.5\n")
+    with pytest.raises(FetchError, match=r"far\.csv:1: longitude 180.5 is outside \[-180, 180\]"):
+        read_route_file(tmp_path / "far.csv")
+    line = {"type": "LineString", "coordinates": [[-87.0, 41.0], [10.0, 95.0]]}
+    (tmp_path / "far.geojson").write_text(json.dumps(line))
+    with pytest.raises(FetchError, match=r"coordinate 1 \(\[lon, lat\]\): latitude 95"):
+        read_route_file(tmp_path / "far.geojson")
+    ok = [[-90.0, -180.0], [90.0, 180.0]]  # the bounds themselves are valid
+    (tmp_path / "edge.csv").write_text("\n".join(f"{a},{b}" for a, b in ok) + "\n")
+    np.testing.assert_array_equal(read_route_file(tmp_path / "edge.csv"), ok)
 
 
 def test_cli_fetch_panoramas(server, tmp_path, monkeypatch, capsys):
@@ -676,8 +690,17 @@ def test_cli_fetch_panoramas(server, tmp_path, monkeypatch, capsys):
         "0.001",
         "--no-progress",
     ]
+    monkeypatch.delenv("MY_MAPS_KEY")
+    assert data_cli([*args, "--dry-run"]) == 0  # the plan, without a key or a request
+    out = capsys.readouterr().out
+    assert "route one-north: 4 points every 100 m" in out and not state.attempts
+    assert "4 views per panorama" in out
+    assert "4 metadata requests (free) and at most 16 view requests left" in out
+    monkeypatch.setenv("MY_MAPS_KEY", KEY)
     assert data_cli(args) == 0
     assert "route one-north: 4 panoramas of 4 points" in capsys.readouterr().out
+    assert data_cli([*args, "--dry-run"]) == 0  # everything cached now
+    assert "0 metadata requests (free) and at most 0 view requests left" in capsys.readouterr().out
     doc = json.loads(
         (tmp_path / "real" / "singapore" / "routes" / "one-north" / "route.json").read_text()
     )

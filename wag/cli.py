@@ -1,53 +1,121 @@
-"""The ``wag`` command. One entry point; each feature module registers its sub-commands.
+"""The ``wag`` command. One entry point; each feature package's ``cli`` module registers its
+sub-commands.
 
-A module listed in :data:`COMMAND_MODULES` exposes ``register(subparsers)``, which adds its
-sub-parsers and sets ``func`` (called with the parsed ``argparse.Namespace``, returning an exit
-code) on each.
+:data:`COMMANDS` lists every sub-command with the module that registers it and its line in
+``wag --help``. A module exposes ``register(subparsers)``, which adds its sub-parsers and sets
+``func`` (called with the parsed ``argparse.Namespace``, returning an exit code) on each. Only
+the module of the command being run is imported, so ``wag --help`` starts without torch.
+
+User mistakes (:func:`wag.errors.is_user_error`: a bad name, value or path) end in one line,
+``wag COMMAND: message``, and exit code 2; any other exception is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.util
 import sys
+from collections.abc import Iterable
 
 from wag import __version__
+from wag.errors import is_user_error, user_message
 
-#: Modules that add sub-commands, in the order they appear in ``wag --help``.
-COMMAND_MODULES = [
-    "wag.data.cli",  # wag data list | verify | fetch-tiles | fetch-panoramas
-    "wag.world.cli",  # wag world info | gallery
-    "wag.nn.cli",  # wag train | eval-retrieval | embed
-    "wag.experiments.cli",  # wag run | table | demo
-    "wag.rerun_log.cli",  # wag replay | snapshot
-    "wag.figures.cli",  # wag figures
-]
+#: Every sub-command, in the order of ``wag --help``: the module that registers it, and its help.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "data": (
+        "wag.data.cli",
+        "list and verify datasets, checkpoints and artefacts (data_manifest.yaml); fetch imagery",
+    ),
+    "world": ("wag.world.cli", "the synthetic world: facts about a preset, or its gallery"),
+    "train": ("wag.nn.cli", "train the Siamese network (presets: baseline, trinomial, tiny)"),
+    "eval-retrieval": (
+        "wag.nn.cli",
+        "recall@k of checkpoints on positive and semi-positive queries",
+    ),
+    "embed": (
+        "wag.nn.cli",
+        "embed every tile of a world's grid, or a route's panoramas (cached, resumable)",
+    ),
+    "run": ("wag.experiments.cli", "run experiments with the paper's settings over seeds"),
+    "table": (
+        "wag.experiments.cli",
+        "reprint the results table from the summaries under --runs-dir",
+    ),
+    "demo": (
+        "wag.experiments.cli",
+        "the main job: Singapore and Chicago C-1, WAG vs the baseline, one seed",
+    ),
+    "fit-measurement": (
+        "wag.experiments.cli",
+        "fit the measurement models of checkpoints on validation pairs",
+    ),
+    "replay": (
+        "wag.rerun_log.cli",
+        "open the Rerun viewer on a run's .rrd (runs/<experiment>/<system>-seed<k>.rrd)",
+    ),
+    "snapshot": (
+        "wag.rerun_log.cli",
+        "render a run's .rrd to a PNG with the headless viewer (needs Vulkan: Debian packages "
+        "mesa-vulkan-drivers libvulkan1)",
+    ),
+    "figures": ("wag.figures.cli", "write every figure and table of the paper as PNG / Markdown"),
+}
 
 
-def _module_exists(name: str) -> bool:
-    try:
-        return importlib.util.find_spec(name) is not None
-    except ModuleNotFoundError:  # the parent package is not there either
-        return False
+class _Registry:
+    """What a module's ``register`` receives: the sub-parsers action, whose ``add_parser`` takes
+    the command's help line (and description, unless given) from :data:`COMMANDS` and refuses a
+    command that the table does not give to this module."""
+
+    def __init__(self, sub: argparse._SubParsersAction, module: str) -> None:
+        self._sub, self._module = sub, module
+
+    def add_parser(self, name: str, **kwargs) -> argparse.ArgumentParser:
+        owner, line = COMMANDS.get(name, (None, ""))
+        if owner != self._module:
+            raise RuntimeError(
+                f"{self._module} registers the command {name!r}, which wag.cli.COMMANDS gives to "
+                f"{owner}; list it there"
+            )
+        kwargs.setdefault("help", line)
+        kwargs.setdefault("description", line[:1].upper() + line[1:] + ".")
+        return self._sub.add_parser(name, **kwargs)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentParser:
+    """The ``wag`` parser. The modules of ``commands`` (default: every command) are imported and
+    register their sub-parsers in full; the other commands are listed by name and help only."""
+    wanted = set(COMMANDS) if commands is None else set(commands)
     parser = argparse.ArgumentParser(
         prog="wag",
-        description="Wide-Area Geolocalization: street-to-satellite matching and a city-wide particle filter.",
+        description="Wide-Area Geolocalization: street-to-satellite matching and a city-wide "
+        "particle filter.",
     )
     parser.add_argument("--version", action="version", version=f"wag {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        if not _module_exists(name):  # a feature module not written yet
-            continue
-        importlib.import_module(name).register(sub)
+    modules = {COMMANDS[c][0] for c in wanted if c in COMMANDS}
+    for name, (module, line) in COMMANDS.items():
+        if module not in modules:
+            sub.add_parser(name, help=line, add_help=False)
+        elif name not in sub.choices:  # a module registers all its commands at its first one
+            importlib.import_module(module).register(_Registry(sub, module))
     return parser
 
 
+def _command_of(argv: list[str]) -> str | None:
+    """The sub-command named on the command line (the first word that is not an option)."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def _command_name(args: argparse.Namespace) -> str:
+    """``run``, ``data verify``, ``world gallery``: how an error message names the command."""
+    sub = getattr(args, "data_command", None) or getattr(args, "world_command", None)
+    return f"{args.command} {sub}" if sub else str(args.command)
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser([c for c in [_command_of(argv)] if c in COMMANDS])
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
@@ -57,6 +125,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted; rerun the same command to resume", file=sys.stderr)
         return 130
+    except Exception as exc:
+        if not is_user_error(exc):
+            raise
+        print(f"wag {_command_name(args)}: {user_message(exc)}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

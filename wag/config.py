@@ -24,33 +24,48 @@ class ConfigError(KeyError):
 
 
 def merge(
-    defaults: Mapping[str, Any], overrides: Mapping[str, Any] | None, *, where: str = "config"
+    defaults: Mapping[str, Any],
+    overrides: Mapping[str, Any] | None,
+    *,
+    where: str = "config",
+    _prefix: str = "",
 ) -> dict:
     """Return a deep copy of ``defaults`` with ``overrides`` merged in, strictly.
 
     Nested dicts merge key by key; any other value replaces. A key of ``overrides`` that is
-    missing from ``defaults`` raises :class:`ConfigError` naming its dotted path and the valid
-    keys at that level. A dict given where the default is not a dict (or the reverse) is an error.
+    missing from ``defaults`` raises :class:`ConfigError` naming where the overrides came from
+    (``where``: ``"--set"``, a preset or a file), the dotted setting and the valid settings at
+    that level. A dict given where the default is not a dict (or the reverse) is an error.
     """
     out = copy.deepcopy(dict(defaults))
     for key, value in (overrides or {}).items():
-        path = f"{where}.{key}"
+        path = f"{_prefix}{key}"
         if key not in out:
-            raise ConfigError(f"unknown key {path!r}; valid keys: {sorted(out)}")
+            valid = ", ".join(f"{_prefix}{k}" for k in sorted(out))
+            raise ConfigError(f"{_source(where, path)}: unknown setting {path!r}; valid: {valid}")
         base = out[key]
         if isinstance(base, Mapping):
             if not isinstance(value, Mapping):
+                valid = ", ".join(f"{path}.{k}" for k in sorted(base))
                 raise ConfigError(
-                    f"{path!r} must be a mapping with keys {sorted(base)}; got {value!r}"
+                    f"{_source(where, path)}: {path!r} is a group of settings, not a value; "
+                    f"set one of {valid}"
                 )
-            out[key] = merge(base, value, where=path)
+            out[key] = merge(base, value, where=where, _prefix=f"{path}.")
         elif isinstance(value, Mapping) and base is not None:
             raise ConfigError(
-                f"{path!r} is a plain value (default {base!r}); got a mapping {dict(value)!r}"
+                f"{_source(where, path)}: {path!r} is one value (default {base!r}), not a group "
+                f"of settings; got {dict(value)!r}"
             )
         else:
             out[key] = copy.deepcopy(value)
     return out
+
+
+def _source(where: str, path: str) -> str:
+    """How an error names the input: ``--set a.b=...`` for command-line overrides, else
+    ``where`` (a preset name, a file)."""
+    return f"--set {path}=..." if where == "--set" else where
 
 
 def resolve(
@@ -60,14 +75,16 @@ def resolve(
     overrides: Mapping[str, Any] | None = None,
     *,
     kind: str = "preset",
+    where: str = "--set",
 ) -> dict:
-    """Defaults, then the named preset, then ``overrides``, each merged strictly."""
+    """Defaults, then the named preset, then ``overrides`` (from ``where``: the command line's
+    ``--set`` by default, or a file), each merged strictly."""
     conf = copy.deepcopy(dict(defaults))
     if name is not None:
         if name not in presets:
             raise ConfigError(f"unknown {kind} {name!r}; valid {kind}s: {sorted(presets)}")
         conf = merge(conf, presets[name], where=name)
-    return merge(conf, overrides, where="overrides")
+    return merge(conf, overrides, where=where)
 
 
 def parse_overrides(items: list[str] | None) -> dict:
@@ -77,11 +94,22 @@ def parse_overrides(items: list[str] | None) -> dict:
     out: dict[str, Any] = {}
     for item in items or []:
         if "=" not in item:
-            raise ConfigError(f"override {item!r} must look like key.sub=value")
+            raise ConfigError(f"--set {item!r}: must look like key.sub=value")
         key, raw = item.split("=", 1)
+        parts = key.strip().split(".")
+        if not all(parts):
+            raise ConfigError(f"--set {item!r}: the setting name must look like key.sub")
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError as exc:
+            problem = str(exc).splitlines()[0]
+            raise ConfigError(
+                f"--set {item!r}: the value is not YAML ({problem}); quote it"
+            ) from None
         node = out
-        parts = key.split(".")
         for part in parts[:-1]:
             node = node.setdefault(part, {})
-        node[parts[-1]] = yaml.safe_load(raw)
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {item!r}: {part!r} is already set to a value")
+        node[parts[-1]] = value
     return out

@@ -9,9 +9,7 @@ from wag.data.manifest import ManifestError, data_root, load_manifest, verify_en
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "data", help="list and verify datasets, checkpoints and artefacts (data_manifest.yaml)"
-    )
+    p = sub.add_parser("data")
     p.add_argument(
         "--manifest",
         default=None,
@@ -32,6 +30,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     from wag.data import fetch_cli  # fetch-tiles, fetch-panoramas
 
     fetch_cli.register(dsub)
+
+
+#: The hint that :meth:`wag.data.manifest.FileStatus.message` adds to every bad file.
+_HINT = "make or fetch it"
 
 
 def _load(args: argparse.Namespace):
@@ -81,9 +83,11 @@ def cmd_verify(args: argparse.Namespace) -> int:
         if optional_absent:
             print(f"absent   {e.id}: optional, not on disk (fetch with: {e.command})")
             continue
-        for s in statuses:
-            print(s.message())
+        for s in statuses:  # the entry's "make or fetch" hint once, after its files
+            print("\n".join(line for line in s.message().splitlines() if _HINT not in line))
             bad += not s.ok
+        if not all(s.ok for s in statuses):
+            print(f"         make or fetch {e.id} with: {e.command}")
     if bad:
         print(f"{bad} file(s) missing or corrupt", file=sys.stderr)
         return 1

@@ -139,6 +139,11 @@ def register(dsub: argparse._SubParsersAction) -> None:
         metavar="H,W",
         help="assembled panorama size (default 320,640)",
     )
+    pp.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print the plan (points, views, requests left) and stop; no key needed",
+    )
     _common(pp)
     pp.set_defaults(func=cmd_fetch_panoramas)
 
@@ -220,10 +225,52 @@ def _stats(client: ApiClient) -> str:
     )
 
 
+def _check_view_args(args: argparse.Namespace) -> None:
+    """The view settings of ``fetch-panoramas``, before any request."""
+    if args.headings < 1:
+        raise FetchError(f"--headings {args.headings}: must be at least 1")
+    if not 0 < args.fov < 180:
+        raise FetchError(f"--fov {args.fov:g}: must be in (0, 180) degrees")
+    if not 1 <= args.view_px <= 640:
+        raise FetchError(f"--view-px {args.view_px}: the API serves 1..640 pixels")
+    if any(not -90 <= p <= 90 for p in args.pitches):
+        raise FetchError(f"--pitches {args.pitches}: each must be in [-90, 90] degrees")
+    if args.spacing_m is not None and not args.spacing_m > 0:
+        raise FetchError(f"--spacing-m {args.spacing_m:g}: must be a positive number of metres")
+    if min(args.pano_hw) < 2:
+        raise FetchError(f"--pano-hw {args.pano_hw}: both sizes must be at least 2 pixels")
+
+
+def _route_dry_run(pts, route_dir: Path, args: argparse.Namespace) -> int:
+    """What ``fetch-panoramas`` would request: the free metadata calls not cached yet and, at
+    most, the views of every panorama not assembled yet (a point without imagery needs none)."""
+    from wag.data.fetch_tiles import cached_ok
+
+    views_per_pano = args.headings * len(args.pitches)
+    meta_left = sum(not (route_dir / "meta" / f"{k}.json").is_file() for k in range(len(pts)))
+    size = (args.pano_hw[1], args.pano_hw[0])
+    panos_left = sum(not cached_ok(route_dir / "pano" / f"{k}.png", size) for k in range(len(pts)))
+    lat, lon = pts[0]
+    print(
+        f"  {views_per_pano} views per panorama ({args.headings} headings x pitches "
+        f"{','.join(f'{p:g}' for p in args.pitches)}), {args.view_px} px, fov {args.fov:g}; "
+        f"first point {lat:.6f},{lon:.6f}"
+    )
+    left = meta_left + panos_left * views_per_pano
+    print(
+        f"  {meta_left} metadata requests (free) and at most {panos_left * views_per_pano} view "
+        f"requests left (about {left / args.rate / 60:.1f} min at {args.rate:g}/s)"
+    )
+    return 0
+
+
 def cmd_fetch_panoramas(args: argparse.Namespace) -> int:
     try:
+        _check_view_args(args)
         area_dir = _area_dir(args)
         latlon = read_route_file(args.route)
+        if len(latlon) == 0:
+            raise FetchError(f"route file {args.route} holds no point; lines are 'lat,lon'")
         meta = area_dir / "tiles.json"
         if meta.is_file():
             f = json.loads(meta.read_text())["frame"]
@@ -234,6 +281,13 @@ def cmd_fetch_panoramas(args: argparse.Namespace) -> int:
             frame = LocalFrame(float(latlon[0, 0]), float(latlon[0, 1]))
         pts = resample_route(latlon, frame, args.spacing_m)
         name = args.name or Path(args.route).stem
+        print(
+            f"route {name}: {len(pts)} points"
+            + (f" every {args.spacing_m:g} m" if args.spacing_m else "")
+            + f"; cache {area_dir / 'routes' / name}"
+        )
+        if args.dry_run:
+            return _route_dry_run(pts, area_dir / "routes" / name, args)
         client = _client(args)
         doc = fetch_route(
             pts,

@@ -147,27 +147,51 @@ def resample_route(latlon: np.ndarray, frame: LocalFrame, spacing_m: float | Non
     return frame.latlon_of_xy(out)
 
 
+def _check_latlon(lat: float, lon: float, where: str) -> list[float]:
+    if not (math.isfinite(lat) and -90.0 <= lat <= 90.0):
+        raise FetchError(f"{where}: latitude {lat:g} is outside [-90, 90]; lines are 'lat,lon'")
+    if not (math.isfinite(lon) and -180.0 <= lon <= 180.0):
+        raise FetchError(f"{where}: longitude {lon:g} is outside [-180, 180]; lines are 'lat,lon'")
+    return [lat, lon]
+
+
 def read_route_file(path: str | Path) -> np.ndarray:
-    """``(N, 2)`` lat/lon from a CSV of ``lat,lon`` lines (header optional) or a GeoJSON LineString."""
+    """``(N, 2)`` lat/lon from a CSV of ``lat,lon`` lines (header optional) or a GeoJSON LineString.
+
+    Every point is checked (latitude in [-90, 90], longitude in [-180, 180]); an error names the
+    line of the CSV, or the coordinate's index in the GeoJSON.
+    """
     path = Path(path)
     if not path.is_file():
         raise FetchError(f"route file {path} does not exist")
     if path.suffix.lower() in (".json", ".geojson"):
-        doc = json.loads(path.read_text())
+        try:
+            doc = json.loads(path.read_text())
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise FetchError(f"{path}: not JSON ({exc})") from None
         geom = doc.get("geometry", doc) if doc.get("type") == "Feature" else doc
-        if geom.get("type") != "LineString":
+        if not isinstance(geom, dict) or geom.get("type") != "LineString":
             raise FetchError(f"{path}: expected a GeoJSON LineString (or a Feature holding one)")
-        return np.array([[lat, lon] for lon, lat, *_ in geom["coordinates"]], dtype=np.float64)
+        points = []
+        for k, coord in enumerate(geom.get("coordinates") or []):
+            try:
+                lon, lat = float(coord[0]), float(coord[1])
+            except (TypeError, ValueError, IndexError):
+                raise FetchError(f"{path}: coordinate {k} is not [lon, lat]: {coord!r}") from None
+            points.append(_check_latlon(lat, lon, f"{path}: coordinate {k} ([lon, lat])"))
+        return np.array(points, dtype=np.float64).reshape(-1, 2)
     rows = []
     with open(path, newline="") as fh:
         for n, row in enumerate(csv.reader(fh), start=1):
             if not row or row[0].strip().startswith("#"):
                 continue
             try:
-                rows.append([float(row[0]), float(row[1])])
+                lat, lon = float(row[0]), float(row[1])
             except (ValueError, IndexError):
                 if rows or n > 1:
                     raise FetchError(f"{path}:{n}: expected 'lat,lon'; got {row}") from None
+                continue  # a header line
+            rows.append(_check_latlon(lat, lon, f"{path}:{n}"))
     return np.array(rows, dtype=np.float64).reshape(-1, 2)
 
 

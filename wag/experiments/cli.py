@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 from pathlib import Path
 
 from wag.config import ConfigError, parse_overrides
+from wag.errors import UserError, check_data_root, check_writable_dir, check_writable_file
 
 #: Experiment groups accepted besides the preset names.
 EXPERIMENT_GROUPS = {
@@ -42,7 +44,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "run",
-        help="run experiments with the paper's settings over seeds",
         description="Run the paper's experiments (presets: "
         + ", ".join(EXPERIMENTS)
         + "; groups: chicago, all) for the given systems and seeds, write per-step tables, "
@@ -73,9 +74,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.set_defaults(func=cmd_run)
 
-    t = sub.add_parser(
-        "table", help="reprint the results table from the summaries under --runs-dir"
-    )
+    t = sub.add_parser("table")
     t.add_argument(
         "experiments", nargs="*", metavar="EXPERIMENT", help="only these (default all found)"
     )
@@ -92,7 +91,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     d = sub.add_parser(
         "demo",
-        help="the main job: Singapore and Chicago C-1, WAG vs the baseline, one seed",
         description="Localise on the built-in synthetic Singapore and Chicago (path C-1) with "
         "WAG and the baseline on the shipped checkpoints, print the table next to the "
         "paper's and where the outputs are. Caches make a second run fast.",
@@ -103,7 +101,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     f = sub.add_parser(
         "fit-measurement",
-        help="fit the measurement models of checkpoints on validation pairs",
         description="Maximum-likelihood beta (exponential model) and sigma (Gaussian model) on "
         "validation pairs of the Chicago world, cached; --ship records them in "
         "wag/experiments/measurement_fits.json for the shipped checkpoints.",
@@ -132,37 +129,77 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
 
 
+def _summaries(runs_dir: Path) -> dict[Path, int]:
+    """Every run summary under ``runs_dir`` with its modification time (ns)."""
+    return {p: p.stat().st_mtime_ns for p in runs_dir.glob("*/*-seed*.json")}
+
+
+def _made_and_reused(runs_dir: Path, before: dict[Path, int], n_runs: int) -> str:
+    """``"3 runs made, 1 reused"``: runs whose summary was (re)written since ``before``, and the
+    rest, which were up to date and reused."""
+    after = _summaries(runs_dir)
+    made = min(n_runs, sum(1 for p, t in after.items() if before.get(p) != t))
+    runs = f"{made} run{'s' * (made != 1)} made"
+    if made == 0:
+        return f"all {n_runs} runs reused" if n_runs > 1 else "1 run reused"
+    return f"{runs}, {n_runs - made} reused" if made < n_runs else runs
+
+
+def wag_command() -> str:
+    """How to call ``wag`` from the user's shell: ``wag`` when it is on PATH, else the virtual
+    environment's script (``.venv/bin/wag``), else ``python -m wag``."""
+    script = Path(sys.executable).parent / "wag"
+    found = shutil.which("wag")
+    if found and (not script.exists() or Path(found).resolve() == script.resolve()):
+        return "wag"
+    return _shown(script) if script.exists() else f"{_shown(Path(sys.executable))} -m wag"
+
+
+def _shown(path: Path) -> str:
+    """``path`` relative to the working folder when it lies inside it."""
+    try:
+        return str(path.absolute().relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
+def _check_outputs(runs_dir: Path) -> None:
+    check_writable_dir(runs_dir, "--runs-dir")
+    check_data_root()
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    from wag.experiments.presets import EXPERIMENTS, SYSTEMS
+    from wag.experiments.presets import EXPERIMENTS, SYSTEMS, make_config
     from wag.experiments.runner import run_many
     from wag.experiments.seeding import parse_seeds
     from wag.experiments.table import results_text
 
+    experiments = _names(args.experiments, EXPERIMENTS, EXPERIMENT_GROUPS, "experiment")
+    systems = _names(args.system, SYSTEMS, {"all": list(SYSTEMS)}, "system")
     try:
-        experiments = _names(args.experiments, EXPERIMENTS, EXPERIMENT_GROUPS, "experiment")
-        systems = _names(args.system, SYSTEMS, {"all": list(SYSTEMS)}, "system")
         seeds = parse_seeds(args.seeds)
-        overrides = parse_overrides(args.overrides)
-    except (ConfigError, ValueError) as exc:
-        print(f"wag run: {exc}", file=sys.stderr)
-        return 2
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    overrides = parse_overrides(args.overrides)
+    for e in experiments:  # every configuration checked before any work starts
+        for s in systems:
+            make_config(e, s, overrides)
+    _check_outputs(args.runs_dir)
+    before = _summaries(args.runs_dir)
     t0 = time.perf_counter()
-    try:
-        run_many(
-            experiments,
-            systems,
-            seeds,
-            args.runs_dir,
-            overrides,
-            overwrite=args.overwrite,
-            rerun=args.rerun,
-            progress=not args.quiet,
-        )
-    except ConfigError as exc:
-        print(f"wag run: {exc}", file=sys.stderr)
-        return 2
+    run_many(
+        experiments,
+        systems,
+        seeds,
+        args.runs_dir,
+        overrides,
+        overwrite=args.overwrite,
+        rerun=args.rerun,
+        progress=not args.quiet,
+    )
+    n = len(experiments) * len(systems) * len(seeds)
     print(
-        f"\n{len(experiments) * len(systems) * len(seeds)} runs in {time.perf_counter() - t0:.1f} s; "
+        f"\n{_made_and_reused(args.runs_dir, before, n)} in {time.perf_counter() - t0:.1f} s; "
         f"outputs under {args.runs_dir}/\n"
     )
     print(results_text(args.runs_dir, experiments))
@@ -170,12 +207,27 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_table(args: argparse.Namespace) -> int:
+    from wag.experiments.presets import EXPERIMENTS
     from wag.experiments.table import aggregate, format_results, load_summaries
     from wag.io import atomic_path
 
-    agg = aggregate(load_summaries(args.runs_dir, args.experiments or None))
+    wanted = _names(args.experiments, EXPERIMENTS, EXPERIMENT_GROUPS, "experiment")
+    if args.csv is not None:
+        check_writable_file(args.csv, "--csv")
+    if not args.runs_dir.is_dir():
+        raise UserError(
+            f"--runs-dir {args.runs_dir}: no such folder; make runs with `wag run EXPERIMENT` "
+            f"or `wag demo`, or point --runs-dir at their folder"
+        )
+    agg = aggregate(load_summaries(args.runs_dir, wanted or None))
+    if agg.empty:
+        which = f" of {', '.join(wanted)}" if wanted else ""
+        raise UserError(
+            f"--runs-dir {args.runs_dir}: no run summaries{which} there; make them with "
+            f"`wag run {' '.join(wanted) or 'EXPERIMENT'}` or `wag demo`"
+        )
     print(format_results(agg))
-    if args.csv is not None and not agg.empty:
+    if args.csv is not None:
         with atomic_path(args.csv) as tmp:
             agg.to_csv(tmp, index=False)
         print(f"wrote {args.csv}")
@@ -185,19 +237,29 @@ def cmd_table(args: argparse.Namespace) -> int:
 def cmd_fit(args: argparse.Namespace) -> int:
     from wag.experiments.inputs import measurement_fit, ship_fit
 
+    check_data_root()
     for name in args.checkpoints:
         fit = ship_fit(name) if args.ship else measurement_fit(name)
         print(
-            f"{name}: beta = {fit['beta']:.4f} (mean d {fit['mean_d']:.4f}), fitted sigma = {fit['sigma']:.4f} "
-            f"on {fit['n_pairs']} {fit['world']} {fit['split']} pairs; checkpoint sha256 {fit['checkpoint_sha256'][:16]}"
+            f"{name}: beta = {fit['beta']:.4f} (mean d {fit['mean_d']:.4f}), fitted sigma = "
+            f"{fit['sigma']:.4f} on {fit['n_pairs']} {fit['world']} {fit['split']} pairs; "
+            f"checkpoint sha256 {fit['checkpoint_sha256'][:16]}"
         )
     return 0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from wag.experiments.presets import make_config
     from wag.experiments.runner import run_many, run_paths
     from wag.experiments.table import results_text
 
+    if args.seed < 0:
+        raise UserError(f"--seed {args.seed}: a seed number must be >= 0, e.g. --seed 0")
+    for e in DEMO_EXPERIMENTS:
+        for s in DEMO_SYSTEMS:
+            make_config(e, s)
+    _check_outputs(args.runs_dir)
+    before = _summaries(args.runs_dir)
     t0 = time.perf_counter()
     print(
         f"wag demo: {', '.join(DEMO_EXPERIMENTS)} x {', '.join(DEMO_SYSTEMS)}, seed {args.seed} "
@@ -212,7 +274,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     took = time.perf_counter() - t0
-    print(f"\ndemo finished in {took:.1f} s\n")
+    n = len(DEMO_EXPERIMENTS) * len(DEMO_SYSTEMS)
+    print(f"\ndemo finished in {took:.1f} s ({_made_and_reused(args.runs_dir, before, n)})\n")
     print(results_text(args.runs_dir, DEMO_EXPERIMENTS))
     print("outputs:")
     for exp in DEMO_EXPERIMENTS:
@@ -220,9 +283,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
             paths = run_paths(args.runs_dir, exp, system, args.seed)
             shown = [paths["table"], paths["summary"]] + ([paths["rrd"]] if args.rerun else [])
             print("  " + "  ".join(str(p) for p in shown))
+    wag = wag_command()
+    print()
     if args.rerun:
-        print(
-            f"\nview a run in Rerun: rerun {run_paths(args.runs_dir, DEMO_EXPERIMENTS[1], 'wag', args.seed)['rrd']}"
-        )
-    print(f"reprint the table: wag table --runs-dir {args.runs_dir}")
+        rrd = run_paths(args.runs_dir, DEMO_EXPERIMENTS[1], "wag", args.seed)["rrd"]
+        print(f"view a run in Rerun: {wag} replay {rrd}")
+    print(f"reprint the table:   {wag} table --runs-dir {args.runs_dir}")
+    if wag != "wag":
+        activate = _shown(Path(sys.executable).parent / "activate")
+        print(f"(or run `source {activate}` once, then plain `wag ...`)")
     return 0

@@ -21,6 +21,11 @@ import copy
 from typing import Any
 
 from wag.config import ConfigError, merge, resolve
+from wag.errors import bad_setting, is_integer, is_number
+from wag.filter.resampling import RESAMPLERS
+from wag.nn.checkpoint import SHIPPED, resolve_checkpoint_path
+from wag.world.config import PRESETS as WORLD_PRESETS
+from wag.world.config import world_config
 
 #: Where the numbers below come from.
 PAPER_CITATION = (
@@ -147,7 +152,7 @@ def make_config(
     if system not in SYSTEMS:
         raise ConfigError(f"unknown system {system!r}; valid systems: {sorted(SYSTEMS)}")
     conf["system"] = merge(conf["system"], SYSTEMS[system], where=f"system {system}")
-    conf = merge(conf, overrides, where="overrides")
+    conf = merge(conf, overrides, where="--set")
     conf = {"experiment": experiment, **conf}
     conf["system"] = {"name": system, **conf["system"]}
     validate(conf)
@@ -155,40 +160,104 @@ def make_config(
 
 
 def validate(conf: dict[str, Any]) -> None:
-    """Raise :class:`ConfigError` naming the bad value and the valid choices."""
+    """Check every setting of a resolved configuration before any work starts.
+
+    Raises :class:`ConfigError` naming the setting, its bad value and what it must be: the
+    choices, the type or the range; a checkpoint must be shipped or an existing file, and the
+    route one of the world's.
+    """
+    world = conf["world"]
+    preset = world["preset"]
+    synthetic = not str(preset).startswith(("real:", "vigor:"))
+    if synthetic and preset not in WORLD_PRESETS:
+        raise bad_setting(
+            "world.preset",
+            preset,
+            f"choose one of {sorted(WORLD_PRESETS)}, real:AREA or vigor:ROOT[:CITY]",
+        )
+    if not (is_integer(world["seed"]) and world["seed"] >= 0):
+        raise bad_setting("world.seed", world["seed"], "must be an integer >= 0")
+    world_conf = world_config(preset) if synthetic else None
+    if not isinstance(conf["route"], str):
+        raise bad_setting("route", conf["route"], "must be a route name, e.g. C-1")
+    if world_conf is not None and conf["route"] not in world_conf["routes"]["presets"]:
+        routes = sorted(world_conf["routes"]["presets"])
+        raise bad_setting("route", conf["route"], f"world {preset} has the routes {routes}")
+    if conf["max_steps"] is not None and not (
+        is_integer(conf["max_steps"]) and conf["max_steps"] >= 2
+    ):
+        raise bad_setting("max_steps", conf["max_steps"], "must be null or an integer >= 2")
+    if not (is_integer(conf["n_particles"]) and conf["n_particles"] > 0):
+        raise bad_setting(
+            "n_particles", conf["n_particles"], "must be a positive integer, e.g. 100000"
+        )
+    init = conf["init"]
+    if init["kind"] not in INIT_KINDS:
+        raise bad_setting("init.kind", init["kind"], f"choose one of {list(INIT_KINDS)}")
+    if init["kind"] == "gaussian":
+        if not (is_number(init["sigma_m"]) and init["sigma_m"] > 0):
+            raise bad_setting(
+                "init.sigma_m", init["sigma_m"], "must be a positive number of metres"
+            )
+        if not (is_number(init["offset_m"]) and init["offset_m"] >= 0):
+            raise bad_setting("init.offset_m", init["offset_m"], "must be a number of metres >= 0")
+    noise = conf["odometry_noise_frac"]
+    if not (is_number(noise) and 0 <= noise < 1):
+        raise bad_setting("odometry_noise_frac", noise, "must be a number in [0, 1), e.g. 0.02")
+    filt = conf["filter"]
+    if filt["resampler"] not in RESAMPLERS:
+        raise bad_setting(
+            "filter.resampler", filt["resampler"], f"choose one of {sorted(RESAMPLERS)}"
+        )
+    ess = filt["ess_threshold"]
+    if ess is not None and not (is_number(ess) and 0 < ess <= 1):
+        raise bad_setting(
+            "filter.ess_threshold", ess, "must be null (resample every step) or a number in (0, 1]"
+        )
     emb = conf["embedding"]
     if emb["storage_dtype"] not in STORAGE_DTYPES:
-        raise ConfigError(
-            f"embedding.storage_dtype={emb['storage_dtype']!r}; choose one of {STORAGE_DTYPES}"
+        raise bad_setting(
+            "embedding.storage_dtype", emb["storage_dtype"], f"choose one of {STORAGE_DTYPES}"
         )
-    meas = conf["system"]["measurement"]
-    if meas["kind"] not in MEASUREMENT_KINDS:
-        raise ConfigError(
-            f"system.measurement.kind={meas['kind']!r}; choose one of {MEASUREMENT_KINDS}"
-        )
-    if meas["kind"] == "gaussian" and not (
-        isinstance(meas["sigma"], int | float) and meas["sigma"] > 0
+    cap = emb["panorama_capture"]
+    n_ground = world_conf["capture"]["n_ground"] if world_conf is not None else None
+    if cap is not None and not (
+        is_integer(cap) and cap >= 0 and (n_ground is None or cap < n_ground)
     ):
-        raise ConfigError(
-            f"system.measurement.sigma must be a positive number for the Gaussian model; "
-            f"got {meas['sigma']!r}"
+        upto = f" below {n_ground}" if n_ground is not None else ""
+        raise bad_setting(
+            "embedding.panorama_capture", cap, f"must be null or an integer >= 0{upto}"
+        )
+    if conf["converged_m"] is not None and not (
+        is_number(conf["converged_m"]) and conf["converged_m"] > 0
+    ):
+        raise bad_setting(
+            "converged_m", conf["converged_m"], "must be null (the tile size) or a positive number"
+        )
+    system = conf["system"]
+    ckpt = system["checkpoint"]
+    if not isinstance(ckpt, str) or not resolve_checkpoint_path(ckpt).is_file():
+        raise bad_setting(
+            "system.checkpoint",
+            ckpt,
+            f"must be a shipped checkpoint {list(SHIPPED)} or the path of an existing .pt file",
+        )
+    meas = system["measurement"]
+    if meas["kind"] not in MEASUREMENT_KINDS:
+        raise bad_setting(
+            "system.measurement.kind", meas["kind"], f"choose one of {MEASUREMENT_KINDS}"
+        )
+    if meas["kind"] == "gaussian" and not (is_number(meas["sigma"]) and meas["sigma"] > 0):
+        raise bad_setting(
+            "system.measurement.sigma",
+            meas["sigma"],
+            "must be a positive number for the Gaussian model, e.g. 0.1",
         )
     if meas["kind"] == "exponential" and not (
-        meas["beta"] == "fit" or (isinstance(meas["beta"], int | float) and meas["beta"] > 0)
+        meas["beta"] == "fit" or (is_number(meas["beta"]) and meas["beta"] > 0)
     ):
-        raise ConfigError(
-            f"system.measurement.beta must be 'fit' or a positive number for the exponential "
-            f"model; got {meas['beta']!r}"
-        )
-    if conf["init"]["kind"] not in INIT_KINDS:
-        raise ConfigError(f"init.kind={conf['init']['kind']!r}; choose one of {INIT_KINDS}")
-    if not (isinstance(conf["n_particles"], int) and conf["n_particles"] > 0):
-        raise ConfigError(f"n_particles must be a positive integer; got {conf['n_particles']!r}")
-    if conf["max_steps"] is not None and not (
-        isinstance(conf["max_steps"], int) and conf["max_steps"] >= 2
-    ):
-        raise ConfigError(f"max_steps must be null or an integer >= 2; got {conf['max_steps']!r}")
-    if not 0 <= float(conf["odometry_noise_frac"]) < 1:
-        raise ConfigError(
-            f"odometry_noise_frac must be in [0, 1); got {conf['odometry_noise_frac']!r}"
+        raise bad_setting(
+            "system.measurement.beta",
+            meas["beta"],
+            "must be 'fit' or a positive number for the exponential model",
         )

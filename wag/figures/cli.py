@@ -9,17 +9,17 @@ the committed notebooks and exits.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
+from wag.errors import UserError, check_data_root, check_writable_dir
+
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from wag.figures.build import GROUPS
+    from wag.figures.build import GROUPS  # the package is imported already: no extra cost
 
     p = sub.add_parser(
         "figures",
-        help="write every figure and table of the paper as PNG / Markdown",
         description="Write every figure of the paper as PNG and every table as Markdown and CSV "
         "under OUT, from the project's own runs, without Jupyter. Full mode reuses the "
         "runs under --runs-dir and makes the missing ones (hours on a CPU); --quick "
@@ -84,12 +84,13 @@ def run(args: argparse.Namespace) -> int:
     )
     unknown = [g for g in groups if g not in GROUPS]
     if unknown:
-        print(
-            f"wag figures: unknown group(s) {unknown}; valid groups: {list(GROUPS)}",
-            file=sys.stderr,
-        )
-        return 2
+        raise UserError(f"--only {args.only}: unknown group(s) {unknown}; valid: {list(GROUPS)}")
     runs_dir = args.out / "runs" if args.quick and args.runs_dir == Path("runs") else args.runs_dir
+    check_writable_dir(args.out, "-o")
+    check_writable_dir(runs_dir, "--runs-dir")
+    if args.publish is not None:
+        check_writable_dir(args.publish, "--publish")
+    check_data_root()
     paths = build(args.out, groups=groups, quick=args.quick, runs_dir=runs_dir, train=args.train)
     for p in paths:
         print(p)

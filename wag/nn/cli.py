@@ -9,13 +9,25 @@ import sys
 import time
 from pathlib import Path
 
-from wag.config import ConfigError, parse_overrides
+from wag.config import parse_overrides
+from wag.errors import (
+    UserError,
+    check_data_root,
+    check_writable_dir,
+    check_writable_file,
+    is_user_error,
+)
+
+#: What a WORLD argument may be (``wag embed``, ``wag eval-retrieval --world``).
+WORLD_HELP = (
+    "chicago | singapore (synthetic presets), real:AREA (an area fetched with wag data "
+    "fetch-tiles, under $WAG_DATA/real, or real:PATH) or vigor:ROOT[:CITY] (a VIGOR city, "
+    "default Chicago)"
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "train", help="train the Siamese network (presets: baseline, trinomial, tiny)"
-    )
+    p = sub.add_parser("train")
     p.add_argument(
         "config",
         help="preset name (baseline | trinomial | tiny) or a YAML file {preset: ..., <overrides>}",
@@ -47,11 +59,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser(
-        "eval-retrieval", help="recall@k of a checkpoint on positive and semi-positive queries"
-    )
+    p = sub.add_parser("eval-retrieval")
     p.add_argument("ckpt", nargs="+", help="checkpoint names (baseline | trinomial) or paths")
-    p.add_argument("--world", default="chicago", help="world preset (default chicago)")
+    p.add_argument("--world", default="chicago", help=f"world (default chicago): {WORLD_HELP}")
     p.add_argument("--seed", type=int, default=0, help="world seed")
     p.add_argument("--difficulty", type=float, default=None)
     p.add_argument("--split", default="test", choices=["test", "val"])
@@ -72,11 +82,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_eval)
 
-    p = sub.add_parser(
-        "embed",
-        help="embed every tile of a world's grid, or a route's panoramas (cached, resumable)",
-    )
-    p.add_argument("world", help="world preset (chicago | singapore)")
+    p = sub.add_parser("embed")
+    p.add_argument("world", help=WORLD_HELP)
     p.add_argument("ckpt", help="checkpoint name (baseline | trinomial) or path")
     p.add_argument("--seed", type=int, default=0, help="world seed")
     p.add_argument("--difficulty", type=float, default=None)
@@ -101,57 +108,78 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _load_conf(config: str, overrides: list[str]) -> tuple[str, dict]:
     from wag.config import merge
-    from wag.nn.train import PRESETS, train_config
+    from wag.nn.train import PRESETS, train_config, validate_train_config
 
     path = Path(config)
     if config in PRESETS:
         return config, train_config(config, parse_overrides(overrides))
-    if path.suffix in (".yaml", ".yml") and path.is_file():
-        import yaml
+    if path.suffix not in (".yaml", ".yml"):
+        raise UserError(
+            f"training config {config!r}: neither a preset ({', '.join(sorted(PRESETS))}) nor a "
+            f"YAML file (.yaml, .yml)"
+        )
+    if not path.is_file():
+        raise UserError(f"training config {config}: no such file")
+    import yaml
 
+    try:
         raw = yaml.safe_load(path.read_text()) or {}
-        preset = raw.pop("preset", None)
-        conf = train_config(preset, raw)
-        return (preset or path.stem), merge(conf, parse_overrides(overrides), where="--set")
-    raise ConfigError(
-        f"training config {config!r} is neither a preset ({sorted(PRESETS)}) nor a YAML file"
+    except yaml.YAMLError as exc:
+        raise UserError(f"training config {config}: not valid YAML ({exc})") from None
+    if not isinstance(raw, dict):
+        raise UserError(f"training config {config}: must be a mapping {{preset: ..., <settings>}}")
+    preset = raw.pop("preset", None)
+    conf = merge(
+        train_config(preset, raw, where=str(path)), parse_overrides(overrides), where="--set"
     )
+    validate_train_config(conf)
+    return (preset or path.stem), conf
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from wag.nn.checkpoint import CheckpointError
     from wag.nn.train import train
 
     data_sets = [f"data.source={args.data}"] if args.data else []
     data_sets += [f"data.root={args.root}"] if args.root else []
     data_sets += [f"data.protocol={args.protocol}"] if args.protocol else []
     if args.data == "vigor" and not args.root:
-        print(
-            "error: --data vigor needs --root PATH (the VIGOR folder holding <City>/ and splits/)",
-            file=sys.stderr,
+        raise UserError(
+            "--data vigor needs --root PATH (the VIGOR folder holding <City>/ and splits/)"
         )
-        return 2
-    try:
-        preset, conf = _load_conf(args.config, data_sets + list(args.overrides))
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    preset, conf = _load_conf(args.config, data_sets + list(args.overrides))
     out = Path(args.out) if args.out else Path("runs") / "train" / preset
+    check_writable_dir(out, "--out")
+    if args.export:
+        check_writable_file(args.export, "--export")
+    if conf["data"]["source"] == "world":
+        check_data_root()  # the pair cache
     t0 = time.perf_counter()
-    try:
-        final = train(conf, out, preset=preset, progress=not args.no_progress)
-    except (CheckpointError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    final = train(conf, out, preset=preset, progress=not args.no_progress)
     print(f"trained {preset} in {time.perf_counter() - t0:.0f} s (this call): {final}")
     if args.export:
-        Path(args.export).parent.mkdir(parents=True, exist_ok=True)
         from wag.io import atomic_path
 
         with atomic_path(args.export) as tmp:
             shutil.copyfile(final, tmp)
         print(f"exported {args.export}")
     return 0
+
+
+def _load_world(spec: str, seed: int, difficulty: float | None):
+    """The world named on the command line; a bad name or value is a :class:`UserError`."""
+    from wag.world import load_world
+    from wag.world.config import PRESETS
+
+    if not spec.startswith(("real:", "vigor:")) and spec not in PRESETS:
+        raise UserError(f"world {spec!r}: no such world; choose {WORLD_HELP}")
+    if seed < 0:
+        raise UserError(f"--seed {seed}: a world seed must be >= 0")
+    try:
+        return load_world(spec, seed=seed, difficulty=difficulty)
+    except ValueError as exc:
+        if is_user_error(exc):
+            raise
+        raise UserError(f"world {spec!r}: {exc}") from None
 
 
 def _labels(names: list[str]) -> list[str]:
@@ -166,19 +194,19 @@ def _labels(names: list[str]) -> list[str]:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from wag.nn.checkpoint import CheckpointError, load_checkpoint
+    from wag.nn.checkpoint import load_checkpoint
     from wag.nn.evaluate import FAR_TILES, evaluate_retrieval, miss_breakdown, sample_queries
     from wag.retrieval import format_table
-    from wag.world import load_world
 
-    world = load_world(args.world, seed=args.seed, difficulty=args.difficulty)
+    if args.queries < 1:
+        raise UserError(f"--queries {args.queries}: must be at least 1 (queries of each kind)")
+    if args.json:
+        check_writable_file(args.json, "--json")
+    world = _load_world(args.world, args.seed, args.difficulty)
+    models = {name: load_checkpoint(name) for name in args.ckpt}  # every one checked first
     results, queries, breakdown = {}, {}, {}
     for name, label in zip(args.ckpt, _labels([str(n) for n in args.ckpt]), strict=True):
-        try:
-            model, meta = load_checkpoint(name)
-        except CheckpointError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+        model, meta = models[name]
         key = tuple(model.config.pano_hw)
         if key not in queries:
             queries[key] = sample_queries(
@@ -232,33 +260,32 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_embed(args: argparse.Namespace) -> int:
-    from wag.nn.checkpoint import CheckpointError, load_checkpoint
-    from wag.nn.embed import EmbeddingCacheError, default_cache_dir, embed_tiles
-    from wag.world import load_world
+    from wag.nn.checkpoint import load_checkpoint
+    from wag.nn.embed import default_cache_dir, embed_tiles
 
-    try:
-        model, meta = load_checkpoint(args.ckpt)
-    except CheckpointError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    world = load_world(args.world, seed=args.seed, difficulty=args.difficulty)
+    if args.batch < 1:
+        raise UserError(f"--batch {args.batch}: must be at least 1")
+    if args.out:
+        check_writable_file(args.out, "--out")
+    world = _load_world(args.world, args.seed, args.difficulty)
+    model, meta = load_checkpoint(args.ckpt)
+    if args.cache_dir:
+        check_writable_dir(args.cache_dir, "--cache-dir")
+    else:
+        check_data_root()
     if args.route is not None:
         return _embed_route(args, world, model)
     size = model.config.aerial_px
     folder = Path(args.cache_dir) if args.cache_dir else default_cache_dir(world, model, size)
     t0 = time.perf_counter()
-    try:
-        emb, emeta = embed_tiles(
-            world,
-            model,
-            size_px=size,
-            cache_dir=folder,
-            progress=not args.no_progress,
-            batch=args.batch,
-        )
-    except EmbeddingCacheError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    emb, emeta = embed_tiles(
+        world,
+        model,
+        size_px=size,
+        cache_dir=folder,
+        progress=not args.no_progress,
+        batch=args.batch,
+    )
     print(
         json.dumps(
             {

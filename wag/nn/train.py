@@ -21,6 +21,7 @@ run give identical weights.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -31,6 +32,8 @@ import torch
 from tqdm.auto import tqdm
 
 from wag.config import ConfigError, merge, resolve
+from wag.data.vigor import GET_VIGOR, PROTOCOL_CITIES
+from wag.errors import bad_setting, is_integer, is_number
 from wag.io import write_json
 from wag.nn.batches import Batch, collate, hard_negatives, mined_batches, non_overlapping_batches
 from wag.nn.checkpoint import (
@@ -39,8 +42,10 @@ from wag.nn.checkpoint import (
     read_checkpoint,
     save_checkpoint,
 )
-from wag.nn.losses import TrinomialParams, get_loss, pair_labels
+from wag.nn.data import SOURCES
+from wag.nn.losses import LOSSES, TrinomialParams, get_loss, pair_labels
 from wag.nn.model import ModelConfig, SiameseNet, default_device, load_vgg16_weights
+from wag.world.config import world_config
 
 DEFAULTS: dict = {
     "data": {
@@ -121,9 +126,122 @@ PRESETS: dict[str, dict] = {
 }
 
 
-def train_config(preset: str | None = "baseline", overrides: dict | None = None) -> dict:
-    """The resolved configuration (strict: unknown keys raise ``ConfigError``)."""
-    return resolve(DEFAULTS, PRESETS, preset, overrides, kind="training preset")
+def train_config(
+    preset: str | None = "baseline", overrides: dict | None = None, *, where: str = "--set"
+) -> dict:
+    """The resolved configuration, checked by :func:`validate_train_config` (strict: unknown
+    keys and bad values raise ``ConfigError``); ``where`` names the overrides' source in errors."""
+    conf = resolve(DEFAULTS, PRESETS, preset, overrides, kind="training preset", where=where)
+    validate_train_config(conf)
+    return conf
+
+
+_TRINOMIAL_KEYS = [f.name for f in dataclasses.fields(TrinomialParams)]
+
+
+def validate_train_config(conf: dict) -> None:
+    """Check every setting of a resolved training configuration before any pair is rendered.
+
+    Types and ranges, the choices (data source, loss, schedule, device), the model's sizes, that
+    ``init`` is a shipped checkpoint or a readable one of the same architecture, and that the data
+    roots and weight files exist. Raises :class:`ConfigError` naming the setting and the fix.
+    """
+    d, m, opt = conf["data"], conf["model"], conf["optim"]
+    sources = ["world", *SOURCES]
+    if d["source"] not in sources:
+        raise bad_setting("data.source", d["source"], f"choose one of {sources}")
+    counts = [("data.n_train", d["n_train"], 1), ("data.n_val", d["n_val"], 1)]
+    counts += [("data.n_test", d["n_test"], 1), ("data.aerial_px", d["aerial_px"], 8)]
+    counts += [("model.heads", m["heads"], 1), ("model.dim", m["dim"], 1)]
+    counts += [("optim.epochs", opt["epochs"], 1), ("optim.batch_size", opt["batch_size"], 2)]
+    counts += [("optim.warmup_steps", opt["warmup_steps"], 0), ("seed", conf["seed"], 0)]
+    counts += [("data.seed", d["seed"], 0), ("threads", conf["threads"], 1)]
+    counts += [("num_workers", conf["num_workers"], 0), ("mining.topk", conf["mining"]["topk"], 1)]
+    for key, value, least in counts:
+        if not (is_integer(value) and value >= least):
+            raise bad_setting(key, value, f"must be an integer >= {least}")
+    for key, value in (("data.pano_hw", d["pano_hw"]), ("model.channels", m["channels"])):
+        n = 2 if key == "data.pano_hw" else 4
+        if not (
+            isinstance(value, list | tuple)
+            and len(value) == n
+            and all(is_integer(v) and v > 0 for v in value)
+        ):
+            raise bad_setting(key, value, f"must be a list of {n} positive integers")
+    ranges = [
+        ("data.pos_jitter_frac", d["pos_jitter_frac"], 0.0, 0.5),
+        ("data.min_sep_footprints", d["min_sep_footprints"], 0.0, math.inf),
+        ("optim.weight_decay", opt["weight_decay"], 0.0, math.inf),
+        ("mining.hard_frac", conf["mining"]["hard_frac"], 0.0, 1.0),
+    ]
+    ranges += [(f"loss.{k}", conf["loss"][k], -math.inf, math.inf) for k in _TRINOMIAL_KEYS]
+    for key, value, lo, hi in ranges:
+        if not (is_number(value) and lo <= value <= hi):
+            raise bad_setting(key, value, f"must be a number in [{lo:g}, {hi:g}]")
+    positive = [("optim.lr", opt["lr"]), ("loss.alpha", conf["loss"]["alpha"])]
+    for key, value in [*positive, ("loss.temperature", conf["loss"]["temperature"])]:
+        if not (is_number(value) and value > 0):
+            raise bad_setting(key, value, "must be a positive number, e.g. 0.001")
+    for key, value in (
+        ("data.augment", d["augment"]),
+        ("loss.semi_in_batch", conf["loss"]["semi_in_batch"]),
+    ):
+        if not isinstance(value, bool):
+            raise bad_setting(key, value, "must be true or false")
+    choices = [("loss.name", conf["loss"]["name"], sorted(LOSSES))]
+    choices += [("optim.schedule", opt["schedule"], ["constant", "cosine"])]
+    choices += [("device", conf["device"], ["auto", "cpu", "cuda"])]
+    for key, value, valid in choices:
+        if value not in valid:
+            raise bad_setting(key, value, f"choose one of {valid}")
+    if conf["device"] == "cuda" and not torch.cuda.is_available():
+        raise bad_setting("device", "cuda", "torch sees no CUDA device here; use auto or cpu")
+    try:
+        mc = model_config_of(conf)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"model/data sizes: {exc}") from None
+    _validate_train_data(d)
+    weights = m["vgg16_weights"]
+    if weights is not None and not Path(str(weights)).expanduser().is_file():
+        raise bad_setting("model.vgg16_weights", weights, "must be null or an existing file")
+    if conf["init"] is not None:
+        try:
+            obj = read_checkpoint(str(conf["init"]))
+        except CheckpointError as exc:
+            raise ConfigError(f"init={conf['init']!r}: {exc}") from None
+        if ModelConfig.from_dict(obj["model_config"]) != mc:
+            raise ConfigError(
+                f"init={conf['init']!r} holds {ModelConfig.from_dict(obj['model_config'])}, the "
+                f"configuration asks for {mc}; make model/data sizes match the init checkpoint"
+            )
+
+
+def _validate_train_data(d: dict) -> None:
+    """The data source's world or root (see :func:`validate_train_config`)."""
+    if d["source"] == "vigor":
+        root = d["root"]
+        if not root or not (Path(str(root)).expanduser() / "splits").is_dir():
+            raise bad_setting(
+                "data.root", root, f"needs a VIGOR folder holding splits/; {GET_VIGOR}"
+            )
+        if d["protocol"] is not None and d["protocol"] not in PROTOCOL_CITIES:
+            raise bad_setting(
+                "data.protocol", d["protocol"], f"choose one of {sorted(PROTOCOL_CITIES)}"
+            )
+        return
+    if d["source"] != "world":
+        return  # a registered source checks its own settings
+    w = d["world"]
+    if str(w["name"]).startswith(("real:", "vigor:")):
+        return  # opened (and checked) when the pairs are built
+    if not (is_integer(w["seed"]) and w["seed"] >= 0):
+        raise bad_setting("data.world.seed", w["seed"], "must be an integer >= 0")
+    if w["difficulty"] is not None and not is_number(w["difficulty"]):
+        raise bad_setting("data.world.difficulty", w["difficulty"], "must be null or a number")
+    try:
+        world_config(w["name"], w["difficulty"], w["overrides"])
+    except (ConfigError, ValueError) as exc:
+        raise ConfigError(f"data.world ({w['name']!r}): {exc}") from None
 
 
 def model_config_of(conf: dict) -> ModelConfig:

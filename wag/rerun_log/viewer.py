@@ -4,11 +4,13 @@ notebooks."""
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
 import rerun as rr
 
+from wag.errors import UserError
 from wag.io import atomic_path
 from wag.rerun_log.layout import APPLICATION_ID, default_blueprint
 
@@ -43,6 +45,40 @@ def _check_rrd(path: str | Path) -> Path:
             f"no recording at {path}; runs write runs/<experiment>/<system>-seed<k>.rrd"
         )
     return path
+
+
+def _unreadable(path: Path, exc: Exception) -> UserError:
+    why = str(exc).replace(f"Failed to read RRD file at {path}: ", "").splitlines()[0]
+    return UserError(
+        f"{path} is not a readable Rerun recording ({why}); it is truncated or not an .rrd: "
+        f"rerun the run that writes it (wag run ... --overwrite)"
+    )
+
+
+def check_recording(path: str | Path) -> Path:
+    """``path`` if it is a readable ``.rrd`` holding a recording (it is decoded, not streamed);
+    else :class:`FileNotFoundError` or :class:`~wag.errors.UserError` saying what to do."""
+    path = _check_rrd(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "no footer": a file written without a clean close
+        try:
+            recordings = rr.chunk.RrdReader(path).recordings()
+        except (RuntimeError, ValueError, OSError) as exc:
+            raise _unreadable(path, exc) from None
+    if not recordings:
+        raise UserError(f"{path} holds no recording (only blueprints?); pass a run's .rrd")
+    return path
+
+
+def recording_steps(path: str | Path) -> list[int]:
+    """The sorted steps of a readable recording (:func:`check_recording`); every chunk is read."""
+    path = check_recording(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            return sorted({s for v in read_steps(path).values() for s in v})
+        except (RuntimeError, ValueError, OSError) as exc:
+            raise _unreadable(path, exc) from None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -112,8 +148,10 @@ def snapshot(
         timeout_s: give up (and stop the viewer) after this long.
 
     Raises:
-        SnapshotUnavailable: no Vulkan driver (see :data:`VULKAN_PACKAGES`) or the viewer failed.
+        FileNotFoundError, UserError: the file is missing or not a readable recording (checked
+            first, so these errors come the same with or without Vulkan).
         ValueError: ``step`` is not in the file.
+        SnapshotUnavailable: no Vulkan driver (see :data:`VULKAN_PACKAGES`) or the viewer failed.
     """
     import subprocess
     import tempfile
@@ -122,16 +160,16 @@ def snapshot(
     from rerun.experimental import ViewerClient
 
     path = _check_rrd(path).resolve()
-    problem = vulkan_problem()
-    if problem:
-        raise SnapshotUnavailable(f"wag snapshot renders with Vulkan, but {problem}")
-    steps = sorted({s for v in read_steps(path).values() for s in v})
+    steps = recording_steps(path)
     if not steps:
-        raise ValueError(f"{path} holds no step; nothing to render")
+        raise UserError(f"{path} holds no step; nothing to render")
     if step is None:
         step = steps[-1]
     if step not in steps:
-        raise ValueError(f"step {step} is not in {path}; it holds steps {steps[0]}..{steps[-1]}")
+        raise UserError(f"--step {step} is not in {path}; it holds steps {steps[0]}..{steps[-1]}")
+    problem = vulkan_problem()
+    if problem:
+        raise SnapshotUnavailable(f"wag snapshot renders with Vulkan, but {problem}")
     port = _free_port()
     with tempfile.TemporaryFile("w+") as log:
         proc = subprocess.Popen(
@@ -228,18 +266,22 @@ def verify(path: str | Path) -> tuple[bool, str]:
     return res.returncode == 0, (res.stdout + res.stderr).strip()
 
 
-def replay(path: str | Path, *, web: bool = False) -> int:
-    """Open the Rerun viewer on a recording (blocks until it is closed); ``web`` serves the
-    bundled web viewer on http://localhost:9090 instead of opening a window. Returns its exit code."""
+def replay(
+    path: str | Path, *, web: bool = False, bind: str = "127.0.0.1", port: int = 9090
+) -> int:
+    """Open the Rerun viewer on a readable recording (blocks until it is closed); ``web`` serves
+    the bundled web viewer on ``http://<bind>:<port>`` instead of opening a window: on this
+    machine only by default (``bind="0.0.0.0"`` serves every network). Returns its exit code."""
     import subprocess
 
-    path = _check_rrd(path)
+    path = check_recording(path)
     if not web and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise RuntimeError(
+        raise UserError(
             f"no display to open the viewer on (DISPLAY and WAYLAND_DISPLAY are unset); use "
-            f"`wag replay {path} --web` and open http://localhost:9090, or `wag snapshot {path}`"
+            f"`wag replay {path} --web` and open http://localhost:{port}, or `wag snapshot {path}`"
         )
-    return subprocess.call([str(rerun_executable()), str(path), *(["--web-viewer"] if web else [])])
+    web_args = ["--web-viewer", "--bind", bind, "--web-viewer-port", str(port)] if web else []
+    return subprocess.call([str(rerun_executable()), str(path), *web_args])
 
 
 def show_notebook(

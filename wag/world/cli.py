@@ -8,9 +8,11 @@ import time
 
 import numpy as np
 
+from wag.errors import UserError, check_writable_file, is_user_error
+
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("world", help="the synthetic world: facts about a preset, or its gallery")
+    p = sub.add_parser("world")
     wsub = p.add_subparsers(dest="world_command", metavar="WORLD_COMMAND")
     for name, helptext in (
         ("info", "print the facts of a world preset (extent, districts, captures, routes, splits)"),
@@ -52,12 +54,19 @@ def _world(args):
     from wag.config import parse_overrides
     from wag.world import load_world
 
-    return load_world(
-        args.preset,
-        seed=args.seed,
-        difficulty=args.difficulty,
-        overrides=parse_overrides(args.overrides),
-    )
+    if args.seed < 0:
+        raise UserError(f"--seed {args.seed}: a world seed must be >= 0")
+    try:
+        return load_world(
+            args.preset,
+            seed=args.seed,
+            difficulty=args.difficulty,
+            overrides=parse_overrides(args.overrides),
+        )
+    except ValueError as exc:
+        if is_user_error(exc):
+            raise
+        raise UserError(f"world {args.preset}: {exc}") from None
 
 
 def world_info(world, routes: bool = True) -> dict:
@@ -119,6 +128,11 @@ def cmd_info(args) -> int:
 def cmd_gallery(args) -> int:
     from wag.world.gallery import save_gallery
 
+    if args.map_px < 64:
+        raise UserError(f"--map-px {args.map_px}: must be at least 64 pixels")
+    if args.workers < 1:
+        raise UserError(f"--workers {args.workers}: must be at least 1")
+    check_writable_file(args.output, "-o")  # before minutes of rendering
     t = time.perf_counter()
     out = save_gallery(
         _world(args), args.output, map_px=args.map_px, workers=args.workers, seed=args.seed

@@ -142,7 +142,8 @@ class RealWorld(TileWorldMixin):
         meta_path = area_dir / "tiles.json"
         if not meta_path.is_file():
             raise RealWorldError(
-                f"{meta_path} does not exist: fetch the area first with {FETCH_TILES}"
+                f"real area {spec}: {meta_path} does not exist (no fetched area there); "
+                f"fetch it first with {FETCH_TILES}"
             )
         meta = json.loads(meta_path.read_text())
         if meta.get("format") != "wag-real-tiles":

@@ -21,6 +21,7 @@ from PIL import Image
 
 from wag.data.manifest import data_root
 from wag.data.vigor import (
+    GET_VIGOR,
     NORTH_COL_FRAC,
     SAT_PX,
     SPLIT_FILES,
@@ -48,6 +49,11 @@ class VigorWorld(TileWorldMixin):
 
     def __init__(self, root: str | Path, city: str = "Chicago", tile_m: float | None = None):
         self.root = Path(root)
+        if not (self.root / "splits").is_dir():
+            raise RealWorldError(
+                f"vigor:{root}: no VIGOR folder there ({self.root / 'splits'} is missing); "
+                f"{GET_VIGOR}"
+            )
         self.city = VigorCity(self.root, city)
         self.frame = self.city.frame
         self.footprint_m = SAT_PX * self.city.m_per_px
