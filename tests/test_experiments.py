@@ -310,8 +310,10 @@ def test_cli_table_reprints(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "chicago-c1" in out and "wag" in out and "1529" in out
     assert pd.read_csv(tmp_path / "t.csv")["n_seeds"].tolist() == [1]
-    assert main(["table", "--runs-dir", str(tmp_path / "empty")]) == 0
-    assert "no runs found" in capsys.readouterr().out
+    assert main(["table", "--runs-dir", str(tmp_path / "empty")]) == 2  # not a silent 0
+    assert "--runs-dir" in capsys.readouterr().err
+    assert main(["table", "chicago-c2", "--runs-dir", str(tmp_path)]) == 2
+    assert "no run summaries of chicago-c2" in capsys.readouterr().err
     assert main(["run", "chicago-c9", "--runs-dir", str(tmp_path)]) == 2
     assert "unknown experiment" in capsys.readouterr().err
 

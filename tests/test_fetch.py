@@ -475,15 +475,10 @@ def test_client_error_is_not_retried(server, tmp_path):
 
 
 def data_cli(argv: list[str]) -> int:
-    """``wag data ...`` through :mod:`wag.data.cli` alone (``wag.cli`` would import every feature module)."""
-    import argparse
+    """``wag data ...`` through the command's entry point (which imports only wag.data.cli)."""
+    from wag.cli import main
 
-    from wag.data import cli
-
-    parser = argparse.ArgumentParser(prog="wag")
-    cli.register(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(argv)
-    return args.func(args)
+    return main(argv)
 
 
 def test_cli_fetch_tiles(server, tmp_path, monkeypatch, capsys):

@@ -381,19 +381,21 @@ def test_snapshot_renders_requested_size_not_blank(run_file, tmp_path):
     )
 
 
-def test_snapshot_cli_errors(run_file, tmp_path, capsys):
-    import argparse
+def test_snapshot_cli_errors(run_file, tmp_path, monkeypatch, capsys):
+    """The file and the step are checked before Vulkan: the same errors on every machine."""
+    import ctypes.util
 
-    from wag.rerun_log.cli import cmd_snapshot, register
+    from wag.cli import main
 
-    parser = argparse.ArgumentParser()
-    register(parser.add_subparsers())
-    args = parser.parse_args(["snapshot", str(tmp_path / "missing.rrd")])
-    assert cmd_snapshot(args) == 2 and "no recording at" in capsys.readouterr().err
+    monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)  # as without Vulkan
+    assert main(["snapshot", str(tmp_path / "missing.rrd")]) == 2
+    assert "no recording at" in capsys.readouterr().err
     path, _, _ = run_file
-    args = parser.parse_args(["snapshot", str(path), "--step", "99", "-o", str(tmp_path / "x.png")])
-    assert cmd_snapshot(args) == 2 and "holds steps 0..19" in capsys.readouterr().err
+    assert main(["snapshot", str(path), "--step", "99", "-o", str(tmp_path / "x.png")]) == 2
+    assert "--step 99 is not in" in (err := capsys.readouterr().err) and "steps 0..19" in err
     assert not (tmp_path / "x.png").exists()
+    assert main(["snapshot", str(path), "-o", str(tmp_path / "x.png")]) == 3  # then: no Vulkan
+    assert "libvulkan1" in capsys.readouterr().err
 
 
 def test_worker_failure_is_raised_and_the_file_kept(tmp_path):

@@ -81,7 +81,7 @@ def _nearest_existing(path: Path) -> Path:
 
 
 def _unwritable(path: Path) -> str | None:
-    """Why folder ``path`` cannot be written or created, or ``None`` when it can (creates nothing)."""
+    """Why folder ``path`` cannot be written or created; ``None`` when it can (creates nothing)."""
     if path.exists():
         if not path.is_dir():
             return f"{path} is a file, not a folder"

@@ -1,11 +1,12 @@
-"""``wag data list``, ``wag data verify [ID ...]``, ``wag data fetch-tiles`` and ``wag data fetch-panoramas``."""
+"""``wag data list``, ``wag data verify [ID ...]``, ``wag data fetch-tiles`` and
+``wag data fetch-panoramas``."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-from wag.data.manifest import ManifestError, data_root, load_manifest, verify_entry
+from wag.data.manifest import data_root, load_manifest, verify_entry
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -37,17 +38,11 @@ _HINT = "make or fetch it"
 
 
 def _load(args: argparse.Namespace):
-    try:
-        return load_manifest(args.manifest)
-    except ManifestError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return None
+    return load_manifest(args.manifest)
 
 
 def cmd_list(args: argparse.Namespace) -> int:
     manifest = _load(args)
-    if manifest is None:
-        return 2
     print(f"manifest {manifest.path} (schema v{manifest.version}); data root {data_root()}")
     for e in manifest.entries:
         statuses = [s for s in verify_entry(e, manifest)] if e.kind != "synthetic" else []
@@ -67,13 +62,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 def cmd_verify(args: argparse.Namespace) -> int:
     manifest = _load(args)
-    if manifest is None:
-        return 2
-    try:
-        entries = [manifest.entry(i) for i in args.ids] if args.ids else manifest.entries
-    except ManifestError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    entries = [manifest.entry(i) for i in args.ids] if args.ids else manifest.entries
     bad = 0
     for e in entries:
         statuses = verify_entry(e, manifest)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 from wag.data.fetch import DEFAULT_BASE_URL, ApiClient, FetchError, RetryPolicy, read_key
@@ -42,7 +41,8 @@ def _common(p: argparse.ArgumentParser) -> None:
         "--key-env",
         default=None,
         metavar="VAR",
-        help="name of the environment variable holding the API key (the key itself is never written)",
+        help="name of the environment variable holding the API key (the key itself is never "
+        "written)",
     )
     p.add_argument("--out", default=None, help="area folder (default: $WAG_DATA/real/AREA)")
     p.add_argument(
@@ -168,31 +168,29 @@ def _area_dir(args: argparse.Namespace) -> Path:
 
 
 def cmd_fetch_tiles(args: argparse.Namespace) -> int:
-    try:
-        plan = plan_area(
-            args.area,
-            bbox=args.bbox,
-            tile_m=args.tile_m,
-            window=args.window,
-            image_px=args.image_px,
-            scale=args.scale,
-            target_m_per_px=args.m_per_px,
-        )
-        area_dir = _area_dir(args)
-        todo = sum(1 for _ in plan.tiles())
-        print(
-            f"{plan.area}: {plan.grid.rows} x {plan.grid.cols} tiles of {plan.grid.tile_m:g} m, zoom {plan.zoom}, "
-            f"{todo} in the window; cache {area_dir}"
-        )
-        if args.dry_run:
-            return _dry_run(plan, area_dir, args.rate)
-        client = _client(args)
-        rep = fetch_tiles(plan, area_dir, client, progress=not args.no_progress)
-    except FetchError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    plan = plan_area(
+        args.area,
+        bbox=args.bbox,
+        tile_m=args.tile_m,
+        window=args.window,
+        image_px=args.image_px,
+        scale=args.scale,
+        target_m_per_px=args.m_per_px,
+    )
+    area_dir = _area_dir(args)
+    todo = sum(1 for _ in plan.tiles())
     print(
-        f"{plan.area}: {rep.fetched} fetched, {rep.skipped} already cached, {rep.total} in all; {_stats(client)}"
+        f"{plan.area}: {plan.grid.rows} x {plan.grid.cols} tiles of {plan.grid.tile_m:g} m, "
+        f"zoom {plan.zoom}, "
+        f"{todo} in the window; cache {area_dir}"
+    )
+    if args.dry_run:
+        return _dry_run(plan, area_dir, args.rate)
+    client = _client(args)
+    rep = fetch_tiles(plan, area_dir, client, progress=not args.no_progress)
+    print(
+        f"{plan.area}: {rep.fetched} fetched, {rep.skipped} already cached, {rep.total} in all; "
+        f"{_stats(client)}"
     )
     return 0
 
@@ -206,7 +204,8 @@ def _dry_run(plan, area_dir: Path, rate: float) -> int:
     size = (plan.image_px * plan.scale,) * 2
     left_to_fetch = sum(not cached_ok(tile_path(area_dir, i, j), size) for i, j in plan.tiles())
     print(
-        f"  {plan.image_px} px images at {plan.m_per_px(lat):.4f} m/px ({plan.image_px * plan.m_per_px(lat):.1f} m), "
+        f"  {plan.image_px} px images at {plan.m_per_px(lat):.4f} m/px "
+        f"({plan.image_px * plan.m_per_px(lat):.1f} m), "
         f"cropped to {right - left:.0f} x {bottom - top:.0f} px per {plan.grid.tile_m:g} m tile"
     )
     print(
@@ -265,47 +264,44 @@ def _route_dry_run(pts, route_dir: Path, args: argparse.Namespace) -> int:
 
 
 def cmd_fetch_panoramas(args: argparse.Namespace) -> int:
-    try:
-        _check_view_args(args)
-        area_dir = _area_dir(args)
-        latlon = read_route_file(args.route)
-        if len(latlon) == 0:
-            raise FetchError(f"route file {args.route} holds no point; lines are 'lat,lon'")
-        meta = area_dir / "tiles.json"
-        if meta.is_file():
-            f = json.loads(meta.read_text())["frame"]
-            frame = LocalFrame(f["lat0_deg"], f["lon0_deg"])
-        elif args.area in GRID_PRESETS:
-            frame = GRID_PRESETS[args.area].frame
-        else:
-            frame = LocalFrame(float(latlon[0, 0]), float(latlon[0, 1]))
-        pts = resample_route(latlon, frame, args.spacing_m)
-        name = args.name or Path(args.route).stem
-        print(
-            f"route {name}: {len(pts)} points"
-            + (f" every {args.spacing_m:g} m" if args.spacing_m else "")
-            + f"; cache {area_dir / 'routes' / name}"
-        )
-        if args.dry_run:
-            return _route_dry_run(pts, area_dir / "routes" / name, args)
-        client = _client(args)
-        doc = fetch_route(
-            pts,
-            area_dir / "routes" / name,
-            client,
-            frame,
-            n_headings=args.headings,
-            pitches_deg=args.pitches,
-            fov_deg=args.fov,
-            view_px=args.view_px,
-            pano_hw=args.pano_hw,
-            progress=not args.no_progress,
-        )
-    except FetchError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    _check_view_args(args)
+    area_dir = _area_dir(args)
+    latlon = read_route_file(args.route)
+    if len(latlon) == 0:
+        raise FetchError(f"route file {args.route} holds no point; lines are 'lat,lon'")
+    meta = area_dir / "tiles.json"
+    if meta.is_file():
+        f = json.loads(meta.read_text())["frame"]
+        frame = LocalFrame(f["lat0_deg"], f["lon0_deg"])
+    elif args.area in GRID_PRESETS:
+        frame = GRID_PRESETS[args.area].frame
+    else:
+        frame = LocalFrame(float(latlon[0, 0]), float(latlon[0, 1]))
+    pts = resample_route(latlon, frame, args.spacing_m)
+    name = args.name or Path(args.route).stem
+    print(
+        f"route {name}: {len(pts)} points"
+        + (f" every {args.spacing_m:g} m" if args.spacing_m else "")
+        + f"; cache {area_dir / 'routes' / name}"
+    )
+    if args.dry_run:
+        return _route_dry_run(pts, area_dir / "routes" / name, args)
+    client = _client(args)
+    doc = fetch_route(
+        pts,
+        area_dir / "routes" / name,
+        client,
+        frame,
+        n_headings=args.headings,
+        pitches_deg=args.pitches,
+        fov_deg=args.fov,
+        view_px=args.view_px,
+        pano_hw=args.pano_hw,
+        progress=not args.no_progress,
+    )
     ok = sum(p["status"] == "OK" for p in doc["points"])
     print(
-        f"route {name}: {ok} panoramas of {len(doc['points'])} points; {area_dir / 'routes' / name}; {_stats(client)}"
+        f"route {name}: {ok} panoramas of {len(doc['points'])} points; "
+        f"{area_dir / 'routes' / name}; {_stats(client)}"
     )
     return 0

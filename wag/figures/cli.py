@@ -49,7 +49,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--no-train",
         dest="train",
         action="store_false",
-        help="full mode: do not train the loss ablation's extra networks (triplet, InfoNCE); use those present",
+        help="full mode: do not train the loss ablation's extra networks (triplet, InfoNCE); "
+        "use those present",
     )
     p.add_argument(
         "--notebooks", action="store_true", help="also execute the notebooks into DIR/notebooks/"
@@ -59,7 +60,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=Path,
         default=None,
         metavar="DOCS",
-        help="then copy the reference figures (256-colour PNG) and tables from OUT to DOCS (e.g. docs)",
+        help="then copy the reference figures (256-colour PNG) and tables from OUT to DOCS "
+        "(e.g. docs)",
     )
     p.add_argument(
         "--clear-notebooks",

@@ -48,7 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--data",
         default=None,
         choices=["world", "vigor"],
-        help="training data source (default: the preset's, the synthetic world); vigor needs --root",
+        help="training data source (default: the preset's, the synthetic world); "
+        "vigor needs --root",
     )
     p.add_argument(
         "--root", default=None, help="dataset folder for --data vigor (holds <City>/ and splits/)"
@@ -77,7 +78,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--breakdown",
         action="store_true",
-        help="also print mean own-tile and best-tile similarities and the share of far top-1 misses",
+        help="also print mean own-tile and best-tile similarities and the share of far top-1 "
+        "misses",
     )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_eval)
@@ -100,7 +102,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--out",
         default=None,
-        help="with --route: also write the (n, D) float32 array here (.npy, with a .json beside it)",
+        help="with --route: also write the (n, D) float32 array here (.npy, with a .json "
+        "beside it)",
     )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_embed)
@@ -239,12 +242,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if breakdown:
         w = max([12, *(len(n) for n in breakdown)])
         print(
-            f"\n{'network':<{w}} {'queries':<14} {'sim own':>8} {'sim best':>8} {f'misses >= {FAR_TILES} tiles':>18}"
+            f"\n{'network':<{w}} {'queries':<14} {'sim own':>8} {'sim best':>8} "
+            f"{f'misses >= {FAR_TILES} tiles':>18}"
         )
         for net, by in breakdown.items():
             for kind, b in by.items():
                 print(
-                    f"{net:<{w}} {kind:<14} {b['sim_true']:8.3f} {b['sim_max']:8.3f} {100 * b['far_miss_share']:17.1f}%"
+                    f"{net:<{w}} {kind:<14} {b['sim_true']:8.3f} {b['sim_max']:8.3f} "
+                    f"{100 * b['far_miss_share']:17.1f}%"
                 )
     if args.json:
         from wag.io import write_json

@@ -1,0 +1,244 @@
+"""User mistakes end in one line naming the input, exit code 2 and no traceback, before any work.
+
+Every case runs through the ``wag`` entry point (:func:`wag.cli.main` in-process; two of them also
+as ``python -m wag`` in a subprocess, to see the real stderr). "Before any work" is checked too:
+no case may create the data root (caches) or the runs folder.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import wag
+from wag.cli import COMMANDS, build_parser, main
+
+REPO = Path(wag.__file__).resolve().parents[1]
+RUN = ["run", "singapore", "--runs-dir", "{tmp}/runs", "--quiet", "--set"]
+
+#: (id, argv, what stderr must contain, environment); ``{tmp}`` is a fresh folder, ``{ro}`` an
+#: unwritable folder (two kinds, see :func:`unwritable`), ``{junk}``/``{truncated}`` bad .rrd
+#: files and ``{far}`` a route file whose line 3 has latitude 95.
+CASES = [
+    ("embed-unknown-world", ["embed", "nosuchworld", "baseline"], "world 'nosuchworld'", {}),
+    ("embed-real-missing", ["embed", "real:nosucharea", "baseline"], "real:nosucharea", {}),
+    (
+        "embed-vigor-missing",
+        ["embed", "vigor:{tmp}/missing:Chicago", "baseline"],
+        "vigor:{tmp}/missing: no VIGOR folder",
+        {},
+    ),
+    ("snapshot-junk", ["snapshot", "{junk}"], "{junk} is not a readable Rerun recording", {}),
+    ("snapshot-truncated", ["snapshot", "{truncated}"], "{truncated} is not a readable", {}),
+    ("replay-web-junk", ["replay", "{junk}", "--web"], "{junk} is not a readable", {}),
+    ("runs-dir", [*RUN[:2], "--runs-dir", "{ro}/runs"], "--runs-dir {ro}/runs: cannot write", {}),
+    ("wag-data", RUN[:-1], "WAG_DATA {ro}/data: cannot write", {"WAG_DATA": "{ro}/data"}),
+    ("table-csv", ["table", "--runs-dir", "{tmp}", "--csv", "{ro}/t.csv"], "--csv {ro}/t.csv", {}),
+    ("figures-out", ["figures", "-o", "{ro}/rep", "--quick"], "-o {ro}/rep: cannot write", {}),
+    (
+        "gallery-out",
+        ["world", "gallery", "singapore", "-o", "{ro}/g.png"],
+        "wag world gallery: -o {ro}/g.png: cannot write",
+        {},
+    ),
+    ("set-odometry", [*RUN, "odometry_noise_frac=abc"], "odometry_noise_frac='abc': must", {}),
+    ("set-ess", [*RUN, "filter.ess_threshold=abc"], "filter.ess_threshold='abc': must", {}),
+    ("set-resampler", [*RUN, "filter.resampler=nosuch"], "filter.resampler='nosuch': choose", {}),
+    ("set-route", [*RUN, "route=nosuch"], "route='nosuch': world singapore has the routes", {}),
+    ("set-converged", [*RUN, "converged_m=abc"], "converged_m='abc': must", {}),
+    (
+        "set-unknown",
+        [*RUN, "nosuch=1"],
+        "wag run: --set nosuch=...: unknown setting 'nosuch'; valid: converged_m, embedding,",
+        {},
+    ),
+    (
+        "set-unknown-nested",
+        [*RUN, "filter.nosuch=1"],
+        "unknown setting 'filter.nosuch'; valid: filter.ess_threshold, filter.resampler",
+        {},
+    ),
+    ("demo-seed", ["demo", "--seed=-1", "--runs-dir", "{tmp}/runs"], "--seed -1: a seed", {}),
+    ("eval-queries", ["eval-retrieval", "baseline", "--queries", "0"], "--queries 0: must", {}),
+    (
+        "train-init",
+        ["train", "tiny", "--set", "init={tmp}/nosuch.pt"],
+        "init='{tmp}/nosuch.pt': checkpoint",
+        {},
+    ),
+    ("train-lr", ["train", "tiny", "--set", "optim.lr=abc"], "optim.lr='abc': must", {}),
+    ("train-config-missing", ["train", "{tmp}/nosuch.yaml"], "{tmp}/nosuch.yaml: no such", {}),
+    (
+        "train-vigor-root",
+        ["train", "tiny", "--data", "vigor", "--root", "{tmp}/missing"],
+        "data.root='{tmp}/missing': needs a VIGOR folder",
+        {},
+    ),
+    ("train-out", ["train", "tiny", "--out", "{ro}/run"], "--out {ro}/run: cannot write", {}),
+    ("table-no-runs", ["table", "--runs-dir", "{tmp}"], "--runs-dir {tmp}: no run summaries", {}),
+    (
+        "table-unknown",
+        ["table", "nosuch", "--runs-dir", "{tmp}"],
+        "unknown experiment 'nosuch'",
+        {},
+    ),
+    (
+        "fetch-panoramas-latitude",
+        ["data", "fetch-panoramas", "singapore", "--route", "{far}", "--dry-run"],
+        "{far}:3: latitude 95 is outside [-90, 90]",
+        {},
+    ),
+]
+SUBPROCESS = {"gallery-out", "fetch-panoramas-latitude"}  # the cheap ones: no torch import
+
+
+def _params():
+    for name, argv, expected, env in CASES:
+        kinds = ["under-a-file", "read-only"] if "{ro}" in repr((argv, env)) else [None]
+        for kind in kinds:
+            for via in ["main", "subprocess"] if name in SUBPROCESS else ["main"]:
+                ident = "-".join(x for x in (name, kind, via if via != "main" else None) if x)
+                yield pytest.param(argv, expected, env, kind, via, id=ident)
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory) -> dict[str, Path]:
+    """A junk ``.rrd`` and a truncated copy of a real one."""
+    import rerun as rr
+
+    folder = tmp_path_factory.mktemp("rrd")
+    rec = rr.RecordingStream("wag", recording_id="cli-errors")
+    rec.save(folder / "whole.rrd")
+    for k in range(5):
+        rec.set_time("step", sequence=k)
+        rec.log("metrics/error_m", rr.Scalars(float(k)))
+    rec.flush()
+    rec.disconnect()
+    whole = (folder / "whole.rrd").read_bytes()
+    (folder / "truncated.rrd").write_bytes(whole[: len(whole) * 2 // 3])
+    (folder / "junk.rrd").write_text("not a recording\n")
+    return {"junk": folder / "junk.rrd", "truncated": folder / "truncated.rrd"}
+
+
+def unwritable(tmp: Path, kind: str) -> Path:
+    """A folder that cannot be written: one "under" a regular file (unwritable even for root), or
+    a read-only folder (chmod 555; skipped where chmod does not stop writes, i.e. as root)."""
+    if kind == "under-a-file":
+        (tmp / "a-file").write_text("")
+        return tmp / "a-file" / "sub"
+    ro = tmp / "read-only"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        (ro / "probe").write_text("")
+    except PermissionError:
+        return ro
+    (ro / "probe").unlink()
+    ro.chmod(0o755)
+    pytest.skip("chmod does not stop writes here (running as root); under-a-file covers it")
+
+
+@pytest.mark.parametrize("argv, expected, env, kind, via", list(_params()))
+def test_user_mistakes_end_in_one_line_and_exit_code_2(
+    argv, expected, env, kind, via, recordings, tmp_path, monkeypatch, capsys
+):
+    tmp = tmp_path / "t"
+    tmp.mkdir()
+    (tmp / "far.csv").write_text("lat,lon\n1.29,103.78\n95,103.78\n")
+    names = {"tmp": tmp, "far": tmp / "far.csv", **recordings}
+    if kind is not None:
+        names["ro"] = unwritable(tmp_path, kind)
+    fill = {k: str(v) for k, v in names.items()}
+    argv = [a.format(**fill) for a in argv]
+    expected = expected.format(**fill)
+    monkeypatch.setenv("WAG_DATA", str(tmp / "data"))
+    for k, v in env.items():
+        monkeypatch.setenv(k, v.format(**fill))
+    if via == "main":
+        code = main(argv)
+        out, err = capsys.readouterr()
+    else:
+        environ = {**os.environ, "PYTHONPATH": str(REPO)}
+        res = subprocess.run(
+            [sys.executable, "-m", "wag", *argv], capture_output=True, text=True, env=environ
+        )
+        code, out, err = res.returncode, res.stdout, res.stderr
+    assert code == 2, (code, out, err)
+    assert "Traceback" not in err and expected in err, err
+    assert len(err.strip().splitlines()) == 1 and err.startswith(f"wag {argv[0]}"), err
+    assert not (tmp / "data").exists() and not (tmp / "runs").exists(), "work started"
+    if kind == "read-only":
+        names["ro"].chmod(0o755)
+
+
+def test_a_bug_keeps_its_traceback(monkeypatch):
+    """Only user mistakes become one line: a KeyError (ConfigError's base) from a bug propagates."""
+    import wag.experiments.cli as experiments_cli
+
+    def broken(args):
+        raise KeyError("a bug")
+
+    monkeypatch.setattr(experiments_cli, "cmd_table", broken)
+    with pytest.raises(KeyError, match="a bug"):
+        main(["table"])
+
+
+def test_help_is_fast_and_every_module_registers_its_commands():
+    """``wag --help`` imports no feature module (so neither torch, pandas, matplotlib nor rerun);
+    the full parser imports every module, each registering exactly the commands of its row."""
+    code = (
+        "import sys; from wag.cli import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "heavy = ('torch', 'pandas', 'matplotlib', 'rerun', 'scipy', 'wag.nn', 'wag.world')\n"
+        "print('IMPORTED', [m for m in heavy if m in sys.modules])\n"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
+    assert "IMPORTED []" in res.stdout, res.stdout + res.stderr
+    assert all(name in res.stdout for name in COMMANDS)
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert list(sub.choices) == list(COMMANDS)
+    for name, p in sub.choices.items():
+        assert p.add_help and p.description, f"{name} was not registered by {COMMANDS[name][0]}"
+
+
+def test_demo_hints_name_a_command_that_works_in_a_fresh_shell(tmp_path, monkeypatch):
+    """``wag`` when it is on PATH, else the virtual environment's script, relative to here."""
+    from wag.experiments.cli import wag_command
+
+    bin_dir = tmp_path / "venv" / "bin"
+    bin_dir.mkdir(parents=True)
+    (bin_dir / "wag").write_text("#!/bin/sh\n")
+    (bin_dir / "wag").chmod(0o755)
+    monkeypatch.setattr(sys, "executable", str(bin_dir / "python"))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("PATH", "/nonexistent")
+    assert wag_command() == "venv/bin/wag"
+    monkeypatch.setenv("PATH", str(bin_dir))
+    assert wag_command() == "wag"
+    (bin_dir / "wag").unlink()
+    monkeypatch.setenv("PATH", "/nonexistent")
+    assert wag_command() == "venv/bin/python -m wag"
+
+
+def test_reused_runs_are_counted_from_the_summaries(tmp_path):
+    from wag.experiments.cli import _made_and_reused, _summaries
+
+    for k in range(3):
+        (tmp_path / "e").mkdir(exist_ok=True)
+        (tmp_path / "e" / f"wag-seed{k}.json").write_text("{}")
+    before = _summaries(tmp_path)
+    assert _made_and_reused(tmp_path, before, 3) == "all 3 runs reused"
+    os.utime(tmp_path / "e" / "wag-seed1.json", ns=(1, 1))  # rewritten by a run
+    assert _made_and_reused(tmp_path, before, 3) == "1 run made, 2 reused"
+    (tmp_path / "e" / "wag-seed3.json").write_text("{}")
+    assert _made_and_reused(tmp_path, before, 2) == "2 runs made"
