@@ -110,8 +110,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _load_conf(config: str, overrides: list[str]) -> tuple[str, dict]:
-    from wag.config import merge
-    from wag.nn.train import PRESETS, train_config, validate_train_config
+    from wag.config import merge, resolve
+    from wag.nn.train import DEFAULTS, PRESETS, train_config, validate_train_config
 
     path = Path(config)
     if config in PRESETS:
@@ -128,13 +128,13 @@ def _load_conf(config: str, overrides: list[str]) -> tuple[str, dict]:
     try:
         raw = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as exc:
-        raise UserError(f"training config {config}: not valid YAML ({exc})") from None
+        why = " ".join(str(exc).split())  # one line, with the line and column
+        raise UserError(f"training config {config}: not valid YAML ({why})") from None
     if not isinstance(raw, dict):
         raise UserError(f"training config {config}: must be a mapping {{preset: ..., <settings>}}")
     preset = raw.pop("preset", None)
-    conf = merge(
-        train_config(preset, raw, where=str(path)), parse_overrides(overrides), where="--set"
-    )
+    conf = resolve(DEFAULTS, PRESETS, preset, raw, kind="training preset", where=str(path))
+    conf = merge(conf, parse_overrides(overrides), where="--set")  # then checked as a whole
     validate_train_config(conf)
     return (preset or path.stem), conf
 
