@@ -1,17 +1,16 @@
-"""``wag data list``, ``wag data verify [ID ...]``, ``wag data fetch-tiles`` and ``wag data fetch-panoramas``."""
+"""``wag data list``, ``wag data verify [ID ...]``, ``wag data fetch-tiles`` and
+``wag data fetch-panoramas``."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-from wag.data.manifest import ManifestError, data_root, load_manifest, verify_entry
+from wag.data.manifest import data_root, load_manifest, verify_entry
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "data", help="list and verify datasets, checkpoints and artefacts (data_manifest.yaml)"
-    )
+    p = sub.add_parser("data")
     p.add_argument(
         "--manifest",
         default=None,
@@ -34,18 +33,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     fetch_cli.register(dsub)
 
 
+#: The hint that :meth:`wag.data.manifest.FileStatus.message` adds to every bad file.
+_HINT = "make or fetch it"
+
+
 def _load(args: argparse.Namespace):
-    try:
-        return load_manifest(args.manifest)
-    except ManifestError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return None
+    return load_manifest(args.manifest)
 
 
 def cmd_list(args: argparse.Namespace) -> int:
     manifest = _load(args)
-    if manifest is None:
-        return 2
     print(f"manifest {manifest.path} (schema v{manifest.version}); data root {data_root()}")
     for e in manifest.entries:
         statuses = [s for s in verify_entry(e, manifest)] if e.kind != "synthetic" else []
@@ -65,13 +62,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 def cmd_verify(args: argparse.Namespace) -> int:
     manifest = _load(args)
-    if manifest is None:
-        return 2
-    try:
-        entries = [manifest.entry(i) for i in args.ids] if args.ids else manifest.entries
-    except ManifestError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    entries = [manifest.entry(i) for i in args.ids] if args.ids else manifest.entries
     bad = 0
     for e in entries:
         statuses = verify_entry(e, manifest)
@@ -81,9 +72,11 @@ def cmd_verify(args: argparse.Namespace) -> int:
         if optional_absent:
             print(f"absent   {e.id}: optional, not on disk (fetch with: {e.command})")
             continue
-        for s in statuses:
-            print(s.message())
+        for s in statuses:  # the entry's "make or fetch" hint once, after its files
+            print("\n".join(line for line in s.message().splitlines() if _HINT not in line))
             bad += not s.ok
+        if not all(s.ok for s in statuses):
+            print(f"         make or fetch {e.id} with: {e.command}")
     if bad:
         print(f"{bad} file(s) missing or corrupt", file=sys.stderr)
         return 1
