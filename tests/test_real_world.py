@@ -247,7 +247,7 @@ def test_embedding_code_accepts_a_real_world(area, tmp_path):
 
 def test_experiment_runs_on_a_real_world(area, tmp_path, monkeypatch):
     """A paper experiment (the Singapore settings) runs end to end on a fetched area and route,
-    with ``load_world`` dispatching ``real:PATH`` to :func:`wag.world.real.open_real_world`."""
+    with ``load_world`` dispatching ``real:PATH`` to :func:`wag.world.open_real_world`."""
     import torch
 
     import wag.world

@@ -281,7 +281,7 @@ def test_database(vigor):
 
 
 def test_vigor_city_as_a_world(vigor):
-    from wag.world.real import open_real_world
+    from wag.world import open_real_world
     from wag.world.real_vigor import VigorWorld
 
     root, truth = vigor

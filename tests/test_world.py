@@ -8,7 +8,7 @@ import pytest
 from wag.config import ConfigError
 from wag.geo import CHICAGO, SINGAPORE
 from wag.world import GENERATOR_VERSION, Route, load_world, odometry
-from wag.world.plan import MARK_W, MARK_Y, ROAD
+from wag.world.vocab import MARK_W, MARK_Y, ROAD
 
 DRIVABLE = (ROAD, MARK_W, MARK_Y)
 

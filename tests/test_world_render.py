@@ -11,7 +11,7 @@ import pytest
 from wag.data.pairs import PairDataset
 from wag.geo import POSITIVE
 from wag.world import load_world, render_tile
-from wag.world import plan as P
+from wag.world import vocab as V
 from wag.world.colour import FACADE_RGB
 from wag.world.panorama import cast, pano_angles
 
@@ -64,7 +64,7 @@ def test_tile_covers_exactly_its_bounds(chicago0):
     i, j = 134, 93  # rows: y in (7260, 7320], away from E-W streets
     x0, y0, x1, y1 = g.tile_bounds((i, j))
     assert (x0, x1) == (5580.0, 5640.0)
-    assert w.surface_class_at(np.array([[5600.0, 7290.0]]))[0] == P.MARK_Y
+    assert w.surface_class_at(np.array([[5600.0, 7290.0]]))[0] == V.MARK_Y
     tile = render_tile(w, g, i, j, 64)
     assert tile.shape == (64, 64, 3)
     assert _yellow(tile[:, 21]).all()
@@ -110,10 +110,10 @@ def test_panorama_shows_known_building_at_its_azimuth():
     core = (x0 + 0.78 * (x1 - x0), y0 + 0.62 * (y1 - y0))
     lay = w.local_layers(core, 300.0)
     # the tallest building near the core, then a street point 20-60 m from its footprint
-    tall = np.argwhere((lay.cls == P.BUILDING) & (lay.height == lay.height.max()))
+    tall = np.argwhere((lay.cls == V.BUILDING) & (lay.height == lay.height.max()))
     r, c = tall[len(tall) // 2]
     obj, mat, h = lay.obj[r, c], int(lay.mat[r, c]), float(lay.height[r, c])
-    foot = np.argwhere((lay.cls == P.BUILDING) & (lay.obj == obj) & (lay.height == h))
+    foot = np.argwhere((lay.cls == V.BUILDING) & (lay.obj == obj) & (lay.height == h))
     fx = lay.x0 + (lay.gc0 + foot[:, 1] + 0.5) * lay.res
     fy = lay.y1 - (lay.gr0 + foot[:, 0] + 0.5) * lay.res
     centre = np.array([fx.mean(), fy.mean()])
@@ -132,7 +132,7 @@ def test_panorama_shows_known_building_at_its_azimuth():
         for s in np.arange(0.6, 300.0, 0.2):
             q = p + s * np.array([math.sin(a), math.cos(a)])
             cls_, hh, _, oo = lay.at(np.array([q[0]]), np.array([q[1]]))
-            if hh[0] >= 2.5 + s * math.tan(el[row]) and cls_[0] != P.TREE:
+            if hh[0] >= 2.5 + s * math.tan(el[row]) and cls_[0] != V.TREE:
                 hit = int(oo[0])
                 break
         if hit == obj:

@@ -4,14 +4,14 @@ Each district type has one generator; a generator receives the block interior in
 plane ``(u0, v0, u1, v1)`` (inside the sidewalks), a block generator ``rng`` and a district
 generator ``drng`` (the same for every block of a district: the template's variation), and
 appends rectangles and trees to an accumulator. Heights in metres; materials and classes from
-:mod:`wag.world.plan`.
+:mod:`wag.world.vocab`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from wag.world import plan as P
+from wag.world import vocab as V
 
 
 def _uni(rng: np.random.Generator, a: float, b: float) -> float:
@@ -81,19 +81,19 @@ def _residential(plan, t, box, anchor, rng, drng, acc) -> None:
     u0, v0, u1, v1 = box
     # template parameters with the district's small variation
     front, depth, setback, height, tree_p, yard_tree = {
-        P.RES_A: (9.5, 15.0, 6.0, (5.0, 7.5), 0.80, 0.30),
-        P.RES_B: (8.0, 21.0, 4.0, (9.0, 12.0), 0.55, 0.20),
-        P.RES_C: (12.5, 12.0, 8.0, (6.0, 9.0), 0.90, 0.45),
+        V.RES_A: (9.5, 15.0, 6.0, (5.0, 7.5), 0.80, 0.30),
+        V.RES_B: (8.0, 21.0, 4.0, (9.0, 12.0), 0.55, 0.20),
+        V.RES_C: (12.5, 12.0, 8.0, (6.0, 9.0), 0.90, 0.45),
     }[t]
     front *= _uni(drng, 0.9, 1.1)
     mats = {
-        P.RES_A: ([P.BRICK_RED, P.BRICK_BROWN, P.SHINGLE], [5, 4, 1]),
-        P.RES_B: ([P.BRICK_BROWN, P.BRICK_RED, P.STONE, P.TAR], [4, 3, 2, 1]),
-        P.RES_C: ([P.SHINGLE, P.BRICK_RED, P.STONE], [5, 2, 1]),
+        V.RES_A: ([V.BRICK_RED, V.BRICK_BROWN, V.SHINGLE], [5, 4, 1]),
+        V.RES_B: ([V.BRICK_BROWN, V.BRICK_RED, V.STONE, V.TAR], [4, 3, 2, 1]),
+        V.RES_C: ([V.SHINGLE, V.BRICK_RED, V.STONE], [5, 2, 1]),
     }[t]
-    acc.rect(u0, v0, u1, v1, P.YARD)
+    acc.rect(u0, v0, u1, v1, V.YARD)
     uc = 0.5 * (u0 + u1)
-    acc.rect(uc - 2.5, v0, uc + 2.5, v1, P.ALLEY)
+    acc.rect(uc - 2.5, v0, uc + 2.5, v1, V.ALLEY)
     n = max(1, int((v1 - v0) / front))
     lot = (v1 - v0) / n
     a = v0 + np.arange(n) * lot
@@ -110,7 +110,7 @@ def _residential(plan, t, box, anchor, rng, drng, acc) -> None:
         else:
             h0, h1 = u1 - setback - d, np.full(n, u1 - setback)
         acc.rects(
-            np.stack([h0, a + gap / 2, h1, b - gap / 2, np.full(n, P.BUILDING), h, m, hs], 1)[built]
+            np.stack([h0, a + gap / 2, h1, b - gap / 2, np.full(n, V.BUILDING), h, m, hs], 1)[built]
         )
         gar = built & (rng.random(n) < 0.6)  # garages on the alley
         g0 = np.full(n, uc - 2.5 - 6.5 if west else uc + 2.5 + 0.5)
@@ -121,9 +121,9 @@ def _residential(plan, t, box, anchor, rng, drng, acc) -> None:
                     a + 1.0,
                     g0 + 6.0,
                     np.minimum(b - 0.5, a + 7.0),
-                    np.full(n, P.BUILDING),
+                    np.full(n, V.BUILDING),
                     np.full(n, 3.0),
-                    np.full(n, P.TAR),
+                    np.full(n, V.TAR),
                     _h16(rng, n),
                 ],
                 1,
@@ -149,9 +149,9 @@ def _residential(plan, t, box, anchor, rng, drng, acc) -> None:
 
 def _midrise(plan, t, box, anchor, rng, drng, acc) -> None:
     u0, v0, u1, v1 = box
-    acc.rect(u0, v0, u1, v1, P.PLAZA)
+    acc.rect(u0, v0, u1, v1, V.PLAZA)
     uc = 0.5 * (u0 + u1)
-    acc.rect(uc - 2.5, v0, uc + 2.5, v1, P.ALLEY)
+    acc.rect(uc - 2.5, v0, uc + 2.5, v1, V.ALLEY)
     for west in (True, False):
         v = v0
         while v < v1 - 4:
@@ -159,20 +159,20 @@ def _midrise(plan, t, box, anchor, rng, drng, acc) -> None:
             hs = _h16(rng)
             ea, eb = (u0, uc - 3.5) if west else (uc + 3.5, u1)
             if rng.random() < 0.12:
-                acc.rect(ea, v, eb, v + f, P.PARKING)
+                acc.rect(ea, v, eb, v + f, V.PARKING)
             else:
                 floors = int(rng.integers(2, 8))
                 m = _pick(
-                    rng, [P.BRICK_BROWN, P.BRICK_RED, P.CONCRETE, P.STONE, P.TAR], [3, 3, 2, 2, 2]
+                    rng, [V.BRICK_BROWN, V.BRICK_RED, V.CONCRETE, V.STONE, V.TAR], [3, 3, 2, 2, 2]
                 )
-                acc.rect(ea, v + 0.3, eb, v + f - 0.3, P.BUILDING, floors * 3.6 + 1.0, m, hs)
+                acc.rect(ea, v + 0.3, eb, v + f - 0.3, V.BUILDING, floors * 3.6 + 1.0, m, hs)
             v += f
     _street_trees(acc, box, rng, 12.0, 0.35, (2.5, 4.0))
 
 
 def _core(plan, t, box, anchor, rng, drng, acc) -> None:
     u0, v0, u1, v1 = box
-    acc.rect(u0, v0, u1, v1, P.PLAZA)
+    acc.rect(u0, v0, u1, v1, V.PLAZA)
     x0, y0, x1, y1 = plan.extent
     cx = x0 + plan.c["core_xy_frac"][0] * (x1 - x0)
     cy = y0 + plan.c["core_xy_frac"][1] * (y1 - y0)
@@ -182,27 +182,27 @@ def _core(plan, t, box, anchor, rng, drng, acc) -> None:
     edges = np.concatenate([[v0], v0 + cuts * (v1 - v0), [v1]])
     for a, b in zip(edges[:-1], edges[1:]):
         if rng.random() < 0.1:
-            acc.rect(u0 + 4, a + 4, u1 - 4, b - 4, P.GRASS)
+            acc.rect(u0 + 4, a + 4, u1 - 4, b - 4, V.GRASS)
             for _ in range(6):
                 acc.tree(_uni(rng, u0 + 8, u1 - 8), _uni(rng, a + 6, b - 6), 3.0, 9.0, _h16(rng))
             continue
-        m = _pick(rng, [P.GLASS, P.CONCRETE, P.STONE, P.METAL, P.BRICK_BROWN], [5, 3, 3, 2, 1])
+        m = _pick(rng, [V.GLASS, V.CONCRETE, V.STONE, V.METAL, V.BRICK_BROWN], [5, 3, 3, 2, 1])
         h = float(np.clip(rng.lognormal(np.log(45 + 110 * np.exp(-1.5 * d)), 0.45), 18, 320))
         s = _uni(rng, 1.5, 5.0)
         hs = _h16(rng)
         if h > 60 and rng.random() < 0.6:  # podium and tower
-            acc.rect(u0 + s, a + s, u1 - s, b - s, P.BUILDING, _uni(rng, 14, 24), m, hs)
+            acc.rect(u0 + s, a + s, u1 - s, b - s, V.BUILDING, _uni(rng, 14, 24), m, hs)
             tw, tl = (u1 - u0) * _uni(rng, 0.45, 0.7), (b - a) * _uni(rng, 0.45, 0.7)
             tu, tv = _uni(rng, u0 + s, u1 - s - tw), _uni(rng, a + s, b - s - tl)
-            acc.rect(tu, tv, tu + tw, tv + tl, P.BUILDING, h, m, hs)
+            acc.rect(tu, tv, tu + tw, tv + tl, V.BUILDING, h, m, hs)
         else:
-            acc.rect(u0 + s, a + s, u1 - s, b - s, P.BUILDING, h, m, hs)
+            acc.rect(u0 + s, a + s, u1 - s, b - s, V.BUILDING, h, m, hs)
     _street_trees(acc, box, rng, 10.0, 0.3, (2.0, 3.5))
 
 
 def _industrial(plan, t, box, anchor, rng, drng, acc) -> None:
     u0, v0, u1, v1 = box
-    acc.rect(u0, v0, u1, v1, P.DIRT)
+    acc.rect(u0, v0, u1, v1, V.DIRT)
     n = int(rng.integers(1, 4))
     edges = (
         np.concatenate([[v0], np.sort(v0 + 40 + (v1 - v0 - 80) * rng.random(n - 1)), [v1]])
@@ -210,14 +210,14 @@ def _industrial(plan, t, box, anchor, rng, drng, acc) -> None:
         else np.array([v0, v1])
     )
     for a, b in zip(edges[:-1], edges[1:]):
-        m = _pick(rng, [P.METAL, P.CONCRETE, P.TAR], [4, 3, 2])
+        m = _pick(rng, [V.METAL, V.CONCRETE, V.TAR], [4, 3, 2])
         bu0 = u0 + _uni(rng, 4, 12)
         bu1 = u1 - _uni(rng, 20, 50)
-        acc.rect(bu1, a + 2, u1 - 2, b - 2, P.PARKING)
-        acc.rect(bu0, a + 5, bu1 - 4, b - 5, P.BUILDING, _uni(rng, 7, 14), m, _h16(rng))
+        acc.rect(bu1, a + 2, u1 - 2, b - 2, V.PARKING)
+        acc.rect(bu0, a + 5, bu1 - 4, b - 5, V.BUILDING, _uni(rng, 7, 14), m, _h16(rng))
         for _ in range(int(rng.integers(0, 6))):  # rooftop units
             ru, rv = _uni(rng, bu0 + 5, bu1 - 12), _uni(rng, a + 10, b - 14)
-            acc.rect(ru, rv, ru + 4, rv + 6, P.BUILDING, 16.0, P.METAL, _h16(rng))
+            acc.rect(ru, rv, ru + 4, rv + 6, V.BUILDING, 16.0, V.METAL, _h16(rng))
         for _ in range(int(rng.integers(0, 8))):  # trailers in the yard
             pu, pv = _uni(rng, bu1 + 2, u1 - 5), _uni(rng, a + 4, b - 16)
             acc.car(pu, pv, 0, _h16(rng))
@@ -226,17 +226,17 @@ def _industrial(plan, t, box, anchor, rng, drng, acc) -> None:
 
 def _park(plan, t, box, anchor, rng, drng, acc) -> None:
     u0, v0, u1, v1 = box
-    acc.rect(u0, v0, u1, v1, P.GRASS)
+    acc.rect(u0, v0, u1, v1, V.GRASS)
     uc, vc = 0.5 * (u0 + u1), 0.5 * (v0 + v1)
-    acc.rect(uc - 2, v0, uc + 2, v1, P.PLAZA)  # paths
-    acc.rect(u0, vc - 2, u1, vc + 2, P.PLAZA)
+    acc.rect(uc - 2, v0, uc + 2, v1, V.PLAZA)  # paths
+    acc.rect(u0, vc - 2, u1, vc + 2, V.PLAZA)
     if rng.random() < 0.5:  # pond
         pu, pv = _uni(rng, u0 + 80, uc - 120), _uni(rng, v0 + 80, vc - 120)
-        acc.rect(pu, pv, pu + _uni(rng, 60, 140), pv + _uni(rng, 40, 100), P.WATER)
+        acc.rect(pu, pv, pu + _uni(rng, 60, 140), pv + _uni(rng, 40, 100), V.WATER)
     if rng.random() < 0.7:  # ball field
         fu, fv = _uni(rng, uc + 20, u1 - 120), _uni(rng, v0 + 20, vc - 100)
-        acc.rect(fu, fv, fu + 90, fv + 70, P.GRASS)
-        acc.rect(fu, fv, fu + 30, fv + 30, P.DIRT)
+        acc.rect(fu, fv, fu + 90, fv + 70, V.GRASS)
+        acc.rect(fu, fv, fu + 30, fv + 30, V.DIRT)
     for _ in range(int(rng.integers(6, 12))):  # tree clusters
         cu, cv = _uni(rng, u0, u1), _uni(rng, v0, v1)
         for _ in range(int(rng.integers(8, 30))):
@@ -259,7 +259,7 @@ def _scatter_trees(acc, box, rng, count: tuple[int, int], r_max: float, h_extra:
 
 def _hdb(plan, t, box, anchor, rng, drng, acc) -> None:
     u0, v0, u1, v1 = box
-    acc.rect(u0, v0, u1, v1, P.GRASS)
+    acc.rect(u0, v0, u1, v1, V.GRASS)
     along_u = rng.random() < 0.5
     L = (u1 - u0) if along_u else (v1 - v0)
     W = (v1 - v0) if along_u else (u1 - u0)
@@ -269,49 +269,49 @@ def _hdb(plan, t, box, anchor, rng, drng, acc) -> None:
         w1 = w0 + _uni(rng, 12, 16)
         l0 = (u0 if along_u else v0) + _uni(rng, 6, 14)
         l1 = l0 + min(L - 20, _uni(rng, 45, 80))
-        m = _pick(rng, [P.PASTEL, P.CONCRETE, P.TEAL, P.TERRACOTTA], [6, 2, 1, 1])
+        m = _pick(rng, [V.PASTEL, V.CONCRETE, V.TEAL, V.TERRACOTTA], [6, 2, 1, 1])
         h = float(rng.integers(12, 25)) * 2.9
         hs = _h16(rng)
         if along_u:
-            acc.rect(l0, w0, l1, w1, P.BUILDING, h, m, hs)
+            acc.rect(l0, w0, l1, w1, V.BUILDING, h, m, hs)
         else:
-            acc.rect(w0, l0, w1, l1, P.BUILDING, h, m, hs)
+            acc.rect(w0, l0, w1, l1, V.BUILDING, h, m, hs)
     if rng.random() < 0.5:
-        acc.rect(u1 - 40, v0 + 6, u1 - 6, v0 + 40, P.PARKING)
+        acc.rect(u1 - 40, v0 + 6, u1 - 6, v0 + 40, V.PARKING)
     _scatter_trees(acc, box, rng, (15, 35), 6, 6)
     _street_trees(acc, box, rng, 7.0, 0.95, (3.5, 6.0))
 
 
 def _condo(plan, t, box, anchor, rng, drng, acc) -> None:
     u0, v0, u1, v1 = box
-    acc.rect(u0, v0, u1, v1, P.GRASS)
+    acc.rect(u0, v0, u1, v1, V.GRASS)
     acc.rect(
         0.5 * (u0 + u1) - 12,
         0.5 * (v0 + v1) - 6,
         0.5 * (u0 + u1) + 12,
         0.5 * (v0 + v1) + 6,
-        P.WATER,
+        V.WATER,
     )
-    m = _pick(rng, [P.GLASS, P.PASTEL, P.CONCRETE], [3, 3, 2])
+    m = _pick(rng, [V.GLASS, V.PASTEL, V.CONCRETE], [3, 3, 2])
     for cu, cv in ((0.25, 0.25), (0.75, 0.75), (0.25, 0.75), (0.75, 0.25))[
         : int(rng.integers(2, 5))
     ]:
         pu, pv = u0 + cu * (u1 - u0), v0 + cv * (v1 - v0)
         s = _uni(rng, 10, 15)
-        acc.rect(pu - s, pv - s, pu + s, pv + s, P.BUILDING, _uni(rng, 50, 120), m, _h16(rng))
+        acc.rect(pu - s, pv - s, pu + s, pv + s, V.BUILDING, _uni(rng, 50, 120), m, _h16(rng))
     _scatter_trees(acc, box, rng, (20, 40), 5.5, 5)
     _street_trees(acc, box, rng, 7.0, 0.95, (3.5, 6.0))
 
 
 def _landed(plan, t, box, anchor, rng, drng, acc) -> None:
     u0, v0, u1, v1 = box
-    acc.rect(u0, v0, u1, v1, P.YARD)
+    acc.rect(u0, v0, u1, v1, V.YARD)
     for row in range(2):
         a = u0 + 4 if row == 0 else 0.5 * (u0 + u1) + 4
         for v in np.arange(v0 + 2, v1 - 12, 13.0):
-            m = _pick(rng, [P.TERRACOTTA, P.PASTEL, P.SHINGLE], [5, 2, 1])
+            m = _pick(rng, [V.TERRACOTTA, V.PASTEL, V.SHINGLE], [5, 2, 1])
             acc.rect(
-                a, v, a + _uni(rng, 14, 20), v + 10.5, P.BUILDING, _uni(rng, 7, 11), m, _h16(rng)
+                a, v, a + _uni(rng, 14, 20), v + 10.5, V.BUILDING, _uni(rng, 7, 11), m, _h16(rng)
             )
             if rng.random() < 0.5:
                 r = _uni(rng, 2.5, 4.0)
@@ -321,29 +321,29 @@ def _landed(plan, t, box, anchor, rng, drng, acc) -> None:
 
 def _business(plan, t, box, anchor, rng, drng, acc) -> None:
     u0, v0, u1, v1 = box
-    acc.rect(u0, v0, u1, v1, P.PLAZA)
+    acc.rect(u0, v0, u1, v1, V.PLAZA)
     n = int(rng.integers(2, 4))
     for k in range(n):
         a = u0 + 6 + k * (u1 - u0 - 12) / n
         b = a + (u1 - u0 - 12) / n - 10
-        m = _pick(rng, [P.GLASS, P.CONCRETE, P.METAL, P.TEAL], [4, 3, 2, 1])
-        acc.rect(a, v0 + 10, b, v1 - _uni(rng, 10, 40), P.BUILDING, _uni(rng, 25, 80), m, _h16(rng))
+        m = _pick(rng, [V.GLASS, V.CONCRETE, V.METAL, V.TEAL], [4, 3, 2, 1])
+        acc.rect(a, v0 + 10, b, v1 - _uni(rng, 10, 40), V.BUILDING, _uni(rng, 25, 80), m, _h16(rng))
     _scatter_trees(acc, box, rng, (10, 25), 5, 5)
     _street_trees(acc, box, rng, 7.0, 0.95, (3.5, 6.0))
 
 
 GENERATORS = {
-    P.RES_A: _residential,
-    P.RES_B: _residential,
-    P.RES_C: _residential,
-    P.MIDRISE: _midrise,
-    P.CORE: _core,
-    P.INDUSTRIAL: _industrial,
-    P.PARK: _park,
-    P.HDB: _hdb,
-    P.CONDO: _condo,
-    P.LANDED: _landed,
-    P.BUSINESS: _business,
+    V.RES_A: _residential,
+    V.RES_B: _residential,
+    V.RES_C: _residential,
+    V.MIDRISE: _midrise,
+    V.CORE: _core,
+    V.INDUSTRIAL: _industrial,
+    V.PARK: _park,
+    V.HDB: _hdb,
+    V.CONDO: _condo,
+    V.LANDED: _landed,
+    V.BUSINESS: _business,
 }
 
 
@@ -353,8 +353,8 @@ def generate(
     """Append the content of one block of district type ``t`` to ``acc``."""
     u0, v0, u1, v1 = box
     if u1 - u0 < 10 or v1 - v0 < 10:
-        acc.rect(u0, v0, u1, v1, P.PLAZA)
+        acc.rect(u0, v0, u1, v1, V.PLAZA)
         return
     GENERATORS[t](plan, t, box, anchor, rng, drng, acc)
-    if t != P.PARK:
+    if t != V.PARK:
         _car_slots(plan, acc, anchor, rng)

@@ -64,7 +64,7 @@ def world_info(world, routes: bool = True) -> dict:
     """The facts ``wag world info`` prints, as a dict."""
     from dataclasses import asdict
 
-    from wag.world.plan import DISTRICT_NAMES
+    from wag.world.vocab import DISTRICT_NAMES
 
     g = world.grid
     p = world.plan

@@ -12,29 +12,29 @@ from __future__ import annotations
 import numpy as np
 from skimage.filters import gaussian
 
-from wag.world import plan as P
+from wag.world import vocab as V
 from wag.world.capture import Capture, changed_mask
 
 #: ground colour per surface class (vegetation classes are replaced by the season colour)
-CLASS_RGB = np.zeros((P.N_CLASSES, 3), np.float32)
+CLASS_RGB = np.zeros((V.N_CLASSES, 3), np.float32)
 for _k, _c in {
-    P.GRASS: (0.33, 0.45, 0.22),
-    P.ROAD: (0.27, 0.27, 0.28),
-    P.SIDEWALK: (0.64, 0.62, 0.58),
-    P.MARK_W: (0.88, 0.88, 0.84),
-    P.MARK_Y: (0.86, 0.72, 0.25),
-    P.BUILDING: (0.5, 0.5, 0.5),
-    P.WATER: (0.14, 0.27, 0.36),
-    P.TREE: (0.18, 0.32, 0.14),
-    P.RAIL: (0.45, 0.41, 0.36),
-    P.PARKING: (0.36, 0.36, 0.37),
-    P.YARD: (0.40, 0.46, 0.27),
-    P.PLAZA: (0.68, 0.65, 0.60),
-    P.BEACH: (0.82, 0.76, 0.60),
-    P.ALLEY: (0.47, 0.46, 0.44),
-    P.TRACK: (0.22, 0.19, 0.17),
-    P.DIRT: (0.52, 0.47, 0.40),
-    P.CAR: (0.5, 0.5, 0.52),
+    V.GRASS: (0.33, 0.45, 0.22),
+    V.ROAD: (0.27, 0.27, 0.28),
+    V.SIDEWALK: (0.64, 0.62, 0.58),
+    V.MARK_W: (0.88, 0.88, 0.84),
+    V.MARK_Y: (0.86, 0.72, 0.25),
+    V.BUILDING: (0.5, 0.5, 0.5),
+    V.WATER: (0.14, 0.27, 0.36),
+    V.TREE: (0.18, 0.32, 0.14),
+    V.RAIL: (0.45, 0.41, 0.36),
+    V.PARKING: (0.36, 0.36, 0.37),
+    V.YARD: (0.40, 0.46, 0.27),
+    V.PLAZA: (0.68, 0.65, 0.60),
+    V.BEACH: (0.82, 0.76, 0.60),
+    V.ALLEY: (0.47, 0.46, 0.44),
+    V.TRACK: (0.22, 0.19, 0.17),
+    V.DIRT: (0.52, 0.47, 0.40),
+    V.CAR: (0.5, 0.5, 0.52),
 }.items():
     CLASS_RGB[_k] = _c
 
@@ -72,13 +72,13 @@ FACADE_RGB = np.array(
     np.float32,
 )
 #: texture strength per class (fine grain, coarse mottling)
-TEX_FINE = np.full(P.N_CLASSES, 0.06, np.float32)
-TEX_COARSE = np.full(P.N_CLASSES, 0.05, np.float32)
-for _k in (P.GRASS, P.YARD, P.TREE):
+TEX_FINE = np.full(V.N_CLASSES, 0.06, np.float32)
+TEX_COARSE = np.full(V.N_CLASSES, 0.05, np.float32)
+for _k in (V.GRASS, V.YARD, V.TREE):
     TEX_FINE[_k], TEX_COARSE[_k] = 0.14, 0.16
-for _k in (P.WATER,):
+for _k in (V.WATER,):
     TEX_FINE[_k], TEX_COARSE[_k] = 0.03, 0.08
-for _k in (P.MARK_W, P.MARK_Y):
+for _k in (V.MARK_W, V.MARK_Y):
     TEX_FINE[_k] = 0.03
 
 SUMMER_GRASS, DRY_GRASS = np.array([0.30, 0.46, 0.20]), np.array([0.52, 0.48, 0.28])
@@ -137,13 +137,13 @@ def materials_in_capture(mat: np.ndarray, obj: np.ndarray, cap: Capture) -> np.n
         return mat
     out = mat.copy()
     out[ch] = (
-        mat[ch].astype(np.int64) + 1 + (obj[ch].astype(np.int64) % (P.N_MATERIALS - 1))
-    ) % P.N_MATERIALS
+        mat[ch].astype(np.int64) + 1 + (obj[ch].astype(np.int64) % (V.N_MATERIALS - 1))
+    ) % V.N_MATERIALS
     return out
 
 
-TONE_AMP = np.zeros(P.N_CLASSES, np.float32)
-TONE_AMP[P.BUILDING], TONE_AMP[P.TREE] = 0.32, 0.30
+TONE_AMP = np.zeros(V.N_CLASSES, np.float32)
+TONE_AMP[V.BUILDING], TONE_AMP[V.TREE] = 0.32, 0.30
 
 
 def palette(cap: Capture, roof: bool = True) -> np.ndarray:
@@ -151,7 +151,7 @@ def palette(cap: Capture, roof: bool = True) -> np.ndarray:
     season), then the roof (or facade) colour of each material."""
     grass, tree = vegetation(cap)
     lut = np.concatenate([CLASS_RGB, ROOF_RGB if roof else FACADE_RGB]).copy()
-    lut[P.GRASS], lut[P.YARD], lut[P.TREE] = grass, grass * 1.08, tree
+    lut[V.GRASS], lut[V.YARD], lut[V.TREE] = grass, grass * 1.08, tree
     return lut
 
 
@@ -170,9 +170,9 @@ def surface_rgb(
     per-object tone from ``obj``; changed buildings of the capture take another material.
     """
     key = cls.astype(np.int16)
-    b = cls == P.BUILDING
+    b = cls == V.BUILDING
     if b.any():
-        key[b] = P.N_CLASSES + materials_in_capture(mat[b], obj[b], cap)
+        key[b] = V.N_CLASSES + materials_in_capture(mat[b], obj[b], cap)
     rgb = palette(cap, roof)[key]
     f = TONE_AMP[cls] * ((obj & 255).astype(np.float32) * (1.0 / 255.0) - 0.5)
     f += 1.0

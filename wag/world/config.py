@@ -14,6 +14,8 @@ raise :class:`wag.config.ConfigError`), e.g. ``{"capture": {"noise_std": 4.0}}``
 
 from __future__ import annotations
 
+import copy
+
 from wag.config import resolve
 
 #: Bump whenever a change alters rendered pixels; recorded in ``World.version`` and the manifest.
@@ -153,8 +155,6 @@ def world_config(
 
 def _route_free(defaults: dict, preset: str) -> dict:
     """Defaults with the route presets of the preset's own city (a preset replaces them)."""
-    import copy
-
     d = copy.deepcopy(defaults)
     if preset in PRESETS and "routes" in PRESETS[preset] and "presets" in PRESETS[preset]["routes"]:
         d["routes"]["presets"] = {

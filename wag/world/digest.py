@@ -13,6 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from wag.world import load_world
+from wag.world.config import GENERATOR_VERSION
+
 #: fixed sample per preset: tiles (row, col) and panorama points (x, y, ground capture)
 SAMPLES = {
     "chicago": {
@@ -55,8 +58,6 @@ PINNED = {
 
 def sample_arrays(preset: str) -> list[np.ndarray]:
     """The rendered sample of ``preset`` (tiles first, then panoramas)."""
-    from wag.world import load_world
-
     world = load_world(preset, seed=0, overrides=PINNED)
     s = SAMPLES[preset]
     out = [world.render_tile(i, j, 64) for i, j in s["tiles"]]
@@ -65,8 +66,6 @@ def sample_arrays(preset: str) -> list[np.ndarray]:
 
 
 def sample_bytes(preset: str) -> bytes:
-    from wag.world.config import GENERATOR_VERSION
-
     return GENERATOR_VERSION.encode() + b"".join(a.tobytes() for a in sample_arrays(preset))
 
 

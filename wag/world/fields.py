@@ -13,7 +13,8 @@ import math
 
 import numpy as np
 
-from wag.world.plan import (
+from wag.world.plan import CityPlan, seeded_rng
+from wag.world.vocab import (
     BEACH,
     GRASS,
     MARK_W,
@@ -25,8 +26,6 @@ from wag.world.plan import (
     SIDEWALK,
     TRACK,
     WATER,
-    CityPlan,
-    seeded_rng,
 )
 
 

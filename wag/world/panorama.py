@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from wag.world import plan as P
+from wag.world import vocab as V
 from wag.world.capture import changed_mask
 from wag.world.colour import (
     CAR_RGB,
@@ -69,17 +69,17 @@ def render_panorama(world, xy, size: tuple[int, int] = (64, 256), capture: int =
     X = x + sa[:, None] * d[None, :]
     Y = y + ca[:, None] * d[None, :]
     cls, hei, mat, obj = loc.at(X, Y)
-    ch = changed_mask(obj, cap) & (cls == P.BUILDING)
+    ch = changed_mask(obj, cap) & (cls == V.BUILDING)
     if ch.any():  # changed buildings: another height in this capture
         hei = hei.copy()
         hei[ch] *= np.where(obj[ch] & 1, 1.6, 0.55).astype(np.float32)
     _add_cars(world, cap, x, y, X, Y, d, cls, hei, mat)
-    k_hit, is_tree = cast(hei, cls == P.TREE, d, el, cam)
+    k_hit, is_tree = cast(hei, cls == V.TREE, d, el, cam)
     sky = k_hit >= K
     kk = np.minimum(k_hit, K - 1)
     wi = np.broadcast_to(np.arange(W)[:, None], kk.shape)
     hc, hm, ho = cls[wi, kk], mat[wi, kk], obj[wi, kk]
-    hc = np.where(is_tree, P.TREE, np.where(hc == P.TREE, P.GRASS, hc))
+    hc = np.where(is_tree, V.TREE, np.where(hc == V.TREE, V.GRASS, hc))
     dist = d[kk]
     z = cam + dist * np.tan(el)[None, :]
     px, py = x + sa[:, None] * dist, y + ca[:, None] * dist
@@ -87,20 +87,20 @@ def render_panorama(world, xy, size: tuple[int, int] = (64, 256), capture: int =
     gr = np.floor(-py / world.res).astype(np.int64)
     gc = np.floor(px / world.res).astype(np.int64)
 
-    car = ~sky & (hc == P.CAR)
+    car = ~sky & (hc == V.CAR)
     if car.any():  # body colour, a dark window band, sun from above
         body = CAR_RGB[hm[car] % len(CAR_RGB)] * 0.9
         glass = (z[car] > 0.95) & (z[car] < 1.4)
         body[glass] = (0.10, 0.12, 0.15)
         rgb[car] = body
-    ground = ~sky & (hc != P.BUILDING) & (hc != P.TREE) & (hc != P.CAR)
+    ground = ~sky & (hc != V.BUILDING) & (hc != V.TREE) & (hc != V.CAR)
     if ground.any():
         rgb[ground] = surface_rgb(hc[ground], hm[ground], ho[ground], gr[ground], gc[ground], cap)
         rgb[ground] *= _ground_light(loc, px[ground], py[ground], cap)[:, None]
-    fac = ~sky & (hc == P.BUILDING)
+    fac = ~sky & (hc == V.BUILDING)
     if fac.any():
         rgb[fac] = _facades(loc, cap, px[fac], py[fac], z[fac], hm[fac], ho[fac], sa, ca, fac, r)
-    tree = ~sky & (hc == P.TREE)
+    tree = ~sky & (hc == V.TREE)
     if tree.any():
         _, leaf = vegetation(cap)
         tone = 0.8 + 0.35 * ((ho[tree] & 255) / 255.0)
@@ -204,9 +204,9 @@ def _add_cars(
     cc = np.floor((X[:, near] - world._x0) / res).astype(np.int64) - c0
     ok = (rr >= 0) & (rr <= 2 * n) & (cc >= 0) & (cc <= 2 * n)
     val = np.where(ok, cmap[np.clip(rr, 0, 2 * n), np.clip(cc, 0, 2 * n)], 0)
-    on = (val > 0) & np.isin(cls[:, near], (P.ROAD, P.PARKING, P.MARK_W, P.MARK_Y))
+    on = (val > 0) & np.isin(cls[:, near], (V.ROAD, V.PARKING, V.MARK_W, V.MARK_Y))
     sub_c, sub_h, sub_m = cls[:, near], hei[:, near], mat[:, near]
-    sub_c[on], sub_h[on], sub_m[on] = P.CAR, car_h, (val[on] - 1).astype(np.uint8)
+    sub_c[on], sub_h[on], sub_m[on] = V.CAR, car_h, (val[on] - 1).astype(np.uint8)
     cls[:, near], hei[:, near], mat[:, near] = sub_c, sub_h, sub_m
 
 
@@ -234,7 +234,7 @@ def _facades(loc, cap, px, py, z, mat, obj, sa, ca, fac, r) -> np.ndarray:
     # windows: columns along the facade, rows by floor
     t = px * -ny + py * nx
     floor_m = float(r["floor_m"])
-    glass = m == P.GLASS
+    glass = m == V.GLASS
     period = np.where(glass, 1.6, 3.2)
     fu = np.mod(t / period, 1.0)
     fz = np.mod(z / floor_m, 1.0)
@@ -243,7 +243,7 @@ def _facades(loc, cap, px, py, z, mat, obj, sa, ca, fac, r) -> np.ndarray:
     win &= bool(r["windows"])
     out = base * lam[:, None]
     wcol = np.where(
-        glass[:, None], FACADE_RGB[P.GLASS] * 0.8 + 0.1, _WINDOW * (1.0 + 0.6 * lam[:, None])
+        glass[:, None], FACADE_RGB[V.GLASS] * 0.8 + 0.1, _WINDOW * (1.0 + 0.6 * lam[:, None])
     )
     out[win] = (wcol[win] * (0.9 + 0.2 * ((obj[win] >> 8) & 7) / 7.0)[:, None]).astype(np.float32)
     return out.astype(np.float32)

@@ -20,18 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from wag.world.fields import GlobalFeatures, global_trees, surface_classes
-from wag.world.plan import (
-    BUILDING,
-    GRASS,
-    PARKING,
-    RAIL,
-    ROAD,
-    TRACK,
-    TREE,
-    WATER,
-    BlockFeatures,
-    CityPlan,
-)
+from wag.world.plan import BlockFeatures, CityPlan
+from wag.world.vocab import BUILDING, GRASS, PARKING, RAIL, ROAD, TRACK, TREE, WATER
 
 
 @dataclass

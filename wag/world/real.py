@@ -354,16 +354,3 @@ def nearest_panorama(
         raise RealWorldError(f"panorama {paths[k]} cannot be read ({exc})") from None
     shift = int(round(north_col_frac * img.shape[1])) % img.shape[1]
     return np.roll(img, -shift, axis=1) if shift else img
-
-
-def open_real_world(spec: str | Path):
-    """A world from a spec: ``real:NAME`` / ``real:PATH`` (a fetched area, :class:`RealWorld`) or
-    ``vigor:ROOT`` / ``vigor:ROOT:CITY`` (a VIGOR city, default Chicago, :class:`~wag.world.real_vigor.VigorWorld`)."""
-    s = str(spec)
-    if s.startswith("vigor:"):
-        from wag.world.real_vigor import VigorWorld
-
-        rest = s[len("vigor:") :]
-        root, sep, city = rest.rpartition(":")
-        return VigorWorld(root, city) if sep else VigorWorld(rest, "Chicago")
-    return RealWorld.open(s)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image
+from scipy.spatial import cKDTree
 
 from wag.data.manifest import data_root
 from wag.data.vigor import (
@@ -62,8 +63,6 @@ class VigorWorld(TileWorldMixin):
                 f"{self.stride_m:.2f} (the lattice stride); got {tile_m}"
             )
         if len(sat_xy) > 1:
-            from scipy.spatial import cKDTree
-
             spacing = float(np.median(cKDTree(sat_xy).query(sat_xy, k=2)[0][:, 1]))
             if abs(spacing / self.stride_m - 1) > 0.05:
                 raise RealWorldError(

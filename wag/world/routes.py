@@ -17,7 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wag.world.plan import MARK_W, MARK_Y, ROAD, seeded_rng
+from wag.world.plan import seeded_rng
+from wag.world.vocab import MARK_W, MARK_Y, ROAD
 
 _DRIVABLE = (ROAD, MARK_W, MARK_Y)
 

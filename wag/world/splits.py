@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wag.world.plan import MARK_W, MARK_Y, ROAD
+from wag.world.vocab import MARK_W, MARK_Y, ROAD
 
 SPLITS = ("train", "val", "test")
 

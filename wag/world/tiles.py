@@ -15,10 +15,10 @@ from skimage.transform import downscale_local_mean, resize
 _WORKER: dict = {}
 
 
-def _init_worker(preset: str, seed: int, config: dict) -> None:
-    from wag.world.world import World
-
-    _WORKER["world"] = World(preset, seed, config)
+def _init_worker(world_cls: type, preset: str, seed: int, config: dict) -> None:
+    """Build the worker's copy of the world (``world_cls`` is pickled by reference: the worker
+    imports it, so this module never imports :mod:`wag.world.world`)."""
+    _WORKER["world"] = world_cls(preset, seed, config)
 
 
 def _chunk_job(args: tuple[int, int, str | int]) -> np.ndarray:
@@ -38,7 +38,9 @@ def iter_chunk_orthos(
             yield (ci, cj), world.chunk_ortho(ci, cj, capture)
         return
     with ProcessPoolExecutor(
-        workers, initializer=_init_worker, initargs=(world.preset, world.seed, world.config)
+        workers,
+        initializer=_init_worker,
+        initargs=(type(world), world.preset, world.seed, world.config),
     ) as ex:
         pending = []
         it = iter(chunks)

@@ -16,18 +16,24 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from skimage.transform import resize
 
 from wag.geo import GridPreset, LocalFrame, TileGrid, grid_preset
+from wag.world import panorama, routes, splits, tiles
 from wag.world.aerial import ortho
 from wag.world.capture import Capture, capture_key, cars_present, make_capture
 from wag.world.config import GENERATOR_VERSION, world_config
+from wag.world.dataset import WorldPairDataset
 from wag.world.fields import GlobalFeatures, surface_classes
 from wag.world.plan import CityPlan
+from wag.world.protocol import WorldLike
 from wag.world.raster import Layers, rasterise
+from wag.world.real import RealWorld
+from wag.world.real_vigor import VigorWorld
 
 
 def pack_layers(
@@ -291,18 +297,14 @@ class World:
         ``indices=None`` streams all tiles. ``workers > 1`` renders chunks in worker processes
         (each builds the same world; results are identical to ``workers=1``).
         """
-        from wag.world.tiles import iter_tiles
-
-        yield from iter_tiles(self, size_px, indices, batch, workers, capture)
+        yield from tiles.iter_tiles(self, size_px, indices, batch, workers, capture)
 
     def render_map(
         self, size_px: int = 2048, capture: str | int = "aerial", workers: int = 1
     ) -> np.ndarray:
         """``(H, W, 3)`` uint8 overview of the whole grid extent, north up, longest side
         ``size_px`` (at most 4096)."""
-        from wag.world.tiles import render_map
-
-        return render_map(self, size_px, capture, workers)
+        return tiles.render_map(self, size_px, capture, workers)
 
     # -- ground -------------------------------------------------------------------------------
     def render_panorama(
@@ -315,9 +317,7 @@ class World:
         (bottom) with ``E = render.pano_elevation_deg`` (45), horizon between the two middle
         rows; camera ``render.camera_height_m`` (2.5 m) above the street.
         """
-        from wag.world.panorama import render_panorama
-
-        return render_panorama(self, xy, size, capture)
+        return panorama.render_panorama(self, xy, size, capture)
 
     def cars_near(self, xy, radius_m: float, cap: Capture) -> np.ndarray:
         """``(K, 4)`` parked cars ``x, y, along_x, hash`` within ``radius_m`` of ``xy`` that
@@ -392,9 +392,7 @@ class World:
     # -- routes, splits, datasets -------------------------------------------------------------
     def route(self, name: str):
         """Route preset ``name`` (``C-1``, ``C-2``, ``C-3`` for Chicago; ``singapore``)."""
-        from wag.world.routes import preset_route
-
-        return preset_route(self, name)
+        return routes.preset_route(self, name)
 
     def drive(
         self,
@@ -405,20 +403,14 @@ class World:
         name: str = "drive",
     ):
         """A drive along the street graph from the intersection nearest ``start_xy``."""
-        from wag.world.routes import drive
-
-        return drive(self, start_xy, length_m, spacing_m, rng, name)
+        return routes.drive(self, start_xy, length_m, spacing_m, rng, name)
 
     @property
     def split_regions(self) -> dict[str, list[tuple[float, float, float, float]]]:
-        from wag.world.splits import split_regions
-
-        return split_regions(self)
+        return splits.split_regions(self)
 
     def tile_indices_of_split(self, split: str) -> np.ndarray:
-        from wag.world.splits import tile_indices_of_split
-
-        return tile_indices_of_split(self, split)
+        return splits.tile_indices_of_split(self, split)
 
     def test_tile_indices(self) -> np.ndarray:
         return self.tile_indices_of_split("test")
@@ -426,9 +418,7 @@ class World:
     def sample_street_xy(
         self, n: int, rng: np.random.Generator, split: str | None = None
     ) -> np.ndarray:
-        from wag.world.splits import sample_street_xy
-
-        return sample_street_xy(self, n, rng, split)
+        return splits.sample_street_xy(self, n, rng, split)
 
     def pair_dataset(
         self,
@@ -438,8 +428,6 @@ class World:
         pano_size: tuple[int, int] = (64, 256),
         seed: int = 0,
     ):
-        from wag.world.dataset import WorldPairDataset
-
         return WorldPairDataset(self, split, n, aerial_px, pano_size, seed)
 
 
@@ -448,7 +436,7 @@ def load_world(
     seed: int = 0,
     difficulty: float | None = None,
     overrides: dict | None = None,
-) -> World:
+) -> WorldLike:
     """Build the synthetic world ``preset`` (``chicago`` or ``singapore``) for ``seed``.
 
     ``difficulty=None`` keeps the preset default (see :mod:`wag.world.config`); ``overrides``
@@ -459,10 +447,19 @@ def load_world(
     ``difficulty`` and ``overrides`` do not apply to them.
     """
     if str(preset).startswith(("real:", "vigor:")):
-        from wag.world.real import open_real_world
-
         return open_real_world(preset)
     return World(preset, seed, world_config(preset, difficulty, overrides))
+
+
+def open_real_world(spec: str | Path) -> RealWorld | VigorWorld:
+    """A world from a spec: ``real:NAME`` / ``real:PATH`` (a fetched area, :class:`RealWorld`) or
+    ``vigor:ROOT`` / ``vigor:ROOT:CITY`` (a VIGOR city, default Chicago, :class:`VigorWorld`)."""
+    s = str(spec)
+    if s.startswith("vigor:"):
+        rest = s[len("vigor:") :]
+        root, sep, city = rest.rpartition(":")
+        return VigorWorld(root, city) if sep else VigorWorld(rest, "Chicago")
+    return RealWorld.open(s)
 
 
 def render_tile(world: World, grid: TileGrid, i: int, j: int, size_px: int = 64) -> np.ndarray:
