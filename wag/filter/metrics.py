@@ -10,10 +10,12 @@
   Step 0 is the first measurement, so ``t`` is also the number of odometry updates before it.
 
 All functions are pure and take normalised ``log_weights`` as in :class:`StepRecord`.
+:class:`MetricsCollector` is the step callback that fills ``record.metrics`` during a run.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -100,7 +102,9 @@ def step_metrics(
     truth_xy: np.ndarray | None,
     radius_m: float,
 ) -> dict[str, float]:
-    """Metrics of one step from normalised linear ``weights`` (the filter's fast path)."""
+    """Metrics of one step from ``(N, 2)`` particles and their ``(N,)`` normalised linear
+    ``weights`` (the filter's fast path): ``spread_m``, and with a ``(2,)`` truth ``error_m``,
+    ``rms_to_truth_m`` and ``mass_within_m`` (within ``radius_m`` metres, inclusive)."""
     out = {"spread_m": float(np.sqrt(_wsum(weights, _sq_dist(particles_xy, estimate_xy))))}
     if truth_xy is not None:
         d2 = _sq_dist(particles_xy, truth_xy)
@@ -108,6 +112,34 @@ def step_metrics(
         out["rms_to_truth_m"] = float(np.sqrt(_wsum(weights, d2)))
         out["mass_within_m"] = _wsum(weights, d2 <= d2.dtype.type(float(radius_m) ** 2))
     return out
+
+
+class MetricsCollector:
+    """Step callback that fills ``record.metrics`` with :func:`step_metrics` (radius
+    ``radius_m``, the tile size) and ``max_similarity``, and ``record.timing_s["metrics"]``.
+
+    It uses the record's linear ``weights`` (the filter's own), else ``exp(log_weights)``.
+    ``ParticleFilter(compute_metrics=True)`` (the default) puts one first among its callbacks,
+    so that the callbacks after it (Rerun logging) find the metrics in the record.
+    """
+
+    def __init__(self, radius_m: float) -> None:
+        self.radius_m = float(radius_m)
+
+    def start(self, meta: dict[str, Any]) -> None:
+        pass
+
+    def step(self, record: StepRecord) -> None:
+        t0 = time.perf_counter()
+        w = record.weights if record.weights is not None else _weights(record.log_weights)
+        m = step_metrics(record.particles_xy, w, record.estimate_xy, record.truth_xy, self.radius_m)
+        if record.similarity is not None:
+            m["max_similarity"] = float(np.max(record.similarity))
+        record.metrics.update(m)
+        record.timing_s["metrics"] = time.perf_counter() - t0
+
+    def close(self, error: BaseException | None) -> None:
+        pass
 
 
 def table(records: Sequence[StepRecord]) -> dict[str, np.ndarray]:

@@ -6,9 +6,13 @@ step's similarity vector (:mod:`wag.filter.measurement`), estimate (weighted mea
 under ``ess_threshold * N``. Weights are kept as normalised log-weights. The first measurement has
 no odometry before it: step 0 weights and resamples the initial cloud.
 
-Each step returns a :class:`StepRecord` and hands it to the callbacks (collectors: metrics, Rerun
-logging), which follow :class:`StepCallback`: ``start(meta)`` before the first step, ``step(record)``
-after every step, ``close(error)`` at the end, also when the run raises.
+:meth:`ParticleFilter.step` reads like the maths (as ``SMC.__next__`` in the ``particles``
+library): ``_predict``, ``_weight``, ``_estimate``, then the callbacks, then ``_maybe_resample``.
+Each step returns a :class:`StepRecord`. The callbacks (collectors: the metrics,
+:class:`wag.filter.metrics.MetricsCollector`, attached by default; Rerun logging) follow
+:class:`StepCallback`: ``start(meta)`` before the first step, ``step(record)`` in every step once
+the particles are weighted (before resampling, as particles' collectors), ``close(error)`` at the
+end, also when the run raises.
 
 If every weight is zero or not finite (every particle off the map, or a NaN similarity), the step
 keeps the predicted particles with uniform weights, sets ``record.degenerate`` and the run goes on.
@@ -28,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from wag.filter.measurement import MeasurementModel
-from wag.filter.metrics import step_metrics
+from wag.filter.metrics import MetricsCollector
 from wag.filter.motion import MotionModel
 from wag.filter.record import StepCallback, StepRecord
 from wag.filter.resampling import Workspace, get_resampler
@@ -50,11 +54,14 @@ class ParticleFilter:
             resamples only when ``ESS < ess_threshold * N``.
         rng: the explicit seeded generator, ``np.random.default_rng(seed)``; every draw uses it.
         callbacks: step callbacks (see :class:`StepCallback`).
-        compute_metrics: fill ``record.metrics`` (spread, and error / RMS / mass within one tile
-            of the truth when the truth is given); costs about 0.5 ms per step at ``N = 100,000``.
-        copy_records: records own copies of the particles and log-weights (safe). With ``False``
-            they are views of the filter's buffers, valid only until the next ``step()``:
-            callbacks must copy what they keep.
+        compute_metrics: put a :class:`~wag.filter.metrics.MetricsCollector` first among the
+            callbacks: it fills ``record.metrics`` (spread, and error / RMS / mass within one
+            tile of the truth when the truth is given); about 0.5 ms per step at ``N = 100,000``.
+        copy_records: the records that ``step()`` returns own copies of the particles and
+            log-weights (safe). With ``False`` they are views of the filter's buffers, valid only
+            until the next ``step()`` (the log-weights only until the resampling). Callbacks
+            always see views, valid while they run: they must copy what they keep, and never
+            write into them.
     """
 
     def __init__(
@@ -88,8 +95,9 @@ class ParticleFilter:
         self._resample = get_resampler(resampler)
         self.ess_threshold = ess_threshold
         self.rng = rng
-        self.callbacks = list(callbacks)
         self.compute_metrics = compute_metrics
+        self.callbacks = [MetricsCollector(grid.tile_m)] if compute_metrics else []
+        self.callbacks += list(callbacks)
         self.copy_records = copy_records
         n = self.n
         # particle buffers: resampling gathers from _p into _q, then they swap
@@ -250,7 +258,47 @@ class ParticleFilter:
             similarity: ``(n_tiles,)`` float32 cosine similarity of the query against every tile.
             truth_xy: ``(2,)`` true position (metres) for the metrics, or None.
             extra: carried into ``record.extra``.
+
+        Returns:
+            The step's record, after every callback has seen it.
         """
+        s = self._check_step(similarity)
+        self._start()
+        t0 = time.perf_counter()
+        if odometry_xy is not None:
+            self._predict(odometry_xy)
+        t1 = time.perf_counter()
+        degenerate = self._weight(s)
+        t2 = time.perf_counter()
+        estimate_xy, ess = self._estimate()
+        t3 = time.perf_counter()
+        rec = StepRecord(
+            step=self.t,
+            particles_xy=self._p,
+            log_weights=self._logw,
+            estimate_xy=estimate_xy,
+            ess=ess,
+            similarity=s,
+            truth_xy=None if truth_xy is None else np.asarray(truth_xy, np.float64).reshape(2),
+            degenerate=degenerate,
+            resampled=self._resample_due(ess),
+            timing_s={"predict": t1 - t0, "weight": t2 - t1, "estimate": t3 - t2},
+            extra=dict(extra or {}),
+            weights=self._w,
+        )
+        self.t += 1
+        for cb in self.callbacks:  # the collectors see the weighted cloud, as in particles' SMC
+            cb.step(rec)
+        t4 = time.perf_counter()
+        if self.copy_records:
+            self._keep(rec)
+        t5 = time.perf_counter()
+        self._maybe_resample(rec.resampled)
+        t6 = time.perf_counter()
+        rec.timing_s.update(copy=t5 - t4, resample=t6 - t5, filter=(t3 - t0) + (t6 - t5))
+        return rec
+
+    def _check_step(self, similarity: np.ndarray) -> np.ndarray:
         if not self._initialised:
             raise RuntimeError(
                 "initialise the particles first: init_gaussian(), init_at() or init_uniform()"
@@ -258,96 +306,77 @@ class ParticleFilter:
         s = np.asarray(similarity)
         if s.shape != (self.grid.n_tiles,):
             raise ValueError(
-                f"similarity must have shape ({self.grid.n_tiles},) (one value per tile); got {s.shape}"
+                f"similarity must have shape ({self.grid.n_tiles},) (one value per tile); "
+                f"got {s.shape}"
             )
-        self._start()
-        t0 = time.perf_counter()
-        if odometry_xy is not None:
-            self.motion.predict(self._p, odometry_xy, self.rng, self._noise, self._noise_work)
-        t1 = time.perf_counter()
-        idx = self.tile_index()
-        table = self._table
+        return s
+
+    def _predict(self, odometry_xy: np.ndarray) -> None:
+        """Move the particles in place by the ``(2,)`` odometry plus noise (the motion model)."""
+        self.motion.predict(self._p, odometry_xy, self.rng, self._noise, self._noise_work)
+
+    def _weight(self, s: np.ndarray) -> bool:
+        """Multiply the weights by the likelihood of ``s`` and normalise (``_w`` linear, ``_logw``
+        log). Returns ``True`` (degenerate) when every weight is zero or not finite: the weights
+        are then made uniform."""
+        table = self._table  # one value per tile, then -inf for the particles off the grid
         self.measurement.tile_log_likelihood(s, out=table[:-1])
         table[-1] = -np.inf
-        ll = np.take(table, idx, out=self._ll)
+        ll = np.take(table, self.tile_index(), out=self._ll)
         if not self._uniform_logw:
             ll += self._logw
         m = float(ll.max())
-        w, logw = self._w, self._logw
-        degenerate = not math.isfinite(m)
-        if degenerate:
-            w.fill(1.0 / self.n)
-            logw.fill(-math.log(self.n))
-        else:
-            np.subtract(ll, m, out=w)
-            np.exp(w, out=w)  # NaN entries (none unless the model produced one) are caught below
-            total = float(w.sum())
-            if not (math.isfinite(total) and total > 0):
-                degenerate = True
-                w.fill(1.0 / self.n)
-                logw.fill(-math.log(self.n))
-            else:
-                w *= 1.0 / total
-                np.subtract(ll, m + math.log(total), out=logw)
-        t2 = time.perf_counter()
-        p = self._p
+        if not math.isfinite(m):
+            self._set_uniform()
+            return True
+        w = self._w
+        np.subtract(ll, m, out=w)
+        np.exp(w, out=w)  # a NaN (none unless the model produced one) makes the total NaN
+        total = float(w.sum())
+        if not (math.isfinite(total) and total > 0):
+            self._set_uniform()
+            return True
+        w *= 1.0 / total
+        np.subtract(ll, m + math.log(total), out=self._logw)
+        return False
+
+    def _set_uniform(self) -> None:
+        """Uniform weights, linear and log (the fallback when every weight is zero)."""
+        self._w.fill(1.0 / self.n)
+        self._logw.fill(-math.log(self.n))
+
+    def _estimate(self) -> tuple[np.ndarray, float]:
+        """``(2,)`` float64 weighted mean of the particles and the ESS ``1 / sum(w^2)``."""
         # no BLAS here: a threaded ddot/sgemv spins against the other threads of the process
         # nor strided mixed-dtype loops: (N, 2) float32 viewed as (N,) complex64 times float32
         # weights, pairwise-summed (relative error ~ 6e-8 log2 N: about 1 mm at 1 km)
+        w = self._w
         np.copyto(self._w32, w, casting="same_kind")
-        z = np.multiply(p.view(np.complex64)[:, 0], self._w32, out=self._c64)
+        z = np.multiply(self._p.view(np.complex64)[:, 0], self._w32, out=self._c64)
         zs = complex(z.sum())
-        est = np.array([zs.real, zs.imag], dtype=np.float64)
         buf = self._work.f64b
         np.multiply(w, w, out=buf)
-        ess = 1.0 / float(buf.sum())
-        t3 = time.perf_counter()
-        truth = None if truth_xy is None else np.asarray(truth_xy, dtype=np.float64).reshape(2)
-        metrics = step_metrics(p, w, est, truth, self.grid.tile_m) if self.compute_metrics else {}
-        if self.compute_metrics:
-            metrics["max_similarity"] = float(np.max(s))
-        t4 = time.perf_counter()
-        if self.copy_records:
-            rec_p, rec_lw = p.copy(), logw.copy()
-        else:
-            rec_p, rec_lw = p, logw
-        do_resample = self.ess_threshold is None or ess < self.ess_threshold * self.n
-        t5 = time.perf_counter()
-        if do_resample:
-            parents = self._resample(w, self.rng, out=self._parents, work=self._work)
-            np.take(p, parents, axis=0, out=self._q)
-            self._p, self._q = self._q, self._p
-            logw.fill(-math.log(self.n))
-            self._uniform_logw = True
-        else:
+        return np.array([zs.real, zs.imag], dtype=np.float64), 1.0 / float(buf.sum())
+
+    def _keep(self, rec: StepRecord) -> None:
+        """Give ``rec`` its own copies of the particles and log-weights (resampling is about to
+        overwrite the log-weights) and drop its view of the linear weights."""
+        rec.particles_xy, rec.log_weights, rec.weights = self._p.copy(), self._logw.copy(), None
+
+    def _resample_due(self, ess: float) -> bool:
+        """Every step (``ess_threshold`` None, the paper), or when ``ess < ess_threshold * N``."""
+        return self.ess_threshold is None or ess < self.ess_threshold * self.n
+
+    def _maybe_resample(self, due: bool) -> None:
+        """Resample the particles if ``due`` (weights then uniform), else carry the weights."""
+        if not due:
             self._uniform_logw = False
-        t6 = time.perf_counter()
-        rec = StepRecord(
-            step=self.t,
-            particles_xy=rec_p,
-            log_weights=rec_lw,
-            estimate_xy=est,
-            ess=ess,
-            similarity=s,
-            truth_xy=truth,
-            degenerate=degenerate,
-            resampled=do_resample,
-            timing_s={
-                "predict": t1 - t0,
-                "weight": t2 - t1,
-                "estimate": t3 - t2,
-                "metrics": t4 - t3,
-                "copy": t5 - t4,
-                "resample": t6 - t5,
-                "filter": (t3 - t0) + (t6 - t5),
-            },
-            extra=dict(extra or {}),
-            metrics=metrics,
-        )
-        self.t += 1
-        for cb in self.callbacks:
-            cb.step(rec)
-        return rec
+            return
+        parents = self._resample(self._w, self.rng, out=self._parents, work=self._work)
+        np.take(self._p, parents, axis=0, out=self._q)
+        self._p, self._q = self._q, self._p
+        self._logw.fill(-math.log(self.n))
+        self._uniform_logw = True
 
     # -- a whole run ----------------------------------------------------------------------
     def iterate(
@@ -478,4 +507,5 @@ def _summary(rec: StepRecord) -> StepRecord:
         timing_s=rec.timing_s,
         extra={},
         metrics=rec.metrics,
+        weights=None,
     )

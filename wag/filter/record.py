@@ -1,8 +1,11 @@
 """The per-step record the particle filter hands to its callbacks (metrics, Rerun, tables).
 
 Callbacks follow the :class:`StepCallback` protocol: ``start(meta)`` once before the first step,
-``step(record)`` after every step, ``close(error)`` once at the end (``error`` is the exception
-that stopped the run, or ``None``), so a sink can finalise its output even when a run fails.
+``step(record)`` in every step once the particles are weighted and the estimate made, before the
+resampling (the record's arrays are then views of the filter's buffers: copy what you keep, never
+write into them), ``close(error)`` once at the end (``error`` is the exception that stopped the
+run, or ``None``), so a sink can finalise its output even when a run fails. Callbacks run in
+order: the metrics collector first, so that later ones find ``record.metrics`` filled.
 """
 
 from __future__ import annotations
@@ -30,16 +33,22 @@ class StepRecord:
         degenerate: ``True`` when every weight was zero or not finite and the step kept the
             predicted particles with uniform weights.
         resampled: whether the step resampled after weighting.
-        timing_s: seconds spent per phase, e.g. ``{"predict": ..., "weight": ..., "estimate": ...,
-            "resample": ...}``.
+        timing_s: seconds spent per phase: ``predict``, ``weight``, ``estimate``, ``metrics``
+            (the metrics collector), ``copy``, ``resample`` and ``filter`` (predict + weight +
+            estimate + resample); the last three are added after the callbacks have run.
         extra: anything a caller wants to carry along (e.g. the query panorama).
-        metrics: per-step metrics computed by the filter (see :func:`wag.filter.metrics.step_metrics`):
-            ``spread_m`` always, ``error_m``, ``rms_to_truth_m``, ``mass_within_m`` when the truth is
-            known, plus ``max_similarity``.
+        metrics: per-step metrics, filled by the step callback
+            :class:`wag.filter.metrics.MetricsCollector` (attached by default):
+            ``spread_m`` always, ``error_m``, ``rms_to_truth_m``, ``mass_within_m`` when the
+            truth is known, plus ``max_similarity``.
+        weights: ``(N,)`` float64 normalised linear weights, the very numbers the estimate and
+            the resampling use (``exp(log_weights)`` up to rounding): a view of the filter's
+            buffer (valid until the next step), ``None`` in the records that ``step()`` returns
+            when the filter copies its records.
 
     ``ParticleFilter.run(keep="summary")`` stores records whose ``particles_xy`` is ``(0, 2)`` and
-    ``log_weights`` ``(0,)`` (empty arrays) and whose ``similarity`` is ``None``; callbacks always
-    see full records.
+    ``log_weights`` ``(0,)`` (empty arrays) and whose ``similarity`` and ``weights`` are
+    ``None``; callbacks always see full records.
     """
 
     step: int
@@ -54,6 +63,7 @@ class StepRecord:
     timing_s: dict[str, float] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, float] = field(default_factory=dict)
+    weights: np.ndarray | None = None
 
 
 class StepCallback(Protocol):
