@@ -23,6 +23,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -39,8 +40,10 @@ from wag.nn.checkpoint import (
     read_checkpoint,
     save_checkpoint,
 )
+from wag.nn.data import build_pair_dataset
 from wag.nn.losses import TrinomialParams, get_loss, pair_labels
 from wag.nn.model import ModelConfig, SiameseNet, default_device, load_vgg16_weights
+from wag.retrieval import ranks_of_true
 
 DEFAULTS: dict = {
     "data": {
@@ -235,9 +238,9 @@ def validate(model: SiameseNet, ds, conf: dict, loss_fn, device: torch.device) -
     out = {"val_loss": float(np.mean(losses)) if losses else float("nan")}
     for name, ea in (("pos", epos), ("semi", esemi)):
         sim = eg @ ea.T
-        rank = (sim > sim.diagonal()[:, None]).sum(dim=1)
-        out[f"val_{name}_r1"] = float((rank < 1).float().mean())
-        out[f"val_{name}_r5"] = float((rank < 5).float().mean())
+        rank = ranks_of_true(sim.float().cpu().numpy(), np.arange(len(sim)))  # the one tie rule
+        out[f"val_{name}_r1"] = float(np.mean(rank < 1))
+        out[f"val_{name}_r5"] = float(np.mean(rank < 5))
         out[f"val_{name}_sim"] = float(sim.diagonal().mean())
     model.train()
     return out
@@ -269,8 +272,11 @@ class _BatchSet(torch.utils.data.Dataset):
         return collate([self.ds[int(i)] for i in self.batches[k]], self.with_semi, rng)
 
 
-def BatchLoader(ds, batches, with_semi: bool, aug_seed: int | None, epoch: int, num_workers: int):  # noqa: N802
-    """Iterate the collated batches of an epoch in order (``num_workers`` > 0: in worker processes)."""
+def batch_loader(
+    ds, batches, with_semi: bool, aug_seed: int | None, epoch: int, num_workers: int
+) -> torch.utils.data.DataLoader:
+    """Iterate the collated batches of an epoch in order (``num_workers`` > 0: in worker
+    processes)."""
     return torch.utils.data.DataLoader(
         _BatchSet(ds, batches, with_semi, aug_seed, epoch),
         batch_size=None,
@@ -305,6 +311,152 @@ def _build_model(conf: dict, device: torch.device) -> tuple[SiameseNet, dict]:
     return model.to(device), init_meta
 
 
+@dataclass
+class _RunState:
+    """Where a training run stands: the model and what the next epoch continues from."""
+
+    model: SiameseNet
+    init_meta: dict
+    history: list[dict] = field(default_factory=list)
+    start_epoch: int = 0
+    elapsed_s: float = 0.0
+    train_state: dict | None = None  # optimizer and scheduler state of a resumed run
+
+
+def _resume_or_start(conf: dict, last: Path, device: torch.device) -> _RunState:
+    """The state saved in ``last`` (``last.pt``) if it exists and was written by the same
+    configuration (else :class:`CheckpointError`), or a fresh model."""
+    if not last.exists():
+        model, init_meta = _build_model(conf, device)
+        return _RunState(model, init_meta)
+    obj = read_checkpoint(last)
+    saved = obj["meta"].get("train_config")
+    try:  # a run written before an option existed resumes under the option's default
+        saved = merge(DEFAULTS, saved, where=str(last))
+    except ConfigError as exc:
+        raise CheckpointError(
+            f"{last} was written with options this version no longer has ({exc}); "
+            f"use another --out folder (or delete {last})"
+        ) from exc
+    if _comparable(saved) != _comparable(conf):
+        raise CheckpointError(
+            f"{last} was written by a different configuration; resume with the same one "
+            f"or use another --out folder (or delete {last})"
+        )
+    return _RunState(
+        model_from_checkpoint(obj).to(device),
+        obj["meta"].get("init_meta", {}),
+        list(obj["meta"]["history"]),
+        int(obj["meta"]["epoch"]),
+        float(obj["meta"].get("train_seconds", 0.0)),
+        obj["train_state"],
+    )
+
+
+def _optimiser(
+    conf: dict, state: _RunState, train_ds
+) -> tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.LambdaLR]:
+    """AdamW and the warm-up + cosine schedule over all epochs (:func:`lr_factor`), restored
+    from ``state`` when the run resumes."""
+    opt = torch.optim.AdamW(
+        state.model.parameters(),
+        lr=float(conf["optim"]["lr"]),
+        weight_decay=float(conf["optim"]["weight_decay"]),
+    )
+    steps_per_epoch = len(epoch_batches(train_ds, conf, 0, shuffle_seed=int(conf["seed"])))
+    if steps_per_epoch == 0:
+        raise ValueError(
+            f"training set of {len(train_ds)} samples gives no full batch of "
+            f"{conf['optim']['batch_size']}; lower optim.batch_size or raise data.n_train"
+        )
+    total = steps_per_epoch * int(conf["optim"]["epochs"])
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, total, conf["optim"]))
+    if state.train_state is not None:
+        opt.load_state_dict(state.train_state["optimizer"])
+        sched.load_state_dict(state.train_state["scheduler"])
+    return opt, sched
+
+
+def _train_epoch(
+    model: SiameseNet,
+    opt: torch.optim.Optimizer,
+    sched: torch.optim.lr_scheduler.LambdaLR,
+    train_ds,
+    conf: dict,
+    epoch: int,
+    loss_fn,
+    device: torch.device,
+    desc: str,
+    progress: bool,
+) -> tuple[float, int]:
+    """One epoch of optimiser steps; returns the summed loss (times batch size) and the number
+    of samples seen."""
+    t0 = time.perf_counter()
+    with_semi = bool(conf["loss"]["semi_in_batch"])
+    batches = epoch_batches(
+        train_ds, conf, epoch, shuffle_seed=int(conf["seed"]), model=model, device=device
+    )
+    loader = batch_loader(
+        train_ds,
+        batches,
+        with_semi,
+        int(conf["seed"]) if conf["data"]["augment"] else None,
+        epoch,
+        int(conf["num_workers"]),
+    )
+    bar = tqdm(loader, desc=desc, unit="batch", disable=not progress, leave=False)
+    run_loss, n_samples = 0.0, 0
+    for b in bar:
+        b = Batch(b.ground.to(device), b.aerial.to(device), b.with_semi)
+        eg, ea = model(b.ground, b.aerial)
+        loss = loss_fn(eg @ ea.T, pair_labels(b.size, with_semi, device=device))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        run_loss += float(loss.detach()) * b.size
+        n_samples += b.size
+        rate = n_samples / max(1e-9, time.perf_counter() - t0)
+        bar.set_postfix(loss=f"{run_loss / n_samples:.4f}", samples_s=f"{rate:.0f}")
+    return run_loss, n_samples
+
+
+def _save_epoch(
+    out_dir: Path,
+    state: _RunState,
+    opt: torch.optim.Optimizer,
+    sched: torch.optim.lr_scheduler.LambdaLR,
+    base_meta: dict,
+) -> None:
+    """``last.pt`` (weights, optimiser and schedule: what a resume needs) and ``history.json``
+    after an epoch (the last row of ``state.history``)."""
+    epoch = int(state.history[-1]["epoch"])
+    meta = {
+        **base_meta,
+        "epoch": epoch,
+        "epochs_total": epoch + int(state.init_meta.get("init_epochs") or 0),
+        "history": state.history,
+        "train_seconds": state.elapsed_s,
+    }
+    save_checkpoint(
+        out_dir / "last.pt",
+        state.model,
+        meta,
+        {"optimizer": opt.state_dict(), "scheduler": sched.state_dict()},
+    )
+    write_json(out_dir / "history.json", state.history)
+
+
+def _finish(out_dir: Path, epochs: int) -> Path:
+    """``final.pt`` (weights and metadata only) once ``last.pt`` holds every epoch."""
+    obj = read_checkpoint(out_dir / "last.pt")
+    final = out_dir / "final.pt"
+    if int(obj["meta"]["epoch"]) >= epochs:
+        meta = {k: v for k, v in obj["meta"].items() if k not in ("sha256", "path")}
+        save_checkpoint(final, model_from_checkpoint(obj), meta, None)
+    return final
+
+
 def train(
     conf: dict,
     out_dir: str | Path,
@@ -324,8 +476,6 @@ def train(
         datasets: ``(train, val)`` pair datasets (default: :func:`wag.nn.data.build_pair_dataset`).
         stop_after_epochs: stop (as if interrupted) after this many epochs of this call.
     """
-    from wag.nn.data import build_pair_dataset
-
     out_dir = Path(out_dir)
     torch.set_num_threads(int(conf["threads"]))
     device = resolve_device(conf["device"])
@@ -336,101 +486,29 @@ def train(
         )
     train_ds, val_ds = datasets
     loss_fn = make_loss(conf["loss"])
-    with_semi = bool(conf["loss"]["semi_in_batch"])
     epochs = int(conf["optim"]["epochs"])
-
-    last = out_dir / "last.pt"
-    history: list[dict] = []
-    start_epoch = 0
-    elapsed = 0.0
-    if last.exists():
-        obj = read_checkpoint(last)
-        saved = obj["meta"].get("train_config")
-        try:  # a run written before an option existed resumes under the option's default
-            saved = merge(DEFAULTS, saved, where=str(last))
-        except ConfigError as exc:
-            raise CheckpointError(
-                f"{last} was written with options this version no longer has ({exc}); "
-                f"use another --out folder (or delete {last})"
-            ) from exc
-        if _comparable(saved) != _comparable(conf):
-            raise CheckpointError(
-                f"{last} was written by a different configuration; resume with the same one "
-                f"or use another --out folder (or delete {last})"
-            )
-        model = model_from_checkpoint(obj).to(device)
-        init_meta = obj["meta"].get("init_meta", {})
-        history = list(obj["meta"]["history"])
-        start_epoch = int(obj["meta"]["epoch"])
-        elapsed = float(obj["meta"].get("train_seconds", 0.0))
-        ts = obj["train_state"]
-    else:
-        model, init_meta = _build_model(conf, device)
-        ts = None
-    opt = torch.optim.AdamW(
-        model.parameters(),
-        lr=float(conf["optim"]["lr"]),
-        weight_decay=float(conf["optim"]["weight_decay"]),
-    )
-    steps_per_epoch = len(epoch_batches(train_ds, conf, 0, shuffle_seed=int(conf["seed"])))
-    if steps_per_epoch == 0:
-        raise ValueError(
-            f"training set of {len(train_ds)} samples gives no full batch of "
-            f"{conf['optim']['batch_size']}; lower optim.batch_size or raise data.n_train"
-        )
-    total = steps_per_epoch * epochs
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, total, conf["optim"]))
-    if ts is not None:
-        opt.load_state_dict(ts["optimizer"])
-        sched.load_state_dict(ts["scheduler"])
-    model.train()
+    state = _resume_or_start(conf, out_dir / "last.pt", device)
+    opt, sched = _optimiser(conf, state, train_ds)
+    state.model.train()
     base_meta = {
         "preset": preset,
         "train_config": copy.deepcopy(conf),
-        "init_meta": init_meta,
+        "init_meta": state.init_meta,
         "world": _world_meta(train_ds),
         "torch": str(torch.__version__),
     }
-
-    done_this_call = 0
-    for epoch in range(start_epoch, epochs):
-        if stop_after_epochs is not None and done_this_call >= stop_after_epochs:
-            break
+    end = (
+        epochs if stop_after_epochs is None else min(epochs, state.start_epoch + stop_after_epochs)
+    )
+    for epoch in range(state.start_epoch, end):
         t0 = time.perf_counter()
-        batches = epoch_batches(
-            train_ds, conf, epoch, shuffle_seed=int(conf["seed"]), model=model, device=device
+        desc = f"{preset} epoch {epoch + 1}/{epochs}"
+        run_loss, n_samples = _train_epoch(
+            state.model, opt, sched, train_ds, conf, epoch, loss_fn, device, desc, progress
         )
-        loader = BatchLoader(
-            train_ds,
-            batches,
-            with_semi,
-            int(conf["seed"]) if conf["data"]["augment"] else None,
-            epoch,
-            int(conf["num_workers"]),
-        )
-        bar = tqdm(
-            loader,
-            desc=f"{preset} epoch {epoch + 1}/{epochs}",
-            unit="batch",
-            disable=not progress,
-            leave=False,
-        )
-        run_loss, n_samples = 0.0, 0
-        for b in bar:
-            b = Batch(b.ground.to(device), b.aerial.to(device), b.with_semi)
-            eg, ea = model(b.ground, b.aerial)
-            loss = loss_fn(eg @ ea.T, pair_labels(b.size, with_semi, device=device))
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            sched.step()
-            run_loss += float(loss.detach()) * b.size
-            n_samples += b.size
-            rate = n_samples / max(1e-9, time.perf_counter() - t0)
-            bar.set_postfix(loss=f"{run_loss / n_samples:.4f}", samples_s=f"{rate:.0f}")
         train_s = time.perf_counter() - t0
-        val = validate(model, val_ds, conf, loss_fn, device)
-        elapsed += time.perf_counter() - t0
+        val = validate(state.model, val_ds, conf, loss_fn, device)
+        state.elapsed_s += time.perf_counter() - t0
         row = {
             "epoch": epoch + 1,
             "train_loss": run_loss / max(1, n_samples),
@@ -438,31 +516,13 @@ def train(
             "lr": sched.get_last_lr()[0],
             **val,
         }
-        history.append(row)
+        state.history.append(row)
         if progress:
             tqdm.write(
-                f"{preset} epoch {epoch + 1}/{epochs}: "
-                + ", ".join(f"{k}={v:.4g}" for k, v in row.items() if k != "epoch")
+                f"{desc}: " + ", ".join(f"{k}={v:.4g}" for k, v in row.items() if k != "epoch")
             )
-        meta = {
-            **base_meta,
-            "epoch": epoch + 1,
-            "epochs_total": epoch + 1 + int(init_meta.get("init_epochs") or 0),
-            "history": history,
-            "train_seconds": elapsed,
-        }
-        save_checkpoint(
-            last, model, meta, {"optimizer": opt.state_dict(), "scheduler": sched.state_dict()}
-        )
-        write_json(out_dir / "history.json", history)
-        done_this_call += 1
-
-    obj = read_checkpoint(last)
-    final = out_dir / "final.pt"
-    if int(obj["meta"]["epoch"]) >= epochs:
-        meta = {k: v for k, v in obj["meta"].items() if k not in ("sha256", "path")}
-        save_checkpoint(final, model_from_checkpoint(obj), meta, None)
-    return final
+        _save_epoch(out_dir, state, opt, sched, base_meta)
+    return _finish(out_dir, epochs)
 
 
 def _comparable(conf: Any) -> Any:
