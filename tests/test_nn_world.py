@@ -11,13 +11,12 @@ from wag.nn.data import world_pairs
 from wag.nn.evaluate import evaluate_retrieval, pair_similarities, sample_queries
 from wag.nn.train import train, train_config
 from wag.retrieval import one_percent_k
-
-world_mod = pytest.importorskip("wag.world")
+from wag.world import load_world
 
 
 @pytest.fixture(scope="module")
 def world():
-    return world_mod.load_world("chicago", seed=0)
+    return load_world("chicago", seed=0)
 
 
 @pytest.fixture(scope="module")

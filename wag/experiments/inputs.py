@@ -24,13 +24,16 @@ import hashlib
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from wag.data.manifest import data_root
 from wag.experiments.loop import RunInputs
 from wag.io import atomic_path, save_npy, write_json
+
+if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
+    from wag.world.protocol import WorldLike
 
 #: Route panoramas rendered (and embedded) per cache chunk.
 CHUNK = 25
@@ -52,7 +55,7 @@ def _safe(s: str) -> str:
 
 
 @functools.lru_cache(maxsize=4)
-def world_for(preset: str, seed: int = 0) -> Any:
+def world_for(preset: str, seed: int = 0) -> WorldLike:
     """The synthetic world (memoised per process: plans are lazy, chunks are LRU-cached)."""
     from wag.world import load_world
 
@@ -99,7 +102,7 @@ def fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 
 
-def world_key(world: Any) -> str:
+def world_key(world: WorldLike) -> str:
     """``<preset>-seed<k>-<version>-<config hash>``: names a world's caches (the generator version
     alone is shared by every preset and seed)."""
     conf = json.dumps(getattr(world, "config", {}), sort_keys=True, default=str).encode()
@@ -108,14 +111,14 @@ def world_key(world: Any) -> str:
     )
 
 
-def _route_dir(world: Any, route: Any, size: tuple[int, int], capture: int | None) -> Path:
+def _route_dir(world: WorldLike, route: Any, size: tuple[int, int], capture: int | None) -> Path:
     cap = "default" if capture is None else str(int(capture))
     return (
         cache_root() / world_key(world) / f"route-{_safe(route.name)}-{size[0]}x{size[1]}-cap{cap}"
     )
 
 
-def map_image(world: Any) -> np.ndarray:
+def map_image(world: WorldLike) -> np.ndarray:
     """``(H, W, 3)`` uint8 north-up map of the world, longest side about :data:`MAP_PX`, cached
     as PNG. Assembled from the downsampled tiles that :func:`tile_database` kept while rendering
     (the same local mean of the same pixels as ``world.render_map``, which would render the whole
@@ -149,7 +152,7 @@ def map_image(world: Any) -> np.ndarray:
 
 
 def route_panoramas(
-    world: Any,
+    world: WorldLike,
     route: Any,
     size: tuple[int, int],
     capture: int | None,
@@ -236,7 +239,7 @@ class _ReplayWorld:
     """A world whose ``iter_tiles`` replays the last request's images, so that several networks
     embed each block of tiles from one rendering (one block in memory: 4096 tiles, 50 MB at 64 px)."""
 
-    def __init__(self, world: Any, on_render: Any = None) -> None:
+    def __init__(self, world: WorldLike, on_render: Any = None) -> None:
         self._world = world
         self.grid, self.version = world.grid, world.version
         self._key: tuple | None = None
@@ -268,7 +271,7 @@ class _ReplayWorld:
 
 
 def tile_database(
-    world: Any, models: dict[str, Any], tile_px: int, progress: bool = True
+    world: WorldLike, models: dict[str, Any], tile_px: int, progress: bool = True
 ) -> dict[str, np.ndarray]:
     """``{name: (n_tiles, D) float32}`` tile embeddings of ``world`` for each network, rendered
     block by block (:data:`TILE_BLOCK` tiles) once for all of them and embedded with

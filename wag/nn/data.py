@@ -18,7 +18,7 @@ import hashlib
 import json
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -27,6 +27,9 @@ from wag.data.manifest import data_root
 from wag.data.pairs import PairDataset
 from wag.io import atomic_path
 from wag.nn.batches import ArrayPairs, stack_samples
+
+if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
+    from wag.world.protocol import WorldLike
 
 SOURCES: dict[str, Callable[[dict, str], PairDataset]] = {}
 CHUNK = 256
@@ -60,7 +63,7 @@ def build_pair_dataset(data_conf: dict, split: str, progress: bool = True) -> Pa
     return SOURCES[source](data_conf, split)
 
 
-def load_world_from_conf(world_conf: dict):
+def load_world_from_conf(world_conf: dict) -> WorldLike:
     from wag.world import load_world
 
     return load_world(
@@ -72,7 +75,7 @@ def load_world_from_conf(world_conf: dict):
 
 
 def world_pairs(
-    data_conf: dict, split: str, progress: bool = True, world: Any = None
+    data_conf: dict, split: str, progress: bool = True, world: WorldLike | None = None
 ) -> ArrayPairs:
     """Render (or load from the cache) ``n_<split>`` pairs of the synthetic world.
 
@@ -194,7 +197,9 @@ def _render_part(
     return out, float(ds.footprint_m)
 
 
-def _jittered_positive(world, sample, k: int, seed: int, frac: float, px: int) -> np.ndarray:
+def _jittered_positive(
+    world: WorldLike, sample, k: int, seed: int, frac: float, px: int
+) -> np.ndarray:
     """The positive aerial image re-centred so the location sits uniformly in ``|d| < frac W``.
 
     With ``frac = 0.25`` the location is anywhere in the central box, the paper's (and VIGOR's)
@@ -205,7 +210,7 @@ def _jittered_positive(world, sample, k: int, seed: int, frac: float, px: int) -
     return world.render_aerial(np.asarray(sample.xy) - d, sample.footprint_m, px)
 
 
-def world_identity(world) -> dict:
+def world_identity(world: WorldLike) -> dict:
     """What makes two worlds render the same pixels: generator version, preset, seed, config."""
     conf = getattr(world, "config", None)
     conf_sha = (

@@ -15,7 +15,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -26,6 +26,9 @@ from wag.io import save_npy, write_json
 from wag.nn.checkpoint import payload_sha256
 from wag.nn.data import world_identity
 from wag.nn.model import SiameseNet, to_input
+
+if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
+    from wag.world.protocol import WorldLike
 
 CHUNK_TILES = 4096
 CACHE_FORMAT = "wag-tile-embeddings-v1"
@@ -43,7 +46,7 @@ def model_identity(model: SiameseNet) -> dict[str, Any]:
     }
 
 
-def default_cache_dir(world, model: SiameseNet, size_px: int) -> Path:
+def default_cache_dir(world: WorldLike, model: SiameseNet, size_px: int) -> Path:
     """``<data root>/cache/embeddings/<version>-<preset>-s<seed>-<config sha>/<weights sha>-<size>px``."""
     ident = model_identity(model)["weights_sha256"][:16]
     w = world_identity(world)
@@ -82,7 +85,7 @@ def embed_panoramas(model: SiameseNet, panos: np.ndarray, batch: int = 64) -> np
 
 
 def embed_tiles(
-    world,
+    world: WorldLike,
     model: SiameseNet,
     size_px: int = 64,
     cache_dir: Path | str | None | bool = None,
@@ -93,7 +96,7 @@ def embed_tiles(
     """Embed grid tiles of ``world`` with the aerial branch.
 
     Args:
-        world: a :class:`wag.world.World` (``grid``, ``version``, ``iter_tiles``).
+        world: any :class:`wag.world.WorldLike` (it uses ``grid``, ``version``, ``iter_tiles``).
         model: the Siamese network (its ``aerial_px`` must equal ``size_px``).
         size_px: tile image side in pixels.
         cache_dir: folder of the cache; ``None`` = the default folder under the data root;
@@ -172,7 +175,7 @@ def embed_tiles(
 
 
 def _embed_range(
-    world,
+    world: WorldLike,
     model,
     idx: np.ndarray,
     size_px: int,
