@@ -16,7 +16,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from tqdm import tqdm
 
+from wag.filter import metrics
+from wag.filter.motion import MotionModel
+from wag.filter.particle_filter import ParticleFilter
 from wag.filter.record import StepCallback
 from wag.geo import TileGrid
 
@@ -126,10 +130,6 @@ def localize(
         panoramas: put each step's query image in ``record.extra["panorama"]`` (needs
             ``inputs.panorama``; for the Rerun logger).
     """
-    from wag.filter import metrics
-    from wag.filter.motion import MotionModel
-    from wag.filter.particle_filter import ParticleFilter
-
     truth = np.asarray(inputs.truth_xy, dtype=np.float64)
     n_steps = len(truth)
     odometry_xy = np.asarray(odometry_xy, dtype=np.float64)
@@ -162,8 +162,6 @@ def localize(
     true_rank = np.full(n_steps, -1, dtype=np.int64)
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(
             total=n_steps,
             desc=f"{conf['experiment']} {conf['system']['name']}",
