@@ -26,13 +26,16 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from wag.data.manifest import data_root
 from wag.experiments.loop import RunInputs
 from wag.io import atomic_path, save_npy, write_json
+
+if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
+    from wag.world.protocol import WorldLike
 
 #: Route panoramas rendered (and embedded) per cache chunk.
 CHUNK = 25
@@ -54,7 +57,7 @@ def _safe(s: str) -> str:
 
 
 @functools.lru_cache(maxsize=4)
-def world_for(preset: str, seed: int = 0) -> Any:
+def world_for(preset: str, seed: int = 0) -> WorldLike:
     """The synthetic world (memoised per process: plans are lazy, chunks are LRU-cached)."""
     from wag.world import load_world
 
@@ -101,7 +104,7 @@ def fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 
 
-def world_key(world: Any) -> str:
+def world_key(world: WorldLike) -> str:
     """``<preset>-seed<k>-<version>-<config hash>``: names a world's caches (the generator version
     alone is shared by every preset and seed)."""
     conf = json.dumps(getattr(world, "config", {}), sort_keys=True, default=str).encode()
@@ -110,14 +113,16 @@ def world_key(world: Any) -> str:
     )
 
 
-def _route_dir(world: Any, route: Any, size: tuple[int, int], capture: int | None) -> Path:
+def _route_dir(world: WorldLike, route: Any, size: tuple[int, int], capture: int | None) -> Path:
     cap = "default" if capture is None else str(int(capture))
     return (
         cache_root() / world_key(world) / f"route-{_safe(route.name)}-{size[0]}x{size[1]}-cap{cap}"
     )
 
 
-def map_image(world: Any, size_px: int | None = None, render: bool = True) -> np.ndarray | None:
+def map_image(
+    world: WorldLike, size_px: int | None = None, render: bool = True
+) -> np.ndarray | None:
     """``(H, W, 3)`` uint8 north-up map of the world, longest side about ``size_px`` (default
     :data:`MAP_PX`), cached as PNG under ``<cache root>/<world key>/map-<size_px>.png`` (the one
     map cache: runs and figures read it). At :data:`MAP_PX` it is assembled from the downsampled
@@ -161,7 +166,7 @@ def _map_from_strips(world: Any) -> np.ndarray | None:
 
 
 def route_panoramas(
-    world: Any,
+    world: WorldLike,
     route: Any,
     size: tuple[int, int],
     capture: int | None,
@@ -290,7 +295,7 @@ class _ReplayWorld:
     """A world whose ``iter_tiles`` replays the last request's images, so that several networks
     embed each block of tiles from one rendering (one block in memory: 4096 tiles, 50 MB at 64 px)."""
 
-    def __init__(self, world: Any, on_render: Any = None) -> None:
+    def __init__(self, world: WorldLike, on_render: Any = None) -> None:
         self._world = world
         self.grid, self.version = world.grid, world.version
         self._key: tuple | None = None
@@ -322,7 +327,7 @@ class _ReplayWorld:
 
 
 def tile_database(
-    world: Any, models: dict[str, Any], tile_px: int, progress: bool = True
+    world: WorldLike, models: dict[str, Any], tile_px: int, progress: bool = True
 ) -> dict[str, np.ndarray]:
     """``{name: (n_tiles, D) float32}`` tile embeddings of ``world`` for each network, rendered
     block by block (:data:`TILE_BLOCK` tiles) once for all of them and embedded with

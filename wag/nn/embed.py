@@ -17,7 +17,7 @@ import hashlib
 import json
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -28,6 +28,9 @@ from wag.io import save_npy, write_json
 from wag.nn.checkpoint import payload_sha256
 from wag.nn.data import world_identity
 from wag.nn.model import SiameseNet, to_input
+
+if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
+    from wag.world.protocol import WorldLike
 
 CHUNK_TILES = 4096
 CACHE_FORMAT = "wag-tile-embeddings-v1"
@@ -45,7 +48,7 @@ def model_identity(model: SiameseNet) -> dict[str, Any]:
     }
 
 
-def default_cache_dir(world, model: SiameseNet, size_px: int) -> Path:
+def default_cache_dir(world: WorldLike, model: SiameseNet, size_px: int) -> Path:
     """``<data root>/cache/embeddings/<version>-<preset>-s<seed>-<config sha>/<weights sha>-<size>px``."""
     ident = model_identity(model)["weights_sha256"][:16]
     w = world_identity(world)
@@ -84,7 +87,7 @@ def embed_panoramas(model: SiameseNet, panos: np.ndarray, batch: int = 64) -> np
 
 
 def embed_tiles(
-    world,
+    world: WorldLike,
     model: SiameseNet,
     size_px: int = 64,
     cache_dir: Path | str | None | bool = None,
@@ -97,7 +100,7 @@ def embed_tiles(
     tiles (its ETA counts only the tiles still to embed: cached chunks start it further on).
 
     Args:
-        world: a :class:`wag.world.World` (``grid``, ``version``, ``iter_tiles``).
+        world: any :class:`wag.world.WorldLike` (it uses ``grid``, ``version``, ``iter_tiles``).
         model: the Siamese network (its ``aerial_px`` must equal ``size_px``).
         size_px: tile image side in pixels.
         cache_dir: folder of the cache; ``None`` = the default folder under the data root;
@@ -192,7 +195,9 @@ def _own_bar(bar: Any, total: int, done: int, progress: bool) -> Iterator[Any]:
         own.close()
 
 
-def _embed_range(world, model, idx: np.ndarray, size_px: int, batch: int, bar: Any) -> np.ndarray:
+def _embed_range(
+    world: WorldLike, model, idx: np.ndarray, size_px: int, batch: int, bar: Any
+) -> np.ndarray:
     """``(len(idx), D)`` embeddings of the tiles ``idx``, advancing ``bar`` per batch."""
     out = np.zeros((len(idx), model.config.dim), np.float32)
     pos = {int(t): k for k, t in enumerate(idx)}
