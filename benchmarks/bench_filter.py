@@ -48,6 +48,14 @@ from wag.similarity import TileEmbeddings
 PAPER_SIMILARITY_S_PER_STEP = 1.28  # the paper's Chicago similarity time per step
 
 
+def kernel_note(te: TileEmbeddings) -> str:
+    """Which kernel computes the similarity, and for int8 its error measured when it was built
+    (largest |similarity - exact| against float64 with the stored matrix)."""
+    if te.kernel_error is None:
+        return te.kernel
+    return f"{te.kernel} (max error {te.kernel_error:.2g})"
+
+
 def interleaved(
     fns: dict[str, Callable[[], object]], reps: int, warmup: int = 2
 ) -> tuple[dict[str, float], dict[str, float]]:
@@ -247,6 +255,9 @@ def main() -> None:
         "int8-row": TileEmbeddings(tiles_np, "int8", "row"),
         "int8-global": TileEmbeddings(tiles_np, "int8", "global"),
     }
+    for name, te in db.items():
+        if te.dtype == "int8":
+            print(f"# {name} kernel, checked at build time: " + "; ".join(te.kernel_checks))
     exact = queries.astype(np.float64) @ tiles_np.T.astype(np.float64)
     top1 = float(np.mean(np.argmax(exact, axis=1) == grid.index_of_xy(truth)))
 
@@ -281,6 +292,7 @@ def main() -> None:
             r = {
                 "dtype": name,
                 "kernel": te.kernel,
+                "kernel_error": te.kernel_error,
                 "mb": te.nbytes / 2**20,
                 "t1_ms": t[f"{name}@1"] * 1e3,
                 "t2_ms": t[f"{name}@2"] * 1e3,
@@ -296,7 +308,7 @@ def main() -> None:
             print(
                 f"{name:<12}{r['mb']:6.1f}{r['t1_ms']:8.3f}{r['t2_ms']:8.3f}{r['read1_ms']:8.3f}{r['read2_ms']:8.3f}"
                 f"{r['wall_ratio']:11.2f}{r['cpu1_ms']:10.3f}{r['read_cpu1_ms']:10.3f}{r['cpu_ratio']:10.2f}"
-                f"  {te.kernel}, {te.nbytes / read / 1e9:.1f} GB/s read"
+                f"  {kernel_note(te)}, {te.nbytes / read / 1e9:.1f} GB/s read"
             )
         qb = queries[:32]
         fns = {name: with_threads(1, lambda te=te: te.similarities(qb)) for name, te in db.items()}
@@ -304,6 +316,7 @@ def main() -> None:
         print(
             "batched, 32 queries in one call (1 thread, thread CPU per query, ms): "
             + "  ".join(f"{name} {tbc[name] * 1e3 / len(qb):.3f}" for name in db)
+            + "   (kernels as above)"
         )
         for r in rows:
             r["batched_cpu_ms_per_query"] = tbc[r["dtype"]] * 1e3 / len(qb)
@@ -344,10 +357,13 @@ def main() -> None:
                     "final_error_m": fin,
                     "convergence_steps": conv,
                     "top1": t1,
+                    "kernel": te.kernel,
+                    "kernel_error": te.kernel_error,
                 }
             )
             print(
                 f"{name:<12}{ds:10.4f}{dz:10.4f}{avg:11.1f}{fin:13.1f}{str(conv):>11}{100 * t1:9.1f}"
+                f"  {kernel_note(te)}"
             )
         results["accuracy"] = acc
 
@@ -454,10 +470,13 @@ def main() -> None:
                         "similarity_ms": 1e3 * float(np.median(simt)),
                         "x_paper": ratio,
                         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "default"),
+                        "kernel": db[name].kernel,
+                        "kernel_error": db[name].kernel_error,
                     }
                 )
                 print(
-                    f"{name:<12}{th:8d}{wall:8.2f}{cpu:8.2f}{1e3 * np.median(simt):13.2f}{1e3 * np.median(filt):16.2f}{ratio:9.0f}"
+                    f"{name:<12}{th:8d}{wall:8.2f}{cpu:8.2f}{1e3 * np.median(simt):13.2f}"
+                    f"{1e3 * np.median(filt):16.2f}{ratio:9.0f}  {kernel_note(db[name])}"
                 )
         if not args.no_passive_child and os.environ.get("OMP_WAIT_POLICY", "").upper() != "PASSIVE":
             cmd = [
