@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 import wag
 import wag.similarity as sim
@@ -115,7 +116,7 @@ def test_similarity_against_loops(data, dtype: str, scale: str, kernel: str) -> 
 @pytest.mark.parametrize("scale", ["row", "global"])
 def test_int8_kernel_error_within_its_derived_bound(data, scale: str) -> None:
     """Whatever kernel this CPU gets: every similarity, one query or a batch, is within the
-    bound of that kernel's query step, and the recorded error is what it measures."""
+    bound of that kernel's query step, and so is the error it recorded when it was built."""
     tiles, queries = data
     te = TileEmbeddings(tiles, "int8", scale)
     w_hat = te.dequantized().astype(np.float64)
@@ -170,7 +171,7 @@ def _emulated(monkeypatch, pair_limit: int | None = 32767, garbage: str | None =
             out[:, 7] += 0.2 * np.abs(out).max(axis=1)
         elif garbage == "nan":
             out[:, 3] = np.nan
-        return sim.torch.from_numpy(out.astype(np.float32))
+        return torch.from_numpy(out.astype(np.float32))
 
     monkeypatch.setattr(sim, "_quantized_ops_available", lambda: True)
     monkeypatch.setattr(sim, "_prepack", prepack)
@@ -192,7 +193,7 @@ def test_saturating_kernel_falls_back_to_reduced_range(data, monkeypatch, scale:
     _emulated(monkeypatch)  # int16 pair saturation, as without VNNI
     over = 0.0
     for i, q in enumerate(qs):  # what the full-range kernel would give on the hot path
-        wrong = sim._linear_dynamic(sim.torch.from_numpy(q[None]), sim._prepack(te._m, 1.0), False)
+        wrong = sim._linear_dynamic(torch.from_numpy(q[None]), sim._prepack(te._m, 1.0), False)
         wrong = wrong.numpy()[0] * (te._scales.numpy() if scale == "row" else float(te._scales[0]))
         bound = _int8_bound(q[None], tiles, scale, "fbgemm", False)[0]
         over = max(over, float((np.abs(wrong - dequant[i]) - bound).max()))
@@ -294,9 +295,9 @@ def test_real_fbgemm_without_vnni(data, monkeypatch, tmp_path: Path) -> None:
         return
     full = np.array(out["full"])
     _emulated(monkeypatch)
-    saturating = sim._linear_dynamic(sim.torch.from_numpy(q), (m.astype(np.int64), 0.01), False)
+    saturating = sim._linear_dynamic(torch.from_numpy(q), (m.astype(np.int64), 0.01), False)
     _emulated(monkeypatch, pair_limit=None)
-    exact = sim._linear_dynamic(sim.torch.from_numpy(q), (m.astype(np.int64), 0.01), False)
+    exact = sim._linear_dynamic(torch.from_numpy(q), (m.astype(np.int64), 0.01), False)
     d_sat, d_exact = np.abs(full - saturating.numpy()).max(), np.abs(full - exact.numpy()).max()
     assert np.abs(saturating.numpy() - exact.numpy()).max() > 1  # these inputs do saturate
     assert min(d_sat, d_exact) < 1e-4 * np.abs(full).max()  # fbgemm is one of the two models
