@@ -26,13 +26,16 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from wag.data.manifest import data_root
 from wag.experiments.loop import RunInputs
 from wag.io import atomic_path, save_npy, write_json
+
+if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
+    from wag.world.protocol import WorldLike
 
 #: Route panoramas rendered (and embedded) per cache chunk.
 CHUNK = 25
@@ -54,7 +57,7 @@ def _safe(s: str) -> str:
 
 
 @functools.lru_cache(maxsize=4)
-def world_for(preset: str, seed: int = 0) -> Any:
+def world_for(preset: str, seed: int = 0) -> WorldLike:
     """The synthetic world (memoised per process: plans are lazy, chunks are LRU-cached)."""
     from wag.world import load_world
 
@@ -101,7 +104,7 @@ def fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 
 
-def world_key(world: Any) -> str:
+def world_key(world: WorldLike) -> str:
     """``<preset>-seed<k>-<version>-<config hash>``: names a world's caches (the generator version
     alone is shared by every preset and seed)."""
     conf = json.dumps(getattr(world, "config", {}), sort_keys=True, default=str).encode()
@@ -110,14 +113,16 @@ def world_key(world: Any) -> str:
     )
 
 
-def _route_dir(world: Any, route: Any, size: tuple[int, int], capture: int | None) -> Path:
+def _route_dir(world: WorldLike, route: Any, size: tuple[int, int], capture: int | None) -> Path:
     cap = "default" if capture is None else str(int(capture))
     return (
         cache_root() / world_key(world) / f"route-{_safe(route.name)}-{size[0]}x{size[1]}-cap{cap}"
     )
 
 
-def map_image(world: Any, size_px: int | None = None, render: bool = True) -> np.ndarray | None:
+def map_image(
+    world: WorldLike, size_px: int | None = None, render: bool = True
+) -> np.ndarray | None:
     """``(H, W, 3)`` uint8 north-up map of the world, longest side about ``size_px`` (default
     :data:`MAP_PX`), cached as PNG under ``<cache root>/<world key>/map-<size_px>.png`` (the one
     map cache: runs and figures read it). At :data:`MAP_PX` it is assembled from the downsampled
@@ -161,7 +166,7 @@ def _map_from_strips(world: Any) -> np.ndarray | None:
 
 
 def route_panoramas(
-    world: Any,
+    world: WorldLike,
     route: Any,
     size: tuple[int, int],
     capture: int | None,
@@ -282,13 +287,15 @@ def route_embeddings(
 TILE_BLOCK = 4096
 #: Longest side of the world map logged to Rerun, pixels.
 MAP_PX = 2048
+#: ``(H, W)`` of the larger render of each query's view logged to Rerun for people, pixels.
+VIEW_HW = (128, 512)
 
 
 class _ReplayWorld:
     """A world whose ``iter_tiles`` replays the last request's images, so that several networks
     embed each block of tiles from one rendering (one block in memory: 4096 tiles, 50 MB at 64 px)."""
 
-    def __init__(self, world: Any, on_render: Any = None) -> None:
+    def __init__(self, world: WorldLike, on_render: Any = None) -> None:
         self._world = world
         self.grid, self.version = world.grid, world.version
         self._key: tuple | None = None
@@ -320,7 +327,7 @@ class _ReplayWorld:
 
 
 def tile_database(
-    world: Any, models: dict[str, Any], tile_px: int, progress: bool = True
+    world: WorldLike, models: dict[str, Any], tile_px: int, progress: bool = True
 ) -> dict[str, np.ndarray]:
     """``{name: (n_tiles, D) float32}`` tile embeddings of ``world`` for each network, rendered
     block by block (:data:`TILE_BLOCK` tiles) once for all of them and embedded with
@@ -348,20 +355,37 @@ def tile_database(
         base = default_cache_dir(world, model, tile_px)
         folders[name] = base.parent.parent / world_key(world) / base.name
     parts: dict[str, list[np.ndarray]] = {name: [] for name in models}
+    blocks = [
+        np.arange(start, min(n, start + TILE_BLOCK), dtype=np.int64)
+        for start in range(0, n, TILE_BLOCK)
+    ]
+    cached = sum(  # one bar over every (tile, network) pair; its ETA counts the ones still to do
+        len(idx)
+        for b, idx in enumerate(blocks)
+        for name in models
+        if (folders[name] / f"block{b:03d}" / "embeddings.npy").exists()
+    )
     bar = None
-    todo = [(b, start) for b, start in enumerate(range(0, n, TILE_BLOCK))]
-    for b, start in todo:
-        idx = np.arange(start, min(n, start + TILE_BLOCK), dtype=np.int64)
+    if progress and cached < n * len(models):
+        from tqdm.auto import tqdm
+
+        bar = tqdm(
+            total=n * len(models),
+            initial=cached,
+            desc=f"tile database: {n:,} tiles x {len(models)} network(s) ({', '.join(models)})",
+            unit="tile",
+        )
+    for b, idx in enumerate(blocks):
         for name, model in models.items():
             folder = folders[name] / f"block{b:03d}"
-            if bar is None and progress and not (folder / "embeddings.npy").exists():
-                from tqdm.auto import tqdm
-
-                bar = tqdm(
-                    total=n, initial=start, desc=f"tile database ({', '.join(models)})", unit="tile"
-                )
             e, _ = embed_tiles(
-                replay, model, size_px=tile_px, cache_dir=folder, progress=False, indices=idx
+                replay,
+                model,
+                size_px=tile_px,
+                cache_dir=folder,
+                progress=False,
+                indices=idx,
+                bar=bar,
             )
             parts[name].append(e)
         if strips["flat"]:
@@ -369,8 +393,6 @@ def tile_database(
             with atomic_path(strip_dir / f"block{b:03d}.npz", suffix=".npz") as tmp:
                 np.savez(tmp, flat=flat, small=small)
             strips["flat"], strips["small"] = [], []
-        if bar is not None:
-            bar.update(len(idx))
     if bar is not None:
         bar.close()
     return {name: np.concatenate(p) for name, p in parts.items()}
@@ -516,6 +538,9 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     q = route_embeddings(world, route, model, n, emb["panorama_capture"], progress)
     panos = q.panoramas
     timings.update(q.seconds)
+    view = functools.cache(  # rendered (once per route, then cached) only if a recording asks
+        lambda: route_panoramas(world, route, VIEW_HW, emb["panorama_capture"], n, progress)
+    )
 
     t0 = time.perf_counter()
     measurement, meas_info = make_measurement(conf["system"], progress)
@@ -559,4 +584,5 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
         provenance=provenance,
         panorama=lambda t: panos[t],
         map_image=lambda: map_image(world),
+        panorama_view=lambda t: view()[t],
     )

@@ -18,7 +18,7 @@ import hashlib
 import json
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -28,6 +28,9 @@ from wag.data.manifest import data_root
 from wag.data.pairs import PairDataset
 from wag.io import atomic_path
 from wag.nn.batches import ArrayPairs, stack_samples
+
+if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
+    from wag.world.protocol import WorldLike
 
 SOURCES: dict[str, Callable[[dict, str], PairDataset]] = {}
 CHUNK = 256
@@ -150,7 +153,7 @@ def split_worlds(data_conf: dict, split: str) -> list[dict]:
     return specs
 
 
-def load_world_from_spec(spec: dict):
+def load_world_from_spec(spec: dict) -> WorldLike:
     """The synthetic world of one spec ``{name, seed, difficulty, overrides}``."""
     from wag.world import load_world
 
@@ -172,7 +175,7 @@ WORLD_OFFSET_M = 1.0e7
 
 
 def world_pairs(
-    data_conf: dict, split: str, progress: bool = True, world: Any = None
+    data_conf: dict, split: str, progress: bool = True, world: WorldLike | None = None
 ) -> ArrayPairs:
     """Render (or load from the cache) ``n_<split>`` pairs of the synthetic worlds.
 
@@ -388,7 +391,7 @@ def _jittered_positive(ds, sample, k: int, seed: int, frac: float, px: int) -> n
     return ds.world.render_aerial(np.asarray(sample.xy) - d, sample.footprint_m, px, capture)
 
 
-def world_identity(world) -> dict:
+def world_identity(world: WorldLike) -> dict:
     """What makes two worlds render the same pixels: generator version, preset, seed, config."""
     conf = getattr(world, "config", None)
     conf_sha = (

@@ -21,8 +21,10 @@ run give identical weights.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +33,8 @@ import torch
 from tqdm.auto import tqdm
 
 from wag.config import ConfigError, merge, resolve
+from wag.data.vigor import GET_VIGOR, PROTOCOL_CITIES
+from wag.errors import bad_setting, is_integer, is_number
 from wag.io import write_json
 from wag.nn.batches import Batch, collate, hard_negatives, mined_batches, non_overlapping_batches
 from wag.nn.checkpoint import (
@@ -40,8 +44,12 @@ from wag.nn.checkpoint import (
     read_checkpoint,
     save_checkpoint,
 )
-from wag.nn.losses import TrinomialParams, get_loss, pair_labels
+from wag.nn.data import SOURCES, build_pair_dataset, split_worlds
+from wag.nn.losses import LOSSES, TrinomialParams, get_loss, pair_labels
 from wag.nn.model import ModelConfig, SiameseNet, default_device, load_vgg16_weights
+from wag.retrieval import ranks_of_true
+from wag.world.config import world_config
+from wag.world.dataset import CAPTURE_MODES
 
 DEFAULTS: dict = {
     "data": {
@@ -135,9 +143,132 @@ PRESETS: dict[str, dict] = {
 }
 
 
-def train_config(preset: str | None = "baseline", overrides: dict | None = None) -> dict:
-    """The resolved configuration (strict: unknown keys raise ``ConfigError``)."""
-    return resolve(DEFAULTS, PRESETS, preset, overrides, kind="training preset")
+def train_config(
+    preset: str | None = "baseline", overrides: dict | None = None, *, where: str = "--set"
+) -> dict:
+    """The resolved configuration, checked by :func:`validate_train_config` (strict: unknown
+    keys and bad values raise ``ConfigError``); ``where`` names the overrides' source in errors."""
+    conf = resolve(DEFAULTS, PRESETS, preset, overrides, kind="training preset", where=where)
+    validate_train_config(conf)
+    return conf
+
+
+_TRINOMIAL_KEYS = [f.name for f in dataclasses.fields(TrinomialParams)]
+
+
+def validate_train_config(conf: dict) -> None:
+    """Check every setting of a resolved training configuration before any pair is rendered.
+
+    Types and ranges, the choices (data source, loss, schedule, device), the model's sizes, that
+    ``init`` is a shipped checkpoint or a readable one of the same architecture, and that the data
+    roots and weight files exist. Raises :class:`ConfigError` naming the setting and the fix.
+    """
+    d, m, opt = conf["data"], conf["model"], conf["optim"]
+    sources = ["world", *SOURCES]
+    if d["source"] not in sources:
+        raise bad_setting("data.source", d["source"], f"choose one of {sources}")
+    counts = [("data.n_train", d["n_train"], 1), ("data.n_val", d["n_val"], 1)]
+    counts += [("data.n_test", d["n_test"], 1), ("data.aerial_px", d["aerial_px"], 8)]
+    counts += [("model.heads", m["heads"], 1), ("model.dim", m["dim"], 1)]
+    counts += [("optim.epochs", opt["epochs"], 1), ("optim.batch_size", opt["batch_size"], 2)]
+    counts += [("optim.warmup_steps", opt["warmup_steps"], 0), ("seed", conf["seed"], 0)]
+    counts += [("data.seed", d["seed"], 0), ("threads", conf["threads"], 1)]
+    counts += [("num_workers", conf["num_workers"], 0), ("mining.topk", conf["mining"]["topk"], 1)]
+    for key, value, least in counts:
+        if not (is_integer(value) and value >= least):
+            raise bad_setting(key, value, f"must be an integer >= {least}")
+    for key, value in (("data.pano_hw", d["pano_hw"]), ("model.channels", m["channels"])):
+        n = 2 if key == "data.pano_hw" else 4
+        if not (
+            isinstance(value, list | tuple)
+            and len(value) == n
+            and all(is_integer(v) and v > 0 for v in value)
+        ):
+            raise bad_setting(key, value, f"must be a list of {n} positive integers")
+    ranges = [
+        ("data.pos_jitter_frac", d["pos_jitter_frac"], 0.0, 0.5),
+        ("data.min_sep_footprints", d["min_sep_footprints"], 0.0, math.inf),
+        ("optim.weight_decay", opt["weight_decay"], 0.0, math.inf),
+        ("mining.hard_frac", conf["mining"]["hard_frac"], 0.0, 1.0),
+    ]
+    ranges += [(f"loss.{k}", conf["loss"][k], -math.inf, math.inf) for k in _TRINOMIAL_KEYS]
+    for key, value, lo, hi in ranges:
+        if not (is_number(value) and lo <= value <= hi):
+            raise bad_setting(key, value, f"must be a number in [{lo:g}, {hi:g}]")
+    positive = [("optim.lr", opt["lr"]), ("loss.alpha", conf["loss"]["alpha"])]
+    for key, value in [*positive, ("loss.temperature", conf["loss"]["temperature"])]:
+        if not (is_number(value) and value > 0):
+            raise bad_setting(key, value, "must be a positive number, e.g. 0.001")
+    for key, value in (
+        ("data.augment", d["augment"]),
+        ("loss.semi_in_batch", conf["loss"]["semi_in_batch"]),
+    ):
+        if not isinstance(value, bool):
+            raise bad_setting(key, value, "must be true or false")
+    choices = [("loss.name", conf["loss"]["name"], sorted(LOSSES))]
+    choices += [("optim.schedule", opt["schedule"], ["constant", "cosine"])]
+    choices += [("device", conf["device"], ["auto", "cpu", "cuda"])]
+    for key, value, valid in choices:
+        if value not in valid:
+            raise bad_setting(key, value, f"choose one of {valid}")
+    if conf["device"] == "cuda" and not torch.cuda.is_available():
+        raise bad_setting("device", "cuda", "torch sees no CUDA device here; use auto or cpu")
+    try:
+        mc = model_config_of(conf)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"model/data sizes: {exc}") from None
+    _validate_train_data(d)
+    weights = m["vgg16_weights"]
+    if weights is not None and not Path(str(weights)).expanduser().is_file():
+        raise bad_setting("model.vgg16_weights", weights, "must be null or an existing file")
+    if conf["init"] is not None:
+        try:
+            obj = read_checkpoint(str(conf["init"]))
+        except CheckpointError as exc:
+            raise ConfigError(f"init={conf['init']!r}: {exc}") from None
+        if ModelConfig.from_dict(obj["model_config"]) != mc:
+            raise ConfigError(
+                f"init={conf['init']!r} holds {ModelConfig.from_dict(obj['model_config'])}, the "
+                f"configuration asks for {mc}; make model/data sizes match the init checkpoint"
+            )
+
+
+def _validate_train_data(d: dict) -> None:
+    """The data source's world or root (see :func:`validate_train_config`)."""
+    if d["source"] == "vigor":
+        root = d["root"]
+        if not root or not (Path(str(root)).expanduser() / "splits").is_dir():
+            raise bad_setting(
+                "data.root", root, f"needs a VIGOR folder holding splits/; {GET_VIGOR}"
+            )
+        if d["protocol"] is not None and d["protocol"] not in PROTOCOL_CITIES:
+            raise bad_setting(
+                "data.protocol", d["protocol"], f"choose one of {sorted(PROTOCOL_CITIES)}"
+            )
+        return
+    if d["source"] != "world":
+        return  # a registered source checks its own settings
+    if d["captures"] not in CAPTURE_MODES:
+        raise bad_setting("data.captures", d["captures"], f"choose one of {list(CAPTURE_MODES)}")
+    p = d["patches"]
+    if p is not None and not (
+        isinstance(p, list | tuple) and len(p) == 2 and all(is_integer(v) and v >= 1 for v in p)
+    ):
+        raise bad_setting(
+            "data.patches", p, "must be null or [n_patches, patch_chunks] (ints >= 1)"
+        )
+    if not (is_integer(d["workers"]) and d["workers"] >= 1):
+        raise bad_setting("data.workers", d["workers"], "must be an integer >= 1")
+    for split in ("train", "val"):
+        for w in split_worlds(d, split):  # seeds >= TRAIN_SEED_MIN, known keys
+            if str(w["name"]).startswith(("real:", "vigor:")):
+                continue  # opened (and checked) when the pairs are built
+            if w["difficulty"] is not None and not is_number(w["difficulty"]):
+                raise bad_setting("data.worlds difficulty", w["difficulty"], "must be a number")
+            try:
+                world_config(w["name"], w["difficulty"], w["overrides"])
+            except (ConfigError, ValueError) as exc:
+                raise ConfigError(f"data.worlds ({w['name']!r}): {exc}") from None
 
 
 def model_config_of(conf: dict) -> ModelConfig:
@@ -249,9 +380,9 @@ def validate(model: SiameseNet, ds, conf: dict, loss_fn, device: torch.device) -
     out = {"val_loss": float(np.mean(losses)) if losses else float("nan")}
     for name, ea in (("pos", epos), ("semi", esemi)):
         sim = eg @ ea.T
-        rank = (sim > sim.diagonal()[:, None]).sum(dim=1)
-        out[f"val_{name}_r1"] = float((rank < 1).float().mean())
-        out[f"val_{name}_r5"] = float((rank < 5).float().mean())
+        rank = ranks_of_true(sim.float().cpu().numpy(), np.arange(len(sim)))  # the one tie rule
+        out[f"val_{name}_r1"] = float(np.mean(rank < 1))
+        out[f"val_{name}_r5"] = float(np.mean(rank < 5))
         out[f"val_{name}_sim"] = float(sim.diagonal().mean())
     model.train()
     return out
@@ -283,8 +414,11 @@ class _BatchSet(torch.utils.data.Dataset):
         return collate([self.ds[int(i)] for i in self.batches[k]], self.with_semi, rng)
 
 
-def BatchLoader(ds, batches, with_semi: bool, aug_seed: int | None, epoch: int, num_workers: int):  # noqa: N802
-    """Iterate the collated batches of an epoch in order (``num_workers`` > 0: in worker processes)."""
+def batch_loader(
+    ds, batches, with_semi: bool, aug_seed: int | None, epoch: int, num_workers: int
+) -> torch.utils.data.DataLoader:
+    """Iterate the collated batches of an epoch in order (``num_workers`` > 0: in worker
+    processes)."""
     return torch.utils.data.DataLoader(
         _BatchSet(ds, batches, with_semi, aug_seed, epoch),
         batch_size=None,
@@ -321,6 +455,152 @@ def _build_model(conf: dict, device: torch.device) -> tuple[SiameseNet, dict]:
     return model.to(device), init_meta
 
 
+@dataclass
+class _RunState:
+    """Where a training run stands: the model and what the next epoch continues from."""
+
+    model: SiameseNet
+    init_meta: dict
+    history: list[dict] = field(default_factory=list)
+    start_epoch: int = 0
+    elapsed_s: float = 0.0
+    train_state: dict | None = None  # optimizer and scheduler state of a resumed run
+
+
+def _resume_or_start(conf: dict, last: Path, device: torch.device) -> _RunState:
+    """The state saved in ``last`` (``last.pt``) if it exists and was written by the same
+    configuration (else :class:`CheckpointError`), or a fresh model."""
+    if not last.exists():
+        model, init_meta = _build_model(conf, device)
+        return _RunState(model, init_meta)
+    obj = read_checkpoint(last)
+    saved = obj["meta"].get("train_config")
+    try:  # a run written before an option existed resumes under the option's default
+        saved = merge(DEFAULTS, saved, where=str(last))
+    except ConfigError as exc:
+        raise CheckpointError(
+            f"{last} was written with options this version no longer has ({exc}); "
+            f"use another --out folder (or delete {last})"
+        ) from exc
+    if _comparable(saved) != _comparable(conf):
+        raise CheckpointError(
+            f"{last} was written by a different configuration; resume with the same one "
+            f"or use another --out folder (or delete {last})"
+        )
+    return _RunState(
+        model_from_checkpoint(obj).to(device),
+        obj["meta"].get("init_meta", {}),
+        list(obj["meta"]["history"]),
+        int(obj["meta"]["epoch"]),
+        float(obj["meta"].get("train_seconds", 0.0)),
+        obj["train_state"],
+    )
+
+
+def _optimiser(
+    conf: dict, state: _RunState, train_ds
+) -> tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.LambdaLR]:
+    """AdamW and the warm-up + cosine schedule over all epochs (:func:`lr_factor`), restored
+    from ``state`` when the run resumes."""
+    opt = torch.optim.AdamW(
+        state.model.parameters(),
+        lr=float(conf["optim"]["lr"]),
+        weight_decay=float(conf["optim"]["weight_decay"]),
+    )
+    steps_per_epoch = len(epoch_batches(train_ds, conf, 0, shuffle_seed=int(conf["seed"])))
+    if steps_per_epoch == 0:
+        raise ValueError(
+            f"training set of {len(train_ds)} samples gives no full batch of "
+            f"{conf['optim']['batch_size']}; lower optim.batch_size or raise data.n_train"
+        )
+    total = steps_per_epoch * int(conf["optim"]["epochs"])
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, total, conf["optim"]))
+    if state.train_state is not None:
+        opt.load_state_dict(state.train_state["optimizer"])
+        sched.load_state_dict(state.train_state["scheduler"])
+    return opt, sched
+
+
+def _train_epoch(
+    model: SiameseNet,
+    opt: torch.optim.Optimizer,
+    sched: torch.optim.lr_scheduler.LambdaLR,
+    train_ds,
+    conf: dict,
+    epoch: int,
+    loss_fn,
+    device: torch.device,
+    desc: str,
+    progress: bool,
+) -> tuple[float, int]:
+    """One epoch of optimiser steps; returns the summed loss (times batch size) and the number
+    of samples seen."""
+    t0 = time.perf_counter()
+    with_semi = bool(conf["loss"]["semi_in_batch"])
+    batches = epoch_batches(
+        train_ds, conf, epoch, shuffle_seed=int(conf["seed"]), model=model, device=device
+    )
+    loader = batch_loader(
+        train_ds,
+        batches,
+        with_semi,
+        int(conf["seed"]) if conf["data"]["augment"] else None,
+        epoch,
+        int(conf["num_workers"]),
+    )
+    bar = tqdm(loader, desc=desc, unit="batch", disable=not progress, leave=False)
+    run_loss, n_samples = 0.0, 0
+    for b in bar:
+        b = Batch(b.ground.to(device), b.aerial.to(device), b.with_semi)
+        eg, ea = model(b.ground, b.aerial)
+        loss = loss_fn(eg @ ea.T, pair_labels(b.size, with_semi, device=device))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        run_loss += float(loss.detach()) * b.size
+        n_samples += b.size
+        rate = n_samples / max(1e-9, time.perf_counter() - t0)
+        bar.set_postfix(loss=f"{run_loss / n_samples:.4f}", samples_s=f"{rate:.0f}")
+    return run_loss, n_samples
+
+
+def _save_epoch(
+    out_dir: Path,
+    state: _RunState,
+    opt: torch.optim.Optimizer,
+    sched: torch.optim.lr_scheduler.LambdaLR,
+    base_meta: dict,
+) -> None:
+    """``last.pt`` (weights, optimiser and schedule: what a resume needs) and ``history.json``
+    after an epoch (the last row of ``state.history``)."""
+    epoch = int(state.history[-1]["epoch"])
+    meta = {
+        **base_meta,
+        "epoch": epoch,
+        "epochs_total": epoch + int(state.init_meta.get("init_epochs") or 0),
+        "history": state.history,
+        "train_seconds": state.elapsed_s,
+    }
+    save_checkpoint(
+        out_dir / "last.pt",
+        state.model,
+        meta,
+        {"optimizer": opt.state_dict(), "scheduler": sched.state_dict()},
+    )
+    write_json(out_dir / "history.json", state.history)
+
+
+def _finish(out_dir: Path, epochs: int) -> Path:
+    """``final.pt`` (weights and metadata only) once ``last.pt`` holds every epoch."""
+    obj = read_checkpoint(out_dir / "last.pt")
+    final = out_dir / "final.pt"
+    if int(obj["meta"]["epoch"]) >= epochs:
+        meta = {k: v for k, v in obj["meta"].items() if k not in ("sha256", "path")}
+        save_checkpoint(final, model_from_checkpoint(obj), meta, None)
+    return final
+
+
 def train(
     conf: dict,
     out_dir: str | Path,
@@ -340,8 +620,6 @@ def train(
         datasets: ``(train, val)`` pair datasets (default: :func:`wag.nn.data.build_pair_dataset`).
         stop_after_epochs: stop (as if interrupted) after this many epochs of this call.
     """
-    from wag.nn.data import build_pair_dataset
-
     out_dir = Path(out_dir)
     torch.set_num_threads(int(conf["threads"]))
     device = resolve_device(conf["device"])
@@ -352,104 +630,32 @@ def train(
         )
     train_ds, val_ds = datasets
     loss_fn = make_loss(conf["loss"])
-    with_semi = bool(conf["loss"]["semi_in_batch"])
     epochs = int(conf["optim"]["epochs"])
-
-    last = out_dir / "last.pt"
-    history: list[dict] = []
-    start_epoch = 0
-    elapsed = 0.0
-    if last.exists():
-        obj = read_checkpoint(last)
-        saved = obj["meta"].get("train_config")
-        try:  # a run written before an option existed resumes under the option's default
-            saved = merge(DEFAULTS, saved, where=str(last))
-        except ConfigError as exc:
-            raise CheckpointError(
-                f"{last} was written with options this version no longer has ({exc}); "
-                f"use another --out folder (or delete {last})"
-            ) from exc
-        if _comparable(saved) != _comparable(conf):
-            raise CheckpointError(
-                f"{last} was written by a different configuration; resume with the same one "
-                f"or use another --out folder (or delete {last})"
-            )
-        model = model_from_checkpoint(obj).to(device)
-        init_meta = obj["meta"].get("init_meta", {})
-        history = list(obj["meta"]["history"])
-        start_epoch = int(obj["meta"]["epoch"])
-        elapsed = float(obj["meta"].get("train_seconds", 0.0))
-        ts = obj["train_state"]
-    else:
-        model, init_meta = _build_model(conf, device)
-        ts = None
-    opt = torch.optim.AdamW(
-        model.parameters(),
-        lr=float(conf["optim"]["lr"]),
-        weight_decay=float(conf["optim"]["weight_decay"]),
-    )
-    steps_per_epoch = len(epoch_batches(train_ds, conf, 0, shuffle_seed=int(conf["seed"])))
-    if steps_per_epoch == 0:
-        raise ValueError(
-            f"training set of {len(train_ds)} samples gives no full batch of "
-            f"{conf['optim']['batch_size']}; lower optim.batch_size or raise data.n_train"
-        )
-    total = steps_per_epoch * epochs
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, total, conf["optim"]))
-    if ts is not None:
-        opt.load_state_dict(ts["optimizer"])
-        sched.load_state_dict(ts["scheduler"])
-    model.train()
+    state = _resume_or_start(conf, out_dir / "last.pt", device)
+    opt, sched = _optimiser(conf, state, train_ds)
+    state.model.train()
     base_meta = {
         "preset": preset,
         "train_config": copy.deepcopy(conf),
-        "init_meta": init_meta,
+        "init_meta": state.init_meta,
         "world": _world_meta(train_ds),
         # the unseen-worlds protocol: the runner refuses these worlds as experiment worlds
-        "train_worlds": _worlds_of(train_ds, init_meta.get("train_worlds")),
-        "val_worlds": _worlds_of(val_ds, init_meta.get("val_worlds")),
+        "train_worlds": _worlds_of(train_ds, state.init_meta.get("train_worlds")),
+        "val_worlds": _worlds_of(val_ds, state.init_meta.get("val_worlds")),
         "torch": str(torch.__version__),
     }
-
-    done_this_call = 0
-    for epoch in range(start_epoch, epochs):
-        if stop_after_epochs is not None and done_this_call >= stop_after_epochs:
-            break
+    end = (
+        epochs if stop_after_epochs is None else min(epochs, state.start_epoch + stop_after_epochs)
+    )
+    for epoch in range(state.start_epoch, end):
         t0 = time.perf_counter()
-        batches = epoch_batches(
-            train_ds, conf, epoch, shuffle_seed=int(conf["seed"]), model=model, device=device
+        desc = f"{preset} epoch {epoch + 1}/{epochs}"
+        run_loss, n_samples = _train_epoch(
+            state.model, opt, sched, train_ds, conf, epoch, loss_fn, device, desc, progress
         )
-        loader = BatchLoader(
-            train_ds,
-            batches,
-            with_semi,
-            int(conf["seed"]) if conf["data"]["augment"] else None,
-            epoch,
-            int(conf["num_workers"]),
-        )
-        bar = tqdm(
-            loader,
-            desc=f"{preset} epoch {epoch + 1}/{epochs}",
-            unit="batch",
-            disable=not progress,
-            leave=False,
-        )
-        run_loss, n_samples = 0.0, 0
-        for b in bar:
-            b = Batch(b.ground.to(device), b.aerial.to(device), b.with_semi)
-            eg, ea = model(b.ground, b.aerial)
-            loss = loss_fn(eg @ ea.T, pair_labels(b.size, with_semi, device=device))
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            sched.step()
-            run_loss += float(loss.detach()) * b.size
-            n_samples += b.size
-            rate = n_samples / max(1e-9, time.perf_counter() - t0)
-            bar.set_postfix(loss=f"{run_loss / n_samples:.4f}", samples_s=f"{rate:.0f}")
         train_s = time.perf_counter() - t0
-        val = validate(model, val_ds, conf, loss_fn, device)
-        elapsed += time.perf_counter() - t0
+        val = validate(state.model, val_ds, conf, loss_fn, device)
+        state.elapsed_s += time.perf_counter() - t0
         row = {
             "epoch": epoch + 1,
             "train_loss": run_loss / max(1, n_samples),
@@ -457,31 +663,13 @@ def train(
             "lr": sched.get_last_lr()[0],
             **val,
         }
-        history.append(row)
+        state.history.append(row)
         if progress:
             tqdm.write(
-                f"{preset} epoch {epoch + 1}/{epochs}: "
-                + ", ".join(f"{k}={v:.4g}" for k, v in row.items() if k != "epoch")
+                f"{desc}: " + ", ".join(f"{k}={v:.4g}" for k, v in row.items() if k != "epoch")
             )
-        meta = {
-            **base_meta,
-            "epoch": epoch + 1,
-            "epochs_total": epoch + 1 + int(init_meta.get("init_epochs") or 0),
-            "history": history,
-            "train_seconds": elapsed,
-        }
-        save_checkpoint(
-            last, model, meta, {"optimizer": opt.state_dict(), "scheduler": sched.state_dict()}
-        )
-        write_json(out_dir / "history.json", history)
-        done_this_call += 1
-
-    obj = read_checkpoint(last)
-    final = out_dir / "final.pt"
-    if int(obj["meta"]["epoch"]) >= epochs:
-        meta = {k: v for k, v in obj["meta"].items() if k not in ("sha256", "path")}
-        save_checkpoint(final, model_from_checkpoint(obj), meta, None)
-    return final
+        _save_epoch(out_dir, state, opt, sched, base_meta)
+    return _finish(out_dir, epochs)
 
 
 def _comparable(conf: Any) -> Any:

@@ -18,9 +18,11 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image
+from scipy.spatial import cKDTree
 
 from wag.data.manifest import data_root
 from wag.data.vigor import (
+    GET_VIGOR,
     NORTH_COL_FRAC,
     SAT_PX,
     SPLIT_FILES,
@@ -48,6 +50,11 @@ class VigorWorld(TileWorldMixin):
 
     def __init__(self, root: str | Path, city: str = "Chicago", tile_m: float | None = None):
         self.root = Path(root)
+        if not (self.root / "splits").is_dir():
+            raise RealWorldError(
+                f"vigor:{root}: no VIGOR folder there ({self.root / 'splits'} is missing); "
+                f"{GET_VIGOR}"
+            )
         self.city = VigorCity(self.root, city)
         self.frame = self.city.frame
         self.footprint_m = SAT_PX * self.city.m_per_px
@@ -62,8 +69,6 @@ class VigorWorld(TileWorldMixin):
                 f"{self.stride_m:.2f} (the lattice stride); got {tile_m}"
             )
         if len(sat_xy) > 1:
-            from scipy.spatial import cKDTree
-
             spacing = float(np.median(cKDTree(sat_xy).query(sat_xy, k=2)[0][:, 1]))
             if abs(spacing / self.stride_m - 1) > 0.05:
                 raise RealWorldError(

@@ -11,14 +11,15 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 from skimage.transform import downscale_local_mean, resize
+from tqdm.auto import tqdm
 
 _WORKER: dict = {}
 
 
-def _init_worker(preset: str, seed: int, config: dict) -> None:
-    from wag.world.world import World
-
-    _WORKER["world"] = World(preset, seed, config)
+def _init_worker(world_cls: type, preset: str, seed: int, config: dict) -> None:
+    """Build the worker's copy of the world (``world_cls`` is pickled by reference: the worker
+    imports it, so this module never imports :mod:`wag.world.world`)."""
+    _WORKER["world"] = world_cls(preset, seed, config)
 
 
 def _chunk_job(args: tuple[int, int, str | int]) -> np.ndarray:
@@ -38,7 +39,9 @@ def iter_chunk_orthos(
             yield (ci, cj), world.chunk_ortho(ci, cj, capture)
         return
     with ProcessPoolExecutor(
-        workers, initializer=_init_worker, initargs=(world.preset, world.seed, world.config)
+        workers,
+        initializer=_init_worker,
+        initargs=(type(world), world.preset, world.seed, world.config),
     ) as ex:
         pending = []
         it = iter(chunks)
@@ -136,7 +139,15 @@ def render_map(world, size_px: int = 2048, capture="aerial", workers: int = 1) -
     cp = world.chunk_px // f
     canvas = np.zeros((nci * cp, ncj * cp, 3), np.uint8)
     chunks = [(a, b) for a in range(nci) for b in range(ncj)]
-    for (a, b), img in iter_chunk_orthos(world, chunks, capture, workers):
+    bar = tqdm(  # shown only past 2 s: the Chicago map takes minutes, Singapore's a moment
+        iter_chunk_orthos(world, chunks, capture, workers),
+        total=len(chunks),
+        desc=f"render the map ({size_px} px, every tile)",
+        unit="chunk",
+        delay=2.0,
+        leave=False,
+    )
+    for (a, b), img in bar:
         small = downscale_local_mean(img, (f, f, 1))
         canvas[a * cp : (a + 1) * cp, b * cp : (b + 1) * cp] = np.clip(small + 0.5, 0, 255).astype(
             np.uint8
