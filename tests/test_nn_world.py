@@ -122,8 +122,8 @@ def test_jittered_positive_stays_in_the_central_box(world):
 
     ds = world.pair_dataset("val", 3, aerial_px=64, pano_size=(32, 128), seed=0)
     s = ds[0]
-    np.testing.assert_array_equal(_jittered_positive(world, s, 0, 0, 0.0, 64), s.aerial_pos)
-    jit = _jittered_positive(world, s, 0, 0, 0.25, 64)
+    np.testing.assert_array_equal(_jittered_positive(ds, s, 0, 0, 0.0, 64), s.aerial_pos)
+    jit = _jittered_positive(ds, s, 0, 0, 0.25, 64)
     assert not np.array_equal(jit, s.aerial_pos)
 
     # the jittered image is a crop re-centred inside the central box: a brute-force search over

@@ -129,7 +129,7 @@ PRESETS: dict[str, dict] = {
             "worlds": [{"name": "chicago", "seeds": [1000]}],
             "val_worlds": None,
             "captures": "world",
-            "patches": [1, 2],
+            "patches": None,
             "workers": 1,
             "n_train": 256,
             "n_val": 64,
