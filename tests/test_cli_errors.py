@@ -230,15 +230,15 @@ def test_demo_hints_name_a_command_that_works_in_a_fresh_shell(tmp_path, monkeyp
     assert wag_command() == "venv/bin/python -m wag"
 
 
-def test_reused_runs_are_counted_from_the_summaries(tmp_path):
-    from wag.experiments.cli import _made_and_reused, _summaries
+def test_reused_runs_are_counted_from_the_outcomes():
+    from types import SimpleNamespace
 
-    for k in range(3):
-        (tmp_path / "e").mkdir(exist_ok=True)
-        (tmp_path / "e" / f"wag-seed{k}.json").write_text("{}")
-    before = _summaries(tmp_path)
-    assert _made_and_reused(tmp_path, before, 3) == "all 3 runs reused"
-    os.utime(tmp_path / "e" / "wag-seed1.json", ns=(1, 1))  # rewritten by a run
-    assert _made_and_reused(tmp_path, before, 3) == "1 run made, 2 reused"
-    (tmp_path / "e" / "wag-seed3.json").write_text("{}")
-    assert _made_and_reused(tmp_path, before, 2) == "2 runs made"
+    from wag.experiments.cli import _made_and_reused
+
+    def outcomes(*ran):
+        return [SimpleNamespace(ran=r) for r in ran]
+
+    assert _made_and_reused(outcomes(False, False, False)) == "all 3 runs reused"
+    assert _made_and_reused(outcomes(False, True, False)) == "1 run made, 2 reused"
+    assert _made_and_reused(outcomes(True, True)) == "2 runs made"
+    assert _made_and_reused(outcomes(False)) == "1 run reused"

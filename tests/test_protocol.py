@@ -80,3 +80,48 @@ def test_multi_world_pairs_share_samples_and_keep_worlds_apart(tmp_path, monkeyp
     np.testing.assert_array_equal(ds.ground[5:], np.stack([alone[k].ground for k in range(4)]))
     again = world_pairs(data, "train", progress=False)
     np.testing.assert_array_equal(again.aerial_semi, ds.aerial_semi)
+
+
+def _fake_checkpoint(path, worlds):
+    import torch
+
+    from wag.nn import ModelConfig, SiameseNet
+    from wag.nn.checkpoint import save_checkpoint
+
+    torch.manual_seed(0)
+    meta = {"train_worlds": worlds, "val_worlds": [], "preset": "test"}
+    return save_checkpoint(path, SiameseNet(ModelConfig()), meta)
+
+
+def test_runner_and_eval_refuse_a_network_in_its_training_world(tmp_path, monkeypatch, capsys):
+    from wag.cli import main
+    from wag.experiments.presets import make_config
+    from wag.experiments.protocol import check_unseen
+
+    monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
+    ckpt = _fake_checkpoint(tmp_path / "seen.pt", [{"preset": "singapore", "seed": 3}])
+    argv = ["run", "singapore", "--set", f"system.checkpoint={ckpt}", "--runs-dir", str(tmp_path)]
+    assert main([*argv, "--world-seeds", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "singapore seed 3" in err and "--allow-train-world" in err and "Traceback" not in err
+    assert not (tmp_path / "singapore").exists()  # refused before any work
+    assert main(["eval-retrieval", str(ckpt), "--world", "singapore", "--seed", "3"]) == 2
+    assert "--allow-train-world" in capsys.readouterr().err
+    # another world of the same preset is unseen: no refusal; allowed explicitly: reported
+    conf = make_config("singapore", "wag", {"system": {"checkpoint": str(ckpt)}})
+    assert check_unseen([conf]) == []
+    seen = make_config(
+        "singapore", "wag", {"system": {"checkpoint": str(ckpt)}, "world": {"seed": 3}}
+    )
+    with pytest.raises(ConfigError, match="seed 3"):
+        check_unseen([seen])
+    assert len(check_unseen([seen], allow=True)) == 1
+
+
+def test_runs_of_other_worlds_are_named_apart(tmp_path):
+    from wag.experiments.runner import run_paths
+
+    a = run_paths(tmp_path, "chicago-c1", "wag", 2)
+    b = run_paths(tmp_path, "chicago-c1", "wag", 2, world_seed=3)
+    assert a["summary"].name == "wag-seed2.json" and b["summary"].name == "wag-w3-seed2.json"
+    assert b["clouds"].name == "wag-w3-seed2-clouds.npz"

@@ -45,6 +45,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "wag.experiments.cli",
         "the main job: Singapore and Chicago C-1, WAG vs the baseline, one seed",
     ),
+    "diagnose": (
+        "wag.experiments.cli",
+        "what generalises: true-tile rank, z and look-alikes along the routes of unseen worlds",
+    ),
     "fit-measurement": (
         "wag.experiments.cli",
         "fit the measurement models of checkpoints on validation pairs",

@@ -60,6 +60,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"system(s): {', '.join(SYSTEMS)}, or all (default wag)",
     )
     p.add_argument("--seeds", default="0", help="seed numbers, e.g. 0-9 or 0,3,5-7 (default 0)")
+    p.add_argument(
+        "--world-seeds",
+        default=None,
+        metavar="SEEDS",
+        help="run in these world seeds of each experiment's city, e.g. 0-4 (default: the "
+        "experiment's world, seed 0); runs of world N are named <system>-wN-seed<k>",
+    )
+    p.add_argument(
+        "--allow-train-world",
+        action="store_true",
+        help="run a network in a world it was trained or validated on (a seen-city reference; "
+        "refused by default)",
+    )
     _common(p)
     p.add_argument(
         "--set",
@@ -99,6 +112,30 @@ def register(sub: argparse._SubParsersAction) -> None:
     _common(d)
     d.set_defaults(func=cmd_demo)
 
+    g = sub.add_parser(
+        "diagnose",
+        description="For each world seed and network: the true tile's rank among all tiles and "
+        "z = max(s) - s_true along each route, the number of look-alike tiles (z < sigma) per "
+        "step, and the test region's retrieval table. A '*' marks a world the network was "
+        "trained or validated on. Embeddings are cached.",
+    )
+    g.add_argument(
+        "networks",
+        nargs="*",
+        default=["seen-city-baseline", "seen-city-trinomial", "baseline", "trinomial"],
+        metavar="CHECKPOINT",
+        help="checkpoint names or paths (default: the seen-city and the shipped networks)",
+    )
+    g.add_argument("--world-seeds", default="0-4", help="world seeds (default 0-4)")
+    g.add_argument("--world", default="chicago", help="world preset (default chicago)")
+    g.add_argument("--routes", default=None, help="routes, comma-separated (default: all)")
+    g.add_argument("--sigma", type=float, default=0.1, help="look-alike threshold on z (0.1)")
+    g.add_argument("--queries", type=int, default=500, help="retrieval queries of each kind")
+    g.add_argument("--no-retrieval", dest="retrieval", action="store_false")
+    g.add_argument("--json", type=Path, default=None, help="also write rows and per-step values")
+    g.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
+    g.set_defaults(func=cmd_diagnose)
+
     f = sub.add_parser(
         "fit-measurement",
         description="Maximum-likelihood beta (exponential model) and sigma (Gaussian model) on "
@@ -129,16 +166,10 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
 
 
-def _summaries(runs_dir: Path) -> dict[Path, int]:
-    """Every run summary under ``runs_dir`` with its modification time (ns)."""
-    return {p: p.stat().st_mtime_ns for p in runs_dir.glob("*/*-seed*.json")}
-
-
-def _made_and_reused(runs_dir: Path, before: dict[Path, int], n_runs: int) -> str:
-    """``"3 runs made, 1 reused"``: runs whose summary was (re)written since ``before``, and the
-    rest, which were up to date and reused."""
-    after = _summaries(runs_dir)
-    made = min(n_runs, sum(1 for p, t in after.items() if before.get(p) != t))
+def _made_and_reused(outcomes: list) -> str:
+    """``"3 runs made, 1 reused"`` from :func:`wag.experiments.runner.run_many`'s outcomes."""
+    n_runs = len(outcomes)
+    made = sum(1 for o in outcomes if o.ran)
     runs = f"{made} run{'s' * (made != 1)} made"
     if made == 0:
         return f"all {n_runs} runs reused" if n_runs > 1 else "1 run reused"
@@ -170,6 +201,7 @@ def _check_outputs(runs_dir: Path) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from wag.experiments.presets import EXPERIMENTS, SYSTEMS, make_config
+    from wag.experiments.protocol import check_unseen
     from wag.experiments.runner import run_many
     from wag.experiments.seeding import parse_seeds
     from wag.experiments.table import results_text
@@ -178,32 +210,40 @@ def cmd_run(args: argparse.Namespace) -> int:
     systems = _names(args.system, SYSTEMS, {"all": list(SYSTEMS)}, "system")
     try:
         seeds = parse_seeds(args.seeds)
+        worlds = None if args.world_seeds is None else parse_seeds(args.world_seeds)
     except ValueError as exc:
-        raise UserError(str(exc)) from None
+        raise UserError(str(exc).replace("--seeds", "--seeds/--world-seeds")) from None
     overrides = parse_overrides(args.overrides)
-    for e in experiments:  # every configuration checked before any work starts
-        for s in systems:
-            make_config(e, s, overrides)
+    per_world = [overrides] if worlds is None else [_with_world(overrides, w) for w in worlds]
+    confs = [make_config(e, s, o) for o in per_world for e in experiments for s in systems]
+    check_unseen(confs, args.allow_train_world)  # every configuration checked before any work
     _check_outputs(args.runs_dir)
-    before = _summaries(args.runs_dir)
     t0 = time.perf_counter()
-    run_many(
-        experiments,
-        systems,
-        seeds,
-        args.runs_dir,
-        overrides,
-        overwrite=args.overwrite,
-        rerun=args.rerun,
-        progress=not args.quiet,
-    )
-    n = len(experiments) * len(systems) * len(seeds)
+    outcomes = []
+    for o in per_world:
+        outcomes += run_many(
+            experiments,
+            systems,
+            seeds,
+            args.runs_dir,
+            o,
+            overwrite=args.overwrite,
+            rerun=args.rerun,
+            progress=not args.quiet,
+            allow_train_world=args.allow_train_world,
+        )
     print(
-        f"\n{_made_and_reused(args.runs_dir, before, n)} in {time.perf_counter() - t0:.1f} s; "
+        f"\n{_made_and_reused(outcomes)} in {time.perf_counter() - t0:.1f} s; "
         f"outputs under {args.runs_dir}/\n"
     )
     print(results_text(args.runs_dir, experiments))
     return 0
+
+
+def _with_world(overrides: dict, seed: int) -> dict:
+    """``overrides`` with ``world.seed`` set (``--world-seeds``)."""
+    out = {**overrides, "world": {**(overrides.get("world") or {}), "seed": int(seed)}}
+    return out
 
 
 def cmd_table(args: argparse.Namespace) -> int:
@@ -259,13 +299,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
         for s in DEMO_SYSTEMS:
             make_config(e, s)
     _check_outputs(args.runs_dir)
-    before = _summaries(args.runs_dir)
     t0 = time.perf_counter()
     print(
         f"wag demo: {', '.join(DEMO_EXPERIMENTS)} x {', '.join(DEMO_SYSTEMS)}, seed {args.seed} "
         f"(embeddings are cached under the data root; a second run reuses them)\n"
     )
-    run_many(
+    outcomes = run_many(
         DEMO_EXPERIMENTS,
         DEMO_SYSTEMS,
         [args.seed],
@@ -274,8 +313,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     took = time.perf_counter() - t0
-    n = len(DEMO_EXPERIMENTS) * len(DEMO_SYSTEMS)
-    print(f"\ndemo finished in {took:.1f} s ({_made_and_reused(args.runs_dir, before, n)})\n")
+    print(f"\ndemo finished in {took:.1f} s ({_made_and_reused(outcomes)})\n")
     print(results_text(args.runs_dir, DEMO_EXPERIMENTS))
     print("outputs:")
     for exp in DEMO_EXPERIMENTS:
@@ -292,4 +330,49 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if wag != "wag":
         activate = _shown(Path(sys.executable).parent / "activate")
         print(f"(or run `source {activate}` once, then plain `wag ...`)")
+    return 0
+
+
+def cmd_diagnose(args: argparse.Namespace) -> int:
+    from wag.experiments.diagnose import diagnose, format_diagnosis
+    from wag.experiments.seeding import parse_seeds
+    from wag.nn.checkpoint import load_checkpoint
+    from wag.world.config import PRESETS, world_config
+
+    try:
+        worlds = parse_seeds(args.world_seeds)
+    except ValueError as exc:
+        raise UserError(str(exc).replace("--seeds", "--world-seeds")) from None
+    if args.world not in PRESETS:
+        raise UserError(f"--world {args.world!r}: no such preset; choose one of {sorted(PRESETS)}")
+    routes = sorted(world_config(args.world)["routes"]["presets"])
+    if args.routes:
+        wanted = [r.strip() for r in args.routes.split(",") if r.strip()]
+        bad = [r for r in wanted if r not in routes]
+        if bad:
+            raise UserError(f"--routes {args.routes!r}: unknown {bad}; {args.world} has {routes}")
+        routes = wanted
+    if not (args.sigma > 0) or args.queries < 1:
+        raise UserError("--sigma must be > 0 and --queries >= 1")
+    for name in args.networks:
+        load_checkpoint(name)  # every checkpoint checked before any work
+    if args.json is not None:
+        check_writable_file(args.json, "--json")
+    check_data_root()
+    rows = diagnose(
+        args.networks,
+        worlds,
+        routes,
+        preset=args.world,
+        sigma=args.sigma,
+        n_queries=args.queries,
+        progress=not args.quiet,
+        retrieval=args.retrieval,
+    )
+    print(format_diagnosis(rows, args.sigma))
+    if args.json is not None:
+        from wag.io import write_json
+
+        write_json(args.json, rows)
+        print(f"wrote {args.json}")
     return 0

@@ -408,42 +408,97 @@ def shipped_fits() -> dict[str, dict[str, Any]]:
     return json.loads(SHIPPED_FITS.read_text()) if SHIPPED_FITS.exists() else {}
 
 
+def fit_worlds(checkpoint: str) -> list[tuple[str, int]]:
+    """``[(preset, seed), ...]``: the worlds a network's measurement models are fitted on, its
+    validation worlds (never an experiment world: DESIGN.md, "Worlds for training and worlds for
+    experiments"). A checkpoint that records none falls back to :data:`FIT_WORLD` seed 0."""
+    from wag.nn.checkpoint import checkpoint_worlds
+
+    _, meta = checkpoint_for(checkpoint)
+    worlds = [(str(w["preset"]), int(w["seed"])) for w in checkpoint_worlds(meta)["val"]]
+    return worlds or [(FIT_WORLD, 0)]
+
+
+def validation_pairs(
+    model: Any,
+    worlds: list[tuple[str, int]],
+    n_per_kind: int,
+    progress: bool = True,
+    queries: dict | None = None,
+) -> dict[str, np.ndarray]:
+    """Pair statistics (:func:`wag.nn.evaluate.query_statistics`) of ``n_per_kind`` positive and
+    semi-positive queries shared evenly between ``worlds``, each world's queries in its ``val``
+    split against that split's tiles; the arrays of all worlds concatenated, plus ``world`` (the
+    index of each query's world). ``queries`` caches rendered queries across networks."""
+    from wag.nn.evaluate import query_statistics, sample_queries
+
+    hw = tuple(int(v) for v in model.config.pano_hw)
+    parts = []
+    shares = [
+        n_per_kind // len(worlds) + (i < n_per_kind % len(worlds)) for i in range(len(worlds))
+    ]
+    for w, ((preset, seed), n) in enumerate(zip(worlds, shares, strict=True)):
+        if n == 0:
+            continue
+        world = world_for(preset, seed)
+        db = np.asarray(world.tile_indices_of_split("val"), dtype=np.int64)
+        key = (preset, seed, n, hw)
+        q = (queries or {}).get(key)
+        if q is None:
+            q = sample_queries(world, "val", n, 0, hw, db, progress=progress)
+            if queries is not None:
+                queries[key] = q
+        st = query_statistics(world, model, q, db, progress=progress, cache_dir=False)
+        parts.append(
+            {
+                "xy": q.xy,
+                "kind": q.kind,
+                "sim_true": st.sim_true,
+                "sim_max": st.sim_max,
+                "z": st.z,
+                "dist_true": st.dist_true,
+                "rank": st.rank,
+                "world": np.full(len(q.xy), w),
+            }
+        )
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
 def measurement_fit(
     checkpoint: str, progress: bool = True, use_shipped: bool = True, compute: bool = True
 ) -> dict[str, Any] | None:
-    """Maximum-likelihood fits on validation pairs of :data:`FIT_WORLD`, cached per network:
-    ``{"beta": 1/mean(d), "sigma": sqrt(mean(z^2)), "n_pairs", "mean_d", "world", "source", ...}``
+    """Maximum-likelihood fits on validation pairs of the network's validation worlds
+    (:func:`fit_worlds`), cached per network:
+    ``{"beta": 1/mean(d), "sigma": sqrt(mean(z^2)), "n_pairs", "mean_d", "worlds", "source", ...}``
     (``source``: shipped, cache or computed). ``compute=False`` returns ``None`` instead of fitting."""
     from wag.filter.measurement import fit_exponential_beta, fit_gaussian_sigma
-    from wag.nn.evaluate import pair_similarities
 
     sha = checkpoint_sha256(checkpoint)
-    world = world_for(FIT_WORLD, 0)
+    worlds = fit_worlds(checkpoint)
+    keys = [world_key(world_for(p, k)) for p, k in worlds]
+    wkey = keys[0] if len(keys) == 1 else hashlib.sha256("|".join(keys).encode()).hexdigest()[:16]
     shipped = shipped_fits().get(sha) if use_shipped else None
     if (
         shipped is not None
-        and shipped.get("world_key") == world_key(world)
+        and shipped.get("world_key") == wkey
         and shipped.get("n_pairs") == 2 * FIT_PAIRS_PER_KIND
     ):
         return {**shipped, "source": "shipped"}
-    path = (
-        cache_root() / "measurement" / f"{sha[:16]}-{world_key(world)}-n{FIT_PAIRS_PER_KIND}.json"
-    )
+    path = cache_root() / "measurement" / f"{sha[:16]}-{wkey}-n{FIT_PAIRS_PER_KIND}.json"
     if path.exists():
         return {**json.loads(path.read_text()), "source": "cache"}
     if not compute:
         return None
     model, _ = checkpoint_for(checkpoint)
     t0 = time.perf_counter()
-    stats = pair_similarities(
-        world, model, split="val", n_per_kind=FIT_PAIRS_PER_KIND, seed=0, progress=progress
-    )
+    stats = validation_pairs(model, worlds, FIT_PAIRS_PER_KIND, progress)
     d, z = np.asarray(stats["dist_true"]), np.asarray(stats["z"])
     fit = {
         "checkpoint": checkpoint,
         "checkpoint_sha256": sha,
-        "world": FIT_WORLD,
-        "world_key": world_key(world),
+        "world": worlds[0][0],
+        "worlds": [list(w) for w in worlds],
+        "world_key": wkey,
         "split": "val",
         "database": "split",
         "n_pairs": int(len(d)),

@@ -43,13 +43,16 @@ class RunData:
     rrd: Path | None
 
 
-def load_run(runs_dir: str | Path, experiment: str, system: str, seed: int) -> RunData:
+def load_run(
+    runs_dir: str | Path, experiment: str, system: str, seed: int, world_seed: int = 0
+) -> RunData:
     """Read one run; a missing run raises :class:`FileNotFoundError` with the command making it."""
-    paths = run_paths(runs_dir, experiment, system, seed)
+    paths = run_paths(runs_dir, experiment, system, seed, world_seed)
     if not paths["summary"].exists():
+        worlds = f" --world-seeds {world_seed}" if world_seed else ""
         raise FileNotFoundError(
             f"no run {paths['summary']}; make it with "
-            f"`wag run {experiment} --system {system} --seeds {seed} --runs-dir {runs_dir}`"
+            f"`wag run {experiment} --system {system} --seeds {seed}{worlds} --runs-dir {runs_dir}`"
         )
     with np.load(paths["clouds"]) as z:
         clouds = {k: z[k] for k in z.files}

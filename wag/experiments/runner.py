@@ -55,15 +55,29 @@ Odometry = Callable[[np.ndarray, float, np.random.Generator], np.ndarray]
 Fingerprint = Callable[[dict[str, Any]], dict[str, Any]]
 
 
-def run_paths(runs_dir: str | Path, experiment: str, system: str, seed: int) -> dict[str, Path]:
-    """The four output paths of one run: ``{"table", "summary", "rrd", "clouds"}``."""
-    stem = Path(runs_dir) / experiment / f"{system}-seed{int(seed)}"
+def run_paths(
+    runs_dir: str | Path, experiment: str, system: str, seed: int, world_seed: int = 0
+) -> dict[str, Path]:
+    """The four output paths of one run: ``{"table", "summary", "rrd", "clouds"}``, named
+    ``<system>-seed<k>`` in the default world (seed 0) and ``<system>-w<N>-seed<k>`` in world
+    seed ``N`` (another unseen city of the same preset)."""
+    world = f"-w{int(world_seed)}" if int(world_seed) else ""
+    stem = Path(runs_dir) / experiment / f"{system}{world}-seed{int(seed)}"
     return {
         "table": stem.with_suffix(".parquet"),
         "summary": stem.with_suffix(".json"),
         "rrd": stem.with_suffix(".rrd"),
         "clouds": stem.parent / f"{stem.name}-clouds.npz",
     }
+
+
+def _paths_of(conf: dict[str, Any], runs_dir: str | Path, seed: int) -> dict[str, Path]:
+    world_seed = (
+        int(conf["world"]["seed"])
+        if not str(conf["world"]["preset"]).startswith(("real:", "vigor:"))
+        else 0
+    )
+    return run_paths(runs_dir, conf["experiment"], conf["system"]["name"], seed, world_seed)
 
 
 def partial_path(path: str | Path) -> Path:
@@ -105,7 +119,7 @@ def is_done(conf: dict[str, Any], seed: int, runs_dir: str | Path, key: str, rer
     hash), and the table, the clouds and (when ``rerun``) the recording are there with the sizes
     it records. A recorded file not needed now (the recording, without ``rerun``) may be absent,
     but not replaced. A summary without sizes (written before they were recorded) is not done."""
-    paths = run_paths(runs_dir, conf["experiment"], conf["system"]["name"], seed)
+    paths = _paths_of(conf, runs_dir, seed)
     s = _read_summary(paths["summary"])
     if s is None or s.get("config_hash") != key:
         return False
@@ -215,7 +229,7 @@ def _run(
     if odometry is None:
         from wag.world import odometry
     experiment, system = conf["experiment"], conf["system"]["name"]
-    paths = run_paths(runs_dir, experiment, system, seed)
+    paths = _paths_of(conf, runs_dir, seed)
     key = config_hash(conf, **fingerprint)
     if not overwrite and is_done(conf, seed, runs_dir, key, rerun):
         _discard_partials(paths, keep_rrd=False)  # left by an interrupted --overwrite
@@ -367,6 +381,7 @@ def run_many(
     prepare: Prepare | None = None,
     odometry: Odometry | None = None,
     fingerprint: Fingerprint | None = None,
+    allow_train_world: bool = False,
 ) -> list[RunOutcome]:
     """Every (experiment, system, seed); the inputs of one (experiment, system) are prepared once
     and reused across its seeds. Returns one :class:`RunOutcome` per run, in order (``ran`` is
@@ -382,6 +397,8 @@ def run_many(
         odometry: as in :func:`run_experiment`.
         fingerprint: ``conf -> what besides conf identifies the inputs`` (default
             :func:`wag.experiments.inputs.fingerprint`).
+        allow_train_world: run a network in a world it was trained or validated on (a seen-city
+            reference); by default such a run is refused (:mod:`wag.experiments.protocol`).
     Other arguments as in :func:`run_experiment`.
     """
     if rerun not in (True, False, "first"):
@@ -390,6 +407,12 @@ def run_many(
     if fingerprint is None:
         from wag.experiments.inputs import fingerprint
     confs = [make_config(e, s, overrides) for e in experiments for s in systems]
+    if prepare is None:  # the world's tiles and the shipped or named checkpoints
+        from wag.experiments.protocol import check_unseen
+
+        for msg in check_unseen(confs, allow_train_world):
+            if log is not None:
+                log(f"seen city (--allow-train-world): {msg}")
     plan = []
     for c in confs:
         ks = [int(k) for k in (seeds(c) if callable(seeds) else seeds)]

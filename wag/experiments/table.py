@@ -72,18 +72,30 @@ def load_summaries(runs_dir: str | Path, experiments: Iterable[str] | None = Non
                 "experiment": s["experiment"],
                 "system": s["system"],
                 "seed": s["seed"],
+                "world_seed": int(((s.get("config") or {}).get("world") or {}).get("seed") or 0),
                 **{k: s["metrics"].get(k) for k in (*METRICS, "converged")},
                 "loop_s": s.get("timings_s", {}).get("loop"),
                 "path": str(path),
             }
         )
     return pd.DataFrame(
-        rows, columns=["experiment", "system", "seed", *METRICS, "converged", "loop_s", "path"]
+        rows,
+        columns=[
+            "experiment",
+            "system",
+            "seed",
+            "world_seed",
+            *METRICS,
+            "converged",
+            "loop_s",
+            "path",
+        ],
     )
 
 
 def aggregate(df: pd.DataFrame) -> pd.DataFrame:
-    """Median, min and max over seeds of each metric, per (experiment, system).
+    """Median, min and max over runs (filter seeds, and world seeds when runs of several worlds
+    are there) of each metric, per (experiment, system).
 
     A run that did not converge counts as ``+inf`` in the convergence step, so the median is
     ``inf`` (shown as "-") when half the seeds or more did not converge.
@@ -94,6 +106,7 @@ def aggregate(df: pd.DataFrame) -> pd.DataFrame:
             "experiment": exp,
             "system": sysname,
             "n_seeds": len(g),
+            "n_worlds": int(g["world_seed"].nunique()) if "world_seed" in g else 1,
             "n_converged": int(g["converged"].astype(bool).sum()),
         }
         for m in METRICS:
@@ -173,8 +186,16 @@ def format_results(agg: pd.DataFrame) -> str:
                     ours = f"{_num(r[f'{m}_median'], m)} [{_num(r[f'{m}_min'], m)}, {_num(r[f'{m}_max'], m)}]"
                 line += f"  {ours + ' | ' + _paper(exp, system, m):<{width}}"
             lines.append(line.rstrip())
+    worlds = sorted(set(int(v) for v in agg.get("n_worlds", [1])))
     lines += [
         "",
+        *(
+            [
+                f"runs over {'/'.join(map(str, worlds))} unseen world seeds of the preset (--world-seeds)"
+            ]
+            if worlds != [1]
+            else []
+        ),
         "ours: median [min, max] over seeds. conv.: seeds whose RMS particle distance to the truth ends within",
         "one tile and stays there; the convergence step is the first such step (0-based, = odometry updates",
         "before it), '-' when half the seeds or more never converge.",

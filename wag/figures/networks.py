@@ -183,38 +183,24 @@ def fig_examples(world, example: dict, title: str, size_px: int = 96):
 
 def measurement_pairs(quick: bool, checkpoints: dict[str, str] | None = None) -> dict[str, dict]:
     """Validation pair statistics per network (``{"baseline": checkpoint, "trinomial": checkpoint}``,
-    the shipped ones by default), on the world and split the experiments fit their models on.
+    the shipped ones by default), on the validation worlds the experiments fit their models on
+    (:func:`wag.experiments.inputs.fit_worlds` of each network; never an experiment world).
 
-    The same as :func:`wag.nn.evaluate.pair_similarities` for each network (same queries for the
-    same seed, so the same fits as the experiments' ``measurement_fit``), with the query panoramas
-    rendered once for all networks. Values: ``{"xy", "kind", "sim_true", "sim_max", "z",
-    "dist_true", "rank"}`` arrays.
+    The same as :func:`wag.experiments.inputs.validation_pairs` for each network (same queries
+    for the same worlds, so the same fits as the experiments' ``measurement_fit``), with the query
+    panoramas rendered once for all networks. Values: ``{"xy", "kind", "sim_true", "sim_max",
+    "z", "dist_true", "rank", "world"}`` arrays.
     """
-    from wag.experiments.inputs import FIT_WORLD, checkpoint_for, world_for
-    from wag.nn.evaluate import query_statistics, sample_queries
+    from wag.experiments.inputs import checkpoint_for, fit_worlds, validation_pairs
 
-    world = world_for(FIT_WORLD, 0)
-    db = np.asarray(world.tile_indices_of_split("val"), dtype=np.int64)
     checkpoints = checkpoints or {"baseline": "baseline", "trinomial": "trinomial"}
-    out, rendered = {}, {}
+    out: dict[str, dict] = {}
+    rendered: dict = {}
     for net, ckpt in checkpoints.items():
         model = checkpoint_for(ckpt)[0]
-        hw = tuple(model.config.pano_hw)
-        if hw not in rendered:  # one query set per panorama size (the same locations: same seed)
-            rendered[hw] = sample_queries(
-                world, "val", MEASUREMENT_PAIRS[quick], 0, hw, db, progress=not quick
-            )
-        queries = rendered[hw]
-        st = query_statistics(world, model, queries, db, progress=not quick, cache_dir=False)
-        out[net] = {
-            "xy": queries.xy,
-            "kind": queries.kind,
-            "sim_true": st.sim_true,
-            "sim_max": st.sim_max,
-            "z": st.z,
-            "dist_true": st.dist_true,
-            "rank": st.rank,
-        }
+        out[net] = validation_pairs(
+            model, fit_worlds(ckpt), MEASUREMENT_PAIRS[quick], not quick, queries=rendered
+        )
     return out
 
 

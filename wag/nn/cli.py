@@ -65,6 +65,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--world", default="chicago", help=f"world (default chicago): {WORLD_HELP}")
     p.add_argument("--seed", type=int, default=0, help="world seed")
     p.add_argument("--difficulty", type=float, default=None)
+    p.add_argument(
+        "--capture-seed",
+        type=int,
+        default=None,
+        help="draw the captures (sun, colour, season, cars) from this seed instead of the world "
+        "seed: the same layout under another world's conditions",
+    )
+    p.add_argument(
+        "--allow-train-world",
+        action="store_true",
+        help="evaluate a network in a world it was trained or validated on (refused by default)",
+    )
     p.add_argument("--split", default="test", choices=["test", "val"])
     p.add_argument("--queries", type=int, default=500, help="queries of each kind (default 500)")
     p.add_argument("--query-seed", type=int, default=0)
@@ -168,7 +180,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load_world(spec: str, seed: int, difficulty: float | None):
+def _load_world(spec: str, seed: int, difficulty: float | None, capture_seed: int | None = None):
     """The world named on the command line; a bad name or value is a :class:`UserError`."""
     from wag.world import load_world
     from wag.world.config import PRESETS
@@ -177,8 +189,11 @@ def _load_world(spec: str, seed: int, difficulty: float | None):
         raise UserError(f"world {spec!r}: no such world; choose {WORLD_HELP}")
     if seed < 0:
         raise UserError(f"--seed {seed}: a world seed must be >= 0")
+    if capture_seed is not None and capture_seed < 0:
+        raise UserError(f"--capture-seed {capture_seed}: a seed must be >= 0")
+    overrides = None if capture_seed is None else {"capture": {"seed": int(capture_seed)}}
     try:
-        return load_world(spec, seed=seed, difficulty=difficulty)
+        return load_world(spec, seed=seed, difficulty=difficulty, overrides=overrides)
     except ValueError as exc:
         if is_user_error(exc):
             raise
@@ -205,8 +220,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
         raise UserError(f"--queries {args.queries}: must be at least 1 (queries of each kind)")
     if args.json:
         check_writable_file(args.json, "--json")
-    world = _load_world(args.world, args.seed, args.difficulty)
+    from wag.experiments.protocol import ALLOW_HINT, seen_world_message
+
     models = {name: load_checkpoint(name) for name in args.ckpt}  # every one checked first
+    if not args.world.startswith(("real:", "vigor:")):
+        for name, (_, meta) in models.items():
+            msg = seen_world_message(name, meta, args.world, args.seed)
+            if msg is not None and not args.allow_train_world:
+                raise UserError(f"{msg}; {ALLOW_HINT}")
+    world = _load_world(args.world, args.seed, args.difficulty, args.capture_seed)
     results, queries, breakdown = {}, {}, {}
     for name, label in zip(args.ckpt, _labels([str(n) for n in args.ckpt]), strict=True):
         model, meta = models[name]
