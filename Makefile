@@ -48,12 +48,21 @@ galleries: $(STAMP)
 figures: $(STAMP)
 	$(BIN)/wag figures -o reports --runs-dir runs --notebooks
 
-## make checkpoints: train the shipped baseline (binomial) and trinomial networks on the default Chicago
-## world, then print their retrieval table (about 30 minutes on 2 cores; rerun to resume)
+## make checkpoints: train the shipped networks on the training worlds (Chicago seeds 1000-1031;
+## never an experiment world): baseline (binomial), trinomial (WAG), and the loss ablation's triplet
+## and InfoNCE; fit the measurement models on the validation worlds (seeds 1900-1901), record them
+## and the manifest entries, and print the retrieval table on the unseen default world (rerun to
+## resume; CKPT_RUNS holds the training runs)
+CKPT_RUNS ?= runs/train
+CKPT      := wag/checkpoints
 checkpoints: $(STAMP)
-	$(BIN)/wag train baseline --out runs/train/baseline --export wag/checkpoints/baseline.pt
-	$(BIN)/wag train trinomial --out runs/train/trinomial --set init=wag/checkpoints/baseline.pt --export wag/checkpoints/trinomial.pt
-	$(BIN)/wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt --json runs/train/retrieval.json
+	$(BIN)/wag train baseline --out $(CKPT_RUNS)/baseline --export $(CKPT)/baseline.pt
+	$(BIN)/wag train trinomial --out $(CKPT_RUNS)/trinomial --set init=$(CKPT)/baseline.pt --export $(CKPT)/trinomial.pt
+	$(BIN)/wag train triplet --out $(CKPT_RUNS)/triplet --set init=$(CKPT)/baseline.pt --export $(CKPT)/triplet.pt
+	$(BIN)/wag train infonce --out $(CKPT_RUNS)/infonce --set init=$(CKPT)/baseline.pt --export $(CKPT)/infonce.pt
+	$(BIN)/wag fit-measurement $(CKPT)/baseline.pt $(CKPT)/trinomial.pt --ship
+	$(BIN)/wag eval-retrieval $(CKPT)/baseline.pt $(CKPT)/trinomial.pt $(CKPT)/triplet.pt $(CKPT)/infonce.pt --json $(CKPT_RUNS)/retrieval.json
+	$(BIN)/python -m wag.nn.manifest_entries --retrieval $(CKPT_RUNS)/retrieval.json
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache

@@ -125,17 +125,20 @@ entries:
     files:
       - {digest: "wag.world.digest:singapore_sample", sha256: 94aa45e53fdbf4e7f19a6cc7775c64e5e96d4d26aa9637d2accc37c6bf272eac, size: 135181}
     extra: {generator: wag-world-1.1, preset: singapore, seed: 0, difficulty: 1.0, extent_m: [0.0, 0.0, 1440.0, 1440.0], tiles: [16, 16], tile_m: 90.0}
-  - id: ckpt-baseline
+  - id: ckpt-seen-city-baseline
     kind: checkpoint
-    description: Siamese network (SAFA-style, small CPU backbone) trained from scratch with the binomial loss on positive
-      pairs of the synthetic Chicago (the paper's VIGOR network without trinomial training).
+    description: 'The seen-city reference (retired from the experiments): the binomial network trained on the
+      default Chicago world itself (seed 0, its train and val regions), as shipped before the unseen-worlds
+      protocol. On seed 0 it recognises a city it has seen; on any other seed it fails (issue 18). Runs with it
+      on seed 0 need --allow-train-world; wag diagnose compares it with the shipped networks.'
     source: Trained in this repository on the synthetic world (no external data or weights).
     license: Same as wag.
-    layout: 'wag/checkpoints/baseline.pt: torch.save dict (format wag-siamese v1: model_config, state_dict, payload_sha256,
+    layout: 'wag/checkpoints/seen-city-baseline.pt: torch.save dict (format wag-siamese v1: model_config, state_dict, payload_sha256,
       meta)'
     root: repo
-    required: true
-    command: 'make checkpoints  # = wag train baseline --out runs/train/baseline --export wag/checkpoints/baseline.pt'
+    required: false
+    command: 'git checkout 225f58f && make checkpoints  # the commit that trained it; then rename to
+      seen-city-baseline.pt'
     used_by:
     - wag.nn.load_checkpoint
     - wag embed
@@ -143,7 +146,7 @@ entries:
     - experiments
     - notebooks
     files:
-    - path: wag/checkpoints/baseline.pt
+    - path: wag/checkpoints/seen-city-baseline.pt
       sha256: db793965b033880a5ec208bd6798b76def0c74d6ab5098a417659fef2ded94ab
       size: 1455989
     extra:
@@ -181,7 +184,7 @@ entries:
         val_semi_r1: 0.043
         val_semi_r5: 0.1875
         val_semi_sim: 0.5007
-      retrieval_command: wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt (test region
+      retrieval_command: wag eval-retrieval wag/checkpoints/seen-city-baseline.pt wag/checkpoints/seen-city-trinomial.pt (test region
         of the default Chicago world, 500 queries of each kind, query seed 0)
       retrieval_test_region:
         positive:
@@ -202,19 +205,20 @@ entries:
           recall_10: 0.146
           recall_1pct: 0.228
           recall_5: 0.094
-  - id: ckpt-trinomial
+  - id: ckpt-seen-city-trinomial
     kind: checkpoint
-    description: 'The baseline network trained further with the trinomial loss (paper Eq. 1-2, Table loss_params)
-      on positive and semi-positive pairs of the synthetic Chicago: WAG''s network. Serves Chicago and Singapore,
-      as in the paper.'
+    description: 'The seen-city reference (retired from the experiments): the trinomial network trained on the
+      default Chicago world itself (seed 0, its train and val regions), as shipped before the unseen-worlds
+      protocol. On seed 0 it recognises a city it has seen; on any other seed it fails (issue 18). Runs with it
+      on seed 0 need --allow-train-world; wag diagnose compares it with the shipped networks.'
     source: Trained in this repository on the synthetic world (no external data or weights).
     license: Same as wag.
-    layout: 'wag/checkpoints/trinomial.pt: torch.save dict (format wag-siamese v1: model_config, state_dict, payload_sha256,
+    layout: 'wag/checkpoints/seen-city-trinomial.pt: torch.save dict (format wag-siamese v1: model_config, state_dict, payload_sha256,
       meta)'
     root: repo
-    required: true
-    command: 'make checkpoints  # = wag train trinomial --out runs/train/trinomial --set init=wag/checkpoints/baseline.pt
-      --export wag/checkpoints/trinomial.pt'
+    required: false
+    command: 'git checkout 225f58f && make checkpoints  # the commit that trained it; then rename to
+      seen-city-trinomial.pt'
     used_by:
     - wag.nn.load_checkpoint
     - wag embed
@@ -222,7 +226,7 @@ entries:
     - experiments
     - notebooks
     files:
-    - path: wag/checkpoints/trinomial.pt
+    - path: wag/checkpoints/seen-city-trinomial.pt
       sha256: 4dd802cc6c9a35a2410b46925421f5c5bbc0e53b5832e898a3601319bda17ab8
       size: 1453813
     extra:
@@ -260,7 +264,7 @@ entries:
         val_semi_r1: 0.0742
         val_semi_r5: 0.2344
         val_semi_sim: 0.7768
-      retrieval_command: wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt (test region
+      retrieval_command: wag eval-retrieval wag/checkpoints/seen-city-baseline.pt wag/checkpoints/seen-city-trinomial.pt (test region
         of the default Chicago world, 500 queries of each kind, query seed 0)
       retrieval_test_region:
         positive:

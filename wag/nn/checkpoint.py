@@ -33,7 +33,16 @@ FORMAT = "wag-siamese"
 FORMAT_VERSION = 1
 #: Where the shipped checkpoints live (committed to the repository).
 CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
-SHIPPED = ("baseline", "trinomial")
+#: Shipped checkpoint names: the networks of the experiments (trained on worlds 1000 and up), the
+#: extra losses of the loss ablation, and the seen-city reference (trained on the default world).
+SHIPPED = (
+    "baseline",
+    "trinomial",
+    "triplet",
+    "infonce",
+    "seen-city-baseline",
+    "seen-city-trinomial",
+)
 
 
 class CheckpointError(ValueError):

@@ -63,7 +63,7 @@ DEFAULTS: dict = {
         "captures": "sample",
         "patches": [1, 2],  # sample each world in n chunk-aligned windows of k x k chunks
         "workers": 2,  # worlds rendered in parallel processes
-        "n_train": 8192,
+        "n_train": 16384,  # 512 per training world
         "n_val": 512,
         "n_test": 512,
         "aerial_px": 64,
@@ -121,6 +121,17 @@ PRESETS: dict[str, dict] = {
     "trinomial": {
         "init": "baseline",
         "loss": {"name": "trinomial", "semi_in_batch": True},
+        "optim": {"lr": 5.0e-5, "epochs": 6, "warmup_steps": 0},
+    },
+    # the loss ablation's extra losses, fine-tuned from the baseline on the trinomial schedule
+    "triplet": {
+        "init": "baseline",
+        "loss": {"name": "triplet", "semi_in_batch": True},
+        "optim": {"lr": 5.0e-5, "epochs": 6, "warmup_steps": 0},
+    },
+    "infonce": {
+        "init": "baseline",
+        "loss": {"name": "infonce", "semi_in_batch": True},
         "optim": {"lr": 5.0e-5, "epochs": 6, "warmup_steps": 0},
     },
     # a very small run for tests and smoke checks
