@@ -53,6 +53,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "wag.experiments.cli",
         "fit the measurement models of checkpoints on validation pairs",
     ),
+    "sensitivity": (
+        "wag.experiments.cli",
+        "sweep sigma (Eq. 4) and beta (Eq. 3) on unseen worlds: shape or tuning?",
+    ),
     "replay": (
         "wag.rerun_log.cli",
         "open the Rerun viewer on a run's .rrd (runs/<experiment>/<system>-seed<k>.rrd)",

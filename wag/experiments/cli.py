@@ -152,6 +152,46 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     f.set_defaults(func=cmd_fit)
 
+    from wag.experiments.sensitivity import GRIDS
+
+    v = sub.add_parser(
+        "sensitivity",
+        description="Sweep the Gaussian model's sigma (Eq. 4, the wag system) and the "
+        "exponential model's beta (Eq. 3, the baseline) on one route over unseen world seeds "
+        "and filter seeds, from cached embeddings; print per value the convergence rate, the "
+        "median convergence step and the median errors. Runs go under "
+        "RUNS_DIR/sensitivity/<sigma|beta>-<value>/ and are reused.",
+    )
+    v.add_argument("--experiment", default="chicago-c1", help="the route (default chicago-c1)")
+    v.add_argument("--world-seeds", default="0-4", help="unseen world seeds (default 0-4)")
+    v.add_argument("--seeds", default="0-2", help="filter seeds (default 0-2)")
+    for kind, flag in (("sigma", "--sigmas"), ("beta", "--betas")):
+        v.add_argument(
+            flag,
+            default=",".join(f"{x:g}" for x in GRIDS[kind]),
+            help=f"comma-separated {kind} values, or none to skip "
+            f"(default {','.join(f'{x:g}' for x in GRIDS[kind])})",
+        )
+    v.add_argument(
+        "--quick",
+        action="store_true",
+        help="synthetic similarity (no network), 2,000 particles, 20 steps: a smoke check "
+        "whose numbers mean nothing",
+    )
+    v.add_argument("--allow-train-world", action="store_true", help="as for `wag run`")
+    v.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a setting other than the swept ones, e.g. --set n_particles=20000",
+    )
+    v.add_argument("--runs-dir", type=Path, default=Path("runs"), help="default ./runs")
+    v.add_argument("--csv", type=Path, default=None, help="also write the table to this CSV")
+    v.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
+    v.set_defaults(func=cmd_sensitivity)
+
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument(
@@ -375,4 +415,67 @@ def cmd_diagnose(args: argparse.Namespace) -> int:
 
         write_json(args.json, rows)
         print(f"wrote {args.json}")
+    return 0
+
+
+def _sweep_values(text: str, kind: str, flag: str) -> list[float]:
+    """``--sigmas 0.05,0.1`` -> ``[0.05, 0.1]``; ``none`` -> ``[]``."""
+    from wag.experiments.sensitivity import check_values
+
+    if text.strip().lower() == "none":
+        return []
+    try:
+        return check_values(kind, [t for t in text.split(",") if t.strip()])
+    except ValueError as exc:
+        raise UserError(f"{flag} {text!r}: {exc}") from None
+
+
+def cmd_sensitivity(args: argparse.Namespace) -> int:
+    from wag.experiments import sensitivity as sens
+    from wag.experiments.seeding import parse_seeds
+    from wag.io import atomic_path
+
+    flags = {"sigma": ("--sigmas", args.sigmas), "beta": ("--betas", args.betas)}
+    grids = {k: vs for k, (f, t) in flags.items() if (vs := _sweep_values(t, k, f))}
+    if not grids:
+        raise UserError("--sigmas none --betas none: nothing to sweep; give values to one")
+    try:
+        seeds, worlds = parse_seeds(args.seeds), parse_seeds(args.world_seeds)
+    except ValueError as exc:
+        raise UserError(str(exc).replace("--seeds", "--seeds/--world-seeds")) from None
+    overrides = parse_overrides(args.overrides)
+    sens.check_overrides(overrides)
+    prepare = fingerprint = None
+    if args.quick:
+        from wag.figures.data import QUICK_OVERRIDES, synthetic_fingerprint, synthetic_prepare
+
+        overrides = {**QUICK_OVERRIDES, **overrides}
+        prepare, fingerprint = synthetic_prepare, synthetic_fingerprint
+    if args.csv is not None:
+        check_writable_file(args.csv, "--csv")
+    _check_outputs(args.runs_dir)
+    t0 = time.perf_counter()  # sweeps checks every configuration and world before any work
+    rows = sens.sweeps(
+        grids,
+        worlds,
+        seeds,
+        args.runs_dir,
+        args.experiment,
+        prepare,
+        fingerprint,
+        overrides,
+        not args.quiet,
+        args.allow_train_world,
+    )
+    fitted = None if args.quick else sens.fitted_values(args.experiment, overrides)
+    table = sens.sensitivity_table(rows, fitted)
+    took = time.perf_counter() - t0
+    print(f"\n{len(rows)} runs in {took:.1f} s under {args.runs_dir / 'sensitivity'}/")
+    if args.quick:
+        print("QUICK mode: synthetic similarity (no network); the numbers mean nothing")
+    print("\n" + sens.format_sensitivity(table))
+    if args.csv is not None:
+        with atomic_path(args.csv) as tmp:
+            table.to_csv(tmp, index=False)
+        print(f"wrote {args.csv}")
     return 0

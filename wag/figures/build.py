@@ -197,8 +197,47 @@ def build_loss(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -
     return paths
 
 
+#: The sensitivity sweep (issue 18): full mode's unseen worlds and filter seeds, and quick mode's
+#: tiny synthetic grids (1 world, 1 seed, QUICK_OVERRIDES).
+SENSITIVITY_WORLDS, SENSITIVITY_SEEDS = (0, 1, 2, 3, 4), (0, 1, 2)
+QUICK_SENSITIVITY = {"sigma": (0.03, 0.1, 0.3), "beta": (1.0, 5.0, 20.0)}
+
+
+def sensitivity_results(quick: bool, runs_dir: Path, progress: bool = False) -> dict:
+    """The sensitivity sweep on Chicago C-1 (:func:`wag.experiments.sensitivity.sweeps`; finished
+    runs under ``runs_dir/sensitivity/`` are reused): ``{"rows", "table", "fitted"}``.
+
+    Full mode: :data:`wag.experiments.sensitivity.GRIDS` over world seeds 0-4 and filter seeds
+    0-2 on the shipped networks, with their fitted values. Quick mode: :data:`QUICK_SENSITIVITY`,
+    world 0, seed 0, the synthetic similarity (its numbers mean nothing), no fitted values."""
+    from wag.experiments import sensitivity as sens
+    from wag.figures import data as fd
+
+    if quick:
+        rows = sens.sweeps(
+            QUICK_SENSITIVITY,
+            [0],
+            [0],
+            runs_dir,
+            prepare=fd.synthetic_prepare,
+            fingerprint=fd.synthetic_fingerprint,
+            overrides=fd.QUICK_OVERRIDES,
+            progress=progress,
+        )
+        fitted = None
+    else:
+        rows = sens.sweeps(
+            sens.GRIDS, SENSITIVITY_WORLDS, SENSITIVITY_SEEDS, runs_dir, progress=progress
+        )
+        fitted = sens.fitted_values()
+    return {"rows": rows, "table": sens.sensitivity_table(rows, fitted), "fitted": fitted}
+
+
 def build_measurement(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -> list[Path]:
-    """Figs. base_meas_model, our_meas_model, the goodness-of-fit figure and the fit table."""
+    """Figs. base_meas_model, our_meas_model, the goodness-of-fit figure and the fit table; Fig.
+    sensitivity and its table (the sigma and beta sweeps over unseen worlds)."""
+    from wag.figures.sensitivity import fig_sensitivity
+
     pairs = fn.measurement_pairs(quick)
     paths = [_save(fig, out_dir, name) for name, fig in fn.measurement_figures(pairs).items()]
     paths += write_table(
@@ -209,6 +248,25 @@ def build_measurement(out_dir: Path, quick: bool, runs_dir: Path, train: bool = 
         "maximum-likelihood fits (wag.filter.measurement). KS: Kolmogorov-Smirnov statistic "
         "(lower is better); log-likelihoods compare models of the same variable only.",
         floatfmt=".3f",
+    )
+    sens = sensitivity_results(quick, runs_dir, progress=not quick)
+    paths.append(_save(fig_sensitivity(sens["table"]), out_dir, "fig_sensitivity"))
+    mode = (
+        "quick mode: synthetic similarity (no network), 2,000 particles, 20 steps, world 0, seed "
+        "0; the numbers mean nothing"
+        if quick
+        else "unseen world seeds 0-4 x filter seeds 0-2 per value"
+    )
+    paths += write_table(
+        sens["table"],
+        out_dir,
+        "sensitivity",
+        note=f"Chicago C-1 ({mode}). sigma: the wag system (trinomial network, Gaussian model, "
+        "Eq. 4); beta: the baseline (binomial network, exponential model, Eq. 3). "
+        "convergence_rate: share of runs converged (RMS particle distance within one tile from "
+        "some step on); convergence_step_median: over the converged runs only; errors: medians "
+        "over all runs. fitted: the value fitted on the networks' validation worlds (blank: "
+        "unknown). Paper: sigma = 0.1, beta not given.",
     )
     return paths
 
@@ -384,6 +442,7 @@ REFERENCE_FIGURES = (
     "fig_base_meas_model",
     "fig_our_meas_model",
     "fig_meas_goodness_of_fit",
+    "fig_sensitivity",
     "fig_path",
     "fig_bam",
     "fig_err_conv",
@@ -395,7 +454,14 @@ REFERENCE_FIGURES = (
     "fig_storage",
     "fig_computation",
 )
-REFERENCE_TABLES = ("retrieval", "measurement_fit", "summary_results", "sing_acc", "compute")
+REFERENCE_TABLES = (
+    "retrieval",
+    "measurement_fit",
+    "sensitivity",
+    "summary_results",
+    "sing_acc",
+    "compute",
+)
 
 
 def publish_reference(
