@@ -8,7 +8,8 @@ gathers the data from the project's own runs and writes every figure as PNG
 
 Modules: :mod:`~wag.figures.style` (look, PNG writing), :mod:`~wag.figures.compute` (Figs.
 storage, computation), :mod:`~wag.figures.measurement` (Figs. base_meas_model, our_meas_model,
-goodness of fit), :mod:`~wag.figures.runs` (Figs. path, bam, err_conv, mse_conv, exp_pf,
+goodness of fit), :mod:`~wag.figures.sensitivity` (Fig. sensitivity: sigma and beta sweeps),
+:mod:`~wag.figures.runs` (Figs. path, bam, err_conv, mse_conv, exp_pf,
 vig_conv, sing_path), :mod:`~wag.figures.retrieval` (loss-ablation table and top-5 pictures),
 :mod:`~wag.figures.tables` (Tables summary_results, sing_acc), and the data edges
 :mod:`~wag.figures.data` (runs), :mod:`~wag.figures.networks` (networks, pairs),
@@ -32,6 +33,7 @@ from wag.figures.runs import (
     fig_sing_path,
     fig_vig_conv,
 )
+from wag.figures.sensitivity import fig_sensitivity
 from wag.figures.style import save_png
 
 __all__ = [
@@ -46,6 +48,7 @@ __all__ = [
     "fig_our_meas_model",
     "fig_path",
     "fig_retrieval_examples",
+    "fig_sensitivity",
     "fig_sing_path",
     "fig_storage",
     "fig_vig_conv",

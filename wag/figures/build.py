@@ -250,7 +250,8 @@ def build_measurement(out_dir: Path, quick: bool, runs_dir: Path, train: bool = 
         floatfmt=".3f",
     )
     sens = sensitivity_results(quick, runs_dir, progress=not quick)
-    paths.append(_save(fig_sensitivity(sens["table"]), out_dir, "fig_sensitivity"))
+    title = "Sensitivity (quick mode: synthetic similarity, 1 world)" if quick else None
+    paths.append(_save(fig_sensitivity(sens["table"], title=title), out_dir, "fig_sensitivity"))
     mode = (
         "quick mode: synthetic similarity (no network), 2,000 particles, 20 steps, world 0, seed "
         "0; the numbers mean nothing"
