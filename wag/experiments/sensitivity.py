@@ -216,7 +216,10 @@ def sweeps(
     if prepare is None:  # the shipped networks on the world's cached tiles and route queries
         from wag.experiments.protocol import check_unseen
 
-        check_unseen(confs.values(), allow_train_world)  # every world checked before any work
+        # every world checked before any work; the seen-city runs let through are said
+        for msg in check_unseen(confs.values(), allow_train_world):
+            if progress:
+                print(f"seen city (--allow-train-world): {msg}")
         prepare = prewarmed_inputs(list(confs.values()), progress)
     shared = shared_inputs(prepare)
     bar = None
