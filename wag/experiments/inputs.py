@@ -283,6 +283,9 @@ def route_embeddings(
 # Tile database: rendered once for every network that needs it
 # ---------------------------------------------------------------------------------------------
 
+#: Worker processes rendering the synthetic world's chunk orthophotos for the tile database
+#: (the network embeds in the main process meanwhile; the pixels do not depend on it).
+TILE_WORKERS = 2
 #: Tiles per block of the tile database (16 grid rows of Chicago: one row of world chunks).
 TILE_BLOCK = 4096
 #: Longest side of the world map logged to Rerun, pixels.
@@ -301,6 +304,7 @@ class _ReplayWorld:
         self._key: tuple | None = None
         self._batches: list[tuple[np.ndarray, np.ndarray]] = []
         self._on_render = on_render  # called with (flat, images) of every freshly rendered batch
+        self.workers = TILE_WORKERS
 
     def __getattr__(self, name: str) -> Any:  # preset, seed, config, ...: those of the world
         return getattr(self._world, name)
@@ -315,6 +319,8 @@ class _ReplayWorld:
         )
         if key != self._key:
             self._key, self._batches = key, []
+            if self.workers > 1 and hasattr(self._world, "chunk_ortho"):  # the synthetic world
+                kw = {**kw, "workers": self.workers}  # same pixels, chunks rendered in parallel
             for flat, images in self._world.iter_tiles(
                 size_px=size_px, indices=idx, batch=batch, **kw
             ):

@@ -1,10 +1,10 @@
-"""Write the ``ckpt-baseline`` / ``ckpt-trinomial`` entries of ``data_manifest.yaml``.
+"""Write the ``ckpt-<network>`` entries of ``data_manifest.yaml`` (:data:`NETWORKS`).
 
     python -m wag.nn.manifest_entries [--retrieval runs/train/retrieval.json]
 
 Reads the shipped checkpoints (sha256, size, training time, configuration, validation
 history) and, if given, the retrieval table written by ``wag eval-retrieval --json``, and
-replaces only these two entries in the manifest (the rest of the file is left byte for byte).
+replaces only these entries in the manifest (the rest of the file is left byte for byte).
 """
 
 from __future__ import annotations
@@ -19,22 +19,43 @@ from wag.data.manifest import default_manifest_path, load_manifest
 from wag.io import write_text
 from wag.nn.checkpoint import CHECKPOINT_DIR, read_checkpoint
 
+#: The networks of ``make checkpoints``, in training order.
+NETWORKS = ("baseline", "trinomial", "triplet", "infonce")
 COMMANDS = {
-    "baseline": "make checkpoints  # = wag train baseline --out runs/train/baseline --export wag/checkpoints/baseline.pt",
-    "trinomial": (
-        "make checkpoints  # = wag train trinomial --out runs/train/trinomial "
-        "--set init=wag/checkpoints/baseline.pt --export wag/checkpoints/trinomial.pt"
+    "baseline": (
+        "make checkpoints  # = wag train baseline --out runs/train/baseline "
+        "--export wag/checkpoints/baseline.pt"
     ),
+    **{
+        name: (
+            f"make checkpoints  # = wag train {name} --out runs/train/{name} "
+            f"--set init=wag/checkpoints/baseline.pt --export wag/checkpoints/{name}.pt"
+        )
+        for name in NETWORKS[1:]
+    },
 }
+_WORLDS = (
+    "on positive pairs of 32 synthetic Chicago worlds (seeds 1000-1031, difficulty 0.6-1.4, one "
+    "fresh aerial and ground capture per sample), validated on worlds 1900-1901: never on an "
+    "experiment world (seed < 1000)"
+)
 DESCRIPTIONS = {
     "baseline": (
-        "Siamese network (SAFA-style, small CPU backbone) trained from scratch with the binomial loss "
-        "on positive pairs of the synthetic Chicago (the paper's VIGOR network without trinomial training)."
+        "Siamese network (SAFA-style, small CPU backbone) trained from scratch with the binomial "
+        f"loss {_WORLDS} (the paper's VIGOR network without trinomial training)."
     ),
     "trinomial": (
-        "The baseline network trained further with the trinomial loss (paper Eq. 1-2, Table loss_params) "
-        "on positive and semi-positive pairs of the synthetic Chicago: WAG's network. Serves Chicago and "
-        "Singapore, as in the paper."
+        "The baseline network trained further with the trinomial loss (paper Eq. 1-2, Table "
+        "loss_params) on positive and semi-positive pairs of the same training worlds: WAG's "
+        "network. Serves Chicago and Singapore, as in the paper."
+    ),
+    "triplet": (
+        "The loss ablation's soft-margin triplet network (VIGOR's loss), fine-tuned from the "
+        "baseline on the trinomial schedule and the same training worlds."
+    ),
+    "infonce": (
+        "The loss ablation's InfoNCE network, fine-tuned from the baseline on the trinomial "
+        "schedule and the same training worlds."
     ),
 }
 
@@ -63,9 +84,13 @@ def entry_for(name: str, retrieval: dict | None) -> dict:
             k: round(float(v), 4) for k, v in last.items() if k.startswith("val_")
         },
     }
+    extra["train_worlds"] = meta.get("train_worlds")
+    extra["val_worlds"] = meta.get("val_worlds")
     extra["retrieval_command"] = (
-        "wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt "
-        "(test region of the default Chicago world, 500 queries of each kind, query seed 0)"
+        "wag eval-retrieval "
+        + " ".join(f"wag/checkpoints/{n}.pt" for n in NETWORKS)
+        + " (test region of the default Chicago world, unseen by the networks, 500 queries of "
+        "each kind, query seed 0)"
     )
     if retrieval and name in retrieval:
         extra["retrieval_test_region"] = {
@@ -121,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--retrieval", default=None, help="JSON written by wag eval-retrieval --json")
     args = ap.parse_args(argv)
     retrieval = json.loads(Path(args.retrieval).read_text()) if args.retrieval else None
-    entries = [entry_for(n, retrieval) for n in ("baseline", "trinomial")]
+    entries = [entry_for(n, retrieval) for n in NETWORKS]
     path = default_manifest_path()
     write_text(path, replace_entries(path.read_text(), entries))
     load_manifest(path)  # still valid
