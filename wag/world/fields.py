@@ -110,6 +110,62 @@ def _seg_dist(
     return np.hypot(px, py), (px * -d[1] + py * d[0]) / math.sqrt(L2)
 
 
+def _is_lattice(x: np.ndarray, y: np.ndarray) -> bool:
+    """Whether the points are a pixel lattice: ``x`` a row ``(1, W)`` increasing eastwards and
+    ``y`` a column ``(H, 1)`` decreasing southwards (the unwarped rasteriser's case)."""
+    return (
+        x.ndim == 2
+        and y.ndim == 2
+        and x.shape[0] == 1
+        and y.shape[1] == 1
+        and x.shape[1] > 1
+        and y.shape[0] > 1
+        and bool(np.all(np.diff(x[0]) > 0))
+        and bool(np.all(np.diff(y[:, 0]) < 0))
+    )
+
+
+#: rows of a lattice strip in :func:`_seg_windows`
+_STRIP = 32
+
+
+def _seg_windows(
+    x: np.ndarray, y: np.ndarray, a: np.ndarray, b: np.ndarray, reach: float, lattice: bool
+) -> list[tuple[tuple, np.ndarray, np.ndarray]]:
+    """The parts of the points ``x, y`` (broadcast together) that may lie within ``reach`` of
+    segment ``a-b``: ``(index, x_part, y_part)``, ``index`` selecting the part of an array of the
+    points' broadcast shape. Every point within ``reach`` is in some part (1 m to spare), so an
+    elementwise test ``dist < r <= reach`` gives the same answer over the parts as over all points.
+
+    On a lattice (:func:`_is_lattice`) the parts are strips of rows cut to the columns near the
+    segment; otherwise all points form one part (``index = ...``)."""
+    if not lattice:
+        return [(..., x, y)]
+    xr, yc = x[0], y[:, 0]
+    d = b - a
+    R = reach + 1.0
+    out = []
+    for r0 in range(0, len(yc), _STRIP):
+        r1 = min(r0 + _STRIP, len(yc))
+        lo, hi = float(yc[r1 - 1]) - R, float(yc[r0]) + R
+        # the sub-segment with y in [lo, hi] (any point within reach of the strip lies on it)
+        if d[1] == 0.0:
+            if not lo <= a[1] <= hi:
+                continue
+            t0, t1 = 0.0, 1.0
+        else:
+            ta, tb = sorted(((lo - a[1]) / d[1], (hi - a[1]) / d[1]))
+            t0, t1 = max(ta, 0.0), min(tb, 1.0)
+            if t0 > t1:
+                continue
+        xa, xb = sorted((a[0] + t0 * d[0], a[0] + t1 * d[0]))
+        c0 = int(np.searchsorted(xr, xa - R, side="left"))
+        c1 = int(np.searchsorted(xr, xb + R, side="right"))
+        if c1 > c0:
+            out.append(((slice(r0, r1), slice(c0, c1)), x[:, c0:c1], y[r0:r1]))
+    return out
+
+
 def _poly_dist(x: np.ndarray, y: np.ndarray, pts: np.ndarray, reach: float) -> np.ndarray:
     """Distance of points to a polyline (inf where farther than ``reach`` from every segment)."""
     out = np.full(np.shape(x), np.inf)
@@ -124,6 +180,53 @@ def _poly_dist(x: np.ndarray, y: np.ndarray, pts: np.ndarray, reach: float) -> n
             continue
         dist, _ = _seg_dist(x, y, a, b)
         np.minimum(out, dist, out=out)
+    return out
+
+
+def _poly_parts(
+    x: np.ndarray, y: np.ndarray, pts: np.ndarray, reach: float, lattice: bool
+) -> list[tuple[tuple, np.ndarray]]:
+    """``(index, dist)`` parts of the points within ``reach`` of a polyline (see
+    :func:`_seg_windows`): ``dist`` is the distance to the polyline wherever it is below
+    ``reach`` (as :func:`_poly_dist` gives it), and at least ``reach`` elsewhere in the part."""
+    bx0, bx1, by0, by1 = np.min(x), np.max(x), np.min(y), np.max(y)
+    near = [
+        (a, b)
+        for a, b in zip(pts[:-1], pts[1:])
+        if not (
+            min(a[0], b[0]) - reach > bx1
+            or max(a[0], b[0]) + reach < bx0
+            or min(a[1], b[1]) - reach > by1
+            or max(a[1], b[1]) + reach < by0
+        )
+    ]
+    if not near:
+        return []
+    if not lattice:
+        return [(..., _poly_dist(*np.broadcast_arrays(x, y), pts, reach))]
+    # strips of rows: each strip keeps the distance of its columns near some segment
+    parts = []
+    for r0 in range(0, y.shape[0], _STRIP):
+        r1 = min(r0 + _STRIP, y.shape[0])
+        wins = [w for a, b in near for w in _seg_windows(x, y[r0:r1], a, b, reach, True)]
+        if not wins:
+            continue
+        c0 = min(w[0][1].start for w in wins)
+        c1 = max(w[0][1].stop for w in wins)
+        dist = np.full((r1 - r0, c1 - c0), np.inf)
+        for a, b in near:
+            for (_, cs), xp, yp in _seg_windows(x[:, c0:c1], y[r0:r1], a, b, reach, True):
+                sub = dist[:, cs]
+                np.minimum(sub, _seg_dist(xp, yp, a, b)[0], out=sub)
+        parts.append(((slice(r0, r1), slice(c0, c1)), dist))
+    return parts
+
+
+def _where_mod_below(mask: np.ndarray, a: np.ndarray, period: float, below: float) -> np.ndarray:
+    """``mask & (np.mod(a, period) < below)``, the modulo taken only where ``mask`` holds (``a``
+    broadcasts to ``mask``'s shape; the same values, without a costly modulo of every point)."""
+    out = mask.copy()
+    out[mask] = np.mod(np.broadcast_to(a, mask.shape)[mask], period) < below
     return out
 
 
@@ -149,9 +252,11 @@ def surface_classes(
         x, y = np.broadcast_arrays(x, y)
     u, v = uv if uv is not None else plan.unwarp(x, y)
     du, dv = plan.district_of_uv(u, v)
-    dt = plan.district_types(du, dv)
+    dt = plan.district_types(du, dv, np.uint8)
     mw = max(0.3, 0.55 * res)
-    res_dt = np.isin(dt, RESIDENTIAL)
+    res_dt = dt == RESIDENTIAL[0]
+    for t in RESIDENTIAL[1:]:
+        res_dt |= dt == t
 
     ku = np.rint(u / plan.su).astype(np.int64)
     kv = np.rint(v / plan.sv).astype(np.int64)
@@ -173,14 +278,19 @@ def surface_classes(
     only_u, only_v = road_u & ~row_v, road_v & ~row_u
     lane_u = np.abs(su_ - hr_u / 2) < mw
     lane_v = np.abs(sv_ - hr_v / 2) < mw
-    out[only_u & art_u & lane_u & (np.mod(v, 12.0) < 5.0)] = MARK_W
-    out[only_v & art_v & lane_v & (np.mod(u, 12.0) < 5.0)] = MARK_W
+    out[_where_mod_below(only_u & art_u & lane_u, v, 12.0, 5.0)] = MARK_W
+    out[_where_mod_below(only_v & art_v & lane_v, u, 12.0, 5.0)] = MARK_W
     out[only_u & art_u & (su_ < mw)] = MARK_Y
     out[only_v & art_v & (sv_ < mw)] = MARK_Y
-    cross_u = road_u & row_v & ~road_v & (art_u | art_v) & (np.mod(u, 1.8) < 0.9)
-    cross_v = road_v & row_u & ~road_u & (art_u | art_v) & (np.mod(v, 1.8) < 0.9)
+    art = art_u | art_v
+    cross_u = _where_mod_below(road_u & row_v & ~road_v & art, u, 1.8, 0.9)
+    cross_v = _where_mod_below(road_v & row_u & ~road_u & art, v, 1.8, 0.9)
     out[cross_u | cross_v] = MARK_W
-    bridge = (road_u & (art_u | (np.mod(ku, 2) == 0))) | (road_v & (art_v | (np.mod(kv, 2) == 0)))
+    bridge = None  # where the river stays dry: bridges, and the diagonals' carriageways
+    if feats.river:
+        bridge = (road_u & (art_u | (np.mod(ku, 2) == 0))) | (
+            road_v & (art_v | (np.mod(kv, 2) == 0))
+        )
 
     cx, cy = float(np.mean(x)), float(np.mean(y))
     half = 0.5 * math.hypot(float(np.ptp(x)), float(np.ptp(y))) + 20.0
@@ -189,47 +299,59 @@ def surface_classes(
         d, _ = _seg_dist(np.array(cx), np.array(cy), a, b)
         return float(d) < half
 
+    # the linear features touch a thin band of a window: on a pixel lattice, only the parts
+    # near each segment are computed (elementwise the same arithmetic, so the same pixels)
+    lattice = _is_lattice(x, y)
     for a, b in feats.rails:
         if not near(a, b):
             continue
-        dist, off = _seg_dist(x, y, a, b)
-        on = dist < 13.0
-        if on.any():
-            rail = on & ~road
-            out[rail] = RAIL
-            tr = rail & (
-                np.minimum(np.abs(np.abs(off) - 3.0), np.abs(np.abs(off) - 8.0))
-                < max(0.8, 0.5 * res)
-            )
-            out[tr] = TRACK
+        for ix, xp, yp in _seg_windows(x, y, a, b, 13.0, lattice):
+            dist, off = _seg_dist(xp, yp, a, b)
+            on = dist < 13.0
+            if on.any():
+                o = out[ix]
+                rail = on & ~road[ix]
+                o[rail] = RAIL
+                tr = rail & (
+                    np.minimum(np.abs(np.abs(off) - 3.0), np.abs(np.abs(off) - 8.0))
+                    < max(0.8, 0.5 * res)
+                )
+                o[tr] = TRACK
     for a, b in feats.diagonals:
         if not near(a, b):
             continue
-        dist, _ = _seg_dist(x, y, a, b)
-        if (dist < 15.0).any():
-            out[(dist < 15.0) & ~np.isin(out, (ROAD, MARK_W, MARK_Y))] = SIDEWALK
-            out[dist < 9.5] = ROAD
-            out[dist < mw] = MARK_Y
-            bridge |= dist < 9.5
+        for ix, xp, yp in _seg_windows(x, y, a, b, 15.0, lattice):
+            dist, _ = _seg_dist(xp, yp, a, b)
+            if (dist < 15.0).any():
+                o = out[ix]
+                o[(dist < 15.0) & ~np.isin(o, (ROAD, MARK_W, MARK_Y))] = SIDEWALK
+                o[dist < 9.5] = ROAD
+                o[dist < mw] = MARK_Y
+                if bridge is not None:
+                    bridge[ix] |= dist < 9.5
     for pts, hw in feats.river:
-        dist = _poly_dist(*np.broadcast_arrays(x, y), pts, hw + 10.0)
-        walk = (dist < hw + 7.0) & ~bridge
-        out[walk] = PLAZA
-        out[(dist < hw) & ~bridge] = WATER
+        for ix, dist in _poly_parts(x, y, pts, hw + 10.0, lattice):
+            o, no_bridge = out[ix], ~bridge[ix]
+            o[(dist < hw + 7.0) & no_bridge] = PLAZA
+            o[(dist < hw) & no_bridge] = WATER
     amp = sum(a for a, _, _ in feats.shore_terms)
     if feats.lake and float(np.max(x)) > feats.shore_base - amp - feats.park_w - 1.0:
-        d = feats.shore_x(y) - x
+        sx = feats.shore_x(y)
+        ix = ...
+        if lattice:  # every class below lies where d < park_w: skip the columns west of that
+            c0 = int(np.searchsorted(x[0], float(np.min(sx)) - feats.park_w - 1.0, side="left"))
+            ix, x, y = (slice(None), slice(c0, None)), x[:, c0:], y
+        o = out[ix]
+        d = sx - x
         lakefront = d < feats.park_w
-        out[lakefront] = GRASS
-        out[lakefront & (np.abs(d - feats.drive_d - 80.0) < 2.5)] = PLAZA  # path
+        o[lakefront] = GRASS
+        o[lakefront & (np.abs(d - feats.drive_d - 80.0) < 2.5)] = PLAZA  # path
         drive = np.abs(d - feats.drive_d) < 12.0
-        out[drive] = ROAD
-        out[drive & (np.abs(d - feats.drive_d) < mw)] = MARK_Y
-        out[drive & (np.abs(np.abs(d - feats.drive_d) - 6.0) < mw) & (np.mod(y, 12.0) < 5.0)] = (
-            MARK_W
-        )
-        out[(d < 35.0)] = BEACH
-        out[d < 0.0] = WATER
+        o[drive] = ROAD
+        o[drive & (np.abs(d - feats.drive_d) < mw)] = MARK_Y
+        o[drive & (np.abs(np.abs(d - feats.drive_d) - 6.0) < mw) & (np.mod(y, 12.0) < 5.0)] = MARK_W
+        o[(d < 35.0)] = BEACH
+        o[d < 0.0] = WATER
     return out
 
 

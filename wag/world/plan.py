@@ -22,6 +22,7 @@ A plan is deterministic from ``(config, seed)``. Its parts:
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +44,8 @@ from wag.world.vocab import (
 )
 
 _OFF = 1 << 20  # makes negative indices valid seed words
+#: blocks whose content :meth:`CityPlan.block_features` keeps (a chunk touches about 90)
+BLOCK_CACHE = 2048
 
 
 def seeded_rng(*words: int) -> np.random.Generator:
@@ -102,40 +105,56 @@ class BlockFeatures:
 
 
 class _Acc:
-    """Accumulates features of one block."""
+    """Accumulates features of one block, in order: single rows are gathered in lists and
+    flushed as one array before each array of rows, so that :meth:`done` concatenates a few
+    arrays (equal to building the arrays row by row)."""
 
     def __init__(self) -> None:
-        self.r: list = []
-        self.t: list = []
-        self.c: list = []
+        self._rows: dict[str, list] = {"r": [], "t": [], "c": []}  # pending single rows
+        self._parts: dict[str, list] = {"r": [], "t": [], "c": []}  # arrays, in order
+
+    def _flush(self, kind: str) -> None:
+        if self._rows[kind]:
+            self._parts[kind].append(np.array(self._rows[kind], dtype=np.float64))
+            self._rows[kind] = []
+
+    def _append(self, kind: str, arr: np.ndarray) -> None:
+        self._flush(kind)
+        if len(arr):
+            self._parts[kind].append(arr)
 
     def rect(self, u0, v0, u1, v1, cls, h=0.0, mat=0, hsh=0) -> None:
         if u1 - u0 > 0.2 and v1 - v0 > 0.2:
-            self.r.append((u0, v0, u1, v1, cls, h, mat, hsh))
+            self._rows["r"].append((u0, v0, u1, v1, cls, h, mat, hsh))
 
     def rects(self, arr: np.ndarray) -> None:
         """Append rows ``(u0, v0, u1, v1, cls, h, mat, hash)`` at once."""
         arr = np.asarray(arr, dtype=np.float64).reshape(-1, 8)
         ok = (arr[:, 2] - arr[:, 0] > 0.2) & (arr[:, 3] - arr[:, 1] > 0.2)
-        self.r.extend(map(tuple, arr[ok]))
+        self._append("r", arr[ok])
 
     def trees(self, arr: np.ndarray) -> None:
         """Append rows ``(u, v, r, h, hash)`` at once."""
-        self.t.extend(map(tuple, np.asarray(arr, dtype=np.float64).reshape(-1, 5)))
+        self._append("t", np.asarray(arr, dtype=np.float64).reshape(-1, 5))
 
     def cars(self, arr: np.ndarray) -> None:
-        self.c.extend(map(tuple, np.asarray(arr, dtype=np.float64).reshape(-1, 4)))
+        self._append("c", np.asarray(arr, dtype=np.float64).reshape(-1, 4))
 
     def tree(self, u, v, r, h, hsh) -> None:
-        self.t.append((u, v, r, h, hsh))
+        self._rows["t"].append((u, v, r, h, hsh))
 
     def car(self, u, v, along_u, hsh) -> None:
-        self.c.append((u, v, along_u, hsh))
+        self._rows["c"].append((u, v, along_u, hsh))
+
+    def _array(self, kind: str, width: int) -> np.ndarray:
+        self._flush(kind)
+        parts = self._parts[kind]
+        if not parts:
+            return np.zeros((0, width))
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
     def done(self) -> BlockFeatures:
-        r = np.array(self.r, dtype=np.float64).reshape(-1, 8)
-        t = np.array(self.t, dtype=np.float64).reshape(-1, 5)
-        c = np.array(self.c, dtype=np.float64).reshape(-1, 4)
+        r, t, c = self._array("r", 8), self._array("t", 5), self._array("c", 4)
         return BlockFeatures(
             r[:, :4],
             r[:, 4].astype(np.uint8),
@@ -176,6 +195,8 @@ class CityPlan:
         self.extent = (x0, y0, x1, y1)
         # district table over the grid extent (+2 districts margin); outside: computed lazily
         self._dist_cache: dict[tuple[int, int], int] = {}
+        # block contents, shared by the chunks whose margins overlap (least recently used out)
+        self._block_cache: OrderedDict[tuple[int, int, int, int], BlockFeatures] = OrderedDict()
 
     # -- warp ---------------------------------------------------------------------------------
     def warp(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -223,19 +244,20 @@ class CityPlan:
             self._dist_cache[key] = t
         return t
 
-    def district_types(self, du: np.ndarray, dv: np.ndarray) -> np.ndarray:
-        """Vectorised :meth:`district_type` over integer arrays (any shape)."""
+    def district_types(self, du: np.ndarray, dv: np.ndarray, dtype=np.int64) -> np.ndarray:
+        """Vectorised :meth:`district_type` over integer arrays (broadcast together), of
+        ``dtype`` (the types fit in a uint8: an eighth of the memory traffic of int64)."""
         du = np.asarray(du)
         dv = np.asarray(dv)
         if du.size == 0:
-            return np.zeros(du.shape, np.int64)
+            return np.zeros(du.shape, dtype)
         a0, b0 = int(du.min()), int(dv.min())
         table = np.array(
             [
                 [self.district_type(a, b) for b in range(b0, int(dv.max()) + 1)]
                 for a in range(a0, int(du.max()) + 1)
             ],
-            dtype=np.int64,
+            dtype=dtype,
         )
         return table[du - a0, dv - b0]
 
@@ -316,7 +338,21 @@ class CityPlan:
         )
 
     def block_features(self, a: tuple[int, int, int, int]) -> BlockFeatures:
-        """Vector content of merged block ``a`` (deterministic from seed and block)."""
+        """Vector content of merged block ``a`` (deterministic from seed and block; the last
+        :data:`BLOCK_CACHE` blocks are kept, since neighbouring chunks share their margins'
+        blocks). The arrays are shared: read them, do not write."""
+        key = tuple(int(k) for k in a)
+        bf = self._block_cache.get(key)
+        if bf is not None:
+            self._block_cache.move_to_end(key)
+            return bf
+        bf = self._make_block(key)
+        self._block_cache[key] = bf
+        if len(self._block_cache) > BLOCK_CACHE:
+            self._block_cache.popitem(last=False)
+        return bf
+
+    def _make_block(self, a: tuple[int, int, int, int]) -> BlockFeatures:
         bu, bv, nu, nv = a
         rng = seeded_rng(self.seed, 202, bu, bv)
         t = self.district_type(bu // self.au, bv // self.av)

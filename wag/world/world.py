@@ -14,10 +14,8 @@ an orthophoto per ``(chunk, capture)`` is cached too. Chunk ``(ci, cj)`` covers 
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from skimage.transform import resize
@@ -26,6 +24,14 @@ from wag.geo import GridPreset, LocalFrame, TileGrid, grid_preset
 from wag.world import panorama, routes, splits, tiles
 from wag.world.aerial import ortho
 from wag.world.capture import Capture, capture_key, cars_present, is_variant, make_capture
+from wag.world.chunks import (  # noqa: F401  (pack_layers, unpack_layers: re-exported)
+    LRU,
+    LocalLayers,
+    PackedLayers,
+    pack_layers,
+    unique_rows_near,
+    unpack_layers,
+)
 from wag.world.config import GENERATOR_VERSION, world_config
 from wag.world.dataset import WorldPairDataset
 from wag.world.fields import GlobalFeatures, surface_classes
@@ -34,83 +40,6 @@ from wag.world.protocol import WorldLike
 from wag.world.raster import Layers, rasterise
 from wag.world.real import RealWorld
 from wag.world.real_vigor import VigorWorld
-
-
-def pack_layers(
-    cls: np.ndarray, height: np.ndarray, mat: np.ndarray, obj: np.ndarray
-) -> np.ndarray:
-    """One uint64 per pixel: float32 height bits << 32 | obj << 16 | mat << 8 | cls."""
-    out = height.astype(np.float32).view(np.uint32).astype(np.uint64) << np.uint64(32)
-    out |= obj.astype(np.uint64) << np.uint64(16)
-    out |= mat.astype(np.uint64) << np.uint64(8)
-    out |= cls.astype(np.uint64)
-    return out
-
-
-def unpack_layers(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Inverse of :func:`pack_layers`: ``cls, height, mat, obj``."""
-    cls = (p & np.uint64(0xFF)).astype(np.uint8)
-    mat = ((p >> np.uint64(8)) & np.uint64(0xFF)).astype(np.uint8)
-    obj = ((p >> np.uint64(16)) & np.uint64(0xFFFF)).astype(np.uint16)
-    height = (p >> np.uint64(32)).astype(np.uint32).view(np.float32)
-    return cls, height, mat, obj
-
-
-class LocalLayers:
-    """A copied window of base-resolution layers, packed (see :meth:`World.local_layers`)."""
-
-    def __init__(
-        self, packed: np.ndarray, gr0: int, gc0: int, res: float, x0: float, y1: float
-    ) -> None:
-        self.packed = packed
-        self.gr0, self.gc0, self.res, self.x0, self.y1 = gr0, gc0, res, x0, y1
-        self._full: tuple | None = None
-
-    def _layers(self) -> tuple:
-        if self._full is None:
-            self._full = unpack_layers(self.packed)
-        return self._full
-
-    cls = property(lambda self: self._layers()[0])
-    height = property(lambda self: self._layers()[1])
-    mat = property(lambda self: self._layers()[2])
-    obj = property(lambda self: self._layers()[3])
-
-    def index(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Local row/column of points (clipped to the window)."""
-        h, w = self.packed.shape
-        r = np.floor((self.y1 - y) * (1.0 / self.res)).astype(np.int64) - self.gr0
-        c = np.floor((x - self.x0) * (1.0 / self.res)).astype(np.int64) - self.gc0
-        np.clip(r, 0, h - 1, out=r)
-        np.clip(c, 0, w - 1, out=c)
-        return r, c
-
-    def at(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
-        """``cls, height, mat, obj`` at points (nearest base pixel)."""
-        r, c = self.index(x, y)
-        return unpack_layers(self.packed[r, c])
-
-
-class _LRU:
-    """A least-recently-used cache of at most ``maxsize`` entries."""
-
-    def __init__(self, maxsize: int) -> None:
-        self.maxsize = int(maxsize)
-        self._items: OrderedDict = OrderedDict()
-
-    def get_or_make(self, key: Any, make: Callable[[], Any]) -> Any:
-        """The cached value of ``key``, or ``make()`` stored under it (evicting the oldest)."""
-        if key in self._items:
-            self._items.move_to_end(key)
-            return self._items[key]
-        value = make()
-        self._items[key] = value
-        while len(self._items) > self.maxsize:
-            self._items.popitem(last=False)
-        return value
-
-    def clear(self) -> None:
-        self._items.clear()
 
 
 class World:
@@ -136,9 +65,8 @@ class World:
         self.margin_px = int(round(r["margin_m"] / self.res))
         x0, _, _, y1 = self.grid.bounds
         self._x0, self._y1 = x0, y1
-        self._layers = _LRU(int(r["cache_chunks"]))
-        self._orthos = _LRU(int(r["cache_orthos"]))
-        self._packed = _LRU(int(r["cache_chunks"]))
+        self._chunks = LRU(int(r["cache_chunks"]))  # PackedLayers with the margin
+        self._orthos = LRU(int(r["cache_orthos"]))
         self._captures: dict[str, Capture] = {}
         self.n_ground = int(config["capture"]["n_ground"])
 
@@ -186,25 +114,28 @@ class World:
         y1 = self._y1 - ci * self.chunk_m
         return (x0 - m, y1 - self.chunk_m - m, x0 + self.chunk_m + m, y1 + m)
 
-    def chunk_layers(self, ci: int, cj: int) -> Layers:
-        """Base-resolution layers of chunk ``(ci, cj)`` including the margin (LRU cached)."""
+    def chunk(self, ci: int, cj: int) -> PackedLayers:
+        """Base-resolution layers of chunk ``(ci, cj)`` including the margin, packed
+        (:class:`wag.world.chunks.PackedLayers`: 8 bytes per pixel and the car slots; LRU
+        cached, ``render.cache_chunks`` entries)."""
         key = (int(ci), int(cj))
-        return self._layers.get_or_make(
-            key, lambda: rasterise(self.plan, self.features, self.chunk_bounds(*key), self.res)
+        return self._chunks.get_or_make(
+            key,
+            lambda: PackedLayers(
+                rasterise(self.plan, self.features, self.chunk_bounds(*key), self.res)
+            ),
         )
+
+    def chunk_layers(self, ci: int, cj: int) -> Layers:
+        """Base-resolution layers of chunk ``(ci, cj)`` including the margin (unpacked afresh
+        from the cached :meth:`chunk`)."""
+        return self.chunk(ci, cj).unpack()
 
     def chunk_packed(self, ci: int, cj: int) -> np.ndarray:
         """``(chunk_px, chunk_px)`` uint64 packed layers of the chunk without its margin
-        (:func:`pack_layers`; LRU cached alongside the layers)."""
-
-        def make() -> np.ndarray:
-            lay = self.chunk_layers(ci, cj)
-            m, n = self.margin_px, self.chunk_px
-            return pack_layers(
-                *(a[m : m + n, m : m + n] for a in (lay.cls, lay.height, lay.mat, lay.obj))
-            )
-
-        return self._packed.get_or_make((int(ci), int(cj)), make)
+        (:func:`pack_layers`; a read-only view of the cached :meth:`chunk`)."""
+        m, n = self.margin_px, self.chunk_px
+        return self.chunk(ci, cj).packed[m : m + n, m : m + n]
 
     def chunk_ortho(self, ci: int, cj: int, capture: str | int = "aerial") -> np.ndarray:
         """``(chunk_px, chunk_px, 3)`` uint8 orthophoto of chunk ``(ci, cj)`` (LRU cached)."""
@@ -224,9 +155,8 @@ class World:
         return self._orthos.get_or_make((int(ci), int(cj), cap.key), make)
 
     def clear_cache(self) -> None:
-        self._layers.clear()
+        self._chunks.clear()
         self._orthos.clear()
-        self._packed.clear()
 
     # -- aerial -------------------------------------------------------------------------------
     def _base_window(self, gr0: int, gc0: int, h: int, w: int, capture: str | int) -> np.ndarray:
@@ -255,7 +185,7 @@ class World:
         for ci in range(gr0 // n, (gr0 + h - 1) // n + 1):
             for cj in range(gc0 // n, (gc0 + w - 1) // n + 1):
                 packed = self.chunk_packed(ci, cj)
-                cars.append(self.chunk_layers(ci, cj).cars)
+                cars.append(self.chunk(ci, cj).cars)
                 r0, r1 = max(gr0, ci * n), min(gr0 + h, (ci + 1) * n)
                 c0, c1 = max(gc0, cj * n), min(gc0 + w, (cj + 1) * n)
                 out[r0 - gr0 : r1 - gr0, c0 - gc0 : c1 - gc0] = packed[
@@ -263,14 +193,7 @@ class World:
                 ]
         x0, y1 = self._x0 + gc0 * self.res, self._y1 - gr0 * self.res
         bounds = (x0, y1 - h * self.res, x0 + w * self.res, y1)
-        slots = np.unique(np.concatenate(cars), axis=0) if cars else np.zeros((0, 4))
-        keep = (
-            (slots[:, 0] > bounds[0] - 5)
-            & (slots[:, 0] < bounds[2] + 5)
-            & (slots[:, 1] > bounds[1] - 5)
-            & (slots[:, 1] < bounds[3] + 5)
-        )
-        return Layers(*unpack_layers(out), bounds, self.res, slots[keep])
+        return Layers(*unpack_layers(out), bounds, self.res, unique_rows_near(cars, bounds, 5.0))
 
     def window_ortho(self, gr0: int, gc0: int, h: int, w: int, capture: str | int) -> np.ndarray:
         """``(h, w, 3)`` uint8 orthophoto of global base pixels ``[gr0, gr0+h) x [gc0, gc0+w)``
@@ -374,16 +297,17 @@ class World:
         gr = [math.floor((self._y1 - y + s * radius_m) / self.res) for s in (-1, 1)]
         gc = [math.floor((x - self._x0 + s * radius_m) / self.res) for s in (-1, 1)]
         parts = [
-            self.chunk_layers(ci, cj).cars
+            self.chunk(ci, cj).cars
             for ci in range(gr[0] // n, gr[1] // n + 1)
             for cj in range(gc[0] // n, gc[1] // n + 1)
         ]
         cars = np.concatenate(parts) if parts else np.zeros((0, 4))
         if not len(cars):
             return cars
-        cars = np.unique(cars, axis=0)  # slots in overlapping chunk margins appear twice
         near = (np.abs(cars[:, 0] - x) < radius_m) & (np.abs(cars[:, 1] - y) < radius_m)
-        cars = cars[near]
+        # slots in overlapping chunk margins appear twice; filtering first is the same as
+        # filtering after np.unique (rows sorted either way), and much cheaper
+        cars = np.unique(cars[near], axis=0)
         return cars[cars_present(cars[:, 3], cap)]
 
     def surface_class_at(self, xy: np.ndarray) -> np.ndarray:
@@ -425,15 +349,9 @@ class World:
         for key in np.unique(keys):
             sel = keys == key
             a, b = int(ci[sel].flat[0]), int(cj[sel].flat[0])
-            lay = self.chunk_layers(a, b)
             r = gr[sel] - a * n + self.margin_px
             c = gc[sel] - b * n + self.margin_px
-            cls[sel], hei[sel], mat[sel], obj[sel] = (
-                lay.cls[r, c],
-                lay.height[r, c],
-                lay.mat[r, c],
-                lay.obj[r, c],
-            )
+            cls[sel], hei[sel], mat[sel], obj[sel] = unpack_layers(self.chunk(a, b).packed[r, c])
         return cls, hei, mat, obj
 
     # -- routes, splits, datasets -------------------------------------------------------------
