@@ -17,27 +17,25 @@ from wag.world.colour import CAR_RGB, finish, surface_rgb
 from wag.world.raster import Layers
 
 
-def _shift(a: np.ndarray, dr: int, dc: int) -> np.ndarray:
-    """``out[r, c] = a[r + dr, c + dc]`` (zero outside)."""
-    H, W = a.shape
-    out = np.zeros_like(a)
-    r0, r1 = max(0, -dr), min(H, H - dr)
-    c0, c1 = max(0, -dc), min(W, W - dc)
-    if r1 > r0 and c1 > c0:
-        out[r0:r1, c0:c1] = a[r0 + dr : r1 + dr, c0 + dc : c1 + dc]
-    return out
-
-
 def shadow_mask(
-    height: np.ndarray, res: float, cap: Capture, max_px: int = 256, n_steps: int = 24
+    height: np.ndarray,
+    res: float,
+    cap: Capture,
+    max_px: int = 256,
+    n_steps: int = 24,
+    crop: tuple[int, int, int, int] | None = None,
 ) -> np.ndarray:
     """``(H, W)`` bool: pixels in the shadow of taller surfaces for the capture's sun.
 
     Tests ``n_steps`` distances (geometric, 1 px to the longest shadow, at most ``max_px``)
-    along the horizontal direction towards the sun.
+    along the horizontal direction towards the sun; beyond the window's edge the surface counts
+    as flat ground. ``crop = (r0, c0, h, w)``: the ``(h, w)`` mask of that part of the window
+    only (the rest still casts shadows into it), equal to the same crop of the whole mask.
     """
+    H, W = height.shape
+    r0, c0, h, w = crop if crop is not None else (0, 0, H, W)
     hmax = float(height.max()) if height.size else 0.0
-    out = np.zeros(height.shape, bool)
+    out = np.zeros((h, w), bool)
     if hmax <= 0.5:
         return out
     tan_el = math.tan(math.radians(cap.sun_el_deg))
@@ -45,12 +43,28 @@ def shadow_mask(
     if k_max < 1:
         return out
     de, dn = cap.sun_dir
+    own = height[r0 : r0 + h, c0 : c0 + w]
     for k in np.unique(np.rint(np.geomspace(1.0, k_max, n_steps))):
         dr, dc = int(round(-k * dn)), int(round(k * de))
         if dr == 0 and dc == 0:
             continue
         dist = math.hypot(dr, dc) * res
-        out |= _shift(height, dr, dc) > height + (dist * tan_el + 0.3)
+        # out[i, j] |= height[r0 + i + dr, c0 + j + dc] (0 off the window) > own[i, j] + thr
+        thr = dist * tan_el + 0.3
+        ia, ib = max(0, -r0 - dr), min(h, H - r0 - dr)
+        ja, jb = max(0, -c0 - dc), min(w, W - c0 - dc)
+        if ib > ia and jb > ja:
+            src = height[r0 + ia + dr : r0 + ib + dr, c0 + ja + dc : c0 + jb + dc]
+            out[ia:ib, ja:jb] |= src > own[ia:ib, ja:jb] + thr
+        ia, ib, ja, jb = max(ia, 0), max(ib, ia), max(ja, 0), max(jb, ja)
+        for rs, cs in (
+            (slice(0, ia), slice(0, w)),
+            (slice(ib, h), slice(0, w)),
+            (slice(ia, ib), slice(0, ja)),
+            (slice(ia, ib), slice(jb, w)),
+        ):
+            if rs.stop > rs.start and cs.stop > cs.start:
+                out[rs, cs] |= 0.0 > own[rs, cs] + thr
     return out
 
 
@@ -70,7 +84,7 @@ def ortho(
     """
     H, W = layers.shape
     r0, c0, h, w = crop if crop is not None else (0, 0, H, W)
-    sh = shadow_mask(layers.height, layers.res, cap, max_px=shadow_px)[r0 : r0 + h, c0 : c0 + w]
+    sh = shadow_mask(layers.height, layers.res, cap, max_px=shadow_px, crop=(r0, c0, h, w))
     lay = layers.crop(r0, c0, h, w)
     gr = (gr0 + r0 + np.arange(h))[:, None]
     gc = (gc0 + c0 + np.arange(w))[None, :]
@@ -81,16 +95,41 @@ def ortho(
 
 
 def _draw_cars(rgb: np.ndarray, layers: Layers, cap: Capture) -> None:
+    """Paint the capture's parked cars as boxes 4.4 x 1.9 m (pixel bounds rounded half to even,
+    at least one pixel), later cars over earlier ones."""
     if not len(layers.cars):
         return
     cars = layers.cars[cars_present(layers.cars[:, 3], cap)]
+    if not len(cars):
+        return
     H, W = layers.shape
     x0, _, _, y1 = layers.bounds
     res = layers.res
-    for x, y, along_x, h in cars:
-        hx, hy = (2.2, 0.95) if along_x else (0.95, 2.2)
-        c0, c1 = int(round((x - hx - x0) / res)), int(round((x + hx - x0) / res))
-        r0, r1 = int(round((y1 - y - hy) / res)), int(round((y1 - y + hy) / res))
-        c0, c1, r0, r1 = max(c0, 0), min(max(c1, c0 + 1), W), max(r0, 0), min(max(r1, r0 + 1), H)
-        if c1 > c0 and r1 > r0:
-            rgb[r0:r1, c0:c1] = CAR_RGB[int(h) % len(CAR_RGB)]
+    x, y, along = cars[:, 0], cars[:, 1], cars[:, 2] != 0
+    hx, hy = np.where(along, 2.2, 0.95), np.where(along, 0.95, 2.2)
+    c0 = np.rint((x - hx - x0) / res).astype(np.int64)
+    c1 = np.rint((x + hx - x0) / res).astype(np.int64)
+    r0 = np.rint((y1 - y - hy) / res).astype(np.int64)
+    r1 = np.rint((y1 - y + hy) / res).astype(np.int64)
+    c1, r1 = np.minimum(np.maximum(c1, c0 + 1), W), np.minimum(np.maximum(r1, r0 + 1), H)
+    c0, r0 = np.maximum(c0, 0), np.maximum(r0, 0)
+    ok = (c1 > c0) & (r1 > r0)
+    if not ok.any():
+        return
+    k = np.nonzero(ok)[0]  # painting order
+    c0, c1, r0, r1 = c0[k], c1[k], r0[k], r1[k]
+    # every pixel of every box (a box padded to the largest one, padding masked out)
+    dr = np.arange(int((r1 - r0).max()))
+    dc = np.arange(int((c1 - c0).max()))
+    rr = r0[:, None, None] + dr[None, :, None]
+    cc = c0[:, None, None] + dc[None, None, :]
+    inside = (rr < r1[:, None, None]) & (cc < c1[:, None, None])
+    pix = np.broadcast_to(rr * W + cc, inside.shape)[inside]
+    car = np.broadcast_to(np.arange(len(k))[:, None, None], inside.shape)[inside]
+    # the last box over a pixel colours it
+    order = np.lexsort((car, pix))
+    pix, car = pix[order], car[order]
+    last = np.append(pix[1:] != pix[:-1], True)
+    colour = CAR_RGB[cars[k, 3].astype(np.int64) % len(CAR_RGB)]
+    pix = pix[last]
+    rgb[pix // W, pix % W] = colour[car[last]]

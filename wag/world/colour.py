@@ -173,11 +173,16 @@ def surface_rgb(
     b = cls == V.BUILDING
     if b.any():
         key[b] = V.N_CLASSES + materials_in_capture(mat[b], obj[b], cap)
-    rgb = palette(cap, roof)[key]
-    f = TONE_AMP[cls] * ((obj & 255).astype(np.float32) * (1.0 / 255.0) - 0.5)
+    # np.take: the same gathers as fancy indexing, several times faster on large windows
+    rgb = np.take(palette(cap, roof), key, axis=0)
+    f = np.take(TONE_AMP, cls) * ((obj & 255).astype(np.float32) * (1.0 / 255.0) - 0.5)
     f += 1.0
-    f += TEX_FINE[cls] * texture(0, gr, gc)
-    f += TEX_COARSE[cls] * texture(1, gr // 2, gc // 2)
+    t = np.take(TEX_FINE, cls)
+    t *= texture(0, gr, gc)
+    f += t
+    t = np.take(TEX_COARSE, cls)
+    t *= texture(1, gr // 2, gc // 2)
+    f += t
     rgb *= f[..., None]
     return rgb
 
@@ -187,7 +192,9 @@ def finish(rgb: np.ndarray, cap: Capture, gr: np.ndarray, gc: np.ndarray) -> np.
     then gamma and haze (a per-channel lookup table), then sensor noise."""
     scale = (255.0 * cap.exposure) * np.asarray(cap.gain, np.float32)
     q = np.empty(rgb.shape, np.uint8)
-    np.clip(rgb * scale + 0.5, 0, 255, out=rgb)
+    np.multiply(rgb, scale, out=rgb)  # in place: the same values as clip(rgb * scale + 0.5)
+    rgb += 0.5
+    np.clip(rgb, 0, 255, out=rgb)
     q[...] = rgb
     lv = np.arange(256, dtype=np.float32) / 255.0
     haze_rgb = np.array([0.75, 0.78, 0.82], np.float32)
@@ -202,7 +209,9 @@ def finish(rgb: np.ndarray, cap: Capture, gr: np.ndarray, gc: np.ndarray) -> np.
         )
     if cap.noise_std <= 0:
         return out
-    out += (cap.noise_std * texture(2, gr, gc, cap.noise_offset))[..., None]
+    noise = texture(2, gr, gc, cap.noise_offset)
+    noise *= cap.noise_std
+    out += noise[..., None]
     out += 0.5
     np.clip(out, 0, 255, out=out)
     return out.astype(np.uint8)
