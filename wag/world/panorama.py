@@ -165,13 +165,16 @@ def cast(
         z = cam + d[tk][:, None] * np.tan(el[up])[None, :]  # (M, U)
         hh = height[tw, tk][:, None]
         hit = (z <= hh) & (z >= crown_base * hh) & (tk[:, None] < k_solid[tw][:, up])
-        mi, ui = np.nonzero(hit)  # ordered by sample, so by distance within a column
-        if len(mi):
-            keys = tw[mi] * len(up) + ui
-            uk, first = np.unique(keys, return_index=True)
-            kw, ku = np.divmod(uk, len(up))
-            k_solid[kw, up[ku]] = tk[mi[first]]
-            is_tree[kw, up[ku]] = True
+        # per column and rising row, the nearest crown sample hit: the samples of a column are
+        # consecutive rows of ``hit``, ordered by distance, so a segment minimum finds it
+        M = len(tw)
+        starts = np.flatnonzero(np.r_[True, tw[1:] != tw[:-1]])
+        first = np.minimum.reduceat(np.where(hit, np.arange(M)[:, None], M), starts, axis=0)
+        ci, ui = np.nonzero(first < M)
+        if len(ci):
+            kw = tw[starts[ci]]
+            k_solid[kw, up[ui]] = tk[first[ci, ui]]
+            is_tree[kw, up[ui]] = True
     return k_solid, is_tree
 
 
