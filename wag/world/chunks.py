@@ -51,6 +51,8 @@ class PackedLayers:
         self.res = layers.res
         self.cars = layers.cars
         self.cars.flags.writeable = False
+        self._by_x = np.argsort(self.cars[:, 0], kind="stable")
+        self._x_sorted = self.cars[self._by_x, 0]
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -61,20 +63,54 @@ class PackedLayers:
         """Bytes held (packed layers and car slots)."""
         return int(self.packed.nbytes + self.cars.nbytes)
 
+    def cars_between(self, x_lo: float, x_hi: float) -> np.ndarray:
+        """The car slots with ``x_lo <= x <= x_hi`` (in no particular order)."""
+        a = np.searchsorted(self._x_sorted, x_lo, side="left")
+        b = np.searchsorted(self._x_sorted, x_hi, side="right")
+        return self.cars[self._by_x[a:b]]
+
     def unpack(self) -> Layers:
         """The separate layers (fresh arrays, equal to the rasterised ones bit for bit)."""
         return Layers(*unpack_layers(self.packed), self.bounds, self.res, self.cars)
 
 
 class LocalLayers:
-    """A copied window of base-resolution layers, packed (see :meth:`World.local_layers`)."""
+    """Base-resolution layers of the square window of global pixels ``[gr0, gr0 + h)`` x
+    ``[gc0, gc0 + h)`` (see :meth:`World.local_layers`), read from the chunks' packed layers in
+    place: ``parts`` maps a chunk ``(ci, cj)`` to its ``(n, n)`` packed pixels (no margin), for
+    every chunk the window overlaps. :meth:`at` gathers points straight from them; ``packed``
+    (the window as one array) is assembled only when read."""
 
     def __init__(
-        self, packed: np.ndarray, gr0: int, gc0: int, res: float, x0: float, y1: float
+        self,
+        parts: dict[tuple[int, int], np.ndarray],
+        n: int,
+        gr0: int,
+        gc0: int,
+        h: int,
+        res: float,
+        x0: float,
+        y1: float,
     ) -> None:
-        self.packed = packed
+        self.parts, self.n, self.h = parts, int(n), int(h)
         self.gr0, self.gc0, self.res, self.x0, self.y1 = gr0, gc0, res, x0, y1
+        self._packed: np.ndarray | None = None
         self._full: tuple | None = None
+
+    @property
+    def packed(self) -> np.ndarray:
+        """``(h, h)`` uint64 packed layers of the window (assembled on first use)."""
+        if self._packed is None:
+            gr0, gc0, h, n = self.gr0, self.gc0, self.h, self.n
+            out = np.empty((h, h), np.uint64)
+            for (ci, cj), core in self.parts.items():
+                r0, r1 = max(gr0, ci * n), min(gr0 + h, (ci + 1) * n)
+                c0, c1 = max(gc0, cj * n), min(gc0 + h, (cj + 1) * n)
+                out[r0 - gr0 : r1 - gr0, c0 - gc0 : c1 - gc0] = core[
+                    r0 - ci * n : r1 - ci * n, c0 - cj * n : c1 - cj * n
+                ]
+            self._packed = out
+        return self._packed
 
     def _layers(self) -> tuple:
         if self._full is None:
@@ -88,17 +124,31 @@ class LocalLayers:
 
     def index(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Local row/column of points (clipped to the window)."""
-        h, w = self.packed.shape
         r = np.floor((self.y1 - y) * (1.0 / self.res)).astype(np.int64) - self.gr0
         c = np.floor((x - self.x0) * (1.0 / self.res)).astype(np.int64) - self.gc0
-        np.clip(r, 0, h - 1, out=r)
-        np.clip(c, 0, w - 1, out=c)
+        np.clip(r, 0, self.h - 1, out=r)
+        np.clip(c, 0, self.h - 1, out=c)
         return r, c
+
+    def packed_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Packed layers at points (nearest base pixel, clipped to the window)."""
+        r, c = self.index(x, y)
+        r += self.gr0
+        c += self.gc0
+        n = self.n
+        if len(self.parts) == 1:
+            ((ci, cj), core), *_ = self.parts.items()
+            return core[r - ci * n, c - cj * n]
+        out = np.empty(r.shape, np.uint64)
+        ci, cj = r // n, c // n
+        for (a, b), core in self.parts.items():
+            sel = (ci == a) & (cj == b)
+            out[sel] = core[r[sel] - a * n, c[sel] - b * n]
+        return out
 
     def at(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
         """``cls, height, mat, obj`` at points (nearest base pixel)."""
-        r, c = self.index(x, y)
-        return unpack_layers(self.packed[r, c])
+        return unpack_layers(self.packed_at(x, y))
 
 
 class LRU:
@@ -129,18 +179,18 @@ class LRU:
         self._items.clear()
 
 
-def unique_rows_near(
-    parts: list[np.ndarray], bounds: tuple[float, float, float, float], pad: float
+def unique_cars_near(
+    chunks: list[PackedLayers], bounds: tuple[float, float, float, float], pad: float
 ) -> np.ndarray:
-    """Rows ``x, y, ...`` of ``parts`` (``(K_i, 4)`` float64 car slots of overlapping chunks)
-    with ``x0 - pad < x < x1 + pad`` and ``y0 - pad < y < y1 + pad``, duplicates removed,
-    sorted like ``np.unique(..., axis=0)``: the rows are filtered before the (costly) unique, which
-    gives the same rows in the same order as filtering after it."""
-    rows = np.concatenate(parts) if parts else np.zeros((0, 4))
-    keep = (
-        (rows[:, 0] > bounds[0] - pad)
-        & (rows[:, 0] < bounds[2] + pad)
-        & (rows[:, 1] > bounds[1] - pad)
-        & (rows[:, 1] < bounds[3] + pad)
+    """Car slots of overlapping ``chunks`` with ``x0 - pad < x < x1 + pad`` and
+    ``y0 - pad < y < y1 + pad``, duplicates (slots in the chunks' shared margins) removed, sorted
+    like ``np.unique(..., axis=0)``. The same rows as ``np.unique`` of all the chunks' slots,
+    filtered after; filtering first (a sorted look-up in x, then the exact test) is much cheaper."""
+    x0, y0, x1, y1 = bounds
+    rows = np.concatenate(
+        [np.zeros((0, 4))] + [c.cars_between(x0 - pad - 1.0, x1 + pad + 1.0) for c in chunks]
+    )
+    keep = ((rows[:, 0] > x0 - pad) & (rows[:, 0] < x1 + pad) & (rows[:, 1] > y0 - pad)) & (
+        rows[:, 1] < y1 + pad
     )
     return np.unique(rows[keep], axis=0)

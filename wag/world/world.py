@@ -29,7 +29,7 @@ from wag.world.chunks import (  # noqa: F401  (pack_layers, unpack_layers: re-ex
     LocalLayers,
     PackedLayers,
     pack_layers,
-    unique_rows_near,
+    unique_cars_near,
     unpack_layers,
 )
 from wag.world.config import GENERATOR_VERSION, world_config
@@ -185,7 +185,7 @@ class World:
         for ci in range(gr0 // n, (gr0 + h - 1) // n + 1):
             for cj in range(gc0 // n, (gc0 + w - 1) // n + 1):
                 packed = self.chunk_packed(ci, cj)
-                cars.append(self.chunk(ci, cj).cars)
+                cars.append(self.chunk(ci, cj))
                 r0, r1 = max(gr0, ci * n), min(gr0 + h, (ci + 1) * n)
                 c0, c1 = max(gc0, cj * n), min(gc0 + w, (cj + 1) * n)
                 out[r0 - gr0 : r1 - gr0, c0 - gc0 : c1 - gc0] = packed[
@@ -193,7 +193,7 @@ class World:
                 ]
         x0, y1 = self._x0 + gc0 * self.res, self._y1 - gr0 * self.res
         bounds = (x0, y1 - h * self.res, x0 + w * self.res, y1)
-        return Layers(*unpack_layers(out), bounds, self.res, unique_rows_near(cars, bounds, 5.0))
+        return Layers(*unpack_layers(out), bounds, self.res, unique_cars_near(cars, bounds, 5.0))
 
     def window_ortho(self, gr0: int, gc0: int, h: int, w: int, capture: str | int) -> np.ndarray:
         """``(h, w, 3)`` uint8 orthophoto of global base pixels ``[gr0, gr0+h) x [gc0, gc0+w)``
@@ -296,17 +296,17 @@ class World:
         n = self.chunk_px
         gr = [math.floor((self._y1 - y + s * radius_m) / self.res) for s in (-1, 1)]
         gc = [math.floor((x - self._x0 + s * radius_m) / self.res) for s in (-1, 1)]
-        parts = [
-            self.chunk(ci, cj).cars
-            for ci in range(gr[0] // n, gr[1] // n + 1)
-            for cj in range(gc[0] // n, gc[1] // n + 1)
-        ]
-        cars = np.concatenate(parts) if parts else np.zeros((0, 4))
-        if not len(cars):
-            return cars
+        # slots in overlapping chunk margins appear twice: np.unique. Filtering first (a sorted
+        # look-up in x, then the exact test) gives the same rows as filtering after it
+        cars = np.concatenate(
+            [np.zeros((0, 4))]
+            + [
+                self.chunk(ci, cj).cars_between(x - radius_m - 1.0, x + radius_m + 1.0)
+                for ci in range(gr[0] // n, gr[1] // n + 1)
+                for cj in range(gc[0] // n, gc[1] // n + 1)
+            ]
+        )
         near = (np.abs(cars[:, 0] - x) < radius_m) & (np.abs(cars[:, 1] - y) < radius_m)
-        # slots in overlapping chunk margins appear twice; filtering first is the same as
-        # filtering after np.unique (rows sorted either way), and much cheaper
         cars = np.unique(cars[near], axis=0)
         return cars[cars_present(cars[:, 3], cap)]
 
@@ -316,24 +316,20 @@ class World:
         return surface_classes(self.plan, self.features, xy[:, 0], xy[:, 1], self.res)
 
     def local_layers(self, xy, radius_m: float) -> LocalLayers:
-        """Base-resolution layers of the square ``2 radius_m`` wide around ``xy`` (copied out
-        of the chunk caches), for fast point look-ups (:meth:`LocalLayers.at`)."""
+        """Base-resolution layers of the square ``2 radius_m`` wide around ``xy`` (read in
+        place from the chunk caches), for fast point look-ups (:meth:`LocalLayers.at`)."""
         x, y = float(xy[0]), float(xy[1])
         rp = int(math.ceil(radius_m / self.res)) + 2
         gr_c = int(math.floor((self._y1 - y) / self.res))
         gc_c = int(math.floor((x - self._x0) / self.res))
         gr0, gc0, h = gr_c - rp, gc_c - rp, 2 * rp + 1
-        out = np.empty((h, h), np.uint64)
         n = self.chunk_px
-        for ci in range(gr0 // n, (gr0 + h - 1) // n + 1):
-            for cj in range(gc0 // n, (gc0 + h - 1) // n + 1):
-                packed = self.chunk_packed(ci, cj)
-                r0, r1 = max(gr0, ci * n), min(gr0 + h, (ci + 1) * n)
-                c0, c1 = max(gc0, cj * n), min(gc0 + h, (cj + 1) * n)
-                out[r0 - gr0 : r1 - gr0, c0 - gc0 : c1 - gc0] = packed[
-                    r0 - ci * n : r1 - ci * n, c0 - cj * n : c1 - cj * n
-                ]
-        return LocalLayers(out, gr0, gc0, self.res, self._x0, self._y1)
+        parts = {
+            (ci, cj): self.chunk_packed(ci, cj)
+            for ci in range(gr0 // n, (gr0 + h - 1) // n + 1)
+            for cj in range(gc0 // n, (gc0 + h - 1) // n + 1)
+        }
+        return LocalLayers(parts, n, gr0, gc0, h, self.res, self._x0, self._y1)
 
     def sample_layers(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
         """Base-resolution layers at points: ``cls, height, mat, obj`` arrays of ``x``'s shape."""
