@@ -1,11 +1,25 @@
-"""Benchmark of the synthetic world: tile database streaming, panoramas, pair samples, memory.
+"""Benchmark of the synthetic world: tile streaming, panoramas (cold, route, warm), pair sets.
 
-    .venv/bin/python benchmarks/bench_world.py                 # the whole Chicago grid, 2 workers
-    .venv/bin/python benchmarks/bench_world.py --chunks 16     # a quick run on 16 chunks
+    .venv/bin/python benchmarks/bench_world.py                 # everything (about 10 min, 2 cores)
+    .venv/bin/python benchmarks/bench_world.py --quick         # a smaller run, about a minute
+    .venv/bin/python benchmarks/bench_world.py --only cold route   # some parts
 
-Prints a table of medians (repeated runs) with the bounds of the world issue:
-all 65,536 Chicago tiles at 64 px in under 3 minutes on 2 cores (streaming), one 64 x 256
-panorama in under 20 ms. Peak RSS covers this process and its worker processes.
+Prints a table of medians with the bounds of the world issue: all 65,536 Chicago tiles at 64 px
+in under 3 minutes on 2 cores (streaming), one warm 64 x 256 panorama in under 20 ms. Each
+panorama cost is labelled with the state of the chunk caches:
+
+* **cold**: a fresh world and a random street point, so the panorama builds the chunk layers
+  it needs (1 to 4 chunks);
+* **route**: the panoramas of route C-1 in order from a fresh world, at the network's input size,
+  as the demo renders them (the mean per panorama: a route keeps entering new chunks);
+* **warm**: the chunks already built (the streaming and training-time figure).
+
+The pair-set rows render a multi-world training set the old way (the world's own captures,
+samples over the whole training region, one process) and the new way (the ``baseline`` training
+preset's ``data.captures``, ``data.patches``, ``data.workers``), each into a fresh data root, and
+extrapolate to the preset's ``data.n_train`` pairs over all its worlds (linearly in the number
+of worlds; the rows say from what). CPU seconds count this process and its workers, and do not
+depend on other jobs sharing the cores; wall seconds do.
 """
 
 from __future__ import annotations
@@ -13,12 +27,16 @@ from __future__ import annotations
 import argparse
 import os
 import resource
+import shutil
 import statistics
+import tempfile
 import time
 
 import numpy as np
 
 from wag.world import load_world
+
+PARTS = ("tiles", "cold", "route", "warm", "pairs")
 
 
 def _peak_rss_mb() -> float:
@@ -60,7 +78,38 @@ def bench_tiles(preset: str, workers: int, n_chunks: int | None) -> tuple[float,
     return dt, count, dt * g.n_tiles / count, (_cpu_s() - c0) * g.n_tiles / count
 
 
-def bench_panorama(preset: str, repeats: int) -> tuple[float, float, float, float]:
+def _timed(fn) -> tuple[float, float]:
+    """Wall and CPU (this process) milliseconds of ``fn()``."""
+    t, c = time.perf_counter(), time.process_time()
+    fn()
+    return 1000 * (time.perf_counter() - t), 1000 * (time.process_time() - c)
+
+
+def bench_cold(preset: str, n: int, seed: int = 1000) -> tuple[float, float]:
+    """Median wall and CPU ms of one 64 x 256 panorama at a random street point of a fresh world,
+    the chunk caches emptied before each (so it builds the chunk layers it needs)."""
+    w = load_world(preset, seed)
+    w.render_panorama(w.sample_street_xy(1, np.random.default_rng(99))[0])  # imports, tables
+    xy = w.sample_street_xy(n, np.random.default_rng(0))
+    times = []
+    for p in xy:
+        w.clear_cache()
+        times.append(_timed(lambda p=p: w.render_panorama(p, (64, 256), 0)))
+    return tuple(statistics.median(v) for v in zip(*times))
+
+
+def bench_route(
+    preset: str, route: str, n: int | None, size: tuple[int, int]
+) -> tuple[float, float, int]:
+    """Mean wall and CPU ms per panorama of the first ``n`` points of ``route`` (all: None) in
+    order, from a fresh world (seed 0), and the number of panoramas."""
+    w = load_world(preset, 0)
+    xy = np.asarray(w.route(route).xy, dtype=np.float64)[:n]
+    wall, cpu = _timed(lambda: [w.render_panorama(p, size, 0) for p in xy])
+    return wall / len(xy), cpu / len(xy), len(xy)
+
+
+def bench_warm(preset: str, repeats: int) -> tuple[float, float, float, float]:
     """Median ms of one 64 x 256 panorama (caches warm) and of one pair sample: wall clock,
     then CPU time of this process (robust to other processes sharing the cores)."""
     w = load_world(preset, 0)
@@ -90,78 +139,179 @@ def bench_panorama(preset: str, repeats: int) -> tuple[float, float, float, floa
     return tuple(1000 * statistics.median(v) for v in (times, st, cpu, sc))
 
 
+def bench_pairs(n_worlds: int, per_world: int, old: bool) -> tuple[float, float, dict]:
+    """Wall and CPU seconds to render ``n_worlds x per_world`` training pairs of the ``baseline``
+    preset's first worlds into a fresh data root (cold caches), the old way (``old``: captures
+    ``"world"``, no patches, one process) or the preset's way; and the preset's data section."""
+    from wag.nn.data import split_worlds, world_pairs
+    from wag.nn.train import train_config
+
+    full = train_config("baseline")["data"]
+    specs = split_worlds(full, "train")[:n_worlds]
+    groups = [  # one group per world, keeping the preset's difficulty draw for it
+        {"name": s["name"], "seeds": [s["seed"]], "difficulty": s.get("difficulty")}
+        | ({"overrides": s["overrides"]} if s.get("overrides") else {})
+        for s in specs
+    ]
+    conf = {**full, "worlds": groups, "n_train": n_worlds * per_world}
+    if old:
+        conf.update(captures="world", patches=None, workers=1)
+    root = tempfile.mkdtemp(prefix="wag-bench-pairs-")
+    before = os.environ.get("WAG_DATA")
+    os.environ["WAG_DATA"] = root
+    try:
+        t, c = time.perf_counter(), _cpu_s()
+        world_pairs(conf, "train", progress=False)
+        return time.perf_counter() - t, _cpu_s() - c, full
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+        if before is None:
+            os.environ.pop("WAG_DATA", None)
+        else:
+            os.environ["WAG_DATA"] = before
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--preset", default="chicago", choices=["chicago", "singapore"])
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--quick", action="store_true", help="a smaller run (about a minute)")
+    ap.add_argument("--only", nargs="+", choices=PARTS, default=list(PARTS), help="parts to run")
     ap.add_argument(
         "--chunks", type=int, default=None, help="only the first N chunks (default: whole grid)"
     )
-    ap.add_argument("--repeats", type=int, default=40, help="panoramas / samples timed")
+    ap.add_argument("--repeats", type=int, default=40, help="warm panoramas / samples timed")
+    ap.add_argument("--cold", type=int, default=12, help="cold panoramas timed")
+    ap.add_argument("--route-steps", type=int, default=None, help="route points (default: all)")
+    ap.add_argument(
+        "--pair-worlds", type=int, default=2, help="worlds of the pair-set subset (both ways)"
+    )
+    ap.add_argument("--pairs", type=int, default=None, help="pairs per world (default: preset's)")
     ap.add_argument(
         "--tile-runs", type=int, default=1, help="repeated tile streaming runs (median)"
     )
     a = ap.parse_args()
-    runs = [bench_tiles(a.preset, a.workers, a.chunks) for _ in range(a.tile_runs)]
-    dt, count, full, cpu = (statistics.median(v) for v in zip(*runs))
-    pano_ms, sample_ms, pano_cpu, sample_cpu = bench_panorama(a.preset, a.repeats)
+    if a.quick:
+        a.chunks = a.chunks or 8
+        a.repeats, a.cold = min(a.repeats, 16), min(a.cold, 4)
+        a.route_steps = a.route_steps or 30
+        a.pairs = a.pairs or 32
+    rows = []
+    load0 = os.getloadavg()[0]
+    if "tiles" in a.only:
+        runs = [bench_tiles(a.preset, a.workers, a.chunks) for _ in range(a.tile_runs)]
+        dt, count, full, cpu = (statistics.median(v) for v in zip(*runs))
+        rows += [
+            (
+                "tiles streamed (64 px)",
+                f"{int(count)} in {dt:.1f} s",
+                f"{count / dt:.0f} tiles/s",
+                "",
+            ),
+            (
+                "whole grid, extrapolated" if a.chunks else "whole grid",
+                f"{full:.1f} s",
+                f"{a.workers} workers",
+                "< 180 s" + (" ok" if full < 180 else " MISSED"),
+            ),
+            (
+                "whole grid, CPU time / workers",
+                f"{cpu / a.workers:.1f} s",
+                f"{cpu:.0f} CPU s",
+                "(free cores)",
+            ),
+        ]
+    if "cold" in a.only:
+        wall, cpu = bench_cold(a.preset, a.cold)
+        rows.append(
+            (
+                "cold panorama 64 x 256 (median)",
+                f"{wall:.0f} ms / {cpu:.0f} ms CPU",
+                f"{a.cold} points",
+                "fresh chunks",
+            )
+        )
+    if "route" in a.only and a.preset == "chicago":
+        wall, cpu, n = bench_route("chicago", "C-1", a.route_steps, (32, 128))
+        rows.append(
+            (
+                "route C-1 panorama 32 x 128 (mean)",
+                f"{wall:.0f} ms / {cpu:.0f} ms CPU",
+                f"{n} in order",
+                "fresh world",
+            )
+        )
+    if "warm" in a.only:
+        for preset in dict.fromkeys([a.preset, "singapore"]):
+            pano_ms, sample_ms, pano_cpu, sample_cpu = bench_warm(preset, a.repeats)
+            rows += [
+                (
+                    f"warm panorama 64 x 256, {preset}",
+                    f"{pano_ms:.1f} ms / {pano_cpu:.1f} ms CPU",
+                    f"{a.repeats} runs",
+                    "< 20 ms" + (" ok" if pano_ms < 20 else " MISSED"),
+                ),
+                (
+                    f"warm pair sample 64 px, {preset}",
+                    f"{sample_ms:.1f} ms / {sample_cpu:.1f} ms CPU",
+                    f"{a.repeats} runs",
+                    "aim < 10 ms",
+                ),
+            ]
+    if "pairs" in a.only:
+        from wag.nn.data import split_worlds
+
+        per = a.pairs or _per_world()
+        for old in (True, False):
+            wall, cpu, full = bench_pairs(a.pair_worlds, per, old)
+            n_worlds = len(split_worlds(full, "train"))
+            scale = n_worlds / a.pair_worlds
+            workers = 1 if old else int(full["workers"])
+            how = "old way" if old else "baseline way"
+            rows += [
+                (
+                    f"pair set {a.pair_worlds} worlds x {per}, {how}",
+                    f"{wall:.1f} s / {cpu:.1f} s CPU",
+                    f"{workers} process(es)",
+                    "cold caches",
+                ),
+                (
+                    f"  extrapolated: {n_worlds} x {per} pairs",
+                    f"{wall * scale / 60:.1f} min / {cpu * scale / 60:.1f} min CPU",
+                    f"x {scale:g} worlds",
+                    "" if per == _per_world() else f"preset: {_per_world()}/world",
+                ),
+            ]
     rss = _peak_rss_mb()
-    rows = [
-        ("tiles streamed (64 px)", f"{int(count)} in {dt:.1f} s", f"{count / dt:.0f} tiles/s", ""),
-        (
-            "whole grid, extrapolated" if a.chunks else "whole grid",
-            f"{full:.1f} s",
-            f"{a.workers} workers",
-            "< 180 s" + (" ok" if full < 180 else " MISSED"),
-        ),
-        (
-            "whole grid, CPU time / workers",
-            f"{cpu / a.workers:.1f} s",
-            f"{cpu:.0f} CPU s",
-            "(free cores)",
-        ),
-        (
-            "panorama 64 x 256 (median wall)",
-            f"{pano_ms:.1f} ms",
-            f"{a.repeats} runs",
-            "< 20 ms" + (" ok" if pano_ms < 20 else " MISSED"),
-        ),
-        (
-            "panorama 64 x 256 (median CPU)",
-            f"{pano_cpu:.1f} ms",
-            f"{a.repeats} runs",
-            "< 20 ms" + (" ok" if pano_cpu < 20 else " MISSED"),
-        ),
-        (
-            "pair sample 64 px (median wall)",
-            f"{sample_ms:.1f} ms",
-            f"{a.repeats} runs",
-            "aim < 10 ms",
-        ),
-        (
-            "pair sample 64 px (median CPU)",
-            f"{sample_cpu:.1f} ms",
-            f"{a.repeats} runs",
-            "aim < 10 ms",
-        ),
+    rows.append(
         (
             "peak RSS (max of process, workers)",
             f"{rss:.0f} MB",
             "",
             "< 4096 MB" + (" ok" if rss < 4096 else " MISSED"),
-        ),
-    ]
+        )
+    )
     load = os.getloadavg()[0]
     print(
-        f"bench_world: preset {a.preset}, load average {load:.1f} on {os.cpu_count()} cores at the end"
+        f"bench_world: preset {a.preset}, load average {load0:.1f} at the start and "
+        f"{load:.1f} at the end, on {os.cpu_count()} cores"
     )
-    print(f"| {'measure':36s} | {'value':18s} | {'detail':14s} | {'bound':16s} |")
-    print(f"|{'-' * 38}|{'-' * 20}|{'-' * 16}|{'-' * 18}|")
+    print(f"| {'measure':40s} | {'value':26s} | {'detail':16s} | {'bound':20s} |")
+    print(f"|{'-' * 42}|{'-' * 28}|{'-' * 18}|{'-' * 22}|")
     for r in rows:
-        print(f"| {r[0]:36s} | {r[1]:18s} | {r[2]:14s} | {r[3]:16s} |")
+        print(f"| {r[0]:40s} | {r[1]:26s} | {r[2]:16s} | {r[3]:20s} |")
     return 0
+
+
+def _per_world() -> int:
+    """Training pairs per world in the ``baseline`` preset."""
+    from wag.nn.data import split_worlds
+    from wag.nn.train import train_config
+
+    d = train_config("baseline")["data"]
+    return int(d["n_train"]) // len(split_worlds(d, "train"))
 
 
 if __name__ == "__main__":
