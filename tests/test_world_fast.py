@@ -17,7 +17,7 @@ from wag.world import plan as plan_mod
 from wag.world import vocab as V
 from wag.world.aerial import _draw_cars, shadow_mask
 from wag.world.capture import cars_present
-from wag.world.chunks import PackedLayers, unpack_layers
+from wag.world.chunks import PackedLayers, unique_rows, unpack_layers
 from wag.world.colour import CAR_RGB
 from wag.world.fields import _seg_dist, _seg_windows, surface_classes
 from wag.world.raster import Layers, rasterise
@@ -287,3 +287,14 @@ def test_packed_layers_round_trip_any_values():
     assert np.array_equal(back.cls, cls) and np.array_equal(back.mat, mat)
     assert np.array_equal(back.obj, obj)
     assert np.array_equal(back.height.view(np.uint32), height.view(np.uint32))
+
+
+def test_unique_rows_is_numpy_unique_along_rows():
+    rng = np.random.default_rng(7)
+    for n in (0, 1, 2, 5, 200):
+        rows = rng.integers(0, 3, (n, 4)).astype(np.float64) * 1.5 - 1.0  # many repeats
+        rows[: n // 2, 3] += rng.random(n // 2)
+        rows = np.concatenate([rows, rows[::3]])  # exact duplicates too
+        want = np.unique(rows, axis=0)
+        got = unique_rows(rows)
+        assert got.shape == want.shape and np.array_equal(got, want), n

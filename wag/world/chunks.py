@@ -179,6 +179,15 @@ class LRU:
         self._items.clear()
 
 
+def unique_rows(rows: np.ndarray) -> np.ndarray:
+    """``np.unique(rows, axis=0)`` for ``(K, C)`` float rows free of NaN and of negative zeros
+    (sorted lexicographically, one copy of each row), without its fixed cost on a few rows."""
+    if len(rows) < 2:
+        return rows.copy()
+    s = rows[np.lexsort(rows.T[::-1])]
+    return s[np.r_[True, (s[1:] != s[:-1]).any(axis=1)]]
+
+
 def unique_cars_near(
     chunks: list[PackedLayers], bounds: tuple[float, float, float, float], pad: float
 ) -> np.ndarray:
@@ -193,4 +202,4 @@ def unique_cars_near(
     keep = ((rows[:, 0] > x0 - pad) & (rows[:, 0] < x1 + pad) & (rows[:, 1] > y0 - pad)) & (
         rows[:, 1] < y1 + pad
     )
-    return np.unique(rows[keep], axis=0)
+    return unique_rows(rows[keep])

@@ -164,12 +164,13 @@ def cast(
     if len(up) and len(tw):
         z = cam + d[tk][:, None] * np.tan(el[up])[None, :]  # (M, U)
         hh = height[tw, tk][:, None]
-        hit = (z <= hh) & (z >= crown_base * hh) & (tk[:, None] < k_solid[tw][:, up])
+        hit = (z <= hh) & (z >= crown_base * hh) & (tk[:, None] < k_solid[:, up][tw])
         # per column and rising row, the nearest crown sample hit: the samples of a column are
         # consecutive rows of ``hit``, ordered by distance, so a segment minimum finds it
         M = len(tw)
         starts = np.flatnonzero(np.r_[True, tw[1:] != tw[:-1]])
-        first = np.minimum.reduceat(np.where(hit, np.arange(M)[:, None], M), starts, axis=0)
+        rows = np.arange(M, dtype=np.int32)[:, None]
+        first = np.minimum.reduceat(np.where(hit, rows, np.int32(M)), starts, axis=0)
         ci, ui = np.nonzero(first < M)
         if len(ci):
             kw = tw[starts[ci]]

@@ -30,6 +30,7 @@ from wag.world.chunks import (  # noqa: F401  (pack_layers, unpack_layers: re-ex
     PackedLayers,
     pack_layers,
     unique_cars_near,
+    unique_rows,
     unpack_layers,
 )
 from wag.world.config import GENERATOR_VERSION, world_config
@@ -296,7 +297,7 @@ class World:
         n = self.chunk_px
         gr = [math.floor((self._y1 - y + s * radius_m) / self.res) for s in (-1, 1)]
         gc = [math.floor((x - self._x0 + s * radius_m) / self.res) for s in (-1, 1)]
-        # slots in overlapping chunk margins appear twice: np.unique. Filtering first (a sorted
+        # slots in overlapping chunk margins appear twice: unique_rows. Filtering first (a sorted
         # look-up in x, then the exact test) gives the same rows as filtering after it
         cars = np.concatenate(
             [np.zeros((0, 4))]
@@ -307,7 +308,7 @@ class World:
             ]
         )
         near = (np.abs(cars[:, 0] - x) < radius_m) & (np.abs(cars[:, 1] - y) < radius_m)
-        cars = np.unique(cars[near], axis=0)
+        cars = unique_rows(cars[near])
         return cars[cars_present(cars[:, 3], cap)]
 
     def surface_class_at(self, xy: np.ndarray) -> np.ndarray:
