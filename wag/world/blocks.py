@@ -26,6 +26,15 @@ def _h16(rng: np.random.Generator, n: int | None = None):
     return np.floor(rng.random(n) * 65535) + 1
 
 
+def _cols(n: int, *cols) -> np.ndarray:
+    """``(n, len(cols))`` float64 rows of columns given as length-``n`` arrays or scalars: the
+    same array as ``np.stack`` of the columns (scalars repeated), without the temporaries."""
+    out = np.empty((n, len(cols)))
+    for j, c in enumerate(cols):
+        out[:, j] = c
+    return out
+
+
 def _street_trees(acc, box, rng, spacing, prob, r_range, offset=1.1) -> None:
     """Trees in the parkway just outside the block interior, along its four sides."""
     u0, v0, u1, v1 = box
@@ -45,16 +54,16 @@ def _street_trees(acc, box, rng, spacing, prob, r_range, offset=1.1) -> None:
             2: v0 - offset - 1.5,
             3: v1 + offset + 1.5,
         }[side]
-        cu, cv = (np.full(n, across), pos) if side < 2 else (pos, np.full(n, across))
-        acc.trees(np.stack([cu, cv, r, h, hs], 1)[keep])
+        cu, cv = (across, pos) if side < 2 else (pos, across)
+        acc.trees(_cols(n, cu, cv, r, h, hs)[keep])
 
 
 def _car_slots(plan, acc, anchor, rng) -> None:
     """Curb-side parking slots on the four streets around the block (6.5 m apart)."""
     bu, bv, nu, nv = anchor
     for k, along_u in ((bu, 0), (bu + nu, 0), (bv, 1), (bv + nv, 1)):
-        hr, _ = plan.half_widths(np.array(k), "v" if along_u else "u")
-        off = float(hr) - 1.3
+        hr, _ = plan.half_widths_of(k, "v" if along_u else "u")
+        off = hr - 1.3
         if along_u:
             base, a, b = k * plan.sv, bu * plan.su + 20, (bu + nu) * plan.su - 20
         else:
@@ -63,9 +72,9 @@ def _car_slots(plan, acc, anchor, rng) -> None:
         p = np.arange(a, b, 6.5)
         hs = _h16(rng, len(p))
         if along_u:
-            acc.cars(np.stack([p, np.full(len(p), base + side), np.ones(len(p)), hs], 1))
+            acc.cars(_cols(len(p), p, base + side, 1.0, hs))
         else:
-            acc.cars(np.stack([np.full(len(p), base + side), p, np.zeros(len(p)), hs], 1))
+            acc.cars(_cols(len(p), base + side, p, 0.0, hs))
 
 
 def _pick(rng, mats, w, n: int | None = None):
@@ -106,42 +115,36 @@ def _residential(plan, t, box, anchor, rng, drng, acc) -> None:
         m = _pick(rng, *mats, n=n)
         hs = _h16(rng, n)
         if west:
-            h0, h1 = np.full(n, u0 + setback), u0 + setback + d
+            h0, h1 = u0 + setback, u0 + setback + d
         else:
-            h0, h1 = u1 - setback - d, np.full(n, u1 - setback)
-        acc.rects(
-            np.stack([h0, a + gap / 2, h1, b - gap / 2, np.full(n, V.BUILDING), h, m, hs], 1)[built]
-        )
+            h0, h1 = u1 - setback - d, u1 - setback
+        acc.rects(_cols(n, h0, a + gap / 2, h1, b - gap / 2, V.BUILDING, h, m, hs)[built])
         gar = built & (rng.random(n) < 0.6)  # garages on the alley
-        g0 = np.full(n, uc - 2.5 - 6.5 if west else uc + 2.5 + 0.5)
+        g0 = uc - 2.5 - 6.5 if west else uc + 2.5 + 0.5
         acc.rects(
-            np.stack(
-                [
-                    g0,
-                    a + 1.0,
-                    g0 + 6.0,
-                    np.minimum(b - 0.5, a + 7.0),
-                    np.full(n, V.BUILDING),
-                    np.full(n, 3.0),
-                    np.full(n, V.TAR),
-                    _h16(rng, n),
-                ],
-                1,
+            _cols(
+                n,
+                g0,
+                a + 1.0,
+                g0 + 6.0,
+                np.minimum(b - 0.5, a + 7.0),
+                V.BUILDING,
+                3.0,
+                V.TAR,
+                _h16(rng, n),
             )[gar]
         )
         yt = built & (rng.random(n) < yard_tree)
         uu = (h1 + uc - 9) / 2 if west else (h0 + uc + 9) / 2
         r = 2.5 + 2.0 * rng.random(n)
         acc.trees(
-            np.stack(
-                [
-                    uu + rng.normal(0, 2, n),
-                    (a + b) / 2,
-                    r,
-                    2 * r + 3 + 2 * rng.random(n),
-                    _h16(rng, n),
-                ],
-                1,
+            _cols(
+                n,
+                uu + rng.normal(0, 2, n),
+                (a + b) / 2,
+                r,
+                2 * r + 3 + 2 * rng.random(n),
+                _h16(rng, n),
             )[yt]
         )
     _street_trees(acc, box, rng, 9.0, tree_p, (2.5, 4.5))

@@ -232,6 +232,14 @@ class CityPlan:
             np.where(art, c["arterial_row_m"] / 2, c["local_row_m"] / 2),
         )
 
+    def half_widths_of(self, k: int, along: str) -> tuple[float, float]:
+        """:meth:`half_widths` of one street ``k`` (an int), as floats."""
+        every = self.au if along == "u" else self.av
+        c = self.c
+        if int(k) % every == 0:
+            return c["arterial_road_m"] / 2, c["arterial_row_m"] / 2
+        return c["local_road_m"] / 2, c["local_row_m"] / 2
+
     def district_of_uv(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return np.floor(u / self.du).astype(np.int64), np.floor(v / self.dv).astype(np.int64)
 
@@ -326,15 +334,15 @@ class CityPlan:
 
     def block_interior(self, a: tuple[int, int, int, int]) -> tuple[float, float, float, float]:
         bu, bv, nu, nv = a
-        _, hw_w = self.half_widths(np.array(bu), "u")
-        _, hw_e = self.half_widths(np.array(bu + nu), "u")
-        _, hw_s = self.half_widths(np.array(bv), "v")
-        _, hw_n = self.half_widths(np.array(bv + nv), "v")
+        _, hw_w = self.half_widths_of(bu, "u")
+        _, hw_e = self.half_widths_of(bu + nu, "u")
+        _, hw_s = self.half_widths_of(bv, "v")
+        _, hw_n = self.half_widths_of(bv + nv, "v")
         return (
-            bu * self.su + float(hw_w),
-            bv * self.sv + float(hw_s),
-            (bu + nu) * self.su - float(hw_e),
-            (bv + nv) * self.sv - float(hw_n),
+            bu * self.su + hw_w,
+            bv * self.sv + hw_s,
+            (bu + nu) * self.su - hw_e,
+            (bv + nv) * self.sv - hw_n,
         )
 
     def block_features(self, a: tuple[int, int, int, int]) -> BlockFeatures:
