@@ -169,12 +169,6 @@ class LRU:
             self._items.popitem(last=False)
         return value
 
-    def values(self) -> list:
-        return list(self._items.values())
-
-    def __len__(self) -> int:
-        return len(self._items)
-
     def clear(self) -> None:
         self._items.clear()
 
