@@ -211,6 +211,27 @@ def test_help_is_fast_and_every_module_registers_its_commands():
         assert p.add_help and p.description, f"{name} was not registered by {COMMANDS[name][0]}"
 
 
+def test_every_sub_command_help_imports_no_heavy_library():
+    """``wag COMMAND --help`` imports none of torch, pandas, matplotlib or rerun (the packages
+    export lazily, wag._lazy), so every help screen comes up at once."""
+    code = (
+        "import sys\nfrom wag.cli import COMMANDS, main\nbad = {}\n"
+        "heavy = ('torch', 'pandas', 'matplotlib', 'rerun')\n"
+        "for name in COMMANDS:\n"
+        "    try:\n        main([name, '--help'])\n    except SystemExit:\n        pass\n"
+        "    got = [m for m in heavy if m in sys.modules]\n"
+        "    if got:\n        bad[name] = got\n"
+        "print('HEAVY', bad)\n"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
+    assert "HEAVY {}" in res.stdout, res.stdout[-2000:] + res.stderr[-2000:]
+
+
 def test_demo_hints_name_a_command_that_works_in_a_fresh_shell(tmp_path, monkeypatch):
     """``wag`` when it is on PATH, else the virtual environment's script, relative to here."""
     from wag.experiments.cli import wag_command

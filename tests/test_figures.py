@@ -398,3 +398,10 @@ def test_publish_copies_the_reference_set_as_small_palette_pngs(tmp_path) -> Non
     img = Image.open(tmp_path / "docs" / "fig_storage.png")
     assert img.mode == "P" and img.width == 400
     assert (tmp_path / "docs" / "table_compute.md").read_text() == "| a |\n| --- |\n| 1 |\n"
+
+
+def test_cli_group_names_match_the_builders() -> None:
+    from wag.figures.build import GROUPS
+    from wag.figures.cli import GROUP_NAMES
+
+    assert tuple(GROUPS) == GROUP_NAMES

@@ -108,3 +108,10 @@ def test_rounding_within_the_dtype_tolerance_is_accepted_with_n_offspring(name: 
     w64 = w32.astype(np.float64)
     with pytest.raises(ValueError, match="sum to 1.0003"):
         RESAMPLERS[name](w64, np.random.default_rng(0))  # the same values in float64 are refused
+
+
+def test_resampler_names_match_the_registry() -> None:
+    from wag.filter.names import RESAMPLER_NAMES
+    from wag.filter.resampling import RESAMPLERS
+
+    assert tuple(sorted(RESAMPLERS)) == RESAMPLER_NAMES

@@ -79,9 +79,22 @@ def _imports(node: ast.AST, in_function: bool = False):
         yield from _imports(child, inner)
 
 
+def _lazy_exports(tree: ast.Module) -> set[str]:
+    """The modules a package exports lazily (``_EXPORTS = {name: module}``, wag._lazy): imported
+    on first attribute access, so they count like imports inside a function."""
+    for node in tree.body:
+        if (
+            isinstance(node, ast.Assign)
+            and any(isinstance(t, ast.Name) and t.id == "_EXPORTS" for t in node.targets)
+            and isinstance(node.value, ast.Dict)
+        ):
+            return {v.value for v in node.value.values if isinstance(v, ast.Constant)}
+    return set()
+
+
 def _import_graph(inside_functions: bool) -> dict[str, set[str]]:
     """Module -> the wag modules it imports at module level, plus those imported inside
-    functions when ``inside_functions``."""
+    functions (and a package's lazy exports) when ``inside_functions``."""
     graph: dict[str, set[str]] = {}
     for module, path in MODULES.items():
         tree = ast.parse(path.read_text(), filename=str(path))
@@ -90,6 +103,8 @@ def _import_graph(inside_functions: bool) -> dict[str, set[str]]:
         for node, in_function in _imports(tree):
             if inside_functions or not in_function:
                 graph[module] |= _targets(node, module, is_pkg)
+        if inside_functions:
+            graph[module] |= {m for m in _lazy_exports(tree) if m in MODULES}
     return graph
 
 

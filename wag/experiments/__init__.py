@@ -11,51 +11,59 @@ first and last particle clouds ``-clouds.npz`` and the Rerun recordings ``.rrd``
 :func:`load_summaries` every summary.
 """
 
-from wag.experiments.loop import STEP_COLUMNS, RunInputs, localize
-from wag.experiments.presets import (
-    DEFAULTS,
-    EXPERIMENTS,
-    PAPER_CHICAGO,
-    PAPER_SINGAPORE,
-    SYSTEMS,
-    make_config,
-    paper_value,
-)
-from wag.experiments.results import RunData, load_run, load_steps
-from wag.experiments.runner import run_experiment, run_many, run_paths
-from wag.experiments.seeding import config_hash, filter_rng, parse_seeds, scenario_rng
-from wag.experiments.table import (
-    aggregate,
-    format_results,
-    load_summaries,
-    results_text,
-    run_metrics,
-)
+from typing import TYPE_CHECKING
 
-__all__ = [
-    "DEFAULTS",
-    "EXPERIMENTS",
-    "PAPER_CHICAGO",
-    "PAPER_SINGAPORE",
-    "STEP_COLUMNS",
-    "SYSTEMS",
-    "RunData",
-    "RunInputs",
-    "aggregate",
-    "config_hash",
-    "filter_rng",
-    "format_results",
-    "load_run",
-    "load_steps",
-    "load_summaries",
-    "localize",
-    "make_config",
-    "paper_value",
-    "parse_seeds",
-    "results_text",
-    "run_experiment",
-    "run_many",
-    "run_metrics",
-    "run_paths",
-    "scenario_rng",
-]
+from wag._lazy import lazy_exports
+
+#: public name -> the module that defines it (imported on first use: PEP 562)
+_EXPORTS = {
+    "STEP_COLUMNS": "wag.experiments.loop",
+    "RunInputs": "wag.experiments.loop",
+    "localize": "wag.experiments.loop",
+    "DEFAULTS": "wag.experiments.presets",
+    "EXPERIMENTS": "wag.experiments.presets",
+    "PAPER_CHICAGO": "wag.experiments.presets",
+    "PAPER_SINGAPORE": "wag.experiments.presets",
+    "SYSTEMS": "wag.experiments.presets",
+    "make_config": "wag.experiments.presets",
+    "paper_value": "wag.experiments.presets",
+    "RunData": "wag.experiments.results",
+    "load_run": "wag.experiments.results",
+    "load_steps": "wag.experiments.results",
+    "run_experiment": "wag.experiments.runner",
+    "run_many": "wag.experiments.runner",
+    "run_paths": "wag.experiments.runner",
+    "config_hash": "wag.experiments.seeding",
+    "filter_rng": "wag.experiments.seeding",
+    "parse_seeds": "wag.experiments.seeding",
+    "scenario_rng": "wag.experiments.seeding",
+    "aggregate": "wag.experiments.table",
+    "format_results": "wag.experiments.table",
+    "load_summaries": "wag.experiments.table",
+    "results_text": "wag.experiments.table",
+    "run_metrics": "wag.experiments.table",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)
+
+if TYPE_CHECKING:  # what static tools see
+    from wag.experiments.loop import STEP_COLUMNS, RunInputs, localize
+    from wag.experiments.presets import (
+        DEFAULTS,
+        EXPERIMENTS,
+        PAPER_CHICAGO,
+        PAPER_SINGAPORE,
+        SYSTEMS,
+        make_config,
+        paper_value,
+    )
+    from wag.experiments.results import RunData, load_run, load_steps
+    from wag.experiments.runner import run_experiment, run_many, run_paths
+    from wag.experiments.seeding import config_hash, filter_rng, parse_seeds, scenario_rng
+    from wag.experiments.table import (
+        aggregate,
+        format_results,
+        load_summaries,
+        results_text,
+        run_metrics,
+    )

@@ -152,7 +152,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     f.set_defaults(func=cmd_fit)
 
-    from wag.experiments.sensitivity import GRIDS
+    from wag.experiments.presets import SENSITIVITY_GRIDS as GRIDS
 
     v = sub.add_parser(
         "sensitivity",

@@ -83,7 +83,7 @@ def _file_sha256(path: str, size: int, mtime_ns: int) -> str:
 
 def checkpoint_sha256(name: str) -> str:
     """sha256 of the checkpoint file (cheap to repeat: memoised on path, size and mtime)."""
-    from wag.nn.checkpoint import resolve_checkpoint_path
+    from wag.nn.shipped import resolve_checkpoint_path
 
     p = Path(resolve_checkpoint_path(name))
     st = p.stat()

@@ -22,8 +22,8 @@ from typing import Any
 
 from wag.config import ConfigError, merge, resolve
 from wag.errors import bad_setting, is_integer, is_number
-from wag.filter.resampling import RESAMPLERS
-from wag.nn.checkpoint import SHIPPED, resolve_checkpoint_path
+from wag.filter.names import RESAMPLER_NAMES
+from wag.nn.shipped import SHIPPED, resolve_checkpoint_path
 from wag.world.config import PRESETS as WORLD_PRESETS
 from wag.world.config import world_config
 
@@ -84,6 +84,13 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         "checkpoint": "baseline",
         "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None},
     },
+}
+
+#: The sensitivity study's values (wag.experiments.sensitivity): the Gaussian model's sigma
+#: (Eq. 4, the paper's 0.1 among them) and the exponential model's beta (Eq. 3).
+SENSITIVITY_GRIDS: dict[str, tuple[float, ...]] = {
+    "sigma": (0.02, 0.03, 0.05, 0.07, 0.1, 0.15, 0.2, 0.3, 0.5),
+    "beta": (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0),
 }
 
 STORAGE_DTYPES = ("float32", "bfloat16", "int8")
@@ -205,9 +212,9 @@ def validate(conf: dict[str, Any]) -> None:
     if not (is_number(noise) and 0 <= noise < 1):
         raise bad_setting("odometry_noise_frac", noise, "must be a number in [0, 1), e.g. 0.02")
     filt = conf["filter"]
-    if filt["resampler"] not in RESAMPLERS:
+    if filt["resampler"] not in RESAMPLER_NAMES:
         raise bad_setting(
-            "filter.resampler", filt["resampler"], f"choose one of {sorted(RESAMPLERS)}"
+            "filter.resampler", filt["resampler"], f"choose one of {list(RESAMPLER_NAMES)}"
         )
     ess = filt["ess_threshold"]
     if ess is not None and not (is_number(ess) and 0 < ess <= 1):

@@ -31,14 +31,11 @@ import pandas as pd
 
 from wag.errors import UserError
 from wag.experiments.loop import RunInputs
-from wag.experiments.presets import make_config
+from wag.experiments.presets import SENSITIVITY_GRIDS, make_config
 from wag.experiments.runner import Fingerprint, Prepare, run_many
 
-#: The swept values of each kind: sigma of Eq. 4 (the paper's 0.1 among them), beta of Eq. 3.
-GRIDS: dict[str, tuple[float, ...]] = {
-    "sigma": (0.02, 0.03, 0.05, 0.07, 0.1, 0.15, 0.2, 0.3, 0.5),
-    "beta": (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0),
-}
+#: The swept values of each kind (defined with the presets, so ``--help`` needs no torch).
+GRIDS = SENSITIVITY_GRIDS
 #: The system each kind runs with, and the measurement setting it sweeps.
 SYSTEM_OF = {"sigma": "wag", "beta": "baseline"}
 KINDS = tuple(SYSTEM_OF)

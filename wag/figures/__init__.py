@@ -16,41 +16,49 @@ vig_conv, sing_path), :mod:`~wag.figures.retrieval` (loss-ablation table and top
 :mod:`~wag.figures.build` (everything to files), :mod:`~wag.figures.notebooks` (execution).
 """
 
-from wag.figures.compute import fig_computation, fig_storage
-from wag.figures.measurement import (
-    fig_base_meas_model,
-    fig_meas_goodness_of_fit,
-    fig_our_meas_model,
-)
-from wag.figures.retrieval import fig_retrieval_examples
-from wag.figures.runs import (
-    fig_bam,
-    fig_err_conv,
-    fig_err_paths,
-    fig_exp_pf,
-    fig_mse_conv,
-    fig_path,
-    fig_sing_path,
-    fig_vig_conv,
-)
-from wag.figures.sensitivity import fig_sensitivity
-from wag.figures.style import save_png
+from typing import TYPE_CHECKING
 
-__all__ = [
-    "fig_bam",
-    "fig_base_meas_model",
-    "fig_computation",
-    "fig_err_conv",
-    "fig_err_paths",
-    "fig_exp_pf",
-    "fig_meas_goodness_of_fit",
-    "fig_mse_conv",
-    "fig_our_meas_model",
-    "fig_path",
-    "fig_retrieval_examples",
-    "fig_sensitivity",
-    "fig_sing_path",
-    "fig_storage",
-    "fig_vig_conv",
-    "save_png",
-]
+from wag._lazy import lazy_exports
+
+#: public name -> the module that defines it (imported on first use: PEP 562)
+_EXPORTS = {
+    "fig_computation": "wag.figures.compute",
+    "fig_storage": "wag.figures.compute",
+    "fig_base_meas_model": "wag.figures.measurement",
+    "fig_meas_goodness_of_fit": "wag.figures.measurement",
+    "fig_our_meas_model": "wag.figures.measurement",
+    "fig_retrieval_examples": "wag.figures.retrieval",
+    "fig_bam": "wag.figures.runs",
+    "fig_err_conv": "wag.figures.runs",
+    "fig_err_paths": "wag.figures.runs",
+    "fig_exp_pf": "wag.figures.runs",
+    "fig_mse_conv": "wag.figures.runs",
+    "fig_path": "wag.figures.runs",
+    "fig_sing_path": "wag.figures.runs",
+    "fig_vig_conv": "wag.figures.runs",
+    "fig_sensitivity": "wag.figures.sensitivity",
+    "save_png": "wag.figures.style",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)
+
+if TYPE_CHECKING:  # what static tools see
+    from wag.figures.compute import fig_computation, fig_storage
+    from wag.figures.measurement import (
+        fig_base_meas_model,
+        fig_meas_goodness_of_fit,
+        fig_our_meas_model,
+    )
+    from wag.figures.retrieval import fig_retrieval_examples
+    from wag.figures.runs import (
+        fig_bam,
+        fig_err_conv,
+        fig_err_paths,
+        fig_exp_pf,
+        fig_mse_conv,
+        fig_path,
+        fig_sing_path,
+        fig_vig_conv,
+    )
+    from wag.figures.sensitivity import fig_sensitivity
+    from wag.figures.style import save_png

@@ -14,9 +14,12 @@ from pathlib import Path
 
 from wag.errors import UserError, check_data_root, check_writable_dir
 
+#: The figure groups of wag.figures.build.GROUPS, in notebook order (named here so that
+#: ``wag figures --help`` imports no matplotlib; a test keeps the two equal).
+GROUP_NAMES = ("loss", "measurement", "chicago", "singapore", "compute")
+
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from wag.figures.build import GROUPS  # the package is imported already: no extra cost
 
     p = sub.add_parser(
         "figures",
@@ -37,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--only",
         default=None,
-        help=f"comma-separated groups to build (default: all): {','.join(GROUPS)}",
+        help=f"comma-separated groups to build (default: all): {','.join(GROUP_NAMES)}",
     )
     p.add_argument(
         "--runs-dir",

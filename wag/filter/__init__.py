@@ -5,41 +5,49 @@
 >>> pf.init_gaussian(mean_xy, 2970.0); records = pf.run(odometry, similarities, truth)  # doctest: +SKIP
 """
 
-from wag.filter.measurement import (
-    MEASUREMENT_MODELS,
-    ExponentialModel,
-    FitReport,
-    GaussianModel,
-    MeasurementModel,
-    euclidean_from_cosine,
-    fit_exponential_beta,
-    fit_gaussian_sigma,
-    gaussian_z,
-    goodness_of_fit,
-    pair_z_values,
-)
-from wag.filter.motion import MotionModel
-from wag.filter.particle_filter import ParticleFilter
-from wag.filter.record import StepCallback, StepRecord
-from wag.filter.resampling import RESAMPLERS, get_resampler, resample
+from typing import TYPE_CHECKING
 
-__all__ = [
-    "MEASUREMENT_MODELS",
-    "RESAMPLERS",
-    "ExponentialModel",
-    "FitReport",
-    "GaussianModel",
-    "MeasurementModel",
-    "MotionModel",
-    "ParticleFilter",
-    "StepCallback",
-    "StepRecord",
-    "euclidean_from_cosine",
-    "fit_exponential_beta",
-    "fit_gaussian_sigma",
-    "gaussian_z",
-    "get_resampler",
-    "goodness_of_fit",
-    "pair_z_values",
-    "resample",
-]
+from wag._lazy import lazy_exports
+
+#: public name -> the module that defines it (imported on first use: PEP 562)
+_EXPORTS = {
+    "MEASUREMENT_MODELS": "wag.filter.measurement",
+    "ExponentialModel": "wag.filter.measurement",
+    "FitReport": "wag.filter.measurement",
+    "GaussianModel": "wag.filter.measurement",
+    "MeasurementModel": "wag.filter.measurement",
+    "euclidean_from_cosine": "wag.filter.measurement",
+    "fit_exponential_beta": "wag.filter.measurement",
+    "fit_gaussian_sigma": "wag.filter.measurement",
+    "gaussian_z": "wag.filter.measurement",
+    "goodness_of_fit": "wag.filter.measurement",
+    "pair_z_values": "wag.filter.measurement",
+    "MotionModel": "wag.filter.motion",
+    "ParticleFilter": "wag.filter.particle_filter",
+    "StepCallback": "wag.filter.record",
+    "StepRecord": "wag.filter.record",
+    "RESAMPLERS": "wag.filter.resampling",
+    "get_resampler": "wag.filter.resampling",
+    "resample": "wag.filter.resampling",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)
+
+if TYPE_CHECKING:  # what static tools see
+    from wag.filter.measurement import (
+        MEASUREMENT_MODELS,
+        ExponentialModel,
+        FitReport,
+        GaussianModel,
+        MeasurementModel,
+        euclidean_from_cosine,
+        fit_exponential_beta,
+        fit_gaussian_sigma,
+        gaussian_z,
+        goodness_of_fit,
+        pair_z_values,
+    )
+    from wag.filter.motion import MotionModel
+    from wag.filter.particle_filter import ParticleFilter
+    from wag.filter.record import StepCallback, StepRecord
+    from wag.filter.resampling import RESAMPLERS, get_resampler, resample

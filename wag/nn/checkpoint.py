@@ -28,21 +28,10 @@ import torch
 from wag.data.manifest import ManifestError, load_manifest, sha256_file
 from wag.io import atomic_path
 from wag.nn.model import ModelConfig, SiameseNet
+from wag.nn.shipped import SHIPPED, resolve_checkpoint_path
 
 FORMAT = "wag-siamese"
 FORMAT_VERSION = 1
-#: Where the shipped checkpoints live (committed to the repository).
-CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
-#: Shipped checkpoint names: the networks of the experiments (trained on worlds 1000 and up), the
-#: extra losses of the loss ablation, and the seen-city reference (trained on the default world).
-SHIPPED = (
-    "baseline",
-    "trinomial",
-    "triplet",
-    "infonce",
-    "seen-city-baseline",
-    "seen-city-trinomial",
-)
 
 
 class CheckpointError(ValueError):
@@ -81,13 +70,6 @@ def save_checkpoint(
     with atomic_path(path) as tmp:
         tmp.write_bytes(buf.getvalue())
     return Path(path)
-
-
-def resolve_checkpoint_path(path_or_name: str | Path) -> Path:
-    """``"baseline"`` / ``"trinomial"`` -> the shipped file; anything else is a path."""
-    if str(path_or_name) in SHIPPED:
-        return CHECKPOINT_DIR / f"{path_or_name}.pt"
-    return Path(path_or_name)
 
 
 def _manifest_sha(name: str) -> str | None:

@@ -17,7 +17,8 @@ import yaml
 
 from wag.data.manifest import default_manifest_path, load_manifest
 from wag.io import write_text
-from wag.nn.checkpoint import CHECKPOINT_DIR, read_checkpoint
+from wag.nn.checkpoint import read_checkpoint
+from wag.nn.shipped import CHECKPOINT_DIR
 
 #: The networks of ``make checkpoints``, in training order.
 NETWORKS = ("baseline", "trinomial", "triplet", "infonce")

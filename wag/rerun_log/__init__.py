@@ -32,60 +32,68 @@ destination when the logger closes, also when the run failed (the completed step
 so a good file is never replaced by a half-written one.
 """
 
-from wag.rerun_log.layout import (
-    APPLICATION_ID,
-    DEFAULT_SUBSAMPLE,
-    HEAT_COLORS,
-    MAP_MAX_PX,
-    METRICS,
-    PARTICLE_COLORS,
-    STATIC_ENTITIES,
-    STEP_ENTITIES,
-    WEIGHT_SPAN_NATS,
-    default_blueprint,
-    heat_levels,
-    recording_id,
-    rrd_path,
-    step_scalars,
-    weight_levels,
-)
-from wag.rerun_log.logger import RerunLogger
-from wag.rerun_log.viewer import (
-    VULKAN_PACKAGES,
-    SnapshotUnavailable,
-    read_steps,
-    replay,
-    rerun_executable,
-    show_notebook,
-    snapshot,
-    verify,
-    vulkan_problem,
-)
+from typing import TYPE_CHECKING
 
-__all__ = [
-    "APPLICATION_ID",
-    "DEFAULT_SUBSAMPLE",
-    "HEAT_COLORS",
-    "MAP_MAX_PX",
-    "METRICS",
-    "PARTICLE_COLORS",
-    "STATIC_ENTITIES",
-    "STEP_ENTITIES",
-    "VULKAN_PACKAGES",
-    "WEIGHT_SPAN_NATS",
-    "RerunLogger",
-    "SnapshotUnavailable",
-    "default_blueprint",
-    "heat_levels",
-    "read_steps",
-    "recording_id",
-    "replay",
-    "rerun_executable",
-    "rrd_path",
-    "show_notebook",
-    "snapshot",
-    "step_scalars",
-    "verify",
-    "vulkan_problem",
-    "weight_levels",
-]
+from wag._lazy import lazy_exports
+
+#: public name -> the module that defines it (imported on first use: PEP 562)
+_EXPORTS = {
+    "APPLICATION_ID": "wag.rerun_log.layout",
+    "DEFAULT_SUBSAMPLE": "wag.rerun_log.layout",
+    "HEAT_COLORS": "wag.rerun_log.layout",
+    "MAP_MAX_PX": "wag.rerun_log.layout",
+    "METRICS": "wag.rerun_log.layout",
+    "PARTICLE_COLORS": "wag.rerun_log.layout",
+    "STATIC_ENTITIES": "wag.rerun_log.layout",
+    "STEP_ENTITIES": "wag.rerun_log.layout",
+    "WEIGHT_SPAN_NATS": "wag.rerun_log.layout",
+    "default_blueprint": "wag.rerun_log.layout",
+    "heat_levels": "wag.rerun_log.layout",
+    "recording_id": "wag.rerun_log.layout",
+    "rrd_path": "wag.rerun_log.layout",
+    "step_scalars": "wag.rerun_log.layout",
+    "weight_levels": "wag.rerun_log.layout",
+    "RerunLogger": "wag.rerun_log.logger",
+    "VULKAN_PACKAGES": "wag.rerun_log.viewer",
+    "SnapshotUnavailable": "wag.rerun_log.viewer",
+    "read_steps": "wag.rerun_log.viewer",
+    "replay": "wag.rerun_log.viewer",
+    "rerun_executable": "wag.rerun_log.viewer",
+    "show_notebook": "wag.rerun_log.viewer",
+    "snapshot": "wag.rerun_log.viewer",
+    "verify": "wag.rerun_log.viewer",
+    "vulkan_problem": "wag.rerun_log.viewer",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)
+
+if TYPE_CHECKING:  # what static tools see
+    from wag.rerun_log.layout import (
+        APPLICATION_ID,
+        DEFAULT_SUBSAMPLE,
+        HEAT_COLORS,
+        MAP_MAX_PX,
+        METRICS,
+        PARTICLE_COLORS,
+        STATIC_ENTITIES,
+        STEP_ENTITIES,
+        WEIGHT_SPAN_NATS,
+        default_blueprint,
+        heat_levels,
+        recording_id,
+        rrd_path,
+        step_scalars,
+        weight_levels,
+    )
+    from wag.rerun_log.logger import RerunLogger
+    from wag.rerun_log.viewer import (
+        VULKAN_PACKAGES,
+        SnapshotUnavailable,
+        read_steps,
+        replay,
+        rerun_executable,
+        show_notebook,
+        snapshot,
+        verify,
+        vulkan_problem,
+    )

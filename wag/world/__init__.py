@@ -6,19 +6,27 @@ Entry points: :func:`load_world` (a :class:`World`, or real imagery through
 the capture/difficulty knobs, :mod:`wag.world.panorama` for the panorama conventions.
 """
 
-from wag.world.config import GENERATOR_VERSION, world_config
-from wag.world.protocol import WorldLike
-from wag.world.routes import Route, odometry
-from wag.world.world import World, load_world, open_real_world, render_tile
+from typing import TYPE_CHECKING
 
-__all__ = [
-    "GENERATOR_VERSION",
-    "Route",
-    "World",
-    "WorldLike",
-    "load_world",
-    "odometry",
-    "open_real_world",
-    "render_tile",
-    "world_config",
-]
+from wag._lazy import lazy_exports
+
+#: public name -> the module that defines it (imported on first use: PEP 562)
+_EXPORTS = {
+    "GENERATOR_VERSION": "wag.world.config",
+    "world_config": "wag.world.config",
+    "WorldLike": "wag.world.protocol",
+    "Route": "wag.world.routes",
+    "odometry": "wag.world.routes",
+    "World": "wag.world.world",
+    "load_world": "wag.world.world",
+    "open_real_world": "wag.world.world",
+    "render_tile": "wag.world.world",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)
+
+if TYPE_CHECKING:  # what static tools see
+    from wag.world.config import GENERATOR_VERSION, world_config
+    from wag.world.protocol import WorldLike
+    from wag.world.routes import Route, odometry
+    from wag.world.world import World, load_world, open_real_world, render_tile

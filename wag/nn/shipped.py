@@ -1,0 +1,26 @@
+"""The shipped checkpoints by name (no torch: configuration checks and ``--help`` use it)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+#: Where the shipped checkpoints live (committed to the repository).
+CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
+#: Shipped checkpoint names: the networks of the experiments (trained on worlds 1000 and up), the
+#: extra losses of the loss ablation, and the seen-city reference (trained on the default world).
+SHIPPED = (
+    "baseline",
+    "trinomial",
+    "triplet",
+    "infonce",
+    "seen-city-baseline",
+    "seen-city-trinomial",
+)
+
+
+def resolve_checkpoint_path(path_or_name: str | Path) -> Path:
+    """A shipped name (:data:`SHIPPED`) -> its file under :data:`CHECKPOINT_DIR`; anything else
+    is a path."""
+    if str(path_or_name) in SHIPPED:
+        return CHECKPOINT_DIR / f"{path_or_name}.pt"
+    return Path(path_or_name)
