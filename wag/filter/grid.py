@@ -1,0 +1,517 @@
+"""Exact histogram (grid) Bayes filter over 2-D position: the reference for the particle filter.
+
+The posterior lives on a lattice of ``rows x cols`` cells of side ``cell_m`` covering the tile
+grid exactly (``cells_per_tile`` cells per tile side; default a quarter tile: 15 m, 1024 x 1024
+cells for Chicago's 60 m tiles, 22.5 m for Singapore's 90 m). A cell is a weighted point: cell
+``(r, c)`` (row from the north) stands at ``x = x_min + (c + 1/2) h + dx``,
+``y = y_max - (r + 1/2) h + dy``, where ``(dx, dy)`` is one sub-cell offset shared by the whole
+lattice (``dx in [-h/2, h/2)``, ``dy in (-h/2, h/2]``, so a cell never leaves its tile).
+
+One step (as :class:`~wag.filter.particle_filter.ParticleFilter`, minus the resampling):
+
+* **predict** with odometry ``u``: the offset takes ``u``; whole cells of it shift the array
+  (no interpolation, so no drift bias and no added variance), the rest stays in the offset.
+  Then the array is convolved with the motion noise of :class:`~wag.filter.motion.MotionModel`,
+  ``N(0, s^2)`` on each axis independently, ``s = noise_frac |u| + min_noise_m``, as the
+  *discrete Gaussian* ``T(n; t) = exp(-t) I_n(t)``, ``t = (s / h)^2`` (Lindeberg's kernel,
+  the lattice analogue of the Gaussian): mean 0 and variance exactly ``s^2`` per axis for any
+  ``s`` (also under one cell), and steps compose exactly, ``T(t1) * T(t2) = T(t1 + t2)``, as
+  Gaussians do. The kernel is cut where its two tails hold under :data:`KERNEL_TAIL` and
+  renormalised. Mass pushed off the map is lost (off-map likelihood is zero, as in the
+  particle filter): ``record.metrics["mass_lost"]`` says how much.
+* **update** with the measurement model's per-tile log-likelihood
+  (:meth:`~wag.filter.measurement.MeasurementModel.tile_log_likelihood`, the very object the
+  particle filter uses), spread to the tile's ``cells_per_tile^2`` cells; normalise.
+* **estimate**: the posterior mean, the MAP cell and ``1 / sum(p^2)`` (the ESS column: the
+  effective number of cells). The step's :class:`~wag.filter.record.StepRecord` presents the
+  cells as particles (``particles_xy`` the cell points, ``weights`` the posterior), so the
+  :class:`~wag.filter.metrics.MetricsCollector`, the tables and the sinks work unchanged;
+  ``record.extra["posterior"]`` is the ``(rows, cols)`` north-up posterior image.
+
+State: float64 probabilities, normalised every step, the likelihood taken relative to its
+maximum. float64 keeps cells down to 1e-308 of the mass (708 nats below the mode, three and a
+half of the most contrary Gaussian-model measurements at sigma 0.1); float32 would keep 87 nats,
+less than one such measurement, and a region it zeroes never returns. A log-domain state would
+need an exp and a log of every cell per step for no gain at that range. When the likelihood puts
+all the mass more than 575 nats down, the update is redone in the log domain.
+
+Convolution: ``conv="direct"`` runs the row pass as a banded sparse product and the column pass
+with :func:`scipy.ndimage.correlate1d`: exact to rounding, and the fastest for the kernels of
+odometry noise (a few cells); ``"fft"`` (zero-padded real FFT) wins only for very wide kernels,
+and rounds cells below about 1e-16 of the largest to noise (clipped at 0); ``"auto"`` uses
+direct up to :data:`DIRECT_MAX_TAPS` taps.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import scipy.fft as sfft
+import scipy.ndimage as ndi
+import scipy.sparse as sp
+from scipy.special import ive
+
+from wag.filter.measurement import MeasurementModel
+from wag.filter.metrics import MetricsCollector
+from wag.filter.motion import MotionModel
+from wag.filter.particle_filter import ParticleFilter, _finite_xy
+from wag.filter.record import StepCallback, StepRecord
+from wag.geo import TileGrid
+
+#: Mass the discrete Gaussian kernel may drop in its two tails before it is renormalised.
+KERNEL_TAIL = 1e-10
+#: ``conv="auto"`` convolves directly up to this many kernel taps, by FFT beyond.
+DIRECT_MAX_TAPS = 41
+#: Default cells per tile side (a quarter tile: 15 m cells on 60 m tiles).
+CELLS_PER_TILE = 4
+#: Below this total the cheap update (likelihood relative to its maximum) is redone in logs.
+_TINY = 1e-250
+
+
+def cells_per_tile(tile_m: float, cell_m: float | None) -> int:
+    """Whole cells per tile side for a requested cell size in metres (``None``: a quarter tile).
+
+    Raises ``ValueError`` unless ``cell_m`` divides ``tile_m`` into a whole number of cells."""
+    if cell_m is None:
+        return CELLS_PER_TILE
+    if isinstance(cell_m, bool) or not isinstance(cell_m, numbers.Real) or not cell_m > 0:
+        raise ValueError(f"cell_m must be a positive number of metres or None; got {cell_m!r}")
+    k = tile_m / float(cell_m)
+    if round(k) < 1 or abs(k - round(k)) > 1e-9 * k:
+        raise ValueError(
+            f"cell_m={cell_m!r} must divide the {tile_m:g} m tile into whole cells; "
+            f"use e.g. {tile_m / 2:g}, {tile_m / 4:g} or {tile_m / 8:g}"
+        )
+    return int(round(k))
+
+
+def discrete_gaussian(variance: float, tail: float = KERNEL_TAIL) -> np.ndarray:
+    """``(2w + 1,)`` float64 kernel ``T(n; t) = exp(-t) I_n(t)``, ``n = -w..w``, for a variance
+    ``t`` in cells^2: the smallest ``w`` whose two tails hold under ``tail``, renormalised to
+    sum 1 (``[1.0]`` for ``t = 0``). Mean 0, variance ``t`` up to the dropped tails."""
+    t = float(variance)
+    if not (t >= 0 and math.isfinite(t)):
+        raise ValueError(f"variance must be a finite number of cells^2 >= 0; got {variance!r}")
+    if t == 0:
+        return np.ones(1)
+    half = ive(np.arange(int(math.ceil(10.0 * math.sqrt(t) + 12))), t)  # T(0), T(1), ...
+    beyond = 2.0 * np.cumsum(half[::-1])[::-1]  # beyond[n]: the two tails from n outwards
+    w = max(1, int(np.argmax(np.append(beyond[1:], 0.0) < tail)))
+    k = np.concatenate([half[w:0:-1], half[: w + 1]])
+    return k / k.sum()
+
+
+def _discrete_gaussian_at(offsets: np.ndarray, variance: float) -> np.ndarray:
+    """``T(n; t)`` at integer ``offsets`` (any shape), untruncated (``t = 0``: a unit impulse)."""
+    n = np.abs(np.asarray(offsets, dtype=np.float64))
+    return (n == 0).astype(np.float64) if variance == 0 else ive(n, float(variance))
+
+
+class GridFilter:
+    """Exact grid Bayes filter over east/north position on ``grid`` (see the module doc).
+
+    Args:
+        grid: the tile grid the similarity vectors refer to (flat tile order ``i * cols + j``).
+        measurement: a measurement model (the same object a particle filter would use).
+        motion: the motion model (default 2 % odometry noise).
+        cell_m: cell side in metres; it must divide the tile size (``None``: a quarter tile).
+        conv: ``"auto"``, ``"direct"`` or ``"fft"`` (see the module doc).
+        callbacks: step callbacks (:class:`~wag.filter.record.StepCallback`).
+        compute_metrics: put a :class:`~wag.filter.metrics.MetricsCollector` first among them.
+        copy_records: the records ``step()`` returns own copies of their arrays (``False``:
+            views of the filter's buffers, valid until the next step).
+
+    The filter draws nothing at random: a run is a deterministic function of its inputs.
+    """
+
+    def __init__(
+        self,
+        grid: TileGrid,
+        measurement: MeasurementModel,
+        motion: MotionModel | None = None,
+        cell_m: float | None = None,
+        conv: str = "auto",
+        callbacks: Sequence[StepCallback] = (),
+        compute_metrics: bool = True,
+        copy_records: bool = True,
+    ) -> None:
+        if not isinstance(grid, TileGrid):
+            raise TypeError(f"grid must be a wag.geo.TileGrid; got {type(grid).__name__}")
+        if not isinstance(measurement, MeasurementModel):
+            raise TypeError(
+                f"measurement must be a MeasurementModel; got {type(measurement).__name__}"
+            )
+        if motion is not None and not isinstance(motion, MotionModel):
+            raise TypeError(f"motion must be a MotionModel or None; got {type(motion).__name__}")
+        if conv not in ("auto", "direct", "fft"):
+            raise ValueError(f"conv must be 'auto', 'direct' or 'fft'; got {conv!r}")
+        self.grid, self.measurement = grid, measurement
+        self.motion = motion if motion is not None else MotionModel()
+        self.k = cells_per_tile(grid.tile_m, cell_m)
+        self.cell_m = grid.tile_m / self.k
+        self.rows, self.cols = grid.rows * self.k, grid.cols * self.k
+        self.n = self.rows * self.cols
+        self.conv = conv
+        self.compute_metrics = compute_metrics
+        self.callbacks = [MetricsCollector(grid.tile_m)] if compute_metrics else []
+        self.callbacks += list(callbacks)
+        self.copy_records = copy_records
+        self._p = np.zeros((self.rows, self.cols))  # the posterior, north-up
+        self._q = np.zeros((self.rows, self.cols))  # work buffer (swapped with _p)
+        self._logw = np.empty(self.n)
+        self._ll = np.empty(grid.n_tiles)
+        self._f = np.empty(grid.n_tiles)  # the likelihood relative to its maximum
+        self._fcols = np.empty((grid.rows, self.cols))  # per tile row and cell column
+        self._frow = np.empty((grid.rows, self.cols))
+        self._fmix, self._nb = np.empty((grid.rows, grid.cols)), np.empty((grid.rows, grid.cols))
+        self.offset_xy = np.zeros(2)  # the lattice's sub-cell offset (dx, dy), metres
+        x_min, _, _, y_max = grid.bounds
+        self._x = x_min + (np.arange(self.cols) + 0.5) * self.cell_m  # (cols,) without offset
+        self._y = y_max - (np.arange(self.rows) + 0.5) * self.cell_m  # (rows,)
+        base = np.empty((self.rows, self.cols, 2), dtype=np.float32)
+        base[..., 0], base[..., 1] = self._x[None, :], self._y[:, None]
+        self._base = base.reshape(self.n, 2)
+        self._xy = self._base.copy()
+        self._pads: tuple[np.ndarray, np.ndarray] | None = None
+        self._initialised = self._started = self._closed = False
+        self.t = 0
+
+    # -- initialisation -------------------------------------------------------------------
+    def _lattice_at(self, xy: np.ndarray) -> tuple[float, float]:
+        """Align the lattice on the point ``xy`` (2,): return the (possibly off-map) fractional
+        ``(row, col)`` index of the cell holding it and set the offset so that it sits exactly on
+        that cell's point."""
+        x_min, _, _, y_max = self.grid.bounds
+        h = self.cell_m
+        c0 = math.floor((xy[0] - x_min) / h)
+        r0 = math.ceil((y_max - xy[1]) / h) - 1
+        self._set_offset(xy[0] - (x_min + (c0 + 0.5) * h), xy[1] - (y_max - (r0 + 0.5) * h))
+        return r0, c0
+
+    def _set_offset(self, dx: float, dy: float) -> None:
+        self.offset_xy[:] = (dx, dy)
+        np.add(
+            self._base.view(np.complex64)[:, 0],
+            np.complex64(complex(dx, dy)),
+            out=self._xy.view(np.complex64)[:, 0],
+        )
+
+    def _reset(self) -> None:
+        self._initialised, self.t = True, 0
+
+    def init_gaussian(self, mean_xy: np.ndarray, sigma_m: float) -> None:
+        """Prior ``N(mean_xy, sigma_m^2 I)`` as the discrete Gaussian on the lattice aligned on
+        ``mean_xy`` (exact mean and variance per axis), cut to the map and normalised there (as
+        the particle filter's off-map particles weigh nothing)."""
+        mean = _finite_xy(mean_xy, "mean_xy", (2,))
+        if isinstance(sigma_m, bool) or not isinstance(sigma_m, numbers.Real):
+            raise ValueError(f"sigma_m must be a number of metres >= 0; got {sigma_m!r}")
+        if not (0 <= sigma_m < math.inf):
+            raise ValueError(f"sigma_m must be a finite number of metres >= 0; got {sigma_m!r}")
+        r0, c0 = self._lattice_at(mean)
+        t = (float(sigma_m) / self.cell_m) ** 2
+        py = _discrete_gaussian_at(np.arange(self.rows) - r0, t)
+        px = _discrete_gaussian_at(np.arange(self.cols) - c0, t)
+        total = float(py.sum()) * float(px.sum())
+        if not total > 0:
+            raise ValueError(
+                f"the initial Gaussian (mean {mean.tolist()} m, sigma {sigma_m} m) puts no mass "
+                f"on the map {self.grid.bounds}; centre it on the map or widen it"
+            )
+        np.multiply(py[:, None], px[None, :], out=self._p)
+        self._p *= 1.0 / float(self._p.sum())
+        self._reset()
+
+    def init_at(self, xy: np.ndarray) -> None:
+        """All the mass on the point ``xy`` (2,) metres (the paper's Singapore start); the
+        lattice is aligned on it, so the start is exact."""
+        a = _finite_xy(xy, "xy", (2,))
+        if not self.grid.contains(a[None])[0]:
+            raise ValueError(f"xy {a.tolist()} is off the map {self.grid.bounds}")
+        self.init_gaussian(a, 0.0)
+
+    def init_uniform(self) -> None:
+        """Uniform over the whole grid (global localisation)."""
+        self._set_offset(0.0, 0.0)
+        self._p.fill(1.0 / self.n)
+        self._reset()
+
+    @property
+    def posterior(self) -> np.ndarray:
+        """``(rows, cols)`` float64 posterior, north-up (a view: copy to keep)."""
+        return self._p
+
+    @property
+    def cells_xy(self) -> np.ndarray:
+        """``(rows * cols, 2)`` float32 east/north metres of the cell points (a view)."""
+        return self._xy
+
+    # -- one step -------------------------------------------------------------------------
+    def _start(self, meta: dict[str, Any] | None = None) -> None:
+        if self._started:
+            return
+        self._started = True
+        info = {
+            "filter": "grid",
+            "cells": {"rows": self.rows, "cols": self.cols, "cell_m": self.cell_m},
+            "grid": self.grid.to_dict(),
+            "measurement": repr(self.measurement),
+            "motion": repr(self.motion),
+            "conv": self.conv,
+        }
+        info.update(meta or {})
+        for cb in self.callbacks:
+            cb.start(info)
+
+    # the driver loop and the callbacks' closing are the particle filter's own
+    close = ParticleFilter.close
+    iterate = ParticleFilter.iterate
+    _iterate = ParticleFilter._iterate
+    run = ParticleFilter.run
+    _check_step = ParticleFilter._check_step
+
+    def __enter__(self) -> GridFilter:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: BaseException | None, tb: Any) -> None:
+        self.close(exc)
+
+    def step(
+        self,
+        odometry_xy: np.ndarray | None,
+        similarity: np.ndarray,
+        truth_xy: np.ndarray | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> StepRecord:
+        """One step: predict (skipped if ``odometry_xy`` is None), update, estimate; arguments
+        and record as :meth:`ParticleFilter.step` (``resampled`` is always ``False``)."""
+        s = self._check_step(similarity)
+        self._start()
+        t0 = time.perf_counter()
+        lost = self._predict(odometry_xy) if odometry_xy is not None else 0.0
+        t1 = time.perf_counter()
+        degenerate = self._update(s)
+        t2 = time.perf_counter()
+        estimate_xy, map_xy, ess = self._estimate()
+        t3 = time.perf_counter()
+        rec = GridRecord(
+            step=self.t,
+            particles_xy=self._xy,
+            log_weights=None,
+            estimate_xy=estimate_xy,
+            ess=ess,
+            similarity=s,
+            truth_xy=None if truth_xy is None else np.asarray(truth_xy, np.float64).reshape(2),
+            degenerate=degenerate,
+            resampled=False,
+            timing_s={"predict": t1 - t0, "weight": t2 - t1, "estimate": t3 - t2},
+            extra={**(extra or {}), "posterior": self._p, "map_xy": map_xy},
+            metrics={"mass_lost": lost},
+            weights=self._p.reshape(-1),
+        )
+        rec.log_buffer = self._logw
+        self.t += 1
+        for cb in self.callbacks:
+            cb.step(rec)
+        if self.copy_records:
+            rec.particles_xy, rec.log_weights = self._xy.copy(), rec.log_weights.copy()
+            rec.extra["posterior"], rec.weights = self._p.copy(), None
+        rec.timing_s.update(filter=t3 - t0)
+        return rec
+
+    def _predict(self, odometry_xy: np.ndarray) -> float:
+        """Shift by the ``(2,)`` odometry and convolve with the motion noise; returns the mass
+        that left the map."""
+        u = np.asarray(odometry_xy, dtype=np.float64).reshape(-1)
+        if u.shape != (2,) or not np.all(np.isfinite(u)):
+            raise ValueError(
+                "odometry_xy must be a finite (2,) east/north displacement in metres; "
+                f"got {odometry_xy!r}"
+            )
+        h = self.cell_m
+        zx, zy = (self.offset_xy[0] + u[0]) / h, (self.offset_xy[1] + u[1]) / h
+        nx, ny = math.floor(zx + 0.5), math.ceil(zy - 0.5)  # whole cells east, north
+        self._set_offset((zx - nx) * h, (zy - ny) * h)
+        down, right = -ny, nx
+        kernel = discrete_gaussian((self.motion.sigma_m(u) / h) ** 2)
+        if len(kernel) == 1:
+            place(self._p, self._q, down, right)
+        elif self.conv == "direct" or (self.conv == "auto" and len(kernel) <= DIRECT_MAX_TAPS):
+            self._convolve_direct(self._p, kernel, down, right, out=self._q)
+        else:
+            self._convolve_fft(self._p, kernel, down, right, out=self._q)
+        self._p, self._q = self._q, self._p
+        return max(0.0, 1.0 - float(self._p.sum()))
+
+    def _padded(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """Two work arrays of ``shape`` (kept for the next step of the same kernel width)."""
+        if self._pads is None or self._pads[0].shape != shape:
+            self._pads = (np.empty(shape), np.empty(shape))
+        return self._pads
+
+    def _convolve_direct(
+        self, a: np.ndarray, kernel: np.ndarray, down: int, right: int, out: np.ndarray
+    ) -> None:
+        """``out`` = ``a`` moved ``down`` rows and ``right`` columns and convolved with
+        ``kernel`` on both axes; what ends off the array is dropped (after the noise, as a
+        particle's move is checked against the map only once it is made).
+
+        Rows: one banded sparse product does the move and the noise. Columns: the moved array
+        sits in a zero-padded one ``w`` columns wider each side (mass moved up to ``w`` cells
+        off the map can still come back), convolved with :func:`scipy.ndimage.correlate1d`."""
+        w = len(kernel) // 2
+        rows = band_matrix(kernel, a.shape[0], down) @ a
+        z, z2 = self._padded((a.shape[0], a.shape[1] + 2 * w))
+        place(rows, z, 0, w + right)
+        ndi.correlate1d(z, kernel, axis=1, output=z2, mode="constant")
+        out[:] = z2[:, w : w + a.shape[1]]
+
+    def _convolve_fft(
+        self, a: np.ndarray, kernel: np.ndarray, down: int, right: int, out: np.ndarray
+    ) -> None:
+        """As :meth:`_convolve_direct`, by a zero-padded real FFT."""
+        w = len(kernel) // 2
+        z = np.zeros((a.shape[0] + 2 * w, a.shape[1] + 2 * w))
+        place(a, z, w + down, w + right)
+        shape = tuple(sfft.next_fast_len(m, real=True) for m in z.shape)
+
+        def spectrum(m: int, real: bool) -> np.ndarray:
+            kk = np.zeros(m)
+            kk[np.arange(-w, w + 1) % m] = kernel
+            return (sfft.rfft(kk) if real else sfft.fft(kk)).real  # symmetric: real spectrum
+
+        f = sfft.rfft2(z, s=shape)
+        f *= spectrum(shape[0], False)[:, None] * spectrum(shape[1], True)[None, :]
+        full = sfft.irfft2(f, s=shape)
+        np.maximum(full[w : w + a.shape[0], w : w + a.shape[1]], 0.0, out=out)
+
+    def _update(self, s: np.ndarray) -> bool:
+        """Multiply by the likelihood and normalise. Returns ``True`` (degenerate) when the
+        product has no mass (no likelihood anywhere the posterior is, or a NaN): the predicted
+        posterior is kept (uniform if the map lost it all)."""
+        ll = self.measurement.tile_log_likelihood(s, out=self._ll)
+        m = float(ll.max())
+        pred, post = self._p, self._q
+        if math.isfinite(m):
+            f = np.subtract(ll, m, out=self._f)
+            total = self._multiply(np.exp(f, out=f), pred, post)
+            if not total > _TINY and math.isfinite(total):  # the mass sits far down: rescale
+                k, gr, gc = self.k, self.grid.rows, self.grid.cols
+                mass = pred.reshape(gr, k, gc, k).sum(axis=(1, 3)).reshape(-1)
+                with np.errstate(divide="ignore"):
+                    top = float(np.max(ll + np.log(mass)))
+                if math.isfinite(top):
+                    f = np.minimum(ll - top, 700.0, out=self._f)
+                    total = self._multiply(np.exp(f, out=f), pred, post)
+            if total > 0 and math.isfinite(total):
+                post *= 1.0 / total
+                self._p, self._q = post, pred
+                return False
+        total = float(pred.sum())
+        if total > 0:
+            pred *= 1.0 / total
+        else:
+            pred.fill(1.0 / self.n)
+        return True
+
+    def _multiply(self, factor: np.ndarray, p: np.ndarray, out: np.ndarray) -> float:
+        """``out = p`` times the per-tile ``factor`` ``(n_tiles,)`` (linear likelihood) spread to
+        the cells; returns ``out.sum()``.
+
+        A cell stands for the square of side ``h`` centred on its point. With the lattice offset
+        the squares of the cells along one side of each tile straddle the tile edge by
+        ``|offset| / h`` of their width: those cells take the overlap-weighted mean of the two
+        tiles' factors (of four at the corners; zero off the map). So the tile edges stay where
+        they are, instead of moving with the offset (an error of up to half a cell)."""
+        k, gr, gc = self.k, self.grid.rows, self.grid.cols
+        f = factor.reshape(gr, gc)
+        dx, dy = self.offset_xy / self.cell_m
+        # per tile row, one factor per cell column: the columns whose squares straddle a tile
+        # edge (the last of each tile if dx > 0, the first if dx < 0) mix in the neighbour tile
+        # (preallocated buffers: fresh ones cost page faults every step)
+        fcols, frow, fmix, nb = self._fcols, self._frow, self._fmix, self._nb
+        fcols.reshape(gr, gc, k)[:] = f[:, :, None]
+        if dx != 0:
+            ex, jx = (1, k - 1) if dx > 0 else (-1, 0)
+            np.subtract(place(f, nb, 0, -ex), f, out=fmix)  # f + |dx| (neighbour - f)
+            fmix *= abs(dx)
+            fmix += f
+            fcols[:, jx::k] = fmix
+        p3, o3 = p.reshape(gr, k, self.cols), out.reshape(gr, k, self.cols)
+        np.multiply(p3, fcols[:, None, :], out=o3)
+        if dy != 0:  # the straddling cell row: the first of each tile (north) if dy > 0
+            ey, iy = (-1, 0) if dy > 0 else (1, k - 1)
+            np.subtract(place(fcols, frow, -ey, 0), fcols, out=frow)
+            frow *= abs(dy)
+            frow += fcols
+            np.multiply(p3[:, iy, :], frow, out=o3[:, iy, :])
+        return float(out.sum())
+
+    def _estimate(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """Posterior mean ``(2,)``, MAP cell point ``(2,)`` (float64 metres) and
+        ``1 / sum(p^2)``."""
+        p = self._p
+        dx, dy = self.offset_xy
+        # einsum, not BLAS: a threaded ddot spins against the other threads of the process
+        px, py = p.sum(axis=0), p.sum(axis=1)
+        mean = np.array([np.einsum("i,i->", px, self._x), np.einsum("i,i->", py, self._y)])
+        mean += (dx, dy)
+        r, c = divmod(int(np.argmax(p)), self.cols)
+        map_xy = np.array([self._x[c] + dx, self._y[r] + dy])
+        flat = p.reshape(-1)
+        return mean, map_xy, 1.0 / float(np.einsum("i,i->", flat, flat))
+
+
+class GridRecord(StepRecord):
+    """The grid filter's :class:`~wag.filter.record.StepRecord`: ``log_weights`` is
+    ``log(weights)`` (``-inf`` for an empty cell), computed when first read, into ``log_buffer``
+    when set (a million logs cost 1.3 ms a step, and the metrics use the linear weights)."""
+
+    _log: np.ndarray | None = None
+    log_buffer: np.ndarray | None = None
+
+    @property  # type: ignore[override]
+    def log_weights(self) -> np.ndarray:
+        if self._log is None:
+            with np.errstate(divide="ignore"):
+                self._log = np.log(self.weights, out=self.log_buffer)
+        return self._log
+
+    @log_weights.setter
+    def log_weights(self, value: np.ndarray | None) -> None:
+        self._log = value
+
+
+def place(a: np.ndarray, out: np.ndarray, top: int, left: int) -> np.ndarray:
+    """``out`` = zeros with ``a`` written so that ``a[0, 0]`` lands on ``out[top, left]``; what
+    falls outside ``out`` is dropped. ``out`` may be larger than ``a``."""
+    (rows, cols), (out_rows, out_cols) = a.shape, out.shape
+    r0, r1 = min(max(top, 0), out_rows), max(min(top + rows, out_rows), 0)
+    c0, c1 = min(max(left, 0), out_cols), max(min(left + cols, out_cols), 0)
+    if r0 >= r1 or c0 >= c1:
+        out.fill(0.0)
+        return out
+    out[:r0], out[r1:], out[r0:r1, :c0], out[r0:r1, c1:] = 0.0, 0.0, 0.0, 0.0
+    out[r0:r1, c0:c1] = a[r0 - top : r1 - top, c0 - left : c1 - left]
+    return out
+
+
+def band_matrix(kernel: np.ndarray, n: int, down: int = 0) -> sp.csr_matrix:
+    """``(n, n)`` CSR matrix ``B``: ``(B a)[i] = sum_e kernel[w + e] a[i - down - e]`` (zero
+    outside ``[0, n)``): a move of ``down`` rows and the symmetric ``kernel``'s noise in one
+    product, cache-friendly on row-major arrays."""
+    w = len(kernel) // 2
+    pairs = [(-down - e, kernel[w + e]) for e in range(-w, w + 1) if abs(down + e) < n]
+    if not pairs:
+        return sp.csr_matrix((n, n))
+    return sp.diags(
+        [np.full(n - abs(o), v) for o, v in pairs],
+        [o for o, _ in pairs],
+        shape=(n, n),
+        format="csr",
+    )
