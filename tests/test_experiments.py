@@ -93,6 +93,7 @@ def test_presets_carry_the_papers_settings():
         "name": "wag",
         "checkpoint": "trinomial",
         "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None},
+        "filter": "particle",
     }
     sg = make_config("singapore", "baseline")
     assert sg["init"]["kind"] == "exact" and sg["odometry_noise_frac"] == 0.05

@@ -1,5 +1,5 @@
-"""One localization run: the particle filter over a route, fed by a tile database and one query
-embedding per step (no file I/O; :mod:`wag.experiments.runner` does that).
+"""One localization run: the particle filter (or the grid filter) over a route, fed by a tile
+database and one query embedding per step (no file I/O; :mod:`wag.experiments.runner` does that).
 
 Per step ``t``: the similarity ``s_t = E_tiles q_t`` (one GEMV over the whole database), then the
 filter's step: predict with the odometry from ``t-1`` to ``t`` (none at ``t = 0``), weight with
@@ -19,6 +19,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from wag.filter import metrics
+from wag.filter.grid import GridFilter
 from wag.filter.motion import MotionModel
 from wag.filter.particle_filter import ParticleFilter
 from wag.filter.record import StepCallback
@@ -126,10 +127,10 @@ def localize(
     Args:
         inputs: grid, truth, tile database, query embeddings and measurement model.
         odometry_xy: ``(T - 1, 2)`` float64 noisy displacements between consecutive route points.
-        init: ``{"kind": "gaussian", "mean_xy": (2,), "sigma_m": float}`` or
-            ``{"kind": "exact", "xy": (2,)}``.
+        init: ``{"kind": "gaussian", "mean_xy": (2,), "sigma_m": float}``,
+            ``{"kind": "exact", "xy": (2,)}`` or ``{"kind": "uniform"}`` (the whole grid).
         conf: the run configuration (:func:`wag.experiments.presets.make_config`).
-        rng: the filter's generator.
+        rng: the filter's generator (the grid filter draws nothing).
         callbacks: step callbacks (e.g. the Rerun logger).
         meta: what the callbacks' ``start`` receives (merged over the filter's own facts).
         progress: show a tqdm bar over steps.
@@ -144,24 +145,13 @@ def localize(
         raise ValueError(
             f"odometry_xy must be (T - 1, 2) = ({n_steps - 1}, 2); got {odometry_xy.shape}"
         )
-    callbacks = list(callbacks)
-    pf = ParticleFilter(
-        inputs.grid,
-        measurement=inputs.measurement,
-        motion=MotionModel(noise_frac=float(conf["odometry_noise_frac"])),
-        n_particles=int(conf["n_particles"]),
-        resampler=conf["filter"]["resampler"],
-        ess_threshold=conf["filter"]["ess_threshold"],
-        rng=rng,
-        callbacks=callbacks,
-        # copies (about 0.2 ms a step): with copy_records=False the filter hands callbacks its
-        # log-weight buffer after resampling has reset it to uniform
-        copy_records=True,
-    )
+    filt = make_filter(inputs, conf, rng, callbacks)
     if init["kind"] == "gaussian":
-        pf.init_gaussian(np.asarray(init["mean_xy"], dtype=np.float64), float(init["sigma_m"]))
+        filt.init_gaussian(np.asarray(init["mean_xy"], dtype=np.float64), float(init["sigma_m"]))
+    elif init["kind"] == "uniform":
+        filt.init_uniform()
     else:
-        pf.init_at(np.asarray(init["xy"], dtype=np.float64))
+        filt.init_at(np.asarray(init["xy"], dtype=np.float64))
 
     t_sim = np.zeros(n_steps)
     true_tile = inputs.grid.index_of_xy(truth)
@@ -192,7 +182,7 @@ def localize(
     if panoramas and inputs.panorama is not None:
         extras = _LazyExtras(inputs.panorama, n_steps, inputs.panorama_view)
     try:
-        records = pf.run(
+        records = filt.run(
             odometry_xy, similarity, truth=truth, keep="summary", extras=extras, meta=meta
         )
     finally:
@@ -215,12 +205,50 @@ def localize(
     return frame[list(STEP_COLUMNS)]
 
 
+def make_filter(
+    inputs: RunInputs,
+    conf: dict[str, Any],
+    rng: np.random.Generator,
+    callbacks: Sequence[StepCallback] = (),
+) -> ParticleFilter | GridFilter:
+    """The filter ``conf["system"]["filter"]`` names (``"particle"`` or ``"grid"``), uninitialised,
+    with ``inputs``' grid and measurement model and the configuration's motion model."""
+    motion = MotionModel(noise_frac=float(conf["odometry_noise_frac"]))
+    if conf["system"].get("filter", "particle") == "grid":
+        # views, no copies: nothing overwrites them before the next step (no resampling)
+        return GridFilter(
+            inputs.grid,
+            inputs.measurement,
+            motion,
+            cell_m=conf["filter"].get("cell_m"),
+            callbacks=list(callbacks),
+            copy_records=False,
+        )
+    return ParticleFilter(
+        inputs.grid,
+        measurement=inputs.measurement,
+        motion=motion,
+        n_particles=int(conf["n_particles"]),
+        resampler=conf["filter"]["resampler"],
+        ess_threshold=conf["filter"]["ess_threshold"],
+        rng=rng,
+        callbacks=list(callbacks),
+        # copies (about 0.2 ms a step): with copy_records=False the filter hands callbacks its
+        # log-weight buffer after resampling has reset it to uniform
+        copy_records=True,
+    )
+
+
 class CloudKeeper:
     """Step callback keeping a uniform subsample of the particle cloud (and its normalised
     log-weights) at chosen steps, e.g. the first and the last (the paper's Figs. initial_gauss
     and exp_pf). Its own generator: it never touches the filter's draws.
 
-    After the run, ``clouds[t] = {"xy": (n, 2) float32, "log_weights": (n,) float64}``.
+    After the run, ``clouds[t] = {"xy": (n, 2) float32, "log_weights": (n,) float64}``. For a
+    grid filter's records (``"posterior"`` in ``record.extra``) the cloud is a weighted draw of
+    ``n`` cell points (equal log-weights ``-log n``: a draw of the posterior, since a uniform
+    subsample of a million cells would miss a concentrated one), and ``clouds[t]["posterior"]``
+    keeps the ``(rows, cols)`` float32 posterior image.
     """
 
     def __init__(self, steps: Sequence[int], n: int, rng: np.random.Generator) -> None:
@@ -236,6 +264,16 @@ class CloudKeeper:
         if record.step not in self.steps:
             return
         n = len(record.particles_xy)
+        posterior = record.extra.get("posterior")
+        if posterior is not None:
+            w = np.asarray(posterior, dtype=np.float64).reshape(-1)
+            idx = np.sort(self.rng.choice(n, self.n, p=w / w.sum()))
+            self.clouds[int(record.step)] = {
+                "xy": np.array(record.particles_xy[idx], dtype=np.float32),
+                "log_weights": np.full(self.n, -np.log(self.n)),
+                "posterior": np.array(posterior, dtype=np.float32),
+            }
+            return
         idx = np.sort(self.rng.choice(n, self.n, replace=False)) if n > self.n else np.arange(n)
         self.clouds[int(record.step)] = {
             "xy": np.array(record.particles_xy[idx], dtype=np.float32),

@@ -22,7 +22,9 @@ from typing import Any
 
 from wag.config import ConfigError, merge, resolve
 from wag.errors import bad_setting, is_integer, is_number
+from wag.filter.grid import cells_per_tile
 from wag.filter.resampling import RESAMPLERS
+from wag.geo import grid_preset
 from wag.nn.checkpoint import SHIPPED, resolve_checkpoint_path
 from wag.world.config import PRESETS as WORLD_PRESETS
 from wag.world.config import world_config
@@ -40,11 +42,13 @@ DEFAULTS: dict[str, Any] = {
     "max_steps": None,  # keep only the first N measurements of the route (tests, quick looks)
     "n_particles": 100_000,
     # Initial distribution: "gaussian" (sigma_m, centred offset_m from the true start in a seeded
-    # random direction) or "exact" (every particle at the true start).
+    # random direction), "exact" (every particle at the true start) or "uniform" (over the whole
+    # grid: global localisation).
     "init": {"kind": "gaussian", "sigma_m": 2970.0, "offset_m": 1300.0},
     "odometry_noise_frac": 0.02,  # odometry = truth + noise proportional to the step length
     # The paper resamples every step (ess_threshold None); a fraction resamples when ESS < it * N.
-    "filter": {"resampler": "systematic", "ess_threshold": None},
+    # cell_m: the grid filter's cell side in metres (null: a quarter tile, 15 m in Chicago).
+    "filter": {"resampler": "systematic", "ess_threshold": None, "cell_m": None},
     "embedding": {
         # tile and panorama image sizes are the network's input sizes (ModelConfig.aerial_px, pano_hw)
         "panorama_capture": None,  # ground capture of the route views; None = the world's evaluation capture
@@ -54,6 +58,9 @@ DEFAULTS: dict[str, Any] = {
     "system": {
         "checkpoint": "trinomial",
         "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None},
+        # which filter runs: "particle" (the paper's) or "grid" (the exact histogram filter,
+        # wag.filter.grid)
+        "filter": "particle",
     },
 }
 
@@ -84,11 +91,23 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         "checkpoint": "baseline",
         "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None},
     },
+    # the same systems with the exact grid filter instead of the particle filter
+    "wag-grid": {
+        "checkpoint": "trinomial",
+        "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None},
+        "filter": "grid",
+    },
+    "baseline-grid": {
+        "checkpoint": "baseline",
+        "measurement": {"kind": "exponential", "sigma": None, "beta": "fit"},
+        "filter": "grid",
+    },
 }
 
 STORAGE_DTYPES = ("float32", "bfloat16", "int8")
 MEASUREMENT_KINDS = ("gaussian", "exponential")
-INIT_KINDS = ("gaussian", "exact")
+INIT_KINDS = ("gaussian", "exact", "uniform")
+FILTER_KINDS = ("particle", "grid")
 
 # ---------------------------------------------------------------------------------------------
 # The paper's numbers (Table summary_results, Table sing_acc, Section "Trinomial loss ablation",
@@ -214,6 +233,19 @@ def validate(conf: dict[str, Any]) -> None:
         raise bad_setting(
             "filter.ess_threshold", ess, "must be null (resample every step) or a number in (0, 1]"
         )
+    cell = filt["cell_m"]
+    if cell is not None and not (is_number(cell) and cell > 0):
+        raise bad_setting(
+            "filter.cell_m", cell, "must be null (a quarter tile) or a positive number of metres"
+        )
+    if cell is not None and world_conf is not None:
+        tile_m = grid_preset(world_conf["grid"]).grid.tile_m
+        try:
+            cells_per_tile(tile_m, cell)
+        except ValueError:
+            raise bad_setting(
+                "filter.cell_m", cell, f"must divide the {tile_m:g} m tile, e.g. {tile_m / 4:g}"
+            ) from None
     emb = conf["embedding"]
     if emb["storage_dtype"] not in STORAGE_DTYPES:
         raise bad_setting(
@@ -242,6 +274,8 @@ def validate(conf: dict[str, Any]) -> None:
             ckpt,
             f"must be a shipped checkpoint {list(SHIPPED)} or the path of an existing .pt file",
         )
+    if system["filter"] not in FILTER_KINDS:
+        raise bad_setting("system.filter", system["filter"], f"choose one of {list(FILTER_KINDS)}")
     meas = system["measurement"]
     if meas["kind"] not in MEASUREMENT_KINDS:
         raise bad_setting(

@@ -122,8 +122,11 @@ def is_done(conf: dict[str, Any], seed: int, runs_dir: str | Path, key: str, rer
 
 def initial_distribution(conf: dict[str, Any], start_xy: np.ndarray, seed: int) -> dict[str, Any]:
     """The filter's initial distribution for this seed (the paper's Chicago Gaussian centred
-    ``offset_m`` from the true start in a seeded direction, or exactly the true start)."""
+    ``offset_m`` from the true start in a seeded direction, exactly the true start, or uniform
+    over the whole grid)."""
     init = conf["init"]
+    if init["kind"] == "uniform":
+        return {"kind": "uniform"}
     if init["kind"] == "exact":
         return {"kind": "exact", "xy": np.asarray(start_xy, dtype=np.float64)}
     mean = offset_start(

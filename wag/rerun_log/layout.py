@@ -29,12 +29,16 @@ LOG_METRICS = ("error_m", "rms_to_truth_m", "spread_m")
 #: Distances below this are logged as it in the log10 series (log10 of 0 is -inf; a metre is
 #: far below a 60 m tile, and the linear series keep the exact values), metres.
 LOG_FLOOR_M = 1.0
+#: Longest side of the logged grid-filter posterior image, pixels (cells are summed in blocks).
+POSTERIOR_MAX_PX = 512
 #: Entities logged at every step (``ground/panorama`` (the network's input),
 #: ``ground/panorama_view`` (a larger render of the same view, for people) and
 #: ``world/similarity`` only when the record carries them, the truth entities and the log10
-#: series of the truth metrics only when truth is known).
+#: series of the truth metrics only when truth is known; a grid filter's run logs
+#: ``world/posterior`` instead of ``world/particles``).
 STEP_ENTITIES = (
     "world/particles",
+    "world/posterior",
     "world/truth",
     "world/estimate",
     "world/true_path",
@@ -85,6 +89,13 @@ HEAT_COLORS = np.concatenate(
 )
 
 
+#: Grid posterior, RGBA: the particles' ramp, transparent at level 0 (mass
+#: :data:`WEIGHT_SPAN_NATS` or more below the step's best cell), growing opaque towards the best.
+POSTERIOR_COLORS = np.concatenate(
+    [PARTICLE_COLORS, np.round(np.linspace(0.0, 220.0, 256)).astype(np.uint8)[:, None]], axis=1
+)
+
+
 def weight_levels(log_weights: np.ndarray) -> np.ndarray:
     """``(N,)`` uint8 colour level of each particle: 255 for the heaviest, 0 for particles
     :data:`WEIGHT_SPAN_NATS` or more below it (linear in log-weight in between)."""
@@ -116,6 +127,32 @@ def heat_levels(similarity: np.ndarray, grid: TileGrid) -> np.ndarray:
         .astype(np.uint8)
         .reshape(grid.rows, grid.cols)
     )
+
+
+def posterior_block(shape: tuple[int, int], max_px: int = POSTERIOR_MAX_PX) -> int:
+    """Cells per side of one pixel of the logged posterior image: the smallest whole number that
+    brings the longer side of a ``(rows, cols)`` posterior to at most ``max_px``."""
+    return max(1, -(-max(shape) // int(max_px)))
+
+
+def posterior_image(posterior: np.ndarray, block: int) -> np.ndarray:
+    """``(ceil(rows / block), ceil(cols / block))`` float64: the posterior mass of each
+    ``block x block`` group of cells (zeros pad the last ones), north-up."""
+    p = np.asarray(posterior, dtype=np.float64)
+    if block == 1:
+        return p.copy()
+    rows, cols = p.shape
+    r, c = -(-rows // block), -(-cols // block)
+    padded = np.zeros((r * block, c * block))
+    padded[:rows, :cols] = p
+    return padded.reshape(r, block, c, block).sum(axis=(1, 3))
+
+
+def posterior_levels(image: np.ndarray) -> np.ndarray:
+    """uint8 colour level of each pixel of a posterior image, as :func:`weight_levels` (255 for
+    the heaviest, 0 for :data:`WEIGHT_SPAN_NATS` or more below it, and for no mass)."""
+    with np.errstate(divide="ignore"):
+        return weight_levels(np.log(np.asarray(image, dtype=np.float64)))
 
 
 def step_scalars(record: StepRecord) -> dict[str, float]:

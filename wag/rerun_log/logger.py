@@ -21,6 +21,8 @@ from wag.rerun_log.layout import (
     HEAT_COLORS,
     MAP_MAX_PX,
     PARTICLE_COLORS,
+    POSTERIOR_COLORS,
+    POSTERIOR_MAX_PX,
     SERIES_STYLE,
     default_blueprint,
     heat_levels,
@@ -28,6 +30,9 @@ from wag.rerun_log.layout import (
     jsonable,
     log10_scalars,
     map_jpeg,
+    posterior_block,
+    posterior_image,
+    posterior_levels,
     recording_id,
     rrd_path,
     step_scalars,
@@ -43,6 +48,12 @@ class RerunLogger:
     ``flush_every`` steps, in order, so logging overlaps the filter. The map image is rendered and
     encoded on the worker too. ``close`` waits for the worker and finalises the file.
 
+    A grid filter's run (``meta["filter"] == "grid"``, records carrying
+    ``extra["posterior"]``) logs ``world/posterior`` instead of the particles: the posterior as
+    an image over the map (blocks of cells summed to at most
+    :data:`~wag.rerun_log.layout.POSTERIOR_MAX_PX` pixels a side), coloured by log mass as the
+    particles are by log-weight.
+
     Args:
         path: destination ``.rrd`` (folders are created).
         subsample: particles logged per step (systematic: every ``N // subsample``-th particle
@@ -53,6 +64,7 @@ class RerunLogger:
             people (``record.extra["panorama_view"]``).
         flush_every: steps buffered before they are sent to the file (the rest is sent at close).
         background: use the worker thread (``False``: do everything in the caller's thread).
+        posterior_max_px: longest side of a grid filter's posterior image, pixels.
     """
 
     def __init__(
@@ -65,6 +77,7 @@ class RerunLogger:
         panorama_quality: int = 85,
         flush_every: int = 16,
         background: bool = True,
+        posterior_max_px: int = POSTERIOR_MAX_PX,
     ) -> None:
         if subsample < 1:
             raise ValueError(f"subsample must be >= 1 particle; got {subsample}")
@@ -75,9 +88,13 @@ class RerunLogger:
         self.panorama_quality = int(panorama_quality)
         self.flush_every = max(1, int(flush_every))
         self.background = bool(background)
+        self.posterior_max_px = int(posterior_max_px)
         self._rec: rr.RecordingStream | None = None
         self._atomic: Any = None
         self._grid: TileGrid | None = None
+        self._cells: tuple[int, int] | None = None  # a grid filter's (rows, cols) of cells
+        self._block = 1  # cells per side of a posterior pixel
+        self._n_pending = 0  # steps turned into columns, not yet sent
         self._rng = np.random.default_rng(0)
         self._true_uv: list[np.ndarray] = []
         self._est_uv: list[np.ndarray] = []
@@ -118,6 +135,12 @@ class RerunLogger:
             )
         grid = meta["grid"]
         self._grid = grid if isinstance(grid, TileGrid) else TileGrid.from_dict(grid)
+        cells = meta.get("cells") if meta.get("filter") == "grid" else None
+        self._cells = None if cells is None else (int(cells["rows"]), int(cells["cols"]))
+        self._block = (
+            1 if self._cells is None else posterior_block(self._cells, self.posterior_max_px)
+        )
+        self._n_pending = 0
         self._true_uv, self._est_uv, self._pending = [], [], {}
         self._worker_error, self.steps_logged, self.steps_written = None, 0, 0
         seed = int(meta["seed"])
@@ -158,14 +181,19 @@ class RerunLogger:
         )
         # styles are static; the steps send only what changes (positions, ids, pixels), which
         # keeps both the per-step cost and the file small
-        rec.log(
-            "world/particles",
-            rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(PARTICLE_COLORS)]),
-            static=True,
-        )
-        rec.log(
-            "world/particles", rr.Points2D.from_fields(radii=ui(1.5), draw_order=10.0), static=True
-        )
+        if self._cells is not None:
+            self._log_posterior_static()
+        else:
+            rec.log(
+                "world/particles",
+                rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(PARTICLE_COLORS)]),
+                static=True,
+            )
+            rec.log(
+                "world/particles",
+                rr.Points2D.from_fields(radii=ui(1.5), draw_order=10.0),
+                static=True,
+            )
         for name, color, order in (
             ("estimate", (255, 60, 60), 30.0),
             ("truth", (40, 230, 90), 31.0),
@@ -208,6 +236,24 @@ class RerunLogger:
         )
         rec.log("config", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
+    def _log_posterior_static(self) -> None:
+        """Colours, placement (one pixel = ``block`` cells) and format of ``world/posterior``."""
+        rec, grid, (rows, cols) = self._rec, self._grid, self._cells
+        px_m = grid.height_m / rows * self._block
+        h, w = -(-rows // self._block), -(-cols // self._block)
+        rec.log(
+            "world/posterior",
+            rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(POSTERIOR_COLORS)]),
+            static=True,
+        )
+        rec.log("world/posterior", rr.Transform3D(scale=[px_m, px_m, 1.0]), static=True)
+        fmt = rr.encodings.ImageFormat(width=w, height=h, channel_datatype="U8")
+        rec.log(
+            "world/posterior",
+            rr.SegmentationImage.from_fields(format=fmt, opacity=1.0, draw_order=5.0),
+            static=True,
+        )
+
     def _log_map(self, image: np.ndarray | Callable[[], np.ndarray] | None) -> None:
         image = image() if callable(image) else image
         if image is None:
@@ -234,20 +280,24 @@ class RerunLogger:
             raise RuntimeError(
                 f"the Rerun logging thread failed: {self._worker_error!r}"
             ) from self._worker_error
-        n = len(record.particles_xy)
-        if self.full_cloud or n <= self.subsample:
-            xy, lw = record.particles_xy, record.log_weights
-        else:  # systematic subsample: every (n // m)-th particle from a random offset
-            stride = n // self.subsample
-            off = int(self._rng.integers(n - stride * (self.subsample - 1)))
-            xy = record.particles_xy[off::stride][: self.subsample]
-            lw = record.log_weights[off::stride][: self.subsample]
+        posterior = record.extra.get("posterior") if self._cells is not None else None
+        if posterior is not None:
+            cloud: tuple[Any, ...] = ("posterior", posterior_image(posterior, self._block))
+        else:
+            n = len(record.particles_xy)
+            if self.full_cloud or n <= self.subsample:
+                xy, lw = record.particles_xy, record.log_weights
+            else:  # systematic subsample: every (n // m)-th particle from a random offset
+                stride = n // self.subsample
+                off = int(self._rng.integers(n - stride * (self.subsample - 1)))
+                xy = record.particles_xy[off::stride][: self.subsample]
+                lw = record.log_weights[off::stride][: self.subsample]
+            cloud = ("particles", np.array(xy, dtype=np.float32), np.array(lw, dtype=np.float64))
         pano, view = record.extra.get("panorama"), record.extra.get("panorama_view")
         self._submit(
             self._record,
             int(record.step),
-            np.array(xy, dtype=np.float32),
-            np.array(lw, dtype=np.float64),
+            cloud,
             np.array(record.estimate_xy, dtype=np.float64),
             None if record.truth_xy is None else np.array(record.truth_xy, dtype=np.float64),
             None if record.similarity is None else np.array(record.similarity, dtype=np.float32),
@@ -260,8 +310,7 @@ class RerunLogger:
     def _record(
         self,
         k: int,
-        xy: np.ndarray,
-        lw: np.ndarray,
+        cloud: tuple[Any, ...],
         est: np.ndarray,
         truth: np.ndarray | None,
         sim: np.ndarray | None,
@@ -270,7 +319,12 @@ class RerunLogger:
         scalars: dict[str, float],
     ) -> None:
         # everything is computed before anything is kept, so a step is recorded whole or not at all
-        items: list[tuple[str, Any]] = [("world/particles", (self._uv(xy), weight_levels(lw)))]
+        if cloud[0] == "posterior":
+            items: list[tuple[str, Any]] = [
+                ("world/posterior", posterior_levels(cloud[1]).tobytes())
+            ]
+        else:
+            items = [("world/particles", (self._uv(cloud[1]), weight_levels(cloud[2])))]
         est_uv, truth_uv = self._uv(est), None if truth is None else self._uv(truth)
         if sim is not None:
             items.append(("world/similarity", heat_levels(sim, self._grid).tobytes()))
@@ -287,7 +341,8 @@ class RerunLogger:
         for entity, item in items:
             self._add(entity, k, item)
         self.steps_written += 1
-        if len(self._pending["world/particles"][0]) >= self.flush_every:
+        self._n_pending += 1
+        if self._n_pending >= self.flush_every:
             self._flush()
 
     def _add(self, entity: str, step: int, item: Any) -> None:
@@ -298,7 +353,7 @@ class RerunLogger:
     def _flush(self) -> None:
         """Send the pending steps, one ``send_columns`` per entity."""
         rec, pending = self._rec, self._pending
-        self._pending = {}
+        self._pending, self._n_pending = {}, 0
         for entity, (steps, items) in pending.items():
             if entity == "world/particles":
                 cols = rr.Points2D.columns(
@@ -311,7 +366,7 @@ class RerunLogger:
             elif entity.endswith("_path"):
                 path = self._est_uv if entity == "world/estimate_path" else self._true_uv
                 cols = rr.LineStrips2D.columns(strips=[np.stack(path[:m]) for m in items])
-            elif entity == "world/similarity":
+            elif entity in ("world/similarity", "world/posterior"):
                 cols = rr.SegmentationImage.columns(buffer=items)
             elif entity.startswith("ground/"):
                 cols = rr.EncodedImage.columns(blob=items)
