@@ -41,7 +41,7 @@ import scipy
 import scipy.ndimage as ndi
 
 from wag.filter import GaussianModel, GridFilter, MotionModel, ParticleFilter
-from wag.filter.grid import band_matrix, discrete_gaussian
+from wag.filter.lattice import band_matrix, convolve_direct, convolve_fft, discrete_gaussian
 from wag.geo import CHICAGO, SINGAPORE, TileGrid
 
 
@@ -172,26 +172,23 @@ def interleaved(fns: dict[str, Callable[[], object]], reps: int) -> dict[str, fl
 
 
 def conv_section(reps: int) -> dict[str, dict[str, float]]:
-    grid = CHICAGO.grid
     rng = np.random.default_rng(1)
     print("\n2. Predict convolution at 1024 x 1024 cells of 15 m (CPU ms, median)")
     out = {}
     for label, s_m in (("route step: 250 m at 2 % = 5 m", 5.0), ("wide: 120 m", 120.0)):
         kernel = discrete_gaussian((s_m / 15.0) ** 2)
-        gf = {c: GridFilter(grid, GaussianModel(0.1), conv=c) for c in ("direct", "fft")}
         a = rng.random((1024, 1024))
         res = np.empty_like(a)
         tmp = np.empty_like(a)
+        work = (np.empty((1024, 1024 + len(kernel) - 1)), np.empty((1024, 1024 + len(kernel) - 1)))
 
         def nd_both(kernel=kernel, a=a, res=res, tmp=tmp) -> None:
             ndi.correlate1d(a, kernel, axis=0, output=tmp, mode="constant")
             ndi.correlate1d(tmp, kernel, axis=1, output=res, mode="constant")
 
         fns = {
-            "direct": lambda g=gf["direct"], k=kernel, a=a, r=res: g._convolve_direct(
-                a, k, 3, -5, out=r
-            ),
-            "fft": lambda g=gf["fft"], k=kernel, a=a, r=res: g._convolve_fft(a, k, 3, -5, out=r),
+            "direct": lambda k=kernel, a=a, r=res, w=work: convolve_direct(a, k, 3, -5, r, w),
+            "fft": lambda k=kernel, a=a, r=res: convolve_fft(a, k, 3, -5, out=r),
             "ndimage both axes": nd_both,
             "banded rows only": lambda k=kernel, a=a: band_matrix(k, 1024, 3) @ a,
         }

@@ -22,7 +22,8 @@ from wag.experiments.loop import CloudKeeper
 from wag.experiments.runner import initial_distribution
 from wag.experiments.seeding import scenario_rng
 from wag.filter import GaussianModel, GridFilter, MeasurementModel, MotionModel, ParticleFilter
-from wag.filter.grid import cells_per_tile, discrete_gaussian
+from wag.filter.grid import cells_per_tile
+from wag.filter.lattice import discrete_gaussian
 from wag.geo import SINGAPORE, TileGrid
 from wag.rerun_log import RerunLogger
 from wag.rerun_log.layout import posterior_block, posterior_image, posterior_levels

@@ -16,12 +16,16 @@ One step (as :class:`~wag.filter.particle_filter.ParticleFilter`, minus the resa
   *discrete Gaussian* ``T(n; t) = exp(-t) I_n(t)``, ``t = (s / h)^2`` (Lindeberg's kernel,
   the lattice analogue of the Gaussian): mean 0 and variance exactly ``s^2`` per axis for any
   ``s`` (also under one cell), and steps compose exactly, ``T(t1) * T(t2) = T(t1 + t2)``, as
-  Gaussians do. The kernel is cut where its two tails hold under :data:`KERNEL_TAIL` and
+  Gaussians do. The kernel is cut where its two tails hold under :data:`~wag.filter.lattice.KERNEL_TAIL` and
   renormalised. Mass pushed off the map is lost (off-map likelihood is zero, as in the
   particle filter): ``record.metrics["mass_lost"]`` says how much.
 * **update** with the measurement model's per-tile log-likelihood
   (:meth:`~wag.filter.measurement.MeasurementModel.tile_log_likelihood`, the very object the
-  particle filter uses), spread to the tile's ``cells_per_tile^2`` cells; normalise.
+  particle filter uses), spread to the tile's ``cells_per_tile^2`` cells; normalise. A cell
+  stands for the square of side ``h`` about its point: with a non-zero offset the squares of one
+  row and one column of cells per tile straddle the tile's edge, and those cells take the
+  overlap-weighted mean of the tiles' likelihoods, so the tile edges stay in place (sampling the
+  likelihood at the points instead would move every edge by the offset, up to half a cell).
 * **estimate**: the posterior mean, the MAP cell and ``1 / sum(p^2)`` (the ESS column: the
   effective number of cells). The step's :class:`~wag.filter.record.StepRecord` presents the
   cells as particles (``particles_xy`` the cell points, ``weights`` the posterior), so the
@@ -33,13 +37,14 @@ maximum. float64 keeps cells down to 1e-308 of the mass (708 nats below the mode
 half of the most contrary Gaussian-model measurements at sigma 0.1); float32 would keep 87 nats,
 less than one such measurement, and a region it zeroes never returns. A log-domain state would
 need an exp and a log of every cell per step for no gain at that range. When the likelihood puts
-all the mass more than 575 nats down, the update is redone in the log domain.
+all the mass more than 575 nats below its maximum, the update is redone relative to the best
+tile that holds mass instead, so nothing underflows.
 
 Convolution: ``conv="direct"`` runs the row pass as a banded sparse product and the column pass
 with :func:`scipy.ndimage.correlate1d`: exact to rounding, and the fastest for the kernels of
 odometry noise (a few cells); ``"fft"`` (zero-padded real FFT) wins only for very wide kernels,
 and rounds cells below about 1e-16 of the largest to noise (clipped at 0); ``"auto"`` uses
-direct up to :data:`DIRECT_MAX_TAPS` taps.
+direct up to :data:`~wag.filter.lattice.DIRECT_MAX_TAPS` taps.
 """
 
 from __future__ import annotations
@@ -51,11 +56,15 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import scipy.fft as sfft
-import scipy.ndimage as ndi
-import scipy.sparse as sp
-from scipy.special import ive
 
+from wag.filter.lattice import (
+    DIRECT_MAX_TAPS,
+    convolve_direct,
+    convolve_fft,
+    discrete_gaussian,
+    discrete_gaussian_at,
+    place,
+)
 from wag.filter.measurement import MeasurementModel
 from wag.filter.metrics import MetricsCollector
 from wag.filter.motion import MotionModel
@@ -63,10 +72,6 @@ from wag.filter.particle_filter import ParticleFilter, _finite_xy
 from wag.filter.record import StepCallback, StepRecord
 from wag.geo import TileGrid
 
-#: Mass the discrete Gaussian kernel may drop in its two tails before it is renormalised.
-KERNEL_TAIL = 1e-10
-#: ``conv="auto"`` convolves directly up to this many kernel taps, by FFT beyond.
-DIRECT_MAX_TAPS = 41
 #: Default cells per tile side (a quarter tile: 15 m cells on 60 m tiles).
 CELLS_PER_TILE = 4
 #: Below this total the cheap update (likelihood relative to its maximum) is redone in logs.
@@ -88,28 +93,6 @@ def cells_per_tile(tile_m: float, cell_m: float | None) -> int:
             f"use e.g. {tile_m / 2:g}, {tile_m / 4:g} or {tile_m / 8:g}"
         )
     return int(round(k))
-
-
-def discrete_gaussian(variance: float, tail: float = KERNEL_TAIL) -> np.ndarray:
-    """``(2w + 1,)`` float64 kernel ``T(n; t) = exp(-t) I_n(t)``, ``n = -w..w``, for a variance
-    ``t`` in cells^2: the smallest ``w`` whose two tails hold under ``tail``, renormalised to
-    sum 1 (``[1.0]`` for ``t = 0``). Mean 0, variance ``t`` up to the dropped tails."""
-    t = float(variance)
-    if not (t >= 0 and math.isfinite(t)):
-        raise ValueError(f"variance must be a finite number of cells^2 >= 0; got {variance!r}")
-    if t == 0:
-        return np.ones(1)
-    half = ive(np.arange(int(math.ceil(10.0 * math.sqrt(t) + 12))), t)  # T(0), T(1), ...
-    beyond = 2.0 * np.cumsum(half[::-1])[::-1]  # beyond[n]: the two tails from n outwards
-    w = max(1, int(np.argmax(np.append(beyond[1:], 0.0) < tail)))
-    k = np.concatenate([half[w:0:-1], half[: w + 1]])
-    return k / k.sum()
-
-
-def _discrete_gaussian_at(offsets: np.ndarray, variance: float) -> np.ndarray:
-    """``T(n; t)`` at integer ``offsets`` (any shape), untruncated (``t = 0``: a unit impulse)."""
-    n = np.abs(np.asarray(offsets, dtype=np.float64))
-    return (n == 0).astype(np.float64) if variance == 0 else ive(n, float(variance))
 
 
 class GridFilter:
@@ -177,15 +160,15 @@ class GridFilter:
         base[..., 0], base[..., 1] = self._x[None, :], self._y[:, None]
         self._base = base.reshape(self.n, 2)
         self._xy = self._base.copy()
-        self._pads: tuple[np.ndarray, np.ndarray] | None = None
+        self._work: tuple[np.ndarray, np.ndarray] | None = None
         self._initialised = self._started = self._closed = False
         self.t = 0
 
     # -- initialisation -------------------------------------------------------------------
-    def _lattice_at(self, xy: np.ndarray) -> tuple[float, float]:
-        """Align the lattice on the point ``xy`` (2,): return the (possibly off-map) fractional
-        ``(row, col)`` index of the cell holding it and set the offset so that it sits exactly on
-        that cell's point."""
+    def _lattice_at(self, xy: np.ndarray) -> tuple[int, int]:
+        """Align the lattice on the point ``xy`` (2,): return the ``(row, col)`` of the cell
+        holding it (off the array if ``xy`` is off the map) and set the offset so that the point
+        is exactly that cell's."""
         x_min, _, _, y_max = self.grid.bounds
         h = self.cell_m
         c0 = math.floor((xy[0] - x_min) / h)
@@ -215,8 +198,8 @@ class GridFilter:
             raise ValueError(f"sigma_m must be a finite number of metres >= 0; got {sigma_m!r}")
         r0, c0 = self._lattice_at(mean)
         t = (float(sigma_m) / self.cell_m) ** 2
-        py = _discrete_gaussian_at(np.arange(self.rows) - r0, t)
-        px = _discrete_gaussian_at(np.arange(self.cols) - c0, t)
+        py = discrete_gaussian_at(np.arange(self.rows) - r0, t)
+        px = discrete_gaussian_at(np.arange(self.cols) - c0, t)
         total = float(py.sum()) * float(px.sum())
         if not total > 0:
             raise ValueError(
@@ -342,53 +325,14 @@ class GridFilter:
         if len(kernel) == 1:
             place(self._p, self._q, down, right)
         elif self.conv == "direct" or (self.conv == "auto" and len(kernel) <= DIRECT_MAX_TAPS):
-            self._convolve_direct(self._p, kernel, down, right, out=self._q)
+            shape = (self.rows, self.cols + len(kernel) - 1)
+            if self._work is None or self._work[0].shape != shape:  # kept while the width holds
+                self._work = (np.empty(shape), np.empty(shape))
+            convolve_direct(self._p, kernel, down, right, out=self._q, work=self._work)
         else:
-            self._convolve_fft(self._p, kernel, down, right, out=self._q)
+            convolve_fft(self._p, kernel, down, right, out=self._q)
         self._p, self._q = self._q, self._p
         return max(0.0, 1.0 - float(self._p.sum()))
-
-    def _padded(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-        """Two work arrays of ``shape`` (kept for the next step of the same kernel width)."""
-        if self._pads is None or self._pads[0].shape != shape:
-            self._pads = (np.empty(shape), np.empty(shape))
-        return self._pads
-
-    def _convolve_direct(
-        self, a: np.ndarray, kernel: np.ndarray, down: int, right: int, out: np.ndarray
-    ) -> None:
-        """``out`` = ``a`` moved ``down`` rows and ``right`` columns and convolved with
-        ``kernel`` on both axes; what ends off the array is dropped (after the noise, as a
-        particle's move is checked against the map only once it is made).
-
-        Rows: one banded sparse product does the move and the noise. Columns: the moved array
-        sits in a zero-padded one ``w`` columns wider each side (mass moved up to ``w`` cells
-        off the map can still come back), convolved with :func:`scipy.ndimage.correlate1d`."""
-        w = len(kernel) // 2
-        rows = band_matrix(kernel, a.shape[0], down) @ a
-        z, z2 = self._padded((a.shape[0], a.shape[1] + 2 * w))
-        place(rows, z, 0, w + right)
-        ndi.correlate1d(z, kernel, axis=1, output=z2, mode="constant")
-        out[:] = z2[:, w : w + a.shape[1]]
-
-    def _convolve_fft(
-        self, a: np.ndarray, kernel: np.ndarray, down: int, right: int, out: np.ndarray
-    ) -> None:
-        """As :meth:`_convolve_direct`, by a zero-padded real FFT."""
-        w = len(kernel) // 2
-        z = np.zeros((a.shape[0] + 2 * w, a.shape[1] + 2 * w))
-        place(a, z, w + down, w + right)
-        shape = tuple(sfft.next_fast_len(m, real=True) for m in z.shape)
-
-        def spectrum(m: int, real: bool) -> np.ndarray:
-            kk = np.zeros(m)
-            kk[np.arange(-w, w + 1) % m] = kernel
-            return (sfft.rfft(kk) if real else sfft.fft(kk)).real  # symmetric: real spectrum
-
-        f = sfft.rfft2(z, s=shape)
-        f *= spectrum(shape[0], False)[:, None] * spectrum(shape[1], True)[None, :]
-        full = sfft.irfft2(f, s=shape)
-        np.maximum(full[w : w + a.shape[0], w : w + a.shape[1]], 0.0, out=out)
 
     def _update(self, s: np.ndarray) -> bool:
         """Multiply by the likelihood and normalise. Returns ``True`` (degenerate) when the
@@ -485,33 +429,3 @@ class GridRecord(StepRecord):
     @log_weights.setter
     def log_weights(self, value: np.ndarray | None) -> None:
         self._log = value
-
-
-def place(a: np.ndarray, out: np.ndarray, top: int, left: int) -> np.ndarray:
-    """``out`` = zeros with ``a`` written so that ``a[0, 0]`` lands on ``out[top, left]``; what
-    falls outside ``out`` is dropped. ``out`` may be larger than ``a``."""
-    (rows, cols), (out_rows, out_cols) = a.shape, out.shape
-    r0, r1 = min(max(top, 0), out_rows), max(min(top + rows, out_rows), 0)
-    c0, c1 = min(max(left, 0), out_cols), max(min(left + cols, out_cols), 0)
-    if r0 >= r1 or c0 >= c1:
-        out.fill(0.0)
-        return out
-    out[:r0], out[r1:], out[r0:r1, :c0], out[r0:r1, c1:] = 0.0, 0.0, 0.0, 0.0
-    out[r0:r1, c0:c1] = a[r0 - top : r1 - top, c0 - left : c1 - left]
-    return out
-
-
-def band_matrix(kernel: np.ndarray, n: int, down: int = 0) -> sp.csr_matrix:
-    """``(n, n)`` CSR matrix ``B``: ``(B a)[i] = sum_e kernel[w + e] a[i - down - e]`` (zero
-    outside ``[0, n)``): a move of ``down`` rows and the symmetric ``kernel``'s noise in one
-    product, cache-friendly on row-major arrays."""
-    w = len(kernel) // 2
-    pairs = [(-down - e, kernel[w + e]) for e in range(-w, w + 1) if abs(down + e) < n]
-    if not pairs:
-        return sp.csr_matrix((n, n))
-    return sp.diags(
-        [np.full(n - abs(o), v) for o, v in pairs],
-        [o for o, _ in pairs],
-        shape=(n, n),
-        format="csr",
-    )
