@@ -461,3 +461,14 @@ def test_rerun_posterior_image_reads_back_as_the_posterior_levels(tmp_path) -> N
     assert np.mean(got[5] == want) > 0.999  # float32 kept copy vs the float64 logged one
     assert np.abs(got[5].astype(int) - want).max() <= 1
     assert recs[-1].ess >= 1.0
+
+
+@pytest.mark.parametrize(("shape", "block"), [((1024, 1024), 2), ((160, 144), 3), ((9, 7), 4)])
+def test_posterior_image_sums_blocks_of_cells(shape, block) -> None:
+    p = np.random.default_rng(0).random(shape)
+    rows, cols = -(-shape[0] // block), -(-shape[1] // block)
+    padded = np.zeros((rows * block, cols * block))
+    padded[: shape[0], : shape[1]] = p
+    want = padded.reshape(rows, block, cols, block).sum(axis=(1, 3))
+    np.testing.assert_allclose(posterior_image(p, block), want, rtol=1e-12)
+    assert posterior_block(shape, 512) == -(-max(shape) // 512)

@@ -137,15 +137,20 @@ def posterior_block(shape: tuple[int, int], max_px: int = POSTERIOR_MAX_PX) -> i
 
 def posterior_image(posterior: np.ndarray, block: int) -> np.ndarray:
     """``(ceil(rows / block), ceil(cols / block))`` float64: the posterior mass of each
-    ``block x block`` group of cells (zeros pad the last ones), north-up."""
+    ``block x block`` group of cells (the last groups hold what is left), north-up."""
     p = np.asarray(posterior, dtype=np.float64)
     if block == 1:
         return p.copy()
-    rows, cols = p.shape
-    r, c = -(-rows // block), -(-cols // block)
-    padded = np.zeros((r * block, c * block))
-    padded[:rows, :cols] = p
-    return padded.reshape(r, block, c, block).sum(axis=(1, 3))
+    # strided slices added up (a reshape-and-sum reduces over a short inner axis: 4 x slower)
+    cols = p[:, 0::block].copy()
+    for k in range(1, block):
+        part = p[:, k::block]
+        cols[:, : part.shape[1]] += part
+    out = cols[0::block].copy()
+    for k in range(1, block):
+        part = cols[k::block]
+        out[: part.shape[0]] += part
+    return out
 
 
 def posterior_levels(image: np.ndarray) -> np.ndarray:
