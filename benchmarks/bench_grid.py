@@ -22,8 +22,9 @@ Sections:
    a zero-padded real FFT, for the route's kernel and for a wide one, and ndimage on both axes;
 3. grid step time against the number of cells (map area / cell^2);
 4. accuracy against cell size and particle count on a Singapore-sized world (16 x 16 tiles of
-   90 m, 100 steps, exact start, 5 % noise): distance of the mean and error in spread against
-   the finest grid (1.5 m cells), every step.
+   90 m, 100 steps, exact start, 5 % noise, synthetic similarity): distance of the mean and error
+   in spread against the finest grid (1.5 m cells), every step;
+5. (``--network``) the same on the singapore experiment with the shipped WAG network.
 """
 
 from __future__ import annotations
@@ -189,13 +190,21 @@ def conv_section(reps: int) -> dict[str, dict[str, float]]:
         fns = {
             "direct": lambda k=kernel, a=a, r=res, w=work: convolve_direct(a, k, 3, -5, r, w),
             "fft": lambda k=kernel, a=a, r=res: convolve_fft(a, k, 3, -5, out=r),
+            "fft 2 threads": lambda k=kernel, a=a, r=res: convolve_fft(a, k, 3, -5, r, 2),
             "ndimage both axes": nd_both,
             "banded rows only": lambda k=kernel, a=a: band_matrix(k, 1024, 3) @ a,
         }
         m = interleaved(fns, max(3, reps // 3))
-        cpu = {k: v for k, v in m.items() if not k.endswith(" wall")}
+        # CPU of the calling thread, except for the threaded FFT: its wall-clock time
+        shown = {k: v for k, v in m.items() if not k.endswith(" wall")}
+        shown["fft 2 threads"] = m["fft 2 threads wall"]
         print(
-            f"  {label} ({len(kernel)} taps): " + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items())
+            f"  {label} ({len(kernel)} taps): "
+            + ", ".join(f"{k} {v:.1f}" for k, v in shown.items())
+        )
+        print(
+            "    wall-clock: "
+            + ", ".join(f"{k[:-5]} {v:.1f}" for k, v in m.items() if k.endswith(" wall"))
         )
         out[label] = m | {"taps": len(kernel)}
     return out
@@ -229,11 +238,19 @@ def scaling_section(reps: int) -> dict[str, float]:
     return out
 
 
-def accuracy_section(seeds: int) -> dict[str, dict[str, float]]:
-    print("\n4. Accuracy on a Singapore-sized world against the finest grid (1.5 m cells)")
-    grid = SINGAPORE.grid
-    truth, odo, sims = scenario(grid, 100, 50.0, 0.05, 120.0, seed=7)
-    meas, motion = GaussianModel(0.1), MotionModel(0.05)
+def accuracy(
+    grid: TileGrid,
+    truth: np.ndarray,
+    odo: np.ndarray,
+    sims: np.ndarray,
+    meas: GaussianModel,
+    motion: MotionModel,
+    cells: tuple[float, ...],
+    particles: tuple[int, ...],
+    seeds: int,
+) -> dict[str, dict[str, float]]:
+    """Distance of each filter's posterior mean to the finest grid's (``cells[0]``), and its
+    spread's error, over every step (particle filters: every seed), from the exact start."""
 
     def summary(recs) -> tuple[np.ndarray, np.ndarray]:
         return (
@@ -242,29 +259,26 @@ def accuracy_section(seeds: int) -> dict[str, dict[str, float]]:
         )
 
     runs = {}
-    for cell in (1.5, 3.0, 7.5, 22.5, 90.0):
+    for cell in cells:
         gf = GridFilter(grid, meas, motion, cell_m=cell, copy_records=False)
         gf.init_at(truth[0])
         t0 = time.perf_counter()
-        recs = gf.run(odo, sims, truth)
-        runs[f"grid {cell:g} m"] = (summary(recs), time.perf_counter() - t0, 1)
-    for n in (1_000, 10_000, 100_000):
-        per_seed = []
-        t0 = time.perf_counter()
+        runs[f"grid {cell:g} m"] = ([summary(gf.run(odo, sims, truth))], time.perf_counter() - t0)
+    for n in particles:
+        per_seed, t0 = [], time.perf_counter()
         for seed in range(seeds):
             pf = ParticleFilter(grid, meas, motion, n, rng=np.random.default_rng(seed))
             pf.init_at(truth[0])
             per_seed.append(summary(pf.run(odo, sims, truth)))
-        runs[f"particles {n // 1000}k"] = (per_seed, (time.perf_counter() - t0) / seeds, seeds)
-    (ref_mean, ref_spread), _, _ = runs["grid 1.5 m"]
+        runs[f"particles {n:,}"] = (per_seed, (time.perf_counter() - t0) / seeds)
+    ref_mean, ref_spread = runs[f"grid {cells[0]:g} m"][0][0]
     out = {}
-    print(f"  {'':16}{'mean: median / max dist (m)':>30}{'spread: median / max |err| (m)':>32}")
-    for name, (res, secs, _) in runs.items():
-        items = res if isinstance(res, list) else [res]
+    print(f"  {'':20}{'mean: median / max dist (m)':>30}{'spread: median / max |err| (m)':>32}")
+    for name, (items, secs) in runs.items():
         d = np.concatenate([np.linalg.norm(m - ref_mean, axis=1) for m, _ in items])
         e = np.concatenate([np.abs(s - ref_spread) for _, s in items])
         print(
-            f"  {name:16}{np.median(d):15.2f} / {d.max():6.2f}"
+            f"  {name:20}{np.median(d):15.2f} / {d.max():6.2f}"
             f"{np.median(e):20.2f} / {e.max():6.2f}    {secs:.2f} s a run"
         )
         out[name] = {
@@ -277,10 +291,46 @@ def accuracy_section(seeds: int) -> dict[str, dict[str, float]]:
     return out
 
 
+def accuracy_section(seeds: int) -> dict[str, dict[str, float]]:
+    print("\n4. Accuracy on a Singapore-sized world, synthetic similarity, against 1.5 m cells")
+    grid = SINGAPORE.grid
+    truth, odo, sims = scenario(grid, 100, 50.0, 0.05, 120.0, seed=7)
+    return accuracy(
+        grid, truth, odo, sims, GaussianModel(0.1), MotionModel(0.05),
+        (1.5, 3.0, 7.5, 22.5, 90.0), (1_000, 10_000, 100_000), seeds,
+    )  # fmt: skip
+
+
+def network_section(seeds: int) -> dict[str, dict[str, float]]:
+    """The Singapore experiment itself (its world, route, odometry of seed 0 and the shipped WAG
+    network): the particle filter's posterior mean against the exact one."""
+    from wag.experiments import make_config, scenario_rng
+    from wag.experiments.inputs import prepare_inputs
+    from wag.world import odometry
+
+    print("\n5. The singapore experiment with the shipped WAG network, against 1.5 m cells")
+    conf = make_config("singapore", "wag")
+    inputs = prepare_inputs(conf)
+    truth = np.asarray(inputs.truth_xy, dtype=np.float64)
+    odo = odometry(truth, conf["odometry_noise_frac"], scenario_rng("singapore", 0, "odometry"))
+    sims = np.stack([inputs.tiles.similarity(q) for q in inputs.queries])
+    return accuracy(
+        inputs.grid, truth, odo, sims, inputs.measurement,
+        MotionModel(conf["odometry_noise_frac"]), (1.5, 3.0, 9.0, 22.5),
+        (10_000, 100_000, 1_000_000), seeds,
+    )  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     ap.add_argument("--json", help="also write the numbers to this file")
+    ap.add_argument(
+        "--network",
+        action="store_true",
+        help="also section 5: the singapore experiment with the shipped network (renders and "
+        "embeds the Singapore world the first time, about a minute)",
+    )
     args = ap.parse_args()
     reps = 10 if args.quick else 30
     info = machine()
@@ -292,6 +342,8 @@ def main() -> None:
         "scaling": scaling_section(max(5, reps // 3)),
         "accuracy": accuracy_section(2 if args.quick else 4),
     }
+    if args.network:
+        res["network"] = network_section(2 if args.quick else 4)
     res["machine"]["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
     print(
         "\nload average before / after:", info["load_average"], res["machine"]["load_average_after"]

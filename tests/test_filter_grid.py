@@ -416,7 +416,8 @@ def test_a_grid_run_writes_the_tables_clouds_and_a_posterior_recording(tmp_path,
     # the table's metrics are the grid's own: replay the same filter on the same inputs
     inputs = _inputs(conf)
     odo = odometry(inputs.truth_xy, 0.05, scenario_rng("singapore", 0, "odometry"))
-    gf = GridFilter(inputs.grid, inputs.measurement, MotionModel(0.05))
+    assert conf["filter"]["cell_m"] == 3.0  # the singapore experiment's cells
+    gf = GridFilter(inputs.grid, inputs.measurement, MotionModel(0.05), cell_m=3.0)
     gf.init_at(inputs.truth_xy[0]) if kind == "exact" else gf.init_uniform()
     sims = np.stack([inputs.tiles.similarity(q) for q in inputs.queries])
     recs = gf.run(odo, sims, inputs.truth_xy)

@@ -74,6 +74,10 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         "route": "singapore",
         "init": {"kind": "exact"},
         "odometry_noise_frac": 0.05,
+        # the grid filter's cells: a quarter tile (22.5 m) is coarser than this posterior (10 to
+        # 30 m wide): its mean strays 26 m (median) from the exact one; 3 m cells stay within
+        # 0.2 m (benchmarks/bench_grid.py --network), 480 x 480 cells, 2 s a run
+        "filter": {"cell_m": 3.0},
     },
 }
 

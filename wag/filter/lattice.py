@@ -99,10 +99,15 @@ def convolve_direct(
 
 
 def convolve_fft(
-    a: np.ndarray, kernel: np.ndarray, down: int, right: int, out: np.ndarray
+    a: np.ndarray,
+    kernel: np.ndarray,
+    down: int,
+    right: int,
+    out: np.ndarray,
+    workers: int | None = None,
 ) -> np.ndarray:
     """As :func:`convolve_direct`, by a zero-padded real FFT (values below about 1e-16 of the
-    largest become rounding noise, clipped at 0)."""
+    largest become rounding noise, clipped at 0); ``workers``: :mod:`scipy.fft` threads."""
     w = len(kernel) // 2
     z = np.zeros((a.shape[0] + 2 * w, a.shape[1] + 2 * w))
     place(a, z, w + down, w + right)
@@ -113,7 +118,7 @@ def convolve_fft(
         kk[np.arange(-w, w + 1) % m] = kernel
         return (sfft.rfft(kk) if real else sfft.fft(kk)).real  # symmetric: real spectrum
 
-    f = sfft.rfft2(z, s=shape)
+    f = sfft.rfft2(z, s=shape, workers=workers)
     f *= spectrum(shape[0], False)[:, None] * spectrum(shape[1], True)[None, :]
-    full = sfft.irfft2(f, s=shape)
+    full = sfft.irfft2(f, s=shape, workers=workers)
     return np.maximum(full[w : w + a.shape[0], w : w + a.shape[1]], 0.0, out=out)
