@@ -7,11 +7,12 @@ Usage::
     .venv/bin/python benchmarks/bench_grid.py --json out.json
 
 All times are medians over steps interleaved round-robin across the variants (a noisy neighbour
-on the shared cores slows them alike). Both filters are single-threaded, so the thread's CPU time
-(``time.thread_time``, which a preemption by another process does not inflate) is what they
-take on a quiet core; it is printed beside the wall-clock time. Measured on the Chicago grid (256 x 256 tiles of 60 m)
-along a route of 250 m steps with 2 % odometry noise, from the paper's prior (a 2.97 km Gaussian
-1.3 km off), with a synthetic similarity per step. Nothing is asserted; targets are printed.
+on the shared cores slows them alike). Both filters are single-threaded, so the thread's CPU
+time (``time.thread_time``, which a preemption by another process does not inflate) is what they
+take on a quiet core; it is printed beside the wall-clock time. Measured on the Chicago grid
+(256 x 256 tiles of 60 m) along a route of 250 m steps with 2 % odometry noise, from the paper's
+prior (a 2.97 km Gaussian 1.3 km off), with a synthetic similarity per step. Nothing is
+asserted; targets are printed.
 
 Sections:
 1. one step, grid filter at 1024 x 1024 cells (15 m, the default) and 256 x 256 (60 m, one cell

@@ -59,7 +59,8 @@ CASES = [
     (
         "set-unknown-nested",
         [*RUN, "filter.nosuch=1"],
-        "unknown setting 'filter.nosuch'; valid: filter.ess_threshold, filter.resampler",
+        "unknown setting 'filter.nosuch'; valid: filter.cell_m, filter.ess_threshold, "
+        "filter.resampler",
         {},
     ),
     ("demo-seed", ["demo", "--seed=-1", "--runs-dir", "{tmp}/runs"], "--seed -1: a seed", {}),

@@ -16,9 +16,10 @@ One step (as :class:`~wag.filter.particle_filter.ParticleFilter`, minus the resa
   *discrete Gaussian* ``T(n; t) = exp(-t) I_n(t)``, ``t = (s / h)^2`` (Lindeberg's kernel,
   the lattice analogue of the Gaussian): mean 0 and variance exactly ``s^2`` per axis for any
   ``s`` (also under one cell), and steps compose exactly, ``T(t1) * T(t2) = T(t1 + t2)``, as
-  Gaussians do. The kernel is cut where its two tails hold under :data:`~wag.filter.lattice.KERNEL_TAIL` and
-  renormalised. Mass pushed off the map is lost (off-map likelihood is zero, as in the
-  particle filter): ``record.metrics["mass_lost"]`` says how much.
+  Gaussians do. The kernel is cut where its two tails hold under
+  :data:`~wag.filter.lattice.KERNEL_TAIL` and renormalised. Mass pushed off the map is lost
+  (off-map likelihood is zero, as in the particle filter): ``record.metrics["mass_lost"]``
+  says how much.
 * **update** with the measurement model's per-tile log-likelihood
   (:meth:`~wag.filter.measurement.MeasurementModel.tile_log_likelihood`, the very object the
   particle filter uses), spread to the tile's ``cells_per_tile^2`` cells; normalise. A cell
