@@ -44,6 +44,7 @@ import scipy.ndimage as ndi
 
 from wag.filter import GaussianModel, GridFilter, MotionModel, ParticleFilter
 from wag.filter.lattice import band_matrix, convolve_direct, convolve_fft, discrete_gaussian
+from wag.filter.metrics import MetricsCollector
 from wag.geo import CHICAGO, SINGAPORE, TileGrid
 
 
@@ -110,21 +111,30 @@ def state_bytes(f: object) -> int:
     return total
 
 
+class TimedMetrics(MetricsCollector):
+    """The metrics callback, also timing itself in CPU seconds (``timing_s["metrics_cpu"]``)."""
+
+    def step(self, record) -> None:
+        c0 = time.thread_time()
+        super().step(record)
+        record.timing_s["metrics_cpu"] = time.thread_time() - c0
+
+
 def step_section(reps: int) -> dict[str, dict[str, float]]:
     grid = CHICAGO.grid
     truth, odo, sims = scenario(grid, reps + 3, 250.0, 0.02, 150.0, seed=0)
     mean0 = truth[0] + [1300.0 * math.cos(1.0), 1300.0 * math.sin(1.0)]
     meas, motion = GaussianModel(0.1), MotionModel(0.02)
+    kw = {"compute_metrics": False, "copy_records": False}
+    rng = np.random.default_rng
     filters: dict[str, object] = {
-        "grid 1024 x 1024 (15 m)": GridFilter(grid, meas, motion, copy_records=False),
-        "grid 256 x 256 (60 m)": GridFilter(grid, meas, motion, cell_m=60.0, copy_records=False),
-        "particles 100k": ParticleFilter(
-            grid, meas, motion, 100_000, rng=np.random.default_rng(0), copy_records=False
-        ),
-        "particles 1M": ParticleFilter(
-            grid, meas, motion, 1_000_000, rng=np.random.default_rng(0), copy_records=False
-        ),
+        "grid 1024 x 1024 (15 m)": GridFilter(grid, meas, motion, **kw),
+        "grid 256 x 256 (60 m)": GridFilter(grid, meas, motion, cell_m=60.0, **kw),
+        "particles 100k": ParticleFilter(grid, meas, motion, 100_000, rng=rng(0), **kw),
+        "particles 1M": ParticleFilter(grid, meas, motion, 1_000_000, rng=rng(0), **kw),
     }
+    for f in filters.values():
+        f.callbacks.insert(0, TimedMetrics(grid.tile_m))  # first, as compute_metrics puts it
     times: dict[str, dict[str, list[float]]] = {k: {} for k in filters}
     for f in filters.values():
         f.init_gaussian(mean0, 2970.0)
@@ -133,24 +143,24 @@ def step_section(reps: int) -> dict[str, dict[str, float]]:
         for name, f in filters.items():
             c0 = time.thread_time()
             rec = f.step(odo[t - 1], sims[t], truth[t])
-            times[name].setdefault("cpu", []).append(time.thread_time() - c0)
+            cpu = time.thread_time() - c0
+            times[name].setdefault("filter_cpu", []).append(cpu - rec.timing_s["metrics_cpu"])
             for phase, s in rec.timing_s.items():
                 times[name].setdefault(phase, []).append(s)
     out = {}
-    print(f"\n1. One step (ms, median over {reps} steps; wall-clock phases, then the step's CPU")
-    print("   time with the metrics callback); memory of the filter's arrays")
-    head = f"{'':26}{'predict':>9}{'update':>9}{'estimate':>9}{'resample':>9}"
-    print(head + f"{'filter':>9}{'metrics':>9}{'total':>9}{'CPU':>8}{'MB':>8}  target (filter)")
+    print(f"\n1. One step (ms, median over {reps} steps): the filter's phases (wall-clock), the")
+    print("   filter's and the metrics callback's CPU time; memory of the filter's arrays")
+    head = f"{'':26}{'predict':>9}{'update':>9}{'estimate':>9}{'resample':>9}{'filter':>9}"
+    print(head + f"{'CPU':>8}{'metrics':>9}{'CPU':>8}{'MB':>8}  target (filter)")
+    target = {"grid 1024 x 1024 (15 m)": "< 25 ms", "grid 256 x 256 (60 m)": "< 2 ms"}
     for name, f in filters.items():
         m = {k: 1e3 * float(np.median(v)) for k, v in times[name].items()}
-        m["total"] = 1e3 * float(np.median(np.add(times[name]["filter"], times[name]["metrics"])))
-        m["cpu_total"] = 1e3 * float(np.median(times[name]["cpu"]))
         m["state_mb"] = state_bytes(f) / 1e6
-        target = {"grid 1024 x 1024 (15 m)": "< 25 ms", "grid 256 x 256 (60 m)": "< 2 ms"}
         print(
             f"{name:26}{m['predict']:9.2f}{m['weight']:9.2f}{m['estimate']:9.2f}"
-            f"{m.get('resample', 0.0):9.2f}{m['filter']:9.2f}{m['metrics']:9.2f}"
-            f"{m['total']:9.2f}{m['cpu_total']:8.2f}{m['state_mb']:8.1f}  {target.get(name, '')}"
+            f"{m.get('resample', 0.0):9.2f}{m['filter']:9.2f}{m['filter_cpu']:8.2f}"
+            f"{m['metrics']:9.2f}{m['metrics_cpu']:8.2f}{m['state_mb']:8.1f}"
+            f"  {target.get(name, '')}"
         )
         out[name] = m
     return out

@@ -23,7 +23,7 @@ from wag.experiments.runner import initial_distribution
 from wag.experiments.seeding import scenario_rng
 from wag.filter import GaussianModel, GridFilter, MeasurementModel, MotionModel, ParticleFilter
 from wag.filter.grid import cells_per_tile
-from wag.filter.lattice import discrete_gaussian
+from wag.filter.lattice import band_matrix, discrete_gaussian
 from wag.geo import SINGAPORE, TileGrid
 from wag.rerun_log import RerunLogger
 from wag.rerun_log.layout import posterior_block, posterior_image, posterior_levels
@@ -84,6 +84,18 @@ def test_discrete_gaussian_is_the_bessel_kernel_with_exact_moments_and_semigroup
     three = discrete_gaussian(3 * t)
     pad = (len(both) - len(three)) // 2
     np.testing.assert_allclose(both[pad : len(both) - pad], three, atol=1e-10)
+
+
+@pytest.mark.parametrize(("n", "down"), [(7, 0), (7, 2), (7, -3), (7, 9), (40, 5)])
+def test_band_matrix_is_the_move_plus_noise_of_a_brute_force_loop(n, down) -> None:
+    k = discrete_gaussian(2.0)
+    w = len(k) // 2
+    want = np.zeros((n, n))
+    for i in range(n):  # output row i takes input row i - down - e with weight k[w + e]
+        for e in range(-w, w + 1):
+            if 0 <= i - down - e < n:
+                want[i, i - down - e] += k[w + e]
+    np.testing.assert_array_equal(band_matrix(k, n, down).toarray(), want)
 
 
 def test_uniform_likelihood_posterior_is_prior_convolved_with_motion_noise() -> None:

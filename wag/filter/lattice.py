@@ -61,15 +61,13 @@ def band_matrix(kernel: np.ndarray, n: int, down: int = 0) -> sp.csr_matrix:
     outside ``[0, n)``): a move of ``down`` rows and the symmetric ``kernel``'s noise in one
     product, cache-friendly on row-major arrays."""
     w = len(kernel) // 2
-    pairs = [(-down - e, kernel[w + e]) for e in range(-w, w + 1) if abs(down + e) < n]
-    if not pairs:
-        return sp.csr_matrix((n, n))
-    return sp.diags(
-        [np.full(n - abs(o), v) for o, v in pairs],
-        [o for o, _ in pairs],
-        shape=(n, n),
-        format="csr",
-    )
+    e = np.arange(w, -w - 1, -1)  # columns i - down - e in increasing order, as CSR wants
+    cols = np.arange(n)[:, None] - down - e[None, :]
+    ok = (cols >= 0) & (cols < n)
+    values = np.broadcast_to(np.asarray(kernel, dtype=np.float64)[w + e], cols.shape)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(ok.sum(axis=1), out=indptr[1:])
+    return sp.csr_matrix((values[ok], cols[ok], indptr), shape=(n, n))
 
 
 def convolve_direct(
