@@ -77,13 +77,15 @@ def test_discrete_gaussian_is_the_bessel_kernel_with_exact_moments_and_semigroup
     n = np.arange(len(k)) - len(k) // 2
     assert len(k) % 2 == 1 and k.sum() == pytest.approx(1.0, abs=1e-15)
     expected = ive(np.abs(n), t) if t else (n == 0).astype(float)
-    np.testing.assert_allclose(k, expected, rtol=1e-9, atol=1e-15)  # exp(-t) I_n(t)
-    assert abs(k @ n) < 1e-15 and k @ n**2 == pytest.approx(t, rel=1e-8, abs=1e-15)
+    # exp(-t) I_n(t), cut where the tails hold 1e-8, their mass and variance put back
+    np.testing.assert_allclose(k, expected, rtol=1e-6, atol=1e-8)
+    assert abs(k @ n) < 1e-15 and k @ n**2 == pytest.approx(t, rel=1e-13, abs=1e-15)
+    assert np.all(k > 0)
     # T(t) * T(2 t) = T(3 t), the Gaussian's composition law
     both = np.convolve(k, discrete_gaussian(2 * t))
     three = discrete_gaussian(3 * t)
     pad = (len(both) - len(three)) // 2
-    np.testing.assert_allclose(both[pad : len(both) - pad], three, atol=1e-10)
+    np.testing.assert_allclose(both[pad : len(both) - pad], three, atol=3e-8)  # the cut tails
 
 
 @pytest.mark.parametrize(("n", "down"), [(7, 0), (7, 2), (7, -3), (7, 9), (40, 5)])
@@ -116,7 +118,7 @@ def test_uniform_likelihood_posterior_is_prior_convolved_with_motion_noise() -> 
     gm, gv = grid_moments(gf)
     np.testing.assert_allclose(gm, mean, atol=1e-6)
     np.testing.assert_allclose(g.estimate_xy, mean, atol=1e-6)
-    np.testing.assert_allclose(gv, var, rtol=1e-8)
+    np.testing.assert_allclose(gv, var, rtol=1e-9)
     np.testing.assert_allclose(moments(g)[1], var, rtol=1e-5)  # the record's float32 points
     assert g.metrics["spread_m"] == pytest.approx(math.sqrt(2 * var), rel=1e-5)
     # the particle filter on the same inputs: within its Monte Carlo error (iid draws here)
@@ -169,8 +171,7 @@ def test_sub_cell_odometry_has_no_drift_and_exact_start_is_exact() -> None:
     gf.run(np.tile(u, (40, 1)), np.tile(flat(grid), (41, 1)))
     mean, var = grid_moments(gf)
     np.testing.assert_allclose(mean, start + 40 * u, atol=1e-9)
-    # (the kernel's cut tails, 1e-10 of the mass, hold 2e-7 of this small variance)
-    np.testing.assert_allclose(var, 40 * (0.05 * np.hypot(*u)) ** 2, rtol=1e-6)
+    np.testing.assert_allclose(var, 40 * (0.05 * np.hypot(*u)) ** 2, rtol=1e-9)
 
 
 def test_mass_leaving_the_map_is_lost_and_reported() -> None:

@@ -17,7 +17,8 @@ One step (as :class:`~wag.filter.particle_filter.ParticleFilter`, minus the resa
   the lattice analogue of the Gaussian): mean 0 and variance exactly ``s^2`` per axis for any
   ``s`` (also under one cell), and steps compose exactly, ``T(t1) * T(t2) = T(t1 + t2)``, as
   Gaussians do. The kernel is cut where its two tails hold under
-  :data:`~wag.filter.lattice.KERNEL_TAIL` and renormalised. Mass pushed off the map is lost
+  :data:`~wag.filter.lattice.KERNEL_TAIL` (1e-8), their mass and variance put back on the
+  kept taps, so mean and variance stay exact. Mass pushed off the map is lost
   (off-map likelihood is zero, as in the particle filter): ``record.metrics["mass_lost"]``
   says how much.
 * **update** with the measurement model's per-tile log-likelihood

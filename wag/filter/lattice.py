@@ -14,8 +14,10 @@ import scipy.ndimage as ndi
 import scipy.sparse as sp
 from scipy.special import ive
 
-#: Mass the discrete Gaussian kernel may drop in its two tails before it is renormalised.
-KERNEL_TAIL = 1e-10
+#: Mass the discrete Gaussian kernel may drop in its two tails before it is renormalised: 1e-8,
+#: below the particle filter's own cut (its Box-Muller draws never pass 5.77 sigma, a tail of
+#: 6e-8); the variance is then exact to 2e-6 (relative) at the odometry noise of a 15 m cell.
+KERNEL_TAIL = 1e-8
 #: ``conv="auto"`` convolves directly up to this many kernel taps, by FFT beyond.
 DIRECT_MAX_TAPS = 41
 
@@ -23,7 +25,8 @@ DIRECT_MAX_TAPS = 41
 def discrete_gaussian(variance: float, tail: float = KERNEL_TAIL) -> np.ndarray:
     """``(2w + 1,)`` float64 kernel ``T(n; t) = exp(-t) I_n(t)``, ``n = -w..w``, for a variance
     ``t`` in cells^2: the smallest ``w`` whose two tails hold under ``tail``, renormalised to
-    sum 1 (``[1.0]`` for ``t = 0``). Mean 0, variance ``t`` up to the dropped tails."""
+    sum 1 (``[1.0]`` for ``t = 0``). The variance the cut tails held goes back to the outermost
+    pair (from the centre), so the mean is 0 and the variance ``t`` exactly, to rounding."""
     t = float(variance)
     if not (t >= 0 and math.isfinite(t)):
         raise ValueError(f"variance must be a finite number of cells^2 >= 0; got {variance!r}")
@@ -33,7 +36,12 @@ def discrete_gaussian(variance: float, tail: float = KERNEL_TAIL) -> np.ndarray:
     beyond = 2.0 * np.cumsum(half[::-1])[::-1]  # beyond[n]: the two tails from n outwards
     w = max(1, int(np.argmax(np.append(beyond[1:], 0.0) < tail)))
     k = np.concatenate([half[w:0:-1], half[: w + 1]])
-    return k / k.sum()
+    k /= k.sum()
+    d = (t - float(k @ np.arange(-w, w + 1) ** 2)) / (2 * w * w)  # a few 1e-8 of the tails
+    k[0] += d
+    k[-1] += d
+    k[w] -= 2 * d
+    return k
 
 
 def discrete_gaussian_at(offsets: np.ndarray, variance: float) -> np.ndarray:
