@@ -486,3 +486,15 @@ def test_posterior_image_sums_blocks_of_cells(shape, block) -> None:
     want = padded.reshape(rows, block, cols, block).sum(axis=(1, 3))
     np.testing.assert_allclose(posterior_image(p, block), want, rtol=1e-12)
     assert posterior_block(shape, 512) == -(-max(shape) // 512)
+
+
+def test_the_particle_filter_runs_from_the_uniform_prior_too(tmp_path) -> None:
+    conf = make_config("singapore", "wag", {"init": {"kind": "uniform"}, "n_particles": 4000})
+    run_experiment(conf, 0, tmp_path, rerun=False, progress=False, prepare=_inputs,
+                   fingerprint={"world": "test"})  # fmt: skip
+    first = np.load(run_paths(tmp_path, "singapore", "wag", 0)["clouds"])["first_xy"]
+    x0, y0, x1, y1 = SINGAPORE.grid.bounds  # uniform over the map: mean and variance per axis
+    assert np.all(first.min(axis=0) >= [x0, y0]) and np.all(first.max(axis=0) <= [x1, y1])
+    se = (x1 - x0) / math.sqrt(12 * len(first))
+    np.testing.assert_allclose(first.mean(axis=0), [(x0 + x1) / 2, (y0 + y1) / 2], atol=4 * se)
+    np.testing.assert_allclose(first.var(axis=0), (x1 - x0) ** 2 / 12, rtol=0.05)

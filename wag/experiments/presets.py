@@ -13,6 +13,10 @@ unknown key raises). The settings come from the paper's Section "Experimental Se
 
 The paper never states beta; we fit it by maximum likelihood on validation pairs of the synthetic
 world (``"beta": "fit"``) and record the value in each run's summary.
+
+``wag-grid`` and ``baseline-grid`` are WAG and the baseline with the exact grid filter
+(:mod:`wag.filter.grid`, ``system.filter: grid``, cells ``filter.cell_m``) in place of the
+particle filter; ``init.kind: uniform`` starts either filter from the whole map.
 """
 
 from __future__ import annotations

@@ -19,7 +19,8 @@ switched off, so the recorded data depends on the run only. Entities:
   image, the network's input), ``ground/panorama_view`` (a larger render of the same view, for
   people), the scalars ``metrics/<name>`` for each name in :data:`METRICS`, and
   ``metrics/log10/<name>`` (log10 of metres) for the distances (Rerun 0.41 plots have no
-  logarithmic axis).
+  logarithmic axis). A grid filter's run logs ``world/posterior`` (the posterior as an image over
+  the map, blocks of cells summed, coloured by log mass) instead of ``world/particles``.
 
 View frame. Rerun's 2D views have ``y`` pointing down, so everything under ``world/`` is logged
 in *map metres*: ``u = x - x_min`` (east) and ``v = y_max - y`` (south), where
