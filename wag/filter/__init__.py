@@ -1,8 +1,12 @@
-"""Particle filter over 2-D position: motion model, measurement models, resampling, metrics.
+"""Particle filter over 2-D position: motion model, measurement models, resampling, metrics;
+and the exact grid (histogram) filter with the same models and step records.
 
 >>> pf = ParticleFilter(grid, GaussianModel(sigma=0.1), MotionModel(noise_frac=0.02),
 ...                     n_particles=100_000, rng=np.random.default_rng(0))  # doctest: +SKIP
 >>> pf.init_gaussian(mean_xy, 2970.0); records = pf.run(odometry, similarities, truth)  # doctest: +SKIP
+>>> gf = GridFilter(grid, GaussianModel(sigma=0.1), MotionModel(noise_frac=0.02))  # doctest: +SKIP
+>>> gf.init_gaussian(mean_xy, 2970.0)  # doctest: +SKIP
+>>> records = gf.run(odometry, similarities, truth)  # doctest: +SKIP
 """
 
 from typing import TYPE_CHECKING
@@ -11,6 +15,8 @@ from wag._lazy import lazy_exports
 
 #: public name -> the module that defines it (imported on first use: PEP 562)
 _EXPORTS = {
+    "GridFilter": "wag.filter.grid",
+    "discrete_gaussian": "wag.filter.grid",
     "MEASUREMENT_MODELS": "wag.filter.measurement",
     "ExponentialModel": "wag.filter.measurement",
     "FitReport": "wag.filter.measurement",
@@ -34,6 +40,7 @@ __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 __all__ = sorted(_EXPORTS)
 
 if TYPE_CHECKING:  # what static tools see
+    from wag.filter.grid import GridFilter, discrete_gaussian
     from wag.filter.measurement import (
         MEASUREMENT_MODELS,
         ExponentialModel,
