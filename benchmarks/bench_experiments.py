@@ -1,4 +1,4 @@
-"""End-to-end numbers of the experiments.
+r"""End-to-end numbers of the experiments.
 
 1. Speed: a whole Chicago run (150 steps, 100,000 particles, 65,536 tiles) from cached tile and
    route embeddings, without logging, timed end to end (similarity GEMV + filter + metrics per
@@ -9,8 +9,10 @@
 
     .venv/bin/python benchmarks/bench_experiments.py                 # both, on the synthetic world
     .venv/bin/python benchmarks/bench_experiments.py --only speed --repeats 3
-    .venv/bin/python benchmarks/bench_experiments.py --only dtype --seeds 0-4 --experiments chicago-c1
-    .venv/bin/python benchmarks/bench_experiments.py --synthetic     # a random database (no world, no network)
+    .venv/bin/python benchmarks/bench_experiments.py --only dtype --seeds 0-4 \
+        --experiments chicago-c1
+    .venv/bin/python benchmarks/bench_experiments.py --synthetic     # a random database
+                                                                     # (no world, no network)
 
 Timings are medians over repeats measured side by side in one process (the machine is shared).
 Results are printed and written to ``runs/benchmarks/experiments.json`` (``--out``).
@@ -124,9 +126,11 @@ def bench_speed(args: argparse.Namespace) -> dict:
         }
         out["by_dtype"][dtype] = row
         print(
-            f"[speed {dtype:>8}] {n} steps, {c['n_particles']} particles, {inputs.grid.n_tiles} tiles: "
+            f"[speed {dtype:>8}] {n} steps, {c['n_particles']} particles, "
+            f"{inputs.grid.n_tiles} tiles: "
             f"loop {loop:.2f} s (median of {args.repeats}), {1e3 * per_step:.1f} ms/step "
-            f"(similarity {row['similarity_ms_median']:.1f} ms, filter {row['filter_ms_median']:.1f} ms); "
+            f"(similarity {row['similarity_ms_median']:.1f} ms, "
+            f"filter {row['filter_ms_median']:.1f} ms); "
             f"{row['speedup_vs_paper_similarity']:.0f}x faster than the paper's "
             f"{PAPER_SIMILARITY_S_PER_STEP_CHICAGO} s/step for the similarity alone; "
             f"inputs from cache {load_s:.2f} s",
@@ -173,9 +177,12 @@ def bench_dtype(args: argparse.Namespace) -> dict:
             }
             out["rows"].append(row)
             print(
-                f"[dtype {dtype:>8}] {r['experiment']}: {row['n_converged']}/{row['n_seeds']} converged, "
-                f"median final {row['final_error_m_median']:.1f} m, average {row['average_error_m_median']:.1f} m, "
-                f"convergence step {row['convergence_step_median']}, loop {row['loop_s_median']:.2f} s",
+                f"[dtype {dtype:>8}] {r['experiment']}: "
+                f"{row['n_converged']}/{row['n_seeds']} converged, "
+                f"median final {row['final_error_m_median']:.1f} m, "
+                f"average {row['average_error_m_median']:.1f} m, "
+                f"convergence step {row['convergence_step_median']}, "
+                f"loop {row['loop_s_median']:.2f} s",
                 flush=True,
             )
     return out

@@ -195,8 +195,9 @@ def main() -> None:
         "--embeddings",
         nargs=3,
         metavar=("TILES_NPY", "QUERIES_NPY", "TRUTH_NPY"),
-        help="use real cached embeddings instead of the synthetic world: (65536, D) tile embeddings "
-        "in Chicago flat tile order, (T, D) route queries, (T, 2) true positions in metres",
+        help="use real cached embeddings instead of the synthetic world: "
+        "(65536, D) tile embeddings in Chicago flat tile order, (T, D) route queries, "
+        "(T, 2) true positions in metres",
     )
     ap.add_argument("--json", help="also write the results to this JSON file")
     ap.add_argument(
@@ -223,7 +224,8 @@ def main() -> None:
         "n_particles": n,
     }
     print(
-        f"# bench_filter: {n_tiles} tiles x D={dim}, {n} particles, torch {torch.__version__}, numpy {np.__version__}, "
+        f"# bench_filter: {n_tiles} tiles x D={dim}, {n} particles, "
+        f"torch {torch.__version__}, numpy {np.__version__}, "
         f"{torch.get_num_threads()} torch threads available, load average {os.getloadavg()[0]:.2f}"
     )
 
@@ -264,7 +266,8 @@ def main() -> None:
     if "similarity" in sections:
         # 1. similarity against the read bound --------------------------------------------------
         print(
-            "\n## 1. similarity of one query against the database (median ms), read bound = bytes / fastest read"
+            "\n## 1. similarity of one query against the database (median ms), "
+            "read bound = bytes / fastest read"
         )
         q0 = torch.from_numpy(queries[0])
         fns: dict[str, Callable[[], object]] = {}
@@ -278,7 +281,8 @@ def main() -> None:
         t, tc = interleaved(fns, reps)
         rows = []
         print(
-            "wall: 1 and 2 torch threads; CPU: the 1-thread runs' thread CPU time (robust to preemption);"
+            "wall: 1 and 2 torch threads; "
+            "CPU: the 1-thread runs' thread CPU time (robust to preemption);"
         )
         print("bound: the matrix bytes over the fastest read of an array of that size (torch sum)")
         print(
@@ -325,13 +329,15 @@ def main() -> None:
     if "accuracy" in sections:
         # 2. accuracy per storage dtype -----------------------------------------------------------
         print(
-            f"\n## 2. localization accuracy per storage dtype (synthetic world, {args.steps} steps, top-1 retrieval "
+            f"\n## 2. localization accuracy per storage dtype "
+            f"(synthetic world, {args.steps} steps, top-1 retrieval "
             f"{100 * top1:.0f} %, {args.accuracy_seeds} filter seeds, same seeds for every dtype)"
         )
         torch.set_num_threads(1)
         acc = []
         print(
-            f"{'dtype':<12}{'max|ds|':>10}{'max|dz|':>10}{'avg err m':>11}{'final err m':>13}{'conv step':>11}{'top-1 %':>9}"
+            f"{'dtype':<12}{'max|ds|':>10}{'max|dz|':>10}{'avg err m':>11}{'final err m':>13}"
+            f"{'conv step':>11}{'top-1 %':>9}"
         )
         for name, te in db.items():
             s = te.similarities(queries).astype(np.float64)
@@ -362,13 +368,14 @@ def main() -> None:
                 }
             )
             print(
-                f"{name:<12}{ds:10.4f}{dz:10.4f}{avg:11.1f}{fin:13.1f}{str(conv):>11}{100 * t1:9.1f}"
+                f"{name:<12}{ds:10.4f}{dz:10.4f}{avg:11.1f}{fin:13.1f}"
+                f"{str(conv):>11}{100 * t1:9.1f}"
                 f"  {kernel_note(te)}"
             )
         results["accuracy"] = acc
 
     if "step" in sections:
-        # 3. one filter step alone ------------------------------------------------------------------
+        # 3. one filter step alone ---------------------------------------------------------------
         print(
             f"\n## 3. one filter step with {n} particles alone (median ms; similarity precomputed)"
         )
@@ -439,13 +446,15 @@ def main() -> None:
         }
 
     if "run" in sections:
-        # 4. whole run --------------------------------------------------------------------------------
+        # 4. whole run -----------------------------------------------------------------------------
         print(
-            f"\n## 4. whole {args.steps}-step Chicago run from cached embeddings (similarity + filter + metrics, no logging)"
+            f"\n## 4. whole {args.steps}-step Chicago run from cached embeddings "
+            "(similarity + filter + metrics, no logging)"
         )
         runs = []
         print(
-            f"{'dtype':<12}{'threads':>8}{'run s':>8}{'CPU s':>8}{'sim ms/step':>13}{'filter ms/step':>16}{'x paper':>9}"
+            f"{'dtype':<12}{'threads':>8}{'run s':>8}{'CPU s':>8}{'sim ms/step':>13}"
+            f"{'filter ms/step':>16}{'x paper':>9}"
         )
         for name in ("float32", "int8-row"):
             for th in (1, 2):
@@ -505,15 +514,17 @@ def main() -> None:
                 if line.startswith(("float32", "int8")):
                     print(line + "   (OMP_WAIT_POLICY=PASSIVE)")
         print(
-            "(target: run < 3 s, x paper >= 64; 'x paper' = 1.28 s x steps / run time, the paper's similarity alone)"
+            "(target: run < 3 s, x paper >= 64; "
+            "'x paper' = 1.28 s x steps / run time, the paper's similarity alone)"
         )
         results["run"] = runs
 
     if "step" in sections:
-        # 5. references -------------------------------------------------------------------------------
+        # 5. references ----------------------------------------------------------------------------
         print("\n## 5. references (median ms, ratio = reference / ours)")
         print(
-            f"{'':<22}{'wall ref':>10}{'wall ours':>11}{'ratio':>7}{'CPU ref':>10}{'CPU ours':>10}{'ratio':>7}"
+            f"{'':<22}{'wall ref':>10}{'wall ours':>11}{'ratio':>7}"
+            f"{'CPU ref':>10}{'CPU ours':>10}{'ratio':>7}"
         )
         pairs = [("obvious numpy step", "obvious", "step")]
         if "filterpy" in t:
@@ -533,7 +544,8 @@ def main() -> None:
         results["references"] = refs
     results["load_average_end"] = os.getloadavg()[0]
     print(
-        f"\n(load average at the end: {os.getloadavg()[0]:.2f}; on 2 shared cores, compare ratios, not absolute times)"
+        f"\n(load average at the end: {os.getloadavg()[0]:.2f}; "
+        "on 2 shared cores, compare ratios, not absolute times)"
     )
     if args.json:
         from wag.io import write_json

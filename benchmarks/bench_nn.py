@@ -126,20 +126,23 @@ def main(argv: list[str] | None = None) -> int:
         out[f"train_{name}_s_per_step"] = t
 
     print(
-        f"embedding ({args.threads} threads, block of {args.block} tiles, median of {args.repeats}):"
+        f"embedding ({args.threads} threads, block of {args.block} tiles, "
+        f"median of {args.repeats}):"
     )
     print(
         f"  render {out['render_s_per_block']:.2f} s, embed {out['embed_s_per_block']:.2f} s, "
         f"render+embed {out['render_embed_s_per_block']:.2f} s = {out['tiles_per_s']:.0f} tiles/s"
     )
     print(
-        f"  all {n_all} tiles: {out['extrapolated_all_tiles_s']:.0f} s extrapolated (target < 180 s)"
+        f"  all {n_all} tiles: {out['extrapolated_all_tiles_s']:.0f} s extrapolated "
+        "(target < 180 s)"
         + (f", {out['full_all_tiles_s']:.0f} s measured" if "full_all_tiles_s" in out else "")
     )
     print(f"training step, batch {conf['optim']['batch_size']} (median of {args.steps}):")
     for name in ("baseline", "trinomial"):
         print(
-            f"  {name}: {out[f'train_{name}_samples_per_s']:.0f} samples/s ({out[f'train_{name}_s_per_step']:.3f} s/step)"
+            f"  {name}: {out[f'train_{name}_samples_per_s']:.0f} samples/s "
+            f"({out[f'train_{name}_s_per_step']:.3f} s/step)"
         )
     write_json(args.out, out)
     return 0
