@@ -254,8 +254,9 @@ def test_tile_centres_against_closed_form_web_mercator(area, lat, tile_m, crop):
     ]:
         left, top, right, bottom = plan.crop_box_px(i)
         w, h = right - left, bottom - top
-        # a crop is the tile: about tile_m / m_per_px (closed form at this row's latitude) both ways; the
-        # local frame measures on the WGS84 ellipsoid, Web Mercator on a sphere: radii differ by <= e^2 = 0.67 %
+        # a crop is the tile: about tile_m / m_per_px (closed form at this row's latitude) both
+        # ways; the local frame measures on the WGS84 ellipsoid, Web Mercator on a sphere: radii
+        # differ by <= e^2 = 0.67 %
         lat_i = plan.center_latlon(i, j)[0]
         res = 2 * math.pi * A * math.cos(math.radians(lat_i)) / world_px
         assert w == pytest.approx(tile_m / res, rel=8e-3) and h == pytest.approx(
@@ -265,7 +266,8 @@ def test_tile_centres_against_closed_form_web_mercator(area, lat, tile_m, crop):
             top + bottom
         ) / 2 == pytest.approx(320, abs=1e-3)
         assert left >= 0 and top >= 0 and right <= 640 and bottom <= 640
-        # adjacent tile centres, in Web Mercator pixels (closed form), are exactly one crop apart: no seam
+        # adjacent tile centres, in Web Mercator pixels (closed form), are exactly one crop apart:
+        # no seam
         (la, lo), (la_e, lo_e), (la_s, lo_s) = (
             plan.center_latlon(i, j),
             plan.center_latlon(i, j + 1),
@@ -539,7 +541,8 @@ def test_assemble_panorama_matches_the_scene():
     az = 2 * np.pi * np.arange(hw[1]) / hw[1]
     el = np.pi / 2 - np.pi * (np.arange(hw[0]) + 0.5) / hw[0]
     azz, ell = np.meshgrid(az, el)
-    # a direction is seen iff |tan el| <= cos(delta) tan(fov/2), delta = azimuth from the nearest heading
+    # a direction is seen iff |tan el| <= cos(delta) tan(fov/2), delta = azimuth from the nearest
+    # heading
     delta = (azz + np.pi / 4) % (np.pi / 2) - np.pi / 4
     inside = np.abs(np.tan(ell)) < np.cos(delta) * math.tan(math.radians(fov / 2)) - 0.02
     outside = np.abs(np.tan(ell)) > np.cos(delta) * math.tan(math.radians(fov / 2)) + 0.02

@@ -1,4 +1,5 @@
-"""Figures draw what their data say: curves against closed forms, KS values against scipy, paper numbers."""
+"""Figures draw what their data say: curves against closed forms, KS values against scipy, paper
+numbers."""
 
 from __future__ import annotations
 
@@ -22,7 +23,8 @@ from wag.figures.style import save_png
 def _line(ax, label_part: str):
     hits = [ln for ln in ax.get_lines() if label_part in str(ln.get_label())]
     assert len(hits) == 1, (
-        f"expected one line labelled like {label_part!r}; got {[ln.get_label() for ln in ax.get_lines()]}"
+        f"expected one line labelled like {label_part!r}; "
+        f"got {[ln.get_label() for ln in ax.get_lines()]}"
     )
     return hits[0]
 

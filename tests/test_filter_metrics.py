@@ -29,7 +29,8 @@ def test_hand_computed_values() -> None:
     assert error_m(np.array([2.25, 3.0]), TRUTH) == pytest.approx(math.hypot(0.75, 1.0))
     # squared distances to truth: 25, 0, 25, (97^2 + 16) with zero weight -> 0.5*25 + 0.25*25
     assert rms_to_truth_m(P, LW, TRUTH) == pytest.approx(math.sqrt(18.75))
-    # about the estimate (2.25, 3): 14.0625, 1.5625, 39.0625 -> 0.5*14.0625 + 0.25*(1.5625 + 39.0625)
+    # about the estimate (2.25, 3): 14.0625, 1.5625, 39.0625
+    #   -> 0.5*14.0625 + 0.25*(1.5625 + 39.0625)
     assert spread_m(P, LW) == pytest.approx(math.sqrt(17.1875))
     assert spread_m(P, LW, np.array([3.0, 4.0])) == pytest.approx(math.sqrt(18.75))
     assert mass_within_m(P, LW, TRUTH, 5.0) == pytest.approx(1.0)  # inclusive radius

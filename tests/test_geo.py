@@ -38,7 +38,8 @@ def test_round_trip_latlon_xy_20km_box():
 
 @pytest.mark.parametrize("lat0", [1.29, 41.88, 60.0])
 def test_local_frame_error_against_great_circle_at_10km(lat0):
-    """The documented error of the tangent-plane approximation: under 2 m within 10 km at mid latitudes."""
+    """The documented error of the tangent-plane approximation: under 2 m within 10 km at mid
+    latitudes."""
     frame = LocalFrame(lat0, 10.0)
     rng = np.random.default_rng(1)
     ang = rng.uniform(0, 2 * np.pi, 200)

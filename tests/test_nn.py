@@ -56,7 +56,8 @@ def test_model_shapes_and_unit_norm():
 
 
 def test_ground_branch_is_circular_in_azimuth():
-    """Rolling the panorama by the backbone stride shifts the feature map exactly (circular padding)."""
+    """Rolling the panorama by the backbone stride shifts the feature map exactly (circular
+    padding)."""
     torch.manual_seed(0)
     m = SiameseNet(TINY).eval()
     x = torch.rand(1, 3, 16, 64)
@@ -126,7 +127,8 @@ def test_mined_batches_group_hard_negatives_without_overlap():
     rng = np.random.default_rng(4)
     n, bs, sep = 400, 8, 120.0
     xy = rng.uniform(0, 3000, size=(n, 2))
-    # samples come in look-alike families of 8 (far apart on the ground): a family is hard for itself
+    # samples come in look-alike families of 8 (far apart on the ground): a family is hard for
+    # itself
     fam = rng.permutation(n) // 8
     sim = (fam[:, None] == fam[None, :]).astype(np.float32) + rng.uniform(
         0, 0.1, size=(n, n)
@@ -251,7 +253,8 @@ def test_checkpoint_roundtrip_and_refusals(tmp_path):
     trunc.write_bytes(bytes(data[: len(data) // 2]))
     with pytest.raises(CheckpointError, match="cannot be read"):
         load_checkpoint(trunc)
-    # flip bytes inside the largest tensor's storage: torch still reads it, the checksum does not match
+    # flip bytes inside the largest tensor's storage: torch still reads it, the checksum does not
+    # match
     big = max(m.state_dict().items(), key=lambda kv: kv[1].numel())[1]
     needle = big.detach().contiguous().view(torch.uint8).numpy().tobytes()[:64]
     at = bytes(data).find(needle)

@@ -1,4 +1,5 @@
-"""The notebooks run headless in quick mode with a real Jupyter kernel, and are committed without outputs."""
+"""The notebooks run headless in quick mode with a real Jupyter kernel, and are committed without
+outputs."""
 
 from __future__ import annotations
 

@@ -211,7 +211,8 @@ def test_errors_point_to_the_fix(area, tmp_path, monkeypatch):
 
 
 def test_embedding_code_accepts_a_real_world(area, tmp_path):
-    """``wag.nn.embed.embed_tiles`` on the fetched area, against a direct forward pass of its tiles."""
+    """``wag.nn.embed.embed_tiles`` on the fetched area, against a direct forward pass of its
+    tiles."""
     import torch
 
     from wag.nn.embed import embed_tiles

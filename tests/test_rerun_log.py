@@ -1,4 +1,5 @@
-"""The Rerun sink, checked by reading the files back with ``rr.chunk.RrdReader`` and ``rerun rrd``."""
+"""The Rerun sink, checked by reading the files back with ``rr.chunk.RrdReader`` and
+``rerun rrd``."""
 
 from __future__ import annotations
 

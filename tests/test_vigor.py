@@ -122,7 +122,8 @@ def test_offsets_become_positions_in_metres(vigor):
         # location sits at row 320 + ro (rows grow south) and column 320 - co (columns grow east)
         expected = np.array([-co * mpp, -ro * mpp])
         np.testing.assert_allclose(ds.satellite_offsets_xy(k)[0], expected, atol=1e-5)
-        # ... which agrees with the lat/lon in the file names, within the spherical-vs-ellipsoid error
+        # ... which agrees with the lat/lon in the file names, within the spherical-vs-ellipsoid
+        # error
         centre = ds.satellite_centers_xy(k)[0]
         np.testing.assert_allclose(
             ds.locations_xy[k] - centre, expected, atol=0.02 * np.abs(expected).max() + 0.05
@@ -318,7 +319,8 @@ def test_vigor_city_as_a_world(vigor):
         w.render_panorama(w.pano_xy[0] + [30.0, 0.0])
     with pytest.raises(ValueError, match="tile_m for VIGOR Chicago must be"):
         VigorWorld(root, "Chicago", tile_m=60.0)
-    # VIGOR Seattle's 0.100817 m/px gives a 32.3 m half-footprint lattice; Chicago's names put there do not fit
+    # VIGOR Seattle's 0.100817 m/px gives a 32.3 m half-footprint lattice; Chicago's names put
+    # there do not fit
     (root / "splits" / "Seattle" / "satellite_list.txt").write_text("\n".join(names) + "\n")
     with pytest.raises(
         ValueError, match=r"not on a lattice of half their footprint \(median spacing 35\.\d m"
