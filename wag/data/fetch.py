@@ -76,8 +76,9 @@ def read_key(env_var: str) -> str:
     key = os.environ.get(env_var, "").strip()
     if not key:
         raise FetchError(
-            f"environment variable {env_var} is not set or empty; export {env_var}=<your Google Maps "
-            "Platform API key> (the key is read from the environment only and never written anywhere)"
+            f"environment variable {env_var} is not set or empty; "
+            f"export {env_var}=<your Google Maps Platform API key> "
+            "(the key is read from the environment only and never written anywhere)"
         )
     return key
 
@@ -124,7 +125,8 @@ class TokenBucket:
 
 @dataclass(frozen=True)
 class RetryPolicy:
-    """Exponential back-off: attempt ``a`` (0-based) waits ``min(max_s, base_s 2^a) * U[0.5, 1)``."""
+    """Exponential back-off: attempt ``a`` (0-based) waits
+    ``min(max_s, base_s 2^a) * U[0.5, 1)``."""
 
     max_attempts: int = 8
     base_s: float = 1.0
@@ -204,8 +206,10 @@ class ApiClient:
                     self._count("key_rejected")
                     raise InvalidKeyError(
                         redact(
-                            f"{what}: the API rejected the key (HTTP {exc.code}{detail}); check that the key is valid, "
-                            "that the API is enabled for it and billing is on, then rerun the same command",
+                            f"{what}: the API rejected the key (HTTP {exc.code}{detail}); "
+                            "check that the key is valid, "
+                            "that the API is enabled for it and billing is on, "
+                            "then rerun the same command",
                             self.key,
                         )
                     ) from None

@@ -11,9 +11,11 @@ one equirectangular panorama (full sphere, horizon at the middle row, as VIGOR's
 Cache (``route_dir`` is ``<data root>/real/<area>/routes/<route>``)::
 
     route_dir/meta/<k>.json          the metadata answer of point k (no key)
-    route_dir/views/<k>_<h>[_p<p>].<ext>  view of point k at heading h (and pitch p) degrees, as served
+    route_dir/views/<k>_<h>[_p<p>].<ext>
+                                     view of point k at heading h (and pitch p) degrees, as served
     route_dir/pano/<k>.png           the assembled panorama
-    route_dir/route.json             points (requested and snapped lat/lon, xy, pano id, date), settings
+    route_dir/route.json             points (requested and snapped lat/lon, xy, pano id, date),
+                                     settings
 
 All writes are atomic and happen after the body decoded; reruns skip what is cached.
 """
@@ -97,7 +99,8 @@ def assemble_panorama(
     pitches = [0.0] * len(views) if pitches_deg is None else list(pitches_deg)
     if not len(views) == len(headings_deg) == len(pitches):
         raise ValueError(
-            f"{len(views)} views, {len(headings_deg)} headings and {len(pitches)} pitches must match"
+            f"{len(views)} views, {len(headings_deg)} headings and {len(pitches)} pitches "
+            "must match"
         )
     best = np.full(len(d), -np.inf)
     pano = np.zeros((len(d), 3), dtype=np.float64)
@@ -132,7 +135,8 @@ def _bilinear(img: np.ndarray, r: np.ndarray, c: np.ndarray) -> np.ndarray:
 
 
 def resample_route(latlon: np.ndarray, frame: LocalFrame, spacing_m: float | None) -> np.ndarray:
-    """Points every ``spacing_m`` metres along the polyline ``(N, 2)`` lat/lon (``None``: as given)."""
+    """Points every ``spacing_m`` metres along the polyline ``(N, 2)`` lat/lon (``None``: as
+    given)."""
     latlon = np.asarray(latlon, dtype=np.float64)
     if latlon.ndim != 2 or latlon.shape[1] != 2 or len(latlon) < 1:
         raise FetchError(f"a route needs (N, 2) lat/lon points; got shape {latlon.shape}")

@@ -15,7 +15,8 @@ The crop also trims Google's logo strip when it is small enough.
 
 Cache (``area_dir`` is ``<data root>/real/<area>``)::
 
-    area_dir/tiles/<i>_<j>.png     the image as served, for tile (row i from north, column j from west)
+    area_dir/tiles/<i>_<j>.png     the image as served, for tile (row i from north, column j
+                                   from west)
     area_dir/tiles.json            grid, frame, zoom, size, crop per row, provenance, license note
 
 Every file is written atomically after the whole body decoded; a tile already cached and
@@ -52,8 +53,9 @@ METADATA_FORMAT = "wag-real-tiles"
 METADATA_VERSION = 1
 LICENSE_NOTE = (
     "Google Maps Platform imagery: use is governed by the Google Maps Platform Terms of Service "
-    "(https://cloud.google.com/maps-platform/terms). Keep attribution, do not redistribute the cached "
-    "images, and respect the caching limits of the terms; wag stores them only for local research use."
+    "(https://cloud.google.com/maps-platform/terms). Keep attribution, do not redistribute the "
+    "cached images, and respect the caching limits of the terms; wag stores them only for local "
+    "research use."
 )
 
 
@@ -152,7 +154,8 @@ def choose_zoom(
 def bbox_grid(
     bbox: tuple[float, float, float, float], tile_m: float
 ) -> tuple[LocalFrame, TileGrid]:
-    """``(lat_min, lon_min, lat_max, lon_max)`` -> frame at the south-west corner and the grid covering it."""
+    """``(lat_min, lon_min, lat_max, lon_max)`` -> frame at the south-west corner and the grid
+    covering it."""
     lat_min, lon_min, lat_max, lon_max = bbox
     if not (-85 < lat_min < lat_max < 85 and -180 <= lon_min < lon_max <= 180):
         raise FetchError(
@@ -216,7 +219,8 @@ def tile_path(area_dir: Path, i: int, j: int) -> Path:
 
 
 def decode_image(body: bytes, size: tuple[int, int] | None = None) -> Image.Image:
-    """Decode an image completely (raises ``ValueError`` if truncated, corrupt or of the wrong size)."""
+    """Decode an image completely (raises ``ValueError`` if truncated, corrupt or of the wrong
+    size)."""
     try:
         im = Image.open(io.BytesIO(body))
         im.load()
@@ -275,7 +279,8 @@ def check_same_plan(area_dir: Path, plan: TilePlan) -> None:
     diff = [k for k in PLAN_KEYS if old.get(k) != new[k]]
     if diff:
         raise FetchError(
-            f"{area_dir} holds tiles fetched with other {diff} ({', '.join(f'{k}={old.get(k)}' for k in diff)}); "
+            f"{area_dir} holds tiles fetched with other {diff} "
+            f"({', '.join(f'{k}={old.get(k)}' for k in diff)}); "
             "fetch into another --out folder or delete that one"
         )
 

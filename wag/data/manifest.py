@@ -154,7 +154,8 @@ def parse_manifest(raw: Any, path: Path) -> Manifest:
     _check_keys(raw, ("version", "entries"), (), f"{path}")
     if raw["version"] != SCHEMA_VERSION:
         raise ManifestError(
-            f"{path}: field 'version' is {raw['version']!r}; this wag reads version {SCHEMA_VERSION}"
+            f"{path}: field 'version' is {raw['version']!r}; "
+            f"this wag reads version {SCHEMA_VERSION}"
         )
     if not isinstance(raw["entries"], list):
         raise ManifestError(f"{path}: field 'entries' must be a list")
@@ -269,15 +270,21 @@ class FileStatus:
         if self.status == "present":
             return f"present  {self.entry}: {self.label} (no checksum recorded)"
         if self.status == "missing":
-            return f"MISSING  {self.entry}: {self.label}\n         make or fetch it with: {self.command}"
+            return (
+                f"MISSING  {self.entry}: {self.label}\n"
+                f"         make or fetch it with: {self.command}"
+            )
         if self.status == "size":
             return (
-                f"CORRUPT  {self.entry}: {self.label}\n         expected size {self.expected_size} bytes, "
-                f"actual {self.actual_size}\n         make or fetch it again with: {self.command}"
+                f"CORRUPT  {self.entry}: {self.label}\n"
+                f"         expected size {self.expected_size} bytes, actual {self.actual_size}\n"
+                f"         make or fetch it again with: {self.command}"
             )
         return (
-            f"CORRUPT  {self.entry}: {self.label}\n         expected sha256 {self.expected_sha256}\n"
-            f"         actual   sha256 {self.actual_sha256}\n         make or fetch it again with: {self.command}"
+            f"CORRUPT  {self.entry}: {self.label}\n"
+            f"         expected sha256 {self.expected_sha256}\n"
+            f"         actual   sha256 {self.actual_sha256}\n"
+            f"         make or fetch it again with: {self.command}"
         )
 
 

@@ -66,7 +66,10 @@ PROTOCOL_CITIES = {
     "cross": {"train": ("NewYork", "Seattle"), "test": ("SanFrancisco", "Chicago")},
 }
 FIELDS_PER_LINE = 13
-GET_VIGOR = "request VIGOR from its authors (github.com/Jeff-Zilence/VIGOR) and unpack it so that ROOT/<City>/ and ROOT/splits/ exist"
+GET_VIGOR = (
+    "request VIGOR from its authors (github.com/Jeff-Zilence/VIGOR) and unpack it so that "
+    "ROOT/<City>/ and ROOT/splits/ exist"
+)
 
 
 class VigorError(ValueError):
@@ -121,8 +124,9 @@ def parse_sat_name(name: str, where: str = "") -> tuple[float, float]:
 
 
 def offset_to_dxy(offsets_rc: np.ndarray, m_per_px: float) -> np.ndarray:
-    """Split-file pixel offsets ``(..., 2)`` (row, column) -> ``(..., 2)`` float64 metres (east, north)
-    of the panorama relative to the aerial image's centre (see the module docstring)."""
+    """Split-file pixel offsets ``(..., 2)`` (row, column) -> ``(..., 2)`` float64 metres
+    (east, north) of the panorama relative to the aerial image's centre (see the module
+    docstring)."""
     rc = np.asarray(offsets_rc, dtype=np.float64)
     return np.stack([-rc[..., 1] * m_per_px, -rc[..., 0] * m_per_px], axis=-1)
 
@@ -133,7 +137,8 @@ def parse_split_line(line: str, city: str, source: str) -> VigorRecord:
     if len(fields) != FIELDS_PER_LINE:
         raise VigorError(
             f"{source}: expected {FIELDS_PER_LINE} space-separated fields (panorama, then 4 x "
-            f"(satellite, row offset, column offset)); got {len(fields)}. Re-extract the split file from VIGOR."
+            f"(satellite, row offset, column offset)); got {len(fields)}. "
+            "Re-extract the split file from VIGOR."
         )
     where = f"{source}: "
     _, lat, lng = parse_pano_name(fields[0], where)
@@ -281,7 +286,8 @@ class VigorDataset:
             self.records += read_split(self.city[c].split_dir / SPLIT_FILES[protocol][split], c)
         if not self.records:
             raise VigorError(
-                f"the {protocol}-area {split} split of {list(cities)} under {self.root} has no lines"
+                f"the {protocol}-area {split} split of {list(cities)} under {self.root} "
+                "has no lines"
             )
         self.locations_xy = np.array(
             [self.city[r.city].xy_of_latlon(r.pano_latlon) for r in self.records]
@@ -318,12 +324,14 @@ class VigorDataset:
         return offset_to_dxy(rec.offsets_rc, METERS_PER_PIXEL[rec.city])
 
     def satellite_centers_xy(self, k: int) -> np.ndarray:
-        """``(4, 2)`` float64 metres: centres of the four satellites of sample ``k`` (file names)."""
+        """``(4, 2)`` float64 metres: centres of the four satellites of sample ``k`` (file
+        names)."""
         rec = self.records[k]
         return self.city[rec.city].xy_of_latlon(np.array([parse_sat_name(s) for s in rec.sats]))
 
     def semi_positives(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """All three semi-positives: ``(3, S, S, 3)`` uint8 images and ``(3, 2)`` offsets (metres)."""
+        """All three semi-positives: ``(3, S, S, 3)`` uint8 images and ``(3, 2)`` offsets
+        (metres)."""
         rec = self.records[k]
         return np.stack([self._aerial(rec, m) for m in (1, 2, 3)]), self.satellite_offsets_xy(k)[1:]
 
@@ -344,7 +352,8 @@ class VigorDataset:
         )
 
     def database(self, city: str) -> tuple[list[Path], np.ndarray]:
-        """Retrieval database of a city: every satellite path and ``(N, 2)`` float64 centres (metres)."""
+        """Retrieval database of a city: every satellite path and ``(N, 2)`` float64 centres
+        (metres)."""
         if city not in self.city:
             raise VigorError(f"city {city!r} is not loaded; loaded: {list(self.city)}")
         c = self.city[city]
@@ -377,7 +386,8 @@ def vigor_pair_dataset(data_conf: dict, split: str) -> VigorDataset | VigorSubse
     root = data_conf.get("root")
     if not root:
         raise VigorError(
-            "data.source 'vigor' needs data.root, the VIGOR folder (wag train ... --data vigor --root PATH)"
+            "data.source 'vigor' needs data.root, the VIGOR folder "
+            "(wag train ... --data vigor --root PATH)"
         )
     protocol = data_conf.get("protocol") or "same"
     ds = VigorDataset(
