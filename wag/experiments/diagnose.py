@@ -1,4 +1,5 @@
-"""What generalises: the networks' measurements along the routes of unseen worlds (``wag diagnose``).
+"""What generalises: the networks' measurements along the routes of unseen worlds
+(``wag diagnose``).
 
 For each world seed and network, every route step's query is compared with the world's whole tile
 database (the filter's view) and the test region's retrieval table is measured (the loss

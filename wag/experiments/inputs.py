@@ -91,7 +91,8 @@ def checkpoint_sha256(name: str) -> str:
 
 
 def fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
-    """What identifies a run's inputs besides its config: the checkpoint's sha256, the world's version."""
+    """What identifies a run's inputs besides its config: the checkpoint's sha256, the world's
+    version."""
     world = world_for(conf["world"]["preset"], conf["world"]["seed"])
     return {
         "checkpoint_sha256": checkpoint_sha256(conf["system"]["checkpoint"]),
@@ -173,7 +174,8 @@ def route_panoramas(
     n: int,
     progress: bool = True,
 ) -> np.ndarray:
-    """``(n, H, W, 3)`` uint8 panoramas at the first ``n`` route points, rendered once and cached."""
+    """``(n, H, W, 3)`` uint8 panoramas at the first ``n`` route points, rendered once and
+    cached."""
     folder = _route_dir(world, route, size, capture)
     xy = np.asarray(route.xy, dtype=np.float64)[:n]
     key = hashlib.sha256(
@@ -184,7 +186,8 @@ def route_panoramas(
         found = json.loads(meta_path.read_text())
         if found.get("xy_sha256") != key:
             raise RuntimeError(
-                f"route panorama cache {folder} was rendered for other route points; delete it and rerun"
+                f"route panorama cache {folder} was rendered for other route points; "
+                "delete it and rerun"
             )
     else:
         write_json(
@@ -296,7 +299,8 @@ VIEW_HW = (128, 512)
 
 class _ReplayWorld:
     """A world whose ``iter_tiles`` replays the last request's images, so that several networks
-    embed each block of tiles from one rendering (one block in memory: 4096 tiles, 50 MB at 64 px)."""
+    embed each block of tiles from one rendering (one block in memory: 4096 tiles, 50 MB at
+    64 px)."""
 
     def __init__(self, world: WorldLike, on_render: Any = None) -> None:
         self._world = world
@@ -476,7 +480,8 @@ def measurement_fit(
     """Maximum-likelihood fits on validation pairs of the network's validation worlds
     (:func:`fit_worlds`), cached per network:
     ``{"beta": 1/mean(d), "sigma": sqrt(mean(z^2)), "n_pairs", "mean_d", "worlds", "source", ...}``
-    (``source``: shipped, cache or computed). ``compute=False`` returns ``None`` instead of fitting."""
+    (``source``: shipped, cache or computed). ``compute=False`` returns ``None`` instead of
+    fitting."""
     from wag.filter.measurement import fit_exponential_beta, fit_gaussian_sigma
 
     sha = checkpoint_sha256(checkpoint)

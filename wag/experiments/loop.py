@@ -91,7 +91,8 @@ class RunInputs:
             raise ValueError(f"truth_xy must be (T, 2) with T >= 2; got shape {t.shape}")
         if self.queries.ndim != 2 or len(self.queries) != len(t):
             raise ValueError(
-                f"queries must be (T, D) with T = {len(t)} route points; got shape {self.queries.shape}"
+                f"queries must be (T, D) with T = {len(t)} route points; "
+                f"got shape {self.queries.shape}"
             )
 
     def truncated(self, max_steps: int | None) -> RunInputs:

@@ -53,8 +53,10 @@ DEFAULTS: dict[str, Any] = {
     # cell_m: the grid filter's cell side in metres (null: a quarter tile, 15 m in Chicago).
     "filter": {"resampler": "systematic", "ess_threshold": None, "cell_m": None},
     "embedding": {
-        # tile and panorama image sizes are the network's input sizes (ModelConfig.aerial_px, pano_hw)
-        "panorama_capture": None,  # ground capture of the route views; None = the world's evaluation capture
+        # tile and panorama image sizes are the network's input sizes (ModelConfig.aerial_px,
+        # pano_hw); panorama_capture: the ground capture of the route views (None = the world's
+        # evaluation capture)
+        "panorama_capture": None,
         "storage_dtype": "float32",  # tile database storage: float32 | bfloat16 | int8
     },
     "converged_m": None,  # convergence threshold on the RMS particle distance; None = tile size

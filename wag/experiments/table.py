@@ -178,12 +178,18 @@ def format_results(agg: pd.DataFrame) -> str:
             if r is None:
                 line = f"{exp:<12} {system:<13} {0:>5d} {'':>6}"
             else:
-                line = f"{exp:<12} {system:<13} {r['n_seeds']:>5d} {r['n_converged']:>3d}/{r['n_seeds']:<2d}"
+                line = (
+                    f"{exp:<12} {system:<13} {r['n_seeds']:>5d} "
+                    f"{r['n_converged']:>3d}/{r['n_seeds']:<2d}"
+                )
             for m in METRICS:
                 if r is None:
                     ours = "not run"
                 else:
-                    ours = f"{_num(r[f'{m}_median'], m)} [{_num(r[f'{m}_min'], m)}, {_num(r[f'{m}_max'], m)}]"
+                    ours = (
+                        f"{_num(r[f'{m}_median'], m)} "
+                        f"[{_num(r[f'{m}_min'], m)}, {_num(r[f'{m}_max'], m)}]"
+                    )
                 line += f"  {ours + ' | ' + _paper(exp, system, m):<{width}}"
             lines.append(line.rstrip())
     worlds = sorted(set(int(v) for v in agg.get("n_worlds", [1])))
@@ -191,17 +197,22 @@ def format_results(agg: pd.DataFrame) -> str:
         "",
         *(
             [
-                f"runs over {'/'.join(map(str, worlds))} unseen world seeds of the preset (--world-seeds)"
+                f"runs over {'/'.join(map(str, worlds))} unseen world seeds of the preset "
+                "(--world-seeds)"
             ]
             if worlds != [1]
             else []
         ),
-        "ours: median [min, max] over seeds. conv.: seeds whose RMS particle distance to the truth ends within",
-        "one tile and stays there; the convergence step is the first such step (0-based, = odometry updates",
+        "ours: median [min, max] over seeds. "
+        "conv.: seeds whose RMS particle distance to the truth ends within",
+        "one tile and stays there; "
+        "the convergence step is the first such step (0-based, = odometry updates",
         "before it), '-' when half the seeds or more never converge.",
         f"paper: {PAPER_CITATION},",
-        "Table summary_results (Chicago C-1..C-3), Table sing_acc (Singapore; its baseline is CVM-Net),",
-        "Section 'Trinomial loss ablation' (no-trinomial on C-1). n/a = not reported; '-' = did not converge.",
+        "Table summary_results (Chicago C-1..C-3), "
+        "Table sing_acc (Singapore; its baseline is CVM-Net),",
+        "Section 'Trinomial loss ablation' (no-trinomial on C-1). "
+        "n/a = not reported; '-' = did not converge.",
     ]
     return "\n".join(lines) + "\n"
 
