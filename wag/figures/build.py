@@ -81,8 +81,8 @@ def area_marks() -> dict[str, float]:
 def measured_similarity_times(
     quick: bool, dims: tuple[int, ...] = (128, fc.PAPER_EMBED_DIM), seed: int = 0
 ) -> dict[int, float]:
-    """Seconds per similarity on this machine with the filter's :class:`wag.similarity.TileEmbeddings`
-    (float32), per embedding size: ``{dim: s}``.
+    """Seconds per similarity on this machine with the filter's
+    :class:`wag.similarity.TileEmbeddings` (float32), per embedding size: ``{dim: s}``.
 
     The database holds ``2^16 / (dim / 128)`` tiles (32 MB; a quarter of that in quick mode) so it
     fits in memory at any ``dim``. Timed single-threaded as CPU time of the calling thread
@@ -168,7 +168,8 @@ def cost_frame(sources: dict[str, float]) -> pd.DataFrame:
 
 
 def build_loss(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -> list[Path]:
-    """Table retrieval (loss ablation) and the top-5 pictures of the baseline and trinomial networks."""
+    """Table retrieval (loss ablation) and the top-5 pictures of the baseline and trinomial
+    networks."""
     from wag.experiments.inputs import world_for
 
     res = fn.loss_ablation(quick, runs_dir, train=train)
@@ -176,8 +177,9 @@ def build_loss(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -
         res["frame"],
         out_dir,
         "retrieval",
-        note="Recall in percent on test queries of the synthetic Chicago (database: the test region's "
-        "tiles). Paper: VIGOR's network (binomial loss, no trinomial training) reaches 41.1 % "
+        note="Recall in percent on test queries of the synthetic Chicago "
+        "(database: the test region's tiles). "
+        "Paper: VIGOR's network (binomial loss, no trinomial training) reaches 41.1 % "
         "recall@1 on positive and 3.7 % on semi-positive queries.",
         floatfmt=".1f",
     )
@@ -244,7 +246,8 @@ def build_measurement(out_dir: Path, quick: bool, runs_dir: Path, train: bool = 
         fn.measurement_fit_frame(pairs),
         out_dir,
         "measurement_fit",
-        note="Validation pairs (positive + semi-positive) of the synthetic Chicago's validation region; "
+        note="Validation pairs (positive + semi-positive) of the synthetic Chicago's "
+        "validation region; "
         "maximum-likelihood fits (wag.filter.measurement). KS: Kolmogorov-Smirnov statistic "
         "(lower is better); log-likelihoods compare models of the same variable only.",
         floatfmt=".3f",

@@ -166,7 +166,8 @@ def fig_computation(
     marks: Mapping[str, float] | None = None,
     axes: list[Axes] | None = None,
 ) -> Figure:
-    """Paper Fig. computation: similarity time per filter step against area, one panel per timing source.
+    """Paper Fig. computation: similarity time per filter step against area, one panel per timing
+    source.
 
     Args:
         areas_km2: ``(A,)`` increasing areas (km^2).

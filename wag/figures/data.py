@@ -1,4 +1,5 @@
-"""What the run figures need, read from (or made by) the experiment stage: the I/O edge of the figures.
+"""What the run figures need, read from (or made by) the experiment stage: the I/O edge of the
+figures.
 
 * :func:`ensure_runs` makes sure the runs exist (:func:`wag.experiments.runner.run_many`
   reuses finished ones) and returns their summaries; :func:`step_curves` stacks a per-step column
@@ -36,7 +37,8 @@ def _canon(conf: dict) -> str:
 
 
 def matching_runs(summaries: pd.DataFrame, conf: dict) -> pd.DataFrame:
-    """The rows of ``summaries`` (``load_summaries``) whose run used exactly the configuration ``conf``."""
+    """The rows of ``summaries`` (``load_summaries``) whose run used exactly the configuration
+    ``conf``."""
     rows = summaries[
         (summaries["experiment"] == conf["experiment"])
         & (summaries["system"] == conf["system"]["name"])
@@ -117,7 +119,8 @@ def step_table(summary_path: str | Path) -> pd.DataFrame:
 
 
 def step_curves(summaries: pd.DataFrame, experiment: str, column: str) -> dict[str, np.ndarray]:
-    """``{system: (S, T) column per step}`` over the seeds of ``experiment`` (cut to the shortest run)."""
+    """``{system: (S, T) column per step}`` over the seeds of ``experiment`` (cut to the shortest
+    run)."""
     out = {}
     rows = summaries[summaries["experiment"] == experiment]
     for system, g in rows.groupby("system", sort=False):

@@ -131,7 +131,8 @@ def fig_our_meas_model(
         half_normal(sigma),
         color=_MODEL_COLOR,
         linewidth=2,
-        label=rf"Gaussian model $N(z; 0, \hat\sigma)$ on $z \geq 0$, $\hat\sigma$={sigma:.3f} (Eq. 4)",
+        label=rf"Gaussian model $N(z; 0, \hat\sigma)$ on $z \geq 0$, "
+        rf"$\hat\sigma$={sigma:.3f} (Eq. 4)",
     )
     ax.plot(
         x, half_normal(sigma_paper), **PAPER_STYLE, label=rf"paper's $\sigma$ = {sigma_paper:g}"
@@ -173,7 +174,8 @@ def _ecdf_panel(
 def fig_meas_goodness_of_fit(
     d: np.ndarray, z: np.ndarray, beta: float, sigma: float, axes: list[Axes] | None = None
 ) -> Figure:
-    """Goodness of fit of both models: empirical vs model CDF, with the Kolmogorov-Smirnov statistic.
+    """Goodness of fit of both models: empirical vs model CDF, with the Kolmogorov-Smirnov
+    statistic.
 
     Args:
         d: ``(n,)`` Euclidean distances of positive + semi-positive pairs (baseline's measurement).

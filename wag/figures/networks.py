@@ -182,8 +182,9 @@ def fig_examples(world, example: dict, title: str, size_px: int = 96):
 
 
 def measurement_pairs(quick: bool, checkpoints: dict[str, str] | None = None) -> dict[str, dict]:
-    """Validation pair statistics per network (``{"baseline": checkpoint, "trinomial": checkpoint}``,
-    the shipped ones by default), on the validation worlds the experiments fit their models on
+    """Validation pair statistics per network
+    (``{"baseline": checkpoint, "trinomial": checkpoint}``, the shipped ones by default), on the
+    validation worlds the experiments fit their models on
     (:func:`wag.experiments.inputs.fit_worlds` of each network; never an experiment world).
 
     The same as :func:`wag.experiments.inputs.validation_pairs` for each network (same queries
@@ -226,7 +227,8 @@ def measurement_figures(pairs: dict[str, dict]) -> dict:
 
 
 def measurement_fit_frame(pairs: dict[str, dict]) -> pd.DataFrame:
-    """Both models fitted on both networks' validation pairs: parameter, KS statistic, log-likelihood."""
+    """Both models fitted on both networks' validation pairs: parameter, KS statistic,
+    log-likelihood."""
     from wag.filter.measurement import ExponentialModel, GaussianModel, goodness_of_fit
 
     rows = []

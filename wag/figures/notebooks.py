@@ -100,7 +100,8 @@ def setup(quick: bool = False) -> tuple[Path, Path]:
 
 def _inline_figures() -> None:
     """In IPython, show the :class:`matplotlib.figure.Figure` a cell returns as an inline PNG
-    (the ``fig_*`` functions build figures without pyplot, which Jupyter does not display by itself)."""
+    (the ``fig_*`` functions build figures without pyplot, which Jupyter does not display by
+    itself)."""
     try:
         from IPython import get_ipython
     except ImportError:
@@ -123,7 +124,8 @@ def notebook_paths(root: str | Path | None = None) -> list[Path]:
 
 
 def parameters_cell_index(nb: nbformat.NotebookNode) -> int:
-    """Index of the code cell tagged ``parameters``; raises ``ValueError`` if there is not exactly one."""
+    """Index of the code cell tagged ``parameters``; raises ``ValueError`` if there is not exactly
+    one."""
     hits = [
         k
         for k, c in enumerate(nb.cells)
@@ -139,7 +141,8 @@ def parameters_cell_index(nb: nbformat.NotebookNode) -> int:
 def inject_parameters(
     nb: nbformat.NotebookNode, parameters: Mapping[str, Any]
 ) -> nbformat.NotebookNode:
-    """Return a copy of ``nb`` with a cell ``NAME = repr(value)`` per parameter after the parameters cell."""
+    """Return a copy of ``nb`` with a cell ``NAME = repr(value)`` per parameter after the
+    parameters cell."""
     nb = nbformat.from_dict(nb)  # deep copy
     k = parameters_cell_index(nb)
     source = "# Parameters injected by wag.figures.notebooks\n" + "".join(
@@ -196,7 +199,8 @@ def execute_notebook(
 
 
 def output_problems(nb: nbformat.NotebookNode) -> list[str]:
-    """What keeps ``nb`` from being committed: cells with outputs or execution counts (empty list if clean)."""
+    """What keeps ``nb`` from being committed: cells with outputs or execution counts (empty list
+    if clean)."""
     problems = []
     for k, cell in enumerate(nb.cells):
         if cell.cell_type != "code":
@@ -209,7 +213,8 @@ def output_problems(nb: nbformat.NotebookNode) -> list[str]:
 
 
 def clear_outputs(path: str | Path) -> bool:
-    """Strip outputs and execution counts from a notebook file in place; return whether it changed."""
+    """Strip outputs and execution counts from a notebook file in place; return whether it
+    changed."""
     from wag.io import write_text
 
     path = Path(path)

@@ -27,7 +27,8 @@ def retrieval_frame(
     paper_network: str = "baseline",
     labels: Mapping[str, str] | None = None,
 ) -> pd.DataFrame:
-    """One row per (network, query kind): recalls and hit rate in percent, the paper's recall@1 beside.
+    """One row per (network, query kind): recalls and hit rate in percent, the paper's recall@1
+    beside.
 
     Args:
         results: ``{network: {"positive": RetrievalResult, "semi_positive": RetrievalResult}}``
@@ -70,7 +71,8 @@ def fig_retrieval_examples(
     """Query panoramas with their top-5 tiles; the query's own tile is framed in green.
 
     Args:
-        panoramas: ``(Q, H, W, 3)`` uint8 query panoramas (north at the centre column or as rendered).
+        panoramas: ``(Q, H, W, 3)`` uint8 query panoramas (north at the centre column or as
+            rendered).
         top_tiles: ``(Q, K, h, w, 3)`` uint8 images of the ``K`` best tiles, best first.
         is_true: ``(Q, K)`` bool, whether each retrieved tile is the one the query stands in.
         top_sims: ``(Q, K)`` cosine similarities.

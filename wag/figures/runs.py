@@ -240,7 +240,8 @@ def fig_bam(
     n_particles: int | None = None,
     axes: list[Axes] | None = None,
 ) -> Figure:
-    """Paper Fig. bam: (a) the initial particle cloud on the whole map, (b) the final solution, zoomed.
+    """Paper Fig. bam: (a) the initial particle cloud on the whole map, (b) the final solution,
+    zoomed.
 
     Args:
         map_image, bounds: the whole map (see :func:`fig_path`).
@@ -304,7 +305,8 @@ def fig_bam(
     ax_b.set_title(f"(b) final solution: {d1:.0f} m from the truth (paper: 21 m)")
     _legend(ax_b, loc="lower left")
     fig.suptitle(
-        "Paper Fig. bam: from a 2.97 km Gaussian prior to a tile-sized posterior (Chicago C-1, WAG)",
+        "Paper Fig. bam: from a 2.97 km Gaussian prior to a tile-sized posterior "
+        "(Chicago C-1, WAG)",
         fontsize=11,
     )
     return fig
@@ -381,7 +383,8 @@ def fig_vig_conv(
     paper_average_m: Mapping[str, float | None] | None = None,
     ax: Axes | None = None,
 ) -> Figure:
-    """Paper Fig. vig_conv, the trinomial ablation: WAG vs the same system without trinomial training."""
+    """Paper Fig. vig_conv, the trinomial ablation: WAG vs the same system without trinomial
+    training."""
     return fig_err_conv(
         errors,
         paper_average_m,
@@ -503,7 +506,8 @@ def fig_exp_pf(
     max_points: int = 20_000,
     ax: Axes | None = None,
 ) -> Figure:
-    """Paper Fig. exp_pf: final particle dispersion of each system on the map, WAG's cloud in an inset.
+    """Paper Fig. exp_pf: final particle dispersion of each system on the map, WAG's cloud in an
+    inset.
 
     Args:
         final_clouds: ``{system: (N, 2) particles after the last step}`` (e.g. baseline, wag).

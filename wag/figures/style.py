@@ -1,4 +1,5 @@
-"""One look for every figure: colours per system, a paper-reference style, axes helpers, PNG writing.
+"""One look for every figure: colours per system, a paper-reference style, axes helpers, PNG
+writing.
 
 Every ``fig_*`` function in :mod:`wag.figures` takes an optional ``ax`` (or ``axes``); when it
 is ``None`` it makes its own figure with :func:`new_axes`. Figures are made with the object

@@ -63,7 +63,8 @@ def summary_results_frame(
     experiments: tuple[str, ...] = ("chicago-c1", "chicago-c2", "chicago-c3"),
     systems: tuple[str, ...] = ("baseline", "wag", "no-trinomial"),
 ) -> pd.DataFrame:
-    """Table summary_results: one row per (metric, system), per experiment an "ours" and a "paper" column.
+    """Table summary_results: one row per (metric, system), per experiment an "ours" and a "paper"
+    column.
 
     Systems with no run under any of ``experiments`` are left out; missing cells read ``not run``.
     """
@@ -132,5 +133,6 @@ def compare_line(agg: pd.DataFrame, experiment: str, system: str, metric: str) -
         paper = "n/a" if p is None else (p if isinstance(p, str) else f"{_fmt_paper(p)}{unit}")
     return (
         f"{name}, {experiment}, {METRIC_LABELS[metric].split(' (')[0]}: {_ours(row, metric)}"
-        f"{unit if metric != 'convergence_step' else ''} over {int(row['n_seeds'])} seed(s) (paper: {paper})"
+        f"{unit if metric != 'convergence_step' else ''} over {int(row['n_seeds'])} seed(s) "
+        f"(paper: {paper})"
     )
