@@ -3,7 +3,8 @@ and the exact grid (histogram) filter with the same models and step records.
 
 >>> pf = ParticleFilter(grid, GaussianModel(sigma=0.1), MotionModel(noise_frac=0.02),
 ...                     n_particles=100_000, rng=np.random.default_rng(0))  # doctest: +SKIP
->>> pf.init_gaussian(mean_xy, 2970.0); records = pf.run(odometry, similarities, truth)  # doctest: +SKIP
+>>> pf.init_gaussian(mean_xy, 2970.0)  # doctest: +SKIP
+>>> records = pf.run(odometry, similarities, truth)  # doctest: +SKIP
 >>> gf = GridFilter(grid, GaussianModel(sigma=0.1), MotionModel(noise_frac=0.02))  # doctest: +SKIP
 >>> gf.init_gaussian(mean_xy, 2970.0)  # doctest: +SKIP
 >>> records = gf.run(odometry, similarities, truth)  # doctest: +SKIP

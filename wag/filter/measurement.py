@@ -244,7 +244,8 @@ class GaussianModel(MeasurementModel):
 
     @classmethod
     def fit(cls, z: np.ndarray) -> GaussianModel:
-        """Fit sigma to validation ``z`` of positive and semi-positive pairs (see :func:`pair_z_values`)."""
+        """Fit sigma to validation ``z`` of positive and semi-positive pairs (see
+        :func:`pair_z_values`)."""
         return cls(sigma=fit_gaussian_sigma(z))
 
     def tile_log_likelihood(

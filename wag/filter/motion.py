@@ -99,11 +99,13 @@ class MotionModel:
         u = np.asarray(odometry_xy, dtype=np.float64).reshape(-1)
         if u.shape != (2,) or not np.all(np.isfinite(u)):
             raise ValueError(
-                f"odometry_xy must be a finite (2,) east/north displacement in metres; got {odometry_xy!r}"
+                "odometry_xy must be a finite (2,) east/north displacement in metres; "
+                f"got {odometry_xy!r}"
             )
         if particles_xy.dtype != np.float32 or particles_xy.ndim != 2 or particles_xy.shape[1] != 2:
             raise ValueError(
-                f"particles_xy must be (N, 2) float32; got {particles_xy.dtype} {particles_xy.shape}"
+                "particles_xy must be (N, 2) float32; "
+                f"got {particles_xy.dtype} {particles_xy.shape}"
             )
         s = self.sigma_m(u)
         if s > 0:

@@ -287,7 +287,8 @@ class ParticleFilter:
         truth_xy: np.ndarray | None = None,
         extra: dict[str, Any] | None = None,
     ) -> StepRecord:
-        """One filter step: predict (skipped if ``odometry_xy`` is None), weight, estimate, resample.
+        """One filter step: predict (skipped if ``odometry_xy`` is None), weight, estimate,
+        resample.
 
         Args:
             odometry_xy: ``(2,)`` east/north displacement since the previous step, metres, or None.
@@ -437,14 +438,16 @@ class ParticleFilter:
             truth = np.asarray(truth, dtype=np.float64)
             if truth.shape != (n_steps, 2):
                 raise ValueError(
-                    f"truth must have shape ({n_steps}, 2) = (len(odometry) + 1, 2); got {truth.shape}"
+                    f"truth must have shape ({n_steps}, 2) = (len(odometry) + 1, 2); "
+                    f"got {truth.shape}"
                 )
         if extras is not None and len(extras) != n_steps:
             raise ValueError(f"extras must hold one dict per step ({n_steps}); got {len(extras)}")
         if isinstance(similarities, np.ndarray):
             if similarities.shape != (n_steps, self.grid.n_tiles):
                 raise ValueError(
-                    f"similarities must have shape ({n_steps}, {self.grid.n_tiles}); got {similarities.shape}"
+                    f"similarities must have shape ({n_steps}, {self.grid.n_tiles}); "
+                    f"got {similarities.shape}"
                 )
             sims: Iterator[np.ndarray] = iter(similarities)
         elif callable(similarities):

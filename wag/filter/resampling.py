@@ -120,8 +120,8 @@ def systematic(
     """Systematic resampling: one uniform ``u``, slots at ``(j + u) / N``.
 
     Slot ``j`` goes to the first particle ``i`` with ``(j + u) / N < W_i`` (``W`` the cumulative
-    weights), so ``C_i = ceil(N W_i - u)`` clipped to ``[0, N]``; computed as ``floor(N W_i + 1 - u)``
-    which differs only on a set of probability zero.
+    weights), so ``C_i = ceil(N W_i - u)`` clipped to ``[0, N]``; computed as
+    ``floor(N W_i + 1 - u)`` which differs only on a set of probability zero.
     """
     w, tol = _check(weights)
     n = w.size
