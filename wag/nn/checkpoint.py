@@ -98,8 +98,10 @@ def read_checkpoint(path_or_name: str | Path, *, verify_manifest: bool = True) -
         expected = _manifest_sha(str(path_or_name))
         if expected is not None and expected != file_sha:
             raise CheckpointError(
-                f"checkpoint {path} has sha256 {file_sha} but data_manifest.yaml records {expected}; "
-                f"the file is corrupted or stale: restore it with `git checkout -- {path.name}` or {hint}"
+                f"checkpoint {path} has sha256 {file_sha} "
+                f"but data_manifest.yaml records {expected}; "
+                "the file is corrupted or stale: "
+                f"restore it with `git checkout -- {path.name}` or {hint}"
             )
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
@@ -156,7 +158,8 @@ def load_checkpoint(
 
 
 def model_from_checkpoint(obj: dict[str, Any], expect: ModelConfig | None = None) -> SiameseNet:
-    """A :class:`SiameseNet` with the checkpoint's weights; refuses a config other than ``expect``."""
+    """A :class:`SiameseNet` with the checkpoint's weights; refuses a config other than
+    ``expect``."""
     config = ModelConfig.from_dict(obj["model_config"])
     path = obj.get("meta", {}).get("path", "checkpoint")
     if expect is not None and config != expect:

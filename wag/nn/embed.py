@@ -49,10 +49,15 @@ def model_identity(model: SiameseNet) -> dict[str, Any]:
 
 
 def default_cache_dir(world: WorldLike, model: SiameseNet, size_px: int) -> Path:
-    """``<data root>/cache/embeddings/<version>-<preset>-s<seed>-<config sha>/<weights sha>-<size>px``."""
+    """The folder of the cached embeddings:
+    ``<data root>/cache/embeddings/<version>-<preset>-s<seed>-<config sha>/<weights sha>-<size>px``
+    """
     ident = model_identity(model)["weights_sha256"][:16]
     w = world_identity(world)
-    name = f"{w['world_version']}-{w['world_preset']}-s{w['world_seed']}-{(w['world_config_sha256'] or 'na')[:12]}"
+    name = (
+        f"{w['world_version']}-{w['world_preset']}-s{w['world_seed']}-"
+        f"{(w['world_config_sha256'] or 'na')[:12]}"
+    )
     return data_root() / "cache" / "embeddings" / _safe(name) / f"{ident}-{size_px}px"
 
 
@@ -220,7 +225,8 @@ def _check_meta(meta_path: Path, expected: dict) -> None:
     if diff:
         k = diff[0]
         raise EmbeddingCacheError(
-            f"embedding cache {meta_path.parent} was made for another {k}: cache has {found.get(k)!r}, "
+            f"embedding cache {meta_path.parent} was made for another {k}: "
+            f"cache has {found.get(k)!r}, "
             f"this request {expected[k]!r}; use another cache folder or delete this one"
         )
 

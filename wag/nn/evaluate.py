@@ -144,7 +144,8 @@ def query_statistics(
     true_col = col[queries.tile]
     if np.any(true_col < 0):
         raise ValueError(
-            "some queries stand in tiles outside the database; sample them with allowed_tiles=db_tiles"
+            "some queries stand in tiles outside the database; "
+            "sample them with allowed_tiles=db_tiles"
         )
     q = embed_panoramas(model, queries.panos)
     e = torch.from_numpy(tile_embeddings)

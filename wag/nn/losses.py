@@ -75,7 +75,8 @@ def pair_labels(
 def _check(sim: torch.Tensor, labels: torch.Tensor) -> None:
     if sim.ndim != 2 or sim.shape != labels.shape:
         raise ValueError(
-            f"sim and labels must be 2-D of the same shape; got {tuple(sim.shape)} and {tuple(labels.shape)}"
+            "sim and labels must be 2-D of the same shape; "
+            f"got {tuple(sim.shape)} and {tuple(labels.shape)}"
         )
 
 
@@ -101,7 +102,8 @@ def binomial_loss(
 def trinomial_loss(
     sim: torch.Tensor, labels: torch.Tensor, params: TrinomialParams = TrinomialParams()
 ) -> torch.Tensor:
-    """``L_binomial + L_semi`` (the paper's Eq. 1-2). Equals :func:`binomial_loss` without SEMI pairs."""
+    """``L_binomial + L_semi`` (the paper's Eq. 1-2). Equals :func:`binomial_loss` without SEMI
+    pairs."""
     _check(sim, labels)
     return binomial_loss(sim, labels, params) + _term(
         sim, labels == SEMI, -1.0, params.a_s, params.m_s

@@ -103,9 +103,14 @@ def entry_for(name: str, retrieval: dict | None) -> dict:
         "id": f"ckpt-{name}",
         "kind": "checkpoint",
         "description": DESCRIPTIONS[name],
-        "source": "Trained in this repository on the synthetic world (no external data or weights).",
+        "source": (
+            "Trained in this repository on the synthetic world (no external data or weights)."
+        ),
         "license": "Same as wag.",
-        "layout": f"{rel}: torch.save dict (format wag-siamese v1: model_config, state_dict, payload_sha256, meta)",
+        "layout": (
+            f"{rel}: torch.save dict "
+            "(format wag-siamese v1: model_config, state_dict, payload_sha256, meta)"
+        ),
         "root": "repo",
         "required": True,
         "command": COMMANDS[name],

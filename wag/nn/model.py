@@ -78,7 +78,8 @@ class ModelConfig:
         ):
             if size % stride:
                 raise ValueError(
-                    f"ModelConfig.{name} = {size} must be a multiple of the backbone stride {stride}"
+                    f"ModelConfig.{name} = {size} must be a multiple of the backbone stride "
+                    f"{stride}"
                 )
 
     @property
@@ -114,7 +115,8 @@ class CircularWidthPad(nn.Module):
 
 
 def small_backbone(channels: tuple[int, ...], circular: bool) -> nn.Sequential:
-    """Four 3x3 conv/BN/ReLU stages with strides 2, 2, 2, 1: ``(B, 3, H, W) -> (B, C, H/8, W/8)``."""
+    """Four 3x3 conv/BN/ReLU stages with strides 2, 2, 2, 1:
+    ``(B, 3, H, W) -> (B, C, H/8, W/8)``."""
     layers: list[nn.Module] = []
     c_in = 3
     for c_out, stride in zip(channels, (2, 2, 2, 1)):
@@ -167,7 +169,8 @@ def load_vgg16_weights(backbone: nn.Sequential, path: str | Path) -> None:
     missing = sorted(set(own) - set(state))
     if missing:
         raise ValueError(
-            f"VGG16 weights file {path} lacks {missing[:4]}...; is it torchvision's vgg16 state dict?"
+            f"VGG16 weights file {path} lacks {missing[:4]}...; "
+            "is it torchvision's vgg16 state dict?"
         )
     backbone.load_state_dict({k: state[k] for k in own})
 
@@ -180,8 +183,9 @@ def load_vgg16_weights(backbone: nn.Sequential, path: str | Path) -> None:
 class SAFA(nn.Module):
     """Spatial-aware feature aggregation: ``(B, C, h, w) -> (B, K * C)``.
 
-    The channel-max map ``(B, h w)`` goes through, per head, ``Linear(hw, hw/2) -> Linear(hw/2, hw)``
-    giving a spatial weighting ``(B, K, h w)``; head ``k``'s feature is
+    The channel-max map ``(B, h w)`` goes through, per head,
+    ``Linear(hw, hw/2) -> Linear(hw/2, hw)`` giving a spatial weighting ``(B, K, h w)``; head
+    ``k``'s feature is
     ``sum_p feat[:, :, p] * weight[:, k, p]``.
     """
 
