@@ -226,12 +226,16 @@ def split_by_kind(kind: np.ndarray) -> dict[str, np.ndarray]:
 def format_table(results: dict[str, dict[str, RetrievalResult]]) -> str:
     """A plain-text table: one row per (network, query kind), recalls in percent."""
     w = max([12, *(len(n) for n in results)])
-    head = f"{'network':<{w}} {'queries':<14} {'n':>5} {'R@1':>6} {'R@5':>6} {'R@10':>6} {'R@1%':>6} {'hit':>6}"
+    head = (
+        f"{'network':<{w}} {'queries':<14} {'n':>5} "
+        f"{'R@1':>6} {'R@5':>6} {'R@10':>6} {'R@1%':>6} {'hit':>6}"
+    )
     lines = [head, "-" * len(head)]
     for net, by_kind in results.items():
         for kind, r in by_kind.items():
             lines.append(
-                f"{net:<{w}} {kind:<14} {r.n_queries:>5} {100 * r.recall_1:6.1f} {100 * r.recall_5:6.1f} "
+                f"{net:<{w}} {kind:<14} {r.n_queries:>5} "
+                f"{100 * r.recall_1:6.1f} {100 * r.recall_5:6.1f} "
                 f"{100 * r.recall_10:6.1f} {100 * r.recall_1pct:6.1f} {100 * r.hit_rate:6.1f}"
             )
     return "\n".join(lines)

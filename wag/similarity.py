@@ -312,7 +312,10 @@ class TileEmbeddings:
         return self._m.to(torch.float32).numpy()
 
     def __repr__(self) -> str:
-        return f"TileEmbeddings(n_tiles={self.n_tiles}, dim={self.dim}, dtype={self.dtype!r}, scale={self.scale!r}, kernel={self.kernel!r})"
+        return (
+            f"TileEmbeddings(n_tiles={self.n_tiles}, dim={self.dim}, dtype={self.dtype!r}, "
+            f"scale={self.scale!r}, kernel={self.kernel!r})"
+        )
 
     # -- products ------------------------------------------------------------------------
     def _queries(self, queries: np.ndarray | torch.Tensor, batched: bool) -> torch.Tensor:
@@ -323,12 +326,14 @@ class TileEmbeddings:
         want = (-1, self.dim) if batched else (self.dim,)
         if q.ndim != len(want) or q.shape[-1] != self.dim:
             raise ValueError(
-                f"queries must have shape {'(T, D)' if batched else '(D,)'} with D = {self.dim}; got {tuple(q.shape)}"
+                f"queries must have shape {'(T, D)' if batched else '(D,)'} with D = {self.dim}; "
+                f"got {tuple(q.shape)}"
             )
         n = q.norm(dim=-1)
         if not bool(((n - 1).abs() <= 1e-3).all()):
             raise ValueError(
-                "query embeddings must be finite and L2-normalised (their dot product with the tiles is the cosine similarity)"
+                "query embeddings must be finite and L2-normalised "
+                "(their dot product with the tiles is the cosine similarity)"
             )
         return q
 

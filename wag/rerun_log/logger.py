@@ -109,7 +109,8 @@ class RerunLogger:
     def for_run(
         cls, runs_dir: str | Path, experiment: str, system: str, seed: int, **kwargs: Any
     ) -> RerunLogger:
-        """The logger of one run, writing :func:`rrd_path` ``(runs_dir, experiment, system, seed)``."""
+        """The logger of one run, writing :func:`rrd_path`
+        ``(runs_dir, experiment, system, seed)``."""
         return cls(rrd_path(runs_dir, experiment, system, seed), **kwargs)
 
     def _uv(self, xy: np.ndarray) -> np.ndarray:
@@ -231,7 +232,8 @@ class RerunLogger:
         config = json.dumps(meta.get("config", {}), indent=2, sort_keys=True, default=jsonable)
         text = (
             f"# {meta['experiment']} / {meta['system']} / seed {int(meta['seed'])}\n\n"
-            f"grid: {grid.rows} x {grid.cols} tiles of {grid.tile_m:g} m, origin {grid.origin_xy}\n\n"
+            f"grid: {grid.rows} x {grid.cols} tiles of {grid.tile_m:g} m, "
+            f"origin {grid.origin_xy}\n\n"
             f"```json\n{config}\n```\n"
         )
         rec.log("config", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)

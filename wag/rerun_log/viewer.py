@@ -28,7 +28,8 @@ def rerun_executable() -> Path:
 
 
 def read_steps(path: str | Path) -> dict[str, list[int]]:
-    """Steps present per entity in a recording (static entities map to ``[]``): ``{entity: steps}``."""
+    """Steps present per entity in a recording (static entities map to ``[]``):
+    ``{entity: steps}``."""
     steps: dict[str, set[int]] = {}
     for chunk in rr.chunk.RrdReader(path).stream():
         ent = chunk.entity_path.lstrip("/")
@@ -94,11 +95,15 @@ class SnapshotUnavailable(RuntimeError):
 
 
 def vulkan_problem() -> str | None:
-    """``None`` when a Vulkan loader and at least one driver (ICD) are installed, else what is missing."""
+    """``None`` when a Vulkan loader and at least one driver (ICD) are installed, else what is
+    missing."""
     import ctypes.util
     import glob
 
-    install = f"install them with: sudo apt-get install -y --no-install-recommends {' '.join(VULKAN_PACKAGES)}"
+    install = (
+        "install them with: sudo apt-get install -y --no-install-recommends "
+        f"{' '.join(VULKAN_PACKAGES)}"
+    )
     if ctypes.util.find_library("vulkan") is None:
         return f"the Vulkan loader libvulkan.so.1 is missing (Debian package libvulkan1); {install}"
     icds = [
@@ -107,7 +112,10 @@ def vulkan_problem() -> str | None:
         for p in glob.glob(f"{d}/*.json")
     ]
     if not icds:
-        return f"no Vulkan driver is installed (Debian package mesa-vulkan-drivers provides lavapipe); {install}"
+        return (
+            "no Vulkan driver is installed (Debian package mesa-vulkan-drivers provides lavapipe); "
+            f"{install}"
+        )
     return None
 
 
@@ -299,7 +307,8 @@ def show_notebook(
     asset = os.environ.setdefault("RERUN_NOTEBOOK_ASSET", "serve-local")
     if asset not in ("serve-local", "inline"):
         raise RuntimeError(
-            f"RERUN_NOTEBOOK_ASSET={asset!r} loads the viewer from the web; set it to 'serve-local' "
+            f"RERUN_NOTEBOOK_ASSET={asset!r} loads the viewer from the web; "
+            "set it to 'serve-local' "
             f"or 'inline' (before importing rerun_notebook) to work offline"
         )
     import rerun_notebook
