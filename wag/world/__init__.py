@@ -2,8 +2,9 @@
 
 Entry points: :func:`load_world` (a :class:`World`, or real imagery through
 :func:`open_real_world`; all three kinds are :class:`WorldLike`), :func:`render_tile`,
-:class:`Route` and :func:`odometry`. See ``World`` for the renderers, :mod:`wag.world.config` for the presets and
-the capture/difficulty knobs, :mod:`wag.world.panorama` for the panorama conventions.
+:class:`Route` and :func:`odometry`. See ``World`` for the renderers, :mod:`wag.world.config` for
+the presets and the capture/difficulty knobs, :mod:`wag.world.panorama` for the panorama
+conventions.
 """
 
 from typing import TYPE_CHECKING

@@ -62,7 +62,8 @@ DEFAULTS: dict = {
         "windows": True,  # window patterns on facades (False: plain facades, for tests)
     },
     "capture": {
-        "seed": None,  # seed of the capture draws; None = the world seed (set it to swap conditions)
+        # seed of the capture draws; None = the world seed (set it to swap conditions)
+        "seed": None,
         "n_ground": 4,  # number of distinct ground captures (panorama sets)
         "sun_az_deg": 150.0,  # base sun azimuth (clockwise from north) and elevation
         "sun_el_deg": 50.0,

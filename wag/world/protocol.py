@@ -85,5 +85,6 @@ class WorldLike(Protocol):
         ...
 
     def pair_dataset(self, split: str, n: int, **kwargs: Any) -> Any:
-        """``n`` ground/aerial training pairs of ``split`` (a :class:`wag.data.pairs.PairDataset`)."""
+        """``n`` ground/aerial training pairs of ``split`` (a
+        :class:`wag.data.pairs.PairDataset`)."""
         ...

@@ -67,7 +67,8 @@ class TileWorldMixin:
     def iter_tiles(
         self, size_px: int = 64, indices: np.ndarray | None = None, batch: int = 256
     ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """Yield ``(flat_indices (B,) int64, images (B, S, S, 3) uint8)`` in the order of ``indices``."""
+        """Yield ``(flat_indices (B,) int64, images (B, S, S, 3) uint8)`` in the order of
+        ``indices``."""
         idx = (
             np.arange(self.grid.n_tiles) if indices is None else np.asarray(indices, dtype=np.int64)
         )
@@ -129,7 +130,10 @@ class RealWorld(TileWorldMixin):
         ident = {
             k: meta[k] for k in ("area", "frame", "grid", "window", "zoom", "image_px", "scale")
         }
-        self.version = f"real-{meta['area']}-{hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:12]}"
+        self.version = (
+            f"real-{meta['area']}-"
+            f"{hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:12]}"
+        )
         self._routes = self._load_routes()
         self._map_cache_dir = self.area_dir / "cache"
         self.split_regions = {"test": [self.grid.bounds]}  # split -> boxes, as wag.world.World
@@ -181,14 +185,16 @@ class RealWorld(TileWorldMixin):
             ) from None
 
     def crop_box(self, i: int) -> tuple[float, float, float, float]:
-        """``(left, top, right, bottom)`` served-pixel edges of the tile footprint for world row ``i``."""
+        """``(left, top, right, bottom)`` served-pixel edges of the tile footprint for world row
+        ``i``."""
         return tuple(self.meta["crop_box_px_by_row"][str(self.i0 + i)])
 
     def render_tile(self, i: int, j: int, size_px: int = 64) -> np.ndarray:
         """``(S, S, 3)`` uint8 north-up image of tile ``(i, j)`` (its exact footprint)."""
         if not (0 <= i < self.grid.rows and 0 <= j < self.grid.cols):
             raise RealWorldError(
-                f"tile ({i}, {j}) is off the {self.grid.rows} x {self.grid.cols} grid of {self.name}"
+                f"tile ({i}, {j}) is off the {self.grid.rows} x {self.grid.cols} grid "
+                f"of {self.name}"
             )
         im = self._served(i, j).resize(
             (size_px, size_px), Image.Resampling.BILINEAR, box=self.crop_box(i)
@@ -198,7 +204,8 @@ class RealWorld(TileWorldMixin):
     def render_aerial(
         self, center_xy: np.ndarray, footprint_m: float, size_px: int, capture: str = "aerial"
     ) -> np.ndarray:
-        """``(S, S, 3)`` uint8 north-up window of the mosaic, ``footprint_m`` wide, centred on ``center_xy``.
+        """``(S, S, 3)`` uint8 north-up window of the mosaic, ``footprint_m`` wide, centred on
+        ``center_xy``.
 
         Every output pixel is sampled from the tile its centre falls in; pixels off the grid are 0.
         """
@@ -283,19 +290,22 @@ class RealWorld(TileWorldMixin):
         capture: int = 0,
         tol_m: float = 2.0,
     ) -> np.ndarray:
-        """``(H, W, 3)`` uint8 fetched panorama nearest ``xy`` (within ``tol_m`` metres), resized."""
+        """``(H, W, 3)`` uint8 fetched panorama nearest ``xy`` (within ``tol_m`` metres),
+        resized."""
         del capture  # one capture per fetched panorama
         all_xy, paths = self._all_panos()
         return nearest_panorama(all_xy, paths, xy, size, tol_m, self.name, FETCH_PANOS)
 
     def sample_street_xy(self, n: int, rng: np.random.Generator, split: str = "test") -> np.ndarray:
-        """``(n, 2)`` float64 metres: fetched panorama locations on the grid, drawn with replacement."""
+        """``(n, 2)`` float64 metres: fetched panorama locations on the grid, drawn with
+        replacement."""
         self._check_split(split)
         all_xy, _ = self._all_panos()
         all_xy = all_xy[self.grid.contains(all_xy)] if len(all_xy) else all_xy
         if not len(all_xy):
             raise RealWorldError(
-                f"{self.name} has no fetched panoramas on its grid; fetch a route with {FETCH_PANOS}"
+                f"{self.name} has no fetched panoramas on its grid; "
+                f"fetch a route with {FETCH_PANOS}"
             )
         return all_xy[rng.integers(0, len(all_xy), size=n)]
 
@@ -317,9 +327,10 @@ class RealWorld(TileWorldMixin):
 
     def pair_dataset(self, split: str, n: int, **kwargs) -> None:
         raise PairsNotAvailable(
-            f"{self.name} is a tile cache: it cannot render training pairs around arbitrary points. Train on VIGOR "
-            "(wag train --data vigor --root PATH, wag.data.vigor.VigorDataset) and use this world for embedding "
-            "and localisation"
+            f"{self.name} is a tile cache: it cannot render training pairs around arbitrary "
+            "points. Train on VIGOR "
+            "(wag train --data vigor --root PATH, wag.data.vigor.VigorDataset) "
+            "and use this world for embedding and localisation"
         )
 
 
@@ -333,9 +344,9 @@ def nearest_panorama(
     how: str,
     north_col_frac: float = 0.0,
 ) -> np.ndarray:
-    """``(H, W, 3)`` uint8: the panorama of ``paths`` (at ``all_xy`` ``(N, 2)`` metres) nearest ``xy``,
-    resized to ``size`` and rolled so that column 0 faces north (``north_col_frac``: where north is
-    in the file); :class:`RealWorldError` if none lies within ``tol_m``."""
+    """``(H, W, 3)`` uint8: the panorama of ``paths`` (at ``all_xy`` ``(N, 2)`` metres) nearest
+    ``xy``, resized to ``size`` and rolled so that column 0 faces north (``north_col_frac``: where
+    north is in the file); :class:`RealWorldError` if none lies within ``tol_m``."""
     if not len(all_xy):
         raise RealWorldError(f"{name} has no panoramas; {how}")
     d = np.linalg.norm(all_xy - np.asarray(xy, dtype=np.float64).reshape(1, 2), axis=1)

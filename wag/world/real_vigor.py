@@ -126,7 +126,8 @@ class VigorWorld(TileWorldMixin):
         half = footprint_m * px_per_m / 2
         if half > im.width / 2 + 1e-6:
             raise RealWorldError(
-                f"a {footprint_m} m window is wider than a VIGOR aerial image ({self.footprint_m:.1f} m)"
+                f"a {footprint_m} m window is wider than a VIGOR aerial image "
+                f"({self.footprint_m:.1f} m)"
             )
         dx, dy = (np.asarray(center_xy, dtype=np.float64) - self.sat_xy[k]) * px_per_m
         cx = float(np.clip(im.width / 2 + dx, half, im.width - half))
@@ -139,10 +140,12 @@ class VigorWorld(TileWorldMixin):
         return np.asarray(out, dtype=np.uint8)
 
     def render_tile(self, i: int, j: int, size_px: int = 64) -> np.ndarray:
-        """``(S, S, 3)`` uint8 north-up image of tile ``(i, j)`` (zeros where VIGOR has no image)."""
+        """``(S, S, 3)`` uint8 north-up image of tile ``(i, j)`` (zeros where VIGOR has no
+        image)."""
         if not (0 <= i < self.grid.rows and 0 <= j < self.grid.cols):
             raise RealWorldError(
-                f"tile ({i}, {j}) is off the {self.grid.rows} x {self.grid.cols} grid of {self.name}"
+                f"tile ({i}, {j}) is off the {self.grid.rows} x {self.grid.cols} grid "
+                f"of {self.name}"
             )
         k = int(self.tile_sat[i * self.grid.cols + j])
         if k < 0:
@@ -152,7 +155,8 @@ class VigorWorld(TileWorldMixin):
     def render_aerial(
         self, center_xy: np.ndarray, footprint_m: float, size_px: int, capture: str = "aerial"
     ) -> np.ndarray:
-        """``(S, S, 3)`` uint8 window cut from the VIGOR image whose centre is nearest ``center_xy``."""
+        """``(S, S, 3)`` uint8 window cut from the VIGOR image whose centre is nearest
+        ``center_xy``."""
         if capture != "aerial":
             raise RealWorldError(f"VIGOR has one capture, 'aerial'; got {capture!r}")
         k = int(
@@ -178,14 +182,16 @@ class VigorWorld(TileWorldMixin):
         capture: int = 0,
         tol_m: float = 2.0,
     ) -> np.ndarray:
-        """``(H, W, 3)`` uint8 VIGOR panorama nearest ``xy`` (within ``tol_m``), resized, north at column 0."""
+        """``(H, W, 3)`` uint8 VIGOR panorama nearest ``xy`` (within ``tol_m``), resized, north at
+        column 0."""
         del capture
         return nearest_panorama(
             self.pano_xy, self.pano_paths, xy, size, tol_m, self.name, HOW, NORTH_COL_FRAC
         )
 
     def sample_street_xy(self, n: int, rng: np.random.Generator, split: str = "test") -> np.ndarray:
-        """``(n, 2)`` float64 metres: panorama locations on tiles with an image, drawn with replacement."""
+        """``(n, 2)`` float64 metres: panorama locations on tiles with an image, drawn with
+        replacement."""
         idx = self.grid.index_of_xy(self.pano_xy)
         ok = np.flatnonzero((idx >= 0) & (self.tile_sat[np.maximum(idx, 0)] >= 0))
         if not len(ok):

@@ -5,9 +5,10 @@ joins neighbouring intersections when its street exists there and is drivable al
 (carriageway, bridges included: no river without a bridge, no lake, no park interior). A drive
 starts at the intersection nearest a start point and, at each intersection, goes straight,
 left or right (weights 5 : 1 : 1, edges already driven weighted down 20 times, U-turns only at dead
-ends, arterials preferred 3 : 1), always staying inside the grid with a 100 m margin. Positions are then taken every
-``spacing_m`` of arc length: ``Route.xy`` has ``steps + 1`` rows (the start and one position
-after each step), so a route of ``steps`` steps covers ``steps * spacing_m`` metres.
+ends, arterials preferred 3 : 1), always staying inside the grid with a 100 m margin. Positions
+are then taken every ``spacing_m`` of arc length: ``Route.xy`` has ``steps + 1`` rows (the start
+and one position after each step), so a route of ``steps`` steps covers ``steps * spacing_m``
+metres.
 """
 
 from __future__ import annotations

@@ -245,7 +245,8 @@ class World:
     def render_tile(
         self, i: int, j: int, size_px: int = 64, capture: str | int = "aerial"
     ) -> np.ndarray:
-        """``(S, S, 3)`` uint8 image of grid tile ``(i, j)``: exactly the tile's bounds, north up."""
+        """``(S, S, 3)`` uint8 image of grid tile ``(i, j)``: exactly the tile's bounds,
+        north up."""
         if not (0 <= i < self.grid.rows and 0 <= j < self.grid.cols):
             raise ValueError(f"tile ({i}, {j}) is off the {self.grid.rows} x {self.grid.cols} grid")
         if int(size_px) == self.base_px:
