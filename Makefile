@@ -16,8 +16,10 @@ $(STAMP): pyproject.toml | $(BIN)/python
 
 install: $(STAMP)
 
+## make lint: `ruff check` (line length 100, E501 on) and `ruff format --check` (nothing rewritten)
 lint: $(STAMP)
 	$(BIN)/ruff check wag tests $(wildcard benchmarks)
+	$(BIN)/ruff format --check wag tests $(wildcard benchmarks)
 
 ## make test: install with the test extras, run ruff and the whole pytest suite (the README's test command)
 test: $(STAMP) lint
