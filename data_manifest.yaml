@@ -380,19 +380,599 @@ entries:
   - id: measurement-fits
     kind: checkpoint
     description: 'Maximum-likelihood measurement-model parameters of the shipped networks on 600 validation pairs
-      of the synthetic Chicago: beta of the exponential model (Eq. 3; baseline 1.27) and sigma of the Gaussian (Eq.
-      4; trinomial 0.112, the paper sets 0.1), keyed by checkpoint sha256.'
-    source: Fitted in this repository by `wag fit-measurement` on the default Chicago world's validation region.
+      (positive and semi-positive) of their validation worlds (Chicago seeds 1900-1901, never an experiment world):
+      beta of the exponential model (Eq. 3; baseline 1.313) and sigma of the Gaussian (Eq. 4; trinomial 0.0913, the
+      paper sets 0.1); also the seen-city networks'' fits on the default world''s validation region (beta 1.27,
+      sigma 0.112). Keyed by checkpoint sha256.'
+    source: Fitted in this repository by `wag fit-measurement` on each network's validation worlds.
     license: Same as the repository (MIT).
-    layout: 'wag/experiments/measurement_fits.json: checkpoint sha256 -> {beta, sigma, n_pairs, world_key, ...}'
+    layout: 'wag/experiments/measurement_fits.json: checkpoint sha256 -> {beta, sigma, n_pairs, worlds, world_key, ...}'
     root: repo
     required: true
-    command: wag fit-measurement baseline trinomial --ship
+    command: make checkpoints  # = wag fit-measurement wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt --ship
     used_by:
     - wag run
     - wag demo
     - baseline system (beta)
     files:
     - path: wag/experiments/measurement_fits.json
-      sha256: a02ef7f7eb55547de5cc8f3d1820526a5139daf8dbe44c3791e95581bd2a6a51
-      size: 1040
+      sha256: 99b64a429e2e18179588647cc96fd1793bcaa58dcfb0525b71982c331a217595
+      size: 2287
+  - id: ckpt-baseline
+    kind: checkpoint
+    description: 'Siamese network (SAFA-style, small CPU backbone) trained from scratch with the binomial loss on
+      positive pairs of 32 synthetic Chicago worlds (seeds 1000-1031, difficulty 0.6-1.4, one fresh aerial and ground
+      capture per sample), validated on worlds 1900-1901: never on an experiment world (seed < 1000) (the paper''s
+      VIGOR network without trinomial training).'
+    source: Trained in this repository on the synthetic world (no external data or weights).
+    license: Same as wag.
+    layout: 'wag/checkpoints/baseline.pt: torch.save dict (format wag-siamese v1: model_config, state_dict, payload_sha256,
+      meta)'
+    root: repo
+    required: true
+    command: 'make checkpoints  # = wag train baseline --out runs/train/baseline --export wag/checkpoints/baseline.pt'
+    used_by:
+    - wag.nn.load_checkpoint
+    - wag embed
+    - wag eval-retrieval
+    - experiments
+    - notebooks
+    files:
+    - path: wag/checkpoints/baseline.pt
+      sha256: ba6927d8bd2dddedea726f8193836fec710441dba1f5c1e98452dcd10bc1a90c
+      size: 1465397
+    extra:
+      preset: baseline
+      epochs: 16
+      epochs_total: 16
+      train_seconds: 1403.3
+      n_train: 16384
+      model:
+        backbone: small
+        channels:
+        - 32
+        - 48
+        - 64
+        - 64
+        heads: 8
+        dim: 128
+        aerial_px: 64
+        pano_hw:
+        - 32
+        - 128
+      loss: binomial
+      parameters: 358216
+      torch: 2.13.0+cpu
+      final_validation:
+        val_loss: 0.0075
+        val_pos_r1: 0.3242
+        val_pos_r5: 0.6934
+        val_pos_sim: 0.8215
+        val_semi_r1: 0.041
+        val_semi_r5: 0.1621
+        val_semi_sim: 0.5639
+      train_worlds:
+      - preset: chicago
+        seed: 1000
+      - preset: chicago
+        seed: 1001
+      - preset: chicago
+        seed: 1002
+      - preset: chicago
+        seed: 1003
+      - preset: chicago
+        seed: 1004
+      - preset: chicago
+        seed: 1005
+      - preset: chicago
+        seed: 1006
+      - preset: chicago
+        seed: 1007
+      - preset: chicago
+        seed: 1008
+      - preset: chicago
+        seed: 1009
+      - preset: chicago
+        seed: 1010
+      - preset: chicago
+        seed: 1011
+      - preset: chicago
+        seed: 1012
+      - preset: chicago
+        seed: 1013
+      - preset: chicago
+        seed: 1014
+      - preset: chicago
+        seed: 1015
+      - preset: chicago
+        seed: 1016
+      - preset: chicago
+        seed: 1017
+      - preset: chicago
+        seed: 1018
+      - preset: chicago
+        seed: 1019
+      - preset: chicago
+        seed: 1020
+      - preset: chicago
+        seed: 1021
+      - preset: chicago
+        seed: 1022
+      - preset: chicago
+        seed: 1023
+      - preset: chicago
+        seed: 1024
+      - preset: chicago
+        seed: 1025
+      - preset: chicago
+        seed: 1026
+      - preset: chicago
+        seed: 1027
+      - preset: chicago
+        seed: 1028
+      - preset: chicago
+        seed: 1029
+      - preset: chicago
+        seed: 1030
+      - preset: chicago
+        seed: 1031
+      val_worlds:
+      - preset: chicago
+        seed: 1900
+      - preset: chicago
+        seed: 1901
+      retrieval_command: wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt wag/checkpoints/triplet.pt
+        wag/checkpoints/infonce.pt (test region of the default Chicago world, unseen by the networks, 500 queries
+        of each kind, query seed 0)
+      retrieval_test_region:
+        positive:
+          hit_rate: 0.3
+          median_rank: 2.0
+          n_database: 2304
+          n_queries: 500
+          recall_1: 0.296
+          recall_10: 0.734
+          recall_1pct: 0.888
+          recall_5: 0.604
+        semi_positive:
+          hit_rate: 0.038
+          median_rank: 120.5
+          n_database: 2304
+          n_queries: 500
+          recall_1: 0.026
+          recall_10: 0.122
+          recall_1pct: 0.226
+          recall_5: 0.088
+  - id: ckpt-trinomial
+    kind: checkpoint
+    description: 'The baseline network trained further with the trinomial loss (paper Eq. 1-2, Table loss_params)
+      on positive and semi-positive pairs of the same training worlds: WAG''s network. Serves Chicago and Singapore,
+      as in the paper.'
+    source: Trained in this repository on the synthetic world (no external data or weights).
+    license: Same as wag.
+    layout: 'wag/checkpoints/trinomial.pt: torch.save dict (format wag-siamese v1: model_config, state_dict, payload_sha256,
+      meta)'
+    root: repo
+    required: true
+    command: 'make checkpoints  # = wag train trinomial --out runs/train/trinomial --set init=wag/checkpoints/baseline.pt
+      --export wag/checkpoints/trinomial.pt'
+    used_by:
+    - wag.nn.load_checkpoint
+    - wag embed
+    - wag eval-retrieval
+    - experiments
+    - notebooks
+    files:
+    - path: wag/checkpoints/trinomial.pt
+      sha256: 6ffdfa72f3dbbb2e7ec2097edb22ba651111b25c51519d686754a47e61aa85fd
+      size: 1463605
+    extra:
+      preset: trinomial
+      epochs: 6
+      epochs_total: 22
+      train_seconds: 445.0
+      n_train: 16384
+      model:
+        backbone: small
+        channels:
+        - 32
+        - 48
+        - 64
+        - 64
+        heads: 8
+        dim: 128
+        aerial_px: 64
+        pano_hw:
+        - 32
+        - 128
+      loss: trinomial
+      parameters: 358216
+      torch: 2.13.0+cpu
+      final_validation:
+        val_loss: 0.0292
+        val_pos_r1: 0.2305
+        val_pos_r5: 0.5234
+        val_pos_sim: 0.8704
+        val_semi_r1: 0.0625
+        val_semi_r5: 0.1914
+        val_semi_sim: 0.8169
+      train_worlds:
+      - preset: chicago
+        seed: 1000
+      - preset: chicago
+        seed: 1001
+      - preset: chicago
+        seed: 1002
+      - preset: chicago
+        seed: 1003
+      - preset: chicago
+        seed: 1004
+      - preset: chicago
+        seed: 1005
+      - preset: chicago
+        seed: 1006
+      - preset: chicago
+        seed: 1007
+      - preset: chicago
+        seed: 1008
+      - preset: chicago
+        seed: 1009
+      - preset: chicago
+        seed: 1010
+      - preset: chicago
+        seed: 1011
+      - preset: chicago
+        seed: 1012
+      - preset: chicago
+        seed: 1013
+      - preset: chicago
+        seed: 1014
+      - preset: chicago
+        seed: 1015
+      - preset: chicago
+        seed: 1016
+      - preset: chicago
+        seed: 1017
+      - preset: chicago
+        seed: 1018
+      - preset: chicago
+        seed: 1019
+      - preset: chicago
+        seed: 1020
+      - preset: chicago
+        seed: 1021
+      - preset: chicago
+        seed: 1022
+      - preset: chicago
+        seed: 1023
+      - preset: chicago
+        seed: 1024
+      - preset: chicago
+        seed: 1025
+      - preset: chicago
+        seed: 1026
+      - preset: chicago
+        seed: 1027
+      - preset: chicago
+        seed: 1028
+      - preset: chicago
+        seed: 1029
+      - preset: chicago
+        seed: 1030
+      - preset: chicago
+        seed: 1031
+      val_worlds:
+      - preset: chicago
+        seed: 1900
+      - preset: chicago
+        seed: 1901
+      retrieval_command: wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt wag/checkpoints/triplet.pt
+        wag/checkpoints/infonce.pt (test region of the default Chicago world, unseen by the networks, 500 queries
+        of each kind, query seed 0)
+      retrieval_test_region:
+        positive:
+          hit_rate: 0.162
+          median_rank: 6.0
+          n_database: 2304
+          n_queries: 500
+          recall_1: 0.158
+          recall_10: 0.578
+          recall_1pct: 0.72
+          recall_5: 0.444
+        semi_positive:
+          hit_rate: 0.054
+          median_rank: 55.5
+          n_database: 2304
+          n_queries: 500
+          recall_1: 0.04
+          recall_10: 0.192
+          recall_1pct: 0.32
+          recall_5: 0.132
+  - id: ckpt-triplet
+    kind: checkpoint
+    description: The loss ablation's soft-margin triplet network (VIGOR's loss), fine-tuned from the baseline on the
+      trinomial schedule and the same training worlds.
+    source: Trained in this repository on the synthetic world (no external data or weights).
+    license: Same as wag.
+    layout: 'wag/checkpoints/triplet.pt: torch.save dict (format wag-siamese v1: model_config, state_dict, payload_sha256,
+      meta)'
+    root: repo
+    required: true
+    command: 'make checkpoints  # = wag train triplet --out runs/train/triplet --set init=wag/checkpoints/baseline.pt
+      --export wag/checkpoints/triplet.pt'
+    used_by:
+    - wag.nn.load_checkpoint
+    - wag embed
+    - wag eval-retrieval
+    - experiments
+    - notebooks
+    files:
+    - path: wag/checkpoints/triplet.pt
+      sha256: 0624c0c3603cdfffba671467435a4224cd3e65b23152a49b366b6d44e1cf60ed
+      size: 1463605
+    extra:
+      preset: triplet
+      epochs: 6
+      epochs_total: 22
+      train_seconds: 431.7
+      n_train: 16384
+      model:
+        backbone: small
+        channels:
+        - 32
+        - 48
+        - 64
+        - 64
+        heads: 8
+        dim: 128
+        aerial_px: 64
+        pano_hw:
+        - 32
+        - 128
+      loss: triplet
+      parameters: 358216
+      torch: 2.13.0+cpu
+      final_validation:
+        val_loss: 0.0255
+        val_pos_r1: 0.332
+        val_pos_r5: 0.6934
+        val_pos_sim: 0.8118
+        val_semi_r1: 0.041
+        val_semi_r5: 0.1465
+        val_semi_sim: 0.5388
+      train_worlds:
+      - preset: chicago
+        seed: 1000
+      - preset: chicago
+        seed: 1001
+      - preset: chicago
+        seed: 1002
+      - preset: chicago
+        seed: 1003
+      - preset: chicago
+        seed: 1004
+      - preset: chicago
+        seed: 1005
+      - preset: chicago
+        seed: 1006
+      - preset: chicago
+        seed: 1007
+      - preset: chicago
+        seed: 1008
+      - preset: chicago
+        seed: 1009
+      - preset: chicago
+        seed: 1010
+      - preset: chicago
+        seed: 1011
+      - preset: chicago
+        seed: 1012
+      - preset: chicago
+        seed: 1013
+      - preset: chicago
+        seed: 1014
+      - preset: chicago
+        seed: 1015
+      - preset: chicago
+        seed: 1016
+      - preset: chicago
+        seed: 1017
+      - preset: chicago
+        seed: 1018
+      - preset: chicago
+        seed: 1019
+      - preset: chicago
+        seed: 1020
+      - preset: chicago
+        seed: 1021
+      - preset: chicago
+        seed: 1022
+      - preset: chicago
+        seed: 1023
+      - preset: chicago
+        seed: 1024
+      - preset: chicago
+        seed: 1025
+      - preset: chicago
+        seed: 1026
+      - preset: chicago
+        seed: 1027
+      - preset: chicago
+        seed: 1028
+      - preset: chicago
+        seed: 1029
+      - preset: chicago
+        seed: 1030
+      - preset: chicago
+        seed: 1031
+      val_worlds:
+      - preset: chicago
+        seed: 1900
+      - preset: chicago
+        seed: 1901
+      retrieval_command: wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt wag/checkpoints/triplet.pt
+        wag/checkpoints/infonce.pt (test region of the default Chicago world, unseen by the networks, 500 queries
+        of each kind, query seed 0)
+      retrieval_test_region:
+        positive:
+          hit_rate: 0.312
+          median_rank: 2.0
+          n_database: 2304
+          n_queries: 500
+          recall_1: 0.308
+          recall_10: 0.754
+          recall_1pct: 0.898
+          recall_5: 0.612
+        semi_positive:
+          hit_rate: 0.034
+          median_rank: 133.0
+          n_database: 2304
+          n_queries: 500
+          recall_1: 0.024
+          recall_10: 0.13
+          recall_1pct: 0.216
+          recall_5: 0.082
+  - id: ckpt-infonce
+    kind: checkpoint
+    description: The loss ablation's InfoNCE network, fine-tuned from the baseline on the trinomial schedule and the
+      same training worlds.
+    source: Trained in this repository on the synthetic world (no external data or weights).
+    license: Same as wag.
+    layout: 'wag/checkpoints/infonce.pt: torch.save dict (format wag-siamese v1: model_config, state_dict, payload_sha256,
+      meta)'
+    root: repo
+    required: true
+    command: 'make checkpoints  # = wag train infonce --out runs/train/infonce --set init=wag/checkpoints/baseline.pt
+      --export wag/checkpoints/infonce.pt'
+    used_by:
+    - wag.nn.load_checkpoint
+    - wag embed
+    - wag eval-retrieval
+    - experiments
+    - notebooks
+    files:
+    - path: wag/checkpoints/infonce.pt
+      sha256: 5407e9156c4645767f51934902aea5fa65a8fd9ac6ef81ace1e81127c768ad79
+      size: 1463605
+    extra:
+      preset: infonce
+      epochs: 6
+      epochs_total: 22
+      train_seconds: 738.9
+      n_train: 16384
+      model:
+        backbone: small
+        channels:
+        - 32
+        - 48
+        - 64
+        - 64
+        heads: 8
+        dim: 128
+        aerial_px: 64
+        pano_hw:
+        - 32
+        - 128
+      loss: infonce
+      parameters: 358216
+      torch: 2.13.0+cpu
+      final_validation:
+        val_loss: 0.8315
+        val_pos_r1: 0.332
+        val_pos_r5: 0.7012
+        val_pos_sim: 0.8005
+        val_semi_r1: 0.0312
+        val_semi_r5: 0.1484
+        val_semi_sim: 0.4819
+      train_worlds:
+      - preset: chicago
+        seed: 1000
+      - preset: chicago
+        seed: 1001
+      - preset: chicago
+        seed: 1002
+      - preset: chicago
+        seed: 1003
+      - preset: chicago
+        seed: 1004
+      - preset: chicago
+        seed: 1005
+      - preset: chicago
+        seed: 1006
+      - preset: chicago
+        seed: 1007
+      - preset: chicago
+        seed: 1008
+      - preset: chicago
+        seed: 1009
+      - preset: chicago
+        seed: 1010
+      - preset: chicago
+        seed: 1011
+      - preset: chicago
+        seed: 1012
+      - preset: chicago
+        seed: 1013
+      - preset: chicago
+        seed: 1014
+      - preset: chicago
+        seed: 1015
+      - preset: chicago
+        seed: 1016
+      - preset: chicago
+        seed: 1017
+      - preset: chicago
+        seed: 1018
+      - preset: chicago
+        seed: 1019
+      - preset: chicago
+        seed: 1020
+      - preset: chicago
+        seed: 1021
+      - preset: chicago
+        seed: 1022
+      - preset: chicago
+        seed: 1023
+      - preset: chicago
+        seed: 1024
+      - preset: chicago
+        seed: 1025
+      - preset: chicago
+        seed: 1026
+      - preset: chicago
+        seed: 1027
+      - preset: chicago
+        seed: 1028
+      - preset: chicago
+        seed: 1029
+      - preset: chicago
+        seed: 1030
+      - preset: chicago
+        seed: 1031
+      val_worlds:
+      - preset: chicago
+        seed: 1900
+      - preset: chicago
+        seed: 1901
+      retrieval_command: wag eval-retrieval wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt wag/checkpoints/triplet.pt
+        wag/checkpoints/infonce.pt (test region of the default Chicago world, unseen by the networks, 500 queries
+        of each kind, query seed 0)
+      retrieval_test_region:
+        positive:
+          hit_rate: 0.312
+          median_rank: 2.0
+          n_database: 2304
+          n_queries: 500
+          recall_1: 0.308
+          recall_10: 0.742
+          recall_1pct: 0.894
+          recall_5: 0.624
+        semi_positive:
+          hit_rate: 0.044
+          median_rank: 144.5
+          n_database: 2304
+          n_queries: 500
+          recall_1: 0.03
+          recall_10: 0.12
+          recall_1pct: 0.202
+          recall_5: 0.088

@@ -139,7 +139,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     f = sub.add_parser(
         "fit-measurement",
         description="Maximum-likelihood beta (exponential model) and sigma (Gaussian model) on "
-        "validation pairs of the Chicago world, cached; --ship records them in "
+        "validation pairs of each network's validation worlds (never an experiment world), "
+        "cached; --ship records them in "
         "wag/experiments/measurement_fits.json for the shipped checkpoints.",
     )
     f.add_argument(
@@ -320,10 +321,12 @@ def cmd_fit(args: argparse.Namespace) -> int:
     check_data_root()
     for name in args.checkpoints:
         fit = ship_fit(name) if args.ship else measurement_fit(name)
+        worlds = fit.get("worlds") or [[fit["world"], 0]]
+        where = ", ".join(f"{p} seed {k}" for p, k in worlds)
         print(
             f"{name}: beta = {fit['beta']:.4f} (mean d {fit['mean_d']:.4f}), fitted sigma = "
-            f"{fit['sigma']:.4f} on {fit['n_pairs']} {fit['world']} {fit['split']} pairs; "
-            f"checkpoint sha256 {fit['checkpoint_sha256'][:16]}"
+            f"{fit['sigma']:.4f} on {fit['n_pairs']} {fit['split']} pairs of the validation "
+            f"worlds {where}; checkpoint sha256 {fit['checkpoint_sha256'][:16]}"
         )
     return 0
 

@@ -85,8 +85,10 @@ def entry_for(name: str, retrieval: dict | None) -> dict:
             k: round(float(v), 4) for k, v in last.items() if k.startswith("val_")
         },
     }
-    extra["train_worlds"] = meta.get("train_worlds")
-    extra["val_worlds"] = meta.get("val_worlds")
+    if meta.get("train_worlds"):  # many worlds: they replace the one world of older networks
+        extra.pop("world", None)
+        extra["train_worlds"] = meta["train_worlds"]
+        extra["val_worlds"] = meta.get("val_worlds")
     extra["retrieval_command"] = (
         "wag eval-retrieval "
         + " ".join(f"wag/checkpoints/{n}.pt" for n in NETWORKS)
