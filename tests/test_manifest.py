@@ -143,3 +143,36 @@ def test_cli_version_and_help(capsys):
     assert exc.value.code == 0
     assert "wag 0.1.0" in capsys.readouterr().out
     assert main([]) == 0
+
+
+def test_refresh_files_rewrites_only_that_entrys_checksums(tmp_path) -> None:
+    import hashlib
+    import shutil
+
+    import yaml
+
+    from wag.data.manifest import default_manifest_path, load_manifest
+    from wag.nn.manifest_entries import refresh_files
+
+    manifest = tmp_path / "data_manifest.yaml"
+    shutil.copy(default_manifest_path(), manifest)
+    (tmp_path / "docs").mkdir()
+    files = []
+    for name, body in (("fig_a.png", b"abc"), ("table_b.md", b"| x |\n")):
+        (tmp_path / "docs" / name).write_bytes(body)
+        files.append(tmp_path / "docs" / name)
+    before = yaml.safe_load(manifest.read_text())
+    refresh_files("reference-figures", files, manifest)
+    after = yaml.safe_load(manifest.read_text())
+    got = next(e for e in after["entries"] if e["id"] == "reference-figures")["files"]
+    assert got == [
+        {
+            "path": f"docs/{p.name}",
+            "sha256": hashlib.sha256(p.read_bytes()).hexdigest(),
+            "size": p.stat().st_size,
+        }
+        for p in sorted(files)
+    ]
+    keep = [e for e in before["entries"] if e["id"] != "reference-figures"]
+    assert [e for e in after["entries"] if e["id"] != "reference-figures"] == keep
+    load_manifest(manifest)  # still a valid manifest

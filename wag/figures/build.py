@@ -177,10 +177,11 @@ def build_loss(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -
         res["frame"],
         out_dir,
         "retrieval",
-        note="Recall in percent on test queries of the synthetic Chicago "
-        "(database: the test region's tiles). "
-        "Paper: VIGOR's network (binomial loss, no trinomial training) reaches 41.1 % "
-        "recall@1 on positive and 3.7 % on semi-positive queries.",
+        note="Recall in percent on test queries of the default synthetic Chicago (seed 0), a "
+        "world the networks never saw (they trained on worlds 1000-1031); database: the test "
+        "region's tiles (quick mode: a corner of it). Paper: VIGOR's network (binomial loss, "
+        "no trinomial training) reaches 41.1 % recall@1 on positive and 3.7 % on "
+        "semi-positive queries.",
         floatfmt=".1f",
     )
     world = world_for("chicago", 0)
@@ -246,8 +247,8 @@ def build_measurement(out_dir: Path, quick: bool, runs_dir: Path, train: bool = 
         fn.measurement_fit_frame(pairs),
         out_dir,
         "measurement_fit",
-        note="Validation pairs (positive + semi-positive) of the synthetic Chicago's "
-        "validation region; "
+        note="Validation pairs (positive + semi-positive) of the networks' validation worlds "
+        "(Chicago seeds 1900-1901, never an experiment world); "
         "maximum-likelihood fits (wag.filter.measurement). KS: Kolmogorov-Smirnov statistic "
         "(lower is better); log-likelihoods compare models of the same variable only.",
         floatfmt=".3f",
@@ -288,8 +289,9 @@ def chicago_figures(
 ) -> dict:
     """Every Chicago figure from the runs in ``summaries``: ``{name: Figure}``.
 
-    Figs. path, bam and exp_pf show one seed (``seed``, default the lowest); the per-step curves
-    show the median and range over all seeds of C-1.
+    Figs. path, bam and exp_pf show one seed (``seed``, default the lowest) of the default world
+    (seed 0); the per-step curves show the median and range over all runs of C-1 (every world
+    and seed in ``summaries``).
     """
     from wag.experiments.inputs import world_for
     from wag.experiments.presets import PAPER_CHICAGO
@@ -299,6 +301,8 @@ def chicago_figures(
     world = world_for("chicago", 0)
     bounds = world.grid.bounds
     c1 = summaries[summaries["experiment"] == "chicago-c1"]
+    if "world_seed" in c1:
+        c1 = c1[c1["world_seed"] == 0]
     seed = int(c1["seed"].min()) if seed is None else int(seed)
     image = fd.cached_map("chicago", MAP_PX, quick)
     wag = fd.clouds(runs_dir, "chicago-c1", "wag", seed)
@@ -371,7 +375,9 @@ def build_chicago(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True
     from wag.figures import data as fd
     from wag.figures.tables import summary_results_frame
 
-    summaries = fd.ensure_runs(fd.CHICAGO_EXPERIMENTS, fd.SYSTEMS, runs_dir, quick)
+    summaries = fd.ensure_runs(
+        fd.CHICAGO_EXPERIMENTS, fd.SYSTEMS, runs_dir, quick, worlds=fd.FULL_WORLDS
+    )
     paths = [
         _save(fig, out_dir, name)
         for name, fig in chicago_figures(summaries, runs_dir, quick).items()
@@ -385,7 +391,9 @@ def build_chicago(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True
         summary_results_frame(aggregate(summaries)),
         out_dir,
         "summary_results",
-        note=f"Ours ({mode}): median [min-max] over seeds; paper: Table summary_results. "
+        note=f"Ours ({mode}): median [min-max] over "
+        + ("seeds" if quick else f"runs in the unseen world seeds {list(fd.FULL_WORLDS)} x seeds")
+        + "; the networks were trained on worlds 1000-1031 only; paper: Table summary_results. "
         "Convergence: first step from which the RMS particle distance to the truth stays "
         "below one tile (60 m); '-' = did not converge.",
     )

@@ -102,8 +102,17 @@ def run(args: argparse.Namespace) -> int:
     if args.publish is not None:
         from wag.figures.build import publish_reference
 
-        for p in publish_reference(args.out, args.publish):
+        published = publish_reference(args.out, args.publish)
+        for p in published:
             print(f"published {p}")
+        from wag.data.manifest import default_manifest_path
+
+        repo_docs = default_manifest_path().parent / "docs"
+        if Path(args.publish).resolve() == repo_docs.resolve():  # the reference set: keep its
+            from wag.nn.manifest_entries import refresh_files  # checksums in the manifest true
+
+            ref = sorted({*repo_docs.glob("fig_*.png"), *repo_docs.glob("table_*.md")})
+            print(f"updated {refresh_files('reference-figures', ref)}: reference-figures")
     if args.notebooks:
         for path in nbs.notebook_paths():
             t0 = time.perf_counter()

@@ -26,6 +26,9 @@ CHICAGO_EXPERIMENTS = ("chicago-c1", "chicago-c2", "chicago-c3")
 SYSTEMS = ("wag", "baseline", "no-trinomial")
 #: Seeds run in full mode when ``runs_dir`` holds none for a configuration.
 FULL_SEEDS = (0, 1, 2)
+#: World seeds of the Chicago figures' full mode: the unseen-worlds protocol's five worlds (the
+#: networks trained on seeds 1000 and above); the maps and clouds show world 0, the default.
+FULL_WORLDS = (0, 1, 2, 3, 4)
 #: Overrides of quick mode: a tiny filter over the first steps of each route.
 QUICK_OVERRIDES: dict[str, Any] = {"n_particles": 2000, "max_steps": 20}
 #: Embedding size, query noise and correlation length (tiles) of the synthetic similarity.
@@ -55,6 +58,7 @@ def ensure_runs(
     seeds: Iterable[int] | None = None,
     prepare: Callable | None = None,
     progress: bool = True,
+    worlds: Iterable[int] = (0,),
 ) -> pd.DataFrame:
     """Make the missing runs (:func:`wag.experiments.runner.run_many`, which reuses finished
     ones) and return one summary row per run (``wag.experiments.table.load_summaries``).
@@ -64,6 +68,9 @@ def ensure_runs(
     made without a Rerun recording are kept, except that the first seed of each configuration
     gets one (the notebooks show it). Quick mode runs seed 0 with :data:`QUICK_OVERRIDES` and
     the synthetic similarity (unless ``prepare``).
+
+    ``worlds``: the world seeds to run in (full mode; quick mode runs world 0 only); only the
+    first world's first seed of each configuration gets a Rerun recording.
     """
     from wag.experiments.presets import make_config
     from wag.experiments.runner import run_many
@@ -76,27 +83,32 @@ def ensure_runs(
     # the synthetic inputs' own fingerprint, else the stage's: checkpoint sha256, world version
     fingerprint = synthetic_fingerprint if quick and prepare is synthetic_prepare else None
     found = load_summaries(runs_dir, experiments)
-    want: dict[tuple[str, str], list[int]] = {}
-    for experiment in experiments:
-        for system in systems:
-            rows = matching_runs(found, make_config(experiment, system, overrides))
-            want[(experiment, system)] = (
-                list(seeds)
-                if seeds is not None
-                else ([0] if quick else sorted(rows["seed"]) or list(FULL_SEEDS))
-            )
-    outcomes = run_many(
-        experiments,
-        systems,
-        lambda c: want[(c["experiment"], c["system"]["name"])],
-        runs_dir,
-        overrides,
-        rerun="first",  # a Rerun recording for the first seed (the notebooks' viewer)
-        progress=progress,
-        log=None,
-        prepare=prepare,
-        fingerprint=fingerprint,
-    )
+    worlds = [0] if quick else [int(w) for w in worlds]
+    outcomes = []
+    for k, world in enumerate(worlds):
+        over = overrides if world == 0 else {**(overrides or {}), "world": {"seed": world}}
+        want: dict[tuple[str, str], list[int]] = {}
+        for experiment in experiments:
+            for system in systems:
+                rows = matching_runs(found, make_config(experiment, system, over))
+                want[(experiment, system)] = (
+                    list(seeds)
+                    if seeds is not None
+                    else ([0] if quick else sorted(rows["seed"]) or list(FULL_SEEDS))
+                )
+        outcomes += run_many(
+            experiments,
+            systems,
+            lambda c, want=want: want[(c["experiment"], c["system"]["name"])],
+            runs_dir,
+            over,
+            # a Rerun recording for the first seed of the first world (the notebooks' viewer)
+            rerun="first" if k == 0 else False,
+            progress=progress,
+            log=None,
+            prepare=prepare,
+            fingerprint=fingerprint,
+        )
     found = load_summaries(runs_dir, experiments)
     made = {str(o.summary) for o in outcomes}
     return found[found["path"].isin(made)].reset_index(drop=True)
@@ -119,13 +131,15 @@ def step_table(summary_path: str | Path) -> pd.DataFrame:
 
 
 def step_curves(summaries: pd.DataFrame, experiment: str, column: str) -> dict[str, np.ndarray]:
-    """``{system: (S, T) column per step}`` over the seeds of ``experiment`` (cut to the shortest
-    run)."""
+    """``{system: (S, T) column per step}`` over the runs (worlds and seeds) of ``experiment``
+    (cut to the shortest run)."""
     out = {}
     rows = summaries[summaries["experiment"] == experiment]
+    order_by = ["world_seed", "seed"] if "world_seed" in rows else ["seed"]
     for system, g in rows.groupby("system", sort=False):
         curves = [
-            step_table(p)[column].to_numpy(dtype=np.float64) for p in g.sort_values("seed")["path"]
+            step_table(p)[column].to_numpy(dtype=np.float64)
+            for p in g.sort_values(order_by)["path"]
         ]
         n = min(len(c) for c in curves)
         out[str(system)] = np.stack([c[:n] for c in curves])

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from wag.nn.shipped import resolve_checkpoint_path
+
 #: Networks of the loss ablation: shipped checkpoints and the extra losses of the network issue,
 #: each fine-tuned from the baseline like the trinomial network (the trinomial preset's schedule).
 NETWORKS = ("baseline", "trinomial", "triplet", "infonce")
@@ -79,11 +81,13 @@ def network_paths(
 ) -> dict[str, str]:
     """``{network: checkpoint name or path}`` of the loss ablation.
 
-    Baseline and trinomial are the shipped checkpoints, or retrained here when ``retrain``; the
-    extra losses are trained in full mode unless ``train`` is false (quick mode uses them only if
-    already trained).
+    Every network is the shipped checkpoint (``make checkpoints`` trains all four), or retrained
+    here when ``retrain``; an extra loss missing from the checkout is trained in full mode unless
+    ``train`` is false (quick mode uses it only if already trained).
     """
     nets: dict[str, str] = {"baseline": "baseline", "trinomial": "trinomial"}
+    # the extra losses ship too (make checkpoints); a checkout without them trains them here
+    nets.update({n: n for n in NETWORKS[2:] if resolve_checkpoint_path(n).is_file()})
     if retrain:
         base = str(trained_checkpoint("baseline", runs_dir, train=True))
         nets = {
@@ -91,6 +95,8 @@ def network_paths(
             "trinomial": str(trained_checkpoint("trinomial", runs_dir, train=True, init=base)),
         }
     for loss in NETWORKS[2:]:
+        if loss in nets and not retrain:
+            continue
         path = trained_checkpoint(
             loss, runs_dir, train=train and not quick, init=nets["baseline"] if retrain else None
         )

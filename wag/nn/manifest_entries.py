@@ -147,6 +147,23 @@ def replace_entries(text: str, entries: list[dict]) -> str:
     return "\n".join(out) + "\n"
 
 
+def refresh_files(entry_id: str, paths: list[Path], manifest: Path | None = None) -> Path:
+    """Rewrite the ``files`` list of entry ``entry_id`` with the checksums and sizes of ``paths``
+    (the rest of the entry, and of the manifest, is kept), e.g. after ``wag figures --publish``."""
+    from wag.data.manifest import file_record
+
+    path = Path(manifest) if manifest is not None else default_manifest_path()
+    text = path.read_text()
+    raw = yaml.safe_load(text)
+    entry = next((e for e in raw.get("entries") or [] if e.get("id") == entry_id), None)
+    if entry is None:
+        raise KeyError(f"{path} has no entry {entry_id!r}")
+    entry["files"] = [file_record(p, path.parent) for p in sorted(paths)]
+    write_text(path, replace_entries(text, [entry]))
+    load_manifest(path)  # still valid
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
