@@ -304,79 +304,6 @@ entries:
     - path: docs/gallery_singapore.png
       sha256: 7e1954a5f0bcf888ee5851a877076004e81355400a9c6e7d4c937fad77a5c72b
       size: 237384
-  - id: reference-figures
-    kind: reference
-    description: Reference set of the paper's figures and tables reproduced from the project's own full runs (10 seeds
-      per experiment, shipped checkpoints), shown in the README and compared against by readers of the notebooks.
-    source: wag figures in full mode over runs/ from `wag run all --system all --seeds 0-9`, published as small palette
-      PNGs and Markdown tables.
-    license: Same as the repository (MIT); generated, no third-party imagery.
-    layout: docs/fig_<paper figure>.png and docs/table_<paper table>.md
-    root: repo
-    required: true
-    command: wag run all --system all --seeds 0-9 --no-rerun && wag figures -o reports --runs-dir runs --no-train
-      --publish docs
-    used_by:
-    - README.md
-    - notebooks/
-    files:
-    - path: docs/fig_bam.png
-      sha256: 9574fe3945f871b2cf842046bb4eb2c6a6eb28cd4ea1693cf5f8b67191d39fe3
-      size: 293349
-    - path: docs/fig_base_meas_model.png
-      sha256: 689217e48cd28b4ebef23c8da38072e4939459fbe49e7b45a7698adf04688353
-      size: 16505
-    - path: docs/fig_computation.png
-      sha256: ee2155ca7dfda450c4e941fe7fafab55ee18b27804d6e583f88b8b48c7103017
-      size: 46273
-    - path: docs/fig_err_conv.png
-      sha256: 50dae9440773712070c5b4f87c7a48621cca02c3108a5529b13e9bf359ffa9ae
-      size: 21474
-    - path: docs/fig_err_paths.png
-      sha256: 6b1a1b22ab8a463b7f85ef4c13fc6174f9b1a1295b016b8259c33b5f1cb52671
-      size: 36187
-    - path: docs/fig_exp_pf.png
-      sha256: 7779794507388bed4673fef8fecca47d6bc0658ff04300d47f3f513b83ba1ae4
-      size: 210138
-    - path: docs/fig_meas_goodness_of_fit.png
-      sha256: 68a64bdcf680bd164bbb2039ade5a29ec37249e5fa019b8ddea5bc683723b613
-      size: 25635
-    - path: docs/fig_mse_conv.png
-      sha256: d38f0948dea36287c43286ed5e4b5a4091f0159accb1e1a03e1fe8bcd9a005af
-      size: 27390
-    - path: docs/fig_our_meas_model.png
-      sha256: 3b400cef9bb36bf0b5f6c8789c4c0758f4f3ea8ee7b855905f56dea3d5540c66
-      size: 14297
-    - path: docs/fig_path.png
-      sha256: 6cee55c401ac7e085cff19d1c5c9acf6aaf547b00aec8e1b679023a55d636cfe
-      size: 168323
-    - path: docs/fig_retrieval_trinomial.png
-      sha256: 1154fd2968f74c4217f6235e5a92eb3fe402df10a46ca682b814e466fffd8c91
-      size: 283710
-    - path: docs/fig_sing_path.png
-      sha256: 3d2085aafe4077d30845d9f7ff23cb2de6b8f998630ddbfa1442a03d9fcc15a1
-      size: 189386
-    - path: docs/fig_storage.png
-      sha256: 366448c128b6c862144d75e6e0a0c4934e098c2bbb5bf9d95a1a5728b2531236
-      size: 25283
-    - path: docs/fig_vig_conv.png
-      sha256: 7075b2e8f7f2d2c875bc92d020aa2549ca6025cb6d9f85e14505b28c1004b5e0
-      size: 19351
-    - path: docs/table_compute.md
-      sha256: cb01ffa61e495aca4643baca60279c7b48e4d9b5518210f3af7f23a1c52b4680
-      size: 931
-    - path: docs/table_measurement_fit.md
-      sha256: b1e860db8d2e769259ceb1a3acf6cdda0b00f77c69f7ffba13011f65b7ae2ef0
-      size: 770
-    - path: docs/table_retrieval.md
-      sha256: 3b8f1874b354f33cd12daba7d2fbae8933ea4d9df058a63fc9b753690fa95245
-      size: 807
-    - path: docs/table_sing_acc.md
-      sha256: 035f2d41b6fe1bbf28773d391f64ed3001fc6827853612c2ef728e66f692636e
-      size: 487
-    - path: docs/table_summary_results.md
-      sha256: f13478c8cb2cd74dd5b0a597a2048e69eda8f3b237367af2e5fe1d54e2f14990
-      size: 1440
   - id: measurement-fits
     kind: checkpoint
     description: 'Maximum-likelihood measurement-model parameters of the shipped networks on 600 validation pairs
@@ -976,3 +903,82 @@ entries:
           recall_10: 0.12
           recall_1pct: 0.202
           recall_5: 0.088
+  - id: reference-figures
+    kind: reference
+    description: Reference set of the paper's figures and tables reproduced from the project's own full runs (10 seeds
+      per experiment, shipped checkpoints), shown in the README and compared against by readers of the notebooks.
+    source: wag figures in full mode over runs/ from `wag run all --system all --seeds 0-9`, published as small palette
+      PNGs and Markdown tables.
+    license: Same as the repository (MIT); generated, no third-party imagery.
+    layout: docs/fig_<paper figure>.png and docs/table_<paper table>.md
+    root: repo
+    required: true
+    command: wag run all --system all --seeds 0-9 --no-rerun && wag figures -o reports --runs-dir runs --no-train
+      --publish docs
+    used_by:
+    - README.md
+    - notebooks/
+    files:
+    - path: docs/fig_bam.png
+      sha256: 8009a582e1264e0f11591c07ade49b5d2d0f8f35a53b81dc0ec1c33dc29ae5ba
+      size: 293223
+    - path: docs/fig_base_meas_model.png
+      sha256: ede1bef19bd7e91bd8d63e8901d5147334ca8c3135aaa6ac25f6be13b4b7edcb
+      size: 17624
+    - path: docs/fig_computation.png
+      sha256: 09233c56df47f6ccc20b17e3ff1ee90f0e4bd54a7730290fee37ece8344ebf65
+      size: 46136
+    - path: docs/fig_err_conv.png
+      sha256: 8719a888edb4e7b5d1e3d851f959d428f1c04a87bd07b4a1d98f36766e6700f3
+      size: 19968
+    - path: docs/fig_err_paths.png
+      sha256: 75d089cc11a07f8f489582a3d9c0b42fe28820c8e6aff7e245d8aeab748c1410
+      size: 35011
+    - path: docs/fig_exp_pf.png
+      sha256: 45c6997d7cd8e712735b637c9ea3dd87d5ad4f642a1800a68cd93921f8ba1ef6
+      size: 209663
+    - path: docs/fig_meas_goodness_of_fit.png
+      sha256: 47230985efcec0f4d1102c6003f1499fc5bb5689f444ec25ab2a77604c2e10bd
+      size: 26111
+    - path: docs/fig_mse_conv.png
+      sha256: 59cc364c3a430d6e05ee9da8a7eb190b64439c932588c90927188dd65e69dc38
+      size: 27342
+    - path: docs/fig_our_meas_model.png
+      sha256: df1f2e8273ec5cd2b1a180826fd78eb87ba206f4004034eaa45d9de1ae4ea4e1
+      size: 14306
+    - path: docs/fig_path.png
+      sha256: 7e64f721651b3f101d31688af4507bfde771d78c7d58d7cb3fff1cb97e59e621
+      size: 168306
+    - path: docs/fig_retrieval_trinomial.png
+      sha256: 9313302c768f72d169c997e45b435ac35eaf273e5537103702dfa5d56a91327a
+      size: 277914
+    - path: docs/fig_sensitivity.png
+      sha256: c258efeb24b1b5397dd2d991261c4e474520be42334201ac082b50a5f0d5e6bd
+      size: 32719
+    - path: docs/fig_sing_path.png
+      sha256: f2a8ec13b640a586bdb32cbd72ee15d98b8f276be2d4009a798369e80a026608
+      size: 189187
+    - path: docs/fig_storage.png
+      sha256: 366448c128b6c862144d75e6e0a0c4934e098c2bbb5bf9d95a1a5728b2531236
+      size: 25283
+    - path: docs/fig_vig_conv.png
+      sha256: c584cdbf80c57a4aa382b5f7994b778b98b9b7a553abd7e86f1a7b2cb050d75b
+      size: 17599
+    - path: docs/table_compute.md
+      sha256: 951ff1a3be5616995d121283cca90046da3a91eab9cb622aac92d6e29447f3b6
+      size: 929
+    - path: docs/table_measurement_fit.md
+      sha256: a6d54fa2e5575c521d21f183ab829a48002d7adce5e355a4083af34c99ec6b1b
+      size: 813
+    - path: docs/table_retrieval.md
+      sha256: 90db343f36f865d826c2ef1a6ebef5c1d526d00cf99361a9ff362dccded18f5b
+      size: 1259
+    - path: docs/table_sensitivity.md
+      sha256: 4b3f21205e41a9d0fd0035801006acfc48e5cf9c7d815a0294bf7b1fc8e1fc8b
+      size: 1729
+    - path: docs/table_sing_acc.md
+      sha256: 669f9b06e185cb36f990f5c93c288c9ab7f16eebc556144017d87181282e1a1f
+      size: 487
+    - path: docs/table_summary_results.md
+      sha256: bcb95ee67321ca99ba97315080c45568ee40dd005d2846e0b03d2fdf95eda219
+      size: 1543

@@ -317,7 +317,7 @@ def _curves(ax: Axes, series: Mapping[str, np.ndarray]) -> None:
         v = np.atleast_2d(np.asarray(values, dtype=np.float64))
         steps = np.arange(v.shape[1])
         n = v.shape[0]
-        label = label_of(system) + (f" (median of {n} seeds, min-max band)" if n > 1 else "")
+        label = label_of(system) + (f" (median of {n} runs, min-max band)" if n > 1 else "")
         ax.plot(steps, np.median(v, axis=0), color=color_of(system, k), linewidth=1.6, label=label)
         if n > 1:
             ax.fill_between(
@@ -429,7 +429,7 @@ def fig_err_paths(
         list(seen.values()), list(seen.keys()), loc="outside lower center", ncol=2, fontsize=8
     )
     n = max(np.atleast_2d(v).shape[0] for by in errors.values() for v in by.values())
-    spread = f"median of {n} seeds, band: min-max; " if n > 1 else ""
+    spread = f"median of {n} runs, band: min-max; " if n > 1 else ""
     fig.suptitle(
         f"Estimation error on the three Chicago paths ({spread}dashed: the paper's average errors)",
         fontsize=11,
