@@ -1,15 +1,15 @@
 """One localization run: the particle filter (or the grid filter) over a route, fed by a tile
 database and one query embedding per step (no file I/O; :mod:`wag.experiments.runner` does that).
 
-Per step ``t``: the similarity ``s_t = E_tiles q_t`` (one GEMV over the whole database), then the
-filter's step: predict with the odometry from ``t-1`` to ``t`` (none at ``t = 0``), weight with
-the measurement model, estimate (weighted mean), resample. The per-step table comes from the
-filter's own per-step metrics (:func:`wag.filter.metrics.table`) plus the similarity timings.
+Each step is the one the online localiser takes (:class:`wag.localizer.step.Tracker`): the
+similarity ``s_t = E_tiles q_t`` (one GEMV over the whole database), then the filter's step:
+predict with the odometry from ``t-1`` to ``t`` (none at ``t = 0``), weight with the measurement
+model, estimate (weighted mean), resample. The per-step table comes from the filter's own
+per-step metrics (:func:`wag.filter.metrics.table`) plus the similarity timings.
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -19,12 +19,9 @@ import pandas as pd
 from tqdm import tqdm
 
 from wag.filter import metrics
-from wag.filter.grid import GridFilter
-from wag.filter.motion import MotionModel
-from wag.filter.particle_filter import ParticleFilter
 from wag.filter.record import StepCallback
 from wag.geo import TileGrid
-from wag.retrieval import ranks_of_true
+from wag.localizer.step import StepOutcome, Tracker, init_filter, make_filter, summary_record
 
 #: Columns of the per-step table, in order (times in seconds, distances in metres, east/north
 #: metres for x/y; ``odometry_*`` is the noisy displacement that led to the step, NaN at step 0;
@@ -52,6 +49,15 @@ STEP_COLUMNS = (
     "t_similarity_s",
     "t_filter_s",
     "t_metrics_s",
+)
+#: The columns that need the truth (NaN in a run without it, e.g. a recorded drive).
+TRUTH_COLUMNS = (
+    "truth_x",
+    "truth_y",
+    "error_m",
+    "rms_to_truth_m",
+    "mass_within_m",
+    "true_similarity",
 )
 
 
@@ -124,6 +130,9 @@ def localize(
 ) -> pd.DataFrame:
     """Run the filter over the route; return the per-step table (:data:`STEP_COLUMNS`).
 
+    Each step is :meth:`wag.localizer.step.Tracker.step`, the step the online
+    :class:`wag.localizer.Localizer` takes too.
+
     Args:
         inputs: grid, truth, tile database, query embeddings and measurement model.
         odometry_xy: ``(T - 1, 2)`` float64 noisy displacements between consecutive route points.
@@ -145,18 +154,12 @@ def localize(
         raise ValueError(
             f"odometry_xy must be (T - 1, 2) = ({n_steps - 1}, 2); got {odometry_xy.shape}"
         )
-    filt = make_filter(inputs, conf, rng, callbacks)
-    if init["kind"] == "gaussian":
-        filt.init_gaussian(np.asarray(init["mean_xy"], dtype=np.float64), float(init["sigma_m"]))
-    elif init["kind"] == "uniform":
-        filt.init_uniform()
-    else:
-        filt.init_at(np.asarray(init["xy"], dtype=np.float64))
-
-    t_sim = np.zeros(n_steps)
-    true_tile = inputs.grid.index_of_xy(truth)
-    true_sim = np.full(n_steps, np.nan)
-    true_rank = np.full(n_steps, -1, dtype=np.int64)
+    filt = make_filter(inputs.grid, inputs.measurement, conf, rng, callbacks)
+    init_filter(filt, init)
+    tracker = Tracker(filt, inputs.tiles)
+    extras = None
+    if panoramas and inputs.panorama is not None:
+        extras = _LazyExtras(inputs.panorama, n_steps, inputs.panorama_view)
     bar = None
     if progress:
         bar = tqdm(
@@ -165,78 +168,55 @@ def localize(
             unit="step",
             leave=False,
         )
-
-    def similarity(t: int) -> np.ndarray:
-        t0 = time.perf_counter()
-        s = inputs.tiles.similarity(inputs.queries[t])
-        t_sim[t] = time.perf_counter() - t0
-        k = int(true_tile[t])
-        if k >= 0:
-            true_sim[t] = float(s[k])
-            true_rank[t] = int(ranks_of_true(s[None, :], np.array([k]))[0])
-        if bar is not None:
-            bar.update(1)
-        return s
-
-    extras = None
-    if panoramas and inputs.panorama is not None:
-        extras = _LazyExtras(inputs.panorama, n_steps, inputs.panorama_view)
+    outcomes: list[StepOutcome] = []
+    error: BaseException | None = None
     try:
-        records = filt.run(
-            odometry_xy, similarity, truth=truth, keep="summary", extras=extras, meta=meta
-        )
+        tracker.start({"n_steps": n_steps, **(meta or {})})
+        for t in range(n_steps):
+            out = tracker.step(
+                inputs.queries[t],
+                None if t == 0 else odometry_xy[t - 1],
+                truth[t],
+                extras[t] if extras is not None else None,
+            )
+            out.record = summary_record(out.record)
+            outcomes.append(out)
+            if bar is not None:
+                bar.update(1)
+    except BaseException as exc:
+        error = exc
+        raise
     finally:
+        tracker.close(error)
         if bar is not None:
             bar.close()
-    cols = metrics.table(records)
-    frame = pd.DataFrame(cols)
+    frame = step_table(outcomes, odometry_xy)
     frame["truth_x"], frame["truth_y"] = truth[:, 0], truth[:, 1]
-    odo_cols = np.vstack([np.full((1, 2), np.nan), odometry_xy])  # the odometry that led to step t
+    return frame
+
+
+def step_table(outcomes: Sequence[StepOutcome], odometry_xy: np.ndarray) -> pd.DataFrame:
+    """The per-step table (:data:`STEP_COLUMNS`; :data:`TRUTH_COLUMNS` NaN) of step outcomes;
+    ``odometry_xy`` ``(T - 1, 2)`` the displacements that led to steps 1 to ``T - 1``."""
+    records = [o.record for o in outcomes]
+    frame = pd.DataFrame(metrics.table(records))
+    odo = np.asarray(odometry_xy, dtype=np.float64).reshape(-1, 2)
+    odo_cols = np.vstack([np.full((1, 2), np.nan), odo])  # the odometry that led to step t
     frame["odometry_x"], frame["odometry_y"] = odo_cols[:, 0], odo_cols[:, 1]
-    frame["true_similarity"], frame["true_rank"] = true_sim, true_rank
-    frame["t_similarity_s"] = t_sim
+    frame["true_similarity"] = np.array([o.true_similarity for o in outcomes], dtype=np.float64)
+    frame["true_rank"] = np.array([o.true_rank for o in outcomes], dtype=np.int64)
+    frame["t_similarity_s"] = np.array([o.similarity_s for o in outcomes], dtype=np.float64)
     frame["t_filter_s"] = [r.timing_s.get("filter", np.nan) for r in records]
     frame["t_metrics_s"] = [r.timing_s.get("metrics", np.nan) for r in records]
+    for c in TRUTH_COLUMNS:  # what the filter cannot compute without the truth
+        if c not in frame:
+            frame[c] = np.nan
     missing = [c for c in STEP_COLUMNS if c not in frame]
     if missing:
         raise RuntimeError(
             f"the filter's per-step table lacks columns {missing}; it has {list(frame.columns)}"
         )
     return frame[list(STEP_COLUMNS)]
-
-
-def make_filter(
-    inputs: RunInputs,
-    conf: dict[str, Any],
-    rng: np.random.Generator,
-    callbacks: Sequence[StepCallback] = (),
-) -> ParticleFilter | GridFilter:
-    """The filter ``conf["system"]["filter"]`` names (``"particle"`` or ``"grid"``), uninitialised,
-    with ``inputs``' grid and measurement model and the configuration's motion model."""
-    motion = MotionModel(noise_frac=float(conf["odometry_noise_frac"]))
-    if conf["system"].get("filter", "particle") == "grid":
-        # views, no copies: nothing overwrites them before the next step (no resampling)
-        return GridFilter(
-            inputs.grid,
-            inputs.measurement,
-            motion,
-            cell_m=conf["filter"].get("cell_m"),
-            callbacks=list(callbacks),
-            copy_records=False,
-        )
-    return ParticleFilter(
-        inputs.grid,
-        measurement=inputs.measurement,
-        motion=motion,
-        n_particles=int(conf["n_particles"]),
-        resampler=conf["filter"]["resampler"],
-        ess_threshold=conf["filter"]["ess_threshold"],
-        rng=rng,
-        callbacks=list(callbacks),
-        # copies (about 0.2 ms a step): with copy_records=False the filter hands callbacks its
-        # log-weight buffer after resampling has reset it to uniform
-        copy_records=True,
-    )
 
 
 class CloudKeeper:

@@ -236,6 +236,7 @@ class GridFilter:
             cb.start(info)
 
     # the driver loop and the callbacks' closing are the particle filter's own
+    start = ParticleFilter.start
     close = ParticleFilter.close
     iterate = ParticleFilter.iterate
     _iterate = ParticleFilter._iterate

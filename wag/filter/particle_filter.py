@@ -260,6 +260,12 @@ class ParticleFilter:
         for cb in self.callbacks:
             cb.start(info)
 
+    def start(self, meta: dict[str, Any] | None = None) -> None:
+        """Call every callback's ``start`` once, with the filter's facts and ``meta`` (``run()``
+        does it; a caller stepping by hand calls it first, else the first ``step()`` does it
+        without ``meta``)."""
+        self._start(meta)
+
     def close(self, error: BaseException | None = None) -> None:
         """Close every callback once (``run()`` does it; call it after manual ``step()`` calls)."""
         if self._closed or not self._started:

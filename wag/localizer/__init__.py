@@ -1,0 +1,39 @@
+"""The online localiser: what a robot calls once per panorama (:class:`Localizer`), its prior
+(:class:`Prior`) and estimate (:class:`Estimate`), the tile database file that ``wag embed
+--out`` writes (:mod:`wag.localizer.database`), recorded drives (:mod:`wag.localizer.drive`) and
+their runs (``wag localize``, :mod:`wag.localizer.run`).
+
+>>> loc = Localizer.from_files(tiles="tiles.npz", checkpoint="trinomial",
+...                            prior=Prior.gaussian((5000.0, 7000.0), 500.0))  # doctest: +SKIP
+>>> est = loc.step(panorama=image, odometry_xy=(12.0, -3.5))  # doctest: +SKIP
+>>> est.xy, est.latlon, est.mass_within(60.0), est.converged  # doctest: +SKIP
+
+The step itself (:class:`wag.localizer.step.Tracker`) is the experiments' step too.
+"""
+
+from typing import TYPE_CHECKING
+
+from wag._lazy import lazy_exports
+
+#: public name -> the module that defines it (imported on first use: PEP 562)
+_EXPORTS = {
+    "TileDatabase": "wag.localizer.database",
+    "load_tile_database": "wag.localizer.database",
+    "save_tile_database": "wag.localizer.database",
+    "Drive": "wag.localizer.drive",
+    "read_drive": "wag.localizer.drive",
+    "Estimate": "wag.localizer.estimate",
+    "Localizer": "wag.localizer.localizer",
+    "Prior": "wag.localizer.prior",
+    "Tracker": "wag.localizer.step",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)
+
+if TYPE_CHECKING:  # what static tools see
+    from wag.localizer.database import TileDatabase, load_tile_database, save_tile_database
+    from wag.localizer.drive import Drive, read_drive
+    from wag.localizer.estimate import Estimate
+    from wag.localizer.localizer import Localizer
+    from wag.localizer.prior import Prior
+    from wag.localizer.step import Tracker

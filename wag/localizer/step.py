@@ -1,0 +1,181 @@
+"""The one localisation step, shared by the experiments (:func:`wag.experiments.loop.localize`)
+and the online API (:class:`wag.localizer.Localizer`): the similarity of a query embedding against
+the tile database, then the filter's step (no file I/O, no printing).
+
+Per step ``t``: ``s_t = E_tiles q_t`` (one GEMV over the whole database, timed), then
+``filter.step(odometry, s_t, truth, extra)``: predict with the odometry since ``t - 1`` (none at
+``t = 0``), weight with the measurement model, estimate, the step callbacks (metrics, Rerun),
+resample. With a known truth the step also records how informative the measurement was: the
+similarity of the tile the agent stands in and its 0-based rank in the whole database
+(:func:`wag.retrieval.ranks_of_true`, the retrieval metrics' rule).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from wag.filter.grid import GridFilter
+from wag.filter.measurement import MeasurementModel
+from wag.filter.motion import MotionModel
+from wag.filter.particle_filter import ParticleFilter
+from wag.filter.record import StepCallback, StepRecord
+from wag.geo import TileGrid
+from wag.retrieval import ranks_of_true
+
+Filter = ParticleFilter | GridFilter
+
+
+def make_filter(
+    grid: TileGrid,
+    measurement: MeasurementModel,
+    conf: dict[str, Any],
+    rng: np.random.Generator,
+    callbacks: Sequence[StepCallback] = (),
+) -> Filter:
+    """The filter ``conf["system"]["filter"]`` names (``"particle"`` or ``"grid"``), uninitialised,
+    on ``grid`` with ``measurement`` and the configuration's motion model (``conf``: a resolved
+    run configuration, :func:`wag.experiments.presets.make_config`)."""
+    motion = MotionModel(noise_frac=float(conf["odometry_noise_frac"]))
+    if conf["system"].get("filter", "particle") == "grid":
+        # views, no copies: nothing overwrites them before the next step (no resampling)
+        return GridFilter(
+            grid,
+            measurement,
+            motion,
+            cell_m=conf["filter"].get("cell_m"),
+            callbacks=list(callbacks),
+            copy_records=False,
+        )
+    return ParticleFilter(
+        grid,
+        measurement=measurement,
+        motion=motion,
+        n_particles=int(conf["n_particles"]),
+        resampler=conf["filter"]["resampler"],
+        ess_threshold=conf["filter"]["ess_threshold"],
+        rng=rng,
+        callbacks=list(callbacks),
+        # copies (about 0.2 ms a step): the record then keeps the weighted cloud of its step,
+        # which resampling would otherwise overwrite (the Localizer's estimates read it)
+        copy_records=True,
+    )
+
+
+@dataclass
+class StepOutcome:
+    """What one :meth:`Tracker.step` produced.
+
+    Attributes:
+        record: the filter's record (after every callback has seen it).
+        similarity: ``(n_tiles,)`` float32 similarity of the query against every tile (valid
+            until the next step for the float32 database: do not write into it).
+        similarity_s: seconds of the similarity.
+        step_s: seconds of the whole filter step, callbacks included.
+        true_similarity: the similarity of the true tile (NaN without truth or off the grid).
+        true_rank: its 0-based rank among all tiles (-1 without truth or off the grid).
+    """
+
+    record: StepRecord
+    similarity: np.ndarray
+    similarity_s: float
+    step_s: float
+    true_similarity: float = float("nan")
+    true_rank: int = -1
+
+    @property
+    def callbacks_s(self) -> float:
+        """Seconds spent in the callbacks and the record copies (the step minus the filter)."""
+        return max(0.0, self.step_s - float(self.record.timing_s.get("filter", 0.0)))
+
+
+class Tracker:
+    """A filter fed by a tile database, one query embedding per step (see the module doc).
+
+    Args:
+        filt: an initialised :class:`ParticleFilter` or :class:`GridFilter`.
+        tiles: a :class:`wag.similarity.TileEmbeddings` over the filter's grid (anything with
+            ``similarity(q: (D,)) -> (n_tiles,) float32``).
+    """
+
+    def __init__(self, filt: Filter, tiles: Any) -> None:
+        self.filter = filt
+        self.tiles = tiles
+        self.grid = filt.grid
+
+    def start(self, meta: dict[str, Any] | None = None) -> None:
+        """The callbacks' ``start(meta)`` (once; the first step does it without ``meta``)."""
+        self.filter.start(meta)
+
+    def close(self, error: BaseException | None = None) -> None:
+        """The callbacks' ``close(error)`` (once)."""
+        self.filter.close(error)
+
+    def step(
+        self,
+        query: np.ndarray,
+        odometry_xy: np.ndarray | None,
+        truth_xy: np.ndarray | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> StepOutcome:
+        """One step.
+
+        Args:
+            query: ``(D,)`` float32 L2-normalised query (panorama) embedding.
+            odometry_xy: ``(2,)`` east/north displacement since the previous step, metres, or
+                ``None`` (no motion: the first step).
+            truth_xy: ``(2,)`` true position in metres, or ``None``.
+            extra: carried into ``record.extra`` (e.g. the panorama, for the Rerun logger).
+        """
+        t0 = time.perf_counter()
+        s = self.tiles.similarity(query)
+        t1 = time.perf_counter()
+        true_sim, true_rank = float("nan"), -1
+        if truth_xy is not None:
+            k = int(self.grid.index_of_xy(np.asarray(truth_xy, dtype=np.float64)[None])[0])
+            if k >= 0:
+                true_sim = float(s[k])
+                true_rank = int(ranks_of_true(s[None, :], np.array([k]))[0])
+        t2 = time.perf_counter()
+        rec = self.filter.step(odometry_xy, s, truth_xy, extra)
+        t3 = time.perf_counter()
+        return StepOutcome(rec, s, t1 - t0, t3 - t2, true_sim, true_rank)
+
+
+def init_filter(filt: Filter, init: dict[str, Any]) -> None:
+    """Initialise ``filt`` from ``init``: ``{"kind": "gaussian", "mean_xy": (2,), "sigma_m": s}``
+    (metres), ``{"kind": "exact", "xy": (2,)}`` or ``{"kind": "uniform"}`` (the whole grid)."""
+    kind = init["kind"]
+    if kind == "gaussian":
+        filt.init_gaussian(np.asarray(init["mean_xy"], dtype=np.float64), float(init["sigma_m"]))
+    elif kind == "uniform":
+        filt.init_uniform()
+    elif kind == "exact":
+        filt.init_at(np.asarray(init["xy"], dtype=np.float64))
+    else:
+        raise ValueError(f"init kind must be 'gaussian', 'exact' or 'uniform'; got {kind!r}")
+
+
+_EMPTY_XY = np.empty((0, 2), dtype=np.float32)
+_EMPTY_W = np.empty(0, dtype=np.float64)
+
+
+def summary_record(rec: StepRecord) -> StepRecord:
+    """``rec`` without its arrays (particles, log-weights, weights, similarity, extras): the
+    estimate, ESS, metrics and timings, what a run keeps of each step."""
+    return StepRecord(
+        step=rec.step,
+        particles_xy=_EMPTY_XY,
+        log_weights=_EMPTY_W,
+        estimate_xy=rec.estimate_xy,
+        ess=rec.ess,
+        truth_xy=rec.truth_xy,
+        degenerate=rec.degenerate,
+        resampled=rec.resampled,
+        timing_s=rec.timing_s,
+        metrics=rec.metrics,
+    )
