@@ -37,6 +37,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "embed every tile of a world's grid, or a route's panoramas (cached, resumable)",
     ),
     "run": ("wag.experiments.cli", "run experiments with the paper's settings over seeds"),
+    "localize": (
+        "wag.localizer.cli",
+        "localise a recorded drive (panoramas + drive.csv) against a tile database, "
+        "optionally live in Rerun",
+    ),
     "table": (
         "wag.experiments.cli",
         "reprint the results table from the summaries under --runs-dir",

@@ -190,22 +190,39 @@ def localize(
         tracker.close(error)
         if bar is not None:
             bar.close()
-    frame = step_table(outcomes, odometry_xy)
+    frame = step_table(
+        [o.record for o in outcomes],
+        odometry_xy,
+        [o.similarity_s for o in outcomes],
+        [o.true_similarity for o in outcomes],
+        [o.true_rank for o in outcomes],
+    )
     frame["truth_x"], frame["truth_y"] = truth[:, 0], truth[:, 1]
     return frame
 
 
-def step_table(outcomes: Sequence[StepOutcome], odometry_xy: np.ndarray) -> pd.DataFrame:
-    """The per-step table (:data:`STEP_COLUMNS`; :data:`TRUTH_COLUMNS` NaN) of step outcomes;
-    ``odometry_xy`` ``(T - 1, 2)`` the displacements that led to steps 1 to ``T - 1``."""
-    records = [o.record for o in outcomes]
+def step_table(
+    records: Sequence[Any],
+    odometry_xy: np.ndarray,
+    similarity_s: Sequence[float],
+    true_similarity: Sequence[float] | None = None,
+    true_rank: Sequence[int] | None = None,
+) -> pd.DataFrame:
+    """The per-step table (:data:`STEP_COLUMNS`) of a run's step records, the ``(T - 1, 2)``
+    displacements that led to steps 1 to ``T - 1`` and each step's similarity seconds; the true
+    tile's similarity and rank when known (:data:`TRUTH_COLUMNS` are NaN without the truth)."""
+    n = len(records)
     frame = pd.DataFrame(metrics.table(records))
     odo = np.asarray(odometry_xy, dtype=np.float64).reshape(-1, 2)
     odo_cols = np.vstack([np.full((1, 2), np.nan), odo])  # the odometry that led to step t
     frame["odometry_x"], frame["odometry_y"] = odo_cols[:, 0], odo_cols[:, 1]
-    frame["true_similarity"] = np.array([o.true_similarity for o in outcomes], dtype=np.float64)
-    frame["true_rank"] = np.array([o.true_rank for o in outcomes], dtype=np.int64)
-    frame["t_similarity_s"] = np.array([o.similarity_s for o in outcomes], dtype=np.float64)
+    frame["true_similarity"] = (
+        np.full(n, np.nan) if true_similarity is None else np.asarray(true_similarity, float)
+    )
+    frame["true_rank"] = np.asarray(
+        np.full(n, -1) if true_rank is None else true_rank, dtype=np.int64
+    )
+    frame["t_similarity_s"] = np.asarray(similarity_s, dtype=np.float64)
     frame["t_filter_s"] = [r.timing_s.get("filter", np.nan) for r in records]
     frame["t_metrics_s"] = [r.timing_s.get("metrics", np.nan) for r in records]
     for c in TRUTH_COLUMNS:  # what the filter cannot compute without the truth

@@ -1,4 +1,4 @@
-"""``wag train CONFIG``, ``wag eval-retrieval CKPT`` and ``wag embed WORLD CKPT``."""
+"""``wag train CONFIG``, ``wag eval-retrieval CKPT``, ``wag embed WORLD CKPT [--out TILES.npz]``."""
 
 from __future__ import annotations
 
@@ -114,8 +114,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--out",
         default=None,
-        help="with --route: also write the (n, D) float32 array here (.npy, with a .json "
-        "beside it)",
+        help="write the tile database file here (TILES.npz: embeddings, grid, lat/lon frame, "
+        "world, checkpoint sha256, map; what `wag localize --tiles` and wag.Localizer load); "
+        "with --route, the (n, D) float32 route array instead (.npy, with a .json beside it)",
+    )
+    p.add_argument(
+        "--no-map", action="store_true", help="with --out: do not store the map in the database"
     )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_embed)
@@ -294,6 +298,13 @@ def cmd_embed(args: argparse.Namespace) -> int:
         raise UserError(f"--batch {args.batch}: must be at least 1")
     if args.out:
         check_writable_file(args.out, "--out")
+        if args.route is None and Path(args.out).suffix != ".npz":
+            raise UserError(f"--out {args.out}: a tile database is an .npz file, e.g. tiles.npz")
+        if args.cache_dir:
+            raise UserError(
+                "--out and --cache-dir: a tile database is built through the experiments' "
+                "cache under the data root; drop --cache-dir"
+            )
     world = _load_world(args.world, args.seed, args.difficulty)
     model, meta = load_checkpoint(args.ckpt)
     if args.cache_dir:
@@ -302,6 +313,8 @@ def cmd_embed(args: argparse.Namespace) -> int:
         check_data_root()
     if args.route is not None:
         return _embed_route(args, world, model)
+    if args.out:
+        return _embed_database(args, world)
     size = model.config.aerial_px
     folder = Path(args.cache_dir) if args.cache_dir else default_cache_dir(world, model, size)
     t0 = time.perf_counter()
@@ -366,5 +379,30 @@ def _embed_route(args: argparse.Namespace, world, model) -> int:
         save_npy(out, emb)
         write_json(out.with_suffix(".json"), {k: v for k, v in info.items() if k != "seconds"})
         info["out"] = str(out)
+    print(json.dumps(info, indent=1))
+    return 0
+
+
+def _embed_database(args: argparse.Namespace, world) -> int:
+    """``wag embed WORLD CKPT --out TILES.npz``: the tile database file
+    (:mod:`wag.localizer.database`), through the experiments' tile cache (so ``wag run``
+    reuses it and both hold the same numbers)."""
+    from wag.localizer.build import build_tile_database
+
+    t0 = time.perf_counter()
+    db = build_tile_database(
+        world, str(args.ckpt), args.out, progress=not args.no_progress, with_map=not args.no_map
+    )
+    info = {
+        "out": str(args.out),
+        "format": f"{db.meta['format']} v{db.meta['format_version']}",
+        "tiles": db.meta["n_tiles"],
+        "dim": db.meta["dim"],
+        "grid": db.meta["grid"],
+        "world": db.meta["world"]["name"],
+        "checkpoint_sha256": db.checkpoint_sha256,
+        "map": db.map_png is not None,
+        "seconds": round(time.perf_counter() - t0, 1),
+    }
     print(json.dumps(info, indent=1))
     return 0

@@ -65,6 +65,9 @@ class RerunLogger:
         flush_every: steps buffered before they are sent to the file (the rest is sent at close).
         background: use the worker thread (``False``: do everything in the caller's thread).
         posterior_max_px: longest side of a grid filter's posterior image, pixels.
+        live_url: also stream the recording, as it is written, to the Rerun viewer (or proxy)
+            at this gRPC URL (``rerun+http://HOST:PORT/proxy``), with the same entities and
+            blueprint; the file is written all the same.
     """
 
     def __init__(
@@ -78,6 +81,7 @@ class RerunLogger:
         flush_every: int = 16,
         background: bool = True,
         posterior_max_px: int = POSTERIOR_MAX_PX,
+        live_url: str | None = None,
     ) -> None:
         if subsample < 1:
             raise ValueError(f"subsample must be >= 1 particle; got {subsample}")
@@ -89,6 +93,7 @@ class RerunLogger:
         self.flush_every = max(1, int(flush_every))
         self.background = bool(background)
         self.posterior_max_px = int(posterior_max_px)
+        self.live_url = live_url
         self._rec: rr.RecordingStream | None = None
         self._atomic: Any = None
         self._grid: TileGrid | None = None
@@ -157,7 +162,12 @@ class RerunLogger:
         self._atomic = atomic_path(self.path)
         tmp = self._atomic.__enter__()
         self._rec = rec
-        rec.save(tmp, default_blueprint=default_blueprint(self._grid))
+        blueprint = default_blueprint(self._grid)
+        if self.live_url is None:
+            rec.save(tmp, default_blueprint=blueprint)
+        else:  # the file and a viewer receive the same stream
+            sinks = (rr.FileSink(tmp), rr.GrpcSink(self.live_url))
+            rec.set_sinks(*sinks, default_blueprint=blueprint)
         rec.send_recording_name(f"{meta['experiment']} / {meta['system']} / seed {seed}")
         self._log_static(meta)
         if self.background:

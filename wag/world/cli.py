@@ -1,4 +1,5 @@
-"""``wag world info PRESET`` and ``wag world gallery PRESET -o FILE.png``."""
+"""``wag world info PRESET``, ``wag world gallery PRESET -o FILE.png`` and
+``wag world export-drive ROUTE DIR``."""
 
 from __future__ import annotations
 
@@ -47,6 +48,36 @@ def register(sub: argparse._SubParsersAction) -> None:
                 "--workers", type=int, default=2, help="processes rendering the overview"
             )
             q.set_defaults(func=cmd_gallery)
+    q = wsub.add_parser(
+        "export-drive",
+        help="write a route as a recorded drive (panoramas + drive.csv) for `wag localize`",
+        description="Write a synthetic route as a recorded drive: its panoramas (PNG), "
+        "drive.csv (image,dx_m,dy_m[,heading_deg],lat,lon,true_x_m,true_y_m: the odometry as "
+        "`wag run` draws it for --seed, the truth) and drive.json (the experiment, the seed, "
+        "its initial distribution), so that `wag localize DIR` reproduces `wag run`.",
+    )
+    q.add_argument("route", help="route name: C-1 | C-2 | C-3 (chicago), singapore")
+    q.add_argument("folder", help="the drive's folder (new, or without a drive.csv)")
+    q.add_argument("--world", default="chicago", choices=["chicago", "singapore"])
+    q.add_argument("--seed", type=int, default=0, help="the experiment's seed (odometry noise)")
+    q.add_argument("--world-seed", type=int, default=0, help="world seed (default 0)")
+    q.add_argument("--steps", type=int, default=None, help="only the first STEPS route points")
+    q.add_argument(
+        "--size",
+        default=None,
+        metavar="HxW",
+        help="panorama size, e.g. 64x256 (default: the checkpoint's input size)",
+    )
+    q.add_argument("--checkpoint", default="trinomial", help="whose input size (default trinomial)")
+    q.add_argument(
+        "--heading",
+        default="north",
+        choices=["north", "random"],
+        help="north-aligned panoramas, or each rolled to a random heading written in "
+        "heading_deg (default north)",
+    )
+    q.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    q.set_defaults(func=cmd_export_drive)
     p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
 
 
@@ -138,4 +169,56 @@ def cmd_gallery(args) -> int:
         _world(args), args.output, map_px=args.map_px, workers=args.workers, seed=args.seed
     )
     print(f"wrote {out} in {time.perf_counter() - t:.1f} s")
+    return 0
+
+
+def _size(text: str | None) -> tuple[int, int] | None:
+    """``"64x256"`` -> ``(64, 256)``; a bad one is a :class:`UserError`."""
+    if text is None:
+        return None
+    try:
+        h, w = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UserError(f"--size {text!r}: write it as HxW, e.g. 64x256") from None
+    if h < 2 or h % 2 or w < 4:
+        raise UserError(f"--size {text!r}: H must be even and >= 2, W >= 4, e.g. 64x256")
+    return h, w
+
+
+def cmd_export_drive(args) -> int:
+    from pathlib import Path
+
+    from wag.errors import check_data_root, check_writable_dir
+
+    size = _size(args.size)
+    if args.seed < 0 or args.world_seed < 0:
+        raise UserError("--seed and --world-seed must be >= 0")
+    if args.steps is not None and args.steps < 2:
+        raise UserError(f"--steps {args.steps}: a drive needs at least 2 steps")
+    folder = check_writable_dir(args.folder, "folder")
+    if (Path(folder) / "drive.csv").exists():
+        raise UserError(f"{folder} already holds a drive (drive.csv); choose another folder")
+    check_data_root()  # the rendered panoramas are cached there
+    from wag.localizer.export import experiment_of, export_route_drive
+
+    experiment_of(args.world, args.route)  # a route no experiment drives: before any work
+    t = time.perf_counter()
+    drive = export_route_drive(
+        folder,
+        args.route,
+        world=args.world,
+        seed=args.seed,
+        world_seed=args.world_seed,
+        steps=args.steps,
+        size=size,
+        checkpoint=args.checkpoint,
+        heading=args.heading,
+        progress=not args.quiet,
+    )
+    print(
+        f"wrote {len(drive)} panoramas and drive.csv to {folder} in "
+        f"{time.perf_counter() - t:.1f} s ({drive.meta['experiment']}, seed {args.seed}); "
+        f"localise it with: wag localize {folder} --tiles TILES.npz (from `wag embed "
+        f"{args.world} {args.checkpoint} --out TILES.npz`)"
+    )
     return 0

@@ -1,0 +1,72 @@
+"""Making a tile database file from a world and a checkpoint (``wag embed WORLD CKPT --out``).
+
+The embeddings come through the experiments' tile cache (:func:`wag.experiments.inputs.
+tile_database`: rendered block by block, resumable), so ``wag run`` and a database made by
+``wag embed --out`` hold the very same numbers, for synthetic worlds, ``real:`` areas and
+``vigor:`` cities alike.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from wag.experiments.inputs import (
+    checkpoint_for,
+    checkpoint_sha256,
+    map_image,
+    tile_database,
+    world_key,
+)
+from wag.localizer.database import (
+    TileDatabase,
+    database_meta,
+    load_tile_database,
+    png_bytes,
+    save_tile_database,
+)
+from wag.nn.embed import model_identity
+
+
+def world_facts(world: Any) -> dict[str, Any]:
+    """The ``world`` entry of a database's meta: name, preset, seed, version and cache key."""
+    return {
+        "name": str(getattr(world, "name", world.preset)),
+        "preset": str(world.preset),
+        "seed": int(world.seed),
+        "version": str(world.version),
+        "key": world_key(world),
+    }
+
+
+def build_tile_database(
+    world: Any,
+    checkpoint: str,
+    out: str | Path,
+    progress: bool = True,
+    with_map: bool = True,
+) -> TileDatabase:
+    """Embed every tile of ``world`` with ``checkpoint`` (a shipped name or a path) and write the
+    database file ``out`` (:mod:`wag.localizer.database`); returns it as read back.
+
+    ``with_map`` also stores the world's north-up map (assembled from the tile rendering where
+    the cache kept it, else rendered: seconds for a small world)."""
+    model, _ = checkpoint_for(checkpoint)
+    name = str(checkpoint)
+    e = tile_database(world, {name: model}, int(model.config.aerial_px), progress)[name]
+    ident = model_identity(model)
+    meta = database_meta(
+        world.grid,
+        getattr(world, "frame", None),
+        world_facts(world),
+        {
+            "name": name,
+            "sha256": checkpoint_sha256(checkpoint),
+            "weights_sha256": ident["weights_sha256"],
+        },
+        model.config.to_dict(),
+        e,
+    )
+    image = map_image(world) if with_map else None
+    save_tile_database(out, e, meta, None if image is None else png_bytes(image))
+    return load_tile_database(out)

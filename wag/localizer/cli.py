@@ -1,0 +1,207 @@
+"""``wag localize DRIVE --tiles TILES.npz``: a recorded drive through the online localiser."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from wag.config import parse_overrides
+from wag.errors import UserError, check_writable_dir
+
+#: The port a spawned viewer listens on (Rerun's default).
+VIEWER_PORT = 9876
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "localize",
+        description="Localise a recorded drive (a folder of panoramas and drive.csv: columns "
+        "image,dx_m,dy_m[,heading_deg][,lat,lon], or image,x_m,y_m,... with cumulative "
+        "odometry) against a tile database made by `wag embed WORLD CKPT --out TILES.npz`. "
+        "Writes the per-step table, the summary and a Rerun recording as `wag run` does, and "
+        "prints progress (and the error when the drive has its truth).",
+    )
+    p.add_argument("drive", type=Path, help="the drive's folder")
+    p.add_argument("--tiles", type=Path, required=True, help="tile database (.npz)")
+    p.add_argument(
+        "--checkpoint",
+        default=None,
+        help="the network that made the tile database (default: the one it names)",
+    )
+    p.add_argument(
+        "--system",
+        default="wag",
+        help="wag | baseline | no-trinomial | wag-grid | baseline-grid: the measurement model "
+        "and filter (default wag)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=None, help="filter seed (default: the drive's, else 0)"
+    )
+    p.add_argument(
+        "--prior",
+        default=None,
+        help="what is known of the start: uniform | gaussian:X,Y,SIGMA_M | "
+        "gaussian-latlon:LAT,LON,SIGMA_M | exact:X,Y | exact-latlon:LAT,LON (default: the "
+        "drive's drive.json prior, else uniform)",
+    )
+    p.add_argument(
+        "--preset",
+        default=None,
+        help="experiment whose filter settings and seeding to use (default: the drive's "
+        "experiment, else chicago-c1)",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a setting, e.g. --set n_particles=20000",
+    )
+    p.add_argument("--steps", type=int, default=None, help="only the first STEPS panoramas")
+    p.add_argument(
+        "--batch",
+        type=int,
+        default=None,
+        help="panoramas embedded at once (default 25, the experiments' chunks, which makes an "
+        "exported drive give `wag run`'s numbers bit for bit); 1 embeds each at its step",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default runs/localize/<drive folder name>)",
+    )
+    p.add_argument("--no-rerun", dest="rerun", action="store_false", help="no Rerun recording")
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="stream each step to a Rerun viewer while the drive plays (spawns one; the .rrd "
+        "is still written)",
+    )
+    p.add_argument(
+        "--connect",
+        default=None,
+        metavar="URL",
+        help="stream to the viewer at this gRPC URL instead of spawning one, e.g. "
+        "rerun+http://127.0.0.1:9876/proxy (implies --live)",
+    )
+    p.add_argument(
+        "--realtime",
+        type=float,
+        default=None,
+        metavar="M_PER_S",
+        help="pace the drive at this speed, metres of odometry per second (e.g. 10)",
+    )
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_localize)
+
+
+def live_url(args: argparse.Namespace) -> str | None:
+    """The gRPC URL to stream to (``--connect``), or a spawned viewer's (``--live``)."""
+    if args.connect:
+        if not str(args.connect).startswith(("rerun://", "rerun+http://", "rerun+https://")):
+            raise UserError(
+                f"--connect {args.connect}: a Rerun gRPC URL starts with rerun+http://, e.g. "
+                f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"
+            )
+        return str(args.connect)
+    if not args.live:
+        return None
+    import rerun as rr
+
+    rr.spawn(port=VIEWER_PORT, connect=False)
+    return f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"
+
+
+def cmd_localize(args: argparse.Namespace) -> int:
+    from wag.localizer.database import load_tile_database
+    from wag.localizer.drive import read_drive
+    from wag.localizer.prior import Prior
+
+    if args.batch is not None and args.batch < 1:
+        raise UserError(f"--batch {args.batch}: must be at least 1")
+    if args.realtime is not None and not args.realtime > 0:
+        raise UserError(f"--realtime {args.realtime}: give a speed > 0 in metres per second")
+    if args.steps is not None and args.steps < 2:
+        raise UserError(f"--steps {args.steps}: a drive needs at least 2 steps")
+    if args.seed is not None and args.seed < 0:
+        raise UserError(f"--seed {args.seed}: a seed must be >= 0")
+    drive = read_drive(args.drive).truncated(args.steps)
+    prior = Prior.parse(args.prior) if args.prior else None
+    db = load_tile_database(args.tiles)
+    out = args.out if args.out is not None else Path("runs") / "localize" / drive.name
+    check_writable_dir(out, "--out")
+    meta = drive.meta
+    from wag.experiments.presets import EXPERIMENTS
+
+    preset = args.preset or (
+        meta.get("experiment") if meta.get("experiment") in EXPERIMENTS else None
+    )
+    preset = preset or "chicago-c1"
+    if prior is None:
+        prior = Prior.from_init(meta["prior"]) if "prior" in meta else Prior.uniform()
+    seed = args.seed if args.seed is not None else int(meta.get("seed", 0))
+    checkpoint = args.checkpoint or db.meta["checkpoint"]["name"]
+    return _run(args, drive, db, out, preset, prior, seed, checkpoint)
+
+
+def _run(args, drive, db, out, preset, prior, seed, checkpoint) -> int:  # noqa: ANN001
+    from wag.experiments.inputs import CHUNK
+    from wag.experiments.runner import partial_path
+    from wag.localizer.localizer import Localizer
+    from wag.localizer.run import drive_paths, run_drive
+
+    paths = drive_paths(out, args.system, seed)
+    url = live_url(args)
+    sinks = []
+    if args.rerun:
+        from wag.rerun_log import RerunLogger
+
+        flush = 1 if url else 16  # a viewer wants each step as it comes
+        sinks.append(RerunLogger(partial_path(paths["rrd"]), flush_every=flush, live_url=url))
+    else:
+        paths.pop("rrd").unlink(missing_ok=True)  # a recording of an earlier run
+    t0 = time.perf_counter()
+    loc = Localizer.from_files(
+        args.tiles,
+        checkpoint,
+        args.system,
+        prior,
+        seed,
+        sinks,
+        preset=preset,
+        overrides=parse_overrides(args.overrides),
+        meta={"experiment": drive.name, "n_steps": len(drive)},
+        progress=not args.quiet,
+    )
+    print(
+        f"wag localize: {len(drive)} panoramas of {drive.folder}, {db.grid.n_tiles:,} tiles "
+        f"({db.meta['world']['name']}), system {args.system}, seed {seed}, prior "
+        f"{prior.spec()}, settings of {preset}" + (f", live to {url}" if url else "")
+    )
+    summary = run_drive(
+        drive,
+        loc,
+        paths,
+        batch=args.batch or CHUNK,
+        realtime_m_s=args.realtime,
+        progress=not args.quiet,
+        extra_summary={"command": {"preset": preset, "checkpoint": str(checkpoint)}},
+    )
+    m = summary["metrics"]
+    took = time.perf_counter() - t0
+    line = f"final estimate {m['final_estimate_xy'][0]:.1f}, {m['final_estimate_xy'][1]:.1f} m"
+    if "final_estimate_latlon" in m:
+        line += " (lat {:.6f}, lon {:.6f})".format(*m["final_estimate_latlon"])
+    if "average_error_m" in m:
+        line += (
+            f"; average error {m['average_error_m']:.1f} m, final {m['final_error_m']:.1f} m, "
+            f"convergence step {m['convergence_step']}"
+        )
+    t = summary["timings_s"]
+    sim, filt = 1e3 * t["similarity_per_step_median"], 1e3 * t["filter_per_step_median"]
+    print(f"{line}  ({took:.1f} s; per step: similarity {sim:.1f} ms, filter {filt:.1f} ms)")
+    print("outputs: " + "  ".join(str(p) for p in paths.values()))
+    return 0

@@ -1,0 +1,311 @@
+"""Recorded drives: a folder of panoramas and ``drive.csv``, read (:func:`read_drive`) and written
+(:func:`write_drive`).
+
+``drive.csv`` has a header and one row per panorama, in driving order:
+
+* ``image`` (required): the panorama's file name, relative to the folder (PNG, JPEG, anything
+  PIL reads; RGB, any size);
+* the odometry, one of two forms (not both):
+
+  - ``dx_m,dy_m``: the displacement east and north, metres, from the previous row's position to
+    this row's (row 1 on; the first row's cells may be empty: nothing comes before it);
+  - ``x_m,y_m``: the odometry's cumulative position, metres east and north of wherever it
+    started; the displacement of row ``t`` is ``(x_t - x_(t-1), y_t - y_(t-1))``;
+* ``heading_deg`` (optional): the azimuth, degrees clockwise from north, that column 0 of the
+  row's panorama faces (without it the panoramas must be north-aligned, column 0 north);
+* the truth (optional, for the error): ``lat,lon`` in degrees, and/or ``true_x_m,true_y_m`` in
+  metres of the tile database's east/north frame (used when both are given: exact, no
+  conversion).
+
+Every folder file with an image extension must be listed, and every listed file must exist.
+Beside it, ``drive.json`` (optional) carries what a drive exported from a synthetic route knows
+(``wag world export-drive``): the experiment and seed it reproduces, its initial distribution
+(``prior``, an experiment ``init``: ``{"kind": "gaussian", "mean_xy": [x, y], "sigma_m": s}``,
+``{"kind": "exact", "xy": [x, y]}`` or ``{"kind": "uniform"}``), the world and its route.
+``wag localize`` takes the prior, the settings and the seeding from it unless told otherwise.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wag.errors import UserError
+from wag.io import atomic_path, write_json, write_text
+
+CSV_NAME = "drive.csv"
+JSON_NAME = "drive.json"
+FORMAT = "wag-drive"
+FORMAT_VERSION = 1
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+COLUMNS = ("image", "dx_m", "dy_m", "x_m", "y_m", "heading_deg", "lat", "lon")
+COLUMNS += ("true_x_m", "true_y_m")
+_PAIRS = (("dx_m", "dy_m"), ("x_m", "y_m"), ("lat", "lon"), ("true_x_m", "true_y_m"))
+
+
+@dataclass
+class Drive:
+    """A recorded drive (module doc).
+
+    Attributes:
+        folder: the drive's folder.
+        images: ``T`` panorama paths, in driving order.
+        lines: the ``drive.csv`` line of each (for error messages).
+        odometry_xy: ``(T - 1, 2)`` float64 displacements east/north, metres, into rows 1 to
+            ``T - 1``.
+        heading_deg: ``(T,)`` float64, or ``None`` (north-aligned panoramas).
+        truth_latlon: ``(T, 2)`` float64 degrees, or ``None``.
+        truth_xy: ``(T, 2)`` float64 metres, or ``None``.
+        meta: ``drive.json`` (``{}`` without it).
+    """
+
+    folder: Path
+    images: list[Path]
+    lines: list[int]
+    odometry_xy: np.ndarray
+    heading_deg: np.ndarray | None = None
+    truth_latlon: np.ndarray | None = None
+    truth_xy: np.ndarray | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    @property
+    def name(self) -> str:
+        return self.folder.resolve().name
+
+    def where(self, t: int) -> str:
+        """``"<folder>/drive.csv:<line>: "``, the prefix of an error about row ``t``."""
+        return f"{self.folder / CSV_NAME}:{self.lines[t]}: "
+
+    def truth(self, frame: Any) -> np.ndarray | None:
+        """``(T, 2)`` true east/north metres (from ``true_x_m,true_y_m``, else from ``lat,lon``
+        through ``frame``, a :class:`wag.geo.LocalFrame`), or ``None``."""
+        if self.truth_xy is not None:
+            return self.truth_xy
+        if self.truth_latlon is None:
+            return None
+        if frame is None:
+            raise UserError(
+                f"{self.folder / CSV_NAME}: lat/lon truth needs a tile database with a lat/lon "
+                "frame; give true_x_m,true_y_m instead"
+            )
+        return np.asarray(frame.xy_of_latlon(self.truth_latlon), dtype=np.float64)
+
+    def truncated(self, n: int | None) -> Drive:
+        """The first ``n`` rows (all when ``None``)."""
+        if n is None or n >= len(self):
+            return self
+
+        def cut(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else a[:n]
+
+        return Drive(
+            self.folder,
+            self.images[:n],
+            self.lines[:n],
+            self.odometry_xy[: n - 1],
+            cut(self.heading_deg),
+            cut(self.truth_latlon),
+            cut(self.truth_xy),
+            self.meta,
+        )
+
+
+def read_drive(folder: str | Path) -> Drive:
+    """Read and check a drive folder; a problem is a :class:`UserError` naming the file and the
+    line (missing or unlisted images, non-numeric cells, missing columns, an empty folder)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise UserError(f"drive {folder}: no such folder")
+    csv_path = folder / CSV_NAME
+    if not csv_path.is_file():
+        if not any(folder.iterdir()):
+            raise UserError(
+                f"drive {folder} is empty: put the panoramas and a {CSV_NAME} listing them "
+                "(columns image,dx_m,dy_m[,heading_deg][,lat,lon]) there"
+            )
+        raise UserError(
+            f"drive {folder}: no {CSV_NAME}; list the panoramas in it (columns "
+            "image,dx_m,dy_m[,heading_deg][,lat,lon] or image,x_m,y_m,...)"
+        )
+    rows, lines, columns = _read_rows(csv_path)
+    images = []
+    for row, line in zip(rows, lines, strict=True):
+        name = row["image"].strip()
+        if not name:
+            raise UserError(f"{csv_path}:{line}: the image cell is empty")
+        path = folder / name
+        if not path.is_file():
+            raise UserError(f"{csv_path}:{line}: image {name}: no such file in {folder}")
+        images.append(path)
+    seen: dict[Path, int] = {}
+    for path, line in zip(images, lines, strict=True):
+        if path in seen:
+            raise UserError(
+                f"{csv_path}:{line}: image {path.name} is listed twice (also on line "
+                f"{seen[path]}); list every panorama once"
+            )
+        seen[path] = line
+    unlisted = sorted(
+        p.name
+        for p in folder.iterdir()
+        if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file() and p not in seen
+    )
+    if unlisted:
+        raise UserError(
+            f"{csv_path} has {len(rows)} rows but {folder} holds {len(rows) + len(unlisted)} "
+            f"images: {', '.join(unlisted[:3])}{' ...' if len(unlisted) > 3 else ''} not "
+            "listed; list every panorama once, or move the others out"
+        )
+
+    def numbers(name: str, first_may_be_empty: bool = False) -> np.ndarray:
+        out = np.empty(len(rows), dtype=np.float64)
+        for k, (row, line) in enumerate(zip(rows, lines, strict=True)):
+            cell = row[name].strip()
+            if first_may_be_empty and k == 0 and cell == "":
+                out[k] = 0.0
+                continue
+            try:
+                out[k] = float(cell)
+            except ValueError:
+                out[k] = math.nan
+            if not math.isfinite(out[k]):
+                raise UserError(
+                    f"{csv_path}:{line}: {name}={cell!r} is not a number; give a finite "
+                    f"number{' (metres)' if name.endswith('_m') else ''}"
+                )
+        return out
+
+    if "dx_m" in columns:
+        odo = np.stack([numbers("dx_m", True), numbers("dy_m", True)], axis=1)[1:]
+    else:
+        pos = np.stack([numbers("x_m"), numbers("y_m")], axis=1)
+        odo = np.diff(pos, axis=0)
+    heading = numbers("heading_deg") if "heading_deg" in columns else None
+    latlon = np.stack([numbers("lat"), numbers("lon")], axis=1) if "lat" in columns else None
+    if latlon is not None:
+        bad = np.flatnonzero((np.abs(latlon[:, 0]) > 90) | (np.abs(latlon[:, 1]) > 180))
+        if bad.size:
+            k = int(bad[0])
+            raise UserError(
+                f"{csv_path}:{lines[k]}: lat={latlon[k, 0]:g}, lon={latlon[k, 1]:g} is not a "
+                "position on Earth (lat in [-90, 90], lon in [-180, 180] degrees)"
+            )
+    true_xy = (
+        np.stack([numbers("true_x_m"), numbers("true_y_m")], axis=1)
+        if "true_x_m" in columns
+        else None
+    )
+    return Drive(folder, images, lines, odo, heading, latlon, true_xy, _read_meta(folder))
+
+
+def _read_rows(csv_path: Path) -> tuple[list[dict[str, str]], list[int], list[str]]:
+    try:
+        with open(csv_path, newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            columns = [c.strip() for c in reader.fieldnames or []]
+            rows, lines = [], []
+            for row in reader:
+                if not any((v or "").strip() for v in row.values() if isinstance(v, str)):
+                    continue  # a blank line
+                if None in row or any(v is None for v in row.values()):
+                    raise UserError(
+                        f"{csv_path}:{reader.line_num}: {len([v for v in row.values() if v])} "
+                        f"cells for {len(columns)} columns; give one cell per column"
+                    )
+                rows.append({k.strip(): v for k, v in row.items()})
+                lines.append(reader.line_num)
+    except UnicodeDecodeError:
+        raise UserError(f"{csv_path}: not UTF-8 text; save it as a plain CSV file") from None
+    except csv.Error as exc:
+        raise UserError(f"{csv_path}: not a CSV file ({exc})") from None
+    unknown = [c for c in columns if c not in COLUMNS]
+    if unknown:
+        raise UserError(
+            f"{csv_path}:1: unknown column {unknown[0]!r}; the columns are {', '.join(COLUMNS)}"
+        )
+    if "image" not in columns:
+        raise UserError(f"{csv_path}:1: no image column; the header must name image first")
+    for a, b in _PAIRS:
+        if (a in columns) != (b in columns):
+            one, other = (a, b) if a in columns else (b, a)
+            raise UserError(f"{csv_path}:1: column {one} without {other}; give both")
+    odometry = [p for p in _PAIRS[:2] if p[0] in columns]
+    if len(odometry) != 1:
+        raise UserError(
+            f"{csv_path}:1: give the odometry as dx_m,dy_m (per-row displacements) or as "
+            f"x_m,y_m (cumulative positions), one of the two; the header has {columns}"
+        )
+    if not rows:
+        raise UserError(f"{csv_path}: no rows; list one panorama per row under the header")
+    if len(rows) < 2:
+        raise UserError(f"{csv_path}: one row; a drive needs at least two panoramas")
+    return rows, lines, columns
+
+
+def _read_meta(folder: Path) -> dict[str, Any]:
+    path = folder / JSON_NAME
+    if not path.is_file():
+        return {}
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path}: not valid JSON ({exc}); fix it or delete it") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise UserError(f"{path}: not a {FORMAT} description; fix it or delete it")
+    if int(meta.get("format_version", 0)) > FORMAT_VERSION:
+        raise UserError(f"{path}: format version {meta['format_version']} is newer than this wag")
+    return meta
+
+
+def write_drive(
+    folder: str | Path,
+    panoramas: Any,
+    odometry_xy: np.ndarray,
+    truth_latlon: np.ndarray | None = None,
+    truth_xy: np.ndarray | None = None,
+    heading_deg: np.ndarray | None = None,
+    meta: dict[str, Any] | None = None,
+) -> Path:
+    """Write a drive: ``panoramas`` a sequence of ``T`` ``(H, W, 3)`` uint8 images (saved as
+    ``000000.png``...), ``odometry_xy`` ``(T - 1, 2)`` metres, the optional truth and headings,
+    and ``meta`` as ``drive.json``. Each file is written atomically, ``drive.csv`` last, so a
+    folder without it is an interrupted export. Refuses a folder that already holds a drive."""
+    from PIL import Image
+
+    folder = Path(folder)
+    if (folder / CSV_NAME).exists():
+        raise UserError(f"{folder} already holds a drive ({CSV_NAME}); choose another folder")
+    odo = np.asarray(odometry_xy, dtype=np.float64)
+    n = len(odo) + 1
+    names = []
+    for t, image in enumerate(panoramas):
+        name = f"{t:06d}.png"
+        with atomic_path(folder / name, suffix=".png") as tmp:
+            Image.fromarray(np.ascontiguousarray(image, dtype=np.uint8)).save(tmp, format="PNG")
+        names.append(name)
+    if len(names) != n:
+        raise ValueError(f"{len(names)} panoramas for {len(odo)} odometry rows; need one more")
+    header = ["image", "dx_m", "dy_m"]
+    header += ["heading_deg"] * (heading_deg is not None)
+    header += ["lat", "lon"] * (truth_latlon is not None)
+    header += ["true_x_m", "true_y_m"] * (truth_xy is not None)
+    lines = [",".join(header)]
+    for t in range(n):
+        cells = [names[t]] + (["", ""] if t == 0 else [repr(float(v)) for v in odo[t - 1]])
+        for extra in (heading_deg, truth_latlon, truth_xy):
+            if extra is not None:
+                cells += [repr(float(v)) for v in np.atleast_1d(extra[t])]
+        lines.append(",".join(cells))
+    if meta is not None:
+        write_json(folder / JSON_NAME, {"format": FORMAT, "format_version": FORMAT_VERSION, **meta})
+    write_text(folder / CSV_NAME, "\n".join(lines) + "\n")
+    return folder

@@ -1,0 +1,100 @@
+"""A synthetic route written as a recorded drive (``wag world export-drive ROUTE DIR``), so that
+anyone can try ``wag localize`` with no data of their own.
+
+The drive holds what the experiment of that route (:data:`wag.experiments.presets.EXPERIMENTS`:
+``C-1`` of ``chicago`` is ``chicago-c1``) sees for a seed: the route's panoramas, rendered
+through the experiments' cache (the very pixels ``wag run`` embeds), the odometry as
+``wag run`` draws it (:func:`wag.world.odometry` with
+``scenario_rng(experiment, seed, "odometry")``), the truth (``lat,lon`` through the world's
+frame, and ``true_x_m,true_y_m`` exactly), and in ``drive.json`` the experiment, the seed and
+its initial distribution (:func:`wag.experiments.runner.initial_distribution`), so that
+``wag localize`` reproduces ``wag run EXPERIMENT --seeds SEED``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wag.errors import UserError
+from wag.experiments.inputs import checkpoint_for, route_panoramas, world_for
+from wag.experiments.presets import EXPERIMENTS, make_config
+from wag.experiments.runner import initial_distribution
+from wag.experiments.seeding import rng_for, scenario_rng
+from wag.localizer.drive import Drive, read_drive, write_drive
+from wag.world import odometry
+
+
+def experiment_of(world: str, route: str) -> str:
+    """The experiment preset that drives ``route`` in world preset ``world``."""
+    drives = {e: make_config(e, "wag") for e in EXPERIMENTS}
+    for e, conf in drives.items():
+        if conf["world"]["preset"] == world and conf["route"] == route:
+            return e
+    pairs = sorted(f"{c['route']} (--world {c['world']['preset']})" for c in drives.values())
+    raise UserError(
+        f"route {route!r} of world {world!r}: no experiment drives it; choose one of "
+        + ", ".join(pairs)
+    )
+
+
+def export_route_drive(
+    folder: str | Path,
+    route: str,
+    world: str = "chicago",
+    seed: int = 0,
+    world_seed: int = 0,
+    steps: int | None = None,
+    size: tuple[int, int] | None = None,
+    checkpoint: str = "trinomial",
+    heading: str = "north",
+    progress: bool = True,
+) -> Drive:
+    """Write ``route`` of the synthetic ``world`` as a drive in ``folder`` (module doc).
+
+    Args:
+        seed: the experiment's seed (odometry noise, initial offset).
+        world_seed: the world seed (0: the experiment's default world).
+        steps: only the first ``steps`` route points (as ``wag run --set max_steps=...``).
+        size: ``(H, W)`` of the panoramas (default: ``checkpoint``'s input size).
+        heading: ``"north"`` (north-aligned panoramas) or ``"random"``: each panorama rolled by
+            a seeded random whole number of columns, its ``heading_deg`` written beside it (the
+            localiser rolls it back exactly).
+    """
+    experiment = experiment_of(world, route)
+    over: dict[str, Any] = {"world": {"seed": int(world_seed)}}
+    if steps is not None:
+        over["max_steps"] = int(steps)
+    conf = make_config(experiment, "wag", over)
+    w = world_for(world, int(world_seed))
+    r = w.route(route)
+    n = len(r.xy) if steps is None else min(int(steps), len(r.xy))
+    hw = tuple(size) if size is not None else tuple(checkpoint_for(checkpoint)[0].config.pano_hw)
+    panos = route_panoramas(w, r, hw, conf["embedding"]["panorama_capture"], n, progress)
+    truth = np.asarray(r.xy, dtype=np.float64)[:n]
+    noise = float(conf["odometry_noise_frac"])
+    odo = np.asarray(odometry(truth, noise, scenario_rng(experiment, seed, "odometry")))
+    heading_deg = None
+    if heading == "random":
+        cols = rng_for("drive-heading", experiment, int(seed)).integers(0, hw[1], n)
+        panos = [np.roll(p, -int(c), axis=1) for p, c in zip(panos, cols, strict=True)]
+        heading_deg = cols * (360.0 / hw[1])
+    elif heading != "north":
+        raise UserError(f"--heading {heading!r}: choose north or random")
+    init = initial_distribution(conf, truth[0], seed)
+    meta = {
+        "experiment": experiment,
+        "seed": int(seed),
+        "world": {"preset": world, "seed": int(world_seed), "version": str(w.version)},
+        "route": route,
+        "n_steps": n,
+        "pano_hw": list(hw),
+        "odometry_noise_frac": noise,
+        "prior": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in init.items()},
+        "frame": {"lat0_deg": w.frame.lat0_deg, "lon0_deg": w.frame.lon0_deg},
+    }
+    latlon = w.frame.latlon_of_xy(truth)
+    write_drive(folder, panos, odo, latlon, truth, heading_deg, meta)
+    return read_drive(folder)

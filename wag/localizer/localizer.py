@@ -1,0 +1,242 @@
+"""The online localiser: :class:`Localizer`, one :meth:`~Localizer.step` per panorama.
+
+A step takes one panorama and the odometry since the previous step (metres east and north in
+the tile database's frame), makes the panorama the network's input (:mod:`wag.localizer.
+panorama`: checked, rolled north-up by ``heading_deg``, resized), embeds it with the ground
+branch, and runs the shared step (:class:`wag.localizer.step.Tracker`: the similarity against
+every tile, then the filter), the very step of the experiments. It returns an
+:class:`~wag.localizer.estimate.Estimate`. The first step's odometry is ignored: there is no
+step before it (the experiments' step 0 has none either).
+
+Settings come from an experiment preset (:func:`wag.experiments.presets.make_config`, default
+``chicago-c1``: the paper's Chicago filter, 100,000 particles, 2 % odometry noise) and the
+system (``wag``, ``baseline``, ``no-trinomial``, ``wag-grid``, ``baseline-grid``: network,
+measurement model and filter), with overrides (``{"n_particles": 20000}``). The filter's draws
+come from ``filter_rng(run_name, system, seed)``, the experiments' stream, so a localiser named
+after an experiment reproduces its run.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wag.experiments.inputs import checkpoint_for, make_measurement
+from wag.experiments.presets import make_config
+from wag.experiments.seeding import filter_rng
+from wag.filter.record import StepCallback
+from wag.localizer.database import TileDatabase, TileDatabaseError, load_tile_database
+from wag.localizer.estimate import CONVERGED_MASS, Estimate, make_estimate
+from wag.localizer.panorama import prepare_panorama
+from wag.localizer.prior import Prior
+from wag.localizer.step import Tracker, init_filter, make_filter
+from wag.nn.embed import embed_panoramas
+from wag.similarity import TileEmbeddings
+
+
+class Localizer:
+    """Street-to-satellite localisation of a moving agent, one panorama at a time.
+
+    Args:
+        database: the tile database (:func:`wag.localizer.load_tile_database`).
+        model: the Siamese network that made it (its ground branch embeds the panoramas), or
+            ``None`` to step with ready embeddings only (``step(embedding=...)``).
+        conf: a resolved run configuration (:func:`wag.experiments.presets.make_config`).
+        measurement: the measurement model (:func:`wag.experiments.inputs.make_measurement`).
+        rng: the filter's generator.
+        prior: what is known of the start (default: :meth:`Prior.uniform`, the whole map).
+        callbacks: step callbacks (:class:`wag.filter.record.StepCallback`, e.g.
+            :class:`wag.rerun_log.RerunLogger`), after the metrics collector.
+        meta: what the callbacks' ``start`` receives (with the filter's own facts).
+        converged_mass: the :attr:`Estimate.converged` threshold.
+    """
+
+    def __init__(
+        self,
+        database: TileDatabase,
+        model: Any,
+        conf: dict[str, Any],
+        measurement: Any,
+        rng: np.random.Generator,
+        prior: Prior | None = None,
+        callbacks: Sequence[StepCallback] = (),
+        meta: dict[str, Any] | None = None,
+        converged_mass: float = CONVERGED_MASS,
+    ) -> None:
+        if model is not None and tuple(model.config.pano_hw) != database.pano_hw:
+            raise TileDatabaseError(
+                f"the tile database was made for panoramas of {database.pano_hw}, the network "
+                f"takes {tuple(model.config.pano_hw)}: use the checkpoint that made it"
+            )
+        self.database, self.model, self.conf = database, model, conf
+        self.grid, self.frame = database.grid, database.frame
+        self.prior = prior if prior is not None else Prior.uniform()
+        self.tiles = TileEmbeddings(database.embeddings, dtype=conf["embedding"]["storage_dtype"])
+        self.filter = make_filter(self.grid, measurement, conf, rng, callbacks)
+        init_filter(self.filter, self.prior.init(self.frame))
+        self.tracker = Tracker(self.filter, self.tiles)
+        self.meta = {"grid": self.grid, "tile_m": self.grid.tile_m, **(meta or {})}
+        self.converged_mass = float(converged_mass)
+        self.t = 0
+        self._closed = False
+
+    @classmethod
+    def from_files(
+        cls,
+        tiles: str | Path,
+        checkpoint: str | Path,
+        system: str = "wag",
+        prior: Prior | None = None,
+        seed: int = 0,
+        callbacks: Sequence[StepCallback] = (),
+        *,
+        preset: str = "chicago-c1",
+        overrides: dict[str, Any] | None = None,
+        run_name: str | None = None,
+        meta: dict[str, Any] | None = None,
+        progress: bool = False,
+        converged_mass: float = CONVERGED_MASS,
+    ) -> Localizer:
+        """A localiser from a database file (``wag embed WORLD CKPT --out tiles.npz``) and the
+        checkpoint that made it (a shipped name or a path); a database made by another
+        checkpoint is refused with :class:`~wag.localizer.database.TileDatabaseError`.
+
+        ``preset``/``system``/``overrides`` give the settings (module doc); ``seed`` and
+        ``run_name`` (default ``preset``) the filter's generator, ``filter_rng(run_name,
+        system, seed)``; ``meta`` goes to the callbacks' ``start`` (a Rerun logger wants
+        ``experiment``, ``system``, ``seed``: filled in here)."""
+        db = load_tile_database(tiles)
+        over = dict(overrides or {})
+        over["system"] = {**(over.get("system") or {}), "checkpoint": str(checkpoint)}
+        conf = make_config(preset, system, over)
+        model, ck_meta = checkpoint_for(str(checkpoint))
+        if ck_meta["sha256"] != db.checkpoint_sha256:
+            made = db.meta["checkpoint"].get("name")
+            raise TileDatabaseError(
+                f"tile database {tiles} was embedded by checkpoint {made!r} (sha256 "
+                f"{db.checkpoint_sha256[:16]}), not by {str(checkpoint)!r} (sha256 "
+                f"{ck_meta['sha256'][:16]}); pass the checkpoint that made it, or embed again "
+                f"with `wag embed WORLD {checkpoint} --out {tiles}`"
+            )
+        measurement, meas_info = make_measurement(conf["system"], progress)
+        name = run_name or preset
+        facts = {
+            "experiment": name,
+            "system": system,
+            "seed": int(seed),
+            "config": conf,
+            "map_image": lambda: db.map_image,
+            "measurement": meas_info,
+            "tile_database": {k: db.meta[k] for k in ("world", "checkpoint", "n_tiles", "dim")},
+        }
+        return cls(
+            db,
+            model,
+            conf,
+            measurement,
+            filter_rng(name, system, int(seed)),
+            prior,
+            callbacks,
+            {**facts, **(meta or {})},
+            converged_mass,
+        )
+
+    # -- the parts of a step ------------------------------------------------------------------
+    @property
+    def pano_hw(self) -> tuple[int, int]:
+        """``(H, W)`` of the network's panorama input."""
+        return self.database.pano_hw
+
+    def prepare(self, panorama: Any, heading_deg: float | None = None) -> np.ndarray:
+        """The network's ``(H, W, 3)`` uint8 north-aligned input from any ``(h, w, 3)`` uint8 RGB
+        panorama whose column 0 faces ``heading_deg`` (``None``: north)."""
+        return prepare_panorama(panorama, self.pano_hw, heading_deg)
+
+    def embed(self, panoramas: np.ndarray) -> np.ndarray:
+        """``(B, H, W, 3)`` prepared panoramas -> ``(B, D)`` float32 unit embeddings."""
+        if self.model is None:
+            raise RuntimeError("this Localizer has no network: step with embedding=... instead")
+        return embed_panoramas(self.model, panoramas)
+
+    # -- a step -------------------------------------------------------------------------------
+    def step(
+        self,
+        panorama: Any = None,
+        odometry_xy: Any = None,
+        heading_deg: float | None = None,
+        *,
+        embedding: np.ndarray | None = None,
+        truth_xy: Any = None,
+        extra: dict[str, Any] | None = None,
+    ) -> Estimate:
+        """One step (module doc).
+
+        Args:
+            panorama: ``(h, w, 3)`` uint8 RGB equirectangular panorama, any size.
+            odometry_xy: ``(2,)`` displacement east/north since the previous step, metres
+                (ignored at the first step; ``None`` means no motion).
+            heading_deg: azimuth (degrees clockwise from north) that column 0 of ``panorama``
+                faces; ``None``: the panorama is north-aligned.
+            embedding: a ready ``(D,)`` float32 unit query embedding instead of ``panorama``.
+            truth_xy: ``(2,)`` true position in metres, for the metrics (or ``None``).
+            extra: carried into the record's ``extra`` (the prepared panorama is added as
+                ``"panorama"``, which the Rerun logger shows).
+        """
+        if self._closed:
+            raise RuntimeError("this Localizer is closed; make a new one")
+        if (panorama is None) == (embedding is None):
+            raise ValueError("give exactly one of panorama= and embedding=")
+        t0 = time.perf_counter()
+        extra = dict(extra or {})
+        if panorama is not None:
+            image = self.prepare(panorama, heading_deg)
+            t1 = time.perf_counter()
+            q = self.embed(image[None])[0]
+            extra.setdefault("panorama", image)
+        else:
+            t1 = t0
+            q = np.asarray(embedding, dtype=np.float32)
+        t2 = time.perf_counter()
+        odo = None
+        if self.t > 0 and odometry_xy is not None:
+            odo = np.asarray(odometry_xy, dtype=np.float64).reshape(-1)
+            if odo.shape != (2,) or not np.all(np.isfinite(odo)):
+                raise ValueError(
+                    f"odometry_xy must be two finite numbers (east, north metres); "
+                    f"got {odometry_xy!r}"
+                )
+        truth = None if truth_xy is None else np.asarray(truth_xy, dtype=np.float64).reshape(2)
+        if self.t == 0:
+            self.tracker.start(self.meta)
+        out = self.tracker.step(q, odo, truth, extra)
+        self.t += 1
+        t3 = time.perf_counter()
+        t_now = self.filter.t  # a grid filter's record is a view of its buffers until then
+        valid = None if self.filter.copy_records else (lambda: self.filter.t == t_now)
+        est = make_estimate(out.record, self.grid.tile_m, self.frame, self.converged_mass, valid)
+        est.timing_s = {
+            "prepare": t1 - t0,
+            "embed": t2 - t1,
+            "similarity": out.similarity_s,
+            "filter": float(out.record.timing_s.get("filter", np.nan)),
+            "callbacks": out.callbacks_s,
+            "estimate": time.perf_counter() - t3,
+        }
+        est.true_similarity, est.true_rank = out.true_similarity, out.true_rank
+        return est
+
+    def close(self, error: BaseException | None = None) -> None:
+        """Close the callbacks (a Rerun logger finalises its file). Idempotent."""
+        if not self._closed:
+            self._closed = True
+            self.tracker.close(error)
+
+    def __enter__(self) -> Localizer:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: BaseException | None, tb: Any) -> None:
+        self.close(exc)

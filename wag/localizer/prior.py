@@ -1,0 +1,167 @@
+"""What the localiser knows before the first panorama: :class:`Prior`.
+
+Three kinds, the experiments' initial distributions (:func:`wag.localizer.step.init_filter`):
+
+* ``Prior.gaussian(xy, sigma_m)``: ``N(xy, sigma_m^2 I)`` about a rough position (a GPS fix,
+  the last known position), east/north metres of the tile database's frame;
+  ``Prior.gaussian_latlon((lat, lon), sigma_m)`` takes it in degrees;
+* ``Prior.exact(xy)`` (or ``exact_latlon``): the start is known (the paper's Singapore start);
+* ``Prior.uniform()``: nothing is known, the whole map (global localisation).
+
+On the command line (``wag localize --prior``) a prior is written as ``uniform``,
+``gaussian:X,Y,SIGMA_M``, ``gaussian-latlon:LAT,LON,SIGMA_M``, ``exact:X,Y`` or
+``exact-latlon:LAT,LON`` (:meth:`Prior.parse`, :meth:`Prior.spec`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from wag.errors import UserError
+from wag.geo import LocalFrame
+
+KINDS = ("gaussian", "exact", "uniform")
+SPEC_HELP = (
+    "uniform | gaussian:X,Y,SIGMA_M | gaussian-latlon:LAT,LON,SIGMA_M | exact:X,Y | "
+    "exact-latlon:LAT,LON (X, Y east/north metres of the tile database's frame)"
+)
+
+
+@dataclass(frozen=True)
+class Prior:
+    """The initial distribution of the filter (see the module doc).
+
+    Attributes:
+        kind: ``"gaussian"``, ``"exact"`` or ``"uniform"``.
+        center: ``(x, y)`` east/north metres, or ``(lat, lon)`` degrees when ``latlon``;
+            ``None`` for ``uniform``.
+        sigma_m: the Gaussian's standard deviation per axis, metres (``gaussian`` only).
+        latlon: ``center`` is in degrees (converted with the database's frame).
+    """
+
+    kind: str
+    center: tuple[float, float] | None = None
+    sigma_m: float | None = None
+    latlon: bool = False
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"prior kind must be one of {KINDS}; got {self.kind!r}")
+        if self.kind == "uniform":
+            if self.center is not None or self.sigma_m is not None:
+                raise ValueError("a uniform prior takes no center and no sigma_m")
+            return
+        c = _pair(self.center, "prior center")
+        object.__setattr__(self, "center", c)
+        if self.latlon and not (-90 <= c[0] <= 90 and -180 <= c[1] <= 180):
+            raise ValueError(
+                f"prior center {c}: latitude must be in [-90, 90], longitude in [-180, 180] degrees"
+            )
+        if self.kind == "gaussian":
+            s = self.sigma_m
+            if isinstance(s, bool) or not isinstance(s, int | float) or not (0 < s < math.inf):
+                raise ValueError(f"prior sigma_m must be a positive number of metres; got {s!r}")
+            object.__setattr__(self, "sigma_m", float(s))
+        elif self.sigma_m is not None:
+            raise ValueError("an exact prior takes no sigma_m")
+
+    # -- constructors -------------------------------------------------------------------------
+    @classmethod
+    def gaussian(cls, xy: Any, sigma_m: float) -> Prior:
+        """``N(xy, sigma_m^2 I)``: ``xy`` ``(2,)`` east/north metres, ``sigma_m`` metres."""
+        return cls("gaussian", _pair(xy, "xy"), sigma_m)
+
+    @classmethod
+    def gaussian_latlon(cls, latlon: Any, sigma_m: float) -> Prior:
+        """``N(xy(latlon), sigma_m^2 I)``: ``latlon`` ``(2,)`` degrees, ``sigma_m`` metres."""
+        return cls("gaussian", _pair(latlon, "latlon"), sigma_m, latlon=True)
+
+    @classmethod
+    def exact(cls, xy: Any) -> Prior:
+        """Every particle at ``xy`` ``(2,)`` east/north metres."""
+        return cls("exact", _pair(xy, "xy"))
+
+    @classmethod
+    def exact_latlon(cls, latlon: Any) -> Prior:
+        """Every particle at ``latlon`` ``(2,)`` degrees."""
+        return cls("exact", _pair(latlon, "latlon"), latlon=True)
+
+    @classmethod
+    def uniform(cls) -> Prior:
+        """Uniform over the whole map."""
+        return cls("uniform")
+
+    @classmethod
+    def from_init(cls, init: dict[str, Any]) -> Prior:
+        """From an experiment's initial distribution (:func:`wag.experiments.runner.
+        initial_distribution`, the ``init`` of a run's summary or a drive's ``drive.json``)."""
+        kind = init.get("kind")
+        if kind == "gaussian":
+            return cls.gaussian(init["mean_xy"], init["sigma_m"])
+        if kind == "exact":
+            return cls.exact(init["xy"])
+        if kind == "uniform":
+            return cls.uniform()
+        raise ValueError(f"init kind must be one of {KINDS}; got {kind!r}")
+
+    @classmethod
+    def parse(cls, text: str) -> Prior:
+        """A prior from its command-line form (module doc); a bad one is a :class:`UserError`."""
+        head, _, rest = str(text).strip().partition(":")
+        want = {"gaussian": 3, "gaussian-latlon": 3, "exact": 2, "exact-latlon": 2, "uniform": 0}
+        if head not in want or (want[head] == 0) != (not rest):
+            raise UserError(f"--prior {text!r}: write it as {SPEC_HELP}")
+        try:
+            values = [float(v) for v in rest.split(",")] if rest else []
+            if len(values) != want[head]:
+                raise ValueError(f"{head} takes {want[head]} numbers, got {len(values)}")
+            if head == "uniform":
+                return cls.uniform()
+            if head.startswith("gaussian"):
+                return cls("gaussian", tuple(values[:2]), values[2], head.endswith("latlon"))
+            return cls("exact", tuple(values), latlon=head.endswith("latlon"))
+        except ValueError as exc:
+            raise UserError(f"--prior {text!r}: {exc}; write it as {SPEC_HELP}") from None
+
+    # -- use ----------------------------------------------------------------------------------
+    def spec(self) -> str:
+        """The command-line form (:meth:`parse` reads it back to an equal prior)."""
+        if self.kind == "uniform":
+            return "uniform"
+        name = self.kind + ("-latlon" if self.latlon else "")
+        values = [*self.center] + ([self.sigma_m] if self.kind == "gaussian" else [])
+        return f"{name}:{','.join(repr(float(v)) for v in values)}"
+
+    def center_xy(self, frame: LocalFrame | None) -> np.ndarray | None:
+        """``(2,)`` float64 east/north metres of the center (``None`` for ``uniform``); a
+        lat/lon center needs the database's ``frame``."""
+        if self.center is None:
+            return None
+        if not self.latlon:
+            return np.asarray(self.center, dtype=np.float64)
+        if frame is None:
+            raise ValueError("a lat/lon prior needs a tile database with a lat/lon frame")
+        return np.asarray(frame.xy_of_latlon(np.asarray([self.center]))[0], dtype=np.float64)
+
+    def init(self, frame: LocalFrame | None = None) -> dict[str, Any]:
+        """The filter's initial distribution (:func:`wag.localizer.step.init_filter`)."""
+        if self.kind == "uniform":
+            return {"kind": "uniform"}
+        xy = self.center_xy(frame)
+        if self.kind == "exact":
+            return {"kind": "exact", "xy": xy}
+        return {"kind": "gaussian", "mean_xy": xy, "sigma_m": self.sigma_m}
+
+
+def _pair(value: Any, name: str) -> tuple[float, float]:
+    try:
+        a = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be two numbers; got {value!r}") from None
+    if a.shape != (2,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be two finite numbers; got {value!r}")
+    return float(a[0]), float(a[1])

@@ -1,0 +1,224 @@
+"""A recorded drive through a :class:`~wag.localizer.Localizer` (``wag localize``): the per-step
+table, the summary and the Rerun recording, as ``wag run`` writes them.
+
+Outputs under ``out_dir`` (:func:`drive_paths`): ``<system>-seed<k>.parquet`` (the experiments'
+per-step table, :data:`wag.experiments.loop.STEP_COLUMNS`, then the seconds of the drive's own
+stages: ``t_decode_s``, ``t_prepare_s``, ``t_embed_s``, ``t_callbacks_s``), ``.json`` (the
+summary) and ``.rrd``. The recording is streamed to ``<system>-seed<k>.partial.rrd`` while the
+drive plays (a stopped drive leaves a valid recording of its steps there) and moved into place,
+with the table, at the end; the summary is written last.
+
+Embedding: the panoramas are embedded ``batch`` at a time (default
+:data:`wag.experiments.inputs.CHUNK`, the experiments' chunks: a drive exported from a route then
+gives ``wag run``'s numbers bit for bit), or one by one at their step with ``batch=1``, through
+:meth:`Localizer.step(panorama=...) <wag.localizer.Localizer.step>` as a robot would (the
+embeddings then differ from batched ones by float rounding, about 1e-7).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wag.errors import UserError
+from wag.experiments.inputs import CHUNK
+from wag.experiments.loop import STEP_COLUMNS, step_table
+from wag.experiments.runner import partial_path, versions
+from wag.experiments.table import run_metrics
+from wag.io import atomic_path, write_json
+from wag.localizer.drive import Drive
+from wag.localizer.localizer import Localizer
+from wag.localizer.panorama import read_image, resize_panorama
+from wag.localizer.step import summary_record
+
+#: Widest ``ground/panorama_view`` logged (the drive's own image, for people), pixels.
+VIEW_MAX_W = 512
+#: The drive's own stages, in the table after :data:`STEP_COLUMNS`.
+STAGE_COLUMNS = ("t_decode_s", "t_prepare_s", "t_embed_s", "t_callbacks_s")
+
+
+def drive_paths(out_dir: str | Path, system: str, seed: int) -> dict[str, Path]:
+    """``{"table", "summary", "rrd"}`` of a drive's run under ``out_dir``."""
+    stem = Path(out_dir) / f"{system}-seed{int(seed)}"
+    return {
+        "table": stem.with_suffix(".parquet"),
+        "summary": stem.with_suffix(".json"),
+        "rrd": stem.with_suffix(".rrd"),
+    }
+
+
+def view_image(image: np.ndarray) -> np.ndarray:
+    """The drive's image for the ``ground/panorama_view`` entity, at most :data:`VIEW_MAX_W`
+    wide."""
+    h, w = image.shape[:2]
+    if w <= VIEW_MAX_W:
+        return image
+    return resize_panorama(image, (max(2, round(h * VIEW_MAX_W / w)), VIEW_MAX_W))
+
+
+def run_drive(
+    drive: Drive,
+    loc: Localizer,
+    paths: dict[str, Path],
+    *,
+    batch: int = CHUNK,
+    realtime_m_s: float | None = None,
+    progress: bool = True,
+    views: bool = True,
+    extra_summary: dict[str, Any] | None = None,
+    sleep: Callable[[float], None] = time.sleep,
+) -> dict[str, Any]:
+    """Step ``loc`` through ``drive``; write the table and the summary to ``paths`` (and move a
+    recording streamed to ``partial_path(paths["rrd"])`` into place); return the summary.
+
+    Args:
+        batch: panoramas embedded at once (module doc); 1 steps with the panorama itself.
+        realtime_m_s: pace the drive at this speed (metres of odometry per second of wall
+            time), for demonstrations; ``None`` runs as fast as it can.
+        views: log each drive image (at most :data:`VIEW_MAX_W` wide) as ``panorama_view``.
+        extra_summary: more entries for the summary (the command line, the prior).
+        sleep: the pacing's sleep (tests replace it).
+    """
+    if batch < 1:
+        raise UserError(f"--batch {batch}: must be at least 1")
+    n = len(drive)
+    truth = drive.truth(loc.frame)
+    heading = drive.heading_deg
+    dist = np.concatenate([[0.0], np.cumsum(np.hypot(*drive.odometry_xy.T))])
+    records, sim_s, true_sim, true_rank = [], [], [], []
+    stages = {c: np.zeros(n) for c in STAGE_COLUMNS}
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=n, desc=f"localize {drive.name}", unit="step")
+    t_start = time.perf_counter()
+    error: BaseException | None = None
+    try:
+        for start in range(0, n, batch):
+            ts = range(start, min(n, start + batch))
+            images, prepared = [], []
+            for t in ts:
+                t0 = time.perf_counter()
+                images.append(read_image(drive.images[t], drive.where(t)))
+                t1 = time.perf_counter()
+                h = None if heading is None else float(heading[t])
+                try:
+                    prepared.append(loc.prepare(images[-1], h) if batch > 1 else None)
+                except ValueError as exc:
+                    raise UserError(
+                        f"{drive.where(t)}image {drive.images[t].name}: {exc}"
+                    ) from None
+                stages["t_decode_s"][t] = t1 - t0
+                stages["t_prepare_s"][t] = time.perf_counter() - t1
+            queries = None
+            if batch > 1:
+                t0 = time.perf_counter()
+                queries = loc.embed(np.stack(prepared))
+                stages["t_embed_s"][list(ts)] = (time.perf_counter() - t0) / len(ts)
+            for k, t in enumerate(ts):
+                if realtime_m_s is not None:
+                    wait = dist[t] / realtime_m_s - (time.perf_counter() - t_start)
+                    if wait > 0:
+                        sleep(wait)
+                extra = {"panorama_view": view_image(images[k])} if views else {}
+                odo = None if t == 0 else drive.odometry_xy[t - 1]
+                true_xy = None if truth is None else truth[t]
+                if queries is None:
+                    h = None if heading is None else float(heading[t])
+                    est = loc.step(images[k], odo, h, truth_xy=true_xy, extra=extra)
+                    stages["t_prepare_s"][t] = est.timing_s["prepare"]
+                    stages["t_embed_s"][t] = est.timing_s["embed"]
+                else:
+                    extra["panorama"] = prepared[k]
+                    q = queries[k]
+                    est = loc.step(embedding=q, odometry_xy=odo, truth_xy=true_xy, extra=extra)
+                stages["t_callbacks_s"][t] = est.timing_s["callbacks"]
+                records.append(summary_record(est.record))
+                sim_s.append(est.timing_s["similarity"])
+                true_sim.append(est.true_similarity)
+                true_rank.append(est.true_rank)
+                if bar is not None:
+                    bar.update(1)
+                    err = est.record.metrics.get("error_m")
+                    note = f"spread {est.spread_m:.0f} m" + (" converged" if est.converged else "")
+                    bar.set_postfix_str((f"error {err:.0f} m, " if err is not None else "") + note)
+    except BaseException as exc:
+        error = exc
+        raise
+    finally:
+        loc.close(error)
+        if bar is not None:
+            bar.close()
+    t_loop = time.perf_counter() - t_start
+    steps = step_table(records, drive.odometry_xy, sim_s, true_sim, true_rank)
+    if truth is not None:
+        steps["truth_x"], steps["truth_y"] = truth[:, 0], truth[:, 1]
+    for c in STAGE_COLUMNS:
+        steps[c] = stages[c]
+    summary = _summary(drive, loc, steps, truth is not None, t_loop, paths, extra_summary)
+    _commit(paths, steps, summary)
+    return summary
+
+
+def _summary(
+    drive: Drive,
+    loc: Localizer,
+    steps: Any,
+    has_truth: bool,
+    t_loop: float,
+    paths: dict[str, Path],
+    extra: dict[str, Any] | None,
+) -> dict[str, Any]:
+    last = steps.iloc[-1]
+    metrics: dict[str, Any] = {
+        "n_steps": len(steps),
+        "final_estimate_xy": [float(last["estimate_x"]), float(last["estimate_y"])],
+        "final_spread_m": float(last["spread_m"]),
+    }
+    if loc.frame is not None:
+        xy = np.array([[last["estimate_x"], last["estimate_y"]]], dtype=np.float64)
+        metrics["final_estimate_latlon"] = [float(v) for v in loc.frame.latlon_of_xy(xy)[0]]
+    if has_truth:
+        metrics.update(run_metrics(steps, loc.grid.tile_m))
+    timing_cols = ["t_similarity_s", "t_filter_s", *STAGE_COLUMNS]
+    return {
+        "drive": str(drive.folder),
+        "drive_meta": drive.meta,
+        "experiment": loc.meta.get("experiment"),
+        "system": loc.meta.get("system"),
+        "seed": loc.meta.get("seed"),
+        "config": loc.conf,
+        "prior": loc.prior.spec(),
+        "metrics": metrics,
+        "tile_database": loc.meta.get("tile_database"),
+        "measurement": loc.meta.get("measurement"),
+        "timings_s": {
+            "loop": t_loop,
+            **{f"{c[2:-2]}_per_step_median": float(np.median(steps[c])) for c in timing_cols},
+        },
+        "versions": versions(),
+        "outputs": {k: str(p) for k, p in paths.items()},
+        **(extra or {}),
+    }
+
+
+def _commit(paths: dict[str, Path], steps: Any, summary: dict[str, Any]) -> None:
+    """Table, then the recording moved into place (when ``paths`` names one), then the summary
+    (the old one removed first, so a half-moved set has no summary)."""
+    paths["summary"].unlink(missing_ok=True)
+    with atomic_path(paths["table"]) as tmp:
+        steps.to_parquet(tmp, index=False)
+    if "rrd" in paths and partial_path(paths["rrd"]).exists():
+        os.replace(partial_path(paths["rrd"]), paths["rrd"])
+    outputs = [k for k in ("table", "rrd") if k in paths and paths[k].exists()]
+    summary["output_bytes"] = {k: paths[k].stat().st_size for k in outputs}
+    write_json(paths["summary"], summary)
+
+
+__all__ = ["STAGE_COLUMNS", "STEP_COLUMNS", "drive_paths", "run_drive", "view_image"]
