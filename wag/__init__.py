@@ -6,4 +6,13 @@ satellite tiles, and a particle filter with a Gaussian measurement model fuses t
 odometry over time.
 """
 
-__version__ = "0.1.0"
+from wag._lazy import lazy_exports
+from wag.version import __version__ as __version__
+
+#: The online localiser at the top: ``wag.Localizer``, ``wag.Prior`` (imported on first use)
+_EXPORTS = {
+    "Estimate": "wag.localizer.estimate",
+    "Localizer": "wag.localizer.localizer",
+    "Prior": "wag.localizer.prior",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -17,8 +17,8 @@ import importlib
 import sys
 from collections.abc import Iterable
 
-from wag import __version__
 from wag.errors import is_user_error, user_message
+from wag.version import __version__
 
 #: Every sub-command, in the order of ``wag --help``: the module that registers it, and its help.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -37,11 +37,6 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "embed every tile of a world's grid, or a route's panoramas (cached, resumable)",
     ),
     "run": ("wag.experiments.cli", "run experiments with the paper's settings over seeds"),
-    "localize": (
-        "wag.localizer.cli",
-        "localise a recorded drive (panoramas + drive.csv) against a tile database, "
-        "optionally live in Rerun",
-    ),
     "table": (
         "wag.experiments.cli",
         "reprint the results table from the summaries under --runs-dir",
@@ -61,6 +56,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sensitivity": (
         "wag.experiments.cli",
         "sweep sigma (Eq. 4) and beta (Eq. 3) on unseen worlds: shape or tuning?",
+    ),
+    "localize": (
+        "wag.localizer.cli",
+        "localise a recorded drive (panoramas + drive.csv) against a tile database, "
+        "optionally live in Rerun",
     ),
     "replay": (
         "wag.rerun_log.cli",

@@ -1,7 +1,7 @@
 """One localization run: the particle filter (or the grid filter) over a route, fed by a tile
 database and one query embedding per step (no file I/O; :mod:`wag.experiments.runner` does that).
 
-Each step is the one the online localiser takes (:class:`wag.localizer.step.Tracker`): the
+Each step is the one the online localiser takes (:class:`wag.filter.tracker.Tracker`): the
 similarity ``s_t = E_tiles q_t`` (one GEMV over the whole database), then the filter's step:
 predict with the odometry from ``t-1`` to ``t`` (none at ``t = 0``), weight with the measurement
 model, estimate (weighted mean), resample. The per-step table comes from the filter's own
@@ -20,8 +20,8 @@ from tqdm import tqdm
 
 from wag.filter import metrics
 from wag.filter.record import StepCallback
+from wag.filter.tracker import StepOutcome, Tracker, init_filter, make_filter, summary_record
 from wag.geo import TileGrid
-from wag.localizer.step import StepOutcome, Tracker, init_filter, make_filter, summary_record
 
 #: Columns of the per-step table, in order (times in seconds, distances in metres, east/north
 #: metres for x/y; ``odometry_*`` is the noisy displacement that led to the step, NaN at step 0;
@@ -130,7 +130,7 @@ def localize(
 ) -> pd.DataFrame:
     """Run the filter over the route; return the per-step table (:data:`STEP_COLUMNS`).
 
-    Each step is :meth:`wag.localizer.step.Tracker.step`, the step the online
+    Each step is :meth:`wag.filter.tracker.Tracker.step`, the step the online
     :class:`wag.localizer.Localizer` takes too.
 
     Args:

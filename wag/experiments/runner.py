@@ -36,7 +36,6 @@ from typing import Any, Literal
 
 import numpy as np
 
-from wag import __version__
 from wag.config import ConfigError
 from wag.experiments.loop import CloudKeeper, RunInputs, localize
 from wag.experiments.presets import make_config
@@ -44,6 +43,7 @@ from wag.experiments.seeding import config_hash, filter_rng, offset_start, rng_f
 from wag.experiments.table import run_metrics
 from wag.filter.record import StepCallback
 from wag.io import atomic_path, write_json
+from wag.version import __version__
 
 #: Particles kept from the first and last clouds of each run.
 CLOUD_SAMPLE = 20_000

@@ -35,6 +35,7 @@ _EXPORTS = {
     "RESAMPLERS": "wag.filter.resampling",
     "get_resampler": "wag.filter.resampling",
     "resample": "wag.filter.resampling",
+    "Tracker": "wag.filter.tracker",
 }
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 __all__ = sorted(_EXPORTS)
@@ -58,3 +59,4 @@ if TYPE_CHECKING:  # what static tools see
     from wag.filter.particle_filter import ParticleFilter
     from wag.filter.record import StepCallback, StepRecord
     from wag.filter.resampling import RESAMPLERS, get_resampler, resample
+    from wag.filter.tracker import Tracker

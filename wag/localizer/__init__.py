@@ -8,7 +8,7 @@ their runs (``wag localize``, :mod:`wag.localizer.run`).
 >>> est = loc.step(panorama=image, odometry_xy=(12.0, -3.5))  # doctest: +SKIP
 >>> est.xy, est.latlon, est.mass_within(60.0), est.converged  # doctest: +SKIP
 
-The step itself (:class:`wag.localizer.step.Tracker`) is the experiments' step too.
+The step itself (:class:`wag.filter.tracker.Tracker`) is the experiments' step too.
 """
 
 from typing import TYPE_CHECKING
@@ -25,7 +25,6 @@ _EXPORTS = {
     "Estimate": "wag.localizer.estimate",
     "Localizer": "wag.localizer.localizer",
     "Prior": "wag.localizer.prior",
-    "Tracker": "wag.localizer.step",
 }
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 __all__ = sorted(_EXPORTS)
@@ -36,4 +35,3 @@ if TYPE_CHECKING:  # what static tools see
     from wag.localizer.estimate import Estimate
     from wag.localizer.localizer import Localizer
     from wag.localizer.prior import Prior
-    from wag.localizer.step import Tracker

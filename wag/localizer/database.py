@@ -40,10 +40,10 @@ from typing import Any
 
 import numpy as np
 
-from wag import __version__
 from wag.errors import UserError
 from wag.geo import LocalFrame, TileGrid
 from wag.io import atomic_path
+from wag.version import __version__
 
 FORMAT = "wag-tile-database"
 FORMAT_VERSION = 1

@@ -3,7 +3,7 @@
 A step takes one panorama and the odometry since the previous step (metres east and north in
 the tile database's frame), makes the panorama the network's input (:mod:`wag.localizer.
 panorama`: checked, rolled north-up by ``heading_deg``, resized), embeds it with the ground
-branch, and runs the shared step (:class:`wag.localizer.step.Tracker`: the similarity against
+branch, and runs the shared step (:class:`wag.filter.tracker.Tracker`: the similarity against
 every tile, then the filter), the very step of the experiments. It returns an
 :class:`~wag.localizer.estimate.Estimate`. The first step's odometry is ignored: there is no
 step before it (the experiments' step 0 has none either).
@@ -29,11 +29,11 @@ from wag.experiments.inputs import checkpoint_for, make_measurement
 from wag.experiments.presets import make_config
 from wag.experiments.seeding import filter_rng
 from wag.filter.record import StepCallback
+from wag.filter.tracker import Tracker, init_filter, make_filter
 from wag.localizer.database import TileDatabase, TileDatabaseError, load_tile_database
 from wag.localizer.estimate import CONVERGED_MASS, Estimate, make_estimate
 from wag.localizer.panorama import prepare_panorama
 from wag.localizer.prior import Prior
-from wag.localizer.step import Tracker, init_filter, make_filter
 from wag.nn.embed import embed_panoramas
 from wag.similarity import TileEmbeddings
 

@@ -1,6 +1,6 @@
 """What the localiser knows before the first panorama: :class:`Prior`.
 
-Three kinds, the experiments' initial distributions (:func:`wag.localizer.step.init_filter`):
+Three kinds, the experiments' initial distributions (:func:`wag.filter.tracker.init_filter`):
 
 * ``Prior.gaussian(xy, sigma_m)``: ``N(xy, sigma_m^2 I)`` about a rough position (a GPS fix,
   the last known position), east/north metres of the tile database's frame;
@@ -148,7 +148,7 @@ class Prior:
         return np.asarray(frame.xy_of_latlon(np.asarray([self.center]))[0], dtype=np.float64)
 
     def init(self, frame: LocalFrame | None = None) -> dict[str, Any]:
-        """The filter's initial distribution (:func:`wag.localizer.step.init_filter`)."""
+        """The filter's initial distribution (:func:`wag.filter.tracker.init_filter`)."""
         if self.kind == "uniform":
             return {"kind": "uniform"}
         xy = self.center_xy(frame)

@@ -30,11 +30,11 @@ from wag.experiments.inputs import CHUNK
 from wag.experiments.loop import STEP_COLUMNS, step_table
 from wag.experiments.runner import partial_path, versions
 from wag.experiments.table import run_metrics
+from wag.filter.tracker import summary_record
 from wag.io import atomic_path, write_json
 from wag.localizer.drive import Drive
 from wag.localizer.localizer import Localizer
 from wag.localizer.panorama import read_image, resize_panorama
-from wag.localizer.step import summary_record
 
 #: Widest ``ground/panorama_view`` logged (the drive's own image, for people), pixels.
 VIEW_MAX_W = 512

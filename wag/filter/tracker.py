@@ -1,6 +1,6 @@
 """The one localisation step, shared by the experiments (:func:`wag.experiments.loop.localize`)
-and the online API (:class:`wag.localizer.Localizer`): the similarity of a query embedding against
-the tile database, then the filter's step (no file I/O, no printing).
+and the online API (:class:`wag.localizer.Localizer`): the similarity of a query embedding
+against the tile database, then the filter's step (no file I/O, no printing).
 
 Per step ``t``: ``s_t = E_tiles q_t`` (one GEMV over the whole database, timed), then
 ``filter.step(odometry, s_t, truth, extra)``: predict with the odometry since ``t - 1`` (none at
