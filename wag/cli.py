@@ -26,7 +26,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "wag.data.cli",
         "list and verify datasets, checkpoints and artefacts (data_manifest.yaml); fetch imagery",
     ),
-    "world": ("wag.world.cli", "the synthetic world: facts about a preset, or its gallery"),
+    "world": (
+        "wag.world.cli",
+        "the synthetic world: facts about a preset, its gallery, a route as a recorded drive",
+    ),
     "train": ("wag.nn.cli", "train the Siamese network (presets: baseline, trinomial, tiny)"),
     "eval-retrieval": (
         "wag.nn.cli",
@@ -34,7 +37,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "embed": (
         "wag.nn.cli",
-        "embed every tile of a world's grid, or a route's panoramas (cached, resumable)",
+        "embed every tile of a world's grid (--out: a tile database file), or a route's "
+        "panoramas (cached, resumable)",
     ),
     "run": ("wag.experiments.cli", "run experiments with the paper's settings over seeds"),
     "table": (

@@ -34,6 +34,7 @@ import functools
 import hashlib
 import io
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -155,7 +156,7 @@ def load_tile_database(path: str | Path) -> TileDatabase:
             png = z["map_png"].tobytes() if "map_png" in names else None
     except TileDatabaseError:
         raise
-    except (OSError, ValueError, KeyError, EOFError) as exc:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         why = " ".join(str(exc).split())[:200]
         raise TileDatabaseError(
             f"tile database {path} cannot be read ({why}); it is truncated or not an .npz: "

@@ -38,6 +38,7 @@ import numpy as np
 
 from wag.errors import UserError
 from wag.io import atomic_path, write_json, write_text
+from wag.localizer.panorama import probe_image
 
 CSV_NAME = "drive.csv"
 JSON_NAME = "drive.json"
@@ -145,6 +146,7 @@ def read_drive(folder: str | Path) -> Drive:
         path = folder / name
         if not path.is_file():
             raise UserError(f"{csv_path}:{line}: image {name}: no such file in {folder}")
+        probe_image(path, f"{csv_path}:{line}: ")
         images.append(path)
     seen: dict[Path, int] = {}
     for path, line in zip(images, lines, strict=True):

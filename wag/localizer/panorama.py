@@ -7,8 +7,9 @@ north. A robot's camera faces wherever the robot does: ``heading_deg`` is the az
 clockwise from north) that column 0 of the given panorama looks at. The panorama is rolled by
 ``round(heading_deg * W / 360)`` columns (at its own resolution, before resizing: a whole column
 of a 2048-pixel panorama is 0.18 degrees) so that column 0 faces north, then resized to the
-network's ``(H, W)`` with PIL's antialiased bilinear filter (not at all when it already has that
-size, so an exported drive's panoramas reach the network unchanged).
+network's ``(H, W)``: each output pixel the mean of the input pixels it covers (PIL's box
+filter; bilinear when enlarging), not at all when it already has that size, so an exported
+drive's panoramas reach the network unchanged.
 """
 
 from __future__ import annotations
@@ -59,13 +60,14 @@ def north_up(image: np.ndarray, heading_deg: float | None) -> np.ndarray:
 
 
 def resize_panorama(image: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
-    """``(H, W, 3)`` uint8 resized to ``hw = (h, w)`` (antialiased bilinear; unchanged if equal)."""
+    """``(H, W, 3)`` uint8 resized to ``hw = (h, w)``: the mean over each output pixel's area
+    when shrinking (PIL's box filter), bilinear when enlarging; unchanged if equal."""
     h, w = int(hw[0]), int(hw[1])
     if image.shape[:2] == (h, w):
         return image
-    out = Image.fromarray(np.ascontiguousarray(image)).resize(
-        (w, h), resample=Image.Resampling.BILINEAR
-    )
+    down = h <= image.shape[0] and w <= image.shape[1]
+    filt = Image.Resampling.BOX if down else Image.Resampling.BILINEAR
+    out = Image.fromarray(np.ascontiguousarray(image)).resize((w, h), resample=filt)
     return np.array(out)  # writable (torch.from_numpy warns on a read-only array)
 
 
@@ -80,20 +82,28 @@ def prepare_panorama(
 def read_image(path: str | Path, where: str = "") -> np.ndarray:
     """Decode an image file (PNG, JPEG, anything PIL reads) to ``(H, W, 3)`` uint8 RGB.
 
-    A missing file, one PIL cannot read, or a grey or paletted-without-colour image is a
-    :class:`UserError` naming the file (and ``where``, e.g. ``"drive.csv:7: "``)."""
-    path = Path(path)
+    A missing file, one PIL cannot read, or a grey image is a :class:`UserError` naming the
+    file (and ``where``, e.g. ``"drive.csv:7: "``)."""
+    return _open(Path(path), where, decode=True)
+
+
+def probe_image(path: str | Path, where: str = "") -> None:
+    """Check that PIL knows the file's format and that it is in colour, reading its header only
+    (the errors of :func:`read_image`; a file cut short is found when it is decoded)."""
+    _open(Path(path), where, decode=False)
+
+
+def _open(path: Path, where: str, decode: bool) -> np.ndarray | None:
     if not path.is_file():
         raise UserError(f"{where}image {path}: no such file")
     try:
         with Image.open(path) as im:
-            im.load()
             if im.mode in ("1", "L", "LA", "I", "I;16", "F"):
                 raise UserError(
                     f"{where}image {path} is grey (PIL mode {im.mode}); the network needs "
                     "colour RGB panoramas"
                 )
-            return np.array(im.convert("RGB"))
+            return np.array(im.convert("RGB")) if decode else None
     except UserError:
         raise
     except (OSError, ValueError, Image.DecompressionBombError) as exc:
