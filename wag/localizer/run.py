@@ -71,7 +71,7 @@ def run_drive(
     progress: bool = True,
     views: bool = True,
     extra_summary: dict[str, Any] | None = None,
-    sleep: Callable[[float], None] = time.sleep,
+    sleep: Callable[[float], None] | None = None,
 ) -> dict[str, Any]:
     """Step ``loc`` through ``drive``; write the table and the summary to ``paths`` (and move a
     recording streamed to ``partial_path(paths["rrd"])`` into place); return the summary.
@@ -82,8 +82,9 @@ def run_drive(
             time), for demonstrations; ``None`` runs as fast as it can.
         views: log each drive image (at most :data:`VIEW_MAX_W` wide) as ``panorama_view``.
         extra_summary: more entries for the summary (the command line, the prior).
-        sleep: the pacing's sleep (tests replace it).
+        sleep: the pacing's sleep (default :func:`time.sleep`; tests replace it).
     """
+    sleep = time.sleep if sleep is None else sleep
     if batch < 1:
         raise UserError(f"--batch {batch}: must be at least 1")
     n = len(drive)
