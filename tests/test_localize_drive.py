@@ -54,7 +54,9 @@ def env(tmp_path_factory):
 
 
 def localize(root: Path, tiles: Path, drive: str, out: str, *extra: str) -> int:
+    """``wag localize`` with the torch threads of ``wag run`` here (the same kernels' splits)."""
     argv = ["localize", str(root / drive), "--tiles", str(tiles), "--out", str(root / out)]
+    argv += ["--threads", str(torch.get_num_threads())]
     return main([*argv, "--quiet", *SETTINGS, *extra])
 
 

@@ -94,6 +94,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="M_PER_S",
         help="pace the drive at this speed, metres of odometry per second (e.g. 10)",
     )
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads (default 1: a step's tensors are small, and on a busy 2-core "
+        "machine two threads spin against each other; benchmarks/bench_localize.py)",
+    )
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_localize)
 
@@ -126,6 +133,8 @@ def cmd_localize(args: argparse.Namespace) -> int:
         raise UserError(f"--realtime {args.realtime}: give a speed > 0 in metres per second")
     if args.steps is not None and args.steps < 2:
         raise UserError(f"--steps {args.steps}: a drive needs at least 2 steps")
+    if args.threads < 1:
+        raise UserError(f"--threads {args.threads}: must be at least 1")
     if args.seed is not None and args.seed < 0:
         raise UserError(f"--seed {args.seed}: a seed must be >= 0")
     drive = read_drive(args.drive).truncated(args.steps)
@@ -148,6 +157,17 @@ def cmd_localize(args: argparse.Namespace) -> int:
 
 
 def _run(args, drive, db, out, preset, prior, seed, checkpoint) -> int:  # noqa: ANN001
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(args.threads)  # restored after (main() may run in a bigger process)
+    try:
+        return _localize(args, drive, db, out, preset, prior, seed, checkpoint)
+    finally:
+        torch.set_num_threads(before)
+
+
+def _localize(args, drive, db, out, preset, prior, seed, checkpoint) -> int:  # noqa: ANN001
     from wag.experiments.inputs import CHUNK
     from wag.experiments.runner import partial_path
     from wag.localizer.localizer import Localizer

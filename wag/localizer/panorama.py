@@ -79,12 +79,17 @@ def prepare_panorama(
     return resize_panorama(north_up(check_panorama(image, what), heading_deg), hw)
 
 
-def read_image(path: str | Path, where: str = "") -> np.ndarray:
+def read_image(
+    path: str | Path, where: str = "", at_least_hw: tuple[int, int] | None = None
+) -> np.ndarray:
     """Decode an image file (PNG, JPEG, anything PIL reads) to ``(H, W, 3)`` uint8 RGB.
 
+    ``at_least_hw``: a JPEG is decoded at the smallest of 1/1, 1/2, 1/4 or 1/8 scale that still
+    holds ``(h, w)`` pixels (the DCT's own downscaling, PIL's ``draft``: a 2048-pixel panorama
+    meant for a 128-pixel network input decodes about ten times faster); other formats in full.
     A missing file, one PIL cannot read, or a grey image is a :class:`UserError` naming the
     file (and ``where``, e.g. ``"drive.csv:7: "``)."""
-    return _open(Path(path), where, decode=True)
+    return _open(Path(path), where, decode=True, at_least_hw=at_least_hw)
 
 
 def probe_image(path: str | Path, where: str = "") -> None:
@@ -93,7 +98,9 @@ def probe_image(path: str | Path, where: str = "") -> None:
     _open(Path(path), where, decode=False)
 
 
-def _open(path: Path, where: str, decode: bool) -> np.ndarray | None:
+def _open(
+    path: Path, where: str, decode: bool, at_least_hw: tuple[int, int] | None = None
+) -> np.ndarray | None:
     if not path.is_file():
         raise UserError(f"{where}image {path}: no such file")
     try:
@@ -103,7 +110,11 @@ def _open(path: Path, where: str, decode: bool) -> np.ndarray | None:
                     f"{where}image {path} is grey (PIL mode {im.mode}); the network needs "
                     "colour RGB panoramas"
                 )
-            return np.array(im.convert("RGB")) if decode else None
+            if not decode:
+                return None
+            if at_least_hw is not None and im.format == "JPEG":
+                im.draft("RGB", (int(at_least_hw[1]), int(at_least_hw[0])))
+            return np.array(im.convert("RGB"))
     except UserError:
         raise
     except (OSError, ValueError, Image.DecompressionBombError) as exc:

@@ -91,6 +91,8 @@ def run_drive(
     truth = drive.truth(loc.frame)
     heading = drive.heading_deg
     dist = np.concatenate([[0.0], np.cumsum(np.hypot(*drive.odometry_xy.T))])
+    net_h, net_w = loc.pano_hw  # a JPEG is decoded no larger than the network and view need
+    decode_hw = (net_h, max(net_w, VIEW_MAX_W)) if views else (net_h, net_w)
     records, sim_s, true_sim, true_rank = [], [], [], []
     stages = {c: np.zeros(n) for c in STAGE_COLUMNS}
     bar = None
@@ -106,7 +108,7 @@ def run_drive(
             images, prepared = [], []
             for t in ts:
                 t0 = time.perf_counter()
-                images.append(read_image(drive.images[t], drive.where(t)))
+                images.append(read_image(drive.images[t], drive.where(t), decode_hw))
                 t1 = time.perf_counter()
                 h = None if heading is None else float(heading[t])
                 try:

@@ -1,0 +1,371 @@
+"""End-to-end latency of one :meth:`wag.localizer.Localizer.step` at Chicago scale, per stage.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_localize.py            # ~2-3 minutes on 2 cores
+    .venv/bin/python benchmarks/bench_localize.py --quick    # fewer repetitions
+    .venv/bin/python benchmarks/bench_localize.py --json out.json
+
+The scene: 65,536 tiles (the Chicago grid) of random unit embeddings (D = 128, float32), 100,000
+particles, and a camera panorama of 2048 x 1024 pixels stored as a JPEG (quality 90), heading
+37 degrees. Per stage, medians over repetitions interleaved round-robin (so a neighbour on the
+shared cores slows every stage alike), wall time and the calling thread's CPU time
+(``time.thread_time``, which a preemption does not inflate; torch's own worker threads are not
+in it, so it is quoted for single-threaded stages):
+
+1. decode: the JPEG to RGB, in full and at the DCT scale the network needs (PIL ``draft``);
+2. prepare: roll north-up and shrink to the network's input (32 x 128; 128 x 512 for VGG16);
+3. embed: the ground branch, shipped ``trinomial`` (small backbone) and a VGG16 with random
+   weights (``ModelConfig(backbone="vgg16", pano_hw=(128, 512))``), 1 and 2 torch threads;
+4. similarity: one GEMV over the database, float32 and int8, against the memory read bound (a
+   torch sum over as many bytes);
+5. filter: the 100,000-particle step (predict, weight, estimate, resample), beside the obvious
+   numpy step (``benchmarks/bench_filter.py``'s reference) in the same run;
+6. callbacks: the metrics collector and the record copies a Localizer's filter runs, and the
+   estimate (covariance, mass within a tile);
+7. Rerun logging: what :class:`wag.rerun_log.RerunLogger` costs the stepping thread (its worker
+   thread encodes meanwhile), and its whole cost in the caller's thread (``background=False``).
+
+Then whole ``Localizer.step`` calls on decoded panoramas (stages 2-6, and with the logger).
+Nothing is asserted; the goal (under 50 ms a step without logging, 25 x faster than the paper's
+similarity step alone, 1.28 s) is printed beside the measurements.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import os
+import platform
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+from PIL import Image
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_filter import interleaved, obvious_step  # noqa: E402  (a sibling script)
+
+from wag.experiments.presets import PAPER_SIMILARITY_S_PER_STEP_CHICAGO, make_config  # noqa: E402
+from wag.filter import GaussianModel, MotionModel, ParticleFilter  # noqa: E402
+from wag.geo import CHICAGO  # noqa: E402
+from wag.localizer import Localizer, Prior  # noqa: E402
+from wag.localizer.database import TileDatabase, database_meta  # noqa: E402
+from wag.localizer.estimate import make_estimate  # noqa: E402
+from wag.localizer.panorama import prepare_panorama  # noqa: E402
+from wag.nn import ModelConfig, SiameseNet, load_checkpoint  # noqa: E402
+from wag.nn.embed import embed_panoramas  # noqa: E402
+from wag.similarity import TileEmbeddings  # noqa: E402
+
+GOAL_MS = 50.0
+CAMERA_HW = (1024, 2048)
+HEADING_DEG = 37.0
+VGG_HW = (128, 512)
+#: The whole-step variants: torch threads and logging.
+WHOLE = ("1 thread", "1 thread, Rerun logging", "2 threads")
+
+
+def camera_jpeg(rng: np.random.Generator) -> bytes:
+    """A 2048 x 1024 stand-in camera panorama (smooth colour field, sky, texture) as JPEG."""
+    h, w = CAMERA_HW
+    coarse = rng.integers(40, 220, size=(h // 64, w // 64, 3)).astype(np.float32)
+    img = np.asarray(
+        Image.fromarray(coarse.astype(np.uint8)).resize((w, h), Image.Resampling.BILINEAR)
+    ).astype(np.int16)
+    img[: h // 3] = (150, 190, 230)
+    img += rng.integers(-10, 11, size=(h, w, 1), dtype=np.int16)
+    buf = io.BytesIO()
+    Image.fromarray(np.clip(img, 0, 255).astype(np.uint8)).save(buf, format="JPEG", quality=90)
+    return buf.getvalue()
+
+
+def decode(data: bytes, at_least_hw: tuple[int, int] | None) -> np.ndarray:
+    with Image.open(io.BytesIO(data)) as im:
+        if at_least_hw is not None:
+            im.draft("RGB", (at_least_hw[1], at_least_hw[0]))
+        return np.array(im.convert("RGB"))
+
+
+def threads(n: int, f: Callable[[], object]) -> Callable[[], object]:
+    def g() -> object:
+        torch.set_num_threads(n)
+        return f()
+
+    return g
+
+
+def database(e: np.ndarray, hw: tuple[int, int]) -> TileDatabase:
+    grid = CHICAGO.grid
+    config = ModelConfig(pano_hw=hw).to_dict()
+    meta = database_meta(grid, CHICAGO.frame, {"name": "bench"}, {"sha256": "-"}, config, e)
+    return TileDatabase(e, grid, CHICAGO.frame, meta)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions")
+    ap.add_argument("--n-particles", type=int, default=100_000)
+    ap.add_argument("--no-vgg", action="store_true", help="skip the VGG16 backbone")
+    ap.add_argument("--json", help="also write the results to this JSON file")
+    args = ap.parse_args()
+    reps = 10 if args.quick else 30
+    n = args.n_particles
+    grid = CHICAGO.grid
+    rng = np.random.default_rng(0)
+    load0 = os.getloadavg()[0]
+    print(
+        f"# bench_localize: {grid.n_tiles} tiles x D=128, {n} particles, camera {CAMERA_HW[1]}x"
+        f"{CAMERA_HW[0]} JPEG, torch {torch.__version__}, numpy {np.__version__}, "
+        f"{os.cpu_count()} CPUs ({platform.processor() or platform.machine()}), "
+        f"load average {load0:.2f}"
+    )
+    e = rng.standard_normal((grid.n_tiles, 128)).astype(np.float32)
+    e /= np.linalg.norm(e, axis=1, keepdims=True)
+    jpeg = camera_jpeg(rng)
+    full = decode(jpeg, None)
+    small_model, _ = load_checkpoint("trinomial", device="cpu")
+    hw = tuple(small_model.config.pano_hw)
+    drafted = decode(jpeg, hw)
+    x_small = prepare_panorama(drafted, hw, HEADING_DEG)[None]
+    models = {"small": (small_model, x_small)}
+    if not args.no_vgg:
+        torch.manual_seed(0)
+        vgg = SiameseNet(ModelConfig(backbone="vgg16", pano_hw=VGG_HW)).eval()
+        models["vgg16"] = (vgg, prepare_panorama(decode(jpeg, VGG_HW), VGG_HW, HEADING_DEG)[None])
+    f32 = TileEmbeddings(e, "float32")
+    i8 = TileEmbeddings(e, "int8")
+    q = torch.from_numpy(e[12345] * 0.6 + e[54321] * 0.8)
+    q = (q / q.norm()).numpy().astype(np.float32)
+    read_arr = {nb: torch.ones(nb // 4) for nb in {f32.nbytes, i8.nbytes}}
+
+    # -- the filter step and its references, one run -------------------------------------
+    sims = f32.similarities(np.stack([q, e[7], e[4242], e[30000]]))
+    pf = ParticleFilter(
+        grid,
+        GaussianModel(0.1),
+        MotionModel(0.02),
+        n_particles=n,
+        rng=np.random.default_rng(0),
+        compute_metrics=False,
+        copy_records=False,
+    )
+    loc_pf = ParticleFilter(
+        grid, GaussianModel(0.1), MotionModel(0.02), n_particles=n, rng=np.random.default_rng(0)
+    )  # what a Localizer runs
+    start = np.array([7000.0, 8000.0])
+    pf.init_gaussian(start, 2970.0)
+    loc_pf.init_gaussian(start, 2970.0)
+    k = [0]
+    u = np.array([180.0, 160.0])
+    obv_state = {"p": pf.particles_xy.astype(np.float64)}
+    rng_obv = np.random.default_rng(1)
+    held: dict = {}
+
+    def step_pf() -> None:
+        pf.step(u * (-1) ** k[0], sims[k[0] % 4])
+        k[0] += 1
+
+    def step_loc_pf() -> None:
+        held["rec"] = loc_pf.step(u * (-1) ** k[0], sims[k[0] % 4], truth_xy=start)
+
+    def obvious() -> None:
+        obv_state["p"], _, _ = obvious_step(
+            obv_state["p"], u * (-1) ** k[0], sims[k[0] % 4], grid, 0.1, rng_obv
+        )
+
+    step_loc_pf()
+
+    fns: dict[str, Callable[[], object]] = {
+        "decode full": lambda: decode(jpeg, None),
+        "decode draft": lambda: decode(jpeg, hw),
+        "prepare": lambda: prepare_panorama(drafted, hw, HEADING_DEG),
+        "prepare from full": lambda: prepare_panorama(full, hw, HEADING_DEG),
+        "filter step": step_pf,
+        "filter+metrics+copy": step_loc_pf,
+        "obvious numpy step": obvious,
+        "estimate": lambda: make_estimate(held["rec"], grid.tile_m, CHICAGO.frame),
+    }
+    for th in (1, 2):
+        for name, (m, x) in models.items():
+            fns[f"embed {name}@{th}"] = threads(th, lambda m=m, x=x: embed_panoramas(m, x))
+        fns[f"similarity f32@{th}"] = threads(th, lambda: f32.similarity(q))
+        fns[f"similarity int8@{th}"] = threads(th, lambda: i8.similarity(q))
+        for nb, arr in read_arr.items():
+            fns[f"read {nb}@{th}"] = threads(th, lambda arr=arr: arr.sum())
+    wall, cpu = interleaved(fns, reps)
+    torch.set_num_threads(2)
+    ms = {k: 1e3 * v for k, v in wall.items()}
+    cms = {k: 1e3 * v for k, v in cpu.items()}
+
+    # -- Rerun logging ---------------------------------------------------------------------
+    log_ms = rerun_costs(held["rec"], loc_pf, u, sims, start, reps)
+
+    # -- whole steps -------------------------------------------------------------------------
+    whole = whole_steps(e, small_model, drafted, reps, n)
+
+    # -- report ------------------------------------------------------------------------------
+    def best(stage: str) -> tuple[float, str]:
+        t1, t2 = ms[f"{stage}@1"], ms[f"{stage}@2"]
+        return (t1, "1 thread") if t1 <= t2 else (t2, "2 threads")
+
+    sim, sim_note = best("similarity f32")
+    bound = min(ms[f"read {f32.nbytes}@1"], ms[f"read {f32.nbytes}@2"])
+    i8t, _ = best("similarity int8")
+    bound8 = min(ms[f"read {i8.nbytes}@1"], ms[f"read {i8.nbytes}@2"])
+    emb, emb_note = best("embed small")
+    stages = [
+        ("decode (JPEG at the DCT scale needed)", ms["decode draft"], cms["decode draft"], ""),
+        ("prepare (roll north-up, shrink)", ms["prepare"], cms["prepare"], ""),
+        ("embed, small backbone", emb, cms["embed small@1"], emb_note),
+        ("similarity, float32", sim, cms["similarity f32@1"], sim_note),
+        ("filter step", ms["filter step"], cms["filter step"], ""),
+        (
+            "metrics + record copies",
+            ms["filter+metrics+copy"] - ms["filter step"],
+            cms["filter+metrics+copy"] - cms["filter step"],
+            "",
+        ),
+        ("estimate (cov, mass within a tile)", ms["estimate"], cms["estimate"], ""),
+    ]
+    total = sum(s[1] for s in stages)
+    total_cpu = sum(s[2] for s in stages)
+    print("\n## per stage (median ms; CPU = the calling thread's)")
+    print(f"{'stage':<40}{'wall':>9}{'CPU':>9}")
+    for name, w, c, note in stages:
+        print(f"{name:<40}{w:9.2f}{c:9.2f}  {note}")
+    print(
+        f"{'total without logging':<40}{total:9.2f}{total_cpu:9.2f}  "
+        f"(goal < {GOAL_MS:.0f} ms; {1e3 * PAPER_SIMILARITY_S_PER_STEP_CHICAGO / total:.0f} x "
+        "faster than the paper's similarity step alone)"
+    )
+    print(f"{'Rerun logging, stepping thread':<40}{log_ms['background']:9.2f}")
+    print(f"{'Rerun logging, all in one thread':<40}{log_ms['foreground']:9.2f}")
+    print("\n## other variants (median ms)")
+    print(
+        f"decode in full {ms['decode full']:.2f}; prepare from the full image "
+        f"{ms['prepare from full']:.2f}"
+    )
+    for name in models:
+        print(
+            f"embed {name}: 1 thread {ms[f'embed {name}@1']:.2f}, 2 threads "
+            f"{ms[f'embed {name}@2']:.2f} (thread CPU {cms[f'embed {name}@1']:.2f})"
+        )
+    print(
+        f"similarity float32 {sim:.3f} ms = {sim / bound:.2f} x the read bound ({bound:.3f} ms,"
+        f" {f32.nbytes / bound / 1e6:.1f} GB/s); int8 ({i8.kernel}) {i8t:.3f} ms = "
+        f"{i8t / bound8:.2f} x its bound"
+    )
+    ratio = ms["obvious numpy step"] / ms["filter step"]
+    print(
+        f"filter step {ms['filter step']:.2f} ms (CPU {cms['filter step']:.2f}); obvious numpy "
+        f"step {ms['obvious numpy step']:.2f} ms: {ratio:.1f} x (targets: < 6 ms, >= 5 x)"
+    )
+    print(f"\n## whole Localizer.step (median ms over {whole['n']} steps, decoded panorama in)")
+    for key in WHOLE:
+        w = whole[key]
+        print(
+            f"{key:<25} wall {w['wall_ms']:7.2f}   process CPU {w['cpu_ms']:7.2f}   "
+            + "  ".join(f"{k} {v:.2f}" for k, v in w["stages_ms"].items())
+        )
+    if "vgg16" in models:
+        vgg, vnote = best("embed vgg16")
+        rest = total - emb
+        print(
+            f"\nVGG16 backbone ({VGG_HW[0]} x {VGG_HW[1]} input): embed {vgg:.1f} ms ({vnote}) "
+            f"-> about {rest + vgg:.1f} ms a step without logging"
+        )
+    load1 = os.getloadavg()[0]
+    print(
+        f"\n(load average {load0:.2f} at the start, {load1:.2f} at the end; 2 shared cores: "
+        "compare stages side by side, not across runs)"
+    )
+    if args.json:
+        from wag.io import write_json
+
+        write_json(
+            args.json,
+            {
+                "wall_ms": ms,
+                "thread_cpu_ms": cms,
+                "stages": stages,
+                "total_ms": total,
+                "rerun_ms": log_ms,
+                "whole": whole,
+                "load_average": [load0, load1],
+            },
+        )
+
+
+def rerun_costs(rec, pf, u, sims, start, reps: int) -> dict[str, float]:
+    """Median ms a :class:`RerunLogger` adds to a step: in the stepping thread (background
+    worker) and with everything in the caller's thread."""
+    from wag.rerun_log import RerunLogger
+
+    out = {}
+    pano = np.zeros((32, 128, 3), np.uint8)
+    view = np.zeros((256, 512, 3), np.uint8)
+    for key, background in (("background", True), ("foreground", False)):
+        with tempfile.TemporaryDirectory() as tmp:
+            logger = RerunLogger(Path(tmp) / "b.rrd", background=background)
+            logger.start({"experiment": "bench", "system": "wag", "seed": 0, "grid": CHICAGO.grid})
+            times = []
+            for t in range(reps):
+                rec.step = t
+                rec.extra = {"panorama": pano, "panorama_view": view}
+                t0 = time.perf_counter()
+                logger.step(rec)
+                times.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            logger.close(None)
+            tail = time.perf_counter() - t0
+        # the worker's backlog at close is paid by the caller too, spread over the steps
+        extra = tail / reps if background else 0.0
+        out[key] = 1e3 * (float(np.median(times)) + extra)
+    return out
+
+
+def whole_steps(e: np.ndarray, model, image: np.ndarray, reps: int, n: int) -> dict:
+    """``Localizer.step(panorama=...)`` end to end, without and with a Rerun logger."""
+    from wag.rerun_log import RerunLogger
+
+    conf = make_config("chicago-c1", "wag", {"n_particles": n})
+    out: dict = {"n": reps}
+    for key in WHOLE:
+        torch.set_num_threads(2 if "2 threads" in key else 1)
+        with tempfile.TemporaryDirectory() as tmp:
+            sinks = [RerunLogger(Path(tmp) / "w.rrd")] if "Rerun" in key else []
+            loc = Localizer(
+                database(e, tuple(model.config.pano_hw)),
+                model,
+                conf,
+                GaussianModel(0.1),
+                np.random.default_rng(0),
+                Prior.gaussian((7000.0, 8000.0), 2970.0),
+                sinks,
+                {"experiment": "bench", "system": "wag", "seed": 0},
+            )
+            walls, cpus, stages = [], [], []
+            for t in range(reps + 2):
+                odo = (180.0, 160.0) if t % 2 else (-180.0, -160.0)
+                c0, t0 = time.process_time(), time.perf_counter()
+                est = loc.step(image, odo, HEADING_DEG)
+                if t >= 2:  # warm-up
+                    walls.append(time.perf_counter() - t0)
+                    cpus.append(time.process_time() - c0)
+                    stages.append(est.timing_s)
+            loc.close()
+        out[key] = {
+            "wall_ms": 1e3 * float(np.median(walls)),
+            "cpu_ms": 1e3 * float(np.median(cpus)),
+            "stages_ms": {k: 1e3 * float(np.median([s[k] for s in stages])) for k in stages[0]},
+        }
+    torch.set_num_threads(2)
+    return out
+
+
+if __name__ == "__main__":
+    main()
