@@ -108,11 +108,14 @@ def make_estimate(
     xy = np.asarray(record.estimate_xy, dtype=np.float64).reshape(2)
     dx = np.subtract(p[:, 0], xy[0], dtype=np.float64)
     dy = np.subtract(p[:, 1], xy[1], dtype=np.float64)
-    wx, wy = w * dx, w * dy  # sums, not BLAS dots: a threaded ddot spins against torch's threads
-    cxx, cxy, cyy = float((wx * dx).sum()), float((wx * dy).sum()), float((wy * dy).sum())
+    # sums, not BLAS dots: a threaded ddot spins against torch's threads
+    wx, dxx, dyy = w * dx, dx * dx, dy * dy
+    cxx, cxy, cyy = float((w * dxx).sum()), float((wx * dy).sum()), float((w * dyy).sum())
     cov = np.array([[cxx, cxy], [cxy, cyy]], dtype=np.float64)
+    np.add(dxx, dyy, out=dxx)  # squared distances to the estimate
+    r2 = float(tile_m) ** 2
+    m = float(np.multiply(w, dxx <= r2).sum())
     latlon = None if frame is None else np.asarray(frame.latlon_of_xy(xy[None])[0], np.float64)
-    m = mass_within(p, w, xy, float(tile_m))
     return Estimate(
         step=int(record.step),
         xy=xy,

@@ -100,6 +100,7 @@ class Localizer:
         meta: dict[str, Any] | None = None,
         progress: bool = False,
         converged_mass: float = CONVERGED_MASS,
+        threads: int | None = None,
     ) -> Localizer:
         """A localiser from a database file (``wag embed WORLD CKPT --out tiles.npz``) and the
         checkpoint that made it (a shipped name or a path); a database made by another
@@ -108,7 +109,14 @@ class Localizer:
         ``preset``/``system``/``overrides`` give the settings (module doc); ``seed`` and
         ``run_name`` (default ``preset``) the filter's generator, ``filter_rng(run_name,
         system, seed)``; ``meta`` goes to the callbacks' ``start`` (a Rerun logger wants
-        ``experiment``, ``system``, ``seed``: filled in here)."""
+        ``experiment``, ``system``, ``seed``: filled in here). ``threads`` sets torch's
+        (process-wide) thread count: a step's tensors are small, and on a busy 2-core machine
+        one thread embeds a panorama in 3 ms where two take 140 ms, spinning against each other
+        (``benchmarks/bench_localize.py``)."""
+        if threads is not None:
+            import torch
+
+            torch.set_num_threads(int(threads))
         db = load_tile_database(tiles)
         over = dict(overrides or {})
         over["system"] = {**(over.get("system") or {}), "checkpoint": str(checkpoint)}
