@@ -7,7 +7,8 @@ no truth: ``converged`` is ``mass_within(tile_m) >= converged_mass`` (default
 estimate. It is the truth-free reading of the experiments' criterion (the particles' RMS distance
 to the truth within one tile): a cloud spread over several look-alike places, or still over the
 whole city, is not converged; one that has settled on a single place is, even when a few percent
-of it linger elsewhere.
+of it linger elsewhere. Converged means concentrated, not right: a cloud that settled on a
+look-alike place is converged too (only the truth, or a later disagreement, can tell).
 """
 
 from __future__ import annotations

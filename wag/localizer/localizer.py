@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from wag.experiments.inputs import checkpoint_for, make_measurement
 from wag.experiments.presets import make_config
@@ -114,8 +115,6 @@ class Localizer:
         one thread embeds a panorama in 3 ms where two take 140 ms, spinning against each other
         (``benchmarks/bench_localize.py``)."""
         if threads is not None:
-            import torch
-
             torch.set_num_threads(int(threads))
         db = load_tile_database(tiles)
         over = dict(overrides or {})
