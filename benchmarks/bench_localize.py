@@ -322,9 +322,8 @@ def rerun_costs(rec, pf, u, sims, start, reps: int) -> dict[str, float]:
             t0 = time.perf_counter()
             logger.close(None)
             tail = time.perf_counter() - t0
-        # the worker's backlog at close is paid by the caller too, spread over the steps
-        extra = tail / reps if background else 0.0
-        out[key] = 1e3 * (float(np.median(times)) + extra)
+        # what close() still sends (the worker's backlog, the last batch) is spread over the steps
+        out[key] = 1e3 * (float(np.median(times)) + tail / reps)
     return out
 
 
