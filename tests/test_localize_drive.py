@@ -161,7 +161,7 @@ def test_bad_drives_end_in_one_line_naming_the_file_and_line(env, tmp_path, caps
 
 def test_export_and_embed_refuse_bad_requests(env, tmp_path, capsys):
     root, ckpt, tiles = env
-    d, drive = str(tmp_path / "d"), str(root / "drive")
+    d, drive, port = str(tmp_path / "d"), str(root / "drive"), _free_port()
     cases = [
         (["world", "export-drive", "C-9", d], "route 'C-9' of world 'chicago'"),
         (["world", "export-drive", "singapore", drive, "--world", "singapore"], "holds a drive"),
@@ -169,6 +169,17 @@ def test_export_and_embed_refuse_bad_requests(env, tmp_path, capsys):
         (["embed", "singapore", str(ckpt), "--out", str(tmp_path / "t.npy")], "is an .npz file"),
         (["localize", drive, "--tiles", str(tmp_path / "no.npz")], "no such file; make one"),
         (["localize", drive, "--tiles", str(tiles), "--prior", "gauss:1"], "--prior 'gauss:1'"),
+        (
+            [
+                "localize",
+                drive,
+                "--tiles",
+                str(tiles),
+                "--connect",
+                f"rerun+http://127.0.0.1:{port}",
+            ],
+            "no Rerun viewer answers there",
+        ),
     ]
     for argv, expected in cases:
         assert main(argv) == 2, argv

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import socket
 import time
 from pathlib import Path
 
@@ -11,6 +12,8 @@ from wag.errors import UserError, check_writable_dir
 
 #: The port a spawned viewer listens on (Rerun's default).
 VIEWER_PORT = 9876
+#: Seconds a spawned viewer gets to start listening.
+SPAWN_WAIT_S = 20.0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -106,20 +109,55 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def live_url(args: argparse.Namespace) -> str | None:
-    """The gRPC URL to stream to (``--connect``), or a spawned viewer's (``--live``)."""
+    """The gRPC URL to stream to (``--connect``), or a spawned viewer's (``--live``); a viewer
+    that does not answer is a :class:`UserError` before any work."""
     if args.connect:
-        if not str(args.connect).startswith(("rerun://", "rerun+http://", "rerun+https://")):
+        url = str(args.connect)
+        if not url.startswith(("rerun://", "rerun+http://", "rerun+https://")):
             raise UserError(
-                f"--connect {args.connect}: a Rerun gRPC URL starts with rerun+http://, e.g. "
+                f"--connect {url}: a Rerun gRPC URL starts with rerun+http://, e.g. "
                 f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"
             )
-        return str(args.connect)
+        if not listening(url, timeout_s=5.0):
+            raise UserError(
+                f"--connect {url}: no Rerun viewer answers there; start one (`rerun`, or "
+                "`rerun --serve-web` on a machine without a display) or fix the address"
+            )
+        return url
     if not args.live:
         return None
     import rerun as rr
 
+    url = f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"
     rr.spawn(port=VIEWER_PORT, connect=False)
-    return f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"
+    if not listening(url, timeout_s=SPAWN_WAIT_S):
+        raise UserError(
+            f"--live: the spawned Rerun viewer is not listening on port {VIEWER_PORT} after "
+            f"{SPAWN_WAIT_S:g} s (no display here?); run a viewer elsewhere and pass --connect URL"
+        )
+    return url
+
+
+def listening(url: str, timeout_s: float) -> bool:
+    """Whether something accepts TCP connections at the host and port of ``url``, polled for up
+    to ``timeout_s`` seconds."""
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url)
+    host = parts.hostname or "127.0.0.1"
+    try:
+        port = parts.port or (443 if parts.scheme.endswith("https") else VIEWER_PORT)
+    except ValueError:
+        return False
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            with socket.create_connection((host, port), timeout=1.0):
+                return True
+        except OSError:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.2)
 
 
 def cmd_localize(args: argparse.Namespace) -> int:
@@ -224,4 +262,7 @@ def _localize(args, drive, db, out, preset, prior, seed, checkpoint) -> int:  # 
     sim, filt = 1e3 * t["similarity_per_step_median"], 1e3 * t["filter_per_step_median"]
     print(f"{line}  ({took:.1f} s; per step: similarity {sim:.1f} ms, filter {filt:.1f} ms)")
     print("outputs: " + "  ".join(str(p) for p in paths.values()))
+    for sink in sinks:
+        if sink.live_error:
+            print(f"the live viewer stopped taking data ({sink.live_error}); the .rrd is whole")
     return 0

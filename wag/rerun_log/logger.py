@@ -39,6 +39,9 @@ from wag.rerun_log.layout import (
     weight_levels,
 )
 
+#: Seconds ``close`` waits for a live viewer to take the last data before giving up on it.
+LIVE_FLUSH_S = 10.0
+
 
 class RerunLogger:
     """A :class:`wag.filter.record.StepCallback` writing one ``.rrd`` per run.
@@ -94,6 +97,7 @@ class RerunLogger:
         self.background = bool(background)
         self.posterior_max_px = int(posterior_max_px)
         self.live_url = live_url
+        self.live_error: str | None = None  # why the live viewer did not get everything
         self._rec: rr.RecordingStream | None = None
         self._atomic: Any = None
         self._grid: TileGrid | None = None
@@ -435,7 +439,12 @@ class RerunLogger:
                     f"stopped after {self.steps_written} steps by {type(stop).__name__}: {stop}"
                 )
             rec.log("status", rr.TextDocument(status), static=True)
-            rec.flush()
+            try:  # a viewer that went away must not hold the file: bounded wait when live
+                rec.flush(timeout_sec=LIVE_FLUSH_S if self.live_url else 1e38)
+            except RuntimeError as exc:
+                if self.live_url is None:
+                    raise
+                self.live_error = str(exc)  # the file sink is finalised by disconnect
             rec.disconnect()
         except BaseException as exc:
             self._rec = self._atomic = None
