@@ -112,6 +112,34 @@ def test_cumulative_odometry_and_lat_lon_truth_read_as_the_displacements(env, tm
     np.testing.assert_allclose(back.truth(frame), drive.truth_xy, atol=1e-6)
 
 
+def test_a_robot_drive_without_truth_or_description(env, tmp_path):
+    """Only images and odometry (and a prior on the command line): no error metrics, the truth
+    columns NaN, and the final estimate in lat/lon."""
+    root, _, tiles = env
+    drive = read_drive(root / "drive")
+    folder = tmp_path / "robot"
+    folder.mkdir()
+    lines = ["image,dx_m,dy_m"]
+    for t, p in enumerate(drive.images):
+        shutil.copy(p, folder / p.name)
+        dx, dy = drive.odometry_xy[t - 1] if t else ("", "")
+        lines.append(f"{p.name},{dx},{dy}")
+    (folder / "drive.csv").write_text("\n".join(lines) + "\n")
+    x, y = (float(v) for v in drive.truth_xy[0])
+    prior = f"gaussian:{x + 40.0},{y - 30.0},100"
+    assert localize(tmp_path, tiles, "robot", "out", "--prior", prior, "--preset", "singapore") == 0
+    paths = drive_paths(tmp_path / "out", "wag", 0)
+    table = pd.read_parquet(paths["table"])
+    s = json.loads(paths["summary"].read_text())
+    assert table[["truth_x", "error_m", "true_similarity"]].isna().all().all()
+    assert (table["true_rank"] == -1).all() and "average_error_m" not in s["metrics"]
+    assert s["prior"] == f"gaussian:{x + 40.0!r},{y - 30.0!r},100.0"
+    lat, lon = s["metrics"]["final_estimate_latlon"]
+    assert (
+        abs(lat - drive.truth_latlon[-1][0]) < 0.01 and abs(lon - drive.truth_latlon[-1][1]) < 0.01
+    )
+
+
 def _break(folder: Path, how: str) -> str:
     """Damage a copy of the exported drive; return what the error must say."""
     csv = folder / "drive.csv"
