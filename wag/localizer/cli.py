@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import socket
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 from wag.config import parse_overrides
 from wag.errors import UserError, check_writable_dir
@@ -191,21 +194,34 @@ def cmd_localize(args: argparse.Namespace) -> int:
         prior = Prior.from_init(meta["prior"]) if "prior" in meta else Prior.uniform()
     seed = args.seed if args.seed is not None else int(meta.get("seed", 0))
     checkpoint = args.checkpoint or db.meta["checkpoint"]["name"]
-    return _run(args, drive, db, out, preset, prior, seed, checkpoint)
+    with torch_threads(args.threads):
+        return _localize(args, drive, db, out, preset, prior, seed, checkpoint)
 
 
-def _run(args, drive, db, out, preset, prior, seed, checkpoint) -> int:  # noqa: ANN001
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """torch's thread count set to ``n`` inside, restored after (``main()`` may run inside a
+    larger process, e.g. the tests)."""
     import torch
 
     before = torch.get_num_threads()
-    torch.set_num_threads(args.threads)  # restored after (main() may run in a bigger process)
+    torch.set_num_threads(int(n))
     try:
-        return _localize(args, drive, db, out, preset, prior, seed, checkpoint)
+        yield
     finally:
         torch.set_num_threads(before)
 
 
-def _localize(args, drive, db, out, preset, prior, seed, checkpoint) -> int:  # noqa: ANN001
+def _localize(
+    args: argparse.Namespace,
+    drive: Any,
+    db: Any,
+    out: Path,
+    preset: str,
+    prior: Any,
+    seed: int,
+    checkpoint: str,
+) -> int:
     from wag.experiments.inputs import CHUNK
     from wag.experiments.runner import partial_path
     from wag.localizer.localizer import Localizer
@@ -219,8 +235,7 @@ def _localize(args, drive, db, out, preset, prior, seed, checkpoint) -> int:  # 
 
         flush = 1 if url else 16  # a viewer wants each step as it comes
         sinks.append(RerunLogger(partial_path(paths["rrd"]), flush_every=flush, live_url=url))
-    else:
-        paths.pop("rrd").unlink(missing_ok=True)  # a recording of an earlier run
+    stale = None if args.rerun else paths.pop("rrd")  # an earlier run's, removed on success
     t0 = time.perf_counter()
     loc = Localizer.from_files(
         args.tiles,
@@ -248,6 +263,8 @@ def _localize(args, drive, db, out, preset, prior, seed, checkpoint) -> int:  # 
         progress=not args.quiet,
         extra_summary={"command": {"preset": preset, "checkpoint": str(checkpoint)}},
     )
+    if stale is not None:
+        stale.unlink(missing_ok=True)
     m = summary["metrics"]
     took = time.perf_counter() - t0
     line = f"final estimate {m['final_estimate_xy'][0]:.1f}, {m['final_estimate_xy'][1]:.1f} m"

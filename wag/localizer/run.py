@@ -27,7 +27,7 @@ import numpy as np
 
 from wag.errors import UserError
 from wag.experiments.inputs import CHUNK
-from wag.experiments.loop import STEP_COLUMNS, step_table
+from wag.experiments.loop import step_table
 from wag.experiments.runner import partial_path, versions
 from wag.experiments.table import run_metrics
 from wag.filter.tracker import summary_record
@@ -222,6 +222,3 @@ def _commit(paths: dict[str, Path], steps: Any, summary: dict[str, Any]) -> None
     outputs = [k for k in ("table", "rrd") if k in paths and paths[k].exists()]
     summary["output_bytes"] = {k: paths[k].stat().st_size for k in outputs}
     write_json(paths["summary"], summary)
-
-
-__all__ = ["STAGE_COLUMNS", "STEP_COLUMNS", "drive_paths", "run_drive", "view_image"]
