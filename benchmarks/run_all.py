@@ -25,6 +25,7 @@ BENCHMARKS: dict[str, list[str]] = {
     "nn": ["bench_nn.py", "--full"],
     "rerun": ["bench_rerun.py"],
     "experiments": ["bench_experiments.py", "--only", "speed"],
+    "localize": ["bench_localize.py"],
 }
 
 
