@@ -39,7 +39,9 @@ class Estimate:
         ess: effective sample size of the weights (number of particles or cells).
         converged: ``mass_within(tile_m) >= converged_mass`` (module doc).
         degenerate: every weight was zero and the filter kept the predicted cloud.
-        record: the filter's step record (metrics, timings; its arrays may be views).
+        record: the filter's step record (metrics, timings; its arrays may be views). With
+            :meth:`mass_within` it holds the step's cloud (1.6 MB at 100,000 particles): keep
+            the numbers you need rather than every estimate of a long drive.
         true_similarity, true_rank: with a known truth, the similarity of the true tile and
             its 0-based rank among all tiles (NaN and -1 without truth).
         timing_s: seconds per stage of this step: ``prepare`` (roll and resize), ``embed``
