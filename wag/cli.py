@@ -17,8 +17,8 @@ import importlib
 import sys
 from collections.abc import Iterable
 
-from wag import __version__
 from wag.errors import is_user_error, user_message
+from wag.version import __version__
 
 #: Every sub-command, in the order of ``wag --help``: the module that registers it, and its help.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -26,7 +26,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "wag.data.cli",
         "list and verify datasets, checkpoints and artefacts (data_manifest.yaml); fetch imagery",
     ),
-    "world": ("wag.world.cli", "the synthetic world: facts about a preset, or its gallery"),
+    "world": (
+        "wag.world.cli",
+        "the synthetic world: facts about a preset, its gallery, a route as a recorded drive",
+    ),
     "train": ("wag.nn.cli", "train the Siamese network (presets: baseline, trinomial, tiny)"),
     "eval-retrieval": (
         "wag.nn.cli",
@@ -34,7 +37,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "embed": (
         "wag.nn.cli",
-        "embed every tile of a world's grid, or a route's panoramas (cached, resumable)",
+        "embed every tile of a world's grid (--out: a tile database file), or a route's "
+        "panoramas (cached, resumable)",
     ),
     "run": ("wag.experiments.cli", "run experiments with the paper's settings over seeds"),
     "table": (
@@ -56,6 +60,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sensitivity": (
         "wag.experiments.cli",
         "sweep sigma (Eq. 4) and beta (Eq. 3) on unseen worlds: shape or tuning?",
+    ),
+    "localize": (
+        "wag.localizer.cli",
+        "localise a recorded drive (panoramas + drive.csv) against a tile database, "
+        "optionally live in Rerun",
     ),
     "replay": (
         "wag.rerun_log.cli",
