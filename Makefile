@@ -55,13 +55,15 @@ figures: $(STAMP)
 ## and InfoNCE; fit the measurement models on the validation worlds (seeds 1900-1901), record them
 ## and the manifest entries, and print the retrieval table on the unseen default world (rerun to
 ## resume; CKPT_RUNS holds the training runs)
+## (about 70 minutes on 2 shared cores; one torch thread: two stall each other on 2 busy cores)
 CKPT_RUNS ?= runs/train
 CKPT      := wag/checkpoints
+TRAIN     := $(BIN)/wag train --set threads=1
 checkpoints: $(STAMP)
-	$(BIN)/wag train baseline --out $(CKPT_RUNS)/baseline --export $(CKPT)/baseline.pt
-	$(BIN)/wag train trinomial --out $(CKPT_RUNS)/trinomial --set init=$(CKPT)/baseline.pt --export $(CKPT)/trinomial.pt
-	$(BIN)/wag train triplet --out $(CKPT_RUNS)/triplet --set init=$(CKPT)/baseline.pt --export $(CKPT)/triplet.pt
-	$(BIN)/wag train infonce --out $(CKPT_RUNS)/infonce --set init=$(CKPT)/baseline.pt --export $(CKPT)/infonce.pt
+	$(TRAIN) baseline --out $(CKPT_RUNS)/baseline --export $(CKPT)/baseline.pt
+	$(TRAIN) trinomial --out $(CKPT_RUNS)/trinomial --set init=$(CKPT)/baseline.pt --export $(CKPT)/trinomial.pt
+	$(TRAIN) triplet --out $(CKPT_RUNS)/triplet --set init=$(CKPT)/baseline.pt --export $(CKPT)/triplet.pt
+	$(TRAIN) infonce --out $(CKPT_RUNS)/infonce --set init=$(CKPT)/baseline.pt --export $(CKPT)/infonce.pt
 	$(BIN)/wag fit-measurement $(CKPT)/baseline.pt $(CKPT)/trinomial.pt --ship
 	$(BIN)/wag eval-retrieval $(CKPT)/baseline.pt $(CKPT)/trinomial.pt $(CKPT)/triplet.pt $(CKPT)/infonce.pt --json $(CKPT_RUNS)/retrieval.json
 	$(BIN)/python -m wag.nn.manifest_entries --retrieval $(CKPT_RUNS)/retrieval.json

@@ -26,6 +26,7 @@ BENCHMARKS: dict[str, list[str]] = {
     "rerun": ["bench_rerun.py"],
     "experiments": ["bench_experiments.py", "--only", "speed"],
     "localize": ["bench_localize.py"],
+    "grid": ["bench_grid.py"],
 }
 
 

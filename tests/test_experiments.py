@@ -345,3 +345,17 @@ def test_load_run_and_load_steps_read_back_what_was_written(tmp_path):
     assert len(load_steps(tmp_path)) == 3 * N_STEPS
     with pytest.raises(FileNotFoundError, match="wag run chicago-c1 --system wag --seeds 7"):
         load_run(tmp_path, "chicago-c1", "wag", 7)
+
+
+def test_global_experiments_start_from_a_uniform_prior_beside_the_papers_runs() -> None:
+    from wag.experiments.cli import EXPERIMENT_GROUPS
+    from wag.experiments.presets import PAPER_CHICAGO, make_config, paper_value
+
+    for k in (1, 2, 3):
+        name = f"chicago-c{k}-global"
+        assert name in EXPERIMENT_GROUPS["global"]
+        conf = make_config(name, "wag-grid")
+        assert conf["init"]["kind"] == "uniform" and conf["route"] == f"C-{k}"
+        assert conf["system"]["filter"] == "grid"
+        want = PAPER_CHICAGO[f"chicago-c{k}"]["wag"]["convergence_step"]
+        assert paper_value(name, "wag", "convergence_step") == want

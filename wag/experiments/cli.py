@@ -15,6 +15,7 @@ from wag.errors import UserError, check_data_root, check_writable_dir, check_wri
 EXPERIMENT_GROUPS = {
     "chicago": ["chicago-c1", "chicago-c2", "chicago-c3"],
     "all": ["chicago-c1", "chicago-c2", "chicago-c3", "singapore"],
+    "global": ["chicago-c1-global", "chicago-c2-global", "chicago-c3-global"],
 }
 #: What ``wag demo`` runs: Singapore and Chicago C-1, WAG and the baseline, one seed.
 DEMO_EXPERIMENTS = ("singapore", "chicago-c1")

@@ -84,6 +84,12 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         # 0.2 m (benchmarks/bench_grid.py --network), 480 x 480 cells, 2 s a run
         "filter": {"cell_m": 3.0},
     },
+    # global localisation (beyond the paper): the same paths from no initial guess at all, a
+    # uniform prior over the whole 236 km^2 grid, for either filter
+    **{
+        f"chicago-c{k}-global": {"route": f"C-{k}", "init": {"kind": "uniform"}}
+        for k in (1, 2, 3)
+    },
 }
 
 #: The systems compared: checkpoint and measurement model (the ``system`` key of a config).
@@ -167,7 +173,8 @@ def paper_value(experiment: str, system: str, metric: str) -> float | None | str
     if experiment == "singapore":
         key = "cvm-net" if system == "baseline" else system
         return PAPER_SINGAPORE.get(key, {}).get(metric)
-    row = PAPER_CHICAGO.get(experiment, {}).get(system)
+    # a global run is set beside the paper's run of the same path (which had a prior)
+    row = PAPER_CHICAGO.get(experiment.removesuffix("-global"), {}).get(system)
     if row is None or metric not in row:
         return None
     value = row[metric]
