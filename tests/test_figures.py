@@ -407,3 +407,33 @@ def test_cli_group_names_match_the_builders() -> None:
     from wag.figures.cli import GROUP_NAMES
 
     assert tuple(GROUPS) == GROUP_NAMES
+
+
+def test_pf_grid_figure_draws_both_filters_on_the_same_inputs(tmp_path, monkeypatch) -> None:
+    """fig_pf_grid: each top panel scatters that step's particle cloud, each bottom panel shows
+    the grid posterior's log10 mass relative to its best cell; both filters saw one odometry."""
+    from wag.figures import data
+    from wag.figures.filters import DECADES, fig_pf_grid
+
+    monkeypatch.setenv("WAG_DATA", str(tmp_path))
+    res = data.filter_comparison(quick=True)
+    pf, grid = res["steps"]["particles"], res["steps"]["grid"]
+    np.testing.assert_array_equal(pf["odometry_x"], grid["odometry_x"])  # the same inputs
+    fig = fig_pf_grid(res)
+    axes = np.array(fig.axes).reshape(2, -1)
+    for col, t in enumerate(res["shown"]):
+        cloud = res["clouds"]["particles"][t]
+        got = axes[0, col].collections[0].get_offsets()
+        drawn = np.isfinite(cloud["log_weights"])  # zero-weight particles are left out
+        assert drawn.sum() > 0 and len(got) == drawn.sum()
+        np.testing.assert_allclose(np.sort(got[:, 0]), np.sort(cloud["xy"][drawn, 0]))
+        post = res["clouds"]["grid"][t]["posterior"]
+        shown = axes[1, col].images[0].get_array()
+        with np.errstate(divide="ignore"):
+            want = np.log10(post / post.max())
+        keep = want >= -DECADES
+        np.testing.assert_allclose(shown[keep], want[keep])
+        assert np.all(np.ma.getmaskarray(shown)[~keep])
+    table = data.filter_comparison_table(res)
+    assert list(table.index) == list(res["shown"])
+    np.testing.assert_allclose(table[("grid", "error_m")], grid.loc[list(res["shown"]), "error_m"])

@@ -86,10 +86,7 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
     },
     # global localisation (beyond the paper): the same paths from no initial guess at all, a
     # uniform prior over the whole 236 km^2 grid, for either filter
-    **{
-        f"chicago-c{k}-global": {"route": f"C-{k}", "init": {"kind": "uniform"}}
-        for k in (1, 2, 3)
-    },
+    **{f"chicago-c{k}-global": {"route": f"C-{k}", "init": {"kind": "uniform"}} for k in (1, 2, 3)},
 }
 
 #: The systems compared: checkpoint and measurement model (the ``system`` key of a config).

@@ -382,6 +382,18 @@ def build_chicago(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True
         _save(fig, out_dir, name)
         for name, fig in chicago_figures(summaries, runs_dir, quick).items()
     ]
+    from wag.figures.filters import fig_pf_grid
+
+    comparison = fd.filter_comparison(quick)
+    paths.append(_save(fig_pf_grid(comparison), out_dir, "fig_pf_grid"))
+    paths += write_table(
+        fd.filter_comparison_table(comparison).reset_index(),
+        out_dir,
+        "pf_grid",
+        note="The particle filter (100,000 particles; quick mode 2,000) and the exact grid "
+        "filter (15 m cells) on the same inputs: Chicago C-1, default world, seed 0.",
+        floatfmt=".3g",
+    )
     mode = (
         "quick mode: synthetic similarity, few particles and steps, 1 seed"
         if quick
@@ -463,6 +475,7 @@ REFERENCE_FIGURES = (
     "fig_vig_conv",
     "fig_err_paths",
     "fig_sing_path",
+    "fig_pf_grid",
     "fig_storage",
     "fig_computation",
 )
@@ -471,6 +484,7 @@ REFERENCE_TABLES = (
     "measurement_fit",
     "sensitivity",
     "summary_results",
+    "pf_grid",
     "sing_acc",
     "compute",
 )

@@ -257,3 +257,68 @@ def cached_map(preset: str, size_px: int, quick: bool, seed: int = 0) -> np.ndar
 
     world = world_for(preset, seed)
     return map_image(world, int(size_px), render=not (quick and world.grid.n_tiles > 4096))
+
+
+def filter_comparison(
+    quick: bool, seed: int = 0, experiment: str = "chicago-c1", n_shown: int = 3
+) -> dict[str, Any]:
+    """The particle filter and the exact grid filter on the same inputs: the same network and
+    measurement model (quick mode: the synthetic similarity), the same noisy odometry and prior.
+
+    Returns ``{"steps": {"particles": frame, "grid": frame}`` (the per-step tables), ``"clouds"``
+    (each filter's clouds at the shown steps, :class:`wag.experiments.loop.CloudKeeper`; a grid
+    cloud carries its ``"posterior"`` image), ``"shown"`` (``n_shown`` steps: first, middle,
+    last), ``"truth_xy"`` ``(T, 2)``, ``"odometry_xy"`` ``(T - 1, 2)``, ``"bounds"`` (the
+    grid's, metres), and the ``"inputs"``, ``"confs"``, ``"seed"`` and ``"experiment"``}``.
+    """
+    from wag.experiments.loop import CloudKeeper, localize
+    from wag.experiments.presets import make_config
+    from wag.experiments.runner import initial_distribution
+    from wag.experiments.seeding import filter_rng, scenario_rng
+    from wag.world import odometry
+
+    systems = {"particles": "wag", "grid": "wag-grid"}
+    confs = {
+        k: make_config(experiment, s, QUICK_OVERRIDES if quick else None)
+        for k, s in systems.items()
+    }
+    if quick:
+        inputs = synthetic_prepare(confs["particles"])
+    else:
+        from wag.experiments.inputs import prepare_inputs
+
+        inputs = prepare_inputs(confs["particles"], progress=False)
+    inputs = inputs.truncated(confs["particles"]["max_steps"])
+    truth = inputs.truth_xy
+    noise = confs["particles"]["odometry_noise_frac"]
+    odo = odometry(truth, noise, scenario_rng(experiment, seed, "odometry"))
+    shown = tuple(int(t) for t in np.linspace(0, len(truth) - 1, n_shown).round())
+    steps, clouds = {}, {}
+    for name, conf in confs.items():
+        keeper = CloudKeeper(shown, 20_000, np.random.default_rng(seed))
+        init = initial_distribution(conf, truth[0], seed)
+        rng = filter_rng(experiment, systems[name], seed)
+        steps[name] = localize(inputs, odo, init, conf, rng, [keeper])
+        clouds[name] = keeper.clouds
+    return {
+        "steps": steps,
+        "clouds": clouds,
+        "shown": shown,
+        "truth_xy": truth,
+        "odometry_xy": odo,
+        "bounds": inputs.grid.bounds,
+        "inputs": inputs,
+        "confs": confs,
+        "seed": seed,
+        "experiment": experiment,
+    }
+
+
+def filter_comparison_table(result: dict[str, Any]) -> pd.DataFrame:
+    """Both filters' error, RMS distance to the truth, spread and mass within one tile at the
+    shown steps, side by side."""
+    cols = ["error_m", "rms_to_truth_m", "spread_m", "mass_within_m"]
+    shown = list(result["shown"])
+    return pd.concat(
+        {k: result["steps"][k].loc[shown, cols] for k in ("particles", "grid")}, axis=1
+    )
