@@ -949,6 +949,9 @@ entries:
     - path: docs/fig_path.png
       sha256: 7e64f721651b3f101d31688af4507bfde771d78c7d58d7cb3fff1cb97e59e621
       size: 168306
+    - path: docs/fig_pf_grid.png
+      sha256: eaf34ea58a0da868d87637222e0b3991091f635dd20c9b662f5605b9a12a7db3
+      size: 65302
     - path: docs/fig_retrieval_trinomial.png
       sha256: 9313302c768f72d169c997e45b435ac35eaf273e5537103702dfa5d56a91327a
       size: 277914
@@ -970,6 +973,9 @@ entries:
     - path: docs/table_measurement_fit.md
       sha256: a6d54fa2e5575c521d21f183ab829a48002d7adce5e355a4083af34c99ec6b1b
       size: 813
+    - path: docs/table_pf_grid.md
+      sha256: a42e73ff6d8d265554a38db4956506ad4cdd4057bf89b9d2a1465095a763acf9
+      size: 709
     - path: docs/table_retrieval.md
       sha256: 90db343f36f865d826c2ef1a6ebef5c1d526d00cf99361a9ff362dccded18f5b
       size: 1259

@@ -386,12 +386,21 @@ def build_chicago(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True
 
     comparison = fd.filter_comparison(quick)
     paths.append(_save(fig_pf_grid(comparison), out_dir, "fig_pf_grid"))
+    table = fd.filter_comparison_table(comparison)
+    label = {
+        "error_m": "error (m)",
+        "rms_to_truth_m": "RMS to truth (m)",
+        "spread_m": "spread (m)",
+        "mass_within_m": "mass within 60 m",
+    }
+    table.columns = [f"{f}: {label[c]}" for f, c in table.columns]
     paths += write_table(
-        fd.filter_comparison_table(comparison).reset_index(),
+        table.rename_axis("step").reset_index(),
         out_dir,
         "pf_grid",
         note="The particle filter (100,000 particles; quick mode 2,000) and the exact grid "
-        "filter (15 m cells) on the same inputs: Chicago C-1, default world, seed 0.",
+        "filter (15 m cells) on the same inputs: Chicago C-1, world 0 (unseen by the shipped "
+        "networks), seed 0. Mass within 60 m: the weight within one tile of the truth.",
         floatfmt=".3g",
     )
     mode = (
