@@ -137,6 +137,9 @@ def main(argv: list[str] | None = None) -> int:
                 "median_s_without_logging": round(statistics.median(plain), 3),
                 "median_s_with_logging": round(statistics.median(logged), 3),
                 "overhead": round(statistics.median(logged) / statistics.median(plain) - 1.0, 4),
+                "overhead_ms_per_step": round(
+                    (statistics.median(logged) - statistics.median(plain)) / args.steps * 1e3, 2
+                ),
             }
         result["file_mb"] = round(path.stat().st_size / 1e6, 2)
     result["ok"] = bool(
