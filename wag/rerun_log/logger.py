@@ -401,8 +401,11 @@ class RerunLogger:
                 return
             except queue.Full:
                 continue
+        # the worker ends only on close() or on an error, which it records before it ends; the
+        # same words as step()'s check, which a failure can reach either way round
+        how = "stopped" if self._worker_error is None else "failed"
         raise RuntimeError(
-            f"the Rerun logging thread stopped: {self._worker_error!r}"
+            f"the Rerun logging thread {how}: {self._worker_error!r}"
         ) from self._worker_error
 
     def _work(self) -> None:
