@@ -113,3 +113,12 @@ def parse_overrides(items: list[str] | None) -> dict:
                 raise ConfigError(f"--set {item!r}: {part!r} is already set to a value")
         node[parts[-1]] = value
     return out
+
+
+def add_set_option(parser: Any, help: str) -> None:
+    """The repeatable ``--set KEY=VALUE`` option of every command that takes overrides (into
+    ``args.overrides``, a list; :func:`parse_overrides` reads it); ``help`` says what it sets,
+    with an example."""
+    parser.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help
+    )

@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from wag.config import ConfigError, parse_overrides
+from wag.config import ConfigError, add_set_option, parse_overrides
 from wag.errors import UserError, check_data_root, check_writable_dir, check_writable_file
 
 #: Experiment groups accepted besides the preset names.
@@ -75,13 +75,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "refused by default)",
     )
     _common(p)
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a setting, e.g. --set n_particles=20000 --set embedding.storage_dtype=int8",
+    add_set_option(
+        p, "override a setting, e.g. --set n_particles=20000 --set embedding.storage_dtype=int8"
     )
     p.add_argument(
         "--overwrite", action="store_true", help="redo runs whose outputs are up to date"
@@ -181,14 +176,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "whose numbers mean nothing",
     )
     v.add_argument("--allow-train-world", action="store_true", help="as for `wag run`")
-    v.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a setting other than the swept ones, e.g. --set n_particles=20000",
-    )
+    add_set_option(v, "override a setting other than the swept ones, e.g. --set n_particles=20000")
     v.add_argument("--runs-dir", type=Path, default=Path("runs"), help="default ./runs")
     v.add_argument("--csv", type=Path, default=None, help="also write the table to this CSV")
     v.add_argument("--quiet", "-q", action="store_true", help="no progress bars")

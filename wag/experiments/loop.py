@@ -19,8 +19,8 @@ import pandas as pd
 from tqdm import tqdm
 
 from wag.filter import metrics
-from wag.filter.record import StepCallback
-from wag.filter.tracker import StepOutcome, Tracker, init_filter, make_filter, summary_record
+from wag.filter.record import StepCallback, summary_record
+from wag.filter.tracker import StepOutcome, Tracker, init_filter, make_filter
 from wag.geo import TileGrid
 
 #: Columns of the per-step table, in order (times in seconds, distances in metres, east/north

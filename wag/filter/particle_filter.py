@@ -37,7 +37,7 @@ import numpy as np
 from wag.filter.measurement import MeasurementModel
 from wag.filter.metrics import MetricsCollector
 from wag.filter.motion import MotionModel
-from wag.filter.record import StepCallback, StepRecord
+from wag.filter.record import StepCallback, StepRecord, summary_record
 from wag.filter.resampling import Workspace, get_resampler
 from wag.geo import TileGrid
 
@@ -529,28 +529,6 @@ class ParticleFilter:
         self.copy_records = copy_before or keep == "full"
         try:
             it = self.iterate(odometry, similarities, truth, extras, meta)
-            return [_summary(r) if keep == "summary" else r for r in it]
+            return [summary_record(r) if keep == "summary" else r for r in it]
         finally:
             self.copy_records = copy_before
-
-
-_EMPTY_P = np.empty((0, 2), dtype=np.float32)
-_EMPTY_W = np.empty(0, dtype=np.float64)
-
-
-def _summary(rec: StepRecord) -> StepRecord:
-    return StepRecord(
-        step=rec.step,
-        particles_xy=_EMPTY_P,
-        log_weights=_EMPTY_W,
-        estimate_xy=rec.estimate_xy,
-        ess=rec.ess,
-        similarity=None,
-        truth_xy=rec.truth_xy,
-        degenerate=rec.degenerate,
-        resampled=rec.resampled,
-        timing_s=rec.timing_s,
-        extra={},
-        metrics=rec.metrics,
-        weights=None,
-    )

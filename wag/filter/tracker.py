@@ -158,24 +158,3 @@ def init_filter(filt: Filter, init: dict[str, Any]) -> None:
         filt.init_at(np.asarray(init["xy"], dtype=np.float64))
     else:
         raise ValueError(f"init kind must be 'gaussian', 'exact' or 'uniform'; got {kind!r}")
-
-
-_EMPTY_XY = np.empty((0, 2), dtype=np.float32)
-_EMPTY_W = np.empty(0, dtype=np.float64)
-
-
-def summary_record(rec: StepRecord) -> StepRecord:
-    """``rec`` without its arrays (particles, log-weights, weights, similarity, extras): the
-    estimate, ESS, metrics and timings, what a run keeps of each step."""
-    return StepRecord(
-        step=rec.step,
-        particles_xy=_EMPTY_XY,
-        log_weights=_EMPTY_W,
-        estimate_xy=rec.estimate_xy,
-        ess=rec.ess,
-        truth_xy=rec.truth_xy,
-        degenerate=rec.degenerate,
-        resampled=rec.resampled,
-        timing_s=rec.timing_s,
-        metrics=rec.metrics,
-    )

@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from wag.config import parse_overrides
+from wag.config import add_set_option, parse_overrides
 from wag.errors import UserError, check_writable_dir
 
 #: The port a spawned viewer listens on (Rerun's default).
@@ -57,14 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="experiment whose filter settings and seeding to use (default: the drive's "
         "experiment, else chicago-c1)",
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a setting, e.g. --set n_particles=20000",
-    )
+    add_set_option(p, "override a setting, e.g. --set n_particles=20000")
     p.add_argument("--steps", type=int, default=None, help="only the first STEPS panoramas")
     p.add_argument(
         "--batch",

@@ -30,7 +30,7 @@ from wag.experiments.inputs import CHUNK
 from wag.experiments.loop import step_table
 from wag.experiments.runner import partial_path, versions
 from wag.experiments.table import run_metrics
-from wag.filter.tracker import summary_record
+from wag.filter.record import summary_record
 from wag.io import atomic_path, write_json
 from wag.localizer.drive import Drive
 from wag.localizer.localizer import Localizer

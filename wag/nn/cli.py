@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from wag.config import parse_overrides
+from wag.config import add_set_option, parse_overrides
 from wag.errors import (
     UserError,
     check_data_root,
@@ -32,14 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "config",
         help="preset name (baseline | trinomial | tiny) or a YAML file {preset: ..., <overrides>}",
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a configuration value, e.g. --set optim.epochs=5 (repeatable)",
-    )
+    add_set_option(p, "override a configuration value, e.g. --set optim.epochs=5 (repeatable)")
     p.add_argument(
         "--out", default=None, help="run folder (default: runs/train/<preset>); rerun to resume"
     )

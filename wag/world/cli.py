@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from wag.config import add_set_option
 from wag.errors import UserError, check_writable_file, is_user_error
 
 
@@ -28,13 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             default=None,
             help="capture difference scale (0 = identical)",
         )
-        q.add_argument(
-            "--set",
-            dest="overrides",
-            action="append",
-            metavar="KEY=VALUE",
-            help="config override, e.g. capture.noise_std=3 (repeatable)",
-        )
+        add_set_option(q, "config override, e.g. capture.noise_std=3 (repeatable)")
         if name == "info":
             q.add_argument("--json", action="store_true", help="print JSON")
             q.add_argument(
