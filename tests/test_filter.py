@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from wag.filter import GaussianModel, MeasurementModel, MotionModel, ParticleFilter
+from wag.filter import (
+    ExponentialModel,
+    GaussianModel,
+    MeasurementModel,
+    MotionModel,
+    ParticleFilter,
+)
 from wag.filter.metrics import summarize
 from wag.filter.motion import standard_normal_f32
 from wag.geo import CHICAGO, TileGrid
@@ -344,3 +350,68 @@ def test_init_gaussian_accepts_numpy_scalars_and_matches_the_draw() -> None:
     pf.init_gaussian(np.array([100.0, 200.0], np.float32), np.float32(7.5))
     expected = np.array([100.0, 200.0]) + 7.5 * np.random.default_rng(3).standard_normal((50, 2))
     np.testing.assert_allclose(pf.particles_xy, expected.astype(np.float32), rtol=1e-6)
+
+
+@pytest.mark.parametrize("model", [GaussianModel(0.1), ExponentialModel(5.0)])
+def test_particle_likelihood_equals_the_table_bit_for_bit(model) -> None:
+    """likelihood='particles' (the particles' tiles only, for maps far larger than the cloud)
+    gives the very weights, particles and estimates of the per-tile table, particles off the
+    grid included; 'auto' picks it when the grid has more than 2 N tiles."""
+    grid = TileGrid((0.0, 0.0), 10.0, 64, 64)  # 4,096 tiles
+    sims = np.random.default_rng(5).uniform(-0.2, 0.9, (6, grid.n_tiles)).astype(np.float32)
+    out = {}
+    for mode in ("table", "particles"):
+        pf = ParticleFilter(
+            grid,
+            model,
+            MotionModel(0.05),
+            n_particles=1_000,
+            rng=np.random.default_rng(3),
+            likelihood=mode,
+        )
+        assert pf.likelihood == mode
+        pf.init_gaussian(np.array([20.0, 30.0]), 150.0)  # a good share starts off the grid
+        out[mode] = [pf.step(np.array([4.0, 3.0]) if t else None, s) for t, s in enumerate(sims)]
+    assert (out["table"][0].log_weights == -np.inf).sum() > 100
+    for a, b in zip(out["table"], out["particles"], strict=True):
+        np.testing.assert_array_equal(a.log_weights, b.log_weights)
+        np.testing.assert_array_equal(a.particles_xy, b.particles_xy)
+        np.testing.assert_array_equal(a.estimate_xy, b.estimate_xy)
+    auto = ParticleFilter(grid, model, n_particles=1_000, rng=np.random.default_rng(0))
+    assert auto.likelihood == "particles"
+    small = ParticleFilter(grid, model, n_particles=3_000, rng=np.random.default_rng(0))
+    assert small.likelihood == "table"
+
+
+def test_values_log_likelihood_matches_the_closed_forms() -> None:
+    s = np.random.default_rng(2).uniform(-1.0, 1.0, 500).astype(np.float32)
+    idx = np.arange(0, 500, 7)
+    g, e = GaussianModel(0.2), ExponentialModel(3.0)
+    z = float(s.max()) - s[idx].astype(np.float64)
+    np.testing.assert_allclose(
+        g.values_log_likelihood(s[idx], float(s.max())), stats.norm(0, 0.2).logpdf(z), rtol=1e-12
+    )
+    d = np.sqrt(np.maximum(0.0, 2.0 - 2.0 * s[idx].astype(np.float64)))
+    np.testing.assert_allclose(
+        e.values_log_likelihood(s[idx], float(s.max())), np.log(3.0) - 3.0 * d, rtol=1e-12
+    )
+    for m in (g, e):  # and they are the table's numbers at those tiles, bit for bit
+        np.testing.assert_array_equal(
+            m.values_log_likelihood(s[idx], float(s.max())), m.tile_log_likelihood(s)[idx]
+        )
+
+
+def test_a_model_with_only_a_table_keeps_the_table() -> None:
+    grid = TileGrid((0.0, 0.0), 10.0, 64, 64)
+    pf = ParticleFilter(grid, FieldModel(), n_particles=100, rng=np.random.default_rng(0))
+    assert pf.likelihood == "table"
+    with pytest.raises(ValueError, match="values_log_likelihood"):
+        ParticleFilter(
+            grid,
+            FieldModel(),
+            n_particles=100,
+            rng=np.random.default_rng(0),
+            likelihood="particles",
+        )
+    with pytest.raises(ValueError, match="likelihood must be one of"):
+        ParticleFilter(grid, GaussianModel(), rng=np.random.default_rng(0), likelihood="fast")

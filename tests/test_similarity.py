@@ -319,3 +319,18 @@ def test_rejects_unnormalised_or_misshaped_input(data) -> None:
         TileEmbeddings(tiles, dtype="float16")
     with pytest.raises(ValueError, match="kernel"):
         TileEmbeddings(tiles, dtype="int8", kernel="vnni")
+
+
+@pytest.mark.parametrize("scale", ["row", "global"])
+def test_int8_packed_in_row_blocks_equals_one_pack(data, monkeypatch, scale: str) -> None:
+    """fbgemm's prepack crashes on matrices of about 2^29 elements, so large databases are
+    packed in row blocks: the same similarities as one pack, whatever the kernel chosen."""
+    tiles, queries = data
+    one = TileEmbeddings(tiles, "int8", scale)
+    monkeypatch.setattr(sim, "_PACK_ELEMENTS", 64 * 700)  # blocks of 700 rows: 5 blocks
+    blocked = TileEmbeddings(tiles, "int8", scale)
+    assert blocked.kernel == one.kernel
+    if blocked.kernel.startswith("fbgemm"):
+        assert len(blocked._packed) == 5
+    np.testing.assert_array_equal(blocked.similarities(queries), one.similarities(queries))
+    np.testing.assert_array_equal(blocked.similarity(queries[0]), one.similarity(queries[0]))

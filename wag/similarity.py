@@ -81,6 +81,26 @@ def _prepack(m: torch.Tensor, scale: float) -> Any:
         return torch.ops.quantized.linear_prepack(wq, None)
 
 
+#: fbgemm's prepack crashes (SIGSEGV, torch 2.13) on an int8 matrix of about 2^29 elements or
+#: more (4M tiles of D = 128), so the tiles are packed in blocks of rows of at most this many
+#: elements and the blocks' products concatenated: the query is quantised from itself alone, so
+#: every block sees the same 8-bit query and the result equals one product.
+_PACK_ELEMENTS = 1 << 27
+
+
+def _prepack_blocks(m: torch.Tensor, scale: float) -> list[Any]:
+    """:func:`_prepack` of ``m`` in blocks of rows of at most :data:`_PACK_ELEMENTS`."""
+    rows = max(1, _PACK_ELEMENTS // max(1, m.shape[1]))
+    return [_prepack(m[i : i + rows], scale) for i in range(0, m.shape[0], rows)]
+
+
+def _blocked_product(q2: torch.Tensor, packs: list[Any], reduce_range: bool) -> torch.Tensor:
+    """``(T, D)`` query x the row blocks of :func:`_prepack_blocks` -> ``(T, rows)`` float32."""
+    if len(packs) == 1:
+        return _linear_dynamic(q2, packs[0], reduce_range)
+    return torch.cat([_linear_dynamic(q2, p, reduce_range) for p in packs], dim=1)
+
+
 def _query_step(q2: np.ndarray, reduce_range: bool) -> float:
     """Step of the dynamic kernel's query quantisation for one call on the ``(T, D)`` batch.
 
@@ -206,9 +226,18 @@ class TileEmbeddings:
             raise ValueError(
                 f"embeddings must be a non-empty (n_tiles, D) matrix; got shape {tuple(e.shape)}"
             )
-        if not bool(torch.isfinite(e).all()):
-            raise ValueError("embeddings contain NaN or inf; recompute the tile database")
+        # NaN or inf in a row makes its norm NaN or inf: check the (n_tiles,) norms, then the
+        # rows in blocks only if one is not finite (torch.isfinite on a country-sized matrix
+        # would take nearly twice its size in temporaries)
         norms = e.norm(dim=1)
+        if not bool(torch.isfinite(norms).all()) and any(
+            not bool(torch.isfinite(e[i : i + _CHUNK]).all()) for i in range(0, len(e), _CHUNK)
+        ):
+            raise ValueError("embeddings contain NaN or inf; recompute the tile database")
+        if not bool(torch.isfinite(norms).all()):
+            raise ValueError(
+                "embedding rows too large for float32 (a row's norm overflows); scale them down"
+            )
         if normalize:
             e = e / norms.clamp_min(1e-12)[:, None]
         elif float((norms - 1).abs().max()) > 1e-3:
@@ -229,9 +258,18 @@ class TileEmbeddings:
         elif dtype == "bfloat16":
             self._m = e.to(torch.bfloat16)
         else:
-            amax = e.abs().amax(dim=1) if scale == "row" else e.abs().amax().expand(self.n_tiles)
+            # in blocks of rows: a country-sized database (16M x 128) quantises with a few MB of
+            # temporaries, not three float32 copies of itself
+            amax = torch.empty(self.n_tiles, dtype=torch.float32)
+            for i in range(0, self.n_tiles, _CHUNK):
+                amax[i : i + _CHUNK] = e[i : i + _CHUNK].abs().amax(dim=1)
+            if scale == "global":
+                amax = amax.amax().expand(self.n_tiles)
             self._scales = (amax.clamp_min(1e-12) / 127.0).to(torch.float32).contiguous()
-            self._m = torch.round(e / self._scales[:, None]).clamp_(-127, 127).to(torch.int8)
+            self._m = torch.empty((self.n_tiles, self.dim), dtype=torch.int8)
+            for i in range(0, self.n_tiles, _CHUNK):
+                block = e[i : i + _CHUNK] / self._scales[i : i + _CHUNK, None]
+                self._m[i : i + _CHUNK] = torch.round(block).clamp_(-127, 127).to(torch.int8)
             self._choose_int8_kernel(kernel)
 
     # -- the int8 kernel, chosen once -----------------------------------------------------
@@ -264,7 +302,7 @@ class TileEmbeddings:
                 raise NotImplementedError("torch.ops.quantized.linear_dynamic is missing")
             # per-row scales are applied to the output afterwards (one multiply per tile): the
             # per-tensor kernel is faster than fbgemm's per-channel one and gives the same values
-            packed = _prepack(self._m, 1.0 if row_scale else float(self._scales[0]))
+            packed = _prepack_blocks(self._m, 1.0 if row_scale else float(self._scales[0]))
             p_packed = _prepack(torch.from_numpy(pm), 1.0 if row_scale else 1 / 127)
         except _BACKEND_ERRORS as exc:
             return [f"fbgemm: unavailable ({type(exc).__name__}: {str(exc)[:80]})"]
@@ -277,7 +315,7 @@ class TileEmbeddings:
                 return out.mul_(p_out) if p_out is not None else out
 
             def real_run(q2: torch.Tensor, rr: bool = rr) -> torch.Tensor:
-                out = _linear_dynamic(q2, packed, rr)
+                out = _blocked_product(q2, packed, rr)
                 return out.mul_(self._scales) if row_scale else out
 
             try:
@@ -346,7 +384,7 @@ class TileEmbeddings:
             r = torch.mv(self._m, qb[0])[None] if q2.shape[0] == 1 else qb @ self._m.T
             return r.to(torch.float32)
         if self._packed is not None:
-            out = _linear_dynamic(q2, self._packed, self._reduce_range)
+            out = _blocked_product(q2, self._packed, self._reduce_range)
             return out.mul_(self._scales) if self.scale == "row" else out
         out = torch.empty((q2.shape[0], self.n_tiles), dtype=torch.float32)
         for i in range(0, self.n_tiles, _CHUNK):

@@ -142,7 +142,47 @@ def build_compute(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True
             f"{fc.PAPER_EMBED_DIM} float32 values per image."
         ),
     )
+    from wag.figures.scale import fig_scale
+
+    rows, note = scale_rows(quick, runs_dir)
+    paths.append(_save(fig_scale(rows), out_dir, "fig_scale"))
+    paths += write_table(scale_frame(rows), out_dir, "scale", note=note, floatfmt=".4g")
     return paths
+
+
+#: The quick mode's maps (tiles per side): seconds, for tests and smoke checks.
+QUICK_SCALE_SIDES = (64, 128, 256)
+
+
+def scale_rows(quick: bool, runs_dir: Path) -> tuple[list[dict], str]:
+    """Fig. scale's measurements and a note saying where they come from: quick mode measures
+    three small maps; full mode reads ``RUNS/benchmarks/scale.json`` (``bench_scale.py``: 65k to
+    16.8M tiles, minutes and 15 GB), else measures the two maps that fit any laptop."""
+    import json
+
+    from wag.scale import measure_scale
+
+    path = Path(runs_dir) / "benchmarks" / "scale.json"
+    if quick:
+        rows = measure_scale(QUICK_SCALE_SIDES, n_particles=2_000, steps=3, repeats=3)
+        return rows, "Quick mode: small maps and 2,000 particles."
+    if path.is_file():
+        return json.loads(path.read_text())["rows"], (
+            f"From {path} (benchmarks/bench_scale.py): random unit embeddings (D = 128), 60 m "
+            "tiles, 100,000 particles; medians on 2 cores."
+        )
+    rows = measure_scale((256, 1024))
+    return rows, (
+        "Measured here on 65,536 and 1,048,576 tiles; run benchmarks/bench_scale.py for the "
+        "16.8M-tile map (15 GB of memory)."
+    )
+
+
+def scale_frame(rows: list[dict]) -> pd.DataFrame:
+    """Fig. scale's numbers as a table (:func:`wag.scale.scale_frame`)."""
+    from wag.scale import scale_frame as frame
+
+    return frame(rows)
 
 
 def cost_frame(sources: dict[str, float]) -> pd.DataFrame:
@@ -487,6 +527,7 @@ REFERENCE_FIGURES = (
     "fig_pf_grid",
     "fig_storage",
     "fig_computation",
+    "fig_scale",
 )
 REFERENCE_TABLES = (
     "retrieval",
@@ -496,6 +537,7 @@ REFERENCE_TABLES = (
     "pf_grid",
     "sing_acc",
     "compute",
+    "scale",
 )
 
 

@@ -199,6 +199,16 @@ class MeasurementModel:
         """``(n_tiles,)`` finite cosine similarities -> ``(n_tiles,) float64`` log-likelihood per
         tile (written into ``out`` when given). The built-in models raise ``ValueError`` on a NaN
         or infinite similarity."""
+        s = _as_similarity(similarities)
+        return self.values_log_likelihood(s, _finite_max(s), out)
+
+    def values_log_likelihood(
+        self, values: np.ndarray, s_max: float, out: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Log-likelihood of some tiles' similarities ``values`` (any shape, finite) when the
+        best similarity over the whole map is ``s_max``: the same numbers, bit for bit, as
+        :meth:`tile_log_likelihood` gives those tiles. With far more tiles than particles the
+        filter evaluates only the particles' tiles (``max(s)`` still takes one pass)."""
         raise NotImplementedError
 
     def log_likelihood(self, similarities: np.ndarray, tile_index: np.ndarray) -> np.ndarray:
@@ -248,13 +258,12 @@ class GaussianModel(MeasurementModel):
         :func:`pair_z_values`)."""
         return cls(sigma=fit_gaussian_sigma(z))
 
-    def tile_log_likelihood(
-        self, similarities: np.ndarray, out: np.ndarray | None = None
+    def values_log_likelihood(
+        self, values: np.ndarray, s_max: float, out: np.ndarray | None = None
     ) -> np.ndarray:
-        s = _as_similarity(similarities)
         if out is None:
-            out = np.empty(s.size, dtype=np.float64)
-        np.subtract(_finite_max(s), s, out=out, dtype=np.float64)
+            out = np.empty(values.shape, dtype=np.float64)
+        np.subtract(s_max, values, out=out, dtype=np.float64)  # z = max(s) - s_k (Eq. 4)
         np.multiply(out, 1.0 / self.sigma, out=out)
         np.square(out, out=out)
         np.multiply(out, -0.5, out=out)
@@ -285,14 +294,12 @@ class ExponentialModel(MeasurementModel):
         (``euclidean_from_cosine`` of their cosine similarities)."""
         return cls(beta=fit_exponential_beta(d))
 
-    def tile_log_likelihood(
-        self, similarities: np.ndarray, out: np.ndarray | None = None
+    def values_log_likelihood(
+        self, values: np.ndarray, s_max: float, out: np.ndarray | None = None
     ) -> np.ndarray:
-        s = _as_similarity(similarities)
-        _finite_max(s)
         if out is None:
-            out = np.empty(s.size, dtype=np.float64)
-        np.multiply(s, -2.0, out=out, dtype=np.float64)
+            out = np.empty(values.shape, dtype=np.float64)
+        np.multiply(values, -2.0, out=out, dtype=np.float64)  # d_k^2 = 2 - 2 s_k (Eq. 3)
         out += 2.0
         np.maximum(out, 0.0, out=out)
         np.sqrt(out, out=out)

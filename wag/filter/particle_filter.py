@@ -34,12 +34,15 @@ from typing import Any
 
 import numpy as np
 
-from wag.filter.measurement import MeasurementModel
+from wag.filter.measurement import MeasurementModel, _as_similarity, _finite_max
 from wag.filter.metrics import MetricsCollector
 from wag.filter.motion import MotionModel
 from wag.filter.record import StepCallback, StepRecord, summary_record
 from wag.filter.resampling import Workspace, get_resampler
 from wag.geo import TileGrid
+
+#: How the weight step evaluates the measurement model (see :class:`ParticleFilter`).
+LIKELIHOOD_MODES = ("auto", "table", "particles")
 
 SimilaritySource = np.ndarray | Callable[[int], np.ndarray] | Iterable[np.ndarray]
 
@@ -84,6 +87,12 @@ class ParticleFilter:
             until the next ``step()`` (the log-weights only until the resampling). Callbacks
             always see views, valid while they run: they must copy what they keep, and never
             write into them.
+        likelihood: how the weight step evaluates the measurement model. ``"table"``: over
+            every tile, then gathered per particle; ``"particles"``: only at the particles'
+            tiles (one pass over ``s`` for its maximum, then ``N`` values: what a metro- or
+            country-sized map needs, where the table would cost more than the particles);
+            ``"auto"`` (default): ``"particles"`` when the grid has more than twice as many
+            tiles as particles. Both give the same weights, bit for bit.
     """
 
     def __init__(
@@ -98,7 +107,10 @@ class ParticleFilter:
         callbacks: Sequence[StepCallback] = (),
         compute_metrics: bool = True,
         copy_records: bool = True,
+        likelihood: str = "auto",
     ) -> None:
+        if likelihood not in LIKELIHOOD_MODES:
+            raise ValueError(f"likelihood must be one of {LIKELIHOOD_MODES}; got {likelihood!r}")
         if not isinstance(rng, np.random.Generator):
             raise TypeError(
                 "ParticleFilter needs an explicit generator: pass rng=np.random.default_rng(seed)"
@@ -146,7 +158,22 @@ class ParticleFilter:
         self._lt2 = np.empty((n, 2), dtype=bool)
         self._inside = np.empty(n, dtype=bool)
         self._idx = np.empty(n, dtype=np.int64)
-        self._table = np.empty(grid.n_tiles + 1, dtype=np.float64)
+        # a model that defines only tile_log_likelihood (no values_log_likelihood) needs the table
+        per_value = (
+            type(measurement).values_log_likelihood is not MeasurementModel.values_log_likelihood
+        )
+        if likelihood == "particles" and not per_value:
+            raise ValueError(
+                f"likelihood='particles' needs a measurement model with values_log_likelihood; "
+                f"{type(measurement).__name__} has only tile_log_likelihood: use 'table'"
+            )
+        if likelihood == "auto":
+            likelihood = "particles" if per_value and grid.n_tiles > 2 * self.n else "table"
+        self.likelihood = likelihood
+        # the table: one value per tile, then -inf for the particles off the grid
+        self._table = np.empty(grid.n_tiles + 1 if likelihood == "table" else 0, np.float64)
+        self._off = np.empty(n, dtype=bool)
+        self._vals = np.empty(n, dtype=np.float32)
         self._ll = np.empty(n, dtype=np.float64)
         self._w = np.empty(n, dtype=np.float64)
         self._w32 = np.empty(n, dtype=np.float32)
@@ -362,10 +389,18 @@ class ParticleFilter:
         """Multiply the weights by the likelihood of ``s`` and normalise (``_w`` linear, ``_logw``
         log). Returns ``True`` (degenerate) when every weight is zero or not finite: the weights
         are then made uniform."""
-        table = self._table  # one value per tile, then -inf for the particles off the grid
-        self.measurement.tile_log_likelihood(s, out=table[:-1])
-        table[-1] = -np.inf
-        ll = np.take(table, self.tile_index(), out=self._ll)
+        if self.likelihood == "table":
+            table = self._table
+            self.measurement.tile_log_likelihood(s, out=table[:-1])
+            table[-1] = -np.inf
+            ll = np.take(table, self.tile_index(), out=self._ll)
+        else:  # only the particles' tiles; index -1 (off the grid) reads a value, then -inf
+            s = _as_similarity(s)
+            idx = self.tile_index()
+            vals = np.take(s, idx, out=self._vals) if s.dtype == np.float32 else np.take(s, idx)
+            ll = self.measurement.values_log_likelihood(vals, _finite_max(s), out=self._ll)
+            np.logical_not(self._inside, out=self._off)
+            np.copyto(ll, -np.inf, where=self._off)
         if not self._uniform_logw:
             ll += self._logw
         m = float(ll.max())

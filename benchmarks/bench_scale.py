@@ -1,0 +1,54 @@
+"""Metro and country scale (issue 17, part 4): the similarity and the filter step as the map
+grows from Chicago's 65,536 tiles to a metropolitan area's 1M and a small country's 16.8M.
+
+    .venv/bin/python benchmarks/bench_scale.py            # 65k, 1M, 16.8M tiles (about 4 min,
+                                                          # 15 GB of memory at the largest)
+    .venv/bin/python benchmarks/bench_scale.py --sides 256 1024   # the two smaller maps
+
+Random unit embeddings (D = 128), 60 m tiles, 100,000 particles from a 2.97 km Gaussian: see
+:mod:`wag.scale`. Medians of warm runs (the database in memory, caches as a filter loop leaves
+them); printed, and written to ``runs/benchmarks/scale.json`` (``--out``) for notebook 05's
+``fig_scale``. On 2 shared cores compare the rows side by side, not with another run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+import torch
+
+from wag.io import write_json
+from wag.scale import SIDES, measure_scale, scale_frame
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sides", type=int, nargs="+", default=list(SIDES), help="tiles per side")
+    ap.add_argument("--particles", type=int, default=100_000)
+    ap.add_argument("--steps", type=int, default=8, help="filter steps timed per size")
+    ap.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    ap.add_argument("--out", type=Path, default=Path("runs") / "benchmarks" / "scale.json")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    print(
+        f"# bench_scale: sides {args.sides}, {args.particles} particles, torch {torch.__version__}"
+        f", {args.threads} torch threads, load average {os.getloadavg()[0]:.2f}",
+        flush=True,
+    )
+    rows = measure_scale(args.sides, n_particles=args.particles, steps=args.steps, progress=print)
+    frame = scale_frame(rows)
+    print(frame.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print(
+        "(ms: medians; filter_ms_*: one step with the similarity precomputed; step_ms_* adds "
+        f"the similarity; load average at the end {os.getloadavg()[0]:.2f})"
+    )
+    write_json(args.out, {"rows": rows, "particles": args.particles, "threads": args.threads})
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

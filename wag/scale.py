@@ -1,0 +1,154 @@
+"""Metro and country scale: what one filter step costs as the map grows (notebook 05,
+``benchmarks/bench_scale.py``).
+
+The map is a square grid of 60 m tiles with random unit embeddings (D = 128; the network is not
+involved, only the sizes). For each size, measure:
+
+- the similarity of one query against every tile, in each storage dtype (float32, bfloat16,
+  int8 with per-row scales; :class:`wag.similarity.TileEmbeddings`);
+- one 100,000-particle filter step (predict, weight, estimate, resample) with the measurement
+  model evaluated either over every tile and gathered (``likelihood="table"``) or only at the
+  particles' tiles after one pass for ``max(s)`` (``"particles"``; the same weights bit for bit,
+  :class:`wag.filter.ParticleFilter`);
+- the bytes each needs: the embeddings, and the per-tile table.
+
+The sizes of the paper's question: 65,536 tiles (Chicago, 236 km^2), 1,048,576 (a metropolitan
+area, 3,800 km^2) and 16,777,216 (a small country, 60,000 km^2).
+"""
+
+from __future__ import annotations
+
+import gc
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+#: Tiles per side of the measured maps: Chicago, a metropolitan area, a small country.
+SIDES = (256, 1024, 4096)
+#: The storage dtypes measured.
+DTYPES = ("float32", "bfloat16", "int8")
+TILE_M = 60.0
+DIM = 128
+
+
+def random_unit_embeddings(
+    n: int, dim: int, rng: np.random.Generator, block: int = 1 << 20
+) -> np.ndarray:
+    """``(n, dim)`` float32 random unit rows, made in blocks of rows (no float64 copy)."""
+    out = np.empty((n, dim), dtype=np.float32)
+    for i in range(0, n, block):
+        e = out[i : i + block]
+        rng.standard_normal(e.shape, dtype=np.float32, out=e)
+        e /= np.linalg.norm(e, axis=1, keepdims=True)
+    return out
+
+
+def _median_ms(fn: Callable[[], Any], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(times)
+
+
+def measure_scale(
+    sides: Sequence[int] = SIDES,
+    dtypes: Sequence[str] = DTYPES,
+    n_particles: int = 100_000,
+    steps: int = 8,
+    repeats: int = 5,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """One row per (side, dtype) with ``n_tiles``, ``area_km2``, ``dtype``, ``kernel``,
+    ``similarity_ms`` (median of ``repeats``), ``embeddings_mb``, and per likelihood mode
+    ``filter_ms_table`` / ``filter_ms_particles`` (median over ``steps`` steps, the similarity
+    precomputed) and ``table_mb``; ``step_ms_*`` = similarity + filter. The particles start as
+    the paper's Chicago prior (a 2.97 km Gaussian) in the middle of the map."""
+    import torch
+
+    from wag.filter import GaussianModel, MotionModel, ParticleFilter
+    from wag.geo import TileGrid
+    from wag.similarity import TileEmbeddings
+
+    rows: list[dict[str, Any]] = []
+    for side in sides:
+        n = int(side) * int(side)
+        rng = np.random.default_rng([seed, n])
+        say = progress or (lambda _msg: None)
+        say(f"{n:,} tiles: random embeddings")
+        emb = random_unit_embeddings(n, DIM, rng)
+        q = emb[n // 2 + side // 2] + 0.05 * rng.standard_normal(DIM).astype(np.float32)
+        q /= np.linalg.norm(q)
+        grid = TileGrid((0.0, 0.0), TILE_M, int(side), int(side))
+        centre = np.array([grid.width_m / 2, grid.height_m / 2])
+        filter_ms: dict[str, float] = {}
+        table_mb: dict[str, float] = {}
+        s = None
+        for dtype in dtypes:
+            say(f"{n:,} tiles: {dtype} database")
+            db = TileEmbeddings(torch.from_numpy(emb), dtype)
+            sim_ms = _median_ms(lambda db=db, q=q: db.similarity(q), repeats)
+            if s is None:
+                s = db.similarity(q)
+            if not filter_ms:
+                for mode in ("table", "particles"):
+                    say(f"{n:,} tiles: filter step, likelihood={mode}")
+                    pf = ParticleFilter(
+                        grid,
+                        GaussianModel(0.1),
+                        MotionModel(0.02),
+                        n_particles=n_particles,
+                        rng=np.random.default_rng(seed),
+                        compute_metrics=False,
+                        copy_records=False,
+                        likelihood=mode,
+                    )
+                    pf.init_gaussian(centre + np.array([900.0, -1000.0]), 2970.0)
+                    pf.step(None, s)  # warm-up
+                    u = np.array([200.0, 150.0])
+                    filter_ms[mode] = _median_ms(lambda pf=pf, u=u, s=s: pf.step(u, s), steps)
+                    table_mb[mode] = pf._table.nbytes / 1e6
+                    del pf
+            rows.append(
+                {
+                    "side": int(side),
+                    "n_tiles": n,
+                    "area_km2": grid.area_km2,
+                    "dtype": dtype,
+                    "kernel": db.kernel,
+                    "similarity_ms": sim_ms,
+                    "embeddings_mb": db.nbytes / 1e6,
+                    **{f"filter_ms_{m}": v for m, v in filter_ms.items()},
+                    **{f"table_mb_{m}": v for m, v in table_mb.items()},
+                    **{f"step_ms_{m}": sim_ms + v for m, v in filter_ms.items()},
+                }
+            )
+            del db
+            gc.collect()
+        del emb, s
+        gc.collect()
+    return rows
+
+
+def scale_frame(rows: list[dict[str, Any]]) -> Any:
+    """The rows as a table (pandas), one line per size and dtype."""
+    import pandas as pd
+
+    cols = [
+        "n_tiles",
+        "area_km2",
+        "dtype",
+        "kernel",
+        "embeddings_mb",
+        "similarity_ms",
+        "filter_ms_table",
+        "filter_ms_particles",
+        "step_ms_table",
+        "step_ms_particles",
+    ]
+    return pd.DataFrame(rows)[cols]
