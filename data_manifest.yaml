@@ -926,8 +926,8 @@ entries:
       sha256: ede1bef19bd7e91bd8d63e8901d5147334ca8c3135aaa6ac25f6be13b4b7edcb
       size: 17624
     - path: docs/fig_computation.png
-      sha256: 09233c56df47f6ccc20b17e3ff1ee90f0e4bd54a7730290fee37ece8344ebf65
-      size: 46136
+      sha256: c9e816e641cf09b3910a8d14f5960a019432e3e8e3c613117ec79189fff2073e
+      size: 46159
     - path: docs/fig_err_conv.png
       sha256: 8719a888edb4e7b5d1e3d851f959d428f1c04a87bd07b4a1d98f36766e6700f3
       size: 19968
@@ -955,6 +955,9 @@ entries:
     - path: docs/fig_retrieval_trinomial.png
       sha256: 9313302c768f72d169c997e45b435ac35eaf273e5537103702dfa5d56a91327a
       size: 277914
+    - path: docs/fig_scale.png
+      sha256: e6c5dd9fcafd1f63b41a580018ab760877709fa048fb783aac3898bded092d6c
+      size: 31930
     - path: docs/fig_sensitivity.png
       sha256: c258efeb24b1b5397dd2d991261c4e474520be42334201ac082b50a5f0d5e6bd
       size: 32719
@@ -968,8 +971,8 @@ entries:
       sha256: c584cdbf80c57a4aa382b5f7994b778b98b9b7a553abd7e86f1a7b2cb050d75b
       size: 17599
     - path: docs/table_compute.md
-      sha256: 951ff1a3be5616995d121283cca90046da3a91eab9cb622aac92d6e29447f3b6
-      size: 929
+      sha256: 533ecebd9f4307dff503746c821e80d13710a9e1f7cac62363dd5eebfa9e72d4
+      size: 932
     - path: docs/table_measurement_fit.md
       sha256: a6d54fa2e5575c521d21f183ab829a48002d7adce5e355a4083af34c99ec6b1b
       size: 813
@@ -979,6 +982,9 @@ entries:
     - path: docs/table_retrieval.md
       sha256: 90db343f36f865d826c2ef1a6ebef5c1d526d00cf99361a9ff362dccded18f5b
       size: 1259
+    - path: docs/table_scale.md
+      sha256: 53c621e55bb2375dd7e135069272a571e1a65f570fffb21b508fc3ca9615e101
+      size: 1127
     - path: docs/table_sensitivity.md
       sha256: 4b3f21205e41a9d0fd0035801006acfc48e5cf9c7d815a0294bf7b1fc8e1fc8b
       size: 1729

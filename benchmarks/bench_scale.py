@@ -24,11 +24,31 @@ from wag.io import write_json
 from wag.scale import SIDES, measure_scale, scale_frame
 
 
+def fits(side: int) -> bool:
+    """Whether a map of ``side`` x ``side`` tiles fits in the memory available now: its float32
+    embeddings, the int8 copy and its packed form (1.8 x the float32 bytes, measured: 15.1 GB
+    at 4096), and 1 GB to spare. Says so when it does not."""
+    need = 1.8 * side * side * 128 * 4 + 1e9
+    try:
+        with open("/proc/meminfo") as f:
+            info = {k: int(v.split()[0]) * 1024 for k, v in (ln.split(":") for ln in f)}
+        avail = info["MemAvailable"]
+    except (OSError, KeyError, ValueError):
+        return True  # not Linux: try it
+    if need <= avail:
+        return True
+    print(
+        f"skipping {side} x {side} tiles: needs about {need / 1e9:.1f} GB, "
+        f"{avail / 1e9:.1f} GB free"
+    )
+    return False
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sides", type=int, nargs="+", default=list(SIDES), help="tiles per side")
     ap.add_argument("--particles", type=int, default=100_000)
-    ap.add_argument("--steps", type=int, default=8, help="filter steps timed per size")
+    ap.add_argument("--steps", type=int, default=15, help="filter steps timed per size")
     ap.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     ap.add_argument("--out", type=Path, default=Path("runs") / "benchmarks" / "scale.json")
     args = ap.parse_args(argv)
@@ -38,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
         f", {args.threads} torch threads, load average {os.getloadavg()[0]:.2f}",
         flush=True,
     )
-    rows = measure_scale(args.sides, n_particles=args.particles, steps=args.steps, progress=print)
+    sides = [side for side in args.sides if fits(side)]
+    rows = measure_scale(sides, n_particles=args.particles, steps=args.steps, progress=print)
     frame = scale_frame(rows)
     print(frame.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     print(

@@ -27,6 +27,7 @@ BENCHMARKS: dict[str, list[str]] = {
     "experiments": ["bench_experiments.py", "--only", "speed"],
     "localize": ["bench_localize.py"],
     "grid": ["bench_grid.py"],
+    "scale": ["bench_scale.py"],
 }
 
 

@@ -59,8 +59,8 @@ def measure_scale(
     sides: Sequence[int] = SIDES,
     dtypes: Sequence[str] = DTYPES,
     n_particles: int = 100_000,
-    steps: int = 8,
-    repeats: int = 5,
+    steps: int = 15,
+    repeats: int = 15,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
