@@ -943,6 +943,9 @@ entries:
     - path: docs/fig_mse_conv.png
       sha256: 59cc364c3a430d6e05ee9da8a7eb190b64439c932588c90927188dd65e69dc38
       size: 27342
+    - path: docs/fig_offsets.png
+      sha256: 02633c101f153c11cc5b1d0bb30984abe6a3686533cfb47af072f5731040eb7c
+      size: 50107
     - path: docs/fig_our_meas_model.png
       sha256: df1f2e8273ec5cd2b1a180826fd78eb87ba206f4004034eaa45d9de1ae4ea4e1
       size: 14306
@@ -976,6 +979,9 @@ entries:
     - path: docs/table_measurement_fit.md
       sha256: a6d54fa2e5575c521d21f183ab829a48002d7adce5e355a4083af34c99ec6b1b
       size: 813
+    - path: docs/table_offsets.md
+      sha256: 0d072253a4516d87c7cb024bfcd6f25942e356a6b0da8c1f777261f7e95968ca
+      size: 870
     - path: docs/table_pf_grid.md
       sha256: a42e73ff6d8d265554a38db4956506ad4cdd4057bf89b9d2a1465095a763acf9
       size: 709

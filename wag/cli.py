@@ -53,6 +53,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "wag.experiments.cli",
         "what generalises: true-tile rank, z and look-alikes along the routes of unseen worlds",
     ),
+    "offsets": (
+        "wag.experiments.cli",
+        "how sharply the similarity peaks at the agent: crops at offsets (toward a fine stage)",
+    ),
     "fit-measurement": (
         "wag.experiments.cli",
         "fit the measurement models of checkpoints on validation pairs",

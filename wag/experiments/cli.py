@@ -132,6 +132,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
     g.set_defaults(func=cmd_diagnose)
 
+    o = sub.add_parser(
+        "offsets",
+        description="How sharply each network's similarity peaks at the agent's position: the "
+        "similarity of street queries to aerial crops (one tile footprint) centred on a lattice "
+        "of offsets around the truth, its drop against the distance, and how far the best crop "
+        "lies from the truth (what a fine, sub-tile measurement stage could reach). Default: the "
+        "shipped networks' validation world 1900.",
+    )
+    o.add_argument(
+        "networks",
+        nargs="*",
+        default=["baseline", "trinomial", "triplet", "infonce"],
+        metavar="CHECKPOINT",
+        help="checkpoint names or paths (default: the four shipped networks)",
+    )
+    o.add_argument("--world-seed", type=int, default=1900, help="world seed (default 1900)")
+    o.add_argument("--world", default="chicago", help="world preset (default chicago)")
+    o.add_argument("--queries", type=int, default=40, help="street queries of each kind (40)")
+    o.add_argument("--half", type=float, default=90.0, help="lattice half-width, m (90)")
+    o.add_argument("--step", type=float, default=10.0, help="lattice step, m (10)")
+    o.add_argument("--sigma", type=float, default=0.1, help="the drop that counts (0.1)")
+    o.add_argument("--figure", type=Path, default=None, help="also write the figure (PNG)")
+    o.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
+    o.set_defaults(func=cmd_offsets)
+
     f = sub.add_parser(
         "fit-measurement",
         description="Maximum-likelihood beta (exponential model) and sigma (Gaussian model) on "
@@ -407,6 +432,42 @@ def cmd_diagnose(args: argparse.Namespace) -> int:
 
         write_json(args.json, rows)
         print(f"wrote {args.json}")
+    return 0
+
+
+def cmd_offsets(args: argparse.Namespace) -> int:
+    from wag.experiments.offsets import format_offsets, offset_profiles
+    from wag.nn.checkpoint import load_checkpoint
+    from wag.world.config import PRESETS
+
+    if args.world not in PRESETS:
+        raise UserError(f"--world {args.world!r}: no such preset; choose one of {sorted(PRESETS)}")
+    if args.queries < 1 or not (args.step > 0) or args.half < args.step or not (args.sigma > 0):
+        raise UserError("need --queries >= 1, --step > 0, --half >= --step and --sigma > 0")
+    if not args.networks:
+        raise UserError("name at least one checkpoint")
+    for name in args.networks:
+        load_checkpoint(name)  # every checkpoint checked before any work
+    if args.figure is not None:
+        check_writable_file(args.figure, "--figure")
+    check_data_root()
+    result = offset_profiles(
+        args.networks,
+        args.world_seed,
+        preset=args.world,
+        n_queries=args.queries,
+        half_m=args.half,
+        step_m=args.step,
+        sigma=args.sigma,
+        progress=not args.quiet,
+    )
+    print(format_offsets(result))
+    if args.figure is not None:
+        from wag.figures.offsets import fig_offsets
+        from wag.figures.style import save_png
+
+        save_png(fig_offsets(result), args.figure)
+        print(f"wrote {args.figure}")
     return 0
 
 

@@ -313,6 +313,50 @@ def build_measurement(out_dir: Path, quick: bool, runs_dir: Path, train: bool = 
         "over all runs. fitted: the value fitted on the networks' validation worlds (blank: "
         "unknown). Paper: sigma = 0.1, beta not given.",
     )
+    paths += build_offsets(out_dir, quick)
+    return paths
+
+
+def build_offsets(out_dir: Path, quick: bool) -> list[Path]:
+    """Fig. offsets and its table (``wag offsets``): how sharply each network's similarity peaks
+    at the agent, on the networks' validation world 1900 (quick mode: two networks, a few
+    queries and a small lattice in world 0)."""
+    from wag.experiments.offsets import offset_profiles
+    from wag.figures.offsets import fig_offsets
+
+    if quick:
+        res = offset_profiles(
+            ["baseline", "trinomial"], 0, n_queries=2, half_m=20.0, progress=False
+        )
+    else:
+        res = offset_profiles(["baseline", "trinomial", "triplet", "infonce"], 1900)
+    rows = [
+        {
+            "network": name,
+            "queries": len(r["argmax_m"]),
+            **{
+                f"drop at {m:g} m": float(r["drop_median"][np.isclose(r["radius_m"], m)][0])
+                for m in (10.0, 20.0, 30.0, 60.0)
+                if np.isclose(r["radius_m"], m).any()
+            },
+            "sigma reached at (m)": r["sigma_radius_m"],
+            "best crop: median distance (m)": r["argmax_median_m"],
+            "best crop within 10 m": r["within_10m"],
+            "best crop within 20 m": r["within_20m"],
+        }
+        for name, r in res["networks"].items()
+    ]
+    paths = [_save(fig_offsets(res), out_dir, "fig_offsets")]
+    paths += write_table(
+        pd.DataFrame(rows),
+        out_dir,
+        "offsets",
+        note=f"World chicago seed {res['world_seed']} (the shipped networks' validation world), "
+        "street queries of the test region, aerial crops of one tile footprint (60 m) centred "
+        "on a 10 m lattice around each query. drop: median over queries of s(0) - s(offset); "
+        "sigma reached: the nearest distance whose median drop is >= 0.1 (wag offsets).",
+        floatfmt=".3g",
+    )
     return paths
 
 
@@ -528,6 +572,7 @@ REFERENCE_FIGURES = (
     "fig_storage",
     "fig_computation",
     "fig_scale",
+    "fig_offsets",
 )
 REFERENCE_TABLES = (
     "retrieval",
@@ -538,6 +583,7 @@ REFERENCE_TABLES = (
     "sing_acc",
     "compute",
     "scale",
+    "offsets",
 )
 
 
