@@ -71,49 +71,31 @@ def measure_scale(
     the paper's Chicago prior (a 2.97 km Gaussian) in the middle of the map."""
     import torch
 
-    from wag.filter import GaussianModel, MotionModel, ParticleFilter
     from wag.geo import TileGrid
     from wag.similarity import TileEmbeddings
 
+    say = progress or (lambda _msg: None)
     rows: list[dict[str, Any]] = []
     for side in sides:
         n = int(side) * int(side)
         rng = np.random.default_rng([seed, n])
-        say = progress or (lambda _msg: None)
         say(f"{n:,} tiles: random embeddings")
         emb = random_unit_embeddings(n, DIM, rng)
         q = emb[n // 2 + side // 2] + 0.05 * rng.standard_normal(DIM).astype(np.float32)
         q /= np.linalg.norm(q)
         grid = TileGrid((0.0, 0.0), TILE_M, int(side), int(side))
-        centre = np.array([grid.width_m / 2, grid.height_m / 2])
-        filter_ms: dict[str, float] = {}
-        table_mb: dict[str, float] = {}
-        s = None
+        # the filter sees float32 similarities whatever the storage: one timing per size
+        s = TileEmbeddings(torch.from_numpy(emb)).similarity(q)
+        filter_ms, table_mb = {}, {}
+        for mode in ("table", "particles"):
+            say(f"{n:,} tiles: filter step, likelihood={mode}")
+            filter_ms[mode], table_mb[mode] = _filter_step_cost(
+                grid, s, mode, n_particles, steps, seed
+            )
         for dtype in dtypes:
             say(f"{n:,} tiles: {dtype} database")
             db = TileEmbeddings(torch.from_numpy(emb), dtype)
             sim_ms = _median_ms(lambda db=db, q=q: db.similarity(q), repeats)
-            if s is None:
-                s = db.similarity(q)
-            if not filter_ms:
-                for mode in ("table", "particles"):
-                    say(f"{n:,} tiles: filter step, likelihood={mode}")
-                    pf = ParticleFilter(
-                        grid,
-                        GaussianModel(0.1),
-                        MotionModel(0.02),
-                        n_particles=n_particles,
-                        rng=np.random.default_rng(seed),
-                        compute_metrics=False,
-                        copy_records=False,
-                        likelihood=mode,
-                    )
-                    pf.init_gaussian(centre + np.array([900.0, -1000.0]), 2970.0)
-                    pf.step(None, s)  # warm-up
-                    u = np.array([200.0, 150.0])
-                    filter_ms[mode] = _median_ms(lambda pf=pf, u=u, s=s: pf.step(u, s), steps)
-                    table_mb[mode] = pf._table.nbytes / 1e6
-                    del pf
             rows.append(
                 {
                     "side": int(side),
@@ -133,6 +115,31 @@ def measure_scale(
         del emb, s
         gc.collect()
     return rows
+
+
+def _filter_step_cost(
+    grid: Any, s: np.ndarray, mode: str, n_particles: int, steps: int, seed: int
+) -> tuple[float, float]:
+    """Median ms of one filter step on similarity ``s`` with ``likelihood=mode``, and the MB of
+    its per-tile table. The particles start as the paper's Chicago prior, a 2.97 km Gaussian
+    near the middle of the map."""
+    from wag.filter import GaussianModel, MotionModel, ParticleFilter
+
+    pf = ParticleFilter(
+        grid,
+        GaussianModel(0.1),
+        MotionModel(0.02),
+        n_particles=n_particles,
+        rng=np.random.default_rng(seed),
+        compute_metrics=False,
+        copy_records=False,
+        likelihood=mode,
+    )
+    centre = np.array([grid.width_m / 2, grid.height_m / 2])
+    pf.init_gaussian(centre + np.array([900.0, -1000.0]), 2970.0)
+    pf.step(None, s)  # warm-up
+    u = np.array([200.0, 150.0])
+    return _median_ms(lambda: pf.step(u, s), steps), pf._table.nbytes / 1e6
 
 
 def scale_frame(rows: list[dict[str, Any]]) -> Any:

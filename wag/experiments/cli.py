@@ -390,18 +390,32 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_world_preset(world: str) -> None:
+    """``--world`` names a world preset, or one line says which exist."""
+    from wag.world.config import PRESETS
+
+    if world not in PRESETS:
+        raise UserError(f"--world {world!r}: no such preset; choose one of {sorted(PRESETS)}")
+
+
+def _check_checkpoints(names: list[str]) -> None:
+    """Every checkpoint loads (a bad name is one line, exit 2) before any work starts."""
+    from wag.nn.checkpoint import load_checkpoint
+
+    for name in names:
+        load_checkpoint(name)
+
+
 def cmd_diagnose(args: argparse.Namespace) -> int:
     from wag.experiments.diagnose import diagnose, format_diagnosis
     from wag.experiments.seeding import parse_seeds
-    from wag.nn.checkpoint import load_checkpoint
-    from wag.world.config import PRESETS, world_config
+    from wag.world.config import world_config
 
     try:
         worlds = parse_seeds(args.world_seeds)
     except ValueError as exc:
         raise UserError(str(exc).replace("--seeds", "--world-seeds")) from None
-    if args.world not in PRESETS:
-        raise UserError(f"--world {args.world!r}: no such preset; choose one of {sorted(PRESETS)}")
+    _check_world_preset(args.world)
     routes = sorted(world_config(args.world)["routes"]["presets"])
     if args.routes:
         wanted = [r.strip() for r in args.routes.split(",") if r.strip()]
@@ -411,8 +425,7 @@ def cmd_diagnose(args: argparse.Namespace) -> int:
         routes = wanted
     if not (args.sigma > 0) or args.queries < 1:
         raise UserError("--sigma must be > 0 and --queries >= 1")
-    for name in args.networks:
-        load_checkpoint(name)  # every checkpoint checked before any work
+    _check_checkpoints(args.networks)
     if args.json is not None:
         check_writable_file(args.json, "--json")
     check_data_root()
@@ -437,17 +450,11 @@ def cmd_diagnose(args: argparse.Namespace) -> int:
 
 def cmd_offsets(args: argparse.Namespace) -> int:
     from wag.experiments.offsets import format_offsets, offset_profiles
-    from wag.nn.checkpoint import load_checkpoint
-    from wag.world.config import PRESETS
 
-    if args.world not in PRESETS:
-        raise UserError(f"--world {args.world!r}: no such preset; choose one of {sorted(PRESETS)}")
+    _check_world_preset(args.world)
     if args.queries < 1 or not (args.step > 0) or args.half < args.step or not (args.sigma > 0):
         raise UserError("need --queries >= 1, --step > 0, --half >= --step and --sigma > 0")
-    if not args.networks:
-        raise UserError("name at least one checkpoint")
-    for name in args.networks:
-        load_checkpoint(name)  # every checkpoint checked before any work
+    _check_checkpoints(args.networks)
     if args.figure is not None:
         check_writable_file(args.figure, "--figure")
     check_data_root()

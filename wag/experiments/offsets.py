@@ -148,7 +148,6 @@ def offset_profiles(
         qs = queries[hw]
         sims = offset_similarities(world, model, qs.xy, qs.panos, offsets, progress)
         out["networks"][name] = {"sims": sims, **summarize_offsets(offsets, sims, sigma)}
-        out["kind"] = qs.kind
     return out
 
 

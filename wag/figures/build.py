@@ -143,6 +143,7 @@ def build_compute(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True
         ),
     )
     from wag.figures.scale import fig_scale
+    from wag.scale import scale_frame
 
     rows, note = scale_rows(quick, runs_dir)
     paths.append(_save(fig_scale(rows), out_dir, "fig_scale"))
@@ -176,13 +177,6 @@ def scale_rows(quick: bool, runs_dir: Path) -> tuple[list[dict], str]:
         "Measured here on 65,536 and 1,048,576 tiles; run benchmarks/bench_scale.py for the "
         "16.8M-tile map (15 GB of memory)."
     )
-
-
-def scale_frame(rows: list[dict]) -> pd.DataFrame:
-    """Fig. scale's numbers as a table (:func:`wag.scale.scale_frame`)."""
-    from wag.scale import scale_frame as frame
-
-    return frame(rows)
 
 
 def cost_frame(sources: dict[str, float]) -> pd.DataFrame:
@@ -317,19 +311,25 @@ def build_measurement(out_dir: Path, quick: bool, runs_dir: Path, train: bool = 
     return paths
 
 
-def build_offsets(out_dir: Path, quick: bool) -> list[Path]:
-    """Fig. offsets and its table (``wag offsets``): how sharply each network's similarity peaks
-    at the agent, on the networks' validation world 1900 (quick mode: two networks, a few
-    queries and a small lattice in world 0)."""
+def offsets_result(quick: bool) -> dict:
+    """:func:`wag.experiments.offsets.offset_profiles` as Fig. offsets shows it: the four shipped
+    networks on their validation world 1900 (quick mode: two networks, a few queries and a small
+    lattice in world 0)."""
     from wag.experiments.offsets import offset_profiles
-    from wag.figures.offsets import fig_offsets
 
     if quick:
-        res = offset_profiles(
+        return offset_profiles(
             ["baseline", "trinomial"], 0, n_queries=2, half_m=20.0, progress=False
         )
-    else:
-        res = offset_profiles(["baseline", "trinomial", "triplet", "infonce"], 1900)
+    return offset_profiles(["baseline", "trinomial", "triplet", "infonce"], 1900)
+
+
+def build_offsets(out_dir: Path, quick: bool) -> list[Path]:
+    """Fig. offsets and its table (``wag offsets``): how sharply each network's similarity peaks
+    at the agent (:func:`offsets_result`)."""
+    from wag.figures.offsets import fig_offsets
+
+    res = offsets_result(quick)
     rows = [
         {
             "network": name,

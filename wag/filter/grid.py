@@ -242,12 +242,8 @@ class GridFilter:
     _iterate = ParticleFilter._iterate
     run = ParticleFilter.run
     _check_step = ParticleFilter._check_step
-
-    def __enter__(self) -> GridFilter:
-        return self
-
-    def __exit__(self, exc_type: Any, exc: BaseException | None, tb: Any) -> None:
-        self.close(exc)
+    __enter__ = ParticleFilter.__enter__
+    __exit__ = ParticleFilter.__exit__
 
     def step(
         self,

@@ -80,9 +80,17 @@ def mass_within_m(
     particles_xy: np.ndarray, log_weights: np.ndarray, truth_xy: np.ndarray, radius_m: float
 ) -> float:
     """Probability mass of the particles within ``radius_m`` metres (inclusive) of the truth."""
-    d2 = _sq_dist(particles_xy, truth_xy)
-    inside = d2 <= d2.dtype.type(float(radius_m) ** 2)
-    return _wsum(_weights(log_weights), inside)
+    return mass_within(particles_xy, _weights(log_weights), truth_xy, radius_m)
+
+
+def mass_within(
+    particles_xy: np.ndarray, weights: np.ndarray, point_xy: np.ndarray, radius_m: float
+) -> float:
+    """``sum(w_k)`` over the ``(N, 2)`` particles within ``radius_m`` metres (inclusive) of the
+    ``(2,)`` point, from normalised linear ``weights`` (what :func:`step_metrics` and
+    :meth:`wag.localizer.Estimate.mass_within` report)."""
+    d2 = _sq_dist(particles_xy, point_xy)
+    return _wsum(weights, d2 <= d2.dtype.type(float(radius_m) ** 2))
 
 
 def convergence_step(rms_m: Sequence[float] | np.ndarray, threshold_m: float) -> int | None:

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from wag.filter.metrics import mass_within
 from wag.filter.record import StepRecord
 from wag.geo import LocalFrame
 
@@ -78,19 +79,6 @@ class Estimate:
         c = self.xy if xy is None else np.asarray(xy, dtype=np.float64).reshape(2)
         p, w = self._cloud
         return mass_within(p, w, c, r)
-
-
-def mass_within(particles_xy: np.ndarray, weights: np.ndarray, c: np.ndarray, r: float) -> float:
-    """``sum(w_k)`` over the ``(N, 2)`` particles within ``r`` metres (inclusive) of ``c`` (2,)."""
-    d2 = _sq_dist(particles_xy, c)
-    return float(np.multiply(weights, d2 <= d2.dtype.type(r * r), dtype=np.float64).sum())
-
-
-def _sq_dist(p: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """``(N,)`` squared distances in float64 (``p`` float32 or float64 ``(N, 2)``)."""
-    dx = p[:, 0] - c[0]
-    dy = p[:, 1] - c[1]
-    return np.add(np.multiply(dx, dx, dtype=np.float64), np.multiply(dy, dy, dtype=np.float64))
 
 
 def make_estimate(
