@@ -59,6 +59,7 @@ from typing import Any
 
 import numpy as np
 
+from wag.filter.fine import FineMeasurement
 from wag.filter.lattice import (
     DIRECT_MAX_TAPS,
     convolve_direct,
@@ -251,15 +252,19 @@ class GridFilter:
         similarity: np.ndarray,
         truth_xy: np.ndarray | None = None,
         extra: dict[str, Any] | None = None,
+        fine: FineMeasurement | None = None,
     ) -> StepRecord:
         """One step: predict (skipped if ``odometry_xy`` is None), update, estimate; arguments
-        and record as :meth:`ParticleFilter.step` (``resampled`` is always ``False``)."""
+        and record as :meth:`ParticleFilter.step` (``resampled`` is always ``False``; ``fine``
+        is evaluated at the cells within the crop lattice, :meth:`_update_fine`)."""
         s = self._check_step(similarity)
         self._start()
         t0 = time.perf_counter()
         lost = self._predict(odometry_xy) if odometry_xy is not None else 0.0
         t1 = time.perf_counter()
         degenerate = self._update(s)
+        if fine is not None and not degenerate:
+            degenerate = self._update_fine(fine)
         t2 = time.perf_counter()
         estimate_xy, map_xy, ess = self._estimate()
         t3 = time.perf_counter()
@@ -343,6 +348,32 @@ class GridFilter:
         else:
             pred.fill(1.0 / self.n)
         return True
+
+    def _update_fine(self, fine: FineMeasurement) -> bool:
+        """Multiply by the fine likelihood (:mod:`wag.filter.fine`) and normalise. Off the crop
+        lattice it is one constant, so only the block of cells whose points lie within the
+        lattice's bounds is touched (the factor there taken relative to that constant).
+        ``True`` (degenerate) if the product has no mass; the posterior is then unchanged."""
+        x0, y0, x1, y1 = fine.bounds
+        dx, dy = self.offset_xy
+        h = self.cell_m
+        c_lo = max(0, math.ceil((x0 - dx - self._x[0]) / h))
+        c_hi = min(self.cols, math.floor((x1 - dx - self._x[0]) / h) + 1)
+        r_lo = max(0, math.ceil((self._y[0] + dy - y1) / h))
+        r_hi = min(self.rows, math.floor((self._y[0] + dy - y0) / h) + 1)
+        if c_lo >= c_hi or r_lo >= r_hi:
+            return False  # no cell on the lattice: the factor is the same everywhere
+        cells = self._xy.reshape(self.rows, self.cols, 2)[r_lo:r_hi, c_lo:c_hi].reshape(-1, 2)
+        ll = fine.log_likelihood_xy(cells) - fine.outside_log_likelihood()
+        block = self._p[r_lo:r_hi, c_lo:c_hi]
+        before = block.copy()
+        block *= np.exp(np.minimum(ll, 700.0)).reshape(block.shape)
+        total = float(self._p.sum())
+        if not (total > 0 and math.isfinite(total)):
+            block[:] = before
+            return True
+        self._p *= 1.0 / total
+        return False
 
     def _multiply(self, factor: np.ndarray, p: np.ndarray, out: np.ndarray) -> float:
         """``out = p`` times the per-tile ``factor`` ``(n_tiles,)`` (linear likelihood) spread to

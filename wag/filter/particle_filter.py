@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from wag.filter.fine import FineMeasurement
 from wag.filter.measurement import MeasurementModel, _as_similarity, _finite_max
 from wag.filter.metrics import MetricsCollector
 from wag.filter.motion import MotionModel
@@ -319,6 +320,7 @@ class ParticleFilter:
         similarity: np.ndarray,
         truth_xy: np.ndarray | None = None,
         extra: dict[str, Any] | None = None,
+        fine: FineMeasurement | None = None,
     ) -> StepRecord:
         """One filter step: predict (skipped if ``odometry_xy`` is None), weight, estimate,
         resample.
@@ -328,6 +330,9 @@ class ParticleFilter:
             similarity: ``(n_tiles,)`` float32 cosine similarity of the query against every tile.
             truth_xy: ``(2,)`` true position (metres) for the metrics, or None.
             extra: carried into ``record.extra``.
+            fine: a second measurement at the particles' positions
+                (:class:`wag.filter.fine.FineMeasurement`, the fine stage's crop lattice), its
+                log-likelihood added to the coarse one; ``None``: the coarse measurement alone.
 
         Returns:
             The step's record, after every callback has seen it.
@@ -338,7 +343,7 @@ class ParticleFilter:
         if odometry_xy is not None:
             self._predict(odometry_xy)
         t1 = time.perf_counter()
-        degenerate = self._weight(s)
+        degenerate = self._weight(s, fine)
         t2 = time.perf_counter()
         estimate_xy, ess = self._estimate()
         t3 = time.perf_counter()
@@ -385,10 +390,10 @@ class ParticleFilter:
         """Move the particles in place by the ``(2,)`` odometry plus noise (the motion model)."""
         self.motion.predict(self._p, odometry_xy, self.rng, self._noise, self._noise_work)
 
-    def _weight(self, s: np.ndarray) -> bool:
-        """Multiply the weights by the likelihood of ``s`` and normalise (``_w`` linear, ``_logw``
-        log). Returns ``True`` (degenerate) when every weight is zero or not finite: the weights
-        are then made uniform."""
+    def _weight(self, s: np.ndarray, fine: FineMeasurement | None = None) -> bool:
+        """Multiply the weights by the likelihood of ``s`` (and of the fine measurement) and
+        normalise (``_w`` linear, ``_logw`` log). Returns ``True`` (degenerate) when every weight
+        is zero or not finite: the weights are then made uniform."""
         if self.likelihood == "table":
             table = self._table
             self.measurement.tile_log_likelihood(s, out=table[:-1])
@@ -401,6 +406,8 @@ class ParticleFilter:
             ll = self.measurement.values_log_likelihood(vals, _finite_max(s), out=self._ll)
             np.logical_not(self._inside, out=self._off)
             np.copyto(ll, -np.inf, where=self._off)
+        if fine is not None:
+            ll += fine.log_likelihood_xy(self._p)
         if not self._uniform_logw:
             ll += self._logw
         m = float(ll.max())

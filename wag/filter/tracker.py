@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from wag.filter.fine import FineGate, FineMeasurement
 from wag.filter.grid import GridFilter
 from wag.filter.measurement import MeasurementModel
 from wag.filter.motion import MotionModel
@@ -78,6 +79,11 @@ class StepOutcome:
         step_s: seconds of the whole filter step, callbacks included.
         true_similarity: the similarity of the true tile (NaN without truth or off the grid).
         true_rank: its 0-based rank among all tiles (-1 without truth or off the grid).
+        fine_on: the fine stage measured this step (:class:`FineStage`).
+        fine_s: seconds of the fine stage (crops rendered and embedded, similarities); 0 when
+            off.
+        gate_mass: the mass the gate read (the previous step's cloud within one tile of its
+            estimate; NaN without a fine stage or at the first step).
     """
 
     record: StepRecord
@@ -86,11 +92,37 @@ class StepOutcome:
     step_s: float
     true_similarity: float = float("nan")
     true_rank: int = -1
+    fine_on: bool = False
+    fine_s: float = 0.0
+    gate_mass: float = float("nan")
 
     @property
     def callbacks_s(self) -> float:
         """Seconds spent in the callbacks and the record copies (the step minus the filter)."""
         return max(0.0, self.step_s - float(self.record.timing_s.get("filter", 0.0)))
+
+
+class FineStage:
+    """The coarse-to-fine stage (:mod:`wag.filter.fine`): a gate, a crop source and a sigma.
+
+    Args:
+        crops: ``centre_xy (2,) -> (origin_xy (2,), step_m, embeddings (rows, cols, D))``: the
+            aerial crops of a square lattice around ``centre_xy`` (node ``(0, 0)`` at
+            ``origin_xy``, the north-west), embedded with the fine network's aerial branch
+            (:class:`wag.experiments.fine.CropLattice`).
+        gate: when the stage is on (:class:`wag.filter.fine.FineGate`).
+        sigma: the fine Gaussian's sigma.
+    """
+
+    def __init__(self, crops: Any, gate: FineGate, sigma: float) -> None:
+        self.crops, self.gate, self.sigma = crops, gate, float(sigma)
+
+    def measure(self, query: np.ndarray, centre_xy: np.ndarray) -> FineMeasurement:
+        """The fine measurement of the fine network's ``(D,)`` query embedding on the lattice
+        around ``centre_xy``."""
+        origin, step_m, emb = self.crops(np.asarray(centre_xy, dtype=np.float64))
+        sims = np.asarray(emb, dtype=np.float32) @ np.asarray(query, dtype=np.float32)
+        return FineMeasurement(origin, float(step_m), sims, self.sigma)
 
 
 class Tracker:
@@ -100,12 +132,19 @@ class Tracker:
         filt: an initialised :class:`ParticleFilter` or :class:`GridFilter`.
         tiles: a :class:`wag.similarity.TileEmbeddings` over the filter's grid (anything with
             ``similarity(q: (D,)) -> (n_tiles,) float32``).
+        fine: the coarse-to-fine stage, or ``None`` (the coarse measurement alone). When set, a
+            step given a ``fine_query`` and odometry measures on the crop lattice centred on the
+            previous estimate moved by the odometry, if the gate is on: the previous step's
+            weighted cloud holds ``gate.threshold`` of its mass within ``gate.radius_m`` of its
+            estimate (no truth used).
     """
 
-    def __init__(self, filt: Filter, tiles: Any) -> None:
+    def __init__(self, filt: Filter, tiles: Any, fine: FineStage | None = None) -> None:
         self.filter = filt
         self.tiles = tiles
         self.grid = filt.grid
+        self.fine = fine
+        self._prev: tuple[np.ndarray, float] | None = None  # (estimate, gate mass)
 
     def start(self, meta: dict[str, Any] | None = None) -> None:
         """The callbacks' ``start(meta)`` (once; the first step does it without ``meta``)."""
@@ -121,6 +160,7 @@ class Tracker:
         odometry_xy: np.ndarray | None,
         truth_xy: np.ndarray | None = None,
         extra: dict[str, Any] | None = None,
+        fine_query: np.ndarray | None = None,
     ) -> StepOutcome:
         """One step.
 
@@ -130,6 +170,9 @@ class Tracker:
                 ``None`` (no motion: the first step).
             truth_xy: ``(2,)`` true position in metres, or ``None``.
             extra: carried into ``record.extra`` (e.g. the panorama, for the Rerun logger).
+            fine_query: the same panorama embedded by the fine stage's network (``(D,)``), for
+                the fine measurement; ignored without a fine stage. The measurement goes to
+                ``record.extra["fine"]`` (a :class:`~wag.filter.fine.FineMeasurement`).
         """
         t0 = time.perf_counter()
         s = self.tiles.similarity(query)
@@ -140,10 +183,25 @@ class Tracker:
             if k >= 0:
                 true_sim = float(s[k])
                 true_rank = int(ranks_of_true(s[None, :], np.array([k]))[0])
+        fine, fine_s, mass = None, 0.0, float("nan")
+        if self.fine is not None and self._prev is not None:
+            mass = self._prev[1]
+            if fine_query is not None and odometry_xy is not None and self.fine.gate.is_on(mass):
+                tf = time.perf_counter()
+                centre = self._prev[0] + np.asarray(odometry_xy, dtype=np.float64).reshape(2)
+                fine = self.fine.measure(fine_query, centre)
+                extra = {**(extra or {}), "fine": fine}
+                fine_s = time.perf_counter() - tf
         t2 = time.perf_counter()
-        rec = self.filter.step(odometry_xy, s, truth_xy, extra)
+        rec = self.filter.step(odometry_xy, s, truth_xy, extra, fine=fine)
         t3 = time.perf_counter()
-        return StepOutcome(rec, s, t1 - t0, t3 - t2, true_sim, true_rank)
+        if self.fine is not None:
+            w = rec.weights if rec.weights is not None else np.exp(rec.log_weights)
+            est = np.asarray(rec.estimate_xy, dtype=np.float64)
+            self._prev = (est, self.fine.gate.mass(rec.particles_xy, w, est))
+        return StepOutcome(
+            rec, s, t1 - t0, t3 - t2, true_sim, true_rank, fine is not None, fine_s, mass
+        )
 
 
 def init_filter(filt: Filter, init: dict[str, Any]) -> None:
