@@ -142,6 +142,29 @@ def test_aerial_window_across_tiles_is_seamless(area):
         w.render_aerial(corner, 50.0, 8, capture="aerial2")
 
 
+def test_fine_crops_at_any_centre_come_from_the_mosaic(area):
+    """The coarse-to-fine stage's crop lattice on a real area: one window cut from the mosaic of
+    the fetched tiles, each crop the ground truth of its node's footprint, across tile seams."""
+    from types import SimpleNamespace
+
+    from wag.experiments.fine import CropLattice
+    from wag.filter.fine import FineMeasurement
+
+    path, _, _ = area
+    w = RealWorld.open(path)
+    model = SimpleNamespace(config=SimpleNamespace(aerial_px=24))  # only the input size is read
+    lattice = CropLattice(w, model, 45.0, 22.5)  # 3.75 m pixels: 6 px steps, 5 x 5 crops
+    assert (lattice.side, lattice.step_px, lattice.size_px) == (5, 6, 48)
+    centre = w.grid.center_xy(np.array([1, 1])) + [45.0 + 7.0, -45.0 + 3.0]  # near a corner
+    c, window = lattice.window(centre)
+    crops = lattice.crops(window)
+    nodes = FineMeasurement(c + [-45.0, 45.0], lattice.step_m, np.zeros((5, 5)), 1.0)
+    for k, node in enumerate(nodes.centres_xy()):
+        err = np.abs(crops[k].astype(float) - truth(pixel_centres(node, w.grid.tile_m, 24)))
+        assert err.mean() < 0.8 and err.max() < 4.0
+        assert np.abs(crops[k].astype(int) - w.render_aerial(node, w.grid.tile_m, 24)).max() <= 2
+
+
 def test_render_map_mosaic(area):
     path, _, _ = area
     w = RealWorld.open(path)

@@ -96,6 +96,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument(
         "--csv", type=Path, default=None, help="also write the aggregated table to this CSV file"
     )
+    t.add_argument(
+        "--precision",
+        action="store_true",
+        help="also print how precise the localised runs are: the error after convergence, the "
+        "odometry's noise per step and the coarse-to-fine stage's share and time",
+    )
     t.set_defaults(func=cmd_table)
 
     d = sub.add_parser(
@@ -322,6 +328,10 @@ def cmd_table(args: argparse.Namespace) -> int:
             f"`wag run {' '.join(wanted) or 'EXPERIMENT'}` or `wag demo`"
         )
     print(format_results(agg))
+    if args.precision:
+        from wag.experiments.table import format_precision, precision_rows
+
+        print(format_precision(precision_rows(args.runs_dir, wanted or None)))
     if args.csv is not None:
         with atomic_path(args.csv) as tmp:
             agg.to_csv(tmp, index=False)

@@ -94,10 +94,14 @@ def fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
     """What identifies a run's inputs besides its config: the checkpoint's sha256, the world's
     version."""
     world = world_for(conf["world"]["preset"], conf["world"]["seed"])
-    return {
+    out = {
         "checkpoint_sha256": checkpoint_sha256(conf["system"]["checkpoint"]),
         "world": world_key(world),
     }
+    fine = conf["system"].get("fine")
+    if fine:  # the coarse-to-fine stage's network
+        out["fine_checkpoint_sha256"] = checkpoint_sha256(fine["checkpoint"])
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -594,9 +598,18 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     t0 = time.perf_counter()
     emb = conf["embedding"]
     tile_px = int(model.config.aerial_px)
-    e = tile_database(world, {conf["system"]["checkpoint"]: model}, tile_px, progress)[
-        conf["system"]["checkpoint"]
-    ]
+    db = conf["system"].get("database")
+    grid = world.grid
+    if db:  # a denser database than one image per tile (wag.experiments.dense)
+        from wag.experiments.dense import dense_database
+
+        grid, e = dense_database(
+            world, model, float(db["stride_m"]), float(db["footprint_m"]), progress
+        )
+    else:
+        e = tile_database(world, {conf["system"]["checkpoint"]: model}, tile_px, progress)[
+            conf["system"]["checkpoint"]
+        ]
     tiles = TileEmbeddings(e, dtype=emb["storage_dtype"])
     timings["tile_embeddings"] = time.perf_counter() - t0
 
@@ -611,6 +624,12 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     t0 = time.perf_counter()
     measurement, meas_info = make_measurement(conf["system"], progress)
     timings["measurement"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    from wag.experiments.fine import make_fine
+
+    fine = make_fine(conf, world, route, n, progress)
+    timings["fine"] = time.perf_counter() - t0
 
     provenance = {
         "world": {
@@ -637,12 +656,16 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
             "storage_dtype": emb["storage_dtype"],
             "tile_px": tile_px,
             "panorama_hw": list(size),
+            "world_tile_m": float(world.grid.tile_m),
+            "cell_m": float(grid.tile_m),
+            "bytes": int(tiles.nbytes),
         },
         "measurement": meas_info,
+        "fine": None if fine is None else fine[2],
         "prepare_s": timings,
     }
     return RunInputs(
-        grid=world.grid,
+        grid=grid,
         truth_xy=np.asarray(route.xy, dtype=np.float64)[:n],
         tiles=tiles,
         queries=q.embeddings,
@@ -651,4 +674,6 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
         panorama=lambda t: panos[t],
         map_image=lambda: map_image(world),
         panorama_view=lambda t: view()[t],
+        fine=None if fine is None else fine[0],
+        fine_queries=None if fine is None else fine[1],
     )

@@ -49,6 +49,9 @@ STEP_COLUMNS = (
     "t_similarity_s",
     "t_filter_s",
     "t_metrics_s",
+    "fine_on",
+    "gate_mass",
+    "t_fine_s",
 )
 #: The columns that need the truth (NaN in a run without it, e.g. a recorded drive).
 TRUTH_COLUMNS = (
@@ -79,6 +82,9 @@ class RunInputs:
             returning it (for the Rerun log).
         panorama_view: optional ``step -> (H, W, 3) uint8`` larger render of the query's view,
             for people (for the Rerun log).
+        fine: the coarse-to-fine stage (:class:`wag.filter.tracker.FineStage`) or ``None``.
+        fine_queries: ``(T, D)`` float32 query embeddings of the fine stage's network (with
+            ``fine``).
     """
 
     grid: TileGrid
@@ -90,6 +96,8 @@ class RunInputs:
     panorama: Callable[[int], np.ndarray] | None = None
     map_image: Any = None
     panorama_view: Callable[[int], np.ndarray] | None = None
+    fine: Any = None
+    fine_queries: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.truth_xy)
@@ -100,6 +108,10 @@ class RunInputs:
                 f"queries must be (T, D) with T = {len(t)} route points; "
                 f"got shape {self.queries.shape}"
             )
+        if self.fine is not None and (
+            self.fine_queries is None or len(self.fine_queries) != len(t)
+        ):
+            raise ValueError(f"a fine stage needs fine_queries, one per route point ({len(t)})")
 
     def truncated(self, max_steps: int | None) -> RunInputs:
         """The first ``max_steps`` route points (all when ``None``)."""
@@ -115,6 +127,8 @@ class RunInputs:
             self.panorama,
             self.map_image,
             self.panorama_view,
+            self.fine,
+            None if self.fine_queries is None else self.fine_queries[:max_steps],
         )
 
 
@@ -157,7 +171,8 @@ def localize(
         )
     filt = make_filter(inputs.grid, inputs.measurement, conf, rng, callbacks)
     init_filter(filt, init)
-    tracker = Tracker(filt, inputs.tiles)
+    tracker = Tracker(filt, inputs.tiles, inputs.fine)
+    fine_q = inputs.fine_queries if inputs.fine is not None else None
     extras = None
     if panoramas and inputs.panorama is not None:
         extras = _LazyExtras(inputs.panorama, n_steps, inputs.panorama_view)
@@ -179,6 +194,7 @@ def localize(
                 None if t == 0 else odometry_xy[t - 1],
                 truth[t],
                 extras[t] if extras is not None else None,
+                None if fine_q is None else fine_q[t],
             )
             out.record = summary_record(out.record)
             outcomes.append(out)
@@ -197,6 +213,7 @@ def localize(
         [o.similarity_s for o in outcomes],
         [o.true_similarity for o in outcomes],
         [o.true_rank for o in outcomes],
+        [(o.fine_on, o.gate_mass, o.fine_s) for o in outcomes],
     )
     frame["truth_x"], frame["truth_y"] = truth[:, 0], truth[:, 1]
     return frame
@@ -208,10 +225,12 @@ def step_table(
     similarity_s: Sequence[float],
     true_similarity: Sequence[float] | None = None,
     true_rank: Sequence[int] | None = None,
+    fine: Sequence[tuple[bool, float, float]] | None = None,
 ) -> pd.DataFrame:
     """The per-step table (:data:`STEP_COLUMNS`) of a run's step records, the ``(T - 1, 2)``
     displacements that led to steps 1 to ``T - 1`` and each step's similarity seconds; the true
-    tile's similarity and rank when known (:data:`TRUTH_COLUMNS` are NaN without the truth)."""
+    tile's similarity and rank when known (:data:`TRUTH_COLUMNS` are NaN without the truth);
+    ``(fine_on, gate_mass, t_fine_s)`` per step for a run with a fine stage (else off, NaN, 0)."""
     n = len(records)
     frame = pd.DataFrame(metrics.table(records))
     odo = np.asarray(odometry_xy, dtype=np.float64).reshape(-1, 2)
@@ -226,6 +245,10 @@ def step_table(
     frame["t_similarity_s"] = np.asarray(similarity_s, dtype=np.float64)
     frame["t_filter_s"] = [r.timing_s.get("filter", np.nan) for r in records]
     frame["t_metrics_s"] = [r.timing_s.get("metrics", np.nan) for r in records]
+    f = list(fine) if fine is not None else [(False, np.nan, 0.0)] * n
+    frame["fine_on"] = np.array([bool(v[0]) for v in f], dtype=bool)
+    frame["gate_mass"] = np.array([v[1] for v in f], dtype=np.float64)
+    frame["t_fine_s"] = np.array([v[2] for v in f], dtype=np.float64)
     for c in TRUTH_COLUMNS:  # what the filter cannot compute without the truth
         if c not in frame:
             frame[c] = np.nan

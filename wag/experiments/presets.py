@@ -17,6 +17,11 @@ world (``"beta": "fit"``) and record the value in each run's summary.
 ``wag-grid`` and ``baseline-grid`` are WAG and the baseline with the exact grid filter
 (:mod:`wag.filter.grid`, ``system.filter: grid``, cells ``filter.cell_m``) in place of the
 particle filter; ``init.kind: uniform`` starts either filter from the whole map.
+
+``wag-fine`` (and ``wag-fine-grid``) is WAG plus the coarse-to-fine stage (:mod:`wag.filter.fine`,
+the paper's future work): its ``system.fine`` settings are :data:`FINE_DEFAULTS`. Only the systems
+that have a fine stage carry the ``fine`` key, so the other systems' configurations, and their
+runs' hashes, are those of before.
 """
 
 from __future__ import annotations
@@ -116,6 +121,34 @@ SYSTEMS: dict[str, dict[str, Any]] = {
     },
 }
 
+#: The coarse-to-fine stage's settings (``system.fine`` of ``wag-fine``; :mod:`wag.filter.fine`).
+#: ``checkpoint``: the network that embeds the crops and the query: the triplet network, whose
+#: similarity peaks most sharply at the agent on validation world 1900 (``wag offsets``: the best
+#: crop within 10 m for 80 % of the queries, the trinomial network's 31 %: its loss makes it flat
+#: within a tile). ``half_m``/``step_m``: the crop lattice, +-90 m (1.5 tiles) in 15 m steps
+#: (13 x 13 crops, 16 pixels apart). ``threshold``: the stage is on when the previous cloud holds
+#: this much of its mass within one tile of its estimate. ``sigma``: ``"fit"`` (on the network's
+#: validation worlds, :func:`wag.experiments.fine.fine_fit`) or a number.
+FINE_DEFAULTS: dict[str, Any] = {
+    "checkpoint": "triplet",
+    "half_m": 90.0,
+    "step_m": 15.0,
+    "threshold": 0.5,
+    "sigma": "fit",
+}
+SYSTEMS["wag-fine"] = {**SYSTEMS["wag"], "fine": dict(FINE_DEFAULTS)}
+SYSTEMS["wag-fine-grid"] = {**SYSTEMS["wag-grid"], "fine": dict(FINE_DEFAULTS)}
+#: Denser databases than one image per tile (:mod:`wag.experiments.dense`; ``system.database``):
+#: overlapping 60 m crops every 30 m and every 15 m (VIGOR's dense sampling), and a finer
+#: non-overlapping grid of 30 m tiles. The other side of the accuracy-storage trade
+#: (``fig_frontier``).
+DATABASE_KEYS = ("stride_m", "footprint_m")
+SYSTEMS["wag-overlap30"] = {**SYSTEMS["wag"], "database": {"stride_m": 30.0, "footprint_m": 60.0}}
+SYSTEMS["wag-overlap15"] = {**SYSTEMS["wag"], "database": {"stride_m": 15.0, "footprint_m": 60.0}}
+SYSTEMS["wag-tiles30"] = {**SYSTEMS["wag"], "database": {"stride_m": 30.0, "footprint_m": 30.0}}
+#: The system keys only some systems carry (so the others' configurations and hashes stay).
+OPTIONAL_SYSTEM_KEYS = ("fine", "database")
+
 #: The sensitivity study's values (wag.experiments.sensitivity): the Gaussian model's sigma
 #: (Eq. 4, the paper's 0.1 among them) and the exponential model's beta (Eq. 3).
 SENSITIVITY_GRIDS: dict[str, tuple[float, ...]] = {
@@ -190,7 +223,11 @@ def make_config(
     conf = resolve(DEFAULTS, EXPERIMENTS, experiment, None, kind="experiment")
     if system not in SYSTEMS:
         raise ConfigError(f"unknown system {system!r}; valid systems: {sorted(SYSTEMS)}")
-    conf["system"] = merge(conf["system"], SYSTEMS[system], where=f"system {system}")
+    preset = dict(SYSTEMS[system])
+    optional = {k: preset.pop(k) for k in OPTIONAL_SYSTEM_KEYS if k in preset}
+    conf["system"] = merge(conf["system"], preset, where=f"system {system}")
+    # only the systems that have them carry these keys (see the module doc)
+    conf["system"].update(copy.deepcopy(optional))
     conf = merge(conf, overrides, where="--set")
     conf = {"experiment": experiment, **conf}
     conf["system"] = {"name": system, **conf["system"]}
@@ -296,6 +333,10 @@ def validate(conf: dict[str, Any]) -> None:
         )
     if system["filter"] not in FILTER_KINDS:
         raise bad_setting("system.filter", system["filter"], f"choose one of {list(FILTER_KINDS)}")
+    if "fine" in system:
+        _validate_fine(system["fine"])
+    if "database" in system:
+        _validate_database(system["database"], world_conf)
     meas = system["measurement"]
     if meas["kind"] not in MEASUREMENT_KINDS:
         raise bad_setting(
@@ -315,3 +356,65 @@ def validate(conf: dict[str, Any]) -> None:
             meas["beta"],
             "must be 'fit' or a positive number for the exponential model",
         )
+
+
+def _validate_fine(fine: Any) -> None:
+    """Check ``system.fine`` (:data:`FINE_DEFAULTS`)."""
+    if not isinstance(fine, dict):
+        raise bad_setting(
+            "system.fine", fine, f"must be a group of settings {sorted(FINE_DEFAULTS)}"
+        )
+    unknown, missing = (
+        sorted(set(fine) - set(FINE_DEFAULTS)),
+        sorted(set(FINE_DEFAULTS) - set(fine)),
+    )
+    if unknown or missing:
+        raise bad_setting(
+            "system.fine", dict(fine), f"needs exactly the settings {sorted(FINE_DEFAULTS)}"
+        )
+    ckpt = fine["checkpoint"]
+    if not isinstance(ckpt, str) or not resolve_checkpoint_path(ckpt).is_file():
+        raise bad_setting(
+            "system.fine.checkpoint",
+            ckpt,
+            f"must be a shipped checkpoint {list(SHIPPED)} or the path of an existing .pt file",
+        )
+    for key in ("half_m", "step_m"):
+        if not (is_number(fine[key]) and fine[key] > 0):
+            raise bad_setting(
+                f"system.fine.{key}", fine[key], "must be a positive number of metres"
+            )
+    if not fine["half_m"] >= fine["step_m"]:
+        raise bad_setting(
+            "system.fine.half_m", fine["half_m"], f"must be at least step_m ({fine['step_m']})"
+        )
+    if not (is_number(fine["threshold"]) and 0 < fine["threshold"] <= 1):
+        raise bad_setting(
+            "system.fine.threshold", fine["threshold"], "must be a fraction in (0, 1], e.g. 0.5"
+        )
+    if not (fine["sigma"] == "fit" or (is_number(fine["sigma"]) and fine["sigma"] > 0)):
+        raise bad_setting(
+            "system.fine.sigma", fine["sigma"], "must be 'fit' or a positive number, e.g. 0.05"
+        )
+
+
+def _validate_database(db: Any, world_conf: dict[str, Any] | None) -> None:
+    """Check ``system.database`` (:mod:`wag.experiments.dense`)."""
+    if not isinstance(db, dict) or sorted(db) != sorted(DATABASE_KEYS):
+        raise bad_setting(
+            "system.database", db, f"needs exactly the settings {list(DATABASE_KEYS)}"
+        )
+    for key in DATABASE_KEYS:
+        if not (is_number(db[key]) and db[key] > 0):
+            raise bad_setting(
+                f"system.database.{key}", db[key], "must be a positive number of metres"
+            )
+    if world_conf is None:
+        raise bad_setting("system.database", db, "needs a synthetic world (a preset)")
+    tile_m = grid_preset(world_conf["grid"]).grid.tile_m
+    for key in DATABASE_KEYS:
+        k = tile_m / db[key]
+        if not (k >= 1 and abs(k - round(k)) < 1e-9):
+            raise bad_setting(
+                f"system.database.{key}", db[key], f"must divide the {tile_m:g} m tile"
+            )

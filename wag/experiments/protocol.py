@@ -46,10 +46,13 @@ def check_unseen(confs: Iterable[dict[str, Any]], allow: bool = False) -> list[s
         preset, seed = str(conf["world"]["preset"]), int(conf["world"]["seed"])
         if preset.startswith(("real:", "vigor:")):
             continue  # real areas: the VIGOR cross-area protocol governs those
-        name = conf["system"]["checkpoint"]
-        msg = seen_world_message(name, checkpoint_for(name)[1], preset, seed)
-        if msg is not None and msg not in found:
-            found.append(f"{conf['experiment']} {conf['system']['name']}: {msg}")
+        names = [conf["system"]["checkpoint"]]
+        if conf["system"].get("fine"):  # the coarse-to-fine stage's network too
+            names.append(conf["system"]["fine"]["checkpoint"])
+        for name in names:
+            msg = seen_world_message(name, checkpoint_for(name)[1], preset, seed)
+            if msg is not None and msg not in found:
+                found.append(f"{conf['experiment']} {conf['system']['name']}: {msg}")
     if found and not allow:
         raise ConfigError(f"{found[0]}; {ALLOW_HINT}")
     return found

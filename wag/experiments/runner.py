@@ -243,7 +243,9 @@ def _run(
     t0 = time.perf_counter()
     inputs = prepare(conf).truncated(conf["max_steps"])
     t_prepare = time.perf_counter() - t0
-    threshold = _threshold_m(conf, inputs.grid.tile_m)
+    # one tile of the world, also for a denser database whose cells are smaller
+    world_tile = inputs.provenance.get("tile_embeddings", {}).get("world_tile_m")
+    threshold = _threshold_m(conf, float(world_tile or inputs.grid.tile_m))
     truth = np.asarray(inputs.truth_xy, dtype=np.float64)
     odo = np.asarray(
         odometry(

@@ -48,7 +48,110 @@ def run_metrics(steps: pd.DataFrame, threshold_m: float) -> dict[str, Any]:
         if "true_rank" in steps
         else None,
         "route_median_rank": float(np.median(steps["true_rank"])) if "true_rank" in steps else None,
+        # accuracy once localised (the coarse-to-fine study, wag.filter.fine)
+        **precision_metrics(steps, conv),
     }
+
+
+def precision_metrics(steps: pd.DataFrame, conv: int | None) -> dict[str, Any]:
+    """How precise a localised run is, from its per-step table and convergence step:
+
+    * ``post_convergence_error_m``: the median ``error_m`` over the steps from the convergence
+      step on (``None`` if it never converged);
+    * ``odometry_step_error_m``: the median error of one step's odometry against the true
+      displacement, the noise one prediction adds (the floor a filter that re-localised
+      perfectly at every step would still pay between two measurements);
+    * ``fine_steps``: the steps the coarse-to-fine stage measured (0 without it).
+    """
+    err = steps["error_m"].to_numpy(dtype=np.float64)
+    odo = steps[["odometry_x", "odometry_y"]].to_numpy(dtype=np.float64)[1:]
+    true = np.diff(steps[["truth_x", "truth_y"]].to_numpy(dtype=np.float64), axis=0)
+    noise = np.hypot(*(odo - true).T) if len(odo) else np.array([np.nan])
+    return {
+        "post_convergence_error_m": None if conv is None else float(np.median(err[conv:])),
+        "odometry_step_error_m": float(np.nanmedian(noise)) if np.isfinite(noise).any() else None,
+        "fine_steps": int(steps["fine_on"].sum()) if "fine_on" in steps else 0,
+    }
+
+
+def precision_rows(
+    runs_dir: str | Path,
+    experiments: Iterable[str] | None = None,
+    systems: Iterable[str] | None = None,
+) -> pd.DataFrame:
+    """Per (experiment, system): the runs, how many converged, and the medians over runs of the
+    final error, of :func:`precision_metrics` and of the fine stage's seconds per step when on,
+    recomputed from each run's per-step table (so runs written before these metrics count too).
+    """
+    from wag.filter.metrics import convergence_step
+
+    df = load_summaries(runs_dir, experiments)
+    if systems is not None:
+        df = df[df["system"].isin(list(systems))]
+    out = []
+    for (exp, sysname), g in df.groupby(["experiment", "system"], sort=False):
+        per_run = []
+        for path in g["path"]:
+            thr = json.loads(Path(path).read_text())["metrics"]["convergence_threshold_m"]
+            steps = pd.read_parquet(str(path)[: -len(".json")] + ".parquet")
+            conv = convergence_step(steps["rms_to_truth_m"].to_numpy(), float(thr))
+            m = precision_metrics(steps, conv)
+            on = steps["fine_on"].to_numpy(bool) if "fine_on" in steps else np.zeros(0, bool)
+            m["t_fine_s"] = float(steps["t_fine_s"][on].median()) if on.any() else np.nan
+            m["final_error_m"] = float(steps["error_m"].iloc[-1])
+            m["fine_share"] = float(on.mean()) if on.size else 0.0
+            per_run.append(m)
+        r = pd.DataFrame(per_run)
+        post = pd.to_numeric(r["post_convergence_error_m"], errors="coerce")
+        out.append(
+            {
+                "experiment": exp,
+                "system": sysname,
+                "n_runs": len(g),
+                "n_worlds": int(g["world_seed"].nunique()),
+                "n_converged": int(post.notna().sum()),
+                "final_error_m": float(r["final_error_m"].median()),
+                "final_error_q90_m": float(r["final_error_m"].quantile(0.9)),
+                "post_convergence_error_m": float(post.median()),
+                "odometry_step_error_m": float(r["odometry_step_error_m"].median()),
+                "fine_share": float(r["fine_share"].median()),
+                "t_fine_ms": 1e3 * float(r["t_fine_s"].median()),
+            }
+        )
+    res = pd.DataFrame(out)
+    if res.empty:
+        return res
+    exp_order = {e: i for i, e in enumerate(EXPERIMENTS)}
+    sys_order = {s: i for i, s in enumerate(SYSTEMS)}
+    res["_e"] = res["experiment"].map(lambda e: exp_order.get(e, 99))
+    res["_s"] = res["system"].map(lambda s: sys_order.get(s, 99))
+    return res.sort_values(["_e", "_s"]).drop(columns=["_e", "_s"]).reset_index(drop=True)
+
+
+def format_precision(rows: pd.DataFrame) -> str:
+    """:func:`precision_rows` as text."""
+    if rows.empty:
+        return "no runs found\n"
+    lines = [
+        f"{'experiment':<12} {'system':<14} {'runs':>4} {'conv.':>6} {'final (m)':>9} "
+        f"{'q90':>6} {'after conv. (m)':>15} {'odometry (m)':>12} {'fine on':>7} {'fine ms':>7}"
+    ]
+    for _, r in rows.iterrows():
+        lines.append(
+            f"{r['experiment']:<12} {r['system']:<14} {r['n_runs']:>4d} "
+            f"{r['n_converged']:>3d}/{r['n_runs']:<2d} {r['final_error_m']:>9.1f} "
+            f"{r['final_error_q90_m']:>6.1f} {r['post_convergence_error_m']:>15.1f} "
+            f"{r['odometry_step_error_m']:>12.1f} {r['fine_share']:>7.0%} "
+            + ("      -" if np.isnan(r["t_fine_ms"]) else f"{r['t_fine_ms']:>7.0f}")
+        )
+    lines += [
+        "",
+        "medians over runs. final: the last step's error (q90: its 90th percentile over runs);",
+        "after conv.: each run's median error from its convergence step on; odometry: the median",
+        "error of one step's odometry (the noise a prediction adds between two measurements);",
+        "fine on: the share of steps the coarse-to-fine stage measured; fine ms: its time a step.",
+    ]
+    return "\n".join(lines) + "\n"
 
 
 def load_summaries(runs_dir: str | Path, experiments: Iterable[str] | None = None) -> pd.DataFrame:

@@ -129,6 +129,16 @@ def heat_levels(similarity: np.ndarray, grid: TileGrid) -> np.ndarray:
     )
 
 
+def fine_levels(similarities: np.ndarray) -> np.ndarray:
+    """``(K,)`` uint8 heat level of each crop of a fine lattice (:mod:`wag.filter.fine`): 0 at
+    the lattice's least similar crop, 255 at its most similar (all 0 when they are equal)."""
+    s = np.asarray(similarities, dtype=np.float64).ravel()
+    lo, hi = float(s.min()), float(s.max())
+    if not hi > lo:
+        return np.zeros(s.shape, dtype=np.uint8)
+    return np.round((s - lo) * (255.0 / (hi - lo))).astype(np.uint8)
+
+
 def posterior_block(shape: tuple[int, int], max_px: int = POSTERIOR_MAX_PX) -> int:
     """Cells per side of one pixel of the logged posterior image: the smallest whole number that
     brings the longer side of a ``(rows, cols)`` posterior to at most ``max_px``."""

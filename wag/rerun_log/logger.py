@@ -25,6 +25,7 @@ from wag.rerun_log.layout import (
     POSTERIOR_MAX_PX,
     SERIES_STYLE,
     default_blueprint,
+    fine_levels,
     heat_levels,
     jpeg_bytes,
     jsonable,
@@ -50,6 +51,11 @@ class RerunLogger:
     it into Rerun columns (map metres, colour levels, heat map, JPEG) and sends them every
     ``flush_every`` steps, in order, so logging overlaps the filter. The map image is rendered and
     encoded on the worker too. ``close`` waits for the worker and finalises the file.
+
+    When the coarse-to-fine stage measured a step (``record.extra["fine"]``, a
+    :class:`wag.filter.fine.FineMeasurement`), ``world/fine`` shows its crop lattice as a small
+    heat map on the map: one square per crop, a lattice step wide, coloured from the lattice's
+    least to its most similar crop; the steps without it log no squares.
 
     A grid filter's run (``meta["filter"] == "grid"``, records carrying
     ``extra["posterior"]``) logs ``world/posterior`` instead of the particles: the posterior as
@@ -152,6 +158,7 @@ class RerunLogger:
         )
         self._n_pending = 0
         self._true_uv, self._est_uv, self._pending = [], [], {}
+        self._fine_seen = False
         self._worker_error, self.steps_logged, self.steps_written = None, 0, 0
         seed = int(meta["seed"])
         self._rng = np.random.default_rng([seed, 0x52524421])  # subsample offsets, per run
@@ -225,11 +232,13 @@ class RerunLogger:
                 rr.LineStrips2D.from_fields(colors=[color], radii=ui(1.5), draw_order=order - 10.0),
                 static=True,
             )
-        rec.log(
-            "world/similarity",
-            rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(HEAT_COLORS)]),
-            static=True,
-        )
+        for entity in ("world/similarity", "world/fine"):
+            rec.log(
+                entity,
+                rr.AnnotationContext([(i, "", tuple(c)) for i, c in enumerate(HEAT_COLORS)]),
+                static=True,
+            )
+        rec.log("world/fine", rr.Boxes2D.from_fields(draw_order=20.0), static=True)
         rec.log(
             "world/similarity", rr.Transform3D(scale=[grid.tile_m, grid.tile_m, 1.0]), static=True
         )
@@ -310,6 +319,9 @@ class RerunLogger:
                 lw = record.log_weights[off::stride][: self.subsample]
             cloud = ("particles", np.array(xy, dtype=np.float32), np.array(lw, dtype=np.float64))
         pano, view = record.extra.get("panorama"), record.extra.get("panorama_view")
+        fine = record.extra.get("fine")
+        if fine is not None:  # (centres, similarities, step): small, copied
+            fine = (fine.centres_xy(), np.array(fine.similarities), float(fine.step_m))
         self._submit(
             self._record,
             int(record.step),
@@ -320,6 +332,7 @@ class RerunLogger:
             None if pano is None else np.array(pano),
             None if view is None else np.array(view),
             step_scalars(record),
+            fine,
         )
         self.steps_logged += 1
 
@@ -333,6 +346,7 @@ class RerunLogger:
         pano: np.ndarray | None,
         view: np.ndarray | None,
         scalars: dict[str, float],
+        fine: tuple[np.ndarray, np.ndarray, float] | None = None,
     ) -> None:
         # everything is computed before anything is kept, so a step is recorded whole or not at all
         if cloud[0] == "posterior":
@@ -344,6 +358,14 @@ class RerunLogger:
         est_uv, truth_uv = self._uv(est), None if truth is None else self._uv(truth)
         if sim is not None:
             items.append(("world/similarity", heat_levels(sim, self._grid).tobytes()))
+        if fine is not None or self._fine_seen:  # no squares at the steps without the stage
+            self._fine_seen = True
+            if fine is None:
+                items.append(
+                    ("world/fine", (np.zeros((0, 2), np.float32), np.zeros(0, np.uint8), 0.0))
+                )
+            else:
+                items.append(("world/fine", (self._uv(fine[0]), fine_levels(fine[1]), fine[2])))
         for entity, image in (("ground/panorama", pano), ("ground/panorama_view", view)):
             if image is not None:
                 items.append((entity, jpeg_bytes(image, self.panorama_quality)[0]))
@@ -377,6 +399,15 @@ class RerunLogger:
                     class_ids=np.concatenate([c for _, c in items]),
                 )
                 cols = cols.partition([len(uv) for uv, _ in items])
+            elif entity == "world/fine":
+                cols = rr.Boxes2D.columns(
+                    centers=np.concatenate([uv for uv, _, _ in items]),
+                    half_sizes=np.concatenate(
+                        [np.full((len(uv), 2), h / 2, np.float32) for uv, _, h in items]
+                    ),
+                    class_ids=np.concatenate([c for _, c, _ in items]),
+                )
+                cols = cols.partition([len(uv) for uv, _, _ in items])
             elif entity in ("world/estimate", "world/truth"):
                 cols = rr.Points2D.columns(positions=np.stack(items))
             elif entity.endswith("_path"):

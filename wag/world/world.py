@@ -242,6 +242,38 @@ class World:
             lay, self.capture(capture), gr0, gc0, shadow_px=m, crop=(m, m, size_px, size_px)
         )
 
+    def render_aerial_alone(
+        self, center_xy, footprint_m: float, size_px: int, capture: str | int = "aerial"
+    ) -> np.ndarray:
+        """:meth:`render_aerial`, the window rasterised on its own instead of assembled from chunk
+        orthophotos: the same pixels (up to parked cars straddling the window's margin), about
+        20 ms for a 240 m window where each chunk not yet cached costs 150 to 400 ms. What the
+        fine stage uses (:class:`wag.experiments.fine.CropLattice`), whose windows follow the
+        agent across chunks it visits once. Other resolutions and per-sample capture variants go
+        to :meth:`render_aerial`."""
+        size_px = int(size_px)
+        if size_px <= 0 or footprint_m <= 0:
+            raise ValueError(
+                f"size_px and footprint_m must be positive; got {size_px}, {footprint_m}"
+            )
+        res = footprint_m / size_px
+        if abs(res - self.res) >= 1e-9 * self.res or is_variant(capture):
+            return self.render_aerial(center_xy, footprint_m, size_px, capture)
+        cx, cy = float(center_xy[0]), float(center_xy[1])
+        gc0 = int(round((cx - footprint_m / 2 - self._x0) / res))
+        gr0 = int(round((self._y1 - (cy + footprint_m / 2)) / res))
+        m = self.margin_px
+        b = (
+            self._x0 + (gc0 - m) * res,
+            self._y1 - (gr0 + size_px + m) * res,
+            self._x0 + (gc0 + size_px + m) * res,
+            self._y1 - (gr0 - m) * res,
+        )
+        lay = rasterise(self.plan, self.features, b, res)
+        return ortho(
+            lay, self.capture(capture), gr0 - m, gc0 - m, shadow_px=m, crop=(m, m, size_px, size_px)
+        )
+
     def render_tile(
         self, i: int, j: int, size_px: int = 64, capture: str | int = "aerial"
     ) -> np.ndarray:

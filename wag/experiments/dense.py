@@ -1,0 +1,130 @@
+"""Denser databases than the paper's one image per 60 m tile: the other side of the
+accuracy-storage trade (issue 16, part 3; ``fig_frontier``).
+
+A database here is a lattice of aerial crops: cell ``(r, c)`` of a grid of ``stride_m`` cells
+(same origin and extent as the world's tile grid) holds the embedding of the crop of
+``footprint_m`` centred on the cell. The filter runs on the cell grid unchanged (a particle takes
+the value of the cell it stands in, Eq. 4 over the cells):
+
+* ``stride_m = footprint_m = tile_m``: the paper's non-overlapping tiles (the world's own tile
+  database, :func:`wag.experiments.inputs.tile_database`);
+* ``stride_m < footprint_m = tile_m``: overlapping tiles, VIGOR's dense sampling that the paper
+  argues against (30 m: 4 x the embeddings, 15 m: 16 x);
+* ``stride_m = footprint_m < tile_m``: a finer non-overlapping grid (30 m tiles, 4 x), each crop
+  of base-resolution pixels enlarged to the network's input (pixel doubling: the same imagery,
+  less context).
+
+Built block by block of cells (one window rendered per block, the crops cut from it), each block
+saved under ``<data root>/cache/dense/<world key>/<weights sha>-s<stride>-f<footprint>/``, so an
+interrupted build resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wag.geo import TileGrid
+from wag.io import atomic_path
+
+#: Cells per side of one block (a block's crops are cut from one window).
+BLOCK_CELLS = 32
+
+
+def cell_grid(grid: TileGrid, stride_m: float) -> TileGrid:
+    """The grid of ``stride_m`` cells over ``grid``'s extent (``stride_m`` must divide the tile)."""
+    k = grid.tile_m / float(stride_m)
+    if not (k >= 1 and abs(k - round(k)) < 1e-9):
+        raise ValueError(f"stride_m {stride_m} must divide the {grid.tile_m:g} m tile")
+    k = int(round(k))
+    return TileGrid(grid.origin_xy, float(stride_m), grid.rows * k, grid.cols * k)
+
+
+def _folder(world: Any, model: Any, stride_m: float, footprint_m: float) -> Path:
+    from wag.experiments.inputs import cache_root, world_key
+    from wag.nn.embed import model_identity
+
+    sha = model_identity(model)["weights_sha256"][:16]
+    return cache_root() / "dense" / world_key(world) / f"{sha}-s{stride_m:g}-f{footprint_m:g}"
+
+
+def dense_database(
+    world: Any,
+    model: Any,
+    stride_m: float,
+    footprint_m: float,
+    progress: bool = True,
+    cache: bool = True,
+) -> tuple[TileGrid, np.ndarray]:
+    """``(cell grid, (n_cells, D) float32 embeddings in flat cell order)``: the crop of
+    ``footprint_m`` centred on every cell of :func:`cell_grid`, embedded with ``model``'s aerial
+    branch (see the module doc); cached and resumable by blocks (``cache=False``: in memory)."""
+    from wag.nn.embed import embed_aerial_images
+
+    grid = cell_grid(world.grid, stride_m)
+    px = int(model.config.aerial_px)
+    res = world.grid.tile_m / px  # metres per pixel of the network's input at the tile size
+    crop_px = int(round(footprint_m / res))
+    step_px = int(round(stride_m / res))
+    if abs(crop_px * res - footprint_m) > 1e-6 or abs(step_px * res - stride_m) > 1e-6:
+        raise ValueError(
+            f"stride_m {stride_m} and footprint_m {footprint_m} must be whole pixels of {res:g} m"
+        )
+    if px % crop_px:
+        raise ValueError(f"footprint_m {footprint_m} must divide the tile ({world.grid.tile_m} m)")
+    scale = px // crop_px
+    folder = _folder(world, model, stride_m, footprint_m) if cache else None
+    if folder is not None:
+        folder.mkdir(parents=True, exist_ok=True)
+    nb_r, nb_c = math.ceil(grid.rows / BLOCK_CELLS), math.ceil(grid.cols / BLOCK_CELLS)
+    blocks = [(br, bc) for br in range(nb_r) for bc in range(nb_c)]
+    done = [
+        folder is not None and (folder / f"block{br:03d}-{bc:03d}.npy").exists()
+        for br, bc in blocks
+    ]
+    bar = None
+    if progress and not all(done):
+        from tqdm.auto import tqdm
+
+        bar = tqdm(
+            total=len(blocks),
+            initial=sum(done),
+            desc=f"dense database: {grid.n_tiles:,} crops of {footprint_m:g} m "
+            f"every {stride_m:g} m",
+            unit="block",
+        )
+    x_min, _, _, y_max = grid.bounds
+    out = None
+    for (br, bc), ok in zip(blocks, done, strict=True):
+        path = None if folder is None else folder / f"block{br:03d}-{bc:03d}.npy"
+        r0, c0 = br * BLOCK_CELLS, bc * BLOCK_CELLS
+        nr, nc = min(BLOCK_CELLS, grid.rows - r0), min(BLOCK_CELLS, grid.cols - c0)
+        if ok:
+            e = np.load(path)
+        else:
+            # the window's north-west corner: the first cell's centre less half a footprint
+            side = max(nr, nc)
+            fp = (side - 1) * stride_m + footprint_m
+            cx = x_min + (c0 + 0.5) * stride_m - footprint_m / 2 + fp / 2
+            cy = y_max - (r0 + 0.5) * stride_m + footprint_m / 2 - fp / 2
+            size = (side - 1) * step_px + crop_px
+            window = world.render_aerial(np.array([cx, cy]), fp, size)
+            v = np.lib.stride_tricks.sliding_window_view(window, (crop_px, crop_px, 3))
+            crops = v[::step_px, ::step_px, 0][:nr, :nc].reshape(nr * nc, crop_px, crop_px, 3)
+            if scale > 1:  # the same pixels at the network's input size
+                crops = crops.repeat(scale, axis=1).repeat(scale, axis=2)
+            e = embed_aerial_images(model, np.ascontiguousarray(crops)).reshape(nr, nc, -1)
+            if path is not None:
+                with atomic_path(path, suffix=".npy") as tmp:
+                    np.save(tmp, e)
+            if bar is not None:
+                bar.update(1)
+        if out is None:
+            out = np.empty((grid.rows, grid.cols, e.shape[-1]), dtype=np.float32)
+        out[r0 : r0 + nr, c0 : c0 + nc] = e
+    if bar is not None:
+        bar.close()
+    return grid, out.reshape(grid.n_tiles, -1)

@@ -1,0 +1,235 @@
+"""The coarse-to-fine system's parts that touch a world and a network (``wag-fine``).
+
+* :class:`CropLattice`: the aerial crops of one tile's footprint centred on a square lattice
+  around a point, cut from ONE window rendered around the lattice (a crop is then a slice), and
+  embedded with the fine network's aerial branch. The window and the lattice sit on the world's
+  pixel grid (each crop is then exactly ``world.render_aerial`` at its centre); the synthetic
+  world renders the window on its own (:meth:`wag.world.World.render_aerial_alone`), a real area
+  cuts it from the mosaic of its fetched tiles (:meth:`wag.world.RealWorld.render_aerial`).
+* :func:`fine_fit`: the fine sigma (:mod:`wag.filter.fine`), fitted the way Eq. 4's is on the
+  network's validation worlds, never on an experiment world: for validation street queries, a
+  lattice centred a random distance (uniform on a disc of :data:`FIT_OFFSET_M`) from the truth,
+  ``z`` at the truth, ``sigma = sqrt(mean z^2)``; cached per network and lattice.
+* :func:`make_fine`: the :class:`wag.filter.tracker.FineStage` and the route's fine query
+  embeddings for a run configuration.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from typing import Any
+
+import numpy as np
+
+from wag.io import write_json
+
+#: Validation street queries of each kind (positive, semi-positive) the fine sigma is fitted on.
+FIT_QUERIES_PER_KIND = 60
+#: The lattice of a fit query is centred this far (at most, uniform on the disc) from the truth:
+#: the error of a converged coarse estimate (within a tile).
+FIT_OFFSET_M = 30.0
+
+
+class CropLattice:
+    """Aerial crops on a square lattice, embedded (the fine stage's crop source).
+
+    Args:
+        world: any world with ``grid`` and ``render_aerial`` (``render_aerial_alone`` used when
+            it has one).
+        model: the fine network (its ``aerial_px`` and aerial branch).
+        half_m: the lattice reaches ``+-half_m`` from its centre on each axis (rounded to whole
+            steps).
+        step_m: the lattice spacing, rounded to whole pixels of the crop resolution
+            (``tile_m / aerial_px``: 0.9375 m in Chicago, so 15 m is exactly 16 pixels).
+
+    Calling it with a centre returns ``(origin_xy, step_m, embeddings (side, side, D))``, node
+    ``(0, 0)`` (the north-west) at ``origin_xy``. ``seconds`` adds up the time spent rendering
+    and embedding, ``calls`` the lattices made.
+    """
+
+    def __init__(self, world: Any, model: Any, half_m: float, step_m: float) -> None:
+        if not (step_m > 0 and half_m > 0):
+            raise ValueError(f"the lattice needs half_m > 0 and step_m > 0; got {half_m}, {step_m}")
+        self.world, self.model = world, model
+        self.px = int(model.config.aerial_px)
+        self.tile_m = float(world.grid.tile_m)
+        self.res = self.tile_m / self.px
+        self.step_px = max(1, int(round(step_m / self.res)))
+        self.step_m = self.step_px * self.res
+        self.n = max(1, int(round(half_m / self.step_m)))
+        self.side = 2 * self.n + 1
+        self.size_px = 2 * self.n * self.step_px + self.px
+        self.footprint_m = self.size_px * self.res
+        self._render = getattr(world, "render_aerial_alone", None) or world.render_aerial
+        self.seconds = {"render": 0.0, "embed": 0.0}
+        self.calls = 0
+
+    @property
+    def half_m(self) -> float:
+        return self.n * self.step_m
+
+    def snap(self, centre_xy: np.ndarray) -> np.ndarray:
+        """The lattice centre nearest ``centre_xy`` that puts the window's corner on the world's
+        pixel grid (within half a pixel: 0.47 m in Chicago)."""
+        x_min, _, _, y_max = self.world.grid.bounds
+        half = self.footprint_m / 2
+        c = np.asarray(centre_xy, dtype=np.float64).reshape(2)
+        x = x_min + round((c[0] - half - x_min) / self.res) * self.res + half
+        y = y_max - round((y_max - (c[1] + half)) / self.res) * self.res - half
+        return np.array([x, y])
+
+    def window(self, centre_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(snapped centre (2,), (S, S, 3) uint8 window)`` covering every crop of the lattice."""
+        c = self.snap(centre_xy)
+        return c, self._render(c, self.footprint_m, self.size_px)
+
+    def crops(self, window: np.ndarray) -> np.ndarray:
+        """``(side * side, px, px, 3)`` crops of ``window``, row-major from the north-west."""
+        v = np.lib.stride_tricks.sliding_window_view(window, (self.px, self.px, 3))
+        v = v[:: self.step_px, :: self.step_px, 0]
+        return np.ascontiguousarray(v.reshape(self.side * self.side, self.px, self.px, 3))
+
+    def __call__(self, centre_xy: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        from wag.nn.embed import embed_aerial_images
+
+        t0 = time.perf_counter()
+        c, window = self.window(centre_xy)
+        t1 = time.perf_counter()
+        emb = embed_aerial_images(self.model, self.crops(window))
+        t2 = time.perf_counter()
+        self.seconds["render"] += t1 - t0
+        self.seconds["embed"] += t2 - t1
+        self.calls += 1
+        origin = c + np.array([-self.half_m, self.half_m])
+        return origin, self.step_m, emb.reshape(self.side, self.side, -1)
+
+
+def fit_z(
+    world: Any,
+    model: Any,
+    xy: np.ndarray,
+    panos: np.ndarray,
+    half_m: float,
+    step_m: float,
+    rng: np.random.Generator,
+    offset_m: float = FIT_OFFSET_M,
+) -> dict[str, np.ndarray]:
+    """For each query (true position ``xy[q]``, panorama ``panos[q]``): the lattice centred at
+    ``xy[q]`` plus an offset uniform on the disc of ``offset_m``, and ``z`` at the truth
+    (:func:`wag.filter.fine.fine_z`, sigma irrelevant). Returns ``z`` ``(Q,)``, the distance of
+    the best node to the truth ``best_m`` ``(Q,)`` and the ``offset`` ``(Q, 2)``."""
+    from wag.filter.fine import FineMeasurement, fine_z
+    from wag.nn.embed import embed_panoramas
+
+    lattice = CropLattice(world, model, half_m, step_m)
+    if offset_m >= lattice.half_m:
+        raise ValueError(f"offset_m {offset_m} must be inside the lattice (+-{lattice.half_m} m)")
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    g = embed_panoramas(model, np.asarray(panos))
+    r = offset_m * np.sqrt(rng.uniform(size=len(xy)))
+    a = rng.uniform(0, 2 * np.pi, size=len(xy))
+    offsets = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+    z, best = np.empty(len(xy)), np.empty(len(xy))
+    for q in range(len(xy)):
+        origin, step, emb = lattice(xy[q] + offsets[q])
+        m = FineMeasurement(origin, step, emb @ g[q], 1.0)
+        z[q] = fine_z(m, xy[q])[0]
+        best[q] = float(np.hypot(*(m.best_xy() - xy[q])))
+    return {"z": z, "best_m": best, "offset": offsets}
+
+
+def fine_fit(
+    checkpoint: str, half_m: float, step_m: float, progress: bool = True, compute: bool = True
+) -> dict[str, Any] | None:
+    """The fine sigma of ``checkpoint`` with this lattice, fitted on its validation worlds
+    (:func:`wag.experiments.inputs.fit_worlds`), cached: ``{"sigma", "n", "median_best_m",
+    "worlds", "source", ...}``; ``compute=False`` returns ``None`` instead of fitting."""
+    from wag.experiments.inputs import (
+        cache_root,
+        checkpoint_for,
+        checkpoint_sha256,
+        fit_worlds,
+        world_for,
+        world_key,
+    )
+    from wag.filter.measurement import fit_gaussian_sigma
+    from wag.nn.evaluate import sample_queries
+
+    sha = checkpoint_sha256(checkpoint)
+    worlds = fit_worlds(checkpoint)
+    keys = "|".join(world_key(world_for(p, k)) for p, k in worlds)
+    wkey = hashlib.sha256(keys.encode()).hexdigest()[:16]
+    name = f"{sha[:16]}-{wkey}-h{half_m:g}-s{step_m:g}-n{FIT_QUERIES_PER_KIND}.json"
+    path = cache_root() / "fine" / name
+    if path.exists():
+        return {**json.loads(path.read_text()), "source": "cache"}
+    if not compute:
+        return None
+    model, _ = checkpoint_for(checkpoint)
+    hw = tuple(int(v) for v in model.config.pano_hw)
+    t0 = time.perf_counter()
+    zs, best = [], []
+    share = [FIT_QUERIES_PER_KIND // len(worlds)] * len(worlds)
+    share[0] += FIT_QUERIES_PER_KIND - sum(share)
+    for w, ((preset, seed), n) in enumerate(zip(worlds, share, strict=True)):
+        world = world_for(preset, seed)
+        q = sample_queries(world, "val", n, 0, hw, progress=progress)
+        r = fit_z(world, model, q.xy, q.panos, half_m, step_m, np.random.default_rng([w, 7]))
+        zs.append(r["z"])
+        best.append(r["best_m"])
+    z, b = np.concatenate(zs), np.concatenate(best)
+    fit = {
+        "checkpoint": checkpoint,
+        "checkpoint_sha256": sha,
+        "worlds": [list(w) for w in worlds],
+        "world_key": wkey,
+        "split": "val",
+        "half_m": float(half_m),
+        "step_m": float(step_m),
+        "offset_m": FIT_OFFSET_M,
+        "n": int(len(z)),
+        "sigma": fit_gaussian_sigma(z),
+        "mean_z": float(z.mean()),
+        "median_best_m": float(np.median(b)),
+        "best_within_15m": float(np.mean(b <= 15.0 + 1e-9)),
+        "seconds": time.perf_counter() - t0,
+    }
+    write_json(path, fit)
+    return {**fit, "source": "computed"}
+
+
+def make_fine(
+    conf: dict[str, Any], world: Any, route: Any, n: int, progress: bool = True
+) -> tuple[Any, np.ndarray, dict[str, Any]] | None:
+    """``(FineStage, fine query embeddings (n, D), what the summary records)`` for a run whose
+    ``conf["system"]["fine"]`` is set; ``None`` otherwise."""
+    from wag.experiments.inputs import checkpoint_for, checkpoint_sha256, route_embeddings
+    from wag.filter.fine import FineGate
+    from wag.filter.tracker import FineStage
+
+    fine = conf["system"].get("fine")
+    if not fine:
+        return None
+    model, _ = checkpoint_for(fine["checkpoint"])
+    lattice = CropLattice(world, model, float(fine["half_m"]), float(fine["step_m"]))
+    fit = None
+    if fine["sigma"] == "fit":
+        fit = fine_fit(fine["checkpoint"], float(fine["half_m"]), float(fine["step_m"]), progress)
+        sigma = float(fit["sigma"])
+    else:
+        sigma = float(fine["sigma"])
+    q = route_embeddings(world, route, model, n, conf["embedding"]["panorama_capture"], progress)
+    gate = FineGate(float(fine["threshold"]), float(world.grid.tile_m))
+    info = {
+        "checkpoint": fine["checkpoint"],
+        "checkpoint_sha256": checkpoint_sha256(fine["checkpoint"]),
+        "half_m": lattice.half_m,
+        "step_m": lattice.step_m,
+        "side": lattice.side,
+        "threshold": gate.threshold,
+        "sigma": sigma,
+        "fit": fit,
+    }
+    return FineStage(lattice, gate, sigma), q.embeddings, info
