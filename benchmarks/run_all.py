@@ -28,6 +28,7 @@ BENCHMARKS: dict[str, list[str]] = {
     "localize": ["bench_localize.py"],
     "grid": ["bench_grid.py"],
     "scale": ["bench_scale.py"],
+    "fine": ["bench_fine.py"],
 }
 
 

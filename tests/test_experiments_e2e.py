@@ -106,9 +106,10 @@ def test_wag_run_twice_is_identical_and_skips(env, capsys):
     again = pd.read_parquet(p["table"])
     timing = [c for c in first.columns if c.startswith("t_")]
     pd.testing.assert_frame_equal(first.drop(columns=timing), again.drop(columns=timing))
-    assert main(["table", "--runs-dir", str(root / "runs"), "singapore"]) == 0
+    assert main(["table", "--runs-dir", str(root / "runs"), "singapore", "--precision"]) == 0
     table = capsys.readouterr().out
     assert "singapore" in table and "baseline" in table
+    assert "after conv. (m)" in table and "odometry (m)" in table  # the precision table
 
 
 def test_wag_run_writes_a_rerun_recording(env):

@@ -334,3 +334,81 @@ def test_dense_systems_are_validated() -> None:
     assert conf["system"]["database"] == {"stride_m": 15.0, "footprint_m": 60.0}
     with pytest.raises(ConfigError, match="system.database.stride_m"):
         make_config("chicago-c1", "wag-overlap15", {"system": {"database": {"stride_m": 25.0}}})
+
+
+def test_precision_metrics_against_a_hand_made_run() -> None:
+    """A 6-step table whose numbers are known: the median error from the convergence step on,
+    the median odometry error against the true displacements, the fine steps."""
+    import pandas as pd
+
+    from wag.experiments.table import precision_metrics
+
+    truth = np.array([[0, 0], [100, 0], [200, 0], [300, 0], [400, 0], [500, 0]], float)
+    noise = np.array([[3, 4], [0, 1], [6, 8], [0, 2], [1, 0]], float)  # |.| = 5, 1, 10, 2, 1
+    odo = np.vstack([np.full((1, 2), np.nan), np.diff(truth, axis=0) + noise])
+    steps = pd.DataFrame(
+        {
+            "error_m": [900.0, 300.0, 9.0, 4.0, 6.0, 2.0],
+            "truth_x": truth[:, 0],
+            "truth_y": truth[:, 1],
+            "odometry_x": odo[:, 0],
+            "odometry_y": odo[:, 1],
+            "fine_on": [False, False, True, True, False, True],
+        }
+    )
+    m = precision_metrics(steps, conv=2)
+    assert m["post_convergence_error_m"] == pytest.approx(np.median([9.0, 4.0, 6.0, 2.0]))
+    assert m["odometry_step_error_m"] == pytest.approx(2.0)  # median of 5, 1, 10, 2, 1
+    assert m["fine_steps"] == 3
+    assert precision_metrics(steps, conv=None)["post_convergence_error_m"] is None
+
+
+def test_frontier_points_from_hand_made_runs() -> None:
+    """A frontier point's numbers are the medians over its runs of the final error and of each
+    run's median error after convergence; the claim compares the fine stage with the densest
+    database; the figure draws every point."""
+    import pandas as pd
+
+    from wag.figures.frontier import fig_frontier, frontier_claim, frontier_row, frontier_table
+
+    def run(errors, rms, sim_s, fine_s=None):
+        n = len(errors)
+        return pd.DataFrame(
+            {
+                "error_m": errors,
+                "rms_to_truth_m": rms,
+                "t_similarity_s": [sim_s] * n,
+                "truth_x": np.arange(n) * 100.0,
+                "truth_y": np.zeros(n),
+                "odometry_x": [np.nan] + [100.0] * (n - 1),
+                "odometry_y": [np.nan] + [0.0] * (n - 1),
+                "fine_on": [False] + [fine_s is not None] * (n - 1),
+                "t_fine_s": [0.0] + [fine_s or 0.0] * (n - 1),
+            }
+        )
+
+    coarse = [
+        run([500, 40, 12, 10, 14], [900, 50, 30, 20, 25], 0.001),  # converged at 1: median 13
+        run([500, 300, 20, 9, 8], [900, 200, 40, 30, 30], 0.001),  # converged at 2: median 9
+        run([500, 300, 200, 100, 90], [900, 200, 90, 80, 90], 0.001),  # never
+    ]
+    row = frontier_row("chicago-c1", "wag", coarse, [60.0] * 3, 65536, 65536 * 512)
+    assert row["final_error_m"] == 14.0  # median of 14, 8, 90
+    assert row["post_convergence_error_m"] == 11.0  # median of 13 and 9 (one run never converged)
+    assert row["n_converged"] == 2 and row["similarity_ms"] == pytest.approx(1.0)
+    fine = [run([500, 40, 4, 3, 5], [900, 90, 10, 9, 8], 0.001, fine_s=0.05)]
+    dense = [run([500, 40, 8, 7, 9], [900, 90, 20, 20, 20], 0.02)]
+    rows = pd.DataFrame(
+        [
+            row,
+            frontier_row("chicago-c1", "wag-fine", fine, [60.0], 65536, 65536 * 512),
+            frontier_row("chicago-c1", "wag-overlap15", dense, [60.0], 1 << 20, (1 << 20) * 512),
+        ]
+    )
+    assert rows["fine_ms"].tolist() == [0.0, pytest.approx(50.0), 0.0]
+    claim = frontier_claim(rows)["chicago-c1"]
+    assert claim["fine_m"] == 4.0 and claim["densest_m"] == 8.0 and claim["storage_ratio"] == 16.0
+    assert claim["coarse_m"] == 11.0
+    fig = fig_frontier(rows)
+    assert len(fig.axes[0].lines) == 2 * 3  # final and after-convergence markers per point
+    assert list(frontier_table(rows)["MB"]) == [33.6, 33.6, 536.9]

@@ -146,6 +146,14 @@ DATABASE_KEYS = ("stride_m", "footprint_m")
 SYSTEMS["wag-overlap30"] = {**SYSTEMS["wag"], "database": {"stride_m": 30.0, "footprint_m": 60.0}}
 SYSTEMS["wag-overlap15"] = {**SYSTEMS["wag"], "database": {"stride_m": 15.0, "footprint_m": 60.0}}
 SYSTEMS["wag-tiles30"] = {**SYSTEMS["wag"], "database": {"stride_m": 30.0, "footprint_m": 30.0}}
+# the same dense databases embedded by the triplet network, whose similarity peaks at the agent
+# (``wag offsets``): with a crop every 15 or 30 m every query is nearly centred in one, the regime
+# such networks are trained for (VIGOR's), so these are the strongest dense competitors
+for _stride in (30, 15):
+    SYSTEMS[f"triplet-overlap{_stride}"] = {
+        **SYSTEMS[f"wag-overlap{_stride}"],
+        "checkpoint": "triplet",
+    }
 #: The system keys only some systems carry (so the others' configurations and hashes stay).
 OPTIONAL_SYSTEM_KEYS = ("fine", "database")
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -148,7 +149,49 @@ def build_compute(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True
     rows, note = scale_rows(quick, runs_dir)
     paths.append(_save(fig_scale(rows), out_dir, "fig_scale"))
     paths += write_table(scale_frame(rows), out_dir, "scale", note=note, floatfmt=".4g")
+    from wag.figures.frontier import fig_frontier, frontier_table
+
+    front, note = frontier_result(quick, runs_dir)
+    paths.append(_save(fig_frontier(front), out_dir, "fig_frontier"))
+    paths += write_table(frontier_table(front), out_dir, "frontier", note=note, floatfmt=".3g")
     return paths
+
+
+#: World seeds and filter seeds of Fig. frontier's full mode (the dense databases take minutes
+#: to build per world: 1M crops for the 15 m one).
+FRONTIER_WORLDS = (0,)
+FRONTIER_SEEDS = (0, 1, 2)
+
+
+def frontier_result(quick: bool, runs_dir: Path, progress: bool = True) -> tuple[Any, str]:
+    """Fig. frontier's rows (:func:`wag.figures.frontier.frontier_rows`) and a note saying where
+    they come from. Quick mode: :func:`wag.figures.frontier.window_study` (a window of world 0,
+    seconds). Full mode: the runs of every frontier system on C-1..C-3 in
+    :data:`FRONTIER_WORLDS`, made where missing (:data:`FRONTIER_SEEDS`)."""
+    from wag.figures import data as fd
+    from wag.figures.frontier import FRONTIER_SYSTEMS, frontier_rows, window_study
+
+    if quick:
+        return window_study(), (
+            "Quick mode: the first 8 points of C-1 on a window of world 0 (a few hundred tiles), "
+            "2,000 particles from the truth, 2 seeds; full mode runs the three paths."
+        )
+    fd.ensure_runs(
+        fd.CHICAGO_EXPERIMENTS,
+        list(FRONTIER_SYSTEMS),
+        runs_dir,
+        False,
+        seeds=FRONTIER_SEEDS,
+        progress=progress,
+        worlds=FRONTIER_WORLDS,
+    )
+    rows = frontier_rows(runs_dir, fd.CHICAGO_EXPERIMENTS, worlds=FRONTIER_WORLDS)
+    worlds = ", ".join(map(str, FRONTIER_WORLDS))
+    return rows, (
+        f"Full mode: C-1..C-3 in unseen world(s) {worlds}, filter seeds "
+        f"{', '.join(map(str, FRONTIER_SEEDS))}, 100,000 particles from the paper's prior; "
+        "medians over runs; similarity and fine-stage times are medians per step on 2 cores."
+    )
 
 
 #: The quick mode's maps (tiles per side): seconds, for tests and smoke checks.
@@ -573,6 +616,7 @@ REFERENCE_FIGURES = (
     "fig_computation",
     "fig_scale",
     "fig_offsets",
+    "fig_frontier",
 )
 REFERENCE_TABLES = (
     "retrieval",
@@ -584,6 +628,7 @@ REFERENCE_TABLES = (
     "compute",
     "scale",
     "offsets",
+    "frontier",
 )
 
 

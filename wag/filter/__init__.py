@@ -16,6 +16,8 @@ from wag._lazy import lazy_exports
 
 #: public name -> the module that defines it (imported on first use: PEP 562)
 _EXPORTS = {
+    "FineGate": "wag.filter.fine",
+    "FineMeasurement": "wag.filter.fine",
     "GridFilter": "wag.filter.grid",
     "discrete_gaussian": "wag.filter.grid",
     "MEASUREMENT_MODELS": "wag.filter.measurement",
@@ -36,12 +38,14 @@ _EXPORTS = {
     "RESAMPLERS": "wag.filter.resampling",
     "get_resampler": "wag.filter.resampling",
     "resample": "wag.filter.resampling",
+    "FineStage": "wag.filter.tracker",
     "Tracker": "wag.filter.tracker",
 }
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 __all__ = sorted(_EXPORTS)
 
 if TYPE_CHECKING:  # what static tools see
+    from wag.filter.fine import FineGate, FineMeasurement
     from wag.filter.grid import GridFilter, discrete_gaussian
     from wag.filter.measurement import (
         MEASUREMENT_MODELS,
@@ -60,4 +64,4 @@ if TYPE_CHECKING:  # what static tools see
     from wag.filter.particle_filter import ParticleFilter
     from wag.filter.record import StepCallback, StepRecord
     from wag.filter.resampling import RESAMPLERS, get_resampler, resample
-    from wag.filter.tracker import Tracker
+    from wag.filter.tracker import FineStage, Tracker

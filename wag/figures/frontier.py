@@ -1,0 +1,306 @@
+"""Fig. frontier: accuracy against storage (notebook 05; issue 16, part 3).
+
+The paper's storage argument (Fig. storage: about 175 times fewer images than sampling every
+5 m) trades accuracy for storage: one embedding per 60 m tile keeps the estimate inside its tile.
+This figure measures that trade on the Chicago paths and asks whether the coarse-to-fine stage
+escapes it. One point per database, its runs' median final error and median error after
+convergence against the number of stored embeddings (and their bytes), the similarity time per
+step on the second axis:
+
+* ``wag``: the paper's non-overlapping 60 m tiles (65,536 embeddings);
+* ``wag-overlap30``, ``wag-overlap15``: overlapping 60 m crops every 30 m and 15 m (4 and 16
+  times the embeddings), the VIGOR-style density the paper argues against;
+* ``wag-tiles30``: a finer non-overlapping grid of 30 m tiles (4 times);
+* ``triplet-overlap30``, ``triplet-overlap15``: the overlapping databases embedded by the
+  triplet network, whose similarity peaks at the agent (the strongest dense competitors);
+* ``wag-fine``: the 60 m tiles plus the fine stage (:mod:`wag.filter.fine`), which stores
+  nothing more but embeds 169 crops of the imagery around the estimate at each step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from wag.figures.style import new_grid
+
+#: The frontier's systems, in plotting order, with their labels.
+FRONTIER_SYSTEMS: dict[str, str] = {
+    "wag": "60 m tiles (paper)",
+    "wag-tiles30": "30 m tiles",
+    "wag-overlap30": "60 m every 30 m",
+    "wag-overlap15": "60 m every 15 m",
+    "triplet-overlap30": "60 m every 30 m, triplet",
+    "triplet-overlap15": "60 m every 15 m, triplet",
+    "wag-fine": "60 m tiles + fine stage",
+}
+_MARKERS = {
+    "triplet-overlap30": "<",
+    "triplet-overlap15": ">",
+    "wag": "o",
+    "wag-tiles30": "s",
+    "wag-overlap30": "^",
+    "wag-overlap15": "v",
+    "wag-fine": "*",
+}
+_COLOURS = {
+    "triplet-overlap30": "tab:purple",
+    "triplet-overlap15": "tab:pink",
+    "wag": "tab:blue",
+    "wag-tiles30": "tab:brown",
+    "wag-overlap30": "tab:orange",
+    "wag-overlap15": "tab:red",
+    "wag-fine": "tab:green",
+}
+
+
+def frontier_rows(
+    runs_dir: str | Path,
+    experiments: Iterable[str] = ("chicago-c1", "chicago-c2", "chicago-c3"),
+    worlds: Iterable[int] | None = None,
+) -> pd.DataFrame:
+    """One row per (experiment, system) of :data:`FRONTIER_SYSTEMS` found under ``runs_dir``:
+    the runs, how many converged, the median final error, the median of each run's median
+    error after convergence, the stored embeddings and bytes, and the median similarity and
+    fine-stage seconds per step. ``worlds``: only the runs in these world seeds (default all)."""
+    import json
+
+    from wag.experiments.table import load_summaries
+
+    df = load_summaries(runs_dir, list(experiments))
+    df = df[df["system"].isin(list(FRONTIER_SYSTEMS))]
+    if worlds is not None:
+        df = df[df["world_seed"].isin([int(w) for w in worlds])]
+    rows = []
+    for (exp, system), g in df.groupby(["experiment", "system"], sort=False):
+        tables, thresholds, n_emb, nbytes = [], [], [], []
+        for path in g["path"]:
+            s = json.loads(Path(path).read_text())
+            tables.append(pd.read_parquet(str(path)[: -len(".json")] + ".parquet"))
+            thresholds.append(float(s["metrics"]["convergence_threshold_m"]))
+            te = s["provenance"]["tile_embeddings"]
+            n_emb.append(int(te["n_tiles"]))
+            nbytes.append(int(te.get("bytes") or te["n_tiles"] * te["dim"] * 4))
+        rows.append(frontier_row(exp, system, tables, thresholds, max(n_emb), max(nbytes)))
+    return _ordered(pd.DataFrame(rows))
+
+
+def frontier_row(
+    experiment: str,
+    system: str,
+    tables: Sequence[pd.DataFrame],
+    thresholds: Sequence[float],
+    n_embeddings: int,
+    nbytes: int,
+) -> dict[str, Any]:
+    """One point of the frontier from its runs' per-step tables and convergence thresholds."""
+    from wag.experiments.table import precision_metrics
+    from wag.filter.metrics import convergence_step
+
+    finals, posts, sims, fines = [], [], [], []
+    for steps, thr in zip(tables, thresholds, strict=True):
+        conv = convergence_step(steps["rms_to_truth_m"].to_numpy(), thr)
+        finals.append(float(steps["error_m"].iloc[-1]))
+        post = precision_metrics(steps, conv)["post_convergence_error_m"]
+        posts.append(np.nan if post is None else post)
+        sims.append(float(steps["t_similarity_s"].median()))
+        on = steps["fine_on"].to_numpy(bool) if "fine_on" in steps else np.zeros(0, bool)
+        fines.append(float(steps["t_fine_s"][on].median()) if on.any() else 0.0)
+    posts_a = np.asarray(posts, dtype=np.float64)
+    return {
+        "experiment": experiment,
+        "system": system,
+        "database": FRONTIER_SYSTEMS.get(system, system),
+        "n_runs": len(tables),
+        "n_converged": int(np.isfinite(posts_a).sum()),
+        "n_embeddings": int(n_embeddings),
+        "bytes": int(nbytes),
+        "final_error_m": float(np.median(finals)),
+        "post_convergence_error_m": float(np.nanmedian(posts_a))
+        if np.isfinite(posts_a).any()
+        else np.nan,
+        "similarity_ms": 1e3 * float(np.median(sims)),
+        "fine_ms": 1e3 * float(np.median(fines)),
+    }
+
+
+def _ordered(out: pd.DataFrame) -> pd.DataFrame:
+    if out.empty:
+        return out
+    order = {s: i for i, s in enumerate(FRONTIER_SYSTEMS)}
+    out["_o"] = out["system"].map(order)
+    return out.sort_values(["experiment", "_o"]).drop(columns="_o").reset_index(drop=True)
+
+
+class _Window:
+    """A world seen through a window of its tile grid (quick mode's study): the world's
+    rendering, a smaller ``grid`` on the same tile boundaries."""
+
+    def __init__(self, world: Any, grid: Any) -> None:
+        self._world, self.grid = world, grid
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._world, name)
+
+
+def window_study(
+    n_points: int = 8,
+    seeds: Sequence[int] = (0, 1),
+    n_particles: int = 2_000,
+    route: str = "C-1",
+    fine_sigma: float | None = None,
+) -> pd.DataFrame:
+    """The frontier in miniature, with the shipped networks and nothing cached (quick mode, in
+    seconds): the first ``n_points`` of ``route`` in world 0 (unseen by the networks), a window
+    of its tile grid three tiles around them, every database of :data:`FRONTIER_SYSTEMS` built
+    on the window, ``n_particles`` started at the truth, the filter seeds ``seeds``. The fine
+    sigma is the fitted one when cached, else ``fine_sigma`` (default 0.04)."""
+    from wag.experiments.dense import dense_database
+    from wag.experiments.fine import CropLattice, fine_fit
+    from wag.experiments.inputs import checkpoint_for, world_for
+    from wag.experiments.loop import RunInputs, localize
+    from wag.experiments.presets import FINE_DEFAULTS, SYSTEMS, make_config
+    from wag.filter.fine import FineGate
+    from wag.filter.measurement import GaussianModel
+    from wag.filter.tracker import FineStage
+    from wag.geo import TileGrid
+    from wag.nn.embed import embed_panoramas
+    from wag.similarity import TileEmbeddings
+    from wag.world import odometry
+
+    world = world_for("chicago", 0)
+    xy = np.asarray(world.route(route).xy, dtype=np.float64)[:n_points]
+    g = world.grid
+    ij, _ = g.ij_of_xy(xy)
+    (r0, c0), (r1, c1) = ij.min(0) - 3, ij.max(0) + 4
+    x_min, _, _, y_max = g.bounds
+    sub = TileGrid((x_min + c0 * g.tile_m, y_max - r1 * g.tile_m), g.tile_m, r1 - r0, c1 - c0)
+    window = _Window(world, sub)
+    coarse, _ = checkpoint_for("trinomial")
+    fine_net, _ = checkpoint_for(FINE_DEFAULTS["checkpoint"])
+    panos = np.stack([world.render_panorama(p, size=tuple(coarse.config.pano_hw)) for p in xy])
+    q, qf = embed_panoramas(coarse, panos), embed_panoramas(fine_net, panos)
+    fit = fine_fit(
+        FINE_DEFAULTS["checkpoint"], FINE_DEFAULTS["half_m"], FINE_DEFAULTS["step_m"], compute=False
+    )
+    sigma = float(fit["sigma"]) if fit else float(fine_sigma or 0.04)
+    lattice = CropLattice(world, fine_net, FINE_DEFAULTS["half_m"], FINE_DEFAULTS["step_m"])
+    stage = FineStage(lattice, FineGate(FINE_DEFAULTS["threshold"], g.tile_m), sigma)
+    exp = f"{route} window"
+    rows = []
+    for system in FRONTIER_SYSTEMS:
+        db = SYSTEMS[system].get("database", {"stride_m": g.tile_m, "footprint_m": g.tile_m})
+        grid, e = dense_database(
+            window, coarse, db["stride_m"], db["footprint_m"], progress=False, cache=False
+        )
+        tiles = TileEmbeddings(e)
+        fine = stage if "fine" in SYSTEMS[system] else None
+        conf = make_config("chicago-c1", "wag", {"n_particles": int(n_particles)})
+        tables = []
+        for seed in seeds:
+            inputs = RunInputs(grid, xy, tiles, q, GaussianModel(0.1), fine=fine, fine_queries=qf)
+            odo = odometry(xy, 0.02, np.random.default_rng([int(seed), 1]))
+            tables.append(
+                localize(
+                    inputs, odo, {"kind": "exact", "xy": xy[0]}, conf, np.random.default_rng(seed)
+                )
+            )
+        rows.append(
+            frontier_row(exp, system, tables, [g.tile_m] * len(tables), len(e), tiles.nbytes)
+        )
+    return _ordered(pd.DataFrame(rows))
+
+
+def fig_frontier(rows: pd.DataFrame, title: str | None = None) -> Figure:
+    """One panel per path: the median final error (filled) and the median error after
+    convergence (open) of each database against its stored embeddings (log axis; the top axis
+    in megabytes), and on the right axis the similarity time per step (grey crosses; for the
+    fine stage, plus its own time: the grey star)."""
+    if rows is None or len(rows) == 0:
+        raise ValueError("fig_frontier needs frontier_rows; got none (run the systems first)")
+    experiments = list(dict.fromkeys(rows["experiment"]))
+    fig, axes = new_grid(1, len(experiments), (4.6 * len(experiments), 4.4))
+    axes = np.atleast_1d(axes)
+    for ax, exp in zip(axes, experiments, strict=True):
+        g = rows[rows["experiment"] == exp]
+        tx = ax.twinx()
+        for _, r in g.iterrows():
+            sysname = r["system"]
+            m, c = _MARKERS.get(sysname, "o"), _COLOURS.get(sysname, "black")
+            size = 13 if m == "*" else 8
+            ax.plot(r["n_embeddings"], r["final_error_m"], m, color=c, ms=size, label=r["database"])
+            ax.plot(
+                r["n_embeddings"], r["post_convergence_error_m"], m, mfc="none", color=c, ms=size
+            )
+            tx.plot(r["n_embeddings"], r["similarity_ms"], "x", color="grey", ms=7)
+            if r["fine_ms"] > 0:
+                tx.plot(
+                    r["n_embeddings"], r["similarity_ms"] + r["fine_ms"], "*", color="grey", ms=8
+                )
+        ax.set_xscale("log")
+        ax.set_ylim(bottom=0)
+        tx.set_ylim(bottom=0)
+        ax.set_xlabel("stored embeddings")
+        ax.set_ylabel("error (m): final (filled), after convergence (open)")
+        tx.set_ylabel("ms per step: similarity (x), + fine stage (grey star)")
+        per = float(np.median(g["bytes"].to_numpy(float) / g["n_embeddings"].to_numpy(float)))
+        top = ax.secondary_xaxis("top", functions=_mb_axis(per))
+        top.set_xlabel("MB of embeddings")
+        ax.set_title(exp, fontsize=10)
+        ax.legend(fontsize=7, loc="upper right")
+    fig.suptitle(title or "Accuracy against storage on the Chicago paths (medians over runs)")
+    return fig
+
+
+def _mb_axis(bytes_per: float) -> tuple[Any, Any]:
+    """The top axis's conversions: embeddings to megabytes and back."""
+    return (lambda n: n * bytes_per / 1e6, lambda mb: mb * 1e6 / bytes_per)
+
+
+def frontier_table(rows: pd.DataFrame) -> pd.DataFrame:
+    """The rows as the README and the notebook show them."""
+    cols = {
+        "experiment": "path",
+        "database": "database",
+        "n_runs": "runs",
+        "n_converged": "converged",
+        "n_embeddings": "embeddings",
+        "bytes": "bytes",
+        "final_error_m": "final (m)",
+        "post_convergence_error_m": "after convergence (m)",
+        "similarity_ms": "similarity (ms)",
+        "fine_ms": "fine stage (ms)",
+    }
+    t = rows[list(cols)].rename(columns=cols).copy()
+    t["MB"] = (t.pop("bytes") / 1e6).round(1)
+    return t
+
+
+def frontier_claim(rows: pd.DataFrame) -> dict[str, Any]:
+    """The claim to test, per path: does coarse-to-fine reach the densest database's accuracy
+    (median error after convergence) at the coarse database's storage? Returns
+    ``{path: {"fine_m", "densest_m", "densest", "coarse_m", "storage_ratio"}}``."""
+    out: dict[str, Any] = {}
+    for exp, g in rows.groupby("experiment", sort=False):
+        by = g.set_index("system")
+        if "wag-fine" not in by.index:
+            continue
+        dense = by.drop(index=[s for s in ("wag", "wag-fine") if s in by.index])
+        if dense.empty:
+            continue
+        densest = dense["n_embeddings"].idxmax()
+        out[exp] = {
+            "fine_m": float(by.loc["wag-fine", "post_convergence_error_m"]),
+            "densest_m": float(by.loc[densest, "post_convergence_error_m"]),
+            "densest": str(densest),
+            "coarse_m": float(by.loc["wag", "post_convergence_error_m"])
+            if "wag" in by.index
+            else np.nan,
+            "storage_ratio": float(by.loc[densest, "bytes"] / by.loc["wag-fine", "bytes"]),
+        }
+    return out
