@@ -567,6 +567,8 @@ def prewarm(confs: list[dict[str, Any]], progress: bool = True) -> None:
     for all the networks the configurations use (what ``wag demo`` does first)."""
     by_world: dict[tuple[str, int], dict[str, Any]] = {}
     for c in confs:
+        if c["system"].get("database"):  # a denser database builds its own (wag.experiments.dense)
+            continue
         name = c["system"]["checkpoint"]
         by_world.setdefault((c["world"]["preset"], int(c["world"]["seed"])), {})[name] = (
             checkpoint_for(name)[0]
