@@ -379,10 +379,13 @@ def test_cli_writes_the_compute_figures_and_rejects_unknown_groups(tmp_path, cap
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == [
         "fig_computation.png",
+        "fig_frontier.png",
         "fig_scale.png",
         "fig_storage.png",
         "table_compute.csv",
         "table_compute.md",
+        "table_frontier.csv",
+        "table_frontier.md",
         "table_scale.csv",
         "table_scale.md",
     ]

@@ -301,12 +301,14 @@ def test_dense_database_embeds_the_crop_centred_on_every_cell(singapore) -> None
     cell's centre (enlarged by pixel doubling for the 45 m tiles); with the tile's own stride and
     footprint it is the tile database; a deleted block is rebuilt, the same."""
     from wag.experiments import dense
+    from wag.experiments.inputs import dense_folder
     from wag.nn.embed import embed_aerial_images
 
     world, model = singapore
     rng = np.random.default_rng(6)
     for stride, footprint in ((45.0, 90.0), (45.0, 45.0)):
-        grid, e = dense.dense_database(world, model, stride, footprint, progress=False)
+        folder = dense_folder(world, model, stride, footprint)
+        grid, e = dense.dense_database(world, model, stride, footprint, False, folder)
         assert (grid.rows, grid.cols, grid.tile_m) == (32, 32, 45.0) and e.shape == (1024, 128)
         assert grid.bounds == world.grid.bounds
         cells = rng.choice(grid.n_tiles, 6, replace=False)
@@ -317,9 +319,10 @@ def test_dense_database_embeds_the_crop_centred_on_every_cell(singapore) -> None
         if crop_px < 64:
             imgs = imgs.repeat(2, axis=1).repeat(2, axis=2)
         np.testing.assert_allclose(e[cells], embed_aerial_images(model, imgs), atol=1e-5)
-        folder = dense._folder(world, model, stride, footprint)
         (folder / "block000-000.npy").unlink()
-        np.testing.assert_array_equal(dense.dense_database(world, model, stride, footprint)[1], e)
+        again = dense.dense_database(world, model, stride, footprint, False, folder)[1]
+        np.testing.assert_array_equal(again, e)
+        assert (folder / "block000-000.npy").exists()
     grid, e = dense.dense_database(world, model, 90.0, 90.0, progress=False)
     tiles = np.stack([world.render_tile(i, j) for i in range(16) for j in range(16)])
     np.testing.assert_allclose(e, embed_aerial_images(model, tiles), atol=1e-5)

@@ -43,25 +43,18 @@ def cell_grid(grid: TileGrid, stride_m: float) -> TileGrid:
     return TileGrid(grid.origin_xy, float(stride_m), grid.rows * k, grid.cols * k)
 
 
-def _folder(world: Any, model: Any, stride_m: float, footprint_m: float) -> Path:
-    from wag.experiments.inputs import cache_root, world_key
-    from wag.nn.embed import model_identity
-
-    sha = model_identity(model)["weights_sha256"][:16]
-    return cache_root() / "dense" / world_key(world) / f"{sha}-s{stride_m:g}-f{footprint_m:g}"
-
-
 def dense_database(
     world: Any,
     model: Any,
     stride_m: float,
     footprint_m: float,
     progress: bool = True,
-    cache: bool = True,
+    folder: Path | None = None,
 ) -> tuple[TileGrid, np.ndarray]:
     """``(cell grid, (n_cells, D) float32 embeddings in flat cell order)``: the crop of
     ``footprint_m`` centred on every cell of :func:`cell_grid`, embedded with ``model``'s aerial
-    branch (see the module doc); cached and resumable by blocks (``cache=False``: in memory)."""
+    branch (see the module doc); cached in ``folder`` and resumable by blocks
+    (:func:`wag.experiments.inputs.dense_folder`; ``None``: in memory)."""
     from wag.nn.embed import embed_aerial_images
 
     grid = cell_grid(world.grid, stride_m)
@@ -76,8 +69,8 @@ def dense_database(
     if px % crop_px:
         raise ValueError(f"footprint_m {footprint_m} must divide the tile ({world.grid.tile_m} m)")
     scale = px // crop_px
-    folder = _folder(world, model, stride_m, footprint_m) if cache else None
     if folder is not None:
+        folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
     nb_r, nb_c = math.ceil(grid.rows / BLOCK_CELLS), math.ceil(grid.cols / BLOCK_CELLS)
     blocks = [(br, bc) for br in range(nb_r) for bc in range(nb_c)]

@@ -6,24 +6,20 @@
   pixel grid (each crop is then exactly ``world.render_aerial`` at its centre); the synthetic
   world renders the window on its own (:meth:`wag.world.World.render_aerial_alone`), a real area
   cuts it from the mosaic of its fetched tiles (:meth:`wag.world.RealWorld.render_aerial`).
-* :func:`fine_fit`: the fine sigma (:mod:`wag.filter.fine`), fitted the way Eq. 4's is on the
-  network's validation worlds, never on an experiment world: for validation street queries, a
-  lattice centred a random distance (uniform on a disc of :data:`FIT_OFFSET_M`) from the truth,
-  ``z`` at the truth, ``sigma = sqrt(mean z^2)``; cached per network and lattice.
-* :func:`make_fine`: the :class:`wag.filter.tracker.FineStage` and the route's fine query
-  embeddings for a run configuration.
+* :func:`fit_z`: the sample the fine sigma (:mod:`wag.filter.fine`) is fitted on, the way Eq. 4's
+  is, on the network's validation worlds, never on an experiment world: for validation street
+  queries, a lattice centred a random distance (uniform on a disc of :data:`FIT_OFFSET_M`) from
+  the truth, and ``z`` at the truth (:func:`wag.experiments.inputs.fine_fit` fits
+  ``sigma = sqrt(mean z^2)`` and caches it per network and lattice;
+  :func:`wag.experiments.inputs.make_fine` builds a run's stage).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import time
 from typing import Any
 
 import numpy as np
-
-from wag.io import write_json
 
 #: Validation street queries of each kind (positive, semi-positive) the fine sigma is fitted on.
 FIT_QUERIES_PER_KIND = 60
@@ -138,98 +134,3 @@ def fit_z(
         z[q] = fine_z(m, xy[q])[0]
         best[q] = float(np.hypot(*(m.best_xy() - xy[q])))
     return {"z": z, "best_m": best, "offset": offsets}
-
-
-def fine_fit(
-    checkpoint: str, half_m: float, step_m: float, progress: bool = True, compute: bool = True
-) -> dict[str, Any] | None:
-    """The fine sigma of ``checkpoint`` with this lattice, fitted on its validation worlds
-    (:func:`wag.experiments.inputs.fit_worlds`), cached: ``{"sigma", "n", "median_best_m",
-    "worlds", "source", ...}``; ``compute=False`` returns ``None`` instead of fitting."""
-    from wag.experiments.inputs import (
-        cache_root,
-        checkpoint_for,
-        checkpoint_sha256,
-        fit_worlds,
-        world_for,
-        world_key,
-    )
-    from wag.filter.measurement import fit_gaussian_sigma
-    from wag.nn.evaluate import sample_queries
-
-    sha = checkpoint_sha256(checkpoint)
-    worlds = fit_worlds(checkpoint)
-    keys = "|".join(world_key(world_for(p, k)) for p, k in worlds)
-    wkey = hashlib.sha256(keys.encode()).hexdigest()[:16]
-    name = f"{sha[:16]}-{wkey}-h{half_m:g}-s{step_m:g}-n{FIT_QUERIES_PER_KIND}.json"
-    path = cache_root() / "fine" / name
-    if path.exists():
-        return {**json.loads(path.read_text()), "source": "cache"}
-    if not compute:
-        return None
-    model, _ = checkpoint_for(checkpoint)
-    hw = tuple(int(v) for v in model.config.pano_hw)
-    t0 = time.perf_counter()
-    zs, best = [], []
-    share = [FIT_QUERIES_PER_KIND // len(worlds)] * len(worlds)
-    share[0] += FIT_QUERIES_PER_KIND - sum(share)
-    for w, ((preset, seed), n) in enumerate(zip(worlds, share, strict=True)):
-        world = world_for(preset, seed)
-        q = sample_queries(world, "val", n, 0, hw, progress=progress)
-        r = fit_z(world, model, q.xy, q.panos, half_m, step_m, np.random.default_rng([w, 7]))
-        zs.append(r["z"])
-        best.append(r["best_m"])
-    z, b = np.concatenate(zs), np.concatenate(best)
-    fit = {
-        "checkpoint": checkpoint,
-        "checkpoint_sha256": sha,
-        "worlds": [list(w) for w in worlds],
-        "world_key": wkey,
-        "split": "val",
-        "half_m": float(half_m),
-        "step_m": float(step_m),
-        "offset_m": FIT_OFFSET_M,
-        "n": int(len(z)),
-        "sigma": fit_gaussian_sigma(z),
-        "mean_z": float(z.mean()),
-        "median_best_m": float(np.median(b)),
-        "best_within_15m": float(np.mean(b <= 15.0 + 1e-9)),
-        "seconds": time.perf_counter() - t0,
-    }
-    write_json(path, fit)
-    return {**fit, "source": "computed"}
-
-
-def make_fine(
-    conf: dict[str, Any], world: Any, route: Any, n: int, progress: bool = True
-) -> tuple[Any, np.ndarray, dict[str, Any]] | None:
-    """``(FineStage, fine query embeddings (n, D), what the summary records)`` for a run whose
-    ``conf["system"]["fine"]`` is set; ``None`` otherwise."""
-    from wag.experiments.inputs import checkpoint_for, checkpoint_sha256, route_embeddings
-    from wag.filter.fine import FineGate
-    from wag.filter.tracker import FineStage
-
-    fine = conf["system"].get("fine")
-    if not fine:
-        return None
-    model, _ = checkpoint_for(fine["checkpoint"])
-    lattice = CropLattice(world, model, float(fine["half_m"]), float(fine["step_m"]))
-    fit = None
-    if fine["sigma"] == "fit":
-        fit = fine_fit(fine["checkpoint"], float(fine["half_m"]), float(fine["step_m"]), progress)
-        sigma = float(fit["sigma"])
-    else:
-        sigma = float(fine["sigma"])
-    q = route_embeddings(world, route, model, n, conf["embedding"]["panorama_capture"], progress)
-    gate = FineGate(float(fine["threshold"]), float(world.grid.tile_m))
-    info = {
-        "checkpoint": fine["checkpoint"],
-        "checkpoint_sha256": checkpoint_sha256(fine["checkpoint"]),
-        "half_m": lattice.half_m,
-        "step_m": lattice.step_m,
-        "side": lattice.side,
-        "threshold": gate.threshold,
-        "sigma": sigma,
-        "fit": fit,
-    }
-    return FineStage(lattice, gate, sigma), q.embeddings, info

@@ -558,6 +558,108 @@ def make_measurement(system: dict[str, Any], progress: bool = True) -> tuple[Any
 
 
 # ---------------------------------------------------------------------------------------------
+# The coarse-to-fine stage and denser databases (wag.experiments.fine, wag.experiments.dense)
+# ---------------------------------------------------------------------------------------------
+
+
+def fine_fit(
+    checkpoint: str, half_m: float, step_m: float, progress: bool = True, compute: bool = True
+) -> dict[str, Any] | None:
+    """The fine sigma of ``checkpoint`` with this lattice, fitted on its validation worlds
+    (:func:`wag.experiments.inputs.fit_worlds`), cached: ``{"sigma", "n", "median_best_m",
+    "worlds", "source", ...}``; ``compute=False`` returns ``None`` instead of fitting."""
+    from wag.experiments.fine import FIT_OFFSET_M, FIT_QUERIES_PER_KIND, fit_z
+    from wag.filter.measurement import fit_gaussian_sigma
+    from wag.nn.evaluate import sample_queries
+
+    sha = checkpoint_sha256(checkpoint)
+    worlds = fit_worlds(checkpoint)
+    keys = "|".join(world_key(world_for(p, k)) for p, k in worlds)
+    wkey = hashlib.sha256(keys.encode()).hexdigest()[:16]
+    name = f"{sha[:16]}-{wkey}-h{half_m:g}-s{step_m:g}-n{FIT_QUERIES_PER_KIND}.json"
+    path = cache_root() / "fine" / name
+    if path.exists():
+        return {**json.loads(path.read_text()), "source": "cache"}
+    if not compute:
+        return None
+    model, _ = checkpoint_for(checkpoint)
+    hw = tuple(int(v) for v in model.config.pano_hw)
+    t0 = time.perf_counter()
+    zs, best = [], []
+    share = [FIT_QUERIES_PER_KIND // len(worlds)] * len(worlds)
+    share[0] += FIT_QUERIES_PER_KIND - sum(share)
+    for w, ((preset, seed), n) in enumerate(zip(worlds, share, strict=True)):
+        world = world_for(preset, seed)
+        q = sample_queries(world, "val", n, 0, hw, progress=progress)
+        r = fit_z(world, model, q.xy, q.panos, half_m, step_m, np.random.default_rng([w, 7]))
+        zs.append(r["z"])
+        best.append(r["best_m"])
+    z, b = np.concatenate(zs), np.concatenate(best)
+    fit = {
+        "checkpoint": checkpoint,
+        "checkpoint_sha256": sha,
+        "worlds": [list(w) for w in worlds],
+        "world_key": wkey,
+        "split": "val",
+        "half_m": float(half_m),
+        "step_m": float(step_m),
+        "offset_m": FIT_OFFSET_M,
+        "n": int(len(z)),
+        "sigma": fit_gaussian_sigma(z),
+        "mean_z": float(z.mean()),
+        "median_best_m": float(np.median(b)),
+        "best_within_15m": float(np.mean(b <= 15.0 + 1e-9)),
+        "seconds": time.perf_counter() - t0,
+    }
+    write_json(path, fit)
+    return {**fit, "source": "computed"}
+
+
+def make_fine(
+    conf: dict[str, Any], world: Any, route: Any, n: int, progress: bool = True
+) -> tuple[Any, np.ndarray, dict[str, Any]] | None:
+    """``(FineStage, fine query embeddings (n, D), what the summary records)`` for a run whose
+    ``conf["system"]["fine"]`` is set; ``None`` otherwise."""
+    from wag.experiments.fine import CropLattice
+    from wag.filter.fine import FineGate
+    from wag.filter.tracker import FineStage
+
+    fine = conf["system"].get("fine")
+    if not fine:
+        return None
+    model, _ = checkpoint_for(fine["checkpoint"])
+    lattice = CropLattice(world, model, float(fine["half_m"]), float(fine["step_m"]))
+    fit = None
+    if fine["sigma"] == "fit":
+        fit = fine_fit(fine["checkpoint"], float(fine["half_m"]), float(fine["step_m"]), progress)
+        sigma = float(fit["sigma"])
+    else:
+        sigma = float(fine["sigma"])
+    q = route_embeddings(world, route, model, n, conf["embedding"]["panorama_capture"], progress)
+    gate = FineGate(float(fine["threshold"]), float(world.grid.tile_m))
+    info = {
+        "checkpoint": fine["checkpoint"],
+        "checkpoint_sha256": checkpoint_sha256(fine["checkpoint"]),
+        "half_m": lattice.half_m,
+        "step_m": lattice.step_m,
+        "side": lattice.side,
+        "threshold": gate.threshold,
+        "sigma": sigma,
+        "fit": fit,
+    }
+    return FineStage(lattice, gate, sigma), q.embeddings, info
+
+
+def dense_folder(world: WorldLike, model: Any, stride_m: float, footprint_m: float) -> Path:
+    """Where :func:`wag.experiments.dense.dense_database` keeps a world's dense database for a
+    network: ``<data root>/cache/dense/<world key>/<weights sha>-s<stride>-f<footprint>/``."""
+    from wag.nn.embed import model_identity
+
+    sha = model_identity(model)["weights_sha256"][:16]
+    return cache_root() / "dense" / world_key(world) / f"{sha}-s{stride_m:g}-f{footprint_m:g}"
+
+
+# ---------------------------------------------------------------------------------------------
 # Everything a run needs
 # ---------------------------------------------------------------------------------------------
 
@@ -605,9 +707,9 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     if db:  # a denser database than one image per tile (wag.experiments.dense)
         from wag.experiments.dense import dense_database
 
-        grid, e = dense_database(
-            world, model, float(db["stride_m"]), float(db["footprint_m"]), progress
-        )
+        stride, footprint = float(db["stride_m"]), float(db["footprint_m"])
+        folder = dense_folder(world, model, stride, footprint)
+        grid, e = dense_database(world, model, stride, footprint, progress, folder)
     else:
         e = tile_database(world, {conf["system"]["checkpoint"]: model}, tile_px, progress)[
             conf["system"]["checkpoint"]
@@ -628,8 +730,6 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     timings["measurement"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    from wag.experiments.fine import make_fine
-
     fine = make_fine(conf, world, route, n, progress)
     timings["fine"] = time.perf_counter() - t0
 

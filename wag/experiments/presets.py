@@ -128,7 +128,7 @@ SYSTEMS: dict[str, dict[str, Any]] = {
 #: within a tile). ``half_m``/``step_m``: the crop lattice, +-90 m (1.5 tiles) in 15 m steps
 #: (13 x 13 crops, 16 pixels apart). ``threshold``: the stage is on when the previous cloud holds
 #: this much of its mass within one tile of its estimate. ``sigma``: ``"fit"`` (on the network's
-#: validation worlds, :func:`wag.experiments.fine.fine_fit`) or a number.
+#: validation worlds, :func:`wag.experiments.inputs.fine_fit`) or a number.
 FINE_DEFAULTS: dict[str, Any] = {
     "checkpoint": "triplet",
     "half_m": 90.0,

@@ -161,8 +161,8 @@ def window_study(
     on the window, ``n_particles`` started at the truth, the filter seeds ``seeds``. The fine
     sigma is the fitted one when cached, else ``fine_sigma`` (default 0.04)."""
     from wag.experiments.dense import dense_database
-    from wag.experiments.fine import CropLattice, fine_fit
-    from wag.experiments.inputs import checkpoint_for, world_for
+    from wag.experiments.fine import CropLattice
+    from wag.experiments.inputs import checkpoint_for, fine_fit, world_for
     from wag.experiments.loop import RunInputs, localize
     from wag.experiments.presets import FINE_DEFAULTS, SYSTEMS, make_config
     from wag.filter.fine import FineGate
@@ -195,9 +195,7 @@ def window_study(
     rows = []
     for system in FRONTIER_SYSTEMS:
         db = SYSTEMS[system].get("database", {"stride_m": g.tile_m, "footprint_m": g.tile_m})
-        grid, e = dense_database(
-            window, coarse, db["stride_m"], db["footprint_m"], progress=False, cache=False
-        )
+        grid, e = dense_database(window, coarse, db["stride_m"], db["footprint_m"], progress=False)
         tiles = TileEmbeddings(e)
         fine = stage if "fine" in SYSTEMS[system] else None
         conf = make_config("chicago-c1", "wag", {"n_particles": int(n_particles)})
