@@ -332,13 +332,7 @@ def validate(conf: dict[str, Any]) -> None:
             "converged_m", conf["converged_m"], "must be null (the tile size) or a positive number"
         )
     system = conf["system"]
-    ckpt = system["checkpoint"]
-    if not isinstance(ckpt, str) or not resolve_checkpoint_path(ckpt).is_file():
-        raise bad_setting(
-            "system.checkpoint",
-            ckpt,
-            f"must be a shipped checkpoint {list(SHIPPED)} or the path of an existing .pt file",
-        )
+    _check_checkpoint("system.checkpoint", system["checkpoint"])
     if system["filter"] not in FILTER_KINDS:
         raise bad_setting("system.filter", system["filter"], f"choose one of {list(FILTER_KINDS)}")
     if "fine" in system:
@@ -366,6 +360,16 @@ def validate(conf: dict[str, Any]) -> None:
         )
 
 
+def _check_checkpoint(setting: str, ckpt: Any) -> None:
+    """A checkpoint setting names a shipped network or an existing ``.pt`` file."""
+    if not isinstance(ckpt, str) or not resolve_checkpoint_path(ckpt).is_file():
+        raise bad_setting(
+            setting,
+            ckpt,
+            f"must be a shipped checkpoint {list(SHIPPED)} or the path of an existing .pt file",
+        )
+
+
 def _validate_fine(fine: Any) -> None:
     """Check ``system.fine`` (:data:`FINE_DEFAULTS`)."""
     if not isinstance(fine, dict):
@@ -380,13 +384,7 @@ def _validate_fine(fine: Any) -> None:
         raise bad_setting(
             "system.fine", dict(fine), f"needs exactly the settings {sorted(FINE_DEFAULTS)}"
         )
-    ckpt = fine["checkpoint"]
-    if not isinstance(ckpt, str) or not resolve_checkpoint_path(ckpt).is_file():
-        raise bad_setting(
-            "system.fine.checkpoint",
-            ckpt,
-            f"must be a shipped checkpoint {list(SHIPPED)} or the path of an existing .pt file",
-        )
+    _check_checkpoint("system.fine.checkpoint", fine["checkpoint"])
     for key in ("half_m", "step_m"):
         if not (is_number(fine[key]) and fine[key] > 0):
             raise bad_setting(

@@ -118,14 +118,7 @@ def precision_rows(
                 "t_fine_ms": 1e3 * float(r["t_fine_s"].median()),
             }
         )
-    res = pd.DataFrame(out)
-    if res.empty:
-        return res
-    exp_order = {e: i for i, e in enumerate(EXPERIMENTS)}
-    sys_order = {s: i for i, s in enumerate(SYSTEMS)}
-    res["_e"] = res["experiment"].map(lambda e: exp_order.get(e, 99))
-    res["_s"] = res["system"].map(lambda s: sys_order.get(s, 99))
-    return res.sort_values(["_e", "_s"]).drop(columns=["_e", "_s"]).reset_index(drop=True)
+    return _in_preset_order(pd.DataFrame(out))
 
 
 def format_precision(rows: pd.DataFrame) -> str:
@@ -220,7 +213,11 @@ def aggregate(df: pd.DataFrame) -> pd.DataFrame:
             row[f"{m}_min"] = float(np.min(v))
             row[f"{m}_max"] = float(np.max(v))
         out.append(row)
-    res = pd.DataFrame(out)
+    return _in_preset_order(pd.DataFrame(out))
+
+
+def _in_preset_order(res: pd.DataFrame) -> pd.DataFrame:
+    """Rows sorted by experiment, then system, in the presets' order (unknown names last)."""
     if res.empty:
         return res
     exp_order = {e: i for i, e in enumerate(EXPERIMENTS)}
