@@ -926,8 +926,8 @@ entries:
       sha256: ede1bef19bd7e91bd8d63e8901d5147334ca8c3135aaa6ac25f6be13b4b7edcb
       size: 17624
     - path: docs/fig_computation.png
-      sha256: c9e816e641cf09b3910a8d14f5960a019432e3e8e3c613117ec79189fff2073e
-      size: 46159
+      sha256: 674149e35ef460a182e708cd268146b963865072214e63f4386b2da6031206d9
+      size: 46247
     - path: docs/fig_err_conv.png
       sha256: 8719a888edb4e7b5d1e3d851f959d428f1c04a87bd07b4a1d98f36766e6700f3
       size: 19968
@@ -937,6 +937,9 @@ entries:
     - path: docs/fig_exp_pf.png
       sha256: 45c6997d7cd8e712735b637c9ea3dd87d5ad4f642a1800a68cd93921f8ba1ef6
       size: 209663
+    - path: docs/fig_frontier.png
+      sha256: 42f9001d4e66648a5993810ffaabf2393e9da50d3e0a081798704a5ecc05a89b
+      size: 35091
     - path: docs/fig_meas_goodness_of_fit.png
       sha256: 47230985efcec0f4d1102c6003f1499fc5bb5689f444ec25ab2a77604c2e10bd
       size: 26111
@@ -974,8 +977,11 @@ entries:
       sha256: c584cdbf80c57a4aa382b5f7994b778b98b9b7a553abd7e86f1a7b2cb050d75b
       size: 17599
     - path: docs/table_compute.md
-      sha256: 533ecebd9f4307dff503746c821e80d13710a9e1f7cac62363dd5eebfa9e72d4
+      sha256: 708dcc473bf6728e0a2a511cf7a3ead2b4690c7e8247f49f6e3fa1d069d90adb
       size: 932
+    - path: docs/table_frontier.md
+      sha256: 6c95bd833b62b0af7a9164d7a9e53a424acedf08ddb5941abc45c7b5e47511fb
+      size: 2165
     - path: docs/table_measurement_fit.md
       sha256: a6d54fa2e5575c521d21f183ab829a48002d7adce5e355a4083af34c99ec6b1b
       size: 813

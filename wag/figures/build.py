@@ -159,7 +159,7 @@ def build_compute(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True
 
 #: World seeds and filter seeds of Fig. frontier's full mode (the dense databases take minutes
 #: to build per world: 1M crops for the 15 m one).
-FRONTIER_WORLDS = (0,)
+FRONTIER_WORLDS = (0, 1, 2)
 FRONTIER_SEEDS = (0, 1, 2)
 
 

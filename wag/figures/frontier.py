@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
 
 from wag.figures.style import new_grid
 
@@ -214,50 +215,70 @@ def window_study(
     return _ordered(pd.DataFrame(rows))
 
 
+#: Horizontal nudges (factors on the log axis) that keep databases of one size apart.
+_NUDGE = {
+    "wag": 0.93,
+    "wag-fine": 1.07,
+    "wag-tiles30": 0.86,
+    "wag-overlap30": 0.95,
+    "triplet-overlap30": 1.08,
+    "wag-overlap15": 0.95,
+    "triplet-overlap15": 1.08,
+}
+
+
 def fig_frontier(rows: pd.DataFrame, title: str | None = None) -> Figure:
-    """One panel per path: the median final error (filled) and the median error after
-    convergence (open) of each database against its stored embeddings (log axis; the top axis
-    in megabytes), and on the right axis the similarity time per step (grey crosses; for the
-    fine stage, plus its own time: the grey star)."""
+    """Top row, one panel per path: the median final error (filled) and the median error after
+    convergence (open) of each database against its stored embeddings (log axes; a run that
+    never localises puts its database's final error in kilometres; the labels under the axis
+    give the megabytes). Bottom row: the similarity time per step of each database (filled),
+    and for the fine stage also its own time (open star), medians over the runs' steps."""
     if rows is None or len(rows) == 0:
         raise ValueError("fig_frontier needs frontier_rows; got none (run the systems first)")
     experiments = list(dict.fromkeys(rows["experiment"]))
-    fig, axes = new_grid(1, len(experiments), (4.6 * len(experiments), 4.4))
-    axes = np.atleast_1d(axes)
-    for ax, exp in zip(axes, experiments, strict=True):
+    fig, axes = new_grid(2, len(experiments), (4.4 * len(experiments), 7.2))
+    axes = np.asarray(axes).reshape(2, len(experiments))
+    handles = {}
+    for k, exp in enumerate(experiments):
+        ax, tx = axes[0, k], axes[1, k]
         g = rows[rows["experiment"] == exp]
-        tx = ax.twinx()
         for _, r in g.iterrows():
             sysname = r["system"]
             m, c = _MARKERS.get(sysname, "o"), _COLOURS.get(sysname, "black")
             size = 13 if m == "*" else 8
-            ax.plot(r["n_embeddings"], r["final_error_m"], m, color=c, ms=size, label=r["database"])
-            ax.plot(
-                r["n_embeddings"], r["post_convergence_error_m"], m, mfc="none", color=c, ms=size
-            )
-            tx.plot(r["n_embeddings"], r["similarity_ms"], "x", color="grey", ms=7)
+            x = float(r["n_embeddings"]) * _NUDGE.get(sysname, 1.0)
+            (h,) = ax.plot(x, r["final_error_m"], m, color=c, ms=size, label=r["database"])
+            handles.setdefault(r["database"], h)
+            ax.plot(x, r["post_convergence_error_m"], m, mfc="none", color=c, ms=size)
+            tx.plot(x, r["similarity_ms"], m, color=c, ms=size)
             if r["fine_ms"] > 0:
-                tx.plot(
-                    r["n_embeddings"], r["similarity_ms"] + r["fine_ms"], "*", color="grey", ms=8
-                )
-        ax.set_xscale("log")
-        ax.set_ylim(bottom=0)
-        tx.set_ylim(bottom=0)
-        ax.set_xlabel("stored embeddings")
-        ax.set_ylabel("error (m): final (filled), after convergence (open)")
-        tx.set_ylabel("ms per step: similarity (x), + fine stage (grey star)")
-        per = float(np.median(g["bytes"].to_numpy(float) / g["n_embeddings"].to_numpy(float)))
-        top = ax.secondary_xaxis("top", functions=_mb_axis(per))
-        top.set_xlabel("MB of embeddings")
+                tx.plot(x, r["similarity_ms"] + r["fine_ms"], m, mfc="none", color=c, ms=size)
+        sizes = sorted({int(n) for n in g["n_embeddings"]})
+        mb = {int(n): float(b) / 1e6 for n, b in zip(g["n_embeddings"], g["bytes"], strict=True)}
+        for a in (ax, tx):
+            a.set_xscale("log")
+            a.set_yscale("log")
+            a.set_xticks(sizes, [f"{n:,}\n{mb[n]:.0f} MB" for n in sizes])
+            a.xaxis.set_minor_locator(NullLocator())
+            a.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            a.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            a.yaxis.set_minor_locator(NullLocator())
+            a.set_xlim(sizes[0] / 1.6, sizes[-1] * 1.6)
         ax.set_title(exp, fontsize=10)
-        ax.legend(fontsize=7, loc="upper right")
+        tx.set_xlabel("stored embeddings (float32, D = 128)")
+        if k == 0:
+            ax.set_ylabel("error (m): final (filled),\nafter convergence (open)")
+            tx.set_ylabel("ms per step: similarity (filled),\n+ fine stage (open star)")
+    fig.legend(
+        list(handles.values()),
+        list(handles),
+        loc="outside lower center",
+        ncol=min(4, len(handles)),
+        fontsize=8,
+        frameon=False,
+    )
     fig.suptitle(title or "Accuracy against storage on the Chicago paths (medians over runs)")
     return fig
-
-
-def _mb_axis(bytes_per: float) -> tuple[Any, Any]:
-    """The top axis's conversions: embeddings to megabytes and back."""
-    return (lambda n: n * bytes_per / 1e6, lambda mb: mb * 1e6 / bytes_per)
 
 
 def frontier_table(rows: pd.DataFrame) -> pd.DataFrame:
