@@ -16,7 +16,6 @@
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -41,8 +40,7 @@ class CropLattice:
             (``tile_m / aerial_px``: 0.9375 m in Chicago, so 15 m is exactly 16 pixels).
 
     Calling it with a centre returns ``(origin_xy, step_m, embeddings (side, side, D))``, node
-    ``(0, 0)`` (the north-west) at ``origin_xy``. ``seconds`` adds up the time spent rendering
-    and embedding, ``calls`` the lattices made.
+    ``(0, 0)`` (the north-west) at ``origin_xy``; ``calls`` counts the lattices made.
     """
 
     def __init__(self, world: Any, model: Any, half_m: float, step_m: float) -> None:
@@ -59,7 +57,6 @@ class CropLattice:
         self.size_px = 2 * self.n * self.step_px + self.px
         self.footprint_m = self.size_px * self.res
         self._render = getattr(world, "render_aerial_alone", None) or world.render_aerial
-        self.seconds = {"render": 0.0, "embed": 0.0}
         self.calls = 0
 
     @property
@@ -90,13 +87,8 @@ class CropLattice:
     def __call__(self, centre_xy: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
         from wag.nn.embed import embed_aerial_images
 
-        t0 = time.perf_counter()
         c, window = self.window(centre_xy)
-        t1 = time.perf_counter()
         emb = embed_aerial_images(self.model, self.crops(window))
-        t2 = time.perf_counter()
-        self.seconds["render"] += t1 - t0
-        self.seconds["embed"] += t2 - t1
         self.calls += 1
         origin = c + np.array([-self.half_m, self.half_m])
         return origin, self.step_m, emb.reshape(self.side, self.side, -1)

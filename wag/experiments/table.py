@@ -74,6 +74,29 @@ def precision_metrics(steps: pd.DataFrame, conv: int | None) -> dict[str, Any]:
     }
 
 
+def run_steps(summary_path: str | Path) -> pd.DataFrame:
+    """The per-step table of a run, from its summary's path (``<system>-seed<k>.json`` ->
+    ``.parquet``)."""
+    return pd.read_parquet(Path(summary_path).with_suffix(".parquet"))
+
+
+def run_precision(steps: pd.DataFrame, threshold_m: float) -> dict[str, Any]:
+    """One run's :func:`precision_metrics` (its convergence step from ``threshold_m``), with its
+    final error, the share of steps the fine stage measured, the fine stage's median seconds a
+    step when on (NaN if never) and the median similarity seconds a step."""
+    from wag.filter.metrics import convergence_step
+
+    conv = convergence_step(steps["rms_to_truth_m"].to_numpy(), float(threshold_m))
+    on = steps["fine_on"].to_numpy(bool) if "fine_on" in steps else np.zeros(0, bool)
+    return {
+        **precision_metrics(steps, conv),
+        "final_error_m": float(steps["error_m"].iloc[-1]),
+        "fine_share": float(on.mean()) if on.size else 0.0,
+        "t_fine_s": float(steps["t_fine_s"][on].median()) if on.any() else np.nan,
+        "t_similarity_s": float(steps["t_similarity_s"].median()),
+    }
+
+
 def precision_rows(
     runs_dir: str | Path,
     experiments: Iterable[str] | None = None,
@@ -83,25 +106,17 @@ def precision_rows(
     final error, of :func:`precision_metrics` and of the fine stage's seconds per step when on,
     recomputed from each run's per-step table (so runs written before these metrics count too).
     """
-    from wag.filter.metrics import convergence_step
-
     df = load_summaries(runs_dir, experiments)
     if systems is not None:
         df = df[df["system"].isin(list(systems))]
     out = []
     for (exp, sysname), g in df.groupby(["experiment", "system"], sort=False):
-        per_run = []
-        for path in g["path"]:
-            thr = json.loads(Path(path).read_text())["metrics"]["convergence_threshold_m"]
-            steps = pd.read_parquet(str(path)[: -len(".json")] + ".parquet")
-            conv = convergence_step(steps["rms_to_truth_m"].to_numpy(), float(thr))
-            m = precision_metrics(steps, conv)
-            on = steps["fine_on"].to_numpy(bool) if "fine_on" in steps else np.zeros(0, bool)
-            m["t_fine_s"] = float(steps["t_fine_s"][on].median()) if on.any() else np.nan
-            m["final_error_m"] = float(steps["error_m"].iloc[-1])
-            m["fine_share"] = float(on.mean()) if on.size else 0.0
-            per_run.append(m)
-        r = pd.DataFrame(per_run)
+        r = pd.DataFrame(
+            [
+                run_precision(run_steps(p), t)
+                for p, t in zip(g["path"], g["threshold_m"], strict=True)
+            ]
+        )
         post = pd.to_numeric(r["post_convergence_error_m"], errors="coerce")
         out.append(
             {
@@ -170,6 +185,7 @@ def load_summaries(runs_dir: str | Path, experiments: Iterable[str] | None = Non
                 "seed": s["seed"],
                 "world_seed": int(((s.get("config") or {}).get("world") or {}).get("seed") or 0),
                 **{k: s["metrics"].get(k) for k in (*METRICS, "converged")},
+                "threshold_m": s["metrics"].get("convergence_threshold_m"),
                 "loop_s": s.get("timings_s", {}).get("loop"),
                 "path": str(path),
             }
@@ -183,6 +199,7 @@ def load_summaries(runs_dir: str | Path, experiments: Iterable[str] | None = Non
             "world_seed",
             *METRICS,
             "converged",
+            "threshold_m",
             "loop_s",
             "path",
         ],

@@ -126,8 +126,11 @@ def synthetic_fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
 
 
 def step_table(summary_path: str | Path) -> pd.DataFrame:
-    """The per-step table of a run, from its summary's path."""
-    return pd.read_parquet(Path(summary_path).with_suffix(".parquet"))
+    """The per-step table of a run, from its summary's path
+    (:func:`wag.experiments.table.run_steps`)."""
+    from wag.experiments.table import run_steps
+
+    return run_steps(summary_path)
 
 
 def step_curves(summaries: pd.DataFrame, experiment: str, column: str) -> dict[str, np.ndarray]:

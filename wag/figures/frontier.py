@@ -19,6 +19,7 @@ step on the second axis:
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -69,9 +70,7 @@ def frontier_rows(
     the runs, how many converged, the median final error, the median of each run's median
     error after convergence, the stored embeddings and bytes, and the median similarity and
     fine-stage seconds per step. ``worlds``: only the runs in these world seeds (default all)."""
-    import json
-
-    from wag.experiments.table import load_summaries
+    from wag.experiments.table import load_summaries, run_steps
 
     df = load_summaries(runs_dir, list(experiments))
     df = df[df["system"].isin(list(FRONTIER_SYSTEMS))]
@@ -79,15 +78,19 @@ def frontier_rows(
         df = df[df["world_seed"].isin([int(w) for w in worlds])]
     rows = []
     for (exp, system), g in df.groupby(["experiment", "system"], sort=False):
-        tables, thresholds, n_emb, nbytes = [], [], [], []
-        for path in g["path"]:
-            s = json.loads(Path(path).read_text())
-            tables.append(pd.read_parquet(str(path)[: -len(".json")] + ".parquet"))
-            thresholds.append(float(s["metrics"]["convergence_threshold_m"]))
-            te = s["provenance"]["tile_embeddings"]
-            n_emb.append(int(te["n_tiles"]))
-            nbytes.append(int(te.get("bytes") or te["n_tiles"] * te["dim"] * 4))
-        rows.append(frontier_row(exp, system, tables, thresholds, max(n_emb), max(nbytes)))
+        sizes = [
+            json.loads(Path(p).read_text())["provenance"]["tile_embeddings"] for p in g["path"]
+        ]
+        rows.append(
+            frontier_row(
+                exp,
+                system,
+                [run_steps(p) for p in g["path"]],
+                list(g["threshold_m"]),
+                max(int(te["n_tiles"]) for te in sizes),
+                max(int(te.get("bytes") or te["n_tiles"] * te["dim"] * 4) for te in sizes),
+            )
+        )
     return _ordered(pd.DataFrame(rows))
 
 
@@ -99,34 +102,31 @@ def frontier_row(
     n_embeddings: int,
     nbytes: int,
 ) -> dict[str, Any]:
-    """One point of the frontier from its runs' per-step tables and convergence thresholds."""
-    from wag.experiments.table import precision_metrics
-    from wag.filter.metrics import convergence_step
+    """One point of the frontier from its runs' per-step tables and convergence thresholds
+    (:func:`wag.experiments.table.run_precision` per run, then medians over the runs)."""
+    from wag.experiments.table import run_precision
 
-    finals, posts, sims, fines = [], [], [], []
-    for steps, thr in zip(tables, thresholds, strict=True):
-        conv = convergence_step(steps["rms_to_truth_m"].to_numpy(), thr)
-        finals.append(float(steps["error_m"].iloc[-1]))
-        post = precision_metrics(steps, conv)["post_convergence_error_m"]
-        posts.append(np.nan if post is None else post)
-        sims.append(float(steps["t_similarity_s"].median()))
-        on = steps["fine_on"].to_numpy(bool) if "fine_on" in steps else np.zeros(0, bool)
-        fines.append(float(steps["t_fine_s"][on].median()) if on.any() else 0.0)
-    posts_a = np.asarray(posts, dtype=np.float64)
+    runs = [run_precision(t, thr) for t, thr in zip(tables, thresholds, strict=True)]
+    posts = np.array(
+        [
+            np.nan if r["post_convergence_error_m"] is None else r["post_convergence_error_m"]
+            for r in runs
+        ]
+    )
     return {
         "experiment": experiment,
         "system": system,
         "database": FRONTIER_SYSTEMS.get(system, system),
-        "n_runs": len(tables),
-        "n_converged": int(np.isfinite(posts_a).sum()),
+        "n_runs": len(runs),
+        "n_converged": int(np.isfinite(posts).sum()),
         "n_embeddings": int(n_embeddings),
         "bytes": int(nbytes),
-        "final_error_m": float(np.median(finals)),
-        "post_convergence_error_m": float(np.nanmedian(posts_a))
-        if np.isfinite(posts_a).any()
+        "final_error_m": float(np.median([r["final_error_m"] for r in runs])),
+        "post_convergence_error_m": float(np.nanmedian(posts))
+        if np.isfinite(posts).any()
         else np.nan,
-        "similarity_ms": 1e3 * float(np.median(sims)),
-        "fine_ms": 1e3 * float(np.median(fines)),
+        "similarity_ms": 1e3 * float(np.median([r["t_similarity_s"] for r in runs])),
+        "fine_ms": 1e3 * float(np.median([np.nan_to_num(r["t_fine_s"]) for r in runs])),
     }
 
 

@@ -28,6 +28,7 @@ when the stage is on: when the mass within one tile of the estimate reaches a th
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -91,12 +92,18 @@ class FineMeasurement:
         x0, y1 = self.origin_xy
         return (x0, y1 - (rows - 1) * self.step_m, x0 + (cols - 1) * self.step_m, y1)
 
+    @functools.cached_property
+    def s_max(self) -> float:
+        """The largest crop similarity (``z``'s reference)."""
+        return float(self.similarities.max())
+
     def node_log_likelihood(self) -> np.ndarray:
         """``(rows, cols)`` float64 log-likelihood at the nodes."""
-        return self._log_n(self.similarities.max() - self.similarities)
+        return self._log_n(self.s_max - self.similarities)
 
-    def outside_log_likelihood(self) -> float:
-        """The value off the lattice: ``log`` of the nodes' mean likelihood."""
+    @functools.cached_property
+    def outside(self) -> float:
+        """The value off the lattice: ``log`` of the nodes' mean likelihood (computed once)."""
         ll = self.node_log_likelihood().ravel()
         top = float(ll.max())
         return top + math.log(float(np.mean(np.exp(ll - top))))
@@ -129,8 +136,8 @@ class FineMeasurement:
         interface both filters call, the particle filter at its particles and the grid filter at
         its cells."""
         values, inside = self.interpolate(xy)
-        ll = self._log_n(self.similarities.max() - values)
-        ll[~inside] = self.outside_log_likelihood()
+        ll = self._log_n(self.s_max - values)
+        ll[~inside] = self.outside
         return ll
 
     def best_xy(self) -> np.ndarray:
@@ -145,7 +152,7 @@ def fine_z(measurement: FineMeasurement, xy: np.ndarray) -> np.ndarray:
     values, inside = measurement.interpolate(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
     if not np.all(inside):
         raise ValueError(f"{int((~inside).sum())} points lie outside the crop lattice")
-    return measurement.similarities.max() - values
+    return measurement.s_max - values
 
 
 @dataclass(frozen=True)

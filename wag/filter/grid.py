@@ -364,7 +364,7 @@ class GridFilter:
         if c_lo >= c_hi or r_lo >= r_hi:
             return False  # no cell on the lattice: the factor is the same everywhere
         cells = self._xy.reshape(self.rows, self.cols, 2)[r_lo:r_hi, c_lo:c_hi].reshape(-1, 2)
-        ll = fine.log_likelihood_xy(cells) - fine.outside_log_likelihood()
+        ll = fine.log_likelihood_xy(cells) - fine.outside
         block = self._p[r_lo:r_hi, c_lo:c_hi]
         before = block.copy()
         block *= np.exp(np.minimum(ll, 700.0)).reshape(block.shape)
