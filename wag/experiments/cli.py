@@ -81,6 +81,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--overwrite", action="store_true", help="redo runs whose outputs are up to date"
     )
+    from wag.distributed import add_ray_options
+
+    add_ray_options(p, "each (experiment, system, seed) run as a Ray task")
     p.set_defaults(func=cmd_run)
 
     t = sub.add_parser("table")
@@ -261,12 +264,14 @@ def _check_outputs(runs_dir: Path) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from wag.distributed import ray_settings
     from wag.experiments.presets import EXPERIMENTS, SYSTEMS, make_config
     from wag.experiments.protocol import check_unseen
     from wag.experiments.runner import run_many
     from wag.experiments.seeding import parse_seeds
     from wag.experiments.table import results_text
 
+    ray = ray_settings(args)  # before any work: Ray installed, the options consistent
     experiments = _names(args.experiments, EXPERIMENTS, EXPERIMENT_GROUPS, "experiment")
     systems = _names(args.system, SYSTEMS, {"all": list(SYSTEMS)}, "system")
     try:
@@ -280,25 +285,30 @@ def cmd_run(args: argparse.Namespace) -> int:
     check_unseen(confs, args.allow_train_world)  # every configuration checked before any work
     _check_outputs(args.runs_dir)
     t0 = time.perf_counter()
-    outcomes = []
-    for o in per_world:
-        outcomes += run_many(
-            experiments,
-            systems,
-            seeds,
-            args.runs_dir,
-            o,
-            overwrite=args.overwrite,
-            rerun=args.rerun,
-            progress=not args.quiet,
-            allow_train_world=args.allow_train_world,
-        )
+    outcomes = run_many(  # every world's runs in one sweep (one pool of Ray tasks with --ray)
+        experiments,
+        systems,
+        seeds,
+        args.runs_dir,
+        per_world,
+        overwrite=args.overwrite,
+        rerun=args.rerun,
+        progress=not args.quiet,
+        allow_train_world=args.allow_train_world,
+        executor=None if ray is None else _ray_sweep(ray),
+    )
     print(
         f"\n{_made_and_reused(outcomes)} in {time.perf_counter() - t0:.1f} s; "
         f"outputs under {args.runs_dir}/\n"
     )
     print(results_text(args.runs_dir, experiments))
     return 0
+
+
+def _ray_sweep(ray: dict) -> object:
+    from wag.experiments.sweep import RaySweep
+
+    return RaySweep(ray["address"], ray["num_cpus"])
 
 
 def _with_world(overrides: dict, seed: int) -> dict:

@@ -24,6 +24,7 @@ import functools
 import hashlib
 import json
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -686,8 +687,33 @@ def prewarm(confs: list[dict[str, Any]], progress: bool = True) -> None:
             )
 
 
-def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
-    """Build (or load from the caches) what :func:`wag.experiments.loop.localize` consumes."""
+def database_for(conf: dict[str, Any], progress: bool = True) -> tuple[Any, np.ndarray]:
+    """``(grid, (n_cells, D) float32)``: the run's database, the world's tile database
+    (:func:`tile_database`) or a denser one (:func:`wag.experiments.dense.dense_database`) with
+    its cell grid, built or loaded from the caches."""
+    world = world_for(conf["world"]["preset"], conf["world"]["seed"])
+    name = conf["system"]["checkpoint"]
+    model, _ = checkpoint_for(name)
+    db = conf["system"].get("database")
+    if db:  # a denser database than one image per tile
+        from wag.experiments.dense import dense_database
+
+        stride, footprint = float(db["stride_m"]), float(db["footprint_m"])
+        folder = dense_folder(world, model, stride, footprint)
+        return dense_database(world, model, stride, footprint, progress, folder)
+    return world.grid, tile_database(world, {name: model}, int(model.config.aerial_px), progress)[
+        name
+    ]
+
+
+def prepare_inputs(
+    conf: dict[str, Any], progress: bool = True, database: tuple[Any, np.ndarray] | None = None
+) -> RunInputs:
+    """Build (or load from the caches) what :func:`wag.experiments.loop.localize` consumes.
+
+    ``database``: the ``(grid, embeddings)`` of :func:`database_for`, when the caller has it
+    already (a Ray task gets it from the object store); by default it is built or loaded here.
+    """
     from wag.nn.embed import model_identity
     from wag.similarity import TileEmbeddings
 
@@ -702,19 +728,10 @@ def prepare_inputs(conf: dict[str, Any], progress: bool = True) -> RunInputs:
     t0 = time.perf_counter()
     emb = conf["embedding"]
     tile_px = int(model.config.aerial_px)
-    db = conf["system"].get("database")
-    grid = world.grid
-    if db:  # a denser database than one image per tile (wag.experiments.dense)
-        from wag.experiments.dense import dense_database
-
-        stride, footprint = float(db["stride_m"]), float(db["footprint_m"])
-        folder = dense_folder(world, model, stride, footprint)
-        grid, e = dense_database(world, model, stride, footprint, progress, folder)
-    else:
-        e = tile_database(world, {conf["system"]["checkpoint"]: model}, tile_px, progress)[
-            conf["system"]["checkpoint"]
-        ]
-    tiles = TileEmbeddings(e, dtype=emb["storage_dtype"])
+    grid, e = database_for(conf, progress) if database is None else database
+    with warnings.catch_warnings():  # one shared from Ray's object store is read-only: no copy
+        warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
+        tiles = TileEmbeddings(e, dtype=emb["storage_dtype"])
     timings["tile_embeddings"] = time.perf_counter() - t0
 
     size = tuple(int(v) for v in model.config.pano_hw)

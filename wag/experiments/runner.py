@@ -53,6 +53,8 @@ DATA_FILES = ("table", "clouds", "rrd")
 Prepare = Callable[[dict[str, Any]], RunInputs]
 Odometry = Callable[[np.ndarray, float, np.random.Generator], np.ndarray]
 Fingerprint = Callable[[dict[str, Any]], dict[str, Any]]
+#: ``(plan, runs_dir, *, overwrite, progress, log, odometry) -> [RunOutcome]`` (:func:`run_many`)
+Executor = Callable[..., Sequence["RunOutcome"]]
 
 
 def run_paths(
@@ -377,7 +379,7 @@ def run_many(
     systems: Iterable[str],
     seeds: Iterable[int] | Callable[[dict[str, Any]], Iterable[int]],
     runs_dir: str | Path = "runs",
-    overrides: dict[str, Any] | None = None,
+    overrides: dict[str, Any] | Sequence[dict[str, Any]] | None = None,
     *,
     overwrite: bool = False,
     rerun: bool | Literal["first"] = True,
@@ -387,12 +389,15 @@ def run_many(
     odometry: Odometry | None = None,
     fingerprint: Fingerprint | None = None,
     allow_train_world: bool = False,
+    executor: Executor | None = None,
 ) -> list[RunOutcome]:
     """Every (experiment, system, seed); the inputs of one (experiment, system) are prepared once
     and reused across its seeds. Returns one :class:`RunOutcome` per run, in order (``ran`` is
     ``False`` for a finished run that was reused).
 
     Args:
+        overrides: settings over the presets, or a list of them (each world of
+            ``--world-seeds``): every (experiment, system) for each, in that order.
         seeds: the seed numbers, or ``conf -> seeds`` to choose them per configuration.
         rerun: write Rerun recordings for every run, none, or ``"first"``: the first seed of
             each configuration only.
@@ -404,6 +409,11 @@ def run_many(
             :func:`wag.experiments.inputs.fingerprint`).
         allow_train_world: run a network in a world it was trained or validated on (a seen-city
             reference); by default such a run is refused (:mod:`wag.experiments.protocol`).
+        executor: runs the plan elsewhere instead of one by one here: ``executor(plan,
+            runs_dir, overwrite=, progress=, log=, odometry=) -> outcomes``, the plan
+            ``[(conf, fingerprint, [(seed, with_rrd), ...]), ...]``; e.g.
+            :class:`wag.experiments.sweep.RaySweep`, one Ray task per run, the same files as a
+            local run. Not with a custom ``prepare`` (the executor prepares the inputs).
     Other arguments as in :func:`run_experiment`.
     """
     if rerun not in (True, False, "first"):
@@ -411,7 +421,8 @@ def run_many(
     experiments, systems = list(experiments), list(systems)
     if fingerprint is None:
         from wag.experiments.inputs import fingerprint
-    confs = [make_config(e, s, overrides) for e in experiments for s in systems]
+    each = [overrides] if overrides is None or isinstance(overrides, dict) else list(overrides)
+    confs = [make_config(e, s, o) for o in each for e in experiments for s in systems]
     if prepare is None:  # the world's tiles and the shipped or named checkpoints
         from wag.experiments.protocol import check_unseen
 
@@ -428,6 +439,8 @@ def run_many(
                 [(k, rerun is True or (rerun == "first" and not i)) for i, k in enumerate(ks)],
             )
         )
+    if executor is not None and prepare is not None:
+        raise ValueError("run_many(executor=...) prepares the inputs itself: drop prepare")
     if prepare is None:
         from wag.experiments.inputs import prepare_inputs, prewarm
 
@@ -440,6 +453,12 @@ def run_many(
         if todo:
             prewarm(todo, progress)  # each world's tiles rendered once for every network
         prepare = functools.partial(prepare_inputs, progress=progress)
+    if executor is not None:
+        return list(
+            executor(
+                plan, runs_dir, overwrite=overwrite, progress=progress, log=log, odometry=odometry
+            )
+        )
     out: list[RunOutcome] = []
     for conf, fp, runs in plan:
         once = functools.cache(functools.partial(prepare, conf))  # prepared for the first run

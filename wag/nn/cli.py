@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import os
 import shutil
 import sys
 import time
@@ -115,6 +117,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--no-map", action="store_true", help="with --out: do not store the map in the database"
     )
     p.add_argument("--no-progress", action="store_true")
+    from wag.distributed import add_ray_options
+
+    add_ray_options(p, "embed the tiles with Ray Data, one network per actor (GPUs if any)")
+    p.add_argument(
+        "--workers", type=int, default=None, help="with --ray: actors (default one per CPU or GPU)"
+    )
     p.set_defaults(func=cmd_embed)
 
 
@@ -284,11 +292,17 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_embed(args: argparse.Namespace) -> int:
+    from wag.distributed import ray_settings
     from wag.nn.checkpoint import load_checkpoint
     from wag.nn.embed import default_cache_dir, embed_tiles
 
     if args.batch < 1:
         raise UserError(f"--batch {args.batch}: must be at least 1")
+    if args.workers is not None and (args.workers < 1 or not args.ray):
+        raise UserError(f"--workers {args.workers}: a positive number, with --ray")
+    ray = ray_settings(args)
+    if ray is not None and (args.route is not None or args.out):
+        raise UserError("--ray embeds the tile cache; drop --route/--out (run those without it)")
     if args.out:
         check_writable_file(args.out, "--out")
         if args.route is None and Path(args.out).suffix != ".npz":
@@ -310,6 +324,28 @@ def cmd_embed(args: argparse.Namespace) -> int:
         return _embed_database(args, world)
     size = model.config.aerial_px
     folder = Path(args.cache_dir) if args.cache_dir else default_cache_dir(world, model, size)
+    runner = None
+    if ray is not None:
+        from wag.distributed import RayTileEmbedder, connect, world_spec_of
+        from wag.nn.data import world_identity
+        from wag.nn.embed import model_identity
+
+        connect(ray["address"], ray["num_cpus"])
+        env = {"WAG_DATA": os.environ["WAG_DATA"]} if "WAG_DATA" in os.environ else {}
+        expect = {**world_identity(world), **model_identity(model), "env": env}
+        runner = RayTileEmbedder(
+            {
+                **world_spec_of(world),
+                "name": args.world,
+                "seed": args.seed,
+                "difficulty": args.difficulty,
+            },
+            str(args.ckpt),
+            expect,
+            size,
+            batch=args.batch,
+            workers=args.workers,
+        )
     t0 = time.perf_counter()
     emb, emeta = embed_tiles(
         world,
@@ -318,18 +354,18 @@ def cmd_embed(args: argparse.Namespace) -> int:
         cache_dir=folder,
         progress=not args.no_progress,
         batch=args.batch,
+        runner=runner,
     )
-    print(
-        json.dumps(
-            {
-                "tiles": int(emb.shape[0]),
-                "dim": int(emb.shape[1]),
-                "seconds": round(time.perf_counter() - t0, 1),
-                "cache": str(folder),
-            },
-            indent=1,
-        )
-    )
+    info = {
+        "tiles": int(emb.shape[0]),
+        "dim": int(emb.shape[1]),
+        "seconds": round(time.perf_counter() - t0, 1),
+        "cache": str(folder),
+        "embeddings_sha256": hashlib.sha256(emb.tobytes()).hexdigest(),
+    }
+    if runner is not None:
+        info["ray"] = {k: runner.stats.get(k) for k in ("workers", "tiles")}
+    print(json.dumps(info, indent=1))
     return 0
 
 

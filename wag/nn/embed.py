@@ -15,7 +15,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -34,6 +34,11 @@ if TYPE_CHECKING:  # for annotations only: this module needs no world code to im
 
 CHUNK_TILES = 4096
 CACHE_FORMAT = "wag-tile-embeddings-v1"
+
+#: ``(todo, save, bar)``: embed each ``(chunk number, flat tile indices)`` of ``todo`` (the
+#: chunks of :data:`CHUNK_TILES` tiles the cache lacks, in order) and call ``save(chunk, (n, D)
+#: float32)`` as each one is done, advancing ``bar`` by its tiles (:func:`embed_tiles`).
+ChunkRunner = Callable[[list[tuple[int, np.ndarray]], Callable[[int, np.ndarray], Any], Any], None]
 
 
 class EmbeddingCacheError(ValueError):
@@ -100,6 +105,7 @@ def embed_tiles(
     indices: np.ndarray | None = None,
     batch: int = 256,
     bar: Any = None,
+    runner: ChunkRunner | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Embed grid tiles of ``world`` with the aerial branch, with one progress bar over all the
     tiles (its ETA counts only the tiles still to embed: cached chunks start it further on).
@@ -114,6 +120,10 @@ def embed_tiles(
         batch: tiles rendered and embedded at once.
         bar: an open progress bar (``tqdm``) to advance by one per tile embedded here, instead
             of drawing one (the caller counts the cached tiles); ``progress`` is then ignored.
+        runner: embeds the chunks the cache lacks somewhere else (:data:`ChunkRunner`, e.g.
+            :class:`wag.distributed.RayTileEmbedder`), saving each through the callback it
+            is given (atomically, checked); the chunks are then read back, so the final file is
+            the one the local path writes. With a cache folder only.
 
     Returns:
         ``(E, meta)``: ``E`` ``(len(indices), D)`` float32 L2-normalised rows in the order of
@@ -142,6 +152,8 @@ def embed_tiles(
         "indices_sha256": hashlib.sha256(idx.tobytes()).hexdigest(),
     }
     if cache_dir is False:
+        if runner is not None:
+            raise ValueError("embed_tiles(runner=...) writes a cache: give a cache_dir")
         with _own_bar(bar, len(idx), 0, progress) as b:
             return _embed_range(world, model, idx, size_px, batch, b), meta
     folder = (
@@ -160,18 +172,17 @@ def embed_tiles(
     if final.exists():
         return _load_final(final, meta_path, meta), meta
     chunks = [idx[start : start + CHUNK_TILES] for start in range(0, len(idx), CHUNK_TILES)]
-    cached = sum(len(sub) for c, sub in enumerate(chunks) if (folder / f"part{c:05d}.npy").exists())
+    parts_at = [folder / f"part{c:05d}.npy" for c in range(len(chunks))]
+    cached = sum(len(sub) for sub, part in zip(chunks, parts_at) if part.exists())
     parts = []
     with _own_bar(bar, len(idx), cached, progress) as b:
+        if runner is not None:  # the missing chunks elsewhere (wag.distributed), then from disk
+            todo = [(c, sub) for c, sub in enumerate(chunks) if not parts_at[c].exists()]
+            runner(todo, lambda c, e: save_npy(parts_at[c], _checked_part(e, chunks[c], meta)), b)
         for c, sub in enumerate(chunks):
-            part = folder / f"part{c:05d}.npy"
+            part = parts_at[c]
             if part.exists():
-                e = np.load(part)
-                if e.shape != (len(sub), meta["dim"]) or e.dtype != np.float32:
-                    raise EmbeddingCacheError(
-                        f"embedding cache part {part} has shape {e.shape} {e.dtype}, expected "
-                        f"({len(sub)}, {meta['dim']}) float32; delete {folder} and rerun"
-                    )
+                e = _checked_part(np.load(part), sub, meta, part, folder)
             else:
                 e = _embed_range(world, model, sub, size_px, batch, b)
                 save_npy(part, e)
@@ -211,6 +222,20 @@ def _embed_range(
         out[rows] = embed_aerial_images(model, images, batch)
         bar.update(len(flat))
     return out
+
+
+def _checked_part(
+    e: np.ndarray, sub: np.ndarray, meta: dict, part: Path | None = None, folder: Path | None = None
+) -> np.ndarray:
+    """``e`` if it is a ``(len(sub), D)`` float32 chunk, else :class:`EmbeddingCacheError`."""
+    if e.shape != (len(sub), meta["dim"]) or e.dtype != np.float32:
+        where = f"embedding cache part {part}" if part is not None else "an embedded chunk"
+        fix = f"; delete {folder} and rerun" if folder is not None else ""
+        raise EmbeddingCacheError(
+            f"{where} has shape {e.shape} {e.dtype}, expected ({len(sub)}, {meta['dim']}) "
+            f"float32{fix}"
+        )
+    return e
 
 
 def _check_meta(meta_path: Path, expected: dict) -> None:

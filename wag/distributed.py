@@ -1,0 +1,277 @@
+"""Scale out on Ray: the tile database with Ray Data, experiment sweeps with Ray tasks.
+
+Two jobs outgrow one machine, and both are embarrassingly parallel:
+
+* **Embedding a tile database** (``wag embed WORLD CKPT --ray``). The tile indices are a Ray
+  dataset, one block per cache chunk of :data:`wag.nn.embed.CHUNK_TILES` tiles. A pool of actors,
+  one network each (on a GPU when the cluster has them), renders or loads each chunk's tiles
+  and embeds them with exactly the code of the local path (:func:`wag.nn.embed._embed_range`,
+  the same batches). The driver saves each chunk atomically into the cache as it arrives, and
+  :func:`wag.nn.embed.embed_tiles` assembles the same final file, with the same sha256, as a
+  local run. A killed job keeps the chunks already saved; the next one embeds only the rest.
+* **Sweeps** (``wag run ... --ray``). Each (experiment, system, seed) run is one Ray task that
+  calls the runner of a local run (:func:`wag.experiments.runner._run`) and writes the same
+  files. Each tile database is read once by the driver and put in Ray's object store: the
+  tasks of a node map that one shared copy (read-only, zero-copy), not one per run. Finished
+  runs are skipped, as locally.
+
+Both need the data root (``$WAG_DATA``) and the outputs on storage every node mounts at the same
+path (an NFS or cluster file system): the workers read the caches and write the runs there. A
+node that lacks them fails its task with an error naming the path and the fix
+(:func:`check_shared`); a run whose summary the driver cannot see afterwards says the same.
+
+Ray is an optional extra: ``pip install -e '.[distributed]'`` (``make test`` installs it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import time
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wag.errors import UserError
+
+INSTALL_HINT = "pip install -e '.[distributed]'"
+
+
+def require_ray() -> Any:
+    """The ``ray`` module, or a :class:`UserError` that says how to install it."""
+    try:
+        import ray
+        import ray.data  # noqa: F401  (the [data] extra)
+    except ImportError:
+        raise UserError(
+            f"--ray needs Ray, an optional extra: {INSTALL_HINT} (or pip install 'ray[data]')"
+        ) from None
+    return ray
+
+
+def connect(address: str | None = None, num_cpus: int | None = None) -> Any:
+    """Connect to the Ray cluster at ``address`` (``host:port`` of ``ray start --head``, or
+    ``auto``), or start a local one with ``num_cpus`` CPUs (default: all) when ``address`` is
+    ``None`` and ``$RAY_ADDRESS`` is unset. Already connected: the same session is used."""
+    ray = require_ray()
+    if ray.is_initialized():
+        return ray
+    kwargs: dict[str, Any] = dict(
+        include_dashboard=False, logging_level="ERROR", configure_logging=True
+    )
+    if address is None and not os.environ.get("RAY_ADDRESS"):
+        kwargs["num_cpus"] = num_cpus
+    try:
+        ray.init(address=address, **kwargs)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        where = address or os.environ.get("RAY_ADDRESS") or "a new local instance"
+        why = " ".join(str(exc).split())[:300]
+        raise UserError(
+            f"--address {where}: could not connect to Ray ({why}); start a cluster with "
+            "`ray start --head` and pass the address it prints (host:6379)"
+        ) from None
+    ctx = ray.data.DataContext.get_current()
+    ctx.enable_progress_bars = False  # wag draws its own bar
+    with _quiet():
+        ctx.print_on_execution_start = False
+    return ray
+
+
+def cluster_size(ray: Any) -> tuple[int, int]:
+    """``(CPUs, GPUs)`` of the connected cluster."""
+    res = ray.cluster_resources()
+    return int(res.get("CPU", 0)), int(res.get("GPU", 0))
+
+
+def check_shared(path: str | Path, what: str, write: bool = False) -> Path:
+    """``path`` as it is on this node, or a :class:`UserError` saying that ``what`` must be on
+    storage that every node of the cluster mounts at the same path."""
+    p = Path(path)
+    ok = p.is_dir() and (not write or os.access(p, os.W_OK))
+    if not ok:
+        state = "is not writable" if p.is_dir() else "does not exist"
+        raise UserError(
+            f"{what} {p} {state} on node {socket.gethostname()}: with --ray the data root "
+            "($WAG_DATA) and --runs-dir must be on storage every node mounts at the same path "
+            "(e.g. an NFS share); mount it there, or set them to such a path"
+        )
+    return p
+
+
+def add_ray_options(p: argparse.ArgumentParser, what: str) -> None:
+    """``--ray``, ``--address`` and ``--ray-cpus`` (:mod:`wag.distributed`)."""
+    p.add_argument(
+        "--ray",
+        action="store_true",
+        help=f"{what} (the optional extra: pip install -e '.[distributed]'); the data root and "
+        "the outputs must be on storage every node mounts at the same path",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="with --ray: the cluster's address (host:6379 from `ray start --head`, or auto); "
+        "default $RAY_ADDRESS, else a new local instance",
+    )
+    p.add_argument(
+        "--ray-cpus",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --ray and no --address: CPUs of the local instance (default all)",
+    )
+
+
+def ray_settings(args: argparse.Namespace) -> dict | None:
+    """The ``ray=`` argument of :func:`wag.experiments.runner.run_many` from the options, with
+    Ray imported (a clear error if the extra is missing)."""
+    if not args.ray:
+        if args.address is not None or args.ray_cpus is not None:
+            raise UserError("--address and --ray-cpus go with --ray")
+        return None
+    if args.ray_cpus is not None and (args.ray_cpus < 1 or args.address is not None):
+        raise UserError(
+            f"--ray-cpus {args.ray_cpus}: a positive number, for a local instance (no --address)"
+        )
+    require_ray()
+    return {"address": args.address, "num_cpus": args.ray_cpus}
+
+
+class _quiet(warnings.catch_warnings):
+    def __enter__(self) -> Any:
+        out = super().__enter__()
+        warnings.simplefilter("ignore")
+        return out
+
+
+# ---------------------------------------------------------------------------------------------
+# 1. The tile database on Ray Data
+# ---------------------------------------------------------------------------------------------
+
+
+class _TileEmbedder:
+    """One Ray Data actor: the world (built once from its spec) and the network (once, on the
+    actor's GPU if it has one). A batch is one cache chunk of tile indices; the reply holds
+    their embeddings, made by the local path's own function."""
+
+    def __init__(self, world_spec: dict, checkpoint: str, expect: dict, size_px: int, batch: int):
+        from wag.nn.checkpoint import load_checkpoint
+        from wag.nn.data import load_world_from_spec, world_identity
+        from wag.nn.embed import model_identity
+
+        os.environ.update(expect.get("env", {}))
+        self.world = load_world_from_spec(world_spec)
+        device = "cuda" if _has_cuda() else "cpu"
+        self.model, _ = load_checkpoint(checkpoint, device=device)
+        found = {**world_identity(self.world), **model_identity(self.model)}
+        for k in ("world_version", "world_config_sha256", "weights_sha256"):
+            if found.get(k) != expect.get(k):
+                raise UserError(
+                    f"node {socket.gethostname()}: {k} is {found.get(k)!r} here but "
+                    f"{expect.get(k)!r} on the driver; install the same wag and checkpoint "
+                    f"({checkpoint}) on every node"
+                )
+        self.size_px, self.batch = int(size_px), int(batch)
+
+    def __call__(self, rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        from wag.nn.embed import _embed_range
+
+        tiles = np.asarray(rows["tile"], dtype=np.int64)
+        e = _embed_range(self.world, self.model, tiles, self.size_px, self.batch, _NoBar())
+        return {"tile": tiles, "embedding": e}
+
+
+class _NoBar:
+    def update(self, n: int) -> None:
+        pass
+
+
+def _has_cuda() -> bool:
+    import torch
+
+    return bool(torch.cuda.is_available())
+
+
+class RayTileEmbedder:
+    """A :data:`wag.nn.embed.ChunkRunner` on Ray Data: ``embed_tiles(..., runner=this)``.
+
+    Args:
+        world_spec: ``{name, seed, difficulty, overrides}`` of the world
+            (:func:`wag.nn.data.load_world_from_spec`), rebuilt on each actor.
+        checkpoint: the network's name or path, loaded on each actor (the same file must be
+            there: its weights' sha256 is checked against ``expect``).
+        expect: the driver's world and network identity (``world_version``,
+            ``world_config_sha256``, ``weights_sha256``), and ``env`` to set on the actors.
+        size_px, batch: as in :func:`wag.nn.embed.embed_tiles`.
+        workers: actors in the pool (default: one per GPU, else one per CPU of the cluster).
+    """
+
+    def __init__(
+        self,
+        world_spec: dict,
+        checkpoint: str,
+        expect: dict,
+        size_px: int,
+        batch: int = 256,
+        workers: int | None = None,
+    ) -> None:
+        self.world_spec, self.checkpoint, self.expect = world_spec, str(checkpoint), expect
+        self.size_px, self.batch, self.workers = int(size_px), int(batch), workers
+        self.stats: dict[str, Any] = {}
+
+    def __call__(self, todo: list[tuple[int, np.ndarray]], save: Callable, bar: Any) -> None:
+        if not todo:
+            return
+        ray = require_ray()
+        from wag.nn.embed import CHUNK_TILES
+
+        cpus, gpus = cluster_size(ray)
+        n = self.workers or (gpus or max(1, cpus))
+        n = max(1, min(int(n), len(todo)))
+        first = {int(sub[0]): (c, len(sub)) for c, sub in todo}
+        # the tile indices are the dataset: one block per chunk, so a batch is a whole chunk and
+        # its images are embedded in the local path's batches
+        ds = ray.data.from_numpy([sub for _, sub in todo]).rename_columns({"data": "tile"})
+        ds = ds.map_batches(
+            _TileEmbedder,
+            fn_constructor_kwargs=dict(
+                world_spec=self.world_spec,
+                checkpoint=self.checkpoint,
+                expect=self.expect,
+                size_px=self.size_px,
+                batch=self.batch,
+            ),
+            batch_size=CHUNK_TILES,
+            compute=ray.data.ActorPoolStrategy(size=n),
+            num_cpus=1,
+            num_gpus=1 if gpus else 0,
+        )
+        t0 = time.perf_counter()
+        done = 0
+        for out in ds.iter_batches(batch_size=None, batch_format="numpy"):
+            tiles, e = np.asarray(out["tile"]), np.asarray(out["embedding"], dtype=np.float32)
+            start = int(tiles[0])
+            if start not in first or first[start][1] != len(tiles):
+                raise RuntimeError(
+                    f"Ray Data returned a batch of {len(tiles)} tiles from tile {start}, not a "
+                    "whole chunk; rerun (the chunks saved so far are kept)"
+                )
+            c, _ = first[start]
+            save(c, e)
+            bar.update(len(tiles))
+            done += len(tiles)
+        self.stats = {"workers": n, "tiles": done, "seconds": time.perf_counter() - t0}
+
+
+def world_spec_of(world: Any) -> dict:
+    """The spec that rebuilds ``world`` on a worker (synthetic presets and ``real:``/``vigor:``
+    worlds by name)."""
+    return {
+        "name": getattr(world, "spec", None) or getattr(world, "preset", None),
+        "seed": int(getattr(world, "seed", 0) or 0),
+        "difficulty": getattr(world, "difficulty", None),
+        "overrides": getattr(world, "overrides", None),
+    }
