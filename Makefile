@@ -16,13 +16,20 @@ $(STAMP): pyproject.toml | $(BIN)/python
 
 install: $(STAMP)
 
+# the optional extras the tests also cover: Ray (wag embed/run --ray) and FAISS (wag-ivf)
+EXTRAS := $(VENV)/.installed-extras
+$(EXTRAS): $(STAMP)
+	$(BIN)/pip install -q -e '.[test,dev,notebooks,distributed,scale]'
+	touch $(EXTRAS)
+
 ## make lint: `ruff check` (line length 100, E501 on) and `ruff format --check` (nothing rewritten)
 lint: $(STAMP)
 	$(BIN)/ruff check wag tests $(wildcard benchmarks)
 	$(BIN)/ruff format --check wag tests $(wildcard benchmarks)
 
-## make test: install with the test extras, run ruff and the whole pytest suite (the README's test command)
-test: $(STAMP) lint
+## make test: install with the test extras (and Ray and FAISS), run ruff and the whole pytest suite
+## (the README's test command)
+test: $(EXTRAS) lint
 	$(BIN)/python -m pytest
 
 ## make demo: the main job on the built-in defaults

@@ -926,8 +926,8 @@ entries:
       sha256: ede1bef19bd7e91bd8d63e8901d5147334ca8c3135aaa6ac25f6be13b4b7edcb
       size: 17624
     - path: docs/fig_computation.png
-      sha256: 674149e35ef460a182e708cd268146b963865072214e63f4386b2da6031206d9
-      size: 46247
+      sha256: 86a8990e9a54454126a884835b0dfdd42a0c093d6b32debfa24aa593e3fe2c3d
+      size: 46186
     - path: docs/fig_err_conv.png
       sha256: 8719a888edb4e7b5d1e3d851f959d428f1c04a87bd07b4a1d98f36766e6700f3
       size: 19968
@@ -962,8 +962,8 @@ entries:
       sha256: 9313302c768f72d169c997e45b435ac35eaf273e5537103702dfa5d56a91327a
       size: 277914
     - path: docs/fig_scale.png
-      sha256: e6c5dd9fcafd1f63b41a580018ab760877709fa048fb783aac3898bded092d6c
-      size: 31930
+      sha256: e670fe4f9977e8139f43d170e25f51e1f576ccdf0d62e743ddc1e401ee96b627
+      size: 34590
     - path: docs/fig_sensitivity.png
       sha256: c258efeb24b1b5397dd2d991261c4e474520be42334201ac082b50a5f0d5e6bd
       size: 32719
@@ -977,11 +977,14 @@ entries:
       sha256: c584cdbf80c57a4aa382b5f7994b778b98b9b7a553abd7e86f1a7b2cb050d75b
       size: 17599
     - path: docs/table_compute.md
-      sha256: 708dcc473bf6728e0a2a511cf7a3ead2b4690c7e8247f49f6e3fa1d069d90adb
-      size: 932
+      sha256: d552d470834fbf672ef9c75c25154ee25678515afa0944ff7e185bceb4c1091e
+      size: 930
     - path: docs/table_frontier.md
       sha256: 6c95bd833b62b0af7a9164d7a9e53a424acedf08ddb5941abc45c7b5e47511fb
       size: 2165
+    - path: docs/table_ivf.md
+      sha256: 32d9249c687ac03d708f2a71eb75b15d42aee73327c5139625c2727dd80bcc97
+      size: 384
     - path: docs/table_measurement_fit.md
       sha256: a6d54fa2e5575c521d21f183ab829a48002d7adce5e355a4083af34c99ec6b1b
       size: 813
@@ -995,8 +998,8 @@ entries:
       sha256: 90db343f36f865d826c2ef1a6ebef5c1d526d00cf99361a9ff362dccded18f5b
       size: 1259
     - path: docs/table_scale.md
-      sha256: 53c621e55bb2375dd7e135069272a571e1a65f570fffb21b508fc3ca9615e101
-      size: 1127
+      sha256: e9babb20e16669b41233cb3929da99e3814f9f3172e3607c888de836322756b8
+      size: 1580
     - path: docs/table_sensitivity.md
       sha256: 4b3f21205e41a9d0fd0035801006acfc48e5cf9c7d815a0294bf7b1fc8e1fc8b
       size: 1729

@@ -29,6 +29,7 @@ BENCHMARKS: dict[str, list[str]] = {
     "grid": ["bench_grid.py"],
     "scale": ["bench_scale.py"],
     "fine": ["bench_fine.py"],
+    "ray": ["bench_ray.py"],
 }
 
 

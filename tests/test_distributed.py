@@ -40,14 +40,19 @@ def data(tmp_path, monkeypatch):
     return tmp_path
 
 
-def _embedder(world, model, workers=None):
+def _embedder(world, model, workers=None, stages="auto"):
     from wag.distributed import RayTileEmbedder, world_spec_of
     from wag.nn.data import world_identity
     from wag.nn.embed import model_identity
 
     expect = {**world_identity(world), **model_identity(model)}
     return RayTileEmbedder(
-        world_spec_of(world), "trinomial", expect, model.config.aerial_px, workers=workers
+        world_spec_of(world),
+        "trinomial",
+        expect,
+        model.config.aerial_px,
+        workers=workers,
+        stages=stages,
     )
 
 
@@ -88,19 +93,34 @@ def test_ray_tile_database_is_the_local_file_and_resumes(cluster, data, monkeypa
     np.testing.assert_array_equal(got, local)
     assert not list(folder.glob("part*.npy"))
 
+    # two stages (a GPU cluster's layout, forced here on CPUs): render tasks, then the actors
+    two = _embedder(world, model, workers=2, stages=2)
+    embed.embed_tiles(world, model, px, cache_dir=data / "two", progress=False, runner=two)
+    assert two.stats["stages"] == 2 and two.stats["tiles"] == 256
+    assert (data / "two/embeddings.npy").read_bytes() == (
+        data / "local/embeddings.npy"
+    ).read_bytes()
 
-def test_wag_embed_ray_prints_the_local_checksum(cluster, data, capsys):
+
+def test_wag_embed_ray_builds_the_database_wag_run_uses(cluster, data, capsys, monkeypatch):
     from wag.cli import main
+    from wag.experiments import inputs
+    from wag.nn import embed
 
     assert main(["embed", "singapore", "trinomial", "--no-progress"]) == 0
     local = json.loads(capsys.readouterr().out)
     cache = data / "data" / "cache"
-    moved = cache.with_name("cache-local")
-    cache.rename(moved)  # the Ray run starts from an empty cache
+    cache.rename(cache.with_name("cache-local"))  # the Ray run starts from an empty cache
     assert main(["embed", "singapore", "trinomial", "--no-progress", "--ray"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["embeddings_sha256"] == local["embeddings_sha256"]
-    assert out["ray"]["tiles"] == 256 and out["cache"] == local["cache"]
+    assert out["ray"] is True and out["cache"] == local["cache"]
+    # the experiments read that database as it is: nothing is embedded again
+    monkeypatch.setattr(embed, "_embed_range", None)
+    world = inputs.world_for("singapore", 0)
+    model, _ = inputs.checkpoint_for("trinomial")
+    e = inputs.tile_database(world, {"trinomial": model}, model.config.aerial_px, False)
+    assert hashlib.sha256(e["trinomial"].tobytes()).hexdigest() == out["embeddings_sha256"]
 
 
 SWEEP = dict(experiments=["singapore"], systems=["wag", "baseline"], seeds=[0, 1])
@@ -151,8 +171,9 @@ def test_wag_run_ray_and_table(cluster, data, capsys):
     runs = str(data / "runs")
     cmd = ["run", "singapore", "--runs-dir", runs, "--quiet", "--no-rerun", "--ray"]
     cmd += ["--set", "n_particles=2000", "--set", "max_steps=4"]
-    assert main(cmd) == 0
+    assert main(cmd) == 0  # an empty data root: the tile database is embedded on Ray first
     assert "1 run made" in capsys.readouterr().out
+    assert list((data / "data" / "cache" / "embeddings").rglob("block000/embeddings.npy"))
     assert main(["table", "--runs-dir", runs, "singapore"]) == 0
     assert "singapore" in capsys.readouterr().out
 

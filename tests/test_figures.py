@@ -7,6 +7,7 @@ import math
 import time
 
 import numpy as np
+import pandas as pd
 import pytest
 from PIL import Image
 from scipy import stats
@@ -382,13 +383,19 @@ def test_cli_writes_the_compute_figures_and_rejects_unknown_groups(tmp_path, cap
         "fig_frontier.png",
         "fig_scale.png",
         "fig_storage.png",
+        "runs",  # the approximate-maximum study's quick runs (Singapore, wag and wag-ivf)
         "table_compute.csv",
         "table_compute.md",
         "table_frontier.csv",
         "table_frontier.md",
+        "table_ivf.csv",
+        "table_ivf.md",
         "table_scale.csv",
         "table_scale.md",
     ]
+    ivf = pd.read_csv(tmp_path / "table_ivf.csv")
+    assert ivf["system"].tolist() == ["wag", "wag-ivf"] and (ivf["runs"] == 3).all()
+    assert ivf.loc[0, "steps_max_short_pct"] == 0 and ivf.loc[0, "largest_gap"] == 0
     assert main(["figures", "-o", str(tmp_path), "--only", "bogus"]) == 2
     assert "unknown group" in capsys.readouterr().err
 

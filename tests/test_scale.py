@@ -34,6 +34,13 @@ def test_measure_scale_rows_and_the_figure() -> None:
         assert r["table_mb_table"] * 1e6 == pytest.approx((r["n_tiles"] + 1) * 8)  # float64
         assert r["table_mb_particles"] == 0.0
         assert r["area_km2"] == pytest.approx(r["n_tiles"] * 0.0036)
+        # the step at the occupied tiles only: exact max (the full pass) or the IVF index's
+        occ = r["filter_ms_occupied"]
+        assert r["step_ms_occupied_exact"] == pytest.approx(r["similarity_ms"] + occ)
+        assert r["step_ms_occupied_ivf"] == pytest.approx(r["max_ms_ivf"] + occ)
+        nlist = 16  # the default for maps this small
+        assert r["index_mb"] * 1e6 == r["n_tiles"] * 4 + nlist * 128 * 4 + (nlist + 1) * 8
+        assert 0 < r["ivf_scanned"] <= r["n_tiles"] and r["ivf_found_max"] in (0.0, 1.0)
     frame = scale_frame(rows)
     assert len(frame) == 6 and frame["n_tiles"].tolist() == [256] * 3 + [1024] * 3
     fig = fig_scale(rows)
@@ -46,6 +53,8 @@ def test_measure_scale_rows_and_the_figure() -> None:
         lines["filter step, likelihood=particles"].get_ydata(),
         [r["filter_ms_particles"] for r in rows[0::3]],
     )
+    ivf = next(v for k, v in lines.items() if k.startswith("whole step, approximate"))
+    np.testing.assert_allclose(ivf.get_ydata(), [r["step_ms_occupied_ivf"] for r in rows[2::3]])
     mem = {ln.get_label(): ln for ln in bx.lines}
     np.testing.assert_allclose(
         mem["embeddings, float32"].get_ydata(), [r["embeddings_mb"] for r in rows[0::3]]

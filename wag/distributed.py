@@ -26,11 +26,12 @@ Ray is an optional extra: ``pip install -e '.[distributed]'`` (``make test`` ins
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import socket
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +79,8 @@ def connect(address: str | None = None, num_cpus: int | None = None) -> Any:
     ctx.enable_progress_bars = False  # wag draws its own bar
     with _quiet():
         ctx.print_on_execution_start = False
+    for name in ("ray.data", "ray.data._internal"):  # "execution finished", "bars disabled"
+        logging.getLogger(name).setLevel(logging.ERROR)
     return ray
 
 
@@ -152,36 +155,98 @@ class _quiet(warnings.catch_warnings):
 # ---------------------------------------------------------------------------------------------
 
 
-class _TileEmbedder:
-    """One Ray Data actor: the world (built once from its spec) and the network (once, on the
-    actor's GPU if it has one). A batch is one cache chunk of tile indices; the reply holds
-    their embeddings, made by the local path's own function."""
+#: A worker process's worlds by spec (the render tasks of stage one reuse them).
+_WORLDS: dict[str, Any] = {}
 
-    def __init__(self, world_spec: dict, checkpoint: str, expect: dict, size_px: int, batch: int):
+
+def _world(spec: dict, expect: dict) -> Any:
+    """The world of ``spec`` in this worker process, built once and checked against the
+    driver's checksum (``expect``)."""
+    import json
+
+    from wag.nn.data import load_world_from_spec, world_identity
+
+    key = json.dumps(spec, sort_keys=True, default=str)
+    if key not in _WORLDS:
+        os.environ.update(expect.get("env", {}))
+        world = load_world_from_spec(spec)
+        _same(world_identity(world), expect, ("world_version", "world_config_sha256"), spec)
+        _WORLDS.clear()  # one world at a time: its chunk caches hold memory
+        _WORLDS[key] = world
+    return _WORLDS[key]
+
+
+def _same(found: dict, expect: dict, keys: Sequence[str], what: Any) -> None:
+    for k in keys:
+        if found.get(k) != expect.get(k):
+            raise UserError(
+                f"node {socket.gethostname()}: {k} is {found.get(k)!r} here but "
+                f"{expect.get(k)!r} on the driver ({what}); install the same wag and "
+                "checkpoints on every node"
+            )
+
+
+def _render_chunk(rows: dict[str, np.ndarray], spec: dict, expect: dict, size_px: int, batch: int):
+    """Stage one of the two-stage pipeline (a Ray Data task on a CPU): one chunk's tile images,
+    in the batches the world yields them (``group``), as :func:`wag.nn.embed._embed_range`
+    embeds them."""
+    world = _world(spec, expect)
+    tiles, images, groups = [], [], []
+    chunk = np.asarray(rows["tile"], dtype=np.int64)
+    for g, (flat, img) in enumerate(world.iter_tiles(size_px=size_px, indices=chunk, batch=batch)):
+        tiles.append(np.asarray(flat, dtype=np.int64))
+        images.append(np.asarray(img))
+        groups.append(np.full(len(flat), g, dtype=np.int32))
+    return {
+        "tile": np.concatenate(tiles),
+        "image": np.concatenate(images),
+        "group": np.concatenate(groups),
+        "order": chunk,  # the chunk's own order, for the reply
+    }
+
+
+class _TileEmbedder:
+    """One Ray Data actor with one network (on the actor's GPU if it has one). A batch is one
+    cache chunk: its tile indices (``rendered=False``: the actor renders them too, with the
+    local path's own function) or its images from :func:`_render_chunk` (embedded in the same
+    groups). The reply is the chunk's embeddings in the chunk's order."""
+
+    def __init__(
+        self,
+        world_spec: dict,
+        checkpoint: str,
+        expect: dict,
+        size_px: int,
+        batch: int,
+        rendered: bool = False,
+    ):
         from wag.nn.checkpoint import load_checkpoint
-        from wag.nn.data import load_world_from_spec, world_identity
         from wag.nn.embed import model_identity
 
         os.environ.update(expect.get("env", {}))
-        self.world = load_world_from_spec(world_spec)
+        self.spec, self.expect, self.rendered = world_spec, expect, bool(rendered)
         device = "cuda" if _has_cuda() else "cpu"
         self.model, _ = load_checkpoint(checkpoint, device=device)
-        found = {**world_identity(self.world), **model_identity(self.model)}
-        for k in ("world_version", "world_config_sha256", "weights_sha256"):
-            if found.get(k) != expect.get(k):
-                raise UserError(
-                    f"node {socket.gethostname()}: {k} is {found.get(k)!r} here but "
-                    f"{expect.get(k)!r} on the driver; install the same wag and checkpoint "
-                    f"({checkpoint}) on every node"
-                )
+        _same(model_identity(self.model), expect, ("weights_sha256",), checkpoint)
         self.size_px, self.batch = int(size_px), int(batch)
 
     def __call__(self, rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        from wag.nn.embed import _embed_range
+        from wag.nn.embed import _embed_range, embed_aerial_images
 
-        tiles = np.asarray(rows["tile"], dtype=np.int64)
-        e = _embed_range(self.world, self.model, tiles, self.size_px, self.batch, _NoBar())
-        return {"tile": tiles, "embedding": e}
+        if not self.rendered:
+            tiles = np.asarray(rows["tile"], dtype=np.int64)
+            world = _world(self.spec, self.expect)
+            e = _embed_range(world, self.model, tiles, self.size_px, self.batch, _NoBar())
+            return {"tile": tiles, "embedding": e}
+        order = np.asarray(rows["order"], dtype=np.int64)
+        pos = {int(t): k for k, t in enumerate(order)}
+        out = np.zeros((len(order), self.model.config.dim), np.float32)
+        tiles, groups, images = rows["tile"], rows["group"], rows["image"]
+        for g in np.unique(groups):  # the world's batches, in its order
+            sel = np.flatnonzero(groups == g)
+            e = embed_aerial_images(self.model, images[sel], self.batch)
+            out[[pos[int(t)] for t in tiles[sel]]] = e
+        return {"tile": order, "embedding": out}
 
 
 class _NoBar:
@@ -207,6 +272,11 @@ class RayTileEmbedder:
             ``world_config_sha256``, ``weights_sha256``), and ``env`` to set on the actors.
         size_px, batch: as in :func:`wag.nn.embed.embed_tiles`.
         workers: actors in the pool (default: one per GPU, else one per CPU of the cluster).
+        stages: ``1``: each actor renders and embeds its chunk (a CPU cluster: no images
+            through the object store, and no render task waiting for a CPU the actors hold);
+            ``2``: rendering or loading in Ray Data tasks on the CPUs, the network in actors on
+            the GPUs (``num_cpus=0``), so the GPUs never render; ``"auto"``: 2 when the
+            cluster has GPUs. Both embed each chunk in the local path's batches.
     """
 
     def __init__(
@@ -217,9 +287,13 @@ class RayTileEmbedder:
         size_px: int,
         batch: int = 256,
         workers: int | None = None,
+        stages: int | str = "auto",
     ) -> None:
+        if stages not in (1, 2, "auto"):
+            raise ValueError(f"stages must be 1, 2 or 'auto'; got {stages!r}")
         self.world_spec, self.checkpoint, self.expect = world_spec, str(checkpoint), expect
         self.size_px, self.batch, self.workers = int(size_px), int(batch), workers
+        self.stages = stages
         self.stats: dict[str, Any] = {}
 
     def __call__(self, todo: list[tuple[int, np.ndarray]], save: Callable, bar: Any) -> None:
@@ -231,22 +305,32 @@ class RayTileEmbedder:
         cpus, gpus = cluster_size(ray)
         n = self.workers or (gpus or max(1, cpus))
         n = max(1, min(int(n), len(todo)))
+        stages = (2 if gpus else 1) if self.stages == "auto" else int(self.stages)
         first = {int(sub[0]): (c, len(sub)) for c, sub in todo}
         # the tile indices are the dataset: one block per chunk, so a batch is a whole chunk and
         # its images are embedded in the local path's batches
         ds = ray.data.from_numpy([sub for _, sub in todo]).rename_columns({"data": "tile"})
+        args = dict(
+            world_spec=self.world_spec,
+            checkpoint=self.checkpoint,
+            expect=self.expect,
+            size_px=self.size_px,
+            batch=self.batch,
+        )
+        if stages == 2:  # render (or load) on the CPUs, embed on the GPUs
+            ds = ds.map_batches(
+                _render_chunk,
+                fn_kwargs={k: args[k] for k in ("expect", "size_px", "batch")}
+                | {"spec": self.world_spec},
+                batch_size=CHUNK_TILES,
+                num_cpus=1,
+            )
         ds = ds.map_batches(
             _TileEmbedder,
-            fn_constructor_kwargs=dict(
-                world_spec=self.world_spec,
-                checkpoint=self.checkpoint,
-                expect=self.expect,
-                size_px=self.size_px,
-                batch=self.batch,
-            ),
+            fn_constructor_kwargs={**args, "rendered": stages == 2},
             batch_size=CHUNK_TILES,
             compute=ray.data.ActorPoolStrategy(size=n),
-            num_cpus=1,
+            num_cpus=0 if stages == 2 else 1,
             num_gpus=1 if gpus else 0,
         )
         t0 = time.perf_counter()
@@ -263,15 +347,49 @@ class RayTileEmbedder:
             save(c, e)
             bar.update(len(tiles))
             done += len(tiles)
-        self.stats = {"workers": n, "tiles": done, "seconds": time.perf_counter() - t0}
+        self.stats = {
+            "workers": n,
+            "stages": stages,
+            "tiles": done,
+            "seconds": time.perf_counter() - t0,
+        }
 
 
 def world_spec_of(world: Any) -> dict:
-    """The spec that rebuilds ``world`` on a worker (synthetic presets and ``real:``/``vigor:``
-    worlds by name)."""
+    """The spec that rebuilds ``world`` on a worker: its ``load_spec`` when it has one (what
+    :func:`wag.experiments.inputs.world_for` opened), else a synthetic preset's name, seed and
+    difficulty. The actors check the rebuilt world's checksum against the driver's."""
+    if isinstance(getattr(world, "load_spec", None), dict):
+        return dict(world.load_spec)
     return {
-        "name": getattr(world, "spec", None) or getattr(world, "preset", None),
+        "name": getattr(world, "preset", None),
         "seed": int(getattr(world, "seed", 0) or 0),
         "difficulty": getattr(world, "difficulty", None),
-        "overrides": getattr(world, "overrides", None),
+        "overrides": None,
     }
+
+
+def tile_runners(
+    address: str | None = None,
+    num_cpus: int | None = None,
+    workers: int | None = None,
+    batch: int = 256,
+    specs: dict[int, dict] | None = None,
+) -> Callable[[Any, str, Any], RayTileEmbedder]:
+    """``(world, checkpoint name, model) -> RayTileEmbedder``, the ``runner`` of
+    :func:`wag.experiments.inputs.tile_database` and ``prewarm``: each world's tiles embedded on
+    the Ray cluster (connected on first use). ``specs``: the world spec by ``id(world)`` where
+    :func:`world_spec_of` cannot rebuild it (a ``real:`` or ``vigor:`` world)."""
+    from wag.nn.data import world_identity
+    from wag.nn.embed import model_identity
+
+    def runner(world: Any, name: str, model: Any) -> RayTileEmbedder:
+        connect(address, num_cpus)
+        env = {"WAG_DATA": os.environ["WAG_DATA"]} if "WAG_DATA" in os.environ else {}
+        expect = {**world_identity(world), **model_identity(model), "env": env}
+        spec = (specs or {}).get(id(world)) or world_spec_of(world)
+        return RayTileEmbedder(
+            spec, name, expect, model.config.aerial_px, batch=batch, workers=workers
+        )
+
+    return runner

@@ -10,7 +10,12 @@ involved, only the sizes). For each size, measure:
   model evaluated either over every tile and gathered (``likelihood="table"``) or only at the
   particles' tiles after one pass for ``max(s)`` (``"particles"``; the same weights bit for bit,
   :class:`wag.filter.ParticleFilter`);
-- the bytes each needs: the embeddings, and the per-tile table.
+- the bytes each needs: the embeddings, and the per-tile table;
+- the step that scores only the particles' tiles (:class:`wag.maxsearch.OccupiedSimilarity`)
+  with ``max(s)`` from the full pass (``occupied_exact``) or from the inverted-file index
+  (``occupied_ivf``, :class:`wag.maxsearch.MaxIndex`: its build time, bytes, tiles scanned, and
+  whether it found the planted query's best tile). Needs FAISS (the ``scale`` extra); without
+  it those columns are NaN.
 
 The sizes of the paper's question: 65,536 tiles (Chicago, 236 km^2), 1,048,576 (a metropolitan
 area, 3,800 km^2) and 16,777,216 (a small country, 60,000 km^2).
@@ -63,6 +68,7 @@ def measure_scale(
     repeats: int = 15,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    approx: bool = True,
 ) -> list[dict[str, Any]]:
     """One row per (side, dtype) with ``n_tiles``, ``area_km2``, ``dtype``, ``kernel``,
     ``similarity_ms`` (median of ``repeats``), ``embeddings_mb``, and per likelihood mode
@@ -92,10 +98,19 @@ def measure_scale(
             filter_ms[mode], table_mb[mode] = _filter_step_cost(
                 grid, s, mode, n_particles, steps, seed
             )
+        index = None
+        if approx and has_faiss():
+            from wag.maxsearch import MaxIndex
+
+            say(f"{n:,} tiles: inverted-file index for max(s)")
+            index = MaxIndex(TileEmbeddings(torch.from_numpy(emb)), rng=np.random.default_rng(seed))
         for dtype in dtypes:
             say(f"{n:,} tiles: {dtype} database")
             db = TileEmbeddings(torch.from_numpy(emb), dtype)
             sim_ms = _median_ms(lambda db=db, q=q: db.similarity(q), repeats)
+            occ = _occupied_costs(
+                grid, db, q, index, sim_ms, n_particles, steps, repeats, seed, float(s.max())
+            )
             rows.append(
                 {
                     "side": int(side),
@@ -108,6 +123,7 @@ def measure_scale(
                     **{f"filter_ms_{m}": v for m, v in filter_ms.items()},
                     **{f"table_mb_{m}": v for m, v in table_mb.items()},
                     **{f"step_ms_{m}": sim_ms + v for m, v in filter_ms.items()},
+                    **occ,
                 }
             )
             del db
@@ -118,7 +134,7 @@ def measure_scale(
 
 
 def _filter_step_cost(
-    grid: Any, s: np.ndarray, mode: str, n_particles: int, steps: int, seed: int
+    grid: Any, s: np.ndarray | Callable[[], Any], mode: str, n_particles: int, steps: int, seed: int
 ) -> tuple[float, float]:
     """Median ms of one filter step on similarity ``s`` with ``likelihood=mode``, and the MB of
     its per-tile table. The particles start as the paper's Chicago prior, a 2.97 km Gaussian
@@ -137,9 +153,65 @@ def _filter_step_cost(
     )
     centre = np.array([grid.width_m / 2, grid.height_m / 2])
     pf.init_gaussian(centre + np.array([900.0, -1000.0]), 2970.0)
-    pf.step(None, s)  # warm-up
+    sim = s if callable(s) else (lambda: s)  # a lazy similarity is made afresh each step
+    pf.step(None, sim())  # warm-up
     u = np.array([200.0, 150.0])
-    return _median_ms(lambda: pf.step(u, s), steps), pf._table.nbytes / 1e6
+    return _median_ms(lambda: pf.step(u, sim()), steps), pf._table.nbytes / 1e6
+
+
+def has_faiss() -> bool:
+    """Whether FAISS (the ``scale`` extra) imports."""
+    try:
+        import faiss  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _occupied_costs(
+    grid: Any,
+    db: Any,
+    q: np.ndarray,
+    index: Any,
+    sim_ms: float,
+    n_particles: int,
+    steps: int,
+    repeats: int,
+    seed: int,
+    s_max: float,
+) -> dict[str, float]:
+    """The occupied-tiles step's columns (module docstring): NaN without an index."""
+    from wag.maxsearch import OccupiedSimilarity
+
+    filter_ms = _filter_step_cost(
+        grid, lambda: OccupiedSimilarity(db, q, s_max), "particles", n_particles, steps, seed
+    )[0]
+    out = {
+        "filter_ms_occupied": filter_ms,
+        "step_ms_occupied_exact": sim_ms + filter_ms,
+        **dict.fromkeys(
+            ("max_ms_ivf", "step_ms_occupied_ivf", "index_mb", "index_build_s", "ivf_scanned"),
+            float("nan"),
+        ),
+        "ivf_found_max": float("nan"),
+    }
+    if index is None:
+        return out
+    from wag.maxsearch import exact_best
+
+    idx = index.with_tiles(db)
+    max_ms = _median_ms(lambda: idx.max(q), repeats)
+    _, found = idx.max(q)
+    _, exact = exact_best(db, q)
+    out.update(
+        max_ms_ivf=max_ms,
+        step_ms_occupied_ivf=max_ms + filter_ms,
+        index_mb=idx.nbytes / 1e6,
+        index_build_s=idx.build_s,
+        ivf_scanned=float(idx.scanned),
+        ivf_found_max=float(found == exact),
+    )
+    return out
 
 
 def scale_frame(rows: list[dict[str, Any]]) -> Any:
@@ -157,5 +229,10 @@ def scale_frame(rows: list[dict[str, Any]]) -> Any:
         "filter_ms_particles",
         "step_ms_table",
         "step_ms_particles",
+        "step_ms_occupied_exact",
+        "max_ms_ivf",
+        "step_ms_occupied_ivf",
+        "index_mb",
+        "ivf_found_max",
     ]
-    return pd.DataFrame(rows)[cols]
+    return pd.DataFrame(rows).reindex(columns=cols)

@@ -412,6 +412,25 @@ class TileEmbeddings:
         with torch.no_grad():
             return self._mm(q[None])[0].numpy()
 
+    def rows(self, start: int, stop: int) -> torch.Tensor:
+        """Rows ``start:stop`` as ``(k, D) float32``, as stored (dequantised for int8)."""
+        m = self._m[start:stop].to(torch.float32)
+        return m * self._scales[start:stop, None] if self.dtype == "int8" else m
+
+    def similarity_at(self, query: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Similarity of one ``(D,)`` unit query with the tiles ``rows`` only: ``(k,)``
+        float32, from the stored rows (int8 dequantised exactly; the full product's int8 kernel
+        quantises the query too, so it differs from this by up to its ``kernel_error``)."""
+        q = torch.from_numpy(np.ascontiguousarray(query, dtype=np.float32))
+        idx = torch.from_numpy(np.ascontiguousarray(rows, dtype=np.int64))
+        with torch.no_grad():
+            m = self._m.index_select(0, idx)
+            if self.dtype == "int8":
+                out = torch.mv(m.to(torch.float32), q).mul_(self._scales.index_select(0, idx))
+            else:
+                out = torch.mv(m.to(torch.float32), q)
+        return out.numpy()
+
     def similarities(self, queries: np.ndarray | torch.Tensor) -> np.ndarray:
         """Batched: ``(T, D)`` unit queries -> ``(T, n_tiles) float32``."""
         with torch.no_grad():

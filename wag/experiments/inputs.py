@@ -25,6 +25,7 @@ import hashlib
 import json
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -59,10 +60,14 @@ def _safe(s: str) -> str:
 
 @functools.lru_cache(maxsize=4)
 def world_for(preset: str, seed: int = 0) -> WorldLike:
-    """The synthetic world (memoised per process: plans are lazy, chunks are LRU-cached)."""
+    """The synthetic world (memoised per process: plans are lazy, chunks are LRU-cached). It
+    carries ``load_spec``, what rebuilds it elsewhere (a Ray worker:
+    :func:`wag.distributed.world_spec_of`)."""
     from wag.world import load_world
 
-    return load_world(preset, seed=int(seed))
+    world = load_world(preset, seed=int(seed))
+    world.load_spec = {"name": preset, "seed": int(seed), "difficulty": None, "overrides": None}
+    return world
 
 
 @functools.lru_cache(maxsize=4)
@@ -341,14 +346,30 @@ class _ReplayWorld:
         yield from self._batches
 
 
+def tile_database_folder(world: WorldLike, model: Any, tile_px: int) -> Path:
+    """Where :func:`tile_database` caches ``model``'s embeddings of ``world`` (its blocks under
+    it): ``<data root>/cache/embeddings/<world key>/<weights sha>-<px>px``."""
+    from wag.nn.embed import default_cache_dir
+
+    base = default_cache_dir(world, model, tile_px)
+    return base.parent.parent / world_key(world) / base.name
+
+
 def tile_database(
-    world: WorldLike, models: dict[str, Any], tile_px: int, progress: bool = True
+    world: WorldLike,
+    models: dict[str, Any],
+    tile_px: int,
+    progress: bool = True,
+    runner: Callable[[WorldLike, str, Any], Any] | None = None,
 ) -> dict[str, np.ndarray]:
     """``{name: (n_tiles, D) float32}`` tile embeddings of ``world`` for each network, rendered
     block by block (:data:`TILE_BLOCK` tiles) once for all of them and embedded with
     :func:`wag.nn.embed.embed_tiles` into one verified cache folder per (network, block) under
-    ``<data root>/cache/embeddings/<world key>/<weights sha>-<px>px/block<k>`` (resumable)."""
-    from wag.nn.embed import default_cache_dir, embed_tiles
+    ``<data root>/cache/embeddings/<world key>/<weights sha>-<px>px/block<k>`` (resumable).
+
+    ``runner``: ``(world, name, model) -> ChunkRunner`` that embeds the missing chunks elsewhere
+    (:func:`wag.distributed.tile_runners`, on Ray); the same files."""
+    from wag.nn.embed import embed_tiles
 
     grid = world.grid
     n = grid.n_tiles
@@ -367,8 +388,7 @@ def tile_database(
     strip_dir = cache_root() / world_key(world) / f"map-strips-{mosaic_px}px"
     folders = {}
     for name, model in models.items():
-        base = default_cache_dir(world, model, tile_px)
-        folders[name] = base.parent.parent / world_key(world) / base.name
+        folders[name] = tile_database_folder(world, model, tile_px)
     parts: dict[str, list[np.ndarray]] = {name: [] for name in models}
     blocks = [
         np.arange(start, min(n, start + TILE_BLOCK), dtype=np.int64)
@@ -401,6 +421,7 @@ def tile_database(
                 progress=False,
                 indices=idx,
                 bar=bar,
+                runner=None if runner is None else runner(world, name, model),
             )
             parts[name].append(e)
         if strips["flat"]:
@@ -665,9 +686,35 @@ def dense_folder(world: WorldLike, model: Any, stride_m: float, footprint_m: flo
 # ---------------------------------------------------------------------------------------------
 
 
-def prewarm(confs: list[dict[str, Any]], progress: bool = True) -> None:
+def make_max_index(conf: dict[str, Any], tiles: Any) -> tuple[Any, dict[str, Any] | None]:
+    """The approximate ``max(s)`` index of a system with ``system.max_search``
+    (:class:`wag.maxsearch.MaxIndex` over the run's database, its k-means seeded by the world),
+    and what the summary records of it; ``(None, None)`` for the exact systems."""
+    ms = conf["system"].get("max_search")
+    if not ms:
+        return None, None
+    from wag.experiments.seeding import rng_for
+    from wag.maxsearch import MaxIndex
+
+    rng = rng_for("max_index", conf["world"]["preset"], int(conf["world"]["seed"]))
+    index = MaxIndex(tiles, nlist=ms["nlist"], nprobe=int(ms["nprobe"]), rng=rng)
+    info = {
+        **ms,
+        "nlist": index.nlist,
+        "index_bytes": int(index.nbytes),
+        "build_s": round(index.build_s, 3),
+    }
+    return index, info
+
+
+def prewarm(
+    confs: list[dict[str, Any]],
+    progress: bool = True,
+    runner: Callable[[WorldLike, str, Any], Any] | None = None,
+) -> None:
     """Build the tile databases of several run configurations, each world's tiles rendered once
-    for all the networks the configurations use (what ``wag demo`` does first)."""
+    for all the networks the configurations use (what ``wag demo`` does first); ``runner`` as in
+    :func:`tile_database` (``wag run --ray`` embeds them on the cluster)."""
     by_world: dict[tuple[str, int], dict[str, Any]] = {}
     for c in confs:
         if c["system"].get("database"):  # a denser database builds its own (wag.experiments.dense)
@@ -684,6 +731,7 @@ def prewarm(confs: list[dict[str, Any]], progress: bool = True) -> None:
                 {k: m for k, m in models.items() if m.config.aerial_px == px},
                 px,
                 progress,
+                runner,
             )
 
 
@@ -750,6 +798,10 @@ def prepare_inputs(
     fine = make_fine(conf, world, route, n, progress)
     timings["fine"] = time.perf_counter() - t0
 
+    t0 = time.perf_counter()
+    max_index, max_info = make_max_index(conf, tiles)
+    timings["max_index"] = time.perf_counter() - t0
+
     provenance = {
         "world": {
             "preset": conf["world"]["preset"],
@@ -781,6 +833,7 @@ def prepare_inputs(
         },
         "measurement": meas_info,
         "fine": None if fine is None else fine[2],
+        **({"max_search": max_info} if max_info is not None else {}),
         "prepare_s": timings,
     }
     return RunInputs(
@@ -795,4 +848,5 @@ def prepare_inputs(
         panorama_view=lambda t: view()[t],
         fine=None if fine is None else fine[0],
         fine_queries=None if fine is None else fine[1],
+        max_index=max_index,
     )

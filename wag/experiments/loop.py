@@ -52,6 +52,7 @@ STEP_COLUMNS = (
     "fine_on",
     "gate_mass",
     "t_fine_s",
+    "max_gap",
 )
 #: The columns that need the truth (NaN in a run without it, e.g. a recorded drive).
 TRUTH_COLUMNS = (
@@ -85,6 +86,8 @@ class RunInputs:
         fine: the coarse-to-fine stage (:class:`wag.filter.tracker.FineStage`) or ``None``.
         fine_queries: ``(T, D)`` float32 query embeddings of the fine stage's network (with
             ``fine``).
+        max_index: ``max(s)`` from this index (:class:`wag.maxsearch.MaxIndex` over ``tiles``)
+            instead of the full pass, or ``None`` (exact).
     """
 
     grid: TileGrid
@@ -98,6 +101,7 @@ class RunInputs:
     panorama_view: Callable[[int], np.ndarray] | None = None
     fine: Any = None
     fine_queries: np.ndarray | None = None
+    max_index: Any = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.truth_xy)
@@ -129,6 +133,7 @@ class RunInputs:
             self.panorama_view,
             self.fine,
             None if self.fine_queries is None else self.fine_queries[:max_steps],
+            self.max_index,
         )
 
 
@@ -171,7 +176,7 @@ def localize(
         )
     filt = make_filter(inputs.grid, inputs.measurement, conf, rng, callbacks)
     init_filter(filt, init)
-    tracker = Tracker(filt, inputs.tiles, inputs.fine)
+    tracker = Tracker(filt, inputs.tiles, inputs.fine, inputs.max_index)
     fine_q = inputs.fine_queries if inputs.fine is not None else None
     extras = None
     if panoramas and inputs.panorama is not None:
@@ -214,6 +219,7 @@ def localize(
         [o.true_similarity for o in outcomes],
         [o.true_rank for o in outcomes],
         [(o.fine_on, o.gate_mass, o.fine_s) for o in outcomes],
+        [o.max_gap for o in outcomes],
     )
     frame["truth_x"], frame["truth_y"] = truth[:, 0], truth[:, 1]
     return frame
@@ -226,11 +232,13 @@ def step_table(
     true_similarity: Sequence[float] | None = None,
     true_rank: Sequence[int] | None = None,
     fine: Sequence[tuple[bool, float, float]] | None = None,
+    max_gap: Sequence[float] | None = None,
 ) -> pd.DataFrame:
     """The per-step table (:data:`STEP_COLUMNS`) of a run's step records, the ``(T - 1, 2)``
     displacements that led to steps 1 to ``T - 1`` and each step's similarity seconds; the true
     tile's similarity and rank when known (:data:`TRUTH_COLUMNS` are NaN without the truth);
-    ``(fine_on, gate_mass, t_fine_s)`` per step for a run with a fine stage (else off, NaN, 0)."""
+    ``(fine_on, gate_mass, t_fine_s)`` per step for a run with a fine stage (else off, NaN, 0);
+    ``max_gap`` per step for a run with an approximate ``max(s)`` (else 0)."""
     n = len(records)
     frame = pd.DataFrame(metrics.table(records))
     odo = np.asarray(odometry_xy, dtype=np.float64).reshape(-1, 2)
@@ -249,6 +257,7 @@ def step_table(
     frame["fine_on"] = np.array([bool(v[0]) for v in f], dtype=bool)
     frame["gate_mass"] = np.array([v[1] for v in f], dtype=np.float64)
     frame["t_fine_s"] = np.array([v[2] for v in f], dtype=np.float64)
+    frame["max_gap"] = np.zeros(n) if max_gap is None else np.asarray(max_gap, dtype=np.float64)
     for c in TRUTH_COLUMNS:  # what the filter cannot compute without the truth
         if c not in frame:
             frame[c] = np.nan

@@ -154,8 +154,14 @@ for _stride in (30, 15):
         **SYSTEMS[f"wag-overlap{_stride}"],
         "checkpoint": "triplet",
     }
+#: ``max(s)`` from an inverted-file index instead of the full pass (``system.max_search`` of
+#: ``wag-ivf``; :class:`wag.maxsearch.MaxIndex`): ``nlist`` clusters (``null``: its default),
+#: ``nprobe`` scored per step. What a country-sized map needs (README, "From a city to a
+#: country"); needs FAISS (the ``scale`` extra).
+MAX_SEARCH_DEFAULTS: dict[str, Any] = {"kind": "ivf", "nlist": None, "nprobe": 4}
+SYSTEMS["wag-ivf"] = {**SYSTEMS["wag"], "max_search": dict(MAX_SEARCH_DEFAULTS)}
 #: The system keys only some systems carry (so the others' configurations and hashes stay).
-OPTIONAL_SYSTEM_KEYS = ("fine", "database")
+OPTIONAL_SYSTEM_KEYS = ("fine", "database", "max_search")
 
 #: The sensitivity study's values (wag.experiments.sensitivity): the Gaussian model's sigma
 #: (Eq. 4, the paper's 0.1 among them) and the exponential model's beta (Eq. 3).
@@ -339,6 +345,8 @@ def validate(conf: dict[str, Any]) -> None:
         _validate_fine(system["fine"])
     if "database" in system:
         _validate_database(system["database"], world_conf)
+    if "max_search" in system:
+        _validate_max_search(system["max_search"], system["filter"])
     meas = system["measurement"]
     if meas["kind"] not in MEASUREMENT_KINDS:
         raise bad_setting(
@@ -401,6 +409,30 @@ def _validate_fine(fine: Any) -> None:
     if not (fine["sigma"] == "fit" or (is_number(fine["sigma"]) and fine["sigma"] > 0)):
         raise bad_setting(
             "system.fine.sigma", fine["sigma"], "must be 'fit' or a positive number, e.g. 0.05"
+        )
+
+
+def _validate_max_search(ms: Any, filter_kind: str) -> None:
+    """Check ``system.max_search`` (:data:`MAX_SEARCH_DEFAULTS`)."""
+    if not isinstance(ms, dict) or sorted(ms) != sorted(MAX_SEARCH_DEFAULTS):
+        raise bad_setting(
+            "system.max_search", ms, f"needs exactly the settings {sorted(MAX_SEARCH_DEFAULTS)}"
+        )
+    if ms["kind"] != "ivf":
+        raise bad_setting("system.max_search.kind", ms["kind"], "must be 'ivf'")
+    if filter_kind != "particle":
+        raise bad_setting(
+            "system.max_search", ms, "needs the particle filter (system.filter=particle)"
+        )
+    if ms["nlist"] is not None and not (isinstance(ms["nlist"], int) and ms["nlist"] >= 1):
+        raise bad_setting(
+            "system.max_search.nlist", ms["nlist"], "must be null (the default) or an integer >= 1"
+        )
+    if not (isinstance(ms["nprobe"], int) and ms["nprobe"] >= 1):
+        raise bad_setting("system.max_search.nprobe", ms["nprobe"], "must be an integer >= 1")
+    if ms["nlist"] is not None and ms["nprobe"] > ms["nlist"]:
+        raise bad_setting(
+            "system.max_search.nprobe", ms["nprobe"], f"must be at most nlist ({ms['nlist']})"
         )
 
 

@@ -450,8 +450,8 @@ def run_many(
             if overwrite
             or not all(is_done(c, k, runs_dir, config_hash(c, **fp), r) for k, r in runs)
         ]
-        if todo:
-            prewarm(todo, progress)  # each world's tiles rendered once for every network
+        if todo:  # each world's tiles rendered once for every network (on Ray with RaySweep)
+            prewarm(todo, progress, getattr(executor, "tile_runner", None))
         prepare = functools.partial(prepare_inputs, progress=progress)
     if executor is not None:
         return list(

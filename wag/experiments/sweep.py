@@ -43,6 +43,14 @@ class RaySweep:
     address: str | None = None
     num_cpus: int | None = None
 
+    @property
+    def tile_runner(self) -> Any:
+        """What builds the sweep's missing tile databases on the cluster first
+        (:func:`wag.distributed.tile_runners`; ``run_many`` passes it to ``prewarm``)."""
+        from wag.distributed import tile_runners
+
+        return tile_runners(self.address, self.num_cpus)
+
     def __call__(self, plan, runs_dir, *, overwrite, progress, log, odometry=None):
         return sweep(
             plan,

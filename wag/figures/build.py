@@ -149,6 +149,11 @@ def build_compute(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True
     rows, note = scale_rows(quick, runs_dir)
     paths.append(_save(fig_scale(rows), out_dir, "fig_scale"))
     paths += write_table(scale_frame(rows), out_dir, "scale", note=note, floatfmt=".4g")
+    from wag.scale import has_faiss
+
+    if has_faiss():  # the approximate max(s) on real embeddings (the scale extra)
+        ivf, note = ivf_result(quick, runs_dir, progress=False)
+        paths += write_table(ivf, out_dir, "ivf", note=note, floatfmt=".3g")
     from wag.figures.frontier import fig_frontier, frontier_table
 
     front, note = frontier_result(quick, runs_dir)
@@ -191,6 +196,51 @@ def frontier_result(quick: bool, runs_dir: Path, progress: bool = True) -> tuple
         f"Full mode: C-1..C-3 in unseen world(s) {worlds}, filter seeds "
         f"{', '.join(map(str, FRONTIER_SEEDS))}, 100,000 particles from the paper's prior; "
         "medians over runs; similarity and fine-stage times are medians per step on 2 cores."
+    )
+
+
+#: The worlds and seeds of the approximate-maximum study's full mode (notebook 05).
+IVF_WORLDS, IVF_SEEDS = (0, 1, 2, 3, 4), (0, 1, 2)
+
+
+def ivf_result(quick: bool, runs_dir: Path, progress: bool = True) -> tuple[Any, str]:
+    """The approximate ``max(s)`` against the exact one on the same seeds
+    (:func:`wag.figures.scale.ivf_table`) and a note. Quick mode: synthetic Singapore with the
+    shipped networks (256 tiles, a 16-cluster index), 3 seeds of 2,000 particles; full mode: C-1
+    in :data:`IVF_WORLDS` x :data:`IVF_SEEDS`, made where missing."""
+    from wag.experiments.runner import run_many
+    from wag.figures.scale import IVF_SYSTEMS, ivf_table
+
+    if quick:
+        runs = Path(runs_dir) / "ivf"
+        run_many(
+            ["singapore"],
+            list(IVF_SYSTEMS),
+            [0, 1, 2],
+            runs,
+            {"n_particles": 2000},
+            rerun=False,
+            progress=progress,
+            log=None,
+        )
+        return ivf_table(runs, "singapore"), (
+            "Quick mode: synthetic Singapore (256 tiles), 2,000 particles, 3 seeds; full mode runs "
+            "C-1 in five unseen worlds."
+        )
+    over = [{"world": {"seed": w}} for w in IVF_WORLDS]
+    run_many(
+        ["chicago-c1"],
+        list(IVF_SYSTEMS),
+        list(IVF_SEEDS),
+        runs_dir,
+        over,
+        rerun=False,
+        progress=progress,
+        log=None,
+    )
+    return ivf_table(runs_dir, "chicago-c1"), (
+        f"Full mode: C-1 in unseen worlds {', '.join(map(str, IVF_WORLDS))}, filter seeds "
+        f"{', '.join(map(str, IVF_SEEDS))}, 100,000 particles from the paper's prior."
     )
 
 
@@ -629,6 +679,7 @@ REFERENCE_TABLES = (
     "scale",
     "offsets",
     "frontier",
+    "ivf",
 )
 
 

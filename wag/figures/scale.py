@@ -19,8 +19,10 @@ _DTYPE_COLOURS = {"float32": "tab:blue", "bfloat16": "tab:purple", "int8": "tab:
 def fig_scale(rows: Sequence[dict[str, Any]]) -> Figure:
     """Left: milliseconds per step against the number of tiles (log-log): the similarity in each
     storage dtype, the filter step with the likelihood over every tile (``table``) and only at
-    the particles' tiles, and the whole step (int8 similarity + the particles' likelihood).
-    Right: the megabytes each needs (embeddings per dtype; the filter's per-tile table).
+    the particles' tiles, the whole exact step (int8 similarity + the particles' likelihood),
+    and the whole step with an approximate ``max(s)`` (:class:`wag.maxsearch.MaxIndex`, when the
+    rows have it). Right: the megabytes each needs (embeddings per dtype; the filter's per-tile
+    table; the index).
 
     ``rows``: :func:`wag.scale.measure_scale`.
     """
@@ -64,6 +66,22 @@ def fig_scale(rows: Sequence[dict[str, Any]]) -> Figure:
         color="black",
         label=f"whole step ({best} similarity + particles' likelihood)",
     )
+    ivf = [by[(n, best)] for n in sizes]
+    if all(np.isfinite(q.get("step_ms_occupied_ivf", np.nan)) for q in ivf):
+        ax.plot(
+            sizes,
+            [q["step_ms_occupied_ivf"] for q in ivf],
+            "D--",
+            color="tab:red",
+            label=f"whole step, approximate max(s) (IVF index + {best} at the particles' tiles)",
+        )
+        bx.plot(
+            sizes,
+            [q["index_mb"] for q in ivf],
+            "D--",
+            color="tab:red",
+            label="IVF index for max(s)",
+        )
     bx.plot(
         sizes,
         [q["table_mb_table"] for q in first],
@@ -79,6 +97,8 @@ def fig_scale(rows: Sequence[dict[str, Any]]) -> Figure:
         a.set_ylabel(ylabel)
         a.set_xticks(sizes, [f"{n:,}\n{by[(n, dtypes[0])]['area_km2']:,.0f} km$^2$" for n in sizes])
         a.minorticks_off()
+        lo, hi = a.get_ylim()
+        a.set_ylim(lo, hi * 300)  # head room: the legend sits above the lines
         a.legend(fontsize=7, loc="upper left")
     ax.set_title("one query and one 100,000-particle step")
     bx.set_title("memory")
@@ -100,4 +120,52 @@ def scale_summary(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
         "step_ms_float32_table": float(
             np.nan if "float32" not in r else r["float32"]["step_ms_table"]
         ),
+        "step_ms_ivf": float(r[d].get("step_ms_occupied_ivf", np.nan)),
+        "max_ms_ivf": float(r[d].get("max_ms_ivf", np.nan)),
     }
+
+
+#: The systems the approximate-maximum study compares (:func:`ivf_table`).
+IVF_SYSTEMS = ("wag", "wag-ivf")
+
+
+def ivf_table(runs_dir: Any, experiment: str, systems: Sequence[str] = IVF_SYSTEMS) -> Any:
+    """Per system, over its runs of ``experiment`` under ``runs_dir``: runs, converged, median
+    final error, convergence step and error after convergence, and (from the per-step tables'
+    ``max_gap``) the share of steps whose approximate ``max(s)`` fell short and the largest gap.
+    What the exact ``wag`` and the approximate ``wag-ivf`` cost each other on the same seeds."""
+    import pandas as pd
+
+    from wag.experiments.table import load_summaries, run_precision, run_steps
+    from wag.filter.metrics import convergence_step
+
+    df = load_summaries(runs_dir, [experiment])
+    out = []
+    for name in systems:
+        g = df[df["system"] == name]
+        if g.empty:
+            continue
+        steps = [run_steps(p) for p in g["path"]]
+        ths = list(g["threshold_m"])
+        prec = [run_precision(t, th) for t, th in zip(steps, ths, strict=True)]
+        conv = pd.Series(
+            [convergence_step(t["rms_to_truth_m"].to_numpy(), th) for t, th in zip(steps, ths)],
+            dtype=float,
+        )
+        post = pd.to_numeric(pd.Series([p["post_convergence_error_m"] for p in prec]))
+        gaps = np.concatenate(  # runs written before the column: an exact maximum
+            [t["max_gap"].to_numpy(float) if "max_gap" in t else np.zeros(len(t)) for t in steps]
+        )
+        out.append(
+            {
+                "system": name,
+                "runs": len(g),
+                "converged": int(conv.notna().sum()),
+                "final_error_m": float(np.median([p["final_error_m"] for p in prec])),
+                "convergence_step": float(conv.median()),
+                "after_convergence_m": float(post.median()),
+                "steps_max_short_pct": 100.0 * float(np.mean(gaps > 0)),
+                "largest_gap": float(gaps.max()),
+            }
+        )
+    return pd.DataFrame(out)

@@ -327,7 +327,11 @@ class ParticleFilter:
 
         Args:
             odometry_xy: ``(2,)`` east/north displacement since the previous step, metres, or None.
-            similarity: ``(n_tiles,)`` float32 cosine similarity of the query against every tile.
+            similarity: ``(n_tiles,)`` float32 cosine similarity of the query against every tile,
+                or (with ``likelihood="particles"``) a lazy one that scores only the occupied
+                tiles: :class:`wag.maxsearch.OccupiedSimilarity` (``at(idx)`` and ``s_max``,
+                the map's maximum, exact or from :class:`wag.maxsearch.MaxIndex`); the record's
+                ``similarity`` is then its ``full`` array if it has one, else ``None``.
             truth_xy: ``(2,)`` true position (metres) for the metrics, or None.
             extra: carried into ``record.extra``.
             fine: a second measurement at the particles' positions
@@ -353,7 +357,7 @@ class ParticleFilter:
             log_weights=self._logw,
             estimate_xy=estimate_xy,
             ess=ess,
-            similarity=s,
+            similarity=getattr(s, "full", None) if _is_lazy(s) else s,
             truth_xy=None if truth_xy is None else np.asarray(truth_xy, np.float64).reshape(2),
             degenerate=degenerate,
             resampled=self._resample_due(ess),
@@ -378,6 +382,18 @@ class ParticleFilter:
             raise RuntimeError(
                 "initialise the particles first: init_gaussian(), init_at() or init_uniform()"
             )
+        if _is_lazy(similarity):
+            if self.likelihood != "particles":
+                raise ValueError(
+                    "a similarity scored only at the particles' tiles (OccupiedSimilarity) needs "
+                    f"likelihood='particles'; this filter has {self.likelihood!r}"
+                )
+            if similarity.n_tiles != self.grid.n_tiles:
+                raise ValueError(
+                    f"similarity is over {similarity.n_tiles} tiles; the grid has "
+                    f"{self.grid.n_tiles}"
+                )
+            return similarity
         s = np.asarray(similarity)
         if s.shape != (self.grid.n_tiles,):
             raise ValueError(
@@ -400,10 +416,14 @@ class ParticleFilter:
             table[-1] = -np.inf
             ll = np.take(table, self.tile_index(), out=self._ll)
         else:  # only the particles' tiles; index -1 (off the grid) reads a value, then -inf
-            s = _as_similarity(s)
             idx = self.tile_index()
-            vals = np.take(s, idx, out=self._vals) if s.dtype == np.float32 else np.take(s, idx)
-            ll = self.measurement.values_log_likelihood(vals, _finite_max(s), out=self._ll)
+            if _is_lazy(s):  # scored here, only where the particles are
+                vals, s_max = s.at(idx), s.s_max
+            else:
+                s = _as_similarity(s)
+                out = self._vals if s.dtype == np.float32 else None
+                vals, s_max = np.take(s, idx, out=out), _finite_max(s)
+            ll = self.measurement.values_log_likelihood(vals, s_max, out=self._ll)
             np.logical_not(self._inside, out=self._off)
             np.copyto(ll, -np.inf, where=self._off)
         if fine is not None:
@@ -574,3 +594,8 @@ class ParticleFilter:
             return [summary_record(r) if keep == "summary" else r for r in it]
         finally:
             self.copy_records = copy_before
+
+
+def _is_lazy(similarity: Any) -> bool:
+    """Whether ``similarity`` is scored on demand (:class:`wag.maxsearch.OccupiedSimilarity`)."""
+    return hasattr(similarity, "at") and hasattr(similarity, "s_max")

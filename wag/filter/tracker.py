@@ -64,6 +64,8 @@ def make_filter(
         # copies (about 0.2 ms a step): the record then keeps the weighted cloud of its step,
         # which resampling would otherwise overwrite (the Localizer's estimates read it)
         copy_records=True,
+        # an approximate max(s) scores only the particles' tiles (wag.maxsearch)
+        likelihood="particles" if conf["system"].get("max_search") else "auto",
     )
 
 
@@ -84,6 +86,8 @@ class StepOutcome:
             off.
         gate_mass: the mass the gate read (the previous step's cloud within one tile of its
             estimate; NaN without a fine stage or at the first step).
+        max_gap: ``max(s)`` minus the maximum the filter used (0 when exact; with a
+            :class:`wag.maxsearch.MaxIndex`, how far the approximate maximum fell short).
     """
 
     record: StepRecord
@@ -95,6 +99,7 @@ class StepOutcome:
     fine_on: bool = False
     fine_s: float = 0.0
     gate_mass: float = float("nan")
+    max_gap: float = 0.0
 
     @property
     def callbacks_s(self) -> float:
@@ -137,13 +142,20 @@ class Tracker:
             previous estimate moved by the odometry, if the gate is on: the previous step's
             weighted cloud holds ``gate.threshold`` of its mass within ``gate.radius_m`` of its
             estimate (no truth used).
+        max_index: ``max(s)`` from this index instead of the full pass
+            (:class:`wag.maxsearch.MaxIndex`, over ``tiles``); the particle filter then scores
+            only its particles' tiles (:class:`wag.maxsearch.OccupiedSimilarity`). The full
+            similarity is still computed for the metrics (``true_rank``, ``max_gap``).
     """
 
-    def __init__(self, filt: Filter, tiles: Any, fine: FineStage | None = None) -> None:
+    def __init__(
+        self, filt: Filter, tiles: Any, fine: FineStage | None = None, max_index: Any = None
+    ) -> None:
         self.filter = filt
         self.tiles = tiles
         self.grid = filt.grid
         self.fine = fine
+        self.max_index = max_index
         self._prev: tuple[np.ndarray, float] | None = None  # (estimate, gate mass)
 
     def start(self, meta: dict[str, Any] | None = None) -> None:
@@ -192,15 +204,22 @@ class Tracker:
                 fine = self.fine.measure(fine_query, centre)
                 extra = {**(extra or {}), "fine": fine}
                 fine_s = time.perf_counter() - tf
+        measured, gap = s, 0.0
+        if self.max_index is not None:
+            from wag.maxsearch import OccupiedSimilarity
+
+            s_max, _ = self.max_index.max(query)
+            measured = OccupiedSimilarity(self.tiles, query, s_max, full=s)
+            gap = float(np.max(s)) - s_max
         t2 = time.perf_counter()
-        rec = self.filter.step(odometry_xy, s, truth_xy, extra, fine=fine)
+        rec = self.filter.step(odometry_xy, measured, truth_xy, extra, fine=fine)
         t3 = time.perf_counter()
         if self.fine is not None:
             w = rec.weights if rec.weights is not None else np.exp(rec.log_weights)
             est = np.asarray(rec.estimate_xy, dtype=np.float64)
             self._prev = (est, self.fine.gate.mass(rec.particles_xy, w, est))
         return StepOutcome(
-            rec, s, t1 - t0, t3 - t2, true_sim, true_rank, fine is not None, fine_s, mass
+            rec, s, t1 - t0, t3 - t2, true_sim, true_rank, fine is not None, fine_s, mass, gap
         )
 
 

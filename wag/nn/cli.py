@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
 import shutil
 import sys
 import time
@@ -294,7 +293,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 def cmd_embed(args: argparse.Namespace) -> int:
     from wag.distributed import ray_settings
     from wag.nn.checkpoint import load_checkpoint
-    from wag.nn.embed import default_cache_dir, embed_tiles
+    from wag.nn.embed import embed_tiles
 
     if args.batch < 1:
         raise UserError(f"--batch {args.batch}: must be at least 1")
@@ -323,48 +322,41 @@ def cmd_embed(args: argparse.Namespace) -> int:
     if args.out:
         return _embed_database(args, world)
     size = model.config.aerial_px
-    folder = Path(args.cache_dir) if args.cache_dir else default_cache_dir(world, model, size)
     runner = None
     if ray is not None:
-        from wag.distributed import RayTileEmbedder, connect, world_spec_of
-        from wag.nn.data import world_identity
-        from wag.nn.embed import model_identity
+        from wag.distributed import tile_runners
 
-        connect(ray["address"], ray["num_cpus"])
-        env = {"WAG_DATA": os.environ["WAG_DATA"]} if "WAG_DATA" in os.environ else {}
-        expect = {**world_identity(world), **model_identity(model), "env": env}
-        runner = RayTileEmbedder(
-            {
-                **world_spec_of(world),
-                "name": args.world,
-                "seed": args.seed,
-                "difficulty": args.difficulty,
-            },
-            str(args.ckpt),
-            expect,
-            size,
-            batch=args.batch,
-            workers=args.workers,
+        spec = {"name": args.world, "seed": args.seed, "difficulty": args.difficulty}
+        runner = tile_runners(
+            ray["address"], ray["num_cpus"], args.workers, args.batch, {id(world): spec}
         )
     t0 = time.perf_counter()
-    emb, emeta = embed_tiles(
-        world,
-        model,
-        size_px=size,
-        cache_dir=folder,
-        progress=not args.no_progress,
-        batch=args.batch,
-        runner=runner,
-    )
+    if args.cache_dir:  # one cache folder of its own
+        folder = Path(args.cache_dir)
+        emb, _ = embed_tiles(
+            world,
+            model,
+            size_px=size,
+            cache_dir=folder,
+            progress=not args.no_progress,
+            batch=args.batch,
+            runner=None if runner is None else runner(world, str(args.ckpt), model),
+        )
+    else:  # the experiments' tile database, which wag run and wag localize then reuse
+        from wag.experiments.inputs import tile_database, tile_database_folder
+
+        folder = tile_database_folder(world, model, size)
+        emb = tile_database(world, {str(args.ckpt): model}, size, not args.no_progress, runner)[
+            str(args.ckpt)
+        ]
     info = {
         "tiles": int(emb.shape[0]),
         "dim": int(emb.shape[1]),
         "seconds": round(time.perf_counter() - t0, 1),
         "cache": str(folder),
         "embeddings_sha256": hashlib.sha256(emb.tobytes()).hexdigest(),
+        "ray": ray is not None,
     }
-    if runner is not None:
-        info["ray"] = {k: runner.stats.get(k) for k in ("workers", "tiles")}
     print(json.dumps(info, indent=1))
     return 0
 
