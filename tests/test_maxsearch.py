@@ -136,3 +136,36 @@ def test_without_faiss_the_error_says_how_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "faiss", None)
     with pytest.raises(UserError, match=r"pip install -e '\.\[scale\]'"):
         require_faiss()
+
+
+def test_tracker_with_an_index_reports_how_far_the_maximum_fell_short():
+    from wag.filter import GaussianModel, MotionModel, ParticleFilter
+    from wag.filter.tracker import Tracker
+    from wag.geo import TileGrid
+
+    e, db = _db(n=64 * 64, dim=32)
+    grid = TileGrid((0.0, 0.0), 60.0, 64, 64)
+    rng = np.random.default_rng(9)
+    queries = [_query(e, int(k), rng, noise=1.5) for k in rng.integers(0, len(e), 12)]
+    for nprobe, exact in ((1, False), (16, True)):
+        idx = MaxIndex(db, nlist=16, nprobe=nprobe, rng=np.random.default_rng(10))
+        pf = ParticleFilter(
+            grid,
+            GaussianModel(0.1),
+            MotionModel(0.02),
+            n_particles=2000,
+            rng=np.random.default_rng(11),
+            likelihood="particles",
+        )
+        pf.init_gaussian(np.array([1900.0, 1900.0]), 600.0)
+        tr = Tracker(pf, db, max_index=idx)
+        gaps = []
+        for q in queries:
+            out = tr.step(q, None)
+            s = db.similarity(q)
+            s_used, tile = idx.max(q)
+            want = 0.0 if tile == int(np.argmax(s)) else float(s.max()) - s_used
+            assert out.max_gap == pytest.approx(max(want, 0.0), abs=1e-6)
+            np.testing.assert_array_equal(out.record.similarity, s)  # the full one, for metrics
+            gaps.append(out.max_gap)
+        assert (max(gaps) == 0.0) if exact else (max(gaps) > 0.0)

@@ -208,9 +208,10 @@ class Tracker:
         if self.max_index is not None:
             from wag.maxsearch import OccupiedSimilarity
 
-            s_max, _ = self.max_index.max(query)
+            s_max, tile = self.max_index.max(query)
             measured = OccupiedSimilarity(self.tiles, query, s_max, full=s)
-            gap = float(np.max(s)) - s_max
+            best = int(np.argmax(s))  # the index found it, or fell short (not a rounding)
+            gap = 0.0 if tile == best else max(0.0, float(s[best]) - s_max)
         t2 = time.perf_counter()
         rec = self.filter.step(odometry_xy, measured, truth_xy, extra, fine=fine)
         t3 = time.perf_counter()
