@@ -195,3 +195,15 @@ def test_without_ray_the_error_says_how_to_install(monkeypatch, capsys):
     assert "pip install -e '.[distributed]'" in err and len(err.strip().splitlines()) == 1
     assert main(["run", "singapore", "--address", "host:6379"]) == 2
     assert "go with --ray" in capsys.readouterr().err
+
+
+def test_nothing_to_embed_joins_no_cluster(monkeypatch):
+    import wag.distributed as dist
+
+    def refuse(*a, **k):
+        raise AssertionError("connected although every chunk was cached")
+
+    monkeypatch.setattr(dist, "connect", refuse)
+    runner = dist.RayTileEmbedder({"name": "singapore", "seed": 0}, "trinomial", {}, 64)
+    runner([], lambda c, e: None, None)  # a complete cache: no Ray
+    assert runner.stats == {}

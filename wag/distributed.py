@@ -1,19 +1,19 @@
-"""Scale out on Ray: the tile database with Ray Data, experiment sweeps with Ray tasks.
+"""Scale out on Ray: the tile database with Ray Data (here), experiment sweeps with Ray tasks
+(:mod:`wag.experiments.sweep`).
 
 Two jobs outgrow one machine, and both are embarrassingly parallel:
 
-* **Embedding a tile database** (``wag embed WORLD CKPT --ray``). The tile indices are a Ray
-  dataset, one block per cache chunk of :data:`wag.nn.embed.CHUNK_TILES` tiles. A pool of actors,
-  one network each (on a GPU when the cluster has them), renders or loads each chunk's tiles
-  and embeds them with exactly the code of the local path (:func:`wag.nn.embed._embed_range`,
-  the same batches). The driver saves each chunk atomically into the cache as it arrives, and
-  :func:`wag.nn.embed.embed_tiles` assembles the same final file, with the same sha256, as a
-  local run. A killed job keeps the chunks already saved; the next one embeds only the rest.
-* **Sweeps** (``wag run ... --ray``). Each (experiment, system, seed) run is one Ray task that
-  calls the runner of a local run (:func:`wag.experiments.runner._run`) and writes the same
-  files. Each tile database is read once by the driver and put in Ray's object store: the
-  tasks of a node map that one shared copy (read-only, zero-copy), not one per run. Finished
-  runs are skipped, as locally.
+* **Embedding a tile database** (``wag embed WORLD CKPT --ray``, :class:`RayTileEmbedder`). The
+  tile indices are a Ray dataset, one block per cache chunk of :data:`wag.nn.embed.CHUNK_TILES`
+  tiles. On a cluster with GPUs, Ray Data tasks on the CPUs render or load each chunk
+  (``map_batches``) and an actor pool embeds it, one network per actor and GPU; on a CPU-only
+  cluster each actor renders and embeds its own chunks. Both embed a chunk in the local path's
+  batches (:func:`wag.nn.embed._embed_range`). The driver saves each chunk atomically into the
+  cache as it arrives, and :func:`wag.nn.embed.embed_tiles` assembles the same final file, with
+  the same sha256, as a local run. A killed job keeps the chunks already saved; the next one
+  embeds only the rest.
+* **Sweeps** (``wag run ... --ray``, :class:`wag.experiments.sweep.RaySweep`): one Ray task per
+  run, the local runner's files; each tile database shared through the object store.
 
 Both need the data root (``$WAG_DATA``) and the outputs on storage every node mounts at the same
 path (an NFS or cluster file system): the workers read the caches and write the runs there. A
@@ -277,6 +277,7 @@ class RayTileEmbedder:
             ``2``: rendering or loading in Ray Data tasks on the CPUs, the network in actors on
             the GPUs (``num_cpus=0``), so the GPUs never render; ``"auto"``: 2 when the
             cluster has GPUs. Both embed each chunk in the local path's batches.
+        address, num_cpus: the cluster (:func:`connect`), joined only when a chunk is missing.
     """
 
     def __init__(
@@ -288,18 +289,20 @@ class RayTileEmbedder:
         batch: int = 256,
         workers: int | None = None,
         stages: int | str = "auto",
+        address: str | None = None,
+        num_cpus: int | None = None,
     ) -> None:
         if stages not in (1, 2, "auto"):
             raise ValueError(f"stages must be 1, 2 or 'auto'; got {stages!r}")
         self.world_spec, self.checkpoint, self.expect = world_spec, str(checkpoint), expect
         self.size_px, self.batch, self.workers = int(size_px), int(batch), workers
-        self.stages = stages
+        self.stages, self.address, self.num_cpus = stages, address, num_cpus
         self.stats: dict[str, Any] = {}
 
     def __call__(self, todo: list[tuple[int, np.ndarray]], save: Callable, bar: Any) -> None:
-        if not todo:
+        if not todo:  # nothing to embed: no cluster needed
             return
-        ray = require_ray()
+        ray = connect(self.address, self.num_cpus)
         from wag.nn.embed import CHUNK_TILES
 
         cpus, gpus = cluster_size(ray)
@@ -378,18 +381,25 @@ def tile_runners(
 ) -> Callable[[Any, str, Any], RayTileEmbedder]:
     """``(world, checkpoint name, model) -> RayTileEmbedder``, the ``runner`` of
     :func:`wag.experiments.inputs.tile_database` and ``prewarm``: each world's tiles embedded on
-    the Ray cluster (connected on first use). ``specs``: the world spec by ``id(world)`` where
-    :func:`world_spec_of` cannot rebuild it (a ``real:`` or ``vigor:`` world)."""
+    the Ray cluster (joined only when a chunk is missing). ``specs``: the world spec by
+    ``id(world)`` where :func:`world_spec_of` cannot rebuild it (a ``real:`` or ``vigor:``
+    world)."""
     from wag.nn.data import world_identity
     from wag.nn.embed import model_identity
 
     def runner(world: Any, name: str, model: Any) -> RayTileEmbedder:
-        connect(address, num_cpus)
         env = {"WAG_DATA": os.environ["WAG_DATA"]} if "WAG_DATA" in os.environ else {}
         expect = {**world_identity(world), **model_identity(model), "env": env}
         spec = (specs or {}).get(id(world)) or world_spec_of(world)
         return RayTileEmbedder(
-            spec, name, expect, model.config.aerial_px, batch=batch, workers=workers
+            spec,
+            name,
+            expect,
+            model.config.aerial_px,
+            batch=batch,
+            workers=workers,
+            address=address,
+            num_cpus=num_cpus,
         )
 
     return runner
