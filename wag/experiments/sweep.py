@@ -19,7 +19,7 @@ import os
 import socket
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,8 @@ class RaySweep:
 
     address: str | None = None
     num_cpus: int | None = None
+    #: one entry per task run by the last calls: the run, its node id and host, its process
+    tasks: list = field(default_factory=list, compare=False, repr=False)
 
     @property
     def tile_runner(self) -> Any:
@@ -61,6 +63,7 @@ class RaySweep:
             address=self.address,
             num_cpus=self.num_cpus,
             odometry=odometry,
+            report=self.tasks,
         )
 
 
@@ -112,9 +115,12 @@ def _sweep_task(
         odometry=odometry,
         fingerprint=fingerprint,
     )
+    import ray
+
     return {
         "outcome": o,
         "node": socket.gethostname(),
+        "node_id": ray.get_runtime_context().get_node_id(),
         "pid": os.getpid(),
         "seconds": time.perf_counter() - t0,
     }
@@ -131,13 +137,15 @@ def sweep(
     num_cpus: int | None = None,
     odometry: Callable | None = None,
     database: Callable[[dict], Any] | None = None,
+    report: list | None = None,
 ) -> list[Any]:
     """Run ``plan`` (``[(conf, fingerprint, [(seed, with_rrd), ...]), ...]``, as
     :func:`wag.experiments.runner.run_many` makes it) as one Ray task per run that is not done.
 
     Each distinct tile database (``database(conf)``: :func:`wag.experiments.inputs.database_for`)
     is read once here and put in the object store; the tasks receive it by reference.
-    Returns one :class:`wag.experiments.runner.RunOutcome` per run, in plan order.
+    Returns one :class:`wag.experiments.runner.RunOutcome` per run, in plan order; ``report``
+    gets ``{"experiment", "system", "seed", "node", "node_id", "pid", "seconds"}`` per task.
     """
     database = database or (lambda c: database_for(c, progress))
     # as the driver has them (relative paths resolve in its working directory on every node),
@@ -187,6 +195,11 @@ def sweep(
                         "--runs-dir must be on storage every node mounts at the same path"
                     )
                 outcomes[i, j] = o
+                if report is not None:
+                    report.append(
+                        {"experiment": o.experiment, "system": o.system, "seed": o.seed}
+                        | {k: res[k] for k in ("node", "node_id", "pid", "seconds")}
+                    )
                 bar.update(1)
                 if log is not None:
                     log(_line(o, res["node"]))
