@@ -144,3 +144,30 @@ def test_pair_z_values_refuses_bad_columns_and_non_finite_values() -> None:
         with pytest.raises(ValueError, match=r"similarity_matrix values hold 1 NaN .*\(1, 0\)"):
             pair_z_values(t, np.array([2, 0]))
     np.testing.assert_allclose(pair_z_values(s, [2, 0]), [0.4, 0.0])  # a list of ints is fine
+
+
+def test_no_measurement_is_dead_reckoning():
+    """System ``odometry``: every tile equally likely, so the weights stay uniform and the
+    estimate is the mean of the predicted cloud (the prior moved by the odometry)."""
+    from wag.experiments.inputs import make_measurement
+    from wag.experiments.presets import make_config
+    from wag.filter import MotionModel, NoMeasurement, ParticleFilter
+    from wag.geo import TileGrid
+
+    s = np.random.default_rng(0).uniform(-1, 1, 400).astype(np.float32)
+    np.testing.assert_array_equal(NoMeasurement().tile_log_likelihood(s), np.zeros(400))
+    grid = TileGrid((0.0, 0.0), 60.0, 20, 20)
+    pf = ParticleFilter(
+        grid, NoMeasurement(), MotionModel(0.05), n_particles=3000, rng=np.random.default_rng(1)
+    )
+    pf.init_gaussian(np.array([600.0, 600.0]), 60.0)
+    for u in ([30.0, 0.0], [0.0, -40.0], [25.0, 25.0]):
+        rec = pf.step(np.array(u), s)
+        inside = grid.index_of_xy(rec.particles_xy) >= 0
+        lw = rec.log_weights[inside]
+        np.testing.assert_allclose(lw, lw[0])  # uniform over the map
+        mean = rec.particles_xy[inside].astype(np.float64).mean(axis=0)
+        np.testing.assert_allclose(rec.estimate_xy, mean, atol=1e-2)  # float32 particles
+    conf = make_config("singapore", "odometry")
+    model, info = make_measurement(conf["system"], progress=False)
+    assert isinstance(model, NoMeasurement) and info == {"kind": "none"}

@@ -19,7 +19,8 @@ EXPERIMENT_GROUPS = {
 }
 #: What ``wag demo`` runs: Singapore and Chicago C-1, WAG and the baseline, one seed.
 DEMO_EXPERIMENTS = ("singapore", "chicago-c1")
-DEMO_SYSTEMS = ("wag", "baseline")
+#: WAG, the baseline, and dead reckoning alone: the floor both have to beat.
+DEMO_SYSTEMS = ("wag", "baseline", "odometry")
 
 
 def _names(values: list[str], valid: dict, groups: dict[str, list[str]], what: str) -> list[str]:

@@ -564,9 +564,11 @@ def ship_fit(checkpoint: str, progress: bool = True) -> dict[str, Any]:
 
 def make_measurement(system: dict[str, Any], progress: bool = True) -> tuple[Any, dict[str, Any]]:
     """The system's measurement model and what to record about it (value used, fitted values)."""
-    from wag.filter.measurement import ExponentialModel, GaussianModel
+    from wag.filter.measurement import ExponentialModel, GaussianModel, NoMeasurement
 
     meas = system["measurement"]
+    if meas["kind"] == "none":  # dead reckoning alone (system odometry)
+        return NoMeasurement(), {"kind": "none"}
     if meas["kind"] == "gaussian":  # the paper's sigma; the fitted one is reported when known
         fit = measurement_fit(system["checkpoint"], progress, compute=False)
         return GaussianModel(sigma=float(meas["sigma"])), {

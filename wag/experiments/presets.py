@@ -121,6 +121,13 @@ SYSTEMS: dict[str, dict[str, Any]] = {
     },
 }
 
+#: Dead reckoning alone: the particle filter with no measurement (every tile equally likely), so
+#: the prior moves with the odometry and its noise. The floor every system has to beat. The
+#: network still runs, for the per-step similarity metrics (``true_rank``), never for weights.
+SYSTEMS["odometry"] = {
+    **SYSTEMS["wag"],
+    "measurement": {"kind": "none", "sigma": None, "beta": None},
+}
 #: The coarse-to-fine stage's settings (``system.fine`` of ``wag-fine``; :mod:`wag.filter.fine`).
 #: ``checkpoint``: the network that embeds the crops and the query: the triplet network, whose
 #: similarity peaks most sharply at the agent on validation world 1900 (``wag offsets``: the best
@@ -171,7 +178,7 @@ SENSITIVITY_GRIDS: dict[str, tuple[float, ...]] = {
 }
 
 STORAGE_DTYPES = ("float32", "bfloat16", "int8")
-MEASUREMENT_KINDS = ("gaussian", "exponential")
+MEASUREMENT_KINDS = ("gaussian", "exponential", "none")
 INIT_KINDS = ("gaussian", "exact", "uniform")
 FILTER_KINDS = ("particle", "grid")
 

@@ -227,7 +227,11 @@ def synthetic_prepare(conf: dict[str, Any]) -> Any:
     q = e[own] + rng.normal(0.0, SYNTH_NOISE, (len(truth), SYNTH_DIM)).astype(np.float32)
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     meas = conf["system"]["measurement"]
-    if meas["kind"] == "gaussian":
+    if meas["kind"] == "none":  # dead reckoning (system odometry)
+        from wag.filter.measurement import NoMeasurement
+
+        model = NoMeasurement()
+    elif meas["kind"] == "gaussian":
         model = GaussianModel(sigma=float(meas["sigma"]))
     else:
         model = ExponentialModel(

@@ -308,7 +308,26 @@ class ExponentialModel(MeasurementModel):
         return out
 
 
+@dataclass(frozen=True)
+class NoMeasurement(MeasurementModel):
+    """No measurement: every tile is equally likely, so the filter is dead reckoning alone (the
+    prior moved by the odometry and its noise). The floor a measurement model has to beat
+    (system ``odometry``). The similarities are still checked, as the other models check them,
+    but never weigh."""
+
+    name = "none"
+
+    def values_log_likelihood(
+        self, values: np.ndarray, s_max: float, out: np.ndarray | None = None
+    ) -> np.ndarray:
+        if out is None:
+            out = np.empty(np.shape(values), dtype=np.float64)
+        out.fill(0.0)
+        return out
+
+
 MEASUREMENT_MODELS: dict[str, type[MeasurementModel]] = {
     "gaussian": GaussianModel,
     "exponential": ExponentialModel,
+    "none": NoMeasurement,
 }
