@@ -932,8 +932,8 @@ entries:
       sha256: 8719a888edb4e7b5d1e3d851f959d428f1c04a87bd07b4a1d98f36766e6700f3
       size: 19968
     - path: docs/fig_err_paths.png
-      sha256: 75d089cc11a07f8f489582a3d9c0b42fe28820c8e6aff7e245d8aeab748c1410
-      size: 35011
+      sha256: 8e09e0e3432965eeb6071bea6828fa61b538c66ec564b946d8406e43474aa1e1
+      size: 40501
     - path: docs/fig_exp_pf.png
       sha256: 45c6997d7cd8e712735b637c9ea3dd87d5ad4f642a1800a68cd93921f8ba1ef6
       size: 209663
@@ -1004,8 +1004,8 @@ entries:
       sha256: 4b3f21205e41a9d0fd0035801006acfc48e5cf9c7d815a0294bf7b1fc8e1fc8b
       size: 1729
     - path: docs/table_sing_acc.md
-      sha256: 669f9b06e185cb36f990f5c93c288c9ab7f16eebc556144017d87181282e1a1f
-      size: 487
+      sha256: 200ad61796a108809d7bedded73d899abe3f46fc7423e62ee35a44fef1cffec7
+      size: 578
     - path: docs/table_summary_results.md
-      sha256: bcb95ee67321ca99ba97315080c45568ee40dd005d2846e0b03d2fdf95eda219
-      size: 1543
+      sha256: abb873f065c157141d6ebbc8d91892c286485816b377ab990425565abddcde58
+      size: 1969

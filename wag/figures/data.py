@@ -23,7 +23,8 @@ import pandas as pd
 
 #: Experiments and systems of the Chicago notebook.
 CHICAGO_EXPERIMENTS = ("chicago-c1", "chicago-c2", "chicago-c3")
-SYSTEMS = ("wag", "baseline", "no-trinomial")
+#: The paper's systems, and dead reckoning alone (the floor every table carries).
+SYSTEMS = ("wag", "baseline", "no-trinomial", "odometry")
 #: Seeds run in full mode when ``runs_dir`` holds none for a configuration.
 FULL_SEEDS = (0, 1, 2)
 #: World seeds of the Chicago figures' full mode: the unseen-worlds protocol's five worlds (the

@@ -21,6 +21,7 @@ SYSTEM_COLORS: dict[str, str] = {
     "wag": "#d62728",  # red, as WAG's particles in the paper's Fig. exp_pf
     "baseline": "#1f77b4",  # blue, as the baseline's particles
     "no-trinomial": "#ff7f0e",  # orange
+    "odometry": "#7f7f7f",  # grey: the floor
     "truth": "#111111",
     "cvm-net": "#1f77b4",
 }
@@ -30,6 +31,7 @@ SYSTEM_LABELS: dict[str, str] = {
     "wag": "WAG (trinomial + Gaussian)",
     "baseline": "baseline (binomial + exponential)",
     "no-trinomial": "WAG without trinomial training",
+    "odometry": "dead reckoning (odometry alone)",
     "cvm-net": "CVM-Net",
 }
 

@@ -14,7 +14,12 @@ import pandas as pd
 from wag.experiments.presets import PAPER_SINGAPORE, paper_value
 from wag.experiments.table import METRIC_LABELS, METRICS
 
-SYSTEM_NAMES = {"baseline": "Baseline", "wag": "WAG", "no-trinomial": "WAG without trinomial"}
+SYSTEM_NAMES = {
+    "baseline": "Baseline",
+    "wag": "WAG",
+    "no-trinomial": "WAG without trinomial",
+    "odometry": "Dead reckoning (odometry alone, the floor)",
+}
 
 
 def _fmt(v: float | None) -> str:
@@ -61,7 +66,7 @@ def _paper(experiment: str, system: str, metric: str) -> str:
 def summary_results_frame(
     agg: pd.DataFrame,
     experiments: tuple[str, ...] = ("chicago-c1", "chicago-c2", "chicago-c3"),
-    systems: tuple[str, ...] = ("baseline", "wag", "no-trinomial"),
+    systems: tuple[str, ...] = ("baseline", "wag", "no-trinomial", "odometry"),
 ) -> pd.DataFrame:
     """Table summary_results: one row per (metric, system), per experiment an "ours" and a "paper"
     column.
@@ -95,7 +100,7 @@ def sing_acc_frame(agg: pd.DataFrame) -> pd.DataFrame:
             "final error (m), ours": "n/a",
         }
     ]
-    for system in ("baseline", "wag", "no-trinomial"):
+    for system in ("baseline", "wag", "no-trinomial", "odometry"):
         hit = have[have["system"] == system]
         if not len(hit):
             continue
