@@ -38,24 +38,20 @@ from wag.io import write_json
 def embedding(tiles: int, cpus: int) -> list[dict]:
     import numpy as np
 
-    from wag.distributed import RayTileEmbedder, world_spec_of
+    from wag.distributed import tile_runners
     from wag.experiments.inputs import checkpoint_for, world_for
-    from wag.nn.data import world_identity
-    from wag.nn.embed import embed_tiles, model_identity
+    from wag.nn.embed import embed_tiles
 
     world = world_for("chicago", 0)
     model, _ = checkpoint_for("trinomial")
     px = model.config.aerial_px
     idx = np.arange(min(tiles, world.grid.n_tiles), dtype=np.int64)
-    expect = {**world_identity(world), **model_identity(model)}
     rows = []
     for label, workers in (("local", None), ("ray, 1 worker", 1), (f"ray, {cpus} workers", cpus)):
         with tempfile.TemporaryDirectory() as tmp:
             runner = None
             if workers is not None:
-                runner = RayTileEmbedder(
-                    world_spec_of(world), "trinomial", expect, px, workers=workers
-                )
+                runner = tile_runners(workers=workers)(world, "trinomial", model)
             t0 = time.perf_counter()
             e, _ = embed_tiles(
                 world, model, px, cache_dir=Path(tmp), progress=False, indices=idx, runner=runner

@@ -41,19 +41,9 @@ def data(tmp_path, monkeypatch):
 
 
 def _embedder(world, model, workers=None, stages="auto"):
-    from wag.distributed import RayTileEmbedder, world_spec_of
-    from wag.nn.data import world_identity
-    from wag.nn.embed import model_identity
+    from wag.distributed import tile_runners
 
-    expect = {**world_identity(world), **model_identity(model)}
-    return RayTileEmbedder(
-        world_spec_of(world),
-        "trinomial",
-        expect,
-        model.config.aerial_px,
-        workers=workers,
-        stages=stages,
-    )
+    return tile_runners(workers=workers, stages=stages)(world, "trinomial", model)
 
 
 def test_ray_tile_database_is_the_local_file_and_resumes(cluster, data, monkeypatch):
@@ -204,6 +194,7 @@ def test_nothing_to_embed_joins_no_cluster(monkeypatch):
         raise AssertionError("connected although every chunk was cached")
 
     monkeypatch.setattr(dist, "connect", refuse)
-    runner = dist.RayTileEmbedder({"name": "singapore", "seed": 0}, "trinomial", {}, 64)
+    job = dist.EmbedJob({"name": "singapore", "seed": 0}, "trinomial", {}, 64)
+    runner = dist.RayTileEmbedder(job)
     runner([], lambda c, e: None, None)  # a complete cache: no Ray
     assert runner.stats == {}

@@ -15,12 +15,38 @@ from wag.similarity import TileEmbeddings
 
 faiss = pytest.importorskip("faiss", reason="the scale extra: pip install -e '.[scale]'")
 
-from wag.maxsearch import MaxIndex, OccupiedSimilarity, exact_max  # noqa: E402
+from wag.maxsearch import MaxIndex, OccupiedSimilarity  # noqa: E402
 
 
 def _db(n=4096, dim=32, seed=0, dtype="float32"):
     e = random_unit_embeddings(n, dim, np.random.default_rng(seed))
     return e, TileEmbeddings(torch.from_numpy(e), dtype)
+
+
+GRID_SIDE = 64  # the filter tests' map: 64 x 64 tiles of 60 m
+
+
+def _pf(n, seed, centre_m, sigma_m, mode="particles"):
+    """A Gaussian-model particle filter on the filter tests' map, initialised."""
+    from wag.filter import GaussianModel, MotionModel, ParticleFilter
+    from wag.geo import TileGrid
+
+    grid = TileGrid((0.0, 0.0), 60.0, GRID_SIDE, GRID_SIDE)
+    f = ParticleFilter(
+        grid,
+        GaussianModel(0.1),
+        MotionModel(0.02),
+        n_particles=n,
+        rng=np.random.default_rng(seed),
+        likelihood=mode,
+    )
+    f.init_gaussian(np.array([centre_m, centre_m]), sigma_m)
+    return f
+
+
+def exact_max(db, q):
+    """``max(s)`` by the full pass, as the exact step has it."""
+    return float(np.max(db.similarity(q)))
 
 
 def _query(e, k, rng, noise=0.3):
@@ -56,24 +82,11 @@ def test_occupied_similarity_scores_each_distinct_tile_once():
 
 
 def test_the_filter_on_occupied_tiles_weighs_as_on_the_full_similarity():
-    from wag.filter import GaussianModel, MotionModel, ParticleFilter
-    from wag.geo import TileGrid
-
-    e, db = _db(n=64 * 64, dim=32)
-    grid = TileGrid((0.0, 0.0), 60.0, 64, 64)
+    e, db = _db(n=GRID_SIDE * GRID_SIDE, dim=32)
     q = _query(e, 64 * 30 + 30, np.random.default_rng(3))
 
     def pf(mode="particles"):
-        f = ParticleFilter(
-            grid,
-            GaussianModel(0.1),
-            MotionModel(0.02),
-            n_particles=5000,
-            rng=np.random.default_rng(4),
-            likelihood=mode,
-        )
-        f.init_gaussian(np.array([1800.0, 1800.0]), 900.0)
-        return f
+        return _pf(5000, 4, 1800.0, 900.0, mode)
 
     a, b = pf(), pf()
     u = np.array([30.0, -20.0])
@@ -87,7 +100,7 @@ def test_the_filter_on_occupied_tiles_weighs_as_on_the_full_similarity():
     rec = pf().step(None, OccupiedSimilarity(db, q, 0.9))
     s = db.similarity(q).astype(np.float64)
     xy = rec.particles_xy  # the weighted cloud, before any resampling
-    x0, _, _, y1 = grid.bounds
+    x0, _, _, y1 = a.grid.bounds
     ij = [(int(np.floor((y1 - y) / 60.0)), int(np.floor((x - x0) / 60.0))) for x, y in xy]
     idx = [i * 64 + j if 0 <= i < 64 and 0 <= j < 64 else -1 for i, j in ij]
     ll = np.array([-0.5 * ((0.9 - s[k]) / 0.1) ** 2 if k >= 0 else -np.inf for k in idx])
@@ -139,26 +152,14 @@ def test_without_faiss_the_error_says_how_to_install(monkeypatch):
 
 
 def test_tracker_with_an_index_reports_how_far_the_maximum_fell_short():
-    from wag.filter import GaussianModel, MotionModel, ParticleFilter
     from wag.filter.tracker import Tracker
-    from wag.geo import TileGrid
 
-    e, db = _db(n=64 * 64, dim=32)
-    grid = TileGrid((0.0, 0.0), 60.0, 64, 64)
+    e, db = _db(n=GRID_SIDE * GRID_SIDE, dim=32)
     rng = np.random.default_rng(9)
     queries = [_query(e, int(k), rng, noise=1.5) for k in rng.integers(0, len(e), 12)]
     for nprobe, exact in ((1, False), (16, True)):
         idx = MaxIndex(db, nlist=16, nprobe=nprobe, rng=np.random.default_rng(10))
-        pf = ParticleFilter(
-            grid,
-            GaussianModel(0.1),
-            MotionModel(0.02),
-            n_particles=2000,
-            rng=np.random.default_rng(11),
-            likelihood="particles",
-        )
-        pf.init_gaussian(np.array([1900.0, 1900.0]), 600.0)
-        tr = Tracker(pf, db, max_index=idx)
+        tr = Tracker(_pf(2000, 11, 1900.0, 600.0), db, max_index=idx)
         gaps = []
         for q in queries:
             out = tr.step(q, None)

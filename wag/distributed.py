@@ -30,8 +30,8 @@ import logging
 import os
 import socket
 import time
-import warnings
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -77,8 +77,7 @@ def connect(address: str | None = None, num_cpus: int | None = None) -> Any:
         ) from None
     ctx = ray.data.DataContext.get_current()
     ctx.enable_progress_bars = False  # wag draws its own bar
-    with _quiet():
-        ctx.print_on_execution_start = False
+    ctx.print_on_execution_start = False
     for name in ("ray.data", "ray.data._internal"):  # "execution finished", "bars disabled"
         logging.getLogger(name).setLevel(logging.ERROR)
     return ray
@@ -143,13 +142,6 @@ def ray_settings(args: argparse.Namespace) -> dict | None:
     return {"address": args.address, "num_cpus": args.ray_cpus}
 
 
-class _quiet(warnings.catch_warnings):
-    def __enter__(self) -> Any:
-        out = super().__enter__()
-        warnings.simplefilter("ignore")
-        return out
-
-
 # ---------------------------------------------------------------------------------------------
 # 1. The tile database on Ray Data
 # ---------------------------------------------------------------------------------------------
@@ -186,14 +178,29 @@ def _same(found: dict, expect: dict, keys: Sequence[str], what: Any) -> None:
             )
 
 
-def _render_chunk(rows: dict[str, np.ndarray], spec: dict, expect: dict, size_px: int, batch: int):
+@dataclass(frozen=True)
+class EmbedJob:
+    """What every worker of one tile-embedding job needs: the world's spec (rebuilt there,
+    :func:`wag.nn.data.load_world_from_spec`), the network's name or path (loaded there), the
+    driver's identity of both (``world_version``, ``world_config_sha256``, ``weights_sha256``,
+    checked there) with ``env`` to set, and the image size and batch of the local path."""
+
+    world_spec: dict
+    checkpoint: str
+    expect: dict
+    size_px: int
+    batch: int = 256
+
+
+def _render_chunk(rows: dict[str, np.ndarray], job: EmbedJob) -> dict[str, np.ndarray]:
     """Stage one of the two-stage pipeline (a Ray Data task on a CPU): one chunk's tile images,
-    in the batches the world yields them (``group``), as :func:`wag.nn.embed._embed_range`
-    embeds them."""
-    world = _world(spec, expect)
+    in the batches the world yields them (``group``), which the actor then embeds as they are
+    (:func:`wag.nn.embed.embed_yielded`)."""
+    world = _world(job.world_spec, job.expect)
     tiles, images, groups = [], [], []
     chunk = np.asarray(rows["tile"], dtype=np.int64)
-    for g, (flat, img) in enumerate(world.iter_tiles(size_px=size_px, indices=chunk, batch=batch)):
+    batches = world.iter_tiles(size_px=job.size_px, indices=chunk, batch=job.batch)
+    for g, (flat, img) in enumerate(batches):
         tiles.append(np.asarray(flat, dtype=np.int64))
         images.append(np.asarray(img))
         groups.append(np.full(len(flat), g, dtype=np.int32))
@@ -207,46 +214,35 @@ def _render_chunk(rows: dict[str, np.ndarray], spec: dict, expect: dict, size_px
 
 class _TileEmbedder:
     """One Ray Data actor with one network (on the actor's GPU if it has one). A batch is one
-    cache chunk: its tile indices (``rendered=False``: the actor renders them too, with the
-    local path's own function) or its images from :func:`_render_chunk` (embedded in the same
-    groups). The reply is the chunk's embeddings in the chunk's order."""
+    cache chunk: its tile indices (``rendered=False``: the actor renders them too) or its
+    images from :func:`_render_chunk`. Either way the local path's own function embeds them, in
+    the world's batches; the reply is the chunk's embeddings in the chunk's order."""
 
-    def __init__(
-        self,
-        world_spec: dict,
-        checkpoint: str,
-        expect: dict,
-        size_px: int,
-        batch: int,
-        rendered: bool = False,
-    ):
+    def __init__(self, job: EmbedJob, rendered: bool = False):
         from wag.nn.checkpoint import load_checkpoint
         from wag.nn.embed import model_identity
 
-        os.environ.update(expect.get("env", {}))
-        self.spec, self.expect, self.rendered = world_spec, expect, bool(rendered)
+        os.environ.update(job.expect.get("env", {}))
+        self.job, self.rendered = job, bool(rendered)
         device = "cuda" if _has_cuda() else "cpu"
-        self.model, _ = load_checkpoint(checkpoint, device=device)
-        _same(model_identity(self.model), expect, ("weights_sha256",), checkpoint)
-        self.size_px, self.batch = int(size_px), int(batch)
+        self.model, _ = load_checkpoint(job.checkpoint, device=device)
+        _same(model_identity(self.model), job.expect, ("weights_sha256",), job.checkpoint)
 
     def __call__(self, rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        from wag.nn.embed import _embed_range, embed_aerial_images
+        from wag.nn.embed import embed_yielded
 
+        job = self.job
         if not self.rendered:
-            tiles = np.asarray(rows["tile"], dtype=np.int64)
-            world = _world(self.spec, self.expect)
-            e = _embed_range(world, self.model, tiles, self.size_px, self.batch, _NoBar())
-            return {"tile": tiles, "embedding": e}
-        order = np.asarray(rows["order"], dtype=np.int64)
-        pos = {int(t): k for k, t in enumerate(order)}
-        out = np.zeros((len(order), self.model.config.dim), np.float32)
-        tiles, groups, images = rows["tile"], rows["group"], rows["image"]
-        for g in np.unique(groups):  # the world's batches, in its order
-            sel = np.flatnonzero(groups == g)
-            e = embed_aerial_images(self.model, images[sel], self.batch)
-            out[[pos[int(t)] for t in tiles[sel]]] = e
-        return {"tile": order, "embedding": out}
+            order = np.asarray(rows["tile"], dtype=np.int64)
+            world = _world(job.world_spec, job.expect)
+            batches = world.iter_tiles(size_px=job.size_px, indices=order, batch=job.batch)
+        else:
+            order = np.asarray(rows["order"], dtype=np.int64)
+            tiles, groups, images = rows["tile"], rows["group"], rows["image"]
+            sel = [np.flatnonzero(groups == g) for g in np.unique(groups)]  # in the world's order
+            batches = ((tiles[k], images[k]) for k in sel)
+        e = embed_yielded(self.model, order, batches, job.batch, _NoBar())
+        return {"tile": order, "embedding": e}
 
 
 class _NoBar:
@@ -264,13 +260,7 @@ class RayTileEmbedder:
     """A :data:`wag.nn.embed.ChunkRunner` on Ray Data: ``embed_tiles(..., runner=this)``.
 
     Args:
-        world_spec: ``{name, seed, difficulty, overrides}`` of the world
-            (:func:`wag.nn.data.load_world_from_spec`), rebuilt on each actor.
-        checkpoint: the network's name or path, loaded on each actor (the same file must be
-            there: its weights' sha256 is checked against ``expect``).
-        expect: the driver's world and network identity (``world_version``,
-            ``world_config_sha256``, ``weights_sha256``), and ``env`` to set on the actors.
-        size_px, batch: as in :func:`wag.nn.embed.embed_tiles`.
+        job: what the workers build and check (:class:`EmbedJob`).
         workers: actors in the pool (default: one per GPU, else one per CPU of the cluster).
         stages: ``1``: each actor renders and embeds its chunk (a CPU cluster: no images
             through the object store, and no render task waiting for a CPU the actors hold);
@@ -282,11 +272,7 @@ class RayTileEmbedder:
 
     def __init__(
         self,
-        world_spec: dict,
-        checkpoint: str,
-        expect: dict,
-        size_px: int,
-        batch: int = 256,
+        job: EmbedJob,
         workers: int | None = None,
         stages: int | str = "auto",
         address: str | None = None,
@@ -294,9 +280,8 @@ class RayTileEmbedder:
     ) -> None:
         if stages not in (1, 2, "auto"):
             raise ValueError(f"stages must be 1, 2 or 'auto'; got {stages!r}")
-        self.world_spec, self.checkpoint, self.expect = world_spec, str(checkpoint), expect
-        self.size_px, self.batch, self.workers = int(size_px), int(batch), workers
-        self.stages, self.address, self.num_cpus = stages, address, num_cpus
+        self.job, self.workers, self.stages = job, workers, stages
+        self.address, self.num_cpus = address, num_cpus
         self.stats: dict[str, Any] = {}
 
     def __call__(self, todo: list[tuple[int, np.ndarray]], save: Callable, bar: Any) -> None:
@@ -313,24 +298,13 @@ class RayTileEmbedder:
         # the tile indices are the dataset: one block per chunk, so a batch is a whole chunk and
         # its images are embedded in the local path's batches
         ds = ray.data.from_numpy([sub for _, sub in todo]).rename_columns({"data": "tile"})
-        args = dict(
-            world_spec=self.world_spec,
-            checkpoint=self.checkpoint,
-            expect=self.expect,
-            size_px=self.size_px,
-            batch=self.batch,
-        )
         if stages == 2:  # render (or load) on the CPUs, embed on the GPUs
             ds = ds.map_batches(
-                _render_chunk,
-                fn_kwargs={k: args[k] for k in ("expect", "size_px", "batch")}
-                | {"spec": self.world_spec},
-                batch_size=CHUNK_TILES,
-                num_cpus=1,
+                _render_chunk, fn_kwargs={"job": self.job}, batch_size=CHUNK_TILES, num_cpus=1
             )
         ds = ds.map_batches(
             _TileEmbedder,
-            fn_constructor_kwargs={**args, "rendered": stages == 2},
+            fn_constructor_kwargs={"job": self.job, "rendered": stages == 2},
             batch_size=CHUNK_TILES,
             compute=ray.data.ActorPoolStrategy(size=n),
             num_cpus=0 if stages == 2 else 1,
@@ -359,9 +333,10 @@ class RayTileEmbedder:
 
 
 def world_spec_of(world: Any) -> dict:
-    """The spec that rebuilds ``world`` on a worker: its ``load_spec`` when it has one (what
-    :func:`wag.experiments.inputs.world_for` opened), else a synthetic preset's name, seed and
-    difficulty. The actors check the rebuilt world's checksum against the driver's."""
+    """The spec that rebuilds ``world`` on a worker: its ``load_spec`` (what
+    :func:`wag.world.load_world` opened), else, for a world built another way, a synthetic
+    preset's name, seed and difficulty. The actors check the rebuilt world's checksum against
+    the driver's."""
     if isinstance(getattr(world, "load_spec", None), dict):
         return dict(world.load_spec)
     return {
@@ -377,29 +352,19 @@ def tile_runners(
     num_cpus: int | None = None,
     workers: int | None = None,
     batch: int = 256,
-    specs: dict[int, dict] | None = None,
+    stages: int | str = "auto",
 ) -> Callable[[Any, str, Any], RayTileEmbedder]:
-    """``(world, checkpoint name, model) -> RayTileEmbedder``, the ``runner`` of
-    :func:`wag.experiments.inputs.tile_database` and ``prewarm``: each world's tiles embedded on
-    the Ray cluster (joined only when a chunk is missing). ``specs``: the world spec by
-    ``id(world)`` where :func:`world_spec_of` cannot rebuild it (a ``real:`` or ``vigor:``
-    world)."""
+    """``(world, checkpoint name or path, model) -> RayTileEmbedder``, the ``runner`` of
+    :func:`wag.experiments.inputs.tile_database` and ``prewarm`` (and of
+    :func:`wag.nn.embed.embed_tiles`, called with the world, the name and the network): each
+    world's tiles embedded on the Ray cluster (joined only when a chunk is missing)."""
     from wag.nn.data import world_identity
     from wag.nn.embed import model_identity
 
     def runner(world: Any, name: str, model: Any) -> RayTileEmbedder:
         env = {"WAG_DATA": os.environ["WAG_DATA"]} if "WAG_DATA" in os.environ else {}
         expect = {**world_identity(world), **model_identity(model), "env": env}
-        spec = (specs or {}).get(id(world)) or world_spec_of(world)
-        return RayTileEmbedder(
-            spec,
-            name,
-            expect,
-            model.config.aerial_px,
-            batch=batch,
-            workers=workers,
-            address=address,
-            num_cpus=num_cpus,
-        )
+        job = EmbedJob(world_spec_of(world), str(name), expect, model.config.aerial_px, batch)
+        return RayTileEmbedder(job, workers, stages, address, num_cpus)
 
     return runner

@@ -38,6 +38,15 @@ INSTALL_HINT = "pip install -e '.[scale]'"
 MAX_SEARCH = ("exact", "ivf")
 
 
+def has_faiss() -> bool:
+    """Whether FAISS (the ``scale`` extra) imports."""
+    try:
+        import faiss  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def require_faiss() -> Any:
     """The ``faiss`` module, or a :class:`UserError` that says how to install it."""
     try:
@@ -55,8 +64,8 @@ class OccupiedSimilarity:
     Args:
         tiles: the tile database.
         query: ``(D,)`` float32 unit query embedding.
-        s_max: ``max(s)`` over the map (:meth:`MaxIndex.max`, or the full pass
-            :func:`exact_max`).
+        s_max: ``max(s)`` over the map (:meth:`MaxIndex.max`, or the full pass:
+            ``tiles.similarity(query).max()``).
         full: the full ``(n_tiles,)`` similarity when the caller has it anyway (for the
             metrics and the Rerun heat map: the record's ``similarity``); the weights never
             read it.
@@ -86,11 +95,6 @@ class OccupiedSimilarity:
         vals[start:] = self.tiles.similarity_at(self.query, u[start:])
         self.evaluated = len(u) - start
         return vals[inverse.numpy()]
-
-
-def exact_max(tiles: TileEmbeddings, query: np.ndarray) -> float:
-    """``max(s)`` by the full pass (what the exact step pays)."""
-    return float(np.max(tiles.similarity(np.asarray(query, np.float32))))
 
 
 def exact_best(tiles: TileEmbeddings, query: np.ndarray, block: int = 1 << 18) -> tuple[float, int]:

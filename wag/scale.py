@@ -78,6 +78,7 @@ def measure_scale(
     import torch
 
     from wag.geo import TileGrid
+    from wag.maxsearch import MaxIndex, has_faiss
     from wag.similarity import TileEmbeddings
 
     say = progress or (lambda _msg: None)
@@ -100,8 +101,6 @@ def measure_scale(
             )
         index = None
         if approx and has_faiss():
-            from wag.maxsearch import MaxIndex
-
             say(f"{n:,} tiles: inverted-file index for max(s)")
             index = MaxIndex(TileEmbeddings(torch.from_numpy(emb)), rng=np.random.default_rng(seed))
         for dtype in dtypes:
@@ -157,15 +156,6 @@ def _filter_step_cost(
     pf.step(None, sim())  # warm-up
     u = np.array([200.0, 150.0])
     return _median_ms(lambda: pf.step(u, sim()), steps), pf._table.nbytes / 1e6
-
-
-def has_faiss() -> bool:
-    """Whether FAISS (the ``scale`` extra) imports."""
-    try:
-        import faiss  # noqa: F401
-    except ImportError:
-        return False
-    return True
 
 
 def _occupied_costs(

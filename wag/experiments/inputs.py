@@ -60,14 +60,10 @@ def _safe(s: str) -> str:
 
 @functools.lru_cache(maxsize=4)
 def world_for(preset: str, seed: int = 0) -> WorldLike:
-    """The synthetic world (memoised per process: plans are lazy, chunks are LRU-cached). It
-    carries ``load_spec``, what rebuilds it elsewhere (a Ray worker:
-    :func:`wag.distributed.world_spec_of`)."""
+    """The synthetic world (memoised per process: plans are lazy, chunks are LRU-cached)."""
     from wag.world import load_world
 
-    world = load_world(preset, seed=int(seed))
-    world.load_spec = {"name": preset, "seed": int(seed), "difficulty": None, "overrides": None}
-    return world
+    return load_world(preset, seed=int(seed))
 
 
 @functools.lru_cache(maxsize=4)

@@ -149,7 +149,7 @@ def build_compute(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True
     rows, note = scale_rows(quick, runs_dir)
     paths.append(_save(fig_scale(rows), out_dir, "fig_scale"))
     paths += write_table(scale_frame(rows), out_dir, "scale", note=note, floatfmt=".4g")
-    from wag.scale import has_faiss
+    from wag.maxsearch import has_faiss
 
     if has_faiss():  # the approximate max(s) on real embeddings (the scale extra)
         ivf, note = ivf_result(quick, runs_dir, progress=False)
@@ -211,37 +211,31 @@ def ivf_result(quick: bool, runs_dir: Path, progress: bool = True) -> tuple[Any,
     from wag.experiments.runner import run_many
     from wag.figures.scale import IVF_SYSTEMS, ivf_table
 
-    if quick:
-        runs = Path(runs_dir) / "ivf"
-        run_many(
-            ["singapore"],
-            list(IVF_SYSTEMS),
-            [0, 1, 2],
-            runs,
-            {"n_particles": 2000},
-            rerun=False,
-            progress=progress,
-            log=None,
-        )
-        return ivf_table(runs, "singapore"), (
+    if quick:  # Singapore: 256 tiles, a 16-cluster index
+        experiment, runs, seeds = "singapore", Path(runs_dir) / "ivf", [0, 1, 2]
+        overrides: Any = {"n_particles": 2000}
+        note = (
             "Quick mode: synthetic Singapore (256 tiles), 2,000 particles, 3 seeds; full mode runs "
             "C-1 in five unseen worlds."
         )
-    over = [{"world": {"seed": w}} for w in IVF_WORLDS]
+    else:
+        experiment, runs, seeds = "chicago-c1", Path(runs_dir), list(IVF_SEEDS)
+        overrides = [{"world": {"seed": w}} for w in IVF_WORLDS]
+        note = (
+            f"Full mode: C-1 in unseen worlds {', '.join(map(str, IVF_WORLDS))}, filter seeds "
+            f"{', '.join(map(str, IVF_SEEDS))}, 100,000 particles from the paper's prior."
+        )
     run_many(
-        ["chicago-c1"],
+        [experiment],
         list(IVF_SYSTEMS),
-        list(IVF_SEEDS),
-        runs_dir,
-        over,
+        seeds,
+        runs,
+        overrides,
         rerun=False,
         progress=progress,
         log=None,
     )
-    return ivf_table(runs_dir, "chicago-c1"), (
-        f"Full mode: C-1 in unseen worlds {', '.join(map(str, IVF_WORLDS))}, filter seeds "
-        f"{', '.join(map(str, IVF_SEEDS))}, 100,000 particles from the paper's prior."
-    )
+    return ivf_table(runs, experiment), note
 
 
 #: The quick mode's maps (tiles per side): seconds, for tests and smoke checks.

@@ -326,10 +326,7 @@ def cmd_embed(args: argparse.Namespace) -> int:
     if ray is not None:
         from wag.distributed import tile_runners
 
-        spec = {"name": args.world, "seed": args.seed, "difficulty": args.difficulty}
-        runner = tile_runners(
-            ray["address"], ray["num_cpus"], args.workers, args.batch, {id(world): spec}
-        )
+        runner = tile_runners(ray["address"], ray["num_cpus"], args.workers, args.batch)
     t0 = time.perf_counter()
     if args.cache_dir:  # one cache folder of its own
         folder = Path(args.cache_dir)

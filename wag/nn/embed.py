@@ -215,9 +215,20 @@ def _embed_range(
     world: WorldLike, model, idx: np.ndarray, size_px: int, batch: int, bar: Any
 ) -> np.ndarray:
     """``(len(idx), D)`` embeddings of the tiles ``idx``, advancing ``bar`` per batch."""
+    batches = world.iter_tiles(size_px=size_px, indices=idx, batch=batch)
+    return embed_yielded(model, idx, batches, batch, bar)
+
+
+def embed_yielded(
+    model: SiameseNet, idx: np.ndarray, batches: Any, batch: int, bar: Any
+) -> np.ndarray:
+    """``(len(idx), D)`` embeddings of the tiles ``idx`` from ``batches``, the
+    ``(flat indices, images)`` pairs a world's ``iter_tiles`` yields for them, each embedded as
+    it comes (so a chunk rendered elsewhere, :mod:`wag.distributed`, embeds as it would here),
+    advancing ``bar`` per batch."""
     out = np.zeros((len(idx), model.config.dim), np.float32)
     pos = {int(t): k for k, t in enumerate(idx)}
-    for flat, images in world.iter_tiles(size_px=size_px, indices=idx, batch=batch):
+    for flat, images in batches:
         rows = [pos[int(t)] for t in flat]
         out[rows] = embed_aerial_images(model, images, batch)
         bar.update(len(flat))

@@ -443,10 +443,21 @@ def load_world(
     Real imagery opens behind the same interface: ``real:NAME`` or ``real:PATH`` (a fetched area,
     :class:`wag.world.real.RealWorld`) and ``vigor:ROOT[:CITY]`` (a VIGOR city); ``seed``,
     ``difficulty`` and ``overrides`` do not apply to them.
+
+    The world carries ``load_spec``, these arguments: what opens it again elsewhere (a Ray
+    worker, :func:`wag.distributed.world_spec_of`).
     """
     if str(preset).startswith(("real:", "vigor:")):
-        return open_real_world(preset)
-    return World(preset, seed, world_config(preset, difficulty, overrides))
+        world = open_real_world(preset)
+    else:
+        world = World(preset, seed, world_config(preset, difficulty, overrides))
+    world.load_spec = {
+        "name": str(preset),
+        "seed": int(seed),
+        "difficulty": difficulty,
+        "overrides": overrides,
+    }
+    return world
 
 
 def open_real_world(spec: str | Path) -> RealWorld | VigorWorld:
