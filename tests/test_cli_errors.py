@@ -64,6 +64,18 @@ CASES = [
         {},
     ),
     ("demo-seed", ["demo", "--seed=-1", "--runs-dir", "{tmp}/runs"], "--seed -1: a seed", {}),
+    (
+        "ivf-nprobe-above-nlist",  # Singapore's 256 tiles get 16 clusters
+        [*RUN, "system.max_search.nprobe=17", "--system", "wag-ivf"],
+        "system.max_search.nprobe=17: must be at most nlist (16 clusters for this map's 256",
+        {},
+    ),
+    (
+        "ray-workers-without-ray",
+        ["embed", "singapore", "trinomial", "--workers", "2"],
+        "--workers 2: a positive number, with --ray",
+        {},
+    ),
     ("eval-queries", ["eval-retrieval", "baseline", "--queries", "0"], "--queries 0: must", {}),
     (
         "train-init",

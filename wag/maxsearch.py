@@ -111,6 +111,11 @@ def exact_best(tiles: TileEmbeddings, query: np.ndarray, block: int = 1 << 18) -
     return best, tile
 
 
+def default_nlist(n_tiles: int) -> int:
+    """:class:`MaxIndex`'s default cluster count for ``n_tiles``: ``max(16, sqrt(n) / 4)``."""
+    return max(16, int(math.sqrt(n_tiles) / 4))
+
+
 class MaxIndex:
     """An approximate ``max(s)``: an inverted file over ``tiles``, scored exactly.
 
@@ -136,7 +141,7 @@ class MaxIndex:
     ) -> None:
         faiss = require_faiss()
         n, d = tiles.n_tiles, tiles.dim
-        nlist = int(nlist or max(16, int(math.sqrt(n) / 4)))
+        nlist = int(nlist or default_nlist(n))
         if not 1 <= nlist <= n:
             raise ValueError(f"nlist={nlist}: between 1 and the number of tiles ({n})")
         if not 1 <= int(nprobe) <= nlist:

@@ -691,11 +691,13 @@ def make_max_index(conf: dict[str, Any], tiles: Any) -> tuple[Any, dict[str, Any
     ms = conf["system"].get("max_search")
     if not ms:
         return None, None
+    from wag.experiments.presets import check_nprobe
     from wag.experiments.seeding import rng_for
     from wag.maxsearch import MaxIndex
 
+    nlist = check_nprobe(ms, tiles.n_tiles)  # a real world's map is known only here
     rng = rng_for("max_index", conf["world"]["preset"], int(conf["world"]["seed"]))
-    index = MaxIndex(tiles, nlist=ms["nlist"], nprobe=int(ms["nprobe"]), rng=rng)
+    index = MaxIndex(tiles, nlist=nlist, nprobe=int(ms["nprobe"]), rng=rng)
     info = {
         **ms,
         "nlist": index.nlist,

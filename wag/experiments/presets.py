@@ -353,7 +353,7 @@ def validate(conf: dict[str, Any]) -> None:
     if "database" in system:
         _validate_database(system["database"], world_conf)
     if "max_search" in system:
-        _validate_max_search(system["max_search"], system["filter"])
+        _validate_max_search(system["max_search"], system["filter"], world_conf)
     meas = system["measurement"]
     if meas["kind"] not in MEASUREMENT_KINDS:
         raise bad_setting(
@@ -419,8 +419,9 @@ def _validate_fine(fine: Any) -> None:
         )
 
 
-def _validate_max_search(ms: Any, filter_kind: str) -> None:
-    """Check ``system.max_search`` (:data:`MAX_SEARCH_DEFAULTS`)."""
+def _validate_max_search(ms: Any, filter_kind: str, world_conf: dict[str, Any] | None) -> None:
+    """Check ``system.max_search`` (:data:`MAX_SEARCH_DEFAULTS`); with a synthetic world, also
+    ``nprobe`` against the cluster count its map gets (:func:`check_nprobe`)."""
     if not isinstance(ms, dict) or sorted(ms) != sorted(MAX_SEARCH_DEFAULTS):
         raise bad_setting(
             "system.max_search", ms, f"needs exactly the settings {sorted(MAX_SEARCH_DEFAULTS)}"
@@ -437,10 +438,23 @@ def _validate_max_search(ms: Any, filter_kind: str) -> None:
         )
     if not (isinstance(ms["nprobe"], int) and ms["nprobe"] >= 1):
         raise bad_setting("system.max_search.nprobe", ms["nprobe"], "must be an integer >= 1")
-    if ms["nlist"] is not None and ms["nprobe"] > ms["nlist"]:
+    if world_conf is not None:
+        check_nprobe(ms, grid_preset(world_conf["grid"]).grid.n_tiles)
+
+
+def check_nprobe(ms: dict[str, Any], n_tiles: int) -> int:
+    """The cluster count of ``system.max_search`` on a map of ``n_tiles`` (its ``nlist``, or
+    :func:`wag.maxsearch.default_nlist`), or a :class:`ConfigError` when ``nprobe`` exceeds it."""
+    from wag.maxsearch import default_nlist  # only for the systems with an index (torch)
+
+    nlist = int(ms["nlist"] or default_nlist(n_tiles))
+    if ms["nprobe"] > nlist:
         raise bad_setting(
-            "system.max_search.nprobe", ms["nprobe"], f"must be at most nlist ({ms['nlist']})"
+            "system.max_search.nprobe",
+            ms["nprobe"],
+            f"must be at most nlist ({nlist} clusters for this map's {n_tiles:,} tiles)",
         )
+    return nlist
 
 
 def _validate_database(db: Any, world_conf: dict[str, Any] | None) -> None:
