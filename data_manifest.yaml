@@ -125,6 +125,60 @@ entries:
     files:
       - {digest: "wag.world.digest:singapore_sample", sha256: 94aa45e53fdbf4e7f19a6cc7775c64e5e96d4d26aa9637d2accc37c6bf272eac, size: 135181}
     extra: {generator: wag-world-1.1, preset: singapore, seed: 0, difficulty: 1.0, extent_m: [0.0, 0.0, 1440.0, 1440.0], tiles: [16, 16], tile_m: 90.0}
+  - id: world-manhattan
+    kind: synthetic
+    description: |
+      A training style of wag.world (issue 13; generator wag-world-1.1, preset manhattan, seed 0,
+      default difficulty 1.0): a dense high-rise grid: long 250 x 80 m blocks between wide avenues, towers wall to wall in the core, brick walk-ups, a 750 m x 3.2 km central park, a waterfront. 128 x 128 tiles of 60 m (7.68 km square, origin (0, 0) m,
+      frame origin 40.700 N, 74.020 W). Training and validation use seeds 1000 and up only; seed 0 holds
+      the style's test region for retrieval. Digest: generator version + three 64 px tiles and
+      two 64 x 256 panoramas (wag.world.digest.SAMPLES).
+    source: "Generated on the fly by wag.world (load_world('manhattan', seed=0)); no data."
+    license: "Same as wag."
+    layout: "In memory, rendered lazily in chunks of 16 x 16 tiles; reference gallery docs/gallery_manhattan.png."
+    root: repo
+    required: true
+    command: "wag world info manhattan; wag world gallery manhattan -o docs/gallery_manhattan.png"
+    used_by: [wag.world.load_world, wag train --styles, wag eval-retrieval, tests]
+    files:
+      - {digest: "wag.world.digest:manhattan_sample", sha256: b5df3fd09ac689af58ae1c312a2ef3a83c2837ee799fda57322f5204a242869b, size: 135181}
+    extra: {generator: wag-world-1.1, preset: manhattan, seed: 0, difficulty: 1.0, extent_m: [0.0, 0.0, 7680.0, 7680.0], tiles: [128, 128], tile_m: 60.0}
+  - id: world-seattle
+    kind: synthetic
+    description: |
+      A training style of wag.world (issue 13; generator wag-world-1.1, preset seattle, seed 0,
+      default difficulty 1.0): curving irregular streets, a small core, detached shingled houses in wooded yards, forested greenbelts, a lake shore (the ground is flat: hills are not modelled). 128 x 128 tiles of 60 m (7.68 km square, origin (0, 0) m,
+      frame origin 47.560 N, 122.420 W). Training and validation use seeds 1000 and up only; seed 0 holds
+      the style's test region for retrieval. Digest: generator version + three 64 px tiles and
+      two 64 x 256 panoramas (wag.world.digest.SAMPLES).
+    source: "Generated on the fly by wag.world (load_world('seattle', seed=0)); no data."
+    license: "Same as wag."
+    layout: "In memory, rendered lazily in chunks of 16 x 16 tiles; reference gallery docs/gallery_seattle.png."
+    root: repo
+    required: true
+    command: "wag world info seattle; wag world gallery seattle -o docs/gallery_seattle.png"
+    used_by: [wag.world.load_world, wag train --styles, wag eval-retrieval, tests]
+    files:
+      - {digest: "wag.world.digest:seattle_sample", sha256: 32fa293e7fdd6169aa9cd762db51a24247cac3906ef09abe75d4fa50eac4c159, size: 135181}
+    extra: {generator: wag-world-1.1, preset: seattle, seed: 0, difficulty: 1.0, extent_m: [0.0, 0.0, 7680.0, 7680.0], tiles: [128, 128], tile_m: 60.0}
+  - id: world-sanfrancisco
+    kind: synthetic
+    description: |
+      A training style of wag.world (issue 13; generator wag-world-1.1, preset sanfrancisco, seed 0,
+      default difficulty 1.0): a straight grid of 160 x 75 m blocks of contiguous pastel row houses, a downtown, a 4 km x 600 m park, hardly a street tree (flat ground). 128 x 128 tiles of 60 m (7.68 km square, origin (0, 0) m,
+      frame origin 37.700 N, 122.510 W). Training and validation use seeds 1000 and up only; seed 0 holds
+      the style's test region for retrieval. Digest: generator version + three 64 px tiles and
+      two 64 x 256 panoramas (wag.world.digest.SAMPLES).
+    source: "Generated on the fly by wag.world (load_world('sanfrancisco', seed=0)); no data."
+    license: "Same as wag."
+    layout: "In memory, rendered lazily in chunks of 16 x 16 tiles; reference gallery docs/gallery_sanfrancisco.png."
+    root: repo
+    required: true
+    command: "wag world info sanfrancisco; wag world gallery sanfrancisco -o docs/gallery_sanfrancisco.png"
+    used_by: [wag.world.load_world, wag train --styles, wag eval-retrieval, tests]
+    files:
+      - {digest: "wag.world.digest:sanfrancisco_sample", sha256: 5fa0507358ee28679d855b69e8be191e1b080b5b4ca1f0dd54fcb83fb3b6007b, size: 135181}
+    extra: {generator: wag-world-1.1, preset: sanfrancisco, seed: 0, difficulty: 1.0, extent_m: [0.0, 0.0, 7680.0, 7680.0], tiles: [128, 128], tile_m: 60.0}
   - id: ckpt-seen-city-baseline
     kind: checkpoint
     description: 'The seen-city reference (retired from the experiments): the binomial network trained on the
@@ -287,8 +341,9 @@ entries:
           recall_5: 0.12
   - id: reference-galleries
     kind: reference
-    description: Reference galleries of the two synthetic worlds (overview with route and held-out regions, a zoomed
-      district, eight aerial/panorama pairs), shown in the README.
+    description: Reference galleries of the synthetic worlds, the two experiment cities and the three training
+      styles (overview with route and held-out regions, a zoomed district, eight aerial/panorama pairs), shown in
+      the README.
     source: Rendered from the synthetic worlds (generator wag-world-1.1, seed 0) by `wag world gallery`.
     license: Same as the repository (MIT); generated, no third-party imagery.
     layout: docs/gallery_<preset>.png
@@ -304,6 +359,15 @@ entries:
     - path: docs/gallery_singapore.png
       sha256: 7e1954a5f0bcf888ee5851a877076004e81355400a9c6e7d4c937fad77a5c72b
       size: 237384
+    - path: docs/gallery_manhattan.png
+      sha256: 79bc5600bca6af1e82236e1500f85668c6fad848cc1a52a1f0688e99d0e9cbdb
+      size: 207131
+    - path: docs/gallery_seattle.png
+      sha256: 5a350aa9993d08d5812c14a4ca3729254842f9f8e63a8216a40f7327b0dde924
+      size: 225152
+    - path: docs/gallery_sanfrancisco.png
+      sha256: 4fb40c584c29a1f884eb6a72f4d5db06c50e35e28c3aa4ce30c964bb4e4e46cd
+      size: 210820
   - id: measurement-fits
     kind: checkpoint
     description: 'Maximum-likelihood measurement-model parameters of the shipped networks on 600 validation pairs

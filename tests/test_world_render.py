@@ -276,11 +276,11 @@ def test_manifest_digests_match_the_generator():
     import hashlib
 
     from wag.data.manifest import load_manifest, verify_entry
-    from wag.world.config import GENERATOR_VERSION
+    from wag.world.config import GENERATOR_VERSION, PRESETS
     from wag.world.digest import sample_bytes
 
     m = load_manifest()
-    for preset in ("chicago", "singapore"):
+    for preset in PRESETS:  # the two experiment cities and the training styles
         entry = m.entry(f"world-{preset}")
         assert entry.extra["generator"] == GENERATOR_VERSION
         status = verify_entry(entry, m)

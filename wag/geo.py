@@ -367,11 +367,24 @@ SINGAPORE = GridPreset(
     "singapore", TileGrid((0.0, 0.0), 90.0, 16, 16), LocalFrame(1.2935, 103.7805)
 )
 
-GRID_PRESETS: dict[str, GridPreset] = {p.name: p for p in (CHICAGO, SINGAPORE)}
+#: The training styles' cities (VIGOR's other three; synthetic only, never an experiment's map):
+#: 128 x 128 tiles of 60 m, 7.68 km square, each with its city's lat/lon for the local frame.
+MANHATTAN = GridPreset(
+    "manhattan", TileGrid((0.0, 0.0), 60.0, 128, 128), LocalFrame(40.700, -74.020)
+)
+SEATTLE = GridPreset("seattle", TileGrid((0.0, 0.0), 60.0, 128, 128), LocalFrame(47.560, -122.420))
+SAN_FRANCISCO = GridPreset(
+    "sanfrancisco", TileGrid((0.0, 0.0), 60.0, 128, 128), LocalFrame(37.700, -122.510)
+)
+
+GRID_PRESETS: dict[str, GridPreset] = {
+    p.name: p for p in (CHICAGO, SINGAPORE, MANHATTAN, SEATTLE, SAN_FRANCISCO)
+}
 
 
 def grid_preset(name: str) -> GridPreset:
-    """Look up a grid preset by name (``chicago`` or ``singapore``)."""
+    """Look up a grid preset by name (:data:`GRID_PRESETS`: ``chicago``, ``singapore`` and the
+    training styles ``manhattan``, ``seattle``, ``sanfrancisco``)."""
     try:
         return GRID_PRESETS[name]
     except KeyError:

@@ -335,6 +335,152 @@ def _business(plan, t, box, anchor, rng, drng, acc) -> None:
     _street_trees(acc, box, rng, 7.0, 0.95, (3.5, 6.0))
 
 
+def _core_distance(plan, box) -> float:
+    """Distance of a block's centre to the city core, in core radii."""
+    u0, v0, u1, v1 = box
+    x0, y0, x1, y1 = plan.extent
+    cx = x0 + plan.c["core_xy_frac"][0] * (x1 - x0)
+    cy = y0 + plan.c["core_xy_frac"][1] * (y1 - y0)
+    return float(np.hypot(0.5 * (u0 + u1) - cx, 0.5 * (v0 + v1) - cy) / plan.c["core_radius_m"])
+
+
+def _tower(plan, t, box, anchor, rng, drng, acc) -> None:
+    """Manhattan-like block: long and narrow (``u``), built wall to wall with towers whose
+    height falls off from the core, some on podiums, an occasional plaza."""
+    u0, v0, u1, v1 = box
+    acc.rect(u0, v0, u1, v1, V.PLAZA)
+    d = _core_distance(plan, box)
+    vc = 0.5 * (v0 + v1)
+    u = u0
+    while u < u1 - 6:
+        w = min(_uni(rng, 16, 45), u1 - u)
+        if rng.random() < 0.06:  # a plaza with a few trees
+            for _ in range(3):
+                acc.tree(
+                    _uni(rng, u + 3, u + w - 3), _uni(rng, v0 + 4, v1 - 4), 2.5, 8.0, _h16(rng)
+                )
+            u += w
+            continue
+        m = _pick(rng, [V.GLASS, V.STONE, V.CONCRETE, V.BRICK_BROWN, V.METAL], [4, 3, 3, 2, 1])
+        h = float(np.clip(rng.lognormal(np.log(40 + 130 * np.exp(-1.2 * d)), 0.5), 20, 380))
+        hs = _h16(rng)
+        halves = ((v0, v1),) if rng.random() < 0.5 else ((v0, vc - 0.3), (vc + 0.3, v1))
+        for a, b in halves:
+            if h > 80 and rng.random() < 0.5:  # podium and a set-back tower
+                acc.rect(u + 0.3, a, u + w - 0.3, b, V.BUILDING, _uni(rng, 15, 30), m, hs)
+                s = _uni(rng, 2.0, 5.0)
+                acc.rect(u + s, a + s, u + w - s, b - s, V.BUILDING, h, m, hs)
+            else:
+                acc.rect(u + 0.3, a, u + w - 0.3, b, V.BUILDING, h, m, hs)
+            h = float(np.clip(h * _uni(rng, 0.5, 1.2), 20, 380))
+        u += w
+    _street_trees(acc, box, rng, 12.0, 0.25, (2.0, 3.0))
+
+
+def _walkup(plan, t, box, anchor, rng, drng, acc) -> None:
+    """Manhattan-like walk-ups: narrow brick buildings of four to six floors, wall to wall along
+    both long sides of the block, around a strip of back yards."""
+    u0, v0, u1, v1 = box
+    acc.rect(u0, v0, u1, v1, V.YARD)
+    front = _uni(drng, 6.5, 9.0)
+    n = max(1, int((u1 - u0) / front))
+    lot = (u1 - u0) / n
+    a = u0 + np.arange(n) * lot
+    depth = min(0.4 * (v1 - v0), _uni(drng, 17, 21))
+    for south in (True, False):
+        built = rng.random(n) >= 0.03
+        h = (4 + rng.integers(0, 3, n)) * 3.3 + 1.0
+        m = _pick(rng, [V.BRICK_BROWN, V.BRICK_RED, V.STONE, V.CONCRETE], [5, 4, 2, 1], n=n)
+        d = depth * (0.9 + 0.2 * rng.random(n))
+        b0, b1 = (v0, v0 + d) if south else (v1 - d, v1)
+        acc.rects(_cols(n, a + 0.1, b0, a + lot - 0.1, b1, V.BUILDING, h, m, _h16(rng, n))[built])
+        yt = rng.random(n) < 0.15
+        r = 2.0 + 1.5 * rng.random(n)
+        acc.trees(
+            _cols(
+                n, a + lot / 2, 0.5 * (v0 + v1) + rng.normal(0, 2, n), r, 2 * r + 4, _h16(rng, n)
+            )[yt]
+        )
+    _street_trees(acc, box, rng, 9.0, 0.45, (2.0, 3.5))
+
+
+def _rowhouse(plan, t, box, anchor, rng, drng, acc) -> None:
+    """San Francisco-like row houses: narrow pastel houses of two or three floors with no gap
+    between them, facing the long sides of the block, small back yards, few trees."""
+    u0, v0, u1, v1 = box
+    acc.rect(u0, v0, u1, v1, V.YARD)
+    front = _uni(drng, 7.0, 8.5)
+    n = max(1, int((u1 - u0) / front))
+    lot = (u1 - u0) / n
+    a = u0 + np.arange(n) * lot
+    for south in (True, False):
+        setback = 0.5 + 1.5 * rng.random(n)
+        d = np.minimum(_uni(drng, 18, 24) * (0.9 + 0.2 * rng.random(n)), 0.45 * (v1 - v0))
+        h = _uni(drng, 7.5, 9.0) + 3.2 * rng.integers(0, 2, n) + 1.5 * rng.random(n)
+        m = _pick(rng, [V.PASTEL, V.STONE, V.TERRACOTTA, V.SHINGLE], [6, 3, 1, 1], n=n)
+        b0, b1 = (v0 + setback, v0 + setback + d) if south else (v1 - setback - d, v1 - setback)
+        acc.rects(_cols(n, a + 0.05, b0, a + lot - 0.05, b1, V.BUILDING, h, m, _h16(rng, n)))
+        yt = rng.random(n) < 0.08
+        acc.trees(_cols(n, a + lot / 2, 0.5 * (v0 + v1), 2.5, 7.0, _h16(rng, n))[yt])
+    _street_trees(acc, box, rng, 10.0, 0.15, (1.8, 2.8))
+
+
+def _detached(plan, t, box, anchor, rng, drng, acc) -> None:
+    """Seattle-like detached houses: shingled houses set back in big lots, several tall
+    conifers per yard, a street tree almost everywhere; no alley."""
+    u0, v0, u1, v1 = box
+    acc.rect(u0, v0, u1, v1, V.YARD)
+    uc = 0.5 * (u0 + u1)
+    front = _uni(drng, 14.0, 18.0)
+    n = max(1, int((v1 - v0) / front))
+    lot = (v1 - v0) / n
+    a = v0 + np.arange(n) * lot
+    for west in (True, False):
+        w = 9.0 + 3.0 * rng.random(n)
+        dd = 10.0 + 4.0 * rng.random(n)
+        setback = 6.0 + 3.0 * rng.random(n)
+        c = a + lot / 2 + rng.normal(0, 1.0, n)
+        h = 6.0 + 3.5 * rng.random(n)
+        m = _pick(rng, [V.SHINGLE, V.STONE, V.BRICK_RED, V.CONCRETE], [6, 1, 1, 1], n=n)
+        h0, h1 = (u0 + setback, u0 + setback + dd) if west else (u1 - setback - dd, u1 - setback)
+        acc.rects(_cols(n, h0, c - w / 2, h1, c + w / 2, V.BUILDING, h, m, _h16(rng, n)))
+        for _ in range(3):  # up to three conifers per yard, in the back
+            keep = rng.random(n) < 0.6
+            r = 2.5 + 3.0 * rng.random(n)
+            tu = (h1 + uc) / 2 if west else (h0 + uc) / 2
+            acc.trees(
+                _cols(
+                    n,
+                    tu + rng.normal(0, 4, n),
+                    a + lot * rng.random(n),
+                    r,
+                    2.4 * r + 8 + 4 * rng.random(n),
+                    _h16(rng, n),
+                )[keep]
+            )
+    _street_trees(acc, box, rng, 8.0, 0.85, (3.0, 5.5))
+
+
+def _forest(plan, t, box, anchor, rng, drng, acc) -> None:
+    """A forested greenbelt: tall trees almost everywhere, one trail."""
+    u0, v0, u1, v1 = box
+    acc.rect(u0, v0, u1, v1, V.GRASS)
+    acc.rect(u0, 0.5 * (v0 + v1) - 1.5, u1, 0.5 * (v0 + v1) + 1.5, V.DIRT)
+    n = int((u1 - u0) * (v1 - v0) / 220.0)
+    r = 3.5 + 3.5 * rng.random(n)
+    acc.trees(
+        _cols(
+            n,
+            u0 + (u1 - u0) * rng.random(n),
+            v0 + (v1 - v0) * rng.random(n),
+            r,
+            2.4 * r + 9 + 6 * rng.random(n),
+            _h16(rng, n),
+        )
+    )
+    _street_trees(acc, box, rng, 8.0, 0.9, (3.5, 6.0))
+
+
 GENERATORS = {
     V.RES_A: _residential,
     V.RES_B: _residential,
@@ -347,6 +493,11 @@ GENERATORS = {
     V.CONDO: _condo,
     V.LANDED: _landed,
     V.BUSINESS: _business,
+    V.TOWER: _tower,
+    V.WALKUP: _walkup,
+    V.ROWHOUSE: _rowhouse,
+    V.DETACHED: _detached,
+    V.FOREST: _forest,
 }
 
 
@@ -359,5 +510,5 @@ def generate(
         acc.rect(u0, v0, u1, v1, V.PLAZA)
         return
     GENERATORS[t](plan, t, box, anchor, rng, drng, acc)
-    if t != V.PARK:
+    if t not in (V.PARK, V.FOREST):
         _car_slots(plan, acc, anchor, rng)

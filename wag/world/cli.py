@@ -11,6 +11,7 @@ import numpy as np
 
 from wag.config import add_set_option
 from wag.errors import UserError, check_writable_file, is_user_error
+from wag.world.config import PRESETS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         ("gallery", "render the overview, a district and eight aerial/panorama pairs to a PNG"),
     ):
         q = wsub.add_parser(name, help=helptext)
-        q.add_argument("preset", choices=["chicago", "singapore"])
+        q.add_argument("preset", choices=list(PRESETS))
         q.add_argument("--seed", type=int, default=0)
         q.add_argument(
             "--difficulty",
@@ -53,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     q.add_argument("route", help="route name: C-1 | C-2 | C-3 (chicago), singapore")
     q.add_argument("folder", help="the drive's folder (new, or without a drive.csv)")
-    q.add_argument("--world", default="chicago", choices=["chicago", "singapore"])
+    q.add_argument("--world", default="chicago", choices=list(PRESETS))
     q.add_argument("--seed", type=int, default=0, help="the experiment's seed (odometry noise)")
     q.add_argument("--world-seed", type=int, default=0, help="world seed (default 0)")
     q.add_argument("--steps", type=int, default=None, help="only the first STEPS route points")

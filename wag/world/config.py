@@ -134,6 +134,117 @@ PRESETS: dict[str, dict] = {
 }
 
 
+#: the training styles' shared layout: a 128 x 128 grid, a 48 x 48 test region (the size of
+#: Chicago's, so retrieval tables compare), a 32 x 32 validation region, and one route
+_STYLE_SPLITS = {"test": [72, 8, 120, 56], "val": [8, 72, 40, 104], "guard_tiles": 4}
+
+
+def _style_routes(name: str) -> dict:
+    return {
+        "spacing_m": 250.0,
+        "noise_frac": 0.02,
+        "presets": {name: {"length_m": 15000.0, "steps": 60}},
+    }
+
+
+#: VIGOR's other three cities as procedural styles (issue 13), for training only: every
+#: network learns on several styles and is judged on unseen worlds and on Singapore, which no
+#: training set holds. Each has its own street grid, district mix and materials:
+#:
+#: * ``manhattan``: long narrow blocks (250 x 80 m) between wide avenues, towers wall to wall
+#:   in the core, brick walk-ups around it, a Central Park of 750 m x 3.2 km, a waterfront;
+#: * ``seattle``: curving irregular streets, a small core, detached shingled houses in wooded
+#:   yards, forested greenbelts, a lake shore; the most vegetated style;
+#: * ``sanfrancisco``: a straight grid of 160 x 75 m blocks of contiguous pastel row houses,
+#:   a downtown with one diagonal, a long Golden Gate Park, hardly a street tree.
+#:
+#: Hills are not modelled: the renderer's ground is flat in every style.
+STYLE_PRESETS: dict[str, dict] = {
+    "manhattan": {
+        "grid": "manhattan",
+        "plan": {
+            "style": "manhattan",
+            "street_u_m": 250.0,
+            "street_v_m": 80.0,
+            "arterial_every_u": 1,
+            "arterial_every_v": 10,
+            "local_road_m": 10.0,
+            "local_row_m": 18.0,
+            "arterial_road_m": 18.0,
+            "arterial_row_m": 30.0,
+            "warp_m": 0.0,
+            "lake": True,
+            "river": False,
+            "diagonals": 1,
+            "rail_lines": 0,
+            "core_xy_frac": [0.45, 0.3],
+            "core_radius_m": 2600.0,
+            "park_frac": 0.04,
+            "industrial_frac": 0.05,
+            "tree_density": 0.5,
+        },
+        "splits": _STYLE_SPLITS,
+        "routes": _style_routes("manhattan"),
+    },
+    "seattle": {
+        "grid": "seattle",
+        "plan": {
+            "style": "seattle",
+            "street_u_m": 110.0,
+            "street_v_m": 80.0,
+            "arterial_every_u": 6,
+            "arterial_every_v": 8,
+            "local_road_m": 8.0,
+            "local_row_m": 18.0,
+            "arterial_road_m": 16.0,
+            "arterial_row_m": 26.0,
+            "warp_m": 40.0,
+            "warp_wavelength_m": 800.0,
+            "lake": True,
+            "river": False,
+            "diagonals": 0,
+            "rail_lines": 1,
+            "core_xy_frac": [0.3, 0.55],
+            "core_radius_m": 900.0,
+            "park_frac": 0.22,
+            "industrial_frac": 0.06,
+            "tree_density": 2.8,
+        },
+        "splits": _STYLE_SPLITS,
+        "routes": _style_routes("seattle"),
+    },
+    "sanfrancisco": {
+        "grid": "sanfrancisco",
+        "plan": {
+            "style": "sanfrancisco",
+            "street_u_m": 160.0,
+            "street_v_m": 75.0,
+            "arterial_every_u": 5,
+            "arterial_every_v": 8,
+            "local_road_m": 11.0,
+            "local_row_m": 19.0,
+            "arterial_road_m": 18.0,
+            "arterial_row_m": 28.0,
+            "warp_m": 0.0,
+            "lake": False,
+            "river": False,
+            "diagonals": 1,
+            "rail_lines": 0,
+            "core_xy_frac": [0.82, 0.75],
+            "core_radius_m": 1100.0,
+            "park_frac": 0.05,
+            "industrial_frac": 0.06,
+            "tree_density": 0.4,
+        },
+        "splits": _STYLE_SPLITS,
+        "routes": _style_routes("sanfrancisco"),
+    },
+}
+PRESETS.update(STYLE_PRESETS)
+#: the training styles, in VIGOR's order (New York, Seattle, San Francisco, Chicago)
+TRAINING_STYLES = ("manhattan", "seattle", "sanfrancisco", "chicago")
+
+
 def world_config(
     preset: str, difficulty: float | None = None, overrides: dict | None = None
 ) -> dict:

@@ -1,11 +1,12 @@
-"""Checksummed samples of the two worlds (``data_manifest.yaml`` ``digest`` items).
+"""Checksummed samples of the worlds (``data_manifest.yaml`` ``digest`` items).
 
 Each function renders a fixed sample of the world at seed 0: a few grid tiles at 64 px and
 panoramas from two ground captures, and returns the generator version followed by the raw
 pixels. The capture settings are pinned here (:data:`PINNED`), so tuning the default
 ``difficulty`` or capture knobs in :mod:`wag.world.config` leaves the digests unchanged; only
-the generator itself moves them. ``wag data verify world-chicago world-singapore`` recomputes them,
-so an accidental change of the generator (or of a library it leans on) is caught. Bump
+the generator itself moves them. ``wag data verify world-chicago world-singapore
+world-manhattan ...`` recomputes them, so an accidental change of the generator (or of a
+library it leans on) is caught. Bump
 :data:`wag.world.config.GENERATOR_VERSION` and refresh the manifest when a change is meant.
 """
 
@@ -30,6 +31,19 @@ SAMPLES = {
     "singapore": {
         "tiles": [(2, 2), (5, 6), (12, 12)],
         "panoramas": [(340.0, 1100.0, 0), (1100.0, 330.0, 1)],
+    },
+    # the training styles (128 x 128 grids)
+    "manhattan": {
+        "tiles": [(20, 20), (64, 64), (100, 40)],
+        "panoramas": [(750.0, 5360.0, 0), (5250.0, 40.0, 1)],
+    },
+    "seattle": {
+        "tiles": [(20, 20), (64, 64), (100, 40)],
+        "panoramas": [(790.0, 5350.0, 0), (5260.0, 60.0, 1)],
+    },
+    "sanfrancisco": {
+        "tiles": [(20, 20), (64, 64), (100, 40)],
+        "panoramas": [(800.0, 5360.0, 0), (5280.0, 40.0, 1)],
     },
 }
 
@@ -77,3 +91,18 @@ def chicago_sample() -> bytes:
 def singapore_sample() -> bytes:
     """Digest item ``wag.world.digest:singapore_sample``."""
     return sample_bytes("singapore")
+
+
+def manhattan_sample() -> bytes:
+    """Digest item ``wag.world.digest:manhattan_sample``."""
+    return sample_bytes("manhattan")
+
+
+def seattle_sample() -> bytes:
+    """Digest item ``wag.world.digest:seattle_sample``."""
+    return sample_bytes("seattle")
+
+
+def sanfrancisco_sample() -> bytes:
+    """Digest item ``wag.world.digest:sanfrancisco_sample``."""
+    return sample_bytes("sanfrancisco")

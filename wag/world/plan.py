@@ -8,8 +8,11 @@ A plan is deterministic from ``(config, seed)``. Its parts:
   (``A = warp_m``; ``A = 0`` for Chicago, so ``(u, v) = (x, y)``; Singapore's streets curve).
 * **Districts**: the cells between arterials. Each takes a type (downtown core, mid-rise,
   residential templates A/B/C, industrial, park; Singapore: HDB slabs, condos, landed houses,
-  parks, business park) from a zoning rule plus a seeded draw. Residential districts reuse a
-  few templates with small seeded variations, so many neighbourhoods look alike.
+  parks, business park; the training styles: Manhattan-like towers and walk-ups with a central
+  park, Seattle-like detached houses in wooded yards and forested greenbelts on curving streets,
+  San Francisco-like row houses with a long park) from a zoning rule plus a seeded draw.
+  Residential districts reuse a few templates with small seeded variations, so many
+  neighbourhoods look alike.
 * **Global features** (pure functions of ``x, y``, so chunks always agree): the lake with an
   irregular shore and its lakefront park and drive, the river with bridges, diagonal avenues,
   rail corridors. See :mod:`wag.world.fields`.
@@ -33,6 +36,8 @@ from wag.world.vocab import (
     BUSINESS,
     CONDO,
     CORE,
+    DETACHED,
+    FOREST,
     HDB,
     INDUSTRIAL,
     LANDED,
@@ -41,7 +46,17 @@ from wag.world.vocab import (
     RES_A,
     RES_B,
     RES_C,
+    ROWHOUSE,
+    TOWER,
+    WALKUP,
 )
+
+#: big parks spanning several districts, per style: ``(districts along u, along v, u range of the
+#: first district as fractions of the grid, v range)``; their place is drawn from the world seed
+BIG_PARKS = {
+    "manhattan": (3, 4, (0.35, 0.55), (0.35, 0.5)),  # a Central Park: 750 m x 3.2 km
+    "sanfrancisco": (6, 1, (0.05, 0.2), (0.3, 0.6)),  # a Golden Gate Park: 4 km x 600 m
+}
 
 _OFF = 1 << 20  # makes negative indices valid seed words
 #: blocks whose content :meth:`CityPlan.block_features` keeps (a chunk touches about 90)
@@ -197,6 +212,13 @@ class CityPlan:
         self._dist_cache: dict[tuple[int, int], int] = {}
         # block contents, shared by the chunks whose margins overlap (least recently used out)
         self._block_cache: OrderedDict[tuple[int, int, int, int], BlockFeatures] = OrderedDict()
+        self.big_park: tuple[int, int, int, int] | None = None  # du0, dv0, du1, dv1 (half-open)
+        if self.style in BIG_PARKS:
+            nu, nv, fu, fv = BIG_PARKS[self.style]
+            prng = seeded_rng(self.seed, 19)
+            du0 = int(((x1 - x0) * prng.uniform(*fu) + x0) // self.du)
+            dv0 = int(((y1 - y0) * prng.uniform(*fv) + y0) // self.dv)
+            self.big_park = (du0, dv0, du0 + nu, dv0 + nv)
 
     # -- warp ---------------------------------------------------------------------------------
     def warp(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -278,6 +300,43 @@ class CityPlan:
         cx = x0 + c["core_xy_frac"][0] * (x1 - x0)
         cy = y0 + c["core_xy_frac"][1] * (y1 - y0)
         d = math.hypot(uc - cx, vc - cy) / c["core_radius_m"]
+        if self.big_park is not None:
+            a0, b0, a1, b1 = self.big_park
+            if a0 <= du < a1 and b0 <= dv < b1:
+                return PARK
+        if self.style == "manhattan":
+            # towers in the core, walk-ups around it, a few parks and a waterfront industry
+            if d < 0.6:
+                return TOWER
+            if d < 1.3:
+                return TOWER if r < 0.35 else WALKUP
+            if r < c["park_frac"]:
+                return PARK
+            if r < c["park_frac"] + c["industrial_frac"]:
+                return INDUSTRIAL
+            return MIDRISE if r > 0.85 else WALKUP
+        if self.style == "seattle":
+            # a small core, then detached houses in wooded yards cut by forested greenbelts
+            if d < 0.5:
+                return CORE
+            if d < 1.0:
+                return MIDRISE if r < 0.6 else CORE
+            if r < c["park_frac"]:
+                return FOREST
+            if r < c["park_frac"] + c["industrial_frac"]:
+                return INDUSTRIAL
+            return RES_C if r > 0.85 else DETACHED
+        if self.style == "sanfrancisco":
+            # a downtown, then row houses block after block, hardly a tree
+            if d < 0.5:
+                return CORE
+            if d < 1.0:
+                return MIDRISE if r < 0.5 else CORE
+            if r < c["park_frac"]:
+                return PARK
+            if r < c["park_frac"] + c["industrial_frac"]:
+                return INDUSTRIAL
+            return ROWHOUSE
         if self.style == "singapore":
             if d < 0.6:
                 return BUSINESS
@@ -303,7 +362,7 @@ class CityPlan:
         every = self.au if along == "u" else self.av
         art = np.mod(k, every) == 0
         big = (dtype == INDUSTRIAL) | (dtype == BUSINESS)
-        drop = (dtype == PARK) | (big & (np.mod(np.mod(k, every), 2) == 1))
+        drop = (dtype == PARK) | (dtype == FOREST) | (big & (np.mod(np.mod(k, every), 2) == 1))
         return art | ~drop
 
     # -- blocks -------------------------------------------------------------------------------
@@ -311,7 +370,7 @@ class CityPlan:
         """The merged block containing base block ``(bu, bv)``: ``(bu0, bv0, nu, nv)``."""
         du, dv = bu // self.au, bv // self.av
         t = self.district_type(du, dv)
-        if t == PARK:
+        if t in (PARK, FOREST):
             return du * self.au, dv * self.av, self.au, self.av
         if t in (INDUSTRIAL, BUSINESS):
             lu, lv = bu % self.au, bv % self.av

@@ -33,6 +33,9 @@ MATERIAL_NAMES = (
 # ---- district types --------------------------------------------------------------------------
 RES_A, RES_B, RES_C, MIDRISE, CORE, INDUSTRIAL, PARK = 0, 1, 2, 3, 4, 5, 6
 HDB, CONDO, LANDED, BUSINESS = 7, 8, 9, 10
+#: the training styles' own districts: Manhattan-like towers and walk-ups, San Francisco-like row
+#: houses, Seattle-like detached houses in big wooded yards and forested greenbelts
+TOWER, WALKUP, ROWHOUSE, DETACHED, FOREST = 11, 12, 13, 14, 15
 DISTRICT_NAMES = (
     "residential-A",
     "residential-B",
@@ -45,6 +48,11 @@ DISTRICT_NAMES = (
     "condo",
     "landed",
     "business",
+    "tower",
+    "walkup",
+    "rowhouse",
+    "detached",
+    "forest",
 )
 #: district types whose local streets have grass parkways and where blocks have alleys
-RESIDENTIAL = (RES_A, RES_B, RES_C)
+RESIDENTIAL = (RES_A, RES_B, RES_C, DETACHED)
