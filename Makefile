@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 
-.PHONY: install test lint demo benchmark bench-filter bench-world galleries checkpoints figures clean
+.PHONY: install test lint demo benchmark bench-filter bench-world galleries checkpoints table-styles figures clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -47,10 +47,14 @@ bench-filter: $(STAMP)
 bench-world: $(STAMP)
 	$(BIN)/python benchmarks/bench_world.py
 
-## make galleries: the reference world galleries docs/gallery_singapore.png and docs/gallery_chicago.png
+## make galleries: the reference world galleries docs/gallery_<preset>.png (Singapore, Chicago and the
+## three training styles manhattan, seattle, sanfrancisco)
 galleries: $(STAMP)
 	$(BIN)/wag world gallery singapore -o docs/gallery_singapore.png
 	$(BIN)/wag world gallery chicago -o docs/gallery_chicago.png
+	$(BIN)/wag world gallery manhattan -o docs/gallery_manhattan.png
+	$(BIN)/wag world gallery seattle -o docs/gallery_seattle.png
+	$(BIN)/wag world gallery sanfrancisco -o docs/gallery_sanfrancisco.png
 
 ## make figures: every figure and table of the paper in full mode (figures and tables in reports/,
 ## executed notebooks in reports/notebooks/); finished runs under runs/ are reused, missing ones are made
@@ -63,9 +67,26 @@ figures: $(STAMP)
 ## and the manifest entries, and print the retrieval table on the unseen default world (rerun to
 ## resume; CKPT_RUNS holds the training runs)
 ## (about 70 minutes on 2 shared cores; one torch thread: two stall each other on 2 busy cores)
+##
+## make checkpoints STYLES=manhattan,seattle,sanfrancisco,chicago NAME=multi: the multi-style pair
+## instead (issue 13), NAME-baseline and NAME-trinomial, trained on worlds 1000-1007 of each style
+## and validated on world 1900 of each (wag train --styles); then their measurement fits and
+## VIGOR's protocol table on every style and Singapore (wag eval-styles, docs/table_styles.md
+## when NAME=multi, with the cross-area pair NAME=cross, STYLES=manhattan,seattle, beside it).
+## About 25 minutes for four styles, 12 for two, on 2 shared cores (pair rendering 4 minutes).
 CKPT_RUNS ?= runs/train
 CKPT      := wag/checkpoints
 TRAIN     := $(BIN)/wag train --set threads=1
+STYLES    ?=
+NAME      ?= multi
+ifneq ($(strip $(STYLES)),)
+checkpoints: $(STAMP)
+	$(TRAIN) baseline --styles $(STYLES) --out $(CKPT_RUNS)/$(NAME)-baseline --export $(CKPT)/$(NAME)-baseline.pt
+	$(TRAIN) trinomial --styles $(STYLES) --out $(CKPT_RUNS)/$(NAME)-trinomial --set init=$(CKPT)/$(NAME)-baseline.pt --export $(CKPT)/$(NAME)-trinomial.pt
+	$(BIN)/wag fit-measurement $(CKPT)/$(NAME)-baseline.pt $(CKPT)/$(NAME)-trinomial.pt --ship
+	$(BIN)/wag eval-styles $(CKPT)/$(NAME)-baseline.pt $(CKPT)/$(NAME)-trinomial.pt --json $(CKPT_RUNS)/$(NAME)-styles.json
+	$(BIN)/python -m wag.nn.manifest_entries --name $(NAME) --retrieval $(CKPT_RUNS)/$(NAME)-styles.json
+else
 checkpoints: $(STAMP)
 	$(TRAIN) baseline --out $(CKPT_RUNS)/baseline --export $(CKPT)/baseline.pt
 	$(TRAIN) trinomial --out $(CKPT_RUNS)/trinomial --set init=$(CKPT)/baseline.pt --export $(CKPT)/trinomial.pt
@@ -74,6 +95,12 @@ checkpoints: $(STAMP)
 	$(BIN)/wag fit-measurement $(CKPT)/baseline.pt $(CKPT)/trinomial.pt --ship
 	$(BIN)/wag eval-retrieval $(CKPT)/baseline.pt $(CKPT)/trinomial.pt $(CKPT)/triplet.pt $(CKPT)/infonce.pt --json $(CKPT_RUNS)/retrieval.json
 	$(BIN)/python -m wag.nn.manifest_entries --retrieval $(CKPT_RUNS)/retrieval.json
+endif
+
+## make table-styles: VIGOR's same-area and cross-area table of the shipped networks on every
+## style and Singapore (docs/table_styles.md; about 6 minutes)
+table-styles: $(STAMP)
+	$(BIN)/wag eval-styles baseline trinomial multi-baseline multi-trinomial cross-baseline cross-trinomial --json $(CKPT_RUNS)/styles.json --markdown docs/table_styles.md
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache

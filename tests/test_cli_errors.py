@@ -100,6 +100,38 @@ CASES = [
         {},
     ),
     (
+        "train-styles-singapore",
+        ["train", "tiny", "--styles", "chicago,singapore", "--out", "{tmp}/t"],
+        "singapore is the transfer test",
+        {},
+    ),
+    ("train-styles-unknown", ["train", "tiny", "--styles", "atlantis"], "unknown style", {}),
+    (
+        "train-seeds-without-styles",
+        ["train", "tiny", "--world-seeds", "1000-1001"],
+        "--world-seeds and --val-seeds need --styles",
+        {},
+    ),
+    (
+        "train-styles-seen-seeds",
+        ["train", "tiny", "--styles", "seattle", "--world-seeds", "0-3"],
+        "below 1000",
+        {},
+    ),
+    (
+        "eval-styles-world",
+        ["eval-styles", "baseline", "--worlds", "chicago,atlantis"],
+        "--worlds chicago,atlantis: ['atlantis']",
+        {},
+    ),
+    (
+        "eval-styles-json",
+        ["eval-styles", "baseline", "--json", "{ro}/s.json"],
+        "--json {ro}/s.json: cannot write",
+        {},
+    ),
+    ("eval-styles-queries", ["eval-styles", "baseline", "--queries", "0"], "--queries 0", {}),
+    (
         "fetch-panoramas-latitude",
         ["data", "fetch-panoramas", "singapore", "--route", "{far}", "--dry-run"],
         "{far}:3: latitude 95 is outside [-90, 90]",

@@ -192,3 +192,61 @@ def test_embed_route_cli_matches_direct_embedding(world, tiny_run, tmp_path, cap
     capsys.readouterr()
     assert main(["embed", "chicago", str(tiny_run[1]), "--route", "nowhere", "--no-progress"]) == 2
     assert "unknown route" in capsys.readouterr().err
+
+
+def test_style_protocol_table_of_tiny_net(tiny_run, tmp_path, capsys):
+    """``wag eval-styles``: each world's cell is the direct evaluation of its test region (the
+    whole grid in Singapore), same-area where the network trained on the style."""
+    import json
+
+    from wag.cli import main
+    from wag.nn import load_checkpoint
+    from wag.nn.styles import style_retrieval, style_table_md
+
+    _, final, _ = tiny_run
+    res = style_retrieval([str(final)], ("chicago", "singapore"), n_queries=8, progress=False)
+    net = "final"
+    assert res["networks"][net]["train_styles"] == ["chicago"]
+    chi, sg = res["worlds"]["chicago"], res["worlds"]["singapore"]
+    assert (
+        chi["cells"][net]["protocol"] == "same-area"
+        and sg["cells"][net]["protocol"] == "cross-area"
+    )
+    assert chi["n_database"] == 2304 and sg["database"] == "city" and sg["n_database"] == 256
+    model, _ = load_checkpoint(final, device="cpu")
+    w = load_world("singapore", seed=0)
+    direct, stats = evaluate_retrieval(w, model, "test", 8, 0, "city", progress=False)
+    assert sg["cells"][net]["positive"]["recall_10"] == direct["positive"].recall_10
+    assert sg["cells"][net]["semi_positive"]["median_rank"] == direct["semi_positive"].median_rank
+    semi = stats.queries.kind == SEMI_POSITIVE
+    assert sg["cells"][net]["semi_positive"]["sim_true"] == pytest.approx(
+        stats.sim_true[semi].mean()
+    )
+    md = style_table_md(res)
+    rows = md.splitlines()
+    assert rows[0].startswith("| network") and "chicago" in rows[0] and "singapore" in rows[0]
+    assert rows[2].count("**") == 2  # the chicago cell only
+    assert (
+        rows[-1].startswith("| chance")
+        and "0.04 / 0.4 / 1151.5" in rows[-1]
+        and "127.5" in rows[-1]
+    )
+    out = tmp_path / "styles.json"
+    assert (
+        main(
+            [
+                "eval-styles",
+                str(final),
+                "--worlds",
+                "singapore",
+                "--queries",
+                "8",
+                "--json",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    assert json.loads(out.read_text())["worlds"]["singapore"]["cells"][net] == sg["cells"][net]
+    assert "bold: same-area" in capsys.readouterr().out

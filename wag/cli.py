@@ -35,6 +35,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "wag.nn.cli",
         "recall@k of checkpoints on positive and semi-positive queries",
     ),
+    "eval-styles": (
+        "wag.nn.cli",
+        "VIGOR's same-area and cross-area protocols: recall@k on every city style and Singapore",
+    ),
     "embed": (
         "wag.nn.cli",
         "embed every tile of a world's grid (--out: a tile database file), or a route's "

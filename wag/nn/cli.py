@@ -21,9 +21,9 @@ from wag.errors import (
 
 #: What a WORLD argument may be (``wag embed``, ``wag eval-retrieval --world``).
 WORLD_HELP = (
-    "chicago | singapore (synthetic presets), real:AREA (an area fetched with wag data "
-    "fetch-tiles, under $WAG_DATA/real, or real:PATH) or vigor:ROOT[:CITY] (a VIGOR city, "
-    "default Chicago)"
+    "chicago | singapore | manhattan | seattle | sanfrancisco (synthetic presets), real:AREA "
+    "(an area fetched with wag data fetch-tiles, under $WAG_DATA/real, or real:PATH) or "
+    "vigor:ROOT[:CITY] (a VIGOR city, default Chicago)"
 )
 
 
@@ -50,6 +50,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--protocol", default=None, choices=["same", "cross"], help="VIGOR protocol (default same)"
+    )
+    p.add_argument(
+        "--styles",
+        default=None,
+        metavar="A,B,...",
+        help="train on these synthetic city styles (e.g. manhattan,seattle,sanfrancisco,chicago): "
+        "each style's worlds --world-seeds, validated on its worlds --val-seeds",
+    )
+    p.add_argument(
+        "--world-seeds",
+        default=None,
+        help="training world seeds of each style with --styles (default 1000-1007)",
+    )
+    p.add_argument(
+        "--val-seeds", default=None, help="validation world seeds of each style (default 1900)"
     )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_train)
@@ -89,6 +104,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser(
+        "eval-styles",
+        description="Recall@k of checkpoints on the test region of every city style's unseen world "
+        "(seed 0) and on Singapore: VIGOR's same-area cells (a style the network trained on) and "
+        "cross-area cells (the others), positives and semi-positives (wag.nn.styles).",
+    )
+    p.add_argument("ckpt", nargs="+", help="checkpoint names or paths")
+    p.add_argument(
+        "--worlds",
+        default=None,
+        metavar="A,B,...",
+        help="the worlds (default: manhattan,seattle,sanfrancisco,chicago,singapore)",
+    )
+    p.add_argument("--queries", type=int, default=500, help="queries of each kind (default 500)")
+    p.add_argument("--query-seed", type=int, default=0)
+    p.add_argument("--json", default=None, help="also write the results to this JSON file")
+    p.add_argument("--markdown", default=None, help="also write the table to this .md file")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_eval_styles)
 
     p = sub.add_parser("embed")
     p.add_argument("world", help=WORLD_HELP)
@@ -165,6 +200,14 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise UserError(
             "--data vigor needs --root PATH (the VIGOR folder holding <City>/ and splits/)"
         )
+    if args.styles is None and (args.world_seeds or args.val_seeds):
+        raise UserError("--world-seeds and --val-seeds need --styles (the styles they apply to)")
+    if args.styles is not None:
+        from wag.nn.train import style_world_sets
+
+        if args.data not in (None, "world"):
+            raise UserError("--styles is for the synthetic world (--data world), not --data vigor")
+        data_sets += style_world_sets(args.styles, args.world_seeds, args.val_seeds)
     preset, conf = _load_conf(args.config, data_sets + list(args.overrides))
     out = Path(args.out) if args.out else Path("runs") / "train" / preset
     check_writable_dir(out, "--out")
@@ -287,6 +330,51 @@ def cmd_eval(args: argparse.Namespace) -> int:
                 for n, by in results.items()
             },
         )
+    return 0
+
+
+def cmd_eval_styles(args: argparse.Namespace) -> int:
+    from wag.nn.checkpoint import load_checkpoint
+    from wag.nn.styles import PROTOCOL_WORLDS, style_retrieval, style_table_md
+    from wag.world.config import PRESETS
+
+    if args.queries < 1:
+        raise UserError(f"--queries {args.queries}: must be at least 1 (queries of each kind)")
+    worlds = PROTOCOL_WORLDS
+    if args.worlds is not None:
+        worlds = tuple(w.strip() for w in args.worlds.split(",") if w.strip())
+        bad = [w for w in worlds if w not in PRESETS]
+        if bad or not worlds:
+            raise UserError(
+                f"--worlds {args.worlds}: {bad or 'none named'}; choose from {sorted(PRESETS)}"
+            )
+    for path in (args.json, args.markdown):
+        if path:
+            check_writable_file(path, "--json" if path == args.json else "--markdown")
+    for name in args.ckpt:
+        load_checkpoint(name)  # every one checked before any rendering
+    result = style_retrieval(
+        [str(c) for c in args.ckpt],
+        worlds,
+        n_queries=args.queries,
+        query_seed=args.query_seed,
+        progress=not args.no_progress,
+        labels=_labels([str(n) for n in args.ckpt]),
+    )
+    table = style_table_md(result)
+    print(
+        f"R@1 / R@10 (%) / median rank (0 = first) on each world's test region (seed 0), "
+        f"{args.queries} queries of each kind; bold: same-area (a style the network trained on)"
+    )
+    print(table)
+    if args.json:
+        from wag.io import write_json
+
+        write_json(args.json, result)
+    if args.markdown:
+        from wag.io import write_text
+
+        write_text(args.markdown, table)
     return 0
 
 

@@ -1,6 +1,7 @@
 """Write the ``ckpt-<network>`` entries of ``data_manifest.yaml`` (:data:`NETWORKS`).
 
     python -m wag.nn.manifest_entries [--retrieval runs/train/retrieval.json]
+    python -m wag.nn.manifest_entries --name multi --retrieval runs/train/multi-styles.json
 
 Reads the shipped checkpoints (sha256, size, training time, configuration, validation
 history) and, if given, the retrieval table written by ``wag eval-retrieval --json``, and
@@ -35,6 +36,23 @@ COMMANDS = {
         for name in NETWORKS[1:]
     },
 }
+#: The multi-style networks of ``make checkpoints STYLES=... NAME=...`` (issue 13): the four
+#: VIGOR-like styles (``multi``, Singapore's networks) and VIGOR's cross-area pair (``cross``).
+STYLE_NETWORKS = {
+    "multi": "manhattan,seattle,sanfrancisco,chicago",
+    "cross": "manhattan,seattle",
+}
+for _tag, _styles in STYLE_NETWORKS.items():
+    COMMANDS[f"{_tag}-baseline"] = (
+        f"make checkpoints STYLES={_styles} NAME={_tag}  # = wag train baseline --styles {_styles} "
+        f"--out runs/train/{_tag}-baseline --export wag/checkpoints/{_tag}-baseline.pt"
+    )
+    COMMANDS[f"{_tag}-trinomial"] = (
+        f"make checkpoints STYLES={_styles} NAME={_tag}  # = wag train trinomial "
+        f"--styles {_styles} --out runs/train/{_tag}-trinomial "
+        f"--set init=wag/checkpoints/{_tag}-baseline.pt "
+        f"--export wag/checkpoints/{_tag}-trinomial.pt"
+    )
 _WORLDS = (
     "on positive pairs of 32 synthetic Chicago worlds (seeds 1000-1031, difficulty 0.6-1.4, one "
     "fresh aerial and ground capture per sample), validated on worlds 1900-1901: never on an "
@@ -57,6 +75,25 @@ DESCRIPTIONS = {
     "infonce": (
         "The loss ablation's InfoNCE network, fine-tuned from the baseline on the trinomial "
         "schedule and the same training worlds."
+    ),
+    "multi-baseline": (
+        "Siamese network trained from scratch with the binomial loss on positive pairs of 32 "
+        "synthetic worlds of four city styles (manhattan, seattle, sanfrancisco, chicago; seeds "
+        "1000-1007 of each, difficulty 0.6-1.4, 512 pairs a world), validated on world 1900 of "
+        "each style; never on an experiment world nor on Singapore. Singapore's baseline."
+    ),
+    "multi-trinomial": (
+        "multi-baseline trained further with the trinomial loss (paper Eq. 1-2) on positive and "
+        "semi-positive pairs of the same four-style worlds: WAG's network in Singapore."
+    ),
+    "cross-baseline": (
+        "VIGOR's cross-area protocol: the binomial network trained on two styles only "
+        "(manhattan, seattle; seeds 1000-1007 of each, 512 pairs a world), validated on world "
+        "1900 of each; sanfrancisco, chicago and Singapore are unseen styles for it."
+    ),
+    "cross-trinomial": (
+        "cross-baseline trained further with the trinomial loss on the same two styles (VIGOR's "
+        "cross-area protocol)."
     ),
 }
 
@@ -89,12 +126,33 @@ def entry_for(name: str, retrieval: dict | None) -> dict:
         extra.pop("world", None)
         extra["train_worlds"] = meta["train_worlds"]
         extra["val_worlds"] = meta.get("val_worlds")
-    extra["retrieval_command"] = (
-        "wag eval-retrieval "
-        + " ".join(f"wag/checkpoints/{n}.pt" for n in NETWORKS)
-        + " (test region of the default Chicago world, unseen by the networks, 500 queries of "
-        "each kind, query seed 0)"
-    )
+    if name not in NETWORKS:  # a multi-style network: VIGOR's protocols (wag eval-styles)
+        extra["retrieval_command"] = (
+            f"wag eval-styles wag/checkpoints/{name}.pt (the test region of every style's world "
+            "0 and all of Singapore, 500 queries of each kind, query seed 0; docs/table_styles.md)"
+        )
+        if retrieval and name in retrieval.get("networks", {}):
+            extra["retrieval_styles"] = {
+                w: {
+                    "protocol": d["cells"][name]["protocol"],
+                    **{
+                        kind: {
+                            k: round(float(d["cells"][name][kind][k]), 4)
+                            for k in ("recall_1", "recall_10", "median_rank")
+                        }
+                        for kind in ("positive", "semi_positive")
+                    },
+                }
+                for w, d in retrieval["worlds"].items()
+            }
+        retrieval = None
+    else:
+        extra["retrieval_command"] = (
+            "wag eval-retrieval "
+            + " ".join(f"wag/checkpoints/{n}.pt" for n in NETWORKS)
+            + " (test region of the default Chicago world, unseen by the networks, 500 queries "
+            "of each kind, query seed 0)"
+        )
     if retrieval and name in retrieval:
         extra["retrieval_test_region"] = {
             kind: {k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}
@@ -168,10 +226,21 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--retrieval", default=None, help="JSON written by wag eval-retrieval --json")
+    ap.add_argument(
+        "--retrieval",
+        default=None,
+        help="JSON written by wag eval-retrieval --json (or wag eval-styles --json for --name)",
+    )
+    ap.add_argument(
+        "--name",
+        default=None,
+        choices=sorted(STYLE_NETWORKS),
+        help="the multi-style pair NAME-baseline, NAME-trinomial instead of the Chicago networks",
+    )
     args = ap.parse_args(argv)
     retrieval = json.loads(Path(args.retrieval).read_text()) if args.retrieval else None
-    entries = [entry_for(n, retrieval) for n in NETWORKS]
+    names = NETWORKS if args.name is None else (f"{args.name}-baseline", f"{args.name}-trinomial")
+    entries = [entry_for(n, retrieval) for n in names]
     path = default_manifest_path()
     write_text(path, replace_entries(path.read_text(), entries))
     load_manifest(path)  # still valid

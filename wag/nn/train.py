@@ -44,7 +44,7 @@ from wag.nn.checkpoint import (
     read_checkpoint,
     save_checkpoint,
 )
-from wag.nn.data import SOURCES, build_pair_dataset, split_worlds
+from wag.nn.data import SOURCES, build_pair_dataset, expand_seeds, split_worlds
 from wag.nn.losses import LOSSES, TrinomialParams, get_loss, pair_labels
 from wag.nn.model import ModelConfig, SiameseNet, default_device, load_vgg16_weights
 from wag.retrieval import ranks_of_true
@@ -152,6 +152,68 @@ PRESETS: dict[str, dict] = {
         "optim": {"epochs": 5, "batch_size": 32, "lr": 3.0e-3, "warmup_steps": 0},
     },
 }
+
+
+#: training and validation world seeds of each style (``wag train --styles``): 8 training
+#: worlds and one validation world per style, so four styles hold as many worlds (32) as the
+#: Chicago-only default
+STYLE_SEEDS = "1000-1007"
+STYLE_VAL_SEEDS = "1900"
+#: training pairs of each world with ``--styles`` (the Chicago-only default's 16,384 / 32)
+PAIRS_PER_WORLD = 512
+
+
+def style_worlds(
+    styles: str | list[str], seeds: str | None = None, val_seeds: str | None = None
+) -> dict:
+    """The ``data`` overrides that train on several city styles: ``worlds`` holds one group per
+    style (``seeds``, default :data:`STYLE_SEEDS`, with the default difficulty spread),
+    ``val_worlds`` one per style (``val_seeds``, default :data:`STYLE_VAL_SEEDS`), and ``n_train``
+    :data:`PAIRS_PER_WORLD` pairs per training world (two styles: half the data of four).
+    ``styles`` is a list or a comma-separated string of world presets; Singapore, the transfer
+    test, is refused.
+    """
+    from wag.world.config import PRESETS as WORLD_PRESETS
+
+    names = [s.strip() for s in (styles.split(",") if isinstance(styles, str) else styles)]
+    names = [s for s in names if s]
+    if not names:
+        raise ConfigError("--styles: name at least one style, e.g. manhattan,seattle")
+    unknown = [s for s in names if s not in WORLD_PRESETS]
+    if unknown:
+        raise ConfigError(
+            f"--styles: unknown style(s) {unknown}; choose from {sorted(WORLD_PRESETS)}"
+        )
+    if "singapore" in names:
+        raise ConfigError(
+            "--styles: singapore is the transfer test (a city no network is trained on); "
+            "train on the other styles"
+        )
+    if len(set(names)) != len(names):
+        raise ConfigError(f"--styles: a style is named twice in {names}")
+    diff = DEFAULTS["data"]["worlds"][0]["difficulty"]
+    n_worlds = len(names) * len(expand_seeds(seeds or STYLE_SEEDS))
+    return {
+        "n_train": PAIRS_PER_WORLD * n_worlds,
+        "worlds": [
+            {"name": s, "seeds": seeds or STYLE_SEEDS, "difficulty": list(diff)} for s in names
+        ],
+        "val_worlds": [{"name": s, "seeds": val_seeds or STYLE_VAL_SEEDS} for s in names],
+    }
+
+
+def style_world_sets(
+    styles: str | list[str], seeds: str | None = None, val_seeds: str | None = None
+) -> list[str]:
+    """:func:`style_worlds` as ``--set`` strings (what ``wag train --styles`` adds)."""
+    import json
+
+    d = style_worlds(styles, seeds, val_seeds)
+    return [
+        f"data.worlds={json.dumps(d['worlds'])}",
+        f"data.val_worlds={json.dumps(d['val_worlds'])}",
+        f"data.n_train={d['n_train']}",
+    ]
 
 
 def train_config(
