@@ -18,8 +18,11 @@ diagnosing a network on the world it learnt is the point of the comparison.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -35,18 +38,27 @@ class RouteDiagnosis:
     rank: np.ndarray
     z: np.ndarray
     lookalikes: np.ndarray
+    #: whether the true tile beats each of its (up to 8) neighbours: what tracking needs, where
+    #: the particles straddle a few tiles (empty without a grid)
+    neighbour_best: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, bool))
 
     def summary(self) -> dict[str, float]:
-        return {
+        out = {
             "median_rank": float(np.median(self.rank)),
             "top100_share": float(np.mean(self.rank < 100)),
             "median_z": float(np.median(self.z)),
             "median_lookalikes": float(np.median(self.lookalikes)),
         }
+        if self.neighbour_best.size:
+            out["neighbour_best_share"] = float(np.mean(self.neighbour_best))
+        return out
 
 
 def route_diagnosis(
-    similarity: np.ndarray, true_tile: np.ndarray, sigma: float = DEFAULT_SIGMA
+    similarity: np.ndarray,
+    true_tile: np.ndarray,
+    sigma: float = DEFAULT_SIGMA,
+    grid: Any = None,
 ) -> RouteDiagnosis:
     """Rank, ``z`` and look-alike count of each step from its similarity to every tile.
 
@@ -54,6 +66,8 @@ def route_diagnosis(
         similarity: ``(T, n_tiles)`` float cosine similarities of the route's queries.
         true_tile: ``(T,)`` int flat index of the tile each step stands in (``>= 0``).
         sigma: look-alike threshold on ``z``.
+        grid: the tiles' :class:`wag.geo.TileGrid`; with it, ``neighbour_best`` says whether the
+            true tile's similarity is above each of its 8 neighbours' (those on the grid).
     """
     s = np.asarray(similarity, dtype=np.float64)
     k = np.asarray(true_tile, dtype=np.int64)
@@ -67,7 +81,20 @@ def route_diagnosis(
     s_max = s.max(axis=1)
     rank = np.sum(s >= s_true[:, None], axis=1) - 1  # ties count against the query
     lookalikes = np.sum((s_max[:, None] - s) < sigma, axis=1)
-    return RouteDiagnosis(rank=rank.astype(np.int64), z=s_max - s_true, lookalikes=lookalikes)
+    best = np.zeros(0, bool)
+    if grid is not None:
+        ij = grid.ij_of_index(k)
+        best = np.ones(len(k), bool)
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                i, j = ij[:, 0] + di, ij[:, 1] + dj
+                on = (di, dj) != (0, 0)
+                on = on & (i >= 0) & (i < grid.rows) & (j >= 0) & (j < grid.cols)
+                nb = np.where(on, i * grid.cols + j, 0)
+                best &= ~on | (s[np.arange(len(k)), nb] < s_true)
+    return RouteDiagnosis(
+        rank=rank.astype(np.int64), z=s_max - s_true, lookalikes=lookalikes, neighbour_best=best
+    )
 
 
 def diagnose(
@@ -120,7 +147,7 @@ def diagnose(
                     world, route, model, len(route.xy), progress=progress
                 ).embeddings
                 truth = world.grid.index_of_xy(np.asarray(route.xy, dtype=np.float64))
-                d = route_diagnosis(q @ e.T, truth, sigma)
+                d = route_diagnosis(q @ e.T, truth, sigma, world.grid)
                 row["routes"][rname] = {
                     **d.summary(),
                     "rank": d.rank.tolist(),
@@ -147,13 +174,18 @@ def diagnose(
     return rows
 
 
+def _share(v: float | None) -> str:
+    return f"{'-':>8}" if v is None else f"{100 * v:7.0f}%"
+
+
 def format_diagnosis(rows: list[dict[str, Any]], sigma: float = DEFAULT_SIGMA) -> str:
     """A plain-text table: per (world, network, route) the median rank of the true tile, the
-    share of steps ranking it in the top 100, median ``z`` and look-alikes, then the test
+    share of steps ranking it in the top 100, median ``z`` and look-alikes, the share of steps
+    where it beats its 8 neighbours (``3x3 best``), then the test
     region's R@1 for positive and semi-positive queries (``*`` marks a seen world)."""
     head = (
         f"{'world':>5} {'network':<18} {'route':<9} {'rank med':>9} {'top100':>7} "
-        f"{'z med':>6} {f'z<{sigma:g} med':>10} {'R@1 pos':>8} {'R@1 semi':>9}"
+        f"{'z med':>6} {f'z<{sigma:g} med':>10} {'3x3 best':>8} {'R@1 pos':>8} {'R@1 semi':>9}"
     )
     lines = [head, "-" * len(head)]
     for r in rows:
@@ -168,7 +200,74 @@ def format_diagnosis(rows: list[dict[str, Any]], sigma: float = DEFAULT_SIGMA) -
             lines.append(
                 f"{world:>5} {r['network']:<18} {rname:<9} {d['median_rank']:>9.0f} "
                 f"{100 * d['top100_share']:6.0f}% {d['median_z']:6.3f} "
-                f"{d['median_lookalikes']:>10.0f}{tail}"
+                f"{d['median_lookalikes']:>10.0f} {_share(d.get('neighbour_best_share'))}{tail}"
             )
     lines.append("* a world the network was trained or validated on (seen)")
     return "\n".join(lines)
+
+
+def tile_oracle_errors(
+    experiment: str,
+    seeds: Sequence[int],
+    accuracy: float = 1.0,
+    runs_dir: str = "runs/oracle",
+    system: str = "wag",
+    oracle_seed: int = 0,
+) -> list[float]:
+    """Average errors of ``experiment`` when the measurement is a tile oracle: one-hot tile
+    embeddings, and each step's query the embedding of the tile the agent stands in (with
+    probability ``accuracy``; otherwise of a tile drawn uniformly, from a generator seeded by
+    ``oracle_seed``), through ``system``'s measurement model and filter. The floor of any
+    measurement that names a tile: what a perfect network would reach (``accuracy`` 1).
+    """
+    from wag.experiments.inputs import world_for
+    from wag.experiments.loop import RunInputs
+    from wag.experiments.presets import make_config
+    from wag.experiments.runner import run_experiment
+    from wag.filter.measurement import ExponentialModel, GaussianModel, NoMeasurement
+    from wag.similarity import TileEmbeddings
+
+    if not 0.0 <= float(accuracy) <= 1.0:
+        raise ValueError(f"accuracy must be in [0, 1]; got {accuracy!r}")
+
+    def prepare(conf: dict[str, Any]) -> Any:
+        world = world_for(conf["world"]["preset"], conf["world"]["seed"])
+        grid = world.grid
+        route = world.route(conf["route"])
+        n = len(route.xy) if conf["max_steps"] is None else int(conf["max_steps"])
+        truth = np.asarray(route.xy, dtype=np.float64)[:n]
+        own = grid.index_of_xy(truth)
+        rng = np.random.default_rng([oracle_seed, 8011])
+        named = np.where(rng.random(n) < accuracy, own, rng.integers(0, grid.n_tiles, n))
+        e = np.eye(grid.n_tiles, dtype=np.float32)
+        meas = conf["system"]["measurement"]
+        model = {
+            "gaussian": lambda: GaussianModel(sigma=float(meas["sigma"] or 0.1)),
+            "exponential": lambda: ExponentialModel(beta=float(meas["beta"] or 1.0)),
+            "none": NoMeasurement,
+        }[meas["kind"]]()
+        return RunInputs(
+            grid=grid,
+            truth_xy=truth,
+            tiles=TileEmbeddings(e),
+            queries=e[named],
+            measurement=model,
+            provenance={"tile_oracle": {"accuracy": float(accuracy), "seed": int(oracle_seed)}},
+        )
+
+    conf = make_config(experiment, system)
+    if conf["system"]["measurement"]["beta"] == "fit":
+        conf["system"]["measurement"]["beta"] = None
+    out = []
+    for seed in seeds:
+        path = run_experiment(
+            conf,
+            int(seed),
+            f"{runs_dir}/acc{accuracy:g}",
+            rerun=False,
+            progress=False,
+            prepare=prepare,
+            fingerprint={"tile_oracle": float(accuracy), "oracle_seed": int(oracle_seed)},
+        )
+        out.append(float(json.loads(Path(path).read_text())["metrics"]["average_error_m"]))
+    return out
