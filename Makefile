@@ -69,20 +69,23 @@ figures: $(STAMP)
 ## (about 70 minutes on 2 shared cores; one torch thread: two stall each other on 2 busy cores)
 ##
 ## make checkpoints STYLES=manhattan,seattle,sanfrancisco,chicago NAME=multi: the multi-style pair
-## instead (issue 13), NAME-baseline and NAME-trinomial, trained on worlds 1000-1007 of each style
-## and validated on world 1900 of each (wag train --styles); then their measurement fits and
-## VIGOR's protocol table on every style and Singapore (wag eval-styles, docs/table_styles.md
-## when NAME=multi, with the cross-area pair NAME=cross, STYLES=manhattan,seattle, beside it).
-## About 25 minutes for four styles, 12 for two, on 2 shared cores (pair rendering 4 minutes).
+## instead (issue 13), NAME-baseline and NAME-trinomial, trained on worlds SEEDS (default
+## 1000-1015) of each style and validated on world 1900 of each (wag train --styles); then their
+## measurement fits, VIGOR's protocol table of the pair on every style and Singapore
+## (wag eval-styles) and their manifest entries. The cross-area pair: STYLES=manhattan,seattle
+## SEEDS=1000-1007 NAME=cross. About 45 minutes for four styles, 11 for the cross-area pair, on 2
+## shared cores.
 CKPT_RUNS ?= runs/train
 CKPT      := wag/checkpoints
 TRAIN     := $(BIN)/wag train --set threads=1
 STYLES    ?=
 NAME      ?= multi
+SEEDS     ?=
+STYLE_SET := --styles $(STYLES) $(if $(strip $(SEEDS)),--world-seeds $(SEEDS))
 ifneq ($(strip $(STYLES)),)
 checkpoints: $(STAMP)
-	$(TRAIN) baseline --styles $(STYLES) --out $(CKPT_RUNS)/$(NAME)-baseline --export $(CKPT)/$(NAME)-baseline.pt
-	$(TRAIN) trinomial --styles $(STYLES) --out $(CKPT_RUNS)/$(NAME)-trinomial --set init=$(CKPT)/$(NAME)-baseline.pt --export $(CKPT)/$(NAME)-trinomial.pt
+	$(TRAIN) baseline $(STYLE_SET) --out $(CKPT_RUNS)/$(NAME)-baseline --export $(CKPT)/$(NAME)-baseline.pt
+	$(TRAIN) trinomial $(STYLE_SET) --out $(CKPT_RUNS)/$(NAME)-trinomial --set init=$(CKPT)/$(NAME)-baseline.pt --export $(CKPT)/$(NAME)-trinomial.pt
 	$(BIN)/wag fit-measurement $(CKPT)/$(NAME)-baseline.pt $(CKPT)/$(NAME)-trinomial.pt --ship
 	$(BIN)/wag eval-styles $(CKPT)/$(NAME)-baseline.pt $(CKPT)/$(NAME)-trinomial.pt --json $(CKPT_RUNS)/$(NAME)-styles.json
 	$(BIN)/python -m wag.nn.manifest_entries --name $(NAME) --retrieval $(CKPT_RUNS)/$(NAME)-styles.json
@@ -98,9 +101,9 @@ checkpoints: $(STAMP)
 endif
 
 ## make table-styles: VIGOR's same-area and cross-area table of the shipped networks on every
-## style and Singapore (docs/table_styles.md; about 6 minutes)
+## style and Singapore (docs/vigor_protocols.md; about 6 minutes)
 table-styles: $(STAMP)
-	$(BIN)/wag eval-styles baseline trinomial multi-baseline multi-trinomial cross-baseline cross-trinomial --json $(CKPT_RUNS)/styles.json --markdown docs/table_styles.md
+	$(BIN)/wag eval-styles baseline trinomial multi-baseline multi-trinomial cross-baseline cross-trinomial --json $(CKPT_RUNS)/styles.json --markdown docs/vigor_protocols.md
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache

@@ -368,27 +368,6 @@ entries:
     - path: docs/gallery_sanfrancisco.png
       sha256: 4fb40c584c29a1f884eb6a72f4d5db06c50e35e28c3aa4ce30c964bb4e4e46cd
       size: 210820
-  - id: measurement-fits
-    kind: checkpoint
-    description: 'Maximum-likelihood measurement-model parameters of the shipped networks on 600 validation pairs
-      (positive and semi-positive) of their validation worlds (Chicago seeds 1900-1901, never an experiment world):
-      beta of the exponential model (Eq. 3; baseline 1.313) and sigma of the Gaussian (Eq. 4; trinomial 0.0913, the
-      paper sets 0.1); also the seen-city networks'' fits on the default world''s validation region (beta 1.27,
-      sigma 0.112). Keyed by checkpoint sha256.'
-    source: Fitted in this repository by `wag fit-measurement` on each network's validation worlds.
-    license: Same as the repository (MIT).
-    layout: 'wag/experiments/measurement_fits.json: checkpoint sha256 -> {beta, sigma, n_pairs, worlds, world_key, ...}'
-    root: repo
-    required: true
-    command: make checkpoints  # = wag fit-measurement wag/checkpoints/baseline.pt wag/checkpoints/trinomial.pt --ship
-    used_by:
-    - wag run
-    - wag demo
-    - baseline system (beta)
-    files:
-    - path: wag/experiments/measurement_fits.json
-      sha256: 99b64a429e2e18179588647cc96fd1793bcaa58dcfb0525b71982c331a217595
-      size: 2287
   - id: ckpt-baseline
     kind: checkpoint
     description: 'Siamese network (SAFA-style, small CPU backbone) trained from scratch with the binomial loss on
@@ -967,6 +946,30 @@ entries:
           recall_10: 0.12
           recall_1pct: 0.202
           recall_5: 0.088
+  - id: measurement-fits
+    kind: checkpoint
+    description: 'Maximum-likelihood measurement-model parameters of the shipped networks on 600 validation pairs
+      (positive and semi-positive) of their validation worlds (never an experiment world): beta of the exponential
+      model (Eq. 3) and sigma of the Gaussian (Eq. 4; the paper sets 0.1). Chicago''s pair on Chicago seeds 1900-1901
+      (baseline beta 1.313, trinomial sigma 0.0913); the multi-style pairs on world 1900 of each of their styles (multi-baseline
+      beta 1.467, multi-trinomial sigma 0.0932; cross-baseline beta 1.306, cross-trinomial sigma 0.1051); the seen-city
+      networks on the default world''s validation region (beta 1.27, sigma 0.112). Keyed by checkpoint sha256; a retrained
+      network''s fit replaces its predecessor''s.'
+    source: Fitted in this repository by `wag fit-measurement` on each network's validation worlds.
+    license: Same as the repository (MIT).
+    layout: 'wag/experiments/measurement_fits.json: checkpoint sha256 -> {beta, sigma, n_pairs, worlds, world_key,
+      ...}'
+    root: repo
+    required: true
+    command: make checkpoints
+    used_by:
+    - wag run
+    - wag demo
+    - baseline system (beta)
+    files:
+    - path: wag/experiments/measurement_fits.json
+      sha256: 941415f91c4c70e36e3375388e76b5d38a33ebed03e51dddad08ffb515a4a7c5
+      size: 4991
   - id: reference-figures
     kind: reference
     description: Reference set of the paper's figures and tables reproduced from the project's own full runs (10 seeds
@@ -1032,8 +1035,8 @@ entries:
       sha256: c258efeb24b1b5397dd2d991261c4e474520be42334201ac082b50a5f0d5e6bd
       size: 32719
     - path: docs/fig_sing_path.png
-      sha256: f2a8ec13b640a586bdb32cbd72ee15d98b8f276be2d4009a798369e80a026608
-      size: 189187
+      sha256: acbabc19800df555604bbc5cff880ed2e75c8cec80048042d24e65226114fa19
+      size: 189044
     - path: docs/fig_storage.png
       sha256: 366448c128b6c862144d75e6e0a0c4934e098c2bbb5bf9d95a1a5728b2531236
       size: 25283
@@ -1068,8 +1071,804 @@ entries:
       sha256: 4b3f21205e41a9d0fd0035801006acfc48e5cf9c7d815a0294bf7b1fc8e1fc8b
       size: 1729
     - path: docs/table_sing_acc.md
-      sha256: 200ad61796a108809d7bedded73d899abe3f46fc7423e62ee35a44fef1cffec7
-      size: 578
+      sha256: e3c9782f6c9e5b1c62a630dc446f71e9223fc1b3c916d01a3dd9769889edb59b
+      size: 735
     - path: docs/table_summary_results.md
       sha256: abb873f065c157141d6ebbc8d91892c286485816b377ab990425565abddcde58
       size: 1969
+  - id: reference-styles
+    kind: reference
+    description: VIGOR's same-area and cross-area protocols on the synthetic city styles (issue 13) - R@1 / R@10 /
+      median rank of the shipped networks (Chicago's pair, the four-style pair, the cross-area pair) on the test region
+      of every style's unseen world 0 and on all of Singapore, positives and semi-positives; shown in the README.
+    source: wag eval-styles over the shipped checkpoints (500 queries of each kind, query seed 0).
+    license: Same as the repository (MIT); generated.
+    layout: docs/vigor_protocols.md (Markdown table)
+    root: repo
+    required: true
+    command: make table-styles
+    used_by:
+    - README.md
+    - notebooks/04_singapore.ipynb
+    files:
+    - path: docs/vigor_protocols.md
+      sha256: 5c040a714fe8331bc77df84dd465f972cc01dcff63b2fe05c07e8d72da968a18
+      size: 1932
+  - id: ckpt-multi-baseline
+    kind: checkpoint
+    description: Siamese network trained from scratch with the binomial loss on positive pairs of 64 synthetic worlds
+      of four city styles (manhattan, seattle, sanfrancisco, chicago; seeds 1000-1015 of each, difficulty 0.6-1.4,
+      512 pairs a world), validated on world 1900 of each style; never on an experiment world nor on Singapore. Singapore's
+      baseline.
+    source: Trained in this repository on the synthetic world (no external data or weights).
+    license: Same as wag.
+    layout: 'wag/checkpoints/multi-baseline.pt: torch.save dict (format wag-siamese v1: model_config, state_dict,
+      payload_sha256, meta)'
+    root: repo
+    required: true
+    command: 'make checkpoints STYLES=manhattan,seattle,sanfrancisco,chicago SEEDS=1000-1015 NAME=multi  # = wag train
+      baseline --styles manhattan,seattle,sanfrancisco,chicago --world-seeds 1000-1015 --out runs/train/multi-baseline
+      --export wag/checkpoints/multi-baseline.pt'
+    used_by:
+    - wag.nn.load_checkpoint
+    - wag embed
+    - wag eval-retrieval
+    - experiments
+    - notebooks
+    files:
+    - path: wag/checkpoints/multi-baseline.pt
+      sha256: 7a3b540593f82901d9caae69aa53394f944569e3e9b4d15f32015539aa6c7353
+      size: 1475061
+    extra:
+      preset: baseline
+      epochs: 16
+      epochs_total: 16
+      train_seconds: 1494.4
+      n_train: 32768
+      model:
+        backbone: small
+        channels:
+        - 32
+        - 48
+        - 64
+        - 64
+        heads: 8
+        dim: 128
+        aerial_px: 64
+        pano_hw:
+        - 32
+        - 128
+      loss: binomial
+      parameters: 358216
+      torch: 2.13.0+cpu
+      final_validation:
+        val_loss: 0.0051
+        val_pos_r1: 0.4941
+        val_pos_r5: 0.875
+        val_pos_sim: 0.8559
+        val_semi_r1: 0.0996
+        val_semi_r5: 0.3262
+        val_semi_sim: 0.6277
+      train_worlds:
+      - preset: manhattan
+        seed: 1000
+      - preset: manhattan
+        seed: 1001
+      - preset: manhattan
+        seed: 1002
+      - preset: manhattan
+        seed: 1003
+      - preset: manhattan
+        seed: 1004
+      - preset: manhattan
+        seed: 1005
+      - preset: manhattan
+        seed: 1006
+      - preset: manhattan
+        seed: 1007
+      - preset: manhattan
+        seed: 1008
+      - preset: manhattan
+        seed: 1009
+      - preset: manhattan
+        seed: 1010
+      - preset: manhattan
+        seed: 1011
+      - preset: manhattan
+        seed: 1012
+      - preset: manhattan
+        seed: 1013
+      - preset: manhattan
+        seed: 1014
+      - preset: manhattan
+        seed: 1015
+      - preset: seattle
+        seed: 1000
+      - preset: seattle
+        seed: 1001
+      - preset: seattle
+        seed: 1002
+      - preset: seattle
+        seed: 1003
+      - preset: seattle
+        seed: 1004
+      - preset: seattle
+        seed: 1005
+      - preset: seattle
+        seed: 1006
+      - preset: seattle
+        seed: 1007
+      - preset: seattle
+        seed: 1008
+      - preset: seattle
+        seed: 1009
+      - preset: seattle
+        seed: 1010
+      - preset: seattle
+        seed: 1011
+      - preset: seattle
+        seed: 1012
+      - preset: seattle
+        seed: 1013
+      - preset: seattle
+        seed: 1014
+      - preset: seattle
+        seed: 1015
+      - preset: sanfrancisco
+        seed: 1000
+      - preset: sanfrancisco
+        seed: 1001
+      - preset: sanfrancisco
+        seed: 1002
+      - preset: sanfrancisco
+        seed: 1003
+      - preset: sanfrancisco
+        seed: 1004
+      - preset: sanfrancisco
+        seed: 1005
+      - preset: sanfrancisco
+        seed: 1006
+      - preset: sanfrancisco
+        seed: 1007
+      - preset: sanfrancisco
+        seed: 1008
+      - preset: sanfrancisco
+        seed: 1009
+      - preset: sanfrancisco
+        seed: 1010
+      - preset: sanfrancisco
+        seed: 1011
+      - preset: sanfrancisco
+        seed: 1012
+      - preset: sanfrancisco
+        seed: 1013
+      - preset: sanfrancisco
+        seed: 1014
+      - preset: sanfrancisco
+        seed: 1015
+      - preset: chicago
+        seed: 1000
+      - preset: chicago
+        seed: 1001
+      - preset: chicago
+        seed: 1002
+      - preset: chicago
+        seed: 1003
+      - preset: chicago
+        seed: 1004
+      - preset: chicago
+        seed: 1005
+      - preset: chicago
+        seed: 1006
+      - preset: chicago
+        seed: 1007
+      - preset: chicago
+        seed: 1008
+      - preset: chicago
+        seed: 1009
+      - preset: chicago
+        seed: 1010
+      - preset: chicago
+        seed: 1011
+      - preset: chicago
+        seed: 1012
+      - preset: chicago
+        seed: 1013
+      - preset: chicago
+        seed: 1014
+      - preset: chicago
+        seed: 1015
+      val_worlds:
+      - preset: manhattan
+        seed: 1900
+      - preset: seattle
+        seed: 1900
+      - preset: sanfrancisco
+        seed: 1900
+      - preset: chicago
+        seed: 1900
+      retrieval_command: wag eval-styles wag/checkpoints/multi-baseline.pt (the test region of every style's world
+        0 and all of Singapore, 500 queries of each kind, query seed 0; docs/vigor_protocols.md)
+      retrieval_styles:
+        chicago:
+          protocol: same-area
+          positive:
+            recall_1: 0.284
+            recall_10: 0.688
+            median_rank: 3.0
+          semi_positive:
+            recall_1: 0.024
+            recall_10: 0.108
+            median_rank: 116.0
+        manhattan:
+          protocol: same-area
+          positive:
+            recall_1: 0.336
+            recall_10: 0.762
+            median_rank: 2.0
+          semi_positive:
+            recall_1: 0.018
+            recall_10: 0.13
+            median_rank: 96.0
+        sanfrancisco:
+          protocol: same-area
+          positive:
+            recall_1: 0.244
+            recall_10: 0.608
+            median_rank: 5.0
+          semi_positive:
+            recall_1: 0.01
+            recall_10: 0.1
+            median_rank: 133.0
+        seattle:
+          protocol: same-area
+          positive:
+            recall_1: 0.348
+            recall_10: 0.748
+            median_rank: 2.0
+          semi_positive:
+            recall_1: 0.052
+            recall_10: 0.202
+            median_rank: 76.0
+        singapore:
+          protocol: cross-area
+          positive:
+            recall_1: 0.25
+            recall_10: 0.69
+            median_rank: 4.0
+          semi_positive:
+            recall_1: 0.036
+            recall_10: 0.198
+            median_rank: 36.0
+  - id: ckpt-multi-trinomial
+    kind: checkpoint
+    description: 'multi-baseline trained further with the trinomial loss (paper Eq. 1-2) on positive and semi-positive
+      pairs of the same four-style worlds: WAG''s network in Singapore.'
+    source: Trained in this repository on the synthetic world (no external data or weights).
+    license: Same as wag.
+    layout: 'wag/checkpoints/multi-trinomial.pt: torch.save dict (format wag-siamese v1: model_config, state_dict,
+      payload_sha256, meta)'
+    root: repo
+    required: true
+    command: 'make checkpoints STYLES=manhattan,seattle,sanfrancisco,chicago SEEDS=1000-1015 NAME=multi  # = wag train
+      trinomial --styles manhattan,seattle,sanfrancisco,chicago --world-seeds 1000-1015 --out runs/train/multi-trinomial
+      --set init=wag/checkpoints/multi-baseline.pt --export wag/checkpoints/multi-trinomial.pt'
+    used_by:
+    - wag.nn.load_checkpoint
+    - wag embed
+    - wag eval-retrieval
+    - experiments
+    - notebooks
+    files:
+    - path: wag/checkpoints/multi-trinomial.pt
+      sha256: 42b56c0d500239bbdb8007b108d03786d86ca4c3ff724c88162189de16cb0590
+      size: 1474037
+    extra:
+      preset: trinomial
+      epochs: 6
+      epochs_total: 22
+      train_seconds: 657.9
+      n_train: 32768
+      model:
+        backbone: small
+        channels:
+        - 32
+        - 48
+        - 64
+        - 64
+        heads: 8
+        dim: 128
+        aerial_px: 64
+        pano_hw:
+        - 32
+        - 128
+      loss: trinomial
+      parameters: 358216
+      torch: 2.13.0+cpu
+      final_validation:
+        val_loss: 0.0183
+        val_pos_r1: 0.3145
+        val_pos_r5: 0.707
+        val_pos_sim: 0.8962
+        val_semi_r1: 0.123
+        val_semi_r5: 0.3887
+        val_semi_sim: 0.8424
+      train_worlds:
+      - preset: manhattan
+        seed: 1000
+      - preset: manhattan
+        seed: 1001
+      - preset: manhattan
+        seed: 1002
+      - preset: manhattan
+        seed: 1003
+      - preset: manhattan
+        seed: 1004
+      - preset: manhattan
+        seed: 1005
+      - preset: manhattan
+        seed: 1006
+      - preset: manhattan
+        seed: 1007
+      - preset: manhattan
+        seed: 1008
+      - preset: manhattan
+        seed: 1009
+      - preset: manhattan
+        seed: 1010
+      - preset: manhattan
+        seed: 1011
+      - preset: manhattan
+        seed: 1012
+      - preset: manhattan
+        seed: 1013
+      - preset: manhattan
+        seed: 1014
+      - preset: manhattan
+        seed: 1015
+      - preset: seattle
+        seed: 1000
+      - preset: seattle
+        seed: 1001
+      - preset: seattle
+        seed: 1002
+      - preset: seattle
+        seed: 1003
+      - preset: seattle
+        seed: 1004
+      - preset: seattle
+        seed: 1005
+      - preset: seattle
+        seed: 1006
+      - preset: seattle
+        seed: 1007
+      - preset: seattle
+        seed: 1008
+      - preset: seattle
+        seed: 1009
+      - preset: seattle
+        seed: 1010
+      - preset: seattle
+        seed: 1011
+      - preset: seattle
+        seed: 1012
+      - preset: seattle
+        seed: 1013
+      - preset: seattle
+        seed: 1014
+      - preset: seattle
+        seed: 1015
+      - preset: sanfrancisco
+        seed: 1000
+      - preset: sanfrancisco
+        seed: 1001
+      - preset: sanfrancisco
+        seed: 1002
+      - preset: sanfrancisco
+        seed: 1003
+      - preset: sanfrancisco
+        seed: 1004
+      - preset: sanfrancisco
+        seed: 1005
+      - preset: sanfrancisco
+        seed: 1006
+      - preset: sanfrancisco
+        seed: 1007
+      - preset: sanfrancisco
+        seed: 1008
+      - preset: sanfrancisco
+        seed: 1009
+      - preset: sanfrancisco
+        seed: 1010
+      - preset: sanfrancisco
+        seed: 1011
+      - preset: sanfrancisco
+        seed: 1012
+      - preset: sanfrancisco
+        seed: 1013
+      - preset: sanfrancisco
+        seed: 1014
+      - preset: sanfrancisco
+        seed: 1015
+      - preset: chicago
+        seed: 1000
+      - preset: chicago
+        seed: 1001
+      - preset: chicago
+        seed: 1002
+      - preset: chicago
+        seed: 1003
+      - preset: chicago
+        seed: 1004
+      - preset: chicago
+        seed: 1005
+      - preset: chicago
+        seed: 1006
+      - preset: chicago
+        seed: 1007
+      - preset: chicago
+        seed: 1008
+      - preset: chicago
+        seed: 1009
+      - preset: chicago
+        seed: 1010
+      - preset: chicago
+        seed: 1011
+      - preset: chicago
+        seed: 1012
+      - preset: chicago
+        seed: 1013
+      - preset: chicago
+        seed: 1014
+      - preset: chicago
+        seed: 1015
+      val_worlds:
+      - preset: manhattan
+        seed: 1900
+      - preset: seattle
+        seed: 1900
+      - preset: sanfrancisco
+        seed: 1900
+      - preset: chicago
+        seed: 1900
+      retrieval_command: wag eval-styles wag/checkpoints/multi-trinomial.pt (the test region of every style's world
+        0 and all of Singapore, 500 queries of each kind, query seed 0; docs/vigor_protocols.md)
+      retrieval_styles:
+        chicago:
+          protocol: same-area
+          positive:
+            recall_1: 0.154
+            recall_10: 0.474
+            median_rank: 11.0
+          semi_positive:
+            recall_1: 0.024
+            recall_10: 0.142
+            median_rank: 68.0
+        manhattan:
+          protocol: same-area
+          positive:
+            recall_1: 0.166
+            recall_10: 0.498
+            median_rank: 10.0
+          semi_positive:
+            recall_1: 0.034
+            recall_10: 0.158
+            median_rank: 73.0
+        sanfrancisco:
+          protocol: same-area
+          positive:
+            recall_1: 0.114
+            recall_10: 0.41
+            median_rank: 16.0
+          semi_positive:
+            recall_1: 0.022
+            recall_10: 0.138
+            median_rank: 71.0
+        seattle:
+          protocol: same-area
+          positive:
+            recall_1: 0.16
+            recall_10: 0.576
+            median_rank: 6.0
+          semi_positive:
+            recall_1: 0.064
+            recall_10: 0.256
+            median_rank: 37.0
+        singapore:
+          protocol: cross-area
+          positive:
+            recall_1: 0.11
+            recall_10: 0.586
+            median_rank: 7.0
+          semi_positive:
+            recall_1: 0.046
+            recall_10: 0.27
+            median_rank: 30.0
+  - id: ckpt-cross-baseline
+    kind: checkpoint
+    description: 'VIGOR''s cross-area protocol: the binomial network trained on two styles only (manhattan, seattle;
+      seeds 1000-1007 of each, 512 pairs a world), validated on world 1900 of each; sanfrancisco, chicago and Singapore
+      are unseen styles for it.'
+    source: Trained in this repository on the synthetic world (no external data or weights).
+    license: Same as wag.
+    layout: 'wag/checkpoints/cross-baseline.pt: torch.save dict (format wag-siamese v1: model_config, state_dict,
+      payload_sha256, meta)'
+    root: repo
+    required: true
+    command: 'make checkpoints STYLES=manhattan,seattle SEEDS=1000-1007 NAME=cross  # = wag train baseline --styles
+      manhattan,seattle --world-seeds 1000-1007 --out runs/train/cross-baseline --export wag/checkpoints/cross-baseline.pt'
+    used_by:
+    - wag.nn.load_checkpoint
+    - wag embed
+    - wag eval-retrieval
+    - experiments
+    - notebooks
+    files:
+    - path: wag/checkpoints/cross-baseline.pt
+      sha256: ecc2faa220c39c94475e7504f6c42dd6101cee6b14ab8f9a9d55cdbfc7da427f
+      size: 1461109
+    extra:
+      preset: baseline
+      epochs: 16
+      epochs_total: 16
+      train_seconds: 399.1
+      n_train: 8192
+      model:
+        backbone: small
+        channels:
+        - 32
+        - 48
+        - 64
+        - 64
+        heads: 8
+        dim: 128
+        aerial_px: 64
+        pano_hw:
+        - 32
+        - 128
+      loss: binomial
+      parameters: 358216
+      torch: 2.13.0+cpu
+      final_validation:
+        val_loss: 0.0067
+        val_pos_r1: 0.291
+        val_pos_r5: 0.627
+        val_pos_sim: 0.7888
+        val_semi_r1: 0.0352
+        val_semi_r5: 0.1484
+        val_semi_sim: 0.5492
+      train_worlds:
+      - preset: manhattan
+        seed: 1000
+      - preset: manhattan
+        seed: 1001
+      - preset: manhattan
+        seed: 1002
+      - preset: manhattan
+        seed: 1003
+      - preset: manhattan
+        seed: 1004
+      - preset: manhattan
+        seed: 1005
+      - preset: manhattan
+        seed: 1006
+      - preset: manhattan
+        seed: 1007
+      - preset: seattle
+        seed: 1000
+      - preset: seattle
+        seed: 1001
+      - preset: seattle
+        seed: 1002
+      - preset: seattle
+        seed: 1003
+      - preset: seattle
+        seed: 1004
+      - preset: seattle
+        seed: 1005
+      - preset: seattle
+        seed: 1006
+      - preset: seattle
+        seed: 1007
+      val_worlds:
+      - preset: manhattan
+        seed: 1900
+      - preset: seattle
+        seed: 1900
+      retrieval_command: wag eval-styles wag/checkpoints/cross-baseline.pt (the test region of every style's world
+        0 and all of Singapore, 500 queries of each kind, query seed 0; docs/vigor_protocols.md)
+      retrieval_styles:
+        chicago:
+          protocol: cross-area
+          positive:
+            recall_1: 0.076
+            recall_10: 0.306
+            median_rank: 28.5
+          semi_positive:
+            recall_1: 0.016
+            recall_10: 0.06
+            median_rank: 360.0
+        manhattan:
+          protocol: same-area
+          positive:
+            recall_1: 0.13
+            recall_10: 0.56
+            median_rank: 7.0
+          semi_positive:
+            recall_1: 0.002
+            recall_10: 0.084
+            median_rank: 130.0
+        sanfrancisco:
+          protocol: cross-area
+          positive:
+            recall_1: 0.024
+            recall_10: 0.204
+            median_rank: 55.5
+          semi_positive:
+            recall_1: 0.002
+            recall_10: 0.032
+            median_rank: 367.5
+        seattle:
+          protocol: same-area
+          positive:
+            recall_1: 0.268
+            recall_10: 0.672
+            median_rank: 4.0
+          semi_positive:
+            recall_1: 0.018
+            recall_10: 0.12
+            median_rank: 132.5
+        singapore:
+          protocol: cross-area
+          positive:
+            recall_1: 0.218
+            recall_10: 0.766
+            median_rank: 3.0
+          semi_positive:
+            recall_1: 0.024
+            recall_10: 0.146
+            median_rank: 47.0
+  - id: ckpt-cross-trinomial
+    kind: checkpoint
+    description: cross-baseline trained further with the trinomial loss on the same two styles (VIGOR's cross-area
+      protocol).
+    source: Trained in this repository on the synthetic world (no external data or weights).
+    license: Same as wag.
+    layout: 'wag/checkpoints/cross-trinomial.pt: torch.save dict (format wag-siamese v1: model_config, state_dict,
+      payload_sha256, meta)'
+    root: repo
+    required: true
+    command: 'make checkpoints STYLES=manhattan,seattle SEEDS=1000-1007 NAME=cross  # = wag train trinomial --styles
+      manhattan,seattle --world-seeds 1000-1007 --out runs/train/cross-trinomial --set init=wag/checkpoints/cross-baseline.pt
+      --export wag/checkpoints/cross-trinomial.pt'
+    used_by:
+    - wag.nn.load_checkpoint
+    - wag embed
+    - wag eval-retrieval
+    - experiments
+    - notebooks
+    files:
+    - path: wag/checkpoints/cross-trinomial.pt
+      sha256: 502bb234645df3341965b2a9c6978af93b3156558eb14f1fcd5b60245f9ab9a6
+      size: 1459125
+    extra:
+      preset: trinomial
+      epochs: 6
+      epochs_total: 22
+      train_seconds: 184.4
+      n_train: 8192
+      model:
+        backbone: small
+        channels:
+        - 32
+        - 48
+        - 64
+        - 64
+        heads: 8
+        dim: 128
+        aerial_px: 64
+        pano_hw:
+        - 32
+        - 128
+      loss: trinomial
+      parameters: 358216
+      torch: 2.13.0+cpu
+      final_validation:
+        val_loss: 0.0241
+        val_pos_r1: 0.2148
+        val_pos_r5: 0.5527
+        val_pos_sim: 0.845
+        val_semi_r1: 0.0469
+        val_semi_r5: 0.2109
+        val_semi_sim: 0.7825
+      train_worlds:
+      - preset: manhattan
+        seed: 1000
+      - preset: manhattan
+        seed: 1001
+      - preset: manhattan
+        seed: 1002
+      - preset: manhattan
+        seed: 1003
+      - preset: manhattan
+        seed: 1004
+      - preset: manhattan
+        seed: 1005
+      - preset: manhattan
+        seed: 1006
+      - preset: manhattan
+        seed: 1007
+      - preset: seattle
+        seed: 1000
+      - preset: seattle
+        seed: 1001
+      - preset: seattle
+        seed: 1002
+      - preset: seattle
+        seed: 1003
+      - preset: seattle
+        seed: 1004
+      - preset: seattle
+        seed: 1005
+      - preset: seattle
+        seed: 1006
+      - preset: seattle
+        seed: 1007
+      val_worlds:
+      - preset: manhattan
+        seed: 1900
+      - preset: seattle
+        seed: 1900
+      retrieval_command: wag eval-styles wag/checkpoints/cross-trinomial.pt (the test region of every style's world
+        0 and all of Singapore, 500 queries of each kind, query seed 0; docs/vigor_protocols.md)
+      retrieval_styles:
+        chicago:
+          protocol: cross-area
+          positive:
+            recall_1: 0.05
+            recall_10: 0.222
+            median_rank: 60.0
+          semi_positive:
+            recall_1: 0.0
+            recall_10: 0.068
+            median_rank: 234.5
+        manhattan:
+          protocol: same-area
+          positive:
+            recall_1: 0.104
+            recall_10: 0.462
+            median_rank: 12.5
+          semi_positive:
+            recall_1: 0.01
+            recall_10: 0.116
+            median_rank: 91.0
+        sanfrancisco:
+          protocol: cross-area
+          positive:
+            recall_1: 0.022
+            recall_10: 0.134
+            median_rank: 104.5
+          semi_positive:
+            recall_1: 0.002
+            recall_10: 0.038
+            median_rank: 259.5
+        seattle:
+          protocol: same-area
+          positive:
+            recall_1: 0.174
+            recall_10: 0.508
+            median_rank: 9.0
+          semi_positive:
+            recall_1: 0.038
+            recall_10: 0.18
+            median_rank: 64.0
+        singapore:
+          protocol: cross-area
+          positive:
+            recall_1: 0.174
+            recall_10: 0.642
+            median_rank: 6.0
+          semi_positive:
+            recall_1: 0.018
+            recall_10: 0.224
+            median_rank: 30.5

@@ -68,7 +68,8 @@ def test_neighbour_best_matches_a_loop_over_the_grid() -> None:
 
 def test_the_tile_oracle_beats_dead_reckoning_and_a_worse_oracle(tmp_path) -> None:
     """A measurement that names the true tile holds the estimate far below dead reckoning; one
-    that is right half the time sits between (Singapore, 30 steps, 20,000 particles)."""
+    that is right half the time sits between, and worse when its mistakes are neighbours
+    (Singapore, 30 steps, 20,000 particles)."""
     from wag.experiments import diagnose as dg
     from wag.experiments import presets
 
@@ -83,9 +84,14 @@ def test_the_tile_oracle_beats_dead_reckoning_and_a_worse_oracle(tmp_path) -> No
         perfect = dg.tile_oracle_errors("singapore", [0, 1], 1.0, str(tmp_path))
         half = dg.tile_oracle_errors("singapore", [0, 1], 0.5, str(tmp_path))
         none = dg.tile_oracle_errors("singapore", [0, 1], 1.0, str(tmp_path), system="odometry")
+        near = dg.tile_oracle_errors("singapore", [0, 1], 0.5, str(tmp_path), wrong="neighbour")
     finally:
         mp.undo()
     assert np.mean(perfect) < np.mean(half) < np.mean(none) * 1.2
     assert np.mean(perfect) < 0.7 * np.mean(none)
+    # a wrong tile next to the agent misleads the cloud; one far away falls outside it
+    assert np.mean(near) > np.mean(half)
     with pytest.raises(ValueError, match="accuracy"):
         dg.tile_oracle_errors("singapore", [0], 1.5, str(tmp_path))
+    with pytest.raises(ValueError, match="wrong"):
+        dg.tile_oracle_errors("singapore", [0], 0.5, str(tmp_path), wrong="far")

@@ -98,8 +98,8 @@ def test_presets_carry_the_papers_settings():
     sg = make_config("singapore", "baseline")
     assert sg["init"]["kind"] == "exact" and sg["odometry_noise_frac"] == 0.05
     assert sg["world"]["preset"] == "singapore"
-    assert (
-        sg["system"]["checkpoint"] == "baseline"
+    assert (  # Singapore's networks: trained on four other city styles (issue 13)
+        sg["system"]["checkpoint"] == "multi-baseline"
         and sg["system"]["measurement"]["kind"] == "exponential"
     )
     ab = make_config("chicago-c2", "no-trinomial")
@@ -112,6 +112,35 @@ def test_presets_carry_the_papers_settings():
         "C-2",
         "C-3",
     ]
+
+
+def test_each_experiment_uses_its_networks():
+    """Chicago keeps the networks of Chicago's worlds, Singapore the multi-style ones; none of
+    Singapore's networks saw a Singapore-style world; --set system.checkpoint still wins."""
+    from wag.nn import load_checkpoint
+    from wag.nn.styles import train_styles
+
+    for exp in ("chicago-c1", "chicago-c2-global"):
+        assert make_config(exp, "wag")["system"]["checkpoint"] == "trinomial"
+        assert make_config(exp, "no-trinomial")["system"]["checkpoint"] == "baseline"
+    nets = {
+        s: make_config("singapore", s)["system"]["checkpoint"]
+        for s in ("wag", "baseline", "no-trinomial", "odometry", "wag-grid")
+    }
+    assert nets == {
+        "wag": "multi-trinomial",
+        "baseline": "multi-baseline",
+        "no-trinomial": "multi-baseline",
+        "odometry": "multi-trinomial",
+        "wag-grid": "multi-trinomial",
+    }
+    picked = make_config("singapore", "wag", {"system": {"checkpoint": "trinomial"}})
+    assert picked["system"]["checkpoint"] == "trinomial"
+    for name in ("multi-baseline", "multi-trinomial"):
+        styles = train_styles(load_checkpoint(name, device="cpu")[1])
+        assert set(styles) == {"manhattan", "seattle", "sanfrancisco", "chicago"}, styles
+    for name in ("cross-baseline", "cross-trinomial"):
+        assert train_styles(load_checkpoint(name, device="cpu")[1]) == ["manhattan", "seattle"]
 
 
 def test_config_errors_name_the_bad_input():
@@ -359,3 +388,22 @@ def test_global_experiments_start_from_a_uniform_prior_beside_the_papers_runs() 
         assert conf["system"]["filter"] == "grid"
         want = PAPER_CHICAGO[f"chicago-c{k}"]["wag"]["convergence_step"]
         assert paper_value(name, "wag", "convergence_step") == want
+
+
+def test_ship_fit_replaces_the_fit_of_a_retrained_network(tmp_path, monkeypatch):
+    from wag.experiments import inputs
+
+    monkeypatch.setattr(inputs, "SHIPPED_FITS", tmp_path / "fits.json")
+    fits = iter(
+        [
+            {"checkpoint": "multi-trinomial", "checkpoint_sha256": "aa", "sigma": 0.1},
+            {"checkpoint": "multi-baseline", "checkpoint_sha256": "bb", "beta": 1.3},
+            {"checkpoint": "multi-trinomial", "checkpoint_sha256": "cc", "sigma": 0.12},
+        ]
+    )
+    monkeypatch.setattr(inputs, "measurement_fit", lambda *a, **k: {**next(fits), "source": "x"})
+    for _ in range(3):
+        inputs.ship_fit("ignored", progress=False)
+    kept = json.loads((tmp_path / "fits.json").read_text())
+    assert set(kept) == {"bb", "cc"} and kept["cc"]["sigma"] == 0.12
+    assert "source" not in kept["cc"]

@@ -261,6 +261,8 @@ def _agg():
 
 
 def test_summary_results_table_puts_our_median_and_range_beside_the_paper() -> None:
+    import pandas as pd
+
     from wag.figures.tables import compare_line, sing_acc_frame, summary_results_frame
 
     agg = _agg()
@@ -279,6 +281,23 @@ def test_summary_results_table_puts_our_median_and_range_beside_the_paper() -> N
         and s.loc["WAG", "average error (m), paper"] == "5.92"
     )
     assert s.loc["CVM-Net (Hu et al.)", "average error (m), paper"] == "16.39"
+    rank = "true tile's median rank on the route (0 = first, of 256)"
+    assert s.loc["WAG", rank] == "n/a"  # summaries without the diagnostic
+    from wag.experiments.table import aggregate
+
+    runs = pd.DataFrame(
+        {
+            "experiment": ["singapore"] * 3,
+            "system": ["wag"] * 3,
+            "seed": [0, 1, 2],
+            "average_error_m": [6.0, 7.0, 8.0],
+            "final_error_m": [5.0, 5.0, 5.0],
+            "convergence_step": [0, 0, 0],
+            "converged": [True] * 3,
+            "route_median_rank": [9.0, 13.0, 11.5],
+        }
+    )
+    assert sing_acc_frame(aggregate(runs)).set_index("system").loc["WAG", rank] == "11.5"
     assert (
         compare_line(agg, "singapore", "baseline", "average_error_m")
         == "Baseline, singapore, average error: 12.0 m over 1 seed(s) (paper: 16.39 m for CVM-Net)"

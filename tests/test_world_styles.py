@@ -119,7 +119,8 @@ def test_style_worlds_for_training():
 
     d = style_worlds("manhattan, seattle")
     assert [g["name"] for g in d["worlds"]] == ["manhattan", "seattle"]
-    assert all(g["seeds"] == "1000-1007" for g in d["worlds"])
+    assert all(g["seeds"] == "1000-1015" for g in d["worlds"])
+    assert d["n_train"] == 2 * 16 * 512
     assert [g["seeds"] for g in d["val_worlds"]] == ["1900", "1900"]
     conf = train_config(
         "baseline",

@@ -213,13 +213,18 @@ def tile_oracle_errors(
     runs_dir: str = "runs/oracle",
     system: str = "wag",
     oracle_seed: int = 0,
+    wrong: str = "uniform",
 ) -> list[float]:
     """Average errors of ``experiment`` when the measurement is a tile oracle: one-hot tile
     embeddings, and each step's query the embedding of the tile the agent stands in (with
-    probability ``accuracy``; otherwise of a tile drawn uniformly, from a generator seeded by
-    ``oracle_seed``), through ``system``'s measurement model and filter. The floor of any
-    measurement that names a tile: what a perfect network would reach (``accuracy`` 1).
+    probability ``accuracy``; otherwise of a tile drawn from a generator seeded by
+    ``oracle_seed``: any tile for ``wrong="uniform"``, one of its 8 neighbours for
+    ``wrong="neighbour"``, the look-alike a network confuses), through ``system``'s measurement
+    model and filter. The floor of any measurement that names a tile: what a perfect network
+    would reach (``accuracy`` 1).
     """
+    if wrong not in ("uniform", "neighbour"):
+        raise ValueError(f"wrong must be 'uniform' or 'neighbour'; got {wrong!r}")
     from wag.experiments.inputs import world_for
     from wag.experiments.loop import RunInputs
     from wag.experiments.presets import make_config
@@ -238,7 +243,15 @@ def tile_oracle_errors(
         truth = np.asarray(route.xy, dtype=np.float64)[:n]
         own = grid.index_of_xy(truth)
         rng = np.random.default_rng([oracle_seed, 8011])
-        named = np.where(rng.random(n) < accuracy, own, rng.integers(0, grid.n_tiles, n))
+        if wrong == "uniform":
+            other = rng.integers(0, grid.n_tiles, n)
+        else:  # a neighbour on the grid (the tile itself at the edge when the draw falls off)
+            ij = grid.ij_of_index(own)
+            step = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1) if (a, b) != (0, 0)])
+            nb = ij + step[rng.integers(0, 8, n)]
+            nb = np.clip(nb, 0, [grid.rows - 1, grid.cols - 1])
+            other = nb[:, 0] * grid.cols + nb[:, 1]
+        named = np.where(rng.random(n) < accuracy, own, other)
         e = np.eye(grid.n_tiles, dtype=np.float32)
         meas = conf["system"]["measurement"]
         model = {
@@ -252,7 +265,13 @@ def tile_oracle_errors(
             tiles=TileEmbeddings(e),
             queries=e[named],
             measurement=model,
-            provenance={"tile_oracle": {"accuracy": float(accuracy), "seed": int(oracle_seed)}},
+            provenance={
+                "tile_oracle": {
+                    "accuracy": float(accuracy),
+                    "seed": int(oracle_seed),
+                    "wrong": wrong,
+                }
+            },
         )
 
     conf = make_config(experiment, system)
@@ -263,11 +282,15 @@ def tile_oracle_errors(
         path = run_experiment(
             conf,
             int(seed),
-            f"{runs_dir}/acc{accuracy:g}",
+            f"{runs_dir}/acc{accuracy:g}-{wrong}",
             rerun=False,
             progress=False,
             prepare=prepare,
-            fingerprint={"tile_oracle": float(accuracy), "oracle_seed": int(oracle_seed)},
+            fingerprint={
+                "tile_oracle": float(accuracy),
+                "oracle_seed": int(oracle_seed),
+                "wrong": wrong,
+            },
         )
         out.append(float(json.loads(Path(path).read_text())["metrics"]["average_error_m"]))
     return out

@@ -546,13 +546,19 @@ def measurement_fit(
 
 
 def ship_fit(checkpoint: str, progress: bool = True) -> dict[str, Any]:
-    """Fit (or read the cached fit of) ``checkpoint`` and record it in :data:`SHIPPED_FITS`."""
+    """Fit (or read the cached fit of) ``checkpoint`` and record it in :data:`SHIPPED_FITS`, in
+    place of an earlier fit recorded under the same checkpoint name (a retrained network)."""
     fit = {
         k: v
         for k, v in measurement_fit(checkpoint, progress, use_shipped=False).items()
         if k != "source"
     }
-    fits = shipped_fits()
+    # a retrained network (same name, new weights) replaces its predecessor's fit
+    fits = {
+        k: v
+        for k, v in shipped_fits().items()
+        if v.get("checkpoint") != fit.get("checkpoint") or k == fit["checkpoint_sha256"]
+    }
     fits[fit["checkpoint_sha256"]] = fit
     write_json(SHIPPED_FITS, fits)
     return fit

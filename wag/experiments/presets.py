@@ -94,6 +94,15 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
     **{f"chicago-c{k}-global": {"route": f"C-{k}", "init": {"kind": "uniform"}} for k in (1, 2, 3)},
 }
 
+#: Which network plays each role in an experiment (issue 13). A system names a role,
+#: ``trinomial`` (WAG's network) or ``baseline`` (the binomial one); Chicago keeps the networks
+#: trained on Chicago's worlds, and Singapore, a city of another style, uses the networks trained
+#: on the four VIGOR-like styles (``wag train --styles manhattan,seattle,sanfrancisco,chicago``),
+#: none of them Singapore. ``--set system.checkpoint=...`` still picks any network.
+EXPERIMENT_NETWORKS: dict[str, dict[str, str]] = {
+    "singapore": {"trinomial": "multi-trinomial", "baseline": "multi-baseline"},
+}
+
 #: The systems compared: checkpoint and measurement model (the ``system`` key of a config).
 SYSTEMS: dict[str, dict[str, Any]] = {
     "wag": {
@@ -247,6 +256,10 @@ def make_config(
     preset = dict(SYSTEMS[system])
     optional = {k: preset.pop(k) for k in OPTIONAL_SYSTEM_KEYS if k in preset}
     conf["system"] = merge(conf["system"], preset, where=f"system {system}")
+    roles = EXPERIMENT_NETWORKS.get(experiment, {})
+    conf["system"]["checkpoint"] = roles.get(
+        conf["system"]["checkpoint"], conf["system"]["checkpoint"]
+    )
     # only the systems that have them carry these keys (see the module doc)
     conf["system"].update(copy.deepcopy(optional))
     conf = merge(conf, overrides, where="--set")

@@ -186,6 +186,7 @@ def load_summaries(runs_dir: str | Path, experiments: Iterable[str] | None = Non
                 "world_seed": int(((s.get("config") or {}).get("world") or {}).get("seed") or 0),
                 **{k: s["metrics"].get(k) for k in (*METRICS, "converged")},
                 "threshold_m": s["metrics"].get("convergence_threshold_m"),
+                "route_median_rank": s["metrics"].get("route_median_rank"),
                 "loop_s": s.get("timings_s", {}).get("loop"),
                 "path": str(path),
             }
@@ -200,6 +201,7 @@ def load_summaries(runs_dir: str | Path, experiments: Iterable[str] | None = Non
             *METRICS,
             "converged",
             "threshold_m",
+            "route_median_rank",
             "loop_s",
             "path",
         ],
@@ -229,6 +231,9 @@ def aggregate(df: pd.DataFrame) -> pd.DataFrame:
             row[f"{m}_median"] = float(np.median(v))
             row[f"{m}_min"] = float(np.min(v))
             row[f"{m}_max"] = float(np.max(v))
+        if "route_median_rank" in g:  # the true tile's rank along the route (diagnostic)
+            r = pd.to_numeric(g["route_median_rank"], errors="coerce").to_numpy(dtype=np.float64)
+            row["route_median_rank_median"] = float(np.median(r)) if np.isfinite(r).any() else None
         out.append(row)
     return _in_preset_order(pd.DataFrame(out))
 

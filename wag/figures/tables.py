@@ -116,6 +116,12 @@ def sing_acc_frame(agg: pd.DataFrame) -> pd.DataFrame:
             }
         )
         rows[-1]["final error (m), ours"] = _ours(hit.iloc[0], "final_error_m")
+        rank = hit.iloc[0].get("route_median_rank_median")
+        rows[-1]["true tile's median rank on the route (0 = first, of 256)"] = (
+            "n/a" if rank is None or pd.isna(rank) else f"{rank:g}"
+        )
+    if len(rows) > 1:
+        rows[0]["true tile's median rank on the route (0 = first, of 256)"] = "n/a"
     return pd.DataFrame(rows)
 
 

@@ -61,7 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--world-seeds",
         default=None,
-        help="training world seeds of each style with --styles (default 1000-1007)",
+        help="training world seeds of each style with --styles (default 1000-1015)",
     )
     p.add_argument(
         "--val-seeds", default=None, help="validation world seeds of each style (default 1900)"

@@ -39,17 +39,18 @@ COMMANDS = {
 #: The multi-style networks of ``make checkpoints STYLES=... NAME=...`` (issue 13): the four
 #: VIGOR-like styles (``multi``, Singapore's networks) and VIGOR's cross-area pair (``cross``).
 STYLE_NETWORKS = {
-    "multi": "manhattan,seattle,sanfrancisco,chicago",
-    "cross": "manhattan,seattle",
+    "multi": ("manhattan,seattle,sanfrancisco,chicago", "1000-1015"),
+    "cross": ("manhattan,seattle", "1000-1007"),
 }
-for _tag, _styles in STYLE_NETWORKS.items():
+for _tag, (_styles, _seeds) in STYLE_NETWORKS.items():
     COMMANDS[f"{_tag}-baseline"] = (
-        f"make checkpoints STYLES={_styles} NAME={_tag}  # = wag train baseline --styles {_styles} "
+        f"make checkpoints STYLES={_styles} SEEDS={_seeds} NAME={_tag}  # = wag train baseline "
+        f"--styles {_styles} --world-seeds {_seeds} "
         f"--out runs/train/{_tag}-baseline --export wag/checkpoints/{_tag}-baseline.pt"
     )
     COMMANDS[f"{_tag}-trinomial"] = (
-        f"make checkpoints STYLES={_styles} NAME={_tag}  # = wag train trinomial "
-        f"--styles {_styles} --out runs/train/{_tag}-trinomial "
+        f"make checkpoints STYLES={_styles} SEEDS={_seeds} NAME={_tag}  # = wag train trinomial "
+        f"--styles {_styles} --world-seeds {_seeds} --out runs/train/{_tag}-trinomial "
         f"--set init=wag/checkpoints/{_tag}-baseline.pt "
         f"--export wag/checkpoints/{_tag}-trinomial.pt"
     )
@@ -77,9 +78,9 @@ DESCRIPTIONS = {
         "schedule and the same training worlds."
     ),
     "multi-baseline": (
-        "Siamese network trained from scratch with the binomial loss on positive pairs of 32 "
+        "Siamese network trained from scratch with the binomial loss on positive pairs of 64 "
         "synthetic worlds of four city styles (manhattan, seattle, sanfrancisco, chicago; seeds "
-        "1000-1007 of each, difficulty 0.6-1.4, 512 pairs a world), validated on world 1900 of "
+        "1000-1015 of each, difficulty 0.6-1.4, 512 pairs a world), validated on world 1900 of "
         "each style; never on an experiment world nor on Singapore. Singapore's baseline."
     ),
     "multi-trinomial": (
@@ -129,7 +130,8 @@ def entry_for(name: str, retrieval: dict | None) -> dict:
     if name not in NETWORKS:  # a multi-style network: VIGOR's protocols (wag eval-styles)
         extra["retrieval_command"] = (
             f"wag eval-styles wag/checkpoints/{name}.pt (the test region of every style's world "
-            "0 and all of Singapore, 500 queries of each kind, query seed 0; docs/table_styles.md)"
+            "0 and all of Singapore, 500 queries of each kind, query seed 0; "
+            "docs/vigor_protocols.md)"
         )
         if retrieval and name in retrieval.get("networks", {}):
             extra["retrieval_styles"] = {

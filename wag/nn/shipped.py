@@ -7,7 +7,8 @@ from pathlib import Path
 #: Where the shipped checkpoints live (committed to the repository).
 CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
 #: Shipped checkpoint names: the networks of the experiments (trained on worlds 1000 and up), the
-#: extra losses of the loss ablation, and the seen-city reference (trained on the default world).
+#: extra losses of the loss ablation, the seen-city reference (trained on the default world), and
+#: the multi-style networks.
 SHIPPED = (
     "baseline",
     "trinomial",
@@ -15,6 +16,12 @@ SHIPPED = (
     "infonce",
     "seen-city-baseline",
     "seen-city-trinomial",
+    # issue 13: trained on the four VIGOR-like styles (Singapore's networks), and VIGOR's
+    # cross-area protocol's pair, trained on two styles (manhattan, seattle) only
+    "multi-baseline",
+    "multi-trinomial",
+    "cross-baseline",
+    "cross-trinomial",
 )
 
 

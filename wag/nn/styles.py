@@ -11,7 +11,7 @@ trained on, is the transfer test of the paper's Table sing_acc.
 *same-area* cell, the others *cross-area*). Each cell holds the recall figures of
 :func:`wag.nn.evaluate.evaluate_retrieval` for positive and semi-positive queries and the mean
 similarities of :func:`wag.nn.evaluate.miss_breakdown` (what the embedding separates in that
-style). :func:`style_table_md` writes the table of ``docs/table_styles.md``.
+style). :func:`style_table_md` writes the table of ``docs/vigor_protocols.md``.
 
 The database is the test region's tiles (48 x 48 = 2,304 in every training style), except in
 Singapore, whose test region holds only 36 tiles: there it is the whole 16 x 16 grid, the map the

@@ -154,10 +154,10 @@ PRESETS: dict[str, dict] = {
 }
 
 
-#: training and validation world seeds of each style (``wag train --styles``): 8 training
-#: worlds and one validation world per style, so four styles hold as many worlds (32) as the
-#: Chicago-only default
-STYLE_SEEDS = "1000-1007"
+#: training and validation world seeds of each style (``wag train --styles``): 16 training
+#: worlds and one validation world per style (four styles: 64 worlds, 32,768 pairs; with 8 a
+#: style, as many worlds as the Chicago-only default, the networks validated worse)
+STYLE_SEEDS = "1000-1015"
 STYLE_VAL_SEEDS = "1900"
 #: training pairs of each world with ``--styles`` (the Chicago-only default's 16,384 / 32)
 PAIRS_PER_WORLD = 512
