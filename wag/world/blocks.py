@@ -377,15 +377,19 @@ def _tower(plan, t, box, anchor, rng, drng, acc) -> None:
     _street_trees(acc, box, rng, 12.0, 0.25, (2.0, 3.0))
 
 
+def _lots(a0: float, a1: float, front: float) -> tuple[int, float, np.ndarray]:
+    """``(n, lot, starts)``: the side ``[a0, a1)`` cut into ``n`` equal lots of about ``front``."""
+    n = max(1, int((a1 - a0) / front))
+    lot = (a1 - a0) / n
+    return n, lot, a0 + np.arange(n) * lot
+
+
 def _walkup(plan, t, box, anchor, rng, drng, acc) -> None:
     """Manhattan-like walk-ups: narrow brick buildings of four to six floors, wall to wall along
     both long sides of the block, around a strip of back yards."""
     u0, v0, u1, v1 = box
     acc.rect(u0, v0, u1, v1, V.YARD)
-    front = _uni(drng, 6.5, 9.0)
-    n = max(1, int((u1 - u0) / front))
-    lot = (u1 - u0) / n
-    a = u0 + np.arange(n) * lot
+    n, lot, a = _lots(u0, u1, _uni(drng, 6.5, 9.0))
     depth = min(0.4 * (v1 - v0), _uni(drng, 17, 21))
     for south in (True, False):
         built = rng.random(n) >= 0.03
@@ -409,10 +413,7 @@ def _rowhouse(plan, t, box, anchor, rng, drng, acc) -> None:
     between them, facing the long sides of the block, small back yards, few trees."""
     u0, v0, u1, v1 = box
     acc.rect(u0, v0, u1, v1, V.YARD)
-    front = _uni(drng, 7.0, 8.5)
-    n = max(1, int((u1 - u0) / front))
-    lot = (u1 - u0) / n
-    a = u0 + np.arange(n) * lot
+    n, lot, a = _lots(u0, u1, _uni(drng, 7.0, 8.5))
     for south in (True, False):
         setback = 0.5 + 1.5 * rng.random(n)
         d = np.minimum(_uni(drng, 18, 24) * (0.9 + 0.2 * rng.random(n)), 0.45 * (v1 - v0))
@@ -431,10 +432,7 @@ def _detached(plan, t, box, anchor, rng, drng, acc) -> None:
     u0, v0, u1, v1 = box
     acc.rect(u0, v0, u1, v1, V.YARD)
     uc = 0.5 * (u0 + u1)
-    front = _uni(drng, 14.0, 18.0)
-    n = max(1, int((v1 - v0) / front))
-    lot = (v1 - v0) / n
-    a = v0 + np.arange(n) * lot
+    n, lot, a = _lots(v0, v1, _uni(drng, 14.0, 18.0))
     for west in (True, False):
         w = 9.0 + 3.0 * rng.random(n)
         dd = 10.0 + 4.0 * rng.random(n)

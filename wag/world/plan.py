@@ -51,6 +51,19 @@ from wag.world.vocab import (
     WALKUP,
 )
 
+#: zoning of the training styles, by the distance ``d`` to the core (in core radii) and the
+#: district's draw ``r``: ``(core_d, core type; mid_d, type A if r < mid_r else type B; the
+#: green type (r < park_frac); then industry (r < park_frac + industrial_frac); else type hi if
+#: r > res_r else type lo)``
+STYLE_ZONES = {
+    # towers in the core, walk-ups around it, a few parks and a waterfront industry
+    "manhattan": (0.6, TOWER, 1.3, TOWER, 0.35, WALKUP, PARK, MIDRISE, 0.85, WALKUP),
+    # a small core, then detached houses in wooded yards cut by forested greenbelts
+    "seattle": (0.5, CORE, 1.0, MIDRISE, 0.6, CORE, FOREST, RES_C, 0.85, DETACHED),
+    # a downtown, then row houses block after block, hardly a tree
+    "sanfrancisco": (0.5, CORE, 1.0, MIDRISE, 0.5, CORE, PARK, ROWHOUSE, 0.85, ROWHOUSE),
+}
+
 #: big parks spanning several districts, per style: ``(districts along u, along v, u range of the
 #: first district as fractions of the grid, v range)``; their place is drawn from the world seed
 BIG_PARKS = {
@@ -304,39 +317,19 @@ class CityPlan:
             a0, b0, a1, b1 = self.big_park
             if a0 <= du < a1 and b0 <= dv < b1:
                 return PARK
-        if self.style == "manhattan":
-            # towers in the core, walk-ups around it, a few parks and a waterfront industry
-            if d < 0.6:
-                return TOWER
-            if d < 1.3:
-                return TOWER if r < 0.35 else WALKUP
+        if self.style in STYLE_ZONES:
+            core_d, core_t, mid_d, mid_a, mid_r, mid_b, green, res_hi, res_r, res_lo = STYLE_ZONES[
+                self.style
+            ]
+            if d < core_d:
+                return core_t
+            if d < mid_d:
+                return mid_a if r < mid_r else mid_b
             if r < c["park_frac"]:
-                return PARK
+                return green
             if r < c["park_frac"] + c["industrial_frac"]:
                 return INDUSTRIAL
-            return MIDRISE if r > 0.85 else WALKUP
-        if self.style == "seattle":
-            # a small core, then detached houses in wooded yards cut by forested greenbelts
-            if d < 0.5:
-                return CORE
-            if d < 1.0:
-                return MIDRISE if r < 0.6 else CORE
-            if r < c["park_frac"]:
-                return FOREST
-            if r < c["park_frac"] + c["industrial_frac"]:
-                return INDUSTRIAL
-            return RES_C if r > 0.85 else DETACHED
-        if self.style == "sanfrancisco":
-            # a downtown, then row houses block after block, hardly a tree
-            if d < 0.5:
-                return CORE
-            if d < 1.0:
-                return MIDRISE if r < 0.5 else CORE
-            if r < c["park_frac"]:
-                return PARK
-            if r < c["park_frac"] + c["industrial_frac"]:
-                return INDUSTRIAL
-            return ROWHOUSE
+            return res_hi if r > res_r else res_lo
         if self.style == "singapore":
             if d < 0.6:
                 return BUSINESS
