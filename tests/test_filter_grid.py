@@ -392,7 +392,9 @@ def test_singapore_sized_oracle_within_monte_carlo_and_cell_size_error() -> None
 
 def test_grid_systems_and_the_uniform_prior_in_the_registry() -> None:
     c = make_config("singapore", "wag-grid")
-    assert c["system"]["filter"] == "grid" and c["system"]["checkpoint"] == "trinomial"
+    assert (
+        c["system"]["filter"] == "grid" and c["system"]["checkpoint"] == "multi-trinomial"
+    )  # Singapore's network
     b = make_config("chicago-c1", "baseline-grid")
     assert b["system"]["filter"] == "grid" and b["system"]["measurement"]["kind"] == "exponential"
     assert make_config("chicago-c1", "wag")["system"]["filter"] == "particle"
