@@ -120,7 +120,7 @@ def diagnose(
         world_for,
     )
     from wag.nn.checkpoint import trained_on
-    from wag.nn.evaluate import evaluate_retrieval, sample_queries
+    from wag.nn.evaluate import evaluate_networks
 
     rows: list[dict[str, Any]] = []
     models = {name: checkpoint_for(name) for name in networks}
@@ -132,7 +132,18 @@ def diagnose(
         tiles: dict[str, np.ndarray] = {}
         for px, group in by_px.items():
             tiles.update(tile_database(world, group, px, progress))
-        queries: dict[tuple[int, int], Any] = {}
+        evaluated = (
+            evaluate_networks(
+                world,
+                {n: m for n, (m, _) in models.items()},
+                "test",
+                n_queries,
+                0,
+                progress=progress,
+            )
+            if retrieval
+            else {}
+        )
         for name, (model, meta) in models.items():
             row: dict[str, Any] = {
                 "world_seed": int(seed),
@@ -155,21 +166,7 @@ def diagnose(
                     "lookalikes": d.lookalikes.tolist(),
                 }
             if retrieval:
-                hw = tuple(int(v) for v in model.config.pano_hw)
-                if hw not in queries:
-                    queries[hw] = sample_queries(
-                        world,
-                        "test",
-                        n_queries,
-                        0,
-                        hw,
-                        world.tile_indices_of_split("test"),
-                        progress=progress,
-                    )
-                res, _ = evaluate_retrieval(
-                    world, model, "test", n_queries, 0, progress=progress, queries=queries[hw]
-                )
-                row["retrieval"] = {k: r.to_dict() for k, r in res.items()}
+                row["retrieval"] = {k: r.to_dict() for k, r in evaluated[name][0].items()}
             rows.append(row)
     return rows
 
@@ -220,16 +217,16 @@ def tile_oracle_errors(
     probability ``accuracy``; otherwise of a tile drawn from a generator seeded by
     ``oracle_seed``: any tile for ``wrong="uniform"``, one of its 8 neighbours for
     ``wrong="neighbour"``, the look-alike a network confuses), through ``system``'s measurement
-    model and filter. The floor of any measurement that names a tile: what a perfect network
+    model (:func:`wag.experiments.inputs.make_measurement`: its sigma, or its fitted beta) and
+    filter. The floor of any measurement that names a tile: what a perfect network
     would reach (``accuracy`` 1).
     """
     if wrong not in ("uniform", "neighbour"):
         raise ValueError(f"wrong must be 'uniform' or 'neighbour'; got {wrong!r}")
-    from wag.experiments.inputs import world_for
+    from wag.experiments.inputs import make_measurement, world_for
     from wag.experiments.loop import RunInputs
     from wag.experiments.presets import make_config
     from wag.experiments.runner import run_experiment
-    from wag.filter.measurement import ExponentialModel, GaussianModel, NoMeasurement
     from wag.similarity import TileEmbeddings
 
     if not 0.0 <= float(accuracy) <= 1.0:
@@ -239,7 +236,11 @@ def tile_oracle_errors(
         world = world_for(conf["world"]["preset"], conf["world"]["seed"])
         grid = world.grid
         route = world.route(conf["route"])
-        n = len(route.xy) if conf["max_steps"] is None else int(conf["max_steps"])
+        n = (
+            len(route.xy)
+            if conf["max_steps"] is None
+            else min(int(conf["max_steps"]), len(route.xy))
+        )
         truth = np.asarray(route.xy, dtype=np.float64)[:n]
         own = grid.index_of_xy(truth)
         rng = np.random.default_rng([oracle_seed, 8011])
@@ -253,12 +254,7 @@ def tile_oracle_errors(
             other = nb[:, 0] * grid.cols + nb[:, 1]
         named = np.where(rng.random(n) < accuracy, own, other)
         e = np.eye(grid.n_tiles, dtype=np.float32)
-        meas = conf["system"]["measurement"]
-        model = {
-            "gaussian": lambda: GaussianModel(sigma=float(meas["sigma"] or 0.1)),
-            "exponential": lambda: ExponentialModel(beta=float(meas["beta"] or 1.0)),
-            "none": NoMeasurement,
-        }[meas["kind"]]()
+        model, _ = make_measurement(conf["system"], progress=False)
         return RunInputs(
             grid=grid,
             truth_xy=truth,
@@ -275,8 +271,6 @@ def tile_oracle_errors(
         )
 
     conf = make_config(experiment, system)
-    if conf["system"]["measurement"]["beta"] == "fit":
-        conf["system"]["measurement"]["beta"] = None
     out = []
     for seed in seeds:
         path = run_experiment(

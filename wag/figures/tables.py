@@ -88,6 +88,10 @@ def summary_results_frame(
     return pd.DataFrame(rows)
 
 
+#: Table sing_acc's diagnostic column: the true tile's median rank along the route
+RANK_COLUMN = "true tile's median rank on the route (0 = first, of 256)"
+
+
 def sing_acc_frame(agg: pd.DataFrame) -> pd.DataFrame:
     """Table sing_acc: average error on the Singapore path; CVM-Net's row holds the paper's number
     only (we have no CVM-Net); our baseline system is shown as its stand-in, labelled as such."""
@@ -98,6 +102,7 @@ def sing_acc_frame(agg: pd.DataFrame) -> pd.DataFrame:
             "average error (m), ours": "n/a (not reimplemented)",
             "average error (m), paper": _fmt_paper(PAPER_SINGAPORE["cvm-net"]["average_error_m"]),
             "final error (m), ours": "n/a",
+            RANK_COLUMN: "n/a",
         }
     ]
     for system in ("baseline", "wag", "no-trinomial", "odometry"):
@@ -117,11 +122,7 @@ def sing_acc_frame(agg: pd.DataFrame) -> pd.DataFrame:
         )
         rows[-1]["final error (m), ours"] = _ours(hit.iloc[0], "final_error_m")
         rank = hit.iloc[0].get("route_median_rank_median")
-        rows[-1]["true tile's median rank on the route (0 = first, of 256)"] = (
-            "n/a" if rank is None or pd.isna(rank) else f"{rank:g}"
-        )
-    if len(rows) > 1:
-        rows[0]["true tile's median rank on the route (0 = first, of 256)"] = "n/a"
+        rows[-1][RANK_COLUMN] = "n/a" if rank is None or pd.isna(rank) else f"{rank:g}"
     return pd.DataFrame(rows)
 
 

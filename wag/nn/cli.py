@@ -260,7 +260,7 @@ def _labels(names: list[str]) -> list[str]:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from wag.nn.checkpoint import load_checkpoint
-    from wag.nn.evaluate import FAR_TILES, evaluate_retrieval, miss_breakdown, sample_queries
+    from wag.nn.evaluate import FAR_TILES, evaluate_networks, miss_breakdown
     from wag.retrieval import format_table
 
     if args.queries < 1:
@@ -276,33 +276,22 @@ def cmd_eval(args: argparse.Namespace) -> int:
             if msg is not None and not args.allow_train_world:
                 raise UserError(f"{msg}; {ALLOW_HINT}")
     world = _load_world(args.world, args.seed, args.difficulty, args.capture_seed)
-    results, queries, breakdown = {}, {}, {}
-    for name, label in zip(args.ckpt, _labels([str(n) for n in args.ckpt]), strict=True):
-        model, meta = models[name]
-        key = tuple(model.config.pano_hw)
-        if key not in queries:
-            queries[key] = sample_queries(
-                world,
-                args.split,
-                args.queries,
-                args.query_seed,
-                key,
-                world.tile_indices_of_split(args.split),
-                progress=not args.no_progress,
-            )
-        res, stats = evaluate_retrieval(
-            world,
-            model,
-            args.split,
-            args.queries,
-            args.query_seed,
-            args.database,
-            progress=not args.no_progress,
-            queries=queries[key],
-        )
-        results[label] = res
-        if args.breakdown:
-            breakdown[label] = miss_breakdown(stats, world.grid)
+    labels = _labels([str(n) for n in args.ckpt])
+    evaluated = evaluate_networks(
+        world,
+        {label: models[name][0] for name, label in zip(args.ckpt, labels, strict=True)},
+        args.split,
+        args.queries,
+        args.query_seed,
+        args.database,
+        progress=not args.no_progress,
+    )
+    results = {label: res for label, (res, _) in evaluated.items()}
+    breakdown = (
+        {label: miss_breakdown(stats, world.grid) for label, (_, stats) in evaluated.items()}
+        if args.breakdown
+        else {}
+    )
     print(
         f"world {world.version}, split {args.split}, database {args.database}, "
         f"{args.queries} queries of each kind (query seed {args.query_seed})"
@@ -334,7 +323,6 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_eval_styles(args: argparse.Namespace) -> int:
-    from wag.nn.checkpoint import load_checkpoint
     from wag.nn.styles import PROTOCOL_WORLDS, style_retrieval, style_table_md
     from wag.world.config import PRESETS
 
@@ -348,11 +336,9 @@ def cmd_eval_styles(args: argparse.Namespace) -> int:
             raise UserError(
                 f"--worlds {args.worlds}: {bad or 'none named'}; choose from {sorted(PRESETS)}"
             )
-    for path in (args.json, args.markdown):
+    for option, path in (("--json", args.json), ("--markdown", args.markdown)):
         if path:
-            check_writable_file(path, "--json" if path == args.json else "--markdown")
-    for name in args.ckpt:
-        load_checkpoint(name)  # every one checked before any rendering
+            check_writable_file(path, option)
     result = style_retrieval(
         [str(c) for c in args.ckpt],
         worlds,

@@ -247,6 +247,37 @@ def evaluate_retrieval(
     return results_by_kind(stats, world.grid), stats
 
 
+def evaluate_networks(
+    world,
+    models: dict[str, SiameseNet],
+    split: str = "test",
+    n_per_kind: int = 500,
+    seed: int = 0,
+    database: str = "split",
+    progress: bool = True,
+) -> dict[str, tuple[dict[str, RetrievalResult], QueryStats]]:
+    """:func:`evaluate_retrieval` of several networks (by label) on one world, on the same
+    queries: rendered once per panorama size, so every network answers the same panoramas."""
+    queries: dict[tuple[int, int], Queries] = {}
+    out = {}
+    for label, model in models.items():
+        hw = tuple(int(v) for v in model.config.pano_hw)
+        if hw not in queries:
+            queries[hw] = sample_queries(
+                world,
+                split,
+                n_per_kind,
+                seed,
+                hw,
+                world.tile_indices_of_split(split),
+                progress=progress,
+            )
+        out[label] = evaluate_retrieval(
+            world, model, split, n_per_kind, seed, database, progress=progress, queries=queries[hw]
+        )
+    return out
+
+
 def pair_similarities(
     world,
     model: SiameseNet,

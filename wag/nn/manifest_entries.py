@@ -147,7 +147,6 @@ def entry_for(name: str, retrieval: dict | None) -> dict:
                 }
                 for w, d in retrieval["worlds"].items()
             }
-        retrieval = None
     else:
         extra["retrieval_command"] = (
             "wag eval-retrieval "
@@ -155,11 +154,11 @@ def entry_for(name: str, retrieval: dict | None) -> dict:
             + " (test region of the default Chicago world, unseen by the networks, 500 queries "
             "of each kind, query seed 0)"
         )
-    if retrieval and name in retrieval:
-        extra["retrieval_test_region"] = {
-            kind: {k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}
-            for kind, r in retrieval[name].items()
-        }
+        if retrieval and name in retrieval:
+            extra["retrieval_test_region"] = {
+                kind: {k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}
+                for kind, r in retrieval[name].items()
+            }
     rel = path.resolve().relative_to(default_manifest_path().parent)
     return {
         "id": f"ckpt-{name}",

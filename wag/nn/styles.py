@@ -62,7 +62,7 @@ def style_retrieval(
     ``far_miss_share``. ``overrides``: world overrides (tests use small settings).
     """
     from wag.nn.checkpoint import load_checkpoint
-    from wag.nn.evaluate import evaluate_retrieval, miss_breakdown, sample_queries
+    from wag.nn.evaluate import evaluate_networks, miss_breakdown
     from wag.world import load_world
 
     labels = labels or [Path(str(c)).stem for c in checkpoints]
@@ -80,39 +80,24 @@ def style_retrieval(
     for name in worlds:
         world = load_world(name, seed=world_seed, overrides=overrides)
         database = DATABASE.get(name, "split")
-        queries: dict[tuple, Any] = {}
+        evaluated = evaluate_networks(
+            world,
+            {lab: models[lab][0] for lab in labels},
+            "test",
+            n_queries,
+            query_seed,
+            database,
+            progress=progress,
+        )
         cells = {}
-        n_db = None
-        for lab in labels:
-            model, _ = models[lab]
-            key = tuple(model.config.pano_hw)
-            if key not in queries:
-                queries[key] = sample_queries(
-                    world,
-                    "test",
-                    n_queries,
-                    query_seed,
-                    key,
-                    world.tile_indices_of_split("test"),
-                    progress=progress,
-                )
-            res, stats = evaluate_retrieval(
-                world,
-                model,
-                "test",
-                n_queries,
-                query_seed,
-                database,
-                progress=progress,
-                queries=queries[key],
-            )
+        for lab, (res, stats) in evaluated.items():
             extra = miss_breakdown(stats, world.grid)
             seen = name in out["networks"][lab]["train_styles"]
             cells[lab] = {
                 "protocol": "same-area" if seen else "cross-area",
                 **{k: {**r.to_dict(), **extra.get(k, {})} for k, r in res.items()},
             }
-            n_db = next(iter(res.values())).n_database
+        n_db = next(iter(evaluated.values()))[0]["positive"].n_database
         out["worlds"][name] = {"database": database, "n_database": n_db, "cells": cells}
     return out
 
