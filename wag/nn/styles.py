@@ -51,7 +51,6 @@ def style_retrieval(
     world_seed: int = 0,
     progress: bool = True,
     labels: list[str] | None = None,
-    overrides: dict | None = None,
 ) -> dict[str, Any]:
     """Retrieval of every checkpoint on every world's test region (see the module doc).
 
@@ -59,7 +58,7 @@ def style_retrieval(
     {"database", "n_database", "cells": {label: {"protocol": "same-area" | "cross-area",
     "positive": {...}, "semi_positive": {...}}}}}}``; each kind's dict is
     :class:`wag.retrieval.RetrievalResult`'s fields plus ``sim_true``, ``sim_max`` and
-    ``far_miss_share``. ``overrides``: world overrides (tests use small settings).
+    ``far_miss_share``.
     """
     from wag.nn.checkpoint import load_checkpoint
     from wag.nn.evaluate import evaluate_networks, miss_breakdown
@@ -78,7 +77,7 @@ def style_retrieval(
         "world_seed": int(world_seed),
     }
     for name in worlds:
-        world = load_world(name, seed=world_seed, overrides=overrides)
+        world = load_world(name, seed=world_seed)
         database = DATABASE.get(name, "split")
         evaluated = evaluate_networks(
             world,
