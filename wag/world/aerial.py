@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from wag.world import pmath as pm
 from wag.world.capture import Capture, cars_present
 from wag.world.colour import CAR_RGB, finish, surface_rgb
 from wag.world.raster import Layers
@@ -38,7 +39,7 @@ def shadow_mask(
     out = np.zeros((h, w), bool)
     if hmax <= 0.5:
         return out
-    tan_el = math.tan(math.radians(cap.sun_el_deg))
+    tan_el = pm.tan(math.radians(cap.sun_el_deg))
     k_max = min(hmax / tan_el / res, float(max_px))
     if k_max < 1:
         return out
@@ -48,7 +49,7 @@ def shadow_mask(
         dr, dc = int(round(-k * dn)), int(round(k * de))
         if dr == 0 and dc == 0:
             continue
-        dist = math.hypot(dr, dc) * res
+        dist = pm.hypot(dr, dc) * res
         # out[i, j] |= height[r0 + i + dr, c0 + j + dc] (0 off the window) > own[i, j] + thr
         thr = dist * tan_el + 0.3
         ia, ib = max(0, -r0 - dr), min(h, H - r0 - dr)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from wag.world import pmath as pm
 from wag.world import vocab as V
 
 
@@ -179,7 +180,7 @@ def _core(plan, t, box, anchor, rng, drng, acc) -> None:
     x0, y0, x1, y1 = plan.extent
     cx = x0 + plan.c["core_xy_frac"][0] * (x1 - x0)
     cy = y0 + plan.c["core_xy_frac"][1] * (y1 - y0)
-    d = np.hypot(0.5 * (u0 + u1) - cx, 0.5 * (v0 + v1) - cy) / plan.c["core_radius_m"]
+    d = pm.hypot(0.5 * (u0 + u1) - cx, 0.5 * (v0 + v1) - cy) / plan.c["core_radius_m"]
     n = int(rng.integers(1, 4))
     cuts = np.sort(rng.uniform(0.25, 0.75, n - 1)) if n > 1 else np.zeros(0)
     edges = np.concatenate([[v0], v0 + cuts * (v1 - v0), [v1]])
@@ -190,7 +191,7 @@ def _core(plan, t, box, anchor, rng, drng, acc) -> None:
                 acc.tree(_uni(rng, u0 + 8, u1 - 8), _uni(rng, a + 6, b - 6), 3.0, 9.0, _h16(rng))
             continue
         m = _pick(rng, [V.GLASS, V.CONCRETE, V.STONE, V.METAL, V.BRICK_BROWN], [5, 3, 3, 2, 1])
-        h = float(np.clip(rng.lognormal(np.log(45 + 110 * np.exp(-1.5 * d)), 0.45), 18, 320))
+        h = float(np.clip(rng.lognormal(pm.log(45 + 110 * pm.exp(-1.5 * d)), 0.45), 18, 320))
         s = _uni(rng, 1.5, 5.0)
         hs = _h16(rng)
         if h > 60 and rng.random() < 0.6:  # podium and tower
@@ -341,7 +342,7 @@ def _core_distance(plan, box) -> float:
     x0, y0, x1, y1 = plan.extent
     cx = x0 + plan.c["core_xy_frac"][0] * (x1 - x0)
     cy = y0 + plan.c["core_xy_frac"][1] * (y1 - y0)
-    return float(np.hypot(0.5 * (u0 + u1) - cx, 0.5 * (v0 + v1) - cy) / plan.c["core_radius_m"])
+    return float(pm.hypot(0.5 * (u0 + u1) - cx, 0.5 * (v0 + v1) - cy) / plan.c["core_radius_m"])
 
 
 def _tower(plan, t, box, anchor, rng, drng, acc) -> None:
@@ -362,7 +363,7 @@ def _tower(plan, t, box, anchor, rng, drng, acc) -> None:
             u += w
             continue
         m = _pick(rng, [V.GLASS, V.STONE, V.CONCRETE, V.BRICK_BROWN, V.METAL], [4, 3, 3, 2, 1])
-        h = float(np.clip(rng.lognormal(np.log(40 + 130 * np.exp(-1.2 * d)), 0.5), 20, 380))
+        h = float(np.clip(rng.lognormal(pm.log(40 + 130 * pm.exp(-1.2 * d)), 0.5), 20, 380))
         hs = _h16(rng)
         halves = ((v0, v1),) if rng.random() < 0.5 else ((v0, vc - 0.3), (vc + 0.3, v1))
         for a, b in halves:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wag.world import pmath as pm
 from wag.world.plan import seeded_rng
 
 
@@ -44,7 +45,7 @@ class Capture:
     def sun_dir(self) -> np.ndarray:
         """``(2,)`` unit vector (east, north) towards the sun, horizontal."""
         a = math.radians(self.sun_az_deg)
-        return np.array([math.sin(a), math.cos(a)])
+        return np.array([pm.sin(a), pm.cos(a)])
 
 
 #: Prefixes of per-sample capture variants (``"aerial@K"``, ``"ground@K"`` for any int K >= 0):

@@ -10,8 +10,8 @@ sensor noise and converts to uint8.
 from __future__ import annotations
 
 import numpy as np
-from skimage.filters import gaussian
 
+from wag.world import pmath as pm
 from wag.world import vocab as V
 from wag.world.capture import Capture, changed_mask
 
@@ -102,7 +102,7 @@ _TEX = 509  # texture period in pixels (prime, so it never lines up with tiles)
 def _textures() -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(2024)
     fine = rng.uniform(-1.0, 1.0, (_TEX, _TEX)).astype(np.float32)
-    coarse = gaussian(rng.normal(0.0, 1.0, (_TEX, _TEX)), sigma=6, mode="wrap")
+    coarse = pm.gaussian(rng.normal(0.0, 1.0, (_TEX, _TEX)), sigma=6, mode="wrap")
     coarse = (coarse / (np.abs(coarse).max() + 1e-9)).astype(np.float32)
     noise = rng.normal(0.0, 1.0, (_TEX, _TEX)).astype(np.float32)
     return np.stack([fine, coarse, noise])
@@ -200,7 +200,7 @@ def finish(rgb: np.ndarray, cap: Capture, gr: np.ndarray, gc: np.ndarray) -> np.
     haze_rgb = np.array([0.75, 0.78, 0.82], np.float32)
     out = np.empty(rgb.shape, np.float32) if cap.noise_std > 0 else np.empty(rgb.shape, np.uint8)
     for c in range(3):
-        lut = (lv**cap.gamma) * (1.0 - cap.haze) + cap.haze * haze_rgb[c]
+        lut = pm.power(lv, cap.gamma) * (1.0 - cap.haze) + cap.haze * haze_rgb[c]
         lut = lut * 255.0 + (0.0 if cap.noise_std > 0 else 0.5)
         out[..., c] = (
             lut[q[..., c]]

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from wag.world import pmath as pm
 from wag.world.plan import CityPlan, seeded_rng
 from wag.world.vocab import (
     BEACH,
@@ -53,9 +54,7 @@ class GlobalFeatures:
                 fine = [p[0]]
                 for q0, q1 in zip(p[:-1], p[1:]):
                     for t in (0.25, 0.5, 0.75):
-                        n = np.array([-(q1 - q0)[1], (q1 - q0)[0]]) / (
-                            np.linalg.norm(q1 - q0) + 1e-9
-                        )
+                        n = np.array([-(q1 - q0)[1], (q1 - q0)[0]]) / (pm.norm(q1 - q0) + 1e-9)
                         fine.append(q0 + t * (q1 - q0) + n * rng.normal(0, 60.0))
                     fine.append(q1)
                 return np.array(fine), hw
@@ -79,7 +78,7 @@ class GlobalFeatures:
         core = np.array([x0 + c["core_xy_frac"][0] * w, y0 + c["core_xy_frac"][1] * h])
         for k in range(int(c["diagonals"])):
             ang = math.radians((-38.0, 215.0, 235.0, -20.0)[k % 4] + rng.normal(0, 4))
-            d = np.array([math.sin(ang), math.cos(ang)])
+            d = np.array([pm.sin(ang), pm.cos(ang)])
             start = core + rng.normal(0, 300.0, 2)
             self.diagonals.append((start, start + d * 1.6 * max(w, h)))
         self.rails: list[tuple[np.ndarray, np.ndarray]] = []
@@ -95,7 +94,7 @@ class GlobalFeatures:
     def shore_x(self, y: np.ndarray) -> np.ndarray:
         s = np.full_like(np.asarray(y, dtype=np.float64), self.shore_base)
         for a, lam, ph in self.shore_terms:
-            s = s + a * np.sin(2 * math.pi * y / lam + ph)
+            s = s + a * pm.sin(2 * math.pi * y / lam + ph)
         return s
 
 
@@ -104,10 +103,10 @@ def _seg_dist(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Distance of points to segment ``a-b`` and the signed offset along the normal."""
     d = b - a
-    L2 = float(d @ d)
+    L2 = float(d[0] * d[0] + d[1] * d[1])
     t = np.clip(((x - a[0]) * d[0] + (y - a[1]) * d[1]) / L2, 0.0, 1.0)
     px, py = x - (a[0] + t * d[0]), y - (a[1] + t * d[1])
-    return np.hypot(px, py), (px * -d[1] + py * d[0]) / math.sqrt(L2)
+    return pm.hypot(px, py), (px * -d[1] + py * d[0]) / math.sqrt(L2)
 
 
 def _is_lattice(x: np.ndarray, y: np.ndarray) -> bool:
@@ -293,7 +292,7 @@ def surface_classes(
         )
 
     cx, cy = float(np.mean(x)), float(np.mean(y))
-    half = 0.5 * math.hypot(float(np.ptp(x)), float(np.ptp(y))) + 20.0
+    half = 0.5 * pm.hypot(float(np.ptp(x)), float(np.ptp(y))) + 20.0
 
     def near(a: np.ndarray, b: np.ndarray) -> bool:
         d, _ = _seg_dist(np.array(cx), np.array(cy), a, b)

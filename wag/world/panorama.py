@@ -25,6 +25,7 @@ import zlib
 
 import numpy as np
 
+from wag.world import pmath as pm
 from wag.world import vocab as V
 from wag.world.capture import changed_mask, is_ground
 from wag.world.colour import (
@@ -70,7 +71,7 @@ def render_panorama(
     az, el = pano_angles((H, W), float(r["pano_elevation_deg"]))
     K = int(r["pano_samples"])
     d = np.geomspace(0.6, rng_m, K)
-    sa, ca = np.sin(az), np.cos(az)
+    sa, ca = pm.sincos(az)
     X = x + sa[:, None] * d[None, :]
     Y = y + ca[:, None] * d[None, :]
     cls, hei, mat, obj = loc.at(X, Y)
@@ -86,7 +87,7 @@ def render_panorama(
     hc, hm, ho = cls[wi, kk], mat[wi, kk], obj[wi, kk]
     hc = np.where(is_tree, V.TREE, np.where(hc == V.TREE, V.GRASS, hc))
     dist = d[kk]
-    z = cam + dist * np.tan(el)[None, :]
+    z = cam + dist * pm.tan(el)[None, :]
     px, py = x + sa[:, None] * dist, y + ca[:, None] * dist
     rgb = np.zeros((W, H, 3), np.float32)
     gr = np.floor(-py / world.res).astype(np.int64)
@@ -117,7 +118,7 @@ def render_panorama(
         rgb[tree] = (leaf[None, :] * (tone * grain)[:, None]).astype(np.float32)
 
     # aerial perspective, then the sky
-    fog = (1.0 - np.exp(-dist / (900.0 / (1.0 + 4.0 * cap.haze))))[..., None].astype(np.float32)
+    fog = (1.0 - pm.exp(-dist / (900.0 / (1.0 + 4.0 * cap.haze))))[..., None].astype(np.float32)
     rgb = np.where(sky[..., None], _sky(el, cap, W), rgb * (1 - fog) + fog * _SKY_HORIZON)
     img = np.ascontiguousarray(rgb.transpose(1, 0, 2))  # (H, W, 3)
     word = int(capture) if not isinstance(capture, str) else zlib.crc32(capture.encode()) & 0xFFFF
@@ -150,7 +151,7 @@ def cast(
     K = len(d)
     W = height.shape[0]
     solid = np.where(tree, 0.0, height.astype(np.float64))
-    sky_line = np.maximum.accumulate(np.arctan2(solid - cam, d[None, :]), axis=1)  # (W, K)
+    sky_line = np.maximum.accumulate(pm.arctan2(solid - cam, d[None, :]), axis=1)  # (W, K)
     # each row of sky_line is sorted: one searchsorted over all columns (offset 4 rad apart)
     off = 4.0 * np.arange(W)[:, None]
     flat = (sky_line + off).ravel()
@@ -162,7 +163,7 @@ def cast(
     up = np.nonzero(el > 0)[0]  # crowns start above the camera: only rising rays meet them
     tw, tk = np.nonzero(tree)  # tree samples, ordered by column then distance
     if len(up) and len(tw):
-        z = cam + d[tk][:, None] * np.tan(el[up])[None, :]  # (M, U)
+        z = cam + d[tk][:, None] * pm.tan(el[up])[None, :]  # (M, U)
         hh = height[tw, tk][:, None]
         hit = (z <= hh) & (z >= crown_base * hh) & (tk[:, None] < k_solid[:, up][tw])
         # per column and rising row, the nearest crown sample hit: the samples of a column are
@@ -232,13 +233,13 @@ def _facades(loc, cap, px, py, z, mat, obj, sa, ca, fac, r) -> np.ndarray:
         np.concatenate([px + e, px - e, px, px]), np.concatenate([py, py, py + e, py - e])
     )
     nx, ny = -(hs[:n] - hs[n : 2 * n]), -(hs[2 * n : 3 * n] - hs[3 * n :])
-    nn = np.hypot(nx, ny)
+    nn = pm.hypot(nx, ny)
     wi = np.nonzero(fac)[0]
     rx, ry = -sa[wi], -ca[wi]
     nx = np.where(nn > 0, nx / np.maximum(nn, 1e-6), rx)
     ny = np.where(nn > 0, ny / np.maximum(nn, 1e-6), ry)
     sd = cap.sun_dir
-    lam = 0.58 + 0.42 * np.clip(nx * sd[0] + ny * sd[1], 0.0, 1.0) * math.cos(
+    lam = 0.58 + 0.42 * np.clip(nx * sd[0] + ny * sd[1], 0.0, 1.0) * pm.cos(
         math.radians(cap.sun_el_deg)
     )
     # windows: columns along the facade, rows by floor
@@ -261,7 +262,7 @@ def _facades(loc, cap, px, py, z, mat, obj, sa, ca, fac, r) -> np.ndarray:
 
 def _ground_light(loc, px: np.ndarray, py: np.ndarray, cap) -> np.ndarray:
     """Sunlit 1.0 or shadowed 0.55 for ground points (sun ray test on the height field)."""
-    tan_el = math.tan(math.radians(cap.sun_el_deg))
+    tan_el = pm.tan(math.radians(cap.sun_el_deg))
     de, dn = cap.sun_dir
     steps = np.array([2.0, 6.0, 15.0, 35.0, 80.0])
     _, h, _, _ = loc.at(px[None, :] + steps[:, None] * de, py[None, :] + steps[:, None] * dn)

@@ -32,6 +32,7 @@ import numpy as np
 
 from wag.geo import TileGrid
 from wag.world import blocks
+from wag.world import pmath as pm
 from wag.world.vocab import (
     BUSINESS,
     CONDO,
@@ -239,8 +240,8 @@ class CityPlan:
         if self.warp_a == 0.0:
             return u, v
         a, k, p = self.warp_a, 2 * math.pi / self.warp_l, self.warp_p
-        x = u + a * np.sin(k * v + p[0]) + 0.4 * a * np.sin(1.7 * k * v + p[2])
-        y = v + a * np.sin(k * u + p[1]) + 0.4 * a * np.sin(1.3 * k * u + p[3])
+        x = u + a * pm.sin(k * v + p[0]) + 0.4 * a * pm.sin(1.7 * k * v + p[2])
+        y = v + a * pm.sin(k * u + p[1]) + 0.4 * a * pm.sin(1.3 * k * u + p[3])
         return x, y
 
     def unwarp(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -251,8 +252,8 @@ class CityPlan:
         a, k, p = self.warp_a, 2 * math.pi / self.warp_l, self.warp_p
         u, v = x, y
         for _ in range(8):
-            u_new = x - a * np.sin(k * v + p[0]) - 0.4 * a * np.sin(1.7 * k * v + p[2])
-            v = y - a * np.sin(k * u + p[1]) - 0.4 * a * np.sin(1.3 * k * u + p[3])
+            u_new = x - a * pm.sin(k * v + p[0]) - 0.4 * a * pm.sin(1.7 * k * v + p[2])
+            v = y - a * pm.sin(k * u + p[1]) - 0.4 * a * pm.sin(1.3 * k * u + p[3])
             u = u_new
         return u, v
 
@@ -312,7 +313,7 @@ class CityPlan:
         uc, vc = (du + 0.5) * self.du, (dv + 0.5) * self.dv
         cx = x0 + c["core_xy_frac"][0] * (x1 - x0)
         cy = y0 + c["core_xy_frac"][1] * (y1 - y0)
-        d = math.hypot(uc - cx, vc - cy) / c["core_radius_m"]
+        d = pm.hypot(uc - cx, vc - cy) / c["core_radius_m"]
         if self.big_park is not None:
             a0, b0, a1, b1 = self.big_park
             if a0 <= du < a1 and b0 <= dv < b1:

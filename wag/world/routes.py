@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wag.world import pmath as pm
 from wag.world.plan import seeded_rng
 from wag.world.vocab import MARK_W, MARK_Y, ROAD
 
@@ -51,7 +52,7 @@ def odometry(route_xy: np.ndarray, noise_frac: float, rng: np.random.Generator) 
     if noise_frac < 0:
         raise ValueError(f"noise_frac must be >= 0; got {noise_frac}")
     d = np.diff(xy, axis=0)
-    L = np.linalg.norm(d, axis=1, keepdims=True)
+    L = pm.norm(d, axis=1, keepdims=True)
     return d + rng.normal(0.0, 1.0, d.shape) * (noise_frac * L)
 
 
@@ -100,7 +101,7 @@ class StreetGraph:
                 for j in range(-rad, rad + 1)
                 if max(abs(i), abs(j)) == rad
             ]
-            cands.sort(key=lambda n: float(np.hypot(*(self.node_xy(*n) - np.asarray(xy, float)))))
+            cands.sort(key=lambda n: float(pm.hypot(*(self.node_xy(*n) - np.asarray(xy, float)))))
             for n in cands:
                 if any(
                     self.drivable(n, (n[0] + du, n[1] + dv))
@@ -156,11 +157,11 @@ def drive(
         nxt = (node[0] + dirs[heading][0], node[1] + dirs[heading][1])
         seg = g.edge_path(node, nxt)
         visited.add((min(node, nxt), max(node, nxt)))
-        total += float(np.sum(np.linalg.norm(np.diff(seg, axis=0), axis=1)))
+        total += float(np.sum(pm.norm(np.diff(seg, axis=0), axis=1)))
         path.extend(seg[1:])
         node = nxt
     path_xy = np.array(path)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path_xy, axis=0), axis=1))])
+    s = np.concatenate([[0.0], np.cumsum(pm.norm(np.diff(path_xy, axis=0), axis=1))])
     steps = int(round(length_m / spacing_m))
     q = np.arange(steps + 1) * spacing_m
     xy = np.stack([np.interp(q, s, path_xy[:, 0]), np.interp(q, s, path_xy[:, 1])], 1)

@@ -10,8 +10,10 @@ from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
-from skimage.transform import downscale_local_mean, resize
+from skimage.transform import downscale_local_mean
 from tqdm.auto import tqdm
+
+from wag.world import pmath as pm
 
 _WORKER: dict = {}
 
@@ -100,7 +102,7 @@ def iter_tiles(
                     world.render_tile(int(i[k]), int(j[k]), S, capture)
                     if S > b
                     else np.clip(
-                        resize(t, (S, S), order=1, anti_aliasing=True, preserve_range=True) + 0.5,
+                        pm.resize(t, (S, S), order=1) + 0.5,
                         0,
                         255,
                     ).astype(np.uint8)
@@ -155,12 +157,9 @@ def render_map(world, size_px: int = 2048, capture="aerial", workers: int = 1) -
     canvas = canvas[: full_h // f, : full_w // f]
     scale = size_px / max(canvas.shape[:2])
     if abs(scale - 1.0) > 1e-6:
-        out = resize(
-            canvas,
-            (round(canvas.shape[0] * scale), round(canvas.shape[1] * scale)),
-            order=1,
-            anti_aliasing=scale < 1,
-            preserve_range=True,
+        # anti-aliased when shrinking (skimage's rule), with the portable kernel
+        out = pm.resize(
+            canvas, (round(canvas.shape[0] * scale), round(canvas.shape[1] * scale)), order=1
         )
         canvas = np.clip(out + 0.5, 0, 255).astype(np.uint8)
     return canvas

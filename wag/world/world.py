@@ -18,10 +18,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-from skimage.transform import resize
 
 from wag.geo import GridPreset, LocalFrame, TileGrid, grid_preset
 from wag.world import panorama, routes, splits, tiles
+from wag.world import pmath as pm
 from wag.world.aerial import ortho
 from wag.world.capture import Capture, capture_key, cars_present, is_variant, make_capture
 from wag.world.chunks import (  # noqa: F401  (pack_layers, unpack_layers: re-exported)
@@ -213,7 +213,8 @@ class World:
         At the base resolution (``footprint_m / size_px == tile_m / 64``) it is a crop of the
         cached chunk orthophotos (the centre snapped to the nearest pixel corner, < 0.5 px);
         finer resolutions rasterise the plan afresh at that resolution; coarser ones
-        downsample a base-resolution crop (``skimage.transform.resize`` with anti-aliasing).
+        downsample a base-resolution crop (``skimage.transform.resize`` with anti-aliasing, its
+        kernel portable: :func:`wag.world.pmath.resize`).
         """
         cx, cy = float(center_xy[0]), float(center_xy[1])
         size_px = int(size_px)
@@ -229,7 +230,7 @@ class World:
         if res > self.res:
             nb = int(round(footprint_m / self.res))
             base = self.render_aerial((cx, cy), nb * self.res, nb, capture)
-            img = resize(base, (size_px, size_px), order=1, anti_aliasing=True, preserve_range=True)
+            img = pm.resize(base, (size_px, size_px), order=1)
             return np.clip(img + 0.5, 0, 255).astype(np.uint8)
         # finer than base: rasterise the vector plan at this resolution (with a shadow margin)
         m = int(math.ceil(min(float(self.config["render"]["margin_m"]), 200.0) / res))
