@@ -95,8 +95,12 @@ def test_wag_run_twice_is_identical_and_skips(env, capsys):
     assert s["provenance"]["measurement"] == {"kind": "gaussian", "sigma": 0.1, "fit": None}
     sb = json.loads(run_paths(root / "runs", "singapore", "baseline", 1)["summary"].read_text())
     assert sb["provenance"]["measurement"]["beta"] == 2.0
-    # singapore starts exactly at the truth
-    assert first["error_m"][0] < 90.0
+    # singapore starts exactly at the truth: step 0 has no odometry, every particle sits at
+    # float32(truth_0) with equal weights, so the estimate is the float32 pairwise sum of N
+    # equal products p * w32: relative error <= (16 + 3 + log2(N / 128) + 3) 2^-24 (numpy's
+    # blocks of 128 over 8 accumulators, the pairwise levels, then float32(truth), float32(1/N),
+    # the product) ~ 1.5e-6, times |truth_0| = 1.24 km: <= 2 mm. Measured 0.15 mm (2 ulps).
+    assert first["error_m"][0] < 0.005
     mtime = p["summary"].stat().st_mtime_ns
     assert main(args(root, ckpt, "--system", "wag", "--seeds", "1", "--no-rerun")) == 0
     assert p["summary"].stat().st_mtime_ns == mtime  # up to date: skipped
