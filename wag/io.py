@@ -3,19 +3,59 @@
 Whatever is already at the destination stays intact until the new file is complete, so an
 interrupted job never leaves a half-written file in place of a good one. Every module that
 writes an artefact (checkpoints, embedding caches, tables, .rrd files, images) goes through here.
+A disk that fills up while writing is :class:`DiskFullError` (one line: the file, the fix).
+
+Checked caches: :func:`checked_path` also records the file's sha256 in a sidecar
+``<name>.sha256`` (``sha256sum`` format), and :func:`read_checked` reads the file back only when
+it matches, so a cache replaced, truncated or corrupted on disk is rebuilt (and said so on the
+``wag.cache`` logger) instead of silently changing results.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import functools
+import hashlib
 import json
+import logging
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
+
+from wag.errors import UserError
+
+T = TypeVar("T")
+log = logging.getLogger("wag.cache")
+#: errno values that mean the disk (or the user's quota) is full.
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+class DiskFullError(UserError, OSError):
+    """The disk filled up while writing a file; nothing was replaced (one-line message)."""
+
+
+class CacheError(UserError):
+    """A cache that cannot be used as it is; the message says what to delete."""
+
+
+def disk_full(path: str | Path) -> DiskFullError:
+    """The :class:`DiskFullError` of ``path``: what was lost (nothing), and the fix."""
+    path = Path(path)
+    try:
+        st = os.statvfs(path.parent)
+        free = f" ({st.f_bavail * st.f_frsize:,} bytes free)"
+    except OSError:
+        free = ""
+    return DiskFullError(
+        f"{path}: no space left on the device{free}; nothing was replaced and the partial file "
+        f"is removed: free some space, or write elsewhere, and rerun"
+    )
+
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -44,10 +84,25 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
         with open(tmp_path, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp_path, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
+        if _is_disk_full(exc) and not isinstance(exc, DiskFullError):
+            raise disk_full(path) from exc
         raise
+
+
+def _is_disk_full(exc: BaseException) -> bool:
+    """An ``OSError`` of a full disk, also one a writer wrapped (pyarrow, PIL)."""
+    for _ in range(8):  # the exception and what it wraps
+        if isinstance(exc, OSError) and exc.errno in DISK_FULL:
+            return True
+        if isinstance(exc, OSError | RuntimeError) and "No space left on device" in str(exc):
+            return True
+        exc = exc.__cause__ or exc.__context__
+        if exc is None:
+            return False
+    return False
 
 
 def write_bytes(path: str | Path, data: bytes) -> Path:
@@ -67,6 +122,112 @@ def write_json(path: str | Path, obj: Any) -> Path:
 def save_npy(path: str | Path, array: np.ndarray) -> Path:
     with atomic_path(path, suffix=".npy") as tmp:
         np.save(tmp, array, allow_pickle=False)
+    return Path(path)
+
+
+# ---------------------------------------------------------------------------------------------
+# Checked caches: each file's sha256 recorded beside it, checked on every read
+# ---------------------------------------------------------------------------------------------
+
+
+def checksum_path(path: str | Path) -> Path:
+    """The sidecar that records ``path``'s sha256: ``<name>.sha256``."""
+    path = Path(path)
+    return path.with_name(f"{path.name}.sha256")
+
+
+def _sha256_bytes(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _sha256_read(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=256)
+def _sha256_stat(path: str, size: int, mtime_ns: int, ino: int) -> str:
+    return _sha256_read(path)
+
+
+def sha256_file(path: str | Path) -> str:
+    """sha256 (hex) of a file's bytes, memoised on its path, size, mtime and inode (so a
+    process that checks a set of files twice reads them once)."""
+    st = os.stat(path)
+    return _sha256_stat(str(path), st.st_size, st.st_mtime_ns, st.st_ino)
+
+
+@contextlib.contextmanager
+def checked_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
+    """:func:`atomic_path`, then the new file's sha256 recorded in :func:`checksum_path` (after
+    the file is in place: a file caught without its record is rebuilt, never trusted)."""
+    path = Path(path)
+    with atomic_path(path, suffix) as tmp:
+        yield tmp
+        digest = _sha256_read(tmp)
+    write_text(checksum_path(path), f"{digest}  {path.name}\n")
+
+
+def recorded_sha256(path: str | Path) -> str | None:
+    """The sha256 recorded for ``path`` by :func:`checked_path` (``None``: none readable)."""
+    try:
+        words = checksum_path(path).read_text().split()
+    except (OSError, UnicodeDecodeError):
+        return None
+    ok = words and len(words[0]) == 64 and all(c in "0123456789abcdef" for c in words[0])
+    return words[0] if ok else None
+
+
+def read_checked(path: str | Path, load: Callable[[bytes], T], what: str = "cache") -> T | None:
+    """``load(bytes of path)`` when ``path`` matches the sha256 recorded beside it; ``None`` when
+    it is absent, has no record (written before records were kept), does not match it (replaced
+    or corrupted) or cannot be loaded: the caller rebuilds it (and writes it with
+    :func:`checked_path`). A file that fails its check is said on the ``wag.cache`` logger."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return None
+    want = recorded_sha256(path)
+    if want is None:
+        log.info("%s %s has no recorded sha256: rebuilding it", what, path)
+        return None
+    if _sha256_bytes(data) != want:
+        log.warning(
+            "%s %s does not match its recorded sha256 (replaced or corrupted): rebuilding it",
+            what,
+            path,
+        )
+        return None
+    try:
+        return load(data)
+    except Exception as exc:  # noqa: BLE001 - any unreadable content is rebuilt
+        log.warning("%s %s is unreadable (%s): rebuilding it", what, path, exc)
+        return None
+
+
+def load_npy_bytes(data: bytes) -> np.ndarray:
+    """An ``.npy`` file's array from its bytes (no pickles)."""
+    import io
+
+    return np.load(io.BytesIO(data), allow_pickle=False)
+
+
+def save_npy_checked(path: str | Path, array: np.ndarray) -> Path:
+    """:func:`save_npy` with the sha256 record of :func:`checked_path`."""
+    with checked_path(path, suffix=".npy") as tmp:
+        np.save(tmp, array, allow_pickle=False)
+    return Path(path)
+
+
+def write_json_checked(path: str | Path, obj: Any) -> Path:
+    """:func:`write_json` with the sha256 record of :func:`checked_path`."""
+    text = json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n"
+    with checked_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     return Path(path)
 
 

@@ -15,8 +15,9 @@ the value of the cell it stands in, Eq. 4 over the cells):
   less context).
 
 Built block by block of cells (one window rendered per block, the crops cut from it), each block
-saved under ``<data root>/cache/dense/<world key>/<weights sha>-s<stride>-f<footprint>/``, so an
-interrupted build resumes where it stopped.
+saved under ``<data root>/cache/dense/<world key>/<weights sha>-s<stride>-f<footprint>/`` with its
+sha256 recorded beside it (a block that fails the check is rebuilt), so an interrupted build
+resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from wag.geo import TileGrid
-from wag.io import atomic_path
+from wag.io import load_npy_bytes, read_checked, save_npy_checked
 
 #: Cells per side of one block (a block's crops are cut from one window).
 BLOCK_CELLS = 32
@@ -74,7 +75,7 @@ def dense_database(
         folder.mkdir(parents=True, exist_ok=True)
     nb_r, nb_c = math.ceil(grid.rows / BLOCK_CELLS), math.ceil(grid.cols / BLOCK_CELLS)
     blocks = [(br, bc) for br in range(nb_r) for bc in range(nb_c)]
-    done = [
+    done = [  # a block that exists is checked when it is read (and rebuilt if it fails)
         folder is not None and (folder / f"block{br:03d}-{bc:03d}.npy").exists()
         for br, bc in blocks
     ]
@@ -95,9 +96,8 @@ def dense_database(
         path = None if folder is None else folder / f"block{br:03d}-{bc:03d}.npy"
         r0, c0 = br * BLOCK_CELLS, bc * BLOCK_CELLS
         nr, nc = min(BLOCK_CELLS, grid.rows - r0), min(BLOCK_CELLS, grid.cols - c0)
-        if ok:
-            e = np.load(path)
-        else:
+        e = read_checked(path, load_npy_bytes, "dense database cache") if ok else None
+        if e is None:
             # the window's north-west corner: the first cell's centre less half a footprint
             side = max(nr, nc)
             fp = (side - 1) * stride_m + footprint_m
@@ -111,8 +111,7 @@ def dense_database(
                 crops = crops.repeat(scale, axis=1).repeat(scale, axis=2)
             e = embed_aerial_images(model, np.ascontiguousarray(crops)).reshape(nr, nc, -1)
             if path is not None:
-                with atomic_path(path, suffix=".npy") as tmp:
-                    np.save(tmp, e)
+                save_npy_checked(path, e)
             if bar is not None:
                 bar.update(1)
         if out is None:

@@ -8,7 +8,9 @@
   ``<data root>/cache/experiments/<world key>/``, in chunks written atomically (an interrupted
   preparation resumes); the world's map (:func:`map_image`, for the Rerun recordings and the
   figures) is cached there too. The world key (:func:`world_key`) names preset, seed,
-  generator version and a hash of the world's configuration;
+  generator version and a hash of the world's configuration. Every file of these caches has its
+  sha256 recorded beside it (:func:`wag.io.checked_path`) and checked on each read: one replaced,
+  truncated or corrupted is rebuilt (:func:`wag.io.read_checked`), never used;
 * measurement model: WAG's Gaussian model with the configured sigma, or the baseline's
   exponential model whose beta is fitted by maximum likelihood (``1 / mean(d)``) on validation
   pairs of the Chicago world (the training city's held-out region, as the paper fits on VIGOR's
@@ -34,7 +36,15 @@ import numpy as np
 
 from wag.data.manifest import data_root
 from wag.experiments.loop import RunInputs
-from wag.io import atomic_path, save_npy, write_json
+from wag.io import (
+    CacheError,
+    checked_path,
+    load_npy_bytes,
+    read_checked,
+    save_npy_checked,
+    write_json,
+    write_json_checked,
+)
 
 if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
     from wag.world.protocol import WorldLike
@@ -140,17 +150,35 @@ def map_image(
 
     size_px = MAP_PX if size_px is None else int(size_px)
     path = cache_root() / world_key(world) / f"map-{size_px}.png"
-    if path.exists():
-        with Image.open(path) as im:
-            return np.asarray(im.convert("RGB"))
+    cached = read_checked(path, _load_png, "map cache")
+    if cached is not None:
+        return cached
     image = _map_from_strips(world) if size_px == MAP_PX else None
     if image is None:
         if not render:
             return None
         image = np.ascontiguousarray(world.render_map(size_px), dtype=np.uint8)
-    with atomic_path(path) as tmp:
+    with checked_path(path) as tmp:
         Image.fromarray(image).save(tmp, format="PNG")
     return image
+
+
+def _load_png(data: bytes) -> np.ndarray:
+    """``(H, W, 3)`` uint8 pixels of a PNG file's bytes."""
+    import io
+
+    from PIL import Image
+
+    with Image.open(io.BytesIO(data)) as im:
+        return np.asarray(im.convert("RGB"))
+
+
+def _load_npz(data: bytes) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` file's bytes (no pickles)."""
+    import io
+
+    with np.load(io.BytesIO(data), allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
 
 
 def _map_from_strips(world: Any) -> np.ndarray | None:
@@ -163,8 +191,10 @@ def _map_from_strips(world: Any) -> np.ndarray | None:
     canvas = np.zeros((grid.rows * p, grid.cols * p, 3), np.uint8)
     seen = np.zeros(grid.n_tiles, bool)
     for b in blocks:
-        with np.load(b) as z:
-            flat, small = z["flat"], z["small"]
+        z = read_checked(b, _load_npz, "map strip cache")
+        if z is None:  # not verified: the map is rendered instead
+            return None
+        flat, small = z["flat"], z["small"]
         seen[flat] = True
         for k, t in enumerate(flat):
             i, j = divmod(int(t), grid.cols)
@@ -189,9 +219,15 @@ def route_panoramas(
     ).hexdigest()
     meta_path = folder / "route.json"
     if meta_path.exists():
-        found = json.loads(meta_path.read_text())
-        if found.get("xy_sha256") != key:
-            raise RuntimeError(
+        try:
+            found = json.loads(meta_path.read_text())
+        except (OSError, ValueError) as exc:
+            raise CacheError(
+                f"route panorama cache {folder}: its route.json is unreadable ({exc}); delete "
+                f"{folder} and rerun"
+            ) from None
+        if not isinstance(found, dict) or found.get("xy_sha256") != key:
+            raise CacheError(
                 f"route panorama cache {folder} was rendered for other route points; "
                 "delete it and rerun"
             )
@@ -213,16 +249,15 @@ def route_panoramas(
     for c, start in enumerate(range(0, n, CHUNK)):
         stop_full = min(start + CHUNK, len(route.xy))
         path = folder / f"pano{c:05d}.npy"
-        if path.exists():
-            part = np.load(path)
-        else:
+        part = read_checked(path, load_npy_bytes, "route panorama cache")
+        if part is None:
             if bar is None and progress:
                 from tqdm.auto import tqdm
 
                 bar = tqdm(total=n, initial=start, desc=f"render route {route.name}", unit="pano")
             full_xy = np.asarray(route.xy, dtype=np.float64)[start:stop_full]
             part = np.stack([world.render_panorama(p, size=tuple(size), **kw) for p in full_xy])
-            save_npy(path, part)
+            save_npy_checked(path, part)
             if bar is not None:
                 bar.update(min(n, stop_full) - start)
         parts.append(part)
@@ -232,18 +267,19 @@ def route_panoramas(
 
 
 def route_queries(model: Any, weights_key: str, panos: np.ndarray, folder: Path) -> np.ndarray:
-    """``(n, D)`` float32 ground-branch embeddings of ``panos``, cached per chunk and network."""
+    """``(n, D)`` float32 ground-branch embeddings of ``panos``, cached per chunk and network
+    (each chunk checked against its recorded sha256, and recomputed when it fails)."""
     from wag.nn.embed import embed_panoramas
 
     out = []
     for c, start in enumerate(range(0, len(panos), CHUNK)):
         part = panos[start : start + CHUNK]
         path = folder / f"query{c:05d}-{weights_key}.npy"
-        e = np.load(path) if path.exists() else None
+        e = read_checked(path, load_npy_bytes, "route query cache")
         if e is None or len(e) < len(part):  # a chunk cached for a shorter prefix is recomputed
             e = embed_panoramas(model, part).astype(np.float32)
             if len(part) == CHUNK or start + len(part) == len(panos):
-                save_npy(path, e)
+                save_npy_checked(path, e)
         out.append(e[: len(part)])
     return np.concatenate(out)
 
@@ -422,7 +458,7 @@ def tile_database(
             parts[name].append(e)
         if strips["flat"]:
             flat, small = np.concatenate(strips["flat"]), np.concatenate(strips["small"])
-            with atomic_path(strip_dir / f"block{b:03d}.npz", suffix=".npz") as tmp:
+            with checked_path(strip_dir / f"block{b:03d}.npz", suffix=".npz") as tmp:
                 np.savez(tmp, flat=flat, small=small)
             strips["flat"], strips["small"] = [], []
     if bar is not None:
@@ -518,8 +554,9 @@ def measurement_fit(
     ):
         return {**shipped, "source": "shipped"}
     path = cache_root() / "measurement" / f"{sha[:16]}-{wkey}-n{FIT_PAIRS_PER_KIND}.json"
-    if path.exists():
-        return {**json.loads(path.read_text()), "source": "cache"}
+    cached = read_checked(path, json.loads, "measurement fit cache")
+    if isinstance(cached, dict):
+        return {**cached, "source": "cache"}
     if not compute:
         return None
     model, _ = checkpoint_for(checkpoint)
@@ -541,7 +578,7 @@ def measurement_fit(
         "mean_z": float(z.mean()),
         "seconds": time.perf_counter() - t0,
     }
-    write_json(path, fit)
+    write_json_checked(path, fit)
     return {**fit, "source": "computed"}
 
 
@@ -604,8 +641,9 @@ def fine_fit(
     wkey = hashlib.sha256(keys.encode()).hexdigest()[:16]
     name = f"{sha[:16]}-{wkey}-h{half_m:g}-s{step_m:g}-n{FIT_QUERIES_PER_KIND}.json"
     path = cache_root() / "fine" / name
-    if path.exists():
-        return {**json.loads(path.read_text()), "source": "cache"}
+    cached = read_checked(path, json.loads, "fine fit cache")
+    if isinstance(cached, dict):
+        return {**cached, "source": "cache"}
     if not compute:
         return None
     model, _ = checkpoint_for(checkpoint)
@@ -637,7 +675,7 @@ def fine_fit(
         "best_within_15m": float(np.mean(b <= 15.0 + 1e-9)),
         "seconds": time.perf_counter() - t0,
     }
-    write_json(path, fit)
+    write_json_checked(path, fit)
     return {**fit, "source": "computed"}
 
 
