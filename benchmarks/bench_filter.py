@@ -48,6 +48,37 @@ from wag.similarity import TileEmbeddings
 PAPER_SIMILARITY_S_PER_STEP = 1.28  # the paper's Chicago similarity time per step
 
 
+def cpu_summary() -> dict[str, object]:
+    """The CPU's model and vector extensions (Linux ``/proc/cpuinfo``), and the kernels torch
+    and numpy dispatch to: what the similarity ratios depend on."""
+    model, flags = platform.processor() or platform.machine(), set()
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name") and model in ("", "x86_64"):
+                model = line.split(":", 1)[1].strip()
+            if line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
+                break
+    except OSError:
+        pass
+    wanted = ("sse4_2", "avx", "fma", "avx2", "avx512f", "avx512bw", "avx512_vnni", "amx_tile")
+    out: dict[str, object] = {
+        "model": model,
+        "vector_extensions": [f for f in wanted if f in flags],
+    }
+    try:
+        out["torch_capability"] = torch.backends.cpu.get_cpu_capability()
+    except AttributeError:  # pragma: no cover - older torch
+        pass
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as feats
+
+        out["numpy_avx512"] = bool(feats.get("AVX512_SKX"))
+    except ImportError:  # pragma: no cover
+        pass
+    return out
+
+
 def kernel_note(te: TileEmbeddings) -> str:
     """Which kernel computes the similarity, and for int8 its error measured when it was built
     (largest |similarity - exact| against float64 with the stored matrix)."""
@@ -217,6 +248,7 @@ def main() -> None:
     n_tiles, dim, n = grid.n_tiles, args.dim, args.n_particles
     results: dict[str, object] = {
         "machine": platform.processor() or platform.machine(),
+        "cpu": cpu_summary(),
         "torch": torch.__version__,
         "numpy": np.__version__,
         "n_tiles": n_tiles,
@@ -227,6 +259,12 @@ def main() -> None:
         f"# bench_filter: {n_tiles} tiles x D={dim}, {n} particles, "
         f"torch {torch.__version__}, numpy {np.__version__}, "
         f"{torch.get_num_threads()} torch threads available, load average {os.getloadavg()[0]:.2f}"
+    )
+    cpu = results["cpu"]
+    print(
+        f"# CPU: {cpu['model']}; vector extensions {' '.join(cpu['vector_extensions'])}; "
+        f"torch dispatches {cpu.get('torch_capability', '?')}, "
+        f"numpy AVX-512 {'on' if cpu.get('numpy_avx512') else 'off'}"
     )
 
     tiles_np, queries, truth, odo, init_mean = synthetic_world(
@@ -253,6 +291,8 @@ def main() -> None:
         print(f"# real embeddings: D={dim}, {len(truth)} steps")
     db = {
         "float32": TileEmbeddings(tiles_np, "float32"),
+        # the (n_tiles, D) layout, for comparison: MKL's dot-product form, slow on AMD
+        "float32-rows": TileEmbeddings(tiles_np, "float32", layout="rows"),
         "bfloat16": TileEmbeddings(tiles_np, "bfloat16"),
         "int8-row": TileEmbeddings(tiles_np, "int8", "row"),
         "int8-global": TileEmbeddings(tiles_np, "int8", "global"),
@@ -340,6 +380,8 @@ def main() -> None:
             f"{'conv step':>11}{'top-1 %':>9}"
         )
         for name, te in db.items():
+            if name == "float32-rows":  # float32's other layout: the same values to rounding
+                continue
             s = te.similarities(queries).astype(np.float64)
             ds = np.abs(s - exact).max()
             dz = np.abs((s.max(1, keepdims=True) - s) - (exact.max(1, keepdims=True) - exact)).max()

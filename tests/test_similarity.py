@@ -334,3 +334,37 @@ def test_int8_packed_in_row_blocks_equals_one_pack(data, monkeypatch, scale: str
         assert len(blocked._packed) == 5
     np.testing.assert_array_equal(blocked.similarities(queries), one.similarities(queries))
     np.testing.assert_array_equal(blocked.similarity(queries[0]), one.similarity(queries[0]))
+
+
+@pytest.mark.parametrize("layout", ["columns", "rows"])
+def test_float32_layouts_against_loops(data, layout: str) -> None:
+    """Both float32 layouts (the transposed ``(D, n)`` one is the default: MKL's fast product on
+    CPUs without AVX-512 too) against explicit float64 loops, for the full product, the batched
+    one, the occupied-tiles product and the stored rows. Bound: a D-term float32 sum of
+    products of unit vectors is off by at most ``D u sum |q_i t_i| <= D u`` (``u = 2**-24``)."""
+    tiles, queries = data
+    te = TileEmbeddings(tiles, "float32", layout=layout)
+    assert te.layout == layout and repr(te).endswith(f"layout={layout!r})")
+    bound = tiles.shape[1] * 2.0**-24
+    cols = [0, 17, 1234, 2999]
+    exact = np.array(
+        [[sum(float(a) * float(b) for a, b in zip(q, tiles[j])) for j in cols] for q in queries]
+    )
+    assert np.abs(te.similarities(queries)[:, cols] - exact).max() <= bound
+    for i, q in enumerate(queries):
+        assert np.abs(te.similarity(q)[cols] - exact[i]).max() <= bound
+        at = te.similarity_at(q, np.array(cols))
+        assert at.dtype == np.float32 and np.abs(at - exact[i]).max() <= bound
+    assert np.array_equal(te.rows(10, 20).numpy(), tiles[10:20])
+    deq = te.dequantized()
+    assert deq.flags.c_contiguous and np.array_equal(deq, tiles)
+
+
+def test_layout_auto_keeps_rows_above_the_limit(data, monkeypatch) -> None:
+    tiles, _ = data
+    assert TileEmbeddings(tiles).layout == "columns"
+    monkeypatch.setattr(sim, "COLUMNS_MAX_BYTES", tiles.nbytes - 1)
+    assert TileEmbeddings(tiles).layout == "rows"
+    assert TileEmbeddings(tiles, "bfloat16").layout == "rows"
+    with pytest.raises(ValueError, match="layout must be one of"):
+        TileEmbeddings(tiles, layout="diagonal")

@@ -3,7 +3,13 @@
 Embeddings are L2-normalised, so the dot product is the cosine similarity the measurement models
 use. :class:`TileEmbeddings` stores the ``(n_tiles, D)`` matrix in one of three dtypes:
 
-* ``float32``: ``torch.mv`` (MKL), exact to float32 rounding;
+* ``float32``: MKL's matrix-vector product, exact to float32 rounding. The matrix is stored
+  transposed, ``(D, n_tiles)`` (``layout="columns"``), so the product streams it as ``D``
+  scaled row additions. On an AMD EPYC without AVX-512 that runs at the memory read bound
+  (1.77 ms against a 1.93 ms read of Chicago's 32 MB, one thread), where the
+  ``(n_tiles, D)`` dot-product form runs at 2.3 times it (4.45 ms; MKL takes a generic code
+  path for it on non-Intel CPUs). Above 4 GiB the matrix keeps its rows (``layout="rows"``):
+  the transposed copy would double the memory of a country-sized database;
 * ``bfloat16``: half the bytes; ``torch.mv`` in bfloat16 (float32 accumulation, result rounded
   to bfloat16: about 3 significant digits, a step of 0.004 near a similarity of 1);
 * ``int8``: a quarter of the bytes, symmetric quantisation with one scale per tile row
@@ -47,6 +53,9 @@ import torch
 STORAGE_DTYPES = ("float32", "bfloat16", "int8")
 INT8_SCALES = ("row", "global")
 KERNELS = ("auto", "fbgemm", "dequant")
+LAYOUTS = ("auto", "columns", "rows")
+#: float32 databases up to this size are stored transposed (``layout="auto"``)
+COLUMNS_MAX_BYTES = 4 << 30
 _CHUNK = 8192
 _CHECK_SEED = 0  # the build-time kernel check's queries and row sample (deterministic)
 _CHECK_ROWS = 16384  # real rows compared per check (all of them in smaller databases)
@@ -194,8 +203,13 @@ class TileEmbeddings:
         kernel: for ``int8``: ``"auto"`` (fbgemm in full or reduced range where it passes the
             build-time check, else the dequantising kernel), ``"fbgemm"`` (the same, but raise
             instead of falling back to dequantising) or ``"dequant"``.
+        layout: for ``float32``: ``"columns"`` (stored ``(D, n_tiles)``, the fast product on
+            every CPU measured), ``"rows"`` (``(n_tiles, D)``, no copy of a contiguous float32
+            input) or ``"auto"`` (columns up to :data:`COLUMNS_MAX_BYTES`, rows above). The
+            two differ only in float32 rounding (the order of the ``D`` additions).
 
     Attributes:
+        layout: ``"columns"`` or ``"rows"`` (bfloat16 and int8 always keep rows).
         kernel: what computes the product: ``"torch"`` (float32, bfloat16), ``"fbgemm"``,
             ``"fbgemm-reduced"`` (7-bit query) or ``"dequant"``.
         kernel_error: for ``int8``, the kernel's largest ``|similarity - exact|`` on the
@@ -211,6 +225,7 @@ class TileEmbeddings:
         scale: str = "row",
         normalize: bool = False,
         kernel: str = "auto",
+        layout: str = "auto",
     ) -> None:
         if dtype not in STORAGE_DTYPES:
             raise ValueError(f"dtype must be one of {STORAGE_DTYPES}; got {dtype!r}")
@@ -218,6 +233,8 @@ class TileEmbeddings:
             raise ValueError(f"scale must be one of {INT8_SCALES}; got {scale!r}")
         if kernel not in KERNELS:
             raise ValueError(f"kernel must be 'auto', 'fbgemm' or 'dequant'; got {kernel!r}")
+        if layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {LAYOUTS}; got {layout!r}")
         e = torch.as_tensor(
             np.asarray(embeddings) if not isinstance(embeddings, torch.Tensor) else embeddings
         )
@@ -253,7 +270,17 @@ class TileEmbeddings:
         self.kernel = "torch"
         self.kernel_error: float | None = None
         self.kernel_checks: tuple[str, ...] = ()
+        self.layout = "rows"
         if dtype == "float32":
+            if layout == "auto":
+                layout = "columns" if e.numel() * 4 <= COLUMNS_MAX_BYTES else "rows"
+            if layout == "columns":
+                # transposed in blocks of rows (a few MB of temporaries); _m is its (N, D) view
+                mt = torch.empty((self.dim, self.n_tiles), dtype=torch.float32)
+                for i in range(0, self.n_tiles, _CHUNK):
+                    mt[:, i : i + _CHUNK] = e[i : i + _CHUNK].T
+                self._mt, self.layout = mt, "columns"
+                e = mt.T
             self._m = e
         elif dtype == "bfloat16":
             self._m = e.to(torch.bfloat16)
@@ -347,12 +374,12 @@ class TileEmbeddings:
         """``(n_tiles, D) float32`` matrix as stored (after rounding to the storage dtype)."""
         if self.dtype == "int8":
             return (self._m.to(torch.float32) * self._scales[:, None]).numpy()
-        return self._m.to(torch.float32).numpy()
+        return np.ascontiguousarray(self._m.to(torch.float32).numpy())
 
     def __repr__(self) -> str:
         return (
             f"TileEmbeddings(n_tiles={self.n_tiles}, dim={self.dim}, dtype={self.dtype!r}, "
-            f"scale={self.scale!r}, kernel={self.kernel!r})"
+            f"scale={self.scale!r}, kernel={self.kernel!r}, layout={self.layout!r})"
         )
 
     # -- products ------------------------------------------------------------------------
@@ -378,6 +405,8 @@ class TileEmbeddings:
     def _mm(self, q2: torch.Tensor) -> torch.Tensor:
         """``(T, D)`` float32 -> ``(T, n_tiles)`` float32."""
         if self.dtype == "float32":
+            if self.layout == "columns":
+                return torch.mm(q2, self._mt)
             return q2 @ self._m.T if q2.shape[0] > 1 else torch.mv(self._m, q2[0])[None]
         if self.dtype == "bfloat16":
             qb = q2.to(torch.bfloat16)
@@ -424,6 +453,8 @@ class TileEmbeddings:
         q = torch.from_numpy(np.ascontiguousarray(query, dtype=np.float32))
         idx = torch.from_numpy(np.ascontiguousarray(rows, dtype=np.int64))
         with torch.no_grad():
+            if self.layout == "columns":
+                return (q[None] @ self._mt.index_select(1, idx))[0].numpy()
             m = self._m.index_select(0, idx)
             if self.dtype == "int8":
                 out = torch.mv(m.to(torch.float32), q).mul_(self._scales.index_select(0, idx))
