@@ -10,6 +10,7 @@ run's recording must be a readable ``.rrd`` of exactly the steps done, under its
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import signal
@@ -78,7 +79,7 @@ def assert_same_run(got_dir: Path, want_dir: Path, seed: int = 0) -> None:
         assert sorted(a.files) == sorted(b.files)
         for k in a.files:
             np.testing.assert_array_equal(a[k], b[k])
-    drop = ("timings_s", "output_bytes", "outputs")
+    drop = ("timings_s", "output_bytes", "output_sha256", "outputs")
     sa, sb = (json.loads(p["summary"].read_text()) for p in (got, want))
     assert {k: v for k, v in sa.items() if k not in drop} == {
         k: v for k, v in sb.items() if k not in drop
@@ -86,6 +87,9 @@ def assert_same_run(got_dir: Path, want_dir: Path, seed: int = 0) -> None:
     assert sa["outputs"] == {k: str(p) for k, p in got.items()}
     # every file the summary lists is there with the size it records
     assert sa["output_bytes"] == {k: got[k].stat().st_size for k in ("table", "clouds", "rrd")}
+    assert sa["output_sha256"] == {
+        k: hashlib.sha256(got[k].read_bytes()).hexdigest() for k in ("table", "clouds", "rrd")
+    }
     assert read_steps(got["rrd"]) == read_steps(want["rrd"])
     assert particle_steps(got["rrd"]) == list(range(N_STEPS))
 

@@ -14,11 +14,19 @@ The files are consistent as a set. While a run goes, its recording is written (s
 :func:`partial_path` (``<system>-seed<k>.partial.rrd``): an interrupted or failed run leaves it
 there, a valid recording of the steps done, and leaves any earlier complete set untouched. Only
 a finished run moves its recording, table and clouds into place, the summary last; the summary
-records the size of each file, so a set with a file missing or replaced is not a finished run.
+records the size and the sha256 of each file, so a set with a file missing, replaced or changed
+in place is not a finished run.
 
-A run whose summary has the same config hash, and whose files are all there with the sizes the
-summary records, is skipped, so reruns and a second ``wag demo`` are fast. The hash covers the
-whole configuration, the checkpoint's sha256 and the world's version.
+A run whose summary has the same config hash, and whose files are all there with the sizes and
+sha256 the summary records, is skipped, so reruns and a second ``wag demo`` are fast. The hash
+covers the whole configuration, the checkpoint's sha256 and the world's version.
+
+One process writes a run at a time (:mod:`wag.experiments.runlock`): a run holds
+``<system>-seed<k>.lock`` from the moment it decides whether it is done until its summary is in
+place, and a second writer of the same run stops at once with a message naming the other
+process. Holding the lock, a run first removes the temporary files a killed writer of the same
+run left. A disk that fills up while a run writes is one line (:class:`wag.io.DiskFullError`),
+the earlier set intact and no partial file left.
 """
 
 from __future__ import annotations
@@ -39,10 +47,11 @@ import numpy as np
 from wag.config import ConfigError
 from wag.experiments.loop import CloudKeeper, RunInputs, localize
 from wag.experiments.presets import make_config
+from wag.experiments.runlock import check_run_folder, run_lock, sweep_temporaries
 from wag.experiments.seeding import config_hash, filter_rng, offset_start, rng_for, scenario_rng
 from wag.experiments.table import run_metrics
 from wag.filter.record import StepCallback
-from wag.io import atomic_path, write_json
+from wag.io import DiskFullError, atomic_path, sha256_file, write_json
 from wag.version import __version__
 
 #: Particles kept from the first and last clouds of each run.
@@ -116,24 +125,35 @@ def _size(path: Path) -> int:
         return -1
 
 
+def _sha256(path: Path) -> str | None:
+    try:
+        return sha256_file(path)
+    except OSError:
+        return None
+
+
 def is_done(conf: dict[str, Any], seed: int, runs_dir: str | Path, key: str, rerun: bool) -> bool:
     """Whether the run's files form a finished set: the summary carries ``key`` (the config
     hash), and the table, the clouds and (when ``rerun``) the recording are there with the sizes
-    it records. A recorded file not needed now (the recording, without ``rerun``) may be absent,
-    but not replaced. A summary without sizes (written before they were recorded) is not done."""
+    and the sha256 it records. A recorded file not needed now (the recording, without ``rerun``)
+    may be absent, but not replaced. A summary without sizes or sha256 (written before they were
+    recorded) is not done."""
     paths = _paths_of(conf, runs_dir, seed)
     s = _read_summary(paths["summary"])
     if s is None or s.get("config_hash") != key:
         return False
-    sizes = s.get("output_bytes")
+    sizes, shas = s.get("output_bytes"), s.get("output_sha256")
     need = {"table", "clouds"} | ({"rrd"} if rerun else set())
-    if not isinstance(sizes, dict) or not need <= set(sizes):
+    if not isinstance(sizes, dict) or not isinstance(shas, dict) or not need <= set(sizes):
         return False
-    return all(
-        _size(paths[k]) == sizes[k] or (k not in need and not paths[k].exists())
-        for k in DATA_FILES
-        if k in sizes
-    )
+    for k in DATA_FILES:
+        if k not in sizes:
+            continue
+        if k not in need and not paths[k].exists():
+            continue  # a recording not needed now may be gone
+        if _size(paths[k]) != sizes[k] or _sha256(paths[k]) != shas.get(k):
+            return False  # sizes first: a file replaced by one of another size is not hashed
+    return True
 
 
 def initial_distribution(conf: dict[str, Any], start_xy: np.ndarray, seed: int) -> dict[str, Any]:
@@ -233,8 +253,43 @@ def _run(
         from wag.experiments.inputs import prepare_inputs as prepare
     if odometry is None:
         from wag.world import odometry
-    experiment, system = conf["experiment"], conf["system"]["name"]
     paths = _paths_of(conf, runs_dir, seed)
+    check_run_folder(paths["summary"].parent, runs_dir)
+    with run_lock(paths["summary"]):  # one writer per run, from the reuse decision to the commit
+        sweep_temporaries([*paths.values(), *(partial_path(paths[k]) for k in DATA_FILES)])
+        return _run_locked(
+            conf,
+            seed,
+            runs_dir,
+            paths,
+            t_start,
+            overwrite=overwrite,
+            rerun=rerun,
+            prepare=prepare,
+            odometry=odometry,
+            fingerprint=fingerprint,
+            progress=progress,
+            callbacks=callbacks,
+        )
+
+
+def _run_locked(
+    conf: dict[str, Any],
+    seed: int,
+    runs_dir: str | Path,
+    paths: dict[str, Path],
+    t_start: float,
+    *,
+    overwrite: bool,
+    rerun: bool,
+    progress: bool,
+    prepare: Prepare,
+    odometry: Odometry,
+    fingerprint: dict[str, Any],
+    callbacks: Sequence[StepCallback],
+) -> RunOutcome:
+    """:func:`_run` under the run's lock."""
+    experiment, system = conf["experiment"], conf["system"]["name"]
     key = config_hash(conf, **fingerprint)
     if not overwrite and is_done(conf, seed, runs_dir, key, rerun):
         _discard_partials(paths, keep_rrd=False)  # left by an interrupted --overwrite
@@ -331,7 +386,8 @@ def _commit(
 ) -> None:
     """Stage the table and the clouds under their partial names beside the finished recording,
     then move the set into place, the summary last. The old summary goes first, so a set caught
-    half moved has no summary and is redone."""
+    half moved has no summary and is redone. The summary records each file's size and sha256.
+    A full disk drops the partial recording too (it may be cut short) and reads as one line."""
     staged = {k: partial_path(paths[k]) for k in DATA_FILES if k != "rrd" or rerun}
     try:
         with atomic_path(staged["table"]) as tmp:
@@ -339,12 +395,13 @@ def _commit(
         with atomic_path(staged["clouds"], suffix=".npz") as tmp:
             np.savez_compressed(tmp, **clouds)
         summary["output_bytes"] = {k: p.stat().st_size for k, p in staged.items()}
+        summary["output_sha256"] = {k: sha256_file(p) for k, p in staged.items()}
         paths["summary"].unlink(missing_ok=True)
         for k in DATA_FILES:
             if k in staged:
                 os.replace(staged[k], paths[k])
-    except BaseException:
-        _discard_partials(paths, keep_rrd=True)
+    except BaseException as exc:
+        _discard_partials(paths, keep_rrd=not isinstance(exc, DiskFullError))
         raise
     if not rerun:  # a recording left by an earlier configuration no longer matches this run
         paths["rrd"].unlink(missing_ok=True)
@@ -441,6 +498,8 @@ def run_many(
         )
     if executor is not None and prepare is not None:
         raise ValueError("run_many(executor=...) prepares the inputs itself: drop prepare")
+    for e in experiments:  # before minutes of tile rendering, not after
+        check_run_folder(Path(runs_dir) / e, runs_dir)
     if prepare is None:
         from wag.experiments.inputs import prepare_inputs, prewarm
 
