@@ -13,7 +13,7 @@ from wag.geo import POSITIVE
 from wag.world import load_world, render_tile
 from wag.world import vocab as V
 from wag.world.colour import FACADE_RGB
-from wag.world.panorama import cast, pano_angles
+from wag.world.panorama import _SKY_HORIZON, cast, pano_angles
 
 
 @pytest.fixture(scope="module")
@@ -144,7 +144,32 @@ def test_panorama_shows_known_building_at_its_azimuth():
     chroma = px / px.sum()
     fam = FACADE_RGB / FACADE_RGB.sum(axis=1, keepdims=True)
     dist = np.linalg.norm(fam - chroma, axis=1)
-    assert mat == int(np.argmin(dist)) or dist[mat] < 0.02, (mat, dist.round(3))
+    # How far the pixel's chromaticity can sit from its material's. Capture 0 at difficulty 0 is
+    # an identity camera, so the pixel is round(255 (a F + f H)) (wag.world.panorama: _facades,
+    # then the fog): F the facade colour, a = tone * lam * (1 - f) >= 0.84 * 0.58 * (1 - f), H
+    # the horizon colour, f = 1 - exp(-d / 900) the fog at the renderer's hit distance d. The
+    # march meets the facade in (s - 0.2, s]; the renderer's samples are geomspace(0.6, range, K),
+    # a ratio q apart, so its first sample inside the building is at d <= q^2 s (two samples
+    # past the facade: a few metres; the tower is some 50 m across). The chromaticity of a F + f H
+    # lies on the segment from F's to H's, beta = f sum(H) / (a sum(F) + f sum(H)) along it;
+    # rounding moves each channel by <= e = 0.5 / 255 and the chromaticity by <= max over the
+    # cube's corners of |v - c sum(v)| / (sum(px) - 3 e), c the pixel's (a convex function peaks
+    # at a corner). A wrong material closer than this one lies within twice the bound of its
+    # colour (the triangle inequality): a twin that 8 bits cannot tell apart. Measured: 0.0014
+    # of a bound 0.0041 (concrete, s = 15.4 m).
+    cap, r = w.capture(0), w.config["render"]
+    assert cap.exposure == cap.gamma == 1 and cap.haze == cap.noise_std == 0
+    assert tuple(cap.gain) == (1, 1, 1)
+    q = (float(r["pano_range_m"]) / 0.6) ** (1 / (int(r["pano_samples"]) - 1))
+    f = 1 - math.exp(-(q**2) * s / 900.0)
+    sky_h = _SKY_HORIZON.astype(float)
+    fac = FACADE_RGB[mat].astype(float)
+    beta = f * sky_h.sum() / (0.84 * 0.58 * (1 - f) * fac.sum() + f * sky_h.sum())
+    e = 0.5 / 255.0 + 1e-6  # the rounding, and float32's ulp of 255 x
+    corners = e * np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)])
+    quant = np.linalg.norm(corners - chroma * corners.sum(1, keepdims=True), axis=1).max()
+    bound = beta * np.linalg.norm(sky_h / sky_h.sum() - fam[mat]) + quant / (px.sum() - 3 * e)
+    assert dist[mat] <= bound, (mat, dist.round(4), bound)
     assert h > 2.5 + 30 * math.tan(el[row])
     # 180 degrees away the view is something else (street, other buildings or sky)
     assert not np.array_equal(pano[row, (col + W // 2) % W], pano[row, col])
