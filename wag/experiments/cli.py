@@ -21,6 +21,9 @@ EXPERIMENT_GROUPS = {
 DEMO_EXPERIMENTS = ("singapore", "chicago-c1")
 #: WAG, the baseline, and dead reckoning alone: the floor both have to beat.
 DEMO_SYSTEMS = ("wag", "baseline", "odometry")
+#: The most runs one ``wag run`` plans (seeds x world seeds x experiments x systems), checked
+#: before any configuration is made.
+MAX_RUNS = 100_000
 
 
 def _names(values: list[str], valid: dict, groups: dict[str, list[str]], what: str) -> list[str]:
@@ -280,6 +283,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         worlds = None if args.world_seeds is None else parse_seeds(args.world_seeds)
     except ValueError as exc:
         raise UserError(str(exc).replace("--seeds", "--seeds/--world-seeds")) from None
+    n_runs = len(seeds) * len(worlds or [0]) * len(experiments) * len(systems)
+    if n_runs > MAX_RUNS:
+        raise UserError(
+            f"--seeds/--world-seeds: {len(seeds):,} seeds x {len(worlds or [0]):,} worlds x "
+            f"{len(experiments)} experiments x {len(systems)} systems is {n_runs:,} runs, more "
+            f"than {MAX_RUNS:,} a command; run fewer seeds at a time"
+        )
     overrides = parse_overrides(args.overrides)
     per_world = [overrides] if worlds is None else [_with_world(overrides, w) for w in worlds]
     confs = [make_config(e, s, o) for o in per_world for e in experiments for s in systems]

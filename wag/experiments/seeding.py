@@ -56,8 +56,14 @@ def offset_start(start_xy: np.ndarray, offset_m: float, rng: np.random.Generator
     )
 
 
+#: The most seeds one option may name (``--seeds``, ``--world-seeds``): a range is counted before
+#: it is expanded, so ``0-99999999999`` is refused at once instead of filling the memory.
+MAX_SEEDS = 10_000
+
+
 def parse_seeds(text: str) -> list[int]:
-    """``"0-9"``, ``"3"``, ``"0,2,5-7"`` -> sorted unique seed numbers."""
+    """``"0-9"``, ``"3"``, ``"0,2,5-7"`` -> sorted unique seed numbers, at most
+    :data:`MAX_SEEDS` of them."""
     seeds: set[int] = set()
     for part in str(text).split(","):
         part = part.strip()
@@ -68,13 +74,18 @@ def parse_seeds(text: str) -> list[int]:
                 lo, hi = (int(p) for p in part.split("-", 1))
                 if hi < lo:
                     raise ValueError
-                seeds.update(range(lo, hi + 1))
             else:
-                seeds.add(int(part))
+                lo = hi = int(part)
         except ValueError:
             raise ValueError(
                 f"bad seed range {part!r} in --seeds {text!r}; use e.g. 0-9 or 0,3,5-7"
             ) from None
+        if hi - lo + 1 + len(seeds) > MAX_SEEDS:
+            raise ValueError(
+                f"--seeds {text!r} names more than {MAX_SEEDS:,} seeds (the range {part} is "
+                f"{hi - lo + 1:,}); run at most {MAX_SEEDS:,} at a time, e.g. 0-{MAX_SEEDS - 1}"
+            )
+        seeds.update(range(lo, hi + 1))
     if not seeds or min(seeds) < 0:
         raise ValueError(f"--seeds {text!r} must name at least one seed >= 0, e.g. 0-9")
     return sorted(seeds)
