@@ -68,3 +68,49 @@ def test_too_many_runs_in_one_command_are_refused(tmp_path, capsys):
     code = main([*argv, "--runs-dir", str(tmp_path / "runs")])
     one_line_error(capsys, code, "runs, more than 100,000 a command")
     assert not (tmp_path / "runs").exists()
+
+
+# -- memory checked before allocating ----------------------------------------------------------
+
+
+def test_the_memory_check_reads_against_a_given_machine():
+    from wag.memory import host_memory_bytes, human_bytes, too_big
+
+    assert too_big(100, memory_bytes=1000) is None
+    assert too_big(8 * 2**40, memory_bytes=2**30) == (
+        "needs about 8 TiB of memory; this machine has 1 GiB"
+    )
+    assert human_bytes(1536) == "1.5 KiB" and human_bytes(100) == "100 B"
+    have = host_memory_bytes()
+    assert have is None or 2**26 < have < 2**60
+
+
+def test_a_particle_count_beyond_the_memory_is_one_line(tmp_path, monkeypatch, capsys):
+    """``n_particles=100000000000000`` was a 728 TiB allocation traceback."""
+    import numpy as np
+
+    from wag.filter import ParticleFilter
+    from wag.filter.measurement import GaussianModel
+    from wag.geo import TileGrid
+
+    monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
+    argv = ["run", "singapore", "--runs-dir", str(tmp_path / "runs"), "--quiet"]
+    code = main([*argv, "--set", "n_particles=100000000000000"])
+    one_line_error(capsys, code, "n_particles=100000000000000: needs about 17.8 PiB of memory")
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "data").exists()
+    grid, rng = TileGrid((0.0, 0.0), 60.0, 4, 4), np.random.default_rng(0)
+    with pytest.raises(ValueError, match="n_particles=100000000000000: needs about"):
+        ParticleFilter(grid, GaussianModel(0.1), n_particles=10**14, rng=rng)
+    assert ParticleFilter(grid, GaussianModel(0.1), n_particles=1000, rng=rng).n == 1000
+
+
+def test_an_export_size_beyond_the_memory_is_one_line(tmp_path, monkeypatch, capsys):
+    """``export-drive --size 100000x100000`` was a 74.5 GiB allocation traceback."""
+    from wag.localizer.export import export_bytes
+
+    monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
+    argv = ["world", "export-drive", "singapore", str(tmp_path / "drive"), "--world", "singapore"]
+    code = main([*argv, "--size", "100000x100000", "-q"])
+    one_line_error(capsys, code, "--size 100000x100000 for 101 panoramas needs about")
+    assert not (tmp_path / "drive").exists()
+    assert export_bytes(101, (64, 256)) == 64 * 256 * (320 + 3 * 126)  # a few MiB: allowed

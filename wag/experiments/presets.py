@@ -31,8 +31,9 @@ from typing import Any
 
 from wag.config import ConfigError, merge, resolve
 from wag.errors import bad_setting, is_integer, is_number
-from wag.filter.names import RESAMPLER_NAMES, cells_per_tile
+from wag.filter.names import RESAMPLER_NAMES, cells_per_tile, filter_bytes
 from wag.geo import grid_preset
+from wag.memory import too_big
 from wag.nn.shipped import SHIPPED, resolve_checkpoint_path
 from wag.world.config import PRESETS as WORLD_PRESETS
 from wag.world.config import world_config
@@ -301,6 +302,9 @@ def validate(conf: dict[str, Any]) -> None:
         raise bad_setting(
             "n_particles", conf["n_particles"], "must be a positive integer, e.g. 100000"
         )
+    why = too_big(filter_bytes(conf["n_particles"]))
+    if why and conf["system"].get("filter", "particle") == "particle":
+        raise bad_setting("n_particles", conf["n_particles"], f"{why}; use fewer particles")
     init = conf["init"]
     if init["kind"] not in INIT_KINDS:
         raise bad_setting("init.kind", init["kind"], f"choose one of {list(INIT_KINDS)}")

@@ -9,6 +9,16 @@ import numbers
 RESAMPLER_NAMES = ("multinomial", "residual", "stratified", "systematic")
 #: Default cells per tile side of the grid filter (a quarter tile: 15 m cells on 60 m tiles).
 CELLS_PER_TILE = 4
+#: Bytes a particle of :class:`wag.filter.ParticleFilter` costs: its preallocated buffers (126
+#: bytes, measured with tracemalloc) and a step's peak with a few kept records (about 180),
+#: rounded up. A particle count whose total exceeds this machine's memory is refused before
+#: anything is allocated (:func:`wag.memory.too_big`).
+BYTES_PER_PARTICLE = 200
+
+
+def filter_bytes(n_particles: int) -> int:
+    """The memory a particle filter of ``n_particles`` needs, bytes (an estimate)."""
+    return BYTES_PER_PARTICLE * int(n_particles)
 
 
 def cells_per_tile(tile_m: float, cell_m: float | None) -> int:

@@ -38,9 +38,11 @@ from wag.filter.fine import FineMeasurement
 from wag.filter.measurement import MeasurementModel, _as_similarity, _finite_max
 from wag.filter.metrics import MetricsCollector
 from wag.filter.motion import MotionModel
+from wag.filter.names import filter_bytes
 from wag.filter.record import StepCallback, StepRecord, summary_record
 from wag.filter.resampling import Workspace, get_resampler
 from wag.geo import TileGrid
+from wag.memory import too_big
 
 #: How the weight step evaluates the measurement model (see :class:`ParticleFilter`).
 LIKELIHOOD_MODES = ("auto", "table", "particles")
@@ -131,6 +133,9 @@ class ParticleFilter:
             or n_particles < 1
         ):
             raise ValueError(f"n_particles must be a whole number >= 1; got {n_particles!r}")
+        why = too_big(filter_bytes(n_particles))
+        if why:
+            raise ValueError(f"n_particles={n_particles}: {why}; use fewer particles")
         if ess_threshold is not None and not 0 < ess_threshold <= 1:
             raise ValueError(
                 "ess_threshold must be None (resample every step) or a fraction in (0, 1]; "

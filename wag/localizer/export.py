@@ -19,12 +19,24 @@ from typing import Any
 import numpy as np
 
 from wag.errors import UserError
-from wag.experiments.inputs import checkpoint_for, route_panoramas, world_for
+from wag.experiments.inputs import CHUNK, checkpoint_for, route_panoramas, world_for
 from wag.experiments.presets import EXPERIMENTS, make_config
 from wag.experiments.runner import initial_distribution
 from wag.experiments.seeding import rng_for, scenario_rng
 from wag.localizer.drive import Drive, read_drive, write_drive
+from wag.memory import too_big
 from wag.world import odometry
+
+#: Bytes a panorama pixel costs while the renderer draws it (measured with tracemalloc: about
+#: 300 at 64 x 256 to 256 x 1024 pixels), rounded up.
+RENDER_BYTES_PER_PIXEL = 320
+
+
+def export_bytes(n: int, size: tuple[int, int]) -> int:
+    """The memory an export of ``n`` panoramas of ``size`` ``(H, W)`` needs, bytes: one being
+    rendered, and all of them kept (uint8 RGB) with a chunk's copy as they are stacked."""
+    h, w = (int(v) for v in size)
+    return h * w * (RENDER_BYTES_PER_PIXEL + 3 * (int(n) + CHUNK))
 
 
 def experiment_of(world: str, route: str) -> str:
@@ -72,6 +84,12 @@ def export_route_drive(
     r = w.route(route)
     n = len(r.xy) if steps is None else min(int(steps), len(r.xy))
     hw = tuple(size) if size is not None else tuple(checkpoint_for(checkpoint)[0].config.pano_hw)
+    why = too_big(export_bytes(n, hw))
+    if why:
+        raise UserError(
+            f"--size {hw[0]}x{hw[1]} for {n} panoramas {why}; choose a smaller size, e.g. "
+            "64x256, or fewer --steps"
+        )
     panos = route_panoramas(w, r, hw, conf["embedding"]["panorama_capture"], n, progress)
     truth = np.asarray(r.xy, dtype=np.float64)[:n]
     noise = float(conf["odometry_noise_frac"])
