@@ -12,6 +12,8 @@ silently. Values are copied, never shared with the defaults.
 from __future__ import annotations
 
 import copy
+import functools
+import re
 from collections.abc import Mapping
 from typing import Any
 
@@ -87,8 +89,34 @@ def resolve(
     return merge(conf, overrides, where=where)
 
 
+#: YAML 1.2's floats with an exponent and no dot (``1e-3``, ``5E+2``), which PyYAML's YAML 1.1
+#: resolver reads as strings (it wants ``1.0e-3``).
+_EXPONENT_FLOAT = re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)[eE][-+]?[0-9]+$")
+
+
+@functools.cache
+def _loader() -> type:
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        """``yaml.SafeLoader`` that reads numbers as YAML 1.2 does (``1e-3`` is a float)."""
+
+    Loader.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT_FLOAT, list("-+.0123456789"))
+    return Loader
+
+
+def load_yaml(text: Any) -> Any:
+    """``yaml.safe_load`` of ``text`` (a string or a file), with YAML 1.2's numbers: ``1e-3`` is
+    the float 0.001, as ``float()`` reads it, not the string ``"1e-3"``. Every configuration
+    wag reads (``--set``, training files, the data manifest) goes through here."""
+    import yaml
+
+    return yaml.load(text, Loader=_loader())  # noqa: S506  (a SafeLoader subclass)
+
+
 def parse_overrides(items: list[str] | None) -> dict:
-    """Parse CLI ``key.sub=value`` strings into a nested dict; values are YAML scalars."""
+    """Parse CLI ``key.sub=value`` strings into a nested dict; values are YAML scalars (YAML
+    1.2's numbers: :func:`load_yaml`)."""
     import yaml
 
     out: dict[str, Any] = {}
@@ -100,7 +128,7 @@ def parse_overrides(items: list[str] | None) -> dict:
         if not all(parts):
             raise ConfigError(f"--set {item!r}: the setting name must look like key.sub")
         try:
-            value = yaml.safe_load(raw)
+            value = load_yaml(raw)
         except yaml.YAMLError as exc:
             problem = str(exc).splitlines()[0]
             raise ConfigError(

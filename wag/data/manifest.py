@@ -39,6 +39,8 @@ from typing import Any
 
 import yaml
 
+from wag.config import load_yaml
+
 SCHEMA_VERSION = 1
 KINDS = ("synthetic", "real", "checkpoint", "reference")
 ROOTS = ("repo", "data")
@@ -217,7 +219,7 @@ def load_manifest(path: str | Path | None = None) -> Manifest:
         raise ManifestError(f"manifest {path} does not exist")
     with open(path, encoding="utf-8") as fh:
         try:
-            raw = yaml.safe_load(fh)
+            raw = load_yaml(fh)
         except yaml.YAMLError as exc:
             raise ManifestError(f"{path}: not valid YAML: {exc}") from None
     return parse_manifest(raw, path)

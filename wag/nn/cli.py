@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from wag.config import add_set_option, parse_overrides
+from wag.config import add_set_option, load_yaml, parse_overrides
 from wag.errors import (
     UserError,
     check_data_root,
@@ -177,7 +177,7 @@ def _load_conf(config: str, overrides: list[str]) -> tuple[str, dict]:
     import yaml
 
     try:
-        raw = yaml.safe_load(path.read_text()) or {}
+        raw = load_yaml(path.read_text()) or {}
     except yaml.YAMLError as exc:
         why = " ".join(str(exc).split())  # one line, with the line and column
         raise UserError(f"training config {config}: not valid YAML ({why})") from None
