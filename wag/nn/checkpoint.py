@@ -72,6 +72,25 @@ def save_checkpoint(
     return Path(path)
 
 
+def checkpoint_name(path_or_name: str | Path, sha256: str | None = None) -> str:
+    """How a checkpoint names another one (the ``init`` it was trained from): the shipped name
+    (:data:`SHIPPED`) when it is one or its file has the bytes of one (``sha256``, the file's,
+    computed when not given and the file exists), else the file's name (``baseline8k.pt``);
+    never a path of the machine it was trained on. Record ``sha256`` beside it."""
+    s = str(path_or_name)
+    if s in SHIPPED:
+        return s
+    path = Path(s)
+    if sha256 is None and path.is_file():
+        sha256 = sha256_file(path)
+    if sha256 is not None:
+        for name in SHIPPED:
+            shipped = resolve_checkpoint_path(name)
+            if shipped.is_file() and sha256_file(shipped) == sha256:
+                return name
+    return path.name
+
+
 def _manifest_sha(name: str) -> str | None:
     try:
         entry = load_manifest().entry(f"ckpt-{name}")

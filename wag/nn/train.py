@@ -39,6 +39,7 @@ from wag.io import write_json
 from wag.nn.batches import Batch, collate, hard_negatives, mined_batches, non_overlapping_batches
 from wag.nn.checkpoint import (
     CheckpointError,
+    checkpoint_name,
     checkpoint_worlds,
     model_from_checkpoint,
     read_checkpoint,
@@ -513,8 +514,8 @@ def _build_model(conf: dict, device: torch.device) -> tuple[SiameseNet, dict]:
                 f"init checkpoint {conf['init']} holds {model.config}, the configuration asks "
                 f"for {mc}; make model/data sizes match the init checkpoint"
             )
-        init_meta = {
-            "init": str(conf["init"]),
+        init_meta = {  # by name and sha256, never a path of this machine
+            "init": checkpoint_name(conf["init"], obj["meta"]["sha256"]),
             "init_sha256": obj["meta"]["sha256"],
             "init_epochs": obj["meta"].get("epochs_total", obj["meta"].get("epoch")),
             "train_worlds": checkpoint_worlds(obj["meta"])["train"],
@@ -555,14 +556,19 @@ def _resume_or_start(conf: dict, last: Path, device: torch.device) -> _RunState:
             f"{last} was written with options this version no longer has ({exc}); "
             f"use another --out folder (or delete {last})"
         ) from exc
-    if _comparable(saved) != _comparable(conf):
+    init_meta = dict(obj["meta"].get("init_meta") or {})
+    # the init by its bytes: the run records its name, the configuration may give a path
+    want = None if conf["init"] is None else read_checkpoint(str(conf["init"]))["meta"]["sha256"]
+    if _comparable(saved) != _comparable(conf) or init_meta.get("init_sha256") != want:
         raise CheckpointError(
             f"{last} was written by a different configuration; resume with the same one "
             f"or use another --out folder (or delete {last})"
         )
+    if init_meta.get("init") is not None:  # a run from before init was recorded by name
+        init_meta["init"] = checkpoint_name(init_meta["init"], init_meta["init_sha256"])
     return _RunState(
         model_from_checkpoint(obj).to(device),
-        obj["meta"].get("init_meta", {}),
+        init_meta,
         list(obj["meta"]["history"]),
         int(obj["meta"]["epoch"]),
         float(obj["meta"].get("train_seconds", 0.0)),
@@ -707,9 +713,11 @@ def train(
     state = _resume_or_start(conf, out_dir / "last.pt", device)
     opt, sched = _optimiser(conf, state, train_ds)
     state.model.train()
+    recorded = copy.deepcopy(conf)
+    recorded["init"] = state.init_meta.get("init")  # its name (and sha256 in init_meta)
     base_meta = {
         "preset": preset,
-        "train_config": copy.deepcopy(conf),
+        "train_config": recorded,
         "init_meta": state.init_meta,
         "world": _world_meta(train_ds),
         # the unseen-worlds protocol: the runner refuses these worlds as experiment worlds
@@ -746,11 +754,12 @@ def train(
 
 
 def _comparable(conf: Any) -> Any:
-    """A configuration without the keys that may change between resumptions."""
+    """A configuration without the keys that may change between resumptions (and ``init``, a
+    name in the run and maybe a path in the configuration: compared by sha256)."""
     if not isinstance(conf, dict):
         return conf
     c = copy.deepcopy(conf)
-    for k in ("device", "threads", "num_workers"):
+    for k in ("device", "threads", "num_workers", "init"):
         c.pop(k, None)
     return c
 
