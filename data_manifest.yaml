@@ -281,7 +281,7 @@ entries:
     - notebooks
     files:
     - path: wag/checkpoints/seen-city-trinomial.pt
-      sha256: 4dd802cc6c9a35a2410b46925421f5c5bbc0e53b5832e898a3601319bda17ab8
+      sha256: 57c4fbb8e2b5f2f1ac313dc4535941771c2ded660c7b4567eca642a17c708d3d
       size: 1453813
     extra:
       preset: trinomial
@@ -534,7 +534,7 @@ entries:
     - notebooks
     files:
     - path: wag/checkpoints/trinomial.pt
-      sha256: 6ffdfa72f3dbbb2e7ec2097edb22ba651111b25c51519d686754a47e61aa85fd
+      sha256: 92233790991e2e55808659459f16ec04d2a497b6106cdd57887edbb6e5ec554e
       size: 1463605
     extra:
       preset: trinomial
@@ -678,7 +678,7 @@ entries:
     - notebooks
     files:
     - path: wag/checkpoints/triplet.pt
-      sha256: 0624c0c3603cdfffba671467435a4224cd3e65b23152a49b366b6d44e1cf60ed
+      sha256: dd17561d6f5086ff6fabaa66c290ad1774773f28cc4e014a1affac676d9f99a4
       size: 1463605
     extra:
       preset: triplet
@@ -822,7 +822,7 @@ entries:
     - notebooks
     files:
     - path: wag/checkpoints/infonce.pt
-      sha256: 5407e9156c4645767f51934902aea5fa65a8fd9ac6ef81ace1e81127c768ad79
+      sha256: 9e05b2c9b04483872d464c0bc3a93c3af92e50940ddf4d8fec8f0dfc1b5aa57a
       size: 1463605
     extra:
       preset: infonce
@@ -968,7 +968,7 @@ entries:
     - baseline system (beta)
     files:
     - path: wag/experiments/measurement_fits.json
-      sha256: 941415f91c4c70e36e3375388e76b5d38a33ebed03e51dddad08ffb515a4a7c5
+      sha256: 482e37d3bb99751fe9cdb9dc0f55e26a589cc99df9ccd21de7fe643cb507f36a
       size: 4991
   - id: reference-figures
     kind: reference
@@ -1361,7 +1361,7 @@ entries:
     - notebooks
     files:
     - path: wag/checkpoints/multi-trinomial.pt
-      sha256: 42b56c0d500239bbdb8007b108d03786d86ca4c3ff724c88162189de16cb0590
+      sha256: 077c9de35016b8b751a46a2b5f36bb42b91dc6f176600b196cd21a5f2d878874
       size: 1474037
     extra:
       preset: trinomial
@@ -1749,7 +1749,7 @@ entries:
     - notebooks
     files:
     - path: wag/checkpoints/cross-trinomial.pt
-      sha256: 502bb234645df3341965b2a9c6978af93b3156558eb14f1fcd5b60245f9ab9a6
+      sha256: de29c91c9a41f3c0ef2aadba730ffdf659c84c3c7bc51a8c7017d655817ec063
       size: 1459125
     extra:
       preset: trinomial

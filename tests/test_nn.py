@@ -27,6 +27,7 @@ from wag.nn.checkpoint import (
 )
 from wag.nn.embed import EmbeddingCacheError, embed_panoramas, embed_tiles
 from wag.nn.model import ModelConfig, SiameseNet, to_input, vgg16_backbone, vgg16_features
+from wag.nn.shipped import SHIPPED, resolve_checkpoint_path
 from wag.nn.train import train, train_config
 
 TINY = ModelConfig(channels=(8, 8, 16, 16), heads=2, dim=16, aerial_px=32, pano_hw=(16, 64))
@@ -235,6 +236,69 @@ def test_mined_training_resumes_identically_and_old_runs_resume(tmp_path):
         tmp_path / "c" / "last.pt", model_from_checkpoint(obj), obj["meta"], obj["train_state"]
     )
     assert train(plain, tmp_path / "c", datasets=(train_ds, val_ds), progress=False).exists()
+
+
+def _strings(obj):
+    """Every string in a JSON-like object (dict keys too)."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _strings(k)
+            yield from _strings(v)
+    elif isinstance(obj, list | tuple):
+        for v in obj:
+            yield from _strings(v)
+    elif isinstance(obj, str):
+        yield obj
+
+
+def test_a_fine_tuning_records_its_init_by_name_and_sha256_not_by_path(tmp_path):
+    from wag.data.manifest import sha256_file
+    from wag.nn.checkpoint import checkpoint_name
+
+    train_ds, val_ds = toy_pairs(96, 0), toy_pairs(32, 1)
+    torch.manual_seed(2)
+    init = save_checkpoint(tmp_path / "deep" / "folder" / "tiny-init.pt", SiameseNet(TINY), {})
+    conf = _tiny_conf(epochs=2)
+    conf["init"] = str(init.resolve())  # an absolute path, as `make checkpoints` may give
+    train(conf, tmp_path / "run", datasets=(train_ds, val_ds), progress=False, stop_after_epochs=1)
+    final = train(conf, tmp_path / "run", datasets=(train_ds, val_ds), progress=False)  # resumes
+    meta = read_checkpoint(final)["meta"]
+    recorded = {k: v for k, v in meta.items() if k not in ("path", "sha256")}  # read's own
+    assert meta["init_meta"]["init"] == meta["train_config"]["init"] == "tiny-init.pt"
+    assert meta["init_meta"]["init_sha256"] == sha256_file(init)
+    assert not [s for s in _strings(recorded) if s.startswith("/") or str(tmp_path) in s]
+    # another init file under the same name is another configuration
+    torch.manual_seed(3)
+    save_checkpoint(init, SiameseNet(TINY), {})
+    train(conf, tmp_path / "b", datasets=(train_ds, val_ds), progress=False, stop_after_epochs=1)
+    torch.manual_seed(4)
+    save_checkpoint(init, SiameseNet(TINY), {})
+    with pytest.raises(CheckpointError, match="different configuration"):
+        train(conf, tmp_path / "b", datasets=(train_ds, val_ds), progress=False)
+    # the bytes of a shipped checkpoint, wherever they lie, are that checkpoint
+    copy = tmp_path / "copy.pt"
+    copy.write_bytes(resolve_checkpoint_path("trinomial").read_bytes())
+    assert checkpoint_name(copy) == checkpoint_name("trinomial") == "trinomial"
+
+
+def test_no_shipped_checkpoint_names_a_machine_path():
+    """Shipped checkpoints name their init by name and sha256 (checkpoint_name), and record no
+    path of the machine that trained them: no string of their metadata starts with '/', nor
+    holds a home, temp or work folder."""
+    for name in SHIPPED:
+        obj = torch.load(resolve_checkpoint_path(name), map_location="cpu", weights_only=True)
+        bad = [
+            s
+            for s in _strings(obj["meta"])
+            if s.startswith(("/", "~", "\\")) or any(d in s for d in ("/work", "/home", "/tmp"))
+        ]
+        assert not bad, (name, bad)
+        init = obj["meta"].get("init_meta", {}).get("init")
+        if init is not None:
+            assert init in SHIPPED, (name, init)  # every shipped fine-tuning starts from one
+            assert obj["meta"]["train_config"]["init"] == init
+            want = obj["meta"]["init_meta"]["init_sha256"]
+            assert read_checkpoint(init)["meta"]["sha256"] == want, (name, init)
 
 
 def test_checkpoint_roundtrip_and_refusals(tmp_path):
