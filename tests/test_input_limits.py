@@ -114,3 +114,67 @@ def test_an_export_size_beyond_the_memory_is_one_line(tmp_path, monkeypatch, cap
     one_line_error(capsys, code, "--size 100000x100000 for 101 panoramas needs about")
     assert not (tmp_path / "drive").exists()
     assert export_bytes(101, (64, 256)) == 64 * 256 * (320 + 3 * 126)  # a few MiB: allowed
+
+
+# -- a Ray address that does not answer --------------------------------------------------------
+
+
+def _unused_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_ray_address_where_nothing_listens_is_one_line_at_once(tmp_path, capsys):
+    """``--ray --address 127.0.0.1:1`` was still retrying after 300 s, without a word."""
+    import time
+
+    port = _unused_port()
+    argv = ["run", "singapore", "--runs-dir", str(tmp_path / "runs"), "--quiet", "--ray"]
+    t0 = time.monotonic()
+    code = main([*argv, "--address", f"127.0.0.1:{port}", "--ray-timeout", "2"])
+    one_line_error(capsys, code, f"--address 127.0.0.1:{port}: no Ray cluster answers there")
+    assert time.monotonic() - t0 < 60  # importing Ray takes seconds; Ray's retries took 600
+    code = main([*argv, "--address", f"127.0.0.1:{port}", "--ray-timeout", "0"])
+    one_line_error(capsys, code, "--ray-timeout 0: give a number of seconds > 0")
+    assert not (tmp_path / "runs").exists()
+
+
+def test_an_address_that_accepts_but_never_answers_times_out(capsys):
+    """A listening socket that says nothing (not a Ray cluster): refused after the timeout."""
+    import socket
+    import time
+
+    from wag.distributed import check_reachable
+
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+        address = f"127.0.0.1:{server.getsockname()[1]}"
+        t0 = time.monotonic()
+        with pytest.raises(ValueError, match=f"--address {address}: .*no answer within 0.5 s"):
+            check_reachable(address, timeout_s=0.5)
+        assert 0.4 < time.monotonic() - t0 < 5
+    check_reachable("auto", timeout_s=0.1)  # left to Ray
+
+
+def test_a_ray_init_that_hangs_is_cut_at_the_timeout(monkeypatch):
+    """Past the probe, ``ray.init`` itself gets the timeout: a stand-in that never returns."""
+    import time
+
+    import ray
+
+    import wag.distributed as distributed
+
+    def hang(**kwargs):
+        while True:
+            time.sleep(0.05)
+
+    monkeypatch.setattr(ray, "init", hang)
+    monkeypatch.setattr(distributed, "check_reachable", lambda *a: None)
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match="could not connect to Ray .no answer within 0.5 s"):
+        distributed.connect("127.0.0.1:1", timeout_s=0.5)
+    assert time.monotonic() - t0 < 5

@@ -25,12 +25,15 @@ Ray is an optional extra: ``pip install -e '.[distributed]'`` (``make test`` ins
 
 from __future__ import annotations
 
+import _thread
 import argparse
+import contextlib
 import logging
 import os
 import socket
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -54,23 +57,98 @@ def require_ray() -> Any:
     return ray
 
 
-def connect(address: str | None = None, num_cpus: int | None = None) -> Any:
+#: Seconds ``--ray`` waits for a cluster at ``--address`` to answer (``--ray-timeout``); Ray's own
+#: retries would go on for about ten minutes without a word.
+CONNECT_TIMEOUT_S = 60.0
+#: What a gRPC server (Ray's GCS, a Ray Client server) answers the HTTP/2 client preface with: a
+#: SETTINGS frame (type 4).
+_H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
+
+
+def _host_port(address: str) -> tuple[str, int] | None:
+    """``(host, port)`` of a ``host:port`` or ``ray://host:port`` address; ``None`` for the
+    forms Ray resolves itself (``auto``, ``local``)."""
+    rest = address.split("://", 1)[1] if "://" in address else address
+    host, sep, port = rest.rpartition(":")
+    if not sep or not port.isdigit():
+        return None
+    return host.strip("[]") or "127.0.0.1", int(port)
+
+
+def _answers(host: str, port: int, timeout_s: float) -> str | None:
+    """Why ``host:port`` is not a gRPC server that answers within ``timeout_s``; ``None`` if it
+    answers the HTTP/2 preface with its SETTINGS frame."""
+    deadline = time.monotonic() + timeout_s
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s) as sock:
+            sock.sendall(_H2_PREFACE)
+            head = b""
+            while len(head) < 9:
+                sock.settimeout(max(0.01, deadline - time.monotonic()))
+                chunk = sock.recv(9 - len(head))
+                if not chunk:
+                    return "it closed the connection"
+                head += chunk
+    except TimeoutError:
+        return f"no answer within {timeout_s:g} s"
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    return None if head[3] == 4 else "it does not speak gRPC"
+
+
+def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """A :class:`UserError` unless a Ray cluster answers at ``address`` within ``timeout_s``
+    seconds (``auto`` and ``local`` are left to Ray). A loopback address that is refused is
+    tried at this node's own address too, as Ray does."""
+    hp = _host_port(address)
+    if hp is None:
+        return
+    why = _answers(*hp, timeout_s)
+    if why is not None and hp[0] in ("127.0.0.1", "localhost", "::1"):
+        import ray.util
+
+        if _answers(ray.util.get_node_ip_address(), hp[1], timeout_s) is None:
+            return
+    if why is not None:
+        raise UserError(
+            f"--address {address}: no Ray cluster answers there ({why}); start one with "
+            "`ray start --head` and pass the address it prints (host:6379), or wait longer "
+            "with --ray-timeout SECONDS"
+        )
+
+
+def connect(
+    address: str | None = None,
+    num_cpus: int | None = None,
+    timeout_s: float = CONNECT_TIMEOUT_S,
+) -> Any:
     """Connect to the Ray cluster at ``address`` (``host:port`` of ``ray start --head``, or
     ``auto``), or start a local one with ``num_cpus`` CPUs (default: all) when ``address`` is
-    ``None`` and ``$RAY_ADDRESS`` is unset. Already connected: the same session is used."""
+    ``None`` and ``$RAY_ADDRESS`` is unset. Already connected: the same session is used.
+
+    A cluster that does not answer within ``timeout_s`` seconds is a :class:`UserError`: the
+    address is probed first (:func:`check_reachable`), then ``ray.init`` itself gets the rest
+    of the time (checked in the main thread only, where it can be interrupted)."""
     ray = require_ray()
     if ray.is_initialized():
         return ray
     kwargs: dict[str, Any] = dict(
         include_dashboard=False, logging_level="ERROR", configure_logging=True
     )
-    if address is None and not os.environ.get("RAY_ADDRESS"):
+    target = address or os.environ.get("RAY_ADDRESS")
+    if not target:
         kwargs["num_cpus"] = num_cpus
+    else:
+        check_reachable(target, timeout_s)
     try:
-        ray.init(address=address, **kwargs)
-    except (ConnectionError, RuntimeError, ValueError) as exc:
-        where = address or os.environ.get("RAY_ADDRESS") or "a new local instance"
-        why = " ".join(str(exc).split())[:300]
+        with _deadline(timeout_s if target else None) as late:
+            ray.init(address=address, **kwargs)
+    except (ConnectionError, RuntimeError, ValueError, TimeoutError) as exc:
+        where = target or "a new local instance"
+        if late():
+            with contextlib.suppress(Exception):
+                ray.shutdown()  # whatever the interrupted ray.init left
+        why = f"no answer within {timeout_s:g} s" if late() else " ".join(str(exc).split())[:300]
         raise UserError(
             f"--address {where}: could not connect to Ray ({why}); start a cluster with "
             "`ray start --head` and pass the address it prints (host:6379)"
@@ -81,6 +159,33 @@ def connect(address: str | None = None, num_cpus: int | None = None) -> Any:
     for name in ("ray.data", "ray.data._internal"):  # "execution finished", "bars disabled"
         logging.getLogger(name).setLevel(logging.ERROR)
     return ray
+
+
+@contextlib.contextmanager
+def _deadline(timeout_s: float | None) -> Iterator[Callable[[], bool]]:
+    """Within the block, the main thread is interrupted after ``timeout_s`` seconds and the
+    block's ``KeyboardInterrupt`` becomes ``TimeoutError`` (a real Ctrl-C stays one); yields
+    whether the time ran out. ``None``, or another thread than the main one: no deadline."""
+    fired = threading.Event()
+    timer = None
+    if timeout_s is not None and threading.current_thread() is threading.main_thread():
+
+        def fire() -> None:
+            fired.set()
+            _thread.interrupt_main()
+
+        timer = threading.Timer(timeout_s, fire)
+        timer.daemon = True
+        timer.start()
+    try:
+        yield fired.is_set
+    except KeyboardInterrupt:
+        if not fired.is_set():
+            raise
+        raise TimeoutError(f"no answer within {timeout_s:g} s") from None
+    finally:
+        if timer is not None:
+            timer.cancel()
 
 
 def cluster_size(ray: Any) -> tuple[int, int]:
@@ -125,6 +230,14 @@ def add_ray_options(p: argparse.ArgumentParser, what: str) -> None:
         metavar="N",
         help="with --ray and no --address: CPUs of the local instance (default all)",
     )
+    p.add_argument(
+        "--ray-timeout",
+        type=float,
+        default=CONNECT_TIMEOUT_S,
+        metavar="SECONDS",
+        help=f"with --ray: how long the cluster at --address has to answer (default "
+        f"{CONNECT_TIMEOUT_S:g})",
+    )
 
 
 def ray_settings(args: argparse.Namespace) -> dict | None:
@@ -133,13 +246,21 @@ def ray_settings(args: argparse.Namespace) -> dict | None:
     if not args.ray:
         if args.address is not None or args.ray_cpus is not None:
             raise UserError("--address and --ray-cpus go with --ray")
+        if args.ray_timeout != CONNECT_TIMEOUT_S:
+            raise UserError("--ray-timeout goes with --ray")
         return None
     if args.ray_cpus is not None and (args.ray_cpus < 1 or args.address is not None):
         raise UserError(
             f"--ray-cpus {args.ray_cpus}: a positive number, for a local instance (no --address)"
         )
+    timeout_s = args.ray_timeout
+    if not (0 < timeout_s < float("inf")):
+        raise UserError(f"--ray-timeout {timeout_s:g}: give a number of seconds > 0, e.g. 60")
     require_ray()
-    return {"address": args.address, "num_cpus": args.ray_cpus}
+    target = args.address or os.environ.get("RAY_ADDRESS")
+    if target:
+        check_reachable(target, timeout_s)  # before any work
+    return {"address": args.address, "num_cpus": args.ray_cpus, "timeout_s": timeout_s}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -267,7 +388,8 @@ class RayTileEmbedder:
             ``2``: rendering or loading in Ray Data tasks on the CPUs, the network in actors on
             the GPUs (``num_cpus=0``), so the GPUs never render; ``"auto"``: 2 when the
             cluster has GPUs. Both embed each chunk in the local path's batches.
-        address, num_cpus: the cluster (:func:`connect`), joined only when a chunk is missing.
+        address, num_cpus, timeout_s: the cluster (:func:`connect`), joined only when a chunk
+            is missing.
     """
 
     def __init__(
@@ -277,17 +399,18 @@ class RayTileEmbedder:
         stages: int | str = "auto",
         address: str | None = None,
         num_cpus: int | None = None,
+        timeout_s: float = CONNECT_TIMEOUT_S,
     ) -> None:
         if stages not in (1, 2, "auto"):
             raise ValueError(f"stages must be 1, 2 or 'auto'; got {stages!r}")
         self.job, self.workers, self.stages = job, workers, stages
-        self.address, self.num_cpus = address, num_cpus
+        self.address, self.num_cpus, self.timeout_s = address, num_cpus, timeout_s
         self.stats: dict[str, Any] = {}
 
     def __call__(self, todo: list[tuple[int, np.ndarray]], save: Callable, bar: Any) -> None:
         if not todo:  # nothing to embed: no cluster needed
             return
-        ray = connect(self.address, self.num_cpus)
+        ray = connect(self.address, self.num_cpus, self.timeout_s)
         from wag.nn.embed import CHUNK_TILES
 
         cpus, gpus = cluster_size(ray)
@@ -353,6 +476,7 @@ def tile_runners(
     workers: int | None = None,
     batch: int = 256,
     stages: int | str = "auto",
+    timeout_s: float = CONNECT_TIMEOUT_S,
 ) -> Callable[[Any, str, Any], RayTileEmbedder]:
     """``(world, checkpoint name or path, model) -> RayTileEmbedder``, the ``runner`` of
     :func:`wag.experiments.inputs.tile_database` and ``prewarm`` (and of
@@ -365,6 +489,6 @@ def tile_runners(
         env = {"WAG_DATA": os.environ["WAG_DATA"]} if "WAG_DATA" in os.environ else {}
         expect = {**world_identity(world), **model_identity(model), "env": env}
         job = EmbedJob(world_spec_of(world), str(name), expect, model.config.aerial_px, batch)
-        return RayTileEmbedder(job, workers, stages, address, num_cpus)
+        return RayTileEmbedder(job, workers, stages, address, num_cpus, timeout_s)
 
     return runner

@@ -319,7 +319,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def _ray_sweep(ray: dict) -> object:
     from wag.experiments.sweep import RaySweep
 
-    return RaySweep(ray["address"], ray["num_cpus"])
+    return RaySweep(ray["address"], ray["num_cpus"], ray["timeout_s"])
 
 
 def _with_world(overrides: dict, seed: int) -> dict:

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from wag.distributed import check_shared, connect
+from wag.distributed import CONNECT_TIMEOUT_S, check_shared, connect
 from wag.errors import UserError
 from wag.experiments.inputs import database_for, prepare_inputs
 from wag.experiments.runner import RunOutcome, _paths_of, _read_summary, _run, is_done
@@ -38,10 +38,12 @@ class RaySweep:
         address: the cluster (``host:6379`` from ``ray start --head``, or ``auto``); ``None``:
             ``$RAY_ADDRESS``, else a new local instance.
         num_cpus: CPUs of a new local instance (default all).
+        timeout_s: seconds the cluster at ``address`` has to answer.
     """
 
     address: str | None = None
     num_cpus: int | None = None
+    timeout_s: float = CONNECT_TIMEOUT_S
     #: one entry per task run by the last calls: the run, its node id and host, its process
     tasks: list = field(default_factory=list, compare=False, repr=False)
 
@@ -51,7 +53,7 @@ class RaySweep:
         (:func:`wag.distributed.tile_runners`; ``run_many`` passes it to ``prewarm``)."""
         from wag.distributed import tile_runners
 
-        return tile_runners(self.address, self.num_cpus)
+        return tile_runners(self.address, self.num_cpus, timeout_s=self.timeout_s)
 
     def __call__(self, plan, runs_dir, *, overwrite, progress, log, odometry=None):
         return sweep(
@@ -62,6 +64,7 @@ class RaySweep:
             log=log,
             address=self.address,
             num_cpus=self.num_cpus,
+            timeout_s=self.timeout_s,
             odometry=odometry,
             report=self.tasks,
         )
@@ -135,6 +138,7 @@ def sweep(
     log: Callable[[str], None] | None,
     address: str | None = None,
     num_cpus: int | None = None,
+    timeout_s: float = CONNECT_TIMEOUT_S,
     odometry: Callable | None = None,
     database: Callable[[dict], Any] | None = None,
     report: list | None = None,
@@ -165,7 +169,7 @@ def sweep(
                 todo.append((i, j, conf, fp, seed, with_rrd))
     if todo:
         Path(runs_dir).mkdir(parents=True, exist_ok=True)
-        ray = connect(address, num_cpus)
+        ray = connect(address, num_cpus, timeout_s)
         task = ray.remote(num_cpus=1, max_retries=0)(_sweep_task)
         refs: dict[str, Any] = {}
         pending = {}

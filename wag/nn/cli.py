@@ -400,7 +400,9 @@ def cmd_embed(args: argparse.Namespace) -> int:
     if ray is not None:
         from wag.distributed import tile_runners
 
-        runner = tile_runners(ray["address"], ray["num_cpus"], args.workers, args.batch)
+        runner = tile_runners(
+            ray["address"], ray["num_cpus"], args.workers, args.batch, timeout_s=ray["timeout_s"]
+        )
     t0 = time.perf_counter()
     if args.cache_dir:  # one cache folder of its own
         folder = Path(args.cache_dir)
