@@ -85,15 +85,23 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
             os.fsync(fh.fileno())
         os.replace(tmp_path, path)
     except BaseException as exc:
+        full = not isinstance(exc, DiskFullError) and _is_disk_full(exc, path.parent)
+        error = disk_full(path) if full else None  # the space free before the file goes
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
-        if _is_disk_full(exc) and not isinstance(exc, DiskFullError):
-            raise disk_full(path) from exc
+        if error is not None:
+            raise error from exc
         raise
 
 
-def _is_disk_full(exc: BaseException) -> bool:
-    """An ``OSError`` of a full disk, also one a writer wrapped (pyarrow, PIL)."""
+def _is_disk_full(exc: BaseException, folder: Path | None = None) -> bool:
+    """An ``OSError`` of a full disk, also one a writer wrapped (pyarrow, PIL); or a write error
+    without its errno (Rerun's file writer: "thread shut down prematurely") while ``folder``'s
+    file system has no space left at all."""
+    if isinstance(exc, OSError | RuntimeError) and folder is not None:
+        with contextlib.suppress(OSError):
+            if os.statvfs(folder).f_bavail == 0:
+                return True
     for _ in range(8):  # the exception and what it wraps
         if isinstance(exc, OSError) and exc.errno in DISK_FULL:
             return True
