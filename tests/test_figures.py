@@ -151,7 +151,7 @@ def test_goodness_of_fit_figure_reports_the_ks_statistic_scipy_computes() -> Non
 
 
 def test_run_curves_show_the_median_over_seeds_and_the_papers_levels() -> None:
-    from wag.figures.runs import fig_err_conv, fig_mse_conv
+    from wag.figures.runs import fig_err_conv, fig_mse_conv, fig_vig_conv
 
     rng = np.random.default_rng(3)
     err = {"wag": rng.uniform(0, 1000, (3, 30)), "baseline": rng.uniform(500, 2000, (3, 30))}
@@ -162,6 +162,9 @@ def test_run_curves_show_the_median_over_seeds_and_the_papers_levels() -> None:
     )
     np.testing.assert_allclose(_line(ax, "1529").get_ydata(), [1529.0, 1529.0])
     assert "(m)" in ax.get_ylabel() and "err_conv" in ax.get_title()
+    # logarithmic, as the Rerun view: after convergence the curves are not a line at zero
+    assert ax.get_yscale() == "log" and ax.get_ylim()[1] >= 1529.0
+    assert fig_vig_conv(err, {"wag": 314.0}).axes[0].get_yscale() == "log"
     band = (
         ax.collections[0].get_paths()[0].vertices
     )  # fill_between: min over seeds below, max above
@@ -183,10 +186,11 @@ def test_error_panels_keep_every_papers_level_in_range() -> None:
     rng = np.random.default_rng(6)
     errors = {e: {"wag": rng.uniform(0, 100, (2, 10))} for e in ("chicago-c1", "chicago-c3")}
     fig = fig_err_paths(errors, {"chicago-c1": {"wag": 314.0}, "chicago-c3": {"wag": 2130.0}})
-    for ax in fig.axes:
-        assert (
-            ax.get_ylim()[0] == 0 and ax.get_ylim()[1] >= 2130.0
-        )  # shared y: the highest level shows
+    for ax in fig.axes:  # shared logarithmic y: the highest level shows, and the lowest error
+        assert ax.get_yscale() == "log"
+        lo, hi = ax.get_ylim()
+        assert 0 < lo <= min(v.min() for by in errors.values() for v in by.values())
+        assert hi >= 2130.0
     np.testing.assert_allclose(
         _line(fig.axes[1], "WAG (").get_ydata(), np.median(errors["chicago-c3"]["wag"], axis=0)
     )

@@ -4,7 +4,9 @@ Every function takes plain arrays: the north-up map image with its bounds
 ``(x_min, y_min, x_max, y_max)`` in east/north metres, paths ``(T, 2)`` in the same frame,
 particle clouds ``(N, 2)``, and per-step curves ``(S, T)`` (``S`` seeds). Maps are drawn in
 kilometres from the grid's south-west corner. Per-step curves show the median over seeds with
-the min-max band, the paper's figures being single runs.
+the min-max band, the paper's figures being single runs, on a logarithmic axis of metres (as the
+Rerun view's ``metrics/log10`` series): on a linear one, tens of metres after convergence are a
+flat line at zero under kilometres before it.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from collections.abc import Mapping
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
 from wag.figures.style import PAPER_STYLE, color_of, label_of, new_axes, new_grid
 
@@ -330,6 +332,14 @@ def _curves(ax: Axes, series: Mapping[str, np.ndarray]) -> None:
             )
 
 
+def _log_metres(ax: Axes) -> None:
+    """A logarithmic y axis of metres, ticks at 1, 2 and 5 of each decade in plain numbers."""
+    ax.set_yscale("log")
+    ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+
+
 def _paper_levels(ax: Axes, paper: Mapping[str, float | None], what: str, k0: int = 0) -> None:
     """Dashed horizontal lines at the paper's values, kept inside the y range (``axhline`` alone
     does not widen the axes)."""
@@ -371,7 +381,7 @@ def fig_err_conv(
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("filter step (one measurement about every 250 m)")
     ax.set_ylabel("estimation error (m)")
-    ax.set_ylim(bottom=0)
+    _log_metres(ax)
     ax.set_xlim(left=0)
     ax.set_title(title)
     ax.legend(loc="upper right")
@@ -413,7 +423,7 @@ def fig_err_paths(
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel("filter step")
         ax.set_xlim(left=0)
-    axes[0].set_ylim(bottom=0)  # after every panel has widened the shared range
+    _log_metres(axes[0])  # shared by every panel
     axes[0].set_ylabel("estimation error (m)")
     from matplotlib.lines import Line2D
 
@@ -465,7 +475,7 @@ def fig_mse_conv(
                 linewidth=1.2,
                 label=f"paper: {label_of(system).split(' (')[0]} converges at step {step:g}",
             )
-    ax.set_yscale("log")
+    _log_metres(ax)
     ax.set_xlabel("filter step")
     ax.set_ylabel("RMS particle distance to the truth (m)")
     ax.set_xlim(left=0)
