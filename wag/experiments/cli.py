@@ -262,6 +262,15 @@ def _shown(path: Path) -> str:
         return str(path)
 
 
+def _warner(command: str):
+    """``warn`` for :func:`wag.experiments.table.load_summaries`: one line on stderr."""
+
+    def warn(message: str) -> None:
+        print(f"wag {command}: warning: {message}", file=sys.stderr)
+
+    return warn
+
+
 def _check_outputs(runs_dir: Path) -> None:
     check_writable_dir(runs_dir, "--runs-dir")
     check_data_root()
@@ -312,7 +321,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"\n{_made_and_reused(outcomes)} in {time.perf_counter() - t0:.1f} s; "
         f"outputs under {args.runs_dir}/\n"
     )
-    print(results_text(args.runs_dir, experiments))
+    print(results_text(args.runs_dir, experiments, _warner("run")))
     return 0
 
 
@@ -341,7 +350,7 @@ def cmd_table(args: argparse.Namespace) -> int:
             f"--runs-dir {args.runs_dir}: no such folder; make runs with `wag run EXPERIMENT` "
             f"or `wag demo`, or point --runs-dir at their folder"
         )
-    agg = aggregate(load_summaries(args.runs_dir, wanted or None))
+    agg = aggregate(load_summaries(args.runs_dir, wanted or None, _warner("table")))
     if agg.empty:
         which = f" of {', '.join(wanted)}" if wanted else ""
         raise UserError(
@@ -352,7 +361,7 @@ def cmd_table(args: argparse.Namespace) -> int:
     if args.precision:
         from wag.experiments.table import format_precision, precision_rows
 
-        print(format_precision(precision_rows(args.runs_dir, wanted or None)))
+        print(format_precision(precision_rows(args.runs_dir, wanted or None, warn=lambda m: None)))
     if args.csv is not None:
         with atomic_path(args.csv) as tmp:
             agg.to_csv(tmp, index=False)
@@ -402,7 +411,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     )
     took = time.perf_counter() - t0
     print(f"\ndemo finished in {took:.1f} s ({_made_and_reused(outcomes)})\n")
-    print(results_text(args.runs_dir, DEMO_EXPERIMENTS))
+    print(results_text(args.runs_dir, DEMO_EXPERIMENTS, _warner("demo")))
     print("outputs:")
     for exp in DEMO_EXPERIMENTS:
         for system in DEMO_SYSTEMS:

@@ -2,13 +2,21 @@
 
 :func:`run_metrics` reduces one run's per-step table to the paper's three numbers; the rest reads
 the runs' JSON summaries back from ``runs/`` and reports the median and range over seeds.
+
+The table hides nothing: a summary that cannot be read is said (:func:`load_summaries`'s
+``warn``, one line per file naming the run to redo), and runs of one (experiment, system) made
+with different settings (:func:`pool_key`: the configuration and the inputs' identity, all but
+the world seed) are never pooled: they are separate rows, numbered, with the settings that
+differ in a note under the table.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable
+import re
+import warnings
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +26,14 @@ import pandas as pd
 from wag.experiments.presets import EXPERIMENTS, PAPER_CHICAGO, PAPER_CITATION, SYSTEMS, paper_value
 
 METRICS = ("average_error_m", "final_error_m", "convergence_step")
+#: ``<system>[-w<N>]-seed<k>``: the name of a run's files.
+_RUN_STEM = re.compile(r"^(?P<system>.+?)(?:-w(?P<world>\d+))?-seed(?P<seed>\d+)$")
+
+
+class SummaryWarning(UserWarning):
+    """A run summary that cannot be read, left out of the table."""
+
+
 METRIC_LABELS = {
     "average_error_m": "average error (m)",
     "final_error_m": "final error (m)",
@@ -101,16 +117,22 @@ def precision_rows(
     runs_dir: str | Path,
     experiments: Iterable[str] | None = None,
     systems: Iterable[str] | None = None,
+    warn: Callable[[str], None] | None = None,
 ) -> pd.DataFrame:
-    """Per (experiment, system): the runs, how many converged, and the medians over runs of the
-    final error, of :func:`precision_metrics` and of the fine stage's seconds per step when on,
-    recomputed from each run's per-step table (so runs written before these metrics count too).
+    """Per (experiment, system) and settings (``variant``, numbered as :func:`aggregate` numbers
+    them): the runs, how many converged, and the medians over runs of the final error, of
+    :func:`precision_metrics` and of the fine stage's seconds per step when on, recomputed from
+    each run's per-step table (so runs written before these metrics count too).
     """
-    df = load_summaries(runs_dir, experiments)
+    df = load_summaries(runs_dir, experiments, warn)
     if systems is not None:
         df = df[df["system"].isin(list(systems))]
     out = []
-    for (exp, sysname), g in df.groupby(["experiment", "system"], sort=False):
+    keys_of = {
+        name: list(dict.fromkeys(g["config_key"]))
+        for name, g in df.groupby(["experiment", "system"], sort=False)
+    }
+    for (exp, sysname, key), g in df.groupby(["experiment", "system", "config_key"], sort=False):
         r = pd.DataFrame(
             [
                 run_precision(run_steps(p), t)
@@ -118,10 +140,13 @@ def precision_rows(
             ]
         )
         post = pd.to_numeric(r["post_convergence_error_m"], errors="coerce")
+        keys = keys_of[(exp, sysname)]
+        variant = keys.index(key) + 1 if len(keys) > 1 else 0
         out.append(
             {
                 "experiment": exp,
                 "system": sysname,
+                "variant": variant,
                 "n_runs": len(g),
                 "n_worlds": int(g["world_seed"].nunique()),
                 "n_converged": int(post.notna().sum()),
@@ -146,7 +171,7 @@ def format_precision(rows: pd.DataFrame) -> str:
     ]
     for _, r in rows.iterrows():
         lines.append(
-            f"{r['experiment']:<12} {r['system']:<14} {r['n_runs']:>4d} "
+            f"{r['experiment']:<12} {_label(r):<14} {r['n_runs']:>4d} "
             f"{r['n_converged']:>3d}/{r['n_runs']:<2d} {r['final_error_m']:>9.1f} "
             f"{r['final_error_q90_m']:>6.1f} {r['post_convergence_error_m']:>15.1f} "
             f"{r['odometry_step_error_m']:>12.1f} {r['fine_share']:>7.0%} "
@@ -162,21 +187,75 @@ def format_precision(rows: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def load_summaries(runs_dir: str | Path, experiments: Iterable[str] | None = None) -> pd.DataFrame:
-    """One row per run summary ``runs_dir/<experiment>/<system>-seed<k>.json``."""
+def pool_key(summary: dict[str, Any]) -> str:
+    """What runs must share to be pooled in one row: the hash of the run's configuration and its
+    inputs' identity (checkpoint sha256, world version), all but the world seed (runs in several
+    unseen worlds of a preset, ``--world-seeds``, are pooled)."""
+    from wag.experiments.seeding import config_hash
+
+    conf = json.loads(json.dumps(summary.get("config") or {}, default=str))
+    world = conf.get("world") if isinstance(conf.get("world"), dict) else {}
+    seed = world.pop("seed", None)
+    fp = dict(summary.get("fingerprint") or {})
+    if isinstance(fp.get("world"), str) and seed is not None:  # <preset>-seed<k>-<version>-...
+        fp["world"] = fp["world"].replace(f"-seed{seed}-", "-seed*-", 1)
+    return config_hash(conf, **fp)
+
+
+def _unreadable(path: Path) -> tuple[dict[str, Any] | None, str | None]:
+    """``(summary, None)``, or ``(None, why it is not a run summary)``."""
+    try:
+        s = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        return None, f"unreadable ({exc.strerror or exc})"
+    except UnicodeDecodeError:
+        return None, "not text"
+    except json.JSONDecodeError as exc:
+        return None, f"not valid JSON ({exc.msg}, line {exc.lineno})"
+    if not isinstance(s, dict):
+        return None, "not a run summary (not a JSON object)"
+    missing = [k for k in ("experiment", "system", "seed", "metrics") if k not in s]
+    if missing or not isinstance(s["metrics"], dict):
+        return None, f"not a run summary (no {missing[0] if missing else 'metrics object'})"
+    return s, None
+
+
+def _redo(path: Path) -> str:
+    """The command that makes the run whose summary is ``path`` again."""
+    m = _RUN_STEM.match(path.stem)
+    if m is None:
+        return f"delete {path}"
+    worlds = f" --world-seeds {m['world']}" if m["world"] else ""
+    return (
+        f"redo it with `wag run {path.parent.name} --system {m['system']} --seeds {m['seed']}"
+        f"{worlds} --runs-dir {path.parent.parent} --overwrite`, or delete it"
+    )
+
+
+def _warn(message: str) -> None:
+    warnings.warn(message, SummaryWarning, stacklevel=3)
+
+
+def load_summaries(
+    runs_dir: str | Path,
+    experiments: Iterable[str] | None = None,
+    warn: Callable[[str], None] | None = None,
+) -> pd.DataFrame:
+    """One row per run summary ``runs_dir/<experiment>/<system>-seed<k>.json``, with its
+    :func:`pool_key` (``config_key``). A file of that name that is not a readable summary is
+    left out and said: ``warn(one line)`` per file (default: a :class:`SummaryWarning`)."""
     runs_dir = Path(runs_dir)
     wanted = set(experiments) if experiments else None
+    warn = _warn if warn is None else warn
     rows = []
     for path in sorted(runs_dir.glob("*/*-seed*.json")):
-        try:
-            s = json.loads(path.read_text())
-        except json.JSONDecodeError:
-            continue  # a foreign or broken file is not a run summary
-        if (
-            not isinstance(s, dict)
-            or "metrics" not in s
-            or (wanted and s.get("experiment") not in wanted)
-        ):
+        if wanted and path.parent.name not in wanted:
+            continue
+        s, why = _unreadable(path)
+        if s is None:
+            warn(f"{path}: {why}; left out of the table: {_redo(path)}")
+            continue
+        if wanted and s.get("experiment") not in wanted:
             continue
         rows.append(
             {
@@ -187,7 +266,8 @@ def load_summaries(runs_dir: str | Path, experiments: Iterable[str] | None = Non
                 **{k: s["metrics"].get(k) for k in (*METRICS, "converged")},
                 "threshold_m": s["metrics"].get("convergence_threshold_m"),
                 "route_median_rank": s["metrics"].get("route_median_rank"),
-                "loop_s": s.get("timings_s", {}).get("loop"),
+                "loop_s": (s.get("timings_s") or {}).get("loop"),
+                "config_key": pool_key(s),
                 "path": str(path),
             }
         )
@@ -203,9 +283,53 @@ def load_summaries(runs_dir: str | Path, experiments: Iterable[str] | None = Non
             "threshold_m",
             "route_median_rank",
             "loop_s",
+            "config_key",
             "path",
         ],
     )
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+    """``{"a.b": value}`` of nested dicts."""
+    if not isinstance(d, dict):
+        return {prefix.rstrip("."): d}
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}{k}."))
+    return out
+
+
+def _settings(path: Any) -> dict[str, Any]:
+    """The flattened configuration and fingerprint of the summary at ``path`` (``{}``: none)."""
+    try:
+        s = json.loads(Path(path).read_text())
+    except (OSError, TypeError, ValueError):
+        return {}
+    conf = dict(s.get("config") or {})
+    if isinstance(conf.get("world"), dict):  # pooled across world seeds
+        conf["world"] = {k: v for k, v in conf["world"].items() if k != "seed"}
+    fp = {k: v for k, v in (s.get("fingerprint") or {}).items() if k != "world"}
+    return {**_flat(conf), **_flat(fp)}
+
+
+def _short(v: Any) -> str:
+    text = json.dumps(v) if not isinstance(v, str) else v
+    return text if len(text) <= 16 else text[:12] + "..."
+
+
+def variant_notes(paths: list[Any], keys: list[str]) -> list[str]:
+    """What differs between runs of one (experiment, system) made with different settings: per
+    variant (one summary path each, with its :func:`pool_key`), ``"n_particles=20003"`` (the
+    first three settings that differ, or the key when none can be told)."""
+    settings = [_settings(p) for p in paths]
+    names = sorted(set().union(*settings)) if settings else []
+    differ = [n for n in names if len({json.dumps(s.get(n), default=str) for s in settings}) > 1]
+    notes = []
+    for s, key in zip(settings, keys, strict=True):
+        parts = [f"{n}={_short(s.get(n))}" for n in differ[:3]]
+        parts += [f"+{len(differ) - 3} more"] if len(differ) > 3 else []
+        notes.append(", ".join(parts) if parts else f"config {key}")
+    return notes
 
 
 def aggregate(df: pd.DataFrame) -> pd.DataFrame:
@@ -214,28 +338,52 @@ def aggregate(df: pd.DataFrame) -> pd.DataFrame:
 
     A run that did not converge counts as ``+inf`` in the convergence step, so the median is
     ``inf`` (shown as "-") when half the seeds or more did not converge.
+
+    Runs with different :func:`pool_key` (``config_key``) are never pooled: each set is a row of
+    its own, ``variant`` 1, 2, ... (0 when an (experiment, system) has one set) with ``settings``,
+    what differs (:func:`variant_notes`).
     """
+    df = df.copy()
+    if "config_key" not in df:
+        df["config_key"] = ""
     out = []
-    for (exp, sysname), g in df.groupby(["experiment", "system"], sort=False):
-        row: dict[str, Any] = {
-            "experiment": exp,
-            "system": sysname,
-            "n_seeds": len(g),
-            "n_worlds": int(g["world_seed"].nunique()) if "world_seed" in g else 1,
-            "n_converged": int(g["converged"].astype(bool).sum()),
-        }
-        for m in METRICS:
-            v = pd.to_numeric(g[m], errors="coerce").to_numpy(dtype=np.float64)
-            if m == "convergence_step":
-                v = np.where(np.isnan(v), np.inf, v)
-            row[f"{m}_median"] = float(np.median(v))
-            row[f"{m}_min"] = float(np.min(v))
-            row[f"{m}_max"] = float(np.max(v))
-        if "route_median_rank" in g:  # the true tile's rank along the route (diagnostic)
-            r = pd.to_numeric(g["route_median_rank"], errors="coerce").to_numpy(dtype=np.float64)
-            row["route_median_rank_median"] = float(np.median(r)) if np.isfinite(r).any() else None
-        out.append(row)
+    for (exp, sysname), gs in df.groupby(["experiment", "system"], sort=False):
+        keys = list(dict.fromkeys(gs["config_key"]))
+        notes = [""] * len(keys)
+        if len(keys) > 1:
+            first = [
+                gs.loc[gs["config_key"] == k, "path"].iloc[0] if "path" in gs else None
+                for k in keys
+            ]
+            notes = variant_notes(first, keys)
+        for v, (key, note) in enumerate(zip(keys, notes, strict=True), start=1):
+            g = gs[gs["config_key"] == key]
+            row = _aggregate_rows(exp, sysname, g)
+            row.update(variant=v if len(keys) > 1 else 0, settings=note, config_key=key)
+            out.append(row)
     return _in_preset_order(pd.DataFrame(out))
+
+
+def _aggregate_rows(exp: str, sysname: str, g: pd.DataFrame) -> dict[str, Any]:
+    """One row of :func:`aggregate`: the medians and ranges of ``g``'s runs."""
+    row: dict[str, Any] = {
+        "experiment": exp,
+        "system": sysname,
+        "n_seeds": len(g),
+        "n_worlds": int(g["world_seed"].nunique()) if "world_seed" in g else 1,
+        "n_converged": int(g["converged"].astype(bool).sum()),
+    }
+    for m in METRICS:
+        v = pd.to_numeric(g[m], errors="coerce").to_numpy(dtype=np.float64)
+        if m == "convergence_step":
+            v = np.where(np.isnan(v), np.inf, v)
+        row[f"{m}_median"] = float(np.median(v))
+        row[f"{m}_min"] = float(np.min(v))
+        row[f"{m}_max"] = float(np.max(v))
+    if "route_median_rank" in g:  # the true tile's rank along the route (diagnostic)
+        r = pd.to_numeric(g["route_median_rank"], errors="coerce").to_numpy(dtype=np.float64)
+        row["route_median_rank_median"] = float(np.median(r)) if np.isfinite(r).any() else None
+    return row
 
 
 def _in_preset_order(res: pd.DataFrame) -> pd.DataFrame:
@@ -246,7 +394,8 @@ def _in_preset_order(res: pd.DataFrame) -> pd.DataFrame:
     sys_order = {s: i for i, s in enumerate(SYSTEMS)}
     res["_e"] = res["experiment"].map(lambda e: exp_order.get(e, 99))
     res["_s"] = res["system"].map(lambda s: sys_order.get(s, 99))
-    return res.sort_values(["_e", "_s"]).drop(columns=["_e", "_s"]).reset_index(drop=True)
+    order = ["_e", "_s", *(["variant"] if "variant" in res else [])]
+    return res.sort_values(order, kind="stable").drop(columns=["_e", "_s"]).reset_index(drop=True)
 
 
 def _num(v: Any, metric: str) -> str:
@@ -257,6 +406,12 @@ def _num(v: Any, metric: str) -> str:
     if metric == "convergence_step":
         return f"{v:.0f}"
     return f"{v:.1f}" if abs(v) < 100 else f"{v:.0f}"
+
+
+def _label(r: Any) -> str:
+    """A row's system, numbered ``wag [2]`` when its runs come in several settings."""
+    v = r.get("variant") if hasattr(r, "get") else None
+    return f"{r['system']} [{int(v)}]" if v else str(r["system"])
 
 
 def _paper(experiment: str, system: str, metric: str) -> str:
@@ -281,40 +436,53 @@ def format_results(agg: pd.DataFrame) -> str:
     if agg.empty:
         return "no runs found (run e.g. `wag run chicago-c1 --system wag --seeds 0-9` first)\n"
     width = 34
-    header = f"{'experiment':<12} {'system':<13} {'seeds':>5} {'conv.':>6}"
+    rows: dict[tuple[str, str], list] = {}
+    for _, r in agg.iterrows():
+        rows.setdefault((r["experiment"], r["system"]), []).append(r)
+    sw = max([13, *(len(_label(r)) for rs in rows.values() for r in rs)])
+    header = f"{'experiment':<12} {'system':<{sw}} {'seeds':>5} {'conv.':>6}"
     for m in METRICS:
         header += f"  {METRIC_LABELS[m]:<{width}}"
-    sub = f"{'':<12} {'':<13} {'':>5} {'':>6}" + "".join(
+    sub = f"{'':<12} {'':<{sw}} {'':>5} {'':>6}" + "".join(
         f"  {'ours median [min, max] | paper':<{width}}" for _ in METRICS
     )
     lines = [header.rstrip(), sub.rstrip(), "-" * len(header.rstrip())]
-    rows = {(r["experiment"], r["system"]): r for _, r in agg.iterrows()}
     experiments = list(dict.fromkeys(agg["experiment"]))
+    notes = []
     for exp in experiments:
         systems = list(
             dict.fromkeys([*agg.loc[agg["experiment"] == exp, "system"], *_paper_systems(exp)])
         )
         systems.sort(key=lambda s: list(SYSTEMS).index(s) if s in SYSTEMS else 99)
         for system in systems:
-            r = rows.get((exp, system))
-            if r is None:
-                line = f"{exp:<12} {system:<13} {0:>5d} {'':>6}"
-            else:
-                line = (
-                    f"{exp:<12} {system:<13} {r['n_seeds']:>5d} "
-                    f"{r['n_converged']:>3d}/{r['n_seeds']:<2d}"
-                )
-            for m in METRICS:
+            for r in rows.get((exp, system), [None]):
                 if r is None:
-                    ours = "not run"
+                    line = f"{exp:<12} {system:<{sw}} {0:>5d} {'':>6}"
                 else:
-                    ours = (
-                        f"{_num(r[f'{m}_median'], m)} "
-                        f"[{_num(r[f'{m}_min'], m)}, {_num(r[f'{m}_max'], m)}]"
+                    line = (
+                        f"{exp:<12} {_label(r):<{sw}} {r['n_seeds']:>5d} "
+                        f"{r['n_converged']:>3d}/{r['n_seeds']:<2d}"
                     )
-                line += f"  {ours + ' | ' + _paper(exp, system, m):<{width}}"
-            lines.append(line.rstrip())
+                    if r.get("variant"):
+                        notes.append(f"  {exp} {_label(r)}: {r['settings']}")
+                for m in METRICS:
+                    if r is None:
+                        ours = "not run"
+                    else:
+                        ours = (
+                            f"{_num(r[f'{m}_median'], m)} "
+                            f"[{_num(r[f'{m}_min'], m)}, {_num(r[f'{m}_max'], m)}]"
+                        )
+                    line += f"  {ours + ' | ' + _paper(exp, system, m):<{width}}"
+                lines.append(line.rstrip())
     worlds = sorted(set(int(v) for v in agg.get("n_worlds", [1])))
+    if notes:
+        lines += [
+            "",
+            "runs made with different settings are not pooled (rerun the stale ones with "
+            "--overwrite, or delete them):",
+            *notes,
+        ]
     lines += [
         "",
         *(
@@ -339,6 +507,11 @@ def format_results(agg: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def results_text(runs_dir: str | Path, experiments: Iterable[str] | None = None) -> str:
-    """Read every summary under ``runs_dir`` and format the results table."""
-    return format_results(aggregate(load_summaries(runs_dir, experiments)))
+def results_text(
+    runs_dir: str | Path,
+    experiments: Iterable[str] | None = None,
+    warn: Callable[[str], None] | None = None,
+) -> str:
+    """Read every summary under ``runs_dir`` and format the results table (``warn`` as in
+    :func:`load_summaries`)."""
+    return format_results(aggregate(load_summaries(runs_dir, experiments, warn)))
