@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 
-.PHONY: install test lint demo benchmark bench-filter bench-world galleries checkpoints table-styles figures clean
+.PHONY: install test test-avx2 test-v2 lint demo benchmark bench-filter bench-world galleries checkpoints table-styles figures clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -31,6 +31,33 @@ lint: $(STAMP)
 ## (the README's test command)
 test: $(EXTRAS) lint
 	$(BIN)/python -m pytest
+
+## make test-avx2: the whole suite again with the vector units of an x86-64 CPU without AVX-512
+## (AVX2 and FMA, as on AMD before Zen 4 and Intel before Skylake-SP): AVX-512 off in numpy, torch
+## (ATen), MKL, oneDNN, fbgemm and OpenBLAS (glibc's maths library has no AVX-512 code). On a CPU
+## without AVX-512 it is the same as `make test`; .ci/run runs it on every CPU, so a digest,
+## tolerance or fast path that holds only with AVX-512 fails there.
+ISA_AVX2 := NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL AVX512_SPR" ATEN_CPU_CAPABILITY=avx2 \
+	MKL_ENABLE_INSTRUCTIONS=AVX2 ONEDNN_MAX_CPU_ISA=AVX2 FBGEMM_ENABLE_INSTRUCTIONS=AVX2 \
+	OPENBLAS_CORETYPE=Haswell
+test-avx2: $(EXTRAS)
+	$(ISA_AVX2) $(BIN)/python -m pytest
+
+## make test-v2: the numeric tests with x86-64-v2 vector units (SSE4.2, no AVX, no FMA) in numpy,
+## torch, MKL, OpenBLAS and oneDNN, and fbgemm's AVX2 code as on any CPU without AVX-512 VNNI: the
+## similarity kernels, the filter, retrieval, losses, geometry, the approximate max(s) and Ray;
+## then the portable maths and the world digests with glibc's maths library limited to x86-64-v2
+## as well (its non-FMA exp, log, sin: numpy's random distributions call them). About 2 minutes.
+ISA_V2 := NPY_DISABLE_CPU_FEATURES="X86_V3 X86_V4 AVX512_ICL AVX512_SPR" ATEN_CPU_CAPABILITY=default \
+	MKL_ENABLE_INSTRUCTIONS=SSE4_2 OPENBLAS_CORETYPE=Nehalem ONEDNN_MAX_CPU_ISA=SSE41 \
+	FBGEMM_ENABLE_INSTRUCTIONS=AVX2
+GLIBC_V2 := GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX512F,-AVX512VL,-AVX512BW,-AVX512DQ,-AVX2,-FMA,-FMA4,-AVX,-BMI2
+V2_TESTS := tests/test_similarity.py tests/test_filter*.py tests/test_retrieval.py tests/test_losses.py \
+	tests/test_geo.py tests/test_maxsearch.py tests/test_distributed.py
+test-v2: $(EXTRAS)
+	$(ISA_V2) $(BIN)/python -m pytest -q $(V2_TESTS)
+	$(ISA_V2) $(GLIBC_V2) $(BIN)/python -m pytest -q tests/test_pmath.py \
+		"tests/test_world_render.py::test_manifest_digests_match_the_generator"
 
 ## make demo: the main job on the built-in defaults
 demo: $(STAMP)
