@@ -178,3 +178,194 @@ def test_a_ray_init_that_hangs_is_cut_at_the_timeout(monkeypatch):
     with pytest.raises(ValueError, match="could not connect to Ray .no answer within 0.5 s"):
         distributed.connect("127.0.0.1:1", timeout_s=0.5)
     assert time.monotonic() - t0 < 5
+
+
+# -- recorded drives: odometry, priors, files outside the folder, NaN --------------------------
+
+
+def _drive(folder, rows, header="image,dx_m,dy_m", meta=None):
+    """A drive of tiny PNGs: ``rows`` are the cells after the image name."""
+    import json
+
+    import numpy as np
+    from PIL import Image
+
+    folder.mkdir(parents=True, exist_ok=True)
+    lines = [header]
+    for t, cells in enumerate(rows):
+        Image.fromarray(np.zeros((8, 16, 3), np.uint8)).save(folder / f"{t:03d}.png")
+        lines.append(",".join([f"{t:03d}.png", *cells]))
+    (folder / "drive.csv").write_text("\n".join(lines) + "\n")
+    if meta is not None:
+        (folder / "drive.json").write_text(json.dumps({"format": "wag-drive", **meta}))
+    return folder
+
+
+def _database(path, e=None):
+    """A tile database file of random unit embeddings on a 16 x 16 grid of 60 m tiles."""
+    import numpy as np
+
+    from wag.geo import LocalFrame, TileGrid
+    from wag.localizer.database import database_meta, save_tile_database
+    from wag.nn import ModelConfig
+
+    grid = TileGrid((0.0, 0.0), 60.0, 16, 16)
+    if e is None:
+        e = np.random.default_rng(0).standard_normal((grid.n_tiles, 16)).astype(np.float32)
+        e /= np.linalg.norm(e, axis=1, keepdims=True)
+    meta = database_meta(
+        grid,
+        LocalFrame(1.3, 103.8),
+        {"name": "test"},
+        {"name": "x", "sha256": "0" * 64},
+        ModelConfig(dim=16).to_dict(),
+        e,
+    )
+    return save_tile_database(path, e, meta)
+
+
+@pytest.mark.parametrize(
+    "header, rows, expected",
+    [
+        ("image,dx_m,dy_m", [["", ""], ["1e300", "0"]], "moves 1e+300 m in one step"),
+        ("image,dx_m,dy_m", [["", ""], ["10", "0"], ["1e7", "0"]], "drive.csv:4: the odometry"),
+        ("image,x_m,y_m", [["-1e308", "0"], ["1e308", "0"]], "moves inf m in one step"),
+    ],
+)
+def test_huge_odometry_in_a_drive_is_refused(header, rows, expected, tmp_path, capsys):
+    """``dx_m=1e300`` gave all-NaN estimates, ``dx_m=1e7`` a latitude of 9044.9."""
+    from wag.localizer import read_drive
+
+    folder = _drive(tmp_path / "d", rows, header)
+    code = main(["localize", str(folder), "--tiles", str(tmp_path / "t.npz")])
+    one_line_error(capsys, code, expected, "more than --max-step-m 1000")
+    if "inf m" in expected:  # an infinite step is refused under any bound
+        with pytest.raises(ValueError, match="moves inf m"):
+            read_drive(folder, max_step_m=1e308)
+    else:  # the bound is what refuses it
+        assert len(read_drive(folder, max_step_m=1e301)) == len(rows)
+    code = main(["localize", str(folder), "--tiles", "t.npz", "--max-step-m", "0"])
+    one_line_error(capsys, code, "--max-step-m 0: give a number of metres > 0")
+
+
+def test_a_drive_with_steps_under_the_bound_reads(tmp_path):
+    from wag.localizer import read_drive
+
+    folder = _drive(tmp_path / "d", [["", ""], ["999", "0"], ["0", "-999"]])
+    assert read_drive(folder).odometry_xy.tolist() == [[999.0, 0.0], [0.0, -999.0]]
+    with pytest.raises(ValueError, match="more than --max-step-m 500"):
+        read_drive(folder, max_step_m=500.0)
+
+
+def _localizer(prior=None, **kw):
+    import numpy as np
+
+    from wag.experiments import make_config
+    from wag.filter.measurement import GaussianModel
+    from wag.localizer import Localizer
+    from wag.localizer.database import load_tile_database
+
+    conf = make_config("chicago-c1", "wag", {"n_particles": 200})
+    db = load_tile_database(kw.pop("tiles"))
+    rng = np.random.default_rng(0)
+    return Localizer(db, None, conf, GaussianModel(0.1), rng, prior, **kw), db
+
+
+def test_huge_odometry_in_a_step_is_refused(tmp_path):
+    """``Localizer.step(odometry_xy=(1e39, 0))`` gave an all-NaN estimate."""
+    import numpy as np
+
+    loc, db = _localizer(tiles=_database(tmp_path / "t.npz"))
+    q = db.embeddings[0]
+    loc.step(embedding=q)
+    for odo in [(1e39, 0.0), (1e7, 0.0), (800.0, 800.0)]:
+        with pytest.raises(ValueError, match=r"more than max_step_m=1000"):
+            loc.step(embedding=q, odometry_xy=odo)
+    est = loc.step(embedding=q, odometry_xy=(900.0, 0.0))
+    assert np.all(np.isfinite(est.xy)) and abs(est.latlon[0]) < 90
+    loc2, _ = _localizer(tiles=tmp_path / "t.npz", max_step_m=5e3)
+    loc2.step(embedding=q)
+    assert np.all(np.isfinite(loc2.step(embedding=q, odometry_xy=(4e3, 0.0)).xy))
+
+
+@pytest.mark.parametrize(
+    "spec, expected",
+    [
+        ("exact:1e9,1e9", "the start (1e+09, 1e+09) m lies 1.41e+09 m outside the map"),
+        ("exact:-1400,480", "lies 1.4e+03 m outside the map (x 0 to 960 m, y 0 to 960 m"),
+        ("gaussian:1e9,0,100", "more than the 1.66e+03 m allowed (a map diagonal + 3 sigma)"),
+        ("gaussian:480,480,1e38", "wider than 10 maps"),
+        ("exact-latlon:80,103.8", "outside the map"),
+    ],
+)
+def test_a_prior_off_the_map_is_refused(spec, expected, tmp_path, capsys):
+    """``--prior exact:1e9,1e9`` gave a latitude of 9044.9."""
+    from wag.localizer import Prior
+
+    tiles = _database(tmp_path / "t.npz")
+    folder = _drive(tmp_path / "d", [["", ""], ["10", "0"]])
+    code = main(["localize", str(folder), "--tiles", str(tiles), "--prior", spec])
+    one_line_error(capsys, code, f"prior {Prior.parse(spec).spec()}: ", expected)
+    assert not (tmp_path / "runs").exists() and not (folder.parent / "runs").exists()
+    with pytest.raises(ValueError, match="outside the map|wider than"):
+        _localizer(Prior.parse(spec), tiles=tiles)
+
+
+def test_priors_on_and_near_the_map_are_taken(tmp_path):
+    from wag.localizer import Prior
+
+    tiles = _database(tmp_path / "t.npz")
+    for spec in ["exact:0,0", "exact:960,480", "exact:-1300,480", "gaussian:-1600,480,100"]:
+        loc, _ = _localizer(Prior.parse(spec), tiles=tiles)
+        assert loc.prior.spec() == Prior.parse(spec).spec()
+
+
+@pytest.mark.parametrize("name", ["../x.png", "/etc/passwd", "sub/../../x.png"])
+def test_a_drive_cannot_name_images_outside_its_folder(name, tmp_path, capsys):
+    import numpy as np
+    from PIL import Image
+
+    Image.fromarray(np.zeros((8, 16, 3), np.uint8)).save(tmp_path / "x.png")
+    folder = _drive(tmp_path / "d", [["", ""], ["10", "0"]])
+    text = (folder / "drive.csv").read_text().replace("001.png", name)
+    (folder / "drive.csv").write_text(text)
+    (folder / "001.png").unlink()
+    code = main(["localize", str(folder), "--tiles", str(tmp_path / "t.npz")])
+    one_line_error(capsys, code, f"drive.csv:3: image {name}: must be a file of the drive's")
+
+
+@pytest.mark.parametrize(
+    "meta, expected",
+    [
+        ({"experiment": "../../etc"}, "experiment '../../etc' is not one of wag's experiments"),
+        ({"seed": "abc"}, "seed 'abc' must be a whole number >= 0"),
+        ({"prior": {"kind": "exact", "xy": [float("nan"), 0.0]}}, "prior {'kind': 'exact'"),
+        ({"prior": {"kind": "gaussian", "mean_xy": [1.0, 2.0]}}, "no 'sigma_m'"),
+        ({"prior": "uniform"}, "prior 'uniform'"),
+        ({"format_version": "x"}, "format_version 'x' is not a whole number"),
+    ],
+)
+def test_a_bad_drive_json_is_one_line(meta, expected, tmp_path, capsys):
+    """A NaN prior in drive.json was a traceback; an experiment named ``../../etc`` was read."""
+    folder = _drive(tmp_path / "d", [["", ""], ["10", "0"]], meta=meta)
+    code = main(["localize", str(folder), "--tiles", str(tmp_path / "t.npz")])
+    one_line_error(capsys, code, "drive.json: ", expected)
+
+
+def test_a_nan_tile_database_whose_checksum_matches_is_one_line(tmp_path, capsys):
+    import numpy as np
+
+    e = np.full((256, 16), 0.25, np.float32)
+    e[[3, 7]] = np.nan
+    tiles = _database(tmp_path / "nan.npz", e)  # its recorded sha256 is of the NaN bytes
+    folder = _drive(tmp_path / "d", [["", ""], ["10", "0"]])
+    code = main(["localize", str(folder), "--tiles", str(tiles)])
+    one_line_error(capsys, code, "2 of its 256 embeddings hold NaN or infinite values (tiles 3, 7)")
+
+
+def test_a_thread_count_below_one_is_refused(tmp_path):
+    from wag.localizer import Localizer
+
+    for bad in [0, -2, 1.5]:
+        with pytest.raises(ValueError, match=f"threads={bad!r}: must be a whole number >= 1"):
+            Localizer.from_files(tmp_path / "t.npz", "trinomial", threads=bad)

@@ -12,6 +12,7 @@ from typing import Any
 
 from wag.config import add_set_option, parse_overrides
 from wag.errors import UserError, check_writable_dir
+from wag.localizer.drive import MAX_STEP_M
 
 #: The port a spawned viewer listens on (Rerun's default).
 VIEWER_PORT = 9876
@@ -59,6 +60,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_set_option(p, "override a setting, e.g. --set n_particles=20000")
     p.add_argument("--steps", type=int, default=None, help="only the first STEPS panoramas")
+    p.add_argument(
+        "--max-step-m",
+        type=float,
+        default=MAX_STEP_M,
+        metavar="METRES",
+        help=f"the longest odometry step accepted (default {MAX_STEP_M:g} m; a longer one is a "
+        "unit or export mistake)",
+    )
     p.add_argument(
         "--batch",
         type=int,
@@ -171,7 +180,9 @@ def cmd_localize(args: argparse.Namespace) -> int:
         raise UserError(f"--threads {args.threads}: must be at least 1")
     if args.seed is not None and args.seed < 0:
         raise UserError(f"--seed {args.seed}: a seed must be >= 0")
-    drive = read_drive(args.drive).truncated(args.steps)
+    if not (0 < args.max_step_m < float("inf")):
+        raise UserError(f"--max-step-m {args.max_step_m:g}: give a number of metres > 0")
+    drive = read_drive(args.drive, args.max_step_m).truncated(args.steps)
     prior = Prior.parse(args.prior) if args.prior else None
     db = load_tile_database(args.tiles)
     out = args.out if args.out is not None else Path("runs") / "localize" / drive.name
@@ -185,6 +196,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     preset = preset or "chicago-c1"
     if prior is None:
         prior = Prior.from_init(meta["prior"]) if "prior" in meta else Prior.uniform()
+    prior.check_on(db.grid, db.frame)  # on the map: before the network is loaded
     seed = args.seed if args.seed is not None else int(meta.get("seed", 0))
     checkpoint = args.checkpoint or db.meta["checkpoint"]["name"]
     with torch_threads(args.threads):
@@ -241,6 +253,7 @@ def _localize(
         overrides=parse_overrides(args.overrides),
         meta={"experiment": drive.name, "n_steps": len(drive)},
         progress=not args.quiet,
+        max_step_m=args.max_step_m,
     )
     print(
         f"wag localize: {len(drive)} panoramas of {drive.folder}, {db.grid.n_tiles:,} tiles "

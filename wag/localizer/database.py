@@ -25,7 +25,8 @@ uncompressed, readable without pickle (``np.load(path, allow_pickle=False)``), h
   (logged as ``world/map`` in Rerun).
 
 The file is written atomically (:func:`wag.io.atomic_path`). A reader refuses a newer
-``format_version`` and any file whose arrays disagree with ``meta``.
+``format_version``, any file whose arrays disagree with ``meta``, and embeddings that are not
+finite (even when their sha256 matches: the file was made from a broken network).
 """
 
 from __future__ import annotations
@@ -175,6 +176,14 @@ def load_tile_database(path: str | Path) -> TileDatabase:
         raise TileDatabaseError(
             f"tile database {path}: the embeddings do not match their recorded sha256 "
             "(corrupted); make it again with `wag embed`"
+        )
+    finite = np.isfinite(e).all(axis=1)
+    if not finite.all():
+        rows = np.flatnonzero(~finite)
+        raise TileDatabaseError(
+            f"tile database {path}: {rows.size} of its {len(e)} embeddings hold NaN or infinite "
+            f"values (tiles {', '.join(map(str, rows[:3]))}{' ...' if rows.size > 3 else ''}); "
+            "make it again with `wag embed`"
         )
     grid = TileGrid.from_dict(meta["grid"])
     f = meta.get("frame")

@@ -17,12 +17,16 @@
   metres of the tile database's east/north frame (used when both are given: exact, no
   conversion).
 
-Every folder file with an image extension must be listed, and every listed file must exist.
+Every folder file with an image extension must be listed, and every listed file must exist
+inside the folder (a name relative to it, without ``..``). No odometry step may be longer than
+``max_step_m`` (:data:`MAX_STEP_M`, 1 km; ``wag localize --max-step-m``): a longer one is a unit
+or export mistake, which would carry the filter off the map.
 Beside it, ``drive.json`` (optional) carries what a drive exported from a synthetic route knows
-(``wag world export-drive``): the experiment and seed it reproduces, its initial distribution
-(``prior``, an experiment ``init``: ``{"kind": "gaussian", "mean_xy": [x, y], "sigma_m": s}``,
-``{"kind": "exact", "xy": [x, y]}`` or ``{"kind": "uniform"}``), the world and its route.
-``wag localize`` takes the prior, the settings and the seeding from it unless told otherwise.
+(``wag world export-drive``): the experiment (one of :data:`wag.experiments.presets.EXPERIMENTS`)
+and seed it reproduces, its initial distribution (``prior``, an experiment ``init``:
+``{"kind": "gaussian", "mean_xy": [x, y], "sigma_m": s}``, ``{"kind": "exact", "xy": [x, y]}``
+or ``{"kind": "uniform"}``, finite numbers), the world and its route. ``wag localize`` takes the
+prior, the settings and the seeding from it unless told otherwise.
 """
 
 from __future__ import annotations
@@ -36,9 +40,11 @@ from typing import Any
 
 import numpy as np
 
-from wag.errors import UserError
+from wag.errors import UserError, is_integer
+from wag.experiments.presets import EXPERIMENTS
 from wag.io import atomic_path, write_json, write_text
 from wag.localizer.panorama import probe_image
+from wag.localizer.prior import Prior
 
 CSV_NAME = "drive.csv"
 JSON_NAME = "drive.json"
@@ -47,6 +53,8 @@ FORMAT_VERSION = 1
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 COLUMNS = ("image", "dx_m", "dy_m", "x_m", "y_m", "heading_deg", "lat", "lon")
 COLUMNS += ("true_x_m", "true_y_m")
+#: The longest odometry step accepted, metres (a car at 130 km/h covers 36 m a second).
+MAX_STEP_M = 1000.0
 _PAIRS = (("dx_m", "dy_m"), ("x_m", "y_m"), ("lat", "lon"), ("true_x_m", "true_y_m"))
 
 
@@ -120,9 +128,18 @@ class Drive:
         )
 
 
-def read_drive(folder: str | Path) -> Drive:
+def long_step(odometry_xy: np.ndarray, max_step_m: float) -> int | None:
+    """The index of the first ``(K, 2)`` odometry row longer than ``max_step_m`` metres (or not
+    finite), or ``None``."""
+    length = np.hypot(*np.asarray(odometry_xy, dtype=np.float64).reshape(-1, 2).T)
+    bad = np.flatnonzero(~(length <= max_step_m))
+    return int(bad[0]) if bad.size else None
+
+
+def read_drive(folder: str | Path, max_step_m: float = MAX_STEP_M) -> Drive:
     """Read and check a drive folder; a problem is a :class:`UserError` naming the file and the
-    line (missing or unlisted images, non-numeric cells, missing columns, an empty folder)."""
+    line (missing or unlisted images, an image outside the folder, non-numeric cells, a step
+    longer than ``max_step_m`` metres, missing columns, an empty folder, a bad ``drive.json``)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise UserError(f"drive {folder}: no such folder")
@@ -143,6 +160,11 @@ def read_drive(folder: str | Path) -> Drive:
         name = row["image"].strip()
         if not name:
             raise UserError(f"{csv_path}:{line}: the image cell is empty")
+        if Path(name).is_absolute() or ".." in Path(name).parts:
+            raise UserError(
+                f"{csv_path}:{line}: image {name}: must be a file of the drive's folder {folder} "
+                "(a name relative to it, without ..); copy the panorama into the folder"
+            )
         path = folder / name
         if not path.is_file():
             raise UserError(f"{csv_path}:{line}: image {name}: no such file in {folder}")
@@ -190,7 +212,16 @@ def read_drive(folder: str | Path) -> Drive:
         odo = np.stack([numbers("dx_m", True), numbers("dy_m", True)], axis=1)[1:]
     else:
         pos = np.stack([numbers("x_m"), numbers("y_m")], axis=1)
-        odo = np.diff(pos, axis=0)
+        with np.errstate(over="ignore"):  # an infinite step is refused below
+            odo = np.diff(pos, axis=0)
+    k = long_step(odo, max_step_m)
+    if k is not None:
+        form = "dx_m,dy_m" if "dx_m" in columns else "x_m,y_m from the previous row"
+        raise UserError(
+            f"{csv_path}:{lines[k + 1]}: the odometry ({form}) moves {np.hypot(*odo[k]):.3g} m "
+            f"in one step, more than --max-step-m {max_step_m:g}; give metres, or raise "
+            "--max-step-m"
+        )
     heading = numbers("heading_deg") if "heading_deg" in columns else None
     latlon = np.stack([numbers("lat"), numbers("lon")], axis=1) if "lat" in columns else None
     if latlon is not None:
@@ -263,8 +294,27 @@ def _read_meta(folder: Path) -> dict[str, Any]:
         raise UserError(f"{path}: not valid JSON ({exc}); fix it or delete it") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise UserError(f"{path}: not a {FORMAT} description; fix it or delete it")
-    if int(meta.get("format_version", 0)) > FORMAT_VERSION:
+    version = meta.get("format_version", 0)
+    if not is_integer(version):
+        raise UserError(f"{path}: format_version {version!r} is not a whole number")
+    if version > FORMAT_VERSION:
         raise UserError(f"{path}: format version {meta['format_version']} is newer than this wag")
+    experiment = meta.get("experiment")
+    if experiment is not None and experiment not in EXPERIMENTS:
+        raise UserError(
+            f"{path}: experiment {experiment!r} is not one of wag's experiments "
+            f"({', '.join(EXPERIMENTS)}); fix it or delete it"
+        )
+    if "seed" in meta and not (is_integer(meta["seed"]) and meta["seed"] >= 0):
+        raise UserError(f"{path}: seed {meta['seed']!r} must be a whole number >= 0")
+    if "prior" in meta:
+        try:
+            Prior.from_init(meta["prior"])
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+            why = str(exc) if not isinstance(exc, KeyError) else f"no {exc}"
+            raise UserError(
+                f"{path}: prior {meta['prior']!r}: {why}; fix it (finite metres) or delete it"
+            ) from None
     return meta
 
 

@@ -26,12 +26,14 @@ from typing import Any
 import numpy as np
 import torch
 
+from wag.errors import UserError, is_integer, is_number
 from wag.experiments.inputs import checkpoint_for, make_measurement
 from wag.experiments.presets import make_config
 from wag.experiments.seeding import filter_rng
 from wag.filter.record import StepCallback
 from wag.filter.tracker import Tracker, init_filter, make_filter
 from wag.localizer.database import TileDatabase, TileDatabaseError, load_tile_database
+from wag.localizer.drive import MAX_STEP_M, long_step
 from wag.localizer.estimate import CONVERGED_MASS, Estimate, make_estimate
 from wag.localizer.panorama import prepare_panorama
 from wag.localizer.prior import Prior
@@ -54,6 +56,8 @@ class Localizer:
             :class:`wag.rerun_log.RerunLogger`), after the metrics collector.
         meta: what the callbacks' ``start`` receives (with the filter's own facts).
         converged_mass: the :attr:`Estimate.converged` threshold.
+        max_step_m: the longest odometry step :meth:`step` accepts, metres (default
+            :data:`wag.localizer.drive.MAX_STEP_M`, 1 km): a longer one is a unit mistake.
     """
 
     def __init__(
@@ -67,6 +71,7 @@ class Localizer:
         callbacks: Sequence[StepCallback] = (),
         meta: dict[str, Any] | None = None,
         converged_mass: float = CONVERGED_MASS,
+        max_step_m: float = MAX_STEP_M,
     ) -> None:
         if model is not None and tuple(model.config.pano_hw) != database.pano_hw:
             raise TileDatabaseError(
@@ -76,6 +81,10 @@ class Localizer:
         self.database, self.model, self.conf = database, model, conf
         self.grid, self.frame = database.grid, database.frame
         self.prior = prior if prior is not None else Prior.uniform()
+        self.prior.check_on(self.grid, self.frame)  # before any particle is drawn
+        if not (is_number(max_step_m) and max_step_m > 0):
+            raise UserError(f"max_step_m={max_step_m!r}: must be a positive number of metres")
+        self.max_step_m = float(max_step_m)
         self.tiles = TileEmbeddings(database.embeddings, dtype=conf["embedding"]["storage_dtype"])
         self.filter = make_filter(self.grid, measurement, conf, rng, callbacks)
         init_filter(self.filter, self.prior.init(self.frame))
@@ -102,6 +111,7 @@ class Localizer:
         progress: bool = False,
         converged_mass: float = CONVERGED_MASS,
         threads: int | None = None,
+        max_step_m: float = MAX_STEP_M,
     ) -> Localizer:
         """A localiser from a database file (``wag embed WORLD CKPT --out tiles.npz``) and the
         checkpoint that made it (a shipped name or a path); a database made by another
@@ -115,6 +125,8 @@ class Localizer:
         one thread embeds a panorama in 3 ms where two take 140 ms, spinning against each other
         (``benchmarks/bench_localize.py``)."""
         if threads is not None:
+            if not (is_integer(threads) and threads >= 1):
+                raise UserError(f"threads={threads!r}: must be a whole number >= 1, or None")
             torch.set_num_threads(int(threads))
         db = load_tile_database(tiles)
         over = dict(overrides or {})
@@ -150,6 +162,7 @@ class Localizer:
             callbacks,
             {**facts, **(meta or {})},
             converged_mass,
+            max_step_m,
         )
 
     # -- the parts of a step ------------------------------------------------------------------
@@ -215,6 +228,12 @@ class Localizer:
                 raise ValueError(
                     f"odometry_xy must be two finite numbers (east, north metres); "
                     f"got {odometry_xy!r}"
+                )
+            if long_step(odo, self.max_step_m) is not None:
+                raise ValueError(
+                    f"odometry_xy={odometry_xy!r}: a step of {np.hypot(*odo):.3g} m, more than "
+                    f"max_step_m={self.max_step_m:g}; give metres since the previous step, or "
+                    "raise max_step_m"
                 )
         truth = None if truth_xy is None else np.asarray(truth_xy, dtype=np.float64).reshape(2)
         if self.t == 0:

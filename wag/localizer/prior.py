@@ -11,6 +11,11 @@ Three kinds, the experiments' initial distributions (:func:`wag.filter.tracker.i
 On the command line (``wag localize --prior``) a prior is written as ``uniform``,
 ``gaussian:X,Y,SIGMA_M``, ``gaussian-latlon:LAT,LON,SIGMA_M``, ``exact:X,Y`` or
 ``exact-latlon:LAT,LON`` (:meth:`Prior.parse`, :meth:`Prior.spec`).
+
+A prior must fit the map (:meth:`Prior.check_on`, which the :class:`~wag.localizer.Localizer`
+calls): its centre at most a map diagonal off it (a Gaussian's, :data:`REACH_SIGMAS` standard
+deviations more), a Gaussian no wider than :data:`WIDEST_MAPS` map diagonals; otherwise no
+particle would reach the map, and the estimates would be numbers far off the Earth.
 """
 
 from __future__ import annotations
@@ -22,13 +27,20 @@ from typing import Any
 import numpy as np
 
 from wag.errors import UserError
-from wag.geo import LocalFrame
+from wag.geo import LocalFrame, TileGrid
 
 KINDS = ("gaussian", "exact", "uniform")
 SPEC_HELP = (
     "uniform | gaussian:X,Y,SIGMA_M | gaussian-latlon:LAT,LON,SIGMA_M | exact:X,Y | "
     "exact-latlon:LAT,LON (X, Y east/north metres of the tile database's frame)"
 )
+#: How far off the map a prior's centre may lie, in map diagonals (the experiments centre their
+#: Gaussian up to 1.3 km from the start, which may be off a small map) ...
+MARGIN_MAPS = 1.0
+#: ... plus this many standard deviations of a Gaussian prior.
+REACH_SIGMAS = 3.0
+#: The widest Gaussian prior, in diagonals of the map (wider: use ``uniform``).
+WIDEST_MAPS = 10.0
 
 
 @dataclass(frozen=True)
@@ -144,8 +156,37 @@ class Prior:
         if not self.latlon:
             return np.asarray(self.center, dtype=np.float64)
         if frame is None:
-            raise ValueError("a lat/lon prior needs a tile database with a lat/lon frame")
+            raise UserError(
+                f"prior {self.spec()}: a lat/lon prior needs a tile database with a lat/lon "
+                "frame; give the centre in metres (gaussian:X,Y,SIGMA_M or exact:X,Y)"
+            )
         return np.asarray(frame.xy_of_latlon(np.asarray([self.center]))[0], dtype=np.float64)
+
+    def check_on(self, grid: TileGrid, frame: LocalFrame | None = None) -> None:
+        """A :class:`UserError` unless the prior fits ``grid``'s map (module doc)."""
+        if self.kind == "uniform":
+            return
+        x, y = self.center_xy(frame)
+        x0, y0, x1, y1 = grid.bounds
+        off_m = math.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1))
+        diagonal_m = math.hypot(x1 - x0, y1 - y0)
+        sigma = float(self.sigma_m) if self.kind == "gaussian" else 0.0
+        reach_m = MARGIN_MAPS * diagonal_m + REACH_SIGMAS * sigma
+        if off_m > reach_m:
+            what = "the start" if self.kind == "exact" else "its centre"
+            raise UserError(
+                f"prior {self.spec()}: {what} ({x:.6g}, {y:.6g}) m lies {off_m:.3g} m outside "
+                f"the map (x {x0:g} to {x1:g} m, y {y0:g} to {y1:g} m of the tile database's "
+                f"frame), more than the {reach_m:.3g} m allowed (a map diagonal"
+                f"{f' + {REACH_SIGMAS:g} sigma' if sigma else ''}); give a position near the "
+                "map, or --prior uniform"
+            )
+        if sigma > WIDEST_MAPS * diagonal_m:
+            raise UserError(
+                f"prior {self.spec()}: sigma {sigma:.3g} m is wider than {WIDEST_MAPS:g} maps "
+                f"({WIDEST_MAPS * diagonal_m:.3g} m), so almost no particle would start on it; "
+                "use --prior uniform"
+            )
 
     def init(self, frame: LocalFrame | None = None) -> dict[str, Any]:
         """The filter's initial distribution (:func:`wag.filter.tracker.init_filter`)."""
