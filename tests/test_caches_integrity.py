@@ -289,3 +289,23 @@ def test_a_flipped_dense_database_block_is_rebuilt(tmp_path, monkeypatch):
     assert calls == [9, 9, 9]  # rebuilt, not read
     dense.dense_database(Aerial(), AerialNet(), 10.0, 10.0, False, folder)
     assert calls == [9, 9, 9]  # and whole again
+
+
+def test_data_verify_reports_a_changed_cache(stand_in, capsys):
+    from wag.cli import main
+    from wag.io import changed_records
+
+    world, route, net, _ = stand_in
+    folder = inputs_mod.route_embeddings(world, route, net, len(route.xy), progress=False).folder
+    root = inputs_mod.cache_root().parent
+    assert changed_records(root) == (4, [])  # 2 panorama and 2 query chunks
+    (chunk,) = folder.glob("query00000-*.npy")
+    e = np.load(chunk)
+    np.save(chunk, -e)  # other unit vectors
+    assert changed_records(root) == (4, [chunk])
+    main(["data", "verify"])
+    out = capsys.readouterr().out
+    assert f"CHANGED  {chunk}: does not match its recorded sha256" in out
+    assert "caches: 4 file(s) checked, 1 changed" in out and "all verified" not in out
+    inputs_mod.route_embeddings(world, route, net, len(route.xy), progress=False)  # rebuilt
+    assert changed_records(root) == (4, [])

@@ -189,6 +189,20 @@ def recorded_sha256(path: str | Path) -> str | None:
     return words[0] if ok else None
 
 
+def changed_records(root: str | Path) -> tuple[int, list[Path]]:
+    """``(files checked, files that do not match their record)`` of every file under ``root``
+    with a :func:`checked_path` record (what ``wag data verify`` reports of the caches)."""
+    checked, changed = 0, []
+    for record in sorted(Path(root).rglob("*.sha256")):
+        path = record.with_name(record.name[: -len(".sha256")])
+        if not path.is_file():
+            continue
+        checked += 1
+        if recorded_sha256(path) != _sha256_read(path):
+            changed.append(path)
+    return checked, changed
+
+
 def read_checked(path: str | Path, load: Callable[[bytes], T], what: str = "cache") -> T | None:
     """``load(bytes of path)`` when ``path`` matches the sha256 recorded beside it; ``None`` when
     it is absent, has no record (written before records were kept), does not match it (replaced

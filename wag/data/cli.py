@@ -77,6 +77,15 @@ def cmd_verify(args: argparse.Namespace) -> int:
             bad += not s.ok
         if not all(s.ok for s in statuses):
             print(f"         make or fetch {e.id} with: {e.command}")
+    if not args.ids:  # the caches' files, against the sha256 recorded beside each
+        from wag.io import changed_records
+
+        checked, changed = changed_records(data_root() / "cache")
+        for path in changed:
+            print(f"CHANGED  {path}: does not match its recorded sha256 (rebuilt on its next use)")
+        if checked:
+            print(f"caches: {checked} file(s) checked, {len(changed)} changed")
+        bad += len(changed)
     if bad:
         print(f"{bad} file(s) missing or corrupt", file=sys.stderr)
         return 1
