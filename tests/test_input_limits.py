@@ -8,6 +8,8 @@ Every case runs small: a few hundred particles, a 16 x 16 grid, no network, no r
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from wag.cli import main
@@ -369,3 +371,71 @@ def test_a_thread_count_below_one_is_refused(tmp_path):
     for bad in [0, -2, 1.5]:
         with pytest.raises(ValueError, match=f"threads={bad!r}: must be a whole number >= 1"):
             Localizer.from_files(tmp_path / "t.npz", "trinomial", threads=bad)
+
+
+# -- an untrusted --manifest -------------------------------------------------------------------
+
+
+def _manifest(tmp_path, files) -> str:
+    import yaml
+
+    entry = {
+        "id": "x",
+        "kind": "reference",
+        "description": "d",
+        "source": "s",
+        "license": "l",
+        "layout": "l",
+        "root": "repo",
+        "required": True,
+        "command": "c",
+        "used_by": [],
+        "files": files,
+    }
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump({"version": 1, "entries": [entry]}))
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    "spec, expected",
+    [
+        ("tempfile:mkdtemp", "field 'digest' is 'tempfile:mkdtemp'; a digest names a public"),
+        ("os:getcwd", "field 'digest' is 'os:getcwd'"),
+        ("wag.cli:main", "not a digest function of wag (defined in wag, no arguments"),
+        ("wag.io:_tmp", "field 'digest' is 'wag.io:_tmp'"),
+        ("wag.nosuch:f", "no such function in wag"),
+        ("wag.errors:os", "not a digest function of wag"),
+    ],
+)
+def test_a_manifest_digest_names_only_wag_digest_functions(spec, expected, tmp_path, capsys):
+    """``digest: tempfile:mkdtemp`` made a folder; any function could be called."""
+    import tempfile
+
+    before = set(Path(tempfile.gettempdir()).iterdir())
+    files = [{"digest": spec, "sha256": None, "size": None}]
+    code = main(["data", "--manifest", _manifest(tmp_path, files), "verify"])
+    one_line_error(capsys, code, expected)
+    made = set(Path(tempfile.gettempdir()).iterdir()) - before
+    assert not [p for p in made if p.name.startswith("tmp") and p.is_dir() and not any(p.iterdir())]
+
+
+@pytest.mark.parametrize("path", ["../../../../etc/shadow", "/etc/shadow", "a/../../b", "~/x"])
+def test_a_manifest_path_stays_inside_its_root(path, tmp_path, capsys):
+    files = [{"path": path, "sha256": None, "size": None}]
+    code = main(["data", "--manifest", _manifest(tmp_path, files), "verify"])
+    one_line_error(capsys, code, f"field 'path' is {path!r}; a path is relative to the entry's")
+
+
+def test_the_shipped_digests_still_verify_their_shape(tmp_path):
+    from wag.data.manifest import load_manifest
+
+    digests = [f.digest for e in load_manifest().entries for f in e.files if f.digest]
+    assert digests and all(d.startswith("wag.world.digest:") for d in digests)
+    files = [{"path": "sub/ok.txt", "sha256": None, "size": None}]
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "ok.txt").write_text("x")
+    from wag.data.manifest import verify_entry
+
+    man = load_manifest(_manifest(tmp_path, files))
+    assert verify_entry(man.entries[0], man)[0].status == "present"

@@ -121,15 +121,20 @@ def test_digest_entry(tree, monkeypatch):
     import sys
     import types
 
-    mod = types.ModuleType("wag_test_digest_mod")
-    mod.sample = lambda: b"rendered sample"
-    monkeypatch.setitem(sys.modules, "wag_test_digest_mod", mod)
+    made = {"bytes": b"rendered sample"}
+
+    def sample() -> bytes:
+        return made["bytes"]
+
+    mod = types.ModuleType("wag.test_digest_mod")  # a digest names a function of wag
+    sample.__module__, mod.sample = mod.__name__, sample
+    monkeypatch.setitem(sys.modules, mod.__name__, mod)
     sha = hashlib.sha256(b"rendered sample").hexdigest()
     e = _entry("x", sha, 15, kind="synthetic")
-    e["files"] = [{"digest": "wag_test_digest_mod:sample", "sha256": sha, "size": 15}]
+    e["files"] = [{"digest": "wag.test_digest_mod:sample", "sha256": sha, "size": 15}]
     man = load_manifest(tree["write"]([e]))
     assert verify_entry(man.entries[0], man)[0].status == "ok"
-    mod.sample = lambda: b"changed generator"
+    made["bytes"] = b"changed generator"
     assert verify_entry(man.entries[0], man)[0].status == "corrupt"
 
 

@@ -24,13 +24,17 @@ Schema (version 1)::
         extra: {}                      # optional free-form facts (training time, metrics, ...)
 
 Loading is strict: an unknown key or a missing field raises :class:`ManifestError` naming the
-entry and the field. Verification only reads files; it never modifies them.
+entry and the field. A manifest given with ``--manifest`` may come from anywhere, so a digest
+may name only a digest function of the ``wag`` package (public, no arguments, ``-> bytes``), and
+a path must stay inside its root (a relative path without ``..``). Verification only reads
+files; it never modifies them.
 """
 
 from __future__ import annotations
 
 import hashlib
 import importlib
+import inspect
 import os
 import re
 from dataclasses import dataclass, field
@@ -61,6 +65,8 @@ ENTRY_OPTIONAL = ("extra",)
 FILE_FIELDS_PATH = ("path", "sha256", "size")
 FILE_FIELDS_DIGEST = ("digest", "sha256", "size")
 _ID_RE = re.compile(r"^[a-z0-9][a-z0-9._-]*$")
+#: A digest: a public function of a module of the wag package.
+_DIGEST_RE = re.compile(r"^wag(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z][A-Za-z0-9_]*$")
 
 
 class ManifestError(ValueError):
@@ -148,7 +154,26 @@ def _parse_file(raw: Any, where: str) -> FileSpec:
         raise ManifestError(
             f"{where}: field 'size' must be a non-negative integer or null; got {size!r}"
         )
-    return FileSpec(path=raw.get("path"), digest=raw.get("digest"), sha256=sha, size=size)
+    digest, path = raw.get("digest"), raw.get("path")
+    if digest is not None and not (isinstance(digest, str) and _DIGEST_RE.match(digest)):
+        raise ManifestError(
+            f"{where}: field 'digest' is {digest!r}; a digest names a public function of wag, "
+            "e.g. wag.world.digest:chicago_sample"
+        )
+    if path is not None and not _inside(path):
+        raise ManifestError(
+            f"{where}: field 'path' is {path!r}; a path is relative to the entry's root (the "
+            "repository or the data root), without .."
+        )
+    return FileSpec(path=path, digest=digest, sha256=sha, size=size)
+
+
+def _inside(path: Any) -> bool:
+    """``path`` is a non-empty relative path that does not climb out (no ``..``)."""
+    if not isinstance(path, str) or not path.strip():
+        return False
+    p = Path(path)
+    return not p.is_absolute() and ".." not in p.parts and not path.startswith("~")
 
 
 def parse_manifest(raw: Any, path: Path) -> Manifest:
@@ -240,11 +265,28 @@ def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
 
 
 def compute_digest(spec: str) -> bytes:
-    """Call the ``module:function`` named by a digest file spec; it returns bytes."""
+    """Call the ``module:function`` named by a digest file spec: a public function defined in
+    the wag package that takes no argument and returns bytes (``-> bytes``), nothing else."""
     mod_name, _, fn_name = spec.partition(":")
-    if not fn_name:
-        raise ManifestError(f"digest {spec!r} must look like 'module:function'")
-    fn = getattr(importlib.import_module(mod_name), fn_name)
+    if not fn_name or not _DIGEST_RE.match(spec):
+        raise ManifestError(
+            f"digest {spec!r} must name a public function of wag, e.g. "
+            "wag.world.digest:chicago_sample"
+        )
+    try:
+        fn = getattr(importlib.import_module(mod_name), fn_name)
+    except (ImportError, AttributeError):
+        raise ManifestError(f"digest {spec!r}: no such function in wag") from None
+    if not (
+        inspect.isfunction(fn)
+        and fn.__module__.split(".")[0] == "wag"
+        and not inspect.signature(fn).parameters
+        and inspect.signature(fn).return_annotation in (bytes, "bytes")
+    ):
+        raise ManifestError(
+            f"digest {spec!r}: not a digest function of wag (defined in wag, no arguments, "
+            "returning bytes)"
+        )
     out = fn()
     if not isinstance(out, (bytes, bytearray)):
         raise ManifestError(f"digest {spec!r} returned {type(out).__name__}, expected bytes")
