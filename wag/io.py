@@ -36,7 +36,7 @@ DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
 
 
 class DiskFullError(UserError, OSError):
-    """The disk filled up while writing a file; nothing was replaced (one-line message)."""
+    """The disk filled up while writing a file; the file was not written (one-line message)."""
 
 
 class CacheError(UserError):
@@ -52,8 +52,9 @@ def disk_full(path: str | Path) -> DiskFullError:
     except OSError:
         free = ""
     return DiskFullError(
-        f"{path}: no space left on the device{free}; nothing was replaced and the partial file "
-        f"is removed: free some space, or write elsewhere, and rerun"
+        f"{path}: no space left on the device{free}; it was not written (any earlier file of "
+        f"that name is intact, the partial one removed): free some space, or write elsewhere, "
+        f"and rerun"
     )
 
 

@@ -26,6 +26,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from wag.errors import UserError
+from wag.io import DISK_FULL, disk_full
 
 #: ``flock`` errors that mean the file system has no locks (some network file systems).
 _NO_LOCKS = (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOTSUP, errno.EINVAL)
@@ -141,12 +142,21 @@ def run_lock(summary: str | Path) -> Iterator[Path]:
     """Hold the lock of the run whose summary is ``summary`` (see the module doc); the lock file
     names this process while held and is removed on exit."""
     path = lock_path(summary)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd = _lock_fd(path)
     try:
-        data = json.dumps(_me()).encode("utf-8")
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, data, 0)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = _lock_fd(path)
+    except OSError as exc:
+        if exc.errno in DISK_FULL:
+            raise disk_full(path) from exc
+        raise
+    try:
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, json.dumps(_me()).encode("utf-8"), 0)
+        except OSError as exc:
+            if exc.errno in DISK_FULL:
+                raise disk_full(path) from exc
+            raise
         yield path
     finally:
         with contextlib.suppress(OSError):
