@@ -157,6 +157,46 @@ def test_tile_database_renders_once_for_several_networks(env, monkeypatch):
     np.testing.assert_array_equal(again["a"], got["a"])
 
 
+def test_demo_renders_each_route_panorama_once_for_every_network(monkeypatch, tmp_path):
+    """``wag demo``'s systems on one route (WAG, the baseline and dead reckoning: two networks):
+    each panorama rendered once at the networks' input size and once at the larger view of the
+    Rerun recording, both networks embedding the same renders; a second demo renders none."""
+    from collections import Counter
+
+    from wag.experiments import inputs as inputs_mod
+    from wag.experiments.cli import DEMO_SYSTEMS
+    from wag.experiments.runner import run_many
+    from wag.world import load_world
+
+    monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))  # nothing cached yet
+    monkeypatch.setattr(inputs_mod, "CHUNK", 4)  # route panoramas rendered 4 at a time
+    world_cls = type(load_world("singapore", seed=0))
+    real = world_cls.render_panorama
+    renders: Counter = Counter()
+
+    def counting(self, xy, size=(64, 256), *args, **kw):
+        renders[(tuple(size), float(xy[0]), float(xy[1]))] += 1
+        return real(self, xy, size, *args, **kw)
+
+    monkeypatch.setattr(world_cls, "render_panorama", counting)
+    small = {"max_steps": 3, "n_particles": 500}
+
+    def demo():
+        return run_many(
+            ["singapore"], DEMO_SYSTEMS, [0], tmp_path / "runs", small, progress=False, log=None
+        )
+
+    assert {o.system for o in demo()} == set(DEMO_SYSTEMS)
+    assert set(renders.values()) == {1}  # none twice
+    nets = {make_config("singapore", s)["system"]["checkpoint"] for s in DEMO_SYSTEMS}
+    hw = {tuple(inputs_mod.checkpoint_for(n)[0].config.pano_hw) for n in nets}
+    assert len(nets) == 2 and len(hw) == 1  # two networks, one input size
+    sizes = Counter(size for size, _, _ in renders)
+    assert sizes == {hw.pop(): 4, inputs_mod.VIEW_HW: 4}  # one chunk of each size
+    renders.clear()
+    assert not any(o.ran for o in demo()) and not renders
+
+
 def test_map_from_the_tile_rendering_equals_the_worlds_map(env, monkeypatch):
     from wag.experiments import inputs as inputs_mod
     from wag.nn import ModelConfig, SiameseNet
