@@ -439,3 +439,41 @@ def test_the_shipped_digests_still_verify_their_shape(tmp_path):
 
     man = load_manifest(_manifest(tmp_path, files))
     assert verify_entry(man.entries[0], man)[0].status == "present"
+
+
+# -- figures --only, export-drive's world -------------------------------------------------------
+
+
+@pytest.mark.parametrize("only", [",", "", " , "])
+def test_figures_only_naming_no_group_is_one_line(only, tmp_path, capsys):
+    """``wag figures --only ,`` did nothing and exited 0."""
+    code = main(["figures", "--only", only, "-o", str(tmp_path / "out"), "--quick"])
+    one_line_error(capsys, code, f"--only {only!r} names no group; give one or more of loss,")
+    assert not (tmp_path / "out").exists()
+
+
+def test_export_drive_lists_each_route_once(tmp_path, capsys):
+    folder = str(tmp_path / "d")
+    code = main(["world", "export-drive", "nosuch", folder])
+    err = one_line_error(capsys, code, "route 'nosuch': no experiment drives it; choose one of")
+    assert err.count("C-1 (--world chicago)") == 1 and "singapore (--world singapore)" in err
+    code = main(["world", "export-drive", "singapore", folder, "--world", "chicago"])
+    err = one_line_error(capsys, code, "route 'singapore' of world 'chicago'")
+    assert err.count("C-2 (--world chicago)") == 1
+    assert not (tmp_path / "d").exists()
+
+
+def test_export_drive_infers_the_world_from_the_route(tmp_path, monkeypatch, capsys):
+    """``wag world export-drive singapore DIR`` assumed the world was chicago."""
+    import json
+
+    from wag.localizer.export import world_of
+
+    assert world_of("singapore") == "singapore" and world_of("C-3") == "chicago"
+    monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
+    folder = tmp_path / "d"
+    argv = ["world", "export-drive", "singapore", str(folder), "--steps", "2", "--size", "8x16"]
+    assert main([*argv, "-q"]) == 0, capsys.readouterr().err
+    meta = json.loads((folder / "drive.json").read_text())
+    assert meta["world"]["preset"] == "singapore" and meta["experiment"] == "singapore"
+    assert "wag embed singapore" in capsys.readouterr().out

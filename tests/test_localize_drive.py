@@ -191,7 +191,7 @@ def test_export_and_embed_refuse_bad_requests(env, tmp_path, capsys):
     root, ckpt, tiles = env
     d, drive, port = str(tmp_path / "d"), str(root / "drive"), _free_port()
     cases = [
-        (["world", "export-drive", "C-9", d], "route 'C-9' of world 'chicago'"),
+        (["world", "export-drive", "C-9", d], "route 'C-9': no experiment drives it"),
         (["world", "export-drive", "singapore", drive, "--world", "singapore"], "holds a drive"),
         (["world", "export-drive", "C-1", d, "--size", "7x9"], "--size '7x9'"),
         (["embed", "singapore", str(ckpt), "--out", str(tmp_path / "t.npy")], "is an .npz file"),

@@ -85,8 +85,15 @@ def run(args: argparse.Namespace) -> int:
     from wag.figures.build import GROUPS, build
 
     groups = (
-        list(GROUPS) if not args.only else [g.strip() for g in args.only.split(",") if g.strip()]
+        list(GROUPS)
+        if args.only is None
+        else [g.strip() for g in args.only.split(",") if g.strip()]
     )
+    if not groups:
+        raise UserError(
+            f"--only {args.only!r} names no group; give one or more of {','.join(GROUPS)}, "
+            "or leave --only out for all"
+        )
     unknown = [g for g in groups if g not in GROUPS]
     if unknown:
         raise UserError(f"--only {args.only}: unknown group(s) {unknown}; valid: {list(GROUPS)}")

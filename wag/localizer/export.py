@@ -39,23 +39,48 @@ def export_bytes(n: int, size: tuple[int, int]) -> int:
     return h * w * (RENDER_BYTES_PER_PIXEL + 3 * (int(n) + CHUNK))
 
 
+def _driven() -> dict[tuple[str, str], str]:
+    """``(world preset, route) -> experiment`` of every route an experiment drives (the first
+    experiment of each: C-1's is ``chicago-c1``, not ``chicago-c1-global``)."""
+    out: dict[tuple[str, str], str] = {}
+    for e in EXPERIMENTS:
+        conf = make_config(e, "wag")
+        out.setdefault((conf["world"]["preset"], conf["route"]), e)
+    return out
+
+
+def _choices(driven: dict[tuple[str, str], str]) -> str:
+    return ", ".join(f"{r} (--world {w})" for w, r in sorted(driven, key=lambda p: (p[1], p[0])))
+
+
+def world_of(route: str) -> str:
+    """The world preset whose experiment drives ``route``, when exactly one does."""
+    driven = _driven()
+    worlds = sorted({w for w, r in driven if r == route})
+    if len(worlds) == 1:
+        return worlds[0]
+    if not worlds:
+        raise UserError(
+            f"route {route!r}: no experiment drives it; choose one of {_choices(driven)}"
+        )
+    raise UserError(f"route {route!r} is in the worlds {worlds}; name one with --world")
+
+
 def experiment_of(world: str, route: str) -> str:
     """The experiment preset that drives ``route`` in world preset ``world``."""
-    drives = {e: make_config(e, "wag") for e in EXPERIMENTS}
-    for e, conf in drives.items():
-        if conf["world"]["preset"] == world and conf["route"] == route:
-            return e
-    pairs = sorted(f"{c['route']} (--world {c['world']['preset']})" for c in drives.values())
+    driven = _driven()
+    if (world, route) in driven:
+        return driven[world, route]
     raise UserError(
         f"route {route!r} of world {world!r}: no experiment drives it; choose one of "
-        + ", ".join(pairs)
+        + _choices(driven)
     )
 
 
 def export_route_drive(
     folder: str | Path,
     route: str,
-    world: str = "chicago",
+    world: str | None = None,
     seed: int = 0,
     world_seed: int = 0,
     steps: int | None = None,
@@ -67,6 +92,7 @@ def export_route_drive(
     """Write ``route`` of the synthetic ``world`` as a drive in ``folder`` (module doc).
 
     Args:
+        world: the route's world preset (default: the one world an experiment drives it in).
         seed: the experiment's seed (odometry noise, initial offset).
         world_seed: the world seed (0: the experiment's default world).
         steps: only the first ``steps`` route points (as ``wag run --set max_steps=...``).
@@ -75,6 +101,7 @@ def export_route_drive(
             a seeded random whole number of columns, its ``heading_deg`` written beside it (the
             localiser rolls it back exactly).
     """
+    world = world or world_of(route)
     experiment = experiment_of(world, route)
     over: dict[str, Any] = {"world": {"seed": int(world_seed)}}
     if steps is not None:

@@ -54,7 +54,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     q.add_argument("route", help="route name: C-1 | C-2 | C-3 (chicago), singapore")
     q.add_argument("folder", help="the drive's folder (new, or without a drive.csv)")
-    q.add_argument("--world", default="chicago", choices=list(PRESETS))
+    q.add_argument(
+        "--world",
+        default=None,
+        choices=list(PRESETS),
+        help="the route's world (default: the one world an experiment drives ROUTE in)",
+    )
     q.add_argument("--seed", type=int, default=0, help="the experiment's seed (odometry noise)")
     q.add_argument("--world-seed", type=int, default=0, help="world seed (default 0)")
     q.add_argument("--steps", type=int, default=None, help="only the first STEPS route points")
@@ -195,14 +200,15 @@ def cmd_export_drive(args) -> int:
     if (Path(folder) / "drive.csv").exists():
         raise UserError(f"{folder} already holds a drive (drive.csv); choose another folder")
     check_data_root()  # the rendered panoramas are cached there
-    from wag.localizer.export import experiment_of, export_route_drive
+    from wag.localizer.export import experiment_of, export_route_drive, world_of
 
-    experiment_of(args.world, args.route)  # a route no experiment drives: before any work
+    world = args.world or world_of(args.route)
+    experiment_of(world, args.route)  # a route no experiment drives: before any work
     t = time.perf_counter()
     drive = export_route_drive(
         folder,
         args.route,
-        world=args.world,
+        world=world,
         seed=args.seed,
         world_seed=args.world_seed,
         steps=args.steps,
@@ -215,6 +221,6 @@ def cmd_export_drive(args) -> int:
         f"wrote {len(drive)} panoramas and drive.csv to {folder} in "
         f"{time.perf_counter() - t:.1f} s ({drive.meta['experiment']}, seed {args.seed}); "
         f"localise it with: wag localize {folder} --tiles TILES.npz (from `wag embed "
-        f"{args.world} {args.checkpoint} --out TILES.npz`)"
+        f"{world} {args.checkpoint} --out TILES.npz`)"
     )
     return 0
