@@ -88,14 +88,20 @@ def _describe(holder: dict) -> str:
     return text
 
 
+def _program() -> str:
+    """``wag`` for the ``wag`` script and ``python -m wag``, else the program's path."""
+    prog = Path(sys.argv[0]) if sys.argv and sys.argv[0] else Path("python")
+    if prog.name == "wag" or (prog.name == "__main__.py" and prog.parent.name == "wag"):
+        return "wag"
+    return str(prog)
+
+
 def _me() -> dict:
     return {
         "pid": os.getpid(),
         "host": socket.gethostname(),
         "started": time.strftime("%Y-%m-%d %H:%M:%S"),
-        "command": " ".join(["wag" if sys.argv[0].endswith("wag") else sys.argv[0], *sys.argv[1:]])[
-            :300
-        ],
+        "command": " ".join([_program(), *sys.argv[1:]])[:300],
     }
 
 
