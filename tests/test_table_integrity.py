@@ -37,6 +37,8 @@ def test_every_unreadable_summary_is_said_and_left_out(tmp_path, capsys):
     p[1].write_text(p[1].read_text()[:40])  # cut short
     p[3].write_text("[1, 2]")  # JSON, not a summary
     p[4].write_bytes(b"\xff\xfe\x00junk")  # not text
+    stale = p[0].with_name(f".{p[0].name}.tmp-k1l2m3.json")  # a killed write's temporary
+    stale.write_bytes(p[0].read_bytes())  # a complete copy: not one more run
     with pytest.warns(SummaryWarning) as caught:
         df = load_summaries(tmp_path)
     assert sorted(df["seed"]) == [0, 2] and len(caught) == 3

@@ -249,6 +249,8 @@ def load_summaries(
     warn = _warn if warn is None else warn
     rows = []
     for path in sorted(runs_dir.glob("*/*-seed*.json")):
+        if path.name.startswith("."):  # a temporary file (wag.io.atomic_path), not a summary
+            continue
         if wanted and path.parent.name not in wanted:
             continue
         s, why = _unreadable(path)
