@@ -3,19 +3,17 @@
 :func:`run_metrics` reduces one run's per-step table to the paper's three numbers; the rest reads
 the runs' JSON summaries back from ``runs/`` and reports the median and range over seeds.
 
-The table hides nothing: a summary that cannot be read is said (:func:`load_summaries`'s
-``warn``, one line per file naming the run to redo), and runs of one (experiment, system) made
-with different settings (:func:`pool_key`: the configuration and the inputs' identity, all but
+The table hides nothing: a summary that cannot be read is said
+(:func:`wag.experiments.summaries.load_summaries`'s ``warn``, one line per file naming the run to
+redo), and runs of one (experiment, system) made with different settings
+(:func:`wag.experiments.summaries.pool_key`: the configuration and the inputs' identity, all but
 the world seed) are never pooled: they are separate rows, numbered, with the settings that
 differ in a note under the table.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import re
-import warnings
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -24,15 +22,13 @@ import numpy as np
 import pandas as pd
 
 from wag.experiments.presets import EXPERIMENTS, PAPER_CHICAGO, PAPER_CITATION, SYSTEMS, paper_value
-
-METRICS = ("average_error_m", "final_error_m", "convergence_step")
-#: ``<system>[-w<N>]-seed<k>``: the name of a run's files.
-_RUN_STEM = re.compile(r"^(?P<system>.+?)(?:-w(?P<world>\d+))?-seed(?P<seed>\d+)$")
-
-
-class SummaryWarning(UserWarning):
-    """A run summary that cannot be read, left out of the table."""
-
+from wag.experiments.summaries import (  # noqa: F401 - read back here, re-exported
+    METRICS,
+    SummaryWarning,
+    load_summaries,
+    pool_key,
+    variant_notes,
+)
 
 METRIC_LABELS = {
     "average_error_m": "average error (m)",
@@ -185,153 +181,6 @@ def format_precision(rows: pd.DataFrame) -> str:
         "fine on: the share of steps the coarse-to-fine stage measured; fine ms: its time a step.",
     ]
     return "\n".join(lines) + "\n"
-
-
-def pool_key(summary: dict[str, Any]) -> str:
-    """What runs must share to be pooled in one row: the hash of the run's configuration and its
-    inputs' identity (checkpoint sha256, world version), all but the world seed (runs in several
-    unseen worlds of a preset, ``--world-seeds``, are pooled)."""
-    from wag.experiments.seeding import config_hash
-
-    conf = json.loads(json.dumps(summary.get("config") or {}, default=str))
-    world = conf.get("world") if isinstance(conf.get("world"), dict) else {}
-    seed = world.pop("seed", None)
-    fp = dict(summary.get("fingerprint") or {})
-    if isinstance(fp.get("world"), str) and seed is not None:  # <preset>-seed<k>-<version>-...
-        fp["world"] = fp["world"].replace(f"-seed{seed}-", "-seed*-", 1)
-    return config_hash(conf, **fp)
-
-
-def _unreadable(path: Path) -> tuple[dict[str, Any] | None, str | None]:
-    """``(summary, None)``, or ``(None, why it is not a run summary)``."""
-    try:
-        s = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        return None, f"unreadable ({exc.strerror or exc})"
-    except UnicodeDecodeError:
-        return None, "not text"
-    except json.JSONDecodeError as exc:
-        return None, f"not valid JSON ({exc.msg}, line {exc.lineno})"
-    if not isinstance(s, dict):
-        return None, "not a run summary (not a JSON object)"
-    missing = [k for k in ("experiment", "system", "seed", "metrics") if k not in s]
-    if missing or not isinstance(s["metrics"], dict):
-        return None, f"not a run summary (no {missing[0] if missing else 'metrics object'})"
-    return s, None
-
-
-def _redo(path: Path) -> str:
-    """The command that makes the run whose summary is ``path`` again."""
-    m = _RUN_STEM.match(path.stem)
-    if m is None:
-        return f"delete {path}"
-    worlds = f" --world-seeds {m['world']}" if m["world"] else ""
-    return (
-        f"redo it with `wag run {path.parent.name} --system {m['system']} --seeds {m['seed']}"
-        f"{worlds} --runs-dir {path.parent.parent} --overwrite`, or delete it"
-    )
-
-
-def _warn(message: str) -> None:
-    warnings.warn(message, SummaryWarning, stacklevel=3)
-
-
-def load_summaries(
-    runs_dir: str | Path,
-    experiments: Iterable[str] | None = None,
-    warn: Callable[[str], None] | None = None,
-) -> pd.DataFrame:
-    """One row per run summary ``runs_dir/<experiment>/<system>-seed<k>.json``, with its
-    :func:`pool_key` (``config_key``). A file of that name that is not a readable summary is
-    left out and said: ``warn(one line)`` per file (default: a :class:`SummaryWarning`)."""
-    runs_dir = Path(runs_dir)
-    wanted = set(experiments) if experiments else None
-    warn = _warn if warn is None else warn
-    rows = []
-    for path in sorted(runs_dir.glob("*/*-seed*.json")):
-        if path.name.startswith("."):  # a temporary file (wag.io.atomic_path), not a summary
-            continue
-        if wanted and path.parent.name not in wanted:
-            continue
-        s, why = _unreadable(path)
-        if s is None:
-            warn(f"{path}: {why}; left out of the table: {_redo(path)}")
-            continue
-        if wanted and s.get("experiment") not in wanted:
-            continue
-        rows.append(
-            {
-                "experiment": s["experiment"],
-                "system": s["system"],
-                "seed": s["seed"],
-                "world_seed": int(((s.get("config") or {}).get("world") or {}).get("seed") or 0),
-                **{k: s["metrics"].get(k) for k in (*METRICS, "converged")},
-                "threshold_m": s["metrics"].get("convergence_threshold_m"),
-                "route_median_rank": s["metrics"].get("route_median_rank"),
-                "loop_s": (s.get("timings_s") or {}).get("loop"),
-                "config_key": pool_key(s),
-                "path": str(path),
-            }
-        )
-    return pd.DataFrame(
-        rows,
-        columns=[
-            "experiment",
-            "system",
-            "seed",
-            "world_seed",
-            *METRICS,
-            "converged",
-            "threshold_m",
-            "route_median_rank",
-            "loop_s",
-            "config_key",
-            "path",
-        ],
-    )
-
-
-def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
-    """``{"a.b": value}`` of nested dicts."""
-    if not isinstance(d, dict):
-        return {prefix.rstrip("."): d}
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        out.update(_flat(v, f"{prefix}{k}."))
-    return out
-
-
-def _settings(path: Any) -> dict[str, Any]:
-    """The flattened configuration and fingerprint of the summary at ``path`` (``{}``: none)."""
-    try:
-        s = json.loads(Path(path).read_text())
-    except (OSError, TypeError, ValueError):
-        return {}
-    conf = dict(s.get("config") or {})
-    if isinstance(conf.get("world"), dict):  # pooled across world seeds
-        conf["world"] = {k: v for k, v in conf["world"].items() if k != "seed"}
-    fp = {k: v for k, v in (s.get("fingerprint") or {}).items() if k != "world"}
-    return {**_flat(conf), **_flat(fp)}
-
-
-def _short(v: Any) -> str:
-    text = json.dumps(v) if not isinstance(v, str) else v
-    return text if len(text) <= 16 else text[:12] + "..."
-
-
-def variant_notes(paths: list[Any], keys: list[str]) -> list[str]:
-    """What differs between runs of one (experiment, system) made with different settings: per
-    variant (one summary path each, with its :func:`pool_key`), ``"n_particles=20003"`` (the
-    first three settings that differ, or the key when none can be told)."""
-    settings = [_settings(p) for p in paths]
-    names = sorted(set().union(*settings)) if settings else []
-    differ = [n for n in names if len({json.dumps(s.get(n), default=str) for s in settings}) > 1]
-    notes = []
-    for s, key in zip(settings, keys, strict=True):
-        parts = [f"{n}={_short(s.get(n))}" for n in differ[:3]]
-        parts += [f"+{len(differ) - 3} more"] if len(differ) > 3 else []
-        notes.append(", ".join(parts) if parts else f"config {key}")
-    return notes
 
 
 def aggregate(df: pd.DataFrame) -> pd.DataFrame:
