@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 
-.PHONY: install test test-avx2 test-v2 lint demo benchmark bench-filter bench-world galleries checkpoints table-styles figures clean
+.PHONY: install test test-avx2 test-v2 lint demo benchmark bench-filter bench-world galleries checkpoints fine-checkpoint table-styles figures clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -126,6 +126,15 @@ checkpoints: $(STAMP)
 	$(BIN)/wag eval-retrieval $(CKPT)/baseline.pt $(CKPT)/trinomial.pt $(CKPT)/triplet.pt $(CKPT)/infonce.pt --json $(CKPT_RUNS)/retrieval.json
 	$(BIN)/python -m wag.nn.manifest_entries --retrieval $(CKPT_RUNS)/retrieval.json
 endif
+
+## make fine-checkpoint: Singapore's fine-stage network (issue 25): multi-baseline trained further
+## with the triplet loss on worlds 1000-1015 of the four styles (the pairs of make checkpoints
+## STYLES=... NAME=multi, cached), validated on world 1900 of each; its manifest entry. Its fine
+## sigma is fitted on those validation worlds on first use (about 30 minutes on 2 shared cores)
+fine-checkpoint: $(STAMP)
+	$(TRAIN) triplet --styles manhattan,seattle,sanfrancisco,chicago --world-seeds 1000-1015 \
+		--out $(CKPT_RUNS)/multi-triplet --set init=multi-baseline --export $(CKPT)/multi-triplet.pt
+	$(BIN)/python -m wag.nn.manifest_entries --only multi-triplet
 
 ## make table-styles: VIGOR's same-area and cross-area table of the shipped networks on every
 ## style and Singapore (docs/vigor_protocols.md; about 6 minutes)

@@ -615,9 +615,10 @@ def build_singapore(out_dir: Path, quick: bool, runs_dir: Path, train: bool = Tr
     from wag.figures import data as fd
     from wag.figures.tables import sing_acc_frame
 
-    summaries = fd.ensure_runs(
-        ["singapore"], ["wag", "baseline", "no-trinomial", "odometry"], runs_dir, quick
-    )
+    # the fine stage embeds crops with a real network: full mode only (quick mode's similarity
+    # is synthetic)
+    systems = ["wag", "baseline", "no-trinomial", "odometry"] + ([] if quick else ["wag-fine"])
+    summaries = fd.ensure_runs(["singapore"], systems, runs_dir, quick)
     paths = [
         _save(fig, out_dir, name)
         for name, fig in singapore_figures(summaries, runs_dir, quick).items()

@@ -19,6 +19,7 @@ SYSTEM_NAMES = {
     "wag": "WAG",
     "no-trinomial": "WAG without trinomial",
     "odometry": "Dead reckoning (odometry alone, the floor)",
+    "wag-fine": "WAG + fine stage (coarse-to-fine, ours)",
 }
 
 
@@ -105,7 +106,7 @@ def sing_acc_frame(agg: pd.DataFrame) -> pd.DataFrame:
             RANK_COLUMN: "n/a",
         }
     ]
-    for system in ("baseline", "wag", "no-trinomial", "odometry"):
+    for system in ("baseline", "wag", "wag-fine", "no-trinomial", "odometry"):
         hit = have[have["system"] == system]
         if not len(hit):
             continue

@@ -2,6 +2,7 @@
 
     python -m wag.nn.manifest_entries [--retrieval runs/train/retrieval.json]
     python -m wag.nn.manifest_entries --name multi --retrieval runs/train/multi-styles.json
+    python -m wag.nn.manifest_entries --only multi-triplet
 
 Reads the shipped checkpoints (sha256, size, training time, configuration, validation
 history) and, if given, the retrieval table written by ``wag eval-retrieval --json``, and
@@ -54,6 +55,12 @@ for _tag, (_styles, _seeds) in STYLE_NETWORKS.items():
         f"--set init=wag/checkpoints/{_tag}-baseline.pt "
         f"--export wag/checkpoints/{_tag}-trinomial.pt"
     )
+#: Singapore's fine-stage network (issue 25): the triplet loss on the four styles' worlds
+COMMANDS["multi-triplet"] = (
+    "make fine-checkpoint  # = wag train triplet --styles manhattan,seattle,sanfrancisco,chicago "
+    "--world-seeds 1000-1015 --out runs/train/multi-triplet --set init=multi-baseline "
+    "--export wag/checkpoints/multi-triplet.pt"
+)
 _WORLDS = (
     "on positive pairs of 32 synthetic Chicago worlds (seeds 1000-1031, difficulty 0.6-1.4, one "
     "fresh aerial and ground capture per sample), validated on worlds 1900-1901: never on an "
@@ -86,6 +93,12 @@ DESCRIPTIONS = {
     "multi-trinomial": (
         "multi-baseline trained further with the trinomial loss (paper Eq. 1-2) on positive and "
         "semi-positive pairs of the same four-style worlds: WAG's network in Singapore."
+    ),
+    "multi-triplet": (
+        "multi-baseline trained further with the soft-margin triplet loss on the same four-style "
+        "worlds (the schedule of Chicago's triplet network): the network of Singapore's fine "
+        "stage (wag-fine), whose similarity peaks at the agent; its fine sigma is fitted on the "
+        "four styles' validation worlds."
     ),
     "cross-baseline": (
         "VIGOR's cross-area protocol: the binomial network trained on two styles only "
@@ -238,9 +251,18 @@ def main(argv: list[str] | None = None) -> int:
         choices=sorted(STYLE_NETWORKS),
         help="the multi-style pair NAME-baseline, NAME-trinomial instead of the Chicago networks",
     )
+    ap.add_argument(
+        "--only",
+        nargs="+",
+        default=None,
+        choices=sorted(COMMANDS),
+        help="just these networks' entries (e.g. multi-triplet)",
+    )
     args = ap.parse_args(argv)
     retrieval = json.loads(Path(args.retrieval).read_text()) if args.retrieval else None
     names = NETWORKS if args.name is None else (f"{args.name}-baseline", f"{args.name}-trinomial")
+    if args.only:
+        names = tuple(args.only)
     entries = [entry_for(n, retrieval) for n in names]
     path = default_manifest_path()
     write_text(path, replace_entries(path.read_text(), entries))
