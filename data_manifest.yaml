@@ -1872,3 +1872,196 @@ entries:
             recall_1: 0.018
             recall_10: 0.224
             median_rank: 30.5
+  - id: ckpt-multi-triplet
+    kind: checkpoint
+    description: 'multi-baseline trained further with the soft-margin triplet loss on the same four-style worlds (the
+      schedule of Chicago''s triplet network): the network of Singapore''s fine stage (wag-fine), whose similarity
+      peaks at the agent; its fine sigma is fitted on the four styles'' validation worlds.'
+    source: Trained in this repository on the synthetic world (no external data or weights).
+    license: Same as wag.
+    layout: 'wag/checkpoints/multi-triplet.pt: torch.save dict (format wag-siamese v1: model_config, state_dict, payload_sha256,
+      meta)'
+    root: repo
+    required: true
+    command: 'make fine-checkpoint  # = wag train triplet --styles manhattan,seattle,sanfrancisco,chicago --world-seeds
+      1000-1015 --out runs/train/multi-triplet --set init=multi-baseline --export wag/checkpoints/multi-triplet.pt'
+    used_by:
+    - wag.nn.load_checkpoint
+    - wag embed
+    - wag eval-retrieval
+    - experiments
+    - notebooks
+    files:
+    - path: wag/checkpoints/multi-triplet.pt
+      sha256: 4f2f4683d4909fe0fb26427b135db2239d58e86843c8d23891b2ba0fdfd2d735
+      size: 1474037
+    extra:
+      preset: triplet
+      epochs: 6
+      epochs_total: 22
+      train_seconds: 1061.8
+      n_train: 32768
+      model:
+        backbone: small
+        channels:
+        - 32
+        - 48
+        - 64
+        - 64
+        heads: 8
+        dim: 128
+        aerial_px: 64
+        pano_hw:
+        - 32
+        - 128
+      loss: triplet
+      parameters: 358216
+      torch: 2.13.0+cpu
+      final_validation:
+        val_loss: 0.0089
+        val_pos_r1: 0.5078
+        val_pos_r5: 0.875
+        val_pos_sim: 0.8406
+        val_semi_r1: 0.0996
+        val_semi_r5: 0.3242
+        val_semi_sim: 0.5938
+      train_worlds:
+      - preset: manhattan
+        seed: 1000
+      - preset: manhattan
+        seed: 1001
+      - preset: manhattan
+        seed: 1002
+      - preset: manhattan
+        seed: 1003
+      - preset: manhattan
+        seed: 1004
+      - preset: manhattan
+        seed: 1005
+      - preset: manhattan
+        seed: 1006
+      - preset: manhattan
+        seed: 1007
+      - preset: manhattan
+        seed: 1008
+      - preset: manhattan
+        seed: 1009
+      - preset: manhattan
+        seed: 1010
+      - preset: manhattan
+        seed: 1011
+      - preset: manhattan
+        seed: 1012
+      - preset: manhattan
+        seed: 1013
+      - preset: manhattan
+        seed: 1014
+      - preset: manhattan
+        seed: 1015
+      - preset: seattle
+        seed: 1000
+      - preset: seattle
+        seed: 1001
+      - preset: seattle
+        seed: 1002
+      - preset: seattle
+        seed: 1003
+      - preset: seattle
+        seed: 1004
+      - preset: seattle
+        seed: 1005
+      - preset: seattle
+        seed: 1006
+      - preset: seattle
+        seed: 1007
+      - preset: seattle
+        seed: 1008
+      - preset: seattle
+        seed: 1009
+      - preset: seattle
+        seed: 1010
+      - preset: seattle
+        seed: 1011
+      - preset: seattle
+        seed: 1012
+      - preset: seattle
+        seed: 1013
+      - preset: seattle
+        seed: 1014
+      - preset: seattle
+        seed: 1015
+      - preset: sanfrancisco
+        seed: 1000
+      - preset: sanfrancisco
+        seed: 1001
+      - preset: sanfrancisco
+        seed: 1002
+      - preset: sanfrancisco
+        seed: 1003
+      - preset: sanfrancisco
+        seed: 1004
+      - preset: sanfrancisco
+        seed: 1005
+      - preset: sanfrancisco
+        seed: 1006
+      - preset: sanfrancisco
+        seed: 1007
+      - preset: sanfrancisco
+        seed: 1008
+      - preset: sanfrancisco
+        seed: 1009
+      - preset: sanfrancisco
+        seed: 1010
+      - preset: sanfrancisco
+        seed: 1011
+      - preset: sanfrancisco
+        seed: 1012
+      - preset: sanfrancisco
+        seed: 1013
+      - preset: sanfrancisco
+        seed: 1014
+      - preset: sanfrancisco
+        seed: 1015
+      - preset: chicago
+        seed: 1000
+      - preset: chicago
+        seed: 1001
+      - preset: chicago
+        seed: 1002
+      - preset: chicago
+        seed: 1003
+      - preset: chicago
+        seed: 1004
+      - preset: chicago
+        seed: 1005
+      - preset: chicago
+        seed: 1006
+      - preset: chicago
+        seed: 1007
+      - preset: chicago
+        seed: 1008
+      - preset: chicago
+        seed: 1009
+      - preset: chicago
+        seed: 1010
+      - preset: chicago
+        seed: 1011
+      - preset: chicago
+        seed: 1012
+      - preset: chicago
+        seed: 1013
+      - preset: chicago
+        seed: 1014
+      - preset: chicago
+        seed: 1015
+      val_worlds:
+      - preset: manhattan
+        seed: 1900
+      - preset: seattle
+        seed: 1900
+      - preset: sanfrancisco
+        seed: 1900
+      - preset: chicago
+        seed: 1900
+      retrieval_command: wag eval-styles wag/checkpoints/multi-triplet.pt (the test region of every style's world
+        0 and all of Singapore, 500 queries of each kind, query seed 0; docs/vigor_protocols.md)

@@ -136,7 +136,15 @@ def test_each_experiment_uses_its_networks():
     }
     picked = make_config("singapore", "wag", {"system": {"checkpoint": "trinomial"}})
     assert picked["system"]["checkpoint"] == "trinomial"
-    for name in ("multi-baseline", "multi-trinomial"):
+    # the fine stage's network too: Chicago's triplet network in Chicago, the four styles' one in
+    # Singapore (issue 25), and --set still wins
+    assert make_config("chicago-c1", "wag-fine")["system"]["fine"]["checkpoint"] == "triplet"
+    sg_fine = make_config("singapore", "wag-fine")["system"]
+    assert sg_fine["checkpoint"] == "multi-trinomial"
+    assert sg_fine["fine"]["checkpoint"] == "multi-triplet"
+    over = {"system": {"fine": {"checkpoint": "triplet"}}}
+    assert make_config("singapore", "wag-fine", over)["system"]["fine"]["checkpoint"] == "triplet"
+    for name in ("multi-baseline", "multi-trinomial", "multi-triplet"):
         styles = train_styles(load_checkpoint(name, device="cpu")[1])
         assert set(styles) == {"manhattan", "seattle", "sanfrancisco", "chicago"}, styles
     for name in ("cross-baseline", "cross-trinomial"):

@@ -96,12 +96,18 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
 }
 
 #: Which network plays each role in an experiment (issue 13). A system names a role,
-#: ``trinomial`` (WAG's network) or ``baseline`` (the binomial one); Chicago keeps the networks
-#: trained on Chicago's worlds, and Singapore, a city of another style, uses the networks trained
-#: on the four VIGOR-like styles (``wag train --styles manhattan,seattle,sanfrancisco,chicago``),
-#: none of them Singapore. ``--set system.checkpoint=...`` still picks any network.
+#: ``trinomial`` (WAG's network), ``baseline`` (the binomial one) or, for the fine stage
+#: (``system.fine.checkpoint``), ``triplet``; Chicago keeps the networks trained on Chicago's
+#: worlds, and Singapore, a city of another style, uses the networks trained on the four
+#: VIGOR-like styles (``wag train --styles manhattan,seattle,sanfrancisco,chicago``), none of them
+#: Singapore, its fine stage included (``multi-triplet``, issue 25). ``--set
+#: system.checkpoint=...`` and ``--set system.fine.checkpoint=...`` still pick any network.
 EXPERIMENT_NETWORKS: dict[str, dict[str, str]] = {
-    "singapore": {"trinomial": "multi-trinomial", "baseline": "multi-baseline"},
+    "singapore": {
+        "trinomial": "multi-trinomial",
+        "baseline": "multi-baseline",
+        "triplet": "multi-triplet",
+    },
 }
 
 #: The systems compared: checkpoint and measurement model (the ``system`` key of a config).
@@ -263,6 +269,9 @@ def make_config(
     )
     # only the systems that have them carry these keys (see the module doc)
     conf["system"].update(copy.deepcopy(optional))
+    if "fine" in conf["system"]:
+        fine = conf["system"]["fine"]
+        fine["checkpoint"] = roles.get(fine["checkpoint"], fine["checkpoint"])
     conf = merge(conf, overrides, where="--set")
     conf = {"experiment": experiment, **conf}
     conf["system"] = {"name": system, **conf["system"]}

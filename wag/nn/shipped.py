@@ -20,6 +20,8 @@ SHIPPED = (
     # cross-area protocol's pair, trained on two styles (manhattan, seattle) only
     "multi-baseline",
     "multi-trinomial",
+    # issue 25: Singapore's fine-stage network (the triplet loss on the same four styles)
+    "multi-triplet",
     "cross-baseline",
     "cross-trinomial",
 )
