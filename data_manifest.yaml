@@ -970,112 +970,6 @@ entries:
     - path: wag/experiments/measurement_fits.json
       sha256: 482e37d3bb99751fe9cdb9dc0f55e26a589cc99df9ccd21de7fe643cb507f36a
       size: 4991
-  - id: reference-figures
-    kind: reference
-    description: Reference set of the paper's figures and tables reproduced from the project's own full runs (10 seeds
-      per experiment, shipped checkpoints), shown in the README and compared against by readers of the notebooks.
-    source: wag figures in full mode over runs/ from `wag run all --system all --seeds 0-9`, published as small palette
-      PNGs and Markdown tables.
-    license: Same as the repository (MIT); generated, no third-party imagery.
-    layout: docs/fig_<paper figure>.png and docs/table_<paper table>.md
-    root: repo
-    required: true
-    command: wag run all --system all --seeds 0-9 --no-rerun && wag figures -o reports --runs-dir runs --no-train
-      --publish docs
-    used_by:
-    - README.md
-    - notebooks/
-    files:
-    - path: docs/fig_bam.png
-      sha256: 8009a582e1264e0f11591c07ade49b5d2d0f8f35a53b81dc0ec1c33dc29ae5ba
-      size: 293223
-    - path: docs/fig_base_meas_model.png
-      sha256: ede1bef19bd7e91bd8d63e8901d5147334ca8c3135aaa6ac25f6be13b4b7edcb
-      size: 17624
-    - path: docs/fig_computation.png
-      sha256: 86a8990e9a54454126a884835b0dfdd42a0c093d6b32debfa24aa593e3fe2c3d
-      size: 46186
-    - path: docs/fig_err_conv.png
-      sha256: 8719a888edb4e7b5d1e3d851f959d428f1c04a87bd07b4a1d98f36766e6700f3
-      size: 19968
-    - path: docs/fig_err_paths.png
-      sha256: 8e09e0e3432965eeb6071bea6828fa61b538c66ec564b946d8406e43474aa1e1
-      size: 40501
-    - path: docs/fig_exp_pf.png
-      sha256: 45c6997d7cd8e712735b637c9ea3dd87d5ad4f642a1800a68cd93921f8ba1ef6
-      size: 209663
-    - path: docs/fig_frontier.png
-      sha256: 42f9001d4e66648a5993810ffaabf2393e9da50d3e0a081798704a5ecc05a89b
-      size: 35091
-    - path: docs/fig_meas_goodness_of_fit.png
-      sha256: 47230985efcec0f4d1102c6003f1499fc5bb5689f444ec25ab2a77604c2e10bd
-      size: 26111
-    - path: docs/fig_mse_conv.png
-      sha256: 59cc364c3a430d6e05ee9da8a7eb190b64439c932588c90927188dd65e69dc38
-      size: 27342
-    - path: docs/fig_offsets.png
-      sha256: 02633c101f153c11cc5b1d0bb30984abe6a3686533cfb47af072f5731040eb7c
-      size: 50107
-    - path: docs/fig_our_meas_model.png
-      sha256: df1f2e8273ec5cd2b1a180826fd78eb87ba206f4004034eaa45d9de1ae4ea4e1
-      size: 14306
-    - path: docs/fig_path.png
-      sha256: 7e64f721651b3f101d31688af4507bfde771d78c7d58d7cb3fff1cb97e59e621
-      size: 168306
-    - path: docs/fig_pf_grid.png
-      sha256: eaf34ea58a0da868d87637222e0b3991091f635dd20c9b662f5605b9a12a7db3
-      size: 65302
-    - path: docs/fig_retrieval_trinomial.png
-      sha256: 9313302c768f72d169c997e45b435ac35eaf273e5537103702dfa5d56a91327a
-      size: 277914
-    - path: docs/fig_scale.png
-      sha256: e670fe4f9977e8139f43d170e25f51e1f576ccdf0d62e743ddc1e401ee96b627
-      size: 34590
-    - path: docs/fig_sensitivity.png
-      sha256: c258efeb24b1b5397dd2d991261c4e474520be42334201ac082b50a5f0d5e6bd
-      size: 32719
-    - path: docs/fig_sing_path.png
-      sha256: acbabc19800df555604bbc5cff880ed2e75c8cec80048042d24e65226114fa19
-      size: 189044
-    - path: docs/fig_storage.png
-      sha256: 366448c128b6c862144d75e6e0a0c4934e098c2bbb5bf9d95a1a5728b2531236
-      size: 25283
-    - path: docs/fig_vig_conv.png
-      sha256: c584cdbf80c57a4aa382b5f7994b778b98b9b7a553abd7e86f1a7b2cb050d75b
-      size: 17599
-    - path: docs/table_compute.md
-      sha256: d552d470834fbf672ef9c75c25154ee25678515afa0944ff7e185bceb4c1091e
-      size: 930
-    - path: docs/table_frontier.md
-      sha256: 6c95bd833b62b0af7a9164d7a9e53a424acedf08ddb5941abc45c7b5e47511fb
-      size: 2165
-    - path: docs/table_ivf.md
-      sha256: 32d9249c687ac03d708f2a71eb75b15d42aee73327c5139625c2727dd80bcc97
-      size: 384
-    - path: docs/table_measurement_fit.md
-      sha256: a6d54fa2e5575c521d21f183ab829a48002d7adce5e355a4083af34c99ec6b1b
-      size: 813
-    - path: docs/table_offsets.md
-      sha256: 0d072253a4516d87c7cb024bfcd6f25942e356a6b0da8c1f777261f7e95968ca
-      size: 870
-    - path: docs/table_pf_grid.md
-      sha256: a42e73ff6d8d265554a38db4956506ad4cdd4057bf89b9d2a1465095a763acf9
-      size: 709
-    - path: docs/table_retrieval.md
-      sha256: 90db343f36f865d826c2ef1a6ebef5c1d526d00cf99361a9ff362dccded18f5b
-      size: 1259
-    - path: docs/table_scale.md
-      sha256: e9babb20e16669b41233cb3929da99e3814f9f3172e3607c888de836322756b8
-      size: 1580
-    - path: docs/table_sensitivity.md
-      sha256: 4b3f21205e41a9d0fd0035801006acfc48e5cf9c7d815a0294bf7b1fc8e1fc8b
-      size: 1729
-    - path: docs/table_sing_acc.md
-      sha256: e3c9782f6c9e5b1c62a630dc446f71e9223fc1b3c916d01a3dd9769889edb59b
-      size: 735
-    - path: docs/table_summary_results.md
-      sha256: abb873f065c157141d6ebbc8d91892c286485816b377ab990425565abddcde58
-      size: 1969
   - id: reference-styles
     kind: reference
     description: VIGOR's same-area and cross-area protocols on the synthetic city styles (issue 13) - R@1 / R@10 /
@@ -2065,3 +1959,109 @@ entries:
         seed: 1900
       retrieval_command: wag eval-styles wag/checkpoints/multi-triplet.pt (the test region of every style's world
         0 and all of Singapore, 500 queries of each kind, query seed 0; docs/vigor_protocols.md)
+  - id: reference-figures
+    kind: reference
+    description: Reference set of the paper's figures and tables reproduced from the project's own full runs (10 seeds
+      per experiment, shipped checkpoints), shown in the README and compared against by readers of the notebooks.
+    source: wag figures in full mode over runs/ from `wag run all --system all --seeds 0-9`, published as small palette
+      PNGs and Markdown tables.
+    license: Same as the repository (MIT); generated, no third-party imagery.
+    layout: docs/fig_<paper figure>.png and docs/table_<paper table>.md
+    root: repo
+    required: true
+    command: wag run all --system all --seeds 0-9 --no-rerun && wag figures -o reports --runs-dir runs --no-train
+      --publish docs
+    used_by:
+    - README.md
+    - notebooks/
+    files:
+    - path: docs/fig_bam.png
+      sha256: a1683d2137c9be79d30fe89bf8d609fcc060a297626d41f8d23db1a0343d42d9
+      size: 293139
+    - path: docs/fig_base_meas_model.png
+      sha256: ede1bef19bd7e91bd8d63e8901d5147334ca8c3135aaa6ac25f6be13b4b7edcb
+      size: 17624
+    - path: docs/fig_computation.png
+      sha256: 86a8990e9a54454126a884835b0dfdd42a0c093d6b32debfa24aa593e3fe2c3d
+      size: 46186
+    - path: docs/fig_err_conv.png
+      sha256: ee2c0b467c21267856b3b71d2b763734e305c4293d05a3b4a4d3d3d76fd3f23c
+      size: 33582
+    - path: docs/fig_err_paths.png
+      sha256: 6a65101b988df5e5a4d61e1e8aca41b8a347b886bc0e24060b2d50318361bdc8
+      size: 76658
+    - path: docs/fig_exp_pf.png
+      sha256: 624aca1cfeceabe88b71d74dcfc194cb7adb2822245e827058208af4ae558325
+      size: 209848
+    - path: docs/fig_frontier.png
+      sha256: 42f9001d4e66648a5993810ffaabf2393e9da50d3e0a081798704a5ecc05a89b
+      size: 35091
+    - path: docs/fig_meas_goodness_of_fit.png
+      sha256: 47230985efcec0f4d1102c6003f1499fc5bb5689f444ec25ab2a77604c2e10bd
+      size: 26111
+    - path: docs/fig_mse_conv.png
+      sha256: ec033ec17ef40b5851f73bd2e8de00e20a8095614849229ec76ce87a6a1e1ed2
+      size: 27982
+    - path: docs/fig_offsets.png
+      sha256: 02633c101f153c11cc5b1d0bb30984abe6a3686533cfb47af072f5731040eb7c
+      size: 50107
+    - path: docs/fig_our_meas_model.png
+      sha256: df1f2e8273ec5cd2b1a180826fd78eb87ba206f4004034eaa45d9de1ae4ea4e1
+      size: 14306
+    - path: docs/fig_path.png
+      sha256: f95b19e9764ed707d986698f480e4687568f9cb6abc88abd92175d722d8cf077
+      size: 168310
+    - path: docs/fig_pf_grid.png
+      sha256: cdce526c823c4c92019195699ceeb31f0041930f64df8bb75256d9a7cd87057d
+      size: 65301
+    - path: docs/fig_retrieval_trinomial.png
+      sha256: 9313302c768f72d169c997e45b435ac35eaf273e5537103702dfa5d56a91327a
+      size: 277914
+    - path: docs/fig_scale.png
+      sha256: e670fe4f9977e8139f43d170e25f51e1f576ccdf0d62e743ddc1e401ee96b627
+      size: 34590
+    - path: docs/fig_sensitivity.png
+      sha256: c258efeb24b1b5397dd2d991261c4e474520be42334201ac082b50a5f0d5e6bd
+      size: 32719
+    - path: docs/fig_sing_path.png
+      sha256: 9eb9ebeff9f05e2435070606654144c8cc359c394962c280205b5aae0bc13343
+      size: 189059
+    - path: docs/fig_storage.png
+      sha256: 366448c128b6c862144d75e6e0a0c4934e098c2bbb5bf9d95a1a5728b2531236
+      size: 25283
+    - path: docs/fig_vig_conv.png
+      sha256: 1186cec35ae7d5b69542de9d8287808e62156a00304326fce3cbada5d1c1d7ae
+      size: 33148
+    - path: docs/table_compute.md
+      sha256: d552d470834fbf672ef9c75c25154ee25678515afa0944ff7e185bceb4c1091e
+      size: 930
+    - path: docs/table_frontier.md
+      sha256: 6c95bd833b62b0af7a9164d7a9e53a424acedf08ddb5941abc45c7b5e47511fb
+      size: 2165
+    - path: docs/table_ivf.md
+      sha256: 32d9249c687ac03d708f2a71eb75b15d42aee73327c5139625c2727dd80bcc97
+      size: 384
+    - path: docs/table_measurement_fit.md
+      sha256: a6d54fa2e5575c521d21f183ab829a48002d7adce5e355a4083af34c99ec6b1b
+      size: 813
+    - path: docs/table_offsets.md
+      sha256: 0d072253a4516d87c7cb024bfcd6f25942e356a6b0da8c1f777261f7e95968ca
+      size: 870
+    - path: docs/table_pf_grid.md
+      sha256: 2a3c1d3af9ff5ff33fbb5f31d0938201c58fb9911c735eea909ed52edada362e
+      size: 710
+    - path: docs/table_retrieval.md
+      sha256: 90db343f36f865d826c2ef1a6ebef5c1d526d00cf99361a9ff362dccded18f5b
+      size: 1259
+    - path: docs/table_scale.md
+      sha256: e9babb20e16669b41233cb3929da99e3814f9f3172e3607c888de836322756b8
+      size: 1580
+    - path: docs/table_sensitivity.md
+      sha256: 4b3f21205e41a9d0fd0035801006acfc48e5cf9c7d815a0294bf7b1fc8e1fc8b
+      size: 1729
+    - path: docs/table_sing_acc.md
+      sha256: ff5861eed295aa061da984a59e2505bb3db44e0157b7a05bf42ea6922d467430
+      size: 824
+    - path: docs/table_summary_results.md
+      sha256: 650348d37fcf88688db486eea52237489559f1c1b9eeb421de3330fc834ee21e
+      size: 1969
