@@ -171,3 +171,51 @@ def test_the_generator_calls_no_cpu_dependent_function():
         c for p in sorted(root.glob("*.py")) if p.name not in _SKIP for c in _cpu_dependent_calls(p)
     ]
     assert not found, f"use wag.world.pmath instead: {found}"
+
+
+def test_the_scalar_path_gives_the_array_paths_bits():
+    """Python numbers take a pure-Python path (the generator calls these on scalars thousands of
+    times); it must give the same bits as the array path, special values included."""
+    rng = np.random.default_rng(4)
+    xs = np.concatenate(
+        [
+            rng.uniform(-50, 50, 3000),
+            rng.uniform(-3000, 3000, 1000),
+            np.exp(rng.uniform(-700, 700, 1000)),
+            [0.0, -0.0, 1.0, -1.0, 709.78, 710.0, -745.0, -746.0, math.pi / 2, math.inf],
+            [-math.inf, math.nan, 1e-310, 5e-324],
+        ]
+    )
+    ys = rng.permutation(xs)
+
+    def same(a, b) -> bool:
+        return (math.isnan(a) and math.isnan(b)) or (
+            a == b and math.copysign(1, a) == math.copysign(1, b)
+        )
+
+    with np.errstate(all="ignore"):
+        arrays = {
+            "exp": pm.exp(xs),
+            "sin": pm.sin(xs),
+            "cos": pm.cos(xs),
+            "tan": pm.tan(xs),
+            "log": pm.log(np.abs(xs)),
+            "power": pm.power(np.abs(xs), 1.37),
+            "arctan2": pm.arctan2(ys, xs),
+            "hypot": pm.hypot(xs, ys),
+        }
+    for k, (x, y) in enumerate(zip(xs.tolist(), ys.tolist())):
+        got = {
+            "exp": pm.exp(x),
+            "sin": pm.sin(x),
+            "cos": pm.cos(x),
+            "tan": pm.tan(x),
+            "log": pm.log(abs(x)),
+            "power": pm.power(abs(x), 1.37),
+            "arctan2": pm.arctan2(y, x),
+            "hypot": pm.hypot(x, y),
+        }
+        for name, v in got.items():
+            assert isinstance(v, float), name
+            assert same(v, float(arrays[name][k])), (name, x, y, v, arrays[name][k])
+    assert pm.exp(np.float64(1.5)) == float(pm.exp(np.array([1.5]))[0])  # numpy float64 too

@@ -9,6 +9,8 @@ sensor noise and converts to uint8.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from wag.world import pmath as pm
@@ -187,6 +189,19 @@ def surface_rgb(
     return rgb
 
 
+@functools.lru_cache(maxsize=64)
+def _gamma_lut(gamma: float, haze: float, c: int, noisy: bool) -> np.ndarray:
+    """The camera's gamma-and-haze table of channel ``c`` (read-only, one per capture): float32
+    levels before the sensor noise, or rounded uint8 when there is none."""
+    lv = np.arange(256, dtype=np.float32) / 255.0
+    haze_rgb = np.array([0.75, 0.78, 0.82], np.float32)
+    lut = pm.power(lv, gamma) * (1.0 - haze) + haze * haze_rgb[c]
+    lut = lut * 255.0 + (0.0 if noisy else 0.5)
+    out = lut if noisy else np.clip(lut, 0, 255).astype(np.uint8)
+    out.flags.writeable = False
+    return out
+
+
 def finish(rgb: np.ndarray, cap: Capture, gr: np.ndarray, gc: np.ndarray) -> np.ndarray:
     """Apply the capture's camera to linear colours -> uint8: colour balance and exposure,
     then gamma and haze (a per-channel lookup table), then sensor noise."""
@@ -196,17 +211,10 @@ def finish(rgb: np.ndarray, cap: Capture, gr: np.ndarray, gc: np.ndarray) -> np.
     rgb += 0.5
     np.clip(rgb, 0, 255, out=rgb)
     q[...] = rgb
-    lv = np.arange(256, dtype=np.float32) / 255.0
-    haze_rgb = np.array([0.75, 0.78, 0.82], np.float32)
     out = np.empty(rgb.shape, np.float32) if cap.noise_std > 0 else np.empty(rgb.shape, np.uint8)
     for c in range(3):
-        lut = pm.power(lv, cap.gamma) * (1.0 - cap.haze) + cap.haze * haze_rgb[c]
-        lut = lut * 255.0 + (0.0 if cap.noise_std > 0 else 0.5)
-        out[..., c] = (
-            lut[q[..., c]]
-            if cap.noise_std > 0
-            else np.clip(lut, 0, 255).astype(np.uint8)[q[..., c]]
-        )
+        lut = _gamma_lut(float(cap.gamma), float(cap.haze), c, cap.noise_std > 0)
+        out[..., c] = lut[q[..., c]]
     if cap.noise_std <= 0:
         return out
     noise = texture(2, gr, gc, cap.noise_offset)

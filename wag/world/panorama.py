@@ -20,6 +20,7 @@ and shading from the facade normal (height-field gradient) and the capture's sun
 
 from __future__ import annotations
 
+import functools
 import math
 import zlib
 
@@ -51,6 +52,17 @@ def pano_angles(size: tuple[int, int], elevation_deg: float) -> tuple[np.ndarray
     return az, el
 
 
+@functools.lru_cache(maxsize=16)
+def _angle_tables(H: int, W: int, elevation_deg: float) -> tuple[np.ndarray, ...]:
+    """``(az, el, sin az, cos az, tan el)`` of a panorama size, computed once (read-only)."""
+    az, el = pano_angles((H, W), elevation_deg)
+    sa, ca = pm.sincos(az)
+    out = (az, el, sa, ca, pm.tan(el))
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
 def render_panorama(
     world, xy, size: tuple[int, int] = (64, 256), capture: int | str = 0
 ) -> np.ndarray:
@@ -68,10 +80,9 @@ def render_panorama(
     x, y = float(xy[0]), float(xy[1])
     rng_m = float(r["pano_range_m"])
     loc = world.local_layers((x, y), rng_m + 4.0)
-    az, el = pano_angles((H, W), float(r["pano_elevation_deg"]))
+    az, el, sa, ca, tan_el = _angle_tables(H, W, float(r["pano_elevation_deg"]))
     K = int(r["pano_samples"])
     d = np.geomspace(0.6, rng_m, K)
-    sa, ca = pm.sincos(az)
     X = x + sa[:, None] * d[None, :]
     Y = y + ca[:, None] * d[None, :]
     cls, hei, mat, obj = loc.at(X, Y)
@@ -87,7 +98,7 @@ def render_panorama(
     hc, hm, ho = cls[wi, kk], mat[wi, kk], obj[wi, kk]
     hc = np.where(is_tree, V.TREE, np.where(hc == V.TREE, V.GRASS, hc))
     dist = d[kk]
-    z = cam + dist * pm.tan(el)[None, :]
+    z = cam + dist * tan_el[None, :]
     px, py = x + sa[:, None] * dist, y + ca[:, None] * dist
     rgb = np.zeros((W, H, 3), np.float32)
     gr = np.floor(-py / world.res).astype(np.int64)

@@ -27,6 +27,7 @@ CPU-dependent, so :func:`gaussian_filter` builds the kernel here).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -74,6 +75,99 @@ _ATANH_C = [1.0 / (2 * k + 1) for k in range(12)]
 _ATAN_C = [(-1.0) ** k / (2 * k + 1) for k in range(14)]
 
 
+def _scalar(*xs: Any) -> bool:
+    """Plain Python numbers (``float``, ``int``, ``np.float64``): the scalar path, the same
+    operations in the same order on Python floats (IEEE-754 doubles, no fused multiply-add), so
+    the same bits as the array path at a fiftieth of its overhead."""
+    return all(isinstance(x, (float, int)) and not isinstance(x, bool) for x in xs)
+
+
+def _rint_s(v: float) -> float:
+    """``np.rint``: half to even (as Python's ``round``), and the sign of a zero kept."""
+    return math.copysign(float(round(v)), v)
+
+
+def _horner_s(coef: list[float], t: float) -> float:
+    p = coef[-1]
+    for c in reversed(coef[:-1]):
+        p = p * t + c
+    return p
+
+
+def _exp_s(x: float) -> float:
+    if x != x:
+        return x
+    if x > 709.782712893384:
+        return math.inf
+    if x < -745.2:
+        return 0.0
+    n = _rint_s(min(max(x, -1100.0), 1100.0) * _INV_LN2)
+    r = (x - n * _LN2_HI) - n * _LN2_LO
+    p = _horner_s(_EXP_C, r)
+    h = math.floor(n * 0.5)
+    return math.ldexp(math.ldexp(p, h), int(n - h))
+
+
+def _log_s(x: float) -> float:
+    if x != x:
+        return x
+    if x < 0:
+        return math.nan
+    if x == 0:
+        return -math.inf
+    if x == math.inf:
+        return math.inf
+    m, e = math.frexp(x)
+    if m < 0.70710678118654752440:
+        m, e = m + m, e - 1
+    e = float(e)
+    f = m - 1.0
+    s = f / (2.0 + f)
+    lm = 2.0 * s * _horner_s(_ATANH_C, s * s)
+    return e * _LN2_HI + (lm + e * _LN2_LO)
+
+
+def _sincos_s(x: float) -> tuple[float, float]:
+    if not math.isfinite(x):
+        return math.nan, math.nan
+    n = _rint_s(x * _INV_PIO2)
+    r = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_3
+    z = r * r
+    sr, cr = r * _horner_s(_SIN_C, z), _horner_s(_COS_C, z)
+    return ((sr, cr), (cr, -sr), (-sr, -cr), (-cr, sr))[int(n % 4.0)]
+
+
+def _atan2_s(y: float, x: float) -> float:
+    if y != y or x != x:
+        return math.nan
+    ay, ax = abs(y), abs(x)
+    big, small = max(ay, ax), min(ay, ax)
+    t = small / big if big > 0 else 0.0
+    u = t / (1.0 + math.sqrt(1.0 + t * t))
+    u = u / (1.0 + math.sqrt(1.0 + u * u))
+    a = 4.0 * (u * _horner_s(_ATAN_C, u * u))
+    if ay > ax:
+        a = (_PIO2 - a) + 0.5 * _PI_LO
+    if math.copysign(1.0, x) < 0:
+        a = (_PI - a) + _PI_LO
+    if math.copysign(1.0, y) < 0:
+        a = -a
+    if ay == 0 and math.copysign(1.0, x) > 0:
+        a = math.copysign(0.0, y)
+    return a
+
+
+def _hypot_s(x: float, y: float) -> float:
+    ax, ay = abs(x), abs(y)
+    if math.isinf(ax) or math.isinf(ay):
+        return math.inf
+    if ax != ax or ay != ay:
+        return math.nan
+    big, small = max(ax, ay), min(ax, ay)
+    q = small / big if big > 0 else 0.0
+    return big * math.sqrt(1.0 + q * q)
+
+
 def _in(x: Any) -> tuple[np.ndarray, Any, bool]:
     """``x`` as a float64 array, the float type to return, and whether it was a scalar."""
     a = np.asarray(x)
@@ -111,6 +205,8 @@ def _exp64(x: np.ndarray) -> np.ndarray:
 
 def exp(x: Any) -> Any:
     """``e**x``, the same bits on every CPU (about 1 ULP)."""
+    if _scalar(x):
+        return _exp_s(float(x))
     a, dt, s = _in(x)
     return _out(_exp64(a), dt, s)
 
@@ -134,6 +230,8 @@ def _log64(x: np.ndarray) -> np.ndarray:
 
 def log(x: Any) -> Any:
     """Natural logarithm, the same bits on every CPU (about 1 ULP)."""
+    if _scalar(x):
+        return _log_s(float(x))
     a, dt, s = _in(x)
     return _out(_log64(a), dt, s)
 
@@ -159,6 +257,8 @@ def _sincos64(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def sincos(x: Any) -> tuple[Any, Any]:
     """``(sin x, cos x)`` from one argument reduction, the same bits on every CPU."""
+    if _scalar(x):
+        return _sincos_s(float(x))
     a, dt, s = _in(x)
     sn, cs = _sincos64(a)
     return _out(sn, dt, s), _out(cs, dt, s)
@@ -176,6 +276,9 @@ def cos(x: Any) -> Any:
 
 def tan(x: Any) -> Any:
     """Tangent as ``sin / cos`` of one reduction, the same bits on every CPU (about 2 ULP)."""
+    if _scalar(x):
+        sn, cs = _sincos_s(float(x))
+        return sn / cs if cs != 0 else math.copysign(math.inf, sn)
     a, dt, s = _in(x)
     sn, cs = _sincos64(a)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -193,6 +296,8 @@ def _atan01(t: np.ndarray) -> np.ndarray:
 def arctan2(y: Any, x: Any) -> Any:
     """``atan2(y, x)`` in ``[-pi, pi]`` with C99's signs and zeros for finite inputs, the same
     bits on every CPU (about 2 ULP)."""
+    if _scalar(y, x):
+        return _atan2_s(float(y), float(x))
     ya, dty, sy = _in(y)
     xa, dtx, sx = _in(x)
     dt = np.result_type(dty, dtx)
@@ -213,6 +318,8 @@ def arctan2(y: Any, x: Any) -> Any:
 def hypot(x: Any, y: Any) -> Any:
     """``sqrt(x^2 + y^2)``, scaled so it neither overflows nor underflows, the same bits on
     every CPU (about 1 ULP)."""
+    if _scalar(x, y):
+        return _hypot_s(float(x), float(y))
     xa, dtx, sx = _in(x)
     ya, dty, sy = _in(y)
     dt = np.result_type(dtx, dty)
@@ -228,6 +335,13 @@ def hypot(x: Any, y: Any) -> Any:
 def power(x: Any, p: float) -> Any:
     """``x**p`` for ``x >= 0`` as ``exp(p log x)`` (``0**p = 0`` for ``p > 0``), the same bits
     on every CPU (a few ULP in float64; float32 results are correctly rounded almost always)."""
+    if _scalar(x):
+        x = float(x)
+        if x < 0:
+            raise ValueError("pmath.power takes x >= 0 only")
+        if p == 0 or x == 1.0:
+            return 1.0
+        return _exp_s(float(p) * _log_s(x))
     a, dt, s = _in(x)
     if np.any(a < 0):
         raise ValueError("pmath.power takes x >= 0 only")
