@@ -162,13 +162,19 @@ def test_an_address_that_accepts_but_never_answers_times_out(capsys):
     check_reachable("auto", timeout_s=0.1)  # left to Ray
 
 
-def test_a_ray_init_that_hangs_is_cut_at_the_timeout(monkeypatch):
-    """Past the probe, ``ray.init`` itself gets the timeout: a stand-in that never returns."""
+@pytest.mark.parametrize("sigint", ["python", "ignored"])
+def test_a_ray_init_that_hangs_is_cut_at_the_timeout(monkeypatch, sigint):
+    """Past the probe, ``ray.init`` itself gets the timeout: a stand-in that never returns. Also
+    where SIGINT is ignored (a background job of a shell without job control, ``nohup``), whose
+    simulated interrupt would otherwise do nothing; the ignore is put back afterwards."""
+    import signal
     import time
 
     import ray
 
     import wag.distributed as distributed
+
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if sigint == "ignored" else None
 
     def hang(**kwargs):
         while True:
@@ -177,9 +183,15 @@ def test_a_ray_init_that_hangs_is_cut_at_the_timeout(monkeypatch):
     monkeypatch.setattr(ray, "init", hang)
     monkeypatch.setattr(distributed, "check_reachable", lambda *a: None)
     t0 = time.monotonic()
-    with pytest.raises(ValueError, match="could not connect to Ray .no answer within 0.5 s"):
-        distributed.connect("127.0.0.1:1", timeout_s=0.5)
-    assert time.monotonic() - t0 < 5
+    try:
+        with pytest.raises(ValueError, match="could not connect to Ray .no answer within 0.5 s"):
+            distributed.connect("127.0.0.1:1", timeout_s=0.5)
+        assert time.monotonic() - t0 < 5
+        if sigint == "ignored":
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
 
 
 # -- recorded drives: odometry, priors, files outside the folder, NaN --------------------------

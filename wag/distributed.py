@@ -30,6 +30,7 @@ import argparse
 import contextlib
 import logging
 import os
+import signal
 import socket
 import threading
 import time
@@ -165,10 +166,20 @@ def connect(
 def _deadline(timeout_s: float | None) -> Iterator[Callable[[], bool]]:
     """Within the block, the main thread is interrupted after ``timeout_s`` seconds and the
     block's ``KeyboardInterrupt`` becomes ``TimeoutError`` (a real Ctrl-C stays one); yields
-    whether the time ran out. ``None``, or another thread than the main one: no deadline."""
+    whether the time ran out. ``None``, or another thread than the main one: no deadline.
+
+    The interruption is a simulated SIGINT, which does nothing where SIGINT is ignored (a job
+    started in the background by a shell without job control, ``nohup``): the block installs
+    Python's own handler meanwhile, and puts the old one back after."""
     fired = threading.Event()
     timer = None
+    old_sigint = None
     if timeout_s is not None and threading.current_thread() is threading.main_thread():
+        old_sigint = signal.getsignal(signal.SIGINT)
+        if old_sigint in (signal.SIG_IGN, signal.SIG_DFL, None):
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        else:
+            old_sigint = None  # a Python handler (wag's, the test runner's): it raises already
 
         def fire() -> None:
             fired.set()
@@ -186,6 +197,8 @@ def _deadline(timeout_s: float | None) -> Iterator[Callable[[], bool]]:
     finally:
         if timer is not None:
             timer.cancel()
+        if old_sigint is not None:
+            signal.signal(signal.SIGINT, old_sigint)
 
 
 def cluster_size(ray: Any) -> tuple[int, int]:
