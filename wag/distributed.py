@@ -173,13 +173,10 @@ def _deadline(timeout_s: float | None) -> Iterator[Callable[[], bool]]:
     Python's own handler meanwhile, and puts the old one back after."""
     fired = threading.Event()
     timer = None
-    old_sigint = None
+    restore = None  # the SIGINT disposition to put back, if the block replaced it
     if timeout_s is not None and threading.current_thread() is threading.main_thread():
-        old_sigint = signal.getsignal(signal.SIGINT)
-        if old_sigint in (signal.SIG_IGN, signal.SIG_DFL, None):
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-        else:
-            old_sigint = None  # a Python handler (wag's, the test runner's): it raises already
+        if signal.getsignal(signal.SIGINT) in (signal.SIG_IGN, signal.SIG_DFL):
+            restore = signal.signal(signal.SIGINT, signal.default_int_handler)
 
         def fire() -> None:
             fired.set()
@@ -197,8 +194,8 @@ def _deadline(timeout_s: float | None) -> Iterator[Callable[[], bool]]:
     finally:
         if timer is not None:
             timer.cancel()
-        if old_sigint is not None:
-            signal.signal(signal.SIGINT, old_sigint)
+        if restore is not None:
+            signal.signal(signal.SIGINT, restore)
 
 
 def cluster_size(ray: Any) -> tuple[int, int]:

@@ -149,7 +149,9 @@ def _sha256_bytes(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _sha256_read(path: str | Path) -> str:
+def file_sha256(path: str | Path) -> str:
+    """sha256 (hex) of a file's bytes, read in blocks of 1 MiB (the project's one hasher of
+    files: manifests, checkpoints, runs, caches)."""
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -159,7 +161,7 @@ def _sha256_read(path: str | Path) -> str:
 
 @functools.lru_cache(maxsize=256)
 def _sha256_stat(path: str, size: int, mtime_ns: int, ino: int) -> str:
-    return _sha256_read(path)
+    return file_sha256(path)
 
 
 def sha256_file(path: str | Path) -> str:
@@ -176,7 +178,7 @@ def checked_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
     path = Path(path)
     with atomic_path(path, suffix) as tmp:
         yield tmp
-        digest = _sha256_read(tmp)
+        digest = file_sha256(tmp)
     write_text(checksum_path(path), f"{digest}  {path.name}\n")
 
 
@@ -199,7 +201,7 @@ def changed_records(root: str | Path) -> tuple[int, list[Path]]:
         if not path.is_file():
             continue
         checked += 1
-        if recorded_sha256(path) != _sha256_read(path):
+        if recorded_sha256(path) != file_sha256(path):
             changed.append(path)
     return checked, changed
 

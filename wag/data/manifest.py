@@ -255,13 +255,11 @@ def load_manifest(path: str | Path | None = None) -> Manifest:
 # ---------------------------------------------------------------------------------------------
 
 
-def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
-    """Hex sha256 of a file, read in chunks."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(chunk), b""):
-            h.update(block)
-    return h.hexdigest()
+def sha256_file(path: str | Path) -> str:
+    """Hex sha256 of a file (:func:`wag.io.file_sha256`)."""
+    from wag.io import file_sha256
+
+    return file_sha256(path)
 
 
 def compute_digest(spec: str) -> bytes:

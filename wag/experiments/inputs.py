@@ -42,6 +42,7 @@ from wag.io import (
     load_npy_bytes,
     read_checked,
     save_npy_checked,
+    sha256_file,
     write_json,
     write_json_checked,
 )
@@ -84,22 +85,12 @@ def checkpoint_for(name: str) -> tuple[Any, dict[str, Any]]:
     return load_checkpoint(name, device="cpu")
 
 
-@functools.lru_cache(maxsize=16)
-def _file_sha256(path: str, size: int, mtime_ns: int) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def checkpoint_sha256(name: str) -> str:
-    """sha256 of the checkpoint file (cheap to repeat: memoised on path, size and mtime)."""
+    """sha256 of the checkpoint file (cheap to repeat: :func:`wag.io.sha256_file` memoises it on
+    path, size, mtime and inode)."""
     from wag.nn.shipped import resolve_checkpoint_path
 
-    p = Path(resolve_checkpoint_path(name))
-    st = p.stat()
-    return _file_sha256(str(p), st.st_size, st.st_mtime_ns)
+    return sha256_file(resolve_checkpoint_path(name))
 
 
 def fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
