@@ -82,6 +82,34 @@ def test_multi_world_pairs_share_samples_and_keep_worlds_apart(tmp_path, monkeyp
     np.testing.assert_array_equal(again.aerial_semi, ds.aerial_semi)
 
 
+def test_a_replaced_pair_cache_block_is_rendered_again_not_trained_on(tmp_path, monkeypatch):
+    """The training pairs' blocks are checked against the sha256 recorded beside them: a block
+    overwritten with other valid pairs (or truncated) is rendered again, with the same pixels."""
+    monkeypatch.setenv("WAG_DATA", str(tmp_path))
+    data = train_config("tiny")["data"]
+    data.update(
+        {
+            "worlds": [{"name": "singapore", "seeds": "1000"}],
+            "n_train": 4,
+            "captures": "sample",
+            "pano_hw": [16, 64],
+            "patches": None,
+        }
+    )
+    ds = world_pairs(data, "train", progress=False)
+    (block,) = sorted((tmp_path / "cache" / "pairs").rglob("block*.npz"))
+    assert block.with_name(block.name + ".sha256").is_file()
+    with np.load(block) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["ground"] = np.zeros_like(arrays["ground"])  # other valid pairs, same samples
+    with open(block, "wb") as fh:
+        np.savez(fh, **arrays)
+    again = world_pairs(data, "train", progress=False)
+    np.testing.assert_array_equal(again.ground, ds.ground)
+    block.write_bytes(block.read_bytes()[:100])  # truncated
+    np.testing.assert_array_equal(world_pairs(data, "train", progress=False).ground, ds.ground)
+
+
 def _fake_checkpoint(path, worlds):
     import torch
 

@@ -241,6 +241,14 @@ def load_npy_bytes(data: bytes) -> np.ndarray:
     return np.load(io.BytesIO(data), allow_pickle=False)
 
 
+def load_npz_bytes(data: bytes) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` file's bytes (no pickles)."""
+    import io
+
+    with np.load(io.BytesIO(data), allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
 def save_npy_checked(path: str | Path, array: np.ndarray) -> Path:
     """:func:`save_npy` with the sha256 record of :func:`checked_path`."""
     with checked_path(path, suffix=".npy") as tmp:

@@ -40,6 +40,7 @@ from wag.io import (
     CacheError,
     checked_path,
     load_npy_bytes,
+    load_npz_bytes,
     read_checked,
     save_npy_checked,
     sha256_file,
@@ -164,14 +165,6 @@ def _load_png(data: bytes) -> np.ndarray:
         return np.asarray(im.convert("RGB"))
 
 
-def _load_npz(data: bytes) -> dict[str, np.ndarray]:
-    """The arrays of an ``.npz`` file's bytes (no pickles)."""
-    import io
-
-    with np.load(io.BytesIO(data), allow_pickle=False) as z:
-        return {k: z[k] for k in z.files}
-
-
 def _map_from_strips(world: Any) -> np.ndarray | None:
     """The :data:`MAP_PX` map from the tile database's kept strips, ``None`` unless complete."""
     grid = world.grid
@@ -182,7 +175,7 @@ def _map_from_strips(world: Any) -> np.ndarray | None:
     canvas = np.zeros((grid.rows * p, grid.cols * p, 3), np.uint8)
     seen = np.zeros(grid.n_tiles, bool)
     for b in blocks:
-        z = read_checked(b, _load_npz, "map strip cache")
+        z = read_checked(b, load_npz_bytes, "map strip cache")
         if z is None:  # not verified: the map is rendered instead
             return None
         flat, small = z["flat"], z["small"]

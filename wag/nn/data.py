@@ -4,7 +4,8 @@
 :class:`~wag.data.pairs.PairDataset`. Sources are registered in :data:`SOURCES`:
 
 * ``world``: the synthetic world (:func:`wag.world.load_world`); samples are rendered once and
-  cached under ``<data root>/cache/pairs/`` in chunks written atomically, so an interrupted
+  cached under ``<data root>/cache/pairs/`` in chunks written atomically (each checked against its
+  recorded sha256 when read: :func:`wag.io.read_checked`), so an interrupted
   render resumes where it stopped and later runs (the trinomial preset) reuse it.
 * ``vigor``: VIGOR in its released layout under ``data.root`` (protocol ``data.protocol``),
   :func:`wag.data.vigor.vigor_pair_dataset`; images are read per sample, not cached;
@@ -26,7 +27,7 @@ from tqdm.auto import tqdm
 from wag.config import ConfigError
 from wag.data.manifest import data_root
 from wag.data.pairs import PairDataset
-from wag.io import atomic_path
+from wag.io import checked_path, load_npz_bytes, read_checked
 from wag.nn.batches import ArrayPairs, stack_samples
 
 if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
@@ -326,7 +327,8 @@ def _render_part(
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
     folder = data_root() / "cache" / "pairs" / f"{split}-n{n}-{digest}"
     # render in the world's chunk order (each city chunk is built about once), in blocks saved
-    # atomically; a block file records the sample indices it holds
+    # atomically with their sha256 recorded beside them (a block replaced, truncated or without
+    # its record is rendered again, never trained on); a block file records its sample indices
     order = np.asarray(
         ds.chunk_order() if hasattr(ds, "chunk_order") else np.arange(n), dtype=np.int64
     )
@@ -335,9 +337,8 @@ def _render_part(
     for b, start in enumerate(range(0, n, CHUNK)):
         idx = order[start : start + CHUNK]
         path = folder / f"block{b:05d}.npz"
-        if path.exists():
-            with np.load(path) as z:
-                arrays = {k: z[k] for k in z.files}
+        arrays = read_checked(path, load_npz_bytes, "training pair cache")
+        if arrays is not None:
             if not np.array_equal(arrays.get("index"), idx):
                 raise ValueError(
                     f"pair cache block {path} holds other samples than expected (the world changed "
@@ -361,7 +362,7 @@ def _render_part(
                 "xy": xy,
                 "semi_offset_xy": off,
             }
-            with atomic_path(path, suffix=".npz") as tmp:
+            with checked_path(path, suffix=".npz") as tmp:
                 np.savez(tmp, **arrays)
         for k, v in arrays.items():
             if k == "index":
