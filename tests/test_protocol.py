@@ -56,18 +56,24 @@ def test_checkpoint_worlds_old_and_new() -> None:
     assert not trained_on(new, "chicago", 0) and not trained_on(new, "singapore", 1000)
 
 
-def test_multi_world_pairs_share_samples_and_keep_worlds_apart(tmp_path, monkeypatch) -> None:
-    monkeypatch.setenv("WAG_DATA", str(tmp_path))
+def _singapore_pairs(seeds: str, n: int) -> dict:
+    """The tiny preset's data settings for ``n`` training pairs of Singapore worlds ``seeds``."""
     data = train_config("tiny")["data"]
     data.update(
         {
-            "worlds": [{"name": "singapore", "seeds": "1000-1001"}],
-            "n_train": 9,
+            "worlds": [{"name": "singapore", "seeds": seeds}],
+            "n_train": n,
             "captures": "sample",
             "pano_hw": [16, 64],
             "patches": None,
         }
     )
+    return data
+
+
+def test_multi_world_pairs_share_samples_and_keep_worlds_apart(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("WAG_DATA", str(tmp_path))
+    data = _singapore_pairs("1000-1001", 9)
     ds = world_pairs(data, "train", progress=False)
     assert len(ds) == 9 and [w["seed"] for w in ds.worlds] == [1000, 1001]
     first, second = ds.locations_xy[:5], ds.locations_xy[5:]  # 5 + 4 samples
@@ -86,16 +92,7 @@ def test_a_replaced_pair_cache_block_is_rendered_again_not_trained_on(tmp_path, 
     """The training pairs' blocks are checked against the sha256 recorded beside them: a block
     overwritten with other valid pairs (or truncated) is rendered again, with the same pixels."""
     monkeypatch.setenv("WAG_DATA", str(tmp_path))
-    data = train_config("tiny")["data"]
-    data.update(
-        {
-            "worlds": [{"name": "singapore", "seeds": "1000"}],
-            "n_train": 4,
-            "captures": "sample",
-            "pano_hw": [16, 64],
-            "patches": None,
-        }
-    )
+    data = _singapore_pairs("1000", 4)
     ds = world_pairs(data, "train", progress=False)
     (block,) = sorted((tmp_path / "cache" / "pairs").rglob("block*.npz"))
     assert block.with_name(block.name + ".sha256").is_file()
