@@ -27,6 +27,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from wag.data.manifest import sha256_file as file_sha256
 from wag.errors import UserError
 
 T = TypeVar("T")
@@ -147,16 +148,6 @@ def checksum_path(path: str | Path) -> Path:
 
 def _sha256_bytes(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
-
-
-def file_sha256(path: str | Path) -> str:
-    """sha256 (hex) of a file's bytes, read in blocks of 1 MiB (the project's one hasher of
-    files: manifests, checkpoints, runs, caches)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 @functools.lru_cache(maxsize=256)

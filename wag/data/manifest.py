@@ -255,11 +255,14 @@ def load_manifest(path: str | Path | None = None) -> Manifest:
 # ---------------------------------------------------------------------------------------------
 
 
-def sha256_file(path: str | Path) -> str:
-    """Hex sha256 of a file (:func:`wag.io.file_sha256`)."""
-    from wag.io import file_sha256
-
-    return file_sha256(path)
+def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
+    """Hex sha256 of a file, read in chunks (the project's one hasher of files: manifests,
+    checkpoints, runs and caches; :func:`wag.io.sha256_file` memoises it)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(chunk), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def compute_digest(spec: str) -> bytes:
