@@ -29,10 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from wag.experiments import RunInputs, localize, make_config, parse_seeds
-from wag.experiments.presets import PAPER_SIMILARITY_S_PER_STEP_CHICAGO, STORAGE_DTYPES
+from wag.experiments import RunInputs, track_route, make_config, parse_seeds
 from wag.experiments.runner import initial_distribution
-from wag.experiments.seeding import filter_rng, scenario_rng
+from wag.system.presets import PAPER_SIMILARITY_S_PER_STEP_CHICAGO, STORAGE_DTYPES
+from wag.system.seeding import filter_rng, scenario_rng
 
 
 def synthetic_inputs(
@@ -51,7 +51,7 @@ def synthetic_inputs(
     xy = np.cumsum(np.c_[np.cos(heading), np.sin(heading)] * 250.0, axis=0) + [7000.0, 7000.0]
     q = e[grid.index_of_xy(xy)] + 0.1 * rng.standard_normal((n_steps, dim)).astype(np.float32)
     q /= np.linalg.norm(q, axis=1, keepdims=True)
-    from wag.similarity import TileEmbeddings
+    from wag.tiles.similarity import TileEmbeddings
 
     return RunInputs(
         grid, xy, TileEmbeddings(e, dtype=dtype), q.astype(np.float32), GaussianModel(0.1)
@@ -67,7 +67,7 @@ def one_run(inputs: RunInputs, conf: dict, seed: int = 0):
     )
     init = initial_distribution(conf, truth[0], seed)
     t0 = time.perf_counter()
-    steps = localize(
+    steps = track_route(
         inputs, odo, init, conf, filter_rng(conf["experiment"], conf["system"]["name"], seed)
     )
     return time.perf_counter() - t0, steps

@@ -43,7 +43,7 @@ from wag.filter import GaussianModel, MotionModel, ParticleFilter
 from wag.filter.metrics import summarize
 from wag.filter.resampling import Workspace, systematic
 from wag.geo import CHICAGO, TileGrid
-from wag.similarity import TileEmbeddings
+from wag.tiles.similarity import TileEmbeddings
 
 PAPER_SIMILARITY_S_PER_STEP = 1.28  # the paper's Chicago similarity time per step
 

@@ -50,13 +50,14 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
 
-    from wag.experiments.fine import CropLattice
-    from wag.experiments.inputs import checkpoint_for, world_for
     from wag.filter.fine import FineGate, FineMeasurement
     from wag.filter.grid import GridFilter
     from wag.filter.measurement import GaussianModel
     from wag.filter.tracker import FineStage
+    from wag.nn.checkpoint import checkpoint_for
     from wag.nn.embed import embed_aerial_images, embed_panoramas
+    from wag.system.fine import CropLattice
+    from wag.world.world import world_for
 
     world = world_for("chicago", 0)
     model, _ = checkpoint_for(args.network)

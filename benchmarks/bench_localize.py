@@ -50,16 +50,16 @@ from PIL import Image
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_filter import interleaved, obvious_step  # noqa: E402  (a sibling script)
 
-from wag.experiments.presets import PAPER_SIMILARITY_S_PER_STEP_CHICAGO, make_config  # noqa: E402
 from wag.filter import GaussianModel, MotionModel, ParticleFilter  # noqa: E402
 from wag.geo import CHICAGO  # noqa: E402
 from wag.localizer import Localizer, Prior  # noqa: E402
-from wag.localizer.database import TileDatabase, database_meta  # noqa: E402
 from wag.localizer.estimate import make_estimate  # noqa: E402
 from wag.localizer.panorama import prepare_panorama  # noqa: E402
 from wag.nn import ModelConfig, SiameseNet, load_checkpoint  # noqa: E402
 from wag.nn.embed import embed_panoramas  # noqa: E402
-from wag.similarity import TileEmbeddings  # noqa: E402
+from wag.system.presets import PAPER_SIMILARITY_S_PER_STEP_CHICAGO, make_config  # noqa: E402
+from wag.tiles.database import TileDatabase, database_meta  # noqa: E402
+from wag.tiles.similarity import TileEmbeddings  # noqa: E402
 
 GOAL_MS = 50.0
 CAMERA_HW = (1024, 2048)

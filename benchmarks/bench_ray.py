@@ -38,9 +38,10 @@ from wag.io import write_json
 def embedding(tiles: int, cpus: int) -> list[dict]:
     import numpy as np
 
-    from wag.distributed import tile_runners
-    from wag.experiments.inputs import checkpoint_for, world_for
+    from wag.distributed.cluster import tile_runners
+    from wag.nn.checkpoint import checkpoint_for
     from wag.nn.embed import embed_tiles
+    from wag.world.world import world_for
 
     world = world_for("chicago", 0)
     model, _ = checkpoint_for("trinomial")
@@ -76,8 +77,8 @@ def embedding(tiles: int, cpus: int) -> list[dict]:
 def sweep(n_runs: int, cpus: int) -> dict:
     import ray
 
+    from wag.distributed.sweep import RaySweep
     from wag.experiments.runner import run_many
-    from wag.experiments.sweep import RaySweep
 
     over = {"max_steps": 3, "n_particles": 1000}
     seeds = list(range(n_runs))
@@ -120,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cpus", type=int, default=2, help="CPUs of the local Ray instance")
     ap.add_argument("--out", type=Path, default=Path("runs") / "benchmarks" / "ray.json")
     args = ap.parse_args(argv)
-    from wag.distributed import connect
+    from wag.distributed.cluster import connect
 
     ray = connect(num_cpus=args.cpus)
     print(

@@ -10,7 +10,7 @@ and the logging overhead as the ratio of median wall times (budget: at most +25 
 
 The run is what ``wag run`` does per step (:func:`wag.experiments.loop.localize`): one similarity
 ``s_t = E_tiles q_t`` over the 65,536-tile database (random unit embeddings, D = 128, float32
-:class:`wag.similarity.TileEmbeddings`; the query is its true tile's embedding plus noise) and the
+:class:`wag.tiles.similarity.TileEmbeddings`; the query is its true tile's embedding plus noise) and the
 filter step. The panoramas (64 x 256, synthetic) are made before timing, as from a cache: a run
 that renders them only for the log pays that on top (see the report).
 """
@@ -32,7 +32,7 @@ from wag.filter import GaussianModel, MotionModel, ParticleFilter
 from wag.geo import CHICAGO
 from wag.rerun_log import RerunLogger
 from wag.rerun_log.layout import _MAP_CACHE
-from wag.similarity import TileEmbeddings
+from wag.tiles.similarity import TileEmbeddings
 
 BUDGET_MB = 40.0
 BUDGET_OVERHEAD = 0.25

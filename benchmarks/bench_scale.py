@@ -6,7 +6,7 @@ grows from Chicago's 65,536 tiles to a metropolitan area's 1M and a small countr
     .venv/bin/python benchmarks/bench_scale.py --sides 256 1024   # the two smaller maps
 
 Random unit embeddings (D = 128), 60 m tiles, 100,000 particles from a 2.97 km Gaussian: see
-:mod:`wag.scale`. Medians of warm runs (the database in memory, caches as a filter loop leaves
+:mod:`wag.studies.scale`. Medians of warm runs (the database in memory, caches as a filter loop leaves
 them); printed, and written to ``runs/benchmarks/scale.json`` (``--out``) for notebook 05's
 ``fig_scale``. On 2 shared cores compare the rows side by side, not with another run.
 """
@@ -21,7 +21,7 @@ from pathlib import Path
 import torch
 
 from wag.io import write_json
-from wag.scale import SIDES, measure_scale, scale_frame
+from wag.studies.scale import SIDES, measure_scale, scale_frame
 
 
 def fits(side: int) -> bool:

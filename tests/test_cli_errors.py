@@ -222,7 +222,7 @@ def test_user_mistakes_end_in_one_line_and_exit_code_2(
 
 def test_a_bug_keeps_its_traceback(monkeypatch):
     """Only user mistakes become one line: a KeyError (ConfigError's base) from a bug propagates."""
-    import wag.experiments.cli as experiments_cli
+    import wag.cli.experiments as experiments_cli
 
     def broken(args):
         raise KeyError("a bug")
@@ -279,7 +279,7 @@ def test_every_sub_command_help_imports_no_heavy_library():
 
 def test_demo_hints_name_a_command_that_works_in_a_fresh_shell(tmp_path, monkeypatch):
     """``wag`` when it is on PATH, else the virtual environment's script, relative to here."""
-    from wag.experiments.cli import wag_command
+    from wag.cli.experiments import wag_command
 
     bin_dir = tmp_path / "venv" / "bin"
     bin_dir.mkdir(parents=True)
@@ -299,7 +299,7 @@ def test_demo_hints_name_a_command_that_works_in_a_fresh_shell(tmp_path, monkeyp
 def test_reused_runs_are_counted_from_the_outcomes():
     from types import SimpleNamespace
 
-    from wag.experiments.cli import _made_and_reused
+    from wag.cli.experiments import _made_and_reused
 
     def outcomes(*ran):
         return [SimpleNamespace(ran=r) for r in ran]

@@ -1,10 +1,10 @@
-"""wag.experiments.diagnose: route measurements against brute-force loops."""
+"""wag.studies.diagnose: route measurements against brute-force loops."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from wag.experiments.diagnose import format_diagnosis, route_diagnosis
+from wag.studies.diagnose import format_diagnosis, route_diagnosis
 
 
 def test_route_diagnosis_matches_loops() -> None:
@@ -73,8 +73,9 @@ def test_the_tile_oracle_beats_dead_reckoning_and_a_worse_oracle(tmp_path) -> No
     """A measurement that names the true tile holds the estimate in that tile, far below dead
     reckoning; one that is right half the time sits between, and worse when its mistakes are
     neighbours (Singapore's whole route, 101 steps, 20,000 particles)."""
-    from wag.experiments import diagnose as dg
-    from wag.experiments import presets, run_paths
+    from wag.experiments import run_paths
+    from wag.studies import diagnose as dg
+    from wag.system import presets
     from wag.world import load_world
 
     n = 20_000

@@ -1,4 +1,4 @@
-"""Ray (``wag.distributed``) on a local instance with 2 CPUs: the tile database from Ray Data is
+"""Ray (``wag.distributed.cluster``) on a local instance with 2 CPUs: the tile database from Ray Data is
 the local path's file, byte for byte, and resumes; a sweep of Ray tasks writes the runs a local
 sweep writes; the errors name the fix.
 
@@ -27,7 +27,7 @@ CHUNK = 64
 
 @pytest.fixture(scope="module")
 def cluster():
-    from wag.distributed import connect
+    from wag.distributed.cluster import connect
 
     r = connect(num_cpus=2)
     yield r
@@ -41,14 +41,14 @@ def data(tmp_path, monkeypatch):
 
 
 def _embedder(world, model, workers=None, stages="auto"):
-    from wag.distributed import tile_runners
+    from wag.distributed.cluster import tile_runners
 
     return tile_runners(workers=workers, stages=stages)(world, "trinomial", model)
 
 
 def test_ray_tile_database_is_the_local_file_and_resumes(cluster, data, monkeypatch):
-    from wag.experiments.inputs import checkpoint_for
     from wag.nn import embed
+    from wag.nn.checkpoint import checkpoint_for
     from wag.world import load_world
 
     monkeypatch.setattr(embed, "CHUNK_TILES", CHUNK)
@@ -94,8 +94,9 @@ def test_ray_tile_database_is_the_local_file_and_resumes(cluster, data, monkeypa
 
 def test_wag_embed_ray_builds_the_database_wag_run_uses(cluster, data, capsys, monkeypatch):
     from wag.cli import main
-    from wag.experiments import inputs
     from wag.nn import embed
+    from wag.system import fits as fits_mod
+    from wag.tiles import cache as cache_mod
 
     assert main(["embed", "singapore", "trinomial", "--no-progress"]) == 0
     local = json.loads(capsys.readouterr().out)
@@ -107,9 +108,9 @@ def test_wag_embed_ray_builds_the_database_wag_run_uses(cluster, data, capsys, m
     assert out["ray"] is True and out["cache"] == local["cache"]
     # the experiments read that database as it is: nothing is embedded again
     monkeypatch.setattr(embed, "_embed_range", None)
-    world = inputs.world_for("singapore", 0)
-    model, _ = inputs.checkpoint_for("trinomial")
-    e = inputs.tile_database(world, {"trinomial": model}, model.config.aerial_px, False)
+    world = fits_mod.world_for("singapore", 0)
+    model, _ = fits_mod.checkpoint_for("trinomial")
+    e = cache_mod.tile_embeddings(world, {"trinomial": model}, model.config.aerial_px, False)
     assert hashlib.sha256(e["trinomial"].tobytes()).hexdigest() == out["embeddings_sha256"]
 
 
@@ -126,8 +127,8 @@ def _frames(runs_dir):
 
 
 def test_ray_sweep_writes_the_local_runs(cluster, data):
+    from wag.distributed.sweep import RaySweep
     from wag.experiments.runner import run_many
-    from wag.experiments.sweep import RaySweep
 
     def run(where, **kw):
         return run_many(
@@ -169,7 +170,7 @@ def test_wag_run_ray_and_table(cluster, data, capsys):
 
 
 def test_shared_storage_missing_is_a_clear_error(tmp_path):
-    from wag.distributed import check_shared
+    from wag.distributed.cluster import check_shared
 
     assert check_shared(tmp_path, "--runs-dir", write=True) == tmp_path
     with pytest.raises(UserError, match="--runs-dir .*does not exist on node .*every node mounts"):
@@ -188,7 +189,7 @@ def test_without_ray_the_error_says_how_to_install(monkeypatch, capsys):
 
 
 def test_nothing_to_embed_joins_no_cluster(monkeypatch):
-    import wag.distributed as dist
+    import wag.distributed.cluster as dist
 
     def refuse(*a, **k):
         raise AssertionError("connected although every chunk was cached")

@@ -29,8 +29,8 @@ def two_nodes():
 
 
 def test_a_sweep_on_two_nodes_writes_the_local_runs(two_nodes, tmp_path, monkeypatch):
+    from wag.distributed.sweep import RaySweep
     from wag.experiments.runner import run_many
-    from wag.experiments.sweep import RaySweep
 
     monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
     kw = dict(overrides={"n_particles": 2000, "max_steps": 5}, rerun=False, progress=False)

@@ -29,10 +29,10 @@ from wag.experiments import (
     run_paths,
 )
 from wag.experiments.runner import initial_distribution
-from wag.experiments.seeding import config_hash, rng_for
 from wag.filter.measurement import ExponentialModel, GaussianModel
 from wag.geo import TileGrid
-from wag.similarity import TileEmbeddings
+from wag.system.seeding import config_hash, rng_for
+from wag.tiles.similarity import TileEmbeddings
 
 GRID = TileGrid((0.0, 0.0), 60.0, 24, 24)  # 1.44 km square
 N_STEPS = 24
@@ -118,7 +118,7 @@ def test_each_experiment_uses_its_networks():
     """Chicago keeps the networks of Chicago's worlds, Singapore the multi-style ones; none of
     Singapore's networks saw a Singapore-style world; --set system.checkpoint still wins."""
     from wag.nn import load_checkpoint
-    from wag.nn.styles import train_styles
+    from wag.studies.vigor_protocols import train_styles
 
     for exp in ("chicago-c1", "chicago-c2-global"):
         assert make_config(exp, "wag")["system"]["checkpoint"] == "trinomial"
@@ -385,8 +385,8 @@ def test_load_run_and_load_steps_read_back_what_was_written(tmp_path):
 
 
 def test_global_experiments_start_from_a_uniform_prior_beside_the_papers_runs() -> None:
-    from wag.experiments.cli import EXPERIMENT_GROUPS
-    from wag.experiments.presets import PAPER_CHICAGO, make_config, paper_value
+    from wag.cli.experiments import EXPERIMENT_GROUPS
+    from wag.system.presets import PAPER_CHICAGO, make_config, paper_value
 
     for k in (1, 2, 3):
         name = f"chicago-c{k}-global"
@@ -399,9 +399,9 @@ def test_global_experiments_start_from_a_uniform_prior_beside_the_papers_runs() 
 
 
 def test_ship_fit_replaces_the_fit_of_a_retrained_network(tmp_path, monkeypatch):
-    from wag.experiments import inputs
+    from wag.system import fits as fits_mod
 
-    monkeypatch.setattr(inputs, "SHIPPED_FITS", tmp_path / "fits.json")
+    monkeypatch.setattr(fits_mod, "SHIPPED_FITS", tmp_path / "fits.json")
     fits = iter(
         [
             {"checkpoint": "multi-trinomial", "checkpoint_sha256": "aa", "sigma": 0.1},
@@ -409,9 +409,9 @@ def test_ship_fit_replaces_the_fit_of_a_retrained_network(tmp_path, monkeypatch)
             {"checkpoint": "multi-trinomial", "checkpoint_sha256": "cc", "sigma": 0.12},
         ]
     )
-    monkeypatch.setattr(inputs, "measurement_fit", lambda *a, **k: {**next(fits), "source": "x"})
+    monkeypatch.setattr(fits_mod, "measurement_fit", lambda *a, **k: {**next(fits), "source": "x"})
     for _ in range(3):
-        inputs.ship_fit("ignored", progress=False)
+        fits_mod.ship_fit("ignored", progress=False)
     kept = json.loads((tmp_path / "fits.json").read_text())
     assert set(kept) == {"bb", "cc"} and kept["cc"]["sigma"] == 0.12
     assert "source" not in kept["cc"]

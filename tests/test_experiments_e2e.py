@@ -16,7 +16,8 @@ import torch
 
 from wag.cli import main
 from wag.experiments import make_config, run_paths
-from wag.experiments.inputs import cache_root, prepare_inputs
+from wag.experiments.inputs import prepare_inputs
+from wag.tiles.cache import cache_root
 
 pytestmark = pytest.mark.slow
 
@@ -129,9 +130,9 @@ def test_wag_run_writes_a_rerun_recording(env):
 
 
 def test_tile_database_renders_once_for_several_networks(env, monkeypatch):
-    from wag.experiments import inputs as inputs_mod
     from wag.nn import ModelConfig, SiameseNet
     from wag.nn.embed import embed_tiles
+    from wag.tiles import cache as cache_mod
     from wag.world import load_world
 
     world = load_world("singapore", seed=0)
@@ -145,15 +146,15 @@ def test_tile_database_renders_once_for_several_networks(env, monkeypatch):
         yield from real(*args, **kw)
 
     monkeypatch.setattr(world, "iter_tiles", counting)
-    monkeypatch.setattr(inputs_mod, "TILE_BLOCK", 100)  # 3 blocks of the 256 tiles
+    monkeypatch.setattr(cache_mod, "TILE_BLOCK", 100)  # 3 blocks of the 256 tiles
     px = ModelConfig().aerial_px
-    got = inputs_mod.tile_database(world, {"a": a, "b": b}, px, progress=False)
+    got = cache_mod.tile_embeddings(world, {"a": a, "b": b}, px, progress=False)
     assert len(calls) == 3  # one rendering per block, shared by both networks
     monkeypatch.setattr(world, "iter_tiles", real)
     for name, model in (("a", a), ("b", b)):
         want, _ = embed_tiles(world, model, size_px=px, cache_dir=False, progress=False)
         np.testing.assert_allclose(got[name], want, atol=1e-5)
-    again = inputs_mod.tile_database(world, {"a": a}, px, progress=False)  # from the cache
+    again = cache_mod.tile_embeddings(world, {"a": a}, px, progress=False)  # from the cache
     np.testing.assert_array_equal(again["a"], got["a"])
 
 
@@ -163,13 +164,14 @@ def test_demo_renders_each_route_panorama_once_for_every_network(monkeypatch, tm
     Rerun recording, both networks embedding the same renders; a second demo renders none."""
     from collections import Counter
 
-    from wag.experiments import inputs as inputs_mod
-    from wag.experiments.cli import DEMO_SYSTEMS
+    from wag.cli.experiments import DEMO_SYSTEMS
     from wag.experiments.runner import run_many
+    from wag.system import fits as fits_mod
+    from wag.tiles import cache as cache_mod
     from wag.world import load_world
 
     monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))  # nothing cached yet
-    monkeypatch.setattr(inputs_mod, "CHUNK", 4)  # route panoramas rendered 4 at a time
+    monkeypatch.setattr(cache_mod, "CHUNK", 4)  # route panoramas rendered 4 at a time
     world_cls = type(load_world("singapore", seed=0))
     real = world_cls.render_panorama
     renders: Counter = Counter()
@@ -189,27 +191,27 @@ def test_demo_renders_each_route_panorama_once_for_every_network(monkeypatch, tm
     assert {o.system for o in demo()} == set(DEMO_SYSTEMS)
     assert set(renders.values()) == {1}  # none twice
     nets = {make_config("singapore", s)["system"]["checkpoint"] for s in DEMO_SYSTEMS}
-    hw = {tuple(inputs_mod.checkpoint_for(n)[0].config.pano_hw) for n in nets}
+    hw = {tuple(fits_mod.checkpoint_for(n)[0].config.pano_hw) for n in nets}
     assert len(nets) == 2 and len(hw) == 1  # two networks, one input size
     sizes = Counter(size for size, _, _ in renders)
-    assert sizes == {hw.pop(): 4, inputs_mod.VIEW_HW: 4}  # one chunk of each size
+    assert sizes == {hw.pop(): 4, cache_mod.VIEW_HW: 4}  # one chunk of each size
     renders.clear()
     assert not any(o.ran for o in demo()) and not renders
 
 
 def test_map_from_the_tile_rendering_equals_the_worlds_map(env, monkeypatch):
-    from wag.experiments import inputs as inputs_mod
     from wag.nn import ModelConfig, SiameseNet
+    from wag.tiles import cache as cache_mod
     from wag.world import load_world
 
     world = load_world("singapore", seed=0)
-    monkeypatch.setattr(inputs_mod, "MAP_PX", 256)  # 16 px a tile: strips are kept
+    monkeypatch.setattr(cache_mod, "MAP_PX", 256)  # 16 px a tile: strips are kept
     torch.manual_seed(2)
-    inputs_mod.tile_database(
+    cache_mod.tile_embeddings(
         world, {"c": SiameseNet(ModelConfig()).eval()}, ModelConfig().aerial_px, progress=False
     )
     monkeypatch.setattr(world, "render_map", None)  # must not be needed
-    got = inputs_mod.map_image(world)
+    got = cache_mod.map_image(world)
     monkeypatch.undo()
     want = load_world("singapore", seed=0).render_map(256)
     assert got.shape == want.shape == (256, 256, 3)
@@ -217,18 +219,18 @@ def test_map_from_the_tile_rendering_equals_the_worlds_map(env, monkeypatch):
 
 
 def test_figures_and_runs_read_one_map_cache(env):
-    from wag.experiments import inputs as inputs_mod
     from wag.figures.data import cached_map
+    from wag.tiles import cache as cache_mod
     from wag.world import load_world
 
     world = load_world("singapore", seed=0)
-    path = cache_root() / inputs_mod.world_key(world) / "map-128.png"
-    assert inputs_mod.map_image(world, 128, render=False) is None and not path.exists()
+    path = cache_root() / cache_mod.world_key(world) / "map-128.png"
+    assert cache_mod.map_image(world, 128, render=False) is None and not path.exists()
     got = cached_map("singapore", 128, quick=True)  # the figures' map: rendered once, cached
     np.testing.assert_array_equal(got, world.render_map(128))
     assert path.exists()
     # the runs' map function reads the same file back, with no rendering
-    np.testing.assert_array_equal(inputs_mod.map_image(world, 128, render=False), got)
+    np.testing.assert_array_equal(cache_mod.map_image(world, 128, render=False), got)
 
 
 class _Bar:
@@ -250,22 +252,22 @@ class _Bar:
 def test_one_progress_bar_over_all_tiles_starting_at_the_cached_ones(env, monkeypatch, tmp_path):
     import tqdm.auto
 
-    from wag.experiments import inputs as inputs_mod
     from wag.nn import ModelConfig, SiameseNet
     from wag.nn import embed as embed_mod
+    from wag.tiles import cache as cache_mod
     from wag.world import load_world
 
     world = load_world("singapore", seed=0)
     torch.manual_seed(3)
     a, b = SiameseNet(ModelConfig()).eval(), SiameseNet(ModelConfig()).eval()
     px = ModelConfig().aerial_px
-    monkeypatch.setattr(inputs_mod, "TILE_BLOCK", 100)  # 3 blocks of the 256 tiles
+    monkeypatch.setattr(cache_mod, "TILE_BLOCK", 100)  # 3 blocks of the 256 tiles
     monkeypatch.setattr(embed_mod, "CHUNK_TILES", 100)
     monkeypatch.setattr(embed_mod, "tqdm", _Bar)
     monkeypatch.setattr(tqdm.auto, "tqdm", _Bar)
-    inputs_mod.tile_database(world, {"a": a}, px, progress=False)  # network a is cached
+    cache_mod.tile_embeddings(world, {"a": a}, px, progress=False)  # network a is cached
     _Bar.made = []
-    inputs_mod.tile_database(world, {"a": a, "b": b}, px, progress=True)
+    cache_mod.tile_embeddings(world, {"a": a, "b": b}, px, progress=True)
     (bar,) = [m for m in _Bar.made if not m.disable]
     assert (bar.total, bar.initial, sum(bar.updates)) == (512, 256, 256)
     # wag embed: one bar over the chunks of one cache, starting at the chunks already there

@@ -26,7 +26,8 @@ from test_experiments import N_STEPS, TIMING, conf_for, run
 
 from wag.config import ConfigError
 from wag.experiments import run_paths
-from wag.experiments.runner import partial_path, run_many
+from wag.experiments.runner import run_many
+from wag.io import partial_path
 from wag.rerun_log import read_steps
 
 #: Seeded random steps to stop at (never the first or the last).

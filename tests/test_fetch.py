@@ -477,7 +477,7 @@ def test_client_error_is_not_retried(server, tmp_path):
 
 
 def data_cli(argv: list[str]) -> int:
-    """``wag data ...`` through the command's entry point (which imports only wag.data.cli)."""
+    """``wag data ...`` through the command's entry point (which imports only wag.cli.data)."""
     from wag.cli import main
 
     return main(argv)

@@ -378,9 +378,9 @@ def test_quick_runs_feed_the_figures_through_the_experiment_stage(tmp_path) -> N
 
 
 def test_full_mode_keeps_only_runs_made_with_the_presets_own_configuration(tmp_path) -> None:
-    from wag.experiments.presets import make_config
     from wag.experiments.table import load_summaries
     from wag.figures import data
+    from wag.system.presets import make_config
 
     empty = load_summaries(tmp_path / "none")
     assert data.matching_runs(
@@ -439,8 +439,8 @@ def test_publish_copies_the_reference_set_as_small_palette_pngs(tmp_path) -> Non
 
 
 def test_cli_group_names_match_the_builders() -> None:
+    from wag.cli.figures import GROUP_NAMES
     from wag.figures.build import GROUPS
-    from wag.figures.cli import GROUP_NAMES
 
     assert tuple(GROUPS) == GROUP_NAMES
 

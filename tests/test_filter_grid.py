@@ -20,14 +20,14 @@ from wag.config import ConfigError
 from wag.experiments import RunInputs, make_config, results_text, run_experiment, run_paths
 from wag.experiments.loop import CloudKeeper
 from wag.experiments.runner import initial_distribution
-from wag.experiments.seeding import scenario_rng
 from wag.filter import GaussianModel, GridFilter, MeasurementModel, MotionModel, ParticleFilter
 from wag.filter.grid import cells_per_tile
 from wag.filter.lattice import band_matrix, discrete_gaussian
 from wag.geo import SINGAPORE, TileGrid
 from wag.rerun_log import RerunLogger
 from wag.rerun_log.layout import posterior_block, posterior_image, posterior_levels
-from wag.similarity import TileEmbeddings
+from wag.system.seeding import scenario_rng
+from wag.tiles.similarity import TileEmbeddings
 from wag.world import odometry
 
 

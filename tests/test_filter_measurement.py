@@ -149,10 +149,10 @@ def test_pair_z_values_refuses_bad_columns_and_non_finite_values() -> None:
 def test_no_measurement_is_dead_reckoning():
     """System ``odometry``: every tile equally likely, so the weights stay uniform and the
     estimate is the mean of the predicted cloud (the prior moved by the odometry)."""
-    from wag.experiments.inputs import make_measurement
-    from wag.experiments.presets import make_config
     from wag.filter import MotionModel, NoMeasurement, ParticleFilter
     from wag.geo import TileGrid
+    from wag.system.fits import make_measurement
+    from wag.system.presets import make_config
 
     s = np.random.default_rng(0).uniform(-1, 1, 400).astype(np.float32)
     np.testing.assert_array_equal(NoMeasurement().tile_log_likelihood(s), np.zeros(400))

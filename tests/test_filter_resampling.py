@@ -111,7 +111,7 @@ def test_rounding_within_the_dtype_tolerance_is_accepted_with_n_offspring(name: 
 
 
 def test_resampler_names_match_the_registry() -> None:
-    from wag.filter.names import RESAMPLER_NAMES
+    from wag.filter.cells import RESAMPLER_NAMES
     from wag.filter.resampling import RESAMPLERS
 
     assert tuple(sorted(RESAMPLERS)) == RESAMPLER_NAMES

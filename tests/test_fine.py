@@ -1,4 +1,4 @@
-"""The coarse-to-fine stage (wag.filter.fine, wag.experiments.fine): the fine likelihood against a
+"""The coarse-to-fine stage (wag.filter.fine, wag.system.fine): the fine likelihood against a
 brute-force loop, both filters against the product of the two likelihoods computed by hand, the
 gate, the crop lattice against per-crop renders, the settings, and a tiny end-to-end run in which
 the stage switches on and lowers the error."""
@@ -164,7 +164,7 @@ def test_grid_filter_multiplies_by_the_fine_likelihood_at_every_cell() -> None:
 
 
 def test_wag_fine_settings_are_validated() -> None:
-    from wag.experiments.presets import FINE_DEFAULTS, make_config
+    from wag.system.presets import FINE_DEFAULTS, make_config
 
     conf = make_config("chicago-c1", "wag-fine")
     assert conf["system"]["fine"] == FINE_DEFAULTS
@@ -191,7 +191,8 @@ def test_wag_fine_settings_are_validated() -> None:
 
 @pytest.fixture(scope="module")
 def chicago(tmp_path_factory):
-    from wag.experiments.inputs import checkpoint_for, world_for
+    from wag.nn.checkpoint import checkpoint_for
+    from wag.world.world import world_for
 
     mp = pytest.MonkeyPatch()
     mp.setenv("WAG_DATA", str(tmp_path_factory.mktemp("fine")))
@@ -200,7 +201,7 @@ def chicago(tmp_path_factory):
 
 
 def test_crop_lattice_cuts_the_crops_render_aerial_gives(chicago) -> None:
-    from wag.experiments.fine import CropLattice
+    from wag.system.fine import CropLattice
 
     world, _, model = chicago
     lattice = CropLattice(world, model, 30.0, 15.0)
@@ -227,13 +228,13 @@ def test_fine_stage_switches_on_and_lowers_the_error(chicago, tmp_path) -> None:
     4,000 particles started at the truth, 3 filter seeds: with the fine stage on every step after
     the first, the median error of steps 2-7 falls well below the coarse system's. The Rerun
     recording shows the crop lattice at the steps the stage measured."""
-    from wag.experiments.fine import CropLattice
-    from wag.experiments.loop import RunInputs, localize
-    from wag.experiments.presets import make_config
+    from wag.experiments.loop import RunInputs, track_route
     from wag.filter.tracker import FineStage
     from wag.nn.embed import embed_aerial_images, embed_panoramas
     from wag.rerun_log import RerunLogger, read_steps
-    from wag.similarity import TileEmbeddings
+    from wag.system.fine import CropLattice
+    from wag.system.presets import make_config
+    from wag.tiles.similarity import TileEmbeddings
     from wag.world import odometry
 
     world, coarse, fine_net = chicago
@@ -257,7 +258,7 @@ def test_fine_stage_switches_on_and_lowers_the_error(chicago, tmp_path) -> None:
             odo = odometry(xy, 0.02, np.random.default_rng([seed, 1]))
             sinks = [RerunLogger(tmp_path / f"{name}.rrd")] if seed == 0 else []
             meta = {"experiment": "chicago-c1", "system": name, "seed": seed, "grid": sub}
-            steps = localize(
+            steps = track_route(
                 inputs,
                 odo,
                 {"kind": "exact", "xy": xy[0]},
@@ -300,15 +301,15 @@ def test_dense_database_embeds_the_crop_centred_on_every_cell(singapore) -> None
     tiles of 90 m): each cell's embedding is the network's embedding of the crop rendered at the
     cell's centre (enlarged by pixel doubling for the 45 m tiles); with the tile's own stride and
     footprint it is the tile database; a deleted block is rebuilt, the same."""
-    from wag.experiments import dense
-    from wag.experiments.inputs import dense_folder
     from wag.nn.embed import embed_aerial_images
+    from wag.tiles import dense
+    from wag.tiles.cache import dense_folder
 
     world, model = singapore
     rng = np.random.default_rng(6)
     for stride, footprint in ((45.0, 90.0), (45.0, 45.0)):
         folder = dense_folder(world, model, stride, footprint)
-        grid, e = dense.dense_database(world, model, stride, footprint, False, folder)
+        grid, e = dense.dense_embeddings(world, model, stride, footprint, False, folder)
         assert (grid.rows, grid.cols, grid.tile_m) == (32, 32, 45.0) and e.shape == (1024, 128)
         assert grid.bounds == world.grid.bounds
         cells = rng.choice(grid.n_tiles, 6, replace=False)
@@ -320,10 +321,10 @@ def test_dense_database_embeds_the_crop_centred_on_every_cell(singapore) -> None
             imgs = imgs.repeat(2, axis=1).repeat(2, axis=2)
         np.testing.assert_allclose(e[cells], embed_aerial_images(model, imgs), atol=1e-5)
         (folder / "block000-000.npy").unlink()
-        again = dense.dense_database(world, model, stride, footprint, False, folder)[1]
+        again = dense.dense_embeddings(world, model, stride, footprint, False, folder)[1]
         np.testing.assert_array_equal(again, e)
         assert (folder / "block000-000.npy").exists()
-    grid, e = dense.dense_database(world, model, 90.0, 90.0, progress=False)
+    grid, e = dense.dense_embeddings(world, model, 90.0, 90.0, progress=False)
     tiles = np.stack([world.render_tile(i, j) for i in range(16) for j in range(16)])
     np.testing.assert_allclose(e, embed_aerial_images(model, tiles), atol=1e-5)
     with pytest.raises(ValueError, match="divide"):
@@ -331,7 +332,7 @@ def test_dense_database_embeds_the_crop_centred_on_every_cell(singapore) -> None
 
 
 def test_dense_systems_are_validated() -> None:
-    from wag.experiments.presets import make_config
+    from wag.system.presets import make_config
 
     conf = make_config("chicago-c1", "wag-overlap15")
     assert conf["system"]["database"] == {"stride_m": 15.0, "footprint_m": 60.0}
@@ -344,7 +345,7 @@ def test_precision_metrics_against_a_hand_made_run() -> None:
     the median odometry error against the true displacements, the fine steps."""
     import pandas as pd
 
-    from wag.experiments.table import precision_metrics
+    from wag.filter.steps import precision_metrics
 
     truth = np.array([[0, 0], [100, 0], [200, 0], [300, 0], [400, 0], [500, 0]], float)
     noise = np.array([[3, 4], [0, 1], [6, 8], [0, 2], [1, 0]], float)  # |.| = 5, 1, 10, 2, 1

@@ -41,7 +41,7 @@ def test_strings_and_integers_stay_what_they_were():
 
 
 def test_a_sigma_written_1e_minus_3_is_accepted():
-    from wag.experiments.presets import make_config
+    from wag.system.presets import make_config
 
     over = parse_overrides(["system.measurement.sigma=1e-3"])
     assert make_config("singapore", "wag", over)["system"]["measurement"]["sigma"] == 0.001
@@ -52,7 +52,7 @@ def test_a_sigma_written_1e_minus_3_is_accepted():
 
 def test_a_huge_seed_range_is_refused_before_it_is_expanded(tmp_path, monkeypatch, capsys):
     """``--seeds 0-99999999999`` once grew to 23 GB; now it is one line, at once."""
-    from wag.experiments.seeding import MAX_SEEDS, parse_seeds
+    from wag.system.seeding import MAX_SEEDS, parse_seeds
 
     monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
     code = main(["run", "singapore", "--seeds", "0-99999999999", "--runs-dir", str(tmp_path)])
@@ -108,7 +108,7 @@ def test_a_particle_count_beyond_the_memory_is_one_line(tmp_path, monkeypatch, c
 
 def test_an_export_size_beyond_the_memory_is_one_line(tmp_path, monkeypatch, capsys):
     """``export-drive --size 100000x100000`` was a 74.5 GiB allocation traceback."""
-    from wag.localizer.export import export_bytes
+    from wag.experiments.drives import export_bytes
 
     monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
     argv = ["world", "export-drive", "singapore", str(tmp_path / "drive"), "--world", "singapore"]
@@ -149,7 +149,7 @@ def test_an_address_that_accepts_but_never_answers_times_out(capsys):
     import socket
     import time
 
-    from wag.distributed import check_reachable
+    from wag.distributed.cluster import check_reachable
 
     with socket.socket() as server:
         server.bind(("127.0.0.1", 0))
@@ -172,7 +172,7 @@ def test_a_ray_init_that_hangs_is_cut_at_the_timeout(monkeypatch, sigint):
 
     import ray
 
-    import wag.distributed as distributed
+    import wag.distributed.cluster as distributed
 
     old = signal.signal(signal.SIGINT, signal.SIG_IGN) if sigint == "ignored" else None
 
@@ -220,8 +220,8 @@ def _database(path, e=None):
     import numpy as np
 
     from wag.geo import LocalFrame, TileGrid
-    from wag.localizer.database import database_meta, save_tile_database
     from wag.nn import ModelConfig
+    from wag.tiles.database import database_meta, save_tile_database
 
     grid = TileGrid((0.0, 0.0), 60.0, 16, 16)
     if e is None:
@@ -277,7 +277,7 @@ def _localizer(prior=None, **kw):
     from wag.experiments import make_config
     from wag.filter.measurement import GaussianModel
     from wag.localizer import Localizer
-    from wag.localizer.database import load_tile_database
+    from wag.tiles.database import load_tile_database
 
     conf = make_config("chicago-c1", "wag", {"n_particles": 200})
     db = load_tile_database(kw.pop("tiles"))
@@ -479,7 +479,7 @@ def test_export_drive_infers_the_world_from_the_route(tmp_path, monkeypatch, cap
     """``wag world export-drive singapore DIR`` assumed the world was chicago."""
     import json
 
-    from wag.localizer.export import world_of
+    from wag.experiments.drives import world_of
 
     assert world_of("singapore") == "singapore" and world_of("C-3") == "chicago"
     monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))

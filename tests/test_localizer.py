@@ -1,5 +1,5 @@
 """The online localiser: priors, panorama preparation, estimates, the tile database file, and the
-step it shares with the experiments (a Localizer stepped by hand equals ``localize()``).
+step it shares with the experiments (a Localizer stepped by hand equals ``track_route()``).
 
 Everything runs on a small synthetic scenario: random unit tile embeddings on a 16 x 16 grid,
 queries that are the true tile's vector plus noise, a few hundred particles.
@@ -15,16 +15,16 @@ import pytest
 import torch
 
 from wag.errors import UserError
-from wag.experiments import RunInputs, localize, make_config
+from wag.experiments import RunInputs, track_route, make_config
 from wag.experiments.runner import initial_distribution
-from wag.experiments.seeding import filter_rng, scenario_rng
 from wag.filter.measurement import GaussianModel
 from wag.geo import LocalFrame, TileGrid
 from wag.localizer import Localizer, Prior, load_tile_database, save_tile_database
-from wag.localizer.database import TileDatabase, TileDatabaseError, database_meta
 from wag.localizer.estimate import make_estimate
 from wag.localizer.panorama import north_up, prepare_panorama
-from wag.similarity import TileEmbeddings
+from wag.system.seeding import filter_rng, scenario_rng
+from wag.tiles.database import TileDatabase, TileDatabaseError, database_meta
+from wag.tiles.similarity import TileEmbeddings
 from wag.world import odometry
 
 GRID = TileGrid((0.0, 0.0), 60.0, 16, 16)
@@ -214,7 +214,7 @@ def test_a_database_of_another_checkpoint_is_refused(tmp_path, monkeypatch):
 @pytest.mark.parametrize("system", ["wag", "wag-grid"])
 def test_a_localizer_stepped_by_hand_reproduces_the_experiment_loop(system):
     """The same seeds, the same inputs: ``Localizer.step(embedding=...)`` gives the estimates of
-    ``localize()`` bit for bit (one step code path), and its estimates read the same cloud as
+    ``track_route()`` bit for bit (one step code path), and its estimates read the same cloud as
     the table's metrics."""
     e, q, truth = scenario()
     conf = make_config("chicago-c1", system, {"n_particles": 500, "init": {"sigma_m": 200.0}})
@@ -222,7 +222,7 @@ def test_a_localizer_stepped_by_hand_reproduces_the_experiment_loop(system):
     odo = odometry(truth, 0.02, scenario_rng("chicago-c1", 0, "odometry"))
     init = initial_distribution(conf, truth[0], 0)
     inputs = RunInputs(GRID, truth, TileEmbeddings(e), q, model)
-    table = localize(inputs, odo, init, conf, filter_rng("chicago-c1", system, 0))
+    table = track_route(inputs, odo, init, conf, filter_rng("chicago-c1", system, 0))
     loc = Localizer(
         database(e), None, conf, model, filter_rng("chicago-c1", system, 0), Prior.from_init(init)
     )

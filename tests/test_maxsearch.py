@@ -1,4 +1,4 @@
-"""The similarity at the occupied tiles and the approximate ``max(s)`` (``wag.maxsearch``),
+"""The similarity at the occupied tiles and the approximate ``max(s)`` (``wag.tiles.maxsearch``),
 against brute force: every tile scored in float64, every particle's weight by hand."""
 
 from __future__ import annotations
@@ -10,12 +10,12 @@ import pytest
 import torch
 
 from wag.errors import UserError
-from wag.scale import random_unit_embeddings
-from wag.similarity import TileEmbeddings
+from wag.studies.scale import random_unit_embeddings
+from wag.tiles.similarity import TileEmbeddings
 
 faiss = pytest.importorskip("faiss", reason="the scale extra: pip install -e '.[scale]'")
 
-from wag.maxsearch import MaxIndex, OccupiedSimilarity  # noqa: E402
+from wag.tiles.maxsearch import MaxIndex, OccupiedSimilarity  # noqa: E402
 
 
 def _db(n=4096, dim=32, seed=0, dtype="float32"):
@@ -144,7 +144,7 @@ def test_max_index_on_int8_and_bad_settings():
 
 
 def test_without_faiss_the_error_says_how_to_install(monkeypatch):
-    from wag.maxsearch import require_faiss
+    from wag.tiles.maxsearch import require_faiss
 
     monkeypatch.setitem(sys.modules, "faiss", None)
     with pytest.raises(UserError, match=r"pip install -e '\.\[scale\]'"):

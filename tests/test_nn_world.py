@@ -201,7 +201,7 @@ def test_style_protocol_table_of_tiny_net(tiny_run, tmp_path, capsys):
 
     from wag.cli import main
     from wag.nn import load_checkpoint
-    from wag.nn.styles import style_retrieval, style_table_md
+    from wag.studies.vigor_protocols import style_retrieval, style_table_md
 
     _, final, _ = tiny_run
     res = style_retrieval([str(final)], ("chicago", "singapore"), n_queries=8, progress=False)

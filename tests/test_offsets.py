@@ -4,7 +4,7 @@ known profile, the figure and the command."""
 import numpy as np
 import pytest
 
-from wag.experiments.offsets import (
+from wag.studies.offsets import (
     format_offsets,
     offset_lattice,
     offset_similarities,
@@ -44,7 +44,8 @@ def test_summary_of_a_known_profile() -> None:
 
 @pytest.fixture(scope="module")
 def shipped(tmp_path_factory):
-    from wag.experiments.inputs import checkpoint_for, world_for
+    from wag.nn.checkpoint import checkpoint_for
+    from wag.world.world import world_for
 
     mp = pytest.MonkeyPatch()
     mp.setenv("WAG_DATA", str(tmp_path_factory.mktemp("offsets")))

@@ -120,8 +120,8 @@ def _fake_checkpoint(path, worlds):
 
 def test_runner_and_eval_refuse_a_network_in_its_training_world(tmp_path, monkeypatch, capsys):
     from wag.cli import main
-    from wag.experiments.presets import make_config
-    from wag.experiments.protocol import check_unseen
+    from wag.nn.unseen import check_unseen
+    from wag.system.presets import make_config
 
     monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
     ckpt = _fake_checkpoint(tmp_path / "seen.pt", [{"preset": "singapore", "seed": 3}])

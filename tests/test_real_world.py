@@ -147,8 +147,8 @@ def test_fine_crops_at_any_centre_come_from_the_mosaic(area):
     the fetched tiles, each crop the ground truth of its node's footprint, across tile seams."""
     from types import SimpleNamespace
 
-    from wag.experiments.fine import CropLattice
     from wag.filter.fine import FineMeasurement
+    from wag.system.fine import CropLattice
 
     path, _, _ = area
     w = RealWorld.open(path)
@@ -275,10 +275,10 @@ def test_experiment_runs_on_a_real_world(area, tmp_path, monkeypatch):
     import torch
 
     import wag.world
-    from wag.experiments.presets import make_config
     from wag.experiments.runner import run_experiment
     from wag.nn.checkpoint import save_checkpoint
     from wag.nn.model import ModelConfig, SiameseNet
+    from wag.system.presets import make_config
 
     path, plan, api = area
     w0 = RealWorld.open(path)

@@ -506,7 +506,7 @@ def test_snapshot_says_what_is_missing_without_vulkan(run_file, tmp_path, monkey
     import ctypes.util
     import glob
 
-    from wag.rerun_log.cli import cmd_snapshot, register
+    from wag.cli.replay import cmd_snapshot, register
 
     path, _, _ = run_file
     monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)

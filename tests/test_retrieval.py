@@ -169,7 +169,7 @@ def test_split_and_table():
 
 
 def test_eval_labels_keep_checkpoints_with_one_stem_apart():
-    from wag.nn.cli import _labels
+    from wag.cli.nn import _labels
 
     assert _labels(["baseline", "wag/checkpoints/trinomial.pt"]) == ["baseline", "trinomial"]
     assert _labels(["runs/a/final.pt", "runs/b/final.pt", "x.pt"]) == ["a/final", "b/final", "x"]

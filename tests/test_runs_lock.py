@@ -29,8 +29,7 @@ from test_experiments import TIMING, conf_for, run, synthetic_inputs
 from wag.errors import UserError, is_user_error
 from wag.experiments import run_paths
 from wag.experiments.runlock import RunLockedError, lock_path, run_lock
-from wag.experiments.runner import partial_path
-from wag.io import DiskFullError
+from wag.io import DiskFullError, partial_path
 
 EXPERIMENT = "chicago-c1"
 SETTINGS = ["n_particles=3000", "init.sigma_m=300.0", "init.offset_m=150.0"]
@@ -40,12 +39,13 @@ def install_synthetic(set_attr=setattr) -> None:
     """Give ``wag run`` the synthetic scenario in place of the world and the checkpoints
     (``set_attr``: ``monkeypatch.setattr`` in this process, ``setattr`` in a subprocess)."""
     import wag.experiments.inputs as inputs
-    import wag.experiments.protocol as protocol
+    import wag.nn.unseen as protocol
+    import wag.system.build as build
 
     set_attr(
         inputs, "prepare_inputs", lambda conf, progress=True, database=None: synthetic_inputs(conf)
     )
-    set_attr(inputs, "fingerprint", lambda conf: {"world_version": "synthetic-test"})
+    set_attr(build, "fingerprint", lambda conf: {"world_version": "synthetic-test"})
     set_attr(inputs, "prewarm", lambda *a, **k: None)
     set_attr(protocol, "check_unseen", lambda confs, allow=False: [])
 
@@ -68,12 +68,12 @@ def hold_at(step: int, marker: Path, release: Path) -> None:
                 while not release.exists() and time.monotonic() < deadline:
                     time.sleep(0.02)
 
-    original = runner.localize
+    original = runner.track_route
 
-    def localize(inputs, odo, init, conf, rng, callbacks=(), *args, **kw):
+    def track_route(inputs, odo, init, conf, rng, callbacks=(), *args, **kw):
         return original(inputs, odo, init, conf, rng, [*callbacks, HoldAt()], *args, **kw)
 
-    runner.localize = localize
+    runner.track_route = track_route
 
 
 SCRIPT = """

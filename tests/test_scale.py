@@ -1,11 +1,11 @@
-"""The scale study (wag.scale, Fig. scale): real measurements on tiny maps, and a figure that
+"""The scale study (wag.studies.scale, Fig. scale): real measurements on tiny maps, and a figure that
 draws exactly the measured numbers."""
 
 import numpy as np
 import pytest
 
 from wag.figures.scale import fig_scale, scale_summary
-from wag.scale import measure_scale, random_unit_embeddings, scale_frame
+from wag.studies.scale import measure_scale, random_unit_embeddings, scale_frame
 
 
 def test_random_unit_embeddings_are_unit_rows_and_seeded() -> None:

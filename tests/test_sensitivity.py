@@ -15,11 +15,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wag.experiments import sensitivity as sens
-from wag.experiments.presets import make_config
 from wag.experiments.runner import run_experiment
 from wag.figures import data as fd
 from wag.figures.sensitivity import fig_sensitivity
+from wag.studies import sensitivity as sens
+from wag.system.presets import make_config
 
 
 @pytest.fixture
@@ -125,7 +125,7 @@ def test_values_and_overrides_are_checked() -> None:
 
 
 def test_fitted_values_come_from_each_systems_own_network_never_computed(monkeypatch) -> None:
-    import wag.experiments.inputs as inputs
+    from wag.system import fits as fits_mod
 
     nets = {"wag": "T.pt", "baseline": "B.pt"}
     monkeypatch.setattr(
@@ -138,7 +138,7 @@ def test_fitted_values_come_from_each_systems_own_network_never_computed(monkeyp
         seen.append((name, compute))
         return fits.get(name)
 
-    monkeypatch.setattr(inputs, "measurement_fit", fake_fit)
+    monkeypatch.setattr(fits_mod, "measurement_fit", fake_fit)
     assert sens.fitted_values() == {"sigma": 0.11, "beta": 1.3}
     assert sorted(seen) == [("B.pt", False), ("T.pt", False)]
     fits.pop("B.pt")

@@ -17,8 +17,8 @@ import pytest
 import torch
 
 import wag
-import wag.similarity as sim
-from wag.similarity import TileEmbeddings
+import wag.tiles.similarity as sim
+from wag.tiles.similarity import TileEmbeddings
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
@@ -248,7 +248,7 @@ def test_missing_quantized_backend_falls_back(data, monkeypatch) -> None:
 _FORCED_ISA_SCRIPT = """
 import json, sys
 import numpy as np, torch
-import wag.similarity as sim
+import wag.tiles.similarity as sim
 d = np.load(sys.argv[1])
 out = {"available": sim._quantized_ops_available(), "kernels": {}}
 try:

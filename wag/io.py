@@ -263,3 +263,9 @@ def _json_default(o: Any) -> Any:
     if isinstance(o, Path):
         return str(o)
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def partial_path(path: str | Path) -> Path:
+    """Where an output is written before the run is complete: ``x.rrd -> x.partial.rrd``."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.partial{path.suffix}")

@@ -17,38 +17,42 @@ from wag._lazy import lazy_exports
 
 #: public name -> the module that defines it (imported on first use: PEP 562)
 _EXPORTS = {
-    "STEP_COLUMNS": "wag.experiments.loop",
+    "STEP_COLUMNS": "wag.filter.steps",
     "RunInputs": "wag.experiments.loop",
-    "localize": "wag.experiments.loop",
-    "DEFAULTS": "wag.experiments.presets",
-    "EXPERIMENTS": "wag.experiments.presets",
-    "PAPER_CHICAGO": "wag.experiments.presets",
-    "PAPER_SINGAPORE": "wag.experiments.presets",
-    "SYSTEMS": "wag.experiments.presets",
-    "make_config": "wag.experiments.presets",
-    "paper_value": "wag.experiments.presets",
+    "track_route": "wag.experiments.loop",
+    "DEFAULTS": "wag.system.presets",
+    "EXPERIMENTS": "wag.system.presets",
+    "PAPER_CHICAGO": "wag.system.presets",
+    "PAPER_SINGAPORE": "wag.system.presets",
+    "SYSTEMS": "wag.system.presets",
+    "make_config": "wag.system.presets",
+    "paper_value": "wag.system.presets",
     "RunData": "wag.experiments.results",
     "load_run": "wag.experiments.results",
     "load_steps": "wag.experiments.results",
     "run_experiment": "wag.experiments.runner",
     "run_many": "wag.experiments.runner",
     "run_paths": "wag.experiments.runner",
-    "config_hash": "wag.experiments.seeding",
-    "filter_rng": "wag.experiments.seeding",
-    "parse_seeds": "wag.experiments.seeding",
-    "scenario_rng": "wag.experiments.seeding",
+    "config_hash": "wag.system.seeding",
+    "filter_rng": "wag.system.seeding",
+    "parse_seeds": "wag.system.seeding",
+    "scenario_rng": "wag.system.seeding",
     "aggregate": "wag.experiments.table",
     "format_results": "wag.experiments.table",
     "load_summaries": "wag.experiments.table",
     "results_text": "wag.experiments.table",
-    "run_metrics": "wag.experiments.table",
+    "run_metrics": "wag.filter.steps",
 }
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 __all__ = sorted(_EXPORTS)
 
 if TYPE_CHECKING:  # what static tools see
-    from wag.experiments.loop import STEP_COLUMNS, RunInputs, localize
-    from wag.experiments.presets import (
+    from wag.experiments.loop import RunInputs, track_route
+    from wag.experiments.results import RunData, load_run, load_steps
+    from wag.experiments.runner import run_experiment, run_many, run_paths
+    from wag.experiments.table import aggregate, format_results, load_summaries, results_text
+    from wag.filter.steps import STEP_COLUMNS, run_metrics
+    from wag.system.presets import (
         DEFAULTS,
         EXPERIMENTS,
         PAPER_CHICAGO,
@@ -57,13 +61,4 @@ if TYPE_CHECKING:  # what static tools see
         make_config,
         paper_value,
     )
-    from wag.experiments.results import RunData, load_run, load_steps
-    from wag.experiments.runner import run_experiment, run_many, run_paths
-    from wag.experiments.seeding import config_hash, filter_rng, parse_seeds, scenario_rng
-    from wag.experiments.table import (
-        aggregate,
-        format_results,
-        load_summaries,
-        results_text,
-        run_metrics,
-    )
+    from wag.system.seeding import config_hash, filter_rng, parse_seeds, scenario_rng

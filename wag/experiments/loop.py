@@ -18,51 +18,10 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from wag.filter import metrics
 from wag.filter.record import StepCallback, summary_record
+from wag.filter.steps import step_table
 from wag.filter.tracker import StepOutcome, Tracker, init_filter, make_filter
 from wag.geo import TileGrid
-
-#: Columns of the per-step table, in order (times in seconds, distances in metres, east/north
-#: metres for x/y; ``odometry_*`` is the noisy displacement that led to the step, NaN at step 0;
-#: ``true_similarity`` / ``true_rank`` are the similarity of the tile the agent stands in and its
-#: 0-based rank in the whole database (:func:`wag.retrieval.ranks_of_true`, the retrieval
-#: metrics' rule): how informative the step's measurement was).
-STEP_COLUMNS = (
-    "step",
-    "truth_x",
-    "truth_y",
-    "estimate_x",
-    "estimate_y",
-    "error_m",
-    "rms_to_truth_m",
-    "spread_m",
-    "mass_within_m",
-    "ess",
-    "max_similarity",
-    "true_similarity",
-    "true_rank",
-    "degenerate",
-    "resampled",
-    "odometry_x",
-    "odometry_y",
-    "t_similarity_s",
-    "t_filter_s",
-    "t_metrics_s",
-    "fine_on",
-    "gate_mass",
-    "t_fine_s",
-    "max_gap",
-)
-#: The columns that need the truth (NaN in a run without it, e.g. a recorded drive).
-TRUTH_COLUMNS = (
-    "truth_x",
-    "truth_y",
-    "error_m",
-    "rms_to_truth_m",
-    "mass_within_m",
-    "true_similarity",
-)
 
 
 @dataclass
@@ -72,7 +31,7 @@ class RunInputs:
     Attributes:
         grid: the tile grid of the world.
         truth_xy: ``(T, 2)`` float64 true positions along the route, east/north metres.
-        tiles: a :class:`wag.similarity.TileEmbeddings` over ``grid`` (flat tile order); anything
+        tiles: a :class:`wag.tiles.similarity.TileEmbeddings` over ``grid`` (flat tile order); anything
             with ``similarity(q: (D,)) -> (n_tiles,) float32``.
         queries: ``(T, D)`` float32 L2-normalised query (panorama) embeddings, one per step.
         measurement: the filter's measurement model (``GaussianModel`` or ``ExponentialModel``).
@@ -86,7 +45,7 @@ class RunInputs:
         fine: the coarse-to-fine stage (:class:`wag.filter.tracker.FineStage`) or ``None``.
         fine_queries: ``(T, D)`` float32 query embeddings of the fine stage's network (with
             ``fine``).
-        max_index: ``max(s)`` from this index (:class:`wag.maxsearch.MaxIndex` over ``tiles``)
+        max_index: ``max(s)`` from this index (:class:`wag.tiles.maxsearch.MaxIndex` over ``tiles``)
             instead of the full pass, or ``None`` (exact).
     """
 
@@ -137,7 +96,7 @@ class RunInputs:
         )
 
 
-def localize(
+def track_route(
     inputs: RunInputs,
     odometry_xy: np.ndarray,
     init: dict[str, Any],
@@ -158,7 +117,7 @@ def localize(
         odometry_xy: ``(T - 1, 2)`` float64 noisy displacements between consecutive route points.
         init: ``{"kind": "gaussian", "mean_xy": (2,), "sigma_m": float}``,
             ``{"kind": "exact", "xy": (2,)}`` or ``{"kind": "uniform"}`` (the whole grid).
-        conf: the run configuration (:func:`wag.experiments.presets.make_config`).
+        conf: the run configuration (:func:`wag.system.presets.make_config`).
         rng: the filter's generator (the grid filter draws nothing).
         callbacks: step callbacks (e.g. the Rerun logger).
         meta: what the callbacks' ``start`` receives (merged over the filter's own facts).
@@ -223,50 +182,6 @@ def localize(
     )
     frame["truth_x"], frame["truth_y"] = truth[:, 0], truth[:, 1]
     return frame
-
-
-def step_table(
-    records: Sequence[Any],
-    odometry_xy: np.ndarray,
-    similarity_s: Sequence[float],
-    true_similarity: Sequence[float] | None = None,
-    true_rank: Sequence[int] | None = None,
-    fine: Sequence[tuple[bool, float, float]] | None = None,
-    max_gap: Sequence[float] | None = None,
-) -> pd.DataFrame:
-    """The per-step table (:data:`STEP_COLUMNS`) of a run's step records, the ``(T - 1, 2)``
-    displacements that led to steps 1 to ``T - 1`` and each step's similarity seconds; the true
-    tile's similarity and rank when known (:data:`TRUTH_COLUMNS` are NaN without the truth);
-    ``(fine_on, gate_mass, t_fine_s)`` per step for a run with a fine stage (else off, NaN, 0);
-    ``max_gap`` per step for a run with an approximate ``max(s)`` (else 0)."""
-    n = len(records)
-    frame = pd.DataFrame(metrics.table(records))
-    odo = np.asarray(odometry_xy, dtype=np.float64).reshape(-1, 2)
-    odo_cols = np.vstack([np.full((1, 2), np.nan), odo])  # the odometry that led to step t
-    frame["odometry_x"], frame["odometry_y"] = odo_cols[:, 0], odo_cols[:, 1]
-    frame["true_similarity"] = (
-        np.full(n, np.nan) if true_similarity is None else np.asarray(true_similarity, float)
-    )
-    frame["true_rank"] = np.asarray(
-        np.full(n, -1) if true_rank is None else true_rank, dtype=np.int64
-    )
-    frame["t_similarity_s"] = np.asarray(similarity_s, dtype=np.float64)
-    frame["t_filter_s"] = [r.timing_s.get("filter", np.nan) for r in records]
-    frame["t_metrics_s"] = [r.timing_s.get("metrics", np.nan) for r in records]
-    f = list(fine) if fine is not None else [(False, np.nan, 0.0)] * n
-    frame["fine_on"] = np.array([bool(v[0]) for v in f], dtype=bool)
-    frame["gate_mass"] = np.array([v[1] for v in f], dtype=np.float64)
-    frame["t_fine_s"] = np.array([v[2] for v in f], dtype=np.float64)
-    frame["max_gap"] = np.zeros(n) if max_gap is None else np.asarray(max_gap, dtype=np.float64)
-    for c in TRUTH_COLUMNS:  # what the filter cannot compute without the truth
-        if c not in frame:
-            frame[c] = np.nan
-    missing = [c for c in STEP_COLUMNS if c not in frame]
-    if missing:
-        raise RuntimeError(
-            f"the filter's per-step table lacks columns {missing}; it has {list(frame.columns)}"
-        )
-    return frame[list(STEP_COLUMNS)]
 
 
 class CloudKeeper:

@@ -35,7 +35,6 @@ import contextlib
 import functools
 import json
 import os
-import platform
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -45,14 +44,14 @@ from typing import Any, Literal
 import numpy as np
 
 from wag.config import ConfigError
-from wag.experiments.loop import CloudKeeper, RunInputs, localize
-from wag.experiments.presets import make_config
+from wag.experiments.loop import CloudKeeper, RunInputs, track_route
 from wag.experiments.runlock import check_run_folder, run_lock, sweep_temporaries
-from wag.experiments.seeding import config_hash, filter_rng, offset_start, rng_for, scenario_rng
-from wag.experiments.table import run_metrics
 from wag.filter.record import StepCallback
-from wag.io import DiskFullError, atomic_path, sha256_file, write_json
-from wag.version import __version__
+from wag.filter.steps import run_metrics
+from wag.io import DiskFullError, atomic_path, partial_path, sha256_file, write_json
+from wag.system.presets import make_config
+from wag.system.seeding import config_hash, filter_rng, offset_start, rng_for, scenario_rng
+from wag.version import versions
 
 #: Particles kept from the first and last clouds of each run.
 CLOUD_SAMPLE = 20_000
@@ -89,12 +88,6 @@ def _paths_of(conf: dict[str, Any], runs_dir: str | Path, seed: int) -> dict[str
         else 0
     )
     return run_paths(runs_dir, conf["experiment"], conf["system"]["name"], seed, world_seed)
-
-
-def partial_path(path: str | Path) -> Path:
-    """Where an output is written before the run is complete: ``x.rrd -> x.partial.rrd``."""
-    path = Path(path)
-    return path.with_name(f"{path.stem}.partial{path.suffix}")
 
 
 @dataclass(frozen=True)
@@ -201,7 +194,7 @@ def run_experiment(
     """Run one seed of one (experiment, system) configuration; return the summary JSON's path.
 
     Args:
-        conf: from :func:`wag.experiments.presets.make_config`.
+        conf: from :func:`wag.system.presets.make_config`.
         seed: the seed number (odometry noise, initial offset direction, filter draws).
         runs_dir: root of the outputs.
         overwrite: redo the run even if an up-to-date summary exists (the old files stay until
@@ -246,7 +239,7 @@ def _run(
     """:func:`run_experiment`, also saying whether it ran."""
     t_start = time.perf_counter()
     if fingerprint is None:
-        from wag.experiments.inputs import fingerprint as _fp
+        from wag.system.build import fingerprint as _fp
 
         fingerprint = _fp(conf)
     if prepare is None:
@@ -330,7 +323,7 @@ def _run_locked(
         "tile_m": inputs.grid.tile_m,
     }
     t1 = time.perf_counter()
-    steps = localize(
+    steps = track_route(
         inputs,
         odo,
         init,
@@ -417,20 +410,6 @@ def _discard_partials(paths: dict[str, Path], keep_rrd: bool) -> None:
                 partial_path(paths[k]).unlink(missing_ok=True)
 
 
-def versions() -> dict[str, str]:
-    """Versions of the package, Python and the numerical libraries."""
-    import pandas
-    import torch
-
-    return {
-        "wag": __version__,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "pandas": pandas.__version__,
-        "torch": torch.__version__,
-    }
-
-
 def run_many(
     experiments: Iterable[str],
     systems: Iterable[str],
@@ -465,11 +444,11 @@ def run_many(
         fingerprint: ``conf -> what besides conf identifies the inputs`` (default
             :func:`wag.experiments.inputs.fingerprint`).
         allow_train_world: run a network in a world it was trained or validated on (a seen-city
-            reference); by default such a run is refused (:mod:`wag.experiments.protocol`).
+            reference); by default such a run is refused (:mod:`wag.nn.unseen`).
         executor: runs the plan elsewhere instead of one by one here: ``executor(plan,
             runs_dir, overwrite=, progress=, log=, odometry=) -> outcomes``, the plan
             ``[(conf, fingerprint, [(seed, with_rrd), ...]), ...]``; e.g.
-            :class:`wag.experiments.sweep.RaySweep`, one Ray task per run, the same files as a
+            :class:`wag.distributed.sweep.RaySweep`, one Ray task per run, the same files as a
             local run. Not with a custom ``prepare`` (the executor prepares the inputs).
     Other arguments as in :func:`run_experiment`.
     """
@@ -477,11 +456,11 @@ def run_many(
         raise ValueError(f"rerun must be True, False or 'first'; got {rerun!r}")
     experiments, systems = list(experiments), list(systems)
     if fingerprint is None:
-        from wag.experiments.inputs import fingerprint
+        from wag.system.build import fingerprint
     each = [overrides] if overrides is None or isinstance(overrides, dict) else list(overrides)
     confs = [make_config(e, s, o) for o in each for e in experiments for s in systems]
     if prepare is None:  # the world's tiles and the shipped or named checkpoints
-        from wag.experiments.protocol import check_unseen
+        from wag.nn.unseen import check_unseen
 
         for msg in check_unseen(confs, allow_train_world):
             if log is not None:

@@ -28,7 +28,7 @@ def pool_key(summary: dict[str, Any]) -> str:
     """What runs must share to be pooled in one row: the hash of the run's configuration and its
     inputs' identity (checkpoint sha256, world version), all but the world seed (runs in several
     unseen worlds of a preset, ``--world-seeds``, are pooled)."""
-    from wag.experiments.seeding import config_hash
+    from wag.system.seeding import config_hash
 
     conf = json.loads(json.dumps(summary.get("config") or {}, default=str))
     world = conf.get("world") if isinstance(conf.get("world"), dict) else {}

@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from wag.experiments.presets import EXPERIMENTS, PAPER_CHICAGO, PAPER_CITATION, SYSTEMS, paper_value
 from wag.experiments.summaries import (  # noqa: F401 - read back here, re-exported
     METRICS,
     SummaryWarning,
@@ -29,61 +28,14 @@ from wag.experiments.summaries import (  # noqa: F401 - read back here, re-expor
     pool_key,
     variant_notes,
 )
+from wag.filter.steps import precision_metrics
+from wag.system.presets import EXPERIMENTS, PAPER_CHICAGO, PAPER_CITATION, SYSTEMS, paper_value
 
 METRIC_LABELS = {
     "average_error_m": "average error (m)",
     "final_error_m": "final error (m)",
     "convergence_step": "convergence (steps)",
 }
-
-
-def run_metrics(steps: pd.DataFrame, threshold_m: float) -> dict[str, Any]:
-    """The paper's metrics of one run from its per-step table: the mean and the last ``error_m``,
-    and the convergence step (:func:`wag.filter.metrics.convergence_step`: the first 0-based step
-    from which the RMS particle distance to the truth stays within ``threshold_m``, i.e. the number
-    of odometry updates before it; ``None`` if it never settles)."""
-    from wag.filter.metrics import convergence_step
-
-    err = steps["error_m"].to_numpy(dtype=np.float64)
-    conv = convergence_step(steps["rms_to_truth_m"].to_numpy(), threshold_m)
-    return {
-        "average_error_m": float(err.mean()),
-        "final_error_m": float(err[-1]),
-        "convergence_step": conv,
-        "converged": conv is not None,
-        "convergence_threshold_m": float(threshold_m),
-        "final_rms_to_truth_m": float(steps["rms_to_truth_m"].iloc[-1]),
-        "n_steps": len(steps),
-        "degenerate_steps": int(steps["degenerate"].sum()),
-        # how informative the measurements were along the route (diagnostics, not the paper's)
-        "route_top1": float(np.mean(steps["true_rank"].to_numpy() == 0))
-        if "true_rank" in steps
-        else None,
-        "route_median_rank": float(np.median(steps["true_rank"])) if "true_rank" in steps else None,
-        # accuracy once localised (the coarse-to-fine study, wag.filter.fine)
-        **precision_metrics(steps, conv),
-    }
-
-
-def precision_metrics(steps: pd.DataFrame, conv: int | None) -> dict[str, Any]:
-    """How precise a localised run is, from its per-step table and convergence step:
-
-    * ``post_convergence_error_m``: the median ``error_m`` over the steps from the convergence
-      step on (``None`` if it never converged);
-    * ``odometry_step_error_m``: the median error of one step's odometry against the true
-      displacement, the noise one prediction adds (the floor a filter that re-localised
-      perfectly at every step would still pay between two measurements);
-    * ``fine_steps``: the steps the coarse-to-fine stage measured (0 without it).
-    """
-    err = steps["error_m"].to_numpy(dtype=np.float64)
-    odo = steps[["odometry_x", "odometry_y"]].to_numpy(dtype=np.float64)[1:]
-    true = np.diff(steps[["truth_x", "truth_y"]].to_numpy(dtype=np.float64), axis=0)
-    noise = np.hypot(*(odo - true).T) if len(odo) else np.array([np.nan])
-    return {
-        "post_convergence_error_m": None if conv is None else float(np.median(err[conv:])),
-        "odometry_step_error_m": float(np.nanmedian(noise)) if np.isfinite(noise).any() else None,
-        "fine_steps": int(steps["fine_on"].sum()) if "fine_on" in steps else 0,
-    }
 
 
 def run_steps(summary_path: str | Path) -> pd.DataFrame:

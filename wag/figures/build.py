@@ -83,7 +83,7 @@ def measured_similarity_times(
     quick: bool, dims: tuple[int, ...] = (128, fc.PAPER_EMBED_DIM), seed: int = 0
 ) -> dict[int, float]:
     """Seconds per similarity on this machine with the filter's
-    :class:`wag.similarity.TileEmbeddings` (float32), per embedding size: ``{dim: s}``.
+    :class:`wag.tiles.similarity.TileEmbeddings` (float32), per embedding size: ``{dim: s}``.
 
     The database holds ``2^16 / (dim / 128)`` tiles (32 MB; a quarter of that in quick mode) so it
     fits in memory at any ``dim``. Timed single-threaded as CPU time of the calling thread
@@ -94,7 +94,7 @@ def measured_similarity_times(
 
     import torch
 
-    from wag.similarity import TileEmbeddings
+    from wag.tiles.similarity import TileEmbeddings
 
     rng = np.random.default_rng(seed)
     out = {}
@@ -144,12 +144,12 @@ def build_compute(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True
         ),
     )
     from wag.figures.scale import fig_scale
-    from wag.scale import scale_frame
+    from wag.studies.scale import scale_frame
 
     rows, note = scale_rows(quick, runs_dir)
     paths.append(_save(fig_scale(rows), out_dir, "fig_scale"))
     paths += write_table(scale_frame(rows), out_dir, "scale", note=note, floatfmt=".4g")
-    from wag.maxsearch import has_faiss
+    from wag.tiles.maxsearch import has_faiss
 
     if has_faiss():  # the approximate max(s) on real embeddings (the scale extra)
         ivf, note = ivf_result(quick, runs_dir, progress=False)
@@ -248,7 +248,7 @@ def scale_rows(quick: bool, runs_dir: Path) -> tuple[list[dict], str]:
     16.8M tiles, minutes and 15 GB), else measures the two maps that fit any laptop."""
     import json
 
-    from wag.scale import measure_scale
+    from wag.studies.scale import measure_scale
 
     path = Path(runs_dir) / "benchmarks" / "scale.json"
     if quick:
@@ -291,7 +291,7 @@ def cost_frame(sources: dict[str, float]) -> pd.DataFrame:
 def build_loss(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -> list[Path]:
     """Table retrieval (loss ablation) and the top-5 pictures of the baseline and trinomial
     networks."""
-    from wag.experiments.inputs import world_for
+    from wag.world.world import world_for
 
     res = fn.loss_ablation(quick, runs_dir, train=train)
     paths = write_table(
@@ -328,14 +328,14 @@ QUICK_SENSITIVITY = {"sigma": (0.03, 0.1, 0.3), "beta": (1.0, 5.0, 20.0)}
 
 
 def sensitivity_results(quick: bool, runs_dir: Path, progress: bool = False) -> dict:
-    """The sensitivity sweep on Chicago C-1 (:func:`wag.experiments.sensitivity.sweeps`; finished
+    """The sensitivity sweep on Chicago C-1 (:func:`wag.studies.sensitivity.sweeps`; finished
     runs under ``runs_dir/sensitivity/`` are reused): ``{"rows", "table", "fitted"}``.
 
-    Full mode: :data:`wag.experiments.sensitivity.GRIDS` over world seeds 0-4 and filter seeds
+    Full mode: :data:`wag.studies.sensitivity.GRIDS` over world seeds 0-4 and filter seeds
     0-2 on the shipped networks, with their fitted values. Quick mode: :data:`QUICK_SENSITIVITY`,
     world 0, seed 0, the synthetic similarity (its numbers mean nothing), no fitted values."""
-    from wag.experiments import sensitivity as sens
     from wag.figures import data as fd
+    from wag.studies import sensitivity as sens
 
     if quick:
         rows = sens.sweeps(
@@ -399,10 +399,10 @@ def build_measurement(out_dir: Path, quick: bool, runs_dir: Path, train: bool = 
 
 
 def offsets_result(quick: bool) -> dict:
-    """:func:`wag.experiments.offsets.offset_profiles` as Fig. offsets shows it: the four shipped
+    """:func:`wag.studies.offsets.offset_profiles` as Fig. offsets shows it: the four shipped
     networks on their validation world 1900 (quick mode: two networks, a few queries and a small
     lattice in world 0)."""
-    from wag.experiments.offsets import offset_profiles
+    from wag.studies.offsets import offset_profiles
 
     if quick:
         return offset_profiles(
@@ -464,10 +464,10 @@ def chicago_figures(
     (seed 0); the per-step curves show the median and range over all runs of C-1 (every world
     and seed in ``summaries``).
     """
-    from wag.experiments.inputs import world_for
-    from wag.experiments.presets import PAPER_CHICAGO
     from wag.figures import data as fd
     from wag.figures import runs as fr
+    from wag.system.presets import PAPER_CHICAGO
+    from wag.world.world import world_for
 
     world = world_for("chicago", 0)
     bounds = world.grid.bounds
@@ -596,9 +596,9 @@ def singapore_figures(
     summaries: pd.DataFrame, runs_dir: Path, quick: bool, seed: int | None = None
 ) -> dict:
     """Fig. sing_path for one seed of the WAG run: ``{name: Figure}``."""
-    from wag.experiments.inputs import world_for
     from wag.figures import data as fd
     from wag.figures import runs as fr
+    from wag.world.world import world_for
 
     world = world_for("singapore", 0)
     rows = summaries[(summaries["experiment"] == "singapore") & (summaries["system"] == "wag")]

@@ -20,8 +20,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from wag.experiments.presets import PAPER_SIMILARITY_S_PER_STEP_CHICAGO, PAPER_SIMILARITY_S_PER_TILE
 from wag.figures.style import PAPER_STYLE, color_of, new_grid
+from wag.system.presets import PAPER_SIMILARITY_S_PER_STEP_CHICAGO, PAPER_SIMILARITY_S_PER_TILE
 
 #: The paper's average time of one similarity calculation (s), from the experiments' paper table.
 PAPER_SECONDS_PER_SIMILARITY = PAPER_SIMILARITY_S_PER_TILE

@@ -73,9 +73,9 @@ def ensure_runs(
     ``worlds``: the world seeds to run in (full mode; quick mode runs world 0 only); only the
     first world's first seed of each configuration gets a Rerun recording.
     """
-    from wag.experiments.presets import make_config
     from wag.experiments.runner import run_many
     from wag.experiments.table import load_summaries
+    from wag.system.presets import make_config
 
     experiments, systems = list(experiments), list(systems)
     overrides = QUICK_OVERRIDES if quick else None
@@ -117,7 +117,7 @@ def ensure_runs(
 
 def synthetic_fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
     """What identifies :func:`synthetic_prepare`'s inputs: its settings and the world's version."""
-    from wag.experiments.inputs import world_for
+    from wag.world.world import world_for
 
     world = world_for(conf["world"]["preset"], conf["world"]["seed"])
     return {
@@ -198,16 +198,16 @@ def synthetic_prepare(conf: dict[str, Any]) -> Any:
     """
     from scipy.ndimage import zoom
 
-    from wag.experiments.inputs import world_for
     from wag.experiments.loop import RunInputs
-    from wag.experiments.seeding import rng_for
     from wag.filter.measurement import (
         ExponentialModel,
         GaussianModel,
         euclidean_from_cosine,
         fit_exponential_beta,
     )
-    from wag.similarity import TileEmbeddings
+    from wag.system.seeding import rng_for
+    from wag.tiles.similarity import TileEmbeddings
+    from wag.world.world import world_for
 
     world = world_for(conf["world"]["preset"], conf["world"]["seed"])
     grid = world.grid
@@ -261,7 +261,8 @@ def cached_map(preset: str, size_px: int, quick: bool, seed: int = 0) -> np.ndar
     Rendering the Chicago map means rendering every tile (minutes); in quick mode an uncached
     Chicago map is skipped (``None``: the figures draw on a blank background).
     """
-    from wag.experiments.inputs import map_image, world_for
+    from wag.tiles.cache import map_image
+    from wag.world.world import world_for
 
     world = world_for(preset, seed)
     return map_image(world, int(size_px), render=not (quick and world.grid.n_tiles > 4096))
@@ -279,10 +280,10 @@ def filter_comparison(
     last), ``"truth_xy"`` ``(T, 2)``, ``"odometry_xy"`` ``(T - 1, 2)``, ``"bounds"`` (the
     grid's, metres), and the ``"inputs"``, ``"confs"``, ``"seed"`` and ``"experiment"``}``.
     """
-    from wag.experiments.loop import CloudKeeper, localize
-    from wag.experiments.presets import make_config
+    from wag.experiments.loop import CloudKeeper, track_route
     from wag.experiments.runner import initial_distribution
-    from wag.experiments.seeding import filter_rng, scenario_rng
+    from wag.system.presets import make_config
+    from wag.system.seeding import filter_rng, scenario_rng
     from wag.world import odometry
 
     systems = {"particles": "wag", "grid": "wag-grid"}
@@ -306,7 +307,7 @@ def filter_comparison(
         keeper = CloudKeeper(shown, 20_000, np.random.default_rng(seed))
         init = initial_distribution(conf, truth[0], seed)
         rng = filter_rng(experiment, systems[name], seed)
-        steps[name] = localize(inputs, odo, init, conf, rng, [keeper])
+        steps[name] = track_route(inputs, odo, init, conf, rng, [keeper])
         clouds[name] = keeper.clouds
     return {
         "steps": steps,

@@ -161,18 +161,20 @@ def window_study(
     of its tile grid three tiles around them, every database of :data:`FRONTIER_SYSTEMS` built
     on the window, ``n_particles`` started at the truth, the filter seeds ``seeds``. The fine
     sigma is the fitted one when cached, else ``fine_sigma`` (default 0.04)."""
-    from wag.experiments.dense import dense_database
-    from wag.experiments.fine import CropLattice
-    from wag.experiments.inputs import checkpoint_for, fine_fit, world_for
-    from wag.experiments.loop import RunInputs, localize
-    from wag.experiments.presets import FINE_DEFAULTS, SYSTEMS, make_config
+    from wag.experiments.loop import RunInputs, track_route
     from wag.filter.fine import FineGate
     from wag.filter.measurement import GaussianModel
     from wag.filter.tracker import FineStage
     from wag.geo import TileGrid
+    from wag.nn.checkpoint import checkpoint_for
     from wag.nn.embed import embed_panoramas
-    from wag.similarity import TileEmbeddings
+    from wag.system.fine import CropLattice
+    from wag.system.fits import fine_fit
+    from wag.system.presets import FINE_DEFAULTS, SYSTEMS, make_config
+    from wag.tiles.dense import dense_embeddings
+    from wag.tiles.similarity import TileEmbeddings
     from wag.world import odometry
+    from wag.world.world import world_for
 
     world = world_for("chicago", 0)
     xy = np.asarray(world.route(route).xy, dtype=np.float64)[:n_points]
@@ -196,7 +198,7 @@ def window_study(
     rows = []
     for system in FRONTIER_SYSTEMS:
         db = SYSTEMS[system].get("database", {"stride_m": g.tile_m, "footprint_m": g.tile_m})
-        grid, e = dense_database(window, coarse, db["stride_m"], db["footprint_m"], progress=False)
+        grid, e = dense_embeddings(window, coarse, db["stride_m"], db["footprint_m"], progress=False)
         tiles = TileEmbeddings(e)
         fine = stage if "fine" in SYSTEMS[system] else None
         conf = make_config("chicago-c1", "wag", {"n_particles": int(n_particles)})
@@ -205,7 +207,7 @@ def window_study(
             inputs = RunInputs(grid, xy, tiles, q, GaussianModel(0.1), fine=fine, fine_queries=qf)
             odo = odometry(xy, 0.02, np.random.default_rng([int(seed), 1]))
             tables.append(
-                localize(
+                track_route(
                     inputs, odo, {"kind": "exact", "xy": xy[0]}, conf, np.random.default_rng(seed)
                 )
             )

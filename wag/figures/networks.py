@@ -119,10 +119,11 @@ def loss_ablation(
     ``networks`` (``{name: checkpoint}``) defaults to :func:`network_paths`. Returns
     ``{"results": {net: {kind: RetrievalResult}}, "frame": DataFrame, "examples": {net: dict}}``.
     """
-    from wag.experiments.inputs import checkpoint_for, world_for
     from wag.figures.retrieval import retrieval_frame
+    from wag.nn.checkpoint import checkpoint_for
     from wag.nn.embed import embed_panoramas, embed_tiles
     from wag.nn.evaluate import query_statistics, results_by_kind, sample_queries
+    from wag.world.world import world_for
 
     world = world_for("chicago", 0)
     db = retrieval_database(world, quick)
@@ -198,7 +199,8 @@ def measurement_pairs(quick: bool, checkpoints: dict[str, str] | None = None) ->
     panoramas rendered once for all networks. Values: ``{"xy", "kind", "sim_true", "sim_max",
     "z", "dist_true", "rank", "world"}`` arrays.
     """
-    from wag.experiments.inputs import checkpoint_for, fit_worlds, validation_pairs
+    from wag.nn.checkpoint import checkpoint_for
+    from wag.system.fits import fit_worlds, validation_pairs
 
     checkpoints = checkpoints or {"baseline": "baseline", "trinomial": "trinomial"}
     out: dict[str, dict] = {}

@@ -1,5 +1,5 @@
 """Fig. offsets: how a network's similarity falls as the aerial crop moves away from the agent
-(``wag offsets``; the data are :func:`wag.experiments.offsets.offset_profiles`)."""
+(``wag offsets``; the data are :func:`wag.studies.offsets.offset_profiles`)."""
 
 from __future__ import annotations
 

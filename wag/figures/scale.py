@@ -1,5 +1,5 @@
 """Fig. scale: the cost of one filter step as the map grows from a city to a country (notebook 05,
-beyond the paper; the measurements are :func:`wag.scale.measure_scale`)."""
+beyond the paper; the measurements are :func:`wag.studies.scale.measure_scale`)."""
 
 from __future__ import annotations
 
@@ -20,14 +20,14 @@ def fig_scale(rows: Sequence[dict[str, Any]]) -> Figure:
     """Left: milliseconds per step against the number of tiles (log-log): the similarity in each
     storage dtype, the filter step with the likelihood over every tile (``table``) and only at
     the particles' tiles, the whole exact step (int8 similarity + the particles' likelihood),
-    and the whole step with an approximate ``max(s)`` (:class:`wag.maxsearch.MaxIndex`, when the
+    and the whole step with an approximate ``max(s)`` (:class:`wag.tiles.maxsearch.MaxIndex`, when the
     rows have it). Right: the megabytes each needs (embeddings per dtype; the filter's per-tile
     table; the index).
 
-    ``rows``: :func:`wag.scale.measure_scale`.
+    ``rows``: :func:`wag.studies.scale.measure_scale`.
     """
     if not rows:
-        raise ValueError("fig_scale needs the rows of wag.scale.measure_scale; got none")
+        raise ValueError("fig_scale needs the rows of wag.studies.scale.measure_scale; got none")
     fig, (ax, bx) = new_grid(1, 2, (11.0, 4.4))
     sizes = sorted({int(r["n_tiles"]) for r in rows})
     by = {(int(r["n_tiles"]), r["dtype"]): r for r in rows}

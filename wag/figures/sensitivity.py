@@ -1,6 +1,6 @@
 """Fig. sensitivity: the closed loop against the measurement model's parameter (issue 18, sec. 4).
 
-Input: :func:`wag.experiments.sensitivity.sensitivity_table` (one row per swept value, pooled
+Input: :func:`wag.studies.sensitivity.sensitivity_table` (one row per swept value, pooled
 over unseen worlds and filter seeds). Two columns of panels, the Gaussian model's sigma (Eq. 4,
 the wag system) and the exponential model's beta (Eq. 3, the baseline), on log x axes; the top
 row is the convergence rate, the bottom row the median average error. The paper's sigma = 0.1 is
@@ -52,7 +52,7 @@ def fig_sensitivity(
     """Convergence rate (%) and median average error (m) against sigma and beta.
 
     Args:
-        table: :func:`wag.experiments.sensitivity.sensitivity_table` (columns ``kind``,
+        table: :func:`wag.studies.sensitivity.sensitivity_table` (columns ``kind``,
             ``value``, ``runs``, ``convergence_rate`` 0..1, ``average_error_m_median`` metres).
             A kind with no rows leaves its panels empty, saying so.
         fitted: ``{kind: fitted value or None}``; default the table's ``fitted`` column.

@@ -11,8 +11,8 @@ import math
 
 import pandas as pd
 
-from wag.experiments.presets import PAPER_SINGAPORE, paper_value
 from wag.experiments.table import METRIC_LABELS, METRICS
+from wag.system.presets import PAPER_SINGAPORE, paper_value
 
 SYSTEM_NAMES = {
     "baseline": "Baseline",

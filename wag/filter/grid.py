@@ -59,6 +59,7 @@ from typing import Any
 
 import numpy as np
 
+from wag.filter.cells import cells_per_tile
 from wag.filter.fine import FineMeasurement
 from wag.filter.lattice import (
     DIRECT_MAX_TAPS,
@@ -71,7 +72,6 @@ from wag.filter.lattice import (
 from wag.filter.measurement import MeasurementModel
 from wag.filter.metrics import MetricsCollector
 from wag.filter.motion import MotionModel
-from wag.filter.names import cells_per_tile
 from wag.filter.particle_filter import ParticleFilter, _finite_xy
 from wag.filter.record import StepCallback, StepRecord
 from wag.geo import TileGrid

@@ -34,11 +34,11 @@ from typing import Any
 
 import numpy as np
 
+from wag.filter.cells import filter_bytes
 from wag.filter.fine import FineMeasurement
 from wag.filter.measurement import MeasurementModel, _as_similarity, _finite_max
 from wag.filter.metrics import MetricsCollector
 from wag.filter.motion import MotionModel
-from wag.filter.names import filter_bytes
 from wag.filter.record import StepCallback, StepRecord, summary_record
 from wag.filter.resampling import Workspace, get_resampler
 from wag.geo import TileGrid
@@ -334,8 +334,8 @@ class ParticleFilter:
             odometry_xy: ``(2,)`` east/north displacement since the previous step, metres, or None.
             similarity: ``(n_tiles,)`` float32 cosine similarity of the query against every tile,
                 or (with ``likelihood="particles"``) a lazy one that scores only the occupied
-                tiles: :class:`wag.maxsearch.OccupiedSimilarity` (``at(idx)`` and ``s_max``,
-                the map's maximum, exact or from :class:`wag.maxsearch.MaxIndex`); the record's
+                tiles: :class:`wag.tiles.maxsearch.OccupiedSimilarity` (``at(idx)`` and ``s_max``,
+                the map's maximum, exact or from :class:`wag.tiles.maxsearch.MaxIndex`); the record's
                 ``similarity`` is then its ``full`` array if it has one, else ``None``.
             truth_xy: ``(2,)`` true position (metres) for the metrics, or None.
             extra: carried into ``record.extra``.
@@ -602,5 +602,5 @@ class ParticleFilter:
 
 
 def _is_lazy(similarity: Any) -> bool:
-    """Whether ``similarity`` is scored on demand (:class:`wag.maxsearch.OccupiedSimilarity`)."""
+    """Whether ``similarity`` is scored on demand (:class:`wag.tiles.maxsearch.OccupiedSimilarity`)."""
     return hasattr(similarity, "at") and hasattr(similarity, "s_max")

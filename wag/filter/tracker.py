@@ -40,7 +40,7 @@ def make_filter(
 ) -> Filter:
     """The filter ``conf["system"]["filter"]`` names (``"particle"`` or ``"grid"``), uninitialised,
     on ``grid`` with ``measurement`` and the configuration's motion model (``conf``: a resolved
-    run configuration, :func:`wag.experiments.presets.make_config`)."""
+    run configuration, :func:`wag.system.presets.make_config`)."""
     motion = MotionModel(noise_frac=float(conf["odometry_noise_frac"]))
     if conf["system"].get("filter", "particle") == "grid":
         # views, no copies: nothing overwrites them before the next step (no resampling)
@@ -64,7 +64,7 @@ def make_filter(
         # copies (about 0.2 ms a step): the record then keeps the weighted cloud of its step,
         # which resampling would otherwise overwrite (the Localizer's estimates read it)
         copy_records=True,
-        # an approximate max(s) scores only the particles' tiles (wag.maxsearch)
+        # an approximate max(s) scores only the particles' tiles (wag.tiles.maxsearch)
         likelihood="particles" if conf["system"].get("max_search") else "auto",
     )
 
@@ -87,7 +87,7 @@ class StepOutcome:
         gate_mass: the mass the gate read (the previous step's cloud within one tile of its
             estimate; NaN without a fine stage or at the first step).
         max_gap: ``max(s)`` minus the maximum the filter used (0 when exact; with a
-            :class:`wag.maxsearch.MaxIndex`, how far the approximate maximum fell short).
+            :class:`wag.tiles.maxsearch.MaxIndex`, how far the approximate maximum fell short).
     """
 
     record: StepRecord
@@ -114,7 +114,7 @@ class FineStage:
         crops: ``centre_xy (2,) -> (origin_xy (2,), step_m, embeddings (rows, cols, D))``: the
             aerial crops of a square lattice around ``centre_xy`` (node ``(0, 0)`` at
             ``origin_xy``, the north-west), embedded with the fine network's aerial branch
-            (:class:`wag.experiments.fine.CropLattice`).
+            (:class:`wag.system.fine.CropLattice`).
         gate: when the stage is on (:class:`wag.filter.fine.FineGate`).
         sigma: the fine Gaussian's sigma.
     """
@@ -135,7 +135,7 @@ class Tracker:
 
     Args:
         filt: an initialised :class:`ParticleFilter` or :class:`GridFilter`.
-        tiles: a :class:`wag.similarity.TileEmbeddings` over the filter's grid (anything with
+        tiles: a :class:`wag.tiles.similarity.TileEmbeddings` over the filter's grid (anything with
             ``similarity(q: (D,)) -> (n_tiles,) float32``).
         fine: the coarse-to-fine stage, or ``None`` (the coarse measurement alone). When set, a
             step given a ``fine_query`` and odometry measures on the crop lattice centred on the
@@ -143,8 +143,8 @@ class Tracker:
             weighted cloud holds ``gate.threshold`` of its mass within ``gate.radius_m`` of its
             estimate (no truth used).
         max_index: ``max(s)`` from this index instead of the full pass
-            (:class:`wag.maxsearch.MaxIndex`, over ``tiles``); the particle filter then scores
-            only its particles' tiles (:class:`wag.maxsearch.OccupiedSimilarity`). The full
+            (:class:`wag.tiles.maxsearch.MaxIndex`, over ``tiles``); the particle filter then scores
+            only its particles' tiles (:class:`wag.tiles.maxsearch.OccupiedSimilarity`). The full
             similarity is still computed for the metrics (``true_rank``, ``max_gap``).
     """
 
@@ -206,7 +206,7 @@ class Tracker:
                 fine_s = time.perf_counter() - tf
         measured, gap = s, 0.0
         if self.max_index is not None:
-            from wag.maxsearch import OccupiedSimilarity
+            from wag.tiles.maxsearch import OccupiedSimilarity
 
             s_max, tile = self.max_index.max(query)
             measured = OccupiedSimilarity(self.tiles, query, s_max, full=s)

@@ -1,6 +1,6 @@
 """The online localiser: what a robot calls once per panorama (:class:`Localizer`), its prior
 (:class:`Prior`) and estimate (:class:`Estimate`), the tile database file that ``wag embed
---out`` writes (:mod:`wag.localizer.database`), recorded drives (:mod:`wag.localizer.drive`) and
+--out`` writes (:mod:`wag.tiles.database`), recorded drives (:mod:`wag.localizer.drive`) and
 their runs (``wag localize``, :mod:`wag.localizer.run`).
 
 >>> loc = Localizer.from_files(tiles="tiles.npz", checkpoint="trinomial",
@@ -17,9 +17,9 @@ from wag._lazy import lazy_exports
 
 #: public name -> the module that defines it (imported on first use: PEP 562)
 _EXPORTS = {
-    "TileDatabase": "wag.localizer.database",
-    "load_tile_database": "wag.localizer.database",
-    "save_tile_database": "wag.localizer.database",
+    "TileDatabase": "wag.tiles.database",
+    "load_tile_database": "wag.tiles.database",
+    "save_tile_database": "wag.tiles.database",
     "Drive": "wag.localizer.drive",
     "read_drive": "wag.localizer.drive",
     "Estimate": "wag.localizer.estimate",
@@ -30,8 +30,8 @@ __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 __all__ = sorted(_EXPORTS)
 
 if TYPE_CHECKING:  # what static tools see
-    from wag.localizer.database import TileDatabase, load_tile_database, save_tile_database
     from wag.localizer.drive import Drive, read_drive
     from wag.localizer.estimate import Estimate
     from wag.localizer.localizer import Localizer
     from wag.localizer.prior import Prior
+    from wag.tiles.database import TileDatabase, load_tile_database, save_tile_database

@@ -22,7 +22,7 @@ inside the folder (a name relative to it, without ``..``). No odometry step may 
 ``max_step_m`` (:data:`MAX_STEP_M`, 1 km; ``wag localize --max-step-m``): a longer one is a unit
 or export mistake, which would carry the filter off the map.
 Beside it, ``drive.json`` (optional) carries what a drive exported from a synthetic route knows
-(``wag world export-drive``): the experiment (one of :data:`wag.experiments.presets.EXPERIMENTS`)
+(``wag world export-drive``): the experiment (one of :data:`wag.system.presets.EXPERIMENTS`)
 and seed it reproduces, its initial distribution (``prior``, an experiment ``init``:
 ``{"kind": "gaussian", "mean_xy": [x, y], "sigma_m": s}``, ``{"kind": "exact", "xy": [x, y]}``
 or ``{"kind": "uniform"}``, finite numbers), the world and its route. ``wag localize`` takes the
@@ -41,10 +41,10 @@ from typing import Any
 import numpy as np
 
 from wag.errors import UserError, is_integer
-from wag.experiments.presets import EXPERIMENTS
 from wag.io import atomic_path, write_json, write_text
 from wag.localizer.panorama import probe_image
 from wag.localizer.prior import Prior
+from wag.system.presets import EXPERIMENTS
 
 CSV_NAME = "drive.csv"
 JSON_NAME = "drive.json"

@@ -8,7 +8,7 @@ every tile, then the filter), the very step of the experiments. It returns an
 :class:`~wag.localizer.estimate.Estimate`. The first step's odometry is ignored: there is no
 step before it (the experiments' step 0 has none either).
 
-Settings come from an experiment preset (:func:`wag.experiments.presets.make_config`, default
+Settings come from an experiment preset (:func:`wag.system.presets.make_config`, default
 ``chicago-c1``: the paper's Chicago filter, 100,000 particles, 2 % odometry noise) and the
 system (``wag``, ``baseline``, ``no-trinomial``, ``wag-grid``, ``baseline-grid``: network,
 measurement model and filter), with overrides (``{"n_particles": 20000}``). The filter's draws
@@ -27,18 +27,19 @@ import numpy as np
 import torch
 
 from wag.errors import UserError, is_integer, is_number
-from wag.experiments.inputs import checkpoint_for, make_measurement
-from wag.experiments.presets import make_config
-from wag.experiments.seeding import filter_rng
 from wag.filter.record import StepCallback
 from wag.filter.tracker import Tracker, init_filter, make_filter
-from wag.localizer.database import TileDatabase, TileDatabaseError, load_tile_database
 from wag.localizer.drive import MAX_STEP_M, long_step
 from wag.localizer.estimate import CONVERGED_MASS, Estimate, make_estimate
 from wag.localizer.panorama import prepare_panorama
 from wag.localizer.prior import Prior
+from wag.nn.checkpoint import checkpoint_for
 from wag.nn.embed import embed_panoramas
-from wag.similarity import TileEmbeddings
+from wag.system.fits import make_measurement
+from wag.system.presets import make_config
+from wag.system.seeding import filter_rng
+from wag.tiles.database import TileDatabase, TileDatabaseError, load_tile_database
+from wag.tiles.similarity import TileEmbeddings
 
 
 class Localizer:
@@ -48,7 +49,7 @@ class Localizer:
         database: the tile database (:func:`wag.localizer.load_tile_database`).
         model: the Siamese network that made it (its ground branch embeds the panoramas), or
             ``None`` to step with ready embeddings only (``step(embedding=...)``).
-        conf: a resolved run configuration (:func:`wag.experiments.presets.make_config`).
+        conf: a resolved run configuration (:func:`wag.system.presets.make_config`).
         measurement: the measurement model (:func:`wag.experiments.inputs.make_measurement`).
         rng: the filter's generator.
         prior: what is known of the start (default: :meth:`Prior.uniform`, the whole map).
@@ -115,7 +116,7 @@ class Localizer:
     ) -> Localizer:
         """A localiser from a database file (``wag embed WORLD CKPT --out tiles.npz``) and the
         checkpoint that made it (a shipped name or a path); a database made by another
-        checkpoint is refused with :class:`~wag.localizer.database.TileDatabaseError`.
+        checkpoint is refused with :class:`~wag.tiles.database.TileDatabaseError`.
 
         ``preset``/``system``/``overrides`` give the settings (module doc); ``seed`` and
         ``run_name`` (default ``preset``) the filter's generator, ``filter_rng(run_name,

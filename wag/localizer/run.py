@@ -26,15 +26,14 @@ from typing import Any
 import numpy as np
 
 from wag.errors import UserError
-from wag.experiments.inputs import CHUNK
-from wag.experiments.loop import step_table
-from wag.experiments.runner import partial_path, versions
-from wag.experiments.table import run_metrics
 from wag.filter.record import summary_record
-from wag.io import atomic_path, write_json
+from wag.filter.steps import run_metrics, step_table
+from wag.io import atomic_path, partial_path, write_json
 from wag.localizer.drive import Drive
 from wag.localizer.localizer import Localizer
 from wag.localizer.panorama import read_image, resize_panorama
+from wag.tiles.cache import CHUNK
+from wag.version import versions
 
 #: Widest ``ground/panorama_view`` logged (the drive's own image, for people), pixels.
 VIEW_MAX_W = 512

@@ -18,6 +18,7 @@ a shipped checkpoint named ``baseline`` or ``trinomial`` the file's sha256 again
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import io
 from pathlib import Path
@@ -27,6 +28,7 @@ import torch
 
 from wag.data.manifest import ManifestError, load_manifest, sha256_file
 from wag.io import atomic_path
+from wag.io import sha256_file as memo_sha256
 from wag.nn.model import ModelConfig, SiameseNet
 from wag.nn.shipped import SHIPPED, resolve_checkpoint_path
 
@@ -216,3 +218,15 @@ def trained_on(meta: dict[str, Any], preset: str, seed: int) -> bool:
         w.get("preset") == preset and int(w.get("seed")) == int(seed)
         for w in worlds["train"] + worlds["val"]
     )
+
+
+@functools.lru_cache(maxsize=4)
+def checkpoint_for(name: str) -> tuple[Any, dict[str, Any]]:
+    """``(model, meta)`` of a shipped checkpoint (or a path), on the CPU, in eval mode."""
+    return load_checkpoint(name, device="cpu")
+
+
+def checkpoint_sha256(name: str) -> str:
+    """sha256 of the checkpoint file (cheap to repeat: :func:`wag.io.sha256_file` memoises it on
+    path, size, mtime and inode)."""
+    return memo_sha256(resolve_checkpoint_path(name))

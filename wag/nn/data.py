@@ -31,7 +31,7 @@ from wag.io import checked_path, load_npz_bytes, read_checked
 from wag.nn.batches import ArrayPairs, stack_samples
 
 if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
-    from wag.world.protocol import WorldLike
+    from wag.world.worldlike import WorldLike
 
 SOURCES: dict[str, Callable[[dict, str], PairDataset]] = {}
 CHUNK = 256

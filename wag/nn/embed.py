@@ -30,7 +30,7 @@ from wag.nn.data import world_identity
 from wag.nn.model import SiameseNet, to_input
 
 if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
-    from wag.world.protocol import WorldLike
+    from wag.world.worldlike import WorldLike
 
 CHUNK_TILES = 4096
 CACHE_FORMAT = "wag-tile-embeddings-v1"
@@ -121,7 +121,7 @@ def embed_tiles(
         bar: an open progress bar (``tqdm``) to advance by one per tile embedded here, instead
             of drawing one (the caller counts the cached tiles); ``progress`` is then ignored.
         runner: embeds the chunks the cache lacks somewhere else (:data:`ChunkRunner`, e.g.
-            :class:`wag.distributed.RayTileEmbedder`), saving each through the callback it
+            :class:`wag.distributed.cluster.RayTileEmbedder`), saving each through the callback it
             is given (atomically, checked); the chunks are then read back, so the final file is
             the one the local path writes. With a cache folder only.
 
@@ -176,7 +176,7 @@ def embed_tiles(
     cached = sum(len(sub) for sub, part in zip(chunks, parts_at) if part.exists())
     parts = []
     with _own_bar(bar, len(idx), cached, progress) as b:
-        if runner is not None:  # the missing chunks elsewhere (wag.distributed), then from disk
+        if runner is not None:  # the missing chunks elsewhere (wag.distributed.cluster), then from disk
             todo = [(c, sub) for c, sub in enumerate(chunks) if not parts_at[c].exists()]
             runner(todo, lambda c, e: save_npy(parts_at[c], _checked_part(e, chunks[c], meta)), b)
         for c, sub in enumerate(chunks):
@@ -224,7 +224,7 @@ def embed_yielded(
 ) -> np.ndarray:
     """``(len(idx), D)`` embeddings of the tiles ``idx`` from ``batches``, the
     ``(flat indices, images)`` pairs a world's ``iter_tiles`` yields for them, each embedded as
-    it comes (so a chunk rendered elsewhere, :mod:`wag.distributed`, embeds as it would here),
+    it comes (so a chunk rendered elsewhere, :mod:`wag.distributed.cluster`, embeds as it would here),
     advancing ``bar`` per batch."""
     out = np.zeros((len(idx), model.config.dim), np.float32)
     pos = {int(t): k for k, t in enumerate(idx)}

@@ -15,11 +15,12 @@ from wag._lazy import lazy_exports
 _EXPORTS = {
     "GENERATOR_VERSION": "wag.world.config",
     "world_config": "wag.world.config",
-    "WorldLike": "wag.world.protocol",
+    "WorldLike": "wag.world.worldlike",
     "Route": "wag.world.routes",
     "odometry": "wag.world.routes",
     "World": "wag.world.world",
     "load_world": "wag.world.world",
+    "world_for": "wag.world.world",
     "open_real_world": "wag.world.world",
     "render_tile": "wag.world.world",
 }
@@ -28,6 +29,6 @@ __all__ = sorted(_EXPORTS)
 
 if TYPE_CHECKING:  # what static tools see
     from wag.world.config import GENERATOR_VERSION, world_config
-    from wag.world.protocol import WorldLike
     from wag.world.routes import Route, odometry
     from wag.world.world import World, load_world, open_real_world, render_tile
+    from wag.world.worldlike import WorldLike

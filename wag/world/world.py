@@ -13,6 +13,7 @@ an orthophoto per ``(chunk, capture)`` is cached too. Chunk ``(ci, cj)`` covers 
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -37,10 +38,10 @@ from wag.world.config import GENERATOR_VERSION, world_config
 from wag.world.dataset import WorldPairDataset
 from wag.world.fields import GlobalFeatures, surface_classes
 from wag.world.plan import CityPlan
-from wag.world.protocol import WorldLike
 from wag.world.raster import Layers, rasterise
 from wag.world.real import RealWorld
 from wag.world.real_vigor import VigorWorld
+from wag.world.worldlike import WorldLike
 
 
 class World:
@@ -249,7 +250,7 @@ class World:
         """:meth:`render_aerial`, the window rasterised on its own instead of assembled from chunk
         orthophotos: the same pixels (up to parked cars straddling the window's margin), about
         20 ms for a 240 m window where each chunk not yet cached costs 150 to 400 ms. What the
-        fine stage uses (:class:`wag.experiments.fine.CropLattice`), whose windows follow the
+        fine stage uses (:class:`wag.system.fine.CropLattice`), whose windows follow the
         agent across chunks it visits once. Other resolutions and per-sample capture variants go
         to :meth:`render_aerial`."""
         size_px = int(size_px)
@@ -446,7 +447,7 @@ def load_world(
     ``difficulty`` and ``overrides`` do not apply to them.
 
     The world carries ``load_spec``, these arguments: what opens it again elsewhere (a Ray
-    worker, :func:`wag.distributed.world_spec_of`).
+    worker, :func:`wag.distributed.cluster.world_spec_of`).
     """
     if str(preset).startswith(("real:", "vigor:")):
         world = open_real_world(preset)
@@ -477,3 +478,10 @@ def render_tile(world: World, grid: TileGrid, i: int, j: int, size_px: int = 64)
     if grid != world.grid:
         raise ValueError(f"grid {grid} is not this world's grid {world.grid}; use world.grid")
     return world.render_tile(i, j, size_px)
+
+
+@functools.lru_cache(maxsize=4)
+def world_for(preset: str, seed: int = 0) -> WorldLike:
+    """The world ``preset`` (:func:`load_world`), memoised per process (plans are lazy, chunks
+    are LRU-cached)."""
+    return load_world(preset, seed=int(seed))

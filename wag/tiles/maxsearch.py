@@ -3,11 +3,11 @@
 The Gaussian measurement model (Eq. 4) weighs a particle by ``z = max(s) - s_k``. The particles
 need ``s_k`` only on the tiles they occupy (at most one per particle), but ``max(s)`` is over the
 whole map, so the exact step still reads every tile: 2.2 GB of int8 at country scale
-(:mod:`wag.scale`). Two ways to a step that does not:
+(:mod:`wag.studies.scale`). Two ways to a step that does not:
 
 * :class:`OccupiedSimilarity` is what :meth:`wag.filter.ParticleFilter.step` takes in place of
   the ``(n_tiles,)`` array: ``s_k`` computed on demand for the occupied tiles only
-  (:meth:`wag.similarity.TileEmbeddings.similarity_at`), with a given ``max(s)``;
+  (:meth:`wag.tiles.similarity.TileEmbeddings.similarity_at`), with a given ``max(s)``;
 * :class:`MaxIndex` gives that maximum approximately: an inverted file (IVF) over the tile
   embeddings. FAISS clusters the tiles (spherical k-means) and finds a query's ``nprobe`` best
   clusters; the tiles of those clusters are then scored exactly from the stored database. The
@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from wag.errors import UserError
-from wag.similarity import TileEmbeddings
+from wag.tiles.similarity import TileEmbeddings
 
 INSTALL_HINT = "pip install -e '.[scale]'"
 MAX_SEARCH = ("exact", "ivf")

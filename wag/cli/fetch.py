@@ -1,4 +1,4 @@
-"""``wag data fetch-tiles`` and ``wag data fetch-panoramas`` (registered by :mod:`wag.data.cli`)."""
+"""``wag data fetch-tiles`` and ``wag data fetch-panoramas`` (registered by :mod:`wag.cli.data`)."""
 
 from __future__ import annotations
 

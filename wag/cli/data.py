@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "ids", nargs="*", help="entry ids (default: every entry; optional absent ones are reported)"
     )
     pv.set_defaults(func=cmd_verify)
-    from wag.data import fetch_cli  # fetch-tiles, fetch-panoramas
+    from wag.cli import fetch as fetch_cli  # fetch-tiles, fetch-panoramas
 
     fetch_cli.register(dsub)
 

@@ -31,7 +31,7 @@ from typing import Any
 
 from wag.config import ConfigError, merge, resolve
 from wag.errors import bad_setting, is_integer, is_number
-from wag.filter.names import RESAMPLER_NAMES, cells_per_tile, filter_bytes
+from wag.filter.cells import RESAMPLER_NAMES, cells_per_tile, filter_bytes
 from wag.geo import grid_preset
 from wag.memory import too_big
 from wag.nn.shipped import SHIPPED, resolve_checkpoint_path
@@ -161,7 +161,7 @@ FINE_DEFAULTS: dict[str, Any] = {
 }
 SYSTEMS["wag-fine"] = {**SYSTEMS["wag"], "fine": dict(FINE_DEFAULTS)}
 SYSTEMS["wag-fine-grid"] = {**SYSTEMS["wag-grid"], "fine": dict(FINE_DEFAULTS)}
-#: Denser databases than one image per tile (:mod:`wag.experiments.dense`; ``system.database``):
+#: Denser databases than one image per tile (:mod:`wag.tiles.dense`; ``system.database``):
 #: overlapping 60 m crops every 30 m and every 15 m (VIGOR's dense sampling), and a finer
 #: non-overlapping grid of 30 m tiles. The other side of the accuracy-storage trade
 #: (``fig_frontier``).
@@ -178,7 +178,7 @@ for _stride in (30, 15):
         "checkpoint": "triplet",
     }
 #: ``max(s)`` from an inverted-file index instead of the full pass (``system.max_search`` of
-#: ``wag-ivf``; :class:`wag.maxsearch.MaxIndex`): ``nlist`` clusters (``null``: its default),
+#: ``wag-ivf``; :class:`wag.tiles.maxsearch.MaxIndex`): ``nlist`` clusters (``null``: its default),
 #: ``nprobe`` scored per step. What a country-sized map needs (README, "From a city to a
 #: country"); needs FAISS (the ``scale`` extra).
 MAX_SEARCH_DEFAULTS: dict[str, Any] = {"kind": "ivf", "nlist": None, "nprobe": 4}
@@ -186,7 +186,7 @@ SYSTEMS["wag-ivf"] = {**SYSTEMS["wag"], "max_search": dict(MAX_SEARCH_DEFAULTS)}
 #: The system keys only some systems carry (so the others' configurations and hashes stay).
 OPTIONAL_SYSTEM_KEYS = ("fine", "database", "max_search")
 
-#: The sensitivity study's values (wag.experiments.sensitivity): the Gaussian model's sigma
+#: The sensitivity study's values (wag.studies.sensitivity): the Gaussian model's sigma
 #: (Eq. 4, the paper's 0.1 among them) and the exponential model's beta (Eq. 3).
 SENSITIVITY_GRIDS: dict[str, tuple[float, ...]] = {
     "sigma": (0.02, 0.03, 0.05, 0.07, 0.1, 0.15, 0.2, 0.3, 0.5),
@@ -470,8 +470,8 @@ def _validate_max_search(ms: Any, filter_kind: str, world_conf: dict[str, Any] |
 
 def check_nprobe(ms: dict[str, Any], n_tiles: int) -> int:
     """The cluster count of ``system.max_search`` on a map of ``n_tiles`` (its ``nlist``, or
-    :func:`wag.maxsearch.default_nlist`), or a :class:`ConfigError` when ``nprobe`` exceeds it."""
-    from wag.maxsearch import default_nlist  # only for the systems with an index (torch)
+    :func:`wag.tiles.maxsearch.default_nlist`), or a :class:`ConfigError` when ``nprobe`` exceeds it."""
+    from wag.tiles.maxsearch import default_nlist  # only for the systems with an index (torch)
 
     nlist = int(ms["nlist"] or default_nlist(n_tiles))
     if ms["nprobe"] > nlist:
@@ -484,7 +484,7 @@ def check_nprobe(ms: dict[str, Any], n_tiles: int) -> int:
 
 
 def _validate_database(db: Any, world_conf: dict[str, Any] | None) -> None:
-    """Check ``system.database`` (:mod:`wag.experiments.dense`)."""
+    """Check ``system.database`` (:mod:`wag.tiles.dense`)."""
     if not isinstance(db, dict) or sorted(db) != sorted(DATABASE_KEYS):
         raise bad_setting(
             "system.database", db, f"needs exactly the settings {list(DATABASE_KEYS)}"

@@ -4,12 +4,12 @@
 Each (experiment, system, seed) run that is not done is one Ray task. The task calls the local
 runner (:func:`wag.experiments.runner._run`), so it writes the files a local run writes: the same
 tables, clouds and metrics, bit for bit (only the timings differ). Each distinct tile database
-(:func:`wag.experiments.inputs.database_for`) is read once on the driver and put in Ray's
+(:func:`wag.experiments.inputs.embeddings_for`) is read once on the driver and put in Ray's
 object store; the tasks of a node map that one shared, read-only copy. A worker process keeps
 its prepared inputs for the next seed of the same configuration. Paths (the data root,
 ``--runs-dir``, relative checkpoint paths) are the driver's, resolved in its working directory,
 so they must be on storage every node mounts at the same path
-(:func:`wag.distributed.check_shared`).
+(:func:`wag.distributed.cluster.check_shared`).
 """
 
 from __future__ import annotations
@@ -23,11 +23,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from wag.distributed import CONNECT_TIMEOUT_S, check_shared, connect
+from wag.distributed.cluster import CONNECT_TIMEOUT_S, check_shared, connect
 from wag.errors import UserError
-from wag.experiments.inputs import database_for, prepare_inputs
+from wag.experiments.inputs import prepare_inputs
 from wag.experiments.runner import RunOutcome, _paths_of, _read_summary, _run, is_done
-from wag.experiments.seeding import config_hash
+from wag.system.build import embeddings_for
+from wag.system.seeding import config_hash
 
 
 @dataclass(frozen=True)
@@ -50,8 +51,8 @@ class RaySweep:
     @property
     def tile_runner(self) -> Any:
         """What builds the sweep's missing tile databases on the cluster first
-        (:func:`wag.distributed.tile_runners`; ``run_many`` passes it to ``prewarm``)."""
-        from wag.distributed import tile_runners
+        (:func:`wag.distributed.cluster.tile_runners`; ``run_many`` passes it to ``prewarm``)."""
+        from wag.distributed.cluster import tile_runners
 
         return tile_runners(self.address, self.num_cpus, timeout_s=self.timeout_s)
 
@@ -146,12 +147,12 @@ def sweep(
     """Run ``plan`` (``[(conf, fingerprint, [(seed, with_rrd), ...]), ...]``, as
     :func:`wag.experiments.runner.run_many` makes it) as one Ray task per run that is not done.
 
-    Each distinct tile database (``database(conf)``: :func:`wag.experiments.inputs.database_for`)
+    Each distinct tile database (``database(conf)``: :func:`wag.experiments.inputs.embeddings_for`)
     is read once here and put in the object store; the tasks receive it by reference.
     Returns one :class:`wag.experiments.runner.RunOutcome` per run, in plan order; ``report``
     gets ``{"experiment", "system", "seed", "node", "node_id", "pid", "seconds"}`` per task.
     """
-    database = database or (lambda c: database_for(c, progress))
+    database = database or (lambda c: embeddings_for(c, progress))
     # as the driver has them (relative paths resolve in its working directory on every node),
     # so a run's files hold the same paths as a local run's
     where = {"data_root": os.environ.get("WAG_DATA"), "runs_dir": str(runs_dir), "cwd": os.getcwd()}

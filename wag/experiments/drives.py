@@ -1,7 +1,7 @@
 """A synthetic route written as a recorded drive (``wag world export-drive ROUTE DIR``), so that
 anyone can try ``wag localize`` with no data of their own.
 
-The drive holds what the experiment of that route (:data:`wag.experiments.presets.EXPERIMENTS`:
+The drive holds what the experiment of that route (:data:`wag.system.presets.EXPERIMENTS`:
 ``C-1`` of ``chicago`` is ``chicago-c1``) sees for a seed: the route's panoramas, rendered
 through the experiments' cache (the very pixels ``wag run`` embeds), the odometry as
 ``wag run`` draws it (:func:`wag.world.odometry` with
@@ -19,13 +19,15 @@ from typing import Any
 import numpy as np
 
 from wag.errors import UserError
-from wag.experiments.inputs import CHUNK, checkpoint_for, route_panoramas, world_for
-from wag.experiments.presets import EXPERIMENTS, make_config
 from wag.experiments.runner import initial_distribution
-from wag.experiments.seeding import rng_for, scenario_rng
 from wag.localizer.drive import Drive, read_drive, write_drive
 from wag.memory import too_big
+from wag.nn.checkpoint import checkpoint_for
+from wag.system.presets import EXPERIMENTS, make_config
+from wag.system.seeding import rng_for, scenario_rng
+from wag.tiles.cache import CHUNK, route_panoramas
 from wag.world import odometry
+from wag.world.world import world_for
 
 #: Bytes a panorama pixel costs while the renderer draws it (measured with tracemalloc: about
 #: 300 at 64 x 256 to 256 x 1024 pixels), rounded up.

@@ -45,7 +45,7 @@ def _names(values: list[str], valid: dict, groups: dict[str, list[str]], what: s
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from wag.experiments.presets import EXPERIMENTS, SYSTEMS
+    from wag.system.presets import EXPERIMENTS, SYSTEMS
 
     p = sub.add_parser(
         "run",
@@ -85,7 +85,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--overwrite", action="store_true", help="redo runs whose outputs are up to date"
     )
-    from wag.distributed import add_ray_options
+    from wag.distributed.cluster import add_ray_options
 
     add_ray_options(p, "each (experiment, system, seed) run as a Ray task")
     p.set_defaults(func=cmd_run)
@@ -187,7 +187,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     f.set_defaults(func=cmd_fit)
 
-    from wag.experiments.presets import SENSITIVITY_GRIDS as GRIDS
+    from wag.system.presets import SENSITIVITY_GRIDS as GRIDS
 
     v = sub.add_parser(
         "sensitivity",
@@ -277,12 +277,12 @@ def _check_outputs(runs_dir: Path) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from wag.distributed import ray_settings
-    from wag.experiments.presets import EXPERIMENTS, SYSTEMS, make_config
-    from wag.experiments.protocol import check_unseen
+    from wag.distributed.cluster import ray_settings
     from wag.experiments.runner import run_many
-    from wag.experiments.seeding import parse_seeds
     from wag.experiments.table import results_text
+    from wag.nn.unseen import check_unseen
+    from wag.system.presets import EXPERIMENTS, SYSTEMS, make_config
+    from wag.system.seeding import parse_seeds
 
     ray = ray_settings(args)  # before any work: Ray installed, the options consistent
     experiments = _names(args.experiments, EXPERIMENTS, EXPERIMENT_GROUPS, "experiment")
@@ -326,7 +326,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _ray_sweep(ray: dict) -> object:
-    from wag.experiments.sweep import RaySweep
+    from wag.distributed.sweep import RaySweep
 
     return RaySweep(ray["address"], ray["num_cpus"], ray["timeout_s"])
 
@@ -338,9 +338,9 @@ def _with_world(overrides: dict, seed: int) -> dict:
 
 
 def cmd_table(args: argparse.Namespace) -> int:
-    from wag.experiments.presets import EXPERIMENTS
     from wag.experiments.table import aggregate, format_results, load_summaries
     from wag.io import atomic_path
+    from wag.system.presets import EXPERIMENTS
 
     wanted = _names(args.experiments, EXPERIMENTS, EXPERIMENT_GROUPS, "experiment")
     if args.csv is not None:
@@ -370,7 +370,7 @@ def cmd_table(args: argparse.Namespace) -> int:
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
-    from wag.experiments.inputs import measurement_fit, ship_fit
+    from wag.system.fits import measurement_fit, ship_fit
 
     check_data_root()
     for name in args.checkpoints:
@@ -386,9 +386,9 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from wag.experiments.presets import make_config
     from wag.experiments.runner import run_many, run_paths
     from wag.experiments.table import results_text
+    from wag.system.presets import make_config
 
     if args.seed < 0:
         raise UserError(f"--seed {args.seed}: a seed number must be >= 0, e.g. --seed 0")
@@ -447,8 +447,8 @@ def _check_checkpoints(names: list[str]) -> None:
 
 
 def cmd_diagnose(args: argparse.Namespace) -> int:
-    from wag.experiments.diagnose import diagnose, format_diagnosis
-    from wag.experiments.seeding import parse_seeds
+    from wag.studies.diagnose import diagnose, format_diagnosis
+    from wag.system.seeding import parse_seeds
     from wag.world.config import world_config
 
     try:
@@ -489,7 +489,7 @@ def cmd_diagnose(args: argparse.Namespace) -> int:
 
 
 def cmd_offsets(args: argparse.Namespace) -> int:
-    from wag.experiments.offsets import format_offsets, offset_profiles
+    from wag.studies.offsets import format_offsets, offset_profiles
 
     _check_world_preset(args.world)
     if args.queries < 1 or not (args.step > 0) or args.half < args.step or not (args.sigma > 0):
@@ -520,7 +520,7 @@ def cmd_offsets(args: argparse.Namespace) -> int:
 
 def _sweep_values(text: str, kind: str, flag: str) -> list[float]:
     """``--sigmas 0.05,0.1`` -> ``[0.05, 0.1]``; ``none`` -> ``[]``."""
-    from wag.experiments.sensitivity import check_values
+    from wag.studies.sensitivity import check_values
 
     if text.strip().lower() == "none":
         return []
@@ -531,9 +531,9 @@ def _sweep_values(text: str, kind: str, flag: str) -> list[float]:
 
 
 def cmd_sensitivity(args: argparse.Namespace) -> int:
-    from wag.experiments import sensitivity as sens
-    from wag.experiments.seeding import parse_seeds
     from wag.io import atomic_path
+    from wag.studies import sensitivity as sens
+    from wag.system.seeding import parse_seeds
 
     flags = {"sigma": ("--sigmas", args.sigmas), "beta": ("--betas", args.betas)}
     grids = {k: vs for k, (f, t) in flags.items() if (vs := _sweep_values(t, k, f))}

@@ -28,67 +28,67 @@ from wag.version import __version__
 #: Every sub-command, in the order of ``wag --help``: the module that registers it, and its help.
 COMMANDS: dict[str, tuple[str, str]] = {
     "data": (
-        "wag.data.cli",
+        "wag.cli.data",
         "list and verify datasets, checkpoints and artefacts (data_manifest.yaml); fetch imagery",
     ),
     "world": (
-        "wag.world.cli",
+        "wag.cli.world",
         "the synthetic world: facts about a preset, its gallery, a route as a recorded drive",
     ),
-    "train": ("wag.nn.cli", "train the Siamese network (presets: baseline, trinomial, tiny)"),
+    "train": ("wag.cli.nn", "train the Siamese network (presets: baseline, trinomial, tiny)"),
     "eval-retrieval": (
-        "wag.nn.cli",
+        "wag.cli.nn",
         "recall@k of checkpoints on positive and semi-positive queries",
     ),
     "eval-styles": (
-        "wag.nn.cli",
+        "wag.cli.nn",
         "VIGOR's same-area and cross-area protocols: recall@k on every city style and Singapore",
     ),
     "embed": (
-        "wag.nn.cli",
+        "wag.cli.nn",
         "embed every tile of a world's grid (--out: a tile database file), or a route's "
         "panoramas (cached, resumable)",
     ),
-    "run": ("wag.experiments.cli", "run experiments with the paper's settings over seeds"),
+    "run": ("wag.cli.experiments", "run experiments with the paper's settings over seeds"),
     "table": (
-        "wag.experiments.cli",
+        "wag.cli.experiments",
         "reprint the results table from the summaries under --runs-dir",
     ),
     "demo": (
-        "wag.experiments.cli",
+        "wag.cli.experiments",
         "the main job: Singapore and Chicago C-1, WAG vs the baseline, one seed",
     ),
     "diagnose": (
-        "wag.experiments.cli",
+        "wag.cli.experiments",
         "what generalises: true-tile rank, z and look-alikes along the routes of unseen worlds",
     ),
     "offsets": (
-        "wag.experiments.cli",
+        "wag.cli.experiments",
         "how sharply the similarity peaks at the agent: crops at offsets (toward a fine stage)",
     ),
     "fit-measurement": (
-        "wag.experiments.cli",
+        "wag.cli.experiments",
         "fit the measurement models of checkpoints on validation pairs",
     ),
     "sensitivity": (
-        "wag.experiments.cli",
+        "wag.cli.experiments",
         "sweep sigma (Eq. 4) and beta (Eq. 3) on unseen worlds: shape or tuning?",
     ),
     "localize": (
-        "wag.localizer.cli",
+        "wag.cli.localize",
         "localise a recorded drive (panoramas + drive.csv) against a tile database, "
         "optionally live in Rerun",
     ),
     "replay": (
-        "wag.rerun_log.cli",
+        "wag.cli.replay",
         "open the Rerun viewer on a run's .rrd (runs/<experiment>/<system>-seed<k>.rrd)",
     ),
     "snapshot": (
-        "wag.rerun_log.cli",
+        "wag.cli.replay",
         "render a run's .rrd to a PNG with the headless viewer (needs Vulkan: Debian packages "
         "mesa-vulkan-drivers libvulkan1)",
     ),
-    "figures": ("wag.figures.cli", "write every figure and table of the paper as PNG / Markdown"),
+    "figures": ("wag.cli.figures", "write every figure and table of the paper as PNG / Markdown"),
 }
 
 

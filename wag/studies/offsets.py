@@ -128,8 +128,9 @@ def offset_profiles(
     """Every network's similarities and summary on ``n_queries`` positive and ``n_queries``
     semi-positive street queries of ``split`` in world ``world_seed`` (the same queries and
     crops for every network of the same input sizes)."""
-    from wag.experiments.inputs import checkpoint_for, world_for
+    from wag.nn.checkpoint import checkpoint_for
     from wag.nn.evaluate import sample_queries
+    from wag.world.world import world_for
 
     world = world_for(preset, int(world_seed))
     offsets = offset_lattice(half_m, step_m)

@@ -5,15 +5,15 @@ The map is a square grid of 60 m tiles with random unit embeddings (D = 128; the
 involved, only the sizes). For each size, measure:
 
 - the similarity of one query against every tile, in each storage dtype (float32, bfloat16,
-  int8 with per-row scales; :class:`wag.similarity.TileEmbeddings`);
+  int8 with per-row scales; :class:`wag.tiles.similarity.TileEmbeddings`);
 - one 100,000-particle filter step (predict, weight, estimate, resample) with the measurement
   model evaluated either over every tile and gathered (``likelihood="table"``) or only at the
   particles' tiles after one pass for ``max(s)`` (``"particles"``; the same weights bit for bit,
   :class:`wag.filter.ParticleFilter`);
 - the bytes each needs: the embeddings, and the per-tile table;
-- the step that scores only the particles' tiles (:class:`wag.maxsearch.OccupiedSimilarity`)
+- the step that scores only the particles' tiles (:class:`wag.tiles.maxsearch.OccupiedSimilarity`)
   with ``max(s)`` from the full pass (``occupied_exact``) or from the inverted-file index
-  (``occupied_ivf``, :class:`wag.maxsearch.MaxIndex`: its build time, bytes, tiles scanned, and
+  (``occupied_ivf``, :class:`wag.tiles.maxsearch.MaxIndex`: its build time, bytes, tiles scanned, and
   whether it found the planted query's best tile). Needs FAISS (the ``scale`` extra); without
   it those columns are NaN.
 
@@ -78,8 +78,8 @@ def measure_scale(
     import torch
 
     from wag.geo import TileGrid
-    from wag.maxsearch import MaxIndex, has_faiss
-    from wag.similarity import TileEmbeddings
+    from wag.tiles.maxsearch import MaxIndex, has_faiss
+    from wag.tiles.similarity import TileEmbeddings
 
     say = progress or (lambda _msg: None)
     rows: list[dict[str, Any]] = []
@@ -171,7 +171,7 @@ def _occupied_costs(
     s_max: float,
 ) -> dict[str, float]:
     """The occupied-tiles step's columns (module docstring): NaN without an index."""
-    from wag.maxsearch import OccupiedSimilarity
+    from wag.tiles.maxsearch import OccupiedSimilarity
 
     filter_ms = _filter_step_cost(
         grid, lambda: OccupiedSimilarity(db, q, s_max), "particles", n_particles, steps, seed
@@ -187,7 +187,7 @@ def _occupied_costs(
     }
     if index is None:
         return out
-    from wag.maxsearch import exact_best
+    from wag.tiles.maxsearch import exact_best
 
     idx = index.with_tiles(db)
     max_ms = _median_ms(lambda: idx.max(q), repeats)

@@ -110,17 +110,13 @@ def diagnose(
 ) -> list[dict[str, Any]]:
     """One row per (world seed, network): route summaries, per-step arrays and retrieval.
 
-    Each world's tiles are rendered once for every network (:func:`tile_database`), its route
+    Each world's tiles are rendered once for every network (:func:`tile_embeddings`), its route
     panoramas once for every network of the same input size; all of it is cached on disk.
     """
-    from wag.experiments.inputs import (
-        checkpoint_for,
-        route_embeddings,
-        tile_database,
-        world_for,
-    )
-    from wag.nn.checkpoint import trained_on
+    from wag.nn.checkpoint import checkpoint_for, trained_on
     from wag.nn.evaluate import evaluate_networks
+    from wag.tiles.cache import route_embeddings, tile_embeddings
+    from wag.world.world import world_for
 
     rows: list[dict[str, Any]] = []
     models = {name: checkpoint_for(name) for name in networks}
@@ -131,7 +127,7 @@ def diagnose(
             by_px.setdefault(int(model.config.aerial_px), {})[name] = model
         tiles: dict[str, np.ndarray] = {}
         for px, group in by_px.items():
-            tiles.update(tile_database(world, group, px, progress))
+            tiles.update(tile_embeddings(world, group, px, progress))
         evaluated = (
             evaluate_networks(
                 world,
@@ -223,11 +219,12 @@ def tile_oracle_errors(
     """
     if wrong not in ("uniform", "neighbour"):
         raise ValueError(f"wrong must be 'uniform' or 'neighbour'; got {wrong!r}")
-    from wag.experiments.inputs import make_measurement, world_for
     from wag.experiments.loop import RunInputs
-    from wag.experiments.presets import make_config
     from wag.experiments.runner import run_experiment
-    from wag.similarity import TileEmbeddings
+    from wag.system.fits import make_measurement
+    from wag.system.presets import make_config
+    from wag.tiles.similarity import TileEmbeddings
+    from wag.world.world import world_for
 
     if not 0.0 <= float(accuracy) <= 1.0:
         raise ValueError(f"accuracy must be in [0, 1]; got {accuracy!r}")

@@ -200,7 +200,7 @@ def cmd_export_drive(args) -> int:
     if (Path(folder) / "drive.csv").exists():
         raise UserError(f"{folder} already holds a drive (drive.csv); choose another folder")
     check_data_root()  # the rendered panoramas are cached there
-    from wag.localizer.export import experiment_of, export_route_drive, world_of
+    from wag.experiments.drives import experiment_of, export_route_drive, world_of
 
     world = args.world or world_of(args.route)
     experiment_of(world, args.route)  # a route no experiment drives: before any work

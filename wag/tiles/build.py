@@ -1,7 +1,7 @@
 """Making a tile database file from a world and a checkpoint (``wag embed WORLD CKPT --out``).
 
 The embeddings come through the experiments' tile cache (:func:`wag.experiments.inputs.
-tile_database`: rendered block by block, resumable), so ``wag run`` and a database made by
+tile_embeddings`: rendered block by block, resumable), so ``wag run`` and a database made by
 ``wag embed --out`` hold the very same numbers, for synthetic worlds, ``real:`` areas and
 ``vigor:`` cities alike.
 """
@@ -11,21 +11,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from wag.experiments.inputs import (
-    checkpoint_for,
-    checkpoint_sha256,
-    map_image,
-    tile_database,
-    world_key,
-)
-from wag.localizer.database import (
+from wag.nn.checkpoint import checkpoint_for, checkpoint_sha256
+from wag.nn.embed import model_identity
+from wag.tiles.cache import map_image, tile_embeddings, world_key
+from wag.tiles.database import (
     TileDatabase,
     database_meta,
     load_tile_database,
     png_bytes,
     save_tile_database,
 )
-from wag.nn.embed import model_identity
 
 
 def world_facts(world: Any) -> dict[str, Any]:
@@ -47,13 +42,13 @@ def build_tile_database(
     with_map: bool = True,
 ) -> TileDatabase:
     """Embed every tile of ``world`` with ``checkpoint`` (a shipped name or a path) and write the
-    database file ``out`` (:mod:`wag.localizer.database`); returns it as read back.
+    database file ``out`` (:mod:`wag.tiles.database`); returns it as read back.
 
     ``with_map`` also stores the world's north-up map (assembled from the tile rendering where
     the cache kept it, else rendered: seconds for a small world)."""
     model, _ = checkpoint_for(checkpoint)
     name = str(checkpoint)
-    e = tile_database(world, {name: model}, int(model.config.aerial_px), progress)[name]
+    e = tile_embeddings(world, {name: model}, int(model.config.aerial_px), progress)[name]
     ident = model_identity(model)
     meta = database_meta(
         world.grid,

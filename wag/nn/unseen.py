@@ -39,7 +39,7 @@ def check_unseen(confs: Iterable[dict[str, Any]], allow: bool = False) -> list[s
 
     Returns the messages of the seen-world runs that ``allow`` lets through (for the log).
     """
-    from wag.experiments.inputs import checkpoint_for
+    from wag.nn.checkpoint import checkpoint_for
 
     found: list[str] = []
     for conf in confs:

@@ -166,9 +166,9 @@ def listening(url: str, timeout_s: float) -> bool:
 
 
 def cmd_localize(args: argparse.Namespace) -> int:
-    from wag.localizer.database import load_tile_database
     from wag.localizer.drive import read_drive
     from wag.localizer.prior import Prior
+    from wag.tiles.database import load_tile_database
 
     if args.batch is not None and args.batch < 1:
         raise UserError(f"--batch {args.batch}: must be at least 1")
@@ -188,7 +188,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path("runs") / "localize" / drive.name
     check_writable_dir(out, "--out")
     meta = drive.meta
-    from wag.experiments.presets import EXPERIMENTS
+    from wag.system.presets import EXPERIMENTS
 
     preset = args.preset or (
         meta.get("experiment") if meta.get("experiment") in EXPERIMENTS else None
@@ -227,10 +227,10 @@ def _localize(
     seed: int,
     checkpoint: str,
 ) -> int:
-    from wag.experiments.inputs import CHUNK
-    from wag.experiments.runner import partial_path
+    from wag.io import partial_path
     from wag.localizer.localizer import Localizer
     from wag.localizer.run import drive_paths, run_drive
+    from wag.tiles.cache import CHUNK
 
     paths = drive_paths(out, args.system, seed)
     url = live_url(args)

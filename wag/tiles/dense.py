@@ -7,7 +7,7 @@ A database here is a lattice of aerial crops: cell ``(r, c)`` of a grid of ``str
 the value of the cell it stands in, Eq. 4 over the cells):
 
 * ``stride_m = footprint_m = tile_m``: the paper's non-overlapping tiles (the world's own tile
-  database, :func:`wag.experiments.inputs.tile_database`);
+  database, :func:`wag.experiments.inputs.tile_embeddings`);
 * ``stride_m < footprint_m = tile_m``: overlapping tiles, VIGOR's dense sampling that the paper
   argues against (30 m: 4 x the embeddings, 15 m: 16 x);
 * ``stride_m = footprint_m < tile_m``: a finer non-overlapping grid (30 m tiles, 4 x), each crop
@@ -44,7 +44,7 @@ def cell_grid(grid: TileGrid, stride_m: float) -> TileGrid:
     return TileGrid(grid.origin_xy, float(stride_m), grid.rows * k, grid.cols * k)
 
 
-def dense_database(
+def dense_embeddings(
     world: Any,
     model: Any,
     stride_m: float,

@@ -1,5 +1,5 @@
 """Scale out on Ray: the tile database with Ray Data (here), experiment sweeps with Ray tasks
-(:mod:`wag.experiments.sweep`).
+(:mod:`wag.distributed.sweep`).
 
 Two jobs outgrow one machine, and both are embarrassingly parallel:
 
@@ -12,7 +12,7 @@ Two jobs outgrow one machine, and both are embarrassingly parallel:
   cache as it arrives, and :func:`wag.nn.embed.embed_tiles` assembles the same final file, with
   the same sha256, as a local run. A killed job keeps the chunks already saved; the next one
   embeds only the rest.
-* **Sweeps** (``wag run ... --ray``, :class:`wag.experiments.sweep.RaySweep`): one Ray task per
+* **Sweeps** (``wag run ... --ray``, :class:`wag.distributed.sweep.RaySweep`): one Ray task per
   run, the local runner's files; each tile database shared through the object store.
 
 Both need the data root (``$WAG_DATA``) and the outputs on storage every node mounts at the same
@@ -220,7 +220,7 @@ def check_shared(path: str | Path, what: str, write: bool = False) -> Path:
 
 
 def add_ray_options(p: argparse.ArgumentParser, what: str) -> None:
-    """``--ray``, ``--address`` and ``--ray-cpus`` (:mod:`wag.distributed`)."""
+    """``--ray``, ``--address`` and ``--ray-cpus`` (:mod:`wag.distributed.cluster`)."""
     p.add_argument(
         "--ray",
         action="store_true",
@@ -489,7 +489,7 @@ def tile_runners(
     timeout_s: float = CONNECT_TIMEOUT_S,
 ) -> Callable[[Any, str, Any], RayTileEmbedder]:
     """``(world, checkpoint name or path, model) -> RayTileEmbedder``, the ``runner`` of
-    :func:`wag.experiments.inputs.tile_database` and ``prewarm`` (and of
+    :func:`wag.experiments.inputs.tile_embeddings` and ``prewarm`` (and of
     :func:`wag.nn.embed.embed_tiles`, called with the world, the name and the network): each
     world's tiles embedded on the Ray cluster (joined only when a chunk is missing)."""
     from wag.nn.data import world_identity

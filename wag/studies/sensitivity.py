@@ -31,8 +31,8 @@ import pandas as pd
 
 from wag.errors import UserError
 from wag.experiments.loop import RunInputs
-from wag.experiments.presets import SENSITIVITY_GRIDS, make_config
 from wag.experiments.runner import Fingerprint, Prepare, run_many
+from wag.system.presets import SENSITIVITY_GRIDS, make_config
 
 #: The swept values of each kind (defined with the presets, so ``--help`` needs no torch).
 GRIDS = SENSITIVITY_GRIDS
@@ -211,7 +211,7 @@ def sweeps(
         for v in values
     }
     if prepare is None:  # the shipped networks on the world's cached tiles and route queries
-        from wag.experiments.protocol import check_unseen
+        from wag.nn.unseen import check_unseen
 
         # every world checked before any work; the seen-city runs let through are said
         for msg in check_unseen(confs.values(), allow_train_world):
@@ -367,7 +367,7 @@ def fitted_values(
     """``{"sigma": fitted sigma of the wag system's network, "beta": fitted beta of the
     baseline's}`` from :func:`wag.experiments.inputs.measurement_fit` (shipped or cached fits on
     the networks' validation worlds; never computed here), ``None`` where no fit is known."""
-    from wag.experiments.inputs import measurement_fit
+    from wag.system.fits import measurement_fit
 
     out: dict[str, float | None] = {}
     for kind, system in SYSTEM_OF.items():

@@ -109,7 +109,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "eval-styles",
         description="Recall@k of checkpoints on the test region of every city style's unseen world "
         "(seed 0) and on Singapore: VIGOR's same-area cells (a style the network trained on) and "
-        "cross-area cells (the others), positives and semi-positives (wag.nn.styles).",
+        "cross-area cells (the others), positives and semi-positives (wag.studies.vigor_protocols).",
     )
     p.add_argument("ckpt", nargs="+", help="checkpoint names or paths")
     p.add_argument(
@@ -151,7 +151,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--no-map", action="store_true", help="with --out: do not store the map in the database"
     )
     p.add_argument("--no-progress", action="store_true")
-    from wag.distributed import add_ray_options
+    from wag.distributed.cluster import add_ray_options
 
     add_ray_options(p, "embed the tiles with Ray Data, one network per actor (GPUs if any)")
     p.add_argument(
@@ -267,7 +267,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         raise UserError(f"--queries {args.queries}: must be at least 1 (queries of each kind)")
     if args.json:
         check_writable_file(args.json, "--json")
-    from wag.experiments.protocol import ALLOW_HINT, seen_world_message
+    from wag.nn.unseen import ALLOW_HINT, seen_world_message
 
     models = {name: load_checkpoint(name) for name in args.ckpt}  # every one checked first
     if not args.world.startswith(("real:", "vigor:")):
@@ -323,7 +323,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_eval_styles(args: argparse.Namespace) -> int:
-    from wag.nn.styles import PROTOCOL_WORLDS, style_retrieval, style_table_md
+    from wag.studies.vigor_protocols import PROTOCOL_WORLDS, style_retrieval, style_table_md
     from wag.world.config import PRESETS
 
     if args.queries < 1:
@@ -365,7 +365,7 @@ def cmd_eval_styles(args: argparse.Namespace) -> int:
 
 
 def cmd_embed(args: argparse.Namespace) -> int:
-    from wag.distributed import ray_settings
+    from wag.distributed.cluster import ray_settings
     from wag.nn.checkpoint import load_checkpoint
     from wag.nn.embed import embed_tiles
 
@@ -398,7 +398,7 @@ def cmd_embed(args: argparse.Namespace) -> int:
     size = model.config.aerial_px
     runner = None
     if ray is not None:
-        from wag.distributed import tile_runners
+        from wag.distributed.cluster import tile_runners
 
         runner = tile_runners(
             ray["address"], ray["num_cpus"], args.workers, args.batch, timeout_s=ray["timeout_s"]
@@ -416,10 +416,10 @@ def cmd_embed(args: argparse.Namespace) -> int:
             runner=None if runner is None else runner(world, str(args.ckpt), model),
         )
     else:  # the experiments' tile database, which wag run and wag localize then reuse
-        from wag.experiments.inputs import tile_database, tile_database_folder
+        from wag.tiles.cache import tile_embeddings, tile_embeddings_folder
 
-        folder = tile_database_folder(world, model, size)
-        emb = tile_database(world, {str(args.ckpt): model}, size, not args.no_progress, runner)[
+        folder = tile_embeddings_folder(world, model, size)
+        emb = tile_embeddings(world, {str(args.ckpt): model}, size, not args.no_progress, runner)[
             str(args.ckpt)
         ]
     info = {
@@ -437,9 +437,9 @@ def cmd_embed(args: argparse.Namespace) -> int:
 def _embed_route(args: argparse.Namespace, world, model) -> int:
     """``wag embed WORLD CKPT --route NAME``: the route's panoramas, rendered and embedded through
     the experiments' caches (so ``wag run`` reuses them), optionally written to ``--out``."""
-    from wag.experiments.inputs import route_embeddings
     from wag.io import save_npy, write_json
     from wag.nn.embed import model_identity
+    from wag.tiles.cache import route_embeddings
 
     try:
         route = world.route(args.route)
@@ -479,9 +479,9 @@ def _embed_route(args: argparse.Namespace, world, model) -> int:
 
 def _embed_database(args: argparse.Namespace, world) -> int:
     """``wag embed WORLD CKPT --out TILES.npz``: the tile database file
-    (:mod:`wag.localizer.database`), through the experiments' tile cache (so ``wag run``
+    (:mod:`wag.tiles.database`), through the experiments' tile cache (so ``wag run``
     reuses it and both hold the same numbers)."""
-    from wag.localizer.build import build_tile_database
+    from wag.tiles.build import build_tile_database
 
     t0 = time.perf_counter()
     db = build_tile_database(

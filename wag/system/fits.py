@@ -1,0 +1,275 @@
+"""TODO docstring (wag.system.fits)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from wag.io import (
+    read_checked,
+    write_json,
+    write_json_checked,
+)
+from wag.nn.checkpoint import checkpoint_for, checkpoint_sha256
+from wag.tiles.cache import cache_root, route_embeddings, world_key
+from wag.world.world import world_for
+
+if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
+    pass
+
+
+#: Validation pairs per kind (positive, semi-positive) for the measurement-model fit.
+FIT_PAIRS_PER_KIND = 300
+
+
+#: World whose validation split the measurement models are fitted on.
+FIT_WORLD = "chicago"
+
+
+#: Fits of the shipped checkpoints: ``{checkpoint sha256: fit}``.
+SHIPPED_FITS = Path(__file__).with_name("measurement_fits.json")
+
+
+def shipped_fits() -> dict[str, dict[str, Any]]:
+    """``{checkpoint sha256: fit}`` from :data:`SHIPPED_FITS` (empty if absent)."""
+    return json.loads(SHIPPED_FITS.read_text()) if SHIPPED_FITS.exists() else {}
+
+
+def fit_worlds(checkpoint: str) -> list[tuple[str, int]]:
+    """``[(preset, seed), ...]``: the worlds a network's measurement models are fitted on, its
+    validation worlds (never an experiment world: DESIGN.md, "Worlds for training and worlds for
+    experiments"). A checkpoint that records none falls back to :data:`FIT_WORLD` seed 0."""
+    from wag.nn.checkpoint import checkpoint_worlds
+
+    _, meta = checkpoint_for(checkpoint)
+    worlds = [(str(w["preset"]), int(w["seed"])) for w in checkpoint_worlds(meta)["val"]]
+    return worlds or [(FIT_WORLD, 0)]
+
+
+def validation_pairs(
+    model: Any,
+    worlds: list[tuple[str, int]],
+    n_per_kind: int,
+    progress: bool = True,
+    queries: dict | None = None,
+) -> dict[str, np.ndarray]:
+    """Pair statistics (:func:`wag.nn.evaluate.query_statistics`) of ``n_per_kind`` positive and
+    semi-positive queries shared evenly between ``worlds``, each world's queries in its ``val``
+    split against that split's tiles; the arrays of all worlds concatenated, plus ``world`` (the
+    index of each query's world). ``queries`` caches rendered queries across networks."""
+    from wag.nn.evaluate import query_statistics, sample_queries
+
+    hw = tuple(int(v) for v in model.config.pano_hw)
+    parts = []
+    shares = [
+        n_per_kind // len(worlds) + (i < n_per_kind % len(worlds)) for i in range(len(worlds))
+    ]
+    for w, ((preset, seed), n) in enumerate(zip(worlds, shares, strict=True)):
+        if n == 0:
+            continue
+        world = world_for(preset, seed)
+        db = np.asarray(world.tile_indices_of_split("val"), dtype=np.int64)
+        key = (preset, seed, n, hw)
+        q = (queries or {}).get(key)
+        if q is None:
+            q = sample_queries(world, "val", n, 0, hw, db, progress=progress)
+            if queries is not None:
+                queries[key] = q
+        st = query_statistics(world, model, q, db, progress=progress, cache_dir=False)
+        parts.append(
+            {
+                "xy": q.xy,
+                "kind": q.kind,
+                "sim_true": st.sim_true,
+                "sim_max": st.sim_max,
+                "z": st.z,
+                "dist_true": st.dist_true,
+                "rank": st.rank,
+                "world": np.full(len(q.xy), w),
+            }
+        )
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def measurement_fit(
+    checkpoint: str, progress: bool = True, use_shipped: bool = True, compute: bool = True
+) -> dict[str, Any] | None:
+    """Maximum-likelihood fits on validation pairs of the network's validation worlds
+    (:func:`fit_worlds`), cached per network:
+    ``{"beta": 1/mean(d), "sigma": sqrt(mean(z^2)), "n_pairs", "mean_d", "worlds", "source", ...}``
+    (``source``: shipped, cache or computed). ``compute=False`` returns ``None`` instead of
+    fitting."""
+    from wag.filter.measurement import fit_exponential_beta, fit_gaussian_sigma
+
+    sha = checkpoint_sha256(checkpoint)
+    worlds = fit_worlds(checkpoint)
+    keys = [world_key(world_for(p, k)) for p, k in worlds]
+    wkey = keys[0] if len(keys) == 1 else hashlib.sha256("|".join(keys).encode()).hexdigest()[:16]
+    shipped = shipped_fits().get(sha) if use_shipped else None
+    if (
+        shipped is not None
+        and shipped.get("world_key") == wkey
+        and shipped.get("n_pairs") == 2 * FIT_PAIRS_PER_KIND
+    ):
+        return {**shipped, "source": "shipped"}
+    path = cache_root() / "measurement" / f"{sha[:16]}-{wkey}-n{FIT_PAIRS_PER_KIND}.json"
+    cached = read_checked(path, json.loads, "measurement fit cache")
+    if isinstance(cached, dict):
+        return {**cached, "source": "cache"}
+    if not compute:
+        return None
+    model, _ = checkpoint_for(checkpoint)
+    t0 = time.perf_counter()
+    stats = validation_pairs(model, worlds, FIT_PAIRS_PER_KIND, progress)
+    d, z = np.asarray(stats["dist_true"]), np.asarray(stats["z"])
+    fit = {
+        "checkpoint": checkpoint,
+        "checkpoint_sha256": sha,
+        "world": worlds[0][0],
+        "worlds": [list(w) for w in worlds],
+        "world_key": wkey,
+        "split": "val",
+        "database": "split",
+        "n_pairs": int(len(d)),
+        "beta": fit_exponential_beta(d),
+        "mean_d": float(d.mean()),
+        "sigma": fit_gaussian_sigma(z),
+        "mean_z": float(z.mean()),
+        "seconds": time.perf_counter() - t0,
+    }
+    write_json_checked(path, fit)
+    return {**fit, "source": "computed"}
+
+
+def ship_fit(checkpoint: str, progress: bool = True) -> dict[str, Any]:
+    """Fit (or read the cached fit of) ``checkpoint`` and record it in :data:`SHIPPED_FITS`, in
+    place of an earlier fit recorded under the same checkpoint name (a retrained network)."""
+    fit = {
+        k: v
+        for k, v in measurement_fit(checkpoint, progress, use_shipped=False).items()
+        if k != "source"
+    }
+    # a retrained network (same name, new weights) replaces its predecessor's fit
+    fits = {
+        k: v
+        for k, v in shipped_fits().items()
+        if v.get("checkpoint") != fit.get("checkpoint") or k == fit["checkpoint_sha256"]
+    }
+    fits[fit["checkpoint_sha256"]] = fit
+    write_json(SHIPPED_FITS, fits)
+    return fit
+
+
+def make_measurement(system: dict[str, Any], progress: bool = True) -> tuple[Any, dict[str, Any]]:
+    """The system's measurement model and what to record about it (value used, fitted values)."""
+    from wag.filter.measurement import ExponentialModel, GaussianModel, NoMeasurement
+
+    meas = system["measurement"]
+    if meas["kind"] == "none":  # dead reckoning alone (system odometry)
+        return NoMeasurement(), {"kind": "none"}
+    if meas["kind"] == "gaussian":  # the paper's sigma; the fitted one is reported when known
+        fit = measurement_fit(system["checkpoint"], progress, compute=False)
+        return GaussianModel(sigma=float(meas["sigma"])), {
+            "kind": "gaussian",
+            "sigma": float(meas["sigma"]),
+            "fit": fit,
+        }
+    fit = measurement_fit(system["checkpoint"], progress) if meas["beta"] == "fit" else None
+    beta = float(fit["beta"]) if fit is not None else float(meas["beta"])
+    return ExponentialModel(beta=beta), {"kind": "exponential", "beta": beta, "fit": fit}
+
+
+def fine_fit(
+    checkpoint: str, half_m: float, step_m: float, progress: bool = True, compute: bool = True
+) -> dict[str, Any] | None:
+    """The fine sigma of ``checkpoint`` with this lattice, fitted on its validation worlds
+    (:func:`wag.experiments.inputs.fit_worlds`), cached: ``{"sigma", "n", "median_best_m",
+    "worlds", "source", ...}``; ``compute=False`` returns ``None`` instead of fitting."""
+    from wag.filter.measurement import fit_gaussian_sigma
+    from wag.nn.evaluate import sample_queries
+    from wag.system.fine import FIT_OFFSET_M, FIT_QUERIES_PER_KIND, fit_z
+
+    sha = checkpoint_sha256(checkpoint)
+    worlds = fit_worlds(checkpoint)
+    keys = "|".join(world_key(world_for(p, k)) for p, k in worlds)
+    wkey = hashlib.sha256(keys.encode()).hexdigest()[:16]
+    name = f"{sha[:16]}-{wkey}-h{half_m:g}-s{step_m:g}-n{FIT_QUERIES_PER_KIND}.json"
+    path = cache_root() / "fine" / name
+    cached = read_checked(path, json.loads, "fine fit cache")
+    if isinstance(cached, dict):
+        return {**cached, "source": "cache"}
+    if not compute:
+        return None
+    model, _ = checkpoint_for(checkpoint)
+    hw = tuple(int(v) for v in model.config.pano_hw)
+    t0 = time.perf_counter()
+    zs, best = [], []
+    share = [FIT_QUERIES_PER_KIND // len(worlds)] * len(worlds)
+    share[0] += FIT_QUERIES_PER_KIND - sum(share)
+    for w, ((preset, seed), n) in enumerate(zip(worlds, share, strict=True)):
+        world = world_for(preset, seed)
+        q = sample_queries(world, "val", n, 0, hw, progress=progress)
+        r = fit_z(world, model, q.xy, q.panos, half_m, step_m, np.random.default_rng([w, 7]))
+        zs.append(r["z"])
+        best.append(r["best_m"])
+    z, b = np.concatenate(zs), np.concatenate(best)
+    fit = {
+        "checkpoint": checkpoint,
+        "checkpoint_sha256": sha,
+        "worlds": [list(w) for w in worlds],
+        "world_key": wkey,
+        "split": "val",
+        "half_m": float(half_m),
+        "step_m": float(step_m),
+        "offset_m": FIT_OFFSET_M,
+        "n": int(len(z)),
+        "sigma": fit_gaussian_sigma(z),
+        "mean_z": float(z.mean()),
+        "median_best_m": float(np.median(b)),
+        "best_within_15m": float(np.mean(b <= 15.0 + 1e-9)),
+        "seconds": time.perf_counter() - t0,
+    }
+    write_json_checked(path, fit)
+    return {**fit, "source": "computed"}
+
+
+def make_fine(
+    conf: dict[str, Any], world: Any, route: Any, n: int, progress: bool = True
+) -> tuple[Any, np.ndarray, dict[str, Any]] | None:
+    """``(FineStage, fine query embeddings (n, D), what the summary records)`` for a run whose
+    ``conf["system"]["fine"]`` is set; ``None`` otherwise."""
+    from wag.filter.fine import FineGate
+    from wag.filter.tracker import FineStage
+    from wag.system.fine import CropLattice
+
+    fine = conf["system"].get("fine")
+    if not fine:
+        return None
+    model, _ = checkpoint_for(fine["checkpoint"])
+    lattice = CropLattice(world, model, float(fine["half_m"]), float(fine["step_m"]))
+    fit = None
+    if fine["sigma"] == "fit":
+        fit = fine_fit(fine["checkpoint"], float(fine["half_m"]), float(fine["step_m"]), progress)
+        sigma = float(fit["sigma"])
+    else:
+        sigma = float(fine["sigma"])
+    q = route_embeddings(world, route, model, n, conf["embedding"]["panorama_capture"], progress)
+    gate = FineGate(float(fine["threshold"]), float(world.grid.tile_m))
+    info = {
+        "checkpoint": fine["checkpoint"],
+        "checkpoint_sha256": checkpoint_sha256(fine["checkpoint"]),
+        "half_m": lattice.half_m,
+        "step_m": lattice.step_m,
+        "side": lattice.side,
+        "threshold": gate.threshold,
+        "sigma": sigma,
+        "fit": fit,
+    }
+    return FineStage(lattice, gate, sigma), q.embeddings, info
+
+

@@ -1,0 +1,390 @@
+"""TODO docstring (wag.tiles.cache)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from wag.data.manifest import data_root
+from wag.io import (
+    CacheError,
+    checked_path,
+    load_npy_bytes,
+    load_npz_bytes,
+    read_checked,
+    save_npy_checked,
+    write_json,
+)
+
+if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
+    from wag.world.worldlike import WorldLike
+
+
+#: Route panoramas rendered (and embedded) per cache chunk.
+CHUNK = 25
+
+
+def cache_root() -> Path:
+    """``<data root>/cache/experiments``."""
+    return data_root() / "cache" / "experiments"
+
+
+def _safe(s: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in str(s))
+
+
+def world_key(world: WorldLike) -> str:
+    """``<preset>-seed<k>-<version>-<config hash>``: names a world's caches (the generator version
+    alone is shared by every preset and seed)."""
+    conf = json.dumps(getattr(world, "config", {}), sort_keys=True, default=str).encode()
+    return _safe(
+        f"{world.preset}-seed{world.seed}-{world.version}-{hashlib.sha256(conf).hexdigest()[:12]}"
+    )
+
+
+def _route_dir(world: WorldLike, route: Any, size: tuple[int, int], capture: int | None) -> Path:
+    cap = "default" if capture is None else str(int(capture))
+    return (
+        cache_root() / world_key(world) / f"route-{_safe(route.name)}-{size[0]}x{size[1]}-cap{cap}"
+    )
+
+
+def map_image(
+    world: WorldLike, size_px: int | None = None, render: bool = True
+) -> np.ndarray | None:
+    """``(H, W, 3)`` uint8 north-up map of the world, longest side about ``size_px`` (default
+    :data:`MAP_PX`), cached as PNG under ``<cache root>/<world key>/map-<size_px>.png`` (the one
+    map cache: runs and figures read it). At :data:`MAP_PX` it is assembled from the downsampled
+    tiles that :func:`tile_embeddings` kept while rendering (the same local mean of the same pixels
+    as ``world.render_map``, which would render the whole city again: minutes for Chicago), else
+    rendered with ``world.render_map``; ``render=False`` returns ``None`` instead of rendering."""
+    from PIL import Image
+
+    size_px = MAP_PX if size_px is None else int(size_px)
+    path = cache_root() / world_key(world) / f"map-{size_px}.png"
+    cached = read_checked(path, _load_png, "map cache")
+    if cached is not None:
+        return cached
+    image = _map_from_strips(world) if size_px == MAP_PX else None
+    if image is None:
+        if not render:
+            return None
+        image = np.ascontiguousarray(world.render_map(size_px), dtype=np.uint8)
+    with checked_path(path) as tmp:
+        Image.fromarray(image).save(tmp, format="PNG")
+    return image
+
+
+def _load_png(data: bytes) -> np.ndarray:
+    """``(H, W, 3)`` uint8 pixels of a PNG file's bytes."""
+    import io
+
+    from PIL import Image
+
+    with Image.open(io.BytesIO(data)) as im:
+        return np.asarray(im.convert("RGB"))
+
+
+def _map_from_strips(world: Any) -> np.ndarray | None:
+    """The :data:`MAP_PX` map from the tile database's kept strips, ``None`` unless complete."""
+    grid = world.grid
+    p = MAP_PX // max(grid.rows, grid.cols)
+    blocks = sorted((cache_root() / world_key(world) / f"map-strips-{p}px").glob("block*.npz"))
+    if not blocks:
+        return None
+    canvas = np.zeros((grid.rows * p, grid.cols * p, 3), np.uint8)
+    seen = np.zeros(grid.n_tiles, bool)
+    for b in blocks:
+        z = read_checked(b, load_npz_bytes, "map strip cache")
+        if z is None:  # not verified: the map is rendered instead
+            return None
+        flat, small = z["flat"], z["small"]
+        seen[flat] = True
+        for k, t in enumerate(flat):
+            i, j = divmod(int(t), grid.cols)
+            canvas[i * p : (i + 1) * p, j * p : (j + 1) * p] = small[k]
+    return canvas if seen.all() else None
+
+
+def route_panoramas(
+    world: WorldLike,
+    route: Any,
+    size: tuple[int, int],
+    capture: int | None,
+    n: int,
+    progress: bool = True,
+) -> np.ndarray:
+    """``(n, H, W, 3)`` uint8 panoramas at the first ``n`` route points, rendered once and
+    cached."""
+    folder = _route_dir(world, route, size, capture)
+    xy = np.asarray(route.xy, dtype=np.float64)[:n]
+    key = hashlib.sha256(
+        np.ascontiguousarray(np.asarray(route.xy, dtype=np.float64)).tobytes()
+    ).hexdigest()
+    meta_path = folder / "route.json"
+    if meta_path.exists():
+        try:
+            found = json.loads(meta_path.read_text())
+        except (OSError, ValueError) as exc:
+            raise CacheError(
+                f"route panorama cache {folder}: its route.json is unreadable ({exc}); delete "
+                f"{folder} and rerun"
+            ) from None
+        if not isinstance(found, dict) or found.get("xy_sha256") != key:
+            raise CacheError(
+                f"route panorama cache {folder} was rendered for other route points; "
+                "delete it and rerun"
+            )
+    else:
+        write_json(
+            meta_path,
+            {
+                "route": route.name,
+                "world_version": str(world.version),
+                "size": list(size),
+                "capture": capture,
+                "xy_sha256": key,
+                "n_points": len(route.xy),
+            },
+        )
+    kw = {} if capture is None else {"capture": int(capture)}
+    parts = []
+    bar = None
+    for c, start in enumerate(range(0, n, CHUNK)):
+        stop_full = min(start + CHUNK, len(route.xy))
+        path = folder / f"pano{c:05d}.npy"
+        part = read_checked(path, load_npy_bytes, "route panorama cache")
+        if part is None:
+            if bar is None and progress:
+                from tqdm.auto import tqdm
+
+                bar = tqdm(total=n, initial=start, desc=f"render route {route.name}", unit="pano")
+            full_xy = np.asarray(route.xy, dtype=np.float64)[start:stop_full]
+            part = np.stack([world.render_panorama(p, size=tuple(size), **kw) for p in full_xy])
+            save_npy_checked(path, part)
+            if bar is not None:
+                bar.update(min(n, stop_full) - start)
+        parts.append(part)
+    if bar is not None:
+        bar.close()
+    return np.concatenate(parts)[: len(xy)]
+
+
+def route_queries(model: Any, weights_key: str, panos: np.ndarray, folder: Path) -> np.ndarray:
+    """``(n, D)`` float32 ground-branch embeddings of ``panos``, cached per chunk and network
+    (each chunk checked against its recorded sha256, and recomputed when it fails)."""
+    from wag.nn.embed import embed_panoramas
+
+    out = []
+    for c, start in enumerate(range(0, len(panos), CHUNK)):
+        part = panos[start : start + CHUNK]
+        path = folder / f"query{c:05d}-{weights_key}.npy"
+        e = read_checked(path, load_npy_bytes, "route query cache")
+        if e is None or len(e) < len(part):  # a chunk cached for a shorter prefix is recomputed
+            e = embed_panoramas(model, part).astype(np.float32)
+            if len(part) == CHUNK or start + len(part) == len(panos):
+                save_npy_checked(path, e)
+        out.append(e[: len(part)])
+    return np.concatenate(out)
+
+
+@dataclass(frozen=True)
+class RouteEmbeddings:
+    """A route's query panoramas and their embeddings, from :func:`route_embeddings`.
+
+    Attributes:
+        embeddings: ``(n, D)`` float32 L2-normalised ground-branch embeddings.
+        panoramas: ``(n, H, W, 3)`` uint8 panoramas at the first ``n`` route points.
+        folder: the cache folder of both.
+        seconds: ``{"route_panoramas": s, "route_queries": s}`` wall time of each part.
+    """
+
+    embeddings: np.ndarray
+    panoramas: np.ndarray
+    folder: Path
+    seconds: dict[str, float]
+
+
+def route_embeddings(
+    world: Any,
+    route: Any,
+    model: Any,
+    n: int,
+    capture: int | None = None,
+    progress: bool = True,
+) -> RouteEmbeddings:
+    """The panoramas of the first ``n`` points of ``route`` at the network's input size and their
+    embeddings, rendered and embedded once, through the cache that experiment runs use."""
+    from wag.nn.embed import model_identity
+
+    size = tuple(int(v) for v in model.config.pano_hw)
+    t0 = time.perf_counter()
+    panos = route_panoramas(world, route, size, capture, n, progress)
+    t1 = time.perf_counter()
+    folder = _route_dir(world, route, size, capture)
+    weights_key = model_identity(model)["weights_sha256"][:16]
+    emb = route_queries(model, weights_key, panos, folder)
+    seconds = {"route_panoramas": t1 - t0, "route_queries": time.perf_counter() - t1}
+    return RouteEmbeddings(emb, panos, folder, seconds)
+
+
+#: Worker processes rendering the synthetic world's chunk orthophotos for the tile database
+#: (the network embeds in the main process meanwhile; the pixels do not depend on it).
+TILE_WORKERS = 2
+
+
+#: Tiles per block of the tile database (16 grid rows of Chicago: one row of world chunks).
+TILE_BLOCK = 4096
+
+
+#: Longest side of the world map logged to Rerun, pixels.
+MAP_PX = 2048
+
+
+#: ``(H, W)`` of the larger render of each query's view logged to Rerun for people, pixels.
+VIEW_HW = (128, 512)
+
+
+class _ReplayWorld:
+    """A world whose ``iter_tiles`` replays the last request's images, so that several networks
+    embed each block of tiles from one rendering (one block in memory: 4096 tiles, 50 MB at
+    64 px)."""
+
+    def __init__(self, world: WorldLike, on_render: Any = None) -> None:
+        self._world = world
+        self.grid, self.version = world.grid, world.version
+        self._key: tuple | None = None
+        self._batches: list[tuple[np.ndarray, np.ndarray]] = []
+        self._on_render = on_render  # called with (flat, images) of every freshly rendered batch
+        self.workers = TILE_WORKERS
+
+    def __getattr__(self, name: str) -> Any:  # preset, seed, config, ...: those of the world
+        return getattr(self._world, name)
+
+    def iter_tiles(self, size_px: int = 64, indices: Any = None, batch: int = 256, **kw: Any):
+        idx = np.asarray(indices, dtype=np.int64)
+        key = (
+            int(size_px),
+            int(batch),
+            hashlib.sha256(idx.tobytes()).hexdigest(),
+            tuple(sorted(kw.items())),
+        )
+        if key != self._key:
+            self._key, self._batches = key, []
+            if self.workers > 1 and hasattr(self._world, "chunk_ortho"):  # the synthetic world
+                kw = {**kw, "workers": self.workers}  # same pixels, chunks rendered in parallel
+            for flat, images in self._world.iter_tiles(
+                size_px=size_px, indices=idx, batch=batch, **kw
+            ):
+                self._batches.append((flat, images))
+                if self._on_render is not None:
+                    self._on_render(flat, images)
+                yield flat, images
+            return
+        yield from self._batches
+
+
+def tile_embeddings_folder(world: WorldLike, model: Any, tile_px: int) -> Path:
+    """Where :func:`tile_embeddings` caches ``model``'s embeddings of ``world`` (its blocks under
+    it): ``<data root>/cache/embeddings/<world key>/<weights sha>-<px>px``."""
+    from wag.nn.embed import default_cache_dir
+
+    base = default_cache_dir(world, model, tile_px)
+    return base.parent.parent / world_key(world) / base.name
+
+
+def tile_embeddings(
+    world: WorldLike,
+    models: dict[str, Any],
+    tile_px: int,
+    progress: bool = True,
+    runner: Callable[[WorldLike, str, Any], Any] | None = None,
+) -> dict[str, np.ndarray]:
+    """``{name: (n_tiles, D) float32}`` tile embeddings of ``world`` for each network, rendered
+    block by block (:data:`TILE_BLOCK` tiles) once for all of them and embedded with
+    :func:`wag.nn.embed.embed_tiles` into one verified cache folder per (network, block) under
+    ``<data root>/cache/embeddings/<world key>/<weights sha>-<px>px/block<k>`` (resumable).
+
+    ``runner``: ``(world, name, model) -> ChunkRunner`` that embeds the missing chunks elsewhere
+    (:func:`wag.distributed.cluster.tile_runners`, on Ray); the same files."""
+    from wag.nn.embed import embed_tiles
+
+    grid = world.grid
+    n = grid.n_tiles
+    mosaic_px = MAP_PX // max(grid.rows, grid.cols)
+    strips: dict[str, list] = {"flat": [], "small": []}
+    make_strips = mosaic_px >= 1 and tile_px % mosaic_px == 0 and tile_px // mosaic_px > 1
+
+    def on_render(flat: np.ndarray, images: np.ndarray) -> None:  # the map as a by-product
+        if make_strips:
+            f = tile_px // mosaic_px
+            small = images.reshape(len(images), mosaic_px, f, mosaic_px, f, 3).mean(axis=(2, 4))
+            strips["flat"].append(np.asarray(flat, dtype=np.int64))
+            strips["small"].append(np.clip(small + 0.5, 0, 255).astype(np.uint8))
+
+    replay = _ReplayWorld(world, on_render)
+    strip_dir = cache_root() / world_key(world) / f"map-strips-{mosaic_px}px"
+    folders = {}
+    for name, model in models.items():
+        folders[name] = tile_embeddings_folder(world, model, tile_px)
+    parts: dict[str, list[np.ndarray]] = {name: [] for name in models}
+    blocks = [
+        np.arange(start, min(n, start + TILE_BLOCK), dtype=np.int64)
+        for start in range(0, n, TILE_BLOCK)
+    ]
+    cached = sum(  # one bar over every (tile, network) pair; its ETA counts the ones still to do
+        len(idx)
+        for b, idx in enumerate(blocks)
+        for name in models
+        if (folders[name] / f"block{b:03d}" / "embeddings.npy").exists()
+    )
+    bar = None
+    if progress and cached < n * len(models):
+        from tqdm.auto import tqdm
+
+        bar = tqdm(
+            total=n * len(models),
+            initial=cached,
+            desc=f"tile database: {n:,} tiles x {len(models)} network(s) ({', '.join(models)})",
+            unit="tile",
+        )
+    for b, idx in enumerate(blocks):
+        for name, model in models.items():
+            folder = folders[name] / f"block{b:03d}"
+            e, _ = embed_tiles(
+                replay,
+                model,
+                size_px=tile_px,
+                cache_dir=folder,
+                progress=False,
+                indices=idx,
+                bar=bar,
+                runner=None if runner is None else runner(world, name, model),
+            )
+            parts[name].append(e)
+        if strips["flat"]:
+            flat, small = np.concatenate(strips["flat"]), np.concatenate(strips["small"])
+            with checked_path(strip_dir / f"block{b:03d}.npz", suffix=".npz") as tmp:
+                np.savez(tmp, flat=flat, small=small)
+            strips["flat"], strips["small"] = [], []
+    if bar is not None:
+        bar.close()
+    return {name: np.concatenate(p) for name, p in parts.items()}
+
+
+def dense_folder(world: WorldLike, model: Any, stride_m: float, footprint_m: float) -> Path:
+    """Where :func:`wag.tiles.dense.dense_embeddings` keeps a world's dense database for a
+    network: ``<data root>/cache/dense/<world key>/<weights sha>-s<stride>-f<footprint>/``."""
+    from wag.nn.embed import model_identity
+
+    sha = model_identity(model)["weights_sha256"][:16]
+    return cache_root() / "dense" / world_key(world) / f"{sha}-s{stride_m:g}-f{footprint_m:g}"
+
+
