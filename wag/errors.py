@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from wag.config import ConfigError
-from wag.data.manifest import data_root
+from wag.paths import data_root
 
 
 class UserError(ValueError):

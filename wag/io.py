@@ -27,7 +27,6 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from wag.data.manifest import sha256_file as file_sha256
 from wag.errors import UserError
 
 T = TypeVar("T")
@@ -144,6 +143,16 @@ def checksum_path(path: str | Path) -> Path:
     """The sidecar that records ``path``'s sha256: ``<name>.sha256``."""
     path = Path(path)
     return path.with_name(f"{path.name}.sha256")
+
+
+def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
+    """Hex sha256 of a file, read in chunks (the project's one hasher of files: manifests,
+    checkpoints, runs and caches; :func:`sha256_file` memoises it)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(chunk), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _sha256_bytes(data: bytes) -> str:

@@ -35,7 +35,6 @@ from __future__ import annotations
 import hashlib
 import importlib
 import inspect
-import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,6 +43,8 @@ from typing import Any
 import yaml
 
 from wag.config import load_yaml
+from wag.io import file_sha256 as sha256_file
+from wag.paths import data_root
 
 SCHEMA_VERSION = 1
 KINDS = ("synthetic", "real", "checkpoint", "reference")
@@ -71,11 +72,6 @@ _DIGEST_RE = re.compile(r"^wag(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z][A-Za-z0-9_]*$
 
 class ManifestError(ValueError):
     """The manifest file is malformed: names the entry and the field."""
-
-
-def data_root() -> Path:
-    """The data root: ``$WAG_DATA`` if set, else ``./data`` (relative to the working directory)."""
-    return Path(os.environ.get("WAG_DATA", "data")).expanduser()
 
 
 def default_manifest_path() -> Path:
@@ -253,16 +249,6 @@ def load_manifest(path: str | Path | None = None) -> Manifest:
 # ---------------------------------------------------------------------------------------------
 # Verification (read-only)
 # ---------------------------------------------------------------------------------------------
-
-
-def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
-    """Hex sha256 of a file, read in chunks (the project's one hasher of files: manifests,
-    checkpoints, runs and caches; :func:`wag.io.sha256_file` memoises it)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(chunk), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def compute_digest(spec: str) -> bytes:
