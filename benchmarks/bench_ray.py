@@ -38,7 +38,7 @@ from wag.io import write_json
 def embedding(tiles: int, cpus: int) -> list[dict]:
     import numpy as np
 
-    from wag.distributed.cluster import tile_runners
+    from wag.distributed import tile_runners
     from wag.nn.checkpoint import checkpoint_for
     from wag.nn.embed import embed_tiles
     from wag.world.world import world_for
@@ -77,7 +77,7 @@ def embedding(tiles: int, cpus: int) -> list[dict]:
 def sweep(n_runs: int, cpus: int) -> dict:
     import ray
 
-    from wag.distributed.sweep import RaySweep
+    from wag.distributed import RaySweep
     from wag.experiments.runner import run_many
 
     over = {"max_steps": 3, "n_particles": 1000}
@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cpus", type=int, default=2, help="CPUs of the local Ray instance")
     ap.add_argument("--out", type=Path, default=Path("runs") / "benchmarks" / "ray.json")
     args = ap.parse_args(argv)
-    from wag.distributed.cluster import connect
+    from wag.distributed import connect
 
     ray = connect(num_cpus=args.cpus)
     print(

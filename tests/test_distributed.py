@@ -1,5 +1,5 @@
-"""Ray (``wag.distributed.cluster``) on a local instance with 2 CPUs: the tile database from Ray Data is
-the local path's file, byte for byte, and resumes; a sweep of Ray tasks writes the runs a local
+"""Ray (:mod:`wag.distributed`) on a local instance with 2 CPUs: the tile database from Ray Data
+is the local path's file, byte for byte, and resumes; a sweep of Ray tasks writes the runs a local
 sweep writes; the errors name the fix.
 
 The world is synthetic Singapore (256 tiles) with the shipped trinomial network; the cache chunk
@@ -41,7 +41,7 @@ def data(tmp_path, monkeypatch):
 
 
 def _embedder(world, model, workers=None, stages="auto"):
-    from wag.distributed.cluster import tile_runners
+    from wag.distributed import tile_runners
 
     return tile_runners(workers=workers, stages=stages)(world, "trinomial", model)
 
@@ -189,7 +189,7 @@ def test_without_ray_the_error_says_how_to_install(monkeypatch, capsys):
 
 
 def test_nothing_to_embed_joins_no_cluster(monkeypatch):
-    import wag.distributed.cluster as dist
+    import wag.distributed.tiles as dist
 
     def refuse(*a, **k):
         raise AssertionError("connected although every chunk was cached")

@@ -51,8 +51,8 @@ class RaySweep:
     @property
     def tile_runner(self) -> Any:
         """What builds the sweep's missing tile databases on the cluster first
-        (:func:`wag.distributed.cluster.tile_runners`; ``run_many`` passes it to ``prewarm``)."""
-        from wag.distributed.cluster import tile_runners
+        (:func:`wag.distributed.tiles.tile_runners`; ``run_many`` passes it to ``prewarm``)."""
+        from wag.distributed.tiles import tile_runners
 
         return tile_runners(self.address, self.num_cpus, timeout_s=self.timeout_s)
 

@@ -447,7 +447,7 @@ def load_world(
     ``difficulty`` and ``overrides`` do not apply to them.
 
     The world carries ``load_spec``, these arguments: what opens it again elsewhere (a Ray
-    worker, :func:`wag.distributed.cluster.world_spec_of`).
+    worker, :func:`wag.distributed.tiles.world_spec_of`).
     """
     if str(preset).startswith(("real:", "vigor:")):
         world = open_real_world(preset)
