@@ -1,5 +1,7 @@
 """Particle filter over 2-D position: motion model, measurement models, resampling, metrics;
-and the exact grid (histogram) filter with the same models and step records.
+and the exact grid (histogram) filter with the same models and step records. Both are a
+:class:`BayesFilter` (:mod:`wag.filter.base`), the one interface the tracker, the experiments and
+the localiser use.
 
 >>> pf = ParticleFilter(grid, GaussianModel(sigma=0.1), MotionModel(noise_frac=0.02),
 ...                     n_particles=100_000, rng=np.random.default_rng(0))  # doctest: +SKIP
@@ -16,6 +18,7 @@ from wag._lazy import lazy_exports
 
 #: public name -> the module that defines it (imported on first use: PEP 562)
 _EXPORTS = {
+    "BayesFilter": "wag.filter.base",
     "FineGate": "wag.filter.fine",
     "FineMeasurement": "wag.filter.fine",
     "GridFilter": "wag.filter.grid",
@@ -46,6 +49,7 @@ __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 __all__ = sorted(_EXPORTS)
 
 if TYPE_CHECKING:  # what static tools see
+    from wag.filter.base import BayesFilter
     from wag.filter.fine import FineGate, FineMeasurement
     from wag.filter.grid import GridFilter, discrete_gaussian
     from wag.filter.measurement import (

@@ -7,7 +7,8 @@ cells for Chicago's 60 m tiles, 22.5 m for Singapore's 90 m). A cell is a weight
 ``y = y_max - (r + 1/2) h + dy``, where ``(dx, dy)`` is one sub-cell offset shared by the whole
 lattice (``dx in [-h/2, h/2)``, ``dy in (-h/2, h/2]``, so a cell never leaves its tile).
 
-One step (as :class:`~wag.filter.particle_filter.ParticleFilter`, minus the resampling):
+One step (the shared step of :class:`~wag.filter.base.BayesFilter`, as
+:class:`~wag.filter.particle_filter.ParticleFilter`, minus the resampling):
 
 * **predict** with odometry ``u``: the offset takes ``u``; whole cells of it shift the array
   (no interpolation, so no drift bias and no added variance), the rest stays in the offset.
@@ -53,12 +54,12 @@ from __future__ import annotations
 
 import math
 import numbers
-import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
+from wag.filter.base import BayesFilter, check_models, finite_xy
 from wag.filter.cells import cells_per_tile
 from wag.filter.fine import FineMeasurement
 from wag.filter.lattice import (
@@ -70,9 +71,7 @@ from wag.filter.lattice import (
     place,
 )
 from wag.filter.measurement import MeasurementModel
-from wag.filter.metrics import MetricsCollector
 from wag.filter.motion import MotionModel
-from wag.filter.particle_filter import ParticleFilter, _finite_xy
 from wag.filter.record import StepCallback, StepRecord
 from wag.geo import TileGrid
 
@@ -80,7 +79,7 @@ from wag.geo import TileGrid
 _TINY = 1e-250
 
 
-class GridFilter:
+class GridFilter(BayesFilter):
     """Exact grid Bayes filter over east/north position on ``grid`` (see the module doc).
 
     Args:
@@ -97,6 +96,9 @@ class GridFilter:
     The filter draws nothing at random: a run is a deterministic function of its inputs.
     """
 
+    #: the posterior is normalised in the update: nothing to resample
+    resamples = False
+
     def __init__(
         self,
         grid: TileGrid,
@@ -108,27 +110,17 @@ class GridFilter:
         compute_metrics: bool = True,
         copy_records: bool = True,
     ) -> None:
-        if not isinstance(grid, TileGrid):
-            raise TypeError(f"grid must be a wag.geo.TileGrid; got {type(grid).__name__}")
-        if not isinstance(measurement, MeasurementModel):
-            raise TypeError(
-                f"measurement must be a MeasurementModel; got {type(measurement).__name__}"
-            )
-        if motion is not None and not isinstance(motion, MotionModel):
-            raise TypeError(f"motion must be a MotionModel or None; got {type(motion).__name__}")
+        check_models(grid, measurement, motion)
         if conv not in ("auto", "direct", "fft"):
             raise ValueError(f"conv must be 'auto', 'direct' or 'fft'; got {conv!r}")
-        self.grid, self.measurement = grid, measurement
-        self.motion = motion if motion is not None else MotionModel()
-        self.k = cells_per_tile(grid.tile_m, cell_m)
+        k = cells_per_tile(grid.tile_m, cell_m)
+        super().__init__(grid, measurement, motion, callbacks, compute_metrics, copy_records)
+        self.k = k
         self.cell_m = grid.tile_m / self.k
         self.rows, self.cols = grid.rows * self.k, grid.cols * self.k
         self.n = self.rows * self.cols
         self.conv = conv
-        self.compute_metrics = compute_metrics
-        self.callbacks = [MetricsCollector(grid.tile_m)] if compute_metrics else []
-        self.callbacks += list(callbacks)
-        self.copy_records = copy_records
+        self.likelihood = "table"  # the per-tile log-likelihood, spread to the cells
         self._p = np.zeros((self.rows, self.cols))  # the posterior, north-up
         self._q = np.zeros((self.rows, self.cols))  # work buffer (swapped with _p)
         self._logw = np.empty(self.n)
@@ -146,8 +138,6 @@ class GridFilter:
         self._base = base.reshape(self.n, 2)
         self._xy = self._base.copy()
         self._work: tuple[np.ndarray, np.ndarray] | None = None
-        self._initialised = self._started = self._closed = False
-        self.t = 0
 
     # -- initialisation -------------------------------------------------------------------
     def _lattice_at(self, xy: np.ndarray) -> tuple[int, int]:
@@ -176,7 +166,7 @@ class GridFilter:
         """Prior ``N(mean_xy, sigma_m^2 I)`` as the discrete Gaussian on the lattice aligned on
         ``mean_xy`` (exact mean and variance per axis), cut to the map and normalised there (as
         the particle filter's off-map particles weigh nothing)."""
-        mean = _finite_xy(mean_xy, "mean_xy", (2,))
+        mean = finite_xy(mean_xy, "mean_xy", (2,))
         if isinstance(sigma_m, bool) or not isinstance(sigma_m, numbers.Real):
             raise ValueError(f"sigma_m must be a number of metres >= 0; got {sigma_m!r}")
         if not (0 <= sigma_m < math.inf):
@@ -198,7 +188,7 @@ class GridFilter:
     def init_at(self, xy: np.ndarray) -> None:
         """All the mass on the point ``xy`` (2,) metres (the paper's Singapore start); the
         lattice is aligned on it, so the start is exact."""
-        a = _finite_xy(xy, "xy", (2,))
+        a = finite_xy(xy, "xy", (2,))
         if not self.grid.contains(a[None])[0]:
             raise ValueError(f"xy {a.tolist()} is off the map {self.grid.bounds}")
         self.init_gaussian(a, 0.0)
@@ -220,11 +210,8 @@ class GridFilter:
         return self._xy
 
     # -- one step -------------------------------------------------------------------------
-    def _start(self, meta: dict[str, Any] | None = None) -> None:
-        if self._started:
-            return
-        self._started = True
-        info = {
+    def _start_info(self) -> dict[str, Any]:
+        return {
             "filter": "grid",
             "cells": {"rows": self.rows, "cols": self.cols, "cell_m": self.cell_m},
             "grid": self.grid.to_dict(),
@@ -232,66 +219,6 @@ class GridFilter:
             "motion": repr(self.motion),
             "conv": self.conv,
         }
-        info.update(meta or {})
-        for cb in self.callbacks:
-            cb.start(info)
-
-    # the driver loop and the callbacks' closing are the particle filter's own
-    start = ParticleFilter.start
-    close = ParticleFilter.close
-    iterate = ParticleFilter.iterate
-    _iterate = ParticleFilter._iterate
-    run = ParticleFilter.run
-    _check_step = ParticleFilter._check_step
-    __enter__ = ParticleFilter.__enter__
-    __exit__ = ParticleFilter.__exit__
-
-    def step(
-        self,
-        odometry_xy: np.ndarray | None,
-        similarity: np.ndarray,
-        truth_xy: np.ndarray | None = None,
-        extra: dict[str, Any] | None = None,
-        fine: FineMeasurement | None = None,
-    ) -> StepRecord:
-        """One step: predict (skipped if ``odometry_xy`` is None), update, estimate; arguments
-        and record as :meth:`ParticleFilter.step` (``resampled`` is always ``False``; ``fine``
-        is evaluated at the cells within the crop lattice, :meth:`_update_fine`)."""
-        s = self._check_step(similarity)
-        self._start()
-        t0 = time.perf_counter()
-        lost = self._predict(odometry_xy) if odometry_xy is not None else 0.0
-        t1 = time.perf_counter()
-        degenerate = self._update(s)
-        if fine is not None and not degenerate:
-            degenerate = self._update_fine(fine)
-        t2 = time.perf_counter()
-        estimate_xy, map_xy, ess = self._estimate()
-        t3 = time.perf_counter()
-        rec = GridRecord(
-            step=self.t,
-            particles_xy=self._xy,
-            log_weights=None,
-            estimate_xy=estimate_xy,
-            ess=ess,
-            similarity=s,
-            truth_xy=None if truth_xy is None else np.asarray(truth_xy, np.float64).reshape(2),
-            degenerate=degenerate,
-            resampled=False,
-            timing_s={"predict": t1 - t0, "weight": t2 - t1, "estimate": t3 - t2},
-            extra={**(extra or {}), "posterior": self._p, "map_xy": map_xy},
-            metrics={"mass_lost": lost},
-            weights=self._p.reshape(-1),
-        )
-        rec.log_buffer = self._logw
-        self.t += 1
-        for cb in self.callbacks:
-            cb.step(rec)
-        if self.copy_records:
-            rec.particles_xy, rec.log_weights = self._xy.copy(), rec.log_weights.copy()
-            rec.extra["posterior"], rec.weights = self._p.copy(), None
-        rec.timing_s.update(filter=t3 - t0)
-        return rec
 
     def _predict(self, odometry_xy: np.ndarray) -> float:
         """Shift by the ``(2,)`` odometry and convolve with the motion noise; returns the mass
@@ -319,6 +246,14 @@ class GridFilter:
             convolve_fft(self._p, kernel, down, right, out=self._q)
         self._p, self._q = self._q, self._p
         return max(0.0, 1.0 - float(self._p.sum()))
+
+    def _weight(self, s: np.ndarray, fine: FineMeasurement | None) -> bool:
+        """The update: the coarse measurement, then (unless degenerate) the fine one
+        (:meth:`_update_fine`, evaluated at the cells within the crop lattice)."""
+        degenerate = self._update(s)
+        if fine is not None and not degenerate:
+            degenerate = self._update_fine(fine)
+        return degenerate
 
     def _update(self, s: np.ndarray) -> bool:
         """Multiply by the likelihood and normalise. Returns ``True`` (degenerate) when the
@@ -421,6 +356,46 @@ class GridFilter:
         map_xy = np.array([self._x[c] + dx, self._y[r] + dy])
         flat = p.reshape(-1)
         return mean, map_xy, 1.0 / float(np.einsum("i,i->", flat, flat))
+
+    def _record(
+        self,
+        s: np.ndarray,
+        estimate: tuple[np.ndarray, np.ndarray, float],
+        degenerate: bool,
+        lost: float,
+        truth_xy: np.ndarray | None,
+        extra: dict[str, Any] | None,
+        timing_s: dict[str, float],
+    ) -> StepRecord:
+        """The cells as particles (views of the buffers; ``resampled`` is always ``False``),
+        the posterior image and the MAP cell in ``extra``, the mass lost in ``metrics``."""
+        estimate_xy, map_xy, ess = estimate
+        rec = GridRecord(
+            step=self.t,
+            particles_xy=self._xy,
+            log_weights=None,
+            estimate_xy=estimate_xy,
+            ess=ess,
+            similarity=s,
+            truth_xy=truth_xy,
+            degenerate=degenerate,
+            resampled=False,
+            timing_s=timing_s,
+            extra={**(extra or {}), "posterior": self._p, "map_xy": map_xy},
+            metrics={"mass_lost": lost},
+            weights=self._p.reshape(-1),
+        )
+        rec.log_buffer = self._logw
+        return rec
+
+    def _keep(self, rec: StepRecord) -> None:
+        """Give ``rec`` its own copies of the cell points, log-weights and posterior, and drop
+        its view of the weights."""
+        rec.particles_xy, rec.log_weights = self._xy.copy(), rec.log_weights.copy()
+        rec.extra["posterior"], rec.weights = self._p.copy(), None
+
+    def _resample(self, rec: StepRecord) -> None:
+        """Nothing: the grid filter keeps every cell (normalised in the update)."""
 
 
 class GridRecord(StepRecord):

@@ -31,7 +31,8 @@ from scipy.special import erf
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
-def _as_similarity(similarities: np.ndarray) -> np.ndarray:
+def as_similarity(similarities: np.ndarray) -> np.ndarray:
+    """``similarities`` as an array, checked to be a non-empty ``(n_tiles,)`` float vector."""
     s = np.asarray(similarities)
     if s.ndim != 1 or s.size == 0:
         raise ValueError(f"similarities must be a non-empty (n_tiles,) vector; got shape {s.shape}")
@@ -42,7 +43,7 @@ def _as_similarity(similarities: np.ndarray) -> np.ndarray:
     return s
 
 
-def _finite_max(s: np.ndarray, name: str = "similarities") -> float:
+def finite_max(s: np.ndarray, name: str = "similarities") -> float:
     """``max(s)`` of a float array, refusing NaN and infinities.
 
     The filter calls this every step on ``n_tiles`` values, so it costs two vectorised
@@ -64,8 +65,8 @@ def _finite_max(s: np.ndarray, name: str = "similarities") -> float:
 def gaussian_z(similarities: np.ndarray) -> np.ndarray:
     """WAG measurement ``z_k = max_j s_j - s_k`` for every tile:
     ``(n_tiles,)`` finite -> ``(n_tiles,) float64``."""
-    s = _as_similarity(similarities)
-    return _finite_max(s) - s.astype(np.float64)
+    s = as_similarity(similarities)
+    return finite_max(s) - s.astype(np.float64)
 
 
 def euclidean_from_cosine(similarities: np.ndarray) -> np.ndarray:
@@ -100,7 +101,7 @@ def pair_z_values(similarity_matrix: np.ndarray, pair_index: np.ndarray) -> np.n
             f"[0, {s.shape[1]}) (no negative indices); got values in [{k.min()}, {k.max()}]"
         )
     if s.size:
-        _finite_max(s, "similarity_matrix values")
+        finite_max(s, "similarity_matrix values")
     return s.max(axis=1) - s[np.arange(s.shape[0]), k]
 
 
@@ -199,8 +200,8 @@ class MeasurementModel:
         """``(n_tiles,)`` finite cosine similarities -> ``(n_tiles,) float64`` log-likelihood per
         tile (written into ``out`` when given). The built-in models raise ``ValueError`` on a NaN
         or infinite similarity."""
-        s = _as_similarity(similarities)
-        return self.values_log_likelihood(s, _finite_max(s), out)
+        s = as_similarity(similarities)
+        return self.values_log_likelihood(s, finite_max(s), out)
 
     def values_log_likelihood(
         self, values: np.ndarray, s_max: float, out: np.ndarray | None = None
@@ -221,7 +222,7 @@ class MeasurementModel:
         Returns:
             ``(N,) float64``; ``-inf`` for particles off the map.
         """
-        s = _as_similarity(similarities)
+        s = as_similarity(similarities)
         idx = np.asarray(tile_index)
         if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
             raise ValueError(

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from wag.filter.base import BayesFilter
 from wag.filter.fine import FineGate, FineMeasurement
 from wag.filter.grid import GridFilter
 from wag.filter.measurement import MeasurementModel
@@ -28,8 +29,6 @@ from wag.filter.record import StepCallback, StepRecord
 from wag.geo import TileGrid
 from wag.retrieval import ranks_of_true
 
-Filter = ParticleFilter | GridFilter
-
 
 def make_filter(
     grid: TileGrid,
@@ -37,7 +36,7 @@ def make_filter(
     conf: dict[str, Any],
     rng: np.random.Generator,
     callbacks: Sequence[StepCallback] = (),
-) -> Filter:
+) -> BayesFilter:
     """The filter ``conf["system"]["filter"]`` names (``"particle"`` or ``"grid"``), uninitialised,
     on ``grid`` with ``measurement`` and the configuration's motion model (``conf``: a resolved
     run configuration, :func:`wag.system.presets.make_config`)."""
@@ -133,8 +132,11 @@ class FineStage:
 class Tracker:
     """A filter fed by a tile database, one query embedding per step (see the module doc).
 
+    The tracker uses the filter only through :class:`wag.filter.base.BayesFilter`: its ``grid``,
+    ``start``, ``step`` and ``close``.
+
     Args:
-        filt: an initialised :class:`ParticleFilter` or :class:`GridFilter`.
+        filt: an initialised filter (:class:`ParticleFilter` or :class:`GridFilter`).
         tiles: a :class:`wag.tiles.similarity.TileEmbeddings` over the filter's grid (anything with
             ``similarity(q: (D,)) -> (n_tiles,) float32``).
         fine: the coarse-to-fine stage, or ``None`` (the coarse measurement alone). When set, a
@@ -149,7 +151,7 @@ class Tracker:
     """
 
     def __init__(
-        self, filt: Filter, tiles: Any, fine: FineStage | None = None, max_index: Any = None
+        self, filt: BayesFilter, tiles: Any, fine: FineStage | None = None, max_index: Any = None
     ) -> None:
         self.filter = filt
         self.tiles = tiles
@@ -224,7 +226,7 @@ class Tracker:
         )
 
 
-def init_filter(filt: Filter, init: dict[str, Any]) -> None:
+def init_filter(filt: BayesFilter, init: dict[str, Any]) -> None:
     """Initialise ``filt`` from ``init``: ``{"kind": "gaussian", "mean_xy": (2,), "sigma_m": s}``
     (metres), ``{"kind": "exact", "xy": (2,)}`` or ``{"kind": "uniform"}`` (the whole grid)."""
     kind = init["kind"]
