@@ -1,6 +1,6 @@
 """Making a tile database file from a world and a checkpoint (``wag embed WORLD CKPT --out``).
 
-The embeddings come through the experiments' tile cache (:func:`wag.experiments.inputs.
+The embeddings come through the experiments' tile cache (:func:`wag.tiles.cache.
 tile_embeddings`: rendered block by block, resumable), so ``wag run`` and a database made by
 ``wag embed --out`` hold the very same numbers, for synthetic worlds, ``real:`` areas and
 ``vigor:`` cities alike.

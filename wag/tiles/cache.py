@@ -1,4 +1,26 @@
-"""TODO docstring (wag.tiles.cache)."""
+"""The embedding caches on disk: the tiles' embeddings per world and network, and a route's
+query panoramas and their embeddings, which every experiment run, ``wag embed`` and the figures
+read.
+
+* tile embeddings (:func:`tile_embeddings`): :func:`wag.nn.embed.embed_tiles` per block of
+  :data:`TILE_BLOCK` tiles, cached per world and network under ``<data root>/cache/embeddings/
+  <world key>/`` (:func:`tile_embeddings_folder`); each block is rendered once for every network
+  that needs it (:class:`_ReplayWorld`), and the downsampled tiles are kept on the way for the
+  world's map;
+* route queries (:func:`route_embeddings`): the route's panoramas rendered once per (world,
+  route, size, capture) (:func:`route_panoramas`) and their ground-branch embeddings once per
+  network (:func:`route_queries`), under ``<data root>/cache/experiments/<world key>/``
+  (:func:`cache_root`), in chunks of :data:`CHUNK` written atomically (an interrupted
+  preparation resumes); the world's map (:func:`map_image`, for the Rerun recordings and the
+  figures) is cached there too;
+* the folder of a world's denser embeddings (:func:`dense_folder`, made by
+  :func:`wag.tiles.dense.dense_embeddings`).
+
+The world key (:func:`world_key`) names preset, seed, generator version and a hash of the
+world's configuration. Every file of these caches has its sha256 recorded beside it
+(:func:`wag.io.checked_path`) and checked on each read: one replaced, truncated or corrupted is
+rebuilt (:func:`wag.io.read_checked`), never used.
+"""
 
 from __future__ import annotations
 
@@ -93,7 +115,8 @@ def _load_png(data: bytes) -> np.ndarray:
 
 
 def _map_from_strips(world: Any) -> np.ndarray | None:
-    """The :data:`MAP_PX` map from the tile database's kept strips, ``None`` unless complete."""
+    """The :data:`MAP_PX` map from the strips that :func:`tile_embeddings` kept
+    (:class:`_MapStrips`), ``None`` unless complete."""
     grid = world.grid
     p = MAP_PX // max(grid.rows, grid.cols)
     blocks = sorted((cache_root() / world_key(world) / f"map-strips-{p}px").glob("block*.npz"))
@@ -125,6 +148,35 @@ def route_panoramas(
     cached."""
     folder = _route_dir(world, route, size, capture)
     xy = np.asarray(route.xy, dtype=np.float64)[:n]
+    _check_route_meta(folder, world, route, size, capture)
+    kw = {} if capture is None else {"capture": int(capture)}
+    parts = []
+    bar = None
+    for c, start in enumerate(range(0, n, CHUNK)):
+        stop_full = min(start + CHUNK, len(route.xy))
+        path = folder / f"pano{c:05d}.npy"
+        part = read_checked(path, load_npy_bytes, "route panorama cache")
+        if part is None:
+            if bar is None and progress:
+                from tqdm.auto import tqdm
+
+                bar = tqdm(total=n, initial=start, desc=f"render route {route.name}", unit="pano")
+            full_xy = np.asarray(route.xy, dtype=np.float64)[start:stop_full]
+            part = np.stack([world.render_panorama(p, size=tuple(size), **kw) for p in full_xy])
+            save_npy_checked(path, part)
+            if bar is not None:
+                bar.update(min(n, stop_full) - start)
+        parts.append(part)
+    if bar is not None:
+        bar.close()
+    return np.concatenate(parts)[: len(xy)]
+
+
+def _check_route_meta(
+    folder: Path, world: WorldLike, route: Any, size: tuple[int, int], capture: int | None
+) -> None:
+    """A route panorama cache's ``route.json``: written for a new cache, else checked to be of
+    the same route points (their sha256; a :class:`~wag.io.CacheError` if not, or unreadable)."""
     key = hashlib.sha256(
         np.ascontiguousarray(np.asarray(route.xy, dtype=np.float64)).tobytes()
     ).hexdigest()
@@ -154,27 +206,6 @@ def route_panoramas(
                 "n_points": len(route.xy),
             },
         )
-    kw = {} if capture is None else {"capture": int(capture)}
-    parts = []
-    bar = None
-    for c, start in enumerate(range(0, n, CHUNK)):
-        stop_full = min(start + CHUNK, len(route.xy))
-        path = folder / f"pano{c:05d}.npy"
-        part = read_checked(path, load_npy_bytes, "route panorama cache")
-        if part is None:
-            if bar is None and progress:
-                from tqdm.auto import tqdm
-
-                bar = tqdm(total=n, initial=start, desc=f"render route {route.name}", unit="pano")
-            full_xy = np.asarray(route.xy, dtype=np.float64)[start:stop_full]
-            part = np.stack([world.render_panorama(p, size=tuple(size), **kw) for p in full_xy])
-            save_npy_checked(path, part)
-            if bar is not None:
-                bar.update(min(n, stop_full) - start)
-        parts.append(part)
-    if bar is not None:
-        bar.close()
-    return np.concatenate(parts)[: len(xy)]
 
 
 def route_queries(model: Any, weights_key: str, panos: np.ndarray, folder: Path) -> np.ndarray:
@@ -235,12 +266,12 @@ def route_embeddings(
     return RouteEmbeddings(emb, panos, folder, seconds)
 
 
-#: Worker processes rendering the synthetic world's chunk orthophotos for the tile database
+#: Worker processes rendering the synthetic world's chunk orthophotos for the tile embeddings
 #: (the network embeds in the main process meanwhile; the pixels do not depend on it).
 TILE_WORKERS = 2
 
 
-#: Tiles per block of the tile database (16 grid rows of Chicago: one row of world chunks).
+#: Tiles per block of the tile embeddings (16 grid rows of Chicago: one row of world chunks).
 TILE_BLOCK = 4096
 
 
@@ -313,24 +344,12 @@ def tile_embeddings(
     ``<data root>/cache/embeddings/<world key>/<weights sha>-<px>px/block<k>`` (resumable).
 
     ``runner``: ``(world, name, model) -> ChunkRunner`` that embeds the missing chunks elsewhere
-    (:func:`wag.distributed.cluster.tile_runners`, on Ray); the same files."""
+    (:func:`wag.distributed.tiles.tile_runners`, on Ray); the same files."""
     from wag.nn.embed import embed_tiles
 
-    grid = world.grid
-    n = grid.n_tiles
-    mosaic_px = MAP_PX // max(grid.rows, grid.cols)
-    strips: dict[str, list] = {"flat": [], "small": []}
-    make_strips = mosaic_px >= 1 and tile_px % mosaic_px == 0 and tile_px // mosaic_px > 1
-
-    def on_render(flat: np.ndarray, images: np.ndarray) -> None:  # the map as a by-product
-        if make_strips:
-            f = tile_px // mosaic_px
-            small = images.reshape(len(images), mosaic_px, f, mosaic_px, f, 3).mean(axis=(2, 4))
-            strips["flat"].append(np.asarray(flat, dtype=np.int64))
-            strips["small"].append(np.clip(small + 0.5, 0, 255).astype(np.uint8))
-
-    replay = _ReplayWorld(world, on_render)
-    strip_dir = cache_root() / world_key(world) / f"map-strips-{mosaic_px}px"
+    n = world.grid.n_tiles
+    strips = _MapStrips(world, tile_px)
+    replay = _ReplayWorld(world, strips.on_render)
     folders = {}
     for name, model in models.items():
         folders[name] = tile_embeddings_folder(world, model, tile_px)
@@ -339,22 +358,7 @@ def tile_embeddings(
         np.arange(start, min(n, start + TILE_BLOCK), dtype=np.int64)
         for start in range(0, n, TILE_BLOCK)
     ]
-    cached = sum(  # one bar over every (tile, network) pair; its ETA counts the ones still to do
-        len(idx)
-        for b, idx in enumerate(blocks)
-        for name in models
-        if (folders[name] / f"block{b:03d}" / "embeddings.npy").exists()
-    )
-    bar = None
-    if progress and cached < n * len(models):
-        from tqdm.auto import tqdm
-
-        bar = tqdm(
-            total=n * len(models),
-            initial=cached,
-            desc=f"tile database: {n:,} tiles x {len(models)} network(s) ({', '.join(models)})",
-            unit="tile",
-        )
+    bar = _tile_bar(n, models, blocks, folders, progress)
     for b, idx in enumerate(blocks):
         for name, model in models.items():
             folder = folders[name] / f"block{b:03d}"
@@ -369,22 +373,78 @@ def tile_embeddings(
                 runner=None if runner is None else runner(world, name, model),
             )
             parts[name].append(e)
-        if strips["flat"]:
-            flat, small = np.concatenate(strips["flat"]), np.concatenate(strips["small"])
-            with checked_path(strip_dir / f"block{b:03d}.npz", suffix=".npz") as tmp:
-                np.savez(tmp, flat=flat, small=small)
-            strips["flat"], strips["small"] = [], []
+        strips.save(b)
     if bar is not None:
         bar.close()
     return {name: np.concatenate(p) for name, p in parts.items()}
 
 
+class _MapStrips:
+    """The world's map as a by-product of the tile rendering: each rendered tile averaged down to
+    the :data:`MAP_PX` map's scale (:meth:`on_render`), saved once per block of tiles
+    (:meth:`save`) under ``<cache root>/<world key>/map-strips-<px>px/``, where
+    :func:`_map_from_strips` assembles the map. Nothing is kept when the tile size is not a
+    multiple of the map's tile."""
+
+    def __init__(self, world: WorldLike, tile_px: int) -> None:
+        grid = world.grid
+        self.mosaic_px = MAP_PX // max(grid.rows, grid.cols)
+        self.tile_px = tile_px
+        self.enabled = (
+            self.mosaic_px >= 1 and tile_px % self.mosaic_px == 0 and tile_px // self.mosaic_px > 1
+        )
+        self.folder = cache_root() / world_key(world) / f"map-strips-{self.mosaic_px}px"
+        self.flat: list[np.ndarray] = []
+        self.small: list[np.ndarray] = []
+
+    def on_render(self, flat: np.ndarray, images: np.ndarray) -> None:
+        """Keep the local mean of each freshly rendered tile (``_ReplayWorld``'s callback)."""
+        if self.enabled:
+            p, f = self.mosaic_px, self.tile_px // self.mosaic_px
+            small = images.reshape(len(images), p, f, p, f, 3).mean(axis=(2, 4))
+            self.flat.append(np.asarray(flat, dtype=np.int64))
+            self.small.append(np.clip(small + 0.5, 0, 255).astype(np.uint8))
+
+    def save(self, b: int) -> None:
+        """Write the strips kept since the last block as block ``b`` (checked), and forget them."""
+        if self.flat:
+            flat, small = np.concatenate(self.flat), np.concatenate(self.small)
+            with checked_path(self.folder / f"block{b:03d}.npz", suffix=".npz") as tmp:
+                np.savez(tmp, flat=flat, small=small)
+            self.flat, self.small = [], []
+
+
+def _tile_bar(
+    n: int,
+    models: dict[str, Any],
+    blocks: list[np.ndarray],
+    folders: dict[str, Path],
+    progress: bool,
+) -> Any:
+    """One bar over every (tile, network) pair, starting at the blocks already cached (so its
+    ETA counts the ones still to do); ``None`` without ``progress`` or when all are cached."""
+    cached = sum(
+        len(idx)
+        for b, idx in enumerate(blocks)
+        for name in models
+        if (folders[name] / f"block{b:03d}" / "embeddings.npy").exists()
+    )
+    if not (progress and cached < n * len(models)):
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(
+        total=n * len(models),
+        initial=cached,
+        desc=f"tile database: {n:,} tiles x {len(models)} network(s) ({', '.join(models)})",
+        unit="tile",
+    )
+
+
 def dense_folder(world: WorldLike, model: Any, stride_m: float, footprint_m: float) -> Path:
-    """Where :func:`wag.tiles.dense.dense_embeddings` keeps a world's dense database for a
+    """Where :func:`wag.tiles.dense.dense_embeddings` keeps a world's dense embeddings for a
     network: ``<data root>/cache/dense/<world key>/<weights sha>-s<stride>-f<footprint>/``."""
     from wag.nn.embed import model_identity
 
     sha = model_identity(model)["weights_sha256"][:16]
     return cache_root() / "dense" / world_key(world) / f"{sha}-s{stride_m:g}-f{footprint_m:g}"
-
-

@@ -10,7 +10,7 @@ whole map, so the exact step still reads every tile: 2.2 GB of int8 at country s
   (:meth:`wag.tiles.similarity.TileEmbeddings.similarity_at`), with a given ``max(s)``;
 * :class:`MaxIndex` gives that maximum approximately: an inverted file (IVF) over the tile
   embeddings. FAISS clusters the tiles (spherical k-means) and finds a query's ``nprobe`` best
-  clusters; the tiles of those clusters are then scored exactly from the stored database. The
+  clusters; the tiles of those clusters are then scored exactly from the stored embeddings. The
   value returned is a true similarity of a real tile, so it never exceeds ``max(s)``; it equals
   it whenever the best tile is in a probed cluster (always with ``nprobe = nlist``). The index
   stores only the centroids and one int32 list entry per tile (64 MB at 16.8M tiles), not a
@@ -62,7 +62,7 @@ class OccupiedSimilarity:
     """The similarity of one query, evaluated only at the tiles asked for, and the map's maximum.
 
     Args:
-        tiles: the tile database.
+        tiles: the tile embeddings (:class:`~wag.tiles.similarity.TileEmbeddings`).
         query: ``(D,)`` float32 unit query embedding.
         s_max: ``max(s)`` over the map (:meth:`MaxIndex.max`, or the full pass:
             ``tiles.similarity(query).max()``).
@@ -120,7 +120,7 @@ class MaxIndex:
     """An approximate ``max(s)``: an inverted file over ``tiles``, scored exactly.
 
     Args:
-        tiles: the tile database (kept by reference: the lists index its rows).
+        tiles: the tile embeddings (kept by reference: the lists index its rows).
         nlist: clusters (default ``max(16, sqrt(n) / 4)``: 64 for Chicago's 65,536 tiles, 1,024
             for 16.8M).
         nprobe: clusters scored per query (default 4: at Chicago scale 6 % of the tiles, at
@@ -184,7 +184,7 @@ class MaxIndex:
 
     @property
     def nbytes(self) -> int:
-        """Bytes the index adds to the database: centroids, lists and offsets."""
+        """Bytes the index adds to the tile embeddings: centroids, lists and offsets."""
         return self.centroids.nbytes + self.lists.nbytes + self.offsets.nbytes
 
     def candidates(self, query: np.ndarray, nprobe: int | None = None) -> np.ndarray:
@@ -205,7 +205,7 @@ class MaxIndex:
 
 
 def _gather(tiles: TileEmbeddings, rows: np.ndarray, block: int = 1 << 18) -> torch.Tensor:
-    """``tiles``' sorted ``rows`` as float32, dequantised a block of the database at a time."""
+    """``tiles``' sorted ``rows`` as float32, dequantised a block of rows at a time."""
     out, start = [], 0
     for i in range(0, tiles.n_tiles, block):
         stop = int(np.searchsorted(rows, i + block))

@@ -1,4 +1,4 @@
-"""Similarity of a query embedding against the tile embedding database (one GEMV per step).
+"""Similarity of a query embedding against the tile embeddings (one GEMV per step).
 
 Embeddings are L2-normalised, so the dot product is the cosine similarity the measurement models
 use. :class:`TileEmbeddings` stores the ``(n_tiles, D)`` matrix in one of three dtypes:
@@ -9,7 +9,7 @@ use. :class:`TileEmbeddings` stores the ``(n_tiles, D)`` matrix in one of three 
   (1.77 ms against a 1.93 ms read of Chicago's 32 MB, one thread), where the
   ``(n_tiles, D)`` dot-product form runs at 2.3 times it (4.45 ms; MKL takes a generic code
   path for it on non-Intel CPUs). Above 4 GiB the matrix keeps its rows (``layout="rows"``):
-  the transposed copy would double the memory of a country-sized database;
+  the transposed copy would double the memory of a country's tile embeddings;
 * ``bfloat16``: half the bytes; ``torch.mv`` in bfloat16 (float32 accumulation, result rounded
   to bfloat16: about 3 significant digits, a step of 0.004 near a similarity of 1);
 * ``int8``: a quarter of the bytes, symmetric quantisation with one scale per tile row
@@ -17,7 +17,7 @@ use. :class:`TileEmbeddings` stores the ``(n_tiles, D)`` matrix in one of three 
   dynamically quantised linear kernel (the query is quantised to 8 bits per call, the output is
   float32), or in a chunked dequantise-and-multiply (exact to float32 rounding, slower).
 
-**The int8 kernel is checked once, when the database is built.** fbgemm multiplies the unsigned
+**The int8 kernel is checked once, when the tiles are stored.** fbgemm multiplies the unsigned
 8-bit query by the signed 8-bit tiles. Without AVX-512 VNNI it sums each pair of products in a
 saturating int16 (``vpmaddubsw``): 2 x 255 x 127 overflows, and on unit vectors of D = 128 the
 similarities come out wrong by up to 0.1, a whole measurement sigma. With ``reduce_range`` the
@@ -54,11 +54,11 @@ STORAGE_DTYPES = ("float32", "bfloat16", "int8")
 INT8_SCALES = ("row", "global")
 KERNELS = ("auto", "fbgemm", "dequant")
 LAYOUTS = ("auto", "columns", "rows")
-#: float32 databases up to this size are stored transposed (``layout="auto"``)
+#: float32 tile embeddings up to this size are stored transposed (``layout="auto"``)
 COLUMNS_MAX_BYTES = 4 << 30
 _CHUNK = 8192
 _CHECK_SEED = 0  # the build-time kernel check's queries and row sample (deterministic)
-_CHECK_ROWS = 16384  # real rows compared per check (all of them in smaller databases)
+_CHECK_ROWS = 16384  # real rows compared per check (all of them when there are fewer)
 _U32 = 2.0**-24  # float32 unit roundoff
 # what a missing or broken quantized backend raises when the kernel is built or run
 _BACKEND_ERRORS = (RuntimeError, AttributeError, NotImplementedError)
@@ -140,10 +140,10 @@ def _probe(dim: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _check_queries(m: torch.Tensor, scales: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
-    """Seeded check inputs on the real database: ``(queries (8, D) float32, row indices)``.
+    """Seeded check inputs on the stored tiles: ``(queries (8, D) float32, row indices)``.
 
     Four stored rows used as queries (a query aligned with a row gives the largest products)
-    and four random unit vectors; the rows compared are up to ``_CHECK_ROWS`` of the database,
+    and four random unit vectors; the rows compared are up to ``_CHECK_ROWS`` of the stored ones,
     the query rows included.
     """
     rng = np.random.default_rng(_CHECK_SEED)
@@ -191,8 +191,53 @@ def _max_error(
     return err_max, ratio_max
 
 
+def _check_options(dtype: str, scale: str, kernel: str, layout: str) -> None:
+    """A :class:`ValueError` for a storage option :class:`TileEmbeddings` does not know."""
+    if dtype not in STORAGE_DTYPES:
+        raise ValueError(f"dtype must be one of {STORAGE_DTYPES}; got {dtype!r}")
+    if scale not in INT8_SCALES:
+        raise ValueError(f"scale must be one of {INT8_SCALES}; got {scale!r}")
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel must be 'auto', 'fbgemm' or 'dequant'; got {kernel!r}")
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout must be one of {LAYOUTS}; got {layout!r}")
+
+
+def _unit_rows(embeddings: np.ndarray | torch.Tensor, normalize: bool) -> torch.Tensor:
+    """``embeddings`` as a contiguous ``(n_tiles, D)`` float32 tensor of finite unit rows
+    (normalised here with ``normalize``, else checked to be), or a :class:`ValueError`."""
+    e = torch.as_tensor(
+        np.asarray(embeddings) if not isinstance(embeddings, torch.Tensor) else embeddings
+    )
+    e = e.detach().to(torch.float32).contiguous()
+    if e.ndim != 2 or e.shape[0] == 0 or e.shape[1] == 0:
+        raise ValueError(
+            f"embeddings must be a non-empty (n_tiles, D) matrix; got shape {tuple(e.shape)}"
+        )
+    # NaN or inf in a row makes its norm NaN or inf: check the (n_tiles,) norms, then the
+    # rows in blocks only if one is not finite (torch.isfinite on a country-sized matrix
+    # would take nearly twice its size in temporaries)
+    norms = e.norm(dim=1)
+    if not bool(torch.isfinite(norms).all()) and any(
+        not bool(torch.isfinite(e[i : i + _CHUNK]).all()) for i in range(0, len(e), _CHUNK)
+    ):
+        raise ValueError("embeddings contain NaN or inf; recompute the tile database")
+    if not bool(torch.isfinite(norms).all()):
+        raise ValueError(
+            "embedding rows too large for float32 (a row's norm overflows); scale them down"
+        )
+    if normalize:
+        e = e / norms.clamp_min(1e-12)[:, None]
+    elif float((norms - 1).abs().max()) > 1e-3:
+        raise ValueError(
+            "embedding rows must be L2-normalised (cosine similarity is their dot product); "
+            "normalise them or pass normalize=True"
+        )
+    return e
+
+
 class TileEmbeddings:
-    """The tile embedding database in a chosen storage dtype.
+    """The tile embeddings in a chosen storage dtype, and their similarity with a query.
 
     Args:
         embeddings: ``(n_tiles, D)`` float array (numpy or torch), rows L2-normalised, in the
@@ -227,41 +272,8 @@ class TileEmbeddings:
         kernel: str = "auto",
         layout: str = "auto",
     ) -> None:
-        if dtype not in STORAGE_DTYPES:
-            raise ValueError(f"dtype must be one of {STORAGE_DTYPES}; got {dtype!r}")
-        if scale not in INT8_SCALES:
-            raise ValueError(f"scale must be one of {INT8_SCALES}; got {scale!r}")
-        if kernel not in KERNELS:
-            raise ValueError(f"kernel must be 'auto', 'fbgemm' or 'dequant'; got {kernel!r}")
-        if layout not in LAYOUTS:
-            raise ValueError(f"layout must be one of {LAYOUTS}; got {layout!r}")
-        e = torch.as_tensor(
-            np.asarray(embeddings) if not isinstance(embeddings, torch.Tensor) else embeddings
-        )
-        e = e.detach().to(torch.float32).contiguous()
-        if e.ndim != 2 or e.shape[0] == 0 or e.shape[1] == 0:
-            raise ValueError(
-                f"embeddings must be a non-empty (n_tiles, D) matrix; got shape {tuple(e.shape)}"
-            )
-        # NaN or inf in a row makes its norm NaN or inf: check the (n_tiles,) norms, then the
-        # rows in blocks only if one is not finite (torch.isfinite on a country-sized matrix
-        # would take nearly twice its size in temporaries)
-        norms = e.norm(dim=1)
-        if not bool(torch.isfinite(norms).all()) and any(
-            not bool(torch.isfinite(e[i : i + _CHUNK]).all()) for i in range(0, len(e), _CHUNK)
-        ):
-            raise ValueError("embeddings contain NaN or inf; recompute the tile database")
-        if not bool(torch.isfinite(norms).all()):
-            raise ValueError(
-                "embedding rows too large for float32 (a row's norm overflows); scale them down"
-            )
-        if normalize:
-            e = e / norms.clamp_min(1e-12)[:, None]
-        elif float((norms - 1).abs().max()) > 1e-3:
-            raise ValueError(
-                "embedding rows must be L2-normalised (cosine similarity is their dot product); "
-                "normalise them or pass normalize=True"
-            )
+        _check_options(dtype, scale, kernel, layout)
+        e = _unit_rows(embeddings, normalize)
         self.dtype = dtype
         self.scale = scale
         self.n_tiles, self.dim = int(e.shape[0]), int(e.shape[1])
@@ -272,32 +284,42 @@ class TileEmbeddings:
         self.kernel_checks: tuple[str, ...] = ()
         self.layout = "rows"
         if dtype == "float32":
-            if layout == "auto":
-                layout = "columns" if e.numel() * 4 <= COLUMNS_MAX_BYTES else "rows"
-            if layout == "columns":
-                # transposed in blocks of rows (a few MB of temporaries); _m is its (N, D) view
-                mt = torch.empty((self.dim, self.n_tiles), dtype=torch.float32)
-                for i in range(0, self.n_tiles, _CHUNK):
-                    mt[:, i : i + _CHUNK] = e[i : i + _CHUNK].T
-                self._mt, self.layout = mt, "columns"
-                e = mt.T
-            self._m = e
+            self._store_float32(e, layout)
         elif dtype == "bfloat16":
             self._m = e.to(torch.bfloat16)
         else:
-            # in blocks of rows: a country-sized database (16M x 128) quantises with a few MB of
-            # temporaries, not three float32 copies of itself
-            amax = torch.empty(self.n_tiles, dtype=torch.float32)
-            for i in range(0, self.n_tiles, _CHUNK):
-                amax[i : i + _CHUNK] = e[i : i + _CHUNK].abs().amax(dim=1)
-            if scale == "global":
-                amax = amax.amax().expand(self.n_tiles)
-            self._scales = (amax.clamp_min(1e-12) / 127.0).to(torch.float32).contiguous()
-            self._m = torch.empty((self.n_tiles, self.dim), dtype=torch.int8)
-            for i in range(0, self.n_tiles, _CHUNK):
-                block = e[i : i + _CHUNK] / self._scales[i : i + _CHUNK, None]
-                self._m[i : i + _CHUNK] = torch.round(block).clamp_(-127, 127).to(torch.int8)
+            self._store_int8(e, scale)
             self._choose_int8_kernel(kernel)
+
+    def _store_float32(self, e: torch.Tensor, layout: str) -> None:
+        """Keep ``e`` as it is (``layout="rows"``) or transposed (``"columns"``; ``"auto"``: up to
+        :data:`COLUMNS_MAX_BYTES`)."""
+        if layout == "auto":
+            layout = "columns" if e.numel() * 4 <= COLUMNS_MAX_BYTES else "rows"
+        if layout == "columns":
+            # transposed in blocks of rows (a few MB of temporaries); _m is its (N, D) view
+            mt = torch.empty((self.dim, self.n_tiles), dtype=torch.float32)
+            for i in range(0, self.n_tiles, _CHUNK):
+                mt[:, i : i + _CHUNK] = e[i : i + _CHUNK].T
+            self._mt, self.layout = mt, "columns"
+            e = mt.T
+        self._m = e
+
+    def _store_int8(self, e: torch.Tensor, scale: str) -> None:
+        """Quantise ``e`` symmetrically to int8 with one scale per row (``"row"``) or for all
+        (``"global"``): ``_m`` and ``_scales``."""
+        # in blocks of rows: a country's tile embeddings (16M x 128) quantise with a few MB of
+        # temporaries, not three float32 copies of themselves
+        amax = torch.empty(self.n_tiles, dtype=torch.float32)
+        for i in range(0, self.n_tiles, _CHUNK):
+            amax[i : i + _CHUNK] = e[i : i + _CHUNK].abs().amax(dim=1)
+        if scale == "global":
+            amax = amax.amax().expand(self.n_tiles)
+        self._scales = (amax.clamp_min(1e-12) / 127.0).to(torch.float32).contiguous()
+        self._m = torch.empty((self.n_tiles, self.dim), dtype=torch.int8)
+        for i in range(0, self.n_tiles, _CHUNK):
+            block = e[i : i + _CHUNK] / self._scales[i : i + _CHUNK, None]
+            self._m[i : i + _CHUNK] = torch.round(block).clamp_(-127, 127).to(torch.int8)
 
     # -- the int8 kernel, chosen once -----------------------------------------------------
     def _choose_int8_kernel(self, kernel: str) -> None:
