@@ -57,8 +57,8 @@ def test_packed_chunk_cache_gives_the_rasterised_layers(chicago):
     rng = np.random.default_rng(0)
     x0, y0, x1, y1 = chicago.chunk_bounds(ci, cj, margin=False)
     px, py = rng.uniform(x0, x1, 500), rng.uniform(y0, y1, 500)
-    r = np.floor((chicago._y1 - py) / chicago.res).astype(np.int64) - ci * n + m
-    c = np.floor((px - chicago._x0) / chicago.res).astype(np.int64) - cj * n + m
+    r = np.floor((chicago.y1 - py) / chicago.res).astype(np.int64) - ci * n + m
+    c = np.floor((px - chicago.x0) / chicago.res).astype(np.int64) - cj * n + m
     want = (lay.cls[r, c], lay.height[r, c], lay.mat[r, c], lay.obj[r, c])
     for a, b in zip(chicago.sample_layers(px, py), want, strict=True):
         assert np.array_equal(a, b)

@@ -100,8 +100,8 @@ class WorldPairDataset:
     def chunk_order(self) -> np.ndarray:
         """Sample indices sorted by the chunk that holds each location."""
         w = self.world
-        gr = np.floor((w._y1 - self.locations_xy[:, 1]) / w.res).astype(np.int64) // w.chunk_px
-        gc = np.floor((self.locations_xy[:, 0] - w._x0) / w.res).astype(np.int64) // w.chunk_px
+        gr = np.floor((w.y1 - self.locations_xy[:, 1]) / w.res).astype(np.int64) // w.chunk_px
+        gc = np.floor((self.locations_xy[:, 0] - w.x0) / w.res).astype(np.int64) // w.chunk_px
         return np.lexsort((gc, gr))
 
     def __getitem__(self, k: int) -> PairSample:

@@ -156,7 +156,7 @@ class RealWorld(TileWorldMixin):
             )
         world = cls(area_dir, meta)
         if check:
-            missing = [ij for ij in world._file_ij_all() if not world._tile_file(*ij).is_file()]
+            missing = [ij for ij in world.file_indices() if not world.tile_file(*ij).is_file()]
             if missing or not meta.get("complete", False):
                 raise RealWorldError(
                     f"{area_dir}: {len(missing)} of {world.grid.n_tiles} tiles are not cached "
@@ -164,18 +164,21 @@ class RealWorld(TileWorldMixin):
                 )
         return world
 
-    def _file_ij_all(self) -> list[tuple[int, int]]:
+    def file_indices(self) -> list[tuple[int, int]]:
+        """The ``(fi, fj)`` tile-file indices of the window (the full grid's rows and columns),
+        row by row."""
         return [
             (self.i0 + i, self.j0 + j) for i in range(self.grid.rows) for j in range(self.grid.cols)
         ]
 
-    def _tile_file(self, fi: int, fj: int) -> Path:
+    def tile_file(self, fi: int, fj: int) -> Path:
+        """The cached image of tile ``(fi, fj)`` of the full grid (:meth:`file_indices`)."""
         return self.area_dir / "tiles" / f"{fi}_{fj}.png"
 
     # -- tiles ----------------------------------------------------------------------------------
     @functools.lru_cache(maxsize=64)  # noqa: B019 - a world lives as long as its cache should
     def _served(self, i: int, j: int) -> Image.Image:
-        path = self._tile_file(self.i0 + i, self.j0 + j)
+        path = self.tile_file(self.i0 + i, self.j0 + j)
         try:
             with Image.open(path) as im:
                 return im.convert("RGB")

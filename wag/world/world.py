@@ -82,6 +82,16 @@ class World:
     def difficulty(self) -> float:
         return float(self.config["difficulty"])
 
+    @property
+    def x0(self) -> float:
+        """West edge of the grid (east metres): the left edge of base-pixel column 0."""
+        return self._x0
+
+    @property
+    def y1(self) -> float:
+        """North edge of the grid (north metres): the top edge of base-pixel row 0."""
+        return self._y1
+
     # -- captures -----------------------------------------------------------------------------
     def capture(self, capture: str | int = "aerial") -> Capture:
         """Conditions of ``capture``: ``"aerial"``, a ground index ``0 .. n_ground-1``, or a
