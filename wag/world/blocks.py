@@ -87,20 +87,29 @@ def _pick(rng, mats, w, n: int | None = None):
     return np.asarray(mats)[np.minimum(np.searchsorted(cw, rng.random(n)), len(mats) - 1)]
 
 
+#: Residential templates: lot frontage, house depth, setback (m), height range (m), street tree
+#: and yard tree probabilities.
+_RES_TEMPLATES = {
+    V.RES_A: (9.5, 15.0, 6.0, (5.0, 7.5), 0.80, 0.30),
+    V.RES_B: (8.0, 21.0, 4.0, (9.0, 12.0), 0.55, 0.20),
+    V.RES_C: (12.5, 12.0, 8.0, (6.0, 9.0), 0.90, 0.45),
+}
+#: Residential house materials and their weights.
+_RES_MATERIALS = {
+    V.RES_A: ([V.BRICK_RED, V.BRICK_BROWN, V.SHINGLE], [5, 4, 1]),
+    V.RES_B: ([V.BRICK_BROWN, V.BRICK_RED, V.STONE, V.TAR], [4, 3, 2, 1]),
+    V.RES_C: ([V.SHINGLE, V.BRICK_RED, V.STONE], [5, 2, 1]),
+}
+
+
 def _residential(plan, t, box, anchor, rng, drng, acc) -> None:
+    """Houses of template ``t`` on lots along both sides of a central alley, garages on the
+    alley, yard trees behind the houses and street trees around the block."""
     u0, v0, u1, v1 = box
     # template parameters with the district's small variation
-    front, depth, setback, height, tree_p, yard_tree = {
-        V.RES_A: (9.5, 15.0, 6.0, (5.0, 7.5), 0.80, 0.30),
-        V.RES_B: (8.0, 21.0, 4.0, (9.0, 12.0), 0.55, 0.20),
-        V.RES_C: (12.5, 12.0, 8.0, (6.0, 9.0), 0.90, 0.45),
-    }[t]
+    front, depth, setback, height, tree_p, yard_tree = _RES_TEMPLATES[t]
     front *= _uni(drng, 0.9, 1.1)
-    mats = {
-        V.RES_A: ([V.BRICK_RED, V.BRICK_BROWN, V.SHINGLE], [5, 4, 1]),
-        V.RES_B: ([V.BRICK_BROWN, V.BRICK_RED, V.STONE, V.TAR], [4, 3, 2, 1]),
-        V.RES_C: ([V.SHINGLE, V.BRICK_RED, V.STONE], [5, 2, 1]),
-    }[t]
+    mats = _RES_MATERIALS[t]
     acc.rect(u0, v0, u1, v1, V.YARD)
     uc = 0.5 * (u0 + u1)
     acc.rect(uc - 2.5, v0, uc + 2.5, v1, V.ALLEY)
@@ -109,46 +118,65 @@ def _residential(plan, t, box, anchor, rng, drng, acc) -> None:
     a = v0 + np.arange(n) * lot
     b = a + lot
     for west in (True, False):
-        built = rng.random(n) >= 0.04  # a few vacant lots
-        gap = 1.0 + 1.2 * rng.random(n)
-        d = depth * (0.85 + 0.3 * rng.random(n))
-        h = height[0] + (height[1] - height[0]) * rng.random(n)
-        m = _pick(rng, *mats, n=n)
-        hs = _h16(rng, n)
-        if west:
-            h0, h1 = u0 + setback, u0 + setback + d
-        else:
-            h0, h1 = u1 - setback - d, u1 - setback
-        acc.rects(_cols(n, h0, a + gap / 2, h1, b - gap / 2, V.BUILDING, h, m, hs)[built])
-        gar = built & (rng.random(n) < 0.6)  # garages on the alley
-        g0 = uc - 2.5 - 6.5 if west else uc + 2.5 + 0.5
-        acc.rects(
-            _cols(
-                n,
-                g0,
-                a + 1.0,
-                g0 + 6.0,
-                np.minimum(b - 0.5, a + 7.0),
-                V.BUILDING,
-                3.0,
-                V.TAR,
-                _h16(rng, n),
-            )[gar]
-        )
-        yt = built & (rng.random(n) < yard_tree)
-        uu = (h1 + uc - 9) / 2 if west else (h0 + uc + 9) / 2
-        r = 2.5 + 2.0 * rng.random(n)
-        acc.trees(
-            _cols(
-                n,
-                uu + rng.normal(0, 2, n),
-                (a + b) / 2,
-                r,
-                2 * r + 3 + 2 * rng.random(n),
-                _h16(rng, n),
-            )[yt]
-        )
+        h0, h1, built = _houses(acc, rng, west, (u0, u1), a, b, (depth, setback, height), mats)
+        _garages_and_yard_trees(acc, rng, west, uc, a, b, (h0, h1), built, yard_tree)
     _street_trees(acc, box, rng, 9.0, tree_p, (2.5, 4.5))
+
+
+def _houses(acc, rng, west: bool, us, a, b, shape, mats):
+    """The houses of one side (``west`` or east) of lots ``[a, b)`` along ``v``, ``shape`` the
+    template's ``(depth, setback, height range)``; a few lots stay vacant. Returns the houses'
+    ``u`` extent ``(h0, h1)`` and which lots are ``built``."""
+    u0, u1 = us
+    depth, setback, height = shape
+    n = len(a)
+    built = rng.random(n) >= 0.04  # a few vacant lots
+    gap = 1.0 + 1.2 * rng.random(n)
+    d = depth * (0.85 + 0.3 * rng.random(n))
+    h = height[0] + (height[1] - height[0]) * rng.random(n)
+    m = _pick(rng, *mats, n=n)
+    hs = _h16(rng, n)
+    if west:
+        h0, h1 = u0 + setback, u0 + setback + d
+    else:
+        h0, h1 = u1 - setback - d, u1 - setback
+    acc.rects(_cols(n, h0, a + gap / 2, h1, b - gap / 2, V.BUILDING, h, m, hs)[built])
+    return h0, h1, built
+
+
+def _garages_and_yard_trees(acc, rng, west: bool, uc, a, b, house, built, yard_tree) -> None:
+    """Garages on the alley (at ``uc``) behind most built lots of one side, and yard trees
+    between the houses (``u`` extent ``house``) and the alley."""
+    h0, h1 = house
+    n = len(a)
+    gar = built & (rng.random(n) < 0.6)  # garages on the alley
+    g0 = uc - 2.5 - 6.5 if west else uc + 2.5 + 0.5
+    acc.rects(
+        _cols(
+            n,
+            g0,
+            a + 1.0,
+            g0 + 6.0,
+            np.minimum(b - 0.5, a + 7.0),
+            V.BUILDING,
+            3.0,
+            V.TAR,
+            _h16(rng, n),
+        )[gar]
+    )
+    yt = built & (rng.random(n) < yard_tree)
+    uu = (h1 + uc - 9) / 2 if west else (h0 + uc + 9) / 2
+    r = 2.5 + 2.0 * rng.random(n)
+    acc.trees(
+        _cols(
+            n,
+            uu + rng.normal(0, 2, n),
+            (a + b) / 2,
+            r,
+            2 * r + 3 + 2 * rng.random(n),
+            _h16(rng, n),
+        )[yt]
+    )
 
 
 def _midrise(plan, t, box, anchor, rng, drng, acc) -> None:

@@ -10,6 +10,7 @@ planner both use it.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -250,9 +251,36 @@ def surface_classes(
     if plan.warp_a != 0.0:
         x, y = np.broadcast_arrays(x, y)
     u, v = uv if uv is not None else plan.unwarp(x, y)
+    mw = max(0.3, 0.55 * res)
+    road, bridge = _paint_streets(plan, u, v, mw, out, bool(feats.river))
+    near = _near_points(x, y)
+    # the linear features touch a thin band of a window: on a pixel lattice, only the parts
+    # near each segment are computed (elementwise the same arithmetic, so the same pixels)
+    lattice = _is_lattice(x, y)
+    _paint_rails(out, feats, x, y, road, res, near, lattice)
+    _paint_diagonals(out, feats, x, y, mw, bridge, near, lattice)
+    for pts, hw in feats.river:
+        for ix, dist in _poly_parts(x, y, pts, hw + 10.0, lattice):
+            o, no_bridge = out[ix], ~bridge[ix]
+            o[(dist < hw + 7.0) & no_bridge] = PLAZA
+            o[(dist < hw) & no_bridge] = WATER
+    _paint_lake(out, feats, x, y, mw, lattice)
+    return out
+
+
+def _paint_streets(
+    plan: CityPlan,
+    u: np.ndarray,
+    v: np.ndarray,
+    mw: float,
+    out: np.ndarray,
+    river: bool,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Paint the street grid at plane points ``u, v`` into ``out`` (sidewalks, verge grass,
+    roads, lane markings, crosswalks; ``mw`` the half width of a painted line). Returns the
+    road mask and, with a ``river``, where it stays dry (the bridges; else ``None``)."""
     du, dv = plan.district_of_uv(u, v)
     dt = plan.district_types(du, dv, np.uint8)
-    mw = max(0.3, 0.55 * res)
     res_dt = dt == RESIDENTIAL[0]
     for t in RESIDENTIAL[1:]:
         res_dt |= dt == t
@@ -286,11 +314,20 @@ def surface_classes(
     cross_v = _where_mod_below(road_v & row_u & ~road_u & art, v, 1.8, 0.9)
     out[cross_u | cross_v] = MARK_W
     bridge = None  # where the river stays dry: bridges, and the diagonals' carriageways
-    if feats.river:
+    if river:
         bridge = (road_u & (art_u | (np.mod(ku, 2) == 0))) | (
             road_v & (art_v | (np.mod(kv, 2) == 0))
         )
+    return road, bridge
 
+
+#: ``near(a, b)``: whether the segment ``a -> b`` may touch the points (:func:`_near_points`)
+Near = Callable[[np.ndarray, np.ndarray], bool]
+
+
+def _near_points(x: np.ndarray, y: np.ndarray) -> Near:
+    """``near(a, b)``: whether the segment ``a -> b`` passes within reach (half the diagonal
+    plus 20 m) of the points' centre."""
     cx, cy = float(np.mean(x)), float(np.mean(y))
     half = 0.5 * pm.hypot(float(np.ptp(x)), float(np.ptp(y))) + 20.0
 
@@ -298,9 +335,20 @@ def surface_classes(
         d, _ = _seg_dist(np.array(cx), np.array(cy), a, b)
         return float(d) < half
 
-    # the linear features touch a thin band of a window: on a pixel lattice, only the parts
-    # near each segment are computed (elementwise the same arithmetic, so the same pixels)
-    lattice = _is_lattice(x, y)
+    return near
+
+
+def _paint_rails(
+    out: np.ndarray,
+    feats: GlobalFeatures,
+    x: np.ndarray,
+    y: np.ndarray,
+    road: np.ndarray,
+    res: float,
+    near: Near,
+    lattice: bool,
+) -> None:
+    """Paint the rail corridors (13 m half width, two tracks) into ``out``, under the roads."""
     for a, b in feats.rails:
         if not near(a, b):
             continue
@@ -316,6 +364,20 @@ def surface_classes(
                     < max(0.8, 0.5 * res)
                 )
                 o[tr] = TRACK
+
+
+def _paint_diagonals(
+    out: np.ndarray,
+    feats: GlobalFeatures,
+    x: np.ndarray,
+    y: np.ndarray,
+    mw: float,
+    bridge: np.ndarray | None,
+    near: Near,
+    lattice: bool,
+) -> None:
+    """Paint the diagonal avenues (sidewalks to 15 m, road to 9.5 m, a yellow centre line)
+    into ``out``; their carriageways join ``bridge`` (the river stays dry under them)."""
     for a, b in feats.diagonals:
         if not near(a, b):
             continue
@@ -328,11 +390,13 @@ def surface_classes(
                 o[dist < mw] = MARK_Y
                 if bridge is not None:
                     bridge[ix] |= dist < 9.5
-    for pts, hw in feats.river:
-        for ix, dist in _poly_parts(x, y, pts, hw + 10.0, lattice):
-            o, no_bridge = out[ix], ~bridge[ix]
-            o[(dist < hw + 7.0) & no_bridge] = PLAZA
-            o[(dist < hw) & no_bridge] = WATER
+
+
+def _paint_lake(
+    out: np.ndarray, feats: GlobalFeatures, x: np.ndarray, y: np.ndarray, mw: float, lattice: bool
+) -> None:
+    """Paint the lakefront (park, path, the lake-shore drive, beach, water) into ``out`` where
+    the points reach it."""
     amp = sum(a for a, _, _ in feats.shore_terms)
     if feats.lake and float(np.max(x)) > feats.shore_base - amp - feats.park_w - 1.0:
         sx = feats.shore_x(y)
@@ -351,7 +415,6 @@ def surface_classes(
         o[drive & (np.abs(np.abs(d - feats.drive_d) - 6.0) < mw) & (np.mod(y, 12.0) < 5.0)] = MARK_W
         o[(d < 35.0)] = BEACH
         o[d < 0.0] = WATER
-    return out
 
 
 def global_trees(

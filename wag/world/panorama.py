@@ -23,6 +23,7 @@ from __future__ import annotations
 import functools
 import math
 import zlib
+from typing import NamedTuple
 
 import numpy as np
 
@@ -67,13 +68,7 @@ def render_panorama(
     world, xy, size: tuple[int, int] = (64, 256), capture: int | str = 0
 ) -> np.ndarray:
     """``(H, W, 3)`` uint8 panorama at ``xy`` from ground capture ``capture`` (module doc)."""
-    H, W = int(size[0]), int(size[1])
-    if H < 2 or W < 4 or H % 2:
-        raise ValueError(f"panorama size must be (H, W) with even H >= 2 and W >= 4; got {size}")
-    if not is_ground(capture):
-        raise ValueError(
-            f"panoramas come from ground captures (an int index or 'ground@K'); got {capture!r}"
-        )
+    H, W = _pano_size(size, capture)
     r = world.config["render"]
     cam = float(r["camera_height_m"])
     cap = world.capture(capture)
@@ -85,12 +80,7 @@ def render_panorama(
     d = np.geomspace(0.6, rng_m, K)
     X = x + sa[:, None] * d[None, :]
     Y = y + ca[:, None] * d[None, :]
-    cls, hei, mat, obj = loc.at(X, Y)
-    ch = changed_mask(obj, cap) & (cls == V.BUILDING)
-    if ch.any():  # changed buildings: another height in this capture
-        hei = hei.copy()
-        hei[ch] *= np.where(obj[ch] & 1, 1.6, 0.55).astype(np.float32)
-    _add_cars(world, cap, x, y, X, Y, d, cls, hei, mat)
+    cls, hei, mat, obj = _ray_layers(world, loc, cap, x, y, X, Y, d)
     k_hit, is_tree = cast(hei, cls == V.TREE, d, el, cam)
     sky = k_hit >= K
     kk = np.minimum(k_hit, K - 1)
@@ -100,10 +90,65 @@ def render_panorama(
     dist = d[kk]
     z = cam + dist * tan_el[None, :]
     px, py = x + sa[:, None] * dist, y + ca[:, None] * dist
-    rgb = np.zeros((W, H, 3), np.float32)
     gr = np.floor(-py / world.res).astype(np.int64)
     gc = np.floor(px / world.res).astype(np.int64)
+    rgb = _shade_hits(loc, cap, _Hits(sky, hc, hm, ho, z, px, py, gr, gc), sa, ca, r)
+    # aerial perspective, then the sky
+    fog = (1.0 - pm.exp(-dist / (900.0 / (1.0 + 4.0 * cap.haze))))[..., None].astype(np.float32)
+    rgb = np.where(sky[..., None], _sky(el, cap, W), rgb * (1 - fog) + fog * _SKY_HORIZON)
+    img = np.ascontiguousarray(rgb.transpose(1, 0, 2))  # (H, W, 3)
+    word = int(capture) if not isinstance(capture, str) else zlib.crc32(capture.encode()) & 0xFFFF
+    rr = np.arange(H)[:, None] + 7919 * (word + 1)
+    cc = np.arange(W)[None, :] + int(gc[0, 0])
+    return finish(img, cap, rr, cc)
 
+
+def _pano_size(size: tuple[int, int], capture: int | str) -> tuple[int, int]:
+    """``(H, W)`` of a panorama (even ``H >= 2``, ``W >= 4``) from a ground ``capture``."""
+    H, W = int(size[0]), int(size[1])
+    if H < 2 or W < 4 or H % 2:
+        raise ValueError(f"panorama size must be (H, W) with even H >= 2 and W >= 4; got {size}")
+    if not is_ground(capture):
+        raise ValueError(
+            f"panoramas come from ground captures (an int index or 'ground@K'); got {capture!r}"
+        )
+    return H, W
+
+
+def _ray_layers(world, loc, cap, x: float, y: float, X: np.ndarray, Y: np.ndarray, d: np.ndarray):
+    """The layers ``(cls, hei, mat, obj)`` sampled along the rays at points ``X, Y`` (``(W, K)``,
+    distances ``d``) as capture ``cap`` sees them: changed buildings at their other height,
+    its parked cars in place."""
+    cls, hei, mat, obj = loc.at(X, Y)
+    ch = changed_mask(obj, cap) & (cls == V.BUILDING)
+    if ch.any():  # changed buildings: another height in this capture
+        hei = hei.copy()
+        hei[ch] *= np.where(obj[ch] & 1, 1.6, 0.55).astype(np.float32)
+    _add_cars(world, cap, x, y, X, Y, d, cls, hei, mat)
+    return cls, hei, mat, obj
+
+
+class _Hits(NamedTuple):
+    """What each ray ``(W, H)`` met: ``sky`` (nothing), else the class, material and object word
+    of the surface, its height ``z`` (m), ground position ``px, py`` and base-pixel ``gr, gc``."""
+
+    sky: np.ndarray
+    cls: np.ndarray
+    mat: np.ndarray
+    obj: np.ndarray
+    z: np.ndarray
+    px: np.ndarray
+    py: np.ndarray
+    gr: np.ndarray
+    gc: np.ndarray
+
+
+def _shade_hits(loc, cap, hit: _Hits, sa: np.ndarray, ca: np.ndarray, r: dict) -> np.ndarray:
+    """``(W, H, 3)`` float32 colour of every ray's hit (cars, ground, facades, trees; the sky
+    rays stay 0)."""
+    sky, hc, hm, ho, z, px, py, gr, gc = hit
+    W, H = hc.shape
+    rgb = np.zeros((W, H, 3), np.float32)
     car = ~sky & (hc == V.CAR)
     if car.any():  # body colour, a dark window band, sun from above
         body = CAR_RGB[hm[car] % len(CAR_RGB)] * 0.9
@@ -127,15 +172,7 @@ def render_panorama(
             gc[tree] * 3 + (z[tree] * 3).astype(np.int64),
         )
         rgb[tree] = (leaf[None, :] * (tone * grain)[:, None]).astype(np.float32)
-
-    # aerial perspective, then the sky
-    fog = (1.0 - pm.exp(-dist / (900.0 / (1.0 + 4.0 * cap.haze))))[..., None].astype(np.float32)
-    rgb = np.where(sky[..., None], _sky(el, cap, W), rgb * (1 - fog) + fog * _SKY_HORIZON)
-    img = np.ascontiguousarray(rgb.transpose(1, 0, 2))  # (H, W, 3)
-    word = int(capture) if not isinstance(capture, str) else zlib.crc32(capture.encode()) & 0xFFFF
-    rr = np.arange(H)[:, None] + 7919 * (word + 1)
-    cc = np.arange(W)[None, :] + int(gc[0, 0])
-    return finish(img, cap, rr, cc)
+    return rgb
 
 
 def cast(
@@ -213,17 +250,17 @@ def _add_cars(
     res = world.res
     n = int(math.ceil(radius / res)) + 4
     cmap = np.zeros((2 * n + 1, 2 * n + 1), np.int16)
-    r0, c0 = math.floor((world._y1 - y) / res) - n, math.floor((x - world._x0) / res) - n
+    r0, c0 = math.floor((world.y1 - y) / res) - n, math.floor((x - world.x0) / res) - n
     for cx, cy, along_x, h in cars:
         hx, hy = (2.2, 0.95) if along_x else (0.95, 2.2)
-        a = int(round((world._y1 - cy - hy) / res)) - r0
-        b = int(round((world._y1 - cy + hy) / res)) - r0
-        e = int(round((cx - hx - world._x0) / res)) - c0
-        f = int(round((cx + hx - world._x0) / res)) - c0
+        a = int(round((world.y1 - cy - hy) / res)) - r0
+        b = int(round((world.y1 - cy + hy) / res)) - r0
+        e = int(round((cx - hx - world.x0) / res)) - c0
+        f = int(round((cx + hx - world.x0) / res)) - c0
         cmap[max(a, 0) : max(b, a + 1), max(e, 0) : max(f, e + 1)] = 1 + int(h) % len(CAR_RGB)
     near = d < radius
-    rr = np.floor((world._y1 - Y[:, near]) / res).astype(np.int64) - r0
-    cc = np.floor((X[:, near] - world._x0) / res).astype(np.int64) - c0
+    rr = np.floor((world.y1 - Y[:, near]) / res).astype(np.int64) - r0
+    cc = np.floor((X[:, near] - world.x0) / res).astype(np.int64) - c0
     ok = (rr >= 0) & (rr <= 2 * n) & (cc >= 0) & (cc <= 2 * n)
     val = np.where(ok, cmap[np.clip(rr, 0, 2 * n), np.clip(cc, 0, 2 * n)], 0)
     on = (val > 0) & np.isin(cls[:, near], (V.ROAD, V.PARKING, V.MARK_W, V.MARK_Y))

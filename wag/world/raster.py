@@ -84,50 +84,18 @@ def rasterise(
         raise ValueError(f"res must be positive metres per pixel; got {res}")
     x0, y0, x1, y1 = bounds
     H, W = window_shape(bounds, res)
-    cls = np.full((H, W), GRASS, np.uint8)
-    height = np.zeros((H, W), np.float32)
-    mat = np.zeros((H, W), np.uint8)
-    obj = np.zeros((H, W), np.uint16)
     bf = features_in(plan, bounds)
-
     xs = x0 + (np.arange(W) + 0.5) * res
     ys = y1 - (np.arange(H) + 0.5) * res
-    uv = None
     # 1. block rectangles, in order (later over earlier). They are axis-aligned rectangles of
     #    the warped plane: rasterised there exactly (pixel-centre test), then, for a warped
     #    plan, resampled to the ground through the inverse warp (nearest neighbour).
+    uv = None
     if plan.warp_a == 0.0:
+        cls, height, mat, obj = _empty_layers(H, W)
         _fill_rects(bf, (x0, y0, x1, y1), res, cls, height, mat, obj)
-    else:  # the warp is smooth: invert it on a coarse lattice, interpolate
-        step = max(1, int(8.0 / res))
-        cu, cv = plan.unwarp(
-            *np.meshgrid(
-                x0 + (np.arange(0, W + step, step) + 0.5) * res,
-                y1 - (np.arange(0, H + step, step) + 0.5) * res,
-            )
-        )
-        fr, fc = np.arange(H) / step, np.arange(W) / step
-        uv = (_bilinear(cu, fr, fc), _bilinear(cv, fr, fc))
-        ub = (
-            float(uv[0].min()) - 2 * res,
-            float(uv[1].min()) - 2 * res,
-            float(uv[0].max()) + 2 * res,
-            float(uv[1].max()) + 2 * res,
-        )
-        h2, w2 = window_shape(ub, res)
-        ub = (ub[0], ub[3] - h2 * res, ub[0] + w2 * res, ub[3])
-        lay = (
-            np.full((h2, w2), GRASS, np.uint8),
-            np.zeros((h2, w2), np.float32),
-            np.zeros((h2, w2), np.uint8),
-            np.zeros((h2, w2), np.uint16),
-        )
-        _fill_rects(bf, ub, res, *lay)
-        # nearest-neighbour look-up of each ground pixel's plane position (an index gather)
-        rr = np.clip(np.floor((ub[3] - uv[1]) / res).astype(np.int64), 0, h2 - 1)
-        cc = np.clip(np.floor((uv[0] - ub[0]) / res).astype(np.int64), 0, w2 - 1)
-        cls, height, mat, obj = (a[rr, cc] for a in lay)
-
+    else:
+        (cls, height, mat, obj), uv = _warped_rects(plan, bf, bounds, res)
     # 2. streets and global features override block content
     s = surface_classes(plan, feats, xs[None, :], ys[:, None], res, uv=uv)
     over = s >= 0
@@ -135,8 +103,71 @@ def rasterise(
     height[over] = 0.0
     mat[over] = 0
     obj[over] = 0
-
     # 3. tree crowns (domes), not on roads, rail or water
+    _plant_trees(plan, feats, bf, bounds, res, cls, height, obj)
+    # 4. car slots (drawn per capture)
+    cars = _car_slots(plan, feats, bf, bounds, res)
+    cls[(cls == PARKING) & (height > 0)] = BUILDING
+    return Layers(cls, height, mat, obj, (x0, y0, x1, y1), float(res), cars)
+
+
+def _empty_layers(h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(h, w)`` layers before any block: grass, no height, material or object word."""
+    return (
+        np.full((h, w), GRASS, np.uint8),
+        np.zeros((h, w), np.float32),
+        np.zeros((h, w), np.uint8),
+        np.zeros((h, w), np.uint16),
+    )
+
+
+def _warped_rects(
+    plan: CityPlan, bf: BlockFeatures, bounds: tuple[float, float, float, float], res: float
+) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, np.ndarray]]:
+    """The block rectangles of a warped plan: painted on the plane over the window's inverse
+    warp, then looked up per ground pixel. Returns the four layers and the ``(u, v)`` plane
+    coordinates of the pixel centres."""
+    x0, _, _, y1 = bounds
+    H, W = window_shape(bounds, res)
+    # the warp is smooth: invert it on a coarse lattice, interpolate
+    step = max(1, int(8.0 / res))
+    cu, cv = plan.unwarp(
+        *np.meshgrid(
+            x0 + (np.arange(0, W + step, step) + 0.5) * res,
+            y1 - (np.arange(0, H + step, step) + 0.5) * res,
+        )
+    )
+    fr, fc = np.arange(H) / step, np.arange(W) / step
+    uv = (_bilinear(cu, fr, fc), _bilinear(cv, fr, fc))
+    ub = (
+        float(uv[0].min()) - 2 * res,
+        float(uv[1].min()) - 2 * res,
+        float(uv[0].max()) + 2 * res,
+        float(uv[1].max()) + 2 * res,
+    )
+    h2, w2 = window_shape(ub, res)
+    ub = (ub[0], ub[3] - h2 * res, ub[0] + w2 * res, ub[3])
+    lay = _empty_layers(h2, w2)
+    _fill_rects(bf, ub, res, *lay)
+    # nearest-neighbour look-up of each ground pixel's plane position (an index gather)
+    rr = np.clip(np.floor((ub[3] - uv[1]) / res).astype(np.int64), 0, h2 - 1)
+    cc = np.clip(np.floor((uv[0] - ub[0]) / res).astype(np.int64), 0, w2 - 1)
+    return tuple(a[rr, cc] for a in lay), uv
+
+
+def _plant_trees(
+    plan: CityPlan,
+    feats: GlobalFeatures,
+    bf: BlockFeatures,
+    bounds: tuple[float, float, float, float],
+    res: float,
+    cls: np.ndarray,
+    height: np.ndarray,
+    obj: np.ndarray,
+) -> None:
+    """Stamp the blocks' and the lakefront's tree crowns near the window into the layers, in
+    place, except where a road, rail or water lies under a tree's centre."""
+    x0, y0, x1, y1 = bounds
     trees = np.zeros((0, 5))
     if len(bf.trees):
         tx, ty = plan.warp(bf.trees[:, 0], bf.trees[:, 1])
@@ -158,7 +189,17 @@ def rasterise(
         trees = trees[~np.isin(sc, (ROAD, WATER, RAIL, TRACK))]
         _stamp_trees(trees, cls, height, obj, bounds, res)
 
-    # 4. car slots (drawn per capture)
+
+def _car_slots(
+    plan: CityPlan,
+    feats: GlobalFeatures,
+    bf: BlockFeatures,
+    bounds: tuple[float, float, float, float],
+    res: float,
+) -> np.ndarray:
+    """``(K, 4)`` parking slots (``x, y, along_x, hash``) within 5 m of the window, on a road
+    or on block content."""
+    x0, y0, x1, y1 = bounds
     cars = np.zeros((0, 4))
     if len(bf.cars):
         cx, cy = plan.warp(bf.cars[:, 0], bf.cars[:, 1])
@@ -167,8 +208,7 @@ def rasterise(
         if len(cars):
             sc = surface_classes(plan, feats, cars[:, 0], cars[:, 1], res)
             cars = cars[(sc == ROAD) | (sc == -1)]
-    cls[(cls == PARKING) & (height > 0)] = BUILDING
-    return Layers(cls, height, mat, obj, (x0, y0, x1, y1), float(res), cars)
+    return cars
 
 
 def _fill_rects(

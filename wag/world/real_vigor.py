@@ -62,34 +62,8 @@ class VigorWorld(TileWorldMixin):
         sat_xy = self.frame.xy_of_latlon(
             np.array([parse_sat_name(s) for s in self.city.satellites])
         )
-        tile_m = self.footprint_m if tile_m is None else float(tile_m)
-        if not (np.isclose(tile_m, self.footprint_m) or np.isclose(tile_m, self.stride_m)):
-            raise RealWorldError(
-                f"tile_m for VIGOR {city} must be {self.footprint_m:.2f} (one image) or "
-                f"{self.stride_m:.2f} (the lattice stride); got {tile_m}"
-            )
-        if len(sat_xy) > 1:
-            spacing = float(np.median(cKDTree(sat_xy).query(sat_xy, k=2)[0][:, 1]))
-            if abs(spacing / self.stride_m - 1) > 0.05:
-                raise RealWorldError(
-                    f"VIGOR {city}: the aerial images are not on a lattice of half their footprint "
-                    f"(median spacing {spacing:.1f} m, expected {self.stride_m:.1f} m); check "
-                    f"{self.city.split_dir / 'satellite_list.txt'}"
-                )
-        step = int(round(tile_m / self.stride_m))  # lattice points per tile: 2 or 1
-        lo = sat_xy.min(axis=0)
-        lat_idx = np.rint((sat_xy - lo) / self.stride_m).astype(
-            np.int64
-        )  # (N, 2) column (east), row (north)
-        keep = (lat_idx % step == 0).all(axis=1)
-        cols = int(lat_idx[:, 0].max()) // step + 1
-        rows = int(lat_idx[:, 1].max()) // step + 1
-        origin = (lo[0] - tile_m / 2, lo[1] - tile_m / 2)
-        self.grid = TileGrid(origin, tile_m, rows, cols)
-        self.tile_sat = np.full(self.grid.n_tiles, -1, np.int64)  # satellite index of each tile
-        ij_rows = rows - 1 - lat_idx[keep, 1] // step  # row 0 is the north edge
-        flat = ij_rows * cols + lat_idx[keep, 0] // step
-        self.tile_sat[flat] = np.flatnonzero(keep)
+        tile_m = self._check_lattice(city, sat_xy, tile_m)
+        self.grid, self.tile_sat = _tile_lattice(sat_xy, tile_m, self.stride_m)
         self.sat_xy = sat_xy
         self.name, self.preset, self.seed = f"vigor:{city}", f"vigor-{city}", 0
         digest = hashlib.sha256(
@@ -111,6 +85,25 @@ class VigorWorld(TileWorldMixin):
             -1, 2
         )
         self.pano_paths = [self.root / city / "panorama" / r.pano for r in recs]
+
+    def _check_lattice(self, city: str, sat_xy: np.ndarray, tile_m: float | None) -> float:
+        """The tile side (``None``: one whole image), checked to be the footprint or the stride,
+        and the images ``sat_xy`` checked to lie on a lattice of the stride."""
+        tile_m = self.footprint_m if tile_m is None else float(tile_m)
+        if not (np.isclose(tile_m, self.footprint_m) or np.isclose(tile_m, self.stride_m)):
+            raise RealWorldError(
+                f"tile_m for VIGOR {city} must be {self.footprint_m:.2f} (one image) or "
+                f"{self.stride_m:.2f} (the lattice stride); got {tile_m}"
+            )
+        if len(sat_xy) > 1:
+            spacing = float(np.median(cKDTree(sat_xy).query(sat_xy, k=2)[0][:, 1]))
+            if abs(spacing / self.stride_m - 1) > 0.05:
+                raise RealWorldError(
+                    f"VIGOR {city}: the aerial images are not on a lattice of half their footprint "
+                    f"(median spacing {spacing:.1f} m, expected {self.stride_m:.1f} m); check "
+                    f"{self.city.split_dir / 'satellite_list.txt'}"
+                )
+        return tile_m
 
     @functools.lru_cache(maxsize=64)  # noqa: B019 - a world lives as long as its cache should
     def _sat_image(self, k: int) -> Image.Image:
@@ -226,3 +219,25 @@ class VigorWorld(TileWorldMixin):
         if n > len(ds):
             raise RealWorldError(f"{self.name} {split}: {n} pairs asked, the split has {len(ds)}")
         return ds
+
+
+def _tile_lattice(
+    sat_xy: np.ndarray, tile_m: float, stride_m: float
+) -> tuple[TileGrid, np.ndarray]:
+    """The tile grid over the images at ``sat_xy`` (on a lattice of ``stride_m``), a tile per
+    ``tile_m / stride_m`` lattice points, and the satellite index of each tile (-1: none)."""
+    step = int(round(tile_m / stride_m))  # lattice points per tile: 2 or 1
+    lo = sat_xy.min(axis=0)
+    lat_idx = np.rint((sat_xy - lo) / stride_m).astype(
+        np.int64
+    )  # (N, 2) column (east), row (north)
+    keep = (lat_idx % step == 0).all(axis=1)
+    cols = int(lat_idx[:, 0].max()) // step + 1
+    rows = int(lat_idx[:, 1].max()) // step + 1
+    origin = (lo[0] - tile_m / 2, lo[1] - tile_m / 2)
+    grid = TileGrid(origin, tile_m, rows, cols)
+    tile_sat = np.full(grid.n_tiles, -1, np.int64)  # satellite index of each tile
+    ij_rows = rows - 1 - lat_idx[keep, 1] // step  # row 0 is the north edge
+    flat = ij_rows * cols + lat_idx[keep, 0] // step
+    tile_sat[flat] = np.flatnonzero(keep)
+    return grid, tile_sat

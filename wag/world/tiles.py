@@ -62,59 +62,87 @@ def iter_chunk_orthos(
 def iter_tiles(
     world, size_px: int = 64, indices=None, batch: int = 256, workers: int = 1, capture="aerial"
 ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Yield ``(flat indices (B,) int64, images (B, S, S, 3) uint8)`` batches of ``batch`` tiles
+    (the last one shorter) of ``indices`` (default every tile), grouped by chunk: each chunk's
+    orthophoto is rendered once (in ``workers`` processes when more than one)."""
     grid = world.grid
+    idx = _check_tile_indices(grid.n_tiles, indices, batch)
+    if idx.size == 0:
+        return
+    idx, i, j, groups = _chunk_groups(idx, grid.cols, world.chunk_tiles)
+    orthos = iter_chunk_orthos(world, [(a, b) for a, b, _, _ in groups], capture, workers)
+    chunks = (
+        (idx[s:e], _tiles_of_chunk(world, img, i[s:e], j[s:e], size_px, capture))
+        for (_, _, s, e), (_, img) in zip(groups, orthos)
+    )
+    yield from _rebatch(chunks, batch)
+
+
+def _check_tile_indices(n_tiles: int, indices, batch: int) -> np.ndarray:
+    """The flat tile indices (``None``: every tile) as int64, checked, and a positive batch."""
     idx = (
-        np.arange(grid.n_tiles, dtype=np.int64)
+        np.arange(n_tiles, dtype=np.int64)
         if indices is None
         else np.asarray(indices, np.int64).ravel()
     )
-    if idx.size and (idx.min() < 0 or idx.max() >= grid.n_tiles):
-        raise ValueError(
-            f"tile indices must lie in [0, {grid.n_tiles}); got {idx.min()}..{idx.max()}"
-        )
+    if idx.size and (idx.min() < 0 or idx.max() >= n_tiles):
+        raise ValueError(f"tile indices must lie in [0, {n_tiles}); got {idx.min()}..{idx.max()}")
     if batch <= 0:
         raise ValueError(f"batch must be positive; got {batch}")
-    if idx.size == 0:
-        return
-    n = world.chunk_tiles
-    i, j = np.divmod(idx, grid.cols)
-    ckey = (i // n) * (grid.cols // n + 1) + (j // n)
+    return idx
+
+
+def _chunk_groups(
+    idx: np.ndarray, cols: int, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[int, int, int, int]]]:
+    """The tiles ``idx`` sorted by chunk (stable), their rows ``i`` and columns ``j``, and one
+    ``(ci, cj, start, end)`` group per chunk of ``n x n`` tiles (a run of the sorted tiles)."""
+    i, j = np.divmod(idx, cols)
+    ckey = (i // n) * (cols // n + 1) + (j // n)
     order = np.argsort(ckey, kind="stable")
     idx, i, j, ckey = idx[order], i[order], j[order], ckey[order]
     starts = np.flatnonzero(np.r_[True, ckey[1:] != ckey[:-1]])
     groups = [
         (int(i[s] // n), int(j[s] // n), s, e) for s, e in zip(starts, np.r_[starts[1:], len(idx)])
     ]
+    return idx, i, j, groups
+
+
+def _tiles_of_chunk(
+    world, img: np.ndarray, i: np.ndarray, j: np.ndarray, size_px: int, capture
+) -> np.ndarray:
+    """``(len(i), S, S, 3)`` uint8 images of tiles ``(i, j)`` of one chunk, cut from its
+    orthophoto ``img`` (resized down to ``S``; rendered afresh when ``S`` is larger)."""
+    S = size_px
+    n, b = world.chunk_tiles, world.base_px
+    out = np.empty((len(i), S, S, 3), np.uint8)
+    for k in range(len(i)):
+        r, c = (i[k] % n) * b, (j[k] % n) * b
+        t = img[r : r + b, c : c + b]
+        if S != b:
+            t = (
+                world.render_tile(int(i[k]), int(j[k]), S, capture)
+                if S > b
+                else np.clip(
+                    pm.resize(t, (S, S), order=1) + 0.5,
+                    0,
+                    255,
+                ).astype(np.uint8)
+            )
+        out[k] = t
+    return out
+
+
+def _rebatch(
+    chunks: Iterator[tuple[np.ndarray, np.ndarray]], batch: int
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """``(indices, images)`` of ``batch`` tiles at a time from per-chunk pairs (the last
+    batch shorter)."""
     buf_idx: list[np.ndarray] = []
     buf_img: list[np.ndarray] = []
     filled = 0
-
-    def tiles_of(g, img):
-        _, _, s, e = g
-        S = size_px
-        out = np.empty((e - s, S, S, 3), np.uint8)
-        b = world.base_px
-        for k in range(s, e):
-            r, c = (i[k] % n) * b, (j[k] % n) * b
-            t = img[r : r + b, c : c + b]
-            if S != b:
-                t = (
-                    world.render_tile(int(i[k]), int(j[k]), S, capture)
-                    if S > b
-                    else np.clip(
-                        pm.resize(t, (S, S), order=1) + 0.5,
-                        0,
-                        255,
-                    ).astype(np.uint8)
-                )
-            out[k - s] = t
-        return out
-
-    for g, (_, img) in zip(
-        groups, iter_chunk_orthos(world, [(a, b) for a, b, _, _ in groups], capture, workers)
-    ):
-        tiles = tiles_of(g, img)
-        buf_idx.append(idx[g[2] : g[3]])
+    for ids, tiles in chunks:
+        buf_idx.append(ids)
         buf_img.append(tiles)
         filled += len(tiles)
         while filled >= batch:
