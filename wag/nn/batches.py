@@ -296,34 +296,61 @@ def mined_batches(
     order = rng.permutation(n)
     pos_in_order = 0
     done: list[np.ndarray] = []
-
-    def fits(members: list[int], j: int) -> bool:
-        return bool(np.all(np.max(np.abs(xy[members] - xy[j]), axis=1) >= min_sep_m))
-
     while True:
         while pos_in_order < n and used[order[pos_in_order]]:
             pos_in_order += 1
         if pos_in_order >= n:
             break
         anchor = int(order[pos_in_order])
-        members = [anchor]
         used[anchor] = True
-        queue = [anchor]
-        while queue and len(members) < n_hard:
-            m = queue.pop(0)
-            for j in nb[m]:
-                if len(members) >= n_hard:
-                    break
-                if j >= 0 and not used[j] and fits(members, int(j)):
-                    members.append(int(j))
-                    used[j] = True
-                    queue.append(int(j))
-        for j in order[pos_in_order:]:
-            if len(members) >= batch_size:
-                break
-            if not used[j] and fits(members, int(j)):
-                members.append(int(j))
-                used[j] = True
+        members = _grow_hard([anchor], nb, used, xy, n_hard, min_sep_m)
+        _fill_from(members, order[pos_in_order:], used, xy, batch_size, min_sep_m)
         if len(members) == batch_size:
             done.append(np.array(members, dtype=np.int64))
     return done
+
+
+def _fits(xy: np.ndarray, members: list[int], j: int, min_sep_m: float) -> bool:
+    """Whether sample ``j`` lies ``>= min_sep_m`` (Chebyshev) from every one of ``members``."""
+    return bool(np.all(np.max(np.abs(xy[members] - xy[j]), axis=1) >= min_sep_m))
+
+
+def _grow_hard(
+    members: list[int],
+    nb: np.ndarray,
+    used: np.ndarray,
+    xy: np.ndarray,
+    n_hard: int,
+    min_sep_m: float,
+) -> list[int]:
+    """``members`` (the anchor) grown breadth-first through the hard-negative lists ``nb`` to at
+    most ``n_hard`` unused samples that fit; each one taken is marked in ``used``."""
+    queue = list(members)
+    while queue and len(members) < n_hard:
+        m = queue.pop(0)
+        for j in nb[m]:
+            if len(members) >= n_hard:
+                break
+            if j >= 0 and not used[j] and _fits(xy, members, int(j), min_sep_m):
+                members.append(int(j))
+                used[j] = True
+                queue.append(int(j))
+    return members
+
+
+def _fill_from(
+    members: list[int],
+    candidates: np.ndarray,
+    used: np.ndarray,
+    xy: np.ndarray,
+    batch_size: int,
+    min_sep_m: float,
+) -> None:
+    """Fill ``members`` up to ``batch_size`` with the unused ``candidates`` that fit, in order,
+    marking each one taken in ``used``."""
+    for j in candidates:
+        if len(members) >= batch_size:
+            break
+        if not used[j] and _fits(xy, members, int(j), min_sep_m):
+            members.append(int(j))
+            used[j] = True

@@ -195,39 +195,55 @@ def world_pairs(
     """
     n = int(data_conf[f"n_{split}"])
     specs = [None] if world is not None else split_worlds(data_conf, split)
-    jobs = []
-    for w, (spec, count) in enumerate(zip(specs, _shares(n, len(specs)), strict=True)):
-        if count > 0:
-            jobs.append((w, spec, count))
-    workers = int(data_conf.get("workers") or 1)
-    results: dict[int, tuple[dict, float, dict]] = {}
+    jobs = [
+        (w, spec, count)
+        for w, (spec, count) in enumerate(zip(specs, _shares(n, len(specs)), strict=True))
+        if count > 0
+    ]
     bar = tqdm(
         total=n,
         desc=f"pairs {split} ({len(jobs)} worlds)",
         unit="pair",
         disable=not progress or len(jobs) < 2,
     )
-    inner = progress and len(jobs) < 2
+    workers = int(data_conf.get("workers") or 1)
     if workers > 1 and len(jobs) > 1:
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        with ProcessPoolExecutor(min(workers, len(jobs))) as ex:
-            futs = {
-                ex.submit(_world_share, data_conf, split, spec, count, False): (w, count)
-                for w, spec, count in jobs
-            }
-            for fut in as_completed(futs):
-                w, count = futs[fut]
-                results[w] = fut.result()
-                bar.update(count)
+        results = _shares_in_processes(data_conf, split, jobs, workers, bar)
     else:
+        inner = progress and len(jobs) < 2
+        results = {}
         for w, spec, count in jobs:
             results[w] = _world_share(data_conf, split, spec, count, inner, world)
             bar.update(count)
     bar.close()
-    parts = [results[w] for w, _, _ in jobs]
+    return _joined_worlds([results[w] for w, _, _ in jobs], split)
+
+
+def _shares_in_processes(
+    data_conf: dict, split: str, jobs: list[tuple[int, Any, int]], workers: int, bar: Any
+) -> dict[int, tuple[dict, float, dict]]:
+    """:func:`_world_share` of every job ``(w, spec, count)`` in ``workers`` processes (no inner
+    progress bars), keyed by ``w``; ``bar`` advances as each world's share comes in."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    results: dict[int, tuple[dict, float, dict]] = {}
+    with ProcessPoolExecutor(min(workers, len(jobs))) as ex:
+        futs = {
+            ex.submit(_world_share, data_conf, split, spec, count, False): (w, count)
+            for w, spec, count in jobs
+        }
+        for fut in as_completed(futs):
+            w, count = futs[fut]
+            results[w] = fut.result()
+            bar.update(count)
+    return results
+
+
+def _joined_worlds(parts: list[tuple[dict, float, dict]], split: str) -> ArrayPairs:
+    """One :class:`ArrayPairs` of the worlds' shares ``(arrays, footprint_m, identity)``, in
+    order, each world's locations moved by its own :data:`WORLD_OFFSET_M` (so the batch sampler
+    keeps the worlds apart)."""
     out = {k: np.concatenate([p[0][k] for p in parts]) for k in parts[0][0]}
-    # keep worlds apart for the batch sampler: each world's locations moved by its own offset
     offsets = np.concatenate(
         [np.full(len(p[0]["xy"]), i * WORLD_OFFSET_M) for i, p in enumerate(parts)]
     )
@@ -297,6 +313,8 @@ def _render_part(
     captures: str = "world",
     patches: Any = None,
 ) -> tuple[dict[str, np.ndarray], float]:
+    """``(arrays, footprint_m)`` of ``n`` pairs of ``world`` drawn with ``seed``, rendered in
+    blocks of :data:`CHUNK` samples cached under the part's key, or read back from that cache."""
     key = {
         **world_identity(world),
         "split": split,
@@ -316,14 +334,7 @@ def _render_part(
         patches=None if patches is None else tuple(patches),
     )
     if captures != "world" or patches is not None:  # keys of caches made before these options
-        xy = np.ascontiguousarray(ds.locations_xy, dtype=np.float64)
-        key.update(
-            {
-                "captures": captures,
-                "patches": None if patches is None else list(patches),
-                "locations_sha256": hashlib.sha256(xy.tobytes()).hexdigest(),
-            }
-        )
+        key.update(_style_key(ds, captures, patches))
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
     folder = data_root() / "cache" / "pairs" / f"{split}-n{n}-{digest}"
     # render in the world's chunk order (each city chunk is built about once), in blocks saved
@@ -336,40 +347,10 @@ def _render_part(
     bar = tqdm(total=n, desc=f"pairs {split} (seed {seed})", unit="pair", disable=not progress)
     for b, start in enumerate(range(0, n, CHUNK)):
         idx = order[start : start + CHUNK]
-        path = folder / f"block{b:05d}.npz"
-        arrays = read_checked(path, load_npz_bytes, "training pair cache")
-        if arrays is not None:
-            if not np.array_equal(arrays.get("index"), idx):
-                raise ValueError(
-                    f"pair cache block {path} holds other samples than expected (the world changed "
-                    f"without a new version?); delete {folder} and rerun"
-                )
-        else:
-            samples = [ds[int(k)] for k in idx]
-            g, ap, asemi, xy, off = stack_samples(samples)
-            if jitter > 0:
-                ap = np.stack(
-                    [
-                        _jittered_positive(ds, s, int(k), seed, jitter, aerial_px)
-                        for k, s in zip(idx, samples)
-                    ]
-                )
-            arrays = {
-                "index": idx,
-                "ground": g,
-                "aerial_pos": ap,
-                "aerial_semi": asemi,
-                "xy": xy,
-                "semi_offset_xy": off,
-            }
-            with checked_path(path, suffix=".npz") as tmp:
-                np.savez(tmp, **arrays)
-        for k, v in arrays.items():
-            if k == "index":
-                continue
-            if k not in out:
-                out[k] = np.empty((n, *v.shape[1:]), v.dtype)
-            out[k][idx] = v
+        arrays = _cached_or_rendered_block(
+            ds, idx, folder / f"block{b:05d}.npz", folder, seed, jitter, aerial_px
+        )
+        _place_block(out, arrays, idx, n)
         bar.update(len(idx))
     bar.close()
     if not (folder / "key.json").exists():
@@ -377,6 +358,71 @@ def _render_part(
 
         write_json(folder / "key.json", key)
     return out, float(ds.footprint_m)
+
+
+def _style_key(ds, captures: str, patches: Any) -> dict:
+    """The cache key's entries for ``captures`` and ``patches`` other than the defaults (with the
+    sha256 of the sampled locations)."""
+    xy = np.ascontiguousarray(ds.locations_xy, dtype=np.float64)
+    return {
+        "captures": captures,
+        "patches": None if patches is None else list(patches),
+        "locations_sha256": hashlib.sha256(xy.tobytes()).hexdigest(),
+    }
+
+
+def _cached_or_rendered_block(
+    ds, idx: np.ndarray, path: Path, folder: Path, seed: int, jitter: float, aerial_px: int
+) -> dict[str, np.ndarray]:
+    """The block of samples ``idx`` from its checked cache file ``path``, or rendered and saved
+    there; a cached block of other samples is a ``ValueError``."""
+    arrays = read_checked(path, load_npz_bytes, "training pair cache")
+    if arrays is not None:
+        if not np.array_equal(arrays.get("index"), idx):
+            raise ValueError(
+                f"pair cache block {path} holds other samples than expected (the world changed "
+                f"without a new version?); delete {folder} and rerun"
+            )
+        return arrays
+    arrays = _render_block(ds, idx, seed, jitter, aerial_px)
+    with checked_path(path, suffix=".npz") as tmp:
+        np.savez(tmp, **arrays)
+    return arrays
+
+
+def _render_block(
+    ds, idx: np.ndarray, seed: int, jitter: float, aerial_px: int
+) -> dict[str, np.ndarray]:
+    """The samples ``idx`` of ``ds`` as arrays (with ``index``), positives re-centred by
+    ``jitter`` (:func:`_jittered_positive`) when it is above 0."""
+    samples = [ds[int(k)] for k in idx]
+    g, ap, asemi, xy, off = stack_samples(samples)
+    if jitter > 0:
+        ap = np.stack(
+            [
+                _jittered_positive(ds, s, int(k), seed, jitter, aerial_px)
+                for k, s in zip(idx, samples)
+            ]
+        )
+    return {
+        "index": idx,
+        "ground": g,
+        "aerial_pos": ap,
+        "aerial_semi": asemi,
+        "xy": xy,
+        "semi_offset_xy": off,
+    }
+
+
+def _place_block(out: dict[str, np.ndarray], arrays: dict, idx: np.ndarray, n: int) -> None:
+    """Write a block's arrays (all but ``index``) into rows ``idx`` of ``out``'s ``(n, ...)``
+    arrays, making each at its first block."""
+    for k, v in arrays.items():
+        if k == "index":
+            continue
+        if k not in out:
+            out[k] = np.empty((n, *v.shape[1:]), v.dtype)
+        out[k][idx] = v
 
 
 def _jittered_positive(ds, sample, k: int, seed: int, frac: float, px: int) -> np.ndarray:

@@ -133,15 +133,34 @@ def embed_tiles(
         raise ValueError(
             f"size_px={size_px} but the network takes {model.config.aerial_px} px aerial images"
         )
-    grid = world.grid
     idx = (
-        np.arange(grid.n_tiles, dtype=np.int64)
+        np.arange(world.grid.n_tiles, dtype=np.int64)
         if indices is None
         else np.asarray(indices, dtype=np.int64)
     )
-    meta = {
+    meta = _tiles_meta(world, model, size_px, idx)
+    if cache_dir is False:
+        if runner is not None:
+            raise ValueError("embed_tiles(runner=...) writes a cache: give a cache_dir")
+        with _own_bar(bar, len(idx), 0, progress) as b:
+            return _embed_range(world, model, idx, size_px, batch, b), meta
+    folder = _cache_folder(world, model, size_px, cache_dir, indices is not None, meta)
+    final, meta_path = folder / "embeddings.npy", folder / "meta.json"
+    if meta_path.exists():
+        _check_meta(meta_path, meta)
+    else:
+        write_json(meta_path, {**meta, "complete": False})
+    if final.exists():
+        return _load_final(final, meta_path, meta), meta
+    parts = _embed_chunks(world, model, idx, meta, folder, size_px, batch, progress, bar, runner)
+    return _write_final(folder, parts, meta), meta
+
+
+def _tiles_meta(world: WorldLike, model: SiameseNet, size_px: int, idx: np.ndarray) -> dict:
+    """The cache metadata of embedding the tiles ``idx`` of ``world`` with ``model``."""
+    return {
         "format": CACHE_FORMAT,
-        "grid": grid.to_dict(),
+        "grid": world.grid.to_dict(),
         **world_identity(world),
         **model_identity(model),
         "model_config": model.config.to_dict(),
@@ -151,51 +170,67 @@ def embed_tiles(
         "n_tiles": int(len(idx)),
         "indices_sha256": hashlib.sha256(idx.tobytes()).hexdigest(),
     }
-    if cache_dir is False:
-        if runner is not None:
-            raise ValueError("embed_tiles(runner=...) writes a cache: give a cache_dir")
-        with _own_bar(bar, len(idx), 0, progress) as b:
-            return _embed_range(world, model, idx, size_px, batch, b), meta
-    folder = (
-        Path(cache_dir)
-        if cache_dir not in (None, True)
-        else default_cache_dir(world, model, size_px)
-    )
-    if indices is not None and cache_dir in (None, True):
-        folder = folder / f"subset-{meta['indices_sha256'][:16]}"
-    final = folder / "embeddings.npy"
-    meta_path = folder / "meta.json"
-    if meta_path.exists():
-        _check_meta(meta_path, meta)
-    else:
-        write_json(meta_path, {**meta, "complete": False})
-    if final.exists():
-        return _load_final(final, meta_path, meta), meta
+
+
+def _cache_folder(
+    world: WorldLike,
+    model: SiameseNet,
+    size_px: int,
+    cache_dir: Path | str | None | bool,
+    subset: bool,
+    meta: dict,
+) -> Path:
+    """``cache_dir``, or the default folder (with a ``subset-<sha>`` folder for a subset)."""
+    if cache_dir not in (None, True):
+        return Path(cache_dir)
+    folder = default_cache_dir(world, model, size_px)
+    return folder / f"subset-{meta['indices_sha256'][:16]}" if subset else folder
+
+
+def _embed_chunks(
+    world: WorldLike,
+    model: SiameseNet,
+    idx: np.ndarray,
+    meta: dict,
+    folder: Path,
+    size_px: int,
+    batch: int,
+    progress: bool,
+    bar: Any,
+    runner: ChunkRunner | None,
+) -> list[np.ndarray]:
+    """The chunks of :data:`CHUNK_TILES` tiles of ``idx``, each from its checked part file in
+    ``folder`` or embedded (by ``runner``, else here) and saved to it, in order."""
     chunks = [idx[start : start + CHUNK_TILES] for start in range(0, len(idx), CHUNK_TILES)]
     parts_at = [folder / f"part{c:05d}.npy" for c in range(len(chunks))]
     cached = sum(len(sub) for sub, part in zip(chunks, parts_at) if part.exists())
     parts = []
     with _own_bar(bar, len(idx), cached, progress) as b:
-        if runner is not None:  # the missing chunks elsewhere (wag.distributed.cluster), then from disk
+        if runner is not None:  # the missing chunks elsewhere (wag.distributed), then from disk
             todo = [(c, sub) for c, sub in enumerate(chunks) if not parts_at[c].exists()]
             runner(todo, lambda c, e: save_npy(parts_at[c], _checked_part(e, chunks[c], meta)), b)
-        for c, sub in enumerate(chunks):
-            part = parts_at[c]
+        for sub, part in zip(chunks, parts_at):
             if part.exists():
                 e = _checked_part(np.load(part), sub, meta, part, folder)
             else:
                 e = _embed_range(world, model, sub, size_px, batch, b)
                 save_npy(part, e)
             parts.append(e)
+    return parts
+
+
+def _write_final(folder: Path, parts: list[np.ndarray], meta: dict) -> np.ndarray:
+    """Join the chunks into ``embeddings.npy``, mark ``meta.json`` complete (with the sha256) and
+    remove the part files."""
     emb = np.concatenate(parts) if parts else np.zeros((0, meta["dim"]), np.float32)
-    save_npy(final, emb)
+    save_npy(folder / "embeddings.npy", emb)
     write_json(
-        meta_path,
+        folder / "meta.json",
         {**meta, "complete": True, "embeddings_sha256": hashlib.sha256(emb.tobytes()).hexdigest()},
     )
     for c in range(len(parts)):
         (folder / f"part{c:05d}.npy").unlink(missing_ok=True)
-    return emb, meta
+    return emb
 
 
 @contextlib.contextmanager
@@ -224,8 +259,8 @@ def embed_yielded(
 ) -> np.ndarray:
     """``(len(idx), D)`` embeddings of the tiles ``idx`` from ``batches``, the
     ``(flat indices, images)`` pairs a world's ``iter_tiles`` yields for them, each embedded as
-    it comes (so a chunk rendered elsewhere, :mod:`wag.distributed.cluster`, embeds as it would here),
-    advancing ``bar`` per batch."""
+    it comes (so a chunk rendered elsewhere, :mod:`wag.distributed.cluster`, embeds as it would
+    here), advancing ``bar`` per batch."""
     out = np.zeros((len(idx), model.config.dim), np.float32)
     pos = {int(t): k for k, t in enumerate(idx)}
     for flat, images in batches:

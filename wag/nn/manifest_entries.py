@@ -113,8 +113,46 @@ DESCRIPTIONS = {
 
 
 def entry_for(name: str, retrieval: dict | None) -> dict:
+    """The manifest entry ``ckpt-<name>`` of the shipped checkpoint ``name``, with the numbers of
+    ``retrieval`` (``wag eval-retrieval --json`` or ``wag eval-styles --json``) when it has them."""
     path = CHECKPOINT_DIR / f"{name}.pt"
     obj = read_checkpoint(path, verify_manifest=False)
+    extra = _training_facts(obj)
+    if name not in NETWORKS:  # a multi-style network: VIGOR's protocols (wag eval-styles)
+        extra.update(_style_retrieval(name, retrieval))
+    else:
+        extra.update(_chicago_retrieval(name, retrieval))
+    rel = path.resolve().relative_to(default_manifest_path().parent)
+    return {
+        "id": f"ckpt-{name}",
+        "kind": "checkpoint",
+        "description": DESCRIPTIONS[name],
+        "source": (
+            "Trained in this repository on the synthetic world (no external data or weights)."
+        ),
+        "license": "Same as wag.",
+        "layout": (
+            f"{rel}: torch.save dict "
+            "(format wag-siamese v1: model_config, state_dict, payload_sha256, meta)"
+        ),
+        "root": "repo",
+        "required": True,
+        "command": COMMANDS[name],
+        "used_by": [
+            "wag.nn.load_checkpoint",
+            "wag embed",
+            "wag eval-retrieval",
+            "experiments",
+            "notebooks",
+        ],
+        "files": [{"path": str(rel), "sha256": obj["meta"]["sha256"], "size": path.stat().st_size}],
+        "extra": extra,
+    }
+
+
+def _training_facts(obj: dict) -> dict:
+    """What a checkpoint records of its training: preset, epochs, time, world(s), model, loss,
+    parameters, torch and the last validation."""
     meta = obj["meta"]
     conf = meta["train_config"]
     last = meta["history"][-1]
@@ -140,64 +178,53 @@ def entry_for(name: str, retrieval: dict | None) -> dict:
         extra.pop("world", None)
         extra["train_worlds"] = meta["train_worlds"]
         extra["val_worlds"] = meta.get("val_worlds")
-    if name not in NETWORKS:  # a multi-style network: VIGOR's protocols (wag eval-styles)
-        extra["retrieval_command"] = (
+    return extra
+
+
+def _style_retrieval(name: str, retrieval: dict | None) -> dict:
+    """``retrieval_command`` and, when ``retrieval`` (``wag eval-styles --json``) has the network,
+    ``retrieval_styles``: VIGOR's protocols on every world."""
+    extra = {
+        "retrieval_command": (
             f"wag eval-styles wag/checkpoints/{name}.pt (the test region of every style's world "
             "0 and all of Singapore, 500 queries of each kind, query seed 0; "
             "docs/vigor_protocols.md)"
         )
-        if retrieval and name in retrieval.get("networks", {}):
-            extra["retrieval_styles"] = {
-                w: {
-                    "protocol": d["cells"][name]["protocol"],
-                    **{
-                        kind: {
-                            k: round(float(d["cells"][name][kind][k]), 4)
-                            for k in ("recall_1", "recall_10", "median_rank")
-                        }
-                        for kind in ("positive", "semi_positive")
-                    },
-                }
-                for w, d in retrieval["worlds"].items()
+    }
+    if retrieval and name in retrieval.get("networks", {}):
+        extra["retrieval_styles"] = {
+            w: {
+                "protocol": d["cells"][name]["protocol"],
+                **{
+                    kind: {
+                        k: round(float(d["cells"][name][kind][k]), 4)
+                        for k in ("recall_1", "recall_10", "median_rank")
+                    }
+                    for kind in ("positive", "semi_positive")
+                },
             }
-    else:
-        extra["retrieval_command"] = (
+            for w, d in retrieval["worlds"].items()
+        }
+    return extra
+
+
+def _chicago_retrieval(name: str, retrieval: dict | None) -> dict:
+    """``retrieval_command`` and, when ``retrieval`` (``wag eval-retrieval --json``) has the
+    network, ``retrieval_test_region``: recall on the default Chicago world's test region."""
+    extra = {
+        "retrieval_command": (
             "wag eval-retrieval "
             + " ".join(f"wag/checkpoints/{n}.pt" for n in NETWORKS)
             + " (test region of the default Chicago world, unseen by the networks, 500 queries "
             "of each kind, query seed 0)"
         )
-        if retrieval and name in retrieval:
-            extra["retrieval_test_region"] = {
-                kind: {k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}
-                for kind, r in retrieval[name].items()
-            }
-    rel = path.resolve().relative_to(default_manifest_path().parent)
-    return {
-        "id": f"ckpt-{name}",
-        "kind": "checkpoint",
-        "description": DESCRIPTIONS[name],
-        "source": (
-            "Trained in this repository on the synthetic world (no external data or weights)."
-        ),
-        "license": "Same as wag.",
-        "layout": (
-            f"{rel}: torch.save dict "
-            "(format wag-siamese v1: model_config, state_dict, payload_sha256, meta)"
-        ),
-        "root": "repo",
-        "required": True,
-        "command": COMMANDS[name],
-        "used_by": [
-            "wag.nn.load_checkpoint",
-            "wag embed",
-            "wag eval-retrieval",
-            "experiments",
-            "notebooks",
-        ],
-        "files": [{"path": str(rel), "sha256": meta["sha256"], "size": path.stat().st_size}],
-        "extra": extra,
     }
+    if retrieval and name in retrieval:
+        extra["retrieval_test_region"] = {
+            kind: {k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}
+            for kind, r in retrieval[name].items()
+        }
+    return extra
 
 
 def replace_entries(text: str, entries: list[dict]) -> str:

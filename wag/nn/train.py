@@ -713,9 +713,28 @@ def train(
     state = _resume_or_start(conf, out_dir / "last.pt", device)
     opt, sched = _optimiser(conf, state, train_ds)
     state.model.train()
+    base_meta = _base_meta(conf, preset, state, train_ds, val_ds)
+    end = (
+        epochs if stop_after_epochs is None else min(epochs, state.start_epoch + stop_after_epochs)
+    )
+    for epoch in range(state.start_epoch, end):
+        desc = f"{preset} epoch {epoch + 1}/{epochs}"
+        row = _epoch_row(state, opt, sched, datasets, conf, epoch, loss_fn, device, desc, progress)
+        state.history.append(row)
+        if progress:
+            tqdm.write(
+                f"{desc}: " + ", ".join(f"{k}={v:.4g}" for k, v in row.items() if k != "epoch")
+            )
+        _save_epoch(out_dir, state, opt, sched, base_meta)
+    return _finish(out_dir, epochs)
+
+
+def _base_meta(conf: dict, preset: str, state: _RunState, train_ds, val_ds) -> dict:
+    """The metadata every checkpoint of the run records: preset, configuration (``init`` by
+    name), the init's metadata, the training world and the worlds trained and validated on."""
     recorded = copy.deepcopy(conf)
     recorded["init"] = state.init_meta.get("init")  # its name (and sha256 in init_meta)
-    base_meta = {
+    return {
         "preset": preset,
         "train_config": recorded,
         "init_meta": state.init_meta,
@@ -725,32 +744,37 @@ def train(
         "val_worlds": _worlds_of(val_ds, state.init_meta.get("val_worlds")),
         "torch": str(torch.__version__),
     }
-    end = (
-        epochs if stop_after_epochs is None else min(epochs, state.start_epoch + stop_after_epochs)
+
+
+def _epoch_row(
+    state: _RunState,
+    opt: torch.optim.Optimizer,
+    sched: torch.optim.lr_scheduler.LambdaLR,
+    datasets: tuple,
+    conf: dict,
+    epoch: int,
+    loss_fn,
+    device: torch.device,
+    desc: str,
+    progress: bool,
+) -> dict:
+    """Train epoch ``epoch`` and validate; the history row (loss, samples/s, learning rate and the
+    validation numbers). The epoch's time is added to ``state.elapsed_s``."""
+    train_ds, val_ds = datasets
+    t0 = time.perf_counter()
+    run_loss, n_samples = _train_epoch(
+        state.model, opt, sched, train_ds, conf, epoch, loss_fn, device, desc, progress
     )
-    for epoch in range(state.start_epoch, end):
-        t0 = time.perf_counter()
-        desc = f"{preset} epoch {epoch + 1}/{epochs}"
-        run_loss, n_samples = _train_epoch(
-            state.model, opt, sched, train_ds, conf, epoch, loss_fn, device, desc, progress
-        )
-        train_s = time.perf_counter() - t0
-        val = validate(state.model, val_ds, conf, loss_fn, device)
-        state.elapsed_s += time.perf_counter() - t0
-        row = {
-            "epoch": epoch + 1,
-            "train_loss": run_loss / max(1, n_samples),
-            "samples_per_s": n_samples / train_s,
-            "lr": sched.get_last_lr()[0],
-            **val,
-        }
-        state.history.append(row)
-        if progress:
-            tqdm.write(
-                f"{desc}: " + ", ".join(f"{k}={v:.4g}" for k, v in row.items() if k != "epoch")
-            )
-        _save_epoch(out_dir, state, opt, sched, base_meta)
-    return _finish(out_dir, epochs)
+    train_s = time.perf_counter() - t0
+    val = validate(state.model, val_ds, conf, loss_fn, device)
+    state.elapsed_s += time.perf_counter() - t0
+    return {
+        "epoch": epoch + 1,
+        "train_loss": run_loss / max(1, n_samples),
+        "samples_per_s": n_samples / train_s,
+        "lr": sched.get_last_lr()[0],
+        **val,
+    }
 
 
 def _comparable(conf: Any) -> Any:
