@@ -192,39 +192,12 @@ class ApiClient:
             self._count("requests")
             retry_after = 0.0
             try:
-                req = urllib.request.Request(
-                    self.url(path, params), headers={"User-Agent": "wag-fetch/1"}
-                )
-                with urllib.request.urlopen(req, timeout=self.timeout_s) as resp:
-                    body = resp.read()
+                body = self._read(path, params)
                 value = validate(body)
                 self._count("ok")
                 return body, value
             except urllib.error.HTTPError as exc:
-                detail = _error_body(exc)
-                if exc.code in KEY_STATUS:
-                    self._count("key_rejected")
-                    raise InvalidKeyError(
-                        redact(
-                            f"{what}: the API rejected the key (HTTP {exc.code}{detail}); "
-                            "check that the key is valid, "
-                            "that the API is enabled for it and billing is on, "
-                            "then rerun the same command",
-                            self.key,
-                        )
-                    ) from None
-                if exc.code not in RETRY_STATUS:
-                    self._count(f"http_{exc.code}")
-                    raise FetchError(
-                        redact(
-                            f"{what}: HTTP {exc.code}{detail} from {self.base_url}{path}; "
-                            "check the request parameters",
-                            self.key,
-                        )
-                    ) from None
-                self._count(f"http_{exc.code}")
-                retry_after = _retry_after(exc.headers.get("Retry-After") if exc.headers else None)
-                last = f"HTTP {exc.code}"
+                last, retry_after = self._http_failure(exc, path, what)
             except ValueError as exc:
                 self._count("invalid_body")
                 last = f"invalid response ({exc})"
@@ -236,14 +209,53 @@ class ApiClient:
                 last = f"{type(exc).__name__}: {exc}"
             last = redact(last, self.key)
             if attempt + 1 < self.retry.max_attempts:
-                wait = max(self.retry.delay(attempt, self.rng), retry_after)
-                self._count("retries")
-                log.info("%s: %s; retry %d in %.2f s", what, last, attempt + 1, wait)
-                self.sleep(wait)
+                self._back_off(attempt, retry_after, what, last)
         raise FetchError(
             f"{what}: gave up after {self.retry.max_attempts} attempts (last: {last}); "
             "rerun the same command later to resume"
         )
+
+    def _read(self, path: str, params: Mapping[str, Any]) -> bytes:
+        """The body of one GET of ``path?params&key=...``."""
+        req = urllib.request.Request(self.url(path, params), headers={"User-Agent": "wag-fetch/1"})
+        with urllib.request.urlopen(req, timeout=self.timeout_s) as resp:
+            return resp.read()
+
+    def _http_failure(self, exc: urllib.error.HTTPError, path: str, what: str) -> tuple[str, float]:
+        """``(what went wrong, Retry-After seconds)`` of an HTTP error worth retrying; a rejected
+        key is :class:`InvalidKeyError` and any other status not retried a :class:`FetchError`."""
+        detail = _error_body(exc)
+        if exc.code in KEY_STATUS:
+            self._count("key_rejected")
+            raise InvalidKeyError(
+                redact(
+                    f"{what}: the API rejected the key (HTTP {exc.code}{detail}); "
+                    "check that the key is valid, "
+                    "that the API is enabled for it and billing is on, "
+                    "then rerun the same command",
+                    self.key,
+                )
+            ) from None
+        if exc.code not in RETRY_STATUS:
+            self._count(f"http_{exc.code}")
+            raise FetchError(
+                redact(
+                    f"{what}: HTTP {exc.code}{detail} from {self.base_url}{path}; "
+                    "check the request parameters",
+                    self.key,
+                )
+            ) from None
+        self._count(f"http_{exc.code}")
+        retry_after = _retry_after(exc.headers.get("Retry-After") if exc.headers else None)
+        return f"HTTP {exc.code}", retry_after
+
+    def _back_off(self, attempt: int, retry_after: float, what: str, last: str) -> None:
+        """Sleep before retry ``attempt + 1``: the policy's jittered delay, at least
+        ``retry_after``."""
+        wait = max(self.retry.delay(attempt, self.rng), retry_after)
+        self._count("retries")
+        log.info("%s: %s; retry %d in %.2f s", what, last, attempt + 1, wait)
+        self.sleep(wait)
 
 
 def _error_body(exc: urllib.error.HTTPError) -> str:

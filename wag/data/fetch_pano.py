@@ -241,51 +241,10 @@ def fetch_route(
             disable=not progress,
         )
     ):
-        meta_path = route_dir / "meta" / f"{k}.json"
-        if meta_path.is_file():
-            meta = json.loads(meta_path.read_text())
-        else:
-            _, meta = client.get(
-                STREETVIEW_METADATA_PATH,
-                {
-                    "location": f"{lat:.7f},{lon:.7f}",
-                    "radius": str(int(radius_m)),
-                    "source": "outdoor",
-                },
-                _metadata_json,
-                f"route point {k} metadata",
-            )
-            if meta["status"] == "REQUEST_DENIED":
-                raise InvalidKeyError(
-                    f"route point {k} metadata: the API rejected the key (REQUEST_DENIED); "
-                    "check the key and that the Street View Static API is enabled for it"
-                )
-            if meta["status"] not in ("OK", "ZERO_RESULTS", "NOT_FOUND"):
-                raise FetchError(f"route point {k} metadata: status {meta['status']}")
-            meta.pop("error_message", None)
-            write_json(meta_path, meta)
-        point = {"k": k, "requested_latlon": [float(lat), float(lon)], "status": meta["status"]}
+        meta = _point_metadata(client, route_dir, k, lat, lon, radius_m)
+        points.append(_route_point(k, lat, lon, meta, frame))
         if meta["status"] == "OK":
-            plat, plon = float(meta["location"]["lat"]), float(meta["location"]["lng"])
-            point.update(
-                pano_id=meta.get("pano_id"),
-                date=meta.get("date"),
-                pano_latlon=[plat, plon],
-                xy=frame.xy_of_latlon(np.array([plat, plon])).tolist(),
-                pano=f"pano/{k}.png",
-            )
-            pano_path = route_dir / "pano" / f"{k}.png"
-            if not cached_ok(pano_path, (pano_hw[1], pano_hw[0])):
-                views = [
-                    _view(client, route_dir, k, h, p, meta, view_px, fov_deg) for h, p in poses
-                ]
-                pano, _ = assemble_panorama(
-                    views, [h for h, _ in poses], fov_deg, pano_hw, [p for _, p in poses]
-                )
-                buf = io.BytesIO()
-                Image.fromarray(pano).save(buf, format="PNG")
-                write_bytes(pano_path, buf.getvalue())
-        points.append(point)
+            _panorama(client, route_dir, k, meta, poses, view_px, fov_deg, pano_hw)
         if on_point is not None:
             on_point(k)
     doc = {
@@ -307,6 +266,77 @@ def fetch_route(
     }
     write_json(route_dir / "route.json", doc)
     return doc
+
+
+def _route_point(k: int, lat: float, lon: float, meta: dict, frame: LocalFrame) -> dict:
+    """Route point ``k`` in ``route.json``: the requested lat/lon and the metadata's status; with
+    a panorama (status OK), its id, date, snapped lat/lon, map metres and file."""
+    point = {"k": k, "requested_latlon": [float(lat), float(lon)], "status": meta["status"]}
+    if meta["status"] == "OK":
+        plat, plon = float(meta["location"]["lat"]), float(meta["location"]["lng"])
+        point.update(
+            pano_id=meta.get("pano_id"),
+            date=meta.get("date"),
+            pano_latlon=[plat, plon],
+            xy=frame.xy_of_latlon(np.array([plat, plon])).tolist(),
+            pano=f"pano/{k}.png",
+        )
+    return point
+
+
+def _point_metadata(
+    client: ApiClient, route_dir: Path, k: int, lat: float, lon: float, radius_m: float
+) -> dict:
+    """The metadata answer of route point ``k`` (the nearest panorama within ``radius_m``), from
+    ``meta/<k>.json`` or requested (free) and cached there; a rejected key or an unexpected
+    status is an error."""
+    meta_path = route_dir / "meta" / f"{k}.json"
+    if meta_path.is_file():
+        return json.loads(meta_path.read_text())
+    _, meta = client.get(
+        STREETVIEW_METADATA_PATH,
+        {
+            "location": f"{lat:.7f},{lon:.7f}",
+            "radius": str(int(radius_m)),
+            "source": "outdoor",
+        },
+        _metadata_json,
+        f"route point {k} metadata",
+    )
+    if meta["status"] == "REQUEST_DENIED":
+        raise InvalidKeyError(
+            f"route point {k} metadata: the API rejected the key (REQUEST_DENIED); "
+            "check the key and that the Street View Static API is enabled for it"
+        )
+    if meta["status"] not in ("OK", "ZERO_RESULTS", "NOT_FOUND"):
+        raise FetchError(f"route point {k} metadata: status {meta['status']}")
+    meta.pop("error_message", None)
+    write_json(meta_path, meta)
+    return meta
+
+
+def _panorama(
+    client: ApiClient,
+    route_dir: Path,
+    k: int,
+    meta: dict,
+    poses: list[tuple[float, float]],
+    view_px: int,
+    fov_deg: float,
+    pano_hw: tuple[int, int],
+) -> None:
+    """``pano/<k>.png``, unless it is cached: the views at ``poses`` (heading, pitch) fetched (or
+    read from their cache) and assembled into one equirectangular panorama."""
+    pano_path = route_dir / "pano" / f"{k}.png"
+    if cached_ok(pano_path, (pano_hw[1], pano_hw[0])):
+        return
+    views = [_view(client, route_dir, k, h, p, meta, view_px, fov_deg) for h, p in poses]
+    pano, _ = assemble_panorama(
+        views, [h for h, _ in poses], fov_deg, pano_hw, [p for _, p in poses]
+    )
+    buf = io.BytesIO()
+    Image.fromarray(pano).save(buf, format="PNG")
+    write_bytes(pano_path, buf.getvalue())
 
 
 def _view(
