@@ -189,6 +189,9 @@ class RerunLogger:
         self._submit(self._log_map, meta.get("map_image"))
 
     def _log_static(self, meta: dict[str, Any]) -> None:
+        """What does not change over the run: the tile grid, the styles of the entities the steps
+        fill (particles or posterior, markers and paths, heat maps, images, series) and the
+        configuration as a Markdown document."""
         rec, grid = self._rec, self._grid
         xs = np.arange(grid.cols + 1) * grid.tile_m
         ys = np.arange(grid.rows + 1) * grid.tile_m
@@ -216,22 +219,43 @@ class RerunLogger:
                 rr.Points2D.from_fields(radii=ui(1.5), draw_order=10.0),
                 static=True,
             )
+        self._log_markers_static()
+        self._log_images_static()
+        for name, (label, color) in SERIES_STYLE.items():
+            rec.log(f"metrics/{name}", rr.SeriesLines(names=label, colors=[color]), static=True)
+        config = json.dumps(meta.get("config", {}), indent=2, sort_keys=True, default=jsonable)
+        text = (
+            f"# {meta['experiment']} / {meta['system']} / seed {int(meta['seed'])}\n\n"
+            f"grid: {grid.rows} x {grid.cols} tiles of {grid.tile_m:g} m, "
+            f"origin {grid.origin_xy}\n\n"
+            f"```json\n{config}\n```\n"
+        )
+        rec.log("config", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+
+    def _log_markers_static(self) -> None:
+        """Styles of the estimate and truth markers and of their paths."""
+        ui = rr.components.Radius.ui_points
         for name, color, order in (
             ("estimate", (255, 60, 60), 30.0),
             ("truth", (40, 230, 90), 31.0),
         ):
-            rec.log(
+            self._rec.log(
                 f"world/{name}",
                 rr.Points2D.from_fields(
                     colors=[color], radii=ui(6.0), labels=[name], draw_order=order
                 ),
                 static=True,
             )
-            rec.log(
+            self._rec.log(
                 f"world/{'true' if name == 'truth' else name}_path",
                 rr.LineStrips2D.from_fields(colors=[color], radii=ui(1.5), draw_order=order - 10.0),
                 static=True,
             )
+
+    def _log_images_static(self) -> None:
+        """Colours, placement and formats of the heat maps (``world/similarity``,
+        ``world/fine``) and the media type of the panoramas."""
+        rec, grid = self._rec, self._grid
         for entity in ("world/similarity", "world/fine"):
             rec.log(
                 entity,
@@ -250,16 +274,6 @@ class RerunLogger:
         )
         for entity in ("ground/panorama", "ground/panorama_view"):
             rec.log(entity, rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True)
-        for name, (label, color) in SERIES_STYLE.items():
-            rec.log(f"metrics/{name}", rr.SeriesLines(names=label, colors=[color]), static=True)
-        config = json.dumps(meta.get("config", {}), indent=2, sort_keys=True, default=jsonable)
-        text = (
-            f"# {meta['experiment']} / {meta['system']} / seed {int(meta['seed'])}\n\n"
-            f"grid: {grid.rows} x {grid.cols} tiles of {grid.tile_m:g} m, "
-            f"origin {grid.origin_xy}\n\n"
-            f"```json\n{config}\n```\n"
-        )
-        rec.log("config", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
     def _log_posterior_static(self) -> None:
         """Colours, placement (one pixel = ``block`` cells) and format of ``world/posterior``."""

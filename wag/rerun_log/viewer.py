@@ -161,13 +161,18 @@ def snapshot(
         ValueError: ``step`` is not in the file.
         SnapshotUnavailable: no Vulkan driver (see :data:`VULKAN_PACKAGES`) or the viewer failed.
     """
-    import subprocess
-    import tempfile
-    import time
-
-    from rerun.experimental import ViewerClient
-
     path = _check_rrd(path).resolve()
+    step = _snapshot_step(path, step)
+    problem = vulkan_problem()
+    if problem:
+        raise SnapshotUnavailable(f"wag snapshot renders with Vulkan, but {problem}")
+    png = _headless_png(path, step, width, height, timeout_s)
+    _write_png(png, out_png, width, height)
+    return Path(out_png)
+
+
+def _snapshot_step(path: Path, step: int | None) -> int:
+    """``step``, or the last step of the recording; a step not in it is a :class:`UserError`."""
     steps = recording_steps(path)
     if not steps:
         raise UserError(f"{path} holds no step; nothing to render")
@@ -175,26 +180,40 @@ def snapshot(
         step = steps[-1]
     if step not in steps:
         raise UserError(f"--step {step} is not in {path}; it holds steps {steps[0]}..{steps[-1]}")
-    problem = vulkan_problem()
-    if problem:
-        raise SnapshotUnavailable(f"wag snapshot renders with Vulkan, but {problem}")
+    return step
+
+
+def _viewer_command(path: Path, port: int, width: int, height: int) -> list[str]:
+    """The headless viewer on ``port`` (this machine only), loading ``path``."""
+    return [
+        str(rerun_executable()),
+        "--headless",
+        "--hide-welcome-screen",
+        "--bind",
+        "127.0.0.1",
+        "--port",
+        str(port),
+        "--window-size",
+        f"{width}x{height}",
+        "--threads",
+        "2",
+        str(path),
+    ]
+
+
+def _headless_png(path: Path, step: int, width: int, height: int, timeout_s: float) -> bytes:
+    """A PNG of the viewer at ``step``, from a headless viewer started for it and stopped after;
+    a failure is :class:`SnapshotUnavailable` with the end of the viewer's log."""
+    import subprocess
+    import tempfile
+    import time
+
+    from rerun.experimental import ViewerClient
+
     port = _free_port()
     with tempfile.TemporaryFile("w+") as log:
         proc = subprocess.Popen(
-            [
-                str(rerun_executable()),
-                "--headless",
-                "--hide-welcome-screen",
-                "--bind",
-                "127.0.0.1",
-                "--port",
-                str(port),
-                "--window-size",
-                f"{width}x{height}",
-                "--threads",
-                "2",
-                str(path),
-            ],
+            _viewer_command(path, port, width, height),
             stdin=subprocess.DEVNULL,
             stdout=log,
             stderr=subprocess.STDOUT,
@@ -202,7 +221,7 @@ def snapshot(
             preexec_fn=_die_with_parent,
         )
         try:
-            png = _render(ViewerClient, proc, port, step, time.monotonic() + timeout_s)
+            return _render(ViewerClient, proc, port, step, time.monotonic() + timeout_s)
         except Exception as exc:
             log.seek(0)
             tail = "\n".join(log.read().splitlines()[-15:])
@@ -216,6 +235,10 @@ def snapshot(
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+def _write_png(png: bytes, out_png: str | Path, width: int, height: int) -> None:
+    """``png`` brought to ``width`` x ``height`` (HiDPI scale factors) and written atomically."""
     import io
 
     from PIL import Image
@@ -225,7 +248,6 @@ def snapshot(
         img = img.resize((width, height), Image.Resampling.LANCZOS)
     with atomic_path(out_png, suffix=".png") as tmp:
         img.save(tmp, format="PNG")
-    return Path(out_png)
 
 
 def _render(client_cls: Any, proc: Any, port: int, step: int, deadline: float) -> bytes:
