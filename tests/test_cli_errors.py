@@ -308,3 +308,48 @@ def test_reused_runs_are_counted_from_the_outcomes():
     assert _made_and_reused(outcomes(False, True, False)) == "1 run made, 2 reused"
     assert _made_and_reused(outcomes(True, True)) == "2 runs made"
     assert _made_and_reused(outcomes(False)) == "1 run reused"
+
+
+def _parsers(parser, path=()):
+    """Every (command path, parser) under ``parser``: sub-commands and their actions."""
+    import argparse
+
+    yield path, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _parsers(sub, (*path, name))
+
+
+QUIET = ("-q", "--quiet", "--no-progress")
+
+
+def test_every_command_with_progress_takes_every_spelling_of_quiet():
+    """One option, three spellings: ``-q/--quiet`` (documented) and ``--no-progress`` (its alias)
+    are the same argument wherever a command takes one of them (a command keeps its ``dest``)."""
+    found = {}
+    for path, p in _parsers(build_parser()):
+        actions = {p._option_string_actions[s] for s in QUIET if s in p._option_string_actions}
+        if not actions:
+            continue
+        assert len(actions) == 1, f"wag {' '.join(path)}: the spellings are different options"
+        action = actions.pop()
+        assert set(QUIET) <= set(action.option_strings), (path, action.option_strings)
+        assert action.nargs == 0 and action.const is True and action.default is False, path
+        found[" ".join(path)] = action.dest
+    expected = {
+        **dict.fromkeys(["train", "eval-retrieval", "eval-styles", "embed"], "no_progress"),
+        **dict.fromkeys(["data fetch-tiles", "data fetch-panoramas"], "no_progress"),
+        **dict.fromkeys(["run", "demo", "diagnose", "offsets", "sensitivity"], "quiet"),
+        **dict.fromkeys(["localize", "world export-drive"], "quiet"),
+    }
+    assert found == expected
+    for argv, dest in (
+        (["train", "tiny"], "no_progress"),
+        (["run", "singapore"], "quiet"),
+        (["data", "fetch-tiles", "chicago"], "no_progress"),
+    ):
+        parser = build_parser([argv[0]])
+        assert getattr(parser.parse_args(argv), dest) is False
+        for spelling in QUIET:
+            assert getattr(parser.parse_args([*argv, spelling]), dest) is True, (argv, spelling)

@@ -1,5 +1,5 @@
-"""The ``wag`` command. One entry point; each feature package's ``cli`` module registers its
-sub-commands.
+"""The ``wag`` command. One entry point; each module of this package registers one group of
+sub-commands (``wag.cli.nn``: train, eval-retrieval, eval-styles, embed; ...).
 
 :data:`COMMANDS` lists every sub-command with the module that registers it and its line in
 ``wag --help``. A module exposes ``register(subparsers)``, which adds its sub-parsers and sets
@@ -59,19 +59,19 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "the main job: Singapore and Chicago C-1, WAG vs the baseline, one seed",
     ),
     "diagnose": (
-        "wag.cli.experiments",
+        "wag.cli.studies",
         "what generalises: true-tile rank, z and look-alikes along the routes of unseen worlds",
     ),
     "offsets": (
-        "wag.cli.experiments",
+        "wag.cli.studies",
         "how sharply the similarity peaks at the agent: crops at offsets (toward a fine stage)",
     ),
     "fit-measurement": (
-        "wag.cli.experiments",
+        "wag.cli.studies",
         "fit the measurement models of checkpoints on validation pairs",
     ),
     "sensitivity": (
-        "wag.cli.experiments",
+        "wag.cli.studies",
         "sweep sigma (Eq. 4) and beta (Eq. 3) on unseen worlds: shape or tuning?",
     ),
     "localize": (
@@ -90,6 +90,15 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "figures": ("wag.cli.figures", "write every figure and table of the paper as PNG / Markdown"),
 }
+
+
+def add_quiet_option(
+    p: argparse.ArgumentParser, dest: str = "quiet", help: str = "no progress bars"
+) -> None:
+    """``-q/--quiet``, the one documented spelling of "no progress bars", with ``--no-progress``
+    as its alias (every command that shows progress takes both); ``dest`` keeps each
+    handler's name for it (``quiet`` or ``no_progress``)."""
+    p.add_argument("-q", "--quiet", "--no-progress", dest=dest, action="store_true", help=help)
 
 
 class _Registry:

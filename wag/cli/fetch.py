@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from wag.cli import add_quiet_option
 from wag.data.fetch import DEFAULT_BASE_URL, ApiClient, FetchError, RetryPolicy, read_key
 from wag.data.fetch_pano import fetch_route, read_route_file, resample_route
 from wag.data.fetch_tiles import fetch_tiles, plan_area
@@ -60,7 +61,7 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="first back-off in seconds, doubling (default 1)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the back-off jitter")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_quiet_option(p, "no_progress", "no progress bar")
 
 
 def register(dsub: argparse._SubParsersAction) -> None:

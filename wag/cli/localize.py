@@ -10,6 +10,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from wag.cli import add_quiet_option
 from wag.config import add_set_option, parse_overrides
 from wag.errors import UserError, check_writable_dir
 from wag.localizer.drive import MAX_STEP_M
@@ -109,7 +110,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="torch threads (default 1: a step's tensors are small, and on a busy 2-core "
         "machine two threads spin against each other; benchmarks/bench_localize.py)",
     )
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    add_quiet_option(p, help="no progress bar")
     p.set_defaults(func=cmd_localize)
 
 
@@ -227,19 +228,15 @@ def _localize(
     seed: int,
     checkpoint: str,
 ) -> int:
-    from wag.io import partial_path
+    """The checked drive through a :class:`wag.localizer.Localizer` on the tile database: the
+    run's files under ``out``, one line of settings, then the result and the outputs."""
     from wag.localizer.localizer import Localizer
     from wag.localizer.run import drive_paths, run_drive
     from wag.tiles.cache import CHUNK
 
     paths = drive_paths(out, args.system, seed)
     url = live_url(args)
-    sinks = []
-    if args.rerun:
-        from wag.rerun_log import RerunLogger
-
-        flush = 1 if url else 16  # a viewer wants each step as it comes
-        sinks.append(RerunLogger(partial_path(paths["rrd"]), flush_every=flush, live_url=url))
+    sinks = _sinks(args.rerun, paths, url)
     stale = None if args.rerun else paths.pop("rrd")  # an earlier run's, removed on success
     t0 = time.perf_counter()
     loc = Localizer.from_files(
@@ -271,8 +268,30 @@ def _localize(
     )
     if stale is not None:
         stale.unlink(missing_ok=True)
+    _print_result(summary, time.perf_counter() - t0)
+    print("outputs: " + "  ".join(str(p) for p in paths.values()))
+    for sink in sinks:
+        if sink.live_error:
+            print(f"the live viewer stopped taking data ({sink.live_error}); the .rrd is whole")
+    return 0
+
+
+def _sinks(rerun: bool, paths: dict, url: str | None) -> list:
+    """The step callbacks of the drive: a :class:`wag.rerun_log.RerunLogger` writing the run's
+    ``.rrd`` (under its partial name until the run is whole) and streaming to ``url`` if given,
+    or none (``--no-rerun``)."""
+    if not rerun:
+        return []
+    from wag.io import partial_path
+    from wag.rerun_log import RerunLogger
+
+    flush = 1 if url else 16  # a viewer wants each step as it comes
+    return [RerunLogger(partial_path(paths["rrd"]), flush_every=flush, live_url=url)]
+
+
+def _print_result(summary: dict, took: float) -> None:
+    """The final estimate (with the errors when the drive has its truth) and the time per step."""
     m = summary["metrics"]
-    took = time.perf_counter() - t0
     line = f"final estimate {m['final_estimate_xy'][0]:.1f}, {m['final_estimate_xy'][1]:.1f} m"
     if "final_estimate_latlon" in m:
         line += " (lat {:.6f}, lon {:.6f})".format(*m["final_estimate_latlon"])
@@ -284,8 +303,3 @@ def _localize(
     t = summary["timings_s"]
     sim, filt = 1e3 * t["similarity_per_step_median"], 1e3 * t["filter_per_step_median"]
     print(f"{line}  ({took:.1f} s; per step: similarity {sim:.1f} ms, filter {filt:.1f} ms)")
-    print("outputs: " + "  ".join(str(p) for p in paths.values()))
-    for sink in sinks:
-        if sink.live_error:
-            print(f"the live viewer stopped taking data ({sink.live_error}); the .rrd is whole")
-    return 0

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+from wag.cli import add_quiet_option
 from wag.config import add_set_option, load_yaml, parse_overrides
 from wag.errors import (
     UserError,
@@ -66,7 +67,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--val-seeds", default=None, help="validation world seeds of each style (default 1900)"
     )
-    p.add_argument("--no-progress", action="store_true")
+    add_quiet_option(p, "no_progress")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("eval-retrieval")
@@ -102,14 +103,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="also print mean own-tile and best-tile similarities and the share of far top-1 "
         "misses",
     )
-    p.add_argument("--no-progress", action="store_true")
+    add_quiet_option(p, "no_progress")
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser(
         "eval-styles",
-        description="Recall@k of checkpoints on the test region of every city style's unseen world "
-        "(seed 0) and on Singapore: VIGOR's same-area cells (a style the network trained on) and "
-        "cross-area cells (the others), positives and semi-positives (wag.studies.vigor_protocols).",
+        description="Recall@k of checkpoints on the test region of every city style's unseen "
+        "world (seed 0) and on Singapore: VIGOR's same-area cells (a style the network trained "
+        "on) and cross-area cells (the others), positives and semi-positives "
+        "(wag.studies.vigor_protocols).",
     )
     p.add_argument("ckpt", nargs="+", help="checkpoint names or paths")
     p.add_argument(
@@ -122,7 +124,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--query-seed", type=int, default=0)
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
     p.add_argument("--markdown", default=None, help="also write the table to this .md file")
-    p.add_argument("--no-progress", action="store_true")
+    add_quiet_option(p, "no_progress")
     p.set_defaults(func=cmd_eval_styles)
 
     p = sub.add_parser("embed")
@@ -150,7 +152,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--no-map", action="store_true", help="with --out: do not store the map in the database"
     )
-    p.add_argument("--no-progress", action="store_true")
+    add_quiet_option(p, "no_progress")
     from wag.distributed.cluster import add_ray_options
 
     add_ray_options(p, "embed the tiles with Ray Data, one network per actor (GPUs if any)")
@@ -260,21 +262,16 @@ def _labels(names: list[str]) -> list[str]:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from wag.nn.checkpoint import load_checkpoint
-    from wag.nn.evaluate import FAR_TILES, evaluate_networks, miss_breakdown
+    from wag.nn.evaluate import evaluate_networks, miss_breakdown
     from wag.retrieval import format_table
 
     if args.queries < 1:
         raise UserError(f"--queries {args.queries}: must be at least 1 (queries of each kind)")
     if args.json:
         check_writable_file(args.json, "--json")
-    from wag.nn.unseen import ALLOW_HINT, seen_world_message
-
     models = {name: load_checkpoint(name) for name in args.ckpt}  # every one checked first
     if not args.world.startswith(("real:", "vigor:")):
-        for name, (_, meta) in models.items():
-            msg = seen_world_message(name, meta, args.world, args.seed)
-            if msg is not None and not args.allow_train_world:
-                raise UserError(f"{msg}; {ALLOW_HINT}")
+        _check_unseen_world(models, args.world, args.seed, args.allow_train_world)
     world = _load_world(args.world, args.seed, args.difficulty, args.capture_seed)
     labels = _labels([str(n) for n in args.ckpt])
     evaluated = evaluate_networks(
@@ -298,17 +295,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     )
     print(format_table(results))
     if breakdown:
-        w = max([12, *(len(n) for n in breakdown)])
-        print(
-            f"\n{'network':<{w}} {'queries':<14} {'sim own':>8} {'sim best':>8} "
-            f"{f'misses >= {FAR_TILES} tiles':>18}"
-        )
-        for net, by in breakdown.items():
-            for kind, b in by.items():
-                print(
-                    f"{net:<{w}} {kind:<14} {b['sim_true']:8.3f} {b['sim_max']:8.3f} "
-                    f"{100 * b['far_miss_share']:17.1f}%"
-                )
+        _print_breakdown(breakdown)
     if args.json:
         from wag.io import write_json
 
@@ -320,6 +307,35 @@ def cmd_eval(args: argparse.Namespace) -> int:
             },
         )
     return 0
+
+
+def _check_unseen_world(models: dict, world: str, seed: int, allow_train_world: bool) -> None:
+    """No network of ``models`` (name -> (model, meta)) was trained or validated in the world
+    ``world`` seed ``seed``, unless ``--allow-train-world`` (a :class:`UserError` says which)."""
+    from wag.nn.unseen import ALLOW_HINT, seen_world_message
+
+    for name, (_, meta) in models.items():
+        msg = seen_world_message(name, meta, world, seed)
+        if msg is not None and not allow_train_world:
+            raise UserError(f"{msg}; {ALLOW_HINT}")
+
+
+def _print_breakdown(breakdown: dict) -> None:
+    """The ``--breakdown`` table: per network and query kind, the mean similarity of the own and
+    of the best tile and the share of top-1 misses far from the truth."""
+    from wag.nn.evaluate import FAR_TILES
+
+    w = max([12, *(len(n) for n in breakdown)])
+    print(
+        f"\n{'network':<{w}} {'queries':<14} {'sim own':>8} {'sim best':>8} "
+        f"{f'misses >= {FAR_TILES} tiles':>18}"
+    )
+    for net, by in breakdown.items():
+        for kind, b in by.items():
+            print(
+                f"{net:<{w}} {kind:<14} {b['sim_true']:8.3f} {b['sim_max']:8.3f} "
+                f"{100 * b['far_miss_share']:17.1f}%"
+            )
 
 
 def cmd_eval_styles(args: argparse.Namespace) -> int:
@@ -367,7 +383,6 @@ def cmd_eval_styles(args: argparse.Namespace) -> int:
 def cmd_embed(args: argparse.Namespace) -> int:
     from wag.distributed.cluster import ray_settings
     from wag.nn.checkpoint import load_checkpoint
-    from wag.nn.embed import embed_tiles
 
     if args.batch < 1:
         raise UserError(f"--batch {args.batch}: must be at least 1")
@@ -377,14 +392,7 @@ def cmd_embed(args: argparse.Namespace) -> int:
     if ray is not None and (args.route is not None or args.out):
         raise UserError("--ray embeds the tile cache; drop --route/--out (run those without it)")
     if args.out:
-        check_writable_file(args.out, "--out")
-        if args.route is None and Path(args.out).suffix != ".npz":
-            raise UserError(f"--out {args.out}: a tile database is an .npz file, e.g. tiles.npz")
-        if args.cache_dir:
-            raise UserError(
-                "--out and --cache-dir: a tile database is built through the experiments' "
-                "cache under the data root; drop --cache-dir"
-            )
+        _check_embed_out(args)
     world = _load_world(args.world, args.seed, args.difficulty)
     model, meta = load_checkpoint(args.ckpt)
     if args.cache_dir:
@@ -395,10 +403,32 @@ def cmd_embed(args: argparse.Namespace) -> int:
         return _embed_route(args, world, model)
     if args.out:
         return _embed_database(args, world)
+    return _embed_tile_cache(args, world, model, ray)
+
+
+def _check_embed_out(args: argparse.Namespace) -> None:
+    """``--out`` can be written, is an ``.npz`` for a tile database, and comes without
+    ``--cache-dir``."""
+    check_writable_file(args.out, "--out")
+    if args.route is None and Path(args.out).suffix != ".npz":
+        raise UserError(f"--out {args.out}: a tile database is an .npz file, e.g. tiles.npz")
+    if args.cache_dir:
+        raise UserError(
+            "--out and --cache-dir: a tile database is built through the experiments' "
+            "cache under the data root; drop --cache-dir"
+        )
+
+
+def _embed_tile_cache(args: argparse.Namespace, world, model, ray: dict | None) -> int:
+    """``wag embed WORLD CKPT [--cache-dir DIR] [--ray]``: every tile embedded into a cache
+    folder of its own, or the experiments' tile cache (which ``wag run`` and ``wag localize``
+    then reuse); prints the facts of the embeddings as JSON."""
+    from wag.nn.embed import embed_tiles
+
     size = model.config.aerial_px
     runner = None
     if ray is not None:
-        from wag.distributed.tiles import tile_runners
+        from wag.distributed.cluster import tile_runners
 
         runner = tile_runners(
             ray["address"], ray["num_cpus"], args.workers, args.batch, timeout_s=ray["timeout_s"]

@@ -1,7 +1,7 @@
 """``wag replay FILE.rrd [--web]`` and ``wag snapshot FILE.rrd --step N -o shot.png``.
 
-Registered by :mod:`wag.cli`; this package (and with it rerun) is imported only when one of these
-commands runs, so the rest of the ``wag`` command starts fast.
+Registered by :mod:`wag.cli`; :mod:`wag.rerun_log` (and with it rerun) is imported only when one
+of these commands runs, so the rest of the ``wag`` command starts fast.
 """
 
 from __future__ import annotations

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from wag.cli import add_quiet_option
 from wag.config import add_set_option
 from wag.errors import UserError, check_writable_file, is_user_error
 from wag.world.config import PRESETS
@@ -77,7 +78,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="north-aligned panoramas, or each rolled to a random heading written in "
         "heading_deg (default north)",
     )
-    q.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    add_quiet_option(q, help="no progress bar")
     q.set_defaults(func=cmd_export_drive)
     p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
 
