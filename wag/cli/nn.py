@@ -1,4 +1,5 @@
-"""``wag train CONFIG``, ``wag eval-retrieval CKPT``, ``wag embed WORLD CKPT [--out TILES.npz]``."""
+"""``wag train CONFIG``, ``wag eval-retrieval CKPT``, ``wag eval-styles CKPT`` and
+``wag embed WORLD CKPT [--out TILES.npz]``: the Siamese network from the command line."""
 
 from __future__ import annotations
 
