@@ -141,6 +141,25 @@ def read_drive(folder: str | Path, max_step_m: float = MAX_STEP_M) -> Drive:
     line (missing or unlisted images, an image outside the folder, non-numeric cells, a step
     longer than ``max_step_m`` metres, missing columns, an empty folder, a bad ``drive.json``)."""
     folder = Path(folder)
+    csv_path = _csv_of(folder)
+    rows, lines, columns = _read_rows(csv_path)
+    images = _image_paths(rows, lines, csv_path, folder)
+    _check_listed(images, lines, csv_path, folder)
+    cells = _Cells(rows, lines, csv_path)
+    odo = _odometry(cells, columns, max_step_m)
+    heading = cells.numbers("heading_deg") if "heading_deg" in columns else None
+    latlon = _latlon(cells) if "lat" in columns else None
+    true_xy = (
+        np.stack([cells.numbers("true_x_m"), cells.numbers("true_y_m")], axis=1)
+        if "true_x_m" in columns
+        else None
+    )
+    return Drive(folder, images, lines, odo, heading, latlon, true_xy, _read_meta(folder))
+
+
+def _csv_of(folder: Path) -> Path:
+    """The folder's ``drive.csv``, or a :class:`UserError` for a missing or empty folder or one
+    without it."""
     if not folder.is_dir():
         raise UserError(f"drive {folder}: no such folder")
     csv_path = folder / CSV_NAME
@@ -154,7 +173,14 @@ def read_drive(folder: str | Path, max_step_m: float = MAX_STEP_M) -> Drive:
             f"drive {folder}: no {CSV_NAME}; list the panoramas in it (columns "
             "image,dx_m,dy_m[,heading_deg][,lat,lon] or image,x_m,y_m,...)"
         )
-    rows, lines, columns = _read_rows(csv_path)
+    return csv_path
+
+
+def _image_paths(
+    rows: list[dict[str, str]], lines: list[int], csv_path: Path, folder: Path
+) -> list[Path]:
+    """Each row's image: a file of the folder (a name relative to it, without ``..``) that PIL
+    can open."""
     images = []
     for row, line in zip(rows, lines, strict=True):
         name = row["image"].strip()
@@ -170,6 +196,11 @@ def read_drive(folder: str | Path, max_step_m: float = MAX_STEP_M) -> Drive:
             raise UserError(f"{csv_path}:{line}: image {name}: no such file in {folder}")
         probe_image(path, f"{csv_path}:{line}: ")
         images.append(path)
+    return images
+
+
+def _check_listed(images: list[Path], lines: list[int], csv_path: Path, folder: Path) -> None:
+    """A :class:`UserError` unless every image of the folder is listed, and listed once."""
     seen: dict[Path, int] = {}
     for path, line in zip(images, lines, strict=True):
         if path in seen:
@@ -184,15 +215,27 @@ def read_drive(folder: str | Path, max_step_m: float = MAX_STEP_M) -> Drive:
         if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file() and p not in seen
     )
     if unlisted:
+        n = len(images)
         raise UserError(
-            f"{csv_path} has {len(rows)} rows but {folder} holds {len(rows) + len(unlisted)} "
+            f"{csv_path} has {n} rows but {folder} holds {n + len(unlisted)} "
             f"images: {', '.join(unlisted[:3])}{' ...' if len(unlisted) > 3 else ''} not "
             "listed; list every panorama once, or move the others out"
         )
 
-    def numbers(name: str, first_may_be_empty: bool = False) -> np.ndarray:
-        out = np.empty(len(rows), dtype=np.float64)
-        for k, (row, line) in enumerate(zip(rows, lines, strict=True)):
+
+@dataclass(frozen=True)
+class _Cells:
+    """The rows of a ``drive.csv`` (and their line numbers), read as numbers column by column."""
+
+    rows: list[dict[str, str]]
+    lines: list[int]
+    csv_path: Path
+
+    def numbers(self, name: str, first_may_be_empty: bool = False) -> np.ndarray:
+        """Column ``name`` as float64, or a :class:`UserError` naming the first cell that is not
+        a finite number (with ``first_may_be_empty``, an empty first cell reads 0)."""
+        out = np.empty(len(self.rows), dtype=np.float64)
+        for k, (row, line) in enumerate(zip(self.rows, self.lines, strict=True)):
             cell = row[name].strip()
             if first_may_be_empty and k == 0 and cell == "":
                 out[k] = 0.0
@@ -203,41 +246,43 @@ def read_drive(folder: str | Path, max_step_m: float = MAX_STEP_M) -> Drive:
                 out[k] = math.nan
             if not math.isfinite(out[k]):
                 raise UserError(
-                    f"{csv_path}:{line}: {name}={cell!r} is not a number; give a finite "
+                    f"{self.csv_path}:{line}: {name}={cell!r} is not a number; give a finite "
                     f"number{' (metres)' if name.endswith('_m') else ''}"
                 )
         return out
 
+
+def _odometry(cells: _Cells, columns: list[str], max_step_m: float) -> np.ndarray:
+    """The ``(T - 1, 2)`` displacements from ``dx_m,dy_m`` or the differences of ``x_m,y_m``;
+    a :class:`UserError` for a step longer than ``max_step_m``."""
     if "dx_m" in columns:
-        odo = np.stack([numbers("dx_m", True), numbers("dy_m", True)], axis=1)[1:]
+        odo = np.stack([cells.numbers("dx_m", True), cells.numbers("dy_m", True)], axis=1)[1:]
     else:
-        pos = np.stack([numbers("x_m"), numbers("y_m")], axis=1)
+        pos = np.stack([cells.numbers("x_m"), cells.numbers("y_m")], axis=1)
         with np.errstate(over="ignore"):  # an infinite step is refused below
             odo = np.diff(pos, axis=0)
     k = long_step(odo, max_step_m)
     if k is not None:
         form = "dx_m,dy_m" if "dx_m" in columns else "x_m,y_m from the previous row"
         raise UserError(
-            f"{csv_path}:{lines[k + 1]}: the odometry ({form}) moves {np.hypot(*odo[k]):.3g} m "
-            f"in one step, more than --max-step-m {max_step_m:g}; give metres, or raise "
-            "--max-step-m"
+            f"{cells.csv_path}:{cells.lines[k + 1]}: the odometry ({form}) moves "
+            f"{np.hypot(*odo[k]):.3g} m in one step, more than --max-step-m {max_step_m:g}; "
+            "give metres, or raise --max-step-m"
         )
-    heading = numbers("heading_deg") if "heading_deg" in columns else None
-    latlon = np.stack([numbers("lat"), numbers("lon")], axis=1) if "lat" in columns else None
-    if latlon is not None:
-        bad = np.flatnonzero((np.abs(latlon[:, 0]) > 90) | (np.abs(latlon[:, 1]) > 180))
-        if bad.size:
-            k = int(bad[0])
-            raise UserError(
-                f"{csv_path}:{lines[k]}: lat={latlon[k, 0]:g}, lon={latlon[k, 1]:g} is not a "
-                "position on Earth (lat in [-90, 90], lon in [-180, 180] degrees)"
-            )
-    true_xy = (
-        np.stack([numbers("true_x_m"), numbers("true_y_m")], axis=1)
-        if "true_x_m" in columns
-        else None
-    )
-    return Drive(folder, images, lines, odo, heading, latlon, true_xy, _read_meta(folder))
+    return odo
+
+
+def _latlon(cells: _Cells) -> np.ndarray:
+    """The ``(T, 2)`` ``lat,lon`` truth, or a :class:`UserError` for a position not on Earth."""
+    latlon = np.stack([cells.numbers("lat"), cells.numbers("lon")], axis=1)
+    bad = np.flatnonzero((np.abs(latlon[:, 0]) > 90) | (np.abs(latlon[:, 1]) > 180))
+    if bad.size:
+        k = int(bad[0])
+        raise UserError(
+            f"{cells.csv_path}:{cells.lines[k]}: lat={latlon[k, 0]:g}, lon={latlon[k, 1]:g} is "
+            "not a position on Earth (lat in [-90, 90], lon in [-180, 180] degrees)"
+        )
+    return latlon
 
 
 def _read_rows(csv_path: Path) -> tuple[list[dict[str, str]], list[int], list[str]]:

@@ -46,11 +46,11 @@ class Localizer:
     """Street-to-satellite localisation of a moving agent, one panorama at a time.
 
     Args:
-        database: the tile database (:func:`wag.localizer.load_tile_database`).
+        database: the tile database (:func:`wag.tiles.database.load_tile_database`).
         model: the Siamese network that made it (its ground branch embeds the panoramas), or
             ``None`` to step with ready embeddings only (``step(embedding=...)``).
         conf: a resolved run configuration (:func:`wag.system.presets.make_config`).
-        measurement: the measurement model (:func:`wag.experiments.inputs.make_measurement`).
+        measurement: the measurement model (:func:`wag.system.fits.make_measurement`).
         rng: the filter's generator.
         prior: what is known of the start (default: :meth:`Prior.uniform`, the whole map).
         callbacks: step callbacks (:class:`wag.filter.record.StepCallback`, e.g.
@@ -126,33 +126,16 @@ class Localizer:
         one thread embeds a panorama in 3 ms where two take 140 ms, spinning against each other
         (``benchmarks/bench_localize.py``)."""
         if threads is not None:
-            if not (is_integer(threads) and threads >= 1):
-                raise UserError(f"threads={threads!r}: must be a whole number >= 1, or None")
-            torch.set_num_threads(int(threads))
+            _set_threads(threads)
         db = load_tile_database(tiles)
         over = dict(overrides or {})
         over["system"] = {**(over.get("system") or {}), "checkpoint": str(checkpoint)}
         conf = make_config(preset, system, over)
         model, ck_meta = checkpoint_for(str(checkpoint))
-        if ck_meta["sha256"] != db.checkpoint_sha256:
-            made = db.meta["checkpoint"].get("name")
-            raise TileDatabaseError(
-                f"tile database {tiles} was embedded by checkpoint {made!r} (sha256 "
-                f"{db.checkpoint_sha256[:16]}), not by {str(checkpoint)!r} (sha256 "
-                f"{ck_meta['sha256'][:16]}); pass the checkpoint that made it, or embed again "
-                f"with `wag embed WORLD {checkpoint} --out {tiles}`"
-            )
+        _check_made_by(db, tiles, checkpoint, ck_meta["sha256"])
         measurement, meas_info = make_measurement(conf["system"], progress)
         name = run_name or preset
-        facts = {
-            "experiment": name,
-            "system": system,
-            "seed": int(seed),
-            "config": conf,
-            "map_image": lambda: db.map_image,
-            "measurement": meas_info,
-            "tile_database": {k: db.meta[k] for k in ("world", "checkpoint", "n_tiles", "dim")},
-        }
+        facts = _facts(db, name, system, seed, conf, meas_info)
         return cls(
             db,
             model,
@@ -211,8 +194,26 @@ class Localizer:
             raise RuntimeError("this Localizer is closed; make a new one")
         if (panorama is None) == (embedding is None):
             raise ValueError("give exactly one of panorama= and embedding=")
-        t0 = time.perf_counter()
         extra = dict(extra or {})
+        q, timing_s = self._query(panorama, heading_deg, embedding, extra)
+        odo = self._odometry(odometry_xy)
+        truth = None if truth_xy is None else np.asarray(truth_xy, dtype=np.float64).reshape(2)
+        if self.t == 0:
+            self.tracker.start(self.meta)
+        out = self.tracker.step(q, odo, truth, extra)
+        self.t += 1
+        return self._estimate(out, timing_s)
+
+    def _query(
+        self,
+        panorama: Any,
+        heading_deg: float | None,
+        embedding: np.ndarray | None,
+        extra: dict[str, Any],
+    ) -> tuple[np.ndarray, dict[str, float]]:
+        """The step's ``(D,)`` query (the panorama prepared and embedded, the prepared image put
+        in ``extra``; or the given embedding) and the seconds of ``prepare`` and ``embed``."""
+        t0 = time.perf_counter()
         if panorama is not None:
             image = self.prepare(panorama, heading_deg)
             t1 = time.perf_counter()
@@ -222,6 +223,11 @@ class Localizer:
             t1 = t0
             q = np.asarray(embedding, dtype=np.float32)
         t2 = time.perf_counter()
+        return q, {"prepare": t1 - t0, "embed": t2 - t1}
+
+    def _odometry(self, odometry_xy: Any) -> np.ndarray | None:
+        """The step's ``(2,)`` float64 odometry, checked (finite, at most :attr:`max_step_m`);
+        ``None`` at the first step or without one."""
         odo = None
         if self.t > 0 and odometry_xy is not None:
             odo = np.asarray(odometry_xy, dtype=np.float64).reshape(-1)
@@ -236,18 +242,17 @@ class Localizer:
                     f"max_step_m={self.max_step_m:g}; give metres since the previous step, or "
                     "raise max_step_m"
                 )
-        truth = None if truth_xy is None else np.asarray(truth_xy, dtype=np.float64).reshape(2)
-        if self.t == 0:
-            self.tracker.start(self.meta)
-        out = self.tracker.step(q, odo, truth, extra)
-        self.t += 1
+        return odo
+
+    def _estimate(self, out: Any, timing_s: dict[str, float]) -> Estimate:
+        """The :class:`Estimate` of the tracker's step ``out``, with every stage's seconds
+        (``timing_s`` has the query's)."""
         t3 = time.perf_counter()
         t_now = self.filter.t  # a grid filter's record is a view of its buffers until then
         valid = None if self.filter.copy_records else (lambda: self.filter.t == t_now)
         est = make_estimate(out.record, self.grid.tile_m, self.frame, self.converged_mass, valid)
         est.timing_s = {
-            "prepare": t1 - t0,
-            "embed": t2 - t1,
+            **timing_s,
             "similarity": out.similarity_s,
             "filter": float(out.record.timing_s.get("filter", np.nan)),
             "callbacks": out.callbacks_s,
@@ -267,3 +272,46 @@ class Localizer:
 
     def __exit__(self, exc_type: Any, exc: BaseException | None, tb: Any) -> None:
         self.close(exc)
+
+
+def _set_threads(threads: Any) -> None:
+    """torch's (process-wide) thread count, ``threads`` a whole number >= 1."""
+    if not (is_integer(threads) and threads >= 1):
+        raise UserError(f"threads={threads!r}: must be a whole number >= 1, or None")
+    torch.set_num_threads(int(threads))
+
+
+def _check_made_by(
+    db: TileDatabase, tiles: str | Path, checkpoint: str | Path, sha256: str
+) -> None:
+    """A :class:`~wag.tiles.database.TileDatabaseError` unless the checkpoint of file sha256
+    ``sha256`` embedded the tile database ``db`` (read from ``tiles``)."""
+    if sha256 != db.checkpoint_sha256:
+        made = db.meta["checkpoint"].get("name")
+        raise TileDatabaseError(
+            f"tile database {tiles} was embedded by checkpoint {made!r} (sha256 "
+            f"{db.checkpoint_sha256[:16]}), not by {str(checkpoint)!r} (sha256 "
+            f"{sha256[:16]}); pass the checkpoint that made it, or embed again "
+            f"with `wag embed WORLD {checkpoint} --out {tiles}`"
+        )
+
+
+def _facts(
+    db: TileDatabase,
+    name: str,
+    system: str,
+    seed: int,
+    conf: dict[str, Any],
+    meas_info: dict[str, Any],
+) -> dict[str, Any]:
+    """What the callbacks' ``start`` receives of a localiser from files: the run's name, system
+    and seed, its configuration, the map, the measurement model and the tile database."""
+    return {
+        "experiment": name,
+        "system": system,
+        "seed": int(seed),
+        "config": conf,
+        "map_image": lambda: db.map_image,
+        "measurement": meas_info,
+        "tile_database": {k: db.meta[k] for k in ("world", "checkpoint", "n_tiles", "dim")},
+    }

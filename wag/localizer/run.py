@@ -2,14 +2,14 @@
 table, the summary and the Rerun recording, as ``wag run`` writes them.
 
 Outputs under ``out_dir`` (:func:`drive_paths`): ``<system>-seed<k>.parquet`` (the experiments'
-per-step table, :data:`wag.experiments.loop.STEP_COLUMNS`, then the seconds of the drive's own
+per-step table, :data:`wag.filter.steps.STEP_COLUMNS`, then the seconds of the drive's own
 stages: ``t_decode_s``, ``t_prepare_s``, ``t_embed_s``, ``t_callbacks_s``), ``.json`` (the
 summary) and ``.rrd``. The recording is streamed to ``<system>-seed<k>.partial.rrd`` while the
 drive plays (a stopped drive leaves a valid recording of its steps there) and moved into place,
 with the table, at the end; the summary is written last.
 
 Embedding: the panoramas are embedded ``batch`` at a time (default
-:data:`wag.experiments.inputs.CHUNK`, the experiments' chunks: a drive exported from a route then
+:data:`wag.tiles.cache.CHUNK`, the experiments' chunks: a drive exported from a route then
 gives ``wag run``'s numbers bit for bit), or one by one at their step with ``batch=1``, through
 :meth:`Localizer.step(panorama=...) <wag.localizer.Localizer.step>` as a robot would (the
 embeddings then differ from batched ones by float rounding, about 1e-7).
@@ -37,7 +37,7 @@ from wag.version import versions
 
 #: Widest ``ground/panorama_view`` logged (the drive's own image, for people), pixels.
 VIEW_MAX_W = 512
-#: The drive's own stages, in the table after :data:`STEP_COLUMNS`.
+#: The drive's own stages, in the table after :data:`wag.filter.steps.STEP_COLUMNS`.
 STAGE_COLUMNS = ("t_decode_s", "t_prepare_s", "t_embed_s", "t_callbacks_s")
 
 
@@ -88,68 +88,26 @@ def run_drive(
         raise UserError(f"--batch {batch}: must be at least 1")
     n = len(drive)
     truth = drive.truth(loc.frame)
-    heading = drive.heading_deg
     dist = np.concatenate([[0.0], np.cumsum(np.hypot(*drive.odometry_xy.T))])
     net_h, net_w = loc.pano_hw  # a JPEG is decoded no larger than the network and view need
     decode_hw = (net_h, max(net_w, VIEW_MAX_W)) if views else (net_h, net_w)
-    records, sim_s, true_sim, true_rank = [], [], [], []
-    stages = {c: np.zeros(n) for c in STAGE_COLUMNS}
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=n, desc=f"localize {drive.name}", unit="step")
+    log = _StepLog(n)
+    bar = _drive_bar(drive, n) if progress else None
     t_start = time.perf_counter()
     error: BaseException | None = None
     try:
         for start in range(0, n, batch):
             ts = range(start, min(n, start + batch))
-            images, prepared = [], []
-            for t in ts:
-                t0 = time.perf_counter()
-                images.append(read_image(drive.images[t], drive.where(t), decode_hw))
-                t1 = time.perf_counter()
-                h = None if heading is None else float(heading[t])
-                try:
-                    prepared.append(loc.prepare(images[-1], h) if batch > 1 else None)
-                except ValueError as exc:
-                    raise UserError(
-                        f"{drive.where(t)}image {drive.images[t].name}: {exc}"
-                    ) from None
-                stages["t_decode_s"][t] = t1 - t0
-                stages["t_prepare_s"][t] = time.perf_counter() - t1
-            queries = None
-            if batch > 1:
-                t0 = time.perf_counter()
-                queries = loc.embed(np.stack(prepared))
-                stages["t_embed_s"][list(ts)] = (time.perf_counter() - t0) / len(ts)
+            images, prepared = _read_images(drive, loc, ts, decode_hw, batch > 1, log.stages)
+            queries = _embed(loc, prepared, ts, log.stages) if batch > 1 else None
             for k, t in enumerate(ts):
                 if realtime_m_s is not None:
-                    wait = dist[t] / realtime_m_s - (time.perf_counter() - t_start)
-                    if wait > 0:
-                        sleep(wait)
-                extra = {"panorama_view": view_image(images[k])} if views else {}
-                odo = None if t == 0 else drive.odometry_xy[t - 1]
-                true_xy = None if truth is None else truth[t]
-                if queries is None:
-                    h = None if heading is None else float(heading[t])
-                    est = loc.step(images[k], odo, h, truth_xy=true_xy, extra=extra)
-                    stages["t_prepare_s"][t] = est.timing_s["prepare"]
-                    stages["t_embed_s"][t] = est.timing_s["embed"]
-                else:
-                    extra["panorama"] = prepared[k]
-                    q = queries[k]
-                    est = loc.step(embedding=q, odometry_xy=odo, truth_xy=true_xy, extra=extra)
-                stages["t_callbacks_s"][t] = est.timing_s["callbacks"]
-                records.append(summary_record(est.record))
-                sim_s.append(est.timing_s["similarity"])
-                true_sim.append(est.true_similarity)
-                true_rank.append(est.true_rank)
+                    _pace(dist[t] / realtime_m_s, t_start, sleep)
+                query = None if queries is None else queries[k]
+                est = _step(loc, drive, t, images[k], prepared[k], query, truth, views, log.stages)
+                log.add(est)
                 if bar is not None:
-                    bar.update(1)
-                    err = est.record.metrics.get("error_m")
-                    note = f"spread {est.spread_m:.0f} m" + (" converged" if est.converged else "")
-                    bar.set_postfix_str((f"error {err:.0f} m, " if err is not None else "") + note)
+                    _show(bar, est)
     except BaseException as exc:
         error = exc
         raise
@@ -158,14 +116,129 @@ def run_drive(
         if bar is not None:
             bar.close()
     t_loop = time.perf_counter() - t_start
-    steps = step_table(records, drive.odometry_xy, sim_s, true_sim, true_rank)
-    if truth is not None:
-        steps["truth_x"], steps["truth_y"] = truth[:, 0], truth[:, 1]
-    for c in STAGE_COLUMNS:
-        steps[c] = stages[c]
+    steps = log.table(drive.odometry_xy, truth)
     summary = _summary(drive, loc, steps, truth is not None, t_loop, paths, extra_summary)
     _commit(paths, steps, summary)
     return summary
+
+
+class _StepLog:
+    """What a drive's steps leave for its table: each step's record, similarity seconds, true
+    tile's similarity and rank, and the seconds of the drive's own stages (:data:`STAGE_COLUMNS`,
+    filled in by the stages)."""
+
+    def __init__(self, n: int) -> None:
+        self.records: list[Any] = []
+        self.sim_s: list[float] = []
+        self.true_sim: list[Any] = []
+        self.true_rank: list[Any] = []
+        self.stages = {c: np.zeros(n) for c in STAGE_COLUMNS}
+
+    def add(self, est: Any) -> None:
+        """Keep one step's :class:`~wag.localizer.estimate.Estimate`."""
+        self.records.append(summary_record(est.record))
+        self.sim_s.append(est.timing_s["similarity"])
+        self.true_sim.append(est.true_similarity)
+        self.true_rank.append(est.true_rank)
+
+    def table(self, odometry_xy: np.ndarray, truth: np.ndarray | None) -> Any:
+        """The per-step table (:func:`wag.filter.steps.step_table`), then the truth and the
+        stages' columns."""
+        steps = step_table(self.records, odometry_xy, self.sim_s, self.true_sim, self.true_rank)
+        if truth is not None:
+            steps["truth_x"], steps["truth_y"] = truth[:, 0], truth[:, 1]
+        for c in STAGE_COLUMNS:
+            steps[c] = self.stages[c]
+        return steps
+
+
+def _drive_bar(drive: Drive, n: int) -> Any:
+    """The drive's progress bar, one step a tick."""
+    from tqdm.auto import tqdm
+
+    return tqdm(total=n, desc=f"localize {drive.name}", unit="step")
+
+
+def _show(bar: Any, est: Any) -> None:
+    """Tick ``bar`` for a step, with its error (when known), spread and convergence."""
+    bar.update(1)
+    err = est.record.metrics.get("error_m")
+    note = f"spread {est.spread_m:.0f} m" + (" converged" if est.converged else "")
+    bar.set_postfix_str((f"error {err:.0f} m, " if err is not None else "") + note)
+
+
+def _read_images(
+    drive: Drive,
+    loc: Localizer,
+    ts: range,
+    decode_hw: tuple[int, int],
+    prepare: bool,
+    stages: dict[str, np.ndarray],
+) -> tuple[list[np.ndarray], list[np.ndarray | None]]:
+    """The drive's images of steps ``ts``, decoded no larger than ``decode_hw``, and with
+    ``prepare`` the network's input of each (else ``None``s); a :class:`UserError` naming the
+    image that cannot be one. Their seconds go to ``stages``."""
+    heading = drive.heading_deg
+    images, prepared = [], []
+    for t in ts:
+        t0 = time.perf_counter()
+        images.append(read_image(drive.images[t], drive.where(t), decode_hw))
+        t1 = time.perf_counter()
+        h = None if heading is None else float(heading[t])
+        try:
+            prepared.append(loc.prepare(images[-1], h) if prepare else None)
+        except ValueError as exc:
+            raise UserError(f"{drive.where(t)}image {drive.images[t].name}: {exc}") from None
+        stages["t_decode_s"][t] = t1 - t0
+        stages["t_prepare_s"][t] = time.perf_counter() - t1
+    return images, prepared
+
+
+def _embed(
+    loc: Localizer, prepared: list[Any], ts: range, stages: dict[str, np.ndarray]
+) -> np.ndarray:
+    """The embeddings of a batch's prepared images; the batch's seconds shared out among its
+    steps in ``stages``."""
+    t0 = time.perf_counter()
+    queries = loc.embed(np.stack(prepared))
+    stages["t_embed_s"][list(ts)] = (time.perf_counter() - t0) / len(ts)
+    return queries
+
+
+def _pace(due_s: float, t_start: float, sleep: Callable[[float], None]) -> None:
+    """Sleep until ``due_s`` seconds after the drive's start (``t_start``, perf_counter)."""
+    wait = due_s - (time.perf_counter() - t_start)
+    if wait > 0:
+        sleep(wait)
+
+
+def _step(
+    loc: Localizer,
+    drive: Drive,
+    t: int,
+    image: np.ndarray,
+    prepared: np.ndarray | None,
+    query: np.ndarray | None,
+    truth: np.ndarray | None,
+    views: bool,
+    stages: dict[str, np.ndarray],
+) -> Any:
+    """Step ``t`` of the drive: ``loc`` stepped with the panorama itself (``query`` ``None``) or
+    with its ready embedding ``query`` (``prepared`` shown as the panorama); the step's own
+    seconds go to ``stages``."""
+    extra = {"panorama_view": view_image(image)} if views else {}
+    odo = None if t == 0 else drive.odometry_xy[t - 1]
+    true_xy = None if truth is None else truth[t]
+    if query is None:
+        h = None if drive.heading_deg is None else float(drive.heading_deg[t])
+        est = loc.step(image, odo, h, truth_xy=true_xy, extra=extra)
+        stages["t_prepare_s"][t] = est.timing_s["prepare"]
+        stages["t_embed_s"][t] = est.timing_s["embed"]
+    else:
+        extra["panorama"] = prepared
+        est = loc.step(embedding=query, odometry_xy=odo, truth_xy=true_xy, extra=extra)
+    stages["t_callbacks_s"][t] = est.timing_s["callbacks"]
+    return est
 
 
 def _summary(
