@@ -14,18 +14,23 @@ ablation's view):
 A world is *seen* by a network when it is one of the network's training or validation worlds
 (:func:`wag.nn.checkpoint.trained_on`); the output says so rather than refusing, because
 diagnosing a network on the world it learnt is the point of the comparison.
+
+:func:`run` is the study's entry (by default the settings of ``wag diagnose``);
+:func:`tile_oracle_errors` runs the filter on a perfect tile measurement, the floor of any network.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from wag.config import merge
 
 #: The WAG sigma (Eq. 4) that defines a look-alike tile unless another is given.
 DEFAULT_SIGMA = 0.1
@@ -115,19 +120,13 @@ def diagnose(
     """
     from wag.nn.checkpoint import checkpoint_for, trained_on
     from wag.nn.evaluate import evaluate_networks
-    from wag.tiles.cache import route_embeddings, tile_embeddings
     from wag.world.world import world_for
 
     rows: list[dict[str, Any]] = []
     models = {name: checkpoint_for(name) for name in networks}
     for seed in world_seeds:
         world = world_for(preset, int(seed))
-        by_px: dict[int, dict[str, Any]] = {}
-        for name, (model, _) in models.items():
-            by_px.setdefault(int(model.config.aerial_px), {})[name] = model
-        tiles: dict[str, np.ndarray] = {}
-        for px, group in by_px.items():
-            tiles.update(tile_embeddings(world, group, px, progress))
+        tiles = _world_tiles(world, models, progress)
         evaluated = (
             evaluate_networks(
                 world,
@@ -145,26 +144,53 @@ def diagnose(
                 "world_seed": int(seed),
                 "network": name,
                 "seen": trained_on(meta, preset, int(seed)),
-                "routes": {},
+                "routes": _route_rows(world, model, tiles[name], routes, sigma, progress),
             }
-            e = tiles[name]
-            for rname in routes:
-                route = world.route(rname)
-                q = route_embeddings(
-                    world, route, model, len(route.xy), progress=progress
-                ).embeddings
-                truth = world.grid.index_of_xy(np.asarray(route.xy, dtype=np.float64))
-                d = route_diagnosis(q @ e.T, truth, sigma, world.grid)
-                row["routes"][rname] = {
-                    **d.summary(),
-                    "rank": d.rank.tolist(),
-                    "z": d.z.tolist(),
-                    "lookalikes": d.lookalikes.tolist(),
-                }
             if retrieval:
                 row["retrieval"] = {k: r.to_dict() for k, r in evaluated[name][0].items()}
             rows.append(row)
     return rows
+
+
+def _world_tiles(world: Any, models: dict[str, Any], progress: bool) -> dict[str, np.ndarray]:
+    """``{network: (n_tiles, D) tile embeddings}`` of ``world``, the tiles rendered once per
+    aerial input size for every network of that size (:func:`wag.tiles.cache.tile_embeddings`)."""
+    from wag.tiles.cache import tile_embeddings
+
+    by_px: dict[int, dict[str, Any]] = {}
+    for name, (model, _) in models.items():
+        by_px.setdefault(int(model.config.aerial_px), {})[name] = model
+    tiles: dict[str, np.ndarray] = {}
+    for px, group in by_px.items():
+        tiles.update(tile_embeddings(world, group, px, progress))
+    return tiles
+
+
+def _route_rows(
+    world: Any,
+    model: Any,
+    e: np.ndarray,
+    routes: Sequence[str],
+    sigma: float,
+    progress: bool,
+) -> dict[str, dict[str, Any]]:
+    """``{route: summary and per-step lists}`` of :func:`route_diagnosis` for one network, its
+    route queries from the cache (:func:`wag.tiles.cache.route_embeddings`)."""
+    from wag.tiles.cache import route_embeddings
+
+    out = {}
+    for rname in routes:
+        route = world.route(rname)
+        q = route_embeddings(world, route, model, len(route.xy), progress=progress).embeddings
+        truth = world.grid.index_of_xy(np.asarray(route.xy, dtype=np.float64))
+        d = route_diagnosis(q @ e.T, truth, sigma, world.grid)
+        out[rname] = {
+            **d.summary(),
+            "rank": d.rank.tolist(),
+            "z": d.z.tolist(),
+            "lookalikes": d.lookalikes.tolist(),
+        }
+    return out
 
 
 def _share(v: float | None) -> str:
@@ -213,60 +239,18 @@ def tile_oracle_errors(
     probability ``accuracy``; otherwise of a tile drawn from a generator seeded by
     ``oracle_seed``: any tile for ``wrong="uniform"``, one of its 8 neighbours for
     ``wrong="neighbour"``, the look-alike a network confuses), through ``system``'s measurement
-    model (:func:`wag.experiments.inputs.make_measurement`: its sigma, or its fitted beta) and
+    model (:func:`wag.system.fits.make_measurement`: its sigma, or its fitted beta) and
     filter. The floor of any measurement that names a tile: what a perfect network
     would reach (``accuracy`` 1).
     """
     if wrong not in ("uniform", "neighbour"):
         raise ValueError(f"wrong must be 'uniform' or 'neighbour'; got {wrong!r}")
-    from wag.experiments.loop import RunInputs
     from wag.experiments.runner import run_experiment
-    from wag.system.fits import make_measurement
     from wag.system.presets import make_config
-    from wag.tiles.similarity import TileEmbeddings
-    from wag.world.world import world_for
 
     if not 0.0 <= float(accuracy) <= 1.0:
         raise ValueError(f"accuracy must be in [0, 1]; got {accuracy!r}")
-
-    def prepare(conf: dict[str, Any]) -> Any:
-        world = world_for(conf["world"]["preset"], conf["world"]["seed"])
-        grid = world.grid
-        route = world.route(conf["route"])
-        n = (
-            len(route.xy)
-            if conf["max_steps"] is None
-            else min(int(conf["max_steps"]), len(route.xy))
-        )
-        truth = np.asarray(route.xy, dtype=np.float64)[:n]
-        own = grid.index_of_xy(truth)
-        rng = np.random.default_rng([oracle_seed, 8011])
-        if wrong == "uniform":
-            other = rng.integers(0, grid.n_tiles, n)
-        else:  # a neighbour on the grid (the tile itself at the edge when the draw falls off)
-            ij = grid.ij_of_index(own)
-            step = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1) if (a, b) != (0, 0)])
-            nb = ij + step[rng.integers(0, 8, n)]
-            nb = np.clip(nb, 0, [grid.rows - 1, grid.cols - 1])
-            other = nb[:, 0] * grid.cols + nb[:, 1]
-        named = np.where(rng.random(n) < accuracy, own, other)
-        e = np.eye(grid.n_tiles, dtype=np.float32)
-        model, _ = make_measurement(conf["system"], progress=False)
-        return RunInputs(
-            grid=grid,
-            truth_xy=truth,
-            tiles=TileEmbeddings(e),
-            queries=e[named],
-            measurement=model,
-            provenance={
-                "tile_oracle": {
-                    "accuracy": float(accuracy),
-                    "seed": int(oracle_seed),
-                    "wrong": wrong,
-                }
-            },
-        )
-
+    prepare = oracle_prepare(accuracy, oracle_seed, wrong)
     conf = make_config(experiment, system)
     out = []
     for seed in seeds:
@@ -285,3 +269,81 @@ def tile_oracle_errors(
         )
         out.append(float(json.loads(Path(path).read_text())["metrics"]["average_error_m"]))
     return out
+
+
+def oracle_tiles(
+    grid: Any, own: np.ndarray, accuracy: float, rng: np.random.Generator, wrong: str
+) -> np.ndarray:
+    """The tile each step's oracle names: ``own`` (flat indices) with probability ``accuracy``,
+    else a tile drawn from ``rng``: any tile (``wrong="uniform"``) or one of the 8 neighbours on
+    the grid (``"neighbour"``; the tile itself at the edge when the draw falls off)."""
+    n = len(own)
+    if wrong == "uniform":
+        other = rng.integers(0, grid.n_tiles, n)
+    else:
+        ij = grid.ij_of_index(own)
+        step = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1) if (a, b) != (0, 0)])
+        nb = ij + step[rng.integers(0, 8, n)]
+        nb = np.clip(nb, 0, [grid.rows - 1, grid.cols - 1])
+        other = nb[:, 0] * grid.cols + nb[:, 1]
+    return np.where(rng.random(n) < accuracy, own, other)
+
+
+def oracle_prepare(accuracy: float, oracle_seed: int, wrong: str) -> Any:
+    """``conf -> RunInputs`` of the tile oracle (:func:`tile_oracle_errors`): one-hot tile
+    embeddings, the queries those of :func:`oracle_tiles` (a generator seeded by
+    ``oracle_seed``), the system's measurement model."""
+    from wag.experiments.loop import RunInputs
+    from wag.system.fits import make_measurement
+    from wag.tiles.similarity import TileEmbeddings
+    from wag.world.world import world_for
+
+    def prepare(conf: dict[str, Any]) -> Any:
+        world = world_for(conf["world"]["preset"], conf["world"]["seed"])
+        grid = world.grid
+        route = world.route(conf["route"])
+        n = (
+            len(route.xy)
+            if conf["max_steps"] is None
+            else min(int(conf["max_steps"]), len(route.xy))
+        )
+        truth = np.asarray(route.xy, dtype=np.float64)[:n]
+        own = grid.index_of_xy(truth)
+        named = oracle_tiles(grid, own, accuracy, np.random.default_rng([oracle_seed, 8011]), wrong)
+        e = np.eye(grid.n_tiles, dtype=np.float32)
+        model, _ = make_measurement(conf["system"], progress=False)
+        return RunInputs(
+            grid=grid,
+            truth_xy=truth,
+            tiles=TileEmbeddings(e),
+            queries=e[named],
+            measurement=model,
+            provenance={
+                "tile_oracle": {
+                    "accuracy": float(accuracy),
+                    "seed": int(oracle_seed),
+                    "wrong": wrong,
+                }
+            },
+        )
+
+    return prepare
+
+
+#: :func:`run`'s settings: :func:`diagnose`'s arguments, by default those of ``wag diagnose``.
+DEFAULT_CONF: dict[str, Any] = {
+    "networks": ("seen-city-baseline", "seen-city-trinomial", "baseline", "trinomial"),
+    "world_seeds": (0, 1, 2, 3, 4),
+    "routes": ("C-1", "C-2", "C-3"),
+    "preset": "chicago",
+    "sigma": DEFAULT_SIGMA,
+    "n_queries": 500,
+    "progress": True,
+    "retrieval": True,
+}
+
+
+def run(conf: Mapping[str, Any] | None = None) -> list[dict[str, Any]]:
+    """:func:`diagnose` with ``conf`` merged over :data:`DEFAULT_CONF`."""
+    c = merge(DEFAULT_CONF, conf, where="wag.studies.diagnose.run")
+    return diagnose(list(c.pop("networks")), list(c.pop("world_seeds")), list(c.pop("routes")), **c)

@@ -17,14 +17,19 @@ trained:
 
 The crops come from :meth:`wag.world.World.render_aerial` (any centre; on a real area, the mosaic
 of the fetched tiles), the embeddings from the network's two branches, as the filter's.
+
+:func:`run` (and :func:`offsets_result`, Fig. offsets' settings) is the study's entry;
+:mod:`wag.figures.offsets` draws the result and makes its table.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+
+from wag.config import merge
 
 
 def offset_lattice(half_m: float, step_m: float) -> np.ndarray:
@@ -150,6 +155,42 @@ def offset_profiles(
         sims = offset_similarities(world, model, qs.xy, qs.panos, offsets, progress)
         out["networks"][name] = {"sims": sims, **summarize_offsets(offsets, sims, sigma)}
     return out
+
+
+#: :func:`run`'s settings: :func:`offset_profiles`'s arguments; by default Fig. offsets' full
+#: mode, the four shipped networks on their validation world 1900.
+DEFAULT_CONF: dict[str, Any] = {
+    "networks": ("baseline", "trinomial", "triplet", "infonce"),
+    "world_seed": 1900,
+    "preset": "chicago",
+    "n_queries": 40,
+    "half_m": 90.0,
+    "step_m": 10.0,
+    "sigma": 0.1,
+    "split": "test",
+    "progress": True,
+}
+#: Fig. offsets' quick mode: two networks, a few queries and a small lattice in world 0.
+QUICK_CONF: dict[str, Any] = {
+    "networks": ("baseline", "trinomial"),
+    "world_seed": 0,
+    "n_queries": 2,
+    "half_m": 20.0,
+    "progress": False,
+}
+
+
+def run(conf: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """:func:`offset_profiles` with ``conf`` merged over :data:`DEFAULT_CONF`."""
+    c = merge(DEFAULT_CONF, conf, where="wag.studies.offsets.run")
+    return offset_profiles(list(c.pop("networks")), c.pop("world_seed"), **c)
+
+
+def offsets_result(quick: bool) -> dict[str, Any]:
+    """:func:`offset_profiles` as Fig. offsets shows it: the four shipped networks on their
+    validation world 1900 (quick mode: :data:`QUICK_CONF`, two networks, a few queries and a
+    small lattice in world 0)."""
+    return run(QUICK_CONF if quick else None)
 
 
 def format_offsets(result: dict[str, Any]) -> str:

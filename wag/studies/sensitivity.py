@@ -12,9 +12,10 @@ exponential model fails at every beta or only at the fitted one.
 :func:`wag.experiments.runner.run_many`: each value's runs live under their own folder
 ``runs_dir/sensitivity/<kind>-<value>/`` (:func:`value_dir`), without Rerun recordings, and
 finished runs are reused. The inputs of one (world, network) are prepared once (tile database and
-route queries from the caches of :mod:`wag.experiments.inputs`) and shared by every value: only
+route queries from the caches of :mod:`wag.tiles.cache`) and shared by every value: only
 the measurement model changes between values, so a sweep re-embeds nothing.
-:func:`sensitivity_table` is the pure aggregation of the rows.
+:func:`sensitivity_table` is the pure aggregation of the rows; :func:`sensitivity_results`
+(and :func:`run`) the sweep of Fig. sensitivity, which :mod:`wag.figures.sensitivity` draws.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from wag.config import merge
 from wag.errors import UserError
 from wag.experiments.loop import RunInputs
 from wag.experiments.runner import Fingerprint, Prepare, run_many
@@ -211,13 +213,7 @@ def sweeps(
         for v in values
     }
     if prepare is None:  # the shipped networks on the world's cached tiles and route queries
-        from wag.nn.unseen import check_unseen
-
-        # every world checked before any work; the seen-city runs let through are said
-        for msg in check_unseen(confs.values(), allow_train_world):
-            if progress:
-                print(f"seen city (--allow-train-world): {msg}")
-        prepare = prewarmed_inputs(list(confs.values()), progress)
+        prepare = _checked_prepare(list(confs.values()), allow_train_world, progress)
     shared = shared_inputs(prepare)
     bar = None
     if progress:
@@ -239,26 +235,48 @@ def sweeps(
             fingerprint=fingerprint,
         )
         for o in outcomes:
-            m = json.loads(o.summary.read_text())["metrics"]
-            step = m["convergence_step"]
-            rows.append(
-                {
-                    "kind": kind,
-                    "value": value,
-                    "world_seed": world,
-                    "seed": o.seed,
-                    "converged": bool(m["converged"]),
-                    "convergence_step": float("nan") if step is None else float(step),
-                    "average_error_m": float(m["average_error_m"]),
-                    "final_error_m": float(m["final_error_m"]),
-                }
-            )
+            rows.append(_run_row(kind, value, world, o))
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix_str(f"{kind}={value_name(value)} world {world}")
     if bar is not None:
         bar.close()
-    order = {k: i for i, k in enumerate(grids)}
+    return _sorted_rows(rows, list(grids))
+
+
+def _checked_prepare(
+    confs: list[dict[str, Any]], allow_train_world: bool, progress: bool
+) -> Prepare:
+    """The default inputs of a sweep (:func:`prewarmed_inputs`), after every world is checked
+    against the networks' training worlds (:func:`wag.nn.unseen.check_unseen`) before any work;
+    the seen-city runs let through (``allow_train_world``) are said."""
+    from wag.nn.unseen import check_unseen
+
+    for msg in check_unseen(confs, allow_train_world):
+        if progress:
+            print(f"seen city (--allow-train-world): {msg}")
+    return prewarmed_inputs(confs, progress)
+
+
+def _run_row(kind: str, value: float, world: int, outcome: Any) -> dict[str, Any]:
+    """One row of :data:`ROW_COLUMNS` from a finished run's summary."""
+    m = json.loads(outcome.summary.read_text())["metrics"]
+    step = m["convergence_step"]
+    return {
+        "kind": kind,
+        "value": value,
+        "world_seed": world,
+        "seed": outcome.seed,
+        "converged": bool(m["converged"]),
+        "convergence_step": float("nan") if step is None else float(step),
+        "average_error_m": float(m["average_error_m"]),
+        "final_error_m": float(m["final_error_m"]),
+    }
+
+
+def _sorted_rows(rows: list[dict[str, Any]], kinds: list[str]) -> pd.DataFrame:
+    """``rows`` as a frame sorted by kind (in ``kinds`` order), value, world seed and seed."""
+    order = {k: i for i, k in enumerate(kinds)}
     frame = pd.DataFrame(rows, columns=list(ROW_COLUMNS))
     frame["_k"] = frame["kind"].map(order)
     frame = frame.sort_values(["_k", "value", "world_seed", "seed"], kind="stable")
@@ -365,7 +383,7 @@ def fitted_values(
     experiment: str = "chicago-c1", overrides: Mapping[str, Any] | None = None
 ) -> dict[str, float | None]:
     """``{"sigma": fitted sigma of the wag system's network, "beta": fitted beta of the
-    baseline's}`` from :func:`wag.experiments.inputs.measurement_fit` (shipped or cached fits on
+    baseline's}`` from :func:`wag.system.fits.measurement_fit` (shipped or cached fits on
     the networks' validation worlds; never computed here), ``None`` where no fit is known."""
     from wag.system.fits import measurement_fit
 
@@ -417,3 +435,49 @@ def _nearest(table: pd.DataFrame, kind: str, target: float) -> float:
     """The swept value of ``kind`` nearest ``target`` on a log scale."""
     v = table.loc[table["kind"] == kind, "value"].to_numpy(dtype=np.float64)
     return float(v[np.argmin(np.abs(np.log(v) - math.log(target)))])
+
+
+#: The sensitivity sweep of Fig. sensitivity (issue 18): full mode's unseen worlds and filter
+#: seeds, and quick mode's tiny synthetic grids (1 world, 1 seed,
+#: :data:`wag.studies.runs.QUICK_OVERRIDES`).
+SENSITIVITY_WORLDS, SENSITIVITY_SEEDS = (0, 1, 2, 3, 4), (0, 1, 2)
+QUICK_SENSITIVITY = {"sigma": (0.03, 0.1, 0.3), "beta": (1.0, 5.0, 20.0)}
+
+
+def sensitivity_results(quick: bool, runs_dir: str | Path, progress: bool = False) -> dict:
+    """The sensitivity sweep on Chicago C-1 (:func:`sweeps`; finished runs under
+    ``runs_dir/sensitivity/`` are reused): ``{"rows", "table", "fitted"}``.
+
+    Full mode: :data:`GRIDS` over world seeds 0-4 and filter seeds 0-2 on the shipped networks,
+    with their fitted values. Quick mode: :data:`QUICK_SENSITIVITY`, world 0, seed 0, the
+    synthetic similarity (:mod:`wag.studies.synthetic`; its numbers mean nothing), no fitted
+    values."""
+    if quick:
+        from wag.studies.runs import QUICK_OVERRIDES
+        from wag.studies.synthetic import synthetic_fingerprint, synthetic_prepare
+
+        rows = sweeps(
+            QUICK_SENSITIVITY,
+            [0],
+            [0],
+            runs_dir,
+            prepare=synthetic_prepare,
+            fingerprint=synthetic_fingerprint,
+            overrides=QUICK_OVERRIDES,
+            progress=progress,
+        )
+        fitted = None
+    else:
+        rows = sweeps(GRIDS, SENSITIVITY_WORLDS, SENSITIVITY_SEEDS, runs_dir, progress=progress)
+        fitted = fitted_values()
+    return {"rows": rows, "table": sensitivity_table(rows, fitted), "fitted": fitted}
+
+
+#: :func:`run`'s settings: quick mode, the runs folder, progress bars.
+DEFAULT_CONF: dict[str, Any] = {"quick": False, "runs_dir": "runs", "progress": False}
+
+
+def run(conf: Mapping[str, Any] | None = None) -> dict:
+    """:func:`sensitivity_results` with ``conf`` merged over :data:`DEFAULT_CONF`."""
+    c = merge(DEFAULT_CONF, conf, where="wag.studies.sensitivity.run")
+    return sensitivity_results(c["quick"], c["runs_dir"], c["progress"])

@@ -16,13 +16,17 @@ style). :func:`style_table_md` writes the table of ``docs/vigor_protocols.md``.
 The database is the test region's tiles (48 x 48 = 2,304 in every training style), except in
 Singapore, whose test region holds only 36 tiles: there it is the whole 16 x 16 grid, the map the
 Singapore experiment localises in (chance: median rank 127.5, counting from 0).
+
+:func:`run` is the study's entry (by default the networks of ``make table-styles``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from wag.config import merge
 from wag.world.config import TRAINING_STYLES
 
 #: The worlds of the protocol table: the four training styles, then the transfer test.
@@ -99,6 +103,32 @@ def style_retrieval(
         n_db = next(iter(evaluated.values()))[0]["positive"].n_database
         out["worlds"][name] = {"database": database, "n_database": n_db, "cells": cells}
     return out
+
+
+#: :func:`run`'s settings: :func:`style_retrieval`'s arguments, by default the networks of
+#: ``docs/vigor_protocols.md`` (``make table-styles``).
+DEFAULT_CONF: dict[str, Any] = {
+    "checkpoints": (
+        "baseline",
+        "trinomial",
+        "multi-baseline",
+        "multi-trinomial",
+        "cross-baseline",
+        "cross-trinomial",
+    ),
+    "worlds": PROTOCOL_WORLDS,
+    "n_queries": 500,
+    "query_seed": 0,
+    "world_seed": 0,
+    "progress": True,
+    "labels": None,
+}
+
+
+def run(conf: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """:func:`style_retrieval` with ``conf`` merged over :data:`DEFAULT_CONF`."""
+    c = merge(DEFAULT_CONF, conf, where="wag.studies.vigor_protocols.run")
+    return style_retrieval(list(c.pop("checkpoints")), list(c.pop("worlds")), **c)
 
 
 def style_table_md(result: dict[str, Any]) -> str:
