@@ -34,6 +34,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -209,7 +210,22 @@ def obvious_step(particles, odo, s, grid, sigma, rng):
     return particles[np.minimum(parents, n - 1)], est, ess
 
 
-def main() -> None:
+@dataclass
+class Scene:
+    """What every section measures on: the grid, the tile embeddings and the route (queries,
+    truth, noisy odometry, the initial mean), and the exact float64 similarities."""
+
+    grid: TileGrid
+    tiles: np.ndarray
+    queries: np.ndarray
+    truth: np.ndarray
+    odo: np.ndarray
+    init_mean: np.ndarray
+    exact: np.ndarray
+    top1: float
+
+
+def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     ap.add_argument("--dim", type=int, default=128, help="embedding dimension D")
@@ -241,22 +257,14 @@ def main() -> None:
         action="store_true",
         help="skip re-running section 4 in a child process with OMP_WAIT_POLICY=PASSIVE",
     )
-    args = ap.parse_args()
-    sections = set(args.sections.split(","))
-    reps = 15 if args.quick else 40
-    grid = CHICAGO.grid
-    n_tiles, dim, n = grid.n_tiles, args.dim, args.n_particles
-    results: dict[str, object] = {
-        "machine": platform.processor() or platform.machine(),
-        "cpu": cpu_summary(),
-        "torch": torch.__version__,
-        "numpy": np.__version__,
-        "n_tiles": n_tiles,
-        "dim": dim,
-        "n_particles": n,
-    }
+    return ap
+
+
+def print_header(results: dict[str, object]) -> None:
+    """The sizes, library versions, threads and load, then the CPU and its kernels."""
     print(
-        f"# bench_filter: {n_tiles} tiles x D={dim}, {n} particles, "
+        f"# bench_filter: {results['n_tiles']} tiles x D={results['dim']}, "
+        f"{results['n_particles']} particles, "
         f"torch {torch.__version__}, numpy {np.__version__}, "
         f"{torch.get_num_threads()} torch threads available, load average {os.getloadavg()[0]:.2f}"
     )
@@ -267,18 +275,22 @@ def main() -> None:
         f"numpy AVX-512 {'on' if cpu.get('numpy_avx512') else 'off'}"
     )
 
+
+def load_scene(args: argparse.Namespace, grid: TileGrid) -> Scene:
+    """The synthetic world, or the real cached embeddings of ``--embeddings`` (then ``args.steps``
+    becomes the route's length); with the exact similarities and their top-1 retrieval."""
     tiles_np, queries, truth, odo, init_mean = synthetic_world(
-        grid, dim, args.steps, args.query_noise, seed=0
+        grid, args.dim, args.steps, args.query_noise, seed=0
     )
     if args.embeddings:
         tiles_np, queries, truth = (np.load(f) for f in args.embeddings)
         tiles_np = (tiles_np / np.linalg.norm(tiles_np, axis=1, keepdims=True)).astype(np.float32)
         queries = (queries / np.linalg.norm(queries, axis=1, keepdims=True)).astype(np.float32)
         truth = np.asarray(truth, dtype=np.float64)
-        if tiles_np.shape[0] != n_tiles or len(queries) != len(truth):
+        if tiles_np.shape[0] != grid.n_tiles or len(queries) != len(truth):
             raise SystemExit(
-                f"--embeddings: need ({n_tiles}, D) tiles and as many queries as truth rows; got "
-                f"{tiles_np.shape}, {queries.shape}, {truth.shape}"
+                f"--embeddings: need ({grid.n_tiles}, D) tiles and as many queries as truth rows; "
+                f"got {tiles_np.shape}, {queries.shape}, {truth.shape}"
             )
         rng = np.random.default_rng(0)
         odo_true = np.diff(truth, axis=0)
@@ -287,8 +299,16 @@ def main() -> None:
         ) * rng.standard_normal(odo_true.shape)
         a = rng.uniform(0, 2 * math.pi)
         init_mean = truth[0] + 1300.0 * np.array([math.cos(a), math.sin(a)])
-        dim, args.steps = tiles_np.shape[1], len(truth)
-        print(f"# real embeddings: D={dim}, {len(truth)} steps")
+        args.steps = len(truth)
+        print(f"# real embeddings: D={tiles_np.shape[1]}, {len(truth)} steps")
+    exact = queries.astype(np.float64) @ tiles_np.T.astype(np.float64)
+    top1 = float(np.mean(np.argmax(exact, axis=1) == grid.index_of_xy(truth)))
+    return Scene(grid, tiles_np, queries, truth, odo, init_mean, exact, top1)
+
+
+def build_databases(tiles_np: np.ndarray) -> dict[str, TileEmbeddings]:
+    """The tile database in every storage dtype (and float32's row layout); prints the int8
+    kernels' build-time checks."""
     db = {
         "float32": TileEmbeddings(tiles_np, "float32"),
         # the (n_tiles, D) layout, for comparison: MKL's dot-product form, slow on AMD
@@ -300,290 +320,366 @@ def main() -> None:
     for name, te in db.items():
         if te.dtype == "int8":
             print(f"# {name} kernel, checked at build time: " + "; ".join(te.kernel_checks))
-    exact = queries.astype(np.float64) @ tiles_np.T.astype(np.float64)
-    top1 = float(np.mean(np.argmax(exact, axis=1) == grid.index_of_xy(truth)))
+    return db
 
+
+def similarity_timings(
+    db: dict[str, TileEmbeddings], q0: torch.Tensor, reps: int
+) -> tuple[dict[str, float], dict[str, float]]:
+    """Section 1's medians: each database's similarity and a plain read of as many bytes, with
+    1 and 2 threads, all interleaved."""
+    fns: dict[str, Callable[[], object]] = {}
+    for name, te in db.items():
+        for th in (1, 2):
+            fns[f"{name}@{th}"] = with_threads(th, lambda te=te: te.similarity(q0))
+    for nbytes in sorted({te.nbytes for te in db.values()}):
+        arr = torch.ones(nbytes // 4, dtype=torch.float32)
+        for th in (1, 2):
+            fns[f"read{nbytes}@{th}"] = with_threads(th, lambda arr=arr: arr.sum())
+    return interleaved(fns, reps)
+
+
+def similarity_row(name: str, te: TileEmbeddings, t: dict, tc: dict) -> dict[str, object]:
+    """One dtype's row of section 1 (milliseconds, the ratios to the read bound)."""
+    key = f"read{te.nbytes}"
+    read = min(t[f"{key}@1"], t[f"{key}@2"])
+    best = min(t[f"{name}@1"], t[f"{name}@2"])
+    return {
+        "dtype": name,
+        "kernel": te.kernel,
+        "kernel_error": te.kernel_error,
+        "mb": te.nbytes / 2**20,
+        "t1_ms": t[f"{name}@1"] * 1e3,
+        "t2_ms": t[f"{name}@2"] * 1e3,
+        "read1_ms": t[f"{key}@1"] * 1e3,
+        "read2_ms": t[f"{key}@2"] * 1e3,
+        "bound_ms": read * 1e3,
+        "wall_ratio": best / read,
+        "cpu1_ms": tc[f"{name}@1"] * 1e3,
+        "read_cpu1_ms": tc[f"{key}@1"] * 1e3,
+        "cpu_ratio": tc[f"{name}@1"] / tc[f"{key}@1"],
+    }
+
+
+def section_similarity(db: dict[str, TileEmbeddings], queries: np.ndarray, reps: int) -> list:
+    """1. One query's similarity per dtype against the memory read bound, then 32 queries in
+    one call; returns the rows."""
+    print(
+        "\n## 1. similarity of one query against the database (median ms), "
+        "read bound = bytes / fastest read"
+    )
+    t, tc = similarity_timings(db, torch.from_numpy(queries[0]), reps)
+    rows = []
+    print(
+        "wall: 1 and 2 torch threads; "
+        "CPU: the 1-thread runs' thread CPU time (robust to preemption);"
+    )
+    print("bound: the matrix bytes over the fastest read of an array of that size (torch sum)")
+    print(
+        f"{'dtype':<12}{'MB':>6}{'1thr':>8}{'2thr':>8}{'read1':>8}{'read2':>8}{'wall/bound':>11}"
+        f"{'1thr CPU':>10}{'read CPU':>10}{'CPU/bound':>10}  (target <= 1.5)"
+    )
+    for name, te in db.items():
+        r = similarity_row(name, te, t, tc)
+        read = min(t[f"read{te.nbytes}@1"], t[f"read{te.nbytes}@2"])
+        rows.append(r)
+        print(
+            f"{name:<12}{r['mb']:6.1f}{r['t1_ms']:8.3f}{r['t2_ms']:8.3f}{r['read1_ms']:8.3f}{r['read2_ms']:8.3f}"
+            f"{r['wall_ratio']:11.2f}{r['cpu1_ms']:10.3f}{r['read_cpu1_ms']:10.3f}{r['cpu_ratio']:10.2f}"
+            f"  {kernel_note(te)}, {te.nbytes / read / 1e9:.1f} GB/s read"
+        )
+    qb = queries[:32]
+    fns = {name: with_threads(1, lambda te=te: te.similarities(qb)) for name, te in db.items()}
+    tb, tbc = interleaved(fns, max(5, reps // 4))
+    print(
+        "batched, 32 queries in one call (1 thread, thread CPU per query, ms): "
+        + "  ".join(f"{name} {tbc[name] * 1e3 / len(qb):.3f}" for name in db)
+        + "   (kernels as above)"
+    )
+    for r in rows:
+        r["batched_cpu_ms_per_query"] = tbc[r["dtype"]] * 1e3 / len(qb)
+    return rows
+
+
+def accuracy_row(name: str, te: TileEmbeddings, scene: Scene, n: int, seeds: int) -> dict:
+    """One dtype's similarity error against float64 and its filter runs' mean errors."""
+    grid, truth, exact = scene.grid, scene.truth, scene.exact
+    s = te.similarities(scene.queries).astype(np.float64)
+    ds = np.abs(s - exact).max()
+    dz = np.abs((s.max(1, keepdims=True) - s) - (exact.max(1, keepdims=True) - exact)).max()
+    t1 = float(np.mean(np.argmax(s, axis=1) == grid.index_of_xy(truth)))
+    sums = [
+        summarize(
+            run_once(grid, te, scene.queries, truth, scene.odo, scene.init_mean, n, seed)[2],
+            tile_m=grid.tile_m,
+        )
+        for seed in range(seeds)
+    ]
+    return {
+        "dtype": name,
+        "max_abs_ds": float(ds),
+        "max_abs_dz": float(dz),
+        "avg_error_m": float(np.mean([x["avg_error_m"] for x in sums])),
+        "final_error_m": float(np.mean([x["final_error_m"] for x in sums])),
+        "convergence_steps": [x["convergence_step"] for x in sums],
+        "top1": t1,
+        "kernel": te.kernel,
+        "kernel_error": te.kernel_error,
+    }
+
+
+def section_accuracy(
+    db: dict[str, TileEmbeddings], scene: Scene, args: argparse.Namespace
+) -> list[dict]:
+    """2. Localization accuracy per storage dtype, the same filter seeds for every dtype."""
+    print(
+        f"\n## 2. localization accuracy per storage dtype "
+        f"(synthetic world, {args.steps} steps, top-1 retrieval "
+        f"{100 * scene.top1:.0f} %, {args.accuracy_seeds} filter seeds, same seeds for every dtype)"
+    )
+    torch.set_num_threads(1)
+    acc = []
+    print(
+        f"{'dtype':<12}{'max|ds|':>10}{'max|dz|':>10}{'avg err m':>11}{'final err m':>13}"
+        f"{'conv step':>11}{'top-1 %':>9}"
+    )
+    for name, te in db.items():
+        if name == "float32-rows":  # float32's other layout: the same values to rounding
+            continue
+        r = accuracy_row(name, te, scene, args.n_particles, args.accuracy_seeds)
+        acc.append(r)
+        print(
+            f"{name:<12}{r['max_abs_ds']:10.4f}{r['max_abs_dz']:10.4f}{r['avg_error_m']:11.1f}"
+            f"{r['final_error_m']:13.1f}{str(r['convergence_steps']):>11}{100 * r['top1']:9.1f}"
+            f"  {kernel_note(te)}"
+        )
+    return acc
+
+
+def step_functions(
+    db: dict[str, TileEmbeddings], scene: Scene, n: int, phases: dict[str, list[float]]
+) -> dict[str, Callable[[], object]]:
+    """Section 3's timed calls: our filter step (its phases appended to ``phases``), the obvious
+    numpy step on the same similarities, our systematic resampling and filterpy's."""
+    grid = scene.grid
+    sims = db["float32"].similarities(scene.queries[:20])
+    u = scene.odo[0]
+    pf = ParticleFilter(
+        grid,
+        GaussianModel(0.1),
+        MotionModel(0.02),
+        n_particles=n,
+        rng=np.random.default_rng(0),
+        copy_records=False,
+        compute_metrics=False,
+    )
+    pf.init_gaussian(scene.truth[0], 2970.0)
+    k = [0]
+
+    def pf_step() -> None:  # odometry alternates in sign so that the cloud stays on the map
+        rec = pf.step(u * (-1) ** k[0], sims[k[0] % 20])
+        k[0] += 1
+        for key, v in rec.timing_s.items():
+            phases.setdefault(key, []).append(v)
+
+    rng_obv = np.random.default_rng(0)
+    state = {"p": pf.particles_xy.astype(np.float64)}
+
+    def obv() -> None:
+        state["p"], _, _ = obvious_step(
+            state["p"], u * (-1) ** k[0], sims[k[0] % 20], grid, 0.1, rng_obv
+        )
+
+    w = np.random.default_rng(1).gamma(1.0, size=n)
+    w /= w.sum()
+    ws = Workspace(n)
+    rng_r = np.random.default_rng(2)
+    out = np.empty(n, dtype=np.int64)
+    fns = {
+        "step": pf_step,
+        "obvious": obv,
+        "systematic": lambda: systematic(w, rng_r, out=out, work=ws),
+    }
+    try:
+        from filterpy.monte_carlo import systematic_resample
+
+        np.random.seed(0)  # noqa: NPY002  filterpy draws from numpy's global generator (reference only)
+        fns["filterpy"] = lambda: systematic_resample(w)
+    except ImportError:
+        print("(filterpy is not installed: its reference is skipped)")
+    return fns
+
+
+PHASES = ("predict", "weight", "estimate", "resample")
+
+
+def section_step(
+    db: dict[str, TileEmbeddings], scene: Scene, n: int, reps: int
+) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:
+    """3. One filter step alone, with its references timed in the same round-robin; returns the
+    wall and thread-CPU medians (for section 5) and the step's entry of the results."""
+    print(f"\n## 3. one filter step with {n} particles alone (median ms; similarity precomputed)")
+    phases: dict[str, list[float]] = {}
+    fns = step_functions(db, scene, n, phases)
+    t, tc = interleaved(fns, reps * 2)
+    ph = {key: 1e3 * float(np.median(v)) for key, v in phases.items()}
+    phase_sum = sum(ph[key] for key in PHASES)
+    print(
+        f"step: wall {t['step'] * 1e3:.3f}   thread CPU {tc['step'] * 1e3:.3f}   "
+        f"sum of per-phase medians {phase_sum:.3f}   (target < 6 ms)"
+    )
+    print("   phases: " + "  ".join(f"{key} {ph[key]:.3f}" for key in PHASES))
+    alone = {"wall": t["step"] * 1e3, "thread_cpu": tc["step"] * 1e3, "phase_sum": phase_sum, **ph}
+    return t, tc, alone
+
+
+def run_row(name: str, te: TileEmbeddings, th: int, scene: Scene, args: argparse.Namespace):
+    """Section 4's medians of whole runs (2 or 3 seeds) of one dtype with ``th`` torch
+    threads."""
+    torch.set_num_threads(th)
+    walls, cpus, filt, simt = [], [], [], []
+    for rep in range(2 if args.quick else 3):
+        wall, cpu, recs = run_once(
+            scene.grid,
+            te,
+            scene.queries,
+            scene.truth,
+            scene.odo,
+            scene.init_mean,
+            args.n_particles,
+            seed=rep,
+            sim_times=simt,
+        )
+        walls.append(wall)
+        cpus.append(cpu)
+        filt += [r.timing_s["filter"] for r in recs]
+    wall, cpu = float(np.median(walls)), float(np.median(cpus))
+    return {
+        "dtype": name,
+        "threads": th,
+        "run_s": wall,
+        "process_cpu_s": cpu,
+        "filter_ms": 1e3 * float(np.median(filt)),
+        "similarity_ms": 1e3 * float(np.median(simt)),
+        "x_paper": PAPER_SIMILARITY_S_PER_STEP * args.steps / wall,
+        "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "default"),
+        "kernel": te.kernel,
+        "kernel_error": te.kernel_error,
+    }
+
+
+def passive_child(args: argparse.Namespace, dim: int) -> None:
+    """Section 4 again in a child process with ``OMP_WAIT_POLICY=PASSIVE``: its rows, marked."""
+    cmd = [
+        sys.executable,
+        __file__,
+        "--sections",
+        "run",
+        "--no-passive-child",
+        "--dim",
+        str(dim),
+        "--steps",
+        str(args.steps),
+        "--n-particles",
+        str(args.n_particles),
+        "--query-noise",
+        str(args.query_noise),
+    ]
+    child = subprocess.run(
+        cmd + (["--quick"] if args.quick else []),
+        capture_output=True,
+        text=True,
+        env={**os.environ, "OMP_WAIT_POLICY": "PASSIVE"},
+        check=True,
+    )
+    for line in child.stdout.splitlines():
+        if line.startswith(("float32", "int8")):
+            print(line + "   (OMP_WAIT_POLICY=PASSIVE)")
+
+
+def section_run(db: dict[str, TileEmbeddings], scene: Scene, args: argparse.Namespace) -> list:
+    """4. Whole runs from cached embeddings, float32 and int8, 1 and 2 threads (and again in a
+    passive-waiting child unless told not to)."""
+    print(
+        f"\n## 4. whole {args.steps}-step Chicago run from cached embeddings "
+        "(similarity + filter + metrics, no logging)"
+    )
+    runs = []
+    print(
+        f"{'dtype':<12}{'threads':>8}{'run s':>8}{'CPU s':>8}{'sim ms/step':>13}"
+        f"{'filter ms/step':>16}{'x paper':>9}"
+    )
+    for name in ("float32", "int8-row"):
+        for th in (1, 2):
+            r = run_row(name, db[name], th, scene, args)
+            runs.append(r)
+            print(
+                f"{name:<12}{th:8d}{r['run_s']:8.2f}{r['process_cpu_s']:8.2f}"
+                f"{r['similarity_ms']:13.2f}{r['filter_ms']:16.2f}{r['x_paper']:9.0f}"
+                f"  {kernel_note(db[name])}"
+            )
+    if not args.no_passive_child and os.environ.get("OMP_WAIT_POLICY", "").upper() != "PASSIVE":
+        passive_child(args, scene.tiles.shape[1])
+    print(
+        "(target: run < 3 s, x paper >= 64; "
+        "'x paper' = 1.28 s x steps / run time, the paper's similarity alone)"
+    )
+    return runs
+
+
+def section_references(t: dict[str, float], tc: dict[str, float]) -> dict[str, dict]:
+    """5. The obvious numpy step and filterpy's resampling against ours, from section 3's
+    round-robin."""
+    print("\n## 5. references (median ms, ratio = reference / ours)")
+    print(
+        f"{'':<22}{'wall ref':>10}{'wall ours':>11}{'ratio':>7}"
+        f"{'CPU ref':>10}{'CPU ours':>10}{'ratio':>7}"
+    )
+    pairs = [("obvious numpy step", "obvious", "step")]
+    if "filterpy" in t:
+        pairs.append(("filterpy systematic", "filterpy", "systematic"))
+    refs = {}
+    for label, ref, ours in pairs:
+        print(
+            f"{label:<22}{t[ref] * 1e3:10.3f}{t[ours] * 1e3:11.3f}{t[ref] / t[ours]:7.1f}"
+            f"{tc[ref] * 1e3:10.3f}{tc[ours] * 1e3:10.3f}{tc[ref] / tc[ours]:7.1f}"
+        )
+        refs[ref] = {
+            "wall_ms": t[ref] * 1e3,
+            "ours_wall_ms": t[ours] * 1e3,
+            "cpu_ms": tc[ref] * 1e3,
+            "ours_cpu_ms": tc[ours] * 1e3,
+        }
+    return refs
+
+
+def main() -> None:
+    args = build_parser().parse_args()
+    sections = set(args.sections.split(","))
+    reps = 15 if args.quick else 40
+    grid = CHICAGO.grid
+    results: dict[str, object] = {
+        "machine": platform.processor() or platform.machine(),
+        "cpu": cpu_summary(),
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "n_tiles": grid.n_tiles,
+        "dim": args.dim,
+        "n_particles": args.n_particles,
+    }
+    print_header(results)
+    scene = load_scene(args, grid)
+    db = build_databases(scene.tiles)
     if "similarity" in sections:
-        # 1. similarity against the read bound --------------------------------------------------
-        print(
-            "\n## 1. similarity of one query against the database (median ms), "
-            "read bound = bytes / fastest read"
-        )
-        q0 = torch.from_numpy(queries[0])
-        fns: dict[str, Callable[[], object]] = {}
-        for name, te in db.items():
-            for th in (1, 2):
-                fns[f"{name}@{th}"] = with_threads(th, lambda te=te: te.similarity(q0))
-        for nbytes in sorted({te.nbytes for te in db.values()}):
-            arr = torch.ones(nbytes // 4, dtype=torch.float32)
-            for th in (1, 2):
-                fns[f"read{nbytes}@{th}"] = with_threads(th, lambda arr=arr: arr.sum())
-        t, tc = interleaved(fns, reps)
-        rows = []
-        print(
-            "wall: 1 and 2 torch threads; "
-            "CPU: the 1-thread runs' thread CPU time (robust to preemption);"
-        )
-        print("bound: the matrix bytes over the fastest read of an array of that size (torch sum)")
-        print(
-            f"{'dtype':<12}{'MB':>6}{'1thr':>8}{'2thr':>8}{'read1':>8}{'read2':>8}{'wall/bound':>11}"
-            f"{'1thr CPU':>10}{'read CPU':>10}{'CPU/bound':>10}  (target <= 1.5)"
-        )
-        for name, te in db.items():
-            key = f"read{te.nbytes}"
-            read = min(t[f"{key}@1"], t[f"{key}@2"])
-            best = min(t[f"{name}@1"], t[f"{name}@2"])
-            r = {
-                "dtype": name,
-                "kernel": te.kernel,
-                "kernel_error": te.kernel_error,
-                "mb": te.nbytes / 2**20,
-                "t1_ms": t[f"{name}@1"] * 1e3,
-                "t2_ms": t[f"{name}@2"] * 1e3,
-                "read1_ms": t[f"{key}@1"] * 1e3,
-                "read2_ms": t[f"{key}@2"] * 1e3,
-                "bound_ms": read * 1e3,
-                "wall_ratio": best / read,
-                "cpu1_ms": tc[f"{name}@1"] * 1e3,
-                "read_cpu1_ms": tc[f"{key}@1"] * 1e3,
-                "cpu_ratio": tc[f"{name}@1"] / tc[f"{key}@1"],
-            }
-            rows.append(r)
-            print(
-                f"{name:<12}{r['mb']:6.1f}{r['t1_ms']:8.3f}{r['t2_ms']:8.3f}{r['read1_ms']:8.3f}{r['read2_ms']:8.3f}"
-                f"{r['wall_ratio']:11.2f}{r['cpu1_ms']:10.3f}{r['read_cpu1_ms']:10.3f}{r['cpu_ratio']:10.2f}"
-                f"  {kernel_note(te)}, {te.nbytes / read / 1e9:.1f} GB/s read"
-            )
-        qb = queries[:32]
-        fns = {name: with_threads(1, lambda te=te: te.similarities(qb)) for name, te in db.items()}
-        tb, tbc = interleaved(fns, max(5, reps // 4))
-        print(
-            "batched, 32 queries in one call (1 thread, thread CPU per query, ms): "
-            + "  ".join(f"{name} {tbc[name] * 1e3 / len(qb):.3f}" for name in db)
-            + "   (kernels as above)"
-        )
-        for r in rows:
-            r["batched_cpu_ms_per_query"] = tbc[r["dtype"]] * 1e3 / len(qb)
-        results["similarity"] = rows
-
+        results["similarity"] = section_similarity(db, scene.queries, reps)
     if "accuracy" in sections:
-        # 2. accuracy per storage dtype -----------------------------------------------------------
-        print(
-            f"\n## 2. localization accuracy per storage dtype "
-            f"(synthetic world, {args.steps} steps, top-1 retrieval "
-            f"{100 * top1:.0f} %, {args.accuracy_seeds} filter seeds, same seeds for every dtype)"
-        )
-        torch.set_num_threads(1)
-        acc = []
-        print(
-            f"{'dtype':<12}{'max|ds|':>10}{'max|dz|':>10}{'avg err m':>11}{'final err m':>13}"
-            f"{'conv step':>11}{'top-1 %':>9}"
-        )
-        for name, te in db.items():
-            if name == "float32-rows":  # float32's other layout: the same values to rounding
-                continue
-            s = te.similarities(queries).astype(np.float64)
-            ds = np.abs(s - exact).max()
-            dz = np.abs((s.max(1, keepdims=True) - s) - (exact.max(1, keepdims=True) - exact)).max()
-            t1 = float(np.mean(np.argmax(s, axis=1) == grid.index_of_xy(truth)))
-            sums = [
-                summarize(
-                    run_once(grid, te, queries, truth, odo, init_mean, n, seed)[2],
-                    tile_m=grid.tile_m,
-                )
-                for seed in range(args.accuracy_seeds)
-            ]
-            avg = float(np.mean([x["avg_error_m"] for x in sums]))
-            fin = float(np.mean([x["final_error_m"] for x in sums]))
-            conv = [x["convergence_step"] for x in sums]
-            acc.append(
-                {
-                    "dtype": name,
-                    "max_abs_ds": float(ds),
-                    "max_abs_dz": float(dz),
-                    "avg_error_m": avg,
-                    "final_error_m": fin,
-                    "convergence_steps": conv,
-                    "top1": t1,
-                    "kernel": te.kernel,
-                    "kernel_error": te.kernel_error,
-                }
-            )
-            print(
-                f"{name:<12}{ds:10.4f}{dz:10.4f}{avg:11.1f}{fin:13.1f}"
-                f"{str(conv):>11}{100 * t1:9.1f}"
-                f"  {kernel_note(te)}"
-            )
-        results["accuracy"] = acc
-
+        results["accuracy"] = section_accuracy(db, scene, args)
     if "step" in sections:
-        # 3. one filter step alone ---------------------------------------------------------------
-        print(
-            f"\n## 3. one filter step with {n} particles alone (median ms; similarity precomputed)"
-        )
-        sims = db["float32"].similarities(queries[:20])
-        u = odo[0]
-        pf = ParticleFilter(
-            grid,
-            GaussianModel(0.1),
-            MotionModel(0.02),
-            n_particles=n,
-            rng=np.random.default_rng(0),
-            copy_records=False,
-            compute_metrics=False,
-        )
-        pf.init_gaussian(truth[0], 2970.0)
-        phases: dict[str, list[float]] = {}
-        k = [0]
-
-        def pf_step() -> None:  # odometry alternates in sign so that the cloud stays on the map
-            rec = pf.step(u * (-1) ** k[0], sims[k[0] % 20])
-            k[0] += 1
-            for key, v in rec.timing_s.items():
-                phases.setdefault(key, []).append(v)
-
-        rng_obv = np.random.default_rng(0)
-        state = {"p": pf.particles_xy.astype(np.float64)}
-
-        def obv() -> None:
-            state["p"], _, _ = obvious_step(
-                state["p"], u * (-1) ** k[0], sims[k[0] % 20], grid, 0.1, rng_obv
-            )
-
-        w = np.random.default_rng(1).gamma(1.0, size=n)
-        w /= w.sum()
-        ws = Workspace(n)
-        rng_r = np.random.default_rng(2)
-        out = np.empty(n, dtype=np.int64)
-        fns = {
-            "step": pf_step,
-            "obvious": obv,
-            "systematic": lambda: systematic(w, rng_r, out=out, work=ws),
-        }
-        try:
-            from filterpy.monte_carlo import systematic_resample
-
-            np.random.seed(0)  # noqa: NPY002  filterpy draws from numpy's global generator (reference only)
-            fns["filterpy"] = lambda: systematic_resample(w)
-        except ImportError:
-            print("(filterpy is not installed: its reference is skipped)")
-        t, tc = interleaved(fns, reps * 2)
-        ph = {key: 1e3 * float(np.median(v)) for key, v in phases.items()}
-        phase_sum = sum(ph[key] for key in ("predict", "weight", "estimate", "resample"))
-        print(
-            f"step: wall {t['step'] * 1e3:.3f}   thread CPU {tc['step'] * 1e3:.3f}   "
-            f"sum of per-phase medians {phase_sum:.3f}   (target < 6 ms)"
-        )
-        print(
-            "   phases: "
-            + "  ".join(
-                f"{key} {ph[key]:.3f}" for key in ("predict", "weight", "estimate", "resample")
-            )
-        )
-        results["step_alone_ms"] = {
-            "wall": t["step"] * 1e3,
-            "thread_cpu": tc["step"] * 1e3,
-            "phase_sum": phase_sum,
-            **ph,
-        }
-
+        t, tc, results["step_alone_ms"] = section_step(db, scene, args.n_particles, reps)
     if "run" in sections:
-        # 4. whole run -----------------------------------------------------------------------------
-        print(
-            f"\n## 4. whole {args.steps}-step Chicago run from cached embeddings "
-            "(similarity + filter + metrics, no logging)"
-        )
-        runs = []
-        print(
-            f"{'dtype':<12}{'threads':>8}{'run s':>8}{'CPU s':>8}{'sim ms/step':>13}"
-            f"{'filter ms/step':>16}{'x paper':>9}"
-        )
-        for name in ("float32", "int8-row"):
-            for th in (1, 2):
-                torch.set_num_threads(th)
-                walls, cpus, filt, simt = [], [], [], []
-                for rep in range(2 if args.quick else 3):
-                    wall, cpu, recs = run_once(
-                        grid, db[name], queries, truth, odo, init_mean, n, seed=rep, sim_times=simt
-                    )
-                    walls.append(wall)
-                    cpus.append(cpu)
-                    filt += [r.timing_s["filter"] for r in recs]
-                wall, cpu = float(np.median(walls)), float(np.median(cpus))
-                ratio = PAPER_SIMILARITY_S_PER_STEP * args.steps / wall
-                runs.append(
-                    {
-                        "dtype": name,
-                        "threads": th,
-                        "run_s": wall,
-                        "process_cpu_s": cpu,
-                        "filter_ms": 1e3 * float(np.median(filt)),
-                        "similarity_ms": 1e3 * float(np.median(simt)),
-                        "x_paper": ratio,
-                        "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "default"),
-                        "kernel": db[name].kernel,
-                        "kernel_error": db[name].kernel_error,
-                    }
-                )
-                print(
-                    f"{name:<12}{th:8d}{wall:8.2f}{cpu:8.2f}{1e3 * np.median(simt):13.2f}"
-                    f"{1e3 * np.median(filt):16.2f}{ratio:9.0f}  {kernel_note(db[name])}"
-                )
-        if not args.no_passive_child and os.environ.get("OMP_WAIT_POLICY", "").upper() != "PASSIVE":
-            cmd = [
-                sys.executable,
-                __file__,
-                "--sections",
-                "run",
-                "--no-passive-child",
-                "--dim",
-                str(dim),
-                "--steps",
-                str(args.steps),
-                "--n-particles",
-                str(n),
-                "--query-noise",
-                str(args.query_noise),
-            ]
-            child = subprocess.run(
-                cmd + (["--quick"] if args.quick else []),
-                capture_output=True,
-                text=True,
-                env={**os.environ, "OMP_WAIT_POLICY": "PASSIVE"},
-                check=True,
-            )
-            for line in child.stdout.splitlines():
-                if line.startswith(("float32", "int8")):
-                    print(line + "   (OMP_WAIT_POLICY=PASSIVE)")
-        print(
-            "(target: run < 3 s, x paper >= 64; "
-            "'x paper' = 1.28 s x steps / run time, the paper's similarity alone)"
-        )
-        results["run"] = runs
-
+        results["run"] = section_run(db, scene, args)
     if "step" in sections:
-        # 5. references ----------------------------------------------------------------------------
-        print("\n## 5. references (median ms, ratio = reference / ours)")
-        print(
-            f"{'':<22}{'wall ref':>10}{'wall ours':>11}{'ratio':>7}"
-            f"{'CPU ref':>10}{'CPU ours':>10}{'ratio':>7}"
-        )
-        pairs = [("obvious numpy step", "obvious", "step")]
-        if "filterpy" in t:
-            pairs.append(("filterpy systematic", "filterpy", "systematic"))
-        refs = {}
-        for label, ref, ours in pairs:
-            print(
-                f"{label:<22}{t[ref] * 1e3:10.3f}{t[ours] * 1e3:11.3f}{t[ref] / t[ours]:7.1f}"
-                f"{tc[ref] * 1e3:10.3f}{tc[ours] * 1e3:10.3f}{tc[ref] / tc[ours]:7.1f}"
-            )
-            refs[ref] = {
-                "wall_ms": t[ref] * 1e3,
-                "ours_wall_ms": t[ours] * 1e3,
-                "cpu_ms": tc[ref] * 1e3,
-                "ours_cpu_ms": tc[ours] * 1e3,
-            }
-        results["references"] = refs
+        results["references"] = section_references(t, tc)
     results["load_average_end"] = os.getloadavg()[0]
     print(
         f"\n(load average at the end: {os.getloadavg()[0]:.2f}; "
