@@ -41,6 +41,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -105,25 +106,51 @@ def database(e: np.ndarray, hw: tuple[int, int]) -> TileDatabase:
     return TileDatabase(e, grid, CHICAGO.frame, meta)
 
 
-def main() -> None:
+@dataclass
+class Inputs:
+    """The scene: random unit tile embeddings, the camera JPEG decoded in full and drafted, the
+    networks with their prepared inputs, the two databases, a query and arrays of as many bytes
+    as each database (the read bound)."""
+
+    e: np.ndarray
+    jpeg: bytes
+    full: np.ndarray
+    drafted: np.ndarray
+    hw: tuple[int, int]
+    small_model: SiameseNet
+    models: dict[str, tuple[SiameseNet, torch.Tensor]]
+    f32: TileEmbeddings
+    i8: TileEmbeddings
+    q: np.ndarray
+    read_arr: dict[int, torch.Tensor]
+
+
+@dataclass
+class Filters:
+    """The filter stages' timed calls (5 and 6 above), and what later steps reuse: the Localizer's
+    filter, its last record (``held["rec"]``), the odometry, the similarities and the start."""
+
+    fns: dict[str, Callable[[], object]]
+    held: dict
+    loc_pf: ParticleFilter
+    u: np.ndarray
+    sims: np.ndarray
+    start: np.ndarray
+
+
+def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     ap.add_argument("--n-particles", type=int, default=100_000)
     ap.add_argument("--no-vgg", action="store_true", help="skip the VGG16 backbone")
     ap.add_argument("--json", help="also write the results to this JSON file")
-    args = ap.parse_args()
-    reps = 10 if args.quick else 30
-    n = args.n_particles
-    grid = CHICAGO.grid
-    rng = np.random.default_rng(0)
-    load0 = os.getloadavg()[0]
-    print(
-        f"# bench_localize: {grid.n_tiles} tiles x D=128, {n} particles, camera {CAMERA_HW[1]}x"
-        f"{CAMERA_HW[0]} JPEG, torch {torch.__version__}, numpy {np.__version__}, "
-        f"{os.cpu_count()} CPUs ({platform.processor() or platform.machine()}), "
-        f"load average {load0:.2f}"
-    )
-    e = rng.standard_normal((grid.n_tiles, 128)).astype(np.float32)
+    return ap
+
+
+def make_inputs(rng: np.random.Generator, with_vgg: bool) -> Inputs:
+    """The embeddings and the JPEG (in that order from ``rng``), the shipped ``trinomial``
+    network and, with ``with_vgg``, a VGG16 of random weights (torch seed 0)."""
+    e = rng.standard_normal((CHICAGO.grid.n_tiles, 128)).astype(np.float32)
     e /= np.linalg.norm(e, axis=1, keepdims=True)
     jpeg = camera_jpeg(rng)
     full = decode(jpeg, None)
@@ -132,7 +159,7 @@ def main() -> None:
     drafted = decode(jpeg, hw)
     x_small = prepare_panorama(drafted, hw, HEADING_DEG)[None]
     models = {"small": (small_model, x_small)}
-    if not args.no_vgg:
+    if with_vgg:
         torch.manual_seed(0)
         vgg = SiameseNet(ModelConfig(backbone="vgg16", pano_hw=VGG_HW)).eval()
         models["vgg16"] = (vgg, prepare_panorama(decode(jpeg, VGG_HW), VGG_HW, HEADING_DEG)[None])
@@ -141,9 +168,14 @@ def main() -> None:
     q = torch.from_numpy(e[12345] * 0.6 + e[54321] * 0.8)
     q = (q / q.norm()).numpy().astype(np.float32)
     read_arr = {nb: torch.ones(nb // 4) for nb in {f32.nbytes, i8.nbytes}}
+    return Inputs(e, jpeg, full, drafted, hw, small_model, models, f32, i8, q, read_arr)
 
-    # -- the filter step and its references, one run -------------------------------------
-    sims = f32.similarities(np.stack([q, e[7], e[4242], e[30000]]))
+
+def filter_functions(inp: Inputs, n: int) -> Filters:
+    """The filter step alone, the step a Localizer's filter runs (metrics, record copies; run
+    once here so that an estimate has a record) and the obvious numpy step."""
+    grid, e = CHICAGO.grid, inp.e
+    sims = inp.f32.similarities(np.stack([inp.q, e[7], e[4242], e[30000]]))
     pf = ParticleFilter(
         grid,
         GaussianModel(0.1),
@@ -178,46 +210,49 @@ def main() -> None:
         )
 
     step_loc_pf()
+    fns = {
+        "filter step": step_pf,
+        "filter+metrics+copy": step_loc_pf,
+        "obvious numpy step": obvious,
+    }
+    return Filters(fns, held, loc_pf, u, sims, start)
 
+
+def stage_functions(inp: Inputs, filters: Filters) -> dict[str, Callable[[], object]]:
+    """Every stage's timed call, in the round-robin's order: decode, prepare, the filter's,
+    the estimate, then per thread count the networks, the similarities and the plain reads."""
+    jpeg, hw, drafted, full = inp.jpeg, inp.hw, inp.drafted, inp.full
+    held = filters.held
     fns: dict[str, Callable[[], object]] = {
         "decode full": lambda: decode(jpeg, None),
         "decode draft": lambda: decode(jpeg, hw),
         "prepare": lambda: prepare_panorama(drafted, hw, HEADING_DEG),
         "prepare from full": lambda: prepare_panorama(full, hw, HEADING_DEG),
-        "filter step": step_pf,
-        "filter+metrics+copy": step_loc_pf,
-        "obvious numpy step": obvious,
-        "estimate": lambda: make_estimate(held["rec"], grid.tile_m, CHICAGO.frame),
+        **filters.fns,
+        "estimate": lambda: make_estimate(held["rec"], CHICAGO.grid.tile_m, CHICAGO.frame),
     }
+    f32, i8, q = inp.f32, inp.i8, inp.q
     for th in (1, 2):
-        for name, (m, x) in models.items():
+        for name, (m, x) in inp.models.items():
             fns[f"embed {name}@{th}"] = threads(th, lambda m=m, x=x: embed_panoramas(m, x))
         fns[f"similarity f32@{th}"] = threads(th, lambda: f32.similarity(q))
         fns[f"similarity int8@{th}"] = threads(th, lambda: i8.similarity(q))
-        for nb, arr in read_arr.items():
+        for nb, arr in inp.read_arr.items():
             fns[f"read {nb}@{th}"] = threads(th, lambda arr=arr: arr.sum())
-    wall, cpu = interleaved(fns, reps)
-    torch.set_num_threads(2)
-    ms = {k: 1e3 * v for k, v in wall.items()}
-    cms = {k: 1e3 * v for k, v in cpu.items()}
+    return fns
 
-    # -- Rerun logging ---------------------------------------------------------------------
-    log_ms = rerun_costs(held["rec"], loc_pf, u, sims, start, reps)
 
-    # -- whole steps -------------------------------------------------------------------------
-    whole = whole_steps(e, small_model, drafted, reps, n)
+def best(ms: dict[str, float], stage: str) -> tuple[float, str]:
+    """The faster of a stage's 1- and 2-thread medians, and which it was."""
+    t1, t2 = ms[f"{stage}@1"], ms[f"{stage}@2"]
+    return (t1, "1 thread") if t1 <= t2 else (t2, "2 threads")
 
-    # -- report ------------------------------------------------------------------------------
-    def best(stage: str) -> tuple[float, str]:
-        t1, t2 = ms[f"{stage}@1"], ms[f"{stage}@2"]
-        return (t1, "1 thread") if t1 <= t2 else (t2, "2 threads")
 
-    sim, sim_note = best("similarity f32")
-    bound = min(ms[f"read {f32.nbytes}@1"], ms[f"read {f32.nbytes}@2"])
-    i8t, _ = best("similarity int8")
-    bound8 = min(ms[f"read {i8.nbytes}@1"], ms[f"read {i8.nbytes}@2"])
-    emb, emb_note = best("embed small")
-    stages = [
+def stage_rows(ms: dict[str, float], cms: dict[str, float]) -> list[tuple[str, float, float, str]]:
+    """The per-stage table's rows: name, wall ms, thread CPU ms, which thread count."""
+    sim, sim_note = best(ms, "similarity f32")
+    emb, emb_note = best(ms, "embed small")
+    return [
         ("decode (JPEG at the DCT scale needed)", ms["decode draft"], cms["decode draft"], ""),
         ("prepare (roll north-up, shrink)", ms["prepare"], cms["prepare"], ""),
         ("embed, small backbone", emb, cms["embed small@1"], emb_note),
@@ -231,6 +266,10 @@ def main() -> None:
         ),
         ("estimate (cov, mass within a tile)", ms["estimate"], cms["estimate"], ""),
     ]
+
+
+def print_stages(stages: list, log_ms: dict[str, float]) -> None:
+    """The per-stage table, its total against the goal, and the logging rows."""
     total = sum(s[1] for s in stages)
     total_cpu = sum(s[2] for s in stages)
     print("\n## per stage (median ms; CPU = the calling thread's)")
@@ -244,12 +283,22 @@ def main() -> None:
     )
     print(f"{'Rerun logging, stepping thread':<40}{log_ms['background']:9.2f}")
     print(f"{'Rerun logging, all in one thread':<40}{log_ms['foreground']:9.2f}")
+
+
+def print_variants(inp: Inputs, ms: dict[str, float], cms: dict[str, float]) -> None:
+    """The other variants: full decode, each network's threads, the similarities against their
+    read bounds, the filter step against the obvious one."""
+    f32, i8 = inp.f32, inp.i8
+    sim, _ = best(ms, "similarity f32")
+    bound = min(ms[f"read {f32.nbytes}@1"], ms[f"read {f32.nbytes}@2"])
+    i8t, _ = best(ms, "similarity int8")
+    bound8 = min(ms[f"read {i8.nbytes}@1"], ms[f"read {i8.nbytes}@2"])
     print("\n## other variants (median ms)")
     print(
         f"decode in full {ms['decode full']:.2f}; prepare from the full image "
         f"{ms['prepare from full']:.2f}"
     )
-    for name in models:
+    for name in inp.models:
         print(
             f"embed {name}: 1 thread {ms[f'embed {name}@1']:.2f}, 2 threads "
             f"{ms[f'embed {name}@2']:.2f} (thread CPU {cms[f'embed {name}@1']:.2f})"
@@ -264,6 +313,10 @@ def main() -> None:
         f"filter step {ms['filter step']:.2f} ms (CPU {cms['filter step']:.2f}); obvious numpy "
         f"step {ms['obvious numpy step']:.2f} ms: {ratio:.1f} x (targets: < 6 ms, >= 5 x)"
     )
+
+
+def print_whole(whole: dict) -> None:
+    """The whole ``Localizer.step`` rows: wall, process CPU and the step's own stage times."""
     print(f"\n## whole Localizer.step (median ms over {whole['n']} steps, decoded panorama in)")
     for key in WHOLE:
         w = whole[key]
@@ -271,13 +324,47 @@ def main() -> None:
             f"{key:<25} wall {w['wall_ms']:7.2f}   process CPU {w['cpu_ms']:7.2f}   "
             + "  ".join(f"{k} {v:.2f}" for k, v in w["stages_ms"].items())
         )
-    if "vgg16" in models:
-        vgg, vnote = best("embed vgg16")
-        rest = total - emb
-        print(
-            f"\nVGG16 backbone ({VGG_HW[0]} x {VGG_HW[1]} input): embed {vgg:.1f} ms ({vnote}) "
-            f"-> about {rest + vgg:.1f} ms a step without logging"
-        )
+
+
+def print_vgg(ms: dict[str, float], total: float) -> None:
+    """What a step costs with the VGG16 backbone instead of the small one."""
+    vgg, vnote = best(ms, "embed vgg16")
+    rest = total - best(ms, "embed small")[0]
+    print(
+        f"\nVGG16 backbone ({VGG_HW[0]} x {VGG_HW[1]} input): embed {vgg:.1f} ms ({vnote}) "
+        f"-> about {rest + vgg:.1f} ms a step without logging"
+    )
+
+
+def main() -> None:
+    args = build_parser().parse_args()
+    reps = 10 if args.quick else 30
+    n = args.n_particles
+    grid = CHICAGO.grid
+    rng = np.random.default_rng(0)
+    load0 = os.getloadavg()[0]
+    print(
+        f"# bench_localize: {grid.n_tiles} tiles x D=128, {n} particles, camera {CAMERA_HW[1]}x"
+        f"{CAMERA_HW[0]} JPEG, torch {torch.__version__}, numpy {np.__version__}, "
+        f"{os.cpu_count()} CPUs ({platform.processor() or platform.machine()}), "
+        f"load average {load0:.2f}"
+    )
+    inp = make_inputs(rng, not args.no_vgg)
+    filters = filter_functions(inp, n)
+    wall, cpu = interleaved(stage_functions(inp, filters), reps)
+    torch.set_num_threads(2)
+    ms = {k: 1e3 * v for k, v in wall.items()}
+    cms = {k: 1e3 * v for k, v in cpu.items()}
+    rec = filters.held["rec"]
+    log_ms = rerun_costs(rec, filters.loc_pf, filters.u, filters.sims, filters.start, reps)
+    whole = whole_steps(inp.e, inp.small_model, inp.drafted, reps, n)
+    stages = stage_rows(ms, cms)
+    total = sum(s[1] for s in stages)
+    print_stages(stages, log_ms)
+    print_variants(inp, ms, cms)
+    print_whole(whole)
+    if "vgg16" in inp.models:
+        print_vgg(ms, total)
     load1 = os.getloadavg()[0]
     print(
         f"\n(load average {load0:.2f} at the start, {load1:.2f} at the end; 2 shared cores: "
