@@ -172,7 +172,7 @@ def bench_pairs(n_worlds: int, per_world: int, old: bool) -> tuple[float, float,
             os.environ["WAG_DATA"] = before
 
 
-def main() -> int:
+def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -193,116 +193,162 @@ def main() -> int:
     ap.add_argument(
         "--tile-runs", type=int, default=1, help="repeated tile streaming runs (median)"
     )
-    a = ap.parse_args()
-    if a.quick:
-        a.chunks = a.chunks or 8
-        a.repeats, a.cold = min(a.repeats, 16), min(a.cold, 4)
-        a.route_steps = a.route_steps or 30
-        a.pairs = a.pairs or 16
+    return ap
+
+
+def apply_quick(a: argparse.Namespace) -> None:
+    """``--quick``: the sizes not given on the command line made small."""
+    a.chunks = a.chunks or 8
+    a.repeats, a.cold = min(a.repeats, 16), min(a.cold, 4)
+    a.route_steps = a.route_steps or 30
+    a.pairs = a.pairs or 16
+
+
+Row = tuple[str, str, str, str]
+
+
+def tiles_rows(a: argparse.Namespace) -> list[Row]:
+    """Tile streaming (median of ``--tile-runs``), its whole-grid time and CPU time."""
+    runs = [bench_tiles(a.preset, a.workers, a.chunks) for _ in range(a.tile_runs)]
+    dt, count, full, cpu = (statistics.median(v) for v in zip(*runs))
+    return [
+        (
+            "tiles streamed (64 px)",
+            f"{int(count)} in {dt:.1f} s",
+            f"{count / dt:.0f} tiles/s",
+            "",
+        ),
+        (
+            "whole grid, extrapolated" if a.chunks else "whole grid",
+            f"{full:.1f} s",
+            f"{a.workers} workers",
+            "< 180 s" + (" ok" if full < 180 else " MISSED"),
+        ),
+        (
+            "whole grid, CPU time / workers",
+            f"{cpu / a.workers:.1f} s",
+            f"{cpu:.0f} CPU s",
+            "(free cores)",
+        ),
+    ]
+
+
+def cold_row(a: argparse.Namespace) -> Row:
+    """A cold panorama's median."""
+    wall, cpu = bench_cold(a.preset, a.cold)
+    return (
+        "cold panorama 64 x 256 (median)",
+        f"{wall:.0f} ms / {cpu:.0f} ms CPU",
+        f"{a.cold} points",
+        "fresh chunks",
+    )
+
+
+def route_row(a: argparse.Namespace) -> Row:
+    """Route C-1's panoramas at the network's size, in order from a fresh world."""
+    wall, cpu, n = bench_route("chicago", "C-1", a.route_steps, (32, 128))
+    return (
+        "route C-1 panorama 32 x 128 (mean)",
+        f"{wall:.0f} ms / {cpu:.0f} ms CPU",
+        f"{n} in order",
+        "fresh world",
+    )
+
+
+def warm_rows(a: argparse.Namespace) -> list[Row]:
+    """A warm panorama and a warm pair sample, of the preset and of Singapore."""
     rows = []
-    load0 = os.getloadavg()[0]
-    if "tiles" in a.only:
-        runs = [bench_tiles(a.preset, a.workers, a.chunks) for _ in range(a.tile_runs)]
-        dt, count, full, cpu = (statistics.median(v) for v in zip(*runs))
+    for preset in dict.fromkeys([a.preset, "singapore"]):
+        pano_ms, sample_ms, pano_cpu, sample_cpu = bench_warm(preset, a.repeats)
         rows += [
             (
-                "tiles streamed (64 px)",
-                f"{int(count)} in {dt:.1f} s",
-                f"{count / dt:.0f} tiles/s",
-                "",
+                f"warm panorama 64 x 256, {preset}",
+                f"{pano_ms:.1f} ms / {pano_cpu:.1f} ms CPU",
+                f"{a.repeats} runs",
+                "< 20 ms CPU" + (" ok" if pano_cpu < 20 else " MISSED"),
             ),
             (
-                "whole grid, extrapolated" if a.chunks else "whole grid",
-                f"{full:.1f} s",
-                f"{a.workers} workers",
-                "< 180 s" + (" ok" if full < 180 else " MISSED"),
-            ),
-            (
-                "whole grid, CPU time / workers",
-                f"{cpu / a.workers:.1f} s",
-                f"{cpu:.0f} CPU s",
-                "(free cores)",
+                f"warm pair sample 64 px, {preset}",
+                f"{sample_ms:.1f} ms / {sample_cpu:.1f} ms CPU",
+                f"{a.repeats} runs",
+                "aim < 10 ms CPU",
             ),
         ]
-    if "cold" in a.only:
-        wall, cpu = bench_cold(a.preset, a.cold)
-        rows.append(
-            (
-                "cold panorama 64 x 256 (median)",
-                f"{wall:.0f} ms / {cpu:.0f} ms CPU",
-                f"{a.cold} points",
-                "fresh chunks",
-            )
-        )
-    if "route" in a.only and a.preset == "chicago":
-        wall, cpu, n = bench_route("chicago", "C-1", a.route_steps, (32, 128))
-        rows.append(
-            (
-                "route C-1 panorama 32 x 128 (mean)",
-                f"{wall:.0f} ms / {cpu:.0f} ms CPU",
-                f"{n} in order",
-                "fresh world",
-            )
-        )
-    if "warm" in a.only:
-        for preset in dict.fromkeys([a.preset, "singapore"]):
-            pano_ms, sample_ms, pano_cpu, sample_cpu = bench_warm(preset, a.repeats)
-            rows += [
-                (
-                    f"warm panorama 64 x 256, {preset}",
-                    f"{pano_ms:.1f} ms / {pano_cpu:.1f} ms CPU",
-                    f"{a.repeats} runs",
-                    "< 20 ms CPU" + (" ok" if pano_cpu < 20 else " MISSED"),
-                ),
-                (
-                    f"warm pair sample 64 px, {preset}",
-                    f"{sample_ms:.1f} ms / {sample_cpu:.1f} ms CPU",
-                    f"{a.repeats} runs",
-                    "aim < 10 ms CPU",
-                ),
-            ]
-    if "pairs" in a.only:
-        from wag.nn.data import split_worlds
+    return rows
 
-        per = a.pairs or _per_world()
-        for old in (True, False):
-            wall, cpu, full = bench_pairs(a.pair_worlds, per, old)
-            n_worlds = len(split_worlds(full, "train"))
-            scale = n_worlds / a.pair_worlds
-            workers = 1 if old else int(full["workers"])
-            how = "old way" if old else "baseline way"
-            rows += [
-                (
-                    f"pair set {a.pair_worlds} worlds x {per}, {how}",
-                    f"{wall:.1f} s / {cpu:.1f} s CPU",
-                    f"{workers} process(es)",
-                    "cold caches",
-                ),
-                (
-                    f"  extrapolated: {n_worlds} x {per} pairs",
-                    f"{wall * scale / 60:.1f} min / {cpu * scale / 60:.1f} min CPU",
-                    f"x {scale:g} worlds",
-                    "" if per == _per_world() else f"preset: {_per_world()}/world",
-                ),
-            ]
+
+def pairs_rows(a: argparse.Namespace) -> list[Row]:
+    """The pair set the old way and the baseline preset's way, each extrapolated to the
+    preset's worlds."""
+    from wag.nn.data import split_worlds
+
+    rows = []
+    per = a.pairs or _per_world()
+    for old in (True, False):
+        wall, cpu, full = bench_pairs(a.pair_worlds, per, old)
+        n_worlds = len(split_worlds(full, "train"))
+        scale = n_worlds / a.pair_worlds
+        workers = 1 if old else int(full["workers"])
+        how = "old way" if old else "baseline way"
+        rows += [
+            (
+                f"pair set {a.pair_worlds} worlds x {per}, {how}",
+                f"{wall:.1f} s / {cpu:.1f} s CPU",
+                f"{workers} process(es)",
+                "cold caches",
+            ),
+            (
+                f"  extrapolated: {n_worlds} x {per} pairs",
+                f"{wall * scale / 60:.1f} min / {cpu * scale / 60:.1f} min CPU",
+                f"x {scale:g} worlds",
+                "" if per == _per_world() else f"preset: {_per_world()}/world",
+            ),
+        ]
+    return rows
+
+
+def rss_row() -> Row:
+    """The peak resident memory of this process and its workers, against 4 GB."""
     rss = _peak_rss_mb()
-    rows.append(
-        (
-            "peak RSS (max of process, workers)",
-            f"{rss:.0f} MB",
-            "",
-            "< 4096 MB" + (" ok" if rss < 4096 else " MISSED"),
-        )
+    return (
+        "peak RSS (max of process, workers)",
+        f"{rss:.0f} MB",
+        "",
+        "< 4096 MB" + (" ok" if rss < 4096 else " MISSED"),
     )
+
+
+def print_table(preset: str, rows: list[Row], load0: float) -> None:
+    """The load at the start and now, then the rows as a Markdown table."""
     load = os.getloadavg()[0]
     print(
-        f"bench_world: preset {a.preset}, load average {load0:.1f} at the start and "
+        f"bench_world: preset {preset}, load average {load0:.1f} at the start and "
         f"{load:.1f} at the end, on {os.cpu_count()} cores"
     )
     print(f"| {'measure':40s} | {'value':26s} | {'detail':16s} | {'bound':20s} |")
     print(f"|{'-' * 42}|{'-' * 28}|{'-' * 18}|{'-' * 22}|")
     for r in rows:
         print(f"| {r[0]:40s} | {r[1]:26s} | {r[2]:16s} | {r[3]:20s} |")
+
+
+def main() -> int:
+    a = build_parser().parse_args()
+    if a.quick:
+        apply_quick(a)
+    rows = []
+    load0 = os.getloadavg()[0]
+    if "tiles" in a.only:
+        rows += tiles_rows(a)
+    if "cold" in a.only:
+        rows.append(cold_row(a))
+    if "route" in a.only and a.preset == "chicago":
+        rows.append(route_row(a))
+    if "warm" in a.only:
+        rows += warm_rows(a)
+    if "pairs" in a.only:
+        rows += pairs_rows(a)
+    rows.append(rss_row())
+    print_table(a.preset, rows, load0)
     return 0
 
 
