@@ -31,15 +31,7 @@ def _median_time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-def main(argv: list[str] | None = None) -> int:
-    from wag.io import write_json
-    from wag.nn import load_checkpoint
-    from wag.nn.batches import collate
-    from wag.nn.embed import embed_aerial_images, embed_tiles
-    from wag.nn.losses import pair_labels
-    from wag.nn.train import make_loss, train_config
-    from wag.world import load_world
-
+def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -50,17 +42,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--full", action="store_true", help="also embed all 65,536 tiles once")
     ap.add_argument("--out", default="runs/benchmarks/nn.json")
-    args = ap.parse_args(argv)
-    torch.set_num_threads(args.threads)
+    return ap
 
-    model, meta = load_checkpoint(args.ckpt, device="cpu")
-    world = load_world("chicago", seed=0)
+
+def embedding_times(world, model, args: argparse.Namespace, rng: np.random.Generator) -> dict:
+    """Render and embed separately and together, on ``--repeats`` blocks of contiguous rows
+    (medians), extrapolated to the whole grid; with ``--full`` the whole grid once."""
+    from wag.nn.embed import embed_aerial_images, embed_tiles
+
     px = model.config.aerial_px
     n_all = world.grid.n_tiles
-    rng = np.random.default_rng(0)
-    out: dict = {"threads": args.threads, "checkpoint": meta["sha256"][:16], "block": args.block}
-
-    # --- embedding: render and embed separately and together, on blocks of contiguous rows -----
     starts = rng.integers(0, n_all - args.block, size=args.repeats)
     blocks = [np.arange(s, s + args.block) for s in starts]
     images = {}
@@ -82,32 +73,38 @@ def main(argv: list[str] | None = None) -> int:
         args.repeats,
     )
     scale = n_all / args.block
-    out.update(
-        {
-            "render_s_per_block": t_render,
-            "embed_s_per_block": t_embed,
-            "render_embed_s_per_block": t_both,
-            "tiles_per_s": args.block / t_both,
-            "extrapolated_all_tiles_s": t_both * scale,
-        }
-    )
+    out = {
+        "render_s_per_block": t_render,
+        "embed_s_per_block": t_embed,
+        "render_embed_s_per_block": t_both,
+        "tiles_per_s": args.block / t_both,
+        "extrapolated_all_tiles_s": t_both * scale,
+    }
     if args.full:
         t0 = time.perf_counter()
         embed_tiles(world, model, px, cache_dir=False, progress=True)
         out["full_all_tiles_s"] = time.perf_counter() - t0
+    return out
 
-    # --- training step throughput ------------------------------------------------------------
-    conf = train_config("baseline")
+
+def training_times(world, model, conf: dict, steps: int) -> dict:
+    """Median seconds per optimizer step on one pre-rendered batch, a baseline (binomial) and a
+    trinomial one, with one AdamW optimizer."""
+    from wag.nn.batches import collate
+    from wag.nn.losses import pair_labels
+    from wag.nn.train import make_loss
+
     ds = world.pair_dataset(
         "train",
         2 * conf["optim"]["batch_size"],
-        aerial_px=px,
+        aerial_px=model.config.aerial_px,
         pano_size=model.config.pano_hw,
         seed=99,
     )
     samples = [ds[k] for k in range(conf["optim"]["batch_size"])]
     model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    out = {}
     for name, with_semi in (("baseline", False), ("trinomial", True)):
         loss_fn = make_loss({**conf["loss"], "name": "trinomial" if with_semi else "binomial"})
         batch = collate(samples, with_semi, np.random.default_rng(0))
@@ -121,10 +118,14 @@ def main(argv: list[str] | None = None) -> int:
             opt.step()
 
         step()  # warm-up
-        t = _median_time(step, args.steps)
+        t = _median_time(step, steps)
         out[f"train_{name}_samples_per_s"] = batch.size / t
         out[f"train_{name}_s_per_step"] = t
+    return out
 
+
+def print_report(out: dict, args: argparse.Namespace, n_all: int, batch_size: int) -> None:
+    """The embedding lines, then the training lines."""
     print(
         f"embedding ({args.threads} threads, block of {args.block} tiles, "
         f"median of {args.repeats}):"
@@ -138,12 +139,30 @@ def main(argv: list[str] | None = None) -> int:
         "(target < 180 s)"
         + (f", {out['full_all_tiles_s']:.0f} s measured" if "full_all_tiles_s" in out else "")
     )
-    print(f"training step, batch {conf['optim']['batch_size']} (median of {args.steps}):")
+    print(f"training step, batch {batch_size} (median of {args.steps}):")
     for name in ("baseline", "trinomial"):
         print(
             f"  {name}: {out[f'train_{name}_samples_per_s']:.0f} samples/s "
             f"({out[f'train_{name}_s_per_step']:.3f} s/step)"
         )
+
+
+def main(argv: list[str] | None = None) -> int:
+    from wag.io import write_json
+    from wag.nn import load_checkpoint
+    from wag.nn.train import train_config
+    from wag.world import load_world
+
+    args = build_parser().parse_args(argv)
+    torch.set_num_threads(args.threads)
+    model, meta = load_checkpoint(args.ckpt, device="cpu")
+    world = load_world("chicago", seed=0)
+    rng = np.random.default_rng(0)
+    out: dict = {"threads": args.threads, "checkpoint": meta["sha256"][:16], "block": args.block}
+    out.update(embedding_times(world, model, args, rng))
+    conf = train_config("baseline")
+    out.update(training_times(world, model, conf, args.steps))
+    print_report(out, args, world.grid.n_tiles, conf["optim"]["batch_size"])
     write_json(args.out, out)
     return 0
 
