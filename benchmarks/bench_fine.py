@@ -30,15 +30,27 @@ import argparse
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from wag.io import write_json
 
+if TYPE_CHECKING:
+    from wag.filter.grid import GridFilter
+    from wag.filter.tracker import FineStage
+    from wag.nn import SiameseNet
+    from wag.system.fine import CropLattice
+    from wag.world.world import World
 
-def main(argv: list[str] | None = None) -> int:
+
+PARTS = ("render", "render_chunks", "crops", "embed", "similarity", "particles", "grid")
+
+
+def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=40, help="route points timed (default 40)")
     ap.add_argument("--half", type=float, default=90.0, help="lattice half-width, m (90)")
@@ -47,15 +59,34 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--route", default="C-1")
     ap.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     ap.add_argument("--out", type=Path, default=Path("runs") / "benchmarks" / "fine.json")
-    args = ap.parse_args(argv)
-    torch.set_num_threads(args.threads)
+    return ap
 
-    from wag.filter.fine import FineGate, FineMeasurement
+
+@dataclass
+class FineBench:
+    """What every step is timed with: the world, the fine network, the lattice, the route points
+    and their query embeddings, the grid filter, the fine stage, a fresh world (for the chunk
+    orthophotos) and the noise generator."""
+
+    world: World
+    model: SiameseNet
+    lattice: CropLattice
+    pts: np.ndarray
+    queries: np.ndarray
+    grid_filter: GridFilter
+    stage: FineStage
+    fresh: World
+    rng: np.random.Generator
+
+
+def make_bench(args: argparse.Namespace) -> FineBench:
+    """World 0, its route's points after the first, their panoramas embedded, the lattice."""
+    from wag.filter.fine import FineGate
     from wag.filter.grid import GridFilter
     from wag.filter.measurement import GaussianModel
     from wag.filter.tracker import FineStage
     from wag.nn.checkpoint import checkpoint_for
-    from wag.nn.embed import embed_aerial_images, embed_panoramas
+    from wag.nn.embed import embed_panoramas
     from wag.system.fine import CropLattice
     from wag.world.world import world_for
 
@@ -75,55 +106,60 @@ def main(argv: list[str] | None = None) -> int:
         flush=True,
     )
     grid_filter = GridFilter(world.grid, GaussianModel(0.1), cell_m=15.0)
-    times: dict[str, list[float]] = {
-        k: []
-        for k in ("render", "render_chunks", "crops", "embed", "similarity", "particles", "grid")
-    }
-    times["stage"] = []
     stage = FineStage(lattice, FineGate(0.5, world.grid.tile_m), 0.04)
     fresh = world_for("chicago", 0)  # its own chunk cache, dropped after each window
-    for k, p in enumerate(pts):
-        centre = p + rng.normal(0.0, 10.0, 2)  # a converged estimate near the agent
-        t0 = time.perf_counter()
-        c, window = lattice.window(centre)
-        t1 = time.perf_counter()
-        crops = lattice.crops(window)
-        t2 = time.perf_counter()
-        emb = embed_aerial_images(model, crops)
-        t3 = time.perf_counter()
-        m = FineMeasurement(
-            c + [-lattice.half_m, lattice.half_m],
-            lattice.step_m,
-            (emb @ queries[k]).reshape(lattice.side, lattice.side),
-            0.04,
-        )
-        t4 = time.perf_counter()
-        particles = (p + rng.normal(0.0, 20.0, (100_000, 2))).astype(np.float32)
-        t5 = time.perf_counter()
-        m.log_likelihood_xy(particles)
-        t6 = time.perf_counter()
-        grid_filter.init_gaussian(p, 30.0)
-        t7 = time.perf_counter()
-        grid_filter._update_fine(m)
-        t8 = time.perf_counter()
-        fresh.render_aerial(c, lattice.footprint_m, lattice.size_px)
-        t9 = time.perf_counter()
-        fresh.clear_cache()
-        t10 = time.perf_counter()
-        stage.measure(queries[k], centre)
-        t11 = time.perf_counter()
-        for key, v in (
-            ("render", t1 - t0),
-            ("crops", t2 - t1),
-            ("embed", t3 - t2),
-            ("similarity", t4 - t3),
-            ("particles", t6 - t5),
-            ("grid", t8 - t7),
-            ("render_chunks", t9 - t8),
-            ("stage", t11 - t10),
-        ):
-            times[key].append(v)
-    med = {k: float(np.median(v)) for k, v in times.items()}
+    return FineBench(world, model, lattice, pts, queries, grid_filter, stage, fresh, rng)
+
+
+def time_step(b: FineBench, k: int, p: np.ndarray) -> dict[str, float]:
+    """Seconds of each part at route point ``k`` (``p``), the estimate drawn near it."""
+    from wag.filter.fine import FineMeasurement
+    from wag.nn.embed import embed_aerial_images
+
+    lattice, rng = b.lattice, b.rng
+    centre = p + rng.normal(0.0, 10.0, 2)  # a converged estimate near the agent
+    t0 = time.perf_counter()
+    c, window = lattice.window(centre)
+    t1 = time.perf_counter()
+    crops = lattice.crops(window)
+    t2 = time.perf_counter()
+    emb = embed_aerial_images(b.model, crops)
+    t3 = time.perf_counter()
+    m = FineMeasurement(
+        c + [-lattice.half_m, lattice.half_m],
+        lattice.step_m,
+        (emb @ b.queries[k]).reshape(lattice.side, lattice.side),
+        0.04,
+    )
+    t4 = time.perf_counter()
+    particles = (p + rng.normal(0.0, 20.0, (100_000, 2))).astype(np.float32)
+    t5 = time.perf_counter()
+    m.log_likelihood_xy(particles)
+    t6 = time.perf_counter()
+    b.grid_filter.init_gaussian(p, 30.0)
+    t7 = time.perf_counter()
+    b.grid_filter._update_fine(m)
+    t8 = time.perf_counter()
+    b.fresh.render_aerial(c, lattice.footprint_m, lattice.size_px)
+    t9 = time.perf_counter()
+    b.fresh.clear_cache()
+    t10 = time.perf_counter()
+    b.stage.measure(b.queries[k], centre)
+    t11 = time.perf_counter()
+    return {
+        "render": t1 - t0,
+        "crops": t2 - t1,
+        "embed": t3 - t2,
+        "similarity": t4 - t3,
+        "particles": t6 - t5,
+        "grid": t8 - t7,
+        "render_chunks": t9 - t8,
+        "stage": t11 - t10,
+    }
+
+
+def print_report(med: dict[str, float], times: dict[str, list[float]]) -> None:
+    """Each part's median and 90 % quantile, then the stage's sum and the comparisons."""
     for k, v in med.items():
         q90 = float(np.quantile(times[k], 0.9))
         print(f"{k:>14}: median {1e3 * v:7.1f} ms   q90 {1e3 * q90:7.1f} ms")
@@ -135,10 +171,24 @@ def main(argv: list[str] | None = None) -> int:
         f"ms; the window from chunk orthophotos would cost "
         f"{med['render_chunks'] / med['render']:.0f} x its render"
     )
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    torch.set_num_threads(args.threads)
+    b = make_bench(args)
+    times: dict[str, list[float]] = {k: [] for k in PARTS}
+    times["stage"] = []
+    for k, p in enumerate(b.pts):
+        for key, v in time_step(b, k, p).items():
+            times[key].append(v)
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    print_report(med, times)
+    lattice = b.lattice
     write_json(
         args.out,
         {
-            "steps": len(pts),
+            "steps": len(b.pts),
             "lattice": {"side": lattice.side, "step_m": lattice.step_m, "half_m": lattice.half_m},
             "network": args.network,
             "threads": args.threads,
