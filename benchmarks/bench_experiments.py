@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wag.experiments import RunInputs, track_route, make_config, parse_seeds
+from wag.experiments import RunInputs, make_config, parse_seeds, track_route
 from wag.experiments.runner import initial_distribution
 from wag.system.presets import PAPER_SIMILARITY_S_PER_STEP_CHICAGO, STORAGE_DTYPES
 from wag.system.seeding import filter_rng, scenario_rng
@@ -73,7 +73,68 @@ def one_run(inputs: RunInputs, conf: dict, seed: int = 0):
     return time.perf_counter() - t0, steps
 
 
+def prepare_dtypes(
+    args: argparse.Namespace, ckpt: dict
+) -> dict[str, tuple[dict, RunInputs, float]]:
+    """Per storage dtype: its configuration, its run inputs (synthetic, or from the caches) and
+    the seconds they took to load."""
+    prepared = {}
+    for dtype in args.dtypes:
+        c = make_config("chicago-c1", "wag", {"embedding": {"storage_dtype": dtype}, **ckpt})
+        t0 = time.perf_counter()
+        if args.synthetic:
+            inputs = synthetic_inputs(c, dtype=dtype)
+        else:
+            from wag.experiments.inputs import prepare_inputs
+
+            inputs = prepare_inputs(c, progress=False)  # from the caches now
+        prepared[dtype] = (c, inputs, time.perf_counter() - t0)
+    return prepared
+
+
+def speed_row(c: dict, inputs: RunInputs, load_s: float, runs: list) -> dict:
+    """One dtype's row from its timed runs: medians of the loop and of the per-step similarity
+    and filter times, the speed-up over the paper's similarity, the first run's final error."""
+    loops = [t for t, _ in runs]
+    sims = [float(st["t_similarity_s"].median()) for _, st in runs]
+    filt = [float(st["t_filter_s"].median()) for _, st in runs]
+    n = len(inputs.truth_xy)
+    loop = statistics.median(loops)
+    per_step = loop / n
+    return {
+        "n_steps": n,
+        "n_tiles": inputs.grid.n_tiles,
+        "n_particles": c["n_particles"],
+        "load_from_cache_s": load_s,
+        "loop_s_median": loop,
+        "loop_s_all": loops,
+        "per_step_ms": 1e3 * per_step,
+        "similarity_ms_median": 1e3 * statistics.median(sims),
+        "filter_ms_median": 1e3 * statistics.median(filt),
+        "speedup_vs_paper_similarity": PAPER_SIMILARITY_S_PER_STEP_CHICAGO / per_step,
+        "final_error_m": float(runs[0][1]["error_m"].iloc[-1]),
+    }
+
+
+def print_speed(dtype: str, row: dict, repeats: int) -> None:
+    """One dtype's speed line."""
+    print(
+        f"[speed {dtype:>8}] {row['n_steps']} steps, {row['n_particles']} particles, "
+        f"{row['n_tiles']} tiles: "
+        f"loop {row['loop_s_median']:.2f} s (median of {repeats}), "
+        f"{row['per_step_ms']:.1f} ms/step "
+        f"(similarity {row['similarity_ms_median']:.1f} ms, "
+        f"filter {row['filter_ms_median']:.1f} ms); "
+        f"{row['speedup_vs_paper_similarity']:.0f}x faster than the paper's "
+        f"{PAPER_SIMILARITY_S_PER_STEP_CHICAGO} s/step for the similarity alone; "
+        f"inputs from cache {row['load_from_cache_s']:.2f} s",
+        flush=True,
+    )
+
+
 def bench_speed(args: argparse.Namespace) -> dict:
+    """Whole Chicago runs per storage dtype, repeats interleaved round-robin (a noisy neighbour
+    slows every dtype alike); the first preparation (embedding and caching) timed apart."""
     ckpt = {"system": {"checkpoint": args.checkpoint}}
     conf = make_config("chicago-c1", "wag", ckpt)
     out: dict = {
@@ -87,55 +148,16 @@ def bench_speed(args: argparse.Namespace) -> dict:
 
         prepare_inputs(conf, progress=True)  # embeds and caches on the first call
     out["prepare_first_s"] = time.perf_counter() - t0
-    prepared = {}
-    for dtype in args.dtypes:
-        c = make_config("chicago-c1", "wag", {"embedding": {"storage_dtype": dtype}, **ckpt})
-        t0 = time.perf_counter()
-        if args.synthetic:
-            inputs = synthetic_inputs(c, dtype=dtype)
-        else:
-            from wag.experiments.inputs import prepare_inputs
-
-            inputs = prepare_inputs(c, progress=False)  # from the caches now
-        prepared[dtype] = (c, inputs, time.perf_counter() - t0)
+    prepared = prepare_dtypes(args, ckpt)
     runs: dict[str, list] = {d: [] for d in args.dtypes}
     for _ in range(args.repeats):  # round-robin: a noisy neighbour slows every dtype alike
         for dtype in args.dtypes:
             c, inputs, _ = prepared[dtype]
             runs[dtype].append(one_run(inputs, c))
     for dtype in args.dtypes:
-        c, inputs, load_s = prepared[dtype]
-        loops = [t for t, _ in runs[dtype]]
-        sims = [float(st["t_similarity_s"].median()) for _, st in runs[dtype]]
-        filt = [float(st["t_filter_s"].median()) for _, st in runs[dtype]]
-        n = len(inputs.truth_xy)
-        loop = statistics.median(loops)
-        per_step = loop / n
-        row = {
-            "n_steps": n,
-            "n_tiles": inputs.grid.n_tiles,
-            "n_particles": c["n_particles"],
-            "load_from_cache_s": load_s,
-            "loop_s_median": loop,
-            "loop_s_all": loops,
-            "per_step_ms": 1e3 * per_step,
-            "similarity_ms_median": 1e3 * statistics.median(sims),
-            "filter_ms_median": 1e3 * statistics.median(filt),
-            "speedup_vs_paper_similarity": PAPER_SIMILARITY_S_PER_STEP_CHICAGO / per_step,
-            "final_error_m": float(runs[dtype][0][1]["error_m"].iloc[-1]),
-        }
+        row = speed_row(*prepared[dtype], runs[dtype])
         out["by_dtype"][dtype] = row
-        print(
-            f"[speed {dtype:>8}] {n} steps, {c['n_particles']} particles, "
-            f"{inputs.grid.n_tiles} tiles: "
-            f"loop {loop:.2f} s (median of {args.repeats}), {1e3 * per_step:.1f} ms/step "
-            f"(similarity {row['similarity_ms_median']:.1f} ms, "
-            f"filter {row['filter_ms_median']:.1f} ms); "
-            f"{row['speedup_vs_paper_similarity']:.0f}x faster than the paper's "
-            f"{PAPER_SIMILARITY_S_PER_STEP_CHICAGO} s/step for the similarity alone; "
-            f"inputs from cache {load_s:.2f} s",
-            flush=True,
-        )
+        print_speed(dtype, row, args.repeats)
     return out
 
 
