@@ -8,11 +8,11 @@ and the logging overhead as the ratio of median wall times (budget: at most +25 
 
     .venv/bin/python benchmarks/bench_rerun.py [--repeats 3] [--steps 150] [--keep DIR]
 
-The run is what ``wag run`` does per step (:func:`wag.experiments.loop.localize`): one similarity
-``s_t = E_tiles q_t`` over the 65,536-tile database (random unit embeddings, D = 128, float32
-:class:`wag.tiles.similarity.TileEmbeddings`; the query is its true tile's embedding plus noise) and the
-filter step. The panoramas (64 x 256, synthetic) are made before timing, as from a cache: a run
-that renders them only for the log pays that on top (see the report).
+The run is what ``wag run`` does per step (:func:`wag.experiments.loop.track_route`): one
+similarity ``s_t = E_tiles q_t`` over the 65,536-tile database (random unit embeddings, D = 128,
+float32 :class:`wag.tiles.similarity.TileEmbeddings`; the query is its true tile's embedding plus
+noise) and the filter step. The panoramas (64 x 256, synthetic) are made before timing, as from
+a cache: a run that renders them only for the log pays that on top (see the report).
 """
 
 from __future__ import annotations

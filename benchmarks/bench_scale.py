@@ -6,8 +6,8 @@ grows from Chicago's 65,536 tiles to a metropolitan area's 1M and a small countr
     .venv/bin/python benchmarks/bench_scale.py --sides 256 1024   # the two smaller maps
 
 Random unit embeddings (D = 128), 60 m tiles, 100,000 particles from a 2.97 km Gaussian: see
-:mod:`wag.studies.scale`. Medians of warm runs (the database in memory, caches as a filter loop leaves
-them); printed, and written to ``runs/benchmarks/scale.json`` (``--out``) for notebook 05's
+:mod:`wag.studies.scale`. Medians of warm runs (the database in memory, caches as a filter loop
+leaves them); printed, and written to ``runs/benchmarks/scale.json`` (``--out``) for notebook 05's
 ``fig_scale``. On 2 shared cores compare the rows side by side, not with another run.
 """
 
