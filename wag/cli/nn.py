@@ -429,7 +429,7 @@ def _embed_tile_cache(args: argparse.Namespace, world, model, ray: dict | None) 
     size = model.config.aerial_px
     runner = None
     if ray is not None:
-        from wag.distributed.cluster import tile_runners
+        from wag.distributed.tiles import tile_runners
 
         runner = tile_runners(
             ray["address"], ray["num_cpus"], args.workers, args.batch, timeout_s=ray["timeout_s"]

@@ -121,7 +121,7 @@ def embed_tiles(
         bar: an open progress bar (``tqdm``) to advance by one per tile embedded here, instead
             of drawing one (the caller counts the cached tiles); ``progress`` is then ignored.
         runner: embeds the chunks the cache lacks somewhere else (:data:`ChunkRunner`, e.g.
-            :class:`wag.distributed.cluster.RayTileEmbedder`), saving each through the callback it
+            :class:`wag.distributed.tiles.RayTileEmbedder`), saving each through the callback it
             is given (atomically, checked); the chunks are then read back, so the final file is
             the one the local path writes. With a cache folder only.
 
@@ -259,7 +259,7 @@ def embed_yielded(
 ) -> np.ndarray:
     """``(len(idx), D)`` embeddings of the tiles ``idx`` from ``batches``, the
     ``(flat indices, images)`` pairs a world's ``iter_tiles`` yields for them, each embedded as
-    it comes (so a chunk rendered elsewhere, :mod:`wag.distributed.cluster`, embeds as it would
+    it comes (so a chunk rendered elsewhere, :mod:`wag.distributed.tiles`, embeds as it would
     here), advancing ``bar`` per batch."""
     out = np.zeros((len(idx), model.config.dim), np.float32)
     pos = {int(t): k for k, t in enumerate(idx)}
