@@ -19,6 +19,7 @@ from wag.figures.measurement import (
     fig_our_meas_model,
 )
 from wag.figures.style import save_png
+from wag.studies.compute import TIMED_DIMS, measure_seconds_per_similarity
 
 
 def _line(ax, label_part: str):
@@ -88,13 +89,11 @@ def test_measured_time_per_similarity_is_the_median_call_over_the_tile_count() -
 
         return score
 
-    sps = compute.measure_seconds_per_similarity(
-        make_scorer, 100, 8, np.random.default_rng(0), repeats=3
-    )
+    sps = measure_seconds_per_similarity(make_scorer, 100, 8, np.random.default_rng(0), repeats=3)
     assert calls == [(8,)] * 4  # one warm-up and three timed calls
     assert 0.02 / 100 <= sps < 0.2 / 100
     with pytest.raises(ValueError, match="shape"):
-        compute.measure_seconds_per_similarity(
+        measure_seconds_per_similarity(
             lambda t: lambda q: q, 10, 4, np.random.default_rng(0), repeats=1
         )
 
@@ -315,8 +314,8 @@ def test_summary_results_table_puts_our_median_and_range_beside_the_paper() -> N
 def test_markdown_table_and_retrieval_frame() -> None:
     import pandas as pd
 
-    from wag.figures.build import markdown_table
     from wag.figures.retrieval import retrieval_frame
+    from wag.figures.tables import markdown_table
     from wag.retrieval import RetrievalResult
 
     md = markdown_table(pd.DataFrame({"a": [1.23456, float("nan")], "b|c": ["x|y", "z"]}))
@@ -355,7 +354,7 @@ def test_retrieval_examples_frame_exactly_the_true_tiles() -> None:
 
 @pytest.mark.slow
 def test_quick_runs_feed_the_figures_through_the_experiment_stage(tmp_path) -> None:
-    from wag.figures import data
+    from wag.studies import runs as data
 
     s = data.ensure_runs(["singapore"], ["wag"], tmp_path, quick=True, progress=False)
     assert list(s["system"]) == ["wag"] and list(s["seed"]) == [0]
@@ -379,7 +378,7 @@ def test_quick_runs_feed_the_figures_through_the_experiment_stage(tmp_path) -> N
 
 def test_full_mode_keeps_only_runs_made_with_the_presets_own_configuration(tmp_path) -> None:
     from wag.experiments.table import load_summaries
-    from wag.figures import data
+    from wag.studies import runs as data
     from wag.system.presets import make_config
 
     empty = load_summaries(tmp_path / "none")
@@ -424,7 +423,7 @@ def test_cli_writes_the_compute_figures_and_rejects_unknown_groups(tmp_path, cap
 
 
 def test_publish_copies_the_reference_set_as_small_palette_pngs(tmp_path) -> None:
-    from wag.figures.build import publish_reference
+    from wag.cli.figures_groups import publish_reference
 
     src = tmp_path / "reports"
     fig = compute.fig_storage(np.geomspace(1.0, 300.0, 20))
@@ -440,19 +439,25 @@ def test_publish_copies_the_reference_set_as_small_palette_pngs(tmp_path) -> Non
 
 def test_cli_group_names_match_the_builders() -> None:
     from wag.cli.figures import GROUP_NAMES
-    from wag.figures.build import GROUPS
+    from wag.cli.figures_groups import GROUPS
 
     assert tuple(GROUPS) == GROUP_NAMES
+
+
+def test_the_timed_embedding_sizes_end_with_the_storage_figures_size() -> None:
+    """The compute study times the size the storage figures assume (the two modules name it
+    apart: the figures import no study)."""
+    assert TIMED_DIMS == (128, compute.PAPER_EMBED_DIM)
 
 
 def test_pf_grid_figure_draws_both_filters_on_the_same_inputs(tmp_path, monkeypatch) -> None:
     """fig_pf_grid: each top panel scatters that step's particle cloud, each bottom panel shows
     the grid posterior's log10 mass relative to its best cell; both filters saw one odometry."""
-    from wag.figures import data
-    from wag.figures.filters import DECADES, fig_pf_grid
+    from wag.figures.filters import DECADES, fig_pf_grid, filter_comparison_table, pf_grid_table
+    from wag.studies.chicago import filter_comparison
 
     monkeypatch.setenv("WAG_DATA", str(tmp_path))
-    res = data.filter_comparison(quick=True)
+    res = filter_comparison(quick=True)
     pf, grid = res["steps"]["particles"], res["steps"]["grid"]
     np.testing.assert_array_equal(pf["odometry_x"], grid["odometry_x"])  # the same inputs
     fig = fig_pf_grid(res)
@@ -470,6 +475,10 @@ def test_pf_grid_figure_draws_both_filters_on_the_same_inputs(tmp_path, monkeypa
         keep = want >= -DECADES
         np.testing.assert_allclose(shown[keep], want[keep])
         assert np.all(np.ma.getmaskarray(shown)[~keep])
-    table = data.filter_comparison_table(res)
+    table = filter_comparison_table(res)
     assert list(table.index) == list(res["shown"])
     np.testing.assert_allclose(table[("grid", "error_m")], grid.loc[list(res["shown"]), "error_m"])
+    named = pf_grid_table(res)  # Table pf_grid: a step column, then "<filter>: <label>"
+    assert list(named["step"]) == list(res["shown"])
+    assert list(named.columns[1:3]) == ["particles: error (m)", "particles: RMS to truth (m)"]
+    np.testing.assert_array_equal(named["grid: mass within 60 m"], table[("grid", "mass_within_m")])

@@ -16,9 +16,10 @@ import pandas as pd
 import pytest
 
 from wag.experiments.runner import run_experiment
-from wag.figures import data as fd
 from wag.figures.sensitivity import fig_sensitivity
 from wag.studies import sensitivity as sens
+from wag.studies.runs import QUICK_OVERRIDES
+from wag.studies.synthetic import synthetic_fingerprint, synthetic_prepare
 from wag.system.presets import make_config
 
 
@@ -155,11 +156,11 @@ def test_quick_sweep_writes_a_folder_per_value_reuses_its_runs_and_prepares_once
 
     def prepare(conf):
         calls.append((conf["system"]["checkpoint"] + conf["system"]["name"], conf["world"]["seed"]))
-        return fd.synthetic_prepare(conf)
+        return synthetic_prepare(conf)
 
-    overrides = {**fd.QUICK_OVERRIDES, "max_steps": 8, "system": {"checkpoint": net}}
+    overrides = {**QUICK_OVERRIDES, "max_steps": 8, "system": {"checkpoint": net}}
     grids = {"sigma": [0.2, 0.03], "beta": [4.0]}
-    args = ([0, 1], [0, 1], tmp_path / "runs", "singapore", prepare, fd.synthetic_fingerprint)
+    args = ([0, 1], [0, 1], tmp_path / "runs", "singapore", prepare, synthetic_fingerprint)
     rows = sens.sweeps(grids, *args, overrides, progress=False)
     # one preparation per (world, network), whatever the number of values
     assert sorted(calls) == sorted((net + s, w) for s in ("wag", "baseline") for w in (0, 1))
@@ -198,8 +199,8 @@ def test_quick_sweep_writes_a_folder_per_value_reuses_its_runs_and_prepares_once
         tmp_path / "alone",
         rerun=False,
         progress=False,
-        prepare=fd.synthetic_prepare,
-        fingerprint=fd.synthetic_fingerprint(conf),
+        prepare=synthetic_prepare,
+        fingerprint=synthetic_fingerprint(conf),
     )
     hit = rows[(rows["kind"] == "sigma") & (rows["value"] == 0.03) & (rows["world_seed"] == 1)]
     assert json.loads(alone.read_text())["metrics"]["average_error_m"] == float(
@@ -222,18 +223,18 @@ def test_the_filter_uses_the_swept_beta(tmp_path, net) -> None:
     and the inputs of a value equal a fresh preparation with that model."""
     from wag.filter.measurement import ExponentialModel
 
-    overrides = {**fd.QUICK_OVERRIDES, "max_steps": 10, "system": {"checkpoint": net}}
+    overrides = {**QUICK_OVERRIDES, "max_steps": 10, "system": {"checkpoint": net}}
     conf = sens.sweep_config("singapore", "beta", 3.0, 0, overrides)
-    inputs = sens.shared_inputs(fd.synthetic_prepare)(conf)
+    inputs = sens.shared_inputs(synthetic_prepare)(conf)
     assert inputs.measurement == ExponentialModel(beta=3.0)
-    fresh = fd.synthetic_prepare(conf)
+    fresh = synthetic_prepare(conf)
     np.testing.assert_array_equal(inputs.queries, fresh.queries)
     sim = np.linspace(-1.0, 1.0, 5)
     np.testing.assert_allclose(
         inputs.measurement.tile_log_likelihood(sim), math.log(3.0) - 3.0 * np.sqrt(2 - 2 * sim)
     )
-    rows = sens.sweep("beta", [0.5, 50.0], [0], [0], tmp_path, "singapore", fd.synthetic_prepare,
-                      fd.synthetic_fingerprint, overrides, progress=False)  # fmt: skip
+    rows = sens.sweep("beta", [0.5, 50.0], [0], [0], tmp_path, "singapore", synthetic_prepare,
+                      synthetic_fingerprint, overrides, progress=False)  # fmt: skip
     assert rows["average_error_m"].nunique() == 2
 
 

@@ -1,9 +1,9 @@
 """``wag figures -o DIR [--quick] [--only GROUP,...] [--notebooks] [--clear-notebooks]``.
 
 Writes every figure of the paper as PNG (and the tables as Markdown/CSV) under ``DIR``, from the
-project's own runs, without Jupyter (:mod:`wag.figures.build`). ``--notebooks`` also executes
-the notebooks into ``DIR/notebooks/`` (with outputs); ``--clear-notebooks`` strips outputs from
-the committed notebooks and exits.
+project's own runs, without Jupyter (:mod:`wag.cli.figures_groups`: the studies, then the
+drawing). ``--notebooks`` also executes the notebooks into ``DIR/notebooks/`` (with outputs);
+``--clear-notebooks`` strips outputs from the committed notebooks and exits.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pathlib import Path
 
 from wag.errors import UserError, check_data_root, check_writable_dir
 
-#: The figure groups of wag.figures.build.GROUPS, in notebook order (named here so that
+#: The figure groups of wag.cli.figures_groups.GROUPS, in notebook order (named here so that
 #: ``wag figures --help`` imports no matplotlib; a test keeps the two equal).
 GROUP_NAMES = ("loss", "measurement", "chicago", "singapore", "compute")
 
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
             if nbs.clear_outputs(path):
                 print(f"cleared {path}")
         return 0
-    from wag.figures.build import GROUPS, build
+    from wag.cli.figures_groups import GROUPS, build
 
     groups = (
         list(GROUPS)
@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     for p in paths:
         print(p)
     if args.publish is not None:
-        from wag.figures.build import publish_reference
+        from wag.cli.figures_groups import publish_reference
 
         published = publish_reference(args.out, args.publish)
         for p in published:

@@ -1,19 +1,23 @@
-"""Matplotlib figures that reproduce the paper's figures, one ``fig_<name>`` function per figure.
+"""Matplotlib figures that reproduce the paper's figures, one ``fig_<name>`` function per figure,
+and the tables in Markdown: results in, figures and tables out. Nothing here runs, trains,
+embeds or renders (the studies in :mod:`wag.studies` do), and importing the package is light.
 
 Each function takes plain arrays or tables (no file I/O, nothing heavy) and an optional ``ax`` /
 ``axes``, and returns a :class:`matplotlib.figure.Figure`; the paper's figure label is in the
-name (``fig_base_meas_model`` is the paper's Fig. base_meas_model). :mod:`wag.figures.build`
-gathers the data from the project's own runs and writes every figure as PNG
-(``wag figures -o DIR``); the notebooks under ``notebooks/`` call the same functions.
+name (``fig_base_meas_model`` is the paper's Fig. base_meas_model). ``wag figures -o DIR``
+(:mod:`wag.cli.figures_groups`) runs the studies and writes every figure as PNG; the notebooks
+under ``notebooks/`` call the same functions.
 
 Modules: :mod:`~wag.figures.style` (look, PNG writing), :mod:`~wag.figures.compute` (Figs.
-storage, computation), :mod:`~wag.figures.measurement` (Figs. base_meas_model, our_meas_model,
-goodness of fit), :mod:`~wag.figures.sensitivity` (Fig. sensitivity: sigma and beta sweeps),
-:mod:`~wag.figures.runs` (Figs. path, bam, err_conv, mse_conv, exp_pf,
-vig_conv, sing_path), :mod:`~wag.figures.retrieval` (loss-ablation table and top-5 pictures),
-:mod:`~wag.figures.tables` (Tables summary_results, sing_acc), and the data edges
-:mod:`~wag.figures.data` (runs), :mod:`~wag.figures.networks` (networks, pairs),
-:mod:`~wag.figures.build` (everything to files), :mod:`~wag.figures.notebooks` (execution).
+storage, computation, the cost table), :mod:`~wag.figures.measurement` (Figs. base_meas_model,
+our_meas_model, goodness of fit, the fit table), :mod:`~wag.figures.sensitivity` (Fig.
+sensitivity: sigma and beta sweeps), :mod:`~wag.figures.runs` (Figs. path, bam, err_conv,
+mse_conv, exp_pf, vig_conv, sing_path), :mod:`~wag.figures.cities` (all of those from the
+studies' views of the runs), :mod:`~wag.figures.filters` (Fig. pf_grid and its table),
+:mod:`~wag.figures.retrieval` (loss-ablation table and top-5 pictures), :mod:`~wag.figures.offsets`,
+:mod:`~wag.figures.scale`, :mod:`~wag.figures.frontier`, :mod:`~wag.figures.tables` (Tables
+summary_results, sing_acc; Markdown and CSV writing) and :mod:`~wag.figures.notebooks` (running
+the notebooks headless).
 """
 
 from typing import TYPE_CHECKING

@@ -8,15 +8,16 @@ Chicago test area (``256 x 256`` tiles of 66 m, about 285 km^2, "nearly 300 km^2
 1.28 s per step for WAG and about 3.8 min for CVM-Net; the ratio of the two databases is
 ``(66 / 5)^2 = 174`` ("about 175 times less satellite imagery").
 
-The model functions are pure and vectorised; the ``fig_*`` functions only draw.
+The model functions are pure and vectorised; the ``fig_*`` functions only draw. This machine's
+seconds per similarity are measured by :mod:`wag.studies.compute`.
 """
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 
 import numpy as np
+import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
@@ -38,6 +39,20 @@ PAPER_CHICAGO_AREA_KM2 = 256 * 256 * WAG_SPACING_M**2 / 1e6
 PAPER_CHICAGO_STEP_S = {"wag": PAPER_SIMILARITY_S_PER_STEP_CHICAGO, "cvm-net": 3.8 * 60.0}
 #: A measurement update about every 250 m takes a city agent at least about 10 s (paper).
 REAL_TIME_BUDGET_S = 10.0
+
+
+#: Areas of the x axis (km^2).
+AREAS_KM2 = np.geomspace(0.1, 1000.0, 200)
+
+
+def area_marks() -> dict[str, float]:
+    """The two test grids, drawn as vertical lines: ``{label: km^2}``."""
+    from wag.geo import CHICAGO, SINGAPORE
+
+    return {
+        f"Singapore grid ({SINGAPORE.grid.area_km2:.1f} km$^2$)": SINGAPORE.grid.area_km2,
+        f"Chicago grid ({CHICAGO.grid.area_km2:.0f} km$^2$)": CHICAGO.grid.area_km2,
+    }
 
 
 def n_tiles_for_area(area_km2: np.ndarray | float, spacing_m: float) -> np.ndarray:
@@ -94,6 +109,25 @@ def cost_table(
                 row[f"step_s_{source}"] = float(similarity_seconds(n, sps))
             rows.append(row)
     return rows
+
+
+def cost_frame(sources: Mapping[str, float]) -> pd.DataFrame:
+    """The cost table (:func:`cost_table`) at the two test areas and the paper's Chicago area, as
+    a DataFrame; ``sources``: ``{source: seconds per similarity}``
+    (:func:`wag.studies.compute.similarity_time_sources`)."""
+    from wag.geo import CHICAGO, SINGAPORE
+
+    areas = np.array([SINGAPORE.grid.area_km2, CHICAGO.grid.area_km2, PAPER_CHICAGO_AREA_KM2])
+    frame = pd.DataFrame(cost_table(areas, {k: v for k, v in sources.items()}))
+    frame.insert(
+        0,
+        "area",
+        frame["area_km2"].map(
+            {areas[0]: "Singapore grid", areas[1]: "Chicago grid", areas[2]: "paper's Chicago"}
+        ),
+    )
+    rename = {f"step_s_{k}": f"s/step ({k})" for k in sources}
+    return frame.rename(columns=rename | {"area_km2": "km^2", "storage_gb": "storage (GB)"})
 
 
 def _mark_areas(ax: Axes, marks: Mapping[str, float]) -> None:
@@ -229,44 +263,3 @@ def fig_computation(
         "Paper Fig. computation: time to score one query against the whole database", fontsize=11
     )
     return fig
-
-
-def measure_seconds_per_similarity(
-    make_scorer: Callable[[np.ndarray], Callable[[np.ndarray], np.ndarray]],
-    n_tiles: int,
-    dim: int,
-    rng: np.random.Generator,
-    repeats: int = 7,
-    clock: Callable[[], float] = time.perf_counter,
-) -> float:
-    """Median seconds per tile of one query's similarity against a random unit database.
-
-    Args:
-        make_scorer: ``(n_tiles, dim) float32 tile embeddings -> (query (dim,) -> (n_tiles,))``,
-            e.g. ``lambda e: TileEmbeddings(e).similarity`` (the filter's per-step similarity);
-            building it (copies, conversions) is not timed.
-        n_tiles, dim: database size and embedding size.
-        rng: seeded generator for the random embeddings.
-        repeats: timed calls after one warm-up; the median is returned, divided by ``n_tiles``.
-        clock: the timer; ``time.thread_time`` (CPU time of this thread) is robust to other jobs
-            preempting a shared machine when the scorer runs single-threaded in this thread.
-    """
-    if n_tiles < 1 or dim < 1 or repeats < 1:
-        raise ValueError(
-            f"n_tiles, dim and repeats must be positive; got {n_tiles}, {dim}, {repeats}"
-        )
-    tiles = rng.standard_normal((n_tiles, dim), dtype=np.float32)
-    tiles /= np.linalg.norm(tiles, axis=1, keepdims=True)
-    query = tiles[int(rng.integers(n_tiles))].copy()
-    score = make_scorer(tiles)
-    out = np.asarray(score(query))
-    if out.shape != (n_tiles,):
-        raise ValueError(
-            f"the scorer must return ({n_tiles},) similarities; returned shape {out.shape}"
-        )
-    times = []
-    for _ in range(repeats):
-        t0 = clock()
-        score(query)
-        times.append(clock() - t0)
-    return float(np.median(times)) / n_tiles

@@ -1,14 +1,23 @@
-"""The particle filter's cloud beside the exact grid filter's posterior (notebook 03, README)."""
+"""The particle filter's cloud beside the exact grid filter's posterior (notebook 03, README),
+and their table; the data are :func:`wag.studies.chicago.filter_comparison`."""
 
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
+import pandas as pd
 from matplotlib.figure import Figure
 
 #: Cells (or particles) below this many decades under the best are not drawn.
 DECADES = 4
+#: The columns of the comparison table, and how Table pf_grid names them.
+TABLE_COLUMNS = {
+    "error_m": "error (m)",
+    "rms_to_truth_m": "RMS to truth (m)",
+    "spread_m": "spread (m)",
+    "mass_within_m": "mass within 60 m",
+}
 
 
 def fig_pf_grid(result: dict[str, Any]) -> Figure:
@@ -16,7 +25,7 @@ def fig_pf_grid(result: dict[str, Any]) -> Figure:
     grid's posterior mass in the same colours, at the same steps, each window 4 grid spreads
     (at least 600 m) around the grid's estimate. Green plus: the truth; red cross: the estimate.
 
-    ``result``: :func:`wag.figures.data.filter_comparison`.
+    ``result``: :func:`wag.studies.chicago.filter_comparison`.
     """
     shown, truth = result["shown"], result["truth_xy"]
     x0, y0, x1, y1 = result["bounds"]
@@ -61,3 +70,21 @@ def fig_pf_grid(result: dict[str, Any]) -> Figure:
         f"colours: log10 of the weight relative to the best (down to -{DECADES})"
     )
     return fig
+
+
+def filter_comparison_table(result: dict[str, Any]) -> pd.DataFrame:
+    """Both filters' error, RMS distance to the truth, spread and mass within one tile at the
+    shown steps, side by side (columns ``(filter, column)``, the steps as the index)."""
+    cols = list(TABLE_COLUMNS)
+    shown = list(result["shown"])
+    return pd.concat(
+        {k: result["steps"][k].loc[shown, cols] for k in ("particles", "grid")}, axis=1
+    )
+
+
+def pf_grid_table(result: dict[str, Any]) -> pd.DataFrame:
+    """Table pf_grid: :func:`filter_comparison_table` with a ``step`` column and the columns
+    named ``"<filter>: <label>"``."""
+    table = filter_comparison_table(result)
+    table.columns = [f"{f}: {TABLE_COLUMNS[c]}" for f, c in table.columns]
+    return table.rename_axis("step").reset_index()

@@ -15,13 +15,13 @@ step on the second axis:
   triplet network, whose similarity peaks at the agent (the strongest dense competitors);
 * ``wag-fine``: the 60 m tiles plus the fine stage (:mod:`wag.filter.fine`), which stores
   nothing more but embeds 169 crops of the imagery around the estimate at each step.
+
+The points are :mod:`wag.studies.frontier`'s (``frontier_rows`` from the runs, ``window_study``
+in quick mode); this module draws them and makes the table.
 """
 
 from __future__ import annotations
 
-import json
-from collections.abc import Iterable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,16 +31,8 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
 
 from wag.figures.style import new_grid
 
-#: The frontier's systems, in plotting order, with their labels.
-FRONTIER_SYSTEMS: dict[str, str] = {
-    "wag": "60 m tiles (paper)",
-    "wag-tiles30": "30 m tiles",
-    "wag-overlap30": "60 m every 30 m",
-    "wag-overlap15": "60 m every 15 m",
-    "triplet-overlap30": "60 m every 30 m, triplet",
-    "triplet-overlap15": "60 m every 15 m, triplet",
-    "wag-fine": "60 m tiles + fine stage",
-}
+#: Marker and colour of each database (the systems of
+#: :data:`wag.studies.frontier.FRONTIER_SYSTEMS`).
 _MARKERS = {
     "triplet-overlap30": "<",
     "triplet-overlap15": ">",
@@ -59,164 +51,6 @@ _COLOURS = {
     "wag-overlap15": "tab:red",
     "wag-fine": "tab:green",
 }
-
-
-def frontier_rows(
-    runs_dir: str | Path,
-    experiments: Iterable[str] = ("chicago-c1", "chicago-c2", "chicago-c3"),
-    worlds: Iterable[int] | None = None,
-) -> pd.DataFrame:
-    """One row per (experiment, system) of :data:`FRONTIER_SYSTEMS` found under ``runs_dir``:
-    the runs, how many converged, the median final error, the median of each run's median
-    error after convergence, the stored embeddings and bytes, and the median similarity and
-    fine-stage seconds per step. ``worlds``: only the runs in these world seeds (default all)."""
-    from wag.experiments.table import load_summaries, run_steps
-
-    df = load_summaries(runs_dir, list(experiments))
-    df = df[df["system"].isin(list(FRONTIER_SYSTEMS))]
-    if worlds is not None:
-        df = df[df["world_seed"].isin([int(w) for w in worlds])]
-    rows = []
-    for (exp, system), g in df.groupby(["experiment", "system"], sort=False):
-        sizes = [
-            json.loads(Path(p).read_text())["provenance"]["tile_embeddings"] for p in g["path"]
-        ]
-        rows.append(
-            frontier_row(
-                exp,
-                system,
-                [run_steps(p) for p in g["path"]],
-                list(g["threshold_m"]),
-                max(int(te["n_tiles"]) for te in sizes),
-                max(int(te.get("bytes") or te["n_tiles"] * te["dim"] * 4) for te in sizes),
-            )
-        )
-    return _ordered(pd.DataFrame(rows))
-
-
-def frontier_row(
-    experiment: str,
-    system: str,
-    tables: Sequence[pd.DataFrame],
-    thresholds: Sequence[float],
-    n_embeddings: int,
-    nbytes: int,
-) -> dict[str, Any]:
-    """One point of the frontier from its runs' per-step tables and convergence thresholds
-    (:func:`wag.experiments.table.run_precision` per run, then medians over the runs)."""
-    from wag.experiments.table import run_precision
-
-    runs = [run_precision(t, thr) for t, thr in zip(tables, thresholds, strict=True)]
-    posts = np.array(
-        [
-            np.nan if r["post_convergence_error_m"] is None else r["post_convergence_error_m"]
-            for r in runs
-        ]
-    )
-    return {
-        "experiment": experiment,
-        "system": system,
-        "database": FRONTIER_SYSTEMS.get(system, system),
-        "n_runs": len(runs),
-        "n_converged": int(np.isfinite(posts).sum()),
-        "n_embeddings": int(n_embeddings),
-        "bytes": int(nbytes),
-        "final_error_m": float(np.median([r["final_error_m"] for r in runs])),
-        "post_convergence_error_m": float(np.nanmedian(posts))
-        if np.isfinite(posts).any()
-        else np.nan,
-        "similarity_ms": 1e3 * float(np.median([r["t_similarity_s"] for r in runs])),
-        "fine_ms": 1e3 * float(np.median([np.nan_to_num(r["t_fine_s"]) for r in runs])),
-    }
-
-
-def _ordered(out: pd.DataFrame) -> pd.DataFrame:
-    if out.empty:
-        return out
-    order = {s: i for i, s in enumerate(FRONTIER_SYSTEMS)}
-    out["_o"] = out["system"].map(order)
-    return out.sort_values(["experiment", "_o"]).drop(columns="_o").reset_index(drop=True)
-
-
-class _Window:
-    """A world seen through a window of its tile grid (quick mode's study): the world's
-    rendering, a smaller ``grid`` on the same tile boundaries."""
-
-    def __init__(self, world: Any, grid: Any) -> None:
-        self._world, self.grid = world, grid
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._world, name)
-
-
-def window_study(
-    n_points: int = 8,
-    seeds: Sequence[int] = (0, 1),
-    n_particles: int = 2_000,
-    route: str = "C-1",
-    fine_sigma: float | None = None,
-) -> pd.DataFrame:
-    """The frontier in miniature, with the shipped networks and nothing cached (quick mode, in
-    seconds): the first ``n_points`` of ``route`` in world 0 (unseen by the networks), a window
-    of its tile grid three tiles around them, every database of :data:`FRONTIER_SYSTEMS` built
-    on the window, ``n_particles`` started at the truth, the filter seeds ``seeds``. The fine
-    sigma is the fitted one when cached, else ``fine_sigma`` (default 0.04)."""
-    from wag.experiments.loop import RunInputs, track_route
-    from wag.filter.fine import FineGate
-    from wag.filter.measurement import GaussianModel
-    from wag.filter.tracker import FineStage
-    from wag.geo import TileGrid
-    from wag.nn.checkpoint import checkpoint_for
-    from wag.nn.embed import embed_panoramas
-    from wag.system.fine import CropLattice
-    from wag.system.fits import fine_fit
-    from wag.system.presets import FINE_DEFAULTS, SYSTEMS, make_config
-    from wag.tiles.dense import dense_embeddings
-    from wag.tiles.similarity import TileEmbeddings
-    from wag.world import odometry
-    from wag.world.world import world_for
-
-    world = world_for("chicago", 0)
-    xy = np.asarray(world.route(route).xy, dtype=np.float64)[:n_points]
-    g = world.grid
-    ij, _ = g.ij_of_xy(xy)
-    (r0, c0), (r1, c1) = ij.min(0) - 3, ij.max(0) + 4
-    x_min, _, _, y_max = g.bounds
-    sub = TileGrid((x_min + c0 * g.tile_m, y_max - r1 * g.tile_m), g.tile_m, r1 - r0, c1 - c0)
-    window = _Window(world, sub)
-    coarse, _ = checkpoint_for("trinomial")
-    fine_net, _ = checkpoint_for(FINE_DEFAULTS["checkpoint"])
-    panos = np.stack([world.render_panorama(p, size=tuple(coarse.config.pano_hw)) for p in xy])
-    q, qf = embed_panoramas(coarse, panos), embed_panoramas(fine_net, panos)
-    fit = fine_fit(
-        FINE_DEFAULTS["checkpoint"], FINE_DEFAULTS["half_m"], FINE_DEFAULTS["step_m"], compute=False
-    )
-    sigma = float(fit["sigma"]) if fit else float(fine_sigma or 0.04)
-    lattice = CropLattice(world, fine_net, FINE_DEFAULTS["half_m"], FINE_DEFAULTS["step_m"])
-    stage = FineStage(lattice, FineGate(FINE_DEFAULTS["threshold"], g.tile_m), sigma)
-    exp = f"{route} window"
-    rows = []
-    for system in FRONTIER_SYSTEMS:
-        db = SYSTEMS[system].get("database", {"stride_m": g.tile_m, "footprint_m": g.tile_m})
-        grid, e = dense_embeddings(window, coarse, db["stride_m"], db["footprint_m"], progress=False)
-        tiles = TileEmbeddings(e)
-        fine = stage if "fine" in SYSTEMS[system] else None
-        conf = make_config("chicago-c1", "wag", {"n_particles": int(n_particles)})
-        tables = []
-        for seed in seeds:
-            inputs = RunInputs(grid, xy, tiles, q, GaussianModel(0.1), fine=fine, fine_queries=qf)
-            odo = odometry(xy, 0.02, np.random.default_rng([int(seed), 1]))
-            tables.append(
-                track_route(
-                    inputs, odo, {"kind": "exact", "xy": xy[0]}, conf, np.random.default_rng(seed)
-                )
-            )
-        rows.append(
-            frontier_row(exp, system, tables, [g.tile_m] * len(tables), len(e), tiles.nbytes)
-        )
-    return _ordered(pd.DataFrame(rows))
-
-
 #: Horizontal nudges (factors on the log axis) that keep databases of one size apart.
 _NUDGE = {
     "wag": 0.93,

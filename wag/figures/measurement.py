@@ -5,7 +5,9 @@ positive and semi-positive validation pairs is not exponentially distributed, so
 ``beta exp(-beta d)`` (Eq. 3) misjudges the likelihood; WAG's ``z = max_j s_j - s_k`` follows a
 zero-mean Gaussian (Eq. 4) with sigma about 0.1. On ``z >= 0`` that Gaussian is a half-normal,
 ``2 N(z; 0, sigma)``, which is the density drawn here so the curve and the histogram share one
-normalisation. Fits and goodness of fit come from :mod:`wag.filter.measurement`.
+normalisation. Fits and goodness of fit come from :mod:`wag.filter.measurement`; the validation
+pairs from :mod:`wag.studies.measurement` (``measurement_pairs``), which
+:func:`measurement_figures` and :func:`measurement_fit_frame` turn into the figures and the table.
 """
 
 from __future__ import annotations
@@ -13,11 +15,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from wag.figures.style import PAPER_STYLE, new_axes, new_grid
-from wag.filter.measurement import ExponentialModel, GaussianModel, goodness_of_fit
+from wag.figures.style import NETWORK_LABELS, PAPER_STYLE, new_axes, new_grid
+from wag.filter.measurement import (
+    ExponentialModel,
+    GaussianModel,
+    fit_exponential_beta,
+    fit_gaussian_sigma,
+    goodness_of_fit,
+)
 
 PAPER_SIGMA = 0.1
 _POS_COLOR, _SEMI_COLOR, _MODEL_COLOR = "#2ca02c", "#1f77b4", "#d62728"
@@ -216,3 +225,47 @@ def fig_meas_goodness_of_fit(
         fontsize=11,
     )
     return fig
+
+
+def measurement_figures(pairs: dict[str, dict]) -> dict:
+    """Figs. base_meas_model (baseline network's ``d``), our_meas_model (trinomial network's ``z``)
+    and the goodness of fit of both, with the fitted parameters; ``pairs``:
+    :func:`wag.studies.measurement.measurement_pairs`."""
+    b, t = pairs["baseline"], pairs["trinomial"]
+    beta, sigma = fit_exponential_beta(b["dist_true"]), fit_gaussian_sigma(t["z"])
+    return {
+        "fig_base_meas_model": fig_base_meas_model(
+            b["dist_true"][b["kind"] == 1], b["dist_true"][b["kind"] == 2], beta
+        ),
+        "fig_our_meas_model": fig_our_meas_model(
+            t["z"][t["kind"] == 1], t["z"][t["kind"] == 2], sigma
+        ),
+        "fig_meas_goodness_of_fit": fig_meas_goodness_of_fit(b["dist_true"], t["z"], beta, sigma),
+    }
+
+
+def measurement_fit_frame(pairs: dict[str, dict]) -> pd.DataFrame:
+    """Both models fitted on both networks' validation pairs: parameter, KS statistic,
+    log-likelihood."""
+    rows = []
+    for net, p in pairs.items():
+        for model in (ExponentialModel.fit(p["dist_true"]), GaussianModel.fit(p["z"])):
+            values = p["dist_true"] if isinstance(model, ExponentialModel) else p["z"]
+            rep = goodness_of_fit(model, values)
+            rows.append(
+                {
+                    "network": NETWORK_LABELS.get(net, net),
+                    "model": "exponential on d (Eq. 3)"
+                    if isinstance(model, ExponentialModel)
+                    else "Gaussian on z (Eq. 4)",
+                    "parameter": (
+                        f"beta = {model.beta:.3f}"
+                        if isinstance(model, ExponentialModel)
+                        else f"sigma = {model.sigma:.4f} (paper 0.1)"
+                    ),
+                    "pairs": rep.n,
+                    "KS statistic": rep.ks_statistic,
+                    "log-likelihood per pair": rep.loglik_per_sample,
+                }
+            )
+    return pd.DataFrame(rows)

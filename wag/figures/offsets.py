@@ -1,11 +1,12 @@
-"""Fig. offsets: how a network's similarity falls as the aerial crop moves away from the agent
-(``wag offsets``; the data are :func:`wag.studies.offsets.offset_profiles`)."""
+"""Fig. offsets and its table: how a network's similarity falls as the aerial crop moves away
+from the agent (``wag offsets``; the data are :func:`wag.studies.offsets.offset_profiles`)."""
 
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
+import pandas as pd
 from matplotlib.figure import Figure
 
 from wag.figures.style import new_grid
@@ -69,3 +70,26 @@ def fig_offsets(result: dict[str, Any]) -> Figure:
         f"{result['preset']} seed {result['world_seed']}, crops of one tile footprint"
     )
     return fig
+
+
+def offsets_table(result: dict[str, Any]) -> pd.DataFrame:
+    """One row per network of ``result`` (:func:`wag.studies.offsets.offset_profiles`): the
+    queries, the median drop at 10, 20, 30 and 60 m (those on the lattice), the distance where
+    the drop reaches sigma, and where the best crop lies."""
+    rows = [
+        {
+            "network": name,
+            "queries": len(r["argmax_m"]),
+            **{
+                f"drop at {m:g} m": float(r["drop_median"][np.isclose(r["radius_m"], m)][0])
+                for m in (10.0, 20.0, 30.0, 60.0)
+                if np.isclose(r["radius_m"], m).any()
+            },
+            "sigma reached at (m)": r["sigma_radius_m"],
+            "best crop: median distance (m)": r["argmax_median_m"],
+            "best crop within 10 m": r["within_10m"],
+            "best crop within 20 m": r["within_20m"],
+        }
+        for name, r in result["networks"].items()
+    ]
+    return pd.DataFrame(rows)

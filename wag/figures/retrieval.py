@@ -4,18 +4,21 @@ Paper, Section "Trinomial loss": VIGOR's network (binomial loss) reaches 41.1 % 
 positive pairs but only 3.7 % on semi-positive ones; the trinomial loss adds a term for
 semi-positive pairs so that an off-centre ground image still finds its tile, which is what a
 coarse database needs.
+
+The results and the examples' rendered tiles come from :mod:`wag.studies.losses`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from wag.figures.style import new_grid
+from wag.figures.style import NETWORK_LABELS, new_grid
 
 #: The paper's recall@1 of VIGOR's network (no trinomial training), in percent.
 PAPER_RECALL_1 = {"positive": 41.1, "semi_positive": 3.7}
@@ -56,6 +59,28 @@ def retrieval_frame(
                 }
             )
     return pd.DataFrame(rows)
+
+
+def loss_table(results: Mapping[str, Mapping[str, object]]) -> pd.DataFrame:
+    """Table retrieval of the loss ablation (:func:`wag.studies.losses.loss_ablation`'s
+    ``"results"``): :func:`retrieval_frame` with the paper's numbers beside the baseline and the
+    networks' names (:data:`wag.figures.style.NETWORK_LABELS`)."""
+    return retrieval_frame(results, "baseline", NETWORK_LABELS)
+
+
+def fig_examples(pictures: Mapping[str, Any], title: str) -> Figure:
+    """Fig. of a few queries with their top-5 tiles, from one network's rendered examples
+    (:func:`wag.studies.losses.example_pictures`)."""
+    return fig_retrieval_examples(
+        pictures["panos"],
+        pictures["tile_images"],
+        pictures["is_true"],
+        pictures["sims"],
+        pictures["kinds"],
+        title,
+        own_tiles=pictures["own_images"],
+        own_offset_frac=pictures["own_offset_frac"],
+    )
 
 
 def fig_retrieval_examples(

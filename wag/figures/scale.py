@@ -1,5 +1,6 @@
 """Fig. scale: the cost of one filter step as the map grows from a city to a country (notebook 05,
-beyond the paper; the measurements are :func:`wag.studies.scale.measure_scale`)."""
+beyond the paper; the measurements are :func:`wag.studies.scale.measure_scale`; the approximate
+maximum's table is :func:`wag.studies.ivf.ivf_table`)."""
 
 from __future__ import annotations
 
@@ -20,9 +21,9 @@ def fig_scale(rows: Sequence[dict[str, Any]]) -> Figure:
     """Left: milliseconds per step against the number of tiles (log-log): the similarity in each
     storage dtype, the filter step with the likelihood over every tile (``table``) and only at
     the particles' tiles, the whole exact step (int8 similarity + the particles' likelihood),
-    and the whole step with an approximate ``max(s)`` (:class:`wag.tiles.maxsearch.MaxIndex`, when the
-    rows have it). Right: the megabytes each needs (embeddings per dtype; the filter's per-tile
-    table; the index).
+    and the whole step with an approximate ``max(s)`` (:class:`wag.tiles.maxsearch.MaxIndex`,
+    when the rows have it). Right: the megabytes each needs (embeddings per dtype; the filter's
+    per-tile table; the index).
 
     ``rows``: :func:`wag.studies.scale.measure_scale`.
     """
@@ -123,49 +124,3 @@ def scale_summary(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
         "step_ms_ivf": float(r[d].get("step_ms_occupied_ivf", np.nan)),
         "max_ms_ivf": float(r[d].get("max_ms_ivf", np.nan)),
     }
-
-
-#: The systems the approximate-maximum study compares (:func:`ivf_table`).
-IVF_SYSTEMS = ("wag", "wag-ivf")
-
-
-def ivf_table(runs_dir: Any, experiment: str, systems: Sequence[str] = IVF_SYSTEMS) -> Any:
-    """Per system, over its runs of ``experiment`` under ``runs_dir``: runs, converged, median
-    final error, convergence step and error after convergence, and (from the per-step tables'
-    ``max_gap``) the share of steps whose approximate ``max(s)`` fell short and the largest gap.
-    What the exact ``wag`` and the approximate ``wag-ivf`` cost each other on the same seeds."""
-    import pandas as pd
-
-    from wag.experiments.table import load_summaries, run_precision, run_steps
-    from wag.filter.metrics import convergence_step
-
-    df = load_summaries(runs_dir, [experiment])
-    out = []
-    for name in systems:
-        g = df[df["system"] == name]
-        if g.empty:
-            continue
-        steps = [run_steps(p) for p in g["path"]]
-        ths = list(g["threshold_m"])
-        prec = [run_precision(t, th) for t, th in zip(steps, ths, strict=True)]
-        conv = pd.Series(
-            [convergence_step(t["rms_to_truth_m"].to_numpy(), th) for t, th in zip(steps, ths)],
-            dtype=float,
-        )
-        post = pd.to_numeric(pd.Series([p["post_convergence_error_m"] for p in prec]))
-        gaps = np.concatenate(  # runs written before the column: an exact maximum
-            [t["max_gap"].to_numpy(float) if "max_gap" in t else np.zeros(len(t)) for t in steps]
-        )
-        out.append(
-            {
-                "system": name,
-                "runs": len(g),
-                "converged": int(conv.notna().sum()),
-                "final_error_m": float(np.median([p["final_error_m"] for p in prec])),
-                "convergence_step": float(conv.median()),
-                "after_convergence_m": float(post.median()),
-                "steps_max_short_pct": 100.0 * float(np.mean(gaps > 0)),
-                "largest_gap": float(gaps.max()),
-            }
-        )
-    return pd.DataFrame(out)

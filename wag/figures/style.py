@@ -35,6 +35,14 @@ SYSTEM_LABELS: dict[str, str] = {
     "cvm-net": "CVM-Net",
 }
 
+#: Human names of the loss ablation's networks (wag.studies.losses.NETWORKS) in tables and titles.
+NETWORK_LABELS: dict[str, str] = {
+    "baseline": "binomial (baseline, = VIGOR's loss)",
+    "trinomial": "trinomial (WAG)",
+    "triplet": "soft-margin triplet (VIGOR)",
+    "infonce": "InfoNCE",
+}
+
 #: How the paper's reference numbers are drawn: thin dashed grey.
 PAPER_STYLE: dict = {"color": "0.35", "linestyle": "--", "linewidth": 1.2}
 

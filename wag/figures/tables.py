@@ -3,15 +3,20 @@
 Input: :func:`wag.experiments.table.aggregate` (median, min and max over seeds per experiment and
 system). Cells read ``median [min-max] (n seeds)``; a convergence step is ``-`` when the median
 run never converged (as the paper writes it), and ``k/n converged`` says how many seeds did.
+
+:func:`markdown_table` and :func:`write_table` write any table as Markdown (with its note) and CSV.
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from wag.experiments.table import METRIC_LABELS, METRICS
+from wag.io import write_text
 from wag.system.presets import PAPER_SINGAPORE, paper_value
 
 SYSTEM_NAMES = {
@@ -149,3 +154,30 @@ def compare_line(agg: pd.DataFrame, experiment: str, system: str, metric: str) -
         f"{unit if metric != 'convergence_step' else ''} over {int(row['n_seeds'])} seed(s) "
         f"(paper: {paper})"
     )
+
+
+def markdown_table(frame: pd.DataFrame, floatfmt: str = ".4g") -> str:
+    """A GitHub Markdown table of ``frame`` (no index); floats formatted with ``floatfmt``."""
+
+    def cell(v) -> str:
+        if isinstance(v, float | np.floating):
+            return "" if np.isnan(v) else format(float(v), floatfmt)
+        return str(v).replace("|", "\\|")
+
+    cols = [str(c) for c in frame.columns]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join(" --- " for _ in cols) + "|"]
+    lines += [
+        "| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def write_table(
+    frame: pd.DataFrame, out_dir: Path, name: str, note: str = "", floatfmt: str = ".4g"
+) -> list[Path]:
+    """Write ``table_<name>.md`` (a Markdown table, then ``note``) and ``table_<name>.csv``."""
+    md = Path(out_dir) / f"table_{name}.md"
+    csv = md.with_suffix(".csv")
+    write_text(md, markdown_table(frame, floatfmt) + ("\n" + note.strip() + "\n" if note else ""))
+    write_text(csv, frame.to_csv(index=False))
+    return [md, csv]

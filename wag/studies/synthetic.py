@@ -1,0 +1,108 @@
+"""Quick mode's stand-in for the network: a synthetic similarity on the real grid and route.
+
+:func:`synthetic_prepare` makes random unit tile embeddings and queries near the true tile's
+embedding, so the tests exercise the whole filter and experiment stage in seconds;
+:func:`synthetic_fingerprint` is what identifies those inputs in a run's configuration hash.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+#: Embedding size, query noise and correlation length (tiles) of the synthetic similarity.
+SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES = 32, 0.1, 8
+
+
+def synthetic_fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
+    """What identifies :func:`synthetic_prepare`'s inputs: its settings and the world's version."""
+    from wag.world.world import world_for
+
+    world = world_for(conf["world"]["preset"], conf["world"]["seed"])
+    return {
+        "synthetic": [SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES],
+        "world_version": str(world.version),
+    }
+
+
+def synthetic_tiles(grid: Any, rng: np.random.Generator) -> np.ndarray:
+    """``(n_tiles, SYNTH_DIM)`` float32 unit tile embeddings: a smooth random field over the grid
+    (bilinear upsampling of a coarse seeded field, one coarse cell per :data:`SYNTH_CELL_TILES`
+    tiles) plus a little per-tile noise, so similarity falls off with distance as between real
+    neighbouring tiles."""
+    from scipy.ndimage import zoom
+
+    coarse = rng.standard_normal(
+        (-(-grid.rows // SYNTH_CELL_TILES) + 1, -(-grid.cols // SYNTH_CELL_TILES) + 1, SYNTH_DIM)
+    )
+    field = zoom(
+        coarse, (grid.rows / (coarse.shape[0] - 1), grid.cols / (coarse.shape[1] - 1), 1), order=1
+    )
+    e = (
+        field[: grid.rows, : grid.cols].reshape(grid.n_tiles, SYNTH_DIM)
+        + rng.normal(0.0, 0.3, (grid.n_tiles, SYNTH_DIM))
+    ).astype(np.float32)
+    e /= np.linalg.norm(e, axis=1, keepdims=True)
+    return e
+
+
+def synthetic_queries(e: np.ndarray, own: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``(T, SYNTH_DIM)`` float32 unit queries: the embedding of the tile the truth stands in
+    (``own``, flat indices) plus Gaussian noise (:data:`SYNTH_NOISE` per axis), renormalised."""
+    q = e[own] + rng.normal(0.0, SYNTH_NOISE, (len(own), SYNTH_DIM)).astype(np.float32)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q
+
+
+def synthetic_model(measurement: dict[str, Any], true_similarity: np.ndarray) -> Any:
+    """The measurement model of a system's ``measurement`` settings: none (dead reckoning), its
+    Gaussian sigma, or an exponential model whose beta is fitted on the true-tile distances of
+    ``true_similarity`` (``(T,)`` cosine similarities of each query to its own tile)."""
+    from wag.filter.measurement import (
+        ExponentialModel,
+        GaussianModel,
+        NoMeasurement,
+        euclidean_from_cosine,
+        fit_exponential_beta,
+    )
+
+    if measurement["kind"] == "none":  # dead reckoning (system odometry)
+        return NoMeasurement()
+    if measurement["kind"] == "gaussian":
+        return GaussianModel(sigma=float(measurement["sigma"]))
+    return ExponentialModel(beta=fit_exponential_beta(euclidean_from_cosine(true_similarity)))
+
+
+def synthetic_prepare(conf: dict[str, Any]) -> Any:
+    """Quick-mode inputs: the real grid and route, a synthetic tile database
+    (:func:`synthetic_tiles`) and queries (:func:`synthetic_queries`), the system's measurement
+    model (:func:`synthetic_model`; the exponential model's beta fitted on the resulting
+    true-tile distances)."""
+    from wag.experiments.loop import RunInputs
+    from wag.system.seeding import rng_for
+    from wag.tiles.similarity import TileEmbeddings
+    from wag.world.world import world_for
+
+    world = world_for(conf["world"]["preset"], conf["world"]["seed"])
+    grid = world.grid
+    truth = np.asarray(world.route(conf["route"]).xy, dtype=np.float64)
+    rng = rng_for("synthetic-similarity", conf["world"]["preset"], conf["route"])
+    e = synthetic_tiles(grid, rng)
+    own = grid.index_of_xy(truth)
+    q = synthetic_queries(e, own, rng)
+    model = synthetic_model(conf["system"]["measurement"], np.sum(q * e[own], axis=1))
+    return RunInputs(
+        grid=grid,
+        truth_xy=truth,
+        tiles=TileEmbeddings(e),
+        queries=q.astype(np.float32),
+        measurement=model,
+        provenance={
+            "synthetic_similarity": {
+                "dim": SYNTH_DIM,
+                "noise": SYNTH_NOISE,
+                "cell_tiles": SYNTH_CELL_TILES,
+            }
+        },
+    )
