@@ -373,7 +373,8 @@ def test_frontier_points_from_hand_made_runs() -> None:
     database; the figure draws every point."""
     import pandas as pd
 
-    from wag.figures.frontier import fig_frontier, frontier_claim, frontier_row, frontier_table
+    from wag.figures.frontier import fig_frontier, frontier_claim, frontier_table
+    from wag.studies.frontier import frontier_row
 
     def run(errors, rms, sim_s, fine_s=None):
         n = len(errors)

@@ -248,7 +248,8 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     sens.check_overrides(overrides)
     prepare = fingerprint = None
     if args.quick:
-        from wag.figures.data import QUICK_OVERRIDES, synthetic_fingerprint, synthetic_prepare
+        from wag.studies.runs import QUICK_OVERRIDES
+        from wag.studies.synthetic import synthetic_fingerprint, synthetic_prepare
 
         overrides = {**QUICK_OVERRIDES, **overrides}
         prepare, fingerprint = synthetic_prepare, synthetic_fingerprint
