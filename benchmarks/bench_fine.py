@@ -138,7 +138,7 @@ def time_step(b: FineBench, k: int, p: np.ndarray) -> dict[str, float]:
     t6 = time.perf_counter()
     b.grid_filter.init_gaussian(p, 30.0)
     t7 = time.perf_counter()
-    b.grid_filter._update_fine(m)
+    b.grid_filter.update_fine(m)
     t8 = time.perf_counter()
     b.fresh.render_aerial(c, lattice.footprint_m, lattice.size_px)
     t9 = time.perf_counter()

@@ -31,7 +31,7 @@ import torch
 from wag.filter import GaussianModel, MotionModel, ParticleFilter
 from wag.geo import CHICAGO
 from wag.rerun_log import RerunLogger
-from wag.rerun_log.layout import _MAP_CACHE
+from wag.rerun_log.layout import clear_map_cache
 from wag.tiles.similarity import TileEmbeddings
 
 BUDGET_MB = 40.0
@@ -81,7 +81,7 @@ def scenario(n_steps: int, seed: int = 0) -> dict:
 
 def run_once(sc: dict, path: Path | None, n_particles: int, precomputed: bool = False) -> float:
     """Wall time of one run; ``precomputed`` feeds the similarities from memory (filter only)."""
-    _MAP_CACHE.clear()  # as in a fresh process: every logged run encodes its map
+    clear_map_cache()  # as in a fresh process: every logged run encodes its map
     callbacks = [RerunLogger(path)] if path is not None else []
     pf = ParticleFilter(
         sc["grid"],

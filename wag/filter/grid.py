@@ -249,10 +249,10 @@ class GridFilter(BayesFilter):
 
     def _weight(self, s: np.ndarray, fine: FineMeasurement | None) -> bool:
         """The update: the coarse measurement, then (unless degenerate) the fine one
-        (:meth:`_update_fine`, evaluated at the cells within the crop lattice)."""
+        (:meth:`update_fine`, evaluated at the cells within the crop lattice)."""
         degenerate = self._update(s)
         if fine is not None and not degenerate:
-            degenerate = self._update_fine(fine)
+            degenerate = self.update_fine(fine)
         return degenerate
 
     def _update(self, s: np.ndarray) -> bool:
@@ -284,7 +284,7 @@ class GridFilter(BayesFilter):
             pred.fill(1.0 / self.n)
         return True
 
-    def _update_fine(self, fine: FineMeasurement) -> bool:
+    def update_fine(self, fine: FineMeasurement) -> bool:
         """Multiply by the fine likelihood (:mod:`wag.filter.fine`) and normalise. Off the crop
         lattice it is one constant, so only the block of cells whose points lie within the
         lattice's bounds is touched (the factor there taken relative to that constant).

@@ -231,6 +231,11 @@ def jpeg_bytes(
 _MAP_CACHE: dict[tuple[str, tuple[int, ...], int, int], tuple[bytes, tuple[int, int]]] = {}
 
 
+def clear_map_cache() -> None:
+    """Forget the encoded maps, as in a fresh process (benchmarks measure the first encoding)."""
+    _MAP_CACHE.clear()
+
+
 def map_jpeg(image: np.ndarray, quality: int, max_px: int) -> tuple[bytes, tuple[int, int]]:
     """:func:`jpeg_bytes` of the map, cached in the process by content (SHA-1), so the runs of
     one experiment (every system and seed over the same world) encode it once."""
