@@ -957,7 +957,7 @@ entries:
       network''s fit replaces its predecessor''s.'
     source: Fitted in this repository by `wag fit-measurement` on each network's validation worlds.
     license: Same as the repository (MIT).
-    layout: 'wag/experiments/measurement_fits.json: checkpoint sha256 -> {beta, sigma, n_pairs, worlds, world_key,
+    layout: 'wag/system/measurement_fits.json: checkpoint sha256 -> {beta, sigma, n_pairs, worlds, world_key,
       ...}'
     root: repo
     required: true
@@ -967,7 +967,7 @@ entries:
     - wag demo
     - baseline system (beta)
     files:
-    - path: wag/experiments/measurement_fits.json
+    - path: wag/system/measurement_fits.json
       sha256: 482e37d3bb99751fe9cdb9dc0f55e26a589cc99df9ccd21de7fe643cb507f36a
       size: 4991
   - id: reference-styles
