@@ -7,13 +7,14 @@ This module imports nothing heavy: the command's safety net (:func:`wag.cli.main
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 from pathlib import Path
-from typing import Any
 
-from wag.config import ConfigError
+# the value checks live with the configuration schema (wag.config), re-exported here
+from wag.config import bad_setting as bad_setting
+from wag.config import is_integer as is_integer
+from wag.config import is_number as is_number
 from wag.paths import data_root
 
 
@@ -58,21 +59,6 @@ def user_message(exc: BaseException) -> str:
     return str(exc)
 
 
-def is_number(value: Any) -> bool:
-    """A finite int or float (a bool or a string such as ``"abc"`` is not)."""
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def is_integer(value: Any) -> bool:
-    """An int (a bool or a float such as ``10.7`` is not)."""
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def bad_setting(key: str, value: Any, want: str) -> ConfigError:
-    """``ConfigError("key=value: want")``, e.g. ``optim.lr='abc': must be a positive number``."""
-    return ConfigError(f"{key}={value!r}: {want}")
-
-
 def _nearest_existing(path: Path) -> Path:
     p = path.absolute()
     while not p.exists() and p != p.parent:
@@ -80,7 +66,7 @@ def _nearest_existing(path: Path) -> Path:
     return p
 
 
-def _unwritable(path: Path) -> str | None:
+def unwritable(path: Path) -> str | None:
     """Why folder ``path`` cannot be written or created; ``None`` when it can (creates nothing)."""
     if path.exists():
         if not path.is_dir():
@@ -102,7 +88,7 @@ def check_writable_dir(path: str | Path, what: str) -> Path:
     ``what`` names the input in the message (``"--runs-dir"``, ``"-o"``). Creates nothing.
     """
     path = Path(path).expanduser()
-    why = _unwritable(path)
+    why = unwritable(path)
     if why:
         raise UserError(
             f"{what} {path}: cannot write there ({why}); choose another folder or fix its "
@@ -117,7 +103,7 @@ def check_writable_file(path: str | Path, what: str) -> Path:
     path = Path(path).expanduser()
     if path.is_dir():
         raise UserError(f"{what} {path}: is a folder; give a file name")
-    why = _unwritable(path.parent)
+    why = unwritable(path.parent)
     if why:
         raise UserError(
             f"{what} {path}: cannot write there ({why}); choose another place or fix its "

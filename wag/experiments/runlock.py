@@ -44,10 +44,10 @@ def lock_path(summary: str | Path) -> Path:
 def check_run_folder(folder: str | Path, runs_dir: str | Path) -> Path:
     """Raise :class:`UserError` unless ``folder`` (``<runs>/<experiment>``) is a folder that can
     be written, or can be created (creates nothing)."""
-    from wag.errors import _unwritable
+    from wag.errors import unwritable
 
     folder = Path(folder)
-    why = _unwritable(folder)
+    why = unwritable(folder)
     if why:
         raise UserError(
             f"--runs-dir {runs_dir}: cannot write the runs of {folder.name} in {folder} ({why}); "

@@ -32,9 +32,23 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from wag.config import ConfigError, merge, resolve
+from wag.config import (
+    ConfigError,
+    Schema,
+    bad_setting,
+    check,
+    choice,
+    flag,
+    int_list,
+    integer,
+    is_integer,
+    is_number,
+    merge,
+    number,
+    resolve,
+    rule,
+)
 from wag.data.vigor import GET_VIGOR, PROTOCOL_CITIES
-from wag.errors import bad_setting, is_integer, is_number
 from wag.io import write_json
 from wag.nn.batches import Batch, collate, hard_negatives, mined_batches, non_overlapping_batches
 from wag.nn.checkpoint import (
@@ -229,112 +243,30 @@ def train_config(
 
 _TRINOMIAL_KEYS = [f.name for f in dataclasses.fields(TrinomialParams)]
 
+# The cross-field rules of a training configuration: (value, conf, context) -> what the value
+# must be, or None (wag.config.Problem); they may raise ConfigError themselves.
 
-def validate_train_config(conf: dict) -> None:
-    """Check every setting of a resolved training configuration before any pair is rendered.
 
-    Types and ranges, the choices (data source, loss, schedule, device), the model's sizes, that
-    ``init`` is a shipped checkpoint or a readable one of the same architecture, and that the data
-    roots and weight files exist. Raises :class:`ConfigError` naming the setting and the fix.
-    """
-    d, m, opt = conf["data"], conf["model"], conf["optim"]
-    sources = ["world", *SOURCES]
-    if d["source"] not in sources:
-        raise bad_setting("data.source", d["source"], f"choose one of {sources}")
-    counts = [("data.n_train", d["n_train"], 1), ("data.n_val", d["n_val"], 1)]
-    counts += [("data.n_test", d["n_test"], 1), ("data.aerial_px", d["aerial_px"], 8)]
-    counts += [("model.heads", m["heads"], 1), ("model.dim", m["dim"], 1)]
-    counts += [("optim.epochs", opt["epochs"], 1), ("optim.batch_size", opt["batch_size"], 2)]
-    counts += [("optim.warmup_steps", opt["warmup_steps"], 0), ("seed", conf["seed"], 0)]
-    counts += [("data.seed", d["seed"], 0), ("threads", conf["threads"], 1)]
-    counts += [("num_workers", conf["num_workers"], 0), ("mining.topk", conf["mining"]["topk"], 1)]
-    for key, value, least in counts:
-        if not (is_integer(value) and value >= least):
-            raise bad_setting(key, value, f"must be an integer >= {least}")
-    for key, value in (("data.pano_hw", d["pano_hw"]), ("model.channels", m["channels"])):
-        n = 2 if key == "data.pano_hw" else 4
-        if not (
-            isinstance(value, list | tuple)
-            and len(value) == n
-            and all(is_integer(v) and v > 0 for v in value)
-        ):
-            raise bad_setting(key, value, f"must be a list of {n} positive integers")
-    ranges = [
-        ("data.pos_jitter_frac", d["pos_jitter_frac"], 0.0, 0.5),
-        ("data.min_sep_footprints", d["min_sep_footprints"], 0.0, math.inf),
-        ("optim.weight_decay", opt["weight_decay"], 0.0, math.inf),
-        ("mining.hard_frac", conf["mining"]["hard_frac"], 0.0, 1.0),
-    ]
-    ranges += [(f"loss.{k}", conf["loss"][k], -math.inf, math.inf) for k in _TRINOMIAL_KEYS]
-    for key, value, lo, hi in ranges:
-        if not (is_number(value) and lo <= value <= hi):
-            raise bad_setting(key, value, f"must be a number in [{lo:g}, {hi:g}]")
-    positive = [("optim.lr", opt["lr"]), ("loss.alpha", conf["loss"]["alpha"])]
-    for key, value in [*positive, ("loss.temperature", conf["loss"]["temperature"])]:
-        if not (is_number(value) and value > 0):
-            raise bad_setting(key, value, "must be a positive number, e.g. 0.001")
-    for key, value in (
-        ("data.augment", d["augment"]),
-        ("loss.semi_in_batch", conf["loss"]["semi_in_batch"]),
-    ):
-        if not isinstance(value, bool):
-            raise bad_setting(key, value, "must be true or false")
-    choices = [("loss.name", conf["loss"]["name"], sorted(LOSSES))]
-    choices += [("optim.schedule", opt["schedule"], ["constant", "cosine"])]
-    choices += [("device", conf["device"], ["auto", "cpu", "cuda"])]
-    for key, value, valid in choices:
-        if value not in valid:
-            raise bad_setting(key, value, f"choose one of {valid}")
-    if conf["device"] == "cuda" and not torch.cuda.is_available():
-        raise bad_setting("device", "cuda", "torch sees no CUDA device here; use auto or cpu")
+def _cuda_here(device: str, conf: dict, context: Any) -> str | None:
+    if device == "cuda" and not torch.cuda.is_available():
+        return "torch sees no CUDA device here; use auto or cpu"
+    return None
+
+
+def _model_sizes(model: dict, conf: dict, context: Any) -> None:
     try:
-        mc = model_config_of(conf)
+        model_config_of(conf)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"model/data sizes: {exc}") from None
-    _validate_train_data(d)
-    weights = m["vgg16_weights"]
-    if weights is not None and not Path(str(weights)).expanduser().is_file():
-        raise bad_setting("model.vgg16_weights", weights, "must be null or an existing file")
-    if conf["init"] is not None:
-        try:
-            obj = read_checkpoint(str(conf["init"]))
-        except CheckpointError as exc:
-            raise ConfigError(f"init={conf['init']!r}: {exc}") from None
-        if ModelConfig.from_dict(obj["model_config"]) != mc:
-            raise ConfigError(
-                f"init={conf['init']!r} holds {ModelConfig.from_dict(obj['model_config'])}, the "
-                f"configuration asks for {mc}; make model/data sizes match the init checkpoint"
-            )
 
 
-def _validate_train_data(d: dict) -> None:
-    """The data source's world or root (see :func:`validate_train_config`)."""
-    if d["source"] == "vigor":
-        root = d["root"]
-        if not root or not (Path(str(root)).expanduser() / "splits").is_dir():
-            raise bad_setting(
-                "data.root", root, f"needs a VIGOR folder holding splits/; {GET_VIGOR}"
-            )
-        if d["protocol"] is not None and d["protocol"] not in PROTOCOL_CITIES:
-            raise bad_setting(
-                "data.protocol", d["protocol"], f"choose one of {sorted(PROTOCOL_CITIES)}"
-            )
-        return
-    if d["source"] != "world":
-        return  # a registered source checks its own settings
-    if d["captures"] not in CAPTURE_MODES:
-        raise bad_setting("data.captures", d["captures"], f"choose one of {list(CAPTURE_MODES)}")
-    p = d["patches"]
-    if p is not None and not (
-        isinstance(p, list | tuple) and len(p) == 2 and all(is_integer(v) and v >= 1 for v in p)
-    ):
-        raise bad_setting(
-            "data.patches", p, "must be null or [n_patches, patch_chunks] (ints >= 1)"
-        )
-    if not (is_integer(d["workers"]) and d["workers"] >= 1):
-        raise bad_setting("data.workers", d["workers"], "must be an integer >= 1")
+def _vigor_root(root: Any) -> bool:
+    return bool(root) and (Path(str(root)).expanduser() / "splits").is_dir()
+
+
+def _worlds_render(worlds: Any, conf: dict, context: Any) -> None:
     for split in ("train", "val"):
-        for w in split_worlds(d, split):  # seeds >= TRAIN_SEED_MIN, known keys
+        for w in split_worlds(conf["data"], split):  # seeds >= TRAIN_SEED_MIN, known keys
             if str(w["name"]).startswith(("real:", "vigor:")):
                 continue  # opened (and checked) when the pairs are built
             if w["difficulty"] is not None and not is_number(w["difficulty"]):
@@ -343,6 +275,110 @@ def _validate_train_data(d: dict) -> None:
                 world_config(w["name"], w["difficulty"], w["overrides"])
             except (ConfigError, ValueError) as exc:
                 raise ConfigError(f"data.worlds ({w['name']!r}): {exc}") from None
+
+
+def _init_matches(init: Any, conf: dict, context: Any) -> None:
+    if init is None:
+        return
+    try:
+        obj = read_checkpoint(str(init))
+    except CheckpointError as exc:
+        raise ConfigError(f"init={init!r}: {exc}") from None
+    held, mc = ModelConfig.from_dict(obj["model_config"]), model_config_of(conf)
+    if held != mc:
+        raise ConfigError(
+            f"init={init!r} holds {held}, the configuration asks for {mc}; make model/data "
+            "sizes match the init checkpoint"
+        )
+
+
+_VIGOR, _WORLD = ("data.source", "vigor"), ("data.source", "world")
+_POSITIVE = "must be a positive number, e.g. 0.001"
+
+#: The rules of a training configuration (:func:`validate_train_config`), checked in order.
+TRAIN_SCHEMA = Schema(
+    (
+        choice("data.source", lambda: ["world", *SOURCES], help="where the pairs come from"),
+        integer("data.n_train", 1, help="training pairs"),
+        integer("data.n_val", 1),
+        integer("data.n_test", 1),
+        integer("data.aerial_px", 8, help="the aerial image's side, pixels"),
+        integer("model.heads", 1),
+        integer("model.dim", 1, help="the embedding's size"),
+        integer("optim.epochs", 1),
+        integer("optim.batch_size", 2),
+        integer("optim.warmup_steps", 0),
+        integer("seed", 0),
+        integer("data.seed", 0),
+        integer("threads", 1),
+        integer("num_workers", 0),
+        integer("mining.topk", 1),
+        int_list("data.pano_hw", 2, help="the panorama's (H, W), pixels"),
+        int_list("model.channels", 4),
+        number("data.pos_jitter_frac", "[0, 0.5]"),
+        number("data.min_sep_footprints", "[0, inf]"),
+        number("optim.weight_decay", "[0, inf]"),
+        number("mining.hard_frac", "[0, 1]", help="share of mined hard negatives"),
+        *(number(f"loss.{k}", "[-inf, inf]") for k in _TRINOMIAL_KEYS),
+        number("optim.lr", "> 0", want=_POSITIVE),
+        number("loss.alpha", "> 0", want=_POSITIVE, help="the triplet loss's scale"),
+        number("loss.temperature", "> 0", want=_POSITIVE, help="the InfoNCE temperature"),
+        flag("data.augment"),
+        flag("loss.semi_in_batch"),
+        choice("loss.name", lambda: sorted(LOSSES)),
+        choice("optim.schedule", ["constant", "cosine"]),
+        choice("device", ["auto", "cpu", "cuda"]),
+        check("device", _cuda_here, "a device torch sees"),
+        check("model", _model_sizes, "sizes the network can take"),
+        rule(
+            "data.root",
+            _vigor_root,
+            f"needs a VIGOR folder holding splits/; {GET_VIGOR}",
+            "a VIGOR folder holding splits/",
+            when=_VIGOR,
+        ),
+        rule(
+            "data.protocol",
+            lambda v: v is None or v in PROTOCOL_CITIES,
+            f"choose one of {sorted(PROTOCOL_CITIES)}",
+            f"null or one of {sorted(PROTOCOL_CITIES)}",
+            when=_VIGOR,
+        ),
+        choice("data.captures", list(CAPTURE_MODES), when=_WORLD),
+        rule(
+            "data.patches",
+            lambda p: (
+                p is None
+                or (
+                    isinstance(p, list | tuple)
+                    and len(p) == 2
+                    and all(is_integer(v) and v >= 1 for v in p)
+                )
+            ),
+            "must be null or [n_patches, patch_chunks] (ints >= 1)",
+            when=_WORLD,
+        ),
+        integer("data.workers", 1, when=_WORLD, help="worlds rendered in parallel processes"),
+        check("data.worlds", _worlds_render, "world groups of known presets", when=_WORLD),
+        rule(
+            "model.vgg16_weights",
+            lambda v: v is None or Path(str(v)).expanduser().is_file(),
+            "must be null or an existing file",
+        ),
+        check("init", _init_matches, "null or a checkpoint of the same sizes"),
+    )
+)
+
+
+def validate_train_config(conf: dict) -> None:
+    """Check every setting of a resolved training configuration before any pair is rendered
+    (:data:`TRAIN_SCHEMA`).
+
+    Types and ranges, the choices (data source, loss, schedule, device), the model's sizes, that
+    ``init`` is a shipped checkpoint or a readable one of the same architecture, and that the data
+    roots and weight files exist. Raises :class:`ConfigError` naming the setting and the fix.
+    """
+    TRAIN_SCHEMA.validate(conf)
 
 
 def model_config_of(conf: dict) -> ModelConfig:

@@ -30,12 +30,12 @@ def fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
 
 def make_max_index(conf: dict[str, Any], tiles: Any) -> tuple[Any, dict[str, Any] | None]:
     """The approximate ``max(s)`` index of a system with ``system.max_search``
-    (:class:`wag.tiles.maxsearch.MaxIndex` over the run's database, its k-means seeded by the world),
-    and what the summary records of it; ``(None, None)`` for the exact systems."""
+    (:class:`wag.tiles.maxsearch.MaxIndex` over the run's database, its k-means seeded by the
+    world), and what the summary records of it; ``(None, None)`` for the exact systems."""
     ms = conf["system"].get("max_search")
     if not ms:
         return None, None
-    from wag.system.presets import check_nprobe
+    from wag.system.schema import check_nprobe
     from wag.system.seeding import rng_for
     from wag.tiles.maxsearch import MaxIndex
 
@@ -68,5 +68,3 @@ def embeddings_for(conf: dict[str, Any], progress: bool = True) -> tuple[Any, np
     return world.grid, tile_embeddings(world, {name: model}, int(model.config.aerial_px), progress)[
         name
     ]
-
-

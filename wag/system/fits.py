@@ -271,5 +271,3 @@ def make_fine(
         "fit": fit,
     }
     return FineStage(lattice, gate, sigma), q.embeddings, info
-
-
