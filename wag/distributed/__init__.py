@@ -5,7 +5,8 @@
   Ray Data tasks and actors, saved by the driver into the local path's cache (the same file,
   with the same sha256, as a local run);
 * **Sweeps** (``wag run ... --ray``, :class:`RaySweep`, :mod:`wag.distributed.sweep`): one Ray
-  task per run, the local runner's files; each tile database shared through the object store.
+  task per run, the local runner's files; each run's tile embeddings shared through the object
+  store.
 
 The cluster (:func:`connect`, the ``--ray`` options, the shared-storage check) is
 :mod:`wag.distributed.cluster`. Ray is an optional extra: ``pip install -e '.[distributed]'``.

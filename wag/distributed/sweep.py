@@ -2,13 +2,13 @@
 :func:`wag.experiments.runner.run_many` hands its plan to).
 
 Each (experiment, system, seed) run that is not done is one Ray task. The task calls the local
-runner (:func:`wag.experiments.runner._run`), so it writes the files a local run writes: the same
-tables, clouds and metrics, bit for bit (only the timings differ). Each distinct tile database
-(:func:`wag.experiments.inputs.embeddings_for`) is read once on the driver and put in Ray's
-object store; the tasks of a node map that one shared, read-only copy. A worker process keeps
-its prepared inputs for the next seed of the same configuration. Paths (the data root,
-``--runs-dir``, relative checkpoint paths) are the driver's, resolved in its working directory,
-so they must be on storage every node mounts at the same path
+runner's function for one run (:mod:`wag.experiments.runner`), so it writes the files a local
+run writes: the same tables, clouds and metrics, bit for bit (only the timings differ). Each
+distinct set of tile embeddings (:func:`wag.system.build.embeddings_for`) is read once on the
+driver and put in Ray's object store; the tasks of a node map that one shared, read-only copy.
+A worker process keeps its prepared inputs for the next seed of the same configuration. Paths
+(the data root, ``--runs-dir``, relative checkpoint paths) are the driver's, resolved in its
+working directory, so they must be on storage every node mounts at the same path
 (:func:`wag.distributed.cluster.check_shared`).
 """
 
@@ -50,7 +50,7 @@ class RaySweep:
 
     @property
     def tile_runner(self) -> Any:
-        """What builds the sweep's missing tile databases on the cluster first
+        """What builds the sweep's missing tile embeddings on the cluster first
         (:func:`wag.distributed.tiles.tile_runners`; ``run_many`` passes it to ``prewarm``)."""
         from wag.distributed.tiles import tile_runners
 
@@ -88,7 +88,7 @@ def _sweep_task(
     odometry: Callable | None = None,
 ) -> dict:
     """One run on a worker: the shared paths checked, the inputs prepared once per process and
-    configuration (with the database from the object store), then the local runner."""
+    configuration (with the tile embeddings from the object store), then the local runner."""
     os.chdir(check_shared(where["cwd"], "the working directory"))  # relative paths as there
     if where["data_root"] is None:
         os.environ.pop("WAG_DATA", None)
@@ -147,8 +147,9 @@ def sweep(
     """Run ``plan`` (``[(conf, fingerprint, [(seed, with_rrd), ...]), ...]``, as
     :func:`wag.experiments.runner.run_many` makes it) as one Ray task per run that is not done.
 
-    Each distinct tile database (``database(conf)``: :func:`wag.experiments.inputs.embeddings_for`)
-    is read once here and put in the object store; the tasks receive it by reference.
+    Each distinct set of tile embeddings (``database(conf)``:
+    :func:`wag.system.build.embeddings_for`) is read once here and put in the object store; the
+    tasks receive it by reference.
     Returns one :class:`wag.experiments.runner.RunOutcome` per run, in plan order; ``report``
     gets ``{"experiment", "system", "seed", "node", "node_id", "pid", "seconds"}`` per task.
     """
@@ -156,6 +157,22 @@ def sweep(
     # as the driver has them (relative paths resolve in its working directory on every node),
     # so a run's files hold the same paths as a local run's
     where = {"data_root": os.environ.get("WAG_DATA"), "runs_dir": str(runs_dir), "cwd": os.getcwd()}
+    outcomes, todo = _done_and_todo(plan, runs_dir, overwrite)
+    if todo:
+        Path(runs_dir).mkdir(parents=True, exist_ok=True)
+        ray = connect(address, num_cpus, timeout_s)
+        pending = _submit(ray, todo, overwrite, where, database, odometry)
+        _collect(ray, pending, outcomes, progress, log, report)
+    return [outcomes[i, j] for i, (_, _, runs) in enumerate(plan) for j in range(len(runs))]
+
+
+def _done_and_todo(
+    plan: Sequence[tuple[dict, dict, Sequence[tuple[int, bool]]]],
+    runs_dir: str | Path,
+    overwrite: bool,
+) -> tuple[dict[tuple[int, int], RunOutcome], list[tuple]]:
+    """The plan's runs already done (``{(i, j): outcome}``, unless ``overwrite``) and the rest,
+    ``[(i, j, conf, fingerprint, seed, with_rrd), ...]`` in plan order."""
     outcomes: dict[tuple[int, int], RunOutcome] = {}
     todo = []
     for i, (conf, fp, runs) in enumerate(plan):
@@ -168,58 +185,87 @@ def sweep(
                 )
             else:
                 todo.append((i, j, conf, fp, seed, with_rrd))
-    if todo:
-        Path(runs_dir).mkdir(parents=True, exist_ok=True)
-        ray = connect(address, num_cpus, timeout_s)
-        task = ray.remote(num_cpus=1, max_retries=0)(_sweep_task)
-        refs: dict[str, Any] = {}
-        pending = {}
-        for i, j, conf, fp, seed, with_rrd in todo:
-            dkey = _database_key(conf)
-            if dkey not in refs:  # read once, shared by every task of every node
-                refs[dkey] = ray.put(database(conf))
-            ref = task.remote(conf, seed, fp, with_rrd, overwrite, where, refs[dkey], odometry)
-            pending[ref] = (i, j)
-        bar = _bar(len(todo), progress)
-        try:
-            while pending:
-                ready, _ = ray.wait(list(pending), num_returns=1)
-                i, j = pending.pop(ready[0])
-                try:
-                    res = ray.get(ready[0])
-                except ray.exceptions.RayTaskError as exc:
-                    cause = exc.cause if isinstance(exc.cause, Exception) else exc
-                    if isinstance(cause, UserError):
-                        raise UserError(str(cause)) from None
-                    raise
-                o = res["outcome"]
-                if _read_summary(o.summary) is None:
-                    raise UserError(
-                        f"run {o.experiment} {o.system} seed {o.seed} finished on node "
-                        f"{res['node']}, but its summary {o.summary} is not on this machine: "
-                        "--runs-dir must be on storage every node mounts at the same path"
-                    )
-                outcomes[i, j] = o
-                if report is not None:
-                    report.append(
-                        {"experiment": o.experiment, "system": o.system, "seed": o.seed}
-                        | {k: res[k] for k in ("node", "node_id", "pid", "seconds")}
-                    )
-                bar.update(1)
-                if log is not None:
-                    log(_line(o, res["node"]))
-        finally:
-            bar.close()
-            for ref in pending:  # after an error: stop the rest, and collect them quietly
-                ray.cancel(ref)
-            for ref in pending:
-                with contextlib.suppress(Exception):
-                    ray.get(ref)
-    return [outcomes[i, j] for i, (_, _, runs) in enumerate(plan) for j in range(len(runs))]
+    return outcomes, todo
+
+
+def _submit(
+    ray: Any,
+    todo: list[tuple],
+    overwrite: bool,
+    where: dict,
+    database: Callable[[dict], Any],
+    odometry: Callable | None,
+) -> dict[Any, tuple[int, int]]:
+    """One Ray task per run of ``todo``, ``{task ref: (i, j)}``; each distinct set of tile
+    embeddings put in the object store once, before the first task that needs it."""
+    task = ray.remote(num_cpus=1, max_retries=0)(_sweep_task)
+    refs: dict[str, Any] = {}
+    pending = {}
+    for i, j, conf, fp, seed, with_rrd in todo:
+        dkey = _database_key(conf)
+        if dkey not in refs:  # read once, shared by every task of every node
+            refs[dkey] = ray.put(database(conf))
+        ref = task.remote(conf, seed, fp, with_rrd, overwrite, where, refs[dkey], odometry)
+        pending[ref] = (i, j)
+    return pending
+
+
+def _collect(
+    ray: Any,
+    pending: dict[Any, tuple[int, int]],
+    outcomes: dict[tuple[int, int], RunOutcome],
+    progress: bool,
+    log: Callable[[str], None] | None,
+    report: list | None,
+) -> None:
+    """Each task's outcome into ``outcomes`` as it finishes (its summary checked to be on this
+    machine too), with a bar, a log line and a ``report`` entry; after an error the tasks still
+    pending are cancelled."""
+    bar = _bar(len(pending), progress)
+    try:
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            i, j = pending.pop(ready[0])
+            res = _result(ray, ready[0])
+            o = res["outcome"]
+            if _read_summary(o.summary) is None:
+                raise UserError(
+                    f"run {o.experiment} {o.system} seed {o.seed} finished on node "
+                    f"{res['node']}, but its summary {o.summary} is not on this machine: "
+                    "--runs-dir must be on storage every node mounts at the same path"
+                )
+            outcomes[i, j] = o
+            if report is not None:
+                report.append(
+                    {"experiment": o.experiment, "system": o.system, "seed": o.seed}
+                    | {k: res[k] for k in ("node", "node_id", "pid", "seconds")}
+                )
+            bar.update(1)
+            if log is not None:
+                log(_line(o, res["node"]))
+    finally:
+        bar.close()
+        for ref in pending:  # after an error: stop the rest, and collect them quietly
+            ray.cancel(ref)
+        for ref in pending:
+            with contextlib.suppress(Exception):
+                ray.get(ref)
+
+
+def _result(ray: Any, ref: Any) -> dict:
+    """A finished task's result; a :class:`UserError` it raised stays one (one line)."""
+    try:
+        return ray.get(ref)
+    except ray.exceptions.RayTaskError as exc:
+        cause = exc.cause if isinstance(exc.cause, Exception) else exc
+        if isinstance(cause, UserError):
+            raise UserError(str(cause)) from None
+        raise
 
 
 def _database_key(conf: dict) -> str:
-    """What identifies a tile database: the world, the network and a denser database's settings."""
+    """What identifies a run's tile embeddings: the world, the network and the settings of
+    denser ones (``system.database``)."""
     import json
 
     s = conf["system"]
