@@ -15,13 +15,14 @@ import pytest
 import torch
 
 from wag.errors import UserError
-from wag.experiments import RunInputs, track_route, make_config
+from wag.experiments import RunInputs, track_route
 from wag.experiments.runner import initial_distribution
 from wag.filter.measurement import GaussianModel
 from wag.geo import LocalFrame, TileGrid
 from wag.localizer import Localizer, Prior, load_tile_database, save_tile_database
 from wag.localizer.estimate import make_estimate
 from wag.localizer.panorama import north_up, prepare_panorama
+from wag.system.presets import make_config
 from wag.system.seeding import filter_rng, scenario_rng
 from wag.tiles.database import TileDatabase, TileDatabaseError, database_meta
 from wag.tiles.similarity import TileEmbeddings
