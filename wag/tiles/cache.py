@@ -443,7 +443,8 @@ def _tile_bar(
 
 def dense_folder(world: WorldLike, model: Any, stride_m: float, footprint_m: float) -> Path:
     """Where :func:`wag.tiles.dense.dense_embeddings` keeps a world's dense embeddings for a
-    network: ``<data root>/cache/dense/<world key>/<weights sha>-s<stride>-f<footprint>/``."""
+    network: ``<cache root>/dense/<world key>/<weights sha>-s<stride>-f<footprint>/`` (under
+    :func:`cache_root`)."""
     from wag.nn.embed import model_identity
 
     sha = model_identity(model)["weights_sha256"][:16]

@@ -15,8 +15,9 @@ the value of the cell it stands in, Eq. 4 over the cells):
   less context).
 
 Built block by block of cells (one window rendered per block, the crops cut from it), each block
-saved under ``<data root>/cache/dense/<world key>/<weights sha>-s<stride>-f<footprint>/`` with its
-sha256 recorded beside it (a block that fails the check is rebuilt), so an interrupted build
+saved in :func:`wag.tiles.cache.dense_folder`
+(``<data root>/cache/experiments/dense/<world key>/<weights sha>-s<stride>-f<footprint>/``) with
+its sha256 recorded beside it (a block that fails the check is rebuilt), so an interrupted build
 resumes where it stopped.
 """
 
