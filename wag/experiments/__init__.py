@@ -32,7 +32,7 @@ _EXPORTS = {
     "load_steps": "wag.experiments.results",
     "run_experiment": "wag.experiments.runner",
     "run_many": "wag.experiments.runner",
-    "run_paths": "wag.experiments.runner",
+    "run_paths": "wag.experiments.runfiles",
     "config_hash": "wag.system.seeding",
     "filter_rng": "wag.system.seeding",
     "parse_seeds": "wag.system.seeding",
@@ -49,7 +49,8 @@ __all__ = sorted(_EXPORTS)
 if TYPE_CHECKING:  # what static tools see
     from wag.experiments.loop import RunInputs, track_route
     from wag.experiments.results import RunData, load_run, load_steps
-    from wag.experiments.runner import run_experiment, run_many, run_paths
+    from wag.experiments.runfiles import run_paths
+    from wag.experiments.runner import run_experiment, run_many
     from wag.experiments.table import aggregate, format_results, load_summaries, results_text
     from wag.filter.steps import STEP_COLUMNS, run_metrics
     from wag.system.presets import (

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from wag.experiments.runner import run_paths
+from wag.experiments.runfiles import run_paths
 
 _STEM = re.compile(r"^(?P<system>.+)-seed(?P<seed>\d+)$")
 

@@ -1,21 +1,9 @@
 """The experiment stage (hloc style): ``run_experiment(conf, seed, runs_dir) -> Path``.
 
-It writes under ``runs_dir/<experiment>/`` one set of files per run:
-
-* ``<system>-seed<k>.parquet``: the per-step table (:data:`wag.experiments.loop.STEP_COLUMNS`);
-* ``<system>-seed<k>.json``: the summary (metrics, config, config hash, versions, checkpoint
-  sha256, fitted measurement parameters, timings, output paths and their sizes in bytes);
-* ``<system>-seed<k>.rrd``: the Rerun recording (unless ``rerun=False``);
-* ``<system>-seed<k>-clouds.npz``: a uniform subsample (:data:`CLOUD_SAMPLE` particles) of the
-  weighted cloud at the first and the last step: ``first_xy``, ``first_log_weights``,
-  ``last_xy``, ``last_log_weights`` (float32 metres, float64 log-weights of the full cloud).
-
-The files are consistent as a set. While a run goes, its recording is written (streamed) under
-:func:`partial_path` (``<system>-seed<k>.partial.rrd``): an interrupted or failed run leaves it
-there, a valid recording of the steps done, and leaves any earlier complete set untouched. Only
-a finished run moves its recording, table and clouds into place, the summary last; the summary
-records the size and the sha256 of each file, so a set with a file missing, replaced or changed
-in place is not a finished run.
+It writes under ``runs_dir/<experiment>/`` one set of files per run, a per-step table, a
+summary, the first and last particle clouds and a Rerun recording, consistent as a set
+(:mod:`wag.experiments.runfiles`: their names, the done check and the commit that moves a
+finished set into place, the summary last).
 
 A run whose summary has the same config hash, and whose files are all there with the sizes and
 sha256 the summary records, is skipped, so reruns and a second ``wag demo`` are fast. The hash
@@ -31,13 +19,9 @@ the earlier set intact and no partial file left.
 
 from __future__ import annotations
 
-import contextlib
 import functools
-import json
-import os
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -45,108 +29,37 @@ import numpy as np
 
 from wag.config import ConfigError
 from wag.experiments.loop import CloudKeeper, RunInputs, track_route
+from wag.experiments.plan import (
+    Fingerprint,
+    Plan,
+    Prepare,
+    make_plan,
+    prewarmed_inputs,
+    sweep_configs,
+)
+from wag.experiments.runfiles import (  # noqa: F401 - the run's files, re-exported
+    DATA_FILES,
+    RunOutcome,
+    commit_run,
+    discard_partials,
+    is_done,
+    paths_of,
+    read_summary,
+    run_paths,
+)
 from wag.experiments.runlock import check_run_folder, run_lock, sweep_temporaries
 from wag.filter.record import StepCallback
 from wag.filter.steps import run_metrics
-from wag.io import DiskFullError, atomic_path, partial_path, sha256_file, write_json
-from wag.system.presets import make_config
+from wag.io import partial_path
 from wag.system.seeding import config_hash, filter_rng, offset_start, rng_for, scenario_rng
 from wag.version import versions
 
 #: Particles kept from the first and last clouds of each run.
 CLOUD_SAMPLE = 20_000
-#: The files of a run besides its summary, in the order they are moved into place.
-DATA_FILES = ("table", "clouds", "rrd")
 
-Prepare = Callable[[dict[str, Any]], RunInputs]
 Odometry = Callable[[np.ndarray, float, np.random.Generator], np.ndarray]
-Fingerprint = Callable[[dict[str, Any]], dict[str, Any]]
 #: ``(plan, runs_dir, *, overwrite, progress, log, odometry) -> [RunOutcome]`` (:func:`run_many`)
 Executor = Callable[..., Sequence["RunOutcome"]]
-
-
-def run_paths(
-    runs_dir: str | Path, experiment: str, system: str, seed: int, world_seed: int = 0
-) -> dict[str, Path]:
-    """The four output paths of one run: ``{"table", "summary", "rrd", "clouds"}``, named
-    ``<system>-seed<k>`` in the default world (seed 0) and ``<system>-w<N>-seed<k>`` in world
-    seed ``N`` (another unseen city of the same preset)."""
-    world = f"-w{int(world_seed)}" if int(world_seed) else ""
-    stem = Path(runs_dir) / experiment / f"{system}{world}-seed{int(seed)}"
-    return {
-        "table": stem.with_suffix(".parquet"),
-        "summary": stem.with_suffix(".json"),
-        "rrd": stem.with_suffix(".rrd"),
-        "clouds": stem.parent / f"{stem.name}-clouds.npz",
-    }
-
-
-def _paths_of(conf: dict[str, Any], runs_dir: str | Path, seed: int) -> dict[str, Path]:
-    world_seed = (
-        int(conf["world"]["seed"])
-        if not str(conf["world"]["preset"]).startswith(("real:", "vigor:"))
-        else 0
-    )
-    return run_paths(runs_dir, conf["experiment"], conf["system"]["name"], seed, world_seed)
-
-
-@dataclass(frozen=True)
-class RunOutcome:
-    """What :func:`run_many` did for one run: its summary's path, whether it ran (``False``: an
-    up-to-date run was reused) and the seconds it took."""
-
-    experiment: str
-    system: str
-    seed: int
-    summary: Path
-    ran: bool
-    seconds: float
-
-
-def _read_summary(path: Path) -> dict[str, Any] | None:
-    try:
-        s = json.loads(path.read_text())
-    except (OSError, ValueError):  # missing, unreadable or not JSON
-        return None
-    return s if isinstance(s, dict) else None
-
-
-def _size(path: Path) -> int:
-    try:
-        return path.stat().st_size
-    except OSError:
-        return -1
-
-
-def _sha256(path: Path) -> str | None:
-    try:
-        return sha256_file(path)
-    except OSError:
-        return None
-
-
-def is_done(conf: dict[str, Any], seed: int, runs_dir: str | Path, key: str, rerun: bool) -> bool:
-    """Whether the run's files form a finished set: the summary carries ``key`` (the config
-    hash), and the table, the clouds and (when ``rerun``) the recording are there with the sizes
-    and the sha256 it records. A recorded file not needed now (the recording, without ``rerun``)
-    may be absent, but not replaced. A summary without sizes or sha256 (written before they were
-    recorded) is not done."""
-    paths = _paths_of(conf, runs_dir, seed)
-    s = _read_summary(paths["summary"])
-    if s is None or s.get("config_hash") != key:
-        return False
-    sizes, shas = s.get("output_bytes"), s.get("output_sha256")
-    need = {"table", "clouds"} | ({"rrd"} if rerun else set())
-    if not isinstance(sizes, dict) or not isinstance(shas, dict) or not need <= set(sizes):
-        return False
-    for k in DATA_FILES:
-        if k not in sizes:
-            continue
-        if k not in need and not paths[k].exists():
-            continue  # a recording not needed now may be gone
-        if _size(paths[k]) != sizes[k] or _sha256(paths[k]) != shas.get(k):
-            return False  # sizes first: a file replaced by one of another size is not hashed
-    return True
 
 
 def initial_distribution(conf: dict[str, Any], start_xy: np.ndarray, seed: int) -> dict[str, Any]:
@@ -206,10 +119,10 @@ def run_experiment(
         odometry: ``(route_xy (T, 2), noise_frac, rng) -> (T - 1, 2)`` noisy odometry (default
             :func:`wag.world.odometry`).
         fingerprint: what besides ``conf`` identifies the inputs (default
-            :func:`wag.experiments.inputs.fingerprint`: checkpoint sha256, world version).
+            :func:`wag.system.build.fingerprint`: checkpoint sha256, world version).
         callbacks: more step callbacks, after the run's own (cloud keeper, Rerun logger).
     """
-    return _run(
+    return run_one(
         conf,
         seed,
         runs_dir,
@@ -223,7 +136,7 @@ def run_experiment(
     ).summary
 
 
-def _run(
+def run_one(
     conf: dict[str, Any],
     seed: int,
     runs_dir: str | Path,
@@ -236,7 +149,8 @@ def _run(
     fingerprint: dict[str, Any] | None,
     callbacks: Sequence[StepCallback] = (),
 ) -> RunOutcome:
-    """:func:`run_experiment`, also saying whether it ran."""
+    """:func:`run_experiment`, also saying whether it ran (its :class:`RunOutcome`): what
+    :func:`run_many` and a sweep's tasks (:mod:`wag.distributed.sweep`) call."""
     t_start = time.perf_counter()
     if fingerprint is None:
         from wag.system.build import fingerprint as _fp
@@ -246,50 +160,43 @@ def _run(
         from wag.experiments.inputs import prepare_inputs as prepare
     if odometry is None:
         from wag.world import odometry
-    paths = _paths_of(conf, runs_dir, seed)
+    paths = paths_of(conf, runs_dir, seed)
     check_run_folder(paths["summary"].parent, runs_dir)
     with run_lock(paths["summary"]):  # one writer per run, from the reuse decision to the commit
         sweep_temporaries([*paths.values(), *(partial_path(paths[k]) for k in DATA_FILES)])
-        return _run_locked(
-            conf,
-            seed,
-            runs_dir,
-            paths,
-            t_start,
-            overwrite=overwrite,
-            rerun=rerun,
-            prepare=prepare,
-            odometry=odometry,
-            fingerprint=fingerprint,
-            progress=progress,
-            callbacks=callbacks,
+        key = config_hash(conf, **fingerprint)
+        if not overwrite and is_done(conf, seed, runs_dir, key, rerun):
+            discard_partials(paths, keep_rrd=False)  # left by an interrupted --overwrite
+            return _outcome(conf, seed, paths, False, t_start)
+        _run_locked(
+            conf, seed, paths, key, fingerprint, rerun, progress, prepare, odometry, callbacks
         )
+        return _outcome(conf, seed, paths, True, t_start)
+
+
+def _outcome(
+    conf: dict[str, Any], seed: int, paths: dict[str, Path], ran: bool, t_start: float
+) -> RunOutcome:
+    """The run's :class:`RunOutcome`, its seconds counted from ``t_start``."""
+    names = conf["experiment"], conf["system"]["name"]
+    return RunOutcome(*names, int(seed), paths["summary"], ran, time.perf_counter() - t_start)
 
 
 def _run_locked(
     conf: dict[str, Any],
     seed: int,
-    runs_dir: str | Path,
     paths: dict[str, Path],
-    t_start: float,
-    *,
-    overwrite: bool,
+    key: str,
+    fingerprint: dict[str, Any],
     rerun: bool,
     progress: bool,
     prepare: Prepare,
     odometry: Odometry,
-    fingerprint: dict[str, Any],
     callbacks: Sequence[StepCallback],
-) -> RunOutcome:
-    """:func:`_run` under the run's lock."""
+) -> None:
+    """The run, under its lock: prepare the inputs, draw the odometry and the prior, track the
+    route, and commit the new set of files (the summary last)."""
     experiment, system = conf["experiment"], conf["system"]["name"]
-    key = config_hash(conf, **fingerprint)
-    if not overwrite and is_done(conf, seed, runs_dir, key, rerun):
-        _discard_partials(paths, keep_rrd=False)  # left by an interrupted --overwrite
-        return RunOutcome(
-            experiment, system, int(seed), paths["summary"], False, time.perf_counter() - t_start
-        )
-
     t0 = time.perf_counter()
     inputs = prepare(conf).truncated(conf["max_steps"])
     t_prepare = time.perf_counter() - t0
@@ -297,45 +204,19 @@ def _run_locked(
     world_tile = inputs.provenance.get("tile_embeddings", {}).get("world_tile_m")
     threshold = _threshold_m(conf, float(world_tile or inputs.grid.tile_m))
     truth = np.asarray(inputs.truth_xy, dtype=np.float64)
-    odo = np.asarray(
-        odometry(
-            truth, float(conf["odometry_noise_frac"]), scenario_rng(experiment, seed, "odometry")
-        )
-    )
+    noise = float(conf["odometry_noise_frac"])
+    odo = np.asarray(odometry(truth, noise, scenario_rng(experiment, seed, "odometry")))
     init = initial_distribution(conf, truth[0], seed)
     keeper = CloudKeeper(
         (0, len(truth) - 1), CLOUD_SAMPLE, rng_for("clouds", experiment, system, int(seed))
     )
-    sinks: list = [keeper]
-    if rerun:
-        from wag.rerun_log import RerunLogger
-
-        # streamed under the partial name: an interrupted run leaves a valid recording there
-        sinks.append(RerunLogger(partial_path(paths["rrd"])))
-    sinks += list(callbacks)
-    meta = {
-        "experiment": experiment,
-        "system": system,
-        "seed": int(seed),
-        "config": conf,
-        "grid": inputs.grid,
-        "map_image": inputs.map_image,
-        "tile_m": inputs.grid.tile_m,
-    }
+    sinks = _sinks(keeper, paths, rerun, callbacks)
     t1 = time.perf_counter()
+    rng = filter_rng(experiment, system, seed)
     steps = track_route(
-        inputs,
-        odo,
-        init,
-        conf,
-        filter_rng(experiment, system, seed),
-        sinks,
-        meta,
-        progress,
-        panoramas=rerun,
+        inputs, odo, init, conf, rng, sinks, _meta(conf, seed, inputs), progress, panoramas=rerun
     )
     t_loop = time.perf_counter() - t1
-
     summary = {
         "experiment": experiment,
         "system": system,
@@ -350,64 +231,61 @@ def _run_locked(
             "length_m": float(np.sum(np.hypot(*np.diff(truth, axis=0).T))),
         },
         "provenance": inputs.provenance,
-        "timings_s": {
-            "prepare": t_prepare,
-            "loop": t_loop,
-            "similarity_per_step_median": float(np.median(steps["t_similarity_s"])),
-            "filter_per_step_median": float(np.median(steps["t_filter_s"])),
-            "similarity_total": float(steps["t_similarity_s"].sum()),
-            "filter_total": float(steps["t_filter_s"].sum()),
-        },
+        "timings_s": _timings(t_prepare, t_loop, steps),
         "versions": versions(),
         "outputs": {k: str(p) for k, p in paths.items() if k != "rrd" or rerun},
     }
-    first, last = keeper.clouds[0], keeper.clouds[len(truth) - 1]
-    clouds = {
+    commit_run(paths, steps, _clouds(keeper, len(truth) - 1), summary, rerun)
+
+
+def _sinks(
+    keeper: CloudKeeper, paths: dict[str, Path], rerun: bool, callbacks: Sequence[StepCallback]
+) -> list:
+    """The run's step callbacks: the cloud keeper, the Rerun logger (with ``rerun``), then
+    ``callbacks``."""
+    sinks: list = [keeper]
+    if rerun:
+        from wag.rerun_log import RerunLogger
+
+        # streamed under the partial name: an interrupted run leaves a valid recording there
+        sinks.append(RerunLogger(partial_path(paths["rrd"])))
+    return sinks + list(callbacks)
+
+
+def _meta(conf: dict[str, Any], seed: int, inputs: RunInputs) -> dict[str, Any]:
+    """What the callbacks' ``start`` receives."""
+    return {
+        "experiment": conf["experiment"],
+        "system": conf["system"]["name"],
+        "seed": int(seed),
+        "config": conf,
+        "grid": inputs.grid,
+        "map_image": inputs.map_image,
+        "tile_m": inputs.grid.tile_m,
+    }
+
+
+def _timings(t_prepare: float, t_loop: float, steps: Any) -> dict[str, float]:
+    """The summary's ``timings_s``: preparation and loop, and the per-step medians and totals."""
+    return {
+        "prepare": t_prepare,
+        "loop": t_loop,
+        "similarity_per_step_median": float(np.median(steps["t_similarity_s"])),
+        "filter_per_step_median": float(np.median(steps["t_filter_s"])),
+        "similarity_total": float(steps["t_similarity_s"].sum()),
+        "filter_total": float(steps["t_filter_s"].sum()),
+    }
+
+
+def _clouds(keeper: CloudKeeper, last_step: int) -> dict[str, np.ndarray]:
+    """The clouds file's arrays: the first and the last step's subsampled clouds."""
+    first, last = keeper.clouds[0], keeper.clouds[last_step]
+    return {
         "first_xy": first["xy"],
         "first_log_weights": first["log_weights"],
         "last_xy": last["xy"],
         "last_log_weights": last["log_weights"],
     }
-    _commit(paths, steps, clouds, summary, rerun)
-    return RunOutcome(
-        experiment, system, int(seed), paths["summary"], True, time.perf_counter() - t_start
-    )
-
-
-def _commit(
-    paths: dict[str, Path], steps: Any, clouds: dict[str, np.ndarray], summary: dict, rerun: bool
-) -> None:
-    """Stage the table and the clouds under their partial names beside the finished recording,
-    then move the set into place, the summary last. The old summary goes first, so a set caught
-    half moved has no summary and is redone. The summary records each file's size and sha256.
-    A full disk drops the partial recording too (it may be cut short) and reads as one line."""
-    staged = {k: partial_path(paths[k]) for k in DATA_FILES if k != "rrd" or rerun}
-    try:
-        with atomic_path(staged["table"]) as tmp:
-            steps.to_parquet(tmp, index=False)
-        with atomic_path(staged["clouds"], suffix=".npz") as tmp:
-            np.savez_compressed(tmp, **clouds)
-        summary["output_bytes"] = {k: p.stat().st_size for k, p in staged.items()}
-        summary["output_sha256"] = {k: sha256_file(p) for k, p in staged.items()}
-        paths["summary"].unlink(missing_ok=True)
-        for k in DATA_FILES:
-            if k in staged:
-                os.replace(staged[k], paths[k])
-    except BaseException as exc:
-        _discard_partials(paths, keep_rrd=not isinstance(exc, DiskFullError))
-        raise
-    if not rerun:  # a recording left by an earlier configuration no longer matches this run
-        paths["rrd"].unlink(missing_ok=True)
-        partial_path(paths["rrd"]).unlink(missing_ok=True)
-    write_json(paths["summary"], summary)
-
-
-def _discard_partials(paths: dict[str, Path], keep_rrd: bool) -> None:
-    """Remove the staged table and clouds (and the partial recording unless ``keep_rrd``)."""
-    for k in DATA_FILES:
-        if k != "rrd" or not keep_rrd:
-            with contextlib.suppress(OSError):
-                partial_path(paths[k]).unlink(missing_ok=True)
 
 
 def run_many(
@@ -442,7 +320,7 @@ def run_many(
             after every world's tile database was built once for all the networks that need it).
         odometry: as in :func:`run_experiment`.
         fingerprint: ``conf -> what besides conf identifies the inputs`` (default
-            :func:`wag.experiments.inputs.fingerprint`).
+            :func:`wag.system.build.fingerprint`).
         allow_train_world: run a network in a world it was trained or validated on (a seen-city
             reference); by default such a run is refused (:mod:`wag.nn.unseen`).
         executor: runs the plan elsewhere instead of one by one here: ``executor(plan,
@@ -454,43 +332,31 @@ def run_many(
     """
     if rerun not in (True, False, "first"):
         raise ValueError(f"rerun must be True, False or 'first'; got {rerun!r}")
-    experiments, systems = list(experiments), list(systems)
-    if fingerprint is None:
-        from wag.system.build import fingerprint
-    each = [overrides] if overrides is None or isinstance(overrides, dict) else list(overrides)
-    confs = [make_config(e, s, o) for o in each for e in experiments for s in systems]
-    if prepare is None:  # the world's tiles and the shipped or named checkpoints
-        from wag.nn.unseen import check_unseen
-
-        for msg in check_unseen(confs, allow_train_world):
-            if log is not None:
-                log(f"seen city (--allow-train-world): {msg}")
-    plan = []
-    for c in confs:
-        ks = [int(k) for k in (seeds(c) if callable(seeds) else seeds)]
-        plan.append(
-            (
-                c,
-                fingerprint(c),
-                [(k, rerun is True or (rerun == "first" and not i)) for i, k in enumerate(ks)],
-            )
-        )
+    experiments = list(experiments)
+    check_seen = prepare is None
+    confs = sweep_configs(experiments, list(systems), overrides, check_seen, allow_train_world, log)
+    plan = make_plan(confs, seeds, rerun, fingerprint)
     if executor is not None and prepare is not None:
         raise ValueError("run_many(executor=...) prepares the inputs itself: drop prepare")
     for e in experiments:  # before minutes of tile rendering, not after
         check_run_folder(Path(runs_dir) / e, runs_dir)
     if prepare is None:
-        from wag.experiments.inputs import prepare_inputs, prewarm
+        prepare = prewarmed_inputs(plan, runs_dir, overwrite, progress, executor)
+    return _run_plan(plan, runs_dir, prepare, odometry, executor, overwrite, progress, log)
 
-        todo = [
-            c
-            for c, fp, runs in plan
-            if overwrite
-            or not all(is_done(c, k, runs_dir, config_hash(c, **fp), r) for k, r in runs)
-        ]
-        if todo:  # each world's tiles rendered once for every network (on Ray with RaySweep)
-            prewarm(todo, progress, getattr(executor, "tile_runner", None))
-        prepare = functools.partial(prepare_inputs, progress=progress)
+
+def _run_plan(
+    plan: Plan,
+    runs_dir: str | Path,
+    prepare: Prepare,
+    odometry: Odometry | None,
+    executor: Executor | None,
+    overwrite: bool,
+    progress: bool,
+    log: Callable[[str], None] | None,
+) -> list[RunOutcome]:
+    """Run the plan on ``executor``, or here one run after another, each configuration's
+    inputs prepared for its first run and kept for the others; ``log`` one line a run."""
     if executor is not None:
         return list(
             executor(
@@ -501,7 +367,7 @@ def run_many(
     for conf, fp, runs in plan:
         once = functools.cache(functools.partial(prepare, conf))  # prepared for the first run
         for seed, with_rrd in runs:
-            o = _run(
+            o = run_one(
                 conf,
                 seed,
                 runs_dir,
@@ -513,13 +379,18 @@ def run_many(
                 fingerprint=fp,
             )
             if log is not None:
-                m = (_read_summary(o.summary) or {}).get("metrics", {})
-                took = f"{o.seconds:.1f} s" if o.ran else "reused"
-                log(
-                    f"{o.experiment} {o.system} seed {seed}: average error "
-                    f"{m.get('average_error_m', float('nan')):.1f} m, final "
-                    f"{m.get('final_error_m', float('nan')):.1f} m, convergence step "
-                    f"{m.get('convergence_step')}  ({took})  -> {o.summary}"
-                )
+                log(_run_line(o, seed))
             out.append(o)
     return out
+
+
+def _run_line(o: RunOutcome, seed: int) -> str:
+    """The log line of one run: its metrics, its time (or ``reused``) and its summary's path."""
+    m = (read_summary(o.summary) or {}).get("metrics", {})
+    took = f"{o.seconds:.1f} s" if o.ran else "reused"
+    return (
+        f"{o.experiment} {o.system} seed {seed}: average error "
+        f"{m.get('average_error_m', float('nan')):.1f} m, final "
+        f"{m.get('final_error_m', float('nan')):.1f} m, convergence step "
+        f"{m.get('convergence_step')}  ({took})  -> {o.summary}"
+    )
