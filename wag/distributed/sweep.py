@@ -26,7 +26,7 @@ from typing import Any
 from wag.distributed.cluster import CONNECT_TIMEOUT_S, check_shared, connect
 from wag.errors import UserError
 from wag.experiments.inputs import prepare_inputs
-from wag.experiments.runner import RunOutcome, _paths_of, _read_summary, _run, is_done
+from wag.experiments.runner import RunOutcome, is_done, paths_of, read_summary, run_one
 from wag.system.build import embeddings_for
 from wag.system.seeding import config_hash
 
@@ -108,7 +108,7 @@ def _sweep_task(
         return _PREPARED[key]
 
     t0 = time.perf_counter()
-    o = _run(
+    o = run_one(
         conf,
         seed,
         where["runs_dir"],
@@ -179,7 +179,7 @@ def _done_and_todo(
         key = config_hash(conf, **fp)
         for j, (seed, with_rrd) in enumerate(runs):
             if not overwrite and is_done(conf, seed, runs_dir, key, with_rrd):
-                p = _paths_of(conf, runs_dir, seed)["summary"]
+                p = paths_of(conf, runs_dir, seed)["summary"]
                 outcomes[i, j] = RunOutcome(
                     conf["experiment"], conf["system"]["name"], int(seed), p, False, 0.0
                 )
@@ -228,7 +228,7 @@ def _collect(
             i, j = pending.pop(ready[0])
             res = _result(ray, ready[0])
             o = res["outcome"]
-            if _read_summary(o.summary) is None:
+            if read_summary(o.summary) is None:
                 raise UserError(
                     f"run {o.experiment} {o.system} seed {o.seed} finished on node "
                     f"{res['node']}, but its summary {o.summary} is not on this machine: "
@@ -281,7 +281,7 @@ def _bar(total: int, progress: bool) -> Any:
 
 
 def _line(o: Any, node: str) -> str:
-    m = (_read_summary(o.summary) or {}).get("metrics", {})
+    m = (read_summary(o.summary) or {}).get("metrics", {})
     return (
         f"{o.experiment} {o.system} seed {o.seed}: average error "
         f"{m.get('average_error_m', float('nan')):.1f} m, final "
