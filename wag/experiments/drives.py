@@ -123,14 +123,7 @@ def export_route_drive(
     truth = np.asarray(r.xy, dtype=np.float64)[:n]
     noise = float(conf["odometry_noise_frac"])
     odo = np.asarray(odometry(truth, noise, scenario_rng(experiment, seed, "odometry")))
-    heading_deg = None
-    if heading == "random":
-        cols = rng_for("drive-heading", experiment, int(seed)).integers(0, hw[1], n)
-        panos = [np.roll(p, -int(c), axis=1) for p, c in zip(panos, cols, strict=True)]
-        heading_deg = cols * (360.0 / hw[1])
-    elif heading != "north":
-        raise UserError(f"--heading {heading!r}: choose north or random")
-    init = initial_distribution(conf, truth[0], seed)
+    panos, heading_deg = _headed(panos, heading, experiment, seed, n, hw[1])
     meta = {
         "experiment": experiment,
         "seed": int(seed),
@@ -139,9 +132,29 @@ def export_route_drive(
         "n_steps": n,
         "pano_hw": list(hw),
         "odometry_noise_frac": noise,
-        "prior": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in init.items()},
+        "prior": _prior(conf, truth[0], seed),
         "frame": {"lat0_deg": w.frame.lat0_deg, "lon0_deg": w.frame.lon0_deg},
     }
     latlon = w.frame.latlon_of_xy(truth)
     write_drive(folder, panos, odo, latlon, truth, heading_deg, meta)
     return read_drive(folder)
+
+
+def _headed(
+    panos: list[np.ndarray], heading: str, experiment: str, seed: int, n: int, width: int
+) -> tuple[list[np.ndarray], np.ndarray | None]:
+    """The panoramas as the drive holds them, with their headings: north-aligned (``None``), or
+    (``"random"``) each rolled by a seeded random whole number of columns."""
+    if heading == "random":
+        cols = rng_for("drive-heading", experiment, int(seed)).integers(0, width, n)
+        panos = [np.roll(p, -int(c), axis=1) for p, c in zip(panos, cols, strict=True)]
+        return panos, cols * (360.0 / width)
+    if heading != "north":
+        raise UserError(f"--heading {heading!r}: choose north or random")
+    return panos, None
+
+
+def _prior(conf: dict[str, Any], start_xy: np.ndarray, seed: int) -> dict[str, Any]:
+    """The experiment's initial distribution for ``seed``, as ``drive.json`` holds it."""
+    init = initial_distribution(conf, start_xy, seed)
+    return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in init.items()}

@@ -5,7 +5,8 @@ Each step is the one the online localiser takes (:class:`wag.filter.tracker.Trac
 similarity ``s_t = E_tiles q_t`` (one GEMV over the whole database), then the filter's step:
 predict with the odometry from ``t-1`` to ``t`` (none at ``t = 0``), weight with the measurement
 model, estimate (weighted mean), resample. The per-step table comes from the filter's own
-per-step metrics (:func:`wag.filter.metrics.table`) plus the similarity timings.
+per-step metrics (:func:`wag.filter.metrics.table`) plus the similarity timings
+(:func:`wag.filter.steps.step_table`).
 """
 
 from __future__ import annotations
@@ -31,8 +32,8 @@ class RunInputs:
     Attributes:
         grid: the tile grid of the world.
         truth_xy: ``(T, 2)`` float64 true positions along the route, east/north metres.
-        tiles: a :class:`wag.tiles.similarity.TileEmbeddings` over ``grid`` (flat tile order); anything
-            with ``similarity(q: (D,)) -> (n_tiles,) float32``.
+        tiles: a :class:`wag.tiles.similarity.TileEmbeddings` over ``grid`` (flat tile order);
+            anything with ``similarity(q: (D,)) -> (n_tiles,) float32``.
         queries: ``(T, D)`` float32 L2-normalised query (panorama) embeddings, one per step.
         measurement: the filter's measurement model (``GaussianModel`` or ``ExponentialModel``).
         provenance: facts recorded in the summary (world version, checkpoint sha256, fitted
@@ -45,8 +46,8 @@ class RunInputs:
         fine: the coarse-to-fine stage (:class:`wag.filter.tracker.FineStage`) or ``None``.
         fine_queries: ``(T, D)`` float32 query embeddings of the fine stage's network (with
             ``fine``).
-        max_index: ``max(s)`` from this index (:class:`wag.tiles.maxsearch.MaxIndex` over ``tiles``)
-            instead of the full pass, or ``None`` (exact).
+        max_index: ``max(s)`` from this index (:class:`wag.tiles.maxsearch.MaxIndex` over
+            ``tiles``) instead of the full pass, or ``None`` (exact).
     """
 
     grid: TileGrid
@@ -107,7 +108,8 @@ def track_route(
     progress: bool = False,
     panoramas: bool = False,
 ) -> pd.DataFrame:
-    """Run the filter over the route; return the per-step table (:data:`STEP_COLUMNS`).
+    """Run the filter over the route; return the per-step table
+    (:data:`wag.filter.steps.STEP_COLUMNS`).
 
     Each step is :meth:`wag.filter.tracker.Tracker.step`, the step the online
     :class:`wag.localizer.Localizer` takes too.
@@ -127,32 +129,58 @@ def track_route(
             ``record.extra["panorama_view"]`` when ``inputs.panorama_view`` is set.
     """
     truth = np.asarray(inputs.truth_xy, dtype=np.float64)
-    n_steps = len(truth)
+    odometry_xy = _checked_odometry(odometry_xy, len(truth))
+    filt = make_filter(inputs.grid, inputs.measurement, conf, rng, callbacks)
+    init_filter(filt, init)
+    tracker = Tracker(filt, inputs.tiles, inputs.fine, inputs.max_index)
+    extras = None
+    if panoramas and inputs.panorama is not None:
+        extras = _LazyExtras(inputs.panorama, len(truth), inputs.panorama_view)
+    bar = None
+    if progress:
+        name = f"{conf['experiment']} {conf['system']['name']}"
+        bar = tqdm(total=len(truth), desc=name, unit="step", leave=False)
+    outcomes = _track(tracker, inputs, odometry_xy, truth, extras, bar, meta)
+    frame = step_table(
+        [o.record for o in outcomes],
+        odometry_xy,
+        [o.similarity_s for o in outcomes],
+        [o.true_similarity for o in outcomes],
+        [o.true_rank for o in outcomes],
+        [(o.fine_on, o.gate_mass, o.fine_s) for o in outcomes],
+        [o.max_gap for o in outcomes],
+    )
+    frame["truth_x"], frame["truth_y"] = truth[:, 0], truth[:, 1]
+    return frame
+
+
+def _checked_odometry(odometry_xy: np.ndarray, n_steps: int) -> np.ndarray:
+    """``odometry_xy`` as float64, which must be ``(n_steps - 1, 2)``."""
     odometry_xy = np.asarray(odometry_xy, dtype=np.float64)
     if odometry_xy.shape != (n_steps - 1, 2):
         raise ValueError(
             f"odometry_xy must be (T - 1, 2) = ({n_steps - 1}, 2); got {odometry_xy.shape}"
         )
-    filt = make_filter(inputs.grid, inputs.measurement, conf, rng, callbacks)
-    init_filter(filt, init)
-    tracker = Tracker(filt, inputs.tiles, inputs.fine, inputs.max_index)
+    return odometry_xy
+
+
+def _track(
+    tracker: Tracker,
+    inputs: RunInputs,
+    odometry_xy: np.ndarray,
+    truth: np.ndarray,
+    extras: Sequence | None,
+    bar: Any,
+    meta: dict[str, Any] | None,
+) -> list[StepOutcome]:
+    """Every step of the route through ``tracker`` (each record reduced to its summary); the
+    tracker's callbacks and the bar are closed whatever happens, the callbacks told the error."""
     fine_q = inputs.fine_queries if inputs.fine is not None else None
-    extras = None
-    if panoramas and inputs.panorama is not None:
-        extras = _LazyExtras(inputs.panorama, n_steps, inputs.panorama_view)
-    bar = None
-    if progress:
-        bar = tqdm(
-            total=n_steps,
-            desc=f"{conf['experiment']} {conf['system']['name']}",
-            unit="step",
-            leave=False,
-        )
     outcomes: list[StepOutcome] = []
     error: BaseException | None = None
     try:
-        tracker.start({"n_steps": n_steps, **(meta or {})})
-        for t in range(n_steps):
+        tracker.start({"n_steps": len(truth), **(meta or {})})
+        for t in range(len(truth)):
             out = tracker.step(
                 inputs.queries[t],
                 None if t == 0 else odometry_xy[t - 1],
@@ -171,17 +199,7 @@ def track_route(
         tracker.close(error)
         if bar is not None:
             bar.close()
-    frame = step_table(
-        [o.record for o in outcomes],
-        odometry_xy,
-        [o.similarity_s for o in outcomes],
-        [o.true_similarity for o in outcomes],
-        [o.true_rank for o in outcomes],
-        [(o.fine_on, o.gate_mass, o.fine_s) for o in outcomes],
-        [o.max_gap for o in outcomes],
-    )
-    frame["truth_x"], frame["truth_y"] = truth[:, 0], truth[:, 1]
-    return frame
+    return outcomes
 
 
 class CloudKeeper:

@@ -232,53 +232,72 @@ def _paper_systems(experiment: str) -> list[str]:
     return list(PAPER_CHICAGO.get(experiment, {}))
 
 
+#: The width of a metric's column in :func:`format_results`.
+_WIDTH = 34
+
+
 def format_results(agg: pd.DataFrame) -> str:
     """A plain-text table: ours (median [min-max] over seeds) next to the paper's number, with a
     row for every system the paper reports on each experiment shown (``not run`` when we have
     no run of it)."""
     if agg.empty:
         return "no runs found (run e.g. `wag run chicago-c1 --system wag --seeds 0-9` first)\n"
-    width = 34
     rows: dict[tuple[str, str], list] = {}
     for _, r in agg.iterrows():
         rows.setdefault((r["experiment"], r["system"]), []).append(r)
     sw = max([13, *(len(_label(r)) for rs in rows.values() for r in rs)])
-    header = f"{'experiment':<12} {'system':<{sw}} {'seeds':>5} {'conv.':>6}"
-    for m in METRICS:
-        header += f"  {METRIC_LABELS[m]:<{width}}"
-    sub = f"{'':<12} {'':<{sw}} {'':>5} {'':>6}" + "".join(
-        f"  {'ours median [min, max] | paper':<{width}}" for _ in METRICS
-    )
-    lines = [header.rstrip(), sub.rstrip(), "-" * len(header.rstrip())]
-    experiments = list(dict.fromkeys(agg["experiment"]))
+    lines = _header(sw)
     notes = []
-    for exp in experiments:
+    for exp in dict.fromkeys(agg["experiment"]):
         systems = list(
             dict.fromkeys([*agg.loc[agg["experiment"] == exp, "system"], *_paper_systems(exp)])
         )
         systems.sort(key=lambda s: list(SYSTEMS).index(s) if s in SYSTEMS else 99)
         for system in systems:
             for r in rows.get((exp, system), [None]):
-                if r is None:
-                    line = f"{exp:<12} {system:<{sw}} {0:>5d} {'':>6}"
-                else:
-                    line = (
-                        f"{exp:<12} {_label(r):<{sw}} {r['n_seeds']:>5d} "
-                        f"{r['n_converged']:>3d}/{r['n_seeds']:<2d}"
-                    )
-                    if r.get("variant"):
-                        notes.append(f"  {exp} {_label(r)}: {r['settings']}")
-                for m in METRICS:
-                    if r is None:
-                        ours = "not run"
-                    else:
-                        ours = (
-                            f"{_num(r[f'{m}_median'], m)} "
-                            f"[{_num(r[f'{m}_min'], m)}, {_num(r[f'{m}_max'], m)}]"
-                        )
-                    line += f"  {ours + ' | ' + _paper(exp, system, m):<{width}}"
-                lines.append(line.rstrip())
+                lines.append(_row(exp, system, r, sw))
+                if r is not None and r.get("variant"):
+                    notes.append(f"  {exp} {_label(r)}: {r['settings']}")
     worlds = sorted(set(int(v) for v in agg.get("n_worlds", [1])))
+    return "\n".join(lines + _footer(notes, worlds)) + "\n"
+
+
+def _header(sw: int) -> list[str]:
+    """The table's two header lines and its rule (``sw``: the system column's width)."""
+    header = f"{'experiment':<12} {'system':<{sw}} {'seeds':>5} {'conv.':>6}"
+    for m in METRICS:
+        header += f"  {METRIC_LABELS[m]:<{_WIDTH}}"
+    sub = f"{'':<12} {'':<{sw}} {'':>5} {'':>6}" + "".join(
+        f"  {'ours median [min, max] | paper':<{_WIDTH}}" for _ in METRICS
+    )
+    return [header.rstrip(), sub.rstrip(), "-" * len(header.rstrip())]
+
+
+def _row(exp: str, system: str, r: Any, sw: int) -> str:
+    """One row: an aggregated row ``r`` of ``system`` on ``exp``, or ``None`` (not run), each
+    metric beside the paper's."""
+    if r is None:
+        line = f"{exp:<12} {system:<{sw}} {0:>5d} {'':>6}"
+    else:
+        line = (
+            f"{exp:<12} {_label(r):<{sw}} {r['n_seeds']:>5d} "
+            f"{r['n_converged']:>3d}/{r['n_seeds']:<2d}"
+        )
+    for m in METRICS:
+        if r is None:
+            ours = "not run"
+        else:
+            ours = (
+                f"{_num(r[f'{m}_median'], m)} [{_num(r[f'{m}_min'], m)}, {_num(r[f'{m}_max'], m)}]"
+            )
+        line += f"  {ours + ' | ' + _paper(exp, system, m):<{_WIDTH}}"
+    return line.rstrip()
+
+
+def _footer(notes: list[str], worlds: list[int]) -> list[str]:
+    """The lines under the table: the settings of the rows not pooled, the world seeds, and
+    what the columns mean and where the paper's numbers come from."""
+    lines = []
     if notes:
         lines += [
             "",
@@ -307,7 +326,7 @@ def format_results(agg: pd.DataFrame) -> str:
         "Section 'Trinomial loss ablation' (no-trinomial on C-1). "
         "n/a = not reported; '-' = did not converge.",
     ]
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def results_text(
