@@ -1,5 +1,6 @@
 """A localisation system as its settings name it: the paper's experiments and systems as presets
-(:mod:`wag.system.presets`: defaults, the schema, :func:`make_config`), the seeded streams
+(:mod:`wag.system.presets`: defaults, :func:`make_config`, the configuration :func:`reference`),
+what a configuration may hold (:mod:`wag.system.schema`, :func:`validate`), the seeded streams
 (:mod:`wag.system.seeding`), and the parts a configuration assembles: the measurement models and
 their fits (:mod:`wag.system.fits`, Eq. 3-4), the coarse-to-fine stage's crops
 (:mod:`wag.system.fine`) and the run's tile embeddings and max index (:mod:`wag.system.build`).
@@ -19,7 +20,9 @@ _EXPORTS = {
     "EXPERIMENTS": "wag.system.presets",
     "SYSTEMS": "wag.system.presets",
     "make_config": "wag.system.presets",
-    "validate": "wag.system.presets",
+    "reference": "wag.system.presets",
+    "SCHEMA": "wag.system.schema",
+    "validate": "wag.system.schema",
     "config_hash": "wag.system.seeding",
     "filter_rng": "wag.system.seeding",
     "rng_for": "wag.system.seeding",
