@@ -219,7 +219,7 @@ def test_map_from_the_tile_rendering_equals_the_worlds_map(env, monkeypatch):
 
 
 def test_figures_and_runs_read_one_map_cache(env):
-    from wag.figures.data import cached_map
+    from wag.studies.runs import cached_map
     from wag.tiles import cache as cache_mod
     from wag.world import load_world
 
