@@ -34,19 +34,14 @@ def cluster():
     r.shutdown()
 
 
-@pytest.fixture()
-def data(tmp_path, monkeypatch):
-    monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
-    return tmp_path
-
-
 def _embedder(world, model, workers=None, stages="auto"):
     from wag.distributed import tile_runners
 
     return tile_runners(workers=workers, stages=stages)(world, "trinomial", model)
 
 
-def test_ray_tile_database_is_the_local_file_and_resumes(cluster, data, monkeypatch):
+@pytest.mark.usefixtures("wag_data")
+def test_ray_tile_database_is_the_local_file_and_resumes(cluster, tmp_path, monkeypatch):
     from wag.nn import embed
     from wag.nn.checkpoint import checkpoint_for
     from wag.world import load_world
@@ -55,7 +50,7 @@ def test_ray_tile_database_is_the_local_file_and_resumes(cluster, data, monkeypa
     world = load_world("singapore", seed=0)
     model, _ = checkpoint_for("trinomial")
     px = model.config.aerial_px
-    local, _ = embed.embed_tiles(world, model, px, cache_dir=data / "local", progress=False)
+    local, _ = embed.embed_tiles(world, model, px, cache_dir=tmp_path / "local", progress=False)
 
     # a job killed after two chunks: they are saved, nothing else is
     class Killed(Exception):
@@ -66,7 +61,7 @@ def test_ray_tile_database_is_the_local_file_and_resumes(cluster, data, monkeypa
             save(c, embed._embed_range(world, model, sub, px, 256, bar))
         raise Killed
 
-    folder = data / "ray"
+    folder = tmp_path / "ray"
     with pytest.raises(Killed):
         embed.embed_tiles(world, model, px, cache_dir=folder, progress=False, runner=dies_after_two)
     assert sorted(p.name for p in folder.glob("part*.npy")) == ["part00000.npy", "part00001.npy"]
@@ -76,23 +71,25 @@ def test_ray_tile_database_is_the_local_file_and_resumes(cluster, data, monkeypa
     got, _ = embed.embed_tiles(world, model, px, cache_dir=folder, progress=False, runner=runner)
     assert runner.stats["tiles"] == 256 - 2 * CHUNK  # only the missing chunks went to Ray
     assert runner.stats["workers"] == 2
-    assert (folder / "embeddings.npy").read_bytes() == (data / "local/embeddings.npy").read_bytes()
+    assert (folder / "embeddings.npy").read_bytes() == (
+        tmp_path / "local/embeddings.npy"
+    ).read_bytes()
     meta = json.loads((folder / "meta.json").read_text())
     assert meta["embeddings_sha256"] == hashlib.sha256(local.tobytes()).hexdigest()
-    assert meta == json.loads((data / "local/meta.json").read_text())
+    assert meta == json.loads((tmp_path / "local/meta.json").read_text())
     np.testing.assert_array_equal(got, local)
     assert not list(folder.glob("part*.npy"))
 
     # two stages (a GPU cluster's layout, forced here on CPUs): render tasks, then the actors
     two = _embedder(world, model, workers=2, stages=2)
-    embed.embed_tiles(world, model, px, cache_dir=data / "two", progress=False, runner=two)
+    embed.embed_tiles(world, model, px, cache_dir=tmp_path / "two", progress=False, runner=two)
     assert two.stats["stages"] == 2 and two.stats["tiles"] == 256
-    assert (data / "two/embeddings.npy").read_bytes() == (
-        data / "local/embeddings.npy"
+    assert (tmp_path / "two/embeddings.npy").read_bytes() == (
+        tmp_path / "local/embeddings.npy"
     ).read_bytes()
 
 
-def test_wag_embed_ray_builds_the_database_wag_run_uses(cluster, data, capsys, monkeypatch):
+def test_wag_embed_ray_builds_the_database_wag_run_uses(cluster, wag_data, capsys, monkeypatch):
     from wag.cli import main
     from wag.nn import embed
     from wag.system import fits as fits_mod
@@ -100,7 +97,7 @@ def test_wag_embed_ray_builds_the_database_wag_run_uses(cluster, data, capsys, m
 
     assert main(["embed", "singapore", "trinomial", "--no-progress"]) == 0
     local = json.loads(capsys.readouterr().out)
-    cache = data / "data" / "cache"
+    cache = wag_data / "cache"
     cache.rename(cache.with_name("cache-local"))  # the Ray run starts from an empty cache
     assert main(["embed", "singapore", "trinomial", "--no-progress", "--ray"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -126,19 +123,20 @@ def _frames(runs_dir):
     return out
 
 
-def test_ray_sweep_writes_the_local_runs(cluster, data):
+@pytest.mark.usefixtures("wag_data")
+def test_ray_sweep_writes_the_local_runs(cluster, tmp_path):
     from wag.distributed.sweep import RaySweep
     from wag.experiments.runner import run_many
 
     def run(where, **kw):
         return run_many(
-            **SWEEP, runs_dir=data / where, overrides=OVERRIDES, progress=False, log=None, **kw
+            **SWEEP, runs_dir=tmp_path / where, overrides=OVERRIDES, progress=False, log=None, **kw
         )
 
     local = run("local", rerun=False)
     on_ray = run("ray", rerun="first", executor=RaySweep())
     assert [(o.system, o.seed, o.ran) for o in on_ray] == [(o.system, o.seed, o.ran) for o in local]
-    a, b = _frames(data / "local"), _frames(data / "ray")
+    a, b = _frames(tmp_path / "local"), _frames(tmp_path / "ray")
     assert list(a) == list(b) and len(a) == 4
     for k in a:  # every column but the timings, exactly
         pd.testing.assert_frame_equal(a[k], b[k], check_exact=True)
@@ -149,22 +147,22 @@ def test_ray_sweep_writes_the_local_runs(cluster, data):
         ca, cb = (np.load(str(x).replace(".json", "-clouds.npz")) for x in (o.summary, p.summary))
         for key in ca:
             np.testing.assert_array_equal(ca[key], cb[key])
-    assert (data / "ray/singapore/wag-seed0.rrd").stat().st_size > 0  # the first seed's only
-    assert not (data / "ray/singapore/wag-seed1.rrd").exists()
+    assert (tmp_path / "ray/singapore/wag-seed0.rrd").stat().st_size > 0  # the first seed's only
+    assert not (tmp_path / "ray/singapore/wag-seed1.rrd").exists()
     # done runs are skipped without a task
     again = run("ray", rerun="first", executor=RaySweep())
     assert not any(o.ran for o in again)
 
 
-def test_wag_run_ray_and_table(cluster, data, capsys):
+def test_wag_run_ray_and_table(cluster, tmp_path, wag_data, capsys):
     from wag.cli import main
 
-    runs = str(data / "runs")
+    runs = str(tmp_path / "runs")
     cmd = ["run", "singapore", "--runs-dir", runs, "--quiet", "--no-rerun", "--ray"]
     cmd += ["--set", "n_particles=2000", "--set", "max_steps=4"]
     assert main(cmd) == 0  # an empty data root: the tile database is embedded on Ray first
     assert "1 run made" in capsys.readouterr().out
-    assert list((data / "data" / "cache" / "embeddings").rglob("block000/embeddings.npy"))
+    assert list((wag_data / "cache" / "embeddings").rglob("block000/embeddings.npy"))
     assert main(["table", "--runs-dir", runs, "singapore"]) == 0
     assert "singapore" in capsys.readouterr().out
 

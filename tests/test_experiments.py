@@ -1,9 +1,9 @@
 """Experiments: presets, seeding, the run stage (determinism, skip, outputs) and the tables.
 
-The run stage is exercised on a small synthetic scenario whose tile database is random unit
-vectors and whose query at each step is the true tile's vector plus noise, so the result can be
-checked against independent computations (distances recomputed from the table, a brute-force
-convergence loop, medians over seeds).
+The run stage is exercised on a small synthetic scenario (``synthetic_runs``) whose tile
+database is random unit vectors and whose query at each step is the true tile's vector plus
+noise, so the result can be checked against independent computations (distances recomputed from
+the table, a brute-force convergence loop, medians over seeds).
 """
 
 from __future__ import annotations
@@ -14,75 +14,21 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from synthetic_runs import GRID, N_STEPS, TIMING, conf_for, run, synthetic_inputs
 
 from wag.config import ConfigError
 from wag.experiments import (
     STEP_COLUMNS,
-    RunInputs,
     aggregate,
     format_results,
     load_summaries,
     make_config,
     paper_value,
     parse_seeds,
-    run_experiment,
     run_paths,
 )
 from wag.experiments.runner import initial_distribution
-from wag.filter.measurement import ExponentialModel, GaussianModel
-from wag.geo import TileGrid
 from wag.system.seeding import config_hash, rng_for
-from wag.tiles.similarity import TileEmbeddings
-
-GRID = TileGrid((0.0, 0.0), 60.0, 24, 24)  # 1.44 km square
-N_STEPS = 24
-DIM = 24
-TIMING = [c for c in STEP_COLUMNS if c.startswith("t_")]
-
-
-def synthetic_inputs(conf: dict) -> RunInputs:
-    rng = np.random.default_rng(1234)
-    e = rng.standard_normal((GRID.n_tiles, DIM)).astype(np.float32)
-    e /= np.linalg.norm(e, axis=1, keepdims=True)
-    # a route of 100 m steps turning slowly, inside the grid
-    heading = np.cumsum(np.r_[0.0, np.full(N_STEPS - 1, 0.25)])
-    xy = np.cumsum(np.c_[np.cos(heading), np.sin(heading)] * 100.0, axis=0) + [500.0, 500.0]
-    idx = GRID.index_of_xy(xy)
-    assert np.all(idx >= 0)
-    q = e[idx] + 0.35 * rng.standard_normal((N_STEPS, DIM)).astype(np.float32)
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    meas = conf["system"]["measurement"]
-    model = (
-        GaussianModel(meas["sigma"])
-        if meas["kind"] == "gaussian"
-        else ExponentialModel(1.5 if meas["beta"] == "fit" else meas["beta"])
-    )
-    return RunInputs(
-        GRID, xy, TileEmbeddings(e), q.astype(np.float32), model, provenance={"synthetic": True}
-    )
-
-
-def conf_for(system: str = "wag", **over) -> dict:
-    base = {"n_particles": 3000, "init": {"sigma_m": 300.0, "offset_m": 150.0}}
-    return make_config("chicago-c1", system, {**base, **over})
-
-
-def run(conf: dict, seed: int, runs_dir, calls: list | None = None, **kw):
-    def prepare(c):
-        if calls is not None:
-            calls.append(1)
-        return synthetic_inputs(c)
-
-    return run_experiment(
-        conf,
-        seed,
-        runs_dir,
-        rerun=kw.pop("rerun", False),
-        progress=False,
-        prepare=prepare,
-        fingerprint={"world_version": "synthetic-test"},
-        **kw,
-    )
 
 
 def test_presets_carry_the_papers_settings():

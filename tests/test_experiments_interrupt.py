@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from test_experiments import N_STEPS, TIMING, conf_for, run
+from synthetic_runs import N_STEPS, TIMING, conf_for, particle_steps, run, synthetic_inputs
 
 from wag.config import ConfigError
 from wag.experiments import run_paths
@@ -63,10 +63,6 @@ def leftovers(runs_dir: Path) -> list[str]:
     """Partial and temporary files in the experiment's folder."""
     folder = runs_dir / "chicago-c1"
     return sorted(p.name for p in folder.iterdir() if ".partial" in p.name or ".tmp-" in p.name)
-
-
-def particle_steps(rrd: Path) -> list[int]:
-    return read_steps(rrd)["world/particles"]
 
 
 def assert_same_run(got_dir: Path, want_dir: Path, seed: int = 0) -> None:
@@ -180,7 +176,7 @@ import signal, sys, time
 from pathlib import Path
 signal.signal(signal.SIGINT, signal.default_int_handler)  # even if started with SIGINT ignored
 sys.path.insert(0, {tests!r})
-from test_experiments import conf_for, run
+from synthetic_runs import conf_for, run
 
 class WaitAt:  # at step k: say so, then wait for the signal
     def start(self, meta): pass
@@ -232,8 +228,6 @@ def test_sigint_to_a_running_process(tmp_path, reference):
 
 
 def test_run_many_says_which_runs_it_reused(tmp_path):
-    from test_experiments import synthetic_inputs
-
     lines: list[str] = []
     kw = {
         "overrides": {"n_particles": 2000, "init": {"sigma_m": 300.0, "offset_m": 150.0}},

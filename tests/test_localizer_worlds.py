@@ -7,8 +7,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from test_real_world import area  # noqa: F401 - the fixture: a fetched fake area
-from test_vigor import vigor  # noqa: F401 - the fixture: a fake VIGOR folder
 
 from wag.cli import main
 from wag.localizer import Localizer, Prior, load_tile_database
@@ -46,7 +44,7 @@ def _check(spec: str, world, model, ckpt, out) -> None:
     loc.close()
 
 
-def test_a_real_area_makes_a_tile_database(area, tiny, tmp_path):  # noqa: F811
+def test_a_real_area_makes_a_tile_database(area, tiny, tmp_path):
     from wag.world.real import RealWorld
 
     path, _, _ = area
@@ -54,7 +52,7 @@ def test_a_real_area_makes_a_tile_database(area, tiny, tmp_path):  # noqa: F811
     _check(f"real:{path}", RealWorld.open(path), model, ckpt, tmp_path / "real.npz")
 
 
-def test_a_vigor_city_makes_a_tile_database(vigor, tiny, tmp_path):  # noqa: F811
+def test_a_vigor_city_makes_a_tile_database(vigor, tiny, tmp_path):
     from wag.world.real_vigor import VigorWorld
 
     root, _ = vigor

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from test_nn import toy_pairs
+from nn_toys import toy_pairs
 
 from wag.nn.batches import collate
 from wag.nn.train import make_loss, train_config, validate

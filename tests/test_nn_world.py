@@ -15,8 +15,9 @@ from wag.world import load_world
 
 
 @pytest.fixture(scope="module")
-def world():
-    return load_world("chicago", seed=0)
+def world(chicago):
+    """Chicago, seed 0: the session's world of ``conftest.py``."""
+    return chicago
 
 
 @pytest.fixture(scope="module")

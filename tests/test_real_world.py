@@ -1,91 +1,21 @@
 """A fetched area opened as a world: tiles, mosaic windows and the map agree with the ground truth.
 
-The "API" here is an in-process fake that renders each Static Maps image from a known
-orthophoto ``truth(x, y)`` through closed-form Web Mercator, so a crop or mosaic error shows
-up as a colour error.
+The "API" here is an in-process fake (``fakes.FakeApi``, fetched by the ``area`` fixture of
+``conftest.py``) that renders each Static Maps image from a known orthophoto ``truth(x, y)``
+through closed-form Web Mercator, so a crop or mosaic error shows up as a colour error.
 """
 
 from __future__ import annotations
 
-import io
 import json
-import math
 
 import numpy as np
 import pytest
-from PIL import Image
+from fakes import truth
 
 from wag.data.fetch_pano import fetch_route
-from wag.data.fetch_tiles import fetch_tiles, plan_area
 from wag.world import Route
 from wag.world.real import PairsNotAvailable, RealWorld, RealWorldError, resolve_area
-
-WINDOW = (2, 5, 3, 7)  # rows 2-4, columns 3-6 of the Singapore grid: 3 x 4 tiles of 90 m
-
-
-def truth(xy: np.ndarray) -> np.ndarray:
-    """Smooth ground-truth colours ``(..., 3)`` float of points ``(..., 2)`` metres."""
-    x, y = xy[..., 0], xy[..., 1]
-    return np.stack(
-        [
-            128 + 100 * np.sin(2 * np.pi * x / 210),
-            128 + 100 * np.sin(2 * np.pi * y / 170),
-            128 + 60 * np.sin(2 * np.pi * (x + y) / 330),
-        ],
-        axis=-1,
-    )
-
-
-class FakeApi:
-    """Duck-typed :class:`wag.data.fetch.ApiClient` rendering Static Maps from :func:`truth`."""
-
-    base_url = "http://fake"
-
-    def __init__(self, frame):
-        self.frame = frame
-        self.calls = 0
-
-    def get(self, path, params, validate, what):
-        self.calls += 1
-        if path.endswith("/metadata"):
-            lat, lon = map(float, params["location"].split(","))
-            body = json.dumps(
-                {"status": "OK", "pano_id": f"id{self.calls}", "location": {"lat": lat, "lng": lon}}
-            )
-        elif path.endswith("/streetview"):
-            h = float(params["heading"])
-            px = int(params["size"].split("x")[0])
-            img = np.full((px, px, 3), int(h) % 256, np.uint8)
-            body = _png(img)
-        else:
-            lat, lon = map(float, params["center"].split(","))
-            zoom, px = int(params["zoom"]), int(params["size"].split("x")[0])
-            world = 256 * 2**zoom
-            X = (lon + 180) / 360 * world  # closed-form Web Mercator, pixels
-            Y = (1 - math.log(math.tan(math.pi / 4 + math.radians(lat) / 2)) / math.pi) / 2 * world
-            cols, rows = np.meshgrid(
-                np.arange(px) + 0.5 - px / 2 + X, np.arange(px) + 0.5 - px / 2 + Y
-            )
-            lons = cols / world * 360 - 180
-            lats = np.degrees(np.arctan(np.sinh(np.pi * (1 - 2 * rows / world))))
-            xy = self.frame.xy_of_latlon(np.stack([lats, lons], axis=-1))
-            body = _png(np.clip(np.rint(truth(xy)), 0, 255).astype(np.uint8))
-        body = body.encode() if isinstance(body, str) else body
-        return body, validate(body)
-
-
-def _png(img: np.ndarray) -> bytes:
-    buf = io.BytesIO()
-    Image.fromarray(img).save(buf, format="PNG")
-    return buf.getvalue()
-
-
-@pytest.fixture()
-def area(tmp_path):
-    plan = plan_area("singapore", window=WINDOW, image_px=128, target_m_per_px=0.5)
-    api = FakeApi(plan.frame)
-    fetch_tiles(plan, tmp_path / "singapore", api, progress=False)
-    return tmp_path / "singapore", plan, api
 
 
 def pixel_centres(center_xy, footprint_m, size):

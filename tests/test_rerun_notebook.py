@@ -7,7 +7,7 @@ import json
 import nbclient
 import nbformat
 import pytest
-from test_rerun_log import real_run
+from rerun_runs import real_run
 
 CELL = """\
 from wag.rerun_log import show_notebook

@@ -4,7 +4,7 @@ its summary records (size and sha256), and a full disk or a runs folder that is 
 one line.
 
 ``wag run`` is driven through :func:`wag.cli.main`, in this process and in subprocesses, on the
-small synthetic scenario of ``test_experiments`` (its inputs put in place of the world's); a
+small synthetic scenario of ``synthetic_runs`` (its inputs put in place of the world's); a
 subprocess can be held at a step of its run (it writes a marker there and waits for a release
 file), so a second writer, a SIGKILL or a SIGTERM meets it in the middle of its run.
 """
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from test_experiments import TIMING, conf_for, run, synthetic_inputs
+from synthetic_runs import TIMING, conf_for, install_synthetic, particle_steps, run
 
 from wag.errors import UserError, is_user_error
 from wag.experiments import run_paths
@@ -35,52 +35,11 @@ EXPERIMENT = "chicago-c1"
 SETTINGS = ["n_particles=3000", "init.sigma_m=300.0", "init.offset_m=150.0"]
 
 
-def install_synthetic(set_attr=setattr) -> None:
-    """Give ``wag run`` the synthetic scenario in place of the world and the checkpoints
-    (``set_attr``: ``monkeypatch.setattr`` in this process, ``setattr`` in a subprocess)."""
-    import wag.experiments.inputs as inputs
-    import wag.nn.unseen as protocol
-    import wag.system.build as build
-
-    set_attr(
-        inputs, "prepare_inputs", lambda conf, progress=True, database=None: synthetic_inputs(conf)
-    )
-    set_attr(build, "fingerprint", lambda conf: {"world_version": "synthetic-test"})
-    set_attr(inputs, "prewarm", lambda *a, **k: None)
-    set_attr(protocol, "check_unseen", lambda confs, allow=False: [])
-
-
-def hold_at(step: int, marker: Path, release: Path) -> None:
-    """Make every run of this process stop at ``step``: write ``marker``, wait for ``release``."""
-    import wag.experiments.runner as runner
-
-    class HoldAt:
-        def start(self, meta):
-            pass
-
-        def close(self, error):
-            pass
-
-        def step(self, record):
-            if record.step == step:
-                marker.write_text(str(os.getpid()))
-                deadline = time.monotonic() + 120
-                while not release.exists() and time.monotonic() < deadline:
-                    time.sleep(0.02)
-
-    original = runner.track_route
-
-    def track_route(inputs, odo, init, conf, rng, callbacks=(), *args, **kw):
-        return original(inputs, odo, init, conf, rng, [*callbacks, HoldAt()], *args, **kw)
-
-    runner.track_route = track_route
-
-
 SCRIPT = """
 import sys
 from pathlib import Path
 sys.path.insert(0, {tests!r})
-from test_runs_lock import hold_at, install_synthetic
+from synthetic_runs import hold_at, install_synthetic
 install_synthetic()
 hold_at({step}, Path({marker!r}), Path({release!r}))
 from wag.cli import main
@@ -199,8 +158,6 @@ def test_a_killed_runs_lock_is_taken_over_and_its_temporaries_swept(tmp_path, cl
 def test_sigterm_is_an_interrupt_with_a_message_and_leaves_only_the_partial_recording(
     tmp_path, cli
 ):
-    from test_experiments_interrupt import particle_steps
-
     from wag.cli import main
 
     reference = tmp_path / "reference"
@@ -321,7 +278,7 @@ def test_a_really_full_disk_is_one_line(tmp_path):
     runs = tmp_path / "runs"
     code = (
         f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
-        "from test_runs_lock import install_synthetic; install_synthetic()\n"
+        "from synthetic_runs import install_synthetic; install_synthetic()\n"
         "from wag.cli import main\n"
         f"sys.exit(main({cli_args(runs)!r}))\n"
     )

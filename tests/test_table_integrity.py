@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from test_experiments import conf_for, run
+from synthetic_runs import conf_for, run
 
 from wag.experiments import aggregate, format_results, load_summaries, run_paths
 from wag.experiments.table import SummaryWarning, pool_key, precision_rows

@@ -13,16 +13,6 @@ from wag.world.vocab import MARK_W, MARK_Y, ROAD
 DRIVABLE = (ROAD, MARK_W, MARK_Y)
 
 
-@pytest.fixture(scope="module")
-def chicago():
-    return load_world("chicago", seed=0)
-
-
-@pytest.fixture(scope="module")
-def singapore():
-    return load_world("singapore", seed=0)
-
-
 def test_interface_and_presets(chicago, singapore):
     assert chicago.grid == CHICAGO.grid and singapore.grid == SINGAPORE.grid
     assert chicago.frame == CHICAGO.frame

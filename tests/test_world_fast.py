@@ -12,7 +12,6 @@ import math
 import numpy as np
 import pytest
 
-from wag.world import load_world
 from wag.world import plan as plan_mod
 from wag.world import vocab as V
 from wag.world.aerial import _draw_cars, shadow_mask
@@ -21,11 +20,6 @@ from wag.world.chunks import PackedLayers, unique_rows, unpack_layers
 from wag.world.colour import CAR_RGB
 from wag.world.fields import _seg_dist, _seg_windows, surface_classes
 from wag.world.raster import Layers, rasterise
-
-
-@pytest.fixture(scope="module")
-def chicago():
-    return load_world("chicago", seed=0)
 
 
 def _lattice(w, cx: float, cy: float, half_px: int) -> tuple[np.ndarray, np.ndarray]:

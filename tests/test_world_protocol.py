@@ -5,8 +5,6 @@ from __future__ import annotations
 import typing
 
 import numpy as np
-from test_real_world import area  # noqa: F401 - the fixture: a fetched fake area
-from test_vigor import vigor  # noqa: F401 - the fixture: a fake VIGOR folder
 
 from wag.world import World, WorldLike, load_world, open_real_world
 from wag.world.real import RealWorld
@@ -54,13 +52,13 @@ def test_the_synthetic_world_is_worldlike() -> None:
     _check(world)
 
 
-def test_a_fetched_area_is_worldlike(area) -> None:  # noqa: F811
+def test_a_fetched_area_is_worldlike(area) -> None:
     world = open_real_world(f"real:{area[0]}")
     assert type(world) is RealWorld
     _check(world)
 
 
-def test_a_vigor_city_is_worldlike(vigor) -> None:  # noqa: F811
+def test_a_vigor_city_is_worldlike(vigor) -> None:
     world = open_real_world(f"vigor:{vigor[0]}")
     assert type(world) is VigorWorld
     _check(world)

@@ -17,11 +17,6 @@ from wag.world.panorama import _SKY_HORIZON, cast, pano_angles
 
 
 @pytest.fixture(scope="module")
-def singapore():
-    return load_world("singapore", seed=0)
-
-
-@pytest.fixture(scope="module")
 def chicago0():
     """Chicago with identical captures (exact colours)."""
     return load_world("chicago", seed=0, difficulty=0.0)
