@@ -1,5 +1,5 @@
-"""The scale study (wag.studies.scale, Fig. scale): real measurements on tiny maps, and a figure that
-draws exactly the measured numbers."""
+"""The scale study (wag.studies.scale, Fig. scale): real measurements on tiny maps, and a figure
+that draws exactly the measured numbers."""
 
 import numpy as np
 import pytest
