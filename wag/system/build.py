@@ -1,4 +1,7 @@
-"""TODO docstring (wag.system.build)."""
+"""What a run's configuration assembles on the tile side: its inputs' fingerprint (checkpoint
+sha256, world key: :func:`fingerprint`), the tile embeddings it scores (the world's cached tile
+embeddings or a denser lattice: :func:`embeddings_for`) and its approximate ``max(s)`` index
+(:func:`make_max_index`)."""
 
 from __future__ import annotations
 

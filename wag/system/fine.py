@@ -9,9 +9,9 @@
 * :func:`fit_z`: the sample the fine sigma (:mod:`wag.filter.fine`) is fitted on, the way Eq. 4's
   is, on the network's validation worlds, never on an experiment world: for validation street
   queries, a lattice centred a random distance (uniform on a disc of :data:`FIT_OFFSET_M`) from
-  the truth, and ``z`` at the truth (:func:`wag.experiments.inputs.fine_fit` fits
+  the truth, and ``z`` at the truth (:func:`wag.system.fits.fine_fit` fits
   ``sigma = sqrt(mean z^2)`` and caches it per network and lattice;
-  :func:`wag.experiments.inputs.make_fine` builds a run's stage).
+  :func:`wag.system.fits.make_fine` builds a run's stage).
 """
 
 from __future__ import annotations

@@ -1,4 +1,13 @@
-"""TODO docstring (wag.system.fits)."""
+"""The measurement models a system names, and their fits (Eq. 3-4).
+
+WAG's Gaussian model on ``max(s) - s_k`` uses the configured sigma; the baseline's exponential
+model ``beta exp(-beta d)`` has its beta fitted by maximum likelihood (``1 / mean(d)``) on
+validation pairs of the network's validation worlds, never an experiment world. The fits of the
+shipped checkpoints ship in ``wag/system/measurement_fits.json`` (keyed by the checkpoint's
+sha256, written by ``wag fit-measurement --ship``); another checkpoint is fitted on first use and
+cached (checked, :func:`wag.io.read_checked`). :func:`make_fine` builds the coarse-to-fine stage
+with its sigma fitted the same way (:func:`fine_fit`, :mod:`wag.system.fine`).
+"""
 
 from __future__ import annotations
 
