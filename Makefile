@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 
-.PHONY: install test test-avx2 test-v2 lint demo benchmark bench-filter bench-world galleries checkpoints fine-checkpoint table-styles figures clean
+.PHONY: install test test-avx2 test-v2 lint docs demo benchmark bench-filter bench-world galleries checkpoints fine-checkpoint table-styles figures clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -16,11 +16,18 @@ $(STAMP): pyproject.toml | $(BIN)/python
 
 install: $(STAMP)
 
-# the optional extras the tests also cover: Ray (wag embed/run --ray) and FAISS (wag-ivf)
+# the optional extras the tests also cover: Ray (wag embed/run --ray), FAISS (wag-ivf) and the
+# documentation site's tools (tests/test_docs_site.py)
 EXTRAS := $(VENV)/.installed-extras
 $(EXTRAS): $(STAMP)
-	$(BIN)/pip install -q -e '.[test,dev,notebooks,distributed,scale]'
+	$(BIN)/pip install -q -e '.[test,dev,notebooks,distributed,scale,docs]'
 	touch $(EXTRAS)
+
+# the documentation site's tools only (mkdocs-material, mkdocstrings, mkdocs-jupyter)
+DOCS := $(VENV)/.installed-docs
+$(DOCS): $(STAMP)
+	$(BIN)/pip install -q -e '.[notebooks,docs]'
+	touch $(DOCS)
 
 ## make lint: `ruff check` (line length 100, E501 on) and `ruff format --check` (nothing rewritten)
 lint: $(STAMP)
@@ -58,6 +65,15 @@ test-v2: $(EXTRAS)
 	$(ISA_V2) $(BIN)/python -m pytest -q $(V2_TESTS)
 	$(ISA_V2) $(GLIBC_V2) $(BIN)/python -m pytest -q tests/test_pmath.py \
 		"tests/test_world_render.py::test_manifest_digests_match_the_generator"
+
+## make docs: the documentation site, offline, into site/ (mkdocs build --strict: a broken link, a
+## missing page or a failed API reference fails). docs/build_site.py stages docs/ in build/docs-src/
+## with the generated reference pages (API, CLI, configuration) and the notebooks executed in quick
+## mode (or the full-mode copies `make figures` left in reports/notebooks/); an unchanged notebook
+## is not executed again. DOCS_ARGS="--notebooks skip" for a quick draft
+DOCS_ARGS ?=
+docs: $(DOCS)
+	$(BIN)/python docs/build_site.py $(DOCS_ARGS)
 
 ## make demo: the main job on the built-in defaults
 demo: $(STAMP)
@@ -142,4 +158,4 @@ table-styles: $(STAMP)
 	$(BIN)/wag eval-styles baseline trinomial multi-baseline multi-trinomial cross-baseline cross-trinomial --json $(CKPT_RUNS)/styles.json --markdown docs/vigor_protocols.md
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) build site *.egg-info .pytest_cache .ruff_cache
