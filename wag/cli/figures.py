@@ -107,19 +107,7 @@ def run(args: argparse.Namespace) -> int:
     for p in paths:
         print(p)
     if args.publish is not None:
-        from wag.cli.figures_groups import publish_reference
-
-        published = publish_reference(args.out, args.publish)
-        for p in published:
-            print(f"published {p}")
-        from wag.data.manifest import default_manifest_path
-
-        repo_docs = default_manifest_path().parent / "docs"
-        if Path(args.publish).resolve() == repo_docs.resolve():  # the reference set: keep its
-            from wag.nn.manifest_entries import refresh_files  # checksums in the manifest true
-
-            ref = sorted({*repo_docs.glob("fig_*.png"), *repo_docs.glob("table_*.md")})
-            print(f"updated {refresh_files('reference-figures', ref)}: reference-figures")
+        _publish(args.out, args.publish)
     if args.notebooks:
         for path in nbs.notebook_paths():
             t0 = time.perf_counter()
@@ -134,3 +122,25 @@ def run(args: argparse.Namespace) -> int:
                 f" ({time.perf_counter() - t0:.0f} s with start-up)"
             )
     return 0
+
+
+def _publish(out: Path, docs: Path) -> None:
+    """Copy the reference set to ``docs``; when that is the repository's docs/, keep the
+    manifest's checksums and the README's headline table (wag.figures.headline) true."""
+    from wag.cli.figures_groups import publish_reference
+
+    for p in publish_reference(out, docs):
+        print(f"published {p}")
+    from wag.data.manifest import default_manifest_path
+
+    repo = default_manifest_path().parent
+    if Path(docs).resolve() != (repo / "docs").resolve():
+        return
+    from wag.nn.manifest_entries import refresh_files
+
+    ref = sorted({*(repo / "docs").glob("fig_*.png"), *(repo / "docs").glob("table_*.md")})
+    print(f"updated {refresh_files('reference-figures', ref)}: reference-figures")
+    from wag.figures.headline import refresh_readme
+
+    if (repo / "README.md").exists() and refresh_readme(repo / "README.md", repo / "docs"):
+        print(f"updated {repo / 'README.md'}: the headline table")
