@@ -240,3 +240,40 @@ def test_a_localizer_stepped_by_hand_reproduces_the_experiment_loop(system):
     loc.close()
     with pytest.raises(RuntimeError, match="closed"):
         loc.step(embedding=q[0])
+
+
+# -- a localiser without a database file ------------------------------------------------------
+
+
+def test_from_checkpoint_steps_as_from_files_on_the_database_wag_embed_writes(
+    tmp_path, monkeypatch
+):
+    """``Localizer.from_checkpoint(ckpt, world)`` embeds the world's tiles in memory: the same
+    database as ``wag embed --out`` (:func:`wag.tiles.build_tile_database`), so the same
+    estimates, bit for bit, on a tiny drive of real panoramas; ready embeddings are checked."""
+    from wag.nn import ModelConfig, SiameseNet, save_checkpoint
+    from wag.tiles import build_tile_database
+    from wag.world import world_for
+
+    monkeypatch.setenv("WAG_DATA", str(tmp_path / "data"))
+    torch.manual_seed(0)
+    ck = save_checkpoint(tmp_path / "r.pt", SiameseNet(ModelConfig(dim=DIM)), {"preset": "t"})
+    world = world_for("singapore")  # 256 tiles
+    build_tile_database(world, str(ck), tmp_path / "tiles.npz", progress=False, with_map=False)
+    xy = world.route("singapore").xy[:4]
+    odo = odometry(xy, 0.05, np.random.default_rng(0))
+    panos = [world.render_panorama(p, size=(32, 128)) for p in xy]
+    kw = {"preset": "singapore", "overrides": {"n_particles": 300}, "seed": 2}
+    by_file = Localizer.from_files(tmp_path / "tiles.npz", ck, **kw)
+    in_memory = Localizer.from_checkpoint(ck, world, **kw)
+    assert in_memory.database.meta == by_file.database.meta
+    for t, pano in enumerate(panos):
+        step = {"panorama": pano, "odometry_xy": None if t == 0 else odo[t - 1]}
+        a, b = by_file.step(**step), in_memory.step(**step)
+        assert np.array_equal(a.xy, b.xy) and a.ess == b.ess and a.spread_m == b.spread_m
+    e8 = by_file.database.embeddings[:, :8]  # of another dimension, as a synthetic study's
+    e8 = e8 / np.linalg.norm(e8, axis=1, keepdims=True)
+    bare = Localizer.from_checkpoint(ck, "singapore", embeddings=e8, network=False, **kw)
+    assert bare.model is None and bare.step(embedding=e8[0]).step == 0
+    with pytest.raises(UserError, match=r"shape \(256, 8\).*network=False"):
+        Localizer.from_checkpoint(ck, "singapore", embeddings=e8, **kw)

@@ -34,12 +34,15 @@ from wag.localizer.estimate import CONVERGED_MASS, Estimate, make_estimate
 from wag.localizer.panorama import prepare_panorama
 from wag.localizer.prior import Prior
 from wag.nn.checkpoint import checkpoint_for
-from wag.nn.embed import embed_panoramas
+from wag.nn.embed import embed_panoramas, model_identity
 from wag.system.fits import make_measurement
 from wag.system.presets import make_config
 from wag.system.seeding import filter_rng
-from wag.tiles.database import TileDatabase, TileDatabaseError, load_tile_database
+from wag.tiles.build import world_facts
+from wag.tiles.cache import map_image, tile_embeddings
+from wag.tiles.database import TileDatabase, TileDatabaseError, database_meta, load_tile_database
 from wag.tiles.similarity import TileEmbeddings
+from wag.world.world import world_for
 
 
 class Localizer:
@@ -133,15 +136,87 @@ class Localizer:
         conf = make_config(preset, system, over)
         model, ck_meta = checkpoint_for(str(checkpoint))
         _check_made_by(db, tiles, checkpoint, ck_meta["sha256"])
+        parts = (db, model, conf, prior, callbacks, converged_mass, max_step_m)
+        return cls._assemble(*parts, run_name or preset, system, seed, meta, progress)
+
+    @classmethod
+    def from_checkpoint(
+        cls,
+        checkpoint: str | Path = "trinomial",
+        world: Any = None,
+        system: str = "wag",
+        prior: Prior | None = None,
+        seed: int = 0,
+        callbacks: Sequence[StepCallback] = (),
+        *,
+        embeddings: np.ndarray | None = None,
+        network: bool = True,
+        preset: str = "chicago-c1",
+        overrides: dict[str, Any] | None = None,
+        run_name: str | None = None,
+        meta: dict[str, Any] | None = None,
+        progress: bool = False,
+        converged_mass: float = CONVERGED_MASS,
+        threads: int | None = None,
+        max_step_m: float = MAX_STEP_M,
+    ) -> Localizer:
+        """A localiser on a world's tiles, embedded by ``checkpoint`` (a shipped name or a
+        path) in memory: no tile database file to make first.
+
+        ``world``: a :class:`wag.world.WorldLike` (``wag.world.load_world("chicago", seed=3)``),
+        a spec for :func:`wag.world.world_for` (``"singapore"``, ``"real:NAME"``,
+        ``"vigor:ROOT"``), or ``None``: the preset's world (``chicago`` seed 0 for
+        ``chicago-c1``). Its tiles are embedded through the experiments' tile cache
+        (:func:`wag.tiles.tile_embeddings`), the numbers ``wag embed --out`` writes, so this
+        localiser and :meth:`from_files` on that file give the same estimates. ``embeddings``:
+        ready ``(n_tiles, D)`` float32 tile embeddings of ``world`` instead (a run's); with
+        ``network=False`` the network is not attached (step with ``embedding=`` only), so
+        embeddings of any dimension do, a synthetic study's included. The other arguments are
+        :meth:`from_files`'s; the map that a Rerun logger shows is the world's
+        (:func:`wag.tiles.map_image`), made only if one asks for it."""
+        if threads is not None:
+            _set_threads(threads)
+        over = dict(overrides or {})
+        over["system"] = {**(over.get("system") or {}), "checkpoint": str(checkpoint)}
+        conf = make_config(preset, system, over)
+        if world is None:  # the preset's world, as its runs load it
+            world = world_for(conf["world"]["preset"], int(conf["world"]["seed"]))
+        elif isinstance(world, str):
+            world = world_for(world)
+        model, ck_meta = checkpoint_for(str(checkpoint))
+        db = _world_database(world, str(checkpoint), model, ck_meta, embeddings, network, progress)
+        shown = {"map_image": lambda: map_image(world), **(meta or {})}
+        parts = (db, model if network else None, conf, prior, callbacks, converged_mass, max_step_m)
+        return cls._assemble(*parts, run_name or preset, system, seed, shown, progress)
+
+    @classmethod
+    def _assemble(
+        cls,
+        db: TileDatabase,
+        model: Any,
+        conf: dict[str, Any],
+        prior: Prior | None,
+        callbacks: Sequence[StepCallback],
+        converged_mass: float,
+        max_step_m: float,
+        name: str,
+        system: str,
+        seed: int,
+        meta: dict[str, Any] | None,
+        progress: bool,
+    ) -> Localizer:
+        """The localiser of a database and a network with the settings ``conf``: the system's
+        measurement model, the filter's generator ``filter_rng(name, system, seed)`` and the
+        callbacks' facts (:func:`_facts`, then ``meta`` over them)."""
         measurement, meas_info = make_measurement(conf["system"], progress)
-        name = run_name or preset
         facts = _facts(db, name, system, seed, conf, meas_info)
+        rng = filter_rng(name, system, int(seed))
         return cls(
             db,
             model,
             conf,
             measurement,
-            filter_rng(name, system, int(seed)),
+            rng,
             prior,
             callbacks,
             {**facts, **(meta or {})},
@@ -279,6 +354,44 @@ def _set_threads(threads: Any) -> None:
     if not (is_integer(threads) and threads >= 1):
         raise UserError(f"threads={threads!r}: must be a whole number >= 1, or None")
     torch.set_num_threads(int(threads))
+
+
+def _world_database(
+    world: Any,
+    checkpoint: str,
+    model: Any,
+    ck_meta: dict[str, Any],
+    embeddings: np.ndarray | None,
+    network: bool,
+    progress: bool,
+) -> TileDatabase:
+    """The tile database of ``world`` in memory: ``model``'s tile embeddings from the tile cache,
+    or the given ``embeddings`` (checked: one row per tile, and the network's dimension when it
+    is attached), with the meta that ``wag embed --out`` writes."""
+    n = world.grid.n_tiles
+    if embeddings is None:
+        name = str(checkpoint)
+        e = tile_embeddings(world, {name: model}, int(model.config.aerial_px), progress)[name]
+    else:
+        e = np.ascontiguousarray(embeddings, dtype=np.float32)
+        dim = int(model.config.dim)
+        if e.ndim != 2 or e.shape[0] != n or (network and e.shape[1] != dim):
+            raise UserError(
+                f"embeddings of shape {e.shape}: the world has {n} tiles and the network "
+                f"embeds to {dim} dimensions; give ({n}, {dim}) float32 tile embeddings made "
+                "by this checkpoint, or network=False to step with ready embeddings only"
+            )
+    ident = {"name": checkpoint, "sha256": ck_meta["sha256"]}
+    ident["weights_sha256"] = model_identity(model)["weights_sha256"]
+    meta = database_meta(
+        world.grid,
+        getattr(world, "frame", None),
+        world_facts(world),
+        ident,
+        model.config.to_dict(),
+        e,
+    )
+    return TileDatabase(e, world.grid, getattr(world, "frame", None), meta)
 
 
 def _check_made_by(
