@@ -150,8 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     report.publish(
         report.Section(
             key="commands",
-            title="Run times of common commands",
-            command=".venv/bin/python benchmarks/bench_commands.py",
+            command=report.command_line(),
             tables=[*tables, hand],
             state="Warm means the data root's caches (tile databases, panoramas) are filled.",
             notes=list(HAND_NOTES),

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import report
 
 from wag.experiments import RunInputs, make_config, parse_seeds, track_route
 from wag.experiments.runner import initial_distribution
@@ -210,6 +211,84 @@ def bench_dtype(args: argparse.Namespace) -> dict:
     return out
 
 
+def publish(results: dict, args: argparse.Namespace) -> None:
+    """The ``experiments`` section of docs/benchmarks.md: speed per dtype, accuracy per dtype."""
+    tables = []
+    if "speed" in results:
+        sp = results["speed"]
+        rows = [
+            [
+                d,
+                r["loop_s_median"],
+                r["per_step_ms"],
+                r["similarity_ms_median"],
+                r["filter_ms_median"],
+                f"{r['speedup_vs_paper_similarity']:.0f} x",
+            ]
+            for d, r in sp["by_dtype"].items()
+        ]
+        r0 = next(iter(sp["by_dtype"].values()))
+        where = (
+            "a random database" if args.synthetic else f"cached embeddings of `{args.checkpoint}`"
+        )
+        tables.append(
+            report.table(
+                [
+                    "tile dtype",
+                    "run (s)",
+                    "per step (ms)",
+                    "similarity (ms)",
+                    "filter (ms)",
+                    "vs the paper",
+                ],
+                rows,
+                f"A whole Chicago run ({r0['n_steps']} steps, {r0['n_particles']:,} particles, "
+                f"{r0['n_tiles']:,} tiles) from {where}, no logging; 'vs the paper': its "
+                f"{PAPER_SIMILARITY_S_PER_STEP_CHICAGO} s per step for the similarity alone "
+                "over our whole step:",
+            )
+        )
+    if "dtype" in results:
+        rows = [
+            [
+                r["dtype"],
+                r["experiment"],
+                f"{r['n_converged']}/{r['n_seeds']}",
+                r["final_error_m_median"],
+                r["average_error_m_median"],
+                r["convergence_step_median"],
+                r["loop_s_median"],
+            ]
+            for r in results["dtype"]["rows"]
+        ]
+        tables.append(
+            report.table(
+                [
+                    "tile dtype",
+                    "experiment",
+                    "converged",
+                    "final error (m)",
+                    "average error (m)",
+                    "convergence step",
+                    "run (s)",
+                ],
+                rows,
+                f"Accuracy per storage dtype, `wag` system, seeds {args.seeds} (medians):",
+            )
+        )
+    report.publish(
+        report.Section(
+            key="experiments",
+            command=report.command_line(),
+            tables=tables,
+            state="Warm: tile and route embeddings from the cache (the first preparation "
+            "is timed apart).",
+            repeats=f"Medians of {args.repeats} runs per dtype, interleaved round-robin; "
+            f"{args.threads} torch threads.",
+        )
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -241,6 +320,7 @@ def main(argv: list[str] | None = None) -> int:
 
     write_json(args.out, results)
     print(f"wrote {args.out}")
+    publish(results, args)
     print(
         json.dumps({k: v for k, v in results.items() if k != "argv"}, indent=1, default=str)[:2000]
     )

@@ -37,6 +37,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import report
 import torch
 from scipy.ndimage import gaussian_filter, map_coordinates
 
@@ -568,8 +569,13 @@ def run_row(name: str, te: TileEmbeddings, th: int, scene: Scene, args: argparse
     }
 
 
-def passive_child(args: argparse.Namespace, dim: int) -> None:
-    """Section 4 again in a child process with ``OMP_WAIT_POLICY=PASSIVE``: its rows, marked."""
+def passive_child(args: argparse.Namespace, dim: int) -> list[dict]:
+    """Section 4 again in a child process with ``OMP_WAIT_POLICY=PASSIVE``: its rows, marked
+    (printed, and returned as read from the child's JSON)."""
+    import json
+    import tempfile
+
+    out = tempfile.NamedTemporaryFile(suffix=".json", delete=False).name
     cmd = [
         sys.executable,
         __file__,
@@ -584,17 +590,25 @@ def passive_child(args: argparse.Namespace, dim: int) -> None:
         str(args.n_particles),
         "--query-noise",
         str(args.query_noise),
+        "--json",
+        out,
     ]
-    child = subprocess.run(
-        cmd + (["--quick"] if args.quick else []),
-        capture_output=True,
-        text=True,
-        env={**os.environ, "OMP_WAIT_POLICY": "PASSIVE"},
-        check=True,
-    )
+    try:
+        child = subprocess.run(
+            cmd + (["--quick"] if args.quick else []),
+            capture_output=True,
+            text=True,
+            env={**os.environ, "OMP_WAIT_POLICY": "PASSIVE", "WAG_BENCH_REPORT": "0"},
+            check=True,
+        )
+        with open(out) as f:
+            rows = json.load(f)["run"]
+    finally:
+        os.unlink(out)
     for line in child.stdout.splitlines():
         if line.startswith(("float32", "int8")):
             print(line + "   (OMP_WAIT_POLICY=PASSIVE)")
+    return rows
 
 
 def section_run(db: dict[str, TileEmbeddings], scene: Scene, args: argparse.Namespace) -> list:
@@ -619,7 +633,7 @@ def section_run(db: dict[str, TileEmbeddings], scene: Scene, args: argparse.Name
                 f"  {kernel_note(db[name])}"
             )
     if not args.no_passive_child and os.environ.get("OMP_WAIT_POLICY", "").upper() != "PASSIVE":
-        passive_child(args, scene.tiles.shape[1])
+        runs += passive_child(args, scene.tiles.shape[1])
     print(
         "(target: run < 3 s, x paper >= 64; "
         "'x paper' = 1.28 s x steps / run time, the paper's similarity alone)"
@@ -689,6 +703,170 @@ def main() -> None:
         from wag.io import write_json
 
         write_json(args.json, results)
+    publish(results, args, reps)
+
+
+def similarity_table(rows: list[dict]) -> report.Table:
+    """Section 1 as a table."""
+    return report.table(
+        [
+            "dtype",
+            "MB",
+            "1 thread (ms)",
+            "2 threads (ms)",
+            "read bound (ms)",
+            "wall / bound",
+            "CPU / bound",
+            "32 queries (ms/query)",
+            "kernel",
+        ],
+        [
+            [
+                r["dtype"],
+                r["mb"],
+                r["t1_ms"],
+                r["t2_ms"],
+                r["bound_ms"],
+                r["wall_ratio"],
+                r["cpu_ratio"],
+                r.get("batched_cpu_ms_per_query"),
+                kernel_cell(r),
+            ]
+            for r in rows
+        ],
+        "1. One query's similarity against the 65,536 tiles, against the memory read bound "
+        "(the matrix bytes over the fastest plain read of as many bytes; target wall / bound "
+        "<= 1.5). CPU: the 1-thread runs' thread CPU time. 32 queries: one call, 1 thread:",
+    )
+
+
+def kernel_cell(r: dict) -> str:
+    err = r.get("kernel_error")
+    return r["kernel"] if err is None else f"{r['kernel']} (max error {err:.2g})"
+
+
+def accuracy_table(rows: list[dict], args: argparse.Namespace) -> report.Table:
+    """Section 2 as a table."""
+    return report.table(
+        [
+            "dtype",
+            "max abs ds",
+            "max abs dz",
+            "average error (m)",
+            "final error (m)",
+            "convergence steps",
+            "top-1 (%)",
+        ],
+        [
+            [
+                r["dtype"],
+                f"{r['max_abs_ds']:.4f}",
+                f"{r['max_abs_dz']:.4f}",
+                r["avg_error_m"],
+                r["final_error_m"],
+                ", ".join(map(str, r["convergence_steps"])),
+                100 * r["top1"],
+            ]
+            for r in rows
+        ],
+        f"2. Localisation accuracy per storage dtype on a synthetic embedding world "
+        f"({args.steps} steps, {args.accuracy_seeds} filter seeds, the same for every dtype):",
+    )
+
+
+def step_tables(results: dict) -> list[report.Table]:
+    """Sections 3 and 5 as tables."""
+    st = results["step_alone_ms"]
+    out = [
+        report.table(
+            ["wall (ms)", "thread CPU (ms)", *PHASES, "target"],
+            [[st["wall"], st["thread_cpu"], *(st[k] for k in PHASES), "< 6 ms"]],
+            f"3. One {results['n_particles']:,}-particle filter step alone, similarity "
+            "precomputed, and its phases (ms):",
+        )
+    ]
+    refs = results.get("references", {})
+    labels = {"obvious": "the obvious numpy step", "filterpy": "filterpy's systematic resampling"}
+    rows = [
+        [
+            labels[k],
+            r["wall_ms"],
+            r["ours_wall_ms"],
+            f"{r['wall_ms'] / r['ours_wall_ms']:.1f} x",
+            f"{r['cpu_ms'] / r['ours_cpu_ms']:.1f} x",
+        ]
+        for k, r in refs.items()
+    ]
+    if rows:
+        out.append(
+            report.table(
+                ["reference", "reference (ms)", "ours (ms)", "wall ratio", "CPU ratio"],
+                rows,
+                "5. References timed in the same round-robin (ratio: reference over ours):",
+            )
+        )
+    return out
+
+
+def run_table(rows: list[dict], args: argparse.Namespace) -> report.Table:
+    """Section 4 as a table."""
+    return report.table(
+        [
+            "dtype",
+            "torch threads",
+            "OpenMP wait",
+            "run (s)",
+            "CPU (s)",
+            "similarity (ms/step)",
+            "filter (ms/step)",
+            "vs the paper",
+        ],
+        [
+            [
+                r["dtype"],
+                r["threads"],
+                r["omp_wait_policy"],
+                r["run_s"],
+                r["process_cpu_s"],
+                r["similarity_ms"],
+                r["filter_ms"],
+                f"{r['x_paper']:.0f} x",
+            ]
+            for r in rows
+        ],
+        f"4. A whole {args.steps}-step Chicago run from cached embeddings (similarity, filter, "
+        f"metrics; no logging). Target: under 3 s. 'vs the paper': "
+        f"{PAPER_SIMILARITY_S_PER_STEP} s x steps (the paper's similarity alone) over the run:",
+    )
+
+
+def publish(results: dict, args: argparse.Namespace, reps: int) -> None:
+    """The ``filter`` section of docs/benchmarks.md."""
+    tables = []
+    if "similarity" in results:
+        tables.append(similarity_table(results["similarity"]))
+    if "accuracy" in results:
+        tables.append(accuracy_table(results["accuracy"], args))
+    steps = step_tables(results) if "step_alone_ms" in results else []
+    tables += steps[:1]
+    if "run" in results:
+        tables.append(run_table(results["run"], args))
+    tables += steps[1:]
+    cpu = results["cpu"]
+    report.publish(
+        report.Section(
+            key="filter",
+            command=report.command_line(),
+            tables=tables,
+            state=f"Warm: the database in memory, {results['n_tiles']:,} tiles x "
+            f"D = {results['dim']}"
+            + ("; real cached embeddings." if args.embeddings else "; synthetic embeddings.")
+            + f" torch dispatches {cpu.get('torch_capability', '?')}.",
+            repeats=f"Medians of {reps} repetitions (steps: {2 * reps}; runs: "
+            f"{2 if args.quick else 3}), interleaved round-robin across the variants.",
+            quick=args.quick,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -39,6 +39,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+import report
 import scipy
 import scipy.ndimage as ndi
 
@@ -362,6 +363,128 @@ def main() -> None:
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)
+    publish(res, args, reps)
+
+
+def step_table(step: dict[str, dict[str, float]]) -> report.Table:
+    target = {"grid 1024 x 1024 (15 m)": "< 25 ms", "grid 256 x 256 (60 m)": "< 2 ms"}
+    rows = [
+        [
+            name,
+            m["predict"],
+            m["weight"],
+            m["estimate"],
+            m.get("resample"),
+            m["filter"],
+            m["filter_cpu"],
+            m["metrics"],
+            m["state_mb"],
+            target.get(name, ""),
+        ]
+        for name, m in step.items()
+    ]
+    return report.table(
+        [
+            "filter",
+            "predict",
+            "update",
+            "estimate",
+            "resample",
+            "filter",
+            "filter CPU",
+            "metrics",
+            "state (MB)",
+            "target (filter)",
+        ],
+        rows,
+        "1. One step on the Chicago grid (ms; the phases wall-clock, then the filter's CPU "
+        "time, the metrics callback, the memory of the filter's arrays):",
+    )
+
+
+def conv_table(conv: dict[str, dict[str, float]]) -> report.Table:
+    names = ("direct", "fft", "fft 2 threads", "ndimage both axes", "banded rows only")
+    rows = []
+    for label, m in conv.items():
+        shown = {k: m[k] for k in names} | {"fft 2 threads": m["fft 2 threads wall"]}
+        rows.append([f"{label} ({m['taps']} taps)", *(shown[k] for k in names)])
+    return report.table(
+        ["kernel", *names],
+        rows,
+        "2. The predict convolution at 1024 x 1024 cells of 15 m (CPU ms; the threaded FFT: "
+        "wall ms):",
+    )
+
+
+def scaling_table(scaling: dict[str, float]) -> report.Table:
+    rows = []
+    for cells, ms in scaling.items():
+        r, c = (int(x) for x in cells.split("x"))
+        rows.append([f"{r:,} x {c:,}", ms, f"{1e6 * ms / (r * c):.1f}"])
+    return report.table(
+        ["cells", "step CPU (ms)", "ns per cell"],
+        rows,
+        "3. Grid step (predict, update, estimate; no metrics) against the number of cells:",
+    )
+
+
+def accuracy_table(acc: dict[str, dict[str, float]], caption: str) -> report.Table:
+    rows = [
+        [
+            name,
+            m["mean_dist_median_m"],
+            m["mean_dist_max_m"],
+            m["spread_err_median_m"],
+            m["spread_err_max_m"],
+            m["seconds_per_run"],
+        ]
+        for name, m in acc.items()
+    ]
+    return report.table(
+        [
+            "filter",
+            "mean: median dist (m)",
+            "mean: max dist (m)",
+            "spread: median err (m)",
+            "spread: max err (m)",
+            "s a run",
+        ],
+        rows,
+        caption,
+    )
+
+
+def publish(res: dict, args: argparse.Namespace, reps: int) -> None:
+    """The ``grid`` section of docs/benchmarks.md."""
+    tables = [
+        step_table(res["step"]),
+        conv_table(res["convolution"]),
+        scaling_table(res["scaling"]),
+        accuracy_table(
+            res["accuracy"],
+            "4. Accuracy on a Singapore-sized world (16 x 16 "
+            "tiles of 90 m, 100 steps, synthetic similarity) against 1.5 m "
+            "cells:",
+        ),
+    ]
+    if "network" in res:
+        tables.append(
+            accuracy_table(
+                res["network"],
+                "5. The singapore experiment with the shipped WAG network, against 1.5 m cells:",
+            )
+        )
+    report.publish(
+        report.Section(
+            key="grid",
+            command=report.command_line(),
+            tables=tables,
+            state="Warm: a synthetic similarity per step, along a route of 250 m steps with "
+            "2 % odometry noise, from the paper's prior. Both filters are single-threaded.",
+            repeats=f"Medians of {reps} steps, interleaved round-robin across the filters.",
+            quick=args.quick,
+        )
+    )
 
 
 if __name__ == "__main__":

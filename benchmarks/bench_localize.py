@@ -45,6 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import report
 import torch
 from PIL import Image
 
@@ -365,6 +366,7 @@ def main() -> None:
     print_whole(whole)
     if "vgg16" in inp.models:
         print_vgg(ms, total)
+    publish(inp, ms, cms, stages, log_ms, whole, args, reps)
     load1 = os.getloadavg()[0]
     print(
         f"\n(load average {load0:.2f} at the start, {load1:.2f} at the end; 2 shared cores: "
@@ -385,6 +387,104 @@ def main() -> None:
                 "load_average": [load0, load1],
             },
         )
+
+
+def stage_table(stages: list, log_ms: dict[str, float]) -> report.Table:
+    """Per stage, the total against the goal, and the logging rows."""
+    total = sum(s[1] for s in stages)
+    x = 1e3 * PAPER_SIMILARITY_S_PER_STEP_CHICAGO / total
+    rows = [[name, w, c, note] for name, w, c, note in stages]
+    rows += [
+        [
+            "total without logging",
+            total,
+            sum(s[2] for s in stages),
+            f"goal < {GOAL_MS:.0f} ms; {x:.0f} x faster than the paper's similarity step",
+        ],
+        ["Rerun logging, stepping thread", log_ms["background"], None, "its worker encodes"],
+        ["Rerun logging, all in one thread", log_ms["foreground"], None, ""],
+    ]
+    return report.table(
+        ["stage", "wall (ms)", "thread CPU (ms)", "note"],
+        rows,
+        "One step per stage (the faster of 1 and 2 torch threads where the note says):",
+    )
+
+
+def variant_table(inp: Inputs, ms: dict[str, float], cms: dict[str, float]) -> report.Table:
+    """The other variants of print_variants, one row each."""
+    f32, i8 = inp.f32, inp.i8
+    sim, _ = best(ms, "similarity f32")
+    bound = min(ms[f"read {f32.nbytes}@1"], ms[f"read {f32.nbytes}@2"])
+    i8t, _ = best(ms, "similarity int8")
+    bound8 = min(ms[f"read {i8.nbytes}@1"], ms[f"read {i8.nbytes}@2"])
+    rows = [
+        ["decode in full", ms["decode full"], ""],
+        ["prepare from the full image", ms["prepare from full"], ""],
+    ]
+    for name in inp.models:
+        rows += [
+            [f"embed {name}, 1 thread", ms[f"embed {name}@1"], ""],
+            [f"embed {name}, 2 threads", ms[f"embed {name}@2"], ""],
+        ]
+    rows += [
+        ["similarity float32", sim, f"{sim / bound:.2f} x the read bound"],
+        [f"similarity int8 ({i8.kernel})", i8t, f"{i8t / bound8:.2f} x its read bound"],
+        ["filter step", ms["filter step"], "target < 6 ms"],
+        [
+            "obvious numpy step",
+            ms["obvious numpy step"],
+            f"{ms['obvious numpy step'] / ms['filter step']:.1f} x ours (target >= 5 x)",
+        ],
+    ]
+    vgg = "; VGG16: random weights, 128 x 512 input" if "vgg16" in inp.models else ""
+    return report.table(
+        ["variant", "wall (ms)", "note"], rows, f"Other variants (small backbone: shipped{vgg}):"
+    )
+
+
+def whole_table(whole: dict) -> report.Table:
+    """The whole ``Localizer.step`` rows."""
+    keys = list(whole[WHOLE[0]]["stages_ms"])
+    rows = [
+        [
+            key,
+            whole[key]["wall_ms"],
+            whole[key]["cpu_ms"],
+            *(whole[key]["stages_ms"][k] for k in keys),
+        ]
+        for key in WHOLE
+    ]
+    return report.table(
+        ["Localizer.step", "wall (ms)", "process CPU (ms)", *(f"{k} (ms)" for k in keys)],
+        rows,
+        f"Whole `Localizer.step` calls on a decoded panorama (median of {whole['n']} steps):",
+    )
+
+
+def publish(inp, ms, cms, stages, log_ms, whole, args: argparse.Namespace, reps: int) -> None:
+    """The ``localize`` section of docs/benchmarks.md."""
+    tables = [stage_table(stages, log_ms), variant_table(inp, ms, cms), whole_table(whole)]
+    notes = []
+    if "vgg16" in inp.models:
+        vgg, vnote = best(ms, "embed vgg16")
+        step = sum(s[1] for s in stages) - best(ms, "embed small")[0] + vgg
+        notes.append(
+            f"With the VGG16 backbone: embedding {vgg:.1f} ms ({vnote}), about {step:.1f} ms "
+            "a step without logging."
+        )
+    report.publish(
+        report.Section(
+            key="localize",
+            command=report.command_line(),
+            tables=tables,
+            state=f"Warm: {CHICAGO.grid.n_tiles:,} random unit embeddings (D = 128) in memory, "
+            f"{args.n_particles:,} particles, a {CAMERA_HW[1]} x {CAMERA_HW[0]} JPEG panorama.",
+            repeats=f"Medians of {reps} repetitions, interleaved round-robin across stages.",
+            notes=notes,
+            quick=args.quick,
+        )
+    )
 
 
 def rerun_costs(rec, pf, u, sims, start, reps: int) -> dict[str, float]:

@@ -19,6 +19,7 @@ import statistics
 import time
 
 import numpy as np
+import report
 import torch
 
 
@@ -164,7 +165,61 @@ def main(argv: list[str] | None = None) -> int:
     out.update(training_times(world, model, conf, args.steps))
     print_report(out, args, world.grid.n_tiles, conf["optim"]["batch_size"])
     write_json(args.out, out)
+    publish(out, args, world.grid.n_tiles, conf["optim"]["batch_size"])
     return 0
+
+
+def publish(out: dict, args: argparse.Namespace, n_all: int, batch_size: int) -> None:
+    """The ``nn`` section of docs/benchmarks.md: embedding, then training throughput."""
+    emb = [
+        ["render a block", f"{out['render_s_per_block']:.2f} s", ""],
+        ["embed a block", f"{out['embed_s_per_block']:.2f} s", ""],
+        [
+            "render + embed a block",
+            f"{out['render_embed_s_per_block']:.2f} s",
+            f"{out['tiles_per_s']:.0f} tiles/s",
+        ],
+        [
+            f"all {n_all:,} tiles, extrapolated",
+            f"{out['extrapolated_all_tiles_s']:.0f} s",
+            "< 180 s",
+        ],
+    ]
+    if "full_all_tiles_s" in out:
+        emb.append(
+            [f"all {n_all:,} tiles, measured", f"{out['full_all_tiles_s']:.0f} s", "< 180 s"]
+        )
+    train = [
+        [
+            name,
+            f"{out[f'train_{name}_s_per_step']:.3f} s",
+            f"{out[f'train_{name}_samples_per_s']:.0f}",
+        ]
+        for name in ("baseline", "trinomial")
+    ]
+    report.publish(
+        report.Section(
+            key="nn",
+            command=report.command_line(),
+            tables=[
+                report.table(
+                    ["embedding", "time", "rate or target"],
+                    emb,
+                    f"Chicago tiles rendered and embedded by `{args.ckpt}`, no cache, blocks of "
+                    f"{args.block:,} tiles, {args.threads} torch threads:",
+                ),
+                report.table(
+                    ["training batch", "time per step", "samples/s"],
+                    train,
+                    f"One optimiser step on a pre-rendered batch of {batch_size} pairs "
+                    "(trinomial: with semi-positives):",
+                ),
+            ],
+            state="Cold: every block is rendered afresh (no cache).",
+            repeats=f"Medians of {args.repeats} blocks and of {args.steps} training steps.",
+            quick=not args.full,
+        )
+    )
 
 
 if __name__ == "__main__":

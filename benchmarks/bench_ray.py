@@ -32,6 +32,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import report
+
 from wag.io import write_json
 
 
@@ -146,7 +148,61 @@ def main(argv: list[str] | None = None) -> int:
     write_json(args.out, {"embedding": rows, "sweep": sw, "cpus": args.cpus})
     print(f"wrote {args.out}")
     ray.shutdown()
+    publish(rows, sw, args)
     return 0
+
+
+def publish(rows: list[dict], sw: dict, args: argparse.Namespace) -> None:
+    """The ``ray`` section of docs/benchmarks.md."""
+    emb = [
+        [
+            r["path"],
+            r["seconds"],
+            f"{r['tiles_per_s']:,.0f}",
+            f"{r['vs_local']:.2f} x",
+            "yes" if r["same_file"] else "no",
+        ]
+        for r in rows
+    ]
+    sweep_rows = [
+        ["local, one after another", sw["local_s"], f"{sw['local_per_run_ms']:.0f} ms a run"],
+        [
+            "Ray, cold workers",
+            sw["ray_cold_s"],
+            f"{sw['overhead_per_task_cold_ms']:.0f} ms overhead a task",
+        ],
+        [
+            "Ray, warm workers",
+            sw["ray_warm_s"],
+            f"{sw['overhead_per_task_warm_ms']:.0f} ms overhead a task",
+        ],
+        ["an empty task's round trip", None, f"{sw['empty_task_round_trip_ms']:.2f} ms"],
+    ]
+    report.publish(
+        report.Section(
+            key="ray",
+            command=report.command_line(),
+            tables=[
+                report.table(
+                    ["embedding path", "time (s)", "tiles/s", "vs local", "same file"],
+                    emb,
+                    f"The first {rows[0]['tiles']:,} Chicago tiles rendered and embedded by "
+                    "`trinomial` into an empty cache folder (local: 2 torch threads; Ray actors: "
+                    "one thread each):",
+                ),
+                report.table(
+                    ["sweep", "wall (s)", "note"],
+                    sweep_rows,
+                    f"A sweep of {sw['runs']} tiny Singapore runs (3 steps, 1,000 particles):",
+                ),
+            ],
+            state=f"A local Ray instance of {args.cpus} CPUs, started once; cold: new worker "
+            "processes import wag; warm: workers reused. Embedding caches are cold.",
+            repeats="One run of each; compare the rows side by side.",
+            notes=["Ray's worker processes count as other jobs in the line above."],
+            quick=args.tiles < 16_384 or args.runs < 40,
+        )
+    )
 
 
 if __name__ == "__main__":

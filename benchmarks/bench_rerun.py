@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import report
 import torch
 
 from wag.filter import GaussianModel, MotionModel, ParticleFilter
@@ -146,7 +147,52 @@ def main(argv: list[str] | None = None) -> int:
         result["file_mb"] < BUDGET_MB and result["run"]["overhead"] <= BUDGET_OVERHEAD
     )
     print(json.dumps(result, indent=2))
+    publish(result, quick=args.repeats < 3 or args.steps < 150)
     return 0 if result["ok"] else 1
+
+
+def publish(result: dict, quick: bool) -> None:
+    """The ``rerun`` section of docs/benchmarks.md."""
+    labels = {"run": "whole run", "filter_only": "filter only (similarities precomputed)"}
+    rows = [
+        [
+            labels[arm],
+            r["median_s_without_logging"],
+            r["median_s_with_logging"],
+            f"{100 * r['overhead']:+.0f} %",
+            r["overhead_ms_per_step"],
+        ]
+        for arm, r in ((a, result[a]) for a in labels)
+    ]
+    report.publish(
+        report.Section(
+            key="rerun",
+            command=report.command_line(),
+            tables=[
+                report.table(
+                    [
+                        "run",
+                        "without logging (s)",
+                        "with logging (s)",
+                        "overhead",
+                        "overhead (ms/step)",
+                    ],
+                    rows,
+                    f"A {result['steps']}-step Chicago run of {result['particles']:,} particles, "
+                    f"with and without the `RerunLogger` (budget: at most "
+                    f"+{100 * BUDGET_OVERHEAD:.0f} % on the whole run):",
+                ),
+                report.table(
+                    ["recording", "size (MB)", "budget"],
+                    [[".rrd file of one run", result["file_mb"], f"< {BUDGET_MB:.0f} MB"]],
+                ),
+            ],
+            state="Warm: random unit embeddings in memory and panoramas made before timing, as "
+            "from a cache; each logged run encodes its map, as a fresh process does.",
+            repeats=f"Medians of {result['repeats']} runs each way, interleaved.",
+            quick=quick,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ import os
 import sys
 from pathlib import Path
 
+import report
 import torch
 
 from wag.io import write_json
@@ -68,7 +69,53 @@ def main(argv: list[str] | None = None) -> int:
     )
     write_json(args.out, {"rows": rows, "particles": args.particles, "threads": args.threads})
     print(f"wrote {args.out}")
+    publish(frame, args, skipped=[s for s in args.sides if s not in sides])
     return 0
+
+
+#: scale_frame's columns as the page shows them.
+COLUMNS = {
+    "n_tiles": "tiles",
+    "area_km2": "area (km²)",
+    "dtype": "dtype",
+    "kernel": "kernel",
+    "embeddings_mb": "embeddings (MB)",
+    "similarity_ms": "similarity",
+    "filter_ms_table": "filter, table",
+    "filter_ms_particles": "filter, particles",
+    "step_ms_table": "step, table",
+    "step_ms_particles": "step, particles",
+    "step_ms_occupied_exact": "step, occupied exact",
+    "max_ms_ivf": "max(s), IVF",
+    "step_ms_occupied_ivf": "step, occupied IVF",
+    "index_mb": "index (MB)",
+    "ivf_found_max": "IVF found the max",
+}
+
+
+def publish(frame, args: argparse.Namespace, skipped: list[int]) -> None:
+    """The ``scale`` section of docs/benchmarks.md; quick when not every default size ran."""
+    cols = [c for c in COLUMNS if c in frame.columns and frame[c].notna().any()]
+    rows = [[row[c] for c in cols] for row in frame.to_dict("records")]
+    notes = [
+        "Times in ms. filter: one step with the similarity precomputed; step: with the "
+        "similarity. table / particles: how the measurement is looked up (see "
+        "`wag.studies.scale`); occupied: max(s) over the occupied tiles, exactly or by IVF."
+    ]
+    notes += [f"{side} x {side} tiles skipped: not enough free memory." for side in skipped]
+    report.publish(
+        report.Section(
+            key="scale",
+            command=report.command_line(),
+            tables=[report.table([COLUMNS[c] for c in cols], rows)],
+            state=f"Warm: random unit embeddings (D = 128) of 60 m tiles in memory, "
+            f"{args.particles:,} particles from a 2.97 km Gaussian.",
+            repeats=f"Medians over {args.steps} filter steps per size; {args.threads} torch "
+            "threads.",
+            notes=notes,
+            quick=sorted(args.sides) != sorted(SIDES) or bool(skipped),
+        )
+    )
 
 
 if __name__ == "__main__":

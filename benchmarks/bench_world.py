@@ -34,6 +34,7 @@ import tempfile
 import time
 
 import numpy as np
+import report
 
 from wag.world import load_world
 
@@ -349,7 +350,25 @@ def main() -> int:
         rows += pairs_rows(a)
     rows.append(rss_row())
     print_table(a.preset, rows, load0)
+    publish(a, rows)
     return 0
+
+
+def publish(a: argparse.Namespace, rows: list[Row]) -> None:
+    """The table as the ``world`` section of docs/benchmarks.md."""
+    report.publish(
+        report.Section(
+            key="world",
+            command=report.command_line(),
+            tables=[report.table(["measure", "value", "detail", "bound"], rows)],
+            state="Cold: a fresh world builds the chunk layers a panorama needs; route: route "
+            "C-1's panoramas in order from a fresh world; warm: chunks already built. The pair "
+            "sets render into a fresh data root.",
+            repeats="Panoramas and samples: medians (route: the mean). CPU time counts this "
+            "process and its workers.",
+            quick=a.quick,
+        )
+    )
 
 
 def _per_world() -> int:

@@ -16,10 +16,14 @@ the wall time.
 from __future__ import annotations
 
 import datetime as dt
+import math
+import numbers
 import os
 import platform
 import re
 import resource
+import shlex
+import sys
 import tempfile
 import time
 from collections.abc import Iterable, Sequence
@@ -42,6 +46,20 @@ ORDER = (
     "rerun",
     "ray",
 )
+#: each section's title.
+TITLES = {
+    "commands": "Run times of common commands",
+    "filter": "Similarity kernel and particle filter",
+    "localize": "One Localizer step",
+    "experiments": "Whole experiments",
+    "grid": "Grid filter beside the particle filter",
+    "fine": "The coarse-to-fine stage",
+    "scale": "From a city to a country",
+    "world": "The synthetic world",
+    "nn": "The Siamese network: embedding and training",
+    "rerun": "Rerun logging",
+    "ray": "Ray on one machine",
+}
 TITLE = "# Benchmarks"
 HEADER_START, HEADER_END = "<!-- benchmarks:header -->", "<!-- /benchmarks:header -->"
 _SECTION = re.compile(r"<!-- section:(\w+) -->\n.*?<!-- /section:\1 -->\n", re.S)
@@ -135,12 +153,13 @@ def today() -> str:
 def fmt(x: object, digits: int = 3) -> str:
     """A cell: numbers to ``digits`` significant figures (thousands separated), the rest as
     text; None as a dash."""
-    if x is None:
+    if x is None or (isinstance(x, numbers.Real) and math.isnan(x)):
         return "–"
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
+    if isinstance(x, bool) or type(x).__name__ == "bool_" or not isinstance(x, numbers.Real):
         return str(x)
-    if isinstance(x, int):
-        return f"{x:,}"
+    if isinstance(x, numbers.Integral):
+        return f"{int(x):,}"
+    x = float(x)
     if x == 0 or abs(x) >= 10 ** (digits - 1):
         return f"{x:,.0f}"
     return f"{x:.{digits}g}" if abs(x) >= 1e-3 else f"{x:.2g}"
@@ -173,9 +192,9 @@ class Section:
     """
 
     key: str
-    title: str
     command: str
     tables: list[Table]
+    title: str = ""
     state: str = ""
     repeats: str = ""
     notes: list[str] = field(default_factory=list)
@@ -198,7 +217,7 @@ class Section:
         return f"Measured on {self.date} on {self.machine}, in {took(self.seconds)}{busy}."
 
     def markdown(self) -> str:
-        title = self.title + (" (quick run)" if self.quick else "")
+        title = (self.title or TITLES[self.key]) + (" (quick run)" if self.quick else "")
         lines = [f"<!-- section:{self.key} -->", f"## {title}", "", self.measured_line()]
         facts = [x for x in (self.state, self.repeats) if x]
         if facts:
@@ -214,10 +233,10 @@ class Section:
         return "\n".join(lines[:-1]) + "\n"
 
 
-def not_run(key: str, title: str, command: str, why: str = "not run on this build") -> str:
+def not_run(key: str, command: str, why: str = "not run on this build") -> str:
     """A placeholder section: the command to run, no numbers."""
     return (
-        f"<!-- section:{key} -->\n## {title}\n\n{why[0].upper() + why[1:]}. "
+        f"<!-- section:{key} -->\n## {TITLES[key]}\n\n{why[0].upper() + why[1:]}. "
         f"Run it with `{command}`.\n<!-- /section:{key} -->\n"
     )
 
@@ -283,6 +302,13 @@ def publish(section: Section, path: Path | None = None) -> Path | None:
         merge(out, {section.key: text})
     print(f"wrote the {section.key!r} section of {out}")
     return out
+
+
+def command_line(argv: Sequence[str] | None = None) -> str:
+    """How this benchmark was called, as a user reruns it: ``.venv/bin/python
+    benchmarks/bench_x.py ARGS``."""
+    argv = sys.argv if argv is None else argv
+    return shlex.join([".venv/bin/python", f"benchmarks/{Path(argv[0]).name}", *argv[1:]])
 
 
 def ms(seconds: float) -> float:
