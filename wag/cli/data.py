@@ -1,5 +1,5 @@
-"""``wag data list``, ``wag data verify [ID ...]``, ``wag data fetch-tiles`` and
-``wag data fetch-panoramas``."""
+"""``wag data list``, ``wag data verify [ID ...]``, ``wag data lock ID ...``, ``wag data
+fetch-tiles`` and ``wag data fetch-panoramas``."""
 
 from __future__ import annotations
 
@@ -28,6 +28,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         "ids", nargs="*", help="entry ids (default: every entry; optional absent ones are reported)"
     )
     pv.set_defaults(func=cmd_verify)
+    pk = dsub.add_parser(
+        "lock",
+        help="record the sha256 and size of these entries' files, as they are now, in the lock",
+        description=(
+            "Record in the manifest's generated lock the sha256 and size of the files of the "
+            "entries IDS as they are on disk now (a digest: as computed now), after remaking "
+            "them (make galleries, make table-styles, a change of the world generator). The "
+            "index, and everything else in the lock, is kept."
+        ),
+    )
+    pk.add_argument("ids", nargs="+", metavar="ID", help="entry ids (wag data list)")
+    pk.set_defaults(func=cmd_lock)
     from wag.cli import fetch as fetch_cli  # fetch-tiles, fetch-panoramas
 
     fetch_cli.register(dsub)
@@ -57,6 +69,17 @@ def cmd_list(args: argparse.Namespace) -> int:
         print(f"  {e.id:<28} {e.kind:<10} {state:<9} {e.description.splitlines()[0][:70]}")
         if state in ("missing", "CORRUPT"):
             print(f"  {'':<28} make or fetch: {e.command}")
+    return 0
+
+
+def cmd_lock(args: argparse.Namespace) -> int:
+    from wag.data.lock import relock
+
+    path = relock(args.ids, args.manifest)
+    manifest = _load(args)
+    for i in args.ids:
+        print(f"locked   {i}: {len(manifest.entry(i).files)} file(s)")
+    print(f"updated {path}")
     return 0
 
 
