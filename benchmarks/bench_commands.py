@@ -107,6 +107,60 @@ HAND_NOTES = (
 )
 
 
+#: the same runs on two CPU paths (by hand): (comparison, tile embeddings that differ,
+#: convergence step, final error's largest difference, average error's largest difference).
+CPU_PATHS: tuple[tuple[str, ...], ...] = (
+    (
+        "the old generator (numpy's AVX2 kernels) against the portable one",
+        "710 of 65,536, by at most 1.7e-4",
+        "the same for all 10 seeds (7 or 8)",
+        "0.16 m (median 10.85 against 10.90 m)",
+        "0.28 m (median 37.01 against 36.86 m)",
+    ),
+    (
+        "the portable world: this CPU's own path against x86-64-v2 vector units",
+        "–",
+        "the same for all 10 seeds",
+        "0.12 m (median 10.90 against 10.87 m)",
+        "0.02 m",
+    ),
+)
+CPU_PATHS_NOTES = (
+    "Each row ran `wag run chicago-c1 --system wag --seeds 0-9 --no-rerun` both ways, each "
+    "with its own data root, on an AMD EPYC with AVX2 and no AVX-512 (the CI machine, "
+    "December 2026).",
+    "The old generator: the world this CPU rendered before `wag.world.pmath`, one grey level "
+    "off the AVX-512 bytes on one digest value. The portable one: what every CPU renders now.",
+    "x86-64-v2: numpy, torch, MKL, OpenBLAS and oneDNN limited to x86-64-v2 (no AVX, no FMA); "
+    "the tile database built once, natively.",
+    "So a run's numbers depend on the CPU at the level of centimetres to a few decimetres (a "
+    "resampling draw on the other side of a float32 rounding), and its convergence not at all.",
+)
+
+
+def cpu_paths_section() -> report.Section:
+    """The hand-measured comparison of CPU paths, as its own section."""
+    return report.Section(
+        key="cpupaths",
+        command="wag run chicago-c1 --system wag --seeds 0-9 --no-rerun",
+        tables=[
+            report.table(
+                [
+                    "comparison",
+                    "tile embeddings that differ",
+                    "convergence step",
+                    "final error, largest difference",
+                    "average error, largest difference",
+                ],
+                CPU_PATHS,
+                "Measured by hand: the same ten runs on two paths.",
+            )
+        ],
+        notes=list(CPU_PATHS_NOTES),
+        timed=False,
+    )
+
+
 def wag_demo(runs_dir: Path) -> float:
     """Wall seconds of one ``wag demo`` into ``runs_dir`` (output hidden; fails loudly)."""
     wag = Path(sys.executable).with_name("wag")
@@ -157,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
             timed=not args.no_demo,
         )
     )
+    report.publish(cpu_paths_section())
     return 0
 
 

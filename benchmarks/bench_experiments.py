@@ -283,7 +283,7 @@ def publish(results: dict, args: argparse.Namespace) -> None:
             tables=tables,
             state="Warm: tile and route embeddings from the cache (the first preparation "
             "is timed apart).",
-            repeats=f"Medians of {args.repeats} runs per dtype, interleaved round-robin; "
+            repeats=f"{report.medians(args.repeats, 'runs')} per dtype, interleaved round-robin; "
             f"{args.threads} torch threads.",
         )
     )

@@ -216,7 +216,8 @@ def publish(out: dict, args: argparse.Namespace, n_all: int, batch_size: int) ->
                 ),
             ],
             state="Cold: every block is rendered afresh (no cache).",
-            repeats=f"Medians of {args.repeats} blocks and of {args.steps} training steps.",
+            repeats=f"{report.medians(args.repeats, 'blocks')}; "
+            f"{report.medians(args.steps, 'training steps').lower()}.",
             quick=not args.full,
         )
     )

@@ -189,7 +189,7 @@ def publish(result: dict, quick: bool) -> None:
             ],
             state="Warm: random unit embeddings in memory and panoramas made before timing, as "
             "from a cache; each logged run encodes its map, as a fresh process does.",
-            repeats=f"Medians of {result['repeats']} runs each way, interleaved.",
+            repeats=f"{report.medians(result['repeats'], 'runs')} each way, interleaved.",
             quick=quick,
         )
     )

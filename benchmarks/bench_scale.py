@@ -73,8 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-#: scale_frame's columns as the page shows them.
-COLUMNS = {
+#: scale_frame's columns as the page shows them: the full pass, then the occupied tiles.
+EXACT = {
     "n_tiles": "tiles",
     "area_km2": "area (km²)",
     "dtype": "dtype",
@@ -85,29 +85,58 @@ COLUMNS = {
     "filter_ms_particles": "filter, particles",
     "step_ms_table": "step, table",
     "step_ms_particles": "step, particles",
-    "step_ms_occupied_exact": "step, occupied exact",
-    "max_ms_ivf": "max(s), IVF",
-    "step_ms_occupied_ivf": "step, occupied IVF",
-    "index_mb": "index (MB)",
-    "ivf_found_max": "IVF found the max",
 }
+OCCUPIED = {
+    "n_tiles": "tiles",
+    "dtype": "dtype",
+    "step_ms_occupied_exact": "step, exact max(s)",
+    "max_ms_ivf": "max(s) by IVF",
+    "step_ms_occupied_ivf": "step, IVF max(s)",
+    "index_mb": "index (MB)",
+    "ivf_found_max": "IVF found the best tile",
+}
+
+
+def frame_table(frame, columns: dict[str, str], caption: str) -> report.Table | None:
+    """The columns of ``frame`` that hold a value, as a table (None when none do)."""
+    cols = [c for c in columns if c in frame.columns and frame[c].notna().any()]
+    if len(cols) <= 2:
+        return None
+    rows = [[cell(c, row[c]) for c in cols] for row in frame.to_dict("records")]
+    return report.table([columns[c] for c in cols], rows, caption)
+
+
+def cell(col: str, v: object) -> object:
+    """A value as the page shows it: whether IVF found the best tile as yes / no."""
+    if col == "ivf_found_max" and v == v:  # not NaN
+        return "yes" if v == 1 else "no"
+    return v
 
 
 def publish(frame, args: argparse.Namespace, skipped: list[int]) -> None:
     """The ``scale`` section of docs/benchmarks.md; quick when not every default size ran."""
-    cols = [c for c in COLUMNS if c in frame.columns and frame[c].notna().any()]
-    rows = [[row[c] for c in cols] for row in frame.to_dict("records")]
-    notes = [
-        "Times in ms. filter: one step with the similarity precomputed; step: with the "
-        "similarity. table / particles: how the measurement is looked up (see "
-        "`wag.studies.scale`); occupied: max(s) over the occupied tiles, exactly or by IVF."
+    tables = [
+        frame_table(
+            frame,
+            EXACT,
+            "The similarity of one query against every tile, and one filter step (ms). filter: "
+            "the similarity precomputed; step: with it. table: the measurement model over every "
+            "tile, then gathered; particles: only at the particles' tiles (the same weights):",
+        ),
+        frame_table(
+            frame,
+            OCCUPIED,
+            "The step that scores only the particles' tiles (ms), with max(s) from the full "
+            "pass or from the inverted-file index (`wag.tiles.maxsearch`; needs FAISS):",
+        ),
     ]
+    notes = []
     notes += [f"{side} x {side} tiles skipped: not enough free memory." for side in skipped]
     report.publish(
         report.Section(
             key="scale",
             command=report.command_line(),
-            tables=[report.table([COLUMNS[c] for c in cols], rows)],
+            tables=[t for t in tables if t is not None],
             state=f"Warm: random unit embeddings (D = 128) of 60 m tiles in memory, "
             f"{args.particles:,} particles from a 2.97 km Gaussian.",
             repeats=f"Medians over {args.steps} filter steps per size; {args.threads} torch "

@@ -45,6 +45,7 @@ ORDER = (
     "nn",
     "rerun",
     "ray",
+    "cpupaths",
 )
 #: each section's title.
 TITLES = {
@@ -59,6 +60,7 @@ TITLES = {
     "nn": "The Siamese network: embedding and training",
     "rerun": "Rerun logging",
     "ray": "Ray on one machine",
+    "cpupaths": "Results across CPU paths",
 }
 TITLE = "# Benchmarks"
 HEADER_START, HEADER_END = "<!-- benchmarks:header -->", "<!-- /benchmarks:header -->"
@@ -224,7 +226,7 @@ class Section:
             lines += ["", " ".join(facts)]
         if self.quick:
             lines += ["", "A quick run: fewer or smaller cases than the full benchmark."]
-        lines += ["", f"Rerun: `{self.command}`"]
+        lines += ["", f"To refresh it: `{self.command}`"]
         for t in self.tables:
             lines += ["", t.markdown()]
         if self.notes:
@@ -309,6 +311,11 @@ def command_line(argv: Sequence[str] | None = None) -> str:
     benchmarks/bench_x.py ARGS``."""
     argv = sys.argv if argv is None else argv
     return shlex.join([".venv/bin/python", f"benchmarks/{Path(argv[0]).name}", *argv[1:]])
+
+
+def medians(n: int, noun: str) -> str:
+    """``"Medians of 3 runs"``, or ``"One run"`` when ``n`` is 1 (``noun`` plural, in -s)."""
+    return f"Medians of {n} {noun}" if n != 1 else f"One {noun[:-1]}"
 
 
 def ms(seconds: float) -> float:

@@ -131,11 +131,10 @@ def assemble(page: Path, frag: Path, selected: list[str], head: str) -> list[str
     _, old = report.split_page(page.read_text()) if page.exists() else ("", {})
     sections = dict(old)
     missing = []
+    sections.update({f.stem: f.read_text() for f in frag.glob("*.md")})
     for name in BENCHMARKS:
         f = frag / f"{name}.md"
-        if f.exists():
-            sections[name] = f.read_text()
-        elif name not in sections:
+        if name not in sections:
             sections[name] = report.not_run(name, command_of(BENCHMARKS[name]))
         if name in selected and not f.exists():
             missing.append(name)

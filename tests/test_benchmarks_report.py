@@ -94,7 +94,7 @@ def test_run_all_assembles_fragments_keeps_old_sections_and_marks_the_rest(bench
     assert text.count("HEAD LINE") == 1
     assert "| step | 3 |" in text and "| step | 9 |" in text
     _, sections = report.split_page(text)
-    assert set(sections) == set(run_all.BENCHMARKS)
+    assert set(sections) == set(run_all.BENCHMARKS)  # no fragment, no section for cpupaths
     assert (
         "Not run on this build. Run it with `.venv/bin/python benchmarks/bench_nn.py --full`"
         in (sections["nn"])
@@ -104,7 +104,7 @@ def test_run_all_assembles_fragments_keeps_old_sections_and_marks_the_rest(bench
 
 def test_every_benchmark_has_a_title_quick_form_and_script(bench) -> None:
     report, run_all = bench
-    assert set(run_all.BENCHMARKS) == set(run_all.QUICK) == set(report.ORDER)
+    assert set(run_all.BENCHMARKS) == set(run_all.QUICK) == set(report.ORDER) - {"cpupaths"}
     assert set(report.TITLES) == set(report.ORDER)
     for args in (*run_all.BENCHMARKS.values(), *run_all.QUICK.values()):
         assert (BENCH / args[0]).is_file()
