@@ -22,8 +22,10 @@ from wag.figures.notebooks import (
     work_dir,
 )
 
-#: Each notebook must finish in quick mode within this many seconds (issue: under 3 minutes).
+#: Each notebook must finish in quick mode within this many seconds: under 3 minutes ...
 QUICK_LIMIT_S = 180
+#: ... and the one that builds the method in view, notebook 00, within a minute.
+OWN_LIMIT_S = {"00_how_wag_works.ipynb": 60}
 
 
 def _notebook(*cells: tuple[str, str, list[str] | None]) -> nbformat.NotebookNode:
@@ -161,9 +163,8 @@ def test_notebook_runs_headless_in_quick_mode(name: str, tmp_path, monkeypatch) 
         "WAG_RUNS", str(tmp_path / "runs")
     )  # the quick runs stay out of the checkout
     path = repo_root() / "notebooks" / name
+    limit = OWN_LIMIT_S.get(name, QUICK_LIMIT_S)
     _, elapsed = execute_notebook(
-        path, {"QUICK": True}, timeout_s=QUICK_LIMIT_S, output_path=tmp_path / name
+        path, {"QUICK": True}, timeout_s=limit, output_path=tmp_path / name
     )
-    assert elapsed < QUICK_LIMIT_S, (
-        f"{name} took {elapsed:.0f} s in quick mode; the limit is {QUICK_LIMIT_S} s"
-    )
+    assert elapsed < limit, f"{name} took {elapsed:.0f} s in quick mode; the limit is {limit} s"

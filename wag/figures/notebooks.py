@@ -23,6 +23,7 @@ import nbformat
 NOTEBOOK_DIR = "notebooks"
 #: The notebooks, in reading order.
 NOTEBOOKS = (
+    "00_how_wag_works.ipynb",
     "01_loss_ablation.ipynb",
     "02_measurement_model.ipynb",
     "03_chicago.ipynb",
