@@ -5,7 +5,7 @@ blocks) must be one of:
 - a number of a generated source: ``docs/table_*.md``, ``docs/vigor_protocols.md``,
   ``docs/benchmarks.md`` (when present) and README's blocks between ``<!-- generated:... -->``
   and ``<!-- /generated -->``; as written, or rounded to the prose's digits (51.7 -> "52"), or in
-  another unit (1303 m -> "1.3 km", 0.787 -> "79 %");
+  the unit the prose names (1303 m -> "1.3 km", 0.787 -> "79 %");
 - a setting read from the code (:func:`code_settings`: the presets' defaults, the grids, the
   sensitivity grids, the paper's values, the worlds the shipped networks were trained on);
 - in :data:`ALLOWED`, each with its reason.
@@ -44,6 +44,7 @@ _NUMBER = re.compile(
     r"(?(sign)|(?<![\w@.,#])(?<![A-Za-z_]-))"
     r"(?P<num>\d{1,3}(?:,\d{3})+(?:\.\d+)?|\d+(?:\.\d+)?(?:[eE][+-]?\d+)?)"
     r"(?P<suffix>[kM](?![A-Za-z]))?(?![\w@]|\.\d|,\d{3})"
+    r"(?P<unit>\s?(?:%|km|GB|s)(?!\w))?"
 )
 # Numbers that are a name's part: C-1, R@1, Eq. 4, Fig. 3, top-5.
 _NAMES = re.compile(r"\b(?:Eqs?\.|Equations?|Fig\.|Table|Section)\s*\d+(?:\s*[-–,]\s*\d+)*")
@@ -72,14 +73,21 @@ def _strip_inline(line: str) -> str:
     return _NAMES.sub(" ", line)
 
 
-def numbers_in(text: str) -> list[str]:
-    """The numbers of ``text`` as written, without thousands separators (``1,234`` ->
-    ``1234``); a k/M suffix is kept (``16.8M``)."""
+def numbers_and_units(text: str) -> list[tuple[str, str]]:
+    """``(number, unit)`` of each number of ``text``: the number as written, without thousands
+    separators (``1,234`` -> ``1234``), a k/M suffix kept (``16.8M``); the unit that follows it
+    when it is one of %, km, GB, s (else "")."""
     out = []
     for m in _NUMBER.finditer(text):
         digits = m.group("num").replace(",", "")
-        out.append((m.group("sign") or "") + digits + (m.group("suffix") or ""))
+        number = (m.group("sign") or "") + digits + (m.group("suffix") or "")
+        out.append((number, (m.group("unit") or "").strip()))
     return out
+
+
+def numbers_in(text: str) -> list[str]:
+    """The numbers of ``text`` (:func:`numbers_and_units` without the units)."""
+    return [number for number, _ in numbers_and_units(text)]
 
 
 def prose_lines(text: str) -> list[tuple[int, str]]:
@@ -177,29 +185,40 @@ def code_settings() -> set[float]:
     return set(values)
 
 
-def _scaled(values: set[float]) -> set[float]:
-    """The values and their other units: x 100 for a fraction (percent), / 1000 (m -> km,
-    MB -> GB, ms -> s)."""
-    out = set(values)
-    out |= {v * 100 for v in values if abs(v) <= 1}
-    out |= {v / 1000 for v in values if abs(v) >= 100}
-    return out
-
-
 class _Accepted:
-    """The numbers a page may hold: ``exact`` strings, or ``values`` rounded to the prose's
-    digits (the rounded sets are made once per number of digits)."""
+    """The numbers a page may hold: ``exact`` strings or equal values, or a value written with
+    more digits rounded to the prose's (51.7 -> "52", 2.773 -> "2.8"; a setting counts as exact).
+    A value may also be quoted in the unit the prose names: a fraction as a percentage ("79 %"
+    for 0.787), a thousandth for km, GB or s ("1.3 km" for 1303 m, "2.2 GB" for 2215 MB)."""
 
-    def __init__(self, exact: set[str], values: set[float]):
-        self.exact, self.values, self._rounded = exact, values, {}
+    def __init__(self, exact: set[str], values: dict[float, int]):
+        """``values``: value -> the most decimal places it is written with (99: a setting)."""
+        self.exact = exact
+        pct = {v * 100: d - 2 for v, d in values.items() if abs(v) <= 1}
+        kilo = {v / 1000: d + 3 for v, d in values.items() if abs(v) >= 100}
+        self.values = {"": values, "%": {**pct, **values}, "k": {**kilo, **values}}
+        self._rounded: dict[tuple[str, int], set[float]] = {}
 
-    def __contains__(self, number: str) -> bool:
+    def accepts(self, number: str, unit: str = "") -> bool:
         if number.lstrip("-") in self.exact:
             return True
+        kind = "%" if unit == "%" else ("k" if unit else "")
         places = _decimals(number)
-        if places not in self._rounded:
-            self._rounded[places] = {round(abs(v), places) for v in self.values}
-        return round(abs(_value(number)), places) in self._rounded[places]
+        if (kind, places) not in self._rounded:
+            self._rounded[kind, places] = {
+                round(abs(v), places) for v, d in self.values[kind].items() if d >= places
+            }
+        return round(abs(_value(number)), places) in self._rounded[kind, places]
+
+
+def _places(number: str) -> int:
+    """Decimal places a generated number is written with (``3.83e+03``: -1)."""
+    body = number.rstrip("kM")
+    if "e" in body.lower():
+        mantissa, exponent = body.lower().split("e")
+        digits = len(mantissa.split(".")[1]) if "." in mantissa else 0
+        return digits - int(exponent)
+    return _decimals(number)
 
 
 def unsourced_numbers(
@@ -209,11 +228,15 @@ def unsourced_numbers(
     holds: ``page:line: 'number' in: prose``."""
     generated = [n for text in sources.values() for n in numbers_in(text)]
     exact = {n.lstrip("-") for n in generated} | set(ALLOWED)
-    accepted = _Accepted(exact, _scaled({_value(n) for n in generated} | set(settings)))
+    values = dict.fromkeys(settings, 99)
+    for n in generated:
+        v = abs(_value(n))
+        values[v] = max(values.get(v, -99), _places(n))
+    accepted = _Accepted(exact, values)
     bad = []
     for line_no, prose in prose_lines(page.read_text()):
-        for number in numbers_in(prose):
-            if number not in accepted:
+        for number, unit in numbers_and_units(prose):
+            if not accepted.accepts(number, unit):
                 bad.append(f"{label or page.name}:{line_no}: {number!r} in: {prose.strip()[:110]}")
     return bad
 
@@ -282,8 +305,15 @@ def test_checker_catches_a_made_up_number(tmp_path):
         "It has 16.8M tiles, 100,000 particles and reaches `123.456` in code.\n"
         "```\nprint(987.65)\n```\n"
         "But a made-up 43.21 m fails, and so does 77.\n"
+        "So do a retyped 51.70, 1.3 m without its unit, and 79 runs.\n"
     )
     bad = unsourced_numbers(page, sources, settings={100000.0, 10.0})
-    assert [b.split(": ")[1] for b in bad] == ["'43.21' in", "'77' in"], bad
-    assert all(b.startswith("page.md:8:") for b in bad)
+    found = [(b.split(":")[1], b.split(": ")[1]) for b in bad]
+    assert found == [
+        ("8", "'43.21' in"),
+        ("8", "'77' in"),
+        ("9", "'51.70' in"),
+        ("9", "'1.3' in"),
+        ("9", "'79' in"),
+    ], bad
     assert "regenerate the table" in _report(bad)
