@@ -182,7 +182,7 @@ def subcommands(parser: argparse.ArgumentParser) -> dict[str, str]:
 
 def command_section(path: tuple[str, ...], parser: argparse.ArgumentParser) -> list[str]:
     """One command's section: heading, usage, description, sub-commands, options."""
-    level = "#" * min(len(path) + 1, 4)
+    level = "#" * (2 if len(path) <= 2 else 3)  # wag and its commands, then sub-commands
     name = " ".join(path)
     lines = [f"{level} `{name}` {{#{anchor(*path)}}}", ""]
     lines += ["```text", parser.format_usage().strip().removeprefix("usage: "), "```", ""]
@@ -227,7 +227,7 @@ def _default_cell(value: Any) -> str:
 
 def config_rows_by_group(rows: Iterable[tuple[str, Any, str, str]]) -> dict[str, list]:
     """Reference rows grouped by their top-level key (the top-level scalars under "top level")."""
-    groups: dict[str, list] = {}
+    groups: dict[str, list] = {"top level": []}
     for row in rows:
         key = row[0]
         groups.setdefault(key.split(".")[0] if "." in key else "top level", []).append(row)
@@ -237,15 +237,34 @@ def config_rows_by_group(rows: Iterable[tuple[str, Any, str, str]]) -> dict[str,
 def config_table(rows: Iterable[tuple[str, Any, str, str]]) -> list[str]:
     lines = []
     for group, members in config_rows_by_group(rows).items():
+        if not members:
+            continue
         lines += [f"### `{group}`" if group != "top level" else "### Top level", ""]
         cells = [(md_code(k), _default_cell(d), md_text(a), md_text(h)) for k, d, a, h in members]
         lines += [*md_table(["key", "default", "allowed", "what it sets"], cells), ""]
     return lines
 
 
-def preset_table(presets: dict[str, dict[str, Any]], what: str) -> list[str]:
-    rows = [(f"`{name}`", md_code(json.dumps(settings))) for name, settings in presets.items()]
-    return [*md_table([what, "settings over the defaults"], rows), ""]
+def flat_settings(settings: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """``{"a": {"b": 1}}`` as ``[("a.b", 1)]``: the dotted keys ``--set`` takes."""
+    out = []
+    for key, value in settings.items():
+        if isinstance(value, dict) and value:
+            out += flat_settings(value, f"{prefix}{key}.")
+        else:
+            out.append((f"{prefix}{key}", value))
+    return out
+
+
+def preset_table(presets: dict[str, dict[str, Any]], what: str, prefix: str = "") -> list[str]:
+    """One row a preset: its name and the settings it changes, as ``key=value`` code spans."""
+    rows = []
+    for name, settings in presets.items():
+        pairs = flat_settings(settings, prefix)
+        shown = [(k, v if isinstance(v, str) else json.dumps(v)) for k, v in pairs]
+        text = ", ".join(md_code(f"{k}={v}") for k, v in shown) or "the defaults"
+        rows.append((f"`{name}`", text))
+    return [*md_table([what, "what it changes"], rows), ""]
 
 
 def config_markdown() -> str:
@@ -267,14 +286,14 @@ def config_markdown() -> str:
         *config_table(presets.reference()),
         "## Experiments",
         "",
-        "`wag run EXPERIMENT --systems ...` takes one of these; each changes the defaults above.",
+        "`wag run EXPERIMENT --system SYSTEM` takes one of these; each changes the defaults above.",
         "",
         *preset_table(presets.EXPERIMENTS, "experiment"),
         "## Systems",
         "",
         "A system sets the `system` key: the network, the measurement model, the filter.",
         "",
-        *preset_table(presets.SYSTEMS, "system"),
+        *preset_table(presets.SYSTEMS, "system", "system."),
         "## Training settings (`wag train`)",
         "",
         *config_table(train.TRAIN_SCHEMA.reference(train.DEFAULTS)),
@@ -603,21 +622,22 @@ def stub_missing(staging: Path) -> list[str]:
     return missing
 
 
-def load_config(staging: Path, site: Path, notebooks: list[tuple[str, str]] | None, strict: bool):
-    """docs/mkdocs.yml with the staging folder and the notebooks' navigation filled in."""
+def load_config(
+    staging: Path, site: Path, notebooks: list[tuple[str, str]] | None, strict: bool, **overrides
+):
+    """docs/mkdocs.yml on the staging folder into ``site``, with the Notebooks section of the
+    navigation from ``notebooks`` (none: no section); ``overrides`` replace settings."""
     from mkdocs.config import load_config as mkdocs_config
 
-    os.environ["WAG_DOCS_STAGING"] = str(staging)
-    os.environ["WAG_SITE_DIR"] = str(site)
-    raw = read_config()
     nav = []
-    for item in raw["nav"]:
+    for item in read_config()["nav"]:
         if isinstance(item, dict) and NOTEBOOK_SECTION in item:
             if notebooks:
                 nav.append({NOTEBOOK_SECTION: [{t: p} for t, p in notebooks]})
             continue
         nav.append(item)
-    return mkdocs_config(str(CONFIG), nav=nav, strict=strict, site_dir=str(site))
+    settings = {"nav": nav, "strict": strict, "docs_dir": str(staging), "site_dir": str(site)}
+    return mkdocs_config(str(CONFIG), **{**settings, **overrides})
 
 
 class _Collect(logging.Handler):
