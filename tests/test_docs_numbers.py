@@ -28,8 +28,6 @@ DOCS = ROOT / "docs"
 #: Numbers a page may hold that are neither generated nor a setting, with the reason.
 ALLOWED: dict[str, str] = {
     "360": "a panorama's field of view (360°)",
-    "3": "the 3 x 3 neighbourhood of a tile, and the paper's three paths C-1..C-3",
-    "8": "a tile's 8 neighbours",
 }
 
 FIX = (
