@@ -770,7 +770,8 @@ def accuracy_table(rows: list[dict], args: argparse.Namespace) -> report.Table:
             for r in rows
         ],
         f"2. Localisation accuracy per storage dtype on a synthetic embedding world "
-        f"({args.steps} steps, {args.accuracy_seeds} filter seeds, the same for every dtype):",
+        f"({args.steps} steps, filter seeds 0-{args.accuracy_seeds - 1}, the same for every "
+        "dtype):",
     )
 
 
