@@ -373,3 +373,18 @@ def test_wag_data_verify_output_on_the_repository(tmp_path, monkeypatch, capsys)
     locked = yaml.safe_load(load_manifest().lock.read_text())["entries"]
     assert main(["data", "verify"]) == 0
     assert capsys.readouterr().out.splitlines() == _verify_lines(index, locked)
+
+
+def test_the_checkpoint_writer_names_index_worlds_that_disagree(tmp_path):
+    from wag.nn.manifest_entries import worlds_mismatch
+
+    index = _repo_copy(tmp_path)
+    man = load_manifest(index)
+    extra = man.entry("ckpt-cross-baseline").extra
+    assert worlds_mismatch(man, "ckpt-cross-baseline", extra) == []
+    index.write_text(index.read_text().replace("seattle 1000-1007", "seattle 1000-1009", 1))
+    lines = worlds_mismatch(load_manifest(index), "ckpt-cross-baseline", extra)
+    assert lines == [
+        "ckpt-cross-baseline: data_manifest.yaml says worlds.train: 'manhattan, seattle "
+        "1000-1009', the checkpoint records 'manhattan, seattle 1000-1007'; update the index"
+    ]

@@ -314,17 +314,20 @@ def parse_manifest(
     if not isinstance(raw["entries"], list):
         raise ManifestError(f"{path}: field 'entries' must be a list")
     locked = parse_lock(lock, lock_path or path) if lock is not None else {}
+    ids = {
+        e.get("id") for e in raw["entries"] if isinstance(e, dict) and isinstance(e.get("id"), str)
+    }
+    stray = sorted(set(locked) - ids)
+    if stray:
+        raise ManifestError(
+            f"{lock_path}: entry {stray[0]!r} is not in the index {path}; {LOCK_HINT}"
+        )
     entries: list[Entry] = []
     for k, e in enumerate(raw["entries"]):
         entry = _parse_entry(e, k, path, locked, lock_path)
         if any(x.id == entry.id for x in entries):
             raise ManifestError(f"{path}: entry {entry.id!r}: field 'id' is duplicated")
         entries.append(entry)
-    stray = sorted(set(locked) - {e.id for e in entries})
-    if stray:
-        raise ManifestError(
-            f"{lock_path}: entry {stray[0]!r} is not in the index {path}; {LOCK_HINT}"
-        )
     return Manifest(version=raw["version"], entries=entries, path=path, lock=lock_path)
 
 
