@@ -64,6 +64,8 @@ document$.subscribe(() => {
 
 def stage_docs(docs: Path, staging: Path) -> list[Path]:
     """Copy the pages, figures and tables of ``docs/`` (any depth) into a fresh ``staging``."""
+    if staging.resolve() in (docs.resolve(), *docs.resolve().parents):
+        raise SystemExit(f"--staging {staging} would delete {docs}: name a folder of its own")
     if staging.exists():
         shutil.rmtree(staging)
     copied = []
@@ -578,9 +580,10 @@ def stage_notebooks(staging: Path, mode: str, build: Path) -> list[tuple[str, st
     digest, entries = sources_digest(), []
     (staging / "notebooks").mkdir(parents=True, exist_ok=True)
     for path in notebook_paths(ROOT):
+        print(f"  notebook {path.name}: ", end="", flush=True)
         copy, how, took = stage_notebook(path, mode, cache, runs, digest)
         shutil.copy2(copy, staging / "notebooks" / path.name)
-        print(f"  notebook {path.name}: {how} in {took:.1f} s", flush=True)
+        print(f"{how} in {took:.1f} s", flush=True)
         entries.append((notebook_title(path), f"notebooks/{path.name}"))
     return entries
 
@@ -717,6 +720,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     t0 = time.perf_counter()
     staging, out = args.staging.resolve(), args.out.resolve()
+    os.chdir(ROOT)  # mkdocs-jupyter's cache_dir (docs/mkdocs.yml) is relative to it
     print(f"staging {len(stage_docs(DOCS, staging))} files of docs/ in {staging}", flush=True)
     print(f"generated {', '.join(p.name for p in write_reference(staging))}", flush=True)
     notebooks = stage_notebooks(staging, args.notebooks, staging.parent)

@@ -77,6 +77,7 @@ plugins:
       show_input: true
       theme: light
       ignore_h1_titles: true
+      cache_dir: build/mkdocs-jupyter  # relative to the working folder: build_site.py runs in the root
 
 markdown_extensions:
   - admonition
