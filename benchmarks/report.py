@@ -220,7 +220,8 @@ class Section:
 
     def markdown(self) -> str:
         title = (self.title or TITLES[self.key]) + (" (quick run)" if self.quick else "")
-        lines = [f"<!-- section:{self.key} -->", f"## {title}", "", self.measured_line()]
+        lines = [f"<!-- section:{self.key} -->", f"## {title} {{ #{self.key} }}", ""]
+        lines.append(self.measured_line())
         facts = [x for x in (self.state, self.repeats) if x]
         if facts:
             lines += ["", " ".join(facts)]
@@ -238,7 +239,7 @@ class Section:
 def not_run(key: str, command: str, why: str = "not run on this build") -> str:
     """A placeholder section: the command to run, no numbers."""
     return (
-        f"<!-- section:{key} -->\n## {TITLES[key]}\n\n{why[0].upper() + why[1:]}. "
+        f"<!-- section:{key} -->\n## {TITLES[key]} {{ #{key} }}\n\n{why[0].upper() + why[1:]}. "
         f"Run it with `{command}`.\n<!-- /section:{key} -->\n"
     )
 
@@ -260,10 +261,22 @@ def split_page(text: str) -> tuple[str, dict[str, str]]:
     return (m.group(0) if m else ""), {s.group(1): s.group(0) for s in _SECTION.finditer(text)}
 
 
+def anchored(key: str, text: str) -> str:
+    """A section whose heading carries the stable anchor ``#key`` (attr_list), so that links to
+    it survive a title that changes ("(quick run)")."""
+    lines = text.split("\n")
+    for k, line in enumerate(lines):
+        if line.startswith("## "):
+            if "{ #" not in line:
+                lines[k] = f"{line.rstrip()} {{ #{key} }}"
+            break
+    return "\n".join(lines)
+
+
 def assemble(head: str, sections: dict[str, str]) -> str:
     """The page: title, header, then the sections in :data:`ORDER` (unknown keys last)."""
     keys = [k for k in ORDER if k in sections] + sorted(set(sections) - set(ORDER))
-    body = "\n".join(sections[k] for k in keys)
+    body = "\n".join(anchored(k, sections[k]) for k in keys)
     return f"{TITLE}\n\n{head or header(DEFAULT_HEADER)}\n{body}"
 
 

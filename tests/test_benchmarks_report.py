@@ -49,7 +49,7 @@ def test_a_section_says_its_machine_date_time_and_the_other_jobs(bench) -> None:
     report, _ = bench
     text = section(report, "filter", 3.25, quick=True).markdown()
     assert text.startswith("<!-- section:filter -->\n## Similarity kernel and particle filter")
-    assert "(quick run)" in text
+    assert "## Similarity kernel and particle filter (quick run) { #filter }\n" in text
     assert "Measured on 2027-01-02 on a test CPU, 2 cores, in 42 s; other jobs used 0.5" in text
     assert "| step | 3.25 |" in text
     assert text.endswith("<!-- /section:filter -->\n")
@@ -69,6 +69,14 @@ def test_a_bench_run_alone_replaces_its_section_and_keeps_the_others(bench, tmp_
     assert text.index("section:filter") < text.index("section:world")  # the page's order
     assert first.split("<!-- section:")[0] == text.split("<!-- section:")[0]  # header kept
     assert sorted(p.name for p in tmp_path.iterdir()) == ["benchmarks.md"]  # no temp file left
+
+
+def test_headings_keep_a_stable_anchor(bench) -> None:
+    report, _ = bench
+    old = "<!-- section:nn -->\n## The network (quick run)\n\n## later\n<!-- /section:nn -->\n"
+    once = report.anchored("nn", old)
+    assert once.splitlines()[1] == "## The network (quick run) { #nn }"
+    assert "## later\n" in once and report.anchored("nn", once) == once
 
 
 def test_fragments_folder_and_report_off(bench, tmp_path, monkeypatch) -> None:
