@@ -156,10 +156,13 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="wag-bench-") as tmp:
         frag = Path(tmp)
-        for name in names:
-            q = name in quick
-            rc, took = run_one(name, (QUICK if q else BENCHMARKS)[name], frag)
-            ran[name] = (rc, took, q)
+        try:
+            for name in names:
+                q = name in quick
+                rc, took = run_one(name, (QUICK if q else BENCHMARKS)[name], frag)
+                ran[name] = (rc, took, q)
+        except KeyboardInterrupt:  # keep what finished; the rest keeps its last numbers
+            print("interrupted: assembling the sections that finished", file=sys.stderr)
         missing = assemble(args.page, frag, names, header_text(ran, time.perf_counter() - t0))
     print(f"wrote {args.page}")
     failed = [n for n, (rc, _, _) in ran.items() if rc]
