@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="record the sha256 and size of these entries' files, as they are now, in the lock",
         description=(
             "Record in the manifest's generated lock the sha256 and size of the files of the "
-            "entries IDS as they are on disk now (a digest: as computed now), after remaking "
+            "entries ID ... as they are on disk now (a digest: as computed now), after remaking "
             "them (make galleries, make table-styles, a change of the world generator). The "
             "index, and everything else in the lock, is kept."
         ),
