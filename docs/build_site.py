@@ -484,7 +484,7 @@ def banner(nb, text: str):
     """``nb`` with a first markdown cell saying how it was executed."""
     import nbformat
 
-    cell = nbformat.v4.new_markdown_cell(f'!!! note "How this page was made"\n    {text}')
+    cell = nbformat.v4.new_markdown_cell(f"> **How this page was made.** {text}")
     cell["id"] = "site-banner"
     nb.cells.insert(0, cell)
     return nb
@@ -492,9 +492,9 @@ def banner(nb, text: str):
 
 def quick_banner(version: str, date: str) -> str:
     return (
-        f"Executed in quick mode when this site was built on {date} with wag {version}: small "
-        "runs, so its numbers differ from the full ones; the full numbers are on the "
-        "[Results](../results/index.md) pages."
+        f"Executed in quick mode for this site on {date} with wag {version}: small runs, so its "
+        "numbers differ from the full ones; the full numbers are on the "
+        "[Results](../results/index.html) pages."  # a notebook page links to the built page
     )
 
 
@@ -504,7 +504,6 @@ def execute_quick(path: Path, out: Path, runs: Path) -> float:
     import nbformat
 
     from wag.figures.notebooks import execute_notebook
-    from wag.version import __version__
 
     previous = os.environ.get("WAG_RUNS")
     os.environ["WAG_RUNS"] = str(runs)
@@ -515,45 +514,40 @@ def execute_quick(path: Path, out: Path, runs: Path) -> float:
             os.environ.pop("WAG_RUNS", None)
         else:
             os.environ["WAG_RUNS"] = previous
-    banner(nb, quick_banner(__version__, dt.date.today().isoformat()))
     out.parent.mkdir(parents=True, exist_ok=True)
     nbformat.write(nb, out)
     return took
 
 
-def cached(path: Path, cache: Path, key: dict[str, str]) -> Path | None:
-    """The executed copy of ``path`` in ``cache`` if it was made from the same key."""
+def quick_copy(path: Path, cache: Path, runs: Path, digest: str) -> tuple[Path, str, str]:
+    """The quick-mode executed copy of ``path`` in ``cache``, executed again only when the
+    notebook or wag's sources changed; ``(copy, banner, how)``."""
+    from wag.version import __version__
+
     copy, stamp = cache / path.name, cache / (path.name + ".key.json")
-    if copy.is_file() and stamp.is_file() and json.loads(stamp.read_text()) == key:
-        return copy
-    return None
+    key = {"notebook": file_sha256(path), "wag": digest, "mode": "quick"}
+    record = json.loads(stamp.read_text()) if stamp.is_file() else {}
+    how = "quick (cached)"
+    if record.get("key") != key or not copy.is_file():
+        stamp.unlink(missing_ok=True)
+        execute_quick(path, copy, runs)
+        record = {"key": key, "date": dt.date.today().isoformat(), "version": __version__}
+        stamp.write_text(json.dumps(record))
+        how = "quick (executed)"
+    return copy, quick_banner(record["version"], record["date"]), how
 
 
 def stage_notebook(path: Path, mode: str, cache: Path, runs: Path, digest: str) -> tuple:
-    """Put the executed copy of one notebook in ``cache``; ``(copy, how, seconds)``."""
-    import nbformat
-
-    t0 = time.perf_counter()
+    """Which executed copy of one notebook the site shows: ``(copy, banner, how)``."""
     if mode == "skip":
-        nb = banner(nbformat.read(path, as_version=4), "Not executed: a draft of the site.")
-        nbformat.write(nb, cache / path.name)
-        return cache / path.name, "not executed (skip)", time.perf_counter() - t0
+        return path, "Not executed: a draft of the site (`--notebooks skip`).", "not executed"
     full = full_copy(path) if mode in ("auto", "full") else None
     if mode == "full" and full is None:
         raise SystemExit(f"{path.name}: no full-mode copy in reports/notebooks/; run make figures")
     if full is not None:
-        nb = nbformat.read(full, as_version=4)
         date = dt.date.fromtimestamp(full.stat().st_mtime).isoformat()
-        banner(nb, f"Executed in full mode by `make figures` on {date}.")
-        nbformat.write(nb, cache / path.name)
-        return cache / path.name, "full (make figures)", time.perf_counter() - t0
-    key = {"notebook": file_sha256(path), "wag": digest, "mode": "quick"}
-    hit = cached(path, cache, key)
-    if hit is not None:
-        return hit, "quick (cached)", time.perf_counter() - t0
-    execute_quick(path, cache / path.name, runs)
-    (cache / (path.name + ".key.json")).write_text(json.dumps(key))
-    return cache / path.name, "quick (executed)", time.perf_counter() - t0
+        return full, f"Executed in full mode by `make figures` on {date}.", "full (make figures)"
+    return quick_copy(path, cache, runs, digest)
 
 
 def notebook_title(path: Path) -> str:
@@ -573,6 +567,8 @@ def stage_notebooks(staging: Path, mode: str, build: Path) -> list[tuple[str, st
     """Executed copies of the notebooks of ``NOTEBOOKS`` in ``staging/notebooks/``; returns the
     navigation entries ``(title, page)``. ``mode`` skip: the notebooks as committed, without
     outputs (a quick draft)."""
+    import nbformat
+
     from wag.figures.notebooks import notebook_paths
 
     cache, runs = build / "docs-notebooks", build / "docs-notebook-runs"
@@ -581,9 +577,11 @@ def stage_notebooks(staging: Path, mode: str, build: Path) -> list[tuple[str, st
     (staging / "notebooks").mkdir(parents=True, exist_ok=True)
     for path in notebook_paths(ROOT):
         print(f"  notebook {path.name}: ", end="", flush=True)
-        copy, how, took = stage_notebook(path, mode, cache, runs, digest)
-        shutil.copy2(copy, staging / "notebooks" / path.name)
-        print(f"{how} in {took:.1f} s", flush=True)
+        t0 = time.perf_counter()
+        copy, text, how = stage_notebook(path, mode, cache, runs, digest)
+        nb = banner(nbformat.read(copy, as_version=4), text)
+        nbformat.write(nb, staging / "notebooks" / path.name)
+        print(f"{how} in {time.perf_counter() - t0:.1f} s", flush=True)
         entries.append((notebook_title(path), f"notebooks/{path.name}"))
     return entries
 

@@ -94,10 +94,6 @@ def test_nav_names_existing_pages_and_every_page() -> None:
     config = site.read_config()
     pages = [p for p in site.nav_pages(config["nav"]) if not p.startswith("notebooks/")]
     assert len(pages) == len(set(pages))
-    missing = [p for p in pages if p not in GENERATED and not (DOCS / p).is_file()]
-    # other pages are written alongside this test; a page named but absent fails the build
-    if missing:
-        pytest.xfail(f"pages named in docs/mkdocs.yml but not in docs/ yet: {missing}")
     written = {
         p.relative_to(DOCS).as_posix()
         for p in DOCS.rglob("*.md")
@@ -106,7 +102,9 @@ def test_nav_names_existing_pages_and_every_page() -> None:
     assert written <= set(pages), f"pages not in the navigation: {sorted(written - set(pages))}"
     assert not [p for p in pages if TABLES.match(Path(p).name)]
     notebooks = [p for p in site.nav_pages(config["nav"]) if p.startswith("notebooks/")]
-    assert {Path(p).name for p in notebooks} <= set(NOTEBOOKS) | {"00_how_wag_works.ipynb"}
+    assert {Path(p).name for p in notebooks} == set(NOTEBOOKS)
+    missing = [p for p in pages if p not in GENERATED and not (DOCS / p).is_file()]
+    assert not missing, f"pages named in docs/mkdocs.yml but not in docs/: {missing}"
 
 
 def test_api_page_documents_each_module_where_its_classes_live() -> None:
