@@ -191,6 +191,10 @@ def publish(result: dict, quick: bool) -> None:
             "from a cache; each logged run encodes its map, as a fresh process does.",
             repeats=f"{report.medians(result['repeats'], 'runs')} each way, interleaved.",
             quick=quick,
+            notes=[
+                "Within both budgets: "
+                + ("yes." if result["ok"] else "no (the script exits with status 1).")
+            ],
         )
     )
 
