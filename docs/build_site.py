@@ -551,16 +551,21 @@ def stage_notebook(path: Path, mode: str, cache: Path, runs: Path, digest: str) 
 
 
 def notebook_title(path: Path) -> str:
-    """The notebook's first Markdown heading, for the navigation."""
+    """A short title for the navigation: the number and the notebook's first Markdown heading
+    up to its first colon or bracket (``03 Chicago``)."""
     import nbformat
 
     nb = nbformat.read(path, as_version=4)
-    for cell in nb.cells:
-        if cell.cell_type == "markdown":
-            for line in cell.source.splitlines():
-                if line.startswith("#"):
-                    return line.lstrip("#").strip()
-    return path.stem
+    headings = [
+        line.lstrip("#").strip()
+        for cell in nb.cells
+        if cell.cell_type == "markdown"
+        for line in cell.source.splitlines()
+        if line.startswith("#")
+    ]
+    title = re.split(r":| \(", headings[0])[0].strip() if headings else path.stem
+    number = path.name.split("_")[0]
+    return f"{number} {title}" if number.isdigit() else title
 
 
 def stage_notebooks(staging: Path, mode: str, build: Path) -> list[tuple[str, str]]:

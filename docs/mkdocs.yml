@@ -124,8 +124,8 @@ validation:
     unrecognized_links: warn
     anchors: warn
 
-# The Notebooks section is filled from wag.figures.notebooks.NOTEBOOKS by build_site.py (titles
-# from each notebook's first heading); the list below is what it holds when this was written.
+# The Notebooks section is filled from wag.figures.notebooks.NOTEBOOKS by build_site.py (titles:
+# the number and the first heading up to its colon); the list below is NOTEBOOKS when written.
 nav:
   - Home: index.md
   - Getting started: getting-started.md

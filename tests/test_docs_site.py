@@ -151,3 +151,33 @@ def test_strict_build_fails_on_a_broken_link_and_names_it(tmp_path) -> None:
     config = site.load_config(staging, tmp_path / "site2", None, strict=True, **small)
     assert site.mkdocs_build(config) == []
     assert (tmp_path / "site2" / "other.html").is_file()
+
+
+def test_an_executed_notebook_is_reused_until_the_notebook_or_wag_changes(
+    tmp_path, monkeypatch
+) -> None:
+    import nbformat
+
+    notebook = tmp_path / "07_a_look.ipynb"
+    cell = nbformat.v4.new_markdown_cell("# A look: at something (quick)\n\ntext")
+    nbformat.write(nbformat.v4.new_notebook(cells=[cell]), notebook)
+    ran = []
+
+    def execute(path, out, runs):
+        ran.append(path.name)
+        out.write_text(path.read_text())
+        return 0.0
+
+    monkeypatch.setattr(site, "execute_quick", execute)
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    first = site.quick_copy(notebook, cache, tmp_path / "runs", "digest-1")
+    again = site.quick_copy(notebook, cache, tmp_path / "runs", "digest-1")
+    assert (first[2], again[2]) == ("quick (executed)", "quick (cached)") and len(ran) == 1
+    assert "Executed in quick mode" in again[1] and "../results/index.html" in again[1]
+    site.quick_copy(notebook, cache, tmp_path / "runs", "digest-2")  # wag changed
+    notebook.write_text(notebook.read_text().replace("text", "other text"))
+    site.quick_copy(notebook, cache, tmp_path / "runs", "digest-2")  # the notebook changed
+    assert len(ran) == 3
+    assert site.notebook_title(notebook) == "07 A look"
+    assert site.stage_notebook(notebook, "skip", cache, tmp_path, "d")[2] == "not executed"
