@@ -54,7 +54,7 @@ plugins:
           options:
             extensions:
               # the docstrings' :func:`...` and :class:`...` roles become links to their entries
-              - !relative $config_dir/build_site.py:ReSTRoles
+              - !relative $config_dir/reference/reference_pages.py:ReSTRoles
             docstring_style: sphinx  # prose with reST roles (:func:, ``code``); no warning
             show_source: false
             members_order: source

@@ -1,6 +1,7 @@
-"""The documentation site (docs/build_site.py, docs/mkdocs.yml): the generated reference pages
-name every command, option and setting; the navigation names pages that exist and every page
-that exists; a strict build fails on a broken link and names it."""
+"""The documentation site (docs/build_site.py, docs/reference/reference_pages.py,
+docs/mkdocs.yml): the generated reference pages name every command, option and setting; the
+navigation names pages that exist and every page that exists; a strict build fails on a broken
+link and names it; an executed notebook is reused while nothing changed."""
 
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ def _site():
 
 
 site = _site()
+pages = site.pages  # docs/reference/reference_pages.py
 
 
 def _parsers(parser: argparse.ArgumentParser, path: tuple[str, ...] = ("wag",)):
@@ -42,7 +44,7 @@ def _parsers(parser: argparse.ArgumentParser, path: tuple[str, ...] = ("wag",)):
 def test_cli_page_names_every_command_and_every_option() -> None:
     from wag.cli import COMMANDS, build_parser
 
-    page = site.cli_markdown()
+    page = pages.cli_markdown()
     headings = re.findall(r"^#+ `([^`]+)` \{#([a-z0-9-]+)\}$", page, flags=re.M)
     names = [name for name, _ in headings]
     assert {f"wag {c}" for c in COMMANDS} <= set(names)
@@ -61,12 +63,12 @@ def test_cli_page_names_every_command_and_every_option() -> None:
 
 
 def test_cli_page_gives_defaults_and_escapes_markdown() -> None:
-    page = site.cli_markdown()
+    page = pages.cli_markdown()
     run = page[page.index("{#wag-run}") :]
     run = run[: run.index("{#wag-table}")]
     assert re.search(r"\| `--seeds SEEDS` \| `0` \|", run)
     assert "&lt;system&gt;" in run  # a help's <placeholder> is text, not an HTML tag
-    assert site.md_text("a_b *c* `x_y|z`") == r"a\_b \*c\* `x_y&#124;z`"
+    assert pages.md_text("a_b *c* `x_y|z`") == r"a\_b \*c\* `x_y&#124;z`"
 
 
 def test_config_page_has_a_row_for_every_key_with_its_default() -> None:
@@ -74,12 +76,12 @@ def test_config_page_has_a_row_for_every_key_with_its_default() -> None:
     from wag.nn import train
     from wag.system import presets
 
-    page = site.config_markdown()
+    page = pages.config_markdown()
     rows = {m.group(1): m.group(2) for m in re.finditer(r"^\| `([^`]+)` \| ([^|]*) \|", page, re.M)}
     for key, default, _, _ in presets.reference():
         assert key in rows, key
         if default is not MISSING:
-            assert rows[key].strip() == site.md_code(default), key
+            assert rows[key].strip() == pages.md_code(default), key
     for key, _, _, _ in train.TRAIN_SCHEMA.reference(train.DEFAULTS):
         assert f"`{key}`" in page, key
     for name in [*presets.EXPERIMENTS, *presets.SYSTEMS, *train.PRESETS]:
@@ -108,7 +110,7 @@ def test_nav_names_existing_pages_and_every_page() -> None:
 
 
 def test_api_page_documents_each_module_where_its_classes_live() -> None:
-    page = site.api_markdown()
+    page = pages.api_markdown()
     blocks = re.findall(r"^::: (\S+)$", page, flags=re.M)
     for dotted in (
         "wag.filter.measurement",
@@ -124,7 +126,7 @@ def test_api_page_documents_each_module_where_its_classes_live() -> None:
 
 
 def test_rest_roles_become_optional_cross_references() -> None:
-    text = site.rest_roles_to_autorefs(
+    text = pages.rest_roles_to_autorefs(
         "see :func:`make_config` and :class:`~wag.geo.TileGrid`",
         "wag.system.presets.reference",
         "wag.system.presets",
