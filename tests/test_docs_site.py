@@ -183,3 +183,25 @@ def test_an_executed_notebook_is_reused_until_the_notebook_or_wag_changes(
     assert len(ran) == 3
     assert site.notebook_title(notebook) == "07 A look"
     assert site.stage_notebook(notebook, "skip", cache, tmp_path, "d")[2] == "not executed"
+
+
+def test_make_figures_full_copies_are_taken_only_when_full_and_newer(tmp_path) -> None:
+    import os
+
+    import nbformat
+
+    from wag.figures.notebooks import inject_parameters
+
+    notebook, reports = tmp_path / "03_x.ipynb", tmp_path / "reports"
+    reports.mkdir()
+    params = nbformat.v4.new_code_cell("QUICK = False", metadata={"tags": ["parameters"]})
+    nb = nbformat.v4.new_notebook(cells=[params])
+    nbformat.write(nb, notebook)
+    assert site.full_copy(notebook, reports) is None  # make figures has not run
+    nbformat.write(inject_parameters(nb, {"QUICK": True}), reports / notebook.name)
+    assert site.full_copy(notebook, reports) is None  # a quick-mode copy
+    nbformat.write(inject_parameters(nb, {"QUICK": False}), reports / notebook.name)
+    assert site.full_copy(notebook, reports) == reports / notebook.name
+    later = notebook.stat().st_mtime + 10
+    os.utime(notebook, (later, later))  # the notebook changed after make figures
+    assert site.full_copy(notebook, reports) is None
