@@ -30,9 +30,11 @@ $(DOCS): $(STAMP)
 	touch $(DOCS)
 
 ## make lint: `ruff check` (line length 100, E501 on) and `ruff format --check` (nothing rewritten)
+## of wag, the tests, the benchmarks and the site's scripts (docs/*.py, docs/reference/*.py)
+DOCS_PY := $(wildcard docs/*.py docs/reference/*.py)
 lint: $(STAMP)
-	$(BIN)/ruff check wag tests $(wildcard benchmarks)
-	$(BIN)/ruff format --check wag tests $(wildcard benchmarks)
+	$(BIN)/ruff check wag tests $(wildcard benchmarks) $(DOCS_PY)
+	$(BIN)/ruff format --check wag tests $(wildcard benchmarks) $(DOCS_PY)
 
 ## make test: install with the test extras (and Ray and FAISS), run ruff and the whole pytest suite
 ## (the README's test command)
