@@ -209,7 +209,10 @@ class Section:
 
     def measured_line(self) -> str:
         if not self.timed:
-            return "Nothing in this section was timed by the benchmark itself."
+            return (
+                "Measured by hand, not by this build: the numbers are kept in the benchmark "
+                "script and copied here."
+            )
         busy = ""
         if self.other_cores is not None:
             busy = (
