@@ -221,10 +221,14 @@ class Section:
             )
         return f"Measured on {self.date} on {self.machine}, in {took(self.seconds)}{busy}."
 
-    def markdown(self) -> str:
+    def markdown(self, alone: bool = False) -> str:
+        """The section; ``alone``: published by the benchmark on its own, after the last
+        ``make benchmark`` (the section says so)."""
         title = (self.title or TITLES[self.key]) + (" (quick run)" if self.quick else "")
         lines = [f"<!-- section:{self.key} -->", f"## {title} {{ #{self.key} }}", ""]
         lines.append(self.measured_line())
+        if alone:
+            lines[-1] += " Refreshed on its own, after the page's last `make benchmark`."
         facts = [x for x in (self.state, self.repeats) if x]
         if facts:
             lines += ["", " ".join(facts)]
@@ -310,14 +314,13 @@ def publish(section: Section, path: Path | None = None) -> Path | None:
     Returns the file written."""
     if os.environ.get("WAG_BENCH_REPORT", "1") == "0":
         return None
-    text = section.markdown()
     frag = os.environ.get("WAG_BENCH_FRAGMENTS")
     if frag and path is None:
         out = Path(frag) / f"{section.key}.md"
-        write_atomic(out, text)
+        write_atomic(out, section.markdown())
     else:
         out = path or PAGE
-        merge(out, {section.key: text})
+        merge(out, {section.key: section.markdown(alone=True)})
     print(f"wrote the {section.key!r} section of {out}")
     return out
 

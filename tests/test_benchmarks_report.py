@@ -66,6 +66,7 @@ def test_a_bench_run_alone_replaces_its_section_and_keeps_the_others(bench, tmp_
     assert text.startswith("# Benchmarks\n\n<!-- benchmarks:header -->")
     assert "| step | 7.5 |" in text and "| step | 2 |" not in text
     assert "| step | 1 |" in text  # world kept
+    assert text.count("Refreshed on its own, after the page's last `make benchmark`.") == 2
     assert text.index("section:filter") < text.index("section:world")  # the page's order
     assert first.split("<!-- section:")[0] == text.split("<!-- section:")[0]  # header kept
     assert sorted(p.name for p in tmp_path.iterdir()) == ["benchmarks.md"]  # no temp file left
