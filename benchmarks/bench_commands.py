@@ -1,6 +1,6 @@
 """How long the common commands take: a table measured by hand, and the demo timed here.
 
-    .venv/bin/python benchmarks/bench_commands.py             # times `wag demo` (about 1-2 min)
+    .venv/bin/python benchmarks/bench_commands.py             # times `wag demo` (2-3 min)
     .venv/bin/python benchmarks/bench_commands.py --no-demo   # the hand-measured table only
 
 Most commands take minutes to an hour, so their times were measured by hand and are kept in
