@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import html
 import json
+import os
 import re
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -92,6 +93,8 @@ def _option_default(action: argparse.Action) -> str:
     default = action.default
     if action.nargs == 0 or default is None or default == argparse.SUPPRESS or default is False:
         return ""
+    if isinstance(default, list | tuple):  # as it is typed: --system wag
+        return md_code(" ".join(map(str, default))) if default else ""
     return md_code(str(default))
 
 
@@ -118,12 +121,19 @@ def subcommands(parser: argparse.ArgumentParser) -> dict[str, str]:
     return {}
 
 
+def usage(parser: argparse.ArgumentParser) -> str:
+    """The parser's usage without ``usage: `` and with its continuation lines dedented to match."""
+    first, *rest = parser.format_usage().strip().splitlines()
+    pad = " " * len("usage: ")
+    return "\n".join([first.removeprefix("usage: "), *(r.removeprefix(pad) for r in rest)])
+
+
 def command_section(path: tuple[str, ...], parser: argparse.ArgumentParser) -> list[str]:
     """One command's section: heading, usage, description, sub-commands, options."""
     level = "#" * (2 if len(path) <= 2 else 3)  # wag and its commands, then sub-commands
     name = " ".join(path)
     lines = [f"{level} `{name}` {{#{anchor(*path)}}}", ""]
-    lines += ["```text", parser.format_usage().strip().removeprefix("usage: "), "```", ""]
+    lines += ["```text", usage(parser), "```", ""]
     if parser.description:
         lines += [md_text(" ".join(parser.description.split())), ""]
     subs = subcommands(parser)
@@ -149,8 +159,16 @@ def cli_markdown() -> str:
         "parsers when this site was built (`wag COMMAND --help` prints the same).",
         "",
     ]
-    for path, parser in walk_parsers(build_parser()):
-        lines += command_section(path, parser)
+    previous = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "90"  # argparse wraps the usage to the terminal: the same page anywhere
+    try:
+        for path, parser in walk_parsers(build_parser()):
+            lines += command_section(path, parser)
+    finally:
+        if previous is None:
+            os.environ.pop("COLUMNS")
+        else:
+            os.environ["COLUMNS"] = previous
     return "\n".join(lines)
 
 
