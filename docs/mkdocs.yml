@@ -77,6 +77,8 @@ plugins:
       show_input: true
       theme: light
       ignore_h1_titles: true
+      remove_tag_config:  # a cell tagged hide-input shows its output only (exercise checks)
+        remove_input_tags: [hide-input]
       cache_dir: build/mkdocs-jupyter  # relative to the working folder: build_site.py runs in the root
 
 markdown_extensions:
