@@ -93,13 +93,14 @@ bench-world: $(STAMP)
 	$(BIN)/python benchmarks/bench_world.py
 
 ## make galleries: the reference world galleries docs/gallery_<preset>.png (Singapore, Chicago and the
-## three training styles manhattan, seattle, sanfrancisco)
+## three training styles manhattan, seattle, sanfrancisco), then their checksums in the manifest lock
 galleries: $(STAMP)
 	$(BIN)/wag world gallery singapore -o docs/gallery_singapore.png
 	$(BIN)/wag world gallery chicago -o docs/gallery_chicago.png
 	$(BIN)/wag world gallery manhattan -o docs/gallery_manhattan.png
 	$(BIN)/wag world gallery seattle -o docs/gallery_seattle.png
 	$(BIN)/wag world gallery sanfrancisco -o docs/gallery_sanfrancisco.png
+	$(BIN)/wag data lock reference-galleries
 
 ## make figures: every figure and table of the paper in full mode (figures and tables in reports/,
 ## executed notebooks in reports/notebooks/); finished runs under runs/ are reused, missing ones are made
@@ -155,9 +156,10 @@ fine-checkpoint: $(STAMP)
 	$(BIN)/python -m wag.nn.manifest_entries --only multi-triplet
 
 ## make table-styles: VIGOR's same-area and cross-area table of the shipped networks on every
-## style and Singapore (docs/vigor_protocols.md; about 6 minutes)
+## style and Singapore (docs/vigor_protocols.md, its checksum in the manifest lock; about 6 minutes)
 table-styles: $(STAMP)
 	$(BIN)/wag eval-styles baseline trinomial multi-baseline multi-trinomial cross-baseline cross-trinomial --json $(CKPT_RUNS)/styles.json --markdown docs/vigor_protocols.md
+	$(BIN)/wag data lock reference-styles
 
 clean:
 	rm -rf $(VENV) build site *.egg-info .pytest_cache .ruff_cache

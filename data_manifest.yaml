@@ -313,7 +313,7 @@ entries:
     layout: "docs/gallery_<preset>.png"
     root: repo
     required: true
-    command: make galleries  # then: wag data lock reference-galleries
+    command: make galleries  # it re-records their checksums (wag data lock reference-galleries)
     used_by: [README.md, docs/synthetic-world.md]
 
   # Chicago's networks (make checkpoints: about 70 minutes on 2 shared cores).
@@ -417,7 +417,7 @@ entries:
     layout: "docs/vigor_protocols.md (Markdown table)"
     root: repo
     required: true
-    command: make table-styles  # then: wag data lock reference-styles
+    command: make table-styles  # it re-records its checksum (wag data lock reference-styles)
     used_by: [README.md, docs/results/vigor-protocols.md, notebooks/04_singapore.ipynb]
 
   # The multi-style networks (make checkpoints STYLES=... NAME=...): the four-style pair serves

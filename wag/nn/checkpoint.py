@@ -120,7 +120,8 @@ def read_checkpoint(path_or_name: str | Path, *, verify_manifest: bool = True) -
         if expected is not None and expected != file_sha:
             raise CheckpointError(
                 f"checkpoint {path} has sha256 {file_sha} "
-                f"but data_manifest.yaml records {expected}; "
+                "but the data manifest's lock (wag/data/manifest.lock.yaml) records "
+                f"{expected}; "
                 "the file is corrupted or stale: "
                 f"restore it with `git checkout -- {path.name}` or {hint}"
             )

@@ -1,4 +1,5 @@
-"""Checksummed samples of the worlds (``data_manifest.yaml`` ``digest`` items).
+"""Checksummed samples of the worlds (the ``digest`` items of the data manifest's lock,
+``wag/data/manifest.lock.yaml``).
 
 Each function renders a fixed sample of the world at seed 0: a few grid tiles at 64 px and
 panoramas from two ground captures, and returns the generator version followed by the raw
@@ -7,7 +8,8 @@ pixels. The capture settings are pinned here (:data:`PINNED`), so tuning the def
 the generator itself moves them. ``wag data verify world-chicago world-singapore
 world-manhattan ...`` recomputes them, so an accidental change of the generator (or of a
 library it leans on) is caught. Bump
-:data:`wag.world.config.GENERATOR_VERSION` and refresh the manifest when a change is meant.
+:data:`wag.world.config.GENERATOR_VERSION` and re-record the digests with
+``wag data lock world-<preset>`` when a change is meant.
 """
 
 from __future__ import annotations
