@@ -11,25 +11,33 @@ The headline block is what ``wag figures --publish docs`` writes too
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 from wag.figures.headline import block, refresh_readme, replace_block
 from wag.io import atomic_path
+from wag.paths import data_root
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def demo_transcript() -> str:
-    """What `wag demo` prints on stdout here, as a fenced text block."""
-    out = subprocess.run(
-        [sys.executable, "-m", "wag", "demo"],
-        cwd=ROOT,
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
+    """What `wag demo` prints on stdout as a user first sees it, as a fenced text block: run in an
+    empty folder of its own (so its table holds the demo's runs only, not this checkout's
+    runs/), with this checkout's data root and its caches (warm once any demo has run here)."""
+    env = {**os.environ, "WAG_DATA": str(data_root().resolve())}
+    with tempfile.TemporaryDirectory(prefix="wag-demo-") as tmp:
+        out = subprocess.run(
+            [sys.executable, "-m", "wag", "demo", "--quiet"],
+            cwd=tmp,
+            env=env,
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
     lines = [ln.rstrip() for ln in out.strip("\n").splitlines()]
     return "```text\n" + "\n".join(lines) + "\n```\n"
 
