@@ -764,32 +764,32 @@ entries:
   reference-figures:
     files:
     - {path: docs/fig_bam.png, sha256: a1683d2137c9be79d30fe89bf8d609fcc060a297626d41f8d23db1a0343d42d9, size: 293139}
-    - {path: docs/fig_base_meas_model.png, sha256: ede1bef19bd7e91bd8d63e8901d5147334ca8c3135aaa6ac25f6be13b4b7edcb, size: 17624}
+    - {path: docs/fig_base_meas_model.png, sha256: 32643467190acdbdb4852ace87e5696ad483f512d8020322f5abe60a5442e948, size: 17621}
     - {path: docs/fig_computation.png, sha256: 86a8990e9a54454126a884835b0dfdd42a0c093d6b32debfa24aa593e3fe2c3d, size: 46186}
     - {path: docs/fig_err_conv.png, sha256: ee2c0b467c21267856b3b71d2b763734e305c4293d05a3b4a4d3d3d76fd3f23c, size: 33582}
     - {path: docs/fig_err_paths.png, sha256: 6a65101b988df5e5a4d61e1e8aca41b8a347b886bc0e24060b2d50318361bdc8, size: 76658}
     - {path: docs/fig_exp_pf.png, sha256: 624aca1cfeceabe88b71d74dcfc194cb7adb2822245e827058208af4ae558325, size: 209848}
     - {path: docs/fig_frontier.png, sha256: 42f9001d4e66648a5993810ffaabf2393e9da50d3e0a081798704a5ecc05a89b, size: 35091}
-    - {path: docs/fig_meas_goodness_of_fit.png, sha256: 47230985efcec0f4d1102c6003f1499fc5bb5689f444ec25ab2a77604c2e10bd, size: 26111}
+    - {path: docs/fig_meas_goodness_of_fit.png, sha256: 76203e0e402db8b7945af839359cc7ae297724bd6727cca76c95108ec76a08ce, size: 26107}
     - {path: docs/fig_mse_conv.png, sha256: ec033ec17ef40b5851f73bd2e8de00e20a8095614849229ec76ce87a6a1e1ed2, size: 27982}
-    - {path: docs/fig_offsets.png, sha256: 02633c101f153c11cc5b1d0bb30984abe6a3686533cfb47af072f5731040eb7c, size: 50107}
-    - {path: docs/fig_our_meas_model.png, sha256: df1f2e8273ec5cd2b1a180826fd78eb87ba206f4004034eaa45d9de1ae4ea4e1, size: 14306}
+    - {path: docs/fig_offsets.png, sha256: 6b50082e020e34d7691fd53021958ca19552d9d15e1e2aadd03f9b939b6afe4d, size: 50107}
+    - {path: docs/fig_our_meas_model.png, sha256: ca44c25161d9413fb89c8a4c9e7c5ecf7ce718172697a54bca62da2e4c61d9f8, size: 14309}
     - {path: docs/fig_path.png, sha256: f95b19e9764ed707d986698f480e4687568f9cb6abc88abd92175d722d8cf077, size: 168310}
     - {path: docs/fig_pf_grid.png, sha256: cdce526c823c4c92019195699ceeb31f0041930f64df8bb75256d9a7cd87057d, size: 65301}
     - {path: docs/fig_retrieval_trinomial.png, sha256: 9313302c768f72d169c997e45b435ac35eaf273e5537103702dfa5d56a91327a, size: 277914}
     - {path: docs/fig_scale.png, sha256: e670fe4f9977e8139f43d170e25f51e1f576ccdf0d62e743ddc1e401ee96b627, size: 34590}
-    - {path: docs/fig_sensitivity.png, sha256: c258efeb24b1b5397dd2d991261c4e474520be42334201ac082b50a5f0d5e6bd, size: 32719}
+    - {path: docs/fig_sensitivity.png, sha256: 0de161bb0dd34e0dc2d3bd8e68320432ec4ea59d6a099173576a9c76118b288f, size: 31873}
     - {path: docs/fig_sing_path.png, sha256: 9eb9ebeff9f05e2435070606654144c8cc359c394962c280205b5aae0bc13343, size: 189059}
     - {path: docs/fig_storage.png, sha256: 366448c128b6c862144d75e6e0a0c4934e098c2bbb5bf9d95a1a5728b2531236, size: 25283}
     - {path: docs/fig_vig_conv.png, sha256: 1186cec35ae7d5b69542de9d8287808e62156a00304326fce3cbada5d1c1d7ae, size: 33148}
     - {path: docs/table_compute.md, sha256: d552d470834fbf672ef9c75c25154ee25678515afa0944ff7e185bceb4c1091e, size: 930}
     - {path: docs/table_frontier.md, sha256: 6c95bd833b62b0af7a9164d7a9e53a424acedf08ddb5941abc45c7b5e47511fb, size: 2165}
-    - {path: docs/table_ivf.md, sha256: 32d9249c687ac03d708f2a71eb75b15d42aee73327c5139625c2727dd80bcc97, size: 384}
+    - {path: docs/table_ivf.md, sha256: 65dc355fb6945a4bed4cf941470ebd96f94727beacf826f600516e7126416339, size: 384}
     - {path: docs/table_measurement_fit.md, sha256: a6d54fa2e5575c521d21f183ab829a48002d7adce5e355a4083af34c99ec6b1b, size: 813}
-    - {path: docs/table_offsets.md, sha256: 0d072253a4516d87c7cb024bfcd6f25942e356a6b0da8c1f777261f7e95968ca, size: 870}
+    - {path: docs/table_offsets.md, sha256: e2d4274bc47cfa574f384fc2e88cf7500c1b58ee3a422d8ec43f0f8a88a08cf4, size: 869}
     - {path: docs/table_pf_grid.md, sha256: 2a3c1d3af9ff5ff33fbb5f31d0938201c58fb9911c735eea909ed52edada362e, size: 710}
     - {path: docs/table_retrieval.md, sha256: 90db343f36f865d826c2ef1a6ebef5c1d526d00cf99361a9ff362dccded18f5b, size: 1259}
     - {path: docs/table_scale.md, sha256: e9babb20e16669b41233cb3929da99e3814f9f3172e3607c888de836322756b8, size: 1580}
-    - {path: docs/table_sensitivity.md, sha256: 4b3f21205e41a9d0fd0035801006acfc48e5cf9c7d815a0294bf7b1fc8e1fc8b, size: 1729}
+    - {path: docs/table_sensitivity.md, sha256: 44bcaf511722740f77b65175970c86e32c80e57c1a5ef455cda5fb736577e0dd, size: 1724}
     - {path: docs/table_sing_acc.md, sha256: ff5861eed295aa061da984a59e2505bb3db44e0157b7a05bf42ea6922d467430, size: 824}
     - {path: docs/table_summary_results.md, sha256: 650348d37fcf88688db486eea52237489559f1c1b9eeb421de3330fc834ee21e, size: 1969}
