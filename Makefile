@@ -81,6 +81,8 @@ docs: $(DOCS)
 demo: $(STAMP)
 	$(BIN)/wag demo
 
+## make benchmark: every benchmark; writes docs/benchmarks.md (about 20 minutes on 2 cores;
+## `benchmarks/run_all.py --quick` for the quick forms, `benchmarks/bench_X.py` refreshes one section)
 benchmark: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
