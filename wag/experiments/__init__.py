@@ -30,6 +30,7 @@ _EXPORTS = {
     "RunData": "wag.experiments.results",
     "load_run": "wag.experiments.results",
     "load_steps": "wag.experiments.results",
+    "initial_distribution": "wag.experiments.runner",
     "run_experiment": "wag.experiments.runner",
     "run_many": "wag.experiments.runner",
     "run_paths": "wag.experiments.runfiles",
@@ -50,7 +51,7 @@ if TYPE_CHECKING:  # what static tools see
     from wag.experiments.loop import RunInputs, track_route
     from wag.experiments.results import RunData, load_run, load_steps
     from wag.experiments.runfiles import run_paths
-    from wag.experiments.runner import run_experiment, run_many
+    from wag.experiments.runner import initial_distribution, run_experiment, run_many
     from wag.experiments.table import aggregate, format_results, load_summaries, results_text
     from wag.filter.steps import STEP_COLUMNS, run_metrics
     from wag.system.presets import (
