@@ -254,13 +254,38 @@ def build_singapore(out_dir: Path, quick: bool, runs_dir: Path, train: bool = Tr
     return paths
 
 
-#: Builders in notebook order.
+def build_global(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -> list[Path]:
+    """Table global: the Chicago paths from no initial guess (a uniform prior over the map), WAG
+    and the baseline with the particle filter and the exact grid filter."""
+    from wag.experiments.table import aggregate
+    from wag.figures.tables import global_frame
+    from wag.studies import global_localisation
+    from wag.studies.runs import QUICK_OVERRIDES
+    from wag.system.presets import DEFAULTS
+
+    res = global_localisation.run({"quick": quick, "runs_dir": runs_dir, "progress": not quick})
+    particles = (QUICK_OVERRIDES if quick else DEFAULTS)["n_particles"]
+    return write_table(
+        global_frame(aggregate(res.data)),
+        out_dir,
+        "global",
+        note=f"Global localisation ({res.note}): the Chicago paths from a uniform prior over the "
+        f"whole map, no initial guess; {particles:,} particles or the grid filter's 15 m cells. "
+        "Cells: median [min-max] over the runs; converged: runs whose RMS particle distance to "
+        "the truth stays within one tile (60 m) from some step on, the convergence step the "
+        "first such step; '-' = half the runs or more did not converge. The paper has no global "
+        "runs (it starts from a prior).",
+    )
+
+
+#: Builders in notebook order (then the studies beyond the paper).
 GROUPS: dict[str, Builder] = {
     "loss": build_loss,
     "measurement": build_measurement,
     "chicago": build_chicago,
     "singapore": build_singapore,
     "compute": build_compute,
+    "global": build_global,
 }
 
 
@@ -298,6 +323,7 @@ REFERENCE_TABLES = (
     "offsets",
     "frontier",
     "ivf",
+    "global",
 )
 
 

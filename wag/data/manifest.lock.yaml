@@ -784,6 +784,7 @@ entries:
     - {path: docs/fig_vig_conv.png, sha256: 1186cec35ae7d5b69542de9d8287808e62156a00304326fce3cbada5d1c1d7ae, size: 33148}
     - {path: docs/table_compute.md, sha256: d552d470834fbf672ef9c75c25154ee25678515afa0944ff7e185bceb4c1091e, size: 930}
     - {path: docs/table_frontier.md, sha256: 6c95bd833b62b0af7a9164d7a9e53a424acedf08ddb5941abc45c7b5e47511fb, size: 2165}
+    - {path: docs/table_global.md, sha256: 44164006eaaafd44600f1517476ac3ffcb4a3e386ff20afb4a1b84e6258a7c89, size: 1713}
     - {path: docs/table_ivf.md, sha256: 65dc355fb6945a4bed4cf941470ebd96f94727beacf826f600516e7126416339, size: 384}
     - {path: docs/table_measurement_fit.md, sha256: a6d54fa2e5575c521d21f183ab829a48002d7adce5e355a4083af34c99ec6b1b, size: 813}
     - {path: docs/table_offsets.md, sha256: e2d4274bc47cfa574f384fc2e88cf7500c1b58ee3a422d8ec43f0f8a88a08cf4, size: 869}

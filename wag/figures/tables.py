@@ -25,6 +25,8 @@ SYSTEM_NAMES = {
     "no-trinomial": "WAG without trinomial",
     "odometry": "Dead reckoning (odometry alone, the floor)",
     "wag-fine": "WAG + fine stage (coarse-to-fine, ours)",
+    "wag-grid": "WAG, grid filter",
+    "baseline-grid": "Baseline, grid filter",
 }
 
 
@@ -40,7 +42,9 @@ def _fmt_paper(v: float) -> str:
     return f"{float(v):g}"
 
 
-def _ours(row: pd.Series, metric: str) -> str:
+def _ours(row: pd.Series, metric: str, counts: bool = True) -> str:
+    """One cell: ``median [min-max]`` over the runs; a convergence step says ``(k/n converged)``
+    unless ``counts`` is false."""
     med, lo, hi = row[f"{metric}_median"], row[f"{metric}_min"], row[f"{metric}_max"]
     n = int(row["n_seeds"])
     if metric == "convergence_step":  # whole steps; a seed that never converged counts as +inf
@@ -54,7 +58,7 @@ def _ours(row: pd.Series, metric: str) -> str:
             if n == 1 or conv == 0
             else f"{step(med, '-')} [{step(lo, 'never')}-{step(hi, 'never')}]"
         )
-        return text + f" ({conv}/{n} converged)"
+        return text + (f" ({conv}/{n} converged)" if counts else "")
     finite = [abs(v) for v in (med, lo, hi) if v is not None and math.isfinite(v)]
     digits = 0 if finite and max(finite) >= 100 else 1  # one precision per cell
 
@@ -91,6 +95,33 @@ def summary_results_frame(
                 row[f"{exp} ours"] = _ours(hit.iloc[0], metric) if len(hit) else "not run"
                 row[f"{exp} paper"] = _paper(exp, system, metric)
             rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def global_frame(
+    agg: pd.DataFrame,
+    experiments: tuple[str, ...] = ("chicago-c1-global", "chicago-c2-global", "chicago-c3-global"),
+    systems: tuple[str, ...] = ("wag", "baseline", "wag-grid", "baseline-grid"),
+) -> pd.DataFrame:
+    """Table global: one row per (path, system) of ``agg`` (:func:`aggregate`): the runs that
+    converged (``k/n``), then the average and final errors and the convergence step, each
+    ``median [min-max]`` over the runs as in Table summary_results. Pairs with no run are left
+    out; runs of one pair made with different settings are rows of their own, ``[1]``, ``[2]``."""
+    rows = []
+    for exp in experiments:
+        for system in systems:
+            hit = agg[(agg["experiment"] == exp) & (agg["system"] == system)]
+            for _, r in hit.iterrows():  # runs of other settings: rows of their own, numbered
+                variant = int(r.get("variant") or 0)
+                row = {
+                    "path": exp,
+                    "system": SYSTEM_NAMES.get(system, system)
+                    + (f" [{variant}]" if variant else ""),
+                    "converged": f"{int(r['n_converged'])}/{int(r['n_seeds'])}",
+                }
+                for metric in METRICS:
+                    row[METRIC_LABELS[metric]] = _ours(r, metric, counts=False)
+                rows.append(row)
     return pd.DataFrame(rows)
 
 

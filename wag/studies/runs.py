@@ -86,6 +86,7 @@ def ensure_runs(
     prepare: Callable | None = None,
     progress: bool = True,
     worlds: Iterable[int] = (0,),
+    rerun: bool = True,
 ) -> pd.DataFrame:
     """Make the missing runs (:func:`wag.experiments.runner.run_many`, which reuses finished
     ones) and return one summary row per run (``wag.experiments.table.load_summaries``).
@@ -98,7 +99,8 @@ def ensure_runs(
     ``prepare``).
 
     ``worlds``: the world seeds to run in (full mode; quick mode runs world 0 only); only the
-    first world's first seed of each configuration gets a Rerun recording.
+    first world's first seed of each configuration gets a Rerun recording (none when ``rerun``
+    is false).
     """
     from wag.experiments.runner import run_many
     from wag.experiments.table import load_summaries
@@ -122,7 +124,7 @@ def ensure_runs(
             runs_dir,
             over,
             # a Rerun recording for the first seed of the first world (the notebooks' viewer)
-            rerun="first" if k == 0 else False,
+            rerun="first" if k == 0 and rerun else False,
             progress=progress,
             log=None,
             prepare=prepare,
