@@ -18,8 +18,9 @@ network), :mod:`~wag.studies.losses` (the loss ablation), :mod:`~wag.studies.mea
 measurement models' validation pairs), :mod:`~wag.studies.sensitivity` (sigma and beta sweeps),
 :mod:`~wag.studies.offsets` (the similarity around the agent), :mod:`~wag.studies.chicago` and
 :mod:`~wag.studies.singapore` (the runs behind the paths' figures; the particle filter against
-the grid filter), :mod:`~wag.studies.compute` (similarity timings), :mod:`~wag.studies.scale`
-(maps up to a country), :mod:`~wag.studies.ivf` (an approximate ``max(s)``),
+the grid filter), :mod:`~wag.studies.global_localisation` (the paths from no initial guess),
+:mod:`~wag.studies.compute` (similarity timings), :mod:`~wag.studies.scale` (maps up to a
+country), :mod:`~wag.studies.ivf` (an approximate ``max(s)``),
 :mod:`~wag.studies.frontier` (accuracy against storage), :mod:`~wag.studies.diagnose` (the
 networks' measurements along the routes), :mod:`~wag.studies.vigor_protocols` (VIGOR's two
 protocols on the city styles).
