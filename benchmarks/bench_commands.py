@@ -28,11 +28,12 @@ HAND_MACHINE = "the development machine: AMD EPYC (AVX2, no AVX-512), 2 cores, 2
 #: (command, time, state); "quiet": nothing else ran, "shared": other jobs used the cores.
 BY_HAND: tuple[tuple[str, str, str], ...] = (
     ("`make install` (fresh venv)", "about 2.5 min", "first install"),
-    ("`make test` (703 tests, 8 skipped as root)", "8.2 min", "fresh clone, quiet"),
-    ("`make test`", "14.6 min", "a figures job sharing the cores"),
-    ("`make test-avx2`", "8.2 min", "quiet (13.8 min shared)"),
+    ("`make test` (763 tests, 8 skipped as root)", "9.1 min", "fresh clone, quiet"),
+    ("`make test`", "14 min", "a figures job sharing the cores"),
+    ("`make test-avx2`", "9.4 min", "fresh clone, quiet"),
     ("`make test-v2` (236 + 13 tests)", "2 min", "quiet"),
-    ("`bash .ci/run`", "20.7 min", "fresh clone, quiet (33.4 min shared)"),
+    ("`make docs` (notebooks in quick mode)", "2.5 min", "quiet; 17-41 s, notebooks cached"),
+    ("`bash .ci/run`", "25.5 min", "fresh clone, quiet, `make docs` included"),
     ("`make demo`", "2.8 min, install included", "fresh clone and data root, quiet"),
     ("`make demo`", "8.4 min", "fresh clone and data root, shared"),
     ("`make demo` again", "about 4 s", "runs and caches reused"),
