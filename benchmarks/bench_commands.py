@@ -202,15 +202,12 @@ def main(argv: list[str] | None = None) -> int:
     hand = report.table(
         ["command", "time", "state"], BY_HAND, f"Measured by hand on {HAND_MACHINE}:"
     )
-    report.publish(
-        report.Section(
-            key="commands",
-            command=report.command_line(),
-            tables=[*tables, hand],
-            state="Warm means the data root's caches (tile databases, panoramas) are filled.",
-            notes=list(HAND_NOTES),
-            timed=not args.no_demo,
-        )
+    report.publish_tables(
+        "commands",
+        [*tables, hand],
+        state="Warm means the data root's caches (tile databases, panoramas) are filled.",
+        notes=list(HAND_NOTES),
+        timed=not args.no_demo,
     )
     report.publish(cpu_paths_section())
     return 0

@@ -276,16 +276,13 @@ def publish(results: dict, args: argparse.Namespace) -> None:
                 f"Accuracy per storage dtype, `wag` system, seeds {args.seeds} (medians):",
             )
         )
-    report.publish(
-        report.Section(
-            key="experiments",
-            command=report.command_line(),
-            tables=tables,
-            state="Warm: tile and route embeddings from the cache (the first preparation "
-            "is timed apart).",
-            repeats=f"{report.medians(args.repeats, 'runs')} per dtype, interleaved round-robin; "
-            f"{args.threads} torch threads.",
-        )
+    report.publish_tables(
+        "experiments",
+        tables,
+        state="Warm: tile and route embeddings from the cache (the first preparation "
+        "is timed apart).",
+        repeats=f"{report.medians(args.repeats, 'runs')} per dtype, interleaved round-robin; "
+        f"{args.threads} torch threads.",
     )
 
 

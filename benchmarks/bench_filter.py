@@ -854,19 +854,16 @@ def publish(results: dict, args: argparse.Namespace, reps: int) -> None:
         tables.append(run_table(results["run"], args))
     tables += steps[1:]
     cpu = results["cpu"]
-    report.publish(
-        report.Section(
-            key="filter",
-            command=report.command_line(),
-            tables=tables,
-            state=f"Warm: the database in memory, {results['n_tiles']:,} tiles x "
-            f"D = {results['dim']}"
-            + ("; real cached embeddings." if args.embeddings else "; synthetic embeddings.")
-            + f" torch dispatches {cpu.get('torch_capability', '?')}.",
-            repeats=f"Medians of {reps} repetitions (steps: {2 * reps}; runs: "
-            f"{2 if args.quick else 3}), interleaved round-robin across the variants.",
-            quick=args.quick,
-        )
+    report.publish_tables(
+        "filter",
+        tables,
+        state=f"Warm: the database in memory, {results['n_tiles']:,} tiles x "
+        f"D = {results['dim']}"
+        + ("; real cached embeddings." if args.embeddings else "; synthetic embeddings.")
+        + f" torch dispatches {cpu.get('torch_capability', '?')}.",
+        repeats=f"{report.medians(reps, 'repetitions')} (steps: {2 * reps}; runs: "
+        f"{2 if args.quick else 3}), interleaved round-robin across the variants.",
+        quick=args.quick,
     )
 
 

@@ -207,29 +207,26 @@ def publish(med: dict[str, float], times: dict[str, list[float]], b: FineBench, 
     parts = sum(med[k] for k in ("render", "crops", "embed", "similarity"))
     rows.append(["render + crops + embed + similarity", 1e3 * parts, None])
     lat = b.lattice
-    report.publish(
-        report.Section(
-            key="fine",
-            command=report.command_line(),
-            tables=[
-                report.table(
-                    ["part", "median (ms)", "90 % quantile (ms)"],
-                    rows,
-                    f"Per step on route {args.route} of Chicago world 0: a lattice of {lat.side} x "
-                    f"{lat.side} crops {lat.step_m:g} m apart, network `{args.network}`. `stage` "
-                    "is `FineStage.measure` as the filter calls it (goal: at most 300 ms); "
-                    "`render_chunks`: the window from chunk orthophotos instead:",
-                )
-            ],
-            state="Cold for the world's chunk cache: every step renders a new window in a new "
-            "place, as along a route.",
-            repeats=f"Medians over {len(b.pts)} steps; {args.threads} torch threads.",
-            quick=args.steps < 40,
-            notes=[
-                f"The window from chunk orthophotos costs "
-                f"{med['render_chunks'] / med['render']:.0f} x the window renderer."
-            ],
-        )
+    report.publish_tables(
+        "fine",
+        [
+            report.table(
+                ["part", "median (ms)", "90 % quantile (ms)"],
+                rows,
+                f"Per step on route {args.route} of Chicago world 0: a lattice of {lat.side} x "
+                f"{lat.side} crops {lat.step_m:g} m apart, network `{args.network}`. `stage` "
+                "is `FineStage.measure` as the filter calls it (goal: at most 300 ms); "
+                "`render_chunks`: the window from chunk orthophotos instead:",
+            )
+        ],
+        state="Cold for the world's chunk cache: every step renders a new window in a new "
+        "place, as along a route.",
+        repeats=f"Medians over {len(b.pts)} steps; {args.threads} torch threads.",
+        quick=args.steps < 40,
+        notes=[
+            f"The window from chunk orthophotos costs "
+            f"{med['render_chunks'] / med['render']:.0f} x the window renderer."
+        ],
     )
 
 

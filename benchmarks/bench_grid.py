@@ -474,16 +474,13 @@ def publish(res: dict, args: argparse.Namespace, reps: int) -> None:
                 "5. The singapore experiment with the shipped WAG network, against 1.5 m cells:",
             )
         )
-    report.publish(
-        report.Section(
-            key="grid",
-            command=report.command_line(),
-            tables=tables,
-            state="Warm: a synthetic similarity per step, along a route of 250 m steps with "
-            "2 % odometry noise, from the paper's prior. Both filters are single-threaded.",
-            repeats=f"Medians of {reps} steps, interleaved round-robin across the filters.",
-            quick=args.quick,
-        )
+    report.publish_tables(
+        "grid",
+        tables,
+        state="Warm: a synthetic similarity per step, along a route of 250 m steps with "
+        "2 % odometry noise, from the paper's prior. Both filters are single-threaded.",
+        repeats=f"{report.medians(reps, 'steps')}, interleaved round-robin across the filters.",
+        quick=args.quick,
     )
 
 

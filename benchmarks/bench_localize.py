@@ -366,7 +366,7 @@ def main() -> None:
     print_whole(whole)
     if "vgg16" in inp.models:
         print_vgg(ms, total)
-    publish(inp, ms, cms, stages, log_ms, whole, args, reps)
+    publish(inp, ms, stages, log_ms, whole, args, reps)
     load1 = os.getloadavg()[0]
     print(
         f"\n(load average {load0:.2f} at the start, {load1:.2f} at the end; 2 shared cores: "
@@ -411,7 +411,7 @@ def stage_table(stages: list, log_ms: dict[str, float]) -> report.Table:
     )
 
 
-def variant_table(inp: Inputs, ms: dict[str, float], cms: dict[str, float]) -> report.Table:
+def variant_table(inp: Inputs, ms: dict[str, float]) -> report.Table:
     """The other variants of print_variants, one row each."""
     f32, i8 = inp.f32, inp.i8
     sim, _ = best(ms, "similarity f32")
@@ -462,9 +462,9 @@ def whole_table(whole: dict) -> report.Table:
     )
 
 
-def publish(inp, ms, cms, stages, log_ms, whole, args: argparse.Namespace, reps: int) -> None:
+def publish(inp, ms, stages, log_ms, whole, args: argparse.Namespace, reps: int) -> None:
     """The ``localize`` section of docs/benchmarks.md."""
-    tables = [stage_table(stages, log_ms), variant_table(inp, ms, cms), whole_table(whole)]
+    tables = [stage_table(stages, log_ms), variant_table(inp, ms), whole_table(whole)]
     notes = []
     if "vgg16" in inp.models:
         vgg, vnote = best(ms, "embed vgg16")
@@ -473,17 +473,14 @@ def publish(inp, ms, cms, stages, log_ms, whole, args: argparse.Namespace, reps:
             f"With the VGG16 backbone: embedding {vgg:.1f} ms ({vnote}), about {step:.1f} ms "
             "a step without logging."
         )
-    report.publish(
-        report.Section(
-            key="localize",
-            command=report.command_line(),
-            tables=tables,
-            state=f"Warm: {CHICAGO.grid.n_tiles:,} random unit embeddings (D = 128) in memory, "
-            f"{args.n_particles:,} particles, a {CAMERA_HW[1]} x {CAMERA_HW[0]} JPEG panorama.",
-            repeats=f"Medians of {reps} repetitions, interleaved round-robin across stages.",
-            notes=notes,
-            quick=args.quick,
-        )
+    report.publish_tables(
+        "localize",
+        tables,
+        state=f"Warm: {CHICAGO.grid.n_tiles:,} random unit embeddings (D = 128) in memory, "
+        f"{args.n_particles:,} particles, a {CAMERA_HW[1]} x {CAMERA_HW[0]} JPEG panorama.",
+        repeats=f"{report.medians(reps, 'repetitions')}, interleaved round-robin across stages.",
+        notes=notes,
+        quick=args.quick,
     )
 
 

@@ -197,29 +197,26 @@ def publish(out: dict, args: argparse.Namespace, n_all: int, batch_size: int) ->
         ]
         for name in ("baseline", "trinomial")
     ]
-    report.publish(
-        report.Section(
-            key="nn",
-            command=report.command_line(),
-            tables=[
-                report.table(
-                    ["embedding", "time", "rate or target"],
-                    emb,
-                    f"Chicago tiles rendered and embedded by `{args.ckpt}`, no cache, blocks of "
-                    f"{args.block:,} tiles, {args.threads} torch threads:",
-                ),
-                report.table(
-                    ["training batch", "time per step", "samples/s"],
-                    train,
-                    f"One optimiser step on a pre-rendered batch of {batch_size} pairs "
-                    "(trinomial: with semi-positives):",
-                ),
-            ],
-            state="Cold: every block is rendered afresh (no cache).",
-            repeats=f"{report.medians(args.repeats, 'blocks')}; "
-            f"{report.medians(args.steps, 'training steps').lower()}.",
-            quick=not args.full,
-        )
+    report.publish_tables(
+        "nn",
+        [
+            report.table(
+                ["embedding", "time", "rate or target"],
+                emb,
+                f"Chicago tiles rendered and embedded by `{args.ckpt}`, no cache, blocks of "
+                f"{args.block:,} tiles, {args.threads} torch threads:",
+            ),
+            report.table(
+                ["training batch", "time per step", "samples/s"],
+                train,
+                f"One optimiser step on a pre-rendered batch of {batch_size} pairs "
+                "(trinomial: with semi-positives):",
+            ),
+        ],
+        state="Cold: every block is rendered afresh (no cache).",
+        repeats=f"{report.medians(args.repeats, 'blocks')}; "
+        f"{report.medians(args.steps, 'training steps').lower()}.",
+        quick=not args.full,
     )
 
 

@@ -178,30 +178,27 @@ def publish(rows: list[dict], sw: dict, args: argparse.Namespace) -> None:
         ],
         ["an empty task's round trip", None, f"{sw['empty_task_round_trip_ms']:.2f} ms"],
     ]
-    report.publish(
-        report.Section(
-            key="ray",
-            command=report.command_line(),
-            tables=[
-                report.table(
-                    ["embedding path", "time (s)", "tiles/s", "vs local", "same file"],
-                    emb,
-                    f"The first {rows[0]['tiles']:,} Chicago tiles rendered and embedded by "
-                    "`trinomial` into an empty cache folder (local: 2 torch threads; Ray actors: "
-                    "one thread each):",
-                ),
-                report.table(
-                    ["sweep", "wall (s)", "note"],
-                    sweep_rows,
-                    f"A sweep of {sw['runs']} tiny Singapore runs (3 steps, 1,000 particles):",
-                ),
-            ],
-            state=f"A local Ray instance of {args.cpus} CPUs, started once; cold: new worker "
-            "processes import wag; warm: workers reused. Embedding caches are cold.",
-            repeats="One run of each; compare the rows side by side.",
-            notes=["Ray's worker processes count as other jobs in the line above."],
-            quick=args.tiles < 16_384 or args.runs < 40,
-        )
+    report.publish_tables(
+        "ray",
+        [
+            report.table(
+                ["embedding path", "time (s)", "tiles/s", "vs local", "same file"],
+                emb,
+                f"The first {rows[0]['tiles']:,} Chicago tiles rendered and embedded by "
+                "`trinomial` into an empty cache folder (local: 2 torch threads; Ray actors: "
+                "one thread each):",
+            ),
+            report.table(
+                ["sweep", "wall (s)", "note"],
+                sweep_rows,
+                f"A sweep of {sw['runs']} tiny Singapore runs (3 steps, 1,000 particles):",
+            ),
+        ],
+        state=f"A local Ray instance of {args.cpus} CPUs, started once; cold: new worker "
+        "processes import wag; warm: workers reused. Embedding caches are cold.",
+        repeats="One run of each; compare the rows side by side.",
+        notes=["Ray's worker processes count as other jobs in the line above."],
+        quick=args.tiles < 16_384 or args.runs < 40,
     )
 
 

@@ -164,38 +164,35 @@ def publish(result: dict, quick: bool) -> None:
         ]
         for arm, r in ((a, result[a]) for a in labels)
     ]
-    report.publish(
-        report.Section(
-            key="rerun",
-            command=report.command_line(),
-            tables=[
-                report.table(
-                    [
-                        "run",
-                        "without logging (s)",
-                        "with logging (s)",
-                        "overhead",
-                        "overhead (ms/step)",
-                    ],
-                    rows,
-                    f"A {result['steps']}-step Chicago run of {result['particles']:,} particles, "
-                    f"with and without the `RerunLogger` (budget: at most "
-                    f"+{100 * BUDGET_OVERHEAD:.0f} % on the whole run):",
-                ),
-                report.table(
-                    ["recording", "size (MB)", "budget"],
-                    [[".rrd file of one run", result["file_mb"], f"< {BUDGET_MB:.0f} MB"]],
-                ),
-            ],
-            state="Warm: random unit embeddings in memory and panoramas made before timing, as "
-            "from a cache; each logged run encodes its map, as a fresh process does.",
-            repeats=f"{report.medians(result['repeats'], 'runs')} each way, interleaved.",
-            quick=quick,
-            notes=[
-                "Within both budgets: "
-                + ("yes." if result["ok"] else "no (the script exits with status 1).")
-            ],
-        )
+    report.publish_tables(
+        "rerun",
+        [
+            report.table(
+                [
+                    "run",
+                    "without logging (s)",
+                    "with logging (s)",
+                    "overhead",
+                    "overhead (ms/step)",
+                ],
+                rows,
+                f"A {result['steps']}-step Chicago run of {result['particles']:,} particles, "
+                f"with and without the `RerunLogger` (budget: at most "
+                f"+{100 * BUDGET_OVERHEAD:.0f} % on the whole run):",
+            ),
+            report.table(
+                ["recording", "size (MB)", "budget"],
+                [[".rrd file of one run", result["file_mb"], f"< {BUDGET_MB:.0f} MB"]],
+            ),
+        ],
+        state="Warm: random unit embeddings in memory and panoramas made before timing, as "
+        "from a cache; each logged run encodes its map, as a fresh process does.",
+        repeats=f"{report.medians(result['repeats'], 'runs')} each way, interleaved.",
+        quick=quick,
+        notes=[
+            "Within both budgets: "
+            + ("yes." if result["ok"] else "no (the script exits with status 1).")
+        ],
     )
 
 

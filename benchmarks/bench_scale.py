@@ -132,18 +132,14 @@ def publish(frame, args: argparse.Namespace, skipped: list[int]) -> None:
     ]
     notes = []
     notes += [f"{side} x {side} tiles skipped: not enough free memory." for side in skipped]
-    report.publish(
-        report.Section(
-            key="scale",
-            command=report.command_line(),
-            tables=[t for t in tables if t is not None],
-            state=f"Warm: random unit embeddings (D = 128) of 60 m tiles in memory, "
-            f"{args.particles:,} particles from a 2.97 km Gaussian.",
-            repeats=f"Medians over {args.steps} filter steps per size; {args.threads} torch "
-            "threads.",
-            notes=notes,
-            quick=sorted(args.sides) != sorted(SIDES) or bool(skipped),
-        )
+    report.publish_tables(
+        "scale",
+        [t for t in tables if t is not None],
+        state=f"Warm: random unit embeddings (D = 128) of 60 m tiles in memory, "
+        f"{args.particles:,} particles from a 2.97 km Gaussian.",
+        repeats=f"Medians over {args.steps} filter steps per size; {args.threads} torch threads.",
+        notes=notes,
+        quick=sorted(args.sides) != sorted(SIDES) or bool(skipped),
     )
 
 

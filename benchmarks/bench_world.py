@@ -356,18 +356,15 @@ def main() -> int:
 
 def publish(a: argparse.Namespace, rows: list[Row]) -> None:
     """The table as the ``world`` section of docs/benchmarks.md."""
-    report.publish(
-        report.Section(
-            key="world",
-            command=report.command_line(),
-            tables=[report.table(["measure", "value", "detail", "bound"], rows)],
-            state="Cold: a fresh world builds the chunk layers a panorama needs; route: route "
-            "C-1's panoramas in order from a fresh world; warm: chunks already built. The pair "
-            "sets render into a fresh data root.",
-            repeats="Panoramas and samples: medians (route: the mean). CPU time counts this "
-            "process and its workers.",
-            quick=a.quick,
-        )
+    report.publish_tables(
+        "world",
+        [report.table(["measure", "value", "detail", "bound"], rows)],
+        state="Cold: a fresh world builds the chunk layers a panorama needs; route: route "
+        "C-1's panoramas in order from a fresh world; warm: chunks already built. The pair "
+        "sets render into a fresh data root.",
+        repeats="Panoramas and samples: medians (route: the mean). CPU time counts this "
+        "process and its workers.",
+        quick=a.quick,
     )
 
 

@@ -1,9 +1,10 @@
 """The benchmarks' Markdown report: ``docs/benchmarks.md``, one section per benchmark.
 
 Each ``bench_*.py`` builds a :class:`Section` from the numbers it printed and calls
-:func:`publish`. Run alone, a benchmark replaces its own section of the page and keeps the
-others; under ``benchmarks/run_all.py`` (``make benchmark``) it writes its section to the folder
-named by ``WAG_BENCH_FRAGMENTS`` instead, and run_all assembles the whole page at the end.
+:func:`publish` (through :func:`publish_tables`, which fills in the command line). Run
+alone, a benchmark replaces its own section of the page and keeps the others; under
+``benchmarks/run_all.py`` (``make benchmark``) it writes its section to the folder named by
+``WAG_BENCH_FRAGMENTS`` instead, and run_all assembles the whole page at the end.
 ``WAG_BENCH_REPORT=0`` publishes nothing (a benchmark's own child processes). The page is
 always written to a temporary file first, then renamed over the old one.
 
@@ -325,6 +326,12 @@ def publish(section: Section, path: Path | None = None) -> Path | None:
     return out
 
 
+def publish_tables(key: str, tables: Sequence[Table], **fields: object) -> Path | None:
+    """:func:`publish` the section ``key`` of ``tables``, to be refreshed by this benchmark's own
+    :func:`command_line`; ``fields``: the :class:`Section`'s others (``state``, ``repeats``...)."""
+    return publish(Section(key=key, command=command_line(), tables=list(tables), **fields))
+
+
 def command_line(argv: Sequence[str] | None = None) -> str:
     """How this benchmark was called, as a user reruns it: ``.venv/bin/python
     benchmarks/bench_x.py ARGS``."""
@@ -335,10 +342,6 @@ def command_line(argv: Sequence[str] | None = None) -> str:
 def medians(n: int, noun: str) -> str:
     """``"Medians of 3 runs"``, or ``"One run"`` when ``n`` is 1 (``noun`` plural, in -s)."""
     return f"Medians of {n} {noun}" if n != 1 else f"One {noun[:-1]}"
-
-
-def ms(seconds: float) -> float:
-    return 1e3 * seconds
 
 
 def table(headers: Iterable[str], rows: Iterable[Sequence[object]], caption: str = "") -> Table:
