@@ -34,13 +34,13 @@ from wag.localizer.estimate import CONVERGED_MASS, Estimate, make_estimate
 from wag.localizer.panorama import prepare_panorama
 from wag.localizer.prior import Prior
 from wag.nn.checkpoint import checkpoint_for
-from wag.nn.embed import embed_panoramas, model_identity
+from wag.nn.embed import embed_panoramas
 from wag.system.fits import make_measurement
 from wag.system.presets import make_config
 from wag.system.seeding import filter_rng
-from wag.tiles.build import world_facts
-from wag.tiles.cache import map_image, tile_embeddings
-from wag.tiles.database import TileDatabase, TileDatabaseError, database_meta, load_tile_database
+from wag.tiles.build import world_database
+from wag.tiles.cache import map_image
+from wag.tiles.database import TileDatabase, TileDatabaseError, load_tile_database
 from wag.tiles.similarity import TileEmbeddings
 from wag.world.world import world_for
 
@@ -183,8 +183,8 @@ class Localizer:
             world = world_for(conf["world"]["preset"], int(conf["world"]["seed"]))
         elif isinstance(world, str):
             world = world_for(world)
-        model, ck_meta = checkpoint_for(str(checkpoint))
-        db = _world_database(world, str(checkpoint), model, ck_meta, embeddings, network, progress)
+        model, _ = checkpoint_for(str(checkpoint))
+        db = _world_database(world, str(checkpoint), model, embeddings, network, progress)
         shown = {"map_image": lambda: map_image(world), **(meta or {})}
         parts = (db, model if network else None, conf, prior, callbacks, converged_mass, max_step_m)
         return cls._assemble(*parts, run_name or preset, system, seed, shown, progress)
@@ -360,38 +360,23 @@ def _world_database(
     world: Any,
     checkpoint: str,
     model: Any,
-    ck_meta: dict[str, Any],
     embeddings: np.ndarray | None,
     network: bool,
     progress: bool,
 ) -> TileDatabase:
-    """The tile database of ``world`` in memory: ``model``'s tile embeddings from the tile cache,
-    or the given ``embeddings`` (checked: one row per tile, and the network's dimension when it
-    is attached), with the meta that ``wag embed --out`` writes."""
-    n = world.grid.n_tiles
-    if embeddings is None:
-        name = str(checkpoint)
-        e = tile_embeddings(world, {name: model}, int(model.config.aerial_px), progress)[name]
-    else:
-        e = np.ascontiguousarray(embeddings, dtype=np.float32)
-        dim = int(model.config.dim)
+    """The tile database of ``world`` in memory (:func:`wag.tiles.build.world_database`), the
+    given ``embeddings`` checked first: one row per tile, and the network's dimension when it is
+    attached."""
+    if embeddings is not None:
+        e = np.asarray(embeddings)
+        n, dim = world.grid.n_tiles, int(model.config.dim)
         if e.ndim != 2 or e.shape[0] != n or (network and e.shape[1] != dim):
             raise UserError(
                 f"embeddings of shape {e.shape}: the world has {n} tiles and the network "
                 f"embeds to {dim} dimensions; give ({n}, {dim}) float32 tile embeddings made "
                 "by this checkpoint, or network=False to step with ready embeddings only"
             )
-    ident = {"name": checkpoint, "sha256": ck_meta["sha256"]}
-    ident["weights_sha256"] = model_identity(model)["weights_sha256"]
-    meta = database_meta(
-        world.grid,
-        getattr(world, "frame", None),
-        world_facts(world),
-        ident,
-        model.config.to_dict(),
-        e,
-    )
-    return TileDatabase(e, world.grid, getattr(world, "frame", None), meta)
+    return world_database(world, checkpoint, model, embeddings, progress)
 
 
 def _check_made_by(

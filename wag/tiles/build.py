@@ -11,6 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from wag.nn.checkpoint import checkpoint_for, checkpoint_sha256
 from wag.nn.embed import model_identity
 from wag.tiles.cache import map_image, tile_embeddings, world_key
@@ -34,6 +36,31 @@ def world_facts(world: Any) -> dict[str, Any]:
     }
 
 
+def world_database(
+    world: Any,
+    checkpoint: str,
+    model: Any,
+    embeddings: np.ndarray | None = None,
+    progress: bool = True,
+) -> TileDatabase:
+    """The tile database of ``world`` in memory, with the meta that ``wag embed --out`` writes:
+    ``model``'s (loaded from ``checkpoint``) tile embeddings from the tile cache, or the given
+    ``(n_tiles, D)`` float32 ``embeddings`` (the caller checks their shape)."""
+    name = str(checkpoint)
+    if embeddings is None:
+        e = tile_embeddings(world, {name: model}, int(model.config.aerial_px), progress)[name]
+    else:
+        e = np.ascontiguousarray(embeddings, dtype=np.float32)
+    frame = getattr(world, "frame", None)
+    ident = {
+        "name": name,
+        "sha256": checkpoint_sha256(checkpoint),
+        "weights_sha256": model_identity(model)["weights_sha256"],
+    }
+    meta = database_meta(world.grid, frame, world_facts(world), ident, model.config.to_dict(), e)
+    return TileDatabase(e, world.grid, frame, meta)
+
+
 def build_tile_database(
     world: Any,
     checkpoint: str,
@@ -47,21 +74,7 @@ def build_tile_database(
     ``with_map`` also stores the world's north-up map (assembled from the tile rendering where
     the cache kept it, else rendered: seconds for a small world)."""
     model, _ = checkpoint_for(checkpoint)
-    name = str(checkpoint)
-    e = tile_embeddings(world, {name: model}, int(model.config.aerial_px), progress)[name]
-    ident = model_identity(model)
-    meta = database_meta(
-        world.grid,
-        getattr(world, "frame", None),
-        world_facts(world),
-        {
-            "name": name,
-            "sha256": checkpoint_sha256(checkpoint),
-            "weights_sha256": ident["weights_sha256"],
-        },
-        model.config.to_dict(),
-        e,
-    )
+    db = world_database(world, checkpoint, model, progress=progress)
     image = map_image(world) if with_map else None
-    save_tile_database(out, e, meta, None if image is None else png_bytes(image))
+    save_tile_database(out, db.embeddings, db.meta, None if image is None else png_bytes(image))
     return load_tile_database(out)
