@@ -18,7 +18,7 @@ import tempfile
 from pathlib import Path
 
 from wag.figures.headline import block, refresh_readme, replace_block
-from wag.io import atomic_path
+from wag.io import write_text
 from wag.paths import data_root
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -50,8 +50,7 @@ def refresh_demo(readme: Path) -> bool:
     new = replace_block(text, "demo", demo_transcript())
     if new == text:
         return False
-    with atomic_path(readme) as tmp:
-        Path(tmp).write_text(new, encoding="utf-8")
+    write_text(readme, new)
     return True
 
 

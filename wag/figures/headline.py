@@ -113,11 +113,13 @@ def headline_table(summary_text: str, singapore_text: str) -> str:
         "WAG without trinomial",
         "Dead reckoning",
     ]
+    import pandas as pd
+
+    from wag.figures.tables import markdown_table
+
     rows = _chicago_rows(read_markdown_table(summary_text))
     rows += _singapore_rows(read_markdown_table(singapore_text))
-    lines = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
-    lines += ["| " + " | ".join(row) + " |" for row in rows]
-    return "\n".join(lines) + "\n"
+    return markdown_table(pd.DataFrame(rows, columns=header))
 
 
 def headline_from_docs(docs_dir: str | Path) -> str:
@@ -157,8 +159,7 @@ def refresh_readme(readme: str | Path, docs_dir: str | Path) -> bool:
     new = replace_block(text, "headline", headline_from_docs(docs_dir))
     if new == text:
         return False
-    from wag.io import atomic_path
+    from wag.io import write_text
 
-    with atomic_path(path) as tmp:
-        Path(tmp).write_text(new, encoding="utf-8")
+    write_text(path, new)
     return True
