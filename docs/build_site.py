@@ -111,10 +111,6 @@ def sources_digest(package: Path = ROOT / "wag") -> str:
     return h.hexdigest()
 
 
-def file_sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def full_copy(path: Path, reports: Path = ROOT / "reports" / "notebooks") -> Path | None:
     """The full-mode executed copy ``make figures`` wrote for ``path``, if it is newer than the
     notebook and was executed with ``QUICK = False``."""
@@ -151,38 +147,36 @@ def quick_banner(version: str, date: str) -> str:
 def execute_quick(path: Path, out: Path, runs: Path) -> float:
     """Execute ``path`` in quick mode into ``out``; the runs go under ``runs`` (``$WAG_RUNS``),
     never into the checkout. Returns the seconds it took."""
-    import nbformat
-
     from wag.figures.notebooks import execute_notebook
 
     previous = os.environ.get("WAG_RUNS")
     os.environ["WAG_RUNS"] = str(runs)
     try:
-        nb, took = execute_notebook(path, {"QUICK": True}, timeout_s=CELL_TIMEOUT_S)
+        _, took = execute_notebook(path, {"QUICK": True}, timeout_s=CELL_TIMEOUT_S, output_path=out)
     finally:
         if previous is None:
             os.environ.pop("WAG_RUNS", None)
         else:
             os.environ["WAG_RUNS"] = previous
-    out.parent.mkdir(parents=True, exist_ok=True)
-    nbformat.write(nb, out)
     return took
 
 
 def quick_copy(path: Path, cache: Path, runs: Path, digest: str) -> tuple[Path, str, str]:
-    """The quick-mode executed copy of ``path`` in ``cache``, executed again only when the
-    notebook or wag's sources changed; ``(copy, banner, how)``."""
+    """The quick-mode executed copy of ``path`` in ``cache``, executed again when the notebook
+    or wag's sources changed, or the copy is not the one recorded (its sha256 in the stamp);
+    ``(copy, banner, how)``."""
+    from wag.io import file_sha256, write_json
     from wag.version import __version__
 
     copy, stamp = cache / path.name, cache / (path.name + ".key.json")
     key = {"notebook": file_sha256(path), "wag": digest, "mode": "quick"}
     record = json.loads(stamp.read_text()) if stamp.is_file() else {}
     how = "quick (cached)"
-    if record.get("key") != key or not copy.is_file():
+    if record.get("key") != key or not copy.is_file() or record.get("copy") != file_sha256(copy):
         stamp.unlink(missing_ok=True)
         execute_quick(path, copy, runs)
         record = {"key": key, "date": dt.date.today().isoformat(), "version": __version__}
-        stamp.write_text(json.dumps(record))
+        write_json(stamp, {**record, "copy": file_sha256(copy)})
         how = "quick (executed)"
     return copy, quick_banner(record["version"], record["date"]), how
 
