@@ -197,8 +197,10 @@ def _submit(
     odometry: Callable | None,
 ) -> dict[Any, tuple[int, int]]:
     """One Ray task per run of ``todo``, ``{task ref: (i, j)}``; each distinct set of tile
-    embeddings put in the object store once, before the first task that needs it."""
-    task = ray.remote(num_cpus=1, max_retries=0)(_sweep_task)
+    embeddings put in the object store once, before the first task that needs it. The tasks
+    are spread over the nodes (Ray's ``SPREAD``): left to the default, a busy head node can take
+    every run of a short sweep while another node idles."""
+    task = ray.remote(num_cpus=1, max_retries=0, scheduling_strategy="SPREAD")(_sweep_task)
     refs: dict[str, Any] = {}
     pending = {}
     for i, j, conf, fp, seed, with_rrd in todo:
