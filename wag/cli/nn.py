@@ -33,7 +33,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train")
     p.add_argument(
         "config",
-        help="preset name (baseline | trinomial | tiny) or a YAML file {preset: ..., <overrides>}",
+        nargs="?",
+        default=None,
+        help="preset name (baseline | trinomial | pose | tiny) or a YAML file "
+        "{preset: ..., <overrides>}; with --camera, default pose",
     )
     add_set_option(p, "override a configuration value, e.g. --set optim.epochs=5 (repeatable)")
     p.add_argument(
@@ -67,6 +70,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--val-seeds", default=None, help="validation world seeds of each style (default 1900)"
+    )
+    p.add_argument(
+        "--camera",
+        default=None,
+        metavar="NAME",
+        help="train the pose-aware network (ReWAG) for this limited-FOV camera: fov90, fov72, "
+        "fov60-100 (a field of view drawn per sample); sets data.camera and model.kind pose",
     )
     add_quiet_option(p, "no_progress")
     p.set_defaults(func=cmd_train)
@@ -196,7 +206,12 @@ def _load_conf(config: str, overrides: list[str]) -> tuple[str, dict]:
 def cmd_train(args: argparse.Namespace) -> int:
     from wag.nn.train import train
 
+    if args.config is None and args.camera is None:
+        raise UserError("wag train: name a preset or YAML file (or give --camera for pose)")
+    config = args.config or "pose"
     data_sets = [f"data.source={args.data}"] if args.data else []
+    if args.camera is not None:
+        data_sets += [f"data.camera={args.camera}", "model.kind=pose"]
     data_sets += [f"data.root={args.root}"] if args.root else []
     data_sets += [f"data.protocol={args.protocol}"] if args.protocol else []
     if args.data == "vigor" and not args.root:
@@ -211,8 +226,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.data not in (None, "world"):
             raise UserError("--styles is for the synthetic world (--data world), not --data vigor")
         data_sets += style_world_sets(args.styles, args.world_seeds, args.val_seeds)
-    preset, conf = _load_conf(args.config, data_sets + list(args.overrides))
-    out = Path(args.out) if args.out else Path("runs") / "train" / preset
+    preset, conf = _load_conf(config, data_sets + list(args.overrides))
+    run = preset if args.camera is None else f"{preset}-{args.camera}"
+    out = Path(args.out) if args.out else Path("runs") / "train" / run
     check_writable_dir(out, "--out")
     if args.export:
         check_writable_file(args.export, "--export")

@@ -175,21 +175,27 @@ def load_checkpoint(
     model.to(device if device is not None else default_device()).eval()
     meta = obj["meta"]
     meta["model_config"] = obj["model_config"]
+    if obj["model_config"].get("kind") == "pose":  # a pose network: the camera it was trained for
+        meta.setdefault("camera", (meta.get("train_config") or {}).get("data", {}).get("camera"))
     model.checkpoint_sha256 = meta["sha256"]  # recorded in embedding caches
     return model, meta
 
 
-def model_from_checkpoint(obj: dict[str, Any], expect: ModelConfig | None = None) -> SiameseNet:
-    """A :class:`SiameseNet` with the checkpoint's weights; refuses a config other than
+def model_from_checkpoint(obj: dict[str, Any], expect: Any = None) -> SiameseNet:
+    """A :class:`SiameseNet` (or, for a ``model_config`` of ``kind: pose``, a
+    :class:`wag.nn.pose.PoseNet`) with the checkpoint's weights; refuses a config other than
     ``expect``."""
-    config = ModelConfig.from_dict(obj["model_config"])
+    from wag.nn.pose import PoseModelConfig, PoseNet, is_pose_config
+
+    pose = is_pose_config(obj["model_config"])
+    config = (PoseModelConfig if pose else ModelConfig).from_dict(obj["model_config"])
     path = obj.get("meta", {}).get("path", "checkpoint")
     if expect is not None and config != expect:
         raise CheckpointError(
             f"{path} holds a model {config} but {expect} was asked for; "
             "start a fresh run directory or use the matching configuration"
         )
-    model = SiameseNet(config)
+    model = PoseNet(config) if pose else SiameseNet(config)
     try:
         model.load_state_dict(obj["state_dict"], strict=True)
     except RuntimeError as exc:

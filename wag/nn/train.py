@@ -62,6 +62,17 @@ from wag.nn.checkpoint import (
 from wag.nn.data import SOURCES, build_pair_dataset, expand_seeds, split_worlds
 from wag.nn.losses import LOSSES, TrinomialParams, get_loss, pair_labels
 from wag.nn.model import ModelConfig, SiameseNet, default_device, load_vgg16_weights
+from wag.nn.pose import PoseModelConfig, PoseNet, is_pose_config
+from wag.nn.pose_data import (
+    PoseBatchSet,
+    camera_problem,
+    pose_batch_loss,
+    pose_init_problem,
+    pose_model_config,
+    pose_model_from_init,
+    pose_settings,
+    validate_pose,
+)
 from wag.retrieval import ranks_of_true
 from wag.world.config import world_config
 from wag.world.dataset import CAPTURE_MODES
@@ -92,8 +103,16 @@ DEFAULTS: dict = {
         "min_sep_footprints": 2.0,  # batch samples at least this many footprints apart
         "root": None,  # real-data sources: dataset folder
         "protocol": None,
+        # issue 28: a limited-field-of-view camera (fovNN, fov60-100) with model.kind pose: the
+        # ground image is the pinhole view of each cached panorama at a random heading
+        # (wag.nn.pose_data); None: the 360-degree panorama
+        "camera": None,
+        "ground_hw": [32, 32],  # the pinhole image's (H, W), pixels (model.kind pose)
     },
     "model": {
+        "kind": "siamese",  # siamese (panorama, north-up tile) | pose (wag.nn.pose.PoseNet)
+        "headings": 16,  # pose: K heading bins of each tile
+        "crop_cols": 4,  # pose: feature columns kept around a heading (of 16), None: all
         "backbone": "small",
         "channels": [32, 48, 64, 64],
         "heads": 8,
@@ -111,6 +130,7 @@ DEFAULTS: dict = {
         "m_n": 0.7,
         "alpha": 10.0,  # triplet
         "temperature": 0.1,  # infonce
+        "neighbour_bins_semi": True,  # pose: the own tile's bins +-1 are semi-positives (ReWAG)
     },
     "optim": {
         "lr": 1.0e-3,
@@ -148,6 +168,15 @@ PRESETS: dict[str, dict] = {
         "init": "baseline",
         "loss": {"name": "infonce", "semi_in_batch": True},
         "optim": {"lr": 5.0e-5, "epochs": 6, "warmup_steps": 0},
+    },
+    # issue 28: the pose-aware network (ReWAG) for a limited field of view; both backbones start
+    # from the four-style panorama network, SAFA and the projections fresh
+    "pose": {
+        "init": "multi-trinomial",
+        "data": {"camera": "fov90"},
+        "model": {"kind": "pose"},
+        "loss": {"name": "trinomial", "semi_in_batch": True},
+        "optim": {"lr": 5.0e-4, "epochs": 8, "warmup_steps": 50},
     },
     # a very small run for tests and smoke checks
     "tiny": {
@@ -260,6 +289,10 @@ def _model_sizes(model: dict, conf: dict, context: Any) -> None:
         raise ConfigError(f"model/data sizes: {exc}") from None
 
 
+def _camera_known(camera: Any, conf: dict, context: Any) -> str | None:
+    return camera_problem(camera, conf["model"]["kind"])
+
+
 def _vigor_root(root: Any) -> bool:
     return bool(root) and (Path(str(root)).expanduser() / "splits").is_dir()
 
@@ -284,6 +317,14 @@ def _init_matches(init: Any, conf: dict, context: Any) -> None:
         obj = read_checkpoint(str(init))
     except CheckpointError as exc:
         raise ConfigError(f"init={init!r}: {exc}") from None
+    if conf["model"]["kind"] == "pose":
+        try:
+            pose_init_problem(obj, model_config_of(conf))
+        except ValueError as exc:
+            raise ConfigError(f"init={init!r}: {exc}") from None
+        return
+    if is_pose_config(obj["model_config"]):
+        raise ConfigError(f"init={init!r} is a pose network; set model.kind=pose (--camera)")
     held, mc = ModelConfig.from_dict(obj["model_config"]), model_config_of(conf)
     if held != mc:
         raise ConfigError(
@@ -299,6 +340,18 @@ _POSITIVE = "must be a positive number, e.g. 0.001"
 TRAIN_SCHEMA = Schema(
     (
         choice("data.source", lambda: ["world", *SOURCES], help="where the pairs come from"),
+        choice("model.kind", ["siamese", "pose"], help="panorama network or pose-aware (FOV)"),
+        check("data.camera", _camera_known, "null or a camera name (fov90, fov60-100)"),
+        int_list("data.ground_hw", 2, help="the pinhole image's (H, W), pixels (pose)"),
+        integer("model.headings", 1, help="pose: heading bins per tile"),
+        integer("model.crop_cols", 1, null=True, help="pose: feature columns per heading"),
+        flag("loss.neighbour_bins_semi", help="pose: neighbouring bins are semi-positives"),
+        rule(
+            "mining.hard_frac",
+            lambda v: v == 0,
+            "must be 0 with model.kind pose (no hard-negative mining of pose networks yet)",
+            when=("model.kind", "pose"),
+        ),
         integer("data.n_train", 1, help="training pairs"),
         integer("data.n_val", 1),
         integer("data.n_test", 1),
@@ -381,8 +434,10 @@ def validate_train_config(conf: dict) -> None:
     TRAIN_SCHEMA.validate(conf)
 
 
-def model_config_of(conf: dict) -> ModelConfig:
+def model_config_of(conf: dict) -> ModelConfig | PoseModelConfig:
     m, d = conf["model"], conf["data"]
+    if m.get("kind") == "pose":
+        return pose_model_config(conf)
     return ModelConfig(
         backbone=m["backbone"],
         channels=tuple(m["channels"]),
@@ -470,7 +525,11 @@ def embed_pair_set(
 def validate(model: SiameseNet, ds, conf: dict, loss_fn, device: torch.device) -> dict[str, float]:
     """Loss of the configured kind on fixed validation batches, and recall@1 of positive and
     semi-positive pairs within the validation set (each ground image against all positive,
-    respectively all semi-positive, aerial images of the set)."""
+    respectively all semi-positive, aerial images of the set). A pose network: R@1 over
+    (tile, heading), over tiles and the heading error (:func:`wag.nn.pose_data.validate_pose`)."""
+    if isinstance(model, PoseNet):
+        batches = epoch_batches(ds, conf, 0, shuffle_seed=12345)
+        return validate_pose(model, ds, batches, conf, loss_fn, device)
     model.eval()
     with_semi = bool(conf["loss"]["semi_in_batch"])
     batches = epoch_batches(ds, conf, 0, shuffle_seed=12345)
@@ -525,12 +584,25 @@ class _BatchSet(torch.utils.data.Dataset):
 
 
 def batch_loader(
-    ds, batches, with_semi: bool, aug_seed: int | None, epoch: int, num_workers: int
+    ds,
+    batches,
+    with_semi: bool,
+    aug_seed: int | None,
+    epoch: int,
+    num_workers: int,
+    pose: dict | None = None,
+    seed: int = 0,
 ) -> torch.utils.data.DataLoader:
     """Iterate the collated batches of an epoch in order (``num_workers`` > 0: in worker
-    processes)."""
+    processes); ``pose`` (:func:`wag.nn.pose_data.pose_settings`): pose batches, headings drawn
+    from ``(seed, epoch, batch)``."""
+    batch_set = (
+        _BatchSet(ds, batches, with_semi, aug_seed, epoch)
+        if pose is None
+        else PoseBatchSet(ds, batches, with_semi, seed, epoch, pose)
+    )
     return torch.utils.data.DataLoader(
-        _BatchSet(ds, batches, with_semi, aug_seed, epoch),
+        batch_set,
         batch_size=None,
         shuffle=False,
         num_workers=num_workers,
@@ -538,13 +610,16 @@ def batch_loader(
     )
 
 
-def _build_model(conf: dict, device: torch.device) -> tuple[SiameseNet, dict]:
+def _build_model(conf: dict, device: torch.device) -> tuple[SiameseNet | PoseNet, dict]:
     torch.manual_seed(int(conf["seed"]))
     mc = model_config_of(conf)
     init_meta: dict = {}
     if conf["init"] is not None:
         obj = read_checkpoint(conf["init"])
-        model = model_from_checkpoint(obj)
+        if isinstance(mc, PoseModelConfig):  # a pose network or a panorama one's backbones
+            model = pose_model_from_init(obj, mc)
+        else:
+            model = model_from_checkpoint(obj)
         if model.config != mc:
             raise CheckpointError(
                 f"init checkpoint {conf['init']} holds {model.config}, the configuration asks "
@@ -557,6 +632,8 @@ def _build_model(conf: dict, device: torch.device) -> tuple[SiameseNet, dict]:
             "train_worlds": checkpoint_worlds(obj["meta"])["train"],
             "val_worlds": checkpoint_worlds(obj["meta"])["val"],
         }
+    elif isinstance(mc, PoseModelConfig):
+        model = PoseNet(mc)
     else:
         model = SiameseNet(mc)
         if mc.backbone == "vgg16" and conf["model"]["vgg16_weights"]:
@@ -655,6 +732,7 @@ def _train_epoch(
     batches = epoch_batches(
         train_ds, conf, epoch, shuffle_seed=int(conf["seed"]), model=model, device=device
     )
+    pose = pose_settings(conf) if isinstance(model, PoseNet) else None
     loader = batch_loader(
         train_ds,
         batches,
@@ -662,13 +740,18 @@ def _train_epoch(
         int(conf["seed"]) if conf["data"]["augment"] else None,
         epoch,
         int(conf["num_workers"]),
+        pose,
+        int(conf["seed"]),
     )
     bar = tqdm(loader, desc=desc, unit="batch", disable=not progress, leave=False)
     run_loss, n_samples = 0.0, 0
     for b in bar:
-        b = Batch(b.ground.to(device), b.aerial.to(device), b.with_semi)
-        eg, ea = model(b.ground, b.aerial)
-        loss = loss_fn(eg @ ea.T, pair_labels(b.size, with_semi, device=device))
+        if pose is not None:
+            loss = pose_batch_loss(model, b, loss_fn, pose, device)
+        else:
+            b = Batch(b.ground.to(device), b.aerial.to(device), b.with_semi)
+            eg, ea = model(b.ground, b.aerial)
+            loss = loss_fn(eg @ ea.T, pair_labels(b.size, with_semi, device=device))
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -779,6 +862,7 @@ def _base_meta(conf: dict, preset: str, state: _RunState, train_ds, val_ds) -> d
         "train_worlds": _worlds_of(train_ds, state.init_meta.get("train_worlds")),
         "val_worlds": _worlds_of(val_ds, state.init_meta.get("val_worlds")),
         "torch": str(torch.__version__),
+        **({"camera": conf["data"]["camera"]} if isinstance(state.model, PoseNet) else {}),
     }
 
 

@@ -1,0 +1,344 @@
+"""Training samples, labels, batches and validation of the pose-aware network (:mod:`wag.nn.pose`).
+
+A pose sample is a cached panorama pair (:mod:`wag.nn.data`) seen through a limited-field-of-view
+camera: the ground image is the pinhole view of the panorama at a heading ``theta`` drawn
+uniformly per sample and per epoch from a seeded generator (for ``fov60-100`` the field of view
+is drawn per sample too); its target is the positive tile at bin ``round(theta K / 360) mod K``.
+
+Labels of a batch (ReWAG, arXiv 2308.07432, Sec. III): the similarity is ``(B, 2 B K)``, the
+``B`` ground images against the ``K`` bins of the ``B`` positive tiles (columns ``b K + k``),
+then of the ``B`` semi-positive tiles (columns ``B K + b K + k``). For ground ``i`` with bin
+``t_i``: own tile at ``t_i`` :data:`POS`; own tile at ``t_i +- 1`` :data:`SEMI` when
+``neighbour_bins_semi`` (ReWAG's neighbouring heading bins) else :data:`NEG`; own tile at the
+other bins :data:`NEG`; own semi-positive tile at ``t_i`` :data:`SEMI` (the trinomial loss's
+off-centre position), at other bins :data:`IGNORE`; every other sample's tiles :data:`NEG`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from wag.nn.batches import rotate_views
+from wag.nn.checkpoint import model_from_checkpoint
+from wag.nn.losses import IGNORE, NEG, POS, SEMI
+from wag.nn.model import ModelConfig, to_input
+from wag.nn.pose import (
+    PoseModelConfig,
+    PoseNet,
+    bin_heading,
+    heading_bin,
+    init_backbones_from,
+    is_pose_config,
+)
+from wag.retrieval import ranks_of_true
+
+#: the panorama's vertical half-range (``render.pano_elevation_deg``): rows span ``+E .. -E``
+PANO_ELEVATION_DEG = 45.0
+#: training-only camera names with a field of view drawn per sample: name -> (lo, hi) degrees
+FOV_RANGES = {"fov60-100": (60.0, 100.0)}
+
+
+def camera_fov(name: str) -> tuple[float, float]:
+    """``(lo, hi)`` field of view (degrees) of a camera name: ``"fovNN"`` -> ``(NN, NN)``,
+    ``"fov60-100"`` -> ``(60, 100)`` (drawn uniformly per sample)."""
+    if name in FOV_RANGES:
+        return FOV_RANGES[name]
+    s = str(name)
+    if s.startswith("fov") and s[3:].isdigit() and 0 < int(s[3:]) < 180:
+        return float(s[3:]), float(s[3:])
+    raise ValueError(
+        f"data.camera {name!r}: use 'fovNN' (a pinhole camera, NN degrees, e.g. fov90) or "
+        f"one of {sorted(FOV_RANGES)}"
+    )
+
+
+def camera_problem(camera, kind: str) -> str | None:
+    """What is wrong with ``data.camera`` for ``model.kind`` (a sentence), or ``None``."""
+    if camera is None:
+        return "must name a camera (e.g. fov90) with model.kind pose" if kind == "pose" else None
+    if kind != "pose":
+        return "a limited-FOV camera needs model.kind pose (wag train pose --camera NAME)"
+    try:
+        camera_fov(str(camera))
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+def pose_model_config(conf: dict) -> PoseModelConfig:
+    """The :class:`~wag.nn.pose.PoseModelConfig` of a training configuration."""
+    m, d = conf["model"], conf["data"]
+    if m["backbone"] != "small":
+        raise ValueError(f"model.kind pose takes the small backbone; got {m['backbone']!r}")
+    return PoseModelConfig(
+        channels=tuple(m["channels"]),
+        heads=int(m["heads"]),
+        dim=int(m["dim"]),
+        aerial_px=int(d["aerial_px"]),
+        ground_hw=tuple(d["ground_hw"]),
+        headings=int(m["headings"]),
+        crop_cols=None if m["crop_cols"] is None else int(m["crop_cols"]),
+    )
+
+
+def pose_init_problem(obj: dict, config: PoseModelConfig) -> None:
+    """Refuse (``ValueError``) an init checkpoint a pose network of ``config`` cannot start
+    from: a pose network of another config, or a panorama network of other backbone sizes."""
+    mc = obj["model_config"]
+    if is_pose_config(mc):
+        held = PoseModelConfig.from_dict(mc)
+        if held != config:
+            raise ValueError(f"holds {held}, the configuration asks for {config}")
+        return
+    held = ModelConfig.from_dict(mc)
+    if held.backbone != "small" or tuple(held.channels) != tuple(config.channels):
+        raise ValueError(
+            f"a pose network takes the backbones of a small panorama network with channels "
+            f"{list(config.channels)}; this one has {held.backbone} {list(held.channels)}"
+        )
+
+
+def pose_model_from_init(obj: dict, config: PoseModelConfig) -> PoseNet:
+    """The pose network a training run starts from: the init's own weights when it is a pose
+    network, else a fresh :class:`PoseNet` whose backbones are the panorama network's
+    (:func:`wag.nn.pose.init_backbones_from`)."""
+    pose_init_problem(obj, config)
+    init = model_from_checkpoint(obj)
+    if isinstance(init, PoseNet):
+        return init
+    model = PoseNet(config)
+    init_backbones_from(model, init)
+    return model
+
+
+def pinhole_from_panoramas(
+    panos: np.ndarray,
+    headings_deg: np.ndarray,
+    fovs_deg: np.ndarray,
+    size: tuple[int, int] = (32, 32),
+    elevation_deg: float = PANO_ELEVATION_DEG,
+) -> np.ndarray:
+    """Level pinhole views ``(B, H, W, 3)`` uint8 of north-aligned panoramas ``(B, Hp, Wp, 3)``,
+    bilinear (azimuth wraps, elevation clamps). The brief's pinhole convention: square pixels,
+    ``f = (W/2) / tan(fov/2)``, pixel ``(r, c)`` has ``u = c + 0.5 - W/2``,
+    ``v = H/2 - r - 0.5``, azimuth ``heading + atan2(u, f)``, elevation ``atan2(v, hypot(f, u))``;
+    panorama column ``c`` looks at azimuth ``360 c / Wp``, row ``r`` at elevation
+    ``E (1 - 2 (r + 0.5) / Hp)`` (:mod:`wag.world.panorama`). Interim local reprojection of the
+    cached panoramas (the world's own renderer is :mod:`wag.world.camera`)."""
+    panos = np.asarray(panos)
+    b, hp, wp, _ = panos.shape
+    h, w = size
+    f = (w / 2.0) / np.tan(np.radians(np.asarray(fovs_deg, np.float64)) / 2.0)  # (B,)
+    u = np.arange(w) + 0.5 - w / 2.0
+    v = h / 2.0 - np.arange(h) - 0.5
+    az = np.asarray(headings_deg, np.float64)[:, None] + np.degrees(np.arctan2(u, f[:, None]))
+    el = np.degrees(np.arctan2(v[None, :, None], np.hypot(f[:, None], u[None, :])[:, None, :]))
+    col = (az * wp / 360.0)[:, None, :]  # (B, 1, W)
+    row = np.clip(hp * (1.0 - el / elevation_deg) / 2.0 - 0.5, 0.0, hp - 1.0)  # (B, H, W)
+    c0 = np.floor(col)
+    r0 = np.floor(row)
+    fc, fr = (col - c0)[..., None], (row - r0)[..., None]
+    c0 = np.broadcast_to(c0.astype(np.int64) % wp, row.shape)
+    c1 = (c0 + 1) % wp
+    r0 = r0.astype(np.int64)
+    r1 = np.minimum(r0 + 1, hp - 1)
+    bi = np.arange(b)[:, None, None]
+    p = panos.astype(np.float32)
+    top = p[bi, r0, c0] * (1 - fc) + p[bi, r0, c1] * fc
+    bot = p[bi, r1, c0] * (1 - fc) + p[bi, r1, c1] * fc
+    return np.clip(np.rint(top * (1 - fr) + bot * fr), 0, 255).astype(np.uint8)
+
+
+def pose_labels(
+    bins: torch.Tensor, headings: int, with_semi: bool, neighbour_bins_semi: bool
+) -> torch.Tensor:
+    """``(B, B K)`` or, ``with_semi``, ``(B, 2 B K)`` int64 labels (module docstring) of a batch
+    whose ground ``i`` faces bin ``bins[i]``."""
+    bins = torch.as_tensor(bins, dtype=torch.int64)
+    b, k = int(bins.shape[0]), int(headings)
+    if b < 1 or bins.ndim != 1:
+        raise ValueError(f"bins must be (B,) with B >= 1; got shape {tuple(bins.shape)}")
+    if torch.any((bins < 0) | (bins >= k)):
+        raise ValueError(f"bins must lie in [0, {k}); got {bins.tolist()}")
+    i = torch.arange(b, device=bins.device)
+    own = torch.full((b, b, k), NEG, dtype=torch.int64, device=bins.device)
+    if neighbour_bins_semi and k > 2:
+        own[i, i, (bins + 1) % k] = SEMI
+        own[i, i, (bins - 1) % k] = SEMI
+    own[i, i, bins] = POS
+    if not with_semi:
+        return own.reshape(b, b * k)
+    semi = torch.full((b, b, k), NEG, dtype=torch.int64, device=bins.device)
+    semi[i, i] = IGNORE
+    semi[i, i, bins] = SEMI
+    return torch.cat([own.reshape(b, b * k), semi.reshape(b, b * k)], dim=1)
+
+
+@dataclass
+class PoseBatch:
+    """``ground (B, 3, H, W)`` pinhole images, ``aerial (B or 2B, 3, S, S)`` north-up tiles
+    (positives, then semi-positives), ``bins (B,)`` the ground images' heading bins, and their
+    headings ``(B,)`` degrees."""
+
+    ground: torch.Tensor
+    aerial: torch.Tensor
+    bins: torch.Tensor
+    headings_deg: np.ndarray
+    with_semi: bool
+
+    @property
+    def size(self) -> int:
+        return int(self.ground.shape[0])
+
+    def to(self, device: torch.device | str) -> PoseBatch:
+        return PoseBatch(
+            self.ground.to(device),
+            self.aerial.to(device),
+            self.bins.to(device),
+            self.headings_deg,
+            self.with_semi,
+        )
+
+
+def pose_collate(
+    samples, with_semi: bool, pose: dict, rng: np.random.Generator, augment: bool
+) -> PoseBatch:
+    """A :class:`PoseBatch` of pair samples: each sample first rotated/mirrored with its aerial
+    images (``augment``: :func:`wag.nn.batches.rotate_views`), then a heading ``U[0, 360)`` and
+    a field of view ``U[lo, hi]`` (:func:`camera_fov`) drawn from ``rng`` per sample.
+    ``pose``: ``{"camera", "headings", "ground_hw"}``."""
+    lo, hi = camera_fov(pose["camera"])
+    panos, pos, semi = [], [], []
+    for s in samples:
+        views = [s.aerial_pos, s.aerial_semi] if with_semi else [s.aerial_pos]
+        g = s.ground
+        if augment:
+            g, views = rotate_views(g, views, int(rng.integers(4)), bool(rng.integers(2)))
+        panos.append(g)
+        pos.append(views[0])
+        if with_semi:
+            semi.append(views[1])
+    n = len(samples)
+    theta = rng.uniform(0.0, 360.0, n)
+    fov = rng.uniform(lo, hi, n) if hi > lo else np.full(n, lo)
+    ground = pinhole_from_panoramas(np.stack(panos), theta, fov, tuple(pose["ground_hw"]))
+    bins = torch.from_numpy(heading_bin(theta, int(pose["headings"])))
+    return PoseBatch(to_input(ground), to_input(np.stack(pos + semi)), bins, theta, with_semi)
+
+
+class PoseBatchSet(torch.utils.data.Dataset):
+    """Batch ``k`` of an epoch as a :class:`PoseBatch`; headings, fields of view and augmentation
+    drawn from ``(seed, epoch, k)``."""
+
+    def __init__(self, ds, batches, with_semi: bool, seed: int, epoch: int, pose: dict) -> None:
+        self.ds, self.batches, self.with_semi = ds, batches, with_semi
+        self.seed, self.epoch, self.pose = seed, epoch, pose
+
+    def __len__(self) -> int:
+        return len(self.batches)
+
+    def __getitem__(self, k: int) -> PoseBatch:
+        rng = np.random.default_rng([self.seed, self.epoch, k, 31])
+        samples = [self.ds[int(i)] for i in self.batches[k]]
+        return pose_collate(samples, self.with_semi, self.pose, rng, bool(self.pose["augment"]))
+
+
+def pose_settings(conf: dict) -> dict:
+    """The pose options of a training configuration (what :class:`PoseBatchSet` needs)."""
+    return {
+        "camera": conf["data"]["camera"],
+        "headings": int(conf["model"]["headings"]),
+        "ground_hw": list(conf["data"]["ground_hw"]),
+        "augment": bool(conf["data"]["augment"]),
+        "neighbour_bins_semi": bool(conf["loss"]["neighbour_bins_semi"]),
+    }
+
+
+def pose_batch_loss(model, b: PoseBatch, loss_fn, pose: dict, device) -> torch.Tensor:
+    """The configured loss of one batch over the ``(B, 2 B K)`` similarity and
+    :func:`pose_labels`."""
+    b = b.to(device)
+    eg, ea = model(b.ground, b.aerial)
+    labels = pose_labels(b.bins, int(pose["headings"]), b.with_semi, pose["neighbour_bins_semi"])
+    return loss_fn(eg @ ea.T, labels)
+
+
+def heading_error_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``|wrap(a - b)|`` in ``[0, 180]`` degrees."""
+    d = (np.asarray(a, np.float64) - np.asarray(b, np.float64) + 180.0) % 360.0 - 180.0
+    return np.abs(d)
+
+
+def pose_retrieval(sim: np.ndarray, true_tile: np.ndarray, headings_deg: np.ndarray) -> dict:
+    """Retrieval with heading from a pose-aware similarity ``(Q, n_tiles, K)`` (or flat
+    ``(Q, n_tiles K)`` with ``K`` = ``sim.shape[2]`` required then: pass 3-D), each query's true
+    tile ``(Q,)`` and true heading ``(Q,)`` degrees.
+
+    Returns ``r1_pose`` (the best (tile, bin) is the true tile at the true heading's bin; ties
+    counted against the query), ``r1_tile`` / ``r5_tile`` (over tiles, each tile's best bin),
+    ``heading_err_med_deg`` (median heading error of the best (tile, bin), whatever the tile),
+    ``own_heading_err_med_deg`` (median error of the best bin of the true tile), and
+    ``own_bin_acc`` (share whose true tile's best bin is the true bin)."""
+    sim = np.asarray(sim, np.float32)
+    if sim.ndim != 3:
+        raise ValueError(f"sim must be (Q, n_tiles, K); got shape {sim.shape}")
+    q, n, k = sim.shape
+    tiles = np.asarray(true_tile, np.int64)
+    theta = np.asarray(headings_deg, np.float64)
+    if tiles.shape != (q,) or theta.shape != (q,):
+        raise ValueError(
+            f"true_tile and headings_deg must be ({q},); got {tiles.shape}, {theta.shape}"
+        )
+    true_bin = heading_bin(theta, k)
+    rank_pose = ranks_of_true(sim.reshape(q, n * k), tiles * k + true_bin)
+    rank_tile = ranks_of_true(sim.max(axis=2), tiles)
+    best = sim.reshape(q, n * k).argmax(axis=1)
+    own = sim[np.arange(q), tiles]  # (Q, K)
+    own_best = own.argmax(axis=1)
+    return {
+        "r1_pose": float(np.mean(rank_pose < 1)),
+        "r1_tile": float(np.mean(rank_tile < 1)),
+        "r5_tile": float(np.mean(rank_tile < 5)),
+        "heading_err_med_deg": float(np.median(heading_error_deg(bin_heading(best % k, k), theta))),
+        "own_heading_err_med_deg": float(
+            np.median(heading_error_deg(bin_heading(own_best, k), theta))
+        ),
+        "own_bin_acc": float(np.mean(own_best == true_bin)),
+    }
+
+
+@torch.no_grad()
+def validate_pose(model, ds, batches, conf: dict, loss_fn, device, seed: int = 12345) -> dict:
+    """Validation of a pose network: the loss over the fixed ``batches`` and, over the whole set
+    (each ground image at a heading drawn from ``seed``, against every positive tile's ``K``
+    bins), :func:`pose_retrieval`'s numbers as ``val_*``."""
+    model.eval()
+    pose = {**pose_settings(conf), "augment": False}
+    with_semi = bool(conf["loss"]["semi_in_batch"])
+    losses = []
+    for j, idx in enumerate(batches):
+        b = pose_collate(
+            [ds[int(i)] for i in idx], with_semi, pose, np.random.default_rng([seed, j]), False
+        )
+        losses.append(float(pose_batch_loss(model, b, loss_fn, pose, device)))
+    eg, ea, theta = [], [], []
+    rng = np.random.default_rng([seed, 99])
+    for start in range(0, len(ds), 128):
+        samples = [ds[k] for k in range(start, min(len(ds), start + 128))]
+        b = pose_collate(samples, False, pose, rng, False).to(device)
+        g, a = model(b.ground, b.aerial)
+        eg.append(g.float().cpu().numpy())
+        ea.append(a.float().cpu().numpy())
+        theta.append(b.headings_deg)
+    eg, ea = np.concatenate(eg), np.concatenate(ea)
+    n, k = len(eg), int(pose["headings"])
+    sim = (eg @ ea.T).reshape(n, n, k)
+    out = pose_retrieval(sim, np.arange(n), np.concatenate(theta))
+    model.train()
+    return {
+        "val_loss": float(np.mean(losses)) if losses else float("nan"),
+        **{f"val_{key}": v for key, v in out.items()},
+    }
