@@ -23,7 +23,7 @@ from __future__ import annotations
 import functools
 import math
 import zlib
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from wag.world.colour import (
     texture,
     vegetation,
 )
+
+if TYPE_CHECKING:
+    from wag.world.camera import Camera
 
 _SKY_ZENITH = np.array([0.36, 0.54, 0.84], np.float32)
 _SKY_HORIZON = np.array([0.80, 0.85, 0.90], np.float32)
@@ -69,34 +72,113 @@ def render_panorama(
 ) -> np.ndarray:
     """``(H, W, 3)`` uint8 panorama at ``xy`` from ground capture ``capture`` (module doc)."""
     H, W = _pano_size(size, capture)
+    _, el, sa, ca, tan_el = _angle_tables(H, W, float(world.config["render"]["pano_elevation_deg"]))
+    return _render(world, xy, capture, sa, ca, el, tan_el)
+
+
+def render_view(
+    world, xy, heading_deg: float, camera: Camera, capture: int | str = 0
+) -> np.ndarray:
+    """``(H, W, 3)`` uint8 image of ``camera`` (:class:`wag.world.camera.Camera`) at ``xy``
+    facing ``heading_deg`` (clockwise from north; plus the camera's mounting yaw), from ground
+    capture ``capture``: the same ray caster, layers and capture as :func:`render_panorama`.
+    The 360-degree camera is exactly :func:`render_panorama` at its size (north-aligned,
+    whatever the heading)."""
+    if camera.kind == "panorama":
+        return render_panorama(world, xy, camera.size, capture)
+    _pano_size((2, 4), capture)  # a ground capture
+    sa, ca, el, tan_el = _view_tables(camera, heading_deg)
+    return _render(world, xy, capture, sa, ca, el, tan_el)
+
+
+def view_rays(world, xy, heading_deg: float, camera: Camera, capture: int | str = 0) -> Rays:
+    """What :func:`render_view` traces before shading: the sampled layers along every column's
+    ray and each pixel's hit (:class:`Rays`), for tests and diagnostics."""
+    if camera.kind == "panorama":
+        H, W = _pano_size(camera.size, capture)
+        r = world.config["render"]
+        _, el, sa, ca, _ = _angle_tables(H, W, float(r["pano_elevation_deg"]))
+        el = np.broadcast_to(el[None, :], (W, H))
+    else:
+        _pano_size((2, 4), capture)
+        sa, ca, el, _ = _view_tables(camera, heading_deg)
+    x, y = float(xy[0]), float(xy[1])
+    loc = world.local_layers((x, y), float(world.config["render"]["pano_range_m"]) + 4.0)
+    return _trace(world, loc, world.capture(capture), x, y, sa, ca, el)
+
+
+def _view_tables(camera: Camera, heading_deg: float) -> tuple[np.ndarray, ...]:
+    """``(sin az, cos az)`` ``(W,)`` and elevation, ``tan`` elevation ``(W, H)`` of a pinhole
+    camera's rays at ``heading_deg``."""
+    az, el = camera.angles(heading_deg)
+    el = np.ascontiguousarray(el.T)  # (W, H): the renderer's ray-major order
+    sa, ca = pm.sincos(az)
+    return sa, ca, el, pm.tan(el)
+
+
+class Rays(NamedTuple):
+    """The rays of one view: ``d`` ``(K,)`` sample distances (m), the layers ``cls, hei, mat,
+    obj`` ``(W, K)`` sampled at ``xy + d (sin az, cos az)`` as the capture sees them (changed
+    buildings, parked cars), ray elevations ``el`` (``(W, H)`` radians, or the panorama's
+    ``(H,)``), and per pixel ``(W, H)``: ``k_hit`` the first sample met (``K``: sky),
+    ``is_tree`` whether it is a crown, ``hit_cls`` the class seen there (TREE for a crown,
+    GRASS under one, else the sampled class)."""
+
+    d: np.ndarray
+    cls: np.ndarray
+    hei: np.ndarray
+    mat: np.ndarray
+    obj: np.ndarray
+    el: np.ndarray
+    k_hit: np.ndarray
+    is_tree: np.ndarray
+    hit_cls: np.ndarray
+
+
+def _trace(world, loc, cap, x: float, y: float, sa, ca, el) -> Rays:
+    """Sample the layers along each column's ray (``sa, ca`` ``(W,)``) and cast the rows
+    (``el`` ``(H,)`` shared or ``(W, H)`` per ray) through them (module doc)."""
+    r = world.config["render"]
+    K = int(r["pano_samples"])
+    d = np.geomspace(0.6, float(r["pano_range_m"]), K)
+    X = x + sa[:, None] * d[None, :]
+    Y = y + ca[:, None] * d[None, :]
+    cls, hei, mat, obj = _ray_layers(world, loc, cap, x, y, X, Y, d)
+    k_hit, is_tree = cast(hei, cls == V.TREE, d, el, float(r["camera_height_m"]))
+    kk = np.minimum(k_hit, K - 1)
+    wi = np.broadcast_to(np.arange(len(sa))[:, None], kk.shape)
+    hc = cls[wi, kk]
+    hc = np.where(is_tree, V.TREE, np.where(hc == V.TREE, V.GRASS, hc))
+    return Rays(d, cls, hei, mat, obj, el, k_hit, is_tree, hc)
+
+
+def _render(world, xy, capture, sa, ca, el, tan_el) -> np.ndarray:
+    """``(H, W, 3)`` uint8 image of the rays ``(sin az, cos az)`` ``(W,)`` at elevations
+    ``el`` (``tan_el`` its tangent): ``(H,)`` rows shared by all columns (the panorama) or
+    ``(W, H)`` one per ray."""
+    W = len(sa)
     r = world.config["render"]
     cam = float(r["camera_height_m"])
     cap = world.capture(capture)
     x, y = float(xy[0]), float(xy[1])
-    rng_m = float(r["pano_range_m"])
-    loc = world.local_layers((x, y), rng_m + 4.0)
-    az, el, sa, ca, tan_el = _angle_tables(H, W, float(r["pano_elevation_deg"]))
-    K = int(r["pano_samples"])
-    d = np.geomspace(0.6, rng_m, K)
-    X = x + sa[:, None] * d[None, :]
-    Y = y + ca[:, None] * d[None, :]
-    cls, hei, mat, obj = _ray_layers(world, loc, cap, x, y, X, Y, d)
-    k_hit, is_tree = cast(hei, cls == V.TREE, d, el, cam)
-    sky = k_hit >= K
-    kk = np.minimum(k_hit, K - 1)
+    loc = world.local_layers((x, y), float(r["pano_range_m"]) + 4.0)
+    rays = _trace(world, loc, cap, x, y, sa, ca, el)
+    K = len(rays.d)
+    sky = rays.k_hit >= K
+    kk = np.minimum(rays.k_hit, K - 1)
     wi = np.broadcast_to(np.arange(W)[:, None], kk.shape)
-    hc, hm, ho = cls[wi, kk], mat[wi, kk], obj[wi, kk]
-    hc = np.where(is_tree, V.TREE, np.where(hc == V.TREE, V.GRASS, hc))
-    dist = d[kk]
-    z = cam + dist * tan_el[None, :]
+    hm, ho = rays.mat[wi, kk], rays.obj[wi, kk]
+    dist = rays.d[kk]
+    z = cam + dist * (tan_el if tan_el.ndim == 2 else tan_el[None, :])
     px, py = x + sa[:, None] * dist, y + ca[:, None] * dist
     gr = np.floor(-py / world.res).astype(np.int64)
     gc = np.floor(px / world.res).astype(np.int64)
-    rgb = _shade_hits(loc, cap, _Hits(sky, hc, hm, ho, z, px, py, gr, gc), sa, ca, r)
+    rgb = _shade_hits(loc, cap, _Hits(sky, rays.hit_cls, hm, ho, z, px, py, gr, gc), sa, ca, r)
     # aerial perspective, then the sky
     fog = (1.0 - pm.exp(-dist / (900.0 / (1.0 + 4.0 * cap.haze))))[..., None].astype(np.float32)
     rgb = np.where(sky[..., None], _sky(el, cap, W), rgb * (1 - fog) + fog * _SKY_HORIZON)
     img = np.ascontiguousarray(rgb.transpose(1, 0, 2))  # (H, W, 3)
+    H = img.shape[0]
     word = int(capture) if not isinstance(capture, str) else zlib.crc32(capture.encode()) & 0xFFFF
     rr = np.arange(H)[:, None] + 7919 * (word + 1)
     cc = np.arange(W)[None, :] + int(gc[0, 0])
@@ -188,9 +270,10 @@ def cast(
     Args:
         height: ``(W, K)`` float32 surface height (m) at ``K`` distances along each column.
         tree: ``(W, K)`` bool: the sample is a tree crown (solid only between
-            ``crown_base * h`` and ``h``, so one sees under it).
-        d: ``(K,)`` increasing distances (m); el: ``(H,)`` row elevations (rad); cam: camera
-            height (m).
+            ``crown_base * h`` and ``h``, so one sees under it; only rising rays meet crowns).
+        d: ``(K,)`` increasing distances (m); el: ray elevations (rad), ``(H,)`` rows shared by
+            every column (the panorama) or ``(W, H)`` one per ray (a pinhole camera, whose
+            elevation varies along a row); cam: camera height (m).
 
     Returns:
         ``k_hit`` ``(W, H)`` int64: index of the first sample each ray meets (``K``: sky), and
@@ -198,34 +281,50 @@ def cast(
     """
     K = len(d)
     W = height.shape[0]
+    el = np.asarray(el)
+    per_ray = el.ndim == 2
     solid = np.where(tree, 0.0, height.astype(np.float64))
     sky_line = np.maximum.accumulate(pm.arctan2(solid - cam, d[None, :]), axis=1)  # (W, K)
     # each row of sky_line is sorted: one searchsorted over all columns (offset 4 rad apart)
     off = 4.0 * np.arange(W)[:, None]
     flat = (sky_line + off).ravel()
+    query = (el if per_ray else el[None, :]) + off
     k_solid = (
-        np.searchsorted(flat, (el[None, :] + off).ravel(), side="left").reshape(W, -1)
-        - K * np.arange(W)[:, None]
+        np.searchsorted(flat, query.ravel(), side="left").reshape(W, -1) - K * np.arange(W)[:, None]
     )
     is_tree = np.zeros(k_solid.shape, bool)
-    up = np.nonzero(el > 0)[0]  # crowns start above the camera: only rising rays meet them
-    tw, tk = np.nonzero(tree)  # tree samples, ordered by column then distance
-    if len(up) and len(tw):
-        z = cam + d[tk][:, None] * pm.tan(el[up])[None, :]  # (M, U)
-        hh = height[tw, tk][:, None]
-        hit = (z <= hh) & (z >= crown_base * hh) & (tk[:, None] < k_solid[:, up][tw])
-        # per column and rising row, the nearest crown sample hit: the samples of a column are
-        # consecutive rows of ``hit``, ordered by distance, so a segment minimum finds it
-        M = len(tw)
-        starts = np.flatnonzero(np.r_[True, tw[1:] != tw[:-1]])
-        rows = np.arange(M, dtype=np.int32)[:, None]
-        first = np.minimum.reduceat(np.where(hit, rows, np.int32(M)), starts, axis=0)
-        ci, ui = np.nonzero(first < M)
-        if len(ci):
-            kw = tw[starts[ci]]
-            k_solid[kw, up[ui]] = tk[first[ci, ui]]
-            is_tree[kw, up[ui]] = True
+    _crown_hits(height, tree, d, el, cam, crown_base, k_solid, is_tree)
     return k_solid, is_tree
+
+
+def _crown_hits(height, tree, d, el, cam, crown_base, k_solid, is_tree) -> None:
+    """Rays that meet a tree crown before their solid hit (:func:`cast`): ``k_solid`` becomes
+    the nearest crown sample and ``is_tree`` True there, in place."""
+    per_ray = el.ndim == 2
+    rising = el > 0  # crowns start above the camera: only rising rays meet them
+    up = np.nonzero(rising.any(axis=0) if per_ray else rising)[0]
+    tw, tk = np.nonzero(tree)  # tree samples, ordered by column then distance
+    if not (len(up) and len(tw)):
+        return
+    hh = height[tw, tk][:, None]
+    if per_ray:  # (M, U): each sample with its own column's rays
+        z = cam + d[tk][:, None] * pm.tan(el[:, up])[tw]
+        hit = (z <= hh) & (z >= crown_base * hh) & rising[:, up][tw]
+    else:
+        z = cam + d[tk][:, None] * pm.tan(el[up])[None, :]  # (M, U)
+        hit = (z <= hh) & (z >= crown_base * hh)
+    hit &= tk[:, None] < k_solid[:, up][tw]
+    # per column and rising row, the nearest crown sample hit: the samples of a column are
+    # consecutive rows of ``hit``, ordered by distance, so a segment minimum finds it
+    M = len(tw)
+    starts = np.flatnonzero(np.r_[True, tw[1:] != tw[:-1]])
+    rows = np.arange(M, dtype=np.int32)[:, None]
+    first = np.minimum.reduceat(np.where(hit, rows, np.int32(M)), starts, axis=0)
+    ci, ui = np.nonzero(first < M)
+    if len(ci):
+        kw = tw[starts[ci]]
+        k_solid[kw, up[ui]] = tk[first[ci, ui]]
+        is_tree[kw, up[ui]] = True
 
 
 def _add_cars(
@@ -319,8 +418,10 @@ def _ground_light(loc, px: np.ndarray, py: np.ndarray, cap) -> np.ndarray:
 
 
 def _sky(el: np.ndarray, cap, W: int) -> np.ndarray:
-    """``(W, H, 3)`` sky: horizon-to-zenith gradient, greyer with haze."""
-    t = np.clip(el / (math.pi / 2), 0.0, 1.0)[None, :, None]
+    """``(W, H, 3)`` sky at elevations ``el`` (``(H,)`` or ``(W, H)``): horizon-to-zenith
+    gradient, greyer with haze."""
+    t = np.clip(el / (math.pi / 2), 0.0, 1.0)
+    t = t[None, :, None] if t.ndim == 1 else t[..., None]
     zen = _SKY_ZENITH * (1 - 2 * cap.haze) + 2 * cap.haze * _SKY_HORIZON
     sky = (1 - t) * _SKY_HORIZON + t * zen
-    return np.broadcast_to(sky, (W, len(el), 3)).astype(np.float32)
+    return np.broadcast_to(sky, (W, el.shape[-1], 3)).astype(np.float32)

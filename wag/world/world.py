@@ -24,6 +24,7 @@ from wag.geo import GridPreset, LocalFrame, TileGrid, grid_preset
 from wag.world import panorama, routes, splits, tiles
 from wag.world import pmath as pm
 from wag.world.aerial import ortho
+from wag.world.camera import Camera
 from wag.world.capture import Capture, capture_key, cars_present, is_variant, make_capture
 from wag.world.chunks import (  # noqa: F401  (pack_layers, unpack_layers: re-exported)
     LRU,
@@ -334,6 +335,16 @@ class World:
         rows; camera ``render.camera_height_m`` (2.5 m) above the street.
         """
         return panorama.render_panorama(self, xy, size, capture)
+
+    def render_view(
+        self, xy, heading_deg: float, camera: Camera, capture: int | str = 0
+    ) -> np.ndarray:
+        """``(H, W, 3)`` uint8 image of ``camera`` (:class:`wag.world.camera.Camera`) at ``xy``
+        looking along ``heading_deg`` (clockwise from north) plus its mounting yaw, from ground
+        capture ``capture``: the panorama's ray caster and capture
+        (:func:`wag.world.panorama.render_view`). The 360-degree camera (``"pano"``) gives
+        :meth:`render_panorama` at its size, north-aligned whatever the heading."""
+        return panorama.render_view(self, xy, heading_deg, camera, capture)
 
     def cars_near(self, xy, radius_m: float, cap: Capture) -> np.ndarray:
         """``(K, 4)`` parked cars ``x, y, along_x, hash`` within ``radius_m`` of ``xy`` that
