@@ -103,6 +103,10 @@ class BayesFilter(abc.ABC):
     #: Whether a step resamples (its record's ``timing_s`` then has ``copy`` and ``resample``,
     #: and ``filter`` counts the resampling).
     resamples: ClassVar[bool] = True
+    #: Values per odometry row (east/north metres; a pose filter's body-frame rows have 3:
+    #: forward, left, yaw change) and per truth row (a pose filter's: x, y, heading).
+    odometry_dim: ClassVar[int] = 2
+    truth_dim: ClassVar[int] = 2
 
     n: int
     likelihood: str
@@ -196,14 +200,16 @@ class BayesFilter(abc.ABC):
         callbacks, resample.
 
         Args:
-            odometry_xy: ``(2,)`` east/north displacement since the previous step, metres, or None.
+            odometry_xy: ``(2,)`` east/north displacement since the previous step, metres, or None
+                (a pose filter's: ``(3,)`` forward, left metres and yaw change, degrees).
             similarity: ``(n_tiles,)`` float32 cosine similarity of the query against every tile,
                 or (with ``likelihood="particles"``) a lazy one that scores only the occupied
                 tiles: :class:`wag.tiles.maxsearch.OccupiedSimilarity` (``at(idx)`` and
                 ``s_max``, the map's maximum, exact or from :class:`wag.tiles.maxsearch.MaxIndex`);
                 the record's ``similarity`` is then its ``full`` array if it has one, else
                 ``None``.
-            truth_xy: ``(2,)`` true position (metres) for the metrics, or None.
+            truth_xy: ``(2,)`` true position (metres) for the metrics, or None (a pose filter's:
+                ``(3,)`` x, y metres and heading degrees).
             extra: carried into ``record.extra``.
             fine: a second measurement at the points' positions
                 (:class:`wag.filter.fine.FineMeasurement`, the fine stage's crop lattice), its
@@ -221,7 +227,7 @@ class BayesFilter(abc.ABC):
         t2 = time.perf_counter()
         estimate = self._estimate()
         t3 = time.perf_counter()
-        truth = None if truth_xy is None else np.asarray(truth_xy, np.float64).reshape(2)
+        truth = None if truth_xy is None else self._check_truth(truth_xy)
         timing = {"predict": t1 - t0, "weight": t2 - t1, "estimate": t3 - t2}
         rec = self._record(s, estimate, degenerate, lost, truth, extra, timing)
         self.t += 1
@@ -238,6 +244,22 @@ class BayesFilter(abc.ABC):
         else:
             rec.timing_s.update(filter=t3 - t0)
         return rec
+
+    def _check_truth(self, truth: np.ndarray) -> np.ndarray:
+        """A step's truth as ``(truth_dim,)`` float64, else a named error."""
+        a = np.asarray(truth, np.float64)
+        if a.size != self.truth_dim:
+            raise ValueError(
+                f"truth_xy must hold {self.truth_dim} values (east/north metres"
+                f"{', heading degrees' if self.truth_dim == 3 else ''}); got shape {a.shape}"
+            )
+        return a.reshape(self.truth_dim)
+
+    @property
+    def similarity_shape(self) -> tuple[int, ...]:
+        """The shape of one step's similarity: ``(n_tiles,)`` (a pose filter's:
+        ``(n_tiles, K)``)."""
+        return (self.grid.n_tiles,)
 
     def _check_step(self, similarity: np.ndarray) -> np.ndarray:
         """The step's similarity, checked against the grid (and the likelihood mode)."""
@@ -317,10 +339,11 @@ class BayesFilter(abc.ABC):
         follow ``copy_records``.
         """
         odo = np.asarray(odometry, dtype=np.float64)
-        if odo.ndim != 2 or odo.shape[1] != 2:
-            raise ValueError(f"odometry must have shape (T - 1, 2); got {odo.shape}")
+        d = self.odometry_dim
+        if odo.ndim != 2 or odo.shape[1] != d:
+            raise ValueError(f"odometry must have shape (T - 1, {d}); got {odo.shape}")
         n_steps = odo.shape[0] + 1
-        truth = self._check_run(n_steps, truth, extras)
+        truth = self._check_run(n_steps, truth, extras, self.truth_dim)
         sims = self._similarity_stream(n_steps, similarities)
         if not self._initialised:
             raise RuntimeError(
@@ -330,14 +353,17 @@ class BayesFilter(abc.ABC):
 
     @staticmethod
     def _check_run(
-        n_steps: int, truth: np.ndarray | None, extras: Sequence[dict[str, Any]] | None
+        n_steps: int,
+        truth: np.ndarray | None,
+        extras: Sequence[dict[str, Any]] | None,
+        dim: int = 2,
     ) -> np.ndarray | None:
-        """``truth`` as ``(n_steps, 2)`` float64 (or None), ``extras`` one dict per step."""
+        """``truth`` as ``(n_steps, dim)`` float64 (or None), ``extras`` one dict per step."""
         if truth is not None:
             truth = np.asarray(truth, dtype=np.float64)
-            if truth.shape != (n_steps, 2):
+            if truth.shape != (n_steps, dim):
                 raise ValueError(
-                    f"truth must have shape ({n_steps}, 2) = (len(odometry) + 1, 2); "
+                    f"truth must have shape ({n_steps}, {dim}) = (len(odometry) + 1, {dim}); "
                     f"got {truth.shape}"
                 )
         if extras is not None and len(extras) != n_steps:
@@ -349,11 +375,9 @@ class BayesFilter(abc.ABC):
     ) -> Iterator[np.ndarray]:
         """One similarity per step from an array, a callable ``t -> s`` or an iterable."""
         if isinstance(similarities, np.ndarray):
-            if similarities.shape != (n_steps, self.grid.n_tiles):
-                raise ValueError(
-                    f"similarities must have shape ({n_steps}, {self.grid.n_tiles}); "
-                    f"got {similarities.shape}"
-                )
+            want = (n_steps, *self.similarity_shape)
+            if similarities.shape != want:
+                raise ValueError(f"similarities must have shape {want}; got {similarities.shape}")
             return iter(similarities)
         if callable(similarities):
             return (similarities(t) for t in range(n_steps))

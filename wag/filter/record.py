@@ -45,6 +45,14 @@ class StepRecord:
             the resampling use (``exp(log_weights)`` up to rounding): a view of the filter's
             buffer (valid until the next step), ``None`` in the records that ``step()`` returns
             when the filter copies its records.
+        headings_deg: ``(N,)`` float32 heading of each particle (a pose filter's,
+            :mod:`wag.filter.pose`: degrees clockwise from north, in ``[0, 360)``), same order as
+            ``particles_xy``; ``None`` for a filter over position alone.
+        estimate_heading_deg: the weighted circular mean heading, degrees in ``[0, 360)``
+            (``None`` without headings).
+        heading_spread_deg: the circular spread ``sqrt(-2 ln R)`` of the headings about it,
+            degrees (``R`` the length of the weighted mean unit vector); ``None`` without headings.
+        truth_heading_deg: the true heading, degrees, if known (else ``None``).
 
     ``ParticleFilter.run(keep="summary")`` stores records whose ``particles_xy`` is ``(0, 2)`` and
     ``log_weights`` ``(0,)`` (empty arrays) and whose ``similarity`` and ``weights`` are
@@ -64,6 +72,10 @@ class StepRecord:
     extra: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, float] = field(default_factory=dict)
     weights: np.ndarray | None = None
+    headings_deg: np.ndarray | None = None
+    estimate_heading_deg: float | None = None
+    heading_spread_deg: float | None = None
+    truth_heading_deg: float | None = None
 
 
 _EMPTY_XY = np.empty((0, 2), dtype=np.float32)
@@ -71,8 +83,9 @@ _EMPTY_W = np.empty(0, dtype=np.float64)
 
 
 def summary_record(rec: StepRecord) -> StepRecord:
-    """``rec`` without its arrays (particles, log-weights, weights, similarity, extras): the
-    estimate, ESS, metrics and timings, what a run keeps of each step (``keep="summary"``)."""
+    """``rec`` without its arrays (particles, log-weights, weights, headings, similarity,
+    extras): the estimate (heading included), ESS, metrics and timings, what a run keeps of each
+    step (``keep="summary"``)."""
     return StepRecord(
         step=rec.step,
         particles_xy=_EMPTY_XY,
@@ -84,6 +97,9 @@ def summary_record(rec: StepRecord) -> StepRecord:
         resampled=rec.resampled,
         timing_s=rec.timing_s,
         metrics=rec.metrics,
+        estimate_heading_deg=rec.estimate_heading_deg,
+        heading_spread_deg=rec.heading_spread_deg,
+        truth_heading_deg=rec.truth_heading_deg,
     )
 
 
