@@ -1,5 +1,6 @@
 """Particle filter over 2-D position: motion model, measurement models, resampling, metrics;
-and the exact grid (histogram) filter with the same models and step records. Both are a
+and the exact grid (histogram) filter with the same models and step records; the same two over
+pose (position and heading: :mod:`wag.filter.pose`, :mod:`wag.filter.pose_grid`). Both are a
 :class:`BayesFilter` (:mod:`wag.filter.base`), the one interface the tracker, the experiments and
 the localiser use.
 
@@ -37,6 +38,15 @@ _EXPORTS = {
     "pair_z_values": "wag.filter.measurement",
     "MotionModel": "wag.filter.motion",
     "ParticleFilter": "wag.filter.particle_filter",
+    "PoseMetricsCollector": "wag.filter.pose",
+    "PoseMotionModel": "wag.filter.pose",
+    "PoseParticleFilter": "wag.filter.pose",
+    "circular_mean_deg": "wag.filter.pose",
+    "compass_heading_deg": "wag.filter.pose",
+    "heading_difference_deg": "wag.filter.pose",
+    "uniform_heading_deg": "wag.filter.pose",
+    "wrap_deg": "wag.filter.pose",
+    "PoseGridFilter": "wag.filter.pose_grid",
     "StepCallback": "wag.filter.record",
     "StepRecord": "wag.filter.record",
     "RESAMPLERS": "wag.filter.resampling",
@@ -68,6 +78,17 @@ if TYPE_CHECKING:  # what static tools see
     )
     from wag.filter.motion import MotionModel
     from wag.filter.particle_filter import ParticleFilter
+    from wag.filter.pose import (
+        PoseMetricsCollector,
+        PoseMotionModel,
+        PoseParticleFilter,
+        circular_mean_deg,
+        compass_heading_deg,
+        heading_difference_deg,
+        uniform_heading_deg,
+        wrap_deg,
+    )
+    from wag.filter.pose_grid import PoseGridFilter
     from wag.filter.record import StepCallback, StepRecord
     from wag.filter.resampling import RESAMPLERS, get_resampler, resample
     from wag.filter.tracker import FineStage, Tracker
