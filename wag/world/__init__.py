@@ -2,7 +2,7 @@
 
 Entry points: :func:`load_world` (a :class:`World`, or real imagery through
 :func:`open_real_world`; all three kinds are :class:`WorldLike`), :func:`render_tile`,
-:class:`Route` and :func:`odometry`, and the street cameras
+:class:`Route`, :func:`odometry` and :func:`body_odometry`, and the street cameras
 (:class:`Camera`, :func:`render_view`, :func:`pinhole_from_panorama`). See ``World`` for the
 renderers, :mod:`wag.world.config` for the presets and the capture/difficulty knobs,
 :mod:`wag.world.panorama` for the panorama conventions and :mod:`wag.world.camera` for the
@@ -22,6 +22,7 @@ _EXPORTS = {
     "pinhole_from_panorama": "wag.world.camera",
     "render_view": "wag.world.panorama",
     "Route": "wag.world.routes",
+    "body_odometry": "wag.world.routes",
     "odometry": "wag.world.routes",
     "World": "wag.world.world",
     "load_world": "wag.world.world",
@@ -36,6 +37,6 @@ if TYPE_CHECKING:  # what static tools see
     from wag.world.camera import Camera, pinhole_from_panorama
     from wag.world.config import GENERATOR_VERSION, world_config
     from wag.world.panorama import render_view
-    from wag.world.routes import Route, odometry
+    from wag.world.routes import Route, body_odometry, odometry
     from wag.world.world import World, load_world, open_real_world, render_tile
     from wag.world.worldlike import WorldLike

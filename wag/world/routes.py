@@ -8,7 +8,14 @@ left or right (weights 5 : 1 : 1, edges already driven weighted down 20 times, U
 ends, arterials preferred 3 : 1), always staying inside the grid with a 100 m margin. Positions
 are then taken every ``spacing_m`` of arc length: ``Route.xy`` has ``steps + 1`` rows (the start
 and one position after each step), so a route of ``steps`` steps covers ``steps * spacing_m``
-metres.
+metres. ``Route.heading_deg`` is the direction of travel at each position: the tangent of the
+driven polyline, degrees clockwise from north (0 north, 90 east), in ``[0, 360)``; a camera on the
+car faces it plus its mounting yaw (:mod:`wag.world.camera`).
+
+Odometry: :func:`odometry` gives the world-frame displacements of the WAG paper (the panorama
+is north-aligned, so no heading is needed); :func:`body_odometry` the body-frame ones of a car
+with a forward-facing camera (ReWAG, arXiv 2308.07432): forward and left distance in the frame of
+the pose before the step, and the change of heading.
 """
 
 from __future__ import annotations
@@ -29,31 +36,113 @@ _DRIVABLE = (ROAD, MARK_W, MARK_Y)
 class Route:
     """A drive: ``xy`` ``(T, 2)`` float64 true positions (metres) every ``spacing_m`` along
     the streets; ``path_xy`` ``(M, 2)`` the driven polyline; ``length_m`` its arc length up to
-    the last position, ``= (T - 1) * spacing_m``."""
+    the last position, ``= (T - 1) * spacing_m``; ``heading_deg`` ``(T,)`` float64 the direction
+    of travel at each position (module doc). Left out, it is taken from the positions
+    themselves: the direction of the next step (the last position: of the step before it)."""
 
     name: str
     xy: np.ndarray
     spacing_m: float
     length_m: float
     path_xy: np.ndarray
+    heading_deg: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        xy = np.asarray(self.xy, dtype=np.float64)
+        if self.heading_deg is None:
+            steps = pm.norm(np.diff(xy, axis=0), axis=1) if len(xy) > 1 else np.zeros(0)
+            s = np.concatenate([[0.0], np.cumsum(steps)])
+            head = polyline_heading_deg(xy, s) if len(xy) > 1 else np.zeros(len(xy))
+        else:
+            head = np.asarray(self.heading_deg, dtype=np.float64)
+            if head.shape != (len(xy),) or not np.isfinite(head).all():
+                raise ValueError(
+                    f"heading_deg must be ({len(xy)},) finite degrees, one per position; "
+                    f"got shape {head.shape}"
+                )
+        object.__setattr__(self, "heading_deg", head)
 
     @property
     def steps(self) -> int:
         return len(self.xy) - 1
 
 
+def polyline_heading_deg(path_xy: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Direction ``(N,)`` degrees in ``[0, 360)`` (clockwise from north) of the polyline
+    ``path_xy`` ``(M >= 2, 2)`` at arc lengths ``s`` ``(N,)`` metres from its start: the
+    segment's ``atan2(de, dn)``; at a vertex the segment leaving it, at the very end the last
+    one. Zero-length segments are skipped."""
+    p = np.asarray(path_xy, dtype=np.float64)
+    seg = np.diff(p, axis=0)
+    L = pm.norm(seg, axis=1)
+    keep = L > 0
+    if not keep.any():
+        raise ValueError(f"path_xy must have two distinct points to give a heading; got {p}")
+    seg, ends = seg[keep], np.cumsum(L)[keep]  # arc length at each kept segment's end
+    starts = ends - L[keep]
+    i = np.clip(np.searchsorted(starts, np.asarray(s, dtype=np.float64), side="right") - 1, 0, None)
+    return np.mod(np.degrees(pm.arctan2(seg[i, 0], seg[i, 1])), 360.0)
+
+
 def odometry(route_xy: np.ndarray, noise_frac: float, rng: np.random.Generator) -> np.ndarray:
     """Noisy displacements ``(T-1, 2)`` float64: true ``xy[t+1] - xy[t]`` plus zero-mean
     Gaussian noise, independent per axis, of standard deviation ``noise_frac * |displacement|``
     (the paper: 2 % Chicago, 5 % Singapore)."""
-    xy = np.asarray(route_xy, dtype=np.float64)
-    if xy.ndim != 2 or xy.shape[1] != 2 or len(xy) < 2:
-        raise ValueError(f"route_xy must have shape (T >= 2, 2); got {xy.shape}")
+    xy = _route_xy(route_xy)
     if noise_frac < 0:
         raise ValueError(f"noise_frac must be >= 0; got {noise_frac}")
     d = np.diff(xy, axis=0)
     L = pm.norm(d, axis=1, keepdims=True)
     return d + rng.normal(0.0, 1.0, d.shape) * (noise_frac * L)
+
+
+def body_odometry(
+    route_xy: np.ndarray,
+    heading_deg: np.ndarray,
+    noise_frac: float,
+    yaw_noise_deg: float,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Noisy body-frame odometry ``(T-1, 3)`` float64 rows ``(forward_m, left_m, dyaw_deg)``.
+
+    Step ``t`` is the true displacement ``d = xy[t+1] - xy[t]`` in the frame of pose ``t``:
+    ``forward = d . (sin th, cos th)``, ``left = d . (-cos th, sin th)`` with ``th =
+    heading_deg[t]`` (clockwise from north), and ``dyaw = wrap(heading[t+1] - heading[t])`` in
+    ``(-180, 180]``. Noise (ReWAG's motion model, arXiv 2308.07432): forward and left each
+    ``N(0, (noise_frac |d|)^2)``, yaw ``N(0, yaw_noise_deg^2)``, independent; one draw
+    ``rng.normal(size=(T-1, 3))`` scaled per column. The inverse, as the filter moves:
+    ``xy' = xy + forward (sin th, cos th) + left (-cos th, sin th)``, then ``th' = th + dyaw``.
+    """
+    xy = _route_xy(route_xy)
+    th = np.asarray(heading_deg, dtype=np.float64)
+    if th.shape != (len(xy),) or not np.isfinite(th).all():
+        raise ValueError(
+            f"heading_deg must be ({len(xy)},) finite degrees, one per route position; "
+            f"got shape {th.shape}"
+        )
+    if not noise_frac >= 0 or not yaw_noise_deg >= 0:
+        raise ValueError(
+            f"noise_frac and yaw_noise_deg must be >= 0; got {noise_frac}, {yaw_noise_deg}"
+        )
+    d = np.diff(xy, axis=0)
+    sn, cs = pm.sincos(np.radians(th[:-1]))
+    out = np.empty((len(d), 3))
+    out[:, 0] = d[:, 0] * sn + d[:, 1] * cs
+    out[:, 1] = -d[:, 0] * cs + d[:, 1] * sn
+    out[:, 2] = 180.0 - np.mod(180.0 - np.diff(th), 360.0)  # wrap to (-180, 180]
+    z = rng.normal(0.0, 1.0, out.shape)
+    L = pm.norm(d, axis=1)
+    out[:, 0] += z[:, 0] * (noise_frac * L)
+    out[:, 1] += z[:, 1] * (noise_frac * L)
+    out[:, 2] += z[:, 2] * yaw_noise_deg
+    return out
+
+
+def _route_xy(route_xy: np.ndarray) -> np.ndarray:
+    xy = np.asarray(route_xy, dtype=np.float64)
+    if xy.ndim != 2 or xy.shape[1] != 2 or len(xy) < 2:
+        raise ValueError(f"route_xy must have shape (T >= 2, 2); got {xy.shape}")
+    return xy
 
 
 class StreetGraph:
@@ -166,7 +255,9 @@ def drive(
     q = np.arange(steps + 1) * spacing_m
     xy = np.stack([np.interp(q, s, path_xy[:, 0]), np.interp(q, s, path_xy[:, 1])], 1)
     keep = s < q[-1] - 1e-9
-    return Route(name, xy, float(spacing_m), float(q[-1]), np.concatenate([path_xy[keep], xy[-1:]]))
+    driven = np.concatenate([path_xy[keep], xy[-1:]])
+    heading = polyline_heading_deg(driven, q)  # the end: the segment driven into it
+    return Route(name, xy, float(spacing_m), float(q[-1]), driven, heading)
 
 
 def preset_route(world, name: str) -> Route:
