@@ -18,6 +18,7 @@ from wag.filter import (
     PoseMotionModel,
     PoseParticleFilter,
     circular_mean_deg,
+    heading_bin,
     heading_difference_deg,
     wrap_deg,
 )
@@ -68,6 +69,16 @@ def test_noiseless_predict_is_the_closed_form() -> None:
     PoseMotionModel(0.0, 0.0).predict(p, q, np.array([10.0, 2.0, -100.0]), rng)
     np.testing.assert_allclose(p[0], [10.0, 2.0], atol=1e-5)
     assert q[0] == pytest.approx(350.0)
+
+
+def test_heading_bins_are_the_nearest_centres() -> None:
+    # bin k centred at 360 k / K: 0 north; 22.4 still bin 0, 22.6 bin 1; 359 wraps to bin 0
+    h = np.array([0.0, 22.4, 22.6, 45.0, 180.0, 337.4, 337.6, 359.0])
+    np.testing.assert_array_equal(heading_bin(h, 8), [0, 0, 1, 1, 4, 7, 0, 0])
+    f = pf(8)
+    f.init_particles(np.full((8, 2), 45.0), h)
+    tiles = f.tile_index().copy()
+    np.testing.assert_array_equal(f.cell_index(), tiles * K + heading_bin(h, K))
 
 
 def test_headings_wrap_into_0_360() -> None:
@@ -150,7 +161,7 @@ def test_uniform_heading_collapses_to_the_measured_bin() -> None:
     f.init_uniform()
     rec = f.step(None, s)
     w = np.exp(rec.log_weights)
-    bins = np.floor(rec.headings_deg * K / 360 + 0.5).astype(int) % K
+    bins = heading_bin(rec.headings_deg, K)
     p_b = 1 / (1 + 7 * math.exp(-8))
     assert float(w[bins == true_bin].sum()) == pytest.approx(p_b, abs=4 * math.sqrt(7 * 1e-3 / n))
     centre = 360.0 * true_bin / K
@@ -162,7 +173,7 @@ def test_uniform_heading_collapses_to_the_measured_bin() -> None:
     # two more steps straight on: every particle left is in the true bin
     for _ in range(2):
         rec = f.step(np.array([10.0, 0.0, 0.0]), s)
-    assert np.all(np.floor(rec.headings_deg * K / 360 + 0.5).astype(int) % K == true_bin)
+    assert np.all(heading_bin(rec.headings_deg, K) == true_bin)
 
 
 def test_table_and_particle_likelihoods_agree_bit_for_bit() -> None:
@@ -185,7 +196,7 @@ def test_table_and_particle_likelihoods_agree_bit_for_bit() -> None:
     for i in range(300):
         tile = GRID.index_of_xy(xy[i : i + 1].astype(np.float64))[0]
         if tile >= 0:
-            z = float(s.max()) - float(s[tile, int(round(h[i] * K / 360.0)) % K])
+            z = float(s.max()) - float(s[tile, heading_bin(h[i], K)])
             ll[i] = -0.5 * (z / 0.1) ** 2
     want = np.exp(ll - ll.max())
     np.testing.assert_allclose(np.exp(rec.log_weights), want / want.sum(), rtol=1e-5, atol=1e-12)

@@ -39,14 +39,15 @@ _EXPORTS = {
     "MotionModel": "wag.filter.motion",
     "ParticleFilter": "wag.filter.particle_filter",
     "PoseMetricsCollector": "wag.filter.pose",
-    "PoseMotionModel": "wag.filter.pose",
+    "PoseMotionModel": "wag.filter.pose_motion",
     "PoseParticleFilter": "wag.filter.pose",
-    "circular_mean_deg": "wag.filter.pose",
-    "compass_heading_deg": "wag.filter.pose",
-    "heading_difference_deg": "wag.filter.pose",
-    "uniform_heading_deg": "wag.filter.pose",
-    "wrap_deg": "wag.filter.pose",
     "PoseGridFilter": "wag.filter.pose_grid",
+    "circular_mean_deg": "wag.filter.heading",
+    "compass_heading_deg": "wag.filter.heading",
+    "heading_bin": "wag.filter.heading",
+    "heading_difference_deg": "wag.filter.heading",
+    "uniform_heading_deg": "wag.filter.heading",
+    "wrap_deg": "wag.filter.heading",
     "StepCallback": "wag.filter.record",
     "StepRecord": "wag.filter.record",
     "RESAMPLERS": "wag.filter.resampling",
@@ -62,6 +63,14 @@ if TYPE_CHECKING:  # what static tools see
     from wag.filter.base import BayesFilter
     from wag.filter.fine import FineGate, FineMeasurement
     from wag.filter.grid import GridFilter, discrete_gaussian
+    from wag.filter.heading import (
+        circular_mean_deg,
+        compass_heading_deg,
+        heading_bin,
+        heading_difference_deg,
+        uniform_heading_deg,
+        wrap_deg,
+    )
     from wag.filter.measurement import (
         MEASUREMENT_MODELS,
         ExponentialModel,
@@ -78,17 +87,9 @@ if TYPE_CHECKING:  # what static tools see
     )
     from wag.filter.motion import MotionModel
     from wag.filter.particle_filter import ParticleFilter
-    from wag.filter.pose import (
-        PoseMetricsCollector,
-        PoseMotionModel,
-        PoseParticleFilter,
-        circular_mean_deg,
-        compass_heading_deg,
-        heading_difference_deg,
-        uniform_heading_deg,
-        wrap_deg,
-    )
+    from wag.filter.pose import PoseMetricsCollector, PoseParticleFilter
     from wag.filter.pose_grid import PoseGridFilter
+    from wag.filter.pose_motion import PoseMotionModel
     from wag.filter.record import StepCallback, StepRecord
     from wag.filter.resampling import RESAMPLERS, get_resampler, resample
     from wag.filter.tracker import FineStage, Tracker

@@ -9,7 +9,8 @@ Conventions (shared by the whole project):
   ``(-cos theta, sin theta)``. Particles keep their headings as ``(N,)`` float32 degrees in
   ``[0, 360)``.
 * heading bins: ``K`` bins, bin ``k`` centred at ``360 k / K``;
-  ``bin(theta) = floor(theta K / 360 + 1/2) mod K`` (the nearest centre).
+  ``bin(theta) = floor(theta K / 360 + 1/2) mod K`` (the nearest centre). The heading helpers
+  (wrapping, differences, priors, the circular mean) are :mod:`wag.filter.heading`'s.
 * the pose-aware similarity of one ground image: ``(n_tiles, K)`` float, C order, so that the
   flat index of (tile, bin) is ``tile * K + k``: the tile database of ``n_tiles * K`` rows.
 * odometry: one ``(3,)`` row per step, ``(forward_m, left_m, dyaw_deg)``: the displacement in
@@ -17,7 +18,8 @@ Conventions (shared by the whole project):
 
 A step (the shared step of :class:`wag.filter.base.BayesFilter`):
 
-1. predict (:class:`PoseMotionModel`): translate with each particle's own heading, then turn;
+1. predict (:class:`~wag.filter.pose_motion.PoseMotionModel`): translate with each particle's
+   own heading, then turn;
 2. weight: the paper's Gaussian (WAG Eq. 4) on ``z = max(s) - s[tile(x, y), bin(theta)]``, the
    max over **all** tiles and bins, with the measurement models of
    :mod:`wag.filter.measurement` on the flat ``(n_tiles * K,)`` vector (``heading_interp=
@@ -33,203 +35,29 @@ import math
 import numbers
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from wag.filter.base import BayesFilter, is_lazy
 from wag.filter.fine import FineMeasurement
+from wag.filter.heading import (
+    circular_stats,
+    compass_heading_deg,
+    heading_difference_deg,
+    uniform_heading_deg,
+    wrap_deg,
+)
 from wag.filter.measurement import MeasurementModel, as_similarity, finite_max
 from wag.filter.metrics import MetricsCollector
-from wag.filter.motion import standard_normal_f32
 from wag.filter.particle_filter import LIKELIHOOD_MODES, ParticleFilter
+from wag.filter.pose_motion import PoseMotionModel, PoseWorkspace, check_odometry  # noqa: F401
 from wag.filter.record import StepCallback, StepRecord
 from wag.geo import TileGrid
 
-_F360 = np.float32(360.0)
 _DEG = np.float32(math.pi / 180.0)
 #: ``heading_interp`` values: the nearest bin, or ``s`` interpolated between the two nearest.
 HEADING_INTERP = ("nearest", "linear")
-
-
-# -- headings ---------------------------------------------------------------------------------
-def wrap_deg(a: np.ndarray, work: np.ndarray | None = None) -> np.ndarray:
-    """``a`` (float32 degrees, any real value) wrapped in place into ``[0, 360)``.
-
-    ``a - 360 floor(a / 360)``, then values that float32 rounded up to exactly 360 (a tiny
-    negative angle) set to 0. A few vectorised passes, several times faster than
-    ``np.remainder``. ``work``: an optional float32 buffer of ``a``'s shape."""
-    q = np.multiply(a, np.float32(1.0 / 360.0), out=work)
-    np.floor(q, out=q)
-    q *= _F360
-    a -= q
-    np.subtract(a, _F360, out=a, where=a >= _F360)
-    np.add(a, _F360, out=a, where=a < 0)
-    return a
-
-
-def heading_difference_deg(a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray | float:
-    """``a - b`` wrapped into ``(-180, 180]`` degrees (float64)."""
-    d = np.asarray(a, np.float64) - np.asarray(b, np.float64)
-    d = 180.0 - np.mod(180.0 - d, 360.0)
-    return float(d) if d.ndim == 0 else d
-
-
-def uniform_heading_deg(n: int, rng: np.random.Generator) -> np.ndarray:
-    """``(n,)`` float32 headings uniform over ``[0, 360)`` degrees (no prior on the heading)."""
-    return wrap_deg((rng.random(n) * 360.0).astype(np.float32))
-
-
-def compass_heading_deg(
-    n: int, heading_deg: float, sigma_deg: float, rng: np.random.Generator
-) -> np.ndarray:
-    """``(n,)`` float32 headings from a compass prior ``N(heading_deg, sigma_deg^2)``, wrapped
-    into ``[0, 360)`` degrees (``sigma_deg = 0``: all at ``heading_deg``)."""
-    mu, s = _finite(heading_deg, "heading_deg"), _finite(sigma_deg, "heading_sigma_deg")
-    if s < 0:
-        raise ValueError(f"heading_sigma_deg must be >= 0 degrees; got {sigma_deg!r}")
-    return wrap_deg((mu + s * rng.standard_normal(n)).astype(np.float32))
-
-
-def circular_mean_deg(
-    headings_deg: np.ndarray, weights: np.ndarray | None = None
-) -> tuple[float, float, float]:
-    """Weighted circular mean of headings in degrees: ``(mean in [0, 360), spread, R)``.
-
-    ``R = |sum_k w_k exp(i theta_k)|`` (weights normalised to sum 1) is the mean resultant
-    length; the circular spread is ``sqrt(-2 ln R)`` in degrees (the standard deviation of a
-    wrapped normal of that ``R``); ``R = 0`` gives a spread of ``inf`` and a mean of 0."""
-    th = np.deg2rad(np.asarray(headings_deg, np.float64))
-    w = np.full(th.shape, 1.0 / th.size) if weights is None else np.asarray(weights, np.float64)
-    c, s = float(np.sum(w * np.cos(th))), float(np.sum(w * np.sin(th)))
-    return circular_stats(c / float(w.sum()), s / float(w.sum()))
-
-
-def circular_stats(c: float, s: float) -> tuple[float, float, float]:
-    """``(mean in [0, 360), spread, R)`` in degrees from the weighted means ``c`` of
-    ``cos theta`` and ``s`` of ``sin theta``: ``R = hypot(c, s)`` (clipped to 1), the mean
-    ``atan2(s, c)``, the spread ``sqrt(-2 ln R)`` (``inf`` and a mean of 0 when ``R`` is 0 to
-    rounding, under 1e-12)."""
-    r = min(1.0, math.hypot(c, s))
-    r = 0.0 if r < 1e-12 else r  # cancelled to rounding: no direction
-    mean = math.degrees(math.atan2(s, c)) % 360.0 if r > 0 else 0.0
-    spread = math.degrees(math.sqrt(-2.0 * math.log(r))) if r > 0 else math.inf
-    return (0.0 if mean >= 360.0 else mean), spread, r
-
-
-def _finite(x: Any, name: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, numbers.Real) or not math.isfinite(x):
-        raise ValueError(f"{name} must be a finite number of degrees; got {x!r}")
-    return float(x)
-
-
-def check_odometry(odometry: np.ndarray) -> np.ndarray:
-    """One body-frame odometry row as ``(3,)`` float64 ``(forward_m, left_m, dyaw_deg)``."""
-    u = np.asarray(odometry, dtype=np.float64).reshape(-1)
-    if u.shape != (3,) or not np.all(np.isfinite(u)):
-        raise ValueError(
-            "odometry must be a finite (3,) body-frame row (forward_m, left_m, dyaw_deg); "
-            f"got {odometry!r}"
-        )
-    return u
-
-
-# -- motion -----------------------------------------------------------------------------------
-class PoseWorkspace:
-    """Preallocated float32 buffers of the pose predict and estimate for ``n`` particles."""
-
-    def __init__(self, n: int) -> None:
-        self.n = int(n)
-        m = 3 * self.n + (3 * self.n) % 2  # Box-Muller fills an even count
-        self.noise, self.noise_work = np.empty(m, np.float32), np.empty(m, np.float32)
-        self.rad, self.sin, self.cos = (np.empty(self.n, np.float32) for _ in range(3))
-        self.disp = np.empty((self.n, 2), np.float32)
-
-
-@dataclass(frozen=True)
-class PoseMotionModel:
-    """Body-frame odometry motion model over pose (the BRIEF's convention, ReWAG Section III).
-
-    A particle at ``(x, theta)`` with odometry ``(f, l, dyaw)``::
-
-        x'     = x + R(theta) (f + e_f, l + e_l),   e_f, e_l ~ N(0, s^2),
-        theta' = theta + dyaw + e_theta,            e_theta ~ N(0, yaw_noise_deg^2)
-
-    with ``s = noise_frac |(f, l)| + min_noise_m`` and ``R(theta) (f, l) = f (sin theta,
-    cos theta) + l (-cos theta, sin theta)``: translate with the old heading, then turn. The
-    translation noise is isotropic, so ``R(theta) (e_f, e_l)`` is ``N(0, s^2 I)`` in east/north
-    whatever ``theta``: it is drawn there (the same distribution, one rotation fewer).
-
-    Args:
-        noise_frac: per-axis translation noise as a fraction of ``|(f, l)|`` (the paper: 0.02).
-        yaw_noise_deg: standard deviation of the heading noise per step, degrees.
-        min_noise_m: constant per-axis translation noise added to it, metres.
-    """
-
-    noise_frac: float = 0.02
-    yaw_noise_deg: float = 1.0
-    min_noise_m: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("noise_frac", "yaw_noise_deg", "min_noise_m"):
-            v = getattr(self, name)
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, numbers.Real)
-                or not (v >= 0 and math.isfinite(v))
-            ):
-                raise ValueError(f"PoseMotionModel.{name} must be a finite number >= 0; got {v!r}")
-
-    def sigma_m(self, odometry: np.ndarray) -> float:
-        """Per-axis translation noise (metres) of one odometry row (its first two values)."""
-        u = np.asarray(odometry, dtype=np.float64).reshape(-1)
-        return self.noise_frac * math.hypot(float(u[0]), float(u[1])) + self.min_noise_m
-
-    def predict(
-        self,
-        particles_xy: np.ndarray,
-        headings_deg: np.ndarray,
-        odometry: np.ndarray,
-        rng: np.random.Generator,
-        work: PoseWorkspace | None = None,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Move ``(N, 2)`` float32 east/north ``particles_xy`` and ``(N,)`` float32
-        ``headings_deg`` in place by one ``(3,)`` odometry row; returns both.
-
-        ``work``: a :class:`PoseWorkspace` of ``N`` (allocated when ``None``)."""
-        f, left, dyaw = check_odometry(odometry)
-        n = headings_deg.shape[0] if headings_deg.ndim == 1 else -1
-        if particles_xy.dtype != np.float32 or particles_xy.shape != (n, 2):
-            raise ValueError(
-                "particles_xy must be (N, 2) float32 and headings_deg (N,) float32; got "
-                f"{particles_xy.dtype} {particles_xy.shape} and {headings_deg.shape}"
-            )
-        if headings_deg.dtype != np.float32 or not particles_xy.flags.c_contiguous:
-            raise ValueError("headings_deg must be float32 and particles_xy C-contiguous")
-        w = work if work is not None and work.n == n else PoseWorkspace(n)
-        z = particles_xy.view(np.complex64)[:, 0]
-        # displacement e + i n = (sin t + i cos t)(f + i l): f sin - l cos, f cos + l sin
-        np.multiply(headings_deg, _DEG, out=w.rad)
-        d = w.disp.view(np.complex64)[:, 0]
-        np.sin(w.rad, out=w.disp[:, 0])
-        np.cos(w.rad, out=w.disp[:, 1])
-        np.multiply(d, np.complex64(complex(f, left)), out=d)
-        z += d
-        s, sy = self.sigma_m((f, left)), self.yaw_noise_deg
-        if s > 0 or sy > 0:
-            standard_normal_f32(rng, w.noise, w.noise_work)
-        if s > 0:
-            e = w.noise[: 2 * n].view(np.complex64)
-            e *= np.float32(s)
-            z += e
-        headings_deg += np.float32(dyaw)
-        if sy > 0:
-            e = w.noise[2 * n : 3 * n]
-            e *= np.float32(sy)
-            headings_deg += e
-        wrap_deg(headings_deg, w.rad)
-        return particles_xy, headings_deg
 
 
 # -- the pieces both pose filters share --------------------------------------------------------

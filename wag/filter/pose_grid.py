@@ -49,15 +49,10 @@ from wag.filter.base import BayesFilter, check_models, finite_xy
 from wag.filter.cells import cells_per_tile
 from wag.filter.fine import FineMeasurement
 from wag.filter.grid import GridRecord
+from wag.filter.heading import circular_stats, heading_bin
 from wag.filter.measurement import MeasurementModel, as_similarity, finite_max
-from wag.filter.pose import (
-    HEADING_INTERP,
-    PoseMotionModel,
-    PoseSteps,
-    check_n_bins,
-    check_odometry,
-    circular_stats,
-)
+from wag.filter.pose import HEADING_INTERP, PoseSteps, check_n_bins
+from wag.filter.pose_motion import PoseMotionModel, check_odometry
 from wag.filter.record import StepCallback, StepRecord
 from wag.geo import TileGrid
 
@@ -84,7 +79,7 @@ class PoseGridFilter(PoseSteps, BayesFilter):
     Args:
         grid: the tile grid of the similarity (flat tile order ``i * cols + j``).
         measurement: the measurement model (the one the particle filter uses).
-        motion: a :class:`~wag.filter.pose.PoseMotionModel` (default 2 %, 1 degree).
+        motion: a :class:`~wag.filter.pose_motion.PoseMotionModel` (default 2 %, 1 degree).
         n_bins: ``K`` heading bins of the similarity.
         n_theta: heading cells, a multiple of ``K`` (``None``: ``8 K``).
         cell_m: position cell side, dividing the tile (``None``: a quarter tile).
@@ -276,7 +271,7 @@ class PoseGridFilter(PoseSteps, BayesFilter):
         u = self.theta_deg * (k_bins / 360.0)
         if self.heading_interp == "nearest":
             table = self.measurement.tile_log_likelihood(flat).reshape(-1, k_bins)
-            ll = table[:, np.floor(u + 0.5).astype(np.int64) % k_bins]
+            ll = table[:, heading_bin(self.theta_deg, k_bins)]
         else:
             k0 = np.floor(u).astype(np.int64) % k_bins
             frac = u - np.floor(u)
