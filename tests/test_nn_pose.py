@@ -275,3 +275,35 @@ def test_training_a_pose_network_runs_and_resumes(tmp_path) -> None:
     row = meta["history"][-1]
     for key in ("val_r1_pose", "val_r1_tile", "val_heading_err_med_deg", "val_loss"):
         assert np.isfinite(row[key])
+
+
+def test_pose_query_statistics_match_a_loop() -> None:
+    from wag.nn.evaluate_pose import PoseQueries, pose_query_statistics
+
+    net = _net()
+    rng = np.random.default_rng(5)
+    q, n, k = 5, 6, 16
+    db = np.array([3, 7, 8, 20, 21, 40])
+    tiles = rng.normal(size=(n, k, 16)).astype(np.float32)
+    tiles /= np.linalg.norm(tiles, axis=2, keepdims=True)
+    images = rng.integers(0, 256, (q, 32, 32, 3), dtype=np.uint8)
+    queries = PoseQueries(
+        np.zeros((q, 2)),
+        np.ones(q, np.int8),
+        db[[0, 2, 2, 5, 1]],
+        rng.uniform(0, 360, q),
+        images,
+        "fov90",
+    )
+    st = pose_query_statistics(net, queries, db, tiles)
+    with torch.no_grad():
+        g = net.embed_ground(to_input(images)).numpy()
+    for i in range(q):
+        sim = np.array([[g[i] @ tiles[t, b] for b in range(k)] for t in range(n)])
+        t_true = int(np.flatnonzero(db == queries.tile[i])[0])
+        b_true = int(round(queries.heading_deg[i] * k / 360)) % k
+        assert st["sim_true"][i] == pytest.approx(sim[t_true, b_true], abs=1e-5)
+        assert st["z"][i] == pytest.approx(sim.max() - sim[t_true, b_true], abs=1e-5)
+        bt, bb = np.unravel_index(np.argmax(sim), sim.shape)
+        assert st["best_tile"][i] == db[bt] and st["best_bin"][i] == bb
+        assert st["rank_pose"][i] == np.sum(sim >= sim[t_true, b_true]) - 1

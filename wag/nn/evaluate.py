@@ -61,6 +61,22 @@ def sample_queries(
         allowed_tiles: flat indices the queries must stand in (default: the split's tiles).
         capture: ground capture to render (default: the world's evaluation capture).
     """
+    xy, kind = query_locations(world, split, n_per_kind, seed, allowed_tiles)
+    kw = {} if capture is None else {"capture": capture}
+    panos = np.stack(
+        [
+            world.render_panorama(p, size=tuple(pano_hw), **kw)
+            for p in tqdm(xy, desc=f"render {split} queries", unit="pano", disable=not progress)
+        ]
+    )
+    return Queries(xy=xy, kind=kind, tile=world.grid.index_of_xy(xy), panos=panos)
+
+
+def query_locations(
+    world, split: str, n_per_kind: int, seed: int, allowed_tiles: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The locations ``(Q, 2)`` and kinds ``(Q,)`` of :func:`sample_queries` (positives first),
+    drawn from ``seed``; nothing rendered."""
     rng = np.random.default_rng([seed, 4242])
     allowed = np.asarray(
         world.tile_indices_of_split(split) if allowed_tiles is None else allowed_tiles
@@ -88,14 +104,7 @@ def sample_queries(
         )
     xy = np.concatenate([np.concatenate(picked[POSITIVE]), np.concatenate(picked[SEMI_POSITIVE])])
     kind = np.repeat(np.array([POSITIVE, SEMI_POSITIVE], np.int8), n_per_kind)
-    kw = {} if capture is None else {"capture": capture}
-    panos = np.stack(
-        [
-            world.render_panorama(p, size=tuple(pano_hw), **kw)
-            for p in tqdm(xy, desc=f"render {split} queries", unit="pano", disable=not progress)
-        ]
-    )
-    return Queries(xy=xy, kind=kind, tile=world.grid.index_of_xy(xy), panos=panos)
+    return xy, kind
 
 
 @dataclass(frozen=True)

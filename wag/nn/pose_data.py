@@ -34,25 +34,20 @@ from wag.nn.pose import (
     is_pose_config,
 )
 from wag.retrieval import ranks_of_true
-
-#: the panorama's vertical half-range (``render.pano_elevation_deg``): rows span ``+E .. -E``
-PANO_ELEVATION_DEG = 45.0
-#: training-only camera names with a field of view drawn per sample: name -> (lo, hi) degrees
-FOV_RANGES = {"fov60-100": (60.0, 100.0)}
+from wag.world.camera import PANO_ELEVATION_DEG, Camera, pinhole_from_panorama
 
 
 def camera_fov(name: str) -> tuple[float, float]:
-    """``(lo, hi)`` field of view (degrees) of a camera name: ``"fovNN"`` -> ``(NN, NN)``,
-    ``"fov60-100"`` -> ``(60, 100)`` (drawn uniformly per sample)."""
-    if name in FOV_RANGES:
-        return FOV_RANGES[name]
-    s = str(name)
-    if s.startswith("fov") and s[3:].isdigit() and 0 < int(s[3:]) < 180:
-        return float(s[3:]), float(s[3:])
-    raise ValueError(
-        f"data.camera {name!r}: use 'fovNN' (a pinhole camera, NN degrees, e.g. fov90) or "
-        f"one of {sorted(FOV_RANGES)}"
-    )
+    """``(lo, hi)`` field of view (degrees) of a pinhole camera name
+    (:meth:`wag.world.camera.Camera.from_name`): ``"fovNN"`` -> ``(NN, NN)``, ``"fov60-100"`` ->
+    ``(60, 100)`` (drawn uniformly per sample)."""
+    try:
+        cam = Camera.from_name(str(name))
+    except ValueError as exc:
+        raise ValueError(f"data.camera {name!r}: {exc}") from None
+    if cam.kind != "pinhole":
+        raise ValueError(f"data.camera {name!r}: a pose network needs a pinhole camera (fovNN)")
+    return cam.fov_range if cam.fov_range is not None else (cam.fov_deg, cam.fov_deg)
 
 
 def camera_problem(camera, kind: str) -> str | None:
@@ -121,35 +116,14 @@ def pinhole_from_panoramas(
     size: tuple[int, int] = (32, 32),
     elevation_deg: float = PANO_ELEVATION_DEG,
 ) -> np.ndarray:
-    """Level pinhole views ``(B, H, W, 3)`` uint8 of north-aligned panoramas ``(B, Hp, Wp, 3)``,
-    bilinear (azimuth wraps, elevation clamps). The brief's pinhole convention: square pixels,
-    ``f = (W/2) / tan(fov/2)``, pixel ``(r, c)`` has ``u = c + 0.5 - W/2``,
-    ``v = H/2 - r - 0.5``, azimuth ``heading + atan2(u, f)``, elevation ``atan2(v, hypot(f, u))``;
-    panorama column ``c`` looks at azimuth ``360 c / Wp``, row ``r`` at elevation
-    ``E (1 - 2 (r + 0.5) / Hp)`` (:mod:`wag.world.panorama`). Interim local reprojection of the
-    cached panoramas (the world's own renderer is :mod:`wag.world.camera`)."""
-    panos = np.asarray(panos)
-    b, hp, wp, _ = panos.shape
-    h, w = size
-    f = (w / 2.0) / np.tan(np.radians(np.asarray(fovs_deg, np.float64)) / 2.0)  # (B,)
-    u = np.arange(w) + 0.5 - w / 2.0
-    v = h / 2.0 - np.arange(h) - 0.5
-    az = np.asarray(headings_deg, np.float64)[:, None] + np.degrees(np.arctan2(u, f[:, None]))
-    el = np.degrees(np.arctan2(v[None, :, None], np.hypot(f[:, None], u[None, :])[:, None, :]))
-    col = (az * wp / 360.0)[:, None, :]  # (B, 1, W)
-    row = np.clip(hp * (1.0 - el / elevation_deg) / 2.0 - 0.5, 0.0, hp - 1.0)  # (B, H, W)
-    c0 = np.floor(col)
-    r0 = np.floor(row)
-    fc, fr = (col - c0)[..., None], (row - r0)[..., None]
-    c0 = np.broadcast_to(c0.astype(np.int64) % wp, row.shape)
-    c1 = (c0 + 1) % wp
-    r0 = r0.astype(np.int64)
-    r1 = np.minimum(r0 + 1, hp - 1)
-    bi = np.arange(b)[:, None, None]
-    p = panos.astype(np.float32)
-    top = p[bi, r0, c0] * (1 - fc) + p[bi, r0, c1] * fc
-    bot = p[bi, r1, c0] * (1 - fc) + p[bi, r1, c1] * fc
-    return np.clip(np.rint(top * (1 - fr) + bot * fr), 0, 255).astype(np.uint8)
+    """Level pinhole views ``(B, H, W, 3)`` uint8 of north-aligned panoramas ``(B, Hp, Wp, 3)``
+    at headings ``(B,)`` with fields of view ``(B,)`` (degrees): the world's bilinear
+    reprojection :func:`wag.world.camera.pinhole_from_panorama` (the brief's pinhole
+    convention: ``f = (W/2) / tan(fov/2)``, pixel ``(r, c)`` has ``u = c + 0.5 - W/2``,
+    ``v = H/2 - r - 0.5``, azimuth ``heading + atan2(u, f)``, elevation
+    ``atan2(v, hypot(f, u))``)."""
+    cams = [Camera("pinhole", float(f), tuple(size)) for f in np.asarray(fovs_deg, np.float64)]
+    return pinhole_from_panorama(np.asarray(panos), np.asarray(headings_deg), cams, elevation_deg)
 
 
 def pose_labels(
@@ -272,16 +246,17 @@ def heading_error_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.abs(d)
 
 
-def pose_retrieval(sim: np.ndarray, true_tile: np.ndarray, headings_deg: np.ndarray) -> dict:
-    """Retrieval with heading from a pose-aware similarity ``(Q, n_tiles, K)`` (or flat
-    ``(Q, n_tiles K)`` with ``K`` = ``sim.shape[2]`` required then: pass 3-D), each query's true
-    tile ``(Q,)`` and true heading ``(Q,)`` degrees.
+def pose_query_arrays(sim: np.ndarray, true_tile: np.ndarray, headings_deg: np.ndarray) -> dict:
+    """Per-query retrieval with heading from a pose-aware similarity ``(Q, n_tiles, K)``, each
+    query's true tile (a column of ``sim``) ``(Q,)`` and true heading ``(Q,)`` degrees.
 
-    Returns ``r1_pose`` (the best (tile, bin) is the true tile at the true heading's bin; ties
-    counted against the query), ``r1_tile`` / ``r5_tile`` (over tiles, each tile's best bin),
-    ``heading_err_med_deg`` (median heading error of the best (tile, bin), whatever the tile),
-    ``own_heading_err_med_deg`` (median error of the best bin of the true tile), and
-    ``own_bin_acc`` (share whose true tile's best bin is the true bin)."""
+    Returns ``(Q,)`` arrays: ``rank_pose`` (0-based rank of (true tile, true bin) among all
+    ``n_tiles K`` items, ties against the query: :func:`wag.retrieval.ranks_of_true`),
+    ``rank_tile`` (rank of the true tile, each tile scored by its best bin), ``best_tile`` and
+    ``best_bin`` (the best item), ``own_best_bin`` (the true tile's best bin), ``heading_err_deg``
+    (of ``best_bin``'s heading), ``own_heading_err_deg`` (of ``own_best_bin``'s), ``true_bin``,
+    ``sim_true`` (at the true tile and bin), ``sim_max`` and ``z = sim_max - sim_true`` (the
+    pose-aware WAG measurement)."""
     sim = np.asarray(sim, np.float32)
     if sim.ndim != 3:
         raise ValueError(f"sim must be (Q, n_tiles, K); got shape {sim.shape}")
@@ -293,21 +268,46 @@ def pose_retrieval(sim: np.ndarray, true_tile: np.ndarray, headings_deg: np.ndar
             f"true_tile and headings_deg must be ({q},); got {tiles.shape}, {theta.shape}"
         )
     true_bin = heading_bin(theta, k)
-    rank_pose = ranks_of_true(sim.reshape(q, n * k), tiles * k + true_bin)
-    rank_tile = ranks_of_true(sim.max(axis=2), tiles)
-    best = sim.reshape(q, n * k).argmax(axis=1)
+    flat = sim.reshape(q, n * k)
+    best = flat.argmax(axis=1)
     own = sim[np.arange(q), tiles]  # (Q, K)
     own_best = own.argmax(axis=1)
+    s_true = own[np.arange(q), true_bin].astype(np.float64)
+    s_max = flat.max(axis=1).astype(np.float64)
     return {
-        "r1_pose": float(np.mean(rank_pose < 1)),
-        "r1_tile": float(np.mean(rank_tile < 1)),
-        "r5_tile": float(np.mean(rank_tile < 5)),
-        "heading_err_med_deg": float(np.median(heading_error_deg(bin_heading(best % k, k), theta))),
-        "own_heading_err_med_deg": float(
-            np.median(heading_error_deg(bin_heading(own_best, k), theta))
-        ),
-        "own_bin_acc": float(np.mean(own_best == true_bin)),
+        "rank_pose": ranks_of_true(flat, tiles * k + true_bin),
+        "rank_tile": ranks_of_true(sim.max(axis=2), tiles),
+        "best_tile": best // k,
+        "best_bin": best % k,
+        "own_best_bin": own_best,
+        "true_bin": true_bin,
+        "heading_err_deg": heading_error_deg(bin_heading(best % k, k), theta),
+        "own_heading_err_deg": heading_error_deg(bin_heading(own_best, k), theta),
+        "sim_true": s_true,
+        "sim_max": s_max,
+        "z": s_max - s_true,
     }
+
+
+def summarize_pose(arrays: dict) -> dict:
+    """The figures of :func:`pose_query_arrays`' arrays: ``r1_pose`` (the best (tile, bin) is
+    the true tile at the true bin), ``r1_tile`` / ``r5_tile`` (over tiles),
+    ``heading_err_med_deg`` (median heading error of the best match, whatever its tile),
+    ``own_heading_err_med_deg`` (of the true tile's best bin) and ``own_bin_acc`` (share whose
+    true tile's best bin is the true bin)."""
+    return {
+        "r1_pose": float(np.mean(arrays["rank_pose"] < 1)),
+        "r1_tile": float(np.mean(arrays["rank_tile"] < 1)),
+        "r5_tile": float(np.mean(arrays["rank_tile"] < 5)),
+        "heading_err_med_deg": float(np.median(arrays["heading_err_deg"])),
+        "own_heading_err_med_deg": float(np.median(arrays["own_heading_err_deg"])),
+        "own_bin_acc": float(np.mean(arrays["own_best_bin"] == arrays["true_bin"])),
+    }
+
+
+def pose_retrieval(sim: np.ndarray, true_tile: np.ndarray, headings_deg: np.ndarray) -> dict:
+    """:func:`summarize_pose` of :func:`pose_query_arrays` (``sim`` ``(Q, n_tiles, K)``)."""
+    return summarize_pose(pose_query_arrays(sim, true_tile, headings_deg))
 
 
 @torch.no_grad()
