@@ -357,6 +357,10 @@ def test_records_carry_the_headings_and_summaries_the_heading_estimate() -> None
     assert summary[-1].estimate_heading_deg is not None
     assert summary[-1].truth_heading_deg == pytest.approx(truth[-1, 2])
     assert "heading_error_deg" in summary[-1].metrics
+    # a position known without its heading (NaN): position metrics only
+    rec = f.step(odo[0], sims[0], np.r_[truth[1, :2], np.nan])
+    assert rec.truth_heading_deg is None and "heading_error_deg" not in rec.metrics
+    assert math.isfinite(rec.metrics["error_m"])
 
 
 def test_bad_inputs_are_named() -> None:

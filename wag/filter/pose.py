@@ -77,6 +77,14 @@ class PoseMetricsCollector(MetricsCollector):
         record.timing_s["metrics"] = time.perf_counter() - t0
 
 
+def truth_heading(truth: np.ndarray | None) -> float | None:
+    """The true heading of a ``(3,)`` truth row in ``[0, 360)`` degrees; ``None`` without a truth
+    or where its heading is NaN (a position known without its heading)."""
+    if truth is None or not math.isfinite(float(truth[2])):
+        return None
+    return float(truth[2]) % 360.0
+
+
 def check_n_bins(n_bins: Any) -> int:
     """The number of heading bins ``K`` as an int >= 1."""
     if isinstance(n_bins, bool) or not isinstance(n_bins, numbers.Integral) or n_bins < 1:
@@ -384,7 +392,7 @@ class PoseParticleFilter(PoseSteps, ParticleFilter):
         rec = super()._record(s, (mean_xy, ess), degenerate, lost, truth, extra, timing_s)
         rec.headings_deg = self._h
         rec.estimate_heading_deg, rec.heading_spread_deg = heading, spread
-        rec.truth_heading_deg = None if truth_xy is None else float(truth_xy[2]) % 360.0
+        rec.truth_heading_deg = truth_heading(truth_xy)
         return rec
 
     def _keep(self, rec: StepRecord) -> None:

@@ -51,7 +51,7 @@ from wag.filter.fine import FineMeasurement
 from wag.filter.grid import GridRecord
 from wag.filter.heading import circular_stats, heading_bin
 from wag.filter.measurement import MeasurementModel, as_similarity, finite_max
-from wag.filter.pose import HEADING_INTERP, PoseSteps, check_n_bins
+from wag.filter.pose import HEADING_INTERP, PoseSteps, check_n_bins, truth_heading
 from wag.filter.pose_motion import PoseMotionModel, check_odometry
 from wag.filter.record import StepCallback, StepRecord
 from wag.geo import TileGrid
@@ -352,7 +352,7 @@ class PoseGridFilter(PoseSteps, BayesFilter):
             weights=pxy.reshape(-1),
             estimate_heading_deg=heading,
             heading_spread_deg=spread,
-            truth_heading_deg=None if truth_xy is None else float(truth_xy[2]) % 360.0,
+            truth_heading_deg=truth_heading(truth_xy),
         )
         rec.log_buffer = self._logw
         return rec
