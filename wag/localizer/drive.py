@@ -5,17 +5,23 @@
 
 * ``image`` (required): the panorama's file name, relative to the folder (PNG, JPEG, anything
   PIL reads; RGB, any size);
-* the odometry, one of two forms (not both):
+* the odometry, one of three forms (only one):
 
   - ``dx_m,dy_m``: the displacement east and north, metres, from the previous row's position to
     this row's (row 1 on; the first row's cells may be empty: nothing comes before it);
   - ``x_m,y_m``: the odometry's cumulative position, metres east and north of wherever it
     started; the displacement of row ``t`` is ``(x_t - x_(t-1), y_t - y_(t-1))``;
-* ``heading_deg`` (optional): the azimuth, degrees clockwise from north, that column 0 of the
-  row's panorama faces (without it the panoramas must be north-aligned, column 0 north);
+  - ``forward_m,left_m,dyaw_deg`` (a limited-field-of-view camera whose heading is unknown:
+    body-frame odometry, :func:`wag.world.routes.body_odometry`): the displacement from the
+    previous row's pose in that pose's frame (forward, left, metres) and the change of heading
+    (degrees clockwise, in ``[-180, 180]``), row 1 on (the first row's cells may be empty);
+* ``heading_deg`` (optional, panoramas only): the azimuth, degrees clockwise from north, that
+  column 0 of the row's panorama faces (without it the panoramas must be north-aligned, column 0
+  north);
 * the truth (optional, for the error): ``lat,lon`` in degrees, and/or ``true_x_m,true_y_m`` in
   metres of the tile database's east/north frame (used when both are given: exact, no
-  conversion).
+  conversion), and ``true_heading_deg``, the direction the camera faced (degrees clockwise from
+  north; a limited-field-of-view drive's heading error).
 
 Every folder file with an image extension must be listed, and every listed file must exist
 inside the folder (a name relative to it, without ``..``). No odometry step may be longer than
@@ -26,7 +32,10 @@ Beside it, ``drive.json`` (optional) carries what a drive exported from a synthe
 and seed it reproduces, its initial distribution (``prior``, an experiment ``init``:
 ``{"kind": "gaussian", "mean_xy": [x, y], "sigma_m": s}``, ``{"kind": "exact", "xy": [x, y]}``
 or ``{"kind": "uniform"}``, finite numbers), the world and its route. ``wag localize`` takes the
-prior, the settings and the seeding from it unless told otherwise.
+prior, the settings and the seeding from it unless told otherwise. A drive of a pinhole camera
+(``wag world export-drive --camera fov90``; format version 2) names it there: ``"camera":
+{"name": "fov90", "kind": "pinhole", "fov_deg": 90.0, "size": [H, W], "mount_yaw_deg": 0.0}``
+(:class:`wag.world.camera.Camera`, :attr:`Drive.camera`). Panorama drives stay version 1.
 """
 
 from __future__ import annotations
@@ -45,14 +54,19 @@ from wag.io import atomic_path, write_json, write_text
 from wag.localizer.panorama import probe_image
 from wag.localizer.prior import Prior
 from wag.system.presets import EXPERIMENTS
+from wag.world.camera import Camera
 
 CSV_NAME = "drive.csv"
 JSON_NAME = "drive.json"
 FORMAT = "wag-drive"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: the version a panorama drive (no camera, no body-frame odometry) is written with
+PANORAMA_FORMAT_VERSION = 1
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 COLUMNS = ("image", "dx_m", "dy_m", "x_m", "y_m", "heading_deg", "lat", "lon")
-COLUMNS += ("true_x_m", "true_y_m")
+COLUMNS += ("true_x_m", "true_y_m", "forward_m", "left_m", "dyaw_deg", "true_heading_deg")
+#: the body-frame odometry's columns (forward, left metres, heading change degrees)
+BODY_COLUMNS = ("forward_m", "left_m", "dyaw_deg")
 #: The longest odometry step accepted, metres (a car at 130 km/h covers 36 m a second).
 MAX_STEP_M = 1000.0
 _PAIRS = (("dx_m", "dy_m"), ("x_m", "y_m"), ("lat", "lon"), ("true_x_m", "true_y_m"))
@@ -67,24 +81,42 @@ class Drive:
         images: ``T`` panorama paths, in driving order.
         lines: the ``drive.csv`` line of each (for error messages).
         odometry_xy: ``(T - 1, 2)`` float64 displacements east/north, metres, into rows 1 to
-            ``T - 1``.
+            ``T - 1``; ``None`` for body-frame odometry (``odometry_body``).
         heading_deg: ``(T,)`` float64, or ``None`` (north-aligned panoramas).
         truth_latlon: ``(T, 2)`` float64 degrees, or ``None``.
         truth_xy: ``(T, 2)`` float64 metres, or ``None``.
         meta: ``drive.json`` (``{}`` without it).
+        odometry_body: ``(T - 1, 3)`` float64 rows ``(forward_m, left_m, dyaw_deg)`` into rows 1
+            to ``T - 1`` (``forward_m,left_m,dyaw_deg``), or ``None``.
+        true_heading_deg: ``(T,)`` float64 true camera headings (degrees clockwise from north),
+            or ``None``.
     """
 
     folder: Path
     images: list[Path]
     lines: list[int]
-    odometry_xy: np.ndarray
+    odometry_xy: np.ndarray | None
     heading_deg: np.ndarray | None = None
     truth_latlon: np.ndarray | None = None
     truth_xy: np.ndarray | None = None
     meta: dict[str, Any] = field(default_factory=dict)
+    odometry_body: np.ndarray | None = None
+    true_heading_deg: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.images)
+
+    @property
+    def camera(self) -> Any:
+        """The :class:`wag.world.camera.Camera` of ``drive.json``'s ``"camera"``, or ``None``
+        (a panorama drive, or a camera ``drive.json`` does not name)."""
+        return None if "camera" not in self.meta else camera_of(self.meta["camera"])
+
+    @property
+    def step_m(self) -> np.ndarray:
+        """``(T - 1,)`` metres the odometry moves into each of rows 1 to ``T - 1``."""
+        odo = self.odometry_xy if self.odometry_body is None else self.odometry_body[:, :2]
+        return np.hypot(*np.asarray(odo, dtype=np.float64).T)
 
     @property
     def name(self) -> str:
@@ -120,11 +152,13 @@ class Drive:
             self.folder,
             self.images[:n],
             self.lines[:n],
-            self.odometry_xy[: n - 1],
+            None if self.odometry_xy is None else self.odometry_xy[: n - 1],
             cut(self.heading_deg),
             cut(self.truth_latlon),
             cut(self.truth_xy),
             self.meta,
+            None if self.odometry_body is None else self.odometry_body[: n - 1],
+            cut(self.true_heading_deg),
         )
 
 
@@ -146,7 +180,8 @@ def read_drive(folder: str | Path, max_step_m: float = MAX_STEP_M) -> Drive:
     images = _image_paths(rows, lines, csv_path, folder)
     _check_listed(images, lines, csv_path, folder)
     cells = _Cells(rows, lines, csv_path)
-    odo = _odometry(cells, columns, max_step_m)
+    body = _body_odometry(cells, max_step_m) if "forward_m" in columns else None
+    odo = _odometry(cells, columns, max_step_m) if body is None else None
     heading = cells.numbers("heading_deg") if "heading_deg" in columns else None
     latlon = _latlon(cells) if "lat" in columns else None
     true_xy = (
@@ -154,7 +189,9 @@ def read_drive(folder: str | Path, max_step_m: float = MAX_STEP_M) -> Drive:
         if "true_x_m" in columns
         else None
     )
-    return Drive(folder, images, lines, odo, heading, latlon, true_xy, _read_meta(folder))
+    true_heading = cells.numbers("true_heading_deg") if "true_heading_deg" in columns else None
+    meta = _read_meta(folder)
+    return Drive(folder, images, lines, odo, heading, latlon, true_xy, meta, body, true_heading)
 
 
 def _csv_of(folder: Path) -> Path:
@@ -272,6 +309,27 @@ def _odometry(cells: _Cells, columns: list[str], max_step_m: float) -> np.ndarra
     return odo
 
 
+def _body_odometry(cells: _Cells, max_step_m: float) -> np.ndarray:
+    """The ``(T - 1, 3)`` body-frame rows ``forward_m,left_m,dyaw_deg``; a :class:`UserError`
+    for a step longer than ``max_step_m`` or a turn outside ``[-180, 180]`` degrees."""
+    odo = np.stack([cells.numbers(c, True) for c in BODY_COLUMNS], axis=1)[1:]
+    k = long_step(odo[:, :2], max_step_m)
+    if k is not None:
+        raise UserError(
+            f"{cells.csv_path}:{cells.lines[k + 1]}: the odometry (forward_m,left_m) moves "
+            f"{np.hypot(*odo[k, :2]):.3g} m in one step, more than --max-step-m {max_step_m:g}; "
+            "give metres, or raise --max-step-m"
+        )
+    bad = np.flatnonzero(np.abs(odo[:, 2]) > 180.0)
+    if bad.size:
+        k = int(bad[0])
+        raise UserError(
+            f"{cells.csv_path}:{cells.lines[k + 1]}: dyaw_deg={odo[k, 2]:g} is not a turn in "
+            "[-180, 180] degrees; give the heading change in degrees, wrapped"
+        )
+    return odo
+
+
 def _latlon(cells: _Cells) -> np.ndarray:
     """The ``(T, 2)`` ``lat,lon`` truth, or a :class:`UserError` for a position not on Earth."""
     latlon = np.stack([cells.numbers("lat"), cells.numbers("lon")], axis=1)
@@ -316,17 +374,38 @@ def _read_rows(csv_path: Path) -> tuple[list[dict[str, str]], list[int], list[st
         if (a in columns) != (b in columns):
             one, other = (a, b) if a in columns else (b, a)
             raise UserError(f"{csv_path}:1: column {one} without {other}; give both")
-    odometry = [p for p in _PAIRS[:2] if p[0] in columns]
+    _check_body_columns(columns, csv_path)
+    odometry = [p for p in _PAIRS[:2] if p[0] in columns] + [BODY_COLUMNS] * (
+        "forward_m" in columns
+    )
     if len(odometry) != 1:
         raise UserError(
-            f"{csv_path}:1: give the odometry as dx_m,dy_m (per-row displacements) or as "
-            f"x_m,y_m (cumulative positions), one of the two; the header has {columns}"
+            f"{csv_path}:1: give the odometry as dx_m,dy_m (per-row displacements), as "
+            "x_m,y_m (cumulative positions) or as forward_m,left_m,dyaw_deg (body frame), one "
+            f"of the three; the header has {columns}"
         )
     if not rows:
         raise UserError(f"{csv_path}: no rows; list one panorama per row under the header")
     if len(rows) < 2:
         raise UserError(f"{csv_path}: one row; a drive needs at least two panoramas")
     return rows, lines, columns
+
+
+def _check_body_columns(columns: list[str], csv_path: Path) -> None:
+    """A :class:`UserError` for a partial ``forward_m,left_m,dyaw_deg`` or for ``heading_deg``
+    (a panorama's column 0) beside it."""
+    have = [c for c in BODY_COLUMNS if c in columns]
+    if have and len(have) != len(BODY_COLUMNS):
+        missing = [c for c in BODY_COLUMNS if c not in columns]
+        raise UserError(
+            f"{csv_path}:1: column {have[0]} without {', '.join(missing)}; the body-frame "
+            "odometry is forward_m,left_m,dyaw_deg, all three"
+        )
+    if have and "heading_deg" in columns:
+        raise UserError(
+            f"{csv_path}:1: heading_deg (the azimuth of a panorama's column 0) with body-frame "
+            "odometry; a camera drive's true headings go in true_heading_deg"
+        )
 
 
 def _read_meta(folder: Path) -> dict[str, Any]:
@@ -352,6 +431,14 @@ def _read_meta(folder: Path) -> dict[str, Any]:
         )
     if "seed" in meta and not (is_integer(meta["seed"]) and meta["seed"] >= 0):
         raise UserError(f"{path}: seed {meta['seed']!r} must be a whole number >= 0")
+    if "camera" in meta:
+        try:
+            camera_of(meta["camera"])
+        except (ValueError, KeyError, TypeError) as exc:
+            why = str(exc) if not isinstance(exc, KeyError) else f"no {exc}"
+            raise UserError(
+                f"{path}: camera {meta['camera']!r}: {why}; fix it or delete it"
+            ) from None
     if "prior" in meta:
         try:
             Prior.from_init(meta["prior"])
@@ -363,25 +450,57 @@ def _read_meta(folder: Path) -> dict[str, Any]:
     return meta
 
 
+def camera_meta(camera: Camera) -> dict[str, Any]:
+    """``drive.json``'s ``"camera"`` of a :class:`wag.world.camera.Camera` (module doc)."""
+    return {
+        "name": camera.name,
+        "kind": camera.kind,
+        "fov_deg": float(camera.fov_deg),
+        "size": [int(v) for v in camera.size],
+        "mount_yaw_deg": float(camera.mount_yaw_deg),
+    }
+
+
+def camera_of(doc: dict[str, Any]) -> Camera:
+    """The :class:`wag.world.camera.Camera` that ``drive.json``'s ``"camera"`` describes (a
+    ValueError, KeyError or TypeError for a bad one)."""
+    if not isinstance(doc, dict):
+        raise TypeError(f"a camera is an object with kind, fov_deg, size; got {doc!r}")
+    return Camera(
+        str(doc["kind"]),
+        float(doc["fov_deg"]),
+        tuple(doc["size"]),
+        float(doc.get("mount_yaw_deg", 0.0)),
+    )
+
+
 def write_drive(
     folder: str | Path,
     panoramas: Any,
-    odometry_xy: np.ndarray,
+    odometry_xy: np.ndarray | None,
     truth_latlon: np.ndarray | None = None,
     truth_xy: np.ndarray | None = None,
     heading_deg: np.ndarray | None = None,
     meta: dict[str, Any] | None = None,
+    odometry_body: np.ndarray | None = None,
+    true_heading_deg: np.ndarray | None = None,
+    camera: Camera | None = None,
 ) -> Path:
     """Write a drive: ``panoramas`` a sequence of ``T`` ``(H, W, 3)`` uint8 images (saved as
-    ``000000.png``...), ``odometry_xy`` ``(T - 1, 2)`` metres, the optional truth and headings,
-    and ``meta`` as ``drive.json``. Each file is written atomically, ``drive.csv`` last, so a
-    folder without it is an interrupted export. Refuses a folder that already holds a drive."""
+    ``000000.png``...), the odometry (``odometry_xy`` ``(T - 1, 2)`` metres east/north, or
+    ``odometry_body`` ``(T - 1, 3)`` forward, left metres and heading change degrees, with
+    ``odometry_xy=None``), the optional truth and headings, and ``meta`` as ``drive.json`` (with
+    ``camera``'s description: a camera drive is format version 2, a panorama drive 1). Each file
+    is written atomically, ``drive.csv`` last, so a folder without it is an interrupted export.
+    Refuses a folder that already holds a drive."""
     from PIL import Image
 
     folder = Path(folder)
     if (folder / CSV_NAME).exists():
         raise UserError(f"{folder} already holds a drive ({CSV_NAME}); choose another folder")
-    odo = np.asarray(odometry_xy, dtype=np.float64)
+    if (odometry_xy is None) == (odometry_body is None):
+        raise ValueError("give one odometry: odometry_xy (T - 1, 2) or odometry_body (T - 1, 3)")
+    odo = np.asarray(odometry_xy if odometry_body is None else odometry_body, dtype=np.float64)
     n = len(odo) + 1
     names = []
     for t, image in enumerate(panoramas):
@@ -391,18 +510,39 @@ def write_drive(
         names.append(name)
     if len(names) != n:
         raise ValueError(f"{len(names)} panoramas for {len(odo)} odometry rows; need one more")
-    header = ["image", "dx_m", "dy_m"]
-    header += ["heading_deg"] * (heading_deg is not None)
-    header += ["lat", "lon"] * (truth_latlon is not None)
-    header += ["true_x_m", "true_y_m"] * (truth_xy is not None)
-    lines = [",".join(header)]
-    for t in range(n):
-        cells = [names[t]] + (["", ""] if t == 0 else [repr(float(v)) for v in odo[t - 1]])
-        for extra in (heading_deg, truth_latlon, truth_xy):
-            if extra is not None:
-                cells += [repr(float(v)) for v in np.atleast_1d(extra[t])]
-        lines.append(",".join(cells))
-    if meta is not None:
-        write_json(folder / JSON_NAME, {"format": FORMAT, "format_version": FORMAT_VERSION, **meta})
+    extras = {"heading_deg": heading_deg, "lat": truth_latlon, "true_x_m": truth_xy}
+    extras["true_heading_deg"] = true_heading_deg
+    lines = _csv_lines(names, odo, extras)
+    if meta is not None or camera is not None:
+        plain = camera is None and odometry_body is None
+        head = {"format": FORMAT, "format_version": PANORAMA_FORMAT_VERSION if plain else 2}
+        cam = {} if camera is None else {"camera": camera_meta(camera)}
+        write_json(folder / JSON_NAME, {**head, **(meta or {}), **cam})
     write_text(folder / CSV_NAME, "\n".join(lines) + "\n")
     return folder
+
+
+#: each optional column group of ``drive.csv``, by its first column (in the header's order)
+_GROUPS = {
+    "heading_deg": ("heading_deg",),
+    "lat": ("lat", "lon"),
+    "true_x_m": ("true_x_m", "true_y_m"),
+    "true_heading_deg": ("true_heading_deg",),
+}
+
+
+def _csv_lines(names: list[str], odo: np.ndarray, extras: dict[str, Any]) -> list[str]:
+    """``drive.csv``'s lines: the header, then each image with its odometry (empty on row 0:
+    ``dx_m,dy_m`` or ``forward_m,left_m,dyaw_deg``) and the ``extras`` given (not ``None``)."""
+    odo_cols = ["dx_m", "dy_m"] if odo.shape[1] == 2 else list(BODY_COLUMNS)
+    header = ["image", *odo_cols]
+    for key, cols in _GROUPS.items():
+        header += list(cols) * (extras[key] is not None)
+    lines = [",".join(header)]
+    for t, name in enumerate(names):
+        cells = [name] + ([""] * len(odo_cols) if t == 0 else [repr(float(v)) for v in odo[t - 1]])
+        for key in _GROUPS:
+            if extras[key] is not None:
+                cells += [repr(float(v)) for v in np.atleast_1d(extras[key][t])]
+        lines.append(",".join(cells))
+    return lines
