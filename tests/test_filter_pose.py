@@ -378,6 +378,17 @@ def test_bad_inputs_are_named() -> None:
         PoseMotionModel(yaw_noise_deg=-1.0)
     with pytest.raises(ValueError, match="multiple of the K = 8"):
         PoseGridFilter(GRID, GaussianModel(0.1), n_bins=K, n_theta=100)
+    gf = PoseGridFilter(GRID, GaussianModel(0.1), n_bins=K, n_theta=16, cell_m=10.0)
+    with pytest.raises(ValueError, match="no mass on the map"):
+        gf.init_gaussian(np.array([-5.0, 10.0]), 0.0)
+    with pytest.raises(ValueError, match="off the map"):
+        gf.init_at(np.array([-5.0, 10.0]))
+    gf.init_at(np.array([15.0, 15.0]), heading_deg=90.0)  # a cell edge: one cell, not two
+    assert gf.posterior.max() == 1.0 and gf.posterior.sum() == 1.0
+    with pytest.raises(ValueError, match="similarity must have shape"):
+        gf.step(None, np.zeros(GRID.n_tiles * K, np.float32))
+    with pytest.raises(ValueError, match="fine stage"):
+        gf.step(None, flat_similarity(), fine=object())
     f = pf(10)
     with pytest.raises(RuntimeError, match="init"):
         f.step(None, flat_similarity())

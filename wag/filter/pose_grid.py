@@ -188,9 +188,10 @@ class PoseGridFilter(PoseSteps, BayesFilter):
             or not (0 <= sigma_m < math.inf)
         ):
             raise ValueError(f"sigma_m must be a finite number of metres >= 0; got {sigma_m!r}")
-        if sigma_m == 0:
-            px = (np.abs(self._x - m[0]) <= self.cell_m / 2).astype(float)
-            py = (np.abs(self._y - m[1]) <= self.cell_m / 2).astype(float)
+        if sigma_m == 0:  # the one cell holding mean_xy (none off the map)
+            on = bool(self.grid.contains(m[None])[0])
+            px = (np.arange(self.cols) == np.argmin(np.abs(self._x - m[0]))) * float(on)
+            py = (np.arange(self.rows) == np.argmin(np.abs(self._y - m[1]))) * float(on)
         else:
             px = np.exp(-0.5 * ((self._x - m[0]) / sigma_m) ** 2)
             py = np.exp(-0.5 * ((self._y - m[1]) / sigma_m) ** 2)
