@@ -53,6 +53,12 @@ def model_identity(model: SiameseNet) -> dict[str, Any]:
     }
 
 
+def aerial_width(model: Any) -> int:
+    """The width of a network's aerial embedding row: ``D``, or ``K * D`` for a pose network
+    (:class:`wag.nn.pose.PoseNet`: one ``D`` vector per heading bin, flattened)."""
+    return int(model.config.dim) * int(getattr(model.config, "headings", 1))
+
+
 def default_cache_dir(world: WorldLike, model: SiameseNet, size_px: int) -> Path:
     """The folder of the cached embeddings:
     ``<data root>/cache/embeddings/<version>-<preset>-s<seed>-<config sha>/<weights sha>-<size>px``
@@ -83,7 +89,7 @@ def _embed_batches(model: SiameseNet, branch, images: np.ndarray, batch: int) ->
         for k in range(0, len(images), batch)
     ]
     model.train(was_training)
-    return np.concatenate(out) if out else np.zeros((0, model.config.dim), np.float32)
+    return np.concatenate(out) if out else np.zeros((0, aerial_width(model)), np.float32)
 
 
 def embed_aerial_images(model: SiameseNet, images: np.ndarray, batch: int = 256) -> np.ndarray:
@@ -166,7 +172,7 @@ def _tiles_meta(world: WorldLike, model: SiameseNet, size_px: int, idx: np.ndarr
         "model_config": model.config.to_dict(),
         "size_px": int(size_px),
         "dtype": "float32",
-        "dim": int(model.config.dim),
+        "dim": aerial_width(model),
         "n_tiles": int(len(idx)),
         "indices_sha256": hashlib.sha256(idx.tobytes()).hexdigest(),
     }
@@ -261,7 +267,7 @@ def embed_yielded(
     ``(flat indices, images)`` pairs a world's ``iter_tiles`` yields for them, each embedded as
     it comes (so a chunk rendered elsewhere, :mod:`wag.distributed.tiles`, embeds as it would
     here), advancing ``bar`` per batch."""
-    out = np.zeros((len(idx), model.config.dim), np.float32)
+    out = np.zeros((len(idx), aerial_width(model)), np.float32)
     pos = {int(t): k for k, t in enumerate(idx)}
     for flat, images in batches:
         rows = [pos[int(t)] for t in flat]

@@ -214,6 +214,12 @@ class PoseNet(nn.Module):
         seen by a camera facing ``theta_k = 360 k / K``. One backbone pass per tile."""
         return self.embed_features(self.aerial_features(self.polar(x)))
 
+    def embed_aerial(self, x: torch.Tensor) -> torch.Tensor:
+        """``(B, K * D)``: :meth:`embed_aerial_headings` flattened, what the tile caches store
+        (:func:`wag.nn.embed.embed_tiles`); ``.reshape(-1, D)`` gives the tile database's rows,
+        row ``tile * K + k``."""
+        return self.embed_aerial_headings(x).flatten(1)
+
     def embed_ground(self, x: torch.Tensor) -> torch.Tensor:
         """``(B, 3, H, W)`` pinhole images in ``[0, 1]`` -> ``(B, D)`` unit-norm embeddings."""
         self._check(x, self.config.ground_hw, "ground batch")
