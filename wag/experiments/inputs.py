@@ -41,7 +41,17 @@ from wag.experiments.loop import RunInputs
 from wag.nn.checkpoint import checkpoint_for, checkpoint_sha256
 from wag.system.build import embeddings_for, make_max_index
 from wag.system.fits import make_fine, make_measurement
-from wag.tiles.cache import VIEW_HW, map_image, route_embeddings, route_panoramas, tile_embeddings
+from wag.tiles.cache import (
+    VIEW_HW,
+    RouteEmbeddings,
+    map_image,
+    route_embeddings,
+    route_panoramas,
+    route_queries,
+    route_views,
+    route_views_folder,
+    tile_embeddings,
+)
 from wag.world.world import world_for
 
 if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
@@ -102,8 +112,8 @@ def prepare_inputs(
     emb = conf["embedding"]
     with _timed(timings, "tile_embeddings"):
         grid, e = embeddings_for(conf, progress) if database is None else database
-        tiles = _tile_database(e, emb["storage_dtype"])
-    q = route_embeddings(world, route, model, n, emb["panorama_capture"], progress)
+        tiles = _tile_database(_database_rows(e, model), emb["storage_dtype"])
+    q, camera = _route_queries(conf, world, route, model, n, progress)
     panos = q.panoramas
     timings.update(q.seconds)
     view = functools.cache(  # rendered (once per route, then cached) only if a recording asks
@@ -123,9 +133,11 @@ def prepare_inputs(
         **({"max_search": max_info} if max_info is not None else {}),
         "prepare_s": timings,
     }
+    provenance.update({} if camera is None else {"camera": camera_facts(camera)})
     return RunInputs(
         grid=grid,
         truth_xy=np.asarray(route.xy, dtype=np.float64)[:n],
+        truth_heading_deg=camera_heading(conf, route, n),
         tiles=tiles,
         queries=q.embeddings,
         measurement=measurement,
@@ -137,6 +149,96 @@ def prepare_inputs(
         fine_queries=None if fine is None else fine[1],
         max_index=max_index,
     )
+
+
+def ground_camera(conf: dict[str, Any], model: Any) -> Any:
+    """The :class:`wag.world.camera.Camera` whose images the run's network sees, or ``None``
+    for the 360-degree panorama: a camera experiment's camera for a pose filter and for a planar
+    system with ``system.ground_view: camera`` (``fov-agnostic``), at the pose network's input
+    size (a panorama network's camera keeps the camera's own size: :func:`camera_embeddings`
+    stretches its images)."""
+    cam = conf.get("camera")
+    system = conf["system"]
+    wants = system.get("filter") == "pose" or system.get("ground_view") == "camera"
+    if cam is None or not wants:
+        return None
+    from dataclasses import replace
+
+    from wag.world.camera import Camera
+
+    size = getattr(model.config, "ground_hw", None)
+    camera = Camera.from_name(cam["name"], size=None if size is None else tuple(size))
+    return replace(camera, mount_yaw_deg=float(cam["mount_yaw_deg"]))
+
+
+def camera_facts(camera: Any) -> dict[str, Any]:
+    """What a run's provenance records of its camera."""
+    return {"name": camera.name, "size": list(camera.size), "mount_yaw_deg": camera.mount_yaw_deg}
+
+
+def camera_heading(conf: dict[str, Any], route: Any, n: int | None = None) -> np.ndarray | None:
+    """``(n,)`` true heading of the camera at the first ``n`` route points (all by default),
+    degrees clockwise from north in ``[0, 360)``: the direction of travel plus the mounting yaw;
+    ``None`` outside a camera experiment."""
+    cam = conf.get("camera")
+    if cam is None:
+        return None
+    h = np.asarray(route.heading_deg, dtype=np.float64)[:n]
+    return np.mod(h + cam["mount_yaw_deg"], 360.0)
+
+
+def _route_queries(
+    conf: dict[str, Any], world: WorldLike, route: Any, model: Any, n: int, progress: bool
+) -> tuple[RouteEmbeddings, Any]:
+    """The route's query images and embeddings (:func:`route_embeddings` for the panorama,
+    :func:`camera_embeddings` for a camera) and the camera (``None``: the panorama)."""
+    capture = conf["embedding"]["panorama_capture"]
+    camera = ground_camera(conf, model)
+    if camera is None:
+        return route_embeddings(world, route, model, n, capture, progress), None
+    return camera_embeddings(world, route, model, camera, n, capture, progress), camera
+
+
+def camera_embeddings(
+    world: WorldLike,
+    route: Any,
+    model: Any,
+    camera: Any,
+    n: int,
+    capture: int | None,
+    progress: bool = True,
+) -> RouteEmbeddings:
+    """:func:`wag.tiles.cache.route_embeddings` for a camera: the route's views facing the
+    direction of travel (:func:`wag.tiles.cache.route_views`) and their ground-branch
+    embeddings, cached. A panorama network (``fov-agnostic``) gets each view stretched to its
+    panorama input, as a user who swapped the camera and kept the network would feed it."""
+    from wag.nn.embed import model_identity
+
+    t0 = time.perf_counter()
+    views = route_views(world, route, camera, route.heading_deg, capture, n, progress)
+    t1 = time.perf_counter()
+    inputs, key = views, model_identity(model)["weights_sha256"][:16]
+    if getattr(model.config, "ground_hw", None) is None:  # a panorama network
+        inputs, key = stretch_to(views, tuple(model.config.pano_hw)), key + "-stretched"
+    folder = route_views_folder(world, route, camera, capture)
+    emb = route_queries(model, key, inputs, folder)
+    seconds = {"route_panoramas": t1 - t0, "route_queries": time.perf_counter() - t1}
+    return RouteEmbeddings(emb, views, folder, seconds)
+
+
+def stretch_to(images: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
+    """``(B, H, W, 3)`` uint8 images resized to ``hw`` by nearest-pixel sampling."""
+    b, h, w = images.shape[:3]
+    rows = (np.arange(hw[0]) * h) // hw[0]
+    cols = (np.arange(hw[1]) * w) // hw[1]
+    return np.ascontiguousarray(images[:, rows][:, :, cols])
+
+
+def _database_rows(e: np.ndarray, model: Any) -> np.ndarray:
+    """The database's rows: a pose network's ``(n_tiles, K * D)`` cache as ``(n_tiles * K, D)``
+    (row ``tile * K + k``: the tile seen with the camera at heading bin ``k``), else ``e``."""
+    k = getattr(model.config, "headings", None)
+    return e if k is None else e.reshape(e.shape[0] * int(k), -1)
 
 
 @contextlib.contextmanager

@@ -48,6 +48,9 @@ class RunInputs:
             ``fine``).
         max_index: ``max(s)`` from this index (:class:`wag.tiles.maxsearch.MaxIndex` over
             ``tiles``) instead of the full pass, or ``None`` (exact).
+        truth_heading_deg: ``(T,)`` true heading of the camera (degrees clockwise from north)
+            in a camera experiment, else ``None``: the pose filter's truth, and the heading of
+            its body-frame odometry.
     """
 
     grid: TileGrid
@@ -62,6 +65,7 @@ class RunInputs:
     fine: Any = None
     fine_queries: np.ndarray | None = None
     max_index: Any = None
+    truth_heading_deg: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.truth_xy)
@@ -94,6 +98,7 @@ class RunInputs:
             self.fine,
             None if self.fine_queries is None else self.fine_queries[:max_steps],
             self.max_index,
+            None if self.truth_heading_deg is None else self.truth_heading_deg[:max_steps],
         )
 
 
@@ -129,8 +134,10 @@ def track_route(
             ``record.extra["panorama_view"]`` when ``inputs.panorama_view`` is set.
     """
     truth = np.asarray(inputs.truth_xy, dtype=np.float64)
-    odometry_xy = _checked_odometry(odometry_xy, len(truth))
-    filt = make_filter(inputs.grid, inputs.measurement, conf, rng, callbacks)
+    pose = conf["system"].get("filter") == "pose"
+    odometry_xy = _checked_odometry(odometry_xy, len(truth), 3 if pose else 2)
+    n_bins = inputs.tiles.n_tiles // inputs.grid.n_tiles if pose else None
+    filt = make_filter(inputs.grid, inputs.measurement, conf, rng, callbacks, n_bins)
     init_filter(filt, init)
     tracker = Tracker(filt, inputs.tiles, inputs.fine, inputs.max_index)
     extras = None
@@ -143,7 +150,7 @@ def track_route(
     outcomes = _track(tracker, inputs, odometry_xy, truth, extras, bar, meta)
     frame = step_table(
         [o.record for o in outcomes],
-        odometry_xy,
+        odometry_xy if not pose else map_frame_odometry(odometry_xy, inputs.truth_heading_deg),
         [o.similarity_s for o in outcomes],
         [o.true_similarity for o in outcomes],
         [o.true_rank for o in outcomes],
@@ -151,15 +158,58 @@ def track_route(
         [o.max_gap for o in outcomes],
     )
     frame["truth_x"], frame["truth_y"] = truth[:, 0], truth[:, 1]
+    if pose:
+        frame = heading_columns(frame, [o.record for o in outcomes], odometry_xy)
     return frame
 
 
-def _checked_odometry(odometry_xy: np.ndarray, n_steps: int) -> np.ndarray:
-    """``odometry_xy`` as float64, which must be ``(n_steps - 1, 2)``."""
+#: The per-step table's columns of a pose filter's run, after :data:`wag.filter.steps.STEP_COLUMNS`
+#: (degrees; ``odometry_yaw_deg`` is the noisy yaw change that led to the step, NaN at step 0).
+HEADING_COLUMNS = (
+    "truth_heading_deg",
+    "estimate_heading_deg",
+    "heading_error_deg",
+    "heading_spread_deg",
+    "odometry_yaw_deg",
+)
+
+
+def heading_columns(frame: pd.DataFrame, records: Sequence[Any], odometry: np.ndarray) -> Any:
+    """``frame`` with :data:`HEADING_COLUMNS` from a pose filter's records and its ``(T - 1,
+    3)`` body-frame odometry."""
+    nan = float("nan")
+
+    def col(name: str) -> np.ndarray:
+        return np.array([nan if getattr(r, name) is None else getattr(r, name) for r in records])
+
+    frame = frame.copy()
+    frame["truth_heading_deg"] = col("truth_heading_deg")
+    frame["estimate_heading_deg"] = col("estimate_heading_deg")
+    frame["heading_error_deg"] = [r.metrics.get("heading_error_deg", nan) for r in records]
+    frame["heading_spread_deg"] = col("heading_spread_deg")
+    frame["odometry_yaw_deg"] = np.r_[nan, np.asarray(odometry, dtype=np.float64)[:, 2]]
+    return frame
+
+
+def map_frame_odometry(odometry: np.ndarray, heading_deg: np.ndarray | None) -> np.ndarray:
+    """``(T - 1, 2)`` east/north displacements of ``(T - 1, 3)`` body-frame odometry rows
+    (forward, left, yaw change) turned by the true heading of each step's start: the per-step
+    table's ``odometry_x/y``, comparable with a planar run's."""
+    odo = np.asarray(odometry, dtype=np.float64)
+    if heading_deg is None:
+        raise ValueError("a pose run's table needs the true headings (RunInputs.truth_heading_deg)")
+    th = np.radians(np.asarray(heading_deg, dtype=np.float64)[: len(odo)])
+    fwd, left = odo[:, 0], odo[:, 1]
+    return np.stack([fwd * np.sin(th) - left * np.cos(th), fwd * np.cos(th) + left * np.sin(th)], 1)
+
+
+def _checked_odometry(odometry_xy: np.ndarray, n_steps: int, dim: int = 2) -> np.ndarray:
+    """``odometry_xy`` as float64, which must be ``(n_steps - 1, dim)`` (2: east/north; 3: a pose
+    filter's forward, left and yaw change)."""
     odometry_xy = np.asarray(odometry_xy, dtype=np.float64)
-    if odometry_xy.shape != (n_steps - 1, 2):
+    if odometry_xy.shape != (n_steps - 1, dim):
         raise ValueError(
-            f"odometry_xy must be (T - 1, 2) = ({n_steps - 1}, 2); got {odometry_xy.shape}"
+            f"odometry_xy must be (T - 1, {dim}) = ({n_steps - 1}, {dim}); got {odometry_xy.shape}"
         )
     return odometry_xy
 
@@ -176,6 +226,7 @@ def _track(
     """Every step of the route through ``tracker`` (each record reduced to its summary); the
     tracker's callbacks and the bar are closed whatever happens, the callbacks told the error."""
     fine_q = inputs.fine_queries if inputs.fine is not None else None
+    heading = inputs.truth_heading_deg if getattr(tracker.filter, "n_bins", None) else None
     outcomes: list[StepOutcome] = []
     error: BaseException | None = None
     try:
@@ -187,6 +238,7 @@ def _track(
                 truth[t],
                 extras[t] if extras is not None else None,
                 None if fine_q is None else fine_q[t],
+                None if heading is None else float(heading[t]),
             )
             out.record = summary_record(out.record)
             outcomes.append(out)

@@ -77,6 +77,43 @@ def initial_distribution(conf: dict[str, Any], start_xy: np.ndarray, seed: int) 
     return {"kind": "gaussian", "mean_xy": mean, "sigma_m": float(init["sigma_m"])}
 
 
+def initial_heading(
+    conf: dict[str, Any], start_heading_deg: float | None, seed: int
+) -> dict[str, Any] | None:
+    """A pose filter's initial heading (``system.heading``): ``{"kind": "uniform"}`` over 360
+    degrees, or ``{"kind": "compass", "mean_deg": reading, "sigma_deg": s}`` around a compass
+    reading drawn (seeded per experiment and seed) from ``N(true heading, s^2)``; ``None`` for a
+    planar filter."""
+    if conf["system"].get("filter") != "pose":
+        return None
+    prior = conf["system"]["heading"]
+    if prior["prior"] == "uniform":
+        return {"kind": "uniform"}
+    if start_heading_deg is None:
+        raise ValueError("a compass prior needs the true start heading (a camera experiment)")
+    sigma = float(prior["sigma_deg"])
+    rng = scenario_rng(conf["experiment"], seed, "compass")
+    reading = float(np.mod(start_heading_deg + sigma * rng.standard_normal(), 360.0))
+    return {"kind": "compass", "mean_deg": reading, "sigma_deg": sigma}
+
+
+def run_odometry(
+    conf: dict[str, Any], inputs: RunInputs, odometry: Odometry, rng: np.random.Generator
+) -> np.ndarray:
+    """The run's noisy odometry: ``(T - 1, 2)`` map-frame displacements from ``odometry`` for a
+    planar filter, or ``(T - 1, 3)`` body-frame rows (forward, left, yaw change) of the camera
+    (:func:`wag.world.routes.body_odometry`, yaw noise ``camera.yaw_noise_deg``) for a pose
+    filter."""
+    truth = np.asarray(inputs.truth_xy, dtype=np.float64)
+    noise = float(conf["odometry_noise_frac"])
+    if conf["system"].get("filter") != "pose":
+        return np.asarray(odometry(truth, noise, rng))
+    from wag.world.routes import body_odometry
+
+    yaw = float(conf["camera"]["yaw_noise_deg"])
+    return body_odometry(truth, inputs.truth_heading_deg, noise, yaw, rng)
+
+
 def _threshold_m(conf: dict[str, Any], tile_m: float) -> float:
     """The convergence threshold: ``converged_m``, or the tile size when it is ``None``."""
     value = conf["converged_m"]
@@ -204,9 +241,12 @@ def _run_locked(
     world_tile = inputs.provenance.get("tile_embeddings", {}).get("world_tile_m")
     threshold = _threshold_m(conf, float(world_tile or inputs.grid.tile_m))
     truth = np.asarray(inputs.truth_xy, dtype=np.float64)
-    noise = float(conf["odometry_noise_frac"])
-    odo = np.asarray(odometry(truth, noise, scenario_rng(experiment, seed, "odometry")))
+    odo = run_odometry(conf, inputs, odometry, scenario_rng(experiment, seed, "odometry"))
     init = initial_distribution(conf, truth[0], seed)
+    heading = inputs.truth_heading_deg
+    init_heading = initial_heading(conf, None if heading is None else float(heading[0]), seed)
+    if init_heading is not None:
+        init = {**init, "heading": init_heading}
     keeper = CloudKeeper(
         (0, len(truth) - 1), CLOUD_SAMPLE, rng_for("clouds", experiment, system, int(seed))
     )

@@ -125,6 +125,23 @@ def run_metrics(steps: pd.DataFrame, threshold_m: float) -> dict[str, Any]:
         "route_median_rank": float(np.median(steps["true_rank"])) if "true_rank" in steps else None,
         # accuracy once localised (the coarse-to-fine study, wag.filter.fine)
         **precision_metrics(steps, conv),
+        **heading_metrics(steps, conv),
+    }
+
+
+def heading_metrics(steps: pd.DataFrame, conv: int | None) -> dict[str, Any]:
+    """A pose filter's heading metrics (none for a planar run): the last step's heading error
+    and spread, and the median heading error from the convergence step on (``None`` if it never
+    converged), in degrees."""
+    if "heading_error_deg" not in steps:
+        return {}
+    err = steps["heading_error_deg"].to_numpy(dtype=np.float64)
+    return {
+        "final_heading_error_deg": float(err[-1]),
+        "final_heading_spread_deg": float(steps["heading_spread_deg"].iloc[-1]),
+        "post_convergence_heading_error_deg": None
+        if conv is None
+        else float(np.median(err[conv:])),
     }
 
 

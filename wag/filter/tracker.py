@@ -36,10 +36,33 @@ def make_filter(
     conf: dict[str, Any],
     rng: np.random.Generator,
     callbacks: Sequence[StepCallback] = (),
+    n_bins: int | None = None,
 ) -> BayesFilter:
-    """The filter ``conf["system"]["filter"]`` names (``"particle"`` or ``"grid"``), uninitialised,
-    on ``grid`` with ``measurement`` and the configuration's motion model (``conf``: a resolved
-    run configuration, :func:`wag.system.presets.make_config`)."""
+    """The filter ``conf["system"]["filter"]`` names (``"particle"``, ``"grid"`` or ``"pose"``),
+    uninitialised, on ``grid`` with ``measurement`` and the configuration's motion model
+    (``conf``: a resolved run configuration, :func:`wag.system.presets.make_config`); a pose
+    filter over ``n_bins`` heading bins (those of its tile database), with the camera's yaw
+    noise."""
+    if conf["system"].get("filter") == "pose":
+        if n_bins is None:
+            raise ValueError("a pose filter needs n_bins, the heading bins of its tile database")
+        from wag.filter.pose import PoseMotionModel, PoseParticleFilter
+
+        return PoseParticleFilter(
+            grid,
+            measurement,
+            PoseMotionModel(
+                noise_frac=float(conf["odometry_noise_frac"]),
+                yaw_noise_deg=float(conf["camera"]["yaw_noise_deg"]),
+            ),
+            n_particles=int(conf["n_particles"]),
+            n_bins=int(n_bins),
+            resampler=conf["filter"]["resampler"],
+            ess_threshold=conf["filter"]["ess_threshold"],
+            rng=rng,
+            callbacks=list(callbacks),
+            copy_records=True,
+        )
     motion = MotionModel(noise_frac=float(conf["odometry_noise_frac"]))
     if conf["system"].get("filter", "particle") == "grid":
         # views, no copies: nothing overwrites them before the next step (no resampling)
@@ -175,6 +198,7 @@ class Tracker:
         truth_xy: np.ndarray | None = None,
         extra: dict[str, Any] | None = None,
         fine_query: np.ndarray | None = None,
+        truth_heading_deg: float | None = None,
     ) -> StepOutcome:
         """One step.
 
@@ -187,10 +211,14 @@ class Tracker:
             fine_query: the same panorama embedded by the fine stage's network (``(D,)``), for
                 the fine measurement; ignored without a fine stage. The measurement goes to
                 ``record.extra["fine"]`` (a :class:`~wag.filter.fine.FineMeasurement`).
+            truth_heading_deg: the true heading (degrees) of a pose filter's step, whose
+                database rows are (tile, heading bin) cells, ``tile * K + k``.
         """
         t0 = time.perf_counter()
         s = self.tiles.similarity(query)
         t1 = time.perf_counter()
+        if getattr(self.filter, "n_bins", None) is not None:  # a pose filter: (n_tiles, K)
+            return self._pose_step(s, t1 - t0, odometry_xy, truth_xy, truth_heading_deg, extra)
         true_sim, true_rank = float("nan"), -1
         if truth_xy is not None:
             k = int(self.grid.index_of_xy(np.asarray(truth_xy, dtype=np.float64)[None])[0])
@@ -225,10 +253,45 @@ class Tracker:
             rec, s, t1 - t0, t3 - t2, true_sim, true_rank, fine is not None, fine_s, mass, gap
         )
 
+    def _pose_step(
+        self,
+        s: np.ndarray,
+        similarity_s: float,
+        odometry: np.ndarray | None,
+        truth_xy: np.ndarray | None,
+        truth_heading_deg: float | None,
+        extra: dict[str, Any] | None,
+    ) -> StepOutcome:
+        """The pose filter's step on the ``(n_tiles * K,)`` similarity ``s`` (no fine stage, no
+        approximate maximum)."""
+        truth = None
+        if truth_xy is not None:
+            heading = np.nan if truth_heading_deg is None else float(truth_heading_deg)
+            truth = np.r_[np.asarray(truth_xy, dtype=np.float64).reshape(2), heading]
+        t2 = time.perf_counter()
+        rec = self.filter.step(odometry, s.reshape(self.grid.n_tiles, -1), truth, extra)
+        step_s = time.perf_counter() - t2
+        true_sim, true_rank = self._true_cell(s, truth)
+        return StepOutcome(rec, s, similarity_s, step_s, true_sim, true_rank)
+
+    def _true_cell(self, s: np.ndarray, truth: np.ndarray | None) -> tuple[float, int]:
+        """The similarity of the true (tile, heading bin) and its rank among all cells."""
+        if truth is None or not np.isfinite(truth[2]):
+            return float("nan"), -1
+        tile = int(self.grid.index_of_xy(truth[None, :2])[0])
+        if tile < 0:
+            return float("nan"), -1
+        bins = int(self.filter.n_bins)
+        k = tile * bins + int(np.floor(truth[2] * bins / 360.0 + 0.5)) % bins
+        return float(s[k]), int(ranks_of_true(s[None, :], np.array([k]))[0])
+
 
 def init_filter(filt: BayesFilter, init: dict[str, Any]) -> None:
     """Initialise ``filt`` from ``init``: ``{"kind": "gaussian", "mean_xy": (2,), "sigma_m": s}``
     (metres), ``{"kind": "exact", "xy": (2,)}`` or ``{"kind": "uniform"}`` (the whole grid)."""
+    if getattr(filt, "n_bins", None) is not None:
+        _init_pose(filt, init)
+        return
     kind = init["kind"]
     if kind == "gaussian":
         filt.init_gaussian(np.asarray(init["mean_xy"], dtype=np.float64), float(init["sigma_m"]))
@@ -236,5 +299,29 @@ def init_filter(filt: BayesFilter, init: dict[str, Any]) -> None:
         filt.init_uniform()
     elif kind == "exact":
         filt.init_at(np.asarray(init["xy"], dtype=np.float64))
+    else:
+        raise ValueError(f"init kind must be 'gaussian', 'exact' or 'uniform'; got {kind!r}")
+
+
+def _init_pose(filt: Any, init: dict[str, Any]) -> None:
+    """A pose filter's :func:`init_filter`: the positions as for the planar filter, the headings
+    from ``init["heading"]``: ``{"kind": "uniform"}`` (the default: unknown) or ``{"kind":
+    "compass", "mean_deg": reading, "sigma_deg": s}``."""
+    heading = init.get("heading") or {"kind": "uniform"}
+    if heading["kind"] == "uniform":
+        hk: dict[str, Any] = {}
+    elif heading["kind"] == "compass":
+        hk = {"heading_deg": float(heading["mean_deg"]), "heading_sigma_deg": heading["sigma_deg"]}
+    else:
+        raise ValueError(f"init heading kind must be 'uniform' or 'compass'; got {heading!r}")
+    kind = init["kind"]
+    if kind == "gaussian":
+        filt.init_gaussian(
+            np.asarray(init["mean_xy"], dtype=np.float64), float(init["sigma_m"]), **hk
+        )
+    elif kind == "uniform":
+        filt.init_uniform(**hk)
+    elif kind == "exact":
+        filt.init_at(np.asarray(init["xy"], dtype=np.float64), **hk)
     else:
         raise ValueError(f"init kind must be 'gaussian', 'exact' or 'uniform'; got {kind!r}")

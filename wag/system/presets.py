@@ -34,9 +34,13 @@ from typing import Any
 
 from wag.config import ConfigError, merge, resolve
 from wag.system.schema import (  # noqa: F401 - the allowed kinds and groups, re-exported
+    CAMERA_DEFAULTS,
     DATABASE_KEYS,
     FILTER_KINDS,
     FINE_DEFAULTS,
+    GROUND_VIEWS,
+    HEADING_DEFAULTS,
+    HEADING_PRIORS,
     INIT_KINDS,
     MAX_SEARCH_DEFAULTS,
     MEASUREMENT_KINDS,
@@ -102,6 +106,13 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
     # global localisation (beyond the paper): the same paths from no initial guess at all, a
     # uniform prior over the whole 236 km^2 grid, for either filter
     **{f"chicago-c{k}-global": {"route": f"C-{k}", "init": {"kind": "uniform"}} for k in (1, 2, 3)},
+    # a limited field of view and an unknown heading (issue 28, ReWAG): the same paths and prior,
+    # seen by a forward-facing pinhole camera of 90 or 72 degrees
+    **{
+        f"chicago-c{k}-fov{fov}": {"route": f"C-{k}", "camera": {"name": f"fov{fov}"}}
+        for k in (1, 2, 3)
+        for fov in (90, 72)
+    },
 }
 
 #: Which network plays each role in an experiment (issue 13). A system names a role,
@@ -116,6 +127,14 @@ EXPERIMENT_NETWORKS: dict[str, dict[str, str]] = {
         "trinomial": "multi-trinomial",
         "baseline": "multi-baseline",
         "triplet": "multi-triplet",
+    },
+    # the limited-field-of-view experiments compare networks trained on the same four styles:
+    # the pose-aware network (``rewag``: ``wag train --camera fov90 --styles ...``) and the
+    # panorama network (``wag``, ``fov-agnostic``)
+    **{
+        f"chicago-c{k}-fov{fov}": {"trinomial": "multi-trinomial", "rewag": "rewag-fov90"}
+        for k in (1, 2, 3)
+        for fov in (90, 72)
     },
 }
 
@@ -176,6 +195,25 @@ for _stride in (30, 15):
 #: ``nprobe`` scored per step. What a country-sized map needs (README, "From a city to a
 #: country"); needs FAISS (the ``scale`` extra).
 SYSTEMS["wag-ivf"] = {**SYSTEMS["wag"], "max_search": dict(MAX_SEARCH_DEFAULTS)}
+
+#: A limited field of view and an unknown heading (issue 28; ReWAG, Downes et al. 2023): the
+#: pose-aware network (one aerial embedding per tile and heading bin, :mod:`wag.nn.pose`) and the
+#: filter over (x, y, heading) (:mod:`wag.filter.pose`), from a uniform heading or a noisy
+#: compass. ``fov-agnostic`` feeds the camera's image to the panorama network with one north-up
+#: embedding per tile and the planar filter, as if the camera had not changed (its odometry in
+#: the map's frame: it is given the heading the others must find). In a camera experiment the
+#: other planar systems (``wag``, ``odometry``) see the 360-degree panorama at the same poses.
+SYSTEMS["rewag"] = {
+    "checkpoint": "rewag",
+    "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None},
+    "filter": "pose",
+    "heading": dict(HEADING_DEFAULTS),
+}
+SYSTEMS["rewag-compass"] = {
+    **SYSTEMS["rewag"],
+    "heading": {"prior": "compass", "sigma_deg": 10.0},
+}
+SYSTEMS["fov-agnostic"] = {**SYSTEMS["wag"], "ground_view": "camera"}
 
 #: The sensitivity study's values (wag.studies.sensitivity): the Gaussian model's sigma
 #: (Eq. 4, the paper's 0.1 among them) and the exponential model's beta (Eq. 3).
@@ -244,7 +282,14 @@ def make_config(
     The result carries the names under ``"experiment"`` and ``"system"["name"]`` and is what the
     run's summary records and hashes.
     """
-    conf = resolve(DEFAULTS, EXPERIMENTS, experiment, None, kind="experiment")
+    if experiment not in EXPERIMENTS:
+        valid = sorted(EXPERIMENTS)
+        raise ConfigError(f"unknown experiment {experiment!r}; valid experiments: {valid}")
+    preset = dict(EXPERIMENTS[experiment])
+    camera = preset.pop("camera", None)  # only the camera experiments carry it (module doc)
+    conf = resolve(DEFAULTS, {experiment: preset}, experiment, None, kind="experiment")
+    if camera is not None:
+        conf["camera"] = merge(dict(CAMERA_DEFAULTS), camera, where=f"experiment {experiment}")
     if system not in SYSTEMS:
         raise ConfigError(f"unknown system {system!r}; valid systems: {sorted(SYSTEMS)}")
     preset = dict(SYSTEMS[system])
@@ -270,7 +315,12 @@ def reference() -> list[tuple[str, Any, str, str]]:
     """The configuration reference: ``(dotted key, default, allowed, help)`` of every setting
     the rules check (:data:`wag.system.schema.SCHEMA`), in their order, with the defaults of
     :data:`DEFAULTS` and of the groups only some systems carry (:data:`FINE_DEFAULTS`,
-    :data:`MAX_SEARCH_DEFAULTS`; a denser database has none)."""
+    :data:`MAX_SEARCH_DEFAULTS`, :data:`HEADING_DEFAULTS`, the camera experiments'
+    :data:`CAMERA_DEFAULTS`; a denser database has none)."""
     defaults = copy.deepcopy(DEFAULTS)
-    defaults["system"].update(fine=FINE_DEFAULTS, max_search=MAX_SEARCH_DEFAULTS)
+    defaults["system"].update(
+        fine=FINE_DEFAULTS, max_search=MAX_SEARCH_DEFAULTS, heading=HEADING_DEFAULTS
+    )
+    defaults["system"]["ground_view"] = "pano"
+    defaults["camera"] = CAMERA_DEFAULTS
     return SCHEMA.reference(defaults)

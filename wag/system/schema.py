@@ -34,7 +34,20 @@ from wag.world.config import world_config
 STORAGE_DTYPES = ("float32", "bfloat16", "int8")
 MEASUREMENT_KINDS = ("gaussian", "exponential", "none")
 INIT_KINDS = ("gaussian", "exact", "uniform")
-FILTER_KINDS = ("particle", "grid")
+FILTER_KINDS = ("particle", "grid", "pose")
+#: How a pose filter (``system.filter: pose``) starts its heading (``system.heading.prior``):
+#: uniform over 360 degrees (unknown), or from a noisy compass (ReWAG's known-heading variant).
+HEADING_PRIORS = ("uniform", "compass")
+#: What a planar system sees in a limited-field-of-view experiment (``system.ground_view``):
+#: the camera's image (``fov-agnostic``: what a user gets by swapping the camera naively) or, by
+#: default, the 360-degree panorama at the same poses (``wag``: the upper bound).
+GROUND_VIEWS = ("camera", "pano")
+#: The camera of a limited-field-of-view experiment (the ``camera`` group: only those
+#: experiments carry it, so the others' configurations and hashes stay): its name
+#: (:meth:`wag.world.camera.Camera.from_name`: ``fov90``, ``fov72``...), the mounting yaw
+#: relative to the direction of travel, and the odometry's yaw noise per step (the translation's
+#: is ``odometry_noise_frac``).
+CAMERA_DEFAULTS: dict[str, Any] = {"name": "fov90", "mount_yaw_deg": 0.0, "yaw_noise_deg": 1.0}
 
 #: The coarse-to-fine stage's settings (``system.fine`` of ``wag-fine``; :mod:`wag.filter.fine`).
 #: ``checkpoint``: the network that embeds the crops and the query: the triplet network, whose
@@ -58,7 +71,10 @@ DATABASE_KEYS = ("stride_m", "footprint_m")
 #: clusters (``null``: its default), ``nprobe`` scored per step.
 MAX_SEARCH_DEFAULTS: dict[str, Any] = {"kind": "ivf", "nlist": None, "nprobe": 4}
 #: The system keys only some systems carry (so the others' configurations and hashes stay).
-OPTIONAL_SYSTEM_KEYS = ("fine", "database", "max_search")
+OPTIONAL_SYSTEM_KEYS = ("fine", "database", "max_search", "heading", "ground_view")
+#: The compass of ``rewag-compass``: the initial heading is drawn around a reading of this
+#: standard deviation (degrees).
+HEADING_DEFAULTS: dict[str, Any] = {"prior": "uniform", "sigma_deg": None}
 
 
 # The cross-field rules: (value, conf, world) -> what the value must be, or None
@@ -154,6 +170,23 @@ def check_nprobe(ms: dict[str, Any], n_tiles: int) -> int:
     return nlist
 
 
+def _camera_name(name: Any) -> bool:
+    """A camera :meth:`wag.world.camera.Camera.from_name` reads (a fixed field of view)."""
+    from wag.world.camera import Camera
+
+    try:
+        cam = Camera.from_name(str(name))
+    except ValueError:
+        return False
+    return isinstance(name, str) and getattr(cam, "fov_range", None) is None
+
+
+def _pose_needs_camera(kind: Any, conf: dict, world: Callable) -> str | None:
+    if kind == "pose" and "camera" not in conf:
+        return "a pose filter needs a camera experiment (e.g. chicago-c1-fov90)"
+    return None
+
+
 _M = "must be a positive number of metres"
 _GAUSSIAN = ("init.kind", "gaussian")
 _FINE, _MAX = sorted(FINE_DEFAULTS), sorted(MAX_SEARCH_DEFAULTS)
@@ -202,8 +235,9 @@ SCHEMA = Schema(
             want="must be null (the tile size) or a positive number",
             help="the convergence threshold on the RMS particle distance",
         ),
-        rule("system.checkpoint", _shipped_or_file, _checkpoint_want, _NET, help="the network"),
         choice("system.filter", list(FILTER_KINDS)),
+        check("system.filter", _pose_needs_camera, "pose only with a camera experiment"),
+        rule("system.checkpoint", _shipped_or_file, _checkpoint_want, _NET, help="the network"),
         rule("system.fine", lambda v: isinstance(v, dict), f"must be a group of settings {_FINE}"),
         rule("system.fine", lambda v: set(v) == set(_FINE), f"needs exactly the settings {_FINE}"),
         rule("system.fine.checkpoint", _shipped_or_file, _checkpoint_want, _NET),
@@ -249,6 +283,34 @@ SCHEMA = Schema(
             help="clusters scored per step",
         ),
         check("system.max_search.nprobe", _nprobe_within_nlist, "at most nlist"),
+        rule(
+            "camera",
+            lambda v: isinstance(v, dict) and sorted(v) == sorted(CAMERA_DEFAULTS),
+            f"needs exactly the settings {sorted(CAMERA_DEFAULTS)}",
+            f"a group of exactly the settings {sorted(CAMERA_DEFAULTS)}",
+        ),
+        rule(
+            "camera.name",
+            _camera_name,
+            "must be a camera name: pano, fovNN (a pinhole of NN degrees, 1 < NN < 180)",
+            help="the agent's camera",
+        ),
+        number("camera.mount_yaw_deg", "[-180, 180]", want="must be degrees in [-180, 180]"),
+        number("camera.yaw_noise_deg", ">= 0", want="must be degrees >= 0, e.g. 1.0"),
+        rule(
+            "system.heading",
+            lambda v: isinstance(v, dict) and sorted(v) == sorted(HEADING_DEFAULTS),
+            f"needs exactly the settings {sorted(HEADING_DEFAULTS)}",
+            f"a group of exactly the settings {sorted(HEADING_DEFAULTS)}",
+        ),
+        choice("system.heading.prior", HEADING_PRIORS, help="the pose filter's initial heading"),
+        number(
+            "system.heading.sigma_deg",
+            "> 0",
+            want="must be the compass's standard deviation in degrees, e.g. 10",
+            when=("system.heading.prior", "compass"),
+        ),
+        choice("system.ground_view", GROUND_VIEWS, help="what a planar system sees"),
         choice("system.measurement.kind", MEASUREMENT_KINDS),
         number(
             "system.measurement.sigma",
@@ -264,7 +326,7 @@ SCHEMA = Schema(
             when=("system.measurement.kind", "exponential"),
         ),
     ),
-    optional=tuple(f"system.{k}" for k in OPTIONAL_SYSTEM_KEYS),
+    optional=("camera", *(f"system.{k}" for k in OPTIONAL_SYSTEM_KEYS)),
 )
 
 

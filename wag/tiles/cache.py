@@ -71,10 +71,15 @@ def world_key(world: WorldLike) -> str:
     )
 
 
-def _route_dir(world: WorldLike, route: Any, size: tuple[int, int], capture: int | None) -> Path:
+def _route_dir(
+    world: WorldLike, route: Any, size: tuple[int, int], capture: int | None, camera: str = ""
+) -> Path:
     cap = "default" if capture is None else str(int(capture))
+    cam = f"-{_safe(camera)}" if camera else ""  # a panorama's folder keeps its old name
     return (
-        cache_root() / world_key(world) / f"route-{_safe(route.name)}-{size[0]}x{size[1]}-cap{cap}"
+        cache_root()
+        / world_key(world)
+        / f"route-{_safe(route.name)}{cam}-{size[0]}x{size[1]}-cap{cap}"
     )
 
 
@@ -147,39 +152,91 @@ def route_panoramas(
     """``(n, H, W, 3)`` uint8 panoramas at the first ``n`` route points, rendered once and
     cached."""
     folder = _route_dir(world, route, size, capture)
-    xy = np.asarray(route.xy, dtype=np.float64)[:n]
     _check_route_meta(folder, world, route, size, capture)
     kw = {} if capture is None else {"capture": int(capture)}
+
+    def render(k: int) -> np.ndarray:
+        return world.render_panorama(route.xy[k], size=tuple(size), **kw)
+
+    return _route_images(folder, "pano", route, n, render, progress)
+
+
+def route_views(
+    world: WorldLike,
+    route: Any,
+    camera: Any,
+    heading_deg: np.ndarray,
+    capture: int | None,
+    n: int,
+    progress: bool = True,
+) -> np.ndarray:
+    """``(n, H, W, 3)`` uint8 images of ``camera`` (:class:`wag.world.camera.Camera`) at the
+    first ``n`` route points, facing ``heading_deg`` (the route's direction of travel; the camera
+    adds its mounting yaw), rendered once and cached beside the route's panoramas."""
+    size = tuple(int(v) for v in camera.size)
+    heading = np.asarray(heading_deg, dtype=np.float64)
+    if heading.shape != (len(route.xy),):
+        raise ValueError(
+            f"heading_deg must give one heading per route point ({len(route.xy)}); got "
+            f"shape {heading.shape}"
+        )
+    folder = route_views_folder(world, route, camera, capture)
+    _check_route_meta(folder, world, route, size, capture, heading)
+    kw = {} if capture is None else {"capture": int(capture)}
+
+    def render(k: int) -> np.ndarray:
+        return world.render_view(route.xy[k], float(heading[k]), camera, **kw)
+
+    return _route_images(folder, "view", route, n, render, progress)
+
+
+def route_views_folder(world: WorldLike, route: Any, camera: Any, capture: int | None) -> Path:
+    """The cache folder of :func:`route_views` (the camera's views, their query embeddings)."""
+    size = tuple(int(v) for v in camera.size)
+    return _route_dir(world, route, size, capture, f"{camera.name}-yaw{camera.mount_yaw_deg:g}")
+
+
+def _route_images(
+    folder: Path, prefix: str, route: Any, n: int, render: Any, progress: bool
+) -> np.ndarray:
+    """The first ``n`` images ``render(k)`` of the route points, in chunks of :data:`CHUNK`
+    cached as ``<folder>/<prefix><c>.npy`` (each checked; a missing or bad one rendered again)."""
     parts = []
     bar = None
     for c, start in enumerate(range(0, n, CHUNK)):
         stop_full = min(start + CHUNK, len(route.xy))
-        path = folder / f"pano{c:05d}.npy"
-        part = read_checked(path, load_npy_bytes, "route panorama cache")
+        path = folder / f"{prefix}{c:05d}.npy"
+        part = read_checked(path, load_npy_bytes, f"route {prefix} cache")
         if part is None:
             if bar is None and progress:
                 from tqdm.auto import tqdm
 
-                bar = tqdm(total=n, initial=start, desc=f"render route {route.name}", unit="pano")
-            full_xy = np.asarray(route.xy, dtype=np.float64)[start:stop_full]
-            part = np.stack([world.render_panorama(p, size=tuple(size), **kw) for p in full_xy])
+                bar = tqdm(total=n, initial=start, desc=f"render route {route.name}", unit=prefix)
+            part = np.stack([render(k) for k in range(start, stop_full)])
             save_npy_checked(path, part)
             if bar is not None:
                 bar.update(min(n, stop_full) - start)
         parts.append(part)
     if bar is not None:
         bar.close()
-    return np.concatenate(parts)[: len(xy)]
+    return np.concatenate(parts)[: min(n, len(route.xy))]
 
 
 def _check_route_meta(
-    folder: Path, world: WorldLike, route: Any, size: tuple[int, int], capture: int | None
+    folder: Path,
+    world: WorldLike,
+    route: Any,
+    size: tuple[int, int],
+    capture: int | None,
+    heading_deg: np.ndarray | None = None,
 ) -> None:
-    """A route panorama cache's ``route.json``: written for a new cache, else checked to be of
-    the same route points (their sha256; a :class:`~wag.io.CacheError` if not, or unreadable)."""
-    key = hashlib.sha256(
-        np.ascontiguousarray(np.asarray(route.xy, dtype=np.float64)).tobytes()
-    ).hexdigest()
+    """A route image cache's ``route.json``: written for a new cache, else checked to be of
+    the same route points (their sha256, with the headings for a camera's views; a
+    :class:`~wag.io.CacheError` if not, or unreadable)."""
+    h = hashlib.sha256(np.ascontiguousarray(np.asarray(route.xy, dtype=np.float64)).tobytes())
+    if heading_deg is not None:
+        h.update(np.ascontiguousarray(np.asarray(heading_deg, dtype=np.float64)).tobytes())
+    key = h.hexdigest()
     meta_path = folder / "route.json"
     if meta_path.exists():
         try:
