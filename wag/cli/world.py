@@ -78,6 +78,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="north-aligned panoramas, or each rolled to a random heading written in "
         "heading_deg (default north)",
     )
+    q.add_argument(
+        "--camera",
+        default=None,
+        metavar="NAME",
+        help="a pinhole camera (fov90, fov72): the route's camera experiment's views facing the "
+        "direction of travel, body-frame odometry (forward_m,left_m,dyaw_deg) and "
+        "true_heading_deg instead of panoramas (--size: the view's HxW, default 32x32)",
+    )
     add_quiet_option(q, help="no progress bar")
     q.set_defaults(func=cmd_export_drive)
     p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
@@ -174,14 +182,19 @@ def cmd_gallery(args) -> int:
     return 0
 
 
-def _size(text: str | None) -> tuple[int, int] | None:
-    """``"64x256"`` -> ``(64, 256)``; a bad one is a :class:`UserError`."""
+def _size(text: str | None, pinhole: bool = False) -> tuple[int, int] | None:
+    """``"64x256"`` -> ``(64, 256)``; a bad one is a :class:`UserError` (a ``pinhole`` view:
+    any ``H, W >= 2``)."""
     if text is None:
         return None
     try:
         h, w = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise UserError(f"--size {text!r}: write it as HxW, e.g. 64x256") from None
+    if pinhole:
+        if h < 2 or w < 2:
+            raise UserError(f"--size {text!r}: a camera view needs H, W >= 2, e.g. 32x32")
+        return h, w
     if h < 2 or h % 2 or w < 4:
         raise UserError(f"--size {text!r}: H must be even and >= 2, W >= 4, e.g. 64x256")
     return h, w
@@ -192,7 +205,9 @@ def cmd_export_drive(args) -> int:
 
     from wag.errors import check_data_root, check_writable_dir
 
-    size = _size(args.size)
+    size = _size(args.size, args.camera is not None)
+    if args.camera is not None and args.heading != "north":
+        raise UserError("--heading rolls panoramas; a --camera drive faces the direction of travel")
     if args.seed < 0 or args.world_seed < 0:
         raise UserError("--seed and --world-seed must be >= 0")
     if args.steps is not None and args.steps < 2:
@@ -204,7 +219,7 @@ def cmd_export_drive(args) -> int:
     from wag.experiments.drives import experiment_of, export_route_drive, world_of
 
     world = args.world or world_of(args.route)
-    experiment_of(world, args.route)  # a route no experiment drives: before any work
+    experiment_of(world, args.route, args.camera)  # a route no experiment drives: before any work
     t = time.perf_counter()
     drive = export_route_drive(
         folder,
@@ -217,9 +232,11 @@ def cmd_export_drive(args) -> int:
         checkpoint=args.checkpoint,
         heading=args.heading,
         progress=not args.quiet,
+        camera=args.camera,
     )
     print(
-        f"wrote {len(drive)} panoramas and drive.csv to {folder} in "
+        f"wrote {len(drive)} {'panoramas' if args.camera is None else args.camera + ' views'} "
+        f"and drive.csv to {folder} in "
         f"{time.perf_counter() - t:.1f} s ({drive.meta['experiment']}, seed {args.seed}); "
         f"localise it with: wag localize {folder} --tiles TILES.npz (from `wag embed "
         f"{world} {args.checkpoint} --out TILES.npz`)"
