@@ -3,6 +3,7 @@
     python -m wag.nn.manifest_entries [--retrieval runs/train/retrieval.json]
     python -m wag.nn.manifest_entries --name multi --retrieval runs/train/multi-styles.json
     python -m wag.nn.manifest_entries --only multi-triplet
+    python -m wag.nn.manifest_entries --only rewag-fov90
 
 Reads the shipped checkpoints (sha256, size, training time, configuration, the worlds one by
 one, the last validation) and, if given, the retrieval table written by ``wag eval-retrieval
@@ -35,11 +36,16 @@ NETWORKS = ("baseline", "trinomial", "triplet", "infonce")
 #: The multi-style pairs of ``make checkpoints STYLES=... NAME=...``: the four VIGOR-like styles
 #: (``multi``, Singapore's networks) and VIGOR's cross-area pair (``cross``).
 STYLE_NETWORKS = ("multi", "cross")
-#: Every network this module writes: Chicago's, the pairs, Singapore's fine-stage network.
+#: The pose-aware networks of issue 28 (ReWAG): 90 degrees on the four styles, and a field of
+#: view drawn from 60-100 degrees on three styles (chicago unseen: the cross-style test).
+POSE_NETWORKS = ("rewag-fov90", "rewag-fov60-100-cross")
+#: Every network this module writes: Chicago's, the pairs, Singapore's fine-stage network, the
+#: pose-aware ones.
 WRITTEN = (
     *NETWORKS,
     *(f"{tag}-{loss}" for tag in STYLE_NETWORKS for loss in ("baseline", "trinomial")),
     "multi-triplet",
+    *POSE_NETWORKS,
 )
 
 
@@ -49,7 +55,13 @@ def lock_record(name: str, retrieval: dict | None) -> dict:
     path = CHECKPOINT_DIR / f"{name}.pt"
     obj = read_checkpoint(path, verify_manifest=False)
     extra = _training_facts(obj)
-    if name not in NETWORKS:  # a multi-style network: VIGOR's protocols (wag eval-styles)
+    if name in POSE_NETWORKS:  # retrieval with heading: wag.nn.evaluate_pose
+        extra["camera"] = obj["meta"].get("camera")
+        extra["retrieval_command"] = (
+            "wag.nn.evaluate_pose.evaluate_pose_retrieval (validation above: R@1 over "
+            "(tile, heading), over tiles, median heading error of the best match)"
+        )
+    elif name not in NETWORKS:  # a multi-style network: VIGOR's protocols (wag eval-styles)
         extra.update(_style_retrieval(name, retrieval))
     else:
         extra.update(_chicago_retrieval(name, retrieval))

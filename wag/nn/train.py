@@ -4,7 +4,11 @@ Presets mirror the paper's schedule at CPU scale: ``baseline`` trains with the b
 from scratch on positive pairs only (the semi-positive aerial images are not in its batches,
 as in networks trained for one-to-one retrieval); ``trinomial`` starts from the baseline
 checkpoint and trains more epochs with the trinomial loss, batches holding each sample's
-positive and semi-positive aerial images (paper: 30 + 15 epochs).
+positive and semi-positive aerial images (paper: 30 + 15 epochs). ``pose`` (issue 28, ReWAG)
+trains the pose-aware network (:mod:`wag.nn.pose`, ``model.kind: pose``) for a limited-FOV
+camera (``data.camera``, ``wag train --camera fov90``): pinhole views of the cached panorama
+pairs at random headings, labels over (tile, heading bin) (:mod:`wag.nn.pose_data`), both
+backbones initialised from a panorama network (``init``), validation with heading.
 
 :func:`train` (the hloc-style stage) writes into ``out_dir``:
 
