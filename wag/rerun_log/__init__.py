@@ -20,7 +20,12 @@ switched off, so the recorded data depends on the run only. Entities:
   people), the scalars ``metrics/<name>`` for each name in :data:`METRICS`, and
   ``metrics/log10/<name>`` (log10 of metres) for the distances (Rerun 0.41 plots have no
   logarithmic axis). A grid filter's run logs ``world/posterior`` (the posterior as an image over
-  the map, blocks of cells summed, coloured by log mass) instead of ``world/particles``.
+  the map, blocks of cells summed, coloured by log mass) instead of ``world/particles``. A pose
+  filter's run (a camera of limited field of view, heading unknown: ReWAG) adds the entities of
+  :mod:`~wag.rerun_log.pose` (:data:`POSE_ENTITIES`: particle heading arrows, the estimate's and
+  the true heading, the camera's field of view on the map) and the series :data:`POSE_METRICS`
+  (heading error and spread, degrees); with a pinhole camera the camera's image sits beside the
+  map.
 
 View frame. Rerun's 2D views have ``y`` pointing down, so everything under ``world/`` is logged
 in *map metres*: ``u = x - x_min`` (east) and ``v = y_max - y`` (south), where
@@ -45,6 +50,11 @@ _EXPORTS = {
     "MAP_MAX_PX": "wag.rerun_log.layout",
     "METRICS": "wag.rerun_log.layout",
     "PARTICLE_COLORS": "wag.rerun_log.layout",
+    "POSE_METRICS": "wag.rerun_log.layout",
+    "POSE_ENTITIES": "wag.rerun_log.pose",
+    "camera_fov_deg": "wag.rerun_log.pose",
+    "frustum_strip": "wag.rerun_log.pose",
+    "heading_vectors_uv": "wag.rerun_log.pose",
     "STATIC_ENTITIES": "wag.rerun_log.layout",
     "STEP_ENTITIES": "wag.rerun_log.layout",
     "WEIGHT_SPAN_NATS": "wag.rerun_log.layout",
@@ -57,6 +67,7 @@ _EXPORTS = {
     "RerunLogger": "wag.rerun_log.logger",
     "VULKAN_PACKAGES": "wag.rerun_log.viewer",
     "SnapshotUnavailable": "wag.rerun_log.viewer",
+    "read_rows": "wag.rerun_log.viewer",
     "read_steps": "wag.rerun_log.viewer",
     "replay": "wag.rerun_log.viewer",
     "rerun_executable": "wag.rerun_log.viewer",
@@ -76,6 +87,7 @@ if TYPE_CHECKING:  # what static tools see
         MAP_MAX_PX,
         METRICS,
         PARTICLE_COLORS,
+        POSE_METRICS,
         STATIC_ENTITIES,
         STEP_ENTITIES,
         WEIGHT_SPAN_NATS,
@@ -87,9 +99,16 @@ if TYPE_CHECKING:  # what static tools see
         weight_levels,
     )
     from wag.rerun_log.logger import RerunLogger
+    from wag.rerun_log.pose import (
+        POSE_ENTITIES,
+        camera_fov_deg,
+        frustum_strip,
+        heading_vectors_uv,
+    )
     from wag.rerun_log.viewer import (
         VULKAN_PACKAGES,
         SnapshotUnavailable,
+        read_rows,
         read_steps,
         replay,
         rerun_executable,

@@ -11,6 +11,7 @@ import numpy as np
 import rerun.blueprint as rrb
 
 from wag.filter import metrics as fm
+from wag.filter.heading import heading_difference_deg
 from wag.filter.record import StepRecord
 from wag.geo import TileGrid
 
@@ -22,6 +23,10 @@ DEFAULT_SUBSAMPLE = 10_000
 MAP_MAX_PX = 4096
 #: Scalar series logged under ``metrics/``.
 METRICS = ("error_m", "rms_to_truth_m", "spread_m", "ess", "max_similarity")
+#: Scalar series a pose filter's run adds (:mod:`wag.rerun_log.pose`), degrees: the estimate's
+#: heading error ``|wrap(estimate - truth)|`` (with a true heading) and the particles' circular
+#: spread ``sqrt(-2 ln R)``.
+POSE_METRICS = ("heading_error_deg", "heading_spread_deg")
 #: Distances also logged as ``metrics/log10/<name>`` = log10(metres): Rerun 0.41's plots have no
 #: logarithmic axis (``ScalarAxis`` holds only a range and a zoom lock), and on a linear axis
 #: everything after convergence (tens of metres, after kilometres) is a flat line at zero.
@@ -175,10 +180,13 @@ def step_scalars(record: StepRecord) -> dict[str, float]:
 
     Taken from ``record.metrics`` (the filter fills it), completed with :mod:`wag.filter.metrics`
     for records that lack them. Truth metrics are left out without a truth, ``max_similarity``
-    without a similarity.
+    without a similarity. A pose filter's record (with ``headings_deg``) adds the
+    :data:`POSE_METRICS` (degrees): ``heading_spread_deg`` always, ``heading_error_deg`` with a
+    true heading.
     """
-    out = {k: float(v) for k, v in record.metrics.items() if k in METRICS}
+    out = {k: float(v) for k, v in record.metrics.items() if k in METRICS + POSE_METRICS}
     out["ess"] = float(record.ess)
+    out |= _heading_scalars(record, out)
     if "spread_m" not in out:
         out["spread_m"] = fm.spread_m(record.particles_xy, record.log_weights, record.estimate_xy)
     if record.truth_xy is not None:
@@ -190,6 +198,19 @@ def step_scalars(record: StepRecord) -> dict[str, float]:
             )
     if record.similarity is not None and "max_similarity" not in out:
         out["max_similarity"] = float(np.nanmax(record.similarity))
+    return out
+
+
+def _heading_scalars(record: StepRecord, have: dict[str, float]) -> dict[str, float]:
+    """The :data:`POSE_METRICS` of a pose record missing from ``have`` (none for a planar one)."""
+    if record.headings_deg is None or record.estimate_heading_deg is None:
+        return {}
+    out = {}
+    if "heading_spread_deg" not in have and record.heading_spread_deg is not None:
+        out["heading_spread_deg"] = float(record.heading_spread_deg)
+    if "heading_error_deg" not in have and record.truth_heading_deg is not None:
+        err = heading_difference_deg(record.estimate_heading_deg, record.truth_heading_deg)
+        out["heading_error_deg"] = abs(float(err))
     return out
 
 
@@ -250,11 +271,16 @@ def map_jpeg(image: np.ndarray, quality: int, max_px: int) -> tuple[bytes, tuple
     return _MAP_CACHE[key]
 
 
-def default_blueprint(grid: TileGrid | None = None) -> rrb.Blueprint:
+def default_blueprint(grid: TileGrid | None = None, *, camera: bool = False) -> rrb.Blueprint:
     """The layout shipped in every file: the map (particles, paths, heat map) on the left; on the
     right the step's panorama as people see it (the network's small input, the configuration and
     the status in other tabs), the distances in log10 of metres (linear in a tab), the ESS and
-    the maximum similarity; ``step`` time."""
+    the maximum similarity; ``step`` time.
+
+    ``camera``: a run with a pinhole camera (:mod:`wag.rerun_log.pose`): the top right shows the
+    camera's perspective image (``ground/panorama``, the network's input) beside the map, next to
+    the larger 360-degree render (``ground/panorama_view``; the configuration and the status in
+    its tabs), and a plot of the heading error and spread (degrees) comes under the distances."""
     bounds, overrides = None, {}
     if grid is not None:
         bounds = rrb.VisualBounds2D(x_range=[0.0, grid.width_m], y_range=[0.0, grid.height_m])
@@ -262,48 +288,60 @@ def default_blueprint(grid: TileGrid | None = None) -> rrb.Blueprint:
             max(grid.rows, grid.cols) > 64
         ):  # 256 x 256 lines hide the map: off by default, a click away
             overrides["world/grid"] = rrb.EntityBehavior(visible=False)
+    texts = (
+        rrb.TextDocumentView(name="config", origin="config"),
+        rrb.TextDocumentView(name="status", origin="status"),
+    )
+    view = rrb.Spatial2DView(name="panorama", origin="ground", contents=["ground/panorama_view"])
+    small = rrb.Spatial2DView(
+        name="camera" if camera else "network input", origin="ground", contents=["ground/panorama"]
+    )
+    top = rrb.Horizontal(small, rrb.Tabs(view, *texts)) if camera else rrb.Tabs(view, small, *texts)
+    plots = _metric_views(camera)
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial2DView(
                 name="map", origin="world", visual_bounds=bounds, overrides=overrides
             ),
-            rrb.Vertical(
-                rrb.Tabs(
-                    rrb.Spatial2DView(
-                        name="panorama", origin="ground", contents=["ground/panorama_view"]
-                    ),
-                    rrb.Spatial2DView(
-                        name="network input", origin="ground", contents=["ground/panorama"]
-                    ),
-                    rrb.TextDocumentView(name="config", origin="config"),
-                    rrb.TextDocumentView(name="status", origin="status"),
-                ),
-                rrb.Tabs(
-                    rrb.TimeSeriesView(
-                        name=LOG_VIEW_NAME,
-                        origin="metrics",
-                        contents=[f"metrics/log10/{m}" for m in LOG_METRICS],
-                    ),
-                    rrb.TimeSeriesView(
-                        name="distances (m)",
-                        origin="metrics",
-                        contents=[f"metrics/{m}" for m in LOG_METRICS],
-                    ),
-                ),
-                rrb.TimeSeriesView(
-                    name="effective sample size", origin="metrics", contents=["metrics/ess"]
-                ),
-                rrb.TimeSeriesView(
-                    name="max similarity", origin="metrics", contents=["metrics/max_similarity"]
-                ),
-                row_shares=[2, 2, 1, 1],
-            ),
+            rrb.Vertical(top, *plots, row_shares=[2, 2, 1, 1, 1][: 1 + len(plots)]),
             column_shares=[3, 2],
         ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(timeline="step", state="collapsed"),
     )
+
+
+def _metric_views(camera: bool) -> list[Any]:
+    """The plots of the right column: distances (log10, linear in a tab), the heading error and
+    spread (``camera``), the ESS and the maximum similarity."""
+    distances = rrb.Tabs(
+        rrb.TimeSeriesView(
+            name=LOG_VIEW_NAME,
+            origin="metrics",
+            contents=[f"metrics/log10/{m}" for m in LOG_METRICS],
+        ),
+        rrb.TimeSeriesView(
+            name="distances (m)",
+            origin="metrics",
+            contents=[f"metrics/{m}" for m in LOG_METRICS],
+        ),
+    )
+    heading = rrb.TimeSeriesView(
+        name="heading error and spread (deg)",
+        origin="metrics",
+        contents=[f"metrics/{m}" for m in POSE_METRICS],
+    )
+    return [
+        distances,
+        *([heading] if camera else []),
+        rrb.TimeSeriesView(
+            name="effective sample size", origin="metrics", contents=["metrics/ess"]
+        ),
+        rrb.TimeSeriesView(
+            name="max similarity", origin="metrics", contents=["metrics/max_similarity"]
+        ),
+    ]
 
 
 SERIES_STYLE = {  # name, colour
@@ -315,6 +353,12 @@ SERIES_STYLE = {  # name, colour
 }
 SERIES_STYLE |= {
     f"log10/{k}": (f"log10 {SERIES_STYLE[k][0]}", SERIES_STYLE[k][1]) for k in LOG_METRICS
+}
+#: The pose runs' series (:data:`POSE_METRICS`), styled at their first step (a planar run's
+#: recording holds none of them).
+POSE_SERIES_STYLE = {
+    "heading_error_deg": ("heading error (deg)", (230, 60, 60)),
+    "heading_spread_deg": ("heading spread (deg)", (120, 200, 90)),
 }
 #: Title of the log10 distance plot: the axis reads in powers of ten of metres.
 LOG_VIEW_NAME = "distances, log10 of metres (1 = 10 m, 2 = 100 m, 3 = 1 km)"

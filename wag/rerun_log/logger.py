@@ -39,6 +39,15 @@ from wag.rerun_log.layout import (
     step_scalars,
     weight_levels,
 )
+from wag.rerun_log.pose import (
+    HEADING_ARROWS,
+    POSE_ENTITIES,
+    arrow_subset,
+    camera_fov_deg,
+    log_pose_static,
+    pose_columns,
+    pose_items,
+)
 
 #: Seconds ``close`` waits for a live viewer to take the last data before giving up on it.
 LIVE_FLUSH_S = 10.0
@@ -63,6 +72,13 @@ class RerunLogger:
     :data:`~wag.rerun_log.layout.POSTERIOR_MAX_PX` pixels a side), coloured by log mass as the
     particles are by log-weight.
 
+    A pose filter's run (records carrying ``headings_deg``, :mod:`wag.filter.pose`) adds the
+    entities of :mod:`wag.rerun_log.pose`: the particles' headings as short arrows (on a uniform
+    subsample of the logged particles), the estimate's and the true heading, the camera's field
+    of view on the map (the run's camera from ``meta["config"]["camera"]``) and the heading
+    error and spread; its similarity, ``(n_tiles, K)``, is shown per tile at its best heading
+    bin. With a pinhole camera the layout puts the camera's image beside the map.
+
     Args:
         path: destination ``.rrd`` (folders are created).
         subsample: particles logged per step (systematic: every ``N // subsample``-th particle
@@ -77,6 +93,8 @@ class RerunLogger:
         live_url: also stream the recording, as it is written, to the Rerun viewer (or proxy)
             at this gRPC URL (``rerun+http://HOST:PORT/proxy``), with the same entities and
             blueprint; the file is written all the same.
+        heading_arrows: a pose run's particle heading arrows per step (at most; a uniform
+            subsample of the logged particles).
     """
 
     def __init__(
@@ -91,9 +109,15 @@ class RerunLogger:
         background: bool = True,
         posterior_max_px: int = POSTERIOR_MAX_PX,
         live_url: str | None = None,
+        heading_arrows: int = HEADING_ARROWS,
     ) -> None:
         if subsample < 1:
             raise ValueError(f"subsample must be >= 1 particle; got {subsample}")
+        if heading_arrows < 1:
+            raise ValueError(f"heading_arrows must be >= 1 arrow; got {heading_arrows}")
+        self.heading_arrows = int(heading_arrows)
+        self._fov_deg: float | None = None  # a pinhole camera's field of view, degrees
+        self._pose_seen = False
         self.path = Path(path)
         self.subsample = int(subsample)
         self.full_cloud = bool(full_cloud)
@@ -158,7 +182,8 @@ class RerunLogger:
         )
         self._n_pending = 0
         self._true_uv, self._est_uv, self._pending = [], [], {}
-        self._fine_seen = False
+        self._fine_seen = self._pose_seen = False
+        self._fov_deg = camera_fov_deg(meta)
         self._worker_error, self.steps_logged, self.steps_written = None, 0, 0
         seed = int(meta["seed"])
         self._rng = np.random.default_rng([seed, 0x52524421])  # subsample offsets, per run
@@ -174,7 +199,9 @@ class RerunLogger:
         self._atomic = atomic_path(self.path)
         tmp = self._atomic.__enter__()
         self._rec = rec
-        blueprint = default_blueprint(self._grid)
+        blueprint = default_blueprint(
+            self._grid, camera=self._fov_deg is not None or bool(meta.get("pose"))
+        )
         if self.live_url is None:
             rec.save(tmp, default_blueprint=blueprint)
         else:  # the file and a viewer receive the same stream
@@ -319,19 +346,10 @@ class RerunLogger:
             raise RuntimeError(
                 f"the Rerun logging thread failed: {self._worker_error!r}"
             ) from self._worker_error
-        posterior = record.extra.get("posterior") if self._cells is not None else None
-        if posterior is not None:
-            cloud: tuple[Any, ...] = ("posterior", posterior_image(posterior, self._block))
-        else:
-            n = len(record.particles_xy)
-            if self.full_cloud or n <= self.subsample:
-                xy, lw = record.particles_xy, record.log_weights
-            else:  # systematic subsample: every (n // m)-th particle from a random offset
-                stride = n // self.subsample
-                off = int(self._rng.integers(n - stride * (self.subsample - 1)))
-                xy = record.particles_xy[off::stride][: self.subsample]
-                lw = record.log_weights[off::stride][: self.subsample]
-            cloud = ("particles", np.array(xy, dtype=np.float32), np.array(lw, dtype=np.float64))
+        cloud, sub = self._cloud(record)
+        sim = None if record.similarity is None else np.asarray(record.similarity)
+        if sim is not None and sim.ndim == 2:  # a pose filter's (n_tiles, K): the best bin
+            sim = np.fmax.reduce(sim, axis=1)
         pano, view = record.extra.get("panorama"), record.extra.get("panorama_view")
         fine = record.extra.get("fine")
         if fine is not None:  # (centres, similarities, step): small, copied
@@ -342,13 +360,47 @@ class RerunLogger:
             cloud,
             np.array(record.estimate_xy, dtype=np.float64),
             None if record.truth_xy is None else np.array(record.truth_xy, dtype=np.float64),
-            None if record.similarity is None else np.array(record.similarity, dtype=np.float32),
+            None if sim is None else np.array(sim, dtype=np.float32),
             None if pano is None else np.array(pano),
             None if view is None else np.array(view),
             step_scalars(record),
             fine,
+            self._pose(record, sub),
         )
         self.steps_logged += 1
+
+    def _cloud(self, record: StepRecord) -> tuple[tuple[Any, ...], slice | None]:
+        """What a step logs of its particles: ``("posterior", image)`` for a grid filter, else
+        ``("particles", xy, log_weights)`` (copies) of the subsample; and the subsample's slice
+        of the particles (``None`` for the posterior)."""
+        posterior = record.extra.get("posterior") if self._cells is not None else None
+        if posterior is not None:
+            return ("posterior", posterior_image(posterior, self._block)), None
+        n = len(record.particles_xy)
+        if self.full_cloud or n <= self.subsample:
+            sub = slice(None)
+        else:  # systematic subsample: every (n // m)-th particle from a random offset
+            stride = n // self.subsample
+            off = int(self._rng.integers(n - stride * (self.subsample - 1)))
+            sub = slice(off, off + stride * self.subsample, stride)
+        xy, lw = record.particles_xy[sub], record.log_weights[sub]
+        return ("particles", np.array(xy, dtype=np.float32), np.array(lw, dtype=np.float64)), sub
+
+    def _pose(self, record: StepRecord, sub: slice | None) -> tuple[Any, ...] | None:
+        """A pose record's headings (copied): the arrows' ``(indices into the subsample,
+        headings)``, the estimate's heading and the true heading (or ``None``); ``None`` for a
+        record without headings."""
+        if record.headings_deg is None or record.estimate_heading_deg is None or sub is None:
+            return None
+        headings = record.headings_deg[sub]
+        idx = arrow_subset(len(headings), self.heading_arrows)
+        truth = record.truth_heading_deg
+        return (
+            idx,
+            np.array(headings[idx], dtype=np.float32),
+            float(record.estimate_heading_deg),
+            None if truth is None or not np.isfinite(truth) else float(truth),
+        )
 
     def _record(
         self,
@@ -361,6 +413,7 @@ class RerunLogger:
         view: np.ndarray | None,
         scalars: dict[str, float],
         fine: tuple[np.ndarray, np.ndarray, float] | None = None,
+        pose: tuple[Any, ...] | None = None,
     ) -> None:
         # everything is computed before anything is kept, so a step is recorded whole or not at all
         if cloud[0] == "posterior":
@@ -380,6 +433,8 @@ class RerunLogger:
                 )
             else:
                 items.append(("world/fine", (self._uv(fine[0]), fine_levels(fine[1]), fine[2])))
+        if pose is not None:
+            items += self._pose_items(cloud, est_uv, truth_uv, pose)
         for entity, image in (("ground/panorama", pano), ("ground/panorama_view", view)):
             if image is not None:
                 items.append((entity, jpeg_bytes(image, self.panorama_quality)[0]))
@@ -396,6 +451,23 @@ class RerunLogger:
         self._n_pending += 1
         if self._n_pending >= self.flush_every:
             self._flush()
+
+    def _pose_items(
+        self,
+        cloud: tuple[Any, ...],
+        est_uv: np.ndarray,
+        truth_uv: np.ndarray | None,
+        pose: tuple[Any, ...],
+    ) -> list[tuple[str, Any]]:
+        """The pose entities of one step (:func:`wag.rerun_log.pose.pose_items`); their styles
+        are logged at the first such step."""
+        if not self._pose_seen:
+            log_pose_static(self._rec, frustum=self._fov_deg is not None)
+            self._pose_seen = True
+        idx, headings, est_heading, true_heading = pose
+        arrows = (self._uv(cloud[1][idx]), headings, weight_levels(cloud[2])[idx])
+        truth = None if truth_uv is None or true_heading is None else (truth_uv, true_heading)
+        return pose_items(self._grid.tile_m, self._fov_deg, arrows, (est_uv, est_heading), truth)
 
     def _add(self, entity: str, step: int, item: Any) -> None:
         steps, items = self._pending.setdefault(entity, ([], []))
@@ -422,6 +494,8 @@ class RerunLogger:
                     class_ids=np.concatenate([c for _, c, _ in items]),
                 )
                 cols = cols.partition([len(uv) for uv, _, _ in items])
+            elif entity in POSE_ENTITIES:
+                cols = pose_columns(entity, items)
             elif entity in ("world/estimate", "world/truth"):
                 cols = rr.Points2D.columns(positions=np.stack(items))
             elif entity.endswith("_path"):

@@ -39,6 +39,24 @@ def read_steps(path: str | Path) -> dict[str, list[int]]:
     return {k: sorted(v) for k, v in sorted(steps.items())}
 
 
+def read_rows(path: str | Path, entity: str, column: str) -> dict[int, Any]:
+    """``{step: value}`` of one column of a temporal entity (e.g. ``"world/headings"``,
+    ``"Arrows2D:vectors"``: each value the step's list of rows), read straight from the chunks;
+    a step logged twice is a :class:`ValueError`."""
+    got: dict[int, Any] = {}
+    for chunk in rr.chunk.RrdReader(path).stream():
+        if chunk.entity_path.lstrip("/") != entity or chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        if column not in rb.schema.names or "step" not in rb.schema.names:
+            continue
+        for step, value in zip(rb.column("step").to_pylist(), rb.column(column).to_pylist()):
+            if step in got:
+                raise ValueError(f"{entity}:{column} is logged twice at step {step} in {path}")
+            got[int(step)] = value
+    return got
+
+
 def _check_rrd(path: str | Path) -> Path:
     path = Path(path)
     if not path.is_file():
