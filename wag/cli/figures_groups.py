@@ -278,6 +278,33 @@ def build_global(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True)
     )
 
 
+def build_fov(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -> list[Path]:
+    """Table fov: the Chicago paths seen by a forward-facing pinhole camera with an unknown
+    heading (issue 28): the pose-aware network and filter against the naive camera swap, the
+    360-degree panorama and dead reckoning."""
+    from wag.experiments.table import aggregate
+    from wag.figures.tables import fov_frame
+    from wag.studies import fov
+    from wag.studies.runs import QUICK_OVERRIDES
+    from wag.system.presets import DEFAULTS
+
+    res = fov.run({"quick": quick, "runs_dir": runs_dir, "progress": not quick})
+    particles = (QUICK_OVERRIDES if quick else DEFAULTS)["n_particles"]
+    return write_table(
+        fov_frame(aggregate(res.data), res.data),
+        out_dir,
+        "fov",
+        note=f"A limited field of view ({res.note}): the Chicago paths seen by a forward-facing "
+        f"pinhole camera of 90 or 72 degrees, from the paper's 2.97 km prior, {particles:,} "
+        "particles over (x, y, heading) for the pose-aware systems (16 heading bins), the "
+        "planar filter for the others. Errors: median [min-max] over the runs; converged: "
+        "runs whose RMS particle distance to the truth stays within one tile (60 m) from some "
+        "step on; '-' = half the runs or more did not converge. The heading errors are "
+        "medians over the runs (once converged: over the converged runs' steps from their "
+        "convergence step on).",
+    )
+
+
 #: Builders in notebook order (then the studies beyond the paper).
 GROUPS: dict[str, Builder] = {
     "loss": build_loss,
@@ -286,6 +313,7 @@ GROUPS: dict[str, Builder] = {
     "singapore": build_singapore,
     "compute": build_compute,
     "global": build_global,
+    "fov": build_fov,
 }
 
 

@@ -18,6 +18,13 @@ import pandas as pd
 _RUN_STEM = re.compile(r"^(?P<system>.+?)(?:-w(?P<world>\d+))?-seed(?P<seed>\d+)$")
 #: The paper's metrics of a run, a column each in the tables.
 METRICS = ("average_error_m", "final_error_m", "convergence_step")
+#: A pose filter's heading metrics (:func:`wag.filter.steps.heading_metrics`; empty for a planar
+#: run), read back beside :data:`METRICS`.
+HEADING_METRICS = (
+    "final_heading_error_deg",
+    "final_heading_spread_deg",
+    "post_convergence_heading_error_deg",
+)
 
 
 class SummaryWarning(UserWarning):
@@ -102,7 +109,7 @@ def load_summaries(
                 "system": s["system"],
                 "seed": s["seed"],
                 "world_seed": int(((s.get("config") or {}).get("world") or {}).get("seed") or 0),
-                **{k: s["metrics"].get(k) for k in (*METRICS, "converged")},
+                **{k: s["metrics"].get(k) for k in (*METRICS, "converged", *HEADING_METRICS)},
                 "threshold_m": s["metrics"].get("convergence_threshold_m"),
                 "route_median_rank": s["metrics"].get("route_median_rank"),
                 "loop_s": (s.get("timings_s") or {}).get("loop"),
@@ -119,6 +126,7 @@ def load_summaries(
             "world_seed",
             *METRICS,
             "converged",
+            *HEADING_METRICS,
             "threshold_m",
             "route_median_rank",
             "loop_s",

@@ -125,6 +125,60 @@ def global_frame(
     return pd.DataFrame(rows)
 
 
+#: Table fov's systems (issue 28), in its order, and what each one sees.
+FOV_SYSTEM_NAMES = {
+    "rewag": "ReWAG-style (pose-aware, unknown heading)",
+    "rewag-compass": "ReWAG-style + compass (10 deg)",
+    "fov-agnostic": "FOV-agnostic (panorama network on the camera)",
+    "wag": "WAG, 360-degree panorama (upper bound)",
+    "odometry": "odometry only (floor)",
+}
+
+
+def fov_frame(agg: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
+    """Table fov: one row per (path and camera, system) of ``agg`` (:func:`aggregate` of the
+    camera experiments' runs ``runs``): the runs that converged (``k/n``), the final error and
+    the convergence step (``median [min-max]`` over the runs, as Table summary_results), and
+    for a pose filter the final heading error and the heading error once converged (medians
+    over the runs; over the converged runs for the latter)."""
+    rows = []
+    for _, r in agg.iterrows():
+        if r["system"] not in FOV_SYSTEM_NAMES:
+            continue
+        variant = int(r.get("variant") or 0)
+        mine = runs[(runs["experiment"] == r["experiment"]) & (runs["system"] == r["system"])]
+        if "config_key" in runs and r.get("config_key"):
+            mine = mine[mine["config_key"] == r["config_key"]]
+        rows.append(
+            {
+                "path": r["experiment"],
+                "system": FOV_SYSTEM_NAMES[r["system"]] + (f" [{variant}]" if variant else ""),
+                "converged": f"{int(r['n_converged'])}/{int(r['n_seeds'])}",
+                METRIC_LABELS["final_error_m"]: _ours(r, "final_error_m"),
+                METRIC_LABELS["convergence_step"]: _ours(r, "convergence_step", counts=False),
+                "final heading error (deg)": _median_cell(mine, "final_heading_error_deg"),
+                "heading error once converged (deg)": _median_cell(
+                    mine, "post_convergence_heading_error_deg"
+                ),
+            }
+        )
+    order = {name: k for k, name in enumerate(FOV_SYSTEM_NAMES.values())}
+    frame = pd.DataFrame(rows)
+    if frame.empty:
+        return frame
+    key = frame["system"].map(lambda s: order.get(s.split(" [")[0], 99))
+    return frame.assign(_k=key).sort_values(["path", "_k"], kind="stable").drop(columns="_k")
+
+
+def _median_cell(runs: pd.DataFrame, column: str) -> str:
+    """The median of ``column`` over the runs that have it, one decimal; ``"n/a"`` when none
+    does (a planar system has no heading)."""
+    if column not in runs:
+        return "n/a"
+    v = pd.to_numeric(runs[column], errors="coerce").dropna()
+    return "n/a" if v.empty else f"{float(np.median(v)):.1f}"
+
+
 #: Table sing_acc's diagnostic column: the true tile's median rank along the route
 RANK_COLUMN = "true tile's median rank on the route (0 = first, of 256)"
 

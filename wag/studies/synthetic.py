@@ -13,6 +13,9 @@ import numpy as np
 
 #: Embedding size, query noise and correlation length (tiles) of the synthetic similarity.
 SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES = 32, 0.1, 8
+#: Heading bins of a pose system's synthetic database, and how far apart a tile's bins are (the
+#: weight of each bin's own random direction against the tile's embedding).
+SYNTH_BINS, SYNTH_BIN_SPREAD = 16, 0.8
 
 
 def synthetic_fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
@@ -21,7 +24,8 @@ def synthetic_fingerprint(conf: dict[str, Any]) -> dict[str, Any]:
 
     world = world_for(conf["world"]["preset"], conf["world"]["seed"])
     return {
-        "synthetic": [SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES],
+        "synthetic": [SYNTH_DIM, SYNTH_NOISE, SYNTH_CELL_TILES]
+        + ([SYNTH_BINS, SYNTH_BIN_SPREAD] if conf["system"].get("filter") == "pose" else []),
         "world_version": str(world.version),
     }
 
@@ -74,11 +78,28 @@ def synthetic_model(measurement: dict[str, Any], true_similarity: np.ndarray) ->
     return ExponentialModel(beta=fit_exponential_beta(euclidean_from_cosine(true_similarity)))
 
 
+def synthetic_pose_tiles(e: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``(n_tiles * SYNTH_BINS, SYNTH_DIM)`` float32 unit rows ``tile * K + k``: each tile's
+    embedding moved towards a random direction of its own per heading bin
+    (:data:`SYNTH_BIN_SPREAD`), so that the bins of one tile are alike but distinguishable."""
+    n = len(e) * SYNTH_BINS
+    out = np.repeat(e, SYNTH_BINS, axis=0)
+    out += (
+        SYNTH_BIN_SPREAD
+        * rng.standard_normal((n, SYNTH_DIM), dtype=np.float32)
+        / np.sqrt(np.float32(SYNTH_DIM))
+    )
+    out /= np.linalg.norm(out, axis=1, keepdims=True)
+    return out
+
+
 def synthetic_prepare(conf: dict[str, Any]) -> Any:
     """Quick-mode inputs: the real grid and route, a synthetic tile database
-    (:func:`synthetic_tiles`) and queries (:func:`synthetic_queries`), the system's measurement
-    model (:func:`synthetic_model`; the exponential model's beta fitted on the resulting
-    true-tile distances)."""
+    (:func:`synthetic_tiles`; per heading bin for a pose system, :func:`synthetic_pose_tiles`)
+    and queries (:func:`synthetic_queries`), the system's measurement model
+    (:func:`synthetic_model`; the exponential model's beta fitted on the resulting true-tile
+    distances), and in a camera experiment the camera's true headings."""
+    from wag.experiments.inputs import camera_heading
     from wag.experiments.loop import RunInputs
     from wag.system.seeding import rng_for
     from wag.tiles.similarity import TileEmbeddings
@@ -86,10 +107,17 @@ def synthetic_prepare(conf: dict[str, Any]) -> Any:
 
     world = world_for(conf["world"]["preset"], conf["world"]["seed"])
     grid = world.grid
-    truth = np.asarray(world.route(conf["route"]).xy, dtype=np.float64)
+    route = world.route(conf["route"])
+    truth = np.asarray(route.xy, dtype=np.float64)
+    heading = camera_heading(conf, route)
     rng = rng_for("synthetic-similarity", conf["world"]["preset"], conf["route"])
     e = synthetic_tiles(grid, rng)
     own = grid.index_of_xy(truth)
+    if conf["system"].get("filter") == "pose":
+        e = synthetic_pose_tiles(e, rng)
+        own = (
+            own * SYNTH_BINS + np.floor(heading * SYNTH_BINS / 360.0 + 0.5).astype(int) % SYNTH_BINS
+        )
     q = synthetic_queries(e, own, rng)
     model = synthetic_model(conf["system"]["measurement"], np.sum(q * e[own], axis=1))
     return RunInputs(
@@ -105,4 +133,5 @@ def synthetic_prepare(conf: dict[str, Any]) -> Any:
                 "cell_tiles": SYNTH_CELL_TILES,
             }
         },
+        truth_heading_deg=heading,
     )
