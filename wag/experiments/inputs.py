@@ -295,7 +295,11 @@ def _database_facts(
         "dim": int(e.shape[1]),
         "storage_dtype": conf["embedding"]["storage_dtype"],
         "tile_px": int(model.config.aerial_px),
-        "panorama_hw": [int(v) for v in model.config.pano_hw],
+        **(
+            {"panorama_hw": [int(v) for v in model.config.pano_hw]}
+            if getattr(model.config, "headings", None) is None
+            else {"ground_hw": list(model.config.ground_hw), "heading_bins": model.config.headings}
+        ),
         "world_tile_m": float(world.grid.tile_m),
         "cell_m": float(grid.tile_m),
         "bytes": int(tiles.nbytes),
