@@ -2,15 +2,17 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_pose_filter.py            # about a minute on 2 cores
+    .venv/bin/python benchmarks/bench_pose_filter.py            # about 3 minutes on 2 cores
     .venv/bin/python benchmarks/bench_pose_filter.py --quick    # fewer repetitions
     .venv/bin/python benchmarks/bench_pose_filter.py --json out.json --publish
+    .venv/bin/python benchmarks/bench_pose_filter.py --only database   # section 3 alone
 
 Issue 28's case: N = 100,000 particles on the Chicago grid (256 x 256 = 65,536 tiles of 60 m),
 K = 16 heading bins (a 1,048,576-cell pose-aware similarity), from the paper's 2.97 km prior and
 an unknown heading, body-frame odometry of 250 m steps with turns. The similarity is given
-(random numbers, a few reused): its cost is not the filter's and is not timed here (the target of
-50 ms a step is for the filter plus the similarity; this bench gives the filter's share).
+(random numbers, a few reused) in sections 1 and 2, which give the filter's share of the target
+of 50 ms a step; section 3 times the whole step, the similarity over the K x tiles database
+included.
 
 Sections:
 
@@ -21,7 +23,12 @@ Sections:
    filter with the likelihood table over all ``n_tiles K`` cells, over the particles' cells only,
    and with linear heading interpolation; beside them the cold step: the first step after
    construction and initialisation (page faults of fresh buffers included), once per variant;
-2. the pose filter's warm step against K (8, 16, 32) and N (100k, 1M).
+2. the pose filter's warm step against K (8, 16, 32) and N (100k, 1M);
+3. the whole step (bench_pose_database.py): the similarity over a random 65,536 K x 128 database
+   (``TileEmbeddings``, float32, bfloat16 and int8 with its checked kernel) into the pose
+   filter, for K = 1, 8, 16: the database's bytes and build time, the similarity (2 torch
+   threads; and 1 thread, CPU time) and the filter, medians interleaved across the variants,
+   ratios to K = 1 (how storage and time grow with K).
 
 Nothing is asserted; the target is printed. ``--publish`` writes the section ``pose`` of
 docs/benchmarks.md (through report.py); without it nothing is written but ``--json``.
@@ -33,6 +40,7 @@ import argparse
 import json
 import time
 
+import bench_pose_database
 import numpy as np
 import report
 
@@ -155,36 +163,47 @@ def scaling_section(reps: int) -> dict[str, float]:
 
 
 def publish(res: dict, args: argparse.Namespace, reps: int) -> None:
-    """The ``pose`` section of docs/benchmarks.md."""
-    heads = ["filter", "predict", "weight", "estimate", "resample", "filter (wall)"]
-    heads += ["filter CPU", "ratio to 2-D", "cold first step"]
-    rows = [
-        [k, m["predict"], m["weight"], m["estimate"], m["resample"], m["filter"], m["cpu"],
-         m["ratio"], res["cold"][k]["first_step_ms"]]
-        for k, m in res["step"].items()
-    ]  # fmt: skip
-    tables = [
-        report.table(
-            heads,
-            rows,
+    """The ``pose`` section of docs/benchmarks.md (the sections that ran)."""
+    tables = []
+    if "step" in res:
+        heads = ["filter", "predict", "weight", "estimate", "resample", "filter (wall)"]
+        heads += ["filter CPU", "ratio to 2-D", "cold first step"]
+        rows = [
+            [k, m["predict"], m["weight"], m["estimate"], m["resample"], m["filter"], m["cpu"],
+             m["ratio"], res["cold"][k]["first_step_ms"]]
+            for k, m in res["step"].items()
+        ]  # fmt: skip
+        caption = (
             f"1. One step at N = {N:,}, 65,536 tiles, K = {K} (ms; the similarity excluded; "
-            f"target for the pose filter with its similarity: {TARGET_MS:g} ms):",
-        ),
-        report.table(
-            ["case", "filter CPU (ms)"],
-            [[k, v] for k, v in res["scaling"].items()],
-            "2. The pose filter's step against K and N (likelihood 'auto'):",
-        ),
-    ]
+            f"target for the pose filter with its similarity: {TARGET_MS:g} ms):"
+        )
+        tables.append(report.table(heads, rows, caption))
+    if "scaling" in res:
+        tables.append(
+            report.table(
+                ["case", "filter CPU (ms)"],
+                [[k, v] for k, v in res["scaling"].items()],
+                "2. The pose filter's step against K and N (likelihood 'auto'):",
+            )
+        )
+    if "database" in res:
+        tables.append(bench_pose_database.table(res["database"]))
     report.publish_tables(
         "pose",
         tables,
-        title="Pose particle filter beside the 2-D one",
-        state="Warm (the cold column: the first step of a fresh filter); a given similarity "
-        "per step, the paper's prior, unknown heading. Single-threaded.",
-        repeats=f"{report.medians(reps, 'steps')}, interleaved round-robin across the filters.",
+        state="Warm (the cold column: the first step of a fresh filter); the paper's prior, "
+        "unknown heading; a given similarity per step (1, 2), or the similarity over a random "
+        "K x tiles database with a planted true cell (3). The filter is single-threaded.",
+        repeats=f"{report.medians(reps, 'steps')} (1), interleaved round-robin across the "
+        f"filters; {report.medians(db_reps(args), 'steps')} (3), interleaved across the "
+        "variants.",
+        notes=bench_pose_database.notes(res["database"]) if "database" in res else [],
         quick=args.quick,
     )
+
+
+def db_reps(args: argparse.Namespace) -> int:
+    return 10 if args.quick else 30
 
 
 def main() -> None:
@@ -192,11 +211,24 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     ap.add_argument("--json", help="also write the numbers to this file")
     ap.add_argument("--publish", action="store_true", help="write docs/benchmarks.md's section")
+    ap.add_argument(
+        "--only",
+        default="step,scaling,database",
+        help="comma-separated subset of step (1), scaling (2), database (3)",
+    )
     args = ap.parse_args()
+    only = set(args.only.split(","))
+    if only - {"step", "scaling", "database"}:
+        ap.error(f"--only: unknown sections {sorted(only - {'step', 'scaling', 'database'})}")
     reps = 10 if args.quick else 40
     print("machine:", report.machine())
-    step, cold = step_section(reps)
-    res = {"step": step, "cold": cold, "scaling": scaling_section(max(5, reps // 4))}
+    res: dict = {}
+    if "step" in only:
+        res["step"], res["cold"] = step_section(reps)
+    if "scaling" in only:
+        res["scaling"] = scaling_section(max(5, reps // 4))
+    if "database" in only:
+        res["database"] = bench_pose_database.section(db_reps(args))
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)
