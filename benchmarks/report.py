@@ -37,6 +37,7 @@ PAGE = REPO / "docs" / "benchmarks.md"
 ORDER = (
     "commands",
     "filter",
+    "pose",
     "localize",
     "experiments",
     "grid",
@@ -52,6 +53,7 @@ ORDER = (
 TITLES = {
     "commands": "Run times of common commands",
     "filter": "Similarity kernel and particle filter",
+    "pose": "Pose filter over heading bins and the K x tiles database",
     "localize": "One Localizer step",
     "experiments": "Whole experiments",
     "grid": "Grid filter beside the particle filter",
