@@ -107,9 +107,15 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
     # uniform prior over the whole 236 km^2 grid, for either filter
     **{f"chicago-c{k}-global": {"route": f"C-{k}", "init": {"kind": "uniform"}} for k in (1, 2, 3)},
     # a limited field of view and an unknown heading (issue 28, ReWAG): the same paths and prior,
-    # seen by a forward-facing pinhole camera of 90 or 72 degrees
+    # seen by a forward-facing pinhole camera of 90 or 72 degrees. The pose-aware database has 16
+    # rows a tile (1,048,576 for Chicago, 512 MB as float32): int8 storage (128 MB) keeps a step
+    # within the issue's 50 ms
     **{
-        f"chicago-c{k}-fov{fov}": {"route": f"C-{k}", "camera": {"name": f"fov{fov}"}}
+        f"chicago-c{k}-fov{fov}": {
+            "route": f"C-{k}",
+            "camera": {"name": f"fov{fov}"},
+            "embedding": {"storage_dtype": "int8"},
+        }
         for k in (1, 2, 3)
         for fov in (90, 72)
     },
@@ -128,14 +134,11 @@ EXPERIMENT_NETWORKS: dict[str, dict[str, str]] = {
         "baseline": "multi-baseline",
         "triplet": "multi-triplet",
     },
-    # the limited-field-of-view experiments compare networks trained on the same four styles:
-    # the pose-aware network (``rewag``: ``wag train --camera fov90 --styles ...``) and the
-    # panorama network (``wag``, ``fov-agnostic``)
-    **{
-        f"chicago-c{k}-fov{fov}": {"trinomial": "multi-trinomial", "rewag": "rewag-fov90"}
-        for k in (1, 2, 3)
-        for fov in (90, 72)
-    },
+    # the limited-field-of-view experiments: the pose-aware network trained on the four styles'
+    # worlds >= 1000 at 90 degrees (``wag train pose --camera fov90 --styles ...``), also for the
+    # 72-degree camera it never saw; the panorama systems (``wag``, ``fov-agnostic``) keep
+    # Chicago's trinomial network (trained on Chicago's worlds >= 1000)
+    **{f"chicago-c{k}-fov{fov}": {"rewag": "rewag-fov90"} for k in (1, 2, 3) for fov in (90, 72)},
 }
 
 #: The systems compared: checkpoint and measurement model (the ``system`` key of a config).
