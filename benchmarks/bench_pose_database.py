@@ -239,13 +239,20 @@ def notes(res: dict) -> list[str]:
             f"{hi['filter_cpu'] / lo['filter_cpu']:.2f} times ({lo['filter_cpu']:.1f} to "
             f"{hi['filter_cpu']:.1f} ms CPU); the step on one core {hi['step_cpu']:.1f} ms "
             f"({'within' if hi['step_cpu'] <= TARGET_MS else 'over'} {TARGET_MS:g} ms), "
-            f"with 2 threads on the shared cores {hi['step']:.1f} ms wall."
+            f"with 2 threads on the shared cores {hi['step']:.1f} ms wall"
+            + (
+                f"; the int8 kernel {hi['kernel']}, max error {hi['kernel_error']:.2g} against "
+                "the exact product on its build-time check."
+                if hi["kernel_error"] is not None
+                else "."
+            )
         )
     out.append(
         "The similarity reads the whole database, so it grows about linearly with K; the "
         "filter gathers the N particles' cells whatever their number, so it hardly grows. "
         "The wall columns (2 torch threads) are slowed by other jobs on the shared cores (the "
-        "section's first line says how busy they were); the CPU columns are not."
+        "section's first line says how busy they were); the CPU columns much less (they "
+        "still share the memory bandwidth and caches with those jobs)."
     )
     return out
 

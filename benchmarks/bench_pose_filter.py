@@ -194,8 +194,8 @@ def publish(res: dict, args: argparse.Namespace, reps: int) -> None:
         state="Warm (the cold column: the first step of a fresh filter); the paper's prior, "
         "unknown heading; a given similarity per step (1, 2), or the similarity over a random "
         "K x tiles database with a planted true cell (3). The filter is single-threaded.",
-        repeats=f"{report.medians(reps, 'steps')} (1), interleaved round-robin across the "
-        f"filters; {report.medians(db_reps(args), 'steps')} (3), interleaved across the "
+        repeats=f"{report.medians(reps, 'steps')} in table 1, interleaved round-robin across "
+        f"the filters; medians of {db_reps(args)} steps in table 3, interleaved across the "
         "variants.",
         notes=bench_pose_database.notes(res["database"]) if "database" in res else [],
         quick=args.quick,
