@@ -9,6 +9,12 @@ to the truth within one tile): a cloud spread over several look-alike places, or
 whole city, is not converged; one that has settled on a single place is, even when a few percent
 of it linger elsewhere. Converged means concentrated, not right: a cloud that settled on a
 look-alike place is converged too (only the truth, or a later disagreement, can tell).
+
+A camera localiser (a pose filter over position and heading, ReWAG) also reports the heading:
+the weighted circular mean of the particles' headings (degrees clockwise from north, in ``[0,
+360)``) and its circular spread ``sqrt(-2 ln R)`` in degrees (``R`` the length of the weighted
+mean unit vector: 0 for one heading, large for a heading spread over the circle;
+:func:`wag.filter.heading.circular_mean_deg`). ``converged`` stays the position's criterion.
 """
 
 from __future__ import annotations
@@ -48,6 +54,9 @@ class Estimate:
         timing_s: seconds per stage of this step: ``prepare`` (roll and resize), ``embed``
             (ground branch), ``similarity``, ``filter`` (predict, weight, estimate, resample),
             ``callbacks`` (metrics, logging, record copies), ``estimate`` (this object).
+        heading_deg: a camera localiser's circular-mean heading of the camera, degrees
+            clockwise from north in ``[0, 360)`` (``None`` for a panorama localiser).
+        heading_spread_deg: its circular spread, degrees (module doc; ``None`` likewise).
     """
 
     step: int
@@ -62,6 +71,8 @@ class Estimate:
     timing_s: dict[str, float] = field(default_factory=dict)
     true_similarity: float = float("nan")
     true_rank: int = -1
+    heading_deg: float | None = None
+    heading_spread_deg: float | None = None
     _cloud: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     _valid: Callable[[], bool] | None = field(default=None, repr=False)
 
@@ -117,6 +128,12 @@ def make_estimate(
         converged=bool(m >= converged_mass),
         degenerate=bool(record.degenerate),
         record=record,
+        heading_deg=_float_or_none(record.estimate_heading_deg),
+        heading_spread_deg=_float_or_none(record.heading_spread_deg),
         _cloud=(p, w),
         _valid=valid,
     )
+
+
+def _float_or_none(v: Any) -> float | None:
+    return None if v is None else float(v)

@@ -12,6 +12,13 @@ On the command line (``wag localize --prior``) a prior is written as ``uniform``
 ``gaussian:X,Y,SIGMA_M``, ``gaussian-latlon:LAT,LON,SIGMA_M``, ``exact:X,Y`` or
 ``exact-latlon:LAT,LON`` (:meth:`Prior.parse`, :meth:`Prior.spec`).
 
+A camera localiser (a limited field of view, :class:`~wag.localizer.Localizer` with a pinhole
+camera) also estimates its heading, which starts uniform over 360 degrees unless the prior gives
+it: ``Prior.gaussian(xy, 300.0).with_compass(90.0, 10.0)`` (a compass reading of 90 degrees,
+clockwise from north, with a 10-degree standard deviation; ReWAG's compass variant), written
+``gaussian:X,Y,SIGMA_M+compass:DEG,SIGMA_DEG`` on the command line. The heading is the camera's
+(the direction its optical axis faces), the one the localiser estimates.
+
 A prior must fit the map (:meth:`Prior.check_on`, which the :class:`~wag.localizer.Localizer`
 calls): its centre at most a map diagonal off it (a Gaussian's, :data:`REACH_SIGMAS` standard
 deviations more), a Gaussian no wider than :data:`WIDEST_MAPS` map diagonals; otherwise no
@@ -21,7 +28,8 @@ particle would reach the map, and the estimates would be numbers far off the Ear
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import numbers
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -32,7 +40,8 @@ from wag.geo import LocalFrame, TileGrid
 KINDS = ("gaussian", "exact", "uniform")
 SPEC_HELP = (
     "uniform | gaussian:X,Y,SIGMA_M | gaussian-latlon:LAT,LON,SIGMA_M | exact:X,Y | "
-    "exact-latlon:LAT,LON (X, Y east/north metres of the tile database's frame)"
+    "exact-latlon:LAT,LON (X, Y east/north metres of the tile database's frame), optionally "
+    "followed by +compass:DEG,SIGMA_DEG (a camera's heading, degrees clockwise from north)"
 )
 #: How far off the map a prior's centre may lie, in map diagonals (the experiments centre their
 #: Gaussian up to 1.3 km from the start, which may be off a small map) ...
@@ -53,16 +62,23 @@ class Prior:
             ``None`` for ``uniform``.
         sigma_m: the Gaussian's standard deviation per axis, metres (``gaussian`` only).
         latlon: ``center`` is in degrees (converted with the database's frame).
+        heading_deg: a compass reading of the camera's heading, degrees clockwise from north
+            (a camera localiser's; ``None``: the heading is unknown, uniform over 360 degrees).
+        heading_sigma_deg: the compass's standard deviation, degrees (``0``: the heading is
+            known); only with ``heading_deg``.
     """
 
     kind: str
     center: tuple[float, float] | None = None
     sigma_m: float | None = None
     latlon: bool = False
+    heading_deg: float | None = None
+    heading_sigma_deg: float | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"prior kind must be one of {KINDS}; got {self.kind!r}")
+        self._check_heading()
         if self.kind == "uniform":
             if self.center is not None or self.sigma_m is not None:
                 raise ValueError("a uniform prior takes no center and no sigma_m")
@@ -80,6 +96,22 @@ class Prior:
             object.__setattr__(self, "sigma_m", float(s))
         elif self.sigma_m is not None:
             raise ValueError("an exact prior takes no sigma_m")
+
+    def _check_heading(self) -> None:
+        """The compass reading: a finite number of degrees (stored in ``[0, 360)``) with a
+        finite sigma >= 0, or neither."""
+        h, s = self.heading_deg, self.heading_sigma_deg
+        if h is None:
+            if s is not None:
+                raise ValueError("prior heading_sigma_deg needs heading_deg (a compass reading)")
+            return
+        if not (_is_real(h) and math.isfinite(h)):
+            raise ValueError(f"prior heading_deg must be a finite number of degrees; got {h!r}")
+        s = 0.0 if s is None else s
+        if not (_is_real(s) and 0 <= s < math.inf):
+            raise ValueError(f"prior heading_sigma_deg must be a number of degrees >= 0; got {s!r}")
+        object.__setattr__(self, "heading_deg", float(h) % 360.0)
+        object.__setattr__(self, "heading_sigma_deg", float(s))
 
     # -- constructors -------------------------------------------------------------------------
     @classmethod
@@ -107,23 +139,54 @@ class Prior:
         """Uniform over the whole map."""
         return cls("uniform")
 
+    def with_compass(self, heading_deg: float, sigma_deg: float = 0.0) -> Prior:
+        """This prior with the camera's heading from a compass: ``N(heading_deg, sigma_deg^2)``
+        degrees clockwise from north (``sigma_deg = 0``: known exactly)."""
+        return replace(self, heading_deg=heading_deg, heading_sigma_deg=sigma_deg)
+
     @classmethod
     def from_init(cls, init: dict[str, Any]) -> Prior:
         """From an experiment's initial distribution (:func:`wag.experiments.runner.
-        initial_distribution`, the ``init`` of a run's summary or a drive's ``drive.json``)."""
+        initial_distribution`, the ``init`` of a run's summary or a drive's ``drive.json``),
+        with its ``heading`` (:func:`wag.experiments.runner.initial_heading`: ``{"kind":
+        "uniform"}`` or ``{"kind": "compass", "mean_deg": d, "sigma_deg": s}``) when it has
+        one."""
         kind = init.get("kind")
         if kind == "gaussian":
-            return cls.gaussian(init["mean_xy"], init["sigma_m"])
-        if kind == "exact":
-            return cls.exact(init["xy"])
-        if kind == "uniform":
-            return cls.uniform()
-        raise ValueError(f"init kind must be one of {KINDS}; got {kind!r}")
+            prior = cls.gaussian(init["mean_xy"], init["sigma_m"])
+        elif kind == "exact":
+            prior = cls.exact(init["xy"])
+        elif kind == "uniform":
+            prior = cls.uniform()
+        else:
+            raise ValueError(f"init kind must be one of {KINDS}; got {kind!r}")
+        heading = init.get("heading") or {"kind": "uniform"}
+        if heading.get("kind") == "compass":
+            return prior.with_compass(heading["mean_deg"], heading["sigma_deg"])
+        if heading.get("kind") != "uniform":
+            raise ValueError(f"init heading kind must be 'uniform' or 'compass'; got {heading!r}")
+        return prior
 
     @classmethod
     def parse(cls, text: str) -> Prior:
         """A prior from its command-line form (module doc); a bad one is a :class:`UserError`."""
-        head, _, rest = str(text).strip().partition(":")
+        where, _, compass = str(text).strip().partition("+")
+        prior = cls._parse_position(where, text)
+        if not compass:
+            return prior
+        head, _, rest = compass.partition(":")
+        try:
+            values = [float(v) for v in rest.split(",")] if rest else []
+            if head != "compass" or len(values) != 2:
+                raise ValueError("the heading is +compass:DEG,SIGMA_DEG")
+            return prior.with_compass(values[0], values[1])
+        except ValueError as exc:
+            raise UserError(f"--prior {text!r}: {exc}; write it as {SPEC_HELP}") from None
+
+    @classmethod
+    def _parse_position(cls, where: str, text: str) -> Prior:
+        """The position part of :meth:`parse` (before any ``+compass``)."""
+        head, _, rest = where.partition(":")
         want = {"gaussian": 3, "gaussian-latlon": 3, "exact": 2, "exact-latlon": 2, "uniform": 0}
         if head not in want or (want[head] == 0) != (not rest):
             raise UserError(f"--prior {text!r}: write it as {SPEC_HELP}")
@@ -142,11 +205,14 @@ class Prior:
     # -- use ----------------------------------------------------------------------------------
     def spec(self) -> str:
         """The command-line form (:meth:`parse` reads it back to an equal prior)."""
+        compass = ""
+        if self.heading_deg is not None:
+            compass = f"+compass:{self.heading_deg!r},{self.heading_sigma_deg!r}"
         if self.kind == "uniform":
-            return "uniform"
+            return "uniform" + compass
         name = self.kind + ("-latlon" if self.latlon else "")
         values = [*self.center] + ([self.sigma_m] if self.kind == "gaussian" else [])
-        return f"{name}:{','.join(repr(float(v)) for v in values)}"
+        return f"{name}:{','.join(repr(float(v)) for v in values)}{compass}"
 
     def center_xy(self, frame: LocalFrame | None) -> np.ndarray | None:
         """``(2,)`` float64 east/north metres of the center (``None`` for ``uniform``); a
@@ -189,13 +255,26 @@ class Prior:
             )
 
     def init(self, frame: LocalFrame | None = None) -> dict[str, Any]:
-        """The filter's initial distribution (:func:`wag.filter.tracker.init_filter`)."""
+        """The filter's initial distribution (:func:`wag.filter.tracker.init_filter`), with a
+        ``heading`` (a pose filter's: ``{"kind": "compass", "mean_deg", "sigma_deg"}``) when the
+        prior has a compass reading."""
         if self.kind == "uniform":
-            return {"kind": "uniform"}
-        xy = self.center_xy(frame)
-        if self.kind == "exact":
-            return {"kind": "exact", "xy": xy}
-        return {"kind": "gaussian", "mean_xy": xy, "sigma_m": self.sigma_m}
+            out: dict[str, Any] = {"kind": "uniform"}
+        elif self.kind == "exact":
+            out = {"kind": "exact", "xy": self.center_xy(frame)}
+        else:
+            out = {"kind": "gaussian", "mean_xy": self.center_xy(frame), "sigma_m": self.sigma_m}
+        if self.heading_deg is not None:
+            out["heading"] = {
+                "kind": "compass",
+                "mean_deg": self.heading_deg,
+                "sigma_deg": self.heading_sigma_deg,
+            }
+        return out
+
+
+def _is_real(v: Any) -> bool:
+    return not isinstance(v, bool) and isinstance(v, numbers.Real)
 
 
 def _pair(value: Any, name: str) -> tuple[float, float]:
