@@ -29,17 +29,18 @@ import torch
 from wag.errors import UserError, is_integer, is_number
 from wag.filter.record import StepCallback
 from wag.filter.tracker import Tracker, init_filter, make_filter
+from wag.localizer import camera as cam
 from wag.localizer.drive import MAX_STEP_M, long_step
 from wag.localizer.estimate import CONVERGED_MASS, Estimate, make_estimate
 from wag.localizer.panorama import prepare_panorama
 from wag.localizer.prior import Prior
 from wag.nn.checkpoint import checkpoint_for
-from wag.nn.embed import embed_panoramas
+from wag.nn.embed import aerial_width, embed_panoramas
 from wag.system.fits import make_measurement
-from wag.system.presets import make_config
+from wag.system.presets import EXPERIMENTS, make_config
 from wag.system.seeding import filter_rng
 from wag.tiles.build import world_database
-from wag.tiles.cache import map_image
+from wag.tiles.cache import map_image, tile_embeddings
 from wag.tiles.database import TileDatabase, TileDatabaseError, load_tile_database
 from wag.tiles.similarity import TileEmbeddings
 from wag.world.world import world_for
@@ -62,6 +63,11 @@ class Localizer:
         converged_mass: the :attr:`Estimate.converged` threshold.
         max_step_m: the longest odometry step :meth:`step` accepts, metres (default
             :data:`wag.localizer.drive.MAX_STEP_M`, 1 km): a longer one is a unit mistake.
+        camera: the agent's camera (:class:`wag.world.camera.Camera` or a name): ``None`` or
+            ``"pano"``, the 360-degree panorama; a pinhole camera (``"fov90"``, at the pose
+            network's input size) with a pose network's database and a pose system (module
+            doc, :mod:`wag.localizer.camera`), or with a panorama network under
+            ``fov-agnostic``.
     """
 
     def __init__(
@@ -76,24 +82,43 @@ class Localizer:
         meta: dict[str, Any] | None = None,
         converged_mass: float = CONVERGED_MASS,
         max_step_m: float = MAX_STEP_M,
+        camera: Any = None,
     ) -> None:
-        if model is not None and tuple(model.config.pano_hw) != database.pano_hw:
-            raise TileDatabaseError(
-                f"the tile database was made for panoramas of {database.pano_hw}, the network "
-                f"takes {tuple(model.config.pano_hw)}: use the checkpoint that made it"
-            )
+        self.camera = cam.sized_camera(cam.as_camera(camera), model)
+        #: K heading bins of a pose network's database, or None (one row per tile)
+        self.n_bins = cam.pose_bins(database.meta.get("model_config"))
+        rows = database.embeddings
+        cam.check_camera(self.camera, self.n_bins, model, conf, int(rows.shape[1]))
+        if self.n_bins is None and model is not None:
+            _check_pano_hw(model, database)
         self.database, self.model, self.conf = database, model, conf
         self.grid, self.frame = database.grid, database.frame
         self.prior = prior if prior is not None else Prior.uniform()
         self.prior.check_on(self.grid, self.frame)  # before any particle is drawn
+        if self.prior.heading_deg is not None and self.n_bins is None:
+            raise UserError(
+                f"prior {self.prior.spec()}: a compass heading is for a camera localiser (a pose "
+                "network); a panorama localiser's panoramas carry their heading: drop +compass"
+            )
+        heading_conf = conf["system"].get("heading") or {}
+        if heading_conf.get("prior") == "compass" and self.prior.heading_deg is None:
+            raise UserError(
+                f"system {conf['system'].get('name')!r} starts from a compass reading: give "
+                f"the prior one (Prior.with_compass(DEG, {heading_conf.get('sigma_deg')}), or "
+                f"--prior {self.prior.spec()}+compass:DEG,{heading_conf.get('sigma_deg')}), or "
+                "use system rewag (heading unknown)"
+            )
         if not (is_number(max_step_m) and max_step_m > 0):
             raise UserError(f"max_step_m={max_step_m!r}: must be a positive number of metres")
         self.max_step_m = float(max_step_m)
-        self.tiles = TileEmbeddings(database.embeddings, dtype=conf["embedding"]["storage_dtype"])
-        self.filter = make_filter(self.grid, measurement, conf, rng, callbacks)
+        if self.n_bins is not None:  # (n_tiles, K * D) -> rows tile * K + k
+            rows = rows.reshape(rows.shape[0] * self.n_bins, -1)
+        self.tiles = TileEmbeddings(rows, dtype=conf["embedding"]["storage_dtype"])
+        self.filter = make_filter(self.grid, measurement, conf, rng, callbacks, self.n_bins)
         init_filter(self.filter, self.prior.init(self.frame))
         self.tracker = Tracker(self.filter, self.tiles)
-        self.meta = {"grid": self.grid, "tile_m": self.grid.tile_m, **(meta or {})}
+        shown = {} if self.camera is None else {"camera": self.camera}
+        self.meta = {"grid": self.grid, "tile_m": self.grid.tile_m, **shown, **(meta or {})}
         self.converged_mass = float(converged_mass)
         self.t = 0
         self._closed = False
@@ -103,12 +128,12 @@ class Localizer:
         cls,
         tiles: str | Path,
         checkpoint: str | Path,
-        system: str = "wag",
+        system: str | None = None,
         prior: Prior | None = None,
         seed: int = 0,
         callbacks: Sequence[StepCallback] = (),
         *,
-        preset: str = "chicago-c1",
+        preset: str | None = None,
         overrides: dict[str, Any] | None = None,
         run_name: str | None = None,
         meta: dict[str, Any] | None = None,
@@ -116,6 +141,7 @@ class Localizer:
         converged_mass: float = CONVERGED_MASS,
         threads: int | None = None,
         max_step_m: float = MAX_STEP_M,
+        camera: Any = None,
     ) -> Localizer:
         """A localiser from a database file (``wag embed WORLD CKPT --out tiles.npz``) and the
         checkpoint that made it (a shipped name or a path); a database made by another
@@ -127,31 +153,37 @@ class Localizer:
         ``experiment``, ``system``, ``seed``: filled in here). ``threads`` sets torch's
         (process-wide) thread count: a step's tensors are small, and on a busy 2-core machine
         one thread embeds a panorama in 3 ms where two take 140 ms, spinning against each other
-        (``benchmarks/bench_localize.py``)."""
+        (``benchmarks/bench_localize.py``).
+
+        ``camera`` (class doc): default the checkpoint's, the panorama for a panorama network
+        and the camera a pose network was trained for (``fov90`` for ``rewag-fov90``). The
+        defaults then follow the camera: ``system`` ``wag`` (panorama) or ``rewag`` (a pose
+        network), ``preset`` ``chicago-c1`` or ``chicago-c1-<camera>``
+        (:func:`wag.localizer.camera.camera_preset`)."""
         if threads is not None:
             _set_threads(threads)
         db = load_tile_database(tiles)
-        over = dict(overrides or {})
-        over["system"] = {**(over.get("system") or {}), "checkpoint": str(checkpoint)}
-        conf = make_config(preset, system, over)
         model, ck_meta = checkpoint_for(str(checkpoint))
         _check_made_by(db, tiles, checkpoint, ck_meta["sha256"])
+        camera, system, preset, conf = _settings(
+            checkpoint, model, ck_meta, camera, system, preset, overrides
+        )
         parts = (db, model, conf, prior, callbacks, converged_mass, max_step_m)
-        return cls._assemble(*parts, run_name or preset, system, seed, meta, progress)
+        return cls._assemble(*parts, run_name or preset, system, seed, meta, progress, camera)
 
     @classmethod
     def from_checkpoint(
         cls,
         checkpoint: str | Path = "trinomial",
         world: Any = None,
-        system: str = "wag",
+        system: str | None = None,
         prior: Prior | None = None,
         seed: int = 0,
         callbacks: Sequence[StepCallback] = (),
         *,
         embeddings: np.ndarray | None = None,
         network: bool = True,
-        preset: str = "chicago-c1",
+        preset: str | None = None,
         overrides: dict[str, Any] | None = None,
         run_name: str | None = None,
         meta: dict[str, Any] | None = None,
@@ -159,6 +191,7 @@ class Localizer:
         converged_mass: float = CONVERGED_MASS,
         threads: int | None = None,
         max_step_m: float = MAX_STEP_M,
+        camera: Any = None,
     ) -> Localizer:
         """A localiser on a world's tiles, embedded by ``checkpoint`` (a shipped name or a
         path) in memory: no tile database file to make first.
@@ -172,22 +205,24 @@ class Localizer:
         ready ``(n_tiles, D)`` float32 tile embeddings of ``world`` instead (a run's); with
         ``network=False`` the network is not attached (step with ``embedding=`` only), so
         embeddings of any dimension do, a synthetic study's included. The other arguments are
-        :meth:`from_files`'s; the map that a Rerun logger shows is the world's
-        (:func:`wag.tiles.map_image`), made only if one asks for it."""
+        :meth:`from_files`'s (``camera`` and the defaults it sets included); a pose network's
+        ``embeddings`` are ``(n_tiles, K * D)``, the tile caches' rows. The map that a Rerun
+        logger shows is the world's (:func:`wag.tiles.map_image`), made only if one asks for
+        it."""
         if threads is not None:
             _set_threads(threads)
-        over = dict(overrides or {})
-        over["system"] = {**(over.get("system") or {}), "checkpoint": str(checkpoint)}
-        conf = make_config(preset, system, over)
+        model, ck_meta = checkpoint_for(str(checkpoint))
+        camera, system, preset, conf = _settings(
+            checkpoint, model, ck_meta, camera, system, preset, overrides
+        )
         if world is None:  # the preset's world, as its runs load it
             world = world_for(conf["world"]["preset"], int(conf["world"]["seed"]))
         elif isinstance(world, str):
             world = world_for(world)
-        model, _ = checkpoint_for(str(checkpoint))
         db = _world_database(world, str(checkpoint), model, embeddings, network, progress)
         shown = {"map_image": lambda: map_image(world), **(meta or {})}
         parts = (db, model if network else None, conf, prior, callbacks, converged_mass, max_step_m)
-        return cls._assemble(*parts, run_name or preset, system, seed, shown, progress)
+        return cls._assemble(*parts, run_name or preset, system, seed, shown, progress, camera)
 
     @classmethod
     def _assemble(
@@ -204,10 +239,12 @@ class Localizer:
         seed: int,
         meta: dict[str, Any] | None,
         progress: bool,
+        camera: Any = None,
     ) -> Localizer:
         """The localiser of a database and a network with the settings ``conf``: the system's
         measurement model, the filter's generator ``filter_rng(name, system, seed)`` and the
-        callbacks' facts (:func:`_facts`, then ``meta`` over them)."""
+        callbacks' facts (:func:`_facts`, then ``meta`` over them), seeing through
+        ``camera``."""
         measurement, meas_info = make_measurement(conf["system"], progress)
         facts = _facts(db, name, system, seed, conf, meas_info)
         rng = filter_rng(name, system, int(seed))
@@ -222,21 +259,48 @@ class Localizer:
             {**facts, **(meta or {})},
             converged_mass,
             max_step_m,
+            camera,
         )
 
     # -- the parts of a step ------------------------------------------------------------------
     @property
     def pano_hw(self) -> tuple[int, int]:
-        """``(H, W)`` of the network's panorama input."""
+        """``(H, W)`` of the network's panorama input (a camera localiser's: :attr:`input_hw`)."""
+        return self.input_hw if self.n_bins is not None else self.database.pano_hw
+
+    @property
+    def input_hw(self) -> tuple[int, int]:
+        """``(H, W)`` of the images the network takes: the panorama input, or the pose
+        network's pinhole image (the camera's size)."""
+        if self.n_bins is not None:
+            return tuple(int(v) for v in self.camera.size)  # type: ignore[union-attr, return-value]
         return self.database.pano_hw
 
+    @property
+    def pose(self) -> bool:
+        """Whether this localiser also estimates its heading (a pose network's database)."""
+        return self.n_bins is not None
+
     def prepare(self, panorama: Any, heading_deg: float | None = None) -> np.ndarray:
-        """The network's ``(H, W, 3)`` uint8 north-aligned input from any ``(h, w, 3)`` uint8 RGB
-        panorama whose column 0 faces ``heading_deg`` (``None``: north)."""
-        return prepare_panorama(panorama, self.pano_hw, heading_deg)
+        """The network's ``(H, W, 3)`` uint8 input: from any ``(h, w, 3)`` uint8 RGB panorama
+        whose column 0 faces ``heading_deg`` (``None``: north), north-aligned and resized; a
+        camera localiser's pinhole image checked (its size must be the camera's; no
+        ``heading_deg``: the heading is what it estimates); under ``fov-agnostic`` the pinhole
+        image stretched to the panorama input (:mod:`wag.localizer.camera`)."""
+        if self.camera is None:
+            return prepare_panorama(panorama, self.pano_hw, heading_deg)
+        if heading_deg is not None:
+            raise ValueError(
+                f"heading_deg={heading_deg!r} is the azimuth of a panorama's column 0; a camera "
+                "localiser estimates its heading (give a compass reading as the prior's "
+                "heading: Prior.with_compass)"
+            )
+        image = cam.check_view(panorama, self.camera)
+        return image if self.pose else cam.stretch_to(image, self.database.pano_hw)
 
     def embed(self, panoramas: np.ndarray) -> np.ndarray:
-        """``(B, H, W, 3)`` prepared panoramas -> ``(B, D)`` float32 unit embeddings."""
+        """``(B, H, W, 3)`` prepared images -> ``(B, D)`` float32 unit embeddings (the ground
+        branch)."""
         if self.model is None:
             raise RuntimeError("this Localizer has no network: step with embedding=... instead")
         return embed_panoramas(self.model, panoramas)
@@ -248,20 +312,29 @@ class Localizer:
         odometry_xy: Any = None,
         heading_deg: float | None = None,
         *,
+        odometry: Any = None,
         embedding: np.ndarray | None = None,
         truth_xy: Any = None,
+        truth_heading_deg: float | None = None,
         extra: dict[str, Any] | None = None,
     ) -> Estimate:
         """One step (module doc).
 
         Args:
-            panorama: ``(h, w, 3)`` uint8 RGB equirectangular panorama, any size.
+            panorama: ``(h, w, 3)`` uint8 RGB equirectangular panorama, any size; a camera
+                localiser's ``(H, W, 3)`` pinhole image, the camera's size.
             odometry_xy: ``(2,)`` displacement east/north since the previous step, metres
-                (ignored at the first step; ``None`` means no motion).
+                (ignored at the first step; ``None`` means no motion); a camera localiser's
+                ``(3,)`` body-frame odometry (as ``odometry``).
             heading_deg: azimuth (degrees clockwise from north) that column 0 of ``panorama``
-                faces; ``None``: the panorama is north-aligned.
+                faces; ``None``: the panorama is north-aligned (a camera localiser takes none).
+            odometry: the same as ``odometry_xy`` (give one of them), the name for a camera
+                localiser's ``(forward_m, left_m, dyaw_deg)``: the move since the previous
+                image in the camera's frame there, metres, and the heading change, degrees
+                clockwise.
             embedding: a ready ``(D,)`` float32 unit query embedding instead of ``panorama``.
             truth_xy: ``(2,)`` true position in metres, for the metrics (or ``None``).
+            truth_heading_deg: a camera localiser's true heading, degrees, for the metrics.
             extra: carried into the record's ``extra`` (the prepared panorama is added as
                 ``"panorama"``, which the Rerun logger shows).
         """
@@ -269,13 +342,16 @@ class Localizer:
             raise RuntimeError("this Localizer is closed; make a new one")
         if (panorama is None) == (embedding is None):
             raise ValueError("give exactly one of panorama= and embedding=")
+        if odometry is not None and odometry_xy is not None:
+            raise ValueError("give one of odometry_xy= and odometry= (the same argument)")
         extra = dict(extra or {})
         q, timing_s = self._query(panorama, heading_deg, embedding, extra)
-        odo = self._odometry(odometry_xy)
+        odo = self._odometry(odometry if odometry is not None else odometry_xy)
         truth = None if truth_xy is None else np.asarray(truth_xy, dtype=np.float64).reshape(2)
+        th = None if truth_heading_deg is None or not self.pose else float(truth_heading_deg)
         if self.t == 0:
             self.tracker.start(self.meta)
-        out = self.tracker.step(q, odo, truth, extra)
+        out = self.tracker.step(q, odo, truth, extra, None, th)
         self.t += 1
         return self._estimate(out, timing_s)
 
@@ -301,22 +377,24 @@ class Localizer:
         return q, {"prepare": t1 - t0, "embed": t2 - t1}
 
     def _odometry(self, odometry_xy: Any) -> np.ndarray | None:
-        """The step's ``(2,)`` float64 odometry, checked (finite, at most :attr:`max_step_m`);
+        """The step's ``(2,)`` float64 odometry (a camera localiser's ``(3,)``,
+        :func:`wag.localizer.camera.body_step`), checked (finite, at most :attr:`max_step_m`);
         ``None`` at the first step or without one."""
-        odo = None
-        if self.t > 0 and odometry_xy is not None:
-            odo = np.asarray(odometry_xy, dtype=np.float64).reshape(-1)
-            if odo.shape != (2,) or not np.all(np.isfinite(odo)):
-                raise ValueError(
-                    f"odometry_xy must be two finite numbers (east, north metres); "
-                    f"got {odometry_xy!r}"
-                )
-            if long_step(odo, self.max_step_m) is not None:
-                raise ValueError(
-                    f"odometry_xy={odometry_xy!r}: a step of {np.hypot(*odo):.3g} m, more than "
-                    f"max_step_m={self.max_step_m:g}; give metres since the previous step, or "
-                    "raise max_step_m"
-                )
+        if self.t == 0 or odometry_xy is None:
+            return None
+        if self.pose:
+            return cam.body_step(odometry_xy, self.max_step_m)
+        odo = np.asarray(odometry_xy, dtype=np.float64).reshape(-1)
+        if odo.shape != (2,) or not np.all(np.isfinite(odo)):
+            raise ValueError(
+                f"odometry_xy must be two finite numbers (east, north metres); got {odometry_xy!r}"
+            )
+        if long_step(odo, self.max_step_m) is not None:
+            raise ValueError(
+                f"odometry_xy={odometry_xy!r}: a step of {np.hypot(*odo):.3g} m, more than "
+                f"max_step_m={self.max_step_m:g}; give metres since the previous step, or "
+                "raise max_step_m"
+            )
         return odo
 
     def _estimate(self, out: Any, timing_s: dict[str, float]) -> Estimate:
@@ -349,6 +427,48 @@ class Localizer:
         self.close(exc)
 
 
+def _check_pano_hw(model: Any, database: TileDatabase) -> None:
+    """A :class:`TileDatabaseError` unless the panorama network takes the database's panoramas
+    (a pose network's is refused with :func:`wag.localizer.camera.check_camera`'s words)."""
+    hw = getattr(model.config, "pano_hw", None)
+    if hw is None:
+        raise UserError(
+            "the network is a pose network (pinhole images, K headings per tile), but the tile "
+            "database has one embedding per tile: use the database that network made"
+        )
+    if tuple(hw) != database.pano_hw:
+        raise TileDatabaseError(
+            f"the tile database was made for panoramas of {database.pano_hw}, the network "
+            f"takes {tuple(hw)}: use the checkpoint that made it"
+        )
+
+
+def _settings(
+    checkpoint: str | Path,
+    model: Any,
+    ck_meta: dict[str, Any],
+    camera: Any,
+    system: str | None,
+    preset: str | None,
+    overrides: dict[str, Any] | None,
+) -> tuple[Any, str, str, dict[str, Any]]:
+    """``(camera, system, preset, conf)`` of a localiser from a checkpoint: the camera (given,
+    else the checkpoint's: :func:`wag.localizer.camera.checkpoint_camera`) at the network's
+    input size, the system and preset it implies when not given (:meth:`Localizer.from_files`),
+    and the resolved configuration with the checkpoint and the camera in it."""
+    given = cam.as_camera(camera) if camera is not None else None
+    camera = given if camera is not None else cam.checkpoint_camera(ck_meta, model)
+    camera = cam.sized_camera(camera, model)
+    pose = getattr(model.config, "headings", None) is not None
+    system = system or ("rewag" if pose else "wag")
+    preset = preset or cam.camera_preset(camera, EXPERIMENTS)
+    over = dict(overrides or {})
+    over["system"] = {**(over.get("system") or {}), "checkpoint": str(checkpoint)}
+    if camera is not None and "camera" in EXPERIMENTS.get(preset, {}):  # a camera experiment
+        over = cam.camera_overrides(camera, over)
+    return camera, system, preset, make_config(preset, system, over)
+
+
 def _set_threads(threads: Any) -> None:
     """torch's (process-wide) thread count, ``threads`` a whole number >= 1."""
     if not (is_integer(threads) and threads >= 1):
@@ -365,18 +485,52 @@ def _world_database(
     progress: bool,
 ) -> TileDatabase:
     """The tile database of ``world`` in memory (:func:`wag.tiles.build.world_database`), the
-    given ``embeddings`` checked first: one row per tile, and the network's dimension when it is
-    attached."""
+    given ``embeddings`` checked first: one row per tile, and the network's width when it is
+    attached (a pose network's ``K * D``: :func:`wag.nn.embed.aerial_width`)."""
     if embeddings is not None:
         e = np.asarray(embeddings)
-        n, dim = world.grid.n_tiles, int(model.config.dim)
+        n, dim = world.grid.n_tiles, int(aerial_width(model))
         if e.ndim != 2 or e.shape[0] != n or (network and e.shape[1] != dim):
             raise UserError(
                 f"embeddings of shape {e.shape}: the world has {n} tiles and the network "
                 f"embeds to {dim} dimensions; give ({n}, {dim}) float32 tile embeddings made "
                 "by this checkpoint, or network=False to step with ready embeddings only"
             )
-    return world_database(world, checkpoint, model, embeddings, progress)
+    if getattr(model.config, "pano_hw", None) is None and embeddings is None:  # a pose network
+        embeddings = tile_embeddings(world, {checkpoint: model}, model.config.aerial_px, progress)
+        embeddings = embeddings[checkpoint]
+    return world_database(world, checkpoint, _AsDatabaseModel(model), embeddings, progress)
+
+
+class _AsDatabaseModel:
+    """A network as :func:`wag.tiles.build.world_database` reads it: a pose network's config
+    gains ``pano_hw``, its pinhole input size, which the database's meta records (a panorama
+    network passes through unchanged)."""
+
+    def __new__(cls, model: Any) -> Any:
+        if getattr(model.config, "pano_hw", None) is not None:
+            return model
+        return super().__new__(cls)
+
+    def __init__(self, model: Any) -> None:
+        self._model = model
+        self.config = _PoseConfigView(model.config)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._model, name)
+
+
+class _PoseConfigView:
+    """A pose network's config whose ``to_dict`` also records ``pano_hw`` (= ``ground_hw``)."""
+
+    def __init__(self, config: Any) -> None:
+        self._config = config
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**self._config.to_dict(), "pano_hw": list(self._config.ground_hw)}
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._config, name)
 
 
 def _check_made_by(
