@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Localise a recorded drive (a folder of panoramas and drive.csv: columns "
         "image,dx_m,dy_m[,heading_deg][,lat,lon], or image,x_m,y_m,... with cumulative "
         "odometry) against a tile database made by `wag embed WORLD CKPT --out TILES.npz`. "
+        "A camera drive (`wag world export-drive ROUTE DIR --camera fov90`: pinhole images, "
+        "body-frame odometry forward_m,left_m,dyaw_deg, the camera in drive.json) needs a pose "
+        "network's database (e.g. rewag-fov90) and also estimates the heading. "
         "Writes the per-step table, the summary and a Rerun recording as `wag run` does, and "
         "prints progress (and the error when the drive has its truth).",
     )
@@ -39,9 +42,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--system",
-        default="wag",
-        help="wag | baseline | no-trinomial | wag-grid | baseline-grid: the measurement model "
-        "and filter (default wag)",
+        default=None,
+        help="wag | baseline | no-trinomial | wag-grid | baseline-grid | rewag | rewag-compass | "
+        "fov-agnostic: the measurement model and filter (default wag; rewag for a pose "
+        "network's database)",
     )
     p.add_argument(
         "--seed", type=int, default=None, help="filter seed (default: the drive's, else 0)"
@@ -50,14 +54,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--prior",
         default=None,
         help="what is known of the start: uniform | gaussian:X,Y,SIGMA_M | "
-        "gaussian-latlon:LAT,LON,SIGMA_M | exact:X,Y | exact-latlon:LAT,LON (default: the "
-        "drive's drive.json prior, else uniform)",
+        "gaussian-latlon:LAT,LON,SIGMA_M | exact:X,Y | exact-latlon:LAT,LON, and for a camera "
+        "drive optionally +compass:DEG,SIGMA_DEG (the heading; default uniform over 360 "
+        "degrees) (default: the drive's drive.json prior, else uniform)",
     )
     p.add_argument(
         "--preset",
         default=None,
         help="experiment whose filter settings and seeding to use (default: the drive's "
-        "experiment, else chicago-c1)",
+        "experiment, else chicago-c1, or chicago-c1-<camera> for a camera drive)",
     )
     add_set_option(p, "override a setting, e.g. --set n_particles=20000")
     p.add_argument("--steps", type=int, default=None, help="only the first STEPS panoramas")
@@ -189,12 +194,18 @@ def cmd_localize(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path("runs") / "localize" / drive.name
     check_writable_dir(out, "--out")
     meta = drive.meta
+    from wag.localizer.camera import camera_preset, pose_bins
     from wag.system.presets import EXPERIMENTS
 
+    pose = pose_bins(db.meta.get("model_config")) is not None
+    from wag.localizer.run import check_drive_fits
+
+    check_drive_fits(drive, pose)  # before the network is loaded
+    args.system = args.system or ("rewag" if pose else "wag")
     preset = args.preset or (
         meta.get("experiment") if meta.get("experiment") in EXPERIMENTS else None
     )
-    preset = preset or "chicago-c1"
+    preset = preset or camera_preset(drive.camera, EXPERIMENTS)
     if prior is None:
         prior = Prior.from_init(meta["prior"]) if "prior" in meta else Prior.uniform()
     prior.check_on(db.grid, db.frame)  # on the map: before the network is loaded
@@ -251,9 +262,10 @@ def _localize(
         meta={"experiment": drive.name, "n_steps": len(drive)},
         progress=not args.quiet,
         max_step_m=args.max_step_m,
+        camera=_camera(drive),
     )
     print(
-        f"wag localize: {len(drive)} panoramas of {drive.folder}, {db.grid.n_tiles:,} tiles "
+        f"wag localize: {len(drive)} {_what(drive)} of {drive.folder}, {db.grid.n_tiles:,} tiles "
         f"({db.meta['world']['name']}), system {args.system}, seed {seed}, prior "
         f"{prior.spec()}, settings of {preset}" + (f", live to {url}" if url else "")
     )
@@ -274,6 +286,20 @@ def _localize(
         if sink.live_error:
             print(f"the live viewer stopped taking data ({sink.live_error}); the .rrd is whole")
     return 0
+
+
+def _camera(drive: Any) -> Any:
+    """The localiser's camera for ``drive``: the one its ``drive.json`` names, else the
+    panorama (``"pano"``) for a panorama drive and the checkpoint's (``None``) for a drive of
+    body-frame odometry that names none."""
+    if drive.camera is not None:
+        return drive.camera
+    return "pano" if drive.odometry_body is None else None
+
+
+def _what(drive: Any) -> str:
+    """``"panoramas"``, or ``"fov90 views"`` for a camera drive."""
+    return "panoramas" if drive.camera is None else f"{drive.camera.name} views"
 
 
 def _sinks(rerun: bool, paths: dict, url: str | None) -> list:
@@ -300,6 +326,14 @@ def _print_result(summary: dict, took: float) -> None:
             f"; average error {m['average_error_m']:.1f} m, final {m['final_error_m']:.1f} m, "
             f"convergence step {m['convergence_step']}"
         )
+    if "final_heading_deg" in m:
+        line += (
+            f"; heading {m['final_heading_deg']:.1f} deg (spread "
+            f"{m['final_heading_spread_deg']:.1f} deg"
+        )
+        if m.get("final_heading_error_deg") is not None:
+            line += f", error {m['final_heading_error_deg']:.1f} deg"
+        line += ")"
     t = summary["timings_s"]
     sim, filt = 1e3 * t["similarity_per_step_median"], 1e3 * t["filter_per_step_median"]
     print(f"{line}  ({took:.1f} s; per step: similarity {sim:.1f} ms, filter {filt:.1f} ms)")

@@ -8,6 +8,16 @@ summary) and ``.rrd``. The recording is streamed to ``<system>-seed<k>.partial.r
 drive plays (a stopped drive leaves a valid recording of its steps there) and moved into place,
 with the table, at the end; the summary is written last.
 
+A camera drive (format 2, :mod:`wag.localizer.drive`: pinhole images, body-frame odometry
+``forward_m,left_m,dyaw_deg``) goes through a camera localiser (a pose network, the filter over
+position and heading): each step gets its row's body-frame odometry and true heading, and the
+table gains :data:`HEADING_COLUMNS` (the experiments' names, :data:`wag.experiments.loop.
+HEADING_COLUMNS`: the true and estimated heading, the error and the spread, the yaw odometry);
+its ``odometry_x/y`` are the body-frame moves turned into the map's frame by the true heading
+where the drive has it, else by the previous step's estimated heading. The summary's metrics
+gain ``final_heading_deg`` and ``final_heading_spread_deg`` (and, with the truth, the heading
+errors of :func:`wag.filter.steps.heading_metrics`).
+
 Embedding: the panoramas are embedded ``batch`` at a time (default
 :data:`wag.tiles.cache.CHUNK`, the experiments' chunks: a drive exported from a route then
 gives ``wag run``'s numbers bit for bit), or one by one at their step with ``batch=1``, through
@@ -39,6 +49,14 @@ from wag.version import versions
 VIEW_MAX_W = 512
 #: The drive's own stages, in the table after :data:`wag.filter.steps.STEP_COLUMNS`.
 STAGE_COLUMNS = ("t_decode_s", "t_prepare_s", "t_embed_s", "t_callbacks_s")
+#: A camera drive's heading columns (degrees), after :data:`STAGE_COLUMNS`.
+HEADING_COLUMNS = (
+    "truth_heading_deg",
+    "estimate_heading_deg",
+    "heading_error_deg",
+    "heading_spread_deg",
+    "odometry_yaw_deg",
+)
 
 
 def drive_paths(out_dir: str | Path, system: str, seed: int) -> dict[str, Path]:
@@ -86,16 +104,15 @@ def run_drive(
     sleep = time.sleep if sleep is None else sleep
     if batch < 1:
         raise UserError(f"--batch {batch}: must be at least 1")
+    check_drive_fits(drive, loc.pose)
     n = len(drive)
     truth = drive.truth(loc.frame)
-    dist = np.concatenate([[0.0], np.cumsum(np.hypot(*drive.odometry_xy.T))])
-    net_h, net_w = loc.pano_hw  # a JPEG is decoded no larger than the network and view need
+    dist = np.concatenate([[0.0], np.cumsum(drive.step_m)])
+    net_h, net_w = loc.input_hw  # a JPEG is decoded no larger than the network and view need
     decode_hw = (net_h, max(net_w, VIEW_MAX_W)) if views else (net_h, net_w)
-    log = _StepLog(n)
-    bar = _drive_bar(drive, n) if progress else None
-    t_start = time.perf_counter()
-    error: BaseException | None = None
-    try:
+    log, bar = _StepLog(n), _drive_bar(drive, n) if progress else None
+    t_start, error = time.perf_counter(), None
+    try:  # the steps, ``batch`` images embedded at once
         for start in range(0, n, batch):
             ts = range(start, min(n, start + batch))
             images, prepared = _read_images(drive, loc, ts, decode_hw, batch > 1, log.stages)
@@ -116,7 +133,7 @@ def run_drive(
         if bar is not None:
             bar.close()
     t_loop = time.perf_counter() - t_start
-    steps = log.table(drive.odometry_xy, truth)
+    steps = log.table(drive, truth)
     summary = _summary(drive, loc, steps, truth is not None, t_loop, paths, extra_summary)
     _commit(paths, steps, summary)
     return summary
@@ -141,15 +158,73 @@ class _StepLog:
         self.true_sim.append(est.true_similarity)
         self.true_rank.append(est.true_rank)
 
-    def table(self, odometry_xy: np.ndarray, truth: np.ndarray | None) -> Any:
-        """The per-step table (:func:`wag.filter.steps.step_table`), then the truth and the
-        stages' columns."""
-        steps = step_table(self.records, odometry_xy, self.sim_s, self.true_sim, self.true_rank)
+    def table(self, drive: Drive, truth: np.ndarray | None) -> Any:
+        """The per-step table (:func:`wag.filter.steps.step_table`), then the truth, the
+        stages' columns and a camera drive's :data:`HEADING_COLUMNS` (module doc)."""
+        body = drive.odometry_body
+        odo = drive.odometry_xy if body is None else map_frame(body, self._turns(drive))
+        steps = step_table(self.records, odo, self.sim_s, self.true_sim, self.true_rank)
         if truth is not None:
             steps["truth_x"], steps["truth_y"] = truth[:, 0], truth[:, 1]
         for c in STAGE_COLUMNS:
             steps[c] = self.stages[c]
+        if body is not None:
+            for c, values in heading_columns(self.records, body).items():
+                steps[c] = values
         return steps
+
+    def _turns(self, drive: Drive) -> np.ndarray:
+        """``(T,)`` headings that turn a camera drive's body-frame odometry into the map's frame:
+        the true ones, else the estimates (module doc)."""
+        if drive.true_heading_deg is not None:
+            return np.asarray(drive.true_heading_deg, dtype=np.float64)
+        return np.array([_nan_if_none(r.estimate_heading_deg) for r in self.records])
+
+
+def map_frame(body: np.ndarray, heading_deg: np.ndarray) -> np.ndarray:
+    """``(T - 1, 2)`` east/north moves of ``(T - 1, 3)`` body-frame rows (forward, left, yaw
+    change), each turned by the heading at its start (forward ``(sin, cos)``, left ``(-cos,
+    sin)`` of the heading, degrees clockwise from north)."""
+    odo = np.asarray(body, dtype=np.float64)
+    th = np.radians(np.asarray(heading_deg, dtype=np.float64)[: len(odo)])
+    fwd, left = odo[:, 0], odo[:, 1]
+    return np.stack([fwd * np.sin(th) - left * np.cos(th), fwd * np.cos(th) + left * np.sin(th)], 1)
+
+
+def heading_columns(records: list[Any], body: np.ndarray) -> dict[str, np.ndarray]:
+    """:data:`HEADING_COLUMNS` of a camera drive's step records and its body-frame odometry
+    (NaN where unknown: no truth, the first step's yaw)."""
+    return {
+        "truth_heading_deg": np.array([_nan_if_none(r.truth_heading_deg) for r in records]),
+        "estimate_heading_deg": np.array([_nan_if_none(r.estimate_heading_deg) for r in records]),
+        "heading_error_deg": np.array(
+            [float(r.metrics.get("heading_error_deg", np.nan)) for r in records]
+        ),
+        "heading_spread_deg": np.array([_nan_if_none(r.heading_spread_deg) for r in records]),
+        "odometry_yaw_deg": np.r_[np.nan, np.asarray(body, dtype=np.float64)[:, 2]],
+    }
+
+
+def _nan_if_none(v: Any) -> float:
+    return float("nan") if v is None else float(v)
+
+
+def check_drive_fits(drive: Drive, pose: bool) -> None:
+    """A :class:`UserError` unless the drive's odometry is the localiser's kind: body-frame for
+    a camera localiser (``pose``), east/north for a panorama one."""
+    if pose and drive.odometry_body is None:
+        raise UserError(
+            f"drive {drive.folder} has east/north odometry (a panorama drive), but the "
+            "localiser's network is a pose network (a camera's): localise a camera drive "
+            "(`wag world export-drive ROUTE DIR --camera fov90`), or use a panorama network's "
+            "tile database"
+        )
+    if not pose and drive.odometry_body is not None:
+        raise UserError(
+            f"drive {drive.folder} has body-frame odometry (forward_m,left_m,dyaw_deg: a "
+            "camera drive), but the tile database is a panorama network's: use a pose "
+            "network's tile database (e.g. `wag embed WORLD rewag-fov90 --out TILES.npz`)"
+        )
 
 
 def _drive_bar(drive: Drive, n: int) -> Any:
@@ -227,16 +302,22 @@ def _step(
     with its ready embedding ``query`` (``prepared`` shown as the panorama); the step's own
     seconds go to ``stages``."""
     extra = {"panorama_view": view_image(image)} if views else {}
-    odo = None if t == 0 else drive.odometry_xy[t - 1]
+    rows = drive.odometry_xy if drive.odometry_body is None else drive.odometry_body
+    odo = None if t == 0 else rows[t - 1]
     true_xy = None if truth is None else truth[t]
+    th = drive.true_heading_deg
+    kw = {"truth_xy": true_xy, "extra": extra, "truth_heading_deg": None if th is None else th[t]}
     if query is None:
         h = None if drive.heading_deg is None else float(drive.heading_deg[t])
-        est = loc.step(image, odo, h, truth_xy=true_xy, extra=extra)
+        try:
+            est = loc.step(image, odometry=odo, heading_deg=h, **kw)
+        except ValueError as exc:  # an image the localiser cannot take (its size)
+            raise UserError(f"{drive.where(t)}image {drive.images[t].name}: {exc}") from None
         stages["t_prepare_s"][t] = est.timing_s["prepare"]
         stages["t_embed_s"][t] = est.timing_s["embed"]
     else:
         extra["panorama"] = prepared
-        est = loc.step(embedding=query, odometry_xy=odo, truth_xy=true_xy, extra=extra)
+        est = loc.step(embedding=query, odometry=odo, **kw)
     stages["t_callbacks_s"][t] = est.timing_s["callbacks"]
     return est
 
@@ -256,6 +337,9 @@ def _summary(
         "final_estimate_xy": [float(last["estimate_x"]), float(last["estimate_y"])],
         "final_spread_m": float(last["spread_m"]),
     }
+    if "estimate_heading_deg" in steps:
+        metrics["final_heading_deg"] = float(last["estimate_heading_deg"])
+        metrics["final_heading_spread_deg"] = float(last["heading_spread_deg"])
     if loc.frame is not None:
         xy = np.array([[last["estimate_x"], last["estimate_y"]]], dtype=np.float64)
         metrics["final_estimate_latlon"] = [float(v) for v in loc.frame.latlon_of_xy(xy)[0]]
@@ -270,6 +354,7 @@ def _summary(
         "seed": loc.meta.get("seed"),
         "config": loc.conf,
         "prior": loc.prior.spec(),
+        **({} if loc.camera is None else {"camera": loc.camera.name}),
         "metrics": metrics,
         "tile_database": loc.meta.get("tile_database"),
         "measurement": loc.meta.get("measurement"),
