@@ -214,9 +214,9 @@ def table(res: dict) -> report.Table:
         f"3. One whole step, the similarity over the 65,536 x K database plus the pose filter "
         f"(N = {N:,}; ms, medians; target {TARGET_MS:g} ms). Similarity and filter: wall, the "
         "similarity with 2 torch threads; step: the two as timed together; the one-thread "
-        "similarity and the filter also as the calling thread's CPU time, which other jobs "
-        "do not inflate, and their sum, the step on one quiet core. Ratios to K = 1 of the "
-        "same storage:",
+        "similarity and the filter also as the calling thread's CPU time, which preemption by "
+        "other jobs does not inflate, and their sum, the step on one core. Ratios to K = 1 of "
+        "the same storage:",
     )
 
 
