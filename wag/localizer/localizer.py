@@ -499,38 +499,7 @@ def _world_database(
     if getattr(model.config, "pano_hw", None) is None and embeddings is None:  # a pose network
         embeddings = tile_embeddings(world, {checkpoint: model}, model.config.aerial_px, progress)
         embeddings = embeddings[checkpoint]
-    return world_database(world, checkpoint, _AsDatabaseModel(model), embeddings, progress)
-
-
-class _AsDatabaseModel:
-    """A network as :func:`wag.tiles.build.world_database` reads it: a pose network's config
-    gains ``pano_hw``, its pinhole input size, which the database's meta records (a panorama
-    network passes through unchanged)."""
-
-    def __new__(cls, model: Any) -> Any:
-        if getattr(model.config, "pano_hw", None) is not None:
-            return model
-        return super().__new__(cls)
-
-    def __init__(self, model: Any) -> None:
-        self._model = model
-        self.config = _PoseConfigView(model.config)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._model, name)
-
-
-class _PoseConfigView:
-    """A pose network's config whose ``to_dict`` also records ``pano_hw`` (= ``ground_hw``)."""
-
-    def __init__(self, config: Any) -> None:
-        self._config = config
-
-    def to_dict(self) -> dict[str, Any]:
-        return {**self._config.to_dict(), "pano_hw": list(self._config.ground_hw)}
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._config, name)
+    return world_database(world, checkpoint, model, embeddings, progress)
 
 
 def _check_made_by(

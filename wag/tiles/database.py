@@ -18,9 +18,11 @@ uncompressed, readable without pickle (``np.load(path, allow_pickle=False)``), h
   - ``checkpoint``: ``{"name", "sha256", "weights_sha256"}``: the sha256 of the checkpoint file
     and of its weights (:func:`wag.nn.embed.model_identity`); a Localizer refuses a database
     whose ``sha256`` is not its checkpoint's;
-  - ``model_config`` (:meth:`wag.nn.model.ModelConfig.to_dict`), ``tile_px``, ``pano_hw``,
-    ``dim``, ``n_tiles``, ``embeddings_sha256`` (of the array's bytes, checked on load),
-    ``wag_version``;
+  - ``model_config`` (:meth:`wag.nn.model.ModelConfig.to_dict`, or a pose network's
+    :meth:`wag.nn.pose.PoseModelConfig.to_dict`, ``kind: pose``, whose ``(n_tiles, K * D)``
+    rows hold ``K`` heading bins a tile), ``tile_px``, ``pano_hw`` (the network's ground input:
+    a pose network's pinhole size), ``dim``, ``n_tiles``, ``embeddings_sha256`` (of the array's
+    bytes, checked on load), ``wag_version``;
 * ``map_png`` (optional): ``(n_bytes,)`` uint8, a PNG of the north-up map of the grid's extent
   (logged as ``world/map`` in Rerun).
 
@@ -114,7 +116,8 @@ def database_meta(
         "checkpoint": dict(checkpoint),
         "model_config": dict(model_config),
         "tile_px": int(model_config["aerial_px"]),
-        "pano_hw": [int(v) for v in model_config["pano_hw"]],
+        # the ground input: a panorama network's panorama, a pose network's pinhole image
+        "pano_hw": [int(v) for v in model_config.get("pano_hw") or model_config["ground_hw"]],
         "dim": int(e.shape[1]),
         "n_tiles": int(e.shape[0]),
         "embeddings_sha256": hashlib.sha256(e.tobytes()).hexdigest(),
