@@ -139,6 +139,7 @@ nav:
       - notebooks/03_chicago.ipynb
       - notebooks/04_singapore.ipynb
       - notebooks/05_compute_and_storage.ipynb
+      - notebooks/06_limited_fov.ipynb
   - Results:
       - results/index.md
       - Localisation: results/localisation.md

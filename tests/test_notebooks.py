@@ -24,8 +24,9 @@ from wag.figures.notebooks import (
 
 #: Each notebook must finish in quick mode within this many seconds: under 3 minutes ...
 QUICK_LIMIT_S = 180
-#: ... and the one that builds the method in view, notebook 00, within a minute.
-OWN_LIMIT_S = {"00_how_wag_works.ipynb": 60}
+#: ... and the ones that build a method in view within a minute or two: notebook 00 (WAG) and
+#: notebook 06 (the limited field of view: the camera, the pose-aware embedding, the pose filter).
+OWN_LIMIT_S = {"00_how_wag_works.ipynb": 60, "06_limited_fov.ipynb": 120}
 
 
 def _notebook(*cells: tuple[str, str, list[str] | None]) -> nbformat.NotebookNode:

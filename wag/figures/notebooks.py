@@ -29,6 +29,7 @@ NOTEBOOKS = (
     "03_chicago.ipynb",
     "04_singapore.ipynb",
     "05_compute_and_storage.ipynb",
+    "06_limited_fov.ipynb",
 )
 PARAMETERS_TAG = "parameters"
 INJECTED_TAG = "injected-parameters"
