@@ -307,3 +307,41 @@ def test_pose_query_statistics_match_a_loop() -> None:
         bt, bb = np.unravel_index(np.argmax(sim), sim.shape)
         assert st["best_tile"][i] == db[bt] and st["best_bin"][i] == bb
         assert st["rank_pose"][i] == np.sum(sim >= sim[t_true, b_true]) - 1
+
+
+def test_pose_training_configuration_checks() -> None:
+    from wag.config import ConfigError
+    from wag.nn.train import model_config_of, train_config
+
+    conf = train_config("pose", {"data": {"camera": "fov60-100"}})
+    assert conf["init"] == "multi-trinomial" and conf["model"]["kind"] == "pose"
+    assert model_config_of(conf) == PoseModelConfig()
+    with pytest.raises(ConfigError, match="model.kind pose"):
+        train_config("baseline", {"data": {"camera": "fov90"}})
+    with pytest.raises(ConfigError, match="data.camera"):
+        train_config("pose", {"data": {"camera": "fisheye"}})
+    with pytest.raises(ConfigError, match="camera"):
+        train_config("pose", {"data": {"camera": None}})
+    with pytest.raises(ConfigError, match="channels"):
+        train_config("pose", {"model": {"channels": [16, 16, 32, 32]}})
+    with pytest.raises(ConfigError, match="hard_frac"):
+        train_config("pose", {"mining": {"hard_frac": 0.5}})
+
+
+def test_evaluate_pose_retrieval_in_a_world(chicago) -> None:
+    from wag.nn.evaluate_pose import embed_tiles_pose, evaluate_pose_retrieval
+    from wag.world.camera import Camera
+
+    net = _net()
+    cam = Camera.from_name("fov90")
+    db = np.asarray(chicago.tile_indices_of_split("test"))
+    tiles = embed_tiles_pose(chicago, net, db[:40], batch=16, progress=False)
+    want = embed_tiles_headings(
+        net, np.stack([chicago.render_tile(*chicago.grid.ij_of_index(t)) for t in db[[0, 39]]])
+    )
+    np.testing.assert_allclose(tiles[[0, 39]], want, atol=1e-5)  # in the order asked for
+    res, stats = evaluate_pose_retrieval(chicago, net, cam, "test", 3, 0, progress=False)
+    assert set(res) == {"all", "positive", "semi_positive"}
+    assert len(stats["z"]) == 6 and np.all(stats["z"] >= 0)
+    assert np.all(np.isin(stats["best_tile"], db))
+    assert 0.0 <= res["all"]["r1_pose"] <= res["all"]["r1_tile"] <= 1.0

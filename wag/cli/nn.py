@@ -109,6 +109,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
     p.add_argument(
+        "--camera",
+        default=None,
+        metavar="NAME",
+        help="pose-aware checkpoints (wag train --camera): the queries' camera, e.g. fov90 or "
+        "fov72 (default: the one the network was trained for); retrieval with heading",
+    )
+    p.add_argument(
         "--breakdown",
         action="store_true",
         help="also print mean own-tile and best-tile similarities and the share of far top-1 "
@@ -291,6 +298,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
         _check_unseen_world(models, args.world, args.seed, args.allow_train_world)
     world = _load_world(args.world, args.seed, args.difficulty, args.capture_seed)
     labels = _labels([str(n) for n in args.ckpt])
+    if any(meta["model_config"].get("kind") == "pose" for _, meta in models.values()):
+        return _eval_pose(args, models, world, labels)
+    if args.camera is not None:
+        raise UserError("--camera is for pose-aware checkpoints (trained with wag train --camera)")
     evaluated = evaluate_networks(
         world,
         {label: models[name][0] for name, label in zip(args.ckpt, labels, strict=True)},
@@ -324,6 +335,67 @@ def cmd_eval(args: argparse.Namespace) -> int:
             },
         )
     return 0
+
+
+def _eval_pose(args: argparse.Namespace, models: dict, world, labels: list[str]) -> int:
+    """``wag eval-retrieval`` of pose-aware checkpoints: retrieval with heading
+    (:func:`wag.nn.evaluate_pose.evaluate_pose_retrieval`), every network on the same views."""
+    from wag.nn.evaluate_pose import evaluate_pose_retrieval, sample_pose_queries
+    from wag.world.camera import Camera
+
+    kinds = {meta["model_config"].get("kind", "siamese") for _, meta in models.values()}
+    if kinds != {"pose"}:
+        raise UserError("evaluate pose-aware and panorama checkpoints in separate calls")
+    name = args.camera or next(iter(models.values()))[1].get("camera")
+    try:
+        camera = Camera.from_name(str(name))
+    except ValueError as exc:
+        raise UserError(f"--camera {name}: {exc}") from None
+    if camera.kind != "pinhole" or camera.fov_range is not None:
+        raise UserError(f"--camera {name}: name a fixed pinhole camera, e.g. fov90 or fov72")
+    queries = sample_pose_queries(
+        world,
+        args.split,
+        args.queries,
+        args.query_seed,
+        camera,
+        world.tile_indices_of_split(args.split),
+        progress=not args.no_progress,
+    )
+    results = {}
+    for ckpt, label in zip(args.ckpt, labels, strict=True):
+        results[label], _ = evaluate_pose_retrieval(
+            world, models[ckpt][0], camera, args.split, args.queries, args.query_seed,
+            args.database, queries=queries, progress=not args.no_progress,
+        )  # fmt: skip
+    print(
+        f"world {world.version}, split {args.split}, database {args.database}, camera "
+        f"{camera.name}, {args.queries} queries of each kind (query seed {args.query_seed})"
+    )
+    print(_pose_table(results))
+    if args.json:
+        from wag.io import write_json
+
+        write_json(args.json, {"camera": camera.name, "networks": results})
+    return 0
+
+
+def _pose_table(results: dict) -> str:
+    """One row per network and query kind: R@1 over (tile, heading), R@1 / R@5 over tiles (%),
+    median heading errors (degrees) of the best match and of the own tile's best bin."""
+    w = max([12, *(len(n) for n in results)])
+    rows = [
+        f"{'network':<{w}} {'queries':<14} {'R@1 pose':>8} {'R@1 tile':>8} {'R@5 tile':>8} "
+        f"{'head err':>8} {'own err':>8}"
+    ]
+    for net, by in results.items():
+        for kind, r in by.items():
+            rows.append(
+                f"{net:<{w}} {kind:<14} {100 * r['r1_pose']:8.1f} {100 * r['r1_tile']:8.1f} "
+                f"{100 * r['r5_tile']:8.1f} {r['heading_err_med_deg']:8.1f} "
+                f"{r['own_heading_err_med_deg']:8.1f}"
+            )
+    return "\n".join(rows)
 
 
 def _check_unseen_world(models: dict, world: str, seed: int, allow_train_world: bool) -> None:
