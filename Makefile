@@ -54,18 +54,22 @@ test-avx2: $(EXTRAS)
 
 ## make test-v2: the numeric tests with x86-64-v2 vector units (SSE4.2, no AVX, no FMA) in numpy,
 ## torch, MKL, OpenBLAS and oneDNN, and fbgemm's AVX2 code as on any CPU without AVX-512 VNNI: the
-## similarity kernels, the filter, retrieval, losses, geometry, the approximate max(s) and Ray;
-## then the portable maths and the world digests with glibc's maths library limited to x86-64-v2
+## similarity kernels, the filters (the pose filter too), retrieval, losses, geometry, the
+## approximate max(s), Ray, headings and the pose network's one-pass headings; then the portable
+## maths, the world digests and the camera renders with glibc's maths library limited to x86-64-v2
 ## as well (its non-FMA exp, log, sin: numpy's random distributions call them). About 2 minutes.
 ISA_V2 := NPY_DISABLE_CPU_FEATURES="X86_V3 X86_V4 AVX512_ICL AVX512_SPR" ATEN_CPU_CAPABILITY=default \
 	MKL_ENABLE_INSTRUCTIONS=SSE4_2 OPENBLAS_CORETYPE=Nehalem ONEDNN_MAX_CPU_ISA=SSE41 \
 	FBGEMM_ENABLE_INSTRUCTIONS=AVX2
 GLIBC_V2 := GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX512F,-AVX512VL,-AVX512BW,-AVX512DQ,-AVX2,-FMA,-FMA4,-AVX,-BMI2
 V2_TESTS := tests/test_similarity.py tests/test_filter*.py tests/test_retrieval.py tests/test_losses.py \
-	tests/test_geo.py tests/test_maxsearch.py tests/test_distributed.py
+	tests/test_geo.py tests/test_maxsearch.py tests/test_distributed.py tests/test_routes_heading.py \
+	tests/test_nn_pose.py::test_rotating_the_tile_a_quarter_turn_shifts_the_bins_by_a_quarter \
+	tests/test_nn_pose.py::test_one_pass_equals_a_pass_per_heading_on_rolled_polar_maps \
+	tests/test_nn_pose.py::test_pose_labels_match_a_loop tests/test_nn_pose.py::test_pose_retrieval_numbers
 test-v2: $(EXTRAS)
 	$(ISA_V2) $(BIN)/python -m pytest -q $(V2_TESTS)
-	$(ISA_V2) $(GLIBC_V2) $(BIN)/python -m pytest -q tests/test_pmath.py \
+	$(ISA_V2) $(GLIBC_V2) $(BIN)/python -m pytest -q tests/test_pmath.py tests/test_world_camera.py \
 		"tests/test_world_render.py::test_manifest_digests_match_the_generator"
 
 ## make docs: the documentation site, offline, into site/ (mkdocs build --strict: a broken link, a

@@ -149,6 +149,7 @@ nav:
       - The grid filter: results/grid-filter.md
       - Coarse-to-fine: results/coarse-to-fine.md
       - Compute, storage and scale: results/compute.md
+      - A limited field of view: results/limited-fov.md
   - Guides:
       - Your own robot: guides/own-robot.md
       - Real imagery: guides/real-imagery.md
