@@ -5,7 +5,9 @@ model ``beta exp(-beta d)`` has its beta fitted by maximum likelihood (``1 / mea
 validation pairs of the network's validation worlds, never an experiment world. The fits of the
 shipped checkpoints ship in ``wag/system/measurement_fits.json`` (keyed by the checkpoint's
 sha256, written by ``wag fit-measurement --ship``); another checkpoint is fitted on first use and
-cached (checked, :func:`wag.io.read_checked`). :func:`make_fine` builds the coarse-to-fine stage
+cached (checked, :func:`wag.io.read_checked`). A pose-aware network (:mod:`wag.nn.pose`) is
+fitted on its own measurement: views of its camera at uniform headings against every (tile,
+heading bin) cell (:func:`pose_validation_pairs`). :func:`make_fine` builds the coarse-to-fine stage
 with its sigma fitted the same way (:func:`fine_fit`, :mod:`wag.system.fine`).
 """
 
@@ -60,19 +62,41 @@ def fit_worlds(checkpoint: str) -> list[tuple[str, int]]:
     return worlds or [(FIT_WORLD, 0)]
 
 
+def network_camera(model: Any, meta: dict[str, Any]) -> str | None:
+    """The camera a pose-aware network (:class:`wag.nn.pose.PoseNet`) sees with, its checkpoint's
+    ``meta["camera"]`` (e.g. ``"fov90"``); ``None`` for a panorama network."""
+    from wag.nn.pose import PoseNet
+
+    if not isinstance(model, PoseNet):
+        return None
+    camera = meta.get("camera")
+    if not camera:
+        raise ValueError(
+            "a pose network's checkpoint must record meta['camera'] (e.g. 'fov90'); "
+            "retrain it with `wag train pose --camera NAME`"
+        )
+    return str(camera)
+
+
 def validation_pairs(
     model: Any,
     worlds: list[tuple[str, int]],
     n_per_kind: int,
     progress: bool = True,
     queries: dict | None = None,
+    camera: str | None = None,
 ) -> dict[str, np.ndarray]:
     """Pair statistics (:func:`wag.nn.evaluate.query_statistics`) of ``n_per_kind`` positive and
     semi-positive queries shared evenly between ``worlds``, each world's queries in its ``val``
     split against that split's tiles; the arrays of all worlds concatenated, plus ``world`` (the
-    index of each query's world). ``queries`` caches rendered queries across networks."""
+    index of each query's world). ``queries`` caches rendered queries across networks. A pose
+    network (:class:`wag.nn.pose.PoseNet`) is measured with ``camera``
+    (:func:`pose_validation_pairs`)."""
     from wag.nn.evaluate import query_statistics, sample_queries
+    from wag.nn.pose import PoseNet
 
+    if isinstance(model, PoseNet):
+        return pose_validation_pairs(model, worlds, n_per_kind, camera, progress, queries)
     hw = tuple(int(v) for v in model.config.pano_hw)
     parts = []
     shares = [
@@ -105,6 +129,70 @@ def validation_pairs(
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
+def world_shares(n: int, n_worlds: int) -> list[int]:
+    """``n`` queries shared evenly between ``n_worlds`` worlds, the first ones one more."""
+    return [n // n_worlds + (i < n % n_worlds) for i in range(n_worlds)]
+
+
+def pose_validation_pairs(
+    model: Any,
+    worlds: list[tuple[str, int]],
+    n_per_kind: int,
+    camera: str | None,
+    progress: bool = True,
+    queries: dict | None = None,
+) -> dict[str, np.ndarray]:
+    """:func:`validation_pairs` of a pose-aware network (ReWAG, arXiv 2308.07432): each query is
+    seen by ``camera`` (:meth:`wag.world.camera.Camera.from_name`) at a heading ``U[0, 360)``
+    (:func:`wag.nn.evaluate_pose.sample_pose_queries`, seed 0) and compared with every tile of
+    its world's ``val`` split at all ``K`` heading bins
+    (:func:`wag.nn.evaluate_pose.pose_query_statistics`). Its measurement is the pose-aware one:
+    ``z = max over all (tile, bin) - s[true tile, true bin]`` and ``dist_true`` the Euclidean
+    embedding distance of the true cell (:func:`wag.filter.measurement.euclidean_from_cosine`);
+    ``rank`` is the true cell's rank among the ``n_tiles K`` cells. Also ``heading_deg`` (the
+    true heading), ``true_bin``, ``rank_tile`` and ``heading_err_deg`` (of the best cell)."""
+    from wag.filter.measurement import euclidean_from_cosine
+    from wag.nn.evaluate_pose import embed_tiles_pose, pose_query_statistics, sample_pose_queries
+    from wag.world.camera import Camera
+
+    if not camera:
+        raise ValueError("camera: a pose network needs the camera it sees with, e.g. 'fov90'")
+    cam = Camera.from_name(camera)
+    parts = []
+    for w, ((preset, seed), n) in enumerate(
+        zip(worlds, world_shares(n_per_kind, len(worlds)), strict=True)
+    ):
+        if n == 0:
+            continue
+        world = world_for(preset, seed)
+        db = np.asarray(world.tile_indices_of_split("val"), dtype=np.int64)
+        key = (preset, seed, n, "pose", cam.name)
+        q = (queries or {}).get(key)
+        if q is None:
+            q = sample_pose_queries(world, "val", n, 0, cam, db, progress=progress)
+            if queries is not None:
+                queries[key] = q
+        emb = embed_tiles_pose(world, model, db, progress=progress)
+        st = pose_query_statistics(model, q, db, emb)
+        parts.append(
+            {
+                "xy": q.xy,
+                "kind": q.kind,
+                "heading_deg": q.heading_deg,
+                "true_bin": st["true_bin"],
+                "sim_true": st["sim_true"],
+                "sim_max": st["sim_max"],
+                "z": st["z"],
+                "dist_true": euclidean_from_cosine(st["sim_true"]),
+                "rank": st["rank_pose"],
+                "rank_tile": st["rank_tile"],
+                "heading_err_deg": st["heading_err_deg"],
+                "world": np.full(len(q.xy), w),
+            }
+        )
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
 def measurement_fit(
     checkpoint: str, progress: bool = True, use_shipped: bool = True, compute: bool = True
 ) -> dict[str, Any] | None:
@@ -112,7 +200,9 @@ def measurement_fit(
     (:func:`fit_worlds`), cached per network:
     ``{"beta": 1/mean(d), "sigma": sqrt(mean(z^2)), "n_pairs", "mean_d", "worlds", "source", ...}``
     (``source``: shipped, cache or computed). ``compute=False`` returns ``None`` instead of
-    fitting."""
+    fitting. A pose-aware network's fit (:func:`pose_validation_pairs`) is of its own
+    measurement, over (tile, heading) cells, with its checkpoint's camera, recorded as
+    ``camera``."""
     from wag.filter.measurement import fit_exponential_beta, fit_gaussian_sigma
 
     sha = checkpoint_sha256(checkpoint)
@@ -132,9 +222,10 @@ def measurement_fit(
         return {**cached, "source": "cache"}
     if not compute:
         return None
-    model, _ = checkpoint_for(checkpoint)
+    model, meta = checkpoint_for(checkpoint)
+    camera = network_camera(model, meta)
     t0 = time.perf_counter()
-    stats = validation_pairs(model, worlds, FIT_PAIRS_PER_KIND, progress)
+    stats = validation_pairs(model, worlds, FIT_PAIRS_PER_KIND, progress, camera=camera)
     d, z = np.asarray(stats["dist_true"]), np.asarray(stats["z"])
     fit = {
         "checkpoint": checkpoint,
@@ -151,6 +242,8 @@ def measurement_fit(
         "mean_z": float(z.mean()),
         "seconds": time.perf_counter() - t0,
     }
+    if camera is not None:  # a pose network: z and d of its (tile, heading) cells
+        fit["camera"] = camera
     write_json_checked(path, fit)
     return {**fit, "source": "computed"}
 
