@@ -166,8 +166,10 @@ def fov_frame(agg: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
     frame = pd.DataFrame(rows)
     if frame.empty:
         return frame
+    paths = {p: k for k, p in enumerate(dict.fromkeys(frame["path"]))}  # agg's preset order
     key = frame["system"].map(lambda s: order.get(s.split(" [")[0], 99))
-    return frame.assign(_k=key).sort_values(["path", "_k"], kind="stable").drop(columns="_k")
+    frame = frame.assign(_p=frame["path"].map(paths), _k=key)
+    return frame.sort_values(["_p", "_k"], kind="stable").drop(columns=["_p", "_k"])
 
 
 def _median_cell(runs: pd.DataFrame, column: str) -> str:
