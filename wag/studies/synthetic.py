@@ -61,8 +61,9 @@ def synthetic_queries(e: np.ndarray, own: np.ndarray, rng: np.random.Generator) 
 
 def synthetic_model(measurement: dict[str, Any], true_similarity: np.ndarray) -> Any:
     """The measurement model of a system's ``measurement`` settings: none (dead reckoning), its
-    Gaussian sigma, or an exponential model whose beta is fitted on the true-tile distances of
-    ``true_similarity`` (``(T,)`` cosine similarities of each query to its own tile)."""
+    Gaussian sigma (the paper's 0.1 for a network's own ``"fit"``), or an exponential model whose
+    beta is fitted on the true-tile distances of ``true_similarity`` (``(T,)`` cosine similarities
+    of each query to its own tile)."""
     from wag.filter.measurement import (
         ExponentialModel,
         GaussianModel,
@@ -73,8 +74,9 @@ def synthetic_model(measurement: dict[str, Any], true_similarity: np.ndarray) ->
 
     if measurement["kind"] == "none":  # dead reckoning (system odometry)
         return NoMeasurement()
-    if measurement["kind"] == "gaussian":
-        return GaussianModel(sigma=float(measurement["sigma"]))
+    if measurement["kind"] == "gaussian":  # a network's own fit ("fit") has no network here
+        sigma = measurement["sigma"]
+        return GaussianModel(sigma=0.1 if sigma == "fit" else float(sigma))
     return ExponentialModel(beta=fit_exponential_beta(euclidean_from_cosine(true_similarity)))
 
 

@@ -274,13 +274,12 @@ def make_measurement(system: dict[str, Any], progress: bool = True) -> tuple[Any
     meas = system["measurement"]
     if meas["kind"] == "none":  # dead reckoning alone (system odometry)
         return NoMeasurement(), {"kind": "none"}
-    if meas["kind"] == "gaussian":  # the paper's sigma; the fitted one is reported when known
-        fit = measurement_fit(system["checkpoint"], progress, compute=False)
-        return GaussianModel(sigma=float(meas["sigma"])), {
-            "kind": "gaussian",
-            "sigma": float(meas["sigma"]),
-            "fit": fit,
-        }
+    if meas["kind"] == "gaussian":  # the paper's sigma (the fitted one reported when known),
+        # or the network's own fit (``"fit"``: a pose network, whose z is not the paper's)
+        wants_fit = meas["sigma"] == "fit"
+        fit = measurement_fit(system["checkpoint"], progress, compute=wants_fit)
+        sigma = float(fit["sigma"]) if wants_fit else float(meas["sigma"])
+        return GaussianModel(sigma=sigma), {"kind": "gaussian", "sigma": sigma, "fit": fit}
     fit = measurement_fit(system["checkpoint"], progress) if meas["beta"] == "fit" else None
     beta = float(fit["beta"]) if fit is not None else float(meas["beta"])
     return ExponentialModel(beta=beta), {"kind": "exponential", "beta": beta, "fit": fit}

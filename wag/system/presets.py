@@ -208,7 +208,9 @@ SYSTEMS["wag-ivf"] = {**SYSTEMS["wag"], "max_search": dict(MAX_SEARCH_DEFAULTS)}
 #: other planar systems (``wag``, ``odometry``) see the 360-degree panorama at the same poses.
 SYSTEMS["rewag"] = {
     "checkpoint": "rewag",
-    "measurement": {"kind": "gaussian", "sigma": 0.1, "beta": None},
+    # the paper's Gaussian (Eq. 4) with the pose network's own sigma, fitted on its validation
+    # worlds (wag fit-measurement): its z over 16 bins a tile is wider than the paper's 0.1
+    "measurement": {"kind": "gaussian", "sigma": "fit", "beta": None},
     "filter": "pose",
     "heading": dict(HEADING_DEFAULTS),
 }

@@ -315,7 +315,8 @@ SCHEMA = Schema(
         number(
             "system.measurement.sigma",
             "> 0",
-            want="must be a positive number for the Gaussian model, e.g. 0.1",
+            words=("fit",),
+            want="must be a positive number for the Gaussian model, e.g. 0.1, or 'fit'",
             when=("system.measurement.kind", "gaussian"),
         ),
         number(
