@@ -345,3 +345,46 @@ def test_evaluate_pose_retrieval_in_a_world(chicago) -> None:
     assert len(stats["z"]) == 6 and np.all(stats["z"] >= 0)
     assert np.all(np.isin(stats["best_tile"], db))
     assert 0.0 <= res["all"]["r1_pose"] <= res["all"]["r1_tile"] <= 1.0
+
+
+@pytest.mark.parametrize(("k", "flip"), [(0, False), (1, False), (3, False), (0, True), (2, True)])
+def test_augment_view_is_the_panoramas_rigid_motion(k, flip) -> None:
+    # a camera view under a quarter turn / mirror of the world about the location is the view
+    # of the turned panorama (wag.nn.batches.rotate_views) at the turned heading
+    from wag.nn.batches import rotate_views
+    from wag.nn.pose_views import augment_view
+
+    rng = np.random.default_rng(k + 10 * flip)
+    pano = rng.integers(0, 256, (1, 32, 128, 3), dtype=np.uint8)
+    aerial = rng.integers(0, 256, (64, 64, 3), dtype=np.uint8)
+    theta = 37.0
+    view = pinhole_from_panoramas(pano, [theta], [90.0])[0]
+    img, th, (a,) = augment_view(view, theta, [aerial], k, flip)
+    turned, (a_want,) = rotate_views(pano[0], [aerial], k, flip)
+    want = pinhole_from_panoramas(turned[None], [th], [90.0])[0]
+    np.testing.assert_allclose(img.astype(int), want.astype(int), atol=1)
+    assert np.array_equal(a, a_want)
+    assert th == pytest.approx(((-theta if flip else theta) + 90 * k) % 360)
+
+
+def test_pose_collate_uses_the_views_at_their_headings() -> None:
+    from wag.nn.batches import ArrayPairs
+    from wag.nn.pose_data import pose_collate
+    from wag.nn.pose_views import ViewPairs
+
+    rng = np.random.default_rng(2)
+    n = 6
+    img = lambda *s: rng.integers(0, 256, (n, *s, 3), dtype=np.uint8)  # noqa: E731
+    ds = ArrayPairs(img(32, 128), img(64, 64), img(64, 64), rng.uniform(0, 900, (n, 2)),
+                    np.zeros((n, 2)), 50.0)  # fmt: skip
+    views = {"image": img(32, 32), "heading_deg": rng.uniform(0, 360, n)}
+    vp = ViewPairs(ds, views)
+    assert len(vp) == n and vp.footprint_m == 50.0 and vp.locations_xy is ds.locations_xy
+    pose = {"camera": "fov90", "headings": 16, "ground_hw": [32, 32], "view_share": 1.0}
+    b = pose_collate([vp[i] for i in range(n)], True, pose, np.random.default_rng(0), False)
+    np.testing.assert_allclose(b.ground.numpy(), to_input(views["image"]).numpy())
+    assert b.bins.tolist() == heading_bin(views["heading_deg"], 16).tolist()
+    b0 = pose_collate([vp[i] for i in range(n)], True, {**pose, "view_share": 0.0},
+                      np.random.default_rng(0), False)  # fmt: skip
+    want = pinhole_from_panoramas(ds.ground, b0.headings_deg, np.full(n, 90.0))
+    np.testing.assert_allclose(b0.ground.numpy(), to_input(want).numpy())

@@ -33,6 +33,7 @@ from wag.nn.pose import (
     init_backbones_from,
     is_pose_config,
 )
+from wag.nn.pose_views import PoseSample, augment_view
 from wag.retrieval import ranks_of_true
 from wag.world.camera import PANO_ELEVATION_DEG, Camera, pinhole_from_panorama
 
@@ -182,23 +183,40 @@ def pose_collate(
 ) -> PoseBatch:
     """A :class:`PoseBatch` of pair samples: each sample first rotated/mirrored with its aerial
     images (``augment``: :func:`wag.nn.batches.rotate_views`), then a heading ``U[0, 360)`` and
-    a field of view ``U[lo, hi]`` (:func:`camera_fov`) drawn from ``rng`` per sample.
-    ``pose``: ``{"camera", "headings", "ground_hw"}``."""
+    a field of view ``U[lo, hi]`` (:func:`camera_fov`) drawn from ``rng`` per sample, the ground
+    image the panorama's pinhole view. Samples with a ray-cast view
+    (:class:`wag.nn.pose_views.PoseSample`) use it instead with probability
+    ``pose["view_share"]`` (its heading, under the same rigid motion:
+    :func:`wag.nn.pose_views.augment_view`). ``pose``: :func:`pose_settings`."""
     lo, hi = camera_fov(pose["camera"])
-    panos, pos, semi = [], [], []
-    for s in samples:
-        views = [s.aerial_pos, s.aerial_semi] if with_semi else [s.aerial_pos]
-        g = s.ground
-        if augment:
-            g, views = rotate_views(g, views, int(rng.integers(4)), bool(rng.integers(2)))
-        panos.append(g)
-        pos.append(views[0])
-        if with_semi:
-            semi.append(views[1])
     n = len(samples)
+    motions = [
+        (int(rng.integers(4)), bool(rng.integers(2))) if augment else (0, False) for _ in range(n)
+    ]
     theta = rng.uniform(0.0, 360.0, n)
     fov = rng.uniform(lo, hi, n) if hi > lo else np.full(n, lo)
-    ground = pinhole_from_panoramas(np.stack(panos), theta, fov, tuple(pose["ground_hw"]))
+    share = float(pose.get("view_share", 0.0))
+    use = np.zeros(n, bool)
+    if share > 0 and isinstance(samples[0], PoseSample):
+        use = rng.random(n) < share
+    ground = np.zeros((n, *pose["ground_hw"], 3), np.uint8)
+    panos: dict[int, np.ndarray] = {}
+    pos, semi = [], []
+    for i, s in enumerate(samples):
+        pair = s.pair if isinstance(s, PoseSample) else s
+        views = [pair.aerial_pos, pair.aerial_semi] if with_semi else [pair.aerial_pos]
+        k, flip = motions[i]
+        if use[i]:
+            ground[i], theta[i], views = augment_view(s.view, s.view_heading_deg, views, k, flip)
+        else:
+            g = pair.ground
+            panos[i], views = rotate_views(g, views, k, flip) if augment else (g, views)
+        pos.append(views[0])
+        semi += views[1:]
+    if panos:
+        idx = np.array(sorted(panos))
+        stack = np.stack([panos[i] for i in idx])
+        ground[idx] = pinhole_from_panoramas(stack, theta[idx], fov[idx], tuple(pose["ground_hw"]))
     bins = torch.from_numpy(heading_bin(theta, int(pose["headings"])))
     return PoseBatch(to_input(ground), to_input(np.stack(pos + semi)), bins, theta, with_semi)
 
@@ -228,6 +246,7 @@ def pose_settings(conf: dict) -> dict:
         "ground_hw": list(conf["data"]["ground_hw"]),
         "augment": bool(conf["data"]["augment"]),
         "neighbour_bins_semi": bool(conf["loss"]["neighbour_bins_semi"]),
+        "view_share": float(conf["data"]["view_share"]),
     }
 
 
@@ -314,9 +333,10 @@ def pose_retrieval(sim: np.ndarray, true_tile: np.ndarray, headings_deg: np.ndar
 def validate_pose(model, ds, batches, conf: dict, loss_fn, device, seed: int = 12345) -> dict:
     """Validation of a pose network: the loss over the fixed ``batches`` and, over the whole set
     (each ground image at a heading drawn from ``seed``, against every positive tile's ``K``
-    bins), :func:`pose_retrieval`'s numbers as ``val_*``."""
+    bins), :func:`pose_retrieval`'s numbers as ``val_*``, on the panoramas' pinhole views; with
+    ray-cast views (:class:`wag.nn.pose_views.ViewPairs`) those too, as ``val_view_*``."""
     model.eval()
-    pose = {**pose_settings(conf), "augment": False}
+    pose = {**pose_settings(conf), "augment": False, "view_share": 0.0}
     with_semi = bool(conf["loss"]["semi_in_batch"])
     losses = []
     for j, idx in enumerate(batches):
@@ -324,6 +344,18 @@ def validate_pose(model, ds, batches, conf: dict, loss_fn, device, seed: int = 1
             [ds[int(i)] for i in idx], with_semi, pose, np.random.default_rng([seed, j]), False
         )
         losses.append(float(pose_batch_loss(model, b, loss_fn, pose, device)))
+    out = {"val_loss": float(np.mean(losses)) if losses else float("nan")}
+    out.update({f"val_{k}": v for k, v in _set_retrieval(model, ds, pose, seed, device).items()})
+    if len(ds) and isinstance(ds[0], PoseSample):
+        views = _set_retrieval(model, ds, {**pose, "view_share": 1.0}, seed, device)
+        out.update({f"val_view_{k}": v for k, v in views.items()})
+    model.train()
+    return out
+
+
+def _set_retrieval(model, ds, pose: dict, seed: int, device) -> dict:
+    """:func:`pose_retrieval` of every ground image of ``ds`` (headings drawn from ``seed``)
+    against every positive tile's ``K`` bins (eval mode, no augmentation)."""
     eg, ea, theta = [], [], []
     rng = np.random.default_rng([seed, 99])
     for start in range(0, len(ds), 128):
@@ -335,10 +367,4 @@ def validate_pose(model, ds, batches, conf: dict, loss_fn, device, seed: int = 1
         theta.append(b.headings_deg)
     eg, ea = np.concatenate(eg), np.concatenate(ea)
     n, k = len(eg), int(pose["headings"])
-    sim = (eg @ ea.T).reshape(n, n, k)
-    out = pose_retrieval(sim, np.arange(n), np.concatenate(theta))
-    model.train()
-    return {
-        "val_loss": float(np.mean(losses)) if losses else float("nan"),
-        **{f"val_{key}": v for key, v in out.items()},
-    }
+    return pose_retrieval((eg @ ea.T).reshape(n, n, k), np.arange(n), np.concatenate(theta))

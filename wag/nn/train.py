@@ -77,6 +77,7 @@ from wag.nn.pose_data import (
     pose_settings,
     validate_pose,
 )
+from wag.nn.pose_views import with_views
 from wag.retrieval import ranks_of_true
 from wag.world.config import world_config
 from wag.world.dataset import CAPTURE_MODES
@@ -112,6 +113,10 @@ DEFAULTS: dict = {
         # (wag.nn.pose_data); None: the 360-degree panorama
         "camera": None,
         "ground_hw": [32, 32],  # the pinhole image's (H, W), pixels (model.kind pose)
+        # pose: share of training samples whose ground image is a ray-cast view of the camera
+        # (wag.nn.pose_views, rendered once per sample and cached) instead of the panorama's
+        # bilinear reprojection (smoother than a camera image)
+        "view_share": 0.0,
     },
     "model": {
         "kind": "siamese",  # siamese (panorama, north-up tile) | pose (wag.nn.pose.PoseNet)
@@ -350,6 +355,13 @@ TRAIN_SCHEMA = Schema(
         integer("model.headings", 1, help="pose: heading bins per tile"),
         integer("model.crop_cols", 1, null=True, help="pose: feature columns per heading"),
         flag("loss.neighbour_bins_semi", help="pose: neighbouring bins are semi-positives"),
+        number("data.view_share", "[0, 1]", help="pose: share of ray-cast training views"),
+        rule(
+            "data.view_share",
+            lambda v: v == 0,
+            "must be 0 unless model.kind is pose and data.source world (views are rendered)",
+            when=("model.kind", "siamese"),
+        ),
         rule(
             "mining.hard_frac",
             lambda v: v == 0,
@@ -830,6 +842,8 @@ def train(
             build_pair_dataset(conf["data"], "train", progress),
             build_pair_dataset(conf["data"], "val", progress),
         )
+    if conf["model"]["kind"] == "pose" and float(conf["data"]["view_share"]) > 0:
+        datasets = with_views(tuple(datasets), conf, progress)  # ray-cast camera views
     train_ds, val_ds = datasets
     loss_fn = make_loss(conf["loss"])
     epochs = int(conf["optim"]["epochs"])
