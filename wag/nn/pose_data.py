@@ -128,7 +128,11 @@ def pinhole_from_panoramas(
 
 
 def pose_labels(
-    bins: torch.Tensor, headings: int, with_semi: bool, neighbour_bins_semi: bool
+    bins: torch.Tensor,
+    headings: int,
+    with_semi: bool,
+    neighbour_bins_semi: bool,
+    semi_as_positive: bool = False,
 ) -> torch.Tensor:
     """``(B, B K)`` or, ``with_semi``, ``(B, 2 B K)`` int64 labels (module docstring) of a batch
     whose ground ``i`` faces bin ``bins[i]``."""
@@ -148,7 +152,9 @@ def pose_labels(
         return own.reshape(b, b * k)
     semi = torch.full((b, b, k), NEG, dtype=torch.int64, device=bins.device)
     semi[i, i] = IGNORE
-    semi[i, i, bins] = SEMI
+    # the off-centre tile at the right bin: the trinomial loss's semi-positive, or (for a grid
+    # database, where the agent stands anywhere in its tile) a positive
+    semi[i, i, bins] = POS if semi_as_positive else SEMI
     return torch.cat([own.reshape(b, b * k), semi.reshape(b, b * k)], dim=1)
 
 
@@ -246,6 +252,7 @@ def pose_settings(conf: dict) -> dict:
         "ground_hw": list(conf["data"]["ground_hw"]),
         "augment": bool(conf["data"]["augment"]),
         "neighbour_bins_semi": bool(conf["loss"]["neighbour_bins_semi"]),
+        "semi_as_positive": bool(conf["loss"].get("semi_as_positive", False)),
         "view_share": float(conf["data"]["view_share"]),
     }
 
@@ -255,7 +262,13 @@ def pose_batch_loss(model, b: PoseBatch, loss_fn, pose: dict, device) -> torch.T
     :func:`pose_labels`."""
     b = b.to(device)
     eg, ea = model(b.ground, b.aerial)
-    labels = pose_labels(b.bins, int(pose["headings"]), b.with_semi, pose["neighbour_bins_semi"])
+    labels = pose_labels(
+        b.bins,
+        int(pose["headings"]),
+        b.with_semi,
+        pose["neighbour_bins_semi"],
+        bool(pose.get("semi_as_positive", False)),
+    )
     return loss_fn(eg @ ea.T, labels)
 
 

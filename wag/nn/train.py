@@ -140,6 +140,9 @@ DEFAULTS: dict = {
         "alpha": 10.0,  # triplet
         "temperature": 0.1,  # infonce
         "neighbour_bins_semi": True,  # pose: the own tile's bins +-1 are semi-positives (ReWAG)
+        # pose: the off-centre (semi-positive) tile at the right bin is a positive: in a grid
+        # database the agent stands anywhere in its tile
+        "semi_as_positive": False,
     },
     "optim": {
         "lr": 1.0e-3,
@@ -355,6 +358,9 @@ TRAIN_SCHEMA = Schema(
         integer("model.headings", 1, help="pose: heading bins per tile"),
         integer("model.crop_cols", 1, null=True, help="pose: feature columns per heading"),
         flag("loss.neighbour_bins_semi", help="pose: neighbouring bins are semi-positives"),
+        flag(
+            "loss.semi_as_positive", help="pose: the off-centre tile at the right bin is a positive"
+        ),
         number("data.view_share", "[0, 1]", help="pose: share of ray-cast training views"),
         rule(
             "data.view_share",
