@@ -290,7 +290,8 @@ def build_fov(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) ->
 
     res = fov.run({"quick": quick, "runs_dir": runs_dir, "progress": not quick})
     particles = (QUICK_OVERRIDES if quick else DEFAULTS)["n_particles"]
-    return write_table(
+    paths = [] if quick else _fov_diagnosis(out_dir)  # the real network and database only
+    return paths + write_table(
         fov_frame(aggregate(res.data), res.data),
         out_dir,
         "fov",
@@ -302,6 +303,26 @@ def build_fov(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) ->
         "step on; '-' = half the runs or more did not converge. The heading errors are "
         "medians over the runs (once converged: over the converged runs' steps from their "
         "convergence step on).",
+    )
+
+
+def _fov_diagnosis(out_dir: Path) -> list[Path]:
+    """Table fov_diagnosis (:func:`wag.studies.fov.diagnose`): why the pose-aware system
+    converges or not, measured on the 90-degree paths."""
+    from wag.figures.tables import fov_diagnosis_frame
+    from wag.studies import fov
+
+    res = fov.diagnose()
+    return write_table(
+        fov_diagnosis_frame(res.data),
+        out_dir,
+        "fov_diagnosis",
+        note=f"The pose-aware network on the 90-degree paths ({res.note}). Ranks: among every "
+        "(tile, heading bin) cell of the world's database, 0 the best; the true cell is the grid "
+        "tile the agent stands in, at its heading's bin; the oracle tile is an aerial image "
+        "centred on the agent (what training's positives look like), at the same bin, scored "
+        "against the same database. Bins: the true tile's most similar bin against the true "
+        "heading's.",
     )
 
 

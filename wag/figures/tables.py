@@ -172,6 +172,21 @@ def fov_frame(agg: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
     return frame.sort_values(["_p", "_k"], kind="stable").drop(columns=["_p", "_k"])
 
 
+def fov_diagnosis_frame(rows: list[dict]) -> pd.DataFrame:
+    """Table fov_diagnosis (:func:`wag.studies.fov.diagnose`): ranks as whole cells, shares of
+    the route's steps as percentages (one decimal)."""
+    frame = pd.DataFrame(rows)
+    if frame.empty:
+        return frame
+    for c in frame.columns:
+        if "rank" in c:
+            frame[c] = frame[c].map(lambda v: f"{v:,.0f}")
+        elif "top 1 %" in c or "bin" in c:
+            frame[c] = frame[c].map(lambda v: f"{100 * v:.1f} %")
+    frame["cells"] = frame["cells"].map(lambda v: f"{v:,}")
+    return frame
+
+
 def _median_cell(runs: pd.DataFrame, column: str) -> str:
     """The median of ``column`` over the runs that have it, one decimal; ``"n/a"`` when none
     does (a planar system has no heading)."""

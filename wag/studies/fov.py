@@ -68,3 +68,71 @@ def run(conf: Mapping[str, Any] | None = None) -> Noted:
     else:
         mode = f"unseen world seeds {_span(c['worlds'])} x filter seeds {_span(c['seeds'])}"
     return Noted(summaries, mode)
+
+
+#: The diagnosis's world (full mode; the database of one world is embedded once).
+DIAGNOSE_WORLDS = (0,)
+
+
+def diagnose(conf: Mapping[str, Any] | None = None) -> Noted:
+    """Why ``rewag`` converges or not (the issue's "find out why"): per camera path and world,
+    over the route's steps, the rank among all ``n_tiles * K`` cells of the true cell (the
+    grid tile the agent stands in, at its heading's bin) and of the same query against the aerial
+    image centred on the agent (the tile oracle: what training's positives look like), the share
+    of steps with each in the top 1 %, and the heading-bin confusion (the true tile's best bin is
+    the true bin; within one bin). Full mode only (the real network and database); ``conf``:
+    ``{"experiments": ..., "worlds": ..., "progress": ...}``."""
+    c = merge(
+        {"experiments": FOV_EXPERIMENTS[:3], "worlds": DIAGNOSE_WORLDS, "progress": False},
+        conf,
+        where="wag.studies.fov.diagnose",
+    )
+    rows = [
+        _diagnose_route(experiment, int(w), bool(c["progress"]))
+        for experiment in c["experiments"]
+        for w in c["worlds"]
+    ]
+    return Noted(rows, f"unseen world seeds {_span(c['worlds'])}, every step of each route")
+
+
+def _diagnose_route(experiment: str, world_seed: int, progress: bool) -> dict[str, Any]:
+    """One row of :func:`diagnose`: the ranks of the true cell and of the oracle tile."""
+    import numpy as np
+
+    from wag.experiments.inputs import prepare_inputs
+    from wag.nn.checkpoint import checkpoint_for
+    from wag.nn.embed import embed_aerial_images
+    from wag.system.presets import make_config
+    from wag.world.world import world_for
+
+    conf = make_config(experiment, "rewag", {"world": {"seed": world_seed}})
+    inp = prepare_inputs(conf, progress=progress)
+    k = inp.tiles.n_tiles // inp.grid.n_tiles
+    tile = inp.grid.index_of_xy(inp.truth_xy)
+    tbin = np.floor(inp.truth_heading_deg * k / 360.0 + 0.5).astype(np.int64) % k
+    world = world_for(conf["world"]["preset"], world_seed)
+    model = checkpoint_for(conf["system"]["checkpoint"])[0]
+    px = int(model.config.aerial_px)
+    centred = np.stack([world.render_aerial(xy, inp.grid.tile_m, px) for xy in inp.truth_xy])
+    oracle = embed_aerial_images(model, centred).reshape(len(centred), k, -1)
+    grid_rank, oracle_rank, offset = [], [], []
+    for t in np.flatnonzero(tile >= 0):
+        q = np.ascontiguousarray(inp.queries[t], dtype=np.float32)
+        s = np.asarray(inp.tiles.similarity(q), dtype=np.float64)
+        grid_rank.append(int(np.sum(s > s[tile[t] * k + tbin[t]])))
+        oracle_rank.append(int(np.sum(s > float(oracle[t, tbin[t]] @ q))))
+        best = int(np.argmax(s[tile[t] * k : (tile[t] + 1) * k]))
+        offset.append((best - int(tbin[t]) + k // 2) % k - k // 2)
+    g, o, off, n = np.array(grid_rank), np.array(oracle_rank), np.array(offset), len(s)
+    return {
+        "path": experiment,
+        "world": world_seed,
+        "steps": len(g),
+        "cells": n,
+        "true cell's median rank": float(np.median(g)),
+        "oracle tile's median rank": float(np.median(o)),
+        "true cell in the top 1 %": float(np.mean(g < n / 100)),
+        "oracle tile in the top 1 %": float(np.mean(o < n / 100)),
+        "true tile's best bin is the true bin": float(np.mean(off == 0)),
+        "within one bin": float(np.mean(np.abs(off) <= 1)),
+    }
