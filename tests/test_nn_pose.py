@@ -388,3 +388,12 @@ def test_pose_collate_uses_the_views_at_their_headings() -> None:
                       np.random.default_rng(0), False)  # fmt: skip
     want = pinhole_from_panoramas(ds.ground, b0.headings_deg, np.full(n, 90.0))
     np.testing.assert_allclose(b0.ground.numpy(), to_input(want).numpy())
+
+
+def test_world_of_sample_undoes_the_world_offsets() -> None:
+    from wag.nn.data import WORLD_OFFSET_M
+    from wag.nn.pose_views import world_of_sample
+
+    local = np.array([[10.0, 20.0], [9000.0, -300.0], [-50.0, 15000.0]])
+    xy = local + np.array([0, 1, 3])[:, None] * WORLD_OFFSET_M
+    assert world_of_sample(xy).tolist() == [0, 1, 3]
