@@ -503,6 +503,28 @@ entries:
       train: manhattan, seattle 1000-1007
       validation: manhattan, seattle 1900
 
+  - id: ckpt-rewag-fov90
+    kind: checkpoint
+    description: |
+      The pose-aware network for a 90-degree forward camera (issue 28, ReWAG's setting): a polar
+      aerial branch giving 16 heading bins a tile from one backbone pass, a pinhole ground branch;
+      trained with the trinomial loss on the four styles' cached pairs seen through the camera at
+      random headings (the neighbouring bins semi-positives), its backbones started from
+      multi-trinomial's. Its fit (sigma, beta) is in measurement-fits.
+    source: *trained
+    license: *same
+    layout: "wag/checkpoints/rewag-fov90.pt (format wag-siamese v1, model_config kind pose)"
+    root: repo
+    required: true
+    command: >-
+      wag train pose --camera fov90 --styles manhattan,seattle,sanfrancisco,chicago
+      --set optim.epochs=10 --out runs/train/pose-fov90
+      --export wag/checkpoints/rewag-fov90.pt && wag fit-measurement rewag-fov90 --ship
+    used_by: *networks
+    worlds:
+      train: manhattan, seattle, sanfrancisco, chicago 1000-1015
+      validation: manhattan, seattle, sanfrancisco, chicago 1900
+
   - id: ckpt-multi-triplet
     kind: checkpoint
     description: |

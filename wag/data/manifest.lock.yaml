@@ -318,7 +318,7 @@ entries:
         semi_positive: {hit_rate: 0.044, median_rank: 144.5, n_database: 2304, n_queries: 500, recall_1: 0.03, recall_10: 0.12, recall_1pct: 0.202, recall_5: 0.088}
   measurement-fits:
     files:
-    - {path: wag/system/measurement_fits.json, sha256: 482e37d3bb99751fe9cdb9dc0f55e26a589cc99df9ccd21de7fe643cb507f36a, size: 4991}
+    - {path: wag/system/measurement_fits.json, sha256: c872157912aac934b96a3ad2abed48a577324cb62f0cf69504ab2562ac3b23ea, size: 5736}
   reference-styles:
     files:
     - {path: docs/vigor_protocols.md, sha256: 5c040a714fe8331bc77df84dd465f972cc01dcff63b2fe05c07e8d72da968a18, size: 1932}
@@ -670,6 +670,101 @@ entries:
           protocol: cross-area
           positive: {recall_1: 0.174, recall_10: 0.642, median_rank: 6.0}
           semi_positive: {recall_1: 0.018, recall_10: 0.224, median_rank: 30.5}
+  ckpt-rewag-fov90:
+    files:
+    - {path: wag/checkpoints/rewag-fov90.pt, sha256: 15afaa723918f55fd6a1282c14aee0443ba16225c248000d1e2f38872a29470d, size: 1225333}
+    extra:
+      preset: pose
+      epochs: 10
+      epochs_total: 32
+      train_seconds: 2507.1
+      n_train: 32768
+      model:
+        kind: pose
+        channels: [32, 48, 64, 64]
+        heads: 8
+        dim: 128
+        aerial_px: 64
+        polar_hw: [32, 128]
+        ground_hw: [32, 32]
+        headings: 16
+        crop_cols: 4
+      loss: trinomial
+      parameters: 295624
+      torch: 2.13.0+cpu
+      final_validation: {val_loss: 0.0224, val_r1_pose: 0.0391, val_r1_tile: 0.0586, val_r5_tile: 0.2246, val_heading_err_med_deg: 87.2819, val_own_heading_err_med_deg: 14.364, val_own_bin_acc: 0.4551}
+      train_worlds:
+      - {preset: manhattan, seed: 1000}
+      - {preset: manhattan, seed: 1001}
+      - {preset: manhattan, seed: 1002}
+      - {preset: manhattan, seed: 1003}
+      - {preset: manhattan, seed: 1004}
+      - {preset: manhattan, seed: 1005}
+      - {preset: manhattan, seed: 1006}
+      - {preset: manhattan, seed: 1007}
+      - {preset: manhattan, seed: 1008}
+      - {preset: manhattan, seed: 1009}
+      - {preset: manhattan, seed: 1010}
+      - {preset: manhattan, seed: 1011}
+      - {preset: manhattan, seed: 1012}
+      - {preset: manhattan, seed: 1013}
+      - {preset: manhattan, seed: 1014}
+      - {preset: manhattan, seed: 1015}
+      - {preset: seattle, seed: 1000}
+      - {preset: seattle, seed: 1001}
+      - {preset: seattle, seed: 1002}
+      - {preset: seattle, seed: 1003}
+      - {preset: seattle, seed: 1004}
+      - {preset: seattle, seed: 1005}
+      - {preset: seattle, seed: 1006}
+      - {preset: seattle, seed: 1007}
+      - {preset: seattle, seed: 1008}
+      - {preset: seattle, seed: 1009}
+      - {preset: seattle, seed: 1010}
+      - {preset: seattle, seed: 1011}
+      - {preset: seattle, seed: 1012}
+      - {preset: seattle, seed: 1013}
+      - {preset: seattle, seed: 1014}
+      - {preset: seattle, seed: 1015}
+      - {preset: sanfrancisco, seed: 1000}
+      - {preset: sanfrancisco, seed: 1001}
+      - {preset: sanfrancisco, seed: 1002}
+      - {preset: sanfrancisco, seed: 1003}
+      - {preset: sanfrancisco, seed: 1004}
+      - {preset: sanfrancisco, seed: 1005}
+      - {preset: sanfrancisco, seed: 1006}
+      - {preset: sanfrancisco, seed: 1007}
+      - {preset: sanfrancisco, seed: 1008}
+      - {preset: sanfrancisco, seed: 1009}
+      - {preset: sanfrancisco, seed: 1010}
+      - {preset: sanfrancisco, seed: 1011}
+      - {preset: sanfrancisco, seed: 1012}
+      - {preset: sanfrancisco, seed: 1013}
+      - {preset: sanfrancisco, seed: 1014}
+      - {preset: sanfrancisco, seed: 1015}
+      - {preset: chicago, seed: 1000}
+      - {preset: chicago, seed: 1001}
+      - {preset: chicago, seed: 1002}
+      - {preset: chicago, seed: 1003}
+      - {preset: chicago, seed: 1004}
+      - {preset: chicago, seed: 1005}
+      - {preset: chicago, seed: 1006}
+      - {preset: chicago, seed: 1007}
+      - {preset: chicago, seed: 1008}
+      - {preset: chicago, seed: 1009}
+      - {preset: chicago, seed: 1010}
+      - {preset: chicago, seed: 1011}
+      - {preset: chicago, seed: 1012}
+      - {preset: chicago, seed: 1013}
+      - {preset: chicago, seed: 1014}
+      - {preset: chicago, seed: 1015}
+      val_worlds:
+      - {preset: manhattan, seed: 1900}
+      - {preset: seattle, seed: 1900}
+      - {preset: sanfrancisco, seed: 1900}
+      - {preset: chicago, seed: 1900}
+      camera: fov90
+      retrieval_command: 'wag.nn.evaluate_pose.evaluate_pose_retrieval (validation above: R@1 over (tile, heading), over tiles, median heading error of the best match)'
   ckpt-multi-triplet:
     files:
     - {path: wag/checkpoints/multi-triplet.pt, sha256: 4f2f4683d4909fe0fb26427b135db2239d58e86843c8d23891b2ba0fdfd2d735, size: 1474037}

@@ -24,6 +24,8 @@ SHIPPED = (
     "multi-triplet",
     "cross-baseline",
     "cross-trinomial",
+    # issue 28: pose-aware networks for a limited field of view (wag.nn.pose, ReWAG)
+    "rewag-fov90",
 )
 
 
