@@ -291,19 +291,31 @@ def build_fov(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) ->
     res = fov.run({"quick": quick, "runs_dir": runs_dir, "progress": not quick})
     particles = (QUICK_OVERRIDES if quick else DEFAULTS)["n_particles"]
     paths = [] if quick else _fov_diagnosis(out_dir)  # the real network and database only
-    return paths + write_table(
-        fov_frame(aggregate(res.data), res.data),
-        out_dir,
-        "fov",
-        note=f"A limited field of view ({res.note}): the Chicago paths seen by a forward-facing "
-        f"pinhole camera of 90 or 72 degrees, from the paper's 2.97 km prior, {particles:,} "
-        "particles over (x, y, heading) for the pose-aware systems (16 heading bins), the "
-        "planar filter for the others. Errors: median [min-max] over the runs; converged: "
-        "runs whose RMS particle distance to the truth stays within one tile (60 m) from some "
-        "step on; '-' = half the runs or more did not converge. The heading errors are "
-        "medians over the runs (once converged: over the converged runs' steps from their "
-        "convergence step on).",
+    table = fov_frame(aggregate(res.data), res.data)
+    return paths + write_table(table, out_dir, "fov", note=fov_note(res.note, particles))
+
+
+def fov_note(mode: str, particles: int) -> str:
+    """Table fov's note: which runs it holds (``mode``) and how to read it."""
+    return (
+        f"A limited field of view ({mode}): the Chicago paths seen by a forward-facing pinhole "
+        f"camera of 90 or 72 degrees, from the paper's 2.97 km prior, {particles:,} particles "
+        "over (x, y, heading) for the pose-aware systems (16 heading bins), the planar filter "
+        "for the others. Errors: median [min-max] over the runs; converged: runs whose RMS "
+        "particle distance to the truth stays within one tile (60 m) from some step on; '-' = "
+        "half the runs or more did not converge. The heading errors are medians over the runs "
+        "(once converged: over the converged runs' steps from their convergence step on)."
     )
+
+
+#: Table fov_diagnosis's note (after the runs it covers).
+FOV_DIAGNOSIS_NOTE = (
+    "Ranks: among every (tile, heading bin) cell of the world's database, 0 the best; the true "
+    "cell is the grid tile the agent stands in, at its heading's bin; the oracle tile is an "
+    "aerial image centred on the agent (what training's positives look like), at the same bin, "
+    "scored against the same database. Bins: the true tile's most similar bin against the true "
+    "heading's."
+)
 
 
 def _fov_diagnosis(out_dir: Path) -> list[Path]:
@@ -313,17 +325,8 @@ def _fov_diagnosis(out_dir: Path) -> list[Path]:
     from wag.studies import fov
 
     res = fov.diagnose()
-    return write_table(
-        fov_diagnosis_frame(res.data),
-        out_dir,
-        "fov_diagnosis",
-        note=f"The pose-aware network on the 90-degree paths ({res.note}). Ranks: among every "
-        "(tile, heading bin) cell of the world's database, 0 the best; the true cell is the grid "
-        "tile the agent stands in, at its heading's bin; the oracle tile is an aerial image "
-        "centred on the agent (what training's positives look like), at the same bin, scored "
-        "against the same database. Bins: the true tile's most similar bin against the true "
-        "heading's.",
-    )
+    note = f"The pose-aware network on the 90-degree paths ({res.note}). {FOV_DIAGNOSIS_NOTE}"
+    return write_table(fov_diagnosis_frame(res.data), out_dir, "fov_diagnosis", note=note)
 
 
 #: Builders in notebook order (then the studies beyond the paper).
