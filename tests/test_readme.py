@@ -8,7 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from wag.figures.headline import block, headline_from_docs, headline_table, replace_block
+from wag.figures.headline import (
+    FOV_TABLE,
+    block,
+    fov_headline,
+    headline_from_docs,
+    headline_table,
+    replace_block,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -59,6 +66,28 @@ def test_headline_block_is_the_published_tables(text: str) -> None:
         "docs/table_sing_acc.md: run `python docs/refresh_readme.py` (or `wag figures "
         "--publish docs`, which refreshes it)"
     )
+
+
+def test_fov_block_is_table_fov(text: str) -> None:
+    body = block(text, "fov")
+    assert body is not None, "README.md has no <!-- generated: fov --> block"
+    assert body == fov_headline((ROOT / "docs" / FOV_TABLE).read_text(encoding="utf-8")), (
+        "README.md's fov table differs from docs/table_fov.md: run `python "
+        "docs/refresh_readme.py` (or `wag figures --publish docs`)"
+    )
+
+
+def test_fov_headline_keeps_the_tables_cells() -> None:
+    table = (
+        "| path | system | converged | final error (m) | convergence (steps) | "
+        "final heading error (deg) | heading error once converged (deg) |\n"
+        "| --- | --- | --- | --- | --- | --- | --- |\n"
+        "| chicago-c1-fov90 | A | 3/15 | 12.5 [1-2] | 9 | 4.5 | 3.0 |\n"
+        "| chicago-c1-fov72 | A | 1/15 | 99 | - | n/a | n/a |\n"
+    )
+    out = fov_headline(table)
+    assert "| chicago-c1-fov90 | A | 3/15 | 12.5 [1-2] | 4.5 |" in out
+    assert "fov72" not in out and "convergence" not in out
 
 
 def test_demo_block_is_a_transcript(text: str) -> None:

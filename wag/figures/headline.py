@@ -17,6 +17,16 @@ from pathlib import Path
 
 SUMMARY_TABLE = "table_summary_results.md"
 SINGAPORE_TABLE = "table_sing_acc.md"
+#: Table fov (a limited field of view, issue 28) and the README's block of its rows.
+FOV_TABLE = "table_fov.md"
+#: Table fov's columns the README keeps (its other columns stay on the results page).
+FOV_COLUMNS = (
+    "path",
+    "system",
+    "converged",
+    "final error (m)",
+    "final heading error (deg)",
+)
 #: The systems of the headline, by the label the tables give them (before any " (...)").
 SYSTEMS = ("WAG", "Baseline", "WAG without trinomial", "Dead reckoning")
 #: The Chicago metrics, as the first column of Table summary_results names them.
@@ -131,6 +141,22 @@ def headline_from_docs(docs_dir: str | Path) -> str:
     )
 
 
+def fov_headline(
+    fov_text: str,
+    paths: tuple[str, ...] = ("chicago-c1-fov90", "chicago-c2-fov90", "chicago-c3-fov90"),
+) -> str:
+    """The README's ``fov`` block: the rows of Table fov (``table_fov.md``'s text) on
+    ``paths``, its :data:`FOV_COLUMNS` only, every cell the table's own text."""
+    import pandas as pd
+
+    from wag.figures.tables import markdown_table
+
+    rows = [r for r in read_markdown_table(fov_text) if r.get("path") in paths]
+    return markdown_table(
+        pd.DataFrame([[r[c] for c in FOV_COLUMNS] for r in rows], columns=FOV_COLUMNS)
+    )
+
+
 def replace_block(text: str, name: str, body: str) -> str:
     """``text`` with the lines between ``<!-- generated: NAME -->`` and the next
     ``<!-- /generated -->`` replaced by ``body``. Raises ``ValueError`` when the block is absent."""
@@ -150,13 +176,17 @@ def block(text: str, name: str) -> str | None:
 
 
 def refresh_readme(readme: str | Path, docs_dir: str | Path) -> bool:
-    """Rewrite the ``headline`` block of ``readme`` from the tables under ``docs_dir``; return
-    whether the file changed (``False`` also when it has no such block)."""
+    """Rewrite the ``headline`` block of ``readme`` (and its ``fov`` block, when it has one and
+    ``docs_dir`` holds Table fov) from the tables under ``docs_dir``; return whether the file
+    changed (``False`` also when it has no such block)."""
     path = Path(readme)
     text = path.read_text(encoding="utf-8")
     if block(text, "headline") is None:
         return False
     new = replace_block(text, "headline", headline_from_docs(docs_dir))
+    fov = Path(docs_dir) / FOV_TABLE
+    if block(new, "fov") is not None and fov.exists():
+        new = replace_block(new, "fov", fov_headline(fov.read_text(encoding="utf-8")))
     if new == text:
         return False
     from wag.io import write_text
