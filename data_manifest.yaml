@@ -506,7 +506,7 @@ entries:
   - id: ckpt-rewag-fov90
     kind: checkpoint
     description: |
-      The pose-aware network for a 90-degree forward camera (issue 28, ReWAG's setting): a polar
+      The pose-aware network for a 90-degree forward camera (ReWAG's setting): a polar
       aerial branch giving 16 heading bins a tile from one backbone pass, a pinhole ground branch;
       trained with the trinomial loss on the four styles' cached pairs seen through the camera at
       random headings (the neighbouring bins semi-positives), its backbones started from
