@@ -123,7 +123,7 @@ class Camera:
         """Pinhole focal length ``(W / 2) / tan(fov / 2)`` (pixels)."""
         if self.kind != "pinhole":
             raise ValueError("focal_px is defined for a pinhole camera only; this is a panorama")
-        return (self.size[1] / 2.0) / math.tan(math.radians(self.fov_deg) / 2.0)
+        return (self.size[1] / 2.0) / float(pm.tan(np.float64(math.radians(self.fov_deg) / 2.0)))
 
     def sample(self, rng: np.random.Generator) -> Camera:
         """A fixed camera: for a range camera one with ``fov_deg ~ U(fov_range)`` (one draw from
