@@ -247,25 +247,11 @@ class ParticleFilter(BayesFilter):
         return 0.0
 
     def _weight(self, s: np.ndarray, fine: FineMeasurement | None = None) -> bool:
-        """Multiply the weights by the likelihood of ``s`` (and of the fine measurement) and
-        normalise (``_w`` linear, ``_logw`` log). Returns ``True`` (degenerate) when every weight
-        is zero or not finite: the weights are then made uniform."""
-        if self.likelihood == "table":
-            table = self._table
-            self.measurement.tile_log_likelihood(s, out=table[:-1])
-            table[-1] = -np.inf
-            ll = np.take(table, self.tile_index(), out=self._ll)
-        else:  # only the particles' tiles; index -1 (off the grid) reads a value, then -inf
-            idx = self.tile_index()
-            if is_lazy(s):  # scored here, only where the particles are
-                vals, s_max = s.at(idx), s.s_max
-            else:
-                s = as_similarity(s)
-                out = self._vals if s.dtype == np.float32 else None
-                vals, s_max = np.take(s, idx, out=out), finite_max(s)
-            ll = self.measurement.values_log_likelihood(vals, s_max, out=self._ll)
-            np.logical_not(self._inside, out=self._off)
-            np.copyto(ll, -np.inf, where=self._off)
+        """Multiply the weights by the likelihood of ``s`` (:meth:`_log_likelihood`, and of the
+        fine measurement) and normalise (``_w`` linear, ``_logw`` log). Returns ``True``
+        (degenerate) when every weight is zero or not finite: the weights are then made
+        uniform."""
+        ll = self._log_likelihood(s)
         if fine is not None:
             ll += fine.log_likelihood_xy(self._p)
         if not self._uniform_logw:
@@ -284,6 +270,28 @@ class ParticleFilter(BayesFilter):
         w *= 1.0 / total
         np.subtract(ll, m + math.log(total), out=self._logw)
         return False
+
+    def _log_likelihood(self, s: Any) -> np.ndarray:
+        """``(N,)`` log-likelihood of the step's similarity at each particle (``-inf`` off the
+        grid), in the buffer ``_ll``: a subclass over other states (the pose filter) replaces
+        this, and keeps the normalisation of :meth:`_weight`."""
+        if self.likelihood == "table":
+            table = self._table
+            self.measurement.tile_log_likelihood(s, out=table[:-1])
+            table[-1] = -np.inf
+            ll = np.take(table, self.tile_index(), out=self._ll)
+        else:  # only the particles' tiles; index -1 (off the grid) reads a value, then -inf
+            idx = self.tile_index()
+            if is_lazy(s):  # scored here, only where the particles are
+                vals, s_max = s.at(idx), s.s_max
+            else:
+                s = as_similarity(s)
+                out = self._vals if s.dtype == np.float32 else None
+                vals, s_max = np.take(s, idx, out=out), finite_max(s)
+            ll = self.measurement.values_log_likelihood(vals, s_max, out=self._ll)
+            np.logical_not(self._inside, out=self._off)
+            np.copyto(ll, -np.inf, where=self._off)
+        return ll
 
     def _set_uniform(self) -> None:
         """Uniform weights, linear and log (the fallback when every weight is zero)."""

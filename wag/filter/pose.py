@@ -338,30 +338,6 @@ class PoseParticleFilter(PoseSteps, ParticleFilter):
         v0 += v1
         return v0
 
-    def _weight(self, s: np.ndarray, fine: FineMeasurement | None = None) -> bool:
-        """Multiply the weights by the pose likelihood (and the fine one) and normalise, as
-        :meth:`ParticleFilter._weight`; ``True`` (degenerate, weights made uniform) when no
-        weight is left."""
-        ll = self._log_likelihood(s)
-        if fine is not None:
-            ll += fine.log_likelihood_xy(self._p)
-        if not self._uniform_logw:
-            ll += self._logw
-        m = float(ll.max())
-        if not math.isfinite(m):
-            self._set_uniform()
-            return True
-        w = self._w
-        np.subtract(ll, m, out=w)
-        np.exp(w, out=w)
-        total = float(w.sum())
-        if not (math.isfinite(total) and total > 0):
-            self._set_uniform()
-            return True
-        w *= 1.0 / total
-        np.subtract(ll, m + math.log(total), out=self._logw)
-        return False
-
     def _estimate(self) -> tuple[np.ndarray, float, float, float]:
         """The 2-D estimate (weighted mean, ESS), then the weighted circular mean heading and
         its spread (float32 products, pairwise sums, as the position's)."""
