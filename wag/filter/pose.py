@@ -85,6 +85,15 @@ def truth_heading(truth: np.ndarray | None) -> float | None:
     return float(truth[2]) % 360.0
 
 
+def check_pose_models(motion: Any, heading_interp: str) -> None:
+    """A pose filter's motion model (a :class:`PoseMotionModel` or ``None``, the default) and
+    ``heading_interp`` (one of :data:`HEADING_INTERP`), or a clear error."""
+    if motion is not None and not isinstance(motion, PoseMotionModel):
+        raise TypeError(f"motion must be a PoseMotionModel or None; got {type(motion).__name__}")
+    if heading_interp not in HEADING_INTERP:
+        raise ValueError(f"heading_interp must be one of {HEADING_INTERP}; got {heading_interp!r}")
+
+
 def check_n_bins(n_bins: Any) -> int:
     """The number of heading bins ``K`` as an int >= 1."""
     if isinstance(n_bins, bool) or not isinstance(n_bins, numbers.Integral) or n_bins < 1:
@@ -191,14 +200,7 @@ class PoseParticleFilter(PoseSteps, ParticleFilter):
                 "PoseParticleFilter needs an explicit generator: "
                 "pass rng=np.random.default_rng(seed)"
             )
-        if motion is not None and not isinstance(motion, PoseMotionModel):
-            raise TypeError(
-                f"motion must be a PoseMotionModel or None; got {type(motion).__name__}"
-            )
-        if heading_interp not in HEADING_INTERP:
-            raise ValueError(
-                f"heading_interp must be one of {HEADING_INTERP}; got {heading_interp!r}"
-            )
+        check_pose_models(motion, heading_interp)
         if likelihood not in LIKELIHOOD_MODES:
             raise ValueError(f"likelihood must be one of {LIKELIHOOD_MODES}; got {likelihood!r}")
         self.n_bins = check_n_bins(n_bins)

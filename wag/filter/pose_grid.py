@@ -51,7 +51,12 @@ from wag.filter.fine import FineMeasurement
 from wag.filter.grid import GridRecord
 from wag.filter.heading import circular_stats, heading_bin
 from wag.filter.measurement import MeasurementModel, as_similarity, finite_max
-from wag.filter.pose import HEADING_INTERP, PoseSteps, check_n_bins, truth_heading
+from wag.filter.pose import (
+    PoseSteps,
+    check_n_bins,
+    check_pose_models,
+    truth_heading,
+)
 from wag.filter.pose_motion import PoseMotionModel, check_odometry
 from wag.filter.record import StepCallback, StepRecord
 from wag.geo import TileGrid
@@ -107,14 +112,7 @@ class PoseGridFilter(PoseSteps, BayesFilter):
         copy_records: bool = True,
     ) -> None:
         check_models(grid, measurement, None)
-        if motion is not None and not isinstance(motion, PoseMotionModel):
-            raise TypeError(
-                f"motion must be a PoseMotionModel or None; got {type(motion).__name__}"
-            )
-        if heading_interp not in HEADING_INTERP:
-            raise ValueError(
-                f"heading_interp must be one of {HEADING_INTERP}; got {heading_interp!r}"
-            )
+        check_pose_models(motion, heading_interp)
         k_bins = check_n_bins(n_bins)
         n_theta = 8 * k_bins if n_theta is None else n_theta
         if (
