@@ -219,19 +219,13 @@ def camera_embeddings(
     t1 = time.perf_counter()
     inputs, key = views, model_identity(model)["weights_sha256"][:16]
     if getattr(model.config, "ground_hw", None) is None:  # a panorama network
+        from wag.world.camera import stretch_to
+
         inputs, key = stretch_to(views, tuple(model.config.pano_hw)), key + "-stretched"
     folder = route_views_folder(world, route, camera, capture)
     emb = route_queries(model, key, inputs, folder)
     seconds = {"route_panoramas": t1 - t0, "route_queries": time.perf_counter() - t1}
     return RouteEmbeddings(emb, views, folder, seconds)
-
-
-def stretch_to(images: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
-    """``(B, H, W, 3)`` uint8 images resized to ``hw`` by nearest-pixel sampling."""
-    b, h, w = images.shape[:3]
-    rows = (np.arange(hw[0]) * h) // hw[0]
-    cols = (np.arange(hw[1]) * w) // hw[1]
-    return np.ascontiguousarray(images[:, rows][:, :, cols])
 
 
 def _database_rows(e: np.ndarray, model: Any) -> np.ndarray:

@@ -156,15 +156,6 @@ def check_view(image: Any, camera: Camera) -> np.ndarray:
     return image
 
 
-def stretch_to(image: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
-    """An ``(H, W, 3)`` uint8 image resized to ``hw`` by nearest-pixel sampling (the
-    ``fov-agnostic`` system's input: :func:`wag.experiments.inputs.stretch_to`'s rule)."""
-    h, w = image.shape[:2]
-    rows = (np.arange(hw[0]) * h) // hw[0]
-    cols = (np.arange(hw[1]) * w) // hw[1]
-    return np.ascontiguousarray(image[rows][:, cols])
-
-
 def body_step(odometry: Any, max_step_m: float) -> np.ndarray:
     """A camera localiser's ``(3,)`` float64 body-frame odometry ``(forward_m, left_m,
     dyaw_deg)``, checked: three finite numbers, at most ``max_step_m`` metres."""

@@ -43,6 +43,7 @@ from wag.tiles.build import world_database
 from wag.tiles.cache import map_image, tile_embeddings
 from wag.tiles.database import TileDatabase, TileDatabaseError, load_tile_database
 from wag.tiles.similarity import TileEmbeddings
+from wag.world.camera import stretch_to
 from wag.world.world import world_for
 
 
@@ -296,7 +297,7 @@ class Localizer:
                 "heading: Prior.with_compass)"
             )
         image = cam.check_view(panorama, self.camera)
-        return image if self.pose else cam.stretch_to(image, self.database.pano_hw)
+        return image if self.pose else stretch_to(image, self.database.pano_hw)
 
     def embed(self, panoramas: np.ndarray) -> np.ndarray:
         """``(B, H, W, 3)`` prepared images -> ``(B, D)`` float32 unit embeddings (the ground

@@ -258,3 +258,14 @@ def _check_reprojection(p: np.ndarray, heading_deg, camera, elevation_deg: float
     if len(sizes) != 1:
         raise ValueError(f"the cameras must share one image size; got {sizes}")
     return heads, cams
+
+
+def stretch_to(images: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
+    """``(..., H, W, 3)`` images (one or a batch) resized to ``hw`` by nearest-pixel sampling:
+    how a camera's image reaches a network made for another input (the ``fov-agnostic``
+    system: a pinhole view stretched to the panorama network's input)."""
+    images = np.asarray(images)
+    h, w = images.shape[-3:-1]
+    rows = (np.arange(hw[0]) * h) // hw[0]
+    cols = (np.arange(hw[1]) * w) // hw[1]
+    return np.ascontiguousarray(np.take(np.take(images, rows, axis=-3), cols, axis=-2))
