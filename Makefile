@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 
-.PHONY: install test test-avx2 test-v2 lint docs demo benchmark bench-filter bench-world galleries checkpoints fine-checkpoint table-styles figures clean
+.PHONY: install test test-avx2 test-v2 lint docs demo benchmark bench-filter bench-world soak galleries checkpoints fine-checkpoint table-styles figures clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -97,6 +97,11 @@ bench-filter: $(STAMP)
 ## make bench-world: the synthetic world's speed bounds (whole Chicago tile database, panoramas, memory)
 bench-world: $(STAMP)
 	$(BIN)/python benchmarks/bench_world.py
+
+## make soak: 10,000 steps of a Chicago drive through `wag localize` as fast as it goes, then 20 minutes
+## of --realtime: latency percentiles over time, memory, lost episodes (runs/bench/soak/; QUICK=1: 300 steps)
+soak: $(STAMP)
+	$(BIN)/python benchmarks/bench_soak.py $(if $(QUICK),--quick)
 
 ## make galleries: the reference world galleries docs/gallery_<preset>.png (Singapore, Chicago and the
 ## three training styles manhattan, seattle, sanfrancisco), then their checksums in the manifest lock
