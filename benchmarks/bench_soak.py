@@ -138,9 +138,11 @@ class DriveSpec:
 
 
 def soak_route(spec: DriveSpec) -> tuple[Any, Any]:
-    """``(world, route)``: :func:`wag.world.routes.drive` of ``spec.n_images`` positions every
-    ``spec.spacing_m`` metres, from a start drawn in the middle 60 % of the world (as the route
-    presets are) by a generator seeded from the spec."""
+    """``(world, route)``: :func:`wag.world.routes.drive` of ``max(spec.n_images,``
+    :data:`FULL_STEPS` ``)`` positions every ``spec.spacing_m`` metres, from a start drawn in the
+    middle 60 % of the world (as the route presets are) by a generator seeded from the spec. A
+    shorter drive is the first ``n_images`` of the full one: the panoramas it renders are the
+    full drive's first (the route cache's chunks are shared)."""
     from wag.system.seeding import rng_for
     from wag.world.routes import drive
     from wag.world.world import world_for
@@ -149,8 +151,9 @@ def soak_route(spec: DriveSpec) -> tuple[Any, Any]:
     rng = rng_for("soak-route", spec.world, spec.world_seed, spec.seed)
     x0, y0, x1, y1 = world.grid.bounds
     start = (x0 + rng.uniform(0.2, 0.8) * (x1 - x0), y0 + rng.uniform(0.2, 0.8) * (y1 - y0))
-    length = (spec.n_images - 1) * spec.spacing_m
-    return world, drive(world, start, length, spec.spacing_m, rng, spec.name)
+    n = max(spec.n_images, FULL_STEPS)
+    name = f"soak-{spec.world}-w{spec.world_seed}-s{spec.seed}-n{n}-{spec.spacing_m:g}m"
+    return world, drive(world, start, (n - 1) * spec.spacing_m, spec.spacing_m, rng, name)
 
 
 def ensure_drive(spec: DriveSpec, cache: Path, progress: bool = True) -> tuple[Path, bool]:
@@ -177,7 +180,7 @@ def ensure_drive(spec: DriveSpec, cache: Path, progress: bool = True) -> tuple[P
     world, route = soak_route(spec)
     capture = conf["embedding"]["panorama_capture"]
     panos = route_panoramas(world, route, spec.size, capture, spec.n_images, progress)
-    truth = np.asarray(route.xy, dtype=np.float64)
+    truth = np.asarray(route.xy, dtype=np.float64)[: spec.n_images]
     noise = float(conf["odometry_noise_frac"])
     rng = rng_for("soak-odometry", spec.world, spec.world_seed, spec.seed)
     odo = odometry(truth, noise, rng)

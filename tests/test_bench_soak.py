@@ -73,7 +73,7 @@ def episodes_by_loop(lost, err) -> list[tuple[int, int, int | None]]:
 
 def test_quick_soak_reports_what_its_tables_and_samples_hold(soak):
     mod, rep, root, took = soak
-    assert took < 60, f"the quick soak took {took:.0f} s"
+    assert took < 90, f"the quick soak took {took:.0f} s (about 40 s on 2 shared cores)"
     assert rep["quick"] and rep["drive"]["n_images"] == 300 and rep["cores"] >= 1
     assert "Warm" in rep["state"] and rep["cpu"] in rep["machine"]
     for name, run in rep["runs"].items():
