@@ -25,6 +25,8 @@ loop and the Localizer use a filter only through this interface: ``grid``, ``t``
 from __future__ import annotations
 
 import abc
+import dataclasses
+import math
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any, ClassVar
@@ -195,9 +197,10 @@ class BayesFilter(abc.ABC):
         truth_xy: np.ndarray | None = None,
         extra: dict[str, Any] | None = None,
         fine: FineMeasurement | None = None,
+        motion_sigma_m: float | None = None,
     ) -> StepRecord:
         """One filter step: predict (skipped if ``odometry_xy`` is None), weight, estimate, the
-        callbacks, resample.
+        callbacks, resample (then a filter with recovery injects, :mod:`wag.filter.recovery`).
 
         Args:
             odometry_xy: ``(2,)`` east/north displacement since the previous step, metres, or None
@@ -214,6 +217,9 @@ class BayesFilter(abc.ABC):
             fine: a second measurement at the points' positions
                 (:class:`wag.filter.fine.FineMeasurement`, the fine stage's crop lattice), its
                 log-likelihood added to the coarse one; ``None``: the coarse measurement alone.
+            motion_sigma_m: this step's per-axis position noise, metres, in place of the motion
+                model's ``noise_frac * |odometry|`` (a recorded drive's own odometry covariance,
+                or a gap in it: :mod:`wag.localizer.bag`); ``None``: the motion model's.
 
         Returns:
             The step's record, after every callback has seen it.
@@ -221,7 +227,12 @@ class BayesFilter(abc.ABC):
         s = self._check_step(similarity)
         self._start()
         t0 = time.perf_counter()
-        lost = self._predict(odometry_xy) if odometry_xy is not None else 0.0
+        if odometry_xy is None:
+            lost = 0.0
+        elif motion_sigma_m is None:
+            lost = self._predict(odometry_xy)
+        else:
+            lost = self._predict_with_sigma(odometry_xy, motion_sigma_m)
         t1 = time.perf_counter()
         degenerate = self._weight(s, fine)
         t2 = time.perf_counter()
@@ -238,12 +249,31 @@ class BayesFilter(abc.ABC):
             self._keep(rec)
         t5 = time.perf_counter()
         self._resample(rec)
+        self._recover(rec)
         t6 = time.perf_counter()
         if self.resamples:
             rec.timing_s.update(copy=t5 - t4, resample=t6 - t5, filter=(t3 - t0) + (t6 - t5))
         else:
             rec.timing_s.update(filter=t3 - t0)
         return rec
+
+    def _predict_with_sigma(self, odometry_xy: np.ndarray, sigma_m: float) -> float:
+        """:meth:`_predict` with the per-axis position noise ``sigma_m`` (metres) for this step:
+        the motion model with ``noise_frac`` 0 and ``min_noise_m = sigma_m``."""
+        s = float(sigma_m)
+        if not (s >= 0 and math.isfinite(s)):
+            raise ValueError(f"motion_sigma_m must be a finite number of metres >= 0; got {s!r}")
+        model = self.motion
+        self.motion = dataclasses.replace(model, noise_frac=0.0, min_noise_m=s)
+        try:
+            return self._predict(odometry_xy)
+        finally:
+            self.motion = model
+
+    def _recover(self, rec: StepRecord) -> None:
+        """After the resampling: put in the particles a lost filter draws from the measurement
+        (:mod:`wag.filter.recovery`); nothing for a filter without recovery."""
+        return None
 
     def _check_truth(self, truth: np.ndarray) -> np.ndarray:
         """A step's truth as ``(truth_dim,)`` float64, else a named error."""

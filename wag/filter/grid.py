@@ -92,6 +92,11 @@ class GridFilter(BayesFilter):
         compute_metrics: put a :class:`~wag.filter.metrics.MetricsCollector` first among them.
         copy_records: the records ``step()`` returns own copies of their arrays (``False``:
             views of the filter's buffers, valid until the next step).
+        floor: the mixing floor ``eps`` in ``[0, 1)``: after each prediction the posterior
+            becomes ``(1 - eps) p + eps * sum(p) / n_cells``, a uniform share that no
+            measurement can drive to zero, so a belief on the wrong place (a kidnapped robot)
+            can move to where the measurements point (the grid filter's counterpart of
+            :mod:`wag.filter.recovery`). 0 (default): the exact filter.
 
     The filter draws nothing at random: a run is a deterministic function of its inputs.
     """
@@ -109,8 +114,12 @@ class GridFilter(BayesFilter):
         callbacks: Sequence[StepCallback] = (),
         compute_metrics: bool = True,
         copy_records: bool = True,
+        floor: float = 0.0,
     ) -> None:
         check_models(grid, measurement, motion)
+        if not (0 <= floor < 1):
+            raise ValueError(f"floor must be a number in [0, 1); got {floor!r}")
+        self.floor = float(floor)
         if conv not in ("auto", "direct", "fft"):
             raise ValueError(f"conv must be 'auto', 'direct' or 'fft'; got {conv!r}")
         k = cells_per_tile(grid.tile_m, cell_m)
@@ -245,7 +254,11 @@ class GridFilter(BayesFilter):
         else:
             convolve_fft(self._p, kernel, down, right, out=self._q)
         self._p, self._q = self._q, self._p
-        return max(0.0, 1.0 - float(self._p.sum()))
+        total = float(self._p.sum())
+        if self.floor > 0:  # the mixing floor (class doc)
+            self._p *= 1.0 - self.floor
+            self._p += self.floor * total / self.n
+        return max(0.0, 1.0 - total)
 
     def _weight(self, s: np.ndarray, fine: FineMeasurement | None) -> bool:
         """The update: the coarse measurement, then (unless degenerate) the fine one

@@ -46,6 +46,7 @@ from wag.filter.fine import FineMeasurement
 from wag.filter.measurement import MeasurementModel, as_similarity, finite_max
 from wag.filter.motion import MotionModel
 from wag.filter.record import StepCallback, StepRecord
+from wag.filter.recovery import LostDetector, Recovery, draw_in_tiles, top_cells
 from wag.filter.resampling import Workspace, get_resampler
 from wag.geo import TileGrid
 from wag.memory import too_big
@@ -81,6 +82,9 @@ class ParticleFilter(BayesFilter):
             country-sized map needs, where the table would cost more than the particles);
             ``"auto"`` (default): ``"particles"`` when the grid has more than twice as many
             tiles as particles. Both give the same weights, bit for bit.
+        recovery: divergence detection and sensor resetting (:class:`wag.filter.recovery.
+            Recovery`): each record then carries the lost score, and a lost filter draws some
+            particles from the measurement after resampling. ``None`` (the paper): neither.
     """
 
     def __init__(
@@ -96,6 +100,7 @@ class ParticleFilter(BayesFilter):
         compute_metrics: bool = True,
         copy_records: bool = True,
         likelihood: str = "auto",
+        recovery: Recovery | None = None,
     ) -> None:
         if likelihood not in LIKELIHOOD_MODES:
             raise ValueError(f"likelihood must be one of {LIKELIHOOD_MODES}; got {likelihood!r}")
@@ -115,6 +120,9 @@ class ParticleFilter(BayesFilter):
         self.likelihood = _likelihood_mode(likelihood, measurement, grid.n_tiles, n)
         self._allocate(n)
         self._uniform_logw = True  # log-weights are exactly uniform (after resampling or init)
+        self.recovery = recovery
+        self.detector = None if recovery is None else LostDetector(recovery)
+        self._n_inject = 0  # the particles this step's _recover puts in
 
     def _allocate(self, n: int) -> None:
         """The per-step buffers of ``n`` particles (and the table of ``likelihood="table"``)."""
@@ -150,6 +158,8 @@ class ParticleFilter(BayesFilter):
     def _reset(self) -> None:
         self._logw.fill(-math.log(self.n))
         self._uniform_logw = True
+        if self.detector is not None:
+            self.detector.reset()
         self._initialised = True
         self.t = 0
 
@@ -257,8 +267,11 @@ class ParticleFilter(BayesFilter):
         if not self._uniform_logw:
             ll += self._logw
         m = float(ll.max())
+        self._n_inject = 0
         if not math.isfinite(m):
             self._set_uniform()
+            if self.detector is not None:  # no particle supports the measurement at all
+                self._detect(-math.inf)
             return True
         w = self._w
         np.subtract(ll, m, out=w)
@@ -266,10 +279,21 @@ class ParticleFilter(BayesFilter):
         total = float(w.sum())
         if not (math.isfinite(total) and total > 0):
             self._set_uniform()
+            if self.detector is not None:
+                self._detect(-math.inf)
             return True
         w *= 1.0 / total
         np.subtract(ll, m + math.log(total), out=self._logw)
+        if self.detector is not None:  # log w_avg = log sum_i w_i p(z | x_i) (recovery doc)
+            uniform = -math.log(self.n) if self._uniform_logw else 0.0
+            self._detect(m + math.log(total) + uniform)
         return False
+
+    def _detect(self, log_w_avg: float) -> None:
+        """The lost score of this step's evidence, and how many particles to inject."""
+        assert self.detector is not None and self.recovery is not None
+        lost = self.detector.update(log_w_avg)
+        self._n_inject = int(round(self.recovery.fraction(lost) * self.n))
 
     def _log_likelihood(self, s: Any) -> np.ndarray:
         """``(N,)`` log-likelihood of the step's similarity at each particle (``-inf`` off the
@@ -332,10 +356,13 @@ class ParticleFilter(BayesFilter):
             similarity=getattr(s, "full", None) if is_lazy(s) else s,
             truth_xy=truth_xy,
             degenerate=degenerate,
-            resampled=self._resample_due(ess),
+            # an injection follows a resampling (the injected particles take its uniform weight)
+            resampled=self._resample_due(ess) or self._n_inject > 0,
             timing_s=timing_s,
             extra=dict(extra or {}),
             weights=self._w,
+            lost=None if self.detector is None else self.detector.lost,
+            injected=self._n_inject,
         )
 
     def _keep(self, rec: StepRecord) -> None:
@@ -358,6 +385,30 @@ class ParticleFilter(BayesFilter):
         self._p, self._q = self._q, self._p
         self._logw.fill(-math.log(self.n))
         self._uniform_logw = True
+
+    def _recover(self, rec: StepRecord) -> None:
+        """Sensor resetting (:mod:`wag.filter.recovery`): replace ``rec.injected`` particles,
+        drawn without replacement, by draws from this step's measurement (its ``top_tiles``
+        best cells, each with probability proportional to its likelihood, a point uniform in
+        it). The weights are uniform here (the step resampled)."""
+        k = rec.injected
+        if k <= 0 or self.recovery is None:
+            return
+        s = rec.similarity
+        if s is None:  # a lazy similarity without its full array: nothing to draw from
+            rec.injected = 0
+            return
+        flat = np.asarray(s, dtype=np.float32).reshape(-1)
+        ll = self.measurement.tile_log_likelihood(flat)
+        cells, p = top_cells(ll, self.recovery.top_tiles)
+        slots = self.rng.choice(self.n, size=k, replace=False)
+        self._place(slots, cells, p)
+
+    def _place(self, slots: np.ndarray, cells: np.ndarray, p: np.ndarray) -> None:
+        """Put particles ``slots`` at points drawn in tiles ``cells`` with probabilities ``p``
+        (a pose filter also draws their headings in its cells' bins)."""
+        xy, _ = draw_in_tiles(self.grid, cells, p, len(slots), self.rng)
+        self._p[slots] = xy
 
 
 def _check_n_particles(n_particles: Any) -> int:

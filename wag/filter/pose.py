@@ -53,6 +53,7 @@ from wag.filter.metrics import MetricsCollector
 from wag.filter.particle_filter import LIKELIHOOD_MODES, ParticleFilter
 from wag.filter.pose_motion import PoseMotionModel, PoseWorkspace, check_odometry  # noqa: F401
 from wag.filter.record import StepCallback, StepRecord
+from wag.filter.recovery import Recovery, draw_in_tiles
 from wag.geo import TileGrid
 
 _DEG = np.float32(math.pi / 180.0)
@@ -149,11 +150,15 @@ class PoseSteps:
         truth: np.ndarray | None = None,
         extra: dict[str, Any] | None = None,
         fine: FineMeasurement | None = None,
+        motion_sigma_m: float | None = None,
     ) -> StepRecord:
         """One step (:meth:`wag.filter.base.BayesFilter.step`): ``odometry`` a ``(3,)`` row
         ``(forward_m, left_m, dyaw_deg)`` or None (step 0), ``similarity`` ``(n_tiles, K)``,
-        ``truth`` ``(3,)`` ``(x_m, y_m, heading_deg)`` or None."""
-        return BayesFilter.step(self, odometry, similarity, truth, extra, fine)  # type: ignore
+        ``truth`` ``(3,)`` ``(x_m, y_m, heading_deg)`` or None; ``motion_sigma_m`` this step's
+        translation noise (the yaw noise stays the motion model's)."""
+        return BayesFilter.step(  # type: ignore
+            self, odometry, similarity, truth, extra, fine, motion_sigma_m
+        )
 
 
 # -- the particle filter ----------------------------------------------------------------------
@@ -194,6 +199,7 @@ class PoseParticleFilter(PoseSteps, ParticleFilter):
         compute_metrics: bool = True,
         copy_records: bool = True,
         likelihood: str = "auto",
+        recovery: Recovery | None = None,
     ) -> None:
         if not isinstance(rng, np.random.Generator):
             raise TypeError(
@@ -208,7 +214,7 @@ class PoseParticleFilter(PoseSteps, ParticleFilter):
         self._likelihood_asked = likelihood
         super().__init__(
             grid, measurement, None, n_particles, resampler, ess_threshold, rng, callbacks,
-            compute_metrics, copy_records, likelihood,
+            compute_metrics, copy_records, likelihood, recovery,
         )  # fmt: skip
         self.motion = motion if motion is not None else PoseMotionModel()  # type: ignore
         self._use_pose_metrics()
@@ -376,6 +382,16 @@ class PoseParticleFilter(PoseSteps, ParticleFilter):
     def _keep(self, rec: StepRecord) -> None:
         super()._keep(rec)
         rec.headings_deg = self._h.copy()
+
+    def _place(self, slots: np.ndarray, cells: np.ndarray, p: np.ndarray) -> None:
+        """Sensor resetting over (tile, heading bin) cells ``tile * K + k``: a point uniform in
+        the tile, a heading uniform in bin ``k`` (``360 k / K`` plus or minus half a bin)."""
+        k = self.n_bins
+        xy, pick = draw_in_tiles(self.grid, cells // k, p, len(slots), self.rng)
+        half = 180.0 / k
+        h = (cells[pick] % k) * (360.0 / k) + self.rng.uniform(-half, half, size=len(slots))
+        self._p[slots] = xy
+        self._h[slots] = wrap_deg(h.astype(np.float32))
 
     def _resample(self, rec: StepRecord) -> None:
         """The 2-D resampling, the headings following their particles."""

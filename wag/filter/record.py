@@ -53,6 +53,10 @@ class StepRecord:
         heading_spread_deg: the circular spread ``sqrt(-2 ln R)`` of the headings about it,
             degrees (``R`` the length of the weighted mean unit vector); ``None`` without headings.
         truth_heading_deg: the true heading, degrees, if known (else ``None``).
+        lost: the lost score of :mod:`wag.filter.recovery` in ``[0, 1]`` (``None`` for a
+            filter without divergence detection).
+        injected: particles the step's sensor resetting put in after the resampling
+            (:mod:`wag.filter.recovery`; 0 without it).
 
     ``ParticleFilter.run(keep="summary")`` stores records whose ``particles_xy`` is ``(0, 2)`` and
     ``log_weights`` ``(0,)`` (empty arrays) and whose ``similarity`` and ``weights`` are
@@ -76,6 +80,8 @@ class StepRecord:
     estimate_heading_deg: float | None = None
     heading_spread_deg: float | None = None
     truth_heading_deg: float | None = None
+    lost: float | None = None
+    injected: int = 0
 
 
 _EMPTY_XY = np.empty((0, 2), dtype=np.float32)
@@ -100,6 +106,8 @@ def summary_record(rec: StepRecord) -> StepRecord:
         estimate_heading_deg=rec.estimate_heading_deg,
         heading_spread_deg=rec.heading_spread_deg,
         truth_heading_deg=rec.truth_heading_deg,
+        lost=rec.lost,
+        injected=rec.injected,
     )
 
 

@@ -45,6 +45,10 @@ STEP_COLUMNS = (
 )
 
 
+#: The columns a filter with recovery adds after :data:`STEP_COLUMNS` (:mod:`wag.filter.
+#: recovery`): the lost score and the particles injected after the step.
+RECOVERY_COLUMNS = ("lost", "injected")
+
 #: The columns that need the truth (NaN in a run without it, e.g. a recorded drive).
 TRUTH_COLUMNS = (
     "truth_x",
@@ -97,7 +101,13 @@ def step_table(
         raise RuntimeError(
             f"the filter's per-step table lacks columns {missing}; it has {list(frame.columns)}"
         )
-    return frame[list(STEP_COLUMNS)]
+    out = frame[list(STEP_COLUMNS)]
+    if any(getattr(r, "lost", None) is not None for r in records):  # a filter with recovery
+        out = out.assign(
+            lost=[np.nan if r.lost is None else float(r.lost) for r in records],
+            injected=np.array([int(r.injected) for r in records], dtype=np.int64),
+        )
+    return out
 
 
 def run_metrics(steps: pd.DataFrame, threshold_m: float) -> dict[str, Any]:
@@ -127,6 +137,38 @@ def run_metrics(steps: pd.DataFrame, threshold_m: float) -> dict[str, Any]:
         **precision_metrics(steps, conv),
         **heading_metrics(steps, conv),
     }
+
+
+#: how many consecutive steps within the threshold count as back (a kidnapped run's recovery)
+RECOVERED_STEPS = 3
+
+
+def kidnap_metrics(steps: pd.DataFrame, kidnap_step: int, threshold_m: float) -> dict[str, Any]:
+    """A kidnapped run's recovery (:mod:`wag.world.kidnap`): ``recovery_steps``, the steps from
+    the kidnapping (``kidnap_step``) to the first step from which the error stays within
+    ``threshold_m`` for :data:`RECOVERED_STEPS` steps (or to the run's end), ``None`` if it never
+    does; the error at the kidnapping and just before it; and, for a filter with recovery, the
+    largest lost score after it and the particles injected."""
+    err = steps["error_m"].to_numpy(dtype=np.float64)
+    k = int(kidnap_step)
+    within = err <= threshold_m
+    back = None
+    for t in range(k, len(err)):
+        if within[t : t + RECOVERED_STEPS].all():
+            back = t - k
+            break
+    out: dict[str, Any] = {
+        "kidnap_step": k,
+        "recovery_steps": back,
+        "recovered": back is not None,
+        "error_before_kidnap_m": float(err[k - 1]) if 0 < k <= len(err) else None,
+        "error_at_kidnap_m": float(err[k]) if k < len(err) else None,
+    }
+    if "lost" in steps:
+        lost = steps["lost"].to_numpy(dtype=np.float64)
+        out["max_lost_after_kidnap"] = float(np.nanmax(lost[k:])) if k < len(lost) else None
+        out["injected_total"] = int(steps["injected"].sum())
+    return out
 
 
 def heading_metrics(steps: pd.DataFrame, conv: int | None) -> dict[str, Any]:

@@ -26,6 +26,7 @@ from wag.filter.measurement import MeasurementModel
 from wag.filter.motion import MotionModel
 from wag.filter.particle_filter import ParticleFilter
 from wag.filter.record import StepCallback, StepRecord
+from wag.filter.recovery import Recovery
 from wag.geo import TileGrid
 from wag.retrieval import ranks_of_true
 
@@ -62,6 +63,7 @@ def make_filter(
             rng=rng,
             callbacks=list(callbacks),
             copy_records=True,
+            recovery=Recovery.from_config(conf["system"].get("recovery")),
         )
     motion = MotionModel(noise_frac=float(conf["odometry_noise_frac"]))
     if conf["system"].get("filter", "particle") == "grid":
@@ -73,6 +75,7 @@ def make_filter(
             cell_m=conf["filter"].get("cell_m"),
             callbacks=list(callbacks),
             copy_records=False,
+            floor=float(conf["system"].get("floor") or 0.0),
         )
     return ParticleFilter(
         grid,
@@ -88,6 +91,7 @@ def make_filter(
         copy_records=True,
         # an approximate max(s) scores only the particles' tiles (wag.tiles.maxsearch)
         likelihood="particles" if conf["system"].get("max_search") else "auto",
+        recovery=Recovery.from_config(conf["system"].get("recovery")),
     )
 
 
@@ -199,6 +203,7 @@ class Tracker:
         extra: dict[str, Any] | None = None,
         fine_query: np.ndarray | None = None,
         truth_heading_deg: float | None = None,
+        motion_sigma_m: float | None = None,
     ) -> StepOutcome:
         """One step.
 
@@ -213,12 +218,16 @@ class Tracker:
                 ``record.extra["fine"]`` (a :class:`~wag.filter.fine.FineMeasurement`).
             truth_heading_deg: the true heading (degrees) of a pose filter's step, whose
                 database rows are (tile, heading bin) cells, ``tile * K + k``.
+            motion_sigma_m: this step's per-axis position noise, metres, instead of the motion
+                model's (:meth:`wag.filter.base.BayesFilter.step`).
         """
         t0 = time.perf_counter()
         s = self.tiles.similarity(query)
         t1 = time.perf_counter()
         if getattr(self.filter, "n_bins", None) is not None:  # a pose filter: (n_tiles, K)
-            return self._pose_step(s, t1 - t0, odometry_xy, truth_xy, truth_heading_deg, extra)
+            return self._pose_step(
+                s, t1 - t0, odometry_xy, truth_xy, truth_heading_deg, extra, motion_sigma_m
+            )
         true_sim, true_rank = float("nan"), -1
         if truth_xy is not None:
             k = int(self.grid.index_of_xy(np.asarray(truth_xy, dtype=np.float64)[None])[0])
@@ -243,7 +252,9 @@ class Tracker:
             best = int(np.argmax(s))  # the index found it, or fell short (not a rounding)
             gap = 0.0 if tile == best else max(0.0, float(s[best]) - s_max)
         t2 = time.perf_counter()
-        rec = self.filter.step(odometry_xy, measured, truth_xy, extra, fine=fine)
+        rec = self.filter.step(
+            odometry_xy, measured, truth_xy, extra, fine=fine, motion_sigma_m=motion_sigma_m
+        )
         t3 = time.perf_counter()
         if self.fine is not None:
             w = rec.weights if rec.weights is not None else np.exp(rec.log_weights)
@@ -261,6 +272,7 @@ class Tracker:
         truth_xy: np.ndarray | None,
         truth_heading_deg: float | None,
         extra: dict[str, Any] | None,
+        motion_sigma_m: float | None = None,
     ) -> StepOutcome:
         """The pose filter's step on the ``(n_tiles * K,)`` similarity ``s`` (no fine stage, no
         approximate maximum)."""
@@ -269,7 +281,9 @@ class Tracker:
             heading = np.nan if truth_heading_deg is None else float(truth_heading_deg)
             truth = np.r_[np.asarray(truth_xy, dtype=np.float64).reshape(2), heading]
         t2 = time.perf_counter()
-        rec = self.filter.step(odometry, s.reshape(self.grid.n_tiles, -1), truth, extra)
+        rec = self.filter.step(
+            odometry, s.reshape(self.grid.n_tiles, -1), truth, extra, None, motion_sigma_m
+        )
         step_s = time.perf_counter() - t2
         true_sim, true_rank = self._true_cell(s, truth)
         return StepOutcome(rec, s, similarity_s, step_s, true_sim, true_rank)
