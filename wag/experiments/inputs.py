@@ -103,6 +103,12 @@ def prepare_inputs(
     with _timed(timings, "load"):
         world = world_for(conf["world"]["preset"], conf["world"]["seed"])
         route = world.route(conf["route"])
+        kidnap = None
+        if conf.get("kidnap"):  # the truth jumps at kidnap.step, the odometry is not told
+            from wag.world.kidnap import kidnapped
+
+            kidnap = kidnapped(world, route, **conf["kidnap"])
+            route = kidnap.route
         n = (
             len(route.xy)
             if conf["max_steps"] is None
@@ -134,6 +140,13 @@ def prepare_inputs(
         "prepare_s": timings,
     }
     provenance.update({} if camera is None else {"camera": camera_facts(camera)})
+    if kidnap is not None:
+        provenance["kidnap"] = {
+            "step": kidnap.step,
+            "jump_m": kidnap.jump_m,
+            "from_xy": kidnap.reported_xy[kidnap.step].tolist(),
+            "to_xy": np.asarray(route.xy[kidnap.step]).tolist(),
+        }
     return RunInputs(
         grid=grid,
         truth_xy=np.asarray(route.xy, dtype=np.float64)[:n],
@@ -148,6 +161,7 @@ def prepare_inputs(
         fine=None if fine is None else fine[0],
         fine_queries=None if fine is None else fine[1],
         max_index=max_index,
+        reported_xy=None if kidnap is None else kidnap.reported_xy[:n],
     )
 
 

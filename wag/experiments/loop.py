@@ -51,6 +51,9 @@ class RunInputs:
         truth_heading_deg: ``(T,)`` true heading of the camera (degrees clockwise from north)
             in a camera experiment, else ``None``: the pose filter's truth, and the heading of
             its body-frame odometry.
+        reported_xy: ``(T, 2)`` the positions the odometry integrates when they are not the
+            truth (a kidnapped drive, :mod:`wag.world.kidnap`: the jump taken out), else
+            ``None`` (the odometry follows ``truth_xy``).
     """
 
     grid: TileGrid
@@ -66,6 +69,7 @@ class RunInputs:
     fine_queries: np.ndarray | None = None
     max_index: Any = None
     truth_heading_deg: np.ndarray | None = None
+    reported_xy: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.truth_xy)
@@ -99,6 +103,7 @@ class RunInputs:
             None if self.fine_queries is None else self.fine_queries[:max_steps],
             self.max_index,
             None if self.truth_heading_deg is None else self.truth_heading_deg[:max_steps],
+            None if self.reported_xy is None else self.reported_xy[:max_steps],
         )
 
 

@@ -49,7 +49,7 @@ from wag.experiments.runfiles import (  # noqa: F401 - the run's files, re-expor
 )
 from wag.experiments.runlock import check_run_folder, run_lock, sweep_temporaries
 from wag.filter.record import StepCallback
-from wag.filter.steps import run_metrics
+from wag.filter.steps import kidnap_metrics, run_metrics
 from wag.io import partial_path
 from wag.system.seeding import config_hash, filter_rng, offset_start, rng_for, scenario_rng
 from wag.version import versions
@@ -105,6 +105,8 @@ def run_odometry(
     (:func:`wag.world.routes.body_odometry`, yaw noise ``camera.yaw_noise_deg``) for a pose
     filter."""
     truth = np.asarray(inputs.truth_xy, dtype=np.float64)
+    if inputs.reported_xy is not None:  # a kidnapping: the odometry is not told of the jump
+        truth = np.asarray(inputs.reported_xy, dtype=np.float64)
     noise = float(conf["odometry_noise_frac"])
     if conf["system"].get("filter") != "pose":
         return np.asarray(odometry(truth, noise, rng))
@@ -264,7 +266,12 @@ def _run_locked(
         "config": conf,
         "config_hash": key,
         "fingerprint": fingerprint,
-        "metrics": run_metrics(steps, threshold),
+        "metrics": {
+            **run_metrics(steps, threshold),
+            **(
+                kidnap_metrics(steps, conf["kidnap"]["step"], threshold) if "kidnap" in conf else {}
+            ),
+        },
         "init": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in init.items()},
         "route": {
             "n_points": len(truth),

@@ -42,9 +42,11 @@ from wag.system.schema import (  # noqa: F401 - the allowed kinds and groups, re
     HEADING_DEFAULTS,
     HEADING_PRIORS,
     INIT_KINDS,
+    KIDNAP_DEFAULTS,
     MAX_SEARCH_DEFAULTS,
     MEASUREMENT_KINDS,
     OPTIONAL_SYSTEM_KEYS,
+    RECOVERY_DEFAULTS,
     SCHEMA,
     STORAGE_DTYPES,
     check_nprobe,
@@ -118,6 +120,12 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
         }
         for k in (1, 2, 3)
         for fov in (90, 72)
+    },
+    # a kidnapping: at step 60 the true position jumps 2 to 5 km (a street drive from there on)
+    # and the odometry reports an ordinary step (wag.world.kidnap)
+    **{
+        f"chicago-c{k}-kidnap": {"route": f"C-{k}", "kidnap": dict(KIDNAP_DEFAULTS)}
+        for k in (1, 2, 3)
     },
 }
 
@@ -220,6 +228,14 @@ SYSTEMS["rewag-compass"] = {
 }
 SYSTEMS["fov-agnostic"] = {**SYSTEMS["wag"], "ground_view": "camera"}
 
+#: Lost and found (:mod:`wag.filter.recovery`): WAG with divergence detection (augmented MCL's
+#: short- and long-term evidence) and sensor resetting from the step's top tiles, and the grid
+#: filter with a mixing floor (a uniform share of ``floor`` after each prediction). A floor of
+#: 1e-4 spread over the map moves the weighted mean by at most 1e-4 of the map's half-width
+#: (under a metre in Chicago) and gives the true cell 1e-4 / n_cells of the mass to grow from.
+SYSTEMS["wag-recover"] = {**SYSTEMS["wag"], "recovery": dict(RECOVERY_DEFAULTS)}
+SYSTEMS["wag-grid-floor"] = {**SYSTEMS["wag-grid"], "floor": 1e-4}
+
 #: The sensitivity study's values (wag.studies.sensitivity): the Gaussian model's sigma
 #: (Eq. 4, the paper's 0.1 among them) and the exponential model's beta (Eq. 3).
 SENSITIVITY_GRIDS: dict[str, tuple[float, ...]] = {
@@ -292,9 +308,12 @@ def make_config(
         raise ConfigError(f"unknown experiment {experiment!r}; valid experiments: {valid}")
     preset = dict(EXPERIMENTS[experiment])
     camera = preset.pop("camera", None)  # only the camera experiments carry it (module doc)
+    kidnap = preset.pop("kidnap", None)  # and only the kidnap experiments this one
     conf = resolve(DEFAULTS, {experiment: preset}, experiment, None, kind="experiment")
     if camera is not None:
         conf["camera"] = merge(dict(CAMERA_DEFAULTS), camera, where=f"experiment {experiment}")
+    if kidnap is not None:
+        conf["kidnap"] = merge(dict(KIDNAP_DEFAULTS), kidnap, where=f"experiment {experiment}")
     if system not in SYSTEMS:
         raise ConfigError(f"unknown system {system!r}; valid systems: {sorted(SYSTEMS)}")
     preset = dict(SYSTEMS[system])
@@ -320,12 +339,15 @@ def reference() -> list[tuple[str, Any, str, str]]:
     """The configuration reference: ``(dotted key, default, allowed, help)`` of every setting
     the rules check (:data:`wag.system.schema.SCHEMA`), in their order, with the defaults of
     :data:`DEFAULTS` and of the groups only some systems carry (:data:`FINE_DEFAULTS`,
-    :data:`MAX_SEARCH_DEFAULTS`, :data:`HEADING_DEFAULTS`, the camera experiments'
-    :data:`CAMERA_DEFAULTS`; a denser database has none)."""
+    :data:`MAX_SEARCH_DEFAULTS`, :data:`HEADING_DEFAULTS`, :data:`RECOVERY_DEFAULTS`, the
+    camera experiments' :data:`CAMERA_DEFAULTS` and the kidnap experiments'
+    :data:`KIDNAP_DEFAULTS`; a denser database has none)."""
     defaults = copy.deepcopy(DEFAULTS)
     defaults["system"].update(
         fine=FINE_DEFAULTS, max_search=MAX_SEARCH_DEFAULTS, heading=HEADING_DEFAULTS
     )
     defaults["system"]["ground_view"] = "pano"
+    defaults["system"].update(recovery=RECOVERY_DEFAULTS, floor=0.0)
     defaults["camera"] = CAMERA_DEFAULTS
+    defaults["kidnap"] = KIDNAP_DEFAULTS
     return SCHEMA.reference(defaults)

@@ -25,6 +25,7 @@ from wag.config import (
     rule,
 )
 from wag.filter.cells import RESAMPLER_NAMES, cells_per_tile, filter_bytes
+from wag.filter.recovery import RECOVERY_DEFAULTS as _RECOVERY_DEFAULTS
 from wag.geo import grid_preset
 from wag.memory import too_big
 from wag.nn.shipped import SHIPPED, resolve_checkpoint_path
@@ -71,7 +72,22 @@ DATABASE_KEYS = ("stride_m", "footprint_m")
 #: clusters (``null``: its default), ``nprobe`` scored per step.
 MAX_SEARCH_DEFAULTS: dict[str, Any] = {"kind": "ivf", "nlist": None, "nprobe": 4}
 #: The system keys only some systems carry (so the others' configurations and hashes stay).
-OPTIONAL_SYSTEM_KEYS = ("fine", "database", "max_search", "heading", "ground_view")
+OPTIONAL_SYSTEM_KEYS = (
+    "fine",
+    "database",
+    "max_search",
+    "heading",
+    "ground_view",
+    "recovery",
+    "floor",
+)
+#: ``system.recovery`` (``wag-recover``): divergence detection and sensor resetting
+#: (:class:`wag.filter.recovery.Recovery`; its defaults).
+RECOVERY_DEFAULTS: dict[str, Any] = dict(_RECOVERY_DEFAULTS)
+#: ``kidnap`` (the ``chicago-c*-kidnap`` experiments): at ``step`` the true position jumps
+#: ``min_m`` to ``max_m`` metres (a street drive from there on) without the filter being told:
+#: the odometry reports an ordinary step (:mod:`wag.world.kidnap`).
+KIDNAP_DEFAULTS: dict[str, Any] = {"step": 60, "min_m": 2000.0, "max_m": 5000.0}
 #: The compass of ``rewag-compass``: the initial heading is drawn around a reading of this
 #: standard deviation (degrees).
 HEADING_DEFAULTS: dict[str, Any] = {"prior": "uniform", "sigma_deg": None}
@@ -107,6 +123,25 @@ def _particles_fit(n: int, conf: dict, world: Callable) -> str | None:
     why = too_big(filter_bytes(n))
     if why and conf["system"].get("filter", "particle") == "particle":
         return f"{why}; use fewer particles"
+    return None
+
+
+def _particle_or_pose(v: Any, conf: dict, world: Callable) -> str | None:
+    if conf["system"].get("filter", "particle") in ("particle", "pose"):
+        return None
+    return f"system.filter is {conf['system'].get('filter')!r}; the grid filter has system.floor"
+
+
+def _grid_filter(v: Any, conf: dict, world: Callable) -> str | None:
+    if conf["system"].get("filter") == "grid":
+        return None
+    return f"system.filter is {conf['system'].get('filter', 'particle')!r}, not 'grid'"
+
+
+def _kidnap_range(v: Any, conf: dict, world: Callable) -> str | None:
+    lo = conf["kidnap"].get("min_m")
+    if isinstance(lo, int | float) and isinstance(v, int | float) and v < lo:
+        return f"is below kidnap.min_m {lo}"
     return None
 
 
@@ -311,6 +346,40 @@ SCHEMA = Schema(
             when=("system.heading.prior", "compass"),
         ),
         choice("system.ground_view", GROUND_VIEWS, help="what a planar system sees"),
+        rule(
+            "system.recovery",
+            lambda v: isinstance(v, dict) and sorted(v) == sorted(RECOVERY_DEFAULTS),
+            f"needs exactly the settings {sorted(RECOVERY_DEFAULTS)}",
+            f"a group of exactly the settings {sorted(RECOVERY_DEFAULTS)}",
+        ),
+        check("system.recovery", _particle_or_pose, "with a particle or pose filter"),
+        number("system.recovery.alpha_fast", "(0, 1]", want="must be a rate in (0, 1], e.g. 0.5"),
+        number("system.recovery.alpha_slow", "(0, 1]", want="must be a rate in (0, 1], e.g. 0.05"),
+        number("system.recovery.threshold", "[0, 1)", want="must be a lost score in [0, 1)"),
+        number("system.recovery.max_fraction", "[0, 1]", want="must be a fraction in [0, 1]"),
+        rule(
+            "system.recovery.top_tiles",
+            lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 1,
+            "must be an integer >= 1",
+            help="the best tiles sensor resetting draws from",
+        ),
+        number("system.floor", "[0, 1)", want="must be a fraction in [0, 1), e.g. 1e-4"),
+        check("system.floor", _grid_filter, "with the grid filter"),
+        rule(
+            "kidnap",
+            lambda v: isinstance(v, dict) and sorted(v) == sorted(KIDNAP_DEFAULTS),
+            f"needs exactly the settings {sorted(KIDNAP_DEFAULTS)}",
+            f"a group of exactly the settings {sorted(KIDNAP_DEFAULTS)}",
+        ),
+        rule(
+            "kidnap.step",
+            lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 1,
+            "must be a step >= 1",
+            help="the step at which the true position jumps",
+        ),
+        number("kidnap.min_m", "> 0", want=_M, help="the shortest jump"),
+        number("kidnap.max_m", "> 0", want=_M, help="the longest jump"),
+        check("kidnap.max_m", _kidnap_range, "at least min_m"),
         choice("system.measurement.kind", MEASUREMENT_KINDS),
         number(
             "system.measurement.sigma",
@@ -327,7 +396,7 @@ SCHEMA = Schema(
             when=("system.measurement.kind", "exponential"),
         ),
     ),
-    optional=("camera", *(f"system.{k}" for k in OPTIONAL_SYSTEM_KEYS)),
+    optional=("camera", "kidnap", *(f"system.{k}" for k in OPTIONAL_SYSTEM_KEYS)),
 )
 
 
