@@ -57,6 +57,10 @@ class Estimate:
         heading_deg: a camera localiser's circular-mean heading of the camera, degrees
             clockwise from north in ``[0, 360)`` (``None`` for a panorama localiser).
         heading_spread_deg: its circular spread, degrees (module doc; ``None`` likewise).
+        lost: the filter's lost score in ``[0, 1]`` (:mod:`wag.filter.recovery`: 0 while the
+            measurements fit the belief, near 1 when they stopped fitting); ``None`` for a
+            system without divergence detection.
+        injected: particles the step's sensor resetting put in after it (0 without).
     """
 
     step: int
@@ -73,6 +77,8 @@ class Estimate:
     true_rank: int = -1
     heading_deg: float | None = None
     heading_spread_deg: float | None = None
+    lost: float | None = None
+    injected: int = 0
     _cloud: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     _valid: Callable[[], bool] | None = field(default=None, repr=False)
 
@@ -130,6 +136,8 @@ def make_estimate(
         record=record,
         heading_deg=_float_or_none(record.estimate_heading_deg),
         heading_spread_deg=_float_or_none(record.heading_spread_deg),
+        lost=_float_or_none(record.lost),
+        injected=int(record.injected),
         _cloud=(p, w),
         _valid=valid,
     )

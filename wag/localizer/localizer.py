@@ -318,6 +318,7 @@ class Localizer:
         truth_xy: Any = None,
         truth_heading_deg: float | None = None,
         extra: dict[str, Any] | None = None,
+        odometry_sigma_m: float | None = None,
     ) -> Estimate:
         """One step (module doc).
 
@@ -338,6 +339,9 @@ class Localizer:
             truth_heading_deg: a camera localiser's true heading, degrees, for the metrics.
             extra: carried into the record's ``extra`` (the prepared panorama is added as
                 ``"panorama"``, which the Rerun logger shows).
+            odometry_sigma_m: this step's per-axis position noise of the odometry, metres (a
+                recording's own covariance, or one widened over a gap), in place of the
+                configured ``odometry_noise_frac * |odometry|``; ``None``: the configured one.
         """
         if self._closed:
             raise RuntimeError("this Localizer is closed; make a new one")
@@ -352,7 +356,15 @@ class Localizer:
         th = None if truth_heading_deg is None or not self.pose else float(truth_heading_deg)
         if self.t == 0:
             self.tracker.start(self.meta)
-        out = self.tracker.step(q, odo, truth, extra, None, th)
+        sigma = None
+        if odometry_sigma_m is not None and odo is not None:
+            sigma = float(odometry_sigma_m)
+            if not (sigma >= 0 and np.isfinite(sigma)):
+                raise ValueError(
+                    f"odometry_sigma_m={odometry_sigma_m!r}: give a finite number of metres "
+                    ">= 0, or None for the configured odometry noise"
+                )
+        out = self.tracker.step(q, odo, truth, extra, None, th, sigma)
         self.t += 1
         return self._estimate(out, timing_s)
 
