@@ -8,6 +8,7 @@ Usage::
     .venv/bin/python benchmarks/bench_soak.py            # the full soak (see docs/benchmarks.md)
     .venv/bin/python benchmarks/bench_soak.py --quick    # 300 steps in Singapore, ~30 s
     .venv/bin/python benchmarks/bench_soak.py --realtime-min 0   # the fast run only
+    .venv/bin/python benchmarks/bench_soak.py --publish-only     # soak.json into the docs again
 
 The drive: :func:`wag.world.routes.drive` on a generated world (Chicago; ``--quick``: Singapore)
 from a seeded start, a position every ``--spacing-m`` metres (10 m: one image a second at
@@ -412,7 +413,8 @@ def analyse(table: Any, summary: dict[str, Any], watched: Sampled, window: int) 
         "lost": lost_summary(table),
         "frames_dropped": summary.get("frames_dropped"),
         "errors": {
-            k: metrics.get(k) for k in ("average_error_m", "final_error_m", "convergence_step")
+            k: metrics.get(k)
+            for k in ("average_error_m", "final_error_m", "final_spread_m", "convergence_step")
         },
         "wall_s": watched.wall_s,
         "cpu_s": watched.cpu_s,
@@ -492,27 +494,65 @@ def markdown(rep: dict[str, Any]) -> str:
         "",
         window_table(rep["runs"], rep["window"]).markdown(),
         "",
+        *(f"- {n}" for n in notes_of(rep)),
+        "",
     ]
     return "\n".join(lines)
 
 
-def publish(rep: dict[str, Any], quick: bool) -> None:
-    """The ``soak`` section of docs/benchmarks.md (:mod:`report`)."""
-    commands = ", ".join(f"`{r['command']}`" for r in rep["runs"].values())
-    notes = [
-        f"Runs: {commands}.",
-        "The full soak: `.venv/bin/python benchmarks/bench_soak.py` (10,000 steps in Chicago as "
-        f"fast as it goes, then {REALTIME_MIN:g} minutes of `--realtime`).",
-    ]
-    report.publish_tables(
-        "soak",
-        [summary_table(rep["runs"]), window_table(rep["runs"], rep["window"])],
-        title="Hours of driving: the soak",
+def notes_of(rep: dict[str, Any]) -> list[str]:
+    """The section's notes: each run's command and errors, and for a part of the full soak its
+    stepping rate carried over to :data:`FULL_STEPS` steps."""
+    notes = []
+    for name, r in rep["runs"].items():
+        e = r["errors"]
+        errs = ""
+        if e.get("average_error_m") is not None and "final_spread_m" in e:
+            conv = e["convergence_step"]
+            errs = (
+                f": average error {e['average_error_m']:.0f} m, final {e['final_error_m']:.0f} m "
+                f"(spread {e['final_spread_m']:.0f} m), "
+                + ("never converged" if conv is None else f"converged at step {conv}")
+            )
+        notes.append(f"{name}: `{r['command']}`{errs}.")
+    n, fast = rep["drive"]["n_images"], rep["runs"]["fast"]
+    if not rep["quick"] and n < FULL_STEPS and fast.get("steps_per_s"):
+        notes.append(
+            f"At this rate ({fast['steps_per_s']:.0f} steps/s) the full soak's {FULL_STEPS:,} "
+            f"steps take about {FULL_STEPS / fast['steps_per_s'] / 60:.1f} min of stepping, "
+            f"then {REALTIME_MIN:g} minutes of `--realtime`: `.venv/bin/python "
+            "benchmarks/bench_soak.py` (`make soak`)."
+        )
+    return notes
+
+
+def title_of(rep: dict[str, Any]) -> str:
+    """The section's title: a run other than the full soak or the quick one says what it was."""
+    n, full = rep["drive"]["n_images"], "realtime" in rep["runs"]
+    part = ""
+    if not rep["quick"] and (n != FULL_STEPS or not full):
+        part = f" ({n:,} steps" + (", no realtime run" if not full else "") + ")"
+    return "Hours of driving: the soak" + part
+
+
+def publish(rep: dict[str, Any]) -> None:
+    """The ``soak`` section of docs/benchmarks.md (:mod:`report`), of the report ``rep`` (this
+    run's, or one read back with ``--publish-only``: its own machine, date and command)."""
+    section = report.Section(
+        key="soak",
+        command=rep["command"],
+        tables=[summary_table(rep["runs"]), window_table(rep["runs"], rep["window"])],
+        title=title_of(rep),
         state=rep["state"],
         repeats="One run each.",
-        notes=notes,
-        quick=quick,
+        notes=notes_of(rep),
+        quick=rep["quick"],
+        machine=rep["machine"],
+        date=rep["date"],
+        other_cores=rep["other_jobs_cores"],
+        seconds=rep["seconds"],
     )
+    report.publish(section)
 
 
 def state_line(rep: dict[str, Any]) -> str:
@@ -566,6 +606,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--cache", type=Path, default=Path("runs/bench/soak/cache"))
     ap.add_argument("--out", type=Path, default=None, help="default runs/bench/soak[/quick]")
     ap.add_argument("--no-publish", action="store_true", help="leave docs/benchmarks.md alone")
+    ap.add_argument(
+        "--publish-only",
+        action="store_true",
+        help="run nothing: publish the soak.json under --out into docs/benchmarks.md",
+    )
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     return ap
 
@@ -615,6 +660,10 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     quick = args.quick
+    if args.publish_only:
+        path = (args.out or Path("runs/bench/soak") / ("quick" if quick else "")) / "soak.json"
+        publish(json.loads(path.read_text()))
+        return 0
     n = args.steps or (QUICK_STEPS if quick else FULL_STEPS)
     world = args.world or ("singapore" if quick else "chicago")
     minutes = (
@@ -654,7 +703,6 @@ def main(argv: list[str] | None = None) -> int:
         "machine": report.machine(),
         "cpu": report.cpu_model(),
         "cores": os.cpu_count(),
-        "other_jobs_cores": report.other_jobs_cores(),
         "window": window,
         "sample_s": sample_s,
         "drive": {
@@ -673,13 +721,16 @@ def main(argv: list[str] | None = None) -> int:
         "runs": runs,
     }
     rep["state"] = state_line(rep)
+    rep["command"] = report.command_line([a for a in sys.argv if a != "--no-publish"])
+    rep["other_jobs_cores"] = report.other_jobs_cores()
+    rep["seconds"] = report.elapsed_s()
     write_json(out / "soak.json", rep)
     write_text(out / "soak.md", markdown(rep))
     if not args.quiet:
         print("\n" + markdown(rep))
     print(f"wrote {out / 'soak.json'} and {out / 'soak.md'}")
     if not args.no_publish:
-        publish(rep, quick)
+        publish(rep)
     return 0
 
 
