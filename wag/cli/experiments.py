@@ -19,6 +19,7 @@ EXPERIMENT_GROUPS = {
     "global": ["chicago-c1-global", "chicago-c2-global", "chicago-c3-global"],
     # a limited field of view, unknown heading (issue 28)
     "fov": [f"chicago-c{k}-fov{f}" for f in (90, 72) for k in (1, 2, 3)],
+    "kidnap": [f"chicago-c{k}-kidnap" for k in (1, 2, 3)],
 }
 #: What ``wag demo`` runs: Singapore and Chicago C-1, WAG and the baseline, one seed.
 DEMO_EXPERIMENTS = ("singapore", "chicago-c1")

@@ -16,7 +16,16 @@ from wag.errors import UserError, check_data_root, check_writable_dir
 
 #: The figure groups of wag.cli.figures_groups.GROUPS, in notebook order (named here so that
 #: ``wag figures --help`` imports no matplotlib; a test keeps the two equal).
-GROUP_NAMES = ("loss", "measurement", "chicago", "singapore", "compute", "global", "fov")
+GROUP_NAMES = (
+    "loss",
+    "measurement",
+    "chicago",
+    "singapore",
+    "compute",
+    "global",
+    "fov",
+    "kidnap",
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,7 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "makes tiny ones (minutes). Groups follow the notebooks: loss (01), "
         "measurement (02), chicago (03), singapore (04), compute (05); global: the Chicago "
         "paths from no initial guess (beyond the paper); fov: the paths seen by a limited "
-        "field-of-view camera with an unknown heading (beyond the paper, ReWAG's setting).",
+        "field-of-view camera with an unknown heading (beyond the paper, ReWAG's setting); "
+        "kidnap: a kidnapped agent and its recovery (beyond the paper).",
     )
     p.add_argument(
         "-o", "--out", type=Path, default=Path("reports"), help="output folder (default: reports)"

@@ -329,6 +329,45 @@ def _fov_diagnosis(out_dir: Path) -> list[Path]:
     return write_table(fov_diagnosis_frame(res.data), out_dir, "fov_diagnosis", note=note)
 
 
+def build_kidnap(out_dir: Path, quick: bool, runs_dir: Path, train: bool = True) -> list[Path]:
+    """Fig. kidnap and Tables kidnap and kidnap_cost: a kidnapped agent (the truth jumps 2 to 5
+    km at step 60, the odometry not told), WAG with and without recovery and the grid filter
+    with a mixing floor; and what recovery changes on the ordinary paths."""
+    from wag.figures.runs import fig_kidnap
+    from wag.figures.tables import kidnap_cost_frame, kidnap_frame
+    from wag.studies import kidnap
+    from wag.studies.runs import step_curves
+    from wag.system.presets import KIDNAP_DEFAULTS
+
+    res = kidnap.run({"quick": quick, "runs_dir": runs_dir, "progress": not quick})
+    cost = kidnap.ordinary({"quick": quick, "runs_dir": runs_dir, "progress": not quick})
+    step = (kidnap.QUICK_KIDNAP["kidnap"] if quick else KIDNAP_DEFAULTS)["step"]
+    experiments = list(dict.fromkeys(res.data["experiment"]))
+    errors = {e: step_curves(res.data, e, "error_m") for e in experiments}
+    paths = [_save(fig_kidnap(errors, step), out_dir, "fig_kidnap")]
+    target = kidnap.RECOVERY_TARGET_STEPS
+    paths += write_table(
+        kidnap_frame(res.data, target),
+        out_dir,
+        "kidnap",
+        note=f"A kidnapping ({res.note}): the Chicago paths from the paper's 2.97 km prior; at "
+        f"step {step} the true position jumps 2 to 5 km to another street and the odometry "
+        "reports an ordinary step. Back: the error stays within one tile (60 m) for 3 steps "
+        "in a row; recovery steps count from the jump, over the runs that came back; errors "
+        "and injected particles: medians over the runs.",
+    )
+    paths += write_table(
+        kidnap_cost_frame(cost.data),
+        out_dir,
+        "kidnap_cost",
+        note=f"What recovery costs when nothing happens ({cost.note}): the ordinary Chicago "
+        "paths, WAG without and with divergence detection and sensor resetting, the same "
+        "worlds and filter seeds; medians over the runs (the convergence step's over the "
+        "converged runs, '-' when half or more never converge).",
+    )
+    return paths
+
+
 #: Builders in notebook order (then the studies beyond the paper).
 GROUPS: dict[str, Builder] = {
     "loss": build_loss,
@@ -338,6 +377,7 @@ GROUPS: dict[str, Builder] = {
     "compute": build_compute,
     "global": build_global,
     "fov": build_fov,
+    "kidnap": build_kidnap,
 }
 
 

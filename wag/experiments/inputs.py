@@ -141,12 +141,7 @@ def prepare_inputs(
     }
     provenance.update({} if camera is None else {"camera": camera_facts(camera)})
     if kidnap is not None:
-        provenance["kidnap"] = {
-            "step": kidnap.step,
-            "jump_m": kidnap.jump_m,
-            "from_xy": kidnap.reported_xy[kidnap.step].tolist(),
-            "to_xy": np.asarray(route.xy[kidnap.step]).tolist(),
-        }
+        provenance["kidnap"] = kidnap.facts()
     return RunInputs(
         grid=grid,
         truth_xy=np.asarray(route.xy, dtype=np.float64)[:n],

@@ -25,6 +25,15 @@ HEADING_METRICS = (
     "final_heading_spread_deg",
     "post_convergence_heading_error_deg",
 )
+#: A kidnapped run's recovery metrics (:func:`wag.filter.steps.kidnap_metrics`; ``None`` in
+#: the rows of other runs).
+KIDNAP_METRICS = (
+    "recovery_steps",
+    "recovered",
+    "error_at_kidnap_m",
+    "max_lost_after_kidnap",
+    "injected_total",
+)
 
 
 class SummaryWarning(UserWarning):
@@ -109,7 +118,10 @@ def load_summaries(
                 "system": s["system"],
                 "seed": s["seed"],
                 "world_seed": int(((s.get("config") or {}).get("world") or {}).get("seed") or 0),
-                **{k: s["metrics"].get(k) for k in (*METRICS, "converged", *HEADING_METRICS)},
+                **{
+                    k: s["metrics"].get(k)
+                    for k in (*METRICS, "converged", *HEADING_METRICS, *KIDNAP_METRICS)
+                },
                 "threshold_m": s["metrics"].get("convergence_threshold_m"),
                 "route_median_rank": s["metrics"].get("route_median_rank"),
                 "loop_s": (s.get("timings_s") or {}).get("loop"),
@@ -127,6 +139,7 @@ def load_summaries(
             *METRICS,
             "converged",
             *HEADING_METRICS,
+            *KIDNAP_METRICS,
             "threshold_m",
             "route_median_rank",
             "loop_s",

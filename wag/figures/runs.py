@@ -447,6 +447,56 @@ def fig_err_paths(
     return fig
 
 
+def fig_kidnap(
+    errors: Mapping[str, Mapping[str, np.ndarray]],
+    kidnap_step: int,
+    tile_m: float = 60.0,
+    before: int = 20,
+    after: int = 45,
+) -> Figure:
+    """Estimation error around the kidnapping, one panel per path (the kidnap experiments,
+    :mod:`wag.studies.kidnap`): the steps from ``before`` ahead of ``kidnap_step`` to ``after``
+    past it, a vertical line at the jump and a horizontal one at one tile (``tile_m``, what
+    "back" means).
+
+    Args:
+        errors: ``{experiment: {system: (S, T) metres}}``.
+    """
+    if not errors:
+        raise ValueError("errors is empty: pass {experiment: {system: (S, T) errors}}")
+    k = int(kidnap_step)
+    lo = max(0, k - int(before))
+    cut = {
+        exp: {s: np.atleast_2d(v)[:, lo : k + int(after) + 1] for s, v in by.items()}
+        for exp, by in errors.items()
+    }
+    fig, axes = new_grid(1, len(cut), (5.0 * len(cut), 4.0), sharey=True)
+    for ax, (exp, by_system) in zip(axes, cut.items(), strict=True):
+        _curves(ax, by_system)
+        ax.axvline(k - lo, color="0.2", linestyle=":", linewidth=1.2)
+        ax.axhline(tile_m, color="0.5", linestyle="--", linewidth=0.9)
+        ax.set_title(exp)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{int(v) - (k - lo):+d}"))
+        ax.set_xlabel(f"steps from the kidnapping (step {k})")
+    _log_metres(axes[0])
+    axes[0].set_ylabel("estimation error (m)")
+    seen: dict[str, object] = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(lab.split(" (median")[0], h)
+    fig.legend(
+        list(seen.values()), list(seen.keys()), loc="outside lower center", ncol=2, fontsize=8
+    )
+    n = max(np.atleast_2d(v).shape[0] for by in errors.values() for v in by.values())
+    fig.suptitle(
+        f"A kidnapping at step {k}: the error before and after (median of {n} runs, band: "
+        f"min-max; dashed: one tile, {tile_m:g} m)",
+        fontsize=11,
+    )
+    return fig
+
+
 def fig_mse_conv(
     rms: Mapping[str, np.ndarray],
     threshold_m: float = 60.0,

@@ -24,6 +24,8 @@ SYSTEM_COLORS: dict[str, str] = {
     "odometry": "#7f7f7f",  # grey: the floor
     "truth": "#111111",
     "cvm-net": "#1f77b4",
+    "wag-recover": "#2ca02c",  # green: WAG that finds its way back
+    "wag-grid-floor": "#9467bd",  # purple
 }
 
 #: Human names of the systems in legends.
@@ -33,6 +35,8 @@ SYSTEM_LABELS: dict[str, str] = {
     "no-trinomial": "WAG without trinomial training",
     "odometry": "dead reckoning (odometry alone)",
     "cvm-net": "CVM-Net",
+    "wag-recover": "WAG with recovery (lost score + sensor resetting)",
+    "wag-grid-floor": "WAG, grid filter with a mixing floor",
 }
 
 #: Human names of the loss ablation's networks (wag.studies.losses.NETWORKS) in tables and titles.

@@ -172,6 +172,89 @@ def fov_frame(agg: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
     return frame.sort_values(["_p", "_k"], kind="stable").drop(columns=["_p", "_k"])
 
 
+#: The kidnap table's systems, in order, and their names in it.
+KIDNAP_SYSTEM_NAMES = {
+    "wag-recover": "WAG with recovery",
+    "wag": "WAG (no recovery)",
+    "wag-grid-floor": "grid filter, mixing floor",
+}
+
+
+def kidnap_frame(runs: pd.DataFrame, target_steps: int) -> pd.DataFrame:
+    """Table kidnap: per kidnap path and system (:data:`KIDNAP_SYSTEM_NAMES`), the runs back
+    within one tile in at most ``target_steps`` after the kidnapping (``k/n``), the recovery
+    steps of those that came back at all (``median [min-max]``), the error just after the jump
+    and at the end (medians over the runs) and the particles injected (median)."""
+    rows = []
+    for (exp, system), g in runs.groupby(["experiment", "system"], sort=False):
+        if system not in KIDNAP_SYSTEM_NAMES:
+            continue
+        rec = pd.to_numeric(g["recovery_steps"], errors="coerce")
+        back = rec.dropna()
+        rows.append(
+            {
+                "path": exp,
+                "system": KIDNAP_SYSTEM_NAMES[system],
+                f"back within {target_steps} steps": f"{int((back <= target_steps).sum())}/"
+                f"{len(g)}",
+                "recovery steps": _range_cell(back),
+                "error after the jump (m)": _median_cell(g, "error_at_kidnap_m", 0),
+                "final error (m)": _median_cell(g, "final_error_m"),
+                "particles injected": _median_cell(g, "injected_total", 0),
+            }
+        )
+    frame = pd.DataFrame(rows)
+    if frame.empty:
+        return frame
+    order = {name: k for k, name in enumerate(KIDNAP_SYSTEM_NAMES.values())}
+    frame = frame.assign(_k=frame["system"].map(order))
+    return frame.sort_values(["path", "_k"], kind="stable").drop(columns="_k")
+
+
+def kidnap_cost_frame(runs: pd.DataFrame) -> pd.DataFrame:
+    """Table kidnap_cost: per ordinary Chicago path, WAG without and with recovery over the same
+    runs: the median final error and convergence step of each and the changes (the final
+    error's in per cent, the convergence step's in steps)."""
+    rows = []
+    for exp, g in runs.groupby("experiment", sort=True):
+        plain, rec = g[g["system"] == "wag"], g[g["system"] == "wag-recover"]
+        if plain.empty or rec.empty:
+            continue
+        f0, f1 = (float(np.median(x["final_error_m"])) for x in (plain, rec))
+        c0, c1 = (_median_or_none(x["convergence_step"]) for x in (plain, rec))
+        rows.append(
+            {
+                "path": exp,
+                "runs": f"{len(plain)}, {len(rec)}",
+                "final error (m), without": f"{f0:.1f}",
+                "final error (m), with": f"{f1:.1f}",
+                "change": f"{100 * (f1 - f0) / f0:+.1f} %",
+                "convergence step, without": "-" if c0 is None else f"{c0:g}",
+                "convergence step, with": "-" if c1 is None else f"{c1:g}",
+                "change (steps)": "-" if c0 is None or c1 is None else f"{c1 - c0:+g}",
+                "converged, without": f"{int(plain['converged'].sum())}/{len(plain)}",
+                "converged, with": f"{int(rec['converged'].sum())}/{len(rec)}",
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _median_or_none(values: pd.Series) -> float | None:
+    """The median of the runs' values when at least half of them have one (as Table
+    summary_results' convergence step: ``None`` when half the runs or more never converged)."""
+    v = pd.to_numeric(values, errors="coerce")
+    if v.notna().sum() * 2 <= len(v):
+        return None
+    return float(np.median(v.dropna()))
+
+
+def _range_cell(v: pd.Series) -> str:
+    """``median [min-max]`` of whole numbers, ``"-"`` when empty."""
+    if v.empty:
+        return "-"
+    return f"{np.median(v):g} [{v.min():g}-{v.max():g}]"
+
+
 def fov_diagnosis_frame(rows: list[dict]) -> pd.DataFrame:
     """Table fov_diagnosis (:func:`wag.studies.fov.diagnose`): ranks as whole cells, shares of
     the route's steps as percentages (one decimal)."""
@@ -187,13 +270,13 @@ def fov_diagnosis_frame(rows: list[dict]) -> pd.DataFrame:
     return frame
 
 
-def _median_cell(runs: pd.DataFrame, column: str) -> str:
-    """The median of ``column`` over the runs that have it, one decimal; ``"n/a"`` when none
-    does (a planar system has no heading)."""
+def _median_cell(runs: pd.DataFrame, column: str, decimals: int = 1) -> str:
+    """The median of ``column`` over the runs that have it (``decimals`` places); ``"n/a"`` when
+    none does (a planar system has no heading)."""
     if column not in runs:
         return "n/a"
     v = pd.to_numeric(runs[column], errors="coerce").dropna()
-    return "n/a" if v.empty else f"{float(np.median(v)):.1f}"
+    return "n/a" if v.empty else f"{float(np.median(v)):,.{decimals}f}"
 
 
 #: Table sing_acc's diagnostic column: the true tile's median rank along the route

@@ -87,6 +87,7 @@ def ensure_runs(
     progress: bool = True,
     worlds: Iterable[int] = (0,),
     rerun: bool = True,
+    quick_overrides: dict[str, Any] | None = None,
 ) -> pd.DataFrame:
     """Make the missing runs (:func:`wag.experiments.runner.run_many`, which reuses finished
     ones) and return one summary row per run (``wag.experiments.table.load_summaries``).
@@ -100,14 +101,15 @@ def ensure_runs(
 
     ``worlds``: the world seeds to run in (full mode; quick mode runs world 0 only); only the
     first world's first seed of each configuration gets a Rerun recording (none when ``rerun``
-    is false).
+    is false). ``quick_overrides``: quick mode's settings in place of :data:`QUICK_OVERRIDES`
+    (a study whose event comes later than its twentieth step).
     """
     from wag.experiments.runner import run_many
     from wag.experiments.table import load_summaries
     from wag.studies.synthetic import synthetic_fingerprint, synthetic_prepare
 
     experiments, systems = list(experiments), list(systems)
-    overrides = QUICK_OVERRIDES if quick else None
+    overrides = (quick_overrides or QUICK_OVERRIDES) if quick else None
     if quick and prepare is None:
         prepare = synthetic_prepare
     # the synthetic inputs' own fingerprint, else the stage's: checkpoint sha256, world version

@@ -100,7 +100,8 @@ def synthetic_prepare(conf: dict[str, Any]) -> Any:
     (:func:`synthetic_tiles`; per heading bin for a pose system, :func:`synthetic_pose_tiles`)
     and queries (:func:`synthetic_queries`), the system's measurement model
     (:func:`synthetic_model`; the exponential model's beta fitted on the resulting true-tile
-    distances), and in a camera experiment the camera's true headings."""
+    distances), in a camera experiment the camera's true headings, and in a kidnap experiment
+    the kidnapped drive and the positions its odometry integrates."""
     from wag.experiments.inputs import camera_heading
     from wag.experiments.loop import RunInputs
     from wag.system.seeding import rng_for
@@ -109,7 +110,13 @@ def synthetic_prepare(conf: dict[str, Any]) -> Any:
 
     world = world_for(conf["world"]["preset"], conf["world"]["seed"])
     grid = world.grid
-    route = world.route(conf["route"])
+    route, reported, facts = world.route(conf["route"]), None, {}
+    if conf.get("kidnap"):  # the kidnapped drive (wag.world.kidnap), as prepare_inputs makes it
+        from wag.world.kidnap import kidnapped
+
+        kidnap = kidnapped(world, route, **conf["kidnap"])
+        route, reported = kidnap.route, kidnap.reported_xy
+        facts = {"kidnap": kidnap.facts()}
     truth = np.asarray(route.xy, dtype=np.float64)
     heading = camera_heading(conf, route)
     rng = rng_for("synthetic-similarity", conf["world"]["preset"], conf["route"])
@@ -133,7 +140,9 @@ def synthetic_prepare(conf: dict[str, Any]) -> Any:
                 "dim": SYNTH_DIM,
                 "noise": SYNTH_NOISE,
                 "cell_tiles": SYNTH_CELL_TILES,
-            }
+            },
+            **facts,
         },
         truth_heading_deg=heading,
+        reported_xy=reported,
     )

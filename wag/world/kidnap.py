@@ -49,6 +49,15 @@ class Kidnap:
     step: int
     jump_m: float
 
+    def facts(self) -> dict:
+        """What a run's provenance records: the step, the jump, from where to where (metres)."""
+        return {
+            "step": self.step,
+            "jump_m": self.jump_m,
+            "from_xy": self.reported_xy[self.step].tolist(),
+            "to_xy": np.asarray(self.route.xy[self.step]).tolist(),
+        }
+
 
 def kidnapped(world, route: Route, step: int, min_m: float, max_m: float) -> Kidnap:
     """Kidnap ``route`` at ``step`` (module doc); a ``ValueError`` when the route is too short
