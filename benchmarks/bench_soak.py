@@ -22,10 +22,12 @@ renamed into it, so a folder that is there is whole and is reused. The tile data
 user of ``wag localize`` makes: ``wag embed WORLD trinomial --out TILES.npz`` (the shipped
 network), cached there too.
 
-The runs: ``python -m wag localize DRIVE --tiles TILES --no-rerun --batch 1`` in a child
-process (``--batch 1``: each image embedded at its step, as a robot does, so a step's latency is
-its own), once as fast as it goes and once with ``--realtime SPEED`` on the drive truncated
-(``--steps``) to ``--realtime-min`` minutes of driving. While each runs, a thread samples the
+The runs: ``python -m wag localize DRIVE --tiles TILES --no-rerun --batch 1 --system
+wag-recover`` in a child process (``--batch 1``: each image embedded at its step, as a robot
+does, so a step's latency is its own; ``wag-recover``: ``wag`` with the lost score and its
+recovery, :mod:`wag.filter.recovery`, without which there are no episodes to count), once as
+fast as it goes and once with ``--realtime SPEED`` on the drive truncated (``--steps``) to
+``--realtime-min`` minutes of driving. While each runs, a thread samples the
 child's resident set size (psutil) every ``--sample-s`` seconds, beside the step the child's
 progress bar last showed.
 
@@ -98,6 +100,8 @@ STAGE_COLUMNS = (
 )
 #: The experiment (settings, odometry noise, initial distribution) of each world's drive.
 EXPERIMENT = {"chicago": "chicago-c1", "singapore": "singapore"}
+#: The system run by default (the lost score and its recovery), where the presets have it.
+RECOVERING = "wag-recover"
 #: Particles in ``--quick`` (the preset's 100,000 otherwise).
 QUICK_PARTICLES = 20_000
 #: ``wag localize``'s progress bar: ``localize NAME:  45%|####5     | 4500/10000 [...``.
@@ -598,6 +602,12 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"minutes of the --realtime run (default {REALTIME_MIN:g}; --quick: 0); 0: none",
     )
     ap.add_argument("--checkpoint", default="trinomial", help="the tile database's network")
+    ap.add_argument(
+        "--system",
+        default=None,
+        help=f"wag localize --system (default {RECOVERING} where the presets have it: the lost "
+        "score and recovery; else wag localize's own)",
+    )
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="K=V")
     ap.add_argument("--batch", type=int, default=1, help="wag localize --batch (default 1)")
     ap.add_argument("--rerun", action="store_true", help="also write the Rerun recordings")
@@ -618,6 +628,7 @@ def build_parser() -> argparse.ArgumentParser:
 def settings_of(args: argparse.Namespace) -> str:
     """The ``wag localize`` options the runs share, as written on its command line."""
     opts = [f"--batch {args.batch}", *([] if args.rerun else ["--no-rerun"])]
+    opts += [] if args.system is None else [f"--system {args.system}"]
     return " ".join(opts + [f"--set {o}" for o in args.overrides])
 
 
@@ -626,6 +637,8 @@ def localize_command(drive: Path, tiles: Path, out: Path, args: argparse.Namespa
     cmd += ["--out", str(out), "--batch", str(args.batch)]
     if not args.rerun:
         cmd.append("--no-rerun")
+    if args.system is not None:
+        cmd += ["--system", args.system]
     for o in args.overrides:
         cmd += ["--set", o]
     return cmd
@@ -656,10 +669,13 @@ def run_one(
 def main(argv: list[str] | None = None) -> int:
     from wag.io import write_json, write_text
     from wag.nn.checkpoint import checkpoint_for
+    from wag.system.presets import SYSTEMS
     from wag.tiles.database import load_tile_database
 
     args = build_parser().parse_args(argv)
     quick = args.quick
+    if args.system is None and RECOVERING in SYSTEMS:
+        args.system = RECOVERING
     if args.publish_only:
         path = (args.out or Path("runs/bench/soak") / ("quick" if quick else "")) / "soak.json"
         publish(json.loads(path.read_text()))
