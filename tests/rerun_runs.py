@@ -57,6 +57,7 @@ def real_run(
     seed: int = 0,
     n_steps: int = N_STEPS,
     map_img: np.ndarray | None = None,
+    recovery=None,
     **logger_kwargs,
 ):
     """A short real ParticleFilter run on a synthetic similarity field, logged to ``path``.
@@ -85,6 +86,7 @@ def real_run(
         n_particles=N_PARTICLES,
         rng=rng,
         callbacks=[logger],
+        recovery=recovery,
     )
     pf.init_gaussian(truth[0] + np.array([200.0, -150.0]), 400.0)
     meta = {

@@ -444,3 +444,20 @@ def test_snapshot_says_what_is_missing_without_vulkan(run_file, tmp_path, monkey
     err = capsys.readouterr().err
     assert "Vulkan" in err and "mesa-vulkan-drivers libvulkan1" in err
     assert not (tmp_path / "s.png").exists()
+
+
+def test_a_filter_with_recovery_logs_its_lost_score(tmp_path, run_file):
+    """``metrics/lost`` and ``metrics/injected`` at every step, equal to the records', with
+    their series style; a run without recovery has neither (its recording is unchanged)."""
+    from wag.filter.recovery import Recovery
+
+    path = tmp_path / "rec" / "wag-recover-seed0.rrd"
+    records, _ = real_run(path, recovery=Recovery())
+    lost = rows(path, "metrics/lost", "Scalars:scalars")
+    injected = rows(path, "metrics/injected", "Scalars:scalars")
+    assert sorted(lost) == list(range(len(records)))
+    for r in records:
+        assert lost[r.step][0] == pytest.approx(r.lost)
+        assert injected[r.step][0] == r.injected
+    assert static_value(path, "metrics/lost", "SeriesLines:names")
+    assert "metrics/lost" not in chunks_by_entity(run_file[0])

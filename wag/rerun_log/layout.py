@@ -182,10 +182,13 @@ def step_scalars(record: StepRecord) -> dict[str, float]:
     for records that lack them. Truth metrics are left out without a truth, ``max_similarity``
     without a similarity. A pose filter's record (with ``headings_deg``) adds the
     :data:`POSE_METRICS` (degrees): ``heading_spread_deg`` always, ``heading_error_deg`` with a
-    true heading.
+    true heading. A filter with recovery (:mod:`wag.filter.recovery`) adds ``lost`` (the lost
+    score) and ``injected`` (particles put in by sensor resetting).
     """
     out = {k: float(v) for k, v in record.metrics.items() if k in METRICS + POSE_METRICS}
     out["ess"] = float(record.ess)
+    if record.lost is not None:
+        out["lost"], out["injected"] = float(record.lost), float(record.injected)
     out |= _heading_scalars(record, out)
     if "spread_m" not in out:
         out["spread_m"] = fm.spread_m(record.particles_xy, record.log_weights, record.estimate_xy)
@@ -335,8 +338,13 @@ def _metric_views(camera: bool) -> list[Any]:
     return [
         distances,
         *([heading] if camera else []),
-        rrb.TimeSeriesView(
-            name="effective sample size", origin="metrics", contents=["metrics/ess"]
+        rrb.Tabs(  # the lost score of a filter with recovery (wag.filter.recovery) beside it
+            rrb.TimeSeriesView(
+                name="effective sample size", origin="metrics", contents=["metrics/ess"]
+            ),
+            rrb.TimeSeriesView(
+                name="lost score", origin="metrics", contents=["metrics/lost", "metrics/injected"]
+            ),
         ),
         rrb.TimeSeriesView(
             name="max similarity", origin="metrics", contents=["metrics/max_similarity"]
@@ -350,6 +358,11 @@ SERIES_STYLE = {  # name, colour
     "spread_m": ("particle spread (m)", (120, 200, 90)),
     "ess": ("effective sample size", (230, 180, 40)),
     "max_similarity": ("max similarity", (190, 100, 220)),
+}
+#: A filter with recovery's series (:func:`step_scalars`).
+RECOVERY_STYLE = {
+    "lost": ("lost score (0 found, 1 lost)", (40, 160, 160)),
+    "injected": ("particles injected", (160, 160, 40)),
 }
 SERIES_STYLE |= {
     f"log10/{k}": (f"log10 {SERIES_STYLE[k][0]}", SERIES_STYLE[k][1]) for k in LOG_METRICS

@@ -23,6 +23,7 @@ from wag.rerun_log.layout import (
     PARTICLE_COLORS,
     POSTERIOR_COLORS,
     POSTERIOR_MAX_PX,
+    RECOVERY_STYLE,
     SERIES_STYLE,
     default_blueprint,
     fine_levels,
@@ -117,7 +118,7 @@ class RerunLogger:
             raise ValueError(f"heading_arrows must be >= 1 arrow; got {heading_arrows}")
         self.heading_arrows = int(heading_arrows)
         self._fov_deg: float | None = None  # a pinhole camera's field of view, degrees
-        self._pose_seen = False
+        self._pose_seen = self._lost_seen = False
         self.path = Path(path)
         self.subsample = int(subsample)
         self.full_cloud = bool(full_cloud)
@@ -182,7 +183,7 @@ class RerunLogger:
         )
         self._n_pending = 0
         self._true_uv, self._est_uv, self._pending = [], [], {}
-        self._fine_seen = self._pose_seen = False
+        self._fine_seen = self._pose_seen = self._lost_seen = False
         self._fov_deg = camera_fov_deg(meta)
         self._worker_error, self.steps_logged, self.steps_written = None, 0, 0
         seed = int(meta["seed"])
@@ -438,6 +439,12 @@ class RerunLogger:
         for entity, image in (("ground/panorama", pano), ("ground/panorama_view", view)):
             if image is not None:
                 items.append((entity, jpeg_bytes(image, self.panorama_quality)[0]))
+        if "lost" in scalars and not self._lost_seen:  # a filter with recovery: its series' style
+            for name, (label, color) in RECOVERY_STYLE.items():
+                self._rec.log(
+                    f"metrics/{name}", rr.SeriesLines(names=label, colors=[color]), static=True
+                )
+            self._lost_seen = True
         scalars = scalars | log10_scalars(scalars)
         items += [(f"metrics/{name}", value) for name, value in scalars.items()]
         self._est_uv.append(est_uv)
