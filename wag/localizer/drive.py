@@ -36,6 +36,11 @@ prior, the settings and the seeding from it unless told otherwise. A drive of a 
 (``wag world export-drive --camera fov90``; format version 2) names it there: ``"camera":
 {"name": "fov90", "kind": "pinhole", "fov_deg": 90.0, "size": [H, W], "mount_yaw_deg": 0.0}``
 (:class:`wag.world.camera.Camera`, :attr:`Drive.camera`). Panorama drives stay version 1.
+
+A :class:`Drive` is also what a ROS 2 bag reads as (:func:`wag.localizer.bag.read_bag`): its
+images are then lazy ones (:class:`wag.localizer.panorama.LazyImage`, the bag's messages read
+when they are stepped), and it has the images' time stamps (:attr:`Drive.stamps_s`) and each
+step's odometry noise from the bag's own covariance (:attr:`Drive.odometry_sigma_m`).
 """
 
 from __future__ import annotations
@@ -43,7 +48,8 @@ from __future__ import annotations
 import csv
 import json
 import math
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -77,9 +83,11 @@ class Drive:
     """A recorded drive (module doc).
 
     Attributes:
-        folder: the drive's folder.
-        images: ``T`` panorama paths, in driving order.
-        lines: the ``drive.csv`` line of each (for error messages).
+        folder: the drive's folder (or the bag it was read from).
+        images: ``T`` images, in driving order: panorama paths, or a bag's lazy images
+            (:class:`wag.localizer.panorama.LazyImage`).
+        lines: the ``drive.csv`` line of each (for error messages; a bag's: the message's
+            place on its topic).
         odometry_xy: ``(T - 1, 2)`` float64 displacements east/north, metres, into rows 1 to
             ``T - 1``; ``None`` for body-frame odometry (``odometry_body``).
         heading_deg: ``(T,)`` float64, or ``None`` (north-aligned panoramas).
@@ -90,10 +98,21 @@ class Drive:
             to ``T - 1`` (``forward_m,left_m,dyaw_deg``), or ``None``.
         true_heading_deg: ``(T,)`` float64 true camera headings (degrees clockwise from north),
             or ``None``.
+        stamps_s: ``(T,)`` float64 time stamps of the images, seconds (a bag's header stamps),
+            or ``None`` (a folder drive: :meth:`stamps_or_steps` gives one second a row).
+        odometry_sigma_m: ``(T - 1,)`` float64 per-axis position noise of each step's motion,
+            metres (a bag's odometry covariance, :mod:`wag.localizer.bag`); NaN where the
+            localiser's configured noise applies; ``None``: the configured noise throughout.
+        odometry_sigma_scale: ``(T - 1,)`` float64 factors that widen the configured noise of
+            steps with NaN ``odometry_sigma_m`` (a gap in a bag's odometry: ``> 1``), or
+            ``None`` (1 throughout).
+        stamps_ns: ``(T,)`` int64 the stamps in nanoseconds as recorded (a bag's), or ``None``.
+        locations: per row, the prefix of an error about it (a bag's ``"BAG: TOPIC message K
+            (stamp S s): "``), or ``None`` (``drive.csv``'s file and line).
     """
 
     folder: Path
-    images: list[Path]
+    images: list[Any]
     lines: list[int]
     odometry_xy: np.ndarray | None
     heading_deg: np.ndarray | None = None
@@ -102,6 +121,11 @@ class Drive:
     meta: dict[str, Any] = field(default_factory=dict)
     odometry_body: np.ndarray | None = None
     true_heading_deg: np.ndarray | None = None
+    stamps_s: np.ndarray | None = None
+    odometry_sigma_m: np.ndarray | None = None
+    odometry_sigma_scale: np.ndarray | None = None
+    stamps_ns: np.ndarray | None = None
+    locations: list[str] | None = None
 
     def __len__(self) -> int:
         return len(self.images)
@@ -113,6 +137,12 @@ class Drive:
         return None if "camera" not in self.meta else camera_of(self.meta["camera"])
 
     @property
+    def moves(self) -> np.ndarray:
+        """``(T - 1, 2)`` east/north or ``(T - 1, 3)`` body-frame odometry rows, whichever the
+        drive has."""
+        return self.odometry_xy if self.odometry_body is None else self.odometry_body
+
+    @property
     def step_m(self) -> np.ndarray:
         """``(T - 1,)`` metres the odometry moves into each of rows 1 to ``T - 1``."""
         odo = self.odometry_xy if self.odometry_body is None else self.odometry_body[:, :2]
@@ -120,11 +150,22 @@ class Drive:
 
     @property
     def name(self) -> str:
-        return self.folder.resolve().name
+        """The folder's name (a bag file's without its suffix)."""
+        path = self.folder.resolve()
+        return path.stem if path.is_file() else path.name
 
     def where(self, t: int) -> str:
-        """``"<folder>/drive.csv:<line>: "``, the prefix of an error about row ``t``."""
+        """``"<folder>/drive.csv:<line>: "`` (or a bag message's location), the prefix of an
+        error about row ``t``."""
+        if self.locations is not None:
+            return self.locations[t]
         return f"{self.folder / CSV_NAME}:{self.lines[t]}: "
+
+    def stamps_or_steps(self) -> np.ndarray:
+        """``(T,)`` the images' stamps in seconds, or ``0, 1, 2, ...`` for a drive without."""
+        if self.stamps_s is not None:
+            return np.asarray(self.stamps_s, dtype=np.float64)
+        return np.arange(len(self), dtype=np.float64)
 
     def truth(self, frame: Any) -> np.ndarray | None:
         """``(T, 2)`` true east/north metres (from ``true_x_m,true_y_m``, else from ``lat,lon``
@@ -140,26 +181,94 @@ class Drive:
             )
         return np.asarray(frame.xy_of_latlon(self.truth_latlon), dtype=np.float64)
 
+    def step_sigma(self, m: int, configured: Callable[[np.ndarray], float] | None) -> float | None:
+        """The position noise (metres) of odometry row ``m`` (into row ``m + 1``): the drive's
+        own (:attr:`odometry_sigma_m`), else the configured one ``configured(row)`` widened by
+        :attr:`odometry_sigma_scale`; ``None`` where that is the configured noise unchanged (or
+        ``configured`` is ``None``)."""
+        if self.odometry_sigma_m is not None and math.isfinite(self.odometry_sigma_m[m]):
+            return float(self.odometry_sigma_m[m])
+        scale = 1.0 if self.odometry_sigma_scale is None else float(self.odometry_sigma_scale[m])
+        if scale == 1.0 or configured is None:
+            return None
+        return scale * float(configured(self.moves[m]))
+
     def truncated(self, n: int | None) -> Drive:
         """The first ``n`` rows (all when ``None``)."""
         if n is None or n >= len(self):
             return self
+        return self.select(range(n))
+
+    def select(
+        self, rows: Sequence[int], configured: Callable[[np.ndarray], float] | None = None
+    ) -> Drive:
+        """The drive of rows ``rows`` (increasing) only, as if the others had not been recorded:
+        the odometry of the rows left out composed into the next kept row's (east/north moves
+        summed, body-frame moves composed in SE(2): :func:`compose_body`), and their noise
+        added in quadrature (each row's :meth:`step_sigma`, ``configured`` giving the configured
+        one; the configured noise of the composed move where every row has it unchanged)."""
+        rows = [int(r) for r in rows]
+        if any(b <= a for a, b in zip(rows, rows[1:], strict=False)) or not rows:
+            raise ValueError(f"rows must be increasing and not empty; got {rows[:5]}...")
+        if rows[0] < 0 or rows[-1] >= len(self):
+            raise ValueError(f"rows must be in [0, {len(self)}); got {rows[0]}..{rows[-1]}")
+        spans = [range(a, b) for a, b in zip(rows, rows[1:], strict=False)]  # odometry rows
+        moves = np.asarray(self.moves, dtype=np.float64)
+        body = self.odometry_body is not None
+        composed = np.empty((len(spans), moves.shape[1]))
+        sigma, scale = np.full(len(spans), np.nan), np.ones(len(spans))
+        own = self.odometry_sigma_m
+        widen = self.odometry_sigma_scale
+        for k, span in enumerate(spans):
+            if len(span) == 1:  # a row kept as it is, bit for bit
+                m = span[0]
+                composed[k] = moves[m]
+                sigma[k] = np.nan if own is None else own[m]
+                scale[k] = 1.0 if widen is None else widen[m]
+                continue
+            composed[k] = compose_body(moves[span]) if body else moves[span].sum(axis=0)
+            parts = [self.step_sigma(m, configured) for m in span]
+            if configured is not None and any(p is not None for p in parts):
+                each = [
+                    float(configured(moves[m])) if p is None else p
+                    for m, p in zip(span, parts, strict=True)
+                ]
+                sigma[k] = math.sqrt(sum(v * v for v in each))
+            elif configured is None and widen is not None:
+                scale[k] = float(np.max(widen[span]))  # without the model: the widest factor
 
         def cut(a: np.ndarray | None) -> np.ndarray | None:
-            return None if a is None else a[:n]
+            return None if a is None else np.asarray(a)[rows]
 
-        return Drive(
-            self.folder,
-            self.images[:n],
-            self.lines[:n],
-            None if self.odometry_xy is None else self.odometry_xy[: n - 1],
-            cut(self.heading_deg),
-            cut(self.truth_latlon),
-            cut(self.truth_xy),
-            self.meta,
-            None if self.odometry_body is None else self.odometry_body[: n - 1],
-            cut(self.true_heading_deg),
+        return replace(
+            self,
+            images=[self.images[r] for r in rows],
+            lines=[self.lines[r] for r in rows],
+            odometry_xy=None if body else composed,
+            odometry_body=composed if body else None,
+            heading_deg=cut(self.heading_deg),
+            truth_latlon=cut(self.truth_latlon),
+            truth_xy=cut(self.truth_xy),
+            true_heading_deg=cut(self.true_heading_deg),
+            stamps_s=cut(self.stamps_s),
+            stamps_ns=cut(self.stamps_ns),
+            odometry_sigma_m=None if own is None and np.isnan(sigma).all() else sigma,
+            odometry_sigma_scale=None if np.all(scale == 1.0) else scale,
+            locations=None if self.locations is None else [self.locations[r] for r in rows],
         )
+
+
+def compose_body(rows: np.ndarray) -> np.ndarray:
+    """``(3,)`` the one body-frame move ``(forward_m, left_m, dyaw_deg)`` of ``(K, 3)`` moves made
+    one after the other (each in the frame the previous ones left; headings clockwise): the
+    SE(2) product, the heading change wrapped to ``[-180, 180]``."""
+    a = b = psi = 0.0  # forward, left metres and yaw (radians, counter-clockwise) so far
+    for f, left, dyaw in np.asarray(rows, dtype=np.float64).reshape(-1, 3):
+        c, s = math.cos(psi), math.sin(psi)
+        a, b = a + f * c - left * s, b + f * s + left * c
+        psi -= math.radians(dyaw)
+    turn = -math.degrees(math.atan2(math.sin(psi), math.cos(psi)))
+    return np.array([a, b, turn])
 
 
 def long_step(odometry_xy: np.ndarray, max_step_m: float) -> int | None:
@@ -416,6 +525,12 @@ def _read_meta(folder: Path) -> dict[str, Any]:
         meta = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise UserError(f"{path}: not valid JSON ({exc}); fix it or delete it") from None
+    return check_meta(meta, path)
+
+
+def check_meta(meta: Any, path: Any) -> dict[str, Any]:
+    """``meta``, a drive's description (``drive.json``, or a bag's ``/wag/drive`` message),
+    checked; a :class:`UserError` naming ``path`` for a bad one."""
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise UserError(f"{path}: not a {FORMAT} description; fix it or delete it")
     version = meta.get("format_version", 0)

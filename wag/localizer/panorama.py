@@ -14,9 +14,10 @@ drive's panoramas reach the network unchanged.
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from PIL import Image
@@ -80,34 +81,69 @@ def prepare_panorama(
 
 
 def read_image(
-    path: str | Path, where: str = "", at_least_hw: tuple[int, int] | None = None
+    path: Any, where: str = "", at_least_hw: tuple[int, int] | None = None
 ) -> np.ndarray:
-    """Decode an image file (PNG, JPEG, anything PIL reads) to ``(H, W, 3)`` uint8 RGB.
+    """Decode an image to ``(H, W, 3)`` uint8 RGB: a file (PNG, JPEG, anything PIL reads), the
+    encoded bytes of one (a ROS ``sensor_msgs/CompressedImage``'s data), a decoded ``(H, W,
+    3)`` uint8 array, or a lazy image (:class:`LazyImage`: a recorded bag's message, read when
+    it is needed) whose ``load()`` gives one of those.
 
     ``at_least_hw``: a JPEG is decoded at the smallest of 1/1, 1/2, 1/4 or 1/8 scale that still
     holds ``(h, w)`` pixels (the DCT's own downscaling, PIL's ``draft``: a 2048-pixel panorama
     meant for a 128-pixel network input decodes about ten times faster); other formats in full.
     A missing file, one PIL cannot read, or a grey image is a :class:`UserError` naming the
-    file (and ``where``, e.g. ``"drive.csv:7: "``)."""
-    return _open(Path(path), where, decode=True, at_least_hw=at_least_hw)
+    image (and ``where``, e.g. ``"drive.csv:7: "``)."""
+    return _open(path, where, decode=True, at_least_hw=at_least_hw)
 
 
-def probe_image(path: str | Path, where: str = "") -> None:
-    """Check that PIL knows the file's format and that it is in colour, reading its header only
-    (the errors of :func:`read_image`; a file cut short is found when it is decoded)."""
-    _open(Path(path), where, decode=False)
+def probe_image(path: Any, where: str = "") -> None:
+    """Check that PIL knows the image's format and that it is in colour, reading its header only
+    (the errors of :func:`read_image`; an image cut short is found when it is decoded)."""
+    _open(path, where, decode=False)
+
+
+@runtime_checkable
+class LazyImage(Protocol):
+    """An image read when it is needed (a recorded bag's message, :mod:`wag.localizer.bag`):
+    ``name`` says which in messages, ``load()`` gives its encoded bytes or its ``(H, W, 3)``
+    uint8 RGB array."""
+
+    name: str
+
+    def load(self) -> bytes | np.ndarray: ...
+
+
+def image_name(image: Any) -> str:
+    """How an error names an image: a file's path, a lazy image's ``name``, else its kind."""
+    if isinstance(image, (str, Path)):
+        return str(image)
+    if isinstance(image, LazyImage):
+        return str(image.name)
+    return "(encoded bytes)" if isinstance(image, (bytes, bytearray, memoryview)) else "(array)"
 
 
 def _open(
-    path: Path, where: str, decode: bool, at_least_hw: tuple[int, int] | None = None
+    src: Any, where: str, decode: bool, at_least_hw: tuple[int, int] | None = None
 ) -> np.ndarray | None:
-    if not path.is_file():
-        raise UserError(f"{where}image {path}: no such file")
+    name = image_name(src)
+    if isinstance(src, LazyImage):
+        src = src.load()
+    if isinstance(src, np.ndarray):
+        try:
+            return check_panorama(src, f"image {name}")
+        except ValueError as exc:
+            raise UserError(f"{where}{exc}") from None
+    if isinstance(src, (bytes, bytearray, memoryview)):
+        stream: Any = io.BytesIO(bytes(src))
+    else:
+        stream = Path(src)
+        if not stream.is_file():
+            raise UserError(f"{where}image {stream}: no such file")
     try:
-        with Image.open(path) as im:
+        with Image.open(stream) as im:
             if im.mode in ("1", "L", "LA", "I", "I;16", "F"):
                 raise UserError(
-                    f"{where}image {path} is grey (PIL mode {im.mode}); the network needs "
+                    f"{where}image {name} is grey (PIL mode {im.mode}); the network needs "
                     "colour RGB panoramas"
                 )
             if not decode:
@@ -117,6 +153,7 @@ def _open(
             return np.array(im.convert("RGB"))
     except UserError:
         raise
-    except (OSError, ValueError, Image.DecompressionBombError) as exc:
+    except (OSError, ValueError, SyntaxError, Image.DecompressionBombError) as exc:
         why = " ".join(str(exc).split())
-        raise UserError(f"{where}image {path} cannot be read ({why}); replace the file") from None
+        fix = "replace the file" if isinstance(stream, Path) else "record it again or drop it"
+        raise UserError(f"{where}image {name} cannot be read ({why}); {fix}") from None
