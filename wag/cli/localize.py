@@ -1,10 +1,14 @@
-"""``wag localize DRIVE --tiles TILES.npz``: a recorded drive through the online localiser."""
+"""``wag localize DRIVE --tiles TILES.npz``: a recorded drive (a folder, or a ROS 2 bag:
+:mod:`wag.localizer.bag`) through the online localiser; ``wag localize --list BAG``: a bag's
+topics."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import socket
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -30,11 +34,55 @@ def register(sub: argparse._SubParsersAction) -> None:
         "A camera drive (`wag world export-drive ROUTE DIR --camera fov90`: pinhole images, "
         "body-frame odometry forward_m,left_m,dyaw_deg, the camera in drive.json) needs a pose "
         "network's database (e.g. rewag-fov90) and also estimates the heading. "
-        "Writes the per-step table, the summary and a Rerun recording as `wag run` does, and "
+        "Or a ROS 2 bag (a rosbag2 folder, or a .mcap or .db3 file): its images "
+        "(sensor_msgs/CompressedImage or Image) and odometry (nav_msgs/Odometry), the odometry "
+        "interpolated at each image's stamp. "
+        "Writes the per-step table, the summary and a Rerun recording as `wag run` does, and an "
+        "MCAP of the estimates (poses, fixes, diagnostics) for Foxglove and `ros2 bag play`, and "
         "prints progress (and the error when the drive has its truth).",
     )
-    p.add_argument("drive", type=Path, help="the drive's folder")
-    p.add_argument("--tiles", type=Path, required=True, help="tile database (.npz)")
+    p.add_argument(
+        "drive", type=Path, help="the drive's folder, or a ROS 2 bag (folder, .mcap or .db3)"
+    )
+    p.add_argument("--tiles", type=Path, default=None, help="tile database (.npz)")
+    p.add_argument(
+        "--list",
+        action="store_true",
+        help="list the bag's topics (types, message counts, rates from the stamps) and exit",
+    )
+    p.add_argument(
+        "--image-topic",
+        default=None,
+        help="a bag's image topic (default: the bag's only sensor_msgs/CompressedImage or "
+        "Image topic)",
+    )
+    p.add_argument(
+        "--odom-topic",
+        default=None,
+        help="a bag's odometry topic (default: its only nav_msgs/Odometry topic); for a "
+        "panorama network its frame must be ENU-aligned (x east, y north)",
+    )
+    p.add_argument(
+        "--truth-topic",
+        default=None,
+        help="a bag's ground truth (nav_msgs/Odometry in metres of the tile database's frame), "
+        "for the error metrics (optional)",
+    )
+    p.add_argument(
+        "--max-gap-s",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="an odometry gap longer than this around an image step is reported and widens the "
+        "step's motion noise by gap / max-gap-s (default 1.0)",
+    )
+    p.add_argument(
+        "--pano-heading",
+        default=None,
+        help="where column 0 of a bag's panoramas faces: north (default) or odom[:DEG] (the "
+        "odometry's heading plus DEG degrees clockwise)",
+    )
+    p.add_argument("--no-mcap", dest="mcap", action="store_false", help="no MCAP of the estimates")
     p.add_argument(
         "--checkpoint",
         default=None,
@@ -103,10 +151,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--realtime",
-        type=float,
+        nargs="?",
+        const="stamps",
         default=None,
         metavar="M_PER_S",
-        help="pace the drive at this speed, metres of odometry per second (e.g. 10)",
+        help="play in real time: the images arrive at this speed, metres of odometry per second "
+        "(e.g. 10), or without a number at a bag's stamps; a step slower than the images drops "
+        "the frames it missed and takes the newest (the table's dropped column)",
     )
     p.add_argument(
         "--threads",
@@ -171,15 +222,52 @@ def listening(url: str, timeout_s: float) -> bool:
             time.sleep(0.2)
 
 
+def _warn(message: str) -> None:
+    print(f"wag localize: warning: {message}", file=sys.stderr)
+
+
+def _say(message: str) -> None:
+    print(f"wag localize: {message}")
+
+
+def realtime_of(text: str | None) -> tuple[float | None, bool]:
+    """``--realtime``: ``(speed m/s or None, at the stamps)``; a bad one is a UserError."""
+    if text is None:
+        return None, False
+    if text == "stamps":
+        return None, True
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (v > 0 and math.isfinite(v)):
+        raise UserError(
+            f"--realtime {text}: give a speed > 0 in metres per second, or no number (a bag's "
+            "stamps)"
+        )
+    return v, False
+
+
 def cmd_localize(args: argparse.Namespace) -> int:
+    from wag.localizer.bag import MAX_GAP_S, format_topics, is_bag, list_topics, load_bag
     from wag.localizer.drive import read_drive
     from wag.localizer.prior import Prior
     from wag.tiles.database import load_tile_database
 
+    bag = is_bag(args.drive) or (args.drive.exists() and not args.drive.is_dir())
+    if args.list:
+        if not bag:
+            raise UserError(
+                f"--list {args.drive}: lists a ROS 2 bag's topics (a rosbag2 folder, or a .mcap "
+                "or .db3 file); this is not one"
+            )
+        print(format_topics(args.drive, list_topics(args.drive)))
+        return 0
+    if args.tiles is None:
+        raise UserError("--tiles TILES.npz is required (the tile database of `wag embed`)")
     if args.batch is not None and args.batch < 1:
         raise UserError(f"--batch {args.batch}: must be at least 1")
-    if args.realtime is not None and not args.realtime > 0:
-        raise UserError(f"--realtime {args.realtime}: give a speed > 0 in metres per second")
+    speed, at_stamps = realtime_of(args.realtime)
     if args.steps is not None and args.steps < 2:
         raise UserError(f"--steps {args.steps}: a drive needs at least 2 steps")
     if args.threads < 1:
@@ -188,16 +276,40 @@ def cmd_localize(args: argparse.Namespace) -> int:
         raise UserError(f"--seed {args.seed}: a seed must be >= 0")
     if not (0 < args.max_step_m < float("inf")):
         raise UserError(f"--max-step-m {args.max_step_m:g}: give a number of metres > 0")
-    drive = read_drive(args.drive, args.max_step_m).truncated(args.steps)
+    max_gap = MAX_GAP_S if args.max_gap_s is None else args.max_gap_s
+    if not (0 < max_gap < float("inf")):
+        raise UserError(f"--max-gap-s {max_gap:g}: give a number of seconds > 0")
+    bag_only = ("image_topic", "odom_topic", "truth_topic", "max_gap_s", "pano_heading")
+    if not bag:
+        given = [o for o in bag_only if getattr(args, o) is not None]
+        if given:
+            option = "--" + given[0].replace("_", "-")
+            raise UserError(f"{option} is for a ROS 2 bag; {args.drive} is a drive folder")
+        if at_stamps:
+            raise UserError(
+                f"--realtime without a speed plays a bag at its stamps; {args.drive} is a drive "
+                "folder: give a speed in metres per second"
+            )
+        drive = read_drive(args.drive, args.max_step_m).truncated(args.steps)
+    else:
+        from wag.localizer.bag import parse_pano_heading
+
+        parse_pano_heading(args.pano_heading)
+        recording = load_bag(
+            args.drive, args.image_topic, args.odom_topic, args.truth_topic, _warn, _say
+        )
     prior = Prior.parse(args.prior) if args.prior else None
     db = load_tile_database(args.tiles)
-    out = args.out if args.out is not None else Path("runs") / "localize" / drive.name
-    check_writable_dir(out, "--out")
-    meta = drive.meta
     from wag.localizer.camera import camera_preset, pose_bins
     from wag.system.presets import EXPERIMENTS
 
     pose = pose_bins(db.meta.get("model_config")) is not None
+    if bag:
+        drive = recording.drive(pose, max_gap, args.max_step_m, args.pano_heading)
+        drive = drive.truncated(args.steps)
+    out = args.out if args.out is not None else Path("runs") / "localize" / drive.name
+    check_writable_dir(out, "--out")
+    meta = drive.meta
     from wag.localizer.run import check_drive_fits
 
     check_drive_fits(drive, pose)  # before the network is loaded
@@ -211,6 +323,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     prior.check_on(db.grid, db.frame)  # on the map: before the network is loaded
     seed = args.seed if args.seed is not None else int(meta.get("seed", 0))
     checkpoint = args.checkpoint or db.meta["checkpoint"]["name"]
+    args.realtime_m_s, args.realtime_stamps = speed, at_stamps
     with torch_threads(args.threads):
         return _localize(args, drive, db, out, preset, prior, seed, checkpoint)
 
@@ -248,7 +361,9 @@ def _localize(
     paths = drive_paths(out, args.system, seed)
     url = live_url(args)
     sinks = _sinks(args.rerun, paths, url)
-    stale = None if args.rerun else paths.pop("rrd")  # an earlier run's, removed on success
+    stale = [] if args.rerun else [paths.pop("rrd")]  # an earlier run's, removed on success
+    if not args.mcap:
+        stale.append(paths.pop("mcap"))
     t0 = time.perf_counter()
     loc = Localizer.from_files(
         args.tiles,
@@ -274,13 +389,21 @@ def _localize(
         loc,
         paths,
         batch=args.batch or CHUNK,
-        realtime_m_s=args.realtime,
+        realtime_m_s=args.realtime_m_s,
+        realtime_stamps=args.realtime_stamps,
         progress=not args.quiet,
         extra_summary={"command": {"preset": preset, "checkpoint": str(checkpoint)}},
     )
-    if stale is not None:
-        stale.unlink(missing_ok=True)
+    for path in stale:
+        path.unlink(missing_ok=True)
     _print_result(summary, time.perf_counter() - t0)
+    if summary.get("frames_dropped"):
+        print(
+            f"--realtime: {summary['frames_dropped']} of {len(drive)} frames dropped (the "
+            "localiser was slower than the images; the table's dropped column)"
+        )
+    if summary.get("mcap_note"):
+        print(f"mcap: {summary['mcap_note']}")
     print("outputs: " + "  ".join(str(p) for p in paths.values()))
     for sink in sinks:
         if sink.live_error:
@@ -298,8 +421,10 @@ def _camera(drive: Any) -> Any:
 
 
 def _what(drive: Any) -> str:
-    """``"panoramas"``, or ``"fov90 views"`` for a camera drive."""
-    return "panoramas" if drive.camera is None else f"{drive.camera.name} views"
+    """``"panoramas"``, ``"fov90 views"`` for a camera drive, ``"images"`` for a bag's."""
+    if drive.camera is not None:
+        return f"{drive.camera.name} views"
+    return "panoramas" if drive.odometry_body is None else "images"
 
 
 def _sinks(rerun: bool, paths: dict, url: str | None) -> list:

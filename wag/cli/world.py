@@ -51,7 +51,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Write a synthetic route as a recorded drive: its panoramas (PNG), "
         "drive.csv (image,dx_m,dy_m[,heading_deg],lat,lon,true_x_m,true_y_m: the odometry as "
         "`wag run` draws it for --seed, the truth) and drive.json (the experiment, the seed, "
-        "its initial distribution), so that `wag localize DIR` reproduces `wag run`.",
+        "its initial distribution), so that `wag localize DIR` reproduces `wag run`. "
+        "--format mcap (or sqlite3) writes it as a ROS 2 bag instead: PNG CompressedImages, "
+        "nav_msgs/Odometry at 10 times the image rate with seeded jitter, drops and a late "
+        "message and a cumulative covariance, the truth on /ground_truth and drive.json on "
+        "/wag/drive (wag.localizer.bag_export).",
     )
     q.add_argument("route", help="route name: C-1 | C-2 | C-3 (chicago), singapore")
     q.add_argument("folder", help="the drive's folder (new, or without a drive.csv)")
@@ -85,6 +89,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="a pinhole camera (fov90, fov72): the route's camera experiment's views facing the "
         "direction of travel, body-frame odometry (forward_m,left_m,dyaw_deg) and "
         "true_heading_deg instead of panoramas (--size: the view's HxW, default 32x32)",
+    )
+    q.add_argument(
+        "--format",
+        default="folder",
+        choices=["folder", "mcap", "sqlite3"],
+        help="a drive folder (default), or a ROS 2 bag folder in MCAP or sqlite3 storage",
     )
     add_quiet_option(q, help="no progress bar")
     q.set_defaults(func=cmd_export_drive)
@@ -215,12 +225,17 @@ def cmd_export_drive(args) -> int:
     folder = check_writable_dir(args.folder, "folder")
     if (Path(folder) / "drive.csv").exists():
         raise UserError(f"{folder} already holds a drive (drive.csv); choose another folder")
+    bag = args.format != "folder"
+    if bag and Path(folder).exists() and (not Path(folder).is_dir() or any(folder.iterdir())):
+        raise UserError(f"{folder} already exists; choose a new folder for the bag")
     check_data_root()  # the rendered panoramas are cached there
     from wag.experiments.drives import experiment_of, export_route_drive, world_of
 
     world = args.world or world_of(args.route)
-    experiment_of(world, args.route, args.camera)  # a route no experiment drives: before any work
+    experiment = experiment_of(world, args.route, args.camera)  # a route no experiment drives
     t = time.perf_counter()
+    if bag:
+        return _export_bag(args, Path(folder), world, experiment, size, t)
     drive = export_route_drive(
         folder,
         args.route,
@@ -240,5 +255,45 @@ def cmd_export_drive(args) -> int:
         f"{time.perf_counter() - t:.1f} s ({drive.meta['experiment']}, seed {args.seed}); "
         f"localise it with: wag localize {folder} --tiles TILES.npz (from `wag embed "
         f"{world} {args.checkpoint} --out TILES.npz`)"
+    )
+    return 0
+
+
+def _export_bag(args, folder, world: str, experiment: str, size, t0: float) -> int:
+    """``export-drive --format mcap|sqlite3``: the folder drive exported beside ``folder`` (the
+    same code path as ``--format folder``), then converted into the bag ``folder``
+    (:func:`wag.localizer.bag_export.drive_to_bag`) and removed."""
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    from wag.experiments.drives import export_route_drive
+    from wag.localizer.bag_export import drive_to_bag
+    from wag.system.seeding import scenario_rng
+
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.drive-", dir=folder.parent))
+    try:
+        drive = export_route_drive(
+            tmp / "drive",
+            args.route,
+            world=world,
+            seed=args.seed,
+            world_seed=args.world_seed,
+            steps=args.steps,
+            size=size,
+            checkpoint=args.checkpoint,
+            heading=args.heading,
+            progress=not args.quiet,
+            camera=args.camera,
+        )
+        drive_to_bag(drive, folder, scenario_rng(experiment, args.seed, "bag"), storage=args.format)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    what = "panoramas" if args.camera is None else args.camera + " views"
+    print(
+        f"wrote {len(drive)} {what} as a ROS 2 bag ({args.format}) to {folder} in "
+        f"{time.perf_counter() - t0:.1f} s ({experiment}, seed {args.seed}); list it with: wag "
+        f"localize --list {folder}; localise it with: wag localize {folder} --tiles TILES.npz"
     )
     return 0
