@@ -307,6 +307,13 @@ def watch(cmd: list[str], log: Path, sample_s: float, echo: bool) -> Sampled:
 # ---------------------------------------------------------------------------------------------
 
 
+def time_column(table: Any) -> str:
+    """The column that places a step in the drive: ``frame`` (the drive's row it took, which
+    differs from ``step`` once a real-time run drops frames) where the table has it, else
+    ``step``."""
+    return "frame" if "frame" in table else "step"
+
+
 def step_latency_s(table: Any) -> np.ndarray:
     """``(T,)`` seconds of each step: the sum of the table's :data:`STAGE_COLUMNS`."""
     cols = [c for c in STAGE_COLUMNS if c in table]
@@ -321,8 +328,9 @@ def percentiles_ms(seconds: np.ndarray) -> dict[str, float]:
 
 
 def windows(steps: np.ndarray, seconds: np.ndarray, size: int) -> list[dict[str, Any]]:
-    """:func:`percentiles_ms` of the steps in each window ``[k size, (k + 1) size)`` of step
-    numbers (``steps``: the table's ``step``), with its first and last step and its count."""
+    """:func:`percentiles_ms` of the steps in each window ``[k size, (k + 1) size)`` of the
+    drive's rows (``steps``: the table's :func:`time_column`), with the first and last row and
+    the count of steps in it."""
     steps = np.asarray(steps)
     out = []
     for k in np.unique(steps // size):
@@ -401,7 +409,7 @@ def lost_summary(table: Any) -> dict[str, Any]:
 def analyse(table: Any, summary: dict[str, Any], watched: Sampled, window: int) -> dict[str, Any]:
     """A run's numbers (module doc) from its per-step table, its summary and its samples."""
     lat = step_latency_s(table)
-    steps = table["step"].to_numpy() if "step" in table else np.arange(len(table))
+    steps = table[time_column(table)].to_numpy()
     n = int(summary["metrics"]["n_steps"])
     loop_s = float(summary["timings_s"]["loop"])
     metrics = summary["metrics"]
@@ -478,9 +486,10 @@ def window_table(runs: dict[str, dict[str, Any]], window: int) -> report.Table:
                 [name, f"{w['first_step']}-{w['last_step']}", w["n"], w["p50"], w["p99"], w["max"]]
             )
     return report.table(
-        ["run", "steps", "n", "p50 (ms)", "p99 (ms)", "max (ms)"],
+        ["run", "frames", "steps", "p50 (ms)", "p99 (ms)", "max (ms)"],
         rows,
-        f"A step's latency in windows of {window:,} steps (drift shows down the column):",
+        f"A step's latency in windows of {window:,} frames of the drive (the steps taken in each: "
+        "all of them as fast as it goes; drift shows down the column):",
     )
 
 
@@ -518,7 +527,12 @@ def notes_of(rep: dict[str, Any]) -> list[str]:
                 f"(spread {e['final_spread_m']:.0f} m), "
                 + ("never converged" if conv is None else f"converged at step {conv}")
             )
-        notes.append(f"{name}: `{r['command']}`{errs}.")
+        none = (
+            ""
+            if r["lost"]["column"]
+            else " Its table has no `lost` column (a system without recovery): no episodes."
+        )
+        notes.append(f"{name}: `{r['command']}`{errs}.{none}")
     n, fast = rep["drive"]["n_images"], rep["runs"]["fast"]
     if not rep["quick"] and n < FULL_STEPS and fast.get("steps_per_s"):
         notes.append(

@@ -1,8 +1,8 @@
 """The soak benchmark (``benchmarks/bench_soak.py --quick``) end to end: 300 steps of a drive on
-the synthetic Singapore through ``wag localize`` (and a 3-second ``--realtime`` run), under a
-temporary data root; its report's numbers against their recomputation from the runs' per-step
-tables and memory samples (percentiles by sorting, the slope in closed form, the episodes by a
-plain loop)."""
+the synthetic Singapore through ``wag localize``, and a ``--realtime`` run of 241 images in 1.2
+seconds (which drops frames), under a temporary data root; its report's numbers against their
+recomputation from the runs' per-step tables and memory samples (percentiles by sorting, the
+slope in closed form, the episodes by a plain loop)."""
 
 from __future__ import annotations
 
@@ -34,7 +34,8 @@ def soak(tmp_path_factory):
     mp.syspath_prepend(str(BENCH))
     mod = importlib.import_module("bench_soak")
     argv = ["--quick", "--cache", str(root / "cache"), "--out", str(root / "out")]
-    argv += ["--realtime-min", "0.05", "--speed", "100", "--no-publish", "-q"]
+    # 241 images in 1.2 s (200 a second): more than the localiser steps, so frames are dropped
+    argv += ["--realtime-min", "0.02", "--speed", "2000", "--no-publish", "-q"]
     t0 = time.perf_counter()
     assert mod.main(argv) == 0
     took = time.perf_counter() - t0
@@ -80,13 +81,14 @@ def test_quick_soak_reports_what_its_tables_and_samples_hold(soak):
         table = pd.read_parquet(run["table"])
         summary = json.loads(Path(run["summary"]).read_text())
         assert run["n_steps"] == len(table)
-        assert (len(table) == 300) if name == "fast" else (2 <= len(table) <= 31)  # drops
+        assert (len(table) == 300) if name == "fast" else (2 <= len(table) <= 241)  # drops
         ms = 1e3 * sum(table[c].to_numpy(dtype=np.float64) for c in STAGES)
         want = {"p50": float(np.median(ms)), "p99": percentile(ms, 99), "max": float(ms.max())}
         assert run["latency_ms"] == pytest.approx(want, rel=1e-12)
         wins = run["windows"]
-        assert [w["n"] for w in wins] == [len(g) for _, g in table.groupby(table["step"] // 100)]
-        step = table["step"].to_numpy()
+        row = table["frame" if "frame" in table else "step"]  # the drive's row of each step
+        assert [w["n"] for w in wins] == [len(g) for _, g in table.groupby(row // 100)]
+        step = row.to_numpy()
         for w in wins:
             sel = ms[(step >= w["first_step"]) & (step <= w["last_step"])]
             assert len(sel) == w["n"] and w["max"] == pytest.approx(sel.max())
@@ -114,6 +116,8 @@ def test_quick_soak_reports_what_its_tables_and_samples_hold(soak):
         else:
             assert run["lost"]["episodes"] is None
         assert run["frames_dropped"] == summary.get("frames_dropped")
+        if "dropped" in table:
+            assert run["frames_dropped"] == table["dropped"].sum()
     md = (root / "out" / "soak.md").read_text()
     fast = rep["runs"]["fast"]
     assert "| fast | 300 |" in md and ("n/a" in md) == (not fast["lost"]["column"])
