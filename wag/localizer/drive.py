@@ -228,7 +228,9 @@ class Drive:
                 continue
             composed[k] = compose_body(moves[span]) if body else moves[span].sum(axis=0)
             parts = [self.step_sigma(m, configured) for m in span]
-            if configured is not None and any(p is not None for p in parts):
+            if all(p is not None for p in parts):
+                sigma[k] = math.sqrt(sum(p * p for p in parts))  # type: ignore[operator]
+            elif configured is not None and any(p is not None for p in parts):
                 each = [
                     float(configured(moves[m])) if p is None else p
                     for m, p in zip(span, parts, strict=True)
