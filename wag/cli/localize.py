@@ -298,6 +298,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
         recording = load_bag(
             args.drive, args.image_topic, args.odom_topic, args.truth_topic, _warn, _say
         )
+        recording.sync(max_gap, args.max_step_m, args.pano_heading)  # its errors: before the db
     prior = Prior.parse(args.prior) if args.prior else None
     db = load_tile_database(args.tiles)
     from wag.localizer.camera import camera_preset, pose_bins

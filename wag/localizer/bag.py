@@ -65,12 +65,15 @@ Motion noise (:attr:`Drive.odometry_sigma_m`, given to the filter through
   between the images (:func:`covariance_sigma`). Otherwise (zero, or not growing: a constant
   covariance is no model of the drift) the step's sigma is NaN, the localiser's configured
   ``noise_frac * |odometry|``, with a warning for a covariance that is not growing.
-* Gaps. A step whose interpolation spans an odometry interval longer than ``max_gap_s``
-  (``--max-gap-s``, default :data:`MAX_GAP_S`) is reported (one warning: the count and the
-  longest) and its sigma (the covariance's, or the configured one) is multiplied by ``gap /
-  max_gap_s`` (:func:`step_gaps`; :attr:`Drive.odometry_sigma_scale` for the configured one):
-  linear interpolation across a gap cuts whatever corner the robot drove in it, an error that
-  grows with the gap, and the factor is 1 at the threshold, so the noise does not jump there.
+* Gaps. A step one of whose images lies in an odometry interval longer than ``max_gap_s``
+  (``--max-gap-s``, default :data:`MAX_GAP_S`; :func:`step_gaps`) is reported (one warning: the
+  count and the longest) and its sigma (the covariance's, or the configured one) is multiplied
+  by ``gap / max_gap_s`` (:attr:`Drive.odometry_sigma_scale` for the configured one). The
+  odometry counts the motion whether or not its messages reach the bag, so a gap *between* two
+  images costs nothing; but an image stamped inside a gap gets its pose by linear
+  interpolation across it, which cuts whatever corner the robot drove there (on a turn of
+  radius ``R`` at speed ``v``, up to about the sagitta ``R (1 - cos(v gap / 2 R))``), an error
+  that grows with the gap. The factor is 1 at the threshold, so the noise does not jump there.
 """
 
 from __future__ import annotations
@@ -361,19 +364,15 @@ def body_moves(xy: Any, yaw: Any) -> np.ndarray:
 
 
 def step_gaps(t_odom_s: Any, t_img_s: Any) -> np.ndarray:
-    """``(T - 1,)`` the longest odometry interval (seconds) that the interpolation of each image
-    step uses: between the sample at or before the earlier image and the one at or after the
-    later (images inside the odometry's span)."""
+    """``(T - 1,)`` for each image step, the longer of the odometry intervals its two images'
+    poses are interpolated across (seconds): for each image stamp, the interval from the last
+    odometry sample at or before it to the first at or after it (0 on a sample's own stamp)."""
     t = np.asarray(t_odom_s, dtype=np.float64)
     ti = np.asarray(t_img_s, dtype=np.float64)
-    d = np.diff(t)
-    lo = np.clip(np.searchsorted(t, ti[:-1], side="right") - 1, 0, len(t) - 1)
-    hi = np.clip(np.searchsorted(t, ti[1:], side="left"), 0, len(t) - 1)
-    out = np.zeros(len(ti) - 1)
-    for k, (a, b) in enumerate(zip(lo, hi, strict=True)):
-        if b > a:
-            out[k] = float(d[a:b].max())
-    return out
+    lo = np.clip(np.searchsorted(t, ti, side="right") - 1, 0, len(t) - 1)
+    hi = np.clip(np.searchsorted(t, ti, side="left"), 0, len(t) - 1)
+    around = t[hi] - t[lo]
+    return np.maximum(around[:-1], around[1:])
 
 
 def covariance_sigma(t_odom_s: Any, var_m2: Any, t_img_s: Any) -> np.ndarray:
@@ -540,17 +539,19 @@ class BagRecording:
     def image_stamps_ns(self) -> np.ndarray:
         return np.array([im.stamp_ns for im in self.images], dtype=np.int64)
 
-    def drive(
+    def sync(
         self,
-        body: bool = False,
         max_gap_s: float = MAX_GAP_S,
         max_step_m: float = MAX_STEP_M,
         pano_heading: str | None = None,
-    ) -> Drive:
-        """The bag as a :class:`Drive` (module doc): east/north odometry, or with ``body`` (a
-        camera localiser) body-frame odometry; steps over ``max_gap_s`` widened; a step longer
-        than ``max_step_m`` a :class:`UserError`; ``pano_heading`` ``None``/``"north"`` or
-        ``"odom[:DEG]"``."""
+    ) -> dict[str, Any]:
+        """The time sync (module doc), whatever the localiser: the images inside the odometry's
+        span, the interpolated poses at their stamps, the motion noise, the headings and the
+        truth; the warnings once (a second call with the same settings reuses it). A step longer
+        than ``max_step_m`` or fewer than two images is a :class:`UserError`."""
+        key = (float(max_gap_s), float(max_step_m), pano_heading)
+        if getattr(self, "_synced", (None,))[0] == key:
+            return self._synced[1]
         if not max_gap_s > 0:
             raise UserError(f"--max-gap-s {max_gap_s:g}: give a number of seconds > 0")
         offset = parse_pano_heading(pano_heading)
@@ -574,31 +575,60 @@ class BagRecording:
             )
         stamps_ns, t_img = stamps_ns[inside], t_img[inside]
         xy, yaw = interpolate_pose(odo.stamps_s, odo.xy, odo.yaw, t_img)
-        moves = body_moves(xy, yaw) if body else map_moves(xy)
-        k = long_step(moves[:, :2], max_step_m)
+        moves = map_moves(xy)  # as long as the body-frame moves
+        k = long_step(moves, max_step_m)
         if k is not None:
             raise UserError(
-                f"bag {self.path}: {odo.topic}: the odometry moves {np.hypot(*moves[k, :2]):.3g} m "
+                f"bag {self.path}: {odo.topic}: the odometry moves {np.hypot(*moves[k]):.3g} m "
                 f"between the images at {t_img[k]:.3f} and {t_img[k + 1]:.3f} s, more than "
                 f"--max-step-m {max_step_m:g}; is it in metres?"
             )
         sigma, scale = self._noise(t_img, max_gap_s)
-        heading = None if offset is None else np.mod(90.0 - np.degrees(yaw) + offset, 360.0)
-        truth_xy, true_heading = self._truth(t_img, body)
+        synced = {
+            "images": images,
+            "stamps_ns": stamps_ns,
+            "t": t_img,
+            "xy": xy,
+            "yaw": yaw,
+            "sigma": sigma,
+            "scale": scale,
+            "heading": None if offset is None else np.mod(90.0 - np.degrees(yaw) + offset, 360.0),
+            "truth": self._truth(t_img),
+        }
+        self._synced = (key, synced)
+        return synced
+
+    def drive(
+        self,
+        body: bool = False,
+        max_gap_s: float = MAX_GAP_S,
+        max_step_m: float = MAX_STEP_M,
+        pano_heading: str | None = None,
+    ) -> Drive:
+        """The bag as a :class:`Drive` (:meth:`sync`, module doc): east/north odometry, or with
+        ``body`` (a camera localiser) body-frame odometry and the truth's headings;
+        ``pano_heading`` ``None``/``"north"`` or ``"odom[:DEG]"``."""
+        s = self.sync(max_gap_s, max_step_m, pano_heading)
+        moves = body_moves(s["xy"], s["yaw"]) if body else map_moves(s["xy"])
+        truth_xy, truth_yaw = s["truth"]
+        true_heading = None
+        if body and truth_yaw is not None:
+            true_heading = np.mod(90.0 - np.degrees(truth_yaw), 360.0)
+        images = s["images"]
         return Drive(
             folder=self.path,
             images=images,
             lines=[im.place for im in images],
             odometry_xy=None if body else moves,
-            heading_deg=heading,
+            heading_deg=s["heading"],
             truth_xy=truth_xy,
             meta=self._meta(len(images)),
             odometry_body=moves if body else None,
             true_heading_deg=true_heading,
-            stamps_s=t_img,
-            odometry_sigma_m=sigma,
-            odometry_sigma_scale=scale,
-            stamps_ns=stamps_ns,
+            stamps_s=s["t"],
+            odometry_sigma_m=s["sigma"],
+            odometry_sigma_scale=s["scale"],
+            stamps_ns=s["stamps_ns"],
             locations=[f"bag {self.path}: {im.name}: " for im in images],
         )
 
@@ -631,9 +661,8 @@ class BagRecording:
                 scale = factor
         return sigma, scale
 
-    def _truth(self, t_img: np.ndarray, body: bool) -> tuple[Any, Any]:
-        """The truth at the image stamps (positions, and a camera drive's headings), or
-        ``(None, None)``."""
+    def _truth(self, t_img: np.ndarray) -> tuple[Any, Any]:
+        """The truth at the image stamps (positions, and the yaws), or ``(None, None)``."""
         tr = self.truth
         if tr is None:
             return None, None
@@ -643,8 +672,7 @@ class BagRecording:
                 "localised without it (no error metrics)"
             )
             return None, None
-        xy, yaw = interpolate_pose(tr.stamps_s, tr.xy, tr.yaw, t_img)
-        return xy, (np.mod(90.0 - np.degrees(yaw), 360.0) if body else None)
+        return interpolate_pose(tr.stamps_s, tr.xy, tr.yaw, t_img)
 
     def _meta(self, n: int) -> dict[str, Any]:
         """The drive's description: the bag's ``/wag/drive`` and what was read (``"bag"``)."""
