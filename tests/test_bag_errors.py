@@ -455,6 +455,14 @@ def test_list_and_bag_options_are_refused_where_they_do_not_apply(tmp_path, caps
         (["localize", str(folder), "--tiles", "t.npz", "--image-topic", "/x"], "--image-topic is"),
         (["localize", str(folder), "--tiles", "t.npz", "--realtime"], "--realtime without a speed"),
         (["localize", str(_good(tmp_path))], "--tiles TILES.npz is required"),
+        (
+            ["localize", str(_good(tmp_path, "r")), "--tiles", "t", "--realtime", "fast"],
+            "--realtime",
+        ),
+        (
+            ["localize", str(_good(tmp_path, "m")), "--tiles", "t", "--max-gap-s", "0"],
+            "--max-gap-s",
+        ),
     ]
     for argv, expected in cases:
         assert main(argv) == 2, argv
