@@ -217,3 +217,35 @@ def test_dropped_body_frame_moves_compose_as_the_chord_of_a_circle():
     two = drive.select([0, 3, 5])
     np.testing.assert_allclose(two.odometry_body[0], compose_body(np.tile(row, (3, 1))))
     np.testing.assert_allclose(two.odometry_sigma_m, [0.5 * math.sqrt(3), 0.5 * math.sqrt(2)])
+
+
+def test_a_stopped_drive_leaves_a_valid_bag_of_its_steps(tiny, tmp_path):
+    """Stopped at step 4 (a KeyboardInterrupt in the fifth), the run leaves the rosbag2 folder
+    ``<system>-seed<k>.partial/`` closed and readable, with the four steps' messages, and no
+    final ``.mcap``."""
+    from rosbags.highlevel import AnyReader
+
+    from wag.localizer.bag_out import partial_folder
+
+    reads: list[int] = []
+    clock = FakeClock()
+    seen = {"calls": [], "clock": clock}
+    loc = _localizer(tiny, seen)
+    step = loc.step
+
+    def stop_at_4(*args, **kw):
+        if len(seen["calls"]) == 4:
+            raise KeyboardInterrupt
+        return step(*args, **kw)
+
+    loc.step = stop_at_4
+    paths = drive_paths(tmp_path / "out", "wag", 0)
+    with pytest.raises(KeyboardInterrupt):
+        run_drive(_drive(tmp_path, reads), loc, paths, progress=False, batch=1)
+    part = partial_folder(paths["mcap"])
+    assert not paths["mcap"].exists() and (part / "metadata.yaml").is_file()
+    with AnyReader([part]) as r:
+        counts = {t: i.msgcount for t, i in r.topics.items()}
+        stamps = [t for c, t, _ in r.messages() if c.topic == "/wag/pose"]
+    assert counts == {"/wag/pose": 4, "/wag/fix": 4, "/wag/diagnostics": 4}
+    assert stamps == [round((100.0 + PERIOD_S * k) * 1e9) for k in range(4)]
