@@ -1,5 +1,5 @@
-"""Lost and found (wag.filter.recovery): the lost score against a hand-computed augmented-MCL
-recursion and a brute-force evidence sum, the injected particles' distribution against the
+"""Lost and found (wag.filter.recovery): the lost score against a hand-computed two-hypothesis
+Bayes update and brute-force evidence sums, the injected particles' distribution against the
 likelihoods they are drawn with, a kidnapping recovered with sensor resetting and not without it,
 an ordinary run left alone, the per-step motion noise and the grid filter's mixing floor."""
 
@@ -28,23 +28,29 @@ def _peak(xy: np.ndarray, rng: np.random.Generator, noise: float = 0.03) -> np.n
     return s.astype(np.float32)
 
 
-def test_detector_is_the_augmented_mcl_recursion():
-    r = Recovery(alpha_fast=0.5, alpha_slow=0.1, threshold=0.5, max_fraction=0.4)
+def test_detector_is_the_two_hypothesis_bayes_update():
+    """The lost score against the mixture's posterior computed by hand: prior ``p + (1 - p) h``,
+    then ``prior w_uni / (prior w_uni + (1 - prior) w_avg)``; an injection restarts it."""
+    r = Recovery(hazard=0.02, threshold=0.5, max_fraction=0.4)
     det = LostDetector(r)
-    w = [0.5, 0.6, 0.55, 0.01, 0.01, 0.01, 0.4]
-    fast = slow = w[0]
-    for k, wk in enumerate(w):
-        lost = det.update(math.log(wk))
-        if k:
-            fast += 0.5 * (wk - fast)
-            slow += 0.1 * (wk - slow)
-        assert det.w_fast == pytest.approx(fast, rel=1e-12)
-        assert det.w_slow == pytest.approx(slow, rel=1e-12)
-        assert lost == pytest.approx(min(1.0, max(0.0, 1 - fast / slow)), abs=1e-12)
-    # the injected share: 0 up to the threshold, then linear to max_fraction at 1
+    evidence = [(0.5, 0.01), (0.6, 0.02), (0.02, 0.01), (1e-9, 0.01), (1e-9, 0.01), (0.4, 0.01)]
+    p = 0.0
+    for w_avg, w_uni in evidence:
+        prior = p + (1 - p) * 0.02
+        p = prior * w_uni / (prior * w_uni + (1 - prior) * w_avg)
+        assert det.update(math.log(w_avg), math.log(w_uni)) == pytest.approx(p, rel=1e-12)
+        assert det.log_bayes_factor == pytest.approx(math.log(w_avg / w_uni))
+    p = det.lost
+    det.absorbed(0.25)  # a quarter of the cloud injected: the rest of the score carries on
+    assert det.lost == pytest.approx(max(0.0, p - 0.25) / 0.75)
+    det.absorbed(1.0)
+    assert det.lost == 0.0
+    # no particle supports the measurement: the belief loses to any place
+    assert det.update(-math.inf, math.log(0.01)) == 1.0
+    # the injected share: 0 up to the threshold, then the score, at most max_fraction
     assert r.fraction(0.5) == 0.0 and r.fraction(0.2) == 0.0
-    assert r.fraction(0.75) == pytest.approx(0.2) and r.fraction(1.0) == pytest.approx(0.4)
-    assert det.update(-math.inf) > 0  # no support at all: the short average falls
+    assert r.fraction(0.55) == pytest.approx(0.4) and Recovery().fraction(0.7) == 0.5
+    assert Recovery(max_fraction=1.0).fraction(0.7) == pytest.approx(0.7)
 
 
 def _evidence(particles: np.ndarray, prior_w: np.ndarray, s: np.ndarray) -> float:
@@ -72,14 +78,24 @@ def test_evidence_is_the_brute_force_sum(uniform):
     s0, s1 = _peak(np.array([1200.0, 1200.0]), rng), _peak(np.array([1260.0, 1200.0]), rng)
     r0 = pf.step(None, s0)
     w0 = _evidence(r0.particles_xy, np.full(pf.n, 1.0 / pf.n), s0)
-    assert pf.detector.w_fast == pytest.approx(w0, rel=1e-9)
-    assert pf.detector.w_slow == pytest.approx(w0, rel=1e-9)
+    assert pf.detector.log_bayes_factor == pytest.approx(math.log(w0 / _uniform(s0)), rel=1e-9)
     prior = np.full(pf.n, 1.0 / pf.n) if uniform else np.exp(r0.log_weights)
     r1 = pf.step(np.array([60.0, 0.0]), s1)
     w1 = _evidence(r1.particles_xy, prior, s1)
-    assert pf.detector.w_fast == pytest.approx(w0 + rec_.alpha_fast * (w1 - w0), rel=1e-9)
-    assert pf.detector.w_slow == pytest.approx(w0 + rec_.alpha_slow * (w1 - w0), rel=1e-9)
-    assert r1.lost == pytest.approx(max(0.0, 1 - pf.detector.w_fast / pf.detector.w_slow))
+    assert pf.detector.log_bayes_factor == pytest.approx(math.log(w1 / _uniform(s1)), rel=1e-9)
+    check = LostDetector(rec_)
+    check.update(math.log(w0), math.log(_uniform(s0)))
+    assert r1.lost == pytest.approx(check.update(math.log(w1), math.log(_uniform(s1))), rel=1e-9)
+
+
+def _uniform(s: np.ndarray) -> float:
+    """``w_uni = (1 / n) sum_k p(z | tile k)``, tile by tile."""
+    smax = float(s.max())
+    total = sum(
+        math.exp(-0.5 * ((smax - float(v)) / SIGMA) ** 2) / (SIGMA * math.sqrt(2 * math.pi))
+        for v in s
+    )
+    return total / len(s)
 
 
 def test_injected_particles_follow_the_likelihood_of_the_top_tiles():
@@ -137,9 +153,8 @@ def test_kidnapping_is_recovered_with_sensor_resetting_and_not_without():
     without = _kidnap_run(None, kidnap=True)
     err = [r.metrics["error_m"] for r in with_rec]
     assert max(err[8:15]) < 60  # converged before the kidnapping
-    assert all(r.lost == 0 for r in with_rec[:15])
-    # noticed within three steps (the long average lags the short one by design: module doc)
-    assert max(r.lost for r in with_rec[15:18]) > Recovery().threshold
+    assert max(r.lost for r in with_rec[:15]) < 0.05
+    assert with_rec[15].lost > Recovery().threshold  # noticed at the jump
     back = next(t for t in range(15, 40) if err[t] < 30)
     assert back - 15 <= 10
     assert max(err[back + 3 :]) < 30  # and stays
@@ -152,7 +167,7 @@ def test_an_ordinary_run_injects_nothing():
     runs = _kidnap_run(Recovery(), kidnap=False)
     plain = _kidnap_run(None, kidnap=False)
     assert sum(r.injected for r in runs) == 0
-    assert max(r.lost for r in runs) < Recovery().threshold
+    assert max(r.lost for r in runs[1:]) < 0.05
     for a, b in zip(runs, plain):  # the same draws: recovery that never injects changes nothing
         np.testing.assert_array_equal(a.estimate_xy, b.estimate_xy)
 

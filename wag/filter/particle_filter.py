@@ -46,7 +46,13 @@ from wag.filter.fine import FineMeasurement
 from wag.filter.measurement import MeasurementModel, as_similarity, finite_max
 from wag.filter.motion import MotionModel
 from wag.filter.record import StepCallback, StepRecord
-from wag.filter.recovery import LostDetector, Recovery, draw_in_tiles, top_cells
+from wag.filter.recovery import (
+    LostDetector,
+    Recovery,
+    draw_in_tiles,
+    log_mean_exp,
+    top_cells,
+)
 from wag.filter.resampling import Workspace, get_resampler
 from wag.geo import TileGrid
 from wag.memory import too_big
@@ -271,7 +277,7 @@ class ParticleFilter(BayesFilter):
         if not math.isfinite(m):
             self._set_uniform()
             if self.detector is not None:  # no particle supports the measurement at all
-                self._detect(-math.inf)
+                self._detect(s, -math.inf)
             return True
         w = self._w
         np.subtract(ll, m, out=w)
@@ -280,20 +286,38 @@ class ParticleFilter(BayesFilter):
         if not (math.isfinite(total) and total > 0):
             self._set_uniform()
             if self.detector is not None:
-                self._detect(-math.inf)
+                self._detect(s, -math.inf)
             return True
         w *= 1.0 / total
         np.subtract(ll, m + math.log(total), out=self._logw)
         if self.detector is not None:  # log w_avg = log sum_i w_i p(z | x_i) (recovery doc)
             uniform = -math.log(self.n) if self._uniform_logw else 0.0
-            self._detect(m + math.log(total) + uniform)
+            self._detect(s, m + math.log(total) + uniform)
         return False
 
-    def _detect(self, log_w_avg: float) -> None:
-        """The lost score of this step's evidence, and how many particles to inject."""
+    def _detect(self, s: Any, log_w_avg: float) -> None:
+        """The lost score of this step's evidence (:mod:`wag.filter.recovery`: the belief's
+        ``log_w_avg`` against the whole map's), and how many particles to inject."""
         assert self.detector is not None and self.recovery is not None
-        lost = self.detector.update(log_w_avg)
+        log_w_uni = self._uniform_evidence(s)
+        if math.isnan(log_w_uni):  # no full similarity (an approximate max search): no score
+            self._n_inject = 0
+            return
+        lost = self.detector.update(log_w_avg, log_w_uni)
         self._n_inject = int(round(self.recovery.fraction(lost) * self.n))
+
+    def _uniform_evidence(self, s: Any) -> float:
+        """``log w_uni``: the log mean likelihood of the step's similarity over every tile (a
+        pose filter's: every (tile, bin) cell), from the table when the step made one; NaN for
+        a lazy similarity without its full array."""
+        if is_lazy(s):
+            s = getattr(s, "full", None)
+            if s is None:
+                return math.nan
+        n = int(np.size(s))
+        if self.likelihood == "table" and self._table.size >= n:
+            return log_mean_exp(self._table[:n])
+        return log_mean_exp(self.measurement.tile_log_likelihood(np.asarray(s).reshape(-1)))
 
     def _log_likelihood(self, s: Any) -> np.ndarray:
         """``(N,)`` log-likelihood of the step's similarity at each particle (``-inf`` off the
@@ -403,6 +427,8 @@ class ParticleFilter(BayesFilter):
         cells, p = top_cells(ll, self.recovery.top_tiles)
         slots = self.rng.choice(self.n, size=k, replace=False)
         self._place(slots, cells, p)
+        if self.detector is not None:
+            self.detector.absorbed(k / self.n)
 
     def _place(self, slots: np.ndarray, cells: np.ndarray, p: np.ndarray) -> None:
         """Put particles ``slots`` at points drawn in tiles ``cells`` with probabilities ``p``

@@ -7,34 +7,45 @@ gives it one, in the two parts of augmented Monte Carlo localisation (Thrun, Bur
 *Probabilistic Robotics*, Table 8.3) with Lenser and Veloso's sensor resetting (ICRA 2000) as
 the source of the new particles:
 
-**Detect.** Each step's measurement likelihood under the current belief,
+**Detect.** The belief and a second hypothesis compete for each measurement: that the agent is
+not where the belief says but anywhere on the map (a uniform prior over the tiles). Their
+evidence for the step's measurement ``z_t`` is
 
-    w_avg,t = sum_i w_(t-1),i p(z_t | x_i)        (the weights before the measurement)
+    w_avg,t = sum_i w_(t-1),i p(z_t | x_i)      (the belief: its weights before the measurement)
+    w_uni,t = (1 / n) sum_k p(z_t | tile k)     (anywhere: every tile alike)
 
-is the evidence the belief gives the measurement. ``p(z | x)`` is the measurement model without
-its normalising constant: for the paper's Gaussian (Eq. 4) ``exp(-z^2 / 2 sigma^2)`` of
-``z = max(s) - s_k``, 1 at the best tile, so ``w_avg`` lies in ``[0, 1]`` whatever the map's
-size. Two exponential averages follow it, a short one and a long one,
+with ``p(z | x)`` the measurement model (for the paper's Gaussian, Eq. 4, on
+``z = max(s) - s_k``). The **lost score** is the posterior probability of the second hypothesis,
+the two-component mixture's Bayes update with a per-step hazard ``h`` (the prior chance that
+the agent was carried off since the last step):
 
-    w_fast <- w_fast + a_fast (w_avg - w_fast),      w_slow <- w_slow + a_slow (w_avg - w_slow),
+    prior_t = lost_(t-1) + (1 - lost_(t-1)) h
+    lost_t = prior_t w_uni,t / (prior_t w_uni,t + (1 - prior_t) w_avg,t).
 
-and the **lost score** is ``1 - w_fast / w_slow`` clipped to ``[0, 1]``: 0 while the recent
-measurements fit the belief as well as they have lately, near 1 when they stopped fitting. A
-single poor panorama moves ``w_fast`` by ``a_fast`` of the drop only; a kidnapping drops
-``w_avg`` by one or two orders of magnitude at every step after it. Both averages start at the
-first step's ``w_avg``. While the filter converges, ``w_avg`` rises, ``w_fast`` leads
-``w_slow`` and the score stays 0: an ordinary run is not touched. The effective sample size
-after the weighting (``ess / N``, the record's ``ess``) is tracked beside it: its collapse is
-the other sign of a belief that the measurement contradicts (:attr:`LostDetector.ess_frac`).
+It is the share of the posterior that a mixing floor of ``h`` (the grid filter's
+:class:`~wag.filter.grid.GridFilter` ``floor``) would put on the uniform part. While the belief
+explains the measurements better than the map at large (``w_avg > w_uni``: the log Bayes factor
+``log(w_avg / w_uni)`` of an ordinary Chicago run is about +3 a step, rarely below -2), the
+score stays near ``h``; after a kidnapping the belief explains them no better than a random
+place, or far worse (-2 to -48 at the jump in our runs), and the score goes to 1 within one or
+two steps. This is the same evidence that augmented MCL (Thrun, Burgard, Fox, *Probabilistic
+Robotics*, Table 8.3) follows with two exponential averages of ``w_avg``; dividing by
+``w_uni`` takes out how informative the step's image is, which the averages cannot tell from
+a kidnapping on a stretch of poor images (they raised false alarms on a third of our ordinary
+runs). The effective sample size after the weighting (the record's ``ess``) is tracked beside
+it; a belief the measurement contradicts collapses it, but so does any sharp measurement.
 
-**Recover.** When the score exceeds ``threshold``, a share ``max_fraction * (lost - threshold)
-/ (1 - threshold)`` of the particles is replaced, after the resampling, by particles drawn from
-the measurement itself: a tile among the ``top_tiles`` of this step's similarity, with
-probability proportional to its likelihood ``p(z | tile)``, then a position uniform in it (a
-pose filter's: a (tile, heading bin) cell, a heading uniform in the bin). The injected particles
-carry the resampled cloud's uniform weight, so the step's estimate (taken before the injection)
-is unchanged and the next measurement weighs them against the rest. Thrun's rule injects
-``max(0, 1 - w_fast / w_slow)``; the threshold keeps the noise of single poor measurements out.
+**Recover.** When the score exceeds ``threshold``, a share ``min(lost, max_fraction)`` of the
+particles is replaced, after the resampling, by particles drawn from the measurement itself: a
+tile among the ``top_tiles`` of this step's similarity, with probability proportional to its
+likelihood ``p(z | tile)`` (the uniform hypothesis's posterior, truncated to its best tiles),
+then a position uniform in it (a pose filter's: a (tile, heading bin) cell, a heading uniform
+in the bin). The injected particles carry the resampled cloud's uniform weight, so the step's
+estimate (taken before the injection) is unchanged and the next measurement weighs them against
+the rest. The score then keeps only the part the injected share did not cover, ``(lost - f) /
+(1 - f)`` for a share ``f``: a filter sure it is lost (a score near 1, at most half the cloud
+injected a step) goes on injecting at each step until its belief explains the measurements
+again, the old cloud halving each time.
 
 Everything here is O(tiles) once a step (the top tiles: ``np.argpartition``) plus O(injected
 particles) on the steps that inject: nothing on the steps that do not.
@@ -50,10 +61,9 @@ import numpy as np
 
 #: the defaults of :class:`Recovery` (the experiments' ``system.recovery`` group)
 RECOVERY_DEFAULTS: dict[str, Any] = {
-    "alpha_fast": 0.5,
-    "alpha_slow": 0.05,
-    "threshold": 0.6,
-    "max_fraction": 0.3,
+    "hazard": 0.01,
+    "threshold": 0.5,
+    "max_fraction": 0.5,
     "top_tiles": 256,
 }
 
@@ -63,27 +73,23 @@ class Recovery:
     """The settings of divergence detection and sensor resetting (module doc).
 
     Args:
-        alpha_fast: the short-term average's rate ``a_fast`` (``0 < a_slow < a_fast <= 1``).
-        alpha_slow: the long-term average's rate ``a_slow``.
+        hazard: the prior probability per step that the agent was carried off, ``h`` in
+            ``(0, 1)``.
         threshold: the lost score above which particles are injected, in ``[0, 1)``.
-        max_fraction: the share of the particles injected at a lost score of 1, in ``[0, 1]``;
+        max_fraction: the largest share of the particles injected in one step, in ``[0, 1]``;
             0 detects and reports without injecting.
         top_tiles: how many of the step's best tiles (or a pose filter's (tile, bin) cells) the
             injected particles are drawn from.
     """
 
-    alpha_fast: float = RECOVERY_DEFAULTS["alpha_fast"]
-    alpha_slow: float = RECOVERY_DEFAULTS["alpha_slow"]
+    hazard: float = RECOVERY_DEFAULTS["hazard"]
     threshold: float = RECOVERY_DEFAULTS["threshold"]
     max_fraction: float = RECOVERY_DEFAULTS["max_fraction"]
     top_tiles: int = RECOVERY_DEFAULTS["top_tiles"]
 
     def __post_init__(self) -> None:
-        if not (0 < self.alpha_slow < self.alpha_fast <= 1):
-            raise ValueError(
-                "Recovery needs 0 < alpha_slow < alpha_fast <= 1; got alpha_slow="
-                f"{self.alpha_slow!r}, alpha_fast={self.alpha_fast!r}"
-            )
+        if not (0 < self.hazard < 1):
+            raise ValueError(f"Recovery.hazard must be in (0, 1); got {self.hazard!r}")
         if not (0 <= self.threshold < 1):
             raise ValueError(f"Recovery.threshold must be in [0, 1); got {self.threshold!r}")
         if not (0 <= self.max_fraction <= 1):
@@ -104,45 +110,54 @@ class Recovery:
         """The share of the particles to inject at lost score ``lost`` (module doc)."""
         if not lost > self.threshold:
             return 0.0
-        return self.max_fraction * min(1.0, (lost - self.threshold) / (1.0 - self.threshold))
+        return min(float(lost), self.max_fraction)
 
 
 class LostDetector:
-    """The two averages of the evidence ``w_avg`` and the lost score (module doc).
-
-    :meth:`update` takes ``log w_avg`` (``-inf`` when no particle supports the measurement at
-    all: every particle off the map) and returns the lost score.
-    """
+    """The lost score's recursion (module doc): :meth:`update` takes the step's ``log w_avg``
+    and ``log w_uni`` (``-inf`` for no support at all) and returns the score; :meth:`absorbed`
+    says a share of the particles took the uniform hypothesis in (an injection)."""
 
     def __init__(self, recovery: Recovery) -> None:
         self.recovery = recovery
-        self.w_fast = math.nan
-        self.w_slow = math.nan
         self.lost = 0.0
-        self.ess_frac = math.nan
+        self.log_bayes_factor = math.nan  # log(w_avg / w_uni) of the last step
 
     def reset(self) -> None:
-        """Forget the averages (a new initialisation)."""
-        self.w_fast = self.w_slow = math.nan
+        """Forget the score (a new initialisation)."""
         self.lost = 0.0
-        self.ess_frac = math.nan
+        self.log_bayes_factor = math.nan
 
-    def update(self, log_w_avg: float) -> float:
-        """Fold one step's evidence into the averages; return the lost score."""
-        w = math.exp(log_w_avg) if log_w_avg > -math.inf else 0.0
-        if not math.isfinite(w):
-            w = 0.0
-        r = self.recovery
-        if math.isnan(self.w_slow):
-            self.w_fast = self.w_slow = w
-        else:
-            self.w_fast += r.alpha_fast * (w - self.w_fast)
-            self.w_slow += r.alpha_slow * (w - self.w_slow)
-        if self.w_slow > 0:
-            self.lost = min(1.0, max(0.0, 1.0 - self.w_fast / self.w_slow))
-        else:  # no evidence ever: nothing to compare with
-            self.lost = 0.0
+    def update(self, log_w_avg: float, log_w_uni: float) -> float:
+        """Fold one step's evidence into the score; return it."""
+        h = self.recovery.hazard
+        prior = self.lost + (1.0 - self.lost) * h
+        if log_w_uni == -math.inf and log_w_avg == -math.inf:
+            self.log_bayes_factor = math.nan  # nothing supports anything: keep the prior
+            self.lost = prior
+            return self.lost
+        self.log_bayes_factor = log_w_avg - log_w_uni
+        a = math.log(prior) + log_w_uni
+        b = math.log1p(-prior) + log_w_avg
+        top = max(a, b)
+        self.lost = math.exp(a - top) / (math.exp(a - top) + math.exp(b - top))
         return self.lost
+
+    def absorbed(self, fraction: float) -> None:
+        """A share ``fraction`` of the particles now holds the relocated hypothesis (they were
+        injected): the part of the score they do not cover, ``(lost - fraction) / (1 -
+        fraction)``, carries on (the mixture's uniform weight not yet in the cloud)."""
+        f = float(fraction)
+        self.lost = 0.0 if f >= 1.0 else max(0.0, self.lost - f) / (1.0 - f)
+
+
+def log_mean_exp(ll: np.ndarray) -> float:
+    """``log(mean(exp(ll)))`` of a flat array of log-likelihoods, without overflow (``-inf``
+    when every entry is)."""
+    m = float(np.max(ll))
+    if not math.isfinite(m):
+        return -math.inf
+    return m + math.log(float(np.exp(ll - m).mean()))
 
 
 def top_cells(log_lik: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -228,11 +228,12 @@ SYSTEMS["rewag-compass"] = {
 }
 SYSTEMS["fov-agnostic"] = {**SYSTEMS["wag"], "ground_view": "camera"}
 
-#: Lost and found (:mod:`wag.filter.recovery`): WAG with divergence detection (augmented MCL's
-#: short- and long-term evidence) and sensor resetting from the step's top tiles, and the grid
-#: filter with a mixing floor (a uniform share of ``floor`` after each prediction). A floor of
-#: 1e-4 spread over the map moves the weighted mean by at most 1e-4 of the map's half-width
-#: (under a metre in Chicago) and gives the true cell 1e-4 / n_cells of the mass to grow from.
+#: Lost and found (:mod:`wag.filter.recovery`): WAG with divergence detection (the posterior of
+#: "anywhere on the map" against the belief) and sensor resetting from the step's top tiles, and
+#: the grid filter with a mixing floor (a uniform share of ``floor`` after each prediction). A
+#: floor of 1e-4 spread over the map moves the weighted mean by at most 1e-4 of the map's
+#: half-width (under a metre in Chicago) and gives the true cell 1e-4 / n_cells of the mass to
+#: grow from.
 SYSTEMS["wag-recover"] = {**SYSTEMS["wag"], "recovery": dict(RECOVERY_DEFAULTS)}
 SYSTEMS["wag-grid-floor"] = {**SYSTEMS["wag-grid"], "floor": 1e-4}
 

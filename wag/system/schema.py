@@ -353,8 +353,12 @@ SCHEMA = Schema(
             f"a group of exactly the settings {sorted(RECOVERY_DEFAULTS)}",
         ),
         check("system.recovery", _particle_or_pose, "with a particle or pose filter"),
-        number("system.recovery.alpha_fast", "(0, 1]", want="must be a rate in (0, 1], e.g. 0.5"),
-        number("system.recovery.alpha_slow", "(0, 1]", want="must be a rate in (0, 1], e.g. 0.05"),
+        number(
+            "system.recovery.hazard",
+            "(0, 1)",
+            want="must be a probability in (0, 1), e.g. 0.01",
+            help="the prior chance per step that the agent was carried off",
+        ),
         number("system.recovery.threshold", "[0, 1)", want="must be a lost score in [0, 1)"),
         number("system.recovery.max_fraction", "[0, 1]", want="must be a fraction in [0, 1]"),
         rule(
