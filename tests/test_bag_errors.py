@@ -402,6 +402,10 @@ def _case(tmp_path: Path, how: str) -> tuple[list[str], str]:
         f = tmp_path / "notes.txt"
         f.write_text("not a bag\n")
         return [str(f)], f"{f}: not a ROS 2 bag"
+    if how == "missing-file":
+        return [
+            str(tmp_path / "gone.mcap")
+        ], f"bag {tmp_path / 'gone.mcap'}: no such file or folder"
     if how == "junk-mcap":
         f = tmp_path / "junk.mcap"
         f.write_bytes(b"hello" * 20)
@@ -430,6 +434,7 @@ def _case(tmp_path: Path, how: str) -> tuple[list[str], str]:
         "truncated",
         "corrupt-chunk",
         "not-a-bag",
+        "missing-file",
         "junk-mcap",
         "depth-images",
         "images-outside",

@@ -255,6 +255,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     from wag.tiles.database import load_tile_database
 
     bag = is_bag(args.drive) or (args.drive.exists() and not args.drive.is_dir())
+    bag = bag or args.drive.suffix.lower() in (".mcap", ".db3", ".bag")  # a missing one too
     if args.list:
         if not bag:
             raise UserError(
