@@ -34,7 +34,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from wag.filter.fine import FineMeasurement
-from wag.filter.measurement import MeasurementModel
+from wag.filter.measurement import MeasurementModel, NoMeasurement
 from wag.filter.metrics import MetricsCollector
 from wag.filter.motion import MotionModel
 from wag.filter.record import StepCallback, StepRecord, summary_record
@@ -125,6 +125,11 @@ class BayesFilter(abc.ABC):
         self.grid = grid
         self.measurement = measurement
         self.motion = motion if motion is not None else MotionModel()
+        #: metres of motion over which two measurements become independent views: each step's
+        #: log-likelihood is weighted by min(1, moved / temper_m) (images taken a few metres
+        #: apart see the same tile: counted in full, they make the filter sure of the first
+        #: place that matches); ``None`` (the paper): every measurement counts in full
+        self.temper_m: float | None = None
         self.compute_metrics = compute_metrics
         self.callbacks: list[StepCallback] = (
             [MetricsCollector(grid.tile_m)] if compute_metrics else []
@@ -234,7 +239,16 @@ class BayesFilter(abc.ABC):
         else:
             lost = self._predict_with_sigma(odometry_xy, motion_sigma_m)
         t1 = time.perf_counter()
-        degenerate = self._weight(s, fine)
+        power = self._measurement_power(odometry_xy)
+        if power >= 1.0:
+            degenerate = self._weight(s, fine)
+        else:  # a measurement worth a share of an independent one (temper_m)
+            model = self.measurement
+            self.measurement = model.tempered(power) if power > 0 else NoMeasurement()
+            try:
+                degenerate = self._weight(s, fine)
+            finally:
+                self.measurement = model
         t2 = time.perf_counter()
         estimate = self._estimate()
         t3 = time.perf_counter()
@@ -269,6 +283,16 @@ class BayesFilter(abc.ABC):
             return self._predict(odometry_xy)
         finally:
             self.motion = model
+
+    def _measurement_power(self, odometry: np.ndarray | None) -> float:
+        """The share of an independent measurement this step's is worth: ``min(1, moved /
+        temper_m)`` with ``moved`` the odometry's length (a pose filter's forward and left
+        metres), 1 without ``temper_m`` or odometry (the paper's filter, whose steps of 250 to
+        350 m are each a new view)."""
+        if self.temper_m is None or odometry is None:
+            return 1.0
+        u = np.asarray(odometry, dtype=np.float64).reshape(-1)
+        return min(1.0, math.hypot(float(u[0]), float(u[1])) / self.temper_m)
 
     def _recover(self, rec: StepRecord) -> None:
         """After the resampling: put in the particles a lost filter draws from the measurement

@@ -212,6 +212,12 @@ class MeasurementModel:
         filter evaluates only the particles' tiles (``max(s)`` still takes one pass)."""
         raise NotImplementedError
 
+    def tempered(self, power: float) -> MeasurementModel:
+        """The model whose log-likelihood is ``power`` times this one's, up to a constant
+        (``0 < power <= 1``: a measurement worth a share of an independent one; the constant
+        cancels in the normalised weights). The base class has no parameter to scale."""
+        raise NotImplementedError(f"{type(self).__name__} cannot be tempered")
+
     def log_likelihood(self, similarities: np.ndarray, tile_index: np.ndarray) -> np.ndarray:
         """Log-likelihood of each particle.
 
@@ -253,6 +259,10 @@ class GaussianModel(MeasurementModel):
         if not (self.sigma > 0 and math.isfinite(self.sigma)):
             raise ValueError(f"GaussianModel.sigma must be a finite number > 0; got {self.sigma}")
 
+    def tempered(self, power: float) -> GaussianModel:
+        """``power * (-z^2 / 2 sigma^2)`` is the Gaussian of ``sigma / sqrt(power)``."""
+        return GaussianModel(sigma=self.sigma / math.sqrt(float(power)))
+
     @classmethod
     def fit(cls, z: np.ndarray) -> GaussianModel:
         """Fit sigma to validation ``z`` of positive and semi-positive pairs (see
@@ -289,6 +299,11 @@ class ExponentialModel(MeasurementModel):
         if not (self.beta > 0 and math.isfinite(self.beta)):
             raise ValueError(f"ExponentialModel.beta must be a finite number > 0; got {self.beta}")
 
+    def tempered(self, power: float) -> ExponentialModel:
+        """``power * (-beta d)`` is the exponential model of ``power * beta`` (the log-beta
+        constants differ, which the normalisation takes out)."""
+        return ExponentialModel(beta=self.beta * float(power))
+
     @classmethod
     def fit(cls, d: np.ndarray) -> ExponentialModel:
         """Fit beta to validation distances ``d`` of positive and semi-positive pairs
@@ -317,6 +332,10 @@ class NoMeasurement(MeasurementModel):
     but never weigh."""
 
     name = "none"
+
+    def tempered(self, power: float) -> NoMeasurement:
+        """Nothing to temper."""
+        return self
 
     def values_log_likelihood(
         self, values: np.ndarray, s_max: float, out: np.ndarray | None = None

@@ -31,6 +31,13 @@ from wag.geo import TileGrid
 from wag.retrieval import ranks_of_true
 
 
+def _tempered(filt: BayesFilter, conf: dict[str, Any]) -> BayesFilter:
+    """``filt`` with the system's ``temper_m`` (:attr:`wag.filter.base.BayesFilter.temper_m`)."""
+    temper = conf["system"].get("temper_m")
+    filt.temper_m = None if temper is None else float(temper)
+    return filt
+
+
 def make_filter(
     grid: TileGrid,
     measurement: MeasurementModel,
@@ -44,6 +51,17 @@ def make_filter(
     (``conf``: a resolved run configuration, :func:`wag.system.presets.make_config`); a pose
     filter over ``n_bins`` heading bins (those of its tile database), with the camera's yaw
     noise."""
+    return _tempered(_build_filter(grid, measurement, conf, rng, callbacks, n_bins), conf)
+
+
+def _build_filter(
+    grid: TileGrid,
+    measurement: MeasurementModel,
+    conf: dict[str, Any],
+    rng: np.random.Generator,
+    callbacks: Sequence[StepCallback],
+    n_bins: int | None,
+) -> BayesFilter:
     if conf["system"].get("filter") == "pose":
         if n_bins is None:
             raise ValueError("a pose filter needs n_bins, the heading bins of its tile database")

@@ -234,7 +234,14 @@ SYSTEMS["fov-agnostic"] = {**SYSTEMS["wag"], "ground_view": "camera"}
 #: floor of 1e-4 spread over the map moves the weighted mean by at most 1e-4 of the map's
 #: half-width (under a metre in Chicago) and gives the true cell 1e-4 / n_cells of the mass to
 #: grow from.
-SYSTEMS["wag-recover"] = {**SYSTEMS["wag"], "recovery": dict(RECOVERY_DEFAULTS)}
+SYSTEMS["wag-recover"] = {
+    **SYSTEMS["wag"],
+    "recovery": dict(RECOVERY_DEFAULTS),
+    # images a few metres apart (a robot's camera at 1 Hz) see the same tile: each step counts
+    # for min(1, moved / 60 m) of an independent measurement (the paper's steps of 250-350 m
+    # count in full, so its paths run as they did)
+    "temper_m": 60.0,
+}
 SYSTEMS["wag-grid-floor"] = {**SYSTEMS["wag-grid"], "floor": 1e-4}
 
 #: The sensitivity study's values (wag.studies.sensitivity): the Gaussian model's sigma

@@ -80,6 +80,7 @@ OPTIONAL_SYSTEM_KEYS = (
     "ground_view",
     "recovery",
     "floor",
+    "temper_m",
 )
 #: ``system.recovery`` (``wag-recover``): divergence detection and sensor resetting
 #: (:class:`wag.filter.recovery.Recovery`; its defaults).
@@ -368,6 +369,13 @@ SCHEMA = Schema(
             help="the best tiles sensor resetting draws from",
         ),
         number("system.floor", "[0, 1)", want="must be a fraction in [0, 1), e.g. 1e-4"),
+        number(
+            "system.temper_m",
+            "> 0",
+            null=True,
+            want="must be null or a positive number of metres, e.g. 60 (one tile)",
+            help="motion over which two measurements count as independent views",
+        ),
         check("system.floor", _grid_filter, "with the grid filter"),
         rule(
             "kidnap",
