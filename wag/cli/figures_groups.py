@@ -402,6 +402,7 @@ REFERENCE_FIGURES = (
     "fig_scale",
     "fig_offsets",
     "fig_frontier",
+    "fig_kidnap",
 )
 REFERENCE_TABLES = (
     "retrieval",
@@ -416,6 +417,8 @@ REFERENCE_TABLES = (
     "frontier",
     "ivf",
     "global",
+    "kidnap",
+    "kidnap_cost",
 )
 
 
