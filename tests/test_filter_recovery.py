@@ -29,14 +29,15 @@ def _peak(xy: np.ndarray, rng: np.random.Generator, noise: float = 0.03) -> np.n
 
 
 def test_detector_is_the_two_hypothesis_bayes_update():
-    """The lost score against the mixture's posterior computed by hand: prior ``p + (1 - p) h``,
+    """The lost score against the mixture's posterior computed by hand: prior ``p (1 - h) + (1 -
+    p) h``,
     then ``prior w_uni / (prior w_uni + (1 - prior) w_avg)``; an injection restarts it."""
     r = Recovery(hazard=0.02, threshold=0.5, max_fraction=0.4)
     det = LostDetector(r)
     evidence = [(0.5, 0.01), (0.6, 0.02), (0.02, 0.01), (1e-9, 0.01), (1e-9, 0.01), (0.4, 0.01)]
     p = 0.0
     for w_avg, w_uni in evidence:
-        prior = p + (1 - p) * 0.02
+        prior = p * (1 - 0.02) + (1 - p) * 0.02
         p = prior * w_uni / (prior * w_uni + (1 - prior) * w_avg)
         assert det.update(math.log(w_avg), math.log(w_uni)) == pytest.approx(p, rel=1e-12)
         assert det.log_bayes_factor == pytest.approx(math.log(w_avg / w_uni))
@@ -47,6 +48,11 @@ def test_detector_is_the_two_hypothesis_bayes_update():
     assert det.lost == 0.0
     # no particle supports the measurement: the belief loses to any place
     assert det.update(-math.inf, math.log(0.01)) == 1.0
+    # sure it is lost, and then the belief explains the image far better than the map: found
+    p = det.update(math.log(0.5), math.log(1e-6))
+    prior = 1.0 * (1 - 0.02)
+    assert p == pytest.approx(prior * 1e-6 / (prior * 1e-6 + (1 - prior) * 0.5), rel=1e-9)
+    assert p < 0.01
     # the injected share: 0 up to the threshold, then the score, at most max_fraction
     assert r.fraction(0.5) == 0.0 and r.fraction(0.2) == 0.0
     assert r.fraction(0.55) == pytest.approx(0.4) and Recovery().fraction(0.7) == 0.5

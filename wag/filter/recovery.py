@@ -19,8 +19,11 @@ with ``p(z | x)`` the measurement model (for the paper's Gaussian, Eq. 4, on
 the two-component mixture's Bayes update with a per-step hazard ``h`` (the prior chance that
 the agent was carried off since the last step):
 
-    prior_t = lost_(t-1) + (1 - lost_(t-1)) h
-    lost_t = prior_t w_uni,t / (prior_t w_uni,t + (1 - prior_t) w_avg,t).
+    prior_t = lost_(t-1) (1 - h) + (1 - lost_(t-1)) h
+    lost_t = prior_t w_uni,t / (prior_t w_uni,t + (1 - prior_t) w_avg,t)
+
+(a two-state chain that switches either way with probability ``h``, so the belief always keeps
+a prior share of at least ``h``: a filter sure it is lost can still be shown found).
 
 It is the share of the posterior that a mixing floor of ``h`` (the grid filter's
 :class:`~wag.filter.grid.GridFilter` ``floor``) would put on the uniform part. While the belief
@@ -131,15 +134,18 @@ class LostDetector:
     def update(self, log_w_avg: float, log_w_uni: float) -> float:
         """Fold one step's evidence into the score; return it."""
         h = self.recovery.hazard
-        prior = self.lost + (1.0 - self.lost) * h
+        prior = self.lost * (1.0 - h) + (1.0 - self.lost) * h  # in [h, 1 - h]
         if log_w_uni == -math.inf and log_w_avg == -math.inf:
             self.log_bayes_factor = math.nan  # nothing supports anything: keep the prior
             self.lost = prior
             return self.lost
         self.log_bayes_factor = log_w_avg - log_w_uni
         a = math.log(prior) + log_w_uni
-        b = math.log1p(-prior) + log_w_avg
+        b = math.log1p(-prior) + log_w_avg if prior < 1.0 else -math.inf
         top = max(a, b)
+        if top == -math.inf:  # the belief has no weight and the map no evidence
+            self.lost = prior
+            return self.lost
         self.lost = math.exp(a - top) / (math.exp(a - top) + math.exp(b - top))
         return self.lost
 
