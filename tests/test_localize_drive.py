@@ -113,8 +113,9 @@ def test_cumulative_odometry_and_lat_lon_truth_read_as_the_displacements(env, tm
 
 
 def test_a_robot_drive_without_truth_or_description(env, tmp_path):
-    """Only images and odometry (and a prior on the command line): no error metrics, the truth
-    columns NaN, and the final estimate in lat/lon."""
+    """Only images and odometry (and a prior on the command line): a robot's own recording, so
+    the system that notices it is lost (wag-recover, its lost score in the table); no error
+    metrics, the truth columns NaN, and the final estimate in lat/lon."""
     root, _, tiles = env
     drive = read_drive(root / "drive")
     folder = tmp_path / "robot"
@@ -128,9 +129,10 @@ def test_a_robot_drive_without_truth_or_description(env, tmp_path):
     x, y = (float(v) for v in drive.truth_xy[0])
     prior = f"gaussian:{x + 40.0},{y - 30.0},100"
     assert localize(tmp_path, tiles, "robot", "out", "--prior", prior, "--preset", "singapore") == 0
-    paths = drive_paths(tmp_path / "out", "wag", 0)
+    paths = drive_paths(tmp_path / "out", "wag-recover", 0)
     table = pd.read_parquet(paths["table"])
     s = json.loads(paths["summary"].read_text())
+    assert s["system"] == "wag-recover" and table["lost"].between(0, 1).all()
     assert table[["truth_x", "error_m", "true_similarity"]].isna().all().all()
     assert (table["true_rank"] == -1).all() and "average_error_m" not in s["metrics"]
     assert s["prior"] == f"gaussian:{x + 40.0!r},{y - 30.0!r},100.0"

@@ -91,9 +91,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--system",
         default=None,
-        help="wag | baseline | no-trinomial | wag-grid | baseline-grid | rewag | rewag-compass | "
-        "fov-agnostic: the measurement model and filter (default wag; rewag for a pose "
-        "network's database)",
+        help="wag | wag-recover | baseline | no-trinomial | wag-grid | baseline-grid | rewag | "
+        "rewag-compass | fov-agnostic: the measurement model and filter (default: wag-recover, "
+        "which notices it is lost and finds itself again, for a robot's own recording; the "
+        "experiment's wag for a drive exported from one; rewag for a pose network's database)",
     )
     p.add_argument(
         "--seed", type=int, default=None, help="filter seed (default: the drive's, else 0)"
@@ -315,10 +316,12 @@ def cmd_localize(args: argparse.Namespace) -> int:
     from wag.localizer.run import check_drive_fits
 
     check_drive_fits(drive, pose)  # before the network is loaded
-    args.system = args.system or ("rewag" if pose else "wag")
-    preset = args.preset or (
-        meta.get("experiment") if meta.get("experiment") in EXPERIMENTS else None
-    )
+    named = meta.get("experiment") in EXPERIMENTS  # an export of one of the experiments
+    # a robot's own recording gets the system that notices it is lost and finds itself again
+    # (wag.filter.recovery) and weighs images metres apart as one view (temper_m); an exported
+    # experiment's drive keeps the experiment's system, so that it gives `wag run`'s numbers
+    args.system = args.system or ("rewag" if pose else "wag" if named else "wag-recover")
+    preset = args.preset or (meta.get("experiment") if named else None)
     preset = preset or camera_preset(drive.camera, EXPERIMENTS)
     if prior is None:
         prior = Prior.from_init(meta["prior"]) if "prior" in meta else Prior.uniform()
