@@ -10,10 +10,12 @@ import pytest
 
 from wag.figures.headline import (
     FOV_TABLE,
+    KIDNAP_TABLE,
     block,
     fov_headline,
     headline_from_docs,
     headline_table,
+    kidnap_headline,
     replace_block,
 )
 
@@ -73,6 +75,16 @@ def test_fov_block_is_table_fov(text: str) -> None:
     assert body is not None, "README.md has no <!-- generated: fov --> block"
     assert body == fov_headline((ROOT / "docs" / FOV_TABLE).read_text(encoding="utf-8")), (
         "README.md's fov table differs from docs/table_fov.md: run `python "
+        "docs/refresh_readme.py` (or `wag figures --publish docs`)"
+    )
+
+
+def test_kidnap_block_is_table_kidnap(text: str) -> None:
+    body = block(text, "kidnap")
+    assert body is not None, "README.md has no <!-- generated: kidnap --> block"
+    want = kidnap_headline((ROOT / "docs" / KIDNAP_TABLE).read_text(encoding="utf-8"))
+    assert body == want, (
+        "README.md's kidnap table differs from docs/table_kidnap.md: run `python "
         "docs/refresh_readme.py` (or `wag figures --publish docs`)"
     )
 

@@ -27,6 +27,11 @@ FOV_COLUMNS = (
     "final error (m)",
     "final heading error (deg)",
 )
+#: Table kidnap (``wag figures --only kidnap``) and the columns the README keeps of it.
+KIDNAP_TABLE = "table_kidnap.md"
+KIDNAP_COLUMNS = ("path", "system", "back within 25 steps", "recovery steps", "final error (m)")
+#: Table kidnap_cost, all of whose columns the README keeps but the converged counts.
+KIDNAP_COST_TABLE = "table_kidnap_cost.md"
 #: The systems of the headline, by the label the tables give them (before any " (...)").
 SYSTEMS = ("WAG", "Baseline", "WAG without trinomial", "Dead reckoning")
 #: The Chicago metrics, as the first column of Table summary_results names them.
@@ -157,6 +162,19 @@ def fov_headline(
     )
 
 
+def kidnap_headline(kidnap_text: str) -> str:
+    """The README's ``kidnap`` block: Table kidnap's rows (``table_kidnap.md``'s text), its
+    :data:`KIDNAP_COLUMNS` only, every cell the table's own text."""
+    import pandas as pd
+
+    from wag.figures.tables import markdown_table
+
+    rows = read_markdown_table(kidnap_text)
+    return markdown_table(
+        pd.DataFrame([[r[c] for c in KIDNAP_COLUMNS] for r in rows], columns=KIDNAP_COLUMNS)
+    )
+
+
 def replace_block(text: str, name: str, body: str) -> str:
     """``text`` with the lines between ``<!-- generated: NAME -->`` and the next
     ``<!-- /generated -->`` replaced by ``body``. Raises ``ValueError`` when the block is absent."""
@@ -176,8 +194,9 @@ def block(text: str, name: str) -> str | None:
 
 
 def refresh_readme(readme: str | Path, docs_dir: str | Path) -> bool:
-    """Rewrite the ``headline`` block of ``readme`` (and its ``fov`` block, when it has one and
-    ``docs_dir`` holds Table fov) from the tables under ``docs_dir``; return whether the file
+    """Rewrite the ``headline`` block of ``readme`` (and its ``fov`` and ``kidnap`` blocks, when
+    it has them and ``docs_dir`` holds Tables fov and kidnap) from the tables under ``docs_dir``;
+    return whether the file
     changed (``False`` also when it has no such block)."""
     path = Path(readme)
     text = path.read_text(encoding="utf-8")
@@ -187,6 +206,9 @@ def refresh_readme(readme: str | Path, docs_dir: str | Path) -> bool:
     fov = Path(docs_dir) / FOV_TABLE
     if block(new, "fov") is not None and fov.exists():
         new = replace_block(new, "fov", fov_headline(fov.read_text(encoding="utf-8")))
+    kidnap = Path(docs_dir) / KIDNAP_TABLE
+    if block(new, "kidnap") is not None and kidnap.exists():
+        new = replace_block(new, "kidnap", kidnap_headline(kidnap.read_text(encoding="utf-8")))
     if new == text:
         return False
     from wag.io import write_text
