@@ -150,6 +150,7 @@ nav:
       - Coarse-to-fine: results/coarse-to-fine.md
       - Compute, storage and scale: results/compute.md
       - A limited field of view: results/limited-fov.md
+      - Lost and found: results/lost-and-found.md
   - Guides:
       - Your own robot: guides/own-robot.md
       - Real imagery: guides/real-imagery.md

@@ -865,7 +865,7 @@ entries:
     - {path: docs/fig_err_paths.png, sha256: 6a65101b988df5e5a4d61e1e8aca41b8a347b886bc0e24060b2d50318361bdc8, size: 76658}
     - {path: docs/fig_exp_pf.png, sha256: 624aca1cfeceabe88b71d74dcfc194cb7adb2822245e827058208af4ae558325, size: 209848}
     - {path: docs/fig_frontier.png, sha256: 42f9001d4e66648a5993810ffaabf2393e9da50d3e0a081798704a5ecc05a89b, size: 35091}
-    - {path: docs/fig_kidnap.png, sha256: feb69e113bb9fcd16a50d0b8934af385ebca8dc95e93c2ddb988d44b25b16b08, size: 61543}
+    - {path: docs/fig_kidnap.png, sha256: fa63692e8716f4356b78627e700187ec8871654dc0b7d858c30f2eb6636f4a15, size: 61876}
     - {path: docs/fig_meas_goodness_of_fit.png, sha256: 76203e0e402db8b7945af839359cc7ae297724bd6727cca76c95108ec76a08ce, size: 26107}
     - {path: docs/fig_mse_conv.png, sha256: ec033ec17ef40b5851f73bd2e8de00e20a8095614849229ec76ce87a6a1e1ed2, size: 27982}
     - {path: docs/fig_offsets.png, sha256: 6b50082e020e34d7691fd53021958ca19552d9d15e1e2aadd03f9b939b6afe4d, size: 50107}
@@ -884,7 +884,7 @@ entries:
     - {path: docs/table_frontier.md, sha256: 6c95bd833b62b0af7a9164d7a9e53a424acedf08ddb5941abc45c7b5e47511fb, size: 2165}
     - {path: docs/table_global.md, sha256: 44164006eaaafd44600f1517476ac3ffcb4a3e386ff20afb4a1b84e6258a7c89, size: 1713}
     - {path: docs/table_ivf.md, sha256: 65dc355fb6945a4bed4cf941470ebd96f94727beacf826f600516e7126416339, size: 384}
-    - {path: docs/table_kidnap.md, sha256: 9c39be87327d557e014f4b7822a0e448f8fdeeeb83015a4b7ac63012c2c4e8fb, size: 1332}
+    - {path: docs/table_kidnap.md, sha256: 5c44bb62e6a4b015fc5f914420d2ca8e2824ecdeb5cc87e92787ed08e61c5a25, size: 1331}
     - {path: docs/table_kidnap_cost.md, sha256: 30ec2fdb1b4713347ede0538db843248259b830ea81ef53a578a1308c6bd862d, size: 800}
     - {path: docs/table_measurement_fit.md, sha256: a6d54fa2e5575c521d21f183ab829a48002d7adce5e355a4083af34c99ec6b1b, size: 813}
     - {path: docs/table_offsets.md, sha256: e2d4274bc47cfa574f384fc2e88cf7500c1b58ee3a422d8ec43f0f8a88a08cf4, size: 869}
