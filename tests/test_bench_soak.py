@@ -99,15 +99,17 @@ def test_quick_soak_reports_what_its_tables_and_samples_hold(soak):
         rss = run["rss"]
         assert rss["max_mb"] == pytest.approx(a[:, 2].max() / 1e6)
         loop = a[(a[:, 1] >= 100) & (a[:, 1] < run["n_steps"])]
-        if name == "fast":  # the progress bar was read: samples inside the loop, past step 100
-            assert len(loop) >= 2
+        if len(loop):  # the progress bar was read: samples inside the loop, past step 100
+            assert name == "realtime" or len(loop) >= 2
             assert rss["start_mb"] == pytest.approx(loop[0, 2] / 1e6)
             assert rss["end_mb"] == pytest.approx(loop[-1, 2] / 1e6)
             x, y = loop[:, 1], loop[:, 2] / 1e6
-            slope = ((x - x.mean()) * (y - y.mean())).sum() / ((x - x.mean()) ** 2).sum()
-            assert rss["slope_mb_per_1000_steps"] == pytest.approx(1e3 * slope, abs=1e-9)
-        else:
-            assert rss["start_mb"] is None  # 31 steps: none past step 100
+            if len(loop) >= 2 and np.ptp(x) > 0:
+                slope = ((x - x.mean()) * (y - y.mean())).sum() / ((x - x.mean()) ** 2).sum()
+                assert rss["slope_mb_per_1000_steps"] == pytest.approx(1e3 * slope, abs=1e-9)
+        else:  # a realtime run that stepped too few frames (the frames it drops depend on the
+            # machine's speed) has no sample past step 100
+            assert name == "realtime" and rss["start_mb"] is None
         if "lost" in table:
             err = table["error_m"].to_numpy()
             eps = episodes_by_loop(table["lost"].to_numpy(), err)

@@ -239,3 +239,28 @@ def test_metrics_collector_is_the_default_and_agrees_with_the_log_weights() -> N
         math.sqrt(w @ np.sum((p - w @ p) ** 2, axis=1)), rel=1e-6
     )
     assert default["max_similarity"][-1] == pytest.approx(float(sims[-1].max()))
+
+
+def test_record_log_gives_back_the_summary_records():
+    """``RecordLog`` (a long drive's flat step log) iterates as the summary records it was
+    given, field by field, and its per-step table is theirs."""
+    from wag.filter.record import RecordLog, summary_record
+
+    pf, odo = _filter("gaussian")
+    recs = pf.run(odo, lambda t: _similarities()[t], TRUTH, keep="summary")
+    log = RecordLog(len(recs) + 3)
+    for r in recs:
+        log.append(r)
+    assert len(log) == len(recs)
+    for a, b in zip(log, (summary_record(r) for r in recs)):
+        for name in ("step", "ess", "degenerate", "resampled", "lost", "injected"):
+            assert getattr(a, name) == getattr(b, name)
+        np.testing.assert_array_equal(a.estimate_xy, b.estimate_xy)
+        np.testing.assert_array_equal(a.truth_xy, b.truth_xy)
+        assert a.metrics == b.metrics and a.timing_s == b.timing_s
+    got, want = table(log), table(recs)
+    assert got.keys() == want.keys()
+    for k in want:
+        np.testing.assert_array_equal(got[k], want[k])
+    with pytest.raises(IndexError):
+        log[len(recs)]

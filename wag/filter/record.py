@@ -111,6 +111,101 @@ def summary_record(rec: StepRecord) -> StepRecord:
     )
 
 
+class RecordLog:
+    """The summaries of a long run's step records (:func:`summary_record`) in preallocated
+    arrays, so that a drive of hours keeps a flat memory: about 30 numbers a step, where a kept
+    record costs about 2 kB of Python objects (a 10,000-step drive: 19 MB). Iterating gives
+    summary records again, one at a time and built on the fly, so whatever reads a list of
+    records (:func:`wag.filter.metrics.table`, :func:`wag.filter.steps.step_table`) reads this.
+
+    Args:
+        n: the most steps the run can take (the drive's length).
+    """
+
+    _SCALARS = (
+        "ess",
+        "lost",
+        "estimate_heading_deg",
+        "heading_spread_deg",
+        "truth_heading_deg",
+    )
+
+    def __init__(self, n: int) -> None:
+        self.n, self._k = int(n), 0
+        self._step = np.zeros(self.n, dtype=np.int64)
+        self._xy = np.zeros((self.n, 2), dtype=np.float64)
+        self._truth = np.full((self.n, 3), np.nan)  # x, y (and a pose filter's heading)
+        self._truth_len = np.zeros(self.n, dtype=np.int8)  # 0: no truth
+        self._flags = np.zeros((self.n, 2), dtype=bool)  # degenerate, resampled
+        self._injected = np.zeros(self.n, dtype=np.int64)
+        self._f = {name: np.full(self.n, np.nan) for name in self._SCALARS}
+        self._none = {name: np.ones(self.n, dtype=bool) for name in self._SCALARS}
+        self._metrics: dict[str, np.ndarray] = {}  # NaN where a step lacks the metric
+        self._timing: dict[str, np.ndarray] = {}
+
+    def __len__(self) -> int:
+        return self._k
+
+    def append(self, rec: StepRecord) -> None:
+        """Keep the summary of one step's record."""
+        k = self._k
+        if k >= self.n:
+            raise IndexError(f"RecordLog holds {self.n} steps; this is step {k + 1}")
+        self._step[k] = rec.step
+        self._xy[k] = np.asarray(rec.estimate_xy, dtype=np.float64).reshape(2)
+        if rec.truth_xy is not None:
+            truth = np.asarray(rec.truth_xy, dtype=np.float64).reshape(-1)
+            self._truth[k, : len(truth)] = truth
+            self._truth_len[k] = len(truth)
+        self._flags[k] = (rec.degenerate, rec.resampled)
+        self._injected[k] = rec.injected
+        for name in self._SCALARS:
+            v = getattr(rec, name)
+            self._none[name][k] = v is None
+            if v is not None:
+                self._f[name][k] = float(v)
+        for store, values in ((self._metrics, rec.metrics), (self._timing, rec.timing_s)):
+            for key, v in values.items():
+                if key not in store:
+                    store[key] = np.full(self.n, np.nan)
+                store[key][k] = float(v)
+        self._k += 1
+
+    def __getitem__(self, k: int) -> StepRecord:
+        if not -self._k <= k < self._k:
+            raise IndexError(f"step {k} of {self._k}")
+        k %= self._k
+
+        def scalar(name: str) -> float | None:
+            return None if self._none[name][k] else float(self._f[name][k])
+
+        def present(store: dict[str, np.ndarray]) -> dict[str, float]:
+            return {key: float(v[k]) for key, v in store.items() if not np.isnan(v[k])}
+
+        degenerate, resampled = (bool(v) for v in self._flags[k])
+        m = int(self._truth_len[k])
+        return StepRecord(
+            step=int(self._step[k]),
+            particles_xy=_EMPTY_XY,
+            log_weights=_EMPTY_W,
+            estimate_xy=self._xy[k].copy(),
+            ess=float(self._f["ess"][k]),
+            truth_xy=self._truth[k, :m].copy() if m else None,
+            degenerate=degenerate,
+            resampled=resampled,
+            timing_s=present(self._timing),
+            metrics=present(self._metrics),
+            estimate_heading_deg=scalar("estimate_heading_deg"),
+            heading_spread_deg=scalar("heading_spread_deg"),
+            truth_heading_deg=scalar("truth_heading_deg"),
+            lost=scalar("lost"),
+            injected=int(self._injected[k]),
+        )
+
+    def __iter__(self) -> Any:
+        return (self[k] for k in range(self._k))
+
+
 class StepCallback(Protocol):
     def start(self, meta: dict[str, Any]) -> None: ...
 

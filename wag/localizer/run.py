@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from wag.errors import UserError
-from wag.filter.record import summary_record
+from wag.filter.record import RecordLog
 from wag.filter.steps import run_metrics, step_table
 from wag.io import atomic_path, partial_path, write_json
 from wag.localizer.bag_out import EstimateBag
@@ -304,7 +304,7 @@ class _StepLog:
     filled in by the stages)."""
 
     def __init__(self, n: int) -> None:
-        self.records: list[Any] = []
+        self.records = RecordLog(n)  # flat memory over a drive of hours (its doc)
         self.sim_s: list[float] = []
         self.true_sim: list[Any] = []
         self.true_rank: list[Any] = []
@@ -315,7 +315,7 @@ class _StepLog:
     def add(self, est: Any, frame: int, dropped: int = 0) -> None:
         """Keep one step's :class:`~wag.localizer.estimate.Estimate`, of drive row ``frame``
         (``dropped`` frames left out before it)."""
-        self.records.append(summary_record(est.record))
+        self.records.append(est.record)
         self.sim_s.append(est.timing_s["similarity"])
         self.true_sim.append(est.true_similarity)
         self.true_rank.append(est.true_rank)
