@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from typing import Any
 
 import numpy as np
 
@@ -229,14 +230,30 @@ def cmd_export_drive(args) -> int:
     if bag and Path(folder).exists() and (not Path(folder).is_dir() or any(folder.iterdir())):
         raise UserError(f"{folder} already exists; choose a new folder for the bag")
     check_data_root()  # the rendered panoramas are cached there
-    from wag.experiments.drives import experiment_of, export_route_drive, world_of
+    from wag.experiments.drives import experiment_of, world_of
 
     world = args.world or world_of(args.route)
     experiment = experiment_of(world, args.route, args.camera)  # a route no experiment drives
     t = time.perf_counter()
     if bag:
         return _export_bag(args, Path(folder), world, experiment, size, t)
-    drive = export_route_drive(
+    drive = _export_folder(args, folder, world, size)
+    print(
+        f"wrote {len(drive)} {'panoramas' if args.camera is None else args.camera + ' views'} "
+        f"and drive.csv to {folder} in "
+        f"{time.perf_counter() - t:.1f} s ({drive.meta['experiment']}, seed {args.seed}); "
+        f"localise it with: wag localize {folder} --tiles TILES.npz (from `wag embed "
+        f"{world} {args.checkpoint} --out TILES.npz`)"
+    )
+    return 0
+
+
+def _export_folder(args, folder, world: str, size) -> Any:
+    """The route's drive folder (:func:`wag.experiments.drives.export_route_drive`) as the
+    command's options ask, at ``folder``."""
+    from wag.experiments.drives import export_route_drive
+
+    return export_route_drive(
         folder,
         args.route,
         world=world,
@@ -249,14 +266,6 @@ def cmd_export_drive(args) -> int:
         progress=not args.quiet,
         camera=args.camera,
     )
-    print(
-        f"wrote {len(drive)} {'panoramas' if args.camera is None else args.camera + ' views'} "
-        f"and drive.csv to {folder} in "
-        f"{time.perf_counter() - t:.1f} s ({drive.meta['experiment']}, seed {args.seed}); "
-        f"localise it with: wag localize {folder} --tiles TILES.npz (from `wag embed "
-        f"{world} {args.checkpoint} --out TILES.npz`)"
-    )
-    return 0
 
 
 def _export_bag(args, folder, world: str, experiment: str, size, t0: float) -> int:
@@ -267,26 +276,13 @@ def _export_bag(args, folder, world: str, experiment: str, size, t0: float) -> i
     import tempfile
     from pathlib import Path
 
-    from wag.experiments.drives import export_route_drive
     from wag.localizer.bag_export import drive_to_bag
     from wag.system.seeding import scenario_rng
 
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.drive-", dir=folder.parent))
     try:
-        drive = export_route_drive(
-            tmp / "drive",
-            args.route,
-            world=world,
-            seed=args.seed,
-            world_seed=args.world_seed,
-            steps=args.steps,
-            size=size,
-            checkpoint=args.checkpoint,
-            heading=args.heading,
-            progress=not args.quiet,
-            camera=args.camera,
-        )
+        drive = _export_folder(args, tmp / "drive", world, size)
         drive_to_bag(drive, folder, scenario_rng(experiment, args.seed, "bag"), storage=args.format)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

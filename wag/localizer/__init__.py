@@ -1,7 +1,7 @@
 """The online localiser: what a robot calls once per panorama (:class:`Localizer`), its prior
 (:class:`Prior`) and estimate (:class:`Estimate`), the tile database file that ``wag embed
 --out`` writes (:mod:`wag.tiles.database`), recorded drives (:mod:`wag.localizer.drive`), ROS 2
-bags read as drives (:func:`load_bag`, :mod:`wag.localizer.bag`) and written from them
+bags read as drives (:func:`read_bag`, :mod:`wag.localizer.bag`) and written from them
 (:func:`drive_to_bag`), and their runs (``wag localize``, :mod:`wag.localizer.run`; the
 estimates' MCAP, :mod:`wag.localizer.bag_out`).
 
@@ -29,6 +29,7 @@ _EXPORTS = {
     "Prior": "wag.localizer.prior",
     "BagRecording": "wag.localizer.bag",
     "load_bag": "wag.localizer.bag",
+    "read_bag": "wag.localizer.bag",
     "list_topics": "wag.localizer.bag",
     "drive_to_bag": "wag.localizer.bag_export",
 }
@@ -36,7 +37,7 @@ __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 __all__ = sorted(_EXPORTS)
 
 if TYPE_CHECKING:  # what static tools see
-    from wag.localizer.bag import BagRecording, list_topics, load_bag
+    from wag.localizer.bag import BagRecording, list_topics, load_bag, read_bag
     from wag.localizer.bag_export import drive_to_bag
     from wag.localizer.drive import Drive, read_drive
     from wag.localizer.estimate import Estimate

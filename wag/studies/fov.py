@@ -12,13 +12,12 @@ Table fov from them.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 from wag.config import merge
 from wag.studies import Noted
 from wag.studies.global_localisation import _span
-from wag.studies.runs import FULL_WORLDS, ensure_runs
+from wag.studies.runs import FULL_WORLDS, study_runs
 
 #: The camera experiments (the experiment group ``fov`` of ``wag run``).
 FOV_EXPERIMENTS = tuple(f"chicago-c{k}-fov{f}" for f in (90, 72) for k in (1, 2, 3))
@@ -46,21 +45,12 @@ DEFAULT_CONF: dict[str, Any] = {
 
 def run(conf: Mapping[str, Any] | None = None) -> Noted:
     """The camera runs (``conf`` merged over :data:`DEFAULT_CONF`), made where missing
-    (:func:`wag.studies.runs.ensure_runs`, no Rerun recordings but the first): one summary row
+    (:func:`wag.studies.runs.study_runs`, no Rerun recordings but the first): one summary row
     per run (``data``) and the note of the table (which runs it covers)."""
     c = merge(DEFAULT_CONF, conf, where="wag.studies.fov.run")
     quick = bool(c["quick"])
     experiments = c["experiments"] or (QUICK_EXPERIMENTS if quick else FOV_EXPERIMENTS)
-    summaries = ensure_runs(
-        experiments,
-        c["systems"],
-        Path(c["runs_dir"]),
-        quick,
-        seeds=None if quick else c["seeds"],
-        progress=c["progress"],
-        worlds=c["worlds"],
-        rerun=not quick,
-    )
+    summaries = study_runs(c, experiments, c["systems"], rerun=not quick)
     if quick:
         mode = (
             "quick mode: synthetic similarity, few particles and steps, C-1 only, world 0, seed 0"

@@ -10,12 +10,11 @@ returns their summaries with a note saying which worlds and seeds they cover.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 from wag.config import merge
 from wag.studies import Noted
-from wag.studies.runs import FULL_WORLDS, ensure_runs
+from wag.studies.runs import FULL_WORLDS, study_runs
 
 #: The paths from a uniform prior (the experiment group ``global`` of ``wag run``).
 GLOBAL_EXPERIMENTS = ("chicago-c1-global", "chicago-c2-global", "chicago-c3-global")
@@ -43,21 +42,12 @@ DEFAULT_CONF: dict[str, Any] = {
 
 def run(conf: Mapping[str, Any] | None = None) -> Noted:
     """The global-localisation runs (``conf`` merged over :data:`DEFAULT_CONF`), made where
-    missing (:func:`wag.studies.runs.ensure_runs`, no Rerun recordings): one summary row per run
+    missing (:func:`wag.studies.runs.study_runs`, no Rerun recordings): one summary row per run
     (``data``) and the note of the table (which runs it covers)."""
     c = merge(DEFAULT_CONF, conf, where="wag.studies.global_localisation.run")
     quick = bool(c["quick"])
     experiments = c["experiments"] or (QUICK_EXPERIMENTS if quick else GLOBAL_EXPERIMENTS)
-    summaries = ensure_runs(
-        experiments,
-        c["systems"],
-        Path(c["runs_dir"]),
-        quick,
-        seeds=None if quick else c["seeds"],
-        progress=c["progress"],
-        worlds=c["worlds"],
-        rerun=False,
-    )
+    summaries = study_runs(c, experiments, c["systems"])
     if quick:
         mode = (
             "quick mode: synthetic similarity, few particles and steps, C-1 only, world 0, seed 0"

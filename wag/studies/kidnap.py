@@ -13,13 +13,12 @@ the tables, :func:`wag.figures.runs.fig_kidnap` the error around the kidnapping.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 from wag.config import merge
 from wag.studies import Noted
 from wag.studies.global_localisation import _span
-from wag.studies.runs import CHICAGO_EXPERIMENTS, FULL_WORLDS, QUICK_OVERRIDES, ensure_runs
+from wag.studies.runs import CHICAGO_EXPERIMENTS, FULL_WORLDS, QUICK_OVERRIDES, study_runs
 
 #: The kidnap experiments (the experiment group ``kidnap`` of ``wag run``).
 KIDNAP_EXPERIMENTS = tuple(f"chicago-c{k}-kidnap" for k in (1, 2, 3))
@@ -59,17 +58,7 @@ def run(conf: Mapping[str, Any] | None = None) -> Noted:
     quick = bool(c["quick"])
     experiments = c["experiments"] or (QUICK_EXPERIMENTS if quick else KIDNAP_EXPERIMENTS)
     systems = [s for s in c["systems"] if not (quick and s == "wag-grid-floor")]
-    summaries = ensure_runs(
-        experiments,
-        systems,
-        Path(c["runs_dir"]),
-        quick,
-        seeds=None if quick else c["seeds"],
-        progress=c["progress"],
-        worlds=c["worlds"],
-        rerun=not quick,
-        quick_overrides=QUICK_KIDNAP,
-    )
+    summaries = study_runs(c, experiments, systems, not quick, QUICK_KIDNAP)
     return Noted(summaries, _mode(quick, c, "kidnapped at step 12 of 30"))
 
 
@@ -78,16 +67,8 @@ def ordinary(conf: Mapping[str, Any] | None = None) -> Noted:
     missing, on the same worlds and seeds as :func:`run`."""
     c = merge({**DEFAULT_CONF, "systems": COST_SYSTEMS}, conf, where="wag.studies.kidnap.ordinary")
     quick = bool(c["quick"])
-    summaries = ensure_runs(
-        CHICAGO_EXPERIMENTS[1:2] if quick else CHICAGO_EXPERIMENTS,
-        c["systems"],
-        Path(c["runs_dir"]),
-        quick,
-        seeds=None if quick else c["seeds"],
-        progress=c["progress"],
-        worlds=c["worlds"],
-        rerun=False,
-    )
+    paths = CHICAGO_EXPERIMENTS[1:2] if quick else CHICAGO_EXPERIMENTS
+    summaries = study_runs(c, paths, c["systems"])
     return Noted(summaries, _mode(quick, c, "the first 20 steps"))
 
 

@@ -137,6 +137,31 @@ def ensure_runs(
     return found[found["path"].isin(made)].reset_index(drop=True)
 
 
+def study_runs(
+    c: dict[str, Any],
+    experiments: Iterable[str],
+    systems: Iterable[str],
+    rerun: bool = False,
+    quick_overrides: dict[str, Any] | None = None,
+) -> pd.DataFrame:
+    """:func:`ensure_runs` with a study's settings ``c`` (``quick``, ``runs_dir``, ``seeds``,
+    ``worlds``, ``progress``: the ``DEFAULT_CONF`` of :mod:`wag.studies.fov`,
+    :mod:`~wag.studies.global_localisation`, :mod:`~wag.studies.kidnap`); full mode runs ``c``'s
+    seeds in ``c``'s worlds, quick mode seed 0 of world 0."""
+    quick = bool(c["quick"])
+    return ensure_runs(
+        experiments,
+        systems,
+        Path(c["runs_dir"]),
+        quick,
+        seeds=None if quick else c["seeds"],
+        progress=c["progress"],
+        worlds=c["worlds"],
+        rerun=rerun,
+        quick_overrides=quick_overrides,
+    )
+
+
 def step_table(summary_path: str | Path) -> pd.DataFrame:
     """The per-step table of a run, from its summary's path
     (:func:`wag.experiments.table.run_steps`)."""
