@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
+from localize_env import random_singapore
 
 from wag.cli import main
 from wag.localizer import read_drive
@@ -40,19 +41,10 @@ def _quiet(m: str) -> None:
 
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
-    from wag.nn import ModelConfig, SiameseNet, save_checkpoint
-
     root = tmp_path_factory.mktemp("bag")
-    torch.manual_seed(0)
-    ckpt = save_checkpoint(root / "random.pt", SiameseNet(ModelConfig()), {"preset": "random"})
-    mp = pytest.MonkeyPatch()
-    mp.setenv("WAG_DATA", str(root / "data"))
-    tiles = root / "tiles.npz"
-    assert main(["embed", "singapore", str(ckpt), "--out", str(tiles), "--no-progress"]) == 0
-    for name, fmt in (("drive", "folder"), ("mcap", "mcap"), ("sqlite3", "sqlite3")):
-        argv = ["world", "export-drive", "singapore", str(root / name), "--world", "singapore"]
-        argv += ["--steps", str(N_STEPS), "--checkpoint", str(ckpt), "-q", "--format", fmt]
-        assert main(argv) == 0
+    formats = (("drive", "folder"), ("mcap", "mcap"), ("sqlite3", "sqlite3"))
+    exports = [(name, ["--format", fmt]) for name, fmt in formats]
+    ckpt, tiles, mp = random_singapore(root, N_STEPS, exports)
     yield root, ckpt, tiles
     mp.undo()
 

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
+from localize_env import random_singapore
 
 from wag.cli import main
 from wag.experiments import STEP_COLUMNS, run_paths
@@ -33,19 +34,9 @@ COMPARED = [c for c in STEP_COLUMNS if not c.startswith("t_")]
 
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
-    from wag.nn import ModelConfig, SiameseNet, save_checkpoint
-
     root = tmp_path_factory.mktemp("drive")
-    torch.manual_seed(0)
-    ckpt = save_checkpoint(root / "random.pt", SiameseNet(ModelConfig()), {"preset": "random"})
-    mp = pytest.MonkeyPatch()
-    mp.setenv("WAG_DATA", str(root / "data"))
-    tiles = root / "tiles.npz"
-    assert main(["embed", "singapore", str(ckpt), "--out", str(tiles), "--no-progress"]) == 0
-    for name, extra in (("drive", []), ("turned", ["--heading", "random"])):
-        argv = ["world", "export-drive", "singapore", str(root / name), "--world", "singapore"]
-        argv += ["--steps", str(N_STEPS), "--checkpoint", str(ckpt), "-q", *extra]
-        assert main(argv) == 0
+    exports = (("drive", []), ("turned", ["--heading", "random"]))
+    ckpt, tiles, mp = random_singapore(root, N_STEPS, exports)
     run = ["run", "singapore", "--runs-dir", str(root / "runs"), "--quiet", *SETTINGS]
     run += ["--set", f"system.checkpoint={ckpt}", "--set", f"max_steps={N_STEPS}"]
     assert main(run) == 0

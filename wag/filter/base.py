@@ -25,6 +25,7 @@ loop and the Localizer use a filter only through this interface: ``grid``, ``t``
 from __future__ import annotations
 
 import abc
+import contextlib
 import dataclasses
 import math
 import time
@@ -234,21 +235,12 @@ class BayesFilter(abc.ABC):
         t0 = time.perf_counter()
         if odometry_xy is None:
             lost = 0.0
-        elif motion_sigma_m is None:
-            lost = self._predict(odometry_xy)
         else:
-            lost = self._predict_with_sigma(odometry_xy, motion_sigma_m)
+            with self._replaced("motion", self._step_motion(motion_sigma_m)):
+                lost = self._predict(odometry_xy)
         t1 = time.perf_counter()
-        power = self._measurement_power(odometry_xy)
-        if power >= 1.0:
+        with self._replaced("measurement", self._step_measurement(odometry_xy)):
             degenerate = self._weight(s, fine)
-        else:  # a measurement worth a share of an independent one (temper_m)
-            model = self.measurement
-            self.measurement = model.tempered(power) if power > 0 else NoMeasurement()
-            try:
-                degenerate = self._weight(s, fine)
-            finally:
-                self.measurement = model
         t2 = time.perf_counter()
         estimate = self._estimate()
         t3 = time.perf_counter()
@@ -271,28 +263,43 @@ class BayesFilter(abc.ABC):
             rec.timing_s.update(filter=t3 - t0)
         return rec
 
-    def _predict_with_sigma(self, odometry_xy: np.ndarray, sigma_m: float) -> float:
-        """:meth:`_predict` with the per-axis position noise ``sigma_m`` (metres) for this step:
-        the motion model with ``noise_frac`` 0 and ``min_noise_m = sigma_m``."""
+    @contextlib.contextmanager
+    def _replaced(self, name: str, model: Any) -> Iterator[None]:
+        """This step's model ``name`` (``"motion"`` or ``"measurement"``) replaced by ``model``
+        (``None``: kept), put back after it."""
+        if model is None:
+            yield
+            return
+        kept = getattr(self, name)
+        setattr(self, name, model)
+        try:
+            yield
+        finally:
+            setattr(self, name, kept)
+
+    def _step_motion(self, sigma_m: float | None) -> MotionModel | None:
+        """The motion model of a step given its per-axis position noise ``sigma_m`` (metres):
+        ``noise_frac`` 0 and ``min_noise_m = sigma_m``; ``None`` (the model's own) without."""
+        if sigma_m is None:
+            return None
         s = float(sigma_m)
         if not (s >= 0 and math.isfinite(s)):
             raise ValueError(f"motion_sigma_m must be a finite number of metres >= 0; got {s!r}")
-        model = self.motion
-        self.motion = dataclasses.replace(model, noise_frac=0.0, min_noise_m=s)
-        try:
-            return self._predict(odometry_xy)
-        finally:
-            self.motion = model
+        return dataclasses.replace(self.motion, noise_frac=0.0, min_noise_m=s)
 
-    def _measurement_power(self, odometry: np.ndarray | None) -> float:
-        """The share of an independent measurement this step's is worth: ``min(1, moved /
-        temper_m)`` with ``moved`` the odometry's length (a pose filter's forward and left
-        metres), 1 without ``temper_m`` or odometry (the paper's filter, whose steps of 250 to
-        350 m are each a new view)."""
+    def _step_measurement(self, odometry: np.ndarray | None) -> MeasurementModel | None:
+        """The measurement model of a step worth a share ``min(1, moved / temper_m)`` of an
+        independent one (``moved`` the odometry's length; a pose filter's forward and left
+        metres): the model tempered to that power, no measurement at a standstill; ``None``
+        (the model itself) without ``temper_m`` or odometry, or for a full step (the paper's
+        filter, whose steps of 250 to 350 m are each a new view)."""
         if self.temper_m is None or odometry is None:
-            return 1.0
+            return None
         u = np.asarray(odometry, dtype=np.float64).reshape(-1)
-        return min(1.0, math.hypot(float(u[0]), float(u[1])) / self.temper_m)
+        power = min(1.0, math.hypot(float(u[0]), float(u[1])) / self.temper_m)
+        if power >= 1.0:
+            return None
+        return self.measurement.tempered(power) if power > 0 else NoMeasurement()
 
     def _recover(self, rec: StepRecord) -> None:
         """After the resampling: put in the particles a lost filter draws from the measurement

@@ -272,28 +272,31 @@ class ParticleFilter(BayesFilter):
             ll += fine.log_likelihood_xy(self._p)
         if not self._uniform_logw:
             ll += self._logw
-        m = float(ll.max())
+        uniform = -math.log(self.n) if self._uniform_logw else 0.0
+        log_w_avg = self._normalise(ll)  # log sum_i w_i p(z | x_i), the prior's weights w_i
         self._n_inject = 0
+        if self.detector is not None:  # -inf: no particle supports the measurement at all
+            self._detect(s, log_w_avg + uniform)
+        return log_w_avg == -math.inf
+
+    def _normalise(self, ll: np.ndarray) -> float:
+        """Normalise the unnormalised log-weights ``ll`` into ``_w`` (linear) and ``_logw``;
+        return the log of their sum (``-inf`` when every weight is zero or not finite: the
+        weights are then made uniform, a degenerate step)."""
+        m = float(ll.max())
         if not math.isfinite(m):
             self._set_uniform()
-            if self.detector is not None:  # no particle supports the measurement at all
-                self._detect(s, -math.inf)
-            return True
+            return -math.inf
         w = self._w
         np.subtract(ll, m, out=w)
         np.exp(w, out=w)  # a NaN (none unless the model produced one) makes the total NaN
         total = float(w.sum())
         if not (math.isfinite(total) and total > 0):
             self._set_uniform()
-            if self.detector is not None:
-                self._detect(s, -math.inf)
-            return True
+            return -math.inf
         w *= 1.0 / total
         np.subtract(ll, m + math.log(total), out=self._logw)
-        if self.detector is not None:  # log w_avg = log sum_i w_i p(z | x_i) (recovery doc)
-            uniform = -math.log(self.n) if self._uniform_logw else 0.0
-            self._detect(s, m + math.log(total) + uniform)
-        return False
+        return m + math.log(total)
 
     def _detect(self, s: Any, log_w_avg: float) -> None:
         """The lost score of this step's evidence (:mod:`wag.filter.recovery`: the belief's
