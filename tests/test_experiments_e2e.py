@@ -149,13 +149,49 @@ def test_tile_database_renders_once_for_several_networks(env, monkeypatch):
     monkeypatch.setattr(cache_mod, "TILE_BLOCK", 100)  # 3 blocks of the 256 tiles
     px = ModelConfig().aerial_px
     got = cache_mod.tile_embeddings(world, {"a": a, "b": b}, px, progress=False)
-    assert len(calls) == 3  # one rendering per block, shared by both networks
+    # one rendering per block, shared by both networks, and one of the spot check's tiles
+    assert len(calls) == 3 + 1
     monkeypatch.setattr(world, "iter_tiles", real)
     for name, model in (("a", a), ("b", b)):
         want, _ = embed_tiles(world, model, size_px=px, cache_dir=False, progress=False)
         np.testing.assert_allclose(got[name], want, atol=1e-5)
     again = cache_mod.tile_embeddings(world, {"a": a}, px, progress=False)  # from the cache
     np.testing.assert_array_equal(again["a"], got["a"])
+
+
+def test_a_tile_database_whose_rows_belong_to_other_tiles_is_refused(env, monkeypatch):
+    """A cache written outside ``embed_tiles`` with its rows in the order tiles were asked for
+    (``iter_tiles`` yields them in chunk order), its checksum rewritten to match: the spot check
+    embeds a few tiles afresh, names the folder, and a rebuild gives the true rows back."""
+    import hashlib
+    import shutil
+
+    from wag.nn import ModelConfig, SiameseNet
+    from wag.nn.embed import EmbeddingCacheError, embed_tiles
+    from wag.tiles import cache as cache_mod
+    from wag.world import load_world
+
+    world = load_world("singapore", seed=0)
+    torch.manual_seed(7)
+    model = SiameseNet(ModelConfig()).eval()
+    px = ModelConfig().aerial_px
+    good = cache_mod.tile_embeddings(world, {"m": model}, px, progress=False)["m"]
+    want, _ = embed_tiles(world, model, size_px=px, cache_dir=False, progress=False)
+    np.testing.assert_allclose(good, want, atol=1e-5)  # the independent in-memory path
+    folder = cache_mod.tile_embeddings_folder(world, model, px)
+    block = folder / "block000"
+    scrambled = good[np.random.default_rng(0).permutation(len(good))]
+    np.save(block / "embeddings.npy", scrambled)
+    meta = json.loads((block / "meta.json").read_text())
+    meta["embeddings_sha256"] = hashlib.sha256(scrambled.tobytes()).hexdigest()
+    (block / "meta.json").write_text(json.dumps(meta))
+    monkeypatch.setattr(cache_mod, "_SPOT_CHECKED", set())  # a fresh process
+    with pytest.raises(EmbeddingCacheError, match="belong to other tiles") as err:
+        cache_mod.tile_embeddings(world, {"m": model}, px, progress=False)
+    assert str(folder) in str(err.value) and "Delete" in str(err.value)
+    shutil.rmtree(folder)
+    again = cache_mod.tile_embeddings(world, {"m": model}, px, progress=False)["m"]
+    np.testing.assert_array_equal(again, good)
 
 
 def test_demo_renders_each_route_panorama_once_for_every_network(monkeypatch, tmp_path):

@@ -433,7 +433,61 @@ def tile_embeddings(
         strips.save(b)
     if bar is not None:
         bar.close()
-    return {name: np.concatenate(p) for name, p in parts.items()}
+    out = {name: np.concatenate(p) for name, p in parts.items()}
+    spot_check(world, models, tile_px, out, folders)
+    return out
+
+
+#: Tiles :func:`spot_check` embeds afresh, once per database folder and process.
+SPOT_TILES = 4
+#: Largest ``|difference|`` :func:`spot_check` allows between a cached row and the tile's fresh
+#: embedding (unit rows: the same image embedded in another batch size or on another CPU's
+#: kernels, or on a GPU in TF32, differs by 1e-6 to 1e-4; another tile's row by 0.1 or more).
+SPOT_TOL = 1e-2
+_SPOT_CHECKED: set[str] = set()
+
+
+def spot_check(
+    world: WorldLike,
+    models: dict[str, Any],
+    tile_px: int,
+    embeddings: dict[str, np.ndarray],
+    folders: dict[str, Path],
+) -> None:
+    """Check tile databases against the exact path: :data:`SPOT_TILES` tiles (drawn from a
+    generator seeded by the world's key) rendered once and embedded afresh by each network must
+    give their cached rows within :data:`SPOT_TOL`, else :class:`wag.nn.embed.EmbeddingCacheError`
+    naming the folder to delete. The checksums catch a corrupted file; this catches rows that
+    belong to other tiles (a cache written outside :func:`wag.nn.embed.embed_tiles`, say by a
+    script that took the tiles in the order it asked for, where ``iter_tiles`` yields them in
+    chunk order). Once per folder and process."""
+    from wag.nn.embed import EmbeddingCacheError, embed_aerial_images
+
+    todo = [
+        name
+        for name in models
+        if str(Path(folders[name]).resolve()) not in _SPOT_CHECKED and len(embeddings[name])
+    ]
+    if not todo:
+        return
+    n = len(embeddings[todo[0]])
+    seed = int.from_bytes(hashlib.sha256(world_key(world).encode()).digest()[:8], "little")
+    idx = np.sort(np.random.default_rng(seed).choice(n, min(SPOT_TILES, n), replace=False))
+    for flat, images in world.iter_tiles(size_px=tile_px, indices=idx, batch=len(idx)):
+        rows = np.asarray(flat, np.int64)
+        for name in todo:
+            fresh = embed_aerial_images(models[name], images)
+            diff = np.abs(fresh - embeddings[name][rows]).max(axis=1)
+            bad = np.flatnonzero(diff > SPOT_TOL)
+            if len(bad):
+                raise EmbeddingCacheError(
+                    f"tile database {folders[name]}: the cached row of tile {int(rows[bad[0]])} "
+                    f"differs from the tile's fresh embedding by up to {float(diff[bad[0]]):.3g} "
+                    f"(allowed {SPOT_TOL:g}), on {len(bad)} of {len(rows)} tiles checked; its "
+                    f"rows belong to other tiles or another network. Delete {folders[name]} and "
+                    "rerun to rebuild it"
+                )
+    _SPOT_CHECKED.update(str(Path(folders[name]).resolve()) for name in todo)
 
 
 class _MapStrips:
