@@ -132,6 +132,24 @@ CASES = [
     ),
     ("eval-styles-queries", ["eval-styles", "baseline", "--queries", "0"], "--queries 0", {}),
     (
+        "eval-styles-pose-pano",
+        ["eval-styles", "rewag-fov90", "--camera", "pano"],
+        "--camera pano: a pose-aware network takes a limited-FOV pinhole camera",
+        {},
+    ),
+    (
+        "eval-styles-camera-of-a-panorama-net",
+        ["eval-styles", "baseline", "--camera", "fov90"],
+        "--camera fov90: a camera is for pose-aware checkpoints",
+        {},
+    ),
+    (
+        "eval-styles-pose-and-panorama",
+        ["eval-styles", "rewag-fov90", "baseline"],
+        "rewag-fov90: pose-aware, the others panorama networks",
+        {},
+    ),
+    (
         "fetch-panoramas-latitude",
         ["data", "fetch-panoramas", "singapore", "--route", "{far}", "--dry-run"],
         "{far}:3: latitude 95 is outside [-90, 90]",

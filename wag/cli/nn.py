@@ -129,7 +129,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Recall@k of checkpoints on the test region of every city style's unseen "
         "world (seed 0) and on Singapore: VIGOR's same-area cells (a style the network trained "
         "on) and cross-area cells (the others), positives and semi-positives "
-        "(wag.studies.vigor_protocols).",
+        "(wag.studies.vigor_protocols); pose-aware checkpoints with limited-FOV views and "
+        "heading.",
     )
     p.add_argument("ckpt", nargs="+", help="checkpoint names or paths")
     p.add_argument(
@@ -142,6 +143,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--query-seed", type=int, default=0)
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
     p.add_argument("--markdown", default=None, help="also write the table to this .md file")
+    p.add_argument(
+        "--camera",
+        default=None,
+        metavar="NAME",
+        help="pose-aware checkpoints (wag train --camera): the queries' fixed pinhole camera, "
+        "e.g. fov90 or fov72 (default: the one the networks were trained for); the table gains "
+        "heading: R@1 over (tile, heading), heading error of the best match, own-bin share",
+    )
     add_quiet_option(p, "no_progress")
     p.set_defaults(func=cmd_eval_styles)
 
@@ -451,12 +460,23 @@ def cmd_eval_styles(args: argparse.Namespace) -> int:
         query_seed=args.query_seed,
         progress=not args.no_progress,
         labels=_labels([str(n) for n in args.ckpt]),
+        camera=args.camera,
     )
     table = style_table_md(result)
-    print(
-        f"R@1 / R@10 (%) / median rank (0 = first) on each world's test region (seed 0), "
-        f"{args.queries} queries of each kind; bold: same-area (a style the network trained on)"
-    )
+    if "camera" in result:
+        print(
+            f"camera {result['camera']}, headings U[0, 360) against every tile's heading bins, "
+            f"on each world's test region (seed 0), {args.queries} queries of each kind: R@1 "
+            "over (tile, heading), R@1 / R@5 over tiles (%), the true tile's median rank "
+            "(0 = first), the best match's median heading error (degrees), own bin: the share "
+            "whose own tile's best bin is the true bin (%)"
+        )
+    else:
+        print(
+            f"R@1 / R@10 (%) / median rank (0 = first) on each world's test region (seed 0), "
+            f"{args.queries} queries of each kind; bold: same-area (a style the network "
+            "trained on)"
+        )
     print(table)
     if args.json:
         from wag.io import write_json
