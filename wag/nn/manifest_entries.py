@@ -3,15 +3,16 @@
     python -m wag.nn.manifest_entries [--retrieval runs/train/retrieval.json]
     python -m wag.nn.manifest_entries --name multi --retrieval runs/train/multi-styles.json
     python -m wag.nn.manifest_entries --only multi-triplet
-    python -m wag.nn.manifest_entries --only rewag-fov90
+    python -m wag.nn.manifest_entries --only rewag-fov90 [--retrieval runs/train/rewag-styles.json]
 
 Reads the shipped checkpoints (sha256, size, training time, configuration, the worlds one by
 one, the last validation) and, if given, the retrieval table written by ``wag eval-retrieval
---json`` (or ``wag eval-styles --json``), and records them in the manifest's generated lock
-(:mod:`wag.data.lock`), with the current checksum of ``measurement-fits`` (the make targets run
-``wag fit-measurement --ship`` first). The hand-written index says what each network is and how
-to remake it; it is not touched, but a network whose worlds differ from the index's ``worlds:``
-is named, with the text to write there.
+--json`` (or ``wag eval-styles --json``: the multi-style networks' VIGOR protocols, or the pose
+networks' with heading, ``wag eval-styles rewag-fov90 --json ...``), and records them in the
+manifest's generated lock (:mod:`wag.data.lock`), with the current checksum of
+``measurement-fits`` (the make targets run ``wag fit-measurement --ship`` first). The
+hand-written index says what each network is and how to remake it; it is not touched, but a
+network whose worlds differ from the index's ``worlds:`` is named, with the text to write there.
 """
 
 from __future__ import annotations
@@ -57,10 +58,7 @@ def lock_record(name: str, retrieval: dict | None) -> dict:
     extra = _training_facts(obj)
     if name in POSE_NETWORKS:  # retrieval with heading: wag.nn.evaluate_pose
         extra["camera"] = obj["meta"].get("camera")
-        extra["retrieval_command"] = (
-            "wag.nn.evaluate_pose.evaluate_pose_retrieval (validation above: R@1 over "
-            "(tile, heading), over tiles, median heading error of the best match)"
-        )
+        extra.update(_pose_style_retrieval(name, retrieval))
     elif name not in NETWORKS:  # a multi-style network: VIGOR's protocols (wag eval-styles)
         extra.update(_style_retrieval(name, retrieval))
     else:
@@ -149,6 +147,51 @@ def _style_retrieval(name: str, retrieval: dict | None) -> dict:
     return extra
 
 
+#: The figures of a pose network's ``wag eval-styles --json`` cell that the lock records.
+POSE_STYLE_KEYS = (
+    "r1_pose",
+    "r1_tile",
+    "r5_tile",
+    "median_rank_tile",
+    "heading_err_med_deg",
+    "own_bin_acc",
+)
+
+
+def _pose_style_retrieval(name: str, retrieval: dict | None) -> dict:
+    """``retrieval_command`` and, when ``retrieval`` (``wag eval-styles --json`` of pose
+    networks: it names its ``camera``) has the network, ``retrieval_camera`` and
+    ``retrieval_styles``: VIGOR's protocols with heading on every world
+    (:data:`POSE_STYLE_KEYS` per query kind)."""
+    if not (retrieval and "camera" in retrieval and name in retrieval.get("networks", {})):
+        return {
+            "retrieval_command": (
+                "wag.nn.evaluate_pose.evaluate_pose_retrieval (validation above: R@1 over "
+                "(tile, heading), over tiles, median heading error of the best match)"
+            )
+        }
+    cam = retrieval["camera"]
+    return {
+        "retrieval_command": (
+            f"wag eval-styles wag/checkpoints/{name}.pt --camera {cam} (the test region of "
+            f"every style's world {retrieval['world_seed']} and all of Singapore, "
+            f"{retrieval['n_queries']} queries of each kind at headings U[0, 360), query seed "
+            f"{retrieval['query_seed']}, against every tile's heading bins)"
+        ),
+        "retrieval_camera": cam,
+        "retrieval_styles": {
+            w: {
+                "protocol": d["cells"][name]["protocol"],
+                **{
+                    kind: {k: round(float(d["cells"][name][kind][k]), 4) for k in POSE_STYLE_KEYS}
+                    for kind in ("positive", "semi_positive")
+                },
+            }
+            for w, d in retrieval["worlds"].items()
+        },
+    }
+
+
 def _chicago_retrieval(name: str, retrieval: dict | None) -> dict:
     """``retrieval_command`` and, when ``retrieval`` (``wag eval-retrieval --json``) has the
     network, ``retrieval_test_region``: recall on the default Chicago world's test region."""
@@ -184,7 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--retrieval",
         default=None,
-        help="JSON written by wag eval-retrieval --json (or wag eval-styles --json for --name)",
+        help="JSON written by wag eval-retrieval --json (or wag eval-styles --json for --name "
+        "or, with --camera, for the pose networks)",
     )
     ap.add_argument(
         "--name",
