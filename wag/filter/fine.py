@@ -19,11 +19,25 @@ particles with a second likelihood:
   uniformly over the lattice would have on average, ``log(mean_rc N(z_rc; 0, sigma_f))``, so the
   fine term neither favours nor kills the particles it cannot see.
 
+With a limited field of view and an unknown heading (ReWAG, arXiv 2308.07432; the pose filter,
+:mod:`wag.filter.pose`) each crop is embedded at the ``K`` heading bins of the pose-aware network
+(:meth:`wag.nn.pose.PoseNet.embed_aerial_headings`) and :class:`PoseFineMeasurement` holds
+``S_rck``; a particle at ``(x, theta)`` takes the crop NEAREST to ``x`` (each node owns the
+``h x h`` square around it, so the lattice reaches half a step beyond its edge nodes) and the bin
+of ``theta``: ``z(x, theta) = max_rck S_rck - S_{r(x) c(x) bin(theta)}``, the pose filter's
+coarse Eq. 4 (``max`` over every cell) taken over the crops; outside, the cells' mean likelihood
+as above. Nearest, not bilinear: the coarse pose measurement takes the particle's tile and bin
+as they are, and a bilinear blend of four crops' bins would smear the heading the bins resolve.
+
 :class:`FineMeasurement` is one step's lattice and similarities; its
-:meth:`~FineMeasurement.log_likelihood_xy` is the interface both filters use
+:meth:`~FineMeasurement.log_likelihood_xy` is the interface both planar filters use
 (:meth:`wag.filter.particle_filter.ParticleFilter.step` and
-:meth:`wag.filter.grid.GridFilter.step` take ``fine=``). :class:`FineGate` decides, with no truth,
-when the stage is on: when the mass within one tile of the estimate reaches a threshold.
+:meth:`wag.filter.grid.GridFilter.step` take ``fine=``) and
+:meth:`~FineMeasurement.log_likelihood_pose` the pose filter's (a planar measurement ignores the
+heading; a pose measurement has no ``log_likelihood_xy``: it needs the headings).
+:func:`fine_measurement` builds the one its similarities' shape asks for. :class:`FineGate`
+decides, with no truth, when the stage is on: when the mass within one tile of the estimate
+reaches a threshold.
 """
 
 from __future__ import annotations
@@ -34,6 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wag.filter.heading import heading_bin
 from wag.filter.metrics import mass_within
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
@@ -57,11 +72,15 @@ class FineMeasurement:
     similarities: np.ndarray
     sigma: float
 
+    #: the similarities' dimensions: (rows, cols); a pose measurement's (rows, cols, K)
+    _ndim = 2
+
     def __post_init__(self) -> None:
         s = np.asarray(self.similarities, dtype=np.float64)
-        if s.ndim != 2 or min(s.shape) < 2:
+        if s.ndim != self._ndim or min(s.shape[:2]) < 2 or 0 in s.shape:
+            want = "(rows, cols)" if self._ndim == 2 else "(rows, cols, K heading bins)"
             raise ValueError(
-                f"similarities must be a (rows, cols) lattice with rows, cols >= 2; got {s.shape}"
+                f"similarities must be a {want} lattice with rows, cols >= 2; got {s.shape}"
             )
         if not np.all(np.isfinite(s)):
             raise ValueError("the crop similarities hold NaN or infinite values")
@@ -77,7 +96,12 @@ class FineMeasurement:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.similarities.shape  # type: ignore[return-value]
+        """``(rows, cols)`` of the lattice's nodes."""
+        return self.similarities.shape[:2]  # type: ignore[return-value]
+
+    def node_similarities(self) -> np.ndarray:
+        """``(rows, cols)`` similarity of each node (what the Rerun lattice shows)."""
+        return self.similarities
 
     def centres_xy(self) -> np.ndarray:
         """``(rows * cols, 2)`` float64 node positions, row-major from the north-west."""
@@ -98,7 +122,8 @@ class FineMeasurement:
         return float(self.similarities.max())
 
     def node_log_likelihood(self) -> np.ndarray:
-        """``(rows, cols)`` float64 log-likelihood at the nodes."""
+        """``(rows, cols)`` float64 log-likelihood at the nodes (a pose measurement's
+        ``(rows, cols, K)``: at its cells)."""
         return self._log_n(self.s_max - self.similarities)
 
     @functools.cached_property
@@ -140,16 +165,112 @@ class FineMeasurement:
         ll[~inside] = self.outside
         return ll
 
+    def log_likelihood_pose(self, xy: np.ndarray, heading_deg: np.ndarray) -> np.ndarray:
+        """``(N,) float64`` at ``(N, 2)`` points with ``(N,)`` headings: the pose filter's call;
+        a planar lattice ignores the heading (:meth:`log_likelihood_xy`)."""
+        return self.log_likelihood_xy(xy)
+
+    def values(
+        self, xy: np.ndarray, heading_deg: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``S`` at the points (:meth:`interpolate`; the heading unused), with ``inside``."""
+        return self.interpolate(xy)
+
     def best_xy(self) -> np.ndarray:
         """``(2,)`` position of the node with the largest similarity (the fine stage alone)."""
-        k = int(np.argmax(self.similarities))
+        k = int(np.argmax(self.node_similarities()))
         return self.centres_xy()[k]
 
 
-def fine_z(measurement: FineMeasurement, xy: np.ndarray) -> np.ndarray:
+@dataclass(frozen=True)
+class PoseFineMeasurement(FineMeasurement):
+    """One step's fine measurement over pose: the crop lattice at ``K`` heading bins (see the
+    module doc).
+
+    Args:
+        origin_xy, step_m, sigma: as :class:`FineMeasurement`.
+        similarities: ``(rows, cols, K)`` cosine similarity of the query to node ``(r, c)``'s
+            crop seen at heading bin ``k`` (centred at ``360 k / K`` degrees, the bins of
+            :mod:`wag.filter.pose`), finite.
+    """
+
+    _ndim = 3
+
+    @property
+    def n_bins(self) -> int:
+        """``K``, the heading bins of each crop."""
+        return int(self.similarities.shape[2])
+
+    def node_similarities(self) -> np.ndarray:
+        """``(rows, cols)``: each node's best bin."""
+        return self.similarities.max(axis=2)
+
+    def nearest(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(row (N,), col (N,), inside (N,) bool)`` of the node nearest each of the ``(N, 2)``
+        points (clipped onto the lattice where ``inside`` is false)."""
+        p = np.asarray(xy)
+        if p.ndim != 2 or p.shape[1] != 2:
+            raise ValueError(f"xy must be (N, 2) east/north metres; got shape {p.shape}")
+        rows, cols = self.shape
+        u = (p[:, 0].astype(np.float64) - self.origin_xy[0]) / self.step_m
+        v = (self.origin_xy[1] - p[:, 1].astype(np.float64)) / self.step_m
+        c, r = np.floor(u + 0.5), np.floor(v + 0.5)
+        inside = (c >= 0) & (c <= cols - 1) & (r >= 0) & (r <= rows - 1)
+        r = np.clip(r, 0, rows - 1).astype(np.intp)
+        return r, np.clip(c, 0, cols - 1).astype(np.intp), inside
+
+    def values(
+        self, xy: np.ndarray, heading_deg: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``S`` of the nearest crop at the heading's bin (``(N,)`` degrees clockwise from
+        north), with ``inside``."""
+        if heading_deg is None:
+            raise ValueError("a pose fine measurement needs the points' headings (heading_deg)")
+        r, c, inside = self.nearest(xy)
+        h = np.asarray(heading_deg, dtype=np.float64).reshape(-1)
+        if h.shape != (len(r),):
+            raise ValueError(f"heading_deg must be ({len(r)},) degrees; got {h.shape}")
+        return self.similarities[r, c, heading_bin(h, self.n_bins)], inside
+
+    def log_likelihood_xy(self, xy: np.ndarray) -> np.ndarray:
+        raise TypeError(
+            "a pose fine measurement (crops at K heading bins) needs the particles' headings: "
+            "a pose filter calls log_likelihood_pose(xy, heading_deg); a planar filter needs a "
+            "planar FineMeasurement (a panorama network's crops)"
+        )
+
+    def log_likelihood_pose(self, xy: np.ndarray, heading_deg: np.ndarray) -> np.ndarray:
+        """``(N,) float64`` fine log-likelihood at ``(N, 2)`` points with ``(N,)`` headings
+        (degrees): the nearest crop at the heading's bin (the module doc)."""
+        values, inside = self.values(xy, heading_deg)
+        ll = self._log_n(self.s_max - values)
+        ll[~inside] = self.outside
+        return ll
+
+    def best_heading_deg(self) -> float:
+        """The centre of the best cell's heading bin, degrees."""
+        k = int(np.unravel_index(np.argmax(self.similarities), self.similarities.shape)[2])
+        return 360.0 * k / self.n_bins
+
+
+def fine_measurement(
+    origin_xy: np.ndarray, step_m: float, similarities: np.ndarray, sigma: float
+) -> FineMeasurement:
+    """The measurement ``similarities`` asks for: ``(rows, cols)`` a :class:`FineMeasurement`,
+    ``(rows, cols, K)`` a :class:`PoseFineMeasurement`."""
+    cls = PoseFineMeasurement if np.ndim(similarities) == 3 else FineMeasurement
+    return cls(origin_xy, step_m, similarities, sigma)
+
+
+def fine_z(
+    measurement: FineMeasurement, xy: np.ndarray, heading_deg: np.ndarray | None = None
+) -> np.ndarray:
     """``z(x) = max S - S(x)`` at ``(N, 2)`` points inside the lattice (the sample a fine sigma
-    is fitted on when ``xy`` are the true positions); ``ValueError`` for a point outside."""
-    values, inside = measurement.interpolate(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
+    is fitted on when ``xy`` are the true positions; a pose measurement's ``z(x, theta)`` at the
+    ``(N,)`` true headings); ``ValueError`` for a point outside."""
+    values, inside = measurement.values(
+        np.asarray(xy, dtype=np.float64).reshape(-1, 2), heading_deg
+    )
     if not np.all(inside):
         raise ValueError(f"{int((~inside).sum())} points lie outside the crop lattice")
     return measurement.s_max - values

@@ -269,7 +269,7 @@ class ParticleFilter(BayesFilter):
         uniform."""
         ll = self._log_likelihood(s)
         if fine is not None:
-            ll += fine.log_likelihood_xy(self._p)
+            ll += self._fine_log_likelihood(fine)
         if not self._uniform_logw:
             ll += self._logw
         uniform = -math.log(self.n) if self._uniform_logw else 0.0
@@ -278,6 +278,10 @@ class ParticleFilter(BayesFilter):
         if self.detector is not None:  # -inf: no particle supports the measurement at all
             self._detect(s, log_w_avg + uniform)
         return log_w_avg == -math.inf
+
+    def _fine_log_likelihood(self, fine: FineMeasurement) -> np.ndarray:
+        """``(N,)`` fine log-likelihood at the particles (:mod:`wag.filter.fine`)."""
+        return fine.log_likelihood_xy(self._p)
 
     def _normalise(self, ll: np.ndarray) -> float:
         """Normalise the unnormalised log-weights ``ll`` into ``_w`` (linear) and ``_logw``;

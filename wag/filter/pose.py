@@ -23,7 +23,10 @@ A step (the shared step of :class:`wag.filter.base.BayesFilter`):
 2. weight: the paper's Gaussian (WAG Eq. 4) on ``z = max(s) - s[tile(x, y), bin(theta)]``, the
    max over **all** tiles and bins, with the measurement models of
    :mod:`wag.filter.measurement` on the flat ``(n_tiles * K,)`` vector (``heading_interp=
-   "linear"`` interpolates ``s`` between the two nearest bins first); off the map: zero;
+   "linear"`` interpolates ``s`` between the two nearest bins first); off the map: zero; times
+   the coarse-to-fine stage's likelihood when a step has one (``fine=``, a
+   :class:`wag.filter.fine.PoseFineMeasurement`: the same Gaussian over a lattice of crops at
+   ``K`` bins, the particle's nearest crop and bin);
 3. estimate: the weighted mean position, the weighted circular mean heading and its circular
    spread ``sqrt(-2 ln R)``;
 4. resample (every step, the paper) with the 2-D filter's schemes.
@@ -326,6 +329,12 @@ class PoseParticleFilter(PoseSteps, ParticleFilter):
         np.logical_not(self._inside, out=self._off)  # set by tile_index
         np.copyto(ll, -np.inf, where=self._off)
         return ll
+
+    def _fine_log_likelihood(self, fine: FineMeasurement) -> np.ndarray:
+        """``(N,)`` fine log-likelihood at the particles' positions and headings
+        (:meth:`wag.filter.fine.PoseFineMeasurement.log_likelihood_pose`: the nearest crop at the
+        heading's bin)."""
+        return fine.log_likelihood_pose(self._p, self._h)
 
     def _interpolated(self, flat: np.ndarray, out32: np.ndarray | None) -> np.ndarray:
         """``s`` at each particle's heading, linear between the two nearest bin centres."""
