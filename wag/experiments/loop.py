@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from wag.filter.pose_motion import map_displacement
 from wag.filter.record import StepCallback, summary_record
 from wag.filter.steps import step_table
 from wag.filter.tracker import StepOutcome, Tracker, init_filter, make_filter
@@ -203,9 +204,7 @@ def map_frame_odometry(odometry: np.ndarray, heading_deg: np.ndarray | None) -> 
     odo = np.asarray(odometry, dtype=np.float64)
     if heading_deg is None:
         raise ValueError("a pose run's table needs the true headings (RunInputs.truth_heading_deg)")
-    th = np.radians(np.asarray(heading_deg, dtype=np.float64)[: len(odo)])
-    fwd, left = odo[:, 0], odo[:, 1]
-    return np.stack([fwd * np.sin(th) - left * np.cos(th), fwd * np.cos(th) + left * np.sin(th)], 1)
+    return map_displacement(odo, np.asarray(heading_deg, dtype=np.float64)[: len(odo)])
 
 
 def _checked_odometry(odometry_xy: np.ndarray, n_steps: int, dim: int = 2) -> np.ndarray:

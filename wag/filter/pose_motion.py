@@ -28,6 +28,17 @@ def check_odometry(odometry: np.ndarray) -> np.ndarray:
     return u
 
 
+def map_displacement(odometry: np.ndarray, heading_deg: np.ndarray | float) -> np.ndarray:
+    """``(..., 2)`` float64 east/north displacement of ``(..., 3)`` body-frame odometry rows
+    ``(forward_m, left_m, dyaw_deg)`` from poses of heading ``heading_deg`` (``(...)`` degrees
+    clockwise from north): ``f (sin theta, cos theta) + l (-cos theta, sin theta)``, the motion
+    model's ``R(theta) (f, l)`` without noise."""
+    odo = np.asarray(odometry, dtype=np.float64)
+    th = np.radians(np.asarray(heading_deg, dtype=np.float64))
+    f, left = odo[..., 0], odo[..., 1]
+    return np.stack([f * np.sin(th) - left * np.cos(th), f * np.cos(th) + left * np.sin(th)], -1)
+
+
 class PoseWorkspace:
     """Preallocated float32 buffers of the pose predict and estimate for ``n`` particles."""
 

@@ -20,11 +20,12 @@ from typing import Any
 import numpy as np
 
 from wag.filter.base import BayesFilter
-from wag.filter.fine import FineGate, FineMeasurement
+from wag.filter.fine import FineGate, FineMeasurement, fine_measurement
 from wag.filter.grid import GridFilter
 from wag.filter.measurement import MeasurementModel
 from wag.filter.motion import MotionModel
 from wag.filter.particle_filter import ParticleFilter
+from wag.filter.pose_motion import map_displacement
 from wag.filter.record import StepCallback, StepRecord
 from wag.filter.recovery import Recovery
 from wag.geo import TileGrid
@@ -168,10 +169,12 @@ class FineStage:
 
     def measure(self, query: np.ndarray, centre_xy: np.ndarray) -> FineMeasurement:
         """The fine measurement of the fine network's ``(D,)`` query embedding on the lattice
-        around ``centre_xy``."""
+        around ``centre_xy``: a :class:`~wag.filter.fine.FineMeasurement`, or a
+        :class:`~wag.filter.fine.PoseFineMeasurement` when the crops come at ``K`` heading bins
+        (embeddings ``(rows, cols, K, D)``, a pose network's)."""
         origin, step_m, emb = self.crops(np.asarray(centre_xy, dtype=np.float64))
         sims = np.asarray(emb, dtype=np.float32) @ np.asarray(query, dtype=np.float32)
-        return FineMeasurement(origin, float(step_m), sims, self.sigma)
+        return fine_measurement(origin, float(step_m), sims, self.sigma)
 
 
 class Tracker:
@@ -203,7 +206,8 @@ class Tracker:
         self.grid = filt.grid
         self.fine = fine
         self.max_index = max_index
-        self._prev: tuple[np.ndarray, float] | None = None  # (estimate, gate mass)
+        # the previous step's (estimate, gate mass, estimated heading or None)
+        self._prev: tuple[np.ndarray, float, float | None] | None = None
 
     def start(self, meta: dict[str, Any] | None = None) -> None:
         """The callbacks' ``start(meta)`` (once; the first step does it without ``meta``)."""
@@ -231,9 +235,10 @@ class Tracker:
                 ``None`` (no motion: the first step).
             truth_xy: ``(2,)`` true position in metres, or ``None``.
             extra: carried into ``record.extra`` (e.g. the panorama, for the Rerun logger).
-            fine_query: the same panorama embedded by the fine stage's network (``(D,)``), for
+            fine_query: the same image embedded by the fine stage's network (``(D,)``), for
                 the fine measurement; ignored without a fine stage. The measurement goes to
-                ``record.extra["fine"]`` (a :class:`~wag.filter.fine.FineMeasurement`).
+                ``record.extra["fine"]`` (a :class:`~wag.filter.fine.FineMeasurement`; a pose
+                filter's a :class:`~wag.filter.fine.PoseFineMeasurement`).
             truth_heading_deg: the true heading (degrees) of a pose filter's step, whose
                 database rows are (tile, heading bin) cells, ``tile * K + k``.
             motion_sigma_m: this step's per-axis position noise, metres, instead of the motion
@@ -243,8 +248,9 @@ class Tracker:
         s = self.tiles.similarity(query)
         t1 = time.perf_counter()
         if getattr(self.filter, "n_bins", None) is not None:  # a pose filter: (n_tiles, K)
+            truth = _pose_truth(truth_xy, truth_heading_deg)
             return self._pose_step(
-                s, t1 - t0, odometry_xy, truth_xy, truth_heading_deg, extra, motion_sigma_m
+                s, t1 - t0, odometry_xy, truth, extra, fine_query, motion_sigma_m
             )
         true_sim, true_rank = float("nan"), -1
         if truth_xy is not None:
@@ -252,15 +258,9 @@ class Tracker:
             if k >= 0:
                 true_sim = float(s[k])
                 true_rank = int(ranks_of_true(s[None, :], np.array([k]))[0])
-        fine, fine_s, mass = None, 0.0, float("nan")
-        if self.fine is not None and self._prev is not None:
-            mass = self._prev[1]
-            if fine_query is not None and odometry_xy is not None and self.fine.gate.is_on(mass):
-                tf = time.perf_counter()
-                centre = self._prev[0] + np.asarray(odometry_xy, dtype=np.float64).reshape(2)
-                fine = self.fine.measure(fine_query, centre)
-                extra = {**(extra or {}), "fine": fine}
-                fine_s = time.perf_counter() - tf
+        fine, fine_s, mass = self._fine_step(fine_query, odometry_xy)
+        if fine is not None:
+            extra = {**(extra or {}), "fine": fine}
         measured, gap = s, 0.0
         if self.max_index is not None:
             from wag.tiles.maxsearch import OccupiedSimilarity
@@ -274,37 +274,64 @@ class Tracker:
             odometry_xy, measured, truth_xy, extra, fine=fine, motion_sigma_m=motion_sigma_m
         )
         t3 = time.perf_counter()
-        if self.fine is not None:
-            w = rec.weights if rec.weights is not None else np.exp(rec.log_weights)
-            est = np.asarray(rec.estimate_xy, dtype=np.float64)
-            self._prev = (est, self.fine.gate.mass(rec.particles_xy, w, est))
+        self._remember(rec)
         return StepOutcome(
             rec, s, t1 - t0, t3 - t2, true_sim, true_rank, fine is not None, fine_s, mass, gap
         )
+
+    def _fine_step(
+        self, fine_query: np.ndarray | None, odometry: np.ndarray | None
+    ) -> tuple[FineMeasurement | None, float, float]:
+        """``(the step's fine measurement or None, its seconds, the gate's mass)``: measured on
+        the lattice centred on the previous estimate moved by the odometry (a pose filter's
+        body-frame row turned by the previous estimated heading) when the gate is on."""
+        if self.fine is None or self._prev is None:
+            return None, 0.0, float("nan")
+        est, mass, heading = self._prev
+        if fine_query is None or odometry is None or not self.fine.gate.is_on(mass):
+            return None, 0.0, mass
+        tf = time.perf_counter()
+        odo = np.asarray(odometry, dtype=np.float64).reshape(-1)
+        moved = odo if heading is None else map_displacement(odo, heading)
+        fine = self.fine.measure(fine_query, est + moved.reshape(2))
+        return fine, time.perf_counter() - tf, mass
+
+    def _remember(self, rec: StepRecord) -> None:
+        """What the next step's gate reads of this step's weighted cloud (with a fine stage)."""
+        if self.fine is None:
+            return
+        w = rec.weights if rec.weights is not None else np.exp(rec.log_weights)
+        est = np.asarray(rec.estimate_xy, dtype=np.float64)
+        heading = getattr(rec, "estimate_heading_deg", None)
+        mass = self.fine.gate.mass(rec.particles_xy, w, est)
+        self._prev = (est, mass, None if heading is None else float(heading))
 
     def _pose_step(
         self,
         s: np.ndarray,
         similarity_s: float,
         odometry: np.ndarray | None,
-        truth_xy: np.ndarray | None,
-        truth_heading_deg: float | None,
+        truth: np.ndarray | None,
         extra: dict[str, Any] | None,
+        fine_query: np.ndarray | None = None,
         motion_sigma_m: float | None = None,
     ) -> StepOutcome:
-        """The pose filter's step on the ``(n_tiles * K,)`` similarity ``s`` (no fine stage, no
+        """The pose filter's step on the ``(n_tiles * K,)`` similarity ``s`` and the ``(3,)``
+        truth (or None), with the fine stage's pose measurement when the gate is on (no
         approximate maximum)."""
-        truth = None
-        if truth_xy is not None:
-            heading = np.nan if truth_heading_deg is None else float(truth_heading_deg)
-            truth = np.r_[np.asarray(truth_xy, dtype=np.float64).reshape(2), heading]
+        fine, fine_s, mass = self._fine_step(fine_query, odometry)
+        if fine is not None:
+            extra = {**(extra or {}), "fine": fine}
         t2 = time.perf_counter()
         rec = self.filter.step(
-            odometry, s.reshape(self.grid.n_tiles, -1), truth, extra, None, motion_sigma_m
+            odometry, s.reshape(self.grid.n_tiles, -1), truth, extra, fine, motion_sigma_m
         )
         step_s = time.perf_counter() - t2
+        self._remember(rec)
         true_sim, true_rank = self._true_cell(s, truth)
-        return StepOutcome(rec, s, similarity_s, step_s, true_sim, true_rank)
+        return StepOutcome(
+            rec, s, similarity_s, step_s, true_sim, true_rank, fine is not None, fine_s, mass
+        )
 
     def _true_cell(self, s: np.ndarray, truth: np.ndarray | None) -> tuple[float, int]:
         """The similarity of the true (tile, heading bin) and its rank among all cells."""
@@ -316,6 +343,15 @@ class Tracker:
         bins = int(self.filter.n_bins)
         k = tile * bins + int(np.floor(truth[2] * bins / 360.0 + 0.5)) % bins
         return float(s[k]), int(ranks_of_true(s[None, :], np.array([k]))[0])
+
+
+def _pose_truth(truth_xy: np.ndarray | None, heading_deg: float | None) -> np.ndarray | None:
+    """A pose step's ``(3,)`` truth ``(x_m, y_m, heading_deg)`` (NaN heading when unknown), or
+    ``None`` without a position."""
+    if truth_xy is None:
+        return None
+    heading = np.nan if heading_deg is None else float(heading_deg)
+    return np.r_[np.asarray(truth_xy, dtype=np.float64).reshape(2), heading]
 
 
 def init_filter(filt: BayesFilter, init: dict[str, Any]) -> None:

@@ -65,7 +65,8 @@ class RerunLogger:
     When the coarse-to-fine stage measured a step (``record.extra["fine"]``, a
     :class:`wag.filter.fine.FineMeasurement`), ``world/fine`` shows its crop lattice as a small
     heat map on the map: one square per crop, a lattice step wide, coloured from the lattice's
-    least to its most similar crop; the steps without it log no squares.
+    least to its most similar crop (a pose lattice's crop by its best heading bin); the steps
+    without it log no squares.
 
     A grid filter's run (``meta["filter"] == "grid"``, records carrying
     ``extra["posterior"]``) logs ``world/posterior`` instead of the particles: the posterior as
@@ -354,7 +355,7 @@ class RerunLogger:
         pano, view = record.extra.get("panorama"), record.extra.get("panorama_view")
         fine = record.extra.get("fine")
         if fine is not None:  # (centres, similarities, step): small, copied
-            fine = (fine.centres_xy(), np.array(fine.similarities), float(fine.step_m))
+            fine = (fine.centres_xy(), np.array(fine.node_similarities()), float(fine.step_m))
         self._submit(
             self._record,
             int(record.step),
