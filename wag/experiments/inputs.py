@@ -40,7 +40,7 @@ import numpy as np
 from wag.experiments.loop import RunInputs
 from wag.nn.checkpoint import checkpoint_for, checkpoint_sha256
 from wag.system.build import embeddings_for, make_max_index
-from wag.system.fits import make_fine, make_measurement
+from wag.system.fits import check_fine_network, make_fine, make_measurement
 from wag.tiles.cache import (
     VIEW_HW,
     RouteEmbeddings,
@@ -115,6 +115,8 @@ def prepare_inputs(
             else min(int(conf["max_steps"]), len(route.xy))
         )
         model, ckpt_meta = checkpoint_for(conf["system"]["checkpoint"])
+        if conf["system"].get("fine"):  # a fine network that does not suit the filter: now
+            check_fine_network(conf, checkpoint_for(conf["system"]["fine"]["checkpoint"])[0])
     emb = conf["embedding"]
     with _timed(timings, "tile_embeddings"):
         grid, e = embeddings_for(conf, progress) if database is None else database
@@ -128,7 +130,10 @@ def prepare_inputs(
     with _timed(timings, "measurement"):
         measurement, meas_info = make_measurement(conf["system"], progress)
     with _timed(timings, "fine"):
-        fine = make_fine(conf, world, route, n, progress)
+        # the fine network's queries are the run's own ground images (a pose filter's camera)
+        fine = make_fine(
+            conf, world, lambda m: _route_queries(conf, world, route, m, n, progress)[0], progress
+        )
     with _timed(timings, "max_index"):
         max_index, max_info = make_max_index(conf, tiles)
     provenance = {

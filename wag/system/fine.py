@@ -6,12 +6,16 @@
   pixel grid (each crop is then exactly ``world.render_aerial`` at its centre); the synthetic
   world renders the window on its own (:meth:`wag.world.World.render_aerial_alone`), a real area
   cuts it from the mosaic of its fetched tiles (:meth:`wag.world.RealWorld.render_aerial`).
+  A pose-aware network (:class:`wag.nn.pose.PoseNet`, ``rewag-fine``) embeds each crop at its
+  ``K`` heading bins in the same one backbone pass (the crops are ``(side, side, K, D)``, and the
+  stage's measurement a :class:`wag.filter.fine.PoseFineMeasurement`).
 * :func:`fit_z`: the sample the fine sigma (:mod:`wag.filter.fine`) is fitted on, the way Eq. 4's
   is, on the network's validation worlds, never on an experiment world: for validation street
   queries, a lattice centred a random distance (uniform on a disc of :data:`FIT_OFFSET_M`) from
   the truth, and ``z`` at the truth (:func:`wag.system.fits.fine_fit` fits
   ``sigma = sqrt(mean z^2)`` and caches it per network and lattice;
-  :func:`wag.system.fits.make_fine` builds a run's stage).
+  :func:`wag.system.fits.make_fine` builds a run's stage). A pose network's queries are views of
+  its camera at uniform headings, and ``z`` is taken at the true position and heading.
 """
 
 from __future__ import annotations
@@ -40,7 +44,9 @@ class CropLattice:
             (``tile_m / aerial_px``: 0.9375 m in Chicago, so 15 m is exactly 16 pixels).
 
     Calling it with a centre returns ``(origin_xy, step_m, embeddings (side, side, D))``, node
-    ``(0, 0)`` (the north-west) at ``origin_xy``; ``calls`` counts the lattices made.
+    ``(0, 0)`` (the north-west) at ``origin_xy`` (a pose network's ``(side, side, K, D)``: each
+    crop at its ``K`` heading bins, :meth:`wag.nn.pose.PoseNet.embed_aerial_headings`);
+    ``calls`` counts the lattices made.
     """
 
     def __init__(self, world: Any, model: Any, half_m: float, step_m: float) -> None:
@@ -57,6 +63,8 @@ class CropLattice:
         self.size_px = 2 * self.n * self.step_px + self.px
         self.footprint_m = self.size_px * self.res
         self._render = getattr(world, "render_aerial_alone", None) or world.render_aerial
+        #: ``K`` heading bins of a pose network's crops, ``None`` for a panorama network
+        self.n_bins = getattr(model.config, "headings", None)
         self.calls = 0
 
     @property
@@ -88,10 +96,11 @@ class CropLattice:
         from wag.nn.embed import embed_aerial_images
 
         c, window = self.window(centre_xy)
-        emb = embed_aerial_images(self.model, self.crops(window))
+        emb = embed_aerial_images(self.model, self.crops(window))  # a pose network's (B, K D)
         self.calls += 1
         origin = c + np.array([-self.half_m, self.half_m])
-        return origin, self.step_m, emb.reshape(self.side, self.side, -1)
+        bins = () if self.n_bins is None else (int(self.n_bins),)
+        return origin, self.step_m, emb.reshape(self.side, self.side, *bins, -1)
 
 
 def fit_z(
@@ -103,26 +112,37 @@ def fit_z(
     step_m: float,
     rng: np.random.Generator,
     offset_m: float = FIT_OFFSET_M,
+    heading_deg: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
-    """For each query (true position ``xy[q]``, panorama ``panos[q]``): the lattice centred at
-    ``xy[q]`` plus an offset uniform on the disc of ``offset_m``, and ``z`` at the truth
+    """For each query (true position ``xy[q]``, ground image ``panos[q]``): the lattice centred
+    at ``xy[q]`` plus an offset uniform on the disc of ``offset_m``, and ``z`` at the truth
     (:func:`wag.filter.fine.fine_z`, sigma irrelevant). Returns ``z`` ``(Q,)``, the distance of
-    the best node to the truth ``best_m`` ``(Q,)`` and the ``offset`` ``(Q, 2)``."""
-    from wag.filter.fine import FineMeasurement, fine_z
+    the best node to the truth ``best_m`` ``(Q,)`` and the ``offset`` ``(Q, 2)``. A pose
+    network's queries are camera views at the true headings ``heading_deg`` ``(Q,)`` (degrees),
+    ``z`` is taken at the true (position, heading) and the result adds ``best_heading_err_deg``
+    ``(Q,)``, the best cell's bin centre against the true heading."""
+    from wag.filter.fine import fine_measurement, fine_z
+    from wag.filter.heading import heading_difference_deg
     from wag.nn.embed import embed_panoramas
 
     lattice = CropLattice(world, model, half_m, step_m)
     if offset_m >= lattice.half_m:
         raise ValueError(f"offset_m {offset_m} must be inside the lattice (+-{lattice.half_m} m)")
+    if (lattice.n_bins is None) != (heading_deg is None):
+        raise ValueError("fit_z: heading_deg is needed for a pose network, and only for one")
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-    g = embed_panoramas(model, np.asarray(panos))
+    g = embed_panoramas(model, np.asarray(panos))  # the ground branch (a pose net's pinhole)
     r = offset_m * np.sqrt(rng.uniform(size=len(xy)))
     a = rng.uniform(0, 2 * np.pi, size=len(xy))
     offsets = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
-    z, best = np.empty(len(xy)), np.empty(len(xy))
+    z, best, best_h = np.empty(len(xy)), np.empty(len(xy)), np.full(len(xy), np.nan)
     for q in range(len(xy)):
         origin, step, emb = lattice(xy[q] + offsets[q])
-        m = FineMeasurement(origin, step, emb @ g[q], 1.0)
-        z[q] = fine_z(m, xy[q])[0]
+        m = fine_measurement(origin, step, emb @ g[q], 1.0)
+        h = None if heading_deg is None else np.asarray(heading_deg, np.float64)[q : q + 1]
+        z[q] = fine_z(m, xy[q], h)[0]
         best[q] = float(np.hypot(*(m.best_xy() - xy[q])))
-    return {"z": z, "best_m": best, "offset": offsets}
+        if h is not None:
+            best_h[q] = abs(float(heading_difference_deg(m.best_heading_deg(), float(h[0]))))
+    out = {"z": z, "best_m": best, "offset": offsets}
+    return out if heading_deg is None else {**out, "best_heading_err_deg": best_h}

@@ -27,7 +27,7 @@ from wag.io import (
     write_json_checked,
 )
 from wag.nn.checkpoint import checkpoint_for, checkpoint_sha256
-from wag.tiles.cache import cache_root, route_embeddings, world_key
+from wag.tiles.cache import cache_root, world_key
 from wag.world.world import world_for
 
 if TYPE_CHECKING:  # for annotations only: this module needs no world code to import
@@ -285,14 +285,39 @@ def make_measurement(system: dict[str, Any], progress: bool = True) -> tuple[Any
     return ExponentialModel(beta=beta), {"kind": "exponential", "beta": beta, "fit": fit}
 
 
+def fine_fit_queries(
+    world: Any, model: Any, camera: str | None, n_per_kind: int, progress: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """``(xy (Q, 2), images, heading_deg (Q,) or None)``: the validation street queries a fine
+    sigma is fitted on (``n_per_kind`` positive and semi-positive, seed 0), panoramas of the
+    network's size, or for a pose network (``camera``: its checkpoint's) views of that camera at
+    the network's ground size and uniform headings
+    (:func:`wag.nn.evaluate_pose.sample_pose_queries`)."""
+    if camera is None:
+        from wag.nn.evaluate import sample_queries
+
+        hw = tuple(int(v) for v in model.config.pano_hw)
+        q = sample_queries(world, "val", n_per_kind, 0, hw, progress=progress)
+        return q.xy, q.panos, None
+    from wag.nn.evaluate_pose import sample_pose_queries
+    from wag.world.camera import Camera
+
+    cam = Camera.from_name(camera, size=tuple(int(v) for v in model.config.ground_hw))
+    pq = sample_pose_queries(world, "val", n_per_kind, 0, cam, progress=progress)
+    return pq.xy, pq.images, pq.heading_deg
+
+
 def fine_fit(
     checkpoint: str, half_m: float, step_m: float, progress: bool = True, compute: bool = True
 ) -> dict[str, Any] | None:
     """The fine sigma of ``checkpoint`` with this lattice, fitted on its validation worlds
     (:func:`wag.experiments.inputs.fit_worlds`), cached: ``{"sigma", "n", "median_best_m",
-    "worlds", "source", ...}``; ``compute=False`` returns ``None`` instead of fitting."""
+    "worlds", "source", ...}``; ``compute=False`` returns ``None`` instead of fitting. A pose
+    network is fitted with its checkpoint's camera (:func:`network_camera`, recorded as
+    ``camera``) on its own measurement, ``z`` at the true position and heading
+    (:class:`wag.filter.fine.PoseFineMeasurement`), and the fit adds the median heading error of
+    the best cell (``median_best_heading_err_deg``)."""
     from wag.filter.measurement import fit_gaussian_sigma
-    from wag.nn.evaluate import sample_queries
     from wag.system.fine import FIT_OFFSET_M, FIT_QUERIES_PER_KIND, fit_z
 
     sha = checkpoint_sha256(checkpoint)
@@ -306,19 +331,18 @@ def fine_fit(
         return {**cached, "source": "cache"}
     if not compute:
         return None
-    model, _ = checkpoint_for(checkpoint)
-    hw = tuple(int(v) for v in model.config.pano_hw)
+    model, meta = checkpoint_for(checkpoint)
+    camera = network_camera(model, meta)
     t0 = time.perf_counter()
-    zs, best = [], []
+    parts = []
     share = [FIT_QUERIES_PER_KIND // len(worlds)] * len(worlds)
     share[0] += FIT_QUERIES_PER_KIND - sum(share)
     for w, ((preset, seed), n) in enumerate(zip(worlds, share, strict=True)):
         world = world_for(preset, seed)
-        q = sample_queries(world, "val", n, 0, hw, progress=progress)
-        r = fit_z(world, model, q.xy, q.panos, half_m, step_m, np.random.default_rng([w, 7]))
-        zs.append(r["z"])
-        best.append(r["best_m"])
-    z, b = np.concatenate(zs), np.concatenate(best)
+        xy, images, heading = fine_fit_queries(world, model, camera, n, progress)
+        rng = np.random.default_rng([w, 7])
+        parts.append(fit_z(world, model, xy, images, half_m, step_m, rng, heading_deg=heading))
+    z, b = (np.concatenate([p[k] for p in parts]) for k in ("z", "best_m"))
     fit = {
         "checkpoint": checkpoint,
         "checkpoint_sha256": sha,
@@ -335,15 +359,52 @@ def fine_fit(
         "best_within_15m": float(np.mean(b <= 15.0 + 1e-9)),
         "seconds": time.perf_counter() - t0,
     }
+    if camera is not None:  # a pose network: z of its (crop, heading bin) cells
+        err = np.concatenate([p["best_heading_err_deg"] for p in parts])
+        fit.update(camera=camera, median_best_heading_err_deg=float(np.median(err)))
     write_json_checked(path, fit)
     return {**fit, "source": "computed"}
 
 
+def check_fine_network(conf: dict[str, Any], model: Any) -> None:
+    """The fine network ``model`` (``conf["system"]["fine"]["checkpoint"]``) must suit the
+    filter, else a ``ConfigError`` naming the setting: a pose filter's fine stage needs a
+    pose-aware network (its crops at ``K`` heading bins, its ground branch the camera's; a
+    panorama network would be fed the camera's image as if it were a north-aligned panorama, the
+    ``fov-agnostic`` mistake, or a panorama the agent does not have), and a pose network's crops
+    need the particles' headings, which a planar filter has not."""
+    from wag.config import bad_setting
+    from wag.nn.pose import PoseNet
+
+    name = conf["system"]["fine"]["checkpoint"]
+    pose_filter = conf["system"].get("filter") == "pose"
+    if pose_filter and not isinstance(model, PoseNet):
+        raise bad_setting(
+            "system.fine.checkpoint",
+            name,
+            "is a panorama network, but a pose filter's agent sees only its camera's image: "
+            "name a pose-aware network for its fine stage (the role 'rewag', e.g. rewag-fov90, "
+            "as rewag-fine does)",
+        )
+    if isinstance(model, PoseNet) and not pose_filter:
+        raise bad_setting(
+            "system.fine.checkpoint",
+            name,
+            f"is a pose-aware network, whose crops need the particles' headings, but "
+            f"system.filter is {conf['system'].get('filter', 'particle')!r}: use a pose filter "
+            "(system rewag-fine) or a panorama network (e.g. triplet)",
+        )
+
+
 def make_fine(
-    conf: dict[str, Any], world: Any, route: Any, n: int, progress: bool = True
+    conf: dict[str, Any], world: Any, queries: Any, progress: bool = True
 ) -> tuple[Any, np.ndarray, dict[str, Any]] | None:
     """``(FineStage, fine query embeddings (n, D), what the summary records)`` for a run whose
-    ``conf["system"]["fine"]`` is set; ``None`` otherwise."""
+    ``conf["system"]["fine"]`` is set; ``None`` otherwise. ``queries(model)`` gives the route's
+    query embeddings (``.embeddings`` ``(n, D)``) by the fine network: the run's own ground
+    images, the panorama or a pose filter's camera views
+    (:func:`wag.experiments.inputs.prepare_inputs`); the network must suit the filter
+    (:func:`check_fine_network`)."""
     from wag.filter.fine import FineGate
     from wag.filter.tracker import FineStage
     from wag.system.fine import CropLattice
@@ -352,6 +413,7 @@ def make_fine(
     if not fine:
         return None
     model, _ = checkpoint_for(fine["checkpoint"])
+    check_fine_network(conf, model)
     lattice = CropLattice(world, model, float(fine["half_m"]), float(fine["step_m"]))
     fit = None
     if fine["sigma"] == "fit":
@@ -359,7 +421,7 @@ def make_fine(
         sigma = float(fit["sigma"])
     else:
         sigma = float(fine["sigma"])
-    q = route_embeddings(world, route, model, n, conf["embedding"]["panorama_capture"], progress)
+    q = queries(model)
     gate = FineGate(float(fine["threshold"]), float(world.grid.tile_m))
     info = {
         "checkpoint": fine["checkpoint"],
@@ -371,4 +433,6 @@ def make_fine(
         "sigma": sigma,
         "fit": fit,
     }
+    if lattice.n_bins is not None:
+        info["heading_bins"] = int(lattice.n_bins)
     return FineStage(lattice, gate, sigma), q.embeddings, info
