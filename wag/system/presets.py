@@ -20,7 +20,8 @@ particle filter; ``init.kind: uniform`` starts either filter from the whole map.
 
 ``wag-fine`` (and ``wag-fine-grid``) is WAG plus the coarse-to-fine stage (:mod:`wag.filter.fine`,
 the paper's future work): its ``system.fine`` settings are
-:data:`wag.system.schema.FINE_DEFAULTS`. Only the systems that have a fine stage carry the
+:data:`wag.system.schema.FINE_DEFAULTS`; ``rewag-fine`` is ``rewag`` plus the same stage with the
+pose network's crops at its heading bins. Only the systems that have a fine stage carry the
 ``fine`` key, so the other systems' configurations, and their runs' hashes, are those of before.
 
 What a configuration may hold is declared in :mod:`wag.system.schema` (:func:`validate`);
@@ -130,12 +131,13 @@ EXPERIMENTS: dict[str, dict[str, Any]] = {
 }
 
 #: Which network plays each role in an experiment (issue 13). A system names a role,
-#: ``trinomial`` (WAG's network), ``baseline`` (the binomial one) or, for the fine stage
-#: (``system.fine.checkpoint``), ``triplet``; Chicago keeps the networks trained on Chicago's
-#: worlds, and Singapore, a city of another style, uses the networks trained on the four
-#: VIGOR-like styles (``wag train --styles manhattan,seattle,sanfrancisco,chicago``), none of them
-#: Singapore, its fine stage included (``multi-triplet``, issue 25). ``--set
-#: system.checkpoint=...`` and ``--set system.fine.checkpoint=...`` still pick any network.
+#: ``trinomial`` (WAG's network), ``baseline`` (the binomial one), the pose network ``rewag``
+#: (``rewag-fine``'s fine stage too) or, for the fine stage (``system.fine.checkpoint``),
+#: ``triplet``; Chicago keeps the networks trained on Chicago's worlds, and Singapore, a city of
+#: another style, uses the networks trained on the four VIGOR-like styles (``wag train --styles
+#: manhattan,seattle,sanfrancisco,chicago``), none of them Singapore, its fine stage included
+#: (``multi-triplet``, issue 25). ``--set system.checkpoint=...`` and ``--set
+#: system.fine.checkpoint=...`` still pick any network.
 EXPERIMENT_NETWORKS: dict[str, dict[str, str]] = {
     "singapore": {
         "trinomial": "multi-trinomial",
@@ -227,6 +229,12 @@ SYSTEMS["rewag-compass"] = {
     "heading": {"prior": "compass", "sigma_deg": 10.0},
 }
 SYSTEMS["fov-agnostic"] = {**SYSTEMS["wag"], "ground_view": "camera"}
+#: ``rewag`` with the coarse-to-fine stage (:mod:`wag.filter.fine`): the crop lattice embedded
+#: by the pose network itself at its K heading bins (role ``rewag``: no pose network of another
+#: loss is shipped, and the camera's queries are embedded once for both stages), the fine
+#: measurement a particle's nearest crop at its heading's bin; sigma fitted for that network
+#: with its camera on its validation worlds (:func:`wag.system.fits.fine_fit`).
+SYSTEMS["rewag-fine"] = {**SYSTEMS["rewag"], "fine": {**FINE_DEFAULTS, "checkpoint": "rewag"}}
 
 #: Lost and found (:mod:`wag.filter.recovery`): WAG with divergence detection (the posterior of
 #: "anywhere on the map" against the belief) and sensor resetting from the step's top tiles, and

@@ -57,7 +57,9 @@ CAMERA_DEFAULTS: dict[str, Any] = {"name": "fov90", "mount_yaw_deg": 0.0, "yaw_n
 #: within a tile). ``half_m``/``step_m``: the crop lattice, +-90 m (1.5 tiles) in 15 m steps
 #: (13 x 13 crops, 16 pixels apart). ``threshold``: the stage is on when the previous cloud holds
 #: this much of its mass within one tile of its estimate. ``sigma``: ``"fit"`` (on the network's
-#: validation worlds, :func:`wag.system.fits.fine_fit`) or a number.
+#: validation worlds, :func:`wag.system.fits.fine_fit`) or a number. A pose filter's fine network
+#: is a pose-aware one (``rewag-fine``: the role ``rewag``), a planar filter's a panorama one
+#: (:func:`wag.system.fits.check_fine_network`, checked when a run loads its networks).
 FINE_DEFAULTS: dict[str, Any] = {
     "checkpoint": "triplet",
     "half_m": 90.0,
