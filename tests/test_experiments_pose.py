@@ -9,50 +9,12 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from pose_runs import N_STEPS, K, pose_inputs, pose_route
 from synthetic_runs import GRID
 
 from wag.config import ConfigError
-from wag.experiments import RunInputs, make_config, run_experiment
+from wag.experiments import make_config, run_experiment
 from wag.experiments.loop import HEADING_COLUMNS, map_frame_odometry
-from wag.filter.measurement import GaussianModel
-from wag.tiles.similarity import TileEmbeddings
-
-K = 8
-DIM = 24
-N_STEPS = 30
-
-
-def _route() -> tuple[np.ndarray, np.ndarray]:
-    """A loop of 100 m steps with three right turns, inside :data:`GRID`, and its heading
-    (degrees clockwise from north, the direction of travel)."""
-    turns = np.zeros(N_STEPS)
-    turns[[8, 15, 22]] = 90.0
-    heading = np.mod(45.0 + np.cumsum(turns), 360.0)
-    th = np.radians(heading)
-    steps = np.c_[np.sin(th), np.cos(th)] * 100.0
-    xy = np.cumsum(np.r_[[[300.0, 700.0]], steps[:-1]], axis=0)
-    return xy, heading
-
-
-def pose_inputs(conf: dict) -> RunInputs:
-    rng = np.random.default_rng(99)
-    e = rng.standard_normal((GRID.n_tiles * K, DIM)).astype(np.float32)
-    e /= np.linalg.norm(e, axis=1, keepdims=True)
-    xy, heading = _route()
-    tile = GRID.index_of_xy(xy)
-    assert np.all(tile >= 0)
-    cell = tile * K + np.floor(heading * K / 360.0 + 0.5).astype(np.int64) % K
-    q = e[cell] + 0.3 * rng.standard_normal((N_STEPS, DIM)).astype(np.float32)
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return RunInputs(
-        GRID,
-        xy,
-        TileEmbeddings(e),
-        q,
-        GaussianModel(0.1),
-        provenance={"synthetic": True},
-        truth_heading_deg=heading,
-    )
 
 
 @pytest.fixture
@@ -110,7 +72,7 @@ def test_a_pose_run_finds_position_and_heading(tmp_path, checkpoint) -> None:
     s = _run(_conf("rewag", checkpoint), 0, tmp_path)
     steps = pd.read_parquet(tmp_path / "chicago-c1-fov90" / "rewag-seed0.parquet")
     assert set(HEADING_COLUMNS) <= set(steps.columns)
-    xy, heading = _route()
+    xy, heading = pose_route()
     np.testing.assert_allclose(steps["truth_heading_deg"], heading, atol=1e-4)
     m = s["metrics"]
     assert m["converged"] and m["final_error_m"] < 60.0
@@ -138,7 +100,7 @@ def test_compass_prior_starts_near_the_true_heading(tmp_path, checkpoint) -> Non
     s = _run(_conf("rewag-compass", checkpoint), 1, tmp_path)
     init = s["init"]["heading"]
     assert init["kind"] == "compass" and init["sigma_deg"] == 10.0
-    err = abs((init["mean_deg"] - _route()[1][0] + 180.0) % 360.0 - 180.0)
+    err = abs((init["mean_deg"] - pose_route()[1][0] + 180.0) % 360.0 - 180.0)
     assert err < 40.0  # a reading within 4 sigma
     steps = pd.read_parquet(tmp_path / "chicago-c1-fov90" / "rewag-compass-seed1.parquet")
     # from the compass the heading is known from the first step: spread about sigma, not 360
