@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 
-.PHONY: install test test-avx2 test-v2 lint docs demo benchmark bench-filter bench-world soak galleries checkpoints fine-checkpoint table-styles figures clean
+.PHONY: install test test-avx2 test-v2 lint docs demo benchmark bench-filter bench-world soak galleries checkpoints fine-checkpoint table-styles table-styles-pose figures clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -171,6 +171,12 @@ fine-checkpoint: $(STAMP)
 table-styles: $(STAMP)
 	$(BIN)/wag eval-styles baseline trinomial multi-baseline multi-trinomial cross-baseline cross-trinomial --json $(CKPT_RUNS)/styles.json --markdown docs/vigor_protocols.md
 	$(BIN)/wag data lock reference-styles
+
+## make table-styles-pose: the same protocols for the pose-aware network with its own camera
+## (docs/vigor_protocols_pose.md, its checksum in the manifest lock; about 2 minutes)
+table-styles-pose: $(STAMP)
+	$(BIN)/wag eval-styles rewag-fov90 --json $(CKPT_RUNS)/styles-pose.json --markdown docs/vigor_protocols_pose.md
+	$(BIN)/wag data lock reference-styles-pose
 
 clean:
 	rm -rf $(VENV) build site *.egg-info .pytest_cache .ruff_cache

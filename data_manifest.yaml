@@ -420,6 +420,20 @@ entries:
     command: make table-styles  # it re-records its checksum (wag data lock reference-styles)
     used_by: [README.md, docs/results/vigor-protocols.md, notebooks/04_singapore.ipynb]
 
+  - id: reference-styles-pose
+    kind: reference
+    description: |
+      The same protocols for the pose-aware network and its own 90-degree camera: R@1 over
+      (tile, heading), R@1 and R@5 over tiles, the median tile rank, the best match's heading
+      error and the own tile's best bin, with chance rows.
+    source: "wag eval-styles rewag-fov90 (500 queries of each kind, query seed 0)."
+    license: "Same as the repository (MIT); generated."
+    layout: "docs/vigor_protocols_pose.md (Markdown table)"
+    root: repo
+    required: true
+    command: make table-styles-pose  # it re-records its checksum (wag data lock reference-styles-pose)
+    used_by: [docs/results/limited-fov.md]
+
   # The multi-style networks (make checkpoints STYLES=... NAME=...): the four-style pair serves
   # Singapore; the cross-area pair follows VIGOR's cross-area protocol. 512 pairs a world.
   - id: ckpt-multi-baseline

@@ -322,6 +322,9 @@ entries:
   reference-styles:
     files:
     - {path: docs/vigor_protocols.md, sha256: 5c040a714fe8331bc77df84dd465f972cc01dcff63b2fe05c07e8d72da968a18, size: 1932}
+  reference-styles-pose:
+    files:
+    - {path: docs/vigor_protocols_pose.md, sha256: 448ca7421f6452b0982a7b0f6fbf1417ebc2274082170c324999b122231cc00c, size: 1313}
   ckpt-multi-baseline:
     files:
     - {path: wag/checkpoints/multi-baseline.pt, sha256: 7a3b540593f82901d9caae69aa53394f944569e3e9b4d15f32015539aa6c7353, size: 1475061}
