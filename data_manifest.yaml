@@ -431,7 +431,7 @@ entries:
     layout: "docs/vigor_protocols_pose.md (Markdown table)"
     root: repo
     required: true
-    command: make table-styles-pose  # it re-records its checksum (wag data lock reference-styles-pose)
+    command: make table-styles-pose  # re-records its checksum (wag data lock reference-styles-pose)
     used_by: [docs/results/limited-fov.md]
 
   # The multi-style networks (make checkpoints STYLES=... NAME=...): the four-style pair serves
