@@ -313,8 +313,9 @@ FOV_DIAGNOSIS_NOTE = (
     "Ranks: among every (tile, heading bin) cell of the world's database, 0 the best; the true "
     "cell is the grid tile the agent stands in, at its heading's bin; the oracle tile is an "
     "aerial image centred on the agent (what training's positives look like), at the same bin, "
-    "scored against the same database. Bins: the true tile's most similar bin against the true "
-    "heading's."
+    "scored against the same database. Among tiles: each tile scored by its best bin, against "
+    "the 360-degree wag network's rank of the same tile from the panorama at the same pose "
+    "(65,536 tiles). Bins: the true tile's most similar bin against the true heading's."
 )
 
 

@@ -86,7 +86,9 @@ def diagnose(conf: Mapping[str, Any] | None = None) -> Noted:
 
 
 def _diagnose_route(experiment: str, world_seed: int, progress: bool) -> dict[str, Any]:
-    """One row of :func:`diagnose`: the ranks of the true cell and of the oracle tile."""
+    """One row of :func:`diagnose`: the ranks of the true cell and of the oracle tile, and the
+    true tile's rank among tiles for the pose network (each tile by its best bin) and for the
+    360-degree ``wag`` network on the panoramas at the same poses."""
     import numpy as np
 
     from wag.experiments.inputs import prepare_inputs
@@ -97,6 +99,7 @@ def _diagnose_route(experiment: str, world_seed: int, progress: bool) -> dict[st
 
     conf = make_config(experiment, "rewag", {"world": {"seed": world_seed}})
     inp = prepare_inputs(conf, progress=progress)
+    pano = prepare_inputs(make_config(experiment, "wag", {"world": {"seed": world_seed}}), False)
     k = inp.tiles.n_tiles // inp.grid.n_tiles
     tile = inp.grid.index_of_xy(inp.truth_xy)
     tbin = np.floor(inp.truth_heading_deg * k / 360.0 + 0.5).astype(np.int64) % k
@@ -105,15 +108,21 @@ def _diagnose_route(experiment: str, world_seed: int, progress: bool) -> dict[st
     px = int(model.config.aerial_px)
     centred = np.stack([world.render_aerial(xy, inp.grid.tile_m, px) for xy in inp.truth_xy])
     oracle = embed_aerial_images(model, centred).reshape(len(centred), k, -1)
-    grid_rank, oracle_rank, offset = [], [], []
+    ranks: dict[str, list[int]] = {"grid": [], "oracle": [], "tile": [], "pano": []}
+    offset = []
     for t in np.flatnonzero(tile >= 0):
         q = np.ascontiguousarray(inp.queries[t], dtype=np.float32)
         s = np.asarray(inp.tiles.similarity(q), dtype=np.float64)
-        grid_rank.append(int(np.sum(s > s[tile[t] * k + tbin[t]])))
-        oracle_rank.append(int(np.sum(s > float(oracle[t, tbin[t]] @ q))))
-        best = int(np.argmax(s[tile[t] * k : (tile[t] + 1) * k]))
-        offset.append((best - int(tbin[t]) + k // 2) % k - k // 2)
-    g, o, off, n = np.array(grid_rank), np.array(oracle_rank), np.array(offset), len(s)
+        ranks["grid"].append(int(np.sum(s > s[tile[t] * k + tbin[t]])))
+        ranks["oracle"].append(int(np.sum(s > float(oracle[t, tbin[t]] @ q))))
+        best = s.reshape(-1, k).max(axis=1)
+        ranks["tile"].append(int(np.sum(best > best[tile[t]])))
+        p = np.asarray(pano.tiles.similarity(np.ascontiguousarray(pano.queries[t], np.float32)))
+        ranks["pano"].append(int(np.sum(p > p[tile[t]])))
+        own = int(np.argmax(s[tile[t] * k : (tile[t] + 1) * k]))
+        offset.append((own - int(tbin[t]) + k // 2) % k - k // 2)
+    g, o, tl, pn = (np.array(ranks[key]) for key in ("grid", "oracle", "tile", "pano"))
+    off, n, n_tiles = np.array(offset), len(s), inp.grid.n_tiles
     return {
         "path": experiment,
         "world": world_seed,
@@ -123,6 +132,10 @@ def _diagnose_route(experiment: str, world_seed: int, progress: bool) -> dict[st
         "oracle tile's median rank": float(np.median(o)),
         "true cell in the top 1 %": float(np.mean(g < n / 100)),
         "oracle tile in the top 1 %": float(np.mean(o < n / 100)),
+        "true tile's median rank (its best bin)": float(np.median(tl)),
+        "360-degree wag: true tile's median rank": float(np.median(pn)),
+        "true tile in the top 1 % of tiles": float(np.mean(tl < n_tiles / 100)),
+        "360-degree wag: in the top 1 %": float(np.mean(pn < n_tiles / 100)),
         "true tile's best bin is the true bin": float(np.mean(off == 0)),
         "within one bin": float(np.mean(np.abs(off) <= 1)),
     }
