@@ -129,6 +129,7 @@ def global_frame(
 FOV_SYSTEM_NAMES = {
     "rewag": "ReWAG-style (pose-aware, unknown heading)",
     "rewag-compass": "ReWAG-style + compass (10 deg)",
+    "rewag-fine": "ReWAG-style + coarse-to-fine stage",
     "fov-agnostic": "FOV-agnostic (panorama network on the camera)",
     "wag": "WAG, 360-degree panorama (upper bound)",
     "odometry": "odometry only (floor)",

@@ -14,6 +14,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+import pandas as pd
+
 from wag.config import merge
 from wag.studies import Noted
 from wag.studies.global_localisation import _span
@@ -23,6 +25,11 @@ from wag.studies.runs import FULL_WORLDS, study_runs
 FOV_EXPERIMENTS = tuple(f"chicago-c{k}-fov{f}" for f in (90, 72) for k in (1, 2, 3))
 #: The systems compared, in the table's order.
 FOV_SYSTEMS = ("rewag", "rewag-compass", "fov-agnostic", "wag", "odometry")
+#: Systems run on some of the camera paths only (full mode, with the default systems): the
+#: coarse-to-fine stage on the 90-degree paths (the pose network as its own fine network).
+FOV_PATH_SYSTEMS: dict[str, tuple[str, ...]] = {
+    "rewag-fine": FOV_EXPERIMENTS[:3],
+}
 #: Filter seeds of full mode (in each of :data:`wag.studies.runs.FULL_WORLDS`).
 FOV_SEEDS = (0, 1, 2)
 #: Quick mode's path: C-1 with the 90-degree camera.
@@ -51,6 +58,13 @@ def run(conf: Mapping[str, Any] | None = None) -> Noted:
     quick = bool(c["quick"])
     experiments = c["experiments"] or (QUICK_EXPERIMENTS if quick else FOV_EXPERIMENTS)
     summaries = study_runs(c, experiments, c["systems"], rerun=not quick)
+    if not quick and tuple(c["systems"]) == FOV_SYSTEMS:
+        extra = [
+            study_runs(c, [e for e in experiments if e in paths], [system])
+            for system, paths in FOV_PATH_SYSTEMS.items()
+            if any(e in paths for e in experiments)
+        ]
+        summaries = pd.concat([summaries, *extra], ignore_index=True)
     if quick:
         mode = (
             "quick mode: synthetic similarity, few particles and steps, C-1 only, world 0, seed 0"
