@@ -3,9 +3,10 @@
 Every number in the prose of ``docs/results/*.md`` and of ``README.md`` (outside its generated
 blocks) must be one of:
 - a number of a generated source: ``docs/table_*.md``, ``docs/vigor_protocols.md``,
-  ``docs/benchmarks.md`` (when present) and README's blocks between ``<!-- generated:... -->``
-  and ``<!-- /generated -->``; as written, or rounded to the prose's digits (51.7 -> "52"), or in
-  the unit the prose names (1303 m -> "1.3 km", 0.787 -> "79 %");
+  ``docs/vigor_protocols_pose.md``, ``docs/benchmarks.md`` (when present) and README's blocks
+  between ``<!-- generated:... -->`` and ``<!-- /generated -->``; as written, or rounded to
+  the prose's digits (51.7 -> "52"), or in the unit the prose names (1303 m -> "1.3 km", 0.787 ->
+  "79 %");
 - a setting read from the code (:func:`code_settings`: the presets' defaults, the grids, the
   sensitivity grids, the paper's values, the worlds the shipped networks were trained on);
 - in :data:`ALLOWED`, each with its reason.
@@ -127,7 +128,11 @@ def _decimals(number: str) -> int:
 def generated_sources(root: Path = ROOT) -> dict[str, str]:
     """Name -> text of every generated source (see the module's docstring)."""
     docs = root / "docs"
-    paths = sorted(docs.glob("table_*.md")) + [docs / "vigor_protocols.md", docs / "benchmarks.md"]
+    paths = sorted(docs.glob("table_*.md")) + [
+        docs / "vigor_protocols.md",
+        docs / "vigor_protocols_pose.md",
+        docs / "benchmarks.md",
+    ]
     out = {p.name: p.read_text() for p in paths if p.exists()}
     readme = root / "README.md"
     if readme.exists():

@@ -420,6 +420,8 @@ REFERENCE_TABLES = (
     "global",
     "kidnap",
     "kidnap_cost",
+    "fov",
+    "fov_diagnosis",
 )
 
 

@@ -882,8 +882,8 @@ entries:
     - {path: docs/fig_storage.png, sha256: 366448c128b6c862144d75e6e0a0c4934e098c2bbb5bf9d95a1a5728b2531236, size: 25283}
     - {path: docs/fig_vig_conv.png, sha256: 1186cec35ae7d5b69542de9d8287808e62156a00304326fce3cbada5d1c1d7ae, size: 33148}
     - {path: docs/table_compute.md, sha256: d552d470834fbf672ef9c75c25154ee25678515afa0944ff7e185bceb4c1091e, size: 930}
-    - {path: docs/table_fov.md, sha256: a8a5f2f4af9d235837cfaee4502e1eb31bd12a2c4eb64d1d9c400f6c6697b637, size: 3918}
-    - {path: docs/table_fov_diagnosis.md, sha256: 9e4b3bd05a8d46b1ec42f385035ac44d10ae511e639dd1fb10aafdd708bc1e1a, size: 1017}
+    - {path: docs/table_fov.md, sha256: d8a570d978dfb2715500edd9f9cf6694e4e87d9be1c9555bd0fe3304b4459169, size: 4284}
+    - {path: docs/table_fov_diagnosis.md, sha256: fe68701e6c50175f2fefe4d873eb0f89cc89cf9cb029163b76247752fcc28864, size: 1446}
     - {path: docs/table_frontier.md, sha256: 6c95bd833b62b0af7a9164d7a9e53a424acedf08ddb5941abc45c7b5e47511fb, size: 2165}
     - {path: docs/table_global.md, sha256: 44164006eaaafd44600f1517476ac3ffcb4a3e386ff20afb4a1b84e6258a7c89, size: 1713}
     - {path: docs/table_ivf.md, sha256: 65dc355fb6945a4bed4cf941470ebd96f94727beacf826f600516e7126416339, size: 384}
