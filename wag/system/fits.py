@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -143,7 +144,8 @@ def pose_validation_pairs(
     queries: dict | None = None,
 ) -> dict[str, np.ndarray]:
     """:func:`validation_pairs` of a pose-aware network (ReWAG, arXiv 2308.07432): each query is
-    seen by ``camera`` (:meth:`wag.world.camera.Camera.from_name`) at a heading ``U[0, 360)``
+    seen by ``camera`` (:meth:`wag.world.camera.Camera.from_name`; a range such as ``fov60-100``
+    at its middle, ``Camera.fov_deg``) at a heading ``U[0, 360)``
     (:func:`wag.nn.evaluate_pose.sample_pose_queries`, seed 0) and compared with every tile of
     its world's ``val`` split at all ``K`` heading bins
     (:func:`wag.nn.evaluate_pose.pose_query_statistics`). Its measurement is the pose-aware one:
@@ -158,6 +160,8 @@ def pose_validation_pairs(
     if not camera:
         raise ValueError("camera: a pose network needs the camera it sees with, e.g. 'fov90'")
     cam = Camera.from_name(camera)
+    if cam.fov_range is not None:  # a network trained on a range: fitted at its middle
+        cam = replace(cam, fov_range=None)
     parts = []
     for w, ((preset, seed), n) in enumerate(
         zip(worlds, world_shares(n_per_kind, len(worlds)), strict=True)
