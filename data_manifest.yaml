@@ -539,6 +539,26 @@ entries:
       train: manhattan, seattle, sanfrancisco, chicago 1000-1015
       validation: manhattan, seattle, sanfrancisco, chicago 1900
 
+  - id: ckpt-rewag-fov60-100-cross
+    kind: checkpoint
+    description: |
+      The cross-style pose-aware network (ReWAG's unseen-city test): a field of view drawn from
+      60-100 degrees per sample, three styles only (Chicago unseen), from cross-trinomial's.
+    source: *trained
+    license: *same
+    layout: "wag/checkpoints/rewag-fov60-100-cross.pt (format wag-siamese v1, kind pose)"
+    root: repo
+    required: true
+    command: >-
+      wag train pose --camera fov60-100 --styles manhattan,seattle,sanfrancisco
+      --set optim.epochs=10 --set init=cross-trinomial --out runs/train/pose-fov60-100-cross
+      --export wag/checkpoints/rewag-fov60-100-cross.pt
+      && wag fit-measurement rewag-fov60-100-cross --ship
+    used_by: *networks
+    worlds:
+      train: manhattan, seattle, sanfrancisco 1000-1015
+      validation: manhattan, seattle, sanfrancisco 1900
+
   - id: ckpt-multi-triplet
     kind: checkpoint
     description: |

@@ -318,7 +318,7 @@ entries:
         semi_positive: {hit_rate: 0.044, median_rank: 144.5, n_database: 2304, n_queries: 500, recall_1: 0.03, recall_10: 0.12, recall_1pct: 0.202, recall_5: 0.088}
   measurement-fits:
     files:
-    - {path: wag/system/measurement_fits.json, sha256: c872157912aac934b96a3ad2abed48a577324cb62f0cf69504ab2562ac3b23ea, size: 5736}
+    - {path: wag/system/measurement_fits.json, sha256: 01c6c9ea603e0b4dbd170c97093184d2ea61b20d78f28cd924add753b77516f5, size: 6447}
   reference-styles:
     files:
     - {path: docs/vigor_protocols.md, sha256: 5c040a714fe8331bc77df84dd465f972cc01dcff63b2fe05c07e8d72da968a18, size: 1932}
@@ -767,6 +767,84 @@ entries:
       - {preset: sanfrancisco, seed: 1900}
       - {preset: chicago, seed: 1900}
       camera: fov90
+      retrieval_command: 'wag.nn.evaluate_pose.evaluate_pose_retrieval (validation above: R@1 over (tile, heading), over tiles, median heading error of the best match)'
+  ckpt-rewag-fov60-100-cross:
+    files:
+    - {path: wag/checkpoints/rewag-fov60-100-cross.pt, sha256: 23ad87f9365920d9b3f9d53aaff72b28144bf7d13d47077c319aabe699664621, size: 1219765}
+    extra:
+      preset: pose
+      epochs: 10
+      epochs_total: 32
+      train_seconds: 4980.6
+      n_train: 24576
+      model:
+        kind: pose
+        channels: [32, 48, 64, 64]
+        heads: 8
+        dim: 128
+        aerial_px: 64
+        polar_hw: [32, 128]
+        ground_hw: [32, 32]
+        headings: 16
+        crop_cols: 4
+      loss: trinomial
+      parameters: 295624
+      torch: 2.13.0+cpu
+      final_validation: {val_loss: 0.0252, val_r1_pose: 0.0195, val_r1_tile: 0.0391, val_r5_tile: 0.1543, val_heading_err_med_deg: 86.5158, val_own_heading_err_med_deg: 17.1873, val_own_bin_acc: 0.3867}
+      train_worlds:
+      - {preset: manhattan, seed: 1000}
+      - {preset: manhattan, seed: 1001}
+      - {preset: manhattan, seed: 1002}
+      - {preset: manhattan, seed: 1003}
+      - {preset: manhattan, seed: 1004}
+      - {preset: manhattan, seed: 1005}
+      - {preset: manhattan, seed: 1006}
+      - {preset: manhattan, seed: 1007}
+      - {preset: seattle, seed: 1000}
+      - {preset: seattle, seed: 1001}
+      - {preset: seattle, seed: 1002}
+      - {preset: seattle, seed: 1003}
+      - {preset: seattle, seed: 1004}
+      - {preset: seattle, seed: 1005}
+      - {preset: seattle, seed: 1006}
+      - {preset: seattle, seed: 1007}
+      - {preset: manhattan, seed: 1008}
+      - {preset: manhattan, seed: 1009}
+      - {preset: manhattan, seed: 1010}
+      - {preset: manhattan, seed: 1011}
+      - {preset: manhattan, seed: 1012}
+      - {preset: manhattan, seed: 1013}
+      - {preset: manhattan, seed: 1014}
+      - {preset: manhattan, seed: 1015}
+      - {preset: seattle, seed: 1008}
+      - {preset: seattle, seed: 1009}
+      - {preset: seattle, seed: 1010}
+      - {preset: seattle, seed: 1011}
+      - {preset: seattle, seed: 1012}
+      - {preset: seattle, seed: 1013}
+      - {preset: seattle, seed: 1014}
+      - {preset: seattle, seed: 1015}
+      - {preset: sanfrancisco, seed: 1000}
+      - {preset: sanfrancisco, seed: 1001}
+      - {preset: sanfrancisco, seed: 1002}
+      - {preset: sanfrancisco, seed: 1003}
+      - {preset: sanfrancisco, seed: 1004}
+      - {preset: sanfrancisco, seed: 1005}
+      - {preset: sanfrancisco, seed: 1006}
+      - {preset: sanfrancisco, seed: 1007}
+      - {preset: sanfrancisco, seed: 1008}
+      - {preset: sanfrancisco, seed: 1009}
+      - {preset: sanfrancisco, seed: 1010}
+      - {preset: sanfrancisco, seed: 1011}
+      - {preset: sanfrancisco, seed: 1012}
+      - {preset: sanfrancisco, seed: 1013}
+      - {preset: sanfrancisco, seed: 1014}
+      - {preset: sanfrancisco, seed: 1015}
+      val_worlds:
+      - {preset: manhattan, seed: 1900}
+      - {preset: seattle, seed: 1900}
+      - {preset: sanfrancisco, seed: 1900}
+      camera: fov60-100
       retrieval_command: 'wag.nn.evaluate_pose.evaluate_pose_retrieval (validation above: R@1 over (tile, heading), over tiles, median heading error of the best match)'
   ckpt-multi-triplet:
     files:

@@ -26,6 +26,7 @@ SHIPPED = (
     "cross-trinomial",
     # issue 28: pose-aware networks for a limited field of view (wag.nn.pose, ReWAG)
     "rewag-fov90",
+    "rewag-fov60-100-cross",
 )
 
 
