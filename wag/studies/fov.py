@@ -26,9 +26,11 @@ FOV_EXPERIMENTS = tuple(f"chicago-c{k}-fov{f}" for f in (90, 72) for k in (1, 2,
 #: The systems compared, in the table's order.
 FOV_SYSTEMS = ("rewag", "rewag-compass", "fov-agnostic", "wag", "odometry")
 #: Systems run on some of the camera paths only (full mode, with the default systems): the
-#: coarse-to-fine stage on the 90-degree paths (the pose network as its own fine network).
+#: coarse-to-fine stage on the 90-degree paths (the pose network as its own fine network), and
+#: the cross-style network (three styles, a randomised field of view) on the 72-degree ones.
 FOV_PATH_SYSTEMS: dict[str, tuple[str, ...]] = {
     "rewag-fine": FOV_EXPERIMENTS[:3],
+    "rewag-cross": FOV_EXPERIMENTS[3:],
 }
 #: Filter seeds of full mode (in each of :data:`wag.studies.runs.FULL_WORLDS`).
 FOV_SEEDS = (0, 1, 2)

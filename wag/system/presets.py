@@ -148,7 +148,13 @@ EXPERIMENT_NETWORKS: dict[str, dict[str, str]] = {
     # worlds >= 1000 at 90 degrees (``wag train pose --camera fov90 --styles ...``), also for the
     # 72-degree camera it never saw; the panorama systems (``wag``, ``fov-agnostic``) keep
     # Chicago's trinomial network (trained on Chicago's worlds >= 1000)
-    **{f"chicago-c{k}-fov{fov}": {"rewag": "rewag-fov90"} for k in (1, 2, 3) for fov in (90, 72)},
+    # ``rewag-cross`` (ReWAG's unseen-city test): the pose network trained on a field of view
+    # drawn from 60-100 degrees on manhattan, seattle and sanfrancisco only, never chicago
+    **{
+        f"chicago-c{k}-fov{fov}": {"rewag": "rewag-fov90", "rewag-cross": "rewag-fov60-100-cross"}
+        for k in (1, 2, 3)
+        for fov in (90, 72)
+    },
 }
 
 #: The systems compared: checkpoint and measurement model (the ``system`` key of a config).
@@ -229,6 +235,9 @@ SYSTEMS["rewag-compass"] = {
     "heading": {"prior": "compass", "sigma_deg": 10.0},
 }
 SYSTEMS["fov-agnostic"] = {**SYSTEMS["wag"], "ground_view": "camera"}
+#: ``rewag`` with the cross-style network (role ``rewag-cross``): trained on three styles with a
+#: randomised field of view, run in Chicago with a 72-degree camera (ReWAG's Boston test).
+SYSTEMS["rewag-cross"] = {**SYSTEMS["rewag"], "checkpoint": "rewag-cross"}
 #: ``rewag`` with the coarse-to-fine stage (:mod:`wag.filter.fine`): the crop lattice embedded
 #: by the pose network itself at its K heading bins (role ``rewag``: no pose network of another
 #: loss is shipped, and the camera's queries are embedded once for both stages), the fine
