@@ -140,3 +140,28 @@ def test_the_run_and_training_references_cover_every_setting():
     train_keys = {row[0] for row in TRAIN_SCHEMA.reference(TRAIN_DEFAULTS)}
     unchecked = set(leaves(TRAIN_DEFAULTS)) - train_keys
     assert unchecked == {"data.val_worlds", "model.backbone"}  # checked by their builders
+
+
+def test_rewag_linear_reaches_the_pose_filter_and_planar_systems_refuse_heading_interp(tmp_path):
+    """``system.heading_interp`` (``rewag-linear``) is the pose filter's interpolation between
+    heading bins; ``rewag`` keeps the nearest bin; a planar system refuses the key by name."""
+    import numpy as np
+
+    from wag.config import ConfigError
+    from wag.filter.measurement import GaussianModel
+    from wag.filter.tracker import make_filter
+    from wag.geo import TileGrid
+    from wag.system.presets import make_config
+
+    grid = TileGrid((0.0, 0.0), 60.0, 4, 4)
+    for system, want in (("rewag-linear", "linear"), ("rewag", "nearest")):
+        conf = make_config("chicago-c1-fov90", system, {"n_particles": 100})
+        rng = np.random.default_rng(0)
+        filt = make_filter(grid, GaussianModel(0.2), conf, rng, n_bins=4)
+        assert filt.heading_interp == want
+    conf = make_config("chicago-c1-fov90", "rewag-linear")
+    conf["system"]["filter"] = "particle"
+    from wag.system.schema import validate
+
+    with pytest.raises(ConfigError, match="system.heading_interp"):
+        validate(conf)

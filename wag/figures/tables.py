@@ -130,6 +130,7 @@ FOV_SYSTEM_NAMES = {
     "rewag": "ReWAG-style (pose-aware, unknown heading)",
     "rewag-compass": "ReWAG-style + compass (10 deg)",
     "rewag-fine": "ReWAG-style + coarse-to-fine stage",
+    "rewag-linear": "ReWAG-style, headings interpolated between bins",
     "rewag-cross": "ReWAG-style, cross-style network (60-100 deg, chicago unseen)",
     "fov-agnostic": "FOV-agnostic (panorama network on the camera)",
     "wag": "WAG, 360-degree panorama (upper bound)",

@@ -77,6 +77,7 @@ def _build_filter(
             ),
             n_particles=int(conf["n_particles"]),
             n_bins=int(n_bins),
+            heading_interp=conf["system"].get("heading_interp", "nearest"),
             resampler=conf["filter"]["resampler"],
             ess_threshold=conf["filter"]["ess_threshold"],
             rng=rng,

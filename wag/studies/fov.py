@@ -30,6 +30,7 @@ FOV_SYSTEMS = ("rewag", "rewag-compass", "fov-agnostic", "wag", "odometry")
 #: the cross-style network (three styles, a randomised field of view) on the 72-degree ones.
 FOV_PATH_SYSTEMS: dict[str, tuple[str, ...]] = {
     "rewag-fine": FOV_EXPERIMENTS[:3],
+    "rewag-linear": FOV_EXPERIMENTS[:3],
     "rewag-cross": FOV_EXPERIMENTS[3:],
 }
 #: Filter seeds of full mode (in each of :data:`wag.studies.runs.FULL_WORLDS`).

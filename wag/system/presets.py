@@ -235,6 +235,9 @@ SYSTEMS["rewag-compass"] = {
     "heading": {"prior": "compass", "sigma_deg": 10.0},
 }
 SYSTEMS["fov-agnostic"] = {**SYSTEMS["wag"], "ground_view": "camera"}
+#: ``rewag`` with each particle's similarity interpolated linearly between its tile's two
+#: nearest heading bins (the issue's "interpolate between bins if that helps; measure it").
+SYSTEMS["rewag-linear"] = {**SYSTEMS["rewag"], "heading_interp": "linear"}
 #: ``rewag`` with the cross-style network (role ``rewag-cross``): trained on three styles with a
 #: randomised field of view, run in Chicago with a 72-degree camera (ReWAG's Boston test).
 SYSTEMS["rewag-cross"] = {**SYSTEMS["rewag"], "checkpoint": "rewag-cross"}

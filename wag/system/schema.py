@@ -83,7 +83,11 @@ OPTIONAL_SYSTEM_KEYS = (
     "recovery",
     "floor",
     "temper_m",
+    "heading_interp",
 )
+#: ``system.heading_interp`` (a pose filter): a particle's similarity at its tile's nearest
+#: heading bin, or interpolated linearly between the two nearest (:mod:`wag.filter.pose`).
+HEADING_INTERPS = ("nearest", "linear")
 #: ``system.recovery`` (``wag-recover``): divergence detection and sensor resetting
 #: (:class:`wag.filter.recovery.Recovery`; its defaults).
 RECOVERY_DEFAULTS: dict[str, Any] = dict(_RECOVERY_DEFAULTS)
@@ -133,6 +137,12 @@ def _particle_or_pose(v: Any, conf: dict, world: Callable) -> str | None:
     if conf["system"].get("filter", "particle") in ("particle", "pose"):
         return None
     return f"system.filter is {conf['system'].get('filter')!r}; the grid filter has system.floor"
+
+
+def _pose_filter(v: Any, conf: dict, world: Callable) -> str | None:
+    if conf["system"].get("filter") == "pose":
+        return None
+    return f"system.filter is {conf['system'].get('filter')!r}; only the pose filter has headings"
 
 
 def _grid_filter(v: Any, conf: dict, world: Callable) -> str | None:
@@ -379,6 +389,12 @@ SCHEMA = Schema(
             help="motion over which two measurements count as independent views",
         ),
         check("system.floor", _grid_filter, "with the grid filter"),
+        choice(
+            "system.heading_interp",
+            list(HEADING_INTERPS),
+            help="a pose filter's similarity between heading bins",
+        ),
+        check("system.heading_interp", _pose_filter, "with the pose filter"),
         rule(
             "kidnap",
             lambda v: isinstance(v, dict) and sorted(v) == sorted(KIDNAP_DEFAULTS),
