@@ -767,7 +767,29 @@ entries:
       - {preset: sanfrancisco, seed: 1900}
       - {preset: chicago, seed: 1900}
       camera: fov90
-      retrieval_command: 'wag.nn.evaluate_pose.evaluate_pose_retrieval (validation above: R@1 over (tile, heading), over tiles, median heading error of the best match)'
+      retrieval_command: wag eval-styles wag/checkpoints/rewag-fov90.pt --camera fov90 (the test region of every style's world 0 and all of Singapore, 500 queries of each kind at headings U[0, 360), query seed 0, against every tile's heading bins)
+      retrieval_camera: fov90
+      retrieval_styles:
+        chicago:
+          protocol: same-area
+          positive: {r1_pose: 0.004, r1_tile: 0.008, r5_tile: 0.02, median_rank_tile: 269.0, heading_err_med_deg: 88.791, own_bin_acc: 0.3}
+          semi_positive: {r1_pose: 0.0, r1_tile: 0.0, r5_tile: 0.006, median_rank_tile: 508.5, heading_err_med_deg: 89.0738, own_bin_acc: 0.26}
+        manhattan:
+          protocol: same-area
+          positive: {r1_pose: 0.0, r1_tile: 0.006, r5_tile: 0.032, median_rank_tile: 192.5, heading_err_med_deg: 87.9169, own_bin_acc: 0.372}
+          semi_positive: {r1_pose: 0.0, r1_tile: 0.0, r5_tile: 0.018, median_rank_tile: 286.5, heading_err_med_deg: 86.4481, own_bin_acc: 0.23}
+        sanfrancisco:
+          protocol: same-area
+          positive: {r1_pose: 0.002, r1_tile: 0.01, r5_tile: 0.046, median_rank_tile: 381.5, heading_err_med_deg: 88.9197, own_bin_acc: 0.3}
+          semi_positive: {r1_pose: 0.002, r1_tile: 0.002, r5_tile: 0.012, median_rank_tile: 489.5, heading_err_med_deg: 90.5934, own_bin_acc: 0.234}
+        seattle:
+          protocol: same-area
+          positive: {r1_pose: 0.006, r1_tile: 0.01, r5_tile: 0.028, median_rank_tile: 339.5, heading_err_med_deg: 88.1312, own_bin_acc: 0.3}
+          semi_positive: {r1_pose: 0.0, r1_tile: 0.002, r5_tile: 0.006, median_rank_tile: 559.0, heading_err_med_deg: 96.6098, own_bin_acc: 0.146}
+        singapore:
+          protocol: cross-area
+          positive: {r1_pose: 0.008, r1_tile: 0.02, r5_tile: 0.044, median_rank_tile: 92.0, heading_err_med_deg: 93.3421, own_bin_acc: 0.25}
+          semi_positive: {r1_pose: 0.004, r1_tile: 0.014, r5_tile: 0.018, median_rank_tile: 107.5, heading_err_med_deg: 96.0308, own_bin_acc: 0.12}
   ckpt-rewag-fov60-100-cross:
     files:
     - {path: wag/checkpoints/rewag-fov60-100-cross.pt, sha256: 23ad87f9365920d9b3f9d53aaff72b28144bf7d13d47077c319aabe699664621, size: 1219765}
