@@ -172,10 +172,13 @@ table-styles: $(STAMP)
 	$(BIN)/wag eval-styles baseline trinomial multi-baseline multi-trinomial cross-baseline cross-trinomial --json $(CKPT_RUNS)/styles.json --markdown docs/vigor_protocols.md
 	$(BIN)/wag data lock reference-styles
 
-## make table-styles-pose: the same protocols for the pose-aware network with its own camera
-## (docs/vigor_protocols_pose.md, its checksum in the manifest lock; about 2 minutes)
+## make table-styles-pose: the same protocols for the pose-aware networks, the 90-degree one with
+## its own camera, both with a 72-degree one (docs/vigor_protocols_pose*.md, their checksums in
+## the manifest lock; about 5 minutes)
 table-styles-pose: $(STAMP)
 	$(BIN)/wag eval-styles rewag-fov90 --json $(CKPT_RUNS)/styles-pose.json --markdown docs/vigor_protocols_pose.md
+	$(BIN)/wag eval-styles rewag-fov60-100-cross rewag-fov90 --camera fov72 \
+		--json $(CKPT_RUNS)/styles-pose-cross.json --markdown docs/vigor_protocols_pose_cross.md
 	$(BIN)/wag data lock reference-styles-pose
 
 clean:

@@ -423,12 +423,12 @@ entries:
   - id: reference-styles-pose
     kind: reference
     description: |
-      The same protocols for the pose-aware network and its own 90-degree camera: R@1 over
-      (tile, heading), R@1 and R@5 over tiles, the median tile rank, the best match's heading
-      error and the own tile's best bin, with chance rows.
-    source: "wag eval-styles rewag-fov90 (500 queries of each kind, query seed 0)."
+      The same protocols for the pose-aware networks (the 90-degree one with its camera, both
+      with a 72-degree one): R@1 over (tile, heading) and over tiles, the median tile rank, the
+      best match's heading error and the own tile's best bin, with chance rows.
+    source: "wag eval-styles (500 queries of each kind, query seed 0)."
     license: "Same as the repository (MIT); generated."
-    layout: "docs/vigor_protocols_pose.md (Markdown table)"
+    layout: "docs/vigor_protocols_pose.md, docs/vigor_protocols_pose_cross.md (72-degree camera)"
     root: repo
     required: true
     command: make table-styles-pose  # re-records its checksum (wag data lock reference-styles-pose)

@@ -3,7 +3,7 @@
 Every number in the prose of ``docs/results/*.md`` and of ``README.md`` (outside its generated
 blocks) must be one of:
 - a number of a generated source: ``docs/table_*.md``, ``docs/vigor_protocols.md``,
-  ``docs/vigor_protocols_pose.md``, ``docs/benchmarks.md`` (when present) and README's blocks
+  ``docs/vigor_protocols_pose*.md``, ``docs/benchmarks.md`` (when present) and README's blocks
   between ``<!-- generated:... -->`` and ``<!-- /generated -->``; as written, or rounded to
   the prose's digits (51.7 -> "52"), or in the unit the prose names (1303 m -> "1.3 km", 0.787 ->
   "79 %");
@@ -131,6 +131,7 @@ def generated_sources(root: Path = ROOT) -> dict[str, str]:
     paths = sorted(docs.glob("table_*.md")) + [
         docs / "vigor_protocols.md",
         docs / "vigor_protocols_pose.md",
+        docs / "vigor_protocols_pose_cross.md",
         docs / "benchmarks.md",
     ]
     out = {p.name: p.read_text() for p in paths if p.exists()}

@@ -325,6 +325,7 @@ entries:
   reference-styles-pose:
     files:
     - {path: docs/vigor_protocols_pose.md, sha256: 448ca7421f6452b0982a7b0f6fbf1417ebc2274082170c324999b122231cc00c, size: 1313}
+    - {path: docs/vigor_protocols_pose_cross.md, sha256: 21f56263f28874126e62286f30b6b074b520f18573bcfb45da2dcabe062b2bee, size: 2092}
   ckpt-multi-baseline:
     files:
     - {path: wag/checkpoints/multi-baseline.pt, sha256: 7a3b540593f82901d9caae69aa53394f944569e3e9b4d15f32015539aa6c7353, size: 1475061}
@@ -867,7 +868,29 @@ entries:
       - {preset: seattle, seed: 1900}
       - {preset: sanfrancisco, seed: 1900}
       camera: fov60-100
-      retrieval_command: 'wag.nn.evaluate_pose.evaluate_pose_retrieval (validation above: R@1 over (tile, heading), over tiles, median heading error of the best match)'
+      retrieval_command: wag eval-styles wag/checkpoints/rewag-fov60-100-cross.pt --camera fov72 (the test region of every style's world 0 and all of Singapore, 500 queries of each kind at headings U[0, 360), query seed 0, against every tile's heading bins)
+      retrieval_camera: fov72
+      retrieval_styles:
+        chicago:
+          protocol: cross-area
+          positive: {r1_pose: 0.0, r1_tile: 0.0, r5_tile: 0.03, median_rank_tile: 292.5, heading_err_med_deg: 92.119, own_bin_acc: 0.328}
+          semi_positive: {r1_pose: 0.002, r1_tile: 0.002, r5_tile: 0.008, median_rank_tile: 656.0, heading_err_med_deg: 88.1402, own_bin_acc: 0.228}
+        manhattan:
+          protocol: same-area
+          positive: {r1_pose: 0.006, r1_tile: 0.008, r5_tile: 0.036, median_rank_tile: 126.5, heading_err_med_deg: 86.1235, own_bin_acc: 0.386}
+          semi_positive: {r1_pose: 0.0, r1_tile: 0.004, r5_tile: 0.016, median_rank_tile: 344.5, heading_err_med_deg: 85.1319, own_bin_acc: 0.256}
+        sanfrancisco:
+          protocol: same-area
+          positive: {r1_pose: 0.006, r1_tile: 0.014, r5_tile: 0.042, median_rank_tile: 305.0, heading_err_med_deg: 91.9721, own_bin_acc: 0.326}
+          semi_positive: {r1_pose: 0.0, r1_tile: 0.004, r5_tile: 0.008, median_rank_tile: 463.0, heading_err_med_deg: 89.7368, own_bin_acc: 0.278}
+        seattle:
+          protocol: same-area
+          positive: {r1_pose: 0.0, r1_tile: 0.006, r5_tile: 0.036, median_rank_tile: 194.5, heading_err_med_deg: 88.249, own_bin_acc: 0.328}
+          semi_positive: {r1_pose: 0.0, r1_tile: 0.0, r5_tile: 0.008, median_rank_tile: 457.0, heading_err_med_deg: 94.6045, own_bin_acc: 0.16}
+        singapore:
+          protocol: cross-area
+          positive: {r1_pose: 0.016, r1_tile: 0.028, r5_tile: 0.116, median_rank_tile: 40.5, heading_err_med_deg: 87.8445, own_bin_acc: 0.294}
+          semi_positive: {r1_pose: 0.0, r1_tile: 0.008, r5_tile: 0.024, median_rank_tile: 82.5, heading_err_med_deg: 89.7872, own_bin_acc: 0.144}
   ckpt-multi-triplet:
     files:
     - {path: wag/checkpoints/multi-triplet.pt, sha256: 4f2f4683d4909fe0fb26427b135db2239d58e86843c8d23891b2ba0fdfd2d735, size: 1474037}
@@ -982,7 +1005,7 @@ entries:
     - {path: docs/fig_storage.png, sha256: 366448c128b6c862144d75e6e0a0c4934e098c2bbb5bf9d95a1a5728b2531236, size: 25283}
     - {path: docs/fig_vig_conv.png, sha256: 1186cec35ae7d5b69542de9d8287808e62156a00304326fce3cbada5d1c1d7ae, size: 33148}
     - {path: docs/table_compute.md, sha256: d552d470834fbf672ef9c75c25154ee25678515afa0944ff7e185bceb4c1091e, size: 930}
-    - {path: docs/table_fov.md, sha256: d8a570d978dfb2715500edd9f9cf6694e4e87d9be1c9555bd0fe3304b4459169, size: 4284}
+    - {path: docs/table_fov.md, sha256: 2a869b8683218092f1d216efdb1ad5dbe3800ba96abcccd23afe139d7fb37954, size: 5047}
     - {path: docs/table_fov_diagnosis.md, sha256: fe68701e6c50175f2fefe4d873eb0f89cc89cf9cb029163b76247752fcc28864, size: 1446}
     - {path: docs/table_frontier.md, sha256: 6c95bd833b62b0af7a9164d7a9e53a424acedf08ddb5941abc45c7b5e47511fb, size: 2165}
     - {path: docs/table_global.md, sha256: 44164006eaaafd44600f1517476ac3ffcb4a3e386ff20afb4a1b84e6258a7c89, size: 1713}
