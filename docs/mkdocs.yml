@@ -113,7 +113,7 @@ extra_javascript:
 # the generated tables are included by the pages (snippets), not pages of their own
 not_in_nav: |
   /table_*.md
-  /vigor_protocols.md
+  /vigor_protocols*.md
 
 validation:
   nav:

@@ -17,7 +17,7 @@ DOCS = ROOT / "docs"
 #: Pages the build script writes into the staging folder (not in docs/).
 GENERATED = {"reference/api.md", "reference/cli.md", "reference/config.md"}
 #: Generated tables the pages include (snippets): never pages of the navigation.
-TABLES = re.compile(r"^(table_.*|vigor_protocols)\.md$")
+TABLES = re.compile(r"^(table_.*|vigor_protocols.*)\.md$")
 
 
 def _site():
