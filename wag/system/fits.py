@@ -79,6 +79,16 @@ def network_camera(model: Any, meta: dict[str, Any]) -> str | None:
     return str(camera)
 
 
+def fit_camera(name: str, **kw: Any) -> Any:
+    """The fixed :class:`wag.world.camera.Camera` a pose network's fits render with: ``name``
+    (:meth:`~wag.world.camera.Camera.from_name`, ``kw`` its size), a range such as ``fov60-100``
+    (a network trained on fields of view drawn per sample) at its middle, ``Camera.fov_deg``."""
+    from wag.world.camera import Camera
+
+    cam = Camera.from_name(name, **kw)
+    return replace(cam, fov_range=None) if cam.fov_range is not None else cam
+
+
 def validation_pairs(
     model: Any,
     worlds: list[tuple[str, int]],
@@ -155,13 +165,10 @@ def pose_validation_pairs(
     true heading), ``true_bin``, ``rank_tile`` and ``heading_err_deg`` (of the best cell)."""
     from wag.filter.measurement import euclidean_from_cosine
     from wag.nn.evaluate_pose import embed_tiles_pose, pose_query_statistics, sample_pose_queries
-    from wag.world.camera import Camera
 
     if not camera:
         raise ValueError("camera: a pose network needs the camera it sees with, e.g. 'fov90'")
-    cam = Camera.from_name(camera)
-    if cam.fov_range is not None:  # a network trained on a range: fitted at its middle
-        cam = replace(cam, fov_range=None)
+    cam = fit_camera(camera)
     parts = []
     for w, ((preset, seed), n) in enumerate(
         zip(worlds, world_shares(n_per_kind, len(worlds)), strict=True)
@@ -304,9 +311,8 @@ def fine_fit_queries(
         q = sample_queries(world, "val", n_per_kind, 0, hw, progress=progress)
         return q.xy, q.panos, None
     from wag.nn.evaluate_pose import sample_pose_queries
-    from wag.world.camera import Camera
 
-    cam = Camera.from_name(camera, size=tuple(int(v) for v in model.config.ground_hw))
+    cam = fit_camera(camera, size=tuple(int(v) for v in model.config.ground_hw))
     pq = sample_pose_queries(world, "val", n_per_kind, 0, cam, progress=progress)
     return pq.xy, pq.images, pq.heading_deg
 
